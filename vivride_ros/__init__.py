@@ -1,0 +1,8 @@
+"""vivride: ride comfort and traffic advisories for bridges in vortex-induced vibration.
+
+Pure numerics live in :mod:`vivride_ros.comfort` (ISO 2631-1, vehicle-road-VIV model) and
+:mod:`vivride_ros.estimation` (VIV detection); :mod:`vivride_ros.ros` and :mod:`vivride_ros.bag`
+are the thin ROS 2 / MCAP layer on top.
+"""
+
+__version__ = "0.1.0"

@@ -1,0 +1,137 @@
+"""Loading and validating YAML configuration with errors that name the offending key.
+
+Every loader in the project uses these helpers so that a user who mistypes a value in
+``config/*.yaml`` gets ``ConfigError: config/vehicles.yaml: vehicles.sedan.m_s: must be > 0, got -3``
+instead of a traceback from deep inside the numerics.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+#: The directory holding the shipped configuration (``config/`` at the project root).
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+
+
+class ConfigError(ValueError):
+    """A configuration file or value is invalid; the message names the file and the key."""
+
+
+def load_yaml(path: str | Path) -> dict[str, Any]:
+    """Read a YAML file whose top level is a mapping.
+
+    Raises :class:`ConfigError` naming the file when it is missing, unreadable, not valid YAML
+    or not a mapping.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read configuration file: {exc.strerror or exc}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: not valid YAML: {exc}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: top level must be a mapping, got {type(data).__name__}")
+    return data
+
+
+def _where(ctx: str, key: str) -> str:
+    return f"{ctx}.{key}" if ctx else key
+
+
+def require_mapping(data: Any, ctx: str) -> Mapping[str, Any]:
+    """Return ``data`` if it is a mapping, else raise naming ``ctx``."""
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{ctx}: must be a mapping, got {type(data).__name__}")
+    return data
+
+
+def get_number(
+    data: Mapping[str, Any],
+    key: str,
+    ctx: str = "",
+    *,
+    default: float | None = None,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+) -> float:
+    """Fetch a finite real number ``data[key]`` and check its range.
+
+    ``ctx`` is the dotted path of ``data`` (e.g. ``"vehicles.sedan"``) used in error messages.
+    A missing key returns ``default`` when one is given, else raises.
+    """
+    where = _where(ctx, key)
+    if key not in data:
+        if default is None:
+            raise ConfigError(f"{where}: required key is missing")
+        return float(default)
+    value = data[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{where}: must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(f"{where}: must be finite, got {value!r}")
+    if gt is not None and not value > gt:
+        raise ConfigError(f"{where}: must be > {gt}, got {value:g}")
+    if ge is not None and not value >= ge:
+        raise ConfigError(f"{where}: must be >= {ge}, got {value:g}")
+    if lt is not None and not value < lt:
+        raise ConfigError(f"{where}: must be < {lt}, got {value:g}")
+    if le is not None and not value <= le:
+        raise ConfigError(f"{where}: must be <= {le}, got {value:g}")
+    return value
+
+
+def get_str(
+    data: Mapping[str, Any],
+    key: str,
+    ctx: str = "",
+    *,
+    default: str | None = None,
+    choices: Sequence[str] | None = None,
+) -> str:
+    """Fetch a string ``data[key]``, optionally restricted to ``choices``."""
+    where = _where(ctx, key)
+    if key not in data:
+        if default is None:
+            raise ConfigError(f"{where}: required key is missing")
+        return default
+    value = data[key]
+    if not isinstance(value, str):
+        raise ConfigError(f"{where}: must be a string, got {value!r}")
+    if choices is not None and value not in choices:
+        raise ConfigError(f"{where}: must be one of {', '.join(choices)}, got {value!r}")
+    return value
+
+
+def get_list(data: Mapping[str, Any], key: str, ctx: str = "", *, default: list | None = None) -> list:
+    """Fetch a list ``data[key]``."""
+    where = _where(ctx, key)
+    if key not in data:
+        if default is None:
+            raise ConfigError(f"{where}: required key is missing")
+        return list(default)
+    value = data[key]
+    if not isinstance(value, list):
+        raise ConfigError(f"{where}: must be a list, got {type(value).__name__}")
+    return value
+
+
+def check_unknown_keys(data: Mapping[str, Any], allowed: Sequence[str], ctx: str) -> None:
+    """Raise if ``data`` holds a key not in ``allowed`` (catches typos such as ``x_mm``)."""
+    unknown = sorted(set(data) - set(allowed))
+    if unknown:
+        raise ConfigError(
+            f"{ctx}: unknown key(s) {', '.join(map(str, unknown))}; allowed: {', '.join(allowed)}"
+        )
