@@ -222,6 +222,18 @@ def assemble_matrices(vehicle: Vehicle) -> VehicleMatrices:
     C_r = np.zeros((N_DOF, N_INPUT))
     xs, ys = v.wheel_x_m(), v.wheel_y_m()
     front = [True, True, False, False]
+
+    def connect(elong: dict[int, float], k: float, c: float, input_col: int | None = None) -> None:
+        """Add a spring-damper whose elongation is sum(coeff * q[dof]) - r[input_col]."""
+        e = np.zeros(N_DOF)
+        for dof, coeff in elong.items():
+            e[dof] = coeff
+        K[:] += k * np.outer(e, e)
+        C[:] += c * np.outer(e, e)
+        if input_col is not None:
+            K_r[:, input_col] += k * e
+            C_r[:, input_col] += c * e
+
     for i in range(4):
         ksz = v.k_sz_front_n_per_m if front[i] else v.k_sz_rear_n_per_m
         csz = v.c_sz_front_ns_per_m if front[i] else v.c_sz_rear_ns_per_m
@@ -229,30 +241,10 @@ def assemble_matrices(vehicle: Vehicle) -> VehicleMatrices:
         ksy = v.k_sy_front_n_per_m if front[i] else v.k_sy_rear_n_per_m
         csy = v.c_sy_front_ns_per_m if front[i] else v.c_sy_rear_ns_per_m
         kty = v.k_ty_front_n_per_m if front[i] else v.k_ty_rear_n_per_m
-        # vertical suspension
-        e = np.zeros(N_DOF)
-        e[[0, 1, 2, 5 + i]] = [1.0, xs[i], ys[i], -1.0]
-        K += ksz * np.outer(e, e)
-        C += csz * np.outer(e, e)
-        # vertical tyre
-        e = np.zeros(N_DOF)
-        e[5 + i] = 1.0
-        K += ktz * np.outer(e, e)
-        C += v.c_tz_ns_per_m * np.outer(e, e)
-        K_r[:, i] += ktz * e
-        C_r[:, i] += v.c_tz_ns_per_m * e
-        # lateral suspension
-        e = np.zeros(N_DOF)
-        e[[3, 4, 9 + i]] = [1.0, xs[i], -1.0]
-        K += ksy * np.outer(e, e)
-        C += csy * np.outer(e, e)
-        # lateral tyre
-        e = np.zeros(N_DOF)
-        e[9 + i] = 1.0
-        K += kty * np.outer(e, e)
-        C += v.c_ty_ns_per_m * np.outer(e, e)
-        K_r[:, 4 + i] += kty * e
-        C_r[:, 4 + i] += v.c_ty_ns_per_m * e
+        connect({0: 1.0, 1: xs[i], 2: ys[i], 5 + i: -1.0}, ksz, csz)  # vertical suspension
+        connect({5 + i: 1.0}, ktz, v.c_tz_ns_per_m, i)  # vertical tyre, input r_z,i
+        connect({3: 1.0, 4: xs[i], 9 + i: -1.0}, ksy, csy)  # lateral suspension
+        connect({9 + i: 1.0}, kty, v.c_ty_ns_per_m, 4 + i)  # lateral tyre, input r_y,i
     return VehicleMatrices(M=M, C=C, K=K, K_r=K_r, C_r=C_r)
 
 
