@@ -1,0 +1,37 @@
+# Traffic advisory for one bridge. Published reliable + transient-local: a late subscriber gets
+# the current advisory at once. Published on every change and periodically.
+
+uint8 NORMAL=0
+uint8 SPEED_LIMIT=1
+uint8 CLOSURE=2
+
+# stamp: time of the decision.
+std_msgs/Header header
+string bridge
+
+# One of NORMAL, SPEED_LIMIT, CLOSURE, and its name ("NORMAL", "SPEED_LIMIT", "CLOSURE").
+uint8 level
+string level_name
+
+# Recommended speed band for all vehicle types, km/h: the posted range when NORMAL, the allowed
+# band when SPEED_LIMIT, NaN when CLOSURE.
+float64 min_speed_kmh
+float64 max_speed_kmh
+
+# Per vehicle type limits.
+VehicleLimit[] vehicle_limits
+
+# Human-readable reason, e.g. "VIV 0.328 Hz, 0.21 m: MSI 12 % > 10 % for motor_bus below 52 km/h".
+string reason
+
+# The VIV estimate that caused the advisory: frequency, Hz; antinode amplitude, m; closure
+# amplitude limit at that frequency, m.
+float64 frequency_hz
+float64 amplitude_m
+float64 closure_amplitude_m
+
+# Time since which this level holds.
+builtin_interfaces/Time since
+
+# True when sensor data is stale: the advisory is the last one held, not a fresh decision.
+bool stale_data

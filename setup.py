@@ -1,0 +1,15 @@
+"""setuptools shim so colcon (ament_python) can build vivride_ros; pyproject.toml holds the metadata."""
+
+from glob import glob
+
+from setuptools import setup
+
+PACKAGE = "vivride_ros"
+
+setup(
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml") + glob("config/*.npz"))),
+    ],
+)

@@ -1,0 +1,63 @@
+"""Test-wide isolation for ROS 2: a private DDS domain per test run, localhost-only discovery,
+field type checks on, and the environment the generated messages need."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SHARED_DATA = ROOT.parent / "shared" / "data"
+
+# A domain id of our own per test run (0..101 are valid for Fast DDS on Linux); tests running
+# at the same time on one machine then do not see each other's topics.
+os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ["ROS_PYTHON_CHECK_FIELDS"] = "1"
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+@pytest.fixture(scope="session")
+def ros_env() -> None:
+    """rclpy and vivride_msgs importable (skips nothing: a missing build is an error)."""
+    from vivride_ros.ros.env import ensure_ros_environment
+
+    ensure_ros_environment()
+
+
+@pytest.fixture
+def ros_context(ros_env: None) -> Iterator[object]:
+    """A private, initialised rclpy Context (rclpy's own tests do this), shut down afterwards."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        yield ctx
+    finally:
+        if ctx.ok():
+            rclpy.shutdown(context=ctx)
+
+
+def vivride_cmd(*args: str) -> list[str]:
+    """The console script of this venv, as a user would call it."""
+    return [str(Path(sys.executable).parent / "vivride"), *args]
+
+
+def run(cmd: list[str], timeout: float = 120, **kw: object) -> subprocess.CompletedProcess[str]:
+    """Run a subprocess with a hard timeout (a hung rclpy process can ignore SIGTERM)."""
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, **kw)  # type: ignore[call-overload]
+
+
+@pytest.fixture
+def shared_data() -> Path:
+    """../shared/data beside the project root (real recordings; never copied into the project)."""
+    if not SHARED_DATA.is_dir():
+        pytest.fail(f"shared data not found at {SHARED_DATA}")
+    return SHARED_DATA

@@ -1,0 +1,1 @@
+"""`vivride` subcommands: argument parsing and printing only; the work is done elsewhere."""
