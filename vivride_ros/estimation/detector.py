@@ -1,0 +1,300 @@
+"""Single-window VIV estimate of one accelerometer: ``estimate_viv(accel, fs_hz)``.
+
+Pipeline (one array, vertical acceleration, m/s^2):
+1. NaN/inf samples replaced by linear interpolation (refused above ``max_bad_fraction``).
+2. Block-mean decimation to >= 20 Hz (gain corrected exactly, see
+   :func:`~vivride_ros.estimation.spectrum.block_mean_gain`).
+3. Linear detrend (offset, drift), robust spike clipping, Hann spectrum.
+4. Strongest peak in the analysis band; Hann 3-point interpolation (Grandke 1983), then
+   nonlinear least-squares refinement (maximum likelihood; reaches the Cramer-Rao bound).
+5. Displacement amplitude ``a / (2 pi f)^2``; spectral dominance; envelope steadiness.
+6. Decision: amplitude gate AND dominance AND steady envelope AND peak SNR. This is a
+   one-window decision; the streaming :class:`~vivride_ros.estimation.tracker.VivTracker` adds
+   persistence and hysteresis on top of the same features.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vivride_ros.estimation.spectrum import (
+    FloatArray,
+    Spectrum,
+    accel_to_displacement_m,
+    block_mean,
+    block_mean_gain,
+    decimation_factor,
+    envelope_cv,
+    fit_tone_nls,
+    hann_interpolate,
+    hann_spectrum,
+    noise_floor_power,
+)
+
+#: Default analysis band, Hz: covers the vertical VIV modes of long-span bridges (0.08-0.6 Hz)
+#: and stays below traffic-induced vibration (1-5 Hz).
+DEFAULT_BAND_HZ = (0.06, 1.0)
+#: Default displacement gate, m. VIV of a few millimetres is physically real but irrelevant to
+#: traffic; ride-comfort limits start near 0.05-0.1 m at 0.3-0.5 Hz, and the design-code limit
+#: h = 0.04/f is 0.08-0.5 m. 0.03 m flags VIV well before it matters for comfort while staying a
+#: factor ~20 above the ambient response of the real Bergsoysund record (about 1 mm).
+DEFAULT_AMPLITUDE_THRESHOLD_M = 0.03
+#: Default minimum spectral dominance (narrow-band energy / band energy).
+DEFAULT_DOMINANCE_MIN = 0.3
+#: Default maximum envelope coefficient of variation (Rayleigh envelope: 0.523).
+DEFAULT_ENVELOPE_CV_MAX = 0.3
+#: Default minimum peak-to-noise-floor ratio, dB.
+DEFAULT_MIN_SNR_DB = 10.0
+#: Half-width of the "narrow band" around a peak used for dominance, in bins of a Hann spectrum
+#: (the Hann main lobe spans +-2 bins).
+DOMINANCE_HALF_BINS = 3
+#: Minimum number of cycles of the lowest band frequency the window must hold.
+MIN_CYCLES = 4.0
+
+
+@dataclass(frozen=True)
+class VivEstimate:
+    """Result of :func:`estimate_viv`.
+
+    Attributes:
+        frequency_hz / frequency_std_hz: dominant peak frequency and its 1-sigma uncertainty
+            (Cramer-Rao form with the measured SNR), Hz.
+        amplitude_m / amplitude_std_m: displacement amplitude (zero to peak) and 1-sigma, m.
+        accel_amplitude_ms2: acceleration amplitude of the harmonic, m/s^2.
+        accel_rms_ms2: rms acceleration in the analysis band, m/s^2.
+        dominance: energy within +-3 bins of the peak / energy in the band (0..1).
+        envelope_cv: detrended envelope coefficient of variation (small for a steady VIV).
+        snr_db: peak power over the noise floor per bin, dB.
+        is_viv: all criteria met; ``reason`` says which failed (empty when is_viv).
+        window_s / fs_hz: analysed duration, s, and the rate it was analysed at, Hz.
+    """
+
+    frequency_hz: float
+    frequency_std_hz: float
+    amplitude_m: float
+    amplitude_std_m: float
+    accel_amplitude_ms2: float
+    accel_rms_ms2: float
+    dominance: float
+    envelope_cv: float
+    snr_db: float
+    is_viv: bool
+    reason: str
+    window_s: float
+    fs_hz: float
+
+
+def clean_samples(x: FloatArray, max_bad_fraction: float = 0.1) -> tuple[FloatArray, int]:
+    """Replace non-finite samples by linear interpolation; return ``(clean, n_bad)``.
+
+    Raises ValueError when more than ``max_bad_fraction`` of the samples are non-finite.
+    """
+    x = np.asarray(x, dtype=float)
+    bad = ~np.isfinite(x)
+    nb = int(bad.sum())
+    if nb == 0:
+        return x, 0
+    if nb > max_bad_fraction * len(x):
+        raise ValueError(
+            f"accel: {nb} of {len(x)} samples are NaN/inf, more than max_bad_fraction="
+            f"{max_bad_fraction:g} allows"
+        )
+    idx = np.arange(len(x))
+    out = x.copy()
+    out[bad] = np.interp(idx[bad], idx[~bad], x[~bad])
+    return out, nb
+
+
+def clip_spikes(x: FloatArray, k: float = 10.0) -> tuple[FloatArray, int]:
+    """Clip samples further than ``k`` robust sigmas (1.4826 MAD) from the median.
+
+    A sinusoid of amplitude A has MAD = A/sqrt(2), so ``k = 10`` never touches a VIV signal;
+    isolated sensor spikes are limited to ``k`` sigma. Returns ``(clipped, n_clipped)``.
+    """
+    med = float(np.median(x))
+    mad = float(np.median(np.abs(x - med))) * 1.4826
+    if not mad > 0:
+        return x, 0
+    lo, hi = med - k * mad, med + k * mad
+    n = int(np.count_nonzero((x < lo) | (x > hi)))
+    return (np.clip(x, lo, hi) if n else x), n
+
+
+def band_bins(spec: Spectrum, band_hz: tuple[float, float]) -> tuple[int, int]:
+    """Bin range ``[lo, hi)`` of ``band_hz``, leaving 2 bins at each end for interpolation."""
+    lo = max(2, int(math.ceil(band_hz[0] / spec.df_hz)))
+    hi = min(len(spec.value) - 2, int(math.floor(band_hz[1] / spec.df_hz)) + 1)
+    return lo, hi
+
+
+def find_peaks(power: FloatArray, lo: int, hi: int, max_peaks: int, min_ratio: float) -> list[int]:
+    """Local maxima of ``power`` in ``[lo, hi)``, strongest first, above ``min_ratio`` x floor.
+
+    Peaks closer than 2 bins to a stronger one are dropped (same Hann main lobe).
+    """
+    if hi - lo < 3:
+        return []
+    seg = power[lo:hi]
+    inner = np.flatnonzero((seg[1:-1] >= seg[:-2]) & (seg[1:-1] > seg[2:])) + 1 + lo
+    if inner.size == 0:
+        return []
+    floor = noise_floor_power(power, lo, hi, [])
+    inner = inner[power[inner] > min_ratio * floor]
+    order = inner[np.argsort(-power[inner], kind="stable")]
+    chosen: list[int] = []
+    for k in order:
+        if all(abs(int(k) - c) > 2 for c in chosen):
+            chosen.append(int(k))
+        if len(chosen) >= max_peaks:
+            break
+    return chosen
+
+
+def frequency_std_hz(snr_power: float, window_s: float, efficiency: float = 1.0) -> float:
+    """1-sigma frequency uncertainty from the peak-to-floor power ratio of a Hann spectrum, Hz.
+
+    For the amplitude-scaled Hann spectrum the noise power per bin is ``6 sigma^2 / N``, so
+    ``rho N = 3 A^2 / floor = 3 snr_power`` and the Cramer-Rao form gives
+    ``std f = (sqrt(3)/pi) / (T sqrt(3 snr_power))``, times ``efficiency`` (>= 1) for the estimator.
+    """
+    if not snr_power > 0:
+        return float("inf")
+    return efficiency * (math.sqrt(3.0) / math.pi) / (window_s * math.sqrt(3.0 * snr_power))
+
+
+def estimate_viv(
+    accel: FloatArray,
+    fs_hz: float,
+    *,
+    window_s: float | None = None,
+    band_hz: tuple[float, float] = DEFAULT_BAND_HZ,
+    amplitude_threshold_m: float = DEFAULT_AMPLITUDE_THRESHOLD_M,
+    dominance_min: float = DEFAULT_DOMINANCE_MIN,
+    envelope_cv_max: float = DEFAULT_ENVELOPE_CV_MAX,
+    min_snr_db: float = DEFAULT_MIN_SNR_DB,
+    method: str = "nls",
+    max_bad_fraction: float = 0.1,
+) -> VivEstimate:
+    """Estimate the dominant vertical vibration of one accelerometer and decide VIV.
+
+    Args:
+        accel: vertical acceleration, m/s^2 (1-D; a constant offset such as gravity is allowed).
+        fs_hz: sampling rate, Hz (> 0).
+        window_s: analyse only the last ``window_s`` seconds (default: the whole array).
+        band_hz: analysis band ``(lo, hi)``, Hz.
+        amplitude_threshold_m: displacement gate, m.
+        dominance_min / envelope_cv_max / min_snr_db: the other VIV criteria.
+        method: ``"nls"`` (Hann interpolation refined by nonlinear least squares, default) or
+            ``"hann3"`` (Hann 3-point interpolation only, cheaper).
+        max_bad_fraction: largest tolerated fraction of NaN/inf samples (interpolated over).
+
+    Raises:
+        ValueError: wrong rank, non-positive rate, too short an array, bad band or method.
+    """
+    x = np.asarray(accel, dtype=float)
+    if x.ndim != 1:
+        raise ValueError(f"accel must be 1-D, got shape {x.shape}")
+    if not (math.isfinite(fs_hz) and fs_hz > 0):
+        raise ValueError(f"fs_hz must be finite and > 0, got {fs_hz!r}")
+    lo_hz, hi_hz = float(band_hz[0]), float(band_hz[1])
+    if not (0 < lo_hz < hi_hz):
+        raise ValueError(f"band_hz must satisfy 0 < lo < hi, got {band_hz!r}")
+    if method not in ("nls", "hann3"):
+        raise ValueError(f"method must be 'nls' or 'hann3', got {method!r}")
+    if window_s is not None:
+        if not window_s > 0:
+            raise ValueError(f"window_s must be > 0, got {window_s!r}")
+        x = x[-int(round(window_s * fs_hz)) :]
+    duration_s = len(x) / fs_hz
+    if duration_s * lo_hz < MIN_CYCLES:
+        raise ValueError(
+            f"accel: {duration_s:g} s holds fewer than {MIN_CYCLES:g} cycles of band_hz[0]="
+            f"{lo_hz:g} Hz; need >= {MIN_CYCLES / lo_hz:g} s"
+        )
+    x, _ = clean_samples(x, max_bad_fraction)
+    m = decimation_factor(fs_hz)
+    xd = block_mean(x, m)
+    fsd = fs_hz / m
+    if hi_hz >= 0.5 * fsd:
+        raise ValueError(f"band_hz[1]={hi_hz:g} Hz must be below the Nyquist rate {0.5 * fsd:g} Hz")
+    xd, _ = clip_spikes(xd)
+    return _estimate_from_window(
+        xd, fsd, fs_hz, m, (lo_hz, hi_hz), amplitude_threshold_m, dominance_min,
+        envelope_cv_max, min_snr_db, method,
+    )
+
+
+def _estimate_from_window(
+    xd: FloatArray,
+    fsd: float,
+    fs_hz: float,
+    m: int,
+    band_hz: tuple[float, float],
+    amplitude_threshold_m: float,
+    dominance_min: float,
+    envelope_cv_max: float,
+    min_snr_db: float,
+    method: str,
+) -> VivEstimate:
+    n = len(xd)
+    window_s = n / fsd
+    spec = hann_spectrum(xd, fsd)
+    power = spec.power
+    lo, hi = band_bins(spec, band_hz)
+    band_power = float(power[lo:hi].sum())
+    # Hann: sum of |S_k|^2 over bins = (3/2) * mean-square of the (detrended) signal * 2 ...
+    # amplitude-scaled: a tone of amplitude A gives sum |S|^2 = 1.5 A^2 (over its lobe), while
+    # its mean square is A^2 / 2; hence rms = sqrt(sum / 3).
+    accel_rms = math.sqrt(band_power / 3.0)
+    peaks = find_peaks(power, lo, hi, 1, 1.0)
+    nan = float("nan")
+    if not peaks:
+        return VivEstimate(nan, nan, 0.0, nan, 0.0, accel_rms, 0.0, nan, -math.inf, False,
+                           "no spectral peak in band", window_s, fsd)
+    k = peaks[0]
+    mags = np.abs(spec.value[k - 1 : k + 2])
+    delta, amp = hann_interpolate(float(mags[0]), float(mags[1]), float(mags[2]))
+    f_hat = (k + delta) * spec.df_hz
+    if method == "nls":
+        fit = fit_tone_nls(xd, fsd, f_hat)
+        if fit.converged and abs(fit.frequency_hz - f_hat) < spec.df_hz:
+            f_hat, amp = float(fit.frequency_hz), fit.amplitude
+    efficiency = 1.0 if method == "nls" else 1.6
+    amp /= float(block_mean_gain(f_hat, fs_hz, m))
+    floor = noise_floor_power(power, lo, hi, [(k - 4, k + 5)])
+    snr = (mags[1] ** 2) / floor if floor > 0 else math.inf
+    snr_db = 10.0 * math.log10(snr) if snr > 0 else -math.inf
+    f_std = frequency_std_hz(snr, window_s, efficiency)
+    a_m = accel_to_displacement_m(amp, f_hat)
+    # amplitude std: noise in one bin has E|S|^2 = floor; its in-phase part has variance floor/2
+    a_std_m = accel_to_displacement_m(math.sqrt(floor / 2.0), f_hat)
+    dom = float(power[max(k - DOMINANCE_HALF_BINS, 0) : k + DOMINANCE_HALF_BINS + 1].sum())
+    dominance = dom / band_power if band_power > 0 else 0.0
+    cv = envelope_cv(xd, fsd, f_hat, max(2.5 * spec.df_hz, 0.01))
+    reasons = []
+    if a_m < amplitude_threshold_m:
+        reasons.append(f"amplitude {a_m:.4g} m < {amplitude_threshold_m:g} m")
+    if dominance < dominance_min:
+        reasons.append(f"dominance {dominance:.3g} < {dominance_min:g}")
+    if not cv <= envelope_cv_max:
+        reasons.append(f"envelope CV {cv:.3g} > {envelope_cv_max:g}")
+    if snr_db < min_snr_db:
+        reasons.append(f"SNR {snr_db:.3g} dB < {min_snr_db:g} dB")
+    return VivEstimate(
+        frequency_hz=float(f_hat),
+        frequency_std_hz=float(f_std),
+        amplitude_m=float(a_m),
+        amplitude_std_m=float(a_std_m),
+        accel_amplitude_ms2=float(amp),
+        accel_rms_ms2=accel_rms,
+        dominance=float(dominance),
+        envelope_cv=float(cv),
+        snr_db=float(snr_db),
+        is_viv=not reasons,
+        reason="; ".join(reasons),
+        window_s=window_s,
+        fs_hz=fsd,
+    )
