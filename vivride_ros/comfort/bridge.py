@@ -1,0 +1,178 @@
+"""The bridge: span length, posted speeds and vertical mode shapes (issue 4).
+
+A mode is either sinusoidal over the span, ``psi(x) = sin(k pi x / L)`` (k half-waves), or a
+table ``(x_m, psi)`` as exported from a finite-element model, interpolated linearly and zero
+outside the table. Every shape is normalised to ``max |psi| = 1`` at the antinode, so a VIV
+amplitude A means the antinode's displacement amplitude. The deck displacement is
+``y(x, t) = psi(x) A sin(2 pi f t + theta)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from vivride_ros.config import (
+    CONFIG_DIR,
+    ConfigError,
+    check_unknown_keys,
+    get_list,
+    get_number,
+    get_str,
+    load_yaml,
+    require_mapping,
+)
+
+DEFAULT_BRIDGE_PATH = CONFIG_DIR / "bridge.yaml"
+
+
+@dataclass(frozen=True)
+class BridgeMode:
+    """One vertical mode: name, natural frequency (Hz) and its shape on a grid (x_m, psi)."""
+
+    name: str
+    frequency_hz: float
+    x_m: np.ndarray
+    psi_grid: np.ndarray
+    half_waves: int | None = None
+    length_m: float = 0.0
+
+    def psi(self, x_m: np.ndarray | float) -> np.ndarray:
+        """Mode shape psi(x), max |psi| = 1, zero off the span (exact sine for sinusoidal modes)."""
+        x = np.asarray(x_m, dtype=float)
+        if self.half_waves is not None:
+            inside = (x >= 0.0) & (x <= self.length_m)
+            return np.where(inside, np.sin(self.half_waves * np.pi * x / self.length_m), 0.0)
+        return np.interp(x, self.x_m, self.psi_grid, left=0.0, right=0.0)
+
+    def __call__(self, x_m: np.ndarray | float) -> np.ndarray:
+        return self.psi(x_m)
+
+
+def sinusoidal_mode(name: str, frequency_hz: float, half_waves: int, length_m: float) -> BridgeMode:
+    """A mode ``psi(x) = sin(k pi x / L)`` over a simply supported span of ``length_m``."""
+    x = np.linspace(0.0, length_m, 64 * half_waves + 1)
+    return BridgeMode(
+        name=name,
+        frequency_hz=float(frequency_hz),
+        x_m=x,
+        psi_grid=np.sin(half_waves * np.pi * x / length_m),
+        half_waves=int(half_waves),
+        length_m=float(length_m),
+    )
+
+
+def tabulated_mode(name: str, frequency_hz: float, x_m, psi, length_m: float) -> BridgeMode:
+    """A mode from a table; x strictly increasing within [0, length_m]; normalised to max|psi|=1.
+
+    Raises ValueError naming the offending value.
+    """
+    x = np.asarray(x_m, dtype=float)
+    p = np.asarray(psi, dtype=float)
+    if x.ndim != 1 or x.shape != p.shape or x.size < 2:
+        raise ValueError(f"mode {name}: x_m and psi must be 1-D of equal length >= 2")
+    if not np.all(np.isfinite(x)) or not np.all(np.isfinite(p)):
+        raise ValueError(f"mode {name}: x_m and psi must be finite")
+    bad = np.nonzero(np.diff(x) <= 0)[0]
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(
+            f"mode {name}: x_m must be strictly increasing, got x_m[{i}]={x[i]:g} then "
+            f"x_m[{i + 1}]={x[i + 1]:g}"
+        )
+    if x[0] < 0 or x[-1] > length_m:
+        raise ValueError(f"mode {name}: x_m must lie in [0, {length_m:g}] m, got [{x[0]:g}, {x[-1]:g}]")
+    peak = np.max(np.abs(p))
+    if peak <= 0:
+        raise ValueError(f"mode {name}: psi is identically zero")
+    return BridgeMode(name=name, frequency_hz=float(frequency_hz), x_m=x, psi_grid=p / peak,
+                      length_m=float(length_m))
+
+
+@dataclass(frozen=True)
+class Bridge:
+    """A bridge deck: the crossed span, posted speed range and vertical modes (ascending f)."""
+
+    name: str
+    length_m: float
+    speed_min_kmh: float
+    speed_max_kmh: float
+    modes: tuple[BridgeMode, ...]
+
+    @property
+    def mode_frequencies_hz(self) -> np.ndarray:
+        return np.array([m.frequency_hz for m in self.modes])
+
+    def nearest_mode(self, frequency_hz: float) -> BridgeMode:
+        """The mode whose frequency is nearest (in log frequency) to ``frequency_hz``."""
+        if not frequency_hz > 0:
+            raise ValueError(f"frequency_hz must be > 0, got {frequency_hz!r}")
+        f = self.mode_frequencies_hz
+        return self.modes[int(np.argmin(np.abs(np.log(f / frequency_hz))))]
+
+    def crossing_time_s(self, speed_kmh: float) -> float:
+        """Exposure of one crossing: length / speed (s)."""
+        return self.length_m / (speed_kmh / 3.6)
+
+
+def _mode_from_mapping(data: object, ctx: str, length_m: float) -> BridgeMode:
+    d = require_mapping(data, ctx)
+    check_unknown_keys(d, ["name", "frequency_hz", "half_waves", "shape"], ctx)
+    name = get_str(d, "name", ctx)
+    f = get_number(d, "frequency_hz", ctx, gt=0.0)
+    if ("half_waves" in d) == ("shape" in d):
+        raise ConfigError(f"{ctx}: give exactly one of half_waves or shape")
+    if "half_waves" in d:
+        k = get_number(d, "half_waves", ctx, ge=1.0)
+        if k != int(k):
+            raise ConfigError(f"{ctx}.half_waves: must be a whole number >= 1, got {k:g}")
+        return sinusoidal_mode(name, f, int(k), length_m)
+    shape = require_mapping(d["shape"], f"{ctx}.shape")
+    check_unknown_keys(shape, ["x_m", "psi"], f"{ctx}.shape")
+    xs = get_list(shape, "x_m", f"{ctx}.shape")
+    ps = get_list(shape, "psi", f"{ctx}.shape")
+    try:
+        return tabulated_mode(name, f, xs, ps, length_m)
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"{ctx}.shape: {exc}") from None
+
+
+_CACHE: dict[Path, Bridge] = {}
+
+
+def load_bridge(path: str | Path | None = None) -> Bridge:
+    """Load and validate ``config/bridge.yaml`` (or ``path``); errors name the file and key."""
+    p = Path(path) if path is not None else DEFAULT_BRIDGE_PATH
+    key = p.resolve()
+    if key in _CACHE:
+        return _CACHE[key]
+    data = load_yaml(p)
+    try:
+        check_unknown_keys(
+            data, ["name", "length_m", "speed_min_kmh", "speed_max_kmh", "modes"], ""
+        )
+        length = get_number(data, "length_m", "", gt=0.0)
+        vmin = get_number(data, "speed_min_kmh", "", default=40.0, gt=0.0)
+        vmax = get_number(data, "speed_max_kmh", "", default=80.0, gt=vmin)
+        raw = get_list(data, "modes", "")
+        if not raw:
+            raise ConfigError("modes: must list at least one mode")
+        modes = [_mode_from_mapping(m, f"modes[{i}]", length) for i, m in enumerate(raw)]
+        modes.sort(key=lambda m: m.frequency_hz)
+        bridge = Bridge(
+            name=get_str(data, "name", "", default=p.stem),
+            length_m=length,
+            speed_min_kmh=vmin,
+            speed_max_kmh=vmax,
+            modes=tuple(modes),
+        )
+    except ConfigError as exc:
+        raise ConfigError(f"{p}: {exc}") from None
+    _CACHE[key] = bridge
+    return bridge
+
+
+ModeShape = Callable[[np.ndarray], np.ndarray]
