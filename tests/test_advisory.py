@@ -1,0 +1,159 @@
+"""The advisory policy, table-driven, with a hand-made comfort model whose answers are known.
+
+Comfort model used here (not the project's): OVTV = 0.1 + 0.002·v + c_o·A rises with speed v;
+MSI = c_m·A·100/v falls with speed (exposure ∝ 1/v). Limits: OVTV 0.315, MSI 2 %.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vivride_ros.advisory import (
+    AdvisoryConfig,
+    AdvisoryHold,
+    Decision,
+    Level,
+    VivInput,
+    closure_amplitude_m,
+    decide,
+)
+
+CFG = AdvisoryConfig(vehicles=("car", "bus"), speed_min_kmh=40, speed_max_kmh=80, speed_step_kmh=10,
+                     ovtv_limit=0.315, msi_limit_percent=2.0, uncertainty_sigma=2.0, hold_s=60)
+
+
+def comfort(vehicle: str, speeds: np.ndarray, f: float, amp: float) -> tuple[np.ndarray, np.ndarray]:
+    c_o = {"car": 0.5, "bus": 0.3}[vehicle]
+    c_m = {"car": 10.0, "bus": 20.0}[vehicle]
+    return 0.1 + 0.002 * speeds + c_o * amp, c_m * amp * 100.0 / speeds
+
+
+@pytest.mark.parametrize(
+    ("amp", "level", "band"),
+    [
+        # A=0: OVTV max 0.26, MSI 0 -> everything allowed.
+        (0.0, Level.NORMAL, (40, 80)),
+        # A=0.03: car OVTV = 0.115+0.002v <= 0.315 for all v<=100; bus MSI = 60/v <= 2 -> v >= 30.
+        (0.03, Level.NORMAL, (40, 80)),
+        # A=0.05: bus MSI = 100/v <= 2 -> v >= 50; car OVTV 0.125+0.002v <= .315 -> v <= 95; band 50-80.
+        (0.05, Level.SPEED_LIMIT, (50, 80)),
+        # A=0.08: bus MSI = 160/v -> v >= 80; car OVTV = 0.14+0.002v -> v <= 87.5 -> band 80-80.
+        (0.08, Level.SPEED_LIMIT, (80, 80)),
+        # A=0.09: bus MSI needs v >= 90 > 80 -> nothing allowed.
+        (0.09, Level.CLOSURE, None),
+    ],
+)
+def test_levels_and_bands_follow_the_limits(amp: float, level: Level, band: tuple | None) -> None:
+    # f = 0.1 Hz -> closure amplitude 0.4 m, not reached here.
+    d = decide(VivInput(frequency_hz=0.1, amplitude_m=amp), comfort, CFG)
+    assert d.level == level, d.reason
+    if band is None:
+        assert math.isnan(d.min_speed_kmh) and math.isnan(d.max_speed_kmh)
+    else:
+        assert (d.min_speed_kmh, d.max_speed_kmh) == band
+
+
+def test_closure_when_amplitude_exceeds_code_limit() -> None:
+    assert closure_amplitude_m(0.328) == pytest.approx(0.04 / 0.328)
+    calm = lambda v, s, f, a: (np.zeros_like(s), np.zeros_like(s))  # noqa: E731
+    d = decide(VivInput(frequency_hz=0.4, amplitude_m=0.11), calm, CFG)  # limit 0.1 m
+    assert d.level == Level.CLOSURE and "closure amplitude" in d.reason
+    d = decide(VivInput(frequency_hz=0.4, amplitude_m=0.09), calm, CFG)
+    assert d.level == Level.NORMAL
+
+
+def test_uncertainty_is_taken_conservatively() -> None:
+    calm = lambda v, s, f, a: (np.zeros_like(s), np.zeros_like(s))  # noqa: E731
+    # 0.09 m + 2 x 0.01 m = 0.11 m > 0.1 m at 0.4 Hz.
+    d = decide(VivInput(0.4, 0.09, amplitude_std_m=0.01), calm, CFG)
+    assert d.level == Level.CLOSURE
+    assert d.amplitude_m == pytest.approx(0.11)
+    # The closure limit is taken at the lowest plausible frequency: 0.04/0.42 < 0.1 would pass,
+    # but f - 2 sigma = 0.38 Hz gives 0.105 m: 0.1 m stays below it, 0.104 m too.
+    d = decide(VivInput(0.40, 0.104, frequency_std_hz=0.01), calm, CFG)
+    assert d.level == Level.NORMAL and d.closure_amplitude_m == pytest.approx(0.04 / 0.38)
+    # The comfort model is evaluated at f - 2 sigma, f and f + 2 sigma; the worst counts.
+    seen: list[float] = []
+
+    def spy(v: str, s: np.ndarray, f: float, a: float) -> tuple[np.ndarray, np.ndarray]:
+        seen.append(f)
+        return np.zeros_like(s), np.where(np.isclose(f, 0.3), 5.0, 0.0) * np.ones_like(s)
+
+    d = decide(VivInput(0.32, 0.01, frequency_std_hz=0.01), spy, CFG)
+    assert sorted(set(np.round(seen, 6))) == [0.3, 0.32, 0.34]
+    assert d.level == Level.CLOSURE  # MSI 5 % at 0.30 Hz everywhere
+
+
+def test_no_viv_evaluates_the_road_alone() -> None:
+    d = decide(None, comfort, CFG)
+    assert d.level == Level.NORMAL and "no VIV" in d.reason
+    rough = lambda v, s, f, a: (0.25 + 0.001 * s, np.zeros_like(s))  # noqa: E731
+    d = decide(None, rough, CFG)  # 0.25 + 0.001 v <= 0.315 -> v <= 65
+    assert d.level == Level.SPEED_LIMIT and (d.min_speed_kmh, d.max_speed_kmh) == (40, 60)
+
+
+def test_bad_estimate_is_rejected_with_a_named_value() -> None:
+    with pytest.raises(ValueError, match="frequency_hz"):
+        decide(VivInput(0.0, 0.1), comfort, CFG)
+    with pytest.raises(ValueError, match="amplitude_m"):
+        decide(VivInput(0.3, -0.1), comfort, CFG)
+    with pytest.raises(ValueError, match="speed"):
+        AdvisoryConfig(speed_min_kmh=90, speed_max_kmh=80)
+    with pytest.raises(ValueError, match="ovtv_limit"):
+        AdvisoryConfig(ovtv_limit=0)
+
+
+def _d(level: Level, lo: float = math.nan, hi: float = math.nan) -> Decision:
+    return Decision(level, lo, hi, reason=level.name)
+
+
+N, S50, S60, C = _d(Level.NORMAL, 40, 80), _d(Level.SPEED_LIMIT, 50, 80), _d(Level.SPEED_LIMIT, 60, 80), _d(Level.CLOSURE)
+
+
+@pytest.mark.parametrize(
+    ("sequence", "expected"),
+    [
+        # (time, decision or None = stale) -> level/band in force after each step
+        ([(0, N), (10, S50), (20, C)], ["NORMAL", "SPEED_LIMIT 50", "CLOSURE"]),  # escalate at once
+        ([(0, C), (10, N), (69, N), (70, N)], ["CLOSURE", "CLOSURE", "CLOSURE", "NORMAL"]),  # hold 60 s
+        ([(0, C), (10, N), (40, S50), (70, N)], ["CLOSURE"] * 3 + ["SPEED_LIMIT 50"]),  # worst in hold
+        ([(0, C), (10, N), (40, C), (100, N)], ["CLOSURE"] * 4),  # re-escalation restarts the hold
+        ([(0, C), (10, None), (500, None), (510, N)], ["CLOSURE"] * 4),  # stale never relaxes
+        ([(0, S50), (5, S60), (10, S50), (70, S50)],
+         ["SPEED_LIMIT 50", "SPEED_LIMIT 60", "SPEED_LIMIT 60", "SPEED_LIMIT 50"]),  # band widens late
+    ],
+)
+def test_hold_escalates_at_once_and_relaxes_after_hold(sequence: list, expected: list[str]) -> None:
+    hold = AdvisoryHold(hold_s=60)
+    got = []
+    for t, d in sequence:
+        cur, _ = hold.step(d, t)
+        assert cur is not None
+        got.append(cur.level.name + ("" if cur.level != Level.SPEED_LIMIT else f" {cur.min_speed_kmh:.0f}"))
+    assert got == expected
+
+
+def test_changed_flag_and_since_time() -> None:
+    hold = AdvisoryHold(hold_s=60)
+    assert hold.step(N, 0) == (N, True)
+    assert hold.step(N, 5)[1] is False
+    assert hold.step(S50, 10)[1] is True and hold.since_s == 10
+    assert hold.step(None, 20) == (S50, False)
+
+
+def test_state_survives_a_restart_through_json() -> None:
+    import json
+
+    hold = AdvisoryHold(hold_s=60)
+    hold.step(decide(VivInput(0.1, 0.05), comfort, CFG), 100.0)
+    text = json.dumps(hold.to_json())
+    back = AdvisoryHold.from_json(json.loads(text), hold_s=60)
+    assert back.current is not None and hold.current is not None
+    assert back.current.level == Level.SPEED_LIMIT and back.since_s == 100.0
+    assert (back.current.min_speed_kmh, back.current.max_speed_kmh) == (50, 80)
+    assert [v.vehicle for v in back.current.vehicle_limits] == ["car", "bus"]
+    with pytest.raises(ValueError, match="advisory state"):
+        AdvisoryHold.from_json({"current": {"level": "BOGUS"}}, hold_s=60)

@@ -1,0 +1,352 @@
+"""Traffic advisory policy: from a VIV estimate and a comfort model to NORMAL / SPEED_LIMIT / CLOSURE.
+
+Pure (no ROS). Two parts:
+
+* :func:`decide` — a pure function. For the current VIV estimate, taken conservatively
+  (amplitude + k·sigma, and the worst of the frequencies f - k·sigma_f, f, f + k·sigma_f), it
+  evaluates OVTV and MSI for every vehicle type and every candidate speed of the posted range
+  (exposure = crossing time at that speed, inside the comfort model). A speed is allowed for a
+  vehicle type when OVTV <= ``ovtv_limit`` and MSI <= ``msi_limit_percent``; the recommended band is
+  the longest run of consecutive candidate speeds allowed for *every* type (OVTV rises and MSI
+  falls with speed, so the allowed speeds normally form one band).
+  NORMAL: the whole posted range is allowed. SPEED_LIMIT: part of it is. CLOSURE: none is, or the
+  conservative amplitude exceeds the closure amplitude ``closure_coefficient_m_hz / f``
+  (default 0.04/f m: the limit for vertical bending VIV of the Chinese wind-resistant design
+  specification for highway bridges, JTG/T 3360-01-2018).
+* :class:`AdvisoryHold` — the small state: escalate at once; de-escalate only after every decision
+  for ``hold_s`` seconds was less restrictive than the one in force (and then adopt the most
+  restrictive of those); never relax because data stopped (stale input keeps the advisory in force).
+  Its state round-trips through JSON so a restarted node starts from its last advisory.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from enum import IntEnum
+from typing import Any
+
+import numpy as np
+
+
+class Level(IntEnum):
+    """Advisory level; the values equal the constants of vivride_msgs/Advisory."""
+
+    NORMAL = 0
+    SPEED_LIMIT = 1
+    CLOSURE = 2
+
+
+#: comfort(vehicle, speeds_kmh, frequency_hz, amplitude_m) -> (ovtv m/s², msi %) arrays over speeds.
+ComfortFn = Callable[[str, np.ndarray, float, float], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class AdvisoryConfig:
+    """Limits and candidate speeds of the policy (node parameters of the same names)."""
+
+    vehicles: tuple[str, ...] = ("sedan", "light_truck", "mini_van", "motor_bus")
+    speed_min_kmh: float = 40.0
+    speed_max_kmh: float = 80.0
+    speed_step_kmh: float = 5.0
+    ovtv_limit: float = 0.315
+    msi_limit_percent: float = 2.0
+    closure_coefficient_m_hz: float = 0.04
+    uncertainty_sigma: float = 2.0
+    hold_s: float = 300.0
+
+    def __post_init__(self) -> None:
+        if not self.vehicles:
+            raise ValueError("vehicles: at least one vehicle type is required")
+        if not 0 < self.speed_min_kmh <= self.speed_max_kmh:
+            raise ValueError(
+                f"speed range: need 0 < speed_min_kmh <= speed_max_kmh, got "
+                f"{self.speed_min_kmh:g}..{self.speed_max_kmh:g}"
+            )
+        for name in ("speed_step_kmh", "ovtv_limit", "msi_limit_percent", "closure_coefficient_m_hz"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: must be > 0, got {value!r}")
+        for name in ("uncertainty_sigma", "hold_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name}: must be >= 0, got {value!r}")
+
+    def speeds_kmh(self) -> np.ndarray:
+        """Candidate speeds: speed_min_kmh to speed_max_kmh in steps of speed_step_kmh (both ends kept)."""
+        n = int(math.floor((self.speed_max_kmh - self.speed_min_kmh) / self.speed_step_kmh + 1e-9))
+        speeds = self.speed_min_kmh + self.speed_step_kmh * np.arange(n + 1)
+        if speeds[-1] < self.speed_max_kmh - 1e-9:
+            speeds = np.append(speeds, self.speed_max_kmh)
+        return speeds
+
+
+@dataclass(frozen=True)
+class VivInput:
+    """The VIV estimate the policy acts on (antinode displacement amplitude)."""
+
+    frequency_hz: float
+    amplitude_m: float
+    frequency_std_hz: float = 0.0
+    amplitude_std_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class VehicleLimit:
+    """Allowed speed band of one vehicle type (NaN band when not allowed)."""
+
+    vehicle: str
+    allowed: bool
+    min_speed_kmh: float
+    max_speed_kmh: float
+
+
+@dataclass(frozen=True)
+class VehicleComfortRow:
+    """Worst-case comfort of one vehicle type at one candidate speed."""
+
+    vehicle: str
+    speed_kmh: float
+    ovtv: float
+    msi_percent: float
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One policy decision (what vivride_msgs/Advisory carries, minus the header)."""
+
+    level: Level
+    min_speed_kmh: float
+    max_speed_kmh: float
+    reason: str
+    frequency_hz: float = math.nan
+    amplitude_m: float = 0.0
+    closure_amplitude_m: float = math.nan
+    vehicle_limits: tuple[VehicleLimit, ...] = ()
+    comfort: tuple[VehicleComfortRow, ...] = field(default=(), compare=False)
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-serialisable form (the comfort rows are left out)."""
+        d = asdict(self)
+        d.pop("comfort")
+        d["level"] = self.level.name
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> Decision:
+        """Inverse of :meth:`to_json`; raises ValueError naming a bad field."""
+        try:
+            limits = tuple(VehicleLimit(**v) for v in d.get("vehicle_limits", ()))
+            return cls(
+                level=Level[d["level"]],
+                min_speed_kmh=float(d["min_speed_kmh"]),
+                max_speed_kmh=float(d["max_speed_kmh"]),
+                reason=str(d["reason"]),
+                frequency_hz=float(d.get("frequency_hz", math.nan)),
+                amplitude_m=float(d.get("amplitude_m", 0.0)),
+                closure_amplitude_m=float(d.get("closure_amplitude_m", math.nan)),
+                vehicle_limits=limits,
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"advisory state: bad or missing field: {exc}") from None
+
+
+def closure_amplitude_m(frequency_hz: float, coefficient_m_hz: float = 0.04) -> float:
+    """Closure amplitude h = coefficient / f (m); JTG/T 3360-01-2018 gives 0.04/f for vertical VIV."""
+    if not frequency_hz > 0:
+        raise ValueError(f"frequency_hz: must be > 0, got {frequency_hz!r}")
+    return coefficient_m_hz / frequency_hz
+
+
+def _longest_run(mask: np.ndarray) -> tuple[int, int] | None:
+    """(first, last) index of the longest run of True in ``mask``, the lower one on ties."""
+    best: tuple[int, int] | None = None
+    start = None
+    for i, ok in enumerate(list(mask) + [False]):
+        if ok and start is None:
+            start = i
+        elif not ok and start is not None:
+            if best is None or (i - 1 - start) > (best[1] - best[0]):
+                best = (start, i - 1)
+            start = None
+    return best
+
+
+def _fmt_band(lo: float, hi: float) -> str:
+    return f"{lo:.0f}-{hi:.0f} km/h"
+
+
+def decide(viv: VivInput | None, comfort: ComfortFn, cfg: AdvisoryConfig) -> Decision:
+    """The advisory for one VIV estimate (``None``: no VIV detected, the road alone is evaluated).
+
+    Conservative in the estimate's uncertainty: amplitude + k·sigma_A and the worst of the
+    frequencies f and f ± k·sigma_f (k = ``cfg.uncertainty_sigma``); closure amplitude at the
+    lowest of those frequencies (the largest limit is not assumed).
+    """
+    speeds = cfg.speeds_kmh()
+    if viv is None:
+        freqs = [math.nan]
+        amp = 0.0
+    else:
+        if not (viv.frequency_hz > 0 and math.isfinite(viv.frequency_hz)):
+            raise ValueError(f"frequency_hz: must be > 0, got {viv.frequency_hz!r}")
+        if not (viv.amplitude_m >= 0 and math.isfinite(viv.amplitude_m)):
+            raise ValueError(f"amplitude_m: must be >= 0, got {viv.amplitude_m!r}")
+        k = cfg.uncertainty_sigma
+        amp = viv.amplitude_m + k * max(viv.amplitude_std_m, 0.0)
+        df = k * max(viv.frequency_std_hz, 0.0)
+        freqs = sorted({f for f in (viv.frequency_hz - df, viv.frequency_hz, viv.frequency_hz + df) if f > 0})
+
+    allowed_all = np.ones(speeds.size, dtype=bool)
+    limits: list[VehicleLimit] = []
+    rows: list[VehicleComfortRow] = []
+    worst_msg: dict[str, str] = {}
+    for vehicle in cfg.vehicles:
+        ovtv = np.zeros(speeds.size)
+        msi = np.zeros(speeds.size)
+        for f in freqs:
+            o, m = comfort(vehicle, speeds, f, amp if viv is not None else 0.0)
+            ovtv = np.maximum(ovtv, np.asarray(o, dtype=float))
+            msi = np.maximum(msi, np.asarray(m, dtype=float))
+        if not (np.all(np.isfinite(ovtv)) and np.all(np.isfinite(msi))):
+            raise ValueError(f"comfort model returned a non-finite value for {vehicle}")
+        ok = (ovtv <= cfg.ovtv_limit) & (msi <= cfg.msi_limit_percent)
+        allowed_all &= ok
+        run = _longest_run(ok)
+        if run is None:
+            limits.append(VehicleLimit(vehicle, False, math.nan, math.nan))
+        else:
+            limits.append(VehicleLimit(vehicle, True, float(speeds[run[0]]), float(speeds[run[1]])))
+        rows.extend(VehicleComfortRow(vehicle, float(s), float(o), float(m))
+                    for s, o, m in zip(speeds, ovtv, msi))
+        bad_ovtv = speeds[ovtv > cfg.ovtv_limit]
+        bad_msi = speeds[msi > cfg.msi_limit_percent]
+        parts = []
+        if bad_msi.size:
+            parts.append(f"MSI {msi.max():.1f} % > {cfg.msi_limit_percent:g} % at {bad_msi.min():.0f}"
+                         f"-{bad_msi.max():.0f} km/h")
+        if bad_ovtv.size:
+            parts.append(f"OVTV {ovtv.max():.2f} m/s² > {cfg.ovtv_limit:g} at {bad_ovtv.min():.0f}"
+                         f"-{bad_ovtv.max():.0f} km/h")
+        if parts:
+            worst_msg[vehicle] = f"{vehicle}: " + ", ".join(parts)
+
+    f_used = viv.frequency_hz if viv is not None else math.nan
+    f_low = min(freqs) if viv is not None else math.nan
+    h_close = closure_amplitude_m(f_low, cfg.closure_coefficient_m_hz) if viv is not None else math.nan
+    what = f"VIV {f_used:.3f} Hz, {amp:.3f} m (conservative)" if viv is not None else "no VIV"
+    common = dict(frequency_hz=f_used, amplitude_m=amp, closure_amplitude_m=h_close,
+                  vehicle_limits=tuple(limits), comfort=tuple(rows))
+    if viv is not None and amp > h_close:
+        return Decision(Level.CLOSURE, math.nan, math.nan,
+                        f"{what} exceeds the closure amplitude {h_close:.3f} m", **common)
+    run = _longest_run(allowed_all)
+    details = "; ".join(worst_msg.values())
+    if run is None:
+        return Decision(Level.CLOSURE, math.nan, math.nan,
+                        f"{what}: no speed in {_fmt_band(speeds[0], speeds[-1])} meets the comfort "
+                        f"limits ({details})", **common)
+    lo, hi = float(speeds[run[0]]), float(speeds[run[1]])
+    if run == (0, speeds.size - 1):
+        return Decision(Level.NORMAL, lo, hi, f"{what}: comfort limits met at all posted speeds",
+                        **common)
+    return Decision(Level.SPEED_LIMIT, lo, hi, f"{what}: keep {_fmt_band(lo, hi)} ({details})",
+                    **common)
+
+
+def more_restrictive(a: Decision, b: Decision) -> bool:
+    """True when ``a`` restricts traffic at least as much as ``b``.
+
+    Higher level is more restrictive; at SPEED_LIMIT a band contained in the other's is.
+    """
+    if a.level != b.level:
+        return a.level > b.level
+    if a.level == Level.SPEED_LIMIT:
+        return a.min_speed_kmh >= b.min_speed_kmh and a.max_speed_kmh <= b.max_speed_kmh
+    return True
+
+
+def merge_restrictive(a: Decision, b: Decision) -> Decision:
+    """The more restrictive of two decisions; two speed limits give their band intersection."""
+    if a.level != b.level:
+        return a if a.level > b.level else b
+    if a.level != Level.SPEED_LIMIT:
+        return a
+    lo, hi = max(a.min_speed_kmh, b.min_speed_kmh), min(a.max_speed_kmh, b.max_speed_kmh)
+    if lo > hi:
+        return replace(a, level=Level.CLOSURE, min_speed_kmh=math.nan, max_speed_kmh=math.nan,
+                       reason=f"{a.reason}; and {b.reason} (no common band)")
+    base = a if (a.min_speed_kmh, a.max_speed_kmh) == (lo, hi) else b
+    return replace(base, min_speed_kmh=lo, max_speed_kmh=hi)
+
+
+def _key(d: Decision) -> tuple[int, float, float]:
+    """What a traffic-control subscriber acts on: level and band (NaN-safe for comparison)."""
+    lo = -1.0 if math.isnan(d.min_speed_kmh) else d.min_speed_kmh
+    hi = -1.0 if math.isnan(d.max_speed_kmh) else d.max_speed_kmh
+    return (int(d.level), lo, hi)
+
+
+@dataclass
+class AdvisoryHold:
+    """Escalate at once, relax only after ``hold_s`` of less restrictive decisions; hold on stale data.
+
+    ``current`` is the advisory in force and ``since_s`` when its level took effect.
+    """
+
+    hold_s: float
+    current: Decision | None = None
+    since_s: float = math.nan
+    _relax_start_s: float | None = None
+    _relax_candidate: Decision | None = None
+
+    def step(self, decision: Decision | None, now_s: float) -> tuple[Decision | None, bool]:
+        """Feed one decision (``None`` = no fresh data). Returns (advisory in force, changed).
+
+        ``changed`` is True when the level or the speed band in force changed.
+        """
+        if decision is None:
+            # Stale: keep what is in force; the clock of a pending relaxation stops.
+            self._relax_start_s = None
+            self._relax_candidate = None
+            return self.current, False
+        if self.current is None or more_restrictive(decision, self.current):
+            changed = self.current is None or _key(decision) != _key(self.current)
+            level_changed = self.current is None or decision.level != self.current.level
+            self.current = decision
+            if level_changed:
+                self.since_s = now_s
+            self._relax_start_s = None
+            self._relax_candidate = None
+            return self.current, changed
+        # Less restrictive than what is in force: relax only after hold_s.
+        if self._relax_start_s is None or self._relax_candidate is None:
+            self._relax_start_s = now_s
+            self._relax_candidate = decision
+        else:
+            self._relax_candidate = merge_restrictive(self._relax_candidate, decision)
+        if now_s - self._relax_start_s >= self.hold_s:
+            new = self._relax_candidate
+            level_changed = new.level != self.current.level
+            changed = _key(new) != _key(self.current)
+            self.current = new
+            if level_changed:
+                self.since_s = now_s
+            self._relax_start_s = None
+            self._relax_candidate = None
+            return self.current, changed
+        return self.current, False
+
+    def to_json(self) -> dict[str, Any]:
+        """The state to persist (advisory in force and since when)."""
+        return {"current": None if self.current is None else self.current.to_json(),
+                "since_s": self.since_s}
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any], hold_s: float) -> AdvisoryHold:
+        """Restore a persisted state; raises ValueError on a malformed one."""
+        cur = d.get("current")
+        return cls(hold_s=hold_s, current=None if cur is None else Decision.from_json(cur),
+                   since_s=float(d.get("since_s", math.nan)))
+
