@@ -1,0 +1,269 @@
+"""Named scenarios for ``vivride synth`` (each returns a :class:`~vivride_ros.bag.synth.SynthResult`).
+
+All run on the default ~1700 m suspension bridge (:func:`~vivride_ros.bag.synth.default_bridge_modes`,
+or pass ``modes=`` e.g. ``load_bridge().modes``) with the four sensors of :func:`default_sensors`,
+buffeting (antinode rms 0.01 m/s^2 over all modes, 1 % damping), traffic (0.01 m/s^2 rms in
+1-5 Hz plus about one heavy vehicle a minute at 80 km/h) and 0.5 mm/s^2 sensor noise.
+
+Sizes (float64, before compression): 4 sensors x 50 Hz x 8 B = 1.6 kB/s, so the four
+AccelerationBlock scenarios (10 + 18 + 15 + 13 min) hold 5.4 MB of samples; the Imu scenario is
+7 min x 20 Hz x 4 sensors = 33 600 messages.
+
+Every scenario takes ``seed``, ``fs_hz``, ``modes``, ``level_rule`` (estimation window, hold time,
+comfort callable for SPEED_LIMIT/NORMAL: see :class:`~vivride_ros.bag.synth.LevelRule`) and
+``extra`` (further keyword arguments for :func:`~vivride_ros.bag.synth.synthesize`, e.g.
+``{"noise_rms_ms2": 1e-3, "jitter_rms_s": 0.002}``).
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from vivride_ros.bag.synth import (
+    ACCELERATION_BLOCK,
+    DEFAULT_SPAN_M,
+    IMU,
+    Dropout,
+    LevelRule,
+    ModeLike,
+    Spikes,
+    SynthResult,
+    VivComponent,
+    default_bridge_modes,
+    mode_for_frequency,
+    synthesize,
+)
+
+#: Sensor chainages as fractions of the span. Not the quarter points: with the default shapes
+#: 0.328 Hz has 8 half-waves, so 0.25, 0.5 and 0.75 L are all its nodes. With these, every
+#: default mode is seen by at least one sensor with |psi| >= 0.7, and the three VIV modes
+#: (0.276, 0.328, 0.381 Hz: 7, 8, 9 half-waves) by at least three sensors with |psi| >= 0.3
+#: (0.328 Hz: 0.95 at 0.2, 0.7 and 0.825 L; a node at mid-span).
+DEFAULT_SENSOR_FRACTIONS = (0.2, 0.5, 0.7, 0.825)
+DEFAULT_SENSOR_IDS = ("deck_1", "deck_2", "deck_3", "deck_4")
+
+
+def default_sensors(span_m: float = DEFAULT_SPAN_M) -> tuple[list[str], np.ndarray]:
+    """Sensor ids and chainages (m): 0.2, 0.5, 0.7, 0.825 of ``span_m`` (340, 850, 1190, 1402.5 m)."""
+    return list(DEFAULT_SENSOR_IDS), np.array(DEFAULT_SENSOR_FRACTIONS) * float(span_m)
+
+
+def lockin_envelope(
+    peak_amplitude_m: float, quiet_s: float, grow_s: float, hold_s: float, decay_s: float, t0_s: float = 0.0
+) -> list[tuple[float, float]]:
+    """Breakpoints of a quiet / grow / hold / decay / quiet envelope starting at ``t0_s``."""
+    t1 = t0_s + quiet_s
+    t2 = t1 + grow_s
+    t3 = t2 + hold_s
+    t4 = t3 + decay_s
+    return [(t1, 0.0), (t2, peak_amplitude_m), (t3, peak_amplitude_m), (t4, 0.0)]
+
+
+def _build(
+    name: str,
+    duration_s: float,
+    viv: Sequence[VivComponent],
+    *,
+    fs_hz: float,
+    seed: int,
+    modes: Sequence[ModeLike],
+    level_rule: LevelRule | None,
+    extra: Mapping[str, Any] | None,
+    **kwargs: Any,
+) -> SynthResult:
+    ids, x = default_sensors()
+    args: dict[str, Any] = dict(
+        name=name, duration_s=duration_s, sensor_ids=ids, x_m=x, fs_hz=fs_hz, modes=modes,
+        viv=viv, seed=seed, level_rule=level_rule,
+    )
+    args.update(kwargs)
+    args.update(dict(extra or {}))
+    return synthesize(**args)
+
+
+def _modes(modes: Sequence[ModeLike] | None) -> Sequence[ModeLike]:
+    return default_bridge_modes() if modes is None else modes
+
+
+def buffeting_traffic(
+    *,
+    duration_s: float = 600.0,
+    fs_hz: float = 50.0,
+    seed: int = 1,
+    modes: Sequence[ModeLike] | None = None,
+    level_rule: LevelRule | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> SynthResult:
+    """Buffeting + traffic + noise only, no VIV: expected NORMAL throughout (10 min)."""
+    return _build("buffeting_traffic", duration_s, [], fs_hz=fs_hz, seed=seed,
+                  modes=_modes(modes), level_rule=level_rule, extra=extra)
+
+
+def single_mode_lockin(
+    *,
+    frequency_hz: float = 0.328,
+    peak_amplitude_m: float = 0.3,
+    quiet_s: float = 180.0,
+    grow_s: float = 240.0,
+    hold_s: float = 240.0,
+    decay_s: float = 240.0,
+    end_quiet_s: float = 180.0,
+    fs_hz: float = 50.0,
+    seed: int = 2,
+    modes: Sequence[ModeLike] | None = None,
+    level_rule: LevelRule | None = None,
+    extra: Mapping[str, Any] | None = None,
+    name: str = "single_mode_lockin",
+    message_type: str = ACCELERATION_BLOCK,
+    include_gravity: bool = False,
+) -> SynthResult:
+    """Lock-in at 0.328 Hz: quiet 3 min, grow 0 -> 0.3 m in 4 min, hold 4 min, decay 4 min,
+    quiet 3 min (18 min). 0.3 m exceeds the closure amplitude 0.04/0.328 = 0.122 m."""
+    m = _modes(modes)
+    comp = VivComponent(
+        mode_for_frequency(m, frequency_hz),
+        lockin_envelope(peak_amplitude_m, quiet_s, grow_s, hold_s, decay_s),
+        [(0.0, frequency_hz)],
+    )
+    duration = quiet_s + grow_s + hold_s + decay_s + end_quiet_s
+    return _build(name, duration, [comp], fs_hz=fs_hz, seed=seed, modes=m, level_rule=level_rule,
+                  extra=extra, message_type=message_type, include_gravity=include_gravity)
+
+
+def mode_switch(
+    *,
+    first_frequency_hz: float = 0.276,
+    second_frequency_hz: float = 0.381,
+    first_amplitude_m: float = 0.12,
+    second_amplitude_m: float = 0.15,
+    quiet_s: float = 90.0,
+    grow_s: float = 120.0,
+    first_hold_s: float = 210.0,
+    switch_s: float = 30.0,
+    second_hold_s: float = 210.0,
+    decay_s: float = 120.0,
+    end_quiet_s: float = 120.0,
+    fs_hz: float = 50.0,
+    seed: int = 3,
+    modes: Sequence[ModeLike] | None = None,
+    level_rule: LevelRule | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> SynthResult:
+    """0.276 Hz locked (0.12 m, below its closure amplitude 0.145 m), then within ``switch_s``
+    the first mode dies out while 0.381 Hz grows to 0.15 m (above its closure 0.105 m), holds and
+    decays (15 min). The switch is a cross-fade of two components on two modes."""
+    m = _modes(modes)
+    t_sw = quiet_s + grow_s + first_hold_s
+    t_end2 = t_sw + switch_s + second_hold_s
+    first = VivComponent(
+        mode_for_frequency(m, first_frequency_hz),
+        [(quiet_s, 0.0), (quiet_s + grow_s, first_amplitude_m), (t_sw, first_amplitude_m),
+         (t_sw + switch_s, 0.0)],
+        [(0.0, first_frequency_hz)],
+    )
+    second = VivComponent(
+        mode_for_frequency(m, second_frequency_hz),
+        [(t_sw, 0.0), (t_sw + switch_s, second_amplitude_m), (t_end2, second_amplitude_m),
+         (t_end2 + decay_s, 0.0)],
+        [(0.0, second_frequency_hz)],
+    )
+    duration = t_end2 + decay_s + end_quiet_s
+    return _build("mode_switch", duration, [first, second], fs_hz=fs_hz, seed=seed, modes=m,
+                  level_rule=level_rule, extra=extra)
+
+
+def sensor_faults(
+    *,
+    frequency_hz: float = 0.328,
+    peak_amplitude_m: float = 0.3,
+    dropout_sensor: str = "deck_3",
+    dropout_s: tuple[float, float] = (300.0, 480.0),
+    spiking_sensor: str = "deck_1",
+    spike_count: int = 8,
+    spike_magnitude_ms2: float = 20.0,
+    fs_hz: float = 50.0,
+    seed: int = 4,
+    modes: Sequence[ModeLike] | None = None,
+    level_rule: LevelRule | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> SynthResult:
+    """VIV as in :func:`single_mode_lockin`, shorter (quiet 1, grow 3, hold 4, decay 3, quiet
+    2 min: 13 min), with ``dropout_sensor`` delivering nothing (NaN) during ``dropout_s`` (in the
+    growth and hold) and ``spike_count`` spikes of +-20 m/s^2 on ``spiking_sensor``."""
+    m = _modes(modes)
+    comp = VivComponent(
+        mode_for_frequency(m, frequency_hz),
+        lockin_envelope(peak_amplitude_m, 60.0, 180.0, 240.0, 180.0),
+        [(0.0, frequency_hz)],
+    )
+    faults = [
+        Dropout(dropout_sensor, float(dropout_s[0]), float(dropout_s[1])),
+        Spikes(spiking_sensor, spike_count, spike_magnitude_ms2),
+    ]
+    return _build("sensor_faults", 780.0, [comp], fs_hz=fs_hz, seed=seed, modes=m,
+                  level_rule=level_rule, extra=extra, faults=faults)
+
+
+def imu_single_mode(
+    *,
+    fs_hz: float = 20.0,
+    seed: int = 5,
+    modes: Sequence[ModeLike] | None = None,
+    level_rule: LevelRule | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> SynthResult:
+    """The VIV of :func:`single_mode_lockin` (0.328 Hz, 0 -> 0.3 m) compressed to 7 min (quiet 1,
+    grow 1.5, hold 2, decay 1.5, quiet 1 min) at 20 Hz, with gravity (+9.80665 m/s^2) included,
+    flagged ``message_type = sensor_msgs/msg/Imu`` (one message per sample)."""
+    return single_mode_lockin(
+        quiet_s=60.0, grow_s=90.0, hold_s=120.0, decay_s=90.0, end_quiet_s=60.0, fs_hz=fs_hz,
+        seed=seed, modes=modes, level_rule=level_rule, extra=extra, name="imu_single_mode",
+        message_type=IMU, include_gravity=True,
+    )
+
+
+_SCENARIOS: dict[str, Callable[..., SynthResult]] = {
+    "buffeting_traffic": buffeting_traffic,
+    "single_mode_lockin": single_mode_lockin,
+    "mode_switch": mode_switch,
+    "sensor_faults": sensor_faults,
+    "imu_single_mode": imu_single_mode,
+}
+
+
+def scenario_names() -> list[str]:
+    """Names accepted by :func:`make_scenario`, in the order of issue 6."""
+    return list(_SCENARIOS)
+
+
+def scenario_parameters(name: str) -> dict[str, Any]:
+    """The keyword parameters of scenario ``name`` and their defaults."""
+    fn = _lookup(name)
+    return {
+        p.name: p.default
+        for p in inspect.signature(fn).parameters.values()
+        if p.kind is inspect.Parameter.KEYWORD_ONLY
+    }
+
+
+def _lookup(name: str) -> Callable[..., SynthResult]:
+    if name not in _SCENARIOS:
+        raise ValueError(f"unknown scenario {name!r}; allowed: {', '.join(_SCENARIOS)}")
+    return _SCENARIOS[name]
+
+
+def make_scenario(name: str, **overrides: Any) -> SynthResult:
+    """Build scenario ``name`` with keyword ``overrides`` of its documented parameters."""
+    fn = _lookup(name)
+    allowed = scenario_parameters(name)
+    unknown = sorted(set(overrides) - set(allowed))
+    if unknown:
+        raise ValueError(
+            f"scenario {name!r}: unknown parameter(s) {', '.join(unknown)}; "
+            f"allowed: {', '.join(allowed)}"
+        )
+    return fn(**overrides)
