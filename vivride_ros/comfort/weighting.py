@@ -43,6 +43,7 @@ from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import fft as sp_fft
 from scipy import signal as sps
 
 __all__ = [
@@ -181,8 +182,8 @@ def weighting_gain(name: str, freq_hz: ArrayLike) -> NDArray[np.float64]:
 # Digital design
 # --------------------------------------------------------------------------------------------
 
-#: Taps of the FIR equaliser; enough for < 0.2 % error everywhere in the verified range.
-_EQ_TAPS = 6
+#: Taps of the FIR equaliser: < 0.1 % magnitude error from f_low to fs/4 for 20 Hz <= fs <= 1 kHz.
+_EQ_TAPS = 8
 
 
 @dataclass(frozen=True)
@@ -262,7 +263,7 @@ def _design_cached(name: str, fs_hz: float) -> DigitalWeighting:
     # weak points above the fitted band keep the equaliser bounded up to Nyquist
     f_out = np.linspace(0.25 * fs_hz * 1.05, 0.5 * fs_hz * 0.999, 100)
     f_all = np.concatenate([f_fit, f_out])
-    w_all = np.concatenate([np.ones_like(f_fit), np.full_like(f_out, 1e-2)])
+    w_all = np.concatenate([np.ones_like(f_fit), np.full_like(f_out, 0.02)])
     h_a = weighting_response(name, f_all)
     _, h_m = sps.sosfreqz(sos_m, worN=f_all, fs=fs_hz)
     ratio = h_a / h_m
@@ -349,11 +350,11 @@ def weight(
     fs = _check_fs(fs_hz)
     x = as_signal(signal)
     if causal:
-        return sps.sosfilt(design_weighting(name, fs).sos, x, axis=-1)
+        return sps.sosfilt(np.array(design_weighting(name, fs).sos), x, axis=-1)
     n = x.shape[-1]
     # pad by the decay time of the slowest pole (~40 s for Wf) so the circular wrap is negligible
     pad = int(math.ceil((120.0 if name == "Wf" else 20.0) * fs))
-    nfft = sps.next_fast_len(n + pad, real=True)
+    nfft = sp_fft.next_fast_len(n + pad, real=True)
     spec = np.fft.rfft(x, n=nfft, axis=-1)
     spec *= weighting_response(name, np.fft.rfftfreq(nfft, d=1.0 / fs))
     return np.fft.irfft(spec, n=nfft, axis=-1)[..., :n]
