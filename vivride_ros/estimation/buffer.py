@@ -1,0 +1,279 @@
+"""Per-sensor ingest buffer: timestamps to a sample grid, reordering, gaps, decimation.
+
+Samples are placed on the sensor's nominal sample grid ``index = round((t - origin) fs)``
+and accumulated into block-mean slots of ``M`` raw samples (the decimation of
+:func:`~vivride_ros.estimation.spectrum.block_mean`), held in fixed-size rings: memory does not
+grow with the stream length. Because a slot is a sum and a count, blocks can arrive in any order
+within the ring's span and give the same window; a raw-sample coverage ring identifies duplicates.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vivride_ros.estimation.spectrum import DECIMATED_RATE_HZ, FloatArray, decimation_factor
+
+#: Relative sampling-rate difference accepted as "the same rate" (timestamp-derived rates jitter).
+RATE_TOLERANCE = 1e-3
+
+
+@dataclass
+class SensorCounters:
+    """Cumulative ingest counters of one sensor (reported in /diagnostics)."""
+
+    samples: int = 0
+    nan_dropped: int = 0
+    out_of_order: int = 0
+    duplicates: int = 0
+    gaps: int = 0
+    rate_mismatch: int = 0
+    late_dropped: int = 0
+    blocks: int = 0
+
+
+class SensorBuffer:
+    """Ring buffer of block-mean slots for one sensor's vertical acceleration (m/s^2)."""
+
+    def __init__(
+        self,
+        sensor_id: str,
+        fs_hz: float | None,
+        window_s: float,
+        reorder_s: float,
+        gap_limit_s: float,
+        jitter_tolerance_s: float,
+    ) -> None:
+        self.sensor_id = sensor_id
+        self.nominal_fs_hz = fs_hz
+        self.window_s = window_s
+        self.reorder_s = reorder_s
+        self.gap_limit_s = gap_limit_s
+        self.jitter_tolerance_s = jitter_tolerance_s
+        self.counters = SensorCounters()
+        self.fs_hz: float | None = None
+        self.last_error = ""
+        self.last_error_time_s = -math.inf
+        self.resets = 0
+        if fs_hz is not None:
+            self._configure(fs_hz)
+
+    # -- set-up -------------------------------------------------------------------------------
+    def _configure(self, fs_hz: float) -> None:
+        self.fs_hz = float(fs_hz)
+        self.factor = decimation_factor(fs_hz, DECIMATED_RATE_HZ)
+        self.fsd_hz = self.fs_hz / self.factor
+        self.n_window = int(round(self.window_s * self.fsd_hz))
+        self.cap = self.n_window + int(math.ceil(self.reorder_s * self.fsd_hz)) + 2
+        self.raw_cap = self.cap * self.factor
+        self.sums = np.zeros(self.cap)
+        self.counts = np.zeros(self.cap, dtype=np.int64)
+        self.covered = np.zeros(self.raw_cap, dtype=bool)
+        self._clear_state()
+
+    def _clear_state(self) -> None:
+        self.origin_s = 0.0
+        self.newest_raw = -1  # -1: empty
+        self.sums[:] = 0.0
+        self.counts[:] = 0
+        self.covered[:] = False
+        self.first_raw = 0  # first raw index since the last reset
+
+    def reset(self) -> None:
+        """Forget all buffered samples (after a gap); counters are kept."""
+        if self.fs_hz is not None:
+            self._clear_state()
+        self.resets += 1
+
+    # -- properties -----------------------------------------------------------------------------
+    @property
+    def empty(self) -> bool:
+        return self.fs_hz is None or self.newest_raw < 0
+
+    @property
+    def last_sample_time_s(self) -> float | None:
+        if self.empty:
+            return None
+        assert self.fs_hz is not None
+        return self.origin_s + self.newest_raw / self.fs_hz
+
+    def _error(self, message: str, now_s: float) -> None:
+        self.last_error = message
+        self.last_error_time_s = now_s
+
+    # -- ingest -------------------------------------------------------------------------------
+    def add(self, t0_s: float, fs_hz: float, values: FloatArray, t_s: FloatArray | None = None) -> None:
+        """Add samples: a block starting at ``t0_s`` at ``fs_hz``, or explicit times ``t_s``.
+
+        Never raises for bad data; everything unusual is counted (see :class:`SensorCounters`).
+        """
+        c = self.counters
+        c.blocks += 1
+        n_in = len(values)
+        if not (math.isfinite(fs_hz) and fs_hz > 0):
+            c.rate_mismatch += 1
+            self._error(f"sampling rate {fs_hz!r} Hz is not a positive number; block dropped", t0_s)
+            return
+        if self.fs_hz is None:
+            self._configure(fs_hz)
+        assert self.fs_hz is not None
+        if abs(fs_hz - self.fs_hz) > RATE_TOLERANCE * self.fs_hz:
+            c.rate_mismatch += 1
+            self._error(
+                f"sampling rate mismatch: block at {fs_hz:g} Hz, sensor configured for "
+                f"{self.fs_hz:g} Hz; block dropped",
+                t0_s,
+            )
+            return
+        if not math.isfinite(t0_s):
+            c.nan_dropped += n_in
+            self._error("non-finite timestamp; block dropped", t0_s)
+            return
+        fs = self.fs_hz
+        values = np.asarray(values, dtype=float)
+        if t_s is None:
+            rel = np.arange(n_in, dtype=np.int64)
+        else:
+            ts = np.asarray(t_s, dtype=float)
+            good_t = np.isfinite(ts)
+            if not good_t.all():
+                c.nan_dropped += int((~good_t).sum())
+                values, ts = values[good_t], ts[good_t]
+                n_in = len(values)
+                if n_in == 0:
+                    return
+                t0_s = float(ts[0])
+            rel = np.rint((ts - t0_s) * fs).astype(np.int64)
+        finite = np.isfinite(values)
+        if not finite.all():
+            c.nan_dropped += int((~finite).sum())
+            values, rel = values[finite], rel[finite]
+        if len(values) == 0:
+            return
+        if self.newest_raw < 0:
+            self.origin_s = t0_s
+            start = 0
+        else:
+            pos = (t0_s - self.origin_s) * fs
+            expected = self.newest_raw + 1
+            if abs(pos - expected) <= self.jitter_tolerance_s * fs:
+                start = expected  # contiguous block with a jittered stamp
+            else:
+                start = int(math.floor(pos + 0.5))
+            gap = start + int(rel[0]) - self.newest_raw
+            if gap - 1 > self.gap_limit_s * fs:
+                c.gaps += 1
+                self._error(f"gap of {(gap - 1) / fs:.3g} s > gap_limit_s; window reset", t0_s)
+                self._clear_state()
+                self.resets += 1
+                self.origin_s = t0_s
+                start = 0
+            elif start + int(rel[-1]) < self.newest_raw - 2 * self.raw_cap:
+                # time jumped back by more than two ring spans (clock reset, bag restarted)
+                c.gaps += 1
+                self._error("timestamp jumped backwards; window reset", t0_s)
+                self._clear_state()
+                self.resets += 1
+                self.origin_s = t0_s
+                start = 0
+        idx = start + rel
+        self._insert(idx, values)
+
+    def _insert(self, idx: np.ndarray, values: FloatArray) -> None:
+        c = self.counters
+        newest = self.newest_raw
+        oldest_allowed = newest - self.raw_cap + 1 if newest >= 0 else -(1 << 62)
+        late = idx < max(oldest_allowed, 0) if newest >= 0 else np.zeros(len(idx), dtype=bool)
+        if late.any():
+            c.late_dropped += int(late.sum())
+            c.out_of_order += 1
+            idx, values = idx[~late], values[~late]
+            if len(idx) == 0:
+                return
+        old = idx <= newest
+        if old.any():
+            ring = idx[old] % self.raw_cap
+            dup = self.covered[ring]
+            if dup.any():
+                c.duplicates += int(dup.sum())
+            if not dup.all():
+                c.out_of_order += 1
+            keep = np.ones(len(idx), dtype=bool)
+            keep[np.flatnonzero(old)[dup]] = False
+            idx, values = idx[keep], values[keep]
+            if len(idx) == 0:
+                return
+        # within one call, repeated indices (jittered per-sample stamps) are duplicates too
+        if len(idx) > 1:
+            uniq, first = np.unique(idx, return_index=True)
+            if len(uniq) != len(idx):
+                c.duplicates += len(idx) - len(uniq)
+                idx, values = uniq, values[first]
+        top = int(idx.max())
+        if top > newest:
+            self._advance(newest, top)
+        self.covered[idx % self.raw_cap] = True
+        slots = (idx // self.factor) % self.cap
+        if len(idx) == 1:
+            self.sums[slots[0]] += values[0]
+            self.counts[slots[0]] += 1
+        else:
+            np.add.at(self.sums, slots, values)
+            np.add.at(self.counts, slots, 1)
+        c.samples += len(idx)
+
+    def _advance(self, old_newest: int, new_newest: int) -> None:
+        """Clear ring positions that the newest index moves over."""
+        lo = old_newest + 1
+        if new_newest - lo + 1 >= self.raw_cap:
+            self.covered[:] = False
+        else:
+            r = np.arange(lo, new_newest + 1) % self.raw_cap
+            self.covered[r] = False
+        old_slot = old_newest // self.factor if old_newest >= 0 else -1
+        new_slot = new_newest // self.factor
+        if new_slot > old_slot:
+            if new_slot - old_slot >= self.cap:
+                self.sums[:] = 0.0
+                self.counts[:] = 0
+            else:
+                s = np.arange(old_slot + 1, new_slot + 1) % self.cap
+                self.sums[s] = 0.0
+                self.counts[s] = 0
+        if old_newest < 0:
+            self.first_raw = 0
+        self.newest_raw = new_newest
+
+    # -- read-out -----------------------------------------------------------------------------
+    def window(self) -> tuple[FloatArray, float, float]:
+        """The latest analysis window of complete slots.
+
+        Returns ``(x, t_first_s, fill)``: block-mean samples at ``fsd_hz`` (missing slots
+        linearly interpolated), the time of the first slot's centre, s, and the fraction of slots
+        in the window that hold data (< 1 while filling after a start or a reset).
+        """
+        if self.empty:
+            return np.zeros(0), math.nan, 0.0
+        m = self.factor
+        # last complete slot (the newest may still be filling)
+        end = (self.newest_raw + 1) // m - 1
+        first = end - self.n_window + 1
+        j = np.arange(first, end + 1)
+        pos = j % self.cap
+        cnt = self.counts[pos].copy()
+        cnt[j < self.first_raw // m] = 0
+        cnt[j < 0] = 0
+        ok = cnt > 0
+        fill = float(ok.mean()) if len(ok) else 0.0
+        assert self.fs_hz is not None
+        t_first = self.origin_s + (first * m + 0.5 * (m - 1)) / self.fs_hz
+        if not ok.any():
+            return np.zeros(0), t_first, 0.0
+        x = np.zeros(len(j))
+        x[ok] = self.sums[pos[ok]] / cnt[ok]
+        if not ok.all():
+            k = np.arange(len(j))
+            x[~ok] = np.interp(k[~ok], k[ok], x[ok])
+        return x, t_first, fill

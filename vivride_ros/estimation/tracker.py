@@ -1,0 +1,700 @@
+"""Streaming VIV tracker: blocks of samples in, tracked modes with a VIV state machine out.
+
+Each :meth:`VivTracker.update` call
+1. takes every usable sensor's latest window (block-mean decimated, gaps <= gap limit bridged),
+2. computes Hann spectra, sums their power over sensors and picks peaks in the analysis band,
+3. interpolates each peak (Hann 3-point, Grandke 1983) and measures every sensor's complex
+   amplitude at that frequency (windowed DTFT, phase referenced to absolute time),
+4. combines sensors by weighted least squares on the mode shape when the peak matches a bridge
+   mode (:mod:`~vivride_ros.estimation.modeshape`), else takes the largest sensor amplitude,
+5. associates peaks with tracks by frequency, smooths frequency and amplitude with scalar
+   random-walk Kalman filters (which carry the 1-sigma uncertainties), and
+6. advances each track's state machine QUIET -> ONSET -> LOCKED -> DECAYING -> QUIET with
+   amplitude and dominance hysteresis and minimum durations.
+
+The tracker is deterministic: the same sequence of calls gives the same results. Memory is
+bounded: rings of fixed size per sensor and at most ``2 * max_tracks`` tracks.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields
+from enum import IntEnum
+from typing import Any
+
+import numpy as np
+
+from vivride_ros.estimation.buffer import SensorBuffer
+from vivride_ros.estimation.detector import (
+    DEFAULT_AMPLITUDE_THRESHOLD_M,
+    DEFAULT_BAND_HZ,
+    DEFAULT_DOMINANCE_MIN,
+    DEFAULT_ENVELOPE_CV_MAX,
+    DEFAULT_MIN_SNR_DB,
+    DOMINANCE_HALF_BINS,
+    MIN_CYCLES,
+    band_bins,
+    clip_spikes,
+    find_peaks,
+    frequency_std_hz,
+)
+from vivride_ros.estimation.modeshape import Mode, antinode_amplitude, as_mode, match_mode
+from vivride_ros.estimation.sensors import SensorConfig
+from vivride_ros.estimation.spectrum import (
+    block_mean_gain,
+    detrend_linear,
+    envelope_cv,
+    hann_interpolate,
+    hann_periodic,
+    hann_spectrum,
+    noise_floor_power,
+)
+
+
+class TrackState(IntEnum):
+    """VIV state of a track (values as in vivride_msgs/VivMode)."""
+
+    QUIET = 0
+    ONSET = 1
+    LOCKED = 2
+    DECAYING = 3
+
+
+class HealthStatus(IntEnum):
+    """Per-sensor health (values as diagnostic_msgs/DiagnosticStatus levels)."""
+
+    OK = 0
+    WARN = 1
+    ERROR = 2
+    STALE = 3
+
+
+@dataclass(frozen=True)
+class TrackerParams:
+    """Tunable parameters of :class:`VivTracker` (exposed by the node as ROS parameters).
+
+    Estimation: ``window_s`` analysis window, s (60-120 s resolves 0.08-0.6 Hz; it must hold
+    >= 4 cycles of ``band_lo_hz``); ``update_period_s`` nominal update period, s (window overlap
+    is ``1 - update_period_s / window_s``); ``band_lo_hz``/``band_hi_hz`` analysis band, Hz;
+    ``max_tracks`` peaks per update; ``min_peak_ratio`` peak power over the noise floor to be a
+    peak; ``track_gate_hz`` minimum association gate, Hz; ``track_timeout_s`` unobserved quiet
+    tracks are dropped after this, s; ``freq_process_std_hz`` and ``amp_process_rel`` random-walk
+    process noise per sqrt(s) (Hz, and fraction of the amplitude); ``mode_match_rel_tol`` relative
+    frequency tolerance to match a bridge mode.
+
+    Decision: onset needs amplitude >= ``amplitude_on_m``, dominance >= ``dominance_on``,
+    envelope CV <= ``envelope_cv_max`` and SNR >= ``min_snr_db`` continuously for
+    ``onset_min_s``; ONSET becomes LOCKED after ``lock_min_s`` more; an event is sustained while
+    amplitude >= ``amplitude_off_m`` and dominance >= ``dominance_off`` (hysteresis) and decays
+    when that fails for ``release_min_s``; DECAYING returns to QUIET after ``quiet_min_s``
+    without the onset criteria (or re-locks when they hold for ``onset_min_s``).
+
+    Ingest: ``gap_limit_s`` longer gaps reset the sensor's window; ``stale_timeout_s`` a sensor
+    without samples this long is STALE; ``reorder_s`` how late a block may arrive and still be
+    used; ``jitter_tolerance_s`` a block stamped within this of the expected time is taken as
+    contiguous; ``min_fill`` fraction of the window a sensor must hold to be used;
+    ``min_sensors`` usable sensors needed for a non-stale estimate.
+    """
+
+    window_s: float = 90.0
+    update_period_s: float = 5.0
+    band_lo_hz: float = DEFAULT_BAND_HZ[0]
+    band_hi_hz: float = DEFAULT_BAND_HZ[1]
+    amplitude_on_m: float = DEFAULT_AMPLITUDE_THRESHOLD_M
+    amplitude_off_m: float = 0.02
+    dominance_on: float = DEFAULT_DOMINANCE_MIN
+    dominance_off: float = 0.2
+    envelope_cv_max: float = DEFAULT_ENVELOPE_CV_MAX
+    min_snr_db: float = DEFAULT_MIN_SNR_DB
+    onset_min_s: float = 10.0
+    lock_min_s: float = 30.0
+    release_min_s: float = 15.0
+    quiet_min_s: float = 30.0
+    gap_limit_s: float = 2.0
+    stale_timeout_s: float = 10.0
+    reorder_s: float = 10.0
+    jitter_tolerance_s: float = 0.004
+    min_fill: float = 0.9
+    min_sensors: int = 1
+    max_tracks: int = 6
+    min_peak_ratio: float = 10.0
+    track_gate_hz: float = 0.012
+    track_timeout_s: float = 60.0
+    freq_process_std_hz: float = 2e-4
+    amp_process_rel: float = 0.03
+    mode_match_rel_tol: float = 0.05
+
+    def __post_init__(self) -> None:
+        def bad(name: str, rng: str) -> None:
+            raise ValueError(f"TrackerParams.{name}: must be {rng}, got {getattr(self, name)!r}")
+
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                bad(f.name, "a finite number")
+        positive = (
+            "window_s", "update_period_s", "band_lo_hz", "band_hi_hz", "amplitude_on_m",
+            "amplitude_off_m", "gap_limit_s", "stale_timeout_s", "track_gate_hz",
+            "track_timeout_s", "mode_match_rel_tol", "jitter_tolerance_s",
+        )
+        for name in positive:
+            if not getattr(self, name) > 0:
+                bad(name, "> 0")
+        for name in ("onset_min_s", "lock_min_s", "release_min_s", "quiet_min_s", "reorder_s",
+                     "freq_process_std_hz", "amp_process_rel"):
+            if not getattr(self, name) >= 0:
+                bad(name, ">= 0")
+        for name in ("dominance_on", "dominance_off", "min_fill"):
+            if not 0 <= getattr(self, name) <= 1:
+                bad(name, "in [0, 1]")
+        if not self.band_hi_hz > self.band_lo_hz:
+            bad("band_hi_hz", f"> band_lo_hz={self.band_lo_hz:g}")
+        if self.band_hi_hz >= 10.0:
+            bad("band_hi_hz", "< 10 Hz (the decimated Nyquist rate)")
+        if self.window_s * self.band_lo_hz < MIN_CYCLES:
+            bad("window_s", f">= {MIN_CYCLES:g} / band_lo_hz = {MIN_CYCLES / self.band_lo_hz:g} s")
+        if self.update_period_s > self.window_s:
+            bad("update_period_s", f"<= window_s={self.window_s:g}")
+        if self.amplitude_off_m > self.amplitude_on_m:
+            bad("amplitude_off_m", f"<= amplitude_on_m={self.amplitude_on_m:g}")
+        if self.dominance_off > self.dominance_on:
+            bad("dominance_off", f"<= dominance_on={self.dominance_on:g}")
+        if self.envelope_cv_max <= 0:
+            bad("envelope_cv_max", "> 0")
+        if self.min_peak_ratio < 1:
+            bad("min_peak_ratio", ">= 1")
+        if self.jitter_tolerance_s >= self.gap_limit_s:
+            bad("jitter_tolerance_s", f"< gap_limit_s={self.gap_limit_s:g}")
+        for name in ("min_sensors", "max_tracks"):
+            v = getattr(self, name)
+            if int(v) != v or v < 1:
+                bad(name, "an integer >= 1")
+
+    @property
+    def overlap(self) -> float:
+        """Fraction of overlap between successive windows at the nominal update period."""
+        return 1.0 - self.update_period_s / self.window_s
+
+
+@dataclass(frozen=True)
+class TrackEstimate:
+    """One tracked mode (maps 1:1 onto vivride_msgs/VivMode).
+
+    Amplitudes are zero-to-peak vertical displacement, m; ``sensor_amplitude_m`` is per sensor
+    in ``sensor_ids`` order. ``event_start_s`` is when the state last left QUIET (None if QUIET).
+    ``envelope_cv`` and ``snr_db`` are the last decision features (NaN when not measured).
+    """
+
+    track_id: int
+    state: TrackState
+    frequency_hz: float
+    frequency_std_hz: float
+    amplitude_m: float
+    amplitude_std_m: float
+    bridge_mode_index: int
+    accel_rms_ms2: float
+    dominance: float
+    sensor_ids: tuple[str, ...]
+    sensor_amplitude_m: tuple[float, ...]
+    event_start_s: float | None
+    envelope_cv: float
+    snr_db: float
+    last_seen_s: float
+
+    @property
+    def state_name(self) -> str:
+        return self.state.name.lower()
+
+
+@dataclass(frozen=True)
+class SensorHealth:
+    """Per-sensor diagnostics (maps onto one /diagnostics status)."""
+
+    sensor_id: str
+    status: HealthStatus
+    message: str
+    samples: int
+    nan_dropped: int
+    out_of_order: int
+    duplicates: int
+    gaps: int
+    rate_mismatch: int
+    late_dropped: int
+    last_sample_time_s: float | None
+    window_fill: float
+
+
+@dataclass(frozen=True)
+class TrackerResult:
+    """Output of :meth:`VivTracker.update` (maps onto vivride_msgs/VivState)."""
+
+    time_s: float
+    newest_sample_time_s: float | None
+    tracks: tuple[TrackEstimate, ...]
+    is_viv: bool
+    dominant_index: int
+    stale: bool
+    window_s: float
+    sensors_ok: int
+    sensor_health: tuple[SensorHealth, ...]
+    unknown_sensor_blocks: int
+    unknown_sensor_ids: tuple[str, ...]
+
+    @property
+    def dominant(self) -> TrackEstimate | None:
+        """The governing track, or None when no track exists."""
+        return self.tracks[self.dominant_index] if self.dominant_index >= 0 else None
+
+
+@dataclass
+class _Track:
+    track_id: int
+    f: float
+    p_f: float
+    a: float
+    p_a: float
+    t_last: float
+    state: TrackState = TrackState.QUIET
+    event_start_s: float | None = None
+    on_since: float | None = None  # onset criteria continuously met since
+    fail_since: float | None = None  # sustain criteria continuously failed since
+    off_since: float | None = None  # onset criteria continuously failed since (decaying)
+    state_since: float = 0.0
+    mode_index: int = -1
+    accel_rms: float = 0.0
+    dominance: float = 0.0
+    cv: float = math.nan
+    snr_db: float = math.nan
+    sensor_ids: tuple[str, ...] = ()
+    sensor_amp: tuple[float, ...] = ()
+    seen: bool = False
+
+
+@dataclass
+class _Peak:
+    f: float
+    f_std: float
+    a: float
+    a_std: float
+    dominance: float
+    snr_db: float
+    cv: float
+    mode_index: int
+    sensor_ids: tuple[str, ...]
+    sensor_amp: tuple[float, ...]
+
+
+@dataclass
+class _Window:
+    sid: str
+    x: np.ndarray
+    fsd: float
+    fs: float
+    factor: int
+    t_first: float
+    x_m: float
+    mode_shape: float | None
+    spec_power: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+class VivTracker:
+    """Streaming multi-sensor VIV detector and mode tracker.
+
+    Args:
+        sensors: the deck sensors (:func:`~vivride_ros.estimation.sensors.load_sensors`).
+        modes: optional bridge modes: objects with ``frequency_hz`` and ``shape(x_m) -> psi``
+            (normalised to ``max |psi| = 1`` unless they carry ``antinode_value``), or tuples.
+        params: a :class:`TrackerParams`; keyword overrides of its fields are accepted too.
+    """
+
+    def __init__(
+        self,
+        sensors: Sequence[SensorConfig],
+        modes: Sequence[Any] | None = None,
+        params: TrackerParams | None = None,
+        **overrides: Any,
+    ) -> None:
+        if not sensors:
+            raise ValueError("sensors: at least one sensor is required")
+        base = params or TrackerParams()
+        if overrides:
+            names = {f.name for f in fields(TrackerParams)}
+            unknown = sorted(set(overrides) - names)
+            if unknown:
+                raise ValueError(f"unknown tracker parameter(s) {', '.join(unknown)}")
+            base = TrackerParams(**{**{f.name: getattr(base, f.name) for f in fields(base)},
+                                    **overrides})
+        self.params = base
+        self.sensors = {s.id: s for s in sensors}
+        if len(self.sensors) != len(sensors):
+            raise ValueError("sensors: ids must be unique")
+        self.modes: list[Mode] = [as_mode(m) for m in (modes or [])]
+        p = self.params
+        self._buffers = {
+            s.id: SensorBuffer(s.id, s.fs_hz, p.window_s, p.reorder_s, p.gap_limit_s,
+                               p.jitter_tolerance_s)
+            for s in sensors
+        }
+        self._tracks: list[_Track] = []
+        self._next_id = 1
+        self._unknown_blocks = 0
+        self._unknown_ids: list[str] = []
+        self._last_update_s: float | None = None
+        self._seen_counters: dict[str, tuple[int, int, int, int]] = {}
+        self._window_info: dict[str, tuple[float, str]] = {}
+
+    # -- ingest ---------------------------------------------------------------------------------
+    def _buffer(self, sensor_id: str) -> SensorBuffer | None:
+        buf = self._buffers.get(sensor_id)
+        if buf is None:
+            self._unknown_blocks += 1
+            if sensor_id not in self._unknown_ids and len(self._unknown_ids) < 16:
+                self._unknown_ids.append(str(sensor_id))
+        return buf
+
+    def add_block(
+        self,
+        sensor_id: str,
+        t0_s: float,
+        fs_hz: float,
+        samples: np.ndarray,
+        sequence: int | None = None,
+    ) -> None:
+        """Add a block of one sensor's vertical acceleration, m/s^2, first sample at ``t0_s``.
+
+        Never raises for bad data (NaN/inf, unknown sensor, bad rate, late or duplicated blocks
+        are counted and reported by :meth:`update`). Raises ValueError if ``samples`` is not 1-D.
+        ``sequence`` is accepted for the node's convenience; duplicates are found from the
+        sample timestamps, which also catches re-sent blocks with a new sequence number.
+        """
+        x = np.asarray(samples, dtype=float)
+        if x.ndim != 1:
+            raise ValueError(f"samples must be 1-D, got shape {x.shape}")
+        buf = self._buffer(sensor_id)
+        if buf is None or x.size == 0:
+            return
+        buf.add(float(t0_s), float(fs_hz), x)
+
+    def add_samples(self, sensor_id: str, t_s: np.ndarray, values: np.ndarray,
+                    fs_hz: float | None = None) -> None:
+        """Add samples with individual timestamps (e.g. one sensor_msgs/Imu per sample).
+
+        ``fs_hz`` defaults to the sensor's configured (or first-seen) rate; timestamps are
+        rounded to that rate's grid. Raises ValueError if the arrays are not 1-D of equal length.
+        """
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        v = np.atleast_1d(np.asarray(values, dtype=float))
+        if t.ndim != 1 or v.ndim != 1 or t.shape != v.shape:
+            raise ValueError(f"t_s and values must be 1-D of equal length, got {t.shape}, {v.shape}")
+        buf = self._buffer(sensor_id)
+        if buf is None or v.size == 0:
+            return
+        rate = fs_hz if fs_hz is not None else buf.fs_hz
+        if rate is None:
+            rate = _rate_from_times(t)
+            if rate is None:
+                buf.counters.rate_mismatch += 1
+                buf._error("sampling rate unknown: configure fs_hz for this sensor", float(t[0]))
+                return
+        buf.add(float(t[0]), float(rate), v, t_s=t)
+
+    # -- update ---------------------------------------------------------------------------------
+    def update(self, now_s: float) -> TrackerResult:
+        """Recompute all tracks from the current windows at time ``now_s``, s."""
+        p = self.params
+        windows, health = self._collect(now_s)
+        stale = len(windows) < p.min_sensors
+        if not stale:
+            peaks = self._peaks(windows)
+            self._associate(peaks, now_s)
+        self._last_update_s = now_s
+        return self._result(now_s, stale, health, len(windows))
+
+    def _collect(self, now_s: float) -> tuple[list[_Window], list[SensorHealth]]:
+        p = self.params
+        windows: list[_Window] = []
+        health: list[SensorHealth] = []
+        for sid, buf in self._buffers.items():
+            cfg = self.sensors[sid]
+            c = buf.counters
+            prev = self._seen_counters.get(sid, (0, 0, 0, 0))
+            now_counts = (c.nan_dropped, c.out_of_order + c.late_dropped, c.duplicates, c.gaps)
+            self._seen_counters[sid] = now_counts
+            status, msgs = HealthStatus.OK, []
+            fill = 0.0
+            last_t = buf.last_sample_time_s
+            recent_error = (buf.last_error and self._last_update_s is not None
+                            and buf.last_error_time_s > self._last_update_s - p.update_period_s)
+            if last_t is None or now_s - last_t > p.stale_timeout_s:
+                status = HealthStatus.STALE
+                msgs.append("no samples" if last_t is None
+                            else f"no samples for {now_s - last_t:.3g} s")
+            else:
+                x, t_first, fill = buf.window()
+                if fill < p.min_fill:
+                    status = HealthStatus.WARN
+                    msgs.append(f"window filling ({100 * fill:.0f} %)")
+                else:
+                    xc, n_clip = clip_spikes(x)
+                    flat, sat = _flat_or_saturated(x)
+                    if flat:
+                        status = HealthStatus.ERROR
+                        msgs.append("signal is constant (dead sensor?)")
+                    else:
+                        if sat:
+                            status = HealthStatus.WARN
+                            msgs.append("signal clipped at its extremes (saturation?)")
+                        if n_clip:
+                            status = max(status, HealthStatus.WARN)
+                            msgs.append(f"{n_clip} spike(s) clipped")
+                        assert buf.fs_hz is not None
+                        windows.append(_Window(sid, xc, buf.fsd_hz, buf.fs_hz, buf.factor,
+                                               t_first, cfg.x_m, cfg.mode_shape))
+            labels = ("NaN/inf dropped", "late/out-of-order", "duplicates", "gaps")
+            for label, a, b in zip(labels, now_counts, prev):
+                if a > b:
+                    msgs.append(f"{a - b} {label}")
+                    if status == HealthStatus.OK:
+                        status = HealthStatus.WARN
+            if recent_error or (buf.last_error and self._last_update_s is None):
+                msgs.append(buf.last_error)
+                if "mismatch" in buf.last_error or "rate" in buf.last_error:
+                    status = max(status, HealthStatus.ERROR) if status != HealthStatus.STALE \
+                        else status
+            health.append(SensorHealth(
+                sid, status, "; ".join(msgs) if msgs else "ok", c.samples, c.nan_dropped,
+                c.out_of_order, c.duplicates, c.gaps, c.rate_mismatch, c.late_dropped,
+                last_t, fill,
+            ))
+        return windows, health
+
+    def _peaks(self, windows: list[_Window]) -> list[_Peak]:
+        p = self.params
+        band = (p.band_lo_hz, p.band_hi_hz)
+        spectra = [hann_spectrum(w.x, w.fsd) for w in windows]
+        ref = spectra[0]
+        total = np.zeros(len(ref.value))
+        for s in spectra:
+            pw = s.power
+            if len(pw) == len(total) and s.df_hz == ref.df_hz:
+                total += pw
+            else:
+                total += np.interp(ref.frequency_hz, s.frequency_hz, pw)
+        lo, hi = band_bins(ref, band)
+        ks = find_peaks(total, lo, hi, p.max_tracks, p.min_peak_ratio)
+        if not ks:
+            return []
+        band_power = float(total[lo:hi].sum())
+        floor_all = noise_floor_power(total, lo, hi, [(k - 4, k + 5) for k in ks])
+        # per-sensor noise floors (amplitude-scaled power per bin)
+        floors = []
+        for s in spectra:
+            slo, shi = band_bins(s, band)
+            floors.append(noise_floor_power(s.power, slo, shi,
+                                            [(int(round(k * ref.df_hz / s.df_hz)) - 4,
+                                              int(round(k * ref.df_hz / s.df_hz)) + 5)
+                                             for k in ks]))
+        # detrended, windowed data for the DTFT at exact frequencies
+        prepared = []
+        for w in windows:
+            win = hann_periodic(len(w.x))
+            xd = detrend_linear(w.x)
+            prepared.append((xd * win, 2.0 / win.sum(), np.arange(len(w.x)) / w.fsd))
+        mag = np.sqrt(total)
+        peaks: list[_Peak] = []
+        for k in ks:
+            delta, _ = hann_interpolate(float(mag[k - 1]), float(mag[k]), float(mag[k + 1]))
+            f = (k + delta) * ref.df_hz
+            mode_index = match_mode(f, self.modes, p.mode_match_rel_tol)
+            c = np.empty(len(windows), dtype=complex)
+            for i, (w, (xw, scale, t)) in enumerate(zip(windows, prepared)):
+                val = np.dot(xw, np.exp(-2j * np.pi * f * t)) * scale
+                gain = float(block_mean_gain(f, w.fs, w.factor))
+                c[i] = val * np.exp(-2j * np.pi * f * w.t_first) / gain
+            omega2 = (2.0 * np.pi * f) ** 2
+            c_m = c / omega2
+            sig_m = np.sqrt(np.asarray(floors) / 2.0) / omega2
+            amp = np.abs(c_m)
+            est = None
+            if mode_index >= 0:
+                mode = self.modes[mode_index]
+                psi = np.array([w.mode_shape if w.mode_shape is not None else
+                                float(mode.shape(w.x_m)) for w in windows])
+                est = antinode_amplitude(c_m, sig_m, psi, mode.antinode_value)
+            if est is None:
+                i_max = int(np.argmax(amp))
+                a, a_std = float(amp[i_max]), float(sig_m[i_max])
+            else:
+                a, a_std = est.amplitude, est.amplitude_std
+            snr = float(total[k] / floor_all) if floor_all > 0 else math.inf
+            snr_db = 10 * math.log10(snr) if snr > 0 else -math.inf
+            dom = float(total[max(k - DOMINANCE_HALF_BINS, 0): k + DOMINANCE_HALF_BINS + 1].sum())
+            dominance = dom / band_power if band_power > 0 else 0.0
+            cv = math.nan
+            if a >= p.amplitude_off_m:
+                best = int(np.argmax(amp / np.maximum(sig_m, 1e-300)))
+                cv = envelope_cv(windows[best].x, windows[best].fsd, f,
+                                 max(2.5 * ref.df_hz, 0.01))
+            peaks.append(_Peak(f, frequency_std_hz(snr, ref.n / ref.fs_hz, 1.6), a, a_std,
+                               dominance, snr_db, cv, mode_index,
+                               tuple(w.sid for w in windows), tuple(float(v) for v in amp)))
+        accel_rms = float(np.mean([math.sqrt(max(float(s.power[band_bins(s, band)[0]:
+                                                            band_bins(s, band)[1]].sum()), 0.0)
+                                             / 3.0) for s in spectra]))
+        for pk in peaks:
+            pk.accel_rms = accel_rms  # type: ignore[attr-defined]
+        return peaks
+
+    def _associate(self, peaks: list[_Peak], now_s: float) -> None:
+        p = self.params
+        dt = 0.0 if self._last_update_s is None else max(now_s - self._last_update_s, 0.0)
+        for tr in self._tracks:
+            tr.p_f += p.freq_process_std_hz**2 * dt
+            tr.p_a += (p.amp_process_rel * max(tr.a, p.amplitude_off_m * 0.1)) ** 2 * dt
+            tr.seen = False
+        pairs = []
+        for i, tr in enumerate(self._tracks):
+            for j, pk in enumerate(peaks):
+                d = abs(pk.f - tr.f)
+                gate = max(p.track_gate_hz, 3.0 * math.sqrt(tr.p_f + pk.f_std**2))
+                if d <= gate:
+                    pairs.append((d, tr.track_id, i, j))
+        pairs.sort()
+        used_t, used_p = set(), set()
+        for _, _, i, j in pairs:
+            if i in used_t or j in used_p:
+                continue
+            used_t.add(i)
+            used_p.add(j)
+            self._observe(self._tracks[i], peaks[j], now_s)
+        for j, pk in enumerate(peaks):
+            if j not in used_p:
+                tr = _Track(self._next_id, pk.f, pk.f_std**2, pk.a, pk.a_std**2, now_s,
+                            state_since=now_s)
+                self._next_id = (self._next_id % 0xFFFFFFFF) + 1
+                self._observe(tr, pk, now_s, new=True)
+                self._tracks.append(tr)
+        for tr in self._tracks:
+            self._advance(tr, now_s)
+        keep = [tr for tr in self._tracks
+                if not (tr.state == TrackState.QUIET and now_s - tr.t_last > p.track_timeout_s)]
+        if len(keep) > 2 * p.max_tracks:
+            active = [t for t in keep if t.state != TrackState.QUIET]
+            quiet = sorted((t for t in keep if t.state == TrackState.QUIET),
+                           key=lambda t: (-t.t_last, -t.a, t.track_id))
+            keep = active + quiet[: max(2 * p.max_tracks - len(active), 0)]
+        keep.sort(key=lambda t: t.track_id)
+        self._tracks = keep
+
+    def _observe(self, tr: _Track, pk: _Peak, now_s: float, new: bool = False) -> None:
+        if not new:
+            k = tr.p_f / (tr.p_f + pk.f_std**2)
+            tr.f += k * (pk.f - tr.f)
+            tr.p_f *= 1.0 - k
+            k = tr.p_a / (tr.p_a + pk.a_std**2) if tr.p_a + pk.a_std**2 > 0 else 1.0
+            tr.a += k * (pk.a - tr.a)
+            tr.p_a *= 1.0 - k
+        tr.t_last = now_s
+        tr.seen = True
+        tr.mode_index = pk.mode_index
+        tr.dominance = pk.dominance
+        tr.cv = pk.cv
+        tr.snr_db = pk.snr_db
+        tr.accel_rms = getattr(pk, "accel_rms", 0.0)
+        tr.sensor_ids = pk.sensor_ids
+        tr.sensor_amp = pk.sensor_amp
+
+    def _advance(self, tr: _Track, now_s: float) -> None:
+        """State machine QUIET -> ONSET -> LOCKED -> DECAYING -> QUIET (see TrackerParams)."""
+        p = self.params
+        if tr.seen:
+            on = (tr.a >= p.amplitude_on_m and tr.dominance >= p.dominance_on
+                  and tr.cv <= p.envelope_cv_max and tr.snr_db >= p.min_snr_db)
+            sustain = tr.a >= p.amplitude_off_m and tr.dominance >= p.dominance_off
+        else:
+            on = sustain = False
+            tr.dominance = 0.0
+        tr.on_since = (tr.on_since if tr.on_since is not None else now_s) if on else None
+        tr.fail_since = None if sustain else (tr.fail_since if tr.fail_since is not None
+                                              else now_s)
+        tr.off_since = None if on else (tr.off_since if tr.off_since is not None else now_s)
+        s = tr.state
+
+        def go(new: TrackState) -> None:
+            tr.state = new
+            tr.state_since = now_s
+
+        if s == TrackState.QUIET:
+            if tr.on_since is not None and now_s - tr.on_since >= p.onset_min_s:
+                go(TrackState.ONSET)
+                tr.event_start_s = now_s
+        elif s == TrackState.ONSET:
+            if tr.fail_since is not None and now_s - tr.fail_since >= p.release_min_s:
+                go(TrackState.DECAYING)
+            elif tr.on_since is not None and now_s - tr.state_since >= p.lock_min_s:
+                go(TrackState.LOCKED)
+        elif s == TrackState.LOCKED:
+            if tr.fail_since is not None and now_s - tr.fail_since >= p.release_min_s:
+                go(TrackState.DECAYING)
+        elif s == TrackState.DECAYING:
+            if tr.on_since is not None and now_s - tr.on_since >= p.onset_min_s:
+                go(TrackState.LOCKED)
+            elif tr.off_since is not None and now_s - tr.off_since >= p.quiet_min_s:
+                go(TrackState.QUIET)
+                tr.event_start_s = None
+
+    def _result(self, now_s: float, stale: bool, health: list[SensorHealth],
+                n_ok: int) -> TrackerResult:
+        tracks = tuple(
+            TrackEstimate(
+                track_id=t.track_id, state=t.state, frequency_hz=float(t.f),
+                frequency_std_hz=math.sqrt(max(t.p_f, 0.0)), amplitude_m=float(t.a),
+                amplitude_std_m=math.sqrt(max(t.p_a, 0.0)), bridge_mode_index=t.mode_index,
+                accel_rms_ms2=t.accel_rms, dominance=t.dominance, sensor_ids=t.sensor_ids,
+                sensor_amplitude_m=t.sensor_amp, event_start_s=t.event_start_s,
+                envelope_cv=t.cv, snr_db=t.snr_db, last_seen_s=t.t_last,
+            )
+            for t in self._tracks
+        )
+        active = [i for i, t in enumerate(tracks) if t.state != TrackState.QUIET]
+        pool = active if active else list(range(len(tracks)))
+        dominant = max(pool, key=lambda i: (tracks[i].amplitude_m, -i)) if pool else -1
+        times = [h.last_sample_time_s for h in health if h.last_sample_time_s is not None]
+        return TrackerResult(
+            time_s=now_s,
+            newest_sample_time_s=max(times) if times else None,
+            tracks=tracks,
+            is_viv=any(t.state in (TrackState.ONSET, TrackState.LOCKED) for t in tracks),
+            dominant_index=dominant,
+            stale=stale,
+            window_s=self.params.window_s,
+            sensors_ok=n_ok,
+            sensor_health=tuple(health),
+            unknown_sensor_blocks=self._unknown_blocks,
+            unknown_sensor_ids=tuple(self._unknown_ids),
+        )
+
+
+def _flat_or_saturated(x: np.ndarray) -> tuple[bool, bool]:
+    """(constant signal, more than 1 % of samples sitting at the window's max or min)."""
+    if len(x) == 0:
+        return True, False
+    lo, hi = float(x.min()), float(x.max())
+    if hi - lo <= 1e-12 * max(abs(hi), 1.0):
+        return True, False
+    tol = 1e-9 * (hi - lo)
+    at_edge = np.count_nonzero(x >= hi - tol) + np.count_nonzero(x <= lo + tol)
+    return False, at_edge > 0.01 * len(x)
+
+
+def _rate_from_times(t: np.ndarray) -> float | None:
+    """Sampling rate from the median step of timestamps (None if fewer than 2 distinct)."""
+    if len(t) < 2:
+        return None
+    d = np.diff(t)
+    d = d[np.isfinite(d) & (d > 0)]
+    if d.size == 0:
+        return None
+    return float(1.0 / np.median(d))
