@@ -48,6 +48,18 @@ class BridgeMode:
             return np.where(inside, np.sin(self.half_waves * np.pi * x / self.length_m), 0.0)
         return np.interp(x, self.x_m, self.psi_grid, left=0.0, right=0.0)
 
+    def dpsi_dx(self, x_m: np.ndarray | float) -> np.ndarray:
+        """Slope d psi / dx (1/m): exact for sinusoidal modes, piecewise for tabulated ones."""
+        x = np.asarray(x_m, dtype=float)
+        if self.half_waves is not None:
+            k = self.half_waves * np.pi / self.length_m
+            inside = (x >= 0.0) & (x <= self.length_m)
+            return np.where(inside, k * np.cos(k * x), 0.0)
+        slope = np.diff(self.psi_grid) / np.diff(self.x_m)
+        i = np.clip(np.searchsorted(self.x_m, x, side="right") - 1, 0, slope.size - 1)
+        inside = (x >= self.x_m[0]) & (x <= self.x_m[-1])
+        return np.where(inside, slope[i], 0.0)
+
     def __call__(self, x_m: np.ndarray | float) -> np.ndarray:
         return self.psi(x_m)
 

@@ -1,0 +1,147 @@
+"""Wheel inputs of one crossing: road roughness plus VIV deck displacement (issue 4).
+
+Geometry: the front axle is at ``x_f(t) = v t`` (x = 0 where the bridge span starts, t = 0 when
+the front axle enters), the rear axle a wheelbase behind, ``x_r = v t - (a1 + a2)``. The
+vehicle starts ``lead_in_m`` before the span on an approach road of the same class, from rest
+relative to its road, with the road input faded in over the first half of the lead-in (a raised
+cosine, derivative included) so both solvers start from a consistent state. Comfort is
+evaluated over the exposure window ``0 <= t < L / v`` (front axle on the span).
+
+Deck input (issue 4): ``y(x, t) = psi(x) A sin(2 pi f t + theta)`` at each wheel's own x, so the
+wheel sees a frequency- and amplitude-modulated input; ``r'`` includes both the ``psi' v`` and
+the ``2 pi f`` terms.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .bridge import Bridge, BridgeMode
+from .road import generate_road
+from .vehicles import Vehicle
+
+DEFAULT_LEAD_IN_M = 60.0
+
+
+@dataclass(frozen=True)
+class WheelInput:
+    """Vertical wheel inputs r (4, N) in m and r' (4, N) in m/s at ``t_s`` (N,).
+
+    ``window`` is a boolean mask (N,) of the exposure (front axle on the span).
+    """
+
+    t_s: np.ndarray
+    r_m: np.ndarray
+    rdot_m_s: np.ndarray
+    window: np.ndarray
+
+    @property
+    def dt_s(self) -> float:
+        return float(self.t_s[1] - self.t_s[0])
+
+    def __add__(self, other: "WheelInput") -> "WheelInput":
+        return WheelInput(self.t_s, self.r_m + other.r_m, self.rdot_m_s + other.rdot_m_s, self.window)
+
+
+def check_speed_kmh(speed_kmh: float) -> float:
+    """Return the speed in m/s; ValueError unless 0 < speed_kmh <= 300."""
+    if isinstance(speed_kmh, bool) or not isinstance(speed_kmh, (int, float, np.integer, np.floating)):
+        raise ValueError(f"speed_kmh must be a number in (0, 300] km/h, got {speed_kmh!r}")
+    if not (0.0 < float(speed_kmh) <= 300.0):
+        raise ValueError(f"speed_kmh must be in (0, 300] km/h, got {speed_kmh!r}")
+    return float(speed_kmh) / 3.6
+
+
+def time_grid(bridge: Bridge, speed_kmh: float, dt_s: float, lead_in_m: float = DEFAULT_LEAD_IN_M):
+    """Sample times from the start of the lead-in to the end of the exposure, and the window."""
+    v = check_speed_kmh(speed_kmh)
+    t0 = -lead_in_m / v
+    t_end = bridge.length_m / v
+    n = int(np.ceil((t_end - t0) / dt_s))
+    t = t0 + dt_s * np.arange(n)
+    window = (t >= 0.0) & (t < t_end)
+    return t, window
+
+
+def _fade(x_f_m: np.ndarray, lead_in_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Raised-cosine fade-in over x_f in [-lead, -lead/2] and its x-derivative (1/m)."""
+    if lead_in_m <= 0:
+        return np.ones_like(x_f_m), np.zeros_like(x_f_m)
+    half = lead_in_m / 2.0
+    s = np.clip((x_f_m + lead_in_m) / half, 0.0, 1.0)
+    w = 0.5 * (1.0 - np.cos(np.pi * s))
+    dw = np.where((s > 0) & (s < 1), 0.5 * np.pi * np.sin(np.pi * s) / half, 0.0)
+    return w, dw
+
+
+def road_input(
+    vehicle: Vehicle,
+    bridge: Bridge,
+    speed_kmh: float,
+    road_class: str,
+    dt_s: float,
+    *,
+    seed: int | None = 0,
+    lead_in_m: float = DEFAULT_LEAD_IN_M,
+    model: str = "filtered",
+    coherence_domain: str = "temporal",
+) -> WheelInput:
+    """Road roughness under the four wheels (wheels 1, 3 on the left track, 2, 4 on the right).
+
+    The profile grid is the front axle's path (dx = v dt); rear wheels sample the same profile
+    exactly a wheelbase behind (spectral phase shift, see :mod:`.road`).
+    """
+    v = check_speed_kmh(speed_kmh)
+    t, window = time_grid(bridge, speed_kmh, dt_s, lead_in_m)
+    n = t.size
+    n_fft = int(2 ** np.ceil(np.log2(n + vehicle.wheelbase_m / (v * dt_s) + 16)))
+    road = generate_road(road_class, v, n_fft, v * dt_s, seed=seed, model=model,
+                         coherence_domain=coherence_domain)
+    x_f = v * t
+    x0 = x_f[0]
+    r = np.empty((4, n))
+    rdot = np.empty((4, n))
+    for i, (track, back) in enumerate(
+        [("left", 0.0), ("right", 0.0), ("left", vehicle.wheelbase_m), ("right", vehicle.wheelbase_m)]
+    ):
+        z = road.sample(track, x0 - back)[:n]
+        dz = road.sample(track, x0 - back, derivative=True)[:n]
+        w, dw = _fade(x_f - back, lead_in_m)
+        r[i] = w * z
+        rdot[i] = v * (w * dz + dw * z)
+    return WheelInput(t, r, rdot, window)
+
+
+def viv_input(
+    vehicle: Vehicle,
+    bridge: Bridge,
+    mode: BridgeMode,
+    speed_kmh: float,
+    frequency_hz: float,
+    amplitude_m: float,
+    dt_s: float,
+    *,
+    phase_rad: float = 0.0,
+    lead_in_m: float = DEFAULT_LEAD_IN_M,
+) -> WheelInput:
+    """Deck displacement under the wheels, ``psi(x_i(t)) A sin(2 pi f t + theta)``, and its rate."""
+    v = check_speed_kmh(speed_kmh)
+    check_viv(frequency_hz, amplitude_m)
+    t, window = time_grid(bridge, speed_kmh, dt_s, lead_in_m)
+    xs = v * t[None, :] - np.array([0.0, 0.0, vehicle.wheelbase_m, vehicle.wheelbase_m])[:, None]
+    w = 2.0 * np.pi * frequency_hz
+    s = np.sin(w * t + phase_rad)
+    c = np.cos(w * t + phase_rad)
+    r = mode.psi(xs) * amplitude_m * s
+    rdot = amplitude_m * (mode.dpsi_dx(xs) * v * s + mode.psi(xs) * w * c)
+    return WheelInput(t, r, rdot, window)
+
+
+def check_viv(frequency_hz: float, amplitude_m: float) -> None:
+    """ValueError unless frequency_hz > 0 (and <= 20 Hz) and amplitude_m >= 0 (and <= 20 m)."""
+    if not (isinstance(frequency_hz, (int, float, np.integer, np.floating)) and 0.0 < frequency_hz <= 20.0):
+        raise ValueError(f"viv_freq_hz must be in (0, 20] Hz, got {frequency_hz!r}")
+    if not (isinstance(amplitude_m, (int, float, np.integer, np.floating)) and 0.0 <= amplitude_m <= 20.0):
+        raise ValueError(f"viv_amp_m must be in [0, 20] m, got {amplitude_m!r}")
