@@ -1,7 +1,9 @@
 """Named scenarios for ``vivride synth`` (each returns a :class:`~vivride_ros.bag.synth.SynthResult`).
 
-All run on the default ~1700 m suspension bridge (:func:`~vivride_ros.bag.synth.default_bridge_modes`,
-or pass ``modes=`` e.g. ``load_bridge().modes``) with the four sensors of :func:`default_sensors`,
+All run on the default ~1700 m suspension bridge, 1650 m span
+(:func:`~vivride_ros.bag.synth.default_bridge_modes`, or pass ``modes=`` e.g.
+``load_bridge().modes``, and ``extra={"span_m": ...}`` for another span) with the four sensors of
+:func:`default_sensors` (``extra={"sensor_ids": [...], "x_m": [...]}`` for others),
 buffeting (antinode rms 0.01 m/s^2 over all modes, 1 % damping), traffic (0.01 m/s^2 rms in
 1-5 Hz plus about one heavy vehicle a minute at 80 km/h) and 0.5 mm/s^2 sensor noise.
 
@@ -48,7 +50,10 @@ DEFAULT_SENSOR_IDS = ("deck_1", "deck_2", "deck_3", "deck_4")
 
 
 def default_sensors(span_m: float = DEFAULT_SPAN_M) -> tuple[list[str], np.ndarray]:
-    """Sensor ids and chainages (m): 0.2, 0.5, 0.7, 0.825 of ``span_m`` (340, 850, 1190, 1402.5 m)."""
+    """Sensor ids and chainages (m): 0.2, 0.5, 0.7, 0.825 of ``span_m``.
+
+    At the default 1650 m: 330, 825, 1155 and 1361.25 m.
+    """
     return list(DEFAULT_SENSOR_IDS), np.array(DEFAULT_SENSOR_FRACTIONS) * float(span_m)
 
 
@@ -75,7 +80,7 @@ def _build(
     extra: Mapping[str, Any] | None,
     **kwargs: Any,
 ) -> SynthResult:
-    ids, x = default_sensors()
+    ids, x = default_sensors(float((extra or {}).get("span_m", DEFAULT_SPAN_M)))
     args: dict[str, Any] = dict(
         name=name, duration_s=duration_s, sensor_ids=ids, x_m=x, fs_hz=fs_hz, modes=modes,
         viv=viv, seed=seed, level_rule=level_rule,

@@ -79,16 +79,18 @@ ACCELERATION_BLOCK = "vivride_msgs/msg/AccelerationBlock"
 IMU = "sensor_msgs/msg/Imu"
 MESSAGE_TYPES = (ACCELERATION_BLOCK, IMU)
 
-#: Default bridge: a ~1700 m suspension bridge, vertical bending modes (Hz).
-DEFAULT_SPAN_M = 1700.0
+#: Default bridge: a ~1700 m suspension bridge (1650 m span, as config/bridge.yaml), vertical
+#: bending modes (Hz).
+DEFAULT_SPAN_M = 1650.0
 DEFAULT_MODE_FREQUENCIES_HZ = (
     0.082, 0.103, 0.121, 0.178, 0.197, 0.233, 0.276, 0.328, 0.381, 0.496, 0.557,
 )
-#: Half-wave numbers of the fallback sinusoidal shapes, one per default mode. A suspension
-#: bridge's lowest vertical mode is usually antisymmetric (2 half-waves, no cable stretching),
-#: followed by the first symmetric one (1); above that the count rises by one per mode. So
-#: 0.276 Hz -> 7, 0.328 Hz -> 8, 0.381 Hz -> 9 half-waves.
-DEFAULT_HALF_WAVES = (2, 1, 3, 4, 5, 6, 7, 8, 9, 10, 11)
+#: Half-wave numbers of the fallback sinusoidal shapes, one per default mode, the same as
+#: config/bridge.yaml so that bags made with the fallback and a node using ``load_bridge()``
+#: agree. A suspension bridge's lowest vertical mode is usually antisymmetric (2 half-waves, no
+#: cable stretching), followed by the first symmetric one (1), then one more half-wave per mode
+#: (bridge.yaml skips 10 for the top two). So 0.276 Hz -> 7, 0.328 Hz -> 8, 0.381 Hz -> 9.
+DEFAULT_HALF_WAVES = (2, 1, 3, 4, 5, 6, 7, 8, 9, 11, 12)
 
 LEVELS = ("NORMAL", "SPEED_LIMIT", "CLOSURE")
 ANY_LEVEL = "ANY"
@@ -96,12 +98,26 @@ _ENVELOPES = ("smoothstep", "linear")
 
 
 class ModeLike(Protocol):
-    """Anything with a natural frequency and a mode shape normalised to max |psi| = 1."""
+    """Anything with a natural frequency and a mode shape normalised to max |psi| = 1.
+
+    The shape is read from ``shape(x_m)``, else ``psi(x_m)`` (``comfort.bridge.BridgeMode``),
+    else by calling the object: see :func:`mode_shape`.
+    """
 
     @property
     def frequency_hz(self) -> float: ...
 
-    def shape(self, x_m: np.ndarray) -> np.ndarray: ...
+
+def mode_shape(mode: ModeLike, x_m: np.ndarray) -> np.ndarray:
+    """Shape of ``mode`` at chainages ``x_m`` (m) as a float array of the same length."""
+    x = np.asarray(x_m, dtype=float)
+    for attr in ("shape", "psi"):
+        fn = getattr(mode, attr, None)
+        if callable(fn):
+            return np.asarray(fn(x), dtype=float).reshape(x.shape)
+    if callable(mode):
+        return np.asarray(mode(x), dtype=float).reshape(x.shape)
+    raise ValueError(f"mode {mode!r}: needs a shape(x_m) or psi(x_m) method")
 
 
 @dataclass(frozen=True)
@@ -670,7 +686,7 @@ def buffeting_ms2(
     for mode, zeta, wgt in zip(used, zetas, weights, strict=True):
         rms = spec.rms_ms2 * wgt / norm
         q = _shaped_noise(rng, n_samples, _resonator_response(freqs, float(mode.frequency_hz), zeta), rms)
-        out += np.outer(q, np.asarray(mode.shape(x_m), dtype=float))
+        out += np.outer(q, mode_shape(mode, x_m))
         info.append(
             {"frequency_hz": float(mode.frequency_hz), "damping_ratio": float(zeta), "rms_ms2": rms}
         )
@@ -846,7 +862,7 @@ def _viv_truth(
                     c.frequency_curve().times_s, c.frequency_curve().values, strict=True)],
                 "envelope": c.envelope,
                 "phase_rad": float(c.phase_rad),
-                "shape_at_sensors": [float(v) for v in np.asarray(c.mode.shape(x_m), float)],
+                "shape_at_sensors": [float(v) for v in mode_shape(c.mode, x_m)],
             }
         )
     return {
@@ -925,7 +941,7 @@ def synthesize(
 
     accel = np.zeros((n, x.size))
     for comp in viv:
-        accel += np.outer(viv_acceleration_ms2(comp, t_nominal), np.asarray(comp.mode.shape(x), float))
+        accel += np.outer(viv_acceleration_ms2(comp, t_nominal), mode_shape(comp.mode, x))
     buff_info: list[dict[str, Any]] = []
     if buffeting is not None:
         b, buff_info = buffeting_ms2(buffeting, modes_used, x, n, fs_hz, rng_buff)
@@ -990,7 +1006,7 @@ def inject_viv(
     accel = result.accel_ms2.copy()
     for comp in components:
         _check_range("viv frequency_hz", float(np.max(comp.frequency_curve().values)), gt=0.0, lt=result.fs_hz / 2)
-        accel += np.outer(viv_acceleration_ms2(comp, t), np.asarray(comp.mode.shape(result.x_m), float))
+        accel += np.outer(viv_acceleration_ms2(comp, t), mode_shape(comp.mode, result.x_m))
     truth = copy.deepcopy(result.truth)
     truth["viv_before_injection"] = truth.get("viv")
     truth["scenario"] = name if name is not None else f"{truth.get('scenario', 'recording')}+viv"
@@ -1061,6 +1077,6 @@ __all__ = [
     "LEVELS", "LevelRule", "ModeLike", "PiecewiseCurve", "STANDARD_GRAVITY_MS2", "Saturation",
     "SinusoidalMode", "Spikes", "SynthResult", "TrafficSpec", "VivComponent", "apply_faults",
     "buffeting_ms2", "default_bridge_modes", "expected_levels", "inject_viv", "load_bergsoysund",
-    "mode_for_frequency", "result_summary", "synthesize", "traffic_ms2", "viv_acceleration_ms2",
+    "mode_for_frequency", "mode_shape", "result_summary", "synthesize", "traffic_ms2", "viv_acceleration_ms2",
     "viv_amplitude_m", "viv_displacement_m", "viv_frequency_hz", "viv_phase_rad",
 ]
