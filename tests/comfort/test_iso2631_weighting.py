@@ -13,7 +13,7 @@ Oracles (all from outside the code under test):
   Wd at 10 Hz is entered as 202: a public transcription prints 212, which contradicts the
   table's own 1/f slope (253 at 8 Hz, 161 at 12.5 Hz) and We at 5 Hz (202, the same a-v
   transition one octave lower).
-* ISO 8041:2005 Table B.2 reference values at the reference frequency 100 rad/s, as listed by
+* ISO 8041:2005 values of the weightings at their reference frequency 100 rad/s, as listed by
   https://zetlab.com/en/shop/virtual-devices/frequency-weighting-functions (four significant
   figures): Wb 0.8126, Wc 0.5145, Wd 0.1261, We 0.06287, Wj 1.019.  No one-third-octave table of
   Wb was available, so Wb is also checked against the BS 6841:1987 formulation (gain 0.4 and an

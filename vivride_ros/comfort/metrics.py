@@ -41,7 +41,7 @@ __all__ = [
 #: the effect of the vibration and MTVV or VDV should be reported as well.
 CREST_FACTOR_LIMIT = 9.0
 
-#: The twelve axes of ISO 2631-1:1997 (Figure 1, Table 1, 8.2.2) -> (weighting, axis
+#: The twelve axes of ISO 2631-1:1997 (Figure 1 and 8.2) -> (weighting, axis
 #: multiplying factor k).  The factors of the seat rotations are in m/rad.
 AXES: dict[str, tuple[str, float]] = {
     "seat_x": ("Wd", 1.0),
@@ -60,7 +60,7 @@ AXES: dict[str, tuple[str, float]] = {
 
 _PAPER_ROTATION_FACTORS = {"seat_rx": 0.20, "seat_ry": 0.40, "seat_rz": 0.63}
 
-#: Named sets of axis factors: ``"iso"`` (ISO 2631-1:1997 8.2.3) and ``"paper"`` (the paper's
+#: Named sets of axis factors: ``"iso"`` (ISO 2631-1:1997 8.2) and ``"paper"`` (the paper's
 #: Table 2, which prints the rotational factors in the order rx 0.20, ry 0.40, rz 0.63).
 AXIS_FACTOR_SETS: dict[str, dict[str, float]] = {
     "iso": {axis: k for axis, (_, k) in AXES.items()},
@@ -116,7 +116,7 @@ def _window_samples(fs_hz: float, tau_s: float) -> int:
 
 
 def running_rms(signal: ArrayLike, fs_hz: float, tau_s: float = 1.0) -> NDArray[np.float64]:
-    """Running r.m.s. with linear integration over ``tau_s`` (ISO 2631-1:1997 eq. 3).
+    """Running r.m.s. with linear integration over ``tau_s`` (ISO 2631-1:1997 6.3.1).
 
     ``a_w(t0) = sqrt(1/tau * integral_{t0-tau}^{t0} a_w(t)^2 dt)`` evaluated at every sample
     ``t0`` for which a full window is available: returns ``len(signal) - N + 1`` values with
@@ -136,12 +136,12 @@ def running_rms(signal: ArrayLike, fs_hz: float, tau_s: float = 1.0) -> NDArray[
 
 
 def mtvv(signal_weighted: ArrayLike, fs_hz: float, tau_s: float = 1.0) -> float:
-    """Maximum transient vibration value (ISO 2631-1:1997 eq. 4): max of :func:`running_rms`."""
+    """Maximum transient vibration value (ISO 2631-1:1997 6.3.1): max of :func:`running_rms`."""
     return float(np.max(running_rms(signal_weighted, fs_hz, tau_s)))
 
 
 def vdv(signal_weighted: ArrayLike, fs_hz: float) -> float:
-    """Fourth-power vibration dose value (ISO 2631-1:1997 eq. 5), m/s^1.75.
+    """Fourth-power vibration dose value (ISO 2631-1:1997 6.3.2), m/s^1.75.
 
     ``VDV = (integral a_w(t)^4 dt)^(1/4)`` over the whole record (rectangle rule).
     """
@@ -219,7 +219,7 @@ def _axes_arrays(axes: Mapping[str, ArrayLike]) -> dict[str, NDArray[np.float64]
 
 
 def combine_axes(rms_by_axis: Mapping[str, float], *, factors: str = "iso") -> float:
-    """Root-sum-of-squares of k_i * a_wi (ISO 2631-1:1997 eq. 10 / 8.2.3) from weighted r.m.s.
+    """Root-sum-of-squares of k_i * a_wi (ISO 2631-1:1997 6.5 and 8.2) from weighted r.m.s.
 
     For callers that already have the weighted r.m.s. per axis (e.g. from a frequency-domain
     response); ``ovtv`` is this applied to time signals.
@@ -237,7 +237,7 @@ def combine_axes(rms_by_axis: Mapping[str, float], *, factors: str = "iso") -> f
 
 
 def ovtv(axes: Mapping[str, ArrayLike], fs_hz: float, *, factors: str = "iso") -> float:
-    """Overall vibration total value (ISO 2631-1:1997 8.2.3, eq. 10), m/s^2.
+    """Overall vibration total value (ISO 2631-1:1997 6.5 and 8.2), m/s^2.
 
     ``OVTV = sqrt(sum_i (k_i a_wi)^2)`` over the axes given, each weighted with its ISO weighting
     (:data:`AXES`) and scaled by its factor from :data:`AXIS_FACTOR_SETS` ``[factors]``.  Rotations
@@ -254,7 +254,7 @@ def ovtv(axes: Mapping[str, ArrayLike], fs_hz: float, *, factors: str = "iso") -
 
 
 def msdv(axes: Mapping[str, ArrayLike], fs_hz: float) -> float:
-    """Total motion sickness dose value, m/s^1.5 (ISO 2631-1:1997 Annex D, eq. D.1).
+    """Total motion sickness dose value, m/s^1.5 (ISO 2631-1:1997 Annex D).
 
     ``MSDV_i = sqrt(integral a_wf,i(t)^2 dt)`` over the whole record, with Wf on every axis given
     (axis factor 1), and the total is ``sqrt(sum_i MSDV_i^2)``.  ISO evaluates the vertical axis
@@ -270,7 +270,7 @@ def msdv(axes: Mapping[str, ArrayLike], fs_hz: float) -> float:
 
 
 def msi(axes: Mapping[str, ArrayLike], fs_hz: float, km: float = 1.0 / 3.0) -> float:
-    """Motion sickness incidence in percent, ``MSI = K_m * MSDV`` (ISO 2631-1:1997 Annex D.2).
+    """Motion sickness incidence in percent, ``MSI = K_m * MSDV`` (ISO 2631-1:1997 Annex D).
 
     ``km`` (percent per m/s^1.5) is 1/3 for a mixed population of adult men and women.
     """

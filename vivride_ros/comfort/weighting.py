@@ -1,7 +1,7 @@
 """Frequency weightings of ISO 2631-1:1997 Annex A / ISO 8041, analog and sampled.
 
-Each weighting is the product of four analog blocks (ISO 2631-1:1997, Annex A, eqs. A.1-A.4;
-ISO 8041:2005, Table B.1) in the Laplace variable ``s = j 2 pi f``:
+Each weighting is the product of four analog blocks (ISO 2631-1:1997 Annex A;
+ISO 8041:2005, parameter table of the weightings) in the Laplace variable ``s = j 2 pi f``:
 
 * band-limiting high-pass   ``H_h = s^2 / (s^2 + w1 s / Q1 + w1^2)``
 * band-limiting low-pass    ``H_l = w2^2 / (s^2 + w2 s / Q2 + w2^2)``
@@ -22,15 +22,20 @@ Time-domain filtering (``weight``) uses a causal IIR design per sampling rate:
    near ``z = 0`` and become nearly constant, which is what the analog block is in the
    representable band;
 2. the remaining, smooth mismatch between the analog response and the matched cascade (the
-   frequency compression near Nyquist and the omitted zeros at infinity) is removed by a short
-   causal FIR equaliser fitted by weighted least squares to the complex ratio
-   ``H_analog / H_matched`` (allowing an integer delay of a few samples, which a causal filter
-   needs because the matched poles lead the analog phase), with weights that make the error
-   *relative* over ``[f_low, 1.05 fs/4]``.
+   sampled pole responses deviate from the continuous ones as f approaches Nyquist, and the
+   zeros at infinity have no image) is removed by a short causal FIR equaliser (8 taps) fitted
+   by weighted least squares to the complex ratio ``H_analog / H_matched`` delayed by an integer
+   number of samples (1-4; a causal filter needs it because the matched poles lead the analog
+   phase), with weights that make the error *relative* over ``[f_low/2, 1.05 fs/4]``, plus
+   weak points from there to Nyquist that keep the gain above fs/4 below the weighting's peak.
+
+A plain bilinear transform of the four blocks is off by 8-60 % at fs/4 (frequency warping of
+the a-v transition and band-limit slopes; prewarping fixes one frequency per block only), which
+is why it is not used.
 
 The design is verified (tests) to match ``|H|`` within 1 % from 0.1 Hz (Wf) / 0.5 Hz (others) to
-``fs/4`` for every weighting at ``fs`` = 20, 50, 100, 200 and 1000 Hz, and the achieved error of
-each design is recorded in :attr:`DigitalWeighting.max_rel_error`.  ``causal=False`` instead
+``fs/4`` for every weighting at ``fs`` = 20, 33.3, 50, 100, 200, 512 and 1000 Hz (achieved:
+< 0.1 %); the error of each design is recorded in :attr:`DigitalWeighting.max_rel_error`.  ``causal=False`` instead
 applies the exact analog response in the frequency domain (FFT, zero padded), which is exact in
 magnitude and phase up to Nyquist but needs the whole record.
 """
@@ -68,7 +73,7 @@ MIN_FS_HZ = 20.0
 
 @dataclass(frozen=True)
 class WeightingParameters:
-    """Analog parameters of one weighting (ISO 8041:2005 Table B.1; ISO 2631-1:1997 Table A.2).
+    """Analog parameters of one weighting (ISO 8041:2005; ISO 2631-1:1997 Annex A).
 
     Frequencies in Hz (``math.inf`` = block absent), quality factors dimensionless, ``k`` the
     overall gain.  ``band_low_hz`` is the lowest frequency at which the sampled filter is
@@ -90,8 +95,8 @@ class WeightingParameters:
     band_low_hz: float = 0.5
 
 
-#: The parameters of every weighting, exactly as in ISO 8041:2005 Table B.1 (which repeats
-#: ISO 2631-1:1997 Table A.2 and ISO 2631-4:2001 Table A.1 with Q1 = Q2 = 1/sqrt(2) exactly).
+#: The parameters of every weighting, exactly as in the ISO 8041:2005 parameter table (which
+#: repeats ISO 2631-1:1997 Annex A and ISO 2631-4:2001 Table A.1, with Q1 = Q2 = 1/sqrt(2) exact).
 WEIGHTING_PARAMETERS: dict[str, WeightingParameters] = {
     "Wb": WeightingParameters(0.4, 100.0, 16.0, 16.0, 0.55, 2.5, 0.90, 4.0, 0.95, k=1.024),
     "Wc": WeightingParameters(0.4, 100.0, 8.0, 8.0, 0.63, _INF, 1.0, _INF, 1.0),
@@ -117,8 +122,8 @@ def _params(name: str) -> WeightingParameters:
 def _analog_sections(name: str) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
     """The analog blocks of ``name`` as (numerator, denominator) polynomials in s, descending.
 
-    ISO 2631-1:1997 eqs. A.1 (high-pass), A.2 (low-pass), A.3 (a-v transition), A.4 (upward
-    step).  The gain ``K`` is not included.
+    ISO 2631-1:1997 Annex A: high-pass, low-pass, a-v transition, upward step (in that order).
+    The gain ``K`` is not included.
     """
     p = _params(name)
     two_pi = 2.0 * math.pi
@@ -156,7 +161,7 @@ def _freq_array(freq_hz: ArrayLike) -> NDArray[np.float64]:
 def weighting_response(name: str, freq_hz: ArrayLike) -> NDArray[np.complex128]:
     """Complex analog frequency response ``H(j 2 pi f)`` of weighting ``name``.
 
-    Exact evaluation of ISO 2631-1:1997 eqs. A.1-A.4 (including the phase), times ``K``.
+    Exact evaluation of the ISO 2631-1:1997 Annex A transfer functions (including the phase), times ``K``.
     ``freq_hz`` (Hz) may be any real array (negative frequencies give the complex conjugate);
     the result has the same shape.  Dimensionless (Wb...Wk) -- for We it maps rad/s^2 to
     weighted rad/s^2.
@@ -361,7 +366,7 @@ def weight(
 
 
 def weighted_rms(signal: ArrayLike, fs_hz: float, name: str) -> float:
-    """Weighted r.m.s. acceleration ``a_w`` (ISO 2631-1:1997 eq. 1), units of ``signal``.
+    """Weighted r.m.s. acceleration ``a_w`` (ISO 2631-1:1997 6.1), units of ``signal``.
 
     ``a_w = sqrt(mean(a_w(t)^2))`` over the whole (1-D) record, filtered causally.
     """
