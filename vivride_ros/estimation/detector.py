@@ -53,6 +53,9 @@ DEFAULT_MIN_SNR_DB = 10.0
 DOMINANCE_HALF_BINS = 3
 #: Minimum number of cycles of the lowest band frequency the window must hold.
 MIN_CYCLES = 4.0
+#: Measured std of Hann 3-point interpolation over the Cramer-Rao bound (bench/bench_estimation.py:
+#: 2.0-2.6 over SNR 0-40 dB at 0.1 and 0.33 Hz, 120 s windows); scales its reported std.
+HANN3_EFFICIENCY = 2.2
 
 
 @dataclass(frozen=True)
@@ -262,7 +265,7 @@ def _estimate_from_window(
         fit = fit_tone_nls(xd, fsd, f_hat)
         if fit.converged and abs(fit.frequency_hz - f_hat) < spec.df_hz:
             f_hat, amp = float(fit.frequency_hz), fit.amplitude
-    efficiency = 1.0 if method == "nls" else 1.6
+    efficiency = 1.0 if method == "nls" else HANN3_EFFICIENCY
     amp /= float(block_mean_gain(f_hat, fs_hz, m))
     floor = noise_floor_power(power, lo, hi, [(k - 4, k + 5)])
     snr = (mags[1] ** 2) / floor if floor > 0 else math.inf

@@ -34,6 +34,7 @@ from vivride_ros.estimation.detector import (
     DEFAULT_ENVELOPE_CV_MAX,
     DEFAULT_MIN_SNR_DB,
     DOMINANCE_HALF_BINS,
+    HANN3_EFFICIENCY,
     MIN_CYCLES,
     band_bins,
     clip_spikes,
@@ -447,7 +448,10 @@ class VivTracker:
                             status = HealthStatus.WARN
                             msgs.append("signal clipped at its extremes (saturation?)")
                         if n_clip:
-                            status = max(status, HealthStatus.WARN)
+                            # isolated spikes (heavy vehicles, glitches) are normal: note them;
+                            # warn only when more than 1 % of the window is clipped
+                            if n_clip > 0.01 * len(x):
+                                status = max(status, HealthStatus.WARN)
                             msgs.append(f"{n_clip} spike(s) clipped")
                         assert buf.fs_hz is not None
                         windows.append(_Window(sid, xc, buf.fsd_hz, buf.fs_hz, buf.factor,
@@ -537,7 +541,7 @@ class VivTracker:
                 best = int(np.argmax(amp / np.maximum(sig_m, 1e-300)))
                 cv = envelope_cv(windows[best].x, windows[best].fsd, f,
                                  max(2.5 * ref.df_hz, 0.01))
-            peaks.append(_Peak(f, frequency_std_hz(snr, ref.n / ref.fs_hz, 1.6), a, a_std,
+            peaks.append(_Peak(f, frequency_std_hz(snr, ref.n / ref.fs_hz, HANN3_EFFICIENCY), a, a_std,
                                dominance, snr_db, cv, mode_index,
                                tuple(w.sid for w in windows), tuple(float(v) for v in amp)))
         accel_rms = float(np.mean([math.sqrt(max(float(s.power[band_bins(s, band)[0]:

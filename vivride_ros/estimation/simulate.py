@@ -1,0 +1,89 @@
+"""Synthetic deck accelerations with known truth, for verification tests and benchmarks.
+
+Everything is generated independently of the estimator: the truth is the parameters passed in.
+Random processes are synthesised in the frequency domain (white Gaussian noise shaped by a
+transfer function), which is exact for stationary processes and fast for day-long records.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vivride_ros.estimation.spectrum import FloatArray
+
+
+def _shaped(rng: np.random.Generator, n: int, gain: FloatArray) -> FloatArray:
+    """Real Gaussian noise whose one-sided spectrum is shaped by ``gain`` (rfft bins)."""
+    spec = (rng.standard_normal(len(gain)) + 1j * rng.standard_normal(len(gain))) * gain
+    return np.fft.irfft(spec, n)
+
+
+def sdof_random_accel(
+    rng: np.random.Generator,
+    n: int,
+    fs_hz: float,
+    frequency_hz: float,
+    damping_ratio: float,
+    disp_rms_m: float,
+) -> FloatArray:
+    """Acceleration, m/s^2, of a single mode under white-noise (buffeting) forcing.
+
+    The displacement has the SDOF transfer ``1 / (w_n^2 - w^2 + 2 i zeta w_n w)`` and rms
+    ``disp_rms_m``; acceleration = ``-w^2`` times displacement in the frequency domain. Lightly
+    damped modes (zeta ~ 0.5 %) give narrow peaks with a slowly varying, Rayleigh envelope.
+    """
+    f = np.fft.rfftfreq(n, 1.0 / fs_hz)
+    wn, w = 2 * np.pi * frequency_hz, 2 * np.pi * f
+    h = 1.0 / (wn**2 - w**2 + 2j * damping_ratio * wn * w)
+    h[0] = 0.0
+    disp = _shaped(rng, n, np.abs(h))
+    scale = disp_rms_m / np.std(disp)
+    acc_spec = -(w**2) * np.fft.rfft(disp * scale)
+    return np.fft.irfft(acc_spec, n)
+
+
+def band_noise_accel(
+    rng: np.random.Generator, n: int, fs_hz: float, band_hz: tuple[float, float], rms_ms2: float
+) -> FloatArray:
+    """Band-limited white acceleration noise (e.g. traffic-induced vibration, 1-5 Hz), m/s^2."""
+    f = np.fft.rfftfreq(n, 1.0 / fs_hz)
+    gain = ((f >= band_hz[0]) & (f <= band_hz[1])).astype(float)
+    x = _shaped(rng, n, gain)
+    return x * (rms_ms2 / np.std(x))
+
+
+def vehicle_transients(
+    rng: np.random.Generator,
+    n: int,
+    fs_hz: float,
+    rate_per_hour: float,
+    peak_ms2: float,
+    frequency_hz: float = 2.5,
+    damping_ratio: float = 0.03,
+) -> FloatArray:
+    """Heavy-vehicle passages: decaying bursts ``peak e^{-zeta w t} sin(w t)`` at random times."""
+    out = np.zeros(n)
+    duration = n / fs_hz
+    k = rng.poisson(rate_per_hour * duration / 3600.0)
+    w = 2 * np.pi * frequency_hz
+    tb = np.arange(int(min(6.0 / (damping_ratio * w), duration) * fs_hz)) / fs_hz
+    burst = np.exp(-damping_ratio * w * tb) * np.sin(w * tb)
+    for start in rng.integers(0, n, size=k):
+        m = min(len(burst), n - start)
+        out[start : start + m] += peak_ms2 * rng.uniform(0.5, 1.0) * burst[:m]
+    return out
+
+
+def viv_accel(
+    t_s: FloatArray, frequency_hz: float, amplitude_m: FloatArray, phase_rad: float = 0.0
+) -> FloatArray:
+    """Acceleration of ``u(t) = A(t) sin(w t + phase)`` with a slowly varying amplitude, m/s^2.
+
+    ``u'' = -w^2 A sin + 2 w A' cos + A'' sin``; ``A'`` is taken by finite differences and
+    ``A''`` neglected (piecewise-linear envelopes).
+    """
+    w = 2 * np.pi * frequency_hz
+    a = np.asarray(amplitude_m, dtype=float) * np.ones_like(t_s)
+    da = np.gradient(a, t_s) if len(t_s) > 1 else np.zeros_like(a)
+    ph = w * t_s + phase_rad
+    return -(w**2) * a * np.sin(ph) + 2 * w * da * np.cos(ph)
