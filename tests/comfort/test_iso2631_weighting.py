@@ -39,6 +39,7 @@ from vivride_ros.comfort import (
     WEIGHTINGS,
     design_weighting,
     weight,
+    weight_block,
     weighted_rms,
     weighting_gain,
     weighting_response,
@@ -347,3 +348,17 @@ def test_bad_frequency_or_name_in_response_raises() -> None:
         weighting_gain("Wk", [1.0, math.nan])
     with pytest.raises(ValueError, match="too low"):
         design_weighting("Wf", 5.0)
+
+
+def test_block_by_block_streaming_equals_whole_record() -> None:
+    rng = np.random.default_rng(21)
+    x = rng.standard_normal((3, 2000))
+    whole = weight(x, 50.0, "Wk")
+    state = None
+    parts = []
+    for start in range(0, 2000, 137):
+        y, state = weight_block(x[:, start : start + 137], 50.0, "Wk", state)
+        parts.append(y)
+    np.testing.assert_allclose(np.concatenate(parts, axis=-1), whole, rtol=1e-12, atol=1e-14)
+    with pytest.raises(ValueError, match="state has shape"):
+        weight_block(x[0, :10], 50.0, "Wk", state)

@@ -61,6 +61,7 @@ __all__ = [
     "weighting_gain",
     "design_weighting",
     "weight",
+    "weight_block",
     "weighted_rms",
 ]
 
@@ -363,6 +364,36 @@ def weight(
     spec = np.fft.rfft(x, n=nfft, axis=-1)
     spec *= weighting_response(name, np.fft.rfftfreq(nfft, d=1.0 / fs))
     return np.fft.irfft(spec, n=nfft, axis=-1)[..., :n]
+
+
+def weight_block(
+    signal: ArrayLike,
+    fs_hz: float,
+    name: str,
+    state: NDArray[np.float64] | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Causal weighting of one block of a continuing stream (live use), along the last axis.
+
+    Returns ``(weighted_block, state)``; pass ``state`` back with the next block.  ``state=None``
+    starts from rest, so feeding a record block by block gives exactly ``weight(record, ...)``.
+    The state has shape ``(n_sections, *leading_shape, 2)`` (``scipy.signal.sosfilt`` ``zi``).
+    """
+    _params(name)
+    fs = _check_fs(fs_hz)
+    x = as_signal(signal)
+    sos = np.array(design_weighting(name, fs).sos)
+    zi_shape = (sos.shape[0], *x.shape[:-1], 2)
+    if state is None:
+        zi = np.zeros(zi_shape)
+    else:
+        zi = np.asarray(state, dtype=float)
+        if zi.shape != zi_shape:
+            raise ValueError(
+                f"state has shape {zi.shape}, expected {zi_shape} for {name} at {fs:g} Hz "
+                "(was it produced by the same weighting, sampling rate and channel layout?)"
+            )
+    y, zf = sps.sosfilt(sos, x, axis=-1, zi=zi)
+    return y, zf
 
 
 def weighted_rms(signal: ArrayLike, fs_hz: float, name: str) -> float:
