@@ -1,0 +1,213 @@
+"""Fast decoders for the two input types, straight from CDR bytes (no rclpy, no per-field objects).
+
+rclpy's ``deserialize_message`` builds a full Python message (≈ 30-40 k msg/s); replay needs only a
+few fields, so these read them with :mod:`struct` and :mod:`numpy` from the serialized bytes
+(encapsulation header included, XCDR1 little- or big-endian as rclpy/Fast DDS write):
+
+* :func:`decode_acceleration_block` — ``vivride_msgs/msg/AccelerationBlock``.
+* :func:`decode_imu` — one ``sensor_msgs/msg/Imu``: frame id, stamp, linear acceleration.
+* :func:`decode_imu_batch` — many Imu messages at once, vectorised.
+
+Malformed bytes raise :class:`CdrError` (a :class:`ValueError`) saying what is wrong and where.
+CDR alignment is relative to the byte after the 4-byte encapsulation header.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = [
+    "CdrError",
+    "AccelerationBlockFields",
+    "ImuFields",
+    "ImuBatch",
+    "decode_acceleration_block",
+    "decode_imu",
+    "decode_imu_batch",
+]
+
+_LE = struct.Struct("<iII")  # stamp.sec, stamp.nanosec, frame_id length
+_BE = struct.Struct(">iII")
+#: Imu after its header: orientation (4), orientation_covariance (9), angular_velocity (3),
+#: its covariance (9), linear_acceleration (3), its covariance (9) — 37 float64.
+_IMU_TAIL = 37 * 8
+_IMU_ACCEL_FROM_END = (3 + 9) * 8
+
+
+class CdrError(ValueError):
+    """Serialized bytes that do not hold the expected message."""
+
+
+class AccelerationBlockFields(NamedTuple):
+    """The fields of one AccelerationBlock; ``samples`` is ``(n_samples, n_axes)``, read-only."""
+
+    frame_id: str
+    stamp_ns: int
+    sample_rate_hz: float
+    sequence: int
+    axis_names: tuple[str, ...]
+    samples: np.ndarray
+
+
+class ImuFields(NamedTuple):
+    """What replay needs of one sensor_msgs/Imu (acceleration in m/s², gravity included)."""
+
+    frame_id: str
+    stamp_ns: int
+    ax: float
+    ay: float
+    az: float
+
+
+class ImuBatch(NamedTuple):
+    """Many Imu messages: ``frame_ids[i]``, ``stamp_ns[i]`` (int64), ``accel[i] = (ax, ay, az)``."""
+
+    frame_ids: list[str]
+    stamp_ns: np.ndarray
+    accel: np.ndarray
+
+
+def _endian(data: bytes | memoryview) -> str:
+    if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
+        head = bytes(data[:4]).hex() or "nothing"
+        raise CdrError(f"not XCDR1 data (encapsulation header {head}, expected 0001 or 0000)")
+    return "<" if data[1] == 1 else ">"
+
+
+def _string(data: bytes, pos: int, end: str, what: str) -> tuple[str, int]:
+    """A CDR string at relative offset ``pos`` (already aligned): (text, next offset)."""
+    base = 4 + pos
+    if base + 4 > len(data):
+        raise CdrError(f"{what}: data ends at byte {len(data)} before the string length")
+    (n,) = struct.unpack_from(end + "I", data, base)
+    if n == 0 or base + 4 + n > len(data):
+        raise CdrError(f"{what}: string of length {n} at byte {base} overruns {len(data)} bytes")
+    if data[base + 3 + n] != 0:
+        raise CdrError(f"{what}: string at byte {base} is not NUL-terminated")
+    try:
+        text = bytes(data[base + 4: base + 3 + n]).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise CdrError(f"{what}: string at byte {base} is not UTF-8 ({exc.reason})") from None
+    return text, pos + 4 + n
+
+
+def _align(pos: int, n: int) -> int:
+    return (pos + n - 1) & -n
+
+
+def decode_acceleration_block(data: bytes) -> AccelerationBlockFields:
+    """Decode a serialized ``vivride_msgs/msg/AccelerationBlock``.
+
+    ``samples`` is a zero-copy, read-only view of ``data`` shaped ``(n_samples, len(axis_names))``;
+    a sample count that is not a multiple of the axis count raises :class:`CdrError`.
+    """
+    end = _endian(data)
+    size = len(data) - 4
+    if size < 12:
+        raise CdrError(f"AccelerationBlock: {len(data)} bytes is too short for a header")
+    sec, nsec, _ = (_LE if end == "<" else _BE).unpack_from(data, 4)
+    frame_id, pos = _string(data, 8, end, "AccelerationBlock header.frame_id")
+    pos = _align(pos, 8)
+    if pos + 16 > size:
+        raise CdrError(f"AccelerationBlock: data ends at byte {len(data)} inside sample_rate_hz")
+    rate, sequence, n_axes = struct.unpack_from(end + "dII", data, 4 + pos)
+    pos += 16
+    if n_axes > size:
+        raise CdrError(f"AccelerationBlock: axis_names count {n_axes} exceeds the data")
+    axes = []
+    for i in range(n_axes):
+        name, pos = _string(data, _align(pos, 4), end, f"AccelerationBlock axis_names[{i}]")
+        axes.append(name)
+    pos = _align(pos, 4)
+    if pos + 4 > size:
+        raise CdrError(f"AccelerationBlock: data ends at byte {len(data)} before samples")
+    (n,) = struct.unpack_from(end + "I", data, 4 + pos)
+    pos = _align(pos + 4, 8) if n else pos + 4
+    if pos + 8 * n > size:
+        raise CdrError(
+            f"AccelerationBlock: {n} samples at byte {4 + pos} overrun {len(data)} bytes"
+        )
+    samples = np.frombuffer(data, dtype=end + "f8", count=n, offset=4 + pos)
+    if n_axes == 0:
+        if n:
+            raise CdrError(f"AccelerationBlock: {n} samples but no axis_names")
+        shaped = samples.reshape(0, 0)
+    elif n % n_axes:
+        raise CdrError(
+            f"AccelerationBlock: {n} samples is not a multiple of {n_axes} axes {axes}"
+        )
+    else:
+        shaped = samples.reshape(n // n_axes, n_axes)
+    return AccelerationBlockFields(frame_id, sec * 1_000_000_000 + nsec, rate, sequence,
+                                   tuple(axes), shaped)
+
+
+def decode_imu(data: bytes) -> ImuFields:
+    """Decode frame id, stamp and linear acceleration of a serialized ``sensor_msgs/msg/Imu``."""
+    end = _endian(data)
+    if len(data) < 16 + _IMU_TAIL:
+        raise CdrError(f"Imu: {len(data)} bytes is too short for an Imu message")
+    sec, nsec, n = (_LE if end == "<" else _BE).unpack_from(data, 4)
+    expected = 4 + _align(12 + n, 8) + _IMU_TAIL
+    if n == 0 or len(data) != expected:
+        raise CdrError(f"Imu: {len(data)} bytes, expected {expected} for a frame_id of {n} bytes")
+    frame_id, _ = _string(data, 8, end, "Imu header.frame_id")
+    ax, ay, az = struct.unpack_from(end + "3d", data, len(data) - _IMU_ACCEL_FROM_END)
+    return ImuFields(frame_id, sec * 1_000_000_000 + nsec, ax, ay, az)
+
+
+def decode_imu_batch(datas: Sequence[bytes]) -> ImuBatch:
+    """Decode many serialized Imu messages at once (vectorised; frame ids decoded once each).
+
+    Raises :class:`CdrError` naming the index of the first malformed message.
+    """
+    count = len(datas)
+    if count == 0:
+        return ImuBatch([], np.zeros(0, np.int64), np.zeros((0, 3)))
+    lens = np.fromiter(map(len, datas), dtype=np.int64, count=count)
+    short = np.flatnonzero(lens < 16 + _IMU_TAIL)
+    if short.size:
+        i = int(short[0])
+        raise CdrError(f"Imu message {i}: {lens[i]} bytes is too short for an Imu message")
+    buf = np.frombuffer(b"".join(datas), dtype=np.uint8)
+    starts = np.zeros(count, dtype=np.int64)
+    np.cumsum(lens[:-1], out=starts[1:])
+    head_ok = (buf[starts] == 0) & (buf[starts + 1] == 1)
+    if not head_ok.all():
+        i = int(np.flatnonzero(~head_ok)[0])
+        try:
+            return _imu_batch_slow(datas)
+        except CdrError as exc:
+            raise CdrError(f"Imu message {i}: {exc}") from None
+    fixed = buf[starts[:, None] + np.arange(4, 16)].copy().view("<u4")  # sec, nsec, strlen
+    strlen = fixed[:, 2].astype(np.int64)
+    expected = 4 + ((12 + strlen + 7) & -8) + _IMU_TAIL
+    bad = np.flatnonzero((expected != lens) | (strlen == 0))
+    if bad.size:
+        i = int(bad[0])
+        raise CdrError(
+            f"Imu message {i}: {lens[i]} bytes, expected {expected[i]} for a frame_id of "
+            f"{strlen[i]} bytes"
+        )
+    stamps = fixed[:, 0].view("<i4").astype(np.int64) * 1_000_000_000 + fixed[:, 1]
+    accel = buf[(starts + lens - _IMU_ACCEL_FROM_END)[:, None] + np.arange(24)].copy()
+    accel = accel.view("<f8").reshape(count, 3)
+    names: dict[bytes, str] = {}
+    frame_ids = []
+    for data, n in zip(datas, strlen.tolist()):
+        key = data[12: 11 + n]
+        name = names.get(key)
+        if name is None:
+            name = names[key] = _string(data, 8, "<", "Imu header.frame_id")[0]
+        frame_ids.append(name)
+    return ImuBatch(frame_ids, stamps, accel)
+
+
+def _imu_batch_slow(datas: Sequence[bytes]) -> ImuBatch:
+    rows = [decode_imu(d) for d in datas]
+    return ImuBatch([r.frame_id for r in rows], np.array([r.stamp_ns for r in rows], np.int64),
+                    np.array([(r.ax, r.ay, r.az) for r in rows], dtype=np.float64).reshape(-1, 3))

@@ -1,0 +1,617 @@
+"""Reading and writing ROS 2 recordings in MCAP, the way rosbag2 and Foxglove do.
+
+Reading (:func:`list_channels`, :func:`read_messages`) works on finished files through their summary
+(chunk indexes, in log-time order) and, when a file was never finished or is cut or damaged,
+sequentially from the start, yielding every complete message before the fault and saying where
+it was in a :class:`ReadReport`. Messages come as raw CDR (:class:`BagMessage`); decode them with
+:func:`deserialize` (rclpy, any type) or the fast decoders re-exported from
+:mod:`vivride_ros.bag.cdr_fast` (AccelerationBlock, Imu).
+
+Writing (:class:`BagWriter`) produces what ``ros2 bag record -s mcap`` produces: profile ``ros2``,
+``ros2msg`` schemas with every dependency, CDR messages, channel metadata
+``offered_qos_profiles`` and ``topic_type_hash``, a ``rosbag2`` metadata record, zstd chunks of
+1 MiB, and the summary that makes the file seekable.
+"""
+
+from __future__ import annotations
+
+import mmap
+import os
+import time
+import warnings
+from collections.abc import Collection, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+from mcap.writer import CompressionType, Writer
+
+from . import mcap_scan as ms
+from .cdr_fast import (  # noqa: F401  (re-exported: the replay's fast path)
+    AccelerationBlockFields,
+    CdrError,
+    ImuBatch,
+    ImuFields,
+    decode_acceleration_block,
+    decode_imu,
+    decode_imu_batch,
+)
+from .msgdefs import (  # noqa: F401  (re-exported)
+    UnknownTypeError,
+    message_class,
+    normalize_type_name,
+    schema_text,
+    type_hash,
+)
+from .qos import StoredQos, dump_profiles
+
+__all__ = [
+    "ChannelInfo",
+    "BagMessage",
+    "ReadReport",
+    "BagReadError",
+    "BagReadWarning",
+    "list_channels",
+    "read_messages",
+    "normalize_type_name",
+    "message_class",
+    "deserialize",
+    "serialize",
+    "schema_text",
+    "type_hash",
+    "BagWriter",
+    "ACCELERATION_BLOCK",
+    "IMU",
+    "decode_acceleration_block",
+    "decode_imu",
+    "decode_imu_batch",
+    "CdrError",
+]
+
+ACCELERATION_BLOCK = "vivride_msgs/msg/AccelerationBlock"
+IMU = "sensor_msgs/msg/Imu"
+LIBRARY = "vivride (mcap-python)"
+#: Schema encodings whose messages are CDR as rclpy reads them.
+_CDR_SCHEMAS = frozenset({"ros2msg", "ros2idl"})
+
+
+@dataclass(frozen=True)
+class ChannelInfo:
+    """One channel (topic) of a recording.
+
+    ``message_count`` is the summary's count (None when a finished file has no statistics; the
+    number of messages recovered when the file had to be scanned). ``qos`` is the
+    ``offered_qos_profiles`` metadata text ("" when absent); ``supported`` is False with the
+    reason in ``why`` for channels :func:`read_messages` skips.
+    """
+
+    topic: str
+    type_name: str
+    encoding: str
+    message_count: int | None
+    schema_encoding: str = ""
+    qos: str = ""
+    type_hash: str = ""
+    supported: bool = True
+    why: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class BagMessage:
+    """One recorded message: raw CDR ``data`` (encapsulation header included) and its times."""
+
+    topic: str
+    type_name: str
+    log_time_ns: int
+    publish_time_ns: int
+    data: bytes
+
+
+@dataclass
+class ReadReport:
+    """What a read found: messages yielded, whether the file was cut short, and the first fault.
+
+    ``truncated``: the file ends early (never finished, or cut); ``error`` names the file, the
+    byte offset of the fault and how many messages were recovered; ``skipped_channels`` maps
+    topic → why its messages were not read (e.g. not CDR).
+    """
+
+    messages: int = 0
+    truncated: bool = False
+    error: str | None = None
+    skipped_channels: dict[str, str] = field(default_factory=dict)
+
+
+class BagReadError(Exception):
+    """The file cannot be read at all (missing, not MCAP, empty...); the message says why."""
+
+
+class BagReadWarning(UserWarning):
+    """A read recovered only part of a file and no :class:`ReadReport` was passed to say so."""
+
+
+# --------------------------------------------------------------------------------------------
+# Reading
+
+
+class _Source:
+    """An opened recording: the memory map, its summary (if finished) and channel table."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        self.name = str(path)
+        if self.path.is_dir():
+            self.path = _single_mcap_in(self.path)
+            self.name = str(self.path)
+        try:
+            fh = open(self.path, "rb")
+        except FileNotFoundError:
+            raise BagReadError(f"{self.name}: no such file") from None
+        except OSError as exc:
+            raise BagReadError(f"{self.name}: cannot open ({exc.strerror})") from None
+        with fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size == 0:
+                raise BagReadError(f"{self.name}: empty file, not an MCAP recording")
+            self.buf: Any = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+        if size < len(ms.MAGIC) or self.buf[: len(ms.MAGIC)] != ms.MAGIC:
+            self.buf.close()
+            raise BagReadError(
+                f"{self.name}: not an MCAP file (it does not start with the MCAP magic bytes)"
+            )
+        self.size = size
+        self.summary = ms.read_summary(self.buf)
+
+    def close(self) -> None:
+        self.buf.close()
+
+
+def _single_mcap_in(directory: Path) -> Path:
+    files = sorted(directory.glob("*.mcap"))
+    if len(files) == 1:
+        return files[0]
+    if not files:
+        raise BagReadError(f"{directory}: a directory without any .mcap file")
+    raise BagReadError(
+        f"{directory}: a split recording of {len(files)} .mcap files; name one of them"
+    )
+
+
+def _channel_support(ch: ms.ChannelRec, tables: ms.Tables) -> str:
+    """'' when messages of ``ch`` can be read as ROS 2 CDR, else why not."""
+    if ch.message_encoding != "cdr":
+        return f"message encoding {ch.message_encoding!r} is not CDR"
+    schema = tables.schemas.get(ch.schema_id)
+    if schema is None:
+        return "channel has no schema (type unknown)"
+    if schema.encoding not in _CDR_SCHEMAS:
+        return f"unknown schema encoding {schema.encoding!r} (expected ros2msg or ros2idl)"
+    return ""
+
+
+def _type_of(ch: ms.ChannelRec, tables: ms.Tables) -> str:
+    schema = tables.schemas.get(ch.schema_id)
+    return normalize_type_name(schema.name) if schema is not None else ""
+
+
+def _info(ch: ms.ChannelRec, tables: ms.Tables, count: int | None) -> ChannelInfo:
+    schema = tables.schemas.get(ch.schema_id)
+    why = _channel_support(ch, tables)
+    return ChannelInfo(
+        topic=ch.topic,
+        type_name=_type_of(ch, tables),
+        encoding=ch.message_encoding,
+        message_count=count,
+        schema_encoding=schema.encoding if schema is not None else "",
+        qos=ch.metadata.get("offered_qos_profiles", ""),
+        type_hash=ch.metadata.get("topic_type_hash", ""),
+        supported=not why,
+        why=why,
+    )
+
+
+def list_channels(path: str | os.PathLike[str], report: ReadReport | None = None,
+                  ) -> list[ChannelInfo]:
+    """The channels of a recording, in channel-id order (service-event channels included).
+
+    A finished file answers from its summary; an unfinished one is scanned (``report`` then says
+    whether it was cut). Raises :class:`BagReadError` when the file is not readable MCAP at all.
+    """
+    src = _Source(path)
+    try:
+        if src.summary is not None:
+            tables, counts = src.summary.tables, src.summary.counts
+            return [_info(ch, tables, None if counts is None else counts.get(cid, 0))
+                    for cid, ch in sorted(tables.channels.items())]
+        tables = ms.Tables()
+        state = ms.ScanState()
+        counts = {}
+        for group in ms.scan(src.buf, tables, state, None):
+            for m in group:
+                counts[m[2]] = counts.get(m[2], 0) + 1
+        _finish_report(src, state, report, state.messages)
+        return [_info(ch, tables, counts.get(cid, 0)) for cid, ch in sorted(tables.channels.items())]
+    finally:
+        src.close()
+
+
+def _finish_report(src: _Source, state: ms.ScanState, report: ReadReport | None,
+                   recovered: int) -> None:
+    fault = state.fault
+    if fault is None:
+        return
+    if fault.truncated:
+        msg = (f"{src.name}: truncated after {recovered} messages at byte {fault.offset} of "
+               f"{src.size} (no summary: {fault.reason}); recovered {recovered} messages")
+    else:
+        msg = (f"{src.name}: damaged at byte {fault.offset} ({fault.reason}); recovered "
+               f"{recovered} messages before it")
+    if report is not None:
+        report.truncated = report.truncated or fault.truncated
+        report.error = report.error or msg
+    else:
+        warnings.warn(msg, BagReadWarning, stacklevel=3)
+
+
+def _in_log_time_order(groups: Iterable[tuple[int, list[ms.RawMessage]]]
+                       ) -> Iterator[ms.RawMessage]:
+    """Merge groups (start time, messages in file order) into one log-time ordered stream.
+
+    Groups must come sorted by start time; each is sorted stably. Messages of earlier groups are
+    released as soon as no later group can precede them, so memory holds only overlapping groups
+    (normally one chunk).
+    """
+    import bisect
+    import heapq
+
+    def key(m: ms.RawMessage) -> int:
+        return m[0]
+
+    pending: list[ms.RawMessage] = []
+    for start, msgs in groups:
+        msgs.sort(key=key)
+        if pending:
+            if pending[-1][0] <= start:
+                yield from pending
+                pending = msgs
+                continue
+            i = bisect.bisect_right(pending, start, key=key)
+            yield from pending[:i]
+            pending = list(heapq.merge(pending[i:], msgs, key=key))
+        else:
+            pending = msgs
+    yield from pending
+
+
+def read_messages(path: str | os.PathLike[str], topics: Collection[str] | None = None,
+                  report: ReadReport | None = None) -> Iterator[BagMessage]:
+    """Yield the messages of a recording in log-time order, optionally only of ``topics``.
+
+    Channels that are not ROS 2 CDR are skipped and named in ``report.skipped_channels``. A file
+    without summary (never finished, cut, damaged) is read from the start: every complete
+    message before the fault is yielded, then ``report.truncated``/``report.error`` say where it
+    ended. After the first message nothing is raised; a :class:`BagReadError` comes only before,
+    when the file is not MCAP at all. Without ``report`` a fault is a :class:`BagReadWarning`.
+    """
+    src = _Source(path)
+    wanted_topics = None if topics is None else set(topics)
+    return _read(src, wanted_topics, report)
+
+
+def _read(src: _Source, topics: set[str] | None, report: ReadReport | None,
+          ) -> Iterator[BagMessage]:
+    rep = report if report is not None else ReadReport()
+    tables = src.summary.tables if src.summary is not None else ms.Tables()
+    resolved: dict[int, tuple[str, str] | None] = {}
+
+    def resolve(cid: int) -> tuple[str, str] | None:
+        ch = tables.channels.get(cid)
+        if ch is None:
+            return None
+        if topics is not None and ch.topic not in topics:
+            out = None
+        elif why := _channel_support(ch, tables):
+            rep.skipped_channels[ch.topic] = why
+            out = None
+        else:
+            out = (ch.topic, _type_of(ch, tables))
+        resolved[cid] = out
+        return out
+
+    def wanted(cid: int) -> bool:
+        if cid in resolved:
+            return resolved[cid] is not None
+        ch = tables.channels.get(cid)
+        if ch is None:
+            return True  # channel record not seen yet (corrupt file): decide when it appears
+        return resolve(cid) is not None
+
+    try:
+        scanned: ms.ScanState | None = None
+        if src.summary is not None and src.summary.chunk_indexes:
+            groups = _indexed_groups(src, tables, wanted, rep, report is None)
+        else:
+            scanned = ms.ScanState()
+            groups = _scan_groups(ms.scan(src.buf, tables, scanned, wanted))
+        make = BagMessage
+        count = 0
+        for log_time, pub_time, cid, data in _in_log_time_order(groups):
+            names = resolved[cid] if cid in resolved else resolve(cid)
+            if names is None:
+                continue
+            count += 1
+            rep.messages += 1
+            yield make(names[0], names[1], log_time, pub_time, data)
+        if scanned is not None:
+            _finish_report(src, scanned, report, count)
+    finally:
+        src.close()
+
+
+def _scan_groups(groups: Iterator[list[ms.RawMessage]]
+                 ) -> Iterator[tuple[int, list[ms.RawMessage]]]:
+    for g in groups:
+        yield min(m[0] for m in g), g
+
+
+def _indexed_groups(src: _Source, tables: ms.Tables, wanted: Any, rep: ReadReport,
+                    warn: bool) -> Iterator[tuple[int, list[ms.RawMessage]]]:
+    """The chunks of a finished file in start-time order, skipping those without wanted topics."""
+    assert src.summary is not None
+    indexes = sorted(src.summary.chunk_indexes, key=lambda c: (c.start_time, c.offset))
+    for ci in indexes:
+        if ci.channel_ids and not any(wanted(cid) for cid in ci.channel_ids):
+            continue
+        head = ci.offset
+        end = head + ci.length
+        bad = None
+        if end > src.size or head + 9 > src.size or src.buf[head] != ms.OP_CHUNK:
+            bad = "chunk index points outside the file or not at a chunk"
+            msgs: list[ms.RawMessage] = []
+        else:
+            msgs, bad = ms.read_chunk(src.buf, head + 9, end, tables, wanted)
+        if bad:
+            msg = (f"{src.name}: chunk at byte {head} is damaged ({bad}); kept "
+                   f"{len(msgs)} of its messages and read on")
+            rep.error = rep.error or msg
+            if warn:
+                warnings.warn(msg, BagReadWarning, stacklevel=4)
+        if msgs:
+            yield ci.start_time, msgs
+
+
+def deserialize(msg: BagMessage) -> object:
+    """The rclpy message object of ``msg`` (needs the type's Python package installed)."""
+    from rclpy.serialization import deserialize_message
+
+    return deserialize_message(msg.data, message_class(msg.type_name))
+
+
+def serialize(obj: object) -> bytes:
+    """CDR bytes (encapsulation header included) of an rclpy message object."""
+    from rclpy.serialization import serialize_message
+
+    return serialize_message(obj)
+
+
+def type_name_of(obj: object) -> str:
+    """``pkg/msg/Type`` of an rclpy message object or class."""
+    cls = obj if isinstance(obj, type) else type(obj)
+    parts = cls.__module__.split(".")
+    if len(parts) < 2:
+        raise TypeError(f"{cls!r} is not a rosidl-generated ROS 2 message class")
+    return f"{parts[0]}/{parts[1]}/{cls.__name__}"
+
+
+# --------------------------------------------------------------------------------------------
+# Writing
+
+
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE, "": CompressionType.NONE}
+
+#: The profile written when the caller does not know what the publisher offered.
+DEFAULT_OFFER = StoredQos(history=1, depth=100)
+
+
+@dataclass
+class _Topic:
+    channel_id: int
+    type_name: str
+    qos: str
+    hash: str
+    count: int = 0
+    sequence: int = 0
+
+
+class BagWriter:
+    """Write a rosbag2-compatible MCAP file (use as a context manager, or call :meth:`close`).
+
+    ``compression``: "zstd" (default), "lz4" or "none"; ``chunk_size`` in bytes (1 MiB). The file
+    is created at once (parent directories must exist; an existing file is replaced).
+    :meth:`close` — also run when the ``with`` block exits through an exception — writes the
+    summary, so a recording interrupted by an error still opens everywhere.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, compression: str = "zstd",
+                 chunk_size: int = 1024 * 1024) -> None:
+        if compression not in _COMPRESSION:
+            raise ValueError(
+                f"compression {compression!r}: expected one of zstd, lz4, none"
+            )
+        if chunk_size <= 0:
+            raise ValueError(f"chunk_size must be positive, got {chunk_size}")
+        self.path = Path(path)
+        self._compression = "" if compression in ("none", "") else compression
+        self._file = open(self.path, "wb")
+        self._writer = Writer(self._file, chunk_size=chunk_size,
+                              compression=_COMPRESSION[compression])
+        self._writer.start(profile="ros2", library=LIBRARY)
+        self._topics: dict[str, _Topic] = {}
+        self._schemas: dict[str, int] = {}
+        self._first = None  # type: int | None
+        self._last = None  # type: int | None
+        self._closed = False
+
+    # -- topics
+
+    def add_topic(self, topic: str, type_name: str, qos: str | Sequence[StoredQos] | None = None,
+                  ) -> None:
+        """Declare ``topic`` of ``type_name``; ``qos``: offered_qos_profiles text or profiles.
+
+        Adding a topic again with the same type is a no-op; with another type, a ValueError.
+        Raises :class:`UnknownTypeError` when the type's definition is not installed.
+        """
+        self._check_open()
+        if not topic or not isinstance(topic, str):
+            raise ValueError(f"topic must be a non-empty string, got {topic!r}")
+        type_name = normalize_type_name(type_name)
+        if topic in self._topics:
+            if self._topics[topic].type_name != type_name:
+                raise ValueError(
+                    f"topic {topic} already added as {self._topics[topic].type_name}, "
+                    f"not {type_name}"
+                )
+            return
+        if qos is None:
+            qos_text = dump_profiles([DEFAULT_OFFER])
+        elif isinstance(qos, str):
+            qos_text = qos
+        else:
+            qos_text = dump_profiles(list(qos))
+        schema_id = self._schemas.get(type_name)
+        if schema_id is None:
+            text = schema_text(type_name)
+            schema_id = self._writer.register_schema(type_name, "ros2msg", text.encode("utf-8"))
+            self._schemas[type_name] = schema_id
+        digest = type_hash(type_name)
+        cid = self._writer.register_channel(
+            topic, "cdr", schema_id,
+            {"offered_qos_profiles": qos_text, "topic_type_hash": digest},
+        )
+        self._topics[topic] = _Topic(cid, type_name, qos_text, digest)
+
+    @property
+    def topics(self) -> dict[str, str]:
+        """topic → type name of every topic added."""
+        return {t: v.type_name for t, v in self._topics.items()}
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """topic → messages written so far."""
+        return {t: v.count for t, v in self._topics.items()}
+
+    # -- messages
+
+    def write(self, topic: str, data: bytes, log_time_ns: int,
+              publish_time_ns: int | None = None) -> None:
+        """Write one serialized message (CDR with its encapsulation header) of an added topic."""
+        self._check_open()
+        entry = self._topics.get(topic)
+        if entry is None:
+            raise ValueError(f"topic {topic} was not added (call add_topic first)")
+        if len(data) < 4 or data[0] != 0:
+            raise ValueError(
+                f"topic {topic}: {len(data)} bytes are not CDR (no encapsulation header)"
+            )
+        if log_time_ns < 0:
+            raise ValueError(f"topic {topic}: negative log time {log_time_ns}")
+        pub = log_time_ns if publish_time_ns is None else publish_time_ns
+        self._writer.add_message(entry.channel_id, log_time_ns, bytes(data), pub,
+                                 sequence=entry.sequence)
+        entry.sequence = (entry.sequence + 1) & 0xFFFFFFFF
+        entry.count += 1
+        if self._first is None or log_time_ns < self._first:
+            self._first = log_time_ns
+        if self._last is None or log_time_ns > self._last:
+            self._last = log_time_ns
+
+    def write_message(self, topic: str, msg: object, log_time_ns: int,
+                      publish_time_ns: int | None = None) -> None:
+        """Serialize an rclpy message and write it; adds ``topic`` on first use."""
+        if topic not in self._topics:
+            self.add_topic(topic, type_name_of(msg))
+        elif self._topics[topic].type_name != type_name_of(msg):
+            raise ValueError(
+                f"topic {topic} holds {self._topics[topic].type_name}, not {type_name_of(msg)}"
+            )
+        self.write(topic, serialize(msg), log_time_ns, publish_time_ns)
+
+    # -- finishing
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise ValueError(f"{self.path}: the writer is closed")
+
+    def _rosbag2_metadata(self) -> str:
+        start = self._first if self._first is not None else 0
+        duration = (self._last - self._first) if self._first is not None else 0
+        total = sum(t.count for t in self._topics.values())
+        meta = {
+            "version": 8,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": duration},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": total,
+            "topics_with_message_count": [
+                {
+                    "topic_metadata": {
+                        "name": name,
+                        "type": t.type_name,
+                        "serialization_format": "cdr",
+                        "offered_qos_profiles": t.qos,
+                        "type_description_hash": t.hash,
+                    },
+                    "message_count": t.count,
+                }
+                for name, t in sorted(self._topics.items())
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [self.path.name],
+            "files": [{
+                "path": self.path.name,
+                "starting_time": {"nanoseconds_since_epoch": start},
+                "duration": {"nanoseconds": duration},
+                "message_count": total,
+            }],
+            "custom_data": None,
+            "ros_distro": os.environ.get("ROS_DISTRO", "jazzy"),
+        }
+        return yaml.safe_dump(meta, sort_keys=False, default_flow_style=False, width=10**9)
+
+    def close(self) -> None:
+        """Finish the file (rosbag2 metadata, summary, footer) and close it; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._writer.add_metadata("rosbag2", {"serialized_metadata": self._rosbag2_metadata()})
+            self._writer.finish()
+            self._file.flush()
+            os.fsync(self._file.fileno())
+        finally:
+            self._file.close()
+
+    def flush(self) -> None:
+        """Push written bytes to the OS (the open chunk stays in memory until it is full)."""
+        self._file.flush()
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # a forgotten close still finishes the file
+        try:
+            if not getattr(self, "_closed", True):
+                self.close()
+        except Exception:
+            pass
+
+
+def now_ns() -> int:
+    """Wall-clock time, ns since the epoch (the log time of live recordings)."""
+    return time.time_ns()
