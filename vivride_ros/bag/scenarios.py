@@ -1,4 +1,4 @@
-"""Named scenarios for ``vivride synth`` (each returns a :class:`~vivride_ros.bag.synth.SynthResult`).
+"""Named scenarios for ``vivride synth``, each a :class:`~vivride_ros.bag.synth.SynthResult`.
 
 All run on the default ~1700 m suspension bridge, 1650 m span
 (:func:`~vivride_ros.bag.synth.default_bridge_modes`, or pass ``modes=`` e.g.
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -29,15 +30,29 @@ from vivride_ros.bag.synth import (
     ACCELERATION_BLOCK,
     DEFAULT_SPAN_M,
     IMU,
+    BuffetingSpec,
+    DeadSensor,
     Dropout,
+    Fault,
     LevelRule,
     ModeLike,
+    Saturation,
     Spikes,
     SynthResult,
+    TrafficSpec,
     VivComponent,
     default_bridge_modes,
     mode_for_frequency,
     synthesize,
+)
+from vivride_ros.config import (
+    ConfigError,
+    check_unknown_keys,
+    get_list,
+    get_number,
+    get_str,
+    load_yaml,
+    require_mapping,
 )
 
 #: Sensor chainages as fractions of the span. Not the quarter points: with the default shapes
@@ -58,7 +73,12 @@ def default_sensors(span_m: float = DEFAULT_SPAN_M) -> tuple[list[str], np.ndarr
 
 
 def lockin_envelope(
-    peak_amplitude_m: float, quiet_s: float, grow_s: float, hold_s: float, decay_s: float, t0_s: float = 0.0
+    peak_amplitude_m: float,
+    quiet_s: float,
+    grow_s: float,
+    hold_s: float,
+    decay_s: float,
+    t0_s: float = 0.0,
 ) -> list[tuple[float, float]]:
     """Breakpoints of a quiet / grow / hold / decay / quiet envelope starting at ``t0_s``."""
     t1 = t0_s + quiet_s
@@ -272,3 +292,219 @@ def make_scenario(name: str, **overrides: Any) -> SynthResult:
             f"allowed: {', '.join(allowed)}"
         )
     return fn(**overrides)
+
+
+# --------------------------------------------------------------------------------------------
+# data-driven scenarios (YAML), for ``vivride synth --config FILE``
+
+_TOP_KEYS = (
+    "scenario", "parameters", "name", "duration_s", "fs_hz", "seed", "span_m", "sensors", "viv",
+    "buffeting", "traffic", "noise_rms_ms2", "offsets_ms2", "include_gravity", "message_type",
+    "faults", "jitter_rms_s", "truth_step_s",
+)
+_MESSAGE_ALIASES = {"AccelerationBlock": ACCELERATION_BLOCK, "Imu": IMU,
+                    ACCELERATION_BLOCK: ACCELERATION_BLOCK, IMU: IMU}
+
+
+def _pairs(data: Mapping[str, Any], key: str, ctx: str) -> list[tuple[float, float]]:
+    out = []
+    for i, item in enumerate(get_list(data, key, ctx)):
+        if not (isinstance(item, list) and len(item) == 2):
+            raise ConfigError(f"{ctx}.{key}[{i}]: must be a [t_s, value] pair, got {item!r}")
+        pair = {"t_s": item[0], "value": item[1]}
+        out.append((get_number(pair, "t_s", f"{ctx}.{key}[{i}]"),
+                    get_number(pair, "value", f"{ctx}.{key}[{i}]")))
+    return out
+
+
+def _viv_from_mapping(item: Any, ctx: str, modes: Sequence[ModeLike]) -> VivComponent:
+    d = require_mapping(item, ctx)
+    check_unknown_keys(d, ["frequency_hz", "amplitude_breakpoints", "frequency_breakpoints",
+                           "phase_rad", "envelope"], ctx)
+    f = get_number(d, "frequency_hz", ctx, gt=0.0)
+    try:
+        mode = mode_for_frequency(modes, f)
+    except ValueError as exc:
+        raise ConfigError(f"{ctx}.frequency_hz: {exc}") from None
+    fb = _pairs(d, "frequency_breakpoints", ctx) if "frequency_breakpoints" in d else [(0.0, f)]
+    return VivComponent(
+        mode, _pairs(d, "amplitude_breakpoints", ctx), fb,
+        phase_rad=get_number(d, "phase_rad", ctx, default=0.0),
+        envelope=get_str(d, "envelope", ctx, default="smoothstep",
+                         choices=["smoothstep", "linear"]),
+    )
+
+
+def _fault_from_mapping(item: Any, ctx: str) -> Fault:
+    d = require_mapping(item, ctx)
+    kind = get_str(d, "type", ctx, choices=["dropout", "spikes", "saturation", "dead"])
+    sid = get_str(d, "sensor_id", ctx)
+    if kind == "dropout":
+        check_unknown_keys(d, ["type", "sensor_id", "t_start_s", "t_end_s"], ctx)
+        return Dropout(sid, get_number(d, "t_start_s", ctx, ge=0.0),
+                       get_number(d, "t_end_s", ctx, gt=0.0))
+    if kind == "spikes":
+        check_unknown_keys(
+            d, ["type", "sensor_id", "count", "magnitude_ms2", "t_start_s", "t_end_s"], ctx
+        )
+        count = get_number(d, "count", ctx, default=5, ge=0.0)
+        if count != int(count):
+            raise ConfigError(f"{ctx}.count: must be a whole number, got {count:g}")
+        t_end = get_number(d, "t_end_s", ctx, gt=0.0) if "t_end_s" in d else None
+        return Spikes(sid, int(count), get_number(d, "magnitude_ms2", ctx, default=20.0, gt=0.0),
+                      get_number(d, "t_start_s", ctx, default=0.0, ge=0.0), t_end)
+    if kind == "saturation":
+        check_unknown_keys(d, ["type", "sensor_id", "limit_ms2"], ctx)
+        return Saturation(sid, get_number(d, "limit_ms2", ctx, gt=0.0))
+    check_unknown_keys(d, ["type", "sensor_id"], ctx)
+    return DeadSensor(sid)
+
+
+def _spec_from_mapping(item: Any, ctx: str, cls: type, keys: Sequence[str]) -> Any:
+    if item is None:
+        return None
+    d = require_mapping(item, ctx)
+    check_unknown_keys(d, keys, ctx)
+    kwargs: dict[str, Any] = {}
+    for k in keys:
+        if k not in d:
+            continue
+        v = d[k]
+        if isinstance(v, list):
+            kwargs[k] = tuple(get_number({k: x}, k, f"{ctx}.{k}") for x in v)
+        else:
+            kwargs[k] = get_number(d, k, ctx)
+    return cls(**kwargs)
+
+
+def scenario_from_mapping(
+    data: Mapping[str, Any],
+    ctx: str = "scenario",
+    *,
+    modes: Sequence[ModeLike] | None = None,
+    level_rule: LevelRule | None = None,
+) -> SynthResult:
+    """Build a scenario from a YAML-like mapping; bad keys or values raise ConfigError naming them.
+
+    Either a named scenario with overrides of its number/string parameters::
+
+        scenario: single_mode_lockin
+        parameters: {peak_amplitude_m: 0.2, hold_s: 120, seed: 7}
+
+    or a scenario of its own (every key but ``name`` and ``duration_s`` optional)::
+
+        name: my_event
+        duration_s: 900
+        fs_hz: 50
+        seed: 1
+        span_m: 1650
+        sensors: [{id: deck_1, x_m: 330, axes: [z]}, ...]      # default: default_sensors()
+        viv: [{frequency_hz: 0.328, amplitude_breakpoints: [[120, 0], [300, 0.2]],
+               frequency_breakpoints: [[0, 0.328]], envelope: smoothstep, phase_rad: 0}]
+        buffeting: {rms_ms2: 0.01, damping_ratio: 0.01}       # null: off
+        traffic: {broadband_rms_ms2: 0.01, trucks_per_min: 1}   # null: off
+        noise_rms_ms2: 0.0005
+        offsets_ms2: 0.0
+        include_gravity: false
+        message_type: AccelerationBlock                        # or Imu
+        faults: [{type: dropout, sensor_id: deck_3, t_start_s: 100, t_end_s: 200},
+                 {type: spikes, sensor_id: deck_1, count: 5, magnitude_ms2: 20},
+                 {type: saturation, sensor_id: deck_2, limit_ms2: 2},
+                 {type: dead, sensor_id: deck_4}]
+        jitter_rms_s: 0.0
+
+    A VIV frequency picks the mode shape of the nearest mode (within 0.02 Hz) of ``modes``.
+    Value ranges are those of :func:`~vivride_ros.bag.synth.synthesize`; a ValueError from it is
+    re-raised as ConfigError prefixed with ``ctx``.
+    """
+    d = require_mapping(data, ctx)
+    check_unknown_keys(d, _TOP_KEYS, ctx)
+    try:
+        if "scenario" in d:
+            check_unknown_keys(d, ["scenario", "parameters"], ctx)
+            name = get_str(d, "scenario", ctx, choices=scenario_names())
+            params = dict(require_mapping(d.get("parameters", {}) or {}, f"{ctx}.parameters"))
+            for k, v in params.items():
+                if isinstance(v, (dict, list)):
+                    raise ConfigError(
+                        f"{ctx}.parameters.{k}: must be a number or string, got {v!r}"
+                    )
+            if modes is not None:
+                params["modes"] = modes
+            if level_rule is not None:
+                params["level_rule"] = level_rule
+            return make_scenario(name, **params)
+        m = _modes(modes)
+        span = get_number(d, "span_m", ctx, default=DEFAULT_SPAN_M, gt=0.0)
+        if "sensors" in d:
+            ids, xs = [], []
+            for i, s in enumerate(get_list(d, "sensors", ctx)):
+                c = f"{ctx}.sensors[{i}]"
+                sm = require_mapping(s, c)
+                check_unknown_keys(sm, ["id", "x_m", "axes"], c)
+                ids.append(get_str(sm, "id", c))
+                xs.append(get_number(sm, "x_m", c, ge=0.0, le=span))
+        else:
+            ids, x_arr = default_sensors(span)
+            xs = list(x_arr)
+        msg = get_str(d, "message_type", ctx, default="AccelerationBlock",
+                      choices=list(_MESSAGE_ALIASES))
+        viv = [_viv_from_mapping(v, f"{ctx}.viv[{i}]", m)
+               for i, v in enumerate(get_list(d, "viv", ctx, default=[]))]
+        faults = [_fault_from_mapping(f, f"{ctx}.faults[{i}]")
+                  for i, f in enumerate(get_list(d, "faults", ctx, default=[]))]
+        gravity = d.get("include_gravity", False)
+        if not isinstance(gravity, bool):
+            raise ConfigError(f"{ctx}.include_gravity: must be true or false, got {gravity!r}")
+        offsets: Any = d.get("offsets_ms2", 0.0)
+        if isinstance(offsets, list):
+            offsets = [get_number({"o": v}, "o", f"{ctx}.offsets_ms2") for v in offsets]
+        else:
+            offsets = get_number(d, "offsets_ms2", ctx, default=0.0)
+        seed = get_number(d, "seed", ctx, default=0, ge=0.0)
+        if seed != int(seed):
+            raise ConfigError(f"{ctx}.seed: must be a whole number, got {seed:g}")
+        return synthesize(
+            name=get_str(d, "name", ctx),
+            duration_s=get_number(d, "duration_s", ctx, gt=0.0),
+            sensor_ids=ids,
+            x_m=xs,
+            fs_hz=get_number(d, "fs_hz", ctx, default=50.0, gt=0.0),
+            span_m=span,
+            modes=m,
+            viv=viv,
+            buffeting=_spec_from_mapping(d.get("buffeting", {}), f"{ctx}.buffeting", BuffetingSpec,
+                                         ["rms_ms2", "damping_ratio", "mode_weights"]),
+            traffic=_spec_from_mapping(d.get("traffic", {}), f"{ctx}.traffic", TrafficSpec,
+                                       ["broadband_rms_ms2", "band_hz", "trucks_per_min",
+                                        "truck_peak_ms2", "truck_speed_kmh", "truck_decay_s",
+                                        "truck_carrier_hz"]),
+            noise_rms_ms2=get_number(d, "noise_rms_ms2", ctx, default=5e-4, ge=0.0),
+            offsets_ms2=offsets,
+            include_gravity=gravity,
+            faults=faults,
+            jitter_rms_s=get_number(d, "jitter_rms_s", ctx, default=0.0, ge=0.0),
+            seed=int(seed),
+            level_rule=level_rule,
+            message_type=_MESSAGE_ALIASES[msg],
+            truth_step_s=get_number(d, "truth_step_s", ctx, default=1.0, gt=0.0),
+        )
+    except ConfigError:
+        raise
+    except ValueError as exc:
+        raise ConfigError(f"{ctx}: {exc}") from None
+
+
+def load_scenario_file(
+    path: str | Path,
+    *,
+    modes: Sequence[ModeLike] | None = None,
+    level_rule: LevelRule | None = None,
+) -> SynthResult:
+    """Read a scenario YAML file (see :func:`scenario_from_mapping`); errors name the file."""
+    p = Path(path)
+    data = load_yaml(p)
+    try:
+        return scenario_from_mapping(data, ctx="", modes=modes, level_rule=level_rule)
+    except ConfigError as exc:
+        raise ConfigError(f"{p}: {str(exc).lstrip(': ')}") from None

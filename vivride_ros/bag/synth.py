@@ -215,7 +215,9 @@ class PiecewiseCurve:
     ) -> PiecewiseCurve:
         """Validate ``[(t_s, value), ...]`` (times strictly increasing, all finite)."""
         if kind not in _ENVELOPES:
-            raise ValueError(f"{name}: envelope must be one of {', '.join(_ENVELOPES)}, got {kind!r}")
+            raise ValueError(
+                f"{name}: envelope must be one of {', '.join(_ENVELOPES)}, got {kind!r}"
+            )
         try:
             arr = np.asarray(breakpoints, dtype=float)
         except (TypeError, ValueError):
@@ -472,14 +474,14 @@ class LevelRule:
     disagree the step is ANY (near a threshold an estimate may fall on either side). Several
     components: a certain CLOSURE wins, else any ANY gives ANY, else the highest level. Each
     change of level opens an ANY period of ``window_s`` (one estimation window), lengthened by
-    ``hold_s`` when the new level is not higher than the last certain one (de-escalation waits
-    for the hold time). ``initial_any_s``: the start of the record that is ANY (the estimator's
-    first window, 0 by default).
+    ``deescalation_hold_s`` when the new level is not higher than the last certain one (the
+    node de-escalates only after its hold time). ``initial_any_s``: the start of the record that
+    is ANY (the estimator's first window, 0 by default).
     """
 
     closure_coefficient_m_hz: float = 0.04
     window_s: float = 60.0
-    hold_s: float = 0.0
+    deescalation_hold_s: float = 0.0
     tolerance: float = 0.1
     quiet_amplitude_m: float = 1e-3
     initial_any_s: float = 0.0
@@ -489,7 +491,7 @@ class LevelRule:
         """Raise ValueError naming a value out of range."""
         _check_range("closure_coefficient_m_hz", self.closure_coefficient_m_hz, gt=0.0)
         _check_range("window_s", self.window_s, ge=0.0)
-        _check_range("hold_s", self.hold_s, ge=0.0)
+        _check_range("deescalation_hold_s", self.deescalation_hold_s, ge=0.0)
         _check_range("tolerance", self.tolerance, ge=0.0, lt=1.0)
         _check_range("quiet_amplitude_m", self.quiet_amplitude_m, ge=0.0)
         _check_range("initial_any_s", self.initial_any_s, ge=0.0)
@@ -501,7 +503,7 @@ class LevelRule:
             "closure_amplitude": f"{self.closure_coefficient_m_hz:g} / frequency_hz (m)",
             "closure_coefficient_m_hz": self.closure_coefficient_m_hz,
             "window_s": self.window_s,
-            "hold_s": self.hold_s,
+            "deescalation_hold_s": self.deescalation_hold_s,
             "tolerance": self.tolerance,
             "quiet_amplitude_m": self.quiet_amplitude_m,
             "initial_any_s": self.initial_any_s,
@@ -570,7 +572,8 @@ def expected_levels(
                 or last_certain is None
                 or LEVELS.index(new) <= LEVELS.index(last_certain)
             )
-            any_until = max(any_until, t[k] + rule.window_s + (rule.hold_s if de_escalation else 0.0))
+            extra_s = rule.deescalation_hold_s if de_escalation else 0.0
+            any_until = max(any_until, t[k] + rule.window_s + extra_s)
         if raw[k] != ANY_LEVEL:
             last_certain = raw[k]
         if t[k] < any_until:
@@ -638,8 +641,10 @@ class SynthResult:
 # generation
 
 
-def _resonator_response(freqs_hz: np.ndarray, frequency_hz: float, damping_ratio: float) -> np.ndarray:
-    """SDOF velocity response normalised to unit peak: ``2 zeta w_n i w / (w_n^2 - w^2 + 2 i zeta w_n w)``."""
+def _resonator_response(
+    freqs_hz: np.ndarray, frequency_hz: float, damping_ratio: float
+) -> np.ndarray:
+    """SDOF velocity response, unit peak: ``2 zeta w_n i w / (w_n^2 - w^2 + 2 i zeta w_n w)``."""
     w = 2 * np.pi * freqs_hz
     wn = 2 * np.pi * frequency_hz
     return 2 * damping_ratio * wn * 1j * w / (wn**2 - w**2 + 2j * damping_ratio * wn * w)
@@ -685,7 +690,8 @@ def buffeting_ms2(
     info = []
     for mode, zeta, wgt in zip(used, zetas, weights, strict=True):
         rms = spec.rms_ms2 * wgt / norm
-        q = _shaped_noise(rng, n_samples, _resonator_response(freqs, float(mode.frequency_hz), zeta), rms)
+        gain = _resonator_response(freqs, float(mode.frequency_hz), zeta)
+        q = _shaped_noise(rng, n_samples, gain, rms)
         out += np.outer(q, mode_shape(mode, x_m))
         info.append(
             {"frequency_hz": float(mode.frequency_hz), "damping_ratio": float(zeta), "rms_ms2": rms}
@@ -738,11 +744,13 @@ def traffic_ms2(
         dist = x_m if direction == 1 else span_m - x_m
         t_pass = t_enter + dist / v_ms
         for j, tp in enumerate(t_pass):
-            i0, i1 = max(0, int(np.ceil(tp * fs_hz))), min(n_samples, int(np.ceil((tp + 15 * tau) * fs_hz)))
+            i0 = max(0, int(np.ceil(tp * fs_hz)))
+            i1 = min(n_samples, int(np.ceil((tp + 15 * tau) * fs_hz)))
             if i1 <= i0:
                 continue
             d = t[i0:i1] - tp
-            out[i0:i1, j] += peak * (d / tau) * np.exp(1 - d / tau) * np.sin(2 * np.pi * carrier * d + theta)
+            envelope = (d / tau) * np.exp(1 - d / tau)
+            out[i0:i1, j] += peak * envelope * np.sin(2 * np.pi * carrier * d + theta)
         trucks.append(
             {
                 "t_enter_s": float(t_enter),
@@ -758,7 +766,9 @@ def traffic_ms2(
 
 def _sensor_index(sensor_ids: Sequence[str], sensor_id: str, what: str) -> int:
     if sensor_id not in sensor_ids:
-        raise ValueError(f"{what}: unknown sensor_id {sensor_id!r}; allowed: {', '.join(sensor_ids)}")
+        raise ValueError(
+            f"{what}: unknown sensor_id {sensor_id!r}; allowed: {', '.join(sensor_ids)}"
+        )
     return list(sensor_ids).index(sensor_id)
 
 
@@ -779,12 +789,16 @@ def apply_faults(
     for fault in sorted(faults, key=lambda f: order.get(type(f), 3)):
         name = type(fault).__name__
         if type(fault) not in order:
-            raise ValueError(f"faults: unknown fault {fault!r}; allowed: Dropout, Spikes, Saturation, DeadSensor")
+            raise ValueError(
+                f"faults: unknown fault {fault!r}; allowed: Dropout, Spikes, Saturation, DeadSensor"
+            )
         j = _sensor_index(sensor_ids, fault.sensor_id, f"faults.{name}")
         rec: dict[str, Any] = {"type": name, "sensor_id": fault.sensor_id}
         if isinstance(fault, Spikes):
             if int(fault.count) != fault.count or fault.count < 0:
-                raise ValueError(f"faults.Spikes.count must be an integer >= 0, got {fault.count!r}")
+                raise ValueError(
+                    f"faults.Spikes.count must be an integer >= 0, got {fault.count!r}"
+                )
             mag = _check_range("faults.Spikes.magnitude_ms2", fault.magnitude_ms2, gt=0.0)
             t1 = duration if fault.t_end_s is None else fault.t_end_s
             _check_range("faults.Spikes.t_start_s", fault.t_start_s, ge=0.0, lt=duration)
@@ -836,8 +850,10 @@ def _viv_truth(
     """Truth of the VIV: components, a timeline at ``step_s`` and the expected levels."""
     grid = t0_s + np.arange(int(np.floor((end_s - t0_s) / step_s + 1e-9)) + 1) * step_s
     grid = grid[grid < end_s] if grid.size > 1 else grid
-    amps = np.column_stack([viv_amplitude_m(c, grid) for c in components]) if components else np.zeros((grid.size, 0))
-    frqs = np.column_stack([viv_frequency_hz(c, grid) for c in components]) if components else np.zeros((grid.size, 0))
+    amps = np.zeros((grid.size, len(components)))
+    frqs = np.zeros((grid.size, len(components)))
+    for c, comp in enumerate(components):
+        amps[:, c], frqs[:, c] = viv_amplitude_m(comp, grid), viv_frequency_hz(comp, grid)
     timeline = []
     for k, tk in enumerate(grid):
         active = [c for c in range(amps.shape[1]) if amps[k, c] > rule.quiet_amplitude_m]
@@ -845,10 +861,12 @@ def _viv_truth(
         if amps.shape[1]:
             c = int(np.argmax(amps[k]))
             if amps[k, c] > 0:
-                entry = {"t_s": float(tk), "frequency_hz": float(frqs[k, c]), "amplitude_m": float(amps[k, c])}
+                entry = {"t_s": float(tk), "frequency_hz": float(frqs[k, c]),
+                         "amplitude_m": float(amps[k, c])}
         if len(active) > 1:
             entry["components"] = [
-                {"frequency_hz": float(frqs[k, c]), "amplitude_m": float(amps[k, c])} for c in active
+                {"frequency_hz": float(frqs[k, c]), "amplitude_m": float(amps[k, c])}
+                for c in active
             ]
         timeline.append(entry)
     comps = []
@@ -910,20 +928,28 @@ def synthesize(
     jitter_rms_s = _check_range("jitter_rms_s", jitter_rms_s, ge=0.0, le=0.2 / fs_hz)
     truth_step_s = _check_range("truth_step_s", truth_step_s, gt=0.0, le=60.0)
     if message_type not in MESSAGE_TYPES:
-        raise ValueError(f"message_type must be one of {', '.join(MESSAGE_TYPES)}, got {message_type!r}")
+        raise ValueError(
+            f"message_type must be one of {', '.join(MESSAGE_TYPES)}, got {message_type!r}"
+        )
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
     ids = [str(s) for s in sensor_ids]
     x = np.asarray(x_m, dtype=float).reshape(-1)
     if not ids or len(ids) != x.size:
-        raise ValueError(f"sensor_ids ({len(ids)}) and x_m ({x.size}) must be non-empty and of equal length")
+        raise ValueError(
+            f"sensor_ids ({len(ids)}) and x_m ({x.size}) must be non-empty and of equal length"
+        )
     if len(set(ids)) != len(ids):
         raise ValueError(f"sensor_ids must be unique, got {ids}")
     for xi in x:
         _check_range("x_m", xi, ge=0.0, le=span_m)
-    offsets = np.broadcast_to(np.asarray(offsets_ms2, dtype=float), x.shape) if np.ndim(offsets_ms2) == 0 or np.size(offsets_ms2) == x.size else None
-    if offsets is None or not np.all(np.isfinite(offsets)):
-        raise ValueError(f"offsets_ms2 must be one finite number or {x.size} (one per sensor), got {offsets_ms2!r}")
+    offsets = np.asarray(offsets_ms2, dtype=float).reshape(-1)
+    if offsets.size not in (1, x.size) or not np.all(np.isfinite(offsets)):
+        raise ValueError(
+            f"offsets_ms2 must be one finite number or {x.size} (one per sensor), "
+            f"got {offsets_ms2!r}"
+        )
+    offsets = np.broadcast_to(offsets, x.shape)
     rule = level_rule if level_rule is not None else LevelRule()
     rule.validate()
     modes_used: Sequence[ModeLike] = default_bridge_modes(span_m) if modes is None else modes
@@ -1005,7 +1031,8 @@ def inject_viv(
     t = np.asarray(result.t_s, dtype=float)
     accel = result.accel_ms2.copy()
     for comp in components:
-        _check_range("viv frequency_hz", float(np.max(comp.frequency_curve().values)), gt=0.0, lt=result.fs_hz / 2)
+        f_max = float(np.max(comp.frequency_curve().values))
+        _check_range("viv frequency_hz", f_max, gt=0.0, lt=result.fs_hz / 2)
         accel += np.outer(viv_acceleration_ms2(comp, t), mode_shape(comp.mode, result.x_m))
     truth = copy.deepcopy(result.truth)
     truth["viv_before_injection"] = truth.get("viv")
@@ -1035,8 +1062,11 @@ def load_bergsoysund(path: str | Path, *, level_rule: LevelRule | None = None) -
             accel_g = np.asarray(d["accel_g"])
     except (OSError, KeyError, ValueError) as exc:
         raise ValueError(f"{p}: not a readable Bergsøysund npz ({exc})") from None
-    if "z" not in axes or accel_g.ndim != 3 or accel_g.shape[:2] != (t.size, len(names)) or t.size < 2:
-        raise ValueError(f"{p}: unexpected array shapes t {t.shape}, accel_g {accel_g.shape}, axes {axes}")
+    if "z" not in axes or accel_g.ndim != 3 or accel_g.shape[:2] != (t.size, len(names)) \
+            or t.size < 2:
+        raise ValueError(
+            f"{p}: unexpected array shapes t {t.shape}, accel_g {accel_g.shape}, axes {axes}"
+        )
     accel = accel_g[:, :, axes.index("z")].astype(float) * STANDARD_GRAVITY_MS2
     x = pos[:, 0] - np.min(pos[:, 0])
     fs = float(1.0 / np.median(np.diff(t)))
@@ -1060,8 +1090,11 @@ def load_bergsoysund(path: str | Path, *, level_rule: LevelRule | None = None) -
 
 def result_summary(result: SynthResult) -> Mapping[str, Any]:
     """Small summary (sizes and rms per sensor) for logs and reports."""
-    rms = np.sqrt(np.nanmean((result.accel_ms2 - np.nanmean(result.accel_ms2, axis=0)) ** 2, axis=0)) \
-        if np.any(result.valid_mask) else np.full(len(result.sensor_ids), np.nan)
+    rms = np.full(len(result.sensor_ids), np.nan)
+    for j, col in enumerate(result.accel_ms2.T):
+        good = col[~np.isnan(col)]
+        if good.size:
+            rms[j] = float(np.std(good))
     return {
         "scenario": result.truth.get("scenario"),
         "n_samples": int(result.t_s.size),
@@ -1077,6 +1110,7 @@ __all__ = [
     "LEVELS", "LevelRule", "ModeLike", "PiecewiseCurve", "STANDARD_GRAVITY_MS2", "Saturation",
     "SinusoidalMode", "Spikes", "SynthResult", "TrafficSpec", "VivComponent", "apply_faults",
     "buffeting_ms2", "default_bridge_modes", "expected_levels", "inject_viv", "load_bergsoysund",
-    "mode_for_frequency", "mode_shape", "result_summary", "synthesize", "traffic_ms2", "viv_acceleration_ms2",
-    "viv_amplitude_m", "viv_displacement_m", "viv_frequency_hz", "viv_phase_rad",
+    "mode_for_frequency", "mode_shape", "result_summary", "synthesize", "traffic_ms2",
+    "viv_acceleration_ms2", "viv_amplitude_m", "viv_displacement_m", "viv_frequency_hz",
+    "viv_phase_rad",
 ]
