@@ -56,7 +56,9 @@ class SensorBuffer:
         self.fs_hz: float | None = None
         self.last_error = ""
         self.last_error_time_s = -math.inf
+        self.error_serial = 0
         self.resets = 0
+        self.pending_gaps = []
         if fs_hz is not None:
             self._configure(fs_hz)
 
@@ -80,6 +82,7 @@ class SensorBuffer:
         self.counts[:] = 0
         self.covered[:] = False
         self.first_raw = 0  # first raw index since the last reset
+        self.pending_gaps: list[tuple[int, int]] = []
 
     def reset(self) -> None:
         """Forget all buffered samples (after a gap); counters are kept."""
@@ -100,6 +103,7 @@ class SensorBuffer:
         return self.origin_s + self.newest_raw / self.fs_hz
 
     def _error(self, message: str, now_s: float) -> None:
+        self.error_serial += 1
         self.last_error = message
         self.last_error_time_s = now_s
 
@@ -164,12 +168,11 @@ class SensorBuffer:
                 start = int(math.floor(pos + 0.5))
             gap = start + int(rel[0]) - self.newest_raw
             if gap - 1 > self.gap_limit_s * fs:
-                c.gaps += 1
-                self._error(f"gap of {(gap - 1) / fs:.3g} s > gap_limit_s; window reset", t0_s)
-                self._clear_state()
-                self.resets += 1
-                self.origin_s = t0_s
-                start = 0
+                # A hole: it may still be filled by late blocks, so nothing is reset here;
+                # window() ignores data before a hole longer than the gap limit, and
+                # confirm_gaps() counts the holes still open at the next update.
+                if len(self.pending_gaps) < 16:
+                    self.pending_gaps.append((self.newest_raw, start + int(rel[0])))
             elif start + int(rel[-1]) < self.newest_raw - 2 * self.raw_cap:
                 # time jumped back by more than two ring spans (clock reset, bag restarted)
                 c.gaps += 1
@@ -246,6 +249,40 @@ class SensorBuffer:
             self.first_raw = 0
         self.newest_raw = new_newest
 
+    def gap_slots(self) -> int:
+        """Number of missing slots that makes a hole a gap (``gap_limit_s``)."""
+        return int(math.floor(self.gap_limit_s * self.fsd_hz))
+
+    def _last_long_hole(self, ok: np.ndarray) -> int:
+        """Index just after the latest run of missing slots longer than the gap limit (0: none)."""
+        idx = np.flatnonzero(ok)
+        if idx.size < 2:
+            return 0
+        d = np.diff(idx)
+        long = np.flatnonzero(d - 1 > self.gap_slots())
+        return int(idx[long[-1] + 1]) if long.size else 0
+
+    def confirm_gaps(self, now_s: float) -> None:
+        """Count holes longer than the gap limit that late blocks have not filled (call per update)."""
+        if not self.pending_gaps or self.fs_hz is None:
+            return
+        m = self.factor
+        oldest_slot = (self.newest_raw // m) - self.cap + 1
+        for a_raw, b_raw in self.pending_gaps:
+            lo, hi = a_raw // m + 1, b_raw // m  # slots strictly inside the hole
+            if lo < oldest_slot:
+                open_hole = True  # part of the hole has left the ring: cannot be filled any more
+            else:
+                j = np.arange(lo, hi)
+                ok = self.counts[j % self.cap] > 0
+                ok = np.concatenate(([True], ok, [True]))
+                open_hole = self._last_long_hole(ok) > 0
+            if open_hole:
+                self.counters.gaps += 1
+                self._error(f"gap of {(b_raw - a_raw - 1) / self.fs_hz:.3g} s > gap_limit_s "
+                            f"{self.gap_limit_s:g} s; window restarted", now_s)
+        self.pending_gaps = []
+
     # -- read-out -----------------------------------------------------------------------------
     def window(self) -> tuple[FloatArray, float, float]:
         """The latest analysis window of complete slots.
@@ -266,6 +303,9 @@ class SensorBuffer:
         cnt[j < self.first_raw // m] = 0
         cnt[j < 0] = 0
         ok = cnt > 0
+        cut = self._last_long_hole(ok)
+        if cut > 0:
+            ok[:cut] = False
         fill = float(ok.mean()) if len(ok) else 0.0
         assert self.fs_hz is not None
         t_first = self.origin_s + (first * m + 0.5 * (m - 1)) / self.fs_hz

@@ -116,7 +116,7 @@ class TrackerParams:
     gap_limit_s: float = 2.0
     stale_timeout_s: float = 10.0
     reorder_s: float = 10.0
-    jitter_tolerance_s: float = 0.004
+    jitter_tolerance_s: float = 0.02
     min_fill: float = 0.9
     min_sensors: int = 1
     max_tracks: int = 6
@@ -344,7 +344,7 @@ class VivTracker:
         self._unknown_ids: list[str] = []
         self._last_update_s: float | None = None
         self._seen_counters: dict[str, tuple[int, int, int, int]] = {}
-        self._window_info: dict[str, tuple[float, str]] = {}
+        self._seen_errors: dict[str, int] = {}
 
     # -- ingest ---------------------------------------------------------------------------------
     def _buffer(self, sensor_id: str) -> SensorBuffer | None:
@@ -419,6 +419,7 @@ class VivTracker:
         health: list[SensorHealth] = []
         for sid, buf in self._buffers.items():
             cfg = self.sensors[sid]
+            buf.confirm_gaps(now_s)
             c = buf.counters
             prev = self._seen_counters.get(sid, (0, 0, 0, 0))
             now_counts = (c.nan_dropped, c.out_of_order + c.late_dropped, c.duplicates, c.gaps)
@@ -426,8 +427,8 @@ class VivTracker:
             status, msgs = HealthStatus.OK, []
             fill = 0.0
             last_t = buf.last_sample_time_s
-            recent_error = (buf.last_error and self._last_update_s is not None
-                            and buf.last_error_time_s > self._last_update_s - p.update_period_s)
+            recent_error = bool(buf.last_error) and buf.error_serial != self._seen_errors.get(sid)
+            self._seen_errors[sid] = buf.error_serial
             if last_t is None or now_s - last_t > p.stale_timeout_s:
                 status = HealthStatus.STALE
                 msgs.append("no samples" if last_t is None
@@ -462,7 +463,7 @@ class VivTracker:
                     msgs.append(f"{a - b} {label}")
                     if status == HealthStatus.OK:
                         status = HealthStatus.WARN
-            if recent_error or (buf.last_error and self._last_update_s is None):
+            if recent_error:
                 msgs.append(buf.last_error)
                 if "mismatch" in buf.last_error or "rate" in buf.last_error:
                     status = max(status, HealthStatus.ERROR) if status != HealthStatus.STALE \
@@ -535,15 +536,22 @@ class VivTracker:
             snr = float(total[k] / floor_all) if floor_all > 0 else math.inf
             snr_db = 10 * math.log10(snr) if snr > 0 else -math.inf
             dom = float(total[max(k - DOMINANCE_HALF_BINS, 0): k + DOMINANCE_HALF_BINS + 1].sum())
-            dominance = dom / band_power if band_power > 0 else 0.0
             cv = math.nan
             if a >= p.amplitude_off_m:
                 best = int(np.argmax(amp / np.maximum(sig_m, 1e-300)))
                 cv = envelope_cv(windows[best].x, windows[best].fsd, f,
                                  max(2.5 * ref.df_hz, 0.01))
             peaks.append(_Peak(f, frequency_std_hz(snr, ref.n / ref.fs_hz, HANN3_EFFICIENCY), a, a_std,
-                               dominance, snr_db, cv, mode_index,
+                               dom, snr_db, cv, mode_index,
                                tuple(w.sid for w in windows), tuple(float(v) for v in amp)))
+        # Dominance: narrow-band energy over the broadband background of the band. Other peaks
+        # that are themselves VIV-sized are not background (simultaneous lock-in of two modes
+        # must not make each look "not dominant"); small peaks (ambient modes) are.
+        big = sum(pk.dominance for pk in peaks if pk.a >= p.amplitude_off_m)
+        for pk in peaks:
+            other = big - (pk.dominance if pk.a >= p.amplitude_off_m else 0.0)
+            denom = band_power - other
+            pk.dominance = min(pk.dominance / denom, 1.0) if denom > 0 else 0.0
         accel_rms = float(np.mean([math.sqrt(max(float(s.power[band_bins(s, band)[0]:
                                                             band_bins(s, band)[1]].sum()), 0.0)
                                              / 3.0) for s in spectra]))
