@@ -890,6 +890,11 @@ def _viv_truth(
     }
 
 
+def _half_waves(mode: ModeLike) -> int | None:
+    hw = getattr(mode, "half_waves", None)
+    return None if hw is None else int(hw)
+
+
 def synthesize(
     *,
     name: str,
@@ -996,7 +1001,10 @@ def synthesize(
         "units": {"accel": "m/s^2", "amplitude": "m (displacement at the mode's antinode)"},
         "span_m": span_m,
         "sensors": [{"id": i, "x_m": float(v)} for i, v in zip(ids, x, strict=True)],
-        "modes": [{"frequency_hz": float(m.frequency_hz)} for m in modes_used],
+        "modes": [
+            {"frequency_hz": float(m.frequency_hz), "half_waves": _half_waves(m)}
+            for m in modes_used
+        ],
     }
     truth.update(_viv_truth(viv, x, 0.0, n / fs_hz, truth_step_s, rule))
     truth["buffeting"] = None if buffeting is None else {"modes": buff_info}
