@@ -22,7 +22,7 @@ from .bridge import Bridge, BridgeMode
 from .road import generate_road
 from .vehicles import Vehicle
 
-DEFAULT_LEAD_IN_M = 60.0
+DEFAULT_LEAD_IN_M = 250.0
 
 
 @dataclass(frozen=True)

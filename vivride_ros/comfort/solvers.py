@@ -110,8 +110,8 @@ class ModalModel:
         """Acceleration transfer (F, 12, 4), equal to :func:`vehicles.acceleration_transfer`."""
         s = 2j * np.pi * np.asarray(freq_hz, dtype=float)
         d = 1.0 / (s[:, None] - self.lam[None, :])  # (F, 2n)
-        Q = self.Q0[None] + s[:, None, None] * self.Q1[None]
-        return (s**2)[:, None, None] * np.einsum("ak,fk,fki->fai", self.P, d, Q)
+        DQ = d[:, :, None] * (self.Q0[None] + s[:, None, None] * self.Q1[None])  # (F, 2n, 4)
+        return (s**2)[:, None, None] * np.matmul(self.P[None], DQ)
 
     def response_spectrum(self, freq_hz: np.ndarray, R: np.ndarray) -> np.ndarray:
         """Axis acceleration spectra (12, F) for input spectra R (4, F): modal coordinates first."""

@@ -1,0 +1,156 @@
+"""Deterministic expected comfort vs simulation, closed forms and the paper's trends."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from vivride_ros.comfort import weighting_response
+from vivride_ros.comfort.bridge import load_bridge, sinusoidal_mode, tabulated_mode
+from vivride_ros.comfort.conventions import PAPER, axis_mean_squares_from_timeseries, combine
+from vivride_ros.comfort.deterministic import (
+    expected_comfort,
+    road_mean_squares,
+    viv_unit_mean_squares,
+)
+from vivride_ros.comfort.excitation import road_input, viv_input
+from vivride_ros.comfort.solvers import fft_response
+from vivride_ros.comfort.vehicles import OUTPUT_AXES, acceleration_transfer, get_vehicle
+
+DT = 0.005
+FS = 1 / DT
+
+
+def _bridge(length_m):
+    return dataclasses.replace(load_bridge(), length_m=length_m)
+
+
+def _sim(v, b, inp):
+    return axis_mean_squares_from_timeseries(fft_response(v, inp), FS, inp.window, PAPER)
+
+
+@pytest.mark.parametrize("name", ["sedan", "bus"])
+def test_viv_part_equals_phase_average_of_simulations(name):
+    """Mean over theta = 0 and pi/2 of sin-input simulations = |c|^2/2 exactly (any shape)."""
+    v = get_vehicle(name)
+    b = _bridge(600.0)
+    mode = sinusoidal_mode("M", 0.4, 2, b.length_m)
+    det = viv_unit_mean_squares(v, b, 50, mode, 0.4, PAPER)
+    sims = [_sim(v, b, viv_input(v, b, mode, 50, 0.4, 1.0, DT, phase_rad=th)) for th in (0, np.pi / 2)]
+    # pitch axes: the deterministic path keeps content below 8 Hz only, so the (small) wheel-hop
+    # content the span-entry kink of psi excites is missing there
+    for ax, tol in (("seat_z", 0.01), ("backrest_z", 0.01), ("seat_x", 0.03), ("seat_ry", 0.03)):
+        s = 0.5 * (sims[0].ms_weighted[ax] + sims[1].ms_weighted[ax])
+        assert det.ms_weighted[ax] == pytest.approx(s, rel=tol), ax
+    for ax in PAPER.msi_axes:
+        s = 0.5 * (sims[0].msdv2[ax] + sims[1].msdv2[ax])
+        assert det.msdv2[ax] == pytest.approx(s, rel=0.01, abs=1e-9), ax
+
+
+def test_viv_on_uniform_deck_matches_stationary_closed_form():
+    """Slowly varying psi (1 km ramps, then flat on a 20 km deck): quasi-steady sinusoid,
+    E[a_w^2] = mean(psi^2) A^2 |W(f) sum_i H_i(f)|^2 / 2 with mean(psi^2) = (2000/3 + 18000)/20000."""
+    v = get_vehicle("van")
+    b = _bridge(20000.0)
+    mode = tabulated_mode("flat", 0.3, [0.0, 1000.0, 19000.0, 20000.0], [0.0, 1.0, 1.0, 0.0], b.length_m)
+    det = viv_unit_mean_squares(v, b, 60, mode, 0.3, PAPER)
+    f = np.array([0.3])
+    z = OUTPUT_AXES.index("seat_z")
+    H = acceleration_transfer(v, f)[0, z].sum()
+    closed = (2000 / 3 + 18000) / 20000 * 0.5 * abs(weighting_response("Wk", f)[0] * H) ** 2
+    assert det.ms_weighted["seat_z"] == pytest.approx(closed, rel=0.01)
+
+
+@pytest.mark.parametrize("name", ["sedan", "truck"])
+def test_road_part_equals_mean_of_simulated_realisations(name):
+    v = get_vehicle(name)
+    b = _bridge(800.0)
+    det = road_mean_squares(v, b, 60, "B", PAPER)
+    sims = [_sim(v, b, road_input(v, b, 60, "B", DT, seed=s)) for s in range(12)]
+    for ax in ("seat_z", "seat_rx", "seat_ry", "backrest_z"):
+        vals = np.array([s.ms_weighted[ax] for s in sims])
+        sem = vals.std(ddof=1) / np.sqrt(vals.size)
+        assert abs(vals.mean() - det.ms_weighted[ax]) < max(3 * sem, 0.02 * det.ms_weighted[ax]), ax
+
+
+def test_cross_term_road_viv_negligible_in_one_realisation():
+    v = get_vehicle("sedan")
+    b = load_bridge()
+    mode = b.modes[7]
+    r = road_input(v, b, 60, "A", DT, seed=9)
+    w = viv_input(v, b, mode, 60, mode.frequency_hz, 0.1, DT)
+    both, road, viv = _sim(v, b, r + w), _sim(v, b, r), _sim(v, b, w)
+    o_both, m_both, _ = combine(both, PAPER)
+    o_road, m_road, _ = combine(road, PAPER)
+    o_viv, m_viv, _ = combine(viv, PAPER)
+    assert abs(o_both**2 - o_road**2 - o_viv**2) < 0.01 * o_both**2
+    assert abs(m_both**2 - m_road**2 - m_viv**2) < 0.03 * m_both**2  # expectation is 0
+    for ax in PAPER.ovtv_axes:  # per axis too (loosest on the small rotational parts)
+        total = both.ms_weighted[ax]
+        assert abs(total - road.ms_weighted[ax] - viv.ms_weighted[ax]) < 0.1 * total, ax
+
+
+# ----------------------------------------------------------------------------- paper trends
+@pytest.fixture(scope="module")
+def bridge():
+    return load_bridge()
+
+
+def _ec(name, speed, road, f, amp, bridge):
+    return expected_comfort(get_vehicle(name), bridge, speed, road,
+                            bridge.nearest_mode(f) if amp > 0 else None, f, amp, PAPER)
+
+
+@pytest.mark.parametrize("name", ["sedan", "truck", "van", "bus"])
+def test_ovtv_rises_with_speed_and_road_class(bridge, name):
+    o_speed = [_ec(name, s, "B", 0.3, 0.0, bridge).ovtv for s in (40, 60, 80)]
+    if name == "van":
+        # wheelbase filtering: 5.6 m wheelbase puts the heave input peak f = v / L on the
+        # van's 1.5 Hz heave mode near 30 km/h, so its OVTV dips between 40 and 60 km/h
+        assert o_speed[0] < o_speed[2] and o_speed[1] < o_speed[2]
+    else:
+        assert o_speed[0] < o_speed[1] < o_speed[2]
+    o_class = [_ec(name, 60, c, 0.3, 0.0, bridge).ovtv for c in "ABC"]
+    assert o_class[0] < o_class[1] < o_class[2]
+    # road part scales with sqrt(Gd(n0)): x2 per class (ISO 8608 classes are x4 in Gd)
+    assert o_class[1] / o_class[0] == pytest.approx(2.0, rel=1e-9)
+
+
+@pytest.mark.parametrize("f", [0.082, 0.121, 0.197])
+def test_ovtv_barely_changes_with_viv_below_025_hz(bridge, f):
+    for name in ("sedan", "bus"):
+        no = _ec(name, 60, "A", f, 0.0, bridge).ovtv
+        yes = _ec(name, 60, "A", f, 0.1, bridge).ovtv
+        assert yes / no < 1.05
+
+
+def test_msi_falls_as_speed_rises(bridge):
+    m = [_ec("sedan", s, "A", 0.328, 0.1, bridge).msi_percent for s in (40, 60, 80)]
+    assert m[0] > m[1] > m[2]
+
+
+def test_msi_proportional_to_amplitude_where_viv_dominates(bridge):
+    m1 = _ec("van", 40, "A", 0.276, 0.2, bridge).msi_percent
+    m2 = _ec("van", 40, "A", 0.276, 0.4, bridge).msi_percent
+    assert m2 / m1 == pytest.approx(2.0, rel=0.01)
+
+
+def test_msi_largest_for_viv_between_015_and_05_hz(bridge):
+    """Over the range of deck VIV frequencies (0.05-0.6 Hz) MSI per unit amplitude peaks above
+    0.15 Hz; the slow modes are far milder. (Above ~0.8 Hz the light truck's weakly damped body
+    bounce at 1.16 Hz takes over -- outside any VIV range of this bridge.)"""
+    freqs = np.array([0.05, 0.082, 0.121, 0.15, 0.25, 0.381, 0.5, 0.557])
+    for name in ("sedan", "truck", "van", "bus"):
+        m = np.array([_ec(name, 40, None, f, 0.1, bridge).msi_percent for f in freqs])
+        assert 0.15 <= freqs[int(np.argmax(m))] <= 0.6, name
+        assert m[1] < 0.1 * m.max() and m[2] < 0.25 * m.max(), name
+
+
+def test_expected_comfort_parts_combine_in_mean_square(bridge):
+    e = _ec("truck", 60, "B", 0.381, 0.15, bridge)
+    assert e.ovtv == pytest.approx(np.hypot(e.ovtv_road, e.ovtv_viv), rel=1e-12)
+    assert e.msdv == pytest.approx(np.hypot(e.msdv_road, e.msdv_viv), rel=1e-12)
+    assert e.msi_percent == pytest.approx(e.msdv / 3, rel=1e-12)
+    assert e.exposure_s == pytest.approx(1650 / (60 / 3.6))
