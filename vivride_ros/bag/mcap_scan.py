@@ -181,20 +181,26 @@ def parse_inner(buf: bytes, tables: Tables, out: list[RawMessage],
             cid, _, log_time, pub_time = unpack_msg(buf, body)
             if wanted is None or wanted(cid):
                 append((log_time, pub_time, cid, buf[body + 22: nxt]))
-        elif op == OP_CHANNEL:
-            try:
-                ch = parse_channel(buf, body)
-            except (struct.error, UnicodeDecodeError) as exc:
-                return pos, f"bad channel record ({exc})"
-            tables.channels.setdefault(ch.id, ch)
-        elif op == OP_SCHEMA:
-            try:
-                sc = parse_schema(buf, body)
-            except (struct.error, UnicodeDecodeError) as exc:
-                return pos, f"bad schema record ({exc})"
-            tables.schemas.setdefault(sc.id, sc)
+        elif op == OP_CHANNEL or op == OP_SCHEMA:
+            bad = add_table_record(op, buf, body, tables)
+            if bad:
+                return pos, bad
         pos = nxt
     return pos, None
+
+
+def add_table_record(op: int, buf: bytes | memoryview, body: int, tables: Tables) -> str | None:
+    """Parse a schema or channel record into ``tables`` (first one wins); the fault, if any."""
+    try:
+        if op == OP_SCHEMA:
+            sc = parse_schema(buf, body)
+            tables.schemas.setdefault(sc.id, sc)
+        else:
+            ch = parse_channel(buf, body)
+            tables.channels.setdefault(ch.id, ch)
+    except (struct.error, UnicodeDecodeError) as exc:
+        return f"corrupt {op_name(op)} record ({exc})"
+    return None
 
 
 def _stream_prefix(decompressor: object, errors: tuple[type[Exception], ...],
@@ -245,9 +251,8 @@ def read_chunk(buf: bytes | memoryview, body: int, end: int, tables: Tables,
     except (zstandard.ZstdError, RuntimeError, ValueError) as exc:
         return out, f"chunk payload does not decompress ({exc})"
     if not cut and ucrc and zlib.crc32(records) != ucrc:
-        # Salvage what parses, but say the chunk is damaged.
-        _, fault = parse_inner(records, tables, out, wanted)
-        return out, "chunk CRC mismatch" + (f", {fault}" if fault else "")
+        # The damage cannot be located: none of its messages can be trusted.
+        return out, "chunk CRC mismatch, its messages dropped"
     _, fault = parse_inner(records, tables, out, wanted)
     if cut:
         return out, "chunk cut short" + (f" ({fault})" if fault else "")
@@ -326,15 +331,9 @@ def scan(buf: bytes | memoryview, tables: Tables, state: ScanState,
                                     truncated=True)
             break
         elif op == OP_SCHEMA or op == OP_CHANNEL:
-            try:
-                if op == OP_SCHEMA:
-                    sc = parse_schema(buf, body)
-                    tables.schemas.setdefault(sc.id, sc)
-                else:
-                    ch = parse_channel(buf, body)
-                    tables.channels.setdefault(ch.id, ch)
-            except (struct.error, UnicodeDecodeError) as exc:
-                state.fault = ScanFault(pos, f"corrupt record ({exc})", truncated=False)
+            bad = add_table_record(op, buf, body, tables)
+            if bad:
+                state.fault = ScanFault(pos, bad, truncated=False)
                 break
         elif op == OP_METADATA:
             try:
