@@ -126,11 +126,17 @@ def clip_spikes(x: FloatArray, k: float = 10.0) -> tuple[FloatArray, int]:
     return (np.clip(x, lo, hi) if n else x), n
 
 
-def band_bins(spec: Spectrum, band_hz: tuple[float, float]) -> tuple[int, int]:
-    """Bin range ``[lo, hi)`` of ``band_hz``, leaving 2 bins at each end for interpolation."""
-    lo = max(2, int(math.ceil(band_hz[0] / spec.df_hz)))
-    hi = min(len(spec.value) - 2, int(math.floor(band_hz[1] / spec.df_hz)) + 1)
+def band_bins_n(df_hz: float, n_bins: int, band_hz: tuple[float, float]) -> tuple[int, int]:
+    """Bin range ``[lo, hi)`` of ``band_hz`` for bin spacing ``df_hz`` and ``n_bins`` bins,
+    leaving 2 bins at each end for interpolation."""
+    lo = max(2, int(math.ceil(band_hz[0] / df_hz)))
+    hi = min(n_bins - 2, int(math.floor(band_hz[1] / df_hz)) + 1)
     return lo, hi
+
+
+def band_bins(spec: Spectrum, band_hz: tuple[float, float]) -> tuple[int, int]:
+    """Bin range ``[lo, hi)`` of ``band_hz`` in ``spec`` (see :func:`band_bins_n`)."""
+    return band_bins_n(spec.df_hz, len(spec.value), band_hz)
 
 
 def find_peaks(power: FloatArray, lo: int, hi: int, max_peaks: int, min_ratio: float) -> list[int]:

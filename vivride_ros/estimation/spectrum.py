@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -67,9 +68,37 @@ def detrend_linear(x: FloatArray) -> FloatArray:
     return x - np.mean(x) - slope * t
 
 
+@lru_cache(maxsize=16)
+def _hann_cached(n: int) -> FloatArray:
+    w = 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(n) / n)
+    w.setflags(write=False)
+    return w
+
+
 def hann_periodic(n: int) -> FloatArray:
-    """Periodic Hann window ``w_n = 0.5 - 0.5 cos(2 pi n / N)`` (DFT-even, Harris 1978)."""
-    return 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(n) / n)
+    """Periodic Hann window ``w_n = 0.5 - 0.5 cos(2 pi n / N)`` (DFT-even, Harris 1978).
+
+    The returned array is cached and read-only.
+    """
+    return _hann_cached(int(n))
+
+
+def detrend_rows(x: FloatArray) -> FloatArray:
+    """:func:`detrend_linear` applied to each row of a 2-D array."""
+    n = x.shape[1]
+    t = np.arange(n, dtype=float) - 0.5 * (n - 1)
+    slope = (x @ t) / float(np.dot(t, t))
+    return x - x.mean(axis=1, keepdims=True) - slope[:, None] * t
+
+
+def windowed_rows(x: FloatArray) -> tuple[FloatArray, float]:
+    """Detrended, Hann-windowed rows and the amplitude scale ``2 / sum(w)``.
+
+    ``np.fft.rfft(rows) * scale`` is the amplitude-scaled spectrum of each row (as
+    :func:`hann_spectrum`); ``rows @ exp(-2 pi i f t) * scale`` is the windowed DTFT at ``f``.
+    """
+    w = hann_periodic(x.shape[1])
+    return detrend_rows(x) * w, 2.0 / float(w.sum())
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,7 @@ from vivride_ros.estimation.detector import (
     DOMINANCE_HALF_BINS,
     HANN3_EFFICIENCY,
     MIN_CYCLES,
-    band_bins,
+    band_bins_n,
     clip_spikes,
     find_peaks,
     frequency_std_hz,
@@ -44,13 +44,12 @@ from vivride_ros.estimation.detector import (
 from vivride_ros.estimation.modeshape import Mode, antinode_amplitude, as_mode, match_mode
 from vivride_ros.estimation.sensors import SensorConfig
 from vivride_ros.estimation.spectrum import (
+    Spectrum,
     block_mean_gain,
-    detrend_linear,
     envelope_cv,
     hann_interpolate,
-    hann_periodic,
-    hann_spectrum,
     noise_floor_power,
+    windowed_rows,
 )
 
 
@@ -97,6 +96,12 @@ class TrackerParams:
     used; ``jitter_tolerance_s`` a block stamped within this of the expected time is taken as
     contiguous; ``min_fill`` fraction of the window a sensor must hold to be used;
     ``min_sensors`` usable sensors needed for a non-stale estimate.
+
+    Default choices: the 3 cm amplitude gate (2 cm release) flags VIV before it matters for
+    comfort (limits from ~5-10 cm at 0.3-0.5 Hz) and sits ~10x above the real Bergsoysund ambient
+    response; ``dominance_on = 0.5`` and ``onset_min_s = 25`` come from
+    bench/bench_estimation.py (false events vs buffeting level, lightly damped modes) while keeping
+    detection within one window after the amplitude crosses the gate (about 75 s at 90 s windows).
     """
 
     window_s: float = 90.0
@@ -105,11 +110,11 @@ class TrackerParams:
     band_hi_hz: float = DEFAULT_BAND_HZ[1]
     amplitude_on_m: float = DEFAULT_AMPLITUDE_THRESHOLD_M
     amplitude_off_m: float = 0.02
-    dominance_on: float = DEFAULT_DOMINANCE_MIN
-    dominance_off: float = 0.2
+    dominance_on: float = 0.5
+    dominance_off: float = 0.3
     envelope_cv_max: float = DEFAULT_ENVELOPE_CV_MAX
     min_snr_db: float = DEFAULT_MIN_SNR_DB
-    onset_min_s: float = 10.0
+    onset_min_s: float = 25.0
     lock_min_s: float = 30.0
     release_min_s: float = 15.0
     quiet_min_s: float = 30.0
@@ -285,6 +290,7 @@ class _Peak:
     mode_index: int
     sensor_ids: tuple[str, ...]
     sensor_amp: tuple[float, ...]
+    accel_rms: float = 0.0
 
 
 @dataclass
@@ -478,35 +484,53 @@ class VivTracker:
     def _peaks(self, windows: list[_Window]) -> list[_Peak]:
         p = self.params
         band = (p.band_lo_hz, p.band_hi_hz)
-        spectra = [hann_spectrum(w.x, w.fsd) for w in windows]
-        ref = spectra[0]
-        total = np.zeros(len(ref.value))
-        for s in spectra:
-            pw = s.power
-            if len(pw) == len(total) and s.df_hz == ref.df_hz:
-                total += pw
+        # group sensors with equal window length and rate: one matrix FFT per group
+        groups: dict[tuple[int, float], list[int]] = {}
+        for i, w in enumerate(windows):
+            groups.setdefault((len(w.x), w.fsd), []).append(i)
+        keys = list(groups)
+        rows, scales, powers, freqs = {}, {}, {}, {}
+        for key in keys:
+            n, fsd = key
+            xw, scale = windowed_rows(np.stack([windows[i].x for i in groups[key]]))
+            spec = np.fft.rfft(xw, axis=1) * scale
+            rows[key], scales[key] = xw, scale
+            powers[key] = spec.real**2 + spec.imag**2
+            freqs[key] = np.fft.rfftfreq(n, 1.0 / fsd)
+        ref_key = keys[0]
+        ref = Spectrum(freqs[ref_key], np.zeros(0, dtype=complex), ref_key[1] / ref_key[0],
+                       ref_key[0], ref_key[1])
+        total = np.zeros(len(freqs[ref_key]))
+        for key in keys:
+            if key == ref_key:
+                total += powers[key].sum(axis=0)
             else:
-                total += np.interp(ref.frequency_hz, s.frequency_hz, pw)
-        lo, hi = band_bins(ref, band)
+                for pw in powers[key]:
+                    total += np.interp(freqs[ref_key], freqs[key], pw)
+        lo, hi = band_bins_n(ref.df_hz, len(total), band)
         ks = find_peaks(total, lo, hi, p.max_tracks, p.min_peak_ratio)
         if not ks:
             return []
         band_power = float(total[lo:hi].sum())
         floor_all = noise_floor_power(total, lo, hi, [(k - 4, k + 5) for k in ks])
-        # per-sensor noise floors (amplitude-scaled power per bin)
-        floors = []
-        for s in spectra:
-            slo, shi = band_bins(s, band)
-            floors.append(noise_floor_power(s.power, slo, shi,
-                                            [(int(round(k * ref.df_hz / s.df_hz)) - 4,
-                                              int(round(k * ref.df_hz / s.df_hz)) + 5)
-                                             for k in ks]))
-        # detrended, windowed data for the DTFT at exact frequencies
-        prepared = []
-        for w in windows:
-            win = hann_periodic(len(w.x))
-            xd = detrend_linear(w.x)
-            prepared.append((xd * win, 2.0 / win.sum(), np.arange(len(w.x)) / w.fsd))
+        # per-sensor noise floors (amplitude-scaled power per bin) and band rms
+        floors = np.zeros(len(windows))
+        rms = np.zeros(len(windows))
+        for key in keys:
+            df = key[1] / key[0]
+            slo, shi = band_bins_n(df, powers[key].shape[1], band)
+            mask = np.zeros(powers[key].shape[1], dtype=bool)
+            mask[slo:shi] = True
+            for k in ks:
+                kk = int(round(k * ref.df_hz / df))
+                mask[max(kk - 4, 0): kk + 5] = False
+            if not mask.any():
+                mask[slo:shi] = True
+            idx = groups[key]
+            floors[idx] = np.median(powers[key][:, mask], axis=1) / math.log(2.0)
+            rms[idx] = np.sqrt(powers[key][:, slo:shi].sum(axis=1) / 3.0)
+        accel_rms = float(np.mean(rms))
+        t_first = np.array([w.t_first for w in windows])
         mag = np.sqrt(total)
         peaks: list[_Peak] = []
         for k in ks:
@@ -514,13 +538,15 @@ class VivTracker:
             f = (k + delta) * ref.df_hz
             mode_index = match_mode(f, self.modes, p.mode_match_rel_tol)
             c = np.empty(len(windows), dtype=complex)
-            for i, (w, (xw, scale, t)) in enumerate(zip(windows, prepared)):
-                val = np.dot(xw, np.exp(-2j * np.pi * f * t)) * scale
-                gain = float(block_mean_gain(f, w.fs, w.factor))
-                c[i] = val * np.exp(-2j * np.pi * f * w.t_first) / gain
+            for key in keys:
+                n, fsd = key
+                e = np.exp(-2j * np.pi * f * (np.arange(n) / fsd))
+                c[groups[key]] = (rows[key] @ e) * scales[key]
+            gains = np.array([float(block_mean_gain(f, w.fs, w.factor)) for w in windows])
+            c = c * np.exp(-2j * np.pi * f * t_first) / gains
             omega2 = (2.0 * np.pi * f) ** 2
             c_m = c / omega2
-            sig_m = np.sqrt(np.asarray(floors) / 2.0) / omega2
+            sig_m = np.sqrt(floors / 2.0) / omega2
             amp = np.abs(c_m)
             est = None
             if mode_index >= 0:
@@ -552,11 +578,8 @@ class VivTracker:
             other = big - (pk.dominance if pk.a >= p.amplitude_off_m else 0.0)
             denom = band_power - other
             pk.dominance = min(pk.dominance / denom, 1.0) if denom > 0 else 0.0
-        accel_rms = float(np.mean([math.sqrt(max(float(s.power[band_bins(s, band)[0]:
-                                                            band_bins(s, band)[1]].sum()), 0.0)
-                                             / 3.0) for s in spectra]))
         for pk in peaks:
-            pk.accel_rms = accel_rms  # type: ignore[attr-defined]
+            pk.accel_rms = accel_rms
         return peaks
 
     def _associate(self, peaks: list[_Peak], now_s: float) -> None:
@@ -614,7 +637,7 @@ class VivTracker:
         tr.dominance = pk.dominance
         tr.cv = pk.cv
         tr.snr_db = pk.snr_db
-        tr.accel_rms = getattr(pk, "accel_rms", 0.0)
+        tr.accel_rms = pk.accel_rms
         tr.sensor_ids = pk.sensor_ids
         tr.sensor_amp = pk.sensor_amp
 
