@@ -46,7 +46,7 @@ ComfortFn = Callable[[str, np.ndarray, float, float], tuple[np.ndarray, np.ndarr
 class AdvisoryConfig:
     """Limits and candidate speeds of the policy (node parameters of the same names)."""
 
-    vehicles: tuple[str, ...] = ("sedan", "light_truck", "mini_van", "motor_bus")
+    vehicles: tuple[str, ...] = ("sedan", "truck", "van", "bus")
     speed_min_kmh: float = 40.0
     speed_max_kmh: float = 80.0
     speed_step_kmh: float = 5.0
@@ -201,7 +201,7 @@ def decide(viv: VivInput | None, comfort: ComfortFn, cfg: AdvisoryConfig) -> Dec
     allowed_all = np.ones(speeds.size, dtype=bool)
     limits: list[VehicleLimit] = []
     rows: list[VehicleComfortRow] = []
-    worst_msg: dict[str, str] = {}
+    per_vehicle: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for vehicle in cfg.vehicles:
         ovtv = np.zeros(speeds.size)
         msi = np.zeros(speeds.size)
@@ -211,6 +211,7 @@ def decide(viv: VivInput | None, comfort: ComfortFn, cfg: AdvisoryConfig) -> Dec
             msi = np.maximum(msi, np.asarray(m, dtype=float))
         if not (np.all(np.isfinite(ovtv)) and np.all(np.isfinite(msi))):
             raise ValueError(f"comfort model returned a non-finite value for {vehicle}")
+        per_vehicle[vehicle] = (ovtv, msi)
         ok = (ovtv <= cfg.ovtv_limit) & (msi <= cfg.msi_limit_percent)
         allowed_all &= ok
         run = _longest_run(ok)
@@ -220,17 +221,19 @@ def decide(viv: VivInput | None, comfort: ComfortFn, cfg: AdvisoryConfig) -> Dec
             limits.append(VehicleLimit(vehicle, True, float(speeds[run[0]]), float(speeds[run[1]])))
         rows.extend(VehicleComfortRow(vehicle, float(s), float(o), float(m))
                     for s, o, m in zip(speeds, ovtv, msi))
-        bad_ovtv = speeds[ovtv > cfg.ovtv_limit]
-        bad_msi = speeds[msi > cfg.msi_limit_percent]
+
+    def violations(i: int) -> str:
+        """What rules out candidate speed ``speeds[i]``: the worst vehicle per criterion."""
         parts = []
-        if bad_msi.size:
-            parts.append(f"MSI {msi.max():.1f} % > {cfg.msi_limit_percent:g} % at {bad_msi.min():.0f}"
-                         f"-{bad_msi.max():.0f} km/h")
-        if bad_ovtv.size:
-            parts.append(f"OVTV {ovtv.max():.2f} m/s² > {cfg.ovtv_limit:g} at {bad_ovtv.min():.0f}"
-                         f"-{bad_ovtv.max():.0f} km/h")
-        if parts:
-            worst_msg[vehicle] = f"{vehicle}: " + ", ".join(parts)
+        o_v = max(per_vehicle, key=lambda v: per_vehicle[v][0][i])
+        m_v = max(per_vehicle, key=lambda v: per_vehicle[v][1][i])
+        if per_vehicle[m_v][1][i] > cfg.msi_limit_percent:
+            parts.append(f"MSI {per_vehicle[m_v][1][i]:.2f} % > {cfg.msi_limit_percent:g} % "
+                         f"for {m_v} at {speeds[i]:.0f} km/h")
+        if per_vehicle[o_v][0][i] > cfg.ovtv_limit:
+            parts.append(f"OVTV {per_vehicle[o_v][0][i]:.3f} m/s² > {cfg.ovtv_limit:g} "
+                         f"for {o_v} at {speeds[i]:.0f} km/h")
+        return ", ".join(parts)
 
     f_used = viv.frequency_hz if viv is not None else math.nan
     f_low = min(freqs) if viv is not None else math.nan
@@ -242,17 +245,18 @@ def decide(viv: VivInput | None, comfort: ComfortFn, cfg: AdvisoryConfig) -> Dec
         return Decision(Level.CLOSURE, math.nan, math.nan,
                         f"{what} exceeds the closure amplitude {h_close:.3f} m", **common)
     run = _longest_run(allowed_all)
-    details = "; ".join(worst_msg.values())
     if run is None:
+        ends = "; ".join(dict.fromkeys(x for x in (violations(0), violations(speeds.size - 1)) if x))
         return Decision(Level.CLOSURE, math.nan, math.nan,
                         f"{what}: no speed in {_fmt_band(speeds[0], speeds[-1])} meets the comfort "
-                        f"limits ({details})", **common)
+                        f"limits ({ends})", **common)
     lo, hi = float(speeds[run[0]]), float(speeds[run[1]])
     if run == (0, speeds.size - 1):
         return Decision(Level.NORMAL, lo, hi, f"{what}: comfort limits met at all posted speeds",
                         **common)
-    return Decision(Level.SPEED_LIMIT, lo, hi, f"{what}: keep {_fmt_band(lo, hi)} ({details})",
-                    **common)
+    why = [violations(i) for i in (run[0] - 1, run[1] + 1) if 0 <= i < speeds.size]
+    return Decision(Level.SPEED_LIMIT, lo, hi,
+                    f"{what}: keep {_fmt_band(lo, hi)} ({'; '.join(w for w in why if w)})", **common)
 
 
 def more_restrictive(a: Decision, b: Decision) -> bool:

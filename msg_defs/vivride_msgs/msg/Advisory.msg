@@ -21,7 +21,7 @@ float64 max_speed_kmh
 # Per vehicle type limits.
 VehicleLimit[] vehicle_limits
 
-# Human-readable reason, e.g. "VIV 0.328 Hz, 0.21 m: MSI 12 % > 10 % for motor_bus below 52 km/h".
+# Human-readable reason, e.g. "VIV 0.328 Hz, 0.21 m: MSI 12 % > 10 % for bus below 52 km/h".
 string reason
 
 # The VIV estimate that caused the advisory: frequency, Hz; antinode amplitude, m; closure

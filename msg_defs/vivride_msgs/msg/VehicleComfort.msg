@@ -1,6 +1,6 @@
 # Ride comfort of one vehicle type crossing the bridge at one speed (ISO 2631-1).
 
-# Vehicle type name as in vehicles.yaml, e.g. "sedan", "light_truck", "mini_van", "motor_bus".
+# Vehicle type name as in vehicles.yaml, e.g. "sedan", "truck" (light truck), "van" (mini van), "bus" (motor bus).
 string vehicle
 # Crossing speed, km/h.
 float64 speed_kmh

@@ -1,0 +1,44 @@
+"""Helpers shared by the subcommands: settings options and error reporting."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from ..config import ConfigError
+from ..settings import Settings, load_node_yaml
+
+
+def add_settings_options(p: argparse.ArgumentParser) -> None:
+    """--params, --sensors, --bridge, --comfort-method: the node's settings, offline."""
+    p.add_argument("--params", metavar="NODE_YAML", default=None,
+                   help="node parameters file (default: config/node.yaml), as for --params-file")
+    p.add_argument("--sensors", metavar="FILE", default=None,
+                   help="sensors YAML (overrides the parameter sensors_file)")
+    p.add_argument("--bridge", metavar="FILE", default=None,
+                   help="bridge YAML (overrides the parameter bridge_file)")
+    p.add_argument("--comfort-method", choices=("table", "simulate"), default=None,
+                   help="comfort model (overrides the parameter comfort_method)")
+
+
+def settings_from_args(args: argparse.Namespace, **extra: Any) -> Settings:
+    """Load the node settings with the command-line overrides."""
+    overrides: dict[str, Any] = dict(extra)
+    if getattr(args, "sensors", None):
+        overrides["sensors_file"] = args.sensors
+    if getattr(args, "bridge", None):
+        overrides["bridge_file"] = args.bridge
+    if getattr(args, "comfort_method", None):
+        overrides["comfort_method"] = args.comfort_method
+    return load_node_yaml(getattr(args, "params", None), overrides)
+
+
+def fail(prog: str, message: str, code: int = 2) -> int:
+    """Print ``prog: error: message`` to stderr and return ``code``."""
+    print(f"{prog}: error: {message}", file=sys.stderr)
+    return code
+
+
+def config_error(prog: str, exc: ConfigError) -> int:
+    return fail(prog, f"invalid configuration: {exc}")

@@ -1,0 +1,36 @@
+"""`vivride node`: the live ROS 2 node."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "node", help="run the live node (deck accelerations in; VIV state, comfort, advisories out)",
+        description=(
+            "Run the vivride node for one bridge. Subscribes to vivride/acceleration "
+            "(vivride_msgs/AccelerationBlock) and vivride/imu (sensor_msgs/Imu); publishes "
+            "vivride/viv_state, vivride/comfort, vivride/advisory (reliable, transient local) and "
+            "/diagnostics. ROS arguments follow --ros-args, e.g. "
+            "`vivride node --ros-args --params-file config/node.yaml -r __ns:=/bridge_a -p use_sim_time:=true`."),
+        epilog="Exit status: 0 after a clean shutdown (SIGINT/SIGTERM), 2 when a parameter is invalid.")
+    p.add_argument("--list-parameters", action="store_true",
+                   help="print every parameter with its default, range and meaning, then exit")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..ros.env import RosEnvironmentError, ensure_ros_environment
+
+    try:
+        ensure_ros_environment()
+    except RosEnvironmentError as exc:
+        print(f"vivride node: error: {exc}")
+        return 2
+    from ..ros import node
+
+    if args.list_parameters:
+        print(node.list_parameters())
+        return 0
+    return node.run_node(list(args.ros_args))

@@ -1,0 +1,100 @@
+"""`vivride replay BAG`: the node's logic offline over a recording, printing the advisory timeline."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ..config import ConfigError
+from .common import add_settings_options, config_error, fail, settings_from_args
+from .timeline import Timeline
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "replay", help="run the node's logic offline over an MCAP recording",
+        description=(
+            "Replay BAG through the same pipeline as the live node, without DDS, as fast as the "
+            "CPU allows. Reads every vivride_msgs/msg/AccelerationBlock and sensor_msgs/msg/Imu "
+            "channel (or the --topics named), steps the estimator every update_period_s of "
+            "recording time and prints the advisory timeline. A truncated recording is processed "
+            "up to the fault."),
+        epilog="Exit status: 0 on success; 1 when the recording was truncated (its readable part "
+               "was processed); 2 for bad arguments, configuration or a recording without "
+               "accelerometer channels.")
+    p.add_argument("bag", metavar="BAG", help="MCAP file (or a rosbag2 directory holding one)")
+    p.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these input topics")
+    add_settings_options(p)
+    p.add_argument("--out", metavar="OUT.mcap", help="write the outputs (viv_state, comfort, "
+                   "advisory, diagnostics) beside the inputs into this MCAP")
+    p.add_argument("--json", action="store_true", help="print one JSON object per advisory change "
+                   "(keys t, level, min_speed_kmh, max_speed_kmh, frequency_hz, amplitude_m, reason)")
+    p.add_argument("--plot", metavar="FILE.png", help="draw the event (acceleration, spectrogram "
+                   "with tracked frequencies, amplitude vs closure limit, OVTV/MSI, advisory)")
+    p.add_argument("--quiet", action="store_true", help="print only advisory changes")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..bag.mcap_io import BagReadError
+    from ..replay import NoAccelerometerData, replay
+
+    prog = "vivride replay"
+    try:
+        settings = settings_from_args(args)
+    except ConfigError as exc:
+        return config_error(prog, exc)
+    timeline = None if args.json else Timeline(settings, sys.stdout, changes_only=args.quiet)
+    recorder = None
+    if args.out:
+        from ..ros.env import ensure_ros_environment
+        from .outputs import OutputRecorder
+
+        ensure_ros_environment()
+        recorder = OutputRecorder(Path(args.out), settings)
+    plotter = None
+    if args.plot:
+        from .plot import EventPlot
+
+        plotter = EventPlot(settings)
+
+    def on_step(out):  # noqa: ANN001
+        if timeline is not None:
+            timeline.step(out)
+        if recorder is not None:
+            recorder.step(out)
+        if plotter is not None:
+            plotter.step(out)
+
+    def on_message(msg):  # noqa: ANN001
+        if recorder is not None:
+            recorder.message(msg)
+        if plotter is not None:
+            plotter.message(msg)
+
+    try:
+        result = replay(args.bag, settings, topics=args.topics, on_step=on_step,
+                        on_message=on_message if (recorder or plotter) else None)
+    except NoAccelerometerData as exc:
+        return fail(prog, str(exc))
+    except BagReadError as exc:
+        return fail(prog, str(exc))
+    except ConfigError as exc:
+        return config_error(prog, exc)
+    finally:
+        if recorder is not None:
+            recorder.close()
+    if args.json:
+        for ch in result.changes:
+            print(json.dumps(ch.to_json()))
+    elif timeline is not None:
+        timeline.summary(result)
+    if plotter is not None:
+        plotter.save(Path(args.plot), result)
+        print(f"plot written to {args.plot}", file=sys.stderr)
+    if result.report.truncated or result.report.error:
+        print(f"{prog}: warning: {result.report.error}", file=sys.stderr)
+        return 1
+    return 0

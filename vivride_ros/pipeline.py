@@ -1,0 +1,326 @@
+"""The one place that chains ingest -> estimation -> comfort -> advisory.
+
+Used by the live node and by ``vivride replay`` alike, so both give the same answers: a difference
+between live and offline results is a bug by construction. Pure Python (no ROS): the callers
+convert messages into the plain calls :meth:`Pipeline.add_block` / :meth:`Pipeline.add_imu` and
+call :meth:`Pipeline.step` every ``update_period_s`` of data (or ROS) time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .advisory import AdvisoryConfig, AdvisoryHold, Decision, Level, VivInput, decide, merge_restrictive
+from .estimation import SensorConfig, TrackerParams, TrackerResult, TrackState, VivTracker
+
+#: Axis used for VIV (vertical).
+VERTICAL_AXIS = "z"
+
+
+@dataclass(frozen=True)
+class ComfortArrays:
+    """Comfort of one vehicle type over candidate speeds for one VIV input (arrays over speeds)."""
+
+    ovtv: np.ndarray
+    msdv: np.ndarray
+    msi_percent: np.ndarray
+    exposure_s: np.ndarray
+    comfort_label: tuple[str, ...]
+
+
+#: evaluate(vehicle, speeds_kmh, frequency_hz (NaN: no VIV), amplitude_m) -> ComfortArrays
+ComfortEvaluator = Callable[[str, np.ndarray, float, float], ComfortArrays]
+
+
+@dataclass(frozen=True)
+class ComfortRow:
+    """One (vehicle, speed) entry of vivride_msgs/ComfortEstimate."""
+
+    vehicle: str
+    speed_kmh: float
+    ovtv: float
+    comfort_label: str
+    msdv: float
+    msi_percent: float
+    exposure_s: float
+
+
+@dataclass(frozen=True)
+class SensorHealthView:
+    """One sensor's /diagnostics status."""
+
+    sensor_id: str
+    level: str  # OK, WARN, ERROR, STALE
+    message: str
+    values: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class TrackView:
+    """One tracked mode as published in vivride_msgs/VivMode."""
+
+    track_id: int
+    state: int
+    state_name: str
+    frequency_hz: float
+    frequency_std_hz: float
+    amplitude_m: float
+    amplitude_std_m: float
+    bridge_mode_index: int
+    accel_rms_ms2: float
+    dominance: float
+    sensor_ids: tuple[str, ...]
+    sensor_amplitude_m: tuple[float, ...]
+    event_start_s: float | None
+
+
+@dataclass(frozen=True)
+class PipelineOutput:
+    """Everything one step publishes."""
+
+    time_s: float  # the step's time (ROS or recording time), s
+    data_time_s: float  # newest sample used, s (time_s when none)
+    is_viv: bool
+    stale: bool
+    window_s: float
+    sensors_ok: int
+    dominant_index: int
+    tracks: tuple[TrackView, ...]
+    decision: Decision | None  # fresh decision of this step (None when stale / warming up)
+    advisory: Decision | None  # advisory in force after the hold logic
+    advisory_since_s: float
+    advisory_changed: bool
+    comfort_rows: tuple[ComfortRow, ...]
+    sensor_health: tuple[SensorHealthView, ...]
+    estimator_level: str
+    estimator_message: str
+    estimator_values: dict[str, Any]
+    comfort_level: str
+    comfort_message: str
+    comfort_values: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Settings of the chain (the node's parameters of the same names)."""
+
+    bridge_name: str = "bridge"
+    comfort_method: str = "table"
+    road_class: str | None = "A"
+    advisory: AdvisoryConfig = AdvisoryConfig()
+
+
+_ACTIVE = (TrackState.ONSET, TrackState.LOCKED, TrackState.DECAYING)
+_HEALTH_NAMES = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
+
+
+class Pipeline:
+    """Samples -> VIV tracker -> comfort model -> advisory policy -> one output per step."""
+
+    def __init__(
+        self,
+        sensors: Sequence[SensorConfig],
+        comfort: ComfortEvaluator,
+        config: PipelineConfig = PipelineConfig(),
+        tracker_params: TrackerParams | None = None,
+        modes: Sequence[Any] | None = None,
+        hold: AdvisoryHold | None = None,
+    ) -> None:
+        self.config = config
+        self.sensors = {s.id: s for s in sensors}
+        self.tracker = VivTracker(sensors, modes=modes, params=tracker_params)
+        self.comfort = comfort
+        self.hold = hold if hold is not None else AdvisoryHold(hold_s=config.advisory.hold_s)
+        self.counters = {"blocks": 0, "imu": 0, "no_vertical_axis": 0, "bad_block": 0}
+        self._comfort_errors = 0
+        self._last_comfort_error = ""
+        self._imu_pending: dict[str, tuple[list[float], list[float]]] = {}
+
+    # -- ingest ---------------------------------------------------------------------------------
+    def add_block(self, sensor_id: str, t0_s: float, fs_hz: float, samples: Sequence[float] | np.ndarray,
+                  axis_names: Sequence[str] = (VERTICAL_AXIS,), sequence: int | None = None) -> None:
+        """One AccelerationBlock: raw samples row-major [sample][axis]; the vertical axis is used.
+
+        Calibration (sensors.yaml ``scale``/``offset``) is applied here. Malformed blocks (length
+        not a multiple of the axis count, no vertical axis) are counted, never raised.
+        """
+        self.counters["blocks"] += 1
+        axes = list(axis_names) or [VERTICAL_AXIS]
+        if VERTICAL_AXIS not in axes:
+            self.counters["no_vertical_axis"] += 1
+            return
+        x = np.asarray(samples, dtype=float)
+        if x.ndim != 1 or x.size % len(axes):
+            self.counters["bad_block"] += 1
+            return
+        z = x.reshape(-1, len(axes))[:, axes.index(VERTICAL_AXIS)]
+        cfg = self.sensors.get(sensor_id)
+        if cfg is not None:
+            z = cfg.to_ms2(z)
+        self.tracker.add_block(sensor_id, t0_s, fs_hz, z, sequence=sequence)
+
+    def add_imu(self, sensor_id: str, t_s: float, accel_z_ms2: float) -> None:
+        """One sensor_msgs/Imu sample (z includes gravity; the estimator removes the offset).
+
+        Samples are batched per sensor and handed to the tracker at the next :meth:`flush`
+        (called by :meth:`step`), which keeps per-sample input cheap.
+        """
+        self.counters["imu"] += 1
+        ts, vs = self._imu_pending.setdefault(sensor_id, ([], []))
+        ts.append(t_s)
+        vs.append(accel_z_ms2)
+
+    def add_imu_batch(self, sensor_id: str, t_s: np.ndarray, accel_z_ms2: np.ndarray) -> None:
+        """Many Imu samples of one sensor at once (offline replay)."""
+        self.counters["imu"] += int(np.size(t_s))
+        cfg = self.sensors.get(sensor_id)
+        values = np.asarray(accel_z_ms2, dtype=float)
+        if cfg is not None:
+            values = cfg.to_ms2(values)
+        self.tracker.add_samples(sensor_id, np.asarray(t_s, dtype=float), values)
+
+    def flush(self) -> None:
+        """Hand batched Imu samples to the tracker."""
+        for sid, (ts, vs) in self._imu_pending.items():
+            if ts:
+                cfg = self.sensors.get(sid)
+                values = np.asarray(vs, dtype=float)
+                if cfg is not None:
+                    values = cfg.to_ms2(values)
+                self.tracker.add_samples(sid, np.asarray(ts, dtype=float), values)
+        self._imu_pending.clear()
+
+    # -- step -----------------------------------------------------------------------------------
+    def _comfort_fn(self, cache: dict[tuple[str, float, float], ComfortArrays]):
+        def fn(vehicle: str, speeds: np.ndarray, f: float, amp: float) -> tuple[np.ndarray, np.ndarray]:
+            key = (vehicle, float(f), float(amp))
+            if key not in cache:
+                cache[key] = self.comfort(vehicle, speeds, f, amp)
+            c = cache[key]
+            return c.ovtv, c.msi_percent
+        return fn
+
+    def _decide(self, result: TrackerResult) -> tuple[Decision, tuple[ComfortRow, ...]]:
+        cfg = self.config.advisory
+        cache: dict[tuple[str, float, float], ComfortArrays] = {}
+        fn = self._comfort_fn(cache)
+        active = [t for t in result.tracks if t.state in _ACTIVE]
+        decision: Decision | None = None
+        governing: VivInput | None = None
+        for tr in active:
+            viv = VivInput(tr.frequency_hz, tr.amplitude_m, tr.frequency_std_hz, tr.amplitude_std_m)
+            d = decide(viv, fn, cfg)
+            if decision is None or merge_restrictive(d, decision) is d:
+                governing = viv
+            decision = d if decision is None else merge_restrictive(decision, d)
+        if decision is None:
+            decision = decide(None, fn, cfg)
+        # Comfort rows at the governing (conservative) input, nominal frequency.
+        speeds = cfg.speeds_kmh()
+        if governing is None:
+            f, amp = math.nan, 0.0
+        else:
+            f = governing.frequency_hz
+            amp = governing.amplitude_m + cfg.uncertainty_sigma * max(governing.amplitude_std_m, 0.0)
+        rows: list[ComfortRow] = []
+        for vehicle in cfg.vehicles:
+            c = cache.get((vehicle, float(f), float(amp))) or self.comfort(vehicle, speeds, f, amp)
+            rows.extend(ComfortRow(vehicle, float(s), float(c.ovtv[i]), c.comfort_label[i],
+                                   float(c.msdv[i]), float(c.msi_percent[i]), float(c.exposure_s[i]))
+                        for i, s in enumerate(speeds))
+        return decision, tuple(rows)
+
+    def step(self, now_s: float) -> PipelineOutput:
+        """Run the estimator at ``now_s`` and decide; never raises for bad data."""
+        self.flush()
+        result = self.tracker.update(now_s)
+        decision: Decision | None = None
+        rows: tuple[ComfortRow, ...] = ()
+        comfort_level, comfort_msg = "OK", f"method {self.config.comfort_method}"
+        if not result.stale:
+            try:
+                decision, rows = self._decide(result)
+            except (ValueError, ArithmeticError) as exc:  # a comfort model fault must not kill the node
+                self._comfort_errors += 1
+                self._last_comfort_error = str(exc)
+                comfort_level, comfort_msg = "ERROR", f"comfort evaluation failed: {exc}"
+        advisory, changed = self.hold.step(decision, now_s)
+        if decision is None and advisory is not None and comfort_level == "OK":
+            comfort_level, comfort_msg = "WARN", "no fresh estimate: holding the last advisory"
+        health = tuple(self._health_view(h) for h in result.sensor_health)
+        est_level, est_msg = self._estimator_status(result)
+        return PipelineOutput(
+            time_s=now_s,
+            data_time_s=result.newest_sample_time_s if result.newest_sample_time_s is not None else now_s,
+            is_viv=result.is_viv,
+            stale=result.stale,
+            window_s=result.window_s,
+            sensors_ok=result.sensors_ok,
+            dominant_index=result.dominant_index,
+            tracks=tuple(self._track_view(t) for t in result.tracks),
+            decision=decision,
+            advisory=advisory,
+            advisory_since_s=self.hold.since_s,
+            advisory_changed=changed,
+            comfort_rows=rows,
+            sensor_health=health,
+            estimator_level=est_level,
+            estimator_message=est_msg,
+            estimator_values={
+                "tracks": len(result.tracks), "is_viv": result.is_viv, "stale": result.stale,
+                "sensors_ok": result.sensors_ok, "window_s": result.window_s,
+                "unknown_sensor_blocks": result.unknown_sensor_blocks,
+                "unknown_sensor_ids": ",".join(result.unknown_sensor_ids),
+                **self.counters,
+            },
+            comfort_level=comfort_level,
+            comfort_message=comfort_msg,
+            comfort_values={"method": self.config.comfort_method,
+                            "road_class": self.config.road_class or "none",
+                            "errors": self._comfort_errors, "last_error": self._last_comfort_error},
+        )
+
+    @staticmethod
+    def _track_view(t: Any) -> TrackView:
+        return TrackView(
+            track_id=int(t.track_id), state=int(t.state), state_name=t.state_name,
+            frequency_hz=float(t.frequency_hz), frequency_std_hz=float(t.frequency_std_hz),
+            amplitude_m=float(t.amplitude_m), amplitude_std_m=float(t.amplitude_std_m),
+            bridge_mode_index=int(t.bridge_mode_index), accel_rms_ms2=float(t.accel_rms_ms2),
+            dominance=float(t.dominance), sensor_ids=tuple(t.sensor_ids),
+            sensor_amplitude_m=tuple(float(a) for a in t.sensor_amplitude_m),
+            event_start_s=t.event_start_s)
+
+    @staticmethod
+    def _health_view(h: Any) -> SensorHealthView:
+        return SensorHealthView(
+            sensor_id=h.sensor_id, level=_HEALTH_NAMES.get(int(h.status), "ERROR"), message=h.message,
+            values={"samples": h.samples, "nan_dropped": h.nan_dropped, "out_of_order": h.out_of_order,
+                    "duplicates": h.duplicates, "gaps": h.gaps, "rate_mismatch": h.rate_mismatch,
+                    "late_dropped": h.late_dropped,
+                    "last_sample_time_s": "none" if h.last_sample_time_s is None else f"{h.last_sample_time_s:.3f}",
+                    "window_fill": f"{h.window_fill:.2f}"})
+
+    def _estimator_status(self, r: TrackerResult) -> tuple[str, str]:
+        if r.stale:
+            return "STALE", (f"only {r.sensors_ok} sensor(s) with a full window (need "
+                             f"{self.tracker.params.min_sensors}); advisory held")
+        if r.unknown_sensor_blocks or self.counters["bad_block"] or self.counters["no_vertical_axis"]:
+            return "WARN", (f"{r.unknown_sensor_blocks} block(s) from unknown sensors "
+                            f"{list(r.unknown_sensor_ids)}, {self.counters['bad_block']} malformed, "
+                            f"{self.counters['no_vertical_axis']} without a z axis")
+        dom = r.dominant
+        if dom is None:
+            return "OK", "no mode tracked"
+        return "OK", (f"{dom.state_name} {dom.frequency_hz:.3f} Hz, {dom.amplitude_m:.3f} m "
+                      f"(track {dom.track_id})")
+
+
+def level_name(level: int) -> str:
+    """NORMAL, SPEED_LIMIT or CLOSURE."""
+    return Level(level).name

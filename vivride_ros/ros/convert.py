@@ -1,0 +1,140 @@
+"""Conversion between the pipeline's plain results and ROS messages (vivride_msgs, diagnostics).
+
+No numerics here: every value is computed by the pure modules; this only copies fields. The
+caller must have run :func:`vivride_ros.ros.env.ensure_ros_environment` first.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from vivride_msgs import msg as vm
+
+from ..advisory import Decision, Level
+from ..pipeline import PipelineOutput, SensorHealthView
+
+_HEALTH_LEVEL = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
+                 "ERROR": DiagnosticStatus.ERROR, "STALE": DiagnosticStatus.STALE}
+
+
+def time_msg(t_s: float) -> Time:
+    """builtin_interfaces/Time from seconds (NaN or negative -> zero time)."""
+    if not math.isfinite(t_s) or t_s <= 0:
+        return Time()
+    ns = int(round(t_s * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def time_s(stamp: Any) -> float:
+    """Seconds from a builtin_interfaces/Time."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def viv_state_msg(out: PipelineOutput, bridge: str) -> vm.VivState:
+    """vivride_msgs/VivState for one pipeline step."""
+    msg = vm.VivState()
+    msg.header.stamp = time_msg(out.data_time_s)
+    msg.bridge = bridge
+    msg.is_viv = bool(out.is_viv)
+    msg.stale = bool(out.stale)
+    msg.window_s = float(out.window_s)
+    msg.sensors_ok = int(out.sensors_ok)
+    msg.dominant_index = int(out.dominant_index)
+    for tr in out.tracks:
+        m = vm.VivMode()
+        m.track_id = int(tr.track_id)
+        m.state = int(tr.state)
+        m.state_name = tr.state_name
+        m.frequency_hz = float(tr.frequency_hz)
+        m.frequency_std_hz = float(tr.frequency_std_hz)
+        m.amplitude_m = float(tr.amplitude_m)
+        m.amplitude_std_m = float(tr.amplitude_std_m)
+        m.bridge_mode_index = int(tr.bridge_mode_index)
+        m.accel_rms_ms2 = float(tr.accel_rms_ms2)
+        m.dominance = float(tr.dominance)
+        m.sensor_ids = [str(s) for s in tr.sensor_ids]
+        m.sensor_amplitude_m = [float(a) for a in tr.sensor_amplitude_m]
+        m.event_start = time_msg(tr.event_start_s if tr.event_start_s is not None else math.nan)
+        msg.modes.append(m)
+    return msg
+
+
+def comfort_msg(out: PipelineOutput, bridge: str, method: str, road_class: str | None) -> vm.ComfortEstimate:
+    """vivride_msgs/ComfortEstimate from the decision's comfort rows."""
+    msg = vm.ComfortEstimate()
+    msg.header.stamp = time_msg(out.data_time_s)
+    msg.bridge = bridge
+    msg.method = method
+    msg.road_class = road_class or ""
+    d = out.decision
+    if d is None:
+        return msg
+    msg.viv_frequency_hz = float(d.frequency_hz)
+    msg.viv_amplitude_m = float(d.amplitude_m)
+    for row in out.comfort_rows:
+        msg.entries.append(vm.VehicleComfort(
+            vehicle=row.vehicle, speed_kmh=float(row.speed_kmh), ovtv=float(row.ovtv),
+            comfort_label=row.comfort_label, msdv=float(row.msdv),
+            msi_percent=float(row.msi_percent), exposure_s=float(row.exposure_s)))
+    return msg
+
+
+def advisory_msg(decision: Decision, bridge: str, stamp_s: float, since_s: float,
+                 stale: bool) -> vm.Advisory:
+    """vivride_msgs/Advisory for the advisory in force."""
+    msg = vm.Advisory()
+    msg.header.stamp = time_msg(stamp_s)
+    msg.bridge = bridge
+    msg.level = int(decision.level)
+    msg.level_name = Level(decision.level).name
+    msg.min_speed_kmh = float(decision.min_speed_kmh)
+    msg.max_speed_kmh = float(decision.max_speed_kmh)
+    msg.reason = decision.reason
+    msg.frequency_hz = float(decision.frequency_hz)
+    msg.amplitude_m = float(decision.amplitude_m)
+    msg.closure_amplitude_m = float(decision.closure_amplitude_m)
+    msg.since = time_msg(since_s)
+    msg.stale_data = bool(stale)
+    msg.vehicle_limits = [vm.VehicleLimit(vehicle=v.vehicle, allowed=v.allowed,
+                                          min_speed_kmh=float(v.min_speed_kmh),
+                                          max_speed_kmh=float(v.max_speed_kmh))
+                          for v in decision.vehicle_limits]
+    return msg
+
+
+def _status(name: str, hardware_id: str, level: str, message: str, values: dict[str, Any]) -> DiagnosticStatus:
+    st = DiagnosticStatus()
+    st.level = bytes([_HEALTH_LEVEL[level]])
+    st.name = name
+    st.hardware_id = hardware_id
+    st.message = message
+    st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    return st
+
+
+def diagnostics_msg(out: PipelineOutput, bridge: str, stamp_s: float, node_name: str,
+                    extra: list[tuple[str, str, str, dict[str, Any]]] = ()) -> DiagnosticArray:  # type: ignore[assignment]
+    """/diagnostics: one status per sensor, the estimator, the comfort model and ``extra``.
+
+    Status names are ``vivride/<bridge>/...`` so several bridges share /diagnostics unambiguously.
+    ``extra`` items are (name suffix, level, message, values).
+    """
+    arr = DiagnosticArray()
+    arr.header.stamp = time_msg(stamp_s)
+    prefix = f"vivride/{bridge}"
+    for h in out.sensor_health:
+        arr.status.append(_sensor_status(prefix, h))
+    arr.status.append(_status(f"{prefix}/estimator", node_name, out.estimator_level,
+                              out.estimator_message, out.estimator_values))
+    arr.status.append(_status(f"{prefix}/comfort_model", node_name, out.comfort_level,
+                              out.comfort_message, out.comfort_values))
+    for suffix, level, message, values in extra:
+        arr.status.append(_status(f"{prefix}/{suffix}", node_name, level, message, values))
+    return arr
+
+
+def _sensor_status(prefix: str, h: SensorHealthView) -> DiagnosticStatus:
+    return _status(f"{prefix}/sensor/{h.sensor_id}", h.sensor_id, h.level, h.message, h.values)

@@ -1,0 +1,201 @@
+"""The node's parameters: one table of names, types, defaults, ranges and descriptions.
+
+The live node declares its ROS parameters from :data:`PARAMETERS` (with descriptors: description,
+ranges); ``vivride replay``/``demo`` read the same ``config/node.yaml`` (the ``ros__parameters``
+section a ``--params-file`` uses) through :func:`load_node_yaml`. Both validate through
+:func:`settings_from_values`, so a bad value is refused with the same message naming the
+parameter, and live and offline runs use identical settings.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from .advisory import AdvisoryConfig
+from .config import CONFIG_DIR, ConfigError, load_yaml
+from .estimation import TrackerParams
+
+DEFAULT_NODE_YAML = CONFIG_DIR / "node.yaml"
+ESTIMATOR_PREFIX = "estimator."
+
+
+@dataclass(frozen=True)
+class Param:
+    """One node parameter."""
+
+    name: str
+    default: Any
+    description: str
+    min_value: float | None = None
+    max_value: float | None = None
+    choices: tuple[str, ...] | None = None
+
+
+_VEHICLES = ["sedan", "truck", "van", "bus"]
+
+PARAMETERS: tuple[Param, ...] = (
+    Param("bridge_name", "", "Bridge name in messages and /diagnostics; empty: the bridge file's name"),
+    Param("sensors_file", "", "Sensors YAML (id, x_m, axes, ...); empty: the shipped config/sensors.yaml"),
+    Param("bridge_file", "", "Bridge YAML (length, modes, posted speeds); empty: config/bridge.yaml"),
+    Param("vehicles_file", "", "Vehicles YAML; empty: the shipped config/vehicles.yaml"),
+    Param("block_topic", "vivride/acceleration", "Input topic of vivride_msgs/AccelerationBlock"),
+    Param("imu_topic", "vivride/imu", "Input topic of sensor_msgs/Imu (one sample per message, frame_id = sensor id)"),
+    Param("vehicles", list(_VEHICLES), "Vehicle types the advisory must keep within the comfort limits"),
+    Param("speed_min_kmh", 40.0, "Lowest posted speed, km/h", 1.0, 200.0),
+    Param("speed_max_kmh", 80.0, "Highest posted speed, km/h", 1.0, 200.0),
+    Param("speed_step_kmh", 5.0, "Step between candidate speeds, km/h", 0.5, 50.0),
+    Param("comfort_method", "table", "Comfort model: precomputed table or direct deterministic simulation",
+          choices=("table", "simulate")),
+    Param("road_class", "A", "ISO 8608 road class A..H assumed on the deck; empty: smooth road",
+          choices=("", "A", "B", "C", "D", "E", "F", "G", "H")),
+    Param("ovtv_limit", 0.315, "OVTV limit, m/s^2 (ISO 2631-1: below 0.315 not uncomfortable)", 0.01, 5.0),
+    Param("msi_limit_percent", 1.0, "Motion sickness incidence limit over one crossing, percent", 0.01, 100.0),
+    Param("closure_coefficient_m_hz", 0.04,
+          "Closure amplitude h = coefficient / f, m (0.04/f: JTG/T 3360-01 limit for vertical VIV)", 0.001, 1.0),
+    Param("uncertainty_sigma", 2.0, "Estimates are taken as value + k sigma (frequency: +-k sigma); k", 0.0, 5.0),
+    Param("update_period_s", 5.0, "Estimator and advisory update period, s", 0.1, 5.0),
+    Param("advisory_period_s", 2.0, "Period of re-publishing the advisory in force, s", 0.1, 60.0),
+    Param("hold_s", 300.0, "De-escalation hold: a less restrictive advisory must hold this long, s", 0.0, 7200.0),
+    Param("state_file", "", "JSON file the advisory in force is persisted to and restored from; empty: none"),
+)
+
+_BY_NAME = {p.name: p for p in PARAMETERS}
+#: Estimator parameters exposed as ``estimator.<name>`` (its update period is the node's own).
+_TRACKER_DEFAULTS = {f.name: getattr(TrackerParams(), f.name) for f in fields(TrackerParams)
+                     if f.name != "update_period_s"}
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Validated node settings."""
+
+    values: dict[str, Any]
+    tracker: TrackerParams
+
+    def __getitem__(self, name: str) -> Any:
+        return self.values[name]
+
+    def advisory_config(self) -> AdvisoryConfig:
+        v = self.values
+        return AdvisoryConfig(
+            vehicles=tuple(v["vehicles"]), speed_min_kmh=v["speed_min_kmh"],
+            speed_max_kmh=v["speed_max_kmh"], speed_step_kmh=v["speed_step_kmh"],
+            ovtv_limit=v["ovtv_limit"], msi_limit_percent=v["msi_limit_percent"],
+            closure_coefficient_m_hz=v["closure_coefficient_m_hz"],
+            uncertainty_sigma=v["uncertainty_sigma"], hold_s=v["hold_s"])
+
+    def path(self, name: str) -> Path | None:
+        """A file parameter as a Path, None when empty (use the shipped default)."""
+        value = self.values[name]
+        return Path(value) if value else None
+
+
+def all_defaults() -> dict[str, Any]:
+    """Every parameter name -> default, estimator parameters as ``estimator.<name>``."""
+    d = {p.name: p.default for p in PARAMETERS}
+    d.update({ESTIMATOR_PREFIX + k: v for k, v in _TRACKER_DEFAULTS.items()})
+    return d
+
+
+def _check(name: str, value: Any, default: Any, param: Param | None, where: str) -> Any:
+    label = f"{where}{name}"
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{label}: must be true or false, got {value!r}")
+        return value
+    if isinstance(default, (int, float)) and not isinstance(default, bool):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{label}: must be a number, got {value!r}")
+        if isinstance(default, int) and not isinstance(default, bool):
+            if float(value) != int(value):
+                raise ConfigError(f"{label}: must be an integer, got {value!r}")
+            value = int(value)
+        else:
+            value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"{label}: must be finite, got {value!r}")
+        if param is not None and param.min_value is not None and value < param.min_value:
+            raise ConfigError(f"{label}: must be >= {param.min_value:g}, got {value:g}")
+        if param is not None and param.max_value is not None and value > param.max_value:
+            raise ConfigError(f"{label}: must be <= {param.max_value:g}, got {value:g}")
+        return value
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{label}: must be a string, got {value!r}")
+        if param is not None and param.choices is not None and value not in param.choices:
+            raise ConfigError(f"{label}: must be one of {', '.join(repr(c) for c in param.choices)}, got {value!r}")
+        return value
+    if isinstance(default, list):
+        if not isinstance(value, (list, tuple)) or not all(isinstance(x, str) and x for x in value):
+            raise ConfigError(f"{label}: must be a list of names, got {value!r}")
+        if not value:
+            raise ConfigError(f"{label}: must name at least one entry")
+        return list(value)
+    raise ConfigError(f"{label}: unsupported parameter type")  # pragma: no cover
+
+
+def settings_from_values(values: Mapping[str, Any], where: str = "") -> Settings:
+    """Validate a mapping of parameter name -> value (missing names take their defaults).
+
+    ``where`` prefixes messages (e.g. ``"config/node.yaml: "``). Raises :class:`ConfigError`
+    naming the parameter.
+    """
+    defaults = all_defaults()
+    unknown = sorted(set(values) - set(defaults))
+    if unknown:
+        raise ConfigError(f"{where}unknown parameter(s) {', '.join(unknown)}")
+    out: dict[str, Any] = {}
+    tracker_kw: dict[str, Any] = {}
+    for name, default in defaults.items():
+        value = values.get(name, default)
+        checked = _check(name, value, default, _BY_NAME.get(name), where)
+        if name.startswith(ESTIMATOR_PREFIX):
+            tracker_kw[name[len(ESTIMATOR_PREFIX):]] = checked
+        else:
+            out[name] = checked
+    if out["speed_min_kmh"] > out["speed_max_kmh"]:
+        raise ConfigError(f"{where}speed_min_kmh: must be <= speed_max_kmh "
+                          f"({out['speed_min_kmh']:g} > {out['speed_max_kmh']:g})")
+    tracker_kw["update_period_s"] = out["update_period_s"]
+    try:
+        tracker = TrackerParams(**tracker_kw)
+    except ValueError as exc:
+        raise ConfigError(f"{where}{ESTIMATOR_PREFIX}{exc}") from None
+    return Settings(out, tracker)
+
+
+def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            flat.update(_flatten(v, key + "."))
+        else:
+            flat[key] = v
+    return flat
+
+
+def load_node_yaml(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> Settings:
+    """Settings from a ROS 2 parameters file (``<node or /**>: ros__parameters: {...}``).
+
+    Nested mappings become dotted names (``estimator: {window_s: 90}`` -> ``estimator.window_s``),
+    as rcl does. ``overrides`` (e.g. command-line options) win over the file.
+    """
+    p = Path(path) if path is not None else DEFAULT_NODE_YAML
+    data = load_yaml(p)
+    values: dict[str, Any] = {}
+    for node_key, section in data.items():
+        if not isinstance(section, Mapping) or "ros__parameters" not in section:
+            raise ConfigError(f"{p}: {node_key}: expected a mapping with 'ros__parameters'")
+        params = section["ros__parameters"]
+        if not isinstance(params, Mapping):
+            raise ConfigError(f"{p}: {node_key}.ros__parameters: must be a mapping")
+        values.update(_flatten(params))
+    values.pop("use_sim_time", None)
+    if overrides:
+        values.update(overrides)
+    return settings_from_values(values, where=f"{p}: ")
