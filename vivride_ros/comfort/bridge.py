@@ -10,6 +10,7 @@ amplitude A means the antinode's displacement amplitude. The deck displacement i
 from __future__ import annotations
 
 from collections.abc import Callable
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -122,8 +123,8 @@ class Bridge:
         """The mode whose frequency is nearest (in log frequency) to ``frequency_hz``."""
         if not frequency_hz > 0:
             raise ValueError(f"frequency_hz must be > 0, got {frequency_hz!r}")
-        f = self.mode_frequencies_hz
-        return self.modes[int(np.argmin(np.abs(np.log(f / frequency_hz))))]
+        lf = math.log(frequency_hz)
+        return min(self.modes, key=lambda m: abs(math.log(m.frequency_hz) - lf))
 
     def crossing_time_s(self, speed_kmh: float) -> float:
         """Exposure of one crossing: length / speed (s)."""
@@ -152,13 +153,13 @@ def _mode_from_mapping(data: object, ctx: str, length_m: float) -> BridgeMode:
         raise ConfigError(f"{ctx}.shape: {exc}") from None
 
 
-_CACHE: dict[Path, Bridge] = {}
+_CACHE: dict[Path | None, Bridge] = {}
 
 
 def load_bridge(path: str | Path | None = None) -> Bridge:
     """Load and validate ``config/bridge.yaml`` (or ``path``); errors name the file and key."""
     p = Path(path) if path is not None else DEFAULT_BRIDGE_PATH
-    key = p.resolve()
+    key = p.resolve() if path is not None else None  # default: skip the filesystem lookup
     if key in _CACHE:
         return _CACHE[key]
     data = load_yaml(p)

@@ -154,7 +154,7 @@ def vehicle_from_mapping(name: str, data: object, ctx: str) -> Vehicle:
     return Vehicle(**values)  # type: ignore[arg-type]
 
 
-_CACHE: dict[Path, dict[str, Vehicle]] = {}
+_CACHE: dict[Path | None, dict[str, Vehicle]] = {}
 
 
 def load_vehicles(path: str | Path | None = None) -> dict[str, Vehicle]:
@@ -163,7 +163,7 @@ def load_vehicles(path: str | Path | None = None) -> dict[str, Vehicle]:
     Raises :class:`ConfigError` naming the file and key for any invalid entry.
     """
     p = Path(path) if path is not None else DEFAULT_VEHICLES_PATH
-    key = p.resolve()
+    key = p.resolve() if path is not None else None  # default: skip the filesystem lookup
     if key in _CACHE:
         return dict(_CACHE[key])
     data = load_yaml(p)
@@ -188,7 +188,11 @@ def get_vehicle(vehicle: str | Vehicle, path: str | Path | None = None) -> Vehic
     """
     if isinstance(vehicle, Vehicle):
         return vehicle
-    known = load_vehicles(path)
+    known = _CACHE.get(None) if path is None else None
+    if known is None:
+        known = load_vehicles(path)
+    if vehicle in known:
+        return known[vehicle]
     if vehicle not in known:
         raise ValueError(f"unknown vehicle {vehicle!r}; known vehicles: {', '.join(known)}")
     return known[vehicle]
