@@ -16,19 +16,13 @@ import tracemalloc
 
 import numpy as np
 
-from vivride_ros.estimation import Mode, SensorConfig, VivTracker, estimate_viv
-from vivride_ros.estimation.simulate import (
-    band_noise_accel,
-    sdof_random_accel,
-    vehicle_transients,
-    viv_accel,
-)
+from vivride_ros.estimation import SensorConfig, VivTracker, estimate_viv
+from vivride_ros.estimation.simulate import deck_ambient, sine_modes, viv_accel
 from vivride_ros.estimation.spectrum import crb_frequency_std_hz
 
 L_M = 1700.0
 FREQS = [0.082, 0.103, 0.121, 0.178, 0.197, 0.233, 0.276, 0.328, 0.381, 0.496, 0.557]
-MODES = [Mode(f, (lambda n: lambda x: math.sin(n * math.pi * x / L_M))(i + 1))
-         for i, f in enumerate(FREQS)]
+MODES = sine_modes(FREQS, L_M)
 
 
 def crb_table(trials: int) -> None:
@@ -152,7 +146,7 @@ def memory_24h(n_ch: int, fs: float, hours: float) -> None:
 
 
 def false_alarms(hours: float, sigmas_m: list[float], onset_min_s: float,
-                 dominance_on: float = 0.3) -> None:
+                 dominance_on: float = 0.5) -> None:
     print(f"\n## False VIV events over {hours:g} h of buffeting (11 modes, 0.5 % damping) + "
           "traffic 1-4.5 Hz 0.05 m/s^2 + 30 heavy vehicles/h + spikes + drift + noise, "
           f"2 sensors at 10 Hz, onset_min_s={onset_min_s:g}, dominance_on={dominance_on:g}")
@@ -164,22 +158,14 @@ def false_alarms(hours: float, sigmas_m: list[float], onset_min_s: float,
 
 
 def _buffeting_run(hours: float, sigma_m: float, seed: int, onset_min_s: float,
-                   dominance_on: float = 0.3):
+                   dominance_on: float = 0.5):
     fs = 10.0
     rng = np.random.default_rng(seed)
     n = int(hours * 3600 * fs)
     t = np.arange(n) / fs
-    sensors = [SensorConfig(f"s{i}", x, ("z",), fs) for i, x in enumerate((425.0, 850.0))]
-    modal = [sdof_random_accel(rng, n, fs, f, 0.005, sigma_m) for f in FREQS]
-    sig = []
-    for s in sensors:
-        a = sum(m * math.sin((i + 1) * math.pi * s.x_m / L_M) for i, m in enumerate(modal))
-        a = a + band_noise_accel(rng, n, fs, (1.0, 4.5), 0.05)
-        a = a + vehicle_transients(rng, n, fs, 30, 0.5) + rng.normal(0, 0.003, n)
-        a = a + 0.01 * np.sin(2 * np.pi * t / 7200)
-        sp = rng.integers(0, n, int(5 * hours))
-        a[sp] += rng.choice([-2.0, 2.0], len(sp))
-        sig.append(a)
+    xs = [425.0, 850.0]
+    sensors = [SensorConfig(f"s{i}", x, ("z",), fs) for i, x in enumerate(xs)]
+    sig = deck_ambient(rng, n, fs, xs, L_M, FREQS, sigma_m)
     tr = VivTracker(sensors, MODES, onset_min_s=onset_min_s, dominance_on=dominance_on)
     nb = int(10 * fs)
     ev, maxa, prev = 0, 0.0, False
@@ -204,8 +190,8 @@ def main() -> None:
     offline_speed(16, 100.0, 600.0 if q else 3600.0)
     ingest_cost(100.0)
     memory_24h(16 if not q else 4, 100.0, 2.0 if q else 24.0)
-    for onset in (10.0, 30.0):
-        false_alarms(2.0 if q else 24.0, [0.004, 0.006, 0.008, 0.010, 0.012], onset)
+    for onset, dom in ((10.0, 0.3), (25.0, 0.5)):  # the old and the current defaults
+        false_alarms(2.0 if q else 24.0, [0.004, 0.006, 0.008, 0.010, 0.012], onset, dom)
 
 
 if __name__ == "__main__":

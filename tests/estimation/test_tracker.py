@@ -17,12 +17,11 @@ from vivride_ros.estimation import (
     TrackState,
     VivTracker,
 )
-from vivride_ros.estimation.simulate import viv_accel
+from vivride_ros.estimation.simulate import sine_modes, viv_accel
 
 L_M = 1700.0
 FREQS = [0.082, 0.103, 0.121, 0.178, 0.197, 0.233, 0.276, 0.328, 0.381, 0.496, 0.557]
-MODES = [Mode(f, (lambda n: lambda x: math.sin(n * math.pi * x / L_M))(i + 1))
-         for i, f in enumerate(FREQS)]
+MODES = sine_modes(FREQS, L_M)
 FS = 20.0
 
 

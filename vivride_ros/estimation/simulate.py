@@ -87,3 +87,54 @@ def viv_accel(
     da = np.gradient(a, t_s) if len(t_s) > 1 else np.zeros_like(a)
     ph = w * t_s + phase_rad
     return -(w**2) * a * np.sin(ph) + 2 * w * da * np.cos(ph)
+
+
+def sine_modes(frequencies_hz: list[float], length_m: float) -> list:
+    """Simply supported beam modes ``psi_n(x) = sin(n pi x / L)`` (n = 1, 2, ...), unit antinode."""
+    from vivride_ros.estimation.modeshape import Mode
+
+    return [Mode(f, (lambda n: lambda x: float(np.sin(n * np.pi * x / length_m)))(i + 1))
+            for i, f in enumerate(frequencies_hz)]
+
+
+def deck_ambient(
+    rng: np.random.Generator,
+    n: int,
+    fs_hz: float,
+    x_m: list[float],
+    length_m: float,
+    modes_hz: list[float],
+    buffeting_disp_rms_m: float,
+    *,
+    damping_ratio: float = 0.005,
+    traffic_rms_ms2: float = 0.05,
+    vehicles_per_hour: float = 30.0,
+    vehicle_peak_ms2: float = 0.5,
+    noise_ms2: float = 0.003,
+    spikes_per_hour: float = 5.0,
+    spike_ms2: float = 2.0,
+    drift_ms2: float = 0.01,
+) -> list[FloatArray]:
+    """Vertical deck accelerations without VIV at sensors ``x_m``, m/s^2 (one array each).
+
+    Buffeting: every mode (shape ``sin(n pi x / L)``) responds as a lightly damped SDOF to white
+    forcing with displacement rms ``buffeting_disp_rms_m`` at its antinode (random, several modes,
+    Rayleigh envelopes); traffic: band-limited noise 1-4.5 Hz (capped below Nyquist) plus
+    heavy-vehicle bursts; sensor noise, isolated spikes and a slow thermal drift (2 h period).
+    """
+    t = np.arange(n) / fs_hz
+    modal = [sdof_random_accel(rng, n, fs_hz, f, damping_ratio, buffeting_disp_rms_m)
+             for f in modes_hz]
+    out = []
+    hours = n / fs_hz / 3600.0
+    for x in x_m:
+        a = np.zeros(n)
+        for i, m in enumerate(modal):
+            a += m * np.sin((i + 1) * np.pi * x / length_m)
+        a += band_noise_accel(rng, n, fs_hz, (1.0, min(4.5, 0.45 * fs_hz)), traffic_rms_ms2)
+        a += vehicle_transients(rng, n, fs_hz, vehicles_per_hour, vehicle_peak_ms2)
+        a += rng.normal(0.0, noise_ms2, n) + drift_ms2 * np.sin(2 * np.pi * t / 7200.0)
+        sp = rng.integers(0, n, int(round(spikes_per_hour * hours)))
+        a[sp] += rng.choice([-spike_ms2, spike_ms2], len(sp))
+        out.append(a)
+    return out
