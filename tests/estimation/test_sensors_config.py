@@ -1,0 +1,58 @@
+"""config/sensors.yaml loader: the shipped file and every kind of mistake, named."""
+
+from __future__ import annotations
+
+import pytest
+
+from vivride_ros.config import ConfigError
+from vivride_ros.estimation import SensorConfig, load_sensors, parse_sensors
+
+
+def test_shipped_sensors_file_describes_3_to_8_vertical_sensors_on_the_deck():
+    sensors = load_sensors()
+    assert 3 <= len(sensors) <= 8
+    assert all("z" in s.axes for s in sensors)
+    xs = [s.x_m for s in sensors]
+    assert all(0 <= x <= 1700 for x in xs) and xs == sorted(xs)
+    # quarter, mid and three-quarter span of the ~1.7 km deck are instrumented
+    for frac in (0.25, 0.5, 0.75):
+        assert min(abs(x - frac * 1700) for x in xs) < 50
+
+
+def test_minimal_form_is_accepted_with_defaults():
+    (s,) = parse_sensors({"sensors": [{"id": "a", "x_m": 10, "axes": ["z"]}]})
+    assert s == SensorConfig("a", 10.0, ("z",), None, 1.0, 0.0, None)
+
+
+def test_optional_keys_and_calibration():
+    (s,) = parse_sensors({"sensors": [{"id": "a", "x_m": 1, "axes": ["x", "z"], "fs_hz": 50,
+                                       "scale": 9.80665, "offset": 0.5, "mode_shape": -0.7}]})
+    assert s.fs_hz == 50 and s.mode_shape == -0.7
+    assert s.to_ms2(1.5) == pytest.approx(9.80665)
+
+
+@pytest.mark.parametrize(
+    ("data", "match"),
+    [
+        ({}, "sensors: required"),
+        ({"sensors": []}, "at least one"),
+        ({"sensors": [{"id": "a", "x_m": 1}]}, r"sensors\[0\]\.axes"),
+        ({"sensors": [{"id": "a", "x_m": -1, "axes": ["z"]}]}, r"x_m: must be >= 0"),
+        ({"sensors": [{"id": "a", "x_m": 1, "axes": ["w"]}]}, "one of x, y, z"),
+        ({"sensors": [{"id": "a", "x_m": 1, "axes": ["z"], "fs_hz": 0}]}, "fs_hz: must be > 0"),
+        ({"sensors": [{"id": "a", "x_m": 1, "axes": ["z"], "scale": 0}]}, "scale"),
+        ({"sensors": [{"id": "a", "x_m": 1, "axes": ["z"], "x_mm": 3}]}, "unknown key"),
+        ({"sensors": [{"id": "a", "x_m": 1, "axes": ["z"]},
+                      {"id": "a", "x_m": 2, "axes": ["z"]}]}, "duplicate sensor id"),
+        ({"sensors": [{"id": "", "x_m": 1, "axes": ["z"]}]}, "non-empty"),
+        ({"sensors": [{"id": "a", "x_m": "ten", "axes": ["z"]}]}, "must be a number"),
+    ],
+)
+def test_mistakes_raise_config_error_naming_the_key(data, match):
+    with pytest.raises(ConfigError, match=match):
+        parse_sensors(data, "sensors.yaml")
+
+
+def test_missing_file_names_the_file(tmp_path):
+    with pytest.raises(ConfigError, match="nope.yaml"):
+        load_sensors(tmp_path / "nope.yaml")
