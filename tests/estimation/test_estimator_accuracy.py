@@ -45,7 +45,8 @@ def _monte_carlo(f_base: float, snr_db: float, method: str, trials: int, seed: i
 @pytest.mark.parametrize("f_base", [0.1, 0.33])
 @pytest.mark.parametrize("snr_db", [0.0, 10.0, 20.0, 30.0, 40.0])
 def test_frequency_error_within_twice_the_cramer_rao_bound(f_base, snr_db):
-    ratio, a_err, reported = _monte_carlo(f_base, snr_db, "nls", 40, seed=int(snr_db * 10 + f_base * 1000))
+    seed = int(snr_db * 10 + f_base * 1000)
+    ratio, a_err, reported = _monte_carlo(f_base, snr_db, "nls", 40, seed=seed)
     assert ratio < 2.0, f"rmse / CRB = {ratio:.2f}"
     # the reported 1-sigma is honest: within a factor 2 of the observed error
     assert 0.5 < reported / ratio < 2.0

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from vivride_ros.estimation import HealthStatus, SensorConfig, TrackState, VivTracker
-from vivride_ros.estimation.simulate import deck_ambient, sine_modes, vehicle_transients, viv_accel
+from vivride_ros.estimation.simulate import deck_ambient, sine_modes, viv_accel
 
 L_M = 1700.0
 FREQS = [0.082, 0.103, 0.121, 0.178, 0.197, 0.233, 0.276, 0.328, 0.381, 0.496, 0.557]
@@ -50,7 +50,7 @@ def test_a_day_of_buffeting_and_traffic_raises_no_viv_but_a_real_viv_is_found():
     assert abs(d.amplitude_m - 0.06) < 0.015
 
 
-def _one_sensor_run(a, fs=FS, seconds=None):
+def _one_sensor_run(a, fs=FS):
     sensors = [SensorConfig("s0", 850.0, ("z",), fs)]
     tr = VivTracker(sensors, MODES)
     nb = int(5 * fs)
@@ -65,8 +65,9 @@ def test_a_single_huge_heavy_vehicle_transient_is_not_viv():
     rng = np.random.default_rng(1)
     n = int(600 * FS)
     a = rng.normal(0, 0.005, n)
-    hv = vehicle_transients(np.random.default_rng(5), n, FS, 0.0, 0.0)
-    hv[3000:3000 + 400] += 3.0 * np.exp(-0.05 * np.arange(400)) * np.sin(2 * np.pi * 2.5 * np.arange(400) / FS)
+    hv = np.zeros(n)
+    k = np.arange(400)
+    hv[3000 : 3000 + 400] += 3.0 * np.exp(-0.05 * k) * np.sin(2 * np.pi * 2.5 * k / FS)
     res = _one_sensor_run(a + hv)
     assert not any(r.is_viv for r in res)
 

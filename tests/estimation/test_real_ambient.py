@@ -71,7 +71,8 @@ def test_injected_viv_is_found_with_crb_level_frequency_and_3pct_amplitude(ambie
 
 def test_tracker_stays_quiet_on_the_whole_record_and_flags_the_dead_sensors(ambient):
     names, pos, acc = ambient
-    sensors = [SensorConfig(nm, float(pos[i, 0] + 300.0), ("z",), FS_HZ) for i, nm in enumerate(names)]
+    sensors = [SensorConfig(nm, float(pos[i, 0] + 300.0), ("z",), FS_HZ)
+               for i, nm in enumerate(names)]
     tr = VivTracker(sensors)
     n = acc.shape[0]
     result = None

@@ -108,7 +108,9 @@ class SensorBuffer:
         self.last_error_time_s = now_s
 
     # -- ingest -------------------------------------------------------------------------------
-    def add(self, t0_s: float, fs_hz: float, values: FloatArray, t_s: FloatArray | None = None) -> None:
+    def add(
+        self, t0_s: float, fs_hz: float, values: FloatArray, t_s: FloatArray | None = None
+    ) -> None:
         """Add samples: a block starting at ``t0_s`` at ``fs_hz``, or explicit times ``t_s``.
 
         Never raises for bad data; everything unusual is counted (see :class:`SensorCounters`).
@@ -263,7 +265,10 @@ class SensorBuffer:
         return int(idx[long[-1] + 1]) if long.size else 0
 
     def confirm_gaps(self, now_s: float) -> None:
-        """Count holes longer than the gap limit that late blocks have not filled (call per update)."""
+        """Count holes longer than the gap limit that late blocks have not filled.
+
+        Called once per update; holes filled by late blocks meanwhile are not gaps.
+        """
         if not self.pending_gaps or self.fs_hz is None:
             return
         m = self.factor

@@ -249,7 +249,9 @@ def fit_tone_nls(
     )
 
 
-def accel_to_displacement_m(accel_amplitude_ms2: float | FloatArray, frequency_hz: float | FloatArray):
+def accel_to_displacement_m(
+    accel_amplitude_ms2: float | FloatArray, frequency_hz: float | FloatArray
+) -> float | FloatArray:
     """Displacement amplitude of a harmonic from its acceleration amplitude: ``a / (2 pi f)^2``, m."""
     f = np.asarray(frequency_hz, dtype=float)
     if np.any(~(f > 0)):

@@ -30,7 +30,6 @@ from vivride_ros.estimation.buffer import SensorBuffer
 from vivride_ros.estimation.detector import (
     DEFAULT_AMPLITUDE_THRESHOLD_M,
     DEFAULT_BAND_HZ,
-    DEFAULT_DOMINANCE_MIN,
     DEFAULT_ENVELOPE_CV_MAX,
     DEFAULT_MIN_SNR_DB,
     DOMINANCE_HALF_BINS,
@@ -394,7 +393,9 @@ class VivTracker:
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
         v = np.atleast_1d(np.asarray(values, dtype=float))
         if t.ndim != 1 or v.ndim != 1 or t.shape != v.shape:
-            raise ValueError(f"t_s and values must be 1-D of equal length, got {t.shape}, {v.shape}")
+            raise ValueError(
+                f"t_s and values must be 1-D of equal length, got {t.shape}, {v.shape}"
+            )
         buf = self._buffer(sensor_id)
         if buf is None or v.size == 0:
             return
@@ -471,9 +472,8 @@ class VivTracker:
                         status = HealthStatus.WARN
             if recent_error:
                 msgs.append(buf.last_error)
-                if "mismatch" in buf.last_error or "rate" in buf.last_error:
-                    status = max(status, HealthStatus.ERROR) if status != HealthStatus.STALE \
-                        else status
+                if "rate" in buf.last_error:  # a wrong rate is a configuration error
+                    status = HealthStatus.ERROR
             health.append(SensorHealth(
                 sid, status, "; ".join(msgs) if msgs else "ok", c.samples, c.nan_dropped,
                 c.out_of_order, c.duplicates, c.gaps, c.rate_mismatch, c.late_dropped,
@@ -567,8 +567,8 @@ class VivTracker:
                 best = int(np.argmax(amp / np.maximum(sig_m, 1e-300)))
                 cv = envelope_cv(windows[best].x, windows[best].fsd, f,
                                  max(2.5 * ref.df_hz, 0.01))
-            peaks.append(_Peak(f, frequency_std_hz(snr, ref.n / ref.fs_hz, HANN3_EFFICIENCY), a, a_std,
-                               dom, snr_db, cv, mode_index,
+            f_std = frequency_std_hz(snr, ref.n / ref.fs_hz, HANN3_EFFICIENCY)
+            peaks.append(_Peak(f, f_std, a, a_std, dom, snr_db, cv, mode_index,
                                tuple(w.sid for w in windows), tuple(float(v) for v in amp)))
         # Dominance: narrow-band energy over the broadband background of the band. Other peaks
         # that are themselves VIV-sized are not background (simultaneous lock-in of two modes
