@@ -11,6 +11,8 @@
     bridge_file: ""
     # Vehicles YAML; empty: the shipped config/vehicles.yaml
     vehicles_file: ""
+    # Comfort table (.npz, `vivride comfort-table build`); empty: the shipped one
+    comfort_table_file: ""
     # Input topic of vivride_msgs/AccelerationBlock
     block_topic: "vivride/acceleration"
     # Input topic of sensor_msgs/Imu (one sample per message, frame_id = sensor id)

@@ -13,15 +13,17 @@ Pure (no ROS). Two parts:
   conservative amplitude exceeds the closure amplitude ``closure_coefficient_m_hz / f``
   (default 0.04/f m: the limit for vertical bending VIV of the Chinese wind-resistant design
   specification for highway bridges, JTG/T 3360-01-2018).
-* :class:`AdvisoryHold` — the small state: escalate at once; de-escalate only after every decision
-  for ``hold_s`` seconds was less restrictive than the one in force (and then adopt the most
-  restrictive of those); never relax because data stopped (stale input keeps the advisory in force).
+* :class:`AdvisoryHold` — the small state: the advisory in force is the most restrictive decision
+  of the last ``hold_s`` seconds, so it escalates at once and relaxes only after ``hold_s`` of
+  less restrictive decisions; never relaxes because data stopped (stale input keeps the advisory
+  in force and restarts the hold).
   Its state round-trips through JSON so a restarted node starts from its last advisory.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from enum import IntEnum
@@ -294,16 +296,20 @@ def _key(d: Decision) -> tuple[int, float, float]:
 
 @dataclass
 class AdvisoryHold:
-    """Escalate at once, relax only after ``hold_s`` of less restrictive decisions; hold on stale data.
+    """The advisory in force = the most restrictive decision still within the hold.
 
+    A decision stays in force until the decisions after it have lasted ``hold_s``; so an
+    escalation takes effect at once and a relaxation only after every decision for ``hold_s``
+    was less restrictive (then the most restrictive of those holds). Stale input
+    (``None``) keeps the advisory in force and restarts the hold: only fresh data can relax it.
     ``current`` is the advisory in force and ``since_s`` when its level took effect.
     """
 
     hold_s: float
     current: Decision | None = None
     since_s: float = math.nan
-    _relax_start_s: float | None = None
-    _relax_candidate: Decision | None = None
+    _recent: deque[tuple[float, Decision]] = field(default_factory=deque, repr=False)
+    _resume: bool = True
 
     def step(self, decision: Decision | None, now_s: float) -> tuple[Decision | None, bool]:
         """Feed one decision (``None`` = no fresh data). Returns (advisory in force, changed).
@@ -311,36 +317,30 @@ class AdvisoryHold:
         ``changed`` is True when the level or the speed band in force changed.
         """
         if decision is None:
-            # Stale: keep what is in force; the clock of a pending relaxation stops.
-            self._relax_start_s = None
-            self._relax_candidate = None
+            self._resume = True
             return self.current, False
-        if self.current is None or more_restrictive(decision, self.current):
-            changed = self.current is None or _key(decision) != _key(self.current)
-            level_changed = self.current is None or decision.level != self.current.level
-            self.current = decision
-            if level_changed:
-                self.since_s = now_s
-            self._relax_start_s = None
-            self._relax_candidate = None
-            return self.current, changed
-        # Less restrictive than what is in force: relax only after hold_s.
-        if self._relax_start_s is None or self._relax_candidate is None:
-            self._relax_start_s = now_s
-            self._relax_candidate = decision
-        else:
-            self._relax_candidate = merge_restrictive(self._relax_candidate, decision)
-        if now_s - self._relax_start_s >= self.hold_s:
-            new = self._relax_candidate
-            level_changed = new.level != self.current.level
-            changed = _key(new) != _key(self.current)
-            self.current = new
-            if level_changed:
-                self.since_s = now_s
-            self._relax_start_s = None
-            self._relax_candidate = None
-            return self.current, changed
-        return self.current, False
+        if self._resume:
+            # First fresh decision (after start, restore or stale data): the advisory in force
+            # counts as decided now, so it can only relax hold_s from here.
+            self._recent.clear()
+            if self.current is not None:
+                self._recent.append((now_s, self.current))
+            self._resume = False
+        self._recent.append((now_s, decision))
+        # A decision stops counting once the decisions after it have lasted hold_s.
+        while len(self._recent) > 1 and self._recent[1][0] <= now_s - self.hold_s:
+            self._recent.popleft()
+        candidate = self._recent[0][1]
+        for _, d in list(self._recent)[1:]:
+            candidate = merge_restrictive(candidate, d)
+        # Within the same level and band, report the newest estimate (reason, amplitude).
+        if _key(candidate) == _key(decision):
+            candidate = decision
+        changed = self.current is None or _key(candidate) != _key(self.current)
+        if self.current is None or candidate.level != self.current.level:
+            self.since_s = now_s
+        self.current = candidate
+        return self.current, changed
 
     def to_json(self) -> dict[str, Any]:
         """The state to persist (advisory in force and since when)."""

@@ -32,33 +32,64 @@ class Runtime:
 
 
 def make_comfort_evaluator(method: str, road_class: str | None, bridge: Bridge,
-                           vehicles_file: Any = None, vehicle_names: tuple[str, ...] = ()) -> ComfortEvaluator:
+                           vehicles_file: Any = None, vehicle_names: tuple[str, ...] = (),
+                           table_file: Any = None) -> ComfortEvaluator:
     """A comfort evaluator ``(vehicle, speeds_kmh, f_hz, A_m) -> ComfortArrays`` for the pipeline.
 
-    ``method``: "table" (precomputed model, microseconds per query) or "simulate" (the
-    deterministic expected-comfort evaluation, milliseconds). ``f_hz`` NaN or ``A_m`` 0 means
-    no VIV; the VIV is applied in the bridge mode nearest to ``f_hz``.
+    ``method`` "table": the precomputed comfort model (checked at start to match the bridge and
+    vehicles; a VIV frequency outside its grid falls back to the direct evaluation);
+    "simulate": the deterministic expected-comfort evaluation of every crossing (milliseconds
+    each). ``f_hz`` NaN or ``A_m`` 0 means no VIV. Raises ConfigError for unknown vehicle types
+    or a table that does not match.
     """
-    from .comfort import crossing
+    from .comfort.conventions import get_conventions
+    from .comfort.crossing import crossing_comfort
+    from .comfort.table import check_table_matches, load_table
 
     vehicles = load_vehicles(vehicles_file)
     unknown = [v for v in vehicle_names if v not in vehicles]
     if unknown:
         raise ConfigError(f"vehicles: unknown vehicle type(s) {', '.join(unknown)}; "
                           f"known: {', '.join(sorted(vehicles))}")
-    crossing_method = {"table": "table", "simulate": "deterministic"}[method]
+    table = None
+    if method == "table":
+        try:
+            table = load_table(table_file)
+            for name in vehicle_names:
+                check_table_matches(table, vehicles[name], bridge, get_conventions(None))
+        except ValueError as exc:
+            raise ConfigError(f"comfort_method 'table': {exc}") from None
+    names = list(vehicle_names)
+
+    def direct(vehicle: str, speeds: np.ndarray, f: float, amp: float) -> ComfortArrays:
+        res = [crossing_comfort(vehicles[vehicle], float(s), road_class, f if amp > 0 else 1.0, amp,
+                                method="deterministic", bridge=bridge) for s in speeds]
+        return ComfortArrays(np.array([r.ovtv for r in res]), np.array([r.msdv for r in res]),
+                             np.array([r.msi_percent for r in res]), np.array([r.exposure_s for r in res]),
+                             tuple(r.comfort_label for r in res))
+
+    cache: dict[tuple[float, float, tuple[float, ...]], dict[str, np.ndarray]] = {}
+
+    def tabled(vehicle: str, speeds: np.ndarray, f: float, amp: float) -> ComfortArrays:
+        assert table is not None
+        key = (f, amp, tuple(speeds))
+        if key not in cache:
+            cache.clear()
+            try:
+                cache[key] = table.query_many(names, speeds, road_class, f if amp > 0 else 1.0, amp)
+            except ValueError:
+                return direct(vehicle, speeds, f, amp)  # outside the table's grid
+        r = cache[key]
+        i = names.index(vehicle)
+        ovtv = r["ovtv"][i]
+        return ComfortArrays(ovtv, r["msdv"][i], r["msi_percent"][i], r["exposure_s"][i],
+                             tuple(comfort_label(float(o)) for o in ovtv))
 
     def evaluate(vehicle: str, speeds_kmh: np.ndarray, frequency_hz: float, amplitude_m: float) -> ComfortArrays:
-        no_viv = not (math.isfinite(frequency_hz) and amplitude_m > 0)
-        res = crossing.crossing_comfort_speeds(
-            vehicles[vehicle], np.asarray(speeds_kmh, dtype=float), road_class,
-            frequency_hz if not no_viv else 0.0, 0.0 if no_viv else amplitude_m,
-            method=crossing_method, bridge=bridge)
-        return ComfortArrays(
-            ovtv=np.asarray(res.ovtv, dtype=float), msdv=np.asarray(res.msdv, dtype=float),
-            msi_percent=np.asarray(res.msi_percent, dtype=float),
-            exposure_s=np.asarray(res.exposure_s, dtype=float),
-            comfort_label=tuple(comfort_label(float(o)) for o in np.atleast_1d(res.ovtv)))
+        amp = amplitude_m if (math.isfinite(frequency_hz) and amplitude_m > 0) else 0.0
+        speeds = np.asarray(speeds_kmh, dtype=float)
+        return tabled(vehicle, speeds, frequency_hz, amp) if table is not None else direct(
+            vehicle, speeds, frequency_hz, amp)
 
     return evaluate
 
@@ -74,7 +105,7 @@ def build_pipeline(settings: Settings) -> Runtime:
     method = settings["comfort_method"]
     road = settings["road_class"] or None
     comfort = make_comfort_evaluator(method, road, bridge, settings.path("vehicles_file"),
-                                     tuple(settings["vehicles"]))
+                                     tuple(settings["vehicles"]), settings.path("comfort_table_file"))
     cfg = PipelineConfig(bridge_name=name, comfort_method=method, road_class=road,
                          advisory=settings.advisory_config())
     modes = [(m.frequency_hz, m.psi) for m in bridge.modes]

@@ -42,6 +42,7 @@ PARAMETERS: tuple[Param, ...] = (
     Param("sensors_file", "", "Sensors YAML (id, x_m, axes, ...); empty: the shipped config/sensors.yaml"),
     Param("bridge_file", "", "Bridge YAML (length, modes, posted speeds); empty: config/bridge.yaml"),
     Param("vehicles_file", "", "Vehicles YAML; empty: the shipped config/vehicles.yaml"),
+    Param("comfort_table_file", "", "Comfort table (.npz, `vivride comfort-table build`); empty: the shipped one"),
     Param("block_topic", "vivride/acceleration", "Input topic of vivride_msgs/AccelerationBlock"),
     Param("imu_topic", "vivride/imu", "Input topic of sensor_msgs/Imu (one sample per message, frame_id = sensor id)"),
     Param("vehicles", list(_VEHICLES), "Vehicle types the advisory must keep within the comfort limits"),

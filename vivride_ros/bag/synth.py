@@ -565,13 +565,12 @@ def expected_levels(
     last_certain = None
     any_until = t[0] + rule.initial_any_s
     for k in range(t.size):
-        if k > 0 and raw[k] != raw[k - 1]:
+        if k > 0 and raw[k] != raw[k - 1] and raw[k] != ANY_LEVEL:
+            # Entering ANY needs no margin (it is its own); a certain level is expected one
+            # estimation window after it begins, plus the hold when it is lower than the last
+            # certain level (the node relaxes only after its hold time).
             new = raw[k]
-            de_escalation = (
-                new == ANY_LEVEL
-                or last_certain is None
-                or LEVELS.index(new) <= LEVELS.index(last_certain)
-            )
+            de_escalation = last_certain is not None and LEVELS.index(new) < LEVELS.index(last_certain)
             extra_s = rule.deescalation_hold_s if de_escalation else 0.0
             any_until = max(any_until, t[k] + rule.window_s + extra_s)
         if raw[k] != ANY_LEVEL:

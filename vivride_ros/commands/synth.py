@@ -37,23 +37,65 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="AccelerationBlock length, s (default 0.5: each sensor publishes at 2 Hz)")
     p.add_argument("--start-unix-s", type=float, default=1_767_225_600.0, metavar="T",
                    help="time stamp of the first sample, s since 1970 (default 2026-01-01T00:00Z)")
+    p.add_argument("--params", metavar="NODE_YAML", default=None,
+                   help="node parameters the expected levels follow (default: config/node.yaml)")
+    p.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="scenario parameters, e.g. end_quiet_s=420 peak_amplitude_m=0.2 "
+                        "(see the scenario functions in vivride_ros/bag/scenarios.py)")
     p.set_defaults(func=run)
+
+
+def level_rule_for(settings):  # noqa: ANN001, ANN201
+    """Expected advisory levels in the truth sidecar, consistent with the node's settings.
+
+    CLOSURE above the closure amplitude; NORMAL below 1 mm; in between SPEED_LIMIT (or worse)
+    where the paper's Table 6 puts MSI above 1 % at the lowest posted speed (when the MSI limit
+    is the default 1 %), NORMAL below it; +-10 % around each threshold and one estimation window
+    after each change (plus the de-escalation hold) are ANY. The paper, not our comfort model,
+    is the oracle here.
+    """
+    from ..bag.synth import LevelRule
+    from ..paper import msi1_amplitude_m
+
+    def comfort_level(f: float, a: float) -> str:
+        try:
+            return "SPEED_LIMIT" if a > msi1_amplitude_m(f) else "NORMAL"
+        except ValueError:
+            return "ANY"
+
+    use_paper = settings["msi_limit_percent"] == 1.0 and settings["speed_min_kmh"] == 40.0
+    return LevelRule(closure_coefficient_m_hz=settings["closure_coefficient_m_hz"],
+                     window_s=settings.tracker.window_s, deescalation_hold_s=settings["hold_s"],
+                     comfort_level_fn=comfort_level if use_paper else None)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..bag.scenarios import load_scenario_file, make_scenario, scenario_names
     from ..bag.writer_synth import write_scenario
+    from ..settings import load_node_yaml
 
     prog = "vivride synth"
     if sum(bool(x) for x in (args.scenario, args.config, args.all)) != 1:
         return fail(prog, "give exactly one of SCENARIO, --config YAML or --all")
     if args.block_s <= 0:
         return fail(prog, f"--block-s must be > 0, got {args.block_s:g}")
-    overrides = {}
+    try:
+        settings = load_node_yaml(args.params)
+    except ConfigError as exc:
+        return fail(prog, f"invalid configuration: {exc}")
+    overrides: dict = {"level_rule": level_rule_for(settings)}
     if args.seed is not None:
         overrides["seed"] = args.seed
     if args.fs is not None:
         overrides["fs_hz"] = args.fs
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            return fail(prog, f"--set {item!r}: expected KEY=VALUE")
+        try:
+            overrides[key] = float(value)
+        except ValueError:
+            overrides[key] = value
     jobs = []
     try:
         if args.all:

@@ -1,0 +1,100 @@
+"""`vivride watch`: print a running node's advisories and VIV states as they arrive."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "watch", help="print the advisories and VIV states of a running node",
+        description=("Subscribe to a running vivride node and print its advisories (reliable, "
+                     "transient local: the advisory in force arrives at once) and VIV states as "
+                     "they arrive. There is no `ros2 topic echo` here; this is the operator's view."),
+        epilog="Exit status: 0 (stopped by SIGINT, --count or --duration); 1 when --duration "
+               "passed without any advisory.")
+    p.add_argument("--ns", default="", metavar="NS", help="the node's namespace, e.g. /bridge_a")
+    p.add_argument("--states", action="store_true", help="also print every VivState")
+    p.add_argument("--diagnostics", action="store_true", help="also print /diagnostics statuses that are not OK")
+    p.add_argument("--count", type=int, default=0, metavar="N", help="exit after N advisories")
+    p.add_argument("--duration", type=float, default=0.0, metavar="S", help="exit after S seconds")
+    p.add_argument("--json", action="store_true", help="print advisories as JSON lines")
+    p.set_defaults(func=run)
+
+
+def _fmt_adv(msg) -> str:  # noqa: ANN001
+    band = ""
+    if msg.level_name == "SPEED_LIMIT":
+        band = f" {msg.min_speed_kmh:.0f}-{msg.max_speed_kmh:.0f} km/h"
+    stale = " [stale data: held]" if msg.stale_data else ""
+    t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    return f"[{t:.1f}] {msg.bridge}: {msg.level_name}{band}{stale} — {msg.reason}"
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+
+    from ..ros.env import ensure_ros_environment
+
+    ensure_ros_environment()
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import ExternalShutdownException
+    from vivride_msgs.msg import Advisory, VivState
+
+    from ..ros.node import ADVISORY_QOS, OUTPUT_QOS, TOPIC_ADVISORY, TOPIC_DIAGNOSTICS, TOPIC_VIV_STATE
+
+    rclpy.init(args=["vivride_watch", *args.ros_args])
+    node = rclpy.create_node("vivride_watch", namespace=args.ns or None)
+    got = {"advisories": 0}
+
+    def on_adv(msg: Advisory) -> None:
+        got["advisories"] += 1
+        if args.json:
+            print(json.dumps({"bridge": msg.bridge, "level": msg.level_name,
+                              "min_speed_kmh": None if math.isnan(msg.min_speed_kmh) else msg.min_speed_kmh,
+                              "max_speed_kmh": None if math.isnan(msg.max_speed_kmh) else msg.max_speed_kmh,
+                              "frequency_hz": None if math.isnan(msg.frequency_hz) else msg.frequency_hz,
+                              "amplitude_m": msg.amplitude_m, "reason": msg.reason,
+                              "stale_data": msg.stale_data,
+                              "t": msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9}), flush=True)
+        else:
+            print("ADVISORY " + _fmt_adv(msg), flush=True)
+
+    def on_state(msg: VivState) -> None:
+        if msg.dominant_index >= 0:
+            m = msg.modes[msg.dominant_index]
+            desc = f"{m.state_name} {m.frequency_hz:.3f} Hz {m.amplitude_m:.3f} m"
+        else:
+            desc = "no mode tracked"
+        print(f"STATE    {msg.bridge}: {'VIV' if msg.is_viv else 'no VIV'}{' (stale)' if msg.stale else ''}: {desc}", flush=True)
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            level = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)
+            if level != 0:
+                print(f"DIAG     {st.name}: {['OK', 'WARN', 'ERROR', 'STALE'][min(level, 3)]}: {st.message}", flush=True)
+
+    node.create_subscription(Advisory, TOPIC_ADVISORY, on_adv, ADVISORY_QOS)
+    if args.states:
+        node.create_subscription(VivState, TOPIC_VIV_STATE, on_state, OUTPUT_QOS)
+    if args.diagnostics:
+        node.create_subscription(DiagnosticArray, TOPIC_DIAGNOSTICS, on_diag, OUTPUT_QOS)
+    deadline = time.monotonic() + args.duration if args.duration > 0 else math.inf
+    try:
+        while rclpy.ok() and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.1)
+            if args.count and got["advisories"] >= args.count:
+                break
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    if (args.count and got["advisories"] < args.count) or (args.duration > 0 and not got["advisories"]):
+        print(f"vivride watch: {got['advisories']} advisory message(s) received", file=sys.stderr)
+        return 1
+    return 0
