@@ -62,4 +62,6 @@ __all__ = [
     "msi",
     "comfort_labels",
     "comfort_label",
+    "crossing_comfort",
 ]
+from .crossing import crossing_comfort
