@@ -48,6 +48,23 @@ VIV_OVERSAMPLE = 4
 VIV_PAD_S = 100.0  # > decay of the Wf-weighted impulse response
 
 
+_W_CACHE: dict[tuple, np.ndarray] = {}
+
+
+def _weighting_on_grid(name: str, grid_key: tuple, f: np.ndarray, gain: bool) -> np.ndarray:
+    """ISO 2631-1 weighting (complex response or |gain|) on a frequency grid, cached by ``grid_key``."""
+    from .iso2631 import weighting_gain, weighting_response
+
+    key = (name, gain, grid_key)
+    w = _W_CACHE.get(key)
+    if w is None:
+        if len(_W_CACHE) > 4096:
+            _W_CACHE.clear()
+        w = weighting_gain(name, f) if gain else weighting_response(name, f)
+        _W_CACHE[key] = w
+    return w
+
+
 def _axes_needed(conv: Conventions) -> list[str]:
     return sorted(set(conv.ovtv_axes) | set(conv.msi_axes), key=OUTPUT_AXES.index)
 
@@ -64,7 +81,7 @@ def road_mean_squares(
     n_freq: int = N_ROAD_FREQ,
 ) -> AxisMeanSquares:
     """Expected weighted mean squares of the road part (see module docstring), per axis."""
-    from .iso2631 import axis_weighting, weighting_gain
+    from .iso2631 import axis_weighting
 
     v = check_speed_kmh(speed_kmh)
     exposure = bridge.crossing_time_s(speed_kmh)
@@ -85,10 +102,13 @@ def road_mean_squares(
     md: dict[str, float] = {}
     for ax in _axes_needed(conv):
         p = power[:, OUTPUT_AXES.index(ax)]
+        grid = ("road", v, n_freq)
         if ax in conv.ovtv_axes:
-            ms[ax] = float(np.trapezoid(weighting_gain(axis_weighting(ax), f) ** 2 * p, f))
+            w = _weighting_on_grid(axis_weighting(ax), grid, f, True)
+            ms[ax] = float(np.trapezoid(w**2 * p, f))
         if ax in conv.msi_axes:
-            md[ax] = float(np.trapezoid(weighting_gain("Wf", f) ** 2 * p, f)) * exposure
+            w = _weighting_on_grid("Wf", grid, f, True)
+            md[ax] = float(np.trapezoid(w**2 * p, f)) * exposure
     return AxisMeanSquares(ms, md, exposure)
 
 
@@ -108,7 +128,7 @@ class VivEvaluator:
     def __init__(
         self, vehicle: Vehicle, bridge: Bridge, speed_kmh: float, conv: Conventions, fs_hz: float = 4.0
     ) -> None:
-        from .iso2631 import axis_weighting, weighting_response
+        from .iso2631 import axis_weighting
 
         v = check_speed_kmh(speed_kmh)
         self.vehicle, self.bridge, self.conv, self.fs_hz, self.v = vehicle, bridge, conv, fs_hz, v
@@ -117,16 +137,20 @@ class VivEvaluator:
         self.t = np.arange(self.n) / fs_hz
         self.nfft = sfft.next_fast_len(int(self.n + VIV_PAD_S * fs_hz))
         f = np.fft.fftfreq(self.nfft, 1.0 / fs_hz)
-        H = modal_model(vehicle, conv.kinematics).transfer(np.abs(f))
-        H = np.where((f < 0)[:, None, None], np.conj(H), H)  # real system: H(-f) = H(f)*
+        n_pos = self.nfft // 2 + 1
+        H_pos = modal_model(vehicle, conv.kinematics).transfer(np.abs(f[:n_pos]))
+        # real system: H(-f) = H(f)*; fftfreq puts the negative bins last, in reverse order
+        neg = np.conj(H_pos[1 : self.nfft - n_pos + 1][::-1])
+        H = np.concatenate([H_pos, neg], axis=0)
         self.axes = _axes_needed(conv)
         self.filters: dict[tuple[str, str], np.ndarray] = {}
+        grid = ("viv", self.nfft, fs_hz)
         for ax in self.axes:
             h = H[:, OUTPUT_AXES.index(ax), :]  # (F, 4)
             if ax in conv.ovtv_axes:
-                self.filters[(ax, "ms")] = weighting_response(axis_weighting(ax), f)[:, None] * h
+                self.filters[(ax, "ms")] = _weighting_on_grid(axis_weighting(ax), grid, f, False)[:, None] * h
             if ax in conv.msi_axes:
-                self.filters[(ax, "msdv")] = weighting_response("Wf", f)[:, None] * h
+                self.filters[(ax, "msdv")] = _weighting_on_grid("Wf", grid, f, False)[:, None] * h
         self.offsets_m = np.array([0.0, 0.0, vehicle.wheelbase_m, vehicle.wheelbase_m])
 
     def unit_mean_squares(self, mode: BridgeMode, frequency_hz: float) -> AxisMeanSquares:
