@@ -57,7 +57,7 @@ from vivride_ros.config import (
 
 #: Sensor chainages as fractions of the span. Not the quarter points: with the default shapes
 #: 0.328 Hz has 8 half-waves, so 0.25, 0.5 and 0.75 L are all its nodes. With these, every
-#: default mode is seen by at least one sensor with |psi| >= 0.7, and the three VIV modes
+#: default mode is seen by at least one sensor with |psi| >= 0.59, and the three VIV modes
 #: (0.276, 0.328, 0.381 Hz: 7, 8, 9 half-waves) by at least three sensors with |psi| >= 0.3
 #: (0.328 Hz: 0.95 at 0.2, 0.7 and 0.825 L; a node at mid-span).
 DEFAULT_SENSOR_FRACTIONS = (0.2, 0.5, 0.7, 0.825)
