@@ -150,7 +150,7 @@ class SensorBuffer:
                 n_in = len(values)
                 if n_in == 0:
                     return
-                t0_s = float(ts[0])
+            t0_s = float(ts.min())  # stamps may arrive unsorted: index from the earliest
             rel = np.rint((ts - t0_s) * fs).astype(np.int64)
         finite = np.isfinite(values)
         if not finite.all():
