@@ -1,0 +1,156 @@
+"""Record topics from the ROS graph into a rosbag2-compatible MCAP (``vivride record``).
+
+Topics are found in the graph (their types from ``get_topic_names_and_types``) and subscribed raw,
+so the CDR bytes are written untouched, with the publishers' offered QoS as channel metadata.
+Discovery goes on while recording: topics that appear later are picked up. The subscription QoS
+follows rosbag2: reliable only if every publisher offers reliable, transient-local only if every
+one does, and a deep history so a burst is not overwritten before it is written.
+
+Stopping (a signal or the duration) drains what DDS has already delivered, then finishes the
+file; nothing received is lost.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Collection
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from . import mcap_io as mi
+from .qos import adapt_offers, dump_profiles, from_rclpy, to_rclpy
+from .rosrun import Session
+
+#: Subscription history depth: generous, so bursts wait in DDS instead of being dropped.
+RECORD_DEPTH = 10_000
+
+
+@dataclass
+class RecordOptions:
+    """What to record: named ``topics`` (None with ``all_topics``), for ``duration_s`` (0 = until
+    stopped); hidden topics (a name part starting with ``_``) only when named."""
+
+    topics: Collection[str] | None = None
+    all_topics: bool = False
+    duration_s: float = 0.0
+    discovery_period_s: float = 0.5
+    compression: str = "zstd"
+
+
+@dataclass
+class RecordResult:
+    """Messages per topic, topic types, topics not recorded and why, wall time spent."""
+
+    counts: dict[str, int] = field(default_factory=dict)
+    types: dict[str, str] = field(default_factory=dict)
+    skipped: dict[str, str] = field(default_factory=dict)
+    elapsed_s: float = 0.0
+    stopped_by: str = ""
+
+
+def _hidden(topic: str) -> bool:
+    return any(part.startswith("_") for part in topic.split("/"))
+
+
+class Recorder:
+    """Subscribes to the wanted topics of ``session.node`` and writes into ``writer``."""
+
+    def __init__(self, session: Session, writer: mi.BagWriter, options: RecordOptions,
+                 say: Callable[[str], None]) -> None:
+        self.session = session
+        self.writer = writer
+        self.options = options
+        self.say = say
+        self.result = RecordResult()
+        self._subs: dict[str, Any] = {}
+        self._named = None if options.topics is None else {
+            session.node.resolve_topic_name(t) for t in options.topics}
+
+    def _wanted(self, topic: str) -> bool:
+        if self._named is not None:
+            return topic in self._named
+        return self.options.all_topics and not _hidden(topic)
+
+    def discover(self) -> None:
+        """Subscribe to wanted topics that have appeared (with a publisher) since last time."""
+        node = self.session.node
+        for topic, types in node.get_topic_names_and_types():
+            if topic in self._subs or topic in self.result.skipped or not self._wanted(topic):
+                continue
+            type_name = mi.normalize_type_name(types[0])
+            if len(types) > 1:
+                self.say(f"{topic}: several types {types}; recording {type_name}")
+            offers = [from_rclpy(i.qos_profile) for i in node.get_publishers_info_by_topic(topic)
+                      if mi.normalize_type_name(i.topic_type) == type_name]
+            if not offers:
+                continue  # only subscribers so far: wait for a publisher (its QoS matters)
+            try:
+                cls = mi.message_class(type_name)
+                self.writer.add_topic(topic, type_name, qos=dump_profiles(offers))
+            except (mi.UnknownTypeError, ValueError) as exc:
+                self.result.skipped[topic] = str(exc)
+                self.say(f"not recording {topic}: {exc}")
+                continue
+            qos = to_rclpy(adapt_offers(offers, depth=RECORD_DEPTH))
+            self.result.counts[topic] = 0
+            self.result.types[topic] = type_name
+            self._subs[topic] = node.create_subscription(
+                cls, topic, self._callback(topic), qos, raw=True)
+            self.say(f"recording {topic} ({type_name})")
+
+    def _callback(self, topic: str) -> Callable[[bytes, dict[str, Any]], None]:
+        write = self.writer.write
+        counts = self.result.counts
+
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
+            received = info.get("received_timestamp") or time.time_ns()
+            sent = info.get("source_timestamp") or received
+            write(topic, data, received, sent)
+            counts[topic] += 1
+
+        return on_message
+
+    def run(self) -> RecordResult:
+        """Record until stopped or the duration has passed; drain; return the counts."""
+        session, opts = self.session, self.options
+        started = time.monotonic()
+        end = started + opts.duration_s if opts.duration_s > 0 else float("inf")
+        next_discovery = 0.0
+        while not session.stop.is_set():
+            now = time.monotonic()
+            if now >= end:
+                self.result.stopped_by = "duration"
+                break
+            if now >= next_discovery:
+                self.discover()
+                next_discovery = now + opts.discovery_period_s
+            session.executor.spin_once(timeout_sec=min(0.1, max(0.0, end - now)))
+        else:
+            self.result.stopped_by = session.signal_name or "stop"
+        self.drain()
+        self.result.elapsed_s = time.monotonic() - started
+        return self.result
+
+    def drain(self, quiet_s: float = 0.3, limit_s: float = 5.0) -> None:
+        """Take what DDS has already delivered: spin until nothing arrives for ``quiet_s``."""
+        session = self.session
+        deadline = time.monotonic() + limit_s
+        last_total, quiet_since = -1, time.monotonic()
+        while not session.hurry.is_set() and time.monotonic() < deadline:
+            session.executor.spin_once(timeout_sec=0.02)
+            total = sum(self.result.counts.values())
+            if total != last_total:
+                last_total, quiet_since = total, time.monotonic()
+            elif time.monotonic() - quiet_since >= quiet_s:
+                break
+        for sub in self._subs.values():
+            self.session.node.destroy_subscription(sub)
+        self._subs.clear()
+
+
+def record(path: str | Path, session: Session, options: RecordOptions,
+           say: Callable[[str], None]) -> RecordResult:
+    """Record into ``path`` (created; closed and finished however the recording ends)."""
+    with mi.BagWriter(path, compression=options.compression) as writer:
+        return Recorder(session, writer, options, say).run()
