@@ -12,6 +12,7 @@ from vivride_ros.comfort.solvers import fft_response, modal_model, newmark_respo
 from vivride_ros.comfort.vehicles import OUTPUT_AXES, acceleration_transfer, get_vehicle
 
 DT = 0.005
+FS = 1 / DT
 
 
 @pytest.mark.parametrize("name", ["sedan", "truck", "van", "bus"])
@@ -97,3 +98,31 @@ def test_symmetric_left_right_input_gives_no_roll():
     an = newmark_response(v, inp)
     assert np.abs(an[OUTPUT_AXES.index("seat_rx")]).max() < 1e-9
     assert np.abs(an[OUTPUT_AXES.index("seat_ry")]).max() > 0.01
+
+
+@pytest.mark.parametrize("name", ["van", "bus"])
+def test_fast_path_weighting_in_frequency_domain_equals_weighting_time_histories(responses, name):
+    """fast_axis_mean_squares (spectra x weighting) = weight(fft_response(...)) time histories."""
+    from vivride_ros.comfort.solvers import fast_axis_mean_squares
+
+    b = _short_bridge()
+    v = get_vehicle(name)
+    inp = road_input(v, b, 70, "C", DT, seed=2) + viv_input(v, b, b.modes[5], 70, 0.233, 0.2, DT)
+    ref = axis_mean_squares_from_timeseries(fft_response(v, inp), FS, inp.window, PAPER)
+    fast = fast_axis_mean_squares(v, inp, PAPER)
+    for ax in PAPER.ovtv_axes:
+        assert fast.ms_weighted[ax] == pytest.approx(ref.ms_weighted[ax], rel=1e-4, abs=1e-20), ax  # paddings differ (20 s vs 100 s)
+    for ax in PAPER.msi_axes:
+        assert fast.msdv2[ax] == pytest.approx(ref.msdv2[ax], rel=1e-4, abs=1e-20), ax  # paddings differ (20 s vs 100 s)
+
+
+def test_seat_point_kinematics_raise_road_only_ovtv():
+    from vivride_ros.comfort.conventions import Conventions
+    from vivride_ros.comfort.deterministic import expected_comfort
+
+    b = load_bridge()
+    for name in ("sedan", "van"):
+        v = get_vehicle(name)
+        paper = expected_comfort(v, b, 80, "A", None, 0.3, 0.0, PAPER).ovtv
+        seat = expected_comfort(v, b, 80, "A", None, 0.3, 0.0, Conventions(kinematics="seat_point")).ovtv
+        assert seat > 1.2 * paper, name

@@ -44,6 +44,24 @@ class Conventions:
                 raise ValueError(f"unknown axis {ax!r}; allowed: {', '.join(OUTPUT_AXES)}")
 
 
+_W_CACHE: dict[tuple, np.ndarray] = {}
+_W_CACHE_MAX_BYTES = 32 * 2**20
+
+
+def weighting_on_grid(name: str, grid_key: tuple, f: np.ndarray, gain: bool) -> np.ndarray:
+    """ISO 2631-1 weighting (complex response or |gain|) on a frequency grid, cached by ``grid_key``."""
+    from .iso2631 import weighting_gain, weighting_response
+
+    key = (name, gain, grid_key)
+    w = _W_CACHE.get(key)
+    if w is None:
+        if sum(a.nbytes for a in _W_CACHE.values()) > _W_CACHE_MAX_BYTES:
+            _W_CACHE.clear()
+        w = weighting_gain(name, f) if gain else weighting_response(name, f)
+        _W_CACHE[key] = w
+    return w
+
+
 PAPER = Conventions()
 ISO = Conventions(factors="iso", msi_axes=ISO_MSI_AXES)
 NAMED = {"paper": PAPER, "iso": ISO}

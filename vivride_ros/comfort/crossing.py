@@ -6,7 +6,8 @@ Methods (all give OVTV in m/s^2, MSDV in m/s^1.5, MSI in %, exposure = length / 
 * ``"deterministic"`` -- the expected (ensemble-mean) comfort, no random input
   (:mod:`.deterministic`), milliseconds;
 * ``"simulate"`` -- one seeded road realisation plus the VIV input with phase ``viv_phase_rad``,
-  solved by the fast FFT path (:func:`.solvers.fft_response`);
+  solved by the fast FFT path with frequency-domain weighting
+  (:func:`.solvers.fast_axis_mean_squares`);
 * ``"newmark"`` -- the same inputs through the paper's Newmark-beta time stepping.
 """
 
@@ -22,7 +23,7 @@ from .conventions import AxisMeanSquares, Conventions, axis_mean_squares_from_ti
 from .deterministic import add_parts, expected_comfort
 from .excitation import check_speed_kmh, check_viv, road_input, viv_input
 from .road import check_road_class
-from .solvers import DEFAULT_DT_S, fft_response, newmark_response
+from .solvers import DEFAULT_DT_S, fast_axis_mean_squares, newmark_response
 from .table import ComfortTable, check_table_matches, load_table
 from .vehicles import Vehicle, get_vehicle
 
@@ -68,7 +69,12 @@ def _simulated(
     v: Vehicle, bridge: Bridge, speed_kmh: float, road_class: str | None, mode: BridgeMode | None,
     f: float, amp: float, conv: Conventions, solver: str, seed: int | None, phase: float, dt_s: float,
 ) -> tuple[float, float, float, float, float, float, float]:
-    solve = fft_response if solver == "simulate" else newmark_response
+    def evaluate(inp) -> AxisMeanSquares:
+        if solver == "simulate":
+            return fast_axis_mean_squares(v, inp, conv)
+        return axis_mean_squares_from_timeseries(newmark_response(v, inp, conv.kinematics), 1 / dt_s,
+                                                 inp.window, conv)
+
     parts: list[AxisMeanSquares] = []
     for kind in ("road", "viv"):
         if kind == "road" and road_class is None or kind == "viv" and (mode is None or amp == 0):
@@ -77,7 +83,7 @@ def _simulated(
             inp = road_input(v, bridge, speed_kmh, road_class, dt_s, seed=seed)
         else:
             inp = viv_input(v, bridge, mode, speed_kmh, f, amp, dt_s, phase_rad=phase)
-        parts.append(axis_mean_squares_from_timeseries(solve(v, inp, conv.kinematics), 1 / dt_s, inp.window, conv))
+        parts.append(evaluate(inp))
     exposure = bridge.crossing_time_s(speed_kmh)
     zero = AxisMeanSquares({a: 0.0 for a in conv.ovtv_axes}, {a: 0.0 for a in conv.msi_axes}, exposure)
     road = parts[0] if road_class is not None else zero
@@ -88,7 +94,7 @@ def _simulated(
         # one realisation, both inputs together (includes the realisation's small cross term)
         r = road_input(v, bridge, speed_kmh, road_class, dt_s, seed=seed)
         w = viv_input(v, bridge, mode, speed_kmh, f, amp, dt_s, phase_rad=phase)
-        total = axis_mean_squares_from_timeseries(solve(v, r + w, conv.kinematics), 1 / dt_s, r.window, conv)
+        total = evaluate(r + w)
     else:
         total = add_parts(road, viv, 1.0)
     o, m, msi = combine(total, conv)

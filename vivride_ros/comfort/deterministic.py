@@ -36,7 +36,7 @@ import numpy as np
 from scipy import fft as sfft
 
 from .bridge import Bridge, BridgeMode
-from .conventions import AxisMeanSquares, Conventions, combine
+from .conventions import AxisMeanSquares, Conventions, combine, weighting_on_grid
 from .excitation import check_speed_kmh
 from .road import N_MAX_CYC_PER_M, road_psd_temporal, track_coherence_sq
 from .solvers import modal_model
@@ -46,23 +46,6 @@ N_ROAD_FREQ = 1500  # log grid; 1000 vs 10000 points agree to 1e-5 relative
 ROAD_F_MIN_HZ = 1e-3
 VIV_OVERSAMPLE = 4
 VIV_PAD_S = 100.0  # > decay of the Wf-weighted impulse response
-
-
-_W_CACHE: dict[tuple, np.ndarray] = {}
-
-
-def _weighting_on_grid(name: str, grid_key: tuple, f: np.ndarray, gain: bool) -> np.ndarray:
-    """ISO 2631-1 weighting (complex response or |gain|) on a frequency grid, cached by ``grid_key``."""
-    from .iso2631 import weighting_gain, weighting_response
-
-    key = (name, gain, grid_key)
-    w = _W_CACHE.get(key)
-    if w is None:
-        if len(_W_CACHE) > 4096:
-            _W_CACHE.clear()
-        w = weighting_gain(name, f) if gain else weighting_response(name, f)
-        _W_CACHE[key] = w
-    return w
 
 
 def _axes_needed(conv: Conventions) -> list[str]:
@@ -104,10 +87,10 @@ def road_mean_squares(
         p = power[:, OUTPUT_AXES.index(ax)]
         grid = ("road", v, n_freq)
         if ax in conv.ovtv_axes:
-            w = _weighting_on_grid(axis_weighting(ax), grid, f, True)
+            w = weighting_on_grid(axis_weighting(ax), grid, f, True)
             ms[ax] = float(np.trapezoid(w**2 * p, f))
         if ax in conv.msi_axes:
-            w = _weighting_on_grid("Wf", grid, f, True)
+            w = weighting_on_grid("Wf", grid, f, True)
             md[ax] = float(np.trapezoid(w**2 * p, f)) * exposure
     return AxisMeanSquares(ms, md, exposure)
 
@@ -148,9 +131,9 @@ class VivEvaluator:
         for ax in self.axes:
             h = H[:, OUTPUT_AXES.index(ax), :]  # (F, 4)
             if ax in conv.ovtv_axes:
-                self.filters[(ax, "ms")] = _weighting_on_grid(axis_weighting(ax), grid, f, False)[:, None] * h
+                self.filters[(ax, "ms")] = weighting_on_grid(axis_weighting(ax), grid, f, False)[:, None] * h
             if ax in conv.msi_axes:
-                self.filters[(ax, "msdv")] = _weighting_on_grid("Wf", grid, f, False)[:, None] * h
+                self.filters[(ax, "msdv")] = weighting_on_grid("Wf", grid, f, False)[:, None] * h
         self.offsets_m = np.array([0.0, 0.0, vehicle.wheelbase_m, vehicle.wheelbase_m])
 
     def unit_mean_squares(self, mode: BridgeMode, frequency_hz: float) -> AxisMeanSquares:

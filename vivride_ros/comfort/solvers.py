@@ -143,3 +143,53 @@ def fft_response(
     f = np.fft.rfftfreq(nfft, dt)
     A = modal_model(vehicle, kinematics).response_spectrum(f, R)
     return sfft.irfft(A, n=nfft, axis=1)[:, :n]
+
+
+#: Zero padding of the fast path's frequency-domain weighting (decay of the Wf-weighted response).
+WEIGHTING_PAD_S = 100.0
+
+
+def fast_axis_mean_squares(vehicle: Vehicle, inp: WheelInput, conv) -> "AxisMeanSquares":
+    """The fast path end to end: response spectra times the ISO 2631-1 weighting responses, one
+    inverse FFT per weighted axis, mean square / squared MSDV over the exposure window.
+
+    Same quantity as ``axis_mean_squares_from_timeseries(fft_response(...))`` (weighting with the
+    exact analog response), without forming the unweighted time histories.
+    """
+    from .conventions import AxisMeanSquares, weighting_on_grid
+    from .iso2631 import axis_weighting
+    from .vehicles import OUTPUT_AXES
+
+    n = inp.t_s.size
+    dt = inp.dt_s
+    nfft = sfft.next_fast_len(n + int(np.ceil(WEIGHTING_PAD_S / dt)), real=True)
+    R = sfft.rfft(inp.r_m, n=nfft, axis=1)
+    f = np.fft.rfftfreq(nfft, dt)
+    axes = sorted(set(conv.ovtv_axes) | set(conv.msi_axes), key=OUTPUT_AXES.index)
+    mm = modal_model(vehicle, conv.kinematics)
+    rows = [OUTPUT_AXES.index(a) for a in axes]
+    # bins where the input spectrum vanishes (road band-limited to n_max v, VIV at a few Hz)
+    # contribute nothing: evaluate the modal response only where |R| > 1e-12 max |R|
+    mag = np.max(np.abs(R), axis=0)
+    live = np.nonzero(mag > 1e-12 * mag.max())[0] if mag.max() > 0 else np.zeros(0, dtype=int)
+    s = 2j * np.pi * f[live]
+    Rl = R[:, live]
+    d = 1.0 / (s[None, :] - mm.lam[:, None])
+    Y = d * (mm.Q0 @ Rl + s[None, :] * (mm.Q1 @ Rl))
+    A = np.zeros((len(rows), f.size), dtype=complex)
+    A[:, live] = (s**2)[None, :] * (mm.P[rows] @ Y)  # (len(axes), F)
+    window = inp.window
+    exposure = float(np.count_nonzero(window)) * dt
+    grid = ("fast", nfft, dt)
+    done: dict[tuple, float] = {}  # identical output rows (e.g. seat_z = floor_z) computed once
+
+    def weighted_ms(k: int, name: str) -> float:
+        key = (mm.P[rows[k]].tobytes(), name)
+        if key not in done:
+            y = sfft.irfft(A[k] * weighting_on_grid(name, grid, f, False), n=nfft)[:n][window]
+            done[key] = float(np.mean(y * y))
+        return done[key]
+
+    ms = {ax: weighted_ms(k, axis_weighting(ax)) for k, ax in enumerate(axes) if ax in conv.ovtv_axes}
+    md = {ax: weighted_ms(k, "Wf") * exposure for k, ax in enumerate(axes) if ax in conv.msi_axes}
+    return AxisMeanSquares(ms, md, exposure)
