@@ -96,7 +96,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     :class:`~vivride_ros.bag.mcap_io.BagReadError` when the file is not readable at all. A
     truncated file is processed up to the fault (``result.report`` says where).
     """
-    channels = list_channels(bag)
+    channels = list_channels(bag, report=ReadReport())  # the read below reports any fault
     inputs = input_channels(channels, topics)
     if not inputs:
         found = ", ".join(f"{c.topic} ({c.type_name})" for c in channels) or "no channels"

@@ -188,6 +188,11 @@ class SensorBuffer:
 
     def _insert(self, idx: np.ndarray, values: FloatArray) -> None:
         c = self.counters
+        if len(idx) and int(idx.max()) - int(idx.min()) >= self.raw_cap:
+            # One call spanning more than the ring (e.g. a long Imu batch): only the newest
+            # raw_cap samples can be held; older ones would alias onto the same slots.
+            keep = idx > int(idx.max()) - self.raw_cap
+            idx, values = idx[keep], values[keep]
         newest = self.newest_raw
         oldest_allowed = newest - self.raw_cap + 1 if newest >= 0 else -(1 << 62)
         late = idx < max(oldest_allowed, 0) if newest >= 0 else np.zeros(len(idx), dtype=bool)

@@ -107,7 +107,7 @@ def advisory_msg(decision: Decision, bridge: str, stamp_s: float, since_s: float
 
 def _status(name: str, hardware_id: str, level: str, message: str, values: dict[str, Any]) -> DiagnosticStatus:
     st = DiagnosticStatus()
-    st.level = bytes([_HEALTH_LEVEL[level]])
+    st.level = _HEALTH_LEVEL[level]  # diagnostic_msgs byte constants (b"\x00".. b"\x03")
     st.name = name
     st.hardware_id = hardware_id
     st.message = message

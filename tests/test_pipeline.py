@@ -1,0 +1,78 @@
+"""The pipeline (shared by node and replay) under bad input: counted, reported, never raised."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vivride_ros.estimation import SensorConfig
+from vivride_ros.pipeline import ComfortArrays, Pipeline, PipelineConfig
+
+SENSORS = [SensorConfig("a", 330.0), SensorConfig("b", 1155.0)]
+
+
+def calm(vehicle: str, speeds: np.ndarray, f: float, amp: float) -> ComfortArrays:
+    z = np.zeros_like(speeds)
+    return ComfortArrays(z + 0.1, z, z, 1650 / (speeds / 3.6), tuple("not uncomfortable" for _ in speeds))
+
+
+def _feed(p: Pipeline, t_end: float, fs: float = 50.0, amp_ms2: float = 1e-3, t_start: float = 0.0) -> None:
+    rng = np.random.default_rng(0)
+    for t0 in np.arange(t_start, t_end, 1.0):
+        for s in SENSORS:
+            p.add_block(s.id, float(t0), fs, amp_ms2 * rng.standard_normal(int(fs)), ["z"])
+
+
+def test_bad_blocks_are_counted_and_reported_not_raised() -> None:
+    p = Pipeline(SENSORS, calm, PipelineConfig())
+    _feed(p, 120.0)
+    p.add_block("ghost", 10.0, 50.0, np.zeros(50), ["z"])                # unknown sensor
+    p.add_block("a", 121.0, 50.0, np.full(50, np.nan), ["z"])           # NaN samples
+    p.add_block("a", 122.0, 0.0, np.zeros(50), ["z"])                   # zero sample rate
+    p.add_block("b", 5.0, 50.0, np.zeros(50), ["z"])                    # far in the past
+    p.add_block("a", 123.0, 50.0, np.zeros(49), ["x", "z"])             # 49 values, 2 axes
+    p.add_block("a", 124.0, 50.0, np.zeros(50), ["x", "y"])             # no vertical axis
+    out = p.step(125.0)
+    assert out.estimator_level == "WARN"
+    assert "ghost" in out.estimator_message and out.estimator_values["unknown_sensor_blocks"] == 1
+    assert out.estimator_values["bad_block"] == 1 and out.estimator_values["no_vertical_axis"] == 1
+    a = next(h for h in out.sensor_health if h.sensor_id == "a")
+    b = next(h for h in out.sensor_health if h.sensor_id == "b")
+    assert a.values["nan_dropped"] == 50 and a.values["rate_mismatch"] >= 1
+    assert a.level in ("WARN", "ERROR")
+    assert b.values["late_dropped"] + b.values["duplicates"] + b.values["out_of_order"] >= 1
+    assert out.advisory is not None and out.advisory.level.name == "NORMAL"
+
+
+def test_stale_data_holds_the_advisory_and_says_so() -> None:
+    p = Pipeline(SENSORS, calm, PipelineConfig())
+    _feed(p, 120.0)
+    first = p.step(120.0)
+    assert first.advisory is not None and not first.stale
+    later = p.step(400.0)  # no data for 280 s
+    assert later.stale and later.decision is None
+    assert later.advisory == first.advisory and not later.advisory_changed
+    assert later.estimator_level == "STALE"
+    assert all(h.level == "STALE" for h in later.sensor_health)
+
+
+def test_imu_samples_and_blocks_give_the_same_estimate() -> None:
+    fs, f, amp = 50.0, 0.328, 0.2
+    t = np.arange(0, 150, 1 / fs)
+    acc = -((2 * math.pi * f) ** 2) * amp * np.sin(2 * math.pi * f * t)
+    p_blocks = Pipeline(SENSORS, calm, PipelineConfig(), modes=[(f, lambda x: np.sin(8 * np.pi * np.asarray(x) / 1650))])
+    p_imu = Pipeline(SENSORS, calm, PipelineConfig(), modes=[(f, lambda x: np.sin(8 * np.pi * np.asarray(x) / 1650))])
+    psi = {s.id: math.sin(8 * math.pi * s.x_m / 1650) for s in SENSORS}
+    for i in range(0, t.size, 50):
+        for s in SENSORS:
+            p_blocks.add_block(s.id, float(t[i]), fs, acc[i:i + 50] * psi[s.id], ["z"])
+    for s in SENSORS:
+        for k in range(t.size):  # one message per sample, gravity included
+            p_imu.add_imu(s.id, float(t[k]), 9.80665 + acc[k] * psi[s.id])
+    a, b = p_blocks.step(150.0), p_imu.step(150.0)
+    ta, tb = a.tracks[a.dominant_index], b.tracks[b.dominant_index]
+    assert ta.frequency_hz == pytest.approx(f, abs=1e-3) and tb.frequency_hz == pytest.approx(f, abs=1e-3)
+    assert tb.amplitude_m == pytest.approx(ta.amplitude_m, rel=1e-3)
+    assert ta.amplitude_m == pytest.approx(amp, rel=0.03)

@@ -1,0 +1,186 @@
+"""Offline replay of the scenario recordings: the advisory sequence follows the truth sidecars.
+
+Oracles: the truth sidecars (true VIV amplitude over time, the closure amplitude 0.04/f of the
+design code, and the paper's Table 6 amplitude for MSI = 1 % — see `vivride synth`), not our
+comfort model; ANY segments (transitions, +-10 % around a threshold) are not checked.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, SHARED_DATA, run, vivride_cmd
+from vivride_ros.replay import NoAccelerometerData, replay
+from vivride_ros.settings import load_node_yaml
+
+BAGS = ROOT / "bags"
+SCENARIOS = ["buffeting_traffic", "single_mode_lockin", "mode_switch", "sensor_faults", "imu_single_mode"]
+
+
+def _truth(name: str) -> dict:
+    return json.loads((BAGS / f"{name}.truth.json").read_text())
+
+
+def _expected_at(truth: dict, t_rel: float) -> str:
+    for seg in truth["expected_levels"]:
+        if seg["t_start_s"] <= t_rel < seg["t_end_s"]:
+            return seg["level"]
+    return "ANY"
+
+
+@pytest.fixture(scope="module")
+def settings():
+    return load_node_yaml()
+
+
+@pytest.fixture(scope="module")
+def replays(settings):
+    return {name: replay(BAGS / f"{name}.mcap", settings) for name in SCENARIOS}
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_advisory_follows_the_truth(name: str, replays) -> None:
+    res, truth = replays[name], _truth(name)
+    t0 = truth["start_unix_s"]
+    checked = 0
+    for out in res.outputs:
+        expected = _expected_at(truth, out.time_s - t0)
+        if expected == "ANY" or out.advisory is None:
+            continue
+        assert out.advisory.level.name == expected, (name, out.time_s - t0, out.advisory.reason)
+        checked += 1
+    assert checked >= 0.3 * len(res.outputs), f"{name}: too few steps outside ANY ({checked})"
+
+
+def test_no_viv_scenario_never_leaves_normal(replays) -> None:
+    res = replays["buffeting_traffic"]
+    assert [c.level for c in res.changes] == ["NORMAL"]
+    assert not any(o.is_viv for o in res.outputs)
+
+
+def test_lockin_goes_through_every_level_and_returns(replays) -> None:
+    levels = [c.level for c in replays["single_mode_lockin"].changes]
+    collapsed = [lv for i, lv in enumerate(levels) if i == 0 or levels[i - 1] != lv]
+    assert collapsed == ["NORMAL", "SPEED_LIMIT", "CLOSURE", "SPEED_LIMIT", "NORMAL"]
+
+
+def test_lockin_frequency_and_amplitude_match_the_truth(replays) -> None:
+    res, truth = replays["single_mode_lockin"], _truth("single_mode_lockin")
+    t0 = truth["start_unix_s"]
+    timeline = truth["viv"]["timeline"]
+    tt = np.array([p["t_s"] for p in timeline])
+    aa = np.array([p["amplitude_m"] for p in timeline])
+    errs = []
+    for out in res.outputs:
+        t = out.time_s - t0
+        hold = (aa[(tt > t - 120) & (tt <= t)] if t > 120 else np.array([0.0]))
+        if out.dominant_index < 0 or hold.size == 0 or hold.min() < 0.29:
+            continue  # only where the true amplitude held at 0.3 m over the whole window
+        tr = out.tracks[out.dominant_index]
+        assert tr.state_name == "locked"
+        assert tr.frequency_hz == pytest.approx(0.328, abs=0.002)
+        errs.append(tr.amplitude_m / 0.3 - 1)
+    assert len(errs) > 10
+    assert max(abs(e) for e in errs) < 0.05  # antinode amplitude from 4 sensors within 5 %
+
+
+def test_mode_switch_is_tracked(replays) -> None:
+    res = replays["mode_switch"]
+    locked = [(o.time_s, o.tracks[o.dominant_index].frequency_hz) for o in res.outputs
+              if o.dominant_index >= 0 and o.tracks[o.dominant_index].state_name == "locked"]
+    freqs = np.array([f for _, f in locked])
+    assert np.any(np.abs(freqs - 0.276) < 0.003) and np.any(np.abs(freqs - 0.381) < 0.003)
+    first_381 = next(t for t, f in locked if abs(f - 0.381) < 0.003)
+    assert all(abs(f - 0.276) < 0.003 for t, f in locked if t < first_381)
+
+
+def test_sensor_faults_are_reported_and_the_advisory_holds(replays) -> None:
+    res = replays["sensor_faults"]
+    levels = {h.sensor_id: set() for h in res.outputs[-1].sensor_health}
+    for out in res.outputs:
+        for h in out.sensor_health:
+            levels[h.sensor_id].add(h.level)
+    assert "STALE" in levels["deck_3"] or "ERROR" in levels["deck_3"]  # drops out 300-480 s
+    assert any(o.advisory is not None and o.advisory.level.name == "CLOSURE" for o in res.outputs)
+
+
+def test_live_and_offline_share_the_pipeline_and_are_deterministic(settings) -> None:
+    a = replay(BAGS / "sensor_faults.mcap", settings)
+    b = replay(BAGS / "sensor_faults.mcap", settings)
+    assert [c.to_json() for c in a.changes] == [c.to_json() for c in b.changes]
+
+
+def test_truncated_recording_is_processed_up_to_the_cut(tmp_path: Path, settings, replays) -> None:
+    data = (BAGS / "single_mode_lockin.mcap").read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    res = replay(cut, settings)
+    assert res.report.truncated and res.report.error
+    full = replays["single_mode_lockin"]
+    assert res.messages > 0.4 * full.messages
+    # Everything before the cut gives the same advisories as the full recording.
+    n = len(res.changes) - 1
+    assert n >= 2
+    assert [c.to_json() for c in res.changes[:n]] == [c.to_json() for c in full.changes[:n]]
+    cli = run(vivride_cmd("replay", str(cut), "--json"), timeout=120)
+    assert cli.returncode == 1 and "truncated" in cli.stderr.lower()
+    assert "Traceback" not in cli.stderr
+    assert len(cli.stdout.splitlines()) == len(res.changes)
+
+
+@pytest.mark.parametrize("bag", sorted((SHARED_DATA / "rosbag2").glob("*.mcap")), ids=lambda p: p.name[:40])
+def test_foreign_rosbag2_files_say_plainly_they_hold_no_accelerometer_data(bag: Path) -> None:
+    with pytest.raises(NoAccelerometerData, match="no accelerometer channel"):
+        replay(bag, load_node_yaml())
+    cli = run(vivride_cmd("replay", str(bag)), timeout=120)
+    assert cli.returncode == 2
+    assert "no accelerometer channel" in cli.stderr and "Traceback" not in cli.stderr
+
+
+def test_replay_json_and_out_mcap(tmp_path: Path, replays) -> None:
+    out = tmp_path / "out.mcap"
+    cli = run(vivride_cmd("replay", str(BAGS / "sensor_faults.mcap"), "--json", "--out", str(out)), timeout=180)
+    assert cli.returncode == 0, cli.stderr
+    lines = [json.loads(x) for x in cli.stdout.splitlines()]
+    assert lines == [c.to_json() for c in replays["sensor_faults"].changes]
+    assert set(lines[0]) == {"t", "level", "min_speed_kmh", "max_speed_kmh", "frequency_hz", "amplitude_m", "reason"}
+    # The output MCAP holds inputs and outputs; decode with an independent decoder (mcap_ros2).
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    counts: dict[str, int] = {}
+    levels = []
+    with open(out, "rb") as fh:
+        for _schema, channel, _message, msg in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/vivride/advisory":
+                levels.append(msg.level_name)
+    assert counts["/vivride/acceleration"] == replays["sensor_faults"].messages
+    assert counts["/vivride/viv_state"] == len(replays["sensor_faults"].outputs)
+    assert counts["/diagnostics"] == len(replays["sensor_faults"].outputs)
+    assert "CLOSURE" in levels
+
+
+def test_real_ambient_bridge_recording_stays_normal(tmp_path: Path, shared_data: Path) -> None:
+    """Bergsøysund (real wind/wave/traffic, no VIV, a dead sensor pair) as an MCAP: NORMAL only."""
+    from vivride_ros.bag.synth import load_bergsoysund
+    from vivride_ros.bag.writer_synth import write_scenario
+
+    res = load_bergsoysund(shared_data / "bergsoysund_2014-11-16_ambient_10hz.npz")
+    bag = tmp_path / "bergsoysund.mcap"
+    write_scenario(res, bag, block_s=1.0)
+    sensors = tmp_path / "sensors.yaml"
+    sensors.write_text("sensors:\n" + "".join(
+        f"  - {{id: '{s}', x_m: {x:.2f}, axes: [z]}}\n" for s, x in zip(res.sensor_ids, res.x_m)))
+    settings = load_node_yaml(None, {"sensors_file": str(sensors)})
+    out = replay(bag, settings)
+    assert out.changes and {c.level for c in out.changes} == {"NORMAL"}
+    assert not any(o.is_viv for o in out.outputs)
+    dead = {h.sensor_id: h.level for h in out.outputs[-1].sensor_health}
+    assert dead["6S"] != "OK" and dead["6N"] != "OK"  # the dead pair is reported, not silent
