@@ -42,7 +42,7 @@ from .road import N_MAX_CYC_PER_M, road_psd_temporal, track_coherence_sq
 from .solvers import modal_model
 from .vehicles import OUTPUT_AXES, Vehicle
 
-N_ROAD_FREQ = 1500  # log grid; 1000 vs 10000 points agree to 1e-5 relative
+N_ROAD_FREQ = 600  # log grid; 600 vs 20000 points agree to 1e-4 relative
 ROAD_F_MIN_HZ = 1e-3
 VIV_OVERSAMPLE = 4
 VIV_PAD_S = 100.0  # > decay of the Wf-weighted impulse response
@@ -126,14 +126,22 @@ class VivEvaluator:
         neg = np.conj(H_pos[1 : self.nfft - n_pos + 1][::-1])
         H = np.concatenate([H_pos, neg], axis=0)
         self.axes = _axes_needed(conv)
-        self.filters: dict[tuple[str, str], np.ndarray] = {}
+        # identical (output row, weighting) pairs -- e.g. seat_z, floor_z, backrest_z under Wf in
+        # the paper's kinematics -- share one filter and one inverse FFT
+        self.filters: dict[tuple, np.ndarray] = {}
+        self.filter_of: dict[tuple[str, str], tuple] = {}
+        self._stack: np.ndarray | None = None
         grid = ("viv", self.nfft, fs_hz)
+        G = modal_model(vehicle, conv.kinematics).P
         for ax in self.axes:
-            h = H[:, OUTPUT_AXES.index(ax), :]  # (F, 4)
-            if ax in conv.ovtv_axes:
-                self.filters[(ax, "ms")] = weighting_on_grid(axis_weighting(ax), grid, f, False)[:, None] * h
-            if ax in conv.msi_axes:
-                self.filters[(ax, "msdv")] = weighting_on_grid("Wf", grid, f, False)[:, None] * h
+            row = OUTPUT_AXES.index(ax)
+            for kind, wname in (("ms", axis_weighting(ax)), ("msdv", "Wf")):
+                if (kind == "ms" and ax not in conv.ovtv_axes) or (kind == "msdv" and ax not in conv.msi_axes):
+                    continue
+                key = (G[row].tobytes(), wname)
+                if key not in self.filters:
+                    self.filters[key] = weighting_on_grid(wname, grid, f, False)[:, None] * H[:, row, :]
+                self.filter_of[(ax, kind)] = key
         self.offsets_m = np.array([0.0, 0.0, vehicle.wheelbase_m, vehicle.wheelbase_m])
 
     def unit_mean_squares(self, mode: BridgeMode, frequency_hz: float) -> AxisMeanSquares:
@@ -153,9 +161,14 @@ class VivEvaluator:
         X = np.concatenate([C[:, :half], C[:, -(self.nfft - half):]], axis=1).T / q  # (F, 4)
         ms: dict[str, float] = {}
         md: dict[str, float] = {}
-        for (ax, kind), filt in self.filters.items():
-            y = sfft.ifft(np.sum(filt * X, axis=1))[: self.n]
-            mean_sq = 0.5 * float(np.mean(np.abs(y) ** 2))
+        keys = list(self.filters)
+        if self._stack is None:
+            self._stack = np.stack([self.filters[k] for k in keys])  # (K, F, 4)
+        Y = sfft.ifft(np.einsum("kfi,fi->kf", self._stack, X), axis=1)[:, : self.n]
+        power = 0.5 * np.mean(Y.real**2 + Y.imag**2, axis=1)
+        by_key = dict(zip(keys, power.tolist()))
+        for (ax, kind), key in self.filter_of.items():
+            mean_sq = by_key[key]
             if kind == "ms":
                 ms[ax] = mean_sq
             else:
