@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import mmap
 import os
-import time
 import warnings
 from collections.abc import Collection, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -67,6 +66,11 @@ __all__ = [
     "decode_imu",
     "decode_imu_batch",
     "CdrError",
+    "AccelerationBlockFields",
+    "ImuFields",
+    "ImuBatch",
+    "UnknownTypeError",
+    "type_name_of",
 ]
 
 ACCELERATION_BLOCK = "vivride_msgs/msg/AccelerationBlock"
@@ -610,8 +614,3 @@ class BagWriter:
                 self.close()
         except Exception:
             pass
-
-
-def now_ns() -> int:
-    """Wall-clock time, ns since the epoch (the log time of live recordings)."""
-    return time.time_ns()

@@ -42,10 +42,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=(
             "Publish every message of an MCAP recording whose type is installed, as recorded "
             "(raw CDR), with the recorded timing scaled by 1/RATE, and each topic's recorded QoS "
-            "(reliable, volatile, depth 100 when the recording does not say). With --clock, "
+            "(reliable and volatile when the recording does not say). With --clock, "
             "/clock carries the recording's time so nodes with use_sim_time follow it. Prints "
             "the messages per topic when done. ROS arguments follow --ros-args."),
-        epilog="example: vivride play bags/viv_single_mode.mcap --rate 10 --clock")
+        epilog="example: vivride play bags/single_mode_lockin.mcap --rate 10 --clock")
     p.add_argument("bag", metavar="BAG", help="MCAP file (or a rosbag2 directory with one)")
     p.add_argument("--rate", type=_rate, default=1.0, metavar="R",
                    help="speed factor; 0 or inf: as fast as possible (default 1)")
