@@ -74,3 +74,16 @@ def test_iso_conventions_need_deterministic_not_table():
     iso = crossing_comfort("sedan", 60, "A", 0.3, 0.1, method="deterministic", conventions="iso")
     paper = crossing_comfort("sedan", 60, "A", 0.3, 0.1, method="deterministic")
     assert iso.msi_percent < paper.msi_percent  # vertical seat axis only vs five axes
+
+
+def test_spatial_coherence_option_equals_temporal_at_1_m_s_and_differs_otherwise():
+    """At 1 m/s the temporal frequency in Hz equals the spatial one in cycles/m."""
+    kw = dict(method="deterministic")
+    t1 = crossing_comfort("van", 3.6, "B", 0.3, 0.0, coherence_domain="temporal", **kw)
+    s1 = crossing_comfort("van", 3.6, "B", 0.3, 0.0, coherence_domain="spatial", **kw)
+    assert s1.ovtv == pytest.approx(t1.ovtv, rel=1e-12)
+    t2 = crossing_comfort("van", 72.0, "B", 0.3, 0.0, coherence_domain="temporal", **kw)
+    s2 = crossing_comfort("van", 72.0, "B", 0.3, 0.0, coherence_domain="spatial", **kw)
+    assert abs(s2.ovtv / t2.ovtv - 1) > 0.01
+    with pytest.raises(ValueError, match="coherence domain must be one of temporal, spatial"):
+        crossing_comfort("van", 72.0, "B", 0.3, 0.0, coherence_domain="lateral", **kw)

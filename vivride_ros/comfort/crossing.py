@@ -68,6 +68,7 @@ def _check_inputs(speed_kmh, road_class, viv_freq_hz, viv_amp_m, method) -> None
 def _simulated(
     v: Vehicle, bridge: Bridge, speed_kmh: float, road_class: str | None, mode: BridgeMode | None,
     f: float, amp: float, conv: Conventions, solver: str, seed: int | None, phase: float, dt_s: float,
+    coherence_domain: str = "temporal",
 ) -> tuple[float, float, float, float, float, float, float]:
     def evaluate(inp) -> AxisMeanSquares:
         if solver == "simulate":
@@ -80,7 +81,7 @@ def _simulated(
         if kind == "road" and road_class is None or kind == "viv" and (mode is None or amp == 0):
             continue
         if kind == "road":
-            inp = road_input(v, bridge, speed_kmh, road_class, dt_s, seed=seed)
+            inp = road_input(v, bridge, speed_kmh, road_class, dt_s, seed=seed, coherence_domain=coherence_domain)
         else:
             inp = viv_input(v, bridge, mode, speed_kmh, f, amp, dt_s, phase_rad=phase)
         parts.append(evaluate(inp))
@@ -92,7 +93,7 @@ def _simulated(
     o_v, m_v, _ = combine(viv, conv)
     if road_class is not None and mode is not None and amp > 0:
         # one realisation, both inputs together (includes the realisation's small cross term)
-        r = road_input(v, bridge, speed_kmh, road_class, dt_s, seed=seed)
+        r = road_input(v, bridge, speed_kmh, road_class, dt_s, seed=seed, coherence_domain=coherence_domain)
         w = viv_input(v, bridge, mode, speed_kmh, f, amp, dt_s, phase_rad=phase)
         total = evaluate(r + w)
     else:
@@ -115,13 +116,16 @@ def crossing_comfort(
     seed: int | None = 0,
     viv_phase_rad: float = 0.0,
     dt_s: float = DEFAULT_DT_S,
+    coherence_domain: str = "temporal",
 ) -> CrossingComfort:
     """Ride comfort of one crossing of ``bridge`` (default: config/bridge.yaml).
 
     ``road_class`` None = smooth road; ``viv_amp_m`` 0 = no VIV (antinode amplitude, m); the VIV
     mode shape is the bridge mode nearest to ``viv_freq_hz``. ``conventions`` "paper"
     (default) or "iso" (see :mod:`.conventions`); the table holds the paper's conventions.
-    ``seed``/``viv_phase_rad``/``dt_s`` apply to "simulate" and "newmark".
+    ``seed``/``viv_phase_rad``/``dt_s`` apply to "simulate" and "newmark"; ``coherence_domain``
+    "temporal" (the paper's eq. 20 in Hz, default) or "spatial" (eq. 20 in cycles/m) to all but
+    "table" (built with "temporal").
     Raises ValueError naming any bad value and its allowed range.
     """
     from .iso2631 import comfort_label
@@ -131,6 +135,8 @@ def crossing_comfort(
     b = load_bridge() if bridge is None else bridge
     conv = get_conventions(conventions)
     mode = b.nearest_mode(viv_freq_hz) if viv_amp_m > 0 else None
+    if method == "table" and coherence_domain != "temporal":
+        raise ValueError("the comfort table uses coherence_domain='temporal'; use method='deterministic'")
     if method == "table":
         t = load_table() if table is None else table
         key = (id(t), v, id(b), conv)
@@ -141,12 +147,13 @@ def crossing_comfort(
         vals = (r.ovtv, r.msdv, r.msi_percent, r.ovtv_road, r.ovtv_viv, r.msdv_road, r.msdv_viv)
         exposure = r.exposure_s
     elif method == "deterministic":
-        e = expected_comfort(v, b, float(speed_kmh), road_class, mode, float(viv_freq_hz), float(viv_amp_m), conv)
+        e = expected_comfort(v, b, float(speed_kmh), road_class, mode, float(viv_freq_hz), float(viv_amp_m), conv,
+                             coherence_domain=coherence_domain)
         vals = (e.ovtv, e.msdv, e.msi_percent, e.ovtv_road, e.ovtv_viv, e.msdv_road, e.msdv_viv)
         exposure = e.exposure_s
     else:
         vals = _simulated(v, b, float(speed_kmh), road_class, mode, float(viv_freq_hz), float(viv_amp_m),
-                          conv, method, seed, viv_phase_rad, dt_s)
+                          conv, method, seed, viv_phase_rad, dt_s, coherence_domain)
         exposure = b.crossing_time_s(float(speed_kmh))
     ovtv, msdv, msi, o_r, o_v, m_r, m_v = (float(x) for x in vals)
     return CrossingComfort(
