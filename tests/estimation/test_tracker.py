@@ -367,3 +367,23 @@ def test_invalid_parameters_raise_naming_the_parameter(kwargs, name):
 def test_unknown_override_is_refused():
     with pytest.raises(ValueError, match="windw_s"):
         VivTracker(_sensors([1.0]), windw_s=60.0)
+
+
+def test_sensors_at_different_rates_combine_with_consistent_phases():
+    # 100, 50 and 200 Hz sensors decimate to 20, 25 and 20 Hz: the least squares on the mode
+    # shape only works if every sensor's phase is referenced to the same absolute time
+    xs, rates = [212.5, 425.0, 1487.5], [100.0, 50.0, 200.0]
+    sensors = [SensorConfig(f"s{i}", x, ("z",), fs) for i, (x, fs) in enumerate(zip(xs, rates))]
+    tr = VivTracker(sensors, MODES)
+    rng = np.random.default_rng(8)
+    for s, fs in zip(sensors, rates):
+        t = np.arange(int(150 * fs)) / fs + 0.0037  # common clock with an offset
+        a = viv_accel(t, FREQS[4], np.full(len(t), 0.08 * _shape(4, s.x_m)))
+        a = a + rng.normal(0, 0.02, len(t))
+        nb = int(fs)
+        for i in range(0, len(t), nb):
+            tr.add_block(s.id, float(t[i]), fs, a[i : i + nb])
+    d = tr.update(150.0).dominant
+    assert d.bridge_mode_index == 4 and d.amplitude_m == pytest.approx(0.08, rel=0.05)
+    np.testing.assert_allclose(d.sensor_amplitude_m, [0.08 * abs(_shape(4, x)) for x in xs],
+                               rtol=0.05)
