@@ -12,7 +12,7 @@ import pytest
 
 from vivride_ros.comfort import commands
 from vivride_ros.comfort.bridge import load_bridge
-from vivride_ros.comfort.study import PAPER_TABLE6_1PCT, limit_amplitude, run_study, table6
+from vivride_ros.comfort.study import PAPER_TABLE6_1PCT, limit_amplitude, table6
 from vivride_ros.comfort.table import load_table
 from vivride_ros.comfort.vehicles import load_vehicles
 
