@@ -387,3 +387,19 @@ def test_sensors_at_different_rates_combine_with_consistent_phases():
     assert d.bridge_mode_index == 4 and d.amplitude_m == pytest.approx(0.08, rel=0.05)
     np.testing.assert_allclose(d.sensor_amplitude_m, [0.08 * abs(_shape(4, x)) for x in xs],
                                rtol=0.05)
+
+
+def test_unconfigured_rate_is_inferred_from_single_jittered_imu_samples():
+    fs = 20.0
+    sensors = [SensorConfig("s0", 850.0, ("z",), None)]
+    t = np.arange(int(150 * fs)) / fs
+    a = viv_accel(t, 0.276, np.full(len(t), 0.06))
+    ts = t + np.random.default_rng(2).uniform(-0.004, 0.004, len(t))
+    tr = VivTracker(sensors, MODES)
+    for k in range(len(t)):
+        tr.add_samples("s0", ts[k : k + 1], a[k : k + 1])
+    r = tr.update(t[-1])
+    h = r.sensor_health[0]
+    assert (h.samples, h.rate_mismatch, h.duplicates) == (len(t), 0, 0)
+    assert tr._buffers["s0"].fs_hz == 20.0
+    assert r.dominant.amplitude_m == pytest.approx(0.06, rel=0.03)

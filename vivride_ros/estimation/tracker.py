@@ -350,6 +350,7 @@ class VivTracker:
         self._last_update_s: float | None = None
         self._seen_counters: dict[str, tuple[int, int, int, int]] = {}
         self._seen_errors: dict[str, int] = {}
+        self._rate_probe: dict[str, tuple[list[np.ndarray], list[np.ndarray]]] = {}
 
     # -- ingest ---------------------------------------------------------------------------------
     def _buffer(self, sensor_id: str) -> SensorBuffer | None:
@@ -401,11 +402,21 @@ class VivTracker:
             return
         rate = fs_hz if fs_hz is not None else buf.fs_hz
         if rate is None:
-            rate = _rate_from_times(t)
+            # rate not configured: collect the first RATE_PROBE_SAMPLES stamps, then infer it
+            pend = self._rate_probe.setdefault(sensor_id, ([], []))
+            pend[0].append(t)
+            pend[1].append(v)
+            tt, vv = np.concatenate(pend[0]), np.concatenate(pend[1])
+            if len(tt) < RATE_PROBE_SAMPLES:
+                return
+            del self._rate_probe[sensor_id]
+            rate = _rate_from_times(tt)
             if rate is None:
                 buf.counters.rate_mismatch += 1
-                buf._error("sampling rate unknown: configure fs_hz for this sensor", float(t[0]))
+                buf._error("sampling rate unknown (timestamps do not advance): configure fs_hz "
+                           "for this sensor", float(tt[0]))
                 return
+            t, v = tt, vv
         buf.add(float(t[0]), float(rate), v, t_s=t)
 
     # -- update ---------------------------------------------------------------------------------
@@ -724,12 +735,25 @@ def _flat_or_saturated(x: np.ndarray) -> tuple[bool, bool]:
     return False, at_edge > 0.01 * len(x)
 
 
+#: Common data-acquisition rates, Hz; an inferred rate within 2 % of one is snapped to it.
+STANDARD_RATES_HZ = (10.0, 20.0, 25.0, 40.0, 50.0, 64.0, 100.0, 125.0, 128.0, 200.0, 250.0,
+                     256.0, 400.0, 500.0, 512.0, 1000.0)
+#: Samples collected before inferring an unconfigured sensor's rate from its timestamps.
+RATE_PROBE_SAMPLES = 32
+
+
 def _rate_from_times(t: np.ndarray) -> float | None:
-    """Sampling rate from the median step of timestamps (None if fewer than 2 distinct)."""
-    if len(t) < 2:
+    """Sampling rate from timestamps: span / (count - 1) of the sorted finite, distinct stamps,
+    snapped to a standard rate within 2 % (None if fewer than 2 distinct stamps)."""
+    t = np.unique(t[np.isfinite(t)])
+    if len(t) < 2 or not t[-1] > t[0]:
         return None
     d = np.diff(t)
-    d = d[np.isfinite(d) & (d > 0)]
-    if d.size == 0:
-        return None
-    return float(1.0 / np.median(d))
+    step = float(np.median(d))
+    # count the samples the span holds at the median step (tolerates a few lost samples)
+    n_steps = max(1, int(round((t[-1] - t[0]) / step)))
+    rate = n_steps / float(t[-1] - t[0])
+    for std in STANDARD_RATES_HZ:
+        if abs(rate - std) <= 0.02 * std:
+            return std
+    return rate
