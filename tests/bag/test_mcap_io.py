@@ -330,16 +330,22 @@ def _many_chunks(ros_env: None, path: Path, n: int = 600) -> list[mi.BagMessage]
 
 def test_a_truncated_file_yields_every_complete_message_before_the_cut(ros_env: None,
                                                                        tmp_path: Path) -> None:
+    from mcap.data_stream import ReadDataStream
     from mcap.reader import make_reader
+    from mcap.records import Chunk, Message
+    from mcap.stream_reader import breakup_chunk
 
     full_path = tmp_path / "full.mcap"
     full = _many_chunks(ros_env, full_path)
     data = full_path.read_bytes()
     with open(full_path, "rb") as fh:
         chunks = make_reader(fh).get_summary().chunk_indexes
-        per_chunk = [sum(1 for _ in make_reader(open(full_path, "rb")).iter_messages(
-            start_time=c.message_start_time, end_time=c.message_end_time + 1))
-            for c in chunks]
+        per_chunk = []
+        for c in chunks:  # messages per chunk, parsed by mcap's own code
+            fh.seek(c.chunk_start_offset + 9)
+            records = breakup_chunk(Chunk.read(ReadDataStream(fh)))
+            per_chunk.append(sum(isinstance(r, Message) for r in records))
+    assert len(chunks) > 10 and sum(per_chunk) == len(full)
     for frac in (0.999, 0.71, 0.5, 0.23, 0.02):
         cut = int(len(data) * frac)
         part = tmp_path / f"cut_{frac}.mcap"

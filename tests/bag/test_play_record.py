@@ -182,3 +182,32 @@ def test_record_refuses_to_overwrite_and_duration_ends_cleanly(ros_env: None, tm
     assert res.returncode == 0, res.stderr
     assert "stopped by duration" in res.stdout and "never seen /nobody" in res.stdout
     assert mi.list_channels(out) == [] and list(mi.read_messages(out)) == []
+
+
+def test_play_of_a_cut_recording_plays_what_it_holds_and_warns(ros_env: None, tmp_path: Path
+                                                               ) -> None:
+    bag = tmp_path / "in.mcap"
+    make_bag(bag, blocks=2000, period_s=0.0001)
+    data = bag.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    report = mi.ReadReport()
+    held = sum(1 for _ in mi.read_messages(cut, report=report))
+    assert report.truncated and 0 < held
+    res = run(vivride_cmd("play", str(cut), "--rate", "0", "--quiet"), timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert f"played {held} messages" in res.stdout
+    assert "warning: " in res.stderr and "truncated after" in res.stderr
+
+
+def test_play_qos_follows_the_recorded_offers() -> None:
+    from vivride_ros.bag.player import PLAY_DEPTH, play_qos
+    from vivride_ros.bag.qos import StoredQos
+
+    latched = play_qos([StoredQos(history=1, depth=1, reliability=1, durability=1)])
+    assert (latched.reliability, latched.durability, latched.depth) == (1, 1, 1)
+    unknown_depth = play_qos([StoredQos(history=3, depth=0, reliability=1, durability=1)])
+    assert unknown_depth.depth == 1
+    mixed = play_qos([StoredQos(reliability=1), StoredQos(reliability=2)])
+    assert (mixed.reliability, mixed.durability, mixed.depth) == (2, 2, PLAY_DEPTH)
+    assert play_qos([]).reliability == 1 and play_qos([]).durability == 2
