@@ -99,8 +99,14 @@ def build_pipeline(settings: Settings) -> Runtime:
 
     Raises :class:`ConfigError` naming the file and key on any invalid configuration.
     """
-    sensors = load_sensors(settings.path("sensors_file"))
-    bridge = load_bridge(settings.path("bridge_file"))
+    try:
+        sensors = load_sensors(settings.path("sensors_file"))
+    except (ConfigError, ValueError) as exc:
+        raise ConfigError(f"sensors_file: {exc}") from None
+    try:
+        bridge = load_bridge(settings.path("bridge_file"))
+    except (ConfigError, ValueError) as exc:
+        raise ConfigError(f"bridge_file: {exc}") from None
     name = settings["bridge_name"] or bridge.name
     method = settings["comfort_method"]
     road = settings["road_class"] or None

@@ -19,9 +19,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ns", default="", metavar="NS", help="the node's namespace, e.g. /bridge_a")
     p.add_argument("--states", action="store_true", help="also print every VivState")
     p.add_argument("--diagnostics", action="store_true", help="also print /diagnostics statuses that are not OK")
-    p.add_argument("--count", type=int, default=0, metavar="N", help="exit after N advisories")
+    p.add_argument("--count", type=int, default=0, metavar="N", help="exit after N advisories printed")
     p.add_argument("--duration", type=float, default=0.0, metavar="S", help="exit after S seconds")
     p.add_argument("--json", action="store_true", help="print advisories as JSON lines")
+    p.add_argument("--all", action="store_true", help="print every advisory message, including the "
+                   "periodic re-publications (default: the first one and every change)")
     p.set_defaults(func=run)
 
 
@@ -50,8 +52,14 @@ def run(args: argparse.Namespace) -> int:
     rclpy.init(args=["vivride_watch", *args.ros_args])
     node = rclpy.create_node("vivride_watch", namespace=args.ns or None)
     got = {"advisories": 0}
+    last: list[tuple] = []
 
     def on_adv(msg: Advisory) -> None:
+        key = (msg.level, round(msg.min_speed_kmh, 3) if not math.isnan(msg.min_speed_kmh) else None,
+               round(msg.max_speed_kmh, 3) if not math.isnan(msg.max_speed_kmh) else None, msg.stale_data)
+        if not args.all and last and last[-1] == key:
+            return
+        last[:] = [key]
         got["advisories"] += 1
         if args.json:
             print(json.dumps({"bridge": msg.bridge, "level": msg.level_name,

@@ -1,0 +1,133 @@
+"""The live node end to end over DDS in separate processes on loopback: player -> node -> subscriber.
+
+The recording is played at 40x with /clock and the node runs on sim time, so a 23 min event takes
+about 35 s. Oracle for the advisory sequence: the truth sidecar (via the offline replay test) and
+the offline replay itself — live and offline must give the same sequence of levels.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT, run, vivride_cmd
+from vivride_ros.replay import replay
+from vivride_ros.settings import load_node_yaml
+
+BAG = ROOT / "bags" / "single_mode_lockin.mcap"
+
+
+def _collapse(levels: list[str]) -> list[str]:
+    return [lv for i, lv in enumerate(levels) if i == 0 or levels[i - 1] != lv]
+
+
+def _start(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(vivride_cmd(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _stop(p: subprocess.Popen[str], sig: int = signal.SIGINT, timeout: float = 20) -> tuple[str, str]:
+    if p.poll() is None:
+        p.send_signal(sig)
+    try:
+        return p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        return p.communicate(timeout=10)
+
+
+def _wait_for_line(p: subprocess.Popen[str], timeout: float) -> str:
+    """First stdout line of ``p`` within ``timeout`` s (the process keeps running)."""
+    import selectors
+
+    sel = selectors.DefaultSelector()
+    assert p.stdout is not None
+    sel.register(p.stdout, selectors.EVENT_READ)
+    if sel.select(timeout):
+        return p.stdout.readline()
+    return ""
+
+
+@pytest.fixture(scope="module")
+def live_run(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    state = tmp_path_factory.mktemp("state") / "advisory_state.json"
+    # Namespaced as one bridge of several; the sensor stack publishes on a global topic.
+    node = _start("node", "--ros-args", "-p", "use_sim_time:=true", "-p", f"state_file:={state}",
+                  "-p", "block_topic:=/vivride/acceleration", "-r", "__ns:=/bridge_a")
+    watch = _start("watch", "--ns", "/bridge_a", "--json", "--duration", "120")
+    try:
+        time.sleep(2.0)
+        play = run(vivride_cmd("play", str(BAG), "--clock", "--rate", "40", "--wait-subscribers", "20",
+                               "--quiet"), timeout=150)
+        assert play.returncode == 0, play.stderr
+        time.sleep(3.0)
+        # A subscriber that joins late gets the advisory in force at once (transient local).
+        t0 = time.monotonic()
+        late = run(vivride_cmd("watch", "--ns", "/bridge_a", "--json", "--count", "1", "--duration", "20"), timeout=40)
+        late_s = time.monotonic() - t0
+    finally:
+        w_out, w_err = _stop(watch)
+        n_out, n_err = _stop(node)
+    return {"watch": [json.loads(x) for x in w_out.splitlines() if x.startswith("{")],
+            "late": late, "late_s": late_s, "node_rc": node.returncode, "node_err": n_err + n_out,
+            "state": state, "watch_err": w_err}
+
+
+def test_expected_advisory_sequence_arrives_and_matches_offline_replay(live_run: dict) -> None:
+    live = _collapse([m["level"] for m in live_run["watch"]])
+    offline = _collapse([c.level for c in replay(BAG, load_node_yaml()).changes])
+    assert offline == ["NORMAL", "SPEED_LIMIT", "CLOSURE", "SPEED_LIMIT", "NORMAL"]
+    assert live == offline, live_run["node_err"][-2000:]
+    assert all(m["bridge"] == "paper suspension bridge" for m in live_run["watch"])
+
+
+def test_late_subscriber_gets_the_current_advisory_at_once(live_run: dict) -> None:
+    late = live_run["late"]
+    assert late.returncode == 0, late.stderr
+    (msg,) = [json.loads(x) for x in late.stdout.splitlines()]
+    assert msg["level"] == "NORMAL"
+    assert live_run["late_s"] < 15  # discovery (~1-2 s) + start-up, not the 2 s republish period
+
+
+def test_node_stops_cleanly_and_persists_its_advisory(live_run: dict) -> None:
+    assert live_run["node_rc"] == 0, live_run["node_err"][-2000:]
+    state = json.loads(Path(live_run["state"]).read_text())
+    assert state["current"]["level"] == "NORMAL"
+
+
+def test_restarted_node_publishes_its_last_advisory_at_once(tmp_path: Path) -> None:
+    state = tmp_path / "state.json"
+    state.write_text(json.dumps({"current": {"level": "CLOSURE", "min_speed_kmh": float("nan"),
+                                             "max_speed_kmh": float("nan"), "reason": "VIV 0.328 Hz, 0.30 m",
+                                             "frequency_hz": 0.328, "amplitude_m": 0.3,
+                                             "closure_amplitude_m": 0.122, "vehicle_limits": []},
+                                 "since_s": 100.0}))
+    node = _start("node", "--ros-args", "-p", f"state_file:={state}")
+    try:
+        late = run(vivride_cmd("watch", "--json", "--count", "1", "--duration", "20"), timeout=40)
+    finally:
+        _stop(node)
+    assert late.returncode == 0, late.stderr
+    (msg,) = [json.loads(x) for x in late.stdout.splitlines()]
+    assert msg["level"] == "CLOSURE" and msg["stale_data"] is True  # held, not yet confirmed
+
+
+@pytest.mark.parametrize(("param", "value"), [("ovtv_limit", "-1.0"), ("comfort_method", "magic"),
+                                               ("sensors_file", "/nonexistent/sensors.yaml"),
+                                               ("vehicles", "[sedan, hovercraft]")])
+def test_bad_parameters_stop_the_node_with_a_message_naming_them(param: str, value: str) -> None:
+    res = run(vivride_cmd("node", "--ros-args", "-p", f"{param}:={value}"), timeout=60)
+    assert res.returncode == 2
+    text = res.stdout + res.stderr
+    assert "refusing to start" in text and (param in text or "hovercraft" in text), text
+    assert "Traceback" not in text
+
+
+def test_node_lists_its_parameters() -> None:
+    res = run(vivride_cmd("node", "--list-parameters"), timeout=60)
+    assert res.returncode == 0
+    assert "ovtv_limit = 0.315 [0.01..5]" in res.stdout and "estimator.window_s" in res.stdout
