@@ -71,6 +71,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # e.g. `vivride node --list-parameters | head`
+        sys.stderr.close()
+        return 0
 
 
 def node_main(argv: Sequence[str] | None = None) -> int:

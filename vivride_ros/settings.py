@@ -200,3 +200,44 @@ def load_node_yaml(path: str | Path | None = None, overrides: Mapping[str, Any] 
     if overrides:
         values.update(overrides)
     return settings_from_values(values, where=f"{p}: ")
+
+
+def _yaml_value(value: Any) -> str:
+    if isinstance(value, str):
+        return '"' + value.replace('"', '\\"') + '"'
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, list):
+        return "[" + ", ".join(str(v) for v in value) + "]"
+    if isinstance(value, float) and "e" in repr(value):
+        return f"{value:.12f}".rstrip("0")  # YAML 1.1 reads 1e-05 as a string
+    return repr(value)
+
+
+def node_yaml_text() -> str:
+    """The shipped config/node.yaml: every parameter with its default and description.
+
+    ``vivride node --print-params-file`` prints it; a test checks the shipped file equals it, so
+    the defaults live in one place (this module and TrackerParams) and the file documents them.
+    """
+    lines = [
+        "# Parameters of the vivride node (`vivride node --ros-args --params-file config/node.yaml`).",
+        "# `vivride replay` and `vivride demo` read the same file. Regenerate after changing a default:",
+        "# `vivride node --print-params-file > config/node.yaml`. Relative topic names follow the",
+        "# node's namespace (`-r __ns:=/bridge_a`).",
+        "/**:",
+        "  ros__parameters:",
+    ]
+    for p in PARAMETERS:
+        rng = ""
+        if p.min_value is not None:
+            rng = f" [{p.min_value:g}..{p.max_value:g}]"
+        if p.choices:
+            rng = f" (one of {', '.join(repr(c) for c in p.choices)})"
+        lines.append(f"    # {p.description}{rng}")
+        lines.append(f"    {p.name}: {_yaml_value(p.default)}")
+    lines.append("    # VIV estimator (vivride_ros.estimation.TrackerParams; README: the estimator)")
+    lines.append("    estimator:")
+    for k, v in _TRACKER_DEFAULTS.items():
+        lines.append(f"      {k}: {_yaml_value(v)}")
+    return "\n".join(lines) + "\n"

@@ -17,11 +17,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         epilog="Exit status: 0 after a clean shutdown (SIGINT/SIGTERM), 2 when a parameter is invalid.")
     p.add_argument("--list-parameters", action="store_true",
                    help="print every parameter with its default, range and meaning, then exit")
+    p.add_argument("--print-params-file", action="store_true",
+                   help="print a parameters file with every default (the shipped config/node.yaml), then exit")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..ros.env import RosEnvironmentError, ensure_ros_environment
+
+    if args.print_params_file:
+        from ..settings import node_yaml_text
+
+        print(node_yaml_text(), end="")
+        return 0
 
     try:
         ensure_ros_environment()
