@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import signal
 import subprocess
+import threading
 import time
 from pathlib import Path
 
@@ -128,35 +129,50 @@ def test_record_all_stopped_by_sigterm_while_play_loops(ros_env: None, tmp_path:
     bag, out = tmp_path / "in.mcap", tmp_path / "all.mcap"
     make_bag(bag, blocks=10, period_s=0.05)
     rec = _popen("record", str(out), "--all")
-    player = _popen("play", str(bag), "--loop", "--rate", "1", "--wait-subscribers", "20")
+    err_lines: list[str] = []
+    reader = threading.Thread(target=lambda: err_lines.extend(rec.stderr), daemon=True)
+    reader.start()
+    player = _popen("play", str(bag), "--loop", "--rate", "1", "--wait-subscribers", "30")
     try:
-        time.sleep(4.0)
-        rout, rerr = _stop(rec, signal.SIGTERM)
+        deadline = time.monotonic() + 40
+        while time.monotonic() < deadline and not all(
+                any(f"recording {t} " in line for line in err_lines) for t in TOPICS):
+            time.sleep(0.1)
+        time.sleep(2.0)  # a few passes of the 0.5 s loop
+        rec.send_signal(signal.SIGTERM)
+        rec.wait(timeout=30)
+        rout = rec.stdout.read()
+        reader.join(timeout=10)
     finally:
+        if rec.poll() is None:
+            rec.kill()
         pout, perr = _stop(player, signal.SIGINT)
+    rerr = "".join(err_lines)
     assert rec.returncode == 0, rerr
     assert player.returncode == 0, perr
     assert "interrupted" in pout and "passes" in pout
     assert "stopped by SIGTERM" in rout
     recorded = _by_topic(out)
-    assert {"/deck/accel", "/deck/imu"} <= set(recorded)
+    assert set(TOPICS) <= set(recorded), rerr
     for topic, msgs in recorded.items():
         assert f"  {topic}" in rout and f"{len(msgs):>8}" in rout
     assert len(recorded["/deck/accel"]) >= 4 * 10  # at least one pass of the loop
 
 
-def test_play_says_plainly_when_nothing_can_be_played(shared_data: Path, tmp_path: Path) -> None:
+def test_play_says_plainly_when_nothing_can_be_played(shared_data: Path, tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    from vivride_ros.cli import main
+
     res = run(vivride_cmd("play", str(shared_data / "rosbag2" /
                                   "rosbag2_tests_resources_mcap_cdr_test_cdr_test_0.mcap")),
               timeout=60)
     assert res.returncode == 1 and "Traceback" not in res.stderr
     assert "no channel that can be played" in res.stderr and "test_msgs" in res.stderr
     (tmp_path / "x.mcap").write_text("not mcap")
-    res = run(vivride_cmd("play", str(tmp_path / "x.mcap")), timeout=60)
-    assert res.returncode == 1 and "x.mcap: not an MCAP file" in res.stderr
-    res = run(vivride_cmd("play", str(tmp_path / "missing.mcap")), timeout=60)
-    assert res.returncode == 1 and "missing.mcap: no such file" in res.stderr
-    assert "Traceback" not in res.stderr
+    assert main(["play", str(tmp_path / "x.mcap")]) == 1
+    assert "x.mcap: not an MCAP file" in capsys.readouterr().err
+    assert main(["play", str(tmp_path / "missing.mcap")]) == 1
+    assert "missing.mcap: no such file" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("args, message", [
@@ -165,9 +181,13 @@ def test_play_says_plainly_when_nothing_can_be_played(shared_data: Path, tmp_pat
     (["record", "b.mcap"], "one of the arguments --topics --all is required"),
     (["record", "b.mcap", "--all", "--duration", "soon"], "not a number of seconds"),
 ])
-def test_bad_arguments_are_named(args: list[str], message: str) -> None:
-    res = run(vivride_cmd(*args), timeout=60)
-    assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr
+def test_bad_arguments_are_named(args: list[str], message: str,
+                                 capsys: pytest.CaptureFixture[str]) -> None:
+    from vivride_ros.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    assert exc.value.code == 2 and message in capsys.readouterr().err
 
 
 def test_record_refuses_to_overwrite_and_duration_ends_cleanly(ros_env: None, tmp_path: Path
