@@ -470,3 +470,35 @@ def test_a_rosbag2_directory_with_one_file_opens(shared_data: Path, tmp_path: Pa
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert len(list(mi.read_messages(bag))) == 20
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
+def test_damaged_bytes_anywhere_never_crash_a_read(ros_env: None, tmp_path: Path,
+                                                   compression: str) -> None:
+    import random
+
+    from std_msgs.msg import String
+
+    path = tmp_path / "src.mcap"
+    with mi.BagWriter(path, chunk_size=1024, compression=compression) as w:
+        for k in range(300):
+            w.write_message(f"/t{k % 3}", String(data="x" * (k % 40)), 1000 * k)
+    src = path.read_bytes()
+    rng = random.Random(7)
+    bad = tmp_path / "bad.mcap"
+    for trial in range(150):
+        data = bytearray(src)
+        at = rng.randrange(8, len(data))
+        if trial % 3 == 0:
+            data[at] ^= 1 << rng.randrange(8)  # a bit flip
+        elif trial % 3 == 1:
+            data[at: at + 8] = rng.randbytes(8)  # a smashed length or offset
+        else:
+            del data[at: at + rng.randint(1, 40)]  # lost bytes
+        bad.write_bytes(bytes(data))
+        report = mi.ReadReport()
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # with a report, faults go there, not to warnings
+            got = list(mi.read_messages(bad, report=report))
+            mi.list_channels(bad, mi.ReadReport())
+        assert report.messages == len(got) <= 300

@@ -246,10 +246,12 @@ def read_chunk(buf: bytes | memoryview, body: int, end: int, tables: Tables,
         return out, "chunk header cut or corrupt"
     pos += 8
     cut = pos + rlen > end
+    if usize > RECORD_LIMIT or rlen > RECORD_LIMIT:
+        return out, f"corrupt chunk header (sizes {rlen} / {usize} bytes)"
     try:
         records = decompress(compression, buf[pos: min(pos + rlen, end)], usize, partial=cut)
-    except (zstandard.ZstdError, RuntimeError, ValueError) as exc:
-        return out, f"chunk payload does not decompress ({exc})"
+    except Exception as exc:  # any decompressor failure is damage, never a crash mid-read
+        return out, f"chunk payload does not decompress ({type(exc).__name__}: {exc})"
     if not cut and ucrc and zlib.crc32(records) != ucrc:
         # The damage cannot be located: none of its messages can be trusted.
         return out, "chunk CRC mismatch, its messages dropped"
@@ -301,6 +303,10 @@ def scan(buf: bytes | memoryview, tables: Tables, state: ScanState,
         if op == OP_MESSAGE:
             if nxt > size:
                 state.fault = ScanFault(pos, "file ends inside a message", truncated=True)
+                break
+            if length < 22:
+                state.fault = ScanFault(pos, f"corrupt message record (length {length})",
+                                        truncated=False)
                 break
             cid, _, log_time, pub_time = unpack_msg(buf, body)
             if wanted is None or wanted(cid):
