@@ -472,6 +472,28 @@ def test_a_rosbag2_directory_with_one_file_opens(shared_data: Path, tmp_path: Pa
         assert len(list(mi.read_messages(bag))) == 20
 
 
+def test_a_split_rosbag2_directory_reads_in_its_listed_order(ros_env: None, tmp_path: Path
+                                                             ) -> None:
+    from std_msgs.msg import String
+
+    bag = tmp_path / "split"
+    bag.mkdir()
+    for part in range(3):  # names that sort wrongly as text: _10 before _2
+        with mi.BagWriter(bag / f"split_{[0, 2, 10][part]}.mcap") as w:
+            for k in range(5):
+                w.write_message("/s", String(data=f"{part}.{k}"), 100 * part + k)
+    got = [mi.deserialize(m).data for m in mi.read_messages(bag)]
+    assert got == [f"{p}.{k}" for p in range(3) for k in range(5)]
+    assert [(c.topic, c.message_count) for c in mi.list_channels(bag)] == [("/s", 15)]
+    (bag / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": {
+        "relative_file_paths": ["split_10.mcap", "split_0.mcap"]}}))
+    assert [mi.deserialize(m).data for m in mi.read_messages(bag)][:2] == ["2.0", "2.1"]
+    assert mi.bag_files(bag) == [bag / "split_10.mcap", bag / "split_0.mcap"]
+    (bag / "split_0.mcap").unlink()
+    with pytest.raises(mi.BagReadError, match="split_0.mcap: no such file"):
+        mi.read_messages(bag)
+
+
 @pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
 def test_damaged_bytes_anywhere_never_crash_a_read(ros_env: None, tmp_path: Path,
                                                    compression: str) -> None:

@@ -19,7 +19,7 @@ import mmap
 import os
 import warnings
 from collections.abc import Collection, Iterable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -71,6 +71,7 @@ __all__ = [
     "ImuBatch",
     "UnknownTypeError",
     "type_name_of",
+    "bag_files",
 ]
 
 ACCELERATION_BLOCK = "vivride_msgs/msg/AccelerationBlock"
@@ -142,12 +143,9 @@ class BagReadWarning(UserWarning):
 class _Source:
     """An opened recording: the memory map, its summary (if finished) and channel table."""
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
-        self.path = Path(path)
+    def __init__(self, path: Path) -> None:
+        self.path = path
         self.name = str(path)
-        if self.path.is_dir():
-            self.path = _single_mcap_in(self.path)
-            self.name = str(self.path)
         try:
             fh = open(self.path, "rb")
         except FileNotFoundError:
@@ -168,18 +166,48 @@ class _Source:
         self.summary = ms.read_summary(self.buf)
 
     def close(self) -> None:
-        self.buf.close()
+        if not self.buf.closed:
+            self.buf.close()
 
 
-def _single_mcap_in(directory: Path) -> Path:
-    files = sorted(directory.glob("*.mcap"))
-    if len(files) == 1:
-        return files[0]
-    if not files:
-        raise BagReadError(f"{directory}: a directory without any .mcap file")
-    raise BagReadError(
-        f"{directory}: a split recording of {len(files)} .mcap files; name one of them"
-    )
+def _split_index(path: Path) -> tuple[int, str]:
+    stem = path.stem
+    tail = stem.rsplit("_", 1)[-1]
+    return (int(tail), stem) if tail.isdigit() else (-1, stem)
+
+
+def bag_files(path: str | os.PathLike[str]) -> list[Path]:
+    """The MCAP files of a recording: ``[path]`` for a file; for a rosbag2 directory, the files
+    its ``metadata.yaml`` lists (``relative_file_paths``), else its ``*.mcap`` in split order."""
+    path = Path(path)
+    if not path.is_dir():
+        return [path]
+    listed: list[Path] = []
+    meta = path / "metadata.yaml"
+    if meta.is_file():
+        try:
+            info = yaml.safe_load(meta.read_text(encoding="utf-8")) or {}
+            rel = info.get("rosbag2_bagfile_information", {}).get("relative_file_paths") or []
+            listed = [path / str(p) for p in rel if str(p).endswith(".mcap")]
+        except (yaml.YAMLError, AttributeError, OSError):
+            listed = []
+    if not listed:
+        listed = sorted(path.glob("*.mcap"), key=_split_index)
+    if not listed:
+        raise BagReadError(f"{path}: a directory without any .mcap file")
+    return listed
+
+
+def _open_all(path: str | os.PathLike[str]) -> list[_Source]:
+    sources: list[_Source] = []
+    try:
+        for f in bag_files(path):
+            sources.append(_Source(f))
+    except BagReadError:
+        for src in sources:
+            src.close()
+        raise
+    return sources
 
 
 def _channel_support(ch: ms.ChannelRec, tables: ms.Tables) -> str:
@@ -222,22 +250,34 @@ def list_channels(path: str | os.PathLike[str], report: ReadReport | None = None
     A finished file answers from its summary; an unfinished one is scanned (``report`` then says
     whether it was cut). Raises :class:`BagReadError` when the file is not readable MCAP at all.
     """
-    src = _Source(path)
-    try:
-        if src.summary is not None:
-            tables, counts = src.summary.tables, src.summary.counts
-            return [_info(ch, tables, None if counts is None else counts.get(cid, 0))
-                    for cid, ch in sorted(tables.channels.items())]
-        tables = ms.Tables()
-        state = ms.ScanState()
-        counts = {}
-        for group in ms.scan(src.buf, tables, state, None):
-            for m in group:
-                counts[m[2]] = counts.get(m[2], 0) + 1
-        _finish_report(src, state, report, state.messages)
-        return [_info(ch, tables, counts.get(cid, 0)) for cid, ch in sorted(tables.channels.items())]
-    finally:
-        src.close()
+    merged: dict[str, ChannelInfo] = {}
+    for src in _open_all(path):
+        try:
+            for info in _file_channels(src, report):
+                seen = merged.get(info.topic)
+                if seen is None:
+                    merged[info.topic] = info
+                elif seen.message_count is not None and info.message_count is not None:
+                    merged[info.topic] = replace(
+                        seen, message_count=seen.message_count + info.message_count)
+        finally:
+            src.close()
+    return list(merged.values())
+
+
+def _file_channels(src: _Source, report: ReadReport | None) -> list[ChannelInfo]:
+    if src.summary is not None:
+        tables, counts = src.summary.tables, src.summary.counts
+        return [_info(ch, tables, None if counts is None else counts.get(cid, 0))
+                for cid, ch in sorted(tables.channels.items())]
+    tables = ms.Tables()
+    state = ms.ScanState()
+    found: dict[int, int] = {}
+    for group in ms.scan(src.buf, tables, state, None):
+        for m in group:
+            found[m[2]] = found.get(m[2], 0) + 1
+    _finish_report(src, state, report, state.messages)
+    return [_info(ch, tables, found.get(cid, 0)) for cid, ch in sorted(tables.channels.items())]
 
 
 def _finish_report(src: _Source, state: ms.ScanState, report: ReadReport | None,
@@ -298,9 +338,22 @@ def read_messages(path: str | os.PathLike[str], topics: Collection[str] | None =
     ended. After the first message nothing is raised; a :class:`BagReadError` comes only before,
     when the file is not MCAP at all. Without ``report`` a fault is a :class:`BagReadWarning`.
     """
-    src = _Source(path)
+    sources = _open_all(path)
     wanted_topics = None if topics is None else set(topics)
-    return _read(src, wanted_topics, report)
+    if len(sources) == 1:
+        return _read(sources[0], wanted_topics, report)
+    return _read_all(sources, wanted_topics, report)
+
+
+def _read_all(sources: list[_Source], topics: set[str] | None, report: ReadReport | None,
+              ) -> Iterator[BagMessage]:
+    """The files of a split recording one after the other (rosbag2 splits in time order)."""
+    try:
+        for src in sources:
+            yield from _read(src, topics, report)
+    finally:
+        for src in sources:
+            src.close()
 
 
 def _read(src: _Source, topics: set[str] | None, report: ReadReport | None,

@@ -46,7 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             "/clock carries the recording's time so nodes with use_sim_time follow it. Prints "
             "the messages per topic when done. ROS arguments follow --ros-args."),
         epilog="example: vivride play bags/single_mode_lockin.mcap --rate 10 --clock")
-    p.add_argument("bag", metavar="BAG", help="MCAP file (or a rosbag2 directory with one)")
+    p.add_argument("bag", metavar="BAG", help="MCAP file, or a rosbag2 directory of them")
     p.add_argument("--rate", type=_rate, default=1.0, metavar="R",
                    help="speed factor; 0 or inf: as fast as possible (default 1)")
     p.add_argument("--loop", action="store_true", help="start again at the end, until stopped")
