@@ -181,12 +181,44 @@ def _buffeting_run(hours: float, sigma_m: float, seed: int, onset_min_s: float,
     return ev, maxa, hours * 3600 / (time.perf_counter() - t1)
 
 
+def detection_and_antinode() -> None:
+    print("\n## Detection delay after the amplitude crosses the gate, and antinode amplitude error")
+    print("(3 sensors at 425/850/1275 m, mode 7 = 0.276 Hz rising 0 -> 0.1 m, white noise "
+          "0.01 m/s^2, 20 Hz, 1 s blocks, update every 5 s)")
+    fs = 20.0
+    xs = [425.0, 850.0, 1275.0]
+    sensors = [SensorConfig(f"s{i}", x, ("z",), fs) for i, x in enumerate(xs)]
+    for ramp_s in (30.0, 60.0, 200.0, 600.0):
+        t = np.arange(int((200 + ramp_s + 200) * fs)) / fs
+        amp = np.clip((t - 100.0) / ramp_s, 0, 1) * 0.1
+        rng = np.random.default_rng(int(ramp_s))
+        sig = [viv_accel(t, 0.276, amp * math.sin(7 * math.pi * x / L_M))
+               + rng.normal(0, 0.01, len(t)) for x in xs]
+        tr = VivTracker(sensors, MODES)
+        first = None
+        last = None
+        for i in range(0, len(t), int(fs)):
+            for s, a in zip(sensors, sig):
+                tr.add_block(s.id, float(t[i]), fs, a[i : i + int(fs)])
+            if round((i + fs) / fs) % 5 == 0:
+                last = tr.update(float(t[i]) + 1.0)
+                if last.is_viv and first is None:
+                    first = last.time_s
+        t_cross = 100.0 + ramp_s * tr.params.amplitude_on_m / 0.1
+        d = last.dominant
+        print(f"ramp {ramp_s:5.0f} s: detected {first - t_cross:5.1f} s after the crossing "
+              f"(window {tr.params.window_s:g} s); final amplitude {d.amplitude_m:.4f} m "
+              f"({100 * (d.amplitude_m / 0.1 - 1):+.2f} %), 1-sigma {d.amplitude_std_m:.4f} m, "
+              f"f {d.frequency_hz:.5f} Hz +- {d.frequency_std_hz:.5f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="shorter streams")
     args = ap.parse_args()
     q = args.quick
     crb_table(40 if q else 100)
+    detection_and_antinode()
     offline_speed(16, 100.0, 600.0 if q else 3600.0)
     ingest_cost(100.0)
     memory_24h(16 if not q else 4, 100.0, 2.0 if q else 24.0)
