@@ -403,3 +403,15 @@ def test_unconfigured_rate_is_inferred_from_single_jittered_imu_samples():
     assert (h.samples, h.rate_mismatch, h.duplicates) == (len(t), 0, 0)
     assert tr._buffers["s0"].fs_hz == 20.0
     assert r.dominant.amplitude_m == pytest.approx(0.06, rel=0.03)
+
+
+def test_one_block_longer_than_the_ring_equals_the_same_data_in_small_blocks():
+    sensors, t, a = _steady(400.0, fs=20.0)
+    ref = VivTracker(sensors, MODES)
+    for i in range(0, len(t), 20):
+        ref.add_block("s0", t[i], 20.0, a[i : i + 20])
+    tr = VivTracker(sensors, MODES)
+    tr.add_block("s0", 0.0, 20.0, a)
+    r, e = tr.update(t[-1]), ref.update(t[-1])
+    assert r.sensor_health[0].samples == len(t)
+    assert _summary(r) == _summary(e)

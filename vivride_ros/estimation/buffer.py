@@ -192,6 +192,7 @@ class SensorBuffer:
             # One call spanning more than the ring (e.g. a long Imu batch): only the newest
             # raw_cap samples can be held; older ones would alias onto the same slots.
             keep = idx > int(idx.max()) - self.raw_cap
+            c.samples += int((~keep).sum())  # valid samples, only older than the window
             idx, values = idx[keep], values[keep]
         newest = self.newest_raw
         oldest_allowed = newest - self.raw_cap + 1 if newest >= 0 else -(1 << 62)
