@@ -368,20 +368,21 @@ def test_a_truncated_file_yields_every_complete_message_before_the_cut(ros_env: 
 
 
 def test_an_unfinished_file_of_a_crashed_writer_is_recovered(ros_env: None, tmp_path: Path) -> None:
-    from rclpy.serialization import serialize_message
-
     path = tmp_path / "crash.mcap"
     w = mi.BagWriter(path, chunk_size=4096)
     for k in range(200):
         w.write_message("/b", _block("S1", k, ["z"], 10), k)
-    w.flush()
-    snapshot = path.read_bytes()  # what a killed process leaves: complete chunks, no summary
+    w.flush()  # what a killed recorder leaves after its last flush: chunks, no summary
+    flushed = path.read_bytes()
+    for k in range(200, 230):
+        w.write_message("/b", _block("S1", k, ["z"], 10), k)
     w.close()
-    (tmp_path / "crashed.mcap").write_bytes(snapshot)
+    (tmp_path / "crashed.mcap").write_bytes(flushed)
     report = mi.ReadReport()
     got = list(mi.read_messages(tmp_path / "crashed.mcap", report=report))
-    assert 150 < len(got) < 200 and report.truncated
-    assert [mi.deserialize(m).sequence for m in got] == list(range(len(got)))
+    assert report.truncated and "no summary" in report.error
+    assert [mi.deserialize(m).sequence for m in got] == list(range(200))
+    assert [mi.deserialize(m).sequence for m in mi.read_messages(path)] == list(range(230))
 
 
 def test_a_damaged_chunk_is_reported_and_the_rest_is_read(ros_env: None, tmp_path: Path) -> None:

@@ -125,27 +125,38 @@ def test_play_keeps_timing_and_publishes_clock(ros_context: object, tmp_path: Pa
     assert span_s > 1.7 and len(stamps) >= 100 * span_s * 0.8, (len(stamps), span_s)
 
 
-def test_record_all_stopped_by_sigterm_while_play_loops(ros_env: None, tmp_path: Path) -> None:
-    bag, out = tmp_path / "in.mcap", tmp_path / "all.mcap"
+def _stderr_lines(proc: subprocess.Popen[str]) -> tuple[list[str], threading.Thread]:
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
+    reader.start()
+    return lines, reader
+
+
+def test_record_all_stopped_by_sigterm_or_killed_while_play_loops(ros_env: None, tmp_path: Path
+                                                                  ) -> None:
+    bag, out, killed = tmp_path / "in.mcap", tmp_path / "all.mcap", tmp_path / "killed.mcap"
     make_bag(bag, blocks=10, period_s=0.05)
     rec = _popen("record", str(out), "--all")
-    err_lines: list[str] = []
-    reader = threading.Thread(target=lambda: err_lines.extend(rec.stderr), daemon=True)
-    reader.start()
+    victim = _popen("record", str(killed), "--topics", "/deck/accel", "--flush-interval", "0.3")
+    err_lines, reader = _stderr_lines(rec)
+    victim_lines, victim_reader = _stderr_lines(victim)
     player = _popen("play", str(bag), "--loop", "--rate", "1", "--wait-subscribers", "30")
     try:
         deadline = time.monotonic() + 40
-        while time.monotonic() < deadline and not all(
-                any(f"recording {t} " in line for line in err_lines) for t in TOPICS):
+        while time.monotonic() < deadline and not (all(
+                any(f"recording {t} " in line for line in err_lines) for t in TOPICS)
+                and any("recording /deck/accel " in line for line in victim_lines)):
             time.sleep(0.1)
         time.sleep(2.0)  # a few passes of the 0.5 s loop
+        victim.kill()  # SIGKILL: no chance to finish the file
         rec.send_signal(signal.SIGTERM)
         rec.wait(timeout=30)
         rout = rec.stdout.read()
         reader.join(timeout=10)
     finally:
-        if rec.poll() is None:
-            rec.kill()
+        for proc in (rec, victim):
+            if proc.poll() is None:
+                proc.kill()
         pout, perr = _stop(player, signal.SIGINT)
     rerr = "".join(err_lines)
     assert rec.returncode == 0, rerr
@@ -157,6 +168,12 @@ def test_record_all_stopped_by_sigterm_while_play_loops(ros_env: None, tmp_path:
     for topic, msgs in recorded.items():
         assert f"  {topic}" in rout and f"{len(msgs):>8}" in rout
     assert len(recorded["/deck/accel"]) >= 4 * 10  # at least one pass of the loop
+    # The killed recorder's file has no summary; all but its last fraction of a second is there.
+    report = mi.ReadReport()
+    salvaged = list(mi.read_messages(killed, report=report))
+    assert report.truncated and len(salvaged) >= 4 * 10, report
+    assert {mi.decode_acceleration_block(m.data).frame_id for m in salvaged} == {
+        "S0", "S1", "S2", "S3"}
 
 
 def test_play_says_plainly_when_nothing_can_be_played(shared_data: Path, tmp_path: Path,

@@ -652,7 +652,14 @@ class BagWriter:
             self._file.close()
 
     def flush(self) -> None:
-        """Push written bytes to the OS (the open chunk stays in memory until it is full)."""
+        """Finish the chunk in progress and push everything to the OS.
+
+        What was written before survives a crash of this process then (a reader recovers it
+        from the unfinished file). Each flush ends a chunk early, so flush every few seconds,
+        not per message.
+        """
+        self._check_open()
+        self._writer.flush()
         self._file.flush()
 
     def __enter__(self) -> BagWriter:

@@ -7,7 +7,9 @@ follows rosbag2: reliable only if every publisher offers reliable, transient-loc
 one does, and a deep history so a burst is not overwritten before it is written.
 
 Stopping (a signal or the duration) drains what DDS has already delivered, then finishes the
-file; nothing received is lost.
+file; nothing received is lost. The open chunk is also finished every few seconds, so a recorder
+that is killed outright (SIGKILL, power loss) leaves a file from which the reader recovers all
+but the last seconds.
 """
 
 from __future__ import annotations
@@ -36,6 +38,9 @@ class RecordOptions:
     duration_s: float = 0.0
     discovery_period_s: float = 0.5
     compression: str = "zstd"
+    #: Finish a chunk at least this often (s; 0 = only when full): a killed recorder loses at
+    #: most this much.
+    flush_interval_s: float = 5.0
 
 
 @dataclass
@@ -117,6 +122,8 @@ class Recorder:
         started = time.monotonic()
         end = started + opts.duration_s if opts.duration_s > 0 else float("inf")
         next_discovery = 0.0
+        next_flush = started + opts.flush_interval_s if opts.flush_interval_s > 0 else end
+        flushed_at = 0
         while not session.stop.is_set():
             now = time.monotonic()
             if now >= end:
@@ -125,6 +132,12 @@ class Recorder:
             if now >= next_discovery:
                 self.discover()
                 next_discovery = now + opts.discovery_period_s
+            if now >= next_flush:
+                total = sum(self.result.counts.values())
+                if total != flushed_at:
+                    self.writer.flush()
+                    flushed_at = total
+                next_flush = now + opts.flush_interval_s
             session.executor.spin_once(timeout_sec=min(0.1, max(0.0, end - now)))
         else:
             self.result.stopped_by = session.signal_name or "stop"

@@ -29,6 +29,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="stop after S seconds (default: until SIGINT/SIGTERM)")
     p.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd",
                    help="chunk compression (default zstd)")
+    p.add_argument("--flush-interval", type=_seconds, default=5.0, metavar="S",
+                   help="finish a chunk at least every S seconds, so a killed recorder loses "
+                        "at most S seconds (default 5; 0: only when a chunk is full)")
     p.add_argument("--overwrite", action="store_true", help="replace BAG if it exists")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
     p.set_defaults(func=run)
@@ -49,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
             print(text, file=sys.stderr, flush=True)
 
     options = RecordOptions(topics=args.topics, all_topics=args.all,
-                            duration_s=args.duration, compression=args.compression)
+                            duration_s=args.duration, compression=args.compression,
+                            flush_interval_s=args.flush_interval)
     try:
         with ros_session("vivride_recorder", args.ros_args) as session:
             say(f"recording to {path}; Ctrl-C to stop")
