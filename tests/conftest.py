@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+import vivride_ros  # noqa: F401  (sets single-threaded BLAS before numpy loads)
+
 ROOT = Path(__file__).resolve().parent.parent
 SHARED_DATA = ROOT.parent / "shared" / "data"
 

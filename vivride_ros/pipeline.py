@@ -20,6 +20,8 @@ from .estimation import SensorConfig, TrackerParams, TrackerResult, TrackState, 
 
 #: Axis used for VIV (vertical).
 VERTICAL_AXIS = "z"
+#: Most samples coalesced per sensor before they are handed to the tracker.
+_COALESCE_MAX = 1 << 16
 
 
 @dataclass(frozen=True)
@@ -140,6 +142,7 @@ class Pipeline:
         self._comfort_errors = 0
         self._last_comfort_error = ""
         self._imu_pending: dict[str, tuple[list[float], list[float]]] = {}
+        self._blocks: dict[str, list[Any]] = {}  # sensor -> [t0_s, fs_hz, [arrays], n]
 
     # -- ingest ---------------------------------------------------------------------------------
     def add_block(self, sensor_id: str, t0_s: float, fs_hz: float, samples: Sequence[float] | np.ndarray,
@@ -160,9 +163,32 @@ class Pipeline:
             return
         z = x.reshape(-1, len(axes))[:, axes.index(VERTICAL_AXIS)]
         cfg = self.sensors.get(sensor_id)
-        if cfg is not None:
-            z = cfg.to_ms2(z)
-        self.tracker.add_block(sensor_id, t0_s, fs_hz, z, sequence=sequence)
+        if cfg is None or not (math.isfinite(t0_s) and math.isfinite(fs_hz) and fs_hz > 0):
+            self._flush_blocks(sensor_id)
+            self.tracker.add_block(sensor_id, t0_s, fs_hz, z, sequence=sequence)
+            return
+        z = cfg.to_ms2(z)
+        # Coalesce blocks that continue each other exactly (same rate, next sample within half a
+        # sample period): the tracker gets one call per sensor and step instead of one per block,
+        # with identical sample indices. Anything else (gap, jitter, duplicate, reorder) flushes
+        # first and goes to the tracker as it came, where it is counted.
+        pend = self._blocks.get(sensor_id)
+        if pend is not None:
+            t_next = pend[0] + pend[3] / pend[1]
+            if pend[1] == fs_hz and abs(t0_s - t_next) <= 0.5 / fs_hz and pend[3] < _COALESCE_MAX:
+                pend[2].append(z)
+                pend[3] += z.size
+                return
+            self._flush_blocks(sensor_id)
+        self._blocks[sensor_id] = [t0_s, fs_hz, [z], z.size]
+
+    def _flush_blocks(self, sensor_id: str | None = None) -> None:
+        ids = list(self._blocks) if sensor_id is None else [sensor_id]
+        for sid in ids:
+            pend = self._blocks.pop(sid, None)
+            if pend is not None:
+                z = pend[2][0] if len(pend[2]) == 1 else np.concatenate(pend[2])
+                self.tracker.add_block(sid, pend[0], pend[1], z)
 
     def add_imu(self, sensor_id: str, t_s: float, accel_z_ms2: float) -> None:
         """One sensor_msgs/Imu sample (z includes gravity; the estimator removes the offset).
@@ -185,7 +211,8 @@ class Pipeline:
         self.tracker.add_samples(sensor_id, np.asarray(t_s, dtype=float), values)
 
     def flush(self) -> None:
-        """Hand batched Imu samples to the tracker."""
+        """Hand coalesced blocks and batched Imu samples to the tracker."""
+        self._flush_blocks()
         for sid, (ts, vs) in self._imu_pending.items():
             if ts:
                 cfg = self.sensors.get(sid)

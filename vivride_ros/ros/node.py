@@ -11,6 +11,12 @@ them; /diagnostics stays global and its statuses carry the bridge name):
   gets the advisory in force at once; published on every change and every ``advisory_period_s``;
   ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) once per update.
 
+Updates are driven by the data: whenever the newest sample time crosses the next multiple of
+``update_period_s`` the pipeline steps, exactly as ``vivride replay`` does, so live and offline
+runs step at the same data times. A timer on the node's clock (ROS time, honouring use_sim_time)
+steps anyway when no data arrived for two periods, so staleness is reported and the node never
+goes quiet.
+
 Bad data never stops the node: it is counted and reported on /diagnostics. Bad parameters stop
 it at start with a message naming the parameter.
 """
@@ -21,6 +27,7 @@ import json
 import math
 import os
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -112,10 +119,13 @@ class VivrideNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, OUTPUT_QOS)
         self.create_subscription(AccelerationBlock, self.settings["block_topic"], self._on_block, SENSOR_QOS)
         self.create_subscription(Imu, self.settings["imu_topic"], self._on_imu, SENSOR_QOS)
-        self._timer = self.create_timer(self.settings["update_period_s"], self._on_update)
-        self._adv_timer = self.create_timer(self.settings["advisory_period_s"], self._publish_advisory)
         self._ingest_errors = 0
         self._last_output = None
+        self._next_step_s: float | None = None
+        self._last_step_wall = time.monotonic()
+        self._advisory_stamp_s: float | None = None
+        self._timer = self.create_timer(self.settings["update_period_s"], self._on_timer)
+        self._adv_timer = self.create_timer(self.settings["advisory_period_s"], self._publish_advisory)
         if self.pipeline.hold.current is not None:
             self._publish_advisory()
         self.get_logger().info(
@@ -155,25 +165,57 @@ class VivrideNode(Node):
     # -- ingest ---------------------------------------------------------------------------------
     def _on_block(self, msg: AccelerationBlock) -> None:
         try:
-            self.pipeline.add_block(msg.header.frame_id, convert.time_s(msg.header.stamp),
-                                    float(msg.sample_rate_hz), msg.samples, list(msg.axis_names),
+            t0 = convert.time_s(msg.header.stamp)
+            fs = float(msg.sample_rate_hz)
+            self.pipeline.add_block(msg.header.frame_id, t0, fs, msg.samples, list(msg.axis_names),
                                     int(msg.sequence))
         except (ValueError, TypeError) as exc:
             self._ingest_errors += 1
             self.get_logger().warning(f"block from {msg.header.frame_id!r} rejected: {exc}",
                                       throttle_duration_sec=10.0)
+            return
+        n_axes = max(len(msg.axis_names), 1)
+        n = len(msg.samples) // n_axes
+        if fs > 0 and n > 0 and math.isfinite(t0):
+            self._data_time(t0 + (n - 1) / fs)
 
     def _on_imu(self, msg: Imu) -> None:
-        self.pipeline.add_imu(msg.header.frame_id, convert.time_s(msg.header.stamp),
-                              float(msg.linear_acceleration.z))
+        t = convert.time_s(msg.header.stamp)
+        self.pipeline.add_imu(msg.header.frame_id, t, float(msg.linear_acceleration.z))
+        self._data_time(t)
 
     # -- output ---------------------------------------------------------------------------------
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _on_update(self) -> None:
-        now = self._now_s()
-        out = self.pipeline.step(now)
+    def _data_time(self, t_s: float) -> None:
+        """Step whenever the data time crosses the next update time — as `vivride replay` does.
+
+        So live and offline runs step at the same data times and give the same answers, and the
+        advisory follows the block that crosses an update boundary within milliseconds.
+        """
+        if self._next_step_s is None:
+            self._next_step_s = t_s + self.settings["update_period_s"]
+            return
+        if t_s < self._next_step_s:
+            return
+        steps = 0
+        while t_s >= self._next_step_s and steps < 100:
+            self._step(self._next_step_s)
+            self._next_step_s += self.settings["update_period_s"]
+            steps += 1
+        if t_s >= self._next_step_s:  # a jump far ahead (clock reset): realign on the data
+            self._next_step_s = t_s + self.settings["update_period_s"]
+
+    def _on_timer(self) -> None:
+        """No data-driven step for two periods: step on the node's clock to report staleness."""
+        now_wall = time.monotonic()
+        if now_wall - self._last_step_wall >= 2.0 * self.settings["update_period_s"]:
+            self._step(self._now_s(), from_timer=True)
+
+    def _step(self, t_s: float, from_timer: bool = False) -> None:
+        self._last_step_wall = time.monotonic()
+        out = self.pipeline.step(t_s)
         self._last_output = out
         self.pub_state.publish(convert.viv_state_msg(out, self.bridge_name))
         if out.decision is not None:
@@ -182,15 +224,18 @@ class VivrideNode(Node):
                                                          self.settings["road_class"] or None))
             self._restored = False
         if out.advisory_changed:
+            self._advisory_stamp_s = t_s
             self._publish_advisory()
             self._persist_state()
             adv = out.advisory
             assert adv is not None
             self.get_logger().info(f"advisory {adv.level.name}: {adv.reason}")
         extra = [("node", "ERROR" if self._ingest_errors else "OK",
-                  f"{self._ingest_errors} input message(s) rejected" if self._ingest_errors else "running",
-                  {"ingest_errors": self._ingest_errors, "restored_state": self._restored})]
-        self.pub_diag.publish(convert.diagnostics_msg(out, self.bridge_name, now, self.get_name(), extra))
+                  f"{self._ingest_errors} input message(s) rejected" if self._ingest_errors else
+                  ("no input data: stepping on the clock" if from_timer else "running"),
+                  {"ingest_errors": self._ingest_errors, "restored_state": self._restored,
+                   "clock_steps": int(from_timer)})]
+        self.pub_diag.publish(convert.diagnostics_msg(out, self.bridge_name, t_s, self.get_name(), extra))
 
     def _publish_advisory(self) -> None:
         hold = self.pipeline.hold
@@ -199,7 +244,8 @@ class VivrideNode(Node):
             return
         out = self._last_output
         stale = self._restored or out is None or out.decision is None
-        self.pub_advisory.publish(convert.advisory_msg(adv, self.bridge_name, self._now_s(),
+        stamp = self._advisory_stamp_s if self._advisory_stamp_s is not None else self._now_s()
+        self.pub_advisory.publish(convert.advisory_msg(adv, self.bridge_name, stamp,
                                                        hold.since_s if math.isfinite(hold.since_s) else 0.0,
                                                        stale))
 
