@@ -26,6 +26,9 @@ from .rosrun import Session
 
 #: Subscription history depth: generous, so bursts wait in DDS instead of being dropped.
 RECORD_DEPTH = 10_000
+#: Messages taken per callback beyond the one delivered (bounded, so discovery and the stop
+#: request are still looked at during a flood).
+DRAIN_BATCH = 1000
 
 
 @dataclass
@@ -105,14 +108,35 @@ class Recorder:
             self.say(f"recording {topic} ({type_name})")
 
     def _callback(self, topic: str) -> Callable[[bytes, dict[str, Any]], None]:
+        """The subscription callback: writes the message, then drains the subscription.
+
+        rclpy's executor costs a few hundred microseconds per callback; taking the messages
+        already queued straight from the subscription handle keeps the recorder up with a
+        player running as fast as possible. (If the handle's ``take_message`` is not there,
+        the executor delivers them one by one, only slower.)
+        """
         write = self.writer.write
         counts = self.result.counts
+        subs = self._subs
 
-        def on_message(data: bytes, info: dict[str, Any]) -> None:
+        def store(data: bytes, info: dict[str, Any]) -> None:
             received = info.get("received_timestamp") or time.time_ns()
             sent = info.get("source_timestamp") or received
             write(topic, data, received, sent)
             counts[topic] += 1
+
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
+            store(data, info)
+            sub = subs.get(topic)
+            take = getattr(getattr(sub, "handle", None), "take_message", None)
+            if take is None:
+                return
+            for _ in range(DRAIN_BATCH):
+                with sub.handle:
+                    got = take(sub.msg_type, True)
+                if got is None:
+                    return
+                store(got[0], got[1])
 
         return on_message
 
