@@ -2,8 +2,10 @@
 
 Reading (:func:`list_channels`, :func:`read_messages`) works on finished files through their summary
 (chunk indexes, in log-time order) and, when a file was never finished or is cut or damaged,
-sequentially from the start, yielding every complete message before the fault and saying where
-it was in a :class:`ReadReport`. Messages come as raw CDR (:class:`BagMessage`); decode them with
+sequentially from the start, yielding every complete message before the fault (those of a cut
+zstd/lz4 chunk included) and saying where it was in a :class:`ReadReport`; a chunk whose CRC
+fails is dropped and reported, the rest read on. A rosbag2 directory (``metadata.yaml`` plus
+one or more ``.mcap`` splits) reads as one recording. Messages come as raw CDR (:class:`BagMessage`); decode them with
 :func:`deserialize` (rclpy, any type) or the fast decoders re-exported from
 :mod:`vivride_ros.bag.cdr_fast` (AccelerationBlock, Imu).
 
