@@ -334,18 +334,23 @@ class Pipeline:
                     "window_fill": f"{h.window_fill:.2f}"})
 
     def _estimator_status(self, r: TrackerResult) -> tuple[str, str]:
+        """(level, message): STALE over WARN over OK; every problem found is named."""
+        level, parts = "OK", []
         if r.stale:
-            return "STALE", (f"only {r.sensors_ok} sensor(s) with a full window (need "
-                             f"{self.tracker.params.min_sensors}); advisory held")
+            level = "STALE"
+            parts.append(f"only {r.sensors_ok} sensor(s) with a full window (need "
+                         f"{self.tracker.params.min_sensors}); advisory held")
         if r.unknown_sensor_blocks or self.counters["bad_block"] or self.counters["no_vertical_axis"]:
-            return "WARN", (f"{r.unknown_sensor_blocks} block(s) from unknown sensors "
-                            f"{list(r.unknown_sensor_ids)}, {self.counters['bad_block']} malformed, "
-                            f"{self.counters['no_vertical_axis']} without a z axis")
+            level = "WARN" if level == "OK" else level
+            parts.append(f"{r.unknown_sensor_blocks} block(s) from unknown sensors "
+                         f"{list(r.unknown_sensor_ids)}, {self.counters['bad_block']} malformed, "
+                         f"{self.counters['no_vertical_axis']} without a z axis")
         dom = r.dominant
-        if dom is None:
-            return "OK", "no mode tracked"
-        return "OK", (f"{dom.state_name} {dom.frequency_hz:.3f} Hz, {dom.amplitude_m:.3f} m "
-                      f"(track {dom.track_id})")
+        if not r.stale:
+            parts.append("no mode tracked" if dom is None else
+                         f"{dom.state_name} {dom.frequency_hz:.3f} Hz, {dom.amplitude_m:.3f} m "
+                         f"(track {dom.track_id})")
+        return level, "; ".join(parts)
 
 
 def level_name(level: int) -> str:

@@ -131,3 +131,71 @@ def test_node_lists_its_parameters() -> None:
     res = run(vivride_cmd("node", "--list-parameters"), timeout=60)
     assert res.returncode == 0
     assert "ovtv_limit = 0.315 [0.01..5]" in res.stdout and "estimator.window_s" in res.stdout
+
+
+def test_bad_input_is_reported_on_diagnostics_and_the_node_keeps_running(ros_context) -> None:
+    import math
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.qos import qos_profile_sensor_data
+    from vivride_msgs.msg import AccelerationBlock, VivState
+
+    from vivride_ros.ros.node import OUTPUT_QOS
+
+    node = _start("node", "--ros-args", "-p", "update_period_s:=1.0")
+    me = rclpy.create_node("bad_input_probe", context=ros_context)
+    statuses: dict[str, tuple[int, str, dict]] = {}
+    states: list[VivState] = []
+    me.create_subscription(DiagnosticArray, "/diagnostics", lambda m: statuses.update(
+        {s.name: (s.level[0], s.message, {kv.key: kv.value for kv in s.values}) for s in m.status}), OUTPUT_QOS)
+    me.create_subscription(VivState, "vivride/viv_state", states.append, OUTPUT_QOS)
+    pub = me.create_publisher(AccelerationBlock, "vivride/acceleration", qos_profile_sensor_data)
+    from rclpy.executors import SingleThreadedExecutor
+
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(me)
+    try:
+        deadline = time.monotonic() + 30
+        while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.1)
+
+        def block(sid: str, t0: float, fs: float, samples: list[float]) -> AccelerationBlock:
+            m = AccelerationBlock()
+            m.header.frame_id = sid
+            m.header.stamp.sec = int(t0)
+            m.header.stamp.nanosec = int((t0 % 1) * 1e9)
+            m.sample_rate_hz = fs
+            m.axis_names = ["z"]
+            m.samples = samples
+            return m
+
+        t0 = 1_767_225_600.0
+        for k in range(40):  # 20 s of data time, sent quickly; bad blocks mixed in
+            t = t0 + 0.5 * k
+            pub.publish(block("deck_1", t, 50.0, [0.001 * math.sin(k + i) for i in range(25)]))
+            if k % 4 == 0:
+                pub.publish(block("ghost", t, 50.0, [0.0] * 25))                  # unknown sensor
+                pub.publish(block("deck_2", t, 50.0, [math.nan] * 25))           # NaN samples
+                pub.publish(block("deck_3", t, 0.0, [0.0] * 25))                 # zero sample rate
+                pub.publish(block("deck_1", t - 100.0, 50.0, [0.0] * 25))        # time backwards
+            end = time.monotonic() + 0.05
+            while time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.01)
+        end = time.monotonic() + 5
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        ex.shutdown()
+        me.destroy_node()
+        out, err = _stop(node)
+    est = next(v for k, v in statuses.items() if k.endswith("/estimator"))
+    assert est[0] in (1, 3) and "ghost" in est[1], est
+    s2 = next(v for k, v in statuses.items() if k.endswith("/sensor/deck_2"))
+    assert int(s2[2]["nan_dropped"]) > 0 and s2[0] != 0
+    s3 = next(v for k, v in statuses.items() if k.endswith("/sensor/deck_3"))
+    assert int(s3[2]["rate_mismatch"]) > 0 and s3[0] != 0
+    s1 = next(v for k, v in statuses.items() if k.endswith("/sensor/deck_1"))
+    assert int(s1[2]["late_dropped"]) + int(s1[2]["out_of_order"]) > 0
+    assert len(states) >= 10  # kept publishing through it all
+    assert node.returncode == 0, err[-2000:]
