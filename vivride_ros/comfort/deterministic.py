@@ -39,17 +39,13 @@ from .bridge import Bridge, BridgeMode
 from .conventions import AxisMeanSquares, Conventions, combine, weighting_on_grid
 from .excitation import check_speed_kmh
 from .road import N_MAX_CYC_PER_M, road_psd_temporal, track_coherence_sq
-from .solvers import modal_model
-from .vehicles import OUTPUT_AXES, Vehicle
+from .solvers import clear_grid_caches, modal_model, s2_weighting
+from .vehicles import Vehicle
 
 N_ROAD_FREQ = 600  # log grid; 600 vs 20000 points agree to 1e-4 relative
 ROAD_F_MIN_HZ = 1e-3
 VIV_OVERSAMPLE = 4
 VIV_PAD_S = 100.0  # > decay of the Wf-weighted impulse response
-
-
-def _axes_needed(conv: Conventions) -> list[str]:
-    return sorted(set(conv.ovtv_axes) | set(conv.msi_axes), key=OUTPUT_AXES.index)
 
 
 def road_mean_squares(
@@ -63,36 +59,34 @@ def road_mean_squares(
     coherence_domain: str = "temporal",
     n_freq: int = N_ROAD_FREQ,
 ) -> AxisMeanSquares:
-    """Expected weighted mean squares of the road part (see module docstring), per axis."""
-    from .iso2631 import axis_weighting
+    """Expected weighted mean squares of the road part (see module docstring), per axis.
 
+    Only the distinct weighted outputs are evaluated (:class:`.solvers.WeightedOutputs`), in
+    modal coordinates: ``(H T)_d = s^2 g_d V_top diag(1/(s - lambda)) (Q0 + s Q1) T``.
+    """
     v = check_speed_kmh(speed_kmh)
     exposure = bridge.crossing_time_s(speed_kmh)
+    mm = modal_model(vehicle, conv.kinematics)
+    uo = mm.unique_outputs(conv)
     f = np.geomspace(ROAD_F_MIN_HZ, N_MAX_CYC_PER_M * v, n_freq)
     G = road_psd_temporal(f, road_class, v, model=road_model)
     g = np.sqrt(track_coherence_sq(f, v, coherence_domain))
-    s = np.sqrt(1.0 - g**2)
     e = np.exp(-2j * np.pi * f * vehicle.wheelbase_m / v)
-    T = np.zeros((f.size, 4, 2), dtype=complex)
-    T[:, 0, 0] = 1.0
-    T[:, 1, 0], T[:, 1, 1] = g, s
-    T[:, 2, 0] = e
-    T[:, 3, 0], T[:, 3, 1] = g * e, s * e
-    H = modal_model(vehicle, conv.kinematics).transfer(f)  # (F, 12, 4)
-    HT = np.matmul(H, T)  # (F, 12, 2)
-    power = np.sum(np.abs(HT) ** 2, axis=2) * G[:, None]  # (F, 12)
-    ms: dict[str, float] = {}
-    md: dict[str, float] = {}
-    for ax in _axes_needed(conv):
-        p = power[:, OUTPUT_AXES.index(ax)]
-        grid = ("road", v, n_freq)
-        if ax in conv.ovtv_axes:
-            w = weighting_on_grid(axis_weighting(ax), grid, f, True)
-            ms[ax] = float(np.trapezoid(w**2 * p, f))
-        if ax in conv.msi_axes:
-            w = weighting_on_grid("Wf", grid, f, True)
-            md[ax] = float(np.trapezoid(w**2 * p, f)) * exposure
-    return AxisMeanSquares(ms, md, exposure)
+    sj = 2j * np.pi * f
+    # (Q0 + s Q1) T with T = [[1, 0], [g, sqrt(1 - g^2)], [e, 0], [g e, sqrt(1 - g^2) e]]
+    Q = mm.Q0[None] + sj[:, None, None] * mm.Q1[None]  # (F, 2n, 4)
+    left = Q[:, :, 0] + Q[:, :, 2] * e[:, None]
+    right = Q[:, :, 1] + Q[:, :, 3] * e[:, None]
+    d = 1.0 / (sj[:, None] - mm.lam[None, :])  # (F, 2n)
+    Pd = uo.rows @ mm.Vtop  # (D, 2n)
+    x1 = (d * (left + g[:, None] * right)) @ Pd.T  # (F, D): independent unit process 1
+    x2 = (d * right) @ Pd.T * np.sqrt(1.0 - g**2)[:, None]  # process 2
+    power = (np.abs(x1) ** 2 + np.abs(x2) ** 2) * (np.abs(sj) ** 4 * G)[:, None]  # (F, D)
+    grid = ("road", v, n_freq)
+    pair_ms = np.array([
+        np.trapezoid(weighting_on_grid(wname, grid, f, True) ** 2 * power[:, dd], f) for dd, wname in uo.pairs
+    ])
+    return uo.collect(pair_ms, exposure)
 
 
 def viv_sample_rate_hz(frequency_hz: float) -> float:
@@ -104,45 +98,52 @@ def viv_sample_rate_hz(frequency_hz: float) -> float:
 class VivEvaluator:
     """Exact phase-averaged VIV response for one vehicle and speed, reused over frequencies.
 
-    The FFT grid and the vehicle transfer functions depend only on (vehicle, speed, sampling
-    rate), so a table build evaluates many modes/frequencies with one transfer computation.
+    The FFT grid and the weighted vehicle transfer functions depend only on (vehicle, speed,
+    sampling rate), so a table build evaluates many modes/frequencies with one transfer
+    computation. Both wheels of an axle see the same deck input, so two input spectra (front
+    and rear axle) serve the four wheels: ``Y_k = W_k s^2 (H_k,front C_front + H_k,rear C_rear)``
+    for each distinct weighted output k (:class:`.solvers.WeightedOutputs`).
+
+    Each axle's input is sampled over the exposure ``[0, L/v)`` only, so the rear axle's input,
+    still on the span at ``t = L/v``, is cut there; the ideal low-pass of that jump rings back
+    into the end of the window (non-causally). Delaying the front input instead,
+    ``c_r(t) = c_f(t - tau) e^{i w tau}``, would avoid it, but changes the tiny responses of the
+    slowest modes (e.g. seat_z of the sedan at 0.082 Hz by a third) and with them the shipped
+    table, so it is not done here.
     """
 
     def __init__(
         self, vehicle: Vehicle, bridge: Bridge, speed_kmh: float, conv: Conventions, fs_hz: float = 4.0
     ) -> None:
-        from .iso2631 import axis_weighting
-
         v = check_speed_kmh(speed_kmh)
         self.vehicle, self.bridge, self.conv, self.fs_hz, self.v = vehicle, bridge, conv, fs_hz, v
         self.exposure_s = bridge.crossing_time_s(speed_kmh)
         self.n = int(np.ceil(self.exposure_s * fs_hz))
         self.t = np.arange(self.n) / fs_hz
+        mm = modal_model(vehicle, conv.kinematics)
+        # padding: more than the vehicle/weighting decay (mm.decay_time_s, ~50 s), because the
+        # ringing of the cut rear input (see above) decays slowly; kept at the value the shipped
+        # table was built with
         self.nfft = sfft.next_fast_len(int(self.n + VIV_PAD_S * fs_hz))
         f = np.fft.fftfreq(self.nfft, 1.0 / fs_hz)
-        n_pos = self.nfft // 2 + 1
-        H_pos = modal_model(vehicle, conv.kinematics).transfer(np.abs(f[:n_pos]))
-        # real system: H(-f) = H(f)*; fftfreq puts the negative bins last, in reverse order
-        neg = np.conj(H_pos[1 : self.nfft - n_pos + 1][::-1])
-        H = np.concatenate([H_pos, neg], axis=0)
-        self.axes = _axes_needed(conv)
-        # identical (output row, weighting) pairs -- e.g. seat_z, floor_z, backrest_z under Wf in
-        # the paper's kinematics -- share one filter and one inverse FFT
-        self.filters: dict[tuple, np.ndarray] = {}
-        self.filter_of: dict[tuple[str, str], tuple] = {}
-        self._stack: np.ndarray | None = None
+        s = 2j * np.pi * f
+        self.tau_s = vehicle.wheelbase_m / v
+        self.outputs = uo = mm.unique_outputs(conv)
+        # H_front = sum_m Pd[:, m] (a_m + s b_m) / (s - lambda_m): one matrix product for
+        # front and rear, a/b the modal input coefficients summed over the axle's two wheels
+        Pd = uo.rows @ mm.Vtop  # (D, 2n)
+        coef = np.concatenate([Pd * mm.Q0[:, :2].sum(axis=1), Pd * mm.Q1[:, :2].sum(axis=1),
+                               Pd * mm.Q0[:, 2:].sum(axis=1), Pd * mm.Q1[:, 2:].sum(axis=1)])
+        M = coef @ (1.0 / (s[None, :] - mm.lam[:, None]))  # (4D, F)
+        nd = Pd.shape[0]
+        Hf = M[:nd] + s * M[nd : 2 * nd]  # displacement transfer of the front axle's input
+        Hr = M[2 * nd : 3 * nd] + s * M[3 * nd :]
         grid = ("viv", self.nfft, fs_hz)
-        G = modal_model(vehicle, conv.kinematics).P
-        for ax in self.axes:
-            row = OUTPUT_AXES.index(ax)
-            for kind, wname in (("ms", axis_weighting(ax)), ("msdv", "Wf")):
-                if (kind == "ms" and ax not in conv.ovtv_axes) or (kind == "msdv" and ax not in conv.msi_axes):
-                    continue
-                key = (G[row].tobytes(), wname)
-                if key not in self.filters:
-                    self.filters[key] = weighting_on_grid(wname, grid, f, False)[:, None] * H[:, row, :]
-                self.filter_of[(ax, kind)] = key
-        self.offsets_m = np.array([0.0, 0.0, vehicle.wheelbase_m, vehicle.wheelbase_m])
+        rows = [dd for dd, _ in uo.pairs]
+        W = np.stack([s2_weighting(wname, grid, f) for _, wname in uo.pairs])  # (K, F)
+        self._front = W * Hf[rows]
+        self._rear = W * Hr[rows]
+        self.offsets_m = np.array([0.0, vehicle.wheelbase_m])
 
     def unit_mean_squares(self, mode: BridgeMode, frequency_hz: float) -> AxisMeanSquares:
         """Phase-averaged weighted mean squares per unit amplitude (A = 1 m) over the crossing."""
@@ -155,35 +156,46 @@ class VivEvaluator:
         q = VIV_OVERSAMPLE
         t_hi = np.arange(self.n * q) / (self.fs_hz * q)
         x_hi = self.v * t_hi[None, :] - self.offsets_m[:, None]
-        c = mode.psi(x_hi) * np.exp(2j * np.pi * frequency_hz * t_hi)[None, :]
+        c = mode.psi(x_hi) * np.exp(2j * np.pi * frequency_hz * t_hi)[None, :]  # (2, n q)
         C = sfft.fft(c, n=self.nfft * q, axis=1)
         half = self.nfft // 2
-        X = np.concatenate([C[:, :half], C[:, -(self.nfft - half):]], axis=1).T / q  # (F, 4)
-        ms: dict[str, float] = {}
-        md: dict[str, float] = {}
-        keys = list(self.filters)
-        if self._stack is None:
-            self._stack = np.stack([self.filters[k] for k in keys])  # (K, F, 4)
-        Y = sfft.ifft(np.einsum("kfi,fi->kf", self._stack, X), axis=1)[:, : self.n]
+        X = np.concatenate([C[:, :half], C[:, -(self.nfft - half):]], axis=1) / q  # (2, F)
+        Y = sfft.ifft(self._front * X[0] + self._rear * X[1], axis=1, overwrite_x=True)[:, : self.n]
         power = 0.5 * np.mean(Y.real**2 + Y.imag**2, axis=1)
-        by_key = dict(zip(keys, power.tolist()))
-        for (ax, kind), key in self.filter_of.items():
-            mean_sq = by_key[key]
-            if kind == "ms":
-                ms[ax] = mean_sq
-            else:
-                md[ax] = mean_sq * self.exposure_s
-        return AxisMeanSquares(ms, md, self.exposure_s)
+        return self.outputs.collect(power, self.exposure_s)
+
+
+_VIV_CACHE: dict[tuple, VivEvaluator] = {}
+_VIV_CACHE_MAX = 32
+
+
+def viv_evaluator(vehicle: Vehicle, bridge: Bridge, speed_kmh: float, conv: Conventions, fs_hz: float) -> VivEvaluator:
+    """Cached :class:`VivEvaluator` per (vehicle, crossing time, speed, conventions, rate)."""
+    key = (vehicle, bridge.length_m, float(speed_kmh), conv, float(fs_hz))
+    ev = _VIV_CACHE.get(key)
+    if ev is None:
+        if len(_VIV_CACHE) >= _VIV_CACHE_MAX:
+            _VIV_CACHE.pop(next(iter(_VIV_CACHE)))
+        ev = _VIV_CACHE[key] = VivEvaluator(vehicle, bridge, speed_kmh, conv, fs_hz)
+    return ev
+
+
+def clear_caches() -> None:
+    """Forget the per-speed caches (VIV evaluators, weightings on grids); modal models are kept."""
+    from .conventions import _W_CACHE
+
+    _VIV_CACHE.clear()
+    _W_CACHE.clear()
+    clear_grid_caches()
 
 
 def viv_unit_mean_squares(
     vehicle: Vehicle, bridge: Bridge, speed_kmh: float, mode: BridgeMode, frequency_hz: float,
     conv: Conventions,
 ) -> AxisMeanSquares:
-    """VIV part per unit amplitude for one case (see :class:`VivEvaluator`)."""
-    return VivEvaluator(vehicle, bridge, speed_kmh, conv, viv_sample_rate_hz(frequency_hz)).unit_mean_squares(
-        mode, frequency_hz
-    )
+    """VIV part per unit amplitude for one case (see :class:`VivEvaluator`, cached per speed)."""
+    ev = viv_evaluator(vehicle, bridge, speed_kmh, conv, viv_sample_rate_hz(frequency_hz))
+    return ev.unit_mean_squares(mode, frequency_hz)
 
 
 def add_parts(road: AxisMeanSquares | None, viv: AxisMeanSquares | None, amp_m: float) -> AxisMeanSquares:

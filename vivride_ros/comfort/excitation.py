@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import fft as sfft
 
 from .bridge import Bridge, BridgeMode
 from .road import generate_road
@@ -100,17 +101,25 @@ def road_input(
     road = generate_road(road_class, v, n_fft, v * dt_s, seed=seed, model=model,
                          coherence_domain=coherence_domain)
     x_f = v * t
-    x0 = x_f[0]
-    r = np.empty((4, n))
-    rdot = np.empty((4, n))
-    for i, (track, back) in enumerate(
-        [("left", 0.0), ("right", 0.0), ("left", vehicle.wheelbase_m), ("right", vehicle.wheelbase_m)]
-    ):
-        z = road.sample(track, x0 - back)[:n]
-        dz = road.sample(track, x0 - back, derivative=True)[:n]
-        w, dw = _fade(x_f - back, lead_in_m)
-        r[i] = w * z
-        rdot[i] = v * (w * dz + dw * z)
+    # the four wheels' profiles and slopes in two batched inverse FFTs: the same spectral shift
+    # as RoadSpectrum.sample (front: offset x0, rear: x0 - wheelbase), derivative by i 2 pi n
+    nk = road.n_cyc_per_m
+    shift_f = np.exp(2j * np.pi * nk * x_f[0])
+    shift_r = shift_f * np.exp(-2j * np.pi * nk * vehicle.wheelbase_m)
+    spec = np.stack([road.left * shift_f, road.right * shift_f, road.left * shift_r, road.right * shift_r])
+    z = sfft.irfft(spec, n_fft, axis=1)[:, :n]
+    spec *= 2j * np.pi * nk
+    dz = sfft.irfft(spec, n_fft, axis=1, overwrite_x=True)[:, :n]
+    r = np.ascontiguousarray(z)
+    rdot = v * dz
+    for rows, back in (((0, 1), 0.0), ((2, 3), vehicle.wheelbase_m)):
+        # the fade differs from 1 only over the first half of the lead-in
+        m = int(np.searchsorted(x_f - back, -lead_in_m / 2.0, side="right")) if lead_in_m > 0 else 0
+        if m:
+            w, dw = _fade(x_f[:m] - back, lead_in_m)
+            for i in rows:
+                rdot[i, :m] = v * (w * dz[i, :m] + dw * z[i, :m])
+                r[i, :m] *= w
     return WheelInput(t, r, rdot, window)
 
 
@@ -130,12 +139,18 @@ def viv_input(
     v = check_speed_kmh(speed_kmh)
     check_viv(frequency_hz, amplitude_m)
     t, window = time_grid(bridge, speed_kmh, dt_s, lead_in_m)
-    xs = v * t[None, :] - np.array([0.0, 0.0, vehicle.wheelbase_m, vehicle.wheelbase_m])[:, None]
     w = 2.0 * np.pi * frequency_hz
     s = np.sin(w * t + phase_rad)
     c = np.cos(w * t + phase_rad)
-    r = mode.psi(xs) * amplitude_m * s
-    rdot = amplitude_m * (mode.dpsi_dx(xs) * v * s + mode.psi(xs) * w * c)
+    r = np.empty((4, t.size))
+    rdot = np.empty((4, t.size))
+    for rows, back in (((0, 1), 0.0), ((2, 3), vehicle.wheelbase_m)):  # both wheels of an axle
+        x = v * t - back
+        psi = mode.psi(x)
+        r[rows[0]] = amplitude_m * psi * s
+        rdot[rows[0]] = amplitude_m * (mode.dpsi_dx(x) * v * s + psi * w * c)
+        r[rows[1]] = r[rows[0]]
+        rdot[rows[1]] = rdot[rows[0]]
     return WheelInput(t, r, rdot, window)
 
 

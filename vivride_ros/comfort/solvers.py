@@ -77,6 +77,86 @@ def _coupled_dofs(K: np.ndarray, C: np.ndarray, K_r: np.ndarray, C_r: np.ndarray
     return np.array(sorted(reached))
 
 
+#: e-folds of the slowest pole that the zero padding must cover (see ModalModel.decay_time_s)
+DECAY_E_FOLDS = 14.0
+MAX_DECAY_S = 600.0
+
+
+def _min_weighting_decay() -> float:
+    from .weighting import WEIGHTINGS, _analog_sections
+
+    return float(min(np.min(-np.roots(den).real) for w in WEIGHTINGS for _, den in _analog_sections(w)))
+
+
+_WEIGHTING_MIN_DECAY = _min_weighting_decay()
+
+
+class WeightedOutputs:
+    """Deduplicated weighted outputs of a set of axes.
+
+    Axes whose output rows are proportional (e.g. ``seat_x = h_s theta''`` and ``seat_ry =
+    theta''``; ``seat_z = floor_z = backrest_z = z''`` in the paper's kinematics) share one
+    *direction*; each (direction, weighting) pair is computed once and an axis' weighted mean
+    square is ``scale^2`` times its pair's. ``rows`` (D, n) are the unit directions (largest
+    entry 1), ``pairs`` the (direction index, weighting name) list, ``uses`` maps
+    ``(axis, "ms" | "msdv")`` to ``(pair index or -1 for an identically zero row, scale^2)``.
+    """
+
+    def __init__(self, rows: np.ndarray, pairs: list[tuple[int, str]], uses: dict) -> None:
+        self.rows, self.pairs, self.uses = rows, pairs, uses
+
+    @classmethod
+    def build(cls, G: np.ndarray, conv) -> "WeightedOutputs":
+        from .iso2631 import axis_weighting
+        from .vehicles import OUTPUT_AXES
+
+        dirs: list[np.ndarray] = []
+        dir_keys: dict[bytes, int] = {}
+        pairs: list[tuple[int, str]] = []
+        pair_keys: dict[tuple[int, str], int] = {}
+        uses: dict[tuple[str, str], tuple[int, float]] = {}
+        for ax in sorted(set(conv.ovtv_axes) | set(conv.msi_axes), key=OUTPUT_AXES.index):
+            g = G[OUTPUT_AXES.index(ax)]
+            big = int(np.argmax(np.abs(g)))
+            scale = float(g[big])
+            kinds = [("ms", axis_weighting(ax))] if ax in conv.ovtv_axes else []
+            kinds += [("msdv", "Wf")] if ax in conv.msi_axes else []
+            if scale == 0.0:
+                for kind, _ in kinds:
+                    uses[(ax, kind)] = (-1, 0.0)
+                continue
+            unit = g / scale
+            key = np.round(unit, 12).tobytes()
+            if key not in dir_keys:
+                dir_keys[key] = len(dirs)
+                dirs.append(unit)
+            d = dir_keys[key]
+            for kind, wname in kinds:
+                if (d, wname) not in pair_keys:
+                    pair_keys[(d, wname)] = len(pairs)
+                    pairs.append((d, wname))
+                uses[(ax, kind)] = (pair_keys[(d, wname)], scale * scale)
+        rows = np.array(dirs) if dirs else np.zeros((0, G.shape[1]))
+        return cls(rows, pairs, uses)
+
+    def pair_weightings(self) -> list[str]:
+        return [w for _, w in self.pairs]
+
+    def collect(self, pair_ms: np.ndarray, exposure_s: float) -> "AxisMeanSquares":
+        """AxisMeanSquares from the mean squares of the pairs (msdv^2 = mean square x exposure)."""
+        from .conventions import AxisMeanSquares
+
+        ms: dict[str, float] = {}
+        md: dict[str, float] = {}
+        for (ax, kind), (k, sc) in self.uses.items():
+            val = float(sc * pair_ms[k]) if k >= 0 else 0.0
+            if kind == "ms":
+                ms[ax] = val
+            else:
+                md[ax] = val * exposure_s
+        return AxisMeanSquares(ms, md, exposure_s)
+
+
 class ModalModel:
     """State-space modal form of ``M q'' + C q' + K q = K_r r + C_r r'`` for fast transfer functions.
 
@@ -98,13 +178,33 @@ class ModalModel:
         Minv = np.linalg.inv(M)
         A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
         lam, V = np.linalg.eig(A)
+        self._unique: dict[tuple, WeightedOutputs] = {}
         W = np.linalg.inv(V)[:, n:] @ Minv
         G = output_matrix(vehicle, kinematics)[:, dofs]  # (12, n)
         self.dofs = dofs
         self.lam = lam
+        self.G = G  # real output rows on the kept DOFs
         self.P = G @ V[:n, :]  # (12, 2n)
+        self.Vtop = V[:n, :]
         self.Q0 = W @ K_r[dofs]  # (2n, 4)
         self.Q1 = W @ C_r[dofs]
+        #: slowest decay rate (1/s) of the vehicle modes and of the ISO weightings (Wf's 0.08 Hz
+        #: high-pass, 0.355 1/s): sets the zero padding that makes circular convolution linear
+        self.min_decay_rate = float(min(np.min(-lam.real), _WEIGHTING_MIN_DECAY))
+
+    @property
+    def decay_time_s(self) -> float:
+        """Time after which any (weighted) free response has decayed by e^-14, with margin for the
+        t e^(-sigma t) of coinciding poles (~1e-5 in amplitude; its mean-square share of the window is far below 1e-9)."""
+        return min(DECAY_E_FOLDS / self.min_decay_rate, MAX_DECAY_S)
+
+    def unique_outputs(self, conv) -> "WeightedOutputs":
+        """The distinct (output direction, weighting) pairs ``conv`` needs (cached per conv)."""
+        key = (conv.ovtv_axes, conv.msi_axes)
+        out = self._unique.get(key)
+        if out is None:
+            out = self._unique[key] = WeightedOutputs.build(self.G, conv)
+        return out
 
     def transfer(self, freq_hz: np.ndarray) -> np.ndarray:
         """Acceleration transfer (F, 12, 4), equal to :func:`vehicles.acceleration_transfer`."""
@@ -145,51 +245,64 @@ def fft_response(
     return sfft.irfft(A, n=nfft, axis=1)[:, :n]
 
 
-#: Zero padding of the fast path's frequency-domain weighting (decay of the Wf-weighted response).
-WEIGHTING_PAD_S = 100.0
-
-
 def fast_axis_mean_squares(vehicle: Vehicle, inp: WheelInput, conv) -> "AxisMeanSquares":
     """The fast path end to end: response spectra times the ISO 2631-1 weighting responses, one
-    inverse FFT per weighted axis, mean square / squared MSDV over the exposure window.
+    inverse FFT per distinct weighted output, mean square / squared MSDV over the exposure window.
 
     Same quantity as ``axis_mean_squares_from_timeseries(fft_response(...))`` (weighting with the
-    exact analog response), without forming the unweighted time histories.
-    """
-    from .conventions import AxisMeanSquares, weighting_on_grid
-    from .iso2631 import axis_weighting
-    from .vehicles import OUTPUT_AXES
+    exact analog response), without forming the unweighted time histories:
 
+    * only the distinct (output direction, weighting) pairs are evaluated (:class:`WeightedOutputs`;
+      10 pairs for the paper's 13 axis/weighting uses), in modal coordinates;
+    * zero padding: the circular wrap of the response tail lands on the start of the record, so the
+      samples before the exposure window (the lead-in) count towards the decay time; the padding
+      is ``decay_time_s`` (e^-14 of the slowest vehicle or weighting pole) minus that lead-in.
+    """
     n = inp.t_s.size
     dt = inp.dt_s
-    nfft = sfft.next_fast_len(n + int(np.ceil(WEIGHTING_PAD_S / dt)), real=True)
-    R = sfft.rfft(inp.r_m, n=nfft, axis=1)
-    f = np.fft.rfftfreq(nfft, dt)
-    axes = sorted(set(conv.ovtv_axes) | set(conv.msi_axes), key=OUTPUT_AXES.index)
     mm = modal_model(vehicle, conv.kinematics)
-    rows = [OUTPUT_AXES.index(a) for a in axes]
-    # bins where the input spectrum vanishes (road band-limited to n_max v, VIV at a few Hz)
-    # contribute nothing: evaluate the modal response only where |R| > 1e-12 max |R|
-    mag = np.max(np.abs(R), axis=0)
-    live = np.nonzero(mag > 1e-12 * mag.max())[0] if mag.max() > 0 else np.zeros(0, dtype=int)
-    s = 2j * np.pi * f[live]
-    Rl = R[:, live]
-    d = 1.0 / (s[None, :] - mm.lam[:, None])
-    Y = d * (mm.Q0 @ Rl + s[None, :] * (mm.Q1 @ Rl))
-    A = np.zeros((len(rows), f.size), dtype=complex)
-    A[:, live] = (s**2)[None, :] * (mm.P[rows] @ Y)  # (len(axes), F)
+    uo = mm.unique_outputs(conv)
     window = inp.window
     exposure = float(np.count_nonzero(window)) * dt
+    if not uo.pairs or exposure == 0.0:
+        return uo.collect(np.zeros(len(uo.pairs)), exposure)
+    first = int(np.argmax(window))
+    last = n - int(np.argmax(window[::-1]))
+    contiguous = last - first == np.count_nonzero(window)
+    pad = max(0, int(np.ceil(mm.decay_time_s / dt)) - first)
+    nfft = sfft.next_fast_len(n + pad, real=True)
+    R = sfft.rfft(inp.r_m, n=nfft, axis=1)  # (4, F)
+    f = np.fft.rfftfreq(nfft, dt)
+    s = 2j * np.pi * f
+    Y = (mm.Q0 @ R + s * (mm.Q1 @ R)) / (s[None, :] - mm.lam[:, None])  # modal coordinates (2n, F)
+    A = (uo.rows @ mm.Vtop) @ Y  # (D, F); the s^2 factor goes into the weighting below
     grid = ("fast", nfft, dt)
-    done: dict[tuple, float] = {}  # identical output rows (e.g. seat_z = floor_z) computed once
+    spec = np.empty((len(uo.pairs), f.size), dtype=complex)
+    for k, (d, wname) in enumerate(uo.pairs):
+        np.multiply(A[d], s2_weighting(wname, grid, f), out=spec[k])
+    y = sfft.irfft(spec, n=nfft, axis=1, overwrite_x=True)
+    y = y[:, first:last] if contiguous else y[:, :n][:, window]
+    return uo.collect(np.einsum("kt,kt->k", y, y) / y.shape[1], exposure)
 
-    def weighted_ms(k: int, name: str) -> float:
-        key = (mm.P[rows[k]].tobytes(), name)
-        if key not in done:
-            y = sfft.irfft(A[k] * weighting_on_grid(name, grid, f, False), n=nfft)[:n][window]
-            done[key] = float(np.mean(y * y))
-        return done[key]
 
-    ms = {ax: weighted_ms(k, axis_weighting(ax)) for k, ax in enumerate(axes) if ax in conv.ovtv_axes}
-    md = {ax: weighted_ms(k, "Wf") * exposure for k, ax in enumerate(axes) if ax in conv.msi_axes}
-    return AxisMeanSquares(ms, md, exposure)
+_S2W_CACHE: dict[tuple, np.ndarray] = {}
+_S2W_CACHE_MAX_BYTES = 64 * 2**20
+
+
+def s2_weighting(name: str, grid: tuple, f: np.ndarray) -> np.ndarray:
+    """``(i 2 pi f)^2 W(f)`` on a frequency grid (cached by ``grid``): acceleration from modal
+    displacement times the ISO 2631-1 weighting's exact analog response."""
+    from .iso2631 import weighting_response
+
+    key = (name, grid)
+    w = _S2W_CACHE.get(key)
+    if w is None:
+        if sum(a.nbytes for a in _S2W_CACHE.values()) > _S2W_CACHE_MAX_BYTES:
+            _S2W_CACHE.clear()
+        w = _S2W_CACHE[key] = (2j * np.pi * f) ** 2 * weighting_response(name, f)
+    return w
+
+
+def clear_grid_caches() -> None:
+    """Forget the per-grid caches (weightings on FFT grids); vehicle modal models are kept."""
+    _S2W_CACHE.clear()
