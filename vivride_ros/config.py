@@ -8,14 +8,28 @@ instead of a traceback from deep inside the numerics.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-#: The directory holding the shipped configuration (``config/`` at the project root).
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+def _find_config_dir() -> Path:
+    """``config/`` at the project root (source tree, editable install), else the ament share
+    directory of an installed package (``<prefix>/share/vivride_ros/config``, colcon install)."""
+    here = Path(__file__).resolve().parent.parent / "config"
+    if here.is_dir():
+        return here
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        cand = Path(prefix) / "share" / "vivride_ros" / "config"
+        if prefix and cand.is_dir():
+            return cand
+    return here
+
+
+#: The directory holding the shipped configuration (``config/``; see :func:`_find_config_dir`).
+CONFIG_DIR = _find_config_dir()
 
 
 class ConfigError(ValueError):
