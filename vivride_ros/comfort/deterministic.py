@@ -39,7 +39,7 @@ from .bridge import Bridge, BridgeMode
 from .conventions import AxisMeanSquares, Conventions, combine, weighting_on_grid
 from .excitation import check_speed_kmh
 from .road import N_MAX_CYC_PER_M, road_psd_temporal, track_coherence_sq
-from .solvers import clear_grid_caches, modal_model, s2_weighting
+from .solvers import clear_grid_caches, matmul_blocks, modal_model, s2_weighting
 from .vehicles import Vehicle
 
 N_ROAD_FREQ = 600  # log grid; 600 vs 20000 points agree to 1e-4 relative
@@ -134,7 +134,7 @@ class VivEvaluator:
         Pd = uo.rows @ mm.Vtop  # (D, 2n)
         coef = np.concatenate([Pd * mm.Q0[:, :2].sum(axis=1), Pd * mm.Q1[:, :2].sum(axis=1),
                                Pd * mm.Q0[:, 2:].sum(axis=1), Pd * mm.Q1[:, 2:].sum(axis=1)])
-        M = coef @ (1.0 / (s[None, :] - mm.lam[:, None]))  # (4D, F)
+        M = matmul_blocks(coef, 1.0 / (s[None, :] - mm.lam[:, None]))  # (4D, F)
         nd = Pd.shape[0]
         Hf = M[:nd] + s * M[nd : 2 * nd]  # displacement transfer of the front axle's input
         Hr = M[2 * nd : 3 * nd] + s * M[3 * nd :]

@@ -14,8 +14,6 @@ the ``2 pi f`` terms.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from scipy import fft as sfft
 
@@ -26,24 +24,43 @@ from .vehicles import Vehicle
 DEFAULT_LEAD_IN_M = 250.0
 
 
-@dataclass(frozen=True)
 class WheelInput:
     """Vertical wheel inputs r (4, N) in m and r' (4, N) in m/s at ``t_s`` (N,).
 
     ``window`` is a boolean mask (N,) of the exposure (front axle on the span).
+
+    ``rdot_m_s`` may be given as an array or as a function returning it: the rate is then
+    computed on first use. The time-stepping solver needs r'; the frequency-domain paths do not
+    (they apply ``i 2 pi f`` to the spectrum of r), so they never pay for it.
     """
 
-    t_s: np.ndarray
-    r_m: np.ndarray
-    rdot_m_s: np.ndarray
-    window: np.ndarray
+    __slots__ = ("t_s", "r_m", "window", "_rdot", "_rdot_fn")
+
+    def __init__(self, t_s: np.ndarray, r_m: np.ndarray, rdot_m_s, window: np.ndarray) -> None:
+        self.t_s, self.r_m, self.window = t_s, r_m, window
+        if callable(rdot_m_s):
+            self._rdot, self._rdot_fn = None, rdot_m_s
+        else:
+            self._rdot, self._rdot_fn = rdot_m_s, None
+
+    @property
+    def rdot_m_s(self) -> np.ndarray:
+        if self._rdot is None:
+            self._rdot = self._rdot_fn()
+            self._rdot_fn = None
+        return self._rdot
 
     @property
     def dt_s(self) -> float:
         return float(self.t_s[1] - self.t_s[0])
 
     def __add__(self, other: "WheelInput") -> "WheelInput":
-        return WheelInput(self.t_s, self.r_m + other.r_m, self.rdot_m_s + other.rdot_m_s, self.window)
+        if self._rdot is not None and other._rdot is not None:
+            rdot = self._rdot + other._rdot
+        else:
+            def rdot():
+                return self.rdot_m_s + other.rdot_m_s
+        return WheelInput(self.t_s, self.r_m + other.r_m, rdot, self.window)
 
 
 def check_speed_kmh(speed_kmh: float) -> float:
@@ -108,18 +125,22 @@ def road_input(
     shift_r = shift_f * np.exp(-2j * np.pi * nk * vehicle.wheelbase_m)
     spec = np.stack([road.left * shift_f, road.right * shift_f, road.left * shift_r, road.right * shift_r])
     z = sfft.irfft(spec, n_fft, axis=1)[:, :n]
-    spec *= 2j * np.pi * nk
-    dz = sfft.irfft(spec, n_fft, axis=1, overwrite_x=True)[:, :n]
     r = np.ascontiguousarray(z)
-    rdot = v * dz
+    fades = []
     for rows, back in (((0, 1), 0.0), ((2, 3), vehicle.wheelbase_m)):
         # the fade differs from 1 only over the first half of the lead-in
         m = int(np.searchsorted(x_f - back, -lead_in_m / 2.0, side="right")) if lead_in_m > 0 else 0
         if m:
             w, dw = _fade(x_f[:m] - back, lead_in_m)
-            for i in rows:
-                rdot[i, :m] = v * (w * dz[i, :m] + dw * z[i, :m])
-                r[i, :m] *= w
+            fades.append((rows, m, dw * r[rows, :m], w))
+            r[rows, :m] *= w
+
+    def rdot() -> np.ndarray:  # r' = v (w z' + w' z), computed only when a solver asks for it
+        out = sfft.irfft(spec * (2j * np.pi * nk), n_fft, axis=1)[:, :n] * v
+        for rows, m, dwz, w in fades:
+            out[rows, :m] = out[rows, :m] * w + v * dwz
+        return out
+
     return WheelInput(t, r, rdot, window)
 
 
@@ -141,16 +162,18 @@ def viv_input(
     t, window = time_grid(bridge, speed_kmh, dt_s, lead_in_m)
     w = 2.0 * np.pi * frequency_hz
     s = np.sin(w * t + phase_rad)
-    c = np.cos(w * t + phase_rad)
-    r = np.empty((4, t.size))
-    rdot = np.empty((4, t.size))
-    for rows, back in (((0, 1), 0.0), ((2, 3), vehicle.wheelbase_m)):  # both wheels of an axle
-        x = v * t - back
-        psi = mode.psi(x)
-        r[rows[0]] = amplitude_m * psi * s
-        rdot[rows[0]] = amplitude_m * (mode.dpsi_dx(x) * v * s + psi * w * c)
-        r[rows[1]] = r[rows[0]]
-        rdot[rows[1]] = rdot[rows[0]]
+    xs = [v * t, v * t - vehicle.wheelbase_m]  # front and rear axle; both wheels of an axle alike
+    psis = [mode.psi(x) for x in xs]
+    r = amplitude_m * np.stack([psis[0], psis[0], psis[1], psis[1]]) * s
+
+    def rdot() -> np.ndarray:
+        c = np.cos(w * t + phase_rad)
+        out = np.empty_like(r)
+        for i, (x, psi) in enumerate(zip(xs, psis)):
+            out[2 * i] = amplitude_m * (mode.dpsi_dx(x) * v * s + psi * w * c)
+            out[2 * i + 1] = out[2 * i]
+        return out
+
     return WheelInput(t, r, rdot, window)
 
 

@@ -63,6 +63,24 @@ def newmark_response(
     return output_matrix(vehicle, kinematics) @ acc.T
 
 
+#: columns per block of :func:`matmul_blocks`: keeps each BLAS call below OpenBLAS's threading
+#: threshold (M N K < 4 * 65536 for the small M, K here)
+MATMUL_BLOCK_COLS = 4096
+
+
+def matmul_blocks(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a @ b`` for a small ``a`` (M, K) and a wide ``b`` (K, F), in column blocks.
+
+    One call on the whole ``b`` makes OpenBLAS split the work over threads, which on a loaded
+    two-core machine is 10-30x slower (8 ms instead of 0.3 ms for (3, 14) x (14, 22500)
+    complex); blocks of 4096 columns stay single-threaded and cache-resident.
+    """
+    out = np.empty((a.shape[0], b.shape[1]), dtype=np.result_type(a, b))
+    for j in range(0, b.shape[1], MATMUL_BLOCK_COLS):
+        np.matmul(a, b[:, j : j + MATMUL_BLOCK_COLS], out=out[:, j : j + MATMUL_BLOCK_COLS])
+    return out
+
+
 def _coupled_dofs(K: np.ndarray, C: np.ndarray, K_r: np.ndarray, C_r: np.ndarray) -> np.ndarray:
     """DOFs reachable from the used inputs through the coupling graph of K and C (sorted)."""
     adj = (np.abs(K) + np.abs(C)) > 0
@@ -188,6 +206,7 @@ class ModalModel:
         self.Vtop = V[:n, :]
         self.Q0 = W @ K_r[dofs]  # (2n, 4)
         self.Q1 = W @ C_r[dofs]
+        self.Q01 = np.concatenate([self.Q0, self.Q1])
         #: slowest decay rate (1/s) of the vehicle modes and of the ISO weightings (Wf's 0.08 Hz
         #: high-pass, 0.355 1/s): sets the zero padding that makes circular convolution linear
         self.min_decay_rate = float(min(np.min(-lam.real), _WEIGHTING_MIN_DECAY))
@@ -217,8 +236,9 @@ class ModalModel:
         """Axis acceleration spectra (12, F) for input spectra R (4, F): modal coordinates first."""
         s = 2j * np.pi * np.asarray(freq_hz, dtype=float)
         d = 1.0 / (s[None, :] - self.lam[:, None])  # (2n, F)
-        Y = d * (self.Q0 @ R + s[None, :] * (self.Q1 @ R))  # (2n, F)
-        return (s**2)[None, :] * (self.P @ Y)
+        QR = matmul_blocks(self.Q01, R)
+        Y = d * (QR[: self.lam.size] + s[None, :] * QR[self.lam.size :])  # (2n, F)
+        return (s**2)[None, :] * matmul_blocks(self.P, Y)
 
 
 _MODAL_CACHE: dict[tuple[Vehicle, str], ModalModel] = {}
@@ -274,8 +294,12 @@ def fast_axis_mean_squares(vehicle: Vehicle, inp: WheelInput, conv) -> "AxisMean
     R = sfft.rfft(inp.r_m, n=nfft, axis=1)  # (4, F)
     f = np.fft.rfftfreq(nfft, dt)
     s = 2j * np.pi * f
-    Y = (mm.Q0 @ R + s * (mm.Q1 @ R)) / (s[None, :] - mm.lam[:, None])  # modal coordinates (2n, F)
-    A = (uo.rows @ mm.Vtop) @ Y  # (D, F); the s^2 factor goes into the weighting below
+    QR = matmul_blocks(mm.Q01, R)  # (Q0 R; Q1 R)
+    m = mm.lam.size
+    Y = QR[:m]
+    Y += s * QR[m:]
+    Y /= s[None, :] - mm.lam[:, None]  # modal coordinates (2n, F)
+    A = matmul_blocks(uo.rows @ mm.Vtop, Y)  # (D, F); the s^2 factor goes into the weighting below
     grid = ("fast", nfft, dt)
     spec = np.empty((len(uo.pairs), f.size), dtype=complex)
     for k, (d, wname) in enumerate(uo.pairs):
