@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from .advisory import AdvisoryConfig, AdvisoryHold, Decision, Level, VivInput, decide, merge_restrictive
-from .estimation import SensorConfig, TrackerParams, TrackerResult, TrackState, VivTracker
+from .estimation import SensorConfig, TrackerParams, TrackerResult, TrackEstimate, TrackState, VivTracker
 
 #: Axis used for VIV (vertical).
 VERTICAL_AXIS = "z"
@@ -63,25 +63,6 @@ class SensorHealthView:
 
 
 @dataclass(frozen=True)
-class TrackView:
-    """One tracked mode as published in vivride_msgs/VivMode."""
-
-    track_id: int
-    state: int
-    state_name: str
-    frequency_hz: float
-    frequency_std_hz: float
-    amplitude_m: float
-    amplitude_std_m: float
-    bridge_mode_index: int
-    accel_rms_ms2: float
-    dominance: float
-    sensor_ids: tuple[str, ...]
-    sensor_amplitude_m: tuple[float, ...]
-    event_start_s: float | None
-
-
-@dataclass(frozen=True)
 class PipelineOutput:
     """Everything one step publishes."""
 
@@ -92,7 +73,7 @@ class PipelineOutput:
     window_s: float
     sensors_ok: int
     dominant_index: int
-    tracks: tuple[TrackView, ...]
+    tracks: tuple[TrackEstimate, ...]  # every tracked mode (maps onto vivride_msgs/VivMode)
     decision: Decision | None  # fresh decision of this step (None when stale / warming up)
     advisory: Decision | None  # advisory in force after the hold logic
     advisory_since_s: float
@@ -289,7 +270,7 @@ class Pipeline:
             window_s=result.window_s,
             sensors_ok=result.sensors_ok,
             dominant_index=result.dominant_index,
-            tracks=tuple(self._track_view(t) for t in result.tracks),
+            tracks=result.tracks,
             decision=decision,
             advisory=advisory,
             advisory_since_s=self.hold.since_s,
@@ -311,17 +292,6 @@ class Pipeline:
                             "road_class": self.config.road_class or "none",
                             "errors": self._comfort_errors, "last_error": self._last_comfort_error},
         )
-
-    @staticmethod
-    def _track_view(t: Any) -> TrackView:
-        return TrackView(
-            track_id=int(t.track_id), state=int(t.state), state_name=t.state_name,
-            frequency_hz=float(t.frequency_hz), frequency_std_hz=float(t.frequency_std_hz),
-            amplitude_m=float(t.amplitude_m), amplitude_std_m=float(t.amplitude_std_m),
-            bridge_mode_index=int(t.bridge_mode_index), accel_rms_ms2=float(t.accel_rms_ms2),
-            dominance=float(t.dominance), sensor_ids=tuple(t.sensor_ids),
-            sensor_amplitude_m=tuple(float(a) for a in t.sensor_amplitude_m),
-            event_start_s=t.event_start_s)
 
     @staticmethod
     def _health_view(h: Any) -> SensorHealthView:
