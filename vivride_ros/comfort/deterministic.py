@@ -37,7 +37,7 @@ from scipy import fft as sfft
 
 from .bridge import Bridge, BridgeMode
 from .conventions import AxisMeanSquares, Conventions, combine, weighting_on_grid
-from .excitation import check_speed_kmh
+from .excitation import check_speed_kmh, unit_phasors
 from .road import N_MAX_CYC_PER_M, road_psd_temporal, track_coherence_sq
 from .solvers import clear_grid_caches, matmul_blocks, modal_model, s2_weighting
 from .vehicles import Vehicle
@@ -62,31 +62,57 @@ def road_mean_squares(
     """Expected weighted mean squares of the road part (see module docstring), per axis.
 
     Only the distinct weighted outputs are evaluated (:class:`.solvers.WeightedOutputs`), in
-    modal coordinates: ``(H T)_d = s^2 g_d V_top diag(1/(s - lambda)) (Q0 + s Q1) T``.
+    modal coordinates: ``(H T)_d = s^2 g_d V_top diag(1/(s - lambda)) (Q0 + s Q1) T``; the
+    transfers depend only on (vehicle, conventions, speed) and are cached per speed
+    (:class:`_RoadTransfer`), the road class, model and coherence are applied per call.
     """
     v = check_speed_kmh(speed_kmh)
     exposure = bridge.crossing_time_s(speed_kmh)
-    mm = modal_model(vehicle, conv.kinematics)
-    uo = mm.unique_outputs(conv)
-    f = np.geomspace(ROAD_F_MIN_HZ, N_MAX_CYC_PER_M * v, n_freq)
+    rt = _road_transfer(vehicle, conv, v, n_freq)
+    f = rt.f
     G = road_psd_temporal(f, road_class, v, model=road_model)
     g = np.sqrt(track_coherence_sq(f, v, coherence_domain))
-    e = np.exp(-2j * np.pi * f * vehicle.wheelbase_m / v)
-    sj = 2j * np.pi * f
-    # (Q0 + s Q1) T with T = [[1, 0], [g, sqrt(1 - g^2)], [e, 0], [g e, sqrt(1 - g^2) e]]
-    Q = mm.Q0[None] + sj[:, None, None] * mm.Q1[None]  # (F, 2n, 4)
-    left = Q[:, :, 0] + Q[:, :, 2] * e[:, None]
-    right = Q[:, :, 1] + Q[:, :, 3] * e[:, None]
-    d = 1.0 / (sj[:, None] - mm.lam[None, :])  # (F, 2n)
-    Pd = uo.rows @ mm.Vtop  # (D, 2n)
-    x1 = (d * (left + g[:, None] * right)) @ Pd.T  # (F, D): independent unit process 1
-    x2 = (d * right) @ Pd.T * np.sqrt(1.0 - g**2)[:, None]  # process 2
-    power = (np.abs(x1) ** 2 + np.abs(x2) ** 2) * (np.abs(sj) ** 4 * G)[:, None]  # (F, D)
-    grid = ("road", v, n_freq)
-    pair_ms = np.array([
-        np.trapezoid(weighting_on_grid(wname, grid, f, True) ** 2 * power[:, dd], f) for dd, wname in uo.pairs
-    ])
-    return uo.collect(pair_ms, exposure)
+    # T = [[1, 0], [g, sqrt(1 - g^2)], [e, 0], [g e, sqrt(1 - g^2) e]] applied to the transfers
+    x1 = rt.left + g[:, None] * rt.right  # independent unit process 1
+    x2 = rt.right * np.sqrt(1.0 - g**2)[:, None]  # process 2
+    power = (x1.real**2 + x1.imag**2 + x2.real**2 + x2.imag**2) * (rt.s4 * G)[:, None]  # (F, D)
+    pair_ms = np.array([np.trapezoid(w2 * power[:, dd], f) for (dd, _), w2 in zip(rt.outputs.pairs, rt.w2)])
+    return rt.outputs.collect(pair_ms, exposure)
+
+
+class _RoadTransfer:
+    """Per (vehicle, conventions, speed, grid): the displacement transfers of the distinct
+    outputs (:class:`.solvers.WeightedOutputs`) from the left and right track, rear wheels
+    delayed exactly (``e = exp(-i 2 pi f tau)``), in modal coordinates:
+    ``H_d,i = g_d V_top diag(1/(s - lambda)) (Q0 + s Q1)[:, i]``; plus |s|^4 and |W|^2."""
+
+    def __init__(self, vehicle: Vehicle, conv: Conventions, v: float, n_freq: int) -> None:
+        mm = modal_model(vehicle, conv.kinematics)
+        self.outputs = uo = mm.unique_outputs(conv)
+        self.f = f = np.geomspace(ROAD_F_MIN_HZ, N_MAX_CYC_PER_M * v, n_freq)
+        sj = 2j * np.pi * f
+        e = np.exp(-2j * np.pi * f * vehicle.wheelbase_m / v)
+        d = 1.0 / (sj[:, None] - mm.lam[None, :])  # (F, 2n)
+        Pd = uo.rows @ mm.Vtop  # (D, 2n)
+        H = [(d * (mm.Q0[:, i] + sj[:, None] * mm.Q1[:, i])) @ Pd.T for i in range(4)]  # (F, D) each
+        self.left = H[0] + e[:, None] * H[2]
+        self.right = H[1] + e[:, None] * H[3]
+        self.s4 = (2 * np.pi * f) ** 4
+        grid = ("road", v, n_freq)
+        self.w2 = [weighting_on_grid(wname, grid, f, True) ** 2 for _, wname in uo.pairs]
+
+
+_ROAD_CACHE: dict[tuple, _RoadTransfer] = {}
+
+
+def _road_transfer(vehicle: Vehicle, conv: Conventions, v: float, n_freq: int) -> _RoadTransfer:
+    key = (vehicle, conv, v, n_freq)
+    rt = _ROAD_CACHE.get(key)
+    if rt is None:
+        if len(_ROAD_CACHE) >= _VIV_CACHE_MAX:
+            _ROAD_CACHE.pop(next(iter(_ROAD_CACHE)))
+        rt = _ROAD_CACHE[key] = _RoadTransfer(vehicle, conv, v, n_freq)
+    return rt
 
 
 def viv_sample_rate_hz(frequency_hz: float) -> float:
@@ -156,7 +182,7 @@ class VivEvaluator:
         q = VIV_OVERSAMPLE
         t_hi = np.arange(self.n * q) / (self.fs_hz * q)
         x_hi = self.v * t_hi[None, :] - self.offsets_m[:, None]
-        c = mode.psi(x_hi) * np.exp(2j * np.pi * frequency_hz * t_hi)[None, :]  # (2, n q)
+        c = mode.psi(x_hi) * unit_phasors(2 * np.pi * frequency_hz / (self.fs_hz * q), t_hi.size)  # (2, n q)
         C = sfft.fft(c, n=self.nfft * q, axis=1)
         half = self.nfft // 2
         X = np.concatenate([C[:, :half], C[:, -(self.nfft - half):]], axis=1) / q  # (2, F)
@@ -181,10 +207,12 @@ def viv_evaluator(vehicle: Vehicle, bridge: Bridge, speed_kmh: float, conv: Conv
 
 
 def clear_caches() -> None:
-    """Forget the per-speed caches (VIV evaluators, weightings on grids); modal models are kept."""
+    """Forget the per-speed caches (road transfers, VIV evaluators, weightings on grids); the
+    vehicles' modal models are kept."""
     from .conventions import _W_CACHE
 
     _VIV_CACHE.clear()
+    _ROAD_CACHE.clear()
     _W_CACHE.clear()
     clear_grid_caches()
 

@@ -63,6 +63,16 @@ class WheelInput:
         return WheelInput(self.t_s, self.r_m + other.r_m, rdot, self.window)
 
 
+def unit_phasors(step_rad: float, count: int, block: int = 64) -> np.ndarray:
+    """``exp(1j * step_rad * k)`` for k = 0 .. count-1 from two short exponentials: with
+    ``k = block a + b`` it is the outer product ``exp(i step block a) exp(i step b)``, one complex
+    product per element instead of a complex exponential (rounding ~2 eps, no drift)."""
+    rows = -(-count // block)
+    hi = np.exp(1j * step_rad * block * np.arange(rows))
+    lo = np.exp(1j * step_rad * np.arange(block))
+    return (hi[:, None] * lo[None, :]).ravel()[:count]
+
+
 def check_speed_kmh(speed_kmh: float) -> float:
     """Return the speed in m/s; ValueError unless 0 < speed_kmh <= 300."""
     if isinstance(speed_kmh, bool) or not isinstance(speed_kmh, (int, float, np.integer, np.floating)):
@@ -120,9 +130,9 @@ def road_input(
     x_f = v * t
     # the four wheels' profiles and slopes in two batched inverse FFTs: the same spectral shift
     # as RoadSpectrum.sample (front: offset x0, rear: x0 - wheelbase), derivative by i 2 pi n
-    nk = road.n_cyc_per_m
-    shift_f = np.exp(2j * np.pi * nk * x_f[0])
-    shift_r = shift_f * np.exp(-2j * np.pi * nk * vehicle.wheelbase_m)
+    nk = road.n_cyc_per_m  # k / period
+    shift_f = unit_phasors(2 * np.pi * x_f[0] / road.period_m, nk.size)
+    shift_r = unit_phasors(2 * np.pi * (x_f[0] - vehicle.wheelbase_m) / road.period_m, nk.size)
     spec = np.stack([road.left * shift_f, road.right * shift_f, road.left * shift_r, road.right * shift_r])
     z = sfft.irfft(spec, n_fft, axis=1)[:, :n]
     r = np.ascontiguousarray(z)

@@ -315,15 +315,29 @@ _S2W_CACHE_MAX_BYTES = 64 * 2**20
 
 def s2_weighting(name: str, grid: tuple, f: np.ndarray) -> np.ndarray:
     """``(i 2 pi f)^2 W(f)`` on a frequency grid (cached by ``grid``): acceleration from modal
-    displacement times the ISO 2631-1 weighting's exact analog response."""
-    from .iso2631 import weighting_response
+    displacement times the ISO 2631-1 weighting's exact analog response.
+
+    Evaluated section by section (the blocks of :func:`.weighting.weighting_response`, same
+    formula), each distinct section once per grid: Wc, Wd, We and Wk share their band-limiting
+    high- and low-pass, so the five weightings of the paper's axes cost 11 section evaluations
+    instead of 20.
+    """
+    from .weighting import WEIGHTING_PARAMETERS, _analog_sections
 
     key = (name, grid)
     w = _S2W_CACHE.get(key)
     if w is None:
         if sum(a.nbytes for a in _S2W_CACHE.values()) > _S2W_CACHE_MAX_BYTES:
             _S2W_CACHE.clear()
-        w = _S2W_CACHE[key] = (2j * np.pi * f) ** 2 * weighting_response(name, f)
+        s = 2j * np.pi * f
+        w = (WEIGHTING_PARAMETERS[name].k * s) * s
+        for num, den in _analog_sections(name):
+            skey = ("section", num.tobytes(), den.tobytes(), grid)
+            sec = _S2W_CACHE.get(skey)
+            if sec is None:
+                sec = _S2W_CACHE[skey] = np.polyval(num, s) / np.polyval(den, s)
+            w *= sec
+        _S2W_CACHE[key] = w
     return w
 
 
