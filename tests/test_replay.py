@@ -184,3 +184,33 @@ def test_real_ambient_bridge_recording_stays_normal(tmp_path: Path, shared_data:
     assert not any(o.is_viv for o in out.outputs)
     dead = {h.sensor_id: h.level for h in out.outputs[-1].sensor_health}
     assert dead["6S"] != "OK" and dead["6N"] != "OK"  # the dead pair is reported, not silent
+
+
+def test_unknown_schema_channel_is_reported_and_the_rest_processed(tmp_path: Path) -> None:
+    """A recording with a channel of an unknown encoding: named on stderr, the accelerometer data used."""
+    from mcap.writer import Writer
+
+    from vivride_ros.bag.mcap_io import read_messages
+
+    bag = tmp_path / "mixed.mcap"
+    src = list(read_messages(BAGS / "sensor_faults.mcap"))
+    with open(bag, "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="ros2", library="test")
+        from vivride_ros.bag.mcap_io import schema_text
+
+        sid = w.register_schema("vivride_msgs/msg/AccelerationBlock", "ros2msg",
+                                schema_text("vivride_msgs/msg/AccelerationBlock").encode())
+        cid = w.register_channel("/vivride/acceleration", "cdr", sid)
+        pid = w.register_schema("acme.Weather", "protobuf", b"\x00\x01")
+        pch = w.register_channel("/weather", "protobuf", pid)
+        for i, m in enumerate(src):
+            w.add_message(cid, m.log_time_ns, m.data, m.publish_time_ns)
+            if i % 100 == 0:
+                w.add_message(pch, m.log_time_ns, b"\x08\x01", m.log_time_ns)
+        w.finish()
+    cli = run(vivride_cmd("replay", str(bag), "--json"), timeout=120)
+    assert cli.returncode == 0, cli.stderr
+    assert "/weather" in cli.stderr and "skipped" in cli.stderr
+    levels = [json.loads(x)["level"] for x in cli.stdout.splitlines()]
+    assert "CLOSURE" in levels

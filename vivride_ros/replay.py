@@ -107,6 +107,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     pipe = rt.pipeline
     period = settings["update_period_s"]
     res = ReplayResult(input_topics=[c.topic for c in inputs])
+    res.report.skipped_channels.update({c.topic: c.why for c in channels if not c.supported})
     imu_pending: list[bytes] = []
     next_step: float | None = None
 

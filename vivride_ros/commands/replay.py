@@ -94,6 +94,11 @@ def run(args: argparse.Namespace) -> int:
     if plotter is not None:
         plotter.save(Path(args.plot), result)
         print(f"plot written to {args.plot}", file=sys.stderr)
+    for topic, why in sorted(result.report.skipped_channels.items()):
+        print(f"{prog}: warning: channel {topic} skipped: {why}", file=sys.stderr)
+    if result.decode_errors:
+        print(f"{prog}: warning: {result.decode_errors} message(s) could not be decoded and were skipped",
+              file=sys.stderr)
     if result.report.truncated or result.report.error:
         print(f"{prog}: warning: {result.report.error}", file=sys.stderr)
         return 1
