@@ -154,3 +154,71 @@ def test_expected_comfort_parts_combine_in_mean_square(bridge):
     assert e.msdv == pytest.approx(np.hypot(e.msdv_road, e.msdv_viv), rel=1e-12)
     assert e.msi_percent == pytest.approx(e.msdv / 3, rel=1e-12)
     assert e.exposure_s == pytest.approx(1650 / (60 / 3.6))
+
+
+# ------------------------------------------------------------ oracles for the fast internals
+@pytest.mark.parametrize("kin", ["paper", "seat_point"])
+def test_road_part_equals_direct_transfer_evaluation(kin):
+    """road_mean_squares (distinct outputs, modal, cached transfers) = the module docstring's
+    integral with the direct-solve transfer H (acceleration_transfer) on every axis."""
+    from vivride_ros.comfort.conventions import Conventions
+    from vivride_ros.comfort.deterministic import N_ROAD_FREQ, ROAD_F_MIN_HZ, clear_caches
+    from vivride_ros.comfort.iso2631 import axis_weighting, weighting_gain
+    from vivride_ros.comfort.road import N_MAX_CYC_PER_M, road_psd_temporal, track_coherence_sq
+
+    conv = Conventions(kinematics=kin)
+    b = _bridge(1000.0)
+    clear_caches()
+    for name, speed, cls in (("truck", 45, "B"), ("bus", 75, "A")):
+        v = get_vehicle(name)
+        vs = speed / 3.6
+        f = np.geomspace(ROAD_F_MIN_HZ, N_MAX_CYC_PER_M * vs, N_ROAD_FREQ)
+        G = road_psd_temporal(f, cls, vs)
+        g = np.sqrt(track_coherence_sq(f, vs))
+        e = np.exp(-2j * np.pi * f * v.wheelbase_m / vs)
+        T = np.zeros((f.size, 4, 2), dtype=complex)
+        T[:, 0, 0], T[:, 1, 0], T[:, 1, 1] = 1.0, g, np.sqrt(1 - g**2)
+        T[:, 2, 0], T[:, 3, 0], T[:, 3, 1] = e, g * e, np.sqrt(1 - g**2) * e
+        power = np.sum(np.abs(acceleration_transfer(v, f, kin) @ T) ** 2, axis=2) * G[:, None]
+        for _ in range(2):  # cold, then from the per-speed cache
+            got = road_mean_squares(v, b, speed, cls, conv)
+            for ax in conv.ovtv_axes:
+                ref = np.trapezoid(weighting_gain(axis_weighting(ax), f) ** 2 * power[:, OUTPUT_AXES.index(ax)], f)
+                assert got.ms_weighted[ax] == pytest.approx(ref, rel=1e-9, abs=1e-30), ax
+            for ax in conv.msi_axes:
+                ref = np.trapezoid(weighting_gain("Wf", f) ** 2 * power[:, OUTPUT_AXES.index(ax)], f)
+                assert got.msdv2[ax] == pytest.approx(ref * got.exposure_s, rel=1e-9, abs=1e-30), ax
+
+
+def test_viv_evaluator_equals_four_wheel_direct_evaluation():
+    """The two-axle, distinct-output VIV evaluation = the plain one: four wheel inputs, direct
+    transfer H per axis, the weighting's analog response (same grid, oversampling, padding)."""
+    from scipy import fft as sfft
+
+    from vivride_ros.comfort.deterministic import VIV_OVERSAMPLE, VIV_PAD_S, VivEvaluator, viv_evaluator
+    from vivride_ros.comfort.iso2631 import axis_weighting
+
+    b = _bridge(700.0)
+    fs = 16.0
+    for name, speed, mode, f0 in (("sedan", 60, sinusoidal_mode("M", 0.3, 3, 700.0), 0.3),
+                                  ("bus", 45, tabulated_mode("T", 0.5, [0, 200, 600, 700], [0, 1, -0.3, 0], 700.0), 0.5)):
+        v = get_vehicle(name)
+        ev = VivEvaluator(v, b, speed, PAPER, fs)
+        got = ev.unit_mean_squares(mode, f0)
+        vs = speed / 3.6
+        n = int(np.ceil(b.crossing_time_s(speed) * fs))
+        nfft = sfft.next_fast_len(int(n + VIV_PAD_S * fs))
+        q = VIV_OVERSAMPLE
+        t = np.arange(n * q) / (fs * q)
+        x = vs * t[None, :] - np.array([0, 0, v.wheelbase_m, v.wheelbase_m])[:, None]
+        C = sfft.fft(mode.psi(x) * np.exp(2j * np.pi * f0 * t), n=nfft * q, axis=1)
+        X = np.concatenate([C[:, : nfft // 2], C[:, -(nfft - nfft // 2):]], axis=1) / q  # (4, F)
+        f = np.fft.fftfreq(nfft, 1 / fs)
+        H = acceleration_transfer(v, f)  # (F, 12, 4), exact for negative f too
+        for ax in PAPER.ovtv_axes:
+            y = sfft.ifft(weighting_response(axis_weighting(ax), f) * np.einsum("fi,if->f", H[:, OUTPUT_AXES.index(ax)], X))[:n]
+            assert got.ms_weighted[ax] == pytest.approx(0.5 * np.mean(np.abs(y) ** 2), rel=1e-6, abs=1e-25), ax
+        for ax in PAPER.msi_axes:
+            y = sfft.ifft(weighting_response("Wf", f) * np.einsum("fi,if->f", H[:, OUTPUT_AXES.index(ax)], X))[:n]
+            assert got.msdv2[ax] == pytest.approx(0.5 * np.mean(np.abs(y) ** 2) * got.exposure_s, rel=1e-6, abs=1e-25), ax
+        assert viv_evaluator(v, b, speed, PAPER, fs) is viv_evaluator(v, b, speed, PAPER, fs)

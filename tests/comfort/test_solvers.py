@@ -126,3 +126,71 @@ def test_seat_point_kinematics_raise_road_only_ovtv():
         paper = expected_comfort(v, b, 80, "A", None, 0.3, 0.0, PAPER).ovtv
         seat = expected_comfort(v, b, 80, "A", None, 0.3, 0.0, Conventions(kinematics="seat_point")).ovtv
         assert seat > 1.2 * paper, name
+
+
+# ------------------------------------------------------------------ fast-path building blocks
+def test_s2_weighting_equals_weighting_response_times_s2():
+    from vivride_ros.comfort.solvers import clear_grid_caches, s2_weighting
+    from vivride_ros.comfort.weighting import WEIGHTINGS, weighting_response
+
+    clear_grid_caches()
+    f = np.concatenate([-np.geomspace(1e-3, 100, 300), [0.0], np.geomspace(1e-3, 100, 300)])
+    for name in WEIGHTINGS:  # shared sections between weightings must not mix
+        ref = (2j * np.pi * f) ** 2 * weighting_response(name, f)
+        np.testing.assert_allclose(s2_weighting(name, ("test", f.size), f), ref, rtol=1e-13, atol=0)
+
+
+def test_matmul_blocks_and_unit_phasors_are_exact():
+    from vivride_ros.comfort.excitation import unit_phasors
+    from vivride_ros.comfort.solvers import MATMUL_BLOCK_COLS, matmul_blocks
+
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(3, 14)) + 1j * rng.normal(size=(3, 14))
+    b = rng.normal(size=(14, 2 * MATMUL_BLOCK_COLS + 17)) + 1j * rng.normal(size=(14, 2 * MATMUL_BLOCK_COLS + 17))
+    np.testing.assert_allclose(matmul_blocks(a, b), a @ b, rtol=1e-14, atol=1e-13)
+    for step, n in ((-0.43, 32769), (0.003, 11520), (2.0, 1), (0.1, 64)):
+        np.testing.assert_allclose(unit_phasors(step, n), np.exp(1j * step * np.arange(n)), rtol=0, atol=1e-11)
+
+
+def test_weighted_outputs_dedupe_proportional_rows():
+    """Paper kinematics: 13 axis/weighting uses collapse to 10 (direction, weighting) pairs; the
+    seat_x use is h_s^2 times the pitch direction's Wd pair."""
+    v = get_vehicle("sedan")
+    uo = modal_model(v, "paper").unique_outputs(PAPER)
+    assert len(uo.pairs) == 10
+    k_x, sc_x = uo.uses[("seat_x", "ms")]
+    k_ry, sc_ry = uo.uses[("seat_ry", "ms")]
+    assert uo.pairs[k_x][0] == uo.pairs[k_ry][0] and uo.pairs[k_x][1] == "Wd" and uo.pairs[k_ry][1] == "We"
+    assert sc_x == pytest.approx(v.h_s_m**2) and sc_ry == 1.0
+    assert uo.uses[("seat_z", "ms")] == uo.uses[("floor_z", "ms")]
+    assert uo.uses[("seat_z", "msdv")] == uo.uses[("backrest_z", "msdv")]
+
+
+def test_rate_of_road_input_is_lazy_and_exact():
+    """r' is computed only on first use, equals the spectral slope of the profile (faded), and
+    adds up lazily."""
+    from vivride_ros.comfort.bridge import sinusoidal_mode
+    from vivride_ros.comfort.excitation import DEFAULT_LEAD_IN_M, _fade
+    from vivride_ros.comfort.road import generate_road
+
+    v = get_vehicle("van")
+    b = _short_bridge()
+    inp = road_input(v, b, 50, "C", DT, seed=5)
+    assert inp._rdot is None
+    vs = 50 / 3.6
+    n = inp.t_s.size
+    n_fft = int(2 ** np.ceil(np.log2(n + v.wheelbase_m / (vs * DT) + 16)))
+    road = generate_road("C", vs, n_fft, vs * DT, seed=5)
+    x_f = vs * inp.t_s
+    for i, (track, back) in enumerate([("left", 0.0), ("right", 0.0), ("left", v.wheelbase_m), ("right", v.wheelbase_m)]):
+        z = road.sample(track, x_f[0] - back)[:n]
+        dz = road.sample(track, x_f[0] - back, derivative=True)[:n]
+        w, dw = _fade(x_f - back, DEFAULT_LEAD_IN_M)
+        np.testing.assert_allclose(inp.r_m[i], w * z, rtol=0, atol=1e-12 * np.abs(z).max())
+        np.testing.assert_allclose(inp.rdot_m_s[i], vs * (w * dz + dw * z), rtol=0, atol=1e-11 * np.abs(vs * dz).max())
+    mode = sinusoidal_mode("S", 0.5, 1, b.length_m)
+    r2 = road_input(v, b, 50, "C", DT, seed=5)
+    w2 = viv_input(v, b, mode, 50, 0.5, 0.1, DT)
+    both = r2 + w2
+    assert both._rdot is None
+    np.testing.assert_array_equal(both.rdot_m_s, r2.rdot_m_s + w2.rdot_m_s)

@@ -318,7 +318,8 @@ def s2_weighting(name: str, grid: tuple, f: np.ndarray) -> np.ndarray:
     displacement times the ISO 2631-1 weighting's exact analog response.
 
     Evaluated section by section (the blocks of :func:`.weighting.weighting_response`, same
-    formula), each distinct section once per grid: Wc, Wd, We and Wk share their band-limiting
+    formula, quadratics in real arithmetic on the imaginary axis), each distinct section once
+    per grid: Wc, Wd, We and Wk share their band-limiting
     high- and low-pass, so the five weightings of the paper's axes cost 11 section evaluations
     instead of 20.
     """
@@ -329,16 +330,29 @@ def s2_weighting(name: str, grid: tuple, f: np.ndarray) -> np.ndarray:
     if w is None:
         if sum(a.nbytes for a in _S2W_CACHE.values()) > _S2W_CACHE_MAX_BYTES:
             _S2W_CACHE.clear()
-        s = 2j * np.pi * f
-        w = (WEIGHTING_PARAMETERS[name].k * s) * s
+        om = 2.0 * np.pi * np.asarray(f, dtype=float)
+        om2 = om * om
+        w = (-WEIGHTING_PARAMETERS[name].k) * om2 + 0j  # k s^2 at s = i om
         for num, den in _analog_sections(name):
             skey = ("section", num.tobytes(), den.tobytes(), grid)
             sec = _S2W_CACHE.get(skey)
             if sec is None:
-                sec = _S2W_CACHE[skey] = np.polyval(num, s) / np.polyval(den, s)
+                sec = _S2W_CACHE[skey] = _quadratic_on_jw(num, om, om2) / _quadratic_on_jw(den, om, om2)
             w *= sec
         _S2W_CACHE[key] = w
     return w
+
+
+def _quadratic_on_jw(c: np.ndarray, om: np.ndarray, om2: np.ndarray):
+    """Polynomial ``c`` (descending, degree <= 2) at ``s = i om``: ``(c0 - c2 om^2) + i c1 om``
+    in real arithmetic (a fraction of ``np.polyval``'s cost on complex arrays)."""
+    c = np.concatenate([np.zeros(3 - c.size), c])
+    if c[0] == 0.0 and c[1] == 0.0:
+        return c[2]
+    out = np.empty(om.shape, dtype=complex)
+    out.real = c[2] - c[0] * om2 if c[0] else c[2]
+    out.imag = c[1] * om if c[1] else 0.0
+    return out
 
 
 def clear_grid_caches() -> None:
