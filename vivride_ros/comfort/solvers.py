@@ -98,6 +98,8 @@ def _coupled_dofs(K: np.ndarray, C: np.ndarray, K_r: np.ndarray, C_r: np.ndarray
 #: e-folds of the slowest pole that the zero padding must cover (see ModalModel.decay_time_s)
 DECAY_E_FOLDS = 14.0
 MAX_DECAY_S = 600.0
+#: transfers on FFT grids kept per modal model (one crossing length/step each, ~4 MB)
+GRID_TRANSFERS_PER_VEHICLE = 4
 
 
 def _min_weighting_decay() -> float:
@@ -197,6 +199,7 @@ class ModalModel:
         A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
         lam, V = np.linalg.eig(A)
         self._unique: dict[tuple, WeightedOutputs] = {}
+        self._grid_transfer: dict[tuple, np.ndarray] = {}
         W = np.linalg.inv(V)[:, n:] @ Minv
         G = output_matrix(vehicle, kinematics)[:, dofs]  # (12, n)
         self.dofs = dofs
@@ -216,6 +219,25 @@ class ModalModel:
         """Time after which any (weighted) free response has decayed by e^-14, with margin for the
         t e^(-sigma t) of coinciding poles (~1e-5 in amplitude; its mean-square share of the window is far below 1e-9)."""
         return min(DECAY_E_FOLDS / self.min_decay_rate, MAX_DECAY_S)
+
+    def output_transfer(self, conv, grid: tuple, freq_hz: np.ndarray) -> np.ndarray:
+        """Displacement transfers (D, 4, F) of the distinct output directions of ``conv`` from
+        the four wheel inputs, ``H_di = g_d V_top diag(1/(s - lambda)) (Q0 + s Q1)[:, i]``,
+        on a frequency grid; cached per grid (a few, bounded), so repeated crossings of the
+        same length reuse them."""
+        key = (conv.ovtv_axes, conv.msi_axes, grid)
+        H = self._grid_transfer.get(key)
+        if H is None:
+            if len(self._grid_transfer) >= GRID_TRANSFERS_PER_VEHICLE:
+                self._grid_transfer.pop(next(iter(self._grid_transfer)))
+            Pd = self.unique_outputs(conv).rows @ self.Vtop  # (D, 2n)
+            nd = Pd.shape[0]
+            coef = np.concatenate([Pd[:, None, :] * self.Q0.T[None], Pd[:, None, :] * self.Q1.T[None]])
+            s = 2j * np.pi * np.asarray(freq_hz, dtype=float)
+            M = matmul_blocks(coef.reshape(-1, self.lam.size), 1.0 / (s[None, :] - self.lam[:, None]))
+            M = M.reshape(2 * nd, 4, s.size)
+            H = self._grid_transfer[key] = M[:nd] + s * M[nd:]
+        return H
 
     def unique_outputs(self, conv) -> "WeightedOutputs":
         """The distinct (output direction, weighting) pairs ``conv`` needs (cached per conv)."""
@@ -294,12 +316,10 @@ def fast_axis_mean_squares(vehicle: Vehicle, inp: WheelInput, conv) -> "AxisMean
     R = sfft.rfft(inp.r_m, n=nfft, axis=1)  # (4, F)
     f = np.fft.rfftfreq(nfft, dt)
     s = 2j * np.pi * f
-    QR = matmul_blocks(mm.Q01, R)  # (Q0 R; Q1 R)
-    m = mm.lam.size
-    Y = QR[:m]
-    Y += s * QR[m:]
-    Y /= s[None, :] - mm.lam[:, None]  # modal coordinates (2n, F)
-    A = matmul_blocks(uo.rows @ mm.Vtop, Y)  # (D, F); the s^2 factor goes into the weighting below
+    H = mm.output_transfer(conv, ("fast", nfft, dt), f)  # (D, 4, F) displacement transfers
+    A = H[:, 0] * R[0]
+    for i in range(1, 4):
+        A += H[:, i] * R[i]
     grid = ("fast", nfft, dt)
     spec = np.empty((len(uo.pairs), f.size), dtype=complex)
     for k, (d, wname) in enumerate(uo.pairs):
@@ -356,5 +376,8 @@ def _quadratic_on_jw(c: np.ndarray, om: np.ndarray, om2: np.ndarray):
 
 
 def clear_grid_caches() -> None:
-    """Forget the per-grid caches (weightings on FFT grids); vehicle modal models are kept."""
+    """Forget the per-grid caches (weightings and transfers on FFT grids); the vehicles' modal
+    models are kept."""
     _S2W_CACHE.clear()
+    for mm in _MODAL_CACHE.values():
+        mm._grid_transfer.clear()
