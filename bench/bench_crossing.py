@@ -8,11 +8,19 @@ Baseline: Newmark-beta, average acceleration, at the solvers' default step (5 ms
 per period of the fastest wheel hop, ~10 Hz), weighted with the exact analog ISO weighting.
 
 Caches: the per-vehicle modal model is built once, outside the timing (the Newmark path
-assembles its matrices on every call; that costs < 0.1 ms). Everything that depends on the
-crossing -- weightings on the FFT grid, the deterministic VIV evaluator and the road grid --
-is timed *cold* (caches cleared before every repetition) for the ratios; the *warm* figures
-(per-(vehicle, speed) precomputation reused, as in a table build or a Monte-Carlo run) are
-printed beside them.
+assembles its matrices on every call; that costs < 0.1 ms). The fast and deterministic paths
+cache what depends on the crossing's grid or speed (transfers and weightings on the FFT grid,
+the deterministic VIV evaluator and road transfers). They are timed twice:
+
+* *cold* (the ratios' first figure): every repetition is a crossing the process has not seen,
+  so every per-grid / per-speed cache misses -- the fast path crosses a bridge 60 m longer per
+  repetition (a new FFT grid and a longer record: more work than the Newmark case, never
+  less), the deterministic evaluation runs 3 % slower per repetition (a new speed, a new VIV
+  grid and a longer exposure). (Clearing the caches
+  instead would also make the allocator hand the freed memory back to the OS and time the page
+  faults of re-touching it, which a running process does not pay.)
+* *warm*: the same crossing again (per-(vehicle, speed) precomputation reused, as in a table
+  build, a parameter sweep or a Monte-Carlo run over seeds).
 """
 
 from __future__ import annotations
@@ -23,7 +31,7 @@ import time
 
 from vivride_ros.comfort.bridge import load_bridge, sinusoidal_mode
 from vivride_ros.comfort.conventions import PAPER, axis_mean_squares_from_timeseries, combine
-from vivride_ros.comfort.deterministic import clear_caches, expected_comfort
+from vivride_ros.comfort.deterministic import expected_comfort
 from vivride_ros.comfort.excitation import road_input, viv_input
 from vivride_ros.comfort.solvers import DEFAULT_DT_S, fast_axis_mean_squares, fft_response, newmark_response
 from vivride_ros.comfort.vehicles import load_vehicles
@@ -32,14 +40,13 @@ SPEED_KMH = 40.0
 F_HZ, A_M = 0.328, 0.1
 
 
-def _best(fn, repeat, cold=False):
+def _best(fn, repeat, fresh=False):
+    """Best time of ``repeat`` calls; ``fresh``: call ``fn(k)`` with the repetition number."""
     best = float("inf")
     out = None
-    for _ in range(repeat):
-        if cold:
-            clear_caches()
+    for k in range(repeat):
         t0 = time.perf_counter()
-        out = fn()
+        out = fn(k) if fresh else fn()
         best = min(best, time.perf_counter() - t0)
     return best, out
 
@@ -54,29 +61,26 @@ def main() -> None:
     for name, v in vehicles.items():
         inp = road_input(v, bridge, SPEED_KMH, "A", dt, seed=1) + viv_input(v, bridge, mode, SPEED_KMH, F_HZ, A_M, dt)
 
-        def path(fast):
+        def path(fast, br=bridge):
             def run():
-                i = road_input(v, bridge, SPEED_KMH, "A", dt, seed=1) + viv_input(
-                    v, bridge, mode, SPEED_KMH, F_HZ, A_M, dt)
+                i = road_input(v, br, SPEED_KMH, "A", dt, seed=1) + viv_input(v, br, mode, SPEED_KMH, F_HZ, A_M, dt)
                 if fast:  # frequency-domain response and weighting
                     return combine(fast_axis_mean_squares(v, i, PAPER), PAPER)
                 acc = newmark_response(v, i)  # time stepping, then the ISO weighting of the histories
                 return combine(axis_mean_squares_from_timeseries(acc, 1 / dt, i.window, PAPER), PAPER)
             return run
 
-        def det():
-            return expected_comfort(v, bridge, SPEED_KMH, "A", mode, F_HZ, A_M, PAPER)
+        def det(speed_kmh=SPEED_KMH):
+            return expected_comfort(v, bridge, speed_kmh, "A", mode, F_HZ, A_M, PAPER)
 
         fft_response(v, inp)  # builds the vehicle's modal model outside the timing
         t_nm_s, _ = _best(lambda: newmark_response(v, inp), 1)
         t_ff_s, _ = _best(lambda: fft_response(v, inp), 5)
         t_nm, r_nm = _best(path(False), 1)
-        t_ff, r_ff = _best(path(True), 3, cold=True)
-        path(True)()
-        t_ffw, _ = _best(path(True), 3)
-        t_det, e = _best(det, 5, cold=True)
-        det()
-        t_detw, _ = _best(det, 5)
+        t_ff, _ = _best(lambda k: path(True, dataclasses.replace(bridge, length_m=bridge.length_m + 60.0 * (k + 1)))(), 3, fresh=True)
+        t_ffw, r_ff = _best(path(True), 3)
+        t_det, _ = _best(lambda k: det(SPEED_KMH / (1 + 0.03 * (k + 1))), 5, fresh=True)
+        t_detw, e = _best(det, 5)
         for k, t in (("newmark", t_nm), ("fast", t_ff), ("fast_warm", t_ffw), ("newmark_solver", t_nm_s),
                      ("fast_solver", t_ff_s), ("det", t_det), ("det_warm", t_detw)):
             tot[k] += t
@@ -92,8 +96,8 @@ def main() -> None:
     print(f"ratio newmark / fast (solver only)                             {tot['newmark_solver'] / tot['fast_solver']:6.1f}x")
     print(f"ratio newmark / deterministic                                  {tot['newmark'] / tot['det']:6.0f}x"
           f"   (warm {tot['newmark'] / tot['det_warm']:.0f}x)   target >= 200x")
-    print(f"deterministic, one vehicle/speed/VIV case: {1e3 * tot['det'] / len(vehicles):.2f} ms mean, cold "
-          f"(target < 10 ms)")
+    print(f"deterministic, one vehicle/speed/VIV case: {1e3 * tot['det'] / len(vehicles):.2f} ms mean cold, "
+          f"{1e3 * tot['det_warm'] / len(vehicles):.2f} ms warm (target < 10 ms)")
     print(f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB (target < 500 MB)")
 
 

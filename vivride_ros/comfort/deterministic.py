@@ -26,6 +26,12 @@ is ``Im(e^{i theta} A y(t))`` where ``y`` is the (linear, from rest) weighted re
 
 Road and VIV parts add in mean square: their cross term has zero expectation (the road is
 zero-mean and independent of the deck motion); tests show it is also small in one realisation.
+
+Cost: only the distinct weighted outputs are evaluated (:class:`.solvers.WeightedOutputs`),
+in modal coordinates; the transfers of the road part and the VIV evaluator (grid, weighted
+front/rear-axle transfers) depend only on (vehicle, conventions, speed) and are cached per
+speed (bounded, :func:`clear_caches`), so a case costs ~1.3 ms once its speed has been seen and
+~3 ms otherwise (two cores shared, bench/bench_crossing.py).
 """
 
 from __future__ import annotations
@@ -192,7 +198,7 @@ class VivEvaluator:
 
 
 _VIV_CACHE: dict[tuple, VivEvaluator] = {}
-_VIV_CACHE_MAX = 32
+_VIV_CACHE_MAX = 16
 
 
 def viv_evaluator(vehicle: Vehicle, bridge: Bridge, speed_kmh: float, conv: Conventions, fs_hz: float) -> VivEvaluator:

@@ -12,6 +12,15 @@ Both return the twelve axis accelerations (``OUTPUT_AXES`` order) of the output 
 * :func:`fft_response` -- the system is linear time-invariant: ``A(f) = H(f) R(f)`` with
   ``H`` from :func:`vehicles.acceleration_transfer`, zero padding making the circular
   convolution a linear one from rest (the inputs start at zero, see :mod:`.excitation`).
+* :func:`fast_axis_mean_squares` -- the fast path end to end (weighted mean squares without
+  time histories of the unweighted axes).
+
+Performance notes (issue 4's benchmark, bench/bench_crossing.py): everything is evaluated in
+modal coordinates for the *distinct* weighted outputs only (:class:`WeightedOutputs`); what
+depends only on the vehicle and the FFT grid -- output transfers, ``s^2 W`` per weighting, each
+shared weighting section once -- is cached per grid (bounded), so repeated crossings of the
+same length reuse it; wide complex products run in single-threaded column blocks
+(:func:`matmul_blocks`).
 """
 
 from __future__ import annotations
@@ -98,8 +107,8 @@ def _coupled_dofs(K: np.ndarray, C: np.ndarray, K_r: np.ndarray, C_r: np.ndarray
 #: e-folds of the slowest pole that the zero padding must cover (see ModalModel.decay_time_s)
 DECAY_E_FOLDS = 14.0
 MAX_DECAY_S = 600.0
-#: transfers on FFT grids kept per modal model (one crossing length/step each, ~4 MB)
-GRID_TRANSFERS_PER_VEHICLE = 4
+#: transfers on FFT grids kept per modal model (one crossing length/step each, ~6 MB)
+GRID_TRANSFERS_PER_VEHICLE = 2
 
 
 def _min_weighting_decay() -> float:
