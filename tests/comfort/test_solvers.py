@@ -153,11 +153,11 @@ def test_matmul_blocks_and_unit_phasors_are_exact():
 
 
 def test_weighted_outputs_dedupe_proportional_rows():
-    """Paper kinematics: 13 axis/weighting uses collapse to 10 (direction, weighting) pairs; the
-    seat_x use is h_s^2 times the pitch direction's Wd pair."""
+    """Paper kinematics: 13 axis/weighting uses collapse to 10 (direction, weighting) pairs on 3
+    directions; the seat_x use is h_s^2 times the pitch direction's Wd pair."""
     v = get_vehicle("sedan")
     uo = modal_model(v, "paper").unique_outputs(PAPER)
-    assert len(uo.pairs) == 10
+    assert len(uo.pairs) == 10 and uo.rows.shape[0] == 3  # heave, pitch, roll (seat_y = -h_s roll)
     k_x, sc_x = uo.uses[("seat_x", "ms")]
     k_ry, sc_ry = uo.uses[("seat_ry", "ms")]
     assert uo.pairs[k_x][0] == uo.pairs[k_ry][0] and uo.pairs[k_x][1] == "Wd" and uo.pairs[k_ry][1] == "We"
@@ -194,3 +194,28 @@ def test_rate_of_road_input_is_lazy_and_exact():
     both = r2 + w2
     assert both._rdot is None
     np.testing.assert_array_equal(both.rdot_m_s, r2.rdot_m_s + w2.rdot_m_s)
+
+
+@pytest.mark.parametrize("kin", ["paper", "seat_point"])
+def test_output_transfer_equals_direct_solve(kin):
+    """The cached partial-fraction transfers of the distinct outputs = G (M s^2 + C s + K)^-1
+    (K_r + s C_r) from a direct solve (acceleration transfer / s^2)."""
+    from vivride_ros.comfort.conventions import Conventions
+
+    conv = Conventions(kinematics=kin)
+    v = get_vehicle("truck")
+    mm = modal_model(v, kin)
+    uo = mm.unique_outputs(conv)
+    f = np.linspace(0.01, 60.0, 700)
+    H = mm.output_transfer(conv, ("test", f.size), f)  # (D, 4, F)
+    direct = acceleration_transfer(v, f, kin)[:, :, :4] / (2j * np.pi * f)[:, None, None] ** 2
+    from vivride_ros.comfort.vehicles import output_matrix
+
+    G = output_matrix(v, kin)[:, mm.dofs]
+    for ax, (k, sc) in uo.uses.items():
+        if k < 0:
+            continue
+        d = uo.pairs[k][0]
+        row = OUTPUT_AXES.index(ax[0])
+        scale = G[row][np.argmax(np.abs(G[row]))]
+        np.testing.assert_allclose(scale * H[d].T, direct[:, row], rtol=1e-9, atol=1e-12 * np.abs(direct[:, row]).max())

@@ -161,15 +161,15 @@ class VivEvaluator:
         s = 2j * np.pi * f
         self.tau_s = vehicle.wheelbase_m / v
         self.outputs = uo = mm.unique_outputs(conv)
-        # H_front = sum_m Pd[:, m] (a_m + s b_m) / (s - lambda_m): one matrix product for
-        # front and rear, a/b the modal input coefficients summed over the axle's two wheels
+        # H_axle = sum_m Pd[:, m] (a_m + s b_m) / (s - lambda_m), a/b the modal input
+        # coefficients summed over the axle's two wheels: one matrix product of partial fractions
         Pd = uo.rows @ mm.Vtop  # (D, 2n)
-        coef = np.concatenate([Pd * mm.Q0[:, :2].sum(axis=1), Pd * mm.Q1[:, :2].sum(axis=1),
-                               Pd * mm.Q0[:, 2:].sum(axis=1), Pd * mm.Q1[:, 2:].sum(axis=1)])
-        M = matmul_blocks(coef, 1.0 / (s[None, :] - mm.lam[:, None]))  # (4D, F)
-        nd = Pd.shape[0]
-        Hf = M[:nd] + s * M[nd : 2 * nd]  # displacement transfer of the front axle's input
-        Hr = M[2 * nd : 3 * nd] + s * M[3 * nd :]
+        q0 = np.stack([mm.Q0[:, :2].sum(axis=1), mm.Q0[:, 2:].sum(axis=1)], axis=1)  # front, rear
+        q1 = np.stack([mm.Q1[:, :2].sum(axis=1), mm.Q1[:, 2:].sum(axis=1)], axis=1)
+        res, direct = mm.residues(Pd, q0, q1)  # (D, 2, 2n), (D, 2)
+        H = matmul_blocks(res.reshape(-1, mm.lam.size), 1.0 / (s[None, :] - mm.lam[:, None]))
+        H = H.reshape(*res.shape[:2], s.size) + direct[:, :, None]  # displacement transfers
+        Hf, Hr = H[:, 0], H[:, 1]
         grid = ("viv", self.nfft, fs_hz)
         rows = [dd for dd, _ in uo.pairs]
         W = np.stack([s2_weighting(wname, grid, f) for _, wname in uo.pairs])  # (K, F)

@@ -155,7 +155,7 @@ class WeightedOutputs:
                     uses[(ax, kind)] = (-1, 0.0)
                 continue
             unit = g / scale
-            key = np.round(unit, 12).tobytes()
+            key = (np.round(unit, 12) + 0.0).tobytes()  # + 0.0: -0.0 and 0.0 alike
             if key not in dir_keys:
                 dir_keys[key] = len(dirs)
                 dirs.append(unit)
@@ -240,13 +240,22 @@ class ModalModel:
             if len(self._grid_transfer) >= GRID_TRANSFERS_PER_VEHICLE:
                 self._grid_transfer.pop(next(iter(self._grid_transfer)))
             Pd = self.unique_outputs(conv).rows @ self.Vtop  # (D, 2n)
-            nd = Pd.shape[0]
-            coef = np.concatenate([Pd[:, None, :] * self.Q0.T[None], Pd[:, None, :] * self.Q1.T[None]])
+            res, direct = self.residues(Pd, self.Q0, self.Q1)  # (D, 4, 2n), (D, 4)
             s = 2j * np.pi * np.asarray(freq_hz, dtype=float)
-            M = matmul_blocks(coef.reshape(-1, self.lam.size), 1.0 / (s[None, :] - self.lam[:, None]))
-            M = M.reshape(2 * nd, 4, s.size)
-            H = self._grid_transfer[key] = M[:nd] + s * M[nd:]
+            H = matmul_blocks(res.reshape(-1, self.lam.size), 1.0 / (s[None, :] - self.lam[:, None]))
+            H = H.reshape(*res.shape[:2], s.size)
+            H += direct[:, :, None]
+            self._grid_transfer[key] = H
         return H
+
+    def residues(self, Pd: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Partial fractions of ``sum_m Pd[d, m] (q0[m, i] + s q1[m, i]) / (s - lambda_m)``:
+        ``sum_m r[d, i, m] / (s - lambda_m) + direct[d, i]`` with ``r = Pd (q0 + lambda q1)``
+        and ``direct = Pd q1`` (``s / (s - lambda) = 1 + lambda / (s - lambda)``)."""
+        q0 = q0.reshape(self.lam.size, -1)
+        q1 = q1.reshape(self.lam.size, -1)
+        res = Pd[:, None, :] * (q0 + self.lam[:, None] * q1).T[None]
+        return res, Pd @ q1
 
     def unique_outputs(self, conv) -> "WeightedOutputs":
         """The distinct (output direction, weighting) pairs ``conv`` needs (cached per conv)."""
