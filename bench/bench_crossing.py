@@ -13,10 +13,10 @@ cache what depends on the crossing's grid or speed (transfers and weightings on 
 the deterministic VIV evaluator and road transfers). They are timed twice:
 
 * *cold* (the ratios' first figure): every repetition is a crossing the process has not seen,
-  so every per-grid / per-speed cache misses -- the fast path crosses a bridge 60 m longer per
-  repetition (a new FFT grid and a longer record: more work than the Newmark case, never
-  less), the deterministic evaluation runs 3 % slower per repetition (a new speed, a new VIV
-  grid and a longer exposure). (Clearing the caches
+  so every per-grid / per-speed cache misses -- the fast path runs with a step 1e-9 relative
+  longer per repetition (a new FFT grid, the same number of samples and the same physics), the
+  deterministic evaluation 3 % slower per repetition (a new speed, a new VIV grid and a longer
+  exposure, so never less work). (Clearing the caches
   instead would also make the allocator hand the freed memory back to the OS and time the page
   faults of re-touching it, which a running process does not pay.)
 * *warm*: the same crossing again (per-(vehicle, speed) precomputation reused, as in a table
@@ -61,13 +61,14 @@ def main() -> None:
     for name, v in vehicles.items():
         inp = road_input(v, bridge, SPEED_KMH, "A", dt, seed=1) + viv_input(v, bridge, mode, SPEED_KMH, F_HZ, A_M, dt)
 
-        def path(fast, br=bridge):
+        def path(fast, step=dt):
             def run():
-                i = road_input(v, br, SPEED_KMH, "A", dt, seed=1) + viv_input(v, br, mode, SPEED_KMH, F_HZ, A_M, dt)
+                i = road_input(v, bridge, SPEED_KMH, "A", step, seed=1) + viv_input(
+                    v, bridge, mode, SPEED_KMH, F_HZ, A_M, step)
                 if fast:  # frequency-domain response and weighting
                     return combine(fast_axis_mean_squares(v, i, PAPER), PAPER)
                 acc = newmark_response(v, i)  # time stepping, then the ISO weighting of the histories
-                return combine(axis_mean_squares_from_timeseries(acc, 1 / dt, i.window, PAPER), PAPER)
+                return combine(axis_mean_squares_from_timeseries(acc, 1 / step, i.window, PAPER), PAPER)
             return run
 
         def det(speed_kmh=SPEED_KMH):
@@ -77,7 +78,7 @@ def main() -> None:
         t_nm_s, _ = _best(lambda: newmark_response(v, inp), 1)
         t_ff_s, _ = _best(lambda: fft_response(v, inp), 5)
         t_nm, r_nm = _best(path(False), 1)
-        t_ff, _ = _best(lambda k: path(True, dataclasses.replace(bridge, length_m=bridge.length_m + 60.0 * (k + 1)))(), 3, fresh=True)
+        t_ff, _ = _best(lambda k: path(True, dt * (1 + 1e-9 * (k + 1)))(), 3, fresh=True)
         t_ffw, r_ff = _best(path(True), 3)
         t_det, _ = _best(lambda k: det(SPEED_KMH / (1 + 0.03 * (k + 1))), 5, fresh=True)
         t_detw, e = _best(det, 5)

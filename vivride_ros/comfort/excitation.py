@@ -171,13 +171,14 @@ def viv_input(
     check_viv(frequency_hz, amplitude_m)
     t, window = time_grid(bridge, speed_kmh, dt_s, lead_in_m)
     w = 2.0 * np.pi * frequency_hz
-    s = np.sin(w * t + phase_rad)
+    turn = np.exp(1j * (w * t[0] + phase_rad)) * unit_phasors(w * dt_s, t.size)  # e^{i (w t + theta)}
+    s = turn.imag
     xs = [v * t, v * t - vehicle.wheelbase_m]  # front and rear axle; both wheels of an axle alike
     psis = [mode.psi(x) for x in xs]
     r = amplitude_m * np.stack([psis[0], psis[0], psis[1], psis[1]]) * s
 
     def rdot() -> np.ndarray:
-        c = np.cos(w * t + phase_rad)
+        c = turn.real
         out = np.empty_like(r)
         for i, (x, psi) in enumerate(zip(xs, psis)):
             out[2 * i] = amplitude_m * (mode.dpsi_dx(x) * v * s + psi * w * c)

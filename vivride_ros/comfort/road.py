@@ -170,9 +170,12 @@ def generate_road(
     ph1 = np.exp(2j * np.pi * rng.random(n.size))
     ph2 = np.exp(2j * np.pi * rng.random(n.size))
     g = np.sqrt(track_coherence_sq(n * speed_m_s, speed_m_s, coherence_domain))
-    scale = n_points / 2.0
-    left = scale * amp * ph1
-    right = scale * amp * (g * ph1 + np.sqrt(1.0 - g**2) * ph2)
+    sa = (n_points / 2.0) * amp
+    right = ph2
+    right *= sa * np.sqrt(1.0 - g**2)
+    right += ph1 * (sa * g)
+    left = ph1
+    left *= sa
     return RoadSpectrum(dx_m=dx_m, n_points=n_points, left=left, right=right)
 
 
