@@ -218,7 +218,6 @@ class ModalModel:
         self.Vtop = V[:n, :]
         self.Q0 = W @ K_r[dofs]  # (2n, 4)
         self.Q1 = W @ C_r[dofs]
-        self.Q01 = np.concatenate([self.Q0, self.Q1])
         #: slowest decay rate (1/s) of the vehicle modes and of the ISO weightings (Wf's 0.08 Hz
         #: high-pass, 0.355 1/s): sets the zero padding that makes circular convolution linear
         self.min_decay_rate = float(min(np.min(-lam.real), _WEIGHTING_MIN_DECAY))
@@ -276,9 +275,8 @@ class ModalModel:
         """Axis acceleration spectra (12, F) for input spectra R (4, F): modal coordinates first."""
         s = 2j * np.pi * np.asarray(freq_hz, dtype=float)
         d = 1.0 / (s[None, :] - self.lam[:, None])  # (2n, F)
-        QR = matmul_blocks(self.Q01, R)
-        Y = d * (QR[: self.lam.size] + s[None, :] * QR[self.lam.size :])  # (2n, F)
-        return (s**2)[None, :] * matmul_blocks(self.P, Y)
+        Y = d * (self.Q0 @ R + s[None, :] * (self.Q1 @ R))  # (2n, F)
+        return (s**2)[None, :] * (self.P @ Y)
 
 
 _MODAL_CACHE: dict[tuple[Vehicle, str], ModalModel] = {}
