@@ -75,6 +75,7 @@ def main() -> None:
             return expected_comfort(v, bridge, speed_kmh, "A", mode, F_HZ, A_M, PAPER)
 
         fft_response(v, inp)  # builds the vehicle's modal model outside the timing
+        inp.rdot_m_s  # r' (computed on first use) is an input, not part of the solver-only timing
         t_nm_s, _ = _best(lambda: newmark_response(v, inp), 1)
         t_ff_s, _ = _best(lambda: fft_response(v, inp), 5)
         t_nm, r_nm = _best(path(False), 1)
