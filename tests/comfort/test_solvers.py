@@ -170,6 +170,8 @@ def test_rate_of_road_input_is_lazy_and_exact():
     """r' is computed only on first use, equals the spectral slope of the profile (faded), and
     adds up lazily."""
     from vivride_ros.comfort.bridge import sinusoidal_mode
+    from scipy import fft as sfft
+
     from vivride_ros.comfort.excitation import DEFAULT_LEAD_IN_M, _fade
     from vivride_ros.comfort.road import generate_road
 
@@ -179,7 +181,7 @@ def test_rate_of_road_input_is_lazy_and_exact():
     assert inp._rdot is None
     vs = 50 / 3.6
     n = inp.t_s.size
-    n_fft = int(2 ** np.ceil(np.log2(n + v.wheelbase_m / (vs * DT) + 16)))
+    n_fft = sfft.next_fast_len(int(np.ceil(n + v.wheelbase_m / (vs * DT))) + 16, real=True)
     road = generate_road("C", vs, n_fft, vs * DT, seed=5)
     x_f = vs * inp.t_s
     for i, (track, back) in enumerate([("left", 0.0), ("right", 0.0), ("left", v.wheelbase_m), ("right", v.wheelbase_m)]):

@@ -124,7 +124,8 @@ def road_input(
     v = check_speed_kmh(speed_kmh)
     t, window = time_grid(bridge, speed_kmh, dt_s, lead_in_m)
     n = t.size
-    n_fft = int(2 ** np.ceil(np.log2(n + vehicle.wheelbase_m / (v * dt_s) + 16)))
+    # profile period: the record plus the wheelbase (rear wheels) and a margin, a fast FFT size
+    n_fft = sfft.next_fast_len(int(np.ceil(n + vehicle.wheelbase_m / (v * dt_s))) + 16, real=True)
     road = generate_road(road_class, v, n_fft, v * dt_s, seed=seed, model=model,
                          coherence_domain=coherence_domain)
     x_f = v * t
