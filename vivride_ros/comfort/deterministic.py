@@ -157,7 +157,10 @@ class VivEvaluator:
         # ringing of the cut rear input (see above) decays slowly; kept at the value the shipped
         # table was built with
         self.nfft = sfft.next_fast_len(int(self.n + VIV_PAD_S * fs_hz))
-        f = np.fft.fftfreq(self.nfft, 1.0 / fs_hz)
+        # the input c is complex, so both signs of f are needed; the system and the weightings
+        # are real (X(-f) = conj X(f)): evaluate on f >= 0 and mirror
+        n_pos = self.nfft // 2 + 1
+        f = np.arange(n_pos) * (fs_hz / self.nfft)
         s = 2j * np.pi * f
         self.tau_s = vehicle.wheelbase_m / v
         self.outputs = uo = mm.unique_outputs(conv)
@@ -169,12 +172,11 @@ class VivEvaluator:
         res, direct = mm.residues(Pd, q0, q1)  # (D, 2, 2n), (D, 2)
         H = matmul_blocks(res.reshape(-1, mm.lam.size), 1.0 / (s[None, :] - mm.lam[:, None]))
         H = H.reshape(*res.shape[:2], s.size) + direct[:, :, None]  # displacement transfers
-        Hf, Hr = H[:, 0], H[:, 1]
-        grid = ("viv", self.nfft, fs_hz)
+        grid = ("viv+", self.nfft, fs_hz)
         rows = [dd for dd, _ in uo.pairs]
-        W = np.stack([s2_weighting(wname, grid, f) for _, wname in uo.pairs])  # (K, F)
-        self._front = W * Hf[rows]
-        self._rear = W * Hr[rows]
+        W = np.stack([s2_weighting(wname, grid, f) for _, wname in uo.pairs])  # (K, n_pos)
+        self._front = _mirrored(W * H[rows, 0], self.nfft)
+        self._rear = _mirrored(W * H[rows, 1], self.nfft)
         self.offsets_m = np.array([0.0, vehicle.wheelbase_m])
 
     def unit_mean_squares(self, mode: BridgeMode, frequency_hz: float) -> AxisMeanSquares:
@@ -195,6 +197,18 @@ class VivEvaluator:
         Y = sfft.ifft(self._front * X[0] + self._rear * X[1], axis=1, overwrite_x=True)[:, : self.n]
         power = 0.5 * np.mean(Y.real**2 + Y.imag**2, axis=1)
         return self.outputs.collect(power, self.exposure_s)
+
+
+def _mirrored(x_pos: np.ndarray, nfft: int) -> np.ndarray:
+    """Values on the ``np.fft.fftfreq(nfft)`` grid of a conjugate-symmetric function given on
+    its ``nfft // 2 + 1`` bins ``f >= 0`` (last axis): ``X(-f) = conj X(f)``."""
+    n_pos = nfft // 2 + 1
+    out = np.empty(x_pos.shape[:-1] + (nfft,), dtype=complex)
+    out[..., :n_pos] = x_pos
+    out[..., n_pos:] = np.conj(x_pos[..., 1 : nfft - n_pos + 1][..., ::-1])
+    if nfft % 2 == 0:  # fftfreq puts -fs/2 at nfft/2
+        out[..., nfft // 2] = np.conj(x_pos[..., nfft // 2])
+    return out
 
 
 _VIV_CACHE: dict[tuple, VivEvaluator] = {}
