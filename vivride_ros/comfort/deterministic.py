@@ -42,7 +42,7 @@ import numpy as np
 from scipy import fft as sfft
 
 from .bridge import Bridge, BridgeMode
-from .conventions import AxisMeanSquares, Conventions, combine, weighting_on_grid
+from .conventions import AxisMeanSquares, Conventions, combine
 from .excitation import check_speed_kmh, unit_phasors
 from .road import N_MAX_CYC_PER_M, road_psd_temporal, track_coherence_sq
 from .solvers import clear_grid_caches, matmul_blocks, modal_model, s2_weighting
@@ -81,7 +81,7 @@ def road_mean_squares(
     # T = [[1, 0], [g, sqrt(1 - g^2)], [e, 0], [g e, sqrt(1 - g^2) e]] applied to the transfers
     x1 = rt.left + g[:, None] * rt.right  # independent unit process 1
     x2 = rt.right * np.sqrt(1.0 - g**2)[:, None]  # process 2
-    power = (x1.real**2 + x1.imag**2 + x2.real**2 + x2.imag**2) * (rt.s4 * G)[:, None]  # (F, D)
+    power = (x1.real**2 + x1.imag**2 + x2.real**2 + x2.imag**2) * G[:, None]  # (F, D), displacement
     pair_ms = np.array([np.trapezoid(w2 * power[:, dd], f) for (dd, _), w2 in zip(rt.outputs.pairs, rt.w2)])
     return rt.outputs.collect(pair_ms, exposure)
 
@@ -90,7 +90,7 @@ class _RoadTransfer:
     """Per (vehicle, conventions, speed, grid): the displacement transfers of the distinct
     outputs (:class:`.solvers.WeightedOutputs`) from the left and right track, rear wheels
     delayed exactly (``e = exp(-i 2 pi f tau)``), in modal coordinates:
-    ``H_d,i = g_d V_top diag(1/(s - lambda)) (Q0 + s Q1)[:, i]``; plus |s|^4 and |W|^2."""
+    ``H_d,i = g_d V_top diag(1/(s - lambda)) (Q0 + s Q1)[:, i]``; plus ``|s^2 W|^2``."""
 
     def __init__(self, vehicle: Vehicle, conv: Conventions, v: float, n_freq: int) -> None:
         mm = modal_model(vehicle, conv.kinematics)
@@ -103,9 +103,11 @@ class _RoadTransfer:
         H = [(d * (mm.Q0[:, i] + sj[:, None] * mm.Q1[:, i])) @ Pd.T for i in range(4)]  # (F, D) each
         self.left = H[0] + e[:, None] * H[2]
         self.right = H[1] + e[:, None] * H[3]
-        self.s4 = (2 * np.pi * f) ** 4
         grid = ("road", v, n_freq)
-        self.w2 = [weighting_on_grid(wname, grid, f, True) ** 2 for _, wname in uo.pairs]
+        self.w2 = []  # |s^2 W|^2: acceleration from displacement, weighted
+        for _, wname in uo.pairs:
+            w = s2_weighting(wname, grid, f)
+            self.w2.append(w.real**2 + w.imag**2)
 
 
 _ROAD_CACHE: dict[tuple, _RoadTransfer] = {}
