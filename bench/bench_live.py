@@ -73,11 +73,16 @@ def main() -> int:
     sent: dict[int, float] = {}  # block end time (ns) -> send wall time
     ends: list[int] = []
     lat_state: list[float] = []
+    seen: set[int] = set()
+    done = False  # after the last block only the clock-driven staleness steps publish
     lat_adv: list[tuple[str, float]] = []
 
     def on_state(msg: VivState) -> None:
         key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if key in sent:
+        # Only the first VivState for a block's data time: the one its arrival triggered (a
+        # later one with the same stamp is the clock-driven staleness step after data stopped).
+        if key in sent and key not in seen and not done:
+            seen.add(key)
             lat_state.append(time.monotonic() - sent[key])
 
     def on_adv(msg: Advisory) -> None:
@@ -123,6 +128,10 @@ def main() -> int:
             pub.publish(m)
     wall = time.monotonic() - start
     cpu = cpu_s(node.pid) - cpu0
+    end = time.monotonic() + 0.5  # let the last data-driven update arrive
+    while time.monotonic() < end:
+        rclpy.spin_once(me, timeout_sec=0.05)
+    done = True
     end = time.monotonic() + 3
     while time.monotonic() < end:
         rclpy.spin_once(me, timeout_sec=0.05)
