@@ -16,9 +16,9 @@ the deterministic VIV evaluator and road transfers). They are timed twice:
   so every per-grid / per-speed cache misses -- the fast path runs with a step 1e-9 relative
   longer per repetition (a new FFT grid, the same number of samples and the same physics), the
   deterministic evaluation 3 % slower per repetition (a new speed, a new VIV grid and a longer
-  exposure, so never less work). (Clearing the caches
-  instead would also make the allocator hand the freed memory back to the OS and time the page
-  faults of re-touching it, which a running process does not pay.)
+  exposure, so never less work). Clearing the caches instead would also make the allocator hand
+  the freed memory back to the OS and time the page faults of re-touching it (on this VM up to
+  ~25 ms per 10 MB of fresh memory), which a running process does not pay.
 * *warm*: the same crossing again (per-(vehicle, speed) precomputation reused, as in a table
   build, a parameter sweep or a Monte-Carlo run over seeds).
 """
