@@ -8,8 +8,6 @@ comfort model; ANY segments (transitions, +-10 % around a threshold) are not che
 from __future__ import annotations
 
 import json
-import math
-import subprocess
 from pathlib import Path
 
 import numpy as np

@@ -322,7 +322,3 @@ class Pipeline:
                          f"(track {dom.track_id})")
         return level, "; ".join(parts)
 
-
-def level_name(level: int) -> str:
-    """NORMAL, SPEED_LIMIT or CLOSURE."""
-    return Level(level).name

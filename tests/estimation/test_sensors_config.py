@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from vivride_ros.config import ConfigError
@@ -16,6 +15,23 @@ def test_shipped_sensors_file_describes_3_to_8_vertical_sensors_on_the_deck():
     xs = [s.x_m for s in sensors]
     assert all(0 <= x <= 1700 for x in xs) and xs == sorted(xs)
     assert len(set(s.id for s in sensors)) == len(sensors)
+
+
+def test_shipped_sensors_see_every_mode_of_the_shipped_bridge():
+    """No layout on mode nodes: every mode seen by one sensor with |psi| >= 0.5, and the
+    mid-range lock-in modes by three with |psi| >= 0.3 (the mode-shape least squares needs them)."""
+    import numpy as np
+
+    from vivride_ros.comfort.bridge import load_bridge
+
+    bridge = load_bridge()
+    xs = np.array([s.x_m for s in load_sensors()])
+    assert np.all((xs >= 0) & (xs <= bridge.length_m))
+    for mode in bridge.modes:
+        psi = np.abs(mode.psi(xs))
+        assert psi.max() >= 0.5, (mode.name, psi)
+        if 0.25 <= mode.frequency_hz <= 0.4:
+            assert (psi >= 0.3).sum() >= 3, (mode.name, psi)
 
 
 def test_minimal_form_is_accepted_with_defaults():

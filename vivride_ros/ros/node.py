@@ -295,6 +295,3 @@ def run_node(ros_args: list[str]) -> int:
         rclpy.try_shutdown()
     return 0
 
-
-def _state_path_hint(path: Path | None) -> str:  # pragma: no cover - documentation helper
-    return "none" if path is None else str(path)
