@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .advisory import AdvisoryConfig, AdvisoryHold, Decision, Level, VivInput, decide, merge_restrictive
+from .advisory import AdvisoryConfig, AdvisoryHold, Decision, VivInput, decide, merge_restrictive
 from .estimation import SensorConfig, TrackerParams, TrackerResult, TrackEstimate, TrackState, VivTracker
 
 #: Axis used for VIV (vertical).

@@ -28,7 +28,6 @@ import math
 import os
 import tempfile
 import time
-from pathlib import Path
 from typing import Any
 
 from .env import ensure_ros_environment
