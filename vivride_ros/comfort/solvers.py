@@ -347,6 +347,7 @@ def fast_axis_mean_squares(vehicle: Vehicle, inp: WheelInput, conv) -> "AxisMean
 
 _S2W_CACHE: dict[tuple, np.ndarray] = {}
 _S2W_CACHE_MAX_BYTES = 64 * 2**20
+_SECTIONS: tuple = (None, {})  # (grid, {section: values}) of the latest grid
 
 
 def s2_weighting(name: str, grid: tuple, f: np.ndarray) -> np.ndarray:
@@ -355,9 +356,9 @@ def s2_weighting(name: str, grid: tuple, f: np.ndarray) -> np.ndarray:
 
     Evaluated section by section (the blocks of :func:`.weighting.weighting_response`, same
     formula, quadratics in real arithmetic on the imaginary axis), each distinct section once
-    per grid: Wc, Wd, We and Wk share their band-limiting
-    high- and low-pass, so the five weightings of the paper's axes cost 11 section evaluations
-    instead of 20.
+    per grid (kept for the latest grid only): Wc, Wd, We and Wk share their band-limiting high-
+    and low-pass, so the five weightings of the paper's axes cost 11 section evaluations instead
+    of 20.
     """
     from .weighting import WEIGHTING_PARAMETERS, _analog_sections
 
@@ -369,11 +370,15 @@ def s2_weighting(name: str, grid: tuple, f: np.ndarray) -> np.ndarray:
         om = 2.0 * np.pi * np.asarray(f, dtype=float)
         om2 = om * om
         w = (-WEIGHTING_PARAMETERS[name].k) * om2 + 0j  # k s^2 at s = i om
+        global _SECTIONS
+        current = _SECTIONS  # sections are kept for the latest grid only (memory); one tuple
+        if current[0] != grid:  # per grid, so concurrent callers never mix two grids
+            current = _SECTIONS = (grid, {})
         for num, den in _analog_sections(name):
-            skey = ("section", num.tobytes(), den.tobytes(), grid)
-            sec = _S2W_CACHE.get(skey)
+            skey = (num.tobytes(), den.tobytes())
+            sec = current[1].get(skey)
             if sec is None:
-                sec = _S2W_CACHE[skey] = _quadratic_on_jw(num, om, om2) / _quadratic_on_jw(den, om, om2)
+                sec = current[1][skey] = _quadratic_on_jw(num, om, om2) / _quadratic_on_jw(den, om, om2)
             w *= sec
         _S2W_CACHE[key] = w
     return w
@@ -394,6 +399,8 @@ def _quadratic_on_jw(c: np.ndarray, om: np.ndarray, om2: np.ndarray):
 def clear_grid_caches() -> None:
     """Forget the per-grid caches (weightings and transfers on FFT grids); the vehicles' modal
     models are kept."""
+    global _SECTIONS
     _S2W_CACHE.clear()
+    _SECTIONS = (None, {})
     for mm in _MODAL_CACHE.values():
         mm._grid_transfer.clear()
