@@ -49,6 +49,33 @@ def test_viv_part_equals_phase_average_of_simulations(name):
         assert det.msdv2[ax] == pytest.approx(s, rel=0.01, abs=1e-9), ax
 
 
+@pytest.mark.parametrize("name", ["sedan", "bus"])
+@pytest.mark.parametrize("speed", [40, 80])
+def test_viv_part_equals_phase_averaged_fast_simulation_for_small_outputs_of_slow_modes(name, speed):
+    """The shipped bridge's slowest mode (0.082 Hz): its seat_z, floor_z and backrest_x are tiny
+    (Wk/Wd attenuate 0.08 Hz ~25x) and carried by the span entry/exit transients, so an
+    artefact at the end of the exposure shows there first. The deterministic part must equal the
+    mean over four VIV phases of the fast path's simulation of the crossing -- the rear axle is
+    still on the span when the exposure ends, and its input must not be cut there (the cut
+    overstated sedan seat_z by +47 % and bus seat_z by +160 % at 40 km/h)."""
+    from vivride_ros.comfort.solvers import fast_axis_mean_squares
+
+    v = get_vehicle(name)
+    b = load_bridge()
+    mode = b.modes[0]
+    f = mode.frequency_hz
+    assert f == pytest.approx(0.082)
+    det = viv_unit_mean_squares(v, b, speed, mode, f, PAPER)
+    sims = [fast_axis_mean_squares(v, viv_input(v, b, mode, speed, f, 1.0, DT, phase_rad=th), PAPER)
+            for th in np.arange(4) * np.pi / 2]
+    for ax in PAPER.ovtv_axes:  # roll axes: both wheels of an axle see the same deck, exactly 0
+        s = np.mean([x.ms_weighted[ax] for x in sims])
+        assert det.ms_weighted[ax] == pytest.approx(s, rel=0.03, abs=1e-20), ax
+    for ax in PAPER.msi_axes:
+        s = np.mean([x.msdv2[ax] for x in sims])
+        assert det.msdv2[ax] == pytest.approx(s, rel=0.01, abs=1e-20), ax
+
+
 def test_viv_on_uniform_deck_matches_stationary_closed_form():
     """Slowly varying psi (1 km ramps, then flat on a 20 km deck): quasi-steady sinusoid,
     E[a_w^2] = mean(psi^2) A^2 |W(f) sum_i H_i(f)|^2 / 2 with mean(psi^2) = (2000/3 + 18000)/20000."""
@@ -191,25 +218,34 @@ def test_road_part_equals_direct_transfer_evaluation(kin):
 
 
 def test_viv_evaluator_equals_four_wheel_direct_evaluation():
-    """The two-axle, distinct-output VIV evaluation = the plain one: four wheel inputs, direct
-    transfer H per axis, the weighting's analog response (same grid, oversampling, padding)."""
+    """The two-axle, distinct-output VIV evaluation (rear input as the front one delayed in the
+    frequency domain) = the plain one: four wheel inputs, each sampled over the whole time its
+    wheel is on the span (the rear ones past the end of the exposure), direct transfer H per
+    axis, the weighting's analog response (same grid and oversampling), measured over the
+    exposure. The speeds make the rear delay a whole number of the 4x oversampled steps
+    (wheelbase / v = 12 and 24 steps of 1/64 s), so sampling the rear inputs on their own and
+    delaying the front one are the same; at other delays the two differ by how the span-end
+    kinks alias (<= 0.2 % on the sedan's pitch axes)."""
     from scipy import fft as sfft
 
-    from vivride_ros.comfort.deterministic import VIV_OVERSAMPLE, VIV_PAD_S, VivEvaluator, viv_evaluator
+    from vivride_ros.comfort.deterministic import VIV_OVERSAMPLE, VivEvaluator, viv_evaluator
     from vivride_ros.comfort.iso2631 import axis_weighting
 
     b = _bridge(700.0)
     fs = 16.0
-    for name, speed, mode, f0 in (("sedan", 60, sinusoidal_mode("M", 0.3, 3, 700.0), 0.3),
-                                  ("bus", 45, tabulated_mode("T", 0.5, [0, 200, 600, 700], [0, 1, -0.3, 0], 700.0), 0.5)):
+    for name, steps, mode, f0 in (("sedan", 12, sinusoidal_mode("M", 0.3, 3, 700.0), 0.3),
+                                  ("bus", 24, tabulated_mode("T", 0.5, [0, 200, 600, 700], [0, 1, -0.3, 0], 700.0), 0.5)):
         v = get_vehicle(name)
+        speed = 3.6 * v.wheelbase_m * fs * VIV_OVERSAMPLE / steps  # 59.52 and 49.92 km/h
         ev = VivEvaluator(v, b, speed, PAPER, fs)
         got = ev.unit_mean_squares(mode, f0)
         vs = speed / 3.6
         n = int(np.ceil(b.crossing_time_s(speed) * fs))
-        nfft = sfft.next_fast_len(int(n + VIV_PAD_S * fs))
+        n_on = int(np.ceil((b.length_m + v.wheelbase_m) / vs * fs))  # until the rear axle is off
+        nfft = ev.nfft
+        assert nfft >= n_on + 14 / 0.36 * fs  # room for the decay after the rear axle leaves
         q = VIV_OVERSAMPLE
-        t = np.arange(n * q) / (fs * q)
+        t = np.arange(n_on * q) / (fs * q)
         x = vs * t[None, :] - np.array([0, 0, v.wheelbase_m, v.wheelbase_m])[:, None]
         C = sfft.fft(mode.psi(x) * np.exp(2j * np.pi * f0 * t), n=nfft * q, axis=1)
         X = np.concatenate([C[:, : nfft // 2], C[:, -(nfft - nfft // 2):]], axis=1) / q  # (4, F)

@@ -51,7 +51,6 @@ from .vehicles import Vehicle
 N_ROAD_FREQ = 600  # log grid; 600 vs 20000 points agree to 1e-4 relative
 ROAD_F_MIN_HZ = 1e-3
 VIV_OVERSAMPLE = 4
-VIV_PAD_S = 100.0  # > decay of the Wf-weighted impulse response
 
 
 def road_mean_squares(
@@ -134,16 +133,25 @@ class VivEvaluator:
 
     The FFT grid and the weighted vehicle transfer functions depend only on (vehicle, speed,
     sampling rate), so a table build evaluates many modes/frequencies with one transfer
-    computation. Both wheels of an axle see the same deck input, so two input spectra (front
-    and rear axle) serve the four wheels: ``Y_k = W_k s^2 (H_k,front C_front + H_k,rear C_rear)``
-    for each distinct weighted output k (:class:`.solvers.WeightedOutputs`).
+    computation. Both wheels of an axle see the same deck input, and the rear axle's is the
+    front axle's delayed by ``tau = wheelbase / v``::
 
-    Each axle's input is sampled over the exposure ``[0, L/v)`` only, so the rear axle's input,
-    still on the span at ``t = L/v``, is cut there; the ideal low-pass of that jump rings back
-    into the end of the window (non-causally). Delaying the front input instead,
-    ``c_r(t) = c_f(t - tau) e^{i w tau}``, would avoid it, but changes the tiny responses of the
-    slowest modes (e.g. seat_z of the sedan at 0.082 Hz by a third) and with them the shipped
-    table, so it is not done here.
+        c_r(t) = psi(v t - wheelbase) e^{i w t} = c_f(t - tau) e^{i w tau}
+        C_r(f) = C_f(f) e^{-i 2 pi f tau} e^{i w tau}
+
+    so one input spectrum serves the four wheels, ``Y_k = W_k s^2 (H_k,front + e^{i w tau}
+    H_k,rear e^{-i 2 pi f tau}) C_f`` for each distinct weighted output k
+    (:class:`.solvers.WeightedOutputs`), the delayed rear transfer cached per speed.
+
+    The exposure is the time the front axle is on the span, ``[0, L/v)``; the rear axle enters
+    ``tau`` later and leaves at ``L/v + tau``, after the window. The delayed input is the whole
+    of the rear axle's input (it runs on into the zero padding), and the response -- causal,
+    from rest -- is measured over the window only, as in a time simulation of the crossing.
+    (Sampling each axle's input over the window alone would cut the rear input at ``L/v``,
+    still on the span; the ideal low-pass of that jump rings back into the window and
+    overstated the small outputs of the slow modes, e.g. the sedan's seat_z at 0.082 Hz by
+    +47 %, the bus's by +160 %.) Padding: the rear delay plus the decay of the slowest vehicle
+    or weighting pole (:attr:`.solvers.ModalModel.decay_time_s`).
     """
 
     def __init__(
@@ -155,16 +163,15 @@ class VivEvaluator:
         self.n = int(np.ceil(self.exposure_s * fs_hz))
         self.t = np.arange(self.n) / fs_hz
         mm = modal_model(vehicle, conv.kinematics)
-        # padding: more than the vehicle/weighting decay (mm.decay_time_s, ~50 s), because the
-        # ringing of the cut rear input (see above) decays slowly; kept at the value the shipped
-        # table was built with
-        self.nfft = sfft.next_fast_len(int(self.n + VIV_PAD_S * fs_hz))
+        self.tau_s = vehicle.wheelbase_m / v
+        # zero padding: the delayed rear input runs tau past the window, then every (weighted)
+        # free response must decay before the circular convolution wraps onto the window
+        self.nfft = sfft.next_fast_len(self.n + int(np.ceil((self.tau_s + mm.decay_time_s) * fs_hz)))
         # the input c is complex, so both signs of f are needed; the system and the weightings
         # are real (X(-f) = conj X(f)): evaluate on f >= 0 and mirror
         n_pos = self.nfft // 2 + 1
         f = np.arange(n_pos) * (fs_hz / self.nfft)
         s = 2j * np.pi * f
-        self.tau_s = vehicle.wheelbase_m / v
         self.outputs = uo = mm.unique_outputs(conv)
         # H_axle = sum_m Pd[:, m] (a_m + s b_m) / (s - lambda_m), a/b the modal input
         # coefficients summed over the axle's two wheels: one matrix product of partial fractions
@@ -178,8 +185,9 @@ class VivEvaluator:
         rows = [dd for dd, _ in uo.pairs]
         W = np.stack([s2_weighting(wname, grid, f) for _, wname in uo.pairs])  # (K, n_pos)
         self._front = _mirrored(W * H[rows, 0], self.nfft)
-        self._rear = _mirrored(W * H[rows, 1], self.nfft)
-        self.offsets_m = np.array([0.0, vehicle.wheelbase_m])
+        # the rear axle's transfer times the exact delay e^{-i 2 pi f tau} (real operation, so
+        # mirrored like the others)
+        self._rear = _mirrored(W * H[rows, 1] * np.exp(-s * self.tau_s), self.nfft)
 
     def unit_mean_squares(self, mode: BridgeMode, frequency_hz: float) -> AxisMeanSquares:
         """Phase-averaged weighted mean squares per unit amplitude (A = 1 m) over the crossing."""
@@ -187,16 +195,21 @@ class VivEvaluator:
             raise ValueError(
                 f"viv_freq_hz must be in (0, {self.fs_hz / 2:g}) Hz for this evaluator, got {frequency_hz!r}"
             )
-        # sample the input 4x finer and low-pass ideally to fs/2: the kink of psi at the span's
-        # ends is broadband, and plain sampling at fs would alias it into the pitch response
+        # sample the front axle's input 4x finer and low-pass ideally to fs/2: the kink of psi at
+        # the span's ends is broadband, and plain sampling at fs would alias it into the pitch
+        # response. Off the span psi = 0, so [0, L/v) holds all of it.
         q = VIV_OVERSAMPLE
+        w = 2 * np.pi * frequency_hz
         t_hi = np.arange(self.n * q) / (self.fs_hz * q)
-        x_hi = self.v * t_hi[None, :] - self.offsets_m[:, None]
-        c = mode.psi(x_hi) * unit_phasors(2 * np.pi * frequency_hz / (self.fs_hz * q), t_hi.size)  # (2, n q)
-        C = sfft.fft(c, n=self.nfft * q, axis=1)
+        c = mode.psi(self.v * t_hi) * unit_phasors(w / (self.fs_hz * q), t_hi.size)  # (n q,)
+        C = sfft.fft(c, n=self.nfft * q)
         half = self.nfft // 2
-        X = np.concatenate([C[:, :half], C[:, -(self.nfft - half):]], axis=1) / q  # (2, F)
-        Y = sfft.ifft(self._front * X[0] + self._rear * X[1], axis=1, overwrite_x=True)[:, : self.n]
+        X = np.concatenate([C[:half], C[-(self.nfft - half):]]) / q  # (F,)
+        # rear axle: the front input delayed by tau (in self._rear) times e^{i w tau}
+        Hc = self._rear * np.exp(1j * w * self.tau_s)
+        Hc += self._front
+        Hc *= X
+        Y = sfft.ifft(Hc, axis=1, overwrite_x=True)[:, : self.n]
         power = 0.5 * np.mean(Y.real**2 + Y.imag**2, axis=1)
         return self.outputs.collect(power, self.exposure_s)
 
