@@ -45,12 +45,15 @@ from .bridge import Bridge, BridgeMode
 from .conventions import AxisMeanSquares, Conventions, combine
 from .excitation import check_speed_kmh, unit_phasors
 from .road import N_MAX_CYC_PER_M, road_psd_temporal, track_coherence_sq
-from .solvers import clear_grid_caches, matmul_blocks, modal_model, s2_weighting
+from .solvers import clear_grid_caches, matmul_blocks, modal_model, pole_matrix, s2_weighting, s2_weighting_power
 from .vehicles import Vehicle
 
 N_ROAD_FREQ = 600  # log grid; 600 vs 20000 points agree to 1e-4 relative
 ROAD_F_MIN_HZ = 1e-3
 VIV_OVERSAMPLE = 4
+#: an output direction whose axle-summed modal residues are below this fraction of one wheel's
+#: gets no deck input at all (the roll direction: both wheels of an axle see the same deck)
+VIV_ZERO_DIRECTION_RTOL = 1e-9
 
 
 def road_mean_squares(
@@ -78,35 +81,53 @@ def road_mean_squares(
     G = road_psd_temporal(f, road_class, v, model=road_model)
     g = np.sqrt(track_coherence_sq(f, v, coherence_domain))
     # T = [[1, 0], [g, sqrt(1 - g^2)], [e, 0], [g e, sqrt(1 - g^2) e]] applied to the transfers
-    x1 = rt.left + g[:, None] * rt.right  # independent unit process 1
-    x2 = rt.right * np.sqrt(1.0 - g**2)[:, None]  # process 2
-    power = (x1.real**2 + x1.imag**2 + x2.real**2 + x2.imag**2) * G[:, None]  # (F, D), displacement
-    pair_ms = np.array([np.trapezoid(w2 * power[:, dd], f) for (dd, _), w2 in zip(rt.outputs.pairs, rt.w2)])
+    x1 = rt.right * g
+    x1 += rt.left  # independent unit process 1
+    x2 = rt.right * np.sqrt(1.0 - g * g)  # process 2
+    power = x1.real**2
+    power += x1.imag**2
+    power += x2.real**2
+    power += x2.imag**2
+    power *= G  # (D, F), displacement
+    # trapezoidal rule on the (non-uniform) grid, its weights folded into |s^2 W|^2 per pair
+    pair_ms = np.einsum("kf,kf->k", rt.w2, power[rt.pair_rows])
     return rt.outputs.collect(pair_ms, exposure)
 
 
 class _RoadTransfer:
-    """Per (vehicle, conventions, speed, grid): the displacement transfers of the distinct
+    """Per (vehicle, conventions, speed, grid): the displacement transfers (D, F) of the distinct
     outputs (:class:`.solvers.WeightedOutputs`) from the left and right track, rear wheels
     delayed exactly (``e = exp(-i 2 pi f tau)``), in modal coordinates:
-    ``H_d,i = g_d V_top diag(1/(s - lambda)) (Q0 + s Q1)[:, i]``; plus ``|s^2 W|^2``."""
+    ``H_d,i = g_d V_top diag(1/(s - lambda)) (Q0 + s Q1)[:, i]`` (as partial fractions, one
+    matrix product); plus ``|s^2 W|^2`` per pair times the trapezoidal weights of the grid."""
 
     def __init__(self, vehicle: Vehicle, conv: Conventions, v: float, n_freq: int) -> None:
         mm = modal_model(vehicle, conv.kinematics)
         self.outputs = uo = mm.unique_outputs(conv)
         self.f = f = np.geomspace(ROAD_F_MIN_HZ, N_MAX_CYC_PER_M * v, n_freq)
         sj = 2j * np.pi * f
-        e = np.exp(-2j * np.pi * f * vehicle.wheelbase_m / v)
-        d = 1.0 / (sj[:, None] - mm.lam[None, :])  # (F, 2n)
         Pd = uo.rows @ mm.Vtop  # (D, 2n)
-        H = [(d * (mm.Q0[:, i] + sj[:, None] * mm.Q1[:, i])) @ Pd.T for i in range(4)]  # (F, D) each
-        self.left = H[0] + e[:, None] * H[2]
-        self.right = H[1] + e[:, None] * H[3]
-        grid = ("road", v, n_freq)
-        self.w2 = []  # |s^2 W|^2: acceleration from displacement, weighted
-        for _, wname in uo.pairs:
-            w = s2_weighting(wname, grid, f)
-            self.w2.append(w.real**2 + w.imag**2)
+        res, direct = mm.residues(Pd, mm.Q0, mm.Q1)  # (D, 4, 2n), (D, 4)
+        H = matmul_blocks(res.reshape(-1, mm.lam.size), pole_matrix(2.0 * np.pi * f, mm.lam))
+        H = H.reshape(*res.shape[:2], f.size)
+        H += direct[:, :, None]  # (D, 4, F)
+        e = np.exp(-sj * (vehicle.wheelbase_m / v))
+        self.left = H[:, 2] * e
+        self.left += H[:, 0]
+        self.right = H[:, 3] * e
+        self.right += H[:, 1]
+        self.pair_rows = np.array([dd for dd, _ in uo.pairs], dtype=int)
+        # trapezoidal weights: integral y df = sum_i y_i wt_i
+        df = np.diff(f)
+        wt = np.empty_like(f)
+        wt[0], wt[-1] = 0.5 * df[0], 0.5 * df[-1]
+        wt[1:-1] = 0.5 * (df[:-1] + df[1:])
+        self.w2 = np.empty((len(uo.pairs), f.size))  # |s^2 W|^2 wt: acceleration, weighted
+        power_of: dict[str, np.ndarray] = {}
+        for k, (_, wname) in enumerate(uo.pairs):
+            if wname not in power_of:
+                power_of[wname] = s2_weighting_power(wname, f)
+            np.multiply(power_of[wname], wt, out=self.w2[k])
 
 
 _ROAD_CACHE: dict[tuple, _RoadTransfer] = {}
@@ -179,15 +200,28 @@ class VivEvaluator:
         q0 = np.stack([mm.Q0[:, :2].sum(axis=1), mm.Q0[:, 2:].sum(axis=1)], axis=1)  # front, rear
         q1 = np.stack([mm.Q1[:, :2].sum(axis=1), mm.Q1[:, 2:].sum(axis=1)], axis=1)
         res, direct = mm.residues(Pd, q0, q1)  # (D, 2, 2n), (D, 2)
-        H = matmul_blocks(res.reshape(-1, mm.lam.size), 1.0 / (s[None, :] - mm.lam[:, None]))
-        H = H.reshape(*res.shape[:2], s.size) + direct[:, :, None]  # displacement transfers
-        grid = ("viv+", self.nfft, fs_hz)
-        rows = [dd for dd, _ in uo.pairs]
-        W = np.stack([s2_weighting(wname, grid, f) for _, wname in uo.pairs])  # (K, n_pos)
-        self._front = _mirrored(W * H[rows, 0], self.nfft)
-        # the rear axle's transfer times the exact delay e^{-i 2 pi f tau} (real operation, so
+        # directions the deck input cannot excite: both wheels of an axle see the same deck, so
+        # for a laterally symmetric vehicle the roll direction's wheel contributions cancel to
+        # round-off (~1e-14 of one wheel's); those pairs are exactly 0 and are not evaluated
+        res_w, _ = mm.residues(Pd, mm.Q0, mm.Q1)  # (D, 4, 2n): one wheel at a time
+        excited = np.abs(res).max(axis=(1, 2)) > VIV_ZERO_DIRECTION_RTOL * np.abs(res_w).max(axis=(1, 2))
+        self._live = [j for j, (dd, _) in enumerate(uo.pairs) if excited[dd]]
+        H = matmul_blocks(res.reshape(-1, mm.lam.size), pole_matrix(2.0 * np.pi * f, mm.lam))
+        H = H.reshape(*res.shape[:2], s.size)
+        H += direct[:, :, None]  # displacement transfers (D, 2, n_pos)
+        # the rear axle's transfer times the exact delay e^{-i 2 pi f tau} (a real operation, so
         # mirrored like the others)
-        self._rear = _mirrored(W * H[rows, 1] * np.exp(-s * self.tau_s), self.nfft)
+        H[:, 1] *= unit_phasors(-2.0 * np.pi * self.tau_s * fs_hz / self.nfft, n_pos)
+        grid = ("viv+", self.nfft, fs_hz)
+        k = len(self._live)
+        self._front = np.empty((k, self.nfft), dtype=complex)
+        self._rear = np.empty((k, self.nfft), dtype=complex)
+        for j, (dd, wname) in enumerate(uo.pairs[i] for i in self._live):
+            w = s2_weighting(wname, grid, f)
+            np.multiply(w, H[dd, 0], out=self._front[j, :n_pos])
+            np.multiply(w, H[dd, 1], out=self._rear[j, :n_pos])
+        _mirror(self._front)
+        _mirror(self._rear)
 
     def unit_mean_squares(self, mode: BridgeMode, frequency_hz: float) -> AxisMeanSquares:
         """Phase-averaged weighted mean squares per unit amplitude (A = 1 m) over the crossing."""
@@ -209,21 +243,21 @@ class VivEvaluator:
         Hc = self._rear * np.exp(1j * w * self.tau_s)
         Hc += self._front
         Hc *= X
-        Y = sfft.ifft(Hc, axis=1, overwrite_x=True)[:, : self.n]
-        power = 0.5 * np.mean(Y.real**2 + Y.imag**2, axis=1)
+        Y = sfft.ifft(Hc, axis=1, overwrite_x=True)[:, : self.n].view(float)  # re, im interleaved
+        power = np.zeros(len(self.outputs.pairs))
+        power[self._live] = np.einsum("kt,kt->k", Y, Y) * (0.5 / self.n)
         return self.outputs.collect(power, self.exposure_s)
 
 
-def _mirrored(x_pos: np.ndarray, nfft: int) -> np.ndarray:
-    """Values on the ``np.fft.fftfreq(nfft)`` grid of a conjugate-symmetric function given on
-    its ``nfft // 2 + 1`` bins ``f >= 0`` (last axis): ``X(-f) = conj X(f)``."""
+def _mirror(x: np.ndarray) -> None:
+    """Complete, in place, the values on the ``np.fft.fftfreq(nfft)`` grid (last axis, length
+    nfft) of a conjugate-symmetric function whose ``nfft // 2 + 1`` bins ``f >= 0`` are set:
+    ``X(-f) = conj X(f)``."""
+    nfft = x.shape[-1]
     n_pos = nfft // 2 + 1
-    out = np.empty(x_pos.shape[:-1] + (nfft,), dtype=complex)
-    out[..., :n_pos] = x_pos
-    out[..., n_pos:] = np.conj(x_pos[..., 1 : nfft - n_pos + 1][..., ::-1])
+    np.conjugate(x[..., 1 : nfft - n_pos + 1][..., ::-1], out=x[..., n_pos:])
     if nfft % 2 == 0:  # fftfreq puts -fs/2 at nfft/2
-        out[..., nfft // 2] = np.conj(x_pos[..., nfft // 2])
-    return out
+        np.conjugate(x[..., nfft // 2 : nfft // 2 + 1], out=x[..., nfft // 2 : nfft // 2 + 1])
 
 
 _VIV_CACHE: dict[tuple, VivEvaluator] = {}

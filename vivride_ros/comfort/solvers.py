@@ -90,6 +90,20 @@ def matmul_blocks(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def pole_matrix(omega: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """``1 / (i omega - lambda)`` (len(lam), len(omega)) in real arithmetic: with
+    ``i omega - lambda = a + i b``, ``1 / (a + i b) = (a - i b) / (a^2 + b^2)`` (a few times
+    faster than numpy's complex division; no overflow concern for these stable poles)."""
+    a = -lam.real[:, None]
+    b = omega[None, :] - lam.imag[:, None]
+    inv = 1.0 / (a * a + b * b)
+    out = np.empty(b.shape, dtype=complex)
+    np.multiply(a, inv, out=out.real)
+    np.multiply(b, inv, out=out.imag)
+    np.negative(out.imag, out=out.imag)
+    return out
+
+
 def _coupled_dofs(K: np.ndarray, C: np.ndarray, K_r: np.ndarray, C_r: np.ndarray) -> np.ndarray:
     """DOFs reachable from the used inputs through the coupling graph of K and C (sorted)."""
     adj = (np.abs(K) + np.abs(C)) > 0
@@ -240,9 +254,9 @@ class ModalModel:
                 self._grid_transfer.pop(next(iter(self._grid_transfer)))
             Pd = self.unique_outputs(conv).rows @ self.Vtop  # (D, 2n)
             res, direct = self.residues(Pd, self.Q0, self.Q1)  # (D, 4, 2n), (D, 4)
-            s = 2j * np.pi * np.asarray(freq_hz, dtype=float)
-            H = matmul_blocks(res.reshape(-1, self.lam.size), 1.0 / (s[None, :] - self.lam[:, None]))
-            H = H.reshape(*res.shape[:2], s.size)
+            om = 2.0 * np.pi * np.asarray(freq_hz, dtype=float)
+            H = matmul_blocks(res.reshape(-1, self.lam.size), pole_matrix(om, self.lam))
+            H = H.reshape(*res.shape[:2], om.size)
             H += direct[:, :, None]
             self._grid_transfer[key] = H
         return H
@@ -347,6 +361,8 @@ def fast_axis_mean_squares(vehicle: Vehicle, inp: WheelInput, conv) -> "AxisMean
 
 _S2W_CACHE: dict[tuple, np.ndarray] = {}
 _S2W_CACHE_MAX_BYTES = 64 * 2**20
+_S2W_CACHE_BYTES = 0
+_SECTION_KEYS: dict[str, list] = {}  # weighting name -> [(section key, num, den)]
 _SECTIONS: tuple = (None, {})  # (grid, {section: values}) of the latest grid
 
 
@@ -365,23 +381,53 @@ def s2_weighting(name: str, grid: tuple, f: np.ndarray) -> np.ndarray:
     key = (name, grid)
     w = _S2W_CACHE.get(key)
     if w is None:
-        if sum(a.nbytes for a in _S2W_CACHE.values()) > _S2W_CACHE_MAX_BYTES:
+        global _S2W_CACHE_BYTES, _SECTIONS
+        if _S2W_CACHE_BYTES > _S2W_CACHE_MAX_BYTES:  # running total: O(1) per miss
             _S2W_CACHE.clear()
+            _S2W_CACHE_BYTES = 0
         om = 2.0 * np.pi * np.asarray(f, dtype=float)
         om2 = om * om
         w = (-WEIGHTING_PARAMETERS[name].k) * om2 + 0j  # k s^2 at s = i om
-        global _SECTIONS
         current = _SECTIONS  # sections are kept for the latest grid only (memory); one tuple
         if current[0] != grid:  # per grid, so concurrent callers never mix two grids
             current = _SECTIONS = (grid, {})
-        for num, den in _analog_sections(name):
-            skey = (num.tobytes(), den.tobytes())
+        secs = _SECTION_KEYS.get(name)
+        if secs is None:
+            secs = _SECTION_KEYS[name] = [((num.tobytes(), den.tobytes()), num, den)
+                                          for num, den in _analog_sections(name)]
+        for skey, num, den in secs:
             sec = current[1].get(skey)
             if sec is None:
                 sec = current[1][skey] = _quadratic_on_jw(num, om, om2) / _quadratic_on_jw(den, om, om2)
             w *= sec
         _S2W_CACHE[key] = w
+        _S2W_CACHE_BYTES += w.nbytes
     return w
+
+
+def s2_weighting_power(name: str, f: np.ndarray) -> np.ndarray:
+    """``|(i 2 pi f)^2 W(f)|^2`` in real arithmetic (not cached): ``k^2 om^4`` times each
+    section's ``|num(i om)|^2 / |den(i om)|^2``, ``|c(i om)|^2 = (c0 - c2 om^2)^2 + (c1 om)^2``
+    -- the power the road part needs, without forming the complex response."""
+    from .weighting import WEIGHTING_PARAMETERS, _analog_sections
+
+    om2 = (2.0 * np.pi * np.asarray(f, dtype=float)) ** 2
+    k = WEIGHTING_PARAMETERS[name].k
+    out = (k * k) * om2 * om2
+    for num, den in _analog_sections(name):
+        out *= _quadratic_power_on_jw(num, om2)
+        out /= _quadratic_power_on_jw(den, om2)
+    return out
+
+
+def _quadratic_power_on_jw(c: np.ndarray, om2: np.ndarray):
+    """``|c(i om)|^2`` for a polynomial ``c`` (descending, degree <= 2), from ``om^2``."""
+    c = np.concatenate([np.zeros(3 - c.size), c])
+    re = c[2] - c[0] * om2 if c[0] else np.full_like(om2, c[2])
+    out = re * re
+    if c[1]:
+        out += (c[1] * c[1]) * om2
+    return out
 
 
 def _quadratic_on_jw(c: np.ndarray, om: np.ndarray, om2: np.ndarray):
@@ -399,8 +445,9 @@ def _quadratic_on_jw(c: np.ndarray, om: np.ndarray, om2: np.ndarray):
 def clear_grid_caches() -> None:
     """Forget the per-grid caches (weightings and transfers on FFT grids); the vehicles' modal
     models are kept."""
-    global _SECTIONS
+    global _SECTIONS, _S2W_CACHE_BYTES
     _S2W_CACHE.clear()
+    _S2W_CACHE_BYTES = 0
     _SECTIONS = (None, {})
     for mm in _MODAL_CACHE.values():
         mm._grid_transfer.clear()
