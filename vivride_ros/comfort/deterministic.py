@@ -45,7 +45,7 @@ from .bridge import Bridge, BridgeMode
 from .conventions import AxisMeanSquares, Conventions, combine
 from .excitation import check_speed_kmh, unit_phasors
 from .road import N_MAX_CYC_PER_M, road_psd_temporal, track_coherence_sq
-from .solvers import clear_grid_caches, matmul_blocks, modal_model, pole_matrix, s2_weighting, s2_weighting_power
+from .solvers import clear_grid_caches, matmul_blocks, modal_model, pole_matrix, s2_weighting, s2_weighting_powers
 from .vehicles import Vehicle
 
 N_ROAD_FREQ = 600  # log grid; 600 vs 20000 points agree to 1e-4 relative
@@ -123,10 +123,8 @@ class _RoadTransfer:
         wt[0], wt[-1] = 0.5 * df[0], 0.5 * df[-1]
         wt[1:-1] = 0.5 * (df[:-1] + df[1:])
         self.w2 = np.empty((len(uo.pairs), f.size))  # |s^2 W|^2 wt: acceleration, weighted
-        power_of: dict[str, np.ndarray] = {}
+        power_of = s2_weighting_powers(uo.pair_weightings(), f)
         for k, (_, wname) in enumerate(uo.pairs):
-            if wname not in power_of:
-                power_of[wname] = s2_weighting_power(wname, f)
             np.multiply(power_of[wname], wt, out=self.w2[k])
 
 
@@ -234,8 +232,7 @@ class VivEvaluator:
         # response. Off the span psi = 0, so [0, L/v) holds all of it.
         q = VIV_OVERSAMPLE
         w = 2 * np.pi * frequency_hz
-        t_hi = np.arange(self.n * q) / (self.fs_hz * q)
-        c = mode.psi(self.v * t_hi) * unit_phasors(w / (self.fs_hz * q), t_hi.size)  # (n q,)
+        c = self._front_input(mode, w, self.n * q, 1.0 / (self.fs_hz * q))  # (n q,)
         C = sfft.fft(c, n=self.nfft * q)
         half = self.nfft // 2
         X = np.concatenate([C[:half], C[-(self.nfft - half):]]) / q  # (F,)
@@ -247,6 +244,21 @@ class VivEvaluator:
         power = np.zeros(len(self.outputs.pairs))
         power[self._live] = np.einsum("kt,kt->k", Y, Y) * (0.5 / self.n)
         return self.outputs.collect(power, self.exposure_s)
+
+
+    def _front_input(self, mode: BridgeMode, w: float, count: int, dt: float) -> np.ndarray:
+        """``c_f = psi(v t) e^{i w t}`` at ``t = k dt``, k < count. A sinusoidal mode,
+        ``sin(kappa t) e^{i w t} = (e^{i (w + kappa) t} - e^{i (w - kappa) t}) / 2i`` on the span
+        (``v t <= L``), takes two phasor sequences instead of a sine and a phasor."""
+        if mode.half_waves is None:
+            return mode.psi(self.v * (np.arange(count) * dt)) * unit_phasors(w * dt, count)
+        kappa = mode.half_waves * np.pi * self.v / mode.length_m
+        c = unit_phasors((w + kappa) * dt, count)
+        c -= unit_phasors((w - kappa) * dt, count)
+        c *= -0.5j
+        on = min(count, int(np.floor(mode.length_m / (self.v * dt))) + 1)  # samples with v t <= L
+        c[on:] = 0.0
+        return c
 
 
 def _mirror(x: np.ndarray) -> None:

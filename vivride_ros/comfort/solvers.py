@@ -405,29 +405,53 @@ def s2_weighting(name: str, grid: tuple, f: np.ndarray) -> np.ndarray:
     return w
 
 
-def s2_weighting_power(name: str, f: np.ndarray) -> np.ndarray:
-    """``|(i 2 pi f)^2 W(f)|^2`` in real arithmetic (not cached): ``k^2 om^4`` times each
-    section's ``|num(i om)|^2 / |den(i om)|^2``, ``|c(i om)|^2 = (c0 - c2 om^2)^2 + (c1 om)^2``
-    -- the power the road part needs, without forming the complex response."""
-    from .weighting import WEIGHTING_PARAMETERS, _analog_sections
-
+def s2_weighting_powers(names, f: np.ndarray) -> dict[str, np.ndarray]:
+    """``|(i 2 pi f)^2 W(f)|^2`` per weighting name, in real arithmetic (not cached):
+    ``k^2 om^4`` times each section's ``|num(i om)|^2 / |den(i om)|^2`` with
+    ``|c(i om)|^2 = (c0 - c2 om^2)^2 + (c1 om)^2``; a section shared by several weightings
+    (Wc, Wd, We, Wk share their band limits) is evaluated once -- the power the road part
+    needs, without forming complex responses."""
     om2 = (2.0 * np.pi * np.asarray(f, dtype=float)) ** 2
-    k = WEIGHTING_PARAMETERS[name].k
-    out = (k * k) * om2 * om2
-    for num, den in _analog_sections(name):
-        out *= _quadratic_power_on_jw(num, om2)
-        out /= _quadratic_power_on_jw(den, om2)
+    om4 = om2 * om2
+    sections: dict[tuple, np.ndarray] = {}
+    out: dict[str, np.ndarray] = {}
+    for name in names:
+        if name in out:
+            continue
+        k, secs = _section_power_coefficients(name)
+        p = om4 * (k * k)
+        for sec in secs:
+            val = sections.get(sec)
+            if val is None:
+                (n0, n1, n2), (d0, d1, d2) = sec
+                num = n2 - n0 * om2 if n0 else None
+                num = num * num if num is not None else n2 * n2
+                if n1:
+                    num = num + (n1 * n1) * om2
+                den = d2 - d0 * om2
+                den *= den
+                den += (d1 * d1) * om2
+                val = sections[sec] = num / den
+            p *= val
+        out[name] = p
     return out
 
 
-def _quadratic_power_on_jw(c: np.ndarray, om2: np.ndarray):
-    """``|c(i om)|^2`` for a polynomial ``c`` (descending, degree <= 2), from ``om^2``."""
-    c = np.concatenate([np.zeros(3 - c.size), c])
-    re = c[2] - c[0] * om2 if c[0] else np.full_like(om2, c[2])
-    out = re * re
-    if c[1]:
-        out += (c[1] * c[1]) * om2
-    return out
+_SECTION_POWER: dict[str, tuple] = {}
+
+
+def _section_power_coefficients(name: str) -> tuple[float, tuple]:
+    """(gain k, ((num c0, c1, c2), (den c0, c1, c2)) per section) of a weighting, as floats."""
+    got = _SECTION_POWER.get(name)
+    if got is None:
+        from .weighting import WEIGHTING_PARAMETERS, _analog_sections
+
+        secs = []
+        for num, den in _analog_sections(name):
+            pad = [tuple(float(x) for x in np.concatenate([np.zeros(3 - c.size), c])) for c in (num, den)]
+            secs.append(tuple(pad))
+        got = _SECTION_POWER[name] = (float(WEIGHTING_PARAMETERS[name].k), tuple(secs))
+    return got
 
 
 def _quadratic_on_jw(c: np.ndarray, om: np.ndarray, om2: np.ndarray):
