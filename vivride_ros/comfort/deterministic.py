@@ -105,13 +105,12 @@ class _RoadTransfer:
         mm = modal_model(vehicle, conv.kinematics)
         self.outputs = uo = mm.unique_outputs(conv)
         self.f = f = np.geomspace(ROAD_F_MIN_HZ, N_MAX_CYC_PER_M * v, n_freq)
-        sj = 2j * np.pi * f
-        Pd = uo.rows @ mm.Vtop  # (D, 2n)
-        res, direct = mm.residues(Pd, mm.Q0, mm.Q1)  # (D, 4, 2n), (D, 4)
+        pf = _partial_fractions(mm, conv)
+        res = pf.wheel_res
         H = matmul_blocks(res.reshape(-1, mm.lam.size), pole_matrix(2.0 * np.pi * f, mm.lam))
         H = H.reshape(*res.shape[:2], f.size)
-        H += direct[:, :, None]  # (D, 4, F)
-        e = np.exp(-sj * (vehicle.wheelbase_m / v))
+        H += pf.wheel_direct[:, :, None]  # (D, 4, F)
+        e = np.exp(f * (-2j * np.pi * vehicle.wheelbase_m / v))
         self.left = H[:, 2] * e
         self.left += H[:, 0]
         self.right = H[:, 3] * e
@@ -180,7 +179,6 @@ class VivEvaluator:
         self.vehicle, self.bridge, self.conv, self.fs_hz, self.v = vehicle, bridge, conv, fs_hz, v
         self.exposure_s = bridge.crossing_time_s(speed_kmh)
         self.n = int(np.ceil(self.exposure_s * fs_hz))
-        self.t = np.arange(self.n) / fs_hz
         mm = modal_model(vehicle, conv.kinematics)
         self.tau_s = vehicle.wheelbase_m / v
         # zero padding: the delayed rear input runs tau past the window, then every (weighted)
@@ -190,22 +188,11 @@ class VivEvaluator:
         # are real (X(-f) = conj X(f)): evaluate on f >= 0 and mirror
         n_pos = self.nfft // 2 + 1
         f = np.arange(n_pos) * (fs_hz / self.nfft)
-        s = 2j * np.pi * f
         self.outputs = uo = mm.unique_outputs(conv)
-        # H_axle = sum_m Pd[:, m] (a_m + s b_m) / (s - lambda_m), a/b the modal input
-        # coefficients summed over the axle's two wheels: one matrix product of partial fractions
-        Pd = uo.rows @ mm.Vtop  # (D, 2n)
-        q0 = np.stack([mm.Q0[:, :2].sum(axis=1), mm.Q0[:, 2:].sum(axis=1)], axis=1)  # front, rear
-        q1 = np.stack([mm.Q1[:, :2].sum(axis=1), mm.Q1[:, 2:].sum(axis=1)], axis=1)
-        res, direct = mm.residues(Pd, q0, q1)  # (D, 2, 2n), (D, 2)
-        # directions the deck input cannot excite: both wheels of an axle see the same deck, so
-        # for a laterally symmetric vehicle the roll direction's wheel contributions cancel to
-        # round-off (~1e-14 of one wheel's); those pairs are exactly 0 and are not evaluated
-        res_w, _ = mm.residues(Pd, mm.Q0, mm.Q1)  # (D, 4, 2n): one wheel at a time
-        excited = np.abs(res).max(axis=(1, 2)) > VIV_ZERO_DIRECTION_RTOL * np.abs(res_w).max(axis=(1, 2))
-        self._live = [j for j, (dd, _) in enumerate(uo.pairs) if excited[dd]]
+        pf = _partial_fractions(mm, conv)
+        res, direct, self._live = pf.axle_res, pf.axle_direct, pf.live
         H = matmul_blocks(res.reshape(-1, mm.lam.size), pole_matrix(2.0 * np.pi * f, mm.lam))
-        H = H.reshape(*res.shape[:2], s.size)
+        H = H.reshape(*res.shape[:2], n_pos)
         H += direct[:, :, None]  # displacement transfers (D, 2, n_pos)
         # the rear axle's transfer times the exact delay e^{-i 2 pi f tau} (a real operation, so
         # mirrored like the others)
@@ -259,6 +246,43 @@ class VivEvaluator:
         on = min(count, int(np.floor(mode.length_m / (self.v * dt))) + 1)  # samples with v t <= L
         c[on:] = 0.0
         return c
+
+
+class _PartialFractions:
+    """Per vehicle (modal model) and conventions, independent of speed: the partial fractions
+    ``H_d,i = sum_m res[d, i, m] / (s - lambda_m) + direct[d, i]`` of the distinct output
+    directions' displacement transfers from each wheel (road part) and from each axle (VIV
+    part, both wheels of an axle summed), and the pairs the deck input can excite."""
+
+    def __init__(self, mm, conv: Conventions) -> None:
+        self.mm = mm
+        uo = mm.unique_outputs(conv)
+        Pd = uo.rows @ mm.Vtop  # (D, 2n)
+        self.wheel_res, self.wheel_direct = mm.residues(Pd, mm.Q0, mm.Q1)  # (D, 4, 2n), (D, 4)
+        # H_axle = sum_m Pd[:, m] (a_m + s b_m) / (s - lambda_m), a/b the modal input
+        # coefficients summed over the axle's two wheels
+        q0 = np.stack([mm.Q0[:, :2].sum(axis=1), mm.Q0[:, 2:].sum(axis=1)], axis=1)  # front, rear
+        q1 = np.stack([mm.Q1[:, :2].sum(axis=1), mm.Q1[:, 2:].sum(axis=1)], axis=1)
+        self.axle_res, self.axle_direct = mm.residues(Pd, q0, q1)  # (D, 2, 2n), (D, 2)
+        # directions the deck input cannot excite: both wheels of an axle see the same deck, so
+        # for a laterally symmetric vehicle the roll direction's wheel contributions cancel to
+        # round-off (~1e-14 of one wheel's); those pairs are exactly 0 and are not evaluated
+        excited = (np.abs(self.axle_res).max(axis=(1, 2))
+                   > VIV_ZERO_DIRECTION_RTOL * np.abs(self.wheel_res).max(axis=(1, 2)))
+        self.live = [j for j, (dd, _) in enumerate(uo.pairs) if excited[dd]]
+
+
+_PF_CACHE: dict[tuple, _PartialFractions] = {}
+
+
+def _partial_fractions(mm, conv: Conventions) -> _PartialFractions:
+    """Cached :class:`_PartialFractions` (per modal model and conventions; kept like the modal
+    models, a few KB each)."""
+    key = (id(mm), conv.ovtv_axes, conv.msi_axes)
+    pf = _PF_CACHE.get(key)
+    if pf is None or pf.mm is not mm:
+        pf = _PF_CACHE[key] = _PartialFractions(mm, conv)
+    return pf
 
 
 def _mirror(x: np.ndarray) -> None:
