@@ -408,32 +408,38 @@ def s2_weighting(name: str, grid: tuple, f: np.ndarray) -> np.ndarray:
 def s2_weighting_powers(names, f: np.ndarray) -> dict[str, np.ndarray]:
     """``|(i 2 pi f)^2 W(f)|^2`` per weighting name, in real arithmetic (not cached):
     ``k^2 om^4`` times each section's ``|num(i om)|^2 / |den(i om)|^2`` with
-    ``|c(i om)|^2 = (c0 - c2 om^2)^2 + (c1 om)^2``; a section shared by several weightings
-    (Wc, Wd, We, Wk share their band limits) is evaluated once -- the power the road part
-    needs, without forming complex responses."""
-    om2 = (2.0 * np.pi * np.asarray(f, dtype=float)) ** 2
-    om4 = om2 * om2
-    sections: dict[tuple, np.ndarray] = {}
-    out: dict[str, np.ndarray] = {}
+    ``|c(i om)|^2 = (c0 - c2 om^2)^2 + (c1 om)^2``; the distinct sections of all the names
+    (Wc, Wd, We, Wk share their band limits) are evaluated together as one (sections, F) array
+    -- the power the road part needs, without forming complex responses."""
+    from .weighting import WEIGHTING_PARAMETERS
+
+    index: dict[tuple, int] = {}
+    coefs: list[tuple] = []
+    rows_of: dict[str, list[int]] = {}
     for name in names:
-        if name in out:
+        if name in rows_of:
             continue
-        k, secs = _section_power_coefficients(name)
-        p = om4 * (k * k)
-        for sec in secs:
-            val = sections.get(sec)
-            if val is None:
-                (n0, n1, n2), (d0, d1, d2) = sec
-                num = n2 - n0 * om2 if n0 else None
-                num = num * num if num is not None else n2 * n2
-                if n1:
-                    num = num + (n1 * n1) * om2
-                den = d2 - d0 * om2
-                den *= den
-                den += (d1 * d1) * om2
-                val = sections[sec] = num / den
-            p *= val
-        out[name] = p
+        rows = []
+        for sec in _section_power_coefficients(name)[1]:
+            if sec not in index:
+                index[sec] = len(coefs)
+                coefs.append(sec)
+            rows.append(index[sec])
+        rows_of[name] = rows
+    om2 = (2.0 * np.pi * np.asarray(f, dtype=float)) ** 2
+    c = np.array(coefs)  # (S, 2, 3): num / den, descending coefficients
+    re = c[:, :, 2, None] - c[:, :, 0, None] * om2  # (S, 2, F)
+    p = re * re
+    p += (c[:, :, 1, None] ** 2) * om2
+    sec = p[:, 0] / p[:, 1]  # (S, F)
+    om4 = om2 * om2
+    out: dict[str, np.ndarray] = {}
+    for name, rows in rows_of.items():
+        k = WEIGHTING_PARAMETERS[name].k
+        w = om4 * (k * k)
+        for r in rows:
+            w *= sec[r]
+        out[name] = w
     return out
 
 
