@@ -8,9 +8,12 @@ Baseline: Newmark-beta, average acceleration, at the solvers' default step (5 ms
 per period of the fastest wheel hop, ~10 Hz), weighted with the exact analog ISO weighting.
 
 Caches: the per-vehicle modal model is built once, outside the timing (the Newmark path
-assembles its matrices on every call; that costs < 0.1 ms). The fast and deterministic paths
-cache what depends on the crossing's grid or speed (transfers and weightings on the FFT grid,
-the deterministic VIV evaluator and road transfers). They are timed twice:
+assembles its matrices on every call; that costs < 0.1 ms). The deterministic path also keeps
+per-vehicle, speed-independent partial fractions of its transfers (~0.05 ms to build): its first
+timed call builds them, so, like the modal model, they are not in the best of five. The fast
+and deterministic paths cache what depends on the crossing's grid or speed (transfers and
+weightings on the FFT grid, the deterministic VIV evaluator and road transfers). They are
+timed twice:
 
 * *cold* (the ratios' first figure): every repetition is a crossing the process has not seen,
   so every per-grid / per-speed cache misses -- the fast path runs with a step 1e-9 relative

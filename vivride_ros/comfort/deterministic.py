@@ -28,10 +28,12 @@ Road and VIV parts add in mean square: their cross term has zero expectation (th
 zero-mean and independent of the deck motion); tests show it is also small in one realisation.
 
 Cost: only the distinct weighted outputs are evaluated (:class:`.solvers.WeightedOutputs`),
-in modal coordinates; the transfers of the road part and the VIV evaluator (grid, weighted
-front/rear-axle transfers) depend only on (vehicle, conventions, speed) and are cached per
-speed (bounded, :func:`clear_caches`), so a case costs ~1.3 ms once its speed has been seen and
-~3 ms otherwise (two cores shared, bench/bench_crossing.py).
+in modal coordinates, as partial fractions over the vehicle's poles (per vehicle, independent
+of speed: :class:`_PartialFractions`); the VIV part skips the pairs the deck cannot excite
+(roll). The transfers of the road part and the VIV evaluator (grid, weighted front/rear-axle
+transfers) depend on (vehicle, conventions, speed) and are cached per speed (bounded,
+:func:`clear_caches`), so a case costs ~0.6 ms once its speed has been seen and ~1.6 ms
+otherwise (2 km at 40 km/h, two cores shared, bench/bench_crossing.py).
 """
 
 from __future__ import annotations
