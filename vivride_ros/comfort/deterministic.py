@@ -209,6 +209,7 @@ class VivEvaluator:
             np.multiply(w, H[dd, 1], out=self._rear[j, :n_pos])
         _mirror(self._front)
         _mirror(self._rear)
+        self._band: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def unit_mean_squares(self, mode: BridgeMode, frequency_hz: float) -> AxisMeanSquares:
         """Phase-averaged weighted mean squares per unit amplitude (A = 1 m) over the crossing."""
@@ -216,15 +217,11 @@ class VivEvaluator:
             raise ValueError(
                 f"viv_freq_hz must be in (0, {self.fs_hz / 2:g}) Hz for this evaluator, got {frequency_hz!r}"
             )
-        # sample the front axle's input 4x finer and low-pass ideally to fs/2: the kink of psi at
-        # the span's ends is broadband, and plain sampling at fs would alias it into the pitch
+        # the front axle's input sampled 4x finer and low-passed ideally to fs/2: the kink of psi
+        # at the span's ends is broadband, and plain sampling at fs would alias it into the pitch
         # response. Off the span psi = 0, so [0, L/v) holds all of it.
-        q = VIV_OVERSAMPLE
         w = 2 * np.pi * frequency_hz
-        c = self._front_input(mode, w, self.n * q, 1.0 / (self.fs_hz * q))  # (n q,)
-        C = sfft.fft(c, n=self.nfft * q)
-        half = self.nfft // 2
-        X = np.concatenate([C[:half], C[-(self.nfft - half):]]) / q  # (F,)
+        X = self._front_spectrum(mode, w)  # (F,)
         # rear axle: the front input delayed by tau (in self._rear) times e^{i w tau}
         Hc = self._rear * np.exp(1j * w * self.tau_s)
         Hc += self._front
@@ -234,20 +231,69 @@ class VivEvaluator:
         power[self._live] = np.einsum("kt,kt->k", Y, Y) * (0.5 / self.n)
         return self.outputs.collect(power, self.exposure_s)
 
+    def _front_spectrum(self, mode: BridgeMode, w: float) -> np.ndarray:
+        """Band of the DFT (the ``nfft`` bins of ``fftfreq(nfft)``, divided by q) of the front
+        input ``c_f = psi(v t) e^{i w t}`` sampled q times finer, at ``t_j = j dt``, ``dt = 1 /
+        (q fs)``, j < n q, zero-padded to ``nfft q``.
 
-    def _front_input(self, mode: BridgeMode, w: float, count: int, dt: float) -> np.ndarray:
-        """``c_f = psi(v t) e^{i w t}`` at ``t = k dt``, k < count. A sinusoidal mode,
-        ``sin(kappa t) e^{i w t} = (e^{i (w + kappa) t} - e^{i (w - kappa) t}) / 2i`` on the span
-        (``v t <= L``), takes two phasor sequences instead of a sine and a phasor."""
+        A sinusoidal mode gives the same values in closed form: ``sin(kappa t) e^{i w t} =
+        (e^{i (w + kappa) t} - e^{i (w - kappa) t}) / 2i`` on the span (the first M samples,
+        ``v t <= L``), and the DFT of a truncated geometric sequence is ``sum_{j<M} u^j =
+        (1 - u^M) / (1 - u)``, ``u = e^{i alpha dt} e^{-i 2 pi k / (nfft q)}`` (the Dirichlet
+        form ``e^{i theta (M-1)/2} sin(M theta/2) / sin(theta/2)`` where ``u`` is within 1e-3 of 1):
+        no FFT of the oversampled record per case."""
+        q = VIV_OVERSAMPLE
+        count = self.n * q
+        dt = 1.0 / (self.fs_hz * q)
         if mode.half_waves is None:
-            return mode.psi(self.v * (np.arange(count) * dt)) * unit_phasors(w * dt, count)
-        kappa = mode.half_waves * np.pi * self.v / mode.length_m
-        c = unit_phasors((w + kappa) * dt, count)
-        c -= unit_phasors((w - kappa) * dt, count)
-        c *= -0.5j
+            c = mode.psi(self.v * (np.arange(count) * dt)) * unit_phasors(w * dt, count)
+            C = sfft.fft(c, n=self.nfft * q)
+            half = self.nfft // 2
+            return np.concatenate([C[:half], C[-(self.nfft - half):]]) / q
         on = min(count, int(np.floor(mode.length_m / (self.v * dt))) + 1)  # samples with v t <= L
-        c[on:] = 0.0
-        return c
+        wk, wkm = self._band_phasors(on)
+        kappa = mode.half_waves * np.pi * self.v / mode.length_m
+        X = np.zeros(self.nfft, dtype=complex)
+        for sign, alpha in ((1.0, w + kappa), (-1.0, w - kappa)):
+            u = wk * np.exp(1j * alpha * dt)
+            den = 1.0 - u
+            g = 1.0 - wkm * np.exp(1j * alpha * dt * on)
+            with np.errstate(divide="ignore", invalid="ignore"):  # u = 1 exactly: replaced below
+                g /= den
+            near = np.abs(den) < 1e-3
+            if near.any():
+                theta = np.angle(u[near])
+                half_t = 0.5 * theta
+                sin_h = np.sin(half_t)
+                ratio = np.divide(np.sin(on * half_t), sin_h, out=np.full(theta.shape, float(on)),
+                                  where=np.abs(sin_h) > 1e-300)
+                g[near] = np.exp(1j * half_t * (on - 1)) * ratio
+            if sign > 0:
+                X += g
+            else:
+                X -= g
+        X *= -0.5j / q
+        return X
+
+    def _band_phasors(self, on: int) -> tuple[np.ndarray, np.ndarray]:
+        """``e^{-i 2 pi k / (nfft q)}`` and its ``on``-th power (exact integer phase) on the band
+        bins k of :meth:`_front_spectrum` (cached per evaluator and ``on``)."""
+        got = self._band.get(on)
+        if got is None:
+            nq = self.nfft * VIV_OVERSAMPLE
+            half = self.nfft // 2
+            # bins k = 0 .. half-1 and k = nq - m, m = nfft-half .. 1: e^{-i 2 pi k x / nq} is
+            # e^{+i 2 pi m x / nq} there
+            wk = np.empty(self.nfft, dtype=complex)
+            wkm = np.empty(self.nfft, dtype=complex)
+            for out, x in ((wk, 1), (wkm, on % nq)):
+                p = unit_phasors(-2.0 * np.pi * x / nq, max(half, self.nfft - half + 1))
+                out[:half] = p[:half]
+                np.conjugate(p[1 : self.nfft - half + 1][::-1], out=out[half:])
+            if len(self._band) > 8:
+                self._band.clear()
+            got = self._band[on] = (wk, wkm)
+        return got
 
 
 class _PartialFractions:
