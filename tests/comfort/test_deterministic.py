@@ -258,3 +258,28 @@ def test_viv_evaluator_equals_four_wheel_direct_evaluation():
             y = sfft.ifft(weighting_response("Wf", f) * np.einsum("fi,if->f", H[:, OUTPUT_AXES.index(ax)], X))[:n]
             assert got.msdv2[ax] == pytest.approx(0.5 * np.mean(np.abs(y) ** 2) * got.exposure_s, rel=1e-6, abs=1e-25), ax
         assert viv_evaluator(v, b, speed, PAPER, fs) is viv_evaluator(v, b, speed, PAPER, fs)
+
+
+def test_sinusoidal_deck_spectrum_closed_form_equals_fft_of_oversampled_record():
+    """The closed-form band spectrum of a sinusoidal mode's input (geometric sums) = the FFT of
+    the 4x oversampled record, also where e^{i (w - kappa) t} hits a bin exactly (w = kappa)."""
+    from scipy import fft as sfft
+
+    from vivride_ros.comfort.deterministic import VIV_OVERSAMPLE, VivEvaluator
+
+    b = load_bridge()
+    v = get_vehicle("sedan")
+    q = VIV_OVERSAMPLE
+    for speed in (40.0, 60.0, 80.0):
+        ev = VivEvaluator(v, b, speed, PAPER, 16.0)
+        for mode in (b.modes[0], b.modes[3], sinusoidal_mode("short", 0.3, 3, 900.0)):
+            kappa = mode.half_waves * np.pi * ev.v / mode.length_m
+            for w in (2 * np.pi * mode.frequency_hz, kappa):
+                dt = 1 / (16.0 * q)
+                t = np.arange(ev.n * q) * dt
+                C = sfft.fft(mode.psi(ev.v * t) * np.exp(1j * w * t), n=ev.nfft * q)
+                half = ev.nfft // 2
+                ref = np.concatenate([C[:half], C[-(ev.nfft - half):]]) / q
+                got = ev._front_spectrum(mode, w)
+                assert np.all(np.isfinite(got))
+                assert np.max(np.abs(got - ref)) < 1e-10 * np.max(np.abs(ref)), (speed, mode.name, w)
