@@ -199,3 +199,18 @@ def test_bad_input_is_reported_on_diagnostics_and_the_node_keeps_running(ros_con
     assert int(s1[2]["late_dropped"]) + int(s1[2]["out_of_order"]) > 0
     assert len(states) >= 10  # kept publishing through it all
     assert node.returncode == 0, err[-2000:]
+
+
+def test_sigterm_stops_the_node_even_while_sim_time_stands_still() -> None:
+    """No /clock: no timer is ever due, the executor waits; SIGTERM must still end it cleanly."""
+    node = _start("node", "--ros-args", "-p", "use_sim_time:=true")
+    time.sleep(4.0)
+    assert node.poll() is None, node.communicate()[1][-2000:]
+    t0 = time.monotonic()
+    node.send_signal(signal.SIGTERM)
+    try:
+        node.communicate(timeout=10)
+    finally:
+        if node.poll() is None:
+            node.kill()
+    assert node.returncode == 0 and time.monotonic() - t0 < 10

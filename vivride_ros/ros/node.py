@@ -270,8 +270,6 @@ def list_parameters() -> str:
 
 def run_node(ros_args: list[str]) -> int:
     """Start the node with ``ros_args`` (everything after --ros-args) and spin until shutdown."""
-    import signal
-
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     rclpy.init(args=["vivride", *ros_args])
@@ -283,7 +281,9 @@ def run_node(ros_args: list[str]) -> int:
         return 2
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    # SIGINT and SIGTERM: rclpy's own (C-level) handlers shut the context down and wake the
+    # executor even while it waits with no timer due (sim time without /clock); a Python-level
+    # handler would only run after the wait returns.
     try:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
