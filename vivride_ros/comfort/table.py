@@ -23,7 +23,6 @@ import json
 import math
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +31,7 @@ from vivride_ros.config import CONFIG_DIR
 
 from .bridge import Bridge, load_bridge
 from .conventions import PAPER, Conventions
-from .deterministic import VivEvaluator, road_mean_squares
+from .deterministic import ExpectedComfort, VivEvaluator, road_mean_squares
 from .road import check_road_class
 from .vehicles import Vehicle, load_vehicles
 
@@ -64,20 +63,6 @@ def bridge_fingerprint(bridge: Bridge) -> str:
 
 def vehicle_fingerprint(vehicle: Vehicle) -> str:
     return _fingerprint(vehicle)
-
-
-@dataclass
-class TableResult:
-    """One table answer (SI units)."""
-
-    ovtv: float
-    msdv: float
-    msi_percent: float
-    ovtv_road: float
-    ovtv_viv: float
-    msdv_road: float
-    msdv_viv: float
-    exposure_s: float
 
 
 class ComfortTable:
@@ -125,7 +110,7 @@ class ComfortTable:
     # ------------------------------------------------------------------ queries
     def query(
         self, vehicle: str, speed_kmh: float, road_class: str | None, viv_freq_hz: float, viv_amp_m: float
-    ) -> TableResult:
+    ) -> ExpectedComfort:
         """OVTV, MSDV, MSI of one crossing by interpolation in the table (see module doc)."""
         i = self._vehicle_index(vehicle)
         if not speed_kmh > 0:
@@ -154,7 +139,7 @@ class ComfortTable:
         exposure = self.length_m * 3.6 / speed_kmh
         ovtv = math.sqrt(road_o + viv_o)
         msdv = math.sqrt((road_m + viv_m) * exposure)
-        return TableResult(
+        return ExpectedComfort(
             ovtv, msdv, self.km * msdv, math.sqrt(road_o), math.sqrt(viv_o),
             math.sqrt(road_m * exposure), math.sqrt(viv_m * exposure), exposure,
         )
