@@ -62,7 +62,8 @@ class ReplayResult:
     end_s: float = math.nan
 
 
-def _finite_or_none(x: float) -> float | None:
+def finite_or_none(x: float) -> float | None:
+    """``x`` as a float, or None when it is NaN/inf (JSON has no NaN)."""
     return None if not math.isfinite(x) else float(x)
 
 
@@ -80,9 +81,9 @@ def change_of(out: PipelineOutput) -> AdvisoryChange:
     """The timeline entry of a step whose advisory changed."""
     adv = out.advisory
     assert adv is not None
-    return AdvisoryChange(out.time_s, adv.level.name, _finite_or_none(adv.min_speed_kmh),
-                          _finite_or_none(adv.max_speed_kmh), _finite_or_none(adv.frequency_hz),
-                          _finite_or_none(adv.amplitude_m) if math.isfinite(adv.frequency_hz) else None,
+    return AdvisoryChange(out.time_s, adv.level.name, finite_or_none(adv.min_speed_kmh),
+                          finite_or_none(adv.max_speed_kmh), finite_or_none(adv.frequency_hz),
+                          finite_or_none(adv.amplitude_m) if math.isfinite(adv.frequency_hz) else None,
                           adv.reason)
 
 

@@ -47,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
     from rclpy.executors import ExternalShutdownException
     from vivride_msgs.msg import Advisory, VivState
 
+    from ..replay import finite_or_none
     from ..ros.node import ADVISORY_QOS, OUTPUT_QOS, TOPIC_ADVISORY, TOPIC_DIAGNOSTICS, TOPIC_VIV_STATE
 
     rclpy.init(args=["vivride_watch", *args.ros_args])
@@ -55,17 +56,17 @@ def run(args: argparse.Namespace) -> int:
     last: list[tuple] = []
 
     def on_adv(msg: Advisory) -> None:
-        key = (msg.level, round(msg.min_speed_kmh, 3) if not math.isnan(msg.min_speed_kmh) else None,
-               round(msg.max_speed_kmh, 3) if not math.isnan(msg.max_speed_kmh) else None, msg.stale_data)
+        key = (msg.level, finite_or_none(msg.min_speed_kmh), finite_or_none(msg.max_speed_kmh),
+               msg.stale_data)
         if not args.all and last and last[-1] == key:
             return
         last[:] = [key]
         got["advisories"] += 1
         if args.json:
             print(json.dumps({"bridge": msg.bridge, "level": msg.level_name,
-                              "min_speed_kmh": None if math.isnan(msg.min_speed_kmh) else msg.min_speed_kmh,
-                              "max_speed_kmh": None if math.isnan(msg.max_speed_kmh) else msg.max_speed_kmh,
-                              "frequency_hz": None if math.isnan(msg.frequency_hz) else msg.frequency_hz,
+                              "min_speed_kmh": finite_or_none(msg.min_speed_kmh),
+                              "max_speed_kmh": finite_or_none(msg.max_speed_kmh),
+                              "frequency_hz": finite_or_none(msg.frequency_hz),
                               "amplitude_m": msg.amplitude_m, "reason": msg.reason,
                               "stale_data": msg.stale_data,
                               "t": msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9}), flush=True)
