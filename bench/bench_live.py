@@ -40,7 +40,7 @@ import rclpy  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from vivride_msgs.msg import AccelerationBlock, Advisory, VivState  # noqa: E402
 
-from vivride_ros.bag.synth import SinusoidalMode, VivComponent, synthesize  # noqa: E402
+from vivride_ros.scenarios.synth import SinusoidalMode, VivComponent, synthesize  # noqa: E402
 from vivride_ros.ros.node import ADVISORY_QOS, OUTPUT_QOS  # noqa: E402
 
 N, FS, SPAN = 8, 100.0, 1650.0

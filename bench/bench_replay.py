@@ -31,8 +31,8 @@ from vivride_ros.ros.env import ensure_ros_environment  # noqa: E402
 
 ensure_ros_environment()
 
-from vivride_ros.bag.synth import SinusoidalMode, VivComponent, synthesize  # noqa: E402
-from vivride_ros.bag.writer_synth import write_scenario  # noqa: E402
+from vivride_ros.scenarios.synth import SinusoidalMode, VivComponent, synthesize  # noqa: E402
+from vivride_ros.scenarios.writer import write_scenario  # noqa: E402
 from vivride_ros.replay import replay  # noqa: E402
 from vivride_ros.settings import load_node_yaml  # noqa: E402
 

@@ -167,8 +167,8 @@ def test_replay_json_and_out_mcap(tmp_path: Path, replays) -> None:
 
 def test_real_ambient_bridge_recording_stays_normal(tmp_path: Path, shared_data: Path) -> None:
     """Bergsøysund (real wind/wave/traffic, no VIV, a dead sensor pair) as an MCAP: NORMAL only."""
-    from vivride_ros.bag.synth import load_bergsoysund
-    from vivride_ros.bag.writer_synth import write_scenario
+    from vivride_ros.scenarios.synth import load_bergsoysund
+    from vivride_ros.scenarios.writer import write_scenario
 
     res = load_bergsoysund(shared_data / "bergsoysund_2014-11-16_ambient_10hz.npz")
     bag = tmp_path / "bergsoysund.mcap"

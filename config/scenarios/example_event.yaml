@@ -1,4 +1,4 @@
-# A user-defined scenario for `vivride synth` (read by vivride_ros.bag.scenarios.load_scenario_file).
+# A user-defined scenario for `vivride synth` (read by vivride_ros.scenarios.library.load_scenario_file).
 # Every key but name and duration_s is optional; units are in the key names. Breakpoints are
 # [t_s, value] pairs, interpolated with a smooth step between them (envelope: linear for straight
 # ramps). VIV amplitudes are displacement amplitudes at the mode's antinode (m); the mode shape is

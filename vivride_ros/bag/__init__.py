@@ -1,1 +1,1 @@
-"""MCAP reading, writing, play, record and scenario synthesis (:mod:`vivride_ros.bag.synth`)."""
+"""Storage: MCAP reading (with salvage) and rosbag2-compatible writing, QoS metadata, play and record."""

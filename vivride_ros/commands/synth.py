@@ -11,7 +11,7 @@ from .common import fail
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from ..bag.scenarios import scenario_names
+    from ..scenarios.library import scenario_names
 
     p = sub.add_parser(
         "synth", help="synthesize a deck-acceleration scenario recording (MCAP + truth JSON)",
@@ -40,7 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="node parameters the expected levels follow (default: config/node.yaml)")
     p.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
                    help="scenario parameters, e.g. end_quiet_s=420 peak_amplitude_m=0.2 "
-                        "(see the scenario functions in vivride_ros/bag/scenarios.py)")
+                        "(see the scenario functions in vivride_ros/scenarios/library.py)")
     p.set_defaults(func=run)
 
 
@@ -53,7 +53,7 @@ def level_rule_for(settings):  # noqa: ANN001, ANN201
     after each change (plus the de-escalation hold) are ANY. The paper, not our comfort model,
     is the oracle here.
     """
-    from ..bag.synth import LevelRule
+    from ..scenarios.synth import LevelRule
     from ..paper import msi1_amplitude_m
 
     def comfort_level(f: float, a: float) -> str:
@@ -69,8 +69,8 @@ def level_rule_for(settings):  # noqa: ANN001, ANN201
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..bag.scenarios import load_scenario_file, make_scenario, scenario_names
-    from ..bag.writer_synth import write_scenario
+    from ..scenarios.library import load_scenario_file, make_scenario, scenario_names
+    from ..scenarios.writer import write_scenario
     from ..settings import load_node_yaml
 
     prog = "vivride synth"

@@ -1,7 +1,7 @@
-"""Named scenarios for ``vivride synth``, each a :class:`~vivride_ros.bag.synth.SynthResult`.
+"""Named scenarios for ``vivride synth``, each a :class:`~vivride_ros.scenarios.synth.SynthResult`.
 
 All run on the default ~1700 m suspension bridge, 1650 m span
-(:func:`~vivride_ros.bag.synth.default_bridge_modes`, or pass ``modes=`` e.g.
+(:func:`~vivride_ros.scenarios.synth.default_bridge_modes`, or pass ``modes=`` e.g.
 ``load_bridge().modes``, and ``extra={"span_m": ...}`` for another span) with the four sensors of
 :func:`default_sensors` (``extra={"sensor_ids": [...], "x_m": [...]}`` for others),
 buffeting (antinode rms 0.01 m/s^2 over all modes, 1 % damping), traffic (0.01 m/s^2 rms in
@@ -12,8 +12,8 @@ AccelerationBlock scenarios (10 + 18 + 15 + 13 min) hold 5.4 MB of samples; the 
 7 min x 20 Hz x 4 sensors = 33 600 messages.
 
 Every scenario takes ``seed``, ``fs_hz``, ``modes``, ``level_rule`` (estimation window, hold time,
-comfort callable for SPEED_LIMIT/NORMAL: see :class:`~vivride_ros.bag.synth.LevelRule`) and
-``extra`` (further keyword arguments for :func:`~vivride_ros.bag.synth.synthesize`, e.g.
+comfort callable for SPEED_LIMIT/NORMAL: see :class:`~vivride_ros.scenarios.synth.LevelRule`) and
+``extra`` (further keyword arguments for :func:`~vivride_ros.scenarios.synth.synthesize`, e.g.
 ``{"noise_rms_ms2": 1e-3, "jitter_rms_s": 0.002}``).
 """
 
@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from vivride_ros.bag.synth import (
+from vivride_ros.scenarios.synth import (
     ACCELERATION_BLOCK,
     DEFAULT_SPAN_M,
     IMU,
@@ -414,7 +414,7 @@ def scenario_from_mapping(
         jitter_rms_s: 0.0
 
     A VIV frequency picks the mode shape of the nearest mode (within 0.02 Hz) of ``modes``.
-    Value ranges are those of :func:`~vivride_ros.bag.synth.synthesize`; a ValueError from it is
+    Value ranges are those of :func:`~vivride_ros.scenarios.synth.synthesize`; a ValueError from it is
     re-raised as ConfigError prefixed with ``ctx``.
     """
     d = require_mapping(data, ctx)

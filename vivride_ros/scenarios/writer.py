@@ -1,4 +1,4 @@
-"""Write a :class:`~vivride_ros.bag.synth.SynthResult` as a rosbag2-compatible MCAP + truth sidecar."""
+"""Write a :class:`~vivride_ros.scenarios.synth.SynthResult` as a rosbag2-compatible MCAP + truth sidecar."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..ros.env import ensure_ros_environment
-from .mcap_io import BagWriter
+from ..bag.mcap_io import BagWriter
 from .synth import ACCELERATION_BLOCK, SynthResult
 
 #: Topics the recordings use (the node's default input topics).

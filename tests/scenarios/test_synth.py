@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from scipy.integrate import cumulative_trapezoid
 from scipy.optimize import least_squares
 
-from vivride_ros.bag.synth import (
+from vivride_ros.scenarios.synth import (
     IMU,
     STANDARD_GRAVITY_MS2,
     BuffetingSpec,

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from vivride_ros.bag.scenarios import (
+from vivride_ros.scenarios.library import (
     default_sensors,
     make_scenario,
     scenario_names,
     scenario_parameters,
 )
-from vivride_ros.bag.synth import (
+from vivride_ros.scenarios.synth import (
     ACCELERATION_BLOCK,
     IMU,
     STANDARD_GRAVITY_MS2,

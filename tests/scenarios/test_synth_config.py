@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import yaml
 
-from vivride_ros.bag.scenarios import load_scenario_file, make_scenario, scenario_from_mapping
-from vivride_ros.bag.synth import IMU
+from vivride_ros.scenarios.library import load_scenario_file, make_scenario, scenario_from_mapping
+from vivride_ros.scenarios.synth import IMU
 from vivride_ros.config import CONFIG_DIR, ConfigError
 
 
