@@ -76,3 +76,17 @@ def test_imu_samples_and_blocks_give_the_same_estimate() -> None:
     assert ta.frequency_hz == pytest.approx(f, abs=1e-3) and tb.frequency_hz == pytest.approx(f, abs=1e-3)
     assert tb.amplitude_m == pytest.approx(ta.amplitude_m, rel=1e-3)
     assert ta.amplitude_m == pytest.approx(amp, rel=0.03)
+
+
+def test_step_schedule_steps_on_the_data_grid_and_bounds_a_jump() -> None:
+    from vivride_ros.pipeline import StepSchedule
+
+    s = StepSchedule(5.0, max_catch_up=3)
+    assert s.advance(100.0) == []          # the first data time fixes the grid 105, 110, ...
+    assert s.advance(104.9) == []
+    assert s.advance(111.0) == [105.0, 110.0]
+    assert s.advance(1000.0) == [115.0, 120.0, 125.0]  # bounded; then realigned on the data
+    assert s.next_s == 1005.0
+    unbounded = StepSchedule(5.0)
+    unbounded.advance(0.0)
+    assert len(unbounded.advance(100.0)) == 20

@@ -102,6 +102,37 @@ _ACTIVE = (TrackState.ONSET, TrackState.LOCKED, TrackState.DECAYING)
 _HEALTH_NAMES = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 
 
+class StepSchedule:
+    """When the pipeline steps: at every ``period_s`` of data time, driven by the data.
+
+    The first data time ``t0`` fixes the grid ``t0 + k * period_s``; :meth:`advance` returns the
+    grid times that the data time ``t_s`` has reached since the last call. The live node and
+    ``vivride replay`` both step through this one schedule, so they step at the same data times.
+    ``max_catch_up`` bounds the steps one call may return (None: unbounded); when a jump exceeds
+    it, the grid is realigned on the data (``t_s + period_s``).
+    """
+
+    def __init__(self, period_s: float, max_catch_up: int | None = None) -> None:
+        if not (math.isfinite(period_s) and period_s > 0):
+            raise ValueError(f"period_s: must be > 0, got {period_s!r}")
+        self.period_s = float(period_s)
+        self.max_catch_up = max_catch_up
+        self.next_s: float | None = None
+
+    def advance(self, t_s: float) -> list[float]:
+        """Step times due now that the data has reached ``t_s`` (oldest first)."""
+        if self.next_s is None:
+            self.next_s = t_s + self.period_s
+            return []
+        due: list[float] = []
+        while t_s >= self.next_s and (self.max_catch_up is None or len(due) < self.max_catch_up):
+            due.append(self.next_s)
+            self.next_s += self.period_s
+        if t_s >= self.next_s:  # a jump far ahead (clock reset): realign on the data
+            self.next_s = t_s + self.period_s
+        return due
+
+
 class Pipeline:
     """Samples -> VIV tracker -> comfort model -> advisory policy -> one output per step."""
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from .bag.cdr_fast import CdrError, decode_acceleration_block, decode_imu_batch
 from .bag.mcap_io import BagMessage, ChannelInfo, ReadReport, list_channels, read_messages
-from .pipeline import PipelineOutput
+from .pipeline import PipelineOutput, StepSchedule
 from .runtime import Runtime, build_pipeline
 from .settings import Settings
 
@@ -110,7 +110,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     res = ReplayResult(input_topics=[c.topic for c in inputs])
     res.report.skipped_channels.update({c.topic: c.why for c in channels if not c.supported})
     imu_pending: list[bytes] = []
-    next_step: float | None = None
+    schedule = StepSchedule(period)
 
     def feed_imu() -> None:
         if not imu_pending:
@@ -140,12 +140,10 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     wanted = [c.topic for c in inputs]
     for msg in _messages(bag, wanted, res.report):
         t = msg.log_time_ns * 1e-9
-        if next_step is None:
-            next_step = t + period
+        if schedule.next_s is None:
             res.start_s = t
-        while t >= next_step:
-            step(next_step)
-            next_step += period
+        for t_step in schedule.advance(t):
+            step(t_step)
         res.messages += 1
         res.end_s = t
         if on_message is not None:
@@ -160,8 +158,8 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
                            b.axis_names, b.sequence)
         else:
             imu_pending.append(msg.data)
-    if next_step is not None:
-        step(next_step)  # the last partial period
+    if schedule.next_s is not None:
+        step(schedule.next_s)  # the last partial period
     return res
 
 

@@ -49,6 +49,7 @@ from vivride_msgs.msg import AccelerationBlock, Advisory, ComfortEstimate, VivSt
 
 from ..advisory import AdvisoryHold, Decision  # noqa: E402
 from ..config import ConfigError  # noqa: E402
+from ..pipeline import StepSchedule  # noqa: E402
 from ..runtime import build_pipeline  # noqa: E402
 from ..settings import ESTIMATOR_PREFIX, PARAMETERS, Settings, all_defaults, settings_from_values  # noqa: E402
 from . import convert  # noqa: E402
@@ -120,7 +121,7 @@ class VivrideNode(Node):
         self.create_subscription(Imu, self.settings["imu_topic"], self._on_imu, SENSOR_QOS)
         self._ingest_errors = 0
         self._last_output = None
-        self._next_step_s: float | None = None
+        self._schedule = StepSchedule(self.settings["update_period_s"], max_catch_up=100)
         self._last_step_wall = time.monotonic()
         self._advisory_stamp_s: float | None = None
         self._timer = self.create_timer(self.settings["update_period_s"], self._on_timer)
@@ -193,18 +194,8 @@ class VivrideNode(Node):
         So live and offline runs step at the same data times and give the same answers, and the
         advisory follows the block that crosses an update boundary within milliseconds.
         """
-        if self._next_step_s is None:
-            self._next_step_s = t_s + self.settings["update_period_s"]
-            return
-        if t_s < self._next_step_s:
-            return
-        steps = 0
-        while t_s >= self._next_step_s and steps < 100:
-            self._step(self._next_step_s)
-            self._next_step_s += self.settings["update_period_s"]
-            steps += 1
-        if t_s >= self._next_step_s:  # a jump far ahead (clock reset): realign on the data
-            self._next_step_s = t_s + self.settings["update_period_s"]
+        for t_step in self._schedule.advance(t_s):
+            self._step(t_step)
 
     def _on_timer(self) -> None:
         """No data-driven step for two periods: step on the node's clock to report staleness."""
