@@ -1,58 +1,125 @@
-"""Antinode displacement amplitude from several sensors by least squares on a mode shape.
+"""Antinode displacement amplitude from several sensors, checked against the bridge model.
 
 For a standing-wave mode ``w(x, t) = Re{q e^{i omega t}} psi(x)`` the complex harmonic
-amplitude measured at sensor ``s`` is ``c_s = q psi(x_s) + noise``. The least-squares modal
-coordinate is ``q = sum psi_s c_s / sum psi_s^2`` (complex; phases referenced to absolute time),
-with ``std(q) = sigma / sqrt(sum psi_s^2)`` for equal per-sensor noise ``sigma``, and the antinode
-amplitude is ``|q| max|psi|``.
+amplitude measured at sensor ``s`` is ``c_s = q psi(x_s) + noise``. The vector ``c`` over the
+sensors is the measured *operational deflection shape* (ODS) at that frequency. The weighted
+least-squares modal coordinate is ``q = sum w_s psi_s c_s / sum w_s psi_s^2`` (``w_s = 1 /
+sigma_s^2``; complex, phases referenced to one absolute time), ``std(q) = 1 / sqrt(sum w_s
+psi_s^2)``, and the antinode amplitude is ``|q| max|psi|``. That is right when the shape is right.
+:func:`modal_fit` therefore also checks the shape against the data and bounds the amplitude:
+
+* **Floor.** Shapes are normalised to ``max |psi| = 1``, so the antinode amplitude is never less
+  than the largest amplitude measured at any sensor, ``max_s |c_s|``. The amplitude returned is
+  never below it, and its 1-sigma never below that sensor's noise (so ``A + k sigma >= floor +
+  k sigma_floor`` for every ``k >= 0``).
+* **MAC.** The modal assurance criterion of the ODS against a configured shape
+  (Allemang & Brown 1982), ``MAC = |psi^T c|^2 / ((psi^T psi)(c^H c))``, 1 for a perfect fit, for
+  the frequency-matched mode and for every configured mode near the frequency (the best match
+  is reported).
+* **Noise.** For ``c = q psi + n`` with independent complex noise of per-component variance
+  ``sigma_s^2``, ``1 - MAC = |P_perp c|^2 / |c|^2`` and ``E|P_perp n|^2 = 2 sum sigma_s^2 (1 -
+  psi_s^2 / |psi|^2)``: a MAC from noisy amplitudes is biased low by at most
+  ``D = 2 sum sigma_s^2 / sum |c_s|^2`` (the inverse of the aggregate SNR). The shape is only
+  *checked* when ``D <= NOISE_DEFICIT_MAX`` (aggregate SNR >= 20 dB) and at least
+  ``MIN_CHECK_SENSORS`` sensors are in use; then noise alone costs a right shape less than
+  ``D`` of MAC on average and, for 2 to 10 sensors of equal noise, ``1 - MAC < 0.047`` with
+  probability 1 - 1e-4 (``1 - MAC`` is about ``D / (2n)`` times a chi-square with ``2(n - 1)``
+  degrees of freedom; the worst case is n = 2), far from the 0.9 warning. Below that SNR the MAC
+  is NaN: nothing is claimed either way.
+* **Residual.** ``chi2 / dof`` of the weighted fit on the matched mode, ``sum |c_s - q psi_s|^2
+  / (2 sigma_s^2) / (n - 1)``: about 1 when the misfit is what the noise explains, >> 1 when the
+  shape does not fit (with the SNR of a VIV even a percent of model error is >> 1).
+* **When the shape does not fit** (checked and ``MAC < mac_warn``) the amplitude is the
+  conservative one, taken as the largest of the explanations that fit the data
+  (``MAC >= MAC_GOOD`` without one sensor, or another configured mode near the frequency with
+  ``MAC >= mac_warn``) and the floor; when it rests on such an explanation, the part of it that
+  no sensor measured directly (``A - floor``) is added to its 1-sigma as model uncertainty.
+  With no explanation it is the floor with its uncertainty.
+* **Sensor faults.** With at least ``MIN_FAULT_SENSORS + 1`` sensors, each sensor's gain
+  ``g_s = c_s / (q_{-s} psi_s)`` against the fit of the others is measured whenever those others
+  fit (``MAC >= MAC_GOOD``): ``g = -1`` is a sign inversion, a real ``g`` far from 1 a scale
+  error. :class:`SensorFaultEvidence` accumulates gains over tracks and time and names a sensor
+  only when they agree.
+
+References: Allemang, R. J., Brown, D. L. (1982). A correlation coefficient for modal vector
+analysis. Proc. 1st IMAC, 110-116. Pastor, M., Binda, M., Harcarik, T. (2012). Modal assurance
+criterion. Procedia Engineering 48, 543-548.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from vivride_ros.estimation.spectrum import FloatArray
 
+ComplexArray = NDArray[np.complex128]
+
 #: Sensors whose |psi| is below this fraction of the antinode carry no information (nodes).
 MIN_SHAPE_FRACTION = 0.05
+#: The shape is checked only when noise would cost a right shape at most this much MAC (``D``).
+NOISE_DEFICIT_MAX = 0.01
+#: Fewest sensors for a shape check (with one sensor every shape fits).
+MIN_CHECK_SENSORS = 2
+#: MAC at which a subset of the sensors, or a fault hypothesis, is taken to fit.
+MAC_GOOD = 0.98
+#: Sensors that must remain, and fit, for a single-sensor explanation or a gain measurement.
+MIN_FAULT_SENSORS = 3
+#: Shape value (fraction of the antinode) a sensor needs for its gain to be measured.
+MIN_GAIN_SHAPE = 0.3
+#: The others' prediction at a sensor must exceed its noise this many times to measure its gain.
+MIN_GAIN_SNR = 20.0
+#: A gain magnitude within [1 / SCALE_TOLERANCE, SCALE_TOLERANCE] counts as "scale right".
+SCALE_TOLERANCE = 1.25
+#: Default thresholds (node parameters ``estimator.shape_mac_warn`` / ``shape_mac_error``).
+DEFAULT_MAC_WARN = 0.9
+DEFAULT_MAC_ERROR = 0.5
 
 
 @dataclass(frozen=True)
 class Mode:
     """A vertical bridge mode: natural frequency, Hz, and shape ``psi(x_m)`` (normalised).
 
-    ``antinode_value`` is ``max |psi|`` over the deck (1 for a unit-normalised shape).
+    ``antinode_value`` is ``max |psi|`` over the deck (1 for a unit-normalised shape); ``name``
+    as in the bridge file (empty: reported as ``mode <index>``).
     """
 
     frequency_hz: float
     shape: Callable[[float], float]
     antinode_value: float = 1.0
+    name: str = ""
 
 
 def as_mode(obj: Any) -> Mode:
-    """Accept a :class:`Mode`, any object with ``frequency_hz`` and ``shape``, or a tuple.
+    """Accept a :class:`Mode`, any object with ``frequency_hz`` and ``shape`` (or ``psi``, as
+    :class:`~vivride_ros.comfort.bridge.BridgeMode`), or a tuple ``(f, shape[, antinode])``.
 
     Shapes are assumed normalised to ``max |psi| = 1`` unless the object has ``antinode_value``.
     """
     if isinstance(obj, Mode):
         return obj
+    name = ""
     if isinstance(obj, tuple) and len(obj) in (2, 3):
         f, shape = obj[0], obj[1]
         anti = obj[2] if len(obj) == 3 else 1.0
     else:
-        try:
-            f, shape = obj.frequency_hz, obj.shape
-        except AttributeError:
+        f = getattr(obj, "frequency_hz", None)
+        shape = getattr(obj, "shape", None)
+        if not callable(shape):
+            shape = getattr(obj, "psi", shape)
+        if f is None or shape is None:
             raise ValueError(
                 f"mode {obj!r} must have frequency_hz and shape(x_m), or be a tuple "
                 "(frequency_hz, shape[, antinode_value])"
-            ) from None
+            )
         anti = getattr(obj, "antinode_value", 1.0)
+        name = str(getattr(obj, "name", "") or "")
     f = float(f)
     if not (math.isfinite(f) and f > 0):
         raise ValueError(f"mode frequency_hz must be finite and > 0, got {f!r}")
@@ -61,7 +128,14 @@ def as_mode(obj: Any) -> Mode:
     anti = float(anti)
     if not anti > 0:
         raise ValueError(f"mode antinode_value must be > 0, got {anti!r}")
-    return Mode(f, shape, anti)
+    return Mode(f, shape, anti, name)
+
+
+def mode_label(modes: Sequence[Mode], index: int) -> str:
+    """The name of ``modes[index]`` for messages (``mode <index>`` when unnamed)."""
+    if 0 <= index < len(modes) and modes[index].name:
+        return modes[index].name
+    return f"mode {index}"
 
 
 def match_mode(frequency_hz: float, modes: Sequence[Mode], rel_tol: float) -> int:
@@ -72,6 +146,13 @@ def match_mode(frequency_hz: float, modes: Sequence[Mode], rel_tol: float) -> in
         if d <= rel_tol * m.frequency_hz and d < best_d:
             best, best_d = i, d
     return best
+
+
+def modes_near(frequency_hz: float, modes: Sequence[Mode], rel_tol: float) -> list[int]:
+    """Indices of the modes within ``rel_tol`` (relative to the mode's frequency) of
+    ``frequency_hz``: the candidates a measured shape is compared with."""
+    return [i for i, m in enumerate(modes)
+            if abs(frequency_hz - m.frequency_hz) <= rel_tol * m.frequency_hz]
 
 
 @dataclass(frozen=True)
@@ -87,12 +168,12 @@ class ModalAmplitude:
 def antinode_amplitude(
     complex_amplitude: np.ndarray, noise_std: FloatArray, psi: FloatArray, antinode_value: float
 ) -> ModalAmplitude | None:
-    """Weighted least-squares modal amplitude at the antinode.
+    """Weighted least-squares modal amplitude at the antinode (no check, no floor).
 
     Args:
         complex_amplitude: per-sensor complex harmonic amplitudes (same time reference).
         noise_std: per-sensor 1-sigma noise of the amplitude (same units).
-        psi: mode-shape values at the sensors.
+        psi: mode-shape values at the sensors (NaN: sensor not used).
         antinode_value: ``max |psi|``.
 
     Returns ``None`` when no sensor is away from a node (``|psi| < 5 %`` of the antinode).
@@ -108,3 +189,423 @@ def antinode_amplitude(
     den = float(np.sum(w * p[use] ** 2))
     q = complex(np.sum(w * p[use] * c[use]) / den)
     return ModalAmplitude(abs(q) * antinode_value, antinode_value / math.sqrt(den), int(use.sum()))
+
+
+def mac(psi: FloatArray, c: np.ndarray) -> float:
+    """Modal assurance criterion ``|psi^T c|^2 / ((psi^T psi)(c^H c))`` (NaN if either is 0)."""
+    p = np.asarray(psi, dtype=float)
+    v = np.asarray(c, dtype=complex)
+    den = float(np.dot(p, p)) * float(np.vdot(v, v).real)
+    if not den > 0:
+        return math.nan
+    return float(abs(np.dot(p, v)) ** 2 / den)
+
+
+@dataclass(frozen=True)
+class ShapeCandidate:
+    """A configured mode's shape at the sensors (``psi`` in sensor order, NaN: unknown)."""
+
+    mode_index: int
+    psi: FloatArray
+    antinode_value: float = 1.0
+
+
+@dataclass(frozen=True)
+class ModalFit:
+    """Result of :func:`modal_fit` (amplitudes in the units of the input, here m).
+
+    Attributes:
+        amplitude_m, amplitude_std_m: the antinode amplitude to use downstream and its 1-sigma
+            (>= the floor and the floor's noise; includes the model uncertainty when the shape
+            does not fit).
+        floor_m, floor_std_m: the largest amplitude measured at a trusted sensor, its noise.
+        shape_amplitude_m: least squares on the matched mode's shape (NaN when none).
+        mac: MAC of the measured ODS (all sensors in use) vs the matched mode (NaN when not
+            checkable or no mode matched).
+        residual: reduced chi-square of the weighted fit on the matched mode (NaN likewise).
+        checkable: the SNR allows a meaningful check (see the module docstring).
+        noise_deficit: ``D = 2 sum sigma^2 / sum |c|^2``, the most noise can cost the MAC.
+        best_mode_index, best_mode_mac: best-fitting candidate (any, matched included); -1/NaN.
+        alternative_index, alternative_mac: best-fitting candidate other than the matched one.
+        shape_ok: False only when the check was made and the shape contradicts the data (MAC of
+            the matched mode < ``mac_warn``, or no configured mode at the frequency).
+        basis: what the amplitude rests on: ``"shape"``, ``"floor"``, ``"mode"`` (another
+            configured mode, ``basis_mode_index``) or ``"shape without sensor"``.
+        basis_mode_index: the mode whose shape carried the amplitude (-1: the floor).
+        excluded: sensor indices left out of the amplitude (diagnosed or explained faults).
+        explained_sensor, explained_mac: the single sensor whose exclusion makes the matched
+            shape fit in this update (-1 / NaN when none was needed or found).
+        gains: per sensor ``c_s / (q_{-s} psi_s)`` against the fit of the other sensors (NaN
+            when not measurable): the evidence for :class:`SensorFaultEvidence`.
+    """
+
+    amplitude_m: float
+    amplitude_std_m: float
+    floor_m: float
+    floor_std_m: float
+    shape_amplitude_m: float
+    mac: float
+    residual: float
+    checkable: bool
+    noise_deficit: float
+    best_mode_index: int
+    best_mode_mac: float
+    alternative_index: int
+    alternative_mac: float
+    shape_ok: bool
+    basis: str
+    basis_mode_index: int
+    excluded: tuple[int, ...]
+    explained_sensor: int
+    explained_mac: float
+    gains: tuple[complex, ...]
+
+
+def over_reads(gain: complex) -> bool:
+    """A measured gain (see :attr:`ModalFit.gains`) shows the sensor reads too much."""
+    return math.isfinite(abs(gain)) and abs(gain) > SCALE_TOLERANCE
+
+
+def _ls(c: np.ndarray, s: np.ndarray, psi: np.ndarray, anti: float,
+        mask: np.ndarray) -> tuple[complex, float, float] | None:
+    """(q, antinode amplitude, its 1-sigma) of the weighted fit over ``mask``, or None."""
+    use = mask & np.isfinite(psi) & (np.abs(psi) >= MIN_SHAPE_FRACTION * anti)
+    if not use.any():
+        return None
+    w = 1.0 / s[use] ** 2
+    den = float(np.sum(w * psi[use] ** 2))
+    q = complex(np.sum(w * psi[use] * c[use]) / den)
+    return q, abs(q) * anti, anti / math.sqrt(den)
+
+
+def _macs(shapes: np.ndarray, c: np.ndarray, mask: np.ndarray) -> list[float]:
+    """MAC of ``c`` against every row of ``shapes`` over the sensors in ``mask`` where that row
+    is finite (NaN with fewer than MIN_CHECK_SENSORS such sensors)."""
+    inside = np.isfinite(shapes) & mask
+    p = np.where(inside, shapes, 0.0)
+    dots = np.abs(p @ np.where(mask, c, 0.0)) ** 2
+    den = (p * p).sum(axis=1) * (inside * (np.abs(c) ** 2)).sum(axis=1)
+    enough = inside.sum(axis=1) >= MIN_CHECK_SENSORS
+    return [float(d / e) if (ok and e > 0) else math.nan for d, e, ok in zip(dots, den, enough)]
+
+
+def modal_fit(
+    complex_amplitude_m: np.ndarray,
+    noise_std_m: FloatArray,
+    candidates: Sequence[ShapeCandidate],
+    matched: int,
+    *,
+    have_model: bool = True,
+    shape_untrusted: np.ndarray | None = None,
+    floor_untrusted: np.ndarray | None = None,
+    mac_warn: float = DEFAULT_MAC_WARN,
+    with_gains: bool = True,
+) -> ModalFit:
+    """Combine per-sensor complex amplitudes into the antinode amplitude, checking the shape.
+
+    The one place where sensors are combined (see the module docstring for the method).
+
+    Args:
+        complex_amplitude_m: per-sensor complex displacement amplitudes at one frequency, m,
+            phases referenced to one absolute time (the measured operational deflection shape).
+        noise_std_m: per-sensor 1-sigma noise of each real component of those amplitudes, m.
+        candidates: the configured modes near the frequency, their shapes at the sensors.
+        matched: mode index of the mode matched by frequency (must be among the candidates), or
+            -1 when none.
+        have_model: False when no bridge modes are configured at all (then nothing is checked
+            and the amplitude is the floor, as before a model existed).
+        shape_untrusted: sensors left out of the shape fit (diagnosed faults: sign or scale).
+        floor_untrusted: sensors left out of the floor too (diagnosed to over-read: such a
+            sensor must not set the floor).
+        mac_warn: the MAC below which the matched shape fails the check.
+        with_gains: measure every sensor's gain against the others (:attr:`ModalFit.gains`);
+            False saves the work when no fault evidence is wanted (gains needed to explain a
+            misfit are measured anyway).
+
+    Returns a :class:`ModalFit`. Never raises for non-finite input: sensors with non-finite
+    amplitude or noise are not used; with none usable the amplitude is 0 and nothing is checked.
+    """
+    c = np.asarray(complex_amplitude_m, dtype=complex).reshape(-1)
+    n = c.size
+    s_raw = np.asarray(noise_std_m, dtype=float).reshape(-1)
+    ok = np.isfinite(c) & np.isfinite(s_raw) & (s_raw >= 0)
+    c = np.where(ok, c, 0.0)
+    # a noiseless input must not make the weights overflow: floor sigma far below any signal
+    tiny = max(1e-9 * float(np.max(np.abs(c))) if n else 0.0, 1e-150)
+    s = np.where(ok, np.maximum(np.where(ok, s_raw, 1.0), tiny), 1.0)
+    none = np.zeros(n, dtype=bool)
+    bad_shape = none if shape_untrusted is None else np.asarray(shape_untrusted, dtype=bool)
+    bad_floor = none if floor_untrusted is None else np.asarray(floor_untrusted, dtype=bool)
+    t_shape = ok & ~bad_shape
+    t_floor = ok & ~bad_floor
+    if not t_shape.any():
+        t_shape = ok
+    if not t_floor.any():
+        t_floor = ok
+    amp = np.abs(c)
+
+    def floor_of(mask: np.ndarray) -> tuple[float, float]:
+        if not mask.any():
+            return 0.0, 0.0
+        i = int(np.argmax(np.where(mask, amp, -1.0)))
+        return float(amp[i]), float(s[i])
+
+    floor_m, floor_std = floor_of(t_floor)
+    power = float(np.sum(amp[ok] ** 2))
+    deficit = 2.0 * float(np.sum(s[ok] ** 2)) / power if power > 0 else math.inf
+    checkable = bool(have_model and ok.sum() >= MIN_CHECK_SENSORS and deficit <= NOISE_DEFICIT_MAX)
+    by_index = {cand.mode_index: cand for cand in candidates}
+    if matched >= 0 and matched not in by_index:
+        raise ValueError(f"matched mode {matched} is not among the candidates")
+
+    idx = list(by_index)
+    shapes = np.array([np.asarray(by_index[j].psi, dtype=float) for j in idx]).reshape(len(idx), n)
+    macs_all = dict(zip(idx, _macs(shapes, c, ok)))
+    macs_t = macs_all if np.array_equal(t_shape, ok) else dict(zip(idx, _macs(shapes, c, t_shape)))
+    finite = {j: m for j, m in macs_all.items() if math.isfinite(m)}
+    best = max(finite, key=lambda j: (finite[j], -j)) if finite and checkable else -1
+    alts = {j: m for j, m in finite.items() if j != matched}
+    alt = max(alts, key=lambda j: (alts[j], -j)) if alts and checkable else -1
+
+    mac_m = macs_all.get(matched, math.nan) if checkable else math.nan
+    residual = math.nan
+    shape_amp = math.nan
+    fit_t = None
+    if matched >= 0:
+        cd = by_index[matched]
+        psi_m = np.asarray(cd.psi, dtype=float)
+        full = _ls(c, s, psi_m, cd.antinode_value, ok)
+        if full is not None and checkable:
+            use = ok & np.isfinite(psi_m)
+            dof = int(use.sum()) - 1
+            if dof > 0:
+                r = c[use] - full[0] * psi_m[use]
+                residual = float(np.sum(np.abs(r) ** 2 / (2.0 * s[use] ** 2)) / dof)
+        fit_t = full if macs_t is macs_all else _ls(c, s, psi_m, cd.antinode_value, t_shape)
+        if fit_t is not None:
+            shape_amp = fit_t[1]
+    no_gains = tuple(complex(math.nan, math.nan) for _ in range(n))
+    gains = _gains(c, s, by_index[matched], ok) if (checkable and matched >= 0 and with_gains) \
+        else no_gains
+
+    shape_ok = not checkable or (matched >= 0 and mac_m >= mac_warn)
+    excluded = tuple(int(i) for i in np.nonzero(ok & ~t_shape)[0])
+    explained, explained_mac = -1, math.nan
+    basis, basis_mode = "floor", -1
+    a_est, a_std, a_floor, a_floor_std = floor_m, floor_std, floor_m, floor_std
+    mac_t = macs_t.get(matched, math.nan)
+    if fit_t is not None and (not checkable or mac_t >= mac_warn):
+        a_est, a_std = fit_t[1], fit_t[2]
+        basis, basis_mode = ("shape without sensor" if excluded else "shape"), matched
+    elif checkable and have_model:
+        # the matched shape fails (or none matched): the explanations that fit, conservatively
+        options: list[tuple[float, float, float, float, str, int, int, float]] = []
+        if matched >= 0 and int(t_shape.sum()) - 1 >= MIN_FAULT_SENSORS:
+            cd = by_index[matched]
+            mac_k, q_k, std_k = _leave_one_out(np.asarray(cd.psi, dtype=float), c, s, t_shape,
+                                               cd.antinode_value)
+            with np.errstate(invalid="ignore"):
+                good = np.nonzero(mac_k >= MAC_GOOD)[0]
+            if good.size and np.isfinite(q_k[good]).any():
+                k = int(good[np.argmax(np.where(np.isfinite(q_k[good]), mac_k[good], -1.0))])
+                # only a sensor the others show to over-read stops bounding the floor (a sign
+                # fault, an unmeasurable gain, e.g. at a node of the model, or an under-reading
+                # sensor still do: what it measures is at most the deck's motion)
+                fmask = t_floor.copy()
+                if gains is no_gains:
+                    gains = _gains(c, s, cd, ok)
+                if over_reads(gains[k]):
+                    fmask[k] = False
+                fl, fl_std = floor_of(fmask & ok)
+                options.append((abs(q_k[k]) * cd.antinode_value, float(std_k[k]), fl, fl_std,
+                                "shape without sensor", matched, k, float(mac_k[k])))
+        for j, m_j in macs_t.items():
+            if j != matched and m_j >= mac_warn:
+                cd = by_index[j]
+                fit_j = _ls(c, s, np.asarray(cd.psi, dtype=float), cd.antinode_value, t_shape)
+                if fit_j is not None:
+                    options.append((fit_j[1], fit_j[2], floor_m, floor_std, "mode", j, -1,
+                                    math.nan))
+        if options:
+            opt = max(options, key=lambda o: (max(o[0], o[2]), -o[5]))
+            a_est, a_std, a_floor, a_floor_std, basis, basis_mode, explained, explained_mac = opt
+            if explained >= 0:
+                excluded = tuple(sorted(set(excluded) | {explained}))
+    amplitude = max(a_est, a_floor)
+    std = max(a_std if a_est >= a_floor else a_floor_std, a_floor_std)
+    if not shape_ok and basis != "floor":
+        # the amplitude rests on a shape the configuration did not give: what no sensor
+        # measured (the extrapolation from the floor to the antinode) is model uncertainty
+        std = math.hypot(std, amplitude - a_floor)
+    return ModalFit(
+        amplitude_m=float(amplitude), amplitude_std_m=float(std), floor_m=float(a_floor),
+        floor_std_m=float(a_floor_std), shape_amplitude_m=float(shape_amp), mac=float(mac_m),
+        residual=float(residual), checkable=checkable, noise_deficit=float(deficit),
+        best_mode_index=int(best), best_mode_mac=float(finite[best]) if best >= 0 else math.nan,
+        alternative_index=int(alt), alternative_mac=float(alts[alt]) if alt >= 0 else math.nan,
+        shape_ok=bool(shape_ok), basis=basis, basis_mode_index=int(basis_mode),
+        excluded=excluded, explained_sensor=int(explained), explained_mac=float(explained_mac),
+        gains=gains,
+    )
+
+
+def _leave_one_out(psi: np.ndarray, c: np.ndarray, s: np.ndarray, mask: np.ndarray,
+                   anti: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For every sensor k in ``mask``: the MAC of the other sensors in ``mask`` against ``psi``,
+    and their weighted least-squares modal coordinate ``q_{-k}`` with the 1-sigma of its
+    antinode amplitude (NaN where undefined). Vectorised: the sums minus sensor k's terms."""
+    inside = mask & np.isfinite(psi)
+    p = np.where(inside, psi, 0.0)
+    v = np.where(inside, c, 0.0)
+    pc, pp, cc = p * v, p * p, np.abs(v) ** 2
+    count = int(inside.sum()) - inside.astype(int)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        den = (pp.sum() - pp) * (cc.sum() - cc)
+        mac_k = np.where((den > 0) & (count >= MIN_CHECK_SENSORS),
+                         np.abs(pc.sum() - pc) ** 2 / den, np.nan)
+        use = inside & (np.abs(p) >= MIN_SHAPE_FRACTION * anti)
+        w = np.where(use, 1.0 / s**2, 0.0)
+        wpc, wpp = w * pc, w * pp
+        den_q = wpp.sum() - wpp
+        q_k = np.where(den_q > 0, (wpc.sum() - wpc) / den_q, np.nan)
+        std_k = np.where(den_q > 0, anti / np.sqrt(den_q), np.nan)
+    mac_k[~mask] = np.nan
+    q_k[~mask] = np.nan
+    return mac_k, q_k, std_k
+
+
+def _gains(c: np.ndarray, s: np.ndarray, cand: ShapeCandidate,
+           ok: np.ndarray) -> tuple[complex, ...]:
+    """Per sensor ``c_k / (q_{-k} psi_k)`` where the other sensors (>= MIN_FAULT_SENSORS) fit
+    the shape with MAC >= MAC_GOOD and predict well above the noise; NaN otherwise."""
+    n = c.size
+    nan = complex(math.nan, math.nan)
+    if int(ok.sum()) - 1 < MIN_FAULT_SENSORS:
+        return tuple(nan for _ in range(n))
+    psi = np.asarray(cand.psi, dtype=float)
+    mac_k, q_k, _ = _leave_one_out(psi, c, s, ok, cand.antinode_value)
+    with np.errstate(invalid="ignore"):
+        pred = q_k * np.where(np.isfinite(psi), psi, 0.0)
+        measurable = (ok & (np.abs(psi) >= MIN_GAIN_SHAPE * cand.antinode_value)
+                      & (mac_k >= MAC_GOOD) & (np.abs(pred) >= MIN_GAIN_SNR * s))
+    if not measurable.any():
+        return tuple(nan for _ in range(n))
+    g = np.divide(c, pred, out=np.full(n, nan), where=measurable)
+    return tuple(complex(v) for v in g.tolist())
+
+
+@dataclass(frozen=True)
+class SensorFault:
+    """A configuration fault inferred from a sensor's gains: ``kind`` is ``"sign"`` (inverted;
+    ``factor`` its magnitude, near 1), or ``"scale"`` (``factor`` = measured / expected)."""
+
+    sensor_id: str
+    kind: str
+    factor: float
+    observations: int
+
+    @property
+    def magnitude_wrong(self) -> bool:
+        """The sensor's magnitude is off too."""
+        return not 1 / SCALE_TOLERANCE <= self.factor <= SCALE_TOLERANCE
+
+    @property
+    def over_reads(self) -> bool:
+        """The sensor reads more than the deck moves: it must not set the amplitude floor."""
+        return self.factor > SCALE_TOLERANCE
+
+    def describe(self) -> str:
+        """The diagnostic text, e.g. ``sign inverted: reads -1.00 x what ... predict``."""
+        if self.kind == "sign":
+            what = "sign inverted" + (f" and scaled by {self.factor:.2f}"
+                                      if self.magnitude_wrong else "")
+        else:
+            what = f"scaled by {self.factor:.2f}"
+        g = -self.factor if self.kind == "sign" else self.factor
+        hint = ("mounted upside down or sign of 'scale' wrong in sensors.yaml"
+                if self.kind == "sign" else "calibration 'scale' in sensors.yaml off")
+        return (f"{what}: reads {g:+.2f} x what the other sensors and the mode shape predict "
+                f"({self.observations} updates); {hint}?")
+
+
+class SensorFaultEvidence:
+    """Bounded memory of per-sensor gains (:attr:`ModalFit.gains`) across tracks and time.
+
+    A sensor is diagnosed when at least ``min_count`` of its last ``history`` gains exist and a
+    fraction ``agree`` of them agree: negative real part (sign inverted), or a magnitude outside
+    ``[1 / SCALE_TOLERANCE, SCALE_TOLERANCE]`` on the same side (scaled by the median magnitude).
+    """
+
+    def __init__(self, history: int = 36, min_count: int = 6, agree: float = 0.8) -> None:
+        if history < 1 or not 1 <= min_count <= history or not 0.5 < agree <= 1:
+            raise ValueError("SensorFaultEvidence: need 1 <= min_count <= history and "
+                             "0.5 < agree <= 1")
+        self.history = int(history)
+        self.min_count = int(min_count)
+        self.agree = float(agree)
+        self._gains: dict[str, deque[complex]] = {}
+
+    def add(self, sensor_id: str, gain: complex) -> None:
+        """Record one gain of ``sensor_id`` (non-finite gains are ignored)."""
+        if not (math.isfinite(gain.real) and math.isfinite(gain.imag)):
+            return
+        self._gains.setdefault(sensor_id, deque(maxlen=self.history)).append(gain)
+
+    def diagnosis(self, sensor_id: str) -> SensorFault | None:
+        """The fault ``sensor_id``'s gains agree on, or None."""
+        g = self._gains.get(sensor_id)
+        if not g or len(g) < self.min_count:
+            return None
+        arr = np.array(g)
+        mag = np.abs(arr)
+        need = self.agree * len(arr)
+        med = float(np.median(mag))
+        if np.count_nonzero(arr.real < 0) >= need:
+            return SensorFault(sensor_id, "sign", float(np.median(mag[arr.real < 0])), len(arr))
+        if np.count_nonzero(mag > SCALE_TOLERANCE) >= need or \
+                np.count_nonzero(mag < 1 / SCALE_TOLERANCE) >= need:
+            return SensorFault(sensor_id, "scale", med, len(arr))
+        return None
+
+    def faults(self, sensor_ids: Sequence[str]) -> dict[str, SensorFault]:
+        """Every diagnosed fault among ``sensor_ids``."""
+        out = {}
+        for sid in sensor_ids:
+            d = self.diagnosis(sid)
+            if d is not None:
+                out[sid] = d
+        return out
+
+
+def describe_fit(fit: ModalFit, frequency_hz: float, matched: int, modes: Sequence[Mode],
+                 sensor_ids: Sequence[str]) -> str:
+    """One sentence on the shape check and what the amplitude rests on, for /diagnostics and
+    the advisory's reason, e.g. ``measured shape at 0.328 Hz fits M5 with MAC 0.31; no
+    configured mode fits better than 0.40; amplitude: the largest sensor amplitude (floor)``.
+    Empty when there is no model; says so when the SNR is too low to check."""
+    if not modes:
+        return ""
+    head = f"measured shape at {frequency_hz:.3f} Hz"
+    if not fit.checkable:
+        return f"{head} not checked (SNR too low: noise could cost {fit.noise_deficit:.2g} of MAC)"
+    if matched >= 0:
+        parts = [f"{head} fits {mode_label(modes, matched)} with MAC {fit.mac:.2f}"]
+    else:
+        parts = [f"{head}: no configured mode at this frequency"]
+    if not fit.shape_ok:
+        if fit.alternative_index >= 0:
+            parts.append(f"best alternative {mode_label(modes, fit.alternative_index)} "
+                         f"with MAC {fit.alternative_mac:.2f}")
+        else:
+            parts.append("no other configured mode near this frequency")
+    if fit.explained_sensor >= 0:
+        sid = sensor_ids[fit.explained_sensor]
+        parts.append(f"without {sid} MAC {fit.explained_mac:.2f}")
+    if fit.basis == "floor" and not fit.shape_ok:
+        parts.append("amplitude: the largest sensor amplitude (floor)")
+    elif fit.basis == "mode" and fit.basis_mode_index >= 0:
+        parts.append(f"amplitude from the shape of {mode_label(modes, fit.basis_mode_index)}")
+    elif fit.excluded:
+        ids = ", ".join(sensor_ids[i] for i in fit.excluded)
+        parts.append(f"amplitude from {mode_label(modes, fit.basis_mode_index)} without {ids}")
+    return "; ".join(parts)

@@ -1,0 +1,221 @@
+"""The one sensor combination (modeshape.modal_fit): floor, MAC, noise honesty, explanations of a
+misfit, sensor gains and their accumulation. Oracles: constructed deflection shapes with a known
+answer, the closed-form noise bias of the MAC, and Monte Carlo over independent noise."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from vivride_ros.estimation.modeshape import (
+    NOISE_DEFICIT_MAX,
+    Mode,
+    SensorFaultEvidence,
+    ShapeCandidate,
+    antinode_amplitude,
+    describe_fit,
+    mac,
+    modal_fit,
+    over_reads,
+)
+
+# The shipped layout on the default bridge: 0.2, 0.5, 0.7, 0.825 of 1650 m; V7, V8, V9 there.
+X = np.array([0.2, 0.5, 0.7, 0.825]) * 1650.0
+PSI = {k: np.sin(k * np.pi * X / 1650.0) for k in (7, 8, 9)}
+CANDS = [ShapeCandidate(6, PSI[7]), ShapeCandidate(7, PSI[8]), ShapeCandidate(8, PSI[9])]
+MODES = [Mode(0.1 * (i + 1), lambda x: 0.0, name=f"V{i + 1}") for i in range(11)]
+IDS = ["deck_1", "deck_2", "deck_3", "deck_4"]
+SIG = np.full(4, 5e-5)  # displacement noise per real component, m (as measured on the scenarios)
+
+
+def _ods(psi: np.ndarray, amplitude_m: float, phase_rad: float = 0.7) -> np.ndarray:
+    return amplitude_m * psi * np.exp(1j * phase_rad)
+
+
+def test_mac_closed_forms():
+    assert mac(PSI[8], _ods(PSI[8], 0.3)) == pytest.approx(1.0)
+    assert mac(PSI[8], -2.0 * _ods(PSI[8], 0.3)) == pytest.approx(1.0)  # sign and scale free
+    assert mac(np.array([1.0, 0.0]), np.array([1.0, 1.0])) == pytest.approx(0.5)
+    assert mac(np.array([1.0, 1.0]), np.array([1.0, -1.0])) == pytest.approx(0.0)
+    assert math.isnan(mac(np.zeros(3), np.ones(3)))
+
+
+def test_right_shape_gives_the_least_squares_amplitude_and_a_perfect_mac():
+    c = _ods(PSI[8], 0.3)
+    fit = modal_fit(c, SIG, CANDS, 7)
+    ref = antinode_amplitude(c, SIG, PSI[8], 1.0)
+    assert fit.shape_ok and fit.checkable and fit.basis == "shape"
+    assert fit.amplitude_m == pytest.approx(ref.amplitude) == pytest.approx(0.3)
+    assert fit.mac == pytest.approx(1.0) and fit.best_mode_index == 7
+    assert fit.floor_m == pytest.approx(0.3 * np.max(np.abs(PSI[8])))
+    assert fit.residual == pytest.approx(0.0, abs=1e-9)
+    assert all(g == pytest.approx(1.0) for g, p in zip(fit.gains, PSI[8]) if abs(p) > 0.3)
+
+
+def test_a_wrong_shape_never_lowers_the_amplitude_below_what_a_sensor_measures():
+    # the issue's case: the configured shape puts the sensors near its nodes -> LS far too small
+    wrong = np.array([0.05, 0.9, -0.1, 0.0])
+    c = _ods(PSI[8], 0.3)
+    fit = modal_fit(c, SIG, [ShapeCandidate(4, wrong)], 4)
+    assert fit.shape_amplitude_m < 0.1  # the old answer
+    assert not fit.shape_ok and fit.basis == "floor"
+    assert fit.amplitude_m == pytest.approx(np.max(np.abs(c)))
+    assert fit.amplitude_std_m >= SIG[0]
+    note = describe_fit(fit, 0.328, 4, MODES, IDS)
+    assert "fits V5 with MAC 0.0" in note and "floor" in note
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-1, 1), min_size=4, max_size=4),
+       st.lists(st.floats(-1, 1), min_size=4, max_size=4),
+       st.lists(st.floats(-1, 1), min_size=4, max_size=4),
+       st.floats(1e-6, 1e-2))
+def test_floor_and_its_uncertainty_hold_for_any_input(re, im, psi, sigma):
+    c = np.array(re) + 1j * np.array(im)
+    s = np.full(4, sigma)
+    fit = modal_fit(c, s, [ShapeCandidate(0, np.array(psi))], 0)
+    # never below what a sensor measures, except one the other sensors show to over-read
+    trusted = [k for k in range(4) if not (k in fit.excluded and over_reads(fit.gains[k]))]
+    assert len(trusted) >= 3
+    assert fit.amplitude_m >= float(np.max(np.abs(c[trusted]))) - 1e-12
+    # conservative value never below the floor's own: A + k sd >= floor + k sigma for all k
+    assert fit.amplitude_std_m >= sigma * (1 - 1e-12)
+    assert math.isfinite(fit.amplitude_m) and math.isfinite(fit.amplitude_std_m)
+
+
+def test_the_noise_bias_of_the_mac_matches_its_closed_form_and_stays_clear_of_the_warning():
+    """At the check's noise limit (D = 0.01) a right shape keeps MAC > 0.9 in every one of 4000
+    noisy realisations, and the mean deficit is E|P_perp n|^2 / E|c|^2."""
+    rng = np.random.default_rng(1)
+    psi = PSI[8]
+    # choose the amplitude so that D = 2 sum sigma^2 / E sum |c|^2 sits just inside the limit
+    sigma = 1e-3
+    power = 2 * 4 * sigma**2 / (0.95 * NOISE_DEFICIT_MAX)
+    q = math.sqrt((power - 2 * 4 * sigma**2) / np.sum(psi**2))
+    expected = 2 * sigma**2 * np.sum(1 - psi**2 / np.sum(psi**2)) / power
+    deficits, checked = [], 0
+    for _ in range(4000):
+        n = sigma * (rng.standard_normal(4) + 1j * rng.standard_normal(4))
+        fit = modal_fit(q * psi + n, np.full(4, sigma), CANDS, 7)
+        if fit.checkable:
+            checked += 1
+            deficits.append(1 - fit.mac)
+            assert fit.mac > 0.9 and fit.shape_ok
+    assert checked > 1500
+    # Monte Carlo error of the mean of a scaled chi2_6: sd/mean = 1/sqrt(3 n) < 3 %
+    assert np.mean(deficits) == pytest.approx(expected, rel=0.12)
+
+
+def test_below_20_db_the_shape_is_not_checked_and_nothing_is_claimed():
+    c = _ods(PSI[8], 0.003)
+    s = np.full(4, 2e-4)  # D = 2*4*4e-8 / (2.7 * 9e-6) = 0.013
+    fit = modal_fit(c, s, [ShapeCandidate(7, -PSI[9])], 7)
+    assert not fit.checkable and math.isnan(fit.mac) and fit.shape_ok
+    assert fit.amplitude_m >= np.max(np.abs(c))
+    assert "not checked" in describe_fit(fit, 0.328, 7, MODES, IDS)
+
+
+def test_swapped_modes_the_best_alternative_carries_the_amplitude_with_its_model_uncertainty():
+    # configured V8 with 9 half-waves, V9 with 8 (the real 0.328 Hz shape)
+    cands = [ShapeCandidate(7, PSI[9]), ShapeCandidate(8, PSI[8])]
+    fit = modal_fit(_ods(PSI[8], 0.3), SIG, cands, 7)
+    assert not fit.shape_ok and fit.mac < 0.5
+    assert fit.best_mode_index == 8 and fit.best_mode_mac == pytest.approx(1.0)
+    assert fit.basis == "mode" and fit.basis_mode_index == 8
+    assert fit.amplitude_m == pytest.approx(0.3, rel=1e-3)
+    # what no sensor measured (0.3 - 0.285) is counted as model uncertainty
+    assert fit.amplitude_std_m == pytest.approx(0.3 * (1 - 0.951), rel=0.02)
+    note = describe_fit(fit, 0.328, 7, MODES, IDS)
+    assert "fits V8 with MAC" in note and "best alternative V9 with MAC 1.00" in note
+
+
+@pytest.mark.parametrize(("sensor", "gain"), [(2, -1.0), (0, 2.0), (3, -2.0), (0, 0.3)])
+def test_one_faulty_sensor_is_explained_and_left_out(sensor, gain):
+    c = _ods(PSI[8], 0.3)
+    c[sensor] *= gain
+    fit = modal_fit(c, SIG, CANDS, 7)
+    assert not fit.shape_ok
+    assert fit.explained_sensor == sensor and fit.basis == "shape without sensor"
+    assert fit.gains[sensor] == pytest.approx(gain, rel=1e-3)
+    assert fit.amplitude_m == pytest.approx(0.3, rel=1e-3)
+    if abs(gain) <= 1.0:  # a sign fault or an under-reading sensor still bounds the floor
+        assert fit.floor_m == pytest.approx(np.max(np.abs(c)))
+    else:  # an over-reading sensor must not set the floor
+        assert fit.floor_m == pytest.approx(0.3 * 0.951, rel=1e-3)
+    assert f"without {IDS[sensor]} MAC 1.00" in describe_fit(fit, 0.328, 7, MODES, IDS)
+
+
+def test_diagnosed_sensors_are_left_out_of_the_shape_and_scaled_ones_out_of_the_floor():
+    c = _ods(PSI[8], 0.3)
+    c[0] *= 2.0
+    out = np.array([True, False, False, False])
+    fit = modal_fit(c, SIG, CANDS, 7, shape_untrusted=out, floor_untrusted=out)
+    assert fit.excluded == (0,) and fit.amplitude_m == pytest.approx(0.3, rel=1e-3)
+    assert fit.floor_m == pytest.approx(0.3 * 0.951, rel=1e-3)
+    assert fit.mac == pytest.approx(0.889, abs=0.001)  # the published MAC is of the raw ODS
+
+
+def test_three_sensors_are_too_few_to_blame_one_of_them():
+    c = _ods(PSI[8][:3], 0.3)
+    c[2] *= -1.0
+    fit = modal_fit(c, SIG[:3], [ShapeCandidate(7, PSI[8][:3])], 7)
+    assert not fit.shape_ok and fit.explained_sensor == -1 and fit.basis == "floor"
+    assert all(math.isnan(g.real) for g in fit.gains)
+
+
+def test_no_model_no_check_and_the_largest_sensor_amplitude():
+    c = _ods(PSI[8], 0.3)
+    fit = modal_fit(c, SIG, [], -1, have_model=False)
+    assert fit.shape_ok and not fit.checkable
+    assert fit.amplitude_m == pytest.approx(0.3 * 0.951, rel=1e-3)
+    assert describe_fit(fit, 0.328, -1, [], IDS) == ""
+
+
+def test_unmatched_frequency_is_a_misfit_when_checkable():
+    fit = modal_fit(_ods(PSI[8], 0.3), SIG, [ShapeCandidate(6, PSI[7])], -1)
+    assert not fit.shape_ok and math.isnan(fit.mac)
+    assert "no configured mode at this frequency" in describe_fit(fit, 0.3, -1, MODES, IDS)
+
+
+def test_non_finite_input_is_not_used_and_never_raises():
+    c = _ods(PSI[8], 0.3)
+    c[1] = complex(math.nan, 0.0)
+    s = SIG.copy()
+    s[3] = math.inf
+    fit = modal_fit(c, s, CANDS, 7)
+    assert math.isfinite(fit.amplitude_m) and fit.amplitude_m == pytest.approx(0.3, rel=1e-3)
+    empty = modal_fit(np.full(4, math.nan + 0j), SIG, CANDS, 7)
+    assert empty.amplitude_m == 0.0 and not empty.checkable
+    zero_noise = modal_fit(_ods(PSI[8], 0.3), np.zeros(4), CANDS, 7)
+    assert zero_noise.amplitude_m == pytest.approx(0.3)
+
+
+def test_fault_evidence_names_a_consistent_sensor_only():
+    ev = SensorFaultEvidence(history=10, min_count=4, agree=0.8)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        ev.add("inv", -1.0 + 0.01j)
+    assert ev.diagnosis("inv") is None  # too few
+    ev.add("inv", -0.98)
+    d = ev.diagnosis("inv")
+    assert d is not None and d.kind == "sign" and d.factor == pytest.approx(1.0, abs=0.03)
+    assert "sign inverted" in d.describe()
+    for _ in range(10):
+        ev.add("x2", 2.0 + 0.02 * rng.standard_normal())
+        ev.add("good", 1.0 + 0.02 * rng.standard_normal())
+        ev.add("mixed", float(rng.choice([-1.0, 1.0])))
+        ev.add("nan", complex(math.nan, 0.0))
+    d = ev.diagnosis("x2")
+    assert d is not None and d.kind == "scale" and d.factor == pytest.approx(2.0, rel=0.02)
+    assert "scaled by 2.0" in d.describe()
+    assert ev.diagnosis("good") is None and ev.diagnosis("mixed") is None
+    assert ev.diagnosis("nan") is None
+    assert set(ev.faults(["inv", "x2", "good", "mixed", "nan"])) == {"inv", "x2"}
+    # bounded: only the last `history` gains count, so a repaired sensor is cleared
+    for _ in range(10):
+        ev.add("x2", 1.0)
+    assert ev.diagnosis("x2") is None
