@@ -74,3 +74,6 @@
       freq_process_std_hz: 0.0002
       amp_process_rel: 0.03
       mode_match_rel_tol: 0.05
+      shape_mac_warn: 0.9
+      shape_mac_error: 0.5
+      shape_search_rel_tol: 0.3

@@ -86,12 +86,17 @@ class AdvisoryConfig:
 
 @dataclass(frozen=True)
 class VivInput:
-    """The VIV estimate the policy acts on (antinode displacement amplitude)."""
+    """The VIV estimate the policy acts on (antinode displacement amplitude).
+
+    ``note``: what the amplitude rests on when that is not the configured mode shape (e.g. the
+    measured shape did not fit it); it is quoted in the decision's reason.
+    """
 
     frequency_hz: float
     amplitude_m: float
     frequency_std_hz: float = 0.0
     amplitude_std_m: float = 0.0
+    note: str = ""
 
 
 @dataclass(frozen=True)
@@ -240,7 +245,10 @@ def decide(viv: VivInput | None, comfort: ComfortFn, cfg: AdvisoryConfig) -> Dec
     f_used = viv.frequency_hz if viv is not None else math.nan
     f_low = min(freqs) if viv is not None else math.nan
     h_close = closure_amplitude_m(f_low, cfg.closure_coefficient_m_hz) if viv is not None else math.nan
-    what = f"VIV {f_used:.3f} Hz, {amp:.3f} m (conservative)" if viv is not None else "no VIV"
+    what = "no VIV"
+    if viv is not None:
+        note = f": {viv.note}" if viv.note else ""
+        what = f"VIV {f_used:.3f} Hz, {amp:.3f} m (conservative{note})"
     common = dict(frequency_hz=f_used, amplitude_m=amp, closure_amplitude_m=h_close,
                   vehicle_limits=tuple(limits), comfort=tuple(rows))
     if viv is not None and amp > h_close:

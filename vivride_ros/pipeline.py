@@ -100,6 +100,7 @@ class PipelineConfig:
 
 _ACTIVE = (TrackState.ONSET, TrackState.LOCKED, TrackState.DECAYING)
 _HEALTH_NAMES = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
+_HEALTH_RANK = {v: k for k, v in _HEALTH_NAMES.items()}
 
 
 class StepSchedule:
@@ -252,7 +253,8 @@ class Pipeline:
         decision: Decision | None = None
         governing: VivInput | None = None
         for tr in active:
-            viv = VivInput(tr.frequency_hz, tr.amplitude_m, tr.frequency_std_hz, tr.amplitude_std_m)
+            viv = VivInput(tr.frequency_hz, tr.amplitude_m, tr.frequency_std_hz, tr.amplitude_std_m,
+                           note="" if tr.shape_ok else tr.shape_note)
             d = decide(viv, fn, cfg)
             if decision is None or merge_restrictive(d, decision) is d:
                 governing = viv
@@ -335,7 +337,12 @@ class Pipeline:
                     "window_fill": f"{h.window_fill:.2f}"})
 
     def _estimator_status(self, r: TrackerResult) -> tuple[str, str]:
-        """(level, message): STALE over WARN over OK; every problem found is named."""
+        """(level, message): STALE over ERROR over WARN over OK; every problem found is named.
+
+        An active track whose measured shape contradicts the configured mode is a WARN (MAC
+        below ``shape_mac_warn``, or no configured mode at its frequency), an ERROR below
+        ``shape_mac_error``; the message names the mode and the best alternative.
+        """
         level, parts = "OK", []
         if r.stale:
             level = "STALE"
@@ -348,8 +355,18 @@ class Pipeline:
                          f"{self.counters['no_vertical_axis']} without a z axis")
         dom = r.dominant
         if not r.stale:
+            shape = ""  # the shape check of a track that drives the advisory
+            if dom is not None and dom.state in _ACTIVE and math.isfinite(dom.shape_mac):
+                shape = f", shape MAC {dom.shape_mac:.2f}"
             parts.append("no mode tracked" if dom is None else
                          f"{dom.state_name} {dom.frequency_hz:.3f} Hz, {dom.amplitude_m:.3f} m "
-                         f"(track {dom.track_id})")
+                         f"(track {dom.track_id}{shape})")
+            # a configured mode shape the data contradict, for a track that drives the advisory
+            p = self.tracker.params
+            for tr in r.tracks:
+                if tr.state in _ACTIVE and not tr.shape_ok:
+                    bad = "ERROR" if tr.shape_mac < p.shape_mac_error else "WARN"  # NaN: WARN
+                    level = max(level, bad, key=_HEALTH_RANK.__getitem__)
+                    parts.append(f"track {tr.track_id}: {tr.shape_note}")
         return level, "; ".join(parts)
 

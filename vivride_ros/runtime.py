@@ -15,7 +15,7 @@ from .comfort import comfort_label
 from .comfort.bridge import Bridge, load_bridge
 from .comfort.vehicles import load_vehicles
 from .config import ConfigError
-from .estimation import SensorConfig, load_sensors
+from .estimation import Mode, SensorConfig, load_sensors
 from .pipeline import ComfortArrays, ComfortEvaluator, Pipeline, PipelineConfig
 from .settings import Settings
 
@@ -114,6 +114,6 @@ def build_pipeline(settings: Settings) -> Runtime:
                                      tuple(settings["vehicles"]), settings.path("comfort_table_file"))
     cfg = PipelineConfig(bridge_name=name, comfort_method=method, road_class=road,
                          advisory=settings.advisory_config())
-    modes = [(m.frequency_hz, m.psi) for m in bridge.modes]
+    modes = [Mode(m.frequency_hz, m.psi, name=m.name) for m in bridge.modes]
     pipeline = Pipeline(sensors, comfort, cfg, tracker_params=settings.tracker, modes=modes)
     return Runtime(pipeline, bridge, name, list(sensors), settings)

@@ -5,8 +5,12 @@ Each :meth:`VivTracker.update` call
 2. computes Hann spectra, sums their power over sensors and picks peaks in the analysis band,
 3. interpolates each peak (Hann 3-point, Grandke 1983) and measures every sensor's complex
    amplitude at that frequency (windowed DTFT, phase referenced to absolute time),
-4. combines sensors by weighted least squares on the mode shape when the peak matches a bridge
-   mode (:mod:`~vivride_ros.estimation.modeshape`), else takes the largest sensor amplitude,
+4. combines sensors in :func:`~vivride_ros.estimation.modeshape.modal_fit`: weighted least
+   squares on the matched bridge mode's shape, never below the largest sensor amplitude (the
+   floor), with the measured shape checked against every configured mode near the frequency
+   (MAC, residual) and a conservative amplitude when it does not fit; per-sensor gains against
+   the other sensors accumulate in :class:`~vivride_ros.estimation.modeshape.SensorFaultEvidence`
+   and name sign-inverted or mis-scaled sensors on their diagnostics,
 5. associates peaks with tracks by frequency, smooths frequency and amplitude with scalar
    random-walk Kalman filters (which carry the 1-sigma uncertainties), and
 6. advances each track's state machine QUIET -> ONSET -> LOCKED -> DECAYING -> QUIET with
@@ -20,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from enum import IntEnum
 from typing import Any
 
@@ -40,7 +44,20 @@ from vivride_ros.estimation.detector import (
     find_peaks,
     frequency_std_hz,
 )
-from vivride_ros.estimation.modeshape import Mode, antinode_amplitude, as_mode, match_mode
+from vivride_ros.estimation.modeshape import (
+    DEFAULT_MAC_ERROR,
+    DEFAULT_MAC_WARN,
+    Mode,
+    ModalFit,
+    SensorFault,
+    SensorFaultEvidence,
+    ShapeCandidate,
+    as_mode,
+    describe_fit,
+    match_mode,
+    modal_fit,
+    modes_near,
+)
 from vivride_ros.estimation.sensors import SensorConfig
 from vivride_ros.estimation.spectrum import (
     Spectrum,
@@ -82,6 +99,12 @@ class TrackerParams:
     tracks are dropped after this, s; ``freq_process_std_hz`` and ``amp_process_rel`` random-walk
     process noise per sqrt(s) (Hz, and fraction of the amplitude); ``mode_match_rel_tol`` relative
     frequency tolerance to match a bridge mode.
+
+    Shape check (:mod:`~vivride_ros.estimation.modeshape`): the measured deflection shape is
+    compared with every configured mode within ``shape_search_rel_tol`` (relative) of the
+    frequency; below a MAC of ``shape_mac_warn`` with the matched mode the shape fails (the
+    amplitude becomes the conservative one; WARN on /diagnostics), below ``shape_mac_error`` it
+    is an ERROR.
 
     Decision: onset needs amplitude >= ``amplitude_on_m``, dominance >= ``dominance_on``,
     envelope CV <= ``envelope_cv_max`` and SNR >= ``min_snr_db`` continuously for
@@ -130,6 +153,9 @@ class TrackerParams:
     freq_process_std_hz: float = 2e-4
     amp_process_rel: float = 0.03
     mode_match_rel_tol: float = 0.05
+    shape_mac_warn: float = DEFAULT_MAC_WARN
+    shape_mac_error: float = DEFAULT_MAC_ERROR
+    shape_search_rel_tol: float = 0.3
 
     def __post_init__(self) -> None:
         def bad(name: str, rng: str) -> None:
@@ -151,9 +177,12 @@ class TrackerParams:
                      "freq_process_std_hz", "amp_process_rel"):
             if not getattr(self, name) >= 0:
                 bad(name, ">= 0")
-        for name in ("dominance_on", "dominance_off", "min_fill"):
+        for name in ("dominance_on", "dominance_off", "min_fill", "shape_mac_warn",
+                     "shape_mac_error", "shape_search_rel_tol"):
             if not 0 <= getattr(self, name) <= 1:
                 bad(name, "in [0, 1]")
+        if self.shape_mac_error > self.shape_mac_warn:
+            bad("shape_mac_error", f"<= shape_mac_warn={self.shape_mac_warn:g}")
         if not self.band_hi_hz > self.band_lo_hz:
             bad("band_hi_hz", f"> band_lo_hz={self.band_lo_hz:g}")
         if self.band_hi_hz >= 10.0:
@@ -190,6 +219,15 @@ class TrackEstimate:
     Amplitudes are zero-to-peak vertical displacement, m; ``sensor_amplitude_m`` is per sensor
     in ``sensor_ids`` order. ``event_start_s`` is when the state last left QUIET (None if QUIET).
     ``envelope_cv`` and ``snr_db`` are the last decision features (NaN when not measured).
+
+    Shape check of the last observation (:class:`~vivride_ros.estimation.modeshape.ModalFit`):
+    ``shape_mac`` (MAC of the measured deflection shape vs the matched mode; NaN when not
+    checkable), ``shape_residual`` (reduced chi-square of the fit), ``best_mode_index`` /
+    ``best_mode_mac`` (best-fitting configured mode near the frequency), ``shape_ok`` (False when
+    the data contradict the configured shape), ``sensor_phase_rad`` (per sensor, relative to the
+    sensor with the largest amplitude: with ``sensor_amplitude_m`` the measured operational
+    deflection shape), ``amplitude_floor_m`` (largest trusted sensor amplitude; ``amplitude_m``
+    is never below it) and ``shape_note`` (one sentence for /diagnostics and the advisory).
     """
 
     track_id: int
@@ -207,6 +245,14 @@ class TrackEstimate:
     envelope_cv: float
     snr_db: float
     last_seen_s: float
+    shape_mac: float = math.nan
+    shape_residual: float = math.nan
+    best_mode_index: int = -1
+    best_mode_mac: float = math.nan
+    shape_ok: bool = True
+    sensor_phase_rad: tuple[float, ...] = ()
+    amplitude_floor_m: float = 0.0
+    shape_note: str = ""
 
     @property
     def state_name(self) -> str:
@@ -274,6 +320,9 @@ class _Track:
     snr_db: float = math.nan
     sensor_ids: tuple[str, ...] = ()
     sensor_amp: tuple[float, ...] = ()
+    sensor_phase: tuple[float, ...] = ()
+    fit: ModalFit | None = None
+    shape_note: str = ""
     seen: bool = False
 
 
@@ -290,6 +339,9 @@ class _Peak:
     sensor_ids: tuple[str, ...]
     sensor_amp: tuple[float, ...]
     accel_rms: float = 0.0
+    sensor_phase: tuple[float, ...] = ()
+    fit: ModalFit | None = None
+    shape_note: str = ""
 
 
 @dataclass
@@ -337,6 +389,11 @@ class VivTracker:
         if len(self.sensors) != len(sensors):
             raise ValueError("sensors: ids must be unique")
         self.modes: list[Mode] = [as_mode(m) for m in (modes or [])]
+        # every mode's shape at every sensor (the sensors.yaml value overrides the matched one's)
+        self._psi = {s.id: np.array([float(m.shape(s.x_m)) for m in self.modes], dtype=float)
+                     for s in sensors}
+        self._evidence = SensorFaultEvidence()
+        self._faults: dict[str, SensorFault] = {}
         p = self.params
         self._buffers = {
             s.id: SensorBuffer(s.id, s.fs_hz, p.window_s, p.reorder_s, p.gap_limit_s,
@@ -426,8 +483,10 @@ class VivTracker:
         windows, health = self._collect(now_s)
         stale = len(windows) < p.min_sensors
         if not stale:
+            self._faults = self._evidence.faults(list(self._buffers))
             peaks = self._peaks(windows)
             self._associate(peaks, now_s)
+        health = [self._with_fault(h) for h in health]
         self._last_update_s = now_s
         return self._result(now_s, stale, health, len(windows))
 
@@ -559,17 +618,8 @@ class VivTracker:
             c_m = c / omega2
             sig_m = np.sqrt(floors / 2.0) / omega2
             amp = np.abs(c_m)
-            est = None
-            if mode_index >= 0:
-                mode = self.modes[mode_index]
-                psi = np.array([w.mode_shape if w.mode_shape is not None else
-                                float(mode.shape(w.x_m)) for w in windows])
-                est = antinode_amplitude(c_m, sig_m, psi, mode.antinode_value)
-            if est is None:
-                i_max = int(np.argmax(amp))
-                a, a_std = float(amp[i_max]), float(sig_m[i_max])
-            else:
-                a, a_std = est.amplitude, est.amplitude_std
+            fit = self._modal_fit(f, mode_index, windows, c_m, sig_m)
+            a, a_std = fit.amplitude_m, fit.amplitude_std_m
             snr = float(total[k] / floor_all) if floor_all > 0 else math.inf
             snr_db = 10 * math.log10(snr) if snr > 0 else -math.inf
             dom = float(total[max(k - DOMINANCE_HALF_BINS, 0): k + DOMINANCE_HALF_BINS + 1].sum())
@@ -579,8 +629,13 @@ class VivTracker:
                 cv = envelope_cv(windows[best].x, windows[best].fsd, f,
                                  max(2.5 * ref.df_hz, 0.01))
             f_std = frequency_std_hz(snr, ref.n / ref.fs_hz, HANN3_EFFICIENCY)
-            peaks.append(_Peak(f, f_std, a, a_std, dom, snr_db, cv, mode_index,
-                               tuple(w.sid for w in windows), tuple(float(v) for v in amp)))
+            ids = tuple(w.sid for w in windows)
+            c_ref = c_m[int(np.argmax(amp))]
+            phase = np.angle(c_m * np.conj(c_ref)) if abs(c_ref) > 0 else np.zeros(len(c_m))
+            peaks.append(_Peak(f, f_std, a, a_std, dom, snr_db, cv, mode_index, ids,
+                               tuple(float(v) for v in amp),
+                               sensor_phase=tuple(float(v) for v in phase), fit=fit,
+                               shape_note=describe_fit(fit, f, mode_index, self.modes, ids)))
         # Dominance: narrow-band energy over the broadband background of the band. Other peaks
         # that are themselves VIV-sized are not background (simultaneous lock-in of two modes
         # must not make each look "not dominant"); small peaks (ambient modes) are.
@@ -592,6 +647,43 @@ class VivTracker:
         for pk in peaks:
             pk.accel_rms = accel_rms
         return peaks
+
+    def _modal_fit(self, f: float, mode_index: int, windows: list[_Window], c_m: np.ndarray,
+                   sig_m: np.ndarray, record_evidence: bool = True) -> ModalFit:
+        """The sensors combined for one set of per-sensor complex amplitudes ``c_m`` (m) with
+        noise ``sig_m`` at frequency ``f`` (the one call of :func:`modal_fit`). With
+        ``record_evidence`` the sensors' gains against the others feed the fault evidence when
+        the amplitudes are VIV-sized (pass False for a second estimate of the same data)."""
+        p = self.params
+        near = modes_near(f, self.modes, p.shape_search_rel_tol)
+        if mode_index >= 0 and mode_index not in near:
+            near.append(mode_index)
+        cands = []
+        for j in near:
+            psi = np.array([self._psi[w.sid][j] for w in windows])
+            if j == mode_index:
+                psi = np.array([w.mode_shape if w.mode_shape is not None else v
+                                for w, v in zip(windows, psi)])
+            cands.append(ShapeCandidate(j, psi, self.modes[j].antinode_value))
+        bad_shape = np.array([w.sid in self._faults for w in windows], dtype=bool)
+        bad_floor = np.array([w.sid in self._faults and self._faults[w.sid].over_reads
+                              for w in windows], dtype=bool)
+        viv_sized = record_evidence and float(np.max(np.abs(c_m))) >= p.amplitude_off_m
+        fit = modal_fit(c_m, sig_m, cands, mode_index, have_model=bool(self.modes),
+                        shape_untrusted=bad_shape, floor_untrusted=bad_floor,
+                        mac_warn=p.shape_mac_warn, with_gains=viv_sized)
+        if viv_sized and fit.checkable and fit.floor_m >= p.amplitude_off_m:
+            for w, g in zip(windows, fit.gains):
+                self._evidence.add(w.sid, g)
+        return fit
+
+    def _with_fault(self, h: SensorHealth) -> SensorHealth:
+        """``h`` with the sensor's diagnosed configuration fault (if any) named, as an ERROR."""
+        fault = self._faults.get(h.sensor_id)
+        if fault is None:
+            return h
+        msg = fault.describe() if h.message == "ok" else f"{h.message}; {fault.describe()}"
+        return replace(h, status=max(h.status, HealthStatus.ERROR), message=msg)
 
     def _associate(self, peaks: list[_Peak], now_s: float) -> None:
         p = self.params
@@ -642,6 +734,10 @@ class VivTracker:
             k = tr.p_a / (tr.p_a + pk.a_std**2) if tr.p_a + pk.a_std**2 > 0 else 1.0
             tr.a += k * (pk.a - tr.a)
             tr.p_a *= 1.0 - k
+        if pk.fit is not None and tr.a < pk.fit.floor_m:
+            # the physical floor binds the filtered estimate too (growth: the filter lags)
+            tr.a = pk.fit.floor_m
+            tr.p_a = max(tr.p_a, pk.fit.floor_std_m**2)
         tr.t_last = now_s
         tr.seen = True
         tr.mode_index = pk.mode_index
@@ -651,6 +747,9 @@ class VivTracker:
         tr.accel_rms = pk.accel_rms
         tr.sensor_ids = pk.sensor_ids
         tr.sensor_amp = pk.sensor_amp
+        tr.sensor_phase = pk.sensor_phase
+        tr.fit = pk.fit
+        tr.shape_note = pk.shape_note
 
     def _advance(self, tr: _Track, now_s: float) -> None:
         """State machine QUIET -> ONSET -> LOCKED -> DECAYING -> QUIET (see TrackerParams)."""
@@ -701,6 +800,7 @@ class VivTracker:
                 accel_rms_ms2=t.accel_rms, dominance=t.dominance, sensor_ids=t.sensor_ids,
                 sensor_amplitude_m=t.sensor_amp, event_start_s=t.event_start_s,
                 envelope_cv=t.cv, snr_db=t.snr_db, last_seen_s=t.t_last,
+                **_shape_fields(t),
             )
             for t in self._tracks
         )
@@ -721,6 +821,17 @@ class VivTracker:
             unknown_sensor_blocks=self._unknown_blocks,
             unknown_sensor_ids=tuple(self._unknown_ids),
         )
+
+
+def _shape_fields(t: _Track) -> dict[str, Any]:
+    """The shape-check fields of TrackEstimate from a track's last observation."""
+    fit = t.fit
+    if fit is None:
+        return {"sensor_phase_rad": t.sensor_phase}
+    return {"shape_mac": fit.mac, "shape_residual": fit.residual,
+            "best_mode_index": fit.best_mode_index, "best_mode_mac": fit.best_mode_mac,
+            "shape_ok": fit.shape_ok, "sensor_phase_rad": t.sensor_phase,
+            "amplitude_floor_m": fit.floor_m, "shape_note": t.shape_note}
 
 
 def _flat_or_saturated(x: np.ndarray) -> tuple[bool, bool]:
