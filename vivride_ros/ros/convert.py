@@ -58,6 +58,12 @@ def viv_state_msg(out: PipelineOutput, bridge: str) -> vm.VivState:
         m.sensor_ids = [str(s) for s in tr.sensor_ids]
         m.sensor_amplitude_m = [float(a) for a in tr.sensor_amplitude_m]
         m.event_start = time_msg(tr.event_start_s if tr.event_start_s is not None else math.nan)
+        m.shape_mac = float(tr.shape_mac)
+        m.shape_residual = float(tr.shape_residual)
+        m.best_mode_index = int(tr.best_mode_index)
+        m.best_mode_mac = float(tr.best_mode_mac)
+        m.shape_ok = bool(tr.shape_ok)
+        m.sensor_phase_rad = [float(p) for p in tr.sensor_phase_rad]
         msg.modes.append(m)
     return msg
 

@@ -36,3 +36,27 @@ float64[] sensor_amplitude_m
 
 # Time the current VIV event started (state left QUIET); zero when QUIET.
 builtin_interfaces/Time event_start
+
+# --- Mode-shape check (issue 15): the measured operational deflection shape vs the bridge model.
+# The measured operational deflection shape (ODS) at frequency_hz is, per sensor,
+# sensor_amplitude_m * exp(i * sensor_phase_rad). It is compared with the configured shape of
+# bridge_mode_index and of every configured mode near frequency_hz (README: mode-shape check).
+# MAC (modal assurance criterion, 0..1, 1 = same shape) of the measured shape vs the shape of
+# bridge_mode_index; NaN when not checkable (fewer than 2 sensors, an aggregate SNR below
+# 20 dB, or no bridge model).
+float64 shape_mac
+# Normalised fit residual: chi-square of the weighted least-squares fit on that shape per degree
+# of freedom (about 1 when the sensor noise explains the misfit; >> 1 when the shape does not
+# fit); NaN when not checkable.
+float64 shape_residual
+# The best-fitting configured mode near frequency_hz (index into the bridge's modes, -1: none
+# checked) and its MAC (NaN when none).
+int32 best_mode_index
+float64 best_mode_mac
+# False when the measured shape contradicts the configured one (MAC < estimator.shape_mac_warn,
+# or no configured mode at this frequency): amplitude_m and amplitude_std_m are then the
+# conservative amplitude (never below the largest sensor amplitude) and the advisory says so.
+bool shape_ok
+# Phase of each sensor's harmonic displacement, rad in (-pi, pi], relative to the sensor with the
+# largest amplitude (same order as sensor_ids): 0 or +-pi for a standing wave.
+float64[] sensor_phase_rad
