@@ -34,6 +34,7 @@ from vivride_ros.scenarios.synth import (
     DeadSensor,
     Dropout,
     Fault,
+    Gain,
     LevelRule,
     ModeLike,
     Saturation,
@@ -337,7 +338,7 @@ def _viv_from_mapping(item: Any, ctx: str, modes: Sequence[ModeLike]) -> VivComp
 
 def _fault_from_mapping(item: Any, ctx: str) -> Fault:
     d = require_mapping(item, ctx)
-    kind = get_str(d, "type", ctx, choices=["dropout", "spikes", "saturation", "dead"])
+    kind = get_str(d, "type", ctx, choices=["dropout", "spikes", "saturation", "dead", "gain"])
     sid = get_str(d, "sensor_id", ctx)
     if kind == "dropout":
         check_unknown_keys(d, ["type", "sensor_id", "t_start_s", "t_end_s"], ctx)
@@ -353,6 +354,12 @@ def _fault_from_mapping(item: Any, ctx: str) -> Fault:
         t_end = get_number(d, "t_end_s", ctx, gt=0.0) if "t_end_s" in d else None
         return Spikes(sid, int(count), get_number(d, "magnitude_ms2", ctx, default=20.0, gt=0.0),
                       get_number(d, "t_start_s", ctx, default=0.0, ge=0.0), t_end)
+    if kind == "gain":
+        check_unknown_keys(d, ["type", "sensor_id", "factor"], ctx)
+        factor = get_number(d, "factor", ctx, ge=-100.0, le=100.0)
+        if factor == 0.0:
+            raise ConfigError(f"{ctx}.factor: must be non-zero, got 0")
+        return Gain(sid, factor)
     if kind == "saturation":
         check_unknown_keys(d, ["type", "sensor_id", "limit_ms2"], ctx)
         return Saturation(sid, get_number(d, "limit_ms2", ctx, gt=0.0))
@@ -410,7 +417,8 @@ def scenario_from_mapping(
         faults: [{type: dropout, sensor_id: deck_3, t_start_s: 100, t_end_s: 200},
                  {type: spikes, sensor_id: deck_1, count: 5, magnitude_ms2: 20},
                  {type: saturation, sensor_id: deck_2, limit_ms2: 2},
-                 {type: dead, sensor_id: deck_4}]
+                 {type: dead, sensor_id: deck_4},
+                 {type: gain, sensor_id: deck_2, factor: -1}]     # mounted upside down
         jitter_rms_s: 0.0
 
     A VIV frequency picks the mode shape of the nearest mode (within 0.02 Hz) of ``modes``.

@@ -44,7 +44,9 @@ Traffic
 Faults
     A sample the sensor did not deliver is NaN in ``accel_ms2`` (dropouts, dead sensors);
     :attr:`SynthResult.valid_mask` is ``~isnan``. A writer should skip NaN samples (Imu: no
-    message; AccelerationBlock: split the block or mark it). Spikes add isolated values of
+    message; AccelerationBlock: split the block or mark it). A gain multiplies everything a
+    sensor reports by ``factor`` (-1: mounted upside down; 2: calibration off by 2x; gravity
+    included), while the truth keeps the deck's real motion. Spikes add isolated values of
     ``+-magnitude_ms2`` to single samples; saturation clips the reported value to
     ``[-limit, +limit]`` (gravity included when it is).
 
@@ -451,7 +453,16 @@ class DeadSensor:
     sensor_id: str
 
 
-Fault = Dropout | Spikes | Saturation | DeadSensor
+@dataclass(frozen=True)
+class Gain:
+    """Sensor ``sensor_id`` reports ``factor`` times what it should (a configuration fault:
+    -1 for a sensor mounted upside down, 2 for a calibration off by 2x)."""
+
+    sensor_id: str
+    factor: float
+
+
+Fault = Dropout | Spikes | Saturation | DeadSensor | Gain
 
 
 # --------------------------------------------------------------------------------------------
@@ -778,22 +789,29 @@ def apply_faults(
     faults: Sequence[Fault],
     rng: np.random.Generator,
 ) -> list[dict[str, Any]]:
-    """Apply ``faults`` to ``accel_ms2`` in place (spikes, then saturation, then NaN faults).
+    """Apply ``faults`` to ``accel_ms2`` in place (gains, spikes, saturation, then NaN faults).
 
     Returns their truth records (type, sensor, times, and for spikes the sample times).
     """
     duration = float(t_s[-1]) + (float(t_s[1] - t_s[0]) if t_s.size > 1 else 0.0)
     records: list[dict[str, Any]] = []
-    order = {Spikes: 0, Saturation: 1, Dropout: 2, DeadSensor: 2}
+    order = {Gain: 0, Spikes: 1, Saturation: 2, Dropout: 3, DeadSensor: 3}
     for fault in sorted(faults, key=lambda f: order.get(type(f), 3)):
         name = type(fault).__name__
         if type(fault) not in order:
             raise ValueError(
-                f"faults: unknown fault {fault!r}; allowed: Dropout, Spikes, Saturation, DeadSensor"
+                f"faults: unknown fault {fault!r}; allowed: Dropout, Spikes, Saturation, "
+                "DeadSensor, Gain"
             )
         j = _sensor_index(sensor_ids, fault.sensor_id, f"faults.{name}")
         rec: dict[str, Any] = {"type": name, "sensor_id": fault.sensor_id}
-        if isinstance(fault, Spikes):
+        if isinstance(fault, Gain):
+            factor = _check_range("faults.Gain.factor", fault.factor, ge=-100.0, le=100.0)
+            if factor == 0.0:
+                raise ValueError("faults.Gain.factor must be non-zero (a dead sensor is DeadSensor)")
+            accel_ms2[:, j] *= factor
+            rec["factor"] = factor
+        elif isinstance(fault, Spikes):
             if int(fault.count) != fault.count or fault.count < 0:
                 raise ValueError(
                     f"faults.Spikes.count must be an integer >= 0, got {fault.count!r}"
@@ -1114,7 +1132,7 @@ def result_summary(result: SynthResult) -> Mapping[str, Any]:
 __all__ = [
     "ACCELERATION_BLOCK", "ANY_LEVEL", "BuffetingSpec", "DEFAULT_HALF_WAVES",
     "DEFAULT_MODE_FREQUENCIES_HZ", "DEFAULT_SPAN_M", "DeadSensor", "Dropout", "Fault", "IMU",
-    "LEVELS", "LevelRule", "ModeLike", "PiecewiseCurve", "STANDARD_GRAVITY_MS2", "Saturation",
+    "Gain", "LEVELS", "LevelRule", "ModeLike", "PiecewiseCurve", "STANDARD_GRAVITY_MS2", "Saturation",
     "SinusoidalMode", "Spikes", "SynthResult", "TrafficSpec", "VivComponent", "apply_faults",
     "buffeting_ms2", "default_bridge_modes", "expected_levels", "inject_viv", "load_bergsoysund",
     "mode_for_frequency", "mode_shape", "result_summary", "synthesize", "traffic_ms2",

@@ -78,3 +78,11 @@ def write_scenario(res: SynthResult, path: Path, block_s: float = 0.5,
     truth["message_type"] = res.message_type
     path.with_suffix(".truth.json").write_text(json.dumps(truth, indent=1, allow_nan=False) + "\n")
     return n_total
+
+
+def write_sensors_file(res: SynthResult, path: Path) -> Path:
+    """Write the sensors file (``config/sensors.yaml`` format) of ``res``'s sensors to ``path``."""
+    path.write_text("sensors:\n" + "".join(
+        f"  - {{id: {json.dumps(s)}, x_m: {float(x)!r}, axes: [z]}}\n"
+        for s, x in zip(res.sensor_ids, res.x_m)))
+    return path
