@@ -63,3 +63,23 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.fail(f"shared data not found at {SHARED_DATA}")
     return SHARED_DATA
+
+
+def expected_level_at(truth: dict, t_rel_s: float) -> str:
+    """The truth sidecar's expected advisory level at ``t_rel_s`` s into the recording."""
+    for seg in truth["expected_levels"]:
+        if seg["t_start_s"] <= t_rel_s < seg["t_end_s"]:
+            return seg["level"]
+    return "ANY"
+
+
+def levels_against_truth(outputs: list, truth: dict) -> list[tuple[float, object, str]]:
+    """(t_rel_s, advisory in force, expected level) for every pipeline output with an advisory
+    at a time the truth sidecar expects a definite level (ANY times are left out)."""
+    t0 = truth["start_unix_s"]
+    rows = []
+    for out in outputs:
+        want = expected_level_at(truth, out.time_s - t0)
+        if want != "ANY" and out.advisory is not None:
+            rows.append((out.time_s - t0, out.advisory, want))
+    return rows

@@ -8,12 +8,13 @@ comfort model; ANY segments (transitions, +-10 % around a threshold) are not che
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import ROOT, SHARED_DATA, run, vivride_cmd
+from conftest import ROOT, SHARED_DATA, levels_against_truth, run, vivride_cmd
 from vivride_ros.replay import NoAccelerometerData, replay
 from vivride_ros.settings import load_node_yaml
 
@@ -23,13 +24,6 @@ SCENARIOS = ["buffeting_traffic", "single_mode_lockin", "mode_switch", "sensor_f
 
 def _truth(name: str) -> dict:
     return json.loads((BAGS / f"{name}.truth.json").read_text())
-
-
-def _expected_at(truth: dict, t_rel: float) -> str:
-    for seg in truth["expected_levels"]:
-        if seg["t_start_s"] <= t_rel < seg["t_end_s"]:
-            return seg["level"]
-    return "ANY"
 
 
 @pytest.fixture(scope="module")
@@ -45,15 +39,10 @@ def replays(settings):
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_advisory_follows_the_truth(name: str, replays) -> None:
     res, truth = replays[name], _truth(name)
-    t0 = truth["start_unix_s"]
-    checked = 0
-    for out in res.outputs:
-        expected = _expected_at(truth, out.time_s - t0)
-        if expected == "ANY" or out.advisory is None:
-            continue
-        assert out.advisory.level.name == expected, (name, out.time_s - t0, out.advisory.reason)
-        checked += 1
-    assert checked >= 0.3 * len(res.outputs), f"{name}: too few steps outside ANY ({checked})"
+    rows = levels_against_truth(res.outputs, truth)
+    for t_rel, advisory, expected in rows:
+        assert advisory.level.name == expected, (name, t_rel, advisory.reason)
+    assert len(rows) >= 0.3 * len(res.outputs), f"{name}: too few steps outside ANY ({len(rows)})"
 
 
 def test_no_viv_scenario_never_leaves_normal(replays) -> None:
@@ -86,6 +75,22 @@ def test_lockin_frequency_and_amplitude_match_the_truth(replays) -> None:
         errs.append(tr.amplitude_m / 0.3 - 1)
     assert len(errs) > 10
     assert max(abs(e) for e in errs) < 0.05  # antinode amplitude from 4 sensors within 5 %
+
+
+def test_shape_check_raises_nothing_on_the_shipped_scenarios(replays) -> None:
+    """No regression (issue 15): with the right bridge model every checked active track fits its
+    mode with MAC > 0.95, and nothing about the shape or a sensor's configuration is flagged."""
+    for name, res in replays.items():
+        active = [t for o in res.outputs for t in o.tracks if t.state_name != "quiet"]
+        checked = [t.shape_mac for t in active if math.isfinite(t.shape_mac)]
+        if name in ("single_mode_lockin", "mode_switch", "sensor_faults"):
+            assert len(checked) > 50, name
+        assert all(m > 0.95 for m in checked), (name, min(checked))
+        assert all(t.shape_ok for t in active), name
+        for out in res.outputs:
+            assert out.estimator_level != "ERROR" and "measured shape" not in out.estimator_message
+            assert not any("inverted" in h.message or "scaled by" in h.message
+                           for h in out.sensor_health), name
 
 
 def test_mode_switch_is_tracked(replays) -> None:
@@ -180,6 +185,10 @@ def test_real_ambient_bridge_recording_stays_normal(tmp_path: Path, shared_data:
     out = replay(bag, settings)
     assert out.changes and {c.level for c in out.changes} == {"NORMAL"}
     assert not any(o.is_viv for o in out.outputs)
+    # no shape check or configuration fault is raised on real ambient motion (issue 15)
+    assert not any("measured shape" in o.estimator_message or any(
+        "inverted" in h.message or "scaled by" in h.message for h in o.sensor_health)
+        for o in out.outputs)
     dead = {h.sensor_id: h.level for h in out.outputs[-1].sensor_health}
     assert dead["6S"] != "OK" and dead["6N"] != "OK"  # the dead pair is reported, not silent
 
