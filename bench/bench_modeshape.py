@@ -88,7 +88,8 @@ def _row(name: str, bag: Path, truth: dict, overrides: dict) -> str:
     est = np.array([s[0].amplitude_m / peak - 1 for s in steady]) * 100
     used = np.array([s[1] / peak - 1 for s in steady]) * 100
     old = np.array([s[2] / peak - 1 for s in steady]) * 100
-    best = f"{tr.best_mode_index}:{tr.best_mode_mac:.2f}"
+    best = (f"{bridge.modes[tr.best_mode_index].name}:{tr.best_mode_mac:.2f}"
+            if tr.best_mode_index >= 0 else "-")
     return (f"{name:18} {np.nanmedian(macs):6.3f} {best:>9} {str(tr.shape_ok):>6} "
             f"{np.median(old):+8.1f} {np.median(est):+8.1f} {used.min():+7.1f}..{used.max():+5.1f}"
             f"\n{'':20}{' | '.join(sorted(named)) or 'nothing flagged'}")
@@ -130,7 +131,7 @@ def main() -> None:
         else:
             print("bergsoysund+viv    (../shared/data not found)")
     print("\nLS-only: least squares on the configured shape alone (the estimate before issue 15);"
-          " best: index:MAC of the best-fitting configured mode near the frequency.")
+          " best: name:MAC of the best-fitting configured mode near the frequency.")
     cost_ratio()
 
 
