@@ -91,4 +91,11 @@ if [ "$(cat "$MSG_STAMP" 2>/dev/null)" != "$MSG_HASH" ] || ! msgs_ok; then
   msgs_ok || die "vivride_msgs was built but does not import; see $BUILD/*.log"
   echo "$MSG_HASH" > "$MSG_STAMP"
 fi
+
+# --- 4. the dashboard's plotting library ----------------------------------------------------
+# uPlot from the npm registry, pinned and integrity-checked (vivride_ros/dashboard/vendor.json),
+# into vivride_ros/dashboard/static/vendor/ (gitignored). Without npm everything else still works;
+# the dashboard then says that its trend plots are missing (and its browser tests fail).
+"$VENV/bin/python" "$ROOT/scripts/vendor_web.py" \
+  || say "WARNING: the dashboard's plotting library was not vendored (see above)"
 say "environment ready ($VENV)"

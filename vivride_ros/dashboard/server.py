@@ -1,0 +1,247 @@
+"""The dashboard's HTTP server (stdlib ``http.server``): the page, a read-only JSON API and SSE.
+
+Routes (GET and HEAD only; every other method is answered 405 — the dashboard is read-only, the
+override stays on the node's ROS service and CLI):
+
+* ``/``                      the page (``static/index.html``)
+* ``/static/<file>``         the page's assets, a fixed list shipped inside the package (no CDN)
+* ``/api/state[?t=S]``       everything the page shows, as JSON (review mode: at time S)
+* ``/api/history?ns=NS``     the trend rows of one namespace
+* ``/api/events``            Server-Sent Events: ``snapshot`` (state + every history) on connect,
+                             then ``state`` on every change (at most 10 a second, and at least
+                             every :data:`HEARTBEAT_S` as a heartbeat), ``rows`` with new trend
+                             rows, ``history`` when a client must replace its rows.
+
+Binds to 127.0.0.1 unless told otherwise. Responses carry a strict Content-Security-Policy
+(scripts only from this server), so even a string that escaped escaping could not run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import threading
+import time
+from http import HTTPStatus
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+from typing import Any
+from urllib.parse import parse_qs, urlsplit
+
+from .model import DashboardModel
+
+STATIC_DIR = Path(__file__).resolve().parent / "static"
+VENDOR_DIR = STATIC_DIR / "vendor"
+#: The files the server hands out: URL name -> (file, content type). Nothing else is served.
+ASSETS: dict[str, tuple[Path, str]] = {
+    "app.js": (STATIC_DIR / "app.js", "text/javascript; charset=utf-8"),
+    "app.css": (STATIC_DIR / "app.css", "text/css; charset=utf-8"),
+    "uPlot.iife.min.js": (VENDOR_DIR / "uPlot.iife.min.js", "text/javascript; charset=utf-8"),
+    "uPlot.min.css": (VENDOR_DIR / "uPlot.min.css", "text/css; charset=utf-8"),
+    "uPlot.LICENSE": (VENDOR_DIR / "uPlot.LICENSE", "text/plain; charset=utf-8"),
+}
+INDEX = STATIC_DIR / "index.html"
+CSP = ("default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
+       "connect-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'")
+HEARTBEAT_S = 1.0
+MIN_PUSH_INTERVAL_S = 0.1
+MAX_SSE_CLIENTS = 16
+
+
+def plot_library_missing() -> str | None:
+    """Why the trend plots cannot be drawn (the vendored uPlot is absent), or None."""
+    if (VENDOR_DIR / "uPlot.iife.min.js").is_file() and (VENDOR_DIR / "uPlot.min.css").is_file():
+        return None
+    return (f"the plotting library (uPlot) is not installed in {VENDOR_DIR}: run scripts/setup.sh "
+            "with npm available (it vendors the pinned, integrity-checked package)")
+
+
+class _Handler(BaseHTTPRequestHandler):
+    server: DashboardHTTPServer
+    server_version = "vivride-dashboard"
+    sys_version = ""
+
+    def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - quiet by default
+        if self.server.verbose:
+            super().log_message(format, *args)
+
+    # -- read-only: every method but GET/HEAD is refused ----------------------------------------
+    def _refuse(self) -> None:
+        self.send_response(HTTPStatus.METHOD_NOT_ALLOWED)
+        self.send_header("Allow", "GET, HEAD")
+        self.send_header("Content-Length", "0")
+        self.end_headers()
+
+    do_POST = do_PUT = do_DELETE = do_PATCH = do_OPTIONS = do_TRACE = do_CONNECT = _refuse  # type: ignore[assignment]
+
+    def do_HEAD(self) -> None:
+        self._dispatch(head=True)
+
+    def do_GET(self) -> None:
+        self._dispatch(head=False)
+
+    # -- responses ------------------------------------------------------------------------------
+    def _headers(self, status: int, ctype: str, length: int | None) -> None:
+        self.send_response(status)
+        self.send_header("Content-Type", ctype)
+        if length is not None:
+            self.send_header("Content-Length", str(length))
+        self.send_header("Cache-Control", "no-store")
+        self.send_header("Content-Security-Policy", CSP)
+        self.send_header("X-Content-Type-Options", "nosniff")
+        self.send_header("Referrer-Policy", "no-referrer")
+        self.end_headers()
+
+    def _send(self, status: int, ctype: str, body: bytes, head: bool) -> None:
+        self._headers(status, ctype, len(body))
+        if not head:
+            self.wfile.write(body)
+
+    def _json(self, obj: Any, head: bool, status: int = HTTPStatus.OK) -> None:
+        text = obj if isinstance(obj, str) else json.dumps(obj, allow_nan=False, separators=(",", ":"))
+        self._send(status, "application/json; charset=utf-8", text.encode(), head)
+
+    def _error(self, status: int, message: str, head: bool) -> None:
+        self._json({"error": message}, head, status)
+
+    def _dispatch(self, head: bool) -> None:
+        url = urlsplit(self.path)
+        query = parse_qs(url.query)
+        model = self.server.model
+        try:
+            if url.path in ("/", "/index.html"):
+                self._send(HTTPStatus.OK, "text/html; charset=utf-8", INDEX.read_bytes(), head)
+            elif url.path == "/favicon.ico":
+                self._send(HTTPStatus.NO_CONTENT, "image/x-icon", b"", head)
+            elif url.path.startswith("/static/"):
+                asset = ASSETS.get(url.path[len("/static/"):])
+                if asset is None or not asset[0].is_file():
+                    self._error(HTTPStatus.NOT_FOUND, "no such asset", head)
+                else:
+                    self._send(HTTPStatus.OK, asset[1], asset[0].read_bytes(), head)
+            elif url.path == "/api/state":
+                t = self._time(query)
+                if t is False:
+                    self._error(HTTPStatus.BAD_REQUEST, "t must be a finite number of seconds", head)
+                else:
+                    self._json(model.snapshot_json(t), head)  # type: ignore[arg-type]
+            elif url.path == "/api/history":
+                ns = (query.get("ns") or [""])[0]
+                ns = "" if ns == "/" else ns
+                if ns not in model.panels:
+                    self._error(HTTPStatus.NOT_FOUND, "no such namespace", head)
+                else:
+                    self._json(model.history(ns), head)
+            elif url.path == "/api/events" and not head:
+                self._events()
+            else:
+                self._error(HTTPStatus.NOT_FOUND, "not found", head)
+        except (BrokenPipeError, ConnectionResetError):
+            pass
+
+    @staticmethod
+    def _time(query: dict[str, list[str]]) -> float | None | bool:
+        if "t" not in query:
+            return None
+        try:
+            t = float(query["t"][0])
+        except ValueError:
+            return False
+        return t if math.isfinite(t) else False
+
+    # -- Server-Sent Events ---------------------------------------------------------------------
+    def _event(self, name: str, data: str) -> None:
+        self.wfile.write(f"event: {name}\ndata: {data}\n\n".encode())
+        self.wfile.flush()
+
+    def _events(self) -> None:
+        srv = self.server
+        if not srv.sse_slots.acquire(blocking=False):
+            self._error(HTTPStatus.SERVICE_UNAVAILABLE, "too many event-stream clients", False)
+            return
+        try:
+            self._headers(HTTPStatus.OK, "text/event-stream; charset=utf-8", None)
+            self.wfile.write(b"retry: 1000\n\n")
+            model = srv.model
+            version = model.version
+            hist = {ns: model.history(ns) for ns in model.panels}
+            self._event("snapshot", json.dumps({"state": json.loads(model.snapshot_json()),
+                                                "history": list(hist.values())},
+                                               allow_nan=False, separators=(",", ":")))
+            cursor = {ns: (h["epoch"], h["seq"]) for ns, h in hist.items()}
+            last_push = time.monotonic()
+            while not srv.closing.is_set():
+                v = model.wait(version, HEARTBEAT_S)
+                if srv.closing.is_set():
+                    break
+                now = time.monotonic()
+                if v == version and now - last_push < HEARTBEAT_S:
+                    continue
+                if v != version and now - last_push < MIN_PUSH_INTERVAL_S:
+                    time.sleep(MIN_PUSH_INTERVAL_S - (now - last_push))  # coalesce bursts
+                version = model.version
+                self._event("state", model.snapshot_json())
+                for ns, (epoch, seq) in list(cursor.items()):
+                    rows = model.rows_since(ns, epoch, seq)
+                    if rows is None:
+                        h = model.history(ns)
+                        cursor[ns] = (h["epoch"], h["seq"])
+                        self._event("history", json.dumps(h, allow_nan=False, separators=(",", ":")))
+                    elif rows:
+                        cursor[ns] = (epoch, rows[-1]["seq"])
+                        self._event("rows", json.dumps({"ns": ns or "/", "epoch": epoch, "rows": rows},
+                                                       allow_nan=False, separators=(",", ":")))
+                last_push = time.monotonic()
+        except (BrokenPipeError, ConnectionResetError, OSError):
+            pass
+        finally:
+            srv.sse_slots.release()
+
+
+class DashboardHTTPServer(ThreadingHTTPServer):
+    daemon_threads = True
+    allow_reuse_address = True
+
+    def __init__(self, model: DashboardModel, bind: str, port: int, verbose: bool = False) -> None:
+        self.model = model
+        self.verbose = verbose
+        self.closing = threading.Event()
+        self.sse_slots = threading.Semaphore(MAX_SSE_CLIENTS)
+        self.address_family = socket.AF_INET6 if ":" in bind else socket.AF_INET
+        super().__init__((bind, port), _Handler)
+
+    @property
+    def url(self) -> str:
+        host, port = self.server_address[:2]
+        host = f"[{host}]" if ":" in str(host) else host
+        return f"http://{host}:{port}/"
+
+
+class DashboardServer:
+    """The HTTP server on its own thread; :meth:`close` ends the event streams and the server."""
+
+    def __init__(self, model: DashboardModel, bind: str = "127.0.0.1", port: int = 8080,
+                 verbose: bool = False) -> None:
+        self.httpd = DashboardHTTPServer(model, bind, port, verbose)
+        missing = plot_library_missing()
+        if missing:
+            model.notes.append(missing)
+        self._thread = threading.Thread(target=self.httpd.serve_forever, kwargs={"poll_interval": 0.2},
+                                        name="dashboard-http", daemon=True)
+
+    @property
+    def url(self) -> str:
+        return self.httpd.url
+
+    def start(self) -> DashboardServer:
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        self.httpd.closing.set()
+        with self.httpd.model.cond:
+            self.httpd.model.cond.notify_all()
+        if self._thread.is_alive():
+            self.httpd.shutdown()  # (waits for serve_forever: only when it runs)
+        self.httpd.server_close()

@@ -1,0 +1,627 @@
+/* vivride dashboard page.
+ *
+ * Data arrives as Server-Sent Events from /api/events (live) or from /api/state?t= (review).
+ * Every string from the data goes into the page through textContent (never parsed as HTML), and the
+ * server's Content-Security-Policy allows scripts from this server only.
+ */
+"use strict";
+
+(function () {
+  const LEVELS = ["NORMAL", "SPEED_LIMIT", "CLOSURE"];
+  const RANGES = [["1 h", 3600], ["6 h", 21600], ["24 h", 86400], ["all", 0]];
+  const TRACK_COLOURS = ["#4ea8ff", "#b388ff", "#2dd4bf", "#f472b6", "#a3e635", "#fb923c", "#93c5fd", "#fcd34d"];
+  const WATCHDOG_MS = 5000;        // no event for this long: the server is not answering
+  const REPEAT_ALERT_MS = 15000;   // an unacknowledged alert sounds again
+
+  const vivride = window.vivride = {
+    levelLog: [],               // {ns, level, wall_ms, received_wall_s}: what was shown, when
+    alerts: { raised: 0, sounds: 0 },
+    plots: {},                  // ns -> {amp, freq} uPlot instances (for tests and the bench)
+    state: null,
+    histories: {},              // ns -> {epoch, rows}
+    renders: 0,
+  };
+  const panels = {};            // ns -> DOM handles and per-panel page state
+  let review = false;
+  let reviewT = null;
+  let instance = null;
+  let lastEventAt = 0;
+  let connected = false;
+  let es = null;
+
+  // ---------------------------------------------------------------- small helpers
+  function el(tag, cls, text) {
+    const e = document.createElement(tag);
+    if (cls) e.className = cls;
+    if (text !== undefined && text !== null) e.textContent = String(text);
+    return e;
+  }
+  function clear(e) { while (e.firstChild) e.removeChild(e.firstChild); }
+  function isEpoch(t) { return t !== null && t !== undefined && t > 1e8; }
+  function fmtTime(t) {
+    if (t === null || t === undefined) return "—";
+    if (!isEpoch(t)) return "t = " + t.toFixed(1) + " s";
+    const d = new Date(t * 1000);
+    return d.toLocaleDateString(undefined, { month: "short", day: "numeric" }) + " " +
+      d.toLocaleTimeString(undefined, { hour12: false });
+  }
+  function fmtDur(s) {
+    if (s === null || s === undefined) return "—";
+    s = Math.max(0, Math.round(s));
+    const h = Math.floor(s / 3600), m = Math.floor((s % 3600) / 60), r = s % 60;
+    if (h) return h + " h " + m + " min";
+    if (m) return m + " min " + r + " s";
+    return r + " s";
+  }
+  function num(x, digits, unit) {
+    if (x === null || x === undefined) return "—";
+    return x.toFixed(digits) + (unit ? " " + unit : "");
+  }
+  function band(adv) {
+    if (!adv) return "";
+    if (adv.level_name === "CLOSURE") return "Bridge closed to traffic";
+    if (adv.min_speed_kmh === null || adv.max_speed_kmh === null) return "";
+    const b = Math.round(adv.min_speed_kmh) + "–" + Math.round(adv.max_speed_kmh) + " km/h";
+    return adv.level_name === "SPEED_LIMIT" ? "Keep " + b : "All posted speeds " + b;
+  }
+
+  // ---------------------------------------------------------------- sound (WebAudio)
+  let audio = null;
+  const soundBtn = document.getElementById("sound");
+  soundBtn.addEventListener("click", function () {
+    if (!audio) {
+      try { audio = new (window.AudioContext || window.webkitAudioContext)(); } catch (e) { audio = null; }
+      if (!audio) { soundBtn.textContent = "Sound: unavailable"; return; }
+      audio.resume();
+      soundBtn.setAttribute("aria-pressed", "true");
+      soundBtn.textContent = "Sound: on";
+      tone([[660, 0.12]]);
+    } else if (soundBtn.getAttribute("aria-pressed") === "true") {
+      soundBtn.setAttribute("aria-pressed", "false");
+      soundBtn.textContent = "Sound: off";
+    } else {
+      soundBtn.setAttribute("aria-pressed", "true");
+      soundBtn.textContent = "Sound: on";
+    }
+  });
+  function tone(pattern) {
+    if (!audio || soundBtn.getAttribute("aria-pressed") !== "true") return false;
+    let t = audio.currentTime + 0.02;
+    for (const [f, d] of pattern) {
+      const o = audio.createOscillator(), g = audio.createGain();
+      o.type = "square"; o.frequency.value = f;
+      g.gain.setValueAtTime(0.0001, t);
+      g.gain.exponentialRampToValueAtTime(0.25, t + 0.01);
+      g.gain.exponentialRampToValueAtTime(0.0001, t + d);
+      o.connect(g).connect(audio.destination);
+      o.start(t); o.stop(t + d + 0.02);
+      t += d + 0.08;
+    }
+    vivride.alerts.sounds += 1;
+    return true;
+  }
+  function alertSound(kind, level) {
+    if (kind === "link") return tone([[440, 0.5]]);
+    if (level === "CLOSURE") return tone([[880, 0.18], [880, 0.18], [880, 0.18]]);
+    return tone([[660, 0.2], [660, 0.2]]);
+  }
+
+  // ---------------------------------------------------------------- panels
+  function makePanel(ns) {
+    const root = el("article", "panel");
+    root.dataset.ns = ns;
+    const head = el("header", "panel-head");
+    const h2 = el("h2", "bridge", ns);
+    const nsEl = el("span", "ns", ns);
+    const link = el("span", "link", "…");
+    head.append(h2, nsEl, link);
+    const lost = el("div", "lost"); lost.hidden = true;
+    const alert = el("div", "alert"); alert.hidden = true;
+    const alertText = el("span", "alert-text");
+    const ack = el("button", "ack", "Acknowledge"); ack.type = "button";
+    alert.append(alertText, ack);
+
+    const adv = el("section", "advisory");
+    const levelNote = el("div", "level-note");
+    const level = el("div", "level", "—");
+    const bandEl = el("div", "band");
+    const badges = el("div", "badges");
+    const stale = el("span", "badge stale", "STALE DATA — advisory held, not a fresh decision"); stale.hidden = true;
+    const source = el("span", "badge source"); source.hidden = true;
+    badges.append(stale, source);
+    const reason = el("div", "reason");
+    const since = el("div", "since");
+    const forecast = el("div", "forecast");
+    const vehicles = el("table", "vehicles");
+    adv.append(levelNote, level, bandEl, badges, reason, since, forecast, vehicles);
+
+    const trend = el("section", "trend");
+    const th = el("div", "trend-head");
+    th.append(el("h3", null, "Trend"));
+    const rangeBtns = [];
+    for (const [label, secs] of RANGES) {
+      const b = el("button", null, label); b.type = "button";
+      b.dataset.range = String(secs);
+      b.setAttribute("aria-pressed", secs === 3600 ? "true" : "false");
+      th.append(b); rangeBtns.push(b);
+    }
+    const ampBox = el("div", "plot amp"), freqBox = el("div", "plot freq");
+    const modes = el("table", "modes");
+    trend.append(th, ampBox, freqBox, modes);
+
+    const health = el("section", "health");
+    const summary = el("div", "summary");
+    const htable = el("table", "health-table");
+    health.append(el("h3", null, "Health"), summary, htable);
+
+    const events = el("section", "events");
+    const list = el("ol");
+    events.append(el("h3", null, "Event log"), list);
+    const notes = el("div", "notes-panel");
+
+    root.append(head, lost, alert, adv, trend, health, events, notes);
+    document.getElementById("panels").append(root);
+    const p = { ns, root, h2, link, lost, alert, alertText, level, levelNote, band: bandEl, stale, source,
+      reason, since, forecast, vehicles, ampBox, freqBox, modes, summary, htable, list, notes, rangeBtns,
+      range: review ? 0 : 3600, amp: null, freq: null, plotKey: "", dirty: true, lastSeq: null,
+      lastLevel: undefined, alertLevel: null };
+    ack.addEventListener("click", function () { p.alert.hidden = true; p.root.dataset.alert = "off"; p.alertLevel = null; });
+    for (const b of rangeBtns) {
+      b.addEventListener("click", function () {
+        p.range = Number(b.dataset.range);
+        for (const o of rangeBtns) o.setAttribute("aria-pressed", o === b ? "true" : "false");
+        p.dirty = true; drawPlots(p);
+      });
+    }
+    if (review) for (const b of rangeBtns) b.setAttribute("aria-pressed", b.dataset.range === "0" ? "true" : "false");
+    panels[ns] = p;
+    return p;
+  }
+
+  function renderAdvisory(p, b, live) {
+    const adv = b.advisory;
+    p.root.dataset.level = adv ? adv.level_name : "NONE";
+    p.root.dataset.stale = adv && adv.stale_data ? "true" : "false";
+    p.root.dataset.live = live ? "true" : "false";
+    p.levelNote.textContent = live ? (review ? "in force at the selected time" : "in force now")
+      : "LAST KNOWN — not live";
+    if (!adv) {
+      p.level.textContent = "NO ADVISORY";
+      p.band.textContent = "";
+      p.reason.textContent = "The node has published no advisory yet (warming up, or waiting for data).";
+      p.since.textContent = ""; p.forecast.textContent = "";
+      p.stale.hidden = true; p.source.hidden = true; clear(p.vehicles);
+      return;
+    }
+    p.level.textContent = adv.level_name.replace("_", " ");
+    p.band.textContent = band(adv);
+    p.stale.hidden = !adv.stale_data;
+    if (adv.source === null || adv.source === undefined) {
+      p.source.hidden = true;
+    } else {
+      p.source.hidden = false;
+      let s = adv.source;
+      if (adv.source === "MANUAL") {
+        const who = [adv.operator, adv.source_name].filter(Boolean).join(", ");
+        if (who) s += " — " + who;
+        if (adv.override_expires_s) s += " (until " + fmtTime(adv.override_expires_s) + ")";
+      }
+      p.source.textContent = s;
+      p.source.className = "badge source" + (adv.source === "MANUAL" ? " manual" : "");
+    }
+    p.reason.textContent = adv.reason;
+    p.since.textContent = adv.since_s ? "In force since " + fmtTime(adv.since_s) + " (for " + fmtDur(b.since_age_s) + ")"
+      : "In force since: not known";
+    const f = [];
+    if (adv.time_to_closure_s !== null && adv.time_to_closure_s !== undefined) f.push("closure limit in " + fmtDur(adv.time_to_closure_s));
+    if (adv.time_to_comfort_limit_s !== null && adv.time_to_comfort_limit_s !== undefined) f.push("comfort limit in " + fmtDur(adv.time_to_comfort_limit_s));
+    p.forecast.textContent = f.length ? "Forecast: " + f.join("; ") : "";
+    p.forecast.className = "forecast" + (f.length ? " urgent" : "");
+    clear(p.vehicles);
+    if (adv.vehicle_limits.length) {
+      const hr = el("tr"); hr.append(el("th", null, "vehicle"), el("th", null, "allowed speeds"));
+      p.vehicles.append(hr);
+      for (const v of adv.vehicle_limits) {
+        const tr = el("tr");
+        const lim = v.allowed && v.min_speed_kmh !== null && v.max_speed_kmh !== null
+          ? Math.round(v.min_speed_kmh) + "–" + Math.round(v.max_speed_kmh) + " km/h" : "not allowed";
+        tr.append(el("td", null, v.vehicle), el("td", null, lim));
+        p.vehicles.append(tr);
+      }
+    }
+  }
+
+  function renderModes(p, b) {
+    clear(p.modes);
+    const st = b.state;
+    if (!st || !st.modes.length) return;
+    const hr = el("tr");
+    for (const h of ["mode", "state", "f", "A", "A / closure", "comfort A", "forecast"]) hr.append(el("th", null, h));
+    p.modes.append(hr);
+    for (const m of st.modes) {
+      const tr = el("tr");
+      const closure = m.closure_amplitude_m !== null ? m.closure_amplitude_m
+        : (m.frequency_hz ? b.closure_coefficient_m_hz / m.frequency_hz : null);
+      const ratio = closure && m.amplitude_m !== null ? m.amplitude_m / closure : null;
+      const rc = el("td");
+      if (ratio !== null) {
+        const bar = el("span", "ratio" + (ratio >= 1 ? " over" : ratio >= 0.7 ? " warn" : ""));
+        bar.style.width = Math.min(100, Math.round(ratio * 60)) + "px";
+        rc.append(bar, document.createTextNode(Math.round(ratio * 100) + " %"));
+      } else rc.textContent = "—";
+      const fc = [];
+      if (m.time_to_closure_s !== null) fc.push("closure " + fmtDur(m.time_to_closure_s));
+      if (m.time_to_comfort_limit_s !== null) fc.push("comfort " + fmtDur(m.time_to_comfort_limit_s));
+      const dom = st.dominant_track === m.track_id ? " (governing)" : "";
+      tr.append(el("td", null, "#" + m.track_id + dom), el("td", null, m.state_name),
+        el("td", null, num(m.frequency_hz, 3, "Hz")),
+        el("td", null, num(m.amplitude_m, 3, "m") + (m.amplitude_std_m !== null ? " ± " + num(m.amplitude_std_m, 3) : "")),
+        rc, el("td", null, num(m.comfort_amplitude_m, 3, "m")), el("td", null, fc.length ? fc.join(", ") : "—"));
+      p.modes.append(tr);
+    }
+  }
+
+  function renderHealth(p, b) {
+    clear(p.htable);
+    const sensors = b.health.filter(function (h) { return h.kind === "sensor"; });
+    const ok = sensors.filter(function (h) { return h.level === 0; }).length;
+    if (!b.health.length) {
+      p.summary.textContent = b.bridge ? "No /diagnostics received for bridge " + b.bridge + " yet."
+        : "No /diagnostics yet (the bridge name is learnt from the node's first message).";
+      return;
+    }
+    p.summary.textContent = ok + " of " + sensors.length + " sensors OK" +
+      (b.state ? "; " + b.state.sensors_ok + " delivered fresh data at the last update" : "");
+    const hr = el("tr");
+    hr.append(el("th", null, ""), el("th", null, "status"), el("th", null, "message"));
+    p.htable.append(hr);
+    for (const h of b.health) {
+      const tr = el("tr");
+      tr.dataset.level = h.level_name;
+      tr.dataset.id = h.id;
+      tr.dataset.kind = h.kind;
+      if (h.level >= 2) tr.className = "failing";
+      const label = h.kind === "sensor" ? h.id : h.id.replace("_", " ");
+      const lv = el("span", "lvl", h.level >= 2 ? h.level_name + " — FAILING" : h.level_name);
+      const c = el("td"); c.append(lv);
+      tr.append(el("td", null, label), c, el("td", "msg", h.message));
+      p.htable.append(tr);
+    }
+  }
+
+  function renderEvents(p, b) {
+    clear(p.list);
+    for (const e of b.events) {
+      const li = el("li");
+      li.dataset.kind = e.kind;
+      let what = e.kind;
+      if (e.level_name) what = e.level_name + (e.kind === "initial" ? "" : " (" + e.kind + ")");
+      const b2 = e.level_name ? band(e) : "";
+      li.append(el("span", "t", fmtTime(e.t)), el("span", "k", what),
+        el("span", "ev-text", (b2 ? b2 + " — " : "") + e.text));
+      p.list.append(li);
+    }
+    if (b.events_dropped) p.list.append(el("li", null, b.events_dropped + " older event(s) not kept"));
+  }
+
+  function raiseAlerts(p, b, fresh) {
+    // New events since the last render: escalations and lost links are alerts (seen + heard).
+    const seqs = b.events.map(function (e) { return e.seq; });
+    const maxSeq = seqs.length ? Math.max.apply(null, seqs) : 0;
+    if (p.lastSeq === null || fresh) { p.lastSeq = maxSeq; return; }
+    const news = b.events.filter(function (e) { return e.seq > p.lastSeq; }).reverse();
+    p.lastSeq = Math.max(p.lastSeq, maxSeq);
+    for (const e of news) {
+      const escal = e.kind === "escalation" || (e.kind === "link" && e.text.indexOf("connection lost") === 0);
+      if (!escal) continue;
+      vivride.alerts.raised += 1;
+      p.alertLevel = e.level_name || "LINK";
+      p.alertKind = e.kind;
+      p.alertText.textContent = (e.kind === "link" ? "" : "ESCALATION: " + (e.from_level_name || "?") + " → " + e.level_name +
+        (band(e) ? " (" + band(e) + ")" : "") + " at " + fmtTime(e.t) + " — ") + e.text;
+      p.alert.hidden = false;
+      p.root.dataset.alert = "on";
+      p.alertSoundedAt = Date.now();
+      alertSound(e.kind, e.level_name);
+    }
+  }
+
+  function renderPanel(b, fresh) {
+    const p = panels[b.ns] || makePanel(b.ns);
+    const live = review || (connected && b.link.status === "live");
+    p.h2.textContent = b.bridge || "(bridge name not known yet)";
+    p.root.dataset.link = review ? "review" : b.link.status;
+    p.link.textContent = review ? "REVIEW" : (b.link.status === "live" ? "LIVE" : b.link.status === "lost" ? "CONNECTION LOST" : "NO CONNECTION");
+    const lostMsg = review ? "" : (b.link.status !== "live" ? (b.link.status === "lost" ? "CONNECTION LOST — " : "NO CONNECTION — ") + b.link.message : "");
+    p.lost.hidden = !lostMsg;
+    p.lost.textContent = lostMsg;
+    renderAdvisory(p, b, live);
+    renderModes(p, b);
+    renderHealth(p, b);
+    renderEvents(p, b);
+    clear(p.notes);
+    for (const n of b.notes) p.notes.append(el("div", null, n));
+    p.closureCoef = b.closure_coefficient_m_hz;
+    p.closureFrom = b.closure_coefficient_from;
+    p.cursorT = review ? reviewT : null;
+    if (!review) raiseAlerts(p, b, fresh);
+    const shown = b.advisory ? b.advisory.level_name : null;
+    if (shown !== p.lastLevel) {
+      p.lastLevel = shown;
+      vivride.levelLog.push({ ns: b.ns, level: shown, wall_ms: Date.now(),
+        received_wall_s: b.advisory ? b.advisory.received_wall_s : null });
+    }
+    if (review) { p.dirty = true; }
+  }
+
+  function render(state, fresh) {
+    vivride.state = state;
+    vivride.renders += 1;
+    document.body.dataset.mode = state.mode;
+    document.getElementById("mode").textContent = state.mode === "review" ? "REVIEW" : "LIVE";
+    const notes = document.getElementById("notes");
+    clear(notes);
+    for (const n of state.notes) notes.append(el("li", null, n));
+    if (!window.uPlot) notes.append(el("li", null, "Trend plots unavailable: the plotting library did not load."));
+    const t = state.time.t !== null ? state.time.t : null;
+    if (review && reviewT === null) reviewT = t;
+    for (const b of state.bridges) renderPanel(b, fresh);
+    document.getElementById("clock").textContent = review ? "" : "data time " + fmtTime(newestNow(state));
+    if (review) renderReviewBar(state, t);
+  }
+  function newestNow(state) {
+    let t = null;
+    for (const b of state.bridges) if (b.now_s !== null && (t === null || b.now_s > t)) t = b.now_s;
+    return t;
+  }
+
+  // ---------------------------------------------------------------- trend plots (uPlot)
+  function trackIds(rows) {
+    const peak = {};
+    for (const r of rows) for (const id in r.modes) {
+      const a = r.modes[id].a || 0;
+      if (!(id in peak) || a > peak[id]) peak[id] = a;
+    }
+    return Object.keys(peak).sort(function (x, y) { return peak[y] - peak[x]; }).slice(0, TRACK_COLOURS.length)
+      .sort(function (x, y) { return Number(x) - Number(y); });
+  }
+  function governing(r) {
+    let best = null;
+    for (const id in r.modes) { const m = r.modes[id]; if (m.a !== null && (best === null || m.a > best.a)) best = m; }
+    return best;
+  }
+
+  function buildData(p, rows) {
+    const ids = trackIds(rows);
+    const x = rows.map(function (r) { return r.t; });
+    const amp = [x], freq = [x];
+    const ampSeries = [{}], freqSeries = [{}];
+    let anyNode = false, anyAdv = false;
+    for (const r of rows) { const g = governing(r); if (g && g.cn) anyNode = true; if (r.ac !== null) anyAdv = true; }
+    ids.forEach(function (id, i) {
+      const c = TRACK_COLOURS[i % TRACK_COLOURS.length];
+      amp.push(rows.map(function (r) { const m = r.modes[id]; return m ? m.a : null; }));
+      ampSeries.push({ label: "mode #" + id + " A (m)", stroke: c, width: 2 });
+      freq.push(rows.map(function (r) { const m = r.modes[id]; return m ? m.f : null; }));
+      freqSeries.push({ label: "mode #" + id + " f (Hz)", stroke: c, width: 2 });
+    });
+    const closure = rows.map(function (r) {
+      const g = governing(r);
+      if (g && g.cn) return g.c;
+      if (r.ac !== null) return r.ac;
+      return g ? g.c : null;
+    });
+    const coef = (p.closureCoef || 0.04).toPrecision(2);
+    const closureLabel = anyNode ? "closure amplitude (node)" : anyAdv
+      ? "closure amplitude (advisory; " + coef + "/f otherwise)" : "closure amplitude " + coef + "/f";
+    amp.push(closure);
+    ampSeries.push({ label: closureLabel, stroke: "#ff5a4f", width: 2, dash: [8, 5] });
+    ids.forEach(function (id, i) {
+      const k = rows.map(function (r) { const m = r.modes[id]; return m ? m.k : null; });
+      if (k.some(function (v) { return v !== null; })) {
+        amp.push(k);
+        ampSeries.push({ label: "mode #" + id + " comfort amplitude (m)", stroke: TRACK_COLOURS[i % TRACK_COLOURS.length], width: 1, dash: [3, 4] });
+      }
+    });
+    return { amp, freq, ampSeries, freqSeries, key: ampSeries.map(function (s) { return s.label; }).join("|") };
+  }
+
+  function levelStrip(p) {
+    // A strip along the bottom of the amplitude plot coloured by the advisory in force.
+    return function (u) {
+      const rows = (vivride.histories[p.ns] || { rows: [] }).rows;
+      if (!rows.length) return;
+      const ctx = u.ctx, top = u.bbox.top + u.bbox.height - 8 * devicePixelRatio, h = 8 * devicePixelRatio;
+      const colours = { "-1": "#5b6673", "0": "#1f9d55", "1": "#e0a100", "2": "#d92d20" };
+      ctx.save();
+      for (let i = 0; i < rows.length; i++) {
+        const x0 = u.valToPos(rows[i].t, "x", true);
+        const x1 = i + 1 < rows.length ? u.valToPos(rows[i + 1].t, "x", true) : x0 + 2;
+        if (x1 < u.bbox.left || x0 > u.bbox.left + u.bbox.width) continue;
+        ctx.fillStyle = colours[String(rows[i].lv)] || "#5b6673";
+        ctx.fillRect(Math.max(x0, u.bbox.left), top, Math.max(1, Math.min(x1, u.bbox.left + u.bbox.width) - Math.max(x0, u.bbox.left)), h);
+      }
+      if (p.cursorT !== null && p.cursorT !== undefined) {
+        const cx = u.valToPos(p.cursorT, "x", true);
+        ctx.strokeStyle = "#ffffff"; ctx.lineWidth = 2 * devicePixelRatio;
+        ctx.beginPath(); ctx.moveTo(cx, u.bbox.top); ctx.lineTo(cx, u.bbox.top + u.bbox.height); ctx.stroke();
+      }
+      ctx.restore();
+    };
+  }
+
+  function xRange(p, rows) {
+    if (!rows.length) return [0, 1];
+    const last = rows[rows.length - 1].t, first = rows[0].t;
+    if (!p.range) return [first, Math.max(last, first + 1)];
+    return [Math.max(first, last - p.range), Math.max(last, first + 1)];  // no empty hour of axis
+  }
+
+  function drawPlots(p) {
+    if (!window.uPlot) return;
+    const hist = vivride.histories[p.ns];
+    const rows = hist ? hist.rows : [];
+    if (!rows.length) {
+      if (!p.amp) { clear(p.ampBox); p.ampBox.append(el("div", "plot-empty", "No trend data yet.")); }
+      return;
+    }
+    const d = buildData(p, rows);
+    const width = Math.max(300, p.ampBox.clientWidth || p.root.clientWidth * 0.6);
+    const timeAxis = isEpoch(rows[0].t);
+    const range = xRange(p, rows);
+    if (!p.amp || p.plotKey !== d.key || p.timeAxis !== timeAxis) {
+      if (p.amp) p.amp.destroy();
+      if (p.freq) p.freq.destroy();
+      clear(p.ampBox); clear(p.freqBox);
+      const axes = function (unit) {
+        return [{ stroke: "#8b98a5", grid: { stroke: "#2c3642" } },
+          { stroke: "#8b98a5", grid: { stroke: "#2c3642" }, label: unit, size: 60 }];
+      };
+      p.amp = new uPlot({ width: width, height: 220, title: "Amplitude at the antinode vs the limits",
+        scales: { x: { time: timeAxis, range: function () { return xRange(p, (vivride.histories[p.ns] || { rows: [] }).rows); } },
+          y: { range: function (u, lo, hi) { return [0, Math.max(hi || 0, 0.01) * 1.1]; } } },
+        series: d.ampSeries, axes: axes("m"), hooks: { draw: [levelStrip(p)] } }, d.amp, p.ampBox);
+      p.freq = new uPlot({ width: width, height: 150, title: "Frequency track",
+        scales: { x: { time: timeAxis, range: function () { return xRange(p, (vivride.histories[p.ns] || { rows: [] }).rows); } } },
+        series: d.freqSeries, axes: axes("Hz") }, d.freq, p.freqBox);
+      p.plotKey = d.key; p.timeAxis = timeAxis;
+    } else {
+      p.amp.setData(d.amp);
+      p.freq.setData(d.freq);
+    }
+    void range;
+    vivride.plots[p.ns] = { amp: p.amp, freq: p.freq };
+    p.dirty = false;
+  }
+
+  setInterval(function () {
+    for (const ns in panels) if (panels[ns].dirty) drawPlots(panels[ns]);
+    // An unacknowledged alert sounds again.
+    for (const ns in panels) {
+      const p = panels[ns];
+      if (p.alertLevel && Date.now() - (p.alertSoundedAt || 0) > REPEAT_ALERT_MS) {
+        p.alertSoundedAt = Date.now();
+        alertSound(p.alertKind, p.alertLevel);
+      }
+    }
+  }, 300);
+  window.addEventListener("resize", function () {
+    for (const ns in panels) {
+      const p = panels[ns];
+      if (p.amp) { const w = Math.max(300, p.ampBox.clientWidth); p.amp.setSize({ width: w, height: 220 }); p.freq.setSize({ width: w, height: 150 }); }
+    }
+  });
+
+  function setHistory(h) {
+    vivride.histories[h.ns] = { epoch: h.epoch, rows: h.rows, max_rows: h.max_rows };
+    if (panels[h.ns]) panels[h.ns].dirty = true;
+  }
+  function addRows(msg) {
+    const h = vivride.histories[msg.ns];
+    if (!h || h.epoch !== msg.epoch) { refetchHistory(msg.ns); return; }
+    for (const r of msg.rows) h.rows.push(r);
+    // The server decimates; the page refetches its bounded history rather than grow for ever.
+    if (h.rows.length > 1.5 * h.max_rows + 100) refetchHistory(msg.ns);
+    if (panels[msg.ns]) panels[msg.ns].dirty = true;
+  }
+  function refetchHistory(ns) {
+    fetch("/api/history?ns=" + encodeURIComponent(ns)).then(function (r) { return r.json(); }).then(setHistory)
+      .catch(function () { /* the event stream reports the connection */ });
+  }
+
+  // ---------------------------------------------------------------- review mode
+  const slider = document.getElementById("slider");
+  let reviewTimer = null;
+  function renderReviewBar(state, t) {
+    const bar = document.getElementById("review");
+    bar.hidden = false;
+    if (state.time.first_s === null) return;
+    slider.min = String(Math.floor(state.time.first_s));
+    slider.max = String(Math.ceil(state.time.last_s));
+    if (!slider.dataset.init) { slider.dataset.init = "1"; slider.value = String(reviewT); }
+    document.getElementById("review-time").textContent = fmtTime(reviewT);
+  }
+  function loadAt(t) {
+    reviewT = t;
+    document.getElementById("review-time").textContent = fmtTime(t);
+    fetch("/api/state?t=" + encodeURIComponent(String(t))).then(function (r) { return r.json(); })
+      .then(function (s) { render(s, true); document.body.dataset.reviewT = String(t); });
+  }
+  slider.addEventListener("input", function () {
+    clearTimeout(reviewTimer);
+    const t = Number(slider.value);
+    reviewTimer = setTimeout(function () { loadAt(t); }, 60);
+  });
+  function jumpChange(dir) {
+    const times = [];
+    for (const ns in vivride.histories) {
+      const rows = vivride.histories[ns].rows;
+      for (let i = 1; i < rows.length; i++) if (rows[i].lv !== rows[i - 1].lv) times.push(rows[i].t);
+    }
+    times.sort(function (a, b) { return a - b; });
+    const cur = reviewT || 0;
+    const next = dir > 0 ? times.find(function (x) { return x > cur + 0.5; })
+      : times.slice().reverse().find(function (x) { return x < cur - 0.5; });
+    if (next !== undefined) { slider.value = String(next); loadAt(next); }
+  }
+  document.getElementById("review-prev").addEventListener("click", function () { jumpChange(-1); });
+  document.getElementById("review-next").addEventListener("click", function () { jumpChange(1); });
+
+  // ---------------------------------------------------------------- connection (SSE)
+  function setConn(status, text) {
+    connected = status === "open";
+    document.body.dataset.conn = status;
+    document.getElementById("conn").textContent = text;
+    const banner = document.getElementById("banner");
+    if (status === "lost" && !review) {
+      banner.hidden = false;
+      banner.textContent = "CONNECTION LOST — the dashboard server does not answer; reconnecting by itself…";
+      if (vivride.state) for (const b of vivride.state.bridges) renderPanel(b, false);
+    } else if (status === "lost") {
+      banner.hidden = false;
+      banner.textContent = "CONNECTION LOST — the dashboard server does not answer.";
+    } else {
+      banner.hidden = true;
+    }
+  }
+  function lost() {
+    if (document.body.dataset.conn !== "lost") {
+      setConn("lost", "CONNECTION LOST");
+      if (!review) {
+        vivride.alerts.raised += 1;
+        alertSound("link", null);
+      }
+    }
+  }
+  function connect() {
+    if (es) es.close();
+    es = new EventSource("/api/events");
+    es.addEventListener("snapshot", function (ev) {
+      lastEventAt = Date.now();
+      const msg = JSON.parse(ev.data);
+      review = msg.state.mode === "review";
+      const fresh = instance !== msg.state.instance;   // a restarted server numbers events anew
+      instance = msg.state.instance;
+      setConn("open", review ? "connected (review)" : "connected");
+      for (const h of msg.history) setHistory(h);
+      render(msg.state, fresh);
+      for (const ns in panels) drawPlots(panels[ns]);
+    });
+    es.addEventListener("state", function (ev) {
+      lastEventAt = Date.now();
+      if (!connected) setConn("open", "connected");
+      if (review) return;  // review: the slider decides what is shown; this is a heartbeat
+      render(JSON.parse(ev.data), false);
+    });
+    es.addEventListener("rows", function (ev) { lastEventAt = Date.now(); addRows(JSON.parse(ev.data)); });
+    es.addEventListener("history", function (ev) { lastEventAt = Date.now(); setHistory(JSON.parse(ev.data)); });
+    es.onerror = function () {
+      lost();
+      if (es.readyState === 2) setTimeout(connect, 2000);  // closed for good: start again
+    };
+  }
+  setInterval(function () {
+    if (connected && Date.now() - lastEventAt > WATCHDOG_MS) { lost(); connect(); }
+  }, 1000);
+  connect();
+})();
