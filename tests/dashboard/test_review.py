@@ -59,3 +59,46 @@ def test_review_refuses_a_recording_without_vivride_outputs_or_a_missing_namespa
         load_recording(BAG)
     with pytest.raises(ReviewError, match="namespace"):
         load_recording(replayed[0], ["/bridge_z"])
+
+
+def test_review_page_slider_shows_each_state_and_saves_screenshots(replayed) -> None:
+    """In the browser: the slider selects a time; NORMAL, SPEED_LIMIT and CLOSURE are shown at the
+    times the replay says, each saved as a screenshot; deck_3 shows failing while dead."""
+    from _browser import SCREENSHOTS, chromium, panel, start_dashboard, stop, wait_for
+
+    out, changes = replayed
+    truth = json.loads(BAG.with_suffix(".truth.json").read_text())
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    dash, url = start_dashboard("--bag", str(out), "--port", "0")
+    seen: dict[str, str] = {}
+    try:
+        with chromium() as browser:
+            page = browser.new_page()
+            page.goto(url)
+            assert wait_for(page, "document.body.dataset.conn === 'open' && !document.querySelector('#review').hidden", 20)
+            lo, hi = page.evaluate("[Number(slider.min), Number(slider.max)]")
+            assert lo <= changes[0]["t"] and hi >= changes[-1]["t"]
+
+            def select(t: float) -> None:  # what dragging the slider does
+                page.evaluate("t => { slider.value = String(t); slider.dispatchEvent(new Event('input')); }", t)
+                assert wait_for(page, "document.body.dataset.reviewT === String(arg)", 10, t)
+
+            for c in changes:
+                if c["level"] in seen:
+                    continue
+                t = int(c["t"]) + 1  # slider steps are whole seconds
+                select(t)
+                shown = page.evaluate("s => document.querySelector(s).dataset.level", panel("/"))
+                want = next(x["level"] for x in reversed(changes) if x["t"] <= t)
+                assert shown == want
+                path = SCREENSHOTS / f"review_{shown}.png"
+                page.locator(panel("/")).screenshot(path=str(path))
+                seen[shown] = str(path)
+            select(int(truth["start_unix_s"]) + 400)
+            row = f"{panel('/')} tr[data-kind=sensor][data-id=deck_3]"
+            assert page.evaluate("s => document.querySelector(s).classList.contains('failing')", row)
+    finally:
+        stop(dash)
+    assert sorted(seen) == ["CLOSURE", "NORMAL", "SPEED_LIMIT"]
+    for path in seen.values():
+        assert Path(path).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and Path(path).stat().st_size > 20_000
