@@ -32,6 +32,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "tests" / "dashboard"))
 
@@ -44,18 +45,13 @@ ensure_ros_environment()
 
 import rclpy  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
-from vivride_msgs.msg import AccelerationBlock, Advisory, VivMode, VivState  # noqa: E402
+from vivride_msgs.msg import Advisory, VivMode, VivState  # noqa: E402
 
+from bench_live import FS, N, SPAN, block_msg, cpu_s  # noqa: E402
 from vivride_ros.ros.node import ADVISORY_QOS, OUTPUT_QOS  # noqa: E402
 from vivride_ros.scenarios.synth import SinusoidalMode, VivComponent, synthesize  # noqa: E402
 
-N, FS, SPAN = 8, 100.0, 1650.0
 VIVRIDE = str(ROOT / ".venv" / "bin" / "vivride")
-
-
-def cpu_s(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def start_dashboard(*args: str) -> tuple[subprocess.Popen, str]:
@@ -99,16 +95,7 @@ def part_cpu(me: object, browser: object, seconds: float) -> None:
         while (wait := due - time.monotonic()) > 0:
             rclpy.spin_once(me, timeout_sec=min(wait, 0.05))
         for j, sid in enumerate(ids):
-            m = AccelerationBlock()
-            m.header.frame_id = sid
-            t0 = t_wall0 + res.t_s[i0]
-            m.header.stamp.sec = int(t0)
-            m.header.stamp.nanosec = int(round((t0 - int(t0)) * 1e9)) % 1_000_000_000
-            m.sample_rate_hz = FS
-            m.sequence = b
-            m.axis_names = ["z"]
-            m.samples = res.accel_ms2[i0:i0 + per, j].tolist()
-            pub.publish(m)
+            pub.publish(block_msg(sid, t_wall0 + res.t_s[i0], b, res.accel_ms2[i0:i0 + per, j]))
     wall = time.monotonic() - start
     cpu_d, cpu_n = cpu_s(dash.pid) - cpu_d0, cpu_s(node.pid) - cpu_n0
     levels = [e["level"] for e in page.evaluate("window.vivride.levelLog") if e["level"]]

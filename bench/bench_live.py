@@ -51,6 +51,19 @@ def cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def block_msg(sensor_id: str, t0_s: float, sequence: int, samples: np.ndarray) -> AccelerationBlock:
+    """One z-axis AccelerationBlock at FS stamped ``t0_s`` (wall-clock seconds)."""
+    m = AccelerationBlock()
+    m.header.frame_id = sensor_id
+    m.header.stamp.sec = int(t0_s)
+    m.header.stamp.nanosec = int(round((t0_s - int(t0_s)) * 1e9)) % 1_000_000_000
+    m.sample_rate_hz = FS
+    m.sequence = sequence
+    m.axis_names = ["z"]
+    m.samples = samples.tolist()
+    return m
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=240.0)
@@ -113,15 +126,7 @@ def main() -> int:
             rclpy.spin_once(me, timeout_sec=min(wait, 0.05))
         end_ns = int(round((t_wall0 + res.t_s[i0 + per - 1]) * 1e9))
         for j, sid in enumerate(ids):
-            m = AccelerationBlock()
-            m.header.frame_id = sid
-            t0 = t_wall0 + res.t_s[i0]
-            m.header.stamp.sec = int(t0)
-            m.header.stamp.nanosec = int(round((t0 - int(t0)) * 1e9)) % 1_000_000_000
-            m.sample_rate_hz = FS
-            m.sequence = b
-            m.axis_names = ["z"]
-            m.samples = res.accel_ms2[i0:i0 + per, j].tolist()
+            m = block_msg(sid, t_wall0 + res.t_s[i0], b, res.accel_ms2[i0:i0 + per, j])
             if j == N - 1:
                 sent[end_ns] = time.monotonic()
                 ends.append(end_ns)
