@@ -157,3 +157,9 @@ def test_snapshot_is_strict_json_and_bounded_strings() -> None:
     a = snap["bridges"][0]["advisory"]
     assert a["min_speed_kmh"] is None and len(a["reason"]) == 1000
     assert snap["bridges"][0]["state"]["modes"][0]["amplitude_m"] is None
+
+
+def test_override_expiry_is_read_as_a_time_or_as_seconds() -> None:
+    assert advisory_view(adv(T0, 1, 45, 80, source=1, override_expires=stamp(T0 + 60)))["override_expires_s"] == T0 + 60
+    assert advisory_view(adv(T0, 1, 45, 80, source=1, override_expires=T0 + 60.0))["override_expires_s"] == T0 + 60
+    assert advisory_view(adv(T0, 1, 45, 80, source=1, override_expires=0.0))["override_expires_s"] is None

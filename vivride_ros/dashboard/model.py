@@ -185,8 +185,7 @@ class Panel:
         t = self._saw(st["stamp_s"], wall)
         if st["bridge"]:
             self.bridge = st["bridge"]
-        if self.states.append(t, st):
-            pass
+        self.states.append(t, st)
         last = self.history.last_t
         if last is not None and t < last - TIME_BACK_TOLERANCE_S:
             self.history.clear()

@@ -52,9 +52,11 @@ def opt(msg: Any, name: str) -> float | None:
 
 
 def time_s(stamp: Any) -> float | None:
-    """Seconds of a builtin_interfaces/Time; None for the zero time (= not set)."""
+    """Seconds of a builtin_interfaces/Time (or of a float of seconds); None for zero (= not set)."""
     if stamp is None:
         return None
+    if isinstance(stamp, (int, float)) and not isinstance(stamp, bool):  # a field in seconds
+        return num(stamp) if stamp > 0 else None
     try:
         t = float(getattr(stamp, "sec", 0)) + float(getattr(stamp, "nanosec", 0)) * 1e-9
     except (TypeError, ValueError):

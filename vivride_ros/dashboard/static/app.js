@@ -468,7 +468,6 @@
     const d = buildData(p, rows);
     const width = Math.max(300, p.ampBox.clientWidth || p.root.clientWidth * 0.6);
     const timeAxis = isEpoch(rows[0].t);
-    const range = xRange(p, rows);
     if (!p.amp || p.plotKey !== d.key || p.timeAxis !== timeAxis) {
       if (p.amp) p.amp.destroy();
       if (p.freq) p.freq.destroy();
@@ -489,7 +488,6 @@
       p.amp.setData(d.amp);
       p.freq.setData(d.freq);
     }
-    void range;
     vivride.plots[p.ns] = { amp: p.amp, freq: p.freq };
     p.dirty = false;
   }
