@@ -273,3 +273,39 @@ def test_a_reason_with_a_script_tag_is_shown_as_text(ros_context) -> None:
     assert got["reason"] == nasty and got["health"] == nasty and got["event"].endswith(nasty)
     assert got["bridge"] == bridge and got["sensor"] == "<svg onload=alert(1)>"
     assert got["injected"] == 0 and got["pwned"] is None
+
+
+def test_fields_of_later_issues_are_shown_once_the_messages_carry_them() -> None:
+    """Override source (issue 10), forecast and comfort amplitudes (issue 9), mode-shape check
+    (issue 15): stand-in messages with those fields, served in-process, shown by the page."""
+    from test_model import T0, adv, mode, state
+
+    from vivride_ros.dashboard.model import DashboardModel
+    from vivride_ros.dashboard.server import DashboardServer
+    from vivride_ros.dashboard.views import advisory_view, state_view
+
+    model = DashboardModel(["/bridge_n"])
+    model.add_advisory("/bridge_n", advisory_view(adv(T0, 1, 55, 80, "keep 55-80", source=1, source_name="console 2",
+                                                      operator="kari", time_to_closure_s=300.0)))
+    for k in range(20):
+        model.add_state("/bridge_n", state_view(state(T0 + 5 * k, [mode(1, 0.05 + 0.002 * k, comfort_amplitude_m=0.08,
+                                                                        closure_amplitude_m=0.122, amplitude_now_m=0.09,
+                                                                        time_to_closure_s=300.0, shape_mac=0.42,
+                                                                        shape_ok=False)])))
+    server = DashboardServer(model, "127.0.0.1", 0).start()
+    try:
+        with chromium() as browser:
+            page = browser.new_page()
+            page.goto(server.url)
+            sel = panel("/bridge_n")
+            assert wait_for(page, f"window.vivride.plots['/bridge_n'] && document.querySelector('{sel} .modes td')", 20)
+            got = page.evaluate("""(sel) => ({
+                source: document.querySelector(sel + ' .badge.source').textContent,
+                forecast: document.querySelector(sel + ' .forecast').textContent,
+                cells: [...document.querySelectorAll(sel + ' .modes tr:nth-child(2) td')].map(td => td.textContent),
+                series: window.vivride.plots['/bridge_n'].amp.series.map(s => s.label) })""", sel)
+    finally:
+        server.close()
+    assert got["source"] == "MANUAL — kari, console 2" and got["forecast"] == "Forecast: closure limit in 5 min 0 s"
+    assert got["cells"][5] == "0.080 m" and got["cells"][7] == "0.090 m" and got["cells"][8] == "0.42 (mismatch)"
+    assert "closure amplitude (node)" in got["series"] and "mode #1 comfort amplitude (m)" in got["series"]

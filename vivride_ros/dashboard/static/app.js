@@ -236,7 +236,10 @@
     const st = b.state;
     if (!st || !st.modes.length) return;
     const hr = el("tr");
-    for (const h of ["mode", "state", "f", "A", "A / closure", "comfort A", "forecast"]) hr.append(el("th", null, h));
+    const extra = st.modes.some(function (m) { return m.amplitude_now_m !== null || m.shape_mac !== null; });
+    const heads = ["mode", "state", "f", "A", "A / closure", "comfort A", "forecast"];
+    if (extra) heads.push("A now", "shape MAC");
+    for (const h of heads) hr.append(el("th", null, h));
     p.modes.append(hr);
     for (const m of st.modes) {
       const tr = el("tr");
@@ -257,6 +260,10 @@
         el("td", null, num(m.frequency_hz, 3, "Hz")),
         el("td", null, num(m.amplitude_m, 3, "m") + (m.amplitude_std_m !== null ? " ± " + num(m.amplitude_std_m, 3) : "")),
         rc, el("td", null, num(m.comfort_amplitude_m, 3, "m")), el("td", null, fc.length ? fc.join(", ") : "—"));
+      if (extra) {  // issue 9's amplitude of now, issue 15's mode-shape check, once the messages carry them
+        const shape = m.shape_mac === null ? "—" : m.shape_mac.toFixed(2) + (m.shape_ok === false ? " (mismatch)" : "");
+        tr.append(el("td", null, num(m.amplitude_now_m, 3, "m")), el("td", null, shape));
+      }
       p.modes.append(tr);
     }
   }
