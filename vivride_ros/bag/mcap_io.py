@@ -29,6 +29,7 @@ import yaml
 from mcap.writer import CompressionType, Writer
 
 from . import mcap_scan as ms
+from . import rosbag2_metadata as _meta
 from .cdr_fast import (  # noqa: F401  (re-exported: the replay's fast path)
     AccelerationBlockFields,
     CdrError,
@@ -178,9 +179,12 @@ def _split_index(path: Path) -> tuple[int, str]:
     return (int(tail), stem) if tail.isdigit() else (-1, stem)
 
 
-def bag_files(path: str | os.PathLike[str]) -> list[Path]:
-    """The MCAP files of a recording: ``[path]`` for a file; for a rosbag2 directory, the files
-    its ``metadata.yaml`` lists (``relative_file_paths``), else its ``*.mcap`` in split order."""
+def bag_files(path: str | os.PathLike[str], suffixes: tuple[str, ...] = (".mcap",)) -> list[Path]:
+    """The storage files of a recording: ``[path]`` for a file; for a rosbag2 directory, the
+    files its ``metadata.yaml`` lists (``relative_file_paths``), else its files, in split order.
+
+    ``suffixes``: the storage's file endings (".mcap"; ".db3" for sqlite3).
+    """
     path = Path(path)
     if not path.is_dir():
         return [path]
@@ -190,13 +194,14 @@ def bag_files(path: str | os.PathLike[str]) -> list[Path]:
         try:
             info = yaml.safe_load(meta.read_text(encoding="utf-8")) or {}
             rel = info.get("rosbag2_bagfile_information", {}).get("relative_file_paths") or []
-            listed = [path / str(p) for p in rel if str(p).endswith(".mcap")]
+            listed = [path / str(p) for p in rel if str(p).endswith(suffixes)]
         except (yaml.YAMLError, AttributeError, OSError):
             listed = []
     if not listed:
-        listed = sorted(path.glob("*.mcap"), key=_split_index)
+        listed = sorted((f for suffix in suffixes for f in path.glob("*" + suffix)),
+                        key=_split_index)
     if not listed:
-        raise BagReadError(f"{path}: a directory without any .mcap file")
+        raise BagReadError(f"{path}: a directory without any {' or '.join(suffixes)} file")
     return listed
 
 
@@ -470,6 +475,16 @@ def type_name_of(obj: object) -> str:
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                 "none": CompressionType.NONE, "": CompressionType.NONE}
 
+def check_write(topic: str, added: bool, data: bytes, log_time_ns: int) -> None:
+    """Raise ValueError unless ``data`` can be written to ``topic`` (every writer checks this)."""
+    if not added:
+        raise ValueError(f"topic {topic} was not added (call add_topic first)")
+    if len(data) < 4 or data[0] != 0:
+        raise ValueError(f"topic {topic}: {len(data)} bytes are not CDR (no encapsulation header)")
+    if log_time_ns < 0:
+        raise ValueError(f"topic {topic}: negative log time {log_time_ns}")
+
+
 #: The profile written when the caller does not know what the publisher offered.
 DEFAULT_OFFER = StoredQos(history=1, depth=100)
 
@@ -568,14 +583,8 @@ class BagWriter:
         """Write one serialized message (CDR with its encapsulation header) of an added topic."""
         self._check_open()
         entry = self._topics.get(topic)
-        if entry is None:
-            raise ValueError(f"topic {topic} was not added (call add_topic first)")
-        if len(data) < 4 or data[0] != 0:
-            raise ValueError(
-                f"topic {topic}: {len(data)} bytes are not CDR (no encapsulation header)"
-            )
-        if log_time_ns < 0:
-            raise ValueError(f"topic {topic}: negative log time {log_time_ns}")
+        check_write(topic, entry is not None, data, log_time_ns)
+        assert entry is not None
         pub = log_time_ns if publish_time_ns is None else publish_time_ns
         self._writer.add_message(entry.channel_id, log_time_ns, bytes(data), pub,
                                  sequence=entry.sequence)
@@ -604,41 +613,10 @@ class BagWriter:
             raise ValueError(f"{self.path}: the writer is closed")
 
     def _rosbag2_metadata(self) -> str:
-        start = self._first if self._first is not None else 0
-        duration = (self._last - self._first) if self._first is not None else 0
-        total = sum(t.count for t in self._topics.values())
-        meta = {
-            "version": 8,
-            "storage_identifier": "mcap",
-            "duration": {"nanoseconds": duration},
-            "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": total,
-            "topics_with_message_count": [
-                {
-                    "topic_metadata": {
-                        "name": name,
-                        "type": t.type_name,
-                        "serialization_format": "cdr",
-                        "offered_qos_profiles": t.qos,
-                        "type_description_hash": t.hash,
-                    },
-                    "message_count": t.count,
-                }
-                for name, t in sorted(self._topics.items())
-            ],
-            "compression_format": "",
-            "compression_mode": "",
-            "relative_file_paths": [self.path.name],
-            "files": [{
-                "path": self.path.name,
-                "starting_time": {"nanoseconds_since_epoch": start},
-                "duration": {"nanoseconds": duration},
-                "message_count": total,
-            }],
-            "custom_data": None,
-            "ros_distro": os.environ.get("ROS_DISTRO", "jazzy"),
-        }
-        return yaml.safe_dump(meta, sort_keys=False, default_flow_style=False, width=10**9)
+        topics = {name: (t.type_name, t.qos, t.hash) for name, t in self._topics.items()}
+        counts = {name: t.count for name, t in self._topics.items()}
+        return _meta.dump(_meta.metadata_dict("mcap", [self.path.name], topics, counts,
+                                              self._first, self._last))
 
     def close(self) -> None:
         """Finish the file (rosbag2 metadata, summary, footer) and close it; idempotent."""
