@@ -36,8 +36,11 @@ def test_bad_blocks_are_counted_and_reported_not_raised() -> None:
     p.add_block("a", 124.0, 50.0, np.zeros(50), ["x", "y"])             # no vertical axis
     out = p.step(125.0)
     assert out.estimator_level == "WARN"
-    assert "ghost" in out.estimator_message and out.estimator_values["unknown_sensor_blocks"] == 1
-    assert out.estimator_values["bad_block"] == 1 and out.estimator_values["no_vertical_axis"] == 1
+    values = out.estimator_values
+    assert "ghost" in out.estimator_message and values["unknown_id_messages"] == 1
+    assert values["malformed_messages"] == 1 and values["no_vertical_axis_messages"] == 1
+    # Counters say messages and samples: 120 s x 2 sensors of 1 s blocks + the 6 above.
+    assert values["block_messages"] == 240 + 6 and values["samples"] == 240 * 50 + 50 + 50 + 50
     a = next(h for h in out.sensor_health if h.sensor_id == "a")
     b = next(h for h in out.sensor_health if h.sensor_id == "b")
     assert a.values["nan_dropped"] == 50 and a.values["rate_mismatch"] >= 1

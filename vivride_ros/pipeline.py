@@ -2,24 +2,28 @@
 
 Used by the live node and by ``vivride replay`` alike, so both give the same answers: a difference
 between live and offline results is a bug by construction. Pure Python (no ROS): the callers
-convert messages into the plain calls :meth:`Pipeline.add_block` / :meth:`Pipeline.add_imu` and
-call :meth:`Pipeline.step` every ``update_period_s`` of data (or ROS) time.
+convert messages into the plain calls :meth:`Pipeline.ingest_block` / :meth:`Pipeline.ingest_vector`
+(routed to a sensor by topic and frame_id through :class:`~vivride_ros.ingest.InputMap`), or
+:meth:`Pipeline.add_block` / :meth:`Pipeline.add_imu` by sensor id, and call
+:meth:`Pipeline.step` every ``update_period_s`` of data (or ROS) time.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from .advisory import AdvisoryConfig, AdvisoryHold, Decision, VivInput, decide, merge_restrictive
 from .estimation import SensorConfig, TrackerParams, TrackerResult, TrackEstimate, TrackState, VivTracker
+from .ingest import InputMap
 
-#: Axis used for VIV (vertical).
+#: Axis used for VIV (vertical) unless a sensor's ``vertical_axis`` says otherwise.
 VERTICAL_AXIS = "z"
+_AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 #: Most samples coalesced per sensor before they are handed to the tracker.
 _COALESCE_MAX = 1 << 16
 
@@ -144,38 +148,98 @@ class Pipeline:
         tracker_params: TrackerParams | None = None,
         modes: Sequence[Any] | None = None,
         hold: AdvisoryHold | None = None,
+        inputs: InputMap | None = None,
     ) -> None:
         self.config = config
         self.sensors = {s.id: s for s in sensors}
         self.tracker = VivTracker(sensors, modes=modes, params=tracker_params)
         self.comfort = comfort
         self.hold = hold if hold is not None else AdvisoryHold(hold_s=config.advisory.hold_s)
-        self.counters = {"blocks": 0, "imu": 0, "no_vertical_axis": 0, "bad_block": 0}
+        #: The topic / frame_id -> sensor mapping of :meth:`ingest_block` / :meth:`ingest_vector`.
+        self.inputs = inputs if inputs is not None else InputMap(
+            sensors, {"vivride/acceleration": None, "vivride/imu": None})
+        #: Messages and samples by kind (what /diagnostics reports; never "blocks" of samples).
+        self.counters = {"block_messages": 0, "vector_messages": 0, "samples": 0,
+                         "no_vertical_axis_messages": 0, "malformed_messages": 0,
+                         "unknown_id_messages": 0}
+        self._unknown_ids: list[str] = []
         self._comfort_errors = 0
         self._last_comfort_error = ""
         self._imu_pending: dict[str, tuple[list[float], list[float]]] = {}
         self._blocks: dict[str, list[Any]] = {}  # sensor -> [t0_s, fs_hz, [arrays], n]
 
+    def reconfigure(self, advisory: AdvisoryConfig, tracker_params: TrackerParams) -> None:
+        """Apply changed thresholds (the node's runtime parameters) from the next step on.
+
+        Only what every step reads afresh may change: the advisory policy's limits and hold, and
+        the estimator's decision thresholds; the caller validates that the rest is unchanged.
+        """
+        self.config = replace(self.config, advisory=advisory)
+        self.hold.hold_s = advisory.hold_s
+        self.tracker.params = tracker_params
+
     # -- ingest ---------------------------------------------------------------------------------
+    def ingest_block(self, topic: str, frame_id: str, t0_s: float, fs_hz: float,
+                     samples: Sequence[float] | np.ndarray, axis_names: Sequence[str] = (VERTICAL_AXIS,),
+                     sequence: int | None = None) -> None:
+        """One AccelerationBlock received on ``topic``: routed by frame_id, then :meth:`add_block`.
+
+        A block that matches no sensor is counted (messages and samples) and dropped.
+        """
+        n_axes = max(len(axis_names), 1)
+        s = self.inputs.route(topic, frame_id, int(np.size(samples)) // n_axes)
+        if s is not None:
+            self.add_block(s.id, t0_s, fs_hz, samples, axis_names, sequence)
+
+    def ingest_vector(self, topic: str, frame_id: str, t_s: float, ax: float, ay: float,
+                      az: float) -> None:
+        """One sample of a 3-axis message (sensor_msgs/Imu, geometry_msgs/AccelStamped).
+
+        Routed by topic and frame_id; the sensor's ``vertical_axis`` is taken (gravity included:
+        the estimator removes the offset).
+        """
+        s = self.inputs.route(topic, frame_id)
+        if s is not None:
+            self.counters["vector_messages"] += 1
+            self.counters["samples"] += 1
+            self._pend_imu(s.id, t_s, (ax, ay, az)[_AXIS_INDEX[s.vertical_axis]])
+
+    def ingest_vector_batch(self, topic: str, frame_ids: Sequence[str], t_s: np.ndarray,
+                            accel: np.ndarray) -> None:
+        """Many 3-axis messages of one topic at once (offline replay): ``accel`` is (n, 3)."""
+        ids = np.asarray(frame_ids)
+        for frame in dict.fromkeys(frame_ids):
+            sel = ids == frame
+            n = int(np.count_nonzero(sel))
+            s = self.inputs.route(topic, str(frame), samples=n, messages=n)
+            if s is not None:
+                self.add_imu_batch(s.id, t_s[sel], accel[sel, _AXIS_INDEX[s.vertical_axis]])
+
     def add_block(self, sensor_id: str, t0_s: float, fs_hz: float, samples: Sequence[float] | np.ndarray,
                   axis_names: Sequence[str] = (VERTICAL_AXIS,), sequence: int | None = None) -> None:
         """One AccelerationBlock: raw samples row-major [sample][axis]; the vertical axis is used.
 
-        Calibration (sensors.yaml ``scale``/``offset``) is applied here. Malformed blocks (length
-        not a multiple of the axis count, no vertical axis) are counted, never raised.
+        Calibration (sensors.yaml ``scale``/``offset``/``vertical_sign``) is applied here; the
+        sensor's ``vertical_axis`` is used. Malformed blocks (length not a multiple of the axis
+        count, no vertical axis) are counted, never raised.
         """
-        self.counters["blocks"] += 1
+        self.counters["block_messages"] += 1
+        cfg = self.sensors.get(sensor_id)
+        if cfg is None:
+            self._unknown(sensor_id, 1)
+            return
+        vertical = cfg.vertical_axis
         axes = list(axis_names) or [VERTICAL_AXIS]
-        if VERTICAL_AXIS not in axes:
-            self.counters["no_vertical_axis"] += 1
+        if vertical not in axes:
+            self.counters["no_vertical_axis_messages"] += 1
             return
         x = np.asarray(samples, dtype=float)
         if x.ndim != 1 or x.size % len(axes):
-            self.counters["bad_block"] += 1
+            self.counters["malformed_messages"] += 1
             return
-        z = x.reshape(-1, len(axes))[:, axes.index(VERTICAL_AXIS)]
-        cfg = self.sensors.get(sensor_id)
-        if cfg is None or not (math.isfinite(t0_s) and math.isfinite(fs_hz) and fs_hz > 0):
+        z = x.reshape(-1, len(axes))[:, axes.index(vertical)]
+        self.counters["samples"] += int(z.size)
+        if not (math.isfinite(t0_s) and math.isfinite(fs_hz) and fs_hz > 0):
             self._flush_blocks(sensor_id)
             self.tracker.add_block(sensor_id, t0_s, fs_hz, z, sequence=sequence)
             return
@@ -208,18 +272,33 @@ class Pipeline:
         Samples are batched per sensor and handed to the tracker at the next :meth:`flush`
         (called by :meth:`step`), which keeps per-sample input cheap.
         """
-        self.counters["imu"] += 1
+        if sensor_id not in self.sensors:
+            self._unknown(sensor_id, 1)
+            return
+        self.counters["vector_messages"] += 1
+        self.counters["samples"] += 1
+        self._pend_imu(sensor_id, t_s, accel_z_ms2)
+
+    def _unknown(self, sensor_id: str, messages: int) -> None:
+        """Input addressed to a sensor id the sensors file does not list: counted, named."""
+        self.counters["unknown_id_messages"] += messages
+        if sensor_id not in self._unknown_ids and len(self._unknown_ids) < 16:
+            self._unknown_ids.append(str(sensor_id))
+
+    def _pend_imu(self, sensor_id: str, t_s: float, vertical: float) -> None:
         ts, vs = self._imu_pending.setdefault(sensor_id, ([], []))
         ts.append(t_s)
-        vs.append(accel_z_ms2)
+        vs.append(vertical)
 
     def add_imu_batch(self, sensor_id: str, t_s: np.ndarray, accel_z_ms2: np.ndarray) -> None:
-        """Many Imu samples of one sensor at once (offline replay)."""
-        self.counters["imu"] += int(np.size(t_s))
+        """Many Imu samples (vertical axis) of one sensor at once (offline replay)."""
         cfg = self.sensors.get(sensor_id)
-        values = np.asarray(accel_z_ms2, dtype=float)
-        if cfg is not None:
-            values = cfg.to_ms2(values)
+        if cfg is None:
+            self._unknown(sensor_id, int(np.size(t_s)))
+            return
+        self.counters["vector_messages"] += int(np.size(t_s))
+        self.counters["samples"] += int(np.size(t_s))
+        values = cfg.to_ms2(np.asarray(accel_z_ms2, dtype=float))
         self.tracker.add_samples(sensor_id, np.asarray(t_s, dtype=float), values)
 
     def flush(self) -> None:
@@ -227,10 +306,7 @@ class Pipeline:
         self._flush_blocks()
         for sid, (ts, vs) in self._imu_pending.items():
             if ts:
-                cfg = self.sensors.get(sid)
-                values = np.asarray(vs, dtype=float)
-                if cfg is not None:
-                    values = cfg.to_ms2(values)
+                values = self.sensors[sid].to_ms2(np.asarray(vs, dtype=float))
                 self.tracker.add_samples(sid, np.asarray(ts, dtype=float), values)
         self._imu_pending.clear()
 
@@ -313,8 +389,9 @@ class Pipeline:
             estimator_values={
                 "tracks": len(result.tracks), "is_viv": result.is_viv, "stale": result.stale,
                 "sensors_ok": result.sensors_ok, "window_s": result.window_s,
-                "unknown_sensor_blocks": result.unknown_sensor_blocks,
-                "unknown_sensor_ids": ",".join(result.unknown_sensor_ids),
+                "unknown_sensor_ids": ",".join(self._unknown_ids),
+                "unmatched_inputs": ",".join(f"{t}[{f}]" for t, f in self.inputs.unmatched),
+                **self.inputs.counters(),
                 **self.counters,
             },
             comfort_level=comfort_level,
@@ -335,17 +412,26 @@ class Pipeline:
                     "window_fill": f"{h.window_fill:.2f}"})
 
     def _estimator_status(self, r: TrackerResult) -> tuple[str, str]:
-        """(level, message): STALE over WARN over OK; every problem found is named."""
+        """(level, message): ERROR (no configured sensor got data) over STALE over WARN over OK;
+        every problem found is named."""
         level, parts = "OK", []
         if r.stale:
             level = "STALE"
             parts.append(f"only {r.sensors_ok} sensor(s) with a full window (need "
                          f"{self.tracker.params.min_sensors}); advisory held")
-        if r.unknown_sensor_blocks or self.counters["bad_block"] or self.counters["no_vertical_axis"]:
+        c, inp = self.counters, self.inputs
+        if inp.unmatched_messages and not inp.matched_messages:
+            level = "ERROR"
+            parts.append("no configured sensor got data: " + inp.unmatched_text())
+        elif inp.unmatched_messages:
             level = "WARN" if level == "OK" else level
-            parts.append(f"{r.unknown_sensor_blocks} block(s) from unknown sensors "
-                         f"{list(r.unknown_sensor_ids)}, {self.counters['bad_block']} malformed, "
-                         f"{self.counters['no_vertical_axis']} without a z axis")
+            parts.append(f"{inp.unmatched_messages} message(s) matched no sensor "
+                         f"({', '.join(f'{t} frame_id {f!r}' for t, f in inp.unmatched)})")
+        if c["unknown_id_messages"] or c["malformed_messages"] or c["no_vertical_axis_messages"]:
+            level = "WARN" if level == "OK" else level
+            parts.append(f"{c['unknown_id_messages']} message(s) for unknown sensor ids "
+                         f"{self._unknown_ids}, {c['malformed_messages']} malformed "
+                         f"message(s), {c['no_vertical_axis_messages']} without the vertical axis")
         dom = r.dominant
         if not r.stale:
             parts.append("no mode tracked" if dom is None else

@@ -1,8 +1,11 @@
-"""Offline replay: run the node's pipeline over an MCAP recording as fast as the CPU allows.
+"""Offline replay: run the node's pipeline over a recording as fast as the CPU allows.
 
 The same :class:`~vivride_ros.pipeline.Pipeline` as the live node, stepped every
 ``update_period_s`` of recording (log) time, so live and offline runs agree by construction.
-No DDS; ROS message classes are used only to write the optional output MCAP.
+The recording may be MCAP or rosbag2 sqlite3 (:mod:`vivride_ros.bag.storage`). It reads the
+topics the node would subscribe to (the sensors' ``topic`` keys and the default input topics,
+through the same :class:`~vivride_ros.ingest.InputMap`) and attributes messages to sensors the
+same way. No DDS; ROS message classes are used only to write the optional output MCAP.
 """
 
 from __future__ import annotations
@@ -15,19 +18,23 @@ from typing import Any
 
 import numpy as np
 
-from .bag.cdr_fast import CdrError, decode_acceleration_block, decode_imu_batch
-from .bag.mcap_io import BagMessage, ChannelInfo, ReadReport, list_channels, read_messages
+from .bag.cdr_fast import CdrError, decode_acceleration_block, decode_accel_stamped_batch, decode_imu_batch
+from .bag.storage import BagMessage, ChannelInfo, ReadReport, list_channels, read_messages
+from .ingest import ACCEL_STAMPED, ACCELERATION_BLOCK, IMU, INPUT_TYPES, InputMap, resolve_topic
 from .pipeline import PipelineOutput, StepSchedule
 from .runtime import Runtime, build_pipeline
 from .settings import Settings
 
-ACCELERATION_BLOCK = "vivride_msgs/msg/AccelerationBlock"
-IMU = "sensor_msgs/msg/Imu"
-INPUT_TYPES = (ACCELERATION_BLOCK, IMU)
+_BATCH_DECODERS = {IMU: decode_imu_batch, ACCEL_STAMPED: decode_accel_stamped_batch}
 
 
 class NoAccelerometerData(Exception):
     """The recording holds no channel the node can use; the message lists what it holds."""
+
+
+class NoSensorData(NoAccelerometerData):
+    """No configured sensor got data: the message names the topics and frame_ids seen, the ids
+    configured and the keys that map them."""
 
 
 @dataclass(frozen=True)
@@ -67,14 +74,21 @@ def finite_or_none(x: float) -> float | None:
     return None if not math.isfinite(x) else float(x)
 
 
-def input_channels(channels: list[ChannelInfo], topics: Collection[str] | None) -> list[ChannelInfo]:
-    """Channels the node consumes: AccelerationBlock or Imu (restricted to ``topics`` if given)."""
-    if topics:
-        missing = sorted(set(topics) - {c.topic for c in channels})
-        if missing:
-            raise NoAccelerometerData(f"topic(s) not in the recording: {', '.join(missing)}")
-    return [c for c in channels if c.supported and c.type_name in INPUT_TYPES
-            and (not topics or c.topic in topics)]
+def input_channels(channels: list[ChannelInfo], inputs: InputMap) -> tuple[list[ChannelInfo], dict[str, str]]:
+    """The channels the node reads (an input topic of ``inputs`` with an input type) and the
+    input topics skipped with the reason (a type other than the one configured)."""
+    used, skipped = [], {}
+    for c in channels:
+        entry = inputs.topics.get(c.topic)
+        if entry is None or not c.supported or c.type_name not in INPUT_TYPES:
+            continue
+        if entry.type_name is not None and entry.type_name != c.type_name:
+            skipped[c.topic] = (f"recorded as {c.type_name}, but the sensors read it as "
+                                f"{entry.type_name}")
+            continue
+        inputs.set_type(c.topic, c.type_name)
+        used.append(c)
+    return used, skipped
 
 
 def change_of(out: PipelineOutput) -> AdvisoryChange:
@@ -90,46 +104,58 @@ def change_of(out: PipelineOutput) -> AdvisoryChange:
 def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None = None,
            on_step: Callable[[PipelineOutput], None] | None = None,
            on_message: Callable[[BagMessage], None] | None = None,
-           runtime: Runtime | None = None) -> ReplayResult:
+           runtime: Runtime | None = None, namespace: str = "/") -> ReplayResult:
     """Replay ``bag`` through the pipeline built from ``settings``.
 
-    Raises :class:`NoAccelerometerData` (naming the channels found) when nothing can be used, and
-    :class:`~vivride_ros.bag.mcap_io.BagReadError` when the file is not readable at all. A
-    truncated file is processed up to the fault (``result.report`` says where).
+    Reads the topics the node would subscribe to in ``namespace``; ``topics`` replaces the
+    default input topics (``block_topic``/``imu_topic``) of the sensors without ``topic``, as a
+    remapping would. Raises :class:`NoAccelerometerData` (naming the channels found) when no
+    input topic is in the recording, :class:`NoSensorData` when messages were read but none
+    belonged to a configured sensor, and :class:`~vivride_ros.bag.mcap_io.BagReadError` when the
+    file is not readable at all. A truncated file is processed up to the fault
+    (``result.report`` says where).
     """
     channels = list_channels(bag, report=ReadReport())  # the read below reports any fault
-    inputs = input_channels(channels, topics)
+    resolve = lambda name: resolve_topic(name, namespace)  # noqa: E731
+    rt = runtime or build_pipeline(settings, resolve=resolve,
+                                   default_topics=None if not topics else dict.fromkeys(topics))
+    pipe = rt.pipeline
+    inputs, wrong_type = input_channels(channels, pipe.inputs)
+    accel = [c for c in channels if c.supported and c.type_name in INPUT_TYPES]
     if not inputs:
         found = ", ".join(f"{c.topic} ({c.type_name})" for c in channels) or "no channels"
+        if not accel:
+            raise NoAccelerometerData(
+                f"{bag}: no accelerometer channel ({', '.join(INPUT_TYPES)}) in this recording; "
+                f"it holds: {found}")
+        why = "; ".join(f"{t}: {w}" for t, w in wrong_type.items())
         raise NoAccelerometerData(
-            f"{bag}: no accelerometer channel (vivride_msgs/msg/AccelerationBlock or "
-            f"sensor_msgs/msg/Imu) in this recording; it holds: {found}")
-    rt = runtime or build_pipeline(settings)
-    pipe = rt.pipeline
+            f"{bag}: none of the sensors' input topics is in this recording"
+            f"{' (' + why + ')' if why else ''}; it holds: {found}; "
+            + pipe.inputs.unmatched_text([f"{c.topic} ({c.type_name})" for c in accel]))
     period = settings["update_period_s"]
     res = ReplayResult(input_topics=[c.topic for c in inputs])
     res.report.skipped_channels.update({c.topic: c.why for c in channels if not c.supported})
-    imu_pending: list[bytes] = []
+    res.report.skipped_channels.update(wrong_type)
+    pending: dict[str, tuple[str, list[bytes]]] = {}  # topic -> (type, Imu/AccelStamped bytes)
     schedule = StepSchedule(period)
 
-    def feed_imu() -> None:
-        if not imu_pending:
-            return
-        try:
-            batch = decode_imu_batch(imu_pending)
-        except CdrError:
-            res.decode_errors += len(imu_pending)
-            imu_pending.clear()
-            return
-        imu_pending.clear()
-        ids = np.asarray(batch.frame_ids)
-        t = batch.stamp_ns.astype(np.float64) * 1e-9
-        for sid in dict.fromkeys(batch.frame_ids):
-            sel = ids == sid
-            pipe.add_imu_batch(str(sid), t[sel], batch.accel[sel, 2])
+    def feed_vectors() -> None:
+        for topic, (type_name, datas) in pending.items():
+            if not datas:
+                continue
+            try:
+                batch = _BATCH_DECODERS[type_name](datas)
+            except CdrError:
+                res.decode_errors += len(datas)
+                datas.clear()
+                continue
+            datas.clear()
+            t = batch.stamp_ns.astype(np.float64) * 1e-9
+            pipe.ingest_vector_batch(topic, batch.frame_ids, t, batch.accel)
 
     def step(t: float) -> None:
-        feed_imu()
+        feed_vectors()
         out = pipe.step(t)
         res.outputs.append(out)
         if out.advisory_changed:
@@ -154,12 +180,16 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             except CdrError:
                 res.decode_errors += 1
                 continue
-            pipe.add_block(b.frame_id, b.stamp_ns * 1e-9, b.sample_rate_hz, b.samples.reshape(-1),
-                           b.axis_names, b.sequence)
+            pipe.ingest_block(msg.topic, b.frame_id, b.stamp_ns * 1e-9, b.sample_rate_hz,
+                              b.samples.reshape(-1), b.axis_names, b.sequence)
         else:
-            imu_pending.append(msg.data)
+            pending.setdefault(msg.topic, (msg.type_name, []))[1].append(msg.data)
     if schedule.next_s is not None:
         step(schedule.next_s)  # the last partial period
+    if pipe.inputs.unmatched_messages and not pipe.inputs.matched_messages:
+        others = [f"{c.topic} ({c.type_name})" for c in accel if c not in inputs]
+        raise NoSensorData(f"{bag}: no configured sensor got data: "
+                           + pipe.inputs.unmatched_text(others))
     return res
 
 

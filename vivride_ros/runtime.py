@@ -6,6 +6,7 @@ Shared by the live node and the offline replay (no ROS here).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,6 +17,7 @@ from .comfort.bridge import Bridge, load_bridge
 from .comfort.vehicles import load_vehicles
 from .config import ConfigError
 from .estimation import SensorConfig, load_sensors
+from .ingest import ACCELERATION_BLOCK, IMU, InputMap, resolve_topic
 from .pipeline import ComfortArrays, ComfortEvaluator, Pipeline, PipelineConfig
 from .settings import Settings
 
@@ -94,13 +96,24 @@ def make_comfort_evaluator(method: str, road_class: str | None, bridge: Bridge,
     return evaluate
 
 
-def build_pipeline(settings: Settings) -> Runtime:
+def default_input_topics(settings: Settings) -> dict[str, str | None]:
+    """The default input topics (of the sensors without ``topic``) and their types."""
+    return {settings["block_topic"]: ACCELERATION_BLOCK, settings["imu_topic"]: IMU}
+
+
+def build_pipeline(settings: Settings, resolve: Callable[[str], str] = resolve_topic,
+                   default_topics: Mapping[str, str | None] | None = None) -> Runtime:
     """Load the configuration files named in ``settings`` and build the pipeline.
 
-    Raises :class:`ConfigError` naming the file and key on any invalid configuration.
+    ``resolve`` makes topic names absolute (the live node passes its own, which applies its
+    namespace); ``default_topics`` replaces the parameters ``block_topic``/``imu_topic`` as the
+    topics of the sensors without ``topic`` (type None: from the recording). Raises
+    :class:`ConfigError` naming the file and key on any invalid configuration.
     """
     try:
         sensors = load_sensors(settings.path("sensors_file"))
+        inputs = InputMap(sensors, default_input_topics(settings) if default_topics is None
+                          else default_topics, resolve)
     except (ConfigError, ValueError) as exc:
         raise ConfigError(f"sensors_file: {exc}") from None
     try:
@@ -115,5 +128,6 @@ def build_pipeline(settings: Settings) -> Runtime:
     cfg = PipelineConfig(bridge_name=name, comfort_method=method, road_class=road,
                          advisory=settings.advisory_config())
     modes = [(m.frequency_hz, m.psi) for m in bridge.modes]
-    pipeline = Pipeline(sensors, comfort, cfg, tracker_params=settings.tracker, modes=modes)
+    pipeline = Pipeline(sensors, comfort, cfg, tracker_params=settings.tracker, modes=modes,
+                        inputs=inputs)
     return Runtime(pipeline, bridge, name, list(sensors), settings)

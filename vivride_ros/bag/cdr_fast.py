@@ -7,6 +7,8 @@ few fields, so these read them with :mod:`struct` and :mod:`numpy` from the seri
 * :func:`decode_acceleration_block` — ``vivride_msgs/msg/AccelerationBlock``.
 * :func:`decode_imu` — one ``sensor_msgs/msg/Imu``: frame id, stamp, linear acceleration.
 * :func:`decode_imu_batch` — many Imu messages at once, vectorised.
+* :func:`decode_accel_stamped` / :func:`decode_accel_stamped_batch` — ``geometry_msgs/msg/
+  AccelStamped`` (header, then linear and angular acceleration), the same way.
 
 Malformed bytes raise :class:`CdrError` (a :class:`ValueError`) saying what is wrong and where.
 CDR alignment is relative to the byte after the 4-byte encapsulation header.
@@ -28,6 +30,8 @@ __all__ = [
     "decode_acceleration_block",
     "decode_imu",
     "decode_imu_batch",
+    "decode_accel_stamped",
+    "decode_accel_stamped_batch",
 ]
 
 _LE = struct.Struct("<iII")  # stamp.sec, stamp.nanosec, frame_id length
@@ -36,6 +40,9 @@ _BE = struct.Struct(">iII")
 #: its covariance (9), linear_acceleration (3), its covariance (9) — 37 float64.
 _IMU_TAIL = 37 * 8
 _IMU_ACCEL_FROM_END = (3 + 9) * 8
+#: AccelStamped after its header: accel.linear (3), accel.angular (3) — 6 float64.
+_ACCEL_TAIL = 6 * 8
+_ACCEL_LINEAR_FROM_END = 6 * 8
 
 
 class CdrError(ValueError):
@@ -146,18 +153,27 @@ def decode_acceleration_block(data: bytes) -> AccelerationBlockFields:
                                    tuple(axes), shaped)
 
 
+def _decode_vector(data: bytes, what: str, tail: int, from_end: int) -> ImuFields:
+    end = _endian(data)
+    if len(data) < 16 + tail:
+        raise CdrError(f"{what}: {len(data)} bytes is too short for an {what} message")
+    sec, nsec, n = (_LE if end == "<" else _BE).unpack_from(data, 4)
+    expected = 4 + _align(12 + n, 8) + tail
+    if n == 0 or len(data) != expected:
+        raise CdrError(f"{what}: {len(data)} bytes, expected {expected} for a frame_id of {n} bytes")
+    frame_id, _ = _string(data, 8, end, f"{what} header.frame_id")
+    ax, ay, az = struct.unpack_from(end + "3d", data, len(data) - from_end)
+    return ImuFields(frame_id, sec * 1_000_000_000 + nsec, ax, ay, az)
+
+
 def decode_imu(data: bytes) -> ImuFields:
     """Decode frame id, stamp and linear acceleration of a serialized ``sensor_msgs/msg/Imu``."""
-    end = _endian(data)
-    if len(data) < 16 + _IMU_TAIL:
-        raise CdrError(f"Imu: {len(data)} bytes is too short for an Imu message")
-    sec, nsec, n = (_LE if end == "<" else _BE).unpack_from(data, 4)
-    expected = 4 + _align(12 + n, 8) + _IMU_TAIL
-    if n == 0 or len(data) != expected:
-        raise CdrError(f"Imu: {len(data)} bytes, expected {expected} for a frame_id of {n} bytes")
-    frame_id, _ = _string(data, 8, end, "Imu header.frame_id")
-    ax, ay, az = struct.unpack_from(end + "3d", data, len(data) - _IMU_ACCEL_FROM_END)
-    return ImuFields(frame_id, sec * 1_000_000_000 + nsec, ax, ay, az)
+    return _decode_vector(data, "Imu", _IMU_TAIL, _IMU_ACCEL_FROM_END)
+
+
+def decode_accel_stamped(data: bytes) -> ImuFields:
+    """Decode frame id, stamp and ``accel.linear`` of a serialized ``geometry_msgs/msg/AccelStamped``."""
+    return _decode_vector(data, "AccelStamped", _ACCEL_TAIL, _ACCEL_LINEAR_FROM_END)
 
 
 def decode_imu_batch(datas: Sequence[bytes]) -> ImuBatch:
@@ -165,14 +181,23 @@ def decode_imu_batch(datas: Sequence[bytes]) -> ImuBatch:
 
     Raises :class:`CdrError` naming the index of the first malformed message.
     """
+    return _vector_batch(datas, "Imu", _IMU_TAIL, _IMU_ACCEL_FROM_END)
+
+
+def decode_accel_stamped_batch(datas: Sequence[bytes]) -> ImuBatch:
+    """Decode many serialized AccelStamped messages at once (``accel`` = ``accel.linear``)."""
+    return _vector_batch(datas, "AccelStamped", _ACCEL_TAIL, _ACCEL_LINEAR_FROM_END)
+
+
+def _vector_batch(datas: Sequence[bytes], what: str, tail: int, from_end: int) -> ImuBatch:
     count = len(datas)
     if count == 0:
         return ImuBatch([], np.zeros(0, np.int64), np.zeros((0, 3)))
     lens = np.fromiter(map(len, datas), dtype=np.int64, count=count)
-    short = np.flatnonzero(lens < 16 + _IMU_TAIL)
+    short = np.flatnonzero(lens < 16 + tail)
     if short.size:
         i = int(short[0])
-        raise CdrError(f"Imu message {i}: {lens[i]} bytes is too short for an Imu message")
+        raise CdrError(f"{what} message {i}: {lens[i]} bytes is too short for an {what} message")
     buf = np.frombuffer(b"".join(datas), dtype=np.uint8)
     starts = np.zeros(count, dtype=np.int64)
     np.cumsum(lens[:-1], out=starts[1:])
@@ -180,21 +205,21 @@ def decode_imu_batch(datas: Sequence[bytes]) -> ImuBatch:
     if not head_ok.all():
         i = int(np.flatnonzero(~head_ok)[0])
         try:
-            return _imu_batch_slow(datas)
+            return _batch_slow(datas, what, tail, from_end)
         except CdrError as exc:
-            raise CdrError(f"Imu message {i}: {exc}") from None
+            raise CdrError(f"{what} message {i}: {exc}") from None
     fixed = buf[starts[:, None] + np.arange(4, 16)].copy().view("<u4")  # sec, nsec, strlen
     strlen = fixed[:, 2].astype(np.int64)
-    expected = 4 + ((12 + strlen + 7) & -8) + _IMU_TAIL
+    expected = 4 + ((12 + strlen + 7) & -8) + tail
     bad = np.flatnonzero((expected != lens) | (strlen == 0))
     if bad.size:
         i = int(bad[0])
         raise CdrError(
-            f"Imu message {i}: {lens[i]} bytes, expected {expected[i]} for a frame_id of "
+            f"{what} message {i}: {lens[i]} bytes, expected {expected[i]} for a frame_id of "
             f"{strlen[i]} bytes"
         )
     stamps = fixed[:, 0].view("<i4").astype(np.int64) * 1_000_000_000 + fixed[:, 1]
-    accel = buf[(starts + lens - _IMU_ACCEL_FROM_END)[:, None] + np.arange(24)].copy()
+    accel = buf[(starts + lens - from_end)[:, None] + np.arange(24)].copy()
     accel = accel.view("<f8").reshape(count, 3)
     names: dict[bytes, str] = {}
     frame_ids = []
@@ -202,12 +227,12 @@ def decode_imu_batch(datas: Sequence[bytes]) -> ImuBatch:
         key = data[12: 11 + n]
         name = names.get(key)
         if name is None:
-            name = names[key] = _string(data, 8, "<", "Imu header.frame_id")[0]
+            name = names[key] = _string(data, 8, "<", f"{what} header.frame_id")[0]
         frame_ids.append(name)
     return ImuBatch(frame_ids, stamps, accel)
 
 
-def _imu_batch_slow(datas: Sequence[bytes]) -> ImuBatch:
-    rows = [decode_imu(d) for d in datas]
+def _batch_slow(datas: Sequence[bytes], what: str, tail: int, from_end: int) -> ImuBatch:
+    rows = [_decode_vector(d, what, tail, from_end) for d in datas]
     return ImuBatch([r.frame_id for r in rows], np.array([r.stamp_ns for r in rows], np.int64),
                     np.array([(r.ax, r.ay, r.az) for r in rows], dtype=np.float64).reshape(-1, 3))

@@ -12,6 +12,15 @@ Accepted form (only ``sensors``, ``id``, ``x_m`` and ``axes`` are required)::
         offset: 0.0          # optional: raw offset subtracted before scaling (raw unit)
         mode_shape: 0.707    # optional: value of the governing mode shape at the sensor
                              #   (overrides the bridge model's shape for this sensor)
+        topic: /deck_l4/imu  # optional: the sensor's own input topic (default: the node's
+                             #   block_topic / imu_topic, shared by the sensors without one)
+        frame_id: deck_l4_imu_link  # optional: header.frame_id of its messages (default: the id;
+                             #   on a topic of its own without frame_id, any frame_id matches)
+        type: sensor_msgs/msg/Imu  # optional: sensor_msgs/msg/Imu, geometry_msgs/msg/AccelStamped
+                             #   or vivride_msgs/msg/AccelerationBlock (default: from the graph
+                             #   or the recording)
+        vertical_axis: z     # optional: the axis that points up (x, y or z; default z)
+        vertical_sign: 1     # optional: -1 for a sensor mounted upside down (default 1)
 
 Every key is checked; errors name the file and the key (:class:`vivride_ros.config.ConfigError`).
 """
@@ -37,8 +46,14 @@ from vivride_ros.config import (
 #: The shipped default sensor layout.
 DEFAULT_SENSORS_PATH = CONFIG_DIR / "sensors.yaml"
 
-_ALLOWED_KEYS = ("id", "x_m", "axes", "fs_hz", "scale", "offset", "mode_shape")
+_ALLOWED_KEYS = ("id", "x_m", "axes", "fs_hz", "scale", "offset", "mode_shape", "topic",
+                 "frame_id", "type", "vertical_axis", "vertical_sign")
 _AXES = ("x", "y", "z")
+#: Input message types a sensor can deliver (``type``).
+ACCELERATION_BLOCK = "vivride_msgs/msg/AccelerationBlock"
+IMU = "sensor_msgs/msg/Imu"
+ACCEL_STAMPED = "geometry_msgs/msg/AccelStamped"
+INPUT_TYPES = (ACCELERATION_BLOCK, IMU, ACCEL_STAMPED)
 
 
 @dataclass(frozen=True)
@@ -53,6 +68,12 @@ class SensorConfig:
         scale: calibration factor raw unit -> m/s^2 (applied by the node's ingest).
         offset: raw offset subtracted before scaling.
         mode_shape: governing-mode shape value at the sensor, or ``None`` (use the bridge model).
+        topic: the sensor's own input topic, or ``None`` (the node's default input topics).
+        frame_id: ``header.frame_id`` of its messages as configured, or ``None`` (see
+            :attr:`match_frame_id`).
+        type: its message type (one of :data:`INPUT_TYPES`), or ``None`` (from the graph/bag).
+        vertical_axis: the axis that points up, ``x``, ``y`` or ``z``.
+        vertical_sign: +1, or -1 for a sensor mounted upside down (applied by :meth:`to_ms2`).
     """
 
     id: str
@@ -62,10 +83,20 @@ class SensorConfig:
     scale: float = 1.0
     offset: float = 0.0
     mode_shape: float | None = None
+    topic: str | None = None
+    frame_id: str | None = None
+    type: str | None = None
+    vertical_axis: str = "z"
+    vertical_sign: float = 1.0
+
+    @property
+    def match_frame_id(self) -> str:
+        """The frame_id its messages carry: ``frame_id`` if configured, else the id."""
+        return self.frame_id if self.frame_id is not None else self.id
 
     def to_ms2(self, raw: Any) -> Any:
-        """Convert raw samples to m/s^2: ``(raw - offset) * scale``."""
-        return (raw - self.offset) * self.scale
+        """Raw vertical-axis samples -> upward acceleration, m/s^2: ``(raw - offset) * scale * sign``."""
+        return (raw - self.offset) * (self.scale * self.vertical_sign)
 
 
 def parse_sensors(data: Mapping[str, Any], ctx: str = "sensors.yaml") -> list[SensorConfig]:
@@ -108,7 +139,39 @@ def parse_sensors(data: Mapping[str, Any], ctx: str = "sensors.yaml") -> list[Se
         ms = None
         if "mode_shape" in item:
             ms = get_number(item, "mode_shape", where, ge=-10.0, le=10.0)
-        out.append(SensorConfig(sid, x_m, tuple(axes), fs, scale, offset, ms))
+        routing = _routing_keys(item, where, tuple(axes))
+        out.append(SensorConfig(sid, x_m, tuple(axes), fs, scale, offset, ms, **routing))
+    return out
+
+
+def _routing_keys(item: Mapping[str, Any], where: str, axes: tuple[str, ...]) -> dict[str, Any]:
+    """``topic``, ``frame_id``, ``type``, ``vertical_axis``, ``vertical_sign`` of one sensor, checked."""
+    out: dict[str, Any] = {}
+    for key in ("topic", "frame_id"):
+        if key in item:
+            value = get_str(item, key, where)
+            if not value.strip() or value != value.strip() or any(c.isspace() for c in value):
+                raise ConfigError(f"{where}.{key}: must be a non-empty name without spaces, got {value!r}")
+            out[key] = value
+    if "type" in item:
+        raw = get_str(item, "type", where)
+        parts = raw.strip().split("/")
+        name = "/".join([parts[0], "msg", parts[1]]) if len(parts) == 2 else raw.strip()
+        if name not in INPUT_TYPES:
+            raise ConfigError(f"{where}.type: must be one of {', '.join(INPUT_TYPES)}, got {raw!r}")
+        if name == ACCEL_STAMPED and "topic" not in item:
+            raise ConfigError(f"{where}.type: {ACCEL_STAMPED} needs the sensor's own `topic` "
+                              "(the node's default input topics carry AccelerationBlock and Imu)")
+        out["type"] = name
+    axis = get_str(item, "vertical_axis", where, default="z", choices=_AXES)
+    if axis not in axes:
+        raise ConfigError(f"{where}.vertical_axis: {axis!r} is not among the sensor's axes "
+                          f"{list(axes)}")
+    out["vertical_axis"] = axis
+    sign = get_number(item, "vertical_sign", where, default=1.0)
+    if sign not in (1.0, -1.0):
+        raise ConfigError(f"{where}.vertical_sign: must be 1 or -1, got {sign:g}")
+    out["vertical_sign"] = sign
     return out
 
 
