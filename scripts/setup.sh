@@ -60,13 +60,14 @@ if [ "$(cat "$DEPS_STAMP" 2>/dev/null)" != "$DEPS_HASH" ] || ! "$VENV/bin/python
 fi
 
 # --- 3. the vivride_msgs interface package ---------------------------------------------------
-MSG_HASH="$(hash_of "$DEPS_STAMP" "$MSG_SRC/CMakeLists.txt" "$MSG_SRC/package.xml" "$MSG_SRC"/msg/*.msg)"
+MSG_HASH="$(hash_of "$DEPS_STAMP" "$MSG_SRC/CMakeLists.txt" "$MSG_SRC/package.xml" "$MSG_SRC"/msg/*.msg "$MSG_SRC"/srv/*.srv)"
 MSG_STAMP="$VENV/.vivride-msgs"
 msgs_ok() {
   AMENT_PREFIX_PATH="$VENV" "$VENV/bin/python" -c '
 from vivride_msgs.msg import AccelerationBlock, VivMode, VivState, VehicleComfort, ComfortEstimate, VehicleLimit, Advisory
+from vivride_msgs.srv import SetOverride
 from rclpy.serialization import serialize_message
-serialize_message(Advisory())' >/dev/null 2>&1
+serialize_message(Advisory()); serialize_message(SetOverride.Request())' >/dev/null 2>&1
 }
 if [ "$(cat "$MSG_STAMP" 2>/dev/null)" != "$MSG_HASH" ] || ! msgs_ok; then
   say "building the vivride_msgs interface package with cmake"

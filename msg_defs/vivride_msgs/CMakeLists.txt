@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ComfortEstimate.msg"
   "msg/VehicleLimit.msg"
   "msg/Advisory.msg"
+  "srv/SetOverride.srv"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

@@ -35,3 +35,18 @@ builtin_interfaces/Time since
 
 # True when sensor data is stale: the advisory is the last one held, not a fresh decision.
 bool stale_data
+
+# --- Operator override (issue 10): who decided the advisory in force --------------------------
+uint8 AUTOMATIC=0
+uint8 MANUAL=1
+# AUTOMATIC: the node's decision from the measured motion; MANUAL: an operator's override
+# (vivride_msgs/srv/SetOverride), whose reason is then `reason`. While an override is in force as
+# a floor, a more restrictive automatic decision is published with source AUTOMATIC.
+uint8 source
+# "AUTOMATIC" or "MANUAL".
+string source_name
+# The operator who set the override in force; empty when none is. (Not `operator`: a C++
+# keyword, which rosidl cannot generate.)
+string operator_name
+# When the override in force expires (node clock); zero when none is.
+builtin_interfaces/Time override_expires
