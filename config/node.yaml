@@ -14,9 +14,9 @@
     vehicles_file: ""
     # Comfort table (.npz, `vivride comfort-table build`); empty: the shipped one
     comfort_table_file: ""
-    # Input topic of vivride_msgs/AccelerationBlock
+    # Input topic of vivride_msgs/AccelerationBlock for the sensors without a `topic` key
     block_topic: "vivride/acceleration"
-    # Input topic of sensor_msgs/Imu (one sample per message, frame_id = sensor id)
+    # Input topic of sensor_msgs/Imu (one sample per message, frame_id = sensor id or its `frame_id` key) for the sensors without a `topic` key
     imu_topic: "vivride/imu"
     # Vehicle types the advisory must keep within the comfort limits
     vehicles: [sedan, truck, van, bus]
@@ -30,43 +30,46 @@
     comfort_method: "table"
     # ISO 8608 road class A..H assumed on the deck; empty: smooth road (one of '', 'A', 'B', 'C', 'D', 'E', 'F', 'G', 'H')
     road_class: "A"
-    # OVTV limit, m/s^2 (ISO 2631-1: below 0.315 not uncomfortable) [0.01..5]
+    # OVTV limit, m/s^2 (ISO 2631-1: below 0.315 not uncomfortable) [0.01..5]; settable while the node runs
     ovtv_limit: 0.315
-    # Motion sickness incidence limit over one crossing, percent [0.01..100]
+    # Motion sickness incidence limit over one crossing, percent [0.01..100]; settable while the node runs
     msi_limit_percent: 1.0
-    # Closure amplitude h = coefficient / f, m (0.04/f: JTG/T 3360-01 limit for vertical VIV) [0.001..1]
+    # Closure amplitude h = coefficient / f, m (0.04/f: JTG/T 3360-01 limit for vertical VIV) [0.001..1]; settable while the node runs
     closure_coefficient_m_hz: 0.04
-    # Estimates are taken as value + k sigma (frequency: +-k sigma); k [0..5]
+    # Estimates are taken as value + k sigma (frequency: +-k sigma); k [0..5]; settable while the node runs
     uncertainty_sigma: 2.0
     # Estimator and advisory update period, s [0.1..5]
     update_period_s: 5.0
-    # Period of re-publishing the advisory in force, s [0.1..60]
+    # Period of re-publishing the advisory in force, s [0.1..60]; settable while the node runs
     advisory_period_s: 2.0
-    # De-escalation hold: a less restrictive advisory must hold this long, s [0..7200]
+    # De-escalation hold: a less restrictive advisory must hold this long, s [0..7200]; settable while the node runs
     hold_s: 300.0
-    # JSON file the advisory in force is persisted to and restored from; empty: none
+    # JSON file the advisory in force (and an operator override) is persisted to and restored from; empty: none
     state_file: ""
-    # VIV estimator (vivride_ros.estimation.TrackerParams; README: the estimator)
+    # header.frame_id of every output (VivState, ComfortEstimate, Advisory, /diagnostics): the bridge's TF frame
+    output_frame_id: "bridge"
+    # VIV estimator (vivride_ros.estimation.TrackerParams; README: the estimator);
+    # those marked `runtime` can be set while the node runs
     estimator:
       window_s: 90.0
       band_lo_hz: 0.06
       band_hi_hz: 1.0
-      amplitude_on_m: 0.03
-      amplitude_off_m: 0.02
-      dominance_on: 0.5
-      dominance_off: 0.3
-      envelope_cv_max: 0.3
-      min_snr_db: 10.0
-      onset_min_s: 25.0
-      lock_min_s: 30.0
-      release_min_s: 15.0
-      quiet_min_s: 30.0
+      amplitude_on_m: 0.03  # runtime
+      amplitude_off_m: 0.02  # runtime
+      dominance_on: 0.5  # runtime
+      dominance_off: 0.3  # runtime
+      envelope_cv_max: 0.3  # runtime
+      min_snr_db: 10.0  # runtime
+      onset_min_s: 25.0  # runtime
+      lock_min_s: 30.0  # runtime
+      release_min_s: 15.0  # runtime
+      quiet_min_s: 30.0  # runtime
       gap_limit_s: 2.0
-      stale_timeout_s: 10.0
+      stale_timeout_s: 10.0  # runtime
       reorder_s: 10.0
       jitter_tolerance_s: 0.02
       min_fill: 0.9
-      min_sensors: 1
+      min_sensors: 1  # runtime
       max_tracks: 6
       min_peak_ratio: 10.0
       track_gate_hz: 0.012

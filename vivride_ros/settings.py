@@ -5,6 +5,11 @@ ranges); ``vivride replay``/``demo`` read the same ``config/node.yaml`` (the ``r
 section a ``--params-file`` uses) through :func:`load_node_yaml`. Both validate through
 :func:`settings_from_values`, so a bad value is refused with the same message naming the
 parameter, and live and offline runs use identical settings.
+
+Numbers are accepted as integer or float literals alike (``hold_s: 300``). The parameters marked
+``runtime`` (:func:`runtime_parameters`: the advisory thresholds, the republish period and the
+estimator's decision thresholds) may change while the node runs; :func:`updated_settings`
+validates a change exactly as at start. The others are read-only once the node runs.
 """
 
 from __future__ import annotations
@@ -33,6 +38,8 @@ class Param:
     min_value: float | None = None
     max_value: float | None = None
     choices: tuple[str, ...] | None = None
+    #: May change while the node runs (through the ROS parameter services).
+    runtime: bool = False
 
 
 _VEHICLES = ["sedan", "truck", "van", "bus"]
@@ -43,8 +50,10 @@ PARAMETERS: tuple[Param, ...] = (
     Param("bridge_file", "", "Bridge YAML (length, modes, posted speeds); empty: config/bridge.yaml"),
     Param("vehicles_file", "", "Vehicles YAML; empty: the shipped config/vehicles.yaml"),
     Param("comfort_table_file", "", "Comfort table (.npz, `vivride comfort-table build`); empty: the shipped one"),
-    Param("block_topic", "vivride/acceleration", "Input topic of vivride_msgs/AccelerationBlock"),
-    Param("imu_topic", "vivride/imu", "Input topic of sensor_msgs/Imu (one sample per message, frame_id = sensor id)"),
+    Param("block_topic", "vivride/acceleration",
+          "Input topic of vivride_msgs/AccelerationBlock for the sensors without a `topic` key"),
+    Param("imu_topic", "vivride/imu", "Input topic of sensor_msgs/Imu (one sample per message, frame_id "
+          "= sensor id or its `frame_id` key) for the sensors without a `topic` key"),
     Param("vehicles", list(_VEHICLES), "Vehicle types the advisory must keep within the comfort limits"),
     Param("speed_min_kmh", 40.0, "Lowest posted speed, km/h", 1.0, 200.0),
     Param("speed_max_kmh", 80.0, "Highest posted speed, km/h", 1.0, 200.0),
@@ -53,16 +62,31 @@ PARAMETERS: tuple[Param, ...] = (
           choices=("table", "simulate")),
     Param("road_class", "A", "ISO 8608 road class A..H assumed on the deck; empty: smooth road",
           choices=("", "A", "B", "C", "D", "E", "F", "G", "H")),
-    Param("ovtv_limit", 0.315, "OVTV limit, m/s^2 (ISO 2631-1: below 0.315 not uncomfortable)", 0.01, 5.0),
-    Param("msi_limit_percent", 1.0, "Motion sickness incidence limit over one crossing, percent", 0.01, 100.0),
+    Param("ovtv_limit", 0.315, "OVTV limit, m/s^2 (ISO 2631-1: below 0.315 not uncomfortable)", 0.01, 5.0,
+          runtime=True),
+    Param("msi_limit_percent", 1.0, "Motion sickness incidence limit over one crossing, percent", 0.01, 100.0,
+          runtime=True),
     Param("closure_coefficient_m_hz", 0.04,
-          "Closure amplitude h = coefficient / f, m (0.04/f: JTG/T 3360-01 limit for vertical VIV)", 0.001, 1.0),
-    Param("uncertainty_sigma", 2.0, "Estimates are taken as value + k sigma (frequency: +-k sigma); k", 0.0, 5.0),
+          "Closure amplitude h = coefficient / f, m (0.04/f: JTG/T 3360-01 limit for vertical VIV)", 0.001, 1.0,
+          runtime=True),
+    Param("uncertainty_sigma", 2.0, "Estimates are taken as value + k sigma (frequency: +-k sigma); k", 0.0, 5.0,
+          runtime=True),
     Param("update_period_s", 5.0, "Estimator and advisory update period, s", 0.1, 5.0),
-    Param("advisory_period_s", 2.0, "Period of re-publishing the advisory in force, s", 0.1, 60.0),
-    Param("hold_s", 300.0, "De-escalation hold: a less restrictive advisory must hold this long, s", 0.0, 7200.0),
-    Param("state_file", "", "JSON file the advisory in force is persisted to and restored from; empty: none"),
+    Param("advisory_period_s", 2.0, "Period of re-publishing the advisory in force, s", 0.1, 60.0,
+          runtime=True),
+    Param("hold_s", 300.0, "De-escalation hold: a less restrictive advisory must hold this long, s", 0.0, 7200.0,
+          runtime=True),
+    Param("state_file", "", "JSON file the advisory in force (and an operator override) is persisted to and "
+          "restored from; empty: none"),
+    Param("output_frame_id", "bridge", "header.frame_id of every output (VivState, ComfortEstimate, Advisory, "
+          "/diagnostics): the bridge's TF frame"),
 )
+
+#: Estimator parameters that may change while the node runs: the decision thresholds, read at
+#: every update (the window, band, ingest and tracking parameters size the buffers and tracks).
+RUNTIME_ESTIMATOR = ("amplitude_on_m", "amplitude_off_m", "dominance_on", "dominance_off",
+                     "envelope_cv_max", "min_snr_db", "onset_min_s", "lock_min_s", "release_min_s",
+                     "quiet_min_s", "stale_timeout_s", "min_sensors")
 
 _BY_NAME = {p.name: p for p in PARAMETERS}
 #: Estimator parameters exposed as ``estimator.<name>`` (its update period is the node's own).
@@ -94,12 +118,41 @@ class Settings:
         value = self.values[name]
         return Path(value) if value else None
 
+    def as_values(self) -> dict[str, Any]:
+        """Every parameter name -> value (estimator parameters as ``estimator.<name>``)."""
+        out = dict(self.values)
+        out.update({ESTIMATOR_PREFIX + k: getattr(self.tracker, k) for k in _TRACKER_DEFAULTS})
+        return out
+
 
 def all_defaults() -> dict[str, Any]:
     """Every parameter name -> default, estimator parameters as ``estimator.<name>``."""
     d = {p.name: p.default for p in PARAMETERS}
     d.update({ESTIMATOR_PREFIX + k: v for k, v in _TRACKER_DEFAULTS.items()})
     return d
+
+
+def runtime_parameters() -> tuple[str, ...]:
+    """Names of the parameters that may change while the node runs."""
+    return tuple(p.name for p in PARAMETERS if p.runtime) + tuple(
+        ESTIMATOR_PREFIX + k for k in RUNTIME_ESTIMATOR)
+
+
+def updated_settings(settings: Settings, changes: Mapping[str, Any]) -> Settings:
+    """``settings`` with the runtime ``changes`` applied, validated as at start.
+
+    Raises :class:`ConfigError` naming the parameter: one that cannot change at runtime, or a
+    value (or a combination, e.g. ``estimator.amplitude_off_m`` above ``amplitude_on_m``) that
+    is invalid.
+    """
+    allowed = set(runtime_parameters())
+    for name in changes:
+        if name not in allowed:
+            if name not in all_defaults():
+                raise ConfigError(f"{name}: unknown parameter")
+            raise ConfigError(f"{name}: cannot change while the node runs (it sizes buffers, "
+                              "topics or models built at start); restart the node to change it")
+    return settings_from_values({**settings.as_values(), **changes})
 
 
 def _check(name: str, value: Any, default: Any, param: Param | None, where: str) -> Any:
@@ -234,10 +287,13 @@ def node_yaml_text() -> str:
             rng = f" [{p.min_value:g}..{p.max_value:g}]"
         if p.choices:
             rng = f" (one of {', '.join(repr(c) for c in p.choices)})"
-        lines.append(f"    # {p.description}{rng}")
+        runtime = "; settable while the node runs" if p.runtime else ""
+        lines.append(f"    # {p.description}{rng}{runtime}")
         lines.append(f"    {p.name}: {_yaml_value(p.default)}")
-    lines.append("    # VIV estimator (vivride_ros.estimation.TrackerParams; README: the estimator)")
+    lines.append("    # VIV estimator (vivride_ros.estimation.TrackerParams; README: the estimator);")
+    lines.append("    # those marked `runtime` can be set while the node runs")
     lines.append("    estimator:")
     for k, v in _TRACKER_DEFAULTS.items():
-        lines.append(f"      {k}: {_yaml_value(v)}")
+        mark = "  # runtime" if k in RUNTIME_ESTIMATOR else ""
+        lines.append(f"      {k}: {_yaml_value(v)}{mark}")
     return "\n".join(lines) + "\n"
