@@ -22,6 +22,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "vivride_ros.commands.play",
     "vivride_ros.commands.record",
     "vivride_ros.commands.watch",
+    "vivride_ros.commands.override",
     "vivride_ros.commands.synth",
     "vivride_ros.comfort.commands",
 )

@@ -231,7 +231,8 @@ def test_play_of_a_cut_recording_plays_what_it_holds_and_warns(ros_env: None, tm
     report = mi.ReadReport()
     held = sum(1 for _ in mi.read_messages(cut, report=report))
     assert report.truncated and 0 < held
-    res = run(vivride_cmd("play", str(cut), "--rate", "0", "--quiet"), timeout=60)
+    res = run(vivride_cmd("play", str(cut), "--rate", "0", "--quiet", "--wait-subscribers", "0"),
+              timeout=60)
     assert res.returncode == 0, res.stderr
     assert f"played {held} messages" in res.stdout
     assert "warning: " in res.stderr and "truncated after" in res.stderr

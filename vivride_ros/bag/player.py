@@ -1,4 +1,4 @@
-"""Publish a recording over DDS with its original timing (``vivride play``).
+"""Publish a recording (MCAP or sqlite3) over DDS with its original timing (``vivride play``).
 
 Messages are published as the raw CDR bytes they were recorded as (``Publisher.publish(bytes)``),
 each topic with the QoS its recorded publishers offered (rosbag2's rule: reliable / transient-local
@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from . import mcap_io as mi
+from . import storage
 from .qos import RELIABLE, TRANSIENT_LOCAL, StoredQos, adapt_offers, parse_profiles, to_rclpy
 from .rosrun import Session
 
@@ -42,7 +43,7 @@ class PlayOptions:
     clock_hz: float = 0.0
     topics: Collection[str] | None = None
     start_delay_s: float = 0.0
-    wait_subscribers_s: float = 0.0
+    wait_subscribers_s: float = 10.0
 
 
 @dataclass
@@ -93,7 +94,7 @@ def playable_channels(path: str | Path, topics: Collection[str] | None,
                       ) -> tuple[list[mi.ChannelInfo], dict[str, str]]:
     """The channels that can be published (CDR, type installed), and why the others cannot."""
     report = mi.ReadReport()
-    channels = mi.list_channels(path, report)
+    channels = storage.list_channels(path, report)
     ok, skipped = [], {}
     for ch in channels:
         if topics is not None and ch.topic not in topics:
@@ -170,7 +171,7 @@ def play(path: str | Path, session: Session, options: PlayOptions,
         first_ns = wall0 = None
         last_clock = last_tick = -(2**62)
         report = mi.ReadReport()
-        for m in mi.read_messages(path, topics=outs.keys(), report=report):
+        for m in storage.read_messages(path, topics=outs.keys(), report=report):
             if session.stop.is_set():
                 break
             if first_ns is None:

@@ -1,4 +1,4 @@
-"""Record topics from the ROS graph into a rosbag2-compatible MCAP (``vivride record``).
+"""Record topics from the ROS graph into a rosbag2 recording, MCAP or sqlite3 (``vivride record``).
 
 Topics are found in the graph (their types from ``get_topic_names_and_types``) and subscribed raw,
 so the CDR bytes are written untouched, with the publishers' offered QoS as channel metadata.
@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from . import mcap_io as mi
+from . import storage
 from .qos import adapt_offers, dump_profiles, from_rclpy, to_rclpy
 from .rosrun import Session
 
@@ -41,6 +42,8 @@ class RecordOptions:
     duration_s: float = 0.0
     discovery_period_s: float = 0.5
     compression: str = "zstd"
+    #: "mcap" (a file) or "sqlite3" (a rosbag2 directory with a .db3).
+    storage: str = "mcap"
     #: Finish a chunk at least this often (s; 0 = only when full): a killed recorder loses at
     #: most this much.
     flush_interval_s: float = 5.0
@@ -64,7 +67,7 @@ def _hidden(topic: str) -> bool:
 class Recorder:
     """Subscribes to the wanted topics of ``session.node`` and writes into ``writer``."""
 
-    def __init__(self, session: Session, writer: mi.BagWriter, options: RecordOptions,
+    def __init__(self, session: Session, writer: Any, options: RecordOptions,
                  say: Callable[[str], None]) -> None:
         self.session = session
         self.writer = writer
@@ -189,5 +192,6 @@ class Recorder:
 def record(path: str | Path, session: Session, options: RecordOptions,
            say: Callable[[str], None]) -> RecordResult:
     """Record into ``path`` (created; closed and finished however the recording ends)."""
-    with mi.BagWriter(path, compression=options.compression) as writer:
+    extra = {"compression": options.compression} if options.storage == "mcap" else {}
+    with storage.open_writer(path, options.storage, **extra) as writer:
         return Recorder(session, writer, options, say).run()

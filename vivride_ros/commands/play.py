@@ -38,15 +38,17 @@ def _hz(text: str) -> float:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "play", help="publish a recording (MCAP) over DDS with its original timing",
+        "play", help="publish a recording (MCAP or sqlite3) over DDS with its original timing",
         description=(
-            "Publish every message of an MCAP recording whose type is installed, as recorded "
+            "Publish every message of a recording (MCAP, or rosbag2 sqlite3) whose type is "
+            "installed, as recorded "
             "(raw CDR), with the recorded timing scaled by 1/RATE, and each topic's recorded QoS "
             "(reliable and volatile when the recording does not say). With --clock, "
             "/clock carries the recording's time so nodes with use_sim_time follow it. Prints "
             "the messages per topic when done. ROS arguments follow --ros-args."),
         epilog="example: vivride play bags/single_mode_lockin.mcap --rate 10 --clock")
-    p.add_argument("bag", metavar="BAG", help="MCAP file, or a rosbag2 directory of them")
+    p.add_argument("bag", metavar="BAG", help="MCAP file, rosbag2 directory (MCAP or sqlite3 "
+                   "splits) or a bare .db3")
     p.add_argument("--rate", type=_rate, default=1.0, metavar="R",
                    help="speed factor; 0 or inf: as fast as possible (default 1)")
     p.add_argument("--loop", action="store_true", help="start again at the end, until stopped")
@@ -57,14 +59,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="play only these topics")
     p.add_argument("--start-delay", type=_seconds, default=0.0, metavar="S",
                    help="wait S seconds after creating the publishers (default 0)")
-    p.add_argument("--wait-subscribers", type=_seconds, default=0.0, metavar="S",
-                   help="wait up to S seconds until every topic has a subscriber (default 0)")
+    p.add_argument("--wait-subscribers", type=_seconds, default=10.0, metavar="S",
+                   help="wait up to S seconds until every topic has a subscriber, so nothing is "
+                        "published before the node listens (default 10; 0: start at once)")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..bag import mcap_io as mi
+    from ..bag import storage as mi
     from ..bag.player import PlayError, PlayOptions, play
     from ..bag.rosrun import ros_session
 

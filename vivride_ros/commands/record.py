@@ -12,15 +12,17 @@ from .play import _seconds
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "record", help="record topics to MCAP (opens in rosbag2 and Foxglove)",
+        "record", help="record topics to MCAP or sqlite3 (opens in rosbag2 and Foxglove)",
         description=(
             "Record topics from the ROS graph to an MCAP file as ros2 bag record -s mcap does "
-            "(ros2 profile, ros2msg schemas, CDR, the publishers' offered QoS). Topics that "
+            "(ros2 profile, ros2msg schemas, CDR, the publishers' offered QoS), or with "
+            "--storage sqlite3 to a rosbag2 directory as ros2 bag record -s sqlite3 does. Topics that "
             "appear later are picked up. Ctrl-C (SIGINT), SIGTERM or --duration end the "
             "recording: what was received is written, the file is finished, and the messages "
             "per topic are printed. ROS arguments follow --ros-args."),
         epilog="example: vivride record out.mcap --topics /vivride/advisory /diagnostics")
-    p.add_argument("bag", metavar="BAG", help="MCAP file to write (must not exist)")
+    p.add_argument("bag", metavar="BAG", help="MCAP file (or, with --storage sqlite3, rosbag2 "
+                   "directory) to write (must not exist)")
     what = p.add_mutually_exclusive_group(required=True)
     what.add_argument("--topics", nargs="+", metavar="T", help="topics to record")
     what.add_argument("--all", action="store_true",
@@ -28,7 +30,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=_seconds, default=0.0, metavar="S",
                    help="stop after S seconds (default: until SIGINT/SIGTERM)")
     p.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd",
-                   help="chunk compression (default zstd)")
+                   help="MCAP chunk compression (default zstd)")
+    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
+                   help="storage format (default mcap)")
     p.add_argument("--flush-interval", type=_seconds, default=5.0, metavar="S",
                    help="finish a chunk at least every S seconds, so a killed recorder loses "
                         "at most S seconds (default 5; 0: only when a chunk is full)")
@@ -44,6 +48,12 @@ def run(args: argparse.Namespace) -> int:
     path = Path(args.bag)
     if path.exists() and not args.overwrite:
         return fail("vivride record", f"{path} exists (use --overwrite to replace it)", 1)
+    if path.exists() and args.storage == "sqlite3":  # a rosbag2 directory is created anew
+        import shutil
+
+        if path.is_dir() and not (path / "metadata.yaml").is_file() and any(path.iterdir()):
+            return fail("vivride record", f"{path} is not a rosbag2 directory: not replaced", 1)
+        shutil.rmtree(path) if path.is_dir() else path.unlink()
     if not path.parent.is_dir():
         return fail("vivride record", f"{path.parent}: no such directory", 1)
 
@@ -53,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
 
     options = RecordOptions(topics=args.topics, all_topics=args.all,
                             duration_s=args.duration, compression=args.compression,
-                            flush_interval_s=args.flush_interval)
+                            flush_interval_s=args.flush_interval, storage=args.storage)
     try:
         with ros_session("vivride_recorder", args.ros_args) as session:
             say(f"recording to {path}; Ctrl-C to stop")

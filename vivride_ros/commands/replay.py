@@ -14,18 +14,27 @@ from .timeline import Timeline
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "replay", help="run the node's logic offline over an MCAP recording",
+        "replay", help="run the node's logic offline over a recording (MCAP or sqlite3)",
         description=(
             "Replay BAG through the same pipeline as the live node, without DDS, as fast as the "
-            "CPU allows. Reads every vivride_msgs/msg/AccelerationBlock and sensor_msgs/msg/Imu "
-            "channel (or the --topics named), steps the estimator every update_period_s of "
-            "recording time and prints the advisory timeline. A truncated recording is processed "
-            "up to the fault."),
+            "CPU allows. Reads the topics the node subscribes to (each sensor's `topic` in the "
+            "sensors file, and block_topic/imu_topic for the sensors without one) with their "
+            "AccelerationBlock, sensor_msgs/Imu or geometry_msgs/AccelStamped messages, "
+            "attributes them to sensors by topic and frame_id as the node does, steps the "
+            "estimator every update_period_s of recording time and prints the advisory "
+            "timeline. A truncated recording is processed up to the fault."),
         epilog="Exit status: 0 on success; 1 when the recording was truncated (its readable part "
-               "was processed); 2 for bad arguments, configuration or a recording without "
-               "accelerometer channels.")
-    p.add_argument("bag", metavar="BAG", help="MCAP file (or a rosbag2 directory holding one)")
-    p.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these input topics")
+               "was processed); 2 for bad arguments, configuration, a recording without "
+               "accelerometer channels, or one whose data matches no configured sensor (the "
+               "message names the topics and frame_ids seen and the sensor ids).")
+    p.add_argument("bag", metavar="BAG", help="MCAP file, rosbag2 directory (MCAP or sqlite3 "
+                   "splits) or a bare .db3")
+    p.add_argument("--topics", nargs="+", metavar="TOPIC",
+                   help="read the sensors without a `topic` key from these topics instead of "
+                        "block_topic/imu_topic (as remapping them on the node would)")
+    p.add_argument("--ns", default="/", metavar="NS",
+                   help="resolve relative topic names in this namespace, as the node's "
+                        "`-r __ns:=NS` does (default /)")
     add_settings_options(p)
     p.add_argument("--out", metavar="OUT.mcap", help="write the outputs (viv_state, comfort, "
                    "advisory, diagnostics) beside the inputs into this MCAP")
@@ -38,7 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..bag.mcap_io import BagReadError
+    from ..bag.storage import BagReadError
     from ..replay import NoAccelerometerData, replay
 
     prog = "vivride replay"
@@ -53,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         from .outputs import OutputRecorder
 
         ensure_ros_environment()
-        recorder = OutputRecorder(Path(args.out), settings)
+        recorder = OutputRecorder(Path(args.out), settings, input_qos=_input_qos(args.bag))
     plotter = None
     if args.plot:
         from .plot import EventPlot
@@ -76,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         result = replay(args.bag, settings, topics=args.topics, on_step=on_step,
-                        on_message=on_message if (recorder or plotter) else None)
+                        on_message=on_message if (recorder or plotter) else None,
+                        namespace=args.ns)
     except NoAccelerometerData as exc:
         return fail(prog, str(exc))
     except BagReadError as exc:
@@ -103,3 +113,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"{prog}: warning: {result.report.error}", file=sys.stderr)
         return 1
     return 0
+
+
+def _input_qos(bag: str) -> dict[str, str]:
+    """topic -> offered QoS text of the recording's channels ({} when it cannot be listed)."""
+    from ..bag.storage import BagReadError, ReadReport, list_channels
+
+    try:
+        return {c.topic: c.qos for c in list_channels(bag, ReadReport())}
+    except BagReadError:
+        return {}  # replay() says why

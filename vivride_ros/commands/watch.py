@@ -33,7 +33,12 @@ def _fmt_adv(msg) -> str:  # noqa: ANN001
         band = f" {msg.min_speed_kmh:.0f}-{msg.max_speed_kmh:.0f} km/h"
     stale = " [stale data: held]" if msg.stale_data else ""
     t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-    return f"[{t:.1f}] {msg.bridge}: {msg.level_name}{band}{stale} — {msg.reason}"
+    manual = ""
+    if getattr(msg, "operator_name", ""):
+        until = msg.override_expires.sec + msg.override_expires.nanosec * 1e-9
+        who = "MANUAL" if msg.source_name == "MANUAL" else "override in force"
+        manual = f" [{who}: {msg.operator_name}, until {until:.0f}]"
+    return f"[{t:.1f}] {msg.bridge}: {msg.level_name}{band}{stale}{manual} — {msg.reason}"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -57,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
 
     def on_adv(msg: Advisory) -> None:
         key = (msg.level, finite_or_none(msg.min_speed_kmh), finite_or_none(msg.max_speed_kmh),
-               msg.stale_data)
+               msg.stale_data, msg.source, msg.operator_name)
         if not args.all and last and last[-1] == key:
             return
         last[:] = [key]
@@ -68,7 +73,10 @@ def run(args: argparse.Namespace) -> int:
                               "max_speed_kmh": finite_or_none(msg.max_speed_kmh),
                               "frequency_hz": finite_or_none(msg.frequency_hz),
                               "amplitude_m": msg.amplitude_m, "reason": msg.reason,
-                              "stale_data": msg.stale_data,
+                              "stale_data": msg.stale_data, "source": msg.source_name,
+                              "operator": msg.operator_name,
+                              "override_expires": (msg.override_expires.sec
+                                                   + msg.override_expires.nanosec * 1e-9),
                               "t": msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9}), flush=True)
         else:
             print("ADVISORY " + _fmt_adv(msg), flush=True)

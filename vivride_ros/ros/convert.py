@@ -14,6 +14,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from vivride_msgs import msg as vm
 
 from ..advisory import Decision, Level
+from ..override import Source
 from ..pipeline import PipelineOutput, SensorHealthView
 
 _HEALTH_LEVEL = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
@@ -33,10 +34,11 @@ def time_s(stamp: Any) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def viv_state_msg(out: PipelineOutput, bridge: str) -> vm.VivState:
-    """vivride_msgs/VivState for one pipeline step."""
+def viv_state_msg(out: PipelineOutput, bridge: str, frame_id: str = "") -> vm.VivState:
+    """vivride_msgs/VivState for one pipeline step (``frame_id``: the bridge's frame)."""
     msg = vm.VivState()
     msg.header.stamp = time_msg(out.data_time_s)
+    msg.header.frame_id = frame_id
     msg.bridge = bridge
     msg.is_viv = bool(out.is_viv)
     msg.stale = bool(out.stale)
@@ -62,10 +64,12 @@ def viv_state_msg(out: PipelineOutput, bridge: str) -> vm.VivState:
     return msg
 
 
-def comfort_msg(out: PipelineOutput, bridge: str, method: str, road_class: str | None) -> vm.ComfortEstimate:
+def comfort_msg(out: PipelineOutput, bridge: str, method: str, road_class: str | None,
+                frame_id: str = "") -> vm.ComfortEstimate:
     """vivride_msgs/ComfortEstimate from the decision's comfort rows."""
     msg = vm.ComfortEstimate()
     msg.header.stamp = time_msg(out.data_time_s)
+    msg.header.frame_id = frame_id
     msg.bridge = bridge
     msg.method = method
     msg.road_class = road_class or ""
@@ -83,10 +87,16 @@ def comfort_msg(out: PipelineOutput, bridge: str, method: str, road_class: str |
 
 
 def advisory_msg(decision: Decision, bridge: str, stamp_s: float, since_s: float,
-                 stale: bool) -> vm.Advisory:
-    """vivride_msgs/Advisory for the advisory in force."""
+                 stale: bool, frame_id: str = "", source: int = 0, operator: str = "",
+                 override_expires_s: float = math.nan) -> vm.Advisory:
+    """vivride_msgs/Advisory for the advisory in force.
+
+    ``source``: :class:`vivride_ros.override.Source` (AUTOMATIC 0 / MANUAL 1); ``operator`` and
+    ``override_expires_s`` describe the operator override in force (empty / NaN: none).
+    """
     msg = vm.Advisory()
     msg.header.stamp = time_msg(stamp_s)
+    msg.header.frame_id = frame_id
     msg.bridge = bridge
     msg.level = int(decision.level)
     msg.level_name = Level(decision.level).name
@@ -98,6 +108,10 @@ def advisory_msg(decision: Decision, bridge: str, stamp_s: float, since_s: float
     msg.closure_amplitude_m = float(decision.closure_amplitude_m)
     msg.since = time_msg(since_s)
     msg.stale_data = bool(stale)
+    msg.source = int(source)
+    msg.source_name = Source(source).name
+    msg.operator_name = operator
+    msg.override_expires = time_msg(override_expires_s)
     msg.vehicle_limits = [vm.VehicleLimit(vehicle=v.vehicle, allowed=v.allowed,
                                           min_speed_kmh=float(v.min_speed_kmh),
                                           max_speed_kmh=float(v.max_speed_kmh))
@@ -116,7 +130,8 @@ def _status(name: str, hardware_id: str, level: str, message: str, values: dict[
 
 
 def diagnostics_msg(out: PipelineOutput, bridge: str, stamp_s: float, node_name: str,
-                    extra: list[tuple[str, str, str, dict[str, Any]]] = ()) -> DiagnosticArray:  # type: ignore[assignment]
+                    extra: list[tuple[str, str, str, dict[str, Any]]] = (),  # type: ignore[assignment]
+                    frame_id: str = "") -> DiagnosticArray:
     """/diagnostics: one status per sensor, the estimator, the comfort model and ``extra``.
 
     Status names are ``vivride/<bridge>/...`` so several bridges share /diagnostics unambiguously.
@@ -124,6 +139,7 @@ def diagnostics_msg(out: PipelineOutput, bridge: str, stamp_s: float, node_name:
     """
     arr = DiagnosticArray()
     arr.header.stamp = time_msg(stamp_s)
+    arr.header.frame_id = frame_id
     prefix = f"vivride/{bridge}"
     for h in out.sensor_health:
         arr.status.append(_sensor_status(prefix, h))

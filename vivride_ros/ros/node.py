@@ -4,12 +4,22 @@ Thin ROS shell over :class:`vivride_ros.pipeline.Pipeline` (the same chain ``viv
 runs offline). Topics (relative names follow the node's namespace, so ``-r __ns:=/bridge_a`` moves
 them; /diagnostics stays global and its statuses carry the bridge name):
 
-* in:  ``vivride/acceleration`` (vivride_msgs/AccelerationBlock), ``vivride/imu``
-  (sensor_msgs/Imu) — sensor-data QoS (best effort, keep last 50).
+* in:  every topic of the sensors file's mapping (:class:`vivride_ros.ingest.InputMap`): each
+  sensor's ``topic``, and ``vivride/acceleration`` (vivride_msgs/AccelerationBlock) and
+  ``vivride/imu`` (sensor_msgs/Imu) for the sensors without one; sensor_msgs/Imu,
+  geometry_msgs/AccelStamped or AccelerationBlock, the type from the sensors file or, when it is
+  not given, from the graph once a publisher appears — sensor-data QoS (best effort).
 * out: ``vivride/viv_state`` (VivState), ``vivride/comfort`` (ComfortEstimate) — reliable, keep
   last 10; ``vivride/advisory`` (Advisory) — reliable, transient local, depth 1: a late subscriber
   gets the advisory in force at once; published on every change and every ``advisory_period_s``;
-  ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) once per update.
+  ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) once per update. Headers carry
+  ``output_frame_id``.
+* service: ``vivride/set_override`` (vivride_msgs/SetOverride): an operator override of the
+  advisory (:mod:`vivride_ros.override`), persisted in ``state_file``.
+
+Parameters: numbers may be given as integer or float literals; the thresholds of
+:func:`vivride_ros.settings.runtime_parameters` can be set while the node runs (validated in the
+set-parameters callback, applied at the next update); the others are read-only.
 
 Updates are driven by the data: whenever the newest sample time crosses the next multiple of
 ``update_period_s`` the pipeline steps, exactly as ``vivride replay`` does, so live and offline
@@ -36,7 +46,8 @@ ensure_ros_environment()
 
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor  # noqa: E402
+from geometry_msgs.msg import AccelStamped  # noqa: E402
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import (  # noqa: E402
     QoSDurabilityPolicy,
@@ -46,12 +57,23 @@ from rclpy.qos import (  # noqa: E402
 )
 from sensor_msgs.msg import Imu  # noqa: E402
 from vivride_msgs.msg import AccelerationBlock, Advisory, ComfortEstimate, VivState  # noqa: E402
+from vivride_msgs.srv import SetOverride  # noqa: E402
 
 from ..advisory import AdvisoryHold, Decision  # noqa: E402
 from ..config import ConfigError  # noqa: E402
+from ..ingest import ACCEL_STAMPED, ACCELERATION_BLOCK, IMU, normalize_input_type  # noqa: E402
+from ..override import Effective, OverrideRefused, Source, effective, make_override, override_from_json  # noqa: E402
 from ..pipeline import StepSchedule  # noqa: E402
 from ..runtime import build_pipeline  # noqa: E402
-from ..settings import ESTIMATOR_PREFIX, PARAMETERS, Settings, all_defaults, settings_from_values  # noqa: E402
+from ..settings import (  # noqa: E402
+    ESTIMATOR_PREFIX,
+    PARAMETERS,
+    Settings,
+    all_defaults,
+    runtime_parameters,
+    settings_from_values,
+    updated_settings,
+)
 from . import convert  # noqa: E402
 
 SENSOR_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=50,
@@ -68,6 +90,12 @@ TOPIC_VIV_STATE = "vivride/viv_state"
 TOPIC_COMFORT = "vivride/comfort"
 TOPIC_ADVISORY = "vivride/advisory"
 TOPIC_DIAGNOSTICS = "/diagnostics"
+SERVICE_OVERRIDE = "vivride/set_override"
+#: Input message classes by type name.
+INPUT_CLASSES = {ACCELERATION_BLOCK: AccelerationBlock, IMU: Imu, ACCEL_STAMPED: AccelStamped}
+#: How often input topics of unknown type are looked up in the graph, s.
+DISCOVERY_PERIOD_S = 1.0
+_RUNTIME = frozenset(runtime_parameters())
 
 
 class ParameterFault(Exception):
@@ -86,7 +114,12 @@ def _descriptor(name: str, default: Any) -> ParameterDescriptor:
                                                             to_value=float(p.max_value), step=0.0)]
     else:
         desc.description = f"VIV estimator parameter (TrackerParams.{name[len(ESTIMATOR_PREFIX):]})"
-    desc.read_only = True
+    # Integer literals (`-p hold_s:=300`, `hold_s: 300` in a params file) are accepted for
+    # doubles: the type is not fixed by rclpy, the values are checked by settings_from_values.
+    desc.dynamic_typing = isinstance(default, float)
+    desc.read_only = name not in _RUNTIME
+    desc.description += (" (can be set while the node runs; applied at the next update)"
+                         if name in _RUNTIME else " (read-only: restart the node to change it)")
     return desc
 
 
@@ -104,34 +137,92 @@ class VivrideNode(Node):
             values[name] = self.get_parameter(name).value
         try:
             self.settings: Settings = settings_from_values(values, where="parameter ")
-            self.runtime = build_pipeline(self.settings)
+            self.runtime = build_pipeline(self.settings, resolve=self._resolve)
         except (ConfigError, ValueError) as exc:
             raise ParameterFault(str(exc)) from None
         self.pipeline = self.runtime.pipeline
         self.bridge_name = self.runtime.bridge_name
+        self._frame_id = self.settings["output_frame_id"]
         self._state_file = self.settings.path("state_file")
         self._restored = False
+        self._override = None
         self._restore_state()
 
         self.pub_state = self.create_publisher(VivState, TOPIC_VIV_STATE, OUTPUT_QOS)
         self.pub_comfort = self.create_publisher(ComfortEstimate, TOPIC_COMFORT, OUTPUT_QOS)
         self.pub_advisory = self.create_publisher(Advisory, TOPIC_ADVISORY, ADVISORY_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, OUTPUT_QOS)
-        self.create_subscription(AccelerationBlock, self.settings["block_topic"], self._on_block, SENSOR_QOS)
-        self.create_subscription(Imu, self.settings["imu_topic"], self._on_imu, SENSOR_QOS)
+        self._subscribed: dict[str, str] = {}  # topic -> type subscribed
+        self._input_errors: dict[str, str] = {}  # topic -> why it cannot be read
+        for entry in self.pipeline.inputs.topics.values():
+            if entry.type_name is not None:
+                self._subscribe(entry.topic, entry.type_name)
+        self._discovery = None
+        if len(self._subscribed) < len(self.pipeline.inputs.topics):
+            self._discovery = self.create_timer(DISCOVERY_PERIOD_S, self._discover)
         self._ingest_errors = 0
         self._last_output = None
+        self._unmatched_logged = False
+        self._pending_settings: Settings | None = None
+        self._param_changes: list[str] = []
         self._schedule = StepSchedule(self.settings["update_period_s"], max_catch_up=100)
         self._last_step_wall = time.monotonic()
         self._advisory_stamp_s: float | None = None
         self._timer = self.create_timer(self.settings["update_period_s"], self._on_timer)
         self._adv_timer = self.create_timer(self.settings["advisory_period_s"], self._publish_advisory)
-        if self.pipeline.hold.current is not None:
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.create_service(SetOverride, SERVICE_OVERRIDE, self._on_set_override)
+        if self.pipeline.hold.current is not None or self._override is not None:
             self._publish_advisory()
         self.get_logger().info(
             f"vivride node for bridge '{self.bridge_name}': {len(self.runtime.sensors)} sensors, "
-            f"comfort method {self.settings['comfort_method']}, inputs {self.resolve_topic_name(self.settings['block_topic'])} "
-            f"and {self.resolve_topic_name(self.settings['imu_topic'])}")
+            f"comfort method {self.settings['comfort_method']}, inputs "
+            f"{self.pipeline.inputs.describe_topics()}")
+
+    def _resolve(self, name: str) -> str:
+        try:
+            return self.resolve_topic_name(name)
+        except Exception as exc:  # rclpy's InvalidTopicNameException and friends
+            raise ConfigError(f"topic {name!r}: not a valid ROS topic name ({exc})") from None
+
+    # -- inputs ---------------------------------------------------------------------------------
+    def _subscribe(self, topic: str, type_name: str) -> None:
+        """Subscribe to an input topic with its message type (sensor-data QoS)."""
+        cls = INPUT_CLASSES[type_name]
+        if type_name == ACCELERATION_BLOCK:
+            def cb(msg: Any, topic: str = topic) -> None:
+                self._on_block(topic, msg)
+        elif type_name == IMU:
+            def cb(msg: Any, topic: str = topic) -> None:
+                la = msg.linear_acceleration
+                self._on_vector(topic, msg.header, la.x, la.y, la.z)
+        else:
+            def cb(msg: Any, topic: str = topic) -> None:
+                la = msg.accel.linear
+                self._on_vector(topic, msg.header, la.x, la.y, la.z)
+        self.create_subscription(cls, topic, cb, SENSOR_QOS)
+        self._subscribed[topic] = type_name
+        self.pipeline.inputs.set_type(topic, type_name)
+
+    def _discover(self) -> None:
+        """Subscribe to the input topics whose type was not configured once a publisher shows it."""
+        graph = dict(self.get_topic_names_and_types())
+        for topic, entry in self.pipeline.inputs.topics.items():
+            if topic in self._subscribed or topic not in graph:
+                continue
+            types = [normalize_input_type(t) for t in graph[topic]]
+            usable = [t for t in types if t in INPUT_CLASSES]
+            if usable:
+                self._input_errors.pop(topic, None)
+                self._subscribe(topic, usable[0])
+                self.get_logger().info(f"input {topic}: subscribed as {usable[0]} (type from the graph)")
+            elif topic not in self._input_errors:
+                self._input_errors[topic] = (f"{topic} carries {', '.join(types)}, not one of "
+                                             f"{', '.join(INPUT_CLASSES)}")
+                self.get_logger().error(f"input {self._input_errors[topic]}: not read")
+        if self._discovery is not None and len(self._subscribed) == len(self.pipeline.inputs.topics):
+            self.destroy_timer(self._discovery)
+            self._discovery = None
 
     # -- persistence ----------------------------------------------------------------------------
     def _restore_state(self) -> None:
@@ -143,6 +234,7 @@ class VivrideNode(Node):
         except (OSError, ValueError) as exc:
             self.get_logger().error(f"state_file {self._state_file}: cannot restore ({exc}); starting without it")
             return
+        self._restore_override(data)
         if hold.current is not None:
             self.pipeline.hold = hold
             self._restored = True
@@ -150,25 +242,46 @@ class VivrideNode(Node):
                 f"restored advisory {hold.current.level.name} from {self._state_file}; it holds until "
                 "confirmed or changed by a fresh estimate")
 
+    def _restore_override(self, data: Any) -> None:
+        """The state file's ``"override"`` entry (its own validation; a bad one is dropped)."""
+        try:
+            ov = override_from_json(data.get("override") if isinstance(data, dict) else None,
+                                    self.settings.advisory_config())
+        except ValueError as exc:
+            self.get_logger().error(f"state_file {self._state_file}: override not restored ({exc})")
+            return
+        if ov is None:
+            return
+        if not ov.active(self._now_s()):
+            self.get_logger().info(f"state_file: the override {ov.decision.level.name} by "
+                                   f"{ov.operator} has expired; not restored")
+            return
+        self._override = ov
+        self.get_logger().warning(
+            f"restored operator override {ov.decision.level.name} by {ov.operator} "
+            f"({ov.reason}), expires at {ov.expires_s:.0f} s")
+
     def _persist_state(self) -> None:
         if self._state_file is None:
             return
         try:
             self._state_file.parent.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=self._state_file.parent, prefix=".vivride-state-")
+            state = self.pipeline.hold.to_json()
+            state["override"] = None if self._override is None else self._override.to_json()
             with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                json.dump(self.pipeline.hold.to_json(), fh)
+                json.dump(state, fh)
             os.replace(tmp, self._state_file)
         except OSError as exc:
             self.get_logger().error(f"state_file {self._state_file}: cannot write ({exc})")
 
     # -- ingest ---------------------------------------------------------------------------------
-    def _on_block(self, msg: AccelerationBlock) -> None:
+    def _on_block(self, topic: str, msg: AccelerationBlock) -> None:
         try:
             t0 = convert.time_s(msg.header.stamp)
             fs = float(msg.sample_rate_hz)
-            self.pipeline.add_block(msg.header.frame_id, t0, fs, msg.samples, list(msg.axis_names),
-                                    int(msg.sequence))
+            self.pipeline.ingest_block(topic, msg.header.frame_id, t0, fs, msg.samples,
+                                       list(msg.axis_names), int(msg.sequence))
         except (ValueError, TypeError) as exc:
             self._ingest_errors += 1
             self.get_logger().warning(f"block from {msg.header.frame_id!r} rejected: {exc}",
@@ -179,9 +292,10 @@ class VivrideNode(Node):
         if fs > 0 and n > 0 and math.isfinite(t0):
             self._data_time(t0 + (n - 1) / fs)
 
-    def _on_imu(self, msg: Imu) -> None:
-        t = convert.time_s(msg.header.stamp)
-        self.pipeline.add_imu(msg.header.frame_id, t, float(msg.linear_acceleration.z))
+    def _on_vector(self, topic: str, header: Any, ax: float, ay: float, az: float) -> None:
+        """One sensor_msgs/Imu or geometry_msgs/AccelStamped sample."""
+        t = convert.time_s(header.stamp)
+        self.pipeline.ingest_vector(topic, header.frame_id, t, float(ax), float(ay), float(az))
         self._data_time(t)
 
     # -- output ---------------------------------------------------------------------------------
@@ -205,14 +319,17 @@ class VivrideNode(Node):
 
     def _step(self, t_s: float, from_timer: bool = False) -> None:
         self._last_step_wall = time.monotonic()
+        self._apply_pending_settings()
         out = self.pipeline.step(t_s)
         self._last_output = out
-        self.pub_state.publish(convert.viv_state_msg(out, self.bridge_name))
+        frame = self._frame_id
+        self.pub_state.publish(convert.viv_state_msg(out, self.bridge_name, frame))
         if out.decision is not None:
             self.pub_comfort.publish(convert.comfort_msg(out, self.bridge_name,
                                                          self.settings["comfort_method"],
-                                                         self.settings["road_class"] or None))
+                                                         self.settings["road_class"] or None, frame))
             self._restored = False
+        self._log_unmatched_once()
         if out.advisory_changed:
             self._advisory_stamp_s = t_s
             self._publish_advisory()
@@ -220,24 +337,158 @@ class VivrideNode(Node):
             adv = out.advisory
             assert adv is not None
             self.get_logger().info(f"advisory {adv.level.name}: {adv.reason}")
-        extra = [("node", "ERROR" if self._ingest_errors else "OK",
-                  f"{self._ingest_errors} input message(s) rejected" if self._ingest_errors else
+        errors = self._ingest_errors or self._input_errors
+        extra = [("node", "ERROR" if errors else "OK",
+                  "; ".join([f"{self._ingest_errors} input message(s) rejected"] * bool(self._ingest_errors)
+                            + list(self._input_errors.values())) if errors else
                   ("no input data: stepping on the clock" if from_timer else "running"),
                   {"ingest_errors": self._ingest_errors, "restored_state": self._restored,
-                   "clock_steps": int(from_timer)})]
-        self.pub_diag.publish(convert.diagnostics_msg(out, self.bridge_name, t_s, self.get_name(), extra))
+                   "clock_steps": int(from_timer), "input_topics": ",".join(self._subscribed),
+                   "parameter_changes": "; ".join(self._param_changes[-5:])}),
+                 self._advisory_status()]
+        self.pub_diag.publish(convert.diagnostics_msg(out, self.bridge_name, t_s, self.get_name(), extra,
+                                                      frame_id=frame))
 
-    def _publish_advisory(self) -> None:
-        hold = self.pipeline.hold
-        adv: Decision | None = hold.current
-        if adv is None:
+    def _log_unmatched_once(self) -> None:
+        """Input that matches no sensor: said once through the ROS logger (always on /diagnostics)."""
+        inputs = self.pipeline.inputs
+        if self._unmatched_logged or not inputs.unmatched_messages:
             return
+        self._unmatched_logged = True
+        if inputs.matched_messages:
+            self.get_logger().warning("input matches no configured sensor: " + inputs.unmatched_text())
+        else:
+            self.get_logger().error("no configured sensor got data: " + inputs.unmatched_text())
+
+    # -- advisory and operator override ---------------------------------------------------------
+    def _effective(self) -> Effective:
+        """The advisory to publish: the operator override merged with the automatic one."""
+        now = self._now_s()
+        eff = effective(self._override, self.pipeline.hold.current, now)
+        if eff.ended:
+            self._end_override(eff.ended, now)
+            eff = effective(None, self.pipeline.hold.current, now)
+        return eff
+
+    def _end_override(self, why: str, now_s: float) -> None:
+        """The override ended (expired, cleared, overtaken): the automatic advisory governs.
+
+        With no automatic advisory yet, the override's level is held as a restored one would
+        be: stale, escalating at once, relaxing only after ``hold_s`` of fresh data.
+        """
+        ov, self._override = self._override, None
+        if ov is not None and self.pipeline.hold.current is None:
+            held = ov.decision.to_json()
+            held["reason"] = (f"held from the ended operator override ({ov.reason}): no automatic "
+                              "estimate yet")
+            self.pipeline.hold = AdvisoryHold.from_json({"current": held, "since_s": now_s},
+                                                        hold_s=self.settings["hold_s"])
+            self._restored = True
+        self.get_logger().warning(f"operator override ended: {why}")
+        self._persist_state()
+
+    def _advisory_status(self) -> tuple[str, str, str, dict[str, Any]]:
+        """/diagnostics ``advisory``: who decides, and the automatic decision underneath."""
+        eff = self._effective()
+        auto = self.pipeline.hold.current
+        auto_text = "none yet" if auto is None else f"{auto.level.name} ({auto.reason})"
+        values: dict[str, Any] = {"source": eff.source.name,
+                                  "automatic_level": "none" if auto is None else auto.level.name,
+                                  "automatic_reason": "" if auto is None else auto.reason}
+        ov = eff.override
+        if ov is None:
+            return ("advisory", "OK", f"automatic: {auto_text}", values)
+        values.update(override_level=ov.decision.level.name, operator=ov.operator,
+                      override_reason=ov.reason, override_expires_s=f"{ov.expires_s:.3f}")
+        return ("advisory", "WARN",
+                f"operator override {ov.decision.level.name} by {ov.operator} ({ov.reason}) until "
+                f"{ov.expires_s:.0f} s; in force: {eff.source.name}; automatic: {auto_text}", values)
+
+    def _on_set_override(self, request: Any, response: Any) -> Any:
+        """vivride/set_override: set or clear the operator override (logged, persisted)."""
+        now = self._now_s()
+        log = self.get_logger()
+        if request.clear:
+            old = self._override
+            if old is None:
+                response.success, response.message = True, "no override in force"
+            else:
+                self._end_override(f"cleared by request (was {old.decision.level.name} by {old.operator})", now)
+                response.success, response.message = True, f"cleared the override {old.decision.level.name} by {old.operator}"
+        elif now <= 0:
+            response.success = False
+            response.message = "the node's clock has not started (use_sim_time without /clock): no override"
+        else:
+            auto = self.pipeline.hold.current
+            try:
+                ov = make_override(int(request.level), request.reason, float(request.duration_s),
+                                   request.operator_name, now, auto, self.settings.advisory_config(),
+                                   float(request.min_speed_kmh), float(request.max_speed_kmh),
+                                   bool(request.confirm_release))
+            except OverrideRefused as exc:
+                response.success, response.message = False, f"refused: {exc}"
+                log.warning(f"operator override refused: {exc}")
+            else:
+                self._override = ov
+                what = (f"{ov.decision.level.name} by {ov.operator} for {float(request.duration_s):g} s "
+                        f"({ov.reason})")
+                if ov.release_ceiling is not None:
+                    log.warning(f"operator {ov.operator} RELEASED the automatic "
+                                f"{ov.release_ceiling.name} (confirmed): override {what}")
+                else:
+                    log.warning(f"operator override {what}")
+                self._persist_state()
+                response.success, response.message = True, f"override {what}"
+        msg = self._publish_advisory()
+        if msg is not None:
+            response.advisory = msg
+        return response
+
+    def _publish_advisory(self) -> Advisory | None:
+        eff = self._effective()
+        adv: Decision | None = eff.decision
+        if adv is None:
+            return None
+        hold = self.pipeline.hold
         out = self._last_output
         stale = self._restored or out is None or out.decision is None
-        stamp = self._advisory_stamp_s if self._advisory_stamp_s is not None else self._now_s()
-        self.pub_advisory.publish(convert.advisory_msg(adv, self.bridge_name, stamp,
-                                                       hold.since_s if math.isfinite(hold.since_s) else 0.0,
-                                                       stale))
+        ov = eff.override
+        if eff.source == Source.MANUAL and ov is not None:
+            stamp, since = self._now_s(), ov.set_s
+        else:
+            stamp = self._advisory_stamp_s if self._advisory_stamp_s is not None else self._now_s()
+            since = hold.since_s if math.isfinite(hold.since_s) else 0.0
+        msg = convert.advisory_msg(adv, self.bridge_name, stamp, since, stale, self._frame_id,
+                                   int(eff.source), ov.operator if ov else "",
+                                   ov.expires_s if ov else math.nan)
+        self.pub_advisory.publish(msg)
+        return msg
+
+    # -- runtime parameters ---------------------------------------------------------------------
+    def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
+        """Validate a runtime change as at start; it applies at the next update."""
+        ours = {p.name: p.value for p in params if p.name in all_defaults()}
+        if not ours:
+            return SetParametersResult(successful=True)
+        base = self._pending_settings or self.settings
+        try:
+            new = updated_settings(base, ours)
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self._pending_settings = new
+        text = ", ".join(f"{k}={v!r}" for k, v in ours.items())
+        self._param_changes.append(text)
+        self.get_logger().info(f"parameters changed: {text} (applied at the next update)")
+        return SetParametersResult(successful=True)
+
+    def _apply_pending_settings(self) -> None:
+        new, self._pending_settings = self._pending_settings, None
+        if new is None:
+            return
+        self.pipeline.reconfigure(new.advisory_config(), new.tracker)
+        if new["advisory_period_s"] != self.settings["advisory_period_s"]:
+            self._adv_timer.timer_period_ns = int(new["advisory_period_s"] * 1e9)
+        self.settings = new
 
     def shutdown(self) -> None:
         """Persist the advisory in force (called on SIGINT/SIGTERM)."""
