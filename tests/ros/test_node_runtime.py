@@ -1,0 +1,230 @@
+"""The node in process, through its real ROS interfaces (parameter services, the SetOverride
+service, subscriptions): integer literals for doubles, runtime parameters, the operator override
+round trip, and input that matches no sensor."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+T0 = 1_767_225_600.0
+
+
+@pytest.fixture
+def make_node(ros_context: Any, tmp_path: Path) -> Iterator[Callable[..., Any]]:
+    """Build VivrideNode(s) in the test's context with ``-p`` style arguments; a probe node and an
+    executor spinning them all."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from vivride_ros.ros.node import VivrideNode
+
+    executor = SingleThreadedExecutor(context=ros_context)
+    probe = rclpy.create_node("runtime_probe", context=ros_context)
+    executor.add_node(probe)
+    nodes: list[Any] = []
+
+    def make(*args: str) -> Any:
+        node = VivrideNode(context=ros_context, use_global_arguments=False,
+                           cli_args=["--ros-args", *args] if args else None)
+        executor.add_node(node)
+        nodes.append(node)
+        return node
+
+    make.probe = probe  # type: ignore[attr-defined]
+    make.executor = executor  # type: ignore[attr-defined]
+    try:
+        yield make
+    finally:
+        for node in nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+        probe.destroy_node()
+
+
+def _spin_until(executor: Any, done: Callable[[], bool], timeout: float = 20.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not done() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    assert done(), "timed out"
+
+
+def _call(make: Any, future: Any) -> Any:
+    _spin_until(make.executor, future.done)
+    return future.result()
+
+
+def _feed_quiet(node: Any, t_start: float, seconds: int) -> None:
+    """Quiet deck (1 mm/s^2 noise) from the 4 shipped sensors, 1 s blocks at 20 Hz, into the
+    node's subscription callback; the node steps on the data every update_period_s."""
+    from vivride_msgs.msg import AccelerationBlock
+
+    rng = np.random.default_rng(int(t_start) % 1000)
+    for k in range(seconds):
+        for sid in ("deck_1", "deck_2", "deck_3", "deck_4"):
+            m = AccelerationBlock()
+            m.header.frame_id = sid
+            t = t_start + k
+            m.header.stamp.sec, m.header.stamp.nanosec = int(t), int(round((t % 1) * 1e9))
+            m.sample_rate_hz = 20.0
+            m.axis_names = ["z"]
+            m.samples = (1e-3 * rng.standard_normal(20)).tolist()
+            node._on_block("/vivride/acceleration", m)
+
+
+def test_integer_literals_are_accepted_for_doubles(make_node: Any, tmp_path: Path) -> None:
+    """Regression: `hold_s: 300` in a params file or `-p hold_s:=300` stopped the node
+    ("expecting type 'DOUBLE'")."""
+    params = tmp_path / "node.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    hold_s: 300\n    ovtv_limit: 1\n"
+                      "    estimator:\n      window_s: 90\n")
+    node = make_node("--params-file", str(params), "-p", "update_period_s:=5", "-p", "speed_max_kmh:=80")
+    s = node.settings
+    assert (s["hold_s"], s["ovtv_limit"], s["update_period_s"], s.tracker.window_s) == (300.0, 1.0, 5.0, 90.0)
+    assert isinstance(s["hold_s"], float)
+
+
+def test_runtime_thresholds_apply_at_the_next_update_and_the_rest_refuse(make_node: Any) -> None:
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    node = make_node("-p", "hold_s:=0")
+    _feed_quiet(node, T0, 100)
+    assert node.pipeline.hold.current.level.name == "NORMAL"  # road only: OVTV 0.27 < 0.315
+    client = AsyncParameterClient(make_node.probe, "vivride")
+    assert client.wait_for_services(10.0)
+    res = _call(make_node, client.set_parameters([Parameter("ovtv_limit", value=0.2),
+                                                  Parameter("estimator.amplitude_on_m", value=0.05)]))
+    assert [r.successful for r in res.results] == [True, True]
+    assert node.pipeline.config.advisory.ovtv_limit == 0.315  # not before the next update
+    _feed_quiet(node, T0 + 100, 5)
+    assert node.pipeline.config.advisory.ovtv_limit == 0.2
+    assert node.pipeline.tracker.params.amplitude_on_m == 0.05
+    adv = node.pipeline.hold.current
+    assert adv.level.name != "NORMAL" and "> 0.2 " in adv.reason, adv.reason
+    refused = {
+        "ovtv_limit": (Parameter("ovtv_limit", value=-1.0), "0.01"),  # rclpy or ours: the range
+        "off>on": (Parameter("estimator.amplitude_off_m", value=0.06), "amplitude_off_m"),
+        "text": (Parameter("hold_s", value="long"), "hold_s: must be a number"),
+        "sensors_file": (Parameter("sensors_file", value="/x.yaml"), "read-only"),
+        "window": (Parameter("estimator.window_s", value=60.0), "read-only"),
+    }
+    for what, (param, reason) in refused.items():
+        (r,) = _call(make_node, client.set_parameters([param])).results
+        assert not r.successful and reason in r.reason, (what, r.reason)
+    (ok,) = _call(make_node, client.set_parameters([Parameter("hold_s", value=120)])).results
+    assert ok.successful  # an integer literal for a double, at runtime too
+    _feed_quiet(node, T0 + 105, 5)
+    assert node.pipeline.hold.hold_s == 120.0 and node.pipeline.config.advisory.ovtv_limit == 0.2
+
+
+def _closure_hold(node: Any) -> None:
+    """Put an automatic CLOSURE in force (as a restored or measured one would be)."""
+    from vivride_ros.advisory import AdvisoryHold
+
+    node.pipeline.hold = AdvisoryHold.from_json({"current": {
+        "level": "CLOSURE", "min_speed_kmh": math.nan, "max_speed_kmh": math.nan,
+        "reason": "VIV 0.328 Hz, 0.300 m (conservative) exceeds the closure amplitude 0.122 m",
+        "frequency_hz": 0.328, "amplitude_m": 0.3, "closure_amplitude_m": 0.122}, "since_s": T0},
+        hold_s=300.0)
+
+
+def test_operator_override_round_trip(make_node: Any, tmp_path: Path) -> None:
+    from vivride_msgs.msg import Advisory
+    from vivride_msgs.srv import SetOverride
+
+    from vivride_ros.ros.node import ADVISORY_QOS
+
+    state = tmp_path / "state.json"
+    node = make_node("-p", f"state_file:={state}")
+    _closure_hold(node)
+    got: list[Advisory] = []
+    make_node.probe.create_subscription(Advisory, "/vivride/advisory", got.append, ADVISORY_QOS)
+    client = make_node.probe.create_client(SetOverride, "/vivride/set_override")
+    assert client.wait_for_service(timeout_sec=10.0)
+
+    def call(**fields: Any) -> Any:
+        return _call(make_node, client.call_async(SetOverride.Request(**fields)))
+
+    release = dict(level=0, reason="false alarm: deck_3 bracket loose", duration_s=600.0,
+                   operator_name="alice")
+    res = call(**release)
+    assert not res.success and "confirm_release" in res.message and res.advisory.level_name == "CLOSURE"
+    res = call(**release, confirm_release=True)
+    assert res.success and res.advisory.level_name == "NORMAL" and res.advisory.source_name == "MANUAL"
+    assert res.advisory.operator_name == "alice" and res.advisory.reason == release["reason"]
+    _spin_until(make_node.executor, lambda: any(m.source_name == "MANUAL" for m in got))
+    # The automatic decision stays visible on /diagnostics.
+    name, level, message, values = node._advisory_status()
+    assert level == "WARN" and values["automatic_level"] == "CLOSURE" and "alice" in message
+    saved = json.loads(state.read_text())
+    assert saved["override"]["operator"] == "alice" and saved["current"]["level"] == "CLOSURE"
+    json.dumps(saved["override"], allow_nan=False)  # its own entry is strict JSON
+    # A restarted node restores the override and publishes it at once.
+    node.destroy_node()
+    make_node.executor.remove_node(node)
+    node2 = make_node("-p", f"state_file:={state}")
+    assert node2._override is not None and node2._publish_advisory().source_name == "MANUAL"
+    # Clear: the automatic CLOSURE governs again at once.
+    res = call(clear=True)
+    assert res.success and res.advisory.level_name == "CLOSURE" and res.advisory.source_name == "AUTOMATIC"
+    assert json.loads(state.read_text())["override"] is None
+    # Expiry: a manual CLOSURE for 1 s, then the automatic advisory.
+    node2.pipeline.hold.current = None
+    res = call(level=2, reason="inspection", duration_s=1.0, operator_name="bob")
+    assert res.success and res.advisory.level_name == "CLOSURE" and res.advisory.source_name == "MANUAL"
+    time.sleep(1.1)
+    after = node2._publish_advisory()
+    assert node2._override is None and after.source_name == "AUTOMATIC"
+    assert after.level_name == "CLOSURE" and after.stale_data  # held, nothing automatic known yet
+
+
+def test_input_that_matches_no_sensor_is_an_error_on_diagnostics_logged_once(make_node: Any) -> None:
+    """Regression: unknown frame_ids were only a counter of 'blocks' (WARN)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Imu
+
+    from vivride_ros.ros.node import OUTPUT_QOS
+
+    node = make_node()
+    logged: list[str] = []
+    real = node.get_logger()
+
+    class Spy:
+        def __getattr__(self, name: str) -> Any:
+            return getattr(real, name)
+
+        def error(self, text: str, **kw: Any) -> None:
+            logged.append(text)
+            real.error(text, **kw)
+
+    node.get_logger = lambda: Spy()  # type: ignore[method-assign]
+    diags: list[DiagnosticArray] = []
+    make_node.probe.create_subscription(DiagnosticArray, "/diagnostics", diags.append, OUTPUT_QOS)
+    pub = make_node.probe.create_publisher(Imu, "/vivride/imu", qos_profile_sensor_data)
+    _spin_until(make_node.executor, lambda: pub.get_subscription_count() > 0)
+    for k in range(400):  # 20 s at 20 Hz from a driver's frame_id
+        m = Imu()
+        m.header.frame_id = "deck_a_imu_link"
+        t = T0 + 0.05 * k
+        m.header.stamp.sec, m.header.stamp.nanosec = int(t), int(round((t % 1) * 1e9))
+        m.linear_acceleration.z = 9.81
+        pub.publish(m)
+        make_node.executor.spin_once(timeout_sec=0.01)
+    _spin_until(make_node.executor, lambda: len(diags) >= 3)
+    est = [s for s in diags[-1].status if s.name.endswith("/estimator")][0]
+    assert est.level == b"\x02", est  # ERROR
+    for word in ("no configured sensor got data", "deck_a_imu_link", "/vivride/imu", "deck_1", "`frame_id`"):
+        assert word in est.message, est.message
+    values = {kv.key: kv.value for kv in est.values}
+    assert int(values["unmatched_messages"]) > 50 and values["input_messages"] == "0"
+    assert sum("no configured sensor got data" in text for text in logged) == 1
