@@ -18,7 +18,13 @@ from typing import Any
 
 import numpy as np
 
-from .bag.cdr_fast import CdrError, decode_acceleration_block, decode_accel_stamped_batch, decode_imu_batch
+from .bag.cdr_fast import (
+    CdrError,
+    decode_acceleration_block,
+    decode_accel_stamped_batch,
+    decode_imu_batch,
+    header_stamp_s,
+)
 from .bag.storage import BagMessage, ChannelInfo, ReadReport, list_channels, read_messages
 from .ingest import ACCEL_STAMPED, ACCELERATION_BLOCK, IMU, INPUT_TYPES, InputMap, resolve_topic
 from .pipeline import PipelineOutput, StepSchedule
@@ -26,6 +32,8 @@ from .runtime import Runtime, build_pipeline
 from .settings import Settings
 
 _BATCH_DECODERS = {IMU: decode_imu_batch, ACCEL_STAMPED: decode_accel_stamped_batch}
+#: Most steps one message may trigger before the grid realigns on the data (as the node's).
+MAX_CATCH_UP = 100
 
 
 class NoAccelerometerData(Exception):
@@ -138,7 +146,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     res.report.skipped_channels.update({c.topic: c.why for c in channels if not c.supported})
     res.report.skipped_channels.update(wrong_type)
     pending: dict[str, tuple[str, list[bytes]]] = {}  # topic -> (type, Imu/AccelStamped bytes)
-    schedule = StepSchedule(period)
+    schedule = StepSchedule(period, max_catch_up=MAX_CATCH_UP)
 
     def feed_vectors() -> None:
         for topic, (type_name, datas) in pending.items():
@@ -166,24 +174,34 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     wanted = [c.topic for c in inputs]
     for msg in _messages(bag, wanted, res.report):
         t = msg.log_time_ns * 1e-9
-        if schedule.next_s is None:
+        if res.messages == 0:
             res.start_s = t
-        for t_step in schedule.advance(t):
-            step(t_step)
         res.messages += 1
         res.end_s = t
         if on_message is not None:
             on_message(msg)
+        # Ingest, then step on the message's data time (its newest sample's stamp), exactly as
+        # the node's subscription callbacks do: the log time of a recording made by `vivride
+        # record` is the receive time, not the data's.
+        data_t: float | None = None
         if msg.type_name == ACCELERATION_BLOCK:
             try:
                 b = decode_acceleration_block(msg.data)
             except CdrError:
                 res.decode_errors += 1
                 continue
-            pipe.ingest_block(msg.topic, b.frame_id, b.stamp_ns * 1e-9, b.sample_rate_hz,
+            t0 = b.stamp_ns * 1e-9
+            pipe.ingest_block(msg.topic, b.frame_id, t0, b.sample_rate_hz,
                               b.samples.reshape(-1), b.axis_names, b.sequence)
+            n = b.samples.shape[0]
+            if b.sample_rate_hz > 0 and n > 0 and math.isfinite(t0):
+                data_t = t0 + (n - 1) / b.sample_rate_hz
         else:
             pending.setdefault(msg.topic, (msg.type_name, []))[1].append(msg.data)
+            data_t = header_stamp_s(msg.data)
+        if data_t is not None:
+            for t_step in schedule.advance(data_t):
+                step(t_step)
     if schedule.next_s is not None:
         step(schedule.next_s)  # the last partial period
     if pipe.inputs.unmatched_messages and not pipe.inputs.matched_messages:

@@ -88,13 +88,19 @@ def test_bags_written_by_rosbags_read_identically(tmp_path: Path, storage: str) 
 
     t = 1.7e9 + np.arange(50) / 100.0
     bag = tmp_path / "stack"
-    n = write_stack(bag, t, np.random.default_rng(1).normal(9.8, 0.01, (50, 4)), storage)
+    n = write_stack(bag, t, np.random.default_rng(1).normal(9.8, 0.01, (50, 4)), storage, reliable=False)
     assert st.storage_of(bag) == storage
     ref_topics, ref = _rosbags(bag)
     topics, msgs = _ours(bag)
     assert topics == ref_topics and len(msgs) == n == 200
     assert sorted(msgs) == sorted(ref)
     assert set(topics) == {s[1] for s in STACK}
+    # rosbag2 from Jazzy on (and rosbags) write QoS policies by name ("best_effort").
+    from vivride_ros.bag.qos import parse_profiles
+
+    for c in st.list_channels(bag):
+        (offer,) = parse_profiles(c.qos)
+        assert (offer.history, offer.depth, offer.reliability, offer.durability) == (1, 100, 2, 2)
 
 
 def test_what_we_write_in_sqlite3_rosbags_reads_back(ros_env: None, tmp_path: Path) -> None:

@@ -32,6 +32,7 @@ __all__ = [
     "decode_imu_batch",
     "decode_accel_stamped",
     "decode_accel_stamped_batch",
+    "header_stamp_s",
 ]
 
 _LE = struct.Struct("<iII")  # stamp.sec, stamp.nanosec, frame_id length
@@ -100,6 +101,15 @@ def _string(data: bytes, pos: int, end: str, what: str) -> tuple[str, int]:
     except UnicodeDecodeError as exc:
         raise CdrError(f"{what}: string at byte {base} is not UTF-8 ({exc.reason})") from None
     return text, pos + 4 + n
+
+
+def header_stamp_s(data: bytes) -> float | None:
+    """``header.stamp`` in seconds of a serialized message that starts with a std_msgs/Header
+    (Imu, AccelStamped, AccelerationBlock), or None when the bytes are too short or not XCDR1."""
+    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
+        return None
+    sec, nsec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+    return sec + nsec * 1e-9
 
 
 def _align(pos: int, n: int) -> int:

@@ -74,10 +74,35 @@ def _ns(value: Any) -> int:
     return INFINITE_NS
 
 
+#: Policy names as rosbag2 from Jazzy on (metadata version 9) writes them, -> rmw's integers.
+_POLICY_NAMES = {
+    "history": {"system_default": 0, "keep_last": 1, "keep_all": 2, "unknown": 3},
+    "reliability": {"system_default": 0, "reliable": 1, "best_effort": 2, "unknown": 3,
+                    "best_available": 4},
+    "durability": {"system_default": 0, "transient_local": 1, "volatile": 2, "unknown": 3,
+                   "best_available": 4},
+    "liveliness": {"system_default": 0, "automatic": 1, "manual_by_node": 2,
+                   "manual_by_topic": 3, "unknown": 4, "best_available": 5},
+}
+
+
+def _policy(item: dict, name: str, default: int) -> int:
+    """An integer policy, or its name as rosbag2 (Jazzy) writes it; ValueError when neither."""
+    value = item.get(name, default)
+    if isinstance(value, str):
+        try:
+            return _POLICY_NAMES[name][value.strip().lower()]
+        except KeyError:
+            raise ValueError(f"{name}: unknown policy {value!r}") from None
+    return int(value)
+
+
 def parse_profiles(text: str | None) -> list[StoredQos]:
     """The profiles in an ``offered_qos_profiles`` text; ``[]`` when it is empty or unreadable.
 
-    Unreadable metadata is not an error: readers treat it as optional, like rosbag2 does.
+    Policies may be rmw's integers (rosbag2 up to Iron) or their names (``reliability:
+    best_effort``, rosbag2 from Jazzy on). Unreadable metadata is not an error: readers treat it
+    as optional, like rosbag2 does.
     """
     if not text or not text.strip():
         return []
@@ -93,13 +118,13 @@ def parse_profiles(text: str | None) -> list[StoredQos]:
             continue
         try:
             profiles.append(StoredQos(
-                history=int(item.get("history", 3)),
+                history=_policy(item, "history", 3),
                 depth=int(item.get("depth", 0)),
-                reliability=int(item.get("reliability", RELIABLE)),
-                durability=int(item.get("durability", VOLATILE)),
+                reliability=_policy(item, "reliability", RELIABLE),
+                durability=_policy(item, "durability", VOLATILE),
                 deadline_ns=_ns(item.get("deadline")),
                 lifespan_ns=_ns(item.get("lifespan")),
-                liveliness=int(item.get("liveliness", 1)),
+                liveliness=_policy(item, "liveliness", 1),
                 liveliness_lease_ns=_ns(item.get("liveliness_lease_duration")),
                 avoid_ros_namespace_conventions=bool(item.get("avoid_ros_namespace_conventions", False)),
             ))

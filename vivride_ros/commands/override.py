@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     node = rclpy.create_node("vivride_override", namespace=args.ns or None)
     try:
         client = node.create_client(SetOverride, SERVICE_OVERRIDE)
-        name = client.srv_name
+        name = node.resolve_service_name(SERVICE_OVERRIDE)
         if not client.wait_for_service(timeout_sec=args.timeout):
             return fail(prog, f"no vivride node answers on {name} (is it running, in namespace "
                               f"{args.ns or '/'}?)", 1)

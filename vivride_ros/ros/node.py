@@ -48,6 +48,7 @@ import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import AccelStamped  # noqa: E402
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult  # noqa: E402
+from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import (  # noqa: E402
     QoSDurabilityPolicy,
@@ -93,6 +94,8 @@ TOPIC_DIAGNOSTICS = "/diagnostics"
 SERVICE_OVERRIDE = "vivride/set_override"
 #: Input message classes by type name.
 INPUT_CLASSES = {ACCELERATION_BLOCK: AccelerationBlock, IMU: Imu, ACCEL_STAMPED: AccelStamped}
+#: Input messages taken per callback beyond the one delivered (bounded: the timers still run).
+DRAIN_BATCH = 200
 #: How often input topics of unknown type are looked up in the graph, s.
 DISCOVERY_PERIOD_S = 1.0
 _RUNTIME = frozenset(runtime_parameters())
@@ -159,7 +162,10 @@ class VivrideNode(Node):
                 self._subscribe(entry.topic, entry.type_name)
         self._discovery = None
         if len(self._subscribed) < len(self.pipeline.inputs.topics):
-            self._discovery = self.create_timer(DISCOVERY_PERIOD_S, self._discover)
+            # On the steady clock: with use_sim_time the graph must be looked at before /clock
+            # runs (a player waits for our subscriptions before it starts the clock).
+            self._discovery = self.create_timer(DISCOVERY_PERIOD_S, self._discover,
+                                                clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._ingest_errors = 0
         self._last_output = None
         self._unmatched_logged = False
@@ -187,20 +193,39 @@ class VivrideNode(Node):
 
     # -- inputs ---------------------------------------------------------------------------------
     def _subscribe(self, topic: str, type_name: str) -> None:
-        """Subscribe to an input topic with its message type (sensor-data QoS)."""
+        """Subscribe to an input topic with its message type (sensor-data QoS).
+
+        The callback also takes what is already queued on the subscription (up to
+        :data:`DRAIN_BATCH` messages): the executor's cost per callback would otherwise limit a
+        100 Hz Imu stack to a few topics before the best-effort queues overflow.
+        """
         cls = INPUT_CLASSES[type_name]
         if type_name == ACCELERATION_BLOCK:
-            def cb(msg: Any, topic: str = topic) -> None:
+            def handle(msg: Any) -> None:
                 self._on_block(topic, msg)
         elif type_name == IMU:
-            def cb(msg: Any, topic: str = topic) -> None:
+            def handle(msg: Any) -> None:
                 la = msg.linear_acceleration
                 self._on_vector(topic, msg.header, la.x, la.y, la.z)
         else:
-            def cb(msg: Any, topic: str = topic) -> None:
+            def handle(msg: Any) -> None:
                 la = msg.accel.linear
                 self._on_vector(topic, msg.header, la.x, la.y, la.z)
-        self.create_subscription(cls, topic, cb, SENSOR_QOS)
+        sub: Any = None
+
+        def cb(msg: Any) -> None:
+            handle(msg)
+            take = getattr(getattr(sub, "handle", None), "take_message", None)
+            if take is None:
+                return
+            for _ in range(DRAIN_BATCH):
+                with sub.handle:
+                    got = take(sub.msg_type, False)
+                if got is None:
+                    return
+                handle(got[0])
+
+        sub = self.create_subscription(cls, topic, cb, SENSOR_QOS)
         self._subscribed[topic] = type_name
         self.pipeline.inputs.set_type(topic, type_name)
 

@@ -1,0 +1,195 @@
+"""A real sensor stack end to end over DDS, in separate processes on loopback.
+
+A publisher with 3 sensor_msgs/Imu topics and 1 geometry_msgs/AccelStamped topic at 100 Hz,
+best effort as IMU drivers offer them (frame_ids unlike the sensor ids; `vivride play` of a
+recording written by the independent rosbags library, with /clock) -> the node with the topic
+mapping (use_sim_time) -> `vivride watch`. The same publisher is recorded by `vivride record`
+(with the node's advisory). Oracle: `vivride replay` of what `vivride record` recorded must give
+the same advisory sequence as the live node did.
+
+The recording is a second pass of the publisher: a recorder taking 1600 messages/s beside the
+node on these 2 shared cores starves the node's depth-limited best-effort queues (the issue's
+"the reliable recorder got every message"). For the same reason the estimator tolerates short
+gaps and half-filled windows here (gap_limit_s 8, min_fill 0.5), besides its short windows (20 s,
+1 s updates) that make 100 s of data, played at 4x, take about 25 s.
+
+Also: `vivride play` of a `replay --out` file delivers its advisories to `watch`, and the
+operator override round trip through `vivride override`.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from _sensor_stack import SENSORS_YAML, STACK, write_stack
+from conftest import run, vivride_cmd
+from vivride_ros.bag import storage as st
+from vivride_ros.bag.qos import parse_profiles
+from vivride_ros.replay import replay
+from vivride_ros.settings import load_node_yaml
+
+FAST = """/**:
+  ros__parameters:
+    update_period_s: 1.0
+    hold_s: 10.0
+    estimator:
+      window_s: 20.0
+      band_lo_hz: 0.2
+      onset_min_s: 4.0
+      lock_min_s: 4.0
+      release_min_s: 4.0
+      quiet_min_s: 4.0
+      gap_limit_s: 8.0
+      min_fill: 0.5
+"""
+T0 = 1_767_225_600.0
+
+
+def _collapse(levels: list[str]) -> list[str]:
+    return [lv for i, lv in enumerate(levels) if i == 0 or levels[i - 1] != lv]
+
+
+def _start(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(vivride_cmd(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _stop(p: subprocess.Popen[str], timeout: float = 30) -> tuple[str, str]:
+    if p.poll() is None:
+        p.send_signal(signal.SIGINT)
+    try:
+        return p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        return p.communicate(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    from vivride_ros.scenarios.library import scenario_from_mapping
+
+    d = tmp_path_factory.mktemp("e2e_stack")
+    # 0.328 Hz VIV: 0.2 m (beyond the closure amplitude 0.122 m), then 0.105 m for half a
+    # minute (a speed limit), then quiet; 100 s at 100 Hz.
+    res = scenario_from_mapping({
+        "name": "stack_e2e", "duration_s": 100, "fs_hz": 100, "seed": 3,
+        "message_type": "sensor_msgs/msg/Imu",
+        "viv": [{"frequency_hz": 0.328, "amplitude_breakpoints": [
+            [20, 0.0], [24, 0.2], [36, 0.2], [39, 0.105], [72, 0.105], [76, 0.0]]}]})
+    write_stack(d / "stack", res.t_s + T0, res.accel_ms2 + 9.80665, "mcap", reliable=False)
+    (d / "sensors.yaml").write_text(SENSORS_YAML)
+    (d / "fast.yaml").write_text(FAST)
+    return {"dir": d, "bag": d / "stack", "sensors": d / "sensors.yaml", "params": d / "fast.yaml"}
+
+
+@pytest.fixture(scope="module")
+def live(files: dict[str, Path]) -> dict:
+    d = files["dir"]
+    node = _start("node", "--ros-args", "--params-file", str(files["params"]),
+                  "-p", f"sensors_file:={files['sensors']}", "-p", "use_sim_time:=true")
+    watch = _start("watch", "--json", "--duration", "150")
+    adv_rec = _start("record", str(d / "advisory.mcap"), "--topics", "/vivride/advisory")
+    try:
+        time.sleep(2.0)
+        play = run(vivride_cmd("play", str(files["bag"]), "--clock", "20", "--rate", "4", "--quiet"),
+                   timeout=150)
+        time.sleep(1.0)
+    finally:
+        a_out, a_err = _stop(adv_rec)
+        w_out, w_err = _stop(watch)
+        n_out, n_err = _stop(node)
+    # The same publisher again, recorded (the node is gone: its input ended with the first pass).
+    rec = _start("record", str(d / "rec.mcap"), "--topics", *[t for _s, t, *_ in STACK])
+    try:
+        again = run(vivride_cmd("play", str(files["bag"]), "--rate", "8", "--quiet"), timeout=150)
+        time.sleep(1.0)
+    finally:
+        r_out, r_err = _stop(rec)
+    return {"play": play, "again": again, "rec": (rec.returncode, r_out, r_err),
+            "adv_rec": (adv_rec.returncode, a_out, a_err), "node": (node.returncode, n_out + n_err),
+            "watch": [json.loads(x) for x in w_out.splitlines() if x.startswith("{")],
+            "recording": d / "rec.mcap", "advisories": d / "advisory.mcap"}
+
+
+def test_live_sensor_stack_advisories_equal_the_replay_of_its_recording(live: dict, files: dict) -> None:
+    assert live["play"].returncode == 0 and live["again"].returncode == 0, live["play"].stderr
+    assert "no subscriber" not in live["play"].stderr  # play waited for the node by default
+    assert live["rec"][0] == 0 and live["node"][0] == 0, live["node"][1][-3000:]
+    assert "recorded 40000 messages" in live["rec"][1], live["rec"]
+    settings = load_node_yaml(files["params"], {"sensors_file": str(files["sensors"])})
+    offline = replay(live["recording"], settings)
+    assert sorted(offline.input_topics) == sorted(t for _s, t, *_ in STACK)
+    levels = _collapse([c.level for c in offline.changes])
+    assert levels == ["NORMAL", "CLOSURE", "SPEED_LIMIT", "NORMAL"]
+    assert _collapse([m["level"] for m in live["watch"]]) == levels, live["node"][1][-3000:]
+    assert all(m["source"] == "AUTOMATIC" for m in live["watch"])
+
+
+def test_record_stores_the_advisory_qos_the_node_offers(live: dict) -> None:
+    assert live["adv_rec"][0] == 0, live["adv_rec"]
+    chans = {c.topic: c for c in st.list_channels(live["advisories"])}
+    (offer,) = parse_profiles(chans["/vivride/advisory"].qos)
+    # Reliable, transient local (the graph does not carry the depth: rosbag2 stores 0 too).
+    assert (offer.reliability, offer.durability) == (1, 1)
+
+
+def test_play_of_a_replay_output_delivers_its_advisories_to_watch(files: dict, tmp_path: Path) -> None:
+    """Regression: --out stored the advisory reliable/volatile; watch got 0 advisories."""
+    out = tmp_path / "out.mcap"
+    cli = run(vivride_cmd("replay", str(files["bag"]), "--params", str(files["params"]),
+                          "--sensors", str(files["sensors"]), "--json", "--out", str(out)), timeout=120)
+    assert cli.returncode == 0, cli.stderr
+    expected = _collapse([json.loads(x)["level"] for x in cli.stdout.splitlines()])
+    chans = {c.topic: c for c in st.list_channels(out)}
+    (offer,) = parse_profiles(chans["/vivride/advisory"].qos)
+    assert (offer.reliability, offer.durability, offer.depth) == (1, 1, 1)
+    assert parse_profiles(chans["/deck_1/imu"].qos)[0].depth == 100  # the input's, as recorded
+    watch = _start("watch", "--json", "--duration", "40")
+    try:
+        time.sleep(1.0)
+        play = run(vivride_cmd("play", str(out), "--topics", "/vivride/advisory", "--rate", "20", "--quiet"),
+                   timeout=60)
+        assert play.returncode == 0, play.stderr
+        time.sleep(1.0)
+    finally:
+        w_out, w_err = _stop(watch)
+    got = [json.loads(x) for x in w_out.splitlines() if x.startswith("{")]
+    assert _collapse([m["level"] for m in got]) == expected, w_err
+    assert all(m["bridge"] for m in got)
+
+
+def test_operator_override_through_the_cli_survives_a_restart(tmp_path: Path) -> None:
+    state = tmp_path / "state.json"
+    ns = "/bridge_ov"
+    node = _start("node", "--ros-args", "-p", f"state_file:={state}", "-r", f"__ns:={ns}")
+    try:
+        bad = run(vivride_cmd("override", "--ns", ns, "--level", "CLOSURE", "--reason", "inspection",
+                              "--duration", "0"), timeout=60)
+        assert bad.returncode == 2 and "--duration" in bad.stderr
+        res = run(vivride_cmd("override", "--ns", ns, "--level", "CLOSURE", "--reason", "deck inspection",
+                              "--duration", "600", "--operator", "alice"), timeout=60)
+        assert res.returncode == 0, res.stderr + res.stdout
+        assert "CLOSURE" in res.stdout and "MANUAL: alice" in res.stdout
+    finally:
+        _stop(node)
+    assert json.loads(state.read_text())["override"]["reason"] == "deck inspection"
+    node = _start("node", "--ros-args", "-p", f"state_file:={state}", "-r", f"__ns:={ns}")
+    try:
+        late = run(vivride_cmd("watch", "--ns", ns, "--json", "--count", "1", "--duration", "20"), timeout=40)
+        (msg,) = [json.loads(x) for x in late.stdout.splitlines()]
+        assert (msg["level"], msg["source"], msg["operator"], msg["reason"]) == (
+            "CLOSURE", "MANUAL", "alice", "deck inspection")
+        assert msg["override_expires"] > time.time() + 500
+        cleared = run(vivride_cmd("override", "--ns", ns, "--clear"), timeout=60)
+        assert cleared.returncode == 0 and "cleared the override CLOSURE by alice" in cleared.stdout
+    finally:
+        n_out, n_err = _stop(node)
+    assert "operator override ended: cleared by request" in n_out + n_err
+    assert json.loads(state.read_text())["override"] is None
+    gone = run(vivride_cmd("override", "--ns", "/nobody_here", "--clear", "--timeout", "2"), timeout=60)
+    assert gone.returncode == 1 and "no vivride node answers on /nobody_here/vivride/set_override" in gone.stderr
