@@ -23,7 +23,7 @@ from typing import Any
 from . import mcap_io as mi
 from . import storage
 from .qos import adapt_offers, dump_profiles, from_rclpy, to_rclpy
-from .rosrun import Session
+from .rosrun import Session, drain
 
 #: Subscription history depth: generous, so bursts wait in DDS instead of being dropped.
 RECORD_DEPTH = 10_000
@@ -130,16 +130,7 @@ class Recorder:
 
         def on_message(data: bytes, info: dict[str, Any]) -> None:
             store(data, info)
-            sub = subs.get(topic)
-            take = getattr(getattr(sub, "handle", None), "take_message", None)
-            if take is None:
-                return
-            for _ in range(DRAIN_BATCH):
-                with sub.handle:
-                    got = take(sub.msg_type, True)
-                if got is None:
-                    return
-                store(got[0], got[1])
+            drain(subs.get(topic), store, True, DRAIN_BATCH)
 
         return on_message
 

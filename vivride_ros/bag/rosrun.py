@@ -15,7 +15,7 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from types import FrameType
-from typing import Any
+from typing import Any, Callable
 
 
 @dataclass
@@ -72,3 +72,22 @@ def ros_session(node_name: str, ros_args: Sequence[str] = ()) -> Iterator[Sessio
             node.destroy_node()
         if context.ok():
             rclpy.shutdown(context=context)
+
+
+def drain(sub: Any, handle: Callable[[Any, Any], None], raw: bool, limit: int) -> None:
+    """Take up to ``limit`` messages already queued on subscription ``sub`` and ``handle`` each
+    as (message, info), straight from its handle.
+
+    rclpy's executor costs a few hundred microseconds per callback; taking what is queued from
+    within a callback keeps a subscriber up with a fast publisher. (Without the handle's
+    ``take_message`` the executor delivers them one by one, only slower.)
+    """
+    take = getattr(getattr(sub, "handle", None), "take_message", None)
+    if take is None:
+        return
+    for _ in range(limit):
+        with sub.handle:
+            got = take(sub.msg_type, raw)
+        if got is None:
+            return
+        handle(got[0], got[1])

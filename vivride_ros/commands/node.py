@@ -9,10 +9,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "node", help="run the live node (deck accelerations in; VIV state, comfort, advisories out)",
         description=(
-            "Run the vivride node for one bridge. Subscribes to vivride/acceleration "
-            "(vivride_msgs/AccelerationBlock) and vivride/imu (sensor_msgs/Imu); publishes "
-            "vivride/viv_state, vivride/comfort, vivride/advisory (reliable, transient local) and "
-            "/diagnostics. ROS arguments follow --ros-args, e.g. "
+            "Run the vivride node for one bridge. Subscribes to every topic of the sensors file "
+            "(each sensor's `topic`; vivride/acceleration and vivride/imu for the others: "
+            "sensor_msgs/Imu, geometry_msgs/AccelStamped or vivride_msgs/AccelerationBlock); "
+            "publishes vivride/viv_state, vivride/comfort, vivride/advisory (reliable, transient "
+            "local) and /diagnostics; serves vivride/set_override (`vivride override`). The "
+            "thresholds listed by --list-parameters as settable can change while it runs. ROS "
+            "arguments follow --ros-args, e.g. "
             "`vivride node --ros-args --params-file config/node.yaml -r __ns:=/bridge_a -p use_sim_time:=true`."),
         epilog="Exit status: 0 after a clean shutdown (SIGINT/SIGTERM), 2 when a parameter is invalid.")
     p.add_argument("--list-parameters", action="store_true",

@@ -75,6 +75,7 @@ from ..settings import (  # noqa: E402
     settings_from_values,
     updated_settings,
 )
+from ..bag.rosrun import drain  # noqa: E402
 from . import convert  # noqa: E402
 
 SENSOR_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=50,
@@ -215,15 +216,7 @@ class VivrideNode(Node):
 
         def cb(msg: Any) -> None:
             handle(msg)
-            take = getattr(getattr(sub, "handle", None), "take_message", None)
-            if take is None:
-                return
-            for _ in range(DRAIN_BATCH):
-                with sub.handle:
-                    got = take(sub.msg_type, False)
-                if got is None:
-                    return
-                handle(got[0])
+            drain(sub, lambda m, _info: handle(m), False, DRAIN_BATCH)
 
         sub = self.create_subscription(cls, topic, cb, SENSOR_QOS)
         self._subscribed[topic] = type_name
