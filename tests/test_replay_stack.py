@@ -28,7 +28,7 @@ def stack(tmp_path_factory: pytest.TempPathFactory) -> dict:
     for storage, path in bags.items():
         write_stack(path, res.t_s + T0, res.accel_ms2, storage)
     one = d / "one_topic"
-    write_stack(one, res.t_s + T0, res.accel_ms2, "sqlite3", one_topic="/vivride/imu")
+    write_stack(one, res.t_s + T0, res.accel_ms2, "mcap", one_topic="/vivride/imu")
     sensors = d / "sensors.yaml"
     sensors.write_text(SENSORS_YAML)
     return {"bags": bags, "one_topic": one, "sensors": sensors, "truth": res.truth, "dir": d}
