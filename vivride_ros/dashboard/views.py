@@ -106,7 +106,7 @@ def advisory_view(msg: Any) -> dict[str, Any]:
         "source": None if source is None else (
             SOURCE_NAMES[_int(source)] if 0 <= _int(source) < len(SOURCE_NAMES) else f"UNKNOWN({_int(source)})"),
         "source_name": text(getattr(msg, "source_name", ""), MAX_NAME) if source is not None else None,
-        "operator": text(getattr(msg, "operator", ""), MAX_NAME) if source is not None else None,
+        "operator": text(getattr(msg, "operator_name", ""), MAX_NAME) if source is not None else None,
         "override_expires_s": time_s(getattr(msg, "override_expires", None)),
     }
     return view
