@@ -286,7 +286,7 @@ def test_fields_of_later_issues_are_shown_once_the_messages_carry_them() -> None
 
     model = DashboardModel(["/bridge_n"])
     model.add_advisory("/bridge_n", advisory_view(adv(T0, 1, 55, 80, "keep 55-80", source=1, source_name="console 2",
-                                                      operator="kari", time_to_closure_s=300.0)))
+                                                      operator_name="kari", time_to_closure_s=300.0)))
     for k in range(20):
         model.add_state("/bridge_n", state_view(state(T0 + 5 * k, [mode(1, 0.05 + 0.002 * k, comfort_amplitude_m=0.08,
                                                                         closure_amplitude_m=0.122, amplitude_now_m=0.09,

@@ -62,13 +62,13 @@ def test_event_log_records_each_change_once_with_its_reason_and_kind() -> None:
 def test_fields_of_later_issues_are_shown_when_present_and_absent_before() -> None:
     plain = advisory_view(adv(T0, 1, 45, 80))
     assert plain["source"] is None and plain["time_to_closure_s"] is None and plain["operator"] is None
-    later = advisory_view(adv(T0, 1, 45, 80, source=1, source_name="ops console", operator="kari",
+    later = advisory_view(adv(T0, 1, 45, 80, source=1, source_name="ops console", operator_name="kari",
                               override_expires=stamp(T0 + 600), time_to_closure_s=240.0,
                               time_to_comfort_limit_s=math.nan))
     assert later["source"] == "MANUAL" and later["operator"] == "kari"
     assert later["override_expires_s"] == T0 + 600
     assert later["time_to_closure_s"] == 240.0 and later["time_to_comfort_limit_s"] is None  # NaN: not approaching
-    assert advisory_view(adv(T0, 1, 45, 80, source=0, source_name="", operator=""))["source"] == "AUTOMATIC"
+    assert advisory_view(adv(T0, 1, 45, 80, source=0, source_name="", operator_name=""))["source"] == "AUTOMATIC"
     v = state_view(state(T0, [mode(3, 0.1, comfort_amplitude_m=0.08, closure_amplitude_m=0.121,
                                    amplitude_now_m=0.11, time_to_closure_s=90.0, shape_mac=0.97, shape_ok=True)]))
     mv = v["modes"][0]
@@ -163,3 +163,15 @@ def test_override_expiry_is_read_as_a_time_or_as_seconds() -> None:
     assert advisory_view(adv(T0, 1, 45, 80, source=1, override_expires=stamp(T0 + 60)))["override_expires_s"] == T0 + 60
     assert advisory_view(adv(T0, 1, 45, 80, source=1, override_expires=T0 + 60.0))["override_expires_s"] == T0 + 60
     assert advisory_view(adv(T0, 1, 45, 80, source=1, override_expires=0.0))["override_expires_s"] is None
+
+
+def test_views_read_the_real_message_fields(ros_env: None) -> None:
+    """The stand-ins above mirror the .msg files: a real Advisory with an operator is read too."""
+    from vivride_msgs.msg import Advisory
+
+    from vivride_ros.dashboard.views import advisory_view
+
+    msg = Advisory(level=2, level_name="CLOSURE", reason="inspection", source=1,
+                   source_name="MANUAL", operator_name="kari")
+    view = advisory_view(msg)
+    assert view["source"] == "MANUAL" and view["operator"] == "kari" and view["reason"] == "inspection"
