@@ -65,13 +65,20 @@ def test_one_topic_per_sensor_replays_within_the_truth(stack: dict, storage: str
     assert values["input_messages"] == res.messages and values["unmatched_messages"] == 0
 
 
-def test_an_upside_down_sensor_needs_its_sign(stack: dict) -> None:
-    """Negative control: without `vertical_sign: -1` deck_3 pulls the mode-shape fit apart."""
+def test_an_upside_down_sensor_without_its_sign_is_named_and_left_out(stack: dict) -> None:
+    """Without `vertical_sign: -1` deck_3 contradicts the mode shape: the shape check (issue 15)
+    names it as sign-inverted on its diagnostic and leaves it out of the fit, so the amplitude
+    stays right; with the sign given, nothing is reported."""
     wrong = stack["dir"] / "wrong_sign.yaml"
     wrong.write_text(SENSORS_YAML.replace(", vertical_sign: -1", ""))
     res = replay(stack["bags"]["mcap"], load_node_yaml(None, {"sensors_file": str(wrong)}))
+    health = {h.sensor_id: h for h in res.outputs[-1].sensor_health}
+    assert "sign inverted" in health["deck_3"].message and health["deck_3"].level == "ERROR"
+    assert all("sign inverted" not in h.message for sid, h in health.items() if sid != "deck_3")
     errs = _locked_errors(res, stack["truth"], 90.0)
-    assert errs and max(abs(a) for _, a in errs) > 0.2
+    assert errs and max(abs(a) for _, a in errs) < 0.05
+    right = replay(stack["bags"]["mcap"], load_node_yaml(None, {"sensors_file": str(stack["sensors"])}))
+    assert all("sign inverted" not in h.message for h in right.outputs[-1].sensor_health)
 
 
 def test_driver_frame_ids_on_the_default_topic_are_an_error_naming_them(stack: dict) -> None:
