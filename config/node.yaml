@@ -61,6 +61,14 @@
       lock_min_s: 30.0
       release_min_s: 15.0
       quiet_min_s: 30.0
+      accel_rms_on_ms2: 0.02
+      accel_rms_off_ms2: 0.014
+      damping_ratio_min: 0.005
+      persistence_slow_tau: 8.0
+      span_coherence_min: 0.95
+      span_coherence_off: 0.7
+      span_envelope_cv_max: 0.15
+      span_frequency_std_max: 0.3
       gap_limit_s: 2.0
       stale_timeout_s: 10.0
       reorder_s: 10.0

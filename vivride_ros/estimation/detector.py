@@ -8,9 +8,12 @@ Pipeline (one array, vertical acceleration, m/s^2):
 4. Strongest peak in the analysis band; Hann 3-point interpolation (Grandke 1983), then
    nonlinear least-squares refinement (maximum likelihood; reaches the Cramer-Rao bound).
 5. Displacement amplitude ``a / (2 pi f)^2``; spectral dominance; envelope steadiness.
-6. Decision: amplitude gate AND dominance AND steady envelope AND peak SNR. This is a
-   one-window decision; the streaming :class:`~vivride_ros.estimation.tracker.VivTracker` adds
-   persistence and hysteresis on top of the same features.
+6. Decision: amplitude gate (a harmonic RMS acceleration of ``accel_rms_threshold_ms2`` or a
+   displacement of ``amplitude_threshold_m``, whichever is smaller in displacement at the peak
+   frequency) AND dominance AND steady envelope AND peak SNR. This is a one-window decision, a
+   candidate test: over one window lightly damped buffeting can pass it. The streaming
+   :class:`~vivride_ros.estimation.tracker.VivTracker` adds persistence traded against amplitude,
+   the evidence over that persistence and hysteresis on top of the same features.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vivride_ros.estimation.evidence import amplitude_gate_m
 from vivride_ros.estimation.spectrum import (
     FloatArray,
     Spectrum,
@@ -42,6 +46,14 @@ DEFAULT_BAND_HZ = (0.06, 1.0)
 #: h = 0.04/f is 0.08-0.5 m. 0.03 m flags VIV well before it matters for comfort while staying a
 #: factor ~20 above the ambient response of the real Bergsoysund record (about 1 mm).
 DEFAULT_AMPLITUDE_THRESHOLD_M = 0.03
+#: Default acceleration gate, m/s^2: the RMS of the VIV harmonic at the antinode (amplitude /
+#: sqrt 2). Published practice counts a 10-minute window as VIV from a vertical acceleration RMS
+#: of 3 cm/s^2 (:mod:`~vivride_ros.estimation.baseline`); 2 cm/s^2 declares a lock-in at that
+#: level with margin (0.66 cm at 0.33 Hz, 0.26 cm at 0.52 Hz) and is still ~6x the harmonic
+#: content of the real Bergsoysund ambient. A candidate is VIV-sized when either gate is reached
+#: (:func:`~vivride_ros.estimation.evidence.amplitude_gate_m`); below 0.155 Hz the displacement
+#: gate governs.
+DEFAULT_ACCEL_RMS_THRESHOLD_MS2 = 0.02
 #: Default minimum spectral dominance (narrow-band energy / band energy).
 DEFAULT_DOMINANCE_MIN = 0.3
 #: Default maximum envelope coefficient of variation (Rayleigh envelope: 0.523).
@@ -181,6 +193,7 @@ def estimate_viv(
     window_s: float | None = None,
     band_hz: tuple[float, float] = DEFAULT_BAND_HZ,
     amplitude_threshold_m: float = DEFAULT_AMPLITUDE_THRESHOLD_M,
+    accel_rms_threshold_ms2: float = DEFAULT_ACCEL_RMS_THRESHOLD_MS2,
     dominance_min: float = DEFAULT_DOMINANCE_MIN,
     envelope_cv_max: float = DEFAULT_ENVELOPE_CV_MAX,
     min_snr_db: float = DEFAULT_MIN_SNR_DB,
@@ -195,6 +208,9 @@ def estimate_viv(
         window_s: analyse only the last ``window_s`` seconds (default: the whole array).
         band_hz: analysis band ``(lo, hi)``, Hz.
         amplitude_threshold_m: displacement gate, m.
+        accel_rms_threshold_ms2: acceleration gate, m/s^2 (RMS of the harmonic, amplitude /
+            sqrt 2); the peak is VIV-sized when it reaches either gate (pass ``math.inf`` for the
+            displacement gate alone).
         dominance_min / envelope_cv_max / min_snr_db: the other VIV criteria.
         method: ``"nls"`` (Hann interpolation refined by nonlinear least squares, default) or
             ``"hann3"`` (Hann 3-point interpolation only, cheaper).
@@ -231,8 +247,8 @@ def estimate_viv(
         raise ValueError(f"band_hz[1]={hi_hz:g} Hz must be below the Nyquist rate {0.5 * fsd:g} Hz")
     xd, _ = clip_spikes(xd)
     return _estimate_from_window(
-        xd, fsd, fs_hz, m, (lo_hz, hi_hz), amplitude_threshold_m, dominance_min,
-        envelope_cv_max, min_snr_db, method,
+        xd, fsd, fs_hz, m, (lo_hz, hi_hz), amplitude_threshold_m, accel_rms_threshold_ms2,
+        dominance_min, envelope_cv_max, min_snr_db, method,
     )
 
 
@@ -243,6 +259,7 @@ def _estimate_from_window(
     m: int,
     band_hz: tuple[float, float],
     amplitude_threshold_m: float,
+    accel_rms_threshold_ms2: float,
     dominance_min: float,
     envelope_cv_max: float,
     min_snr_db: float,
@@ -284,8 +301,11 @@ def _estimate_from_window(
     dominance = dom / band_power if band_power > 0 else 0.0
     cv = envelope_cv(xd, fsd, f_hat, max(2.5 * spec.df_hz, 0.01))
     reasons = []
-    if a_m < amplitude_threshold_m:
-        reasons.append(f"amplitude {a_m:.4g} m < {amplitude_threshold_m:g} m")
+    gate_m = amplitude_gate_m(f_hat, accel_rms_threshold_ms2, amplitude_threshold_m)
+    if a_m < gate_m:
+        reasons.append(f"amplitude {a_m:.4g} m < gate {gate_m:.4g} m (harmonic RMS "
+                       f"{amp / math.sqrt(2.0):.4g} m/s^2 < {accel_rms_threshold_ms2:g} m/s^2 and "
+                       f"< {amplitude_threshold_m:g} m)")
     if dominance < dominance_min:
         reasons.append(f"dominance {dominance:.3g} < {dominance_min:g}")
     if not cv <= envelope_cv_max:

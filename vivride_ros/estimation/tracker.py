@@ -32,6 +32,7 @@ import numpy as np
 
 from vivride_ros.estimation.buffer import SensorBuffer
 from vivride_ros.estimation.detector import (
+    DEFAULT_ACCEL_RMS_THRESHOLD_MS2,
     DEFAULT_AMPLITUDE_THRESHOLD_M,
     DEFAULT_BAND_HZ,
     DEFAULT_ENVELOPE_CV_MAX,
@@ -43,6 +44,14 @@ from vivride_ros.estimation.detector import (
     clip_spikes,
     find_peaks,
     frequency_std_hz,
+)
+from vivride_ros.estimation.evidence import (
+    DecisionEvidence,
+    TrackHistory,
+    amplitude_gate_m,
+    correlation_time_s,
+    held_span,
+    history_statistics,
 )
 from vivride_ros.estimation.modeshape import (
     DEFAULT_MAC_ERROR,
@@ -67,6 +76,15 @@ from vivride_ros.estimation.spectrum import (
     noise_floor_power,
     windowed_rows,
 )
+
+
+#: Longest track history kept for the persistence and span criteria, s.
+MAX_HISTORY_S = 7200.0
+#: Shortest time between two history entries, s: faster updates are merged into one entry, so
+#: memory is bounded whatever the update rate (MAX_HISTORY_S / this = 2880 entries per track).
+HISTORY_STEP_S = 2.5
+#: Most history entries kept per track (a hard bound on memory).
+MAX_HISTORY_ENTRIES = 4096
 
 
 class TrackState(IntEnum):
@@ -106,12 +124,30 @@ class TrackerParams:
     amplitude becomes the conservative one; WARN on /diagnostics), below ``shape_mac_error`` it
     is an ERROR.
 
-    Decision: onset needs amplitude >= ``amplitude_on_m``, dominance >= ``dominance_on``,
-    envelope CV <= ``envelope_cv_max`` and SNR >= ``min_snr_db`` continuously for
-    ``onset_min_s``; ONSET becomes LOCKED after ``lock_min_s`` more; an event is sustained while
-    amplitude >= ``amplitude_off_m`` and dominance >= ``dominance_off`` (hysteresis) and decays
-    when that fails for ``release_min_s``; DECAYING returns to QUIET after ``quiet_min_s``
-    without the onset criteria (or re-locks when they hold for ``onset_min_s``).
+    Decision (:mod:`~vivride_ros.estimation.evidence`): the one-window criteria are the gate
+    (antinode amplitude >= ``min(amplitude_on_m, sqrt(2) accel_rms_on_ms2 / (2 pi f)^2)``: a
+    harmonic RMS acceleration of ``accel_rms_on_ms2`` or a displacement of ``amplitude_on_m``),
+    dominance >= ``dominance_on``, envelope CV <= ``envelope_cv_max`` and SNR >= ``min_snr_db``.
+    A track that has held them, and at least the amplitude ``A``, for the persistence
+    ``onset_min_s + persistence_slow_tau * tau_min(f) * (1 - min(A / amplitude_on_m, 1)^2)``
+    (``tau_min = 1 / (2 pi f damping_ratio_min)``, the envelope correlation time of the least
+    damped buffeted mode) becomes ONSET, provided that below ``amplitude_on_m`` its history over
+    that span also shows a tone: phasor coherence >= ``span_coherence_min``, detrended envelope
+    CV <= ``span_envelope_cv_max``, peak-frequency std <= ``span_frequency_std_max * damping_ratio_min
+    * f`` and a mode shape never contradicted. At and above ``amplitude_on_m`` this is the
+    fixed gate with ``onset_min_s`` as before. ONSET becomes LOCKED after ``lock_min_s`` more
+    with the one-window criteria; an event is sustained while its amplitude is >= ``min(
+    amplitude_off_m, sqrt(2) accel_rms_off_ms2 / (2 pi f)^2)`` and dominance >= ``dominance_off``
+    (hysteresis) -- below ``amplitude_off_m`` only while its history over the slowest span
+    (``onset_min_s + persistence_slow_tau * tau_min``) stays tonal: coherence >=
+    ``span_coherence_off`` and peak-frequency std <= ``2 * span_frequency_std_max *
+    damping_ratio_min * f`` -- and decays when that fails for ``release_min_s``; DECAYING returns
+    to QUIET after ``quiet_min_s`` without the one-window criteria (below ``amplitude_on_m``:
+    or without a tonal history), or re-locks when the onset decision holds again.
+
+    History: one entry per update (updates closer than ``HISTORY_STEP_S`` are merged), kept for
+    the slowest span plus a window and at most ``MAX_HISTORY_S``; a track not observed in an
+    update loses it (its persistence restarts, as before).
 
     Ingest: ``gap_limit_s`` longer gaps reset the sensor's window; ``stale_timeout_s`` a sensor
     without samples this long is STALE; ``reorder_s`` how late a block may arrive and still be
@@ -119,11 +155,14 @@ class TrackerParams:
     contiguous; ``min_fill`` fraction of the window a sensor must hold to be used;
     ``min_sensors`` usable sensors needed for a non-stale estimate.
 
-    Default choices: the 3 cm amplitude gate (2 cm release) flags VIV before it matters for
-    comfort (limits from ~5-10 cm at 0.3-0.5 Hz) and sits ~10x above the real Bergsoysund ambient
-    response; ``dominance_on = 0.5`` and ``onset_min_s = 25`` come from
-    bench/bench_estimation.py (false events vs buffeting level, lightly damped modes) while keeping
-    detection within one window after the amplitude crosses the gate (about 75 s at 90 s windows).
+    Default choices: ``accel_rms_on_ms2 = 0.02`` (2/3 of the published 3 cm/s^2 RMS, so a lock-in
+    at the published threshold is declared with margin; 0.66 cm at 0.33 Hz, 0.26 cm at 0.52 Hz)
+    sits ~6x above the harmonic content of the real Bergsoysund ambient; the 3 cm displacement
+    gate (2 cm release) keeps the sensitivity below 0.155 Hz and is the fast path: at and above
+    it a track is declared after ``onset_min_s = 25`` as before. ``dominance_on = 0.5``,
+    ``onset_min_s``, ``persistence_slow_tau`` and the span thresholds come from
+    bench/bench_estimation.py and bench/bench_detection.py (false events vs buffeting level,
+    lightly damped modes; sensitivity on the real Bergsoysund ambient).
     """
 
     window_s: float = 90.0
@@ -140,6 +179,14 @@ class TrackerParams:
     lock_min_s: float = 30.0
     release_min_s: float = 15.0
     quiet_min_s: float = 30.0
+    accel_rms_on_ms2: float = DEFAULT_ACCEL_RMS_THRESHOLD_MS2
+    accel_rms_off_ms2: float = 0.014
+    damping_ratio_min: float = 0.005
+    persistence_slow_tau: float = 8.0
+    span_coherence_min: float = 0.95
+    span_coherence_off: float = 0.7
+    span_envelope_cv_max: float = 0.15
+    span_frequency_std_max: float = 0.3
     gap_limit_s: float = 2.0
     stale_timeout_s: float = 10.0
     reorder_s: float = 10.0
@@ -168,17 +215,19 @@ class TrackerParams:
         positive = (
             "window_s", "update_period_s", "band_lo_hz", "band_hi_hz", "amplitude_on_m",
             "amplitude_off_m", "gap_limit_s", "stale_timeout_s", "track_gate_hz",
-            "track_timeout_s", "mode_match_rel_tol", "jitter_tolerance_s",
+            "track_timeout_s", "mode_match_rel_tol", "jitter_tolerance_s", "accel_rms_on_ms2",
+            "accel_rms_off_ms2", "span_envelope_cv_max", "span_frequency_std_max",
         )
         for name in positive:
             if not getattr(self, name) > 0:
                 bad(name, "> 0")
         for name in ("onset_min_s", "lock_min_s", "release_min_s", "quiet_min_s", "reorder_s",
-                     "freq_process_std_hz", "amp_process_rel"):
+                     "freq_process_std_hz", "amp_process_rel", "persistence_slow_tau"):
             if not getattr(self, name) >= 0:
                 bad(name, ">= 0")
         for name in ("dominance_on", "dominance_off", "min_fill", "shape_mac_warn",
-                     "shape_mac_error", "shape_search_rel_tol"):
+                     "shape_mac_error", "shape_search_rel_tol", "span_coherence_min",
+                     "span_coherence_off"):
             if not 0 <= getattr(self, name) <= 1:
                 bad(name, "in [0, 1]")
         if self.shape_mac_error > self.shape_mac_warn:
@@ -193,6 +242,18 @@ class TrackerParams:
             bad("update_period_s", f"<= window_s={self.window_s:g}")
         if self.amplitude_off_m > self.amplitude_on_m:
             bad("amplitude_off_m", f"<= amplitude_on_m={self.amplitude_on_m:g}")
+        if self.accel_rms_off_ms2 > self.accel_rms_on_ms2:
+            bad("accel_rms_off_ms2", f"<= accel_rms_on_ms2={self.accel_rms_on_ms2:g}")
+        if self.span_coherence_off > self.span_coherence_min:
+            bad("span_coherence_off", f"<= span_coherence_min={self.span_coherence_min:g}")
+        if not 0 < self.damping_ratio_min <= 0.2:
+            bad("damping_ratio_min", "in (0, 0.2]")
+        # the slowest declaration (at band_lo_hz) must fit in the bounded track history
+        tau_lo = correlation_time_s(self.band_lo_hz, self.damping_ratio_min)
+        room = MAX_HISTORY_S - self.onset_min_s - self.window_s
+        if self.persistence_slow_tau * tau_lo > room:
+            bad("persistence_slow_tau", f"<= {max(room, 0.0) / tau_lo:.3g} (the history holds "
+                f"{MAX_HISTORY_S:g} s; tau_min at band_lo_hz is {tau_lo:.0f} s)")
         if self.dominance_off > self.dominance_on:
             bad("dominance_off", f"<= dominance_on={self.dominance_on:g}")
         if self.envelope_cv_max <= 0:
@@ -228,6 +289,10 @@ class TrackEstimate:
     sensor with the largest amplitude: with ``sensor_amplitude_m`` the measured operational
     deflection shape), ``amplitude_floor_m`` (largest trusted sensor amplitude; ``amplitude_m``
     is never below it) and ``shape_note`` (one sentence for /diagnostics and the advisory).
+
+    ``evidence``: which decision criteria hold at this update
+    (:class:`~vivride_ros.estimation.evidence.DecisionEvidence`; None when the track was not
+    observed in this update).
     """
 
     track_id: int
@@ -253,6 +318,7 @@ class TrackEstimate:
     sensor_phase_rad: tuple[float, ...] = ()
     amplitude_floor_m: float = 0.0
     shape_note: str = ""
+    evidence: DecisionEvidence | None = None
 
     @property
     def state_name(self) -> str:
@@ -324,6 +390,15 @@ class _Track:
     fit: ModalFit | None = None
     shape_note: str = ""
     seen: bool = False
+    f_peak: float = math.nan  # this update's peak frequency (before the filter)
+    # history for the persistence and span criteria; its phasor is the measured deflection
+    # shape at ``hist_f_ref`` projected on ``hist_u`` (both fixed per segment)
+    hist: TrackHistory = field(default_factory=TrackHistory)
+    hist_f_ref: float = math.nan
+    hist_u: np.ndarray | None = None
+    hist_ids: tuple[str, ...] = ()
+    hist_segment: int = 0
+    evidence: DecisionEvidence | None = None
 
 
 @dataclass
@@ -342,6 +417,7 @@ class _Peak:
     sensor_phase: tuple[float, ...] = ()
     fit: ModalFit | None = None
     shape_note: str = ""
+    best_sensor: int = 0  # the sensor with the best amplitude SNR (envelope steadiness)
 
 
 @dataclass
@@ -401,6 +477,7 @@ class VivTracker:
             for s in sensors
         }
         self._tracks: list[_Track] = []
+        self._spectra: tuple[Any, ...] | None = None  # this update's windows and spectra
         self._next_id = 1
         self._unknown_blocks = 0
         self._unknown_ids: list[str] = []
@@ -486,6 +563,7 @@ class VivTracker:
             self._faults = self._evidence.faults(list(self._buffers))
             peaks = self._peaks(windows)
             self._associate(peaks, now_s)
+            self._spectra = None
         health = [self._with_fault(h) for h in health]
         self._last_update_s = now_s
         return self._result(now_s, stale, health, len(windows))
@@ -601,21 +679,15 @@ class VivTracker:
             rms[idx] = np.sqrt(powers[key][:, slo:shi].sum(axis=1) / 3.0)
         accel_rms = float(np.mean(rms))
         t_first = np.array([w.t_first for w in windows])
+        self._spectra = (windows, keys, groups, rows, scales, t_first)
         mag = np.sqrt(total)
         peaks: list[_Peak] = []
         for k in ks:
             delta, _ = hann_interpolate(float(mag[k - 1]), float(mag[k]), float(mag[k + 1]))
             f = (k + delta) * ref.df_hz
             mode_index = match_mode(f, self.modes, p.mode_match_rel_tol)
-            c = np.empty(len(windows), dtype=complex)
-            for key in keys:
-                n, fsd = key
-                e = np.exp(-2j * np.pi * f * (np.arange(n) / fsd))
-                c[groups[key]] = (rows[key] @ e) * scales[key]
-            gains = np.array([float(block_mean_gain(f, w.fs, w.factor)) for w in windows])
-            c = c * np.exp(-2j * np.pi * f * t_first) / gains
+            c_m = self._shape_at(f)
             omega2 = (2.0 * np.pi * f) ** 2
-            c_m = c / omega2
             sig_m = np.sqrt(floors / 2.0) / omega2
             amp = np.abs(c_m)
             fit = self._modal_fit(f, mode_index, windows, c_m, sig_m)
@@ -623,11 +695,8 @@ class VivTracker:
             snr = float(total[k] / floor_all) if floor_all > 0 else math.inf
             snr_db = 10 * math.log10(snr) if snr > 0 else -math.inf
             dom = float(total[max(k - DOMINANCE_HALF_BINS, 0): k + DOMINANCE_HALF_BINS + 1].sum())
-            cv = math.nan
-            if a >= p.amplitude_off_m:
-                best = int(np.argmax(amp / np.maximum(sig_m, 1e-300)))
-                cv = envelope_cv(windows[best].x, windows[best].fsd, f,
-                                 max(2.5 * ref.df_hz, 0.01))
+            cv = math.nan  # measured below, once the dominance is known
+            best_sensor = int(np.argmax(amp / np.maximum(sig_m, 1e-300)))
             f_std = frequency_std_hz(snr, ref.n / ref.fs_hz, HANN3_EFFICIENCY)
             ids = tuple(w.sid for w in windows)
             c_ref = c_m[int(np.argmax(amp))]
@@ -635,7 +704,8 @@ class VivTracker:
             peaks.append(_Peak(f, f_std, a, a_std, dom, snr_db, cv, mode_index, ids,
                                tuple(float(v) for v in amp),
                                sensor_phase=tuple(float(v) for v in phase), fit=fit,
-                               shape_note=describe_fit(fit, f, mode_index, self.modes, ids)))
+                               shape_note=describe_fit(fit, f, mode_index, self.modes, ids),
+                               best_sensor=best_sensor))
         # Dominance: narrow-band energy over the broadband background of the band. Other peaks
         # that are themselves VIV-sized are not background (simultaneous lock-in of two modes
         # must not make each look "not dominant"); small peaks (ambient modes) are.
@@ -646,7 +716,25 @@ class VivTracker:
             pk.dominance = min(pk.dominance / denom, 1.0) if denom > 0 else 0.0
         for pk in peaks:
             pk.accel_rms = accel_rms
+            # the envelope steadiness of VIV-sized, dominant peaks (the only ones it can decide)
+            if (pk.a >= amplitude_gate_m(pk.f, p.accel_rms_off_ms2, p.amplitude_off_m)
+                    and pk.dominance >= p.dominance_off):
+                w = windows[pk.best_sensor]
+                pk.cv = envelope_cv(w.x, w.fsd, pk.f, max(2.5 * ref.df_hz, 0.01))
         return peaks
+
+    def _shape_at(self, f: float) -> np.ndarray:
+        """Every sensor's complex displacement amplitude at ``f``, m, in this update's windows
+        (windowed DTFT, block-mean gain corrected, phase referenced to absolute time zero): the
+        measured deflection shape at ``f``."""
+        windows, keys, groups, rows, scales, t_first = self._spectra
+        c = np.empty(len(windows), dtype=complex)
+        for key in keys:
+            n, fsd = key
+            e = np.exp(-2j * np.pi * f * (np.arange(n) / fsd))
+            c[groups[key]] = (rows[key] @ e) * scales[key]
+        gains = np.array([float(block_mean_gain(f, w.fs, w.factor)) for w in windows])
+        return c * np.exp(-2j * np.pi * f * t_first) / gains / (2.0 * np.pi * f) ** 2
 
     def _modal_fit(self, f: float, mode_index: int, windows: list[_Window], c_m: np.ndarray,
                    sig_m: np.ndarray, record_evidence: bool = True) -> ModalFit:
@@ -740,6 +828,7 @@ class VivTracker:
             tr.p_a = max(tr.p_a, pk.fit.floor_std_m**2)
         tr.t_last = now_s
         tr.seen = True
+        tr.f_peak = pk.f
         tr.mode_index = pk.mode_index
         tr.dominance = pk.dominance
         tr.cv = pk.cv
@@ -751,20 +840,114 @@ class VivTracker:
         tr.fit = pk.fit
         tr.shape_note = pk.shape_note
 
+    def _record(self, tr: _Track, now_s: float, window_on: bool) -> None:
+        """Append this update's observation to the track's history.
+
+        The phasor is the measured deflection shape at the segment's fixed reference frequency,
+        projected on the segment's reference shape, so that phases compare across updates. A
+        new segment starts when the sensors in use change or the track's frequency leaves the
+        reference by more than half a bin (the phasor would lose the tone). Entries older than
+        the track's slow span are dropped."""
+        p = self.params
+        assert self._spectra is not None
+        ids = tr.sensor_ids
+        if (tr.hist_u is None or ids != tr.hist_ids
+                or abs(tr.f - tr.hist_f_ref) > 0.5 / p.window_s):
+            tr.hist_segment += 1
+            tr.hist_f_ref = float(tr.f)
+            c = self._shape_at(tr.hist_f_ref)
+            norm = float(np.linalg.norm(c))
+            tr.hist_u = c / norm if norm > 0 else np.ones(len(c)) / math.sqrt(max(len(c), 1))
+            tr.hist_ids = ids
+        z = complex(np.vdot(tr.hist_u, self._shape_at(tr.hist_f_ref)))
+        fit = tr.fit
+        entry = (now_s, z, float(tr.a), float(tr.f_peak),
+                 True if fit is None else bool(fit.shape_ok),
+                 False if fit is None else bool(fit.checkable), window_on, tr.hist_segment)
+        t, seg = tr.hist.col("t"), tr.hist.col("segment")
+        if len(t) >= 2 and now_s - t[-2] < HISTORY_STEP_S and seg[-1] == tr.hist_segment:
+            tr.hist.merge_last(*entry)  # keep entries >= HISTORY_STEP_S apart
+        else:
+            tr.hist.append(*entry)
+        # one window beyond the slowest span: the span is measured from an entry's time
+        keep_s = min(self._slow_span_s(tr.f) + p.window_s, MAX_HISTORY_S)
+        tr.hist.prune(now_s, keep_s, MAX_HISTORY_ENTRIES)
+
+    def _slow_span_s(self, f: float) -> float:
+        """The persistence the slowest declaration needs at ``f`` (the curve's low end), s."""
+        p = self.params
+        return p.onset_min_s + p.persistence_slow_tau * correlation_time_s(f, p.damping_ratio_min)
+
+    def _decision_evidence(self, tr: _Track, now_s: float, window: tuple[bool, bool, bool, bool],
+                           gate_m: float) -> DecisionEvidence:
+        """Which criteria hold (see TrackerParams and :mod:`~vivride_ros.estimation.evidence`):
+        the span judged is :func:`~vivride_ros.estimation.evidence.held_span`; below the fast
+        amplitude its history must also show a tone."""
+        p = self.params
+        start, persistence, required, held = held_span(
+            tr.hist, now_s, tr.f, fast_amplitude_m=p.amplitude_on_m, onset_min_s=p.onset_min_s,
+            slow_tau=p.persistence_slow_tau, damping_ratio_min=p.damping_ratio_min)
+        ev = DecisionEvidence(gate_m=gate_m, window=window, persistence_s=persistence,
+                              required_s=required, held_amplitude_m=held)
+        if start < 0 or held >= p.amplitude_on_m or persistence < required:
+            # the fast path (one-window criteria and onset_min_s, as before), or not yet due
+            return ev
+        st = history_statistics(tr.hist, start)
+        fstd_rel = st.frequency_std_hz / (p.damping_ratio_min * tr.f)
+        shape = tr.hist.col("shape_ok")[start:]
+        span = (st.coherence >= p.span_coherence_min,
+                st.envelope_cv <= p.span_envelope_cv_max,
+                fstd_rel <= p.span_frequency_std_max,
+                bool(shape.all()))
+        return replace(ev, span=span, coherence=st.coherence, span_envelope_cv=st.envelope_cv,
+                       frequency_std_rel=fstd_rel,
+                       shape_checked=bool(tr.hist.col("checked")[start:].any()))
+
+    def _still_tonal(self, tr: _Track, now_s: float) -> bool:
+        """Below the fast amplitudes, whether an event goes on: over the last slow span of its
+        history the phasors stay coherent (>= ``span_coherence_off``) and the peak frequency
+        stable (std <= 2 ``span_frequency_std_max`` ``damping_ratio_min`` f; hysteresis of the
+        onset's criteria). A buffeting burst that was declared at the fast amplitude decays with
+        a wandering frequency and ends here; a small lock-in stays."""
+        p = self.params
+        if not len(tr.hist):
+            return False
+        t = tr.hist.col("t")
+        start = int(np.searchsorted(t, now_s - self._slow_span_s(tr.f), side="left"))
+        st = history_statistics(tr.hist, min(start, len(t) - 1))
+        return (st.coherence >= p.span_coherence_off and st.frequency_std_hz
+                <= 2.0 * p.span_frequency_std_max * p.damping_ratio_min * tr.f)
+
     def _advance(self, tr: _Track, now_s: float) -> None:
         """State machine QUIET -> ONSET -> LOCKED -> DECAYING -> QUIET (see TrackerParams)."""
         p = self.params
         if tr.seen:
-            on = (tr.a >= p.amplitude_on_m and tr.dominance >= p.dominance_on
-                  and tr.cv <= p.envelope_cv_max and tr.snr_db >= p.min_snr_db)
-            sustain = tr.a >= p.amplitude_off_m and tr.dominance >= p.dominance_off
+            gate_on = amplitude_gate_m(tr.f, p.accel_rms_on_ms2, p.amplitude_on_m)
+            gate_off = amplitude_gate_m(tr.f, p.accel_rms_off_ms2, p.amplitude_off_m)
+            window = (tr.a >= gate_on, tr.dominance >= p.dominance_on,
+                      tr.cv <= p.envelope_cv_max, tr.snr_db >= p.min_snr_db)
+            on = all(window)
+            self._record(tr, now_s, on)
+            tr.evidence = self._decision_evidence(tr, now_s, window, gate_on)
+            declared = tr.evidence.declared
+            sustain = tr.a >= gate_off and tr.dominance >= p.dominance_off
+            # below the fast amplitudes an event lasts only while its history stays coherent
+            # (computed only where it decides something: an active track)
+            if tr.state != TrackState.QUIET and tr.a < p.amplitude_off_m and sustain:
+                sustain = self._still_tonal(tr, now_s)
+            strict = on  # the "onset criteria" whose absence lets DECAYING return to QUIET
+            if tr.state == TrackState.DECAYING and tr.a < p.amplitude_on_m and strict:
+                strict = self._still_tonal(tr, now_s)
         else:
-            on = sustain = False
+            on = sustain = declared = strict = False
             tr.dominance = 0.0
+            tr.hist.clear()
+            tr.hist_u = None
+            tr.evidence = None
         tr.on_since = (tr.on_since if tr.on_since is not None else now_s) if on else None
         tr.fail_since = None if sustain else (tr.fail_since if tr.fail_since is not None
                                               else now_s)
-        tr.off_since = None if on else (tr.off_since if tr.off_since is not None else now_s)
+        tr.off_since = None if strict else (tr.off_since if tr.off_since is not None else now_s)
         s = tr.state
 
         def go(new: TrackState) -> None:
@@ -772,7 +955,7 @@ class VivTracker:
             tr.state_since = now_s
 
         if s == TrackState.QUIET:
-            if tr.on_since is not None and now_s - tr.on_since >= p.onset_min_s:
+            if declared:
                 go(TrackState.ONSET)
                 tr.event_start_s = now_s
         elif s == TrackState.ONSET:
@@ -784,7 +967,7 @@ class VivTracker:
             if tr.fail_since is not None and now_s - tr.fail_since >= p.release_min_s:
                 go(TrackState.DECAYING)
         elif s == TrackState.DECAYING:
-            if tr.on_since is not None and now_s - tr.on_since >= p.onset_min_s:
+            if declared:
                 go(TrackState.LOCKED)
             elif tr.off_since is not None and now_s - tr.off_since >= p.quiet_min_s:
                 go(TrackState.QUIET)
@@ -800,7 +983,7 @@ class VivTracker:
                 accel_rms_ms2=t.accel_rms, dominance=t.dominance, sensor_ids=t.sensor_ids,
                 sensor_amplitude_m=t.sensor_amp, event_start_s=t.event_start_s,
                 envelope_cv=t.cv, snr_db=t.snr_db, last_seen_s=t.t_last,
-                **_shape_fields(t),
+                evidence=t.evidence, **_shape_fields(t),
             )
             for t in self._tracks
         )
