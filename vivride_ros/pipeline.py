@@ -103,6 +103,29 @@ _HEALTH_NAMES = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 _HEALTH_RANK = {v: k for k, v in _HEALTH_NAMES.items()}
 
 
+def _candidates(r: TrackerResult) -> list[TrackEstimate]:
+    """Tracks observed in this update that are active or reach the amplitude gate, largest
+    amplitude over gate first: the ones whose VIV criteria /diagnostics reports."""
+    out = [t for t in r.tracks if t.evidence is not None
+           and (t.state in _ACTIVE or t.evidence.window[0])]
+    return sorted(out, key=lambda t: (-t.amplitude_m / max(t.evidence.gate_m, 1e-12), t.track_id))
+
+
+def _criteria_values(r: TrackerResult) -> dict[str, str]:
+    """/diagnostics values: per candidate track (see :func:`_candidates`), which VIV criteria
+    hold (``track_<id>_held``), which do not (``track_<id>_failing``) and the measured values
+    (``track_<id>_criteria``)."""
+    out: dict[str, str] = {}
+    for t in _candidates(r):
+        ev = t.evidence
+        key = f"track_{t.track_id}"
+        out[f"{key}_held"] = ",".join(ev.held())
+        out[f"{key}_failing"] = ",".join(ev.failed())
+        out[f"{key}_criteria"] = (f"{t.state_name} {t.frequency_hz:.4f} Hz {t.amplitude_m:.4f} m; "
+                                  + ev.describe())
+    return out
+
+
 class StepSchedule:
     """When the pipeline steps: at every ``period_s`` of data time, driven by the data.
 
@@ -318,6 +341,7 @@ class Pipeline:
                 "unknown_sensor_blocks": result.unknown_sensor_blocks,
                 "unknown_sensor_ids": ",".join(result.unknown_sensor_ids),
                 **self.counters,
+                **_criteria_values(result),
             },
             comfort_level=comfort_level,
             comfort_message=comfort_msg,
@@ -361,6 +385,10 @@ class Pipeline:
             parts.append("no mode tracked" if dom is None else
                          f"{dom.state_name} {dom.frequency_hz:.3f} Hz, {dom.amplitude_m:.3f} m "
                          f"(track {dom.track_id}{shape})")
+            # the VIV criteria of the tracks that are, or may become, VIV (largest first)
+            for tr in _candidates(r)[:3]:
+                parts.append(f"track {tr.track_id} {tr.frequency_hz:.3f} Hz "
+                             f"{tr.amplitude_m:.4f} m {tr.state_name}: {tr.evidence.describe()}")
             # a configured mode shape the data contradict, for a track that drives the advisory
             p = self.tracker.params
             for tr in r.tracks:

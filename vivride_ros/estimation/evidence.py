@@ -326,13 +326,13 @@ class DecisionEvidence:
         return tuple(names)
 
     def describe(self) -> str:
-        """One line, e.g. ``gate 0.0066 m; held 0.0101 m for 310/985 s; failing: persistence``
-        or ``gate 0.0023 m; held 0.0072 m for 560/555 s; coherence 0.97, span envelope 0.12,
-        frequency 0.41, shape ok; failing: frequency``."""
+        """One line, e.g. ``gate 0.0066 m; held >= 0.0101 m for 310 s (needs 725 s); failing:
+        persistence`` or ``gate 0.0023 m; held >= 0.0072 m for 560 s (needs 555 s); coherence
+        0.97, span envelope 0.12, frequency 0.41, shape ok; failing: frequency``."""
         parts = [f"gate {self.gate_m:.4f} m"]
         if self.window_ok:
-            parts.append(f"held {self.held_amplitude_m:.4f} m for {self.persistence_s:.0f}/"
-                         f"{self.required_s:.0f} s")
+            parts.append(f"held >= {self.held_amplitude_m:.4f} m for {self.persistence_s:.0f} s "
+                         f"(needs {self.required_s:.0f} s)")
         if self.span is not None:
             shape = ("ok" if self.span[3] else "contradicted") if self.shape_checked else "n/a"
             parts.append(f"coherence {self.coherence:.2f}, span envelope "
