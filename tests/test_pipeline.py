@@ -90,3 +90,35 @@ def test_step_schedule_steps_on_the_data_grid_and_bounds_a_jump() -> None:
     unbounded = StepSchedule(5.0)
     unbounded.advance(0.0)
     assert len(unbounded.advance(100.0)) == 20
+
+
+def test_estimator_status_names_the_viv_criteria_of_a_small_lockin() -> None:
+    """/diagnostics (estimator) says which VIV criteria hold for a track: a 1 cm lock-in at
+    0.52 Hz passes every one-window criterion at once but waits for its persistence (issue 14),
+    then every criterion holds and it is declared."""
+    f, fs = 0.52, 20.0
+    p = Pipeline(SENSORS, calm, PipelineConfig(), modes=[(f, lambda x: 1.0)])
+    rng = np.random.default_rng(5)
+    seen_waiting = declared = None
+    for t0 in np.arange(0.0, 700.0, 1.0):
+        t = t0 + np.arange(int(fs)) / fs
+        for s in SENSORS:
+            a = 0.01 * (2 * np.pi * f) ** 2 * np.sin(2 * np.pi * f * t) + rng.normal(0, 1e-3, len(t))
+            p.add_block(s.id, float(t0), fs, a, ["z"])
+        if (t0 + 1) % 5 == 0:
+            out = p.step(t0 + 1.0)
+            keys = [k for k in out.estimator_values if k.endswith("_failing")]
+            if out.time_s >= 200 and not out.is_viv and keys and seen_waiting is None:
+                seen_waiting = out
+            if out.is_viv:
+                declared = out
+                break
+    assert seen_waiting is not None and declared is not None
+    key = next(k for k in seen_waiting.estimator_values if k.endswith("_failing"))
+    assert seen_waiting.estimator_values[key] == "persistence"
+    assert seen_waiting.estimator_values[key.replace("_failing", "_held")] == "gate,dominance,envelope,snr"
+    assert "failing: persistence" in seen_waiting.estimator_message
+    tid = key.split("_")[1]
+    assert declared.estimator_values[f"track_{tid}_failing"] == ""
+    assert "all criteria hold" in declared.estimator_message
+    assert "coherence" in declared.estimator_values[f"track_{tid}_criteria"]

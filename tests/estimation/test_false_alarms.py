@@ -31,7 +31,7 @@ def test_a_day_of_buffeting_and_traffic_raises_no_viv_but_a_real_viv_is_found():
         sig[k] = sig[k] + viv_accel(t, 0.276, amp * shape)
     tr = VivTracker(sensors, MODES)
     nb = int(10 * FS)
-    false_updates, max_amp, found = 0, 0.0, None
+    false_updates, max_amp, found, candidates = 0, 0.0, None, 0
     for i in range(0, n, nb):
         for s, a in zip(sensors, sig):
             tr.add_block(s.id, float(t[i]), FS, a[i : i + nb])
@@ -39,10 +39,14 @@ def test_a_day_of_buffeting_and_traffic_raises_no_viv_but_a_real_viv_is_found():
         if r.time_s < t_viv:
             false_updates += r.is_viv
             max_amp = max([max_amp] + [tk.amplitude_m for tk in r.tracks])
+            candidates += any(tk.evidence is not None and tk.evidence.window_ok for tk in r.tracks)
         elif r.is_viv and found is None:
             found = r
     assert false_updates == 0
-    assert max_amp < tr.params.amplitude_on_m  # the gate, not luck, keeps it quiet
+    # the 3 cm fast path never had a chance; below it, buffeting passed the physical gate and
+    # every one-window criterion for hours, and the persistence curve and span evidence refused it
+    assert max_amp < tr.params.amplitude_on_m
+    assert candidates * 10.0 > 3600.0
     assert found is not None and found.time_s - t_viv <= tr.params.window_s
     d = found.dominant
     assert d.bridge_mode_index == 6 and abs(d.frequency_hz - 0.276) < 2e-3

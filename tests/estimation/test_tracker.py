@@ -357,6 +357,12 @@ def test_memory_is_bounded_over_a_long_stream():
         ({"update_period_s": 200.0}, "update_period_s"),
         ({"max_tracks": 0}, "max_tracks"),
         ({"band_hi_hz": float("nan")}, "band_hi_hz"),
+        ({"accel_rms_off_ms2": 0.03}, "accel_rms_off_ms2"),  # above accel_rms_on_ms2
+        ({"accel_rms_on_ms2": 0.0}, "accel_rms_on_ms2"),
+        ({"damping_ratio_min": 0.0}, "damping_ratio_min"),
+        ({"persistence_slow_tau": 50.0}, "persistence_slow_tau"),  # beyond the history
+        ({"span_coherence_min": 1.2}, "span_coherence_min"),
+        ({"span_coherence_off": 0.99}, "span_coherence_off"),  # above span_coherence_min
     ],
 )
 def test_invalid_parameters_raise_naming_the_parameter(kwargs, name):

@@ -1,0 +1,222 @@
+"""VIV detection as sensitive as published practice (issue 14).
+
+Oracles from outside the tracker: the published rule's threshold (3 cm/s^2 RMS of vertical
+acceleration) turned into a displacement amplitude in closed form, ``sqrt(2) 0.03 / (2 pi f)^2``;
+the real Bergsoysund ambient recording (../shared/data) as the noise; injected VIV of known
+frequency, amplitude and shape; the documented persistence curve written out here from its
+formula; and the benchmark's buffeting model with and without the span evidence.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vivride_ros.estimation import SensorConfig, TrackerParams, VivTracker, estimate_viv
+from vivride_ros.estimation.simulate import deck_ambient, sine_modes, viv_accel
+
+DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
+FILE = DATA / "bergsoysund_2014-11-16_ambient_10hz.npz"
+FS = 10.0
+L_M = 1700.0
+#: Test deck: one sinusoidal mode at each injected frequency (1..4 half-waves).
+TEST_FREQS = [0.10, 0.197, 0.33, 0.52]
+TEST_MODES = sine_modes(TEST_FREQS, L_M)
+#: Three real sensors (three deck sections) placed on the test deck off every mode's nodes.
+USE = ("2S", "4N", "5S")
+XS = (0.2 * L_M, 0.45 * L_M, 0.7 * L_M)
+T_ON = 120.0  # the VIV starts after a full window of the real ambient alone
+
+
+def published_amplitude_m(f_hz: float, rms_ms2: float = 0.03) -> float:
+    """Displacement amplitude of a harmonic whose acceleration RMS is ``rms_ms2``."""
+    return math.sqrt(2.0) * rms_ms2 / (2.0 * math.pi * f_hz) ** 2
+
+
+def documented_persistence_s(amp_m: float, f_hz: float) -> float:
+    """README: onset_min_s + persistence_slow_tau / (2 pi f zeta_min) (1 - min(A/3 cm, 1)^2)."""
+    p = TrackerParams()
+    u = min(amp_m / p.amplitude_on_m, 1.0)
+    return p.onset_min_s + p.persistence_slow_tau / (2 * math.pi * f_hz * p.damping_ratio_min) \
+        * (1 - u * u)
+
+
+@pytest.fixture(scope="module")
+def ambient():
+    if not FILE.exists():
+        pytest.skip(f"real data not found at {FILE}")
+    d = np.load(FILE)
+    names = [str(s) for s in d["sensor_names"]]
+    acc = d["accel_g"][:, :, 2] * 9.80665
+    return [acc[:, names.index(u)] for u in USE]
+
+
+def _envelope(t: np.ndarray, amp_m: float, wander: float, seed: int) -> np.ndarray:
+    """0 until T_ON, a 20 s ramp, then ``amp_m``; ``wander``: a slow random +-wander (sum of
+    three sinusoids of periods 100-400 s, scaled to a peak of exactly ``wander``)."""
+    env = np.clip((t - T_ON) / 20.0, 0.0, 1.0) * amp_m
+    if wander:
+        rng = np.random.default_rng(seed)
+        w = sum(np.sin(2 * np.pi * t / rng.uniform(100, 400) + rng.uniform(0, 2 * np.pi))
+                for _ in range(3))
+        env = env * (1 + wander * w / np.abs(w).max())
+    return env
+
+
+def _inject(noise, f_hz, amp_m, wander=0.0, seed=1, phase=0.7):
+    n = len(noise[0])
+    t = np.arange(n) / FS
+    mi = TEST_FREQS.index(f_hz)
+    env = _envelope(t, amp_m, wander, seed)
+    return t, [x + viv_accel(t, f_hz, env * math.sin((mi + 1) * math.pi * xs / L_M), phase)
+               for x, xs in zip(noise, XS)]
+
+
+def _first_declaration(t, signals, settle_s=0.0, **params):
+    """Stream the record (1 s blocks, update every 5 s): ``(first VIV result, result
+    settle_s later)``, or ``(None, None)``."""
+    sensors = [SensorConfig(u, x, ("z",), FS) for u, x in zip(USE, XS)]
+    tr = VivTracker(sensors, TEST_MODES, **params)
+    nb = int(FS)
+    first = None
+    for i in range(0, len(t), nb):
+        for s, a in zip(sensors, signals):
+            tr.add_block(s.id, float(t[i]), FS, a[i:i + nb])
+        if (i + nb) % int(5 * FS) == 0:
+            r = tr.update((i + nb) / FS)
+            if r.is_viv and first is None:
+                first = r
+            if first is not None and r.time_s >= first.time_s + settle_s:
+                return first, r
+    return first, None
+
+
+@pytest.mark.parametrize(("f_hz", "wander"), [(0.10, 0.0), (0.197, 0.0), (0.33, 0.0), (0.52, 0.0),
+                                              (0.33, 0.1), (0.52, 0.1)])
+def test_the_published_threshold_is_declared_on_the_real_ambient(ambient, f_hz, wander):
+    """A steady lock-in at 3 cm/s^2 RMS (1.0 cm at 0.33 Hz, 0.40 cm at 0.52 Hz), also with a
+    +-10 % slow amplitude wander, in the real Bergsoysund noise of three sensors: declared
+    within the 22-minute record, at the right mode, frequency and amplitude, after the
+    persistence the documented curve requires (the fixed 3 cm gate never declared 0.33/0.52 Hz)."""
+    amp = published_amplitude_m(f_hz)
+    t, sig = _inject(ambient, f_hz, amp, wander)
+    r, later = _first_declaration(t, sig, settle_s=100.0)
+    assert r is not None, (f_hz, amp)
+    assert r.dominant.evidence is not None and r.dominant.evidence.declared
+    assert later is not None  # a window after the declaration, still within the record
+    d = later.dominant
+    assert later.is_viv and d.state.name == "LOCKED"
+    assert d.bridge_mode_index == TEST_FREQS.index(f_hz)
+    assert d.frequency_hz == pytest.approx(f_hz, abs=1e-3)
+    assert d.amplitude_m == pytest.approx(amp, rel=0.05 + wander)
+    assert d.shape_ok and d.shape_mac > 0.99
+    delay = r.time_s - T_ON
+    lo = documented_persistence_s(amp * (1 + wander) * 1.03, f_hz)
+    hi = documented_persistence_s(amp * (1 - wander) * 0.97, f_hz) + TrackerParams().window_s + 25
+    assert lo <= delay <= hi, (delay, lo, hi)
+
+
+def test_the_new_users_2cm_lockin_at_052_hz_is_declared(ambient):
+    """Issue 14's first case: a steady 2.1 cm lock-in at 0.52 Hz (0.22 m/s^2) was not flagged."""
+    t, sig = _inject(ambient, 0.52, 0.021)
+    r, _ = _first_declaration(t, sig)
+    assert r is not None and r.dominant.amplitude_m == pytest.approx(0.021, rel=0.05)
+    assert r.time_s - T_ON <= documented_persistence_s(0.021 * 0.97, 0.52) + 115
+
+
+def test_a_lockin_below_the_gate_is_never_declared(ambient):
+    """0.8x the acceleration gate (harmonic RMS 0.016 m/s^2) at 0.33 Hz over the whole record:
+    the gate is a real threshold, not a formality."""
+    p = TrackerParams()
+    amp = 0.8 * published_amplitude_m(0.33, p.accel_rms_on_ms2)
+    t, sig = _inject(ambient, 0.33, amp)
+    assert _first_declaration(t, sig) == (None, None)
+
+
+def test_estimate_viv_flags_a_2cm_wandering_lockin_at_033_hz(ambient):
+    """Issue 14: one-window estimate_viv flagged 3.5 cm but not 2 cm at 0.33 Hz in this noise."""
+    t, sig = _inject(ambient, 0.33, 0.02, wander=0.1)
+    for a in range(int((T_ON + 60) * FS), len(t) - 900, 600):
+        e = estimate_viv(sig[1][a:a + 900], FS)
+        assert e.is_viv, e
+        assert e.amplitude_m == pytest.approx(0.02 * abs(math.sin(3 * math.pi * XS[1] / L_M)),
+                                              rel=0.12)
+
+
+# ---------------------------------------------------------------------------------------------
+# the guard: buffeting above the physical gate is not declared
+
+FREQS = [0.082, 0.103, 0.121, 0.178, 0.197, 0.233, 0.276, 0.328, 0.381, 0.496, 0.557]
+MODES = sine_modes(FREQS, L_M)
+#: The physical gate with the old persistence: no persistence curve, no span evidence.
+GATE_ONLY = dict(persistence_slow_tau=0.0, span_coherence_min=0.0, span_coherence_off=0.0,
+                 span_envelope_cv_max=1e9, span_frequency_std_max=1e9)
+
+
+def _buffeting_events(sig, sensors, **params):
+    tr = VivTracker(sensors, MODES, **params)
+    nb = int(10 * FS)
+    events, prev, candidates = [], False, 0
+    for i in range(0, len(sig[0]), nb):
+        for s, a in zip(sensors, sig):
+            tr.add_block(s.id, i / FS, FS, a[i:i + nb])
+        r = tr.update(i / FS + 10.0)
+        if r.is_viv and not prev:
+            events.append(r)
+        prev = r.is_viv
+        candidates += any(tk.evidence is not None and tk.evidence.window_ok
+                          and tk.amplitude_m < tr.params.amplitude_on_m for tk in r.tracks)
+    return events, candidates
+
+
+def test_buffeting_above_the_gate_needs_the_span_evidence_not_to_be_declared():
+    """Lightly damped buffeting (6 mm rms per mode, 0.5 % damping) is far above the acceleration
+    gate at the upper modes and passes the one-window criteria for minutes: with the old 25 s
+    persistence the physical gate declares it many times an hour; with the persistence curve
+    and the span evidence, never (the benchmark's setting: two sensors, traffic and faults)."""
+    n = int(3600 * FS)
+    xs = [425.0, 850.0]
+    sensors = [SensorConfig(f"s{i}", x, ("z",), FS) for i, x in enumerate(xs)]
+    sig = deck_ambient(np.random.default_rng(5), n, FS, xs, L_M, FREQS, 0.006)
+    naive, _ = _buffeting_events(sig, sensors, **GATE_ONLY)
+    assert len(naive) >= 3
+    assert all(e.dominant.amplitude_m < 0.03 for e in naive)  # small: the fixed gate was blind
+    events, candidates = _buffeting_events(sig, sensors)
+    assert events == []
+    assert candidates > 50  # updates with a sub-3 cm track passing every one-window criterion
+
+
+# ---------------------------------------------------------------------------------------------
+# persistence traded against amplitude, on white noise
+
+@pytest.mark.parametrize("amp_m", [0.008, 0.016, 0.04])
+def test_declaration_delay_follows_the_documented_curve(amp_m):
+    """At 0.33 Hz in white noise: 0.8 cm waits ~11 minutes, 1.6 cm ~8, 4 cm (above the fast
+    amplitude) is declared 25 s after the window shows it, as before."""
+    f = 0.33
+    xs = [0.2 * L_M, 0.45 * L_M, 0.7 * L_M]
+    sensors = [SensorConfig(f"s{i}", x, ("z",), FS) for i, x in enumerate(xs)]
+    req = documented_persistence_s(amp_m, f)
+    t = np.arange(int((T_ON + req + 200) * FS)) / FS
+    env = np.where(t >= T_ON, amp_m, 0.0)
+    rng = np.random.default_rng(3)
+    sig = [viv_accel(t, f, env * math.sin(3 * math.pi * x / L_M)) + rng.normal(0, 0.003, len(t))
+           for x in xs]
+    tr = VivTracker(sensors, TEST_MODES)
+    first = None
+    for i in range(0, len(t), int(5 * FS)):
+        for s, a in zip(sensors, sig):
+            tr.add_block(s.id, float(t[i]), FS, a[i:i + int(5 * FS)])
+        r = tr.update(float(t[i]) + 5.0)
+        if r.is_viv:
+            first = r.time_s
+            break
+    assert first is not None
+    # the persistence counts from when the window first reaches the gate (after T_ON, within
+    # one window); the amplitude held over the span is amp_m within its noise
+    delay = first - T_ON
+    assert documented_persistence_s(amp_m * 1.03, f) <= delay
+    assert delay <= documented_persistence_s(amp_m * 0.97, f) + tr.params.window_s + 10
