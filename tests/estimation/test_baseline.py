@@ -5,8 +5,6 @@ white noise; and the real Bergsoysund ambient alone and with an injected lock-in
 from __future__ import annotations
 
 import math
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -15,8 +13,6 @@ from vivride_ros.estimation.baseline import BASELINE_NAME, psd_peaks
 
 FS = 10.0
 F1, F2 = 40 / 120, 60 / 120  # bin centres of the 120 s Welch segments: no scalloping
-FILE = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / \
-    "bergsoysund_2014-11-16_ambient_10hz.npz"
 
 
 def _t(seconds: float) -> np.ndarray:
@@ -102,11 +98,8 @@ def test_bad_arguments_are_refused_by_name():
 
 
 @pytest.fixture(scope="module")
-def ambient():
-    if not FILE.exists():
-        pytest.skip(f"real data not found at {FILE}")
-    d = np.load(FILE)
-    return d["accel_g"][:, :, 2] * 9.80665
+def ambient(bergsoysund):
+    return bergsoysund[2]
 
 
 def test_real_ambient_alone_is_not_viv_and_the_published_level_is(ambient):

@@ -10,16 +10,12 @@ formula; and the benchmark's buffeting model with and without the span evidence.
 from __future__ import annotations
 
 import math
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from vivride_ros.estimation import SensorConfig, TrackerParams, VivTracker, estimate_viv
 from vivride_ros.estimation.simulate import deck_ambient, sine_modes, viv_accel
 
-DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
-FILE = DATA / "bergsoysund_2014-11-16_ambient_10hz.npz"
 FS = 10.0
 L_M = 1700.0
 #: Test deck: one sinusoidal mode at each injected frequency (1..4 half-waves).
@@ -45,12 +41,8 @@ def documented_persistence_s(amp_m: float, f_hz: float) -> float:
 
 
 @pytest.fixture(scope="module")
-def ambient():
-    if not FILE.exists():
-        pytest.skip(f"real data not found at {FILE}")
-    d = np.load(FILE)
-    names = [str(s) for s in d["sensor_names"]]
-    acc = d["accel_g"][:, :, 2] * 9.80665
+def ambient(bergsoysund):
+    names, _, acc = bergsoysund
     return [acc[:, names.index(u)] for u in USE]
 
 

@@ -4,8 +4,6 @@ known frequency and amplitude is found, within the accuracies verified on white 
 from __future__ import annotations
 
 import math
-from pathlib import Path
-
 import numpy as np
 import pytest
 from scipy.signal import welch
@@ -14,18 +12,12 @@ from vivride_ros.estimation import SensorConfig, TrackState, VivTracker, estimat
 from vivride_ros.estimation.simulate import viv_accel
 from vivride_ros.estimation.spectrum import crb_frequency_std_hz
 
-DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
-FILE = DATA / "bergsoysund_2014-11-16_ambient_10hz.npz"
 FS_HZ = 10.0
 
 
 @pytest.fixture(scope="module")
-def ambient():
-    if not FILE.exists():
-        pytest.skip(f"real data not found at {FILE}")
-    d = np.load(FILE)
-    names = [str(s) for s in d["sensor_names"]]
-    return names, d["positions_m"], d["accel_g"][:, :, 2] * 9.80665
+def ambient(bergsoysund):
+    return bergsoysund
 
 
 def _windows(n, length):
