@@ -159,10 +159,15 @@ class TrackerParams:
     at the published threshold is declared with margin; 0.66 cm at 0.33 Hz, 0.26 cm at 0.52 Hz)
     sits ~6x above the harmonic content of the real Bergsoysund ambient; the 3 cm displacement
     gate (2 cm release) keeps the sensitivity below 0.155 Hz and is the fast path: at and above
-    it a track is declared after ``onset_min_s = 25`` as before. ``dominance_on = 0.5``,
-    ``onset_min_s``, ``persistence_slow_tau`` and the span thresholds come from
-    bench/bench_estimation.py and bench/bench_detection.py (false events vs buffeting level,
-    lightly damped modes; sensitivity on the real Bergsoysund ambient).
+    it a track is declared after ``onset_min_s = 25`` as before. ``dominance_on = 0.5`` and
+    ``onset_min_s`` come from bench/bench_estimation.py (false events vs buffeting level, lightly
+    damped modes). ``damping_ratio_min = 0.005`` is the benchmark's (and a light real deck's)
+    damping. ``persistence_slow_tau = 8`` and the span thresholds come from
+    bench/bench_detection.py: with 4, buffeting spans of 8-10 mm rms per mode passed every span
+    criterion within a day; with 8, none did, the frequency criterion refusing each with a
+    margin of 1.8x (their std >= 0.53 ``damping_ratio_min * f``), while injected lock-ins at the
+    published level on the real Bergsoysund ambient, also with +-10 % wander, show coherence >=
+    0.999, envelope CV <= 0.07 and frequency std <= 0.14, and are declared within 14 minutes.
     """
 
     window_s: float = 90.0
