@@ -30,7 +30,7 @@ import numpy as np
 from vivride_ros.estimation import SensorConfig, TrackerParams, VivTracker, ten_minute_rule
 from vivride_ros.estimation.baseline import viv_events
 from vivride_ros.estimation.evidence import SPAN_CRITERIA, amplitude_gate_m
-from vivride_ros.estimation.simulate import deck_ambient, sine_modes, viv_accel
+from vivride_ros.estimation.simulate import deck_ambient, lockin_envelope, sine_modes, viv_accel
 
 ROOT = Path(__file__).resolve().parent.parent
 RECORD = ROOT.parent / "shared" / "data" / "bergsoysund_2014-11-16_ambient_10hz.npz"
@@ -66,14 +66,8 @@ def inject(noise: list[np.ndarray], f_hz: float, amp_m: float, wander: float = 0
            seed: int = 1) -> tuple[np.ndarray, list[np.ndarray]]:
     """The real noise plus a VIV of antinode amplitude ``amp_m`` from T_ON (20 s ramp), on the
     test deck's mode at ``f_hz``; ``wander``: +-wander slow random amplitude modulation."""
-    n = len(noise[0])
-    t = np.arange(n) / FS
-    env = np.clip((t - T_ON) / 20.0, 0.0, 1.0) * amp_m
-    if wander:
-        rng = np.random.default_rng(seed)
-        w = sum(np.sin(2 * np.pi * t / rng.uniform(100, 400) + rng.uniform(0, 2 * np.pi))
-                for _ in range(3))
-        env = env * (1 + wander * w / np.abs(w).max())
+    t = np.arange(len(noise[0])) / FS
+    env = lockin_envelope(t, amp_m, start_s=T_ON, wander=wander, seed=seed)
     mi = TEST_FREQS.index(f_hz)
     return t, [x + viv_accel(t, f_hz, env * math.sin((mi + 1) * math.pi * xs / L_M), 0.7)
                for x, xs in zip(noise, XS)]

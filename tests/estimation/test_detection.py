@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from vivride_ros.estimation import SensorConfig, TrackerParams, VivTracker, estimate_viv
-from vivride_ros.estimation.simulate import deck_ambient, sine_modes, viv_accel
+from vivride_ros.estimation.simulate import deck_ambient, lockin_envelope, sine_modes, viv_accel
 
 FS = 10.0
 L_M = 1700.0
@@ -46,23 +46,10 @@ def ambient(bergsoysund):
     return [acc[:, names.index(u)] for u in USE]
 
 
-def _envelope(t: np.ndarray, amp_m: float, wander: float, seed: int) -> np.ndarray:
-    """0 until T_ON, a 20 s ramp, then ``amp_m``; ``wander``: a slow random +-wander (sum of
-    three sinusoids of periods 100-400 s, scaled to a peak of exactly ``wander``)."""
-    env = np.clip((t - T_ON) / 20.0, 0.0, 1.0) * amp_m
-    if wander:
-        rng = np.random.default_rng(seed)
-        w = sum(np.sin(2 * np.pi * t / rng.uniform(100, 400) + rng.uniform(0, 2 * np.pi))
-                for _ in range(3))
-        env = env * (1 + wander * w / np.abs(w).max())
-    return env
-
-
 def _inject(noise, f_hz, amp_m, wander=0.0, seed=1, phase=0.7):
-    n = len(noise[0])
-    t = np.arange(n) / FS
+    t = np.arange(len(noise[0])) / FS
     mi = TEST_FREQS.index(f_hz)
-    env = _envelope(t, amp_m, wander, seed)
+    env = lockin_envelope(t, amp_m, start_s=T_ON, wander=wander, seed=seed)
     return t, [x + viv_accel(t, f_hz, env * math.sin((mi + 1) * math.pi * xs / L_M), phase)
                for x, xs in zip(noise, XS)]
 

@@ -89,6 +89,29 @@ def viv_accel(
     return -(w**2) * a * np.sin(ph) + 2 * w * da * np.cos(ph)
 
 
+def lockin_envelope(
+    t_s: FloatArray,
+    amplitude_m: float,
+    *,
+    start_s: float = 0.0,
+    ramp_s: float = 20.0,
+    wander: float = 0.0,
+    seed: int = 0,
+) -> FloatArray:
+    """A lock-in's amplitude over time, m: 0 until ``start_s``, a linear ramp over ``ramp_s``,
+    then ``amplitude_m`` times ``1 + wander * w(t)``, where ``w`` is a slow random modulation
+    (three sinusoids of random periods 100-400 s and phases, scaled to a peak of exactly 1):
+    the slow amplitude wander of a real lock-in (``wander = 0.1``: +-10 %)."""
+    t = np.asarray(t_s, dtype=float)
+    env = np.clip((t - start_s) / max(ramp_s, 1e-9), 0.0, 1.0) * amplitude_m
+    if wander:
+        rng = np.random.default_rng(seed)
+        w = sum(np.sin(2 * np.pi * t / rng.uniform(100, 400) + rng.uniform(0, 2 * np.pi))
+                for _ in range(3))
+        env = env * (1 + wander * w / np.abs(w).max())
+    return env
+
+
 def sine_modes(frequencies_hz: list[float], length_m: float) -> list:
     """Simply supported beam modes ``psi_n(x) = sin(n pi x / L)`` (n = 1, 2, ...), unit antinode."""
     from vivride_ros.estimation.modeshape import Mode
