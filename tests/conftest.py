@@ -65,6 +65,19 @@ def shared_data() -> Path:
     return SHARED_DATA
 
 
+@pytest.fixture(scope="session")
+def bergsoysund():
+    """``(sensor names, positions_m (10, 3), vertical acceleration m/s^2 (13112, 10))`` of the
+    real 10 Hz Bergsoysund ambient record in ../shared/data; its 6S/6N pair is all NaN."""
+    import numpy as np
+
+    path = SHARED_DATA / "bergsoysund_2014-11-16_ambient_10hz.npz"
+    if not path.exists():
+        pytest.skip(f"real data not found at {path}")
+    d = np.load(path)
+    return [str(s) for s in d["sensor_names"]], d["positions_m"], d["accel_g"][:, :, 2] * 9.80665
+
+
 def expected_level_at(truth: dict, t_rel_s: float) -> str:
     """The truth sidecar's expected advisory level at ``t_rel_s`` s into the recording."""
     for seg in truth["expected_levels"]:
