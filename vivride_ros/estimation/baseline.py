@@ -41,7 +41,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.signal import welch
 
 from vivride_ros.estimation.spectrum import FloatArray
 
@@ -145,6 +144,9 @@ def ten_minute_rule(
 
     Returns a :class:`TenMinuteWindows`. Raises ValueError for a bad shape or parameter.
     """
+    # imported here: scipy.signal costs ~1 s to import, and the node never runs this rule
+    from scipy.signal import welch
+
     x = np.asarray(accel_ms2, dtype=float)
     if x.ndim == 1:
         x = x[:, None]
