@@ -25,6 +25,7 @@ import math
 import time
 from pathlib import Path
 
+import vivride_ros  # noqa: F401  (single-threaded BLAS, as in the node: set before numpy loads)
 import numpy as np
 
 from vivride_ros.estimation import SensorConfig, TrackerParams, VivTracker, ten_minute_rule

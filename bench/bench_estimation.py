@@ -14,6 +14,7 @@ import math
 import time
 import tracemalloc
 
+import vivride_ros  # noqa: F401  (single-threaded BLAS, as in the node: set before numpy loads)
 import numpy as np
 
 from vivride_ros.estimation import SensorConfig, VivTracker, estimate_viv
