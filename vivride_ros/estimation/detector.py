@@ -49,8 +49,8 @@ DEFAULT_AMPLITUDE_THRESHOLD_M = 0.03
 #: Default acceleration gate, m/s^2: the RMS of the VIV harmonic at the antinode (amplitude /
 #: sqrt 2). Published practice counts a 10-minute window as VIV from a vertical acceleration RMS
 #: of 3 cm/s^2 (:mod:`~vivride_ros.estimation.baseline`); 2 cm/s^2 declares a lock-in at that
-#: level with margin (0.66 cm at 0.33 Hz, 0.26 cm at 0.52 Hz) and is still ~6x the harmonic
-#: content of the real Bergsoysund ambient. A candidate is VIV-sized when either gate is reached
+#: level with margin (0.66 cm at 0.33 Hz, 0.26 cm at 0.52 Hz) and is still ~5x the whole
+#: 0.06-1 Hz RMS of the real Bergsoysund ambient (<= 0.0042 m/s^2). A candidate is VIV-sized when either gate is reached
 #: (:func:`~vivride_ros.estimation.evidence.amplitude_gate_m`); below 0.155 Hz the displacement
 #: gate governs.
 DEFAULT_ACCEL_RMS_THRESHOLD_MS2 = 0.02

@@ -157,9 +157,9 @@ class TrackerParams:
 
     Default choices: ``accel_rms_on_ms2 = 0.02`` (2/3 of the published 3 cm/s^2 RMS, so a lock-in
     at the published threshold is declared with margin; 0.66 cm at 0.33 Hz, 0.26 cm at 0.52 Hz)
-    sits ~6x above the harmonic content of the real Bergsoysund ambient; the 3 cm displacement
-    gate (2 cm release) keeps the sensitivity below 0.155 Hz and is the fast path: at and above
-    it a track is declared after ``onset_min_s = 25`` as before. ``dominance_on = 0.5`` and
+    sits ~5x above the whole 0.06-1 Hz RMS of the real Bergsoysund ambient (<= 0.0042 m/s^2);
+    the 3 cm displacement gate (2 cm release) keeps the sensitivity below 0.155 Hz and is the
+    fast path: at and above it a track is declared after ``onset_min_s = 25`` as before. ``dominance_on = 0.5`` and
     ``onset_min_s`` come from bench/bench_estimation.py (false events vs buffeting level, lightly
     damped modes). ``damping_ratio_min = 0.005`` is the benchmark's (and a light real deck's)
     damping. ``persistence_slow_tau = 8`` and the span thresholds come from
