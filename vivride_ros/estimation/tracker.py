@@ -145,9 +145,10 @@ class TrackerParams:
     to QUIET after ``quiet_min_s`` without the one-window criteria (below ``amplitude_on_m``:
     or without a tonal history), or re-locks when the onset decision holds again.
 
-    History: one entry per update (updates closer than ``HISTORY_STEP_S`` are merged), kept for
-    the slowest span plus a window and at most ``MAX_HISTORY_S``; a track not observed in an
-    update loses it (its persistence restarts, as before).
+    History: one entry per update (updates closer than ``HISTORY_STEP_S`` are merged, except
+    into the first entry of a run of the one-window criteria, so persistence is counted exactly
+    as before), kept for the slowest span plus a window and at most ``MAX_HISTORY_S``; a track
+    not observed in an update loses it (its persistence restarts, as before).
 
     Ingest: ``gap_limit_s`` longer gaps reset the sensor's window; ``stale_timeout_s`` a sensor
     without samples this long is STALE; ``reorder_s`` how late a block may arrive and still be
@@ -869,9 +870,12 @@ class VivTracker:
         entry = (now_s, z, float(tr.a), float(tr.f_peak),
                  True if fit is None else bool(fit.shape_ok),
                  False if fit is None else bool(fit.checkable), window_on, tr.hist_segment)
-        t, seg = tr.hist.col("t"), tr.hist.col("segment")
-        if len(t) >= 2 and now_s - t[-2] < HISTORY_STEP_S and seg[-1] == tr.hist_segment:
-            tr.hist.merge_last(*entry)  # keep entries >= HISTORY_STEP_S apart
+        t, seg, on = tr.hist.col("t"), tr.hist.col("segment"), tr.hist.col("on")
+        # keep entries >= HISTORY_STEP_S apart, but never merge into the first entry of a run of
+        # the one-window criteria (the persistence counts from its time) or of a segment
+        if (len(t) >= 2 and now_s - t[-2] < HISTORY_STEP_S
+                and seg[-2] == seg[-1] == tr.hist_segment and on[-2] == on[-1] == window_on):
+            tr.hist.merge_last(*entry)
         else:
             tr.hist.append(*entry)
         # one window beyond the slowest span: the span is measured from an entry's time
