@@ -64,6 +64,14 @@
       lock_min_s: 30.0  # runtime
       release_min_s: 15.0  # runtime
       quiet_min_s: 30.0  # runtime
+      accel_rms_on_ms2: 0.02  # runtime
+      accel_rms_off_ms2: 0.014  # runtime
+      damping_ratio_min: 0.005  # runtime
+      persistence_slow_tau: 8.0  # runtime
+      span_coherence_min: 0.95  # runtime
+      span_coherence_off: 0.7  # runtime
+      span_envelope_cv_max: 0.15  # runtime
+      span_frequency_std_max: 0.3  # runtime
       gap_limit_s: 2.0
       stale_timeout_s: 10.0  # runtime
       reorder_s: 10.0

@@ -86,7 +86,10 @@ PARAMETERS: tuple[Param, ...] = (
 #: every update (the window, band, ingest and tracking parameters size the buffers and tracks).
 RUNTIME_ESTIMATOR = ("amplitude_on_m", "amplitude_off_m", "dominance_on", "dominance_off",
                      "envelope_cv_max", "min_snr_db", "onset_min_s", "lock_min_s", "release_min_s",
-                     "quiet_min_s", "stale_timeout_s", "min_sensors")
+                     "quiet_min_s", "stale_timeout_s", "min_sensors", "accel_rms_on_ms2",
+                     "accel_rms_off_ms2", "persistence_slow_tau", "damping_ratio_min",
+                     "span_coherence_min", "span_coherence_off", "span_envelope_cv_max",
+                     "span_frequency_std_max")
 
 _BY_NAME = {p.name: p for p in PARAMETERS}
 #: Estimator parameters exposed as ``estimator.<name>`` (its update period is the node's own).
