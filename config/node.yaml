@@ -40,6 +40,16 @@
     uncertainty_sigma: 2.0
     # Estimator and advisory update period, s [0.1..5]
     update_period_s: 5.0
+    # Safety step period, s: between updates, components near a limit are re-estimated (amplitude of now) and the advisory re-decided; update_period_s must be a multiple [0.1..5]
+    safety_period_s: 1.0
+    # Time vehicles need to clear the deck, s: CLOSURE as soon as the closure amplitude is forecast within it; 0: bridge length / speed_min_kmh [0..3600]
+    clearance_time_s: 0.0
+    # A growth rate counts for the forecast when it exceeds this many of its sigmas [1..10]
+    growth_sigma: 3.0
+    # The closure forecast acts once the amplitude is this fraction of the closure amplitude [0..1]
+    forecast_min_fraction: 0.5
+    # ... and once its growth has been significant for this long, s [0..600]
+    forecast_persist_s: 60.0
     # Period of re-publishing the advisory in force, s [0.1..60]
     advisory_period_s: 2.0
     # De-escalation hold: a less restrictive advisory must hold this long, s [0..7200]

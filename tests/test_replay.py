@@ -62,10 +62,18 @@ def test_no_viv_scenario_never_leaves_normal(replays) -> None:
     assert not any(o.is_viv for o in res.outputs)
 
 
-def test_lockin_goes_through_every_level_and_returns(replays) -> None:
-    levels = [c.level for c in replays["single_mode_lockin"].changes]
+def test_lockin_goes_through_every_level_and_closes_at_the_closure_amplitude(replays) -> None:
+    """The amplitude of now acts at the crossing: CLOSURE within 10 s of the true amplitude
+    reaching 0.04/f (truth timeline; the old 90 s window reported it ~45 s late)."""
+    res, truth = replays["single_mode_lockin"], _truth("single_mode_lockin")
+    levels = [c.level for c in res.changes]
     collapsed = [lv for i, lv in enumerate(levels) if i == 0 or levels[i - 1] != lv]
     assert collapsed == ["NORMAL", "SPEED_LIMIT", "CLOSURE", "SPEED_LIMIT", "NORMAL"]
+    t0 = truth["start_unix_s"]
+    crossing = next(p["t_s"] for p in truth["viv"]["timeline"]
+                    if p["frequency_hz"] and p["amplitude_m"] > 0.04 / p["frequency_hz"])
+    closed = next(c.t - t0 for c in res.changes if c.level == "CLOSURE")
+    assert crossing - 10.0 < closed <= crossing + 10.0, (closed, crossing)
 
 
 def test_lockin_frequency_and_amplitude_match_the_truth(replays) -> None:
@@ -123,7 +131,7 @@ def test_truncated_recording_is_processed_up_to_the_cut(tmp_path: Path, settings
     full = replays["single_mode_lockin"]
     assert res.messages > 0.4 * full.messages
     # Everything before the cut gives the same advisories as the full recording.
-    n = len(res.changes) - 1
+    n = sum(1 for c in res.changes if c.t < res.end_s - 60.0)
     assert n >= 2
     assert [c.to_json() for c in res.changes[:n]] == [c.to_json() for c in full.changes[:n]]
     cli = run(vivride_cmd("replay", str(cut), "--json"), timeout=120)
@@ -161,7 +169,7 @@ def test_replay_json_and_out_mcap(tmp_path: Path, replays) -> None:
                 levels.append(msg.level_name)
     assert counts["/vivride/acceleration"] == replays["sensor_faults"].messages
     assert counts["/vivride/viv_state"] == len(replays["sensor_faults"].outputs)
-    assert counts["/diagnostics"] == len(replays["sensor_faults"].outputs)
+    assert counts["/diagnostics"] == sum(o.full_update for o in replays["sensor_faults"].outputs)
     assert "CLOSURE" in levels
 
 

@@ -12,7 +12,15 @@ Pure (no ROS). Two parts:
   NORMAL: the whole posted range is allowed. SPEED_LIMIT: part of it is. CLOSURE: none is, or the
   conservative amplitude exceeds the closure amplitude ``closure_coefficient_m_hz / f``
   (default 0.04/f m: the limit for vertical bending VIV of the Chinese wind-resistant design
-  specification for highway bridges, JTG/T 3360-01-2018).
+  specification for highway bridges, JTG/T 3360-01-2018), or the forecast says the closure
+  amplitude will be reached within ``clearance_time_s`` (the time vehicles on the deck need to
+  leave it), with a growth rate that is statistically significant (rate > ``growth_sigma``
+  sigma) and has been so for ``forecast_persist_s`` (a buffeting envelope rises for a while too),
+  once the amplitude is at least ``forecast_min_fraction`` of the closure amplitude. The estimate may be of any narrow-band deck motion, classified as VIV or not
+  (:class:`VivInput` ``classified``): classification names what was seen, it never holds back a
+  restriction the motion requires.
+* :func:`comfort_limit_amplitude_m` / :func:`time_to_amplitude_s` — the comfort model's
+  restriction amplitude at a frequency (bisection) and the forecast time to reach an amplitude.
 * :class:`AdvisoryHold` — the small state: the advisory in force is the most restrictive decision
   of the last ``hold_s`` seconds, so it escalates at once and relaxes only after ``hold_s`` of
   less restrictive decisions; never relaxes because data stopped (stale input keeps the advisory
@@ -57,6 +65,10 @@ class AdvisoryConfig:
     closure_coefficient_m_hz: float = 0.04
     uncertainty_sigma: float = 2.0
     hold_s: float = 300.0
+    clearance_time_s: float = 150.0
+    growth_sigma: float = 3.0
+    forecast_min_fraction: float = 0.5
+    forecast_persist_s: float = 60.0
 
     def __post_init__(self) -> None:
         if not self.vehicles:
@@ -70,7 +82,8 @@ class AdvisoryConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: must be > 0, got {value!r}")
-        for name in ("uncertainty_sigma", "hold_s"):
+        for name in ("uncertainty_sigma", "hold_s", "clearance_time_s", "growth_sigma",
+                     "forecast_min_fraction", "forecast_persist_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name}: must be >= 0, got {value!r}")
@@ -86,12 +99,24 @@ class AdvisoryConfig:
 
 @dataclass(frozen=True)
 class VivInput:
-    """The VIV estimate the policy acts on (antinode displacement amplitude)."""
+    """The estimate of one narrow-band deck motion the policy acts on (antinode displacement
+    amplitude, m; its growth rate, m/s, NaN when unknown).
+
+    ``classified``: the tracker calls it VIV (only the reason text depends on it).
+    ``comfort_amplitude_m``: the comfort model's restriction amplitude at this frequency (for the
+    forecast time to the comfort limit; NaN: not known). ``growing_for_s``: how long the growth
+    rate has been significant without a break, s.
+    """
 
     frequency_hz: float
     amplitude_m: float
     frequency_std_hz: float = 0.0
     amplitude_std_m: float = 0.0
+    growth_rate_m_s: float = math.nan
+    growth_rate_std_m_s: float = math.nan
+    classified: bool = True
+    comfort_amplitude_m: float = math.nan
+    growing_for_s: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -127,6 +152,8 @@ class Decision:
     closure_amplitude_m: float = math.nan
     vehicle_limits: tuple[VehicleLimit, ...] = ()
     comfort: tuple[VehicleComfortRow, ...] = field(default=(), compare=False)
+    time_to_closure_s: float = math.nan
+    time_to_comfort_limit_s: float = math.nan
 
     def to_json(self) -> dict[str, Any]:
         """JSON-serialisable form (the comfort rows are left out)."""
@@ -149,6 +176,8 @@ class Decision:
                 amplitude_m=float(d.get("amplitude_m", 0.0)),
                 closure_amplitude_m=float(d.get("closure_amplitude_m", math.nan)),
                 vehicle_limits=limits,
+                time_to_closure_s=float(d.get("time_to_closure_s", math.nan)),
+                time_to_comfort_limit_s=float(d.get("time_to_comfort_limit_s", math.nan)),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"advisory state: bad or missing field: {exc}") from None
@@ -159,6 +188,65 @@ def closure_amplitude_m(frequency_hz: float, coefficient_m_hz: float = 0.04) -> 
     if not frequency_hz > 0:
         raise ValueError(f"frequency_hz: must be > 0, got {frequency_hz!r}")
     return coefficient_m_hz / frequency_hz
+
+
+def time_to_amplitude_s(amplitude_m: float, growth_rate_m_s: float, growth_rate_std_m_s: float,
+                        target_m: float, growth_sigma: float) -> float:
+    """Forecast time until ``amplitude_m`` growing at ``growth_rate_m_s`` reaches ``target_m``, s.
+
+    0 when already there; NaN when the target is unknown or the amplitude is not approaching it
+    with statistical significance (rate <= ``growth_sigma`` x its 1-sigma, or not finite). Linear
+    extrapolation: ``(target - amplitude) / rate``.
+    """
+    if not math.isfinite(target_m):
+        return math.nan
+    if amplitude_m >= target_m:
+        return 0.0
+    if not (math.isfinite(growth_rate_m_s) and growth_rate_m_s > 0
+            and growth_rate_m_s > growth_sigma * max(growth_rate_std_m_s, 0.0)):
+        return math.nan
+    return (target_m - amplitude_m) / growth_rate_m_s
+
+
+def comfort_limit_amplitude_m(frequency_hz: float, comfort: ComfortFn, cfg: AdvisoryConfig,
+                              upper_m: float | None = None, rel_tol: float = 1e-3) -> float:
+    """Smallest antinode amplitude at which the comfort model restricts traffic at
+    ``frequency_hz`` (the estimate taken as exact: no uncertainty), by bisection, m.
+
+    OVTV and MSI grow with the amplitude, so the restricted amplitudes form one interval. 0 when
+    the road alone already restricts; NaN when nothing up to ``upper_m`` (default: the closure
+    amplitude there, beyond which the closure rule governs) restricts.
+    """
+    hi = closure_amplitude_m(frequency_hz, cfg.closure_coefficient_m_hz) if upper_m is None else upper_m
+    exact = replace(cfg, uncertainty_sigma=0.0)
+
+    def restricts(a: float) -> bool:
+        return _comfort_level(VivInput(frequency_hz, a), comfort, exact) != Level.NORMAL
+
+    if restricts(0.0):
+        return 0.0
+    if not restricts(hi):
+        return math.nan
+    lo = 0.0
+    while hi - lo > rel_tol * hi:
+        mid = 0.5 * (lo + hi)
+        if restricts(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def _comfort_level(viv: VivInput, comfort: ComfortFn, cfg: AdvisoryConfig) -> Level:
+    """The level the comfort limits alone give (no closure rule, no forecast)."""
+    speeds = cfg.speeds_kmh()
+    ok = np.ones(speeds.size, dtype=bool)
+    for vehicle in cfg.vehicles:
+        o, m = comfort(vehicle, speeds, viv.frequency_hz, viv.amplitude_m)
+        ok &= (np.asarray(o, dtype=float) <= cfg.ovtv_limit) & (np.asarray(m, dtype=float) <= cfg.msi_limit_percent)
+    if ok.all():
+        return Level.NORMAL
+    return Level.SPEED_LIMIT if ok.any() else Level.CLOSURE
 
 
 def _longest_run(mask: np.ndarray) -> tuple[int, int] | None:
@@ -180,11 +268,18 @@ def _fmt_band(lo: float, hi: float) -> str:
 
 
 def decide(viv: VivInput | None, comfort: ComfortFn, cfg: AdvisoryConfig) -> Decision:
-    """The advisory for one VIV estimate (``None``: no VIV detected, the road alone is evaluated).
+    """The advisory for one deck-motion estimate (``None``: no narrow-band motion to act on, the
+    road alone is evaluated).
 
     Conservative in the estimate's uncertainty: amplitude + k·sigma_A and the worst of the
     frequencies f and f ± k·sigma_f (k = ``cfg.uncertainty_sigma``); closure amplitude at the
-    lowest of those frequencies (the largest limit is not assumed).
+    lowest of those frequencies (the largest limit is not assumed). CLOSURE when that amplitude
+    exceeds the closure amplitude (then no vehicle is allowed and the comfort model is not
+    consulted), when no speed meets the comfort limits, or when the conservative amplitude, at
+    least ``cfg.forecast_min_fraction`` of the closure amplitude and growing at a significant
+    rate for ``cfg.forecast_persist_s``, is forecast to reach the closure amplitude within
+    ``cfg.clearance_time_s``. ``time_to_closure_s`` / ``time_to_comfort_limit_s`` of the decision
+    are the forecasts at the nominal estimate (NaN: not approaching).
     """
     speeds = cfg.speeds_kmh()
     if viv is None:
@@ -199,6 +294,37 @@ def decide(viv: VivInput | None, comfort: ComfortFn, cfg: AdvisoryConfig) -> Dec
         amp = viv.amplitude_m + k * max(viv.amplitude_std_m, 0.0)
         df = k * max(viv.frequency_std_hz, 0.0)
         freqs = sorted({f for f in (viv.frequency_hz - df, viv.frequency_hz, viv.frequency_hz + df) if f > 0})
+
+    f_used = viv.frequency_hz if viv is not None else math.nan
+    f_low = min(freqs) if viv is not None else math.nan
+    h_close = closure_amplitude_m(f_low, cfg.closure_coefficient_m_hz) if viv is not None else math.nan
+    if viv is None:
+        what = "no VIV"
+        t_close = t_comfort = t_close_cons = math.nan
+    else:
+        what = (f"VIV {f_used:.3f} Hz, {amp:.3f} m (conservative)" if viv.classified else
+                f"deck motion {f_used:.3f} Hz, {amp:.3f} m (conservative; not yet classified as VIV)")
+        g, g_std = viv.growth_rate_m_s, viv.growth_rate_std_m_s
+        t_close = time_to_amplitude_s(viv.amplitude_m, g, g_std, closure_amplitude_m(
+            f_used, cfg.closure_coefficient_m_hz), cfg.growth_sigma)
+        t_comfort = time_to_amplitude_s(viv.amplitude_m, g, g_std, viv.comfort_amplitude_m,
+                                        cfg.growth_sigma)
+        t_close_cons = time_to_amplitude_s(amp, g, g_std, h_close, cfg.growth_sigma)
+    common = dict(frequency_hz=f_used, amplitude_m=amp, closure_amplitude_m=h_close,
+                  time_to_closure_s=t_close, time_to_comfort_limit_s=t_comfort)
+    closed = tuple(VehicleLimit(v, False, math.nan, math.nan) for v in cfg.vehicles)
+    if viv is not None and amp > h_close:
+        return Decision(Level.CLOSURE, math.nan, math.nan,
+                        f"{what} exceeds the closure amplitude {h_close:.3f} m",
+                        vehicle_limits=closed, **common)
+    if (viv is not None and amp >= cfg.forecast_min_fraction * h_close
+            and viv.growing_for_s >= cfg.forecast_persist_s
+            and math.isfinite(t_close_cons) and t_close_cons < cfg.clearance_time_s):
+        return Decision(Level.CLOSURE, math.nan, math.nan,
+                        f"{what}, growing {1e3 * viv.growth_rate_m_s:.1f} mm/s: the closure amplitude "
+                        f"{h_close:.3f} m is forecast in {t_close_cons:.0f} s, within the "
+                        f"{cfg.clearance_time_s:.0f} s the deck needs to clear",
+                        vehicle_limits=closed, **common)
 
     allowed_all = np.ones(speeds.size, dtype=bool)
     limits: list[VehicleLimit] = []
@@ -237,15 +363,7 @@ def decide(viv: VivInput | None, comfort: ComfortFn, cfg: AdvisoryConfig) -> Dec
                          f"for {o_v} at {speeds[i]:.0f} km/h")
         return ", ".join(parts)
 
-    f_used = viv.frequency_hz if viv is not None else math.nan
-    f_low = min(freqs) if viv is not None else math.nan
-    h_close = closure_amplitude_m(f_low, cfg.closure_coefficient_m_hz) if viv is not None else math.nan
-    what = f"VIV {f_used:.3f} Hz, {amp:.3f} m (conservative)" if viv is not None else "no VIV"
-    common = dict(frequency_hz=f_used, amplitude_m=amp, closure_amplitude_m=h_close,
-                  vehicle_limits=tuple(limits), comfort=tuple(rows))
-    if viv is not None and amp > h_close:
-        return Decision(Level.CLOSURE, math.nan, math.nan,
-                        f"{what} exceeds the closure amplitude {h_close:.3f} m", **common)
+    common.update(vehicle_limits=tuple(limits), comfort=tuple(rows))
     run = _longest_run(allowed_all)
     if run is None:
         ends = "; ".join(dict.fromkeys(x for x in (violations(0), violations(speeds.size - 1)) if x))
@@ -326,7 +444,12 @@ class AdvisoryHold:
             if self.current is not None:
                 self._recent.append((now_s, self.current))
             self._resume = False
-        self._recent.append((now_s, decision))
+        if len(self._recent) > 1 and _key(self._recent[-1][1]) == _key(decision):
+            # The same level and band as the last entry: one entry (its first time, the newest
+            # decision) gives the same advisory and keeps the hold O(changes), not O(steps).
+            self._recent[-1] = (self._recent[-1][0], decision)
+        else:
+            self._recent.append((now_s, decision))
         # A decision stops counting once the decisions after it have lasted hold_s.
         while len(self._recent) > 1 and self._recent[1][0] <= now_s - self.hold_s:
             self._recent.popleft()

@@ -3,20 +3,25 @@
 Used by the live node and by ``vivride replay`` alike, so both give the same answers: a difference
 between live and offline results is a bug by construction. Pure Python (no ROS): the callers
 convert messages into the plain calls :meth:`Pipeline.add_block` / :meth:`Pipeline.add_imu` and
-call :meth:`Pipeline.step` every ``update_period_s`` of data (or ROS) time.
+call :meth:`Pipeline.tick` at every time of the one :class:`StepSchedule` (every
+``safety_period_s`` of data or ROS time): a full update (estimator, classification, amplitude of
+now, decision) every ``update_period_s``, and in between a cheap safety step that re-estimates
+only the components near a limit (the amplitude of now and the decision; nothing else).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from .advisory import AdvisoryConfig, AdvisoryHold, Decision, VivInput, decide, merge_restrictive
+from .advisory import AdvisoryConfig, AdvisoryHold, Decision, Level, decide, merge_restrictive, more_restrictive
 from .estimation import SensorConfig, TrackerParams, TrackerResult, TrackEstimate, TrackState, VivTracker
+from .estimation.nowcast import ComponentNow, Nowcaster, NowcastParams
+from .safety import ComfortLimits, ComponentStatus, GrowthHistory, assess, growing
 
 #: Axis used for VIV (vertical).
 VERTICAL_AXIS = "z"
@@ -86,16 +91,33 @@ class PipelineOutput:
     comfort_level: str
     comfort_message: str
     comfort_values: dict[str, Any] = field(default_factory=dict)
+    #: every component's amplitude of now, limits and forecast at this step (the safety path);
+    #: tracked ones carry the track id as ``key`` (VivMode's issue-9 fields), untracked ones < 0
+    components: tuple[ComponentStatus, ...] = ()
+    #: True at a full update (estimator ran), False at a safety step between two
+    full_update: bool = True
+    #: a NORMAL decision is founded (the estimator holds a full window); restrictions are
+    #: decided from partial data too
+    evidence: bool = True
+
+    def component(self, key: int) -> ComponentStatus | None:
+        """The safety-path status of the component with ``key`` (a track id), if estimated."""
+        return next((c for c in self.components if c.key == key), None)
 
 
 @dataclass(frozen=True)
 class PipelineConfig:
-    """Settings of the chain (the node's parameters of the same names)."""
+    """Settings of the chain (the node's parameters of the same names).
+
+    ``safety_period_s``: the step grid (:class:`StepSchedule`); full updates happen every
+    ``update_period_s`` of the tracker (an integer multiple of it), safety steps in between.
+    """
 
     bridge_name: str = "bridge"
     comfort_method: str = "table"
     road_class: str | None = "A"
     advisory: AdvisoryConfig = AdvisoryConfig()
+    safety_period_s: float = 1.0
 
 
 _ACTIVE = (TrackState.ONSET, TrackState.LOCKED, TrackState.DECAYING)
@@ -144,12 +166,21 @@ class Pipeline:
         tracker_params: TrackerParams | None = None,
         modes: Sequence[Any] | None = None,
         hold: AdvisoryHold | None = None,
+        nowcast_params: NowcastParams | None = None,
     ) -> None:
         self.config = config
         self.sensors = {s.id: s for s in sensors}
         self.tracker = VivTracker(sensors, modes=modes, params=tracker_params)
         self.comfort = comfort
         self.hold = hold if hold is not None else AdvisoryHold(hold_s=config.advisory.hold_s)
+        self.comfort_limits = ComfortLimits(self._comfort_fn({}), config.advisory)
+        self.nowcast = Nowcaster(self.tracker, nowcast_params, limit_m=self._limit_m)
+        self._last_full_s: float | None = None
+        self._last_result: TrackerResult | None = None
+        self._last_out: PipelineOutput | None = None
+        self._watch: set[int] = set()
+        self._growing_since: dict[int, float] = {}  # component key -> its growth significant since
+        self.growth = GrowthHistory()
         self.counters = {"blocks": 0, "imu": 0, "no_vertical_axis": 0, "bad_block": 0}
         self._comfort_errors = 0
         self._last_comfort_error = ""
@@ -239,33 +270,75 @@ class Pipeline:
         def fn(vehicle: str, speeds: np.ndarray, f: float, amp: float) -> tuple[np.ndarray, np.ndarray]:
             key = (vehicle, float(f), float(amp))
             if key not in cache:
+                if len(cache) > 4096:
+                    cache.clear()
                 cache[key] = self.comfort(vehicle, speeds, f, amp)
             c = cache[key]
             return c.ovtv, c.msi_percent
         return fn
 
-    def _decide(self, result: TrackerResult) -> tuple[Decision, tuple[ComfortRow, ...]]:
+    def _limit_m(self, frequency_hz: float) -> float:
+        """The smallest limit at a frequency: closure or comfort amplitude, m."""
+        close = self.config.advisory.closure_coefficient_m_hz / frequency_hz
+        comfort = self.comfort_limits(frequency_hz)
+        return min(close, comfort) if math.isfinite(comfort) else close
+
+    def _statuses(self, result: TrackerResult, now: Sequence[ComponentNow],
+                  full: bool) -> tuple[ComponentStatus, ...]:
+        """Every component's status: its amplitude of now, or for a tracked mode without one
+        (its support not yet filled or broken by a gap) the long-window estimate."""
+        states = {t.track_id: t for t in result.tracks}
+        sigma = self.config.advisory.growth_sigma
+        out = []
+        if full:
+            for c in now:
+                self.growth.add(c)
+            self.growth.forget({c.key for c in now} | {t.track_id for t in result.tracks})
+        rates = [self.growth.rate(c) for c in now]
+        trend = {c.key: r[2] for c, r in zip(now, rates)}
+        now = [replace(c, growth_rate_m_s=r[0], growth_rate_std_m_s=r[1]) for c, r in zip(now, rates)]
+        for c in now:
+            if growing(c, sigma):
+                since = self._growing_since.setdefault(c.key, c.time_s)
+            else:
+                self._growing_since.pop(c.key, None)
+                since = c.time_s
+            out.append(assess(c, states[c.key].state in _ACTIVE if c.key in states else False,
+                              self.comfort_limits, c.time_s - since, trend[c.key]))
+        if full and len(self._growing_since) > 64:
+            live = {c.key for c in now}
+            self._growing_since = {k: v for k, v in self._growing_since.items() if k in live}
+        if full:
+            have = {c.key for c in now} | set(self.nowcast.merged)
+            for t in result.tracks:
+                if t.track_id not in have and (t.state in _ACTIVE or t.last_seen_s >= result.time_s):
+                    fallback = ComponentNow(t.track_id, t.frequency_hz, t.frequency_std_hz,
+                                            t.bridge_mode_index, True, t.state, result.time_s,
+                                            t.amplitude_m, t.amplitude_std_m, math.nan, math.nan,
+                                            result.window_s, t.sensor_ids, t.sensor_amplitude_m)
+                    out.append(assess(fallback, t.state in _ACTIVE, self.comfort_limits))
+        return tuple(sorted(out, key=lambda c: -c.criticality))
+
+    def _decide(self, statuses: Sequence[ComponentStatus],
+                rows_wanted: bool) -> tuple[Decision, tuple[ComfortRow, ...]]:
+        """The most restrictive decision over every component that could break a limit."""
         cfg = self.config.advisory
         cache: dict[tuple[str, float, float], ComfortArrays] = {}
         fn = self._comfort_fn(cache)
-        active = [t for t in result.tracks if t.state in _ACTIVE]
         decision: Decision | None = None
-        governing: VivInput | None = None
-        for tr in active:
-            viv = VivInput(tr.frequency_hz, tr.amplitude_m, tr.frequency_std_hz, tr.amplitude_std_m)
-            d = decide(viv, fn, cfg)
-            if decision is None or merge_restrictive(d, decision) is d:
-                governing = viv
+        for st in statuses:
+            if not st.evaluate(cfg):
+                continue
+            d = decide(st.viv_input(), fn, cfg)
             decision = d if decision is None else merge_restrictive(decision, d)
         if decision is None:
             decision = decide(None, fn, cfg)
+        if not rows_wanted:
+            return decision, ()
         # Comfort rows at the governing (conservative) input, nominal frequency.
         speeds = cfg.speeds_kmh()
-        if governing is None:
-            f, amp = math.nan, 0.0
-        else:
-            f = governing.frequency_hz
-            amp = governing.amplitude_m + cfg.uncertainty_sigma * max(governing.amplitude_std_m, 0.0)
+        f = decision.frequency_hz
+        amp = decision.amplitude_m if math.isfinite(f) else 0.0
         rows: list[ComfortRow] = []
         for vehicle in cfg.vehicles:
             c = cache.get((vehicle, float(f), float(amp))) or self.comfort(vehicle, speeds, f, amp)
@@ -274,26 +347,95 @@ class Pipeline:
                         for i, s in enumerate(speeds))
         return decision, tuple(rows)
 
+    def tick(self, now_s: float) -> PipelineOutput | None:
+        """One time of the step grid: a full update when ``update_period_s`` has passed since the
+        last (or time went back), else a safety step; None when that safety step had nothing to
+        re-estimate (no component near a limit: nothing changed)."""
+        period = self.tracker.params.update_period_s
+        last = self._last_full_s
+        if last is None or self._last_out is None or now_s < last or now_s - last >= period - 1e-6:
+            return self.step(now_s)
+        return self._safety_step(now_s)
+
+    def _safety_step(self, now_s: float) -> PipelineOutput | None:
+        """Re-estimate the watched components and pass on a decision only if it restricts more
+        than the advisory in force (relaxing is left to the full updates: a safety step can
+        only escalate, so nothing is watched while the advisory is CLOSURE)."""
+        last = self._last_out
+        assert last is not None
+        current = self.hold.current
+        if not self._watch or (current is not None and current.level == Level.CLOSURE):
+            return None
+        self.flush()
+        now = self.nowcast.estimate(now_s, keys=self._watch)
+        if not now:
+            return None
+        result = self._last_result
+        assert result is not None
+        statuses = self._statuses(result, now, full=False)
+        try:
+            decision, _ = self._decide(statuses, rows_wanted=False)
+        except (ValueError, ArithmeticError):
+            return None  # counted at the next full update, which re-evaluates everything
+        decision = self._founded(decision, last.evidence)
+        self._watch = {st.key for st in statuses if st.watch(2.0 * self.tracker.params.update_period_s)}
+        if decision is None or (current is not None and more_restrictive(current, decision)):
+            return None
+        advisory, changed = self.hold.step(decision, now_s)
+        merged = {c.key: c for c in last.components}
+        merged.update({c.key: c for c in statuses})
+        return replace(last, time_s=now_s, data_time_s=max(c.now.time_s for c in statuses),
+                       decision=decision, advisory=advisory, advisory_since_s=self.hold.since_s,
+                       advisory_changed=changed, full_update=False,
+                       components=tuple(sorted(merged.values(), key=lambda c: -c.criticality)))
+
+    @staticmethod
+    def _founded(decision: Decision | None, evidence: bool) -> Decision | None:
+        """No NORMAL without evidence: from partial data only restrictions are decided."""
+        if decision is None or evidence or decision.level != Level.NORMAL:
+            return decision
+        return None
+
     def step(self, now_s: float) -> PipelineOutput:
-        """Run the estimator at ``now_s`` and decide; never raises for bad data."""
+        """A full update at ``now_s``: estimator, amplitude of now, decision; never raises for bad
+        data.
+
+        The estimator holds a full window (``evidence``) only after ``min_fill * window_s`` of
+        data (start, gap); before that the decision uses whatever the safety path sees, and only
+        a restriction is passed on (NORMAL would be unfounded: the advisory in force is held, or
+        nothing is published).
+        """
         self.flush()
         result = self.tracker.update(now_s)
+        self._last_result = result
+        self._last_full_s = now_s
+        evidence = not result.stale
+        self.nowcast.refresh(result.tracks, now_s, warming_up=result.stale)
+        now = self.nowcast.estimate(now_s)
+        statuses = self._statuses(result, now, full=True)
         decision: Decision | None = None
         rows: tuple[ComfortRow, ...] = ()
         comfort_level, comfort_msg = "OK", f"method {self.config.comfort_method}"
-        if not result.stale:
+        if evidence or now:
             try:
-                decision, rows = self._decide(result)
+                decision, rows = self._decide(statuses, rows_wanted=True)
             except (ValueError, ArithmeticError) as exc:  # a comfort model fault must not kill the node
                 self._comfort_errors += 1
                 self._last_comfort_error = str(exc)
                 comfort_level, comfort_msg = "ERROR", f"comfort evaluation failed: {exc}"
+        decision = self._founded(decision, evidence)
+        if decision is None:
+            rows = ()
         advisory, changed = self.hold.step(decision, now_s)
+        self._watch = {st.key for st in statuses if st.watch(2.0 * self.tracker.params.update_period_s)}
         if decision is None and advisory is not None and comfort_level == "OK":
             comfort_level, comfort_msg = "WARN", "no fresh estimate: holding the last advisory"
         health = tuple(self._health_view(h) for h in result.sensor_health)
         est_level, est_msg = self._estimator_status(result)
-        return PipelineOutput(
+        if not evidence and now:
+            est_msg += (f"; warming up ({len(now)} component(s) from partial data): "
+                        "restrictions only, no NORMAL before a full window")
+        out = PipelineOutput(
             time_s=now_s,
             data_time_s=result.newest_sample_time_s if result.newest_sample_time_s is not None else now_s,
             is_viv=result.is_viv,
@@ -315,6 +457,7 @@ class Pipeline:
                 "sensors_ok": result.sensors_ok, "window_s": result.window_s,
                 "unknown_sensor_blocks": result.unknown_sensor_blocks,
                 "unknown_sensor_ids": ",".join(result.unknown_sensor_ids),
+                "components": len(statuses), "evidence": evidence,
                 **self.counters,
             },
             comfort_level=comfort_level,
@@ -322,7 +465,12 @@ class Pipeline:
             comfort_values={"method": self.config.comfort_method,
                             "road_class": self.config.road_class or "none",
                             "errors": self._comfort_errors, "last_error": self._last_comfort_error},
+            components=statuses,
+            full_update=True,
+            evidence=evidence,
         )
+        self._last_out = out
+        return out
 
     @staticmethod
     def _health_view(h: Any) -> SensorHealthView:

@@ -1,7 +1,8 @@
 """Offline replay: run the node's pipeline over an MCAP recording as fast as the CPU allows.
 
-The same :class:`~vivride_ros.pipeline.Pipeline` as the live node, stepped every
-``update_period_s`` of recording (log) time, so live and offline runs agree by construction.
+The same :class:`~vivride_ros.pipeline.Pipeline` as the live node, ticked every
+``safety_period_s`` of recording (log) time through the same :class:`StepSchedule`, so live and
+offline runs agree by construction.
 No DDS; ROS message classes are used only to write the optional output MCAP.
 """
 
@@ -106,7 +107,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             f"sensor_msgs/msg/Imu) in this recording; it holds: {found}")
     rt = runtime or build_pipeline(settings)
     pipe = rt.pipeline
-    period = settings["update_period_s"]
+    period = settings["safety_period_s"]
     res = ReplayResult(input_topics=[c.topic for c in inputs])
     res.report.skipped_channels.update({c.topic: c.why for c in channels if not c.supported})
     imu_pending: list[bytes] = []
@@ -130,7 +131,9 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
 
     def step(t: float) -> None:
         feed_imu()
-        out = pipe.step(t)
+        out = pipe.tick(t)
+        if out is None:  # a safety step with nothing near a limit
+            return
         res.outputs.append(out)
         if out.advisory_changed:
             res.changes.append(change_of(out))

@@ -113,7 +113,8 @@ def build_pipeline(settings: Settings) -> Runtime:
     comfort = make_comfort_evaluator(method, road, bridge, settings.path("vehicles_file"),
                                      tuple(settings["vehicles"]), settings.path("comfort_table_file"))
     cfg = PipelineConfig(bridge_name=name, comfort_method=method, road_class=road,
-                         advisory=settings.advisory_config())
+                         advisory=settings.advisory_config(bridge.length_m),
+                         safety_period_s=settings["safety_period_s"])
     modes = [(m.frequency_hz, m.psi) for m in bridge.modes]
     pipeline = Pipeline(sensors, comfort, cfg, tracker_params=settings.tracker, modes=modes)
     return Runtime(pipeline, bridge, name, list(sensors), settings)

@@ -20,6 +20,8 @@ from .config import CONFIG_DIR, ConfigError, load_yaml
 from .estimation import TrackerParams
 
 DEFAULT_NODE_YAML = CONFIG_DIR / "node.yaml"
+#: Span of the shipped config/bridge.yaml, m (for clearance_time_s = 0 without a bridge at hand).
+DEFAULT_BRIDGE_LENGTH_M = 1650.0
 ESTIMATOR_PREFIX = "estimator."
 
 
@@ -59,6 +61,19 @@ PARAMETERS: tuple[Param, ...] = (
           "Closure amplitude h = coefficient / f, m (0.04/f: JTG/T 3360-01 limit for vertical VIV)", 0.001, 1.0),
     Param("uncertainty_sigma", 2.0, "Estimates are taken as value + k sigma (frequency: +-k sigma); k", 0.0, 5.0),
     Param("update_period_s", 5.0, "Estimator and advisory update period, s", 0.1, 5.0),
+    Param("safety_period_s", 1.0,
+          "Safety step period, s: between updates, components near a limit are re-estimated "
+          "(amplitude of now) and the advisory re-decided; update_period_s must be a multiple", 0.1, 5.0),
+    Param("clearance_time_s", 0.0,
+          "Time vehicles need to clear the deck, s: CLOSURE as soon as the closure amplitude is "
+          "forecast within it; 0: bridge length / speed_min_kmh", 0.0, 3600.0),
+    Param("growth_sigma", 3.0,
+          "A growth rate counts for the forecast when it exceeds this many of its sigmas", 1.0, 10.0),
+    Param("forecast_min_fraction", 0.5,
+          "The closure forecast acts once the amplitude is this fraction of the closure amplitude",
+          0.0, 1.0),
+    Param("forecast_persist_s", 60.0,
+          "... and once its growth has been significant for this long, s", 0.0, 600.0),
     Param("advisory_period_s", 2.0, "Period of re-publishing the advisory in force, s", 0.1, 60.0),
     Param("hold_s", 300.0, "De-escalation hold: a less restrictive advisory must hold this long, s", 0.0, 7200.0),
     Param("state_file", "", "JSON file the advisory in force is persisted to and restored from; empty: none"),
@@ -80,14 +95,28 @@ class Settings:
     def __getitem__(self, name: str) -> Any:
         return self.values[name]
 
-    def advisory_config(self) -> AdvisoryConfig:
+    def advisory_config(self, bridge_length_m: float | None = None) -> AdvisoryConfig:
+        """The policy settings; ``clearance_time_s`` 0 resolves to ``bridge_length_m`` at
+        ``speed_min_kmh`` (needs the bridge length; 1650 m, the default bridge, when None)."""
         v = self.values
         return AdvisoryConfig(
             vehicles=tuple(v["vehicles"]), speed_min_kmh=v["speed_min_kmh"],
             speed_max_kmh=v["speed_max_kmh"], speed_step_kmh=v["speed_step_kmh"],
             ovtv_limit=v["ovtv_limit"], msi_limit_percent=v["msi_limit_percent"],
             closure_coefficient_m_hz=v["closure_coefficient_m_hz"],
-            uncertainty_sigma=v["uncertainty_sigma"], hold_s=v["hold_s"])
+            uncertainty_sigma=v["uncertainty_sigma"], hold_s=v["hold_s"],
+            clearance_time_s=self.clearance_time_s(bridge_length_m),
+            growth_sigma=v["growth_sigma"], forecast_min_fraction=v["forecast_min_fraction"],
+            forecast_persist_s=v["forecast_persist_s"])
+
+    def clearance_time_s(self, bridge_length_m: float | None = None) -> float:
+        """``clearance_time_s``, or (0) the crossing time of ``bridge_length_m`` at the lowest
+        posted speed: 1650 m at 40 km/h = 148.5 s."""
+        t = self.values["clearance_time_s"]
+        if t > 0:
+            return float(t)
+        length = DEFAULT_BRIDGE_LENGTH_M if bridge_length_m is None else bridge_length_m
+        return float(length) / (self.values["speed_min_kmh"] / 3.6)
 
     def path(self, name: str) -> Path | None:
         """A file parameter as a Path, None when empty (use the shipped default)."""
@@ -161,6 +190,11 @@ def settings_from_values(values: Mapping[str, Any], where: str = "") -> Settings
     if out["speed_min_kmh"] > out["speed_max_kmh"]:
         raise ConfigError(f"{where}speed_min_kmh: must be <= speed_max_kmh "
                           f"({out['speed_min_kmh']:g} > {out['speed_max_kmh']:g})")
+    ratio = out["update_period_s"] / out["safety_period_s"]
+    if out["safety_period_s"] > out["update_period_s"] or abs(ratio - round(ratio)) > 1e-6:
+        raise ConfigError(f"{where}safety_period_s: must divide update_period_s "
+                          f"({out['update_period_s']:g} s) a whole number of times, "
+                          f"got {out['safety_period_s']:g}")
     tracker_kw["update_period_s"] = out["update_period_s"]
     try:
         tracker = TrackerParams(**tracker_kw)

@@ -274,8 +274,10 @@ def comfort(frequency_hz: float, amplitude_m: float) -> str:
         # closure at 0.04 / 0.4 = 0.1 m; steps at t = 10 and 30 s, 100 s grid at 1 s
         ([0.0] * 10 + [0.2] * 20 + [0.0] * 70, LevelRule(window_s=5.0),
          [(0, 10, "NORMAL"), (10, 15, "ANY"), (15, 30, "CLOSURE"), (30, 35, "ANY"), (35, 100, "NORMAL")]),
+        # the hold keeps CLOSURE for 20 s after the last certain CLOSURE (29 s), then ANY for the
+        # 5 s lag: the node's last CLOSURE decision may reflect the truth of up to 5 s before
         ([0.0] * 10 + [0.2] * 20 + [0.0] * 70, LevelRule(window_s=5.0, deescalation_hold_s=20.0),
-         [(0, 10, "NORMAL"), (10, 15, "ANY"), (15, 30, "CLOSURE"), (30, 55, "ANY"), (55, 100, "NORMAL")]),
+         [(0, 10, "NORMAL"), (10, 15, "ANY"), (15, 50, "CLOSURE"), (50, 55, "ANY"), (55, 100, "NORMAL")]),
         ([0.0] * 10 + [0.07] * 20 + [0.2] * 70, LevelRule(window_s=5.0, comfort_level_fn=comfort),
          [(0, 10, "NORMAL"), (10, 15, "ANY"), (15, 30, "SPEED_LIMIT"), (30, 35, "ANY"), (35, 100, "CLOSURE")]),
         # 0.07 m without a comfort model: not CLOSURE, not NORMAL: ANY

@@ -39,13 +39,15 @@ class OutputRecorder:
         t_ns = int(round(out.time_s * 1e9))
         w = self.writer
         w.write_message("/vivride/viv_state", convert.viv_state_msg(out, self.bridge), t_ns)
-        if out.decision is not None:
+        if out.decision is not None and out.full_update:
             w.write_message("/vivride/comfort", convert.comfort_msg(
                 out, self.bridge, self.settings["comfort_method"], self.settings["road_class"] or None), t_ns)
         if out.advisory is not None:
             w.write_message("/vivride/advisory", convert.advisory_msg(
                 out.advisory, self.bridge, out.time_s, out.advisory_since_s, out.decision is None), t_ns)
-        w.write_message("/diagnostics", convert.diagnostics_msg(out, self.bridge, out.time_s, "vivride_replay"), t_ns)
+        if out.full_update:
+            w.write_message("/diagnostics", convert.diagnostics_msg(out, self.bridge, out.time_s,
+                                                                    "vivride_replay"), t_ns)
 
     def close(self) -> None:
         self.writer.close()

@@ -20,11 +20,12 @@ def register(sub: argparse._SubParsersAction) -> None:
             "modes with their shapes, VIV lock-in, buffeting, traffic, sensor noise and faults) as "
             "vivride_msgs/AccelerationBlock (or sensor_msgs/Imu) messages, plus BAG.truth.json with "
             "the true VIV frequency/amplitude over time and the expected advisory levels. "
-            f"Scenarios: {', '.join(scenario_names())}."),
+            f"Scenarios: {', '.join(scenario_names(extra=True))} (--all writes the first "
+            f"{len(scenario_names())}, the recordings shipped in bags/)."),
         epilog="Examples: `vivride synth single_mode_lockin --out bags/single_mode_lockin.mcap`; "
                "`vivride synth --config config/scenarios/example_event.yaml --out my.mcap`; "
                "`vivride synth --all --out-dir bags`.")
-    p.add_argument("scenario", nargs="?", choices=scenario_names(), metavar="SCENARIO",
+    p.add_argument("scenario", nargs="?", choices=scenario_names(extra=True), metavar="SCENARIO",
                    help="named scenario (see the list above)")
     p.add_argument("--config", metavar="YAML", help="scenario file instead of a named scenario")
     p.add_argument("--all", action="store_true", help="write every named scenario into --out-dir")
@@ -44,14 +45,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def level_rule_for(settings):  # noqa: ANN001, ANN201
+#: Lag allowed between a change of the truth's level and the advisory, s: the safety path decides
+#: from the amplitude of now (short support, a safety step every second near a limit), so 30 s is
+#: three times the issue-9 goal of 10 s; it was one 90 s estimation window before.
+DECISION_LAG_S = 30.0
+
+
+def level_rule_for(settings, bridge_length_m: float | None = None):  # noqa: ANN001, ANN201
     """Expected advisory levels in the truth sidecar, consistent with the node's settings.
 
     CLOSURE above the closure amplitude; NORMAL below 1 mm; in between SPEED_LIMIT (or worse)
     where the paper's Table 6 puts MSI above 1 % at the lowest posted speed (when the MSI limit
-    is the default 1 %), NORMAL below it; +-10 % around each threshold and one estimation window
-    after each change (plus the de-escalation hold) are ANY. The paper, not our comfort model,
-    is the oracle here.
+    is the default 1 %), NORMAL below it; CLOSURE also where the true amplitude, growing at its
+    true rate, reaches the closure amplitude within the node's clearance time (the forecast
+    rule); +-10 % around each threshold and one estimation window after each change (plus the
+    de-escalation hold) are ANY. The paper, not our comfort model, is the oracle here.
     """
     from ..scenarios.synth import LevelRule
     from ..paper import msi1_amplitude_m
@@ -64,8 +72,10 @@ def level_rule_for(settings):  # noqa: ANN001, ANN201
 
     use_paper = settings["msi_limit_percent"] == 1.0 and settings["speed_min_kmh"] == 40.0
     return LevelRule(closure_coefficient_m_hz=settings["closure_coefficient_m_hz"],
-                     window_s=settings.tracker.window_s, deescalation_hold_s=settings["hold_s"],
-                     comfort_level_fn=comfort_level if use_paper else None)
+                     window_s=DECISION_LAG_S, deescalation_hold_s=settings["hold_s"],
+                     comfort_level_fn=comfort_level if use_paper else None,
+                     clearance_time_s=settings.clearance_time_s(bridge_length_m),
+                     forecast_min_fraction=settings["forecast_min_fraction"])
 
 
 def run(args: argparse.Namespace) -> int:

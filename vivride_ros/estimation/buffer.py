@@ -302,12 +302,25 @@ class SensorBuffer:
         linearly interpolated), the time of the first slot's centre, s, and the fraction of slots
         in the window that hold data (< 1 while filling after a start or a reset).
         """
+        return self._read(self.n_window)[:3]
+
+    def recent(self, n_slots: int) -> tuple[FloatArray, float, np.ndarray]:
+        """The newest ``n_slots`` complete slots, trimmed to data after the last start or gap.
+
+        Returns ``(x, t_first_s, ok)`` like :meth:`window`, over at most ``n_slots`` slots (the
+        short support of the safety path) beginning at the first slot that holds data; ``ok``
+        marks the slots that hold data (the others are interpolated).
+        """
+        x, t_first, _, ok = self._read(min(int(n_slots), self.n_window), trim=True)
+        return x, t_first, ok
+
+    def _read(self, n_slots: int, trim: bool = False):  # noqa: ANN202
         if self.empty:
-            return np.zeros(0), math.nan, 0.0
+            return np.zeros(0), math.nan, 0.0, np.zeros(0, dtype=bool)
         m = self.factor
         # last complete slot (the newest may still be filling)
         end = (self.newest_raw + 1) // m - 1
-        first = end - self.n_window + 1
+        first = end - n_slots + 1
         j = np.arange(first, end + 1)
         pos = j % self.cap
         cnt = self.counts[pos].copy()
@@ -317,14 +330,19 @@ class SensorBuffer:
         cut = self._last_long_hole(ok)
         if cut > 0:
             ok[:cut] = False
+        if trim and len(ok):
+            lead = int(np.argmax(ok)) if ok.any() else len(ok)
+            if lead:
+                j, pos, cnt, ok = j[lead:], pos[lead:], cnt[lead:], ok[lead:]
+                first += lead
         fill = float(ok.mean()) if len(ok) else 0.0
         assert self.fs_hz is not None
         t_first = self.origin_s + (first * m + 0.5 * (m - 1)) / self.fs_hz
         if not ok.any():
-            return np.zeros(0), t_first, 0.0
+            return np.zeros(0), t_first, 0.0, np.zeros(0, dtype=bool)
         x = np.zeros(len(j))
         x[ok] = self.sums[pos[ok]] / cnt[ok]
         if not ok.all():
             k = np.arange(len(j))
             x[~ok] = np.interp(k[~ok], k[ok], x[ok])
-        return x, t_first, fill
+        return x, t_first, fill, ok

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from enum import IntEnum
 from typing import Any
 
@@ -292,17 +292,77 @@ class _Peak:
     accel_rms: float = 0.0
 
 
-@dataclass
-class _Window:
+def sensor_shape(sensors: Sequence[Any], mode: Mode | None) -> np.ndarray | None:
+    """Mode-shape values ``psi`` at the sensors (objects with ``x_m`` and ``mode_shape``; the
+    configured ``mode_shape`` wins over the bridge model), or None when no mode is matched."""
+    if mode is None:
+        return None
+    return np.array([s.mode_shape if s.mode_shape is not None else float(mode.shape(s.x_m))
+                     for s in sensors])
+
+
+def combine_sensor_amplitudes(c_m: np.ndarray, sig_m: np.ndarray, psi: np.ndarray | None,
+                              antinode_value: float = 1.0) -> tuple[float, float]:
+    """Antinode displacement amplitude and its 1-sigma, m, from per-sensor complex amplitudes.
+
+    The one place where per-sensor amplitudes become the antinode amplitude, for the long-window
+    estimate (:meth:`VivTracker.update`) and the safety path's amplitude of now
+    (:mod:`~vivride_ros.estimation.nowcast`) alike. ``c_m`` complex displacement amplitudes (same
+    time reference), ``sig_m`` their 1-sigma, ``psi`` the mode shape at the sensors (None: no
+    matched mode). Weighted least squares on the shape
+    (:func:`~vivride_ros.estimation.modeshape.antinode_amplitude`); without a shape, or when every
+    sensor sits near a node, the largest sensor amplitude.
+    """
+    if psi is not None:
+        est = antinode_amplitude(c_m, sig_m, psi, antinode_value)
+        if est is not None:
+            return est.amplitude, est.amplitude_std
+    amp = np.abs(c_m)
+    i_max = int(np.argmax(amp))
+    return float(amp[i_max]), float(sig_m[i_max])
+
+
+@dataclass(frozen=True)
+class RecentWindow:
+    """The newest samples of one sensor for the safety path (:meth:`VivTracker.recent_windows`).
+
+    ``x`` block-mean decimated vertical acceleration, m/s^2, at ``fsd`` Hz (raw rate ``fs``,
+    decimation ``factor``), first slot centred at ``t_first`` s; ``ok`` marks the slots that
+    hold data (the others are interpolated; None: all, as in the tracker's own analysis
+    windows, which are filled to ``min_fill`` and spike-clipped); ``x_m``/``mode_shape`` as in
+    the sensor configuration.
+    """
+
     sid: str
     x: np.ndarray
     fsd: float
     fs: float
     factor: int
     t_first: float
+    ok: np.ndarray | None
     x_m: float
     mode_shape: float | None
-    spec_power: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def fill(self, n: int | None = None) -> float:
+        """Fraction of the last ``n`` slots (all when None) that hold data."""
+        if self.ok is None:
+            return 1.0 if len(self.x) else 0.0
+        ok = self.ok if n is None else self.ok[-n:]
+        return float(ok.mean()) if len(ok) else 0.0
+
+    def tail(self, seconds: float) -> RecentWindow:
+        """The newest ``seconds`` of this window (all of it when shorter)."""
+        n = int(math.ceil(seconds * self.fsd))
+        if n >= len(self.x):
+            return self
+        return RecentWindow(self.sid, self.x[-n:], self.fsd, self.fs, self.factor,
+                            self.t_first + (len(self.x) - n) / self.fsd,
+                            None if self.ok is None else self.ok[-n:], self.x_m, self.mode_shape)
+
+    @property
+    def t_end(self) -> float:
+        """Time of the newest slot's centre, s."""
+        return self.t_first + (len(self.x) - 1) / self.fsd
 
 
 class VivTracker:
@@ -419,6 +479,31 @@ class VivTracker:
             t, v = tt, vv
         buf.add(float(t[0]), float(rate), v, t_s=t)
 
+    # -- safety path --------------------------------------------------------------------------
+    def recent_windows(self, seconds: float, now_s: float) -> list[RecentWindow]:
+        """The newest ``seconds`` of every sensor with fresh data (not stale at ``now_s``).
+
+        Read-only (counters and health are untouched): the safety path reads the same buffers
+        as :meth:`update` between two updates. Windows are trimmed to data after the sensor's
+        last start or gap, so they may be shorter than ``seconds``.
+        """
+        out: list[RecentWindow] = []
+        for sid, buf in self._buffers.items():
+            last_t = buf.last_sample_time_s
+            if last_t is None or now_s - last_t > self.params.stale_timeout_s or buf.fs_hz is None:
+                continue
+            x, t_first, ok = buf.recent(int(math.ceil(seconds * buf.fsd_hz)))
+            if len(x) < 8:
+                continue
+            cfg = self.sensors[sid]
+            out.append(RecentWindow(sid, x, buf.fsd_hz, buf.fs_hz, buf.factor, t_first, ok,
+                                    cfg.x_m, cfg.mode_shape))
+        return out
+
+    def mode(self, index: int) -> Mode | None:
+        """Configured bridge mode ``index`` (None for -1 or out of range)."""
+        return self.modes[index] if 0 <= index < len(self.modes) else None
+
     # -- update ---------------------------------------------------------------------------------
     def update(self, now_s: float) -> TrackerResult:
         """Recompute all tracks from the current windows at time ``now_s``, s."""
@@ -431,9 +516,9 @@ class VivTracker:
         self._last_update_s = now_s
         return self._result(now_s, stale, health, len(windows))
 
-    def _collect(self, now_s: float) -> tuple[list[_Window], list[SensorHealth]]:
+    def _collect(self, now_s: float) -> tuple[list[RecentWindow], list[SensorHealth]]:
         p = self.params
-        windows: list[_Window] = []
+        windows: list[RecentWindow] = []
         health: list[SensorHealth] = []
         for sid, buf in self._buffers.items():
             cfg = self.sensors[sid]
@@ -473,8 +558,8 @@ class VivTracker:
                                 status = max(status, HealthStatus.WARN)
                             msgs.append(f"{n_clip} spike(s) clipped")
                         assert buf.fs_hz is not None
-                        windows.append(_Window(sid, xc, buf.fsd_hz, buf.fs_hz, buf.factor,
-                                               t_first, cfg.x_m, cfg.mode_shape))
+                        windows.append(RecentWindow(sid, xc, buf.fsd_hz, buf.fs_hz, buf.factor,
+                                                    t_first, None, cfg.x_m, cfg.mode_shape))
             labels = ("NaN/inf dropped", "late/out-of-order", "duplicates", "gaps")
             for label, a, b in zip(labels, now_counts, prev):
                 if a > b:
@@ -492,7 +577,7 @@ class VivTracker:
             ))
         return windows, health
 
-    def _peaks(self, windows: list[_Window]) -> list[_Peak]:
+    def _peaks(self, windows: list[RecentWindow]) -> list[_Peak]:
         p = self.params
         band = (p.band_lo_hz, p.band_hi_hz)
         # group sensors with equal window length and rate: one matrix FFT per group
@@ -559,17 +644,9 @@ class VivTracker:
             c_m = c / omega2
             sig_m = np.sqrt(floors / 2.0) / omega2
             amp = np.abs(c_m)
-            est = None
-            if mode_index >= 0:
-                mode = self.modes[mode_index]
-                psi = np.array([w.mode_shape if w.mode_shape is not None else
-                                float(mode.shape(w.x_m)) for w in windows])
-                est = antinode_amplitude(c_m, sig_m, psi, mode.antinode_value)
-            if est is None:
-                i_max = int(np.argmax(amp))
-                a, a_std = float(amp[i_max]), float(sig_m[i_max])
-            else:
-                a, a_std = est.amplitude, est.amplitude_std
+            mode = self.modes[mode_index] if mode_index >= 0 else None
+            a, a_std = combine_sensor_amplitudes(c_m, sig_m, sensor_shape(windows, mode),
+                                                 mode.antinode_value if mode is not None else 1.0)
             snr = float(total[k] / floor_all) if floor_all > 0 else math.inf
             snr_db = 10 * math.log10(snr) if snr > 0 else -math.inf
             dom = float(total[max(k - DOMINANCE_HALF_BINS, 0): k + DOMINANCE_HALF_BINS + 1].sum())

@@ -58,8 +58,29 @@ def viv_state_msg(out: PipelineOutput, bridge: str) -> vm.VivState:
         m.sensor_ids = [str(s) for s in tr.sensor_ids]
         m.sensor_amplitude_m = [float(a) for a in tr.sensor_amplitude_m]
         m.event_start = time_msg(tr.event_start_s if tr.event_start_s is not None else math.nan)
+        _now_fields(m, out.component(tr.track_id))
         msg.modes.append(m)
     return msg
+
+
+def _now_fields(m: Any, st: Any) -> None:
+    """VivMode's safety-path fields from a :class:`~vivride_ros.safety.ComponentStatus` (NaN
+    when the mode has no amplitude of now at this step)."""
+    nan = math.nan
+    if st is None:
+        m.amplitude_now_m = m.amplitude_now_std_m = m.growth_rate_m_s = m.growth_rate_std_m_s = nan
+        m.closure_amplitude_m = m.comfort_amplitude_m = m.time_to_closure_s = nan
+        m.time_to_comfort_limit_s = nan
+        return
+    n = st.now
+    m.amplitude_now_m = float(n.amplitude_m)
+    m.amplitude_now_std_m = float(n.amplitude_std_m)
+    m.growth_rate_m_s = float(n.growth_rate_m_s)
+    m.growth_rate_std_m_s = float(n.growth_rate_std_m_s)
+    m.closure_amplitude_m = float(st.closure_amplitude_m)
+    m.comfort_amplitude_m = float(st.comfort_amplitude_m)
+    m.time_to_closure_s = float(st.time_to_closure_s)
+    m.time_to_comfort_limit_s = float(st.time_to_comfort_limit_s)
 
 
 def comfort_msg(out: PipelineOutput, bridge: str, method: str, road_class: str | None) -> vm.ComfortEstimate:
@@ -98,6 +119,8 @@ def advisory_msg(decision: Decision, bridge: str, stamp_s: float, since_s: float
     msg.closure_amplitude_m = float(decision.closure_amplitude_m)
     msg.since = time_msg(since_s)
     msg.stale_data = bool(stale)
+    msg.time_to_closure_s = float(decision.time_to_closure_s)
+    msg.time_to_comfort_limit_s = float(decision.time_to_comfort_limit_s)
     msg.vehicle_limits = [vm.VehicleLimit(vehicle=v.vehicle, allowed=v.allowed,
                                           min_speed_kmh=float(v.min_speed_kmh),
                                           max_speed_kmh=float(v.max_speed_kmh))

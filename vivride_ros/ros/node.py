@@ -12,8 +12,10 @@ them; /diagnostics stays global and its statuses carry the bridge name):
   ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) once per update.
 
 Updates are driven by the data: whenever the newest sample time crosses the next multiple of
-``update_period_s`` the pipeline steps, exactly as ``vivride replay`` does, so live and offline
-runs step at the same data times. A timer on the node's clock (ROS time, honouring use_sim_time)
+``safety_period_s`` the pipeline ticks (a full update every ``update_period_s``, a safety step
+for the components near a limit in between), exactly as ``vivride replay`` does, so live and
+offline runs step at the same data times. VivState follows every full update and every safety
+step that re-estimated something; ComfortEstimate and /diagnostics follow full updates. A timer on the node's clock (ROS time, honouring use_sim_time)
 steps anyway when no data arrived for two periods, so staleness is reported and the node never
 goes quiet.
 
@@ -121,7 +123,7 @@ class VivrideNode(Node):
         self.create_subscription(Imu, self.settings["imu_topic"], self._on_imu, SENSOR_QOS)
         self._ingest_errors = 0
         self._last_output = None
-        self._schedule = StepSchedule(self.settings["update_period_s"], max_catch_up=100)
+        self._schedule = StepSchedule(self.settings["safety_period_s"], max_catch_up=100)
         self._last_step_wall = time.monotonic()
         self._advisory_stamp_s: float | None = None
         self._timer = self.create_timer(self.settings["update_period_s"], self._on_timer)
@@ -205,10 +207,12 @@ class VivrideNode(Node):
 
     def _step(self, t_s: float, from_timer: bool = False) -> None:
         self._last_step_wall = time.monotonic()
-        out = self.pipeline.step(t_s)
+        out = self.pipeline.step(t_s) if from_timer else self.pipeline.tick(t_s)
+        if out is None:  # a safety step with nothing near a limit: nothing to publish
+            return
         self._last_output = out
         self.pub_state.publish(convert.viv_state_msg(out, self.bridge_name))
-        if out.decision is not None:
+        if out.decision is not None and out.full_update:
             self.pub_comfort.publish(convert.comfort_msg(out, self.bridge_name,
                                                          self.settings["comfort_method"],
                                                          self.settings["road_class"] or None))
@@ -220,6 +224,8 @@ class VivrideNode(Node):
             adv = out.advisory
             assert adv is not None
             self.get_logger().info(f"advisory {adv.level.name}: {adv.reason}")
+        if not out.full_update:
+            return
         extra = [("node", "ERROR" if self._ingest_errors else "OK",
                   f"{self._ingest_errors} input message(s) rejected" if self._ingest_errors else
                   ("no input data: stepping on the clock" if from_timer else "running"),

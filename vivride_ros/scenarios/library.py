@@ -251,6 +251,58 @@ def imu_single_mode(
     )
 
 
+def growing_lockin(
+    *,
+    frequency_hz: float = 0.328,
+    peak_amplitude_m: float = 0.25,
+    quiet_s: float = 120.0,
+    grow_s: float = 120.0,
+    hold_s: float = 60.0,
+    fs_hz: float = 50.0,
+    seed: int = 6,
+    modes: Sequence[ModeLike] | None = None,
+    level_rule: LevelRule | None = None,
+    extra: Mapping[str, Any] | None = None,
+    message_type: str = ACCELERATION_BLOCK,
+) -> SynthResult:
+    """A lock-in whose antinode amplitude rises *linearly* 0 -> ``peak_amplitude_m`` over
+    ``grow_s`` after ``quiet_s`` of quiet, then holds for ``hold_s`` (the decision-speed ramps of
+    issue 9: ``grow_s`` 600 slow, 120 medium, 30 fast). With the defaults (0.328 Hz, 0 -> 0.25 m
+    in 120 s) the closure amplitude 0.122 m is crossed 58.6 s into the ramp."""
+    m = _modes(modes)
+    comp = VivComponent(
+        mode_for_frequency(m, frequency_hz),
+        [(quiet_s, 0.0), (quiet_s + grow_s, peak_amplitude_m),
+         (quiet_s + grow_s + hold_s, peak_amplitude_m)],
+        [(0.0, frequency_hz)], envelope="linear",
+    )
+    return _build("growing_lockin", quiet_s + grow_s + hold_s, [comp], fs_hz=fs_hz, seed=seed,
+                  modes=m, level_rule=level_rule, extra=extra, message_type=message_type,
+                  include_gravity=message_type == IMU)
+
+
+def cold_start_event(
+    *,
+    frequency_hz: float = 0.381,
+    amplitude_m: float = 0.2,
+    duration_s: float = 120.0,
+    fs_hz: float = 50.0,
+    seed: int = 7,
+    modes: Sequence[ModeLike] | None = None,
+    level_rule: LevelRule | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> SynthResult:
+    """A recording that starts inside an event: ``amplitude_m`` at ``frequency_hz`` from the first
+    sample (0.2 m at 0.381 Hz, above its closure amplitude 0.105 m) for ``duration_s``: a node
+    started now must close the bridge from partial data and never say NORMAL."""
+    m = _modes(modes)
+    comp = VivComponent(mode_for_frequency(m, frequency_hz),
+                        [(0.0, amplitude_m), (duration_s, amplitude_m)], [(0.0, frequency_hz)])
+    return _build("cold_start_event", duration_s, [comp], fs_hz=fs_hz, seed=seed, modes=m,
+                  level_rule=level_rule, extra=extra)
+
+
+#: The scenarios shipped as recordings in bags/ (``vivride synth --all``).
 _SCENARIOS: dict[str, Callable[..., SynthResult]] = {
     "buffeting_traffic": buffeting_traffic,
     "single_mode_lockin": single_mode_lockin,
@@ -258,11 +310,17 @@ _SCENARIOS: dict[str, Callable[..., SynthResult]] = {
     "sensor_faults": sensor_faults,
     "imu_single_mode": imu_single_mode,
 }
+#: Further named scenarios (written on demand: tests and benchmarks of decision speed).
+_EXTRA: dict[str, Callable[..., SynthResult]] = {
+    "growing_lockin": growing_lockin,
+    "cold_start_event": cold_start_event,
+}
 
 
-def scenario_names() -> list[str]:
-    """Names accepted by :func:`make_scenario`, in the order of issue 6."""
-    return list(_SCENARIOS)
+def scenario_names(extra: bool = False) -> list[str]:
+    """Names accepted by :func:`make_scenario`: the shipped ones (in the order of issue 6), and
+    with ``extra`` the decision-speed scenarios of issue 9."""
+    return list(_SCENARIOS) + (list(_EXTRA) if extra else [])
 
 
 def scenario_parameters(name: str) -> dict[str, Any]:
@@ -276,9 +334,10 @@ def scenario_parameters(name: str) -> dict[str, Any]:
 
 
 def _lookup(name: str) -> Callable[..., SynthResult]:
-    if name not in _SCENARIOS:
-        raise ValueError(f"unknown scenario {name!r}; allowed: {', '.join(_SCENARIOS)}")
-    return _SCENARIOS[name]
+    table = {**_SCENARIOS, **_EXTRA}
+    if name not in table:
+        raise ValueError(f"unknown scenario {name!r}; allowed: {', '.join(table)}")
+    return table[name]
 
 
 def make_scenario(name: str, **overrides: Any) -> SynthResult:
@@ -422,7 +481,7 @@ def scenario_from_mapping(
     try:
         if "scenario" in d:
             check_unknown_keys(d, ["scenario", "parameters"], ctx)
-            name = get_str(d, "scenario", ctx, choices=scenario_names())
+            name = get_str(d, "scenario", ctx, choices=scenario_names(extra=True))
             params = dict(require_mapping(d.get("parameters", {}) or {}, f"{ctx}.parameters"))
             for k, v in params.items():
                 if isinstance(v, (dict, list)):

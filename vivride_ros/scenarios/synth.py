@@ -468,15 +468,26 @@ class LevelRule:
     - ``A > closure_coefficient_m_hz / f`` (the closure amplitude, default ``0.04/f`` m, the
       design-code limit for vertical bending VIV): CLOSURE;
     - otherwise ``comfort_level_fn(f, A)`` (the caller's comfort model, returning NORMAL,
-      SPEED_LIMIT or CLOSURE), or ANY when none is given.
+      SPEED_LIMIT or CLOSURE), or ANY when none is given;
+    - and CLOSURE becomes *possible* (never required) when ``clearance_time_s > 0`` and the
+      true amplitude, at least ``forecast_min_fraction`` of the closure amplitude and growing at
+      its true rate ``dA/dt`` (from the truth timeline), reaches the closure amplitude within
+      ``clearance_time_s`` (linear extrapolation): the node's forecast may escalate there (it
+      needs a significant, persistent growth estimate first), and nowhere else.
 
-    The rule is evaluated at ``A (1 - tolerance)`` and ``A (1 + tolerance)``; when the two
-    disagree the step is ANY (near a threshold an estimate may fall on either side). Several
-    components: a certain CLOSURE wins, else any ANY gives ANY, else the highest level. Each
-    change of level opens an ANY period of ``window_s`` (one estimation window), lengthened by
-    ``deescalation_hold_s`` when the new level is not higher than the last certain one (the
-    node de-escalates only after its hold time). ``initial_any_s``: the start of the record that
-    is ANY (the estimator's first window, 0 by default).
+    The rule is evaluated at ``A (1 - tolerance)`` and ``A (1 + tolerance)`` (the growth rate
+    scaled alike for the forecast): near a threshold an estimate may fall on either side, so each step has a
+    lowest and a highest possible level (ANY from ``comfort_level_fn`` spans all three). Several
+    components: the highest of the lowest levels; the highest of the highest levels, or CLOSURE
+    when two components could each restrict (their speed bands may not overlap).
+
+    The node decides with an estimation lag of at most ``window_s`` and holds a decision for
+    ``deescalation_hold_s``: its advisory at ``t`` is certainly at least the level that held at
+    every step of some ``[d - window_s, d]`` with ``d`` in ``[t - hold, t]``, and at most the
+    highest possible level over ``[t - hold - window_s, t]``. Where the two bounds agree the
+    expected level is that; elsewhere ANY. So an escalation is expected ``window_s`` after it
+    begins, and after a de-escalation the higher level is expected for the hold, then ANY for
+    ``window_s``. ``initial_any_s``: the start of the record that is ANY (0 by default).
     """
 
     closure_coefficient_m_hz: float = 0.04
@@ -486,6 +497,8 @@ class LevelRule:
     quiet_amplitude_m: float = 1e-3
     initial_any_s: float = 0.0
     comfort_level_fn: Callable[[float, float], str] | None = None
+    clearance_time_s: float = 0.0
+    forecast_min_fraction: float = 0.5
 
     def validate(self) -> None:
         """Raise ValueError naming a value out of range."""
@@ -495,6 +508,8 @@ class LevelRule:
         _check_range("tolerance", self.tolerance, ge=0.0, lt=1.0)
         _check_range("quiet_amplitude_m", self.quiet_amplitude_m, ge=0.0)
         _check_range("initial_any_s", self.initial_any_s, ge=0.0)
+        _check_range("clearance_time_s", self.clearance_time_s, ge=0.0)
+        _check_range("forecast_min_fraction", self.forecast_min_fraction, ge=0.0, le=1.0)
 
     def describe(self) -> dict[str, Any]:
         """JSON-serialisable description of the rule (for the truth record)."""
@@ -508,13 +523,23 @@ class LevelRule:
             "quiet_amplitude_m": self.quiet_amplitude_m,
             "initial_any_s": self.initial_any_s,
             "comfort_level_fn": None if fn is None else getattr(fn, "__qualname__", repr(fn)),
+            "clearance_time_s": self.clearance_time_s,
+            "forecast_min_fraction": self.forecast_min_fraction,
         }
 
+    def forecast_possible(self, frequency_hz: float, amplitude_m: float, growth_m_s: float) -> bool:
+        """Could the node's closure forecast escalate at this amplitude and growth rate?"""
+        closure = self.closure_coefficient_m_hz / frequency_hz
+        return (self.clearance_time_s > 0 and growth_m_s > 0
+                and amplitude_m >= self.forecast_min_fraction * closure
+                and amplitude_m + growth_m_s * self.clearance_time_s > closure)
+
     def level(self, frequency_hz: float, amplitude_m: float) -> str:
-        """Level for one component at one amplitude (no tolerance)."""
+        """Level for one component at one amplitude (no tolerance, no forecast)."""
         if amplitude_m <= self.quiet_amplitude_m:
             return "NORMAL"
-        if amplitude_m > self.closure_coefficient_m_hz / frequency_hz:
+        closure = self.closure_coefficient_m_hz / frequency_hz
+        if amplitude_m > closure:
             return "CLOSURE"
         if self.comfort_level_fn is None:
             return ANY_LEVEL
@@ -524,12 +549,16 @@ class LevelRule:
         return lv
 
 
-def _combine_levels(levels: Sequence[str]) -> str:
-    if "CLOSURE" in levels:
-        return "CLOSURE"
-    if ANY_LEVEL in levels:
-        return ANY_LEVEL
-    return max(levels, key=LEVELS.index) if levels else "NORMAL"
+def _interval(level: str) -> tuple[int, int]:
+    """(lowest, highest) level index a rule answer allows (ANY: all three)."""
+    return (0, len(LEVELS) - 1) if level == ANY_LEVEL else (LEVELS.index(level),) * 2
+
+
+def _causal(x: np.ndarray, w: int, fn: Callable[..., np.ndarray]) -> np.ndarray:
+    """``fn`` over the causal window ``x[k - w .. k]`` of every ``k`` (the record is taken to have
+    been in its first state before it starts)."""
+    padded = np.concatenate([np.full(w, x[0], dtype=x.dtype), x])
+    return fn(np.lib.stride_tricks.sliding_window_view(padded, w + 1), axis=1)
 
 
 def expected_levels(
@@ -553,30 +582,29 @@ def expected_levels(
         return []
     step = float(t[1] - t[0]) if t.size > 1 else 1.0
     tol = rule.tolerance
-    raw: list[str] = []
+    g = np.gradient(a, t, axis=0) if t.size > 1 else np.zeros_like(a)
+    lo = np.zeros(t.size, dtype=np.int8)
+    hi = np.zeros(t.size, dtype=np.int8)
     for k in range(t.size):
-        per_comp = []
+        lows, highs = [0], [0]
         for c in range(f.shape[1]):
-            lo = rule.level(f[k, c], a[k, c] * (1 - tol))
-            hi = rule.level(f[k, c], a[k, c] * (1 + tol))
-            per_comp.append(lo if lo == hi else ANY_LEVEL)
-        raw.append(_combine_levels(per_comp))
-    final = list(raw)
-    last_certain = None
-    any_until = t[0] + rule.initial_any_s
-    for k in range(t.size):
-        if k > 0 and raw[k] != raw[k - 1] and raw[k] != ANY_LEVEL:
-            # Entering ANY needs no margin (it is its own); a certain level is expected one
-            # estimation window after it begins, plus the hold when it is lower than the last
-            # certain level (the node relaxes only after its hold time).
-            new = raw[k]
-            de_escalation = last_certain is not None and LEVELS.index(new) < LEVELS.index(last_certain)
-            extra_s = rule.deescalation_hold_s if de_escalation else 0.0
-            any_until = max(any_until, t[k] + rule.window_s + extra_s)
-        if raw[k] != ANY_LEVEL:
-            last_certain = raw[k]
-        if t[k] < any_until:
-            final[k] = ANY_LEVEL
+            a_lo, _ = _interval(rule.level(f[k, c], a[k, c] * (1 - tol)))
+            _, a_hi = _interval(rule.level(f[k, c], a[k, c] * (1 + tol)))
+            if rule.forecast_possible(f[k, c], a[k, c] * (1 + tol), g[k, c] * (1 + tol)):
+                a_hi = len(LEVELS) - 1
+            lows.append(a_lo)
+            highs.append(a_hi)
+        lo[k] = max(lows)
+        restricting = sum(1 for h in highs if h >= 1)
+        hi[k] = len(LEVELS) - 1 if restricting >= 2 else max(highs)
+    w_n = int(round(rule.window_s / step))
+    h_n = int(round(rule.deescalation_hold_s / step))
+    held = _causal(lo, w_n, np.min)            # certain over the whole lag window
+    lower = _causal(held, h_n, np.max)         # ... for some decision within the hold
+    upper = _causal(hi, h_n + w_n, np.max)     # highest possible within hold + lag
+    early = t < t[0] + rule.initial_any_s
+    final = [LEVELS[int(lower[k])] if lower[k] == upper[k] and not early[k] else ANY_LEVEL
+             for k in range(t.size)]
     end = float(t[-1] + step) if end_s is None else float(end_s)
     segments: list[dict[str, Any]] = []
     start = 0

@@ -21,7 +21,9 @@ float64 max_speed_kmh
 # Per vehicle type limits.
 VehicleLimit[] vehicle_limits
 
-# Human-readable reason, e.g. "VIV 0.328 Hz, 0.21 m: MSI 12 % > 10 % for bus below 52 km/h".
+# Human-readable reason: what was seen and why, e.g. "VIV 0.328 Hz, 0.105 m (conservative): keep
+# 45-80 km/h (MSI 1.02 % > 1 % for bus at 40 km/h)" or "deck motion 0.381 Hz, 0.208 m
+# (conservative; not yet classified as VIV) exceeds the closure amplitude 0.105 m".
 string reason
 
 # The VIV estimate that caused the advisory: frequency, Hz; antinode amplitude, m; closure
@@ -35,3 +37,10 @@ builtin_interfaces/Time since
 
 # True when sensor data is stale: the advisory is the last one held, not a fresh decision.
 bool stale_data
+
+# --- Forecast (issue 9) -----------------------------------------------------------------------
+# Forecast time until the governing component's amplitude reaches the closure amplitude and the
+# comfort model's restriction amplitude, s: 0 when already above, NaN when not approaching (no
+# significant growth) or when no component governs.
+float64 time_to_closure_s
+float64 time_to_comfort_limit_s

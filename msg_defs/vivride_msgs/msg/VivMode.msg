@@ -36,3 +36,22 @@ float64[] sensor_amplitude_m
 
 # Time the current VIV event started (state left QUIET); zero when QUIET.
 builtin_interfaces/Time event_start
+
+# --- Safety path (issue 9): the amplitude of now and the forecast --------------------------------
+# Antinode amplitude at the newest sample (not at the analysis window's centre), m, and its
+# 1-sigma, m, from a short support (a few cycles); NaN when not estimated (support not filled).
+float64 amplitude_now_m
+float64 amplitude_now_std_m
+# Rate of change of that amplitude, m/s, and its 1-sigma, m/s (NaN when not estimated).
+float64 growth_rate_m_s
+float64 growth_rate_std_m_s
+# Closure amplitude 0.04/f at this mode's frequency, m (the design-code limit; the advisory takes
+# it conservatively at f - k sigma_f).
+float64 closure_amplitude_m
+# Smallest antinode amplitude at which the comfort model restricts traffic at this frequency, m;
+# NaN if none below the closure amplitude.
+float64 comfort_amplitude_m
+# Forecast time until the amplitude of now reaches the closure / comfort amplitude at its growth
+# rate, s: 0 when already above, NaN when not approaching (growth not significant or negative).
+float64 time_to_closure_s
+float64 time_to_comfort_limit_s

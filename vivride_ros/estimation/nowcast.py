@@ -1,0 +1,685 @@
+"""The safety path's amplitude of now: each narrow-band component at the newest sample.
+
+The tracker's 90 s Hann window resolves frequencies and classifies VIV, but the amplitude it
+reports belongs to the window's centre, half a window (45 s) before the newest sample. The
+safety path needs the amplitude *now*, so for every component (tracked mode or a peak of a short
+recent window) it fits, per sensor, over a short support of ``cycles`` periods (at least
+``min_support_s``, at most ``max_support_s``) the linear least-squares model
+
+``x(tau) = sum_j [(a_j + a'_j tau) cos(w_j tau) + (b_j + b'_j tau) sin(w_j tau)] + d0 + d1 tau``
+
+with ``tau = t - t_end`` (t_end: the newest complete sample). Besides the component itself the
+fit holds its neighbours that would otherwise leak into it by more than ``LEAK_TOL_M`` (the
+endpoint of such a fit has an abrupt edge, so its sidelobes fall only as ``1 / (df T)``); the
+support is lengthened (up to ``max_support_s``) until those are ``RESOLVE_CYCLES`` apart, and a
+neighbour still closer is the same motion at this support: it is left in (conservative). The complex
+amplitude at the newest sample is ``C0 = (a - i b) e^{-i w t_end}``, its rate of change
+``C1 = (a' - i b') e^{-i w t_end}``: an amplitude trend fitted jointly, so the estimate belongs
+to ``tau = 0`` (no half-window lag) and is unbiased for a linearly growing envelope. The complex
+trend also absorbs a small frequency error (a slow phase rotation) without biasing ``|C0|`` or
+the growth rate to first order. This is complex demodulation at the tracked frequency with a
+local-linear endpoint filter (Cleveland 1979, Bloomfield 2000 ch. 7), written as one LS fit.
+
+Uncertainty: each estimator is a linear filter ``h`` of the samples, so its variance is
+``int S(f) |H(f)|^2 df`` with ``S`` the noise spectrum of the sensor (the long window's Hann
+periodogram with the fitted components' peaks removed): the standard deviation reflects the
+short support (about ``2 sqrt(2/N_s)`` sigma per quadrature for white noise and ``N_s``
+samples, against ``sqrt(2/N)`` for the long window's mean) and every leak through the
+sidelobes, of untracked modes, traffic and noise alike. A frequency uncertainty adds
+``2 A sigma_f / f`` (displacement = acceleration / w^2).
+
+Per-sensor amplitudes become the antinode amplitude through the tracker's one combining helper
+(:func:`~vivride_ros.estimation.tracker.combine_sensor_amplitudes`), for the amplitude and, by a
+central difference of ``|C0 +- delta C1|``, for the growth rate ``dA/dt`` and its 1-sigma. The
+complex trend also measures a frequency error (``C1 ~ i dw C0``); where that is significant, the
+displacement conversion uses the refined frequency.
+
+References: Cleveland, W. S. (1979), Robust locally weighted regression, JASA 74; Bloomfield, P.
+(2000), Fourier Analysis of Time Series, 2nd ed., ch. 7 (complex demodulation).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Collection, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vivride_ros.estimation.detector import (
+    DOMINANCE_HALF_BINS,
+    clip_spikes,
+    HANN3_EFFICIENCY,
+    band_bins_n,
+    find_peaks,
+    frequency_std_hz,
+)
+from vivride_ros.estimation.modeshape import match_mode
+from vivride_ros.estimation.spectrum import (
+    block_mean_gain,
+    hann_interpolate,
+    noise_floor_power,
+    windowed_rows,
+)
+from vivride_ros.estimation.tracker import (
+    RecentWindow,
+    TrackEstimate,
+    TrackState,
+    VivTracker,
+    combine_sensor_amplitudes,
+    sensor_shape,
+)
+
+#: Neighbours are fitted (not left to leak) when their leak could exceed this, m.
+LEAK_TOL_M = 0.001
+#: Two tones with amplitude trends need this many cycles between them over the support.
+RESOLVE_CYCLES = 2.0
+#: The support is lengthened for a neighbour only when its leak could exceed this fraction of
+#: the component's smallest limit (smaller leaks are in the 1-sigma; a longer support lags a
+#: fast onset).
+LENGTHEN_FRACTION = 0.1
+#: At most this many neighbours per fit (the strongest leaks).
+MAX_NEIGHBOURS = 4
+#: A track not seen by the long window for up to this long is still followed, s.
+RECENT_TRACK_S = 30.0
+#: Supports are rounded up to this grid, s, so that designs are reused.
+SUPPORT_GRID_S = 2.5
+#: Regressor frequencies are rounded to this grid, Hz, so designs are reused between updates
+#: (0.001 Hz drifts 0.06 cycles over 60 s; the complex trend absorbs it).
+FREQ_GRID_HZ = 0.001
+
+
+def leak_bound(cycles: float) -> float:
+    """Upper bound of the endpoint trend fit's response to a tone ``cycles`` (frequency offset x
+    support) away, per unit amplitude: ~1.4 within a cycle, ``1.2 / cycles`` beyond (measured
+    over phases, uniform weights)."""
+    return 1.4 if cycles < 1.0 else min(1.4, 1.2 / cycles)
+
+
+@dataclass(frozen=True)
+class NowcastParams:
+    """Settings of the amplitude of now (defaults documented in the README).
+
+    ``cycles``: support in periods of the component (6: at 0.33 Hz 18 s); ``min_support_s`` /
+    ``max_support_s`` its bounds, s; ``peak_window_s``: the recent window searched for components
+    the tracker does not follow yet (new, fast-growing, or any during warm-up), s;
+    ``min_peak_ratio``: peak power over the median floor of that search; ``max_new``: most such
+    untracked components; ``min_fill``: fraction of the support a sensor must hold; ``delta_s``:
+    half-step of the central difference for the growth rate, s.
+    """
+
+    cycles: float = 6.0
+    min_support_s: float = 15.0
+    max_support_s: float = 60.0
+    peak_window_s: float = 30.0
+    min_peak_ratio: float = 10.0
+    max_new: int = 3
+    min_fill: float = 0.9
+    delta_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("cycles", "min_support_s", "max_support_s", "peak_window_s", "min_peak_ratio",
+                     "delta_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"NowcastParams.{name}: must be > 0, got {v!r}")
+        if self.max_support_s < self.min_support_s:
+            raise ValueError("NowcastParams.max_support_s: must be >= min_support_s")
+        if not 0 <= self.min_fill <= 1:
+            raise ValueError(f"NowcastParams.min_fill: must be in [0, 1], got {self.min_fill!r}")
+
+
+@dataclass(frozen=True)
+class Component:
+    """A narrow-band component the safety path follows (set at each full update).
+
+    ``key``: the tracker's track id (> 0), or ``-n`` for the n-th untracked peak of the recent
+    window; ``amplitude_hint_m``: its last known amplitude, m (decides which neighbours a fit
+    must hold).
+    """
+
+    key: int
+    frequency_hz: float
+    frequency_std_hz: float
+    mode_index: int
+    tracked: bool
+    state: TrackState = TrackState.QUIET
+    amplitude_hint_m: float = 0.0
+    spectral_amplitude_m: float = 0.0  # the long (or recent) window's peak amplitude
+
+
+@dataclass(frozen=True)
+class ComponentNow:
+    """One component's amplitude of now (antinode displacement, zero to peak, m).
+
+    ``time_s`` is the newest sample used; ``support_s`` the fit's support; ``growth_rate_m_s``
+    the rate of change of the amplitude at ``time_s``; ``sensor_amplitude_m`` per sensor in
+    ``sensor_ids`` order; ``frequency_hz`` refined by the fit where its phase trend says so.
+    """
+
+    key: int
+    frequency_hz: float
+    frequency_std_hz: float
+    mode_index: int
+    tracked: bool
+    state: TrackState
+    time_s: float
+    amplitude_m: float
+    amplitude_std_m: float
+    growth_rate_m_s: float
+    growth_rate_std_m_s: float
+    support_s: float
+    sensor_ids: tuple[str, ...] = ()
+    sensor_amplitude_m: tuple[float, ...] = ()
+
+
+@dataclass
+class _Fit:
+    """The estimator of one component: rows a0, b0, a1, b1 over the newest ``n`` samples."""
+
+    comp: int
+    n: int
+    fsd: float
+    support_s: float
+    rows: np.ndarray  # (4, n)
+    var: dict[str, np.ndarray] = field(default_factory=dict)  # sensor -> variance of each row
+    regressor_hz: float = math.nan  # the frequency the design fits for the component
+
+
+@dataclass
+class _Design:
+    rows: np.ndarray
+    h2: dict[int, np.ndarray] = field(default_factory=dict)  # grid length -> |H|^2
+    var: dict[tuple[str, int, tuple[int, ...]], np.ndarray] = field(default_factory=dict)
+
+
+@dataclass
+class _SensorNoise:
+    """One sensor's noise spectrum from the long window (refreshed every ``NOISE_EVERY`` updates).
+
+    ``psd``: two-sided PSD on the window's rfft grid with every component's peak bins replaced
+    by the level around them; ``peaks``: per component key, (bins, excess PSD) of its peak, which
+    counts as noise for the fits that do not hold that component.
+    """
+
+    psd: np.ndarray
+    n: int
+    fsd: float
+    clip: tuple[float, float]
+    peaks: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+
+#: The noise spectra are recomputed every this many full updates (they change slowly).
+NOISE_EVERY = 6
+#: A regressor off the tone by ``c`` cycles over the support loses up to ``MISMATCH_LOSS c^2`` of
+#: the amplitude (measured over phases: 0.9 % at 0.05, 3.4 % at 0.1, 12 % at 0.2 cycles); this
+#: model error, for the offset in use plus the frequency's 1-sigma, is added to the 1-sigma.
+MISMATCH_LOSS = 3.4
+#: A regressor frequency is kept while the component stays within this many cycles of it over
+#: the support (0.14 % amplitude), so designs are reused between updates ...
+STICKY_CYCLES = 0.02
+#: ... and up to this many (<= 8 % of a small amplitude, carried in its 1-sigma) for a component
+#: below ``MINOR_FRACTION`` of its smallest limit: buffeting peaks wander and would otherwise
+#: need a new design at every update.
+LOOSE_CYCLES = 0.15
+MINOR_FRACTION = 0.2
+
+
+def recent_peaks(windows: Sequence[RecentWindow], band_hz: tuple[float, float], max_peaks: int,
+                 min_ratio: float) -> list[tuple[float, float, float]]:
+    """Spectral peaks of recent windows: ``(frequency_hz, frequency_std_hz, amplitude_m)``,
+    strongest first (amplitude: the rms over the sensors of their displacement amplitudes, a
+    rough hint).
+
+    Hann spectra summed over the sensors of the most common (length, rate), peak picking as the
+    tracker's (:func:`~vivride_ros.estimation.detector.find_peaks`), Hann 3-point interpolation
+    (Grandke 1983) and the Cramer-Rao-form frequency uncertainty of the window's length.
+    """
+    if not windows:
+        return []
+    groups: dict[tuple[int, float], list[RecentWindow]] = {}
+    for w in windows:
+        groups.setdefault((len(w.x), w.fsd), []).append(w)
+    (n, fsd), ws = max(groups.items(), key=lambda kv: (len(kv[1]), kv[0][0]))
+    rows, scale = windowed_rows(np.stack([w.x for w in ws]))
+    spec = np.fft.rfft(rows, axis=1) * scale
+    total = (spec.real**2 + spec.imag**2).sum(axis=0)
+    df = fsd / n
+    lo, hi = band_bins_n(df, len(total), band_hz)
+    ks = find_peaks(total, lo, hi, max_peaks, min_ratio)
+    if not ks:
+        return []
+    floor = noise_floor_power(total, lo, hi, [(k - 4, k + 5) for k in ks])
+    mag = np.sqrt(total)
+    out = []
+    for k in ks:
+        delta, amp = hann_interpolate(float(mag[k - 1]), float(mag[k]), float(mag[k + 1]))
+        snr = float(total[k] / floor) if floor > 0 else math.inf
+        f = (k + delta) * df
+        amp_m = amp / math.sqrt(len(ws)) / (2 * math.pi * f) ** 2 if f > 0 else 0.0
+        out.append((f, frequency_std_hz(snr, n / fsd, HANN3_EFFICIENCY), amp_m))
+    return out
+
+
+def sensor_noise(x: np.ndarray, fsd: float, components: Sequence[Component],
+                 clip: tuple[float, float]) -> _SensorNoise:
+    """Noise spectrum of one sensor's window ``x`` (see :class:`_SensorNoise`).
+
+    From the amplitude-scaled Hann periodogram (a white noise of variance ``s^2`` reads
+    ``6 s^2 / n`` per bin, so ``S = P n / (6 fsd)``); the bins within ``DOMINANCE_HALF_BINS`` of
+    each component are interpolated from the bins just outside, their excess kept apart.
+    """
+    n = len(x)
+    raw = hann_periodogram(np.clip(x, *clip)) * (n / (6.0 * fsd))
+    df = fsd / n
+    k = np.arange(len(raw))
+    bad = np.zeros(len(raw), dtype=bool)
+    sel = {}
+    for c in components:
+        m = np.abs(k - c.frequency_hz / df) <= DOMINANCE_HALF_BINS
+        sel[c.key] = m
+        bad |= m
+    psd = raw.copy()
+    if bad.any() and not bad.all():
+        psd[bad] = np.interp(k[bad], k[~bad], raw[~bad])
+    peaks = {}
+    for key, m in sel.items():
+        idx = np.flatnonzero(m)
+        if idx.size:
+            peaks[key] = (idx, np.maximum(raw[idx] - psd[idx], 0.0))
+    return _SensorNoise(psd, n, fsd, clip, peaks)
+
+
+def _despike(x: np.ndarray) -> np.ndarray:
+    """Rows of ``x`` with isolated spikes clipped (:func:`~vivride_ros.estimation.detector.
+    clip_spikes`, 10 robust sigmas of the row itself, so a growing tone is never clipped by an
+    older, quieter scale). Only rows with a sample beyond 6 standard deviations are examined:
+    a sinusoid peaks at 1.4, Gaussian noise over 10^4 samples at ~4."""
+    dev = np.abs(x - x.mean(axis=1, keepdims=True)).max(axis=1)
+    bad = np.flatnonzero(dev > 6.0 * x.std(axis=1))
+    if bad.size:
+        x = x.copy()
+        for r in bad:
+            x[r], _ = clip_spikes(x[r])
+    return x
+
+
+def hann_periodogram(x: np.ndarray) -> np.ndarray:
+    """Amplitude-scaled Hann periodogram ``|rfft(detrended x w) 2 / sum w|^2``."""
+    rows, scale = windowed_rows(x[None, :])
+    return np.abs(np.fft.rfft(rows[0]) * scale) ** 2
+
+
+def response_power(rows: np.ndarray, n_grid: int) -> np.ndarray:
+    """``|H(f_k)|^2`` of each row (a linear estimator ``row @ x``) on the ``n_grid`` rfft grid."""
+    return np.abs(np.fft.rfft(rows, n=n_grid, axis=1)) ** 2
+
+
+def estimator_variance(h2: np.ndarray, noise: _SensorNoise, unfitted: Collection[int]) -> np.ndarray:
+    """Variance of each estimator with response power ``h2`` for a sensor's noise.
+
+    ``var = int S(f) |H(f)|^2 df = 2 sum_k S(f_k) |H(f_k)|^2 df`` over the one-sided grid (real
+    rows): leakage through the estimator's sidelobes (its newest end is abrupt) is included, and
+    so are the peaks of the components in ``unfitted`` (not in this fit).
+    """
+    df = noise.fsd / noise.n
+    var = h2 @ noise.psd
+    for key in unfitted:
+        pk = noise.peaks.get(key)
+        if pk is not None:
+            var = var + h2[:, pk[0]] @ pk[1]
+    return 2.0 * var * df
+
+
+def _design(n: int, fsd: float, omegas: tuple[float, ...], support_s: float) -> np.ndarray:
+    """Estimator rows (a0, b0, a1, b1; per s for the trend) of the first regressor of the
+    tone-with-trend design over the newest ``n`` samples at ``fsd``.
+
+    Normal equations with a Cholesky factor: the trend columns are scaled to ``tau / T`` and the
+    regressors are ``RESOLVE_CYCLES`` apart, so ``D^T D`` is well conditioned.
+    """
+    tau = (np.arange(n) - (n - 1)) / fsd
+    u = tau / support_s
+    k = len(omegas)
+    d = np.empty((n, 4 * k + 2))
+    for m, w in enumerate(omegas):
+        c, s = np.cos(w * tau), np.sin(w * tau)
+        d[:, 4 * m], d[:, 4 * m + 1], d[:, 4 * m + 2], d[:, 4 * m + 3] = c, s, u * c, u * s
+    d[:, -2], d[:, -1] = 1.0, u
+    g = d.T @ d
+    e = np.zeros((g.shape[0], 4))
+    e[:4, :4] = np.eye(4)
+    try:
+        l_ = np.linalg.cholesky(g)
+        sel = np.linalg.solve(l_.T, np.linalg.solve(l_, e))
+    except np.linalg.LinAlgError:
+        sel = np.linalg.lstsq(g, e, rcond=None)[0]
+    out = (d @ sel).T  # rows of (D^T D)^-1 D^T for the first regressor
+    out[2:] /= support_s
+    return np.ascontiguousarray(out)
+
+
+class Nowcaster:
+    """Follows the narrow-band components and estimates their amplitude of now.
+
+    :meth:`refresh` (at every full update, after :meth:`VivTracker.update`) sets the components
+    (tracked peaks plus untracked peaks of the recent window) and one fit per component (designs
+    and their noise variances are reused while the frequencies stay put; the sensors' noise
+    spectra are refreshed every ``NOISE_EVERY`` updates); :meth:`estimate` (cheap: one small
+    matrix product per component) fits the newest samples.
+    """
+
+    def __init__(self, tracker: VivTracker, params: NowcastParams | None = None,
+                 limit_m: Callable[[float], float] | None = None) -> None:
+        self.tracker = tracker
+        self.params = params or NowcastParams()
+        #: the smallest amplitude that matters at a frequency (m): the safety path's limits;
+        #: default the closure amplitude 0.04/f
+        self.limit_m = limit_m or (lambda f: 0.04 / f)
+        self.components: list[Component] = []
+        self._fits: list[_Fit] = []
+        self._noise: dict[str, _SensorNoise] = {}
+        self._noise_version = 0
+        self._refreshes = 0
+        self._noise_keys: frozenset[int] = frozenset()
+        self._shapes: dict[tuple[int, tuple[str, ...]], np.ndarray | None] = {}
+        self._designs: dict[tuple, _Design] = {}
+        self._last: dict[int, float] = {}  # key -> last amplitude of now
+        self._refined: dict[int, tuple[float, float]] = {}  # key -> frequency refined by the fit
+        self._sticky: dict[int, float] = {}  # key -> regressor frequency in use
+        self._gains: dict[tuple[float, float, int], float] = {}
+        self._windows: tuple[float, list[RecentWindow]] = (math.nan, [])
+        self._neighbours: dict[int, frozenset[int]] = {}
+        self._sticky_nb: dict[int, float] = {}
+        self._supports: dict[int, float] = {}
+        #: key -> key of the stronger component it cannot be told apart from (not estimated)
+        self.merged: dict[int, int] = {}
+
+    # -- refresh (full update) ------------------------------------------------------------------
+    def refresh(self, tracks: Sequence[TrackEstimate], now_s: float, warming_up: bool) -> None:
+        """Set the components from the tracker's ``tracks`` (seen within ``RECENT_TRACK_S`` or
+        active) and the untracked peaks of the recent window (all available data while
+        ``warming_up``)."""
+        p = self.params
+        tp = self.tracker.params
+        band = (tp.band_lo_hz, tp.band_hi_hz)
+        comps: list[Component] = []
+        for t in tracks:
+            # a fast-growing tone can leave the long window's peak list for an update or two
+            # (its spectrum smears): tracks stay components for RECENT_TRACK_S
+            if t.state != TrackState.QUIET or t.last_seen_s >= now_s - RECENT_TRACK_S:
+                hint = max(t.amplitude_m, self._last.get(t.track_id, 0.0))
+                f, f_std = t.frequency_hz, t.frequency_std_hz
+                ref = self._refined.get(t.track_id)
+                if (ref is not None and abs(ref[0] - f) > 2.0 * math.hypot(ref[1], f_std)
+                        and abs(ref[0] - f) <= 1.0 / tp.window_s):
+                    f, f_std = ref  # the long window lags a fast change (a new, growing tone)
+                comps.append(Component(t.track_id, f, f_std, t.bridge_mode_index, True, t.state,
+                                       hint, t.amplitude_m))
+        long_windows = self.tracker.recent_windows(tp.window_s, now_s)
+        self._windows = (now_s, long_windows)
+        span = max((len(w.x) / w.fsd for w in long_windows), default=0.0)
+        peak_s = min(span, tp.window_s) if warming_up else min(span, p.peak_window_s)
+        if peak_s >= p.min_support_s:
+            recent = [w.tail(peak_s) for w in long_windows if len(w.x) / w.fsd >= 0.99 * peak_s]
+            new = 0
+            for f, f_std, amp in recent_peaks(recent, band, tp.max_tracks, p.min_peak_ratio):
+                if any(abs(f - c.frequency_hz) <= 1.0 / peak_s for c in comps):
+                    continue
+                new += 1
+                comps.append(Component(-new, f, f_std, match_mode(f, self.tracker.modes,
+                                                                  tp.mode_match_rel_tol),
+                                       False, TrackState.QUIET, amp, amp))
+                if new >= p.max_new:
+                    break
+        self.components = comps
+        keys = frozenset(c.key for c in comps)
+        sids = {w.sid for w in long_windows if len(w.x) >= 16}
+        stale_noise = (self._refreshes % NOISE_EVERY == 0 or warming_up or sids != set(self._noise)
+                       or not keys <= self._noise_keys)
+        self._refreshes += 1
+        if stale_noise:
+            self._noise = {}
+            for w in long_windows:
+                if len(w.x) < 16:
+                    continue
+                med = float(np.median(w.x))
+                mad = float(np.median(np.abs(w.x - med))) * 1.4826
+                clip = (med - 10 * mad, med + 10 * mad) if mad > 0 else (-math.inf, math.inf)
+                self._noise[w.sid] = sensor_noise(w.x, w.fsd, comps, clip)
+            self._noise_version += 1
+            self._noise_keys = keys
+        self._refined = {k: v for k, v in self._refined.items() if k in keys}
+        self._plan(span)
+
+    def _regressor_hz(self, c: Component, support_s: float) -> float:
+        """The frequency the design uses for ``c``: the previous one while within
+        ``STICKY_CYCLES`` (``LOOSE_CYCLES`` for a minor component) over the support, so designs
+        are reused; else ``c``'s."""
+        old = self._sticky.get(c.key)
+        minor = c.amplitude_hint_m < MINOR_FRACTION * self.limit_m(c.frequency_hz)
+        tol = LOOSE_CYCLES if minor else STICKY_CYCLES
+        if old is not None and abs(old - c.frequency_hz) * support_s <= tol:
+            return old
+        self._sticky[c.key] = c.frequency_hz
+        return c.frequency_hz
+
+    def _distinct_modes(self, i: int, j: int) -> bool:
+        """Are components ``i`` and ``j`` matched to two different bridge modes?"""
+        a, b = self.components[i].mode_index, self.components[j].mode_index
+        return a >= 0 and b >= 0 and a != b
+
+    def _neighbour_hz(self, c: Component, support_s: float) -> float:
+        """The frequency a design uses for ``c`` as a neighbour: sticky within ``LOOSE_CYCLES``
+        (a neighbour's mismatch only leaks a few % of its own amplitude, itself bounded by the
+        leak that made it a neighbour)."""
+        old = self._sticky_nb.get(c.key)
+        if old is not None and abs(old - c.frequency_hz) * support_s <= LOOSE_CYCLES:
+            return old
+        self._sticky_nb[c.key] = c.frequency_hz
+        return c.frequency_hz
+
+    def _plan(self, span_s: float) -> None:
+        """One fit per component and rate: support, neighbours, estimator rows, their noise
+        variance per sensor. While less data than a support is available (warm-up, after a
+        gap), the support shrinks to the data, down to ``min_support_s``."""
+        p = self.params
+        comps = self.components
+        self._fits = []
+        self.merged = {}
+        if not comps or span_s < p.min_support_s:
+            return
+        avail = max(math.floor(span_s / SUPPORT_GRID_S + 1e-9) * SUPPORT_GRID_S, p.min_support_s)
+        rates = sorted({sn.fsd for sn in self._noise.values()})
+        if len(self._designs) > 256:
+            self._designs.clear()
+        if len(self._sticky) > 64 or len(self._neighbours) > 64 or len(self._supports) > 64:
+            live = {c.key for c in comps}
+            self._sticky = {k: v for k, v in self._sticky.items() if k in live}
+            self._neighbours = {k: v for k, v in self._neighbours.items() if k in live}
+            self._sticky_nb = {k: v for k, v in self._sticky_nb.items() if k in live}
+            self._supports = {k: v for k, v in self._supports.items() if k in live}
+        supports = [self._support_and_neighbours(i, min(avail, p.max_support_s))
+                    for i in range(len(comps))]
+        hz = {i: self._regressor_hz(comps[i], t) for i, (t, _, _) in enumerate(supports)}
+        # Of two components one support cannot tell apart, the one with the weaker spectral peak
+        # is the same motion as the stronger: it is not estimated (nor judged) on its own, so
+        # the motion is not judged at a side peak's frequency too.
+        self.merged = {}
+        for i, (_, _, absorbed) in enumerate(supports):
+            same = [j for j in absorbed if not self._distinct_modes(i, j)]
+            stronger = [j for j in same if (comps[j].spectral_amplitude_m, -j)
+                        > (comps[i].spectral_amplitude_m, -i)]
+            if stronger:
+                j = max(stronger, key=lambda j: comps[j].spectral_amplitude_m)
+                self.merged[comps[i].key] = comps[j].key
+        for i, (t, neighbours, absorbed) in enumerate(supports):
+            if comps[i].key in self.merged:
+                continue
+            regs = (i, *neighbours)
+            omegas = (2 * math.pi * hz[i],
+                      *(2 * math.pi * self._neighbour_hz(comps[j], t) for j in neighbours))
+            unfitted = tuple(sorted(comps[j].key for j in range(len(comps))
+                                    if j not in regs and j not in absorbed))
+            for fsd in rates:
+                n = int(round(t * fsd))
+                key = (n, fsd, t, omegas)
+                design = self._designs.get(key)
+                if design is None:
+                    design = self._designs[key] = _Design(_design(n, fsd, omegas, t))
+                fit = _Fit(i, n, fsd, t, design.rows, regressor_hz=hz[i])
+                for sid, sn in self._noise.items():
+                    if sn.fsd != fsd or sn.n < n:
+                        continue
+                    vkey = (sid, self._noise_version, unfitted)
+                    if vkey not in design.var:
+                        if len(design.var) > 64:
+                            design.var.clear()
+                        if sn.n not in design.h2:
+                            design.h2[sn.n] = response_power(design.rows, sn.n)
+                        design.var[vkey] = estimator_variance(design.h2[sn.n], sn, unfitted)
+                    fit.var[sid] = design.var[vkey]
+                self._fits.append(fit)
+
+    def _support_and_neighbours(self, i: int, t_max: float) -> tuple[float, list[int], list[int]]:
+        """Support of component ``i`` (``cycles`` periods, lengthened up to ``t_max`` to resolve
+        another bridge mode that could leak more than ``LENGTHEN_FRACTION`` of the component's
+        limit), the neighbours that leak more than ``LEAK_TOL_M`` (fitted) and
+        the ones closer than ``RESOLVE_CYCLES`` (absorbed: the same motion at this support)."""
+        p = self.params
+        comps = self.components
+        c = comps[i]
+        w_i = 2 * math.pi * c.frequency_hz
+
+        def leak(j: int, t: float) -> float:
+            o = comps[j]
+            accel = o.amplitude_hint_m * (2 * math.pi * o.frequency_hz) ** 2
+            return leak_bound(abs(o.frequency_hz - c.frequency_hz) * t) * accel / w_i**2
+
+        def grid(t: float) -> float:
+            return min(max(math.ceil(t / SUPPORT_GRID_S - 1e-9) * SUPPORT_GRID_S, p.min_support_s),
+                       t_max)
+
+        before = self._neighbours.get(c.key, frozenset())
+
+        def tol(j: int) -> float:  # hysteresis: a neighbour already fitted stays down to half
+            return 0.5 * LEAK_TOL_M if comps[j].key in before else LEAK_TOL_M
+
+        t = grid(p.cycles / c.frequency_hz)
+        others = [j for j in range(len(comps)) if j != i]
+        # Lengthen only to resolve another bridge mode: anything else that close (a side peak
+        # of the long window, e.g. around a fast-growing tone) is the same motion here, and a
+        # long support would lag a fast onset.
+        lengthen_tol = LENGTHEN_FRACTION * self.limit_m(c.frequency_hz)
+        for j in others:
+            df = abs(comps[j].frequency_hz - c.frequency_hz)
+            if (df > 0 and df * t < RESOLVE_CYCLES and RESOLVE_CYCLES / df <= t_max + 1e-9
+                    and self._distinct_modes(i, j) and leak(j, t) > lengthen_tol):
+                t = max(t, grid(RESOLVE_CYCLES / df))
+        prev_t = self._supports.get(c.key)
+        if prev_t is not None and t < prev_t < t + 4 * SUPPORT_GRID_S and prev_t <= t_max:
+            t = prev_t  # keep a support a little longer than needed rather than a new design
+        fitted = [j for j in others if abs(comps[j].frequency_hz - c.frequency_hz) * t
+                  >= RESOLVE_CYCLES - 1e-9 and leak(j, t) > tol(j)]
+        fitted = sorted(sorted(fitted, key=lambda j: -leak(j, t))[:MAX_NEIGHBOURS],
+                        key=lambda j: comps[j].key)
+        self._neighbours[c.key] = frozenset(comps[j].key for j in fitted)
+        self._supports[c.key] = t
+        # Closer than RESOLVE_CYCLES: the same motion at this support (a split peak, a beat);
+        # its motion is in this component's amplitude, so it is not noise of this fit either.
+        absorbed = [j for j in others
+                    if abs(comps[j].frequency_hz - c.frequency_hz) * t < RESOLVE_CYCLES]
+        return t, fitted, absorbed
+
+    # -- estimate (every step) ------------------------------------------------------------------
+    def estimate(self, now_s: float, keys: Collection[int] | None = None) -> tuple[ComponentNow, ...]:
+        """Amplitude of now of every component (or of those whose key is in ``keys``)."""
+        p = self.params
+        comps = self.components
+        fits = [f for f in self._fits if keys is None or comps[f.comp].key in keys]
+        if not fits:
+            return ()
+        need_s = max(f.support_s for f in fits)
+        by_rate: dict[float, list[RecentWindow]] = {}
+        cached_s, cached = self._windows
+        windows = cached if cached_s == now_s else self.tracker.recent_windows(need_s, now_s)
+        for w in windows:
+            if w.sid in self._noise:
+                by_rate.setdefault(w.fsd, []).append(w)
+        results: dict[int, ComponentNow] = {}
+        for fit in fits:
+            ws = [w for w in by_rate.get(fit.fsd, ()) if len(w.x) >= fit.n and w.sid in fit.var
+                  and w.fill(fit.n) >= p.min_fill]
+            if not ws:
+                continue
+            x = _despike(np.stack([w.x[-fit.n:] for w in ws]))
+            beta = x @ fit.rows.T  # (sensors, 4)
+            var = np.stack([fit.var[w.sid] for w in ws])
+            r = self._component_now(comps[fit.comp], ws, beta, var, fit)
+            prev = results.get(fit.comp)
+            if prev is None or r.amplitude_m > prev.amplitude_m:
+                results[fit.comp] = r
+        for i, r in results.items():
+            self._last[comps[i].key] = r.amplitude_m
+        if len(self._last) > 64:
+            live = {c.key for c in comps}
+            self._last = {k: v for k, v in self._last.items() if k in live}
+        return tuple(results[i] for i in sorted(results))
+
+    def _gain(self, f: float, s: RecentWindow) -> float:
+        key = (round(f, 4), s.fs, s.factor)
+        g = self._gains.get(key)
+        if g is None:
+            if len(self._gains) > 1024:
+                self._gains.clear()
+            g = self._gains[key] = float(block_mean_gain(f, s.fs, s.factor))
+        return g
+
+    def _component_now(self, c: Component, ws: list[RecentWindow], beta: np.ndarray,
+                       var: np.ndarray, fit: _Fit) -> ComponentNow:
+        f = c.frequency_hz
+        w = 2 * math.pi * f
+        t_end = np.array([s.t_end for s in ws])
+        rot = np.exp(-1j * w * t_end)
+        gain = np.array([self._gain(f, s) for s in ws]) * (w * w)
+        c0 = (beta[:, 0] - 1j * beta[:, 1]) * rot / gain
+        c1 = (beta[:, 2] - 1j * beta[:, 3]) * rot / gain
+        s0 = np.sqrt(np.maximum((var[:, 0] + var[:, 1]) / 2, 1e-30)) / gain
+        s1 = np.sqrt(np.maximum((var[:, 2] + var[:, 3]) / 2, 1e-36)) / gain
+        # The complex trend holds the phase rotation of a frequency error: C1 ~ i dw C0. Where
+        # it is significant, the displacement conversion uses the refined frequency (and the
+        # next refresh fits at it).
+        p0 = np.abs(c0) ** 2
+        wts = p0 / s1**2
+        dw = float(np.sum(wts * np.imag(c1 * np.conj(c0)) / np.maximum(p0, 1e-300)) / np.sum(wts))
+        dw_std = 1.0 / math.sqrt(float(np.sum(wts)))
+        f_std = c.frequency_std_hz
+        # Beyond half a cycle over the support the linear phase model does not hold (a random
+        # narrow-band response wanders in phase): no refinement then.
+        if 2.0 * dw_std < abs(dw) <= math.pi / fit.support_s:
+            f_now = f + dw / (2 * math.pi)
+            scale = (f / f_now) ** 2
+            c0, c1, s0, s1 = c0 * scale, c1 * scale, s0 * scale, s1 * scale
+            f, f_std = f_now, max(f_std, dw_std / (2 * math.pi))
+            self._refined[c.key] = (f, f_std)
+        else:
+            self._refined.pop(c.key, None)
+        sids = tuple(s.sid for s in ws)
+        key = (c.mode_index, sids)
+        if key not in self._shapes:
+            if len(self._shapes) > 64:
+                self._shapes.clear()
+            self._shapes[key] = sensor_shape(ws, self.tracker.mode(c.mode_index))
+        psi = self._shapes[key]
+        mode = self.tracker.mode(c.mode_index)
+        anti = mode.antinode_value if mode is not None else 1.0
+        a, a_std = combine_sensor_amplitudes(c0, s0, psi, anti)
+        d = self.params.delta_s
+        a_hi, _ = combine_sensor_amplitudes(c0 + d * c1, s0, psi, anti)
+        a_lo, _ = combine_sensor_amplitudes(c0 - d * c1, s0, psi, anti)
+        _, g_std = combine_sensor_amplitudes(c1, s1, psi, anti)
+        mismatch = MISMATCH_LOSS * ((abs(f - fit.regressor_hz) + f_std) * fit.support_s) ** 2
+        a_std = math.sqrt(a_std**2 + (2.0 * a * f_std / f) ** 2 + (mismatch * a) ** 2)
+        return ComponentNow(c.key, f, f_std, c.mode_index, c.tracked, c.state,
+                            float(t_end.max()), a, a_std, (a_hi - a_lo) / (2 * d), g_std,
+                            fit.support_s, sids, tuple(float(v) for v in np.abs(c0)))
