@@ -18,7 +18,9 @@ from vivride_ros.advisory import (
     Level,
     VivInput,
     closure_amplitude_m,
+    comfort_limit_amplitude_m,
     decide,
+    time_to_amplitude_s,
 )
 
 CFG = AdvisoryConfig(vehicles=("car", "bus"), speed_min_kmh=40, speed_max_kmh=80, speed_step_kmh=10,
@@ -157,3 +159,58 @@ def test_state_survives_a_restart_through_json() -> None:
     assert [v.vehicle for v in back.current.vehicle_limits] == ["car", "bus"]
     with pytest.raises(ValueError, match="advisory state"):
         AdvisoryHold.from_json({"current": {"level": "BOGUS"}}, hold_s=60)
+
+
+# ------------------------------------------------------------------ issue 9: what was seen, forecast
+
+CALM = lambda v, s, f, a: (np.zeros_like(s), np.zeros_like(s))  # noqa: E731
+FCFG = AdvisoryConfig(vehicles=("car", "bus"), speed_min_kmh=40, speed_max_kmh=80, speed_step_kmh=10,
+                      uncertainty_sigma=2.0, hold_s=60, clearance_time_s=150.0, growth_sigma=3.0,
+                      forecast_min_fraction=0.5, forecast_persist_s=60.0)
+
+
+def test_reason_says_what_was_seen_whether_classified_or_not() -> None:
+    seen = decide(VivInput(0.381, 0.2, classified=False), CALM, FCFG)
+    assert seen.level == Level.CLOSURE
+    assert seen.reason.startswith("deck motion 0.381 Hz, 0.200 m") and "not yet classified as VIV" in seen.reason
+    viv = decide(VivInput(0.381, 0.2), CALM, FCFG)
+    assert viv.level == Level.CLOSURE and viv.reason.startswith("VIV 0.381 Hz")
+
+
+def test_time_to_amplitude_is_the_linear_extrapolation_or_nan() -> None:
+    assert time_to_amplitude_s(0.06, 0.001, 0.0001, 0.1, 3.0) == pytest.approx(40.0)
+    assert time_to_amplitude_s(0.12, 0.001, 0.0001, 0.1, 3.0) == 0.0           # already above
+    assert math.isnan(time_to_amplitude_s(0.06, 0.001, 0.0004, 0.1, 3.0))      # 2.5 sigma only
+    assert math.isnan(time_to_amplitude_s(0.06, -0.001, 0.0001, 0.1, 3.0))     # decaying
+    assert math.isnan(time_to_amplitude_s(0.06, 0.001, 0.0001, math.nan, 3.0))  # no limit
+
+
+@pytest.mark.parametrize(
+    ("amp", "growth", "growth_std", "growing_for", "level"),
+    [
+        # f = 0.4 Hz: closure 0.1 m. 0.06 + 2 x 0.001 m = 0.062 m, growing 0.5 mm/s: 76 s < 150 s
+        (0.06, 0.0005, 0.00005, 90.0, Level.CLOSURE),
+        (0.06, 0.0002, 0.00005, 90.0, Level.NORMAL),    # 190 s: after the deck could be cleared
+        (0.06, 0.0005, 0.0002, 90.0, Level.NORMAL),     # 2.5 sigma: not significant
+        (0.06, 0.0005, 0.00005, 30.0, Level.NORMAL),    # growing for 30 s only (buffeting rises too)
+        (0.04, 0.001, 0.00005, 90.0, Level.NORMAL),     # 0.042 m < half the closure amplitude
+    ],
+)
+def test_closure_forecast_escalates_only_on_significant_persistent_growth(
+        amp: float, growth: float, growth_std: float, growing_for: float, level: Level) -> None:
+    d = decide(VivInput(0.4, amp, amplitude_std_m=0.001, growth_rate_m_s=growth,
+                        growth_rate_std_m_s=growth_std, growing_for_s=growing_for), CALM, FCFG)
+    assert d.level == level, d.reason
+    if level == Level.CLOSURE:
+        assert "forecast in 76 s" in d.reason and "150 s" in d.reason
+        assert not any(v.allowed for v in d.vehicle_limits)
+    # the published forecast is at the nominal amplitude, whatever the level
+    expected = (0.1 - amp) / growth if growth > 3 * growth_std else math.nan
+    assert d.time_to_closure_s == pytest.approx(expected, nan_ok=True)
+
+
+def test_comfort_limit_amplitude_is_where_the_comfort_model_starts_to_restrict() -> None:
+    # hand-made model above: the bus's MSI = 20 A 100 / v reaches 2 % at 40 km/h for A = 0.04 m
+    # (the car's OVTV 0.1 + 0.002 v + 0.5 A reaches 0.315 at 80 km/h only for A = 0.11 m)
+    assert comfort_limit_amplitude_m(0.1, comfort, CFG) == pytest.approx(0.04, rel=2e-3)
+    assert math.isnan(comfort_limit_amplitude_m(0.1, CALM, CFG))  # nothing below the closure amplitude

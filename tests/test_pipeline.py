@@ -90,3 +90,51 @@ def test_step_schedule_steps_on_the_data_grid_and_bounds_a_jump() -> None:
     unbounded = StepSchedule(5.0)
     unbounded.advance(0.0)
     assert len(unbounded.advance(100.0)) == 20
+
+
+def test_tick_runs_a_full_update_every_update_period_and_cheap_safety_steps_in_between() -> None:
+    """Through the one schedule at safety_period_s: the estimator runs every update_period_s
+    (5 s); in between only components near a limit are re-estimated, and a quiet deck gives
+    nothing to do (None: no output, no decision)."""
+    from vivride_ros.pipeline import StepSchedule
+
+    p = Pipeline(SENSORS, calm, PipelineConfig(safety_period_s=1.0))
+    _feed(p, 150.0)
+    sched = StepSchedule(1.0)
+    sched.advance(100.0)
+    outs = {t: p.tick(t) for t in sched.advance(130.0)}
+    full = [t for t, o in outs.items() if o is not None and o.full_update]
+    assert full == [101.0, 106.0, 111.0, 116.0, 121.0, 126.0]
+    assert all(o is None for t, o in outs.items() if t not in full)  # noise only: nothing watched
+    assert outs[126.0].advisory is not None and outs[126.0].advisory.level.name == "NORMAL"
+    assert outs[126.0].evidence  # a full window: NORMAL is founded
+
+
+def test_safety_steps_escalate_between_full_updates_and_never_relax() -> None:
+    """A tone growing fast from the noise: the safety steps (1 s) re-estimate it and escalate at
+    the step after the conservative amplitude of now crosses the closure amplitude, not at the
+    next full update."""
+    fs, f0 = 20.0, 0.381
+    shape = lambda x: np.sin(9 * np.pi * np.asarray(x) / 1650.0)  # noqa: E731
+    p = Pipeline(SENSORS, calm, PipelineConfig(), modes=[(f0, shape)])
+    from vivride_ros.pipeline import StepSchedule
+
+    sched = StepSchedule(1.0)
+    t = np.arange(0, 200.0, 1 / fs)
+    # 0 -> 0.2 m from 118 s: the closure amplitude 0.105 m is crossed at 149.5 s, between the
+    # full updates at 146.95 and 151.95 s
+    amp = np.clip((t - 118.0) / 60.0, 0, 1) * 0.2
+    rng = np.random.default_rng(5)
+    kinds = []
+    for i in range(0, t.size, int(fs)):
+        for s in SENSORS:
+            a = -((2 * math.pi * f0) ** 2) * amp[i:i + int(fs)] * np.sin(2 * math.pi * f0 * t[i:i + int(fs)])
+            p.add_block(s.id, float(t[i]), fs, a * float(shape(s.x_m)) + rng.normal(0, 0.01, int(fs)))
+        for ts in sched.advance(float(t[i]) + 1.0 - 1 / fs):
+            out = p.tick(ts)
+            if out is not None and out.advisory_changed:
+                kinds.append((ts, out.full_update, out.advisory.level.name))
+    closure = next(k for k in kinds if k[2] == "CLOSURE")
+    assert not closure[1], kinds  # decided at a safety step ...
+    assert 147.0 <= closure[0] <= 151.0, kinds  # ... within seconds of the true crossing (149.5 s)
+    assert [k[2] for k in kinds if k[0] > closure[0]] == []  # and nothing relaxes afterwards

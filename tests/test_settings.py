@@ -26,6 +26,8 @@ def test_shipped_node_yaml_lists_every_default() -> None:
     ("vehicles: []", "vehicles: must name at least one"),
     ("speed_min_kmh: 90.0", "speed_min_kmh: must be <= speed_max_kmh"),
     ("estimator: {window_s: -5.0}", "estimator.*window_s"),
+    ("safety_period_s: 2.0", "safety_period_s: must divide update_period_s"),
+    ("clearance_time_s: -1.0", "clearance_time_s: must be >= 0"),
 ])
 def test_bad_values_are_refused_naming_the_key(tmp_path: Path, body: str, match: str) -> None:
     f = tmp_path / "node.yaml"
@@ -46,3 +48,11 @@ def test_readme_documents_every_parameter() -> None:
     readme = (ROOT / "README.md").read_text()
     missing = [p.name for p in PARAMETERS if f"`{p.name}`" not in readme]
     assert not missing, f"README.md does not document: {missing}"
+
+
+def test_clearance_time_defaults_to_crossing_the_bridge_at_the_lowest_posted_speed() -> None:
+    s = load_node_yaml()
+    assert s["clearance_time_s"] == 0.0
+    assert s.clearance_time_s(1650.0) == pytest.approx(1650.0 / (40.0 / 3.6))  # 148.5 s
+    assert s.advisory_config(1650.0).clearance_time_s == pytest.approx(148.5)
+    assert load_node_yaml(None, {"clearance_time_s": 90.0}).clearance_time_s(1650.0) == 90.0

@@ -12,7 +12,7 @@ only the components near a limit (the amplitude of now and the decision; nothing
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -121,6 +121,10 @@ class PipelineConfig:
 
 
 _ACTIVE = (TrackState.ONSET, TrackState.LOCKED, TrackState.DECAYING)
+#: A component below this fraction of its smallest limit, and not growing, is minor ...
+MINOR_CRITICALITY = 0.25
+#: ... and re-estimated at one full update in this many (its last status stands in between).
+MINOR_EVERY = 3
 _HEALTH_NAMES = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 
 
@@ -283,10 +287,26 @@ class Pipeline:
         comfort = self.comfort_limits(frequency_hz)
         return min(close, comfort) if math.isfinite(comfort) else close
 
+    def _minor(self, now_s: float) -> dict[int, ComponentStatus]:
+        """Components far below every limit and not growing, estimated at one full update in
+        ``MINOR_EVERY``: their last status stands in between (it carries its time). From
+        ``MINOR_CRITICALITY`` of its limit a component needs ``1 - MINOR_CRITICALITY`` of the
+        limit in growth to matter: at the 60 s ramp's 4.2 mm/s, 18 s, more than the skip."""
+        last = self._last_out
+        if last is None:
+            return {}
+        period = self.tracker.params.update_period_s
+        sigma = self.config.advisory.growth_sigma
+        return {st.key: st for st in last.components
+                if st.criticality < MINOR_CRITICALITY and not growing(st.now, sigma)
+                and st.now.time_s > now_s - (MINOR_EVERY - 0.5) * period}
+
     def _statuses(self, result: TrackerResult, now: Sequence[ComponentNow],
-                  full: bool) -> tuple[ComponentStatus, ...]:
+                  full: bool, carried: Mapping[int, ComponentStatus] | None = None
+                  ) -> tuple[ComponentStatus, ...]:
         """Every component's status: its amplitude of now, or for a tracked mode without one
-        (its support not yet filled or broken by a gap) the long-window estimate."""
+        (its support not yet filled or broken by a gap) the long-window estimate; ``carried``:
+        minor components not re-estimated at this update (their last status)."""
         states = {t.track_id: t for t in result.tracks}
         sigma = self.config.advisory.growth_sigma
         out = []
@@ -308,8 +328,11 @@ class Pipeline:
         if full and len(self._growing_since) > 64:
             live = {c.key for c in now}
             self._growing_since = {k: v for k, v in self._growing_since.items() if k in live}
+        if carried:
+            live = {c.key for c in self.nowcast.components}
+            out.extend(st for key, st in carried.items() if key in live)
         if full:
-            have = {c.key for c in now} | set(self.nowcast.merged)
+            have = {c.key for c in now} | set(self.nowcast.merged) | set(carried or ())
             for t in result.tracks:
                 if t.track_id not in have and (t.state in _ACTIVE or t.last_seen_s >= result.time_s):
                     fallback = ComponentNow(t.track_id, t.frequency_hz, t.frequency_std_hz,
@@ -410,9 +433,10 @@ class Pipeline:
         self._last_result = result
         self._last_full_s = now_s
         evidence = not result.stale
-        self.nowcast.refresh(result.tracks, now_s, warming_up=result.stale)
+        carried = self._minor(now_s)
+        self.nowcast.refresh(result.tracks, now_s, warming_up=result.stale, skip=carried)
         now = self.nowcast.estimate(now_s)
-        statuses = self._statuses(result, now, full=True)
+        statuses = self._statuses(result, now, full=True, carried=carried)
         decision: Decision | None = None
         rows: tuple[ComfortRow, ...] = ()
         comfort_level, comfort_msg = "OK", f"method {self.config.comfort_method}"

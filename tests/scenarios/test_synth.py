@@ -302,6 +302,27 @@ def test_expected_levels_with_two_components_and_without_viv():
     assert levels(expected_levels(t, np.zeros((10, 0)), np.zeros((10, 0)), LevelRule())) == [(0, 10, "NORMAL")]
 
 
+def test_forecast_makes_closure_possible_never_required_and_the_hold_keeps_a_restriction():
+    """A linear ramp at 0.4 Hz (closure 0.1 m), 1 mm/s from t = 0: the node's forecast may close
+    once A >= 0.05 m and A + g 100 s > 0.1 m (the truth's own growth); CLOSURE is certain only
+    above the closure amplitude (+-10 %) after the 5 s lag, and the 20 s hold keeps it after."""
+    t = np.arange(200.0)
+    amps = np.clip(t * 0.001, 0.0, 0.13)  # reaches 0.13 m at 130 s, holds
+    amps[170:] = 0.0  # and stops at 170 s
+    rule = LevelRule(window_s=5.0, deescalation_hold_s=20.0, comfort_level_fn=comfort,
+                     clearance_time_s=100.0)
+    got = levels(expected_levels(t, np.full((200, 1), 0.4), amps[:, None], rule))
+    # 0.05 m (SPEED_LIMIT) x 1.1 from 46 s; the forecast possible from 0.05 m / 1.1 = 45 s;
+    # certain CLOSURE from 0.1 m / 0.9 = 111.1 s (+5 s lag), held to 169 + 20 s
+    assert got[0] == (0, 46, "NORMAL") and got[1][2] == "ANY"
+    closure = next(g for g in got if g[2] == "CLOSURE")
+    assert closure[0] == 117 and closure[1] == 190, got
+    without = levels(expected_levels(t, np.full((200, 1), 0.4), amps[:, None],
+                                     LevelRule(window_s=5.0, deescalation_hold_s=20.0,
+                                               comfort_level_fn=comfort)))
+    assert next(g for g in without if g[2] == "SPEED_LIMIT")[0] < 111  # certain before the forecast's reach
+
+
 def test_comfort_callable_must_return_a_level():
     with pytest.raises(ValueError, match="comfort_level_fn returned 'AMBER'"):
         expected_levels(np.arange(3.0), np.full((3, 1), 0.3), np.full((3, 1), 0.05),

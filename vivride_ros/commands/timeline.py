@@ -18,9 +18,11 @@ def _fmt(x: float, spec: str) -> str:
 class Timeline:
     """Prints one line per state or advisory change, and every ``every_s`` seconds otherwise.
 
-    Columns: recording time; the governing track's state, frequency (Hz) and antinode amplitude
-    (m, conservative value used by the advisory); per vehicle OVTV at the highest posted speed
-    and MSI at the lowest (the limiting ends); the advisory in force and its reason.
+    Columns: recording time; the state, frequency (Hz) and antinode amplitude of the component
+    the decision is about (m: its conservative amplitude of now, as the advisory used it; "new"
+    for a component the tracker does not follow yet), else of the dominant track (its window
+    estimate); per vehicle OVTV at the highest posted speed and MSI at the lowest (the limiting
+    ends, from the last full update); the advisory in force and its reason.
     """
 
     def __init__(self, settings: Settings, out: TextIO, every_s: float = 60.0,
@@ -39,11 +41,23 @@ class Timeline:
         self._header = head
         self._printed_header = False
 
+    @staticmethod
+    def _governing(out: PipelineOutput) -> tuple[str, float, float] | None:
+        """(state, frequency, conservative amplitude of now) of the component the decision is
+        about, or None when it is about no component."""
+        d = out.decision
+        if d is None or not math.isfinite(d.frequency_hz) or not out.components:
+            return None
+        st = min(out.components, key=lambda c: abs(c.now.frequency_hz - d.frequency_hz))
+        track = next((t for t in out.tracks if t.track_id == st.key), None)
+        return (track.state_name if track is not None else "new", d.frequency_hz, d.amplitude_m)
+
     def step(self, out: PipelineOutput) -> None:
         if self._t0 is None:
             self._t0 = out.time_s
         dom = out.tracks[out.dominant_index] if out.dominant_index >= 0 else None
-        state = dom.state_name if dom is not None else "quiet"
+        gov = self._governing(out)
+        state = gov[0] if gov is not None else (dom.state_name if dom is not None else "quiet")
         adv = out.advisory
         key = (state, None if adv is None else (adv.level, adv.min_speed_kmh, adv.max_speed_kmh), out.stale)
         due = out.time_s - self._last_print >= self.every_s
@@ -60,10 +74,11 @@ class Timeline:
         t = out.time_s - self._t0
         if out.stale:
             state = "stale"
-        f = dom.frequency_hz if dom is not None else math.nan
-        a = out.decision.amplitude_m if (out.decision is not None and dom is not None
-                                         and math.isfinite(out.decision.frequency_hz)) else (
-            dom.amplitude_m if dom is not None else math.nan)
+        if gov is not None:
+            f, a = gov[1], gov[2]
+        else:
+            f = dom.frequency_hz if dom is not None else math.nan
+            a = dom.amplitude_m if dom is not None else math.nan
         line = f"{t:7.0f} {state:<9} {_fmt(f, '6.3f'):>6} {_fmt(a, '6.3f'):>6} "
         cells = []
         speeds_hi = self.settings["speed_max_kmh"]

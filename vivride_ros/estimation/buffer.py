@@ -304,6 +304,10 @@ class SensorBuffer:
         """
         return self._read(self.n_window)[:3]
 
+    def window_with_mask(self) -> tuple[FloatArray, float, float, np.ndarray]:
+        """:meth:`window` and the mask of the slots that hold data."""
+        return self._read(self.n_window)
+
     def recent(self, n_slots: int) -> tuple[FloatArray, float, np.ndarray]:
         """The newest ``n_slots`` complete slots, trimmed to data after the last start or gap.
 

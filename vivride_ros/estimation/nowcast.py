@@ -190,7 +190,8 @@ class _Fit:
 class _Design:
     rows: np.ndarray
     h2: dict[int, np.ndarray] = field(default_factory=dict)  # grid length -> |H|^2
-    var: dict[tuple[str, int, tuple[int, ...]], np.ndarray] = field(default_factory=dict)
+    var: dict[tuple[str, int], np.ndarray] = field(default_factory=dict)  # h2 @ the raw spectrum
+    var_handled: dict[tuple, np.ndarray] = field(default_factory=dict)  # ... less handled peaks
 
 
 @dataclass
@@ -207,6 +208,31 @@ class _SensorNoise:
     fsd: float
     clip: tuple[float, float]
     peaks: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    raw: np.ndarray = field(default_factory=lambda: np.zeros(0))  # psd before any exclusion
+
+    def exclude(self, components: Sequence[Component]) -> None:
+        """Take the peaks of ``components`` out of ``psd`` (interpolated from the bins just
+        outside), keeping each one's excess in ``peaks``."""
+        df = self.fsd / self.n
+        k = np.arange(len(self.psd))
+        for c in components:  # a peak excluded before (at another frequency) goes back first
+            old = self.peaks.pop(c.key, None)
+            if old is not None:
+                self.psd[old[0]] += old[1]
+        bad = np.zeros(len(self.psd), dtype=bool)
+        sel = {}
+        for c in components:
+            m = np.abs(k - c.frequency_hz / df) <= DOMINANCE_HALF_BINS
+            sel[c.key] = m
+            bad |= m
+        if not bad.any() or bad.all():
+            return
+        raw = self.psd.copy()
+        self.psd[bad] = np.interp(k[bad], k[~bad], raw[~bad])
+        for key, m in sel.items():
+            idx = np.flatnonzero(m)
+            if idx.size:
+                self.peaks[key] = (idx, np.maximum(raw[idx] - self.psd[idx], 0.0))
 
 
 #: The noise spectra are recomputed every this many full updates (they change slowly).
@@ -223,6 +249,9 @@ STICKY_CYCLES = 0.02
 #: need a new design at every update.
 LOOSE_CYCLES = 0.15
 MINOR_FRACTION = 0.2
+#: The fit's phase trend refines the frequency only within this many cycles over the support
+#: (the mismatch loss there is <= 8 %, and is added to the 1-sigma).
+REFINE_CYCLES = 0.15
 
 
 def recent_peaks(windows: Sequence[RecentWindow], band_hz: tuple[float, float], max_peaks: int,
@@ -271,23 +300,9 @@ def sensor_noise(x: np.ndarray, fsd: float, components: Sequence[Component],
     """
     n = len(x)
     raw = hann_periodogram(np.clip(x, *clip)) * (n / (6.0 * fsd))
-    df = fsd / n
-    k = np.arange(len(raw))
-    bad = np.zeros(len(raw), dtype=bool)
-    sel = {}
-    for c in components:
-        m = np.abs(k - c.frequency_hz / df) <= DOMINANCE_HALF_BINS
-        sel[c.key] = m
-        bad |= m
-    psd = raw.copy()
-    if bad.any() and not bad.all():
-        psd[bad] = np.interp(k[bad], k[~bad], raw[~bad])
-    peaks = {}
-    for key, m in sel.items():
-        idx = np.flatnonzero(m)
-        if idx.size:
-            peaks[key] = (idx, np.maximum(raw[idx] - psd[idx], 0.0))
-    return _SensorNoise(psd, n, fsd, clip, peaks)
+    noise = _SensorNoise(raw.copy(), n, fsd, clip, raw=raw)
+    noise.exclude(components)
+    return noise
 
 
 def _despike(x: np.ndarray) -> np.ndarray:
@@ -315,20 +330,23 @@ def response_power(rows: np.ndarray, n_grid: int) -> np.ndarray:
     return np.abs(np.fft.rfft(rows, n=n_grid, axis=1)) ** 2
 
 
-def estimator_variance(h2: np.ndarray, noise: _SensorNoise, unfitted: Collection[int]) -> np.ndarray:
+def estimator_variance(h2: np.ndarray, noise: _SensorNoise, handled: Collection[int],
+                       total: np.ndarray | None = None) -> np.ndarray:
     """Variance of each estimator with response power ``h2`` for a sensor's noise.
 
     ``var = int S(f) |H(f)|^2 df = 2 sum_k S(f_k) |H(f_k)|^2 df`` over the one-sided grid (real
-    rows): leakage through the estimator's sidelobes (its newest end is abrupt) is included, and
-    so are the peaks of the components in ``unfitted`` (not in this fit).
+    rows), ``S`` the sensor's whole spectrum less the peaks of the components in ``handled``
+    (fitted by this estimator, or the same motion): leakage through the estimator's sidelobes
+    (its newest end is abrupt) is included, and so are the other components' peaks.
+    ``total``: ``h2 @ noise.raw``, if already known.
     """
     df = noise.fsd / noise.n
-    var = h2 @ noise.psd
-    for key in unfitted:
+    var = (h2 @ noise.raw) if total is None else total.copy()
+    for key in handled:
         pk = noise.peaks.get(key)
         if pk is not None:
-            var = var + h2[:, pk[0]] @ pk[1]
-    return 2.0 * var * df
+            var = var - h2[:, pk[0]] @ pk[1]
+    return 2.0 * np.maximum(var, 0.0) * df
 
 
 def _design(n: int, fsd: float, omegas: tuple[float, ...], support_s: float) -> np.ndarray:
@@ -381,7 +399,8 @@ class Nowcaster:
         self._noise: dict[str, _SensorNoise] = {}
         self._noise_version = 0
         self._refreshes = 0
-        self._noise_keys: frozenset[int] = frozenset()
+        self._noise_keys: dict[int, float] = {}  # component key -> frequency its peak is out at
+        self._noise_df = 1.0  # bin width of the noise spectra, Hz
         self._shapes: dict[tuple[int, tuple[str, ...]], np.ndarray | None] = {}
         self._designs: dict[tuple, _Design] = {}
         self._last: dict[int, float] = {}  # key -> last amplitude of now
@@ -389,6 +408,7 @@ class Nowcaster:
         self._sticky: dict[int, float] = {}  # key -> regressor frequency in use
         self._gains: dict[tuple[float, float, int], float] = {}
         self._windows: tuple[float, list[RecentWindow]] = (math.nan, [])
+        self._skip: frozenset[int] = frozenset()
         self._neighbours: dict[int, frozenset[int]] = {}
         self._sticky_nb: dict[int, float] = {}
         self._supports: dict[int, float] = {}
@@ -396,13 +416,16 @@ class Nowcaster:
         self.merged: dict[int, int] = {}
 
     # -- refresh (full update) ------------------------------------------------------------------
-    def refresh(self, tracks: Sequence[TrackEstimate], now_s: float, warming_up: bool) -> None:
+    def refresh(self, tracks: Sequence[TrackEstimate], now_s: float, warming_up: bool,
+                skip: Collection[int] = ()) -> None:
         """Set the components from the tracker's ``tracks`` (seen within ``RECENT_TRACK_S`` or
         active) and the untracked peaks of the recent window (all available data while
-        ``warming_up``)."""
+        ``warming_up``). Components whose key is in ``skip`` are followed (as neighbours)
+        but not fitted until the next refresh."""
         p = self.params
         tp = self.tracker.params
         band = (tp.band_lo_hz, tp.band_hi_hz)
+        self._skip = frozenset(skip)
         comps: list[Component] = []
         for t in tracks:
             # a fast-growing tone can leave the long window's peak list for an update or two
@@ -416,11 +439,21 @@ class Nowcaster:
                     f, f_std = ref  # the long window lags a fast change (a new, growing tone)
                 comps.append(Component(t.track_id, f, f_std, t.bridge_mode_index, True, t.state,
                                        hint, t.amplitude_m))
-        long_windows = self.tracker.recent_windows(tp.window_s, now_s)
+        seen_s, seen = self.tracker.last_windows
+        long_windows = ([v for w in seen if len((v := w.valid()).x) >= 8] if seen_s == now_s
+                        else self.tracker.recent_windows(tp.window_s, now_s))
         self._windows = (now_s, long_windows)
         span = max((len(w.x) / w.fsd for w in long_windows), default=0.0)
         peak_s = min(span, tp.window_s) if warming_up else min(span, p.peak_window_s)
-        if peak_s >= p.min_support_s:
+        # the tracker finds new peaks at every update; the recent window (for what it misses:
+        # a tone too new for the long window) is searched at every other one, and at every one
+        # while warming up
+        search = warming_up or self._refreshes % 2 == 0
+        if not search:
+            comps += [c for c in self.components if not c.tracked
+                      and not any(abs(c.frequency_hz - o.frequency_hz) <= 1.0 / max(peak_s, 1.0)
+                                  for o in comps)]
+        elif peak_s >= p.min_support_s:
             recent = [w.tail(peak_s) for w in long_windows if len(w.x) / w.fsd >= 0.99 * peak_s]
             new = 0
             for f, f_std, amp in recent_peaks(recent, band, tp.max_tracks, p.min_peak_ratio):
@@ -435,9 +468,14 @@ class Nowcaster:
         self.components = comps
         keys = frozenset(c.key for c in comps)
         sids = {w.sid for w in long_windows if len(w.x) >= 16}
-        stale_noise = (self._refreshes % NOISE_EVERY == 0 or warming_up or sids != set(self._noise)
-                       or not keys <= self._noise_keys)
+        stale_noise = (self._refreshes % NOISE_EVERY == 0 or warming_up or sids != set(self._noise))
         self._refreshes += 1
+        moved = [c for c in comps if abs(self._noise_keys.get(c.key, -1.0) - c.frequency_hz)
+                 > self._noise_df]
+        if not stale_noise and moved:  # a new component, or one whose peak has moved
+            for sn in self._noise.values():
+                sn.exclude(moved)  # the spectrum itself (``raw``) is unchanged
+            self._noise_keys = {**self._noise_keys, **{c.key: c.frequency_hz for c in moved}}
         if stale_noise:
             self._noise = {}
             for w in long_windows:
@@ -448,7 +486,8 @@ class Nowcaster:
                 clip = (med - 10 * mad, med + 10 * mad) if mad > 0 else (-math.inf, math.inf)
                 self._noise[w.sid] = sensor_noise(w.x, w.fsd, comps, clip)
             self._noise_version += 1
-            self._noise_keys = keys
+            self._noise_keys = {c.key: c.frequency_hz for c in comps}
+            self._noise_df = min((sn.fsd / sn.n for sn in self._noise.values()), default=1.0)
         self._refined = {k: v for k, v in self._refined.items() if k in keys}
         self._plan(span)
 
@@ -499,28 +538,29 @@ class Nowcaster:
             self._neighbours = {k: v for k, v in self._neighbours.items() if k in live}
             self._sticky_nb = {k: v for k, v in self._sticky_nb.items() if k in live}
             self._supports = {k: v for k, v in self._supports.items() if k in live}
-        supports = [self._support_and_neighbours(i, min(avail, p.max_support_s))
-                    for i in range(len(comps))]
-        hz = {i: self._regressor_hz(comps[i], t) for i, (t, _, _) in enumerate(supports)}
+        planned = [i for i in range(len(comps)) if comps[i].key not in self._skip]
+        supports = {i: self._support_and_neighbours(i, min(avail, p.max_support_s))
+                    for i in planned}
+        hz = {i: self._regressor_hz(comps[i], t) for i, (t, _, _) in supports.items()}
         # Of two components one support cannot tell apart, the one with the weaker spectral peak
         # is the same motion as the stronger: it is not estimated (nor judged) on its own, so
         # the motion is not judged at a side peak's frequency too.
         self.merged = {}
-        for i, (_, _, absorbed) in enumerate(supports):
-            same = [j for j in absorbed if not self._distinct_modes(i, j)]
+        for i, (t, _, absorbed) in supports.items():
+            same = [j for j in absorbed if not self._distinct_modes(i, j) and abs(
+                comps[j].frequency_hz - comps[i].frequency_hz) * t < RESOLVE_CYCLES]
             stronger = [j for j in same if (comps[j].spectral_amplitude_m, -j)
                         > (comps[i].spectral_amplitude_m, -i)]
             if stronger:
                 j = max(stronger, key=lambda j: comps[j].spectral_amplitude_m)
                 self.merged[comps[i].key] = comps[j].key
-        for i, (t, neighbours, absorbed) in enumerate(supports):
+        for i, (t, neighbours, absorbed) in supports.items():
             if comps[i].key in self.merged:
                 continue
             regs = (i, *neighbours)
             omegas = (2 * math.pi * hz[i],
                       *(2 * math.pi * self._neighbour_hz(comps[j], t) for j in neighbours))
-            unfitted = tuple(sorted(comps[j].key for j in range(len(comps))
-                                    if j not in regs and j not in absorbed))
+            handled = [comps[j].key for j in (*regs, *absorbed)]
             for fsd in rates:
                 n = int(round(t * fsd))
                 key = (n, fsd, t, omegas)
@@ -531,14 +571,21 @@ class Nowcaster:
                 for sid, sn in self._noise.items():
                     if sn.fsd != fsd or sn.n < n:
                         continue
-                    vkey = (sid, self._noise_version, unfitted)
-                    if vkey not in design.var:
+                    if sn.n not in design.h2:
+                        design.h2[sn.n] = response_power(design.rows, sn.n)
+                    vkey = (sid, self._noise_version)
+                    if vkey not in design.var:  # h2 @ (the sensor's whole spectrum)
                         if len(design.var) > 64:
                             design.var.clear()
-                        if sn.n not in design.h2:
-                            design.h2[sn.n] = response_power(design.rows, sn.n)
-                        design.var[vkey] = estimator_variance(design.h2[sn.n], sn, unfitted)
-                    fit.var[sid] = design.var[vkey]
+                        design.var[vkey] = design.h2[sn.n] @ sn.raw
+                    hkey = (sid, self._noise_version, tuple(sorted(k for k in handled
+                                                                   if k in sn.peaks)))
+                    if hkey not in design.var_handled:
+                        if len(design.var_handled) > 64:
+                            design.var_handled.clear()
+                        design.var_handled[hkey] = estimator_variance(
+                            design.h2[sn.n], sn, hkey[2], design.var[vkey])
+                    fit.var[sid] = design.var_handled[hkey]
                 self._fits.append(fit)
 
     def _support_and_neighbours(self, i: int, t_max: float) -> tuple[float, list[int], list[int]]:
@@ -549,46 +596,56 @@ class Nowcaster:
         p = self.params
         comps = self.components
         c = comps[i]
-        w_i = 2 * math.pi * c.frequency_hz
+        freqs = np.array([o.frequency_hz for o in comps])
+        accel = np.array([o.amplitude_hint_m for o in comps]) * (2 * np.pi * freqs) ** 2
+        df = np.abs(freqs - c.frequency_hz)
+        gain = accel / (2 * math.pi * c.frequency_hz) ** 2
 
-        def leak(j: int, t: float) -> float:
-            o = comps[j]
-            accel = o.amplitude_hint_m * (2 * math.pi * o.frequency_hz) ** 2
-            return leak_bound(abs(o.frequency_hz - c.frequency_hz) * t) * accel / w_i**2
+        def leaks(t: float) -> np.ndarray:  # leak_bound over every component, times its size
+            cyc = df * t
+            with np.errstate(divide="ignore"):
+                return np.where(cyc < 1.0, 1.4, np.minimum(1.4, 1.2 / cyc)) * gain
 
         def grid(t: float) -> float:
             return min(max(math.ceil(t / SUPPORT_GRID_S - 1e-9) * SUPPORT_GRID_S, p.min_support_s),
                        t_max)
 
         before = self._neighbours.get(c.key, frozenset())
-
-        def tol(j: int) -> float:  # hysteresis: a neighbour already fitted stays down to half
-            return 0.5 * LEAK_TOL_M if comps[j].key in before else LEAK_TOL_M
-
+        # hysteresis: a neighbour already fitted stays down to half the tolerance
+        tol = np.array([0.5 * LEAK_TOL_M if o.key in before else LEAK_TOL_M for o in comps])
         t = grid(p.cycles / c.frequency_hz)
-        others = [j for j in range(len(comps)) if j != i]
+        others = np.array([j != i for j in range(len(comps))])
         # Lengthen only to resolve another bridge mode: anything else that close (a side peak
         # of the long window, e.g. around a fast-growing tone) is the same motion here, and a
         # long support would lag a fast onset.
-        lengthen_tol = LENGTHEN_FRACTION * self.limit_m(c.frequency_hz)
-        for j in others:
-            df = abs(comps[j].frequency_hz - c.frequency_hz)
-            if (df > 0 and df * t < RESOLVE_CYCLES and RESOLVE_CYCLES / df <= t_max + 1e-9
-                    and self._distinct_modes(i, j) and leak(j, t) > lengthen_tol):
-                t = max(t, grid(RESOLVE_CYCLES / df))
+        distinct = np.array([j != i and self._distinct_modes(i, j) for j in range(len(comps))])
+        lk = leaks(t)
+        need = (others & distinct & (df > 0) & (df * t < RESOLVE_CYCLES)
+                & (df * (t_max + 1e-9) >= RESOLVE_CYCLES)
+                & (lk > LENGTHEN_FRACTION * self.limit_m(c.frequency_hz)))
+        if need.any():
+            t = max(t, grid(float(RESOLVE_CYCLES / df[need].min())))
         prev_t = self._supports.get(c.key)
         if prev_t is not None and t < prev_t < t + 4 * SUPPORT_GRID_S and prev_t <= t_max:
             t = prev_t  # keep a support a little longer than needed rather than a new design
-        fitted = [j for j in others if abs(comps[j].frequency_hz - c.frequency_hz) * t
-                  >= RESOLVE_CYCLES - 1e-9 and leak(j, t) > tol(j)]
-        fitted = sorted(sorted(fitted, key=lambda j: -leak(j, t))[:MAX_NEIGHBOURS],
-                        key=lambda j: comps[j].key)
+        lk = leaks(t)
+        resolved = df * t >= RESOLVE_CYCLES - 1e-9
+        cand = np.flatnonzero(others & resolved & (lk > tol))
+        # Strongest leaks first; a candidate within RESOLVE_CYCLES of a neighbour already taken
+        # is the same motion as that one at this support (fitting both would be collinear): the
+        # neighbour's regressor takes it out, so it is handled, not fitted.
+        fitted: list[int] = []
+        absorbed = [int(j) for j in np.flatnonzero(others & ~resolved)]
+        for j in (int(j) for j in cand[np.argsort(-lk[cand], kind="stable")]):
+            if any(abs(freqs[j] - freqs[m]) * t < RESOLVE_CYCLES for m in fitted):
+                absorbed.append(j)
+            elif len(fitted) < MAX_NEIGHBOURS:
+                fitted.append(j)
+        fitted.sort(key=lambda j: comps[j].key)
         self._neighbours[c.key] = frozenset(comps[j].key for j in fitted)
         self._supports[c.key] = t
         # Closer than RESOLVE_CYCLES: the same motion at this support (a split peak, a beat);
         # its motion is in this component's amplitude, so it is not noise of this fit either.
-        absorbed = [j for j in others
-                    if abs(comps[j].frequency_hz - c.frequency_hz) * t < RESOLVE_CYCLES]
         return t, fitted, absorbed
 
     # -- estimate (every step) ------------------------------------------------------------------
@@ -638,9 +695,10 @@ class Nowcaster:
     def _component_now(self, c: Component, ws: list[RecentWindow], beta: np.ndarray,
                        var: np.ndarray, fit: _Fit) -> ComponentNow:
         f = c.frequency_hz
+        f_fit = fit.regressor_hz  # the phases (and their rotation) are relative to the fit's tone
         w = 2 * math.pi * f
         t_end = np.array([s.t_end for s in ws])
-        rot = np.exp(-1j * w * t_end)
+        rot = np.exp(-2j * math.pi * f_fit * t_end)
         gain = np.array([self._gain(f, s) for s in ws]) * (w * w)
         c0 = (beta[:, 0] - 1j * beta[:, 1]) * rot / gain
         c1 = (beta[:, 2] - 1j * beta[:, 3]) * rot / gain
@@ -654,10 +712,10 @@ class Nowcaster:
         dw = float(np.sum(wts * np.imag(c1 * np.conj(c0)) / np.maximum(p0, 1e-300)) / np.sum(wts))
         dw_std = 1.0 / math.sqrt(float(np.sum(wts)))
         f_std = c.frequency_std_hz
-        # Beyond half a cycle over the support the linear phase model does not hold (a random
+        # Beyond REFINE_CYCLES over the support the linear phase model does not hold (a random
         # narrow-band response wanders in phase): no refinement then.
-        if 2.0 * dw_std < abs(dw) <= math.pi / fit.support_s:
-            f_now = f + dw / (2 * math.pi)
+        if 2.0 * dw_std < abs(dw) <= 2 * math.pi * REFINE_CYCLES / fit.support_s:
+            f_now = f_fit + dw / (2 * math.pi)
             scale = (f / f_now) ** 2
             c0, c1, s0, s1 = c0 * scale, c1 * scale, s0 * scale, s1 * scale
             f, f_std = f_now, max(f_std, dw_std / (2 * math.pi))

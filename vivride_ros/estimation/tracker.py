@@ -350,6 +350,15 @@ class RecentWindow:
         ok = self.ok if n is None else self.ok[-n:]
         return float(ok.mean()) if len(ok) else 0.0
 
+    def valid(self) -> RecentWindow:
+        """This window from its first slot that holds data (after a start or a long gap)."""
+        if self.ok is None or not len(self.ok) or self.ok[0]:
+            return self
+        first = int(np.argmax(self.ok)) if self.ok.any() else len(self.ok)
+        return RecentWindow(self.sid, self.x[first:], self.fsd, self.fs, self.factor,
+                            self.t_first + first / self.fsd, self.ok[first:], self.x_m,
+                            self.mode_shape)
+
     def tail(self, seconds: float) -> RecentWindow:
         """The newest ``seconds`` of this window (all of it when shorter)."""
         n = int(math.ceil(seconds * self.fsd))
@@ -411,6 +420,8 @@ class VivTracker:
         self._seen_counters: dict[str, tuple[int, int, int, int]] = {}
         self._seen_errors: dict[str, int] = {}
         self._rate_probe: dict[str, tuple[list[np.ndarray], list[np.ndarray]]] = {}
+        #: (time, the raw windows of the last update with their masks), for the safety path
+        self.last_windows: tuple[float, list[RecentWindow]] = (math.nan, [])
 
     # -- ingest ---------------------------------------------------------------------------------
     def _buffer(self, sensor_id: str) -> SensorBuffer | None:
@@ -520,6 +531,8 @@ class VivTracker:
         p = self.params
         windows: list[RecentWindow] = []
         health: list[SensorHealth] = []
+        recent: list[RecentWindow] = []
+        self.last_windows = (now_s, recent)
         for sid, buf in self._buffers.items():
             cfg = self.sensors[sid]
             buf.confirm_gaps(now_s)
@@ -537,7 +550,10 @@ class VivTracker:
                 msgs.append("no samples" if last_t is None
                             else f"no samples for {now_s - last_t:.3g} s")
             else:
-                x, t_first, fill = buf.window()
+                x, t_first, fill, ok = buf.window_with_mask()
+                if len(x):  # the safety path reads the same windows (RecentWindow.valid())
+                    recent.append(RecentWindow(sid, x, buf.fsd_hz, buf.fs_hz, buf.factor,
+                                               t_first, ok, cfg.x_m, cfg.mode_shape))
                 if fill < p.min_fill:
                     status = HealthStatus.WARN
                     msgs.append(f"window filling ({100 * fill:.0f} %)")
