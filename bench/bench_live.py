@@ -5,13 +5,14 @@ time with wall-clock stamps, to a `vivride node` process; a VIV event grows thro
 thresholds so the advisory changes. Printed:
 
 * the node's CPU use as a fraction of one core (utime + stime from /proc over the run; target
-  < 20 %);
-* latency from sending the block that completes an update to receiving the VivState that update
-  publishes (every update; the advisory is published in the same callback), and to receiving
-  each changed Advisory: median and p99 (targets < 50 ms median, < 200 ms p99).
+  < 10 % with the safety step);
+* latency from sending the block that completes a step to receiving the VivState that step
+  publishes (every full update, and every safety step that re-estimated a component near a
+  limit; the advisory is published in the same callback), and to receiving each changed
+  Advisory: median and p99 (targets < 50 ms median, < 200 ms p99).
 
-The node runs with update_period_s = 1 s here (default 5 s) to get more latency samples per
-minute; the per-update work is the same.
+The node runs with its defaults: a full update every 5 s and the safety step every 1 s
+(`--update-period`, `--safety-period` to change them).
 
     .venv/bin/python bench/bench_live.py [--seconds 240]
 """
@@ -54,6 +55,8 @@ def cpu_s(pid: int) -> float:
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=240.0)
+    ap.add_argument("--update-period", type=float, default=5.0)
+    ap.add_argument("--safety-period", type=float, default=1.0)
     args = ap.parse_args()
     dur = args.seconds
     ids = [f"s{i}" for i in range(N)]
@@ -65,7 +68,9 @@ def main() -> int:
     sensors.write_text("sensors:\n" + "".join(f"  - {{id: {s}, x_m: {x:.2f}, axes: [z]}}\n" for s, x in zip(ids, xs)))
     os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    node = subprocess.Popen([str(ROOT / ".venv/bin/vivride"), "node", "--ros-args", "-p", "update_period_s:=1.0",
+    node = subprocess.Popen([str(ROOT / ".venv/bin/vivride"), "node", "--ros-args",
+                             "-p", f"update_period_s:={args.update_period}",
+                             "-p", f"safety_period_s:={args.safety_period}",
                              "-p", f"sensors_file:={sensors}"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     rclpy.init()
     me = rclpy.create_node("vivride_bench_live")
@@ -141,8 +146,9 @@ def main() -> int:
     rclpy.shutdown()
     ls = np.array(lat_state) * 1000
     la = np.array([x for _, x in lat_adv]) * 1000
-    print(f"\n## live: 8 sensors x 100 Hz, 10 blocks/s each, {wall:.0f} s")
-    print(f"  node CPU: {cpu / wall * 100:.1f} % of one core (target < 20 %)")
+    print(f"\n## live: 8 sensors x 100 Hz, 10 blocks/s each, {wall:.0f} s, update every "
+          f"{args.update_period:g} s, safety step every {args.safety_period:g} s")
+    print(f"  node CPU: {cpu / wall * 100:.1f} % of one core (target < 10 %)")
     if ls.size:
         print(f"  block -> VivState latency over {ls.size} updates: median {np.median(ls):.1f} ms, "
               f"p99 {np.percentile(ls, 99):.1f} ms, max {ls.max():.1f} ms (targets 50 / 200 ms)")

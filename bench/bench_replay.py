@@ -1,7 +1,7 @@
 """Benchmark of the node's data path (issue 6), measured side by side in one run:
 
 1. Offline replay of a 1 h, 8-sensor, 100 Hz recording of AccelerationBlocks (10 blocks/s per
-   sensor): ratio to real time (target >= 200x).
+   sensor): ratio to real time (target >= 500x, with the safety path's 1 s steps).
 2. The same data as sensor_msgs/Imu per sample (800 messages/s): ratio to real time (target
    >= 50x). Writing 2.88 M Imu messages takes minutes, so the Imu recording is 10 min long by
    default (--imu-minutes); the ratio to real time does not depend on the length.
@@ -86,7 +86,7 @@ def main() -> int:
         print("## 2. offline replay, sensor_msgs/Imu per sample, 8 sensors x 100 Hz")
         r_imu = bench_offline(tmp, 2.0 if args.quick else args.imu_minutes, "sensor_msgs/msg/Imu")
     print("\n## summary")
-    print(f"  blocks: {r_blocks:.0f}x real time (target >= 200x): {'OK' if r_blocks >= 200 else 'MISSED'}")
+    print(f"  blocks: {r_blocks:.0f}x real time (target >= 500x): {'OK' if r_blocks >= 500 else 'MISSED'}")
     print(f"  imu:    {r_imu:.0f}x real time (target >= 50x): {'OK' if r_imu >= 50 else 'MISSED'}")
     return 0
 

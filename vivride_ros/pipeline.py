@@ -407,7 +407,8 @@ class Pipeline:
         advisory, changed = self.hold.step(decision, now_s)
         merged = {c.key: c for c in last.components}
         merged.update({c.key: c for c in statuses})
-        return replace(last, time_s=now_s, data_time_s=max(c.now.time_s for c in statuses),
+        newest = self.tracker.newest_sample_time_s()
+        return replace(last, time_s=now_s, data_time_s=newest if newest is not None else now_s,
                        decision=decision, advisory=advisory, advisory_since_s=self.hold.since_s,
                        advisory_changed=changed, full_update=False,
                        components=tuple(sorted(merged.values(), key=lambda c: -c.criticality)))

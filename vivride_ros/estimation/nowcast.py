@@ -235,8 +235,8 @@ class _SensorNoise:
                 self.peaks[key] = (idx, np.maximum(raw[idx] - self.psd[idx], 0.0))
 
 
-#: The noise spectra are recomputed every this many full updates (they change slowly).
-NOISE_EVERY = 6
+#: The noise spectra are recomputed every this many full updates (they change slowly: 1 min).
+NOISE_EVERY = 12
 #: A regressor off the tone by ``c`` cycles over the support loses up to ``MISMATCH_LOSS c^2`` of
 #: the amplitude (measured over phases: 0.9 % at 0.05, 3.4 % at 0.1, 12 % at 0.2 cycles); this
 #: model error, for the offset in use plus the frequency's 1-sigma, is added to the 1-sigma.
@@ -412,6 +412,8 @@ class Nowcaster:
         self._neighbours: dict[int, frozenset[int]] = {}
         self._sticky_nb: dict[int, float] = {}
         self._supports: dict[int, float] = {}
+        self._plan_sig: tuple = ()
+        self._plan_supports: dict[int, tuple[float, list[int], list[int]]] = {}
         #: key -> key of the stronger component it cannot be told apart from (not estimated)
         self.merged: dict[int, int] = {}
 
@@ -446,9 +448,9 @@ class Nowcaster:
         span = max((len(w.x) / w.fsd for w in long_windows), default=0.0)
         peak_s = min(span, tp.window_s) if warming_up else min(span, p.peak_window_s)
         # the tracker finds new peaks at every update; the recent window (for what it misses:
-        # a tone too new for the long window) is searched at every other one, and at every one
+        # a tone too new for the long window) is searched at every third one, and at every one
         # while warming up
-        search = warming_up or self._refreshes % 2 == 0
+        search = warming_up or self._refreshes % 3 == 0
         if not search:
             comps += [c for c in self.components if not c.tracked
                       and not any(abs(c.frequency_hz - o.frequency_hz) <= 1.0 / max(peak_s, 1.0)
@@ -539,8 +541,18 @@ class Nowcaster:
             self._sticky_nb = {k: v for k, v in self._sticky_nb.items() if k in live}
             self._supports = {k: v for k, v in self._supports.items() if k in live}
         planned = [i for i in range(len(comps)) if comps[i].key not in self._skip]
-        supports = {i: self._support_and_neighbours(i, min(avail, p.max_support_s))
-                    for i in planned}
+        t_max = min(avail, p.max_support_s)
+        # The supports and neighbours follow from the frequencies and sizes; while those stay
+        # put (frequencies within 0.002 Hz, sizes within ~25 %), the last plan's are reused.
+        sig = (t_max, tuple((c.key, c.mode_index, round(c.frequency_hz / 0.002),
+                             round(4 * math.log(c.amplitude_hint_m + 1e-4)),
+                             c.key in self._skip) for c in comps))
+        if sig == self._plan_sig:
+            supports = {i: self._plan_supports[comps[i].key] for i in planned}
+        else:
+            supports = {i: self._support_and_neighbours(i, t_max) for i in planned}
+            self._plan_sig = sig
+            self._plan_supports = {comps[i].key: v for i, v in supports.items()}
         hz = {i: self._regressor_hz(comps[i], t) for i, (t, _, _) in supports.items()}
         # Of two components one support cannot tell apart, the one with the weaker spectral peak
         # is the same motion as the stronger: it is not estimated (nor judged) on its own, so
@@ -663,13 +675,24 @@ class Nowcaster:
         for w in windows:
             if w.sid in self._noise:
                 by_rate.setdefault(w.fsd, []).append(w)
+        # spikes clipped once per sensor, over the longest support any fit needs
+        tails: dict[str, np.ndarray] = {}
+        for fsd, ws in by_rate.items():
+            n_max = max((f.n for f in fits if f.fsd == fsd), default=0)
+            full = [w for w in ws if len(w.x) >= n_max]
+            if full:
+                for w, x in zip(full, _despike(np.stack([w.x[-n_max:] for w in full]))):
+                    tails[w.sid] = x
+            for w in ws:
+                if w.sid not in tails:
+                    tails[w.sid] = _despike(w.x[None, :])[0]
         results: dict[int, ComponentNow] = {}
         for fit in fits:
             ws = [w for w in by_rate.get(fit.fsd, ()) if len(w.x) >= fit.n and w.sid in fit.var
                   and w.fill(fit.n) >= p.min_fill]
             if not ws:
                 continue
-            x = _despike(np.stack([w.x[-fit.n:] for w in ws]))
+            x = np.stack([tails[w.sid][-fit.n:] for w in ws])
             beta = x @ fit.rows.T  # (sensors, 4)
             var = np.stack([fit.var[w.sid] for w in ws])
             r = self._component_now(comps[fit.comp], ws, beta, var, fit)
@@ -683,15 +706,6 @@ class Nowcaster:
             self._last = {k: v for k, v in self._last.items() if k in live}
         return tuple(results[i] for i in sorted(results))
 
-    def _gain(self, f: float, s: RecentWindow) -> float:
-        key = (round(f, 4), s.fs, s.factor)
-        g = self._gains.get(key)
-        if g is None:
-            if len(self._gains) > 1024:
-                self._gains.clear()
-            g = self._gains[key] = float(block_mean_gain(f, s.fs, s.factor))
-        return g
-
     def _component_now(self, c: Component, ws: list[RecentWindow], beta: np.ndarray,
                        var: np.ndarray, fit: _Fit) -> ComponentNow:
         f = c.frequency_hz
@@ -699,7 +713,13 @@ class Nowcaster:
         w = 2 * math.pi * f
         t_end = np.array([s.t_end for s in ws])
         rot = np.exp(-2j * math.pi * f_fit * t_end)
-        gain = np.array([self._gain(f, s) for s in ws]) * (w * w)
+        gkey = (round(f, 3), tuple((s.fs, s.factor) for s in ws))
+        gain = self._gains.get(gkey)
+        if gain is None:
+            if len(self._gains) > 1024:
+                self._gains.clear()
+            gain = self._gains[gkey] = np.array([float(block_mean_gain(f, s.fs, s.factor))
+                                                 for s in ws]) * (w * w)
         c0 = (beta[:, 0] - 1j * beta[:, 1]) * rot / gain
         c1 = (beta[:, 2] - 1j * beta[:, 3]) * rot / gain
         s0 = np.sqrt(np.maximum((var[:, 0] + var[:, 1]) / 2, 1e-30)) / gain

@@ -511,6 +511,11 @@ class VivTracker:
                                     cfg.x_m, cfg.mode_shape))
         return out
 
+    def newest_sample_time_s(self) -> float | None:
+        """Time of the newest sample of any sensor, s (None before any)."""
+        times = [b.last_sample_time_s for b in self._buffers.values() if not b.empty]
+        return max(times) if times else None
+
     def mode(self, index: int) -> Mode | None:
         """Configured bridge mode ``index`` (None for -1 or out of range)."""
         return self.modes[index] if 0 <= index < len(self.modes) else None
