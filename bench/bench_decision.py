@@ -123,10 +123,13 @@ def forecast(sc, res, rt, label: str) -> None:  # noqa: ANN001
     if errs:
         e = np.array([x[3] for x in errs])
         fin = e[np.isfinite(e)]
+        far = np.array([x[3] for x in errs if x[1] >= 15.0 and math.isfinite(x[3])])
         _FORECAST.append(f"{label:>8}: {len(errs):3d} updates with A in (A_c/2, A_c) and true "
                          f"TTC >= 5 s; forecast NaN in {int(np.sum(~np.isfinite(e)))}; "
                          f"|error| median {100 * np.median(np.abs(fin)) if fin.size else math.nan:.1f} %, "
-                         f"max {100 * np.max(np.abs(fin)) if fin.size else math.nan:.1f} % (goal 20 %)")
+                         f"max {100 * np.max(np.abs(fin)) if fin.size else math.nan:.1f} %; "
+                         f"with true TTC >= 15 s max "
+                         f"{100 * np.max(np.abs(far)) if far.size else math.nan:.1f} % (goal 20 %)")
         for t, tt, pr, er in (errs if "-v" in sys.argv else errs[:: max(1, len(errs) // 6)]):
             _FORECAST.append(f"           t {t:6.1f} s: true {tt:6.1f} s, predicted {pr:6.1f} s ({100 * er:+.1f} %)")
 

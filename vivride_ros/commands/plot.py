@@ -1,7 +1,8 @@
 """`vivride replay --plot`: the picture an engineer wants after an event.
 
 Panels: deck acceleration per sensor; spectrogram of the first sensor with the tracked
-frequencies; antinode amplitude (with its uncertainty) against the closure limit 0.04/f;
+frequencies; antinode amplitude (the tracks' window estimates, and the amplitude of now of the
+most critical component, with their uncertainty) against the closure limit 0.04/f;
 OVTV at the highest and MSI at the lowest posted speed per vehicle against their limits; the
 advisory level over time.
 """
@@ -107,6 +108,12 @@ class EventPlot:
         ax[1].set_ylabel("frequency [Hz]")
         ax[1].set_title(f"spectrogram of {sorted(series)[0] if series else '-'} with tracked modes", fontsize=9)
         ts = np.array([o.time_s - t0 for o in self.steps])
+        # the amplitude the advisory acts on: the largest component's amplitude of now
+        now = [max(o.components, key=lambda c: c.criticality, default=None) for o in self.steps]
+        a_now = np.array([c.now.amplitude_m if c is not None else math.nan for c in now])
+        s_now = np.array([c.now.amplitude_std_m if c is not None else math.nan for c in now])
+        ax[2].plot(ts, a_now, "r", lw=0.8, label="amplitude of now (most critical component)")
+        ax[2].fill_between(ts, a_now - 2 * s_now, a_now + 2 * s_now, color="r", alpha=0.15)
         close = [o.advisory.closure_amplitude_m if o.advisory is not None else math.nan for o in self.steps]
         ax[2].plot(ts, close, "k--", lw=1, label="closure limit 0.04/f")
         ax[2].set_ylabel("antinode amplitude [m]")
