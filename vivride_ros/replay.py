@@ -1,11 +1,12 @@
 """Offline replay: run the node's pipeline over a recording as fast as the CPU allows.
 
-The same :class:`~vivride_ros.pipeline.Pipeline` as the live node, stepped every
-``update_period_s`` of recording (log) time, so live and offline runs agree by construction.
-The recording may be MCAP or rosbag2 sqlite3 (:mod:`vivride_ros.bag.storage`). It reads the
-topics the node would subscribe to (the sensors' ``topic`` keys and the default input topics,
-through the same :class:`~vivride_ros.ingest.InputMap`) and attributes messages to sensors the
-same way. No DDS; ROS message classes are used only to write the optional output MCAP.
+The same :class:`~vivride_ros.pipeline.Pipeline` as the live node, ticked every
+``safety_period_s`` of data time through the same :class:`StepSchedule`, so live and offline
+runs agree by construction. The recording may be MCAP or rosbag2 sqlite3
+(:mod:`vivride_ros.bag.storage`). It reads the topics the node would subscribe to (the sensors'
+``topic`` keys and the default input topics, through the same
+:class:`~vivride_ros.ingest.InputMap`) and attributes messages to sensors the same way. No DDS;
+ROS message classes are used only to write the optional output MCAP.
 """
 
 from __future__ import annotations
@@ -141,7 +142,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             f"{bag}: none of the sensors' input topics is in this recording"
             f"{' (' + why + ')' if why else ''}; it holds: {found}; "
             + pipe.inputs.unmatched_text([f"{c.topic} ({c.type_name})" for c in accel]))
-    period = settings["update_period_s"]
+    period = settings["safety_period_s"]
     res = ReplayResult(input_topics=[c.topic for c in inputs])
     res.report.skipped_channels.update({c.topic: c.why for c in channels if not c.supported})
     res.report.skipped_channels.update(wrong_type)
@@ -164,7 +165,9 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
 
     def step(t: float) -> None:
         feed_vectors()
-        out = pipe.step(t)
+        out = pipe.tick(t)
+        if out is None:  # a safety step with nothing near a limit
+            return
         res.outputs.append(out)
         if out.advisory_changed:
             res.changes.append(change_of(out))

@@ -126,7 +126,8 @@ def build_pipeline(settings: Settings, resolve: Callable[[str], str] = resolve_t
     comfort = make_comfort_evaluator(method, road, bridge, settings.path("vehicles_file"),
                                      tuple(settings["vehicles"]), settings.path("comfort_table_file"))
     cfg = PipelineConfig(bridge_name=name, comfort_method=method, road_class=road,
-                         advisory=settings.advisory_config())
+                         advisory=settings.advisory_config(bridge.length_m),
+                         safety_period_s=settings["safety_period_s"])
     modes = [Mode(m.frequency_hz, m.psi, name=m.name) for m in bridge.modes]
     pipeline = Pipeline(sensors, comfort, cfg, tracker_params=settings.tracker, modes=modes,
                         inputs=inputs)

@@ -274,8 +274,10 @@ def comfort(frequency_hz: float, amplitude_m: float) -> str:
         # closure at 0.04 / 0.4 = 0.1 m; steps at t = 10 and 30 s, 100 s grid at 1 s
         ([0.0] * 10 + [0.2] * 20 + [0.0] * 70, LevelRule(window_s=5.0),
          [(0, 10, "NORMAL"), (10, 15, "ANY"), (15, 30, "CLOSURE"), (30, 35, "ANY"), (35, 100, "NORMAL")]),
+        # the hold keeps CLOSURE for 20 s after the last certain CLOSURE (29 s), then ANY for the
+        # 5 s lag: the node's last CLOSURE decision may reflect the truth of up to 5 s before
         ([0.0] * 10 + [0.2] * 20 + [0.0] * 70, LevelRule(window_s=5.0, deescalation_hold_s=20.0),
-         [(0, 10, "NORMAL"), (10, 15, "ANY"), (15, 30, "CLOSURE"), (30, 55, "ANY"), (55, 100, "NORMAL")]),
+         [(0, 10, "NORMAL"), (10, 15, "ANY"), (15, 50, "CLOSURE"), (50, 55, "ANY"), (55, 100, "NORMAL")]),
         ([0.0] * 10 + [0.07] * 20 + [0.2] * 70, LevelRule(window_s=5.0, comfort_level_fn=comfort),
          [(0, 10, "NORMAL"), (10, 15, "ANY"), (15, 30, "SPEED_LIMIT"), (30, 35, "ANY"), (35, 100, "CLOSURE")]),
         # 0.07 m without a comfort model: not CLOSURE, not NORMAL: ANY
@@ -298,6 +300,27 @@ def test_expected_levels_with_two_components_and_without_viv():
     a = np.column_stack([np.full(10, 0.2), np.full(10, 0.07)])  # first above closure 0.145 m
     assert levels(expected_levels(t, f, a, LevelRule())) == [(0, 10, "CLOSURE")]
     assert levels(expected_levels(t, np.zeros((10, 0)), np.zeros((10, 0)), LevelRule())) == [(0, 10, "NORMAL")]
+
+
+def test_forecast_makes_closure_possible_never_required_and_the_hold_keeps_a_restriction():
+    """A linear ramp at 0.4 Hz (closure 0.1 m), 1 mm/s from t = 0: the node's forecast may close
+    once A >= 0.05 m and A + g 100 s > 0.1 m (the truth's own growth); CLOSURE is certain only
+    above the closure amplitude (+-10 %) after the 5 s lag, and the 20 s hold keeps it after."""
+    t = np.arange(200.0)
+    amps = np.clip(t * 0.001, 0.0, 0.13)  # reaches 0.13 m at 130 s, holds
+    amps[170:] = 0.0  # and stops at 170 s
+    rule = LevelRule(window_s=5.0, deescalation_hold_s=20.0, comfort_level_fn=comfort,
+                     clearance_time_s=100.0)
+    got = levels(expected_levels(t, np.full((200, 1), 0.4), amps[:, None], rule))
+    # 0.05 m (SPEED_LIMIT) x 1.1 from 46 s; the forecast possible from 0.05 m / 1.1 = 45 s;
+    # certain CLOSURE from 0.1 m / 0.9 = 111.1 s (+5 s lag), held to 169 + 20 s
+    assert got[0] == (0, 46, "NORMAL") and got[1][2] == "ANY"
+    closure = next(g for g in got if g[2] == "CLOSURE")
+    assert closure[0] == 117 and closure[1] == 190, got
+    without = levels(expected_levels(t, np.full((200, 1), 0.4), amps[:, None],
+                                     LevelRule(window_s=5.0, deescalation_hold_s=20.0,
+                                               comfort_level_fn=comfort)))
+    assert next(g for g in without if g[2] == "SPEED_LIMIT")[0] < 111  # certain before the forecast's reach
 
 
 def test_comfort_callable_must_return_a_level():

@@ -52,7 +52,7 @@ class OutputRecorder:
         t_ns = int(round(out.time_s * 1e9))
         w, frame = self.writer, self.frame_id
         w.write_message("/vivride/viv_state", convert.viv_state_msg(out, self.bridge, frame), t_ns)
-        if out.decision is not None:
+        if out.decision is not None and out.full_update:
             w.write_message("/vivride/comfort", convert.comfort_msg(
                 out, self.bridge, self.settings["comfort_method"], self.settings["road_class"] or None,
                 frame), t_ns)
@@ -60,8 +60,9 @@ class OutputRecorder:
             w.write_message("/vivride/advisory", convert.advisory_msg(
                 out.advisory, self.bridge, out.time_s, out.advisory_since_s, out.decision is None,
                 frame_id=frame), t_ns)
-        w.write_message("/diagnostics", convert.diagnostics_msg(out, self.bridge, out.time_s,
-                                                                "vivride_replay", frame_id=frame), t_ns)
+        if out.full_update:
+            w.write_message("/diagnostics", convert.diagnostics_msg(out, self.bridge, out.time_s,
+                                                                    "vivride_replay", frame_id=frame), t_ns)
 
     def close(self) -> None:
         self.writer.close()

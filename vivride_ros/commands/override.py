@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import getpass
 import math
-import sys
 import time
 
 from .play import _seconds

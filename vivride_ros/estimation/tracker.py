@@ -57,6 +57,7 @@ from vivride_ros.estimation.modeshape import (
     DEFAULT_MAC_ERROR,
     DEFAULT_MAC_WARN,
     Mode,
+    antinode_amplitude,
     ModalFit,
     SensorFault,
     SensorFaultEvidence,
@@ -426,17 +427,86 @@ class _Peak:
     best_sensor: int = 0  # the sensor with the best amplitude SNR (envelope steadiness)
 
 
-@dataclass
-class _Window:
+def sensor_shape(sensors: Sequence[Any], mode: Mode | None) -> np.ndarray | None:
+    """Mode-shape values ``psi`` at the sensors (objects with ``x_m`` and ``mode_shape``; the
+    configured ``mode_shape`` wins over the bridge model), or None when no mode is matched."""
+    if mode is None:
+        return None
+    return np.array([s.mode_shape if s.mode_shape is not None else float(mode.shape(s.x_m))
+                     for s in sensors])
+
+
+def combine_sensor_amplitudes(c_m: np.ndarray, sig_m: np.ndarray, psi: np.ndarray | None,
+                              antinode_value: float = 1.0) -> tuple[float, float]:
+    """Antinode displacement amplitude and its 1-sigma, m, from per-sensor complex amplitudes.
+
+    The plain weighted least squares, without the floor and shape check of :func:`modal_fit`
+    (which gives every amplitude that is used); the safety path differentiates it for the
+    growth rate. ``c_m`` complex displacement amplitudes (same
+    time reference), ``sig_m`` their 1-sigma, ``psi`` the mode shape at the sensors (None: no
+    matched mode). Weighted least squares on the shape
+    (:func:`~vivride_ros.estimation.modeshape.antinode_amplitude`); without a shape, or when every
+    sensor sits near a node, the largest sensor amplitude.
+    """
+    if psi is not None:
+        est = antinode_amplitude(c_m, sig_m, psi, antinode_value)
+        if est is not None:
+            return est.amplitude, est.amplitude_std
+    amp = np.abs(c_m)
+    i_max = int(np.argmax(amp))
+    return float(amp[i_max]), float(sig_m[i_max])
+
+
+@dataclass(frozen=True)
+class RecentWindow:
+    """The newest samples of one sensor for the safety path (:meth:`VivTracker.recent_windows`).
+
+    ``x`` block-mean decimated vertical acceleration, m/s^2, at ``fsd`` Hz (raw rate ``fs``,
+    decimation ``factor``), first slot centred at ``t_first`` s; ``ok`` marks the slots that
+    hold data (the others are interpolated; None: all, as in the tracker's own analysis
+    windows, which are filled to ``min_fill`` and spike-clipped); ``x_m``/``mode_shape`` as in
+    the sensor configuration.
+    """
+
     sid: str
     x: np.ndarray
     fsd: float
     fs: float
     factor: int
     t_first: float
+    ok: np.ndarray | None
     x_m: float
     mode_shape: float | None
-    spec_power: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def fill(self, n: int | None = None) -> float:
+        """Fraction of the last ``n`` slots (all when None) that hold data."""
+        if self.ok is None:
+            return 1.0 if len(self.x) else 0.0
+        ok = self.ok if n is None else self.ok[-n:]
+        return float(ok.mean()) if len(ok) else 0.0
+
+    def valid(self) -> RecentWindow:
+        """This window from its first slot that holds data (after a start or a long gap)."""
+        if self.ok is None or not len(self.ok) or self.ok[0]:
+            return self
+        first = int(np.argmax(self.ok)) if self.ok.any() else len(self.ok)
+        return RecentWindow(self.sid, self.x[first:], self.fsd, self.fs, self.factor,
+                            self.t_first + first / self.fsd, self.ok[first:], self.x_m,
+                            self.mode_shape)
+
+    def tail(self, seconds: float) -> RecentWindow:
+        """The newest ``seconds`` of this window (all of it when shorter)."""
+        n = int(math.ceil(seconds * self.fsd))
+        if n >= len(self.x):
+            return self
+        return RecentWindow(self.sid, self.x[-n:], self.fsd, self.fs, self.factor,
+                            self.t_first + (len(self.x) - n) / self.fsd,
+                            None if self.ok is None else self.ok[-n:], self.x_m, self.mode_shape)
+
+    @property
+    def t_end(self) -> float:
+        """Time of the newest slot's centre, s."""
+        return self.t_first + (len(self.x) - 1) / self.fsd
 
 
 class VivTracker:
@@ -491,6 +561,8 @@ class VivTracker:
         self._seen_counters: dict[str, tuple[int, int, int, int]] = {}
         self._seen_errors: dict[str, int] = {}
         self._rate_probe: dict[str, tuple[list[np.ndarray], list[np.ndarray]]] = {}
+        #: (time, the raw windows of the last update with their masks), for the safety path
+        self.last_windows: tuple[float, list[RecentWindow]] = (math.nan, [])
 
     # -- ingest ---------------------------------------------------------------------------------
     def _buffer(self, sensor_id: str) -> SensorBuffer | None:
@@ -559,6 +631,36 @@ class VivTracker:
             t, v = tt, vv
         buf.add(float(t[0]), float(rate), v, t_s=t)
 
+    # -- safety path --------------------------------------------------------------------------
+    def recent_windows(self, seconds: float, now_s: float) -> list[RecentWindow]:
+        """The newest ``seconds`` of every sensor with fresh data (not stale at ``now_s``).
+
+        Read-only (counters and health are untouched): the safety path reads the same buffers
+        as :meth:`update` between two updates. Windows are trimmed to data after the sensor's
+        last start or gap, so they may be shorter than ``seconds``.
+        """
+        out: list[RecentWindow] = []
+        for sid, buf in self._buffers.items():
+            last_t = buf.last_sample_time_s
+            if last_t is None or now_s - last_t > self.params.stale_timeout_s or buf.fs_hz is None:
+                continue
+            x, t_first, ok = buf.recent(int(math.ceil(seconds * buf.fsd_hz)))
+            if len(x) < 8:
+                continue
+            cfg = self.sensors[sid]
+            out.append(RecentWindow(sid, x, buf.fsd_hz, buf.fs_hz, buf.factor, t_first, ok,
+                                    cfg.x_m, cfg.mode_shape))
+        return out
+
+    def newest_sample_time_s(self) -> float | None:
+        """Time of the newest sample of any sensor, s (None before any)."""
+        times = [b.last_sample_time_s for b in self._buffers.values() if not b.empty]
+        return max(times) if times else None
+
+    def mode(self, index: int) -> Mode | None:
+        """Configured bridge mode ``index`` (None for -1 or out of range)."""
+        return self.modes[index] if 0 <= index < len(self.modes) else None
+
     # -- update ---------------------------------------------------------------------------------
     def update(self, now_s: float) -> TrackerResult:
         """Recompute all tracks from the current windows at time ``now_s``, s."""
@@ -574,10 +676,12 @@ class VivTracker:
         self._last_update_s = now_s
         return self._result(now_s, stale, health, len(windows))
 
-    def _collect(self, now_s: float) -> tuple[list[_Window], list[SensorHealth]]:
+    def _collect(self, now_s: float) -> tuple[list[RecentWindow], list[SensorHealth]]:
         p = self.params
-        windows: list[_Window] = []
+        windows: list[RecentWindow] = []
         health: list[SensorHealth] = []
+        recent: list[RecentWindow] = []
+        self.last_windows = (now_s, recent)
         for sid, buf in self._buffers.items():
             cfg = self.sensors[sid]
             buf.confirm_gaps(now_s)
@@ -595,7 +699,10 @@ class VivTracker:
                 msgs.append("no samples" if last_t is None
                             else f"no samples for {now_s - last_t:.3g} s")
             else:
-                x, t_first, fill = buf.window()
+                x, t_first, fill, ok = buf.window_with_mask()
+                if len(x):  # the safety path reads the same windows (RecentWindow.valid())
+                    recent.append(RecentWindow(sid, x, buf.fsd_hz, buf.fs_hz, buf.factor,
+                                               t_first, ok, cfg.x_m, cfg.mode_shape))
                 if fill < p.min_fill:
                     status = HealthStatus.WARN
                     msgs.append(f"window filling ({100 * fill:.0f} %)")
@@ -616,8 +723,8 @@ class VivTracker:
                                 status = max(status, HealthStatus.WARN)
                             msgs.append(f"{n_clip} spike(s) clipped")
                         assert buf.fs_hz is not None
-                        windows.append(_Window(sid, xc, buf.fsd_hz, buf.fs_hz, buf.factor,
-                                               t_first, cfg.x_m, cfg.mode_shape))
+                        windows.append(RecentWindow(sid, xc, buf.fsd_hz, buf.fs_hz, buf.factor,
+                                                    t_first, None, cfg.x_m, cfg.mode_shape))
             labels = ("NaN/inf dropped", "late/out-of-order", "duplicates", "gaps")
             for label, a, b in zip(labels, now_counts, prev):
                 if a > b:
@@ -635,7 +742,7 @@ class VivTracker:
             ))
         return windows, health
 
-    def _peaks(self, windows: list[_Window]) -> list[_Peak]:
+    def _peaks(self, windows: list[RecentWindow]) -> list[_Peak]:
         p = self.params
         band = (p.band_lo_hz, p.band_hi_hz)
         # group sensors with equal window length and rate: one matrix FFT per group
@@ -742,7 +849,7 @@ class VivTracker:
         gains = np.array([float(block_mean_gain(f, w.fs, w.factor)) for w in windows])
         return c * np.exp(-2j * np.pi * f * t_first) / gains / (2.0 * np.pi * f) ** 2
 
-    def _modal_fit(self, f: float, mode_index: int, windows: list[_Window], c_m: np.ndarray,
+    def _modal_fit(self, f: float, mode_index: int, windows: Sequence[Any], c_m: np.ndarray,
                    sig_m: np.ndarray, record_evidence: bool = True) -> ModalFit:
         """The sensors combined for one set of per-sensor complex amplitudes ``c_m`` (m) with
         noise ``sig_m`` at frequency ``f`` (the one call of :func:`modal_fit`). With
@@ -770,6 +877,14 @@ class VivTracker:
             for w, g in zip(windows, fit.gains):
                 self._evidence.add(w.sid, g)
         return fit
+
+    def combine_now(self, f: float, mode_index: int, windows: Sequence[Any], c_m: np.ndarray,
+                    sig_m: np.ndarray) -> ModalFit:
+        """The safety path's sensor combination (:mod:`~vivride_ros.estimation.nowcast`): the
+        same :func:`modal_fit` as the long-window estimate (floor at the largest sensor
+        amplitude, shape check, conservative amplitude on a misfit), without feeding the fault
+        evidence a second time. ``windows``: objects with ``sid`` and ``mode_shape``."""
+        return self._modal_fit(f, mode_index, windows, c_m, sig_m, record_evidence=False)
 
     def _with_fault(self, h: SensorHealth) -> SensorHealth:
         """``h`` with the sensor's diagnosed configuration fault (if any) named, as an ERROR."""

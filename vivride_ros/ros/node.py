@@ -22,8 +22,10 @@ Parameters: numbers may be given as integer or float literals; the thresholds of
 set-parameters callback, applied at the next update); the others are read-only.
 
 Updates are driven by the data: whenever the newest sample time crosses the next multiple of
-``update_period_s`` the pipeline steps, exactly as ``vivride replay`` does, so live and offline
-runs step at the same data times. A timer on the node's clock (ROS time, honouring use_sim_time)
+``safety_period_s`` the pipeline ticks (a full update every ``update_period_s``, a safety step
+for the components near a limit in between), exactly as ``vivride replay`` does, so live and
+offline runs step at the same data times. VivState follows every full update and every safety
+step that re-estimated something; ComfortEstimate and /diagnostics follow full updates. A timer on the node's clock (ROS time, honouring use_sim_time)
 steps anyway when no data arrived for two periods, so staleness is reported and the node never
 goes quiet.
 
@@ -172,7 +174,7 @@ class VivrideNode(Node):
         self._unmatched_logged = False
         self._pending_settings: Settings | None = None
         self._param_changes: list[str] = []
-        self._schedule = StepSchedule(self.settings["update_period_s"], max_catch_up=100)
+        self._schedule = StepSchedule(self.settings["safety_period_s"], max_catch_up=100)
         self._last_step_wall = time.monotonic()
         self._advisory_stamp_s: float | None = None
         self._timer = self.create_timer(self.settings["update_period_s"], self._on_timer)
@@ -264,7 +266,7 @@ class VivrideNode(Node):
         """The state file's ``"override"`` entry (its own validation; a bad one is dropped)."""
         try:
             ov = override_from_json(data.get("override") if isinstance(data, dict) else None,
-                                    self.settings.advisory_config())
+                                    self.settings.advisory_config(self.runtime.bridge.length_m))
         except ValueError as exc:
             self.get_logger().error(f"state_file {self._state_file}: override not restored ({exc})")
             return
@@ -338,11 +340,13 @@ class VivrideNode(Node):
     def _step(self, t_s: float, from_timer: bool = False) -> None:
         self._last_step_wall = time.monotonic()
         self._apply_pending_settings()
-        out = self.pipeline.step(t_s)
+        out = self.pipeline.step(t_s) if from_timer else self.pipeline.tick(t_s)
+        if out is None:  # a safety step with nothing near a limit: nothing to publish
+            return
         self._last_output = out
         frame = self._frame_id
         self.pub_state.publish(convert.viv_state_msg(out, self.bridge_name, frame))
-        if out.decision is not None:
+        if out.decision is not None and out.full_update:
             self.pub_comfort.publish(convert.comfort_msg(out, self.bridge_name,
                                                          self.settings["comfort_method"],
                                                          self.settings["road_class"] or None, frame))
@@ -355,6 +359,8 @@ class VivrideNode(Node):
             adv = out.advisory
             assert adv is not None
             self.get_logger().info(f"advisory {adv.level.name}: {adv.reason}")
+        if not out.full_update:
+            return
         errors = self._ingest_errors or self._input_errors
         extra = [("node", "ERROR" if errors else "OK",
                   "; ".join([f"{self._ingest_errors} input message(s) rejected"] * bool(self._ingest_errors)
@@ -440,7 +446,7 @@ class VivrideNode(Node):
             auto = self.pipeline.hold.current
             try:
                 ov = make_override(int(request.level), request.reason, float(request.duration_s),
-                                   request.operator_name, now, auto, self.settings.advisory_config(),
+                                   request.operator_name, now, auto, self.settings.advisory_config(self.runtime.bridge.length_m),
                                    float(request.min_speed_kmh), float(request.max_speed_kmh),
                                    bool(request.confirm_release))
             except OverrideRefused as exc:
@@ -503,7 +509,7 @@ class VivrideNode(Node):
         new, self._pending_settings = self._pending_settings, None
         if new is None:
             return
-        self.pipeline.reconfigure(new.advisory_config(), new.tracker)
+        self.pipeline.reconfigure(new.advisory_config(self.runtime.bridge.length_m), new.tracker)
         if new["advisory_period_s"] != self.settings["advisory_period_s"]:
             self._adv_timer.timer_period_ns = int(new["advisory_period_s"] * 1e9)
         self.settings = new
