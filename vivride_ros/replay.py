@@ -163,9 +163,9 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             t = batch.stamp_ns.astype(np.float64) * 1e-9
             pipe.ingest_vector_batch(topic, batch.frame_ids, t, batch.accel)
 
-    def step(t: float) -> None:
+    def step(t: float, full: bool = False) -> None:
         feed_vectors()
-        out = pipe.tick(t)
+        out = pipe.step(t) if full else pipe.tick(t)
         if out is None:  # a safety step with nothing near a limit
             return
         res.outputs.append(out)
@@ -206,7 +206,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             for t_step in schedule.advance(data_t):
                 step(t_step)
     if schedule.next_s is not None:
-        step(schedule.next_s)  # the last partial period
+        step(schedule.next_s, full=True)  # the last partial period: a full update of all data
     if pipe.inputs.unmatched_messages and not pipe.inputs.matched_messages:
         others = [f"{c.topic} ({c.type_name})" for c in accel if c not in inputs]
         raise NoSensorData(f"{bag}: no configured sensor got data: "
