@@ -46,6 +46,10 @@
     hold_s: 300.0
     # JSON file the advisory in force is persisted to and restored from; empty: none
     state_file: ""
+    # Input stamped more than this ahead of its receive time (node clock; log time offline) is refused, s [0.1..3600]
+    stamp_future_tolerance_s: 5.0
+    # Input stamped more than this before its receive time (node clock; log time offline) is refused, s [1..86400]
+    stamp_past_tolerance_s: 60.0
     # VIV estimator (vivride_ros.estimation.TrackerParams; README: the estimator)
     estimator:
       window_s: 90.0

@@ -15,6 +15,12 @@ from typing import Any
 
 import yaml
 
+from .untrusted import FileRefused, load_yaml_text, quote, read_regular
+
+#: Largest configuration file read, bytes (the shipped ones are < 10 kB).
+MAX_CONFIG_BYTES = 1 << 20
+
+
 def _find_config_dir() -> Path:
     """``config/`` at the project root (source tree, editable install), else the ament share
     directory of an installed package (``<prefix>/share/vivride_ros/config``, colcon install)."""
@@ -39,23 +45,32 @@ class ConfigError(ValueError):
 def load_yaml(path: str | Path) -> dict[str, Any]:
     """Read a YAML file whose top level is a mapping.
 
-    Raises :class:`ConfigError` naming the file when it is missing, unreadable, not valid YAML
-    or not a mapping.
+    Raises :class:`ConfigError` naming the file when it is missing, unreadable, not a regular
+    file, larger than :data:`MAX_CONFIG_BYTES`, not valid YAML (duplicate keys, nesting and alias
+    expansion beyond the limits of :mod:`vivride_ros.untrusted` included) or not a mapping.
     """
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        raw = read_regular(p, MAX_CONFIG_BYTES)
+    except FileRefused as exc:
+        raise ConfigError(f"cannot read configuration file: {exc}") from None
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read configuration file: {exc.strerror or exc}") from None
     try:
-        data = yaml.safe_load(text)
+        data = load_yaml_text(raw, max_bytes=MAX_CONFIG_BYTES)
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML: {exc}") from None
+        raise ConfigError(f"{p}: not valid YAML: {_short(exc)}") from None
     if data is None:
         data = {}
     if not isinstance(data, dict):
         raise ConfigError(f"{p}: top level must be a mapping, got {type(data).__name__}")
     return data
+
+
+def _short(exc: Exception, limit: int = 300) -> str:
+    """An exception's text, cut to ``limit`` characters (a parser may quote a long line)."""
+    text = " ".join(str(exc).split())
+    return text if len(text) <= limit else text[:limit] + "..."
 
 
 def _where(ctx: str, key: str) -> str:
@@ -92,7 +107,7 @@ def get_number(
         return float(default)
     value = data[key]
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{where}: must be a number, got {value!r}")
+        raise ConfigError(f"{where}: must be a number, got {quote(value)}")
     value = float(value)
     if not math.isfinite(value):
         raise ConfigError(f"{where}: must be finite, got {value!r}")
@@ -123,9 +138,9 @@ def get_str(
         return default
     value = data[key]
     if not isinstance(value, str):
-        raise ConfigError(f"{where}: must be a string, got {value!r}")
+        raise ConfigError(f"{where}: must be a string, got {quote(value)}")
     if choices is not None and value not in choices:
-        raise ConfigError(f"{where}: must be one of {', '.join(choices)}, got {value!r}")
+        raise ConfigError(f"{where}: must be one of {', '.join(choices)}, got {quote(value)}")
     return value
 
 
@@ -144,8 +159,9 @@ def get_list(data: Mapping[str, Any], key: str, ctx: str = "", *, default: list 
 
 def check_unknown_keys(data: Mapping[str, Any], allowed: Sequence[str], ctx: str) -> None:
     """Raise if ``data`` holds a key not in ``allowed`` (catches typos such as ``x_mm``)."""
-    unknown = sorted(set(data) - set(allowed))
+    unknown = sorted((k for k in data if k not in allowed), key=str)
     if unknown:
-        raise ConfigError(
-            f"{ctx}: unknown key(s) {', '.join(map(str, unknown))}; allowed: {', '.join(allowed)}"
-        )
+        names = ", ".join(k if isinstance(k, str) and len(k) <= 40 else quote(k)
+                          for k in unknown[:5])
+        more = f" (and {len(unknown) - 5} more)" if len(unknown) > 5 else ""
+        raise ConfigError(f"{ctx}: unknown key(s) {names}{more}; allowed: {', '.join(allowed)}")

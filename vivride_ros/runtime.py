@@ -18,6 +18,7 @@ from .config import ConfigError
 from .estimation import SensorConfig, load_sensors
 from .pipeline import ComfortArrays, ComfortEvaluator, Pipeline, PipelineConfig
 from .settings import Settings
+from .untrusted import quote
 
 
 @dataclass
@@ -94,10 +95,65 @@ def make_comfort_evaluator(method: str, road_class: str | None, bridge: Bridge,
     return evaluate
 
 
+#: Largest estimator work accepted: decimated samples analysed per second of operation
+#: (sensors x window x decimated rate / update period). At ~150 ns per sample and update
+#: (bench: tracker update, 4-256 sensors) this is ~0.3 s of CPU per second.
+MAX_ESTIMATOR_SAMPLES_PER_S = 2_000_000
+#: The decimated rate assumed for that estimate: the highest block-mean rate (< 40 Hz).
+_WORST_DECIMATED_HZ = 40.0
+#: Largest memory of all sensors' ring buffers, bytes (an unknown rate counts as the highest).
+MAX_BUFFER_BYTES = 256 * 2**20
+#: Conservative CPU time of one direct (``simulate``) crossing evaluation, s (bench: ~2 ms).
+SIMULATE_CROSSING_S = 0.003
+
+
+def check_cost(settings: Settings, sensors: list[SensorConfig], bridge: Bridge) -> None:
+    """Refuse a configuration whose parts are valid alone but not together: sensors off the
+    span, more ``min_sensors`` than sensors, or a combination whose per-update work or memory
+    exceeds the limits above (each message says what to change)."""
+    from .estimation.buffer import MAX_SAMPLE_RATE_HZ, ring_bytes
+
+    p = settings.tracker
+    for s in sensors:
+        if not 0.0 <= s.x_m <= bridge.length_m:
+            raise ConfigError(
+                f"sensors_file: sensor {quote(s.id)}: x_m {s.x_m:g} m lies outside the bridge "
+                f"span 0..{bridge.length_m:g} m (bridge_file)")
+    if p.min_sensors > len(sensors):
+        raise ConfigError(
+            f"estimator.min_sensors: {p.min_sensors} is more than the {len(sensors)} sensor(s) "
+            "of sensors_file, so no estimate would ever be made")
+    work = len(sensors) * p.window_s * _WORST_DECIMATED_HZ / p.update_period_s
+    if work > MAX_ESTIMATOR_SAMPLES_PER_S:
+        raise ConfigError(
+            f"estimator.window_s: {len(sensors)} sensors x {p.window_s:g} s windows every "
+            f"update_period_s {p.update_period_s:g} s is {work:.3g} samples/s to analyse, more "
+            f"than {MAX_ESTIMATOR_SAMPLES_PER_S:.3g}; shorten the window, raise "
+            "update_period_s or split the sensors over nodes")
+    memory = sum(ring_bytes(s.fs_hz or MAX_SAMPLE_RATE_HZ, p.window_s, p.reorder_s)
+                 for s in sensors)
+    if memory > MAX_BUFFER_BYTES:
+        raise ConfigError(
+            f"estimator.window_s: the sensors' buffers would need {memory / 2**20:.0f} MiB "
+            f"((window_s {p.window_s:g} s + reorder_s {p.reorder_s:g} s) x rate; a sensor "
+            f"without fs_hz counts at {MAX_SAMPLE_RATE_HZ:g} Hz), more than "
+            f"{MAX_BUFFER_BYTES // 2**20} MiB; give fs_hz, or shorten window_s / reorder_s")
+    if settings["comfort_method"] == "simulate":
+        speeds = settings.advisory_config().speeds_kmh().size
+        step_s = (len(settings["vehicles"]) * speeds * 3 * p.max_tracks * SIMULATE_CROSSING_S)
+        if step_s > settings["update_period_s"]:
+            raise ConfigError(
+                f"comfort_method: 'simulate' needs up to {step_s:.2g} s per update "
+                f"({len(settings['vehicles'])} vehicles x {speeds} speeds x 3 frequencies x "
+                f"{p.max_tracks} tracks), more than update_period_s "
+                f"{settings['update_period_s']:g} s; use 'table' or fewer speeds/vehicles")
+
+
 def build_pipeline(settings: Settings) -> Runtime:
     """Load the configuration files named in ``settings`` and build the pipeline.
 
-    Raises :class:`ConfigError` naming the file and key on any invalid configuration.
+    Raises :class:`ConfigError` naming the file and key on any invalid configuration, also
+    for combinations :func:`check_cost` refuses.
     """
     try:
         sensors = load_sensors(settings.path("sensors_file"))
@@ -107,13 +163,16 @@ def build_pipeline(settings: Settings) -> Runtime:
         bridge = load_bridge(settings.path("bridge_file"))
     except (ConfigError, ValueError) as exc:
         raise ConfigError(f"bridge_file: {exc}") from None
+    check_cost(settings, list(sensors), bridge)
     name = settings["bridge_name"] or bridge.name
     method = settings["comfort_method"]
     road = settings["road_class"] or None
     comfort = make_comfort_evaluator(method, road, bridge, settings.path("vehicles_file"),
                                      tuple(settings["vehicles"]), settings.path("comfort_table_file"))
     cfg = PipelineConfig(bridge_name=name, comfort_method=method, road_class=road,
-                         advisory=settings.advisory_config())
+                         advisory=settings.advisory_config(),
+                         stamp_future_tolerance_s=settings["stamp_future_tolerance_s"],
+                         stamp_past_tolerance_s=settings["stamp_past_tolerance_s"])
     modes = [(m.frequency_hz, m.psi) for m in bridge.modes]
     pipeline = Pipeline(sensors, comfort, cfg, tracker_params=settings.tracker, modes=modes)
     return Runtime(pipeline, bridge, name, list(sensors), settings)

@@ -17,6 +17,7 @@ from typing import Any
 
 from .advisory import AdvisoryConfig
 from .config import CONFIG_DIR, ConfigError, load_yaml
+from .untrusted import quote
 from .estimation import TrackerParams
 
 DEFAULT_NODE_YAML = CONFIG_DIR / "node.yaml"
@@ -62,7 +63,16 @@ PARAMETERS: tuple[Param, ...] = (
     Param("advisory_period_s", 2.0, "Period of re-publishing the advisory in force, s", 0.1, 60.0),
     Param("hold_s", 300.0, "De-escalation hold: a less restrictive advisory must hold this long, s", 0.0, 7200.0),
     Param("state_file", "", "JSON file the advisory in force is persisted to and restored from; empty: none"),
+    Param("stamp_future_tolerance_s", 5.0,
+          "Input stamped more than this ahead of its receive time (node clock; log time offline) is refused, s",
+          0.1, 3600.0),
+    Param("stamp_past_tolerance_s", 60.0,
+          "Input stamped more than this before its receive time (node clock; log time offline) is refused, s",
+          1.0, 86400.0),
 )
+
+#: Most decisions the de-escalation hold keeps (hold_s / update_period_s): each update merges them.
+MAX_HOLD_DECISIONS = 3600
 
 _BY_NAME = {p.name: p for p in PARAMETERS}
 #: Estimator parameters exposed as ``estimator.<name>`` (its update period is the node's own).
@@ -106,19 +116,23 @@ def _check(name: str, value: Any, default: Any, param: Param | None, where: str)
     label = f"{where}{name}"
     if isinstance(default, bool):
         if not isinstance(value, bool):
-            raise ConfigError(f"{label}: must be true or false, got {value!r}")
+            raise ConfigError(f"{label}: must be true or false, got {quote(value)}")
         return value
     if isinstance(default, (int, float)) and not isinstance(default, bool):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{label}: must be a number, got {value!r}")
+            raise ConfigError(f"{label}: must be a number, got {quote(value)}")
+        try:
+            as_float = float(value)
+        except OverflowError:  # an integer beyond any float
+            as_float = math.inf
+        if not math.isfinite(as_float):
+            raise ConfigError(f"{label}: must be finite, got {quote(value)}")
         if isinstance(default, int) and not isinstance(default, bool):
-            if float(value) != int(value):
-                raise ConfigError(f"{label}: must be an integer, got {value!r}")
-            value = int(value)
+            if as_float != int(as_float):
+                raise ConfigError(f"{label}: must be an integer, got {quote(value)}")
+            value = int(as_float)
         else:
-            value = float(value)
-        if not math.isfinite(value):
-            raise ConfigError(f"{label}: must be finite, got {value!r}")
+            value = as_float
         if param is not None and param.min_value is not None and value < param.min_value:
             raise ConfigError(f"{label}: must be >= {param.min_value:g}, got {value:g}")
         if param is not None and param.max_value is not None and value > param.max_value:
@@ -126,13 +140,13 @@ def _check(name: str, value: Any, default: Any, param: Param | None, where: str)
         return value
     if isinstance(default, str):
         if not isinstance(value, str):
-            raise ConfigError(f"{label}: must be a string, got {value!r}")
+            raise ConfigError(f"{label}: must be a string, got {quote(value)}")
         if param is not None and param.choices is not None and value not in param.choices:
-            raise ConfigError(f"{label}: must be one of {', '.join(repr(c) for c in param.choices)}, got {value!r}")
+            raise ConfigError(f"{label}: must be one of {', '.join(repr(c) for c in param.choices)}, got {quote(value)}")
         return value
     if isinstance(default, list):
         if not isinstance(value, (list, tuple)) or not all(isinstance(x, str) and x for x in value):
-            raise ConfigError(f"{label}: must be a list of names, got {value!r}")
+            raise ConfigError(f"{label}: must be a list of names, got {quote(value)}")
         if not value:
             raise ConfigError(f"{label}: must name at least one entry")
         return list(value)
@@ -146,9 +160,11 @@ def settings_from_values(values: Mapping[str, Any], where: str = "") -> Settings
     naming the parameter.
     """
     defaults = all_defaults()
-    unknown = sorted(set(values) - set(defaults))
+    unknown = sorted((str(k) for k in values if k not in defaults))
     if unknown:
-        raise ConfigError(f"{where}unknown parameter(s) {', '.join(unknown)}")
+        names = ", ".join(k if len(k) <= 40 else quote(k) for k in unknown[:5])
+        more = f" (and {len(unknown) - 5} more)" if len(unknown) > 5 else ""
+        raise ConfigError(f"{where}unknown parameter(s) {names}{more}")
     out: dict[str, Any] = {}
     tracker_kw: dict[str, Any] = {}
     for name, default in defaults.items():
@@ -161,6 +177,13 @@ def settings_from_values(values: Mapping[str, Any], where: str = "") -> Settings
     if out["speed_min_kmh"] > out["speed_max_kmh"]:
         raise ConfigError(f"{where}speed_min_kmh: must be <= speed_max_kmh "
                           f"({out['speed_min_kmh']:g} > {out['speed_max_kmh']:g})")
+    decisions = out["hold_s"] / out["update_period_s"]
+    if decisions > MAX_HOLD_DECISIONS:
+        raise ConfigError(
+            f"{where}hold_s: {out['hold_s']:g} s at update_period_s {out['update_period_s']:g} s "
+            f"keeps {decisions:.0f} decisions, more than {MAX_HOLD_DECISIONS} (each update merges "
+            f"them all); raise update_period_s to >= {out['hold_s'] / MAX_HOLD_DECISIONS:g} s or "
+            "shorten hold_s")
     tracker_kw["update_period_s"] = out["update_period_s"]
     try:
         tracker = TrackerParams(**tracker_kw)
@@ -191,10 +214,10 @@ def load_node_yaml(path: str | Path | None = None, overrides: Mapping[str, Any] 
     values: dict[str, Any] = {}
     for node_key, section in data.items():
         if not isinstance(section, Mapping) or "ros__parameters" not in section:
-            raise ConfigError(f"{p}: {node_key}: expected a mapping with 'ros__parameters'")
+            raise ConfigError(f"{p}: {quote(node_key)}: expected a mapping with 'ros__parameters'")
         params = section["ros__parameters"]
         if not isinstance(params, Mapping):
-            raise ConfigError(f"{p}: {node_key}.ros__parameters: must be a mapping")
+            raise ConfigError(f"{p}: {quote(node_key)}.ros__parameters: must be a mapping")
         values.update(_flatten(params))
     values.pop("use_sim_time", None)
     if overrides:

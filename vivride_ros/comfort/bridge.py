@@ -26,8 +26,16 @@ from vivride_ros.config import (
     load_yaml,
     require_mapping,
 )
+from vivride_ros.untrusted import quote
 
 DEFAULT_BRIDGE_PATH = CONFIG_DIR / "bridge.yaml"
+#: Limits on a bridge file (each mode's shape is held on a grid of 64 points per half-wave).
+MAX_BRIDGE_LENGTH_M = 20_000.0
+MAX_MODES = 64
+MAX_HALF_WAVES = 200
+MAX_SHAPE_POINTS = 10_000
+MAX_MODE_FREQUENCY_HZ = 50.0
+MAX_SPEED_KMH = 300.0
 
 
 @dataclass(frozen=True)
@@ -135,11 +143,11 @@ def _mode_from_mapping(data: object, ctx: str, length_m: float) -> BridgeMode:
     d = require_mapping(data, ctx)
     check_unknown_keys(d, ["name", "frequency_hz", "half_waves", "shape"], ctx)
     name = get_str(d, "name", ctx)
-    f = get_number(d, "frequency_hz", ctx, gt=0.0)
+    f = get_number(d, "frequency_hz", ctx, gt=0.0, le=MAX_MODE_FREQUENCY_HZ)
     if ("half_waves" in d) == ("shape" in d):
         raise ConfigError(f"{ctx}: give exactly one of half_waves or shape")
     if "half_waves" in d:
-        k = get_number(d, "half_waves", ctx, ge=1.0)
+        k = get_number(d, "half_waves", ctx, ge=1.0, le=MAX_HALF_WAVES)
         if k != int(k):
             raise ConfigError(f"{ctx}.half_waves: must be a whole number >= 1, got {k:g}")
         return sinusoidal_mode(name, f, int(k), length_m)
@@ -147,6 +155,15 @@ def _mode_from_mapping(data: object, ctx: str, length_m: float) -> BridgeMode:
     check_unknown_keys(shape, ["x_m", "psi"], f"{ctx}.shape")
     xs = get_list(shape, "x_m", f"{ctx}.shape")
     ps = get_list(shape, "psi", f"{ctx}.shape")
+    for key, values in (("x_m", xs), ("psi", ps)):
+        if len(values) > MAX_SHAPE_POINTS:
+            raise ConfigError(f"{ctx}.shape.{key}: {len(values)} points, at most "
+                              f"{MAX_SHAPE_POINTS} are allowed")
+        bad = next((v for v in values if isinstance(v, bool) or not isinstance(v, (int, float))),
+                   None)
+        if bad is not None:
+            raise ConfigError(f"{ctx}.shape.{key}: every entry must be a number, got "
+                              f"{quote(bad)}")
     try:
         return tabulated_mode(name, f, xs, ps, length_m)
     except (ValueError, TypeError) as exc:
@@ -167,12 +184,14 @@ def load_bridge(path: str | Path | None = None) -> Bridge:
         check_unknown_keys(
             data, ["name", "length_m", "speed_min_kmh", "speed_max_kmh", "modes"], ""
         )
-        length = get_number(data, "length_m", "", gt=0.0)
-        vmin = get_number(data, "speed_min_kmh", "", default=40.0, gt=0.0)
-        vmax = get_number(data, "speed_max_kmh", "", default=80.0, gt=vmin)
+        length = get_number(data, "length_m", "", gt=0.0, le=MAX_BRIDGE_LENGTH_M)
+        vmin = get_number(data, "speed_min_kmh", "", default=40.0, gt=0.0, le=MAX_SPEED_KMH)
+        vmax = get_number(data, "speed_max_kmh", "", default=80.0, gt=vmin, le=MAX_SPEED_KMH)
         raw = get_list(data, "modes", "")
         if not raw:
             raise ConfigError("modes: must list at least one mode")
+        if len(raw) > MAX_MODES:
+            raise ConfigError(f"modes: lists {len(raw)} modes, at most {MAX_MODES} are allowed")
         modes = [_mode_from_mapping(m, f"modes[{i}]", length) for i, m in enumerate(raw)]
         modes.sort(key=lambda m: m.frequency_hz)
         bridge = Bridge(

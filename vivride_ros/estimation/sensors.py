@@ -33,9 +33,15 @@ from vivride_ros.config import (
     load_yaml,
     require_mapping,
 )
+from vivride_ros.estimation.buffer import MAX_SAMPLE_RATE_HZ
+from vivride_ros.untrusted import quote
 
 #: The shipped default sensor layout.
 DEFAULT_SENSORS_PATH = CONFIG_DIR / "sensors.yaml"
+#: Most sensors in one file (one node per bridge; bounds buffers and work per update).
+MAX_SENSORS = 256
+#: Longest sensor id, characters (it is a frame_id and a /diagnostics name).
+MAX_SENSOR_ID_CHARS = 128
 
 _ALLOWED_KEYS = ("id", "x_m", "axes", "fs_hz", "scale", "offset", "mode_shape")
 _AXES = ("x", "y", "z")
@@ -75,6 +81,9 @@ def parse_sensors(data: Mapping[str, Any], ctx: str = "sensors.yaml") -> list[Se
     items = get_list(data, "sensors", ctx)
     if not items:
         raise ConfigError(f"{ctx}: sensors: must list at least one sensor")
+    if len(items) > MAX_SENSORS:
+        raise ConfigError(f"{ctx}: sensors: lists {len(items)} sensors, at most {MAX_SENSORS} "
+                          "are allowed (run one node per bridge)")
     out: list[SensorConfig] = []
     seen: set[str] = set()
     for i, item in enumerate(items):
@@ -84,8 +93,11 @@ def parse_sensors(data: Mapping[str, Any], ctx: str = "sensors.yaml") -> list[Se
         sid = get_str(item, "id", where)
         if not sid.strip():
             raise ConfigError(f"{where}.id: must be a non-empty string")
+        if len(sid) > MAX_SENSOR_ID_CHARS:
+            raise ConfigError(f"{where}.id: longer than {MAX_SENSOR_ID_CHARS} characters "
+                              f"({quote(sid)})")
         if sid in seen:
-            raise ConfigError(f"{where}.id: duplicate sensor id {sid!r}")
+            raise ConfigError(f"{where}.id: duplicate sensor id {quote(sid)}")
         seen.add(sid)
         x_m = get_number(item, "x_m", where, ge=0.0)
         axes_raw = get_list(item, "axes", where)
@@ -94,13 +106,13 @@ def parse_sensors(data: Mapping[str, Any], ctx: str = "sensors.yaml") -> list[Se
         axes: list[str] = []
         for a in axes_raw:
             if not isinstance(a, str) or a not in _AXES:
-                raise ConfigError(f"{where}.axes: each axis must be one of x, y, z, got {a!r}")
+                raise ConfigError(f"{where}.axes: each axis must be one of x, y, z, got {quote(a)}")
             if a in axes:
-                raise ConfigError(f"{where}.axes: axis {a!r} listed twice")
+                raise ConfigError(f"{where}.axes: axis {quote(a)} listed twice")
             axes.append(a)
         fs = None
         if "fs_hz" in item:
-            fs = get_number(item, "fs_hz", where, gt=0.0, le=10000.0)
+            fs = get_number(item, "fs_hz", where, gt=0.0, le=MAX_SAMPLE_RATE_HZ)
         scale = get_number(item, "scale", where, default=1.0)
         if scale == 0.0:
             raise ConfigError(f"{where}.scale: must be non-zero, got 0")

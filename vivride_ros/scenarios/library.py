@@ -54,6 +54,7 @@ from vivride_ros.config import (
     load_yaml,
     require_mapping,
 )
+from vivride_ros.untrusted import quote
 
 #: Sensor chainages as fractions of the span. Not the quarter points: with the default shapes
 #: 0.328 Hz has 8 half-waves, so 0.25, 0.5 and 0.75 L are all its nodes. With these, every
@@ -310,7 +311,7 @@ def _pairs(data: Mapping[str, Any], key: str, ctx: str) -> list[tuple[float, flo
     out = []
     for i, item in enumerate(get_list(data, key, ctx)):
         if not (isinstance(item, list) and len(item) == 2):
-            raise ConfigError(f"{ctx}.{key}[{i}]: must be a [t_s, value] pair, got {item!r}")
+            raise ConfigError(f"{ctx}.{key}[{i}]: must be a [t_s, value] pair, got {quote(item)}")
         pair = {"t_s": item[0], "value": item[1]}
         out.append((get_number(pair, "t_s", f"{ctx}.{key}[{i}]"),
                     get_number(pair, "value", f"{ctx}.{key}[{i}]")))
@@ -427,7 +428,7 @@ def scenario_from_mapping(
             for k, v in params.items():
                 if isinstance(v, (dict, list)):
                     raise ConfigError(
-                        f"{ctx}.parameters.{k}: must be a number or string, got {v!r}"
+                        f"{ctx}.parameters.{k}: must be a number or string, got {quote(v)}"
                     )
             if modes is not None:
                 params["modes"] = modes
@@ -455,7 +456,7 @@ def scenario_from_mapping(
                   for i, f in enumerate(get_list(d, "faults", ctx, default=[]))]
         gravity = d.get("include_gravity", False)
         if not isinstance(gravity, bool):
-            raise ConfigError(f"{ctx}.include_gravity: must be true or false, got {gravity!r}")
+            raise ConfigError(f"{ctx}.include_gravity: must be true or false, got {quote(gravity)}")
         offsets: Any = d.get("offsets_ms2", 0.0)
         if isinstance(offsets, list):
             offsets = [get_number({"o": v}, "o", f"{ctx}.offsets_ms2") for v in offsets]
