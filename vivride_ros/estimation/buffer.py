@@ -18,6 +18,19 @@ from vivride_ros.estimation.spectrum import DECIMATED_RATE_HZ, FloatArray, decim
 
 #: Relative sampling-rate difference accepted as "the same rate" (timestamp-derived rates jitter).
 RATE_TOLERANCE = 1e-3
+#: Highest sampling rate accepted, Hz (structural accelerometers: 10-1000 Hz). A sensor's ring
+#: holds (window_s + reorder_s) * rate raw samples, so this bounds its memory.
+MAX_SAMPLE_RATE_HZ = 2000.0
+#: Most samples (values, all axes) in one block or one call; larger blocks are refused.
+MAX_BLOCK_SAMPLES = 1 << 20
+
+
+def ring_bytes(fs_hz: float, window_s: float, reorder_s: float) -> int:
+    """Memory of one :class:`SensorBuffer` at ``fs_hz``, bytes (sums, counts, coverage)."""
+    factor = decimation_factor(fs_hz, DECIMATED_RATE_HZ)
+    fsd = fs_hz / factor
+    cap = int(round(window_s * fsd)) + int(math.ceil(reorder_s * fsd)) + 2
+    return cap * 16 + cap * factor
 
 
 @dataclass
@@ -32,6 +45,7 @@ class SensorCounters:
     rate_mismatch: int = 0
     late_dropped: int = 0
     blocks: int = 0
+    rate_changes: int = 0
 
 
 class SensorBuffer:
@@ -84,6 +98,14 @@ class SensorBuffer:
         self.first_raw = 0  # first raw index since the last reset
         self.pending_gaps: list[tuple[int, int]] = []
 
+    def set_rate(self, fs_hz: float) -> None:
+        """Take ``fs_hz`` as the sensor's rate from now on (a new ring: the window restarts)."""
+        if not (math.isfinite(fs_hz) and 0 < fs_hz <= MAX_SAMPLE_RATE_HZ):
+            raise ValueError(f"fs_hz: must be in (0, {MAX_SAMPLE_RATE_HZ:g}], got {fs_hz!r}")
+        if self.fs_hz is not None:
+            self.resets += 1
+        self._configure(fs_hz)
+
     def reset(self) -> None:
         """Forget all buffered samples (after a gap); counters are kept."""
         if self.fs_hz is not None:
@@ -121,6 +143,16 @@ class SensorBuffer:
         if not (math.isfinite(fs_hz) and fs_hz > 0):
             c.rate_mismatch += 1
             self._error(f"sampling rate {fs_hz!r} Hz is not a positive number; block dropped", t0_s)
+            return
+        if fs_hz > MAX_SAMPLE_RATE_HZ:
+            c.rate_mismatch += 1
+            self._error(f"sampling rate {fs_hz:.6g} Hz is above the {MAX_SAMPLE_RATE_HZ:g} Hz "
+                        "limit; block dropped", t0_s)
+            return
+        if n_in > MAX_BLOCK_SAMPLES:
+            c.rate_mismatch += 1
+            self._error(f"block of {n_in} samples is above the {MAX_BLOCK_SAMPLES} limit; "
+                        "block dropped", t0_s)
             return
         if self.fs_hz is None:
             self._configure(fs_hz)

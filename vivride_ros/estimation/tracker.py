@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from vivride_ros.estimation.buffer import SensorBuffer
+from vivride_ros.estimation.buffer import MAX_SAMPLE_RATE_HZ, RATE_TOLERANCE, SensorBuffer
 from vivride_ros.estimation.detector import (
     DEFAULT_AMPLITUDE_THRESHOLD_M,
     DEFAULT_BAND_HZ,
@@ -41,7 +41,7 @@ from vivride_ros.estimation.detector import (
     frequency_std_hz,
 )
 from vivride_ros.estimation.modeshape import Mode, antinode_amplitude, as_mode, match_mode
-from vivride_ros.estimation.sensors import SensorConfig
+from vivride_ros.estimation.sensors import MAX_SENSORS, SensorConfig
 from vivride_ros.estimation.spectrum import (
     Spectrum,
     block_mean_gain,
@@ -68,6 +68,14 @@ class HealthStatus(IntEnum):
     WARN = 1
     ERROR = 2
     STALE = 3
+
+
+#: Longest analysis window, s (a 10-minute baseline with margin; each sensor's ring holds it).
+MAX_WINDOW_S = 1200.0
+#: Longest reorder span, s (how late a block may come; the ring holds it beside the window).
+MAX_REORDER_S = 120.0
+#: Most peaks tracked per update.
+MAX_TRACKS = 32
 
 
 @dataclass(frozen=True)
@@ -176,6 +184,11 @@ class TrackerParams:
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 bad(name, "an integer >= 1")
+        # Bounds on work and memory: each sensor's ring holds (window_s + reorder_s) of samples.
+        for name, limit in (("window_s", MAX_WINDOW_S), ("reorder_s", MAX_REORDER_S),
+                            ("max_tracks", MAX_TRACKS), ("min_sensors", MAX_SENSORS)):
+            if getattr(self, name) > limit:
+                bad(name, f"<= {limit:g} (limit on memory and work per update)")
 
     @property
     def overlap(self) -> float:
@@ -229,6 +242,8 @@ class SensorHealth:
     late_dropped: int
     last_sample_time_s: float | None
     window_fill: float
+    fs_hz: float | None = None  # the sampling rate in use (configured or inferred), Hz
+    rate_changes: int = 0  # rate changes adopted for a sensor without fs_hz
 
 
 @dataclass(frozen=True)
@@ -350,7 +365,8 @@ class VivTracker:
         self._last_update_s: float | None = None
         self._seen_counters: dict[str, tuple[int, int, int, int]] = {}
         self._seen_errors: dict[str, int] = {}
-        self._rate_probe: dict[str, tuple[list[np.ndarray], list[np.ndarray]]] = {}
+        #: Sensors whose rate is not configured: the running estimate of their rate.
+        self._rates = {s.id: _RateInference(s.id) for s in sensors if s.fs_hz is None}
 
     # -- ingest ---------------------------------------------------------------------------------
     def _buffer(self, sensor_id: str) -> SensorBuffer | None:
@@ -375,6 +391,11 @@ class VivTracker:
         are counted and reported by :meth:`update`). Raises ValueError if ``samples`` is not 1-D.
         ``sequence`` is accepted for the node's convenience; duplicates are found from the
         sample timestamps, which also catches re-sent blocks with a new sequence number.
+
+        A sensor without ``fs_hz`` in its configuration gets its rate from the blocks' declared
+        rates as a running estimate (:class:`_RateInference`): the majority of its first
+        :data:`RATE_PROBE_BLOCKS` blocks, then a new rate once :data:`RATE_CHANGE_BLOCKS`
+        consecutive blocks agree on it (reported, the window restarts).
         """
         x = np.asarray(samples, dtype=float)
         if x.ndim != 1:
@@ -382,14 +403,22 @@ class VivTracker:
         buf = self._buffer(sensor_id)
         if buf is None or x.size == 0:
             return
-        buf.add(float(t0_s), float(fs_hz), x)
+        inference = self._rates.get(sensor_id)
+        if inference is None:
+            buf.add(float(t0_s), float(fs_hz), x)
+            return
+        inference.block(buf, float(t0_s), float(fs_hz), x)
 
     def add_samples(self, sensor_id: str, t_s: np.ndarray, values: np.ndarray,
                     fs_hz: float | None = None) -> None:
         """Add samples with individual timestamps (e.g. one sensor_msgs/Imu per sample).
 
-        ``fs_hz`` defaults to the sensor's configured (or first-seen) rate; timestamps are
-        rounded to that rate's grid. Raises ValueError if the arrays are not 1-D of equal length.
+        ``fs_hz`` defaults to the sensor's configured rate; without one the rate is inferred
+        from the timestamps as a running estimate (:class:`_RateInference`: the first
+        :data:`RATE_PROBE_SAMPLES` stamps, then checked on every :data:`RATE_CHECK_SAMPLES`;
+        a change seen in :data:`RATE_CHANGE_BLOCKS` consecutive checks is adopted and reported).
+        Timestamps are rounded to that rate's grid. Raises ValueError if the arrays are not 1-D
+        of equal length.
         """
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
         v = np.atleast_1d(np.asarray(values, dtype=float))
@@ -400,24 +429,13 @@ class VivTracker:
         buf = self._buffer(sensor_id)
         if buf is None or v.size == 0:
             return
-        rate = fs_hz if fs_hz is not None else buf.fs_hz
-        if rate is None:
-            # rate not configured: collect the first RATE_PROBE_SAMPLES stamps, then infer it
-            pend = self._rate_probe.setdefault(sensor_id, ([], []))
-            pend[0].append(t)
-            pend[1].append(v)
-            tt, vv = np.concatenate(pend[0]), np.concatenate(pend[1])
-            if len(tt) < RATE_PROBE_SAMPLES:
-                return
-            del self._rate_probe[sensor_id]
-            rate = _rate_from_times(tt)
-            if rate is None:
-                buf.counters.rate_mismatch += 1
-                buf._error("sampling rate unknown (timestamps do not advance): configure fs_hz "
-                           "for this sensor", float(tt[0]))
-                return
-            t, v = tt, vv
-        buf.add(float(t[0]), float(rate), v, t_s=t)
+        inference = self._rates.get(sensor_id)
+        if fs_hz is not None or inference is None:
+            rate = fs_hz if fs_hz is not None else buf.fs_hz
+            if rate is not None:
+                buf.add(_first(t), float(rate), v, t_s=t)
+            return
+        inference.samples(buf, t, v)
 
     # -- update ---------------------------------------------------------------------------------
     def update(self, now_s: float) -> TrackerResult:
@@ -488,7 +506,7 @@ class VivTracker:
             health.append(SensorHealth(
                 sid, status, "; ".join(msgs) if msgs else "ok", c.samples, c.nan_dropped,
                 c.out_of_order, c.duplicates, c.gaps, c.rate_mismatch, c.late_dropped,
-                last_t, fill,
+                last_t, fill, buf.fs_hz, c.rate_changes,
             ))
         return windows, health
 
@@ -737,9 +755,22 @@ def _flat_or_saturated(x: np.ndarray) -> tuple[bool, bool]:
 
 #: Common data-acquisition rates, Hz; an inferred rate within 2 % of one is snapped to it.
 STANDARD_RATES_HZ = (10.0, 20.0, 25.0, 40.0, 50.0, 64.0, 100.0, 125.0, 128.0, 200.0, 250.0,
-                     256.0, 400.0, 500.0, 512.0, 1000.0)
-#: Samples collected before inferring an unconfigured sensor's rate from its timestamps.
-RATE_PROBE_SAMPLES = 32
+                     256.0, 400.0, 500.0, 512.0, 1000.0, 2000.0)
+#: Stamps collected before inferring an unconfigured sensor's rate from its timestamps.
+RATE_PROBE_SAMPLES = 64
+#: After that, the rate is checked on every run of this many stamps.
+RATE_CHECK_SAMPLES = 64
+#: Blocks whose declared rates decide an unconfigured sensor's first rate (majority by
+#: duration) ...
+RATE_PROBE_BLOCKS = 5
+#: ... or fewer blocks once they hold this much data, s.
+RATE_PROBE_SPAN_S = 5.0
+#: Consecutive blocks (or stamp checks) that must agree on another rate before it is adopted ...
+RATE_CHANGE_BLOCKS = 5
+#: ... or fewer blocks once they hold this much data, s.
+RATE_CHANGE_SPAN_S = 10.0
+#: Relative difference between stamp-derived rates that counts as another rate.
+RATE_STAMP_TOLERANCE = 0.02
 
 
 def _rate_from_times(t: np.ndarray) -> float | None:
@@ -757,3 +788,155 @@ def _rate_from_times(t: np.ndarray) -> float | None:
         if abs(rate - std) <= 0.02 * std:
             return std
     return rate
+
+
+def _same_rate(a: float, b: float) -> bool:
+    return abs(a - b) <= RATE_TOLERANCE * max(a, b)
+
+
+def _usable_rate(fs: float | None) -> bool:
+    return fs is not None and math.isfinite(fs) and 0 < fs <= MAX_SAMPLE_RATE_HZ
+
+
+class _RateInference:
+    """The sampling rate of a sensor whose configuration does not give ``fs_hz``.
+
+    A running estimate, never a first impression:
+
+    * blocks: the first rate is the majority (by duration) of the declared rates of the first
+      :data:`RATE_PROBE_BLOCKS` blocks or :data:`RATE_PROBE_SPAN_S` of data (held meanwhile, then
+      added; the minority is counted as a rate mismatch). Later, :data:`RATE_CHANGE_BLOCKS`
+      consecutive blocks (or :data:`RATE_CHANGE_SPAN_S` of data) agreeing on another rate make
+      it the sensor's rate: the change is reported, the window restarts, and those blocks are
+      added.
+    * timestamped samples: the first rate comes from :data:`RATE_PROBE_SAMPLES` stamps; then
+      every run of :data:`RATE_CHECK_SAMPLES` stamps is checked, and :data:`RATE_CHANGE_BLOCKS`
+      consecutive runs at another rate (beyond :data:`RATE_STAMP_TOLERANCE`) make it the rate.
+      Runs are counted in sample order, so how samples are batched (live per step, offline per
+      read) does not change the outcome.
+
+    Memory is bounded: at most :data:`RATE_CHANGE_BLOCKS` blocks or runs are held.
+    """
+
+    def __init__(self, sensor_id: str) -> None:
+        self.sensor_id = sensor_id
+        self.probe: list[tuple[float, float, np.ndarray]] = []
+        self.candidate: float | None = None
+        self.held: list[tuple[float, float, np.ndarray]] = []
+        self.run_t: list[np.ndarray] = []
+        self.run_v: list[np.ndarray] = []
+        self.run_n = 0
+        self.runs: list[tuple[np.ndarray, np.ndarray]] = []
+
+    # -- blocks ---------------------------------------------------------------------------------
+    def block(self, buf: SensorBuffer, t0: float, fs: float, x: np.ndarray) -> None:
+        """Add one block to ``buf``, deciding the sensor's rate on the way."""
+        if not _usable_rate(fs):
+            buf.add(t0, fs, x)  # the buffer counts and reports it
+            return
+        if buf.fs_hz is None:
+            self.probe.append((t0, fs, x))
+            if (len(self.probe) < RATE_PROBE_BLOCKS
+                    and sum(_duration(b) for b in self.probe) < RATE_PROBE_SPAN_S):
+                return
+            buf.set_rate(_majority([(b[1], _duration(b)) for b in self.probe]))
+            probe, self.probe = self.probe, []
+            for b in probe:
+                buf.add(*b)
+            return
+        if _same_rate(fs, buf.fs_hz):
+            self.candidate, self.held = None, []
+            buf.add(t0, fs, x)
+            return
+        if self.candidate is None or not _same_rate(fs, self.candidate):
+            self.candidate, self.held = fs, []
+        self.held.append((t0, fs, x))
+        if (len(self.held) < RATE_CHANGE_BLOCKS
+                and sum(_duration(b) for b in self.held) < RATE_CHANGE_SPAN_S):
+            buf.add(t0, fs, x)  # counted as a mismatch by the buffer; kept in case
+            return
+        old, new = buf.fs_hz, self.candidate
+        _adopt(buf, new, f"sampling rate changed from {old:g} to {new:g} Hz "
+                         f"({len(self.held)} consecutive blocks); window restarted", t0)
+        held, self.held, self.candidate = self.held, [], None
+        for b in held:
+            buf.add(*b)
+
+    # -- timestamped samples ----------------------------------------------------------------------
+    def samples(self, buf: SensorBuffer, t: np.ndarray, v: np.ndarray) -> None:
+        """Add timestamped samples to ``buf``, deciding (and checking) the rate on the way."""
+        pos, n = 0, len(t)
+        while pos < n:
+            probing = buf.fs_hz is None
+            need = (RATE_PROBE_SAMPLES if probing else RATE_CHECK_SAMPLES) - self.run_n
+            seg_t, seg_v = t[pos: pos + need], v[pos: pos + need]
+            pos += len(seg_t)
+            if not probing:
+                _add_stamped(buf, seg_t, seg_v)  # at once, at the current rate
+            self.run_t.append(seg_t)
+            self.run_v.append(seg_v)
+            self.run_n += len(seg_t)
+            if self.run_n < (RATE_PROBE_SAMPLES if probing else RATE_CHECK_SAMPLES):
+                return
+            rt, rv = np.concatenate(self.run_t), np.concatenate(self.run_v)
+            self.run_t, self.run_v, self.run_n = [], [], 0
+            rate = _rate_from_times(rt)
+            if probing:
+                if rate is None or not _usable_rate(rate):
+                    buf.counters.rate_mismatch += 1
+                    buf._error("sampling rate unknown (timestamps do not advance, or imply a "
+                               f"rate above {MAX_SAMPLE_RATE_HZ:g} Hz): configure fs_hz for "
+                               "this sensor", _first(rt))
+                    continue
+                buf.set_rate(rate)
+                _add_stamped(buf, rt, rv)
+                continue
+            assert buf.fs_hz is not None
+            if rate is None or not _usable_rate(rate) or (
+                    abs(rate - buf.fs_hz) <= RATE_STAMP_TOLERANCE * buf.fs_hz):
+                self.candidate, self.runs = None, []
+                continue
+            if self.candidate is None or (
+                    abs(rate - self.candidate) > RATE_STAMP_TOLERANCE * self.candidate):
+                self.candidate, self.runs = rate, []
+            self.runs.append((rt, rv))
+            if len(self.runs) < RATE_CHANGE_BLOCKS:
+                continue
+            old, new = buf.fs_hz, self.candidate
+            _adopt(buf, new, f"sampling rate changed from {old:g} to {new:g} Hz (timestamps of "
+                             f"{RATE_CHANGE_BLOCKS * RATE_CHECK_SAMPLES} samples); window "
+                             "restarted", _first(rt))
+            runs, self.runs, self.candidate = self.runs, [], None
+            for r_t, r_v in runs:
+                _add_stamped(buf, r_t, r_v)
+
+
+def _first(t: np.ndarray) -> float:
+    return float(np.nanmin(t)) if np.isfinite(t).any() else math.nan
+
+
+def _add_stamped(buf: SensorBuffer, t: np.ndarray, v: np.ndarray) -> None:
+    assert buf.fs_hz is not None
+    if len(t):
+        buf.add(_first(t), float(buf.fs_hz), v, t_s=t)
+
+
+def _adopt(buf: SensorBuffer, rate: float, message: str, t_s: float) -> None:
+    buf.set_rate(rate)
+    buf.counters.rate_changes += 1
+    buf._error(message, t_s)
+
+
+def _duration(block: tuple[float, float, np.ndarray]) -> float:
+    return len(block[2]) / block[1]
+
+
+def _majority(votes: list[tuple[float, float]]) -> float:
+    """The rate most of the data agrees on: ``votes`` are (rate, weight) pairs, rates within
+    RATE_TOLERANCE are one; ties go to the latest vote's rate."""
+    best, best_w = votes[-1][0], -1.0
+    for r, _ in reversed(votes):
+        w = sum(q_w for q, q_w in votes if _same_rate(q, r))
+        if w > best_w:
+            best, best_w = r, w
+    return best
