@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from .bag.cdr_fast import CdrError, decode_acceleration_block, decode_imu_batch
 from .bag.mcap_io import BagMessage, ChannelInfo, ReadReport, list_channels, read_messages
 from .pipeline import PipelineOutput, StepSchedule
 from .runtime import Runtime, build_pipeline
@@ -60,6 +59,16 @@ class ReplayResult:
     report: ReadReport = field(default_factory=ReadReport)
     start_s: float = math.nan
     end_s: float = math.nan
+    #: input refused, by reason (see :func:`rejection_summary`)
+    rejected: dict[str, int] = field(default_factory=dict)
+    #: the step schedule: its ``gaps`` are the empty stretches skipped
+    schedule: StepSchedule | None = None
+
+    @property
+    def samples_used(self) -> int:
+        """Samples that reached a sensor's window (0: nothing in the recording was usable)."""
+        return sum(int(h.values.get("samples", 0)) for h in self.outputs[-1].sensor_health
+                   ) if self.outputs else 0
 
 
 def finite_or_none(x: float) -> float | None:
@@ -106,27 +115,19 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             f"sensor_msgs/msg/Imu) in this recording; it holds: {found}")
     rt = runtime or build_pipeline(settings)
     pipe = rt.pipeline
-    period = settings["update_period_s"]
     res = ReplayResult(input_topics=[c.topic for c in inputs])
     res.report.skipped_channels.update({c.topic: c.why for c in channels if not c.supported})
     imu_pending: list[bytes] = []
-    schedule = StepSchedule(period)
+    imu_received: list[float] = []
+    schedule = pipe.new_schedule()
+    res.schedule = schedule
 
     def feed_imu() -> None:
         if not imu_pending:
             return
-        try:
-            batch = decode_imu_batch(imu_pending)
-        except CdrError:
-            res.decode_errors += len(imu_pending)
-            imu_pending.clear()
-            return
+        pipe.add_serialized_imu_batch(imu_pending, np.asarray(imu_received))
         imu_pending.clear()
-        ids = np.asarray(batch.frame_ids)
-        t = batch.stamp_ns.astype(np.float64) * 1e-9
-        for sid in dict.fromkeys(batch.frame_ids):
-            sel = ids == sid
-            pipe.add_imu_batch(str(sid), t[sel], batch.accel[sel, 2])
+        imu_received.clear()
 
     def step(t: float) -> None:
         feed_imu()
@@ -149,18 +150,35 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
         if on_message is not None:
             on_message(msg)
         if msg.type_name == ACCELERATION_BLOCK:
-            try:
-                b = decode_acceleration_block(msg.data)
-            except CdrError:
-                res.decode_errors += 1
-                continue
-            pipe.add_block(b.frame_id, b.stamp_ns * 1e-9, b.sample_rate_hz, b.samples.reshape(-1),
-                           b.axis_names, b.sequence)
+            pipe.add_serialized_block(msg.data, received_s=t)
         else:
             imu_pending.append(msg.data)
+            imu_received.append(t)
     if schedule.next_s is not None:
         step(schedule.next_s)  # the last partial period
+    c = pipe.counters
+    res.decode_errors = c["decode_errors"]
+    res.rejected = rejection_summary(pipe, res.outputs[-1] if res.outputs else None)
     return res
+
+
+def rejection_summary(pipe: Any, last: PipelineOutput | None) -> dict[str, int]:
+    """Input the pipeline refused, by reason (only reasons with a count)."""
+    c = pipe.counters
+    out = {"messages that do not decode": c["decode_errors"],
+           "messages stamped outside the plausible window around their log time":
+               c["stamp_rejected"],
+           "malformed blocks": c["bad_block"],
+           "blocks without a z axis": c["no_vertical_axis"]}
+    if last is not None:
+        out["blocks from sensors not in sensors_file"] = int(
+            last.estimator_values.get("unknown_sensor_blocks", 0))
+        for key, label in (("rate_mismatch", "blocks at a wrong or implausible sampling rate"),
+                           ("nan_dropped", "NaN/inf samples"),
+                           ("late_dropped", "samples too late for the window"),
+                           ("duplicates", "duplicated samples")):
+            out[label] = sum(int(h.values.get(key, 0)) for h in last.sensor_health)
+    return {k: v for k, v in out.items() if v}
 
 
 def _messages(bag: str | Path, topics: list[str], report: ReadReport) -> Iterator[BagMessage]:

@@ -6,7 +6,8 @@ few fields, so these read them with :mod:`struct` and :mod:`numpy` from the seri
 
 * :func:`decode_acceleration_block` — ``vivride_msgs/msg/AccelerationBlock``.
 * :func:`decode_imu` — one ``sensor_msgs/msg/Imu``: frame id, stamp, linear acceleration.
-* :func:`decode_imu_batch` — many Imu messages at once, vectorised.
+* :func:`decode_imu_many` — many Imu messages at once, vectorised, each judged on its own;
+  :func:`decode_imu_batch` — the same, raising on the first malformed one.
 
 Malformed bytes raise :class:`CdrError` (a :class:`ValueError`) saying what is wrong and where.
 CDR alignment is relative to the byte after the 4-byte encapsulation header.
@@ -28,6 +29,7 @@ __all__ = [
     "decode_acceleration_block",
     "decode_imu",
     "decode_imu_batch",
+    "decode_imu_many",
 ]
 
 _LE = struct.Struct("<iII")  # stamp.sec, stamp.nanosec, frame_id length
@@ -163,51 +165,74 @@ def decode_imu(data: bytes) -> ImuFields:
 def decode_imu_batch(datas: Sequence[bytes]) -> ImuBatch:
     """Decode many serialized Imu messages at once (vectorised; frame ids decoded once each).
 
-    Raises :class:`CdrError` naming the index of the first malformed message.
+    Raises :class:`CdrError` naming the index of the first malformed message; use
+    :func:`decode_imu_many` to keep the good ones.
+    """
+    batch, bad = decode_imu_many(datas)
+    if bad:
+        i, why = bad[0]
+        raise CdrError(f"Imu message {i}: {why}")
+    return batch
+
+
+def decode_imu_many(datas: Sequence[bytes]) -> tuple[ImuBatch, list[tuple[int, str]]]:
+    """Decode many serialized Imu messages, each on its own: (the good ones in order, and
+    ``(index, reason)`` of every malformed one).
+
+    Vectorised for little-endian messages; a message is good exactly when :func:`decode_imu`
+    accepts it, and gives the same fields (a property the tests check), so one bad message costs
+    one message, offline as live.
     """
     count = len(datas)
     if count == 0:
-        return ImuBatch([], np.zeros(0, np.int64), np.zeros((0, 3)))
+        return ImuBatch([], np.zeros(0, np.int64), np.zeros((0, 3))), []
     lens = np.fromiter(map(len, datas), dtype=np.int64, count=count)
-    short = np.flatnonzero(lens < 16 + _IMU_TAIL)
-    if short.size:
-        i = int(short[0])
-        raise CdrError(f"Imu message {i}: {lens[i]} bytes is too short for an Imu message")
-    buf = np.frombuffer(b"".join(datas), dtype=np.uint8)
+    ok = lens >= 16 + _IMU_TAIL
+    safe = [d if good else bytes(16 + _IMU_TAIL) for d, good in zip(datas, ok.tolist())]
+    slens = np.where(ok, lens, 16 + _IMU_TAIL)
+    buf = np.frombuffer(b"".join(safe), dtype=np.uint8)
     starts = np.zeros(count, dtype=np.int64)
-    np.cumsum(lens[:-1], out=starts[1:])
-    head_ok = (buf[starts] == 0) & (buf[starts + 1] == 1)
-    if not head_ok.all():
-        i = int(np.flatnonzero(~head_ok)[0])
-        try:
-            return _imu_batch_slow(datas)
-        except CdrError as exc:
-            raise CdrError(f"Imu message {i}: {exc}") from None
+    np.cumsum(slens[:-1], out=starts[1:])
+    little = ok & (buf[starts] == 0) & (buf[starts + 1] == 1)
     fixed = buf[starts[:, None] + np.arange(4, 16)].copy().view("<u4")  # sec, nsec, strlen
     strlen = fixed[:, 2].astype(np.int64)
     expected = 4 + ((12 + strlen + 7) & -8) + _IMU_TAIL
-    bad = np.flatnonzero((expected != lens) | (strlen == 0))
-    if bad.size:
-        i = int(bad[0])
-        raise CdrError(
-            f"Imu message {i}: {lens[i]} bytes, expected {expected[i]} for a frame_id of "
-            f"{strlen[i]} bytes"
-        )
-    stamps = fixed[:, 0].view("<i4").astype(np.int64) * 1_000_000_000 + fixed[:, 1]
-    accel = buf[(starts + lens - _IMU_ACCEL_FROM_END)[:, None] + np.arange(24)].copy()
-    accel = accel.view("<f8").reshape(count, 3)
-    names: dict[bytes, str] = {}
-    frame_ids = []
-    for data, n in zip(datas, strlen.tolist()):
-        key = data[12: 11 + n]
-        name = names.get(key)
+    little &= (expected == slens) & (strlen > 0)
+    nul = np.zeros(count, dtype=bool)
+    idx = np.flatnonzero(little)
+    nul[idx] = buf[starts[idx] + 15 + strlen[idx]] == 0
+    little &= nul
+    names: dict[bytes, str | None] = {}
+    frame_ids: list[str | None] = [None] * count
+    for i, n in zip(np.flatnonzero(little).tolist(), strlen[little].tolist()):
+        key = datas[i][16: 15 + n]
+        name = names.get(key, "")
+        if name == "":
+            try:
+                name = bytes(key).decode("utf-8")
+            except UnicodeDecodeError:
+                name = None
+            names[key] = name
+        frame_ids[i] = name
         if name is None:
-            name = names[key] = _string(data, 8, "<", "Imu header.frame_id")[0]
-        frame_ids.append(name)
-    return ImuBatch(frame_ids, stamps, accel)
-
-
-def _imu_batch_slow(datas: Sequence[bytes]) -> ImuBatch:
-    rows = [decode_imu(d) for d in datas]
-    return ImuBatch([r.frame_id for r in rows], np.array([r.stamp_ns for r in rows], np.int64),
-                    np.array([(r.ax, r.ay, r.az) for r in rows], dtype=np.float64).reshape(-1, 3))
+            little[i] = False
+    stamps = fixed[:, 0].view("<i4").astype(np.int64) * 1_000_000_000 + fixed[:, 1]
+    accel = buf[(starts + slens - _IMU_ACCEL_FROM_END)[:, None] + np.arange(24)].copy()
+    accel = accel.view("<f8").reshape(count, 3)
+    bad: list[tuple[int, str]] = []
+    good = little.copy()
+    for i in np.flatnonzero(~little).tolist():
+        try:  # the reference decoder: big-endian data, or the exact reason of a bad message
+            f = decode_imu(datas[i])
+        except CdrError as exc:
+            bad.append((i, str(exc)))
+            continue
+        frame_ids[i] = f.frame_id
+        stamps[i] = f.stamp_ns
+        accel[i] = (f.ax, f.ay, f.az)
+        good[i] = True
+    if bad:
+        bad.sort()
+    sel = np.flatnonzero(good)
+    return (ImuBatch([frame_ids[i] for i in sel.tolist()], stamps[sel], accel[sel]),  # type: ignore[misc]
+            bad)

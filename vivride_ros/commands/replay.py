@@ -21,8 +21,9 @@ def register(sub: argparse._SubParsersAction) -> None:
             "channel (or the --topics named), steps the estimator every update_period_s of "
             "recording time and prints the advisory timeline. A truncated recording is processed "
             "up to the fault."),
-        epilog="Exit status: 0 on success; 1 when the recording was truncated (its readable part "
-               "was processed); 2 for bad arguments, configuration or a recording without "
+        epilog="Exit status: 0 on success; 1 when the recording was truncated or damaged (its "
+               "readable part was processed) or every input message in it was rejected (the "
+               "reasons are printed); 2 for bad arguments, configuration or a recording without "
                "accelerometer channels.")
     p.add_argument("bag", metavar="BAG", help="MCAP file (or a rosbag2 directory holding one)")
     p.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these input topics")
@@ -96,9 +97,20 @@ def run(args: argparse.Namespace) -> int:
         print(f"plot written to {args.plot}", file=sys.stderr)
     for topic, why in sorted(result.report.skipped_channels.items()):
         print(f"{prog}: warning: channel {topic} skipped: {why}", file=sys.stderr)
-    if result.decode_errors:
-        print(f"{prog}: warning: {result.decode_errors} message(s) could not be decoded and were skipped",
-              file=sys.stderr)
+    sched = result.schedule
+    if sched is not None and sched.gap_count:
+        g = sched.gaps[0]
+        print(f"{prog}: warning: {sched.gap_count} empty stretch(es) of the recording skipped "
+              f"({sched.skipped_steps} steps without data not run); the first from "
+              f"t={g.from_s:.3f} to t={g.to_s:.3f} s", file=sys.stderr)
+    if result.rejected:
+        what = ", ".join(f"{n} {why}" for why, n in result.rejected.items())
+        print(f"{prog}: warning: input refused: {what}", file=sys.stderr)
+    if result.messages and result.samples_used == 0:
+        why = ", ".join(f"{n} {w}" for w, n in result.rejected.items()) or "no reason recorded"
+        print(f"{prog}: error: every one of the {result.messages} input message(s) was "
+              f"rejected ({why}); no estimate was possible", file=sys.stderr)
+        return 1
     if result.report.truncated or result.report.error:
         print(f"{prog}: warning: {result.report.error}", file=sys.stderr)
         return 1
