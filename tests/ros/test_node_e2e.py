@@ -170,7 +170,7 @@ def test_bad_input_is_reported_on_diagnostics_and_the_node_keeps_running(ros_con
             m.samples = samples
             return m
 
-        t0 = 1_767_225_600.0
+        t0 = time.time() - 20.0  # stamps near the node's (wall) clock: it refuses implausible ones
         for k in range(40):  # 20 s of data time, sent quickly; bad blocks mixed in
             t = t0 + 0.5 * k
             pub.publish(block("deck_1", t, 50.0, [0.001 * math.sin(k + i) for i in range(25)]))
@@ -178,7 +178,7 @@ def test_bad_input_is_reported_on_diagnostics_and_the_node_keeps_running(ros_con
                 pub.publish(block("ghost", t, 50.0, [0.0] * 25))                  # unknown sensor
                 pub.publish(block("deck_2", t, 50.0, [math.nan] * 25))           # NaN samples
                 pub.publish(block("deck_3", t, 0.0, [0.0] * 25))                 # zero sample rate
-                pub.publish(block("deck_1", t - 100.0, 50.0, [0.0] * 25))        # time backwards
+                pub.publish(block("deck_1", t - 30.0, 50.0, [0.0] * 25))         # time backwards
             end = time.monotonic() + 0.05
             while time.monotonic() < end:
                 ex.spin_once(timeout_sec=0.01)

@@ -23,10 +23,8 @@ it at start with a message naming the parameter.
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import tempfile
+import re
 import time
 from typing import Any
 
@@ -37,6 +35,8 @@ ensure_ros_environment()
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor  # noqa: E402
+from rclpy._rclpy_pybind11 import RCLError  # noqa: E402
+from rclpy.exceptions import ParameterUninitializedException  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import (  # noqa: E402
     QoSDurabilityPolicy,
@@ -47,16 +47,30 @@ from rclpy.qos import (  # noqa: E402
 from sensor_msgs.msg import Imu  # noqa: E402
 from vivride_msgs.msg import AccelerationBlock, Advisory, ComfortEstimate, VivState  # noqa: E402
 
-from ..advisory import AdvisoryHold, Decision  # noqa: E402
-from ..config import ConfigError  # noqa: E402
-from ..pipeline import StepSchedule  # noqa: E402
+from ..advisory import Decision  # noqa: E402
+from ..config import ConfigError, load_yaml  # noqa: E402
 from ..runtime import build_pipeline  # noqa: E402
 from ..settings import ESTIMATOR_PREFIX, PARAMETERS, Settings, all_defaults, settings_from_values  # noqa: E402
+from ..state_file import load_state, save_state  # noqa: E402
+from ..untrusted import quote  # noqa: E402
 from . import convert  # noqa: E402
 
-SENSOR_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=50,
-                        reliability=QoSReliabilityPolicy.BEST_EFFORT,
-                        durability=QoSDurabilityPolicy.VOLATILE)
+#: Sensor input queue: keep-last SENSOR_QUEUE_PER_SENSOR messages per configured sensor (at
+#: least SENSOR_QUEUE_MIN), so the blocks of every sensor arriving together while the node is
+#: busy with an update are all kept (64 sensors -> depth 1024).
+SENSOR_QUEUE_PER_SENSOR = 16
+SENSOR_QUEUE_MIN = 50
+
+
+def sensor_qos(n_sensors: int) -> QoSProfile:
+    """Best-effort, volatile sensor-data QoS with a queue sized for ``n_sensors``."""
+    return QoSProfile(history=QoSHistoryPolicy.KEEP_LAST,
+                      depth=max(SENSOR_QUEUE_MIN, SENSOR_QUEUE_PER_SENSOR * n_sensors),
+                      reliability=QoSReliabilityPolicy.BEST_EFFORT,
+                      durability=QoSDurabilityPolicy.VOLATILE)
+
+
+SENSOR_QOS = sensor_qos(1)
 OUTPUT_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=10,
                         reliability=QoSReliabilityPolicy.RELIABLE,
                         durability=QoSDurabilityPolicy.VOLATILE)
@@ -99,9 +113,13 @@ class VivrideNode(Node):
         for name, default in all_defaults().items():
             try:
                 self.declare_parameter(name, default, _descriptor(name, default))
+                values[name] = self.get_parameter(name).value
+            except ParameterUninitializedException:
+                # rcl gives an override such as `-p vehicles:=[]` no type at all
+                raise ParameterFault(f"parameter {name}: the value given has no type (an empty "
+                                     "list?); give at least one entry") from None
             except Exception as exc:  # rclpy raises several types for a bad override
-                raise ParameterFault(f"parameter {name}: {exc}") from None
-            values[name] = self.get_parameter(name).value
+                raise ParameterFault(f"parameter {name}: {quote(str(exc), 200)}") from None
         try:
             self.settings: Settings = settings_from_values(values, where="parameter ")
             self.runtime = build_pipeline(self.settings)
@@ -111,17 +129,23 @@ class VivrideNode(Node):
         self.bridge_name = self.runtime.bridge_name
         self._state_file = self.settings.path("state_file")
         self._restored = False
+        self._state_problem = ""
         self._restore_state()
 
         self.pub_state = self.create_publisher(VivState, TOPIC_VIV_STATE, OUTPUT_QOS)
         self.pub_comfort = self.create_publisher(ComfortEstimate, TOPIC_COMFORT, OUTPUT_QOS)
         self.pub_advisory = self.create_publisher(Advisory, TOPIC_ADVISORY, ADVISORY_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, OUTPUT_QOS)
-        self.create_subscription(AccelerationBlock, self.settings["block_topic"], self._on_block, SENSOR_QOS)
-        self.create_subscription(Imu, self.settings["imu_topic"], self._on_imu, SENSOR_QOS)
-        self._ingest_errors = 0
+        # Raw subscriptions: the node decodes the CDR bytes itself with the decoders replay uses,
+        # so a malformed message is one counted message, live as offline (rmw would drop it
+        # unseen).
+        qos = sensor_qos(len(self.runtime.sensors))
+        self.sensor_queue_depth = qos.depth
+        self.create_subscription(AccelerationBlock, self.settings["block_topic"], self._on_block,
+                                 qos, raw=True)
+        self.create_subscription(Imu, self.settings["imu_topic"], self._on_imu, qos, raw=True)
         self._last_output = None
-        self._schedule = StepSchedule(self.settings["update_period_s"], max_catch_up=100)
+        self._schedule = self.pipeline.new_schedule()
         self._last_step_wall = time.monotonic()
         self._advisory_stamp_s: float | None = None
         self._timer = self.create_timer(self.settings["update_period_s"], self._on_timer)
@@ -135,54 +159,56 @@ class VivrideNode(Node):
 
     # -- persistence ----------------------------------------------------------------------------
     def _restore_state(self) -> None:
-        if self._state_file is None or not self._state_file.exists():
+        if self._state_file is None:
             return
-        try:
-            data = json.loads(self._state_file.read_text(encoding="utf-8"))
-            hold = AdvisoryHold.from_json(data, hold_s=self.settings["hold_s"])
-        except (OSError, ValueError) as exc:
-            self.get_logger().error(f"state_file {self._state_file}: cannot restore ({exc}); starting without it")
+        cfg = self.settings.advisory_config()
+        loaded = load_state(self._state_file, self.settings["hold_s"], cfg.speed_min_kmh,
+                            cfg.speed_max_kmh)
+        if loaded is None:
             return
-        if hold.current is not None:
+        if not loaded.valid:
+            self._state_problem = loaded.problem
+            where = f"moved to {loaded.moved_to}" if loaded.moved_to else "left in place"
+            held = (f"starting with {loaded.hold.current.level.name} (the most restrictive level "
+                    "its readable part supports), stale until fresh data"
+                    if loaded.hold is not None and loaded.hold.current is not None
+                    else "nothing readable in it: no advisory until fresh data")
+            self.get_logger().error(f"state_file {self._state_file}: invalid ({loaded.problem}); "
+                                    f"{where}; {held}")
+        hold = loaded.hold
+        if hold is not None and hold.current is not None:
             self.pipeline.hold = hold
             self._restored = True
-            self.get_logger().warning(
-                f"restored advisory {hold.current.level.name} from {self._state_file}; it holds until "
-                "confirmed or changed by a fresh estimate")
+            if loaded.valid:
+                self.get_logger().warning(
+                    f"restored advisory {hold.current.level.name} from {self._state_file}; it "
+                    "holds until confirmed or changed by a fresh estimate")
 
     def _persist_state(self) -> None:
         if self._state_file is None:
             return
         try:
-            self._state_file.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=self._state_file.parent, prefix=".vivride-state-")
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                json.dump(self.pipeline.hold.to_json(), fh)
-            os.replace(tmp, self._state_file)
+            save_state(self._state_file, self.pipeline.hold)
         except OSError as exc:
-            self.get_logger().error(f"state_file {self._state_file}: cannot write ({exc})")
+            self.get_logger().error(f"state_file {self._state_file}: cannot write "
+                                    f"({exc.strerror or exc})", throttle_duration_sec=60.0)
 
     # -- ingest ---------------------------------------------------------------------------------
-    def _on_block(self, msg: AccelerationBlock) -> None:
-        try:
-            t0 = convert.time_s(msg.header.stamp)
-            fs = float(msg.sample_rate_hz)
-            self.pipeline.add_block(msg.header.frame_id, t0, fs, msg.samples, list(msg.axis_names),
-                                    int(msg.sequence))
-        except (ValueError, TypeError) as exc:
-            self._ingest_errors += 1
-            self.get_logger().warning(f"block from {msg.header.frame_id!r} rejected: {exc}",
-                                      throttle_duration_sec=10.0)
-            return
-        n_axes = max(len(msg.axis_names), 1)
-        n = len(msg.samples) // n_axes
-        if fs > 0 and n > 0 and math.isfinite(t0):
-            self._data_time(t0 + (n - 1) / fs)
+    def _received_s(self) -> float | None:
+        """The node clock as the receive time of input (None while sim time has not started:
+        stamps cannot be judged then)."""
+        ns = self.get_clock().now().nanoseconds
+        return ns * 1e-9 if ns > 0 else None
 
-    def _on_imu(self, msg: Imu) -> None:
-        t = convert.time_s(msg.header.stamp)
-        self.pipeline.add_imu(msg.header.frame_id, t, float(msg.linear_acceleration.z))
-        self._data_time(t)
+    def _on_block(self, data: bytes) -> None:
+        t_last = self.pipeline.add_serialized_block(data, received_s=self._received_s())
+        if t_last is not None:
+            self._data_time(t_last)
+
+    def _on_imu(self, data: bytes) -> None:
+        t = self.pipeline.add_serialized_imu(data, received_s=self._received_s())
+        if t is not None:
+            self._data_time(t)
 
     # -- output ---------------------------------------------------------------------------------
     def _now_s(self) -> float:
@@ -220,12 +246,31 @@ class VivrideNode(Node):
             adv = out.advisory
             assert adv is not None
             self.get_logger().info(f"advisory {adv.level.name}: {adv.reason}")
-        extra = [("node", "ERROR" if self._ingest_errors else "OK",
-                  f"{self._ingest_errors} input message(s) rejected" if self._ingest_errors else
-                  ("no input data: stepping on the clock" if from_timer else "running"),
-                  {"ingest_errors": self._ingest_errors, "restored_state": self._restored,
-                   "clock_steps": int(from_timer)})]
+        extra = [self._node_status(from_timer)]
         self.pub_diag.publish(convert.diagnostics_msg(out, self.bridge_name, t_s, self.get_name(), extra))
+
+    def _node_status(self, from_timer: bool) -> tuple[str, str, str, dict[str, Any]]:
+        """/diagnostics status of the node itself: input refused, schedule gaps, state file."""
+        c = self.pipeline.counters
+        sched = self._schedule
+        refused = c["decode_errors"] + c["stamp_rejected"]
+        parts, level = [], "OK"
+        if refused:
+            level = "WARN"
+            parts.append(f"{c['decode_errors']} message(s) not decodable, "
+                         f"{c['stamp_rejected']} stamped outside the plausible window around "
+                         "the node clock (ignored by the step schedule)")
+        if self._state_problem:
+            level = "WARN"
+            parts.append(f"state file was invalid: {self._state_problem[:200]}")
+        parts.append("no input data: stepping on the clock" if from_timer else "running")
+        return ("node", level, "; ".join(parts),
+                {"decode_errors": c["decode_errors"], "stamp_rejected": c["stamp_rejected"],
+                 "stamp_rejected_ids": ",".join(self.pipeline._stamp_ids),
+                 "schedule_gaps": sched.gap_count, "schedule_skipped_steps": sched.skipped_steps,
+                 "sensor_queue_depth": self.sensor_queue_depth,
+                 "restored_state": self._restored, "state_file_problem": self._state_problem[:200],
+                 "clock_steps": int(from_timer)})
 
     def _publish_advisory(self) -> None:
         hold = self.pipeline.hold
@@ -242,6 +287,32 @@ class VivrideNode(Node):
     def shutdown(self) -> None:
         """Persist the advisory in force (called on SIGINT/SIGTERM)."""
         self._persist_state()
+
+
+def _rcl_message(exc: Exception) -> str:
+    """rcl's error text without its C source locations, cut to a readable length."""
+    text = " ".join(str(exc).split())
+    text = re.sub(r",? at /\S+:\d+", "", text)
+    return text if len(text) <= 400 else text[:400] + "..."
+
+
+def check_params_files(ros_args: list[str]) -> None:
+    """Check every ``--params-file`` of ``ros_args`` before rcl reads it: a regular, readable
+    file within the YAML limits (size, nesting, alias expansion, no duplicate keys) whose top
+    level maps node names to ``ros__parameters`` mappings. Raises :class:`ParameterFault`."""
+    files = [ros_args[i + 1] for i, a in enumerate(ros_args[:-1]) if a == "--params-file"]
+    if ros_args and ros_args[-1] == "--params-file":
+        raise ParameterFault("--params-file: a file name must follow")
+    for name in files:
+        try:
+            data = load_yaml(name)
+        except ConfigError as exc:
+            raise ParameterFault(f"--params-file {exc}") from None
+        for key, section in data.items():
+            if not isinstance(section, dict) or not isinstance(
+                    section.get("ros__parameters", {}), dict):
+                raise ParameterFault(f"--params-file {name}: {quote(key)}: expected a mapping "
+                                     "with a 'ros__parameters' mapping")
 
 
 def list_parameters() -> str:
@@ -263,7 +334,15 @@ def run_node(ros_args: list[str]) -> int:
     """Start the node with ``ros_args`` (everything after --ros-args) and spin until shutdown."""
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    rclpy.init(args=["vivride", *ros_args])
+    try:
+        check_params_files(ros_args)
+        rclpy.init(args=["vivride", *ros_args])
+    except ParameterFault as exc:
+        print(f"vivride node: refusing to start: {exc}", flush=True)
+        return 2
+    except RCLError as exc:  # rcl refuses an argument or a parameters file
+        print(f"vivride node: refusing to start: {_rcl_message(exc)}", flush=True)
+        return 2
     try:
         node = VivrideNode()
     except ParameterFault as exc:
