@@ -45,6 +45,7 @@ from .msgdefs import (  # noqa: F401  (re-exported)
     schema_text,
     type_hash,
 )
+from .bagdir import BagPathError, open_storage_file, storage_files
 from .qos import StoredQos, dump_profiles
 
 __all__ = [
@@ -128,6 +129,16 @@ class ReadReport:
     truncated: bool = False
     error: str | None = None
     skipped_channels: dict[str, str] = field(default_factory=dict)
+    #: every fault read past (the first ms.MAX_PROBLEMS), and how many there were
+    problems: list[str] = field(default_factory=list)
+    damaged: int = 0
+
+    def problem(self, text: str) -> None:
+        """Record one fault (the first also becomes ``error``)."""
+        self.damaged += 1
+        self.error = self.error or text
+        if len(self.problems) < ms.MAX_PROBLEMS:
+            self.problems.append(text)
 
 
 class BagReadError(Exception):
@@ -149,16 +160,15 @@ class _Source:
         self.path = path
         self.name = str(path)
         try:
-            fh = open(self.path, "rb")
-        except FileNotFoundError:
-            raise BagReadError(f"{self.name}: no such file") from None
-        except OSError as exc:
-            raise BagReadError(f"{self.name}: cannot open ({exc.strerror})") from None
-        with fh:
-            size = os.fstat(fh.fileno()).st_size
+            fd, size = open_storage_file(path)  # regular files only: a FIFO would hang
+        except BagPathError as exc:
+            raise BagReadError(str(exc)) from None
+        try:
             if size == 0:
                 raise BagReadError(f"{self.name}: empty file, not an MCAP recording")
-            self.buf: Any = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+            self.buf: Any = mmap.mmap(fd, 0, access=mmap.ACCESS_READ)
+        finally:
+            os.close(fd)
         if size < len(ms.MAGIC) or self.buf[: len(ms.MAGIC)] != ms.MAGIC:
             self.buf.close()
             raise BagReadError(
@@ -172,32 +182,14 @@ class _Source:
             self.buf.close()
 
 
-def _split_index(path: Path) -> tuple[int, str]:
-    stem = path.stem
-    tail = stem.rsplit("_", 1)[-1]
-    return (int(tail), stem) if tail.isdigit() else (-1, stem)
-
-
 def bag_files(path: str | os.PathLike[str]) -> list[Path]:
     """The MCAP files of a recording: ``[path]`` for a file; for a rosbag2 directory, the files
-    its ``metadata.yaml`` lists (``relative_file_paths``), else its ``*.mcap`` in split order."""
-    path = Path(path)
-    if not path.is_dir():
-        return [path]
-    listed: list[Path] = []
-    meta = path / "metadata.yaml"
-    if meta.is_file():
-        try:
-            info = yaml.safe_load(meta.read_text(encoding="utf-8")) or {}
-            rel = info.get("rosbag2_bagfile_information", {}).get("relative_file_paths") or []
-            listed = [path / str(p) for p in rel if str(p).endswith(".mcap")]
-        except (yaml.YAMLError, AttributeError, OSError):
-            listed = []
-    if not listed:
-        listed = sorted(path.glob("*.mcap"), key=_split_index)
-    if not listed:
-        raise BagReadError(f"{path}: a directory without any .mcap file")
-    return listed
+    its ``metadata.yaml`` lists (``relative_file_paths``, each inside the directory), else its
+    ``*.mcap`` in split order (:func:`vivride_ros.bag.bagdir.storage_files`)."""
+    try:
+        return storage_files(path, ".mcap")
+    except BagPathError as exc:
+        raise BagReadError(str(exc)) from None
 
 
 def _open_all(path: str | os.PathLike[str]) -> list[_Source]:
@@ -284,6 +276,14 @@ def _file_channels(src: _Source, report: ReadReport | None) -> list[ChannelInfo]
 
 def _finish_report(src: _Source, state: ms.ScanState, report: ReadReport | None,
                    recovered: int) -> None:
+    for text in state.problems:
+        msg = f"{src.name}: {text}"
+        if report is not None:
+            report.problem(msg)
+        else:
+            warnings.warn(msg, BagReadWarning, stacklevel=3)
+    if report is not None and state.damaged > len(state.problems):
+        report.damaged += state.damaged - len(state.problems)
     fault = state.fault
     if fault is None:
         return
@@ -295,18 +295,25 @@ def _finish_report(src: _Source, state: ms.ScanState, report: ReadReport | None,
                f"{recovered} messages before it")
     if report is not None:
         report.truncated = report.truncated or fault.truncated
-        report.error = report.error or msg
+        report.problem(msg)
     else:
         warnings.warn(msg, BagReadWarning, stacklevel=3)
 
 
-def _in_log_time_order(groups: Iterable[tuple[int, list[ms.RawMessage]]]
-                       ) -> Iterator[ms.RawMessage]:
+#: Most chunks merged into one log-time ordered run while they overlap in time. Writers close
+#: a chunk before the next, so real files overlap by one or two; more is damage or a crafted
+#: index, and the merge then releases what it holds (order not guaranteed across the cut)
+#: instead of growing without bound.
+MAX_OVERLAPPING_CHUNKS = 64
+
+
+def _in_log_time_order(groups: Iterable[tuple[int, list[ms.RawMessage]]],
+                       on_problem: Any = None) -> Iterator[ms.RawMessage]:
     """Merge groups (start time, messages in file order) into one log-time ordered stream.
 
     Groups must come sorted by start time; each is sorted stably. Messages of earlier groups are
     released as soon as no later group can precede them, so memory holds only overlapping groups
-    (normally one chunk).
+    (normally one chunk, at most :data:`MAX_OVERLAPPING_CHUNKS`).
     """
     import bisect
     import heapq
@@ -315,18 +322,27 @@ def _in_log_time_order(groups: Iterable[tuple[int, list[ms.RawMessage]]]
         return m[0]
 
     pending: list[ms.RawMessage] = []
+    depth = 0
     for start, msgs in groups:
         msgs.sort(key=key)
         if pending:
             if pending[-1][0] <= start:
                 yield from pending
-                pending = msgs
+                pending, depth = msgs, 1
+                continue
+            if depth >= MAX_OVERLAPPING_CHUNKS:
+                if on_problem is not None:
+                    on_problem(f"more than {MAX_OVERLAPPING_CHUNKS} chunks overlap in log time; "
+                               "messages released early (log-time order not guaranteed)")
+                yield from pending
+                pending, depth = msgs, 1
                 continue
             i = bisect.bisect_right(pending, start, key=key)
             yield from pending[:i]
             pending = list(heapq.merge(pending[i:], msgs, key=key))
+            depth = depth + 1 if len(pending) > len(msgs) else 1
         else:
-            pending = msgs
+            pending, depth = msgs, 1
     yield from pending
 
 
@@ -395,7 +411,14 @@ def _read(src: _Source, topics: set[str] | None, report: ReadReport | None,
             groups = _scan_groups(ms.scan(src.buf, tables, scanned, wanted))
         make = BagMessage
         count = 0
-        for log_time, pub_time, cid, data in _in_log_time_order(groups):
+        said: set[str] = set()
+
+        def overlap(text: str) -> None:
+            if text not in said:
+                said.add(text)
+                _problem(rep, f"{src.name}: {text}", report is None)
+
+        for log_time, pub_time, cid, data in _in_log_time_order(groups, overlap):
             names = resolved[cid] if cid in resolved else resolve(cid)
             if names is None:
                 continue
@@ -414,28 +437,55 @@ def _scan_groups(groups: Iterator[list[ms.RawMessage]]
         yield min(m[0] for m in g), g
 
 
+def _problem(rep: ReadReport, msg: str, warn: bool) -> None:
+    rep.problem(msg)
+    if warn:
+        warnings.warn(msg, BagReadWarning, stacklevel=5)
+
+
 def _indexed_groups(src: _Source, tables: ms.Tables, wanted: Any, rep: ReadReport,
                     warn: bool) -> Iterator[tuple[int, list[ms.RawMessage]]]:
-    """The chunks of a finished file in start-time order, skipping those without wanted topics."""
+    """The chunks of a finished file in start-time order, skipping those without wanted topics.
+
+    The index is checked first: each chunk is read once however often it is listed (repeated
+    entries made reads quadratic), and entries that overlap another chunk's bytes or point
+    outside the file are refused and reported.
+    """
     assert src.summary is not None
-    indexes = sorted(src.summary.chunk_indexes, key=lambda c: (c.start_time, c.offset))
-    for ci in indexes:
+    by_offset: dict[int, ms.ChunkIndexRec] = {}
+    repeats = 0
+    for ci in src.summary.chunk_indexes:
+        if ci.offset in by_offset:
+            repeats += 1
+        else:
+            by_offset[ci.offset] = ci
+    if repeats:
+        _problem(rep, f"{src.name}: chunk index lists {repeats} chunk(s) more than once; each is "
+                      "read once", warn)
+    valid: list[ms.ChunkIndexRec] = []
+    last_end = 0
+    for off in sorted(by_offset):
+        ci = by_offset[off]
+        end = ci.offset + ci.length
+        if (end > src.size or ci.offset < len(ms.MAGIC) or ci.length < 9 + 40
+                or src.buf[ci.offset] != ms.OP_CHUNK):
+            _problem(rep, f"{src.name}: chunk index entry for byte {ci.offset} points outside "
+                          "the file or not at a chunk; skipped", warn)
+            continue
+        if ci.offset < last_end:
+            _problem(rep, f"{src.name}: chunk index entry for byte {ci.offset} overlaps the "
+                          "chunk before it; skipped", warn)
+            continue
+        valid.append(ci)
+        last_end = end
+    for ci in sorted(valid, key=lambda c: (c.start_time, c.offset)):
         if ci.channel_ids and not any(wanted(cid) for cid in ci.channel_ids):
             continue
         head = ci.offset
-        end = head + ci.length
-        bad = None
-        if end > src.size or head + 9 > src.size or src.buf[head] != ms.OP_CHUNK:
-            bad = "chunk index points outside the file or not at a chunk"
-            msgs: list[ms.RawMessage] = []
-        else:
-            msgs, bad = ms.read_chunk(src.buf, head + 9, end, tables, wanted)
+        msgs, bad = ms.read_chunk(src.buf, head + 9, head + ci.length, tables, wanted)
         if bad:
-            msg = (f"{src.name}: chunk at byte {head} is damaged ({bad}); kept "
-                   f"{len(msgs)} of its messages and read on")
-            rep.error = rep.error or msg
-            if warn:
-                warnings.warn(msg, BagReadWarning, stacklevel=4)
+            _problem(rep, f"{src.name}: chunk at byte {head} is damaged ({bad}); kept "
+                          f"{len(msgs)} of its messages and read on", warn)
         if msgs:
             yield ci.start_time, msgs
 
@@ -507,6 +557,7 @@ class BagWriter:
         self._writer = Writer(self._file, chunk_size=chunk_size,
                               compression=_COMPRESSION[compression])
         self._writer.start(profile="ros2", library=LIBRARY)
+        self._file.flush()  # the magic and header reach the file at once: never a 0-byte file
         self._topics: dict[str, _Topic] = {}
         self._schemas: dict[str, int] = {}
         self._first = None  # type: int | None

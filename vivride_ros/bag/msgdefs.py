@@ -167,15 +167,48 @@ def type_hash(type_name: str) -> str:
     return ""
 
 
+#: Interface kinds rosidl generates Python modules for.
+_KINDS = ("msg", "srv", "action")
+
+
+def interface_registered(pkg: str, kind: str, name: str) -> bool:
+    """Whether the ament index lists ``pkg`` as a package providing ROS interfaces and among
+    them ``kind/name`` (the ``rosidl_interfaces`` resource rosidl installs, which ``ros2
+    interface`` and ``rosidl_runtime_py.get_interfaces`` read)."""
+    if kind not in _KINDS:
+        return False
+    try:
+        from ament_index_python.packages import PackageNotFoundError
+        from ament_index_python.resources import get_resource
+    except ImportError:  # pragma: no cover - ament_index_python comes with rclpy
+        return False
+    try:
+        content, _ = get_resource("rosidl_interfaces", pkg)
+    except (LookupError, PackageNotFoundError, ValueError, OSError):
+        return False
+    wanted = {f"{kind}/{name}.idl", f"{kind}/{name}.msg", f"{kind}/{name}.srv",
+              f"{kind}/{name}.action"}
+    return any(line.strip() in wanted for line in content.splitlines())
+
+
 @functools.lru_cache(maxsize=None)
 def message_class(type_name: str) -> type:
     """The rclpy Python class of a message type, e.g. ``vivride_msgs.msg.AccelerationBlock``.
 
     Service event/request/response types (``pkg/srv/Name_Event``) resolve to ``Name.Event``...
-    Call :func:`vivride_ros.ros.env.ensure_ros_environment` first. Raises
-    :class:`UnknownTypeError` when the package or type is not installed.
+    Only types that the ament index lists as ROS interfaces (:func:`interface_registered`) are
+    imported: a type name read from a file can never import an arbitrary module. Call
+    :func:`vivride_ros.ros.env.ensure_ros_environment` first. Raises :class:`UnknownTypeError`
+    when the package or type is not installed, or not a registered interface.
     """
     pkg, kind, name = split_type_name(normalize_type_name(type_name))
+    base = name
+    if kind in ("srv", "action") and "_" in name and not interface_registered(pkg, kind, name):
+        base = name.rsplit("_", 1)[0]
+    if not interface_registered(pkg, kind, base):
+        raise UnknownTypeError(
+            f"message type {pkg}/{kind}/{name}: not a ROS interface registered in the ament "
+            f"index (rosidl_interfaces resource of {pkg}); not loaded")
     try:
         module = importlib.import_module(f"{pkg}.{kind}")
     except ImportError as exc:

@@ -15,6 +15,8 @@ from typing import Any
 
 import yaml
 
+from ..untrusted import load_yaml_text
+
 __all__ = [
     "StoredQos",
     "DEFAULT_PLAY_DEPTH",
@@ -27,6 +29,11 @@ __all__ = [
 
 INFINITE_NS = 2**63 - 1
 DEFAULT_PLAY_DEPTH = 100
+#: Largest offered_qos_profiles text parsed, bytes (a real one is ~400 bytes per publisher).
+MAX_QOS_TEXT_BYTES = 64 * 1024
+#: Most profiles taken from one text, and the deepest history depth believed.
+MAX_QOS_PROFILES = 64
+MAX_QOS_DEPTH = 100_000
 
 RELIABLE, BEST_EFFORT = 1, 2
 TRANSIENT_LOCAL, VOLATILE = 1, 2
@@ -82,19 +89,19 @@ def parse_profiles(text: str | None) -> list[StoredQos]:
     if not text or not text.strip():
         return []
     try:
-        data = yaml.safe_load(text)
+        data = load_yaml_text(text, max_bytes=MAX_QOS_TEXT_BYTES)
     except yaml.YAMLError:
         return []
     if not isinstance(data, list):
         return []
     profiles = []
-    for item in data:
+    for item in data[:MAX_QOS_PROFILES]:
         if not isinstance(item, dict):
             continue
         try:
             profiles.append(StoredQos(
                 history=int(item.get("history", 3)),
-                depth=int(item.get("depth", 0)),
+                depth=min(max(int(item.get("depth", 0)), 0), MAX_QOS_DEPTH),
                 reliability=int(item.get("reliability", RELIABLE)),
                 durability=int(item.get("durability", VOLATILE)),
                 deadline_ns=_ns(item.get("deadline")),
@@ -103,7 +110,7 @@ def parse_profiles(text: str | None) -> list[StoredQos]:
                 liveliness_lease_ns=_ns(item.get("liveliness_lease_duration")),
                 avoid_ros_namespace_conventions=bool(item.get("avoid_ros_namespace_conventions", False)),
             ))
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             continue
     return profiles
 

@@ -29,6 +29,8 @@ RECORD_DEPTH = 10_000
 #: Messages taken per callback beyond the one delivered (bounded, so discovery and the stop
 #: request are still looked at during a flood).
 DRAIN_BATCH = 1000
+#: Longest interval between chunk flushes, s: what a recorder killed with SIGKILL can lose.
+MAX_FLUSH_INTERVAL_S = 300.0
 
 
 @dataclass
@@ -41,9 +43,14 @@ class RecordOptions:
     duration_s: float = 0.0
     discovery_period_s: float = 0.5
     compression: str = "zstd"
-    #: Finish a chunk at least this often (s; 0 = only when full): a killed recorder loses at
-    #: most this much.
+    #: Finish a chunk at least this often (s, 0 < interval <= MAX_FLUSH_INTERVAL_S): a killed
+    #: recorder loses at most this much.
     flush_interval_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.flush_interval_s <= MAX_FLUSH_INTERVAL_S:
+            raise ValueError(f"flush_interval_s: must be in (0, {MAX_FLUSH_INTERVAL_S:g}] s, got "
+                             f"{self.flush_interval_s!r}")
 
 
 @dataclass
@@ -146,7 +153,7 @@ class Recorder:
         started = time.monotonic()
         end = started + opts.duration_s if opts.duration_s > 0 else float("inf")
         next_discovery = 0.0
-        next_flush = started + opts.flush_interval_s if opts.flush_interval_s > 0 else end
+        next_flush = started + opts.flush_interval_s
         flushed_at = 0
         while not session.stop.is_set():
             now = time.monotonic()

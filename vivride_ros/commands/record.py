@@ -6,8 +6,18 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..bag.recorder import MAX_FLUSH_INTERVAL_S
 from .common import fail
 from .play import _seconds
+
+
+def _flush_interval(text: str) -> float:
+    value = _seconds(text)
+    if not 0 < value <= MAX_FLUSH_INTERVAL_S:
+        raise argparse.ArgumentTypeError(
+            f"must be > 0 and <= {MAX_FLUSH_INTERVAL_S:g} s (a recorder killed outright loses at "
+            f"most this much), got {text}")
+    return value
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -29,9 +39,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="stop after S seconds (default: until SIGINT/SIGTERM)")
     p.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd",
                    help="chunk compression (default zstd)")
-    p.add_argument("--flush-interval", type=_seconds, default=5.0, metavar="S",
+    p.add_argument("--flush-interval", type=_flush_interval, default=5.0, metavar="S",
                    help="finish a chunk at least every S seconds, so a killed recorder loses "
-                        "at most S seconds (default 5; 0: only when a chunk is full)")
+                        f"at most S seconds (default 5; 0 < S <= {MAX_FLUSH_INTERVAL_S:g})")
     p.add_argument("--overwrite", action="store_true", help="replace BAG if it exists")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
     p.set_defaults(func=run)
