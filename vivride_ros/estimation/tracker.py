@@ -441,6 +441,8 @@ class VivTracker:
     def update(self, now_s: float) -> TrackerResult:
         """Recompute all tracks from the current windows at time ``now_s``, s."""
         p = self.params
+        for sid, inference in self._rates.items():  # no data is held across an update
+            inference.settle(self._buffers[sid])
         windows, health = self._collect(now_s)
         stale = len(windows) < p.min_sensors
         if not stale:
@@ -827,6 +829,24 @@ class _RateInference:
         self.run_v: list[np.ndarray] = []
         self.run_n = 0
         self.runs: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def settle(self, buf: SensorBuffer) -> None:
+        """Decide the first rate from what the probe holds now (called at every update, so no
+        data waits for more blocks across an update)."""
+        if buf.fs_hz is not None:
+            return
+        if self.probe:
+            buf.set_rate(_majority([(b[1], _duration(b)) for b in self.probe]))
+            probe, self.probe = self.probe, []
+            for b in probe:
+                buf.add(*b)
+        if self.run_n >= 2:
+            rt, rv = np.concatenate(self.run_t), np.concatenate(self.run_v)
+            rate = _rate_from_times(rt)
+            if rate is not None and _usable_rate(rate):
+                self.run_t, self.run_v, self.run_n = [], [], 0
+                buf.set_rate(rate)
+                _add_stamped(buf, rt, rv)
 
     # -- blocks ---------------------------------------------------------------------------------
     def block(self, buf: SensorBuffer, t0: float, fs: float, x: np.ndarray) -> None:
