@@ -18,7 +18,7 @@ import numpy as np
 from .advisory import AdvisoryConfig, AdvisoryHold, Decision, VivInput, decide, merge_restrictive
 from .estimation import SensorConfig, TrackerParams, TrackerResult, TrackEstimate, TrackState, VivTracker
 from .bag.cdr_fast import CdrError, decode_acceleration_block, decode_imu, decode_imu_many
-from .estimation.buffer import MAX_BLOCK_SAMPLES
+from .estimation.buffer import MAX_BLOCK_SAMPLES, MAX_SAMPLE_RATE_HZ
 
 #: Axis used for VIV (vertical).
 VERTICAL_AXIS = "z"
@@ -267,7 +267,7 @@ class Pipeline:
             self.counters["bad_block"] += 1
             return None
         z = x.reshape(-1, len(axes))[:, axes.index(VERTICAL_AXIS)]
-        valid = math.isfinite(t0_s) and math.isfinite(fs_hz) and fs_hz > 0
+        valid = math.isfinite(t0_s) and 0 < fs_hz <= MAX_SAMPLE_RATE_HZ  # False for NaN
         t_last = t0_s + (z.size - 1) / fs_hz if valid and z.size else t0_s
         if not self._stamp_ok(sensor_id, t0_s, t_last, received_s):
             return None

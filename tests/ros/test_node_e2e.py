@@ -95,8 +95,13 @@ def test_late_subscriber_gets_the_current_advisory_at_once(live_run: dict) -> No
 
 def test_node_stops_cleanly_and_persists_its_advisory(live_run: dict) -> None:
     assert live_run["node_rc"] == 0, live_run["node_err"][-2000:]
-    state = json.loads(Path(live_run["state"]).read_text())
+
+    def strict(constant: str) -> None:
+        raise ValueError(f"{constant} is not JSON")
+
+    state = json.loads(Path(live_run["state"]).read_text(), parse_constant=strict)  # no NaN
     assert state["current"]["level"] == "NORMAL"
+    assert sorted(p.name for p in Path(live_run["state"]).parent.iterdir()) == ["advisory_state.json"]
 
 
 def test_restarted_node_publishes_its_last_advisory_at_once(tmp_path: Path) -> None:

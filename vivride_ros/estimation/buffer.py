@@ -23,6 +23,9 @@ RATE_TOLERANCE = 1e-3
 MAX_SAMPLE_RATE_HZ = 2000.0
 #: Most samples (values, all axes) in one block or one call; larger blocks are refused.
 MAX_BLOCK_SAMPLES = 1 << 20
+#: Largest plausible acceleration, m/s^2 (~100 g; deck accelerometers span +-2..16 g). Larger
+#: values are dropped and counted with NaN/inf: in a spectrum they would overflow to inf.
+MAX_ABS_ACCEL_MS2 = 1000.0
 
 
 def ring_bytes(fs_hz: float, window_s: float, reorder_s: float) -> int:
@@ -38,7 +41,7 @@ class SensorCounters:
     """Cumulative ingest counters of one sensor (reported in /diagnostics)."""
 
     samples: int = 0
-    nan_dropped: int = 0
+    nan_dropped: int = 0  # NaN, inf or beyond MAX_ABS_ACCEL_MS2
     out_of_order: int = 0
     duplicates: int = 0
     gaps: int = 0
@@ -184,7 +187,7 @@ class SensorBuffer:
                     return
             t0_s = float(ts.min())  # stamps may arrive unsorted: index from the earliest
             rel = np.rint((ts - t0_s) * fs).astype(np.int64)
-        finite = np.isfinite(values)
+        finite = np.abs(values) <= MAX_ABS_ACCEL_MS2  # False for NaN too
         if not finite.all():
             c.nan_dropped += int((~finite).sum())
             values, rel = values[finite], rel[finite]

@@ -373,8 +373,9 @@ class VivTracker:
         buf = self._buffers.get(sensor_id)
         if buf is None:
             self._unknown_blocks += 1
-            if sensor_id not in self._unknown_ids and len(self._unknown_ids) < 16:
-                self._unknown_ids.append(str(sensor_id))
+            name = str(sensor_id)[:64]
+            if name not in self._unknown_ids and len(self._unknown_ids) < 16:
+                self._unknown_ids.append(name)
         return buf
 
     def add_block(
@@ -829,6 +830,9 @@ class _RateInference:
         self.run_v: list[np.ndarray] = []
         self.run_n = 0
         self.runs: list[tuple[np.ndarray, np.ndarray]] = []
+        #: what decided the rate ("blocks": declared rates; "stamps": timestamps): only the same
+        #: kind of input may change it (Imu stamps never override a block sensor's rate)
+        self.source = ""
 
     def settle(self, buf: SensorBuffer) -> None:
         """Decide the first rate from what the probe holds now (called at every update, so no
@@ -837,6 +841,7 @@ class _RateInference:
             return
         if self.probe:
             buf.set_rate(_majority([(b[1], _duration(b)) for b in self.probe]))
+            self.source = "blocks"
             probe, self.probe = self.probe, []
             for b in probe:
                 buf.add(*b)
@@ -846,6 +851,7 @@ class _RateInference:
             if rate is not None and _usable_rate(rate):
                 self.run_t, self.run_v, self.run_n = [], [], 0
                 buf.set_rate(rate)
+                self.source = "stamps"
                 _add_stamped(buf, rt, rv)
 
     # -- blocks ---------------------------------------------------------------------------------
@@ -860,11 +866,12 @@ class _RateInference:
                     and sum(_duration(b) for b in self.probe) < RATE_PROBE_SPAN_S):
                 return
             buf.set_rate(_majority([(b[1], _duration(b)) for b in self.probe]))
+            self.source = "blocks"
             probe, self.probe = self.probe, []
             for b in probe:
                 buf.add(*b)
             return
-        if _same_rate(fs, buf.fs_hz):
+        if _same_rate(fs, buf.fs_hz) or self.source != "blocks":
             self.candidate, self.held = None, []
             buf.add(t0, fs, x)
             return
@@ -884,7 +891,20 @@ class _RateInference:
 
     # -- timestamped samples ----------------------------------------------------------------------
     def samples(self, buf: SensorBuffer, t: np.ndarray, v: np.ndarray) -> None:
-        """Add timestamped samples to ``buf``, deciding (and checking) the rate on the way."""
+        """Add timestamped samples to ``buf``, deciding (and checking) the rate on the way.
+
+        Only samples with finite stamps and values count towards the rate (the others are
+        dropped and counted by the buffer); a rate decided from blocks is kept."""
+        good = np.isfinite(t) & np.isfinite(v)
+        if not good.all():
+            if buf.fs_hz is not None:
+                _add_stamped(buf, t[~good], v[~good])  # counted there
+            else:
+                buf.counters.nan_dropped += int((~good).sum())
+            t, v = t[good], v[good]
+        if self.source == "blocks":
+            _add_stamped(buf, t, v)
+            return
         pos, n = 0, len(t)
         while pos < n:
             probing = buf.fs_hz is None
@@ -909,6 +929,7 @@ class _RateInference:
                                "this sensor", _first(rt))
                     continue
                 buf.set_rate(rate)
+                self.source = "stamps"
                 _add_stamped(buf, rt, rv)
                 continue
             assert buf.fs_hz is not None
