@@ -248,3 +248,33 @@ def test_play_qos_follows_the_recorded_offers() -> None:
     mixed = play_qos([StoredQos(reliability=1), StoredQos(reliability=2)])
     assert (mixed.reliability, mixed.durability, mixed.depth) == (2, 2, PLAY_DEPTH)
     assert play_qos([]).reliability == 1 and play_qos([]).durability == 2
+
+
+def test_a_recorder_killed_outright_keeps_data_whatever_its_flush_interval(ros_env: None,
+                                                                          tmp_path: Path) -> None:
+    """`--flush-interval 0` used to mean "only when a chunk is full": killed with SIGKILL, the
+    file was 0 bytes. Now 0 is refused, and even the longest interval flushes after 1 s and at
+    doubling intervals, so a kill after a few seconds keeps most of what was received."""
+    res = run(vivride_cmd("record", str(tmp_path / "x.mcap"), "--all", "--flush-interval", "0"),
+              timeout=60)
+    assert res.returncode == 2 and "must be > 0" in res.stderr
+    bag, killed = tmp_path / "in.mcap", tmp_path / "killed.mcap"
+    make_bag(bag, blocks=10, period_s=0.05)
+    victim = _popen("record", str(killed), "--topics", "/deck/accel", "--flush-interval", "300")
+    lines, reader = _stderr_lines(victim)
+    player = _popen("play", str(bag), "--loop", "--rate", "1", "--topics", "/deck/accel",
+                    "--wait-subscribers", "30")
+    try:
+        deadline = time.monotonic() + 40
+        while time.monotonic() < deadline and not any("recording /deck/accel " in ln for ln in lines):
+            time.sleep(0.1)
+        time.sleep(4.0)
+        victim.kill()
+        victim.wait(timeout=10)
+    finally:
+        if victim.poll() is None:
+            victim.kill()
+        _stop(player, signal.SIGINT)
+    report = mi.ReadReport()
+    salvaged = list(mi.read_messages(killed, report=report))
+    assert report.truncated and len(salvaged) >= 4 * 10, (len(salvaged), report)

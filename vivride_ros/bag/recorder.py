@@ -7,9 +7,10 @@ follows rosbag2: reliable only if every publisher offers reliable, transient-loc
 one does, and a deep history so a burst is not overwritten before it is written.
 
 Stopping (a signal or the duration) drains what DDS has already delivered, then finishes the
-file; nothing received is lost. The open chunk is also finished every few seconds, so a recorder
-that is killed outright (SIGKILL, power loss) leaves a file from which the reader recovers all
-but the last seconds.
+file; nothing received is lost. The open chunk is also finished after 1 s, then at doubling
+intervals up to ``flush_interval_s`` (5 s by default, at most 300 s), so a recorder that is
+killed outright (SIGKILL, power loss) leaves a file from which the reader recovers all but the
+last interval (and at least half of what it received, after the first second).
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ RECORD_DEPTH = 10_000
 DRAIN_BATCH = 1000
 #: Longest interval between chunk flushes, s: what a recorder killed with SIGKILL can lose.
 MAX_FLUSH_INTERVAL_S = 300.0
+#: The first flush after the recording starts, s (the interval then doubles).
+FIRST_FLUSH_S = 1.0
 
 
 @dataclass
@@ -153,7 +156,11 @@ class Recorder:
         started = time.monotonic()
         end = started + opts.duration_s if opts.duration_s > 0 else float("inf")
         next_discovery = 0.0
-        next_flush = started + opts.flush_interval_s
+        # The first chunk is finished after FIRST_FLUSH_S, and the interval doubles up to
+        # flush_interval_s: a recorder killed outright at any time after the first second has
+        # at least half of what it received on disk, whatever the flag.
+        interval = min(FIRST_FLUSH_S, opts.flush_interval_s)
+        next_flush = started + interval
         flushed_at = 0
         while not session.stop.is_set():
             now = time.monotonic()
@@ -168,7 +175,8 @@ class Recorder:
                 if total != flushed_at:
                     self.writer.flush()
                     flushed_at = total
-                next_flush = now + opts.flush_interval_s
+                    interval = min(2 * interval, opts.flush_interval_s)
+                next_flush = now + interval
             session.executor.spin_once(timeout_sec=min(0.1, max(0.0, end - now)))
         else:
             self.result.stopped_by = session.signal_name or "stop"
