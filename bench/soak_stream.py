@@ -54,7 +54,7 @@ def malformed_classes(now_s: float) -> list[tuple[str, bytes]]:
         ("block", craft.block_cdr("ghost", t, 50.0, z)),                     # unknown sensor
         ("block", craft.block_cdr("deck_1", t, 50.0, z, axes=())),           # no axis names
         ("block", craft.block_cdr("deck_1", t, 50.0, z, axes=("x", "y"))),   # no z axis
-        ("block", craft.block_cdr("deck_1", t, 50.0, z[:-1], axes=("x", "z"))),  # odd count
+        ("block", craft.block_cdr("deck_1", t, 50.0, z, axes=("x", "z"))),       # odd count
         ("block", craft.block_cdr("deck_2", t + 30 * 86400 * 10**9, 50.0, z)),  # 30 days ahead
         ("block", craft.block_cdr("deck_3", 10**9, 50.0, z)),                # 1970
         ("block", craft.block_cdr("deck_4", t - 20 * 10**9, 50.0, z)),       # late (reorder)

@@ -8,7 +8,7 @@
 # with |psi| >= 0.59 (0.233 Hz; the others >= 0.81) and 0.276/0.328/0.381 Hz by at least three
 # with |psi| >= 0.3. These are the
 # sensors of the scenario recordings in bags/ (vivride_ros.scenarios.library.default_sensors). No fs_hz:
-# the rate is taken from the first data (the bags hold 50 Hz blocks and 20 Hz Imu samples).
+# the rate is a running estimate from the data (the bags hold 50 Hz blocks and 20 Hz Imu samples).
 sensors:
   - {id: deck_1, x_m: 330.0, axes: [z]}
   - {id: deck_2, x_m: 825.0, axes: [z]}

@@ -14,15 +14,19 @@ vectorised Imu decoder agrees with the per-message one on every message.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
 import random
 import tempfile
+import time
 import warnings
+from datetime import timedelta
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -35,13 +39,37 @@ from vivride_ros.settings import settings_from_values
 from vivride_ros.state_file import StateError, load_state, validate_state
 from vivride_ros.untrusted import load_yaml_text
 
-#: Cases per property here; bench/bench_fuzz.py multiplies them (VIVRIDE_FUZZ_SCALE).
+#: Cases per property here; bench/bench_fuzz.py multiplies them (VIVRIDE_FUZZ_SCALE) and
+#: sets a per-case deadline (VIVRIDE_FUZZ_DEADLINE_S; none in CI: tests do not check timings).
 SCALE = float(os.environ.get("VIVRIDE_FUZZ_SCALE", "1"))
+DEADLINE_S = float(os.environ.get("VIVRIDE_FUZZ_DEADLINE_S", "0")) or None
+_SLOWEST = [0.0]
 
 
 def fuzz(n: int):  # noqa: ANN201
-    return settings(max_examples=int(n * SCALE), deadline=None, derandomize=True, database=None,
-                    suppress_health_check=list(HealthCheck))
+    deadline = None if DEADLINE_S is None else timedelta(seconds=DEADLINE_S)
+    return settings(max_examples=int(n * SCALE), deadline=deadline, derandomize=True,
+                    database=None, suppress_health_check=list(HealthCheck))
+
+
+def timed(fn):  # noqa: ANN001, ANN201
+    """Record the slowest case (for bench/bench_fuzz.py)."""
+    @functools.wraps(fn)
+    def run(*a, **kw):  # noqa: ANN002, ANN003, ANN202
+        t0 = time.perf_counter()
+        try:
+            return fn(*a, **kw)
+        finally:
+            _SLOWEST[0] = max(_SLOWEST[0], time.perf_counter() - t0)
+    return run
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _report_slowest():  # noqa: ANN202
+    yield
+    out = os.environ.get("VIVRIDE_FUZZ_REPORT")
+    if out:
+        Path(out).write_text(json.dumps({"slowest_s": _SLOWEST[0]}))
 
 
 names = st.text(st.characters(codec="utf-8", exclude_characters="\x00"), min_size=0, max_size=12)
@@ -76,6 +104,7 @@ def mutated(draw, base: bytes):  # noqa: ANN001, ANN201
 # -- CDR ------------------------------------------------------------------------------------------
 @fuzz(800)
 @given(blocks())
+@timed
 def test_acceleration_blocks_round_trip(b) -> None:  # noqa: ANN001
     frame, t_ns, fs, axes, samples, seq = b
     if t_ns // 10**9 >= 2**31:
@@ -88,6 +117,7 @@ def test_acceleration_blocks_round_trip(b) -> None:  # noqa: ANN001
 
 @fuzz(800)
 @given(st.data())
+@timed
 def test_damaged_acceleration_blocks_raise_cdr_error_or_decode_consistently(data) -> None:  # noqa: ANN001
     frame, t_ns, fs, axes, samples, seq = data.draw(blocks())
     raw = data.draw(mutated(craft.block_cdr(frame, t_ns % (2**31 * 10**9), fs, samples, axes, seq))
@@ -108,6 +138,7 @@ imu_messages = st.builds(lambda n, t, z: craft.imu_cdr(n or "i", t, z), names,
 @fuzz(600)
 @given(st.lists(imu_messages.flatmap(lambda m: st.just(m) | mutated(m)) | st.binary(max_size=400),
                 min_size=1, max_size=8))
+@timed
 def test_vectorised_imu_decoding_judges_each_message_like_the_single_decoder(datas) -> None:  # noqa: ANN001
     batch, bad = decode_imu_many(datas)
     singles = []
@@ -136,6 +167,7 @@ N_MSGS = 24
 
 @fuzz(400)
 @given(st.sampled_from(sorted(BAGS)).flatmap(lambda k: mutated(BAGS[k])))
+@timed
 def test_damaged_recordings_never_crash_a_read(data: bytes) -> None:
     with tempfile.NamedTemporaryFile(suffix=".mcap") as fh:
         fh.write(data)
@@ -164,6 +196,7 @@ sensor_items = st.dictionaries(sensor_keys, values | st.sampled_from(["z", ["z"]
 @fuzz(600)
 @given(st.dictionaries(st.sampled_from(["sensors", "other"]),
                        st.lists(sensor_items, max_size=4) | values, max_size=2))
+@timed
 def test_sensors_files_load_or_raise_config_error(data) -> None:  # noqa: ANN001
     try:
         out = parse_sensors(data)
@@ -180,6 +213,7 @@ param_names = st.sampled_from(["hold_s", "update_period_s", "vehicles", "road_cl
 
 @fuzz(600)
 @given(st.dictionaries(param_names, values | st.floats(0.01, 1e6), max_size=4))
+@timed
 def test_parameters_validate_or_raise_config_error(data) -> None:  # noqa: ANN001
     try:
         s = settings_from_values(data)
@@ -191,6 +225,7 @@ def test_parameters_validate_or_raise_config_error(data) -> None:  # noqa: ANN00
 
 @fuzz(1000)
 @given(st.text(alphabet=st.sampled_from(list("[]{}:,-&*! \n\t'\"ab1.#|>?%@")), max_size=120))
+@timed
 def test_yaml_text_parses_or_raises_yaml_error(text: str) -> None:
     import yaml
 
@@ -211,6 +246,7 @@ decision_like = st.fixed_dictionaries(
 @fuzz(600)
 @given(st.fixed_dictionaries({}, optional={"current": decision_like | values,
                                            "since_s": values, "junk": values}) | values)
+@timed
 def test_state_validates_or_raises_state_error(data) -> None:  # noqa: ANN001
     try:
         hold = validate_state(data, 300.0)
@@ -221,6 +257,7 @@ def test_state_validates_or_raises_state_error(data) -> None:  # noqa: ANN001
 
 @fuzz(400)
 @given(st.binary(max_size=200) | values.map(lambda v: json.dumps(v, default=str).encode()))
+@timed
 def test_any_state_file_loads_and_a_closure_it_mentions_holds(raw: bytes) -> None:
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "state.json"
@@ -235,6 +272,16 @@ def test_any_state_file_loads_and_a_closure_it_mentions_holds(raw: bytes) -> Non
 
 # -- seeded sweeps: 10 000 cases per boundary, cheaply ---------------------------------------------
 SWEEP = int(10_000 * SCALE)
+
+
+def _cases(n: int):  # noqa: ANN202
+    """range(n), recording the slowest iteration (a case) for bench/bench_fuzz.py."""
+    last = time.perf_counter()
+    for k in range(n):
+        yield k
+        now = time.perf_counter()
+        _SLOWEST[0] = max(_SLOWEST[0], now - last)
+        last = now
 
 
 def _mutate(rng: random.Random, base: bytes) -> bytes:
@@ -266,7 +313,7 @@ def test_sweep_acceleration_block_decoder() -> None:
     rng = random.Random(11)
     bases = [_random_block(rng) for _ in range(200)]
     decoded = 0
-    for k in range(SWEEP):
+    for k in _cases(SWEEP):
         raw = _mutate(rng, bases[k % len(bases)]) if k % 5 else bases[k % len(bases)]
         try:
             f = decode_acceleration_block(raw)
@@ -280,7 +327,7 @@ def test_sweep_acceleration_block_decoder() -> None:
 
 def test_sweep_imu_decoders_agree() -> None:
     rng = random.Random(12)
-    for _ in range(SWEEP // 10):
+    for _ in _cases(SWEEP // 10):
         datas = [craft.imu_cdr("".join(rng.choices("imu_7", k=rng.randint(1, 9))),
                                rng.randrange(2**31) * 10**9, rng.uniform(-20, 20))
                  for _ in range(10)]
@@ -303,7 +350,7 @@ def test_sweep_mcap_chunks_and_scan() -> None:
 
     rng = random.Random(13)
     keys = sorted(BAGS)
-    for k in range(SWEEP):
+    for k in _cases(SWEEP):
         data = _mutate(rng, BAGS[keys[k % len(keys)]])
         tables = ms.Tables()
         state = ms.ScanState()
@@ -333,7 +380,7 @@ def test_sweep_config_loaders() -> None:
 
     rng = random.Random(14)
     good = "sensors:\n  - {id: deck_1, x_m: 330.0, axes: [z], fs_hz: 50.0}\n  - {id: b, x_m: 1.0, axes: [x, z]}\n"
-    for k in range(SWEEP):
+    for k in _cases(SWEEP):
         if k % 2:
             text = _mutate(rng, good.encode()).decode("utf-8", "replace")
             try:
@@ -352,7 +399,7 @@ def test_sweep_config_loaders() -> None:
 
 def test_sweep_state_loader() -> None:
     rng = random.Random(15)
-    for _ in range(SWEEP):
+    for _ in _cases(SWEEP):
         data = {"current": _random_value(rng), "since_s": _random_value(rng)} \
             if rng.random() < 0.7 else _random_value(rng)
         if rng.random() < 0.3 and isinstance(data, dict):

@@ -6,8 +6,8 @@ Accepted form (only ``sensors``, ``id``, ``x_m`` and ``axes`` are required)::
       - id: deck_l4          # frame_id of the sensor's messages
         x_m: 425.0           # chainage along the deck, m (0 .. bridge length)
         axes: [z]            # axes delivered; z (vertical, positive up) is required for VIV
-        fs_hz: 100.0         # optional: nominal sampling rate, Hz (20..200 typical); blocks at
-                             #   another rate are reported as a rate mismatch
+        fs_hz: 100.0         # optional: nominal sampling rate, Hz (20..200 typical, at most
+                             #   2000); blocks at another rate are reported as a rate mismatch
         scale: 1.0           # optional: calibration factor, raw unit -> m/s^2 (e.g. 9.80665 for g)
         offset: 0.0          # optional: raw offset subtracted before scaling (raw unit)
         mode_shape: 0.707    # optional: value of the governing mode shape at the sensor
@@ -55,7 +55,8 @@ class SensorConfig:
         id: sensor id, equal to the ``frame_id`` of its messages.
         x_m: chainage along the deck, m.
         axes: axis names delivered, subset of ``x, y, z``.
-        fs_hz: nominal sampling rate, Hz, or ``None`` (taken from the first block).
+        fs_hz: nominal sampling rate, Hz, or ``None`` (a running estimate from the data:
+            :class:`vivride_ros.estimation.tracker.VivTracker.add_block`).
         scale: calibration factor raw unit -> m/s^2 (applied by the node's ingest).
         offset: raw offset subtracted before scaling.
         mode_shape: governing-mode shape value at the sensor, or ``None`` (use the bridge model).

@@ -5,7 +5,8 @@ runs offline). Topics (relative names follow the node's namespace, so ``-r __ns:
 them; /diagnostics stays global and its statuses carry the bridge name):
 
 * in:  ``vivride/acceleration`` (vivride_msgs/AccelerationBlock), ``vivride/imu``
-  (sensor_msgs/Imu) — sensor-data QoS (best effort, keep last 50).
+  (sensor_msgs/Imu) — sensor-data QoS (best effort, keep last 16 per configured sensor, at
+  least 50), subscribed raw and decoded by the decoders ``vivride replay`` uses.
 * out: ``vivride/viv_state`` (VivState), ``vivride/comfort`` (ComfortEstimate) — reliable, keep
   last 10; ``vivride/advisory`` (Advisory) — reliable, transient local, depth 1: a late subscriber
   gets the advisory in force at once; published on every change and every ``advisory_period_s``;
@@ -17,8 +18,12 @@ runs step at the same data times. A timer on the node's clock (ROS time, honouri
 steps anyway when no data arrived for two periods, so staleness is reported and the node never
 goes quiet.
 
+Only stamps within the tolerance window around the node clock (``stamp_future_tolerance_s``,
+``stamp_past_tolerance_s``) drive the schedule; others are refused, counted and named.
+
 Bad data never stops the node: it is counted and reported on /diagnostics. Bad parameters stop
-it at start with a message naming the parameter.
+it at start with a message naming the parameter (exit status 2). A damaged state file is moved
+aside and salvaged (:mod:`vivride_ros.state_file`).
 """
 
 from __future__ import annotations
