@@ -36,19 +36,6 @@ VIVRIDE = [PY, "-m", "vivride_ros.cli"]
 BAGS = ROOT / "bags"
 
 
-def _rewrite(src: Path, dst: Path, edit) -> Path:  # noqa: ANN001
-    from vivride_ros.bag import mcap_io as mi
-
-    msgs = list(mi.read_messages(src))
-    with mi.BagWriter(dst) as w:
-        for topic in dict.fromkeys(m.topic for m in msgs):
-            w.add_topic(topic, next(m.type_name for m in msgs if m.topic == topic))
-        for m in msgs:
-            for log_ns, data in edit(m):
-                w.write(m.topic, data, log_ns)
-    return dst
-
-
 def build(tmp: Path) -> dict[str, tuple[str, list[str]]]:
     """name -> (what it is, command)."""
     from vivride_ros.bag.cdr_fast import decode_acceleration_block
@@ -83,7 +70,7 @@ def build(tmp: Path) -> dict[str, tuple[str, list[str]]]:
                                                 b.samples.ravel().tolist(), b.axis_names,
                                                 b.sequence))]
 
-    p = _rewrite(lockin, tmp / "first_50_5.mcap", first_50_5)
+    p = craft.rewrite(lockin, tmp / "first_50_5.mcap", first_50_5)
     out["first_block_50_5"] = ("first block per sensor at 50.5 Hz (CLOSURE due)",
                                VIVRIDE + ["replay", str(p), "--quiet"])
     last = [None]
@@ -95,7 +82,7 @@ def build(tmp: Path) -> dict[str, tuple[str, list[str]]]:
             o.append((m.log_time_ns, b"\x00\x01\x00\x00" + b"\x00" * 8))
         return o
 
-    p = _rewrite(imu, tmp / "bad_imu.mcap", bad_imu)
+    p = craft.rewrite(imu, tmp / "bad_imu.mcap", bad_imu)
     out["bad_imu_every_60s"] = ("a 12-byte Imu every 60 s (CLOSURE due at 160 s)",
                                 VIVRIDE + ["replay", str(p), "--quiet"])
     for name, shift in (("log_time_1970", "1970"), ("log_time_30_days_late", "late")):
@@ -108,7 +95,7 @@ def build(tmp: Path) -> dict[str, tuple[str, list[str]]]:
                 return [(log, m.data)]
             return [(m.log_time_ns, m.data)]
 
-        p = _rewrite(lockin, tmp / f"{name}.mcap", wild)
+        p = craft.rewrite(lockin, tmp / f"{name}.mcap", wild)
         out[name] = (f"one message logged {'at 1970' if shift == '1970' else '30 days late'}",
                      VIVRIDE + ["replay", str(p), "--quiet"])
     out["zstd_bomb"] = ("32 KB MCAP, a chunk of 1 GiB of zeros",

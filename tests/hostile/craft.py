@@ -177,6 +177,21 @@ def chunked(messages: Sequence[tuple[int, bytes]], per_chunk: int, compression: 
     return out
 
 
+def rewrite(src: Path, dst: Path, edit: Callable) -> Path:
+    """Copy the recording ``src`` to ``dst`` message by message through ``edit(msg) -> [(log_ns,
+    data), ...]`` (vivride's BagWriter, checked against rosbags and mcap in tests/bag)."""
+    from vivride_ros.bag import mcap_io as mi
+
+    msgs = list(mi.read_messages(src))
+    with mi.BagWriter(dst) as w:
+        for topic in dict.fromkeys(m.topic for m in msgs):
+            w.add_topic(topic, next(m.type_name for m in msgs if m.topic == topic))
+        for m in msgs:
+            for log_ns, data in edit(m):
+                w.write(m.topic, data, log_ns)
+    return dst
+
+
 # -- the former attacks ---------------------------------------------------------------------------
 def zstd_bomb(path: Path, cut: bool = False) -> Path:
     """A ~32 KB MCAP whose one chunk declares 4 GiB - 1 and decompresses to 1 GiB of zeros

@@ -38,17 +38,6 @@ def _levels(res) -> list[str]:  # noqa: ANN001
     return [lv for i, lv in enumerate(out) if i == 0 or out[i - 1] != lv]
 
 
-def _rewrite(src: Path, dst: Path, edit) -> None:  # noqa: ANN001
-    """Copy a recording message by message through ``edit(msg) -> [(log_ns, data)]``."""
-    msgs = list(mi.read_messages(src))
-    with mi.BagWriter(dst) as w:
-        for topic in dict.fromkeys(m.topic for m in msgs):
-            w.add_topic(topic, next(m.type_name for m in msgs if m.topic == topic))
-        for m in msgs:
-            for log_ns, data in edit(m):
-                w.write(m.topic, data, log_ns)
-
-
 @pytest.fixture(scope="module")
 def settings():
     return load_node_yaml()
@@ -91,7 +80,7 @@ def test_a_50_5_hz_first_block_does_not_hide_the_closure(tmp_path: Path, setting
                                                 b.sequence))]
 
     bag = tmp_path / "first_block_50_5.mcap"
-    _rewrite(BAGS / "single_mode_lockin.mcap", bag, edit)
+    craft.rewrite(BAGS / "single_mode_lockin.mcap", bag, edit)
     res = replay(bag, settings)
     assert "CLOSURE" in _levels(res)  # the truth sidecar's CLOSURE (it was: no advisory at all)
     assert _levels(res) == _levels(clean["single_mode_lockin"])
@@ -143,7 +132,7 @@ def test_a_bad_imu_message_costs_one_message_offline_as_live(tmp_path: Path, set
         return out
 
     bag = tmp_path / "bad_imu.mcap"
-    _rewrite(BAGS / "imu_single_mode.mcap", bag, edit)
+    craft.rewrite(BAGS / "imu_single_mode.mcap", bag, edit)
     res = replay(bag, settings)
     ref = clean["imu_single_mode"]
     inserted = res.messages - ref.messages
@@ -196,7 +185,7 @@ def test_one_wild_log_time_costs_a_few_steps_and_is_reported(tmp_path: Path, set
         return [(m.log_time_ns, m.data)]
 
     bag = tmp_path / "wild.mcap"
-    _rewrite(BAGS / "single_mode_lockin.mcap", bag, edit)
+    craft.rewrite(BAGS / "single_mode_lockin.mcap", bag, edit)
     res, steps = _bounded_replay(bag, settings)  # 3.5e8 empty steps (1970) used to hang replay
     ref = clean["single_mode_lockin"]
     assert steps <= len(ref.outputs) + 10
