@@ -25,7 +25,8 @@ import os
 import re
 import tempfile
 import time
-from dataclasses import dataclass, fields
+from collections.abc import Collection
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -55,13 +56,15 @@ class StateError(ValueError):
 @dataclass
 class StateLoad:
     """What :func:`load_state` found: the hold to start with (None: say nothing until data),
-    whether it is restored from a valid file, the problem if the file was invalid, and where it
-    was moved."""
+    whether it is restored from a valid file, the problem if the file was invalid, where it was
+    moved, and the values of the caller's own top-level keys (``extra_keys``; the caller
+    validates them)."""
 
     hold: AdvisoryHold | None
     valid: bool
     problem: str = ""
     moved_to: Path | None = None
+    extras: dict[str, Any] = field(default_factory=dict)
 
 
 # -- validation -------------------------------------------------------------------------------
@@ -146,16 +149,17 @@ def _decision(d: Any, where: str) -> Decision:
         vehicle_limits=tuple(limits))
 
 
-def validate_state(data: Any, hold_s: float) -> AdvisoryHold:
+def validate_state(data: Any, hold_s: float, extra_keys: Collection[str] = ()) -> AdvisoryHold:
     """The hold a parsed state file describes; :class:`StateError` naming the first problem.
 
     Schema: ``{"current": null | {level, min_speed_kmh, max_speed_kmh, reason, frequency_hz,
     amplitude_m, closure_amplitude_m, vehicle_limits: [{vehicle, allowed, min_speed_kmh,
-    max_speed_kmh}]}, "since_s": number | null}``; numbers may be null where NaN is meant.
+    max_speed_kmh}]}, "since_s": number | null}``, plus the caller's ``extra_keys`` (validated by
+    their owner); numbers may be null where NaN is meant.
     """
     if not isinstance(data, dict):
         raise StateError(f"top level must be an object, got {quote(data)}")
-    unknown = sorted(str(k) for k in data if k not in ("current", "since_s"))
+    unknown = sorted(str(k) for k in data if k not in ("current", "since_s", *extra_keys))
     if unknown:
         raise StateError(f"unknown field(s) {quote(unknown)}")
     if "current" not in data:
@@ -223,7 +227,7 @@ def _corrupt_name(path: Path) -> Path:
 
 
 def load_state(path: Path, hold_s: float, speed_min_kmh: float, speed_max_kmh: float,
-               ) -> StateLoad | None:
+               extra_keys: Collection[str] = ()) -> StateLoad | None:
     """Read the state file at ``path``; None when there is none.
 
     A valid file gives its hold (``valid``). An invalid one is moved aside (``moved_to``) and
@@ -236,8 +240,9 @@ def load_state(path: Path, hold_s: float, speed_min_kmh: float, speed_max_kmh: f
     raw = b""
     try:
         raw = read_regular(path, MAX_STATE_BYTES)
-        hold = validate_state(_parse(raw), hold_s)
-        return StateLoad(hold, valid=True)
+        data = _parse(raw)
+        hold = validate_state(data, hold_s, extra_keys)
+        return StateLoad(hold, valid=True, extras={k: data[k] for k in extra_keys if k in data})
     except (StateError, FileRefused, OSError) as exc:
         problem = str(exc)
     try:
@@ -268,17 +273,20 @@ def _strict(value: Any) -> Any:
     return value
 
 
-def state_text(hold: AdvisoryHold) -> str:
-    """The strict-JSON text of ``hold`` as :func:`save_state` writes it."""
-    return json.dumps(_strict(hold.to_json()), allow_nan=False, sort_keys=True) + "\n"
+def state_text(hold: AdvisoryHold, extras: dict[str, Any] | None = None) -> str:
+    """The strict-JSON text of ``hold`` (and the caller's ``extras``) as :func:`save_state`
+    writes it."""
+    data = {**hold.to_json(), **(extras or {})}
+    return json.dumps(_strict(data), allow_nan=False, sort_keys=True) + "\n"
 
 
-def save_state(path: Path, hold: AdvisoryHold) -> None:
-    """Write ``hold`` to ``path`` atomically (temp file, fsync, rename); raises OSError.
+def save_state(path: Path, hold: AdvisoryHold, extras: dict[str, Any] | None = None) -> None:
+    """Write ``hold`` (and ``extras``: the caller's own top-level keys) to ``path`` atomically
+    (temp file, fsync, rename); raises OSError.
 
     On any error the temporary file is removed and ``path`` keeps its previous content.
     """
-    text = state_text(hold).encode("utf-8")
+    text = state_text(hold, extras).encode("utf-8")
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:

@@ -210,10 +210,12 @@ def zstd_bomb(path: Path, cut: bool = False) -> Path:
     return path
 
 
-def repeated_chunk_index(path: Path, repeats: int = 400, n_chunks: int = 20) -> Path:
-    """A small finished MCAP whose summary lists every chunk ``repeats`` times."""
-    msgs = block_stream(n_chunks * 4)
-    path.write_bytes(mcap_file(chunked(msgs, 4), block_tables(), index_repeats=repeats))
+def repeated_chunk_index(path: Path, repeats: int = 400, n_messages: int = 500) -> Path:
+    """A small finished MCAP (about 34 KB) of one zstd chunk that its summary lists ``repeats``
+    times (the reader used to merge every copy into the log-time order: quadratic)."""
+    msgs = block_stream(n_messages)
+    path.write_bytes(mcap_file(chunked(msgs, n_messages, compression="zstd"), block_tables(),
+                               index_repeats=repeats))
     return path
 
 

@@ -66,9 +66,9 @@ def test_a_zstd_bomb_costs_at_most_the_chunk_cap(tmp_path: Path, cut: bool) -> N
 
 
 def test_repeated_chunk_index_entries_read_each_chunk_once(tmp_path: Path) -> None:
-    path = craft.repeated_chunk_index(tmp_path / "dup.mcap", repeats=60)
+    path = craft.repeated_chunk_index(tmp_path / "dup.mcap", repeats=60, n_messages=200)
     got, report = _read(path)
-    want = craft.block_stream(80)
+    want = craft.block_stream(200)
     assert [(m.log_time_ns, m.data) for m in got] == want  # each message once, in order
     assert "more than once" in (report.error or "")
 

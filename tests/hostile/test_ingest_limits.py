@@ -284,3 +284,12 @@ except OSError as exc:
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert "OSError" in res.stdout, res.stderr
     assert sorted(os.listdir(tmp_path)) == ["state.json"] and path.read_text() == "old"
+
+
+def test_the_state_file_keeps_its_owners_extra_keys_and_refuses_unknown_ones(tmp_path: Path) -> None:
+    hold = AdvisoryHold(hold_s=300.0, current=Decision(Level.NORMAL, 40.0, 80.0, "quiet"))
+    path = tmp_path / "state.json"
+    save_state(path, hold, {"override": {"level": "CLOSURE", "t": math.nan}})
+    back = load_state(path, 300.0, 40.0, 80.0, extra_keys=("override",))
+    assert back.valid and back.extras == {"override": {"level": "CLOSURE", "t": None}}
+    assert not load_state(path, 300.0, 40.0, 80.0).valid  # a key nobody owns: invalid

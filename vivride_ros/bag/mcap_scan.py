@@ -60,6 +60,8 @@ MAX_CHUNK_BYTES = 64 * 2**20
 RECORD_LIMIT = 4 * 2**30
 #: Problems kept per read (counted beyond).
 MAX_PROBLEMS = 20
+#: Most chunk-index entries believed in a summary (a 10 GB bag of 1 MiB chunks has 10 000).
+MAX_CHUNK_INDEXES = 1_000_000
 _OP_MESSAGE_INDEX = 7
 _INNER_OPS = frozenset({3, 4, 5})
 _COMPRESSIONS = ("", "zstd", "lz4")
@@ -818,6 +820,8 @@ def read_summary(buf: bytes | memoryview) -> Summary | None:
                 ch = parse_channel(rec, 0)
                 tables.channels[ch.id] = ch
             elif op == OP_CHUNK_INDEX:
+                if len(chunks) >= MAX_CHUNK_INDEXES:
+                    return None  # a summary this large is not believed: read sequentially
                 chunks.append(parse_chunk_index(rec, 0))
             elif op == OP_STATISTICS:
                 counts = parse_statistics(rec, 0)
