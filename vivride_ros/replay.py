@@ -19,6 +19,7 @@ from .bag.mcap_io import BagMessage, ChannelInfo, ReadReport, list_channels, rea
 from .pipeline import PipelineOutput, StepSchedule
 from .runtime import Runtime, build_pipeline
 from .settings import Settings
+from .untrusted import quote
 
 ACCELERATION_BLOCK = "vivride_msgs/msg/AccelerationBlock"
 IMU = "sensor_msgs/msg/Imu"
@@ -109,7 +110,10 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     channels = list_channels(bag, report=ReadReport())  # the read below reports any fault
     inputs = input_channels(channels, topics)
     if not inputs:
-        found = ", ".join(f"{c.topic} ({c.type_name})" for c in channels) or "no channels"
+        found = ", ".join(f"{quote(c.topic, 60)[1:-1]} ({quote(c.type_name, 60)[1:-1]})"
+                          for c in channels[:20]) or "no channels"
+        if len(channels) > 20:
+            found += f", and {len(channels) - 20} more"
         raise NoAccelerometerData(
             f"{bag}: no accelerometer channel (vivride_msgs/msg/AccelerationBlock or "
             f"sensor_msgs/msg/Imu) in this recording; it holds: {found}")

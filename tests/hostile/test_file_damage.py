@@ -121,6 +121,16 @@ def test_a_schema_naming_a_python_module_imports_nothing(ros_env: None, tmp_path
     assert "this" not in sys.modules  # `this/x/Y` used to print the Zen of Python
 
 
+def test_a_schema_name_that_is_no_type_name_is_refused_briefly(ros_env: None, tmp_path: Path
+                                                                ) -> None:
+    from vivride_ros.bag.player import playable_channels
+
+    path = craft.weird_schema(tmp_path / "long.mcap", name="x" * 100_000 + " not a type")
+    ok, skipped = playable_channels(path, None)  # was a ValueError traceback
+    assert ok == [] and "not a ROS 2 message type name" in skipped["/zen"]
+    assert len(skipped["/zen"]) < 200
+
+
 def test_deep_qos_metadata_is_ignored_not_a_recursion_error(tmp_path: Path) -> None:
     from vivride_ros.bag.qos import parse_profiles
 

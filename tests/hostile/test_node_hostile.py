@@ -5,6 +5,7 @@ refused is counted and named on /diagnostics."""
 from __future__ import annotations
 
 import json
+import math
 import signal
 import subprocess
 import sys
@@ -260,3 +261,30 @@ def test_a_short_soak_of_every_malformed_class_keeps_the_node_on_time(tmp_path: 
     assert int(last["node"][2]["decode_errors"]) > 1000
     assert int(last["node"][2]["stamp_rejected"]) > 100
     assert all(int(last[s][2]["samples"]) > 0 for s in SENSORS)
+
+
+def test_a_full_disk_leaves_no_temporary_state_file(tmp_path: Path) -> None:
+    """The node runs with RLIMIT_FSIZE below the state file's size (EFBIG on write, as a full
+    disk gives ENOSPC); stopping it persists the state: the write fails and is logged, the old
+    state stays, and no 0-byte temporary file is left (the old node left one per write)."""
+    import resource
+
+    state = tmp_path / "state.json"
+    state.write_text(json.dumps({"current": {"level": "CLOSURE", "min_speed_kmh": math.nan,
+                                             "max_speed_kmh": math.nan, "reason": "x" * 200},
+                                 "since_s": 5.0}))  # NaN as the old node wrote it
+    before = state.read_text()
+
+    def small_files() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (64, 64))
+
+    node = subprocess.Popen(vivride_cmd("node", "--ros-args", "-p", f"state_file:={state}"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=small_files)
+    time.sleep(5.0)
+    log = _stop(node)
+    assert node.returncode == 0, log[-2000:]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["state.json"], log[-2000:]
+    assert state.read_text() == before
+    assert "cannot write" in log

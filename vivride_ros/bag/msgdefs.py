@@ -21,6 +21,8 @@ import re
 import sys
 from pathlib import Path
 
+from ..untrusted import quote
+
 __all__ = [
     "UnknownTypeError",
     "normalize_type_name",
@@ -54,7 +56,7 @@ def split_type_name(name: str) -> tuple[str, str, str]:
     if len(parts) == 2:
         parts.insert(1, "msg")
     if len(parts) != 3 or not all(_NAME_RE.match(p) for p in parts):
-        raise ValueError(f"not a ROS 2 message type name: {name!r} (expected pkg/msg/Type)")
+        raise ValueError(f"not a ROS 2 message type name: {quote(name)} (expected pkg/msg/Type)")
     return parts[0], parts[1], parts[2]
 
 
@@ -201,7 +203,10 @@ def message_class(type_name: str) -> type:
     :func:`vivride_ros.ros.env.ensure_ros_environment` first. Raises :class:`UnknownTypeError`
     when the package or type is not installed, or not a registered interface.
     """
-    pkg, kind, name = split_type_name(normalize_type_name(type_name))
+    try:
+        pkg, kind, name = split_type_name(normalize_type_name(type_name))
+    except ValueError as exc:  # a name read from a file: refused like an unknown type
+        raise UnknownTypeError(str(exc)) from None
     base = name
     if kind in ("srv", "action") and "_" in name and not interface_registered(pkg, kind, name):
         base = name.rsplit("_", 1)[0]

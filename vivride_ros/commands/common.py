@@ -8,6 +8,7 @@ from typing import Any
 
 from ..config import ConfigError
 from ..settings import Settings, load_node_yaml
+from ..untrusted import quote
 
 
 def add_settings_options(p: argparse.ArgumentParser) -> None:
@@ -38,6 +39,19 @@ def fail(prog: str, message: str, code: int = 2) -> int:
     """Print ``prog: error: message`` to stderr and return ``code``."""
     print(f"{prog}: error: {message}", file=sys.stderr)
     return code
+
+
+#: Lines printed about skipped channels (a crafted file can name thousands).
+MAX_LISTED = 20
+
+
+def listed(items: dict[str, str]) -> list[tuple[str, str]]:
+    """The first :data:`MAX_LISTED` (name, why) pairs, sorted, each cut to a readable length;
+    a last pair says how many more there were."""
+    out = [(quote(k, 80)[1:-1], quote(v, 300)[1:-1]) for k, v in sorted(items.items())[:MAX_LISTED]]
+    if len(items) > MAX_LISTED:
+        out.append(("...", f"and {len(items) - MAX_LISTED} more"))
+    return out
 
 
 def config_error(prog: str, exc: ConfigError) -> int:

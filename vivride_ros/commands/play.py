@@ -6,7 +6,7 @@ import argparse
 import math
 import sys
 
-from .common import fail
+from .common import fail, listed
 
 
 def _rate(text: str) -> float:
@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
             result = play(args.bag, session, options, say)
     except (mi.BagReadError, PlayError) as exc:
         return fail("vivride play", str(exc), 1)
-    for topic, why in sorted(result.skipped.items()):
+    for topic, why in listed(result.skipped):
         print(f"skipped {topic}: {why}", file=sys.stderr)
     if result.unmatched:
         print(f"no subscriber after {args.wait_subscribers:g} s for: "

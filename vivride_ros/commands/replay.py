@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from ..config import ConfigError
-from .common import add_settings_options, config_error, fail, settings_from_args
+from .common import add_settings_options, config_error, fail, listed, settings_from_args
 from .timeline import Timeline
 
 
@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
     if plotter is not None:
         plotter.save(Path(args.plot), result)
         print(f"plot written to {args.plot}", file=sys.stderr)
-    for topic, why in sorted(result.report.skipped_channels.items()):
+    for topic, why in listed(result.report.skipped_channels):
         print(f"{prog}: warning: channel {topic} skipped: {why}", file=sys.stderr)
     sched = result.schedule
     if sched is not None and sched.gap_count:
