@@ -210,9 +210,9 @@ def test_64_sensors_blocks_arriving_together_are_all_kept(tmp_path: Path, ros_en
         log = _stop(node)
     last = probe.diags[-1][1]
     samples = [int(last[f"s{i:02d}"][2]["samples"]) for i in range(64)]
-    assert last["node"][2]["sensor_queue_depth"] == "1024"
     assert min(samples) > 0, log[-2000:]  # every sensor usable (51 of 64 were)
     assert sum(samples) >= 0.99 * 64 * bursts * 25, (sum(samples), samples)
+    assert last["node"][2]["sensor_queue_depth"] == "1024"
 
 
 def test_a_short_soak_of_every_malformed_class_keeps_the_node_on_time(tmp_path: Path,
