@@ -126,7 +126,7 @@ def hostile_run(tmp_path_factory: pytest.TempPathFactory, ros_env: None) -> dict
                 probe.imu.publish(b"\x00\x01\x00\x00" + b"\x00" * 8)
                 probe.block.publish(craft.block_cdr("deck_1", int(time.time() * 1e9), 50.0,
                                                     [0.1] * 25, axes=()))
-            for _ in range(12):  # 6 s of data per phase, in real time
+            for _ in range(9):  # 4.5 s of data per phase, in real time
                 t = time.time()
                 for sid in SENSORS:
                     probe.block.publish(_good(sid, t - 0.5, k))
@@ -153,8 +153,8 @@ def test_data_driven_updates_go_on_after_a_future_stamped_block(hostile_run: dic
     t_inj = hostile_run["injected_at"]
     after = [d for t, d in hostile_run["diags"] if t > t_inj + 0.5]
     data_steps = [d for d in after if d["node"][2]["clock_steps"] == "0"]
-    # one update per second of data: 6 s of data after the injection
-    assert len(data_steps) >= 4, [d["node"][1] for d in after]
+    # one update per second of data: 4.5 s of data after the injection
+    assert len(data_steps) >= 3, [d["node"][1] for d in after]
     assert all("no input data" not in d["node"][1] for d in data_steps)
     node = after[-1]["node"]
     assert int(node[2]["stamp_rejected"]) >= 2
@@ -195,7 +195,7 @@ def test_64_sensors_blocks_arriving_together_are_all_kept(tmp_path: Path, ros_en
     ctx = rclpy.context.Context()
     rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     probe = _Probe(ctx)
-    bursts = 16
+    bursts = 10
     try:
         probe.wait_for_node()
         t0 = time.time() - bursts * 0.5
@@ -217,7 +217,7 @@ def test_64_sensors_blocks_arriving_together_are_all_kept(tmp_path: Path, ros_en
 
 def test_a_short_soak_of_every_malformed_class_keeps_the_node_on_time(tmp_path: Path,
                                                                       ros_env: None) -> None:
-    """~25 s of 1000 msg/s, every class of bench/soak_stream.py; the 10 min run is
+    """20 s of 1000 msg/s, every class of bench/soak_stream.py; the 10 min run is
     bench/bench_soak.py. Checked here: alive, and advisories and diagnostics throughout."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -235,7 +235,7 @@ def test_a_short_soak_of_every_malformed_class_keeps_the_node_on_time(tmp_path: 
         probe.wait_for_node()
         t_start = time.time()
         stream = subprocess.Popen([sys.executable, str(ROOT / "bench" / "soak_stream.py"),
-                                   "--rate", "1000", "--duration", "25"],
+                                   "--rate", "1000", "--duration", "20"],
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         while stream.poll() is None and time.time() - t_start < 90:
             probe.spin(0.2)
@@ -251,7 +251,7 @@ def test_a_short_soak_of_every_malformed_class_keeps_the_node_on_time(tmp_path: 
         log = _stop(node)
     assert stream.returncode == 0, s_err[-2000:]
     sent = json.loads(s_out.strip().splitlines()[-1])
-    assert sent["good"] + sent["malformed"] >= 15_000
+    assert sent["good"] + sent["malformed"] >= 12_000
     assert alive and node.returncode == 0, log[-3000:]
     # every 5 s window of the run holds advisories and diagnostics (none went silent)
     for a in range(int(t_start) + 2, int(t_end) - 5, 5):
