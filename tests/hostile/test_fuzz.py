@@ -412,3 +412,17 @@ def test_sweep_state_loader() -> None:
         except StateError:
             continue
         assert hold.current is None or hold.current.level.name in ("NORMAL", "SPEED_LIMIT", "CLOSURE")
+
+
+def test_sweep_vectorised_run_rates_equal_the_scalar_estimate() -> None:
+    """The Imu rate checks run vectorised offline in big batches and one run at a time live;
+    both must give the same rates (the same arithmetic)."""
+    from vivride_ros.estimation.tracker import _rate_from_times, _rates_of_runs
+
+    rng = np.random.default_rng(16)
+    for _ in _cases(SWEEP // 100):
+        fs = rng.choice([20.0, 50.0, 100.0, 33.3, 2000.0, 1e5])
+        runs = 1.7e9 + np.cumsum(rng.normal(1 / fs, 0.05 / fs, (100, 64)).clip(1e-9), axis=1)
+        runs[rng.random(100) < 0.1, 5] = np.nan            # some rows not clean
+        runs[rng.random(100) < 0.1, 7:9] = runs[0, 7]       # repeated / unsorted stamps
+        assert _rates_of_runs(runs) == [_rate_from_times(r) for r in runs]

@@ -118,6 +118,14 @@ def test_imu_rate_is_inferred_over_many_stamps_and_batching_does_not_matter() ->
         b.add_samples("deck_1", t[i: i + 7], v[i: i + 7])
     ha, hb = a.update(160.0).sensor_health[0], b.update(160.0).sensor_health[0]
     assert ha.fs_hz == hb.fs_hz == 20.0 and ha.samples == hb.samples == 1200
+    t2 = 160.0 + np.arange(0, 30, 1 / 50)  # the sensor now samples at 50 Hz
+    for tr in (a, b):
+        for i in range(0, len(t2), 13 if tr is b else len(t2)):
+            tr.add_samples("deck_1", t2[i: i + 13 if tr is b else None], np.sin(t2[i: i + 13 if tr is b else None]))
+    ha, hb = a.update(190.0).sensor_health[0], b.update(190.0).sensor_health[0]
+    assert ha.fs_hz == hb.fs_hz == 50.0 and ha.rate_changes == hb.rate_changes == 1
+    (xa, ta, fa), (xb, tb, fb) = (tr._buffers["deck_1"].window() for tr in (a, b))
+    assert np.array_equal(xa, xb) and ta == tb and fa == fb > 0.3  # the same window either way
 
 
 # -- 3. one bad Imu message is one message ------------------------------------------------------

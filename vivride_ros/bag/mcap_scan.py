@@ -295,12 +295,12 @@ class Decoded:
     output ends in it, and the decoder's error (None when it decoded to the end)."""
 
     data: bytes
-    block_ends: list[int]
+    block_ends: list[int] | None  # None: decoded in one go (ask again with whole=False)
     error: str | None = None
 
 
 def decompress_blocks(compression: str, data: bytes | memoryview, size: int,
-                      limit: int = MAX_CHUNK_BYTES) -> Decoded:
+                      limit: int = MAX_CHUNK_BYTES, whole: bool = True) -> Decoded:
     """Decompress a chunk payload one compressed block at a time, to at most ``min(size,
     limit)`` bytes (more raises ValueError: a decompression bomb or a damaged size).
 
@@ -308,6 +308,10 @@ def decompress_blocks(compression: str, data: bytes | memoryview, size: int,
     damage began, is exactly what the writer wrote (each block decodes from the bytes before
     it); ``block_ends`` lets the caller drop whole blocks after damage. Work is bounded by the
     output cap: one block yields at most 128 KiB (zstd) or 4 MiB (lz4).
+
+    ``whole``: a zstd frame that declares its content size within the cap is first decoded in
+    one call (the common, fast case; ``block_ends`` is then None); any failure falls back to
+    the block-by-block decoding.
     """
     if size > limit:
         raise ValueError(f"declared uncompressed size {size} bytes is above the "
@@ -318,6 +322,15 @@ def decompress_blocks(compression: str, data: bytes | memoryview, size: int,
             raise ValueError(f"payload holds more than its declared {size} bytes")
         return Decoded(raw, [len(raw)])
     if compression == "zstd":
+        if whole:
+            try:
+                declared = zstandard.frame_content_size(raw)
+                if 0 <= declared <= size:
+                    out = zstandard.ZstdDecompressor().decompress(raw, max_output_size=size)
+                    if len(out) <= size:
+                        return Decoded(out, None)
+            except zstandard.ZstdError:
+                pass
         dec: Any = zstandard.ZstdDecompressor().decompressobj()
         ends = _zstd_blocks(raw)
         errors: tuple[type[Exception], ...] = (zstandard.ZstdError,)
@@ -595,7 +608,11 @@ def read_chunk(buf: bytes | memoryview, body: int, end: int, tables: Tables,
     if compression and (problems or dec.error is not None):
         # Output of a compressed block after damage cannot be trusted: keep whole blocks before.
         first_bad = problems[0][0] if problems else len(records)
-        dropped = _keep_before_damage(out, spans, dec.block_ends, first_bad)
+        ends = dec.block_ends
+        if ends is None:
+            ends = decompress_blocks(compression, buf[pos: min(pos + rlen, end)], usize,
+                                     whole=False).block_ends or []
+        dropped = _keep_before_damage(out, spans, ends, first_bad)
     detail = (f" ({problems[0][1]})" if problems else "") + (
         f"; {dropped} messages of the damaged block(s) dropped" if dropped else "")
     if cut:

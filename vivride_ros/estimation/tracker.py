@@ -783,7 +783,7 @@ def _rate_from_times(t: np.ndarray) -> float | None:
     if len(t) < 2 or not t[-1] > t[0]:
         return None
     d = np.diff(t)
-    step = float(np.median(d))
+    step = float(np.partition(d, len(d) // 2)[len(d) // 2])  # a median, at a fraction of the cost
     # count the samples the span holds at the median step (tolerates a few lost samples)
     n_steps = max(1, int(round((t[-1] - t[0]) / step)))
     rate = n_steps / float(t[-1] - t[0])
@@ -791,6 +791,32 @@ def _rate_from_times(t: np.ndarray) -> float | None:
         if abs(rate - std) <= 0.02 * std:
             return std
     return rate
+
+
+def _rates_of_runs(runs: np.ndarray) -> list[float | None]:
+    """:func:`_rate_from_times` of every row of ``runs`` (k runs of stamps), vectorised for
+    rows of strictly increasing finite stamps (the same arithmetic, so the same results); other
+    rows go through :func:`_rate_from_times` itself."""
+    out: list[float | None] = [None] * len(runs)
+    d = np.diff(runs, axis=1)
+    clean = np.isfinite(runs).all(axis=1) & (d > 0).all(axis=1)
+    for i in np.flatnonzero(~clean).tolist():
+        out[i] = _rate_from_times(runs[i])
+    if clean.any():
+        dc, rc = d[clean], runs[clean]
+        mid = dc.shape[1] // 2
+        step = np.partition(dc, mid, axis=1)[:, mid]
+        span = rc[:, -1] - rc[:, 0]
+        rate = np.maximum(1.0, np.rint(span / step)) / span
+        snapped = rate.copy()
+        done = np.zeros(len(rate), dtype=bool)
+        for std in STANDARD_RATES_HZ:
+            hit = ~done & (np.abs(rate - std) <= 0.02 * std)
+            snapped[hit] = std
+            done |= hit
+        for i, r in zip(np.flatnonzero(clean).tolist(), snapped.tolist()):
+            out[i] = r
+    return out
 
 
 def _same_rate(a: float, b: float) -> bool:
@@ -907,21 +933,14 @@ class _RateInference:
             return
         pos, n = 0, len(t)
         while pos < n:
-            probing = buf.fs_hz is None
-            need = (RATE_PROBE_SAMPLES if probing else RATE_CHECK_SAMPLES) - self.run_n
-            seg_t, seg_v = t[pos: pos + need], v[pos: pos + need]
-            pos += len(seg_t)
-            if not probing:
-                _add_stamped(buf, seg_t, seg_v)  # at once, at the current rate
-            self.run_t.append(seg_t)
-            self.run_v.append(seg_v)
-            self.run_n += len(seg_t)
-            if self.run_n < (RATE_PROBE_SAMPLES if probing else RATE_CHECK_SAMPLES):
-                return
-            rt, rv = np.concatenate(self.run_t), np.concatenate(self.run_v)
-            self.run_t, self.run_v, self.run_n = [], [], 0
-            rate = _rate_from_times(rt)
-            if probing:
+            if buf.fs_hz is None:  # probing: hold the first stamps until the rate is known
+                need = RATE_PROBE_SAMPLES - self.run_n
+                self._run_add(t[pos: pos + need], v[pos: pos + need])
+                pos = min(n, pos + need)
+                if self.run_n < RATE_PROBE_SAMPLES:
+                    return
+                rt, rv = self._run_take()
+                rate = _rate_from_times(rt)
                 if rate is None or not _usable_rate(rate):
                     buf.counters.rate_mismatch += 1
                     buf._error("sampling rate unknown (timestamps do not advance, or imply a "
@@ -932,7 +951,50 @@ class _RateInference:
                 self.source = "stamps"
                 _add_stamped(buf, rt, rv)
                 continue
-            assert buf.fs_hz is not None
+            # settled: the rest goes in at once at the current rate, then its runs are checked
+            _add_stamped(buf, t[pos:], v[pos:])
+            adopted = self._check_runs(buf, t[pos:], v[pos:])
+            if adopted is None:
+                return
+            pos += adopted  # what followed the change went in at the old rate: again, at the new
+
+    def _run_add(self, t: np.ndarray, v: np.ndarray) -> None:
+        self.run_t.append(t)
+        self.run_v.append(v)
+        self.run_n += len(t)
+
+    def _run_take(self) -> tuple[np.ndarray, np.ndarray]:
+        rt, rv = np.concatenate(self.run_t), np.concatenate(self.run_v)
+        self.run_t, self.run_v, self.run_n = [], [], 0
+        return rt, rv
+
+    def _check_runs(self, buf: SensorBuffer, t: np.ndarray, v: np.ndarray) -> int | None:
+        """Check the rate on every complete run of :data:`RATE_CHECK_SAMPLES` stamps in ``t``
+        (the first continues the run in progress). When a change is adopted, the ring restarts
+        at the new rate with the runs that showed it; returns the index in ``t`` after them
+        (None: no change)."""
+        m, n = RATE_CHECK_SAMPLES, len(t)
+        starts = [0]
+        if self.run_n:
+            starts = [m - self.run_n]
+        first = starts[0]
+        k = max(0, (n - first) // m)
+        bounds = ([(0, first)] if self.run_n else []) + [(first + i * m, first + (i + 1) * m)
+                                                         for i in range(k)]
+        rates = _rates_of_runs(t[first: first + k * m].reshape(k, m)) if k else []
+        if self.run_n:
+            if first > n:  # the run in progress is still not complete
+                self._run_add(t, v)
+                return None
+            self._run_add(t[:first], v[:first])
+            rt, rv = self._run_take()
+            rates = [_rate_from_times(rt)] + list(rates)
+            runs = [(rt, rv)] + [(t[a: b], v[a: b]) for a, b in bounds[1:]]
+        else:
+            runs = [(t[a: b], v[a: b]) for a, b in bounds]
+        tail = first + k * m
+        assert buf.fs_hz is not None
+        for (a, b), (rt, rv), rate in zip(bounds, runs, rates):
             if rate is None or not _usable_rate(rate) or (
                     abs(rate - buf.fs_hz) <= RATE_STAMP_TOLERANCE * buf.fs_hz):
                 self.candidate, self.runs = None, []
@@ -940,16 +1002,20 @@ class _RateInference:
             if self.candidate is None or (
                     abs(rate - self.candidate) > RATE_STAMP_TOLERANCE * self.candidate):
                 self.candidate, self.runs = rate, []
-            self.runs.append((rt, rv))
+            self.runs.append((np.array(rt), np.array(rv)))
             if len(self.runs) < RATE_CHANGE_BLOCKS:
                 continue
             old, new = buf.fs_hz, self.candidate
             _adopt(buf, new, f"sampling rate changed from {old:g} to {new:g} Hz (timestamps of "
                              f"{RATE_CHANGE_BLOCKS * RATE_CHECK_SAMPLES} samples); window "
                              "restarted", _first(rt))
-            runs, self.runs, self.candidate = self.runs, [], None
-            for r_t, r_v in runs:
+            held, self.runs, self.candidate = self.runs, [], None
+            for r_t, r_v in held:
                 _add_stamped(buf, r_t, r_v)
+            return b
+        if tail < n:
+            self._run_add(t[tail:], v[tail:])
+        return None
 
 
 def _first(t: np.ndarray) -> float:
