@@ -45,7 +45,7 @@ ensure_ros_environment()
 
 import rclpy  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
-from vivride_msgs.msg import Advisory, VivMode, VivState  # noqa: E402
+from vivride_msgs.msg import AccelerationBlock, Advisory, VivMode, VivState  # noqa: E402
 
 from bench_live import FS, N, SPAN, block_msg, cpu_s  # noqa: E402
 from vivride_ros.ros.node import ADVISORY_QOS, OUTPUT_QOS  # noqa: E402

@@ -58,6 +58,10 @@
     state_file: ""
     # header.frame_id of every output (VivState, ComfortEstimate, Advisory, /diagnostics): the bridge's TF frame
     output_frame_id: "bridge"
+    # Input stamped more than this ahead of its receive time (node clock; log time offline) is refused, s [0.1..3600]
+    stamp_future_tolerance_s: 5.0
+    # Input stamped more than this before its receive time (node clock; log time offline) is refused, s [1..86400]
+    stamp_past_tolerance_s: 60.0
     # VIV estimator (vivride_ros.estimation.TrackerParams; README: the estimator);
     # those marked `runtime` can be set while the node runs
     estimator:

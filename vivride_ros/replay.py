@@ -19,23 +19,13 @@ from typing import Any
 
 import numpy as np
 
-from .bag.cdr_fast import (
-    CdrError,
-    decode_acceleration_block,
-    decode_accel_stamped_batch,
-    decode_imu_batch,
-    header_stamp_s,
-)
+from .bag.cdr_fast import header_stamp_s
 from .bag.storage import BagMessage, ChannelInfo, ReadReport, list_channels, read_messages
-from .ingest import ACCEL_STAMPED, ACCELERATION_BLOCK, IMU, INPUT_TYPES, InputMap, resolve_topic
+from .ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
 from .pipeline import PipelineOutput, StepSchedule
 from .runtime import Runtime, build_pipeline
 from .settings import Settings
-
-_BATCH_DECODERS = {IMU: decode_imu_batch, ACCEL_STAMPED: decode_accel_stamped_batch}
-#: Most steps one message may trigger before the grid realigns on the data (as the node's).
-MAX_CATCH_UP = 100
-
+from .untrusted import quote
 
 class NoAccelerometerData(Exception):
     """The recording holds no channel the node can use; the message lists what it holds."""
@@ -76,6 +66,16 @@ class ReplayResult:
     report: ReadReport = field(default_factory=ReadReport)
     start_s: float = math.nan
     end_s: float = math.nan
+    #: input refused, by reason (see :func:`rejection_summary`)
+    rejected: dict[str, int] = field(default_factory=dict)
+    #: the step schedule: its ``gaps`` are the empty stretches skipped
+    schedule: StepSchedule | None = None
+
+    @property
+    def samples_used(self) -> int:
+        """Samples that reached a sensor's window (0: nothing in the recording was usable)."""
+        return sum(int(h.values.get("samples", 0)) for h in self.outputs[-1].sensor_health
+                   ) if self.outputs else 0
 
 
 def finite_or_none(x: float) -> float | None:
@@ -132,7 +132,10 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     inputs, wrong_type = input_channels(channels, pipe.inputs)
     accel = [c for c in channels if c.supported and c.type_name in INPUT_TYPES]
     if not inputs:
-        found = ", ".join(f"{c.topic} ({c.type_name})" for c in channels) or "no channels"
+        found = ", ".join(f"{quote(c.topic, 60)[1:-1]} ({quote(c.type_name, 60)[1:-1]})"
+                          for c in channels[:20]) or "no channels"
+        if len(channels) > 20:
+            found += f", and {len(channels) - 20} more"
         if not accel:
             raise NoAccelerometerData(
                 f"{bag}: no accelerometer channel ({', '.join(INPUT_TYPES)}) in this recording; "
@@ -142,26 +145,22 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             f"{bag}: none of the sensors' input topics is in this recording"
             f"{' (' + why + ')' if why else ''}; it holds: {found}; "
             + pipe.inputs.unmatched_text([f"{c.topic} ({c.type_name})" for c in accel]))
-    period = settings["safety_period_s"]
     res = ReplayResult(input_topics=[c.topic for c in inputs])
     res.report.skipped_channels.update({c.topic: c.why for c in channels if not c.supported})
     res.report.skipped_channels.update(wrong_type)
-    pending: dict[str, tuple[str, list[bytes]]] = {}  # topic -> (type, Imu/AccelStamped bytes)
-    schedule = StepSchedule(period, max_catch_up=MAX_CATCH_UP)
+    # topic -> (type, Imu/AccelStamped bytes, their log times): decoded in batches, each message
+    # judged on its own (one bad message is one counted message, as live)
+    pending: dict[str, tuple[str, list[bytes], list[float]]] = {}
+    schedule = pipe.new_schedule()
+    res.schedule = schedule
+    past_tol, future_tol = pipe.config.stamp_past_tolerance_s, pipe.config.stamp_future_tolerance_s
 
     def feed_vectors() -> None:
-        for topic, (type_name, datas) in pending.items():
-            if not datas:
-                continue
-            try:
-                batch = _BATCH_DECODERS[type_name](datas)
-            except CdrError:
-                res.decode_errors += len(datas)
+        for topic, (type_name, datas, received) in pending.items():
+            if datas:
+                pipe.add_serialized_vector_batch(datas, topic, type_name, np.asarray(received))
                 datas.clear()
-                continue
-            datas.clear()
-            t = batch.stamp_ns.astype(np.float64) * 1e-9
-            pipe.ingest_vector_batch(topic, batch.frame_ids, t, batch.accel)
+                received.clear()
 
     def step(t: float, full: bool = False) -> None:
         feed_vectors()
@@ -188,30 +187,49 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
         # record` is the receive time, not the data's.
         data_t: float | None = None
         if msg.type_name == ACCELERATION_BLOCK:
-            try:
-                b = decode_acceleration_block(msg.data)
-            except CdrError:
-                res.decode_errors += 1
-                continue
-            t0 = b.stamp_ns * 1e-9
-            pipe.ingest_block(msg.topic, b.frame_id, t0, b.sample_rate_hz,
-                              b.samples.reshape(-1), b.axis_names, b.sequence)
-            n = b.samples.shape[0]
-            if b.sample_rate_hz > 0 and n > 0 and math.isfinite(t0):
-                data_t = t0 + (n - 1) / b.sample_rate_hz
+            data_t = pipe.add_serialized_block(msg.data, msg.topic, received_s=t)
         else:
-            pending.setdefault(msg.topic, (msg.type_name, []))[1].append(msg.data)
-            data_t = header_stamp_s(msg.data)
+            entry = pending.setdefault(msg.topic, (msg.type_name, [], []))
+            entry[1].append(msg.data)
+            entry[2].append(t)
+            stamp = header_stamp_s(msg.data)
+            # as live, only a plausible stamp drives the schedule (the message itself is judged
+            # when its batch is decoded)
+            if stamp is not None and t - past_tol <= stamp <= t + future_tol:
+                data_t = stamp
         if data_t is not None:
             for t_step in schedule.advance(data_t):
                 step(t_step)
     if schedule.next_s is not None:
         step(schedule.next_s, full=True)  # the last partial period: a full update of all data
+    elif res.messages:  # no data time ever taken (all refused): one update reports why
+        step(res.end_s, full=True)
     if pipe.inputs.unmatched_messages and not pipe.inputs.matched_messages:
         others = [f"{c.topic} ({c.type_name})" for c in accel if c not in inputs]
         raise NoSensorData(f"{bag}: no configured sensor got data: "
                            + pipe.inputs.unmatched_text(others))
+    c = pipe.counters
+    res.decode_errors = c["decode_errors"]
+    res.rejected = rejection_summary(pipe, res.outputs[-1] if res.outputs else None)
     return res
+
+
+def rejection_summary(pipe: Any, last: PipelineOutput | None) -> dict[str, int]:
+    """Input the pipeline refused, by reason (only reasons with a count)."""
+    c = pipe.counters
+    out = {"messages that do not decode": c["decode_errors"],
+           "messages stamped outside the plausible window around their log time":
+               c["stamp_rejected"],
+           "malformed messages": c["malformed_messages"],
+           "blocks without their sensor's vertical axis": c["no_vertical_axis_messages"],
+           "messages for sensor ids not in sensors_file": c["unknown_id_messages"]}
+    if last is not None:
+        for key, label in (("rate_mismatch", "blocks at a wrong or implausible sampling rate"),
+                           ("nan_dropped", "NaN/inf samples"),
+                           ("late_dropped", "samples too late for the window"),
+                           ("duplicates", "duplicated samples")):
+            out[label] = sum(int(h.values.get(key, 0)) for h in last.sensor_health)
+    return {k: v for k, v in out.items() if v}
 
 
 def _messages(bag: str | Path, topics: list[str], report: ReadReport) -> Iterator[BagMessage]:

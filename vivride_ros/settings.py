@@ -22,6 +22,7 @@ from typing import Any
 
 from .advisory import AdvisoryConfig
 from .config import CONFIG_DIR, ConfigError, load_yaml
+from .untrusted import quote
 from .estimation import TrackerParams
 
 DEFAULT_NODE_YAML = CONFIG_DIR / "node.yaml"
@@ -95,6 +96,12 @@ PARAMETERS: tuple[Param, ...] = (
           "restored from; empty: none"),
     Param("output_frame_id", "bridge", "header.frame_id of every output (VivState, ComfortEstimate, Advisory, "
           "/diagnostics): the bridge's TF frame"),
+    Param("stamp_future_tolerance_s", 5.0,
+          "Input stamped more than this ahead of its receive time (node clock; log time offline) is refused, s",
+          0.1, 3600.0),
+    Param("stamp_past_tolerance_s", 60.0,
+          "Input stamped more than this before its receive time (node clock; log time offline) is refused, s",
+          1.0, 86400.0),
 )
 
 #: Estimator parameters that may change while the node runs: the decision thresholds, read at
@@ -105,6 +112,9 @@ RUNTIME_ESTIMATOR = ("amplitude_on_m", "amplitude_off_m", "dominance_on", "domin
                      "accel_rms_off_ms2", "persistence_slow_tau", "damping_ratio_min",
                      "span_coherence_min", "span_coherence_off", "span_envelope_cv_max",
                      "span_frequency_std_max")
+
+#: Most decisions the de-escalation hold keeps (hold_s / update_period_s): each update merges them.
+MAX_HOLD_DECISIONS = 3600
 
 _BY_NAME = {p.name: p for p in PARAMETERS}
 #: Estimator parameters exposed as ``estimator.<name>`` (its update period is the node's own).
@@ -191,19 +201,23 @@ def _check(name: str, value: Any, default: Any, param: Param | None, where: str)
     label = f"{where}{name}"
     if isinstance(default, bool):
         if not isinstance(value, bool):
-            raise ConfigError(f"{label}: must be true or false, got {value!r}")
+            raise ConfigError(f"{label}: must be true or false, got {quote(value)}")
         return value
     if isinstance(default, (int, float)) and not isinstance(default, bool):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{label}: must be a number, got {value!r}")
+            raise ConfigError(f"{label}: must be a number, got {quote(value)}")
+        try:
+            as_float = float(value)
+        except OverflowError:  # an integer beyond any float
+            as_float = math.inf
+        if not math.isfinite(as_float):
+            raise ConfigError(f"{label}: must be finite, got {quote(value)}")
         if isinstance(default, int) and not isinstance(default, bool):
-            if float(value) != int(value):
-                raise ConfigError(f"{label}: must be an integer, got {value!r}")
-            value = int(value)
+            if as_float != int(as_float):
+                raise ConfigError(f"{label}: must be an integer, got {quote(value)}")
+            value = int(as_float)
         else:
-            value = float(value)
-        if not math.isfinite(value):
-            raise ConfigError(f"{label}: must be finite, got {value!r}")
+            value = as_float
         if param is not None and param.min_value is not None and value < param.min_value:
             raise ConfigError(f"{label}: must be >= {param.min_value:g}, got {value:g}")
         if param is not None and param.max_value is not None and value > param.max_value:
@@ -211,13 +225,13 @@ def _check(name: str, value: Any, default: Any, param: Param | None, where: str)
         return value
     if isinstance(default, str):
         if not isinstance(value, str):
-            raise ConfigError(f"{label}: must be a string, got {value!r}")
+            raise ConfigError(f"{label}: must be a string, got {quote(value)}")
         if param is not None and param.choices is not None and value not in param.choices:
-            raise ConfigError(f"{label}: must be one of {', '.join(repr(c) for c in param.choices)}, got {value!r}")
+            raise ConfigError(f"{label}: must be one of {', '.join(repr(c) for c in param.choices)}, got {quote(value)}")
         return value
     if isinstance(default, list):
         if not isinstance(value, (list, tuple)) or not all(isinstance(x, str) and x for x in value):
-            raise ConfigError(f"{label}: must be a list of names, got {value!r}")
+            raise ConfigError(f"{label}: must be a list of names, got {quote(value)}")
         if not value:
             raise ConfigError(f"{label}: must name at least one entry")
         return list(value)
@@ -231,9 +245,11 @@ def settings_from_values(values: Mapping[str, Any], where: str = "") -> Settings
     naming the parameter.
     """
     defaults = all_defaults()
-    unknown = sorted(set(values) - set(defaults))
+    unknown = sorted((str(k) for k in values if k not in defaults))
     if unknown:
-        raise ConfigError(f"{where}unknown parameter(s) {', '.join(unknown)}")
+        names = ", ".join(k if len(k) <= 40 else quote(k) for k in unknown[:5])
+        more = f" (and {len(unknown) - 5} more)" if len(unknown) > 5 else ""
+        raise ConfigError(f"{where}unknown parameter(s) {names}{more}")
     out: dict[str, Any] = {}
     tracker_kw: dict[str, Any] = {}
     for name, default in defaults.items():
@@ -251,6 +267,15 @@ def settings_from_values(values: Mapping[str, Any], where: str = "") -> Settings
         raise ConfigError(f"{where}safety_period_s: must divide update_period_s "
                           f"({out['update_period_s']:g} s) a whole number of times, "
                           f"got {out['safety_period_s']:g}")
+    # The hold keeps one decision per full update (a safety step adds one only when it
+    # escalates beyond the advisory in force, which is bounded by the levels and speed bands).
+    decisions = out["hold_s"] / out["update_period_s"]
+    if decisions > MAX_HOLD_DECISIONS:
+        raise ConfigError(
+            f"{where}hold_s: {out['hold_s']:g} s at update_period_s {out['update_period_s']:g} s "
+            f"keeps {decisions:.0f} decisions, more than {MAX_HOLD_DECISIONS} (each update merges "
+            f"them all); raise update_period_s to >= {out['hold_s'] / MAX_HOLD_DECISIONS:g} s or "
+            "shorten hold_s")
     tracker_kw["update_period_s"] = out["update_period_s"]
     try:
         tracker = TrackerParams(**tracker_kw)
@@ -281,10 +306,10 @@ def load_node_yaml(path: str | Path | None = None, overrides: Mapping[str, Any] 
     values: dict[str, Any] = {}
     for node_key, section in data.items():
         if not isinstance(section, Mapping) or "ros__parameters" not in section:
-            raise ConfigError(f"{p}: {node_key}: expected a mapping with 'ros__parameters'")
+            raise ConfigError(f"{p}: {quote(node_key)}: expected a mapping with 'ros__parameters'")
         params = section["ros__parameters"]
         if not isinstance(params, Mapping):
-            raise ConfigError(f"{p}: {node_key}.ros__parameters: must be a mapping")
+            raise ConfigError(f"{p}: {quote(node_key)}.ros__parameters: must be a mapping")
         values.update(_flatten(params))
     values.pop("use_sim_time", None)
     if overrides:

@@ -71,8 +71,10 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> dict:
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
     res: dict = {}
     node_a = node_b = dash = watch = None
+    # sim time from the player's /clock: a node on the wall clock refuses the recording's stamps
+    # (months off its clock; see the stamp tolerance parameters)
     node_b_args = ["node", "--ros-args", "-p", "bridge_name:=bridge_b", "-p", f"state_file:={tmp / 'b.json'}",
-                   "-r", "__ns:=/bridge_b"]
+                   "-p", "use_sim_time:=true", "-r", "__ns:=/bridge_b"]
     with chromium() as browser:
         try:
             node_a = _start(*NODE_A, "-p", f"state_file:={tmp / 'a.json'}")
@@ -125,7 +127,7 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> dict:
             faults = tmp / "faults_slice.mcap"
             _slice(FAULTS, faults, 200.0, 430.0)
             node_b = _start(*node_b_args)
-            play = _start("play", str(faults), "--rate", "40", "--wait-subscribers", "20", "--quiet",
+            play = _start("play", str(faults), "--clock", "--rate", "40", "--wait-subscribers", "20", "--quiet",
                           "--ros-args", "-r", "/vivride/acceleration:=/bridge_b/vivride/acceleration")
             dead = f"{panel('/bridge_b')} tr[data-kind=sensor][data-id=deck_3]"
             ok = f"{panel('/bridge_b')} tr[data-kind=sensor][data-id=deck_1]"

@@ -20,6 +20,7 @@ operator override round trip through `vivride override`.
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 import time
@@ -120,7 +121,11 @@ def test_live_sensor_stack_advisories_equal_the_replay_of_its_recording(live: di
     assert live["play"].returncode == 0 and live["again"].returncode == 0, live["play"].stderr
     assert "no subscriber" not in live["play"].stderr  # play waited for the node by default
     assert live["rec"][0] == 0 and live["node"][0] == 0, live["node"][1][-3000:]
-    assert "recorded 40000 messages" in live["rec"][1], live["rec"]
+    # The publisher offers best effort (as IMU drivers do): a loaded machine may drop a message
+    # or two between processes (CI once recorded 39999). The oracle below compares replay of
+    # what was recorded with the live sequence, so only a gross loss fails here.
+    m = re.search(r"recorded (\d+) messages", live["rec"][1])
+    assert m and 39_800 <= int(m.group(1)) <= 40_000, live["rec"]
     settings = load_node_yaml(files["params"], {"sensors_file": str(files["sensors"])})
     offline = replay(live["recording"], settings)
     assert sorted(offline.input_topics) == sorted(t for _s, t, *_ in STACK)

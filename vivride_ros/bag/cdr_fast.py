@@ -6,9 +6,11 @@ few fields, so these read them with :mod:`struct` and :mod:`numpy` from the seri
 
 * :func:`decode_acceleration_block` — ``vivride_msgs/msg/AccelerationBlock``.
 * :func:`decode_imu` — one ``sensor_msgs/msg/Imu``: frame id, stamp, linear acceleration.
-* :func:`decode_imu_batch` — many Imu messages at once, vectorised.
-* :func:`decode_accel_stamped` / :func:`decode_accel_stamped_batch` — ``geometry_msgs/msg/
-  AccelStamped`` (header, then linear and angular acceleration), the same way.
+* :func:`decode_imu_many` — many Imu messages at once, vectorised, each judged on its own;
+  :func:`decode_imu_batch` — the same, raising on the first malformed one.
+* :func:`decode_accel_stamped` / :func:`decode_accel_stamped_many` /
+  :func:`decode_accel_stamped_batch` — ``geometry_msgs/msg/AccelStamped`` (header, then linear
+  and angular acceleration), the same way.
 
 Malformed bytes raise :class:`CdrError` (a :class:`ValueError`) saying what is wrong and where.
 CDR alignment is relative to the byte after the 4-byte encapsulation header.
@@ -33,6 +35,8 @@ __all__ = [
     "decode_accel_stamped",
     "decode_accel_stamped_batch",
     "header_stamp_s",
+    "decode_imu_many",
+    "decode_accel_stamped_many",
 ]
 
 _LE = struct.Struct("<iII")  # stamp.sec, stamp.nanosec, frame_id length
@@ -189,60 +193,95 @@ def decode_accel_stamped(data: bytes) -> ImuFields:
 def decode_imu_batch(datas: Sequence[bytes]) -> ImuBatch:
     """Decode many serialized Imu messages at once (vectorised; frame ids decoded once each).
 
-    Raises :class:`CdrError` naming the index of the first malformed message.
+    Raises :class:`CdrError` naming the index of the first malformed message; use
+    :func:`decode_imu_many` to keep the good ones.
+    """
+    batch, bad = decode_imu_many(datas)
+    if bad:
+        i, why = bad[0]
+        raise CdrError(f"Imu message {i}: {why}")
+    return batch
+
+
+def decode_imu_many(datas: Sequence[bytes]) -> tuple[ImuBatch, list[tuple[int, str]]]:
+    """Decode many serialized Imu messages, each on its own: (the good ones in order, and
+    ``(index, reason)`` of every malformed one).
+
+    Vectorised for little-endian messages; a message is good exactly when :func:`decode_imu`
+    accepts it, and gives the same fields (a property the tests check), so one bad message costs
+    one message, offline as live.
     """
     return _vector_batch(datas, "Imu", _IMU_TAIL, _IMU_ACCEL_FROM_END)
 
 
-def decode_accel_stamped_batch(datas: Sequence[bytes]) -> ImuBatch:
-    """Decode many serialized AccelStamped messages at once (``accel`` = ``accel.linear``)."""
+def decode_accel_stamped_many(datas: Sequence[bytes]) -> tuple[ImuBatch, list[tuple[int, str]]]:
+    """Decode many serialized AccelStamped messages (``accel`` = ``accel.linear``), each on its
+    own, as :func:`decode_imu_many` does for Imu."""
     return _vector_batch(datas, "AccelStamped", _ACCEL_TAIL, _ACCEL_LINEAR_FROM_END)
 
 
-def _vector_batch(datas: Sequence[bytes], what: str, tail: int, from_end: int) -> ImuBatch:
+def decode_accel_stamped_batch(datas: Sequence[bytes]) -> ImuBatch:
+    """Decode many serialized AccelStamped messages at once; raises :class:`CdrError` naming the
+    index of the first malformed message (:func:`decode_accel_stamped_many` keeps the good ones)."""
+    batch, bad = decode_accel_stamped_many(datas)
+    if bad:
+        i, why = bad[0]
+        raise CdrError(f"AccelStamped message {i}: {why}")
+    return batch
+
+
+def _vector_batch(datas: Sequence[bytes], what: str, tail: int,
+                  from_end: int) -> tuple[ImuBatch, list[tuple[int, str]]]:
     count = len(datas)
     if count == 0:
-        return ImuBatch([], np.zeros(0, np.int64), np.zeros((0, 3)))
+        return ImuBatch([], np.zeros(0, np.int64), np.zeros((0, 3))), []
     lens = np.fromiter(map(len, datas), dtype=np.int64, count=count)
-    short = np.flatnonzero(lens < 16 + tail)
-    if short.size:
-        i = int(short[0])
-        raise CdrError(f"{what} message {i}: {lens[i]} bytes is too short for an {what} message")
-    buf = np.frombuffer(b"".join(datas), dtype=np.uint8)
+    ok = lens >= 16 + tail
+    safe = [d if good else bytes(16 + tail) for d, good in zip(datas, ok.tolist())]
+    slens = np.where(ok, lens, 16 + tail)
+    buf = np.frombuffer(b"".join(safe), dtype=np.uint8)
     starts = np.zeros(count, dtype=np.int64)
-    np.cumsum(lens[:-1], out=starts[1:])
-    head_ok = (buf[starts] == 0) & (buf[starts + 1] == 1)
-    if not head_ok.all():
-        i = int(np.flatnonzero(~head_ok)[0])
-        try:
-            return _batch_slow(datas, what, tail, from_end)
-        except CdrError as exc:
-            raise CdrError(f"{what} message {i}: {exc}") from None
+    np.cumsum(slens[:-1], out=starts[1:])
+    little = ok & (buf[starts] == 0) & (buf[starts + 1] == 1)
     fixed = buf[starts[:, None] + np.arange(4, 16)].copy().view("<u4")  # sec, nsec, strlen
     strlen = fixed[:, 2].astype(np.int64)
     expected = 4 + ((12 + strlen + 7) & -8) + tail
-    bad = np.flatnonzero((expected != lens) | (strlen == 0))
-    if bad.size:
-        i = int(bad[0])
-        raise CdrError(
-            f"{what} message {i}: {lens[i]} bytes, expected {expected[i]} for a frame_id of "
-            f"{strlen[i]} bytes"
-        )
-    stamps = fixed[:, 0].view("<i4").astype(np.int64) * 1_000_000_000 + fixed[:, 1]
-    accel = buf[(starts + lens - from_end)[:, None] + np.arange(24)].copy()
-    accel = accel.view("<f8").reshape(count, 3)
-    names: dict[bytes, str] = {}
-    frame_ids = []
-    for data, n in zip(datas, strlen.tolist()):
-        key = data[12: 11 + n]
-        name = names.get(key)
+    little &= (expected == slens) & (strlen > 0)
+    nul = np.zeros(count, dtype=bool)
+    idx = np.flatnonzero(little)
+    nul[idx] = buf[starts[idx] + 15 + strlen[idx]] == 0
+    little &= nul
+    names: dict[bytes, str | None] = {}
+    frame_ids: list[str | None] = [None] * count
+    for i, n in zip(np.flatnonzero(little).tolist(), strlen[little].tolist()):
+        key = datas[i][16: 15 + n]
+        name = names.get(key, "")
+        if name == "":
+            try:
+                name = bytes(key).decode("utf-8")
+            except UnicodeDecodeError:
+                name = None
+            names[key] = name
+        frame_ids[i] = name
         if name is None:
-            name = names[key] = _string(data, 8, "<", f"{what} header.frame_id")[0]
-        frame_ids.append(name)
-    return ImuBatch(frame_ids, stamps, accel)
-
-
-def _batch_slow(datas: Sequence[bytes], what: str, tail: int, from_end: int) -> ImuBatch:
-    rows = [_decode_vector(d, what, tail, from_end) for d in datas]
-    return ImuBatch([r.frame_id for r in rows], np.array([r.stamp_ns for r in rows], np.int64),
-                    np.array([(r.ax, r.ay, r.az) for r in rows], dtype=np.float64).reshape(-1, 3))
+            little[i] = False
+    stamps = fixed[:, 0].view("<i4").astype(np.int64) * 1_000_000_000 + fixed[:, 1]
+    accel = buf[(starts + slens - from_end)[:, None] + np.arange(24)].copy()
+    accel = accel.view("<f8").reshape(count, 3)
+    bad: list[tuple[int, str]] = []
+    good = little.copy()
+    for i in np.flatnonzero(~little).tolist():
+        try:  # the reference decoder: big-endian data, or the exact reason of a bad message
+            f = _decode_vector(datas[i], what, tail, from_end)
+        except CdrError as exc:
+            bad.append((i, str(exc)))
+            continue
+        frame_ids[i] = f.frame_id
+        stamps[i] = f.stamp_ns
+        accel[i] = (f.ax, f.ay, f.az)
+        good[i] = True
+    if bad:
+        bad.sort()
+    sel = np.flatnonzero(good)
+    return (ImuBatch([frame_ids[i] for i in sel.tolist()], stamps[sel], accel[sel]),  # type: ignore[misc]
+            bad)

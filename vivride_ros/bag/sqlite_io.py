@@ -39,6 +39,7 @@ from .mcap_io import (
     type_name_of,
 )
 from .qos import StoredQos, dump_profiles
+from .bagdir import BagPathError, open_storage_file
 from .rosbag2_metadata import rosbag2_metadata
 
 SQLITE_MAGIC = b"SQLite format 3\x00"
@@ -50,10 +51,15 @@ _FETCH = 4096
 def is_sqlite(path: Path) -> bool:
     """True when ``path`` is a file starting with the sqlite3 magic bytes."""
     try:
-        with open(path, "rb") as fh:
-            return fh.read(len(SQLITE_MAGIC)) == SQLITE_MAGIC
+        fd, _size = open_storage_file(path)  # regular files only: a FIFO would block
+    except BagPathError:
+        return False
+    try:
+        return os.read(fd, len(SQLITE_MAGIC)) == SQLITE_MAGIC
     except OSError:
         return False
+    finally:
+        os.close(fd)
 
 
 class _Db:
@@ -62,8 +68,11 @@ class _Db:
     def __init__(self, path: Path) -> None:
         self.path = path
         self.name = str(path)
-        if not path.exists():
-            raise BagReadError(f"{self.name}: no such file")
+        try:
+            fd, _size = open_storage_file(path)  # regular files only (a FIFO would block)
+        except BagPathError as exc:
+            raise BagReadError(str(exc)) from None
+        os.close(fd)
         if not is_sqlite(path):
             raise BagReadError(f"{self.name}: not an sqlite3 file (it does not start with the "
                                "sqlite3 magic bytes)")

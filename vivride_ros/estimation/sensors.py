@@ -6,8 +6,8 @@ Accepted form (only ``sensors``, ``id``, ``x_m`` and ``axes`` are required)::
       - id: deck_l4          # frame_id of the sensor's messages
         x_m: 425.0           # chainage along the deck, m (0 .. bridge length)
         axes: [z]            # axes delivered; z (vertical, positive up) is required for VIV
-        fs_hz: 100.0         # optional: nominal sampling rate, Hz (20..200 typical); blocks at
-                             #   another rate are reported as a rate mismatch
+        fs_hz: 100.0         # optional: nominal sampling rate, Hz (20..200 typical, at most
+                             #   2000); blocks at another rate are reported as a rate mismatch
         scale: 1.0           # optional: calibration factor, raw unit -> m/s^2 (e.g. 9.80665 for g)
         offset: 0.0          # optional: raw offset subtracted before scaling (raw unit)
         mode_shape: 0.707    # optional: value of the governing mode shape at the sensor
@@ -42,9 +42,15 @@ from vivride_ros.config import (
     load_yaml,
     require_mapping,
 )
+from vivride_ros.estimation.buffer import MAX_SAMPLE_RATE_HZ
+from vivride_ros.untrusted import quote
 
 #: The shipped default sensor layout.
 DEFAULT_SENSORS_PATH = CONFIG_DIR / "sensors.yaml"
+#: Most sensors in one file (one node per bridge; bounds buffers and work per update).
+MAX_SENSORS = 256
+#: Longest sensor id, characters (it is a frame_id and a /diagnostics name).
+MAX_SENSOR_ID_CHARS = 128
 
 _ALLOWED_KEYS = ("id", "x_m", "axes", "fs_hz", "scale", "offset", "mode_shape", "topic",
                  "frame_id", "type", "vertical_axis", "vertical_sign")
@@ -64,7 +70,8 @@ class SensorConfig:
         id: sensor id, equal to the ``frame_id`` of its messages.
         x_m: chainage along the deck, m.
         axes: axis names delivered, subset of ``x, y, z``.
-        fs_hz: nominal sampling rate, Hz, or ``None`` (taken from the first block).
+        fs_hz: nominal sampling rate, Hz, or ``None`` (a running estimate from the data:
+            :class:`vivride_ros.estimation.tracker.VivTracker.add_block`).
         scale: calibration factor raw unit -> m/s^2 (applied by the node's ingest).
         offset: raw offset subtracted before scaling.
         mode_shape: governing-mode shape value at the sensor, or ``None`` (use the bridge model).
@@ -106,6 +113,9 @@ def parse_sensors(data: Mapping[str, Any], ctx: str = "sensors.yaml") -> list[Se
     items = get_list(data, "sensors", ctx)
     if not items:
         raise ConfigError(f"{ctx}: sensors: must list at least one sensor")
+    if len(items) > MAX_SENSORS:
+        raise ConfigError(f"{ctx}: sensors: lists {len(items)} sensors, at most {MAX_SENSORS} "
+                          "are allowed (run one node per bridge)")
     out: list[SensorConfig] = []
     seen: set[str] = set()
     for i, item in enumerate(items):
@@ -115,8 +125,11 @@ def parse_sensors(data: Mapping[str, Any], ctx: str = "sensors.yaml") -> list[Se
         sid = get_str(item, "id", where)
         if not sid.strip():
             raise ConfigError(f"{where}.id: must be a non-empty string")
+        if len(sid) > MAX_SENSOR_ID_CHARS:
+            raise ConfigError(f"{where}.id: longer than {MAX_SENSOR_ID_CHARS} characters "
+                              f"({quote(sid)})")
         if sid in seen:
-            raise ConfigError(f"{where}.id: duplicate sensor id {sid!r}")
+            raise ConfigError(f"{where}.id: duplicate sensor id {quote(sid)}")
         seen.add(sid)
         x_m = get_number(item, "x_m", where, ge=0.0)
         axes_raw = get_list(item, "axes", where)
@@ -125,13 +138,13 @@ def parse_sensors(data: Mapping[str, Any], ctx: str = "sensors.yaml") -> list[Se
         axes: list[str] = []
         for a in axes_raw:
             if not isinstance(a, str) or a not in _AXES:
-                raise ConfigError(f"{where}.axes: each axis must be one of x, y, z, got {a!r}")
+                raise ConfigError(f"{where}.axes: each axis must be one of x, y, z, got {quote(a)}")
             if a in axes:
-                raise ConfigError(f"{where}.axes: axis {a!r} listed twice")
+                raise ConfigError(f"{where}.axes: axis {quote(a)} listed twice")
             axes.append(a)
         fs = None
         if "fs_hz" in item:
-            fs = get_number(item, "fs_hz", where, gt=0.0, le=10000.0)
+            fs = get_number(item, "fs_hz", where, gt=0.0, le=MAX_SAMPLE_RATE_HZ)
         scale = get_number(item, "scale", where, default=1.0)
         if scale == 0.0:
             raise ConfigError(f"{where}.scale: must be non-zero, got 0")

@@ -8,7 +8,9 @@ them; /diagnostics stays global and its statuses carry the bridge name):
   sensor's ``topic``, and ``vivride/acceleration`` (vivride_msgs/AccelerationBlock) and
   ``vivride/imu`` (sensor_msgs/Imu) for the sensors without one; sensor_msgs/Imu,
   geometry_msgs/AccelStamped or AccelerationBlock, the type from the sensors file or, when it is
-  not given, from the graph once a publisher appears — sensor-data QoS (best effort).
+  not given, from the graph once a publisher appears — sensor-data QoS
+  (best effort, keep last 16 per configured sensor, at least 50), subscribed raw and decoded by
+  the decoders ``vivride replay`` uses.
 * out: ``vivride/viv_state`` (VivState), ``vivride/comfort`` (ComfortEstimate) — reliable, keep
   last 10; ``vivride/advisory`` (Advisory) — reliable, transient local, depth 1: a late subscriber
   gets the advisory in force at once; published on every change and every ``advisory_period_s``;
@@ -29,16 +31,18 @@ step that re-estimated something; ComfortEstimate and /diagnostics follow full u
 steps anyway when no data arrived for two periods, so staleness is reported and the node never
 goes quiet.
 
+Only stamps within the tolerance window around the node clock (``stamp_future_tolerance_s``,
+``stamp_past_tolerance_s``) drive the schedule; others are refused, counted and named.
+
 Bad data never stops the node: it is counted and reported on /diagnostics. Bad parameters stop
-it at start with a message naming the parameter.
+it at start with a message naming the parameter (exit status 2). A damaged state file is moved
+aside and salvaged (:mod:`vivride_ros.state_file`).
 """
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import tempfile
+import re
 import time
 from typing import Any
 
@@ -51,6 +55,8 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import AccelStamped  # noqa: E402
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
+from rclpy._rclpy_pybind11 import RCLError  # noqa: E402
+from rclpy.exceptions import ParameterUninitializedException  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import (  # noqa: E402
     QoSDurabilityPolicy,
@@ -63,10 +69,9 @@ from vivride_msgs.msg import AccelerationBlock, Advisory, ComfortEstimate, VivSt
 from vivride_msgs.srv import SetOverride  # noqa: E402
 
 from ..advisory import AdvisoryHold, Decision  # noqa: E402
-from ..config import ConfigError  # noqa: E402
+from ..config import ConfigError, load_yaml  # noqa: E402
 from ..ingest import ACCEL_STAMPED, ACCELERATION_BLOCK, IMU, normalize_input_type  # noqa: E402
 from ..override import Effective, OverrideRefused, Source, effective, make_override, override_from_json  # noqa: E402
-from ..pipeline import StepSchedule  # noqa: E402
 from ..runtime import build_pipeline  # noqa: E402
 from ..settings import (  # noqa: E402
     ESTIMATOR_PREFIX,
@@ -78,11 +83,26 @@ from ..settings import (  # noqa: E402
     updated_settings,
 )
 from ..bag.rosrun import drain  # noqa: E402
+from ..state_file import load_state, save_state  # noqa: E402
+from ..untrusted import quote  # noqa: E402
 from . import convert  # noqa: E402
 
-SENSOR_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=50,
-                        reliability=QoSReliabilityPolicy.BEST_EFFORT,
-                        durability=QoSDurabilityPolicy.VOLATILE)
+#: Sensor input queue: keep-last SENSOR_QUEUE_PER_SENSOR messages per configured sensor (at
+#: least SENSOR_QUEUE_MIN), so the blocks of every sensor arriving together while the node is
+#: busy with an update are all kept (64 sensors -> depth 1024).
+SENSOR_QUEUE_PER_SENSOR = 16
+SENSOR_QUEUE_MIN = 50
+
+
+def sensor_qos(n_sensors: int) -> QoSProfile:
+    """Best-effort, volatile sensor-data QoS with a queue sized for ``n_sensors``."""
+    return QoSProfile(history=QoSHistoryPolicy.KEEP_LAST,
+                      depth=max(SENSOR_QUEUE_MIN, SENSOR_QUEUE_PER_SENSOR * n_sensors),
+                      reliability=QoSReliabilityPolicy.BEST_EFFORT,
+                      durability=QoSDurabilityPolicy.VOLATILE)
+
+
+SENSOR_QOS = sensor_qos(1)
 OUTPUT_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=10,
                         reliability=QoSReliabilityPolicy.RELIABLE,
                         durability=QoSDurabilityPolicy.VOLATILE)
@@ -138,9 +158,13 @@ class VivrideNode(Node):
         for name, default in all_defaults().items():
             try:
                 self.declare_parameter(name, default, _descriptor(name, default))
+                values[name] = self.get_parameter(name).value
+            except ParameterUninitializedException:
+                # rcl gives an override such as `-p vehicles:=[]` no type at all
+                raise ParameterFault(f"parameter {name}: the value given has no type (an empty "
+                                     "list?); give at least one entry") from None
             except Exception as exc:  # rclpy raises several types for a bad override
-                raise ParameterFault(f"parameter {name}: {exc}") from None
-            values[name] = self.get_parameter(name).value
+                raise ParameterFault(f"parameter {name}: {quote(str(exc), 200)}") from None
         try:
             self.settings: Settings = settings_from_values(values, where="parameter ")
             self.runtime = build_pipeline(self.settings, resolve=self._resolve)
@@ -152,12 +176,18 @@ class VivrideNode(Node):
         self._state_file = self.settings.path("state_file")
         self._restored = False
         self._override = None
+        self._state_problem = ""
         self._restore_state()
 
         self.pub_state = self.create_publisher(VivState, TOPIC_VIV_STATE, OUTPUT_QOS)
         self.pub_comfort = self.create_publisher(ComfortEstimate, TOPIC_COMFORT, OUTPUT_QOS)
         self.pub_advisory = self.create_publisher(Advisory, TOPIC_ADVISORY, ADVISORY_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, OUTPUT_QOS)
+        # Raw subscriptions: the node decodes the CDR bytes itself with the decoders replay uses,
+        # so a malformed message is one counted message, live as offline (rmw would drop it
+        # unseen). Queue depth sized for the configured sensor count (bursts of every sensor).
+        self._sensor_qos = sensor_qos(len(self.runtime.sensors))
+        self.sensor_queue_depth = self._sensor_qos.depth
         self._subscribed: dict[str, str] = {}  # topic -> type subscribed
         self._input_errors: dict[str, str] = {}  # topic -> why it cannot be read
         for entry in self.pipeline.inputs.topics.values():
@@ -169,12 +199,11 @@ class VivrideNode(Node):
             # runs (a player waits for our subscriptions before it starts the clock).
             self._discovery = self.create_timer(DISCOVERY_PERIOD_S, self._discover,
                                                 clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self._ingest_errors = 0
         self._last_output = None
         self._unmatched_logged = False
         self._pending_settings: Settings | None = None
         self._param_changes: list[str] = []
-        self._schedule = StepSchedule(self.settings["safety_period_s"], max_catch_up=100)
+        self._schedule = self.pipeline.new_schedule()
         self._last_step_wall = time.monotonic()
         self._advisory_stamp_s: float | None = None
         self._timer = self.create_timer(self.settings["update_period_s"], self._on_timer)
@@ -204,23 +233,18 @@ class VivrideNode(Node):
         """
         cls = INPUT_CLASSES[type_name]
         if type_name == ACCELERATION_BLOCK:
-            def handle(msg: Any) -> None:
-                self._on_block(topic, msg)
-        elif type_name == IMU:
-            def handle(msg: Any) -> None:
-                la = msg.linear_acceleration
-                self._on_vector(topic, msg.header, la.x, la.y, la.z)
+            def handle(data: bytes) -> None:
+                self._on_block(topic, data)
         else:
-            def handle(msg: Any) -> None:
-                la = msg.accel.linear
-                self._on_vector(topic, msg.header, la.x, la.y, la.z)
+            def handle(data: bytes) -> None:
+                self._on_vector(topic, type_name, data)
         sub: Any = None
 
-        def cb(msg: Any) -> None:
-            handle(msg)
-            drain(sub, lambda m, _info: handle(m), False, DRAIN_BATCH)
+        def cb(data: bytes) -> None:
+            handle(data)
+            drain(sub, lambda m, _info: handle(m), True, DRAIN_BATCH)
 
-        sub = self.create_subscription(cls, topic, cb, SENSOR_QOS)
+        sub = self.create_subscription(cls, topic, cb, self._sensor_qos, raw=True)
         self._subscribed[topic] = type_name
         self.pipeline.inputs.set_type(topic, type_name)
 
@@ -246,21 +270,31 @@ class VivrideNode(Node):
 
     # -- persistence ----------------------------------------------------------------------------
     def _restore_state(self) -> None:
-        if self._state_file is None or not self._state_file.exists():
+        if self._state_file is None:
             return
-        try:
-            data = json.loads(self._state_file.read_text(encoding="utf-8"))
-            hold = AdvisoryHold.from_json(data, hold_s=self.settings["hold_s"])
-        except (OSError, ValueError) as exc:
-            self.get_logger().error(f"state_file {self._state_file}: cannot restore ({exc}); starting without it")
+        cfg = self.settings.advisory_config()
+        loaded = load_state(self._state_file, self.settings["hold_s"], cfg.speed_min_kmh,
+                            cfg.speed_max_kmh, extra_keys=("override",))
+        if loaded is None:
             return
-        self._restore_override(data)
-        if hold.current is not None:
+        if not loaded.valid:
+            self._state_problem = loaded.problem
+            where = f"moved to {loaded.moved_to}" if loaded.moved_to else "left in place"
+            held = (f"starting with {loaded.hold.current.level.name} (the most restrictive level "
+                    "its readable part supports), stale until fresh data"
+                    if loaded.hold is not None and loaded.hold.current is not None
+                    else "nothing readable in it: no advisory until fresh data")
+            self.get_logger().error(f"state_file {self._state_file}: invalid ({loaded.problem}); "
+                                    f"{where}; {held}")
+        self._restore_override(loaded.extras)
+        hold = loaded.hold
+        if hold is not None and hold.current is not None:
             self.pipeline.hold = hold
             self._restored = True
-            self.get_logger().warning(
-                f"restored advisory {hold.current.level.name} from {self._state_file}; it holds until "
-                "confirmed or changed by a fresh estimate")
+            if loaded.valid:
+                self.get_logger().warning(
+                    f"restored advisory {hold.current.level.name} from {self._state_file}; it "
+                    "holds until confirmed or changed by a fresh estimate")
 
     def _restore_override(self, data: Any) -> None:
         """The state file's ``"override"`` entry (its own validation; a bad one is dropped)."""
@@ -285,38 +319,30 @@ class VivrideNode(Node):
         if self._state_file is None:
             return
         try:
-            self._state_file.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=self._state_file.parent, prefix=".vivride-state-")
-            state = self.pipeline.hold.to_json()
-            state["override"] = None if self._override is None else self._override.to_json()
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                json.dump(state, fh)
-            os.replace(tmp, self._state_file)
+            save_state(self._state_file, self.pipeline.hold,
+                       {"override": None if self._override is None else self._override.to_json()})
         except OSError as exc:
-            self.get_logger().error(f"state_file {self._state_file}: cannot write ({exc})")
+            self.get_logger().error(f"state_file {self._state_file}: cannot write "
+                                    f"({exc.strerror or exc})", throttle_duration_sec=60.0)
 
     # -- ingest ---------------------------------------------------------------------------------
-    def _on_block(self, topic: str, msg: AccelerationBlock) -> None:
-        try:
-            t0 = convert.time_s(msg.header.stamp)
-            fs = float(msg.sample_rate_hz)
-            self.pipeline.ingest_block(topic, msg.header.frame_id, t0, fs, msg.samples,
-                                       list(msg.axis_names), int(msg.sequence))
-        except (ValueError, TypeError) as exc:
-            self._ingest_errors += 1
-            self.get_logger().warning(f"block from {msg.header.frame_id!r} rejected: {exc}",
-                                      throttle_duration_sec=10.0)
-            return
-        n_axes = max(len(msg.axis_names), 1)
-        n = len(msg.samples) // n_axes
-        if fs > 0 and n > 0 and math.isfinite(t0):
-            self._data_time(t0 + (n - 1) / fs)
+    def _received_s(self) -> float | None:
+        """The node clock as the receive time of input (None while sim time has not started:
+        stamps cannot be judged then)."""
+        ns = self.get_clock().now().nanoseconds
+        return ns * 1e-9 if ns > 0 else None
 
-    def _on_vector(self, topic: str, header: Any, ax: float, ay: float, az: float) -> None:
-        """One sensor_msgs/Imu or geometry_msgs/AccelStamped sample."""
-        t = convert.time_s(header.stamp)
-        self.pipeline.ingest_vector(topic, header.frame_id, t, float(ax), float(ay), float(az))
-        self._data_time(t)
+    def _on_block(self, topic: str, data: bytes) -> None:
+        """One serialized AccelerationBlock received on ``topic``."""
+        t_last = self.pipeline.add_serialized_block(data, topic, received_s=self._received_s())
+        if t_last is not None:
+            self._data_time(t_last)
+
+    def _on_vector(self, topic: str, type_name: str, data: bytes) -> None:
+        """One serialized sensor_msgs/Imu or geometry_msgs/AccelStamped received on ``topic``."""
+        t = self.pipeline.add_serialized_vector(data, topic, type_name, received_s=self._received_s())
+        if t is not None:
+            self._data_time(t)
 
     # -- output ---------------------------------------------------------------------------------
     def _now_s(self) -> float:
@@ -361,17 +387,37 @@ class VivrideNode(Node):
             self.get_logger().info(f"advisory {adv.level.name}: {adv.reason}")
         if not out.full_update:
             return
-        errors = self._ingest_errors or self._input_errors
-        extra = [("node", "ERROR" if errors else "OK",
-                  "; ".join([f"{self._ingest_errors} input message(s) rejected"] * bool(self._ingest_errors)
-                            + list(self._input_errors.values())) if errors else
-                  ("no input data: stepping on the clock" if from_timer else "running"),
-                  {"ingest_errors": self._ingest_errors, "restored_state": self._restored,
-                   "clock_steps": int(from_timer), "input_topics": ",".join(self._subscribed),
-                   "parameter_changes": "; ".join(self._param_changes[-5:])}),
-                 self._advisory_status()]
+        extra = [self._node_status(from_timer), self._advisory_status()]
         self.pub_diag.publish(convert.diagnostics_msg(out, self.bridge_name, t_s, self.get_name(), extra,
                                                       frame_id=frame))
+
+    def _node_status(self, from_timer: bool) -> tuple[str, str, str, dict[str, Any]]:
+        """/diagnostics status of the node itself: input refused or unreadable, schedule gaps,
+        state file, runtime parameter changes."""
+        c = self.pipeline.counters
+        sched = self._schedule
+        refused = c["decode_errors"] + c["stamp_rejected"]
+        parts, level = [], "OK"
+        if refused:
+            level = "WARN"
+            parts.append(f"{c['decode_errors']} message(s) not decodable, "
+                         f"{c['stamp_rejected']} stamped outside the plausible window around "
+                         "the node clock (ignored by the step schedule)")
+        if self._input_errors:
+            level = "ERROR"
+            parts.extend(self._input_errors.values())
+        if self._state_problem:
+            level = "WARN" if level == "OK" else level
+            parts.append(f"state file was invalid: {self._state_problem[:200]}")
+        parts.append("no input data: stepping on the clock" if from_timer else "running")
+        return ("node", level, "; ".join(parts),
+                {"decode_errors": c["decode_errors"], "stamp_rejected": c["stamp_rejected"],
+                 "stamp_rejected_ids": ",".join(self.pipeline._stamp_ids),
+                 "schedule_gaps": sched.gap_count, "schedule_skipped_steps": sched.skipped_steps,
+                 "sensor_queue_depth": self.sensor_queue_depth,
+                 "restored_state": self._restored, "state_file_problem": self._state_problem[:200],
+                 "clock_steps": int(from_timer), "input_topics": ",".join(self._subscribed),
+                 "parameter_changes": "; ".join(self._param_changes[-5:])})
 
     def _log_unmatched_once(self) -> None:
         """Input that matches no sensor: said once through the ROS logger (always on /diagnostics)."""
@@ -519,6 +565,32 @@ class VivrideNode(Node):
         self._persist_state()
 
 
+def _rcl_message(exc: Exception) -> str:
+    """rcl's error text without its C source locations, cut to a readable length."""
+    text = " ".join(str(exc).split())
+    text = re.sub(r",? at /\S+:\d+", "", text)
+    return text if len(text) <= 400 else text[:400] + "..."
+
+
+def check_params_files(ros_args: list[str]) -> None:
+    """Check every ``--params-file`` of ``ros_args`` before rcl reads it: a regular, readable
+    file within the YAML limits (size, nesting, alias expansion, no duplicate keys) whose top
+    level maps node names to ``ros__parameters`` mappings. Raises :class:`ParameterFault`."""
+    files = [ros_args[i + 1] for i, a in enumerate(ros_args[:-1]) if a == "--params-file"]
+    if ros_args and ros_args[-1] == "--params-file":
+        raise ParameterFault("--params-file: a file name must follow")
+    for name in files:
+        try:
+            data = load_yaml(name)
+        except ConfigError as exc:
+            raise ParameterFault(f"--params-file {exc}") from None
+        for key, section in data.items():
+            if not isinstance(section, dict) or not isinstance(
+                    section.get("ros__parameters", {}), dict):
+                raise ParameterFault(f"--params-file {name}: {quote(key)}: expected a mapping "
+                                     "with a 'ros__parameters' mapping")
+
+
 def list_parameters() -> str:
     """Human-readable table of every parameter with default and description."""
     lines = []
@@ -538,7 +610,15 @@ def run_node(ros_args: list[str]) -> int:
     """Start the node with ``ros_args`` (everything after --ros-args) and spin until shutdown."""
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    rclpy.init(args=["vivride", *ros_args])
+    try:
+        check_params_files(ros_args)
+        rclpy.init(args=["vivride", *ros_args])
+    except ParameterFault as exc:
+        print(f"vivride node: refusing to start: {exc}", flush=True)
+        return 2
+    except RCLError as exc:  # rcl refuses an argument or a parameters file
+        print(f"vivride node: refusing to start: {_rcl_message(exc)}", flush=True)
+        return 2
     try:
         node = VivrideNode()
     except ParameterFault as exc:
