@@ -65,6 +65,7 @@ def _call(make: Any, future: Any) -> Any:
 def _feed_quiet(node: Any, t_start: float, seconds: int) -> None:
     """Quiet deck (1 mm/s^2 noise) from the 4 shipped sensors, 1 s blocks at 20 Hz, into the
     node's subscription callback; the node steps on the data every update_period_s."""
+    from rclpy.serialization import serialize_message
     from vivride_msgs.msg import AccelerationBlock
 
     rng = np.random.default_rng(int(t_start) % 1000)
@@ -77,7 +78,7 @@ def _feed_quiet(node: Any, t_start: float, seconds: int) -> None:
             m.sample_rate_hz = 20.0
             m.axis_names = ["z"]
             m.samples = (1e-3 * rng.standard_normal(20)).tolist()
-            node._on_block("/vivride/acceleration", m)
+            node._on_block("/vivride/acceleration", serialize_message(m))
 
 
 def test_integer_literals_are_accepted_for_doubles(make_node: Any, tmp_path: Path) -> None:
@@ -96,7 +97,9 @@ def test_runtime_thresholds_apply_at_the_next_update_and_the_rest_refuse(make_no
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
 
-    node = make_node("-p", "hold_s:=0")
+    # Sim time without /clock, as in a replay: stamps of 2026-01-01 are not judged against the
+    # wall clock (they would be refused as stale).
+    node = make_node("-p", "hold_s:=0", "-p", "use_sim_time:=true")
     _feed_quiet(node, T0, 100)
     assert node.pipeline.hold.current.level.name == "NORMAL"  # road only: OVTV 0.27 < 0.315
     client = AsyncParameterClient(make_node.probe, "vivride")
@@ -212,15 +215,20 @@ def test_input_that_matches_no_sensor_is_an_error_on_diagnostics_logged_once(mak
     make_node.probe.create_subscription(DiagnosticArray, "/diagnostics", diags.append, OUTPUT_QOS)
     pub = make_node.probe.create_publisher(Imu, "/vivride/imu", qos_profile_sensor_data)
     _spin_until(make_node.executor, lambda: pub.get_subscription_count() > 0)
+    t_start = time.time() - 20.0  # stamps of now: the node judges them against its wall clock
     for k in range(400):  # 20 s at 20 Hz from a driver's frame_id
         m = Imu()
         m.header.frame_id = "deck_a_imu_link"
-        t = T0 + 0.05 * k
+        t = t_start + 0.05 * k
         m.header.stamp.sec, m.header.stamp.nanosec = int(t), int(round((t % 1) * 1e9))
         m.linear_acceleration.z = 9.81
         pub.publish(m)
         make_node.executor.spin_once(timeout_sec=0.01)
-    _spin_until(make_node.executor, lambda: len(diags) >= 3)
+
+    def estimator_error() -> bool:  # the node steps on its clock (no matched data): every 10 s
+        return any(s.name.endswith("/estimator") and s.level == b"\x02" for d in diags for s in d.status)
+
+    _spin_until(make_node.executor, estimator_error, timeout=40.0)
     est = [s for s in diags[-1].status if s.name.endswith("/estimator")][0]
     assert est.level == b"\x02", est  # ERROR
     for word in ("no configured sensor got data", "deck_a_imu_link", "/vivride/imu", "deck_1", "`frame_id`"):
