@@ -48,8 +48,13 @@ FAST = """/**:
       quiet_min_s: 4.0
       gap_limit_s: 8.0
       min_fill: 0.5
+    stamp_past_tolerance_s: 3600.0
 """
-T0 = 1_767_225_600.0
+# The data are stamped from a few minutes ago: the second pass is recorded with log times of
+# now (receive times), and offline replay refuses stamps further than stamp_past_tolerance_s
+# behind their log time (hostile input, issue 13). 100 s of data played at 8x arrive up to
+# about 100 s after their stamps' start, so the tolerance is an hour here.
+T0 = float(int(time.time()) - 300)
 
 
 def _collapse(levels: list[str]) -> list[str]:
