@@ -209,8 +209,16 @@ def test_bad_input_is_reported_on_diagnostics_and_the_node_keeps_running(ros_con
 def test_sigterm_stops_the_node_even_while_sim_time_stands_still() -> None:
     """No /clock: no timer is ever due, the executor waits; SIGTERM must still end it cleanly."""
     node = _start("node", "--ros-args", "-p", "use_sim_time:=true")
-    time.sleep(4.0)
-    assert node.poll() is None, node.communicate()[1][-2000:]
+    # Wait for the node's start line (its signal handling is in place by then): a fixed sleep
+    # sent SIGTERM to a node still importing on a loaded machine.
+    assert node.stderr is not None
+    started = ""
+    for line in node.stderr:  # ends at EOF if the node dies
+        started += line
+        if "vivride node for bridge" in line:
+            break
+    assert node.poll() is None and "vivride node for bridge" in started, started[-2000:]
+    time.sleep(2.0)  # the executor is waiting on timers that never come due
     t0 = time.monotonic()
     node.send_signal(signal.SIGTERM)
     try:
