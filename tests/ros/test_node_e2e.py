@@ -221,9 +221,10 @@ def test_sigterm_stops_the_node_even_while_sim_time_stands_still() -> None:
     time.sleep(2.0)  # the executor is waiting on timers that never come due
     t0 = time.monotonic()
     node.send_signal(signal.SIGTERM)
+    out = err = ""
     try:
-        node.communicate(timeout=10)
+        out, err = node.communicate(timeout=10)
     finally:
         if node.poll() is None:
             node.kill()
-    assert node.returncode == 0 and time.monotonic() - t0 < 10
+    assert node.returncode == 0 and time.monotonic() - t0 < 10, (out + err)[-3000:]

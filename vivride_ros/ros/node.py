@@ -43,6 +43,8 @@ from __future__ import annotations
 
 import math
 import re
+import signal
+import threading
 import time
 from typing import Any
 
@@ -114,6 +116,8 @@ TOPIC_VIV_STATE = "vivride/viv_state"
 TOPIC_COMFORT = "vivride/comfort"
 TOPIC_ADVISORY = "vivride/advisory"
 TOPIC_DIAGNOSTICS = "/diagnostics"
+#: The spin loop looks for a stop request (SIGINT/SIGTERM) at least this often, s.
+STOP_POLL_S = 0.25
 SERVICE_OVERRIDE = "vivride/set_override"
 #: Input message classes by type name.
 INPUT_CLASSES = {ACCELERATION_BLOCK: AccelerationBlock, IMU: Imu, ACCEL_STAMPED: AccelStamped}
@@ -609,10 +613,11 @@ def list_parameters() -> str:
 def run_node(ros_args: list[str]) -> int:
     """Start the node with ``ros_args`` (everything after --ros-args) and spin until shutdown."""
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
     try:
         check_params_files(ros_args)
-        rclpy.init(args=["vivride", *ros_args])
+        rclpy.init(args=["vivride", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     except ParameterFault as exc:
         print(f"vivride node: refusing to start: {exc}", flush=True)
         return 2
@@ -627,11 +632,20 @@ def run_node(ros_args: list[str]) -> int:
         return 2
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    # SIGINT and SIGTERM: rclpy's own (C-level) handlers shut the context down and wake the
-    # executor even while it waits with no timer due (sim time without /clock); a Python-level
-    # handler would only run after the wait returns.
+    # SIGINT and SIGTERM set a flag that the spin loop reads at least every STOP_POLL_S. rclpy's
+    # own handlers (which shut the context down and wake the wait set) missed a SIGTERM now and
+    # then while the executor waited with no timer due (sim time without /clock): 4 hangs in 14
+    # starts. A Python handler runs once the bounded wait returns, so the stop is never lost.
+    stop = threading.Event()
+
+    def on_signal(_signum: int, _frame: Any) -> None:
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
     try:
-        executor.spin()
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=STOP_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
