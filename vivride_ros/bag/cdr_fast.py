@@ -30,6 +30,7 @@ __all__ = [
     "ImuFields",
     "ImuBatch",
     "decode_acceleration_block",
+    "BlockLayoutCache",
     "decode_imu",
     "decode_imu_batch",
     "decode_accel_stamped",
@@ -165,6 +166,71 @@ def decode_acceleration_block(data: bytes) -> AccelerationBlockFields:
         shaped = samples.reshape(n // n_axes, n_axes)
     return AccelerationBlockFields(frame_id, sec * 1_000_000_000 + nsec, rate, sequence,
                                    tuple(axes), shaped)
+
+
+class BlockLayoutCache:
+    """:func:`decode_acceleration_block` for a stream of blocks that share one layout.
+
+    A sensor's blocks differ only in stamp, sequence and samples: the bytes from the frame_id
+    length to the sample rate, and from the axis count to the first sample, repeat, as does the
+    message length. The decoder's result depends on no other bytes (the padding is never read),
+    so a message whose length, encapsulation and those two byte ranges equal the last layout
+    learned decodes to exactly what :func:`decode_acceleration_block` returns, reading only the
+    stamp, the sequence and the samples. Anything else goes through
+    :func:`decode_acceleration_block` (which raises :class:`CdrError` as before) and, when it
+    decodes, becomes the layout. One cache per input topic keeps interleaved sensors apart.
+    """
+
+    __slots__ = ("_length", "_head", "_seq", "_fixed_a", "_fixed_b", "_samples_at", "_count",
+                 "_dtype", "_shape", "_frame_id", "_rate", "_axes", "_stamp", "_stamp_seq")
+
+    def __init__(self) -> None:
+        self._length = -1
+
+    def decode(self, data: bytes) -> AccelerationBlockFields:
+        """The fields of ``data`` (as :func:`decode_acceleration_block`)."""
+        if len(data) == self._length and data[:2] == self._head:
+            seq = self._seq
+            if data[12:seq] == self._fixed_a and data[seq + 4:self._samples_at] == self._fixed_b:
+                sec, nsec = self._stamp.unpack_from(data, 4)
+                (sequence,) = self._stamp_seq.unpack_from(data, seq)
+                samples = np.frombuffer(data, dtype=self._dtype, count=self._count,
+                                        offset=self._samples_at).reshape(self._shape)
+                return AccelerationBlockFields(self._frame_id, sec * 1_000_000_000 + nsec,
+                                               self._rate, sequence, self._axes, samples)
+        fields = decode_acceleration_block(data)
+        self._learn(data, fields)
+        return fields
+
+    def _learn(self, data: bytes, f: AccelerationBlockFields) -> None:
+        end = "<" if data[1] == 1 else ">"
+        (n_frame,) = struct.unpack_from(end + "I", data, 12)
+        rate_at = 4 + _align(12 + n_frame, 8)  # absolute offsets (the decoder's walk)
+        seq = rate_at + 8
+        pos = seq + 8 - 4  # relative offset after sample_rate_hz, sequence, axis count
+        for _ in f.axis_names:
+            pos = _align(pos, 4)
+            (n,) = struct.unpack_from(end + "I", data, 4 + pos)
+            pos += 4 + n
+        pos = _align(pos, 4)
+        count = f.samples.size
+        pos = _align(pos + 4, 8) if count else pos + 4
+        self._length = len(data)
+        self._head = bytes(data[:2])
+        self._seq = seq
+        self._fixed_a = bytes(data[12:seq])
+        self._samples_at = 4 + pos
+        self._fixed_b = bytes(data[seq + 4:self._samples_at])
+        self._count = count
+        self._dtype = end + "f8"
+        self._shape = f.samples.shape
+        self._frame_id, self._rate, self._axes = f.frame_id, f.sample_rate_hz, f.axis_names
+        self._stamp = _LE_STAMP if end == "<" else _BE_STAMP
+        self._stamp_seq = _LE_U32 if end == "<" else _BE_U32
+
+
+_LE_STAMP, _BE_STAMP = struct.Struct("<iI"), struct.Struct(">iI")
+_LE_U32, _BE_U32 = struct.Struct("<I"), struct.Struct(">I")
 
 
 def _decode_vector(data: bytes, what: str, tail: int, from_end: int) -> ImuFields:
