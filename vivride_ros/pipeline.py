@@ -40,8 +40,6 @@ VERTICAL_AXIS = "z"
 _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 #: Most samples coalesced per sensor before they are handed to the tracker.
 _COALESCE_MAX = 1 << 16
-#: Most input topics whose block layout is remembered (the cache is cleared beyond).
-_MAX_LAYOUTS = 256
 #: Input topics of the sensors without a ``topic`` key (the node's defaults, relative names).
 DEFAULT_BLOCK_TOPIC = "vivride/acceleration"
 DEFAULT_IMU_TOPIC = "vivride/imu"
@@ -291,8 +289,8 @@ class Pipeline:
         self._last_comfort_error = ""
         self._imu_pending: dict[str, tuple[list[float], list[float]]] = {}
         self._blocks: dict[str, list[Any]] = {}  # sensor -> [t0_s, fs_hz, [arrays], n]
-        #: topic -> the block layout last decoded on it (decoding reads only what changes)
-        self._block_layouts: dict[str, BlockLayoutCache] = {}
+        #: the block layouts seen (decoding reads only what changes between a sensor's blocks)
+        self._block_layouts = BlockLayoutCache()
 
     def new_schedule(self) -> StepSchedule:
         """The step schedule of this pipeline (node and replay both use it): one tick every
@@ -507,13 +505,8 @@ class Pipeline:
         A message that does not decode is one counted decode error; otherwise as
         :meth:`ingest_block`. The live node and ``vivride replay`` both feed blocks through here.
         """
-        layout = self._block_layouts.get(topic)
-        if layout is None:
-            if len(self._block_layouts) >= _MAX_LAYOUTS:
-                self._block_layouts.clear()
-            layout = self._block_layouts[topic] = BlockLayoutCache()
         try:
-            b = layout.decode(data)
+            b = self._block_layouts.decode(data)
         except CdrError as exc:
             self._decode_error("AccelerationBlock", exc)
             return None

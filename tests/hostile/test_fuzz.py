@@ -430,20 +430,25 @@ def test_sweep_vectorised_run_rates_equal_the_scalar_estimate() -> None:
 
 
 def test_sweep_block_layout_cache_decodes_as_the_decoder() -> None:
-    """The replay/node block decoder remembers a topic's layout and reads only stamp, sequence
-    and samples when the rest repeats; on a stream of same-layout blocks with random stamps,
-    sequences and samples, mutated in place (same length: the cache's fast case) or not, it must
-    give exactly what decode_acceleration_block gives, or raise when it raises."""
+    """The replay/node block decoder remembers the sensors' layouts and reads only stamp,
+    sequence and samples when the rest repeats; on interleaved streams of four sensors' blocks
+    with random stamps, sequences and samples, mutated in place (same length: the cache's fast
+    case) or not, it must give exactly what decode_acceleration_block gives, or raise when it
+    raises; and the unmutated blocks of a known layout must take the fast case."""
     from vivride_ros.bag.cdr_fast import BlockLayoutCache
 
     rng = random.Random(17)
     cache = BlockLayoutCache()
     fast = 0
     for k in _cases(SWEEP // 2):
-        if k % 500 == 0:  # a new layout every 500 messages
-            frame = "".join(rng.choices("abc_1", k=rng.randint(1, 10)))
-            axes = tuple(rng.sample(["x", "y", "z"], rng.randint(1, 3)))
-            n, fs = rng.randint(0, 10) * len(axes), rng.choice([50.0, 0.0, math.nan, 20.0])
+        if k % 500 == 0:  # new layouts every 500 messages
+            layouts = []
+            for _ in range(4):
+                axes = tuple(rng.sample(["x", "y", "z"], rng.randint(1, 3)))
+                layouts.append(("".join(rng.choices("abc_1", k=rng.randint(1, 10))), axes,
+                                rng.randint(0, 10) * len(axes),
+                                rng.choice([50.0, 0.0, math.nan, 20.0])))
+        frame, axes, n, fs = layouts[k % 4]
         raw = craft.block_cdr(frame, rng.randrange(2**31) * 10**9 + rng.randrange(10**9), fs,
                               [rng.uniform(-10, 10) for _ in range(n)], axes, rng.randrange(2**32))
         if k % 3 == 0:
@@ -454,6 +459,8 @@ def test_sweep_block_layout_cache_decodes_as_the_decoder() -> None:
             raw = bytes(data)
         elif k % 7 == 0:
             raw = _mutate(rng, raw)
+        elif k % 500 >= 4:
+            fast += cache._key(raw) in cache._layouts
         try:
             want = decode_acceleration_block(raw)
         except CdrError as exc:
@@ -461,10 +468,9 @@ def test_sweep_block_layout_cache_decodes_as_the_decoder() -> None:
                 cache.decode(raw)
             continue
         got = cache.decode(raw)
-        fast += len(raw) == cache._length
         assert (got.frame_id, got.stamp_ns, got.sequence, got.axis_names) == (
             want.frame_id, want.stamp_ns, want.sequence, want.axis_names)
         assert np.float64(got.sample_rate_hz).tobytes() == np.float64(want.sample_rate_hz).tobytes()
         assert got.samples.shape == want.samples.shape and got.samples.dtype == want.samples.dtype
         assert np.array_equal(got.samples, want.samples, equal_nan=True)
-    assert fast >= SWEEP // 4
+    assert fast >= 0.95 * (SWEEP // 2) * (2 / 3) * (6 / 7)

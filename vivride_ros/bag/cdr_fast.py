@@ -168,65 +168,79 @@ def decode_acceleration_block(data: bytes) -> AccelerationBlockFields:
                                    tuple(axes), shaped)
 
 
-class BlockLayoutCache:
-    """:func:`decode_acceleration_block` for a stream of blocks that share one layout.
+class _BlockLayout:
+    """What repeats between the blocks of one sensor (see :class:`BlockLayoutCache`)."""
 
-    A sensor's blocks differ only in stamp, sequence and samples: the bytes from the frame_id
-    length to the sample rate, and from the axis count to the first sample, repeat, as does the
-    message length. The decoder's result depends on no other bytes (the padding is never read),
-    so a message whose length, encapsulation and those two byte ranges equal the last layout
-    learned decodes to exactly what :func:`decode_acceleration_block` returns, reading only the
-    stamp, the sequence and the samples. Anything else goes through
-    :func:`decode_acceleration_block` (which raises :class:`CdrError` as before) and, when it
-    decodes, becomes the layout. One cache per input topic keeps interleaved sensors apart.
-    """
+    __slots__ = ("length", "head", "seq", "fixed_a", "fixed_b", "samples_at", "count", "dtype",
+                 "shape", "frame_id", "rate", "axes", "stamp", "u32")
 
-    __slots__ = ("_length", "_head", "_seq", "_fixed_a", "_fixed_b", "_samples_at", "_count",
-                 "_dtype", "_shape", "_frame_id", "_rate", "_axes", "_stamp", "_stamp_seq")
-
-    def __init__(self) -> None:
-        self._length = -1
-
-    def decode(self, data: bytes) -> AccelerationBlockFields:
-        """The fields of ``data`` (as :func:`decode_acceleration_block`)."""
-        if len(data) == self._length and data[:2] == self._head:
-            seq = self._seq
-            if data[12:seq] == self._fixed_a and data[seq + 4:self._samples_at] == self._fixed_b:
-                sec, nsec = self._stamp.unpack_from(data, 4)
-                (sequence,) = self._stamp_seq.unpack_from(data, seq)
-                samples = np.frombuffer(data, dtype=self._dtype, count=self._count,
-                                        offset=self._samples_at).reshape(self._shape)
-                return AccelerationBlockFields(self._frame_id, sec * 1_000_000_000 + nsec,
-                                               self._rate, sequence, self._axes, samples)
-        fields = decode_acceleration_block(data)
-        self._learn(data, fields)
-        return fields
-
-    def _learn(self, data: bytes, f: AccelerationBlockFields) -> None:
+    def __init__(self, data: bytes, f: AccelerationBlockFields) -> None:
         end = "<" if data[1] == 1 else ">"
         (n_frame,) = struct.unpack_from(end + "I", data, 12)
-        rate_at = 4 + _align(12 + n_frame, 8)  # absolute offsets (the decoder's walk)
-        seq = rate_at + 8
-        pos = seq + 8 - 4  # relative offset after sample_rate_hz, sequence, axis count
+        self.seq = 4 + _align(12 + n_frame, 8) + 8  # absolute offsets (the decoder's walk)
+        pos = self.seq + 4  # relative offset after sample_rate_hz, sequence, axis count
         for _ in f.axis_names:
             pos = _align(pos, 4)
             (n,) = struct.unpack_from(end + "I", data, 4 + pos)
             pos += 4 + n
         pos = _align(pos, 4)
-        count = f.samples.size
-        pos = _align(pos + 4, 8) if count else pos + 4
-        self._length = len(data)
-        self._head = bytes(data[:2])
-        self._seq = seq
-        self._fixed_a = bytes(data[12:seq])
-        self._samples_at = 4 + pos
-        self._fixed_b = bytes(data[seq + 4:self._samples_at])
-        self._count = count
-        self._dtype = end + "f8"
-        self._shape = f.samples.shape
-        self._frame_id, self._rate, self._axes = f.frame_id, f.sample_rate_hz, f.axis_names
-        self._stamp = _LE_STAMP if end == "<" else _BE_STAMP
-        self._stamp_seq = _LE_U32 if end == "<" else _BE_U32
+        self.count = f.samples.size
+        pos = _align(pos + 4, 8) if self.count else pos + 4
+        self.length = len(data)
+        self.head = bytes(data[:2])
+        self.fixed_a = bytes(data[12:self.seq])
+        self.samples_at = 4 + pos
+        self.fixed_b = bytes(data[self.seq + 4:self.samples_at])
+        self.dtype = end + "f8"
+        self.shape = f.samples.shape
+        self.frame_id, self.rate, self.axes = f.frame_id, f.sample_rate_hz, f.axis_names
+        self.stamp = _LE_STAMP if end == "<" else _BE_STAMP
+        self.u32 = _LE_U32 if end == "<" else _BE_U32
+
+
+class BlockLayoutCache:
+    """:func:`decode_acceleration_block` for streams of blocks that repeat their layout.
+
+    A sensor's blocks differ only in stamp, sequence and samples: the bytes from the frame_id
+    length to the sample rate, and from the axis count to the first sample, repeat, as does the
+    message length. The decoder's result depends on no other bytes (the padding is never read),
+    so a message whose length, encapsulation and those two byte ranges equal a layout learned
+    before decodes to exactly what :func:`decode_acceleration_block` returns, reading only the
+    stamp, the sequence and the samples. Anything else goes through
+    :func:`decode_acceleration_block` (which raises :class:`CdrError` as before) and, when it
+    decodes, is learned. Layouts are found by their frame_id and rate bytes (sensors that share
+    a topic have one each); at most ``max_layouts`` are kept (then the cache starts afresh).
+    """
+
+    def __init__(self, max_layouts: int = 256) -> None:
+        self._layouts: dict[bytes, _BlockLayout] = {}
+        self._max = max_layouts
+
+    @staticmethod
+    def _key(data: bytes) -> bytes:
+        # frame_id length (read little-endian: only a lookup key, the layout checks the bytes),
+        # frame_id and sample rate
+        n = int.from_bytes(data[12:16], "little")
+        return bytes(data[12:min(12 + ((12 + n + 7) & -8), len(data))])
+
+    def decode(self, data: bytes) -> AccelerationBlockFields:
+        """The fields of ``data`` (as :func:`decode_acceleration_block`)."""
+        key = self._key(data)
+        lay = self._layouts.get(key)
+        if (lay is not None and len(data) == lay.length and data[:2] == lay.head
+                and data[12:lay.seq] == lay.fixed_a
+                and data[lay.seq + 4:lay.samples_at] == lay.fixed_b):
+            sec, nsec = lay.stamp.unpack_from(data, 4)
+            (sequence,) = lay.u32.unpack_from(data, lay.seq)
+            samples = np.frombuffer(data, dtype=lay.dtype, count=lay.count,
+                                    offset=lay.samples_at).reshape(lay.shape)
+            return AccelerationBlockFields(lay.frame_id, sec * 1_000_000_000 + nsec, lay.rate,
+                                           sequence, lay.axes, samples)
+        fields = decode_acceleration_block(data)
+        if len(self._layouts) >= self._max:
+            self._layouts.clear()
+        self._layouts[key] = _BlockLayout(data, fields)
+        return fields
 
 
 _LE_STAMP, _BE_STAMP = struct.Struct("<iI"), struct.Struct(">iI")
