@@ -417,11 +417,11 @@ class Pipeline:
             return t_last if cfg is not None and valid and z.size else None
         if z.size == 0:
             return None
-        z = cfg.to_ms2(z)
         # Coalesce blocks that continue each other exactly (same rate, next sample within half a
         # sample period): the tracker gets one call per sensor and step instead of one per block,
         # with identical sample indices. Anything else (gap, jitter, duplicate, reorder) flushes
-        # first and goes to the tracker as it came, where it is counted.
+        # first and goes to the tracker as it came, where it is counted. The calibration is
+        # applied once to the coalesced raw samples at the flush (elementwise: the same values).
         pend = self._blocks.get(sensor_id)
         if pend is not None:
             t_next = pend[0] + pend[3] / pend[1]
@@ -439,7 +439,7 @@ class Pipeline:
             pend = self._blocks.pop(sid, None)
             if pend is not None:
                 z = pend[2][0] if len(pend[2]) == 1 else np.concatenate(pend[2])
-                self.tracker.add_block(sid, pend[0], pend[1], z)
+                self.tracker.add_block(sid, pend[0], pend[1], self.sensors[sid].to_ms2(z))
 
     def add_imu(self, sensor_id: str, t_s: float, accel_z_ms2: float,
                 received_s: float | None = None) -> bool:
