@@ -813,7 +813,11 @@ class VivTracker:
             rms[idx] = np.sqrt(powers[key][:, slo:shi].sum(axis=1) / 3.0)
         accel_rms = float(np.mean(rms))
         t_first = np.array([w.t_first for w in windows])
-        self._spectra = (windows, keys, groups, rows, scales, t_first)
+        # the sample times of each group's rows and the sensors' (rate, decimation) pairs: what
+        # every _shape_at of this update needs, computed once
+        times = {key: np.arange(key[0]) / key[1] for key in keys}
+        rates = [(w.fs, w.factor) for w in windows]
+        self._spectra = (windows, keys, groups, rows, scales, t_first, times, rates)
         mag = np.sqrt(total)
         peaks: list[_Peak] = []
         for k in ks:
@@ -861,13 +865,16 @@ class VivTracker:
         """Every sensor's complex displacement amplitude at ``f``, m, in this update's windows
         (windowed DTFT, block-mean gain corrected, phase referenced to absolute time zero): the
         measured deflection shape at ``f``."""
-        windows, keys, groups, rows, scales, t_first = self._spectra
+        windows, keys, groups, rows, scales, t_first, times, rates = self._spectra
         c = np.empty(len(windows), dtype=complex)
         for key in keys:
-            n, fsd = key
-            e = np.exp(-2j * np.pi * f * (np.arange(n) / fsd))
+            e = np.exp(-2j * np.pi * f * times[key])
             c[groups[key]] = (rows[key] @ e) * scales[key]
-        gains = np.array([float(block_mean_gain(f, w.fs, w.factor)) for w in windows])
+        gain_of: dict[tuple[float, int], float] = {}  # one evaluation per (rate, decimation)
+        for r in rates:
+            if r not in gain_of:
+                gain_of[r] = float(block_mean_gain(f, r[0], r[1]))
+        gains = np.array([gain_of[r] for r in rates])
         return c * np.exp(-2j * np.pi * f * t_first) / gains / (2.0 * np.pi * f) ** 2
 
     def _modal_fit(self, f: float, mode_index: int, windows: Sequence[Any], c_m: np.ndarray,
