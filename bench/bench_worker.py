@@ -1,0 +1,169 @@
+"""Per-worker throughput of offline replay (issue 11), the reference code and this tree side by
+side in one run, on the same recordings, alternating runs (the machine is shared and noisy):
+
+1. ratio to real time for 8 sensors x 100 Hz as AccelerationBlocks (10 blocks/s per sensor;
+   target >= 2000x) and as sensor_msgs/Imu per sample (target >= 1000x);
+2. for 16 channels (16 sensors x 100 Hz blocks, a lock-in near the limits so that the safety
+   steps re-estimate): the median time of a full update (``Pipeline.step``: estimator, amplitude
+   of now, comfort, decision) and of a safety step between two (``Pipeline._safety_step``).
+
+The reference is the ``vivride_ros`` package of a git revision (``--reference``, default
+``main``), extracted with ``git archive`` into a temporary directory; each measurement runs in a
+fresh process that imports either that package or this tree's. Every run also prints the
+advisory levels, which must agree between the two.
+
+    .venv/bin/python bench/bench_worker.py [--quick] [--reference REV] [--repeat N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def child(code_root: str, bag: str, sensors: str, timings: bool) -> None:
+    """Replay ``bag`` with the ``vivride_ros`` under ``code_root``; print one JSON line."""
+    sys.path.insert(0, code_root)
+    import vivride_ros  # noqa: F401  (single-threaded BLAS, before numpy)
+    from vivride_ros import pipeline as P
+    from vivride_ros.replay import replay
+    from vivride_ros.ros.env import ensure_ros_environment
+    from vivride_ros.settings import load_node_yaml
+
+    ensure_ros_environment()
+    assert Path(vivride_ros.__file__).resolve().is_relative_to(Path(code_root).resolve())
+    calls: dict[str, list[float]] = {"step": [], "_safety_step": []}
+    if timings:
+        for name in calls:
+            f = getattr(P.Pipeline, name)
+
+            def timed(*a, _f=f, _n=name, **k):  # noqa: ANN002, ANN003, ANN202
+                t = time.perf_counter()
+                try:
+                    return _f(*a, **k)
+                finally:
+                    calls[_n].append(time.perf_counter() - t)
+            setattr(P.Pipeline, name, timed)
+    settings = load_node_yaml(None, {"sensors_file": sensors})
+    t = time.perf_counter()
+    res = replay(bag, settings)
+    wall = time.perf_counter() - t
+    print(json.dumps({"wall_s": wall, "data_s": res.end_s - res.start_s,
+                      "levels": [c.level for c in res.changes],
+                      "full_ms": 1e3 * statistics.median(calls["step"]) if calls["step"] else None,
+                      "safety_ms": (1e3 * statistics.median(calls["_safety_step"])
+                                    if calls["_safety_step"] else None),
+                      "safety_steps": len(calls["_safety_step"])}))
+
+
+def reference_tree(rev: str, into: Path) -> Path:
+    """``vivride_ros`` (and the shipped ``config/`` it reads) of git revision ``rev``, extracted
+    under ``into``."""
+    tar = into / "ref.tar"
+    subprocess.run(["git", "-C", str(ROOT), "archive", "-o", str(tar), rev, "vivride_ros", "config"],
+                   check=True)
+    with tarfile.open(tar) as tf:
+        tf.extractall(into / "ref", filter="data")
+    return into / "ref"
+
+
+def run(code_root: Path, bag: Path, sensors: Path, timings: bool) -> dict:
+    out = subprocess.run([sys.executable, __file__, "--child", str(code_root), str(bag),
+                          str(sensors), "1" if timings else "0"], capture_output=True, text=True)
+    if out.returncode:
+        raise SystemExit(f"replay with {code_root} failed:\n{out.stderr[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def side_by_side(label: str, ref: Path, bag: Path, sensors: Path, repeat: int,
+                 timings: bool = False) -> tuple[dict, dict]:
+    """Best of ``repeat`` alternating runs of the reference and this tree."""
+    best: dict[str, dict] = {}
+    for _ in range(repeat):
+        for name, root in (("reference", ref), ("this tree", ROOT)):
+            r = run(root, bag, sensors, timings)
+            if name not in best or r["wall_s"] < best[name]["wall_s"]:
+                best[name] = r
+    a, b = best["reference"], best["this tree"]
+    same = "same advisory levels" if a["levels"] == b["levels"] else "LEVELS DIFFER"
+    print(f"## {label}")
+    for name, r in best.items():
+        print(f"  {name:10s} {r['data_s']:.0f} s of data in {r['wall_s']:.3f} s: "
+              f"{r['data_s'] / r['wall_s']:.0f}x real time")
+    print(f"  speed-up {a['wall_s'] / b['wall_s']:.2f}x ({same})")
+    return a, b
+
+
+def main() -> int:
+    if len(sys.argv) > 1 and sys.argv[1] == "--child":
+        child(sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5] == "1")
+        return 0
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="5 min blocks, 2 min Imu, 3 min x 16")
+    ap.add_argument("--reference", default="main", help="git revision to compare with")
+    ap.add_argument("--repeat", type=int, default=3, help="runs of each, the best is kept")
+    args = ap.parse_args()
+    sys.path.insert(0, str(ROOT))
+    sys.path.insert(0, str(ROOT / "bench"))
+    import numpy as np
+
+    from bench_replay import make_recording, sensors_yaml
+    from vivride_ros.ros.env import ensure_ros_environment
+    from vivride_ros.scenarios.synth import SinusoidalMode, VivComponent, synthesize
+    from vivride_ros.scenarios.writer import write_scenario
+
+    ensure_ros_environment()
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        ref = reference_tree(args.reference, tmp)
+        print(f"reference: vivride_ros of {args.reference} "
+              f"({subprocess.run(['git', '-C', str(ROOT), 'rev-parse', '--short', args.reference], capture_output=True, text=True).stdout.strip()}); "
+              f"this tree: {subprocess.run(['git', '-C', str(ROOT), 'rev-parse', '--short', 'HEAD'], capture_output=True, text=True).stdout.strip()}")
+        (tmp / "blocks").mkdir()
+        (tmp / "imu").mkdir()
+        (tmp / "s16").mkdir()
+        bag, sensors = make_recording(tmp / "blocks", 5.0 if args.quick else 20.0,
+                                      "vivride_msgs/msg/AccelerationBlock")
+        a, b = side_by_side("1a. AccelerationBlock, 8 sensors x 100 Hz", ref, bag, sensors,
+                            args.repeat)
+        blocks = b["data_s"] / b["wall_s"]
+        bag, sensors = make_recording(tmp / "imu", 2.0 if args.quick else 5.0,
+                                      "sensor_msgs/msg/Imu")
+        a, b = side_by_side("1b. sensor_msgs/Imu per sample, 8 sensors x 100 Hz", ref, bag,
+                            sensors, args.repeat)
+        imu = b["data_s"] / b["wall_s"]
+        # 16 channels, a 0.328 Hz lock-in held between the comfort and the closure amplitude
+        span, n = 1650.0, 16
+        ids = [f"s{i}" for i in range(n)]
+        xs = np.linspace(0.05, 0.95, n) * span
+        dur = 180.0 if args.quick else 600.0
+        viv = VivComponent(SinusoidalMode(0.328, 8, span),
+                           [(0.0, 0.0), (60.0, 0.0), (120.0, 0.08), (dur, 0.08)])
+        res = synthesize(name="bench16", duration_s=dur, sensor_ids=ids, x_m=xs, fs_hz=100.0,
+                         viv=[viv], seed=2)
+        bag = tmp / "s16" / "bench16.mcap"
+        write_scenario(res, bag, block_s=0.1)
+        sensors = sensors_yaml(tmp / "s16" / "sensors.yaml", ids, xs)
+        a, b = side_by_side("2. 16 channels x 100 Hz blocks (per-step times)", ref, bag,
+                            sensors, args.repeat, timings=True)
+        for name, r in (("reference", a), ("this tree", b)):
+            print(f"  {name:10s} full update {r['full_ms']:.2f} ms, safety step "
+                  f"{r['safety_ms'] if r['safety_ms'] is None else round(r['safety_ms'], 2)} ms "
+                  f"(median; {r['safety_steps']} safety steps)")
+    print("\n## summary (this tree)")
+    print(f"  blocks: {blocks:.0f}x real time (target >= 2000x): {'OK' if blocks >= 2000 else 'MISSED'}")
+    print(f"  imu:    {imu:.0f}x real time (target >= 1000x): {'OK' if imu >= 1000 else 'MISSED'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
