@@ -8,7 +8,7 @@ side in one run, on the same recordings, alternating runs (the machine is shared
    of now, comfort, decision) and of a safety step between two (``Pipeline._safety_step``).
 
 The reference is the ``vivride_ros`` package of a git revision (``--reference``, default
-``main``), extracted with ``git archive`` into a temporary directory; each measurement runs in a
+``f3d27ce``: the tree before the issue-11 optimisations), extracted with ``git archive`` into a temporary directory; each measurement runs in a
 fresh process that imports either that package or this tree's. Every run also prints the
 advisory levels, which must agree between the two.
 
@@ -109,7 +109,8 @@ def main() -> int:
         return 0
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="5 min blocks, 2 min Imu, 3 min x 16")
-    ap.add_argument("--reference", default="main", help="git revision to compare with")
+    ap.add_argument("--reference", default="f3d27ce",
+                    help="git revision to compare with (default: before the issue-11 work)")
     ap.add_argument("--repeat", type=int, default=3, help="runs of each, the best is kept")
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT))
