@@ -34,6 +34,10 @@ class Runtime:
     settings: Settings
 
 
+#: (f, A, speeds) inputs whose table results are kept (the oldest is dropped beyond).
+_TABLE_CACHE_KEYS = 256
+
+
 def make_comfort_evaluator(method: str, road_class: str | None, bridge: Bridge,
                            vehicles_file: Any = None, vehicle_names: tuple[str, ...] = (),
                            table_file: Any = None) -> ComfortEvaluator:
@@ -71,22 +75,32 @@ def make_comfort_evaluator(method: str, road_class: str | None, bridge: Bridge,
                              np.array([r.msi_percent for r in res]), np.array([r.exposure_s for r in res]),
                              tuple(r.comfort_label for r in res))
 
-    cache: dict[tuple[float, float, tuple[float, ...]], dict[str, np.ndarray]] = {}
+    # (f, A, speeds) -> (every vehicle's arrays, the ComfortArrays built per vehicle): a step
+    # evaluates a few (f, A) inputs for every vehicle, again and again (the table is fixed)
+    cache: dict[tuple[float, float, tuple[float, ...]],
+                tuple[dict[str, np.ndarray], dict[str, ComfortArrays]]] = {}
 
     def tabled(vehicle: str, speeds: np.ndarray, f: float, amp: float) -> ComfortArrays:
         assert table is not None
-        key = (f, amp, tuple(speeds))
-        if key not in cache:
-            cache.clear()
+        key = (f, amp, tuple(speeds.tolist()))
+        entry = cache.get(key)
+        if entry is None:
             try:
-                cache[key] = table.query_many(names, speeds, road_class, f if amp > 0 else 1.0, amp)
+                r = table.query_many(names, speeds, road_class, f if amp > 0 else 1.0, amp)
             except ValueError:
                 return direct(vehicle, speeds, f, amp)  # outside the table's grid
-        r = cache[key]
-        i = names.index(vehicle)
-        ovtv = r["ovtv"][i]
-        return ComfortArrays(ovtv, r["msdv"][i], r["msi_percent"][i], r["exposure_s"][i],
-                             tuple(comfort_label(float(o)) for o in ovtv))
+            if len(cache) >= _TABLE_CACHE_KEYS:
+                del cache[next(iter(cache))]  # the oldest
+            entry = cache[key] = (r, {})
+        r, built = entry
+        out = built.get(vehicle)
+        if out is None:
+            i = names.index(vehicle)
+            ovtv = r["ovtv"][i]
+            out = built[vehicle] = ComfortArrays(
+                ovtv, r["msdv"][i], r["msi_percent"][i], r["exposure_s"][i],
+                tuple(comfort_label(float(o)) for o in ovtv))
+        return out
 
     def evaluate(vehicle: str, speeds_kmh: np.ndarray, frequency_hz: float, amplitude_m: float) -> ComfortArrays:
         amp = amplitude_m if (math.isfinite(frequency_hz) and amplitude_m > 0) else 0.0

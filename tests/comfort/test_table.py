@@ -107,3 +107,34 @@ def test_changed_vehicle_parameters_are_detected(table):
     v = dataclasses.replace(get_vehicle("sedan"), m_s_kg=1700.0)
     with pytest.raises(ValueError, match="parameters changed"):
         check_table_matches(table, v, load_bridge(), PAPER)
+
+
+def test_the_runtime_table_evaluator_equals_the_table_whatever_the_order_of_queries() -> None:
+    """The node's "table" evaluator keeps the results of many (f, A) inputs (a step evaluates a
+    few inputs for every vehicle, again and again); interleaved, repeated and outside-the-grid
+    queries must give exactly what the table's query_many gives for each (oracle: a query of
+    its own), and the labels ISO 2631-1's bands give."""
+    import numpy as np
+
+    from vivride_ros.comfort import comfort_label
+    from vivride_ros.comfort.bridge import load_bridge
+    from vivride_ros.comfort.table import load_table
+    from vivride_ros.runtime import make_comfort_evaluator
+    from vivride_ros.settings import load_node_yaml
+
+    settings = load_node_yaml()
+    vehicles = tuple(settings["vehicles"])
+    ev = make_comfort_evaluator("table", "A", load_bridge(), None, vehicles)
+    table = load_table(None)
+    speeds = settings.advisory_config(1650.0).speeds_kmh()
+    rng = np.random.default_rng(5)
+    inputs = [(float(f), float(a)) for f in rng.uniform(0.1, 0.6, 3) for a in rng.uniform(0, 0.3, 3)]
+    inputs += [(0.33, 0.0), (0.33, 0.1)]
+    for k in rng.integers(0, len(inputs), 60):
+        f, a = inputs[k]
+        v = vehicles[int(rng.integers(len(vehicles)))]
+        got = ev(v, speeds, f, a)
+        want = table.query_many([v], speeds, "A", f if a > 0 else 1.0, a)
+        for name in ("ovtv", "msdv", "msi_percent", "exposure_s"):
+            assert np.array_equal(getattr(got, name), want[name][0]), (f, a, v, name)
+        assert got.comfort_label == tuple(comfort_label(float(o)) for o in want["ovtv"][0])
