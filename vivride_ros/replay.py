@@ -12,6 +12,7 @@ ROS message classes are used only to write the optional output MCAP.
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,13 +20,16 @@ from typing import Any
 
 import numpy as np
 
-from .bag.cdr_fast import header_stamp_s
 from .bag.storage import BagMessage, ChannelInfo, ReadReport, list_channels, read_messages
 from .ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
 from .pipeline import PipelineOutput, StepSchedule
 from .runtime import Runtime, build_pipeline
 from .settings import Settings
 from .untrusted import quote
+
+#: ``header.stamp`` (sec, nanosec) after the encapsulation header (as header_stamp_s reads it).
+_STAMP_LE, _STAMP_BE = struct.Struct("<iI"), struct.Struct(">iI")
+
 
 class NoAccelerometerData(Exception):
     """The recording holds no channel the node can use; the message lists what it holds."""
@@ -174,32 +178,43 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             on_step(out)
 
     wanted = [c.topic for c in inputs]
+    add_block = pipe.add_serialized_block
+    stamp_le, stamp_be = _STAMP_LE.unpack_from, _STAMP_BE.unpack_from
+    count = 0
     for msg in _messages(bag, wanted, res.report):
         t = msg.log_time_ns * 1e-9
-        if res.messages == 0:
+        if count == 0:
             res.start_s = t
-        res.messages += 1
-        res.end_s = t
+        count += 1
         if on_message is not None:
+            res.messages, res.end_s = count, t
             on_message(msg)
         # Ingest, then step on the message's data time (its newest sample's stamp), exactly as
         # the node's subscription callbacks do: the log time of a recording made by `vivride
         # record` is the receive time, not the data's.
         data_t: float | None = None
         if msg.type_name == ACCELERATION_BLOCK:
-            data_t = pipe.add_serialized_block(msg.data, msg.topic, received_s=t)
+            data_t = add_block(msg.data, msg.topic, received_s=t)
         else:
-            entry = pending.setdefault(msg.topic, (msg.type_name, [], []))
-            entry[1].append(msg.data)
+            data = msg.data
+            entry = pending.get(msg.topic)
+            if entry is None:
+                entry = pending[msg.topic] = (msg.type_name, [], [])
+            entry[1].append(data)
             entry[2].append(t)
-            stamp = header_stamp_s(msg.data)
-            # as live, only a plausible stamp drives the schedule (the message itself is judged
-            # when its batch is decoded)
-            if stamp is not None and t - past_tol <= stamp <= t + future_tol:
-                data_t = stamp
-        if data_t is not None:
+            # header_stamp_s, inline: as live, only a plausible stamp drives the schedule (the
+            # message itself is judged when its batch is decoded)
+            if len(data) >= 12 and data[0] == 0 and data[1] in (0, 1):
+                sec, nsec = (stamp_le if data[1] == 1 else stamp_be)(data, 4)
+                stamp = sec + nsec * 1e-9
+                if t - past_tol <= stamp <= t + future_tol:
+                    data_t = stamp
+        # (the schedule has nothing due before its next step time: skip the call then)
+        if data_t is not None and not (schedule.next_s is not None and data_t < schedule.next_s):
             for t_step in schedule.advance(data_t):
                 step(t_step)
+    if count:
+        res.messages, res.end_s = count, t
     if schedule.next_s is not None:
         step(schedule.next_s, full=True)  # the last partial period: a full update of all data
     elif res.messages:  # no data time ever taken (all refused): one update reports why
