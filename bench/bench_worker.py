@@ -54,10 +54,10 @@ def child(code_root: str, bag: str, sensors: str, timings: bool) -> None:
                     calls[_n].append(time.perf_counter() - t)
             setattr(P.Pipeline, name, timed)
     settings = load_node_yaml(None, {"sensors_file": sensors})
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     res = replay(bag, settings)
-    wall = time.perf_counter() - t
-    print(json.dumps({"wall_s": wall, "data_s": res.end_s - res.start_s,
+    wall, cpu = time.perf_counter() - t, time.process_time() - cpu
+    print(json.dumps({"wall_s": wall, "cpu_s": cpu, "data_s": res.end_s - res.start_s,
                       "levels": [c.level for c in res.changes],
                       "full_ms": 1e3 * statistics.median(calls["step"]) if calls["step"] else None,
                       "safety_ms": (1e3 * statistics.median(calls["_safety_step"])
@@ -91,15 +91,15 @@ def side_by_side(label: str, ref: Path, bag: Path, sensors: Path, repeat: int,
     for _ in range(repeat):
         for name, root in (("reference", ref), ("this tree", ROOT)):
             r = run(root, bag, sensors, timings)
-            if name not in best or r["wall_s"] < best[name]["wall_s"]:
+            if name not in best or r["cpu_s"] < best[name]["cpu_s"]:
                 best[name] = r
     a, b = best["reference"], best["this tree"]
     same = "same advisory levels" if a["levels"] == b["levels"] else "LEVELS DIFFER"
     print(f"## {label}")
     for name, r in best.items():
-        print(f"  {name:10s} {r['data_s']:.0f} s of data in {r['wall_s']:.3f} s: "
-              f"{r['data_s'] / r['wall_s']:.0f}x real time")
-    print(f"  speed-up {a['wall_s'] / b['wall_s']:.2f}x ({same})")
+        print(f"  {name:10s} {r['data_s']:.0f} s of data in {r['cpu_s']:.3f} s of CPU "
+              f"({r['wall_s']:.3f} s wall): {r['data_s'] / r['cpu_s']:.0f}x real time")
+    print(f"  speed-up {a['cpu_s'] / b['cpu_s']:.2f}x ({same})")
     return a, b
 
 
@@ -111,7 +111,7 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="5 min blocks, 2 min Imu, 3 min x 16")
     ap.add_argument("--reference", default="f3d27ce",
                     help="git revision to compare with (default: before the issue-11 work)")
-    ap.add_argument("--repeat", type=int, default=3, help="runs of each, the best is kept")
+    ap.add_argument("--repeat", type=int, default=5, help="runs of each, the best is kept")
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT))
     sys.path.insert(0, str(ROOT / "bench"))
@@ -136,12 +136,12 @@ def main() -> int:
                                       "vivride_msgs/msg/AccelerationBlock")
         a, b = side_by_side("1a. AccelerationBlock, 8 sensors x 100 Hz", ref, bag, sensors,
                             args.repeat)
-        blocks = b["data_s"] / b["wall_s"]
+        blocks = b["data_s"] / b["cpu_s"]
         bag, sensors = make_recording(tmp / "imu", 2.0 if args.quick else 5.0,
                                       "sensor_msgs/msg/Imu")
         a, b = side_by_side("1b. sensor_msgs/Imu per sample, 8 sensors x 100 Hz", ref, bag,
                             sensors, args.repeat)
-        imu = b["data_s"] / b["wall_s"]
+        imu = b["data_s"] / b["cpu_s"]
         # 16 channels, a 0.328 Hz lock-in held between the comfort and the closure amplitude
         span, n = 1650.0, 16
         ids = [f"s{i}" for i in range(n)]

@@ -219,9 +219,11 @@ class SensorBuffer:
                 self.origin_s = t0_s
                 start = 0
         idx = start + rel
-        self._insert(idx, values)
+        self._insert(idx, values, increasing=t_s is None)
 
-    def _insert(self, idx: np.ndarray, values: FloatArray) -> None:
+    def _insert(self, idx: np.ndarray, values: FloatArray, increasing: bool = False) -> None:
+        """Accumulate ``values`` at raw indices ``idx``; ``increasing``: ``idx`` is strictly
+        increasing (a block), so it holds no repeated index (each step below keeps the order)."""
         c = self.counters
         if len(idx) and int(idx.max()) - int(idx.min()) >= self.raw_cap:
             # One call spanning more than the ring (e.g. a long Imu batch): only the newest
@@ -252,7 +254,7 @@ class SensorBuffer:
             if len(idx) == 0:
                 return
         # within one call, repeated indices (jittered per-sample stamps) are duplicates too
-        if len(idx) > 1:
+        if len(idx) > 1 and not increasing:
             uniq, first = np.unique(idx, return_index=True)
             if len(uniq) != len(idx):
                 c.duplicates += len(idx) - len(uniq)
