@@ -5,7 +5,8 @@ side in one run, on the same recordings, alternating runs (the machine is shared
    target >= 2000x) and as sensor_msgs/Imu per sample (target >= 1000x);
 2. for 16 channels (16 sensors x 100 Hz blocks, a lock-in near the limits so that the safety
    steps re-estimate): the median time of a full update (``Pipeline.step``: estimator, amplitude
-   of now, comfort, decision) and of a safety step between two (``Pipeline._safety_step``).
+   of now, comfort, decision) and of a safety step between two (``Pipeline._safety_step``);
+3. the MCAP reader alone on the same recordings (the ceiling of any replay).
 
 The reference is the ``vivride_ros`` package of a git revision (``--reference``, default
 ``f3d27ce``: the tree before the issue-11 optimisations), extracted with ``git archive`` into a temporary directory; each measurement runs in a
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import subprocess
 import sys
@@ -63,6 +65,20 @@ def child(code_root: str, bag: str, sensors: str, timings: bool) -> None:
                       "safety_ms": (1e3 * statistics.median(calls["_safety_step"])
                                     if calls["_safety_step"] else None),
                       "safety_steps": len(calls["_safety_step"])}))
+
+
+def read_bound(bag: Path, data_s: float, repeat: int) -> None:
+    """The reader alone (every message yielded, nothing done): the ceiling of any replay."""
+    from vivride_ros.bag.storage import ReadReport, read_messages
+
+    best, n = math.inf, 0
+    for _ in range(repeat):
+        cpu, n = time.process_time(), 0
+        for _m in read_messages(bag, report=ReadReport()):
+            n += 1
+        best = min(best, time.process_time() - cpu)
+    print(f"  reading alone: {n} messages in {best:.3f} s of CPU ({n / best / 1e3:.0f} k msg/s): "
+          f"{data_s / best:.0f}x real time at most")
 
 
 def reference_tree(rev: str, into: Path) -> Path:
@@ -137,11 +153,13 @@ def main() -> int:
         a, b = side_by_side("1a. AccelerationBlock, 8 sensors x 100 Hz", ref, bag, sensors,
                             args.repeat)
         blocks = b["data_s"] / b["cpu_s"]
+        read_bound(bag, b["data_s"], args.repeat)
         bag, sensors = make_recording(tmp / "imu", 2.0 if args.quick else 5.0,
                                       "sensor_msgs/msg/Imu")
         a, b = side_by_side("1b. sensor_msgs/Imu per sample, 8 sensors x 100 Hz", ref, bag,
                             sensors, args.repeat)
         imu = b["data_s"] / b["cpu_s"]
+        read_bound(bag, b["data_s"], args.repeat)
         # 16 channels, a 0.328 Hz lock-in held between the comfort and the closure amplitude
         span, n = 1650.0, 16
         ids = [f"s{i}" for i in range(n)]
