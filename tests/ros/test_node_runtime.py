@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-T0 = 1_767_225_600.0
+T0 = float(int(time.time())) - 200.0  # stamps within the node clock's plausibility window
 
 
 @pytest.fixture
@@ -64,7 +64,9 @@ def _call(make: Any, future: Any) -> Any:
 
 def _feed_quiet(node: Any, t_start: float, seconds: int) -> None:
     """Quiet deck (1 mm/s^2 noise) from the 4 shipped sensors, 1 s blocks at 20 Hz, into the
-    node's subscription callback; the node steps on the data every update_period_s."""
+    node's subscription callback (serialized, as its raw subscription delivers them); the node
+    steps on the data every update_period_s."""
+    from rclpy.serialization import serialize_message
     from vivride_msgs.msg import AccelerationBlock
 
     rng = np.random.default_rng(int(t_start) % 1000)
@@ -77,7 +79,7 @@ def _feed_quiet(node: Any, t_start: float, seconds: int) -> None:
             m.sample_rate_hz = 20.0
             m.axis_names = ["z"]
             m.samples = (1e-3 * rng.standard_normal(20)).tolist()
-            node._on_block("/vivride/acceleration", m)
+            node._on_block("/vivride/acceleration", serialize_message(m))
 
 
 def test_integer_literals_are_accepted_for_doubles(make_node: Any, tmp_path: Path) -> None:
@@ -96,7 +98,7 @@ def test_runtime_thresholds_apply_at_the_next_update_and_the_rest_refuse(make_no
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
 
-    node = make_node("-p", "hold_s:=0")
+    node = make_node("-p", "hold_s:=0", "-p", "stamp_past_tolerance_s:=3600")
     _feed_quiet(node, T0, 100)
     assert node.pipeline.hold.current.level.name == "NORMAL"  # road only: OVTV 0.27 < 0.315
     client = AsyncParameterClient(make_node.probe, "vivride")
@@ -195,7 +197,8 @@ def test_input_that_matches_no_sensor_is_an_error_on_diagnostics_logged_once(mak
 
     from vivride_ros.ros.node import OUTPUT_QOS
 
-    node = make_node()
+    # a step (and /diagnostics) on the timer every 2 update periods without data-driven steps
+    node = make_node("-p", "update_period_s:=1")
     logged: list[str] = []
     real = node.get_logger()
 
