@@ -80,33 +80,35 @@ def footer(summary_start: int) -> bytes:
 
 
 # -- CDR messages (XCDR1 little endian, as rclpy writes them) -----------------------------------
-def _cdr_string(text: str, pos: int) -> tuple[bytes, int]:
+def _cdr_string(text: str, pos: int, end: str = "<") -> tuple[bytes, int]:
     b = text.encode() + b"\0"
     pad = (-pos) % 4
-    out = b"\0" * pad + struct.pack("<I", len(b)) + b
+    out = b"\0" * pad + struct.pack(end + "I", len(b)) + b
     return out, pos + len(out)
 
 
 def block_cdr(frame_id: str, t_ns: int, fs_hz: float, samples: Sequence[float],
-              axes: Sequence[str] = ("z",), sequence: int = 0) -> bytes:
-    """A serialized vivride_msgs/AccelerationBlock (layout of its .msg, CDR alignment rules)."""
-    out = struct.pack("<iI", t_ns // 10**9, t_ns % 10**9)
+              axes: Sequence[str] = ("z",), sequence: int = 0, big_endian: bool = False) -> bytes:
+    """A serialized vivride_msgs/AccelerationBlock (layout of its .msg, CDR alignment rules;
+    little-endian as rclpy writes it, or big-endian XCDR1)."""
+    e = ">" if big_endian else "<"
+    out = struct.pack(e + "iI", t_ns // 10**9, t_ns % 10**9)
     pos = 8
-    s, pos = _cdr_string(frame_id, pos)
+    s, pos = _cdr_string(frame_id, pos, e)
     out += s
     pad = (-pos) % 8
-    out += b"\0" * pad + struct.pack("<dII", fs_hz, sequence, len(axes))
+    out += b"\0" * pad + struct.pack(e + "dII", fs_hz, sequence, len(axes))
     pos += pad + 16
     for a in axes:
-        s, pos = _cdr_string(a, pos)
+        s, pos = _cdr_string(a, pos, e)
         out += s
     pad = (-pos) % 4
-    out += b"\0" * pad + struct.pack("<I", len(samples))
+    out += b"\0" * pad + struct.pack(e + "I", len(samples))
     pos += pad + 4
     if samples:
         pad = (-pos) % 8
-        out += b"\0" * pad + struct.pack(f"<{len(samples)}d", *samples)
-    return b"\x00\x01\x00\x00" + out
+        out += b"\0" * pad + struct.pack(f"{e}{len(samples)}d", *samples)
+    return (b"\x00\x00\x00\x00" if big_endian else b"\x00\x01\x00\x00") + out
 
 
 def imu_cdr(frame_id: str, t_ns: int, az: float) -> bytes:

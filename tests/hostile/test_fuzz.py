@@ -432,8 +432,8 @@ def test_sweep_vectorised_run_rates_equal_the_scalar_estimate() -> None:
 def test_sweep_block_layout_cache_decodes_as_the_decoder() -> None:
     """The replay/node block decoder remembers the sensors' layouts and reads only stamp,
     sequence and samples when the rest repeats; on interleaved streams of four sensors' blocks
-    with random stamps, sequences and samples, mutated in place (same length: the cache's fast
-    case) or not, it must give exactly what decode_acceleration_block gives, or raise when it
+    with random stamps, sequences and samples (one sensor big-endian), mutated in place (same
+    length: the cache's fast case) or not, it must give exactly what decode_acceleration_block gives, or raise when it
     raises; and the unmutated blocks of a known layout must take the fast case."""
     from vivride_ros.bag.cdr_fast import BlockLayoutCache
 
@@ -450,7 +450,8 @@ def test_sweep_block_layout_cache_decodes_as_the_decoder() -> None:
                                 rng.choice([50.0, 0.0, math.nan, 20.0])))
         frame, axes, n, fs = layouts[k % 4]
         raw = craft.block_cdr(frame, rng.randrange(2**31) * 10**9 + rng.randrange(10**9), fs,
-                              [rng.uniform(-10, 10) for _ in range(n)], axes, rng.randrange(2**32))
+                              [rng.uniform(-10, 10) for _ in range(n)], axes, rng.randrange(2**32),
+                              big_endian=k % 4 == 3)  # one sensor writes big-endian XCDR1
         if k % 3 == 0:
             data = bytearray(raw)
             for _ in range(rng.randint(1, 2)):

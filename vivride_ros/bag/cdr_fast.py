@@ -218,9 +218,9 @@ class BlockLayoutCache:
 
     @staticmethod
     def _key(data: bytes) -> bytes:
-        # frame_id length (read little-endian: only a lookup key, the layout checks the bytes),
-        # frame_id and sample rate
-        n = int.from_bytes(data[12:16], "little")
+        # frame_id length (in the encapsulation's byte order; only a lookup key, the layout
+        # checks the bytes), frame_id and sample rate
+        n = int.from_bytes(data[12:16], "little" if data[1:2] == b"\x01" else "big")
         return bytes(data[12:min(12 + ((12 + n + 7) & -8), len(data))])
 
     def decode(self, data: bytes) -> AccelerationBlockFields:
