@@ -48,8 +48,12 @@ FAST = """/**:
       quiet_min_s: 4.0
       gap_limit_s: 8.0
       min_fill: 0.5
+    stamp_past_tolerance_s: 3600.0
+    stamp_future_tolerance_s: 3600.0
 """
-T0 = 1_767_225_600.0
+#: The data's start, near the wall clock: the second pass is recorded with wall-clock log times,
+#: and replay judges stamps against them (within the hour allowed above).
+T0 = float(int(time.time()))
 
 
 def _collapse(levels: list[str]) -> list[str]:
