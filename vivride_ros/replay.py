@@ -12,7 +12,7 @@ ROS message classes are used only to write the optional output MCAP.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Collection, Iterator
+from collections.abc import Callable, Collection, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -113,7 +113,10 @@ def change_of(out: PipelineOutput) -> AdvisoryChange:
 def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None = None,
            on_step: Callable[[PipelineOutput], None] | None = None,
            on_message: Callable[[BagMessage], None] | None = None,
-           runtime: Runtime | None = None, namespace: str = "/") -> ReplayResult:
+           runtime: Runtime | None = None, namespace: str = "/",
+           channels: list[ChannelInfo] | None = None,
+           messages: Callable[[list[str], ReadReport], Iterable[BagMessage]] | None = None,
+           first_step_s: Callable[[float], float] | None = None) -> ReplayResult:
     """Replay ``bag`` through the pipeline built from ``settings``.
 
     Reads the topics the node would subscribe to in ``namespace``; ``topics`` replaces the
@@ -123,8 +126,15 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     belonged to a configured sensor, and :class:`~vivride_ros.bag.mcap_io.BagReadError` when the
     file is not readable at all. A truncated file is processed up to the fault
     (``result.report`` says where).
+
+    For several files read as one stream (``vivride catalog``): ``channels`` replaces the
+    listing of ``bag`` (which then only names the stream in messages), ``messages(topics,
+    report)`` yields the stream's messages of those topics in log-time order, and
+    ``first_step_s(t)`` gives the first step time of the schedule from the first data time
+    ``t`` (a time of the sequential replay's grid; None: ``t + safety_period_s``).
     """
-    channels = list_channels(bag, report=ReadReport())  # the read below reports any fault
+    if channels is None:
+        channels = list_channels(bag, report=ReadReport())  # the read below reports any fault
     resolve = lambda name: resolve_topic(name, namespace)  # noqa: E731
     rt = runtime or build_pipeline(settings, resolve=resolve,
                                    default_topics=None if not topics else dict.fromkeys(topics))
@@ -174,7 +184,8 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             on_step(out)
 
     wanted = [c.topic for c in inputs]
-    for msg in _messages(bag, wanted, res.report):
+    stream = _messages(bag, wanted, res.report) if messages is None else messages(wanted, res.report)
+    for msg in stream:
         t = msg.log_time_ns * 1e-9
         if res.messages == 0:
             res.start_s = t
@@ -198,6 +209,8 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             if stamp is not None and t - past_tol <= stamp <= t + future_tol:
                 data_t = stamp
         if data_t is not None:
+            if first_step_s is not None and schedule.next_s is None and math.isfinite(data_t):
+                schedule.next_s = first_step_s(data_t)  # a slice: on the archive's step grid
             for t_step in schedule.advance(data_t):
                 step(t_step)
     if schedule.next_s is not None:

@@ -1,0 +1,293 @@
+"""`vivride catalog`: the catalogue of a many-file archive equals one sequential replay of the
+whole archive, on a real Dask LocalCluster (1, 2 and 4 workers, a worker killed mid-run); bad
+files are reported and skipped; the 10-minute rule on the real Bergsøysund record; DuckDB."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+import signal
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, run, vivride_cmd
+
+SLICE_S = 300.0
+
+
+def _same(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    """Rows equal field by field (NaN equals NaN; floats bit for bit)."""
+    if a.keys() != b.keys():
+        return False
+    for k in a:
+        x, y = a[k], b[k]
+        if isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y):
+            continue
+        if x != y:
+            return False
+    return True
+
+
+@pytest.fixture(scope="module")
+def archive(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """Ten 150 s MCAP files in day folders (two lock-ins crossing file boundaries, 140 s
+    without data, a dead sensor), one file duplicated in another folder, and a rosbag2 sqlite3
+    directory overlapping two files by 60 s."""
+    from vivride_ros.bag.mcap_io import read_messages
+    from vivride_ros.bag.storage import open_writer
+    from vivride_ros.scenarios.archive import write_archive
+
+    base = tmp_path_factory.mktemp("catalog")
+    a = write_archive(base / "archive")
+    dup = base / "archive" / "copies" / "part_003_copy.mcap"
+    dup.parent.mkdir()
+    shutil.copy(a.files[3], dup)
+    # messages around the boundary of parts 5 and 6, as a sqlite3 bag (an overlapping split)
+    t_cut = min(m.log_time_ns for m in read_messages(a.files[6]))
+    over = base / "archive" / "copies" / "overlap_sqlite3"
+    w = open_writer(over, "sqlite3")
+    for p in (a.files[5], a.files[6]):
+        for m in read_messages(p):
+            if abs(m.log_time_ns - t_cut) < 60e9:
+                if m.topic not in w.topics:
+                    w.add_topic(m.topic, m.type_name)
+                w.write(m.topic, m.data, m.log_time_ns)
+    w.close()
+    return a, dup, over
+
+
+@pytest.fixture(scope="module")
+def sequential(archive: Any) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Update rows and events of one `vivride replay` of the whole archive (the reference file
+    holds each message of the archive once, in order)."""
+    from vivride_ros.catalog.events import extract_events
+    from vivride_ros.catalog.tasks import row_of
+    from vivride_ros.replay import replay
+    from vivride_ros.runtime import build_pipeline
+    from vivride_ros.settings import load_node_yaml
+
+    rt = build_pipeline(load_node_yaml(None))
+    vehicles = tuple(rt.settings["vehicles"])
+    rows: list[dict[str, Any]] = []
+    replay(archive[0].reference, rt.settings, runtime=rt,
+           on_step=lambda o: rows.append(row_of(o, vehicles)))
+    events = extract_events(rows, vehicles, rt.settings["update_period_s"])
+    assert len(events) == 2 and {e["max_level"] for e in events} == {"CLOSURE"}
+    return rows, events
+
+
+@pytest.fixture(scope="module")
+def cluster() -> Iterator[Any]:
+    from distributed import Client, LocalCluster
+
+    c = LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None,
+                     silence_logs=40)
+    client = Client(c)
+    try:
+        yield c, client
+    finally:
+        client.close()
+        c.close()
+
+
+def _catalog(client: Any, paths: list[str], **kw: Any) -> Any:
+    from vivride_ros.catalog.engine import run_catalog
+    from vivride_ros.catalog.tasks import SettingsSpec
+
+    return run_catalog(paths, kw.pop("spec", SettingsSpec()), client, progress=None,
+                       slice_s=SLICE_S, **kw)
+
+
+def _check_equal(run: Any, sequential: Any) -> None:
+    from vivride_ros.catalog.events import extract_events
+
+    rows, events = sequential
+    assert len(run.rows) == len(rows)
+    bad = [i for i, (a, b) in enumerate(zip(rows, run.rows)) if not _same(a, b)]
+    assert not bad, (bad[:3], rows[bad[0]], run.rows[bad[0]])
+    got = extract_events(run.rows, ("sedan", "truck", "van", "bus"), 5.0)
+    assert len(got) == len(events)
+    for a, b in zip(events, got):
+        assert _same(a, b)
+
+
+@pytest.mark.parametrize("workers", [1, 4])
+def test_catalog_equals_one_sequential_replay(archive: Any, sequential: Any, cluster: Any,
+                                              workers: int) -> None:
+    c, client = cluster
+    c.scale(workers)
+    deadline = time.time() + 60
+    while len(client.scheduler_info()["workers"]) != workers and time.time() < deadline:
+        time.sleep(0.1)
+    try:
+        run = _catalog(client, [str(archive[0].files[0].parent.parent)])
+        assert run.workers == workers
+        assert run.slices >= 5  # the archive is really cut, across events and the gap
+        _check_equal(run, sequential)
+        # the duplicate is used once, the overlap without counting a message twice
+        assert [{d["path"], d["duplicate_of"]} for d in run.archive.duplicates] == [
+            {str(archive[1]), str(archive[0].files[3])}]
+        assert any(str(archive[2]) in (o["path"], o["with"]) for o in run.archive.overlaps)
+        gaps = run.archive.gaps
+        assert len(gaps) == 1 and 135 < gaps[0]["seconds"] < 145
+    finally:
+        c.scale(2)
+
+
+def test_a_worker_killed_mid_run_changes_nothing(archive: Any, sequential: Any,
+                                                 cluster: Any) -> None:
+    c, client = cluster
+    deadline = time.time() + 60
+    while len(client.scheduler_info()["workers"]) != 2 and time.time() < deadline:
+        time.sleep(0.1)
+    pids = client.run(os.getpid)
+    killed: list[int] = []
+
+    def kill_one(futures: list[Any]) -> None:
+        def later() -> None:
+            while not any(f.status == "finished" for f in futures):
+                time.sleep(0.02)
+            # one slice done, others running: kill the worker process outright
+            pid = next(iter(pids.values()))
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+        threading.Thread(target=later, daemon=True).start()
+
+    run = _catalog(client, [str(archive[0].files[0].parent.parent)], on_slices=kill_one)
+    assert killed
+    assert killed[0] not in client.run(os.getpid).values()  # it really died (the nanny restarted it)
+    _check_equal(run, sequential)
+
+
+def test_cli_writes_the_catalogue_reports_bad_files_and_exits_1(
+        archive: Any, sequential: Any, tmp_path: Path, shared_data: Path) -> None:
+    """The whole command: bad files (a text file named .mcap, a truncated copy, a foreign MCAP,
+    a foreign sqlite3 bag, a missing path) are named, the rest is catalogued exactly; the
+    outputs and the README's DuckDB query."""
+    import duckdb
+    import pyarrow.parquet as pq
+
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "notes.mcap").write_text("this is not a recording\n")
+    data = archive[0].files[2].read_bytes()
+    (bad / "cut_early.mcap").write_bytes(data[: len(data) // 2])  # inside its one chunk
+    from vivride_ros.bag.mcap_io import BagWriter, read_messages
+
+    small = tmp_path / "small_chunks.mcap"  # a copy of part 2 in small chunks, then cut
+    with BagWriter(small, chunk_size=4096) as w:
+        for m in read_messages(archive[0].files[2]):
+            if m.topic not in w.topics:
+                w.add_topic(m.topic, m.type_name)
+            w.write(m.topic, m.data, m.log_time_ns)
+    data = small.read_bytes()
+    (bad / "cut.mcap").write_bytes(data[: int(len(data) * 0.6)])
+    shutil.copy(shared_data / "rosbag2" / "rosbag2_py_test_resources_mcap_talker_talker.mcap",
+                bad / "talker.mcap")
+    shutil.copytree(shared_data / "rosbag2_sqlite3" / "rosbag2_py_test_resources_sqlite3_talker",
+                    bad / "talker_sqlite3")
+    out = tmp_path / "out"
+    proc = run(vivride_cmd("catalog", str(archive[0].files[0].parent.parent), str(bad),
+                           str(tmp_path / "missing"), "--out", str(out), "--workers", "2",
+                           "--slice-s", str(SLICE_S)), timeout=300)
+    assert proc.returncode == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    status = {Path(s["path"]).name: s["status"] for s in summary["skipped_files"]}
+    assert status == {"notes.mcap": "unreadable", "talker.mcap": "foreign",
+                      "cut_early.mcap": "truncated",
+                      "talker_sqlite3": "foreign", "missing": "missing"}
+    assert [Path(d["path"]).name for d in summary["damaged_files"]] == ["cut.mcap"]
+    for name in ("notes.mcap", "cut.mcap", "cut_early.mcap", "talker.mcap", "talker_sqlite3"):
+        assert name in proc.stderr
+    rows, events = sequential
+    ev = pq.read_table(out / "events.parquet").to_pylist()
+    assert len(ev) == len(events) == summary["events"]
+    for a, b in zip(events, ev):
+        for k in ("start_unix_s", "end_unix_s", "peak_amplitude_m", "frequency_hz", "max_level",
+                  "speed_limit_s", "closure_s", "bridge_mode_index", "bus_msi_percent_at_peak"):
+            assert a[k] == b[k] or (math.isnan(a[k]) and math.isnan(b[k])), k
+        assert b["source_files"] and all(Path(p).suffix == ".mcap" or "sqlite3" in p
+                                         for p in b["source_files"])
+    up = pq.read_table(out / "updates.parquet").to_pylist()
+    assert len(up) == len(rows) and all(_same(a, b) for a, b in zip(rows, up))
+    assert summary["coverage_per_sensor"]["deck_4"] == 0.0  # the dead sensor
+    assert min(v for k, v in summary["coverage_per_sensor"].items() if k != "deck_4") > 0.5
+    assert len(summary["gaps"]) == 1
+    assert pq.read_table(out / "baseline.parquet").num_rows > 0
+    assert (out / "events.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the README's query, run as written there: hours of CLOSURE per month
+    readme = (ROOT / "README.md").read_text()
+    query = re.search(r"<!-- duckdb-query -->\n```sql\n(.*?)```", readme, re.S).group(1)
+    os.chdir(out)
+    try:
+        got = duckdb.sql(query).fetchall()
+    finally:
+        os.chdir(ROOT)
+    t = np.array([r["time_unix_s"] for r in rows])
+    dt = np.minimum(np.diff(t, append=t[-1]), 5.0)
+    closure_h = sum(d for d, r in zip(dt, rows) if r["level"] == "CLOSURE") / 3600.0
+    assert len(got) == 1 and str(got[0][0]).startswith("2026-01")
+    assert got[0][1] == pytest.approx(closure_h, rel=1e-9)
+
+
+def test_real_bergsoysund_gives_no_event_and_its_baseline(tmp_path: Path, shared_data: Path,
+                                                           cluster: Any) -> None:
+    """Real ambient (no VIV): no event; the 10-minute rule is computed on it and equals the rule
+    applied to the npz arrays directly (no MCAP in between), and says no VIV."""
+    from vivride_ros.catalog.tasks import SettingsSpec
+    from vivride_ros.estimation.baseline import ten_minute_rule
+    from vivride_ros.scenarios.synth import load_bergsoysund
+    from vivride_ros.scenarios.writer import write_scenario
+
+    res = load_bergsoysund(shared_data / "bergsoysund_2014-11-16_ambient_10hz.npz")
+    (tmp_path / "arch").mkdir()
+    write_scenario(res, tmp_path / "arch" / "bergsoysund.mcap", block_s=1.0)
+    (tmp_path / "arch" / "bergsoysund.truth.json").unlink()
+    sensors = tmp_path / "sensors.yaml"
+    sensors.write_text("sensors:\n" + "".join(
+        f"  - {{id: '{s}', x_m: {x:.2f}, axes: [z]}}\n" for s, x in zip(res.sensor_ids, res.x_m)))
+    spec = SettingsSpec(None, (("sensors_file", str(sensors)),))
+    run = _catalog(cluster[1], [str(tmp_path / "arch")], spec=spec)
+    assert not run.archive.skipped and run.rows
+    assert not any(r["is_viv"] for r in run.rows)
+    assert {r["level"] for r in run.rows} <= {"NORMAL", "NONE"}
+    from vivride_ros.catalog.events import extract_events
+
+    assert extract_events(run.rows, ("sedan",), 5.0) == []
+    base = run.baseline
+    assert base and not any(b["sensor_viv"] for b in base)
+    direct = ten_minute_rule(res.accel_ms2, res.fs_hz)  # 2 windows of 600 s
+    assert {b["start_unix_s"] for b in base} == {1_767_225_600.0 + s for s in direct.start_s}
+    for b in base:
+        j = res.sensor_ids.index(b["sensor_id"])
+        w = int(round((b["start_unix_s"] - 1_767_225_600.0) / 600.0))
+        assert b["valid"] == bool(direct.valid[w, j])
+        if b["valid"]:
+            assert b["rms_ms2"] == pytest.approx(direct.rms_ms2[w, j], rel=1e-9)
+            assert b["rms_ms2"] < 0.03
+    # the dead pair: no message at all (the writer skips all-NaN blocks), invalid in the rule
+    assert not direct.valid[:, [res.sensor_ids.index("6S"), res.sensor_ids.index("6N")]].any()
+    assert {b["sensor_id"] for b in base} == set(res.sensor_ids) - {"6S", "6N"}
+
+
+def test_config_errors_exit_2_naming_the_key(tmp_path: Path) -> None:
+    bad = tmp_path / "sensors.yaml"
+    bad.write_text("sensors:\n  - {id: a, x_m: -5, axes: [z]}\n")
+    proc = run(vivride_cmd("catalog", str(tmp_path), "--out", str(tmp_path / "o"),
+                           "--sensors", str(bad)))
+    assert proc.returncode == 2
+    assert "sensors_file" in proc.stderr and "x_m" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    proc = run(vivride_cmd("catalog", str(tmp_path), "--out", str(tmp_path / "o"),
+                           "--workers", "0"))
+    assert proc.returncode == 2 and "--workers" in proc.stderr

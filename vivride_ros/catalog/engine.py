@@ -1,0 +1,189 @@
+"""``vivride catalog`` on Dask: scan, plan, replay the slices in parallel, stitch and verify.
+
+The stitch: slice i's first steps (its head, ``verify_s`` from its keep start) must equal, bit
+for bit in every signature (:func:`~vivride_ros.catalog.tasks.signature`), slice i-1's steps
+over the same stretch (its tail), which continue slice i-1's own history and so, slice by slice
+from the archive's start, the sequential replay's. When they differ, slice i is run again with
+a longer warm-up (back to the earliest time its predecessor's state still depends on: the start
+of an event in progress, a decision still within the advisory hold; at least double), and with
+the predecessor's full-update phase; from the archive's start it is exact by construction.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any, TextIO
+
+from .plan import Archive, Timing, assemble, discover, first_full_time, slice_spec, slices
+from .tasks import (FileScan, SettingsSpec, SliceResult, SliceSpec, first_data_time, run_baseline,
+                    run_slice, scan_file, settings_of)
+
+
+@dataclass
+class CatalogRun:
+    """What a catalogue run produced (before writing)."""
+
+    archive: Archive
+    missing: list[tuple[str, str]]
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    baseline: list[dict[str, Any]] = field(default_factory=list)
+    sensor_ok_steps: dict[str, int] = field(default_factory=dict)
+    full_steps: int = 0
+    slices: int = 0
+    reruns: list[dict[str, Any]] = field(default_factory=list)
+    timing: Timing | None = None
+    workers: int = 0
+    wall_s: float = 0.0
+
+
+class Progress:
+    """A one-line progress bar on a terminal (stderr), plain lines otherwise."""
+
+    def __init__(self, stream: TextIO | None, label: str, total: int) -> None:
+        self.stream, self.label, self.total, self.done = stream, label, total, 0
+        self.tty = bool(stream is not None and getattr(stream, "isatty", lambda: False)())
+        self._draw()
+
+    def _draw(self) -> None:
+        if self.stream is None:
+            return
+        n = 30
+        k = n * self.done // max(self.total, 1)
+        line = f"{self.label:<8} [{'#' * k}{'.' * (n - k)}] {self.done}/{self.total}"
+        if self.tty:
+            self.stream.write("\r" + line + ("\n" if self.done >= self.total else ""))
+        elif self.done in (0, self.total) or self.done % max(1, self.total // 10) == 0:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+    def step(self) -> None:
+        self.done += 1
+        self._draw()
+
+
+def timing_of(spec: SettingsSpec, t0_s: float, slice_s: float | None,
+              warmup_s: float | None) -> tuple[Timing, float]:
+    """The slicing parameters from the node settings, and the gap above which the sequential
+    schedule skips (a new run)."""
+    from ..runtime import build_pipeline
+
+    settings = settings_of(spec)
+    pipe = build_pipeline(settings).pipeline
+    p = pipe.tracker.params
+    period = pipe.config.safety_period_s
+    sched = pipe.new_schedule()
+    run_gap_s = (sched.max_catch_up or 1) * period
+    hold_s = pipe.config.advisory.hold_s
+    w = warmup_s if warmup_s is not None else 2 * p.window_s + hold_s
+    verify = p.window_s + 2 * p.update_period_s
+    t = Timing(t0_s=t0_s, period_s=period, update_s=p.update_period_s,
+               slice_s=slice_s if slice_s is not None else 1800.0, warmup_s=w, verify_s=verify,
+               read_margin_s=10.0 + 2 * p.update_period_s)
+    return t, run_gap_s
+
+
+def _gather(client: Any, futures: list[Any], progress: Progress) -> list[Any]:
+    from distributed import as_completed
+
+    for _ in as_completed(futures):
+        progress.step()
+    return client.gather(futures)
+
+
+def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
+                progress: TextIO | None = sys.stderr, slice_s: float | None = None,
+                warmup_s: float | None = None,
+                on_slices: Callable[[list[Any]], None] | None = None) -> CatalogRun:
+    """Catalogue ``paths`` on the Dask ``client``'s cluster; ``on_slices`` is called with the
+    slice futures once submitted (tests kill a worker there)."""
+    t_start = time.perf_counter()
+    files, missing = discover(paths)
+    futures = client.map(scan_file, files, spec=spec, pure=False)
+    scans: list[FileScan] = _gather(client, futures, Progress(progress, "scan", len(futures)))
+    settings = settings_of(spec)
+    p = settings.tracker
+    # the run gap needs the timing (schedule), which needs t0: use a placeholder t0 first
+    timing0, run_gap_s = timing_of(spec, 0.0, slice_s, warmup_s)
+    arch = assemble(scans, p.gap_limit_s, run_gap_s)
+    run = CatalogRun(arch, missing)
+    run.workers = len(client.scheduler_info().get("workers", {}))
+    if not arch.files:
+        run.wall_s = time.perf_counter() - t_start
+        return run
+    channels = _union_channels(arch.files)
+    # each run's first data time, as the sequential replay takes it
+    probes = [client.submit(first_data_time, [f.path for f in arch.files[a:b]],
+                            None if r == 0 else arch.files[a].first_ns, spec, channels, pure=False)
+              for r, (a, b) in enumerate(arch.runs)]
+    firsts = client.gather(probes)
+    t0 = firsts[0] if firsts[0] is not None else arch.start_ns * 1e-9
+    timing = replace(timing0, t0_s=t0)
+    run.timing = timing
+    anchors = [first_full_time(timing, t if t is not None else arch.files[a].first_ns * 1e-9, r == 0)
+               for r, ((a, _), t) in enumerate(zip(arch.runs, firsts))]
+    specs = slices(arch, timing, anchors)
+    run.slices = len(specs)
+    futs = [client.submit(run_slice, s, spec, channels, pure=False) for s in specs]
+    bfuts = [client.submit(run_baseline, s, spec, channels, pure=False) for s in specs]
+    if on_slices is not None:
+        on_slices(futs)
+    results: list[SliceResult] = _gather(client, futs, Progress(progress, "slices", len(futs)))
+    baselines = client.gather(bfuts)
+    # stitch and verify, in data order
+    for i in range(1, len(results)):
+        prev, cur, s = results[i - 1], results[i], specs[i]
+        while cur.head != prev.tail:
+            new = _longer(arch, timing, s, prev)
+            run.reruns.append({"slice": i, "keep_start_unix_s": s.keep_start_s,
+                               "warmup_s_before": s.warmup_s,
+                               "warmup_s_after": new.warmup_s if new.first_full_s is not None
+                               else math.inf})
+            if progress is not None:
+                print(f"catalog: slice {i}: its state at {s.keep_start_s:.1f} still depends on "
+                      f"earlier data; warm-up {s.warmup_s:.0f} s -> "
+                      f"{'the archive start' if new.first_full_s is None else f'{new.warmup_s:.0f} s'}",
+                      file=progress)
+            s = specs[i] = new
+            cur = results[i] = client.submit(run_slice, s, spec, channels, pure=False).result()
+            if s.first_full_s is None:
+                break  # from the archive's start: the sequential replay itself
+    for r, b in zip(results, baselines):
+        run.rows.extend(r.rows)
+        run.baseline.extend(b)
+        run.full_steps += r.full_steps
+        for k, v in r.sensor_ok_steps.items():
+            run.sensor_ok_steps[k] = run.sensor_ok_steps.get(k, 0) + v
+    run.wall_s = time.perf_counter() - t_start
+    return run
+
+
+def _union_channels(files: Sequence[FileScan]) -> list[Any]:
+    out: dict[str, Any] = {}
+    for f in files:
+        for c in f.channels:
+            out.setdefault(c.topic, c)
+    return list(out.values())
+
+
+def _longer(arch: Archive, timing: Timing, s: SliceSpec, prev: SliceResult) -> SliceSpec:
+    """Slice ``s`` with a warm-up reaching back before everything its predecessor's state at the
+    keep start depends on (at least twice as long), and its full updates in the predecessor's
+    phase."""
+    earliest = s.keep_start_s
+    if prev.tail:
+        sig = prev.tail[0]
+        for tr in sig[7]:
+            if tr[1] != "None":
+                earliest = min(earliest, float(tr[1]))
+        for t, _ in sig[10]:
+            earliest = min(earliest, float(t))
+    w = max(2 * s.warmup_s, s.keep_start_s - earliest + timing.warmup_s)
+    anchor = s.first_full_s if s.first_full_s is not None else s.keep_start_s
+    fulls = [float(sig[0]) for sig in prev.tail if sig[1]]
+    if fulls:
+        anchor = fulls[0]
+    return slice_spec(arch, timing, s.index, s.keep_start_s, s.keep_end_s, anchor, w)

@@ -1,0 +1,422 @@
+"""The catalogue's tasks, as they run on a Dask worker: scan one file, replay one slice.
+
+Every task is a plain function of picklable arguments that reads the files by path (a cluster
+needs a shared file system) and returns plain data (lists, dicts, numpy arrays), so a task lost
+with its worker is simply run again elsewhere with the same result.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import heapq
+import math
+import zlib
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..bag.storage import BagMessage, BagReadError, ReadReport, list_channels, read_messages
+from ..ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
+from ..pipeline import PipelineOutput
+from ..replay import NoAccelerometerData, input_channels, replay
+from ..runtime import Runtime, build_pipeline, default_input_topics
+from ..settings import Settings, load_node_yaml
+
+
+@dataclass(frozen=True)
+class SettingsSpec:
+    """How a worker loads the node settings: the ``--params`` file and the overrides (file
+    paths made absolute by the caller; the files must be on the shared file system)."""
+
+    params: str | None = None
+    overrides: tuple[tuple[str, Any], ...] = ()
+
+    def load(self) -> Settings:
+        return load_node_yaml(self.params, dict(self.overrides))
+
+
+_SETTINGS: dict[SettingsSpec, Settings] = {}
+
+
+def settings_of(spec: SettingsSpec) -> Settings:
+    """The settings of ``spec``, loaded once per worker process."""
+    if spec not in _SETTINGS:
+        _SETTINGS[spec] = spec.load()
+    return _SETTINGS[spec]
+
+
+def fresh_runtime(spec: SettingsSpec) -> Runtime:
+    """A new pipeline (fresh state) built from ``spec``."""
+    return build_pipeline(settings_of(spec))
+
+
+# -- scanning ------------------------------------------------------------------------------------
+@dataclass
+class FileScan:
+    """What one file holds: its input messages' log-time range and a digest of them, or why it
+    cannot be used (``status``: ok, damaged (truncated or damaged: its readable part is used),
+    truncated (nothing readable before the cut), foreign (no input channel), empty,
+    unreadable)."""
+
+    path: str
+    status: str
+    reason: str = ""
+    first_ns: int = 0
+    last_ns: int = 0
+    messages: int = 0
+    digest: str = ""
+    topics: dict[str, int] = field(default_factory=dict)
+    channels: list[Any] = field(default_factory=list)  # ChannelInfo of the input channels
+
+    @property
+    def usable(self) -> bool:
+        return self.status in ("ok", "damaged")
+
+
+def scan_file(path: str, spec: SettingsSpec) -> FileScan:
+    """Scan ``path``: its input channels (the node's topics and types), the log-time range of
+    their messages and a digest of them (topic, log time, bytes). Never raises for a bad file."""
+    try:
+        settings = settings_of(spec)
+        rt_sensors = fresh_runtime(spec).sensors
+        inputs = InputMap(rt_sensors, default_input_topics(settings), resolve_topic)
+        report = ReadReport()
+        channels = list_channels(path, report=report)
+        used, wrong = input_channels(channels, inputs)
+        if not used and (report.truncated or report.error):
+            return FileScan(path, "truncated" if report.truncated else "unreadable",
+                            f"{report.error or 'truncated'}; nothing usable in it")
+        if not used:
+            held = ", ".join(f"{c.topic} ({c.type_name})" for c in channels[:8]) or "no channels"
+            why = "; ".join(f"{t}: {w}" for t, w in wrong.items())
+            return FileScan(path, "foreign", "no input channel of the configured sensors"
+                            f"{' (' + why + ')' if why else ''}; it holds: {held}")
+        h = hashlib.blake2b(digest_size=16)
+        first = last = 0
+        n = 0
+        topics: dict[str, int] = {}
+        for msg in read_messages(path, topics=[c.topic for c in used], report=report):
+            if n == 0:
+                first = msg.log_time_ns
+            last = max(last, msg.log_time_ns)
+            n += 1
+            topics[msg.topic] = topics.get(msg.topic, 0) + 1
+            h.update(msg.topic.encode())
+            h.update(msg.log_time_ns.to_bytes(8, "little", signed=True))
+            h.update(zlib.crc32(msg.data).to_bytes(4, "little"))
+        if n == 0:
+            return FileScan(path, "empty", "no input message", channels=used)
+        status, reason = "ok", ""
+        if report.truncated or report.error:
+            status, reason = "damaged", f"{report.error or 'truncated'} (its readable part is used)"
+        return FileScan(path, status, reason, first, last, n, h.hexdigest(), topics, used)
+    except (BagReadError, NoAccelerometerData, OSError, ValueError) as exc:
+        return FileScan(path, "unreadable", str(exc)[:500])
+    except Exception as exc:  # noqa: BLE001 - a crafted file must not stop the archive
+        return FileScan(path, "unreadable", f"{type(exc).__name__}: {str(exc)[:400]}")
+
+
+# -- the merged message stream -------------------------------------------------------------------
+def merged_messages(paths: Sequence[str], topics: Iterable[str], start_ns: int | None,
+                    end_ns: int | None) -> Iterator[BagMessage]:
+    """The messages of ``topics`` of the files ``paths`` as one stream in log-time order, with
+    ``start_ns <= log_time < end_ns`` (None: open), each message once: a message repeated in
+    overlapping files (same topic, log time and bytes) is passed on only the first time."""
+    wanted = list(topics)
+
+    def one(p: str) -> Iterator[tuple[int, int, BagMessage]]:
+        for m in read_messages(p, topics=wanted, report=ReadReport()):
+            if start_ns is not None and m.log_time_ns < start_ns:
+                continue
+            if end_ns is not None and m.log_time_ns >= end_ns:
+                break
+            yield m.log_time_ns, 0, m
+
+    streams = [((t, i, m) for t, _, m in one(p)) for i, p in enumerate(paths)]
+    seen_t: int | None = None
+    seen: set[tuple[str, int, int]] = set()
+    for t, _, m in heapq.merge(*streams, key=lambda x: (x[0], x[1])):
+        if t != seen_t:
+            seen_t, seen = t, set()
+        key = (m.topic, len(m.data), zlib.crc32(m.data))
+        if key in seen:
+            continue  # the same message from an overlapping file
+        seen.add(key)
+        yield m
+
+
+# -- one slice -----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SliceSpec:
+    """One task: replay ``files`` from ``read_start_ns`` to ``read_end_ns`` (log time) and keep
+    the steps with ``keep_start_s <= time < keep_end_s``; ``first_full_s`` + k * ``full_every_s``
+    are the sequential replay's full-update times where the slice begins (None: the archive's
+    start, where the natural schedule is the sequential one). The signatures of the steps in
+    [keep_start_s, head_end_s) and [keep_end_s, tail_end_s) are returned for the stitch."""
+
+    index: int
+    files: tuple[str, ...]
+    read_start_ns: int | None
+    read_end_ns: int | None
+    keep_start_s: float
+    keep_end_s: float
+    head_end_s: float
+    tail_end_s: float
+    first_full_s: float | None
+    full_every_s: float
+    baseline_t0_s: float
+    warmup_s: float
+
+
+@dataclass
+class SliceResult:
+    """A slice's kept rows and the signatures of its head and tail steps."""
+
+    index: int
+    rows: list[dict[str, Any]]
+    head: list[tuple[Any, ...]]  # signatures of the steps in [keep_start_s, head_end_s)
+    tail: list[tuple[Any, ...]]  # signatures of the steps in [keep_end_s, tail_end_s)
+    sensor_ok_steps: dict[str, int]
+    full_steps: int
+    warmup_s: float
+    pid: int = 0
+
+
+def _key(d: Any) -> tuple[Any, ...] | None:
+    """A decision's level and band (what the hold compares)."""
+    if d is None:
+        return None
+    return (int(d.level), repr(float(d.min_speed_kmh)), repr(float(d.max_speed_kmh)))
+
+
+def _content(d: Any) -> tuple[Any, ...] | None:
+    """A decision's level, band and the estimate behind it, bit for bit."""
+    if d is None:
+        return None
+    return (*_key(d), repr(float(d.frequency_hz)), repr(float(d.amplitude_m)),  # type: ignore[misc]
+            repr(float(d.time_to_closure_s)), repr(float(d.time_to_comfort_limit_s)))
+
+
+def signature(out: PipelineOutput, rt: Runtime) -> tuple[Any, ...]:
+    """Everything of a step that later steps depend on and that a warm-up could get wrong:
+    step time and kind, decision and advisory (level, band), VIV state, every track's state,
+    onset time, frequency and amplitude (bit for bit; not its id, which counts from the start),
+    and the advisory hold's decisions still within the hold (not ``since``, which only dates the
+    advisory). Two runs whose signatures agree over the comparison stretch have converged."""
+    hold = rt.pipeline.hold
+    recent = list(hold._recent)  # noqa: SLF001 - read only: the hold's memory is the state
+    # a head entry followed by one of the same level and band decides nothing the second does
+    # not (it only dates a run of equal decisions): drop it, so that equal states compare equal
+    while len(recent) > 1 and _key(recent[0][1]) == _key(recent[1][1]):
+        recent.pop(0)
+    tracks = tuple(sorted((int(t.state), repr(t.event_start_s), repr(float(t.frequency_hz)),
+                           repr(float(t.amplitude_m)), int(t.bridge_mode_index))
+                          for t in out.tracks))
+    comps = tuple(sorted((repr(float(c.now.frequency_hz)), repr(float(c.now.amplitude_m)),
+                          repr(float(c.now.growth_rate_m_s)), repr(float(c.growing_for_s)))
+                         for c in out.components))
+    return (repr(float(out.time_s)), out.full_update, out.is_viv, out.stale, out.evidence,
+            _content(out.decision), _content(out.advisory), tracks, hold._resume,  # noqa: SLF001
+            _content(recent[0][1]) if recent else None,
+            tuple((repr(t), _content(d)) for t, d in recent[1:]), comps)
+
+
+def _dominant(out: PipelineOutput) -> Any:
+    i = out.dominant_index
+    return out.tracks[i] if 0 <= i < len(out.tracks) else None
+
+
+def row_of(out: PipelineOutput, vehicles: Sequence[str]) -> dict[str, Any]:
+    """One ``updates.parquet`` row of a step."""
+    dom = _dominant(out)
+    adv = out.advisory
+    row: dict[str, Any] = {
+        "time_unix_s": float(out.time_s),
+        "full_update": bool(out.full_update),
+        "frequency_hz": float(dom.frequency_hz) if dom is not None else math.nan,
+        "amplitude_m": float(dom.amplitude_m) if dom is not None else math.nan,
+        "state": dom.state_name if dom is not None else "none",
+        "bridge_mode_index": int(dom.bridge_mode_index) if dom is not None else -1,
+        "is_viv": bool(out.is_viv),
+        "stale": bool(out.stale),
+        "level": adv.level.name if adv is not None else "NONE",
+        "min_speed_kmh": float(adv.min_speed_kmh) if adv is not None else math.nan,
+        "max_speed_kmh": float(adv.max_speed_kmh) if adv is not None else math.nan,
+        "advisory_frequency_hz": float(adv.frequency_hz) if adv is not None else math.nan,
+        "advisory_amplitude_m": float(adv.amplitude_m) if adv is not None else math.nan,
+    }
+    for v in vehicles:
+        rows = [r for r in out.comfort_rows if r.vehicle == v]
+        row[f"{v}_ovtv"] = max((r.ovtv for r in rows), default=math.nan)
+        row[f"{v}_msi_percent"] = max((r.msi_percent for r in rows), default=math.nan)
+    return row
+
+
+class _BaselineSamples:
+    """The vertical acceleration of each sensor, for the 10-minute rule (message -> sensor as
+    the node maps it, through an InputMap of its own so the pipeline's counters stay as they
+    are)."""
+
+    def __init__(self, rt: Runtime) -> None:
+        self.inputs = InputMap(rt.sensors, default_input_topics(rt.settings), resolve_topic)
+        self.t: dict[str, list[np.ndarray]] = {}
+        self.x: dict[str, list[np.ndarray]] = {}
+        self.fs: dict[str, float] = {}
+
+    def message(self, msg: BagMessage) -> None:
+        from ..bag.cdr_fast import CdrError, decode_acceleration_block, decode_imu, decode_accel_stamped
+
+        try:
+            if msg.type_name == ACCELERATION_BLOCK:
+                b = decode_acceleration_block(msg.data)
+                s = self.inputs.route(msg.topic, b.frame_id)
+                if s is None or s.vertical_axis not in b.axis_names or b.sample_rate_hz <= 0:
+                    return
+                col = b.samples[:, b.axis_names.index(s.vertical_axis)]
+                t = b.stamp_ns * 1e-9 + np.arange(col.size) / b.sample_rate_hz
+                self.fs.setdefault(s.id, float(b.sample_rate_hz))
+                self.t.setdefault(s.id, []).append(t)
+                self.x.setdefault(s.id, []).append(s.to_ms2(np.asarray(col, dtype=float)))
+            elif msg.type_name in INPUT_TYPES:
+                dec = decode_imu if msg.type_name.endswith("Imu") else decode_accel_stamped
+                f = dec(msg.data)
+                s = self.inputs.route(msg.topic, f.frame_id)
+                if s is None:
+                    return
+                a = {"x": f.ax, "y": f.ay, "z": f.az}[s.vertical_axis]
+                self.t.setdefault(s.id, []).append(np.array([f.stamp_ns * 1e-9]))
+                self.x.setdefault(s.id, []).append(s.to_ms2(np.array([a], dtype=float)))
+        except (CdrError, ValueError, IndexError):
+            return  # the pipeline counts it
+
+    def windows(self, t0_s: float, keep_start_s: float, keep_end_s: float,
+                window_s: float) -> list[dict[str, Any]]:
+        """The 10-minute rule's rows for every window of the grid ``t0_s + k * window_s`` that
+        starts in [keep_start_s, keep_end_s) and ends before the last sample read (a window
+        with more than a tenth of its samples missing is a row with ``valid`` false)."""
+        from ..estimation.baseline import ten_minute_rule
+
+        out: list[dict[str, Any]] = []
+        for sid in sorted(self.t):
+            t = np.concatenate(self.t[sid])
+            x = np.concatenate(self.x[sid])
+            order = np.argsort(t, kind="stable")
+            t, x = t[order], x[order]
+            fs = self.fs.get(sid) or _rate(t)
+            if not (fs and math.isfinite(fs)):
+                continue
+            n = int(round(window_s * fs))
+            k = math.floor((t[0] - t0_s) / window_s + 1e-9)
+            if not math.isinf(keep_start_s):
+                k = max(k, math.ceil((keep_start_s - t0_s) / window_s - 1e-9))
+            while True:
+                ws = t0_s + k * window_s
+                k += 1
+                if ws < t[0] - window_s:
+                    continue
+                if ws >= keep_end_s or ws + window_s > t[-1] + 1.0 / fs:
+                    break
+                lo, hi = np.searchsorted(t, [ws - 0.5 / fs, ws + window_s - 0.5 / fs])
+                if hi <= lo:
+                    continue
+                grid = np.full(n, np.nan)
+                idx = np.round((t[lo:hi] - ws) * fs).astype(int)
+                ok = (idx >= 0) & (idx < n)
+                grid[idx[ok]] = x[lo:hi][ok]
+                r = ten_minute_rule(grid, fs, t0_s=ws, window_s=window_s)
+                if r.start_s.size == 0:
+                    continue
+                out.append({"start_unix_s": float(ws), "end_unix_s": float(ws + window_s),
+                            "sensor_id": sid, "rms_ms2": float(r.rms_ms2[0, 0]),
+                            "peak_hz": float(r.peak_hz[0, 0]),
+                            "peak_ratio": float(r.peak_ratio[0, 0]),
+                            "valid": bool(r.valid[0, 0]), "sensor_viv": bool(r.sensor_viv[0, 0])})
+        return out
+
+
+def _rate(t: np.ndarray) -> float:
+    d = np.diff(t)
+    d = d[d > 0]
+    return float(1.0 / np.median(d)) if d.size else math.nan
+
+
+class FirstDataTime(Exception):
+    """Raised by :func:`first_data_time`'s hook to stop the replay at the first data time."""
+
+    def __init__(self, t: float) -> None:
+        super().__init__(t)
+        self.t = t
+
+
+def first_data_time(files: Sequence[str], start_ns: int | None, spec: SettingsSpec,
+                    channels: list[Any]) -> float | None:
+    """The data time at which a sequential replay of the stream would fix its step grid (the
+    first plausible data time, exactly as :func:`~vivride_ros.replay.replay` takes it)."""
+
+    def hook(t: float) -> float:
+        raise FirstDataTime(t)
+
+    try:
+        replay(files[0], settings_of(spec), runtime=fresh_runtime(spec), channels=channels,
+               messages=lambda topics, rep: merged_messages(files, topics, start_ns, None),
+               first_step_s=hook)
+    except FirstDataTime as got:
+        return got.t
+    return None
+
+
+def run_slice(spec: SliceSpec, settings: SettingsSpec, channels: list[Any]) -> SliceResult:
+    """Replay one slice through the one pipeline and return its kept rows and signatures."""
+    import os
+
+    rt = fresh_runtime(settings)
+    vehicles = tuple(rt.settings["vehicles"])
+    rows: list[dict[str, Any]] = []
+    sigs: list[tuple[Any, ...]] = []
+    tail: list[tuple[Any, ...]] = []
+    ok_steps: dict[str, int] = {}
+    full = 0
+    first = spec.first_full_s
+    every = spec.full_every_s
+
+    def first_step(t: float) -> float:  # the first full-update time after the data time t
+        assert first is not None
+        return first + (math.floor((t - first) / every) + 1) * every
+
+    def on_step(out: PipelineOutput) -> None:
+        nonlocal full
+        t = out.time_s
+        if spec.keep_start_s <= t < spec.keep_end_s:
+            rows.append(row_of(out, vehicles))
+            if out.full_update:
+                full += 1
+                for h in out.sensor_health:
+                    ok_steps[h.sensor_id] = ok_steps.get(h.sensor_id, 0) + (h.level == "OK")
+            if t < spec.head_end_s:
+                sigs.append(signature(out, rt))
+        if spec.keep_end_s <= t < spec.tail_end_s:
+            tail.append(signature(out, rt))
+
+    replay(spec.files[0], rt.settings, runtime=rt, channels=channels,
+           messages=lambda topics, rep: merged_messages(spec.files, topics, spec.read_start_ns,
+                                                        spec.read_end_ns),
+           on_step=on_step, first_step_s=None if first is None else first_step)
+    return SliceResult(spec.index, rows, sigs, tail, ok_steps, full, spec.warmup_s, os.getpid())
+
+
+def run_baseline(spec: SliceSpec, settings: SettingsSpec, channels: list[Any],
+                 window_s: float = 600.0) -> list[dict[str, Any]]:
+    """The 10-minute rule over the windows of the archive's grid (from its first data time)
+    that start in the slice's keep range: raw samples only, no pipeline."""
+    rt = fresh_runtime(settings)
+    base = _BaselineSamples(rt)
+    t0 = spec.baseline_t0_s
+    start_ns = None if math.isinf(spec.keep_start_s) else int(
+        (t0 + math.ceil((spec.keep_start_s - t0) / window_s - 1e-9) * window_s - 1.0) * 1e9)
+    end_ns = None if math.isinf(spec.keep_end_s) else int((spec.keep_end_s + window_s + 1.0) * 1e9)
+    for m in merged_messages(spec.files, [c.topic for c in channels], start_ns, end_ns):
+        base.message(m)
+    return base.windows(t0, spec.keep_start_s, spec.keep_end_s, window_s)
