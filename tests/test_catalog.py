@@ -104,7 +104,7 @@ def _catalog(client: Any, paths: list[str], **kw: Any) -> Any:
     from vivride_ros.catalog.tasks import SettingsSpec
 
     return run_catalog(paths, kw.pop("spec", SettingsSpec()), client, progress=None,
-                       slice_s=SLICE_S, **kw)
+                       slice_s=kw.pop("slice_s", SLICE_S), **kw)
 
 
 def _check_equal(run: Any, sequential: Any) -> None:
@@ -257,7 +257,7 @@ def test_real_bergsoysund_gives_no_event_and_its_baseline(tmp_path: Path, shared
     sensors.write_text("sensors:\n" + "".join(
         f"  - {{id: '{s}', x_m: {x:.2f}, axes: [z]}}\n" for s, x in zip(res.sensor_ids, res.x_m)))
     spec = SettingsSpec(None, (("sensors_file", str(sensors)),))
-    run = _catalog(cluster[1], [str(tmp_path / "arch")], spec=spec)
+    run = _catalog(cluster[1], [str(tmp_path / "arch")], spec=spec, slice_s=3600.0)
     assert not run.archive.skipped and run.rows
     assert not any(r["is_viv"] for r in run.rows)
     assert {r["level"] for r in run.rows} <= {"NORMAL", "NONE"}

@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, TextIO
 
-from .plan import Archive, Timing, assemble, discover, first_full_time, slice_spec, slices
+from .plan import Archive, Timing, assemble, continuation, discover, first_full_time, slices
 from .tasks import (FileScan, SettingsSpec, SliceResult, SliceSpec, first_data_time, run_baseline,
                     run_slice, scan_file, settings_of)
 
@@ -135,22 +135,18 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     baselines = client.gather(bfuts)
     # stitch and verify, in data order
     for i in range(1, len(results)):
-        prev, cur, s = results[i - 1], results[i], specs[i]
-        while cur.head != prev.tail:
-            new = _longer(arch, timing, s, prev)
-            run.reruns.append({"slice": i, "keep_start_unix_s": s.keep_start_s,
-                               "warmup_s_before": s.warmup_s,
-                               "warmup_s_after": new.warmup_s if new.first_full_s is not None
-                               else math.inf})
-            if progress is not None:
-                print(f"catalog: slice {i}: its state at {s.keep_start_s:.1f} still depends on "
-                      f"earlier data; warm-up {s.warmup_s:.0f} s -> "
-                      f"{'the archive start' if new.first_full_s is None else f'{new.warmup_s:.0f} s'}",
-                      file=progress)
-            s = specs[i] = new
-            cur = results[i] = client.submit(run_slice, s, spec, channels, pure=False).result()
-            if s.first_full_s is None:
-                break  # from the archive's start: the sequential replay itself
+        if results[i].head == results[i - 1].tail:
+            continue
+        s = specs[i]
+        new = continuation(arch, timing, specs[i - 1], s.keep_start_s, s.keep_end_s, i)
+        run.reruns.append({"slice": i, "keep_start_unix_s": s.keep_start_s,
+                           "warmup_s_before": s.warmup_s, "warmup_s_after": new.warmup_s})
+        if progress is not None:
+            print(f"catalog: slice {i}: its state at {s.keep_start_s:.1f} still depends on "
+                  f"earlier data; run on from slice {i - 1}'s start (warm-up "
+                  f"{s.warmup_s:.0f} s -> {new.warmup_s:.0f} s)", file=progress)
+        specs[i] = new
+        results[i] = client.submit(run_slice, new, spec, channels, pure=False).result()
     for r, b in zip(results, baselines):
         run.rows.extend(r.rows)
         run.baseline.extend(b)
@@ -167,23 +163,3 @@ def _union_channels(files: Sequence[FileScan]) -> list[Any]:
         for c in f.channels:
             out.setdefault(c.topic, c)
     return list(out.values())
-
-
-def _longer(arch: Archive, timing: Timing, s: SliceSpec, prev: SliceResult) -> SliceSpec:
-    """Slice ``s`` with a warm-up reaching back before everything its predecessor's state at the
-    keep start depends on (at least twice as long), and its full updates in the predecessor's
-    phase."""
-    earliest = s.keep_start_s
-    if prev.tail:
-        sig = prev.tail[0]
-        for tr in sig[7]:
-            if tr[1] != "None":
-                earliest = min(earliest, float(tr[1]))
-        for t, _ in sig[10]:
-            earliest = min(earliest, float(t))
-    w = max(2 * s.warmup_s, s.keep_start_s - earliest + timing.warmup_s)
-    anchor = s.first_full_s if s.first_full_s is not None else s.keep_start_s
-    fulls = [float(sig[0]) for sig in prev.tail if sig[1]]
-    if fulls:
-        anchor = fulls[0]
-    return slice_spec(arch, timing, s.index, s.keep_start_s, s.keep_end_s, anchor, w)

@@ -6,11 +6,11 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from .tasks import FileScan, SliceSpec
+from .tasks import CADENCE, FileScan, SliceSpec
 
 #: rosbag2 storage files inside a recording directory.
 _STORAGE_SUFFIXES = (".mcap", ".db3")
@@ -145,24 +145,34 @@ def slices(arch: Archive, timing: Timing, run_anchor_s: Sequence[float]) -> list
     """Cut the time axis into slices: boundaries on each run's full-update grid, about
     ``slice_s`` apart; the first run's start (no warm-up) and every later run's first full
     update are boundaries. Keep ranges partition the time axis."""
-    bounds: list[tuple[float, float]] = []  # (boundary, the anchor of its run)
+    bounds: list[tuple[float, float, int]] = []  # (boundary, its run's anchor, full updates before)
+    # the full updates before each run (a guess after a gap, where the stale steps are not
+    # known here: the stitch finds a wrong guess and takes the count from the slice before)
+    count = 0
+    counts: list[int] = []
+    for r, (a, b) in enumerate(arch.runs):
+        counts.append(count)
+        end_s = max(f.last_ns for f in arch.files[a:b]) * 1e-9
+        count += int((end_s - run_anchor_s[r]) // timing.update_s) + 1
     for r, (a, b) in enumerate(arch.runs):
         anchor = run_anchor_s[r]
         end_s = max(f.last_ns for f in arch.files[a:b]) * 1e-9
-        bounds.append((-math.inf if r == 0 else anchor, anchor))
+        bounds.append((-math.inf if r == 0 else anchor, anchor, counts[r]))
         n = max(1, round((end_s - anchor) / timing.slice_s))
         step = math.ceil((end_s - anchor) / n / timing.update_s) * timing.update_s
         for j in range(1, n):
-            bounds.append((anchor + j * step, anchor))
+            bounds.append((anchor + j * step, anchor, counts[r]))
     out: list[SliceSpec] = []
-    for i, (ks, anchor) in enumerate(bounds):
+    for i, (ks, anchor, c) in enumerate(bounds):
         ke = bounds[i + 1][0] if i + 1 < len(bounds) else math.inf
-        out.append(slice_spec(arch, timing, i, ks, ke, anchor, timing.warmup_s))
+        out.append(slice_spec(arch, timing, i, ks, ke, anchor, timing.warmup_s,
+                              (anchor, c % CADENCE)))
     return out
 
 
 def slice_spec(arch: Archive, timing: Timing, index: int, keep_start_s: float,
-               keep_end_s: float, anchor_s: float, warmup_s: float) -> SliceSpec:
+               keep_end_s: float, anchor_s: float, warmup_s: float,
+               cadence_ref: tuple[float, int] | None = None) -> SliceSpec:
     """The task of one slice: the files its read range touches, the read range (``warmup_s`` of
     data before the keep start, counted over the covered time only, so a gap does not eat the
     warm-up; to the end of the comparison stretch and the baseline windows started in it)."""
@@ -187,7 +197,8 @@ def slice_spec(arch: Archive, timing: Timing, index: int, keep_start_s: float,
         keep_start_s=keep_start_s, keep_end_s=keep_end_s,
         head_end_s=keep_start_s + timing.verify_s, tail_end_s=tail_end,
         first_full_s=first_full, full_every_s=timing.update_s,
-        baseline_t0_s=0.0, warmup_s=warmup_s)  # 10-minute windows on the UTC clock
+        baseline_t0_s=0.0, warmup_s=warmup_s,  # 10-minute windows on the UTC clock
+        cadence_ref=cadence_ref if cadence_ref is not None else (anchor_s, 0))
 
 
 def _back_over_data(arch: Archive, t_s: float, seconds: float) -> float:
@@ -209,3 +220,20 @@ def _back_over_data(arch: Archive, t_s: float, seconds: float) -> float:
             return hi - left
         left -= hi - a
     return -math.inf
+
+
+def continuation(arch: Archive, timing: Timing, prev: SliceSpec, keep_start_s: float,
+                 keep_end_s: float, index: int) -> SliceSpec:
+    """The task that keeps [keep_start_s, keep_end_s) by running ``prev`` (an accepted slice)
+    on: the same read start, schedule and counters, read further. It continues a run that equals
+    the sequential replay, so its steps do too, whatever state they carry."""
+    tail_end = keep_end_s + timing.verify_s
+    read_end_s = math.inf if math.isinf(keep_end_s) else tail_end + timing.read_margin_s
+    lo = -math.inf if prev.read_start_ns is None else prev.read_start_ns * 1e-9
+    hi = read_end_s if math.isinf(keep_end_s) else max(read_end_s, keep_end_s + timing.baseline_s + 1)
+    files = tuple(f.path for f in arch.files if f.last_ns * 1e-9 >= lo and f.first_ns * 1e-9 < hi)
+    return replace(prev, index=index, files=files or prev.files, keep_start_s=keep_start_s,
+                   keep_end_s=keep_end_s, head_end_s=keep_start_s + timing.verify_s,
+                   tail_end_s=tail_end,
+                   read_end_ns=None if math.isinf(read_end_s) else int(math.ceil(read_end_s * 1e9)),
+                   warmup_s=prev.warmup_s + (keep_start_s - prev.keep_start_s))

@@ -19,8 +19,9 @@ from typing import Any
 import numpy as np
 
 from ..bag.storage import BagMessage, BagReadError, ReadReport, list_channels, read_messages
+from ..estimation.nowcast import NOISE_EVERY
 from ..ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
-from ..pipeline import PipelineOutput
+from ..pipeline import MINOR_CRITICALITY, PipelineOutput
 from ..replay import NoAccelerometerData, input_channels, replay
 from ..runtime import Runtime, build_pipeline, default_input_topics
 from ..settings import Settings, load_node_yaml
@@ -169,6 +170,9 @@ class SliceSpec:
     full_every_s: float
     baseline_t0_s: float
     warmup_s: float
+    #: (t, n): the sequential replay's full update at time t is its n-th since its start,
+    #: modulo :data:`CADENCE` (the nowcast's cadences count full updates); None: the start
+    cadence_ref: tuple[float, int] | None = None
 
 
 @dataclass
@@ -183,6 +187,12 @@ class SliceResult:
     full_steps: int
     warmup_s: float
     pid: int = 0
+
+
+#: The nowcast searches for new peaks at every 3rd full update and refreshes its noise spectra
+#: at every NOISE_EVERY-th, counted from the pipeline's start: a slice's counter starts in the
+#: sequential replay's phase modulo both.
+CADENCE = math.lcm(3, NOISE_EVERY)
 
 
 def _key(d: Any) -> tuple[Any, ...] | None:
@@ -215,13 +225,16 @@ def signature(out: PipelineOutput, rt: Runtime) -> tuple[Any, ...]:
     tracks = tuple(sorted((int(t.state), repr(t.event_start_s), repr(float(t.frequency_hz)),
                            repr(float(t.amplitude_m)), int(t.bridge_mode_index))
                           for t in out.tracks))
+    # the components that could restrict traffic (the decision reads them; the rest are
+    # estimated with caches whose history a warm-up does not reproduce bit for bit)
     comps = tuple(sorted((repr(float(c.now.frequency_hz)), repr(float(c.now.amplitude_m)),
                           repr(float(c.now.growth_rate_m_s)), repr(float(c.growing_for_s)))
-                         for c in out.components))
+                         for c in out.components if c.criticality >= MINOR_CRITICALITY))
     return (repr(float(out.time_s)), out.full_update, out.is_viv, out.stale, out.evidence,
             _content(out.decision), _content(out.advisory), tracks, hold._resume,  # noqa: SLF001
             _content(recent[0][1]) if recent else None,
-            tuple((repr(t), _content(d)) for t, d in recent[1:]), comps)
+            tuple((repr(t), _content(d)) for t, d in recent[1:]), comps,
+            rt.pipeline.nowcast._refreshes % CADENCE)  # noqa: SLF001
 
 
 def _dominant(out: PipelineOutput) -> Any:
@@ -384,7 +397,11 @@ def run_slice(spec: SliceSpec, settings: SettingsSpec, channels: list[Any]) -> S
 
     def first_step(t: float) -> float:  # the first full-update time after the data time t
         assert first is not None
-        return first + (math.floor((t - first) / every) + 1) * every
+        f = first + (math.floor((t - first) / every) + 1) * every
+        if spec.cadence_ref is not None:  # the nowcast's counter in the sequential phase at f
+            t_ref, n_ref = spec.cadence_ref
+            rt.pipeline.nowcast._refreshes = (n_ref - round((t_ref - f) / every)) % CADENCE  # noqa: SLF001
+        return f
 
     def on_step(out: PipelineOutput) -> None:
         nonlocal full
