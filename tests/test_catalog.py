@@ -244,7 +244,6 @@ def test_real_bergsoysund_gives_no_event_and_its_baseline(tmp_path: Path, shared
                                                            cluster: Any) -> None:
     """Real ambient (no VIV): no event; the 10-minute rule is computed on it and equals the rule
     applied to the npz arrays directly (no MCAP in between), and says no VIV."""
-    from vivride_ros.catalog.tasks import SettingsSpec
     from vivride_ros.estimation.baseline import ten_minute_rule
     from vivride_ros.scenarios.synth import load_bergsoysund
     from vivride_ros.scenarios.writer import write_scenario
@@ -256,16 +255,24 @@ def test_real_bergsoysund_gives_no_event_and_its_baseline(tmp_path: Path, shared
     sensors = tmp_path / "sensors.yaml"
     sensors.write_text("sensors:\n" + "".join(
         f"  - {{id: '{s}', x_m: {x:.2f}, axes: [z]}}\n" for s, x in zip(res.sensor_ids, res.x_m)))
-    spec = SettingsSpec(None, (("sensors_file", str(sensors)),))
-    run = _catalog(cluster[1], [str(tmp_path / "arch")], spec=spec, slice_s=3600.0)
-    assert not run.archive.skipped and run.rows
-    assert not any(r["is_viv"] for r in run.rows)
-    assert {r["level"] for r in run.rows} <= {"NORMAL", "NONE"}
-    from vivride_ros.catalog.events import extract_events
+    # the command itself, on an existing cluster (--scheduler)
+    out = tmp_path / "out"
+    proc = run(vivride_cmd("catalog", str(tmp_path / "arch"), "--sensors", str(sensors),
+                           "--out", str(out), "--scheduler", cluster[0].scheduler_address,
+                           "--slice-s", "3600", "--quiet"), timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    import pyarrow.parquet as pq
 
-    assert extract_events(run.rows, ("sedan",), 5.0) == []
-    base = run.baseline
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["events"] == 0 and not summary["skipped_files"]
+    assert summary["coverage_per_sensor"]["6S"] == 0.0  # the dead pair
+    rows = pq.read_table(out / "updates.parquet").to_pylist()
+    assert rows and not any(r["is_viv"] for r in rows)
+    assert {r["level"] for r in rows} <= {"NORMAL", "NONE"}
+    assert pq.read_table(out / "events.parquet").num_rows == 0
+    base = pq.read_table(out / "baseline.parquet").to_pylist()
     assert base and not any(b["sensor_viv"] for b in base)
+    assert summary["baseline"]["windows"] == 2 and summary["baseline"]["events"] == 0
     direct = ten_minute_rule(res.accel_ms2, res.fs_hz)  # 2 windows of 600 s
     assert {b["start_unix_s"] for b in base} == {1_767_225_600.0 + s for s in direct.start_s}
     for b in base:

@@ -20,7 +20,7 @@ from typing import Any, TextIO
 
 from .plan import Archive, Timing, assemble, continuation, discover, first_full_time, slices
 from .tasks import (FileScan, SettingsSpec, SliceResult, SliceSpec, first_data_time, run_baseline,
-                    run_slice, scan_file, settings_of)
+                    run_slice, same_signatures, scan_file, settings_of)
 
 
 @dataclass
@@ -38,6 +38,8 @@ class CatalogRun:
     timing: Timing | None = None
     workers: int = 0
     wall_s: float = 0.0
+    task_s: float = 0.0  # the slice tasks' wall time on their workers, summed
+    replayed_s: float = 0.0  # data time the slice tasks replayed (warm-ups and reruns included)
 
 
 class Progress:
@@ -131,23 +133,57 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     bfuts = [client.submit(run_baseline, s, spec, channels, pure=False) for s in specs]
     if on_slices is not None:
         on_slices(futs)
-    results: list[SliceResult] = _gather(client, futs, Progress(progress, "slices", len(futs)))
+    from distributed import as_completed
+
+    # stitch and verify in data order while the slices complete: slice k is final when its head
+    # agrees with the tail of the final slice k-1 (the final slices are a prefix); one that
+    # does not is run on from its predecessor's start at once, while the others still run
+    n = len(specs)
+    results: list[SliceResult | None] = [None] * n
+    pending = {f: i for i, f in enumerate(futs)}
+    rerunning: set[int] = set()
+    first_pass_s = first_pass_data_s = 0.0  # the speculative runs that a rerun replaced
+    k = 1  # slices [0, k) are final
+    bar = Progress(progress, "slices", n)
+    queue = as_completed(futs)
+    for fut in queue:
+        i = pending.pop(fut)
+        if i in rerunning:
+            rerunning.discard(i)  # a continuation of a final slice: final itself
+            results[i] = fut.result()
+            k = i + 1
+        else:
+            results[i] = fut.result()
+            bar.step()
+        while k < n and results[k] is not None and k not in rerunning:
+            prev, cur = results[k - 1], results[k]
+            assert prev is not None and cur is not None
+            if same_signatures(cur.head, prev.tail):
+                k += 1
+                continue
+            new = continuation(arch, timing, specs[k - 1], specs[k].keep_start_s,
+                               specs[k].keep_end_s, k)
+            run.reruns.append({"slice": k, "keep_start_unix_s": specs[k].keep_start_s,
+                               "warmup_s_before": specs[k].warmup_s,
+                               "warmup_s_after": new.warmup_s})
+            if progress is not None:
+                print(f"catalog: slice {k}: its state at {specs[k].keep_start_s:.1f} still "
+                      f"depends on earlier data; run on from slice {k - 1}'s start (warm-up "
+                      f"{specs[k].warmup_s:.0f} s -> {new.warmup_s:.0f} s)", file=progress)
+            first_pass_s += cur.elapsed_s
+            first_pass_data_s += cur.data_s
+            specs[k] = new
+            rerunning.add(k)
+            f2 = client.submit(run_slice, new, spec, channels, pure=False)
+            pending[f2] = k
+            queue.add(f2)
+            break
+    assert k == n and all(r is not None for r in results)
     baselines = client.gather(bfuts)
-    # stitch and verify, in data order
-    for i in range(1, len(results)):
-        if results[i].head == results[i - 1].tail:
-            continue
-        s = specs[i]
-        new = continuation(arch, timing, specs[i - 1], s.keep_start_s, s.keep_end_s, i)
-        run.reruns.append({"slice": i, "keep_start_unix_s": s.keep_start_s,
-                           "warmup_s_before": s.warmup_s, "warmup_s_after": new.warmup_s})
-        if progress is not None:
-            print(f"catalog: slice {i}: its state at {s.keep_start_s:.1f} still depends on "
-                  f"earlier data; run on from slice {i - 1}'s start (warm-up "
-                  f"{s.warmup_s:.0f} s -> {new.warmup_s:.0f} s)", file=progress)
-        specs[i] = new
-        results[i] = client.submit(run_slice, new, spec, channels, pure=False).result()
+    run.task_s = sum(r.elapsed_s for r in results if r) + first_pass_s
+    run.replayed_s = sum(r.data_s for r in results if r) + first_pass_data_s
     for r, b in zip(results, baselines):
+        assert r is not None
         run.rows.extend(r.rows)
         run.baseline.extend(b)
         run.full_steps += r.full_steps

@@ -54,6 +54,16 @@ def fresh_runtime(spec: SettingsSpec) -> Runtime:
     return build_pipeline(settings_of(spec))
 
 
+_SENSORS: dict[SettingsSpec, list[Any]] = {}
+
+
+def sensors_of(spec: SettingsSpec) -> list[Any]:
+    """The configured sensors of ``spec``, loaded once per worker process."""
+    if spec not in _SENSORS:
+        _SENSORS[spec] = fresh_runtime(spec).sensors
+    return _SENSORS[spec]
+
+
 # -- scanning ------------------------------------------------------------------------------------
 @dataclass
 class FileScan:
@@ -82,8 +92,7 @@ def scan_file(path: str, spec: SettingsSpec) -> FileScan:
     their messages and a digest of them (topic, log time, bytes). Never raises for a bad file."""
     try:
         settings = settings_of(spec)
-        rt_sensors = fresh_runtime(spec).sensors
-        inputs = InputMap(rt_sensors, default_input_topics(settings), resolve_topic)
+        inputs = InputMap(sensors_of(spec), default_input_topics(settings), resolve_topic)
         report = ReadReport()
         channels = list_channels(path, report=report)
         used, wrong = input_channels(channels, inputs)
@@ -187,6 +196,8 @@ class SliceResult:
     full_steps: int
     warmup_s: float
     pid: int = 0
+    elapsed_s: float = 0.0  # the task's wall time on its worker
+    data_s: float = 0.0  # data time replayed (warm-up included)
 
 
 #: The nowcast searches for new peaks at every 3rd full update and refreshes its noise spectra
@@ -199,42 +210,66 @@ def _key(d: Any) -> tuple[Any, ...] | None:
     """A decision's level and band (what the hold compares)."""
     if d is None:
         return None
-    return (int(d.level), repr(float(d.min_speed_kmh)), repr(float(d.max_speed_kmh)))
+    return (int(d.level), float(d.min_speed_kmh), float(d.max_speed_kmh))
 
 
 def _content(d: Any) -> tuple[Any, ...] | None:
-    """A decision's level, band and the estimate behind it, bit for bit."""
+    """A decision's level, band and the estimate behind it."""
     if d is None:
         return None
-    return (*_key(d), repr(float(d.frequency_hz)), repr(float(d.amplitude_m)),  # type: ignore[misc]
-            repr(float(d.time_to_closure_s)), repr(float(d.time_to_comfort_limit_s)))
+    return (*_key(d), float(d.frequency_hz), float(d.amplitude_m),  # type: ignore[misc]
+            float(d.time_to_closure_s), float(d.time_to_comfort_limit_s))
 
 
 def signature(out: PipelineOutput, rt: Runtime) -> tuple[Any, ...]:
     """Everything of a step that later steps depend on and that a warm-up could get wrong:
-    step time and kind, decision and advisory (level, band), VIV state, every track's state,
-    onset time, frequency and amplitude (bit for bit; not its id, which counts from the start),
-    and the advisory hold's decisions still within the hold (not ``since``, which only dates the
-    advisory). Two runs whose signatures agree over the comparison stretch have converged."""
+    step time and kind, decision and advisory (level, band, estimate), VIV state, every track's
+    state, onset time, frequency, amplitude and mode (not its id, which counts from the start),
+    the components that could restrict traffic, the advisory hold's decisions still within the
+    hold (not ``since``, which only dates the advisory) and the nowcast's cadence phase. Two
+    runs whose signatures agree (:func:`same_signatures`) over the comparison stretch have
+    converged."""
     hold = rt.pipeline.hold
     recent = list(hold._recent)  # noqa: SLF001 - read only: the hold's memory is the state
     # a head entry followed by one of the same level and band decides nothing the second does
     # not (it only dates a run of equal decisions): drop it, so that equal states compare equal
     while len(recent) > 1 and _key(recent[0][1]) == _key(recent[1][1]):
         recent.pop(0)
-    tracks = tuple(sorted((int(t.state), repr(t.event_start_s), repr(float(t.frequency_hz)),
-                           repr(float(t.amplitude_m)), int(t.bridge_mode_index))
+    tracks = tuple(sorted((int(t.state), -1.0 if t.event_start_s is None else float(t.event_start_s),
+                           float(t.frequency_hz), float(t.amplitude_m), int(t.bridge_mode_index))
                           for t in out.tracks))
     # the components that could restrict traffic (the decision reads them; the rest are
-    # estimated with caches whose history a warm-up does not reproduce bit for bit)
-    comps = tuple(sorted((repr(float(c.now.frequency_hz)), repr(float(c.now.amplitude_m)),
-                          repr(float(c.now.growth_rate_m_s)), repr(float(c.growing_for_s)))
+    # estimated with caches whose history a warm-up does not reproduce)
+    comps = tuple(sorted((float(c.now.frequency_hz), float(c.now.amplitude_m),
+                          float(c.now.growth_rate_m_s), float(c.growing_for_s))
                          for c in out.components if c.criticality >= MINOR_CRITICALITY))
-    return (repr(float(out.time_s)), out.full_update, out.is_viv, out.stale, out.evidence,
+    return (float(out.time_s), out.full_update, out.is_viv, out.stale, out.evidence,
             _content(out.decision), _content(out.advisory), tracks, hold._resume,  # noqa: SLF001
             _content(recent[0][1]) if recent else None,
-            tuple((repr(t), _content(d)) for t, d in recent[1:]), comps,
+            tuple((float(t), _content(d)) for t, d in recent[1:]), comps,
             rt.pipeline.nowcast._refreshes % CADENCE)  # noqa: SLF001
+
+
+#: Relative tolerance of the stitch's float comparison: the estimator's sums are not
+#: bit-identical after a warm-up at every rate (a last-digit difference, 1e-16 relative, was seen
+#: at 100 Hz), so floats agree when within this of each other; times are compared exactly.
+SIGNATURE_REL_TOL = 1e-6
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, float) and isinstance(b, float):
+        if math.isnan(a) or math.isnan(b):
+            return math.isnan(a) and math.isnan(b)
+        return a == b or math.isclose(a, b, rel_tol=SIGNATURE_REL_TOL, abs_tol=1e-300)
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return type(a) is type(b) and a == b
+
+
+def same_signatures(a: Sequence[tuple[Any, ...]], b: Sequence[tuple[Any, ...]]) -> bool:
+    """Two runs' signatures agree: the same steps at the same times (exactly), the same states,
+    levels and bands, floats within :data:`SIGNATURE_REL_TOL`."""
+    return len(a) == len(b) and all(x[0] == y[0] and _same(x, y) for x, y in zip(a, b))
 
 
 def _dominant(out: PipelineOutput) -> Any:
@@ -278,6 +313,15 @@ class _BaselineSamples:
         self.t: dict[str, list[np.ndarray]] = {}
         self.x: dict[str, list[np.ndarray]] = {}
         self.fs: dict[str, float] = {}
+        self._route: dict[tuple[str, str], Any] = {}  # (topic, frame_id) -> sensor or None
+
+    def _sensor(self, topic: str, frame_id: str) -> Any:
+        key = (topic, frame_id)
+        if key not in self._route:
+            if len(self._route) > 4096:
+                self._route.clear()
+            self._route[key] = self.inputs.route(topic, frame_id)
+        return self._route[key]
 
     def message(self, msg: BagMessage) -> None:
         from ..bag.cdr_fast import CdrError, decode_acceleration_block, decode_imu, decode_accel_stamped
@@ -285,18 +329,18 @@ class _BaselineSamples:
         try:
             if msg.type_name == ACCELERATION_BLOCK:
                 b = decode_acceleration_block(msg.data)
-                s = self.inputs.route(msg.topic, b.frame_id)
+                s = self._sensor(msg.topic, b.frame_id)
                 if s is None or s.vertical_axis not in b.axis_names or b.sample_rate_hz <= 0:
                     return
                 col = b.samples[:, b.axis_names.index(s.vertical_axis)]
-                t = b.stamp_ns * 1e-9 + np.arange(col.size) / b.sample_rate_hz
-                self.fs.setdefault(s.id, float(b.sample_rate_hz))
-                self.t.setdefault(s.id, []).append(t)
-                self.x.setdefault(s.id, []).append(s.to_ms2(np.asarray(col, dtype=float)))
+                fs = float(b.sample_rate_hz)
+                self.fs.setdefault(s.id, fs)
+                self.t.setdefault(s.id, []).append(b.stamp_ns * 1e-9 + np.arange(col.size) / fs)
+                self.x.setdefault(s.id, []).append(s.to_ms2(col.astype(float)))
             elif msg.type_name in INPUT_TYPES:
                 dec = decode_imu if msg.type_name.endswith("Imu") else decode_accel_stamped
                 f = dec(msg.data)
-                s = self.inputs.route(msg.topic, f.frame_id)
+                s = self._sensor(msg.topic, f.frame_id)
                 if s is None:
                     return
                 a = {"x": f.ax, "y": f.ay, "z": f.az}[s.vertical_axis]
@@ -385,6 +429,9 @@ def run_slice(spec: SliceSpec, settings: SettingsSpec, channels: list[Any]) -> S
     """Replay one slice through the one pipeline and return its kept rows and signatures."""
     import os
 
+    import time
+
+    t_start = time.perf_counter()
     rt = fresh_runtime(settings)
     vehicles = tuple(rt.settings["vehicles"])
     rows: list[dict[str, Any]] = []
@@ -417,11 +464,13 @@ def run_slice(spec: SliceSpec, settings: SettingsSpec, channels: list[Any]) -> S
         if spec.keep_end_s <= t < spec.tail_end_s:
             tail.append(signature(out, rt))
 
-    replay(spec.files[0], rt.settings, runtime=rt, channels=channels,
-           messages=lambda topics, rep: merged_messages(spec.files, topics, spec.read_start_ns,
-                                                        spec.read_end_ns),
-           on_step=on_step, first_step_s=None if first is None else first_step)
-    return SliceResult(spec.index, rows, sigs, tail, ok_steps, full, spec.warmup_s, os.getpid())
+    res = replay(spec.files[0], rt.settings, runtime=rt, channels=channels,
+                 messages=lambda topics, rep: merged_messages(
+                     spec.files, topics, spec.read_start_ns, spec.read_end_ns),
+                 on_step=on_step, first_step_s=None if first is None else first_step)
+    data_s = res.end_s - res.start_s if res.messages else 0.0
+    return SliceResult(spec.index, rows, sigs, tail, ok_steps, full, spec.warmup_s, os.getpid(),
+                       time.perf_counter() - t_start, data_s)
 
 
 def run_baseline(spec: SliceSpec, settings: SettingsSpec, channels: list[Any],

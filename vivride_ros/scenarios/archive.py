@@ -30,15 +30,18 @@ def write_archive(directory: Path, *, duration_s: float = 1500.0, file_s: float 
                   events: Sequence[tuple[float, float, float]] = ((0.328, 0.25, 150.0),
                                                                   (0.276, 0.2, 950.0)),
                   dead_sensor: str | None = "deck_4", seed: int = 11,
-                  start_unix_s: float = 1_767_225_600.0) -> ArchiveFiles:
+                  start_unix_s: float = 1_767_225_600.0,
+                  sensors: tuple[Sequence[str], Sequence[float]] | None = None,
+                  block_s: float = 1.0) -> ArchiveFiles:
     """Write the archive into ``directory`` (files ``part_NNN.mcap`` in nested day folders) and
     its reference beside it (``<directory>_reference.mcap``).
 
     ``events``: (frequency_hz, peak amplitude_m, start s) lock-ins (ramp 100 s, hold 150 s,
-    decay 100 s); ``gap_s``: (from, to) s without any data; ``dead_sensor`` delivers nothing.
+    decay 100 s); ``gap_s``: (from, to) s without any data; ``dead_sensor`` delivers nothing;
+    ``sensors``: (ids, x_m) instead of the shipped four; ``block_s``: AccelerationBlock length.
     """
     modes = default_bridge_modes()
-    ids, x = default_sensors()
+    ids, x = default_sensors() if sensors is None else (list(sensors[0]), list(sensors[1]))
     viv = [VivComponent(mode_for_frequency(modes, f), lockin_envelope(a, t0, 100.0, 150.0, 100.0),
                         [(0.0, f)]) for f, a, t0 in events]
     res = synthesize(name="archive", duration_s=duration_s, sensor_ids=ids, x_m=x, fs_hz=fs_hz,
@@ -46,7 +49,7 @@ def write_archive(directory: Path, *, duration_s: float = 1500.0, file_s: float 
                      faults=[DeadSensor(dead_sensor)] if dead_sensor else [])
     directory.mkdir(parents=True, exist_ok=True)
     whole = directory / ".whole.mcap"
-    write_scenario(res, whole, block_s=1.0, start_unix_s=start_unix_s)
+    write_scenario(res, whole, block_s=block_s, start_unix_s=start_unix_s)
     whole.with_suffix(".truth.json").unlink(missing_ok=True)
     msgs = list(read_messages(whole))
     whole.unlink()
