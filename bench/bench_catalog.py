@@ -42,7 +42,7 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def make_archive(tmp: Path, hours: float, name: str) -> tuple[Path, Path]:
+def make_archive(tmp: Path, hours: float, name: str, events: bool = True) -> tuple[Path, Path]:
     from vivride_ros.scenarios.archive import write_archive
 
     ids = [f"s{i}" for i in range(N_SENSORS)]
@@ -50,7 +50,7 @@ def make_archive(tmp: Path, hours: float, name: str) -> tuple[Path, Path]:
     dur = hours * 3600.0
     t = time.perf_counter()
     a = write_archive(tmp / name, duration_s=dur, file_s=600.0, gap_s=None, fs_hz=FS,
-                      events=((0.328, 0.25, 0.3 * dur), (0.276, 0.2, 0.7 * dur)),
+                      events=((0.328, 0.25, 0.3 * dur), (0.276, 0.2, 0.7 * dur)) if events else (),
                       dead_sensor=None, sensors=(ids, xs), block_s=0.1)
     sensors = tmp / "sensors.yaml"
     sensors.write_text("sensors:\n" + "".join(f"  - {{id: {s}, x_m: {x:.2f}, axes: [z]}}\n"
@@ -185,6 +185,13 @@ def main() -> int:
         w1 = float(np.median([r["wall_s"] for r in one]))
         w2 = float(np.median([r["wall_s"] for r in two]))
         print(f"  speed-up 2 vs 1 worker: {w1 / w2:.2f}x (target >= 1.7x)")
+        quiet, _ = make_archive(tmp, 2 * args.hours, "quiet", events=False)
+        q1 = catalog(quiet, sensors, 1, args.slice_s)
+        q2 = catalog(quiet, sensors, 2, args.slice_s)
+        rows_q, _ = sequential(quiet.parent / f"{quiet.name}_reference.mcap", sensors)
+        print(f"  the same length without VIV: 1 worker {q1['wall_s']:.1f} s, 2 workers "
+              f"{q2['wall_s']:.1f} s ({q1['reruns']} run on): speed-up {q1['wall_s'] / q2['wall_s']:.2f}x;"
+              f" against one replay: {compare(rows_q, catalog.last_rows)}")  # type: ignore[attr-defined]
         print(f"\n2. peak RSS per worker (fresh 2-worker clusters)")
         s2 = catalog(short, sensors, 2, args.slice_s)
         print(f"  {args.hours:g} h archive: {s2['rss_mb']:.0f} MB; {2 * args.hours:g} h archive: "
