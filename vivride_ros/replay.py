@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Callable, Collection, Iterator
+from collections.abc import Callable, Collection, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -117,7 +117,10 @@ def change_of(out: PipelineOutput) -> AdvisoryChange:
 def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None = None,
            on_step: Callable[[PipelineOutput], None] | None = None,
            on_message: Callable[[BagMessage], None] | None = None,
-           runtime: Runtime | None = None, namespace: str = "/") -> ReplayResult:
+           runtime: Runtime | None = None, namespace: str = "/",
+           channels: list[ChannelInfo] | None = None,
+           messages: Callable[[list[str], ReadReport], Iterable[BagMessage]] | None = None,
+           first_step_s: Callable[[float], float] | None = None) -> ReplayResult:
     """Replay ``bag`` through the pipeline built from ``settings``.
 
     Reads the topics the node would subscribe to in ``namespace``; ``topics`` replaces the
@@ -127,8 +130,15 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     belonged to a configured sensor, and :class:`~vivride_ros.bag.mcap_io.BagReadError` when the
     file is not readable at all. A truncated file is processed up to the fault
     (``result.report`` says where).
+
+    For several files read as one stream (``vivride catalog``): ``channels`` replaces the
+    listing of ``bag`` (which then only names the stream in messages), ``messages(topics,
+    report)`` yields the stream's messages of those topics in log-time order, and
+    ``first_step_s(t)`` gives the first step time of the schedule from the first data time
+    ``t`` (a time of the sequential replay's grid; None: ``t + safety_period_s``).
     """
-    channels = list_channels(bag, report=ReadReport())  # the read below reports any fault
+    if channels is None:
+        channels = list_channels(bag, report=ReadReport())  # the read below reports any fault
     resolve = lambda name: resolve_topic(name, namespace)  # noqa: E731
     rt = runtime or build_pipeline(settings, resolve=resolve,
                                    default_topics=None if not topics else dict.fromkeys(topics))
@@ -181,7 +191,8 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     add_block = pipe.add_serialized_block
     stamp_le, stamp_be = _STAMP_LE.unpack_from, _STAMP_BE.unpack_from
     count = 0
-    for msg in _messages(bag, wanted, res.report):
+    stream = _messages(bag, wanted, res.report) if messages is None else messages(wanted, res.report)
+    for msg in stream:
         t = msg.log_time_ns * 1e-9
         if count == 0:
             res.start_s = t
@@ -209,10 +220,13 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
                 stamp = sec + nsec * 1e-9
                 if t - past_tol <= stamp <= t + future_tol:
                     data_t = stamp
-        # (the schedule has nothing due before its next step time: skip the call then)
-        if data_t is not None and not (schedule.next_s is not None and data_t < schedule.next_s):
-            for t_step in schedule.advance(data_t):
-                step(t_step)
+        if data_t is not None:
+            if first_step_s is not None and schedule.next_s is None and math.isfinite(data_t):
+                schedule.next_s = first_step_s(data_t)  # a slice: on the archive's step grid
+            # (the schedule has nothing due before its next step time: skip the call then)
+            if not (schedule.next_s is not None and data_t < schedule.next_s):
+                for t_step in schedule.advance(data_t):
+                    step(t_step)
     if count:
         res.messages, res.end_s = count, t
     if schedule.next_s is not None:
