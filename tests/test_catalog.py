@@ -298,3 +298,12 @@ def test_config_errors_exit_2_naming_the_key(tmp_path: Path) -> None:
     proc = run(vivride_cmd("catalog", str(tmp_path), "--out", str(tmp_path / "o"),
                            "--workers", "0"))
     assert proc.returncode == 2 and "--workers" in proc.stderr
+
+
+def test_one_task_slice_is_the_sequential_replay(archive: Any, sequential: Any, cluster: Any) -> None:
+    """--slice-s inf: the whole archive (with its gap) in one task from its start, the exact mode
+    the README offers where a warm-up's hidden state must not matter."""
+    _c, client = cluster
+    run = _catalog(client, [str(archive[0].files[0].parent.parent)], slice_s=math.inf)
+    assert run.slices == 1
+    _check_equal(run, sequential)

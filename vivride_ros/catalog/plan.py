@@ -144,7 +144,13 @@ def first_full_time(timing: Timing, run_first_data_s: float, first_run: bool) ->
 def slices(arch: Archive, timing: Timing, run_anchor_s: Sequence[float]) -> list[SliceSpec]:
     """Cut the time axis into slices: boundaries on each run's full-update grid, about
     ``slice_s`` apart; the first run's start (no warm-up) and every later run's first full
-    update are boundaries. Keep ranges partition the time axis."""
+    update are boundaries. Keep ranges partition the time axis.
+
+    ``slice_s`` infinite: one task from the archive's start to its end, which is the sequential
+    replay by construction (no warm-up, no stitch), for a catalogue that must be exact."""
+    if math.isinf(timing.slice_s):
+        return [slice_spec(arch, timing, 0, -math.inf, math.inf, run_anchor_s[0], timing.warmup_s,
+                           (run_anchor_s[0], 0))]
     bounds: list[tuple[float, float, int]] = []  # (boundary, its run's anchor, full updates before)
     # the full updates before each run (a guess after a gap, where the stale steps are not
     # known here: the stitch finds a wrong guess and takes the count from the slice before)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from pathlib import Path
@@ -42,7 +43,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="an existing Dask scheduler, e.g. tcp://host:8786 (the workers must see "
                           "the same paths)")
     p.add_argument("--slice-s", type=float, default=1800.0, metavar="S",
-                   help="data time kept per task (default 1800 s)")
+                   help="data time kept per task (default 1800 s); inf: the whole archive in one "
+                        "task, exactly the sequential replay (no parallelism within it)")
     p.add_argument("--warmup-s", type=float, default=None, metavar="S",
                    help="initial warm-up before each slice (default 2 x estimator.window_s + "
                         "hold_s; lengthened where the stitch needs it)")
@@ -68,8 +70,8 @@ def run(args: argparse.Namespace) -> int:
     prog = "vivride catalog"
     if args.workers is not None and not 1 <= args.workers <= 1024:
         return fail(prog, f"--workers: must be 1..1024, got {args.workers}")
-    if not (args.slice_s > 0 and args.slice_s < 1e9):
-        return fail(prog, f"--slice-s: must be > 0, got {args.slice_s:g}")
+    if not (args.slice_s > 0 and (args.slice_s < 1e9 or args.slice_s == math.inf)):
+        return fail(prog, f"--slice-s: must be > 0 and below 1e9, or inf, got {args.slice_s:g}")
     if args.warmup_s is not None and not args.warmup_s >= 0:
         return fail(prog, f"--warmup-s: must be >= 0, got {args.warmup_s:g}")
     spec = settings_spec(args)
