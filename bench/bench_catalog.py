@@ -182,6 +182,10 @@ def main() -> int:
         rows, seq_s = sequential(long_.parent / f"{long_.name}_reference.mcap", sensors)
         print(f"  one sequential replay of the whole archive: {seq_s:.1f} s; the 2-worker "
               f"catalogue against it: {compare(rows, catalog.last_rows)}")  # type: ignore[attr-defined]
+        ex = catalog(long_, sensors, 2, math.inf)
+        print(f"  --slice-s inf (one task from the start: exact by construction): "
+              f"{ex['wall_s']:.1f} s; against one replay: "
+              f"{compare(rows, catalog.last_rows)}")  # type: ignore[attr-defined]
         w1 = float(np.median([r["wall_s"] for r in one]))
         w2 = float(np.median([r["wall_s"] for r in two]))
         print(f"  speed-up 2 vs 1 worker: {w1 / w2:.2f}x (target >= 1.7x)")
