@@ -25,7 +25,13 @@ import numpy as np
 from vivride_ros.commands.synth import level_rule_for
 from vivride_ros.comfort.bridge import load_bridge
 from vivride_ros.estimation import load_sensors
-from vivride_ros.estimation.modeshape import ShapeCandidate, antinode_amplitude, modal_fit
+from vivride_ros.estimation.modeshape import (
+    Mode,
+    ShapeCandidate,
+    antinode_amplitude,
+    modal_fit,
+    wave_family,
+)
 from vivride_ros.replay import replay
 from vivride_ros.scenarios.model_faults import MODEL_FAULT_CASES, write_model_fault_case
 from vivride_ros.scenarios.synth import VivComponent, inject_viv, load_bergsoysund
@@ -101,16 +107,17 @@ def cost_ratio(n: int = 3000) -> None:
     cands = [ShapeCandidate(j, np.sin(k * np.pi * x)) for j, k in ((6, 7), (7, 8), (8, 9))]
     cs = [(rng.standard_normal(4) + 1j * rng.standard_normal(4)) for _ in range(64)]
     sig = np.full(4, 1e-3)
+    wave = wave_family(Mode(0.328, lambda v: 0.0, length_m=1.0, half_waves=8), x)
     t = time.perf_counter()
     for i in range(n):
         antinode_amplitude(cs[i % 64], sig, cands[1].psi, 1.0)
     t_old = (time.perf_counter() - t) / n
     t = time.perf_counter()
     for i in range(n):
-        modal_fit(cs[i % 64], sig, cands, 7)
+        modal_fit(cs[i % 64], sig, cands, 7, wave=wave)
     t_new = (time.perf_counter() - t) / n
     print(f"\ncost per peak (4 sensors, 3 candidate modes, random shapes, so every explanation "
-          f"is tried): "
+          f"is tried, {wave.points} standing waves included): "
           f"old {1e6 * t_old:.0f} us, new {1e6 * t_new:.0f} us, ratio {t_new / t_old:.1f}x "
           f"(an update is ~1.5 ms for its spectra)")
 

@@ -89,13 +89,14 @@ def test_amplitude_used_is_bounded_by_the_truth(name, cases):
     """Whenever the shape fails the check, the conservative amplitude the advisory uses lies in
     [truth, 1.2 truth]; with the right shape the estimate is within 5 % of the truth.
 
-    The finite-element case has no configured shape that explains the data, so the amplitude is
-    the floor (the largest sensor amplitude): its lower bound is then what the best-placed sensor
-    truly moves, truth * max|psi_true(x_s)| (0.951 here), not the antinode amplitude itself, less
-    0.5 % for the floor being a measurement (a windowed estimate of that sensor's amplitude)."""
+    In the finite-element case no configured shape explains the data and no sensor sits at an
+    antinode (the best moves 0.951 of it, the truth sidecar's shape): the floor alone would be
+    4.9 % short; the standing wave near the configured mode's wavelength reaches the antinode."""
     res, truth, _, _ = cases[name]
     t0 = truth["start_unix_s"]
     shape_true = np.abs(truth["viv"]["components"][0]["shape_at_sensors"])
+    if name == "fe_wrong_length":
+        assert shape_true.max() < 0.96  # the case tests what it says: no sensor at an antinode
     rows = []
     for out in res.outputs:
         if out.dominant_index < 0 or not _steady(truth, out.time_s - t0):
@@ -112,11 +113,12 @@ def test_amplitude_used_is_bounded_by_the_truth(name, cases):
             assert "shape" not in reason
         else:
             assert not tr.shape_ok
-            lower = PEAK_M * (0.995 * shape_true.max() if name == "fe_wrong_length" else 1.0)
-            assert lower <= used <= 1.2 * PEAK_M, (name, used)
+            assert PEAK_M <= used <= 1.2 * PEAK_M, (name, used)
             assert tr.amplitude_m >= tr.amplitude_floor_m
             # the advisory says it used the conservative amplitude, and why
             assert "conservative: measured shape at 0.328 Hz" in reason
+            if name == "fe_wrong_length":
+                assert "amplitude from the standing wave within one half-wave of M5's" in reason
 
 
 def test_correct_model_gives_no_warning(cases):

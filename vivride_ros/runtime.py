@@ -16,7 +16,8 @@ from .comfort import comfort_label
 from .comfort.bridge import Bridge, load_bridge
 from .comfort.vehicles import load_vehicles
 from .config import ConfigError
-from .estimation import Mode, SensorConfig, load_sensors
+from .estimation import SensorConfig, load_sensors
+from .estimation.modeshape import as_mode
 from .ingest import ACCELERATION_BLOCK, IMU, InputMap, resolve_topic
 from .pipeline import ComfortArrays, ComfortEvaluator, Pipeline, PipelineConfig
 from .settings import Settings
@@ -201,7 +202,7 @@ def build_pipeline(settings: Settings, resolve: Callable[[str], str] = resolve_t
                          safety_period_s=settings["safety_period_s"],
                          stamp_future_tolerance_s=settings["stamp_future_tolerance_s"],
                          stamp_past_tolerance_s=settings["stamp_past_tolerance_s"])
-    modes = [Mode(m.frequency_hz, m.psi, name=m.name) for m in bridge.modes]
+    modes = [as_mode(m) for m in bridge.modes]  # shape, name, span and half-waves
     pipeline = Pipeline(sensors, comfort, cfg, tracker_params=settings.tracker, modes=modes,
                         inputs=inputs)
     return Runtime(pipeline, bridge, name, list(sensors), settings)

@@ -11,16 +11,20 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from vivride_ros.comfort.bridge import sinusoidal_mode, tabulated_mode
 from vivride_ros.estimation.modeshape import (
     NOISE_DEFICIT_MAX,
     Mode,
     SensorFaultEvidence,
     ShapeCandidate,
     antinode_amplitude,
+    as_mode,
+    count_half_waves,
     describe_fit,
     mac,
     modal_fit,
     over_reads,
+    wave_family,
 )
 
 # The shipped layout on the default bridge: 0.2, 0.5, 0.7, 0.825 of 1650 m; V7, V8, V9 there.
@@ -30,6 +34,8 @@ CANDS = [ShapeCandidate(6, PSI[7]), ShapeCandidate(7, PSI[8]), ShapeCandidate(8,
 MODES = [Mode(0.1 * (i + 1), lambda x: 0.0, name=f"V{i + 1}") for i in range(11)]
 IDS = ["deck_1", "deck_2", "deck_3", "deck_4"]
 SIG = np.full(4, 5e-5)  # displacement noise per real component, m (as measured on the scenarios)
+#: The standing waves of an 8-half-wave mode over 1650 m at the shipped sensors.
+WAVE8 = wave_family(Mode(0.328, lambda x: 0.0, length_m=1650.0, half_waves=8), X)
 
 
 def _ods(psi: np.ndarray, amplitude_m: float, phase_rad: float = 0.7) -> np.ndarray:
@@ -77,7 +83,7 @@ def test_a_wrong_shape_never_lowers_the_amplitude_below_what_a_sensor_measures()
 def test_floor_and_its_uncertainty_hold_for_any_input(re, im, psi, sigma):
     c = np.array(re) + 1j * np.array(im)
     s = np.full(4, sigma)
-    fit = modal_fit(c, s, [ShapeCandidate(0, np.array(psi))], 0)
+    fit = modal_fit(c, s, [ShapeCandidate(0, np.array(psi))], 0, wave=WAVE8)
     # never below what a sensor measures, except one the other sensors show to over-read
     trusted = [k for k in range(4) if not (k in fit.excluded and over_reads(fit.gains[k]))]
     assert len(trusted) >= 3
@@ -219,3 +225,48 @@ def test_fault_evidence_names_a_consistent_sensor_only():
     for _ in range(10):
         ev.add("x2", 1.0)
     assert ev.diagnosis("x2") is None
+
+
+def test_half_waves_are_counted_from_a_tabulated_shape_and_carried_by_as_mode():
+    for k in range(1, 9):  # a finite-element table: 25 points over 1200 m, k half-waves
+        x = np.linspace(0.0, 1200.0, 25)
+        mode = as_mode(tabulated_mode(f"M{k}", 0.1 * k, x, np.sin(k * np.pi * x / 1200.0), 1200.0))
+        assert (mode.half_waves, mode.length_m, mode.name) == (k, 1200.0, f"M{k}")
+        assert count_half_waves(lambda v, k=k: float(np.sin(k * np.pi * v / 1200.0)), 1200.0) == k
+    m = as_mode(sinusoidal_mode("V8", 0.328, 8, 1650.0))
+    assert (m.half_waves, m.length_m) == (8, 1650.0)
+    assert wave_family(Mode(0.3, lambda x: 0.0), X) is None  # no span: no wave bound
+
+
+@pytest.mark.parametrize(("half_waves_true", "phase_rad"),
+                         [(5.82, 0.0), (4.3, 0.0), (5.5, 1.1), (6.0, -0.4), (5.0, 2.0)])
+def test_a_standing_wave_of_a_wrong_length_model_reaches_the_antinode(half_waves_true, phase_rad):
+    """The finite-element case in closed form: the deck moves as sin(k x + phase) with a
+    wavenumber the configured table (5 half-waves over 1200 m) gets wrong by up to one
+    half-wave, the configured shape fails, no sensor is at an antinode; the amplitude is the
+    true antinode amplitude (within the 241-point wavenumber grid), not the floor."""
+    x = np.array([330.0, 825.0, 1155.0])
+    k_true = half_waves_true * np.pi / 1200.0
+    psi_true = np.sin(k_true * x + phase_rad)
+    c = _ods(psi_true, 0.3)
+    cfg = tabulated_mode("M5", 0.33, np.linspace(0, 1200, 25),
+                         np.sin(5 * np.pi * np.linspace(0, 1200, 25) / 1200.0), 1200.0)
+    psi_cfg = cfg.psi(x)
+    if mac(psi_cfg, c) >= 0.9:
+        pytest.skip("the configured shape happens to fit this wave")
+    fit = modal_fit(c, SIG[:3], [ShapeCandidate(4, psi_cfg)], 4,
+                    wave=wave_family(as_mode(cfg), x))
+    assert not fit.shape_ok and fit.basis == "wave" and fit.wave_mac >= 0.98
+    assert fit.amplitude_m == pytest.approx(0.3, rel=0.01)
+    # what no sensor measured is model uncertainty: A + 2 sigma covers the antinode amply
+    assert fit.amplitude_std_m >= fit.amplitude_m - np.max(np.abs(c)) - 1e-12
+    assert "standing wave within one half-wave of V5's" in describe_fit(fit, 0.33, 4, MODES, IDS)
+
+
+def test_two_sensors_are_too_few_for_a_standing_wave():
+    """Any two complex amplitudes fit some a sin(kx) + b cos(kx) exactly: no evidence, no wave."""
+    x = np.array([330.0, 825.0])
+    c = _ods(np.sin(8 * np.pi * x / 1650.0 + 0.3), 0.3)
+    fit = modal_fit(c, SIG[:2], [ShapeCandidate(4, np.array([0.05, 0.9]))], 4,
+                    wave=wave_family(Mode(0.3, lambda v: 0.0, length_m=1650.0, half_waves=8), x))
+    assert not fit.shape_ok and fit.basis == "floor" and math.isnan(fit.wave_mac)

@@ -31,10 +31,15 @@ psi_s^2)``, and the antinode amplitude is ``|q| max|psi|``. That is right when t
   shape does not fit (with the SNR of a VIV even a percent of model error is >> 1).
 * **When the shape does not fit** (checked and ``MAC < mac_warn``) the amplitude is the
   conservative one, taken as the largest of the explanations that fit the data
-  (``MAC >= MAC_GOOD`` without one sensor, or another configured mode near the frequency with
-  ``MAC >= mac_warn``) and the floor; when it rests on such an explanation, the part of it that
-  no sensor measured directly (``A - floor``) is added to its 1-sigma as model uncertainty.
-  With no explanation it is the floor with its uncertainty.
+  (``MAC >= MAC_GOOD`` without one sensor, another configured mode near the frequency with
+  ``MAC >= mac_warn``, or the best-fitting standing wave within one half-wave over the span of
+  the matched mode's wavelength if ``MAC >= MAC_GOOD``, :class:`WaveFamily`) and the floor; when it rests
+  on such an explanation, the part of it that no sensor measured directly (``A - floor``) is
+  added to its 1-sigma as model uncertainty. With no explanation it is the floor with its
+  uncertainty. The floor alone is the amplitude of the best-placed sensor, less than the
+  antinode's unless a sensor sits on it; the standing wave reaches the antinode when the
+  configured shape is wrong but its wavelength nearly right (a finite-element table of the
+  wrong length, say).
 * **Sensor faults.** With at least ``MIN_FAULT_SENSORS + 1`` sensors, each sensor's gain
   ``g_s = c_s / (q_{-s} psi_s)`` against the fit of the others is measured whenever those others
   fit (``MAC >= MAC_GOOD``): ``g = -1`` is a sign inversion, a real ``g`` far from 1 a scale
@@ -77,6 +82,12 @@ MIN_GAIN_SHAPE = 0.3
 MIN_GAIN_SNR = 20.0
 #: A gain magnitude within [1 / SCALE_TOLERANCE, SCALE_TOLERANCE] counts as "scale right".
 SCALE_TOLERANCE = 1.25
+#: Fewest sensors for the standing-wave bound (a wave has two complex coefficients).
+MIN_WAVE_SENSORS = 3
+#: Wavenumbers tried in a :class:`WaveFamily`.
+WAVE_POINTS = 241
+#: Smallest ``det G / (G11 G22)`` at which the sensors tell a sine from a cosine.
+WAVE_MIN_DET = 1e-3
 #: Default thresholds (node parameters ``estimator.shape_mac_warn`` / ``shape_mac_error``).
 DEFAULT_MAC_WARN = 0.9
 DEFAULT_MAC_ERROR = 0.5
@@ -87,13 +98,17 @@ class Mode:
     """A vertical bridge mode: natural frequency, Hz, and shape ``psi(x_m)`` (normalised).
 
     ``antinode_value`` is ``max |psi|`` over the deck (1 for a unit-normalised shape); ``name``
-    as in the bridge file (empty: reported as ``mode <index>``).
+    as in the bridge file (empty: reported as ``mode <index>``); ``length_m`` the span the shape
+    is defined on and ``half_waves`` its number of half-waves there (0: unknown; then no
+    standing-wave bound, see :class:`WaveFamily`).
     """
 
     frequency_hz: float
     shape: Callable[[float], float]
     antinode_value: float = 1.0
     name: str = ""
+    length_m: float = 0.0
+    half_waves: int = 0
 
 
 def as_mode(obj: Any) -> Mode:
@@ -128,7 +143,30 @@ def as_mode(obj: Any) -> Mode:
     anti = float(anti)
     if not anti > 0:
         raise ValueError(f"mode antinode_value must be > 0, got {anti!r}")
-    return Mode(f, shape, anti, name)
+    length = float(getattr(obj, "length_m", 0.0) or 0.0)
+    if not (math.isfinite(length) and length > 0):
+        return Mode(f, shape, anti, name)
+    hw = getattr(obj, "half_waves", None)
+    half = int(hw) if hw else count_half_waves(shape, length, anti)
+    return Mode(f, shape, anti, name, length, half)
+
+
+def count_half_waves(shape: Callable[[float], float], length_m: float,
+                     antinode_value: float = 1.0) -> int:
+    """Half-waves of ``shape`` over ``[0, length_m]``: one more than its sign changes between
+    values of at least ``MIN_SHAPE_FRACTION`` of the antinode (a tabulated finite-element shape's
+    count; 0 when the shape is nowhere that large)."""
+    x = np.linspace(0.0, length_m, 4097)
+    try:
+        v = np.asarray(shape(x), dtype=float).reshape(-1)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        v = np.empty(0)
+    if v.shape != x.shape:  # a scalar-only shape function
+        v = np.array([float(shape(float(xi))) for xi in x])
+    big = v[np.abs(v) >= MIN_SHAPE_FRACTION * antinode_value]
+    if big.size == 0:
+        return 0
+    return int(np.count_nonzero(np.diff(np.sign(big)) != 0)) + 1
 
 
 def mode_label(modes: Sequence[Mode], index: int) -> str:
@@ -230,13 +268,17 @@ class ModalFit:
         shape_ok: False only when the check was made and the shape contradicts the data (MAC of
             the matched mode < ``mac_warn``, or no configured mode at the frequency).
         basis: what the amplitude rests on: ``"shape"``, ``"floor"``, ``"mode"`` (another
-            configured mode, ``basis_mode_index``) or ``"shape without sensor"``.
+            configured mode, ``basis_mode_index``), ``"shape without sensor"`` or ``"wave"``
+            (the best-fitting standing wave near the matched mode's wavelength,
+            :class:`WaveFamily`).
         basis_mode_index: the mode whose shape carried the amplitude (-1: the floor).
         excluded: sensor indices left out of the amplitude (diagnosed or explained faults).
         explained_sensor, explained_mac: the single sensor whose exclusion makes the matched
             shape fit in this update (-1 / NaN when none was needed or found).
         gains: per sensor ``c_s / (q_{-s} psi_s)`` against the fit of the other sensors (NaN
             when not measurable): the evidence for :class:`SensorFaultEvidence`.
+        wave_mac: MAC of the standing wave that carried the amplitude (basis ``"wave"``; NaN
+            otherwise).
     """
 
     amplitude_m: float
@@ -259,6 +301,86 @@ class ModalFit:
     explained_sensor: int
     explained_mac: float
     gains: tuple[complex, ...]
+    wave_mac: float = math.nan
+
+
+@dataclass(frozen=True)
+class WaveFamily:
+    """The standing waves a mode of the wrong configured shape may really have.
+
+    A vertical bending mode is locally a wave ``a sin(k x) + b cos(k x)`` along the deck; the
+    configured mode with ``n`` half-waves over ``span_m`` says ``k = n pi / span``. When its shape
+    does not fit the data, :func:`modal_fit` tries every wave with ``k`` from ``k_min_rad_m`` to
+    ``k_max_rad_m`` (:func:`wave_family`: one half-wave fewer to one more over the span, which
+    holds a span length error of up to ``1/n`` and any phase, e.g. a finite-element table of the
+    wrong length) and, if the best of them fits (``MAC >= MAC_GOOD``), takes its amplitude on the
+    deck as one explanation of the data. The floor (the largest sensor amplitude) is only the
+    amplitude of the best-placed sensor; the wave's extrapolation beyond it (``A - floor``) is
+    counted as model uncertainty like any explanation's (:func:`modal_fit`).
+
+    ``x_m``: the sensors' positions along the deck, m, in the order of the amplitudes.
+    """
+
+    x_m: FloatArray
+    span_m: float
+    k_min_rad_m: float
+    k_max_rad_m: float
+    points: int = WAVE_POINTS
+
+
+def wave_family(mode: Mode, x_m: FloatArray) -> WaveFamily | None:
+    """The :class:`WaveFamily` of ``mode`` at sensors ``x_m`` (None without span or count)."""
+    if not (mode.length_m > 0 and mode.half_waves > 0):
+        return None
+    k = math.pi / mode.length_m
+    return WaveFamily(np.asarray(x_m, dtype=float), mode.length_m,
+                      max(mode.half_waves - 1, 1) * k, (mode.half_waves + 1) * k)
+
+
+def _wave_fit(c: np.ndarray, s: np.ndarray, wave: WaveFamily,
+              mask: np.ndarray) -> tuple[float, float, float] | None:
+    """(amplitude, its 1-sigma, MAC) of the wave of ``wave`` that fits the sensors in ``mask``
+    best, if its ``MAC >= MAC_GOOD``; else None (too few sensors, none fits).
+
+    For each ``k``: the weighted least squares of complex ``a, b`` in ``c = a sin(k x) + b cos(k
+    x)`` (2 x 2 normal equations, vectorised over the grid of ``k``); the MAC of the fitted
+    vector against ``c``; the amplitude on the deck ``max_x |a sin(kx) + b cos(kx)|``, which for
+    ``k span >= pi`` (a half period on the deck) is ``sqrt`` of the largest eigenvalue of
+    ``[[|a|^2, Re(a b*)], [Re(a b*), |b|^2]]``, and its 1-sigma ``sqrt(u^T G^-1 u)`` along that
+    eigenvector ``u`` (``G`` the normal matrix; per real component, as for the mode fit). Grids
+    where the sensors cannot tell sine from cosine (``det G`` below ``WAVE_MIN_DET`` of ``G11
+    G22``) are skipped: there the data bound nothing."""
+    use = mask & np.isfinite(wave.x_m)
+    if int(use.sum()) < MIN_WAVE_SENSORS:
+        return None
+    x, v, w = wave.x_m[use], c[use], 1.0 / s[use] ** 2
+    k = np.linspace(wave.k_min_rad_m, wave.k_max_rad_m, wave.points)[:, None]
+    sn, cs = np.sin(k * x), np.cos(k * x)
+    g11, g12, g22 = (w * sn * sn).sum(1), (w * sn * cs).sum(1), (w * cs * cs).sum(1)
+    r1, r2 = (w * sn) @ v, (w * cs) @ v
+    det = g11 * g22 - g12 * g12
+    good = det > WAVE_MIN_DET * g11 * g22
+    if not good.any():
+        return None
+    det = np.where(good, det, 1.0)
+    a = (g22 * r1 - g12 * r2) / det
+    b = (g11 * r2 - g12 * r1) / det
+    pred = a[:, None] * sn + b[:, None] * cs
+    num = np.abs((pred.conj() * v).sum(1)) ** 2
+    den = (np.abs(pred) ** 2).sum(1) * float(np.sum(np.abs(v) ** 2))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        fit_mac = np.where(den > 0, num / den, 0.0)
+    m11, m22, m12 = np.abs(a) ** 2, np.abs(b) ** 2, (a * b.conj()).real
+    half = np.hypot(0.5 * (m11 - m22), m12)
+    amp = np.sqrt(np.maximum(0.5 * (m11 + m22) + half, 0.0))
+    i = int(np.argmax(np.where(good, fit_mac, -1.0)))
+    if not fit_mac[i] >= MAC_GOOD:
+        return None
+    # eigenvector of the largest eigenvalue (the direction (sin kx*, cos kx*) of the antinode)
+    theta = 0.5 * math.atan2(2.0 * m12[i], m11[i] - m22[i])
+    u1, u2 = math.cos(theta), math.sin(theta)
+    var = (g22[i] * u1 * u1 - 2.0 * g12[i] * u1 * u2 + g11[i] * u2 * u2) / det[i]
+    return float(amp[i]), math.sqrt(max(float(var), 0.0)), float(fit_mac[i])
 
 
 def over_reads(gain: complex) -> bool:
@@ -300,6 +422,7 @@ def modal_fit(
     floor_untrusted: np.ndarray | None = None,
     mac_warn: float = DEFAULT_MAC_WARN,
     with_gains: bool = True,
+    wave: WaveFamily | None = None,
 ) -> ModalFit:
     """Combine per-sensor complex amplitudes into the antinode amplitude, checking the shape.
 
@@ -321,6 +444,9 @@ def modal_fit(
         with_gains: measure every sensor's gain against the others (:attr:`ModalFit.gains`);
             False saves the work when no fault evidence is wanted (gains needed to explain a
             misfit are measured anyway).
+        wave: the standing waves the matched mode may really have (:func:`wave_family`); when
+            its shape fails, the best-fitting one is one of the explanations (basis ``"wave"``)
+            if it fits. None: the floor and the configured shapes only.
 
     Returns a :class:`ModalFit`. Never raises for non-finite input: sensors with non-finite
     amplitude or noise are not used; with none usable the amplitude is 0 and nothing is checked.
@@ -391,6 +517,7 @@ def modal_fit(
     shape_ok = not checkable or (matched >= 0 and mac_m >= mac_warn)
     excluded = tuple(int(i) for i in np.nonzero(ok & ~t_shape)[0])
     explained, explained_mac = -1, math.nan
+    wave_mac = math.nan
     basis, basis_mode = "floor", -1
     a_est, a_std, a_floor, a_floor_std = floor_m, floor_std, floor_m, floor_std
     mac_t = macs_t.get(matched, math.nan)
@@ -426,6 +553,11 @@ def modal_fit(
                 if fit_j is not None:
                     options.append((fit_j[1], fit_j[2], floor_m, floor_std, "mode", j, -1,
                                     math.nan))
+        wave_fit = None if wave is None or matched < 0 else _wave_fit(c, s, wave, t_shape)
+        if wave_fit is not None:
+            wave_mac = wave_fit[2]
+            options.append((wave_fit[0], wave_fit[1], floor_m, floor_std, "wave", matched, -1,
+                            math.nan))
         if options:
             opt = max(options, key=lambda o: (max(o[0], o[2]), -o[5]))
             a_est, a_std, a_floor, a_floor_std, basis, basis_mode, explained, explained_mac = opt
@@ -445,7 +577,7 @@ def modal_fit(
         alternative_index=int(alt), alternative_mac=float(alts[alt]) if alt >= 0 else math.nan,
         shape_ok=bool(shape_ok), basis=basis, basis_mode_index=int(basis_mode),
         excluded=excluded, explained_sensor=int(explained), explained_mac=float(explained_mac),
-        gains=gains,
+        gains=gains, wave_mac=float(wave_mac) if basis == "wave" else math.nan,
     )
 
 
@@ -603,6 +735,10 @@ def describe_fit(fit: ModalFit, frequency_hz: float, matched: int, modes: Sequen
         parts.append(f"without {sid} MAC {fit.explained_mac:.2f}")
     if fit.basis == "floor" and not fit.shape_ok:
         parts.append("amplitude: the largest sensor amplitude (floor)")
+    elif fit.basis == "wave":
+        parts.append(f"amplitude from the standing wave within one half-wave of "
+                     f"{mode_label(modes, fit.basis_mode_index)}'s that fits best "
+                     f"(MAC {fit.wave_mac:.2f})")
     elif fit.basis == "mode" and fit.basis_mode_index >= 0:
         parts.append(f"amplitude from the shape of {mode_label(modes, fit.basis_mode_index)}")
     elif fit.excluded:

@@ -67,6 +67,7 @@ from vivride_ros.estimation.modeshape import (
     match_mode,
     modal_fit,
     modes_near,
+    wave_family,
 )
 from vivride_ros.estimation.sensors import MAX_SENSORS, SensorConfig
 from vivride_ros.estimation.spectrum import (
@@ -898,9 +899,11 @@ class VivTracker:
         bad_floor = np.array([w.sid in self._faults and self._faults[w.sid].over_reads
                               for w in windows], dtype=bool)
         viv_sized = record_evidence and float(np.max(np.abs(c_m))) >= p.amplitude_off_m
+        wave = None if mode_index < 0 else wave_family(
+            self.modes[mode_index], np.array([self.sensors[w.sid].x_m for w in windows]))
         fit = modal_fit(c_m, sig_m, cands, mode_index, have_model=bool(self.modes),
                         shape_untrusted=bad_shape, floor_untrusted=bad_floor,
-                        mac_warn=p.shape_mac_warn, with_gains=viv_sized)
+                        mac_warn=p.shape_mac_warn, with_gains=viv_sized, wave=wave)
         if viv_sized and fit.checkable and fit.floor_m >= p.amplitude_off_m:
             for w, g in zip(windows, fit.gains):
                 self._evidence.add(w.sid, g)
