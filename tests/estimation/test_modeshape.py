@@ -270,3 +270,29 @@ def test_two_sensors_are_too_few_for_a_standing_wave():
     fit = modal_fit(c, SIG[:2], [ShapeCandidate(4, np.array([0.05, 0.9]))], 4,
                     wave=wave_family(Mode(0.3, lambda v: 0.0, length_m=1650.0, half_waves=8), x))
     assert not fit.shape_ok and fit.basis == "floor" and math.isnan(fit.wave_mac)
+
+
+def test_quiet_peaks_of_ambient_buffeting_get_no_standing_wave():
+    """A quiet peak's shape holds its neighbours' responses (not a model fault): the standing
+    wave is an explanation only for tracks in an event. Buffeting of the shipped bridge's 11
+    modes at the shipped sensors misfits the configured shapes at quiet peaks; the wave would
+    have fitted most of those misfits and raised their amplitudes (up to 1.75x measured)."""
+    from vivride_ros.comfort.bridge import load_bridge
+    from vivride_ros.estimation import SensorConfig, VivTracker
+    from vivride_ros.estimation.simulate import deck_ambient
+
+    bridge = load_bridge()
+    fs, xs = 10.0, [330.0, 825.0, 1155.0, 1361.25]
+    sensors = [SensorConfig(f"deck_{i + 1}", x, ("z",), fs) for i, x in enumerate(xs)]
+    sig = deck_ambient(np.random.default_rng(11), int(1200 * fs), fs, xs, bridge.length_m,
+                       [m.frequency_hz for m in bridge.modes], 0.01)
+    tracker = VivTracker(sensors, [as_mode(m) for m in bridge.modes])
+    assert all(m.half_waves > 0 for m in tracker.modes)  # the wave is available
+    misfits = 0
+    for i in range(0, sig[0].size, int(10 * fs)):
+        for s, a in zip(sensors, sig):
+            tracker.add_block(s.id, i / fs, fs, a[i:i + int(10 * fs)])
+        for tk in tracker.update(i / fs + 10.0).tracks:
+            misfits += not tk.shape_ok
+            assert "standing wave" not in tk.shape_note, (tk.state_name, tk.shape_note)
+    assert misfits > 20

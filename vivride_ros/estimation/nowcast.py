@@ -756,7 +756,8 @@ class Nowcaster:
         anti = mode.antinode_value if mode is not None else 1.0
         # The amplitude through the long window's own combination (floor, shape check); the
         # growth rate differentiates the plain least squares and is scaled to that amplitude.
-        fit_now = self.tracker.combine_now(f, c.mode_index, ws, c0, s0)
+        fit_now = self.tracker.combine_now(f, c.mode_index, ws, c0, s0,
+                                           in_event=c.state != TrackState.QUIET)
         a, a_std = fit_now.amplitude_m, fit_now.amplitude_std_m
         a_plain, _ = combine_sensor_amplitudes(c0, s0, psi, anti)
         scale = a / a_plain if a_plain > 0 else 1.0

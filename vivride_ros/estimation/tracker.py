@@ -821,6 +821,9 @@ class VivTracker:
         self._spectra = (windows, keys, groups, rows, scales, t_first, times, rates)
         mag = np.sqrt(total)
         peaks: list[_Peak] = []
+        # the tracks in an event so far (a peak near one is judged as part of that event)
+        events = [(tr.f, max(p.track_gate_hz, 3.0 * math.sqrt(tr.p_f))) for tr in self._tracks
+                  if tr.state != TrackState.QUIET]
         for k in ks:
             delta, _ = hann_interpolate(float(mag[k - 1]), float(mag[k]), float(mag[k + 1]))
             f = (k + delta) * ref.df_hz
@@ -829,7 +832,8 @@ class VivTracker:
             omega2 = (2.0 * np.pi * f) ** 2
             sig_m = np.sqrt(floors / 2.0) / omega2
             amp = np.abs(c_m)
-            fit = self._modal_fit(f, mode_index, windows, c_m, sig_m)
+            fit = self._modal_fit(f, mode_index, windows, c_m, sig_m,
+                                  in_event=any(abs(f - fe) <= g for fe, g in events))
             a, a_std = fit.amplitude_m, fit.amplitude_std_m
             snr = float(total[k] / floor_all) if floor_all > 0 else math.inf
             snr_db = 10 * math.log10(snr) if snr > 0 else -math.inf
@@ -879,11 +883,16 @@ class VivTracker:
         return c * np.exp(-2j * np.pi * f * t_first) / gains / (2.0 * np.pi * f) ** 2
 
     def _modal_fit(self, f: float, mode_index: int, windows: Sequence[Any], c_m: np.ndarray,
-                   sig_m: np.ndarray, record_evidence: bool = True) -> ModalFit:
+                   sig_m: np.ndarray, record_evidence: bool = True,
+                   in_event: bool = False) -> ModalFit:
         """The sensors combined for one set of per-sensor complex amplitudes ``c_m`` (m) with
         noise ``sig_m`` at frequency ``f`` (the one call of :func:`modal_fit`). With
         ``record_evidence`` the sensors' gains against the others feed the fault evidence when
-        the amplitudes are VIV-sized (pass False for a second estimate of the same data)."""
+        the amplitudes are VIV-sized (pass False for a second estimate of the same data).
+        ``in_event``: the frequency belongs to a track in onset, locked or decaying; only there
+        is a misfit a model fault (a quiet peak's shape holds its neighbours' responses) and the
+        standing wave (:class:`~vivride_ros.estimation.modeshape.WaveFamily`) one of its
+        explanations."""
         p = self.params
         near = modes_near(f, self.modes, p.shape_search_rel_tol)
         if mode_index >= 0 and mode_index not in near:
@@ -899,7 +908,7 @@ class VivTracker:
         bad_floor = np.array([w.sid in self._faults and self._faults[w.sid].over_reads
                               for w in windows], dtype=bool)
         viv_sized = record_evidence and float(np.max(np.abs(c_m))) >= p.amplitude_off_m
-        wave = None if mode_index < 0 else wave_family(
+        wave = None if mode_index < 0 or not in_event else wave_family(
             self.modes[mode_index], np.array([self.sensors[w.sid].x_m for w in windows]))
         fit = modal_fit(c_m, sig_m, cands, mode_index, have_model=bool(self.modes),
                         shape_untrusted=bad_shape, floor_untrusted=bad_floor,
@@ -910,12 +919,14 @@ class VivTracker:
         return fit
 
     def combine_now(self, f: float, mode_index: int, windows: Sequence[Any], c_m: np.ndarray,
-                    sig_m: np.ndarray) -> ModalFit:
+                    sig_m: np.ndarray, in_event: bool = False) -> ModalFit:
         """The safety path's sensor combination (:mod:`~vivride_ros.estimation.nowcast`): the
         same :func:`modal_fit` as the long-window estimate (floor at the largest sensor
         amplitude, shape check, conservative amplitude on a misfit), without feeding the fault
-        evidence a second time. ``windows``: objects with ``sid`` and ``mode_shape``."""
-        return self._modal_fit(f, mode_index, windows, c_m, sig_m, record_evidence=False)
+        evidence a second time. ``windows``: objects with ``sid`` and ``mode_shape``;
+        ``in_event`` as for the long window (the component's track is not quiet)."""
+        return self._modal_fit(f, mode_index, windows, c_m, sig_m, record_evidence=False,
+                               in_event=in_event)
 
     def _with_fault(self, h: SensorHealth) -> SensorHealth:
         """``h`` with the sensor's diagnosed configuration fault (if any) named, as an ERROR."""
