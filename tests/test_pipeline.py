@@ -173,3 +173,57 @@ def test_safety_steps_escalate_between_full_updates_and_never_relax() -> None:
     assert not closure[1], kinds  # decided at a safety step ...
     assert 147.0 <= closure[0] <= 151.0, kinds  # ... within seconds of the true crossing (149.5 s)
     assert [k[2] for k in kinds if k[0] > closure[0]] == []  # and nothing relaxes afterwards
+
+
+def test_buffeting_at_the_shipped_sensors_restricts_nothing_the_true_motion_does_not_need():
+    """One hour of buffeting (the shipped bridge's 11 modes, 8 mm rms each at the antinode, 0.5 %
+    damping) + traffic + heavy vehicles + spikes + drift + noise at the four shipped sensors,
+    through the pipeline with the shipped table and node.yaml. Oracle: the TRUE modal
+    displacement envelopes (the same random draws, Hilbert transform) against each mode's
+    smallest limit (comfort model at its frequency, or 0.04/f) stay below 90 % all hour, so no
+    restriction is founded and none may be published. Before the nowcast counted overlapping
+    peak bins once, a sensor near a node of 0.496 Hz got a zero noise variance and carried the
+    fit alone: amplitudes 4x the truth, 16 restrictions in 3 h."""
+    from scipy.signal import hilbert
+
+    from vivride_ros.comfort.bridge import load_bridge
+    from vivride_ros.estimation.modeshape import as_mode
+    from vivride_ros.estimation.simulate import deck_ambient, sdof_random_accel
+    from vivride_ros.pipeline import StepSchedule
+    from vivride_ros.runtime import make_comfort_evaluator
+    from vivride_ros.scenarios.truth import comfort_restriction_amplitude_m
+    from vivride_ros.settings import load_node_yaml
+
+    settings, bridge = load_node_yaml(), load_bridge()
+    cfg = settings.advisory_config(bridge.length_m)
+    comfort = make_comfort_evaluator("table", "A", bridge, None, tuple(settings["vehicles"]))
+    fs, n, sigma, seed = 10.0, 36000, 0.008, 11
+    xs = [330.0, 825.0, 1155.0, 1361.25]
+    freqs = [m.frequency_hz for m in bridge.modes]
+    sig = deck_ambient(np.random.default_rng(seed), n, fs, xs, bridge.length_m, freqs, sigma)
+    rng = np.random.default_rng(seed)  # deck_ambient draws the modal responses first
+    w = 2 * np.pi * np.fft.rfftfreq(n, 1 / fs)
+    w[0] = np.inf
+    worst = 0.0
+    for f in freqs:
+        disp = np.fft.irfft(np.fft.rfft(sdof_random_accel(rng, n, fs, f, 0.005, sigma)) / -(w**2), n)
+        c = comfort_restriction_amplitude_m(comfort, f, cfg.vehicles, cfg.speeds_kmh(),
+                                            cfg.ovtv_limit, cfg.msi_limit_percent,
+                                            upper_m=cfg.closure_coefficient_m_hz / f)
+        limit = min(c, cfg.closure_coefficient_m_hz / f) if math.isfinite(c) else \
+            cfg.closure_coefficient_m_hz / f
+        worst = max(worst, float(np.abs(hilbert(disp)).max()) / limit)
+    assert worst < 0.9  # the oracle: nothing in the true motion needs a restriction
+    sensors = [SensorConfig(f"deck_{i + 1}", x, ("z",), fs) for i, x in enumerate(xs)]
+    pipe = Pipeline(sensors, comfort, PipelineConfig(advisory=cfg), tracker_params=settings.tracker,
+                    modes=[as_mode(m) for m in bridge.modes])
+    sched = StepSchedule(settings["safety_period_s"])
+    levels = set()
+    for i in range(0, n, int(fs)):
+        for s, a in zip(sensors, sig):
+            pipe.add_block(s.id, i / fs, fs, a[i:i + int(fs)])
+        for ts in sched.advance((i + fs - 1) / fs):
+            out = pipe.tick(ts)
+            if out is not None and out.advisory is not None:
+                levels.add(out.advisory.level.name)
+    assert levels == {"NORMAL"}

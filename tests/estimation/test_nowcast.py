@@ -98,3 +98,33 @@ def test_a_fast_onset_after_quiet_is_not_clipped_and_a_spike_is():
     e = max(est, key=lambda c: c.amplitude_m)
     assert abs(e.frequency_hz - 0.276) < 0.01
     assert e.amplitude_m == pytest.approx(0.15, rel=0.08)
+
+
+def test_overlapping_peaks_handled_together_leave_the_background_as_noise():
+    """Two components whose peak bins overlap (a tracked mode and a short-window peak of the same
+    motion), both fitted by one estimator: its noise is the background under them, each bin
+    counted once (closed form: a flat background b gives var = 2 df sum_k b |H_k|^2). Subtracting
+    the shared bins' excess twice drove the variance to 0, i.e. an infinite weight for that
+    sensor: on the shipped layout one sensor near a node of 0.496 Hz then carried the fit alone
+    and the amplitude came out 4x too large (16 unfounded restrictions in 3 h of buffeting)."""
+    from vivride_ros.estimation.nowcast import (
+        Component,
+        _SensorNoise,
+        estimator_variance,
+        response_power,
+    )
+
+    n, fsd, b = 900, 10.0, 2e-6
+    df = fsd / n
+    raw = np.full(n // 2 + 1, b)
+    raw[43:50] += 50 * b  # one peak, seen as two components 2.5 bins apart
+    comps = [Component(1, 45.0 * df, 0.0, 7, True), Component(-1, 47.5 * df, 0.0, 7, False)]
+    noise = _SensorNoise(raw.copy(), n, fsd, (-1e9, 1e9), raw=raw)
+    noise.exclude(comps)
+    t = np.arange(n) / fsd
+    w = 2 * math.pi * 46.0 * df
+    rows = np.stack([np.cos(w * t), np.sin(w * t)]) * (2.0 / n)  # a tone estimator at the peak
+    h2 = response_power(rows, n)
+    var = estimator_variance(h2, noise, [1, -1])
+    expected = 2.0 * df * (h2 @ np.full(raw.size, b))
+    assert var == pytest.approx(expected, rel=1e-9)

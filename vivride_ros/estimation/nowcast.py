@@ -338,17 +338,21 @@ def estimator_variance(h2: np.ndarray, noise: _SensorNoise, handled: Collection[
     """Variance of each estimator with response power ``h2`` for a sensor's noise.
 
     ``var = int S(f) |H(f)|^2 df = 2 sum_k S(f_k) |H(f_k)|^2 df`` over the one-sided grid (real
-    rows), ``S`` the sensor's whole spectrum less the peaks of the components in ``handled``
-    (fitted by this estimator, or the same motion): leakage through the estimator's sidelobes
+    rows), ``S`` the sensor's whole spectrum with the peak bins of the components in
+    ``handled`` (fitted by this estimator, or the same motion) at the background level around
+    them (each bin once, where peaks overlap): leakage through the estimator's sidelobes
     (its newest end is abrupt) is included, and so are the other components' peaks.
     ``total``: ``h2 @ noise.raw``, if already known.
     """
     df = noise.fsd / noise.n
     var = (h2 @ noise.raw) if total is None else total.copy()
-    for key in handled:
-        pk = noise.peaks.get(key)
-        if pk is not None:
-            var = var - h2[:, pk[0]] @ pk[1]
+    # the handled peaks' bins, each once: neighbouring components' peaks overlap (the same
+    # motion seen by a tracked mode and a short-window peak), and subtracting a shared bin's
+    # excess twice drove the variance to zero, i.e. an infinite weight for that sensor
+    bins = [noise.peaks[key][0] for key in handled if key in noise.peaks]
+    if bins:
+        u = np.unique(np.concatenate(bins))
+        var = var - h2[:, u] @ np.maximum(noise.raw[u] - noise.psd[u], 0.0)
     return 2.0 * np.maximum(var, 0.0) * df
 
 
