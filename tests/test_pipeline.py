@@ -173,3 +173,59 @@ def test_safety_steps_escalate_between_full_updates_and_never_relax() -> None:
     assert not closure[1], kinds  # decided at a safety step ...
     assert 147.0 <= closure[0] <= 151.0, kinds  # ... within seconds of the true crossing (149.5 s)
     assert [k[2] for k in kinds if k[0] > closure[0]] == []  # and nothing relaxes afterwards
+
+
+def test_serialized_blocks_give_what_their_decoded_fields_give() -> None:
+    """The serialized-block path keeps a known layout's raw samples as bytes and decodes each
+    coalesced run at once; it must leave exactly what the general decoder's fields fed block by
+    block through ``ingest_block`` leave: every counter, the rings, every step's output. The
+    stream mixes what can happen to the runs: three axes with the vertical one in the middle, a
+    calibrated upside-down sensor, big-endian blocks, a layout change (rate, length) mid-run,
+    stamps out of the plausible window, an unknown frame_id, gaps, and blocks handed to
+    ``add_block`` directly in between (the same run in two kinds)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent / "hostile"))
+    import craft
+
+    from vivride_ros.bag.cdr_fast import decode_acceleration_block
+
+    sensors = [SensorConfig("a", 330.0, axes=("x", "y", "z"), vertical_axis="y"),
+               SensorConfig("b", 1155.0, scale=0.5, offset=0.01, vertical_sign=-1.0)]
+    rng = np.random.default_rng(3)
+    fast, ref = (Pipeline(sensors, calm, PipelineConfig()) for _ in range(2))
+    TOPIC = "/vivride/acceleration"  # noqa: N806  (the default block topic, resolved)
+    t0 = 1_767_225_600.0
+    outs: list[tuple[str, str]] = []
+    for k in range(600):
+        t = t0 + 0.25 * k + (7.0 if k >= 300 else 0.0)  # a 7 s gap half-way
+        fs, n = (40.0, 10) if 200 <= k < 260 else (50.0, 12)  # a rate and length change
+        if k % 97 == 5:
+            n -= 1  # one short block: a jitter, the run is flushed
+        for sid, axes in (("a", ("x", "y", "z")), ("b", ("z",)), ("ghost", ("z",))):
+            samples = rng.standard_normal(n * len(axes)).tolist()
+            data = craft.block_cdr(sid, int(round(t * 1e9)), fs, samples, axes=axes, sequence=k,
+                                   big_endian=(k // 50) % 3 == 1)
+            received = t + (90.0 if k % 131 == 7 else 0.2)  # sometimes stamped far in the past
+            if k % 17 == 3:  # in between, the same block as fields on both
+                b = decode_acceleration_block(data)
+                for p in (fast, ref):
+                    p.add_block(sid, b.stamp_ns * 1e-9, b.sample_rate_hz, b.samples.reshape(-1),
+                                b.axis_names, b.sequence, received_s=received)
+                continue
+            fast.add_serialized_block(data, TOPIC, received_s=received)
+            b = decode_acceleration_block(data)
+            ref.ingest_block(TOPIC, b.frame_id,
+                             b.stamp_ns * 1e-9, b.sample_rate_hz, b.samples.reshape(-1),
+                             b.axis_names, b.sequence, received_s=received)
+        if k % 40 == 39:
+            outs.append((repr(fast.step(t + 0.25)), repr(ref.step(t + 0.25))))
+    assert fast.counters == ref.counters and fast.inputs.counters() == ref.inputs.counters()
+    assert fast.counters["stamp_rejected"] > 0 and fast.inputs.unmatched_messages > 0
+    for a, b in outs:
+        assert a == b
+    for sid in ("a", "b"):
+        wa, wb = fast.tracker._buffers[sid], ref.tracker._buffers[sid]
+        assert np.array_equal(wa.sums, wb.sums) and np.array_equal(wa.covered, wb.covered)
+    assert fast._block_plans  # the known layouts took the planned path

@@ -83,6 +83,20 @@ class SensorHealthView:
     values: dict[str, Any]
 
 
+def _pending_samples(pend: list[Any]) -> np.ndarray:
+    """The vertical samples of a coalesced run of blocks (``Pipeline._blocks`` entry): arrays
+    concatenated, or raw parts of serialized blocks (``pend[4]`` = (dtype, axes, vertical
+    index)) decoded at once, the same values as decoding each block."""
+    parts = pend[2]
+    if pend[4] is None:
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+    dtype, n_axes, vi = pend[4]
+    x = np.frombuffer(parts[0] if len(parts) == 1 else b"".join(parts), dtype=dtype)
+    if n_axes > 1:
+        x = x.reshape(-1, n_axes)[:, vi]
+    return np.ascontiguousarray(x, dtype=np.float64)
+
+
 @dataclass(frozen=True)
 class PipelineOutput:
     """Everything one step publishes."""
@@ -291,6 +305,8 @@ class Pipeline:
         self._blocks: dict[str, list[Any]] = {}  # sensor -> [t0_s, fs_hz, [arrays], n]
         #: the block layouts seen (decoding reads only what changes between a sensor's blocks)
         self._block_layouts = BlockLayoutCache()
+        #: (topic, layout) -> what every block of that layout on that topic gets (_block_plan)
+        self._block_plans: dict[tuple[str, Any], tuple | None] = {}
 
     def new_schedule(self) -> StepSchedule:
         """The step schedule of this pipeline (node and replay both use it): one tick every
@@ -426,11 +442,13 @@ class Pipeline:
         if pend is not None:
             t_next = pend[0] + pend[3] / pend[1]
             if pend[1] == fs_hz and abs(t0_s - t_next) <= 0.5 / fs_hz and pend[3] < _COALESCE_MAX:
+                if pend[4] is not None:  # raw parts of the serialized fast path: decode them
+                    pend[2], pend[4] = [_pending_samples(pend)], None
                 pend[2].append(z)
                 pend[3] += z.size
                 return t_last
             self._flush_blocks(sensor_id)
-        self._blocks[sensor_id] = [t0_s, fs_hz, [z], z.size]
+        self._blocks[sensor_id] = [t0_s, fs_hz, [z], z.size, None]
         return t_last
 
     def _flush_blocks(self, sensor_id: str | None = None) -> None:
@@ -438,8 +456,8 @@ class Pipeline:
         for sid in ids:
             pend = self._blocks.pop(sid, None)
             if pend is not None:
-                z = pend[2][0] if len(pend[2]) == 1 else np.concatenate(pend[2])
-                self.tracker.add_block(sid, pend[0], pend[1], self.sensors[sid].to_ms2(z))
+                self.tracker.add_block(sid, pend[0], pend[1],
+                                       self.sensors[sid].to_ms2(_pending_samples(pend)))
 
     def add_imu(self, sensor_id: str, t_s: float, accel_z_ms2: float,
                 received_s: float | None = None) -> bool:
@@ -505,6 +523,13 @@ class Pipeline:
         A message that does not decode is one counted decode error; otherwise as
         :meth:`ingest_block`. The live node and ``vivride replay`` both feed blocks through here.
         """
+        lay = self._block_layouts.match(data)
+        if lay is not None:
+            plan = self._block_plans.get((topic, lay))
+            if plan is None:
+                plan = self._block_plan(topic, lay)
+            if plan:
+                return self._add_planned_block(plan, lay, data, received_s)
         try:
             b = self._block_layouts.decode(data)
         except CdrError as exc:
@@ -513,6 +538,60 @@ class Pipeline:
         return self.ingest_block(topic, b.frame_id, b.stamp_ns * 1e-9, b.sample_rate_hz,
                                  b.samples.reshape(-1), b.axis_names, b.sequence,
                                  received_s=received_s)
+
+    def _block_plan(self, topic: str, lay: Any) -> tuple | None:
+        """What :meth:`ingest_block` and :meth:`add_block` would decide for every block of layout
+        ``lay`` on ``topic`` from the layout alone (the routed sensor, its vertical axis, the
+        sample count and rate checks); None where a block of it needs the general path (no
+        sensor, no vertical axis, malformed, invalid rate, empty)."""
+        if len(self._block_plans) >= 1024:
+            self._block_plans.clear()
+        plan = None
+        entry = self.inputs.topics.get(topic)
+        s = None if entry is None else (entry.sole or entry.by_frame_id.get(lay.frame_id))
+        cfg = None if s is None else self.sensors.get(s.id)
+        axes = list(lay.axes)
+        size = int(np.prod(lay.shape))
+        if (cfg is not None and axes and cfg.vertical_axis in axes and size % len(axes) == 0
+                and 0 < size <= MAX_BLOCK_SAMPLES and 0 < lay.rate <= MAX_SAMPLE_RATE_HZ):
+            n = size // len(axes)
+            plan = (s.id, lay.rate, n, (n - 1) / lay.rate, lay.samples_at,
+                    lay.samples_at + 8 * size, (lay.dtype, len(axes), axes.index(cfg.vertical_axis)))
+        self._block_plans[(topic, lay)] = plan
+        return plan
+
+    def _add_planned_block(self, plan: tuple, lay: Any, data: bytes,
+                           received_s: float | None) -> float | None:
+        """A block whose layout has a plan (:meth:`_block_plan`): exactly what
+        :meth:`ingest_block` does with it (counts, stamp check, coalescing), reading only its
+        stamp; its raw samples are kept as bytes and decoded once per coalesced run."""
+        sid, fs_hz, n, span_s, at, stop, raw = plan
+        sec, nsec = lay.stamp.unpack_from(data, 4)
+        t0_s = (sec * 1_000_000_000 + nsec) * 1e-9
+        inputs = self.inputs
+        inputs.matched_messages += 1
+        inputs.matched_samples += n
+        counters = self.counters
+        counters["block_messages"] += 1
+        t_last = t0_s + span_s
+        if not self._stamp_ok(sid, t0_s, t_last, received_s):
+            return None
+        counters["samples"] += n
+        pend = self._blocks.get(sid)
+        if pend is not None:
+            t_next = pend[0] + pend[3] / pend[1]
+            if pend[1] == fs_hz and abs(t0_s - t_next) <= 0.5 / fs_hz and pend[3] < _COALESCE_MAX:
+                if pend[4] == raw:
+                    pend[2].append(data[at:stop])
+                else:  # a run of another kind (a different layout, or arrays): as arrays
+                    if pend[4] is not None:
+                        pend[2], pend[4] = [_pending_samples(pend)], None
+                    pend[2].append(_pending_samples([0, 0, [data[at:stop]], n, raw]))
+                pend[3] += n
+                return t_last
+            self._flush_blocks(sid)
+        self._blocks[sid] = [t0_s, fs_hz, [data[at:stop]], n, raw]
+        return t_last
 
     def add_serialized_vector(self, data: bytes, topic: str = DEFAULT_IMU_TOPIC,
                               type_name: str = IMU, received_s: float | None = None) -> float | None:

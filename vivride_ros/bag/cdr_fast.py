@@ -223,13 +223,20 @@ class BlockLayoutCache:
         n = int.from_bytes(data[12:16], "little" if data[1:2] == b"\x01" else "big")
         return bytes(data[12:min(12 + ((12 + n + 7) & -8), len(data))])
 
-    def decode(self, data: bytes) -> AccelerationBlockFields:
-        """The fields of ``data`` (as :func:`decode_acceleration_block`)."""
-        key = self._key(data)
-        lay = self._layouts.get(key)
+    def match(self, data: bytes) -> _BlockLayout | None:
+        """The learned layout ``data`` has (its stamp, sequence and samples are then read at the
+        layout's offsets: ``stamp``, ``seq``, ``samples_at``, ``count``, ``dtype``), or None."""
+        lay = self._layouts.get(self._key(data))
         if (lay is not None and len(data) == lay.length and data[:2] == lay.head
                 and data[12:lay.seq] == lay.fixed_a
                 and data[lay.seq + 4:lay.samples_at] == lay.fixed_b):
+            return lay
+        return None
+
+    def decode(self, data: bytes) -> AccelerationBlockFields:
+        """The fields of ``data`` (as :func:`decode_acceleration_block`)."""
+        lay = self.match(data)
+        if lay is not None:
             sec, nsec = lay.stamp.unpack_from(data, 4)
             (sequence,) = lay.u32.unpack_from(data, lay.seq)
             samples = np.frombuffer(data, dtype=lay.dtype, count=lay.count,
@@ -239,7 +246,7 @@ class BlockLayoutCache:
         fields = decode_acceleration_block(data)
         if len(self._layouts) >= self._max:
             self._layouts.clear()
-        self._layouts[key] = _BlockLayout(data, fields)
+        self._layouts[self._key(data)] = _BlockLayout(data, fields)
         return fields
 
 
