@@ -229,3 +229,44 @@ def test_unknown_schema_channel_is_reported_and_the_rest_processed(tmp_path: Pat
     assert "/weather" in cli.stderr and "skipped" in cli.stderr
     levels = [json.loads(x)["level"] for x in cli.stdout.splitlines()]
     assert "CLOSURE" in levels
+
+
+def test_chunks_as_arrays_replay_as_message_by_message(tmp_path: Path, settings, replays) -> None:
+    """Replay reads uniform chunks as arrays (``read_batches``); a callback per message reads
+    them one by one: both must give the same outputs, bit for bit, with the same counters. Also
+    for an Imu recording whose chunks are partly not uniform (messages of another sensor, of
+    another length; messages without a CDR header) so that rows and single messages meet in
+    one batch of pending messages."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "tests" / "hostile"))
+    import craft
+
+    from vivride_ros.bag.cdr_fast import decode_imu
+
+    seen = [0]
+
+    def edit(m):  # noqa: ANN001, ANN202
+        seen[0] += 1
+        if seen[0] in (5000, 5001, 5003):  # another sensor's message, of another length
+            f = decode_imu(m.data)
+            return [(m.log_time_ns, craft.imu_cdr("no_such_sensor", f.stamp_ns, f.az))]
+        if seen[0] in (5002, 20000):
+            return [(m.log_time_ns, b"\x00\x05" + m.data[2:])]  # no CDR encoding: not decodable
+        return [(m.log_time_ns, m.data)]
+
+    mixed = craft.rewrite(BAGS / "imu_single_mode.mcap", tmp_path / "mixed.mcap", edit)
+    from vivride_ros.bag.storage import MessageBatch, read_batches
+
+    kinds = [type(m) is MessageBatch for m in read_batches(mixed)]
+    assert sum(kinds) >= 2 and not all(kinds)  # chunks as arrays, and messages one by one
+    cases = [(BAGS / "single_mode_lockin.mcap", replays["single_mode_lockin"]), (mixed, None)]
+    for bag, batched in cases:
+        batched = batched or replay(bag, settings)
+        one_by_one = replay(bag, settings, on_message=lambda m: None)
+        assert repr(batched.outputs) == repr(one_by_one.outputs), bag
+        assert batched.changes == one_by_one.changes and batched.messages == one_by_one.messages
+        assert (batched.start_s, batched.end_s, batched.rejected, batched.decode_errors) == (
+            one_by_one.start_s, one_by_one.end_s, one_by_one.rejected, one_by_one.decode_errors)
+    assert one_by_one.decode_errors > 0 and one_by_one.outputs[-1].estimator_values[
+        "unmatched_messages"] > 0

@@ -20,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from .bag.storage import BagMessage, ChannelInfo, ReadReport, list_channels, read_messages
+from .bag.storage import (BagMessage, ChannelInfo, MessageBatch, ReadReport, list_channels,
+                          read_batches, read_messages)
 from .ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
 from .pipeline import PipelineOutput, StepSchedule
 from .runtime import Runtime, build_pipeline
@@ -162,19 +163,71 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     res = ReplayResult(input_topics=[c.topic for c in inputs])
     res.report.skipped_channels.update({c.topic: c.why for c in channels if not c.supported})
     res.report.skipped_channels.update(wrong_type)
-    # topic -> (type, Imu/AccelStamped bytes, their log times): decoded in batches, each message
-    # judged on its own (one bad message is one counted message, as live)
-    pending: dict[str, tuple[str, list[bytes], list[float]]] = {}
+    # topic -> [type, Imu/AccelStamped bytes, their log times, whether some are arrays]: decoded
+    # in batches, each message judged on its own (one bad message is one counted message, as
+    # live); a MessageBatch's messages come as (n, length) rows and an array of log times
+    pending: dict[str, list[Any]] = {}
     schedule = pipe.new_schedule()
     res.schedule = schedule
     past_tol, future_tol = pipe.config.stamp_past_tolerance_s, pipe.config.stamp_future_tolerance_s
 
     def feed_vectors() -> None:
-        for topic, (type_name, datas, received) in pending.items():
+        for topic, entry in pending.items():
+            type_name, datas, received, arrays = entry
             if datas:
-                pipe.add_serialized_vector_batch(datas, topic, type_name, np.asarray(received))
+                if not arrays:
+                    pipe.add_serialized_vector_batch(datas, topic, type_name, np.asarray(received))
+                else:
+                    rows, log_s = _joined(datas, received)
+                    pipe.add_serialized_vector_batch(rows, topic, type_name, log_s)
                 datas.clear()
                 received.clear()
+                entry[3] = False
+
+    def advance(data_t: float) -> None:
+        """The schedule at a message whose data time is ``data_t``."""
+        if first_step_s is not None and schedule.next_s is None and math.isfinite(data_t):
+            schedule.next_s = first_step_s(data_t)  # a slice: on the archive's step grid
+        # (the schedule has nothing due before its next step time: skip the call then)
+        if not (schedule.next_s is not None and data_t < schedule.next_s):
+            for t_step in schedule.advance(data_t):
+                step(t_step)
+
+    def take_batch(b: MessageBatch) -> None:
+        """A batch's messages, each as the loop below takes it: a block through the same
+        ``add_block``; Imu/AccelStamped rows into ``pending`` up to each message that makes a
+        step due (its plausible header stamp, computed for all rows at once)."""
+        rows = b.data
+        n, size = rows.shape
+        ts = b.log_time_ns * 1e-9  # the same float as log_time_ns * 1e-9 of one message
+        if b.type_name == ACCELERATION_BLOCK:
+            raw, topic = rows.tobytes(), b.topic
+            for i, t in enumerate(ts.tolist()):
+                data_t = add_block(raw[i * size:(i + 1) * size], topic, received_s=t)
+                if data_t is not None:
+                    advance(data_t)
+            return
+        entry = pending.get(b.topic)
+        if entry is None:
+            entry = pending[b.topic] = [b.type_name, [], [], False]
+        data_t = _header_stamps(rows, ts, past_tol, future_tol)
+        pos = 0
+        while pos < n:
+            nxt = schedule.next_s
+            due = ~np.isnan(data_t[pos:]) if nxt is None else data_t[pos:] >= nxt
+            k = int(np.argmax(due))
+            if not due[k]:
+                break
+            j = pos + k + 1
+            entry[1].append(rows[pos:j])
+            entry[2].append(ts[pos:j])
+            entry[3] = True
+            advance(float(data_t[j - 1]))
+            pos = j
+        if pos < n:
+            entry[1].append(rows[pos:])
+            entry[2].append(ts[pos:])
+            entry[3] = True
 
     def step(t: float, full: bool = False) -> None:
         feed_vectors()
@@ -191,8 +244,20 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     add_block = pipe.add_serialized_block
     stamp_le, stamp_be = _STAMP_LE.unpack_from, _STAMP_BE.unpack_from
     count = 0
-    stream = _messages(bag, wanted, res.report) if messages is None else messages(wanted, res.report)
+    if messages is not None:
+        stream = messages(wanted, res.report)
+    elif on_message is not None:  # (the callback takes messages one by one)
+        stream = _messages(bag, wanted, res.report)
+    else:  # chunks of uniform messages as arrays (the same messages in the same order)
+        stream = read_batches(bag, topics=wanted, report=res.report)
     for msg in stream:
+        if type(msg) is MessageBatch:
+            if count == 0:
+                res.start_s = int(msg.log_time_ns[0]) * 1e-9
+            count += len(msg.log_time_ns)
+            take_batch(msg)
+            t = int(msg.log_time_ns[-1]) * 1e-9
+            continue
         t = msg.log_time_ns * 1e-9
         if count == 0:
             res.start_s = t
@@ -210,7 +275,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             data = msg.data
             entry = pending.get(msg.topic)
             if entry is None:
-                entry = pending[msg.topic] = (msg.type_name, [], [])
+                entry = pending[msg.topic] = [msg.type_name, [], [], False]
             entry[1].append(data)
             entry[2].append(t)
             # header_stamp_s, inline: as live, only a plausible stamp drives the schedule (the
@@ -221,12 +286,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
                 if t - past_tol <= stamp <= t + future_tol:
                     data_t = stamp
         if data_t is not None:
-            if first_step_s is not None and schedule.next_s is None and math.isfinite(data_t):
-                schedule.next_s = first_step_s(data_t)  # a slice: on the archive's step grid
-            # (the schedule has nothing due before its next step time: skip the call then)
-            if not (schedule.next_s is not None and data_t < schedule.next_s):
-                for t_step in schedule.advance(data_t):
-                    step(t_step)
+            advance(data_t)
     if count:
         res.messages, res.end_s = count, t
     if schedule.next_s is not None:
@@ -259,6 +319,40 @@ def rejection_summary(pipe: Any, last: PipelineOutput | None) -> dict[str, int]:
                            ("duplicates", "duplicated samples")):
             out[label] = sum(int(h.values.get(key, 0)) for h in last.sensor_health)
     return {k: v for k, v in out.items() if v}
+
+
+def _header_stamps(rows: np.ndarray, log_s: np.ndarray, past_tol: float,
+                   future_tol: float) -> np.ndarray:
+    """The header stamp of each CDR message row as the replay loop reads it (``sec + nsec *
+    1e-9`` in the encapsulation's byte order), where it lies within the plausible window around
+    the log time ``log_s``; NaN where it does not, or the row has no CDR header."""
+    if rows.shape[1] < 12:
+        return np.full(len(rows), np.nan)
+    head = np.ascontiguousarray(rows[:, :12])
+    little = head[:, 1] == 1
+    sec = np.where(little, head[:, 4:8].copy().view("<i4")[:, 0],
+                   head[:, 4:8].copy().view(">i4")[:, 0]).astype(np.float64)
+    nsec = np.where(little, head[:, 8:12].copy().view("<u4")[:, 0],
+                    head[:, 8:12].copy().view(">u4")[:, 0]).astype(np.float64)
+    stamp = sec + nsec * 1e-9
+    ok = ((head[:, 0] == 0) & (head[:, 1] <= 1) & (log_s - past_tol <= stamp)
+          & (stamp <= log_s + future_tol))
+    return np.where(ok, stamp, np.nan)
+
+
+def _joined(datas: list[Any], received: list[Any]) -> tuple[Any, np.ndarray]:
+    """Pending messages (bytes, and row arrays of a MessageBatch) with their log times, as
+    one (n, length) array when all are rows of one length, else as a list of bytes."""
+    if all(type(d) is np.ndarray for d in datas) and len({d.shape[1] for d in datas}) == 1:
+        return (datas[0] if len(datas) == 1 else np.concatenate(datas),
+                np.concatenate([np.asarray(r, dtype=float).reshape(-1) for r in received]))
+    flat: list[bytes] = []
+    for d in datas:
+        if type(d) is np.ndarray:
+            flat.extend(row.tobytes() for row in d)
+        else:
+            flat.append(d)
+    return flat, np.concatenate([np.asarray(r, dtype=float).reshape(-1) for r in received])
 
 
 def _messages(bag: str | Path, topics: list[str], report: ReadReport) -> Iterator[BagMessage]:

@@ -525,3 +525,61 @@ def test_damaged_bytes_anywhere_never_crash_a_read(ros_env: None, tmp_path: Path
             got = list(mi.read_messages(bad, report=report))
             mi.list_channels(bad, mi.ReadReport())
         assert report.messages == len(got) <= 300
+
+
+def test_read_batches_gives_the_messages_read_messages_gives(tmp_path: Path) -> None:
+    """``read_batches`` (the replay's reader: a chunk of one channel's messages of one length in
+    log-time order as arrays) yields the same messages in the same order, with the same report,
+    as ``read_messages``: uniform chunks (as batches), chunks that overlap in log time (merged
+    with their neighbours message by message), unsorted and mixed chunks, a topic filter, and a
+    damaged chunk."""
+    from mcap.writer import CompressionType, Writer
+
+    def cdr(k: int, width: int) -> bytes:
+        text = f"{k:0{width}d}".encode()
+        return b"\x00\x01\x00\x00" + (len(text) + 1).to_bytes(4, "little") + text + b"\x00"
+
+    def write(path: Path, rows: list[tuple[str, int, bytes]], chunk: int = 1500) -> None:
+        with open(path, "wb") as fh:
+            w = Writer(fh, chunk_size=chunk, compression=CompressionType.ZSTD)
+            w.start(profile="ros2", library="test")
+            sc = w.register_schema("std_msgs/msg/String", "ros2msg", b"string data\n")
+            chans = {t: w.register_channel(t, "cdr", sc) for t in dict.fromkeys(r[0] for r in rows)}
+            for seq, (topic, t, data) in enumerate(rows):
+                w.add_message(chans[topic], t, data, t, sequence=seq)
+            w.finish()
+
+    rng = np.random.default_rng(5)
+    files = {
+        "uniform": [("/a", 1000 * k, cdr(k, 6)) for k in range(600)],
+        # each chunk of ~60 messages starts 20 messages before the previous one ends
+        "overlapping": [("/a", 1000 * (k - 20 * (k // 60)) + 7 * (k // 60), cdr(k, 6))
+                        for k in range(600)],
+        "unsorted": [("/a", int(t), cdr(k, 6)) for k, t in enumerate(rng.permutation(600) * 1000)],
+        "mixed": [("/a" if k % 3 else "/b", 1000 * k, cdr(k, 6 + (k % 5 == 0))) for k in range(600)],
+    }
+    for name, rows in files.items():
+        write(tmp_path / f"{name}.mcap", rows)
+    damaged = bytearray((tmp_path / "uniform.mcap").read_bytes())
+    damaged[3000: 3040] = b"\xff" * 40  # inside the second chunk
+    (tmp_path / "damaged.mcap").write_bytes(bytes(damaged))
+    batched: dict[str, int] = {}
+    for name in [*files, "damaged"]:
+        for topics in (None, ["/a"]):
+            path = tmp_path / f"{name}.mcap"
+            ra, rb = mi.ReadReport(), mi.ReadReport()
+            want = list(mi.read_messages(path, topics=topics, report=ra))
+            got: list[mi.BagMessage] = []
+            for item in mi.read_batches(path, topics=topics, report=rb):
+                if isinstance(item, mi.MessageBatch):
+                    batched[name] = batched.get(name, 0) + 1
+                    assert item.data.shape == (len(item.log_time_ns), len(want[0].data))
+                    got.extend(item.messages())
+                else:
+                    got.append(item)
+            assert got == want, (name, topics)
+            assert ra == rb and (name != "damaged" or "is damaged" in ra.error)
+            assert len(want) == len([r for r in files.get(name, files["uniform"])
+                                     if topics is None or r[0] in topics]) or name == "damaged"
+    assert batched["uniform"] > 1 and batched["overlapping"] > 1 and batched["damaged"] > 1
+    assert "unsorted" not in batched and "mixed" not in batched

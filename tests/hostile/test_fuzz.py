@@ -153,6 +153,19 @@ def test_vectorised_imu_decoding_judges_each_message_like_the_single_decoder(dat
     assert batch.stamp_ns.tolist() == [f.stamp_ns for _, f in singles]
     assert np.array_equal(batch.accel, np.array([(f.ax, f.ay, f.az) for _, f in singles]).reshape(-1, 3),
                           equal_nan=True)
+    # messages of one length as rows of one array (the replay's chunks as arrays): the same
+    by_length: dict[int, list[int]] = {}
+    for i, d in enumerate(datas):
+        by_length.setdefault(len(d), []).append(i)
+    for idx in by_length.values():
+        rows = np.frombuffer(b"".join(datas[i] for i in idx), np.uint8).reshape(len(idx), -1)
+        rb, rbad = decode_imu_many(rows)
+        want = [f for i, f in singles if i in idx]
+        assert [idx[i] for i, _ in rbad] == [i for i, _ in bad if i in idx]
+        assert rb.frame_ids == [f.frame_id for f in want]
+        assert rb.stamp_ns.tolist() == [f.stamp_ns for f in want]
+        assert np.array_equal(rb.accel, np.array([(f.ax, f.ay, f.az) for f in want]).reshape(-1, 3),
+                              equal_nan=True)
 
 
 # -- MCAP -----------------------------------------------------------------------------------------

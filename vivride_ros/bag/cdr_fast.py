@@ -290,9 +290,10 @@ def decode_imu_batch(datas: Sequence[bytes]) -> ImuBatch:
     return batch
 
 
-def decode_imu_many(datas: Sequence[bytes]) -> tuple[ImuBatch, list[tuple[int, str]]]:
+def decode_imu_many(datas: Sequence[bytes] | np.ndarray) -> tuple[ImuBatch, list[tuple[int, str]]]:
     """Decode many serialized Imu messages, each on its own: (the good ones in order, and
-    ``(index, reason)`` of every malformed one).
+    ``(index, reason)`` of every malformed one). ``datas`` may be a (n, length) uint8 array of
+    messages of one length (:class:`~vivride_ros.bag.mcap_io.MessageBatch` rows).
 
     Vectorised for little-endian messages; a message is good exactly when :func:`decode_imu`
     accepts it, and gives the same fields (a property the tests check), so one bad message costs
@@ -301,7 +302,7 @@ def decode_imu_many(datas: Sequence[bytes]) -> tuple[ImuBatch, list[tuple[int, s
     return _vector_batch(datas, "Imu", _IMU_TAIL, _IMU_ACCEL_FROM_END)
 
 
-def decode_accel_stamped_many(datas: Sequence[bytes]) -> tuple[ImuBatch, list[tuple[int, str]]]:
+def decode_accel_stamped_many(datas: Sequence[bytes] | np.ndarray) -> tuple[ImuBatch, list[tuple[int, str]]]:
     """Decode many serialized AccelStamped messages (``accel`` = ``accel.linear``), each on its
     own, as :func:`decode_imu_many` does for Imu."""
     return _vector_batch(datas, "AccelStamped", _ACCEL_TAIL, _ACCEL_LINEAR_FROM_END)
@@ -317,18 +318,63 @@ def decode_accel_stamped_batch(datas: Sequence[bytes]) -> ImuBatch:
     return batch
 
 
-def _vector_batch(datas: Sequence[bytes], what: str, tail: int,
+def _frame_ids_of_rows(buf: np.ndarray, starts: np.ndarray, strlen: np.ndarray,
+                       little: np.ndarray, frame_ids: list[str | None]) -> None:
+    """The frame ids of the ``little`` messages at ``starts`` in ``buf`` into ``frame_ids``
+    (each distinct one decoded once); a frame id that is not UTF-8 clears its ``little``."""
+    idx = np.flatnonzero(little)
+    lengths = strlen[idx]
+    for n in np.unique(lengths).tolist():
+        sel = idx[lengths == n]
+        if n == 1:
+            keys, inverse = [b""], np.zeros(len(sel), dtype=np.int64)
+        elif n <= 9:  # up to 8 bytes: one integer per frame id
+            raw = np.zeros((len(sel), 8), dtype=np.uint8)
+            raw[:, :n - 1] = buf[(starts[sel] + 16)[:, None] + np.arange(n - 1)]
+            uniq, inverse = np.unique(raw.view("<u8")[:, 0], return_inverse=True)
+            keys = [int(u).to_bytes(8, "little")[:n - 1] for u in uniq.tolist()]
+        else:
+            raw = buf[(starts[sel] + 16)[:, None] + np.arange(n - 1)]
+            uniq, inverse = np.unique(raw, axis=0, return_inverse=True)
+            keys = [row.tobytes() for row in uniq]
+        decoded: list[str | None] = []
+        for key in keys:
+            try:
+                decoded.append(key.decode("utf-8"))
+            except UnicodeDecodeError:
+                decoded.append(None)
+        inverse = inverse.reshape(-1)
+        if len(sel) == len(frame_ids):
+            frame_ids[:] = [decoded[v] for v in inverse.tolist()]
+        else:
+            for i, v in zip(sel.tolist(), inverse.tolist()):
+                frame_ids[i] = decoded[v]
+        bad = [k for k, name in enumerate(decoded) if name is None]
+        if bad:
+            little[sel[np.isin(inverse, bad)]] = False
+
+
+def _vector_batch(datas: Sequence[bytes] | np.ndarray, what: str, tail: int,
                   from_end: int) -> tuple[ImuBatch, list[tuple[int, str]]]:
     count = len(datas)
     if count == 0:
         return ImuBatch([], np.zeros(0, np.int64), np.zeros((0, 3))), []
-    lens = np.fromiter(map(len, datas), dtype=np.int64, count=count)
-    ok = lens >= 16 + tail
-    safe = [d if good else bytes(16 + tail) for d, good in zip(datas, ok.tolist())]
-    slens = np.where(ok, lens, 16 + tail)
-    buf = np.frombuffer(b"".join(safe), dtype=np.uint8)
-    starts = np.zeros(count, dtype=np.int64)
-    np.cumsum(slens[:-1], out=starts[1:])
+    rows = isinstance(datas, np.ndarray)  # (n, length) uint8: messages of one length
+    if rows and datas.shape[1] < 16 + tail:
+        datas, rows = [r.tobytes() for r in datas], False
+    if rows:
+        buf = np.ascontiguousarray(datas).reshape(-1)
+        slens = lens = np.full(count, datas.shape[1], dtype=np.int64)
+        ok = np.ones(count, dtype=bool)
+        starts = np.arange(count, dtype=np.int64) * datas.shape[1]
+    else:
+        lens = np.fromiter(map(len, datas), dtype=np.int64, count=count)
+        ok = lens >= 16 + tail
+        safe = [d if good else bytes(16 + tail) for d, good in zip(datas, ok.tolist())]
+        slens = np.where(ok, lens, 16 + tail)
+        buf = np.frombuffer(b"".join(safe), dtype=np.uint8)
+        starts = np.zeros(count, dtype=np.int64)
+        np.cumsum(slens[:-1], out=starts[1:])
     little = ok & (buf[starts] == 0) & (buf[starts + 1] == 1)
     fixed = buf[starts[:, None] + np.arange(4, 16)].copy().view("<u4")  # sec, nsec, strlen
     strlen = fixed[:, 2].astype(np.int64)
@@ -340,7 +386,9 @@ def _vector_batch(datas: Sequence[bytes], what: str, tail: int,
     little &= nul
     names: dict[bytes, str | None] = {}
     frame_ids: list[str | None] = [None] * count
-    for i, n in zip(np.flatnonzero(little).tolist(), strlen[little].tolist()):
+    if rows:
+        _frame_ids_of_rows(buf, starts, strlen, little, frame_ids)
+    for i, n in ([] if rows else zip(np.flatnonzero(little).tolist(), strlen[little].tolist())):
         key = datas[i][16: 15 + n]
         name = names.get(key, "")
         if name == "":
@@ -359,7 +407,7 @@ def _vector_batch(datas: Sequence[bytes], what: str, tail: int,
     good = little.copy()
     for i in np.flatnonzero(~little).tolist():
         try:  # the reference decoder: big-endian data, or the exact reason of a bad message
-            f = _decode_vector(datas[i], what, tail, from_end)
+            f = _decode_vector(datas[i].tobytes() if rows else datas[i], what, tail, from_end)
         except CdrError as exc:
             bad.append((i, str(exc)))
             continue

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from . import mcap_scan as ms
@@ -324,29 +325,43 @@ def _in_log_time_order(groups: Iterable[tuple[int, list[ms.RawMessage]]],
     def key(m: ms.RawMessage) -> int:
         return m[0]
 
-    pending: list[ms.RawMessage] = []
+    def last(run: Any) -> int:
+        return int(run.log_time[-1]) if type(run) is ms.UniformMessages else run[-1][0]
+
+    def release(run: Any) -> Iterator[Any]:
+        if type(run) is ms.UniformMessages:
+            yield run  # a chunk as arrays (ms.parse_uniform: sorted already), as one unit
+        else:
+            yield from run
+
+    def raw(run: Any) -> list[ms.RawMessage]:
+        return run.to_raw() if type(run) is ms.UniformMessages else run
+
+    pending: Any = []
     depth = 0
     for start, msgs in groups:
-        msgs.sort(key=key)
+        if type(msgs) is not ms.UniformMessages:
+            msgs.sort(key=key)
         if pending:
-            if pending[-1][0] <= start:
-                yield from pending
+            if last(pending) <= start:
+                yield from release(pending)
                 pending, depth = msgs, 1
                 continue
             if depth >= MAX_OVERLAPPING_CHUNKS:
                 if on_problem is not None:
                     on_problem(f"more than {MAX_OVERLAPPING_CHUNKS} chunks overlap in log time; "
                                "messages released early (log-time order not guaranteed)")
-                yield from pending
+                yield from release(pending)
                 pending, depth = msgs, 1
                 continue
+            pending, msgs = raw(pending), raw(msgs)
             i = bisect.bisect_right(pending, start, key=key)
             yield from pending[:i]
             pending = list(heapq.merge(pending[i:], msgs, key=key))
             depth = depth + 1 if len(pending) > len(msgs) else 1
         else:
             pending, depth = msgs, 1
-    yield from pending
+    yield from release(pending)
 
 
 def read_messages(path: str | os.PathLike[str], topics: Collection[str] | None = None,
@@ -359,26 +374,58 @@ def read_messages(path: str | os.PathLike[str], topics: Collection[str] | None =
     ended. After the first message nothing is raised; a :class:`BagReadError` comes only before,
     when the file is not MCAP at all. Without ``report`` a fault is a :class:`BagReadWarning`.
     """
+    return _read_all(path, topics, report, False)
+
+
+def read_batches(path: str | os.PathLike[str], topics: Collection[str] | None = None,
+                 report: ReadReport | None = None) -> Iterator[BagMessage | MessageBatch]:
+    """:func:`read_messages`, except that a chunk of a finished file whose messages are all one
+    channel's, of one length and in log-time order comes as one :class:`MessageBatch` (arrays,
+    no object per message) in its place in the stream: the same messages in the same order."""
+    return _read_all(path, topics, report, True)
+
+
+@dataclass(frozen=True, slots=True)
+class MessageBatch:
+    """Consecutive messages of one topic and one length (:func:`read_batches`): ``log_time_ns``
+    and ``publish_time_ns`` int64 arrays, ``data`` a (n, length) uint8 array whose row ``i`` is
+    message ``i``'s raw CDR."""
+
+    topic: str
+    type_name: str
+    log_time_ns: np.ndarray
+    publish_time_ns: np.ndarray
+    data: np.ndarray
+
+    def messages(self) -> Iterator[BagMessage]:
+        """The batch as the :class:`BagMessage` objects :func:`read_messages` gives."""
+        for lt, pt, row in zip(self.log_time_ns.tolist(), self.publish_time_ns.tolist(),
+                               self.data):
+            yield BagMessage(self.topic, self.type_name, lt, pt, row.tobytes())
+
+
+def _read_all(path: str | os.PathLike[str], topics: Collection[str] | None,
+              report: ReadReport | None, batches: bool) -> Iterator[Any]:
     sources = _open_all(path)
     wanted_topics = None if topics is None else set(topics)
     if len(sources) == 1:
-        return _read(sources[0], wanted_topics, report)
-    return _read_all(sources, wanted_topics, report)
+        return _read(sources[0], wanted_topics, report, batches)
+    return _read_split(sources, wanted_topics, report, batches)
 
 
-def _read_all(sources: list[_Source], topics: set[str] | None, report: ReadReport | None,
-              ) -> Iterator[BagMessage]:
+def _read_split(sources: list[_Source], topics: set[str] | None, report: ReadReport | None,
+                batches: bool) -> Iterator[Any]:
     """The files of a split recording one after the other (rosbag2 splits in time order)."""
     try:
         for src in sources:
-            yield from _read(src, topics, report)
+            yield from _read(src, topics, report, batches)
     finally:
         for src in sources:
             src.close()
 
 
 def _read(src: _Source, topics: set[str] | None, report: ReadReport | None,
-          ) -> Iterator[BagMessage]:
+          batches: bool = False) -> Iterator[Any]:
     rep = report if report is not None else ReadReport()
     tables = src.summary.tables if src.summary is not None else ms.Tables()
     resolved: dict[int, tuple[str, str] | None] = {}
@@ -408,7 +455,7 @@ def _read(src: _Source, topics: set[str] | None, report: ReadReport | None,
     try:
         scanned: ms.ScanState | None = None
         if src.summary is not None and src.summary.chunk_indexes:
-            groups = _indexed_groups(src, tables, wanted, rep, report is None)
+            groups = _indexed_groups(src, tables, wanted, rep, report is None, batches)
         else:
             scanned = ms.ScanState()
             groups = _scan_groups(ms.scan(src.buf, tables, scanned, wanted))
@@ -421,7 +468,17 @@ def _read(src: _Source, topics: set[str] | None, report: ReadReport | None,
                 said.add(text)
                 _problem(rep, f"{src.name}: {text}", report is None)
 
-        for log_time, pub_time, cid, data in _in_log_time_order(groups, overlap):
+        for item in _in_log_time_order(groups, overlap):
+            if type(item) is ms.UniformMessages:  # only with ``batches``
+                cid = item.cid
+                names = resolved[cid] if cid in resolved else resolve(cid)
+                if names is not None:
+                    count += len(item)
+                    rep.messages += len(item)
+                    yield MessageBatch(names[0], names[1], item.log_time, item.pub_time,
+                                       item.data)
+                continue
+            log_time, pub_time, cid, data = item
             names = resolved[cid] if cid in resolved else resolve(cid)
             if names is None:
                 continue
@@ -447,7 +504,7 @@ def _problem(rep: ReadReport, msg: str, warn: bool) -> None:
 
 
 def _indexed_groups(src: _Source, tables: ms.Tables, wanted: Any, rep: ReadReport,
-                    warn: bool) -> Iterator[tuple[int, list[ms.RawMessage]]]:
+                    warn: bool, uniform: bool = False) -> Iterator[tuple[int, Any]]:
     """The chunks of a finished file in start-time order, skipping those without wanted topics.
 
     The index is checked first: each chunk is read once however often it is listed (repeated
@@ -485,7 +542,7 @@ def _indexed_groups(src: _Source, tables: ms.Tables, wanted: Any, rep: ReadRepor
         if ci.channel_ids and not any(wanted(cid) for cid in ci.channel_ids):
             continue
         head = ci.offset
-        msgs, bad = ms.read_chunk(src.buf, head + 9, head + ci.length, tables, wanted)
+        msgs, bad = ms.read_chunk(src.buf, head + 9, head + ci.length, tables, wanted, uniform)
         if bad:
             _problem(rep, f"{src.name}: chunk at byte {head} is damaged ({bad}); kept "
                           f"{len(msgs)} of its messages and read on", warn)

@@ -33,6 +33,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import zstandard
 
 try:  # lz4 is optional for mcap; rosbag2 can write it
@@ -220,6 +221,68 @@ def parse_inner(buf: bytes, tables: Tables, out: list[RawMessage],
                 return pos, bad
         pos = nxt
     return pos, None
+
+
+class UniformMessages:
+    """The message records of one chunk when they all belong to one channel, have one length
+    and come in log-time order (what writers of fixed-size messages produce): as arrays, without
+    a Python object per message. ``log_time``/``pub_time``: int64 ns; ``data``: (n, length) uint8,
+    row ``i`` the CDR bytes of message ``i`` (file order, which is log-time order)."""
+
+    __slots__ = ("cid", "log_time", "pub_time", "data")
+
+    def __init__(self, cid: int, log_time: np.ndarray, pub_time: np.ndarray,
+                 data: np.ndarray) -> None:
+        self.cid, self.log_time, self.pub_time, self.data = cid, log_time, pub_time, data
+
+    def __len__(self) -> int:
+        return len(self.log_time)
+
+    def to_raw(self) -> list[RawMessage]:
+        """The same messages as :func:`parse_inner` gives them."""
+        return [(lt, pt, self.cid, row.tobytes()) for lt, pt, row in
+                zip(self.log_time.tolist(), self.pub_time.tolist(), self.data)]
+
+
+def parse_uniform(buf: bytes, tables: Tables,
+                  wanted: Callable[[int], bool] | None) -> UniformMessages | list[RawMessage] | None:
+    """:func:`parse_inner` of a sound chunk whose message records are all of one channel and one
+    length, in log-time order, after any schema and channel records: those into ``tables``,
+    the messages as :class:`UniformMessages` ([] when their channel is not ``wanted``). None
+    (nothing parsed into ``tables``) for any other chunk: :func:`parse_inner` reads it."""
+    pos, size = 0, len(buf)
+    while pos + 9 <= size and buf[pos] in (OP_SCHEMA, OP_CHANNEL):
+        op, length = _REC.unpack_from(buf, pos)
+        if pos + 9 + length > size:
+            return None
+        pos += 9 + length
+    if pos + 9 + 22 > size or buf[pos] != OP_MESSAGE:
+        return None
+    (length,) = _U64.unpack_from(buf, pos + 1)
+    stride = 9 + length
+    if length < 22 or (size - pos) % stride:
+        return None
+    rows = np.frombuffer(buf, dtype=np.uint8, offset=pos).reshape(-1, stride)
+    head = rows[:, :15].copy()
+    if (head[:, 0] != OP_MESSAGE).any() or (head[:, 1:9].view("<u8")[:, 0] != length).any():
+        return None
+    cids = head[:, 9:11].view("<u2")[:, 0]
+    cid = int(cids[0])
+    if (cids != cid).any():
+        return None
+    times = rows[:, 15:31].copy().view("<u8")
+    log_time = times[:, 0].astype(np.int64)
+    if (times[:, 0] >= 2**63).any() or (log_time[1:] < log_time[:-1]).any():
+        return None
+    q = 0
+    while q < pos:
+        op, n = _REC.unpack_from(buf, q)
+        if add_table_record(op, buf, q + 9, tables):
+            return None
+        q += 9 + n
+    if wanted is not None and not wanted(cid):
+        return []
+    return UniformMessages(cid, log_time, times[:, 1].astype(np.int64), rows[:, 31:])
 
 
 def add_table_record(op: int, buf: bytes | memoryview, body: int, tables: Tables) -> str | None:
@@ -553,7 +616,8 @@ def _keep_before_damage(out: list[RawMessage], spans: list[tuple[int, int]],
 
 
 def read_chunk(buf: bytes | memoryview, body: int, end: int, tables: Tables,
-               wanted: Callable[[int], bool] | None) -> tuple[list[RawMessage], str | None]:
+               wanted: Callable[[int], bool] | None, uniform: bool = False,
+               ) -> tuple[list[RawMessage] | UniformMessages, str | None]:
     """Parse the chunk record whose body spans ``buf[body:end]`` (``end`` may cut it short).
 
     Returns the messages and None, or the messages salvaged and what was wrong:
@@ -586,6 +650,10 @@ def read_chunk(buf: bytes | memoryview, body: int, end: int, tables: Tables,
     bounds = _Bounds(t_start, t_end) if t_start <= t_end else None
     complete = not cut and dec.error is None and len(records) == usize
     if complete and ucrc and zlib.crc32(records) == ucrc:
+        if uniform:  # (``uniform``: such a chunk as arrays, see parse_uniform)
+            got = parse_uniform(records, tables, wanted)
+            if got is not None:
+                return got, None
         _, fault = parse_inner(records, tables, out, wanted)
         return out, fault
     if complete and ucrc:

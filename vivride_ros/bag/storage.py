@@ -23,11 +23,12 @@ from types import ModuleType
 from typing import Any
 
 from . import mcap_io, sqlite_io
-from .mcap_io import BagMessage, BagReadError, BagWriter, ChannelInfo, ReadReport, bag_files
+from .mcap_io import (BagMessage, BagReadError, BagWriter, ChannelInfo, MessageBatch, ReadReport,
+                      bag_files)
 from .sqlite_io import Sqlite3Writer
 
 __all__ = ["BagMessage", "BagReadError", "ChannelInfo", "ReadReport", "STORAGES", "storage_of",
-           "list_channels", "read_messages", "open_writer"]
+           "list_channels", "read_messages", "read_batches", "MessageBatch", "open_writer"]
 
 #: Storage identifier (as in rosbag2's metadata.yaml) -> backend module.
 STORAGES: dict[str, ModuleType] = {"mcap": mcap_io, "sqlite3": sqlite_io}
@@ -56,6 +57,16 @@ def read_messages(path: str | os.PathLike[str], topics: Collection[str] | None =
                   report: ReadReport | None = None) -> Iterator[BagMessage]:
     """The messages of a recording in either storage, in log-time order (see the backends)."""
     return STORAGES[storage_of(path)].read_messages(path, topics, report)
+
+
+def read_batches(path: str | os.PathLike[str], topics: Collection[str] | None = None,
+                 report: ReadReport | None = None) -> Iterator[BagMessage | MessageBatch]:
+    """:func:`read_messages` with runs of uniform messages as :class:`MessageBatch` arrays
+    (MCAP chunks, :func:`~vivride_ros.bag.mcap_io.read_batches`); sqlite3 gives messages."""
+    storage = storage_of(path)
+    if storage == "mcap":
+        return mcap_io.read_batches(path, topics, report)
+    return STORAGES[storage].read_messages(path, topics, report)
 
 
 def open_writer(path: str | os.PathLike[str], storage: str = "mcap", **options: Any) -> Any:
