@@ -199,3 +199,24 @@ def test_declaration_delay_follows_the_documented_curve(amp_m):
     delay = first - T_ON
     assert documented_persistence_s(amp_m * 1.03, f) <= delay
     assert delay <= documented_persistence_s(amp_m * 0.97, f) + tr.params.window_s + 10
+
+
+def test_spike_clipping_of_many_windows_is_that_of_each() -> None:
+    """The update clips all full windows in one call (``clip_spikes_many``: rows of one length
+    stacked, medians per row); each result must be exactly what ``clip_spikes`` gives that
+    window: spiky, clean, constant (no spread: untouched), NaN-holding, odd and even lengths."""
+    from vivride_ros.estimation.detector import clip_spikes, clip_spikes_many
+
+    rng = np.random.default_rng(8)
+    xs = []
+    for n in (9000, 9000, 9000, 9001, 9001, 450, 0):
+        x = rng.standard_normal(n) * 1e-3
+        if n and len(xs) % 2 == 0:
+            x[rng.integers(0, n, 5)] = 0.5  # spikes
+        xs.append(x)
+    xs += [np.full(9000, 0.25), np.where(np.arange(9000) == 7, np.nan, xs[0])]
+    got = clip_spikes_many(xs)
+    assert sum(n for _, n in got) > 0
+    for x, (xc, n) in zip(xs, got):
+        ref, ref_n = clip_spikes(x)
+        assert n == ref_n and np.array_equal(xc, ref, equal_nan=True)

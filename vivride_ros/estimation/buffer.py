@@ -254,7 +254,9 @@ class SensorBuffer:
             if len(idx) == 0:
                 return
         # within one call, repeated indices (jittered per-sample stamps) are duplicates too
-        if len(idx) > 1 and not increasing:
+        if len(idx) > 1 and not increasing and not (idx[1:] > idx[:-1]).all():
+            # (strictly increasing stamps, the usual case, hold none: np.unique would keep them
+            # as they are, in the same order)
             uniq, first = np.unique(idx, return_index=True)
             if len(uniq) != len(idx):
                 c.duplicates += len(idx) - len(uniq)

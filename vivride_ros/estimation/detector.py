@@ -19,6 +19,7 @@ Pipeline (one array, vertical acceleration, m/s^2):
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -136,6 +137,32 @@ def clip_spikes(x: FloatArray, k: float = 10.0) -> tuple[FloatArray, int]:
     lo, hi = med - k * mad, med + k * mad
     n = int(np.count_nonzero((x < lo) | (x > hi)))
     return (np.clip(x, lo, hi) if n else x), n
+
+
+def clip_spikes_many(xs: Sequence[FloatArray], k: float = 10.0) -> list[tuple[FloatArray, int]]:
+    """:func:`clip_spikes` of each array of ``xs``: arrays of one length are stacked and their
+    medians taken per row in one call (the same partition and arithmetic: the same results)."""
+    out: list[tuple[FloatArray, int] | None] = [None] * len(xs)
+    by_len: dict[int, list[int]] = {}
+    for i, x in enumerate(xs):
+        by_len.setdefault(len(x), []).append(i)
+    for n, idx in by_len.items():
+        if n == 0 or len(idx) == 1:
+            for i in idx:
+                out[i] = clip_spikes(xs[i], k)
+            continue
+        rows = np.stack([xs[i] for i in idx])
+        med = np.median(rows, axis=1)
+        mad = np.median(np.abs(rows - med[:, None]), axis=1) * 1.4826
+        for r, i in enumerate(idx):
+            x, m, d = xs[i], float(med[r]), float(mad[r])
+            if not d > 0:
+                out[i] = (x, 0)
+                continue
+            lo, hi = m - k * d, m + k * d
+            hits = int(np.count_nonzero((x < lo) | (x > hi)))
+            out[i] = ((np.clip(x, lo, hi) if hits else x), hits)
+    return out  # type: ignore[return-value]
 
 
 def band_bins_n(df_hz: float, n_bins: int, band_hz: tuple[float, float]) -> tuple[int, int]:

@@ -41,7 +41,7 @@ from vivride_ros.estimation.detector import (
     HANN3_EFFICIENCY,
     MIN_CYCLES,
     band_bins_n,
-    clip_spikes,
+    clip_spikes_many,
     find_peaks,
     frequency_std_hz,
 )
@@ -703,9 +703,18 @@ class VivTracker:
         health: list[SensorHealth] = []
         recent: list[RecentWindow] = []
         self.last_windows = (now_s, recent)
-        for sid, buf in self._buffers.items():
-            cfg = self.sensors[sid]
+        # the windows first (each sensor's buffer on its own, in the same order of calls), so
+        # that the spike clipping of the full ones is one call for all
+        read: list[tuple[np.ndarray, float, float, Any] | None] = []
+        for buf in self._buffers.values():
             buf.confirm_gaps(now_s)
+            last_t = buf.last_sample_time_s
+            stale = last_t is None or now_s - last_t > p.stale_timeout_s
+            read.append(None if stale else buf.window_with_mask())
+        full = [i for i, r in enumerate(read) if r is not None and r[2] >= p.min_fill]
+        clipped = dict(zip(full, clip_spikes_many([read[i][0] for i in full])))  # type: ignore[index]
+        for i_buf, (sid, buf) in enumerate(self._buffers.items()):
+            cfg = self.sensors[sid]
             c = buf.counters
             prev = self._seen_counters.get(sid, (0, 0, 0, 0))
             now_counts = (c.nan_dropped, c.out_of_order + c.late_dropped, c.duplicates, c.gaps)
@@ -720,7 +729,7 @@ class VivTracker:
                 msgs.append("no samples" if last_t is None
                             else f"no samples for {now_s - last_t:.3g} s")
             else:
-                x, t_first, fill, ok = buf.window_with_mask()
+                x, t_first, fill, ok = read[i_buf]  # type: ignore[misc]
                 if len(x):  # the safety path reads the same windows (RecentWindow.valid())
                     recent.append(RecentWindow(sid, x, buf.fsd_hz, buf.fs_hz, buf.factor,
                                                t_first, ok, cfg.x_m, cfg.mode_shape))
@@ -728,7 +737,7 @@ class VivTracker:
                     status = HealthStatus.WARN
                     msgs.append(f"window filling ({100 * fill:.0f} %)")
                 else:
-                    xc, n_clip = clip_spikes(x)
+                    xc, n_clip = clipped[i_buf]
                     flat, sat = _flat_or_saturated(x)
                     if flat:
                         status = HealthStatus.ERROR
@@ -1406,16 +1415,17 @@ class _RateInference:
         k = max(0, (n - first) // m)
         bounds = ([(0, first)] if self.run_n else []) + [(first + i * m, first + (i + 1) * m)
                                                          for i in range(k)]
-        rates = _rates_of_runs(t[first: first + k * m].reshape(k, m)) if k else []
         if self.run_n:
             if first > n:  # the run in progress is still not complete
                 self._run_add(t, v)
                 return None
             self._run_add(t[:first], v[:first])
             rt, rv = self._run_take()
-            rates = [_rate_from_times(rt)] + list(rates)
+            # the completed run (m stamps) as the first row beside the complete runs of t
+            rates = _rates_of_runs(np.concatenate([rt, t[first: first + k * m]]).reshape(k + 1, m))
             runs = [(rt, rv)] + [(t[a: b], v[a: b]) for a, b in bounds[1:]]
         else:
+            rates = _rates_of_runs(t[first: first + k * m].reshape(k, m)) if k else []
             runs = [(t[a: b], v[a: b]) for a, b in bounds]
         tail = first + k * m
         assert buf.fs_hz is not None
