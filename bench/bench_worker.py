@@ -1,5 +1,7 @@
 """Per-worker throughput of offline replay (issue 11), the reference code and this tree side by
-side in one run, on the same recordings, alternating runs (the machine is shared and noisy):
+side in one run, on the same recordings, alternating runs (the machine is shared and noisy);
+every run also hashes all its outputs (every step's PipelineOutput, the advisory changes, the
+counters), and the two trees' digests must agree (bit-identical outputs):
 
 1. ratio to real time for 8 sensors x 100 Hz as AccelerationBlocks (10 blocks/s per sensor;
    target >= 2000x) and as sensor_msgs/Imu per sample (target >= 1000x);
@@ -10,8 +12,8 @@ side in one run, on the same recordings, alternating runs (the machine is shared
 
 The reference is the ``vivride_ros`` package of a git revision (``--reference``, default
 ``f3d27ce``: the tree before the issue-11 optimisations), extracted with ``git archive`` into a temporary directory; each measurement runs in a
-fresh process that imports either that package or this tree's. Every run also prints the
-advisory levels, which must agree between the two.
+fresh process that imports either that package or this tree's. Every run also prints whether
+the advisory levels and the output digests agree between the two.
 
     .venv/bin/python bench/bench_worker.py [--quick] [--reference REV] [--repeat N]
 """
@@ -19,6 +21,7 @@ advisory levels, which must agree between the two.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import statistics
@@ -59,8 +62,11 @@ def child(code_root: str, bag: str, sensors: str, timings: bool) -> None:
     t, cpu = time.perf_counter(), time.process_time()
     res = replay(bag, settings)
     wall, cpu = time.perf_counter() - t, time.process_time() - cpu
+    # every output of every step (repr of floats round-trips: equal digests are equal bits)
+    digest = hashlib.sha256(repr((res.outputs, res.changes, res.messages, res.decode_errors,
+                                  res.rejected, res.start_s, res.end_s)).encode()).hexdigest()
     print(json.dumps({"wall_s": wall, "cpu_s": cpu, "data_s": res.end_s - res.start_s,
-                      "levels": [c.level for c in res.changes],
+                      "digest": digest, "levels": [c.level for c in res.changes],
                       "full_ms": 1e3 * statistics.median(calls["step"]) if calls["step"] else None,
                       "safety_ms": (1e3 * statistics.median(calls["_safety_step"])
                                     if calls["_safety_step"] else None),
@@ -79,6 +85,16 @@ def read_bound(bag: Path, data_s: float, repeat: int) -> None:
         best = min(best, time.process_time() - cpu)
     print(f"  reading alone: {n} messages in {best:.3f} s of CPU ({n / best / 1e3:.0f} k msg/s): "
           f"{data_s / best:.0f}x real time at most")
+    from vivride_ros.bag.storage import MessageBatch, read_batches
+
+    best = math.inf
+    for _ in range(repeat):
+        cpu, n = time.process_time(), 0
+        for m in read_batches(bag, report=ReadReport()):
+            n += len(m.log_time_ns) if isinstance(m, MessageBatch) else 1
+        best = min(best, time.process_time() - cpu)
+    print(f"  reading chunks as arrays (replay's reader): {n} messages in {best:.3f} s of CPU "
+          f"({n / best / 1e3:.0f} k msg/s): {data_s / best:.0f}x real time at most")
 
 
 def reference_tree(rev: str, into: Path) -> Path:
@@ -111,6 +127,8 @@ def side_by_side(label: str, ref: Path, bag: Path, sensors: Path, repeat: int,
                 best[name] = r
     a, b = best["reference"], best["this tree"]
     same = "same advisory levels" if a["levels"] == b["levels"] else "LEVELS DIFFER"
+    same += (", every output bit-identical" if a["digest"] == b["digest"]
+             else ", OUTPUTS DIFFER from the reference's")
     print(f"## {label}")
     for name, r in best.items():
         print(f"  {name:10s} {r['data_s']:.0f} s of data in {r['cpu_s']:.3f} s of CPU "
