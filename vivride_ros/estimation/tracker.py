@@ -785,7 +785,9 @@ class VivTracker:
             n, fsd = key
             xw, scale = windowed_rows(np.stack([windows[i].x for i in groups[key]]))
             spec = np.fft.rfft(xw, axis=1) * scale
-            rows[key], scales[key] = xw, scale
+            # complex once per update: a real matrix times a complex vector casts the matrix on
+            # every call (the same values and product, ten times the cost at 9000 samples)
+            rows[key], scales[key] = xw.astype(complex), scale
             powers[key] = spec.real**2 + spec.imag**2
             freqs[key] = np.fft.rfftfreq(n, 1.0 / fsd)
         ref_key = keys[0]
