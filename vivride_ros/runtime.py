@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from .comfort import comfort_label
+from .comfort import comfort_label_many
 from .comfort.bridge import Bridge, load_bridge
 from .comfort.vehicles import load_vehicles
 from .config import ConfigError
@@ -99,7 +99,7 @@ def make_comfort_evaluator(method: str, road_class: str | None, bridge: Bridge,
             ovtv = r["ovtv"][i]
             out = built[vehicle] = ComfortArrays(
                 ovtv, r["msdv"][i], r["msi_percent"][i], r["exposure_s"][i],
-                tuple(comfort_label(float(o)) for o in ovtv))
+                comfort_label_many(ovtv))
         return out
 
     def evaluate(vehicle: str, speeds_kmh: np.ndarray, frequency_hz: float, amplitude_m: float) -> ComfortArrays:

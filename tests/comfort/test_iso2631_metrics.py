@@ -229,3 +229,19 @@ def test_every_axis_is_accepted_by_ovtv() -> None:
     total = ovtv(axes, FS)
     parts = [ovtv({a: x}, FS) for a, x in axes.items()]
     assert total == pytest.approx(math.sqrt(sum(p**2 for p in parts)), rel=1e-12)
+
+
+def test_comfort_label_many_is_comfort_label_of_each_value() -> None:
+    """The table path labels every speed of a query at once (``comfort_label_many``); each label
+    must be the one ``comfort_label`` gives: at every band edge of ISO 2631-1 C.2.3, just below
+    each edge, inside the overlaps, far above; a value that is not finite and >= 0 raises."""
+    from vivride_ros.comfort.metrics import COMFORT_BANDS, comfort_label, comfort_label_many
+
+    edges = sorted({b for _, lo, hi in COMFORT_BANDS for b in (lo, hi) if math.isfinite(b)})
+    values = np.array(edges + [np.nextafter(e, -1.0) for e in edges if e > 0]
+                      + list(np.linspace(0.0, 3.0, 301)) + [0.55, 0.7, 2.2, 40.0])
+    assert comfort_label_many(values) == tuple(comfort_label(float(v)) for v in values)
+    assert comfort_label_many(np.array([0.6]))[0] == "fairly uncomfortable"  # the standard's overlap
+    for bad in (np.nan, -0.1, np.inf):
+        with pytest.raises(ValueError):
+            comfort_label_many(np.array([0.2, bad]))

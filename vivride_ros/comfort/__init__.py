@@ -15,6 +15,7 @@ from .iso2631 import (
     axis_weighting,
     combine_axes,
     comfort_label,
+    comfort_label_many,
     comfort_labels,
     crest_factor,
     design_weighting,
@@ -62,6 +63,7 @@ __all__ = [
     "msi",
     "comfort_labels",
     "comfort_label",
+    "comfort_label_many",
     "crossing_comfort",
 ]
 from .crossing import crossing_comfort

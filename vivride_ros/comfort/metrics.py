@@ -35,6 +35,7 @@ __all__ = [
     "msi",
     "comfort_labels",
     "comfort_label",
+    "comfort_label_many",
 ]
 
 #: ISO 2631-1:1997 6.2.1: above this crest factor the basic (r.m.s.) method may underestimate
@@ -310,3 +311,19 @@ def comfort_label(ovtv_ms2: float) -> str:
     (0.55 m/s^2 -> "fairly uncomfortable", 2.2 m/s^2 -> "extremely uncomfortable").
     """
     return comfort_labels(ovtv_ms2)[-1]
+
+
+_BAND_LOWER = np.array([lo for _, lo, _ in COMFORT_BANDS])
+_BAND_NAMES = tuple(label for label, _, _ in COMFORT_BANDS)
+
+
+def comfort_label_many(ovtv_ms2: np.ndarray) -> tuple[str, ...]:
+    """:func:`comfort_label` of each value, at once: the band with the highest lower bound
+    ``<= ovtv_ms2`` (each band's upper bound is at least the next one's lower bound, so that
+    band contains the value and is the last one that does). Values that are not finite and
+    >= 0 raise ValueError as :func:`comfort_label` does."""
+    v = np.asarray(ovtv_ms2, dtype=float).reshape(-1)
+    if not (np.isfinite(v) & (v >= 0.0)).all():
+        return tuple(comfort_label(float(x)) for x in v)  # raises, naming the value
+    idx = np.searchsorted(_BAND_LOWER, v, side="right") - 1
+    return tuple(_BAND_NAMES[i] for i in idx.tolist())
