@@ -37,3 +37,28 @@ def test_blocks_fill_the_ring_as_their_samples_stamped_one_by_one() -> None:
         stamped.add(t_start, fs, v, t_s=t_start + np.arange(n) / fs)
         k = max(k, start + n)
         assert _state(blocks) == _state(stamped), i
+
+
+def test_window_is_the_block_means_of_the_newest_samples_wherever_the_ring_stands() -> None:
+    """A window is the means of the newest complete slots of ``factor`` samples (an independent
+    reshape-mean of what was fed), read straight from the ring when every slot holds data,
+    whether or not the window wraps around the ring's end; a hole gives the interpolated
+    general read, whose slots with data are still the same means."""
+    fs = 100.0
+    buf = SensorBuffer("s", fs, 20.0, 5.0, 2.0, 0.002)
+    m, n_win = buf.factor, buf.n_window
+    rng = np.random.default_rng(9)
+    fed = rng.standard_normal(40 * 1000)
+    for k in range(40):  # 400 s in 10 s blocks: the window's place in the ring moves around
+        buf.add(1000.0 + 10.0 * k, fs, fed[k * 1000:(k + 1) * 1000])
+        x, t_first, fill, ok = buf.window_with_mask()
+        n_fed = (k + 1) * 1000
+        if n_fed // m < n_win:
+            continue
+        slots = fed[:n_fed // m * m].reshape(-1, m).mean(axis=1)[-n_win:]
+        assert fill == 1.0 and ok.all() and len(x) == n_win
+        np.testing.assert_allclose(x, slots, rtol=0, atol=1e-12)
+        assert abs(t_first - (1000.0 + ((n_fed // m - n_win) * m + 0.5 * (m - 1)) / fs)) < 1e-9
+    buf.add(1000.0 + 400.5, fs, fed[:500])  # 0.5 s after the end: a hole of 50 samples
+    x, _, fill, ok = buf.window_with_mask()
+    assert fill < 1.0 and not ok.all() and np.isfinite(x).all()

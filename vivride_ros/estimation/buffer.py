@@ -364,6 +364,20 @@ class SensorBuffer:
         # last complete slot (the newest may still be filling)
         end = (self.newest_raw + 1) // m - 1
         first = end - n_slots + 1
+        if 0 < n_slots <= self.cap and first >= max(self.first_raw // m, 0):
+            # the usual case, every slot of the range written: contiguous slices of the ring,
+            # and the general path below would mask, cut and interpolate nothing
+            p0 = first % self.cap
+            if p0 + n_slots <= self.cap:
+                cnt, sums = self.counts[p0:p0 + n_slots], self.sums[p0:p0 + n_slots]
+            else:
+                rest = p0 + n_slots - self.cap
+                cnt = np.concatenate((self.counts[p0:], self.counts[:rest]))
+                sums = np.concatenate((self.sums[p0:], self.sums[:rest]))
+            if (cnt > 0).all():
+                assert self.fs_hz is not None
+                t_first = self.origin_s + (first * m + 0.5 * (m - 1)) / self.fs_hz
+                return sums / cnt, t_first, 1.0, np.ones(n_slots, dtype=bool)
         j = np.arange(first, end + 1)
         pos = j % self.cap
         cnt = self.counts[pos].copy()
