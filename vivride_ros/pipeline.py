@@ -574,7 +574,10 @@ class Pipeline:
         counters = self.counters
         counters["block_messages"] += 1
         t_last = t0_s + span_s
-        if not self._stamp_ok(sid, t0_s, t_last, received_s):
+        cfg = self.config  # _stamp_ok's test inline (the stamps are finite); it counts a refusal
+        if not (received_s is None or (received_s - cfg.stamp_past_tolerance_s <= t0_s
+                                       and t_last <= received_s + cfg.stamp_future_tolerance_s)
+                ) and not self._stamp_ok(sid, t0_s, t_last, received_s):
             return None
         counters["samples"] += n
         pend = self._blocks.get(sid)
@@ -747,9 +750,11 @@ class Pipeline:
         rows: list[ComfortRow] = []
         for vehicle in cfg.vehicles:
             c = cache.get((vehicle, float(f), float(amp))) or self.comfort(vehicle, speeds, f, amp)
-            rows.extend(ComfortRow(vehicle, float(s), float(c.ovtv[i]), c.comfort_label[i],
-                                   float(c.msdv[i]), float(c.msi_percent[i]), float(c.exposure_s[i]))
-                        for i, s in enumerate(speeds))
+            # (tolist: the same Python floats as float() of each element, in one call per array)
+            rows.extend(ComfortRow(vehicle, *r) for r in zip(
+                np.asarray(speeds, dtype=float).tolist(), np.asarray(c.ovtv).tolist(),
+                c.comfort_label[:len(speeds)], np.asarray(c.msdv).tolist(),
+                np.asarray(c.msi_percent).tolist(), np.asarray(c.exposure_s).tolist()))
         return decision, tuple(rows)
 
     def tick(self, now_s: float) -> PipelineOutput | None:
