@@ -181,6 +181,7 @@ def test_serialized_blocks_give_what_their_decoded_fields_give() -> None:
     block through ``ingest_block`` leave: every counter, the rings, every step's output. The
     stream mixes what can happen to the runs: three axes with the vertical one in the middle, a
     calibrated upside-down sensor, big-endian blocks, a layout change (rate, length) mid-run,
+    the axes reordered in a message of the same length,
     stamps out of the plausible window, an unknown frame_id, gaps, and blocks handed to
     ``add_block`` directly in between (the same run in two kinds)."""
     import sys
@@ -203,7 +204,8 @@ def test_serialized_blocks_give_what_their_decoded_fields_give() -> None:
         fs, n = (40.0, 10) if 200 <= k < 260 else (50.0, 12)  # a rate and length change
         if k % 97 == 5:
             n -= 1  # one short block: a jitter, the run is flushed
-        for sid, axes in (("a", ("x", "y", "z")), ("b", ("z",)), ("ghost", ("z",))):
+        order = ("y", "x", "z") if 400 <= k < 450 else ("x", "y", "z")  # same length, other axes
+        for sid, axes in (("a", order), ("b", ("z",)), ("ghost", ("z",))):
             samples = rng.standard_normal(n * len(axes)).tolist()
             data = craft.block_cdr(sid, int(round(t * 1e9)), fs, samples, axes=axes, sequence=k,
                                    big_endian=(k // 50) % 3 == 1)

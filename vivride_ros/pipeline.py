@@ -307,6 +307,8 @@ class Pipeline:
         self._block_layouts = BlockLayoutCache()
         #: (topic, layout) -> what every block of that layout on that topic gets (_block_plan)
         self._block_plans: dict[tuple[str, Any], tuple | None] = {}
+        #: (topic, BlockLayoutCache.key of a block) -> its layout and plan, once planned
+        self._planned: dict[tuple[str, bytes], tuple[Any, tuple]] = {}
 
     def new_schedule(self) -> StepSchedule:
         """The step schedule of this pipeline (node and replay both use it): one tick every
@@ -523,12 +525,24 @@ class Pipeline:
         A message that does not decode is one counted decode error; otherwise as
         :meth:`ingest_block`. The live node and ``vivride replay`` both feed blocks through here.
         """
+        key = (topic, BlockLayoutCache.key(data))
+        hit = self._planned.get(key)
+        if hit is not None:  # the bytes before the stamp-independent ones: a layout seen
+            lay, plan = hit
+            if (len(data) == lay.length and data[:2] == lay.head
+                    and data[lay.seq + 4:lay.samples_at] == lay.fixed_b):
+                return self._add_planned_block(plan, lay, data, received_s)
         lay = self._block_layouts.match(data)
         if lay is not None:
             plan = self._block_plans.get((topic, lay))
             if plan is None:
                 plan = self._block_plan(topic, lay)
             if plan:
+                if len(self._planned) >= 1024:
+                    self._planned.clear()
+                # (the key is the layout's bytes from the frame_id length to the rate: equal
+                # keys and lengths mean equal bytes there, what match() compares)
+                self._planned[key] = (lay, plan)
                 return self._add_planned_block(plan, lay, data, received_s)
         try:
             b = self._block_layouts.decode(data)

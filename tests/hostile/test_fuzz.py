@@ -474,7 +474,7 @@ def test_sweep_block_layout_cache_decodes_as_the_decoder() -> None:
         elif k % 7 == 0:
             raw = _mutate(rng, raw)
         elif k % 500 >= 4:
-            fast += cache._key(raw) in cache._layouts
+            fast += cache.key(raw) in cache._layouts
         try:
             want = decode_acceleration_block(raw)
         except CdrError as exc:

@@ -217,7 +217,7 @@ class BlockLayoutCache:
         self._max = max_layouts
 
     @staticmethod
-    def _key(data: bytes) -> bytes:
+    def key(data: bytes) -> bytes:
         # frame_id length (in the encapsulation's byte order; only a lookup key, the layout
         # checks the bytes), frame_id and sample rate
         n = int.from_bytes(data[12:16], "little" if data[1:2] == b"\x01" else "big")
@@ -226,7 +226,7 @@ class BlockLayoutCache:
     def match(self, data: bytes) -> _BlockLayout | None:
         """The learned layout ``data`` has (its stamp, sequence and samples are then read at the
         layout's offsets: ``stamp``, ``seq``, ``samples_at``, ``count``, ``dtype``), or None."""
-        lay = self._layouts.get(self._key(data))
+        lay = self._layouts.get(self.key(data))
         if (lay is not None and len(data) == lay.length and data[:2] == lay.head
                 and data[12:lay.seq] == lay.fixed_a
                 and data[lay.seq + 4:lay.samples_at] == lay.fixed_b):
@@ -246,7 +246,7 @@ class BlockLayoutCache:
         fields = decode_acceleration_block(data)
         if len(self._layouts) >= self._max:
             self._layouts.clear()
-        self._layouts[self._key(data)] = _BlockLayout(data, fields)
+        self._layouts[self.key(data)] = _BlockLayout(data, fields)
         return fields
 
 
