@@ -71,6 +71,30 @@ def test_real_rosbag2_sqlite3_bags_read_as_rosbag2_wrote_them(shared_data: Path,
         assert sorted(_rosbags(path)[1]) == sorted(msgs)
 
 
+def test_a_reader_left_unfinished_may_be_closed_from_another_thread(shared_data: Path) -> None:
+    """A Dask worker's pool finalises a half-read generator in whatever thread the garbage
+    collector runs: closing its connections there must not raise (it did: sqlite3's
+    same-thread check, a traceback in the catalogue's worker)."""
+    import threading
+
+    from vivride_ros.bag.sqlite_io import read_messages
+
+    gen = iter(read_messages(shared_data / "rosbag2_sqlite3" / FIXTURES[1]))
+    next(gen)
+    errors: list[BaseException] = []
+
+    def finish() -> None:
+        try:
+            gen.close()
+        except BaseException as exc:  # noqa: BLE001 - the test reports whatever it was
+            errors.append(exc)
+
+    th = threading.Thread(target=finish)
+    th.start()
+    th.join()
+    assert errors == []
+
+
 @pytest.mark.parametrize("name", FIXTURES)
 def test_real_sqlite3_bags_are_refused_plainly_by_replay(shared_data: Path, name: str) -> None:
     """Regression: they were refused as "a directory without any .mcap file"."""

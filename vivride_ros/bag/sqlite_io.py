@@ -106,14 +106,17 @@ class _Db:
     @staticmethod
     def _connect(path: Path) -> sqlite3.Connection:
         uri = "file:" + quote(str(path.resolve()))
+        # a reading generator may be finalised (and its connections closed) by the garbage
+        # collector in another thread than the one that read it (a Dask worker's pool): the
+        # read-only connection is never used by two threads at once, so it may be closed there
         try:
-            conn = sqlite3.connect(uri + "?mode=ro", uri=True)
+            conn = sqlite3.connect(uri + "?mode=ro", uri=True, check_same_thread=False)
             conn.execute("SELECT count(*) FROM sqlite_master").fetchone()
             return conn
         except sqlite3.OperationalError:
             # A WAL-mode file in a read-only directory cannot be opened "ro" (no -shm file can be
             # created); immutable reads it as it lies.
-            conn = sqlite3.connect(uri + "?immutable=1", uri=True)
+            conn = sqlite3.connect(uri + "?immutable=1", uri=True, check_same_thread=False)
             try:
                 conn.execute("SELECT count(*) FROM sqlite_master").fetchone()
             except sqlite3.DatabaseError as exc:
