@@ -65,10 +65,19 @@ def archive(tmp_path_factory: pytest.TempPathFactory) -> Any:
     return a, dup, over
 
 
+def _statuses(out: Any) -> tuple[tuple[float, ...], ...]:
+    """Every component's safety-path status at a step (minor ones included), without the keys
+    (track ids count from a replay's start)."""
+    return tuple(sorted(tuple(-1e300 if math.isnan(v) else float(v) for v in (
+        c.now.frequency_hz, c.now.frequency_std_hz, c.now.amplitude_m, c.now.amplitude_std_m,
+        c.now.growth_rate_m_s, c.now.support_s, c.now.time_s, c.criticality, c.growing_for_s))
+        for c in out.components))
+
+
 @pytest.fixture(scope="module")
-def sequential(archive: Any) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+def sequential(archive: Any) -> tuple[list[dict[str, Any]], list[dict[str, Any]], dict[float, Any]]:
     """Update rows and events of one `vivride replay` of the whole archive (the reference file
-    holds each message of the archive once, in order)."""
+    holds each message of the archive once, in order), and every step's component statuses."""
     from vivride_ros.catalog.events import extract_events
     from vivride_ros.catalog.tasks import row_of
     from vivride_ros.replay import replay
@@ -78,11 +87,16 @@ def sequential(archive: Any) -> tuple[list[dict[str, Any]], list[dict[str, Any]]
     rt = build_pipeline(load_node_yaml(None))
     vehicles = tuple(rt.settings["vehicles"])
     rows: list[dict[str, Any]] = []
-    replay(archive[0].reference, rt.settings, runtime=rt,
-           on_step=lambda o: rows.append(row_of(o, vehicles)))
+    statuses: dict[float, Any] = {}
+
+    def on_step(o: Any) -> None:
+        rows.append(row_of(o, vehicles))
+        statuses[o.time_s] = _statuses(o)
+
+    replay(archive[0].reference, rt.settings, runtime=rt, on_step=on_step)
     events = extract_events(rows, vehicles, rt.settings["update_period_s"])
     assert len(events) == 2 and {e["max_level"] for e in events} == {"CLOSURE"}
-    return rows, events
+    return rows, events, statuses
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +124,7 @@ def _catalog(client: Any, paths: list[str], **kw: Any) -> Any:
 def _check_equal(run: Any, sequential: Any) -> None:
     from vivride_ros.catalog.events import extract_events
 
-    rows, events = sequential
+    rows, events, _ = sequential
     assert len(run.rows) == len(rows)
     bad = [i for i, (a, b) in enumerate(zip(rows, run.rows)) if not _same(a, b)]
     assert not bad, (bad[:3], rows[bad[0]], run.rows[bad[0]])
@@ -209,7 +223,7 @@ def test_cli_writes_the_catalogue_reports_bad_files_and_exits_1(
     assert [Path(d["path"]).name for d in summary["damaged_files"]] == ["cut.mcap"]
     for name in ("notes.mcap", "cut.mcap", "cut_early.mcap", "talker.mcap", "talker_sqlite3"):
         assert name in proc.stderr
-    rows, events = sequential
+    rows, events, _ = sequential
     ev = pq.read_table(out / "events.parquet").to_pylist()
     assert len(ev) == len(events) == summary["events"]
     for a, b in zip(events, ev):
@@ -307,3 +321,44 @@ def test_one_task_slice_is_the_sequential_replay(archive: Any, sequential: Any, 
     run = _catalog(client, [str(archive[0].files[0].parent.parent)], slice_s=math.inf)
     assert run.slices == 1
     _check_equal(run, sequential)
+
+
+def test_a_warm_up_reproduces_the_nowcast_state_minor_components_included(
+        archive: Any, sequential: Any) -> None:
+    """A replay started 480 s (the default warm-up) before a slice boundary, on the sequential
+    step grid, holds from the boundary on the sequential replay's state: every component's
+    status at every step, the minor ones (far below every limit) included, bit for bit. Their
+    estimates depend on the nowcast's caches (regressor frequencies kept while a component
+    stays put, the recent-window search and the noise spectra every few updates, minor
+    components re-estimated one update in three): those are keyed on the absolute update index
+    and start afresh every NOISE_EVERY-th update, so they do not depend on where a replay
+    started. (Before, they counted from the start: no step after the boundary was equal.)"""
+    from vivride_ros.catalog.tasks import merged_messages
+    from vivride_ros.pipeline import MINOR_CRITICALITY
+    from vivride_ros.replay import replay
+    from vivride_ros.runtime import build_pipeline
+    from vivride_ros.settings import load_node_yaml
+
+    _, _, seq = sequential
+    times = sorted(seq)
+    first, every = times[0], 5.0  # the sequential replay's first full update; update_period_s
+    keep_s = first + 600.0
+    files = [str(f) for f in archive[0].files]
+    rt = build_pipeline(load_node_yaml(None))
+    assert rt.settings["update_period_s"] == every
+    got: dict[float, Any] = {}
+
+    def on_step(o: Any) -> None:
+        if o.time_s >= keep_s:
+            got[o.time_s] = _statuses(o)
+
+    replay(files[0], rt.settings, runtime=rt, on_step=on_step,
+           messages=lambda topics, rep: merged_messages(files, topics,
+                                                        int((keep_s - 480.0) * 1e9), None),
+           first_step_s=lambda t: first + (math.floor((t - first) / every) + 1) * every)
+    want = {t: v for t, v in seq.items() if t >= keep_s}
+    assert sorted(got) == sorted(want)  # the same steps (safety steps included)
+    minor = sum(1 for v in want.values() for c in v if c[7] < MINOR_CRITICALITY)
+    assert minor > 100  # the stretch does exercise the minor components
+    bad = [t - first for t in sorted(want) if got[t] != want[t]]
+    assert not bad, (len(bad), len(want), bad[:5])

@@ -470,6 +470,12 @@ class AdvisoryHold:
         self.current = candidate
         return self.current, changed
 
+    def memory(self) -> tuple[bool, tuple[tuple[float, Decision], ...]]:
+        """What the next :meth:`step` depends on besides ``current``: whether the next fresh
+        decision restarts the hold, and the decisions still within it (time, decision), oldest
+        first (read only; the catalogue compares it between two runs)."""
+        return self._resume, tuple(self._recent)
+
     def to_json(self) -> dict[str, Any]:
         """The state to persist (advisory in force and since when)."""
         return {"current": None if self.current is None else self.current.to_json(),

@@ -149,8 +149,19 @@ class PipelineConfig:
 _ACTIVE = (TrackState.ONSET, TrackState.LOCKED, TrackState.DECAYING)
 #: A component below this fraction of its smallest limit, and not growing, is minor ...
 MINOR_CRITICALITY = 0.25
-#: ... and re-estimated at one full update in this many (its last status stands in between).
+#: ... and re-estimated at the full updates whose :func:`update_index` is a multiple of this
+#: (and at its first update as a component); its last status stands in between.
 MINOR_EVERY = 3
+
+
+def update_index(now_s: float, update_period_s: float) -> int:
+    """The absolute index of a full update at ``now_s`` (s, data time) on the grid of
+    ``update_period_s``: ``round(now_s / update_period_s)``. Successive full updates (at least a
+    period apart, on the one step grid) have successive or increasing indices, and a replay that
+    starts later on the same grid gives the same update the same index, so the cadences that
+    count full updates (the nowcast's, the minor components') do not depend on where a replay
+    started (a catalogue slice)."""
+    return round(now_s / update_period_s)
 _HEALTH_NAMES = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 _HEALTH_RANK = {v: k for k, v in _HEALTH_NAMES.items()}
 
@@ -586,14 +597,15 @@ class Pipeline:
         return min(close, comfort) if math.isfinite(comfort) else close
 
     def _minor(self, now_s: float) -> dict[int, ComponentStatus]:
-        """Components far below every limit and not growing, estimated at one full update in
-        ``MINOR_EVERY``: their last status stands in between (it carries its time). From
+        """Components far below every limit and not growing, estimated at the full updates whose
+        :func:`update_index` is a multiple of ``MINOR_EVERY`` (and at their first): their last
+        status stands in between (it carries its time). From
         ``MINOR_CRITICALITY`` of its limit a component needs ``1 - MINOR_CRITICALITY`` of the
         limit in growth to matter: at the 60 s ramp's 4.2 mm/s, 18 s, more than the skip."""
         last = self._last_out
-        if last is None:
-            return {}
         period = self.tracker.params.update_period_s
+        if last is None or update_index(now_s, period) % MINOR_EVERY == 0:
+            return {}
         sigma = self.config.advisory.growth_sigma
         return {st.key: st for st in last.components
                 if st.criticality < MINOR_CRITICALITY and not growing(st.now, sigma)
@@ -623,8 +635,8 @@ class Pipeline:
                 since = c.time_s
             out.append(assess(c, states[c.key].state in _ACTIVE if c.key in states else False,
                               self.comfort_limits, c.time_s - since, trend[c.key]))
-        if full and len(self._growing_since) > 64:
-            live = {c.key for c in now}
+        if full:  # a key of no component now (an untracked key is reused) starts afresh
+            live = {c.key for c in self.nowcast.components}
             self._growing_since = {k: v for k, v in self._growing_since.items() if k in live}
         if carried:
             live = {c.key for c in self.nowcast.components}
@@ -738,7 +750,8 @@ class Pipeline:
         self._last_full_s = now_s
         evidence = not result.stale
         carried = self._minor(now_s)
-        self.nowcast.refresh(result.tracks, now_s, warming_up=result.stale, skip=carried)
+        self.nowcast.refresh(result.tracks, now_s, warming_up=result.stale, skip=carried,
+                             update_index=update_index(now_s, self.tracker.params.update_period_s))
         now = self.nowcast.estimate(now_s)
         statuses = self._statuses(result, now, full=True, carried=carried)
         decision: Decision | None = None

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from .tasks import CADENCE, FileScan, SliceSpec
+from .tasks import FileScan, SliceSpec
 
 #: rosbag2 storage files inside a recording directory.
 _STORAGE_SUFFIXES = (".mcap", ".db3")
@@ -149,36 +149,25 @@ def slices(arch: Archive, timing: Timing, run_anchor_s: Sequence[float]) -> list
     ``slice_s`` infinite: one task from the archive's start to its end, which is the sequential
     replay by construction (no warm-up, no stitch), for a catalogue that must be exact."""
     if math.isinf(timing.slice_s):
-        return [slice_spec(arch, timing, 0, -math.inf, math.inf, run_anchor_s[0], timing.warmup_s,
-                           (run_anchor_s[0], 0))]
-    bounds: list[tuple[float, float, int]] = []  # (boundary, its run's anchor, full updates before)
-    # the full updates before each run (a guess after a gap, where the stale steps are not
-    # known here: the stitch finds a wrong guess and takes the count from the slice before)
-    count = 0
-    counts: list[int] = []
-    for r, (a, b) in enumerate(arch.runs):
-        counts.append(count)
-        end_s = max(f.last_ns for f in arch.files[a:b]) * 1e-9
-        count += int((end_s - run_anchor_s[r]) // timing.update_s) + 1
+        return [slice_spec(arch, timing, 0, -math.inf, math.inf, run_anchor_s[0], timing.warmup_s)]
+    bounds: list[tuple[float, float]] = []  # (boundary, its run's anchor)
     for r, (a, b) in enumerate(arch.runs):
         anchor = run_anchor_s[r]
         end_s = max(f.last_ns for f in arch.files[a:b]) * 1e-9
-        bounds.append((-math.inf if r == 0 else anchor, anchor, counts[r]))
+        bounds.append((-math.inf if r == 0 else anchor, anchor))
         n = max(1, round((end_s - anchor) / timing.slice_s))
         step = math.ceil((end_s - anchor) / n / timing.update_s) * timing.update_s
         for j in range(1, n):
-            bounds.append((anchor + j * step, anchor, counts[r]))
+            bounds.append((anchor + j * step, anchor))
     out: list[SliceSpec] = []
-    for i, (ks, anchor, c) in enumerate(bounds):
+    for i, (ks, anchor) in enumerate(bounds):
         ke = bounds[i + 1][0] if i + 1 < len(bounds) else math.inf
-        out.append(slice_spec(arch, timing, i, ks, ke, anchor, timing.warmup_s,
-                              (anchor, c % CADENCE)))
+        out.append(slice_spec(arch, timing, i, ks, ke, anchor, timing.warmup_s))
     return out
 
 
 def slice_spec(arch: Archive, timing: Timing, index: int, keep_start_s: float,
-               keep_end_s: float, anchor_s: float, warmup_s: float,
-               cadence_ref: tuple[float, int] | None = None) -> SliceSpec:
+               keep_end_s: float, anchor_s: float, warmup_s: float) -> SliceSpec:
     """The task of one slice: the files its read range touches, the read range (``warmup_s`` of
     data before the keep start, counted over the covered time only, so a gap does not eat the
     warm-up; to the end of the comparison stretch and the baseline windows started in it)."""
@@ -203,8 +192,7 @@ def slice_spec(arch: Archive, timing: Timing, index: int, keep_start_s: float,
         keep_start_s=keep_start_s, keep_end_s=keep_end_s,
         head_end_s=keep_start_s + timing.verify_s, tail_end_s=tail_end,
         first_full_s=first_full, full_every_s=timing.update_s,
-        baseline_t0_s=0.0, warmup_s=warmup_s,  # 10-minute windows on the UTC clock
-        cadence_ref=cadence_ref if cadence_ref is not None else (anchor_s, 0))
+        baseline_t0_s=0.0, warmup_s=warmup_s)  # 10-minute windows on the UTC clock
 
 
 def _back_over_data(arch: Archive, t_s: float, seconds: float) -> float:

@@ -18,9 +18,8 @@ from typing import Any
 import numpy as np
 
 from ..bag.storage import BagMessage, BagReadError, ReadReport, list_channels, read_messages
-from ..estimation.nowcast import NOISE_EVERY
 from ..ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
-from ..pipeline import MINOR_CRITICALITY, PipelineOutput
+from ..pipeline import PipelineOutput
 from ..replay import NoAccelerometerData, input_channels, replay
 from ..runtime import Runtime, build_pipeline, default_input_topics
 from ..settings import Settings, load_node_yaml
@@ -178,9 +177,6 @@ class SliceSpec:
     full_every_s: float
     baseline_t0_s: float
     warmup_s: float
-    #: (t, n): the sequential replay's full update at time t is its n-th since its start,
-    #: modulo :data:`CADENCE` (the nowcast's cadences count full updates); None: the start
-    cadence_ref: tuple[float, int] | None = None
 
 
 @dataclass
@@ -197,12 +193,6 @@ class SliceResult:
     pid: int = 0
     elapsed_s: float = 0.0  # the task's wall time on its worker
     data_s: float = 0.0  # data time replayed (warm-up included)
-
-
-#: The nowcast searches for new peaks at every 3rd full update and refreshes its noise spectra
-#: at every NOISE_EVERY-th, counted from the pipeline's start: a slice's counter starts in the
-#: sequential replay's phase modulo both.
-CADENCE = math.lcm(3, NOISE_EVERY)
 
 
 def _key(d: Any) -> tuple[Any, ...] | None:
@@ -224,12 +214,12 @@ def signature(out: PipelineOutput, rt: Runtime) -> tuple[Any, ...]:
     """Everything of a step that later steps depend on and that a warm-up could get wrong:
     step time and kind, decision and advisory (level, band, estimate), VIV state, every track's
     state, onset time, frequency, amplitude and mode (not its id, which counts from the start),
-    the components that could restrict traffic, the advisory hold's decisions still within the
-    hold (not ``since``, which only dates the advisory) and the nowcast's cadence phase. Two
-    runs whose signatures agree (:func:`same_signatures`) over the comparison stretch have
-    converged."""
-    hold = rt.pipeline.hold
-    recent = list(hold._recent)  # noqa: SLF001 - read only: the hold's memory is the state
+    every component's status, the advisory hold's memory (not ``since``, which only dates the
+    advisory) and the nowcast's snapshot (:meth:`~vivride_ros.estimation.nowcast.Nowcaster.
+    snapshot`: components, fits, hysteresis, cadence phase). Two runs whose signatures agree
+    (:func:`same_signatures`) over the comparison stretch have converged."""
+    resume, held = rt.pipeline.hold.memory()
+    recent = list(held)
     # a head entry followed by one of the same level and band decides nothing the second does
     # not (it only dates a run of equal decisions): drop it, so that equal states compare equal
     while len(recent) > 1 and _key(recent[0][1]) == _key(recent[1][1]):
@@ -237,16 +227,17 @@ def signature(out: PipelineOutput, rt: Runtime) -> tuple[Any, ...]:
     tracks = tuple(sorted((int(t.state), -1.0 if t.event_start_s is None else float(t.event_start_s),
                            float(t.frequency_hz), float(t.amplitude_m), int(t.bridge_mode_index))
                           for t in out.tracks))
-    # the components that could restrict traffic (the decision reads them; the rest are
-    # estimated with caches whose history a warm-up does not reproduce)
+    # every component's status (the nowcast's state is a function of the data and of the
+    # refreshes since the last NOISE_EVERY-th update, so the minor ones converge too)
     comps = tuple(sorted((float(c.now.frequency_hz), float(c.now.amplitude_m),
-                          float(c.now.growth_rate_m_s), float(c.growing_for_s))
-                         for c in out.components if c.criticality >= MINOR_CRITICALITY))
+                          float(c.now.amplitude_std_m), float(c.now.growth_rate_m_s),
+                          float(c.now.time_s), float(c.growing_for_s))
+                         for c in out.components))
     return (float(out.time_s), out.full_update, out.is_viv, out.stale, out.evidence,
-            _content(out.decision), _content(out.advisory), tracks, hold._resume,  # noqa: SLF001
+            _content(out.decision), _content(out.advisory), tracks, resume,
             _content(recent[0][1]) if recent else None,
             tuple((float(t), _content(d)) for t, d in recent[1:]), comps,
-            rt.pipeline.nowcast._refreshes % CADENCE)  # noqa: SLF001
+            rt.pipeline.nowcast.snapshot())
 
 
 #: Relative tolerance of the stitch's float comparison: the estimator's sums are not
@@ -443,11 +434,7 @@ def run_slice(spec: SliceSpec, settings: SettingsSpec, channels: list[Any]) -> S
 
     def first_step(t: float) -> float:  # the first full-update time after the data time t
         assert first is not None
-        f = first + (math.floor((t - first) / every) + 1) * every
-        if spec.cadence_ref is not None:  # the nowcast's counter in the sequential phase at f
-            t_ref, n_ref = spec.cadence_ref
-            rt.pipeline.nowcast._refreshes = (n_ref - round((t_ref - f) / every)) % CADENCE  # noqa: SLF001
-        return f
+        return first + (math.floor((t - first) / every) + 1) * every
 
     def on_step(out: PipelineOutput) -> None:
         nonlocal full

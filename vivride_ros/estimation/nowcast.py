@@ -238,8 +238,16 @@ class _SensorNoise:
                 self.peaks[key] = (idx, np.maximum(raw[idx] - self.psd[idx], 0.0))
 
 
-#: The noise spectra are recomputed every this many full updates (they change slowly: 1 min).
+#: The noise spectra are recomputed every this many full updates (they change slowly: 1 min),
+#: at the updates whose index (:meth:`Nowcaster.refresh`'s ``update_index``: the update time on
+#: the step grid over the update period) is a multiple of it. At the same updates the hysteresis
+#: of the regressor frequencies, supports and neighbours starts afresh, so that everything the
+#: nowcast holds is a function of the data and of the refreshes since the last such update:
+#: a replay started a few minutes earlier (a catalogue slice's warm-up) holds the same state.
 NOISE_EVERY = 12
+#: The recent window is searched for untracked peaks at the updates whose index is a multiple
+#: of this (and at every one while warming up).
+SEARCH_EVERY = 3
 #: A regressor off the tone by ``c`` cycles over the support loses up to ``MISMATCH_LOSS c^2`` of
 #: the amplitude (measured over phases: 0.9 % at 0.05, 3.4 % at 0.1, 12 % at 0.2 cycles); this
 #: model error, for the offset in use plus the frequency's 1-sigma, is added to the 1-sigma.
@@ -400,8 +408,11 @@ class Nowcaster:
         self.components: list[Component] = []
         self._fits: list[_Fit] = []
         self._noise: dict[str, _SensorNoise] = {}
-        self._noise_version = 0
+        self._noise_version = 0  # bumped whenever a spectrum or its excluded peaks change
+        self._raw_version = 0  # bumped when the spectra are recomputed
         self._refreshes = 0
+        self._index: int | None = None  # the update index of the last refresh
+        self._track_ids: tuple[int, ...] = ()  # the tracks of the last refresh
         self._noise_keys: dict[int, float] = {}  # component key -> frequency its peak is out at
         self._noise_df = 1.0  # bin width of the noise spectra, Hz
         self._shapes: dict[tuple[int, tuple[str, ...]], np.ndarray | None] = {}
@@ -422,12 +433,22 @@ class Nowcaster:
 
     # -- refresh (full update) ------------------------------------------------------------------
     def refresh(self, tracks: Sequence[TrackEstimate], now_s: float, warming_up: bool,
-                skip: Collection[int] = ()) -> None:
+                skip: Collection[int] = (), update_index: int | None = None) -> None:
         """Set the components from the tracker's ``tracks`` (seen within ``RECENT_TRACK_S`` or
         active) and the untracked peaks of the recent window (all available data while
         ``warming_up``). Components whose key is in ``skip`` are followed (as neighbours)
-        but not fitted until the next refresh."""
+        but not fitted until the next refresh.
+
+        ``update_index``: the update's absolute index on the step grid
+        (:func:`~vivride_ros.pipeline.update_index`); the cadences (``SEARCH_EVERY``,
+        ``NOISE_EVERY``) are its multiples, so they do not depend on where a replay started.
+        None: the refreshes are counted from this nowcaster's start."""
         p = self.params
+        idx = self._refreshes if update_index is None else int(update_index)
+        self._index = idx
+        self._track_ids = tuple(t.track_id for t in tracks)
+        if idx % NOISE_EVERY == 0:
+            self._forget_hysteresis()
         tp = self.tracker.params
         band = (tp.band_lo_hz, tp.band_hi_hz)
         self._skip = frozenset(skip)
@@ -444,6 +465,9 @@ class Nowcaster:
                     f, f_std = ref  # the long window lags a fast change (a new, growing tone)
                 comps.append(Component(t.track_id, f, f_std, t.bridge_mode_index, True, t.state,
                                        hint, t.amplitude_m))
+        # in frequency order, not the tracker's (its ids count from a replay's start): the fits'
+        # regressors and ties are ordered alike in every replay that holds the same tracks
+        comps.sort(key=lambda c: (c.frequency_hz, c.key))
         seen_s, seen = self.tracker.last_windows
         long_windows = ([v for w in seen if len((v := w.valid()).x) >= 8] if seen_s == now_s
                         else self.tracker.recent_windows(tp.window_s, now_s))
@@ -453,7 +477,7 @@ class Nowcaster:
         # the tracker finds new peaks at every update; the recent window (for what it misses:
         # a tone too new for the long window) is searched at every third one, and at every one
         # while warming up
-        search = warming_up or self._refreshes % 3 == 0
+        search = warming_up or idx % SEARCH_EVERY == 0
         if not search:
             comps += [c for c in self.components if not c.tracked
                       and not any(abs(c.frequency_hz - o.frequency_hz) <= 1.0 / max(peak_s, 1.0)
@@ -473,7 +497,7 @@ class Nowcaster:
         self.components = comps
         keys = frozenset(c.key for c in comps)
         sids = {w.sid for w in long_windows if len(w.x) >= 16}
-        stale_noise = (self._refreshes % NOISE_EVERY == 0 or warming_up or sids != set(self._noise))
+        stale_noise = (idx % NOISE_EVERY == 0 or warming_up or sids != set(self._noise))
         self._refreshes += 1
         moved = [c for c in comps if abs(self._noise_keys.get(c.key, -1.0) - c.frequency_hz)
                  > self._noise_df]
@@ -481,6 +505,7 @@ class Nowcaster:
             for sn in self._noise.values():
                 sn.exclude(moved)  # the spectrum itself (``raw``) is unchanged
             self._noise_keys = {**self._noise_keys, **{c.key: c.frequency_hz for c in moved}}
+            self._noise_version += 1  # the variances less the handled peaks change with them
         if stale_noise:
             self._noise = {}
             for w in long_windows:
@@ -491,10 +516,57 @@ class Nowcaster:
                 clip = (med - 10 * mad, med + 10 * mad) if mad > 0 else (-math.inf, math.inf)
                 self._noise[w.sid] = sensor_noise(w.x, w.fsd, comps, clip)
             self._noise_version += 1
+            self._raw_version += 1
             self._noise_keys = {c.key: c.frequency_hz for c in comps}
             self._noise_df = min((sn.fsd / sn.n for sn in self._noise.values()), default=1.0)
         self._refined = {k: v for k, v in self._refined.items() if k in keys}
         self._plan(span)
+
+    def _forget_hysteresis(self) -> None:
+        """Start the hysteresis of the plan afresh: the regressor frequencies kept while a
+        component stays within ``STICKY_CYCLES`` / ``LOOSE_CYCLES`` of them, the supports kept a
+        little longer than needed, the neighbours kept down to half the tolerance, and the last
+        plan's supports (caches whose reuse could otherwise carry an arbitrarily old choice)."""
+        self._sticky = {}
+        self._sticky_nb = {}
+        self._supports = {}
+        self._neighbours = {}
+        self._plan_sig = ()
+        self._plan_supports = {}
+
+    def snapshot(self) -> tuple:
+        """The state that later refreshes and estimates depend on besides the data, with the
+        tracker's ids replaced by their rank among the ``components`` (ids count from a
+        replay's start): the components, the fits (support, samples, regressor frequency),
+        the hysteresis, the last amplitudes and refined frequencies, the components merged,
+        and the update index's phase modulo the cadences. Two nowcasters with equal snapshots
+        at the same update over the same data go on equally."""
+        rank = {c.key: (0, i) for i, c in enumerate(self.components)}
+        for i, key in enumerate(sorted(set(self._track_ids) - set(rank))):
+            rank[key] = (2, i)  # a track that is no component now (it may come back)
+
+        def k(key: int) -> tuple[int, int]:  # an untracked key (< 0) is its own name
+            return rank.get(key, (1, key))
+
+        def live(key: int) -> bool:  # a dropped track's id never comes back
+            return key < 0 or key in rank
+
+        def items(d: dict) -> tuple:
+            return tuple(sorted((k(key), v) for key, v in d.items() if live(key)))
+
+        comps = tuple((k(c.key), c.tracked, int(c.state), c.mode_index, float(c.frequency_hz),
+                       float(c.frequency_std_hz), float(c.amplitude_hint_m)) for c in self.components)
+        fits = tuple((k(self.components[f.comp].key), f.n, f.fsd, f.support_s, f.regressor_hz)
+                     for f in self._fits)
+        phase = None if self._index is None else self._index % math.lcm(NOISE_EVERY, SEARCH_EVERY)
+        return (phase, comps, fits, items(self._sticky), items(self._sticky_nb),
+                items(self._supports),
+                tuple(sorted((k(key), tuple(sorted(k(x) for x in v)))
+                             for key, v in self._neighbours.items() if live(key))),
+                tuple(sorted((k(key), v) for key, v in self._last.items() if key in rank
+                             and key > 0)),  # read for the tracks' hints only
+                items(self._refined),
+                tuple(sorted((k(a), k(b)) for a, b in self.merged.items())))
 
     def _regressor_hz(self, c: Component, support_s: float) -> float:
         """The frequency the design uses for ``c``: the previous one while within
@@ -588,7 +660,7 @@ class Nowcaster:
                         continue
                     if sn.n not in design.h2:
                         design.h2[sn.n] = response_power(design.rows, sn.n)
-                    vkey = (sid, self._noise_version)
+                    vkey = (sid, self._raw_version)
                     if vkey not in design.var:  # h2 @ (the sensor's whole spectrum)
                         if len(design.var) > 64:
                             design.var.clear()
@@ -656,7 +728,7 @@ class Nowcaster:
                 absorbed.append(j)
             elif len(fitted) < MAX_NEIGHBOURS:
                 fitted.append(j)
-        fitted.sort(key=lambda j: comps[j].key)
+        fitted.sort()  # the components' order: by frequency (tracked), then by strength
         self._neighbours[c.key] = frozenset(comps[j].key for j in fitted)
         self._supports[c.key] = t
         # Closer than RESOLVE_CYCLES: the same motion at this support (a split peak, a beat);
@@ -716,10 +788,10 @@ class Nowcaster:
         w = 2 * math.pi * f
         t_end = np.array([s.t_end for s in ws])
         rot = np.exp(-2j * math.pi * f_fit * t_end)
-        gkey = (round(f, 3), tuple((s.fs, s.factor) for s in ws))
+        gkey = (f, tuple((s.fs, s.factor) for s in ws))  # exact: a value of the key alone
         gain = self._gains.get(gkey)
         if gain is None:
-            if len(self._gains) > 1024:
+            if len(self._gains) > 256:
                 self._gains.clear()
             gain = self._gains[gkey] = np.array([float(block_mean_gain(f, s.fs, s.factor))
                                                  for s in ws]) * (w * w)
