@@ -19,7 +19,7 @@ import numpy as np
 
 from ..bag.storage import BagMessage, BagReadError, ReadReport, list_channels, read_messages
 from ..ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
-from ..pipeline import PipelineOutput
+from ..pipeline import MINOR_CRITICALITY, PipelineOutput
 from ..replay import NoAccelerometerData, input_channels, replay
 from ..runtime import Runtime, build_pipeline, default_input_topics
 from ..settings import Settings, load_node_yaml
@@ -214,10 +214,10 @@ def signature(out: PipelineOutput, rt: Runtime) -> tuple[Any, ...]:
     """Everything of a step that later steps depend on and that a warm-up could get wrong:
     step time and kind, decision and advisory (level, band, estimate), VIV state, every track's
     state, onset time, frequency, amplitude and mode (not its id, which counts from the start),
-    every component's status, the advisory hold's memory (not ``since``, which only dates the
-    advisory) and the nowcast's snapshot (:meth:`~vivride_ros.estimation.nowcast.Nowcaster.
-    snapshot`: components, fits, hysteresis, cadence phase). Two runs whose signatures agree
-    (:func:`same_signatures`) over the comparison stretch have converged."""
+    the components that could restrict traffic, the advisory hold's memory (not ``since``,
+    which only dates the advisory) and the nowcast's choices (:meth:`~vivride_ros.estimation.
+    nowcast.Nowcaster.choices`: components, fits, hysteresis, cadence phase). Two runs whose
+    signatures agree (:func:`same_signatures`) over the comparison stretch have converged."""
     resume, held = rt.pipeline.hold.memory()
     recent = list(held)
     # a head entry followed by one of the same level and band decides nothing the second does
@@ -227,17 +227,19 @@ def signature(out: PipelineOutput, rt: Runtime) -> tuple[Any, ...]:
     tracks = tuple(sorted((int(t.state), -1.0 if t.event_start_s is None else float(t.event_start_s),
                            float(t.frequency_hz), float(t.amplitude_m), int(t.bridge_mode_index))
                           for t in out.tracks))
-    # every component's status (the nowcast's state is a function of the data and of the
-    # refreshes since the last NOISE_EVERY-th update, so the minor ones converge too)
+    # the components that could restrict traffic (the decision reads them). The minor ones'
+    # amplitudes of now follow the nowcast's choices (compared below), but also the tracks'
+    # hints and 1-sigma, whose Kalman memory a warm-up reproduces only to ~1e-4 at 100 Hz:
+    # compared, they would make nearly every quiet slice run on.
     comps = tuple(sorted((float(c.now.frequency_hz), float(c.now.amplitude_m),
                           float(c.now.amplitude_std_m), float(c.now.growth_rate_m_s),
                           float(c.now.time_s), float(c.growing_for_s))
-                         for c in out.components))
+                         for c in out.components if c.criticality >= MINOR_CRITICALITY))
     return (float(out.time_s), out.full_update, out.is_viv, out.stale, out.evidence,
             _content(out.decision), _content(out.advisory), tracks, resume,
             _content(recent[0][1]) if recent else None,
             tuple((float(t), _content(d)) for t, d in recent[1:]), comps,
-            rt.pipeline.nowcast.snapshot())
+            rt.pipeline.nowcast.choices())
 
 
 #: Relative tolerance of the stitch's float comparison: the estimator's sums are not

@@ -396,6 +396,11 @@ class Nowcaster:
     and their noise variances are reused while the frequencies stay put; the sensors' noise
     spectra are refreshed every ``NOISE_EVERY`` updates); :meth:`estimate` (cheap: one small
     matrix product per component) fits the newest samples.
+
+    Given the pipeline's ``update_index``, nothing here counts from a start: the cadences are
+    multiples of that index, the plan's hysteresis starts afresh at every ``NOISE_EVERY``-th
+    update and the caches are keyed on all their value depends on, so a replay started a few
+    minutes earlier holds the same state (:meth:`snapshot`) from then on, given the same tracks.
     """
 
     def __init__(self, tracker: VivTracker, params: NowcastParams | None = None,
@@ -567,6 +572,17 @@ class Nowcaster:
                              and key > 0)),  # read for the tracks' hints only
                 items(self._refined),
                 tuple(sorted((k(a), k(b)) for a, b in self.merged.items())))
+
+    def choices(self) -> tuple:
+        """The plan's choices of :meth:`snapshot` without the estimates' floats: the update
+        index's phase, the components (rank, tracked, state, mode), the fits (support, samples,
+        regressor frequency), the hysteresis (regressor frequencies, supports, neighbours kept)
+        and the components merged. It decides which components are estimated at which
+        frequency and support (and so which ones the safety steps watch); the catalogue's
+        stitch compares it between two runs."""
+        phase, comps, fits, sticky, sticky_nb, supports, neighbours, _, _, merged = self.snapshot()
+        return (phase, tuple(c[:4] for c in comps), fits, sticky, sticky_nb, supports, neighbours,
+                merged)
 
     def _regressor_hz(self, c: Component, support_s: float) -> float:
         """The frequency the design uses for ``c``: the previous one while within
