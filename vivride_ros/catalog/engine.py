@@ -154,7 +154,10 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
         else:
             results[i] = fut.result()
             bar.step()
-        while k < n and results[k] is not None and k not in rerunning:
+        # (slice 0 is final once done: it starts at the archive's start; a later slice can
+        # finish before it)
+        while k < n and results[k - 1] is not None and results[k] is not None \
+                and k not in rerunning:
             prev, cur = results[k - 1], results[k]
             assert prev is not None and cur is not None
             if same_signatures(cur.head, prev.tail):
