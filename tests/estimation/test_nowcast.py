@@ -128,3 +128,33 @@ def test_overlapping_peaks_handled_together_leave_the_background_as_noise():
     var = estimator_variance(h2, noise, [1, -1])
     expected = 2.0 * df * (h2 @ np.full(raw.size, b))
     assert var == pytest.approx(expected, rel=1e-9)
+
+
+def test_a_peak_that_moves_leaves_no_excess_in_the_noise_where_another_overlaps_it():
+    """Components excluded one after another (a new one, then one whose peak moved) must leave
+    the same spectrum as all excluded at once: the background under the peak (closed form, a
+    flat background b), so an estimator fitting both sees only b as noise. Excluding them
+    incrementally put the moved peak's excess back into bins the other had re-interpolated:
+    the VIV peak itself became noise (a 1-sigma 8x too large at a noise refresh)."""
+    from vivride_ros.estimation.nowcast import (
+        Component,
+        _SensorNoise,
+        estimator_variance,
+        response_power,
+    )
+
+    n, fsd, b = 900, 10.0, 2e-6
+    df = fsd / n
+    raw = np.full(n // 2 + 1, b)
+    raw[44:50] += 50 * b
+    noise = _SensorNoise(raw.copy(), n, fsd, (-1e9, 1e9), raw=raw)
+    noise.exclude([Component(1, 45.2 * df, 0.0, 7, True)])
+    noise.exclude([Component(-1, 47.6 * df, 0.0, 7, False)])
+    noise.exclude([Component(1, 46.3 * df, 0.0, 7, True)])  # the tracked peak moved a bin
+    assert noise.psd[40:53] == pytest.approx(np.full(13, b), rel=1e-12)
+    t = np.arange(n) / fsd
+    w = 2 * math.pi * 46.0 * df
+    rows = np.stack([np.cos(w * t), np.sin(w * t)]) * (2.0 / n)
+    h2 = response_power(rows, n)
+    var = estimator_variance(h2, noise, [1, -1])
+    assert var == pytest.approx(2.0 * df * (h2 @ np.full(raw.size, b)), rel=1e-9)

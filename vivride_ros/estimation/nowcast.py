@@ -212,30 +212,33 @@ class _SensorNoise:
     clip: tuple[float, float]
     peaks: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     raw: np.ndarray = field(default_factory=lambda: np.zeros(0))  # psd before any exclusion
+    excluded_hz: dict[int, float] = field(default_factory=dict)  # key -> frequency taken out
 
     def exclude(self, components: Sequence[Component]) -> None:
         """Take the peaks of ``components`` out of ``psd`` (interpolated from the bins just
-        outside), keeping each one's excess in ``peaks``."""
-        df = self.fsd / self.n
-        k = np.arange(len(self.psd))
-        for c in components:  # a peak excluded before (at another frequency) goes back first
-            old = self.peaks.pop(c.key, None)
-            if old is not None:
-                self.psd[old[0]] += old[1]
-        bad = np.zeros(len(self.psd), dtype=bool)
-        sel = {}
+        outside), keeping each one's excess in ``peaks``; a component excluded before at
+        another frequency moves. ``psd`` is rebuilt from ``raw`` over every excluded peak at
+        once, so where peaks overlap each holds the same excess (an incremental exclusion put a
+        moved peak back into bins another one had re-interpolated since, leaving a VIV peak in
+        the noise: a 1-sigma 8x too large)."""
         for c in components:
-            m = np.abs(k - c.frequency_hz / df) <= DOMINANCE_HALF_BINS
-            sel[c.key] = m
+            self.excluded_hz[c.key] = c.frequency_hz
+        df = self.fsd / self.n
+        k = np.arange(len(self.raw))
+        sel = {key: np.abs(k - f / df) <= DOMINANCE_HALF_BINS
+               for key, f in self.excluded_hz.items()}
+        bad = np.zeros(len(self.raw), dtype=bool)
+        for m in sel.values():
             bad |= m
+        self.psd = self.raw.copy()
+        self.peaks = {}
         if not bad.any() or bad.all():
             return
-        raw = self.psd.copy()
-        self.psd[bad] = np.interp(k[bad], k[~bad], raw[~bad])
+        self.psd[bad] = np.interp(k[bad], k[~bad], self.raw[~bad])
         for key, m in sel.items():
             idx = np.flatnonzero(m)
             if idx.size:
-                self.peaks[key] = (idx, np.maximum(raw[idx] - self.psd[idx], 0.0))
+                self.peaks[key] = (idx, np.maximum(self.raw[idx] - self.psd[idx], 0.0))
 
 
 #: The noise spectra are recomputed every this many full updates (they change slowly: 1 min),
@@ -357,10 +360,14 @@ def estimator_variance(h2: np.ndarray, noise: _SensorNoise, handled: Collection[
     # the handled peaks' bins, each once: neighbouring components' peaks overlap (the same
     # motion seen by a tracked mode and a short-window peak), and subtracting a shared bin's
     # excess twice drove the variance to zero, i.e. an infinite weight for that sensor
-    bins = [noise.peaks[key][0] for key in handled if key in noise.peaks]
-    if bins:
-        u = np.unique(np.concatenate(bins))
-        var = var - h2[:, u] @ np.maximum(noise.raw[u] - noise.psd[u], 0.0)
+    # (per bin the largest excess any of them holds: all the same where they overlap)
+    peaks = [noise.peaks[key] for key in handled if key in noise.peaks]
+    if peaks:
+        excess = np.zeros(h2.shape[1])
+        for idx, ex in peaks:
+            np.maximum.at(excess, idx, ex)
+        u = np.flatnonzero(excess)
+        var = var - h2[:, u] @ excess[u]
     return 2.0 * np.maximum(var, 0.0) * df
 
 
