@@ -100,61 +100,57 @@ def test_a_fast_onset_after_quiet_is_not_clipped_and_a_spike_is():
     assert e.amplitude_m == pytest.approx(0.15, rel=0.08)
 
 
-def test_overlapping_peaks_handled_together_leave_the_background_as_noise():
-    """Two components whose peak bins overlap (a tracked mode and a short-window peak of the same
-    motion), both fitted by one estimator: its noise is the background under them, each bin
-    counted once (closed form: a flat background b gives var = 2 df sum_k b |H_k|^2). Subtracting
-    the shared bins' excess twice drove the variance to 0, i.e. an infinite weight for that
-    sensor: on the shipped layout one sensor near a node of 0.496 Hz then carried the fit alone
-    and the amplitude came out 4x too large (16 unfounded restrictions in 3 h of buffeting)."""
-    from vivride_ros.estimation.nowcast import (
-        Component,
-        _SensorNoise,
-        estimator_variance,
-        response_power,
-    )
+#: A flat noise background b with one peak over bins 44-49 on a 900-sample, 10 Hz window, seen as
+#: two components (a tracked mode and a short-window peak of the same motion).
+N_NOISE, FS_NOISE, B_NOISE = 900, 10.0, 2e-6
+DF_NOISE = FS_NOISE / N_NOISE
 
-    n, fsd, b = 900, 10.0, 2e-6
-    df = fsd / n
-    raw = np.full(n // 2 + 1, b)
-    raw[43:50] += 50 * b  # one peak, seen as two components 2.5 bins apart
-    comps = [Component(1, 45.0 * df, 0.0, 7, True), Component(-1, 47.5 * df, 0.0, 7, False)]
-    noise = _SensorNoise(raw.copy(), n, fsd, (-1e9, 1e9), raw=raw)
-    noise.exclude(comps)
-    t = np.arange(n) / fsd
-    w = 2 * math.pi * 46.0 * df
-    rows = np.stack([np.cos(w * t), np.sin(w * t)]) * (2.0 / n)  # a tone estimator at the peak
-    h2 = response_power(rows, n)
+
+def _peaked_noise():  # noqa: ANN202
+    from vivride_ros.estimation.nowcast import _SensorNoise
+
+    raw = np.full(N_NOISE // 2 + 1, B_NOISE)
+    raw[44:50] += 50 * B_NOISE
+    return _SensorNoise(raw.copy(), N_NOISE, FS_NOISE, (-1e9, 1e9), raw=raw)
+
+
+def _background_only(noise) -> None:  # noqa: ANN001
+    """An estimator of a tone at the peak that fits both components sees only the background
+    as noise: closed form ``var = 2 df sum_k b |H_k|^2``."""
+    from vivride_ros.estimation.nowcast import estimator_variance, response_power
+
+    t = np.arange(N_NOISE) / FS_NOISE
+    w = 2 * math.pi * 46.0 * DF_NOISE
+    rows = np.stack([np.cos(w * t), np.sin(w * t)]) * (2.0 / N_NOISE)
+    h2 = response_power(rows, N_NOISE)
     var = estimator_variance(h2, noise, [1, -1])
-    expected = 2.0 * df * (h2 @ np.full(raw.size, b))
-    assert var == pytest.approx(expected, rel=1e-9)
+    assert var == pytest.approx(2.0 * DF_NOISE * (h2 @ np.full(h2.shape[1], B_NOISE)), rel=1e-9)
+
+
+def test_overlapping_peaks_handled_together_leave_the_background_as_noise():
+    """Two components whose peak bins overlap, both fitted by one estimator: its noise is the
+    background under them, each bin counted once. Subtracting the shared bins' excess twice
+    drove the variance to 0, i.e. an infinite weight for that sensor: on the shipped layout one
+    sensor near a node of 0.496 Hz then carried the fit alone and the amplitude came out 4x too
+    large (16 unfounded restrictions in 3 h of buffeting)."""
+    from vivride_ros.estimation.nowcast import Component
+
+    noise = _peaked_noise()
+    noise.exclude([Component(1, 45.2 * DF_NOISE, 0.0, 7, True),
+                   Component(-1, 47.6 * DF_NOISE, 0.0, 7, False)])
+    _background_only(noise)
 
 
 def test_a_peak_that_moves_leaves_no_excess_in_the_noise_where_another_overlaps_it():
     """Components excluded one after another (a new one, then one whose peak moved) must leave
-    the same spectrum as all excluded at once: the background under the peak (closed form, a
-    flat background b), so an estimator fitting both sees only b as noise. Excluding them
+    the same spectrum as all excluded at once: the background under the peak. Excluding them
     incrementally put the moved peak's excess back into bins the other had re-interpolated:
     the VIV peak itself became noise (a 1-sigma 8x too large at a noise refresh)."""
-    from vivride_ros.estimation.nowcast import (
-        Component,
-        _SensorNoise,
-        estimator_variance,
-        response_power,
-    )
+    from vivride_ros.estimation.nowcast import Component
 
-    n, fsd, b = 900, 10.0, 2e-6
-    df = fsd / n
-    raw = np.full(n // 2 + 1, b)
-    raw[44:50] += 50 * b
-    noise = _SensorNoise(raw.copy(), n, fsd, (-1e9, 1e9), raw=raw)
-    noise.exclude([Component(1, 45.2 * df, 0.0, 7, True)])
-    noise.exclude([Component(-1, 47.6 * df, 0.0, 7, False)])
-    noise.exclude([Component(1, 46.3 * df, 0.0, 7, True)])  # the tracked peak moved a bin
-    assert noise.psd[40:53] == pytest.approx(np.full(13, b), rel=1e-12)
-    t = np.arange(n) / fsd
-    w = 2 * math.pi * 46.0 * df
-    rows = np.stack([np.cos(w * t), np.sin(w * t)]) * (2.0 / n)
-    h2 = response_power(rows, n)
-    var = estimator_variance(h2, noise, [1, -1])
-    assert var == pytest.approx(2.0 * df * (h2 @ np.full(raw.size, b)), rel=1e-9)
+    noise = _peaked_noise()
+    noise.exclude([Component(1, 45.2 * DF_NOISE, 0.0, 7, True)])
+    noise.exclude([Component(-1, 47.6 * DF_NOISE, 0.0, 7, False)])
+    noise.exclude([Component(1, 46.3 * DF_NOISE, 0.0, 7, True)])  # the tracked peak moved
+    assert noise.psd[40:53] == pytest.approx(np.full(13, B_NOISE), rel=1e-12)
+    _background_only(noise)
