@@ -83,18 +83,24 @@ class SensorHealthView:
     values: dict[str, Any]
 
 
-def _pending_samples(pend: list[Any]) -> np.ndarray:
-    """The vertical samples of a coalesced run of blocks (``Pipeline._blocks`` entry): arrays
-    concatenated, or raw parts of serialized blocks (``pend[4]`` = (dtype, axes, vertical
-    index)) decoded at once, the same values as decoding each block."""
-    parts = pend[2]
-    if pend[4] is None:
-        return parts[0] if len(parts) == 1 else np.concatenate(parts)
-    dtype, n_axes, vi = pend[4]
-    x = np.frombuffer(parts[0] if len(parts) == 1 else b"".join(parts), dtype=dtype)
+def _decode_raw(raw: bytes, kind: tuple[Any, int, int]) -> np.ndarray:
+    """The vertical samples of serialized blocks' raw sample bytes; ``kind`` = (dtype, axes,
+    vertical index) of their layout."""
+    dtype, n_axes, vi = kind
+    x = np.frombuffer(raw, dtype=dtype)
     if n_axes > 1:
         x = x.reshape(-1, n_axes)[:, vi]
     return np.ascontiguousarray(x, dtype=np.float64)
+
+
+def _pending_samples(pend: list[Any]) -> np.ndarray:
+    """The vertical samples of a coalesced run of blocks (``Pipeline._blocks`` entry): arrays
+    concatenated, or raw parts of serialized blocks (``pend[4]``: their kind, see
+    :func:`_decode_raw`) decoded at once, the same values as decoding each block."""
+    parts = pend[2]
+    if pend[4] is None:
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+    return _decode_raw(parts[0] if len(parts) == 1 else b"".join(parts), pend[4])
 
 
 @dataclass(frozen=True)
@@ -176,6 +182,8 @@ def update_index(now_s: float, update_period_s: float) -> int:
     count full updates (the nowcast's, the minor components') do not depend on where a replay
     started (a catalogue slice)."""
     return round(now_s / update_period_s)
+
+
 _HEALTH_NAMES = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 _HEALTH_RANK = {v: k for k, v in _HEALTH_NAMES.items()}
 
@@ -451,18 +459,29 @@ class Pipeline:
         # with identical sample indices. Anything else (gap, jitter, duplicate, reorder) flushes
         # first and goes to the tracker as it came, where it is counted. The calibration is
         # applied once to the coalesced raw samples at the flush (elementwise: the same values).
+        self._coalesce(sensor_id, t0_s, fs_hz, z, int(z.size), None)
+        return t_last
+
+    def _coalesce(self, sensor_id: str, t0_s: float, fs_hz: float, part: Any, n: int,
+                  kind: tuple[Any, int, int] | None) -> None:
+        """Append ``n`` samples from ``t0_s`` at ``fs_hz`` to the sensor's run when they continue
+        it (see :meth:`add_block`), else flush the run and start a new one. ``part``: an array of
+        samples (``kind`` None) or a serialized block's raw sample bytes (``kind``, see
+        :func:`_decode_raw`), kept as bytes while the run holds that kind only."""
         pend = self._blocks.get(sensor_id)
         if pend is not None:
             t_next = pend[0] + pend[3] / pend[1]
             if pend[1] == fs_hz and abs(t0_s - t_next) <= 0.5 / fs_hz and pend[3] < _COALESCE_MAX:
-                if pend[4] is not None:  # raw parts of the serialized fast path: decode them
-                    pend[2], pend[4] = [_pending_samples(pend)], None
-                pend[2].append(z)
-                pend[3] += z.size
-                return t_last
+                if pend[4] != kind:  # runs of two kinds (layouts, arrays): all as arrays
+                    if pend[4] is not None:
+                        pend[2], pend[4] = [_pending_samples(pend)], None
+                    if kind is not None:
+                        part = _decode_raw(part, kind)
+                pend[2].append(part)
+                pend[3] += n
+                return
             self._flush_blocks(sensor_id)
-        self._blocks[sensor_id] = [t0_s, fs_hz, [z], z.size, None]
-        return t_last
+        self._blocks[sensor_id] = [t0_s, fs_hz, [part], n, kind]
 
     def _flush_blocks(self, sensor_id: str | None = None) -> None:
         ids = list(self._blocks) if sensor_id is None else [sensor_id]
@@ -605,20 +624,7 @@ class Pipeline:
                 ) and not self._stamp_ok(sid, t0_s, t_last, received_s):
             return None
         counters["samples"] += n
-        pend = self._blocks.get(sid)
-        if pend is not None:
-            t_next = pend[0] + pend[3] / pend[1]
-            if pend[1] == fs_hz and abs(t0_s - t_next) <= 0.5 / fs_hz and pend[3] < _COALESCE_MAX:
-                if pend[4] == raw:
-                    pend[2].append(data[at:stop])
-                else:  # a run of another kind (a different layout, or arrays): as arrays
-                    if pend[4] is not None:
-                        pend[2], pend[4] = [_pending_samples(pend)], None
-                    pend[2].append(_pending_samples([0, 0, [data[at:stop]], n, raw]))
-                pend[3] += n
-                return t_last
-            self._flush_blocks(sid)
-        self._blocks[sid] = [t0_s, fs_hz, [data[at:stop]], n, raw]
+        self._coalesce(sid, t0_s, fs_hz, data[at:stop], n, raw)
         return t_last
 
     def add_serialized_vector(self, data: bytes, topic: str = DEFAULT_IMU_TOPIC,
@@ -731,11 +737,10 @@ class Pipeline:
                 since = c.time_s
             out.append(assess(c, states[c.key].state in _ACTIVE if c.key in states else False,
                               self.comfort_limits, c.time_s - since, trend[c.key]))
+        live = {c.key for c in self.nowcast.components}
         if full:  # a key of no component now (an untracked key is reused) starts afresh
-            live = {c.key for c in self.nowcast.components}
             self._growing_since = {k: v for k, v in self._growing_since.items() if k in live}
         if carried:
-            live = {c.key for c in self.nowcast.components}
             out.extend(st for key, st in carried.items() if key in live)
         if full:
             have = {c.key for c in now} | set(self.nowcast.merged) | set(carried or ())
