@@ -133,11 +133,8 @@ def test_overlapping_peaks_handled_together_leave_the_background_as_noise():
     drove the variance to 0, i.e. an infinite weight for that sensor: on the shipped layout one
     sensor near a node of 0.496 Hz then carried the fit alone and the amplitude came out 4x too
     large (16 unfounded restrictions in 3 h of buffeting)."""
-    from vivride_ros.estimation.nowcast import Component
-
     noise = _peaked_noise()
-    noise.exclude([Component(1, 45.2 * DF_NOISE, 0.0, 7, True),
-                   Component(-1, 47.6 * DF_NOISE, 0.0, 7, False)])
+    noise.exclude({1: 45.2 * DF_NOISE, -1: 47.6 * DF_NOISE})
     _background_only(noise)
 
 
@@ -146,11 +143,9 @@ def test_a_peak_that_moves_leaves_no_excess_in_the_noise_where_another_overlaps_
     the same spectrum as all excluded at once: the background under the peak. Excluding them
     incrementally put the moved peak's excess back into bins the other had re-interpolated:
     the VIV peak itself became noise (a 1-sigma 8x too large at a noise refresh)."""
-    from vivride_ros.estimation.nowcast import Component
-
     noise = _peaked_noise()
-    noise.exclude([Component(1, 45.2 * DF_NOISE, 0.0, 7, True)])
-    noise.exclude([Component(-1, 47.6 * DF_NOISE, 0.0, 7, False)])
-    noise.exclude([Component(1, 46.3 * DF_NOISE, 0.0, 7, True)])  # the tracked peak moved
+    noise.exclude({1: 45.2 * DF_NOISE})
+    noise.exclude({1: 45.2 * DF_NOISE, -1: 47.6 * DF_NOISE})
+    noise.exclude({1: 46.3 * DF_NOISE, -1: 47.6 * DF_NOISE})  # the tracked peak moved
     assert noise.psd[40:53] == pytest.approx(np.full(13, B_NOISE), rel=1e-12)
     _background_only(noise)

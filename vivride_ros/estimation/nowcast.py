@@ -44,7 +44,7 @@ References: Cleveland, W. S. (1979), Robust locally weighted regression, JASA 74
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Collection, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -212,21 +212,17 @@ class _SensorNoise:
     clip: tuple[float, float]
     peaks: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     raw: np.ndarray = field(default_factory=lambda: np.zeros(0))  # psd before any exclusion
-    excluded_hz: dict[int, float] = field(default_factory=dict)  # key -> frequency taken out
 
-    def exclude(self, components: Sequence[Component]) -> None:
-        """Take the peaks of ``components`` out of ``psd`` (interpolated from the bins just
-        outside), keeping each one's excess in ``peaks``; a component excluded before at
-        another frequency moves. ``psd`` is rebuilt from ``raw`` over every excluded peak at
-        once, so where peaks overlap each holds the same excess (an incremental exclusion put a
-        moved peak back into bins another one had re-interpolated since, leaving a VIV peak in
-        the noise: a 1-sigma 8x too large)."""
-        for c in components:
-            self.excluded_hz[c.key] = c.frequency_hz
+    def exclude(self, peaks_hz: Mapping[int, float]) -> None:
+        """Take out of ``psd`` the peaks at ``peaks_hz`` (component key -> frequency, Hz: every
+        peak to be out, those excluded before included), interpolated from the bins just
+        outside, keeping each one's excess in ``peaks``. ``psd`` is rebuilt from ``raw`` over
+        all of them at once, so where peaks overlap each holds the same excess (an incremental
+        exclusion put a moved peak back into bins another one had re-interpolated since, leaving
+        a VIV peak in the noise: a 1-sigma 8x too large)."""
         df = self.fsd / self.n
         k = np.arange(len(self.raw))
-        sel = {key: np.abs(k - f / df) <= DOMINANCE_HALF_BINS
-               for key, f in self.excluded_hz.items()}
+        sel = {key: np.abs(k - f / df) <= DOMINANCE_HALF_BINS for key, f in peaks_hz.items()}
         bad = np.zeros(len(self.raw), dtype=bool)
         for m in sel.values():
             bad |= m
@@ -315,7 +311,7 @@ def sensor_noise(x: np.ndarray, fsd: float, components: Sequence[Component],
     n = len(x)
     raw = hann_periodogram(np.clip(x, *clip)) * (n / (6.0 * fsd))
     noise = _SensorNoise(raw.copy(), n, fsd, clip, raw=raw)
-    noise.exclude(components)
+    noise.exclude({c.key: c.frequency_hz for c in components})
     return noise
 
 
@@ -518,9 +514,9 @@ class Nowcaster:
         moved = [c for c in comps if abs(self._noise_keys.get(c.key, -1.0) - c.frequency_hz)
                  > self._noise_df]
         if not stale_noise and moved:  # a new component, or one whose peak has moved
-            for sn in self._noise.values():
-                sn.exclude(moved)  # the spectrum itself (``raw``) is unchanged
             self._noise_keys = {**self._noise_keys, **{c.key: c.frequency_hz for c in moved}}
+            for sn in self._noise.values():
+                sn.exclude(self._noise_keys)  # the spectrum itself (``raw``) is unchanged
             self._noise_version += 1  # the variances less the handled peaks change with them
         if stale_noise:
             self._noise = {}
