@@ -131,10 +131,14 @@ def clip_spikes(x: FloatArray, k: float = 10.0) -> tuple[FloatArray, int]:
     isolated sensor spikes are limited to ``k`` sigma. Returns ``(clipped, n_clipped)``.
     """
     med = float(np.median(x))
-    mad = float(np.median(np.abs(x - med))) * 1.4826
-    if not mad > 0:
+    return _clip_about(x, med, float(np.median(np.abs(x - med))) * 1.4826, k)
+
+
+def _clip_about(x: FloatArray, med: float, sigma: float, k: float) -> tuple[FloatArray, int]:
+    """``x`` clipped to ``med +- k sigma`` and the number clipped (none when ``sigma`` is 0)."""
+    if not sigma > 0:
         return x, 0
-    lo, hi = med - k * mad, med + k * mad
+    lo, hi = med - k * sigma, med + k * sigma
     n = int(np.count_nonzero((x < lo) | (x > hi)))
     return (np.clip(x, lo, hi) if n else x), n
 
@@ -155,13 +159,7 @@ def clip_spikes_many(xs: Sequence[FloatArray], k: float = 10.0) -> list[tuple[Fl
         med = np.median(rows, axis=1)
         mad = np.median(np.abs(rows - med[:, None]), axis=1) * 1.4826
         for r, i in enumerate(idx):
-            x, m, d = xs[i], float(med[r]), float(mad[r])
-            if not d > 0:
-                out[i] = (x, 0)
-                continue
-            lo, hi = m - k * d, m + k * d
-            hits = int(np.count_nonzero((x < lo) | (x > hi)))
-            out[i] = ((np.clip(x, lo, hi) if hits else x), hits)
+            out[i] = _clip_about(xs[i], float(med[r]), float(mad[r]), k)
     return out  # type: ignore[return-value]
 
 

@@ -309,7 +309,7 @@ class WaveFamily:
     """The standing waves a mode of the wrong configured shape may really have.
 
     A vertical bending mode is locally a wave ``a sin(k x) + b cos(k x)`` along the deck; the
-    configured mode with ``n`` half-waves over ``span_m`` says ``k = n pi / span``. When its shape
+    configured mode with ``n`` half-waves over its span ``L`` says ``k = n pi / L``. When its shape
     does not fit the data, :func:`modal_fit` tries every wave with ``k`` from ``k_min_rad_m`` to
     ``k_max_rad_m`` (:func:`wave_family`: one half-wave fewer to one more over the span, which
     holds a span length error of up to ``1/n`` and any phase, e.g. a finite-element table of the
@@ -318,11 +318,11 @@ class WaveFamily:
     amplitude of the best-placed sensor; the wave's extrapolation beyond it (``A - floor``) is
     counted as model uncertainty like any explanation's (:func:`modal_fit`).
 
-    ``x_m``: the sensors' positions along the deck, m, in the order of the amplitudes.
+    ``x_m``: the sensors' positions along the deck, m, in the order of the amplitudes;
+    ``k_min_rad_m >= pi / L``, so every wave has at least a half period on the deck.
     """
 
     x_m: FloatArray
-    span_m: float
     k_min_rad_m: float
     k_max_rad_m: float
     points: int = WAVE_POINTS
@@ -333,8 +333,8 @@ def wave_family(mode: Mode, x_m: FloatArray) -> WaveFamily | None:
     if not (mode.length_m > 0 and mode.half_waves > 0):
         return None
     k = math.pi / mode.length_m
-    return WaveFamily(np.asarray(x_m, dtype=float), mode.length_m,
-                      max(mode.half_waves - 1, 1) * k, (mode.half_waves + 1) * k)
+    return WaveFamily(np.asarray(x_m, dtype=float), max(mode.half_waves - 1, 1) * k,
+                      (mode.half_waves + 1) * k)
 
 
 def _wave_fit(c: np.ndarray, s: np.ndarray, wave: WaveFamily,

@@ -725,7 +725,7 @@ class VivTracker:
             last_t = buf.last_sample_time_s
             recent_error = bool(buf.last_error) and buf.error_serial != self._seen_errors.get(sid)
             self._seen_errors[sid] = buf.error_serial
-            if last_t is None or now_s - last_t > p.stale_timeout_s:
+            if read[i_buf] is None:  # stale (as judged above)
                 status = HealthStatus.STALE
                 msgs.append("no samples" if last_t is None
                             else f"no samples for {now_s - last_t:.3g} s")
