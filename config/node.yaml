@@ -56,6 +56,8 @@
     hold_s: 300.0
     # JSON file the advisory in force (and an operator override) is persisted to and restored from; empty: none
     state_file: ""
+    # MCAP file the node writes every input message it receives to (the raw bytes, its receive time as log time), so `vivride replay` of it reproduces the node's advisories; empty: none
+    input_record_file: ""
     # header.frame_id of every output (VivState, ComfortEstimate, Advisory, /diagnostics): the bridge's TF frame
     output_frame_id: "bridge"
     # Input stamped more than this ahead of its receive time (node clock; log time offline) is refused, s [0.1..3600]

@@ -94,6 +94,9 @@ PARAMETERS: tuple[Param, ...] = (
           runtime=True),
     Param("state_file", "", "JSON file the advisory in force (and an operator override) is persisted to and "
           "restored from; empty: none"),
+    Param("input_record_file", "", "MCAP file the node writes every input message it receives to (the raw bytes, "
+          "its receive time as log time), so `vivride replay` of it reproduces the node's advisories; "
+          "empty: none"),
     Param("output_frame_id", "bridge", "header.frame_id of every output (VivState, ComfortEstimate, Advisory, "
           "/diagnostics): the bridge's TF frame"),
     Param("stamp_future_tolerance_s", 5.0,

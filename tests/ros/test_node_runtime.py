@@ -236,3 +236,77 @@ def test_input_that_matches_no_sensor_is_an_error_on_diagnostics_logged_once(mak
     values = {kv.key: kv.value for kv in est.values}
     assert int(values["unmatched_messages"]) > 50 and values["input_messages"] == "0"
     assert sum("no configured sensor got data" in text for text in logged) == 1
+
+
+def test_input_record_file_replays_to_the_node_advisories(make_node: Any, tmp_path: Path) -> None:
+    """The node's input log is its black box: `vivride replay` of it gives the node's advisory
+    changes, time for time (a separate recorder's sample differs when best effort drops)."""
+    from rclpy.serialization import serialize_message
+    from vivride_msgs.msg import AccelerationBlock
+
+    from vivride_ros.replay import replay
+    from vivride_ros.scenarios.library import scenario_from_mapping
+    from vivride_ros.settings import load_node_yaml
+
+    res = scenario_from_mapping({
+        "name": "log", "duration_s": 200, "fs_hz": 20, "seed": 5,
+        "viv": [{"frequency_hz": 0.328, "amplitude_breakpoints": [[40, 0.0], [70, 0.2], [120, 0.2], [150, 0.0]]}]})
+    params = tmp_path / "node.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    update_period_s: 1.0\n    hold_s: 20.0\n"
+                      "    stamp_past_tolerance_s: 3600.0\n    estimator:\n      window_s: 30.0\n      band_lo_hz: 0.2\n")
+    log = tmp_path / "input.mcap"
+    node = make_node("--params-file", str(params), "-p", f"input_record_file:={log}")
+    live: list[tuple[float, str]] = []
+    tick = node.pipeline.tick  # (the node steps through tick; its clock steps need a spin)
+
+    def keep(out: Any) -> Any:
+        if out is not None and out.advisory_changed:
+            live.append((out.time_s, out.advisory.level.name))
+        return out
+
+    node.pipeline.tick = lambda t: keep(tick(t))  # type: ignore[method-assign]
+    t0 = float(int(time.time()) - 600)  # stamps of the last 10 min: within the past tolerance
+    ids = [s.id for s in node.runtime.sensors]
+    for k in range(0, len(res.t_s), 20):  # 1 s blocks
+        for j, sid in enumerate(ids):
+            m = AccelerationBlock()
+            m.header.frame_id = sid
+            t = t0 + float(res.t_s[k])
+            m.header.stamp.sec, m.header.stamp.nanosec = int(t), int(round((t % 1) * 1e9))
+            m.sample_rate_hz = 20.0
+            m.axis_names = ["z"]
+            m.samples = res.accel_ms2[k:k + 20, j].tolist()
+            node._on_block("/vivride/acceleration", serialize_message(m))
+    node.shutdown()
+    assert [lv for _t, lv in live][:1] == ["NORMAL"] and "CLOSURE" in [lv for _t, lv in live]
+    settings = load_node_yaml(params, {})
+    offline = replay(log, settings)
+    assert [(c.t, c.level) for c in offline.changes] == live
+    assert node._input_log.messages == len(ids) * len(range(0, len(res.t_s), 20))
+
+
+def test_input_record_file_that_cannot_be_created_refuses_the_start(make_node: Any, tmp_path: Path) -> None:
+    from vivride_ros.ros.node import ParameterFault
+
+    for bad, why in ((tmp_path / "no" / "such" / "dir" / "in.mcap", "cannot be created"),
+                     (tmp_path / "input.bag", "must be an .mcap file")):
+        with pytest.raises(ParameterFault, match=f"input_record_file .*{why}"):
+            make_node("-p", f"input_record_file:={bad}")
+
+
+def test_an_input_log_write_fault_is_an_error_on_the_node_status(make_node: Any, tmp_path: Path,
+                                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    import errno
+
+    node = make_node("-p", f"input_record_file:={tmp_path / 'in.mcap'}")
+    assert node._node_status(False)[1] == "OK"
+
+    def full(*_a: object, **_k: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(node._input_log._writer, "write", full)
+    _feed_quiet(node, time.time() - 5.0, 2)  # the node goes on taking input
+    _name, level, message, values = node._node_status(False)
+    assert level == "ERROR" and "in.mcap" in message and "No space left on device" in message
+    assert values["input_log_messages"] == 0
+    assert node.pipeline.counters["block_messages"] == 8

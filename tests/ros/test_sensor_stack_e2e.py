@@ -3,9 +3,11 @@
 A publisher with 3 sensor_msgs/Imu topics and 1 geometry_msgs/AccelStamped topic at 100 Hz,
 best effort as IMU drivers offer them (frame_ids unlike the sensor ids; `vivride play` of a
 recording written by the independent rosbags library, with /clock) -> the node with the topic
-mapping (use_sim_time) -> `vivride watch`. The same publisher is recorded by `vivride record`
-(with the node's advisory). Oracle: `vivride replay` of what `vivride record` recorded must give
-the same advisory sequence as the live node did.
+mapping (use_sim_time, its input log on) -> `vivride watch`. Oracle: `vivride replay` of the
+node's input log (what it received) must give the advisory sequence `watch` saw live. The same
+publisher is also recorded by `vivride record` (with the node's advisory), and the replay of that
+recording must show the stream's physics (closure within the lag goal, then a speed limit, then
+NORMAL).
 
 The recording is a second pass of the publisher: a recorder taking 1600 messages/s beside the
 node on these 2 shared cores starves the node's depth-limited best-effort queues (the issue's
@@ -97,7 +99,8 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 def live(files: dict[str, Path]) -> dict:
     d = files["dir"]
     node = _start("node", "--ros-args", "--params-file", str(files["params"]),
-                  "-p", f"sensors_file:={files['sensors']}", "-p", "use_sim_time:=true")
+                  "-p", f"sensors_file:={files['sensors']}", "-p", "use_sim_time:=true",
+                  "-p", f"input_record_file:={d / 'node_input.mcap'}")
     watch = _start("watch", "--json", "--duration", "150")
     adv_rec = _start("record", str(d / "advisory.mcap"), "--topics", "/vivride/advisory")
     try:
@@ -119,28 +122,48 @@ def live(files: dict[str, Path]) -> dict:
     return {"play": play, "again": again, "rec": (rec.returncode, r_out, r_err),
             "adv_rec": (adv_rec.returncode, a_out, a_err), "node": (node.returncode, n_out + n_err),
             "watch": [json.loads(x) for x in w_out.splitlines() if x.startswith("{")],
-            "recording": d / "rec.mcap", "advisories": d / "advisory.mcap"}
+            "recording": d / "rec.mcap", "advisories": d / "advisory.mcap",
+            "node_input": d / "node_input.mcap"}
+
+
+def _check_course(changes: list, t0: float) -> None:
+    """The physics of the stream: NORMAL first; CLOSURE by 10 s (the decision-lag goal) after the
+    true amplitude passes the closure amplitude 0.122 m (at 22.4 s: the ramp 0 -> 0.2 m over
+    20-24 s), only SPEED_LIMIT on the way there (a short-window amplitude of the ramp may pass
+    the speed-limit range first); the 0.105 m half minute ends SPEED_LIMIT (it is within 15 % of
+    the closure amplitude, so the safety path's conservative amplitude of now may close again
+    while it holds), and the quiet end NORMAL."""
+    levels = _collapse([c.level for c in changes])
+    assert levels[0] == "NORMAL" and levels[-2:] == ["SPEED_LIMIT", "NORMAL"], levels
+    first_closure = next(c for c in changes if c.level == "CLOSURE")
+    assert first_closure.t - t0 <= 22.4 + 10.0, (first_closure, levels)
+    before = _collapse([c.level for c in changes if c.t < first_closure.t])
+    assert before in (["NORMAL"], ["NORMAL", "SPEED_LIMIT"]), levels
 
 
 def test_live_sensor_stack_advisories_equal_the_replay_of_its_recording(live: dict, files: dict) -> None:
     assert live["play"].returncode == 0 and live["again"].returncode == 0, live["play"].stderr
     assert "no subscriber" not in live["play"].stderr  # play waited for the node by default
     assert live["rec"][0] == 0 and live["node"][0] == 0, live["node"][1][-3000:]
-    # The publisher offers best effort (as IMU drivers do): a loaded machine may drop a message
-    # or two between processes (CI once recorded 39999). The oracle below compares replay of
-    # what was recorded with the live sequence, so only a gross loss fails here.
-    m = re.search(r"recorded (\d+) messages", live["rec"][1])
-    assert m and 39_800 <= int(m.group(1)) <= 40_000, live["rec"]
     settings = load_node_yaml(files["params"], {"sensors_file": str(files["sensors"])})
-    offline = replay(live["recording"], settings)
-    assert sorted(offline.input_topics) == sorted(t for _s, t, *_ in STACK)
-    levels = _collapse([c.level for c in offline.changes])
-    # 0.2 m closes; 0.105 m is a speed limit by its nominal amplitude but within 15 % of the
-    # closure amplitude, so the safety path's conservative amplitude of now (short support) may
-    # close again while it holds; quiet ends NORMAL. The oracle is the live sequence below.
-    assert levels[0] == "NORMAL" and levels[1] == "CLOSURE" and levels[-2:] == ["SPEED_LIMIT", "NORMAL"]
+    # Oracle: the node's input log (input_record_file, every message as it received it) replays
+    # to the advisories `watch` saw live. A recorder beside it is no oracle for that: best-effort
+    # input drops messages at other moments in each process (CI once lost a burst in the
+    # recording, and a 0.5 s gap 14-22 s into the stream changes the path to CLOSURE).
+    offline_live = replay(live["node_input"], settings)
+    assert sorted(offline_live.input_topics) == sorted(t for _s, t, *_ in STACK)
+    levels = _collapse([c.level for c in offline_live.changes])
     assert _collapse([m["level"] for m in live["watch"]]) == levels, live["node"][1][-3000:]
     assert all(m["source"] == "AUTOMATIC" for m in live["watch"])
+    _check_course(offline_live.changes, T0)
+    # The recorder's pass: `vivride record` of the stack gives a replayable recording of the
+    # same physics. Best effort (as IMU drivers offer) may drop a message or two on a loaded
+    # machine (CI once recorded 39999): only a gross loss fails.
+    m = re.search(r"recorded (\d+) messages", live["rec"][1])
+    assert m and 39_800 <= int(m.group(1)) <= 40_000, live["rec"]
+    offline = replay(live["recording"], settings)
+    assert sorted(offline.input_topics) == sorted(t for _s, t, *_ in STACK)
+    _check_course(offline.changes, T0)
 
 
 def test_record_stores_the_advisory_qos_the_node_offers(live: dict) -> None:

@@ -84,6 +84,8 @@ from ..settings import (  # noqa: E402
     settings_from_values,
     updated_settings,
 )
+from ..bag.input_log import InputLog, InputLogError  # noqa: E402
+from ..bag.qos import from_rclpy  # noqa: E402
 from ..bag.rosrun import drain  # noqa: E402
 from ..state_file import load_state, save_state  # noqa: E402
 from ..untrusted import quote  # noqa: E402
@@ -193,6 +195,13 @@ class VivrideNode(Node):
         self._sensor_qos = sensor_qos(len(self.runtime.sensors))
         self.sensor_queue_depth = self._sensor_qos.depth
         self._subscribed: dict[str, str] = {}  # topic -> type subscribed
+        self._input_log: InputLog | None = None
+        record = self.settings.path("input_record_file")
+        if record is not None:
+            try:
+                self._input_log = InputLog(record)
+            except InputLogError as exc:
+                raise ParameterFault(str(exc)) from None
         self._input_errors: dict[str, str] = {}  # topic -> why it cannot be read
         for entry in self.pipeline.inputs.topics.values():
             if entry.type_name is not None:
@@ -236,6 +245,9 @@ class VivrideNode(Node):
         100 Hz Imu stack to a few topics before the best-effort queues overflow.
         """
         cls = INPUT_CLASSES[type_name]
+        log = self._input_log
+        if log is not None:
+            log.add_topic(topic, type_name, from_rclpy(self._sensor_qos))
         if type_name == ACCELERATION_BLOCK:
             def handle(data: bytes) -> None:
                 self._on_block(topic, data)
@@ -338,13 +350,19 @@ class VivrideNode(Node):
 
     def _on_block(self, topic: str, data: bytes) -> None:
         """One serialized AccelerationBlock received on ``topic``."""
-        t_last = self.pipeline.add_serialized_block(data, topic, received_s=self._received_s())
+        received = self._received_s()
+        if self._input_log is not None:
+            self._input_log.write(topic, data, received)
+        t_last = self.pipeline.add_serialized_block(data, topic, received_s=received)
         if t_last is not None:
             self._data_time(t_last)
 
     def _on_vector(self, topic: str, type_name: str, data: bytes) -> None:
         """One serialized sensor_msgs/Imu or geometry_msgs/AccelStamped received on ``topic``."""
-        t = self.pipeline.add_serialized_vector(data, topic, type_name, received_s=self._received_s())
+        received = self._received_s()
+        if self._input_log is not None:
+            self._input_log.write(topic, data, received)
+        t = self.pipeline.add_serialized_vector(data, topic, type_name, received_s=received)
         if t is not None:
             self._data_time(t)
 
@@ -413,6 +431,10 @@ class VivrideNode(Node):
         if self._state_problem:
             level = "WARN" if level == "OK" else level
             parts.append(f"state file was invalid: {self._state_problem[:200]}")
+        log = self._input_log
+        if log is not None and log.fault:
+            level = "ERROR"
+            parts.append(f"input_record_file {log.path}: {log.fault}")
         parts.append("no input data: stepping on the clock" if from_timer else "running")
         return ("node", level, "; ".join(parts),
                 {"decode_errors": c["decode_errors"], "stamp_rejected": c["stamp_rejected"],
@@ -421,6 +443,7 @@ class VivrideNode(Node):
                  "sensor_queue_depth": self.sensor_queue_depth,
                  "restored_state": self._restored, "state_file_problem": self._state_problem[:200],
                  "clock_steps": int(from_timer), "input_topics": ",".join(self._subscribed),
+                 "input_log_messages": 0 if self._input_log is None else self._input_log.messages,
                  "parameter_changes": "; ".join(self._param_changes[-5:])})
 
     def _log_unmatched_once(self) -> None:
@@ -565,8 +588,10 @@ class VivrideNode(Node):
         self.settings = new
 
     def shutdown(self) -> None:
-        """Persist the advisory in force (called on SIGINT/SIGTERM)."""
+        """Persist the advisory in force and finish the input log (called on SIGINT/SIGTERM)."""
         self._persist_state()
+        if self._input_log is not None:
+            self._input_log.close()
 
 
 def _rcl_message(exc: Exception) -> str:
