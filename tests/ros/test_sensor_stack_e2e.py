@@ -4,7 +4,8 @@ A publisher with 3 sensor_msgs/Imu topics and 1 geometry_msgs/AccelStamped topic
 best effort as IMU drivers offer them (frame_ids unlike the sensor ids; `vivride play` of a
 recording written by the independent rosbags library, with /clock) -> the node with the topic
 mapping (use_sim_time, its input log on) -> `vivride watch`. Oracle: `vivride replay` of the
-node's input log (what it received) must give the advisory sequence `watch` saw live. The same
+node's input log (what it received) must give the advisory sequence the node published (as
+`vivride record` took it), and `watch` must have seen it. The same
 publisher is also recorded by `vivride record` (with the node's advisory), and the replay of that
 recording must show the stream's physics (closure within the lag goal, then a speed limit, then
 NORMAL).
@@ -126,6 +127,18 @@ def live(files: dict[str, Path]) -> dict:
             "node_input": d / "node_input.mcap"}
 
 
+def _recorded_levels(path: Path) -> list[str]:
+    """The advisory levels `vivride record` took from the node (reliable, a deep queue: every
+    message the node published), collapsed."""
+    from rclpy.serialization import deserialize_message
+    from vivride_msgs.msg import Advisory
+
+    from vivride_ros.bag.mcap_io import read_messages
+
+    return _collapse([deserialize_message(m.data, Advisory).level_name
+                      for m in read_messages(path, topics=["/vivride/advisory"])])
+
+
 def _check_course(changes: list, t0: float) -> None:
     """The physics of the stream: NORMAL first; CLOSURE by 10 s (the decision-lag goal) after the
     true amplitude passes the closure amplitude 0.122 m (at 22.4 s: the ramp 0 -> 0.2 m over
@@ -153,7 +166,13 @@ def test_live_sensor_stack_advisories_equal_the_replay_of_its_recording(live: di
     offline_live = replay(live["node_input"], settings)
     assert sorted(offline_live.input_topics) == sorted(t for _s, t, *_ in STACK)
     levels = _collapse([c.level for c in offline_live.changes])
-    assert _collapse([m["level"] for m in live["watch"]]) == levels, live["node"][1][-3000:]
+    assert _recorded_levels(live["advisories"]) == levels, live["node"][1][-3000:]
+    # `watch` keeps the latest advisory (depth 1, as a traffic-control client would): a change
+    # followed within a moment by the next may be overwritten before it is taken on a loaded
+    # machine, so what it printed is the published sequence with at most such skips.
+    seen = _collapse([m["level"] for m in live["watch"]])
+    it = iter(levels)
+    assert all(lv in it for lv in seen) and seen[-1] == levels[-1], (seen, levels)
     assert all(m["source"] == "AUTOMATIC" for m in live["watch"])
     _check_course(offline_live.changes, T0)
     # The recorder's pass: `vivride record` of the stack gives a replayable recording of the
