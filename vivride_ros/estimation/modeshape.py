@@ -88,6 +88,8 @@ MIN_WAVE_SENSORS = 3
 WAVE_POINTS = 241
 #: Smallest ``det G / (G11 G22)`` at which the sensors tell a sine from a cosine.
 WAVE_MIN_DET = 1e-3
+#: Diagnoses a :class:`SensorFaultEvidence` keeps (sensors; beyond, the cache starts afresh).
+MAX_DIAGNOSED = 1024
 #: Default thresholds (node parameters ``estimator.shape_mac_warn`` / ``shape_mac_error``).
 DEFAULT_MAC_WARN = 0.9
 DEFAULT_MAC_ERROR = 0.5
@@ -395,8 +397,9 @@ def _ls(c: np.ndarray, s: np.ndarray, psi: np.ndarray, anti: float,
     if not use.any():
         return None
     w = 1.0 / s[use] ** 2
-    den = float(np.sum(w * psi[use] ** 2))
-    q = complex(np.sum(w * psi[use] * c[use]) / den)
+    p = psi[use]
+    den = float((w * p ** 2).sum())
+    q = complex((w * p * c[use]).sum() / den)
     return q, abs(q) * anti, anti / math.sqrt(den)
 
 
@@ -408,7 +411,9 @@ def _macs(shapes: np.ndarray, c: np.ndarray, mask: np.ndarray) -> list[float]:
     dots = np.abs(p @ np.where(mask, c, 0.0)) ** 2
     den = (p * p).sum(axis=1) * (inside * (np.abs(c) ** 2)).sum(axis=1)
     enough = inside.sum(axis=1) >= MIN_CHECK_SENSORS
-    return [float(d / e) if (ok and e > 0) else math.nan for d, e, ok in zip(dots, den, enough)]
+    # (Python floats: the same IEEE quotients as numpy's, without a numpy scalar per row)
+    return [d / e if (ok and e > 0) else math.nan
+            for d, e, ok in zip(dots.tolist(), den.tolist(), enough.tolist())]
 
 
 def modal_fit(
@@ -456,8 +461,9 @@ def modal_fit(
     s_raw = np.asarray(noise_std_m, dtype=float).reshape(-1)
     ok = np.isfinite(c) & np.isfinite(s_raw) & (s_raw >= 0)
     c = np.where(ok, c, 0.0)
+    amp = np.abs(c)
     # a noiseless input must not make the weights overflow: floor sigma far below any signal
-    tiny = max(1e-9 * float(np.max(np.abs(c))) if n else 0.0, 1e-150)
+    tiny = max(1e-9 * float(amp.max()) if n else 0.0, 1e-150)
     s = np.where(ok, np.maximum(np.where(ok, s_raw, 1.0), tiny), 1.0)
     none = np.zeros(n, dtype=bool)
     bad_shape = none if shape_untrusted is None else np.asarray(shape_untrusted, dtype=bool)
@@ -468,7 +474,7 @@ def modal_fit(
         t_shape = ok
     if not t_floor.any():
         t_floor = ok
-    amp = np.abs(c)
+    left_out = ok & ~t_shape  # (t_shape holds only sensors of ok)
 
     def floor_of(mask: np.ndarray) -> tuple[float, float]:
         if not mask.any():
@@ -477,8 +483,8 @@ def modal_fit(
         return float(amp[i]), float(s[i])
 
     floor_m, floor_std = floor_of(t_floor)
-    power = float(np.sum(amp[ok] ** 2))
-    deficit = 2.0 * float(np.sum(s[ok] ** 2)) / power if power > 0 else math.inf
+    power = float((amp[ok] ** 2).sum())
+    deficit = 2.0 * float((s[ok] ** 2).sum()) / power if power > 0 else math.inf
     checkable = bool(have_model and ok.sum() >= MIN_CHECK_SENSORS and deficit <= NOISE_DEFICIT_MAX)
     by_index = {cand.mode_index: cand for cand in candidates}
     if matched >= 0 and matched not in by_index:
@@ -487,7 +493,7 @@ def modal_fit(
     idx = list(by_index)
     shapes = np.array([np.asarray(by_index[j].psi, dtype=float) for j in idx]).reshape(len(idx), n)
     macs_all = dict(zip(idx, _macs(shapes, c, ok)))
-    macs_t = macs_all if np.array_equal(t_shape, ok) else dict(zip(idx, _macs(shapes, c, t_shape)))
+    macs_t = macs_all if not left_out.any() else dict(zip(idx, _macs(shapes, c, t_shape)))
     finite = {j: m for j, m in macs_all.items() if math.isfinite(m)}
     best = max(finite, key=lambda j: (finite[j], -j)) if finite and checkable else -1
     alts = {j: m for j, m in finite.items() if j != matched}
@@ -506,16 +512,16 @@ def modal_fit(
             dof = int(use.sum()) - 1
             if dof > 0:
                 r = c[use] - full[0] * psi_m[use]
-                residual = float(np.sum(np.abs(r) ** 2 / (2.0 * s[use] ** 2)) / dof)
+                residual = float((np.abs(r) ** 2 / (2.0 * s[use] ** 2)).sum() / dof)
         fit_t = full if macs_t is macs_all else _ls(c, s, psi_m, cd.antinode_value, t_shape)
         if fit_t is not None:
             shape_amp = fit_t[1]
-    no_gains = tuple(complex(math.nan, math.nan) for _ in range(n))
+    no_gains = (complex(math.nan, math.nan),) * n
     gains = _gains(c, s, by_index[matched], ok) if (checkable and matched >= 0 and with_gains) \
         else no_gains
 
     shape_ok = not checkable or (matched >= 0 and mac_m >= mac_warn)
-    excluded = tuple(int(i) for i in np.nonzero(ok & ~t_shape)[0])
+    excluded = tuple(np.flatnonzero(left_out).tolist())
     explained, explained_mac = -1, math.nan
     wave_mac = math.nan
     basis, basis_mode = "floor", -1
@@ -676,15 +682,26 @@ class SensorFaultEvidence:
         self.min_count = int(min_count)
         self.agree = float(agree)
         self._gains: dict[str, deque[complex]] = {}
+        #: sensor -> its last diagnosis, dropped when a gain is added (a value of the gains)
+        self._diagnosed: dict[str, SensorFault | None] = {}
 
     def add(self, sensor_id: str, gain: complex) -> None:
         """Record one gain of ``sensor_id`` (non-finite gains are ignored)."""
         if not (math.isfinite(gain.real) and math.isfinite(gain.imag)):
             return
         self._gains.setdefault(sensor_id, deque(maxlen=self.history)).append(gain)
+        self._diagnosed.pop(sensor_id, None)
 
     def diagnosis(self, sensor_id: str) -> SensorFault | None:
-        """The fault ``sensor_id``'s gains agree on, or None."""
+        """The fault ``sensor_id``'s gains agree on, or None (computed once per new gain)."""
+        if sensor_id in self._diagnosed:
+            return self._diagnosed[sensor_id]
+        if len(self._diagnosed) >= MAX_DIAGNOSED:
+            self._diagnosed.clear()
+        d = self._diagnosed[sensor_id] = self._diagnose(sensor_id)
+        return d
+
+    def _diagnose(self, sensor_id: str) -> SensorFault | None:
         g = self._gains.get(sensor_id)
         if not g or len(g) < self.min_count:
             return None

@@ -161,7 +161,7 @@ def hann_interpolate(mag_m1: float, mag_0: float, mag_p1: float) -> tuple[float,
     if not den > 0:
         return 0.0, 0.0
     delta = 2.0 * (mag_p1 - mag_m1) / den
-    delta = float(np.clip(delta, -1.0, 1.0))
+    delta = min(max(delta, -1.0), 1.0)  # np.clip's value (NaN stays NaN), without its call
     return delta, float(mag_0 / hann_kernel(delta))
 
 

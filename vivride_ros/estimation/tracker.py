@@ -829,7 +829,7 @@ class VivTracker:
         # every _shape_at of this update needs, computed once
         times = {key: np.arange(key[0]) / key[1] for key in keys}
         rates = [(w.fs, w.factor) for w in windows]
-        self._spectra = (windows, keys, groups, rows, scales, t_first, times, rates)
+        self._spectra = (windows, keys, groups, rows, scales, t_first, times, rates, {})
         mag = np.sqrt(total)
         peaks: list[_Peak] = []
         # the tracks in an event so far (a peak near one is judged as part of that event)
@@ -881,7 +881,9 @@ class VivTracker:
         """Every sensor's complex displacement amplitude at ``f``, m, in this update's windows
         (windowed DTFT, block-mean gain corrected, phase referenced to absolute time zero): the
         measured deflection shape at ``f``."""
-        windows, keys, groups, rows, scales, t_first, times, rates = self._spectra
+        windows, keys, groups, rows, scales, t_first, times, rates, known = self._spectra
+        if f in known:  # (a track's reference frequency is asked for twice in a new segment)
+            return known[f]
         c = np.empty(len(windows), dtype=complex)
         for key in keys:
             e = np.exp(-2j * np.pi * f * times[key])
@@ -891,7 +893,9 @@ class VivTracker:
             if r not in gain_of:
                 gain_of[r] = float(block_mean_gain(f, r[0], r[1]))
         gains = np.array([gain_of[r] for r in rates])
-        return c * np.exp(-2j * np.pi * f * t_first) / gains / (2.0 * np.pi * f) ** 2
+        out = known[f] = c * np.exp(-2j * np.pi * f * t_first) / gains / (2.0 * np.pi * f) ** 2
+        out.flags.writeable = False  # shared by the callers of this update
+        return out
 
     def _modal_fit(self, f: float, mode_index: int, windows: Sequence[Any], c_m: np.ndarray,
                    sig_m: np.ndarray, record_evidence: bool = True,
@@ -1258,14 +1262,10 @@ def _rates_of_runs(runs: np.ndarray) -> list[float | None]:
         step = np.partition(dc, mid, axis=1)[:, mid]
         span = rc[:, -1] - rc[:, 0]
         rate = np.maximum(1.0, np.rint(span / step)) / span
-        snapped = rate.copy()
-        done = np.zeros(len(rate), dtype=bool)
-        for std in STANDARD_RATES_HZ:
-            hit = ~done & (np.abs(rate - std) <= 0.02 * std)
-            snapped[hit] = std
-            done |= hit
-        for i, r in zip(np.flatnonzero(clean).tolist(), snapped.tolist()):
-            out[i] = r
+        # the snap to a standard rate per row in Python floats (the same IEEE arithmetic as
+        # _rate_from_times; a few rows per call, where 17 array passes cost ~50 us)
+        for i, r in zip(np.flatnonzero(clean).tolist(), rate.tolist()):
+            out[i] = next((std for std in STANDARD_RATES_HZ if abs(r - std) <= 0.02 * std), r)
     return out
 
 
