@@ -437,9 +437,13 @@ def test_sweep_vectorised_run_rates_equal_the_scalar_estimate() -> None:
     for _ in _cases(SWEEP // 100):
         fs = rng.choice([20.0, 50.0, 100.0, 33.3, 2000.0, 1e5])
         runs = 1.7e9 + np.cumsum(rng.normal(1 / fs, 0.05 / fs, (100, 64)).clip(1e-9), axis=1)
+        # every row clean (the usual case, one run or many), then some rows not
+        for k in (1, 2, 100):
+            assert _rates_of_runs(runs[:k]) == [_rate_from_times(r) for r in runs[:k]]
         runs[rng.random(100) < 0.1, 5] = np.nan            # some rows not clean
         runs[rng.random(100) < 0.1, 7:9] = runs[0, 7]       # repeated / unsorted stamps
         assert _rates_of_runs(runs) == [_rate_from_times(r) for r in runs]
+    assert _rates_of_runs(np.zeros((0, 64))) == []
 
 
 def test_sweep_block_layout_cache_decodes_as_the_decoder() -> None:

@@ -1254,17 +1254,19 @@ def _rates_of_runs(runs: np.ndarray) -> list[float | None]:
     out: list[float | None] = [None] * len(runs)
     d = np.diff(runs, axis=1)
     clean = np.isfinite(runs).all(axis=1) & (d > 0).all(axis=1)
-    for i in np.flatnonzero(~clean).tolist():
+    every = bool(clean.all())  # the usual case: no row to pick out
+    for i in [] if every else np.flatnonzero(~clean).tolist():
         out[i] = _rate_from_times(runs[i])
-    if clean.any():
-        dc, rc = d[clean], runs[clean]
+    if len(runs) and (every or clean.any()):
+        dc, rc = (d, runs) if every else (d[clean], runs[clean])
         mid = dc.shape[1] // 2
         step = np.partition(dc, mid, axis=1)[:, mid]
         span = rc[:, -1] - rc[:, 0]
         rate = np.maximum(1.0, np.rint(span / step)) / span
         # the snap to a standard rate per row in Python floats (the same IEEE arithmetic as
         # _rate_from_times; a few rows per call, where 17 array passes cost ~50 us)
-        for i, r in zip(np.flatnonzero(clean).tolist(), rate.tolist()):
+        for i, r in zip(range(len(runs)) if every else np.flatnonzero(clean).tolist(),
+                        rate.tolist()):
             out[i] = next((std for std in STANDARD_RATES_HZ if abs(r - std) <= 0.02 * std), r)
     return out
 
