@@ -648,7 +648,8 @@ class Nowcaster:
         if sig == self._plan_sig:
             supports = {i: self._plan_supports[comps[i].key] for i in planned}
         else:
-            supports = {i: self._support_and_neighbours(i, t_max) for i in planned}
+            arrays = self._component_arrays()
+            supports = {i: self._support_and_neighbours(i, t_max, arrays) for i in planned}
             self._plan_sig = sig
             self._plan_supports = {comps[i].key: v for i, v in supports.items()}
         hz = {i: self._regressor_hz(comps[i], t) for i, (t, _, _) in supports.items()}
@@ -698,16 +699,27 @@ class Nowcaster:
                     fit.var[sid] = design.var_handled[hkey]
                 self._fits.append(fit)
 
-    def _support_and_neighbours(self, i: int, t_max: float) -> tuple[float, list[int], list[int]]:
+    def _component_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The components' frequencies (Hz), accelerations of their amplitude hints (m/s^2,
+        ``A (2 pi f)^2``) and mode indices, in component order: what every
+        :meth:`_support_and_neighbours` of one plan reads."""
+        comps = self.components
+        freqs = np.array([o.frequency_hz for o in comps])
+        accel = np.array([o.amplitude_hint_m for o in comps]) * (2 * np.pi * freqs) ** 2
+        return freqs, accel, np.array([o.mode_index for o in comps], dtype=np.int64)
+
+    def _support_and_neighbours(self, i: int, t_max: float,
+                                arrays: tuple[np.ndarray, np.ndarray, np.ndarray]
+                                ) -> tuple[float, list[int], list[int]]:
         """Support of component ``i`` (``cycles`` periods, lengthened up to ``t_max`` to resolve
         another bridge mode that could leak more than ``LENGTHEN_FRACTION`` of the component's
         limit), the neighbours that leak more than ``LEAK_TOL_M`` (fitted) and
-        the ones closer than ``RESOLVE_CYCLES`` (absorbed: the same motion at this support)."""
+        the ones closer than ``RESOLVE_CYCLES`` (absorbed: the same motion at this support).
+        ``arrays``: :meth:`_component_arrays` (the same for every component of a plan)."""
         p = self.params
         comps = self.components
         c = comps[i]
-        freqs = np.array([o.frequency_hz for o in comps])
-        accel = np.array([o.amplitude_hint_m for o in comps]) * (2 * np.pi * freqs) ** 2
+        freqs, accel, modes = arrays
         df = np.abs(freqs - c.frequency_hz)
         gain = accel / (2 * math.pi * c.frequency_hz) ** 2
 
@@ -724,11 +736,11 @@ class Nowcaster:
         # hysteresis: a neighbour already fitted stays down to half the tolerance
         tol = np.array([0.5 * LEAK_TOL_M if o.key in before else LEAK_TOL_M for o in comps])
         t = grid(p.cycles / c.frequency_hz)
-        others = np.array([j != i for j in range(len(comps))])
+        others = np.arange(len(comps)) != i
         # Lengthen only to resolve another bridge mode: anything else that close (a side peak
         # of the long window, e.g. around a fast-growing tone) is the same motion here, and a
-        # long support would lag a fast onset.
-        distinct = np.array([j != i and self._distinct_modes(i, j) for j in range(len(comps))])
+        # long support would lag a fast onset. (:meth:`_distinct_modes` of i and every j)
+        distinct = others & (modes[i] >= 0) & (modes >= 0) & (modes != modes[i])
         lk = leaks(t)
         need = (others & distinct & (df > 0) & (df * t < RESOLVE_CYCLES)
                 & (df * (t_max + 1e-9) >= RESOLVE_CYCLES)
@@ -745,9 +757,10 @@ class Nowcaster:
         # is the same motion as that one at this support (fitting both would be collinear): the
         # neighbour's regressor takes it out, so it is handled, not fitted.
         fitted: list[int] = []
-        absorbed = [int(j) for j in np.flatnonzero(others & ~resolved)]
-        for j in (int(j) for j in cand[np.argsort(-lk[cand], kind="stable")]):
-            if any(abs(freqs[j] - freqs[m]) * t < RESOLVE_CYCLES for m in fitted):
+        absorbed = np.flatnonzero(others & ~resolved).tolist()
+        fl = freqs.tolist()  # (Python floats: the same differences, without numpy scalars)
+        for j in cand[np.argsort(-lk[cand], kind="stable")].tolist():
+            if any(abs(fl[j] - fl[m]) * t < RESOLVE_CYCLES for m in fitted):
                 absorbed.append(j)
             elif len(fitted) < MAX_NEIGHBOURS:
                 fitted.append(j)

@@ -499,7 +499,8 @@ class RecentWindow:
         if self.ok is None:
             return 1.0 if len(self.x) else 0.0
         ok = self.ok if n is None else self.ok[-n:]
-        return float(ok.mean()) if len(ok) else 0.0
+        # (ok.mean()'s value: a count and a length are exact in floats, the quotient rounded once)
+        return np.count_nonzero(ok) / len(ok) if len(ok) else 0.0
 
     def valid(self) -> RecentWindow:
         """This window from its first slot that holds data (after a start or a long gap)."""
