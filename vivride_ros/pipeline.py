@@ -400,9 +400,12 @@ class Pipeline:
                             accel: np.ndarray, received_s: np.ndarray | None = None) -> None:
         """Many 3-axis messages of one topic at once (offline replay): ``accel`` is (n, 3);
         ``received_s`` per message as for :meth:`add_imu`."""
-        ids = np.asarray(frame_ids)
-        for frame in dict.fromkeys(frame_ids):
-            sel = ids == frame
+        # each distinct frame id a small code (in order of first appearance), one pass over ids
+        index = {frame: k for k, frame in enumerate(dict.fromkeys(frame_ids))}
+        codes = np.fromiter(map(index.__getitem__, frame_ids), dtype=np.intp,
+                            count=len(frame_ids))
+        for frame, k in index.items():
+            sel = codes == k
             n = int(np.count_nonzero(sel))
             s = self.inputs.route(topic, str(frame), samples=n, messages=n)
             if s is not None:

@@ -446,6 +446,23 @@ def test_sweep_vectorised_run_rates_equal_the_scalar_estimate() -> None:
     assert _rates_of_runs(np.zeros((0, 64))) == []
 
 
+def test_sweep_first_stamp_is_the_nan_ignoring_minimum() -> None:
+    """The earliest stamp of a batch (where its samples go in the ring) takes a fast path for
+    stamps with a finite minimum; on stamps with NaN, +-inf, both or neither it must equal
+    numpy's NaN-ignoring minimum, NaN when no stamp is finite."""
+    from vivride_ros.estimation.tracker import _first
+
+    rng = np.random.default_rng(17)
+    for _ in _cases(SWEEP // 50):
+        t = 1.7e9 + rng.random(int(rng.integers(0, 6)))
+        for bad in rng.choice([np.nan, np.inf, -np.inf], size=int(rng.integers(0, 4))):
+            if len(t):
+                t[int(rng.integers(len(t)))] = bad
+        want = float(np.nanmin(t)) if np.isfinite(t).any() else math.nan
+        got = _first(t)
+        assert got == want or (math.isnan(got) and math.isnan(want)), (t, got, want)
+
+
 def test_sweep_block_layout_cache_decodes_as_the_decoder() -> None:
     """The replay/node block decoder remembers the sensors' layouts and reads only stamp,
     sequence and samples when the rest repeats; on interleaved streams of four sensors' blocks

@@ -1473,6 +1473,11 @@ class _RateInference:
 
 
 def _first(t: np.ndarray) -> float:
+    """The earliest stamp of ``t`` ignoring NaN, s (NaN when no stamp is finite)."""
+    if len(t):
+        m = float(t.min())  # (a finite min: no NaN in t, so it is np.nanmin's value)
+        if math.isfinite(m):
+            return m
     return float(np.nanmin(t)) if np.isfinite(t).any() else math.nan
 
 
