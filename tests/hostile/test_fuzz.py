@@ -437,9 +437,30 @@ def test_sweep_vectorised_run_rates_equal_the_scalar_estimate() -> None:
     for _ in _cases(SWEEP // 100):
         fs = rng.choice([20.0, 50.0, 100.0, 33.3, 2000.0, 1e5])
         runs = 1.7e9 + np.cumsum(rng.normal(1 / fs, 0.05 / fs, (100, 64)).clip(1e-9), axis=1)
+        # every row clean (the usual case, one run or many), then some rows not
+        for k in (1, 2, 100):
+            assert _rates_of_runs(runs[:k]) == [_rate_from_times(r) for r in runs[:k]]
         runs[rng.random(100) < 0.1, 5] = np.nan            # some rows not clean
         runs[rng.random(100) < 0.1, 7:9] = runs[0, 7]       # repeated / unsorted stamps
         assert _rates_of_runs(runs) == [_rate_from_times(r) for r in runs]
+    assert _rates_of_runs(np.zeros((0, 64))) == []
+
+
+def test_sweep_first_stamp_is_the_nan_ignoring_minimum() -> None:
+    """The earliest stamp of a batch (where its samples go in the ring) takes a fast path for
+    stamps with a finite minimum; on stamps with NaN, +-inf, both or neither it must equal
+    numpy's NaN-ignoring minimum, NaN when no stamp is finite."""
+    from vivride_ros.estimation.tracker import _first
+
+    rng = np.random.default_rng(17)
+    for _ in _cases(SWEEP // 50):
+        t = 1.7e9 + rng.random(int(rng.integers(0, 6)))
+        for bad in rng.choice([np.nan, np.inf, -np.inf], size=int(rng.integers(0, 4))):
+            if len(t):
+                t[int(rng.integers(len(t)))] = bad
+        want = float(np.nanmin(t)) if np.isfinite(t).any() else math.nan
+        got = _first(t)
+        assert got == want or (math.isnan(got) and math.isnan(want)), (t, got, want)
 
 
 def test_sweep_block_layout_cache_decodes_as_the_decoder() -> None:

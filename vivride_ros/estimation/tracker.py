@@ -499,7 +499,8 @@ class RecentWindow:
         if self.ok is None:
             return 1.0 if len(self.x) else 0.0
         ok = self.ok if n is None else self.ok[-n:]
-        return float(ok.mean()) if len(ok) else 0.0
+        # (ok.mean()'s value: a count and a length are exact in floats, the quotient rounded once)
+        return np.count_nonzero(ok) / len(ok) if len(ok) else 0.0
 
     def valid(self) -> RecentWindow:
         """This window from its first slot that holds data (after a start or a long gap)."""
@@ -829,7 +830,7 @@ class VivTracker:
         # every _shape_at of this update needs, computed once
         times = {key: np.arange(key[0]) / key[1] for key in keys}
         rates = [(w.fs, w.factor) for w in windows]
-        self._spectra = (windows, keys, groups, rows, scales, t_first, times, rates)
+        self._spectra = (windows, keys, groups, rows, scales, t_first, times, rates, {})
         mag = np.sqrt(total)
         peaks: list[_Peak] = []
         # the tracks in an event so far (a peak near one is judged as part of that event)
@@ -881,7 +882,9 @@ class VivTracker:
         """Every sensor's complex displacement amplitude at ``f``, m, in this update's windows
         (windowed DTFT, block-mean gain corrected, phase referenced to absolute time zero): the
         measured deflection shape at ``f``."""
-        windows, keys, groups, rows, scales, t_first, times, rates = self._spectra
+        windows, keys, groups, rows, scales, t_first, times, rates, known = self._spectra
+        if f in known:  # (a track's reference frequency is asked for twice in a new segment)
+            return known[f]
         c = np.empty(len(windows), dtype=complex)
         for key in keys:
             e = np.exp(-2j * np.pi * f * times[key])
@@ -891,7 +894,9 @@ class VivTracker:
             if r not in gain_of:
                 gain_of[r] = float(block_mean_gain(f, r[0], r[1]))
         gains = np.array([gain_of[r] for r in rates])
-        return c * np.exp(-2j * np.pi * f * t_first) / gains / (2.0 * np.pi * f) ** 2
+        out = known[f] = c * np.exp(-2j * np.pi * f * t_first) / gains / (2.0 * np.pi * f) ** 2
+        out.flags.writeable = False  # shared by the callers of this update
+        return out
 
     def _modal_fit(self, f: float, mode_index: int, windows: Sequence[Any], c_m: np.ndarray,
                    sig_m: np.ndarray, record_evidence: bool = True,
@@ -1250,22 +1255,20 @@ def _rates_of_runs(runs: np.ndarray) -> list[float | None]:
     out: list[float | None] = [None] * len(runs)
     d = np.diff(runs, axis=1)
     clean = np.isfinite(runs).all(axis=1) & (d > 0).all(axis=1)
-    for i in np.flatnonzero(~clean).tolist():
+    every = bool(clean.all())  # the usual case: no row to pick out
+    for i in [] if every else np.flatnonzero(~clean).tolist():
         out[i] = _rate_from_times(runs[i])
-    if clean.any():
-        dc, rc = d[clean], runs[clean]
+    if len(runs) and (every or clean.any()):
+        dc, rc = (d, runs) if every else (d[clean], runs[clean])
         mid = dc.shape[1] // 2
         step = np.partition(dc, mid, axis=1)[:, mid]
         span = rc[:, -1] - rc[:, 0]
         rate = np.maximum(1.0, np.rint(span / step)) / span
-        snapped = rate.copy()
-        done = np.zeros(len(rate), dtype=bool)
-        for std in STANDARD_RATES_HZ:
-            hit = ~done & (np.abs(rate - std) <= 0.02 * std)
-            snapped[hit] = std
-            done |= hit
-        for i, r in zip(np.flatnonzero(clean).tolist(), snapped.tolist()):
-            out[i] = r
+        # the snap to a standard rate per row in Python floats (the same IEEE arithmetic as
+        # _rate_from_times; a few rows per call, where 17 array passes cost ~50 us)
+        for i, r in zip(range(len(runs)) if every else np.flatnonzero(clean).tolist(),
+                        rate.tolist()):
+            out[i] = next((std for std in STANDARD_RATES_HZ if abs(r - std) <= 0.02 * std), r)
     return out
 
 
@@ -1470,6 +1473,11 @@ class _RateInference:
 
 
 def _first(t: np.ndarray) -> float:
+    """The earliest stamp of ``t`` ignoring NaN, s (NaN when no stamp is finite)."""
+    if len(t):
+        m = float(t.min())  # (a finite min: no NaN in t, so it is np.nanmin's value)
+        if math.isfinite(m):
+            return m
     return float(np.nanmin(t)) if np.isfinite(t).any() else math.nan
 
 
