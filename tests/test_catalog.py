@@ -182,6 +182,36 @@ def test_a_worker_killed_mid_run_changes_nothing(archive: Any, sequential: Any,
     _check_equal(run, sequential)
 
 
+def test_slices_completing_last_to_first_stitch_to_the_same_catalogue(
+        archive: Any, sequential: Any, cluster: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Regression: slice 1 finishing before slice 0 gave an AssertionError in the stitch (seen in
+    bench_catalog). The real cluster's futures, handed to the stitch in reverse data order once
+    all are done (continuations as they come)."""
+    import distributed
+    from distributed import wait
+
+    class LastToFirst:
+        def __init__(self, futures: list[Any]) -> None:
+            self.first, self.added = list(futures), []
+
+        def add(self, future: Any) -> None:
+            self.added.append(future)
+
+        def __iter__(self) -> Iterator[Any]:
+            wait(self.first)
+            yield from reversed(self.first)
+            while self.added:
+                f = self.added.pop(0)
+                wait([f])
+                yield f
+
+    monkeypatch.setattr(distributed, "as_completed", LastToFirst)
+    c, client = cluster
+    run = _catalog(client, [str(archive[0].files[0].parent.parent)])
+    assert run.slices >= 5
+    _check_equal(run, sequential)
+
+
 def test_cli_writes_the_catalogue_reports_bad_files_and_exits_1(
         archive: Any, sequential: Any, tmp_path: Path, shared_data: Path) -> None:
     """The whole command: bad files (a text file named .mcap, a truncated copy, a foreign MCAP,
