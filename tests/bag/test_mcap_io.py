@@ -393,8 +393,13 @@ def test_a_damaged_chunk_is_reported_and_the_rest_is_read(ros_env: None, tmp_pat
     with open(path, "rb") as fh:
         victim = make_reader(fh).get_summary().chunk_indexes[2]
     data = bytearray(path.read_bytes())
+    # The second half of the chunk overwritten. (64 bytes were flaky: rclpy leaves the CDR
+    # alignment padding uninitialised, so the compressed bytes differ from run to run, and damage
+    # that happens to leave every record sound is kept and reported, by design: README,
+    # "Damaged and crafted recordings"; tests/hostile/test_file_damage.py checks that case.)
     mid = victim.chunk_start_offset + victim.chunk_length // 2
-    data[mid: mid + 64] = b"\xff" * 64
+    end = victim.chunk_start_offset + victim.chunk_length
+    data[mid: end] = b"\xff" * (end - mid)
     path.write_bytes(bytes(data))
     report = mi.ReadReport()
     got = list(mi.read_messages(path, report=report))
