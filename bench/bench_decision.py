@@ -10,7 +10,9 @@
    first sample (goal: CLOSURE within 30 s), and whether NORMAL is ever published.
 3. Forecast on the linear ramps: the predicted time to closure (VivMode time_to_closure_s of
    the governing component) against the truth, once the amplitude is above half the closure
-   amplitude (goal: within 20 %).
+   amplitude (goal: within 20 %): the nominal forecast along the linear part of the growth
+   window (now) and along the whole window's line (before; each ramp replayed again with
+   ``safety.LINEAR_SIGMA = inf``), side by side, and whether their advisories are identical.
 4. No false alarms: hours of buffeting (11 modes, 0.5 % damping, N mm rms per mode) + traffic +
    heavy vehicles + spikes + drift + noise (the estimator tests' stream, 2 sensors at 10 Hz)
    through the whole pipeline: false VIV events and non-NORMAL advisories per buffeting level.
@@ -18,6 +20,7 @@
 
     .venv/bin/python bench/bench_decision.py            # full run (24 h streams; ~20 min)
     .venv/bin/python bench/bench_decision.py --quick    # 2 h streams
+    .venv/bin/python bench/bench_decision.py --ramps -v # sections 1 and 3, every update
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ sys.path.insert(0, str(ROOT))
 import vivride_ros  # noqa: E402,F401  (single-threaded BLAS before numpy)
 import numpy as np  # noqa: E402
 
+from vivride_ros import safety  # noqa: E402
 from vivride_ros.commands.synth import level_rule_for  # noqa: E402
 from vivride_ros.replay import replay  # noqa: E402
 from vivride_ros.runtime import build_pipeline  # noqa: E402
@@ -93,18 +97,30 @@ def ramps(tmp: Path, settings) -> None:  # noqa: ANN001
               f"{t_sl - t_comfort:6.1f} | {a_close:9.4f} {t_close:7.1f} {t_cl:8.1f} "
               f"{t_cl - t_close:6.1f} {a_at:7.2f} | {dur / wall:11.0f}")
         worst[label] = (t_sl - t_comfort, t_cl - t_close)
-        forecast(sc, res, rt, label)
+        # the same ramp with the nominal forecast along the whole window's line (the rule before
+        # the forecast looked for the linear part; the advisories are the same, by construction)
+        linear_sigma, safety.LINEAR_SIGMA = safety.LINEAR_SIGMA, math.inf
+        try:
+            _, before, _ = run_scenario(tmp, "growing_lockin", settings, grow_s=grow,
+                                        quiet_s=120.0, hold_s=60.0)
+        finally:
+            safety.LINEAR_SIGMA = linear_sigma
+        same = ([(c.t, c.level, c.reason) for c in before.changes]
+                == [(c.t, c.level, c.reason) for c in res.changes])
+        forecast(sc, {"whole window (before)": before, "linear part (now)": res}, rt, label,
+                 same)
     ok = all(v[0] <= 10 and v[1] <= 10 for k, v in worst.items() if k != "fast")
     print(f"goal (<= 10 s on ramps >= 60 s): {'met' if ok else 'MISSED'}")
 
 
 _FORECAST: list[str] = []
+VERBOSE = False
 
 
-def forecast(sc, res, rt, label: str) -> None:  # noqa: ANN001
-    t_true, f_true, a_true = timeline(sc.truth)
-    f0 = float(np.nanmax(f_true))
-    a_close = rt.pipeline.config.advisory.closure_coefficient_m_hz / f0
+def _forecast_errors(sc, res, a_close: float) -> list[tuple[float, float, float, float]]:  # noqa: ANN001
+    """(time s, true time to closure s, predicted s, relative error) per full update with the
+    true amplitude in (A_c/2, A_c) and a true time to closure of at least 5 s."""
+    t_true, _, a_true = timeline(sc.truth)
     g = float(np.nanmax(np.gradient(a_true, t_true)))
     errs = []
     for out in res.outputs:
@@ -120,18 +136,41 @@ def forecast(sc, res, rt, label: str) -> None:  # noqa: ANN001
             continue
         pred = st.time_to_closure_s
         errs.append((t, ttc_true, pred, (pred - ttc_true) / ttc_true if math.isfinite(pred) else math.nan))
-    if errs:
+    return errs
+
+
+def forecast(sc, runs: dict, rt, label: str, same_levels: bool) -> None:  # noqa: ANN001
+    """Section 3's lines for one ramp: per rule (``runs``: name -> replay result of the same
+    recording), the error statistics, then the updates side by side."""
+    _, f_true, _ = timeline(sc.truth)
+    a_close = rt.pipeline.config.advisory.closure_coefficient_m_hz / float(np.nanmax(f_true))
+    table = {name: _forecast_errors(sc, res, a_close) for name, res in runs.items()}
+    for name, errs in table.items():
+        if not errs:
+            continue
         e = np.array([x[3] for x in errs])
         fin = e[np.isfinite(e)]
         far = np.array([x[3] for x in errs if x[1] >= 15.0 and math.isfinite(x[3])])
-        _FORECAST.append(f"{label:>8}: {len(errs):3d} updates with A in (A_c/2, A_c) and true "
-                         f"TTC >= 5 s; forecast NaN in {int(np.sum(~np.isfinite(e)))}; "
+        _FORECAST.append(f"{label:>8} {name:>21}: {len(errs):3d} updates with A in (A_c/2, A_c) "
+                         f"and true TTC >= 5 s; forecast NaN in {int(np.sum(~np.isfinite(e)))}; "
                          f"|error| median {100 * np.median(np.abs(fin)) if fin.size else math.nan:.1f} %, "
                          f"max {100 * np.max(np.abs(fin)) if fin.size else math.nan:.1f} %; "
                          f"with true TTC >= 15 s max "
                          f"{100 * np.max(np.abs(far)) if far.size else math.nan:.1f} % (goal 20 %)")
-        for t, tt, pr, er in (errs if "-v" in sys.argv else errs[:: max(1, len(errs) // 6)]):
-            _FORECAST.append(f"           t {t:6.1f} s: true {tt:6.1f} s, predicted {pr:6.1f} s ({100 * er:+.1f} %)")
+    _FORECAST.append(f"{label:>8} advisories of the two rules identical: {same_levels}")
+    rows = {}
+    for k, (name, errs) in enumerate(table.items()):
+        for t, tt, pr, er in errs:
+            rows.setdefault(round(t, 1), [tt, [(math.nan, math.nan)] * len(table)])[1][k] = (pr, er)
+    keys = sorted(rows)
+    if not keys:
+        return
+    _FORECAST.append(f"{'':>11}{'t s':>8} {'true s':>7} | " + " | ".join(
+        f"{name:>21}" for name in table))
+    for t in (keys if VERBOSE else keys[:: max(1, len(keys) // 6)]):
+        tt, preds = rows[t]
+        _FORECAST.append(f"{'':>11}{t:8.1f} {tt:7.1f} | " + " | ".join(
+            f"{pr:8.1f} s ({100 * er:+6.1f} %)" for pr, er in preds))
 
 
 def cold_start(tmp: Path, settings) -> None:  # noqa: ANN001
@@ -254,17 +293,32 @@ def bergsoysund(tmp: Path) -> None:
           f"{worst:.3f}")
 
 
+def _print_forecasts() -> None:
+    print("\n## 3. Forecast: predicted vs true time to closure, A in (A_c/2, A_c); the nominal "
+          "forecast along the whole window's line (before) and along its linear part (now), "
+          "the same recording")
+    print("\n".join(_FORECAST))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="2 h false-alarm streams")
+    ap.add_argument("--ramps", action="store_true",
+                    help="sections 1 and 3 only (the ramps' lags and forecasts; ~1 min)")
+    ap.add_argument("-v", "--verbose", action="store_true",
+                    help="every update of the forecast table, not every sixth")
     args = ap.parse_args()
+    global VERBOSE
+    VERBOSE = args.verbose
     settings = load_node_yaml()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         ramps(tmp, settings)
+        if args.ramps:
+            _print_forecasts()
+            return 0
         cold_start(tmp, settings)
-        print("\n## 3. Forecast: predicted vs true time to closure, A in (A_c/2, A_c)")
-        print("\n".join(_FORECAST))
+        _print_forecasts()
         false_alarms(2.0 if args.quick else 24.0, [0.004, 0.006, 0.008, 0.010, 0.012])
         bergsoysund(tmp)
     return 0

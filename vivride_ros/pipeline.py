@@ -731,6 +731,7 @@ class Pipeline:
             self.growth.forget({c.key for c in now} | {t.track_id for t in result.tracks})
         rates = [self.growth.rate(c) for c in now]
         trend = {c.key: r[2] for c, r in zip(now, rates)}
+        nominal = {c.key: self.growth.forecast(c) for c in now}  # (before the rates replace c's own)
         now = [replace(c, growth_rate_m_s=r[0], growth_rate_std_m_s=r[1]) for c, r in zip(now, rates)]
         for c in now:
             if growing(c, sigma):
@@ -739,7 +740,7 @@ class Pipeline:
                 self._growing_since.pop(c.key, None)
                 since = c.time_s
             out.append(assess(c, states[c.key].state in _ACTIVE if c.key in states else False,
-                              self.comfort_limits, c.time_s - since, trend[c.key]))
+                              self.comfort_limits, c.time_s - since, trend[c.key], nominal[c.key]))
         live = {c.key for c in self.nowcast.components}
         if full:  # a key of no component now (an untracked key is reused) starts afresh
             self._growing_since = {k: v for k, v in self._growing_since.items() if k in live}

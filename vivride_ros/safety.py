@@ -32,6 +32,10 @@ EVALUATE_FRACTION = 0.8
 #: Between full updates, the safety step re-estimates a component when its conservative
 #: amplitude, extrapolated over two update periods at its growth rate, reaches this fraction.
 WATCH_FRACTION = 0.6
+#: The nominal forecast's line starts after the newest amplitude of now whose own growth rate
+#: differs from the line's slope by more than this many of their combined 1-sigma
+#: (:meth:`GrowthHistory.forecast`).
+LINEAR_SIGMA = 3.0
 
 
 class ComfortLimits:
@@ -71,8 +75,13 @@ class ComponentStatus:
 
     ``closure_amplitude_m`` (0.04/f) and ``comfort_amplitude_m`` are at the nominal frequency;
     ``limit_m`` is the smallest of them over the frequencies the policy considers (conservative);
-    ``conservative_m`` = amplitude + k sigma; the times are the nominal forecasts (NaN: not
-    approaching; 0: already above).
+    ``conservative_m`` = amplitude + k sigma; ``time_to_closure_s`` and
+    ``time_to_comfort_limit_s`` are the nominal forecasts (NaN: not approaching; 0: already
+    above) along :meth:`GrowthHistory.forecast`; ``time_to_closure_conservative_s`` starts from
+    the conservative amplitude at the growth rate the policy uses (``now.growth_rate_m_s``,
+    :meth:`GrowthHistory.rate`), and ``time_to_comfort_limit_window_s`` is the comfort forecast at
+    that rate from its window's trend line (the screen :meth:`evaluate` takes the sooner of the
+    two comfort forecasts).
     """
 
     now: ComponentNow
@@ -85,6 +94,7 @@ class ComponentStatus:
     time_to_comfort_limit_s: float
     time_to_closure_conservative_s: float
     growing_for_s: float = 0.0
+    time_to_comfort_limit_window_s: float = math.nan
 
     @property
     def key(self) -> int:
@@ -100,7 +110,8 @@ class ComponentStatus:
         return (self.classified or self.criticality >= EVALUATE_FRACTION
                 or (self.conservative_m >= cfg.forecast_min_fraction * self.limit_m
                     and self.time_to_closure_conservative_s < 2.0 * cfg.clearance_time_s)
-                or self.time_to_comfort_limit_s < 2.0 * cfg.clearance_time_s)
+                or self.time_to_comfort_limit_s < 2.0 * cfg.clearance_time_s
+                or self.time_to_comfort_limit_window_s < 2.0 * cfg.clearance_time_s)
 
     def watch(self, horizon_s: float) -> bool:
         """Worth re-estimating at the safety steps before the next full update?"""
@@ -122,32 +133,47 @@ class GrowthHistory:
     a clearance time of minutes. The least-squares slope of the amplitudes of now over a minute
     is exact for a linear growth, and its standard error (from the residuals, inflated for the
     overlap of successive supports) grows when the envelope does not follow a line (buffeting).
+    That slope (:meth:`rate`) is the one the policy's conservative forecast and escalation use.
+
+    The nominal forecasts (:meth:`forecast`) take the line only over the newest part of the
+    window in which the envelope follows one: each amplitude of now is a local-linear fit over
+    its support, so where the envelope bends inside the supports (the start of a growth: a flat
+    envelope, then a ramp) the older amplitudes lag, and a line through them is steeper than the
+    growth (on a 2 min ramp from rest, 2.8 mm/s against 2.08 mm/s, the time to closure 27 %
+    early). Under a linear envelope every point's own rate (its fit's trend, unbiased there)
+    equals the line's slope; a point whose own rate differs from it by more than
+    ``linear_sigma`` of their combined 1-sigma is evidence of a bend, and the window starts
+    after it. Shorter than ``min_span_s``: the newest fit's own trend and amplitude.
     """
 
-    def __init__(self, window_s: float = 50.0, min_span_s: float = 15.0) -> None:
+    def __init__(self, window_s: float = 50.0, min_span_s: float = 15.0,
+                 linear_sigma: float | None = None) -> None:
         self.window_s = window_s
         self.min_span_s = min_span_s
-        self._samples: dict[int, list[tuple[float, float, float]]] = {}
+        self.linear_sigma = LINEAR_SIGMA if linear_sigma is None else linear_sigma
+        #: per key: (time s, amplitude m, its 1-sigma m, own rate m/s, its 1-sigma m/s)
+        self._samples: dict[int, list[tuple[float, float, float, float, float]]] = {}
 
     def add(self, now: ComponentNow) -> None:
         """Record one amplitude of now (call once per full update)."""
         pts = self._samples.setdefault(now.key, [])
         if pts and now.time_s <= pts[-1][0]:
             return
-        pts.append((now.time_s, now.amplitude_m, now.amplitude_std_m))
+        pts.append((now.time_s, now.amplitude_m, now.amplitude_std_m, now.growth_rate_m_s,
+                    now.growth_rate_std_m_s))
         while pts and pts[0][0] < now.time_s - self.window_s:
             pts.pop(0)
 
     def forget(self, live: set[int]) -> None:
         self._samples = {k: v for k, v in self._samples.items() if k in live}
 
-    def rate(self, now: ComponentNow) -> tuple[float, float, float]:
-        """(growth rate, its 1-sigma, m/s; the trend line's amplitude at ``now.time_s``, m):
-        the slope over the window when it spans at least ``min_span_s``, else the fit's own
-        trend and amplitude."""
-        pts = self._samples.get(now.key, [])
-        if len(pts) < 4 or pts[-1][0] - pts[0][0] < self.min_span_s:
-            return now.growth_rate_m_s, now.growth_rate_std_m_s, now.amplitude_m
+    def _spans(self, pts: list) -> bool:
+        return len(pts) >= 4 and pts[-1][0] - pts[0][0] >= self.min_span_s
+
+    @staticmethod
+    def _line(pts: list, now: ComponentNow) -> tuple[float, float, float, float]:
+        """Least-squares line through ``pts``: (slope, its 1-sigma, m/s; its value at
+        ``now.time_s``, m; the slope's 1-sigma from the amplitudes' own noise alone, m/s)."""
         t = np.array([p[0] for p in pts])
         a = np.array([p[1] for p in pts])
         sd = np.array([p[2] for p in pts])
@@ -156,10 +182,59 @@ class GrowthHistory:
         slope = float(np.dot(tc, a - a.mean()) / sxx)
         resid = a - a.mean() - slope * tc
         s_res = math.sqrt(float(np.dot(resid, resid)) / max(len(pts) - 2, 1))
-        s_res = max(s_res, float(np.mean(sd)))  # never below the amplitude's own noise
-        overlap = max(1.0, now.support_s / max(float(np.median(np.diff(t))), 1e-9))
+        s_noise = float(np.mean(sd))
+        s_res = max(s_res, s_noise)  # never below the amplitude's own noise
+        inflate = math.sqrt(max(1.0, now.support_s / max(float(np.median(np.diff(t))), 1e-9))
+                            / sxx)  # the overlap of successive supports
         line_now = float(a.mean() + slope * (now.time_s - t.mean()))
-        return slope, s_res / math.sqrt(sxx) * math.sqrt(overlap), line_now
+        return slope, s_res * inflate, line_now, s_noise * inflate
+
+    def rate(self, now: ComponentNow) -> tuple[float, float, float]:
+        """(growth rate, its 1-sigma, m/s; the trend line's amplitude at ``now.time_s``, m):
+        the slope over the window when it spans at least ``min_span_s``, else the fit's own
+        trend and amplitude."""
+        pts = self._samples.get(now.key, [])
+        if not self._spans(pts):
+            return now.growth_rate_m_s, now.growth_rate_std_m_s, now.amplitude_m
+        return self._line(pts, now)[:3]
+
+    def forecast(self, now: ComponentNow) -> tuple[float, float, float]:
+        """(growth rate, its 1-sigma, m/s; amplitude at ``now.time_s``, m) for the nominal
+        forecasts: the line over the newest part of the window whose every point's own rate
+        agrees with its slope (within ``linear_sigma``), spanning at least ``min_span_s``;
+        else the fit's own trend and amplitude."""
+        pts = self._samples.get(now.key, [])
+        k = self.linear_sigma
+        for i in range(len(pts)):
+            part = pts[i:]
+            if not self._spans(part):
+                break
+            slope, sd, line_now, sd_noise = self._line(part, now)
+            if math.isinf(k):
+                return slope, sd, line_now
+            own = [(p[0], p[3], p[4] if math.isfinite(p[4]) else 0.0) for p in part
+                   if math.isfinite(p[3])]  # (a point without an own rate is no evidence)
+            scatter = _scatter_about_trend([o[0] for o in own], [o[1] for o in own])
+            # The line's noise and each rate's: its own 1-sigma and the rates' scatter about a
+            # smooth (linear) change, e.g. the mode's own buffeting; not the amplitudes'
+            # residuals, which a bend itself widens.
+            if all(abs(r - slope) <= k * math.sqrt(sd_noise**2 + r_sd**2 + scatter**2)
+                   for _, r, r_sd in own):
+                return slope, sd, line_now
+        return now.growth_rate_m_s, now.growth_rate_std_m_s, now.amplitude_m
+
+
+def _scatter_about_trend(t: list[float], y: list[float]) -> float:
+    """Root-mean-square residual of ``y`` about its least-squares line in ``t`` (``n - 2``
+    degrees of freedom; 0 for fewer than three points)."""
+    if len(y) < 3:
+        return 0.0
+    tt, yy = np.asarray(t), np.asarray(y)
+    tc = tt - tt.mean()
+    sxx = float(np.dot(tc, tc))
+    b = float(np.dot(tc, yy - yy.mean()) / sxx) if sxx > 0 else 0.0
+    r = yy - yy.mean() - b * tc
+    return math.sqrt(float(np.dot(r, r)) / max(len(y) - 2, 1))
 
 
 def growing(now: ComponentNow, growth_sigma: float) -> bool:
@@ -169,10 +244,13 @@ def growing(now: ComponentNow, growth_sigma: float) -> bool:
 
 
 def assess(now: ComponentNow, classified: bool, limits: ComfortLimits,
-           growing_for_s: float = 0.0, trend_amplitude_m: float | None = None) -> ComponentStatus:
+           growing_for_s: float = 0.0, trend_amplitude_m: float | None = None,
+           forecast: tuple[float, float, float] | None = None) -> ComponentStatus:
     """The :class:`ComponentStatus` of one component's amplitude of now (``growing_for_s``: how
-    long its growth has been significant without a break; ``trend_amplitude_m``: the growth
-    trend line's amplitude now, which the nominal forecasts start from)."""
+    long its growth has been significant without a break; ``trend_amplitude_m``: the window's
+    trend line's amplitude now, m, at ``now.growth_rate_m_s``; ``forecast``: the nominal
+    forecasts' (rate, its 1-sigma, m/s; amplitude now, m), :meth:`GrowthHistory.forecast`;
+    without it, the window's rate and trend amplitude)."""
     cfg = limits.cfg
     k = cfg.uncertainty_sigma
     f, df = now.frequency_hz, k * max(now.frequency_std_hz, 0.0)
@@ -186,10 +264,12 @@ def assess(now: ComponentNow, classified: bool, limits: ComfortLimits,
     limit = min(h_close_low, comfort_low) if math.isfinite(comfort_low) else h_close_low
     g, g_std = now.growth_rate_m_s, now.growth_rate_std_m_s
     a_trend = now.amplitude_m if trend_amplitude_m is None else trend_amplitude_m
+    fg, fg_std, fa = (g, g_std, a_trend) if forecast is None else forecast
     return ComponentStatus(
         now, classified, h_close, comfort, limit, cons,
-        time_to_amplitude_s(a_trend, g, g_std, h_close, cfg.growth_sigma),
-        time_to_amplitude_s(a_trend, g, g_std, comfort, cfg.growth_sigma),
+        time_to_amplitude_s(fa, fg, fg_std, h_close, cfg.growth_sigma),
+        time_to_amplitude_s(fa, fg, fg_std, comfort, cfg.growth_sigma),
         time_to_amplitude_s(cons, g, g_std, h_close_low, cfg.growth_sigma),
         growing_for_s,
+        time_to_amplitude_s(a_trend, g, g_std, comfort, cfg.growth_sigma),
     )
