@@ -82,3 +82,38 @@ def test_on_a_line_the_forecast_is_the_whole_window_s_line() -> None:
     assert h.forecast(c) == pytest.approx(h.rate(c), rel=1e-9, abs=1e-12)
     g, _, a = h.forecast(c)
     assert g == pytest.approx(G_M_S, rel=1e-6) and a == pytest.approx(float(_envelope(200.0)), abs=1e-9)
+
+
+def test_the_advisory_reports_the_governing_component_s_forecast(tmp_path) -> None:  # noqa: ANN001
+    """One forecast, one name: the Advisory's time_to_closure_s / time_to_comfort_limit_s are
+    those of a component the decision evaluated (the VivMode fields), not a second forecast from
+    the amplitude of now and the window's slope (they differed by up to ~30 % on the 2 min ramp)."""
+    from vivride_ros.commands.synth import level_rule_for
+    from vivride_ros.replay import replay
+    from vivride_ros.runtime import build_pipeline
+    from vivride_ros.scenarios.library import make_scenario
+    from vivride_ros.scenarios.writer import write_scenario
+    from vivride_ros.settings import load_node_yaml
+
+    settings = load_node_yaml()
+    sc = make_scenario("growing_lockin", level_rule=level_rule_for(settings), grow_s=120.0,
+                       quiet_s=120.0, hold_s=30.0)
+    bag = tmp_path / "ramp.mcap"
+    write_scenario(sc, bag, start_unix_s=1_767_225_600.0)
+    res = replay(bag, settings)
+    cfg = build_pipeline(settings).pipeline.config.advisory
+    finite = 0
+    for out in res.outputs:
+        d = out.decision
+        if d is None or not out.full_update:
+            continue
+        evaluated = [c for c in out.components if c.evaluate(cfg)]
+        if not evaluated:
+            assert math.isnan(d.time_to_closure_s)
+            continue
+        pairs = {(c.time_to_closure_s, c.time_to_comfort_limit_s) for c in evaluated}
+        got = (d.time_to_closure_s, d.time_to_comfort_limit_s)
+        assert any(all(a == b or (math.isnan(a) and math.isnan(b)) for a, b in zip(got, p))
+                   for p in pairs), (out.time_s, got, pairs)
+        finite += math.isfinite(d.time_to_closure_s)
+    assert finite >= 5  # the ramp's forecasts were really compared

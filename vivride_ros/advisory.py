@@ -108,6 +108,10 @@ class VivInput:
     rate has been significant without a break, s.
     ``note``: what the amplitude rests on when that is not the configured mode shape (e.g. the
     measured shape did not fit it); it is quoted in the decision's reason.
+    ``time_to_closure_s`` / ``time_to_comfort_limit_s``: the nominal forecasts to report, s (the
+    safety path's :meth:`~vivride_ros.safety.GrowthHistory.forecast`, so the Advisory says what
+    the governing VivMode says); None: forecast here from the amplitude and growth rate. They are
+    reported only; the decision's escalation uses its own conservative forecast.
     """
 
     frequency_hz: float
@@ -120,6 +124,8 @@ class VivInput:
     comfort_amplitude_m: float = math.nan
     growing_for_s: float = math.inf
     note: str = ""
+    time_to_closure_s: float | None = None
+    time_to_comfort_limit_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -282,7 +288,8 @@ def decide(viv: VivInput | None, comfort: ComfortFn, cfg: AdvisoryConfig) -> Dec
     least ``cfg.forecast_min_fraction`` of the closure amplitude and growing at a significant
     rate for ``cfg.forecast_persist_s``, is forecast to reach the closure amplitude within
     ``cfg.clearance_time_s``. ``time_to_closure_s`` / ``time_to_comfort_limit_s`` of the decision
-    are the forecasts at the nominal estimate (NaN: not approaching).
+    are the nominal forecasts (``viv``'s when it carries them, else from the nominal amplitude
+    and growth rate; NaN: not approaching).
     """
     speeds = cfg.speeds_kmh()
     if viv is None:
@@ -315,6 +322,10 @@ def decide(viv: VivInput | None, comfort: ComfortFn, cfg: AdvisoryConfig) -> Dec
         t_comfort = time_to_amplitude_s(viv.amplitude_m, g, g_std, viv.comfort_amplitude_m,
                                         cfg.growth_sigma)
         t_close_cons = time_to_amplitude_s(amp, g, g_std, h_close, cfg.growth_sigma)
+        if viv.time_to_closure_s is not None:
+            t_close = viv.time_to_closure_s
+        if viv.time_to_comfort_limit_s is not None:
+            t_comfort = viv.time_to_comfort_limit_s
     common = dict(frequency_hz=f_used, amplitude_m=amp, closure_amplitude_m=h_close,
                   time_to_closure_s=t_close, time_to_comfort_limit_s=t_comfort)
     closed = tuple(VehicleLimit(v, False, math.nan, math.nan) for v in cfg.vehicles)

@@ -123,7 +123,9 @@ class ComponentStatus:
         n = self.now
         return VivInput(n.frequency_hz, n.amplitude_m, n.frequency_std_hz, n.amplitude_std_m,
                         n.growth_rate_m_s, n.growth_rate_std_m_s, self.classified,
-                        self.comfort_amplitude_m, self.growing_for_s)
+                        self.comfort_amplitude_m, self.growing_for_s,
+                        time_to_closure_s=self.time_to_closure_s,
+                        time_to_comfort_limit_s=self.time_to_comfort_limit_s)
 
 
 class GrowthHistory:
