@@ -729,9 +729,11 @@ class Pipeline:
             for c in now:
                 self.growth.add(c)
             self.growth.forget({c.key for c in now} | {t.track_id for t in result.tracks})
-        rates = [self.growth.rate(c) for c in now]
+        # (the forecasts before the rates replace c's own)
+        both = [self.growth.rate_and_forecast(c) for c in now]
+        rates = [r for r, _ in both]
         trend = {c.key: r[2] for c, r in zip(now, rates)}
-        nominal = {c.key: self.growth.forecast(c) for c in now}  # (before the rates replace c's own)
+        nominal = {c.key: fc for c, (_, fc) in zip(now, both)}
         now = [replace(c, growth_rate_m_s=r[0], growth_rate_std_m_s=r[1]) for c, r in zip(now, rates)]
         for c in now:
             if growing(c, sigma):

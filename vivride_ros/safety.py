@@ -179,11 +179,7 @@ class GrowthHistory:
         t = np.array([p[0] for p in pts])
         a = np.array([p[1] for p in pts])
         sd = np.array([p[2] for p in pts])
-        tc = t - t.mean()
-        sxx = float(np.dot(tc, tc))
-        slope = float(np.dot(tc, a - a.mean()) / sxx)
-        resid = a - a.mean() - slope * tc
-        s_res = math.sqrt(float(np.dot(resid, resid)) / max(len(pts) - 2, 1))
+        sxx, slope, s_res = _least_squares(t, a)
         s_noise = float(np.mean(sd))
         s_res = max(s_res, s_noise)  # never below the amplitude's own noise
         inflate = math.sqrt(max(1.0, now.support_s / max(float(np.median(np.diff(t))), 1e-9))
@@ -191,14 +187,15 @@ class GrowthHistory:
         line_now = float(a.mean() + slope * (now.time_s - t.mean()))
         return slope, s_res * inflate, line_now, s_noise * inflate
 
+    def _whole(self, pts: list, now: ComponentNow) -> tuple[float, float, float, float] | None:
+        """:meth:`_line` over the whole window, None when it spans too little."""
+        return self._line(pts, now) if self._spans(pts) else None
+
     def rate(self, now: ComponentNow) -> tuple[float, float, float]:
         """(growth rate, its 1-sigma, m/s; the trend line's amplitude at ``now.time_s``, m):
         the slope over the window when it spans at least ``min_span_s``, else the fit's own
         trend and amplitude."""
-        pts = self._samples.get(now.key, [])
-        if not self._spans(pts):
-            return now.growth_rate_m_s, now.growth_rate_std_m_s, now.amplitude_m
-        return self._line(pts, now)[:3]
+        return self.rate_and_forecast(now, with_forecast=False)[0]
 
     def forecast(self, now: ComponentNow) -> tuple[float, float, float]:
         """(growth rate, its 1-sigma, m/s; amplitude at ``now.time_s``, m) for the nominal
@@ -206,12 +203,28 @@ class GrowthHistory:
         agrees with its slope (within ``linear_sigma``), spanning at least ``min_span_s``;
         else the fit's own trend and amplitude."""
         pts = self._samples.get(now.key, [])
+        return self._forecast(pts, now, self._whole(pts, now))
+
+    def rate_and_forecast(self, now: ComponentNow, with_forecast: bool = True
+                          ) -> tuple[tuple[float, float, float], tuple[float, float, float] | None]:
+        """:meth:`rate` and :meth:`forecast` (None unless ``with_forecast``) from one line
+        through the whole window."""
+        pts = self._samples.get(now.key, [])
+        whole = self._whole(pts, now)
+        own = (now.growth_rate_m_s, now.growth_rate_std_m_s, now.amplitude_m)
+        rate = own if whole is None else whole[:3]
+        return rate, (self._forecast(pts, now, whole) if with_forecast else None)
+
+    def _forecast(self, pts: list, now: ComponentNow,
+                  whole: tuple[float, float, float, float] | None) -> tuple[float, float, float]:
+        """:meth:`forecast` of the window ``pts``, whose whole line is ``whole``."""
         k = self.linear_sigma
         for i in range(len(pts)):
             part = pts[i:]
             if not self._spans(part):
                 break
-            slope, sd, line_now, sd_noise = self._line(part, now)
+            slope, sd, line_now, sd_noise = whole if i == 0 and whole is not None else \
+                self._line(part, now)
             if math.isinf(k):
                 return slope, sd, line_now
             own = [(p[0], p[3], p[4] if math.isfinite(p[4]) else 0.0) for p in part
@@ -226,17 +239,22 @@ class GrowthHistory:
         return now.growth_rate_m_s, now.growth_rate_std_m_s, now.amplitude_m
 
 
+def _least_squares(t: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
+    """The least-squares line of ``y`` in ``t``: (sum of squared centred ``t``, slope, the
+    root-mean-square residual with ``n - 2`` degrees of freedom); slope 0 when ``t`` is constant."""
+    tc = t - t.mean()
+    sxx = float(np.dot(tc, tc))
+    slope = float(np.dot(tc, y - y.mean()) / sxx) if sxx > 0 else 0.0
+    r = y - y.mean() - slope * tc
+    return sxx, slope, math.sqrt(float(np.dot(r, r)) / max(len(y) - 2, 1))
+
+
 def _scatter_about_trend(t: list[float], y: list[float]) -> float:
     """Root-mean-square residual of ``y`` about its least-squares line in ``t`` (``n - 2``
     degrees of freedom; 0 for fewer than three points)."""
     if len(y) < 3:
         return 0.0
-    tt, yy = np.asarray(t), np.asarray(y)
-    tc = tt - tt.mean()
-    sxx = float(np.dot(tc, tc))
-    b = float(np.dot(tc, yy - yy.mean()) / sxx) if sxx > 0 else 0.0
-    r = yy - yy.mean() - b * tc
-    return math.sqrt(float(np.dot(r, r)) / max(len(y) - 2, 1))
+    return _least_squares(np.asarray(t), np.asarray(y))[2]
 
 
 def growing(now: ComponentNow, growth_sigma: float) -> bool:
