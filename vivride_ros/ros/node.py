@@ -348,21 +348,24 @@ class VivrideNode(Node):
         ns = self.get_clock().now().nanoseconds
         return ns * 1e-9 if ns > 0 else None
 
-    def _on_block(self, topic: str, data: bytes) -> None:
-        """One serialized AccelerationBlock received on ``topic``."""
+    def _receive(self, topic: str, data: bytes) -> float | None:
+        """The receive time of one input message (:meth:`_received_s`), after it was written to
+        the input log (with that time, so a replay of the log judges its stamp alike)."""
         received = self._received_s()
         if self._input_log is not None:
             self._input_log.write(topic, data, received)
-        t_last = self.pipeline.add_serialized_block(data, topic, received_s=received)
+        return received
+
+    def _on_block(self, topic: str, data: bytes) -> None:
+        """One serialized AccelerationBlock received on ``topic``."""
+        t_last = self.pipeline.add_serialized_block(data, topic, received_s=self._receive(topic, data))
         if t_last is not None:
             self._data_time(t_last)
 
     def _on_vector(self, topic: str, type_name: str, data: bytes) -> None:
         """One serialized sensor_msgs/Imu or geometry_msgs/AccelStamped received on ``topic``."""
-        received = self._received_s()
-        if self._input_log is not None:
-            self._input_log.write(topic, data, received)
-        t = self.pipeline.add_serialized_vector(data, topic, type_name, received_s=received)
+        t = self.pipeline.add_serialized_vector(data, topic, type_name,
+                                                received_s=self._receive(topic, data))
         if t is not None:
             self._data_time(t)
 
