@@ -76,3 +76,10 @@ def test_a_log_that_cannot_be_made_names_the_file(tmp_path: Path, name: str, why
     with pytest.raises(InputLogError, match=why) as info:
         InputLog(tmp_path / name)
     assert name in str(info.value)
+
+
+def test_a_topic_whose_type_has_no_schema_stops_the_log_not_the_caller(tmp_path: Path) -> None:
+    log = InputLog(tmp_path / "in.mcap")
+    log.add_topic("/x", "no_such_pkg/msg/Nothing", BEST_EFFORT)  # must not raise
+    assert not log.running and "no_such_pkg/msg/Nothing" in log.fault
+    log.close()

@@ -86,7 +86,7 @@ class InputLog:
         assert self._writer is not None
         try:
             op(self._writer)
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError, LookupError) as exc:  # (LookupError: a type without schema)
             self.fault = f"writing failed ({getattr(exc, 'strerror', None) or exc}); input log stopped"
             w, self._writer = self._writer, None
             try:
