@@ -46,6 +46,7 @@ from .msgdefs import (  # noqa: F401  (re-exported)
     schema_text,
     type_hash,
 )
+from .cdr_pad import zero_padding
 from .bagdir import BagPathError, open_storage_file, storage_files
 from .qos import StoredQos, dump_profiles
 
@@ -558,10 +559,12 @@ def deserialize(msg: BagMessage) -> object:
 
 
 def serialize(obj: object) -> bytes:
-    """CDR bytes (encapsulation header included) of an rclpy message object."""
+    """CDR bytes (encapsulation header included) of an rclpy message object, its alignment
+    padding zero (rclpy leaves it uninitialised: :mod:`~vivride_ros.bag.cdr_pad`), so that equal
+    messages are equal bytes in every file written."""
     from rclpy.serialization import serialize_message
 
-    return serialize_message(obj)
+    return zero_padding(serialize_message(obj), type_name_of(obj))
 
 
 def type_name_of(obj: object) -> str:
