@@ -4,7 +4,9 @@ every run also hashes all its outputs (every step's PipelineOutput, the advisory
 counters), and the two trees' digests must agree (bit-identical outputs):
 
 1. ratio to real time for 8 sensors x 100 Hz as AccelerationBlocks (10 blocks/s per sensor;
-   target >= 2000x) and as sensor_msgs/Imu per sample (target >= 1000x);
+   target >= 2000x) and as sensor_msgs/Imu per sample (target >= 1000x), with this tree's time
+   budget: the full updates' share, the ratio with free full updates (the ceiling of the rest:
+   reading, decoding, ingest, safety steps), and the full-update time the target would need;
 2. for 16 channels (16 sensors x 100 Hz blocks, a lock-in near the limits so that the safety
    steps re-estimate): the median time of a full update (``Pipeline.step``: estimator, amplitude
    of now, comfort, decision) and of a safety step between two (``Pipeline._safety_step``);
@@ -70,7 +72,9 @@ def child(code_root: str, bag: str, sensors: str, timings: bool) -> None:
                       "full_ms": 1e3 * statistics.median(calls["step"]) if calls["step"] else None,
                       "safety_ms": (1e3 * statistics.median(calls["_safety_step"])
                                     if calls["_safety_step"] else None),
-                      "safety_steps": len(calls["_safety_step"])}))
+                      "safety_steps": len(calls["_safety_step"]),
+                      "full_n": len(calls["step"]), "full_sum_s": sum(calls["step"]),
+                      "safety_sum_s": sum(calls["_safety_step"])}))
 
 
 def read_bound(bag: Path, data_s: float, repeat: int) -> None:
@@ -117,7 +121,7 @@ def run(code_root: Path, bag: Path, sensors: Path, timings: bool) -> dict:
 
 
 def side_by_side(label: str, ref: Path, bag: Path, sensors: Path, repeat: int,
-                 timings: bool = False) -> tuple[dict, dict]:
+                 timings: bool = False, target: float | None = None) -> tuple[dict, dict]:
     """Best of ``repeat`` alternating runs of the reference and this tree."""
     best: dict[str, dict] = {}
     for _ in range(repeat):
@@ -134,7 +138,22 @@ def side_by_side(label: str, ref: Path, bag: Path, sensors: Path, repeat: int,
         print(f"  {name:10s} {r['data_s']:.0f} s of data in {r['cpu_s']:.3f} s of CPU "
               f"({r['wall_s']:.3f} s wall): {r['data_s'] / r['cpu_s']:.0f}x real time")
     print(f"  speed-up {a['cpu_s'] / b['cpu_s']:.2f}x ({same})")
+    if timings and target:
+        budget(b, target)
     return a, b
+
+
+def budget(r: dict, target: float) -> None:
+    """Where this tree's replay spends its time: the full updates (``Pipeline.step``) against
+    the rest (reading, decoding, ingest, safety steps), the ceiling with free full updates, and
+    the full-update time a ``target`` ratio would need with the rest as it is."""
+    full, n, data = r["full_sum_s"], r["full_n"], r["data_s"]
+    rest = max(r["wall_s"] - full, 1e-9)
+    need_ms = 1e3 * (data / target - rest) / n if n else math.nan
+    print(f"  this tree: {n} full updates take {full:.3f} s ({100 * full / r['wall_s']:.0f} % of "
+          f"the replay's wall time), {1e3 * full / max(n, 1):.2f} ms each; the rest {rest:.3f} s. "
+          f"With free full updates: {data / rest:.0f}x at most. {target:.0f}x needs full updates of "
+          + (f"{need_ms:.2f} ms at most" if need_ms > 0 else "less than nothing (the rest alone is too slow)"))
 
 
 def main() -> int:
@@ -169,13 +188,13 @@ def main() -> int:
         bag, sensors = make_recording(tmp / "blocks", 5.0 if args.quick else 20.0,
                                       "vivride_msgs/msg/AccelerationBlock")
         a, b = side_by_side("1a. AccelerationBlock, 8 sensors x 100 Hz", ref, bag, sensors,
-                            args.repeat)
+                            args.repeat, timings=True, target=2000.0)
         blocks = b["data_s"] / b["cpu_s"]
         read_bound(bag, b["data_s"], args.repeat)
         bag, sensors = make_recording(tmp / "imu", 2.0 if args.quick else 5.0,
                                       "sensor_msgs/msg/Imu")
         a, b = side_by_side("1b. sensor_msgs/Imu per sample, 8 sensors x 100 Hz", ref, bag,
-                            sensors, args.repeat)
+                            sensors, args.repeat, timings=True, target=1000.0)
         imu = b["data_s"] / b["cpu_s"]
         read_bound(bag, b["data_s"], args.repeat)
         # 16 channels, a 0.328 Hz lock-in held between the comfort and the closure amplitude
