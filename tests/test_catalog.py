@@ -392,3 +392,63 @@ def test_a_warm_up_reproduces_the_nowcast_state_minor_components_included(
     assert minor > 100  # the stretch does exercise the minor components
     bad = [t - first for t in sorted(want) if got[t] != want[t]]
     assert not bad, (len(bad), len(want), bad[:5])
+
+
+def _crc_twin(data: bytes) -> bytes:
+    """Another message of ``data``'s length and CRC-32: one byte in the middle changed, the last
+    four solved for (CRC-32 is affine over GF(2) in its input bits)."""
+    import zlib
+
+    head = bytearray(data[:-4])
+    head[len(head) // 2] ^= 0x5A
+    head = bytes(head)
+    base = zlib.crc32(head + bytes(4))
+    basis: list[tuple[int, int]] = []  # (vector, which unit inputs make it), leading bits apart
+    for i in range(32):
+        v, m = zlib.crc32(head + (1 << i).to_bytes(4, "little")) ^ base, 1 << i
+        for bv, bm in basis:
+            if v ^ bv < v:
+                v, m = v ^ bv, m ^ bm
+        if v:
+            basis.append((v, m))
+            basis.sort(reverse=True)
+    t, x = zlib.crc32(data) ^ base, 0
+    for bv, bm in basis:
+        if t ^ bv < t:
+            t, x = t ^ bv, x ^ bm
+    assert t == 0
+    twin = head + x.to_bytes(4, "little")
+    assert twin != data and len(twin) == len(data) and zlib.crc32(twin) == zlib.crc32(data)
+    return twin
+
+
+def test_messages_and_files_are_told_apart_by_their_bytes_not_a_checksum(tmp_path: Path) -> None:
+    """Two different blocks with one CRC-32 (crafted): a file holding one and a file holding the
+    other are not duplicates (both are catalogued), and at one log time the merged stream passes
+    both on. (Before, identity was the CRC-32: one file, or one message, was dropped unseen.)"""
+    from vivride_ros.bag.mcap_io import BagWriter, serialize
+    from vivride_ros.catalog.tasks import SettingsSpec, merged_messages, scan_file
+    from vivride_ros.ros.env import ensure_ros_environment
+
+    ensure_ros_environment()
+    from vivride_msgs.msg import AccelerationBlock
+
+    m = AccelerationBlock()
+    m.header.frame_id, m.sample_rate_hz, m.axis_names = "deck_1", 100.0, ["z"]
+    m.samples = [0.01 * i for i in range(10)]
+    one = serialize(m)
+    two = _crc_twin(one)
+    topic, t_ns = "/vivride/acceleration", 1_767_225_600_000_000_000
+    paths = []
+    for name, data in (("a.mcap", one), ("b.mcap", two)):
+        with BagWriter(tmp_path / name) as w:
+            w.add_topic(topic, "vivride_msgs/msg/AccelerationBlock")
+            w.write(topic, data, t_ns)
+        paths.append(str(tmp_path / name))
+    scans = [scan_file(p, SettingsSpec()) for p in paths]
+    assert [s.status for s in scans] == ["ok", "ok"]
+    assert scans[0].digest != scans[1].digest
+    got = [msg.data for msg in merged_messages(paths, [topic], None, None)]
+    assert got == [one, two]
+    # the same message in both files is still passed on once
+    assert [msg.data for msg in merged_messages([paths[0], paths[0]], [topic], None, None)] == [one]

@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import heapq
 import math
-import zlib
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -112,9 +111,11 @@ def scan_file(path: str, spec: SettingsSpec) -> FileScan:
             last = max(last, msg.log_time_ns)
             n += 1
             topics[msg.topic] = topics.get(msg.topic, 0) + 1
+            h.update(len(msg.topic).to_bytes(4, "little"))
             h.update(msg.topic.encode())
             h.update(msg.log_time_ns.to_bytes(8, "little", signed=True))
-            h.update(zlib.crc32(msg.data).to_bytes(4, "little"))
+            h.update(len(msg.data).to_bytes(4, "little"))
+            h.update(msg.data)  # (all bytes: a checksum's collision must not make a duplicate)
         if n == 0:
             return FileScan(path, "empty", "no input message", channels=used)
         status, reason = "ok", ""
@@ -132,7 +133,8 @@ def merged_messages(paths: Sequence[str], topics: Iterable[str], start_ns: int |
                     end_ns: int | None) -> Iterator[BagMessage]:
     """The messages of ``topics`` of the files ``paths`` as one stream in log-time order, with
     ``start_ns <= log_time < end_ns`` (None: open), each message once: a message repeated in
-    overlapping files (same topic, log time and bytes) is passed on only the first time."""
+    overlapping files (same topic, log time and bytes, compared in full) is passed on only the
+    first time."""
     wanted = list(topics)
 
     def one(p: str) -> Iterator[tuple[int, int, BagMessage]]:
@@ -145,11 +147,11 @@ def merged_messages(paths: Sequence[str], topics: Iterable[str], start_ns: int |
 
     streams = [((t, i, m) for t, _, m in one(p)) for i, p in enumerate(paths)]
     seen_t: int | None = None
-    seen: set[tuple[str, int, int]] = set()
+    seen: set[tuple[str, bytes]] = set()  # (the messages of one log time: bounded)
     for t, _, m in heapq.merge(*streams, key=lambda x: (x[0], x[1])):
         if t != seen_t:
             seen_t, seen = t, set()
-        key = (m.topic, len(m.data), zlib.crc32(m.data))
+        key = (m.topic, bytes(m.data))  # the bytes themselves: no checksum collision drops one
         if key in seen:
             continue  # the same message from an overlapping file
         seen.add(key)
