@@ -38,6 +38,8 @@ from .estimation.buffer import MAX_BLOCK_SAMPLES, MAX_SAMPLE_RATE_HZ
 #: Axis used for VIV (vertical) unless a sensor's ``vertical_axis`` says otherwise.
 VERTICAL_AXIS = "z"
 _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
+#: Most sets of comfort rows kept by their (f, A) (:meth:`Pipeline._decide`; then afresh).
+_ROWS_KEPT = 64
 #: Most samples coalesced per sensor before they are handed to the tracker.
 _COALESCE_MAX = 1 << 16
 #: Input topics of the sensors without a ``topic`` key (the node's defaults, relative names).
@@ -320,6 +322,11 @@ class Pipeline:
         self._last_stamp_offset_s = math.nan
         self._comfort_errors = 0
         self._last_comfort_error = ""
+        #: the decisions' comfort values by (vehicle, f, A) (the comfort model is a function of
+        #: its inputs; at the policy's speeds, so afresh on :meth:`reconfigure`; bounded by
+        #: :meth:`_comfort_fn`) and the comfort rows by (f, A) (bounded: _ROWS_KEPT)
+        self._decide_comfort: dict[tuple[str, float, float, float], ComfortArrays] = {}
+        self._rows: dict[tuple[float | None, float, float], tuple[ComfortRow, ...]] = {}
         self._imu_pending: dict[str, tuple[list[float], list[float]]] = {}
         self._blocks: dict[str, list[Any]] = {}  # sensor -> [t0_s, fs_hz, [arrays], n]
         #: the block layouts seen (decoding reads only what changes between a sensor's blocks)
@@ -367,6 +374,9 @@ class Pipeline:
         self.config = replace(self.config, advisory=advisory)
         self.hold.hold_s = advisory.hold_s
         self.tracker.params = tracker_params
+        # the decisions' comfort values are at the policy's speeds and vehicles: afresh
+        self._decide_comfort = {}
+        self._rows = {}
 
     # -- ingest ---------------------------------------------------------------------------------
     def ingest_block(self, topic: str, frame_id: str, t0_s: float, fs_hz: float,
@@ -684,9 +694,9 @@ class Pipeline:
         self._imu_pending.clear()
 
     # -- step -----------------------------------------------------------------------------------
-    def _comfort_fn(self, cache: dict[tuple[str, float, float], ComfortArrays]):
+    def _comfort_fn(self, cache: dict[tuple[str, float, float, float], ComfortArrays]):
         def fn(vehicle: str, speeds: np.ndarray, f: float, amp: float) -> tuple[np.ndarray, np.ndarray]:
-            key = (vehicle, float(f), float(amp))
+            key = (vehicle, float(f), float(amp), math.copysign(1.0, amp))  # (-0.0 is not 0.0)
             if key not in cache:
                 if len(cache) > 4096:
                     cache.clear()
@@ -763,7 +773,7 @@ class Pipeline:
                 rows_wanted: bool) -> tuple[Decision, tuple[ComfortRow, ...]]:
         """The most restrictive decision over every component that could break a limit."""
         cfg = self.config.advisory
-        cache: dict[tuple[str, float, float], ComfortArrays] = {}
+        cache = self._decide_comfort
         fn = self._comfort_fn(cache)
         decision: Decision | None = None
         shapes = {t.track_id: t for t in self._last_result.tracks} if self._last_result else {}
@@ -784,15 +794,24 @@ class Pipeline:
         speeds = cfg.speeds_kmh()
         f = decision.frequency_hz
         amp = decision.amplitude_m if math.isfinite(f) else 0.0
+        # (the rows are a function of (f, A) while the policy's speeds and vehicles stand)
+        rows_key = (None if math.isnan(f) else float(f), float(amp), math.copysign(1.0, amp))
+        kept = self._rows.get(rows_key)
+        if kept is not None:
+            return decision, kept
         rows: list[ComfortRow] = []
         for vehicle in cfg.vehicles:
-            c = cache.get((vehicle, float(f), float(amp))) or self.comfort(vehicle, speeds, f, amp)
+            c = (cache.get((vehicle, float(f), float(amp), math.copysign(1.0, amp)))
+                 or self.comfort(vehicle, speeds, f, amp))
             # (tolist: the same Python floats as float() of each element, in one call per array)
             rows.extend(ComfortRow(vehicle, *r) for r in zip(
                 np.asarray(speeds, dtype=float).tolist(), np.asarray(c.ovtv).tolist(),
                 c.comfort_label[:len(speeds)], np.asarray(c.msdv).tolist(),
                 np.asarray(c.msi_percent).tolist(), np.asarray(c.exposure_s).tolist()))
-        return decision, tuple(rows)
+        if len(self._rows) >= _ROWS_KEPT:
+            self._rows.clear()
+        out = self._rows[rows_key] = tuple(rows)
+        return decision, out
 
     def tick(self, now_s: float) -> PipelineOutput | None:
         """One time of the step grid: a full update when ``update_period_s`` has passed since the

@@ -24,6 +24,7 @@ import numpy as np
 
 from .advisory import AdvisoryConfig, ComfortFn, VivInput, closure_amplitude_m, comfort_limit_amplitude_m, time_to_amplitude_s
 from .estimation.nowcast import ComponentNow
+from .estimation.spectrum import median
 
 #: A component is evaluated by the policy when its conservative amplitude reaches this fraction
 #: of its smallest limit (the screen only saves comfort-model calls far below every limit; the
@@ -182,7 +183,7 @@ class GrowthHistory:
         sxx, slope, s_res = _least_squares(t, a)
         s_noise = float(np.mean(sd))
         s_res = max(s_res, s_noise)  # never below the amplitude's own noise
-        inflate = math.sqrt(max(1.0, now.support_s / max(float(np.median(np.diff(t))), 1e-9))
+        inflate = math.sqrt(max(1.0, now.support_s / max(median(np.diff(t)), 1e-9))
                             / sxx)  # the overlap of successive supports
         line_now = float(a.mean() + slope * (now.time_s - t.mean()))
         return slope, s_res * inflate, line_now, s_noise * inflate

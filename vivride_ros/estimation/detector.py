@@ -36,6 +36,8 @@ from vivride_ros.estimation.spectrum import (
     fit_tone_nls,
     hann_interpolate,
     hann_spectrum,
+    median,
+    median_rows,
     noise_floor_power,
 )
 
@@ -130,8 +132,8 @@ def clip_spikes(x: FloatArray, k: float = 10.0) -> tuple[FloatArray, int]:
     A sinusoid of amplitude A has MAD = A/sqrt(2), so ``k = 10`` never touches a VIV signal;
     isolated sensor spikes are limited to ``k`` sigma. Returns ``(clipped, n_clipped)``.
     """
-    med = float(np.median(x))
-    return _clip_about(x, med, float(np.median(np.abs(x - med))) * 1.4826, k)
+    med = median(x)
+    return _clip_about(x, med, median(np.abs(x - med)) * 1.4826, k)
 
 
 def _clip_about(x: FloatArray, med: float, sigma: float, k: float) -> tuple[FloatArray, int]:
@@ -156,8 +158,8 @@ def clip_spikes_many(xs: Sequence[FloatArray], k: float = 10.0) -> list[tuple[Fl
                 out[i] = clip_spikes(xs[i], k)
             continue
         rows = np.stack([xs[i] for i in idx])
-        med = np.median(rows, axis=1)
-        mad = np.median(np.abs(rows - med[:, None]), axis=1) * 1.4826
+        med = median_rows(rows)
+        mad = median_rows(np.abs(rows - med[:, None])) * 1.4826
         for r, i in enumerate(idx):
             out[i] = _clip_about(xs[i], float(med[r]), float(mad[r]), k)
     return out  # type: ignore[return-value]

@@ -62,7 +62,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vivride_ros.estimation.spectrum import FloatArray
+from vivride_ros.estimation.spectrum import FloatArray, median
 
 ComplexArray = NDArray[np.complex128]
 
@@ -219,16 +219,29 @@ def antinode_amplitude(
     Returns ``None`` when no sensor is away from a node (``|psi| < 5 %`` of the antinode).
     Weights ``1 / sigma_s^2``: ``q = sum(w psi c) / sum(w psi^2)``, ``var q = 1 / sum(w psi^2)``.
     """
-    c = np.asarray(complex_amplitude, dtype=complex)
+    return antinode_amplitudes([complex_amplitude], noise_std, psi, antinode_value)[0]
+
+
+def antinode_amplitudes(
+    complex_amplitudes: Sequence[np.ndarray], noise_std: FloatArray, psi: FloatArray,
+    antinode_value: float
+) -> list[ModalAmplitude | None]:
+    """:func:`antinode_amplitude` of each set of amplitudes in ``complex_amplitudes``, all with
+    the noise ``noise_std`` (the weights are computed once; the same arithmetic)."""
     s = np.maximum(np.asarray(noise_std, dtype=float), 1e-300)
     p = np.asarray(psi, dtype=float)
     use = np.isfinite(p) & (np.abs(p) >= MIN_SHAPE_FRACTION * antinode_value)
     if not use.any():
-        return None
+        return [None] * len(complex_amplitudes)
     w = 1.0 / s[use] ** 2
     den = float(np.sum(w * p[use] ** 2))
-    q = complex(np.sum(w * p[use] * c[use]) / den)
-    return ModalAmplitude(abs(q) * antinode_value, antinode_value / math.sqrt(den), int(use.sum()))
+    wp = w * p[use]
+    std, used = antinode_value / math.sqrt(den), int(use.sum())
+    out: list[ModalAmplitude | None] = []
+    for ca in complex_amplitudes:
+        q = complex(np.sum(wp * np.asarray(ca, dtype=complex)[use]) / den)
+        out.append(ModalAmplitude(abs(q) * antinode_value, std, used))
+    return out
 
 
 def mac(psi: FloatArray, c: np.ndarray) -> float:
@@ -708,9 +721,9 @@ class SensorFaultEvidence:
         arr = np.array(g)
         mag = np.abs(arr)
         need = self.agree * len(arr)
-        med = float(np.median(mag))
+        med = median(mag)
         if np.count_nonzero(arr.real < 0) >= need:
-            return SensorFault(sensor_id, "sign", float(np.median(mag[arr.real < 0])), len(arr))
+            return SensorFault(sensor_id, "sign", median(mag[arr.real < 0]), len(arr))
         if np.count_nonzero(mag > SCALE_TOLERANCE) >= need or \
                 np.count_nonzero(mag < 1 / SCALE_TOLERANCE) >= need:
             return SensorFault(sensor_id, "scale", med, len(arr))

@@ -61,6 +61,7 @@ from vivride_ros.estimation.modeshape import match_mode
 from vivride_ros.estimation.spectrum import (
     block_mean_gain,
     hann_interpolate,
+    median,
     noise_floor_power,
     windowed_rows,
 )
@@ -70,6 +71,7 @@ from vivride_ros.estimation.tracker import (
     TrackState,
     VivTracker,
     combine_sensor_amplitudes,
+    combine_sensor_amplitudes_many,
     sensor_shape,
 )
 
@@ -523,8 +525,8 @@ class Nowcaster:
             for w in long_windows:
                 if len(w.x) < 16:
                     continue
-                med = float(np.median(w.x))
-                mad = float(np.median(np.abs(w.x - med))) * 1.4826
+                med = median(w.x)
+                mad = median(np.abs(w.x - med)) * 1.4826
                 clip = (med - 10 * mad, med + 10 * mad) if mad > 0 else (-math.inf, math.inf)
                 self._noise[w.sid] = sensor_noise(w.x, w.fsd, comps, clip)
             self._noise_version += 1
@@ -829,8 +831,8 @@ class Nowcaster:
         if gain is None:
             if len(self._gains) > 256:
                 self._gains.clear()
-            gain = self._gains[gkey] = np.array([float(block_mean_gain(f, s.fs, s.factor))
-                                                 for s in ws]) * (w * w)
+            of_rate = {r: float(block_mean_gain(f, *r)) for r in {(s.fs, s.factor) for s in ws}}
+            gain = self._gains[gkey] = np.array([of_rate[s.fs, s.factor] for s in ws]) * (w * w)
         c0 = (beta[:, 0] - 1j * beta[:, 1]) * rot / gain
         c1 = (beta[:, 2] - 1j * beta[:, 3]) * rot / gain
         s0 = np.sqrt(np.maximum((var[:, 0] + var[:, 1]) / 2, 1e-30)) / gain
@@ -867,11 +869,10 @@ class Nowcaster:
         fit_now = self.tracker.combine_now(f, c.mode_index, ws, c0, s0,
                                            in_event=c.state != TrackState.QUIET)
         a, a_std = fit_now.amplitude_m, fit_now.amplitude_std_m
-        a_plain, _ = combine_sensor_amplitudes(c0, s0, psi, anti)
-        scale = a / a_plain if a_plain > 0 else 1.0
         d = self.params.delta_s
-        a_hi, _ = combine_sensor_amplitudes(c0 + d * c1, s0, psi, anti)
-        a_lo, _ = combine_sensor_amplitudes(c0 - d * c1, s0, psi, anti)
+        (a_plain, _), (a_hi, _), (a_lo, _) = combine_sensor_amplitudes_many(
+            [c0, c0 + d * c1, c0 - d * c1], s0, psi, anti)
+        scale = a / a_plain if a_plain > 0 else 1.0
         _, g_std = combine_sensor_amplitudes(c1, s1, psi, anti)
         a_hi, a_lo, g_std = a_hi * scale, a_lo * scale, g_std * scale
         mismatch = MISMATCH_LOSS * ((abs(f - fit.regressor_hz) + f_std) * fit.support_s) ** 2

@@ -36,6 +36,39 @@ def decimation_factor(fs_hz: float, target_hz: float = DECIMATED_RATE_HZ) -> int
     return max(1, int(math.floor(fs_hz / target_hz + 1e-9)))
 
 
+def _median_kth(n: int) -> list[int]:
+    """The partition indices of ``np.median`` over ``n`` floats: the middle one (two when ``n``
+    is even) and the last (where a NaN sorts)."""
+    h = n // 2
+    return [h - 1, h, -1] if n % 2 == 0 else [h, -1]
+
+
+def median(x: FloatArray) -> float:
+    """``float(np.median(x))`` of a 1-D float64 array, bit for bit, without its overhead (the
+    same partition; the middle values summed from 0.0 as its mean does: NaN if any is NaN).
+
+    ``np.median`` costs ~25 us on a handful of values, most of it outside the partition."""
+    if x.ndim != 1 or x.dtype != np.float64 or x.size == 0:
+        return float(np.median(x))
+    n = x.size
+    part = np.partition(x, _median_kth(n)).tolist()
+    if part[-1] != part[-1]:  # a NaN sorts last
+        return math.nan
+    h = n // 2
+    return (0.0 + part[h - 1] + part[h]) / 2 if n % 2 == 0 else 0.0 + part[h]
+
+
+def median_rows(x: FloatArray) -> FloatArray:
+    """``np.median(x, axis=1)`` of a 2-D float64 array, bit for bit (see :func:`median`)."""
+    n = x.shape[1] if x.ndim == 2 else 0
+    if x.ndim != 2 or x.dtype != np.float64 or n == 0 or x.shape[0] == 0:
+        return np.median(x, axis=1)
+    part = np.partition(x, _median_kth(n), axis=1)
+    h = n // 2
+    out = (0.0 + part[:, h - 1] + part[:, h]) / 2 if n % 2 == 0 else 0.0 + part[:, h]
+    return np.where(np.isnan(part[:, -1]), np.nan, out)
+
+
 def block_mean_gain(frequency_hz: float | FloatArray, fs_hz: float, factor: int) -> FloatArray:
     """Amplitude gain of an ``M``-sample block mean at ``frequency_hz`` (boxcar / Dirichlet).
 
@@ -275,7 +308,7 @@ def noise_floor_power(power: FloatArray, lo: int, hi: int, exclude: list[tuple[i
         sel = power[lo:hi]
     if sel.size == 0:
         return 0.0
-    return float(np.median(sel) / math.log(2.0))
+    return median(sel) / math.log(2.0)
 
 
 def envelope_cv(x: FloatArray, fs_hz: float, frequency_hz: float, half_band_hz: float) -> float:

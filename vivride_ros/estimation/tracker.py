@@ -57,11 +57,12 @@ from vivride_ros.estimation.modeshape import (
     DEFAULT_MAC_ERROR,
     DEFAULT_MAC_WARN,
     Mode,
-    antinode_amplitude,
+    antinode_amplitudes,
     ModalFit,
     SensorFault,
     SensorFaultEvidence,
     ShapeCandidate,
+    WaveFamily,
     as_mode,
     describe_fit,
     match_mode,
@@ -75,6 +76,7 @@ from vivride_ros.estimation.spectrum import (
     block_mean_gain,
     envelope_cv,
     hann_interpolate,
+    median_rows,
     noise_floor_power,
     windowed_rows,
 )
@@ -113,6 +115,8 @@ MAX_WINDOW_S = 1200.0
 MAX_REORDER_S = 120.0
 #: Most peaks tracked per update.
 MAX_TRACKS = 32
+#: Most sets of modal-fit inputs kept (sensors in use x modes near x faults; then afresh).
+MAX_FIT_INPUTS = 256
 
 
 @dataclass(frozen=True)
@@ -464,13 +468,25 @@ def combine_sensor_amplitudes(c_m: np.ndarray, sig_m: np.ndarray, psi: np.ndarra
     (:func:`~vivride_ros.estimation.modeshape.antinode_amplitude`); without a shape, or when every
     sensor sits near a node, the largest sensor amplitude.
     """
-    if psi is not None:
-        est = antinode_amplitude(c_m, sig_m, psi, antinode_value)
+    return combine_sensor_amplitudes_many([c_m], sig_m, psi, antinode_value)[0]
+
+
+def combine_sensor_amplitudes_many(cs: Sequence[np.ndarray], sig_m: np.ndarray,
+                                   psi: np.ndarray | None, antinode_value: float = 1.0
+                                   ) -> list[tuple[float, float]]:
+    """:func:`combine_sensor_amplitudes` of each set of amplitudes in ``cs``, all with the noise
+    ``sig_m`` (the weights computed once: the same results)."""
+    ests = (antinode_amplitudes(cs, sig_m, psi, antinode_value) if psi is not None
+            else [None] * len(cs))
+    out = []
+    for c_m, est in zip(cs, ests):
         if est is not None:
-            return est.amplitude, est.amplitude_std
-    amp = np.abs(c_m)
-    i_max = int(np.argmax(amp))
-    return float(amp[i_max]), float(sig_m[i_max])
+            out.append((est.amplitude, est.amplitude_std))
+            continue
+        amp = np.abs(c_m)
+        i_max = int(np.argmax(amp))
+        out.append((float(amp[i_max]), float(sig_m[i_max])))
+    return out
 
 
 @dataclass(frozen=True)
@@ -563,6 +579,9 @@ class VivTracker:
                      for s in sensors}
         self._evidence = SensorFaultEvidence()
         self._faults: dict[str, SensorFault] = {}
+        self._faults_key: tuple[tuple[str, bool], ...] = ()
+        #: _fit_inputs' values by their key (bounded: MAX_FIT_INPUTS)
+        self._fit_cache: dict[tuple, tuple] = {}
         p = self.params
         self._buffers = {
             s.id: SensorBuffer(s.id, s.fs_hz, p.window_s, p.reorder_s, p.gap_limit_s,
@@ -571,6 +590,9 @@ class VivTracker:
         }
         self._tracks: list[_Track] = []
         self._spectra: tuple[Any, ...] | None = None  # this update's windows and spectra
+        #: _kernel's values of this update and of the last (two generations: bounded)
+        self._kernels: dict[tuple, Any] = {}
+        self._kernels_prev: dict[tuple, Any] = {}
         self._next_id = 1
         self._unknown_blocks = 0
         self._unknown_ids: list[str] = []
@@ -691,10 +713,11 @@ class VivTracker:
         windows, health = self._collect(now_s)
         stale = len(windows) < p.min_sensors
         if not stale:
-            self._faults = self._evidence.faults(list(self._buffers))
+            self._set_faults(self._evidence.faults(list(self._buffers)))
             peaks = self._peaks(windows)
             self._associate(peaks, now_s)
             self._spectra = None
+            self._kernels_prev, self._kernels = self._kernels, {}
         health = [self._with_fault(h) for h in health]
         self._last_update_s = now_s
         return self._result(now_s, stale, health, len(windows))
@@ -822,7 +845,7 @@ class VivTracker:
             if not mask.any():
                 mask[slo:shi] = True
             idx = groups[key]
-            floors[idx] = np.median(powers[key][:, mask], axis=1) / math.log(2.0)
+            floors[idx] = median_rows(powers[key][:, mask]) / math.log(2.0)
             rms[idx] = np.sqrt(powers[key][:, slo:shi].sum(axis=1) / 3.0)
         accel_rms = float(np.mean(rms))
         t_first = np.array([w.t_first for w in windows])
@@ -887,16 +910,30 @@ class VivTracker:
             return known[f]
         c = np.empty(len(windows), dtype=complex)
         for key in keys:
-            e = np.exp(-2j * np.pi * f * times[key])
-            c[groups[key]] = (rows[key] @ e) * scales[key]
+            c[groups[key]] = (rows[key] @ self._kernel(("e", f, key), times[key], f)) * scales[key]
         gain_of: dict[tuple[float, int], float] = {}  # one evaluation per (rate, decimation)
         for r in rates:
             if r not in gain_of:
-                gain_of[r] = float(block_mean_gain(f, r[0], r[1]))
+                gain_of[r] = self._kernel(("g", f, r), None, f)
         gains = np.array([gain_of[r] for r in rates])
         out = known[f] = c * np.exp(-2j * np.pi * f * t_first) / gains / (2.0 * np.pi * f) ** 2
         out.flags.writeable = False  # shared by the callers of this update
         return out
+
+    def _kernel(self, key: tuple, times: np.ndarray | None, f: float) -> Any:
+        """``exp(-2 pi i f times)`` (``key[0] == "e"``; ``key[2]``: the (samples, rate) of
+        ``times``) or the block-mean gain at ``f`` of ``key[2]`` = (rate, decimation) (``"g"``):
+        values of the key alone, kept from the last update to this one (a track's history
+        reference frequency is fixed over its segment). Bounded: what the last update asked
+        for (:meth:`update` rolls the generations)."""
+        v = self._kernels.get(key)
+        if v is None:
+            v = self._kernels_prev.get(key)
+            if v is None:
+                v = (np.exp(-2j * np.pi * f * times) if key[0] == "e"
+                     else float(block_mean_gain(f, key[2][0], key[2][1])))
+            self._kernels[key] = v
+        return v
 
     def _modal_fit(self, f: float, mode_index: int, windows: Sequence[Any], c_m: np.ndarray,
                    sig_m: np.ndarray, record_evidence: bool = True,
@@ -913,19 +950,10 @@ class VivTracker:
         near = modes_near(f, self.modes, p.shape_search_rel_tol)
         if mode_index >= 0 and mode_index not in near:
             near.append(mode_index)
-        cands = []
-        for j in near:
-            psi = np.array([self._psi[w.sid][j] for w in windows])
-            if j == mode_index:
-                psi = np.array([w.mode_shape if w.mode_shape is not None else v
-                                for w, v in zip(windows, psi)])
-            cands.append(ShapeCandidate(j, psi, self.modes[j].antinode_value))
-        bad_shape = np.array([w.sid in self._faults for w in windows], dtype=bool)
-        bad_floor = np.array([w.sid in self._faults and self._faults[w.sid].over_reads
-                              for w in windows], dtype=bool)
+        cands, bad_shape, bad_floor, wave = self._fit_inputs(
+            tuple((w.sid, w.mode_shape) for w in windows), tuple(near), mode_index,
+            mode_index >= 0 and in_event)
         viv_sized = record_evidence and float(np.max(np.abs(c_m))) >= p.amplitude_off_m
-        wave = None if mode_index < 0 or not in_event else wave_family(
-            self.modes[mode_index], np.array([self.sensors[w.sid].x_m for w in windows]))
         fit = modal_fit(c_m, sig_m, cands, mode_index, have_model=bool(self.modes),
                         shape_untrusted=bad_shape, floor_untrusted=bad_floor,
                         mac_warn=p.shape_mac_warn, with_gains=viv_sized, wave=wave)
@@ -933,6 +961,44 @@ class VivTracker:
             for w, g in zip(windows, fit.gains):
                 self._evidence.add(w.sid, g)
         return fit
+
+    def _fit_inputs(self, sensors: tuple[tuple[str, float | None], ...], near: tuple[int, ...],
+                    mode_index: int, with_wave: bool
+                    ) -> tuple[list[ShapeCandidate], np.ndarray, np.ndarray, WaveFamily | None]:
+        """What :func:`modal_fit` gets besides the amplitudes, for the sensors ``sensors`` ((id,
+        configured mode shape) in amplitude order): the candidate shapes of the modes ``near``
+        (the matched one with the configured values), the sensors whose shape (and floor) the
+        diagnosed faults leave out, and the standing waves of the matched mode (``with_wave``).
+        A function of its arguments and of the faults (``self._faults``, the key's last part):
+        kept while those repeat (bounded: ``MAX_FIT_INPUTS`` entries, then afresh)."""
+        key = (sensors, near, mode_index, with_wave, self._faults_key)
+        got = self._fit_cache.get(key)
+        if got is not None:
+            return got
+        sids = [sid for sid, _ in sensors]
+        cands = []
+        for j in near:
+            psi = np.array([self._psi[sid][j] for sid in sids])
+            if j == mode_index:
+                psi = np.array([shape if shape is not None else v
+                                for (_, shape), v in zip(sensors, psi)])
+            psi.flags.writeable = False
+            cands.append(ShapeCandidate(j, psi, self.modes[j].antinode_value))
+        bad_shape = np.array([sid in self._faults for sid in sids], dtype=bool)
+        bad_floor = np.array([sid in self._faults and self._faults[sid].over_reads
+                              for sid in sids], dtype=bool)
+        bad_shape.flags.writeable = bad_floor.flags.writeable = False
+        wave = None if mode_index < 0 or not with_wave else wave_family(
+            self.modes[mode_index], np.array([self.sensors[sid].x_m for sid in sids]))
+        if len(self._fit_cache) >= MAX_FIT_INPUTS:
+            self._fit_cache.clear()
+        got = self._fit_cache[key] = (cands, bad_shape, bad_floor, wave)
+        return got
+
+    def _set_faults(self, faults: dict[str, SensorFault]) -> None:
+        """The diagnosed faults in force (and their key for :meth:`_fit_inputs`)."""
+        self._faults = faults
+        self._faults_key = tuple((sid, f.over_reads) for sid, f in faults.items())
 
     def combine_now(self, f: float, mode_index: int, windows: Sequence[Any], c_m: np.ndarray,
                     sig_m: np.ndarray, in_event: bool = False) -> ModalFit:

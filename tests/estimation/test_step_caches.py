@@ -1,0 +1,109 @@
+"""What the full update keeps between calls (issue 11, per-worker throughput) gives what a
+fresh computation gives: the fast median is numpy's bit for bit, and every kept value follows
+what it depends on (the diagnosed sensor faults, a reconfigured speed range)."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import replace
+from types import SimpleNamespace
+
+import numpy as np
+
+from vivride_ros.estimation import SensorConfig, VivTracker
+from vivride_ros.estimation.modeshape import ShapeCandidate, SensorFault, modal_fit
+from vivride_ros.estimation.spectrum import median, median_rows
+from vivride_ros.pipeline import ComfortArrays, Pipeline, PipelineConfig
+
+
+def _bits(x: object) -> bytes:
+    return np.asarray(x, dtype=np.float64).tobytes()
+
+
+def test_median_is_numpys_bit_for_bit() -> None:
+    """Odd and even counts, signed zeros (numpy's mean sums from +0.0), NaN and infinities."""
+    rng = np.random.default_rng(11)
+    for k in range(3000):
+        n = int(rng.integers(1, 60))
+        x = rng.normal(size=n)
+        if k % 5 == 1:
+            x = np.round(x) * 0.0 * np.sign(rng.normal(size=n))  # +0.0 and -0.0
+        elif k % 5 == 2:
+            x[rng.integers(n)] = np.nan
+        elif k % 5 == 3:
+            x[rng.integers(n)] = np.inf * np.sign(rng.normal())
+        elif k % 5 == 4:
+            x = np.round(x)  # ties
+        rows = np.stack([x, x[::-1], rng.permutation(x)])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            want, want_rows = float(np.median(x)), np.median(rows, axis=1)
+        assert _bits(median(x)) == _bits(want), x
+        assert _bits(median_rows(rows)) == _bits(want_rows), rows
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        empty, got = float(np.median(np.zeros(0))), median(np.zeros(0))
+    assert _bits(got) == _bits(empty)
+
+
+def test_modal_fit_inputs_follow_the_diagnosed_faults() -> None:
+    """The shape candidates and trusted sensors of a modal fit are kept per set of sensors; a
+    sensor diagnosed to over-read must leave the fit at once, and come back when the
+    diagnosis goes."""
+    xs = np.linspace(100.0, 1550.0, 6)
+    sensors = [SensorConfig(f"s{i}", float(x)) for i, x in enumerate(xs)]
+
+    def shape(x: object) -> np.ndarray:
+        return np.sin(8 * np.pi * np.asarray(x) / 1650.0)
+
+    tracker = VivTracker(sensors, modes=[(0.328, shape)])
+    windows = [SimpleNamespace(sid=s.id, mode_shape=None) for s in sensors]
+    psi = shape(xs)
+    c = (0.1 * psi).astype(complex)
+    c[2] *= 3.0  # s2 reads 3x what the deck does
+    sig = np.full(6, 1e-4)
+    before = tracker._modal_fit(0.328, 0, windows, c, sig, record_evidence=False)
+    tracker._set_faults({"s2": SensorFault("s2", "scale", 3.0, 10)})
+    after = tracker._modal_fit(0.328, 0, windows, c, sig, record_evidence=False)
+    bad = np.arange(6) == 2
+    want = modal_fit(c, sig, [ShapeCandidate(0, psi)], 0, shape_untrusted=bad,
+                     floor_untrusted=bad, mac_warn=tracker.params.shape_mac_warn,
+                     with_gains=False)
+    assert repr(after) == repr(want)
+    # the fault known, the fit needs no explanation of its own (a kept "no fault" gives one)
+    assert (before.explained_sensor, after.explained_sensor) == (2, -1)
+    tracker._set_faults({})
+    again = tracker._modal_fit(0.328, 0, windows, c, sig, record_evidence=False)
+    assert repr(again) == repr(before)
+
+
+def _by_speed(vehicle: str, speeds: np.ndarray, f: float, amp: float) -> ComfortArrays:
+    z = np.zeros_like(speeds)
+    return ComfortArrays(speeds / 1000.0, z, z, 1650 / (speeds / 3.6),
+                         tuple("not uncomfortable" for _ in speeds))
+
+
+def test_comfort_rows_follow_a_reconfigured_speed_range() -> None:
+    """The comfort rows (and the decisions' comfort values) are kept by (f, A) while the policy's
+    speeds stand; a reconfigured speed range gives the rows of that range at once."""
+    sensors = [SensorConfig("a", 330.0), SensorConfig("b", 1155.0)]
+    p = Pipeline(sensors, _by_speed, PipelineConfig())
+    rng = np.random.default_rng(0)
+
+    def feed(t_start: float, t_end: float) -> None:
+        for t0 in np.arange(t_start, t_end, 1.0):
+            for s in sensors:
+                p.add_block(s.id, float(t0), 50.0, 1e-3 * rng.standard_normal(50), ["z"])
+
+    feed(0.0, 120.0)
+    first = p.step(120.0)
+    assert [r.speed_kmh for r in first.comfort_rows if r.vehicle == "sedan"][0] == 40.0
+    cfg = replace(p.config.advisory, speed_min_kmh=50.0)
+    p.reconfigure(cfg, p.tracker.params)
+    feed(120.0, 125.0)
+    out = p.step(125.0)
+    assert out.decision is not None and out.decision.level.name == "NORMAL"
+    for vehicle in cfg.vehicles:
+        rows = [r for r in out.comfort_rows if r.vehicle == vehicle]
+        assert [r.speed_kmh for r in rows] == cfg.speeds_kmh().tolist()
+        assert [r.ovtv for r in rows] == (cfg.speeds_kmh() / 1000.0).tolist()
