@@ -473,40 +473,53 @@ def modal_fit(
     n = c.size
     s_raw = np.asarray(noise_std_m, dtype=float).reshape(-1)
     ok = np.isfinite(c) & np.isfinite(s_raw) & (s_raw >= 0)
-    c = np.where(ok, c, 0.0)
+    # every sensor usable (the usual case): the masks below select everything, so the values
+    # are taken as they are (the same values and sums, fewer array passes)
+    every = n > 0 and bool(ok.all())
+    if not every:
+        c = np.where(ok, c, 0.0)
     amp = np.abs(c)
     # a noiseless input must not make the weights overflow: floor sigma far below any signal
     tiny = max(1e-9 * float(amp.max()) if n else 0.0, 1e-150)
-    s = np.where(ok, np.maximum(np.where(ok, s_raw, 1.0), tiny), 1.0)
-    none = np.zeros(n, dtype=bool)
-    bad_shape = none if shape_untrusted is None else np.asarray(shape_untrusted, dtype=bool)
-    bad_floor = none if floor_untrusted is None else np.asarray(floor_untrusted, dtype=bool)
-    t_shape = ok & ~bad_shape
-    t_floor = ok & ~bad_floor
-    if not t_shape.any():
-        t_shape = ok
-    if not t_floor.any():
-        t_floor = ok
-    left_out = ok & ~t_shape  # (t_shape holds only sensors of ok)
+    s = (np.maximum(s_raw, tiny) if every
+         else np.where(ok, np.maximum(np.where(ok, s_raw, 1.0), tiny), 1.0))
+    t_shape = t_floor = ok
+    if shape_untrusted is not None:
+        t_shape = ok & ~np.asarray(shape_untrusted, dtype=bool)
+        if not t_shape.any():
+            t_shape = ok
+    if floor_untrusted is not None:
+        t_floor = ok & ~np.asarray(floor_untrusted, dtype=bool)
+        if not t_floor.any():
+            t_floor = ok
+    # (t_shape holds only sensors of ok)
+    left_out = np.zeros(n, dtype=bool) if t_shape is ok else ok & ~t_shape
 
     def floor_of(mask: np.ndarray) -> tuple[float, float]:
-        if not mask.any():
+        if mask is ok and every:
+            i = int(np.argmax(amp))
+        elif not mask.any():
             return 0.0, 0.0
-        i = int(np.argmax(np.where(mask, amp, -1.0)))
+        else:
+            i = int(np.argmax(np.where(mask, amp, -1.0)))
         return float(amp[i]), float(s[i])
 
     floor_m, floor_std = floor_of(t_floor)
-    power = float((amp[ok] ** 2).sum())
-    deficit = 2.0 * float((s[ok] ** 2).sum()) / power if power > 0 else math.inf
-    checkable = bool(have_model and ok.sum() >= MIN_CHECK_SENSORS and deficit <= NOISE_DEFICIT_MAX)
+    power = float((amp ** 2 if every else amp[ok] ** 2).sum())
+    deficit = (2.0 * float((s ** 2 if every else s[ok] ** 2).sum()) / power if power > 0
+               else math.inf)
+    checkable = bool(have_model and (n if every else ok.sum()) >= MIN_CHECK_SENSORS
+                     and deficit <= NOISE_DEFICIT_MAX)
     by_index = {cand.mode_index: cand for cand in candidates}
     if matched >= 0 and matched not in by_index:
         raise ValueError(f"matched mode {matched} is not among the candidates")
 
     idx = list(by_index)
     shapes = np.array([np.asarray(by_index[j].psi, dtype=float) for j in idx]).reshape(len(idx), n)
-    macs_all = dict(zip(idx, _macs(shapes, c, ok)))
-    macs_t = macs_all if not left_out.any() else dict(zip(idx, _macs(shapes, c, t_shape)))
+    split = t_shape is not ok and bool(left_out.any())  # usable sensors left out of the shape
+    # (the MACs decide nothing unless the shape is checkable)
+    macs_all = dict(zip(idx, _macs(shapes, c, ok))) if checkable else {}
+    macs_t = dict(zip(idx, _macs(shapes, c, t_shape))) if checkable and split else macs_all
     finite = {j: m for j, m in macs_all.items() if math.isfinite(m)}
     best = max(finite, key=lambda j: (finite[j], -j)) if finite and checkable else -1
     alts = {j: m for j, m in finite.items() if j != matched}
@@ -526,7 +539,7 @@ def modal_fit(
             if dof > 0:
                 r = c[use] - full[0] * psi_m[use]
                 residual = float((np.abs(r) ** 2 / (2.0 * s[use] ** 2)).sum() / dof)
-        fit_t = full if macs_t is macs_all else _ls(c, s, psi_m, cd.antinode_value, t_shape)
+        fit_t = _ls(c, s, psi_m, cd.antinode_value, t_shape) if split else full
         if fit_t is not None:
             shape_amp = fit_t[1]
     no_gains = (complex(math.nan, math.nan),) * n
