@@ -107,3 +107,39 @@ def test_comfort_rows_follow_a_reconfigured_speed_range() -> None:
         rows = [r for r in out.comfort_rows if r.vehicle == vehicle]
         assert [r.speed_kmh for r in rows] == cfg.speeds_kmh().tolist()
         assert [r.ovtv for r in rows] == (cfg.speeds_kmh() / 1000.0).tolist()
+
+
+def test_batched_window_checks_equal_the_per_window_ones() -> None:
+    """The spike clipping and the dead/saturated checks of all full windows at once give, per
+    window, what the one-window functions give: random windows with spikes, constant, clipped
+    at their extremes, with signed zeros or NaN, of one length or mixed lengths."""
+    from vivride_ros.estimation.detector import clip_spikes, clip_spikes_many
+    from vivride_ros.estimation.tracker import _flat_or_saturated, _flat_or_saturated_many
+
+    rng = np.random.default_rng(12)
+    for k in range(400):
+        xs = []
+        for j in range(int(rng.integers(1, 6))):
+            n = 200 if k % 3 else int(rng.integers(0, 250))
+            x = rng.normal(size=n) * 10 ** rng.uniform(-3, 1)
+            kind = (k + j) % 7
+            if kind == 1 and n:
+                x[rng.integers(n)] += 1e3  # a spike
+            elif kind == 2:
+                x = np.full(n, rng.choice([0.0, -0.0, 1.5]))  # dead
+            elif kind == 3 and n:
+                x[: int(rng.integers(0, 5))] = x.max()  # saturated: around 1 % at the edge
+            elif kind == 6 and n:
+                x = np.full(n, 0.25)
+                x[rng.integers(n)] = 3.0  # a spike on a constant (no robust scale)
+            elif kind == 4 and n:
+                x[rng.integers(n)] = np.nan
+            elif kind == 5:
+                x = np.round(x) * 0.0  # signed zeros
+            xs.append(x)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for (got, n_got), x in zip(clip_spikes_many(xs), xs):
+                want, n_want = clip_spikes(x)
+                assert n_got == n_want and _bits(got) == _bits(want)
+            assert _flat_or_saturated_many(xs) == [_flat_or_saturated(x) for x in xs]

@@ -160,8 +160,12 @@ def clip_spikes_many(xs: Sequence[FloatArray], k: float = 10.0) -> list[tuple[Fl
         rows = np.stack([xs[i] for i in idx])
         med = median_rows(rows)
         mad = median_rows(np.abs(rows - med[:, None])) * 1.4826
+        # _clip_about of every row: the bounds and counts at once (the same bounds, exact counts)
+        lo, hi = med - k * mad, med + k * mad
+        counts = np.count_nonzero((rows < lo[:, None]) | (rows > hi[:, None]), axis=1).tolist()
         for r, i in enumerate(idx):
-            out[i] = _clip_about(xs[i], float(med[r]), float(mad[r]), k)
+            n_r = counts[r] if mad[r] > 0 else 0
+            out[i] = (np.clip(xs[i], lo[r], hi[r]) if n_r else xs[i]), n_r
     return out  # type: ignore[return-value]
 
 

@@ -738,6 +738,7 @@ class VivTracker:
             read.append(None if stale else buf.window_with_mask())
         full = [i for i, r in enumerate(read) if r is not None and r[2] >= p.min_fill]
         clipped = dict(zip(full, clip_spikes_many([read[i][0] for i in full])))  # type: ignore[index]
+        edges = dict(zip(full, _flat_or_saturated_many([read[i][0] for i in full])))  # type: ignore[index]
         for i_buf, (sid, buf) in enumerate(self._buffers.items()):
             cfg = self.sensors[sid]
             c = buf.counters
@@ -763,7 +764,7 @@ class VivTracker:
                     msgs.append(f"window filling ({100 * fill:.0f} %)")
                 else:
                     xc, n_clip = clipped[i_buf]
-                    flat, sat = _flat_or_saturated(x)
+                    flat, sat = edges[i_buf]
                     if flat:
                         status = HealthStatus.ERROR
                         msgs.append("signal is constant (dead sensor?)")
@@ -1275,6 +1276,29 @@ def _flat_or_saturated(x: np.ndarray) -> tuple[bool, bool]:
     tol = 1e-9 * (hi - lo)
     at_edge = np.count_nonzero(x >= hi - tol) + np.count_nonzero(x <= lo + tol)
     return False, at_edge > 0.01 * len(x)
+
+
+def _flat_or_saturated_many(xs: Sequence[np.ndarray]) -> list[tuple[bool, bool]]:
+    """:func:`_flat_or_saturated` of each array of ``xs``; arrays of one length at once (a
+    row's min and max are its own, the counts exact: the same results)."""
+    out: list[tuple[bool, bool]] = [(True, False)] * len(xs)
+    by_len: dict[int, list[int]] = {}
+    for i, x in enumerate(xs):
+        by_len.setdefault(len(x), []).append(i)
+    for n, idx in by_len.items():
+        if n == 0 or len(idx) == 1:
+            for i in idx:
+                out[i] = _flat_or_saturated(xs[i])
+            continue
+        rows = np.stack([xs[i] for i in idx])
+        lo, hi = rows.min(axis=1), rows.max(axis=1)
+        tol = 1e-9 * (hi - lo)
+        at_edge = (np.count_nonzero(rows >= (hi - tol)[:, None], axis=1)
+                   + np.count_nonzero(rows <= (lo + tol)[:, None], axis=1))
+        flat = hi - lo <= 1e-12 * np.maximum(np.abs(hi), 1.0)
+        for i, f, e in zip(idx, flat.tolist(), at_edge.tolist()):
+            out[i] = (True, False) if f else (False, e > 0.01 * n)
+    return out
 
 
 #: Common data-acquisition rates, Hz; an inferred rate within 2 % of one is snapped to it.
