@@ -19,8 +19,9 @@ Pipeline (one array, vertical acceleration, m/s^2):
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -40,6 +41,8 @@ from vivride_ros.estimation.spectrum import (
     median_rows,
     noise_floor_power,
 )
+
+_T = TypeVar("_T")
 
 #: Default analysis band, Hz: covers the vertical VIV modes of long-span bridges (0.08-0.6 Hz)
 #: and stays below traffic-induced vibration (1-5 Hz).
@@ -145,28 +148,43 @@ def _clip_about(x: FloatArray, med: float, sigma: float, k: float) -> tuple[Floa
     return (np.clip(x, lo, hi) if n else x), n
 
 
-def clip_spikes_many(xs: Sequence[FloatArray], k: float = 10.0) -> list[tuple[FloatArray, int]]:
-    """:func:`clip_spikes` of each array of ``xs``: arrays of one length are stacked and their
-    medians taken per row in one call (the same partition and arithmetic: the same results)."""
-    out: list[tuple[FloatArray, int] | None] = [None] * len(xs)
+def per_length(xs: Sequence[FloatArray], one: Callable[[FloatArray], _T],
+               many: Callable[[FloatArray, list[FloatArray]], list[_T]]) -> list[_T]:
+    """``one(x)`` of each array of ``xs`` that is empty or alone of its length, and for the
+    arrays of each other length ``many(rows, arrays)`` (stacked as rows, and as given): one
+    value per array, in the order of ``xs``."""
+    out: list[Any] = [None] * len(xs)
     by_len: dict[int, list[int]] = {}
     for i, x in enumerate(xs):
         by_len.setdefault(len(x), []).append(i)
     for n, idx in by_len.items():
         if n == 0 or len(idx) == 1:
             for i in idx:
-                out[i] = clip_spikes(xs[i], k)
+                out[i] = one(xs[i])
             continue
-        rows = np.stack([xs[i] for i in idx])
+        group = [xs[i] for i in idx]
+        for i, v in zip(idx, many(np.stack(group), group)):
+            out[i] = v
+    return out
+
+
+def clip_spikes_many(xs: Sequence[FloatArray], k: float = 10.0) -> list[tuple[FloatArray, int]]:
+    """:func:`clip_spikes` of each array of ``xs``: arrays of one length are stacked and their
+    medians taken per row in one call (the same partition and arithmetic: the same results)."""
+
+    def many(rows: FloatArray, group: list[FloatArray]) -> list[tuple[FloatArray, int]]:
         med = median_rows(rows)
         mad = median_rows(np.abs(rows - med[:, None])) * 1.4826
         # _clip_about of every row: the bounds and counts at once (the same bounds, exact counts)
         lo, hi = med - k * mad, med + k * mad
         counts = np.count_nonzero((rows < lo[:, None]) | (rows > hi[:, None]), axis=1).tolist()
-        for r, i in enumerate(idx):
+        out = []
+        for r, x in enumerate(group):
             n_r = counts[r] if mad[r] > 0 else 0
-            out[i] = (np.clip(xs[i], lo[r], hi[r]) if n_r else xs[i]), n_r
-    return out  # type: ignore[return-value]
+            out.append(((np.clip(x, lo[r], hi[r]) if n_r else x), n_r))
+        return out
+
+    return per_length(xs, lambda x: clip_spikes(x, k), many)
 
 
 def band_bins_n(df_hz: float, n_bins: int, band_hz: tuple[float, float]) -> tuple[int, int]:

@@ -43,6 +43,7 @@ from vivride_ros.estimation.detector import (
     band_bins_n,
     clip_spikes_many,
     find_peaks,
+    per_length,
     frequency_std_hz,
 )
 from vivride_ros.estimation.evidence import (
@@ -1281,24 +1282,17 @@ def _flat_or_saturated(x: np.ndarray) -> tuple[bool, bool]:
 def _flat_or_saturated_many(xs: Sequence[np.ndarray]) -> list[tuple[bool, bool]]:
     """:func:`_flat_or_saturated` of each array of ``xs``; arrays of one length at once (a
     row's min and max are its own, the counts exact: the same results)."""
-    out: list[tuple[bool, bool]] = [(True, False)] * len(xs)
-    by_len: dict[int, list[int]] = {}
-    for i, x in enumerate(xs):
-        by_len.setdefault(len(x), []).append(i)
-    for n, idx in by_len.items():
-        if n == 0 or len(idx) == 1:
-            for i in idx:
-                out[i] = _flat_or_saturated(xs[i])
-            continue
-        rows = np.stack([xs[i] for i in idx])
+    def many(rows: np.ndarray, _group: list[np.ndarray]) -> list[tuple[bool, bool]]:
+        n = rows.shape[1]
         lo, hi = rows.min(axis=1), rows.max(axis=1)
         tol = 1e-9 * (hi - lo)
         at_edge = (np.count_nonzero(rows >= (hi - tol)[:, None], axis=1)
                    + np.count_nonzero(rows <= (lo + tol)[:, None], axis=1))
         flat = hi - lo <= 1e-12 * np.maximum(np.abs(hi), 1.0)
-        for i, f, e in zip(idx, flat.tolist(), at_edge.tolist()):
-            out[i] = (True, False) if f else (False, e > 0.01 * n)
-    return out
+        return [(True, False) if f else (False, e > 0.01 * n)
+                for f, e in zip(flat.tolist(), at_edge.tolist())]
+
+    return per_length(xs, _flat_or_saturated, many)
 
 
 #: Common data-acquisition rates, Hz; an inferred rate within 2 % of one is snapped to it.
