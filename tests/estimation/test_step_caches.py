@@ -143,3 +143,23 @@ def test_batched_window_checks_equal_the_per_window_ones() -> None:
                 want, n_want = clip_spikes(x)
                 assert n_got == n_want and _bits(got) == _bits(want)
             assert _flat_or_saturated_many(xs) == [_flat_or_saturated(x) for x in xs]
+
+
+def test_comfort_labels_at_once_are_the_one_value_labels() -> None:
+    """Every table lookup labels its speeds at once: the same labels as one value at a time,
+    at and around every band edge of ISO 2631-1 (overlapping bands: the worse reaction), and
+    the same error for a value that is no acceleration."""
+    import pytest
+
+    from vivride_ros.comfort.metrics import COMFORT_BANDS, comfort_label, comfort_label_many
+
+    edges = sorted({e for _, lo, hi in COMFORT_BANDS for e in (lo, hi) if np.isfinite(e)})
+    v = np.array([x for e in edges for x in (np.nextafter(e, -1.0), e, np.nextafter(e, 9.0))
+                  if x >= 0] + [-0.0, 1e9])
+    assert comfort_label_many(v) == tuple(comfort_label(float(x)) for x in v)
+    assert comfort_label_many(v)[v.tolist().index(0.5)] == "fairly uncomfortable"
+    for bad in (np.nan, -1e-3, np.inf):
+        with pytest.raises(ValueError):
+            comfort_label(bad)
+        with pytest.raises(ValueError):
+            comfort_label_many(np.array([0.1, bad]))

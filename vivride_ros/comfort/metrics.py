@@ -8,6 +8,7 @@ uniformly at ``fs_hz`` and return floats in SI units.  Weighting is done by
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -313,7 +314,7 @@ def comfort_label(ovtv_ms2: float) -> str:
     return comfort_labels(ovtv_ms2)[-1]
 
 
-_BAND_LOWER = np.array([lo for _, lo, _ in COMFORT_BANDS])
+_BAND_LOWER = [float(lo) for _, lo, _ in COMFORT_BANDS]  # increasing
 _BAND_NAMES = tuple(label for label, _, _ in COMFORT_BANDS)
 
 
@@ -322,8 +323,8 @@ def comfort_label_many(ovtv_ms2: np.ndarray) -> tuple[str, ...]:
     ``<= ovtv_ms2`` (each band's upper bound is at least the next one's lower bound, so that
     band contains the value and is the last one that does). Values that are not finite and
     >= 0 raise ValueError as :func:`comfort_label` does."""
-    v = np.asarray(ovtv_ms2, dtype=float).reshape(-1)
-    if not (np.isfinite(v) & (v >= 0.0)).all():
+    v = np.asarray(ovtv_ms2, dtype=float).reshape(-1).tolist()
+    if not all(0.0 <= x < math.inf for x in v):  # (NaN fails both)
         return tuple(comfort_label(float(x)) for x in v)  # raises, naming the value
-    idx = np.searchsorted(_BAND_LOWER, v, side="right") - 1
-    return tuple(_BAND_NAMES[i] for i in idx.tolist())
+    # (bisect on the Python floats: numpy's searchsorted "right", without its overhead)
+    return tuple(_BAND_NAMES[bisect_right(_BAND_LOWER, x) - 1] for x in v)

@@ -547,7 +547,7 @@ def modal_fit(
         else no_gains
 
     shape_ok = not checkable or (matched >= 0 and mac_m >= mac_warn)
-    excluded = tuple(np.flatnonzero(left_out).tolist())
+    excluded = tuple(np.flatnonzero(left_out).tolist()) if split else ()
     explained, explained_mac = -1, math.nan
     wave_mac = math.nan
     basis, basis_mode = "floor", -1

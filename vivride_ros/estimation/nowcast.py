@@ -879,4 +879,4 @@ class Nowcaster:
         a_std = math.sqrt(a_std**2 + (2.0 * a * f_std / f) ** 2 + (mismatch * a) ** 2)
         return ComponentNow(c.key, f, f_std, c.mode_index, c.tracked, c.state,
                             float(t_end.max()), a, a_std, (a_hi - a_lo) / (2 * d), g_std,
-                            fit.support_s, sids, tuple(float(v) for v in np.abs(c0)))
+                            fit.support_s, sids, tuple(np.abs(c0).tolist()))

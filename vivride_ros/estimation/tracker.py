@@ -882,8 +882,7 @@ class VivTracker:
             c_ref = c_m[int(np.argmax(amp))]
             phase = np.angle(c_m * np.conj(c_ref)) if abs(c_ref) > 0 else np.zeros(len(c_m))
             peaks.append(_Peak(f, f_std, a, a_std, dom, snr_db, cv, mode_index, ids,
-                               tuple(float(v) for v in amp),
-                               sensor_phase=tuple(float(v) for v in phase), fit=fit,
+                               tuple(amp.tolist()), sensor_phase=tuple(phase.tolist()), fit=fit,
                                shape_note=describe_fit(fit, f, mode_index, self.modes, ids),
                                best_sensor=best_sensor))
         # Dominance: narrow-band energy over the broadband background of the band. Other peaks
