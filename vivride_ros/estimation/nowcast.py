@@ -701,17 +701,18 @@ class Nowcaster:
                     fit.var[sid] = design.var_handled[hkey]
                 self._fits.append(fit)
 
-    def _component_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _component_arrays(self) -> tuple[list[float], list[float], list[int]]:
         """The components' frequencies (Hz), accelerations of their amplitude hints (m/s^2,
         ``A (2 pi f)^2``) and mode indices, in component order: what every
-        :meth:`_support_and_neighbours` of one plan reads."""
+        :meth:`_support_and_neighbours` of one plan reads (Python numbers: a handful of
+        components, where an array pass costs more than the arithmetic)."""
         comps = self.components
         freqs = np.array([o.frequency_hz for o in comps])
         accel = np.array([o.amplitude_hint_m for o in comps]) * (2 * np.pi * freqs) ** 2
-        return freqs, accel, np.array([o.mode_index for o in comps], dtype=np.int64)
+        return freqs.tolist(), accel.tolist(), [int(o.mode_index) for o in comps]
 
     def _support_and_neighbours(self, i: int, t_max: float,
-                                arrays: tuple[np.ndarray, np.ndarray, np.ndarray]
+                                arrays: tuple[list[float], list[float], list[int]]
                                 ) -> tuple[float, list[int], list[int]]:
         """Support of component ``i`` (``cycles`` periods, lengthened up to ``t_max`` to resolve
         another bridge mode that could leak more than ``LENGTHEN_FRACTION`` of the component's
@@ -721,14 +722,24 @@ class Nowcaster:
         p = self.params
         comps = self.components
         c = comps[i]
-        freqs, accel, modes = arrays
-        df = np.abs(freqs - c.frequency_hz)
-        gain = accel / (2 * math.pi * c.frequency_hz) ** 2
+        fl, accel, modes = arrays
+        f0 = c.frequency_hz
+        # (per component j, in Python floats: the same IEEE operations as array passes)
+        df = [abs(f - f0) for f in fl]
+        w2 = (2 * math.pi * f0) ** 2
+        gain = [a / w2 for a in accel]
+        others = [j != i for j in range(len(comps))]
 
-        def leaks(t: float) -> np.ndarray:  # leak_bound over every component, times its size
-            cyc = df * t
-            with np.errstate(divide="ignore"):
-                return np.where(cyc < 1.0, 1.4, np.minimum(1.4, 1.2 / cyc)) * gain
+        def leaks(t: float) -> list[float]:  # leak_bound over every component, times its size
+            out = []
+            for d, g in zip(df, gain):
+                cyc = d * t
+                if cyc < 1.0:
+                    out.append(1.4 * g)
+                    continue
+                y = 1.2 / cyc  # (np.minimum(1.4, y): NaN stays NaN)
+                out.append((y if y != y or y < 1.4 else 1.4) * g)
+            return out
 
         def grid(t: float) -> float:
             return min(max(math.ceil(t / SUPPORT_GRID_S - 1e-9) * SUPPORT_GRID_S, p.min_support_s),
@@ -736,32 +747,31 @@ class Nowcaster:
 
         before = self._neighbours.get(c.key, frozenset())
         # hysteresis: a neighbour already fitted stays down to half the tolerance
-        tol = np.array([0.5 * LEAK_TOL_M if o.key in before else LEAK_TOL_M for o in comps])
+        tol = [0.5 * LEAK_TOL_M if o.key in before else LEAK_TOL_M for o in comps]
         t = grid(p.cycles / c.frequency_hz)
-        others = np.arange(len(comps)) != i
         # Lengthen only to resolve another bridge mode: anything else that close (a side peak
         # of the long window, e.g. around a fast-growing tone) is the same motion here, and a
         # long support would lag a fast onset. (:meth:`_distinct_modes` of i and every j)
-        distinct = others & (modes[i] >= 0) & (modes >= 0) & (modes != modes[i])
+        mi = modes[i]
         lk = leaks(t)
-        need = (others & distinct & (df > 0) & (df * t < RESOLVE_CYCLES)
-                & (df * (t_max + 1e-9) >= RESOLVE_CYCLES)
-                & (lk > LENGTHEN_FRACTION * self.limit_m(c.frequency_hz)))
-        if need.any():
-            t = max(t, grid(float(RESOLVE_CYCLES / df[need].min())))
+        big = LENGTHEN_FRACTION * self.limit_m(c.frequency_hz)
+        need = [d for j, (d, l_j) in enumerate(zip(df, lk))
+                if others[j] and mi >= 0 and modes[j] >= 0 and modes[j] != mi and d > 0
+                and d * t < RESOLVE_CYCLES and d * (t_max + 1e-9) >= RESOLVE_CYCLES and l_j > big]
+        if need:
+            t = max(t, grid(float(RESOLVE_CYCLES / min(need))))
         prev_t = self._supports.get(c.key)
         if prev_t is not None and t < prev_t < t + 4 * SUPPORT_GRID_S and prev_t <= t_max:
             t = prev_t  # keep a support a little longer than needed rather than a new design
         lk = leaks(t)
-        resolved = df * t >= RESOLVE_CYCLES - 1e-9
-        cand = np.flatnonzero(others & resolved & (lk > tol))
+        resolved = [d * t >= RESOLVE_CYCLES - 1e-9 for d in df]
+        cand = [j for j in range(len(comps)) if others[j] and resolved[j] and lk[j] > tol[j]]
         # Strongest leaks first; a candidate within RESOLVE_CYCLES of a neighbour already taken
         # is the same motion as that one at this support (fitting both would be collinear): the
         # neighbour's regressor takes it out, so it is handled, not fitted.
         fitted: list[int] = []
-        absorbed = np.flatnonzero(others & ~resolved).tolist()
-        fl = freqs.tolist()  # (Python floats: the same differences, without numpy scalars)
-        for j in cand[np.argsort(-lk[cand], kind="stable")].tolist():
+        absorbed = [j for j in range(len(comps)) if others[j] and not resolved[j]]
+        for j in sorted(cand, key=lambda j: -lk[j]):  # (stable, as argsort "stable")
             if any(abs(fl[j] - fl[m]) * t < RESOLVE_CYCLES for m in fitted):
                 absorbed.append(j)
             elif len(fitted) < MAX_NEIGHBOURS:
