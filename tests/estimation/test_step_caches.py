@@ -163,3 +163,29 @@ def test_comfort_labels_at_once_are_the_one_value_labels() -> None:
             comfort_label(bad)
         with pytest.raises(ValueError):
             comfort_label_many(np.array([0.1, bad]))
+
+
+def test_table_queries_keep_the_speed_part_of_their_own_speeds_class_and_vehicles() -> None:
+    """The comfort table keeps the speed interpolation and the road's part per (vehicles,
+    speeds, road class): queries alternating between those give what one-crossing queries give
+    (an independent pure-Python interpolation), and bit for bit what a table without kept
+    parts gives."""
+    from vivride_ros.comfort.table import load_table
+
+    table, fresh = load_table(None), load_table(None)
+    cases = [(["sedan", "bus"], np.array([40.0, 52.5, 80.0]), "B", 0.35, 0.12),
+             (["sedan", "bus"], np.array([40.0, 52.5, 80.0]), "D", 0.35, 0.12),
+             (["bus", "sedan"], np.array([40.0, 52.5, 80.0]), "D", 0.2, 0.05),
+             (["sedan", "bus"], np.array([45.0, 60.0]), "D", 0.2, 0.0),
+             (["truck"], np.array([40.0, 52.5, 80.0]), None, 0.5, 0.3)]
+    for names, speeds, road, f, amp in cases * 2:
+        out = table.query_many(names, speeds, road, f, amp)
+        fresh._speed_parts.clear()
+        want = fresh.query_many(names, speeds, road, f, amp)
+        assert all(_bits(out[k]) == _bits(want[k]) for k in want)
+        for i, name in enumerate(names):
+            for j, s in enumerate(speeds.tolist()):
+                r = table.query(name, s, road, f, amp)
+                assert abs(out["ovtv"][i, j] - r.ovtv) <= 1e-12 * r.ovtv
+                assert abs(out["msi_percent"][i, j] - r.msi_percent) <= 1e-12 * r.msi_percent
+                assert out["exposure_s"][i, j] == r.exposure_s

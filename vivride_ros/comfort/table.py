@@ -65,6 +65,18 @@ def vehicle_fingerprint(vehicle: Vehicle) -> str:
     return _fingerprint(vehicle)
 
 
+#: Sets of (vehicles, speeds, road class) whose interpolation :meth:`ComfortTable.query_many`
+#: keeps (then afresh).
+_SPEED_PARTS_KEPT = 16
+
+
+def _interp_speed(table: np.ndarray, idx: np.ndarray, j: np.ndarray, ws: np.ndarray) -> np.ndarray:
+    """Rows ``idx`` of ``table`` (vehicles x speeds of the table) linearly interpolated at the
+    speeds of bracket ``j`` and weight ``ws``: (len(idx), len(j))."""
+    t = table[idx]
+    return t[:, j] * (1.0 - ws) + t[:, j + 1] * ws
+
+
 class ComfortTable:
     """The loaded table; :meth:`query` answers in microseconds (pure-Python interpolation)."""
 
@@ -87,6 +99,8 @@ class ComfortTable:
         self._road_m = self.road_msdv2_rate.tolist()
         self._viv_o = self.viv_ovtv2.tolist()
         self._viv_m = self.viv_msdv2_rate.tolist()
+        #: query_many's parts of (vehicles, speeds, road class) (see there)
+        self._speed_parts: dict[tuple, tuple] = {}
 
     # ------------------------------------------------------------------ checks
     def _vehicle_index(self, vehicle: str) -> int:
@@ -153,24 +167,32 @@ class ComfortTable:
         viv_amp_m: float,
     ) -> dict[str, np.ndarray]:
         """Vectorised query for one (f, A): arrays (n_vehicles, n_speeds) of ovtv, msdv,
-        msi_percent, exposure_s (the advisory's every-vehicle x every-speed evaluation)."""
-        idx = np.array([self._vehicle_index(v) for v in vehicles])
+        msi_percent, exposure_s (the advisory's every-vehicle x every-speed evaluation).
+
+        What depends only on the vehicles, speeds and road class (the speed interpolation, the
+        road's part, the exposure) is kept for the next query with the same ones (the table is
+        fixed; bounded: ``_SPEED_PARTS_KEPT`` sets)."""
         sp = np.atleast_1d(np.asarray(speeds_kmh, dtype=float))
-        lo, hi = self.speeds_kmh[0], self.speeds_kmh[-1]
-        if np.any(~(sp >= lo)) or np.any(~(sp <= hi)):
-            raise ValueError(f"speeds_kmh must be in [{lo:g}, {hi:g}] km/h for the comfort table, got {sp}")
+        key = (tuple(vehicles), sp.tobytes(), road_class)
+        part = self._speed_parts.get(key)
+        if part is None:
+            idx = np.array([self._vehicle_index(v) for v in vehicles])
+            lo, hi = self.speeds_kmh[0], self.speeds_kmh[-1]
+            if np.any(~(sp >= lo)) or np.any(~(sp <= hi)):
+                raise ValueError(f"speeds_kmh must be in [{lo:g}, {hi:g}] km/h for the comfort table, got {sp}")
         if not viv_amp_m >= 0:
             raise ValueError(f"viv_amp_m must be >= 0 m, got {viv_amp_m!r}")
-        scale = 0.0 if road_class is None else 4.0 ** check_road_class(road_class)
-        j = np.clip(np.searchsorted(self.speeds_kmh, sp, side="right") - 1, 0, self.speeds_kmh.size - 2)
-        ws = (sp - self.speeds_kmh[j]) / (self.speeds_kmh[j + 1] - self.speeds_kmh[j])
-
-        def interp_speed(table: np.ndarray) -> np.ndarray:  # (V_all, S) -> (V, n)
-            t = table[idx]
-            return t[:, j] * (1.0 - ws) + t[:, j + 1] * ws
-
-        road_o = scale * interp_speed(self.road_ovtv2)
-        road_m = scale * interp_speed(self.road_msdv2_rate)
+        if part is None:
+            scale = 0.0 if road_class is None else 4.0 ** check_road_class(road_class)
+            j = np.clip(np.searchsorted(self.speeds_kmh, sp, side="right") - 1, 0,
+                        self.speeds_kmh.size - 2)
+            ws = (sp - self.speeds_kmh[j]) / (self.speeds_kmh[j + 1] - self.speeds_kmh[j])
+            road_o = scale * _interp_speed(self.road_ovtv2, idx, j, ws)
+            road_m = scale * _interp_speed(self.road_msdv2_rate, idx, j, ws)
+            if len(self._speed_parts) >= _SPEED_PARTS_KEPT:
+                self._speed_parts.clear()
+            part = self._speed_parts[key] = (idx, j, ws, road_o, road_m, self.length_m * 3.6 / sp)
+        idx, j, ws, road_o, road_m, exposure = part
         if viv_amp_m > 0:
             if not (self.freqs_hz[0] <= viv_freq_hz <= self.freqs_hz[-1]):
                 raise ValueError(
@@ -181,11 +203,10 @@ class ComfortTable:
             vo = self.viv_ovtv2[:, :, k] * (1.0 - wf) + self.viv_ovtv2[:, :, k + 1] * wf
             vm = self.viv_msdv2_rate[:, :, k] * (1.0 - wf) + self.viv_msdv2_rate[:, :, k + 1] * wf
             a2 = viv_amp_m**2
-            viv_o = a2 * interp_speed(vo)
-            viv_m = a2 * interp_speed(vm)
+            viv_o = a2 * _interp_speed(vo, idx, j, ws)
+            viv_m = a2 * _interp_speed(vm, idx, j, ws)
         else:
             viv_o = viv_m = np.zeros_like(road_o)
-        exposure = self.length_m * 3.6 / sp
         msdv = np.sqrt((road_m + viv_m) * exposure[None, :])
         return {
             "ovtv": np.sqrt(road_o + viv_o),
