@@ -322,8 +322,9 @@ def _despike(x: np.ndarray) -> np.ndarray:
     clip_spikes`, 10 robust sigmas of the row itself, so a growing tone is never clipped by an
     older, quieter scale). Only rows with a sample beyond 6 standard deviations are examined:
     a sinusoid peaks at 1.4, Gaussian noise over 10^4 samples at ~4."""
-    dev = np.abs(x - x.mean(axis=1, keepdims=True)).max(axis=1)
-    bad = np.flatnonzero(dev > 6.0 * x.std(axis=1))
+    mean = x.mean(axis=1, keepdims=True)  # (std's own mean: the same sum and division)
+    dev = np.abs(x - mean).max(axis=1)
+    bad = np.flatnonzero(dev > 6.0 * x.std(axis=1, mean=mean))
     if bad.size:
         x = x.copy()
         for r in bad:
