@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -180,12 +181,12 @@ class GrowthHistory:
         t = np.array([p[0] for p in pts])
         a = np.array([p[1] for p in pts])
         sd = np.array([p[2] for p in pts])
-        sxx, slope, s_res = _least_squares(t, a)
+        sxx, slope, s_res, t_mean, a_mean = _least_squares(t, a)
         s_noise = float(np.mean(sd))
         s_res = max(s_res, s_noise)  # never below the amplitude's own noise
         inflate = math.sqrt(max(1.0, now.support_s / max(median(np.diff(t)), 1e-9))
                             / sxx)  # the overlap of successive supports
-        line_now = float(a.mean() + slope * (now.time_s - t.mean()))
+        line_now = float(a_mean + slope * (now.time_s - t_mean))
         return slope, s_res * inflate, line_now, s_noise * inflate
 
     def _whole(self, pts: list, now: ComponentNow) -> tuple[float, float, float, float] | None:
@@ -240,14 +241,17 @@ class GrowthHistory:
         return now.growth_rate_m_s, now.growth_rate_std_m_s, now.amplitude_m
 
 
-def _least_squares(t: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
+def _least_squares(t: np.ndarray, y: np.ndarray) -> tuple[float, float, float, Any, Any]:
     """The least-squares line of ``y`` in ``t``: (sum of squared centred ``t``, slope, the
-    root-mean-square residual with ``n - 2`` degrees of freedom); slope 0 when ``t`` is constant."""
-    tc = t - t.mean()
+    root-mean-square residual with ``n - 2`` degrees of freedom, the means of ``t`` and ``y``);
+    slope 0 when ``t`` is constant."""
+    t_mean, y_mean = t.mean(), y.mean()
+    tc = t - t_mean
     sxx = float(np.dot(tc, tc))
-    slope = float(np.dot(tc, y - y.mean()) / sxx) if sxx > 0 else 0.0
-    r = y - y.mean() - slope * tc
-    return sxx, slope, math.sqrt(float(np.dot(r, r)) / max(len(y) - 2, 1))
+    yc = y - y_mean
+    slope = float(np.dot(tc, yc) / sxx) if sxx > 0 else 0.0
+    r = yc - slope * tc
+    return sxx, slope, math.sqrt(float(np.dot(r, r)) / max(len(y) - 2, 1)), t_mean, y_mean
 
 
 def _scatter_about_trend(t: list[float], y: list[float]) -> float:
@@ -255,7 +259,7 @@ def _scatter_about_trend(t: list[float], y: list[float]) -> float:
     degrees of freedom; 0 for fewer than three points)."""
     if len(y) < 3:
         return 0.0
-    return _least_squares(np.asarray(t), np.asarray(y))[2]
+    return _least_squares(np.asarray(t), np.asarray(y))[2]  # (the residual's rms)
 
 
 def growing(now: ComponentNow, growth_sigma: float) -> bool:

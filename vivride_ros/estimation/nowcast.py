@@ -355,13 +355,17 @@ def estimator_variance(h2: np.ndarray, noise: _SensorNoise, handled: Collection[
     ``total``: ``h2 @ noise.raw``, if already known.
     """
     df = noise.fsd / noise.n
-    var = (h2 @ noise.raw) if total is None else total.copy()
+    var = (h2 @ noise.raw) if total is None else total  # (not changed in place)
     # the handled peaks' bins, each once: neighbouring components' peaks overlap (the same
     # motion seen by a tracked mode and a short-window peak), and subtracting a shared bin's
     # excess twice drove the variance to zero, i.e. an infinite weight for that sensor
     # (per bin the largest excess any of them holds: all the same where they overlap)
     peaks = [noise.peaks[key] for key in handled if key in noise.peaks]
-    if peaks:
+    if len(peaks) == 1:  # one peak: its bins are distinct and ascending, its excess >= 0
+        idx, ex = peaks[0]
+        nz = ex != 0
+        var = var - h2[:, idx[nz]] @ ex[nz]
+    elif peaks:
         excess = np.zeros(h2.shape[1])
         for idx, ex in peaks:
             np.maximum.at(excess, idx, ex)
