@@ -404,24 +404,30 @@ def over_reads(gain: complex) -> bool:
 
 
 def _ls(c: np.ndarray, s: np.ndarray, psi: np.ndarray, anti: float,
-        mask: np.ndarray) -> tuple[complex, float, float] | None:
-    """(q, antinode amplitude, its 1-sigma) of the weighted fit over ``mask``, or None."""
-    use = mask & np.isfinite(psi) & (np.abs(psi) >= MIN_SHAPE_FRACTION * anti)
-    if not use.any():
+        mask: np.ndarray | None) -> tuple[complex, float, float] | None:
+    """(q, antinode amplitude, its 1-sigma) of the weighted fit over ``mask`` (None: every
+    sensor), or None."""
+    use = np.isfinite(psi) & (np.abs(psi) >= MIN_SHAPE_FRACTION * anti)
+    if mask is not None:
+        use &= mask
+    k = np.count_nonzero(use)
+    if k == 0:
         return None
-    w = 1.0 / s[use] ** 2
-    p = psi[use]
+    if k == use.size:  # (every sensor: the arrays as they are, the same values in the same order)
+        w, p, cu = 1.0 / s ** 2, psi, c
+    else:
+        w, p, cu = 1.0 / s[use] ** 2, psi[use], c[use]
     den = float((w * p ** 2).sum())
-    q = complex((w * p * c[use]).sum() / den)
+    q = complex((w * p * cu).sum() / den)
     return q, abs(q) * anti, anti / math.sqrt(den)
 
 
-def _macs(shapes: np.ndarray, c: np.ndarray, mask: np.ndarray) -> list[float]:
-    """MAC of ``c`` against every row of ``shapes`` over the sensors in ``mask`` where that row
-    is finite (NaN with fewer than MIN_CHECK_SENSORS such sensors)."""
-    inside = np.isfinite(shapes) & mask
+def _macs(shapes: np.ndarray, c: np.ndarray, mask: np.ndarray | None) -> list[float]:
+    """MAC of ``c`` against every row of ``shapes`` over the sensors in ``mask`` (None: every
+    sensor) where that row is finite (NaN with fewer than MIN_CHECK_SENSORS such sensors)."""
+    inside = np.isfinite(shapes) if mask is None else np.isfinite(shapes) & mask
     p = np.where(inside, shapes, 0.0)
-    dots = np.abs(p @ np.where(mask, c, 0.0)) ** 2
+    dots = np.abs(p @ (c if mask is None else np.where(mask, c, 0.0))) ** 2
     den = (p * p).sum(axis=1) * (inside * (np.abs(c) ** 2)).sum(axis=1)
     enough = inside.sum(axis=1) >= MIN_CHECK_SENSORS
     # (Python floats: the same IEEE quotients as numpy's, without a numpy scalar per row)
@@ -518,7 +524,8 @@ def modal_fit(
     shapes = np.array([np.asarray(by_index[j].psi, dtype=float) for j in idx]).reshape(len(idx), n)
     split = t_shape is not ok and bool(left_out.any())  # usable sensors left out of the shape
     # (the MACs decide nothing unless the shape is checkable)
-    macs_all = dict(zip(idx, _macs(shapes, c, ok))) if checkable else {}
+    whole = None if every else ok  # (the mask of every usable sensor: None when that is all)
+    macs_all = dict(zip(idx, _macs(shapes, c, whole))) if checkable else {}
     macs_t = dict(zip(idx, _macs(shapes, c, t_shape))) if checkable and split else macs_all
     finite = {j: m for j, m in macs_all.items() if math.isfinite(m)}
     best = max(finite, key=lambda j: (finite[j], -j)) if finite and checkable else -1
@@ -532,13 +539,16 @@ def modal_fit(
     if matched >= 0:
         cd = by_index[matched]
         psi_m = np.asarray(cd.psi, dtype=float)
-        full = _ls(c, s, psi_m, cd.antinode_value, ok)
+        full = _ls(c, s, psi_m, cd.antinode_value, whole)
         if full is not None and checkable:
-            use = ok & np.isfinite(psi_m)
+            use = np.isfinite(psi_m) if every else ok & np.isfinite(psi_m)
             dof = int(use.sum()) - 1
             if dof > 0:
-                r = c[use] - full[0] * psi_m[use]
-                residual = float((np.abs(r) ** 2 / (2.0 * s[use] ** 2)).sum() / dof)
+                if dof + 1 == n:  # every sensor (the same values in the same order)
+                    r, su = c - full[0] * psi_m, s
+                else:
+                    r, su = c[use] - full[0] * psi_m[use], s[use]
+                residual = float((np.abs(r) ** 2 / (2.0 * su ** 2)).sum() / dof)
         fit_t = _ls(c, s, psi_m, cd.antinode_value, t_shape) if split else full
         if fit_t is not None:
             shape_amp = fit_t[1]
