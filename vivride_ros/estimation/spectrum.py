@@ -195,7 +195,20 @@ def hann_interpolate(mag_m1: float, mag_0: float, mag_p1: float) -> tuple[float,
         return 0.0, 0.0
     delta = 2.0 * (mag_p1 - mag_m1) / den
     delta = min(max(delta, -1.0), 1.0)  # np.clip's value (NaN stays NaN), without its call
-    return delta, float(mag_0 / hann_kernel(delta))
+    return delta, float(mag_0 / _hann_kernel_at(delta))
+
+
+_EPS = float(np.finfo(float).eps)
+
+
+def _hann_kernel_at(d: float) -> float:
+    """:func:`hann_kernel` of one value, bit for bit (np.sinc's steps: ``x = pi d``, ``eps``
+    for ``x == 0``, numpy's ``sin``), without the array calls around it."""
+    if abs(abs(d) - 1.0) < 1e-9:
+        return 0.5
+    x = math.pi * d
+    y = x if x != 0 else _EPS  # (NaN is not 0: it stays)
+    return float(np.sin(y)) / y / (1.0 - d * d)
 
 
 def crb_frequency_std_hz(amplitude: float, noise_std: float, n: int, fs_hz: float) -> float:

@@ -1,6 +1,7 @@
-"""What the full update keeps between calls (issue 11, per-worker throughput) gives what a
-fresh computation gives: the fast median is numpy's bit for bit, and every kept value follows
-what it depends on (the diagnosed sensor faults, a reconfigured speed range)."""
+"""The full update's fast paths and kept values (issue 11, per-worker throughput) give what
+the plain computation gives, bit for bit: the median is numpy's, the batched window checks are
+the per-window ones, the scalar Hann kernel is the array one, and every kept value follows what
+it depends on (the diagnosed sensor faults, a reconfigured speed range, the table's speeds)."""
 
 from __future__ import annotations
 
@@ -189,3 +190,14 @@ def test_table_queries_keep_the_speed_part_of_their_own_speeds_class_and_vehicle
                 assert abs(out["ovtv"][i, j] - r.ovtv) <= 1e-12 * r.ovtv
                 assert abs(out["msi_percent"][i, j] - r.msi_percent) <= 1e-12 * r.msi_percent
                 assert out["exposure_s"][i, j] == r.exposure_s
+
+
+def test_the_scalar_hann_kernel_is_the_array_one_bit_for_bit() -> None:
+    """The peak interpolation's kernel of one value (np.sinc's steps without the array calls),
+    across the interpolation range, its ends (0.5 by definition) and NaN."""
+    from vivride_ros.estimation.spectrum import _hann_kernel_at, hann_kernel
+
+    rng = np.random.default_rng(13)
+    edge = [0.0, -0.0, 1.0, -1.0, 1 - 1e-10, -1 + 1e-10, 1 - 1e-8, 0.5, 1e-300, 5e-324, np.nan]
+    for d in rng.uniform(-1.0, 1.0, 20000).tolist() + edge:
+        assert _bits(_hann_kernel_at(d)) == _bits(hann_kernel(d)), d
