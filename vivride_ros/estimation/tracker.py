@@ -861,13 +861,15 @@ class VivTracker:
         # the tracks in an event so far (a peak near one is judged as part of that event)
         events = [(tr.f, max(p.track_gate_hz, 3.0 * math.sqrt(tr.p_f))) for tr in self._tracks
                   if tr.state != TrackState.QUIET]
+        noise_acc = np.sqrt(floors / 2.0)  # (each peak's noise: this over its (2 pi f)^2)
+        ids = tuple(w.sid for w in windows)
         for k in ks:
             delta, _ = hann_interpolate(float(mag[k - 1]), float(mag[k]), float(mag[k + 1]))
             f = (k + delta) * ref.df_hz
             mode_index = match_mode(f, self.modes, p.mode_match_rel_tol)
             c_m = self._shape_at(f)
             omega2 = (2.0 * np.pi * f) ** 2
-            sig_m = np.sqrt(floors / 2.0) / omega2
+            sig_m = noise_acc / omega2
             amp = np.abs(c_m)
             fit = self._modal_fit(f, mode_index, windows, c_m, sig_m,
                                   in_event=any(abs(f - fe) <= g for fe, g in events))
@@ -878,7 +880,6 @@ class VivTracker:
             cv = math.nan  # measured below, once the dominance is known
             best_sensor = int(np.argmax(amp / np.maximum(sig_m, 1e-300)))
             f_std = frequency_std_hz(snr, ref.n / ref.fs_hz, HANN3_EFFICIENCY)
-            ids = tuple(w.sid for w in windows)
             c_ref = c_m[int(np.argmax(amp))]
             phase = np.angle(c_m * np.conj(c_ref)) if abs(c_ref) > 0 else np.zeros(len(c_m))
             peaks.append(_Peak(f, f_std, a, a_std, dom, snr_db, cv, mode_index, ids,
