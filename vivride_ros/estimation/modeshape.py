@@ -62,7 +62,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vivride_ros.estimation.spectrum import FloatArray
+from vivride_ros.estimation.spectrum import FloatArray, median
 
 ComplexArray = NDArray[np.complex128]
 
@@ -219,16 +219,29 @@ def antinode_amplitude(
     Returns ``None`` when no sensor is away from a node (``|psi| < 5 %`` of the antinode).
     Weights ``1 / sigma_s^2``: ``q = sum(w psi c) / sum(w psi^2)``, ``var q = 1 / sum(w psi^2)``.
     """
-    c = np.asarray(complex_amplitude, dtype=complex)
+    return antinode_amplitudes([complex_amplitude], noise_std, psi, antinode_value)[0]
+
+
+def antinode_amplitudes(
+    complex_amplitudes: Sequence[np.ndarray], noise_std: FloatArray, psi: FloatArray,
+    antinode_value: float
+) -> list[ModalAmplitude | None]:
+    """:func:`antinode_amplitude` of each set of amplitudes in ``complex_amplitudes``, all with
+    the noise ``noise_std`` (the weights are computed once; the same arithmetic)."""
     s = np.maximum(np.asarray(noise_std, dtype=float), 1e-300)
     p = np.asarray(psi, dtype=float)
     use = np.isfinite(p) & (np.abs(p) >= MIN_SHAPE_FRACTION * antinode_value)
     if not use.any():
-        return None
+        return [None] * len(complex_amplitudes)
     w = 1.0 / s[use] ** 2
     den = float(np.sum(w * p[use] ** 2))
-    q = complex(np.sum(w * p[use] * c[use]) / den)
-    return ModalAmplitude(abs(q) * antinode_value, antinode_value / math.sqrt(den), int(use.sum()))
+    wp = w * p[use]
+    std, used = antinode_value / math.sqrt(den), int(use.sum())
+    out: list[ModalAmplitude | None] = []
+    for ca in complex_amplitudes:
+        q = complex(np.sum(wp * np.asarray(ca, dtype=complex)[use]) / den)
+        out.append(ModalAmplitude(abs(q) * antinode_value, std, used))
+    return out
 
 
 def mac(psi: FloatArray, c: np.ndarray) -> float:
@@ -391,24 +404,30 @@ def over_reads(gain: complex) -> bool:
 
 
 def _ls(c: np.ndarray, s: np.ndarray, psi: np.ndarray, anti: float,
-        mask: np.ndarray) -> tuple[complex, float, float] | None:
-    """(q, antinode amplitude, its 1-sigma) of the weighted fit over ``mask``, or None."""
-    use = mask & np.isfinite(psi) & (np.abs(psi) >= MIN_SHAPE_FRACTION * anti)
-    if not use.any():
+        mask: np.ndarray | None) -> tuple[complex, float, float] | None:
+    """(q, antinode amplitude, its 1-sigma) of the weighted fit over ``mask`` (None: every
+    sensor), or None."""
+    use = np.isfinite(psi) & (np.abs(psi) >= MIN_SHAPE_FRACTION * anti)
+    if mask is not None:
+        use &= mask
+    k = np.count_nonzero(use)
+    if k == 0:
         return None
-    w = 1.0 / s[use] ** 2
-    p = psi[use]
+    if k == use.size:  # (every sensor: the arrays as they are, the same values in the same order)
+        w, p, cu = 1.0 / s ** 2, psi, c
+    else:
+        w, p, cu = 1.0 / s[use] ** 2, psi[use], c[use]
     den = float((w * p ** 2).sum())
-    q = complex((w * p * c[use]).sum() / den)
+    q = complex((w * p * cu).sum() / den)
     return q, abs(q) * anti, anti / math.sqrt(den)
 
 
-def _macs(shapes: np.ndarray, c: np.ndarray, mask: np.ndarray) -> list[float]:
-    """MAC of ``c`` against every row of ``shapes`` over the sensors in ``mask`` where that row
-    is finite (NaN with fewer than MIN_CHECK_SENSORS such sensors)."""
-    inside = np.isfinite(shapes) & mask
+def _macs(shapes: np.ndarray, c: np.ndarray, mask: np.ndarray | None) -> list[float]:
+    """MAC of ``c`` against every row of ``shapes`` over the sensors in ``mask`` (None: every
+    sensor) where that row is finite (NaN with fewer than MIN_CHECK_SENSORS such sensors)."""
+    inside = np.isfinite(shapes) if mask is None else np.isfinite(shapes) & mask
     p = np.where(inside, shapes, 0.0)
-    dots = np.abs(p @ np.where(mask, c, 0.0)) ** 2
+    dots = np.abs(p @ (c if mask is None else np.where(mask, c, 0.0))) ** 2
     den = (p * p).sum(axis=1) * (inside * (np.abs(c) ** 2)).sum(axis=1)
     enough = inside.sum(axis=1) >= MIN_CHECK_SENSORS
     # (Python floats: the same IEEE quotients as numpy's, without a numpy scalar per row)
@@ -460,40 +479,54 @@ def modal_fit(
     n = c.size
     s_raw = np.asarray(noise_std_m, dtype=float).reshape(-1)
     ok = np.isfinite(c) & np.isfinite(s_raw) & (s_raw >= 0)
-    c = np.where(ok, c, 0.0)
+    # every sensor usable (the usual case): the masks below select everything, so the values
+    # are taken as they are (the same values and sums, fewer array passes)
+    every = n > 0 and bool(ok.all())
+    if not every:
+        c = np.where(ok, c, 0.0)
     amp = np.abs(c)
     # a noiseless input must not make the weights overflow: floor sigma far below any signal
     tiny = max(1e-9 * float(amp.max()) if n else 0.0, 1e-150)
-    s = np.where(ok, np.maximum(np.where(ok, s_raw, 1.0), tiny), 1.0)
-    none = np.zeros(n, dtype=bool)
-    bad_shape = none if shape_untrusted is None else np.asarray(shape_untrusted, dtype=bool)
-    bad_floor = none if floor_untrusted is None else np.asarray(floor_untrusted, dtype=bool)
-    t_shape = ok & ~bad_shape
-    t_floor = ok & ~bad_floor
-    if not t_shape.any():
-        t_shape = ok
-    if not t_floor.any():
-        t_floor = ok
-    left_out = ok & ~t_shape  # (t_shape holds only sensors of ok)
+    s = (np.maximum(s_raw, tiny) if every
+         else np.where(ok, np.maximum(np.where(ok, s_raw, 1.0), tiny), 1.0))
+    t_shape = t_floor = ok
+    if shape_untrusted is not None:
+        t_shape = ok & ~np.asarray(shape_untrusted, dtype=bool)
+        if not t_shape.any():
+            t_shape = ok
+    if floor_untrusted is not None:
+        t_floor = ok & ~np.asarray(floor_untrusted, dtype=bool)
+        if not t_floor.any():
+            t_floor = ok
+    # (t_shape holds only sensors of ok)
+    left_out = np.zeros(n, dtype=bool) if t_shape is ok else ok & ~t_shape
 
     def floor_of(mask: np.ndarray) -> tuple[float, float]:
-        if not mask.any():
+        if mask is ok and every:
+            i = int(np.argmax(amp))
+        elif not mask.any():
             return 0.0, 0.0
-        i = int(np.argmax(np.where(mask, amp, -1.0)))
+        else:
+            i = int(np.argmax(np.where(mask, amp, -1.0)))
         return float(amp[i]), float(s[i])
 
     floor_m, floor_std = floor_of(t_floor)
-    power = float((amp[ok] ** 2).sum())
-    deficit = 2.0 * float((s[ok] ** 2).sum()) / power if power > 0 else math.inf
-    checkable = bool(have_model and ok.sum() >= MIN_CHECK_SENSORS and deficit <= NOISE_DEFICIT_MAX)
+    power = float((amp ** 2 if every else amp[ok] ** 2).sum())
+    deficit = (2.0 * float((s ** 2 if every else s[ok] ** 2).sum()) / power if power > 0
+               else math.inf)
+    checkable = bool(have_model and (n if every else ok.sum()) >= MIN_CHECK_SENSORS
+                     and deficit <= NOISE_DEFICIT_MAX)
     by_index = {cand.mode_index: cand for cand in candidates}
     if matched >= 0 and matched not in by_index:
         raise ValueError(f"matched mode {matched} is not among the candidates")
 
     idx = list(by_index)
     shapes = np.array([np.asarray(by_index[j].psi, dtype=float) for j in idx]).reshape(len(idx), n)
-    macs_all = dict(zip(idx, _macs(shapes, c, ok)))
-    macs_t = macs_all if not left_out.any() else dict(zip(idx, _macs(shapes, c, t_shape)))
+    split = t_shape is not ok and bool(left_out.any())  # usable sensors left out of the shape
+    # (the MACs decide nothing unless the shape is checkable)
+    whole = None if every else ok  # (the mask of every usable sensor: None when that is all)
+    macs_all = dict(zip(idx, _macs(shapes, c, whole))) if checkable else {}
+    macs_t = dict(zip(idx, _macs(shapes, c, t_shape))) if checkable and split else macs_all
     finite = {j: m for j, m in macs_all.items() if math.isfinite(m)}
     best = max(finite, key=lambda j: (finite[j], -j)) if finite and checkable else -1
     alts = {j: m for j, m in finite.items() if j != matched}
@@ -506,14 +539,17 @@ def modal_fit(
     if matched >= 0:
         cd = by_index[matched]
         psi_m = np.asarray(cd.psi, dtype=float)
-        full = _ls(c, s, psi_m, cd.antinode_value, ok)
+        full = _ls(c, s, psi_m, cd.antinode_value, whole)
         if full is not None and checkable:
-            use = ok & np.isfinite(psi_m)
+            use = np.isfinite(psi_m) if every else ok & np.isfinite(psi_m)
             dof = int(use.sum()) - 1
             if dof > 0:
-                r = c[use] - full[0] * psi_m[use]
-                residual = float((np.abs(r) ** 2 / (2.0 * s[use] ** 2)).sum() / dof)
-        fit_t = full if macs_t is macs_all else _ls(c, s, psi_m, cd.antinode_value, t_shape)
+                if dof + 1 == n:  # every sensor (the same values in the same order)
+                    r, su = c - full[0] * psi_m, s
+                else:
+                    r, su = c[use] - full[0] * psi_m[use], s[use]
+                residual = float((np.abs(r) ** 2 / (2.0 * su ** 2)).sum() / dof)
+        fit_t = _ls(c, s, psi_m, cd.antinode_value, t_shape) if split else full
         if fit_t is not None:
             shape_amp = fit_t[1]
     no_gains = (complex(math.nan, math.nan),) * n
@@ -521,7 +557,7 @@ def modal_fit(
         else no_gains
 
     shape_ok = not checkable or (matched >= 0 and mac_m >= mac_warn)
-    excluded = tuple(np.flatnonzero(left_out).tolist())
+    excluded = tuple(np.flatnonzero(left_out).tolist()) if split else ()
     explained, explained_mac = -1, math.nan
     wave_mac = math.nan
     basis, basis_mode = "floor", -1
@@ -708,9 +744,9 @@ class SensorFaultEvidence:
         arr = np.array(g)
         mag = np.abs(arr)
         need = self.agree * len(arr)
-        med = float(np.median(mag))
+        med = median(mag)
         if np.count_nonzero(arr.real < 0) >= need:
-            return SensorFault(sensor_id, "sign", float(np.median(mag[arr.real < 0])), len(arr))
+            return SensorFault(sensor_id, "sign", median(mag[arr.real < 0]), len(arr))
         if np.count_nonzero(mag > SCALE_TOLERANCE) >= need or \
                 np.count_nonzero(mag < 1 / SCALE_TOLERANCE) >= need:
             return SensorFault(sensor_id, "scale", med, len(arr))

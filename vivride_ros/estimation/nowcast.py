@@ -61,6 +61,7 @@ from vivride_ros.estimation.modeshape import match_mode
 from vivride_ros.estimation.spectrum import (
     block_mean_gain,
     hann_interpolate,
+    median,
     noise_floor_power,
     windowed_rows,
 )
@@ -70,6 +71,7 @@ from vivride_ros.estimation.tracker import (
     TrackState,
     VivTracker,
     combine_sensor_amplitudes,
+    combine_sensor_amplitudes_many,
     sensor_shape,
 )
 
@@ -320,8 +322,9 @@ def _despike(x: np.ndarray) -> np.ndarray:
     clip_spikes`, 10 robust sigmas of the row itself, so a growing tone is never clipped by an
     older, quieter scale). Only rows with a sample beyond 6 standard deviations are examined:
     a sinusoid peaks at 1.4, Gaussian noise over 10^4 samples at ~4."""
-    dev = np.abs(x - x.mean(axis=1, keepdims=True)).max(axis=1)
-    bad = np.flatnonzero(dev > 6.0 * x.std(axis=1))
+    mean = x.mean(axis=1, keepdims=True)  # (std's own mean: the same sum and division)
+    dev = np.abs(x - mean).max(axis=1)
+    bad = np.flatnonzero(dev > 6.0 * x.std(axis=1, mean=mean))
     if bad.size:
         x = x.copy()
         for r in bad:
@@ -352,13 +355,17 @@ def estimator_variance(h2: np.ndarray, noise: _SensorNoise, handled: Collection[
     ``total``: ``h2 @ noise.raw``, if already known.
     """
     df = noise.fsd / noise.n
-    var = (h2 @ noise.raw) if total is None else total.copy()
+    var = (h2 @ noise.raw) if total is None else total  # (not changed in place)
     # the handled peaks' bins, each once: neighbouring components' peaks overlap (the same
     # motion seen by a tracked mode and a short-window peak), and subtracting a shared bin's
     # excess twice drove the variance to zero, i.e. an infinite weight for that sensor
     # (per bin the largest excess any of them holds: all the same where they overlap)
     peaks = [noise.peaks[key] for key in handled if key in noise.peaks]
-    if peaks:
+    if len(peaks) == 1:  # one peak: its bins are distinct and ascending, its excess >= 0
+        idx, ex = peaks[0]
+        nz = ex != 0
+        var = var - h2[:, idx[nz]] @ ex[nz]
+    elif peaks:
         excess = np.zeros(h2.shape[1])
         for idx, ex in peaks:
             np.maximum.at(excess, idx, ex)
@@ -523,8 +530,8 @@ class Nowcaster:
             for w in long_windows:
                 if len(w.x) < 16:
                     continue
-                med = float(np.median(w.x))
-                mad = float(np.median(np.abs(w.x - med))) * 1.4826
+                med = median(w.x)
+                mad = median(np.abs(w.x - med)) * 1.4826
                 clip = (med - 10 * mad, med + 10 * mad) if mad > 0 else (-math.inf, math.inf)
                 self._noise[w.sid] = sensor_noise(w.x, w.fsd, comps, clip)
             self._noise_version += 1
@@ -699,17 +706,18 @@ class Nowcaster:
                     fit.var[sid] = design.var_handled[hkey]
                 self._fits.append(fit)
 
-    def _component_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _component_arrays(self) -> tuple[list[float], list[float], list[int]]:
         """The components' frequencies (Hz), accelerations of their amplitude hints (m/s^2,
         ``A (2 pi f)^2``) and mode indices, in component order: what every
-        :meth:`_support_and_neighbours` of one plan reads."""
+        :meth:`_support_and_neighbours` of one plan reads (Python numbers: a handful of
+        components, where an array pass costs more than the arithmetic)."""
         comps = self.components
         freqs = np.array([o.frequency_hz for o in comps])
         accel = np.array([o.amplitude_hint_m for o in comps]) * (2 * np.pi * freqs) ** 2
-        return freqs, accel, np.array([o.mode_index for o in comps], dtype=np.int64)
+        return freqs.tolist(), accel.tolist(), [int(o.mode_index) for o in comps]
 
     def _support_and_neighbours(self, i: int, t_max: float,
-                                arrays: tuple[np.ndarray, np.ndarray, np.ndarray]
+                                arrays: tuple[list[float], list[float], list[int]]
                                 ) -> tuple[float, list[int], list[int]]:
         """Support of component ``i`` (``cycles`` periods, lengthened up to ``t_max`` to resolve
         another bridge mode that could leak more than ``LENGTHEN_FRACTION`` of the component's
@@ -719,14 +727,24 @@ class Nowcaster:
         p = self.params
         comps = self.components
         c = comps[i]
-        freqs, accel, modes = arrays
-        df = np.abs(freqs - c.frequency_hz)
-        gain = accel / (2 * math.pi * c.frequency_hz) ** 2
+        fl, accel, modes = arrays
+        f0 = c.frequency_hz
+        # (per component j, in Python floats: the same IEEE operations as array passes)
+        df = [abs(f - f0) for f in fl]
+        w2 = (2 * math.pi * f0) ** 2
+        gain = [a / w2 for a in accel]
+        others = [j != i for j in range(len(comps))]
 
-        def leaks(t: float) -> np.ndarray:  # leak_bound over every component, times its size
-            cyc = df * t
-            with np.errstate(divide="ignore"):
-                return np.where(cyc < 1.0, 1.4, np.minimum(1.4, 1.2 / cyc)) * gain
+        def leaks(t: float) -> list[float]:  # leak_bound over every component, times its size
+            out = []
+            for d, g in zip(df, gain):
+                cyc = d * t
+                if cyc < 1.0:
+                    out.append(1.4 * g)
+                    continue
+                y = 1.2 / cyc  # (np.minimum(1.4, y): NaN stays NaN)
+                out.append((y if y != y or y < 1.4 else 1.4) * g)
+            return out
 
         def grid(t: float) -> float:
             return min(max(math.ceil(t / SUPPORT_GRID_S - 1e-9) * SUPPORT_GRID_S, p.min_support_s),
@@ -734,32 +752,31 @@ class Nowcaster:
 
         before = self._neighbours.get(c.key, frozenset())
         # hysteresis: a neighbour already fitted stays down to half the tolerance
-        tol = np.array([0.5 * LEAK_TOL_M if o.key in before else LEAK_TOL_M for o in comps])
+        tol = [0.5 * LEAK_TOL_M if o.key in before else LEAK_TOL_M for o in comps]
         t = grid(p.cycles / c.frequency_hz)
-        others = np.arange(len(comps)) != i
         # Lengthen only to resolve another bridge mode: anything else that close (a side peak
         # of the long window, e.g. around a fast-growing tone) is the same motion here, and a
         # long support would lag a fast onset. (:meth:`_distinct_modes` of i and every j)
-        distinct = others & (modes[i] >= 0) & (modes >= 0) & (modes != modes[i])
+        mi = modes[i]
         lk = leaks(t)
-        need = (others & distinct & (df > 0) & (df * t < RESOLVE_CYCLES)
-                & (df * (t_max + 1e-9) >= RESOLVE_CYCLES)
-                & (lk > LENGTHEN_FRACTION * self.limit_m(c.frequency_hz)))
-        if need.any():
-            t = max(t, grid(float(RESOLVE_CYCLES / df[need].min())))
+        big = LENGTHEN_FRACTION * self.limit_m(c.frequency_hz)
+        need = [d for j, (d, l_j) in enumerate(zip(df, lk))
+                if others[j] and mi >= 0 and modes[j] >= 0 and modes[j] != mi and d > 0
+                and d * t < RESOLVE_CYCLES and d * (t_max + 1e-9) >= RESOLVE_CYCLES and l_j > big]
+        if need:
+            t = max(t, grid(float(RESOLVE_CYCLES / min(need))))
         prev_t = self._supports.get(c.key)
         if prev_t is not None and t < prev_t < t + 4 * SUPPORT_GRID_S and prev_t <= t_max:
             t = prev_t  # keep a support a little longer than needed rather than a new design
         lk = leaks(t)
-        resolved = df * t >= RESOLVE_CYCLES - 1e-9
-        cand = np.flatnonzero(others & resolved & (lk > tol))
+        resolved = [d * t >= RESOLVE_CYCLES - 1e-9 for d in df]
+        cand = [j for j in range(len(comps)) if others[j] and resolved[j] and lk[j] > tol[j]]
         # Strongest leaks first; a candidate within RESOLVE_CYCLES of a neighbour already taken
         # is the same motion as that one at this support (fitting both would be collinear): the
         # neighbour's regressor takes it out, so it is handled, not fitted.
         fitted: list[int] = []
-        absorbed = np.flatnonzero(others & ~resolved).tolist()
-        fl = freqs.tolist()  # (Python floats: the same differences, without numpy scalars)
-        for j in cand[np.argsort(-lk[cand], kind="stable")].tolist():
+        absorbed = [j for j in range(len(comps)) if others[j] and not resolved[j]]
+        for j in sorted(cand, key=lambda j: -lk[j]):  # (stable, as argsort "stable")
             if any(abs(fl[j] - fl[m]) * t < RESOLVE_CYCLES for m in fitted):
                 absorbed.append(j)
             elif len(fitted) < MAX_NEIGHBOURS:
@@ -829,8 +846,8 @@ class Nowcaster:
         if gain is None:
             if len(self._gains) > 256:
                 self._gains.clear()
-            gain = self._gains[gkey] = np.array([float(block_mean_gain(f, s.fs, s.factor))
-                                                 for s in ws]) * (w * w)
+            of_rate = {r: float(block_mean_gain(f, *r)) for r in {(s.fs, s.factor) for s in ws}}
+            gain = self._gains[gkey] = np.array([of_rate[s.fs, s.factor] for s in ws]) * (w * w)
         c0 = (beta[:, 0] - 1j * beta[:, 1]) * rot / gain
         c1 = (beta[:, 2] - 1j * beta[:, 3]) * rot / gain
         s0 = np.sqrt(np.maximum((var[:, 0] + var[:, 1]) / 2, 1e-30)) / gain
@@ -867,15 +884,14 @@ class Nowcaster:
         fit_now = self.tracker.combine_now(f, c.mode_index, ws, c0, s0,
                                            in_event=c.state != TrackState.QUIET)
         a, a_std = fit_now.amplitude_m, fit_now.amplitude_std_m
-        a_plain, _ = combine_sensor_amplitudes(c0, s0, psi, anti)
-        scale = a / a_plain if a_plain > 0 else 1.0
         d = self.params.delta_s
-        a_hi, _ = combine_sensor_amplitudes(c0 + d * c1, s0, psi, anti)
-        a_lo, _ = combine_sensor_amplitudes(c0 - d * c1, s0, psi, anti)
+        (a_plain, _), (a_hi, _), (a_lo, _) = combine_sensor_amplitudes_many(
+            [c0, c0 + d * c1, c0 - d * c1], s0, psi, anti)
+        scale = a / a_plain if a_plain > 0 else 1.0
         _, g_std = combine_sensor_amplitudes(c1, s1, psi, anti)
         a_hi, a_lo, g_std = a_hi * scale, a_lo * scale, g_std * scale
         mismatch = MISMATCH_LOSS * ((abs(f - fit.regressor_hz) + f_std) * fit.support_s) ** 2
         a_std = math.sqrt(a_std**2 + (2.0 * a * f_std / f) ** 2 + (mismatch * a) ** 2)
         return ComponentNow(c.key, f, f_std, c.mode_index, c.tracked, c.state,
                             float(t_end.max()), a, a_std, (a_hi - a_lo) / (2 * d), g_std,
-                            fit.support_s, sids, tuple(float(v) for v in np.abs(c0)))
+                            fit.support_s, sids, tuple(np.abs(c0).tolist()))
