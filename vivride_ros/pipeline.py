@@ -524,7 +524,10 @@ class Pipeline:
     def add_imu_batch(self, sensor_id: str, t_s: np.ndarray, accel_z_ms2: np.ndarray,
                       received_s: np.ndarray | None = None) -> None:
         """Many Imu samples (vertical axis) of one sensor at once (offline replay);
-        ``received_s`` as for :meth:`add_imu`, per sample."""
+        ``received_s`` as for :meth:`add_imu`, per sample. Judged and counted as
+        :meth:`add_imu` judges each sample, and held with the samples :meth:`add_imu` holds:
+        the tracker gets them at the next :meth:`flush`, in one call per sensor, live as
+        offline (the call boundaries place jittered stamps and count late samples)."""
         cfg_s = self.sensors.get(sensor_id)
         if cfg_s is None:
             self._unknown(sensor_id, int(np.size(t_s)))
@@ -543,7 +546,9 @@ class Pipeline:
                     self._stamp_ok(sensor_id, float(t[i]), float(t[i]), float(r[i]))
                 t, values = t[ok], values[ok]
         self.counters["samples"] += int(np.size(t))
-        self.tracker.add_samples(sensor_id, t, cfg_s.to_ms2(values))
+        ts, vs = self._imu_pending.setdefault(sensor_id, ([], []))
+        ts.extend(t.tolist())
+        vs.extend(values.tolist())
 
     # -- serialized messages (the node and replay both come in here) -------------------------
     def _decode_error(self, what: str, exc: Exception) -> None:
