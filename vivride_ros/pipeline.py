@@ -32,6 +32,7 @@ from .bag.cdr_fast import (
     decode_accel_stamped_many,
     decode_imu,
     decode_imu_many,
+    decode_vector_rows,
 )
 from .estimation.buffer import MAX_BLOCK_SAMPLES, MAX_SAMPLE_RATE_HZ
 
@@ -404,13 +405,29 @@ class Pipeline:
         index = {frame: k for k, frame in enumerate(dict.fromkeys(frame_ids))}
         codes = np.fromiter(map(index.__getitem__, frame_ids), dtype=np.intp,
                             count=len(frame_ids))
-        for frame, k in index.items():
-            sel = codes == k
-            n = int(np.count_nonzero(sel))
+        self._ingest_coded(topic, list(index), codes, t_s, accel, received_s)
+
+    def _ingest_coded(self, topic: str, names: list[str], codes: np.ndarray, t_s: np.ndarray,
+                      accel: np.ndarray, received_s: np.ndarray | None) -> None:
+        """:meth:`ingest_vector_batch` of messages whose frame ids are coded: message ``i`` has
+        frame id ``names[codes[i]]`` (every name used, in order of first appearance). Each
+        frame id is routed once, in that order, with its messages in their order."""
+        if len(names) > 1:  # the messages of each frame id together, in their order
+            order = np.argsort(codes, kind="stable")
+            ends = np.cumsum(np.bincount(codes, minlength=len(names))).tolist()
+            t_s, accel = t_s[order], accel[order]
+            received_s = None if received_s is None else received_s[order]
+        else:
+            ends = [len(codes)]
+        start = 0
+        for frame, end in zip(names, ends):
+            n = end - start
             s = self.inputs.route(topic, str(frame), samples=n, messages=n)
             if s is not None:
-                self.add_imu_batch(s.id, t_s[sel], accel[sel, _AXIS_INDEX[s.vertical_axis]],
-                                   None if received_s is None else received_s[sel])
+                self.add_imu_batch(s.id, t_s[start:end],
+                                   accel[start:end, _AXIS_INDEX[s.vertical_axis]],
+                                   None if received_s is None else received_s[start:end])
+            start = end
 
     def add_block(self, sensor_id: str, t0_s: float, fs_hz: float, samples: Sequence[float] | np.ndarray,
                   axis_names: Sequence[str] = (VERTICAL_AXIS,), sequence: int | None = None,
@@ -661,18 +678,24 @@ class Pipeline:
         exactly as by :meth:`add_serialized_vector` (``received_s`` per message), decoded
         vectorised."""
         what = "Imu" if type_name == IMU else "AccelStamped"
+        received = None if received_s is None else np.asarray(received_s, dtype=float)
+        if isinstance(datas, np.ndarray):  # a chunk's rows: usually all good, coded at once
+            coded = decode_vector_rows(datas, what)
+            if coded is not None:
+                self._ingest_coded(topic, coded.names, coded.codes,
+                                   coded.stamp_ns.astype(np.float64) * 1e-9, coded.accel, received)
+                return
         batch, bad = (decode_imu_many if type_name == IMU else decode_accel_stamped_many)(datas)
         for _, why in bad:
             self._decode_error(what, CdrError(why))
-        if bad and received_s is not None:
+        if bad and received is not None:
             keep = np.ones(len(datas), dtype=bool)
             keep[[i for i, _ in bad]] = False
-            received_s = np.asarray(received_s, dtype=float)[keep]
+            received = received[keep]
         if not batch.frame_ids:
             return
         t = batch.stamp_ns.astype(np.float64) * 1e-9
-        self.ingest_vector_batch(topic, batch.frame_ids, t, batch.accel,
-                                 None if received_s is None else np.asarray(received_s, dtype=float))
+        self.ingest_vector_batch(topic, batch.frame_ids, t, batch.accel, received)
 
     def add_serialized_imu_batch(self, datas: Sequence[bytes], received_s: np.ndarray | None = None,
                                  topic: str = DEFAULT_IMU_TOPIC) -> None:

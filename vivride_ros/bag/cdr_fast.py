@@ -11,6 +11,9 @@ few fields, so these read them with :mod:`struct` and :mod:`numpy` from the seri
 * :func:`decode_accel_stamped` / :func:`decode_accel_stamped_many` /
   :func:`decode_accel_stamped_batch` — ``geometry_msgs/msg/AccelStamped`` (header, then linear
   and angular acceleration), the same way.
+* :func:`decode_vector_rows` — the replay's usual chunk (messages of one length as rows, every
+  one good and little-endian, frame ids of one length) at a fraction of the cost, the frame ids
+  as codes into the distinct names; None for any other chunk (then the above judge each).
 
 Malformed bytes raise :class:`CdrError` (a :class:`ValueError`) saying what is wrong and where.
 CDR alignment is relative to the byte after the 4-byte encapsulation header.
@@ -38,6 +41,8 @@ __all__ = [
     "header_stamp_s",
     "decode_imu_many",
     "decode_accel_stamped_many",
+    "CodedBatch",
+    "decode_vector_rows",
 ]
 
 _LE = struct.Struct("<iII")  # stamp.sec, stamp.nanosec, frame_id length
@@ -80,6 +85,17 @@ class ImuBatch(NamedTuple):
     """Many Imu messages: ``frame_ids[i]``, ``stamp_ns[i]`` (int64), ``accel[i] = (ax, ay, az)``."""
 
     frame_ids: list[str]
+    stamp_ns: np.ndarray
+    accel: np.ndarray
+
+
+class CodedBatch(NamedTuple):
+    """Many messages of one kind whose frame ids are coded: message ``i`` has frame id
+    ``names[codes[i]]`` (the distinct names in order of first appearance), ``stamp_ns[i]``
+    (int64) and ``accel[i] = (ax, ay, az)``."""
+
+    names: list[str]
+    codes: np.ndarray
     stamp_ns: np.ndarray
     accel: np.ndarray
 
@@ -354,11 +370,69 @@ def _frame_ids_of_rows(buf: np.ndarray, starts: np.ndarray, strlen: np.ndarray,
             little[sel[np.isin(inverse, bad)]] = False
 
 
+#: The tail (after the header) and the offset of the acceleration from the end, by type name.
+_VECTOR_LAYOUTS = {"Imu": (_IMU_TAIL, _IMU_ACCEL_FROM_END),
+                   "AccelStamped": (_ACCEL_TAIL, _ACCEL_LINEAR_FROM_END)}
+
+
+def decode_vector_rows(rows: np.ndarray, what: str = "Imu") -> CodedBatch | None:
+    """Imu (``what`` "Imu") or AccelStamped ("AccelStamped") messages as the (n, length) uint8
+    rows of a chunk, when every row is a good little-endian message and all frame ids have one
+    length: the fields :func:`decode_imu` / :func:`decode_accel_stamped` give each row, with the
+    frame ids coded (:class:`CodedBatch`). None when any row is not such a message (big-endian,
+    malformed, frame ids of several lengths or not UTF-8): the caller then judges each
+    (:func:`decode_imu_many`), which this path equals wherever it answers."""
+    tail, from_end = _VECTOR_LAYOUTS[what]
+    n, length = rows.shape
+    if n == 0 or length < 16 + tail or not ((rows[:, 0] == 0) & (rows[:, 1] == 1)).all():
+        return None
+    fixed = np.ascontiguousarray(rows[:, 4:16]).view("<u4")  # sec, nsec, frame_id length
+    strlen = int(fixed[0, 2])
+    # the length decode_imu expects for that frame id; each row's NUL after its frame id
+    if (strlen == 0 or 4 + _align(12 + strlen, 8) + tail != length
+            or not (fixed[:, 2] == strlen).all() or not (rows[:, 15 + strlen] == 0).all()):
+        return None
+    k = strlen - 1  # bytes of the frame id
+    if k == 0:
+        keys, codes = [b""], np.zeros(n, dtype=np.intp)
+    else:
+        words = (k + 7) // 8
+        raw = np.zeros((n, 8 * words), dtype=np.uint8)
+        raw[:, :k] = rows[:, 16:16 + k]
+        w = raw.view("<u8")
+        h = w[:, 0]  # the frame id itself up to 8 bytes; a hash of its words beyond, checked
+        for j in range(1, words):
+            h = h * np.uint64(0x100000001B3) ^ w[:, j]
+        _, first, inverse = np.unique(h, return_index=True, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        if words > 1 and not (raw == raw[first[inverse]]).all():
+            return None  # two frame ids of one hash (the general path tells them apart)
+        order = np.argsort(first)  # the names in order of first appearance
+        rank = np.empty(len(order), dtype=np.intp)
+        rank[order] = np.arange(len(order))
+        codes = rank[inverse]
+        keys = [raw[i, :k].tobytes() for i in first[order].tolist()]
+    try:
+        names = [key.decode("utf-8") for key in keys]
+    except UnicodeDecodeError:
+        return None
+    stamps = fixed[:, 0].view("<i4").astype(np.int64) * 1_000_000_000 + fixed[:, 1]
+    at = length - from_end
+    accel = np.ascontiguousarray(rows[:, at:at + 24]).view("<f8")
+    return CodedBatch(names, codes, stamps, accel)
+
+
 def _vector_batch(datas: Sequence[bytes] | np.ndarray, what: str, tail: int,
                   from_end: int) -> tuple[ImuBatch, list[tuple[int, str]]]:
     count = len(datas)
     if count == 0:
         return ImuBatch([], np.zeros(0, np.int64), np.zeros((0, 3))), []
+    if isinstance(datas, np.ndarray):
+        coded = decode_vector_rows(datas, what)
+        if coded is not None:
+            names = coded.names
+            return ImuBatch([names[c] for c in coded.codes.tolist()], coded.stamp_ns,
+                            coded.accel), []
     rows = isinstance(datas, np.ndarray)  # (n, length) uint8: messages of one length
     if rows and datas.shape[1] < 16 + tail:
         datas, rows = [r.tobytes() for r in datas], False
