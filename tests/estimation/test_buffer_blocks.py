@@ -62,3 +62,59 @@ def test_window_is_the_block_means_of_the_newest_samples_wherever_the_ring_stand
     buf.add(1000.0 + 400.5, fs, fed[:500])  # 0.5 s after the end: a hole of 50 samples
     x, _, fill, ok = buf.window_with_mask()
     assert fill < 1.0 and not ok.all() and np.isfinite(x).all()
+
+
+class _GeneralOnly(SensorBuffer):
+    """Every insert through the general path (no shortcut for in-order samples)."""
+
+    def _insert(self, idx, values, increasing=False):  # noqa: ANN001, ANN202
+        self._insert_any(idx, values, increasing)
+
+
+def test_in_order_samples_leave_the_ring_the_general_path_leaves() -> None:
+    """The shortcut for samples that continue the ring (strictly increasing, after the newest,
+    within one ring span) against the general path, on calls of every other kind too:
+    unsorted, repeated, overlapping, late, NaN, a gap, a jump back, one longer than the ring."""
+    rng = np.random.default_rng(11)
+    fs = 100.0
+    fast = SensorBuffer("s", fs, 20.0, 5.0, 2.0, 0.002)
+    general = _GeneralOnly("s", fs, 20.0, 5.0, 2.0, 0.002)
+    t0, k = 1_700_000_000.0, 0
+    for i in range(600):
+        n = int(rng.integers(1, 120))
+        kind = rng.random()
+        start = k
+        if kind < 0.08:
+            start = k - int(rng.integers(1, 60))  # overlapping the newest
+        elif kind < 0.1:
+            start = k - int(rng.integers(3000, 6000))  # late beyond the ring
+        elif kind > 0.99:
+            start = k - 10**6  # a jump back (window reset)
+        elif kind > 0.97:
+            start = k + int(rng.integers(300, 600))  # a gap
+        if i % 150 == 75:
+            n = 4000  # longer than the ring (2700 samples)
+        rel = np.arange(n, dtype=float)
+        if 0.5 < kind < 0.55:
+            rel = rng.permutation(rel)  # unsorted
+        if 0.55 < kind < 0.6 and n > 2:
+            rel[1] = rel[0]  # a repeated stamp
+        t = t0 + (start + rel + rng.normal(0, 0.05, n)) / fs  # jittered stamps
+        v = rng.normal(0, 0.01, n)
+        if 0.6 < kind < 0.63:
+            v[int(rng.integers(n))] = np.nan
+        for b in (fast, general):
+            b.add(float(t.min()), fs, v, t_s=t)
+        assert _state(fast) == _state(general), i
+        k = max(k, start + n)
+    c = vars(general.counters)
+    assert min(c["duplicates"], c["out_of_order"], c["late_dropped"], c["nan_dropped"]) > 0
+    assert general.resets > 0
+
+
+def test_unsorted_stamps_cover_their_own_indices_only() -> None:
+    buf = SensorBuffer("s", 100.0, 20.0, 5.0, 2.0, 0.002)
+    t = 1_700_000_000.0 + np.array([3.0, 0.0, 5.0]) / 100.0  # the first and last span 3 samples
+    buf.add(float(t.min()), 100.0, np.ones(3), t_s=t)
+    assert np.flatnonzero(buf.covered).tolist() == [0, 3, 5]
+    assert buf.counters.samples == 3 and buf.newest_raw == 5

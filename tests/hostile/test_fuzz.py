@@ -435,7 +435,7 @@ def test_sweep_vectorised_run_rates_equal_the_scalar_estimate() -> None:
 
     rng = np.random.default_rng(16)
     for _ in _cases(SWEEP // 100):
-        fs = rng.choice([20.0, 50.0, 100.0, 33.3, 2000.0, 1e5])
+        fs = rng.choice([20.0, 50.0, 100.0, 33.3, 126.0, 2000.0, 1e5])  # (126: 125 and 128)
         runs = 1.7e9 + np.cumsum(rng.normal(1 / fs, 0.05 / fs, (100, 64)).clip(1e-9), axis=1)
         # every row clean (the usual case, one run or many), then some rows not
         for k in (1, 2, 100):

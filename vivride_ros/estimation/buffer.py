@@ -28,6 +28,18 @@ MAX_BLOCK_SAMPLES = 1 << 20
 MAX_ABS_ACCEL_MS2 = 1000.0
 
 
+def _fill_ring(ring: np.ndarray, start: int, stop: int, value: float | bool) -> None:
+    """``ring[i % len(ring)] = value`` for ``start <= i < stop`` (fewer than ``len(ring)``
+    indices, ``start >= 0``), as one or two slices."""
+    n, a = len(ring), start % len(ring)
+    b = a + (stop - start)
+    if b <= n:
+        ring[a:b] = value
+    else:
+        ring[a:] = value
+        ring[:b - n] = value
+
+
 def ring_bytes(fs_hz: float, window_s: float, reorder_s: float) -> int:
     """Memory of one :class:`SensorBuffer` at ``fs_hz``, bytes (sums, counts, coverage)."""
     factor = decimation_factor(fs_hz, DECIMATED_RATE_HZ)
@@ -223,7 +235,20 @@ class SensorBuffer:
 
     def _insert(self, idx: np.ndarray, values: FloatArray, increasing: bool = False) -> None:
         """Accumulate ``values`` at raw indices ``idx``; ``increasing``: ``idx`` is strictly
-        increasing (a block), so it holds no repeated index (each step below keeps the order)."""
+        increasing (a block), so it holds no repeated index."""
+        newest = self.newest_raw
+        lo, hi = int(idx[0]), int(idx[-1])
+        if (newest < lo and hi - lo < self.raw_cap
+                and (increasing or len(idx) == 1 or bool((idx[1:] > idx[:-1]).all()))):
+            # the usual case: strictly increasing, all after the newest, within one ring span;
+            # _insert_any would find nothing too old, late, old or repeated in it
+            self._place(idx, values, newest, hi, increasing=True)
+            return
+        self._insert_any(idx, values, increasing)
+
+    def _insert_any(self, idx: np.ndarray, values: FloatArray, increasing: bool = False) -> None:
+        """:meth:`_insert` of any indices: what is too old, late, already covered or repeated is
+        counted and dropped (each step keeps the order of the rest)."""
         c = self.counters
         if len(idx) and int(idx.max()) - int(idx.min()) >= self.raw_cap:
             # One call spanning more than the ring (e.g. a long Imu batch): only the newest
@@ -261,10 +286,20 @@ class SensorBuffer:
             if len(uniq) != len(idx):
                 c.duplicates += len(idx) - len(uniq)
                 idx, values = uniq, values[first]
-        top = int(idx.max())
+        self._place(idx, values, newest, int(idx.max()))
+
+    def _place(self, idx: np.ndarray, values: FloatArray, newest: int, top: int,
+               increasing: bool = False) -> None:
+        """Accumulate samples that are all to be kept at raw indices ``idx`` (their largest:
+        ``top``; ``newest``: the newest index before them; ``increasing``: ``idx`` is strictly
+        increasing)."""
+        c = self.counters
         if top > newest:
             self._advance(newest, top)
-        self.covered[idx % self.raw_cap] = True
+        if increasing and top - int(idx[0]) == len(idx) - 1:
+            _fill_ring(self.covered, int(idx[0]), top + 1, True)  # (contiguous indices)
+        else:
+            self.covered[idx % self.raw_cap] = True
         slots = (idx // self.factor) % self.cap
         if len(idx) == 1:
             self.sums[slots[0]] += values[0]
@@ -280,8 +315,7 @@ class SensorBuffer:
         if new_newest - lo + 1 >= self.raw_cap:
             self.covered[:] = False
         else:
-            r = np.arange(lo, new_newest + 1) % self.raw_cap
-            self.covered[r] = False
+            _fill_ring(self.covered, lo, new_newest + 1, False)
         old_slot = old_newest // self.factor if old_newest >= 0 else -1
         new_slot = new_newest // self.factor
         if new_slot > old_slot:
@@ -289,9 +323,8 @@ class SensorBuffer:
                 self.sums[:] = 0.0
                 self.counts[:] = 0
             else:
-                s = np.arange(old_slot + 1, new_slot + 1) % self.cap
-                self.sums[s] = 0.0
-                self.counts[s] = 0
+                _fill_ring(self.sums, old_slot + 1, new_slot + 1, 0.0)
+                _fill_ring(self.counts, old_slot + 1, new_slot + 1, 0)
         if old_newest < 0:
             self.first_raw = 0
         self.newest_raw = new_newest

@@ -1214,6 +1214,7 @@ def _flat_or_saturated(x: np.ndarray) -> tuple[bool, bool]:
 #: Common data-acquisition rates, Hz; an inferred rate within 2 % of one is snapped to it.
 STANDARD_RATES_HZ = (10.0, 20.0, 25.0, 40.0, 50.0, 64.0, 100.0, 125.0, 128.0, 200.0, 250.0,
                      256.0, 400.0, 500.0, 512.0, 1000.0, 2000.0)
+_STANDARD_RATES = np.array(STANDARD_RATES_HZ)
 #: Stamps collected before inferring an unconfigured sensor's rate from its timestamps.
 RATE_PROBE_SAMPLES = 64
 #: After that, the rate is checked on every run of this many stamps.
@@ -1264,11 +1265,14 @@ def _rates_of_runs(runs: np.ndarray) -> list[float | None]:
         step = np.partition(dc, mid, axis=1)[:, mid]
         span = rc[:, -1] - rc[:, 0]
         rate = np.maximum(1.0, np.rint(span / step)) / span
-        # the snap to a standard rate per row in Python floats (the same IEEE arithmetic as
-        # _rate_from_times; a few rows per call, where 17 array passes cost ~50 us)
-        for i, r in zip(range(len(runs)) if every else np.flatnonzero(clean).tolist(),
-                        rate.tolist()):
-            out[i] = next((std for std in STANDARD_RATES_HZ if abs(r - std) <= 0.02 * std), r)
+        # the snap to the first standard rate within 2 %, all rows at once (the same IEEE
+        # arithmetic as _rate_from_times' loop, element by element)
+        hit = np.abs(rate[:, None] - _STANDARD_RATES) <= 0.02 * _STANDARD_RATES
+        snapped = np.where(hit.any(axis=1), _STANDARD_RATES[hit.argmax(axis=1)], rate).tolist()
+        if every:
+            return snapped
+        for i, r in zip(np.flatnonzero(clean).tolist(), snapped):
+            out[i] = r
     return out
 
 
@@ -1427,44 +1431,41 @@ class _RateInference:
         at the new rate with the runs that showed it; returns the index in ``t`` after them
         (None: no change)."""
         m, n = RATE_CHECK_SAMPLES, len(t)
-        starts = [0]
-        if self.run_n:
-            starts = [m - self.run_n]
-        first = starts[0]
+        held = self.run_n  # the run in progress: its rest of ``t`` completes it
+        first = m - held if held else 0
+        if held and first > n:  # the run in progress is still not complete
+            self._run_add(t, v)
+            return None
         k = max(0, (n - first) // m)
-        bounds = ([(0, first)] if self.run_n else []) + [(first + i * m, first + (i + 1) * m)
-                                                         for i in range(k)]
-        if self.run_n:
-            if first > n:  # the run in progress is still not complete
-                self._run_add(t, v)
-                return None
-            self._run_add(t[:first], v[:first])
-            rt, rv = self._run_take()
-            # the completed run (m stamps) as the first row beside the complete runs of t
-            rates = _rates_of_runs(np.concatenate([rt, t[first: first + k * m]]).reshape(k + 1, m))
-            runs = [(rt, rv)] + [(t[a: b], v[a: b]) for a, b in bounds[1:]]
-        else:
-            rates = _rates_of_runs(t[first: first + k * m].reshape(k, m)) if k else []
-            runs = [(t[a: b], v[a: b]) for a, b in bounds]
         tail = first + k * m
-        assert buf.fs_hz is not None
-        for (a, b), (rt, rv), rate in zip(bounds, runs, rates):
+        if held:
+            self._run_add(t[:first], v[:first])
+            rt0, rv0 = self._run_take()
+            # the completed run (m stamps) as the first row beside the complete runs of t
+            rates = _rates_of_runs(np.concatenate([rt0, t[first:tail]]).reshape(k + 1, m))
+        else:
+            rates = _rates_of_runs(t[:tail].reshape(k, m)) if k else []
+        fs = buf.fs_hz
+        assert fs is not None
+        for j, rate in enumerate(rates):
             if rate is None or not _usable_rate(rate) or (
-                    abs(rate - buf.fs_hz) <= RATE_STAMP_TOLERANCE * buf.fs_hz):
+                    abs(rate - fs) <= RATE_STAMP_TOLERANCE * fs):
                 self.candidate, self.runs = None, []
                 continue
+            b = first + j * m if held else (j + 1) * m  # run j ends at t[b] (0: the one held)
+            rt, rv = (rt0, rv0) if held and not j else (t[b - m:b], v[b - m:b])
             if self.candidate is None or (
                     abs(rate - self.candidate) > RATE_STAMP_TOLERANCE * self.candidate):
                 self.candidate, self.runs = rate, []
             self.runs.append((np.array(rt), np.array(rv)))
             if len(self.runs) < RATE_CHANGE_BLOCKS:
                 continue
-            old, new = buf.fs_hz, self.candidate
+            old, new = fs, self.candidate
             _adopt(buf, new, f"sampling rate changed from {old:g} to {new:g} Hz (timestamps of "
                              f"{RATE_CHANGE_BLOCKS * RATE_CHECK_SAMPLES} samples); window "
                              "restarted", _first(rt))
-            held, self.runs, self.candidate = self.runs, [], None
-            for r_t, r_v in held:
+            held_runs, self.runs, self.candidate = self.runs, [], None
+            for r_t, r_v in held_runs:
                 _add_stamped(buf, r_t, r_v)
             return b
         if tail < n:
