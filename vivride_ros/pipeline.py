@@ -412,11 +412,13 @@ class Pipeline:
         """:meth:`ingest_vector_batch` of messages whose frame ids are coded: message ``i`` has
         frame id ``names[codes[i]]`` (every name used, in order of first appearance). Each
         frame id is routed once, in that order, with its messages in their order."""
+        ok = None if received_s is None else self._plausible(t_s, received_s)  # all at once
         if len(names) > 1:  # the messages of each frame id together, in their order
             order = np.argsort(codes, kind="stable")
             ends = np.cumsum(np.bincount(codes, minlength=len(names))).tolist()
             t_s, accel = t_s[order], accel[order]
             received_s = None if received_s is None else received_s[order]
+            ok = None if ok is None else ok[order]
         else:
             ends = [len(codes)]
         start = 0
@@ -424,9 +426,9 @@ class Pipeline:
             n = end - start
             s = self.inputs.route(topic, str(frame), samples=n, messages=n)
             if s is not None:
-                self.add_imu_batch(s.id, t_s[start:end],
-                                   accel[start:end, _AXIS_INDEX[s.vertical_axis]],
-                                   None if received_s is None else received_s[start:end])
+                self._hold_imu(s.id, t_s[start:end], accel[start:end, _AXIS_INDEX[s.vertical_axis]],
+                               None if received_s is None else received_s[start:end],
+                               None if ok is None else ok[start:end])
             start = end
 
     def add_block(self, sensor_id: str, t0_s: float, fs_hz: float, samples: Sequence[float] | np.ndarray,
@@ -545,24 +547,32 @@ class Pipeline:
         :meth:`add_imu` judges each sample, and held with the samples :meth:`add_imu` holds:
         the tracker gets them at the next :meth:`flush`, in one call per sensor, live as
         offline (the call boundaries place jittered stamps and count late samples)."""
-        cfg_s = self.sensors.get(sensor_id)
-        if cfg_s is None:
-            self._unknown(sensor_id, int(np.size(t_s)))
-            return
         t = np.asarray(t_s, dtype=float)
-        values = np.asarray(accel_z_ms2, dtype=float)
-        self.counters["vector_messages"] += int(np.size(t))
-        if received_s is not None:
-            r = np.asarray(received_s, dtype=float)
-            cfg = self.config
-            ok = ~np.isfinite(r) | ((t >= r - cfg.stamp_past_tolerance_s)
-                                    & (t <= r + cfg.stamp_future_tolerance_s))
-            if not ok.all():
-                bad = np.flatnonzero(~ok)
-                for i in bad:  # counted and named exactly as add_imu does
-                    self._stamp_ok(sensor_id, float(t[i]), float(t[i]), float(r[i]))
-                t, values = t[ok], values[ok]
-        self.counters["samples"] += int(np.size(t))
+        r = None if received_s is None else np.asarray(received_s, dtype=float)
+        self._hold_imu(sensor_id, t, np.asarray(accel_z_ms2, dtype=float), r,
+                       None if r is None else self._plausible(t, r))
+
+    def _plausible(self, t: np.ndarray, r: np.ndarray) -> np.ndarray | None:
+        """Where the stamps ``t`` are plausible for data received at ``r`` (:meth:`_stamp_ok`'s
+        test of one sample, for each; a non-finite ``r`` is not judged); None: everywhere."""
+        cfg = self.config
+        ok = ~np.isfinite(r) | ((t >= r - cfg.stamp_past_tolerance_s)
+                                & (t <= r + cfg.stamp_future_tolerance_s))
+        return None if ok.all() else ok
+
+    def _hold_imu(self, sensor_id: str, t: np.ndarray, values: np.ndarray,
+                  r: np.ndarray | None, ok: np.ndarray | None) -> None:
+        """:meth:`add_imu_batch` with the stamps' plausibility ``ok`` found (None: all)."""
+        if sensor_id not in self.sensors:
+            self._unknown(sensor_id, int(t.size))
+            return
+        self.counters["vector_messages"] += int(t.size)
+        if ok is not None and not ok.all():
+            assert r is not None
+            for i in np.flatnonzero(~ok).tolist():  # counted and named exactly as add_imu does
+                self._stamp_ok(sensor_id, float(t[i]), float(t[i]), float(r[i]))
+            t, values = t[ok], values[ok]
+        self.counters["samples"] += int(t.size)
         ts, vs = self._imu_pending.setdefault(sensor_id, ([], []))
         ts.extend(t.tolist())
         vs.extend(values.tolist())

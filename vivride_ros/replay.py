@@ -330,6 +330,11 @@ def _header_stamps(rows: np.ndarray, log_s: np.ndarray, past_tol: float,
         return np.full(len(rows), np.nan)
     head = np.ascontiguousarray(rows[:, :12])
     little = head[:, 1] == 1
+    if little.all() and not head[:, 0].any():  # the usual chunk: every row little-endian CDR
+        stamp = (head[:, 4:8].copy().view("<i4")[:, 0].astype(np.float64)
+                 + head[:, 8:12].copy().view("<u4")[:, 0].astype(np.float64) * 1e-9)
+        ok = (log_s - past_tol <= stamp) & (stamp <= log_s + future_tol)
+        return np.where(ok, stamp, np.nan)
     sec = np.where(little, head[:, 4:8].copy().view("<i4")[:, 0],
                    head[:, 4:8].copy().view(">i4")[:, 0]).astype(np.float64)
     nsec = np.where(little, head[:, 8:12].copy().view("<u4")[:, 0],

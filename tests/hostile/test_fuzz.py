@@ -442,6 +442,8 @@ def test_sweep_vectorised_run_rates_equal_the_scalar_estimate() -> None:
             assert _rates_of_runs(runs[:k]) == [_rate_from_times(r) for r in runs[:k]]
         runs[rng.random(100) < 0.1, 5] = np.nan            # some rows not clean
         runs[rng.random(100) < 0.1, 7:9] = runs[0, 7]       # repeated / unsorted stamps
+        runs[rng.random(100) < 0.05, -1] = np.inf           # an infinite end (still increasing)
+        runs[rng.random(100) < 0.05, 0] = -np.inf
         assert _rates_of_runs(runs) == [_rate_from_times(r) for r in runs]
     assert _rates_of_runs(np.zeros((0, 64))) == []
 

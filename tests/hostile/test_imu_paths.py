@@ -198,3 +198,27 @@ def test_chunks_the_coded_rows_cannot_judge_go_to_the_general_decoder() -> None:
                 assert i in [j for j, _ in bad], what
         assert batch.frame_ids == [f.frame_id for f in good], what
         assert batch.accel[:, 2].tolist() == [f.az for f in good], what
+
+
+def test_header_stamps_of_a_chunk_are_each_message_s_as_the_loop_reads_them() -> None:
+    """The schedule's data times of a chunk (``_header_stamps``, all rows at once, with a
+    shortcut for chunks of little-endian rows only) against ``header_stamp_s`` of each message
+    and the plausibility window around its log time."""
+    from vivride_ros.bag.cdr_fast import header_stamp_s
+    from vivride_ros.replay import _header_stamps
+
+    rng = np.random.default_rng(2)
+    stamps = craft.T0_NS + rng.integers(0, 10**12, 64)
+    log_s = (stamps + rng.integers(-8 * 10**9, 80 * 10**9, 64)) * 1e-9
+    little = [craft.imu_cdr("s1", int(t), 1.0) for t in stamps]
+    mixed = [_imu_be("s1", int(t), 1.0) if i % 3 == 0 else d
+             for i, (t, d) in enumerate(zip(stamps, little))]
+    mixed[5] = b"\x00\x02" + mixed[5][2:]  # not XCDR1
+    for datas in (little, mixed):
+        got = _header_stamps(_rows(datas), log_s, 60.0, 5.0)
+        want = []
+        for d, t in zip(datas, log_s.tolist()):
+            s = header_stamp_s(d)
+            want.append(s if s is not None and t - 60.0 <= s <= t + 5.0 else math.nan)
+        assert np.array_equal(got, np.array(want), equal_nan=True)
+        assert 0 < np.isnan(got).sum() < 64

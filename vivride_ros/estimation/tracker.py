@@ -1215,6 +1215,7 @@ def _flat_or_saturated(x: np.ndarray) -> tuple[bool, bool]:
 STANDARD_RATES_HZ = (10.0, 20.0, 25.0, 40.0, 50.0, 64.0, 100.0, 125.0, 128.0, 200.0, 250.0,
                      256.0, 400.0, 500.0, 512.0, 1000.0, 2000.0)
 _STANDARD_RATES = np.array(STANDARD_RATES_HZ)
+_SNAP_WITHIN = 0.02 * _STANDARD_RATES  # (0.02 * std, each as _rate_from_times computes it)
 #: Stamps collected before inferring an unconfigured sensor's rate from its timestamps.
 RATE_PROBE_SAMPLES = 64
 #: After that, the rate is checked on every run of this many stamps.
@@ -1254,8 +1255,9 @@ def _rates_of_runs(runs: np.ndarray) -> list[float | None]:
     rows of strictly increasing finite stamps (the same arithmetic, so the same results); other
     rows go through :func:`_rate_from_times` itself."""
     out: list[float | None] = [None] * len(runs)
-    d = np.diff(runs, axis=1)
-    clean = np.isfinite(runs).all(axis=1) & (d > 0).all(axis=1)
+    d = runs[:, 1:] - runs[:, :-1]  # (np.diff's values)
+    # strictly increasing between finite ends: every stamp finite
+    clean = (d > 0).all(axis=1) & np.isfinite(runs[:, 0]) & np.isfinite(runs[:, -1])
     every = bool(clean.all())  # the usual case: no row to pick out
     for i in [] if every else np.flatnonzero(~clean).tolist():
         out[i] = _rate_from_times(runs[i])
@@ -1267,7 +1269,7 @@ def _rates_of_runs(runs: np.ndarray) -> list[float | None]:
         rate = np.maximum(1.0, np.rint(span / step)) / span
         # the snap to the first standard rate within 2 %, all rows at once (the same IEEE
         # arithmetic as _rate_from_times' loop, element by element)
-        hit = np.abs(rate[:, None] - _STANDARD_RATES) <= 0.02 * _STANDARD_RATES
+        hit = np.abs(rate[:, None] - _STANDARD_RATES) <= _SNAP_WITHIN
         snapped = np.where(hit.any(axis=1), _STANDARD_RATES[hit.argmax(axis=1)], rate).tolist()
         if every:
             return snapped
