@@ -222,3 +222,26 @@ def test_header_stamps_of_a_chunk_are_each_message_s_as_the_loop_reads_them() ->
             want.append(s if s is not None and t - 60.0 <= s <= t + 5.0 else math.nan)
         assert np.array_equal(got, np.array(want), equal_nan=True)
         assert 0 < np.isnan(got).sum() < 64
+
+
+def _accel_stamped(frame_id: str, t_ns: int, linear: tuple[float, float, float]) -> bytes:
+    """A serialized geometry_msgs/AccelStamped (little-endian): header, accel.linear, angular."""
+    name = frame_id.encode() + b"\0"
+    body = struct.pack("<iII", t_ns // 10**9, t_ns % 10**9, len(name)) + name
+    body += b"\0" * ((-len(body)) % 8)
+    return b"\x00\x01\x00\x00" + body + struct.pack("<6d", *linear, 0.5, 0.25, 0.125)
+
+
+def test_coded_rows_of_accel_stamped_give_what_its_single_decoder_gives() -> None:
+    from vivride_ros.bag.cdr_fast import decode_accel_stamped
+
+    rng = np.random.default_rng(8)
+    order = [("imu_b_link", "imu_a_link", "imu_c_link")[i] for i in rng.integers(0, 3, 30)]
+    datas = [_accel_stamped(f, craft.T0_NS + 10**7 * i, tuple(rng.normal(size=3)))
+             for i, f in enumerate(order)]
+    coded = decode_vector_rows(_rows(datas), "AccelStamped")
+    assert coded is not None and coded.names == list(dict.fromkeys(order))
+    singles = [decode_accel_stamped(d) for d in datas]
+    assert [coded.names[c] for c in coded.codes.tolist()] == [f.frame_id for f in singles]
+    assert coded.stamp_ns.tolist() == [f.stamp_ns for f in singles]
+    assert coded.accel.tolist() == [[f.ax, f.ay, f.az] for f in singles]
