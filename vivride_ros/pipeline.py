@@ -32,6 +32,7 @@ from .bag.cdr_fast import (
     decode_accel_stamped_many,
     decode_imu,
     decode_imu_many,
+    decode_vector_rows,
 )
 from .estimation.buffer import MAX_BLOCK_SAMPLES, MAX_SAMPLE_RATE_HZ
 
@@ -414,13 +415,31 @@ class Pipeline:
         index = {frame: k for k, frame in enumerate(dict.fromkeys(frame_ids))}
         codes = np.fromiter(map(index.__getitem__, frame_ids), dtype=np.intp,
                             count=len(frame_ids))
-        for frame, k in index.items():
-            sel = codes == k
-            n = int(np.count_nonzero(sel))
+        self._ingest_coded(topic, list(index), codes, t_s, accel, received_s)
+
+    def _ingest_coded(self, topic: str, names: list[str], codes: np.ndarray, t_s: np.ndarray,
+                      accel: np.ndarray, received_s: np.ndarray | None) -> None:
+        """:meth:`ingest_vector_batch` of messages whose frame ids are coded: message ``i`` has
+        frame id ``names[codes[i]]`` (every name used, in order of first appearance). Each
+        frame id is routed once, in that order, with its messages in their order."""
+        ok = None if received_s is None else self._plausible(t_s, received_s)  # all at once
+        if len(names) > 1:  # the messages of each frame id together, in their order
+            order = np.argsort(codes, kind="stable")
+            ends = np.cumsum(np.bincount(codes, minlength=len(names))).tolist()
+            t_s, accel = t_s[order], accel[order]
+            received_s = None if received_s is None else received_s[order]
+            ok = None if ok is None else ok[order]
+        else:
+            ends = [len(codes)]
+        start = 0
+        for frame, end in zip(names, ends):
+            n = end - start
             s = self.inputs.route(topic, str(frame), samples=n, messages=n)
             if s is not None:
-                self.add_imu_batch(s.id, t_s[sel], accel[sel, _AXIS_INDEX[s.vertical_axis]],
-                                   None if received_s is None else received_s[sel])
+                self._hold_imu(s.id, t_s[start:end], accel[start:end, _AXIS_INDEX[s.vertical_axis]],
+                               None if received_s is None else received_s[start:end],
+                               None if ok is None else ok[start:end])
+            start = end
 
     def add_block(self, sensor_id: str, t0_s: float, fs_hz: float, samples: Sequence[float] | np.ndarray,
                   axis_names: Sequence[str] = (VERTICAL_AXIS,), sequence: int | None = None,
@@ -534,26 +553,39 @@ class Pipeline:
     def add_imu_batch(self, sensor_id: str, t_s: np.ndarray, accel_z_ms2: np.ndarray,
                       received_s: np.ndarray | None = None) -> None:
         """Many Imu samples (vertical axis) of one sensor at once (offline replay);
-        ``received_s`` as for :meth:`add_imu`, per sample."""
-        cfg_s = self.sensors.get(sensor_id)
-        if cfg_s is None:
-            self._unknown(sensor_id, int(np.size(t_s)))
-            return
+        ``received_s`` as for :meth:`add_imu`, per sample. Judged and counted as
+        :meth:`add_imu` judges each sample, and held with the samples :meth:`add_imu` holds:
+        the tracker gets them at the next :meth:`flush`, in one call per sensor, live as
+        offline (the call boundaries place jittered stamps and count late samples)."""
         t = np.asarray(t_s, dtype=float)
-        values = np.asarray(accel_z_ms2, dtype=float)
-        self.counters["vector_messages"] += int(np.size(t))
-        if received_s is not None:
-            r = np.asarray(received_s, dtype=float)
-            cfg = self.config
-            ok = ~np.isfinite(r) | ((t >= r - cfg.stamp_past_tolerance_s)
-                                    & (t <= r + cfg.stamp_future_tolerance_s))
-            if not ok.all():
-                bad = np.flatnonzero(~ok)
-                for i in bad:  # counted and named exactly as add_imu does
-                    self._stamp_ok(sensor_id, float(t[i]), float(t[i]), float(r[i]))
-                t, values = t[ok], values[ok]
-        self.counters["samples"] += int(np.size(t))
-        self.tracker.add_samples(sensor_id, t, cfg_s.to_ms2(values))
+        r = None if received_s is None else np.asarray(received_s, dtype=float)
+        self._hold_imu(sensor_id, t, np.asarray(accel_z_ms2, dtype=float), r,
+                       None if r is None else self._plausible(t, r))
+
+    def _plausible(self, t: np.ndarray, r: np.ndarray) -> np.ndarray | None:
+        """Where the stamps ``t`` are plausible for data received at ``r`` (:meth:`_stamp_ok`'s
+        test of one sample, for each; a non-finite ``r`` is not judged); None: everywhere."""
+        cfg = self.config
+        ok = ~np.isfinite(r) | ((t >= r - cfg.stamp_past_tolerance_s)
+                                & (t <= r + cfg.stamp_future_tolerance_s))
+        return None if ok.all() else ok
+
+    def _hold_imu(self, sensor_id: str, t: np.ndarray, values: np.ndarray,
+                  r: np.ndarray | None, ok: np.ndarray | None) -> None:
+        """:meth:`add_imu_batch` with the stamps' plausibility ``ok`` found (None: all)."""
+        if sensor_id not in self.sensors:
+            self._unknown(sensor_id, int(t.size))
+            return
+        self.counters["vector_messages"] += int(t.size)
+        if ok is not None and not ok.all():
+            assert r is not None
+            for i in np.flatnonzero(~ok).tolist():  # counted and named exactly as add_imu does
+                self._stamp_ok(sensor_id, float(t[i]), float(t[i]), float(r[i]))
+            t, values = t[ok], values[ok]
+        self.counters["samples"] += int(t.size)
+        ts, vs = self._imu_pending.setdefault(sensor_id, ([], []))
+        ts.extend(t.tolist())
+        vs.extend(values.tolist())
 
     # -- serialized messages (the node and replay both come in here) -------------------------
     def _decode_error(self, what: str, exc: Exception) -> None:
@@ -666,18 +698,24 @@ class Pipeline:
         exactly as by :meth:`add_serialized_vector` (``received_s`` per message), decoded
         vectorised."""
         what = "Imu" if type_name == IMU else "AccelStamped"
+        received = None if received_s is None else np.asarray(received_s, dtype=float)
+        if isinstance(datas, np.ndarray):  # a chunk's rows: usually all good, coded at once
+            coded = decode_vector_rows(datas, what)
+            if coded is not None:
+                self._ingest_coded(topic, coded.names, coded.codes,
+                                   coded.stamp_ns.astype(np.float64) * 1e-9, coded.accel, received)
+                return
         batch, bad = (decode_imu_many if type_name == IMU else decode_accel_stamped_many)(datas)
         for _, why in bad:
             self._decode_error(what, CdrError(why))
-        if bad and received_s is not None:
+        if bad and received is not None:
             keep = np.ones(len(datas), dtype=bool)
             keep[[i for i, _ in bad]] = False
-            received_s = np.asarray(received_s, dtype=float)[keep]
+            received = received[keep]
         if not batch.frame_ids:
             return
         t = batch.stamp_ns.astype(np.float64) * 1e-9
-        self.ingest_vector_batch(topic, batch.frame_ids, t, batch.accel,
-                                 None if received_s is None else np.asarray(received_s, dtype=float))
+        self.ingest_vector_batch(topic, batch.frame_ids, t, batch.accel, received)
 
     def add_serialized_imu_batch(self, datas: Sequence[bytes], received_s: np.ndarray | None = None,
                                  topic: str = DEFAULT_IMU_TOPIC) -> None:

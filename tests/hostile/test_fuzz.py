@@ -435,13 +435,15 @@ def test_sweep_vectorised_run_rates_equal_the_scalar_estimate() -> None:
 
     rng = np.random.default_rng(16)
     for _ in _cases(SWEEP // 100):
-        fs = rng.choice([20.0, 50.0, 100.0, 33.3, 2000.0, 1e5])
+        fs = rng.choice([20.0, 50.0, 100.0, 33.3, 126.0, 2000.0, 1e5])  # (126: 125 and 128)
         runs = 1.7e9 + np.cumsum(rng.normal(1 / fs, 0.05 / fs, (100, 64)).clip(1e-9), axis=1)
         # every row clean (the usual case, one run or many), then some rows not
         for k in (1, 2, 100):
             assert _rates_of_runs(runs[:k]) == [_rate_from_times(r) for r in runs[:k]]
         runs[rng.random(100) < 0.1, 5] = np.nan            # some rows not clean
         runs[rng.random(100) < 0.1, 7:9] = runs[0, 7]       # repeated / unsorted stamps
+        runs[rng.random(100) < 0.05, -1] = np.inf           # an infinite end (still increasing)
+        runs[rng.random(100) < 0.05, 0] = -np.inf
         assert _rates_of_runs(runs) == [_rate_from_times(r) for r in runs]
     assert _rates_of_runs(np.zeros((0, 64))) == []
 
