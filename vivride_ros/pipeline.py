@@ -686,6 +686,63 @@ class Pipeline:
         return t if self.ingest_vector(topic, m.frame_id, t, m.ax, m.ay, m.az,
                                        received_s=received_s) else None
 
+    # -- the data time a vector message makes (replay's schedule, without adding it) -----------
+    def _takes(self, topic: str, frame_id: str) -> bool:
+        """Whether a vector message on ``topic`` with ``frame_id`` reaches a configured sensor
+        (:meth:`ingest_vector`'s routing and :meth:`add_imu`'s check, nothing counted)."""
+        entry = self.inputs.topics.get(topic)
+        s = None if entry is None else (entry.sole or entry.by_frame_id.get(frame_id))
+        return s is not None and s.id in self.sensors
+
+    def vector_data_time(self, data: bytes, topic: str = DEFAULT_IMU_TOPIC,
+                         type_name: str = IMU, received_s: float | None = None) -> float | None:
+        """What :meth:`add_serialized_vector` would return for ``data`` (its stamp when it would
+        be taken, else None), without adding it: the data time the live node steps on."""
+        try:
+            m = decode_imu(data) if type_name == IMU else decode_accel_stamped(data)
+        except CdrError:
+            return None
+        t = m.stamp_ns * 1e-9
+        if not self._takes(topic, m.frame_id):
+            return None
+        cfg = self.config  # (_stamp_ok's test of one sample, nothing counted)
+        if (received_s is not None and math.isfinite(received_s)
+                and not (received_s - cfg.stamp_past_tolerance_s <= t
+                         <= received_s + cfg.stamp_future_tolerance_s)):
+            return None
+        return t
+
+    def vector_data_times(self, datas: Sequence[bytes] | np.ndarray, topic: str = DEFAULT_IMU_TOPIC,
+                          type_name: str = IMU, received_s: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`vector_data_time` of many messages of one topic (a chunk's (n, length) rows
+        or a list of bytes; ``received_s`` per message): NaN where a message would not be
+        taken. Decoded as :meth:`add_serialized_vector_batch` decodes them."""
+        what = "Imu" if type_name == IMU else "AccelStamped"
+        n = len(datas)
+        out = np.full(n, np.nan)
+        coded = decode_vector_rows(datas, what) if isinstance(datas, np.ndarray) else None
+        if coded is not None:
+            idx, names, codes, stamp_ns = np.arange(n), coded.names, coded.codes, coded.stamp_ns
+        else:
+            batch, bad = (decode_imu_many if type_name == IMU else decode_accel_stamped_many)(datas)
+            keep = np.ones(n, dtype=bool)
+            keep[[i for i, _ in bad]] = False
+            idx, stamp_ns = np.flatnonzero(keep), batch.stamp_ns
+            names = list(dict.fromkeys(batch.frame_ids))
+            index = {name: k for k, name in enumerate(names)}
+            codes = np.fromiter(map(index.__getitem__, batch.frame_ids), dtype=np.intp,
+                                count=len(batch.frame_ids))
+        if not idx.size:
+            return out
+        takes = np.array([self._takes(topic, name) for name in names], dtype=bool)[codes]
+        t = np.asarray(stamp_ns).astype(np.float64) * 1e-9  # (what add_serialized_vector returns)
+        if received_s is not None:
+            ok = self._plausible(t, np.asarray(received_s, dtype=float)[idx])
+            if ok is not None:
+                takes &= ok
+        out[idx[takes]] = t[takes]
+        return out
+
     def add_serialized_imu(self, data: bytes, received_s: float | None = None,
                            topic: str = DEFAULT_IMU_TOPIC) -> float | None:
         """One serialized sensor_msgs/Imu (:meth:`add_serialized_vector`)."""

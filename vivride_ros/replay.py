@@ -28,8 +28,9 @@ from .runtime import Runtime, build_pipeline
 from .settings import Settings
 from .untrusted import quote
 
-#: ``header.stamp`` (sec, nanosec) after the encapsulation header (as header_stamp_s reads it).
+#: ``header.stamp`` (sec, nanosec) after the encapsulation header, as the decoders read it.
 _STAMP_LE, _STAMP_BE = struct.Struct("<iI"), struct.Struct(">iI")
+
 
 
 class NoAccelerometerData(Exception):
@@ -169,7 +170,6 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     pending: dict[str, list[Any]] = {}
     schedule = pipe.new_schedule()
     res.schedule = schedule
-    past_tol, future_tol = pipe.config.stamp_past_tolerance_s, pipe.config.stamp_future_tolerance_s
 
     def feed_vectors() -> None:
         for topic, entry in pending.items():
@@ -196,7 +196,8 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     def take_batch(b: MessageBatch) -> None:
         """A batch's messages, each as the loop below takes it: a block through the same
         ``add_block``; Imu/AccelStamped rows into ``pending`` up to each message that makes a
-        step due (its plausible header stamp, computed for all rows at once)."""
+        step due (the stamp of each row that would be taken, as live: computed for all rows at
+        once by :meth:`Pipeline.vector_data_times`)."""
         rows = b.data
         n, size = rows.shape
         ts = b.log_time_ns * 1e-9  # the same float as log_time_ns * 1e-9 of one message
@@ -210,7 +211,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
         entry = pending.get(b.topic)
         if entry is None:
             entry = pending[b.topic] = [b.type_name, [], [], False]
-        data_t = _header_stamps(rows, ts, past_tol, future_tol)
+        data_t = pipe.vector_data_times(rows, b.topic, b.type_name, ts)
         pos = 0
         while pos < n:
             nxt = schedule.next_s
@@ -242,6 +243,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
 
     wanted = [c.topic for c in inputs]
     add_block = pipe.add_serialized_block
+    vector_data_time = pipe.vector_data_time
     stamp_le, stamp_be = _STAMP_LE.unpack_from, _STAMP_BE.unpack_from
     count = 0
     if messages is not None:
@@ -278,13 +280,14 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
                 entry = pending[msg.topic] = [msg.type_name, [], [], False]
             entry[1].append(data)
             entry[2].append(t)
-            # header_stamp_s, inline: as live, only a plausible stamp drives the schedule (the
-            # message itself is judged when its batch is decoded)
+            # as live: only a message that would be taken drives the schedule, with the stamp
+            # add_serialized_vector returns (it is added when its batch is decoded). That stamp
+            # is the header's: a message whose header stamp makes no step due is not judged here
             if len(data) >= 12 and data[0] == 0 and data[1] in (0, 1):
                 sec, nsec = (stamp_le if data[1] == 1 else stamp_be)(data, 4)
-                stamp = sec + nsec * 1e-9
-                if t - past_tol <= stamp <= t + future_tol:
-                    data_t = stamp
+                nxt = schedule.next_s
+                if nxt is None or (sec * 1_000_000_000 + nsec) * 1e-9 >= nxt:
+                    data_t = vector_data_time(data, msg.topic, msg.type_name, t)
         if data_t is not None:
             advance(data_t)
     if count:
@@ -319,30 +322,6 @@ def rejection_summary(pipe: Any, last: PipelineOutput | None) -> dict[str, int]:
                            ("duplicates", "duplicated samples")):
             out[label] = sum(int(h.values.get(key, 0)) for h in last.sensor_health)
     return {k: v for k, v in out.items() if v}
-
-
-def _header_stamps(rows: np.ndarray, log_s: np.ndarray, past_tol: float,
-                   future_tol: float) -> np.ndarray:
-    """The header stamp of each CDR message row as the replay loop reads it (``sec + nsec *
-    1e-9`` in the encapsulation's byte order), where it lies within the plausible window around
-    the log time ``log_s``; NaN where it does not, or the row has no CDR header."""
-    if rows.shape[1] < 12:
-        return np.full(len(rows), np.nan)
-    head = np.ascontiguousarray(rows[:, :12])
-    little = head[:, 1] == 1
-    if little.all() and not head[:, 0].any():  # the usual chunk: every row little-endian CDR
-        stamp = (head[:, 4:8].copy().view("<i4")[:, 0].astype(np.float64)
-                 + head[:, 8:12].copy().view("<u4")[:, 0].astype(np.float64) * 1e-9)
-        ok = (log_s - past_tol <= stamp) & (stamp <= log_s + future_tol)
-        return np.where(ok, stamp, np.nan)
-    sec = np.where(little, head[:, 4:8].copy().view("<i4")[:, 0],
-                   head[:, 4:8].copy().view(">i4")[:, 0]).astype(np.float64)
-    nsec = np.where(little, head[:, 8:12].copy().view("<u4")[:, 0],
-                    head[:, 8:12].copy().view(">u4")[:, 0]).astype(np.float64)
-    stamp = sec + nsec * 1e-9
-    ok = ((head[:, 0] == 0) & (head[:, 1] <= 1) & (log_s - past_tol <= stamp)
-          & (stamp <= log_s + future_tol))
-    return np.where(ok, stamp, np.nan)
 
 
 def _joined(datas: list[Any], received: list[Any]) -> tuple[Any, np.ndarray]:

@@ -34,9 +34,9 @@ SPAN_NS = 150 * 10**9
 
 def _hostile(dst: Path) -> Path:
     """The recording with hostile edits. Messages no sensor reads (frame id deck_9) and
-    truncated messages that keep their header are stamped a second early: the replay steps on
-    every plausible header stamp, the node on the stamps of the samples it takes, and a stamp
-    older than the newest one seen makes no step due either way."""
+    truncated messages that keep their header are stamped half a second ahead of the others
+    (plausible stamps): the node steps only on the stamps of the samples it takes, and so must
+    the replay (it stepped on every plausible header stamp, half a second early there)."""
     rng = np.random.default_rng(3)
     state = {"n": 0, "t0": None}
 
@@ -52,7 +52,7 @@ def _hostile(dst: Path) -> Path:
         az = math.nan if n % 97 == 0 else f.az
         frame = f.frame_id
         if n % 149 == 0:
-            frame, t = "deck_9", t - 10**9  # no such sensor (a frame id of the same length)
+            frame, t = "deck_9", t + 5 * 10**8  # no such sensor (a frame id of the same length)
         if n % 203 == 0:
             t += 3600 * 10**9  # an hour off its log time: refused
         data = craft.imu_cdr(frame, t, az)
@@ -63,7 +63,7 @@ def _hostile(dst: Path) -> Path:
         if n % 121 == 0:
             out.append((log, b"\x00\x01\x00\x00" + bytes(8)))  # a 12-byte Imu
         if n % 131 == 0:
-            out.append((log, craft.imu_cdr(frame, t - 10**9, az)[:40]))  # cut after its header
+            out.append((log, craft.imu_cdr(frame, t + 5 * 10**8, az)[:40]))  # cut after its header
         return out
 
     return craft.rewrite(SOURCE, dst, edit)
@@ -200,28 +200,35 @@ def test_chunks_the_coded_rows_cannot_judge_go_to_the_general_decoder() -> None:
         assert batch.accel[:, 2].tolist() == [f.az for f in good], what
 
 
-def test_header_stamps_of_a_chunk_are_each_message_s_as_the_loop_reads_them() -> None:
-    """The schedule's data times of a chunk (``_header_stamps``, all rows at once, with a
-    shortcut for chunks of little-endian rows only) against ``header_stamp_s`` of each message
-    and the plausibility window around its log time."""
-    from vivride_ros.bag.cdr_fast import header_stamp_s
-    from vivride_ros.replay import _header_stamps
-
+def test_a_chunk_s_data_times_are_what_the_live_call_returns_for_each_message(settings) -> None:
+    """The schedule's data times of a chunk (``Pipeline.vector_data_times``, all rows at once,
+    and ``vector_data_time`` of one message) against what ``add_serialized_vector`` returns
+    for each message in a fresh pipeline (the live node steps on it): the stamp when the sample
+    is taken, None when the message does not decode, reaches no configured sensor, or is stamped
+    outside the window around its receive time; nothing is counted by the former."""
     rng = np.random.default_rng(2)
     stamps = craft.T0_NS + rng.integers(0, 10**12, 64)
-    log_s = (stamps + rng.integers(-8 * 10**9, 80 * 10**9, 64)) * 1e-9
-    little = [craft.imu_cdr("s1", int(t), 1.0) for t in stamps]
-    mixed = [_imu_be("s1", int(t), 1.0) if i % 3 == 0 else d
-             for i, (t, d) in enumerate(zip(stamps, little))]
+    log_s = (stamps + rng.integers(-8 * 10**9, 70 * 10**9, 64)) * 1e-9
+    frames = [("deck_1", "deck_2", "deck_9")[i] for i in rng.integers(0, 3, 64)]
+    little = [craft.imu_cdr(f, int(t), 1.0) for f, t in zip(frames, stamps)]
+    mixed = [_imu_be(f, int(t), 1.0) if i % 3 == 0 else d
+             for i, (f, t, d) in enumerate(zip(frames, stamps, little))]
     mixed[5] = b"\x00\x02" + mixed[5][2:]  # not XCDR1
+    mixed[7] = mixed[7][:40]  # cut after its header
     for datas in (little, mixed):
-        got = _header_stamps(_rows(datas), log_s, 60.0, 5.0)
-        want = []
-        for d, t in zip(datas, log_s.tolist()):
-            s = header_stamp_s(d)
-            want.append(s if s is not None and t - 60.0 <= s <= t + 5.0 else math.nan)
-        assert np.array_equal(got, np.array(want), equal_nan=True)
-        assert 0 < np.isnan(got).sum() < 64
+        probe = build_pipeline(settings, resolve=lambda n: "/" + n.lstrip("/")).pipeline
+        got = probe.vector_data_times(_rows(datas) if datas is little else datas, "/vivride/imu",
+                                      "sensor_msgs/msg/Imu", log_s)
+        one = [probe.vector_data_time(d, "/vivride/imu", "sensor_msgs/msg/Imu", t)
+               for d, t in zip(datas, log_s.tolist())]
+        assert probe.counters == build_pipeline(settings).pipeline.counters  # nothing counted
+        live = build_pipeline(settings, resolve=lambda n: "/" + n.lstrip("/")).pipeline
+        want = [live.add_serialized_vector(d, "/vivride/imu", received_s=t)
+                for d, t in zip(datas, log_s.tolist())]
+        want_arr = np.array([math.nan if w is None else w for w in want])
+        assert np.array_equal(got, want_arr, equal_nan=True)
+        assert one == want
+        assert 10 < np.isnan(got).sum() < 54  # (refused, foreign and taken ones all there)
 
 
 def _accel_stamped(frame_id: str, t_ns: int, linear: tuple[float, float, float]) -> bytes:
