@@ -452,3 +452,61 @@ def test_messages_and_files_are_told_apart_by_their_bytes_not_a_checksum(tmp_pat
     assert got == [one, two]
     # the same message in both files is still passed on once
     assert [msg.data for msg in merged_messages([paths[0], paths[0]], [topic], None, None)] == [one]
+
+
+def _flat(stream: Any) -> list[tuple[str, int, bytes]]:
+    from vivride_ros.bag.storage import MessageBatch
+
+    out = []
+    for m in stream:
+        if type(m) is MessageBatch:
+            out.extend((m.topic, int(t), r.tobytes()) for t, r in zip(m.log_time_ns, m.data))
+        else:
+            out.append((m.topic, m.log_time_ns, bytes(m.data)))
+    return out
+
+
+def test_merged_batches_are_the_merged_messages_of_any_files(tmp_path: Path) -> None:
+    """The catalogue's batched stream (chunks as arrays) against the message-by-message merge
+    (heapq.merge by (log time, file), each message once per log time): the same messages in
+    the same order, on files with ties, overlaps, repeats within and across files, two topics,
+    out-of-order chunks and a sqlite3 bag, for many bounds."""
+    from vivride_ros.bag.mcap_io import BagWriter
+    from vivride_ros.bag.storage import MessageBatch, open_writer, read_messages
+    from vivride_ros.catalog.tasks import merged_batches, merged_messages
+
+    rng = np.random.default_rng(5)
+    batches = dropped = 0
+    for case in range(12):
+        paths = []
+        pool = [b"\x00\x01\x00\x00" + rng.integers(0, 4, 12, dtype=np.uint8).tobytes()
+                for _ in range(6)]  # few payloads: repeats are common
+        for f in range(int(rng.integers(1, 4))):
+            t0 = int(rng.integers(0, 40))
+            times = np.sort(t0 + rng.integers(0, 60, int(rng.integers(1, 80))))
+            if case % 4 == 3 and len(times) > 4:  # a file not in log-time order
+                times[: len(times) // 2] = times[: len(times) // 2][::-1]
+            path = tmp_path / f"c{case}f{f}.mcap"
+            sqlite = case % 5 == 4 and f == 0
+            w = open_writer(tmp_path / f"c{case}f{f}", "sqlite3") if sqlite else BagWriter(
+                path, chunk_size=int(rng.integers(64, 600)))
+            with w:
+                for topic in ("/a", "/b"):
+                    w.add_topic(topic, "std_msgs/msg/String")
+                for t in times.tolist():
+                    topic = "/a" if rng.random() < 0.8 else "/b"
+                    data = pool[int(rng.integers(0, len(pool)))]
+                    if topic == "/b":
+                        data = data + b"\x00\x00\x00\x00"
+                    w.write(topic, data, 1_000 + t)
+            paths.append(str(tmp_path / f"c{case}f{f}") if sqlite else str(path))
+        for start, end in ((None, None), (1_010, None), (None, 1_050), (1_020, 1_030)):
+            want = _flat(merged_messages(paths, ["/a", "/b"], start, end))
+            got_items = list(merged_batches(paths, ["/a", "/b"], start, end))
+            batches += sum(type(m) is MessageBatch for m in got_items)
+            assert _flat(got_items) == want, (case, start, end)
+            if start is None and end is None:
+                raw = sum(len(_flat(read_messages(p))) for p in paths)
+                dropped += raw - len(want)
+    assert batches > 20  # the batched path was taken
+    assert dropped > 20  # and repeats were there to drop

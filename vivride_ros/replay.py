@@ -121,7 +121,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
            on_message: Callable[[BagMessage], None] | None = None,
            runtime: Runtime | None = None, namespace: str = "/",
            channels: list[ChannelInfo] | None = None,
-           messages: Callable[[list[str], ReadReport], Iterable[BagMessage]] | None = None,
+           messages: Callable[[list[str], ReadReport], Iterable[BagMessage | MessageBatch]] | None = None,
            first_step_s: Callable[[float], float] | None = None) -> ReplayResult:
     """Replay ``bag`` through the pipeline built from ``settings``.
 
@@ -135,7 +135,8 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
 
     For several files read as one stream (``vivride catalog``): ``channels`` replaces the
     listing of ``bag`` (which then only names the stream in messages), ``messages(topics,
-    report)`` yields the stream's messages of those topics in log-time order, and
+    report)`` yields the stream's messages of those topics in log-time order (single messages or
+    :class:`MessageBatch` runs of them), and
     ``first_step_s(t)`` gives the first step time of the schedule from the first data time
     ``t`` (a time of the sequential replay's grid; None: ``t + safety_period_s``).
     """

@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from ..bag.storage import BagMessage, BagReadError, ReadReport, list_channels, read_messages
+from ..bag.storage import (BagMessage, BagReadError, MessageBatch, ReadReport, list_channels,
+                           read_batches, read_messages)
 from ..ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
 from ..pipeline import MINOR_CRITICALITY, PipelineOutput
 from ..replay import NoAccelerometerData, input_channels, replay
@@ -158,6 +159,134 @@ def merged_messages(paths: Sequence[str], topics: Iterable[str], start_ns: int |
         yield m
 
 
+def _bounded(p: str, wanted: list[str], start_ns: int | None,
+             end_ns: int | None) -> Iterator[BagMessage | MessageBatch]:
+    """``read_batches`` of one file with :func:`merged_messages`' bounds: messages logged before
+    ``start_ns`` left out, the file's stream ended at its first message logged at or after
+    ``end_ns``."""
+    for item in read_batches(p, topics=wanted, report=ReadReport()):
+        if type(item) is not MessageBatch:
+            if start_ns is not None and item.log_time_ns < start_ns:
+                continue
+            if end_ns is not None and item.log_time_ns >= end_ns:
+                return
+            yield item
+            continue
+        t = item.log_time_ns
+        stop = len(t)
+        if end_ns is not None:
+            over = t >= end_ns
+            if over.any():
+                stop = int(np.argmax(over))
+        keep = slice(0, stop) if start_ns is None else np.flatnonzero(t[:stop] >= start_ns)
+        b = item if (start_ns is None and stop == len(t)) else _rows_of(item, keep)
+        if len(b.log_time_ns):
+            yield b
+        if stop < len(t):
+            return
+
+
+def _rows_of(b: MessageBatch, sel: Any) -> MessageBatch:
+    return MessageBatch(b.topic, b.type_name, b.log_time_ns[sel], b.publish_time_ns[sel],
+                        b.data[sel])
+
+
+class _Head:
+    """One file's stream in :func:`merged_batches`: its current item and the position in it."""
+
+    __slots__ = ("items", "index", "item", "pos")
+
+    def __init__(self, items: Iterator[Any], index: int) -> None:
+        self.items, self.index, self.item, self.pos = items, index, None, 0
+        self.next()
+
+    def next(self) -> None:
+        self.item, self.pos = next(self.items, None), 0
+
+    def time(self) -> int:
+        it = self.item
+        return it.log_time_ns if type(it) is not MessageBatch else int(it.log_time_ns[self.pos])
+
+
+def merged_batches(paths: Sequence[str], topics: Iterable[str], start_ns: int | None,
+                   end_ns: int | None) -> Iterator[BagMessage | MessageBatch]:
+    """:func:`merged_messages` with MCAP chunks of uniform messages as
+    :class:`~vivride_ros.bag.storage.MessageBatch` arrays (the replay's fast path): the same
+    messages in the same order (the merge takes from the stream whose next message has the
+    smallest (log time, file index), as far as that stays the smallest), each once (the
+    duplicates of one log time found by their bytes, all of a batch's rows at once)."""
+    wanted = list(topics)
+    heads = [h for h in (_Head(_bounded(p, wanted, start_ns, end_ns), i)
+                         for i, p in enumerate(paths)) if h.item is not None]
+    seen_t: int | None = None
+    seen: set[tuple[str, bytes]] = set()
+    while heads:
+        h = min(heads, key=lambda x: (x.time(), x.index))
+        others = [(x.time(), x.index) for x in heads if x is not h]
+        bound = min(others) if others else None
+        it = h.item
+        if type(it) is not MessageBatch:
+            piece: Any = it
+            h.next()
+        else:
+            t = it.log_time_ns[h.pos:]
+            n = len(t)
+            if bound is not None:
+                after = (t > bound[0]) | ((t == bound[0]) & (h.index > bound[1]))
+                if after.any():
+                    n = max(1, int(np.argmax(after)))
+            piece = it if (h.pos == 0 and n == len(it.log_time_ns)) else _rows_of(
+                it, slice(h.pos, h.pos + n))
+            h.pos += n
+            if h.pos >= len(it.log_time_ns):
+                h.next()
+        if h.item is None:
+            heads.remove(h)
+        # each message once per log time (the bytes themselves)
+        if type(piece) is not MessageBatch:
+            if piece.log_time_ns != seen_t:
+                seen_t, seen = piece.log_time_ns, set()
+            key = (piece.topic, bytes(piece.data))
+            if key not in seen:
+                seen.add(key)
+                yield piece
+            continue
+        tt = piece.log_time_ns
+        prev = np.empty(len(tt), dtype=bool)
+        prev[0] = seen_t is not None and int(tt[0]) == seen_t
+        prev[1:] = tt[1:] == tt[:-1]
+        if prev.any():
+            keep = np.ones(len(tt), dtype=bool)
+            run = np.cumsum(~prev)  # a run of one log time, numbered from 0 (continued) or 1
+            rows = np.ascontiguousarray(piece.data)
+            both = np.empty((len(tt), 8 + rows.shape[1]), dtype=np.uint8)
+            both[:, :8] = run.astype(">u8").view(np.uint8).reshape(-1, 8)
+            both[:, 8:] = rows
+            _, first = np.unique(both.view(np.dtype((np.void, both.shape[1]))).ravel(),
+                                 return_index=True)
+            if len(first) < len(tt):  # a message repeated within a run of one log time
+                keep[:] = False
+                keep[first] = True
+            for i in np.flatnonzero(run == 0):  # continuing the last log time emitted
+                if (piece.topic, rows[i].tobytes()) in seen:
+                    keep[i] = False
+            # what stays seen: the last run's messages (and those before the piece if it
+            # continued them)
+            last = np.flatnonzero((run == run[-1]) & keep)
+            if run[-1] != 0 or int(tt[-1]) != seen_t:
+                seen = set()
+            seen_t = int(tt[-1])
+            seen.update((piece.topic, rows[i].tobytes()) for i in last)
+            if not keep.all():
+                piece = _rows_of(piece, np.flatnonzero(keep))
+                if not len(piece.log_time_ns):
+                    continue
+        else:
+            seen_t = int(tt[-1])
+            seen = {(piece.topic, piece.data[-1].tobytes())}
+        yield piece
+
+
 # -- one slice -----------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class SliceSpec:
@@ -297,6 +426,10 @@ def row_of(out: PipelineOutput, vehicles: Sequence[str]) -> dict[str, Any]:
     return row
 
 
+#: Block layouts :meth:`_BaselineSamples.batch` looks up per batch (more: one by one).
+_BASELINE_LAYOUTS = 64
+
+
 class _BaselineSamples:
     """The vertical acceleration of each sensor, for the 10-minute rule (message -> sensor as
     the node maps it, through an InputMap of its own so the pipeline's counters stay as they
@@ -342,6 +475,88 @@ class _BaselineSamples:
                 self.x.setdefault(s.id, []).append(s.to_ms2(np.array([a], dtype=float)))
         except (CdrError, ValueError, IndexError):
             return  # the pipeline counts it
+
+    def item(self, item: BagMessage | MessageBatch) -> None:
+        """One message, or a batch of them (:meth:`batch`)."""
+        if type(item) is MessageBatch:
+            self.batch(item)
+        else:
+            self.message(item)
+
+    def batch(self, b: MessageBatch) -> None:
+        """The messages of a batch, with the samples :meth:`message` takes from each in turn:
+        the rows of one learned block layout, or a chunk of good vector messages, at once
+        (the same floating-point operations on the same values); a sensor with rows of two
+        layouts in the batch, and every row not judged at once, one by one."""
+        from ..bag.cdr_fast import BlockLayoutCache, CdrError, decode_vector_rows
+
+        rows = b.data
+        n = len(rows)
+        one = np.ones(n, dtype=bool)  # rows still to take one by one
+        groups: list[tuple[int, Any, Any, np.ndarray, np.ndarray]] = []  # rows of one sensor
+        if b.type_name == ACCELERATION_BLOCK and rows.shape[1] >= 16:
+            cache = BlockLayoutCache()
+            left = np.ones(n, dtype=bool)  # rows no layout was looked up for yet
+            for _ in range(_BASELINE_LAYOUTS):
+                todo = np.flatnonzero(left)
+                if not todo.size:
+                    break
+                head = rows[todo[0]].tobytes()
+                try:
+                    cache.decode(head)
+                except (CdrError, ValueError, IndexError):
+                    left[todo[0]] = False  # (one by one: message() skips it)
+                    continue
+                lay = cache.match(head)
+                cand = rows[todo]
+                same = todo[((cand[:, :2] == np.frombuffer(lay.head, np.uint8)).all(axis=1)
+                             & (cand[:, 12:lay.seq] == np.frombuffer(lay.fixed_a, np.uint8)).all(axis=1)
+                             & (cand[:, lay.seq + 4:lay.samples_at]
+                                == np.frombuffer(lay.fixed_b, np.uint8)).all(axis=1))]
+                left[same] = False
+                one[same] = False
+                s = self._sensor(b.topic, lay.frame_id)
+                if s is None or s.vertical_axis not in lay.axes or lay.rate <= 0:
+                    continue  # (message() takes nothing from them)
+                raw = np.ascontiguousarray(rows[same, lay.samples_at:lay.samples_at + 8 * lay.count])
+                col = raw.view(lay.dtype).reshape((len(same),) + tuple(lay.shape))[
+                    ..., list(lay.axes).index(s.vertical_axis)]
+                st = np.ascontiguousarray(rows[same, 4:12])
+                end = lay.dtype[0]
+                stamp_ns = (st[:, :4].copy().view(end + "i4")[:, 0].astype(np.int64) * 1_000_000_000
+                            + st[:, 4:].copy().view(end + "u4")[:, 0].astype(np.int64))
+                fs = float(lay.rate)
+                t = (stamp_ns.astype(np.float64) * 1e-9)[:, None] + np.arange(col.shape[1]) / fs
+                groups.append((int(same[0]), s, fs, same, (t, col.astype(float))))
+            if left.any():  # more layouts than looked up: the whole batch one by one
+                groups, one = [], np.ones(n, dtype=bool)
+        elif b.type_name in INPUT_TYPES:
+            coded = decode_vector_rows(rows, "Imu" if b.type_name.endswith("Imu") else "AccelStamped")
+            if coded is not None:
+                for k, name in enumerate(coded.names):
+                    sel = np.flatnonzero(coded.codes == k)
+                    s = self._sensor(b.topic, name)
+                    one[sel] = False
+                    if s is not None:
+                        a = coded.accel[sel, "xyz".index(s.vertical_axis)]
+                        t = (coded.stamp_ns[sel].astype(np.float64) * 1e-9)[:, None]
+                        groups.append((int(sel[0]), s, None, sel, (t, a.astype(float)[:, None])))
+        by_sensor: dict[str, int] = {}
+        for g in groups:
+            by_sensor[g[1].id] = by_sensor.get(g[1].id, 0) + 1
+        for _first, s, fs, sel, tx in sorted(groups, key=lambda g: g[0]):
+            if by_sensor[s.id] > 1:  # two layouts of one sensor: their rows in turn
+                one[sel] = True
+                continue
+            t, x = tx
+            if fs is not None:
+                self.fs.setdefault(s.id, fs)
+            ts, xs = self.t.setdefault(s.id, []), self.x.setdefault(s.id, [])
+            ts.extend(t)  # (one array per message, as message() appends them)
+            xs.extend(s.to_ms2(x))
+        for i in np.flatnonzero(one):
+            self.message(BagMessage(b.topic, b.type_name, int(b.log_time_ns[i]),
+                                    int(b.publish_time_ns[i]), rows[i].tobytes()))
 
     def windows(self, t0_s: float, keep_start_s: float, keep_end_s: float,
                 window_s: float) -> list[dict[str, Any]]:
@@ -412,7 +627,7 @@ def first_data_time(files: Sequence[str], start_ns: int | None, spec: SettingsSp
 
     try:
         replay(files[0], settings_of(spec), runtime=fresh_runtime(spec), channels=channels,
-               messages=lambda topics, rep: merged_messages(files, topics, start_ns, None),
+               messages=lambda topics, rep: merged_batches(files, topics, start_ns, None),
                first_step_s=hook)
     except FirstDataTime as got:
         return got.t
@@ -455,7 +670,7 @@ def run_slice(spec: SliceSpec, settings: SettingsSpec, channels: list[Any]) -> S
             tail.append(signature(out, rt))
 
     res = replay(spec.files[0], rt.settings, runtime=rt, channels=channels,
-                 messages=lambda topics, rep: merged_messages(
+                 messages=lambda topics, rep: merged_batches(
                      spec.files, topics, spec.read_start_ns, spec.read_end_ns),
                  on_step=on_step, first_step_s=None if first is None else first_step)
     data_s = res.end_s - res.start_s if res.messages else 0.0
@@ -473,6 +688,6 @@ def run_baseline(spec: SliceSpec, settings: SettingsSpec, channels: list[Any],
     start_ns = None if math.isinf(spec.keep_start_s) else int(
         (t0 + math.ceil((spec.keep_start_s - t0) / window_s - 1e-9) * window_s - 1.0) * 1e9)
     end_ns = None if math.isinf(spec.keep_end_s) else int((spec.keep_end_s + window_s + 1.0) * 1e9)
-    for m in merged_messages(spec.files, [c.topic for c in channels], start_ns, end_ns):
-        base.message(m)
+    for m in merged_batches(spec.files, [c.topic for c in channels], start_ns, end_ns):
+        base.item(m)
     return base.windows(t0, spec.keep_start_s, spec.keep_end_s, window_s)
