@@ -96,6 +96,35 @@ def _decode_raw(raw: bytes, kind: tuple[Any, int, int]) -> np.ndarray:
     return np.ascontiguousarray(x, dtype=np.float64)
 
 
+def _coded(frame_ids: Sequence[str]) -> tuple[list[str], np.ndarray]:
+    """The distinct frame ids in order of first appearance, and each message's code into them
+    (one pass over the ids)."""
+    index = {frame: k for k, frame in enumerate(dict.fromkeys(frame_ids))}
+    return list(index), np.fromiter(map(index.__getitem__, frame_ids), dtype=np.intp,
+                                    count=len(frame_ids))
+
+
+def _decoded_vectors(datas: Sequence[bytes] | np.ndarray, type_name: str
+                     ) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                list[tuple[int, str]]]:
+    """Many serialized Imu / AccelStamped messages (``type_name``; a chunk's (n, length) rows,
+    usually all good and decoded at once, or a list of bytes), each judged as by
+    :func:`~vivride_ros.bag.cdr_fast.decode_imu`: the distinct frame ids and each good
+    message's code into them, stamp (s, as :meth:`Pipeline.add_serialized_vector` computes
+    it), (ax, ay, az), and index among ``datas``; and the (index, reason) of the bad ones."""
+    if isinstance(datas, np.ndarray):
+        coded = decode_vector_rows(datas, "Imu" if type_name == IMU else "AccelStamped")
+        if coded is not None:
+            return (coded.names, coded.codes, coded.stamp_ns.astype(np.float64) * 1e-9,
+                    coded.accel, np.arange(len(datas)), [])
+    batch, bad = (decode_imu_many if type_name == IMU else decode_accel_stamped_many)(datas)
+    keep = np.ones(len(datas), dtype=bool)
+    keep[[i for i, _ in bad]] = False
+    names, codes = _coded(batch.frame_ids)
+    return (names, codes, batch.stamp_ns.astype(np.float64) * 1e-9, batch.accel,
+            np.flatnonzero(keep), bad)
+
+
 def _pending_samples(pend: list[Any]) -> np.ndarray:
     """The vertical samples of a coalesced run of blocks (``Pipeline._blocks`` entry): arrays
     concatenated, or raw parts of serialized blocks (``pend[4]``: their kind, see
@@ -347,16 +376,21 @@ class Pipeline:
         steps = int(math.ceil(max(p.stale_timeout_s, 2 * p.update_period_s) / period))
         return StepSchedule(period, max_catch_up=steps + 1)
 
+    def _stamps_plausible(self, first_s: float, last_s: float, received_s: float | None) -> bool:
+        """:meth:`_stamp_ok`'s test, nothing counted (None or a non-finite ``received_s``: not
+        judged)."""
+        if received_s is None or not math.isfinite(received_s):
+            return True
+        cfg = self.config
+        return (math.isfinite(first_s) and math.isfinite(last_s)
+                and received_s - cfg.stamp_past_tolerance_s <= first_s
+                and last_s <= received_s + cfg.stamp_future_tolerance_s)
+
     def _stamp_ok(self, sensor_id: str, first_s: float, last_s: float,
                   received_s: float | None) -> bool:
         """Whether stamps ``first_s``..``last_s`` are plausible for data received at
         ``received_s`` (None: not judged); a refusal is counted and the sensor named."""
-        if received_s is None or not math.isfinite(received_s):
-            return True
-        cfg = self.config
-        if (math.isfinite(first_s) and math.isfinite(last_s)
-                and received_s - cfg.stamp_past_tolerance_s <= first_s
-                and last_s <= received_s + cfg.stamp_future_tolerance_s):
+        if self._stamps_plausible(first_s, last_s, received_s):
             return True
         self.counters["stamp_rejected"] += 1
         off = last_s - received_s if math.isfinite(last_s) else math.nan
@@ -411,11 +445,7 @@ class Pipeline:
                             accel: np.ndarray, received_s: np.ndarray | None = None) -> None:
         """Many 3-axis messages of one topic at once (offline replay): ``accel`` is (n, 3);
         ``received_s`` per message as for :meth:`add_imu`."""
-        # each distinct frame id a small code (in order of first appearance), one pass over ids
-        index = {frame: k for k, frame in enumerate(dict.fromkeys(frame_ids))}
-        codes = np.fromiter(map(index.__getitem__, frame_ids), dtype=np.intp,
-                            count=len(frame_ids))
-        self._ingest_coded(topic, list(index), codes, t_s, accel, received_s)
+        self._ingest_coded(topic, *_coded(frame_ids), t_s, accel, received_s)
 
     def _ingest_coded(self, topic: str, names: list[str], codes: np.ndarray, t_s: np.ndarray,
                       accel: np.ndarray, received_s: np.ndarray | None) -> None:
@@ -703,12 +733,7 @@ class Pipeline:
         except CdrError:
             return None
         t = m.stamp_ns * 1e-9
-        if not self._takes(topic, m.frame_id):
-            return None
-        cfg = self.config  # (_stamp_ok's test of one sample, nothing counted)
-        if (received_s is not None and math.isfinite(received_s)
-                and not (received_s - cfg.stamp_past_tolerance_s <= t
-                         <= received_s + cfg.stamp_future_tolerance_s)):
+        if not self._takes(topic, m.frame_id) or not self._stamps_plausible(t, t, received_s):
             return None
         return t
 
@@ -717,25 +742,12 @@ class Pipeline:
         """:meth:`vector_data_time` of many messages of one topic (a chunk's (n, length) rows
         or a list of bytes; ``received_s`` per message): NaN where a message would not be
         taken. Decoded as :meth:`add_serialized_vector_batch` decodes them."""
-        what = "Imu" if type_name == IMU else "AccelStamped"
         n = len(datas)
         out = np.full(n, np.nan)
-        coded = decode_vector_rows(datas, what) if isinstance(datas, np.ndarray) else None
-        if coded is not None:
-            idx, names, codes, stamp_ns = np.arange(n), coded.names, coded.codes, coded.stamp_ns
-        else:
-            batch, bad = (decode_imu_many if type_name == IMU else decode_accel_stamped_many)(datas)
-            keep = np.ones(n, dtype=bool)
-            keep[[i for i, _ in bad]] = False
-            idx, stamp_ns = np.flatnonzero(keep), batch.stamp_ns
-            names = list(dict.fromkeys(batch.frame_ids))
-            index = {name: k for k, name in enumerate(names)}
-            codes = np.fromiter(map(index.__getitem__, batch.frame_ids), dtype=np.intp,
-                                count=len(batch.frame_ids))
+        names, codes, t, _, idx, _ = _decoded_vectors(datas, type_name)
         if not idx.size:
             return out
         takes = np.array([self._takes(topic, name) for name in names], dtype=bool)[codes]
-        t = np.asarray(stamp_ns).astype(np.float64) * 1e-9  # (what add_serialized_vector returns)
         if received_s is not None:
             ok = self._plausible(t, np.asarray(received_s, dtype=float)[idx])
             if ok is not None:
@@ -755,24 +767,15 @@ class Pipeline:
         exactly as by :meth:`add_serialized_vector` (``received_s`` per message), decoded
         vectorised."""
         what = "Imu" if type_name == IMU else "AccelStamped"
-        received = None if received_s is None else np.asarray(received_s, dtype=float)
-        if isinstance(datas, np.ndarray):  # a chunk's rows: usually all good, coded at once
-            coded = decode_vector_rows(datas, what)
-            if coded is not None:
-                self._ingest_coded(topic, coded.names, coded.codes,
-                                   coded.stamp_ns.astype(np.float64) * 1e-9, coded.accel, received)
-                return
-        batch, bad = (decode_imu_many if type_name == IMU else decode_accel_stamped_many)(datas)
+        names, codes, t, accel, idx, bad = _decoded_vectors(datas, type_name)
         for _, why in bad:
             self._decode_error(what, CdrError(why))
-        if bad and received is not None:
-            keep = np.ones(len(datas), dtype=bool)
-            keep[[i for i, _ in bad]] = False
-            received = received[keep]
-        if not batch.frame_ids:
+        if not idx.size:
             return
-        t = batch.stamp_ns.astype(np.float64) * 1e-9
-        self.ingest_vector_batch(topic, batch.frame_ids, t, batch.accel, received)
+        received = None if received_s is None else np.asarray(received_s, dtype=float)
+        if bad and received is not None:
+            received = received[idx]
+        self._ingest_coded(topic, names, codes, t, accel, received)
 
     def add_serialized_imu_batch(self, datas: Sequence[bytes], received_s: np.ndarray | None = None,
                                  topic: str = DEFAULT_IMU_TOPIC) -> None:

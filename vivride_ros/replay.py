@@ -32,7 +32,6 @@ from .untrusted import quote
 _STAMP_LE, _STAMP_BE = struct.Struct("<iI"), struct.Struct(">iI")
 
 
-
 class NoAccelerometerData(Exception):
     """The recording holds no channel the node can use; the message lists what it holds."""
 
