@@ -213,6 +213,24 @@ class _BlockLayout:
         self.stamp = _LE_STAMP if end == "<" else _BE_STAMP
         self.u32 = _LE_U32 if end == "<" else _BE_U32
 
+    def rows_match(self, rows: np.ndarray) -> np.ndarray:
+        """Which of the (n, length) uint8 message ``rows`` (of this layout's length) have this
+        layout: :meth:`BlockLayoutCache.match`'s byte comparisons for each row at once."""
+        return ((rows[:, :2] == np.frombuffer(self.head, np.uint8)).all(axis=1)
+                & (rows[:, 12:self.seq] == np.frombuffer(self.fixed_a, np.uint8)).all(axis=1)
+                & (rows[:, self.seq + 4:self.samples_at]
+                   == np.frombuffer(self.fixed_b, np.uint8)).all(axis=1))
+
+    def rows_fields(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The stamps (int64 ns) and samples ((n,) + shape) of ``rows`` of this layout, as
+        :meth:`BlockLayoutCache.decode` reads them from each."""
+        end = self.dtype[0]
+        st = np.ascontiguousarray(rows[:, 4:12])
+        stamp_ns = (st[:, :4].copy().view(end + "i4")[:, 0].astype(np.int64) * 1_000_000_000
+                    + st[:, 4:].copy().view(end + "u4")[:, 0].astype(np.int64))
+        raw = np.ascontiguousarray(rows[:, self.samples_at:self.samples_at + 8 * self.count])
+        return stamp_ns, raw.view(self.dtype).reshape((len(rows),) + tuple(self.shape))
+
 
 class BlockLayoutCache:
     """:func:`decode_acceleration_block` for streams of blocks that repeat their layout.

@@ -508,23 +508,14 @@ class _BaselineSamples:
                     left[todo[0]] = False  # (one by one: message() skips it)
                     continue
                 lay = cache.match(head)
-                cand = rows[todo]
-                same = todo[((cand[:, :2] == np.frombuffer(lay.head, np.uint8)).all(axis=1)
-                             & (cand[:, 12:lay.seq] == np.frombuffer(lay.fixed_a, np.uint8)).all(axis=1)
-                             & (cand[:, lay.seq + 4:lay.samples_at]
-                                == np.frombuffer(lay.fixed_b, np.uint8)).all(axis=1))]
+                same = todo[lay.rows_match(rows[todo])]
                 left[same] = False
                 one[same] = False
                 s = self._sensor(b.topic, lay.frame_id)
                 if s is None or s.vertical_axis not in lay.axes or lay.rate <= 0:
                     continue  # (message() takes nothing from them)
-                raw = np.ascontiguousarray(rows[same, lay.samples_at:lay.samples_at + 8 * lay.count])
-                col = raw.view(lay.dtype).reshape((len(same),) + tuple(lay.shape))[
-                    ..., list(lay.axes).index(s.vertical_axis)]
-                st = np.ascontiguousarray(rows[same, 4:12])
-                end = lay.dtype[0]
-                stamp_ns = (st[:, :4].copy().view(end + "i4")[:, 0].astype(np.int64) * 1_000_000_000
-                            + st[:, 4:].copy().view(end + "u4")[:, 0].astype(np.int64))
+                stamp_ns, samples = lay.rows_fields(rows[same])
+                col = samples[..., list(lay.axes).index(s.vertical_axis)]
                 fs = float(lay.rate)
                 t = (stamp_ns.astype(np.float64) * 1e-9)[:, None] + np.arange(col.shape[1]) / fs
                 groups.append((int(same[0]), s, fs, same, (t, col.astype(float))))
