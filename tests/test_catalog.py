@@ -153,6 +153,11 @@ def test_catalog_equals_one_sequential_replay(archive: Any, sequential: Any, clu
         assert any(str(archive[2]) in (o["path"], o["with"]) for o in run.archive.overlaps)
         gaps = run.archive.gaps
         assert len(gaps) == 1 and 135 < gaps[0]["seconds"] < 145
+        # the slices' mapping counters add up to the archive's samples, each counted once:
+        # (1500 s - the 140 s gap) at 20 Hz per sensor (write_archive), none of the dead deck_4
+        assert dict(run.mapping.samples) == {"deck_1": 27200, "deck_2": 27200, "deck_3": 27200,
+                                             "deck_4": 0}
+        assert run.mapping.unmatched_messages == 0
     finally:
         c.scale(2)
 
@@ -265,6 +270,9 @@ def test_cli_writes_the_catalogue_reports_bad_files_and_exits_1(
     up = pq.read_table(out / "updates.parquet").to_pylist()
     assert len(up) == len(rows) and all(_same(a, b) for a, b in zip(rows, up))
     assert summary["coverage_per_sensor"]["deck_4"] == 0.0  # the dead sensor
+    assert list(summary["mapping"]["sensors_without_data"]) == ["deck_4"]
+    assert summary["mapping"]["samples_per_sensor"]["deck_1"] == 27200  # (1500 - 140) s x 20 Hz
+    assert "sensor 'deck_4' got no data" in proc.stderr
     assert min(v for k, v in summary["coverage_per_sensor"].items() if k != "deck_4") > 0.5
     assert len(summary["gaps"]) == 1
     assert pq.read_table(out / "baseline.parquet").num_rows > 0

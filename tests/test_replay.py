@@ -270,3 +270,47 @@ def test_chunks_as_arrays_replay_as_message_by_message(tmp_path: Path, settings,
             one_by_one.start_s, one_by_one.end_s, one_by_one.rejected, one_by_one.decode_errors)
     assert one_by_one.decode_errors > 0 and one_by_one.outputs[-1].estimator_values[
         "unmatched_messages"] > 0
+
+
+def test_mapping_summary_counts_every_sample_of_the_shipped_bags(replays) -> None:
+    """Oracle: the truth sidecars' ``n_samples`` per sensor, less sensor_faults' 180 s dropout
+    of deck_3 at its rate; no fault is named on a correct mapping."""
+    for name, res in replays.items():
+        t = _truth(name)
+        want = {s["id"]: t["n_samples"] for s in t["sensors"]}
+        for f in t["faults"]:
+            if f["type"] == "Dropout":
+                want[f["sensor_id"]] -= round((f["t_end_s"] - f["t_start_s"]) * t["fs_hz"])
+        assert dict(res.mapping.counts.samples) == want, name
+        assert not res.mapping.faults, (name, res.mapping.faults)
+
+
+def test_replay_names_mapping_faults_on_stderr_and_strict_exits_1(tmp_path: Path, capsys, replays) -> None:
+    """Regression: a wrong frame_id and a topic typo gave exit 0 and nothing on stdout or
+    stderr. imu_single_mode has one Imu message per sample (truth: 8400 per sensor) on
+    /vivride/imu with frame_id = sensor id."""
+    from vivride_ros.cli import main
+
+    sensors = tmp_path / "sensors.yaml"
+    sensors.write_text("sensors:\n"
+                       "  - {id: deck_1, x_m: 330.0, axes: [z]}\n"
+                       "  - {id: deck_2, x_m: 825.0, axes: [z], frame_id: deck_2_link}\n"
+                       "  - {id: deck_3, x_m: 1155.0, axes: [z], topic: /vivride/imu_3}\n"
+                       "  - {id: deck_4, x_m: 1361.25, axes: [z]}\n")
+    bag = str(BAGS / "imu_single_mode.mcap")
+    n = _truth("imu_single_mode")["n_samples"]
+    assert main(["replay", bag, "--sensors", str(sensors), "--json", "--strict"]) == 1
+    out, err = capsys.readouterr()
+    assert [json.loads(x)["level"] for x in out.splitlines()]  # stdout stays JSON lines
+    assert f"samples used per sensor: deck_1 {n}, deck_2 0, deck_3 0, deck_4 {n}" in err
+    for text in (f"{n} message(s) on '/vivride/imu' with frame_id 'deck_2' matched no sensor",
+                 f"{n} message(s) on '/vivride/imu' with frame_id 'deck_3' matched no sensor",
+                 "sensor 'deck_2' got no data", "`frame_id`", "'deck_2_link'",
+                 "sensor 'deck_3' got no data: messages with its frame_id 'deck_3' are on "
+                 "'/vivride/imu'", "`topic`", "--strict"):
+        assert text in err, (text, err)
+    assert main(["replay", bag, "--sensors", str(sensors), "--quiet"]) == 0  # loud, not fatal
+    _out, err = capsys.readouterr()
+    assert "sensor 'deck_2' got no data" in err and "Traceback" not in err
+    right = replays["imu_single_mode"].mapping  # the right mapping: --quiet prints nothing
+    assert right.lines(quiet=True) == [] and len(right.lines()) == 1

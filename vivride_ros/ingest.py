@@ -92,6 +92,8 @@ class InputMap:
         self.unmatched_messages = 0
         self.unmatched_samples = 0
         self.unmatched: dict[tuple[str, str], int] = {}
+        #: sensor id -> samples routed to it (before the ingest checks)
+        self.routed: dict[str, int] = dict.fromkeys(self.sensor_ids, 0)
 
     def _add(self, topic: str, type_name: str | None, s: SensorConfig) -> None:
         entry = self.topics.get(topic)
@@ -133,6 +135,7 @@ class InputMap:
             return None
         self.matched_messages += messages
         self.matched_samples += samples
+        self.routed[s.id] += samples
         return s
 
     # -- reporting ------------------------------------------------------------------------------

@@ -690,6 +690,7 @@ class Pipeline:
         inputs = self.inputs
         inputs.matched_messages += 1
         inputs.matched_samples += n
+        inputs.routed[sid] += n
         counters = self.counters
         counters["block_messages"] += 1
         t_last = t0_s + span_s

@@ -23,6 +23,7 @@ import numpy as np
 from .bag.storage import (BagMessage, ChannelInfo, MessageBatch, ReadReport, list_channels,
                           read_batches, read_messages)
 from .ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
+from .mapping import MappingSummary, mapping_counts, summarize
 from .pipeline import PipelineOutput, StepSchedule
 from .runtime import Runtime, build_pipeline
 from .settings import Settings
@@ -75,6 +76,9 @@ class ReplayResult:
     rejected: dict[str, int] = field(default_factory=dict)
     #: the step schedule: its ``gaps`` are the empty stretches skipped
     schedule: StepSchedule | None = None
+    #: what the topic / frame_id mapping did: samples per sensor, unmatched input, sensors
+    #: without data (:mod:`vivride_ros.mapping`)
+    mapping: MappingSummary | None = None
 
     @property
     def samples_used(self) -> int:
@@ -303,6 +307,10 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     c = pipe.counters
     res.decode_errors = c["decode_errors"]
     res.rejected = rejection_summary(pipe, res.outputs[-1] if res.outputs else None)
+    full = next((o for o in reversed(res.outputs) if o.full_update), None)
+    res.mapping = summarize(mapping_counts(pipe.inputs, full.sensor_health if full else ()),
+                            pipe.inputs, set(res.input_topics),
+                            [f"{ch.topic} ({ch.type_name})" for ch in accel if ch not in inputs])
     return res
 
 

@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, TextIO
 
+from ..mapping import MappingCounts
 from .plan import Archive, Timing, assemble, continuation, discover, first_full_time, slices
 from .tasks import (FileScan, SettingsSpec, SliceResult, first_data_time, run_baseline, run_slice,
                     same_signatures, scan_file, settings_of)
@@ -39,6 +40,7 @@ class CatalogRun:
     wall_s: float = 0.0
     task_s: float = 0.0  # the slice tasks' wall time on their workers, summed
     replayed_s: float = 0.0  # data time the slice tasks replayed (warm-ups and reruns included)
+    mapping: MappingCounts = field(default_factory=MappingCounts)  # the slices' summed
 
 
 class Progress:
@@ -189,6 +191,7 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
         run.rows.extend(r.rows)
         run.baseline.extend(b)
         run.full_steps += r.full_steps
+        run.mapping = run.mapping + r.mapping
         for k, v in r.sensor_ok_steps.items():
             run.sensor_ok_steps[k] = run.sensor_ok_steps.get(k, 0) + v
     run.wall_s = time.perf_counter() - t_start

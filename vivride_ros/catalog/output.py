@@ -34,8 +34,9 @@ def baseline_events(rows: Sequence[dict[str, Any]]) -> tuple[list[dict[str, Any]
 
 
 def write_catalog(run: CatalogRun, out: Path, vehicles: Sequence[str],
-                  mode_names: Sequence[str]) -> dict[str, Any]:
-    """Write every output file into ``out``; returns the summary."""
+                  mode_names: Sequence[str], mapping: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Write every output file into ``out``; returns the summary (``mapping``: the mapping
+    summary's JSON, :meth:`vivride_ros.mapping.MappingSummary.to_json`)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -90,6 +91,7 @@ def write_catalog(run: CatalogRun, out: Path, vehicles: Sequence[str],
                              "second", "windows": b_windows, "viv_windows":
                      sum(1 for _ in {r["start_unix_s"] for r in base if r["sensor_viv"]}),
                      "events": len(b_events)},
+        "mapping": mapping,
         "update_steps": len(run.rows),
         "slices": run.slices,
         "warmup_extensions": run.reruns,

@@ -19,6 +19,7 @@ import numpy as np
 from ..bag.storage import (BagMessage, BagReadError, MessageBatch, ReadReport, list_channels,
                            read_batches, read_messages)
 from ..ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
+from ..mapping import MappingCounts, mapping_counts
 from ..pipeline import MINOR_CRITICALITY, PipelineOutput
 from ..replay import NoAccelerometerData, input_channels, replay
 from ..runtime import Runtime, build_pipeline, default_input_topics
@@ -324,6 +325,9 @@ class SliceResult:
     pid: int = 0
     elapsed_s: float = 0.0  # the task's wall time on its worker
     data_s: float = 0.0  # data time replayed (warm-up included)
+    #: the mapping counters of the kept stretch (between the full updates before keep_start_s
+    #: and before keep_end_s: the slices' add up to the sequential replay's)
+    mapping: MappingCounts = field(default_factory=MappingCounts)
 
 
 def _key(d: Any) -> tuple[Any, ...] | None:
@@ -646,9 +650,14 @@ def run_slice(spec: SliceSpec, settings: SettingsSpec, channels: list[Any]) -> S
         assert first is not None
         return first + (math.floor((t - first) / every) + 1) * every
 
+    counts = {"before": MappingCounts(), "last": MappingCounts()}
+
     def on_step(out: PipelineOutput) -> None:
         nonlocal full
         t = out.time_s
+        if out.full_update and t < spec.keep_end_s:
+            counts["before" if t < spec.keep_start_s else "last"] = mapping_counts(
+                rt.pipeline.inputs, out.sensor_health)
         if spec.keep_start_s <= t < spec.keep_end_s:
             rows.append(row_of(out, vehicles))
             if out.full_update:
@@ -665,8 +674,9 @@ def run_slice(spec: SliceSpec, settings: SettingsSpec, channels: list[Any]) -> S
                      spec.files, topics, spec.read_start_ns, spec.read_end_ns),
                  on_step=on_step, first_step_s=None if first is None else first_step)
     data_s = res.end_s - res.start_s if res.messages else 0.0
+    mapping = counts["last"] - counts["before"] if counts["last"].samples else MappingCounts()
     return SliceResult(spec.index, rows, sigs, tail, ok_steps, full, spec.warmup_s, os.getpid(),
-                       time.perf_counter() - t_start, data_s)
+                       time.perf_counter() - t_start, data_s, mapping)
 
 
 def run_baseline(spec: SliceSpec, settings: SettingsSpec, channels: list[Any],

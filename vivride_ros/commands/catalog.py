@@ -25,12 +25,15 @@ def register(sub: argparse._SubParsersAction) -> None:
             "one of --workers processes), and write DIR/events.parquet, updates.parquet, "
             "baseline.parquet (the published 10-minute rule), summary.json and events.png. Files "
             "are ordered by data time; duplicated files are used once, overlapping ones without "
-            "counting a message twice; gaps, overlaps, duplicates and bad files are reported. "
+            "counting a message twice; gaps, overlaps, duplicates and bad files are reported, "
+            "and a mapping summary (samples per sensor, messages that matched no sensor, "
+            "sensors without data) is printed and written to summary.json. "
             "The workers read the files by path: a cluster needs a shared file system."),
         epilog=f"Exit status: 0 when every file was catalogued (duplicates and overlaps are "
                f"reported, not errors); {EXIT_SKIPPED} when any file was skipped (unreadable, "
                f"truncated beyond use, foreign, empty, missing) or damaged (its readable part "
-               f"was used), or nothing usable was found; the catalogue of the rest is written "
+               f"was used), or nothing usable was found, and with --strict when the mapping "
+               f"summary names a fault; the catalogue of the rest is written "
                f"either way; 2 for bad arguments or configuration (the message names the key) "
                f"or a scheduler that cannot be reached.")
     p.add_argument("paths", nargs="+", metavar="PATH", help="files or directories")
@@ -48,7 +51,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--warmup-s", type=float, default=None, metavar="S",
                    help="initial warm-up before each slice (default 2 x estimator.window_s + "
                         "hold_s; lengthened where the stitch needs it)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true", help="no progress bar (and of the mapping "
+                   "summary only its faults)")
+    p.add_argument("--strict", action="store_true", help=f"exit {EXIT_SKIPPED} when the mapping "
+                   "summary names a fault: input that matched no sensor, or a sensor that got no "
+                   "data")
     p.set_defaults(func=run)
 
 
@@ -96,9 +103,26 @@ def run(args: argparse.Namespace) -> int:
         client.close()
         if cluster is not None:
             cluster.close()
+    mapping = mapping_summary(result, rt)
     summary = write_catalog(result, Path(args.out), tuple(rt.settings["vehicles"]),
-                            [m.name for m in rt.bridge.modes])
-    return report(prog, summary)
+                            [m.name for m in rt.bridge.modes], mapping.to_json())
+    code = report(prog, summary)
+    for line in mapping.lines(quiet=args.quiet):
+        print(f"{prog}: {line}", file=sys.stderr)
+    if args.strict and mapping.faults and code == 0:
+        print(f"{prog}: error: --strict: the mapping summary names {len(mapping.faults)} "
+              "fault(s)", file=sys.stderr)
+        return EXIT_SKIPPED
+    return code
+
+
+def mapping_summary(result, rt):  # noqa: ANN001, ANN201
+    """The mapping summary of a catalogue run (:mod:`vivride_ros.mapping`): its slices' summed
+    counters judged against the sensors' topics and the input topics the archive holds."""
+    from ..mapping import summarize
+
+    present = {c.topic for f in result.archive.files for c in f.channels}
+    return summarize(result.mapping, rt.pipeline.inputs, present)
 
 
 def open_client(workers: int | None, scheduler: str | None):  # noqa: ANN201

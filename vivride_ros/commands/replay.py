@@ -22,10 +22,15 @@ def register(sub: argparse._SubParsersAction) -> None:
             "AccelerationBlock, sensor_msgs/Imu or geometry_msgs/AccelStamped messages, "
             "attributes them to sensors by topic and frame_id as the node does, steps the "
             "estimator every update_period_s of recording time and prints the advisory "
-            "timeline. A truncated recording is processed up to the fault."),
+            "timeline. A truncated recording is processed up to the fault. After the run, a "
+            "mapping summary on stderr gives the samples each sensor used, the messages that "
+            "matched no sensor per topic and frame_id, and the sensors that got no data with "
+            "the key of the sensors file to fix."),
         epilog="Exit status: 0 on success; 1 when the recording was truncated or damaged (its "
                "readable part was processed) or every input message in it was rejected (the "
-               "reasons are printed); 2 for bad arguments, configuration, a recording without "
+               "reasons are printed), and with --strict when the mapping summary names a fault "
+               "(input that matched no sensor, a sensor without data); 2 for bad arguments, "
+               "configuration, a recording without "
                "accelerometer channels, or one whose data matches no configured sensor (the "
                "message names the topics and frame_ids seen and the sensor ids).")
     p.add_argument("bag", metavar="BAG", help="MCAP file, rosbag2 directory (MCAP or sqlite3 "
@@ -43,7 +48,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "(keys t, level, min_speed_kmh, max_speed_kmh, frequency_hz, amplitude_m, reason)")
     p.add_argument("--plot", metavar="FILE.png", help="draw the event (acceleration, spectrogram "
                    "with tracked frequencies, amplitude vs closure limit, OVTV/MSI, advisory)")
-    p.add_argument("--quiet", action="store_true", help="print only advisory changes")
+    p.add_argument("--quiet", action="store_true", help="print only advisory changes (and, on "
+                   "stderr, only the faults of the mapping summary)")
+    p.add_argument("--strict", action="store_true", help="exit 1 when the mapping summary names "
+                   "a fault: input that matched no sensor, or a sensor that got no data")
     p.set_defaults(func=run)
 
 
@@ -116,6 +124,9 @@ def run(args: argparse.Namespace) -> int:
     if result.rejected:
         what = ", ".join(f"{n} {why}" for why, n in result.rejected.items())
         print(f"{prog}: warning: input refused: {what}", file=sys.stderr)
+    mapping = result.mapping
+    for line in mapping.lines(quiet=args.quiet) if mapping is not None else ():
+        print(f"{prog}: {line}", file=sys.stderr)
     if result.messages and result.samples_used == 0:
         why = ", ".join(f"{n} {w}" for w, n in result.rejected.items()) or "no reason recorded"
         print(f"{prog}: error: every one of the {result.messages} input message(s) was "
@@ -123,6 +134,10 @@ def run(args: argparse.Namespace) -> int:
         return 1
     if result.report.truncated or result.report.error:
         print(f"{prog}: warning: {result.report.error}", file=sys.stderr)
+        return 1
+    if args.strict and mapping is not None and mapping.faults:
+        print(f"{prog}: error: --strict: the mapping summary names {len(mapping.faults)} "
+              "fault(s)", file=sys.stderr)
         return 1
     return 0
 
