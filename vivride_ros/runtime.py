@@ -20,7 +20,7 @@ from .estimation import SensorConfig, load_sensors
 from .estimation.modeshape import as_mode
 from .ingest import ACCELERATION_BLOCK, IMU, InputMap, resolve_topic
 from .pipeline import ComfortArrays, ComfortEvaluator, Pipeline, PipelineConfig
-from .settings import Settings
+from .settings import Settings, updated_settings
 from .untrusted import quote
 
 
@@ -164,6 +164,16 @@ def check_cost(settings: Settings, sensors: list[SensorConfig], bridge: Bridge) 
                 f"({len(settings['vehicles'])} vehicles x {speeds} speeds x 3 frequencies x "
                 f"{p.max_tracks} tracks), more than update_period_s "
                 f"{settings['update_period_s']:g} s; use 'table' or fewer speeds/vehicles")
+
+
+def runtime_change(rt: Runtime, settings: Settings, changes: Mapping[str, Any]) -> Settings:
+    """``settings`` with the runtime ``changes`` (:func:`~vivride_ros.settings.updated_settings`),
+    judged as at start also against the configuration loaded (e.g. ``estimator.min_sensors``
+    above the number of sensors, which would hold every estimate stale). Raises
+    :class:`ConfigError` naming the parameter."""
+    new = updated_settings(settings, changes)
+    check_cost(new, rt.sensors, rt.bridge)
+    return new
 
 
 def default_input_topics(settings: Settings) -> dict[str, str | None]:

@@ -14,8 +14,10 @@ validates a change exactly as at start. The others are read-only once the node r
 
 from __future__ import annotations
 
+import json
 import math
-from collections.abc import Mapping
+import re
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -24,6 +26,7 @@ from .advisory import AdvisoryConfig
 from .config import CONFIG_DIR, ConfigError, load_yaml
 from .untrusted import quote
 from .estimation import TrackerParams
+from .estimation.tracker import ORDERED_PAIRS, TrackerParamError
 
 DEFAULT_NODE_YAML = CONFIG_DIR / "node.yaml"
 #: Span of the shipped config/bridge.yaml, m (for clearance_time_s = 0 without a bridge at hand).
@@ -125,6 +128,35 @@ _TRACKER_DEFAULTS = {f.name: getattr(TrackerParams(), f.name) for f in fields(Tr
                      if f.name != "update_period_s"}
 
 
+class ParameterError(ConfigError):
+    """A refused value or combination; ``names`` are the node parameters it involves (the one
+    refused first)."""
+
+    def __init__(self, message: str, names: tuple[str, ...] = ()) -> None:
+        super().__init__(message)
+        self.names = names
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (str(self), self.names))
+
+
+def parameter_name(field_name: str) -> str:
+    """The node parameter of a :class:`TrackerParams` field: ``estimator.<field>``, except
+    ``update_period_s``, which is the node's own."""
+    return field_name if field_name == "update_period_s" else ESTIMATOR_PREFIX + field_name
+
+
+def ordered_with(name: str) -> tuple[str, str] | None:
+    """For a parameter of an ordered pair (``estimator.amplitude_off_m`` <=
+    ``estimator.amplitude_on_m``, ...): ("<=" or ">=", the other parameter); else None."""
+    for low, high in ORDERED_PAIRS:
+        if name == parameter_name(low):
+            return "<=", parameter_name(high)
+        if name == parameter_name(high):
+            return ">=", parameter_name(low)
+    return None
+
+
 @dataclass(frozen=True)
 class Settings:
     """Validated node settings."""
@@ -187,8 +219,10 @@ def updated_settings(settings: Settings, changes: Mapping[str, Any]) -> Settings
     """``settings`` with the runtime ``changes`` applied, validated as at start.
 
     Raises :class:`ConfigError` naming the parameter: one that cannot change at runtime, or a
-    value (or a combination, e.g. ``estimator.amplitude_off_m`` above ``amplitude_on_m``) that
-    is invalid.
+    value (or a combination, e.g. ``estimator.amplitude_off_m`` above
+    ``estimator.amplitude_on_m``) that is invalid. A combination that only some of ``changes``
+    break (lowering ``estimator.amplitude_on_m`` below ``estimator.amplitude_off_m`` alone) is
+    a :class:`ParameterError` that says which parameters change together.
     """
     allowed = set(runtime_parameters())
     for name in changes:
@@ -197,7 +231,29 @@ def updated_settings(settings: Settings, changes: Mapping[str, Any]) -> Settings
                 raise ConfigError(f"{name}: unknown parameter")
             raise ConfigError(f"{name}: cannot change while the node runs (it sizes buffers, "
                               "topics or models built at start); restart the node to change it")
-    return settings_from_values({**settings.as_values(), **changes})
+    try:
+        return settings_from_values({**settings.as_values(), **changes})
+    except ParameterError as exc:
+        pair = tuple(exc.names)
+        if ordered_with(pair[0]) is None or len(pair) != 2 or all(n in changes for n in pair):
+            raise
+        pair = tuple(sorted(pair, key=lambda n: n not in changes))  # the one changed first
+        example = " ".join(f"{n}={changes[n]!r}" if n in changes else f"{n}=..." for n in pair)
+        raise ParameterError(f"{exc}; {exc.names[0]} <= {exc.names[1]} always, so one moves "
+                             f"past the other only together with it: set both in one call "
+                             f"(`vivride param set {example}`)", exc.names) from None
+
+
+def value_type(default: Any) -> str:
+    """The type of a parameter with ``default``, as rcl_interfaces names its ParameterType:
+    ``bool``, ``integer``, ``double``, ``string`` or ``string_array``."""
+    if isinstance(default, bool):
+        return "bool"
+    if isinstance(default, int):
+        return "integer"
+    if isinstance(default, float):
+        return "double"
+    return "string_array" if isinstance(default, list) else "string"
 
 
 def _check(name: str, value: Any, default: Any, param: Param | None, where: str) -> Any:
@@ -263,27 +319,31 @@ def settings_from_values(values: Mapping[str, Any], where: str = "") -> Settings
         else:
             out[name] = checked
     if out["speed_min_kmh"] > out["speed_max_kmh"]:
-        raise ConfigError(f"{where}speed_min_kmh: must be <= speed_max_kmh "
-                          f"({out['speed_min_kmh']:g} > {out['speed_max_kmh']:g})")
+        raise ParameterError(f"{where}speed_min_kmh: must be <= speed_max_kmh "
+                             f"({out['speed_min_kmh']:g} > {out['speed_max_kmh']:g})",
+                             ("speed_min_kmh", "speed_max_kmh"))
     ratio = out["update_period_s"] / out["safety_period_s"]
     if out["safety_period_s"] > out["update_period_s"] or abs(ratio - round(ratio)) > 1e-6:
-        raise ConfigError(f"{where}safety_period_s: must divide update_period_s "
-                          f"({out['update_period_s']:g} s) a whole number of times, "
-                          f"got {out['safety_period_s']:g}")
+        raise ParameterError(f"{where}safety_period_s: must divide update_period_s "
+                             f"({out['update_period_s']:g} s) a whole number of times, "
+                             f"got {out['safety_period_s']:g}", ("safety_period_s", "update_period_s"))
     # The hold keeps one decision per full update (a safety step adds one only when it
     # escalates beyond the advisory in force, which is bounded by the levels and speed bands).
     decisions = out["hold_s"] / out["update_period_s"]
     if decisions > MAX_HOLD_DECISIONS:
-        raise ConfigError(
+        raise ParameterError(
             f"{where}hold_s: {out['hold_s']:g} s at update_period_s {out['update_period_s']:g} s "
             f"keeps {decisions:.0f} decisions, more than {MAX_HOLD_DECISIONS} (each update merges "
             f"them all); raise update_period_s to >= {out['hold_s'] / MAX_HOLD_DECISIONS:g} s or "
-            "shorten hold_s")
+            "shorten hold_s", ("hold_s", "update_period_s"))
     tracker_kw["update_period_s"] = out["update_period_s"]
     try:
         tracker = TrackerParams(**tracker_kw)
-    except ValueError as exc:
-        raise ConfigError(f"{where}{ESTIMATOR_PREFIX}{exc}") from None
+    except TrackerParamError as exc:
+        raise ParameterError(where + exc.describe(parameter_name),
+                             tuple(parameter_name(f) for f in exc.fields)) from None
+    except ValueError as exc:  # pragma: no cover (every refusal of TrackerParams is the above)
+        raise ConfigError(f"{where}estimator: {exc}") from None
     return Settings(out, tracker)
 
 
@@ -320,32 +380,47 @@ def load_node_yaml(path: str | Path | None = None, overrides: Mapping[str, Any] 
     return settings_from_values(values, where=f"{p}: ")
 
 
-def _yaml_value(value: Any) -> str:
+_PLAIN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+#: bare words YAML 1.1 reads as booleans or null
+_YAML_WORDS = frozenset({"true", "false", "yes", "no", "on", "off", "y", "n", "null"})
+
+
+def yaml_value(value: Any) -> str:
+    """``value`` as a YAML flow scalar or list that rcl and :func:`load_node_yaml` read back as
+    the same value and type (strings double-quoted, floats with a point or an exponent)."""
     if isinstance(value, str):
-        return '"' + value.replace('"', '\\"') + '"'
+        return json.dumps(value)  # (a JSON string is a YAML double-quoted scalar)
     if isinstance(value, bool):
         return "true" if value else "false"
-    if isinstance(value, list):
-        return "[" + ", ".join(str(v) for v in value) + "]"
-    if isinstance(value, float) and "e" in repr(value):
-        return f"{value:.12f}".rstrip("0")  # YAML 1.1 reads 1e-05 as a string
+    if isinstance(value, (list, tuple)):  # (plain names bare, as the shipped file writes them)
+        return "[" + ", ".join(v if isinstance(v, str) and _PLAIN_NAME.fullmatch(v)
+                               and v.lower() not in _YAML_WORDS else yaml_value(v)
+                               for v in value) + "]"
+    if isinstance(value, float):
+        if "e" in repr(value):
+            return f"{value:.12f}".rstrip("0")  # YAML 1.1 reads 1e-05 as a string
+        return repr(value)
     return repr(value)
 
 
-def node_yaml_text() -> str:
-    """The shipped config/node.yaml: every parameter with its default and description.
+def node_yaml_text(values: Mapping[str, Any] | None = None, extra: Mapping[str, Any] | None = None,
+                   header: Sequence[str] | None = None) -> str:
+    """A parameters file: every parameter with its description and its value in ``values``
+    (default: the defaults, the shipped config/node.yaml), then the ``extra`` ones (e.g.
+    ``use_sim_time``).
 
-    ``vivride node --print-params-file`` prints it; a test checks the shipped file equals it, so
-    the defaults live in one place (this module and TrackerParams) and the file documents them.
+    ``vivride node --print-params-file`` prints the defaults; a test checks the shipped file
+    equals them, so the defaults live in one place (this module and TrackerParams) and the file
+    documents them. ``vivride param dump`` prints a running node's values with ``header``.
     """
-    lines = [
+    v = {**all_defaults(), **(values or {})}
+    lines = list(header) if header is not None else [
         "# Parameters of the vivride node (`vivride node --ros-args --params-file config/node.yaml`).",
         "# `vivride replay` and `vivride demo` read the same file. Regenerate after changing a default:",
         "# `vivride node --print-params-file > config/node.yaml`. Relative topic names follow the",
         "# node's namespace (`-r __ns:=/bridge_a`).",
-        "/**:",
-        "  ros__parameters:",
     ]
+    lines += ["/**:", "  ros__parameters:"]
     for p in PARAMETERS:
         rng = ""
         if p.min_value is not None:
@@ -354,11 +429,13 @@ def node_yaml_text() -> str:
             rng = f" (one of {', '.join(repr(c) for c in p.choices)})"
         runtime = "; settable while the node runs" if p.runtime else ""
         lines.append(f"    # {p.description}{rng}{runtime}")
-        lines.append(f"    {p.name}: {_yaml_value(p.default)}")
+        lines.append(f"    {p.name}: {yaml_value(v[p.name])}")
+    for name, value in (extra or {}).items():
+        lines.append(f"    {name}: {yaml_value(value)}")
     lines.append("    # VIV estimator (vivride_ros.estimation.TrackerParams; README: the estimator);")
     lines.append("    # those marked `runtime` can be set while the node runs")
     lines.append("    estimator:")
-    for k, v in _TRACKER_DEFAULTS.items():
+    for k in _TRACKER_DEFAULTS:
         mark = "  # runtime" if k in RUNTIME_ESTIMATOR else ""
-        lines.append(f"      {k}: {_yaml_value(v)}{mark}")
+        lines.append(f"      {k}: {yaml_value(v[ESTIMATOR_PREFIX + k])}{mark}")
     return "\n".join(lines) + "\n"

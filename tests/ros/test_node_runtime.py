@@ -11,8 +11,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
+from _feed import feed_quiet as _feed_quiet
 
 T0 = 1_767_225_600.0
 
@@ -60,25 +60,6 @@ def _spin_until(executor: Any, done: Callable[[], bool], timeout: float = 20.0) 
 def _call(make: Any, future: Any) -> Any:
     _spin_until(make.executor, future.done)
     return future.result()
-
-
-def _feed_quiet(node: Any, t_start: float, seconds: int) -> None:
-    """Quiet deck (1 mm/s^2 noise) from the 4 shipped sensors, 1 s blocks at 20 Hz, into the
-    node's subscription callback; the node steps on the data every update_period_s."""
-    from rclpy.serialization import serialize_message
-    from vivride_msgs.msg import AccelerationBlock
-
-    rng = np.random.default_rng(int(t_start) % 1000)
-    for k in range(seconds):
-        for sid in ("deck_1", "deck_2", "deck_3", "deck_4"):
-            m = AccelerationBlock()
-            m.header.frame_id = sid
-            t = t_start + k
-            m.header.stamp.sec, m.header.stamp.nanosec = int(t), int(round((t % 1) * 1e9))
-            m.sample_rate_hz = 20.0
-            m.axis_names = ["z"]
-            m.samples = (1e-3 * rng.standard_normal(20)).tolist()
-            node._on_block("/vivride/acceleration", serialize_message(m))
 
 
 def test_integer_literals_are_accepted_for_doubles(make_node: Any, tmp_path: Path) -> None:

@@ -120,6 +120,47 @@ MAX_TRACKS = 32
 MAX_FIT_INPUTS = 256
 
 
+#: Thresholds with a hysteresis or an order: (lower, upper) fields, ``lower <= upper`` always.
+#: A change that crosses the other one must set both at once.
+ORDERED_PAIRS: tuple[tuple[str, str], ...] = (
+    ("amplitude_off_m", "amplitude_on_m"),
+    ("accel_rms_off_ms2", "accel_rms_on_ms2"),
+    ("dominance_off", "dominance_on"),
+    ("span_coherence_off", "span_coherence_min"),
+    ("shape_mac_error", "shape_mac_warn"),
+)
+
+
+class TrackerParamError(ValueError):
+    """A :class:`TrackerParams` field out of its range or its order with other fields.
+
+    ``name`` the field, ``value`` its value, ``requirement`` what it must be, in which
+    ``{field}`` placeholders stand for the ``related`` fields (name -> value) it is judged
+    against. :meth:`describe` names the fields as the caller knows them (the node:
+    ``estimator.<field>``).
+    """
+
+    def __init__(self, name: str, requirement: str, value: Any,
+                 related: dict[str, Any] | None = None) -> None:
+        self.name, self.requirement, self.value = name, requirement, value
+        self.related = dict(related or {})
+        super().__init__(self.describe(lambda f: f"TrackerParams.{f}"))
+
+    def __reduce__(self) -> tuple[Any, ...]:  # (raised in a Dask worker, read in the client)
+        return (type(self), (self.name, self.requirement, self.value, self.related))
+
+    @property
+    def fields(self) -> tuple[str, ...]:
+        """Every field the refusal involves: ``name`` first, then the related ones."""
+        return (self.name, *self.related)
+
+    def describe(self, label: Any = str) -> str:
+        """The refusal with each field named ``label(field)``, e.g.
+        ``estimator.amplitude_off_m: must be <= estimator.amplitude_on_m (0.01), got 0.02``."""
+        req = self.requirement.format(**{k: f"{label(k)} ({v:g})" for k, v in self.related.items()})
+        return f"{label(self.name)}: must be {req}, got {self.value!r}"
+
+
 @dataclass(frozen=True)
 class TrackerParams:
     """Tunable parameters of :class:`VivTracker` (exposed by the node as ROS parameters).
@@ -226,8 +267,9 @@ class TrackerParams:
     shape_search_rel_tol: float = 0.3
 
     def __post_init__(self) -> None:
-        def bad(name: str, rng: str) -> None:
-            raise ValueError(f"TrackerParams.{name}: must be {rng}, got {getattr(self, name)!r}")
+        def bad(name: str, rng: str, *related: str) -> None:
+            raise TrackerParamError(name, rng, getattr(self, name),
+                                    {r: getattr(self, r) for r in related})
 
         for f in fields(self):
             v = getattr(self, f.name)
@@ -256,38 +298,35 @@ class TrackerParams:
                             ("max_tracks", MAX_TRACKS), ("min_sensors", MAX_SENSORS)):
             if getattr(self, name) > limit:
                 bad(name, f"<= {limit:g} (limit on memory and work per update)")
-        if self.shape_mac_error > self.shape_mac_warn:
-            bad("shape_mac_error", f"<= shape_mac_warn={self.shape_mac_warn:g}")
         if not self.band_hi_hz > self.band_lo_hz:
-            bad("band_hi_hz", f"> band_lo_hz={self.band_lo_hz:g}")
+            bad("band_hi_hz", "> {band_lo_hz}", "band_lo_hz")
         if self.band_hi_hz >= 10.0:
             bad("band_hi_hz", "< 10 Hz (the decimated Nyquist rate)")
         if self.window_s * self.band_lo_hz < MIN_CYCLES:
-            bad("window_s", f">= {MIN_CYCLES:g} / band_lo_hz = {MIN_CYCLES / self.band_lo_hz:g} s")
+            bad("window_s", f">= {MIN_CYCLES:g} / {{band_lo_hz}} = {MIN_CYCLES / self.band_lo_hz:g} s",
+                "band_lo_hz")
         if self.update_period_s > self.window_s:
-            bad("update_period_s", f"<= window_s={self.window_s:g}")
-        if self.amplitude_off_m > self.amplitude_on_m:
-            bad("amplitude_off_m", f"<= amplitude_on_m={self.amplitude_on_m:g}")
-        if self.accel_rms_off_ms2 > self.accel_rms_on_ms2:
-            bad("accel_rms_off_ms2", f"<= accel_rms_on_ms2={self.accel_rms_on_ms2:g}")
-        if self.span_coherence_off > self.span_coherence_min:
-            bad("span_coherence_off", f"<= span_coherence_min={self.span_coherence_min:g}")
+            bad("update_period_s", "<= {window_s}", "window_s")
+        for low, high in ORDERED_PAIRS:
+            if getattr(self, low) > getattr(self, high):
+                bad(low, f"<= {{{high}}}", high)
         if not 0 < self.damping_ratio_min <= 0.2:
             bad("damping_ratio_min", "in (0, 0.2]")
         # the slowest declaration (at band_lo_hz) must fit in the bounded track history
         tau_lo = correlation_time_s(self.band_lo_hz, self.damping_ratio_min)
         room = MAX_HISTORY_S - self.onset_min_s - self.window_s
         if self.persistence_slow_tau * tau_lo > room:
-            bad("persistence_slow_tau", f"<= {max(room, 0.0) / tau_lo:.3g} (the history holds "
-                f"{MAX_HISTORY_S:g} s; tau_min at band_lo_hz is {tau_lo:.0f} s)")
-        if self.dominance_off > self.dominance_on:
-            bad("dominance_off", f"<= dominance_on={self.dominance_on:g}")
+            bad("persistence_slow_tau",
+                f"<= {max(room, 0.0) / tau_lo:.3g} (the track history holds {MAX_HISTORY_S:g} s "
+                f"less {{onset_min_s}} and {{window_s}}; tau_min at {{band_lo_hz}} with "
+                f"{{damping_ratio_min}} is {tau_lo:.0f} s)",
+                "onset_min_s", "window_s", "band_lo_hz", "damping_ratio_min")
         if self.envelope_cv_max <= 0:
             bad("envelope_cv_max", "> 0")
         if self.min_peak_ratio < 1:
             bad("min_peak_ratio", ">= 1")
         if self.jitter_tolerance_s >= self.gap_limit_s:
-            bad("jitter_tolerance_s", f"< gap_limit_s={self.gap_limit_s:g}")
+            bad("jitter_tolerance_s", "< {gap_limit_s}", "gap_limit_s")
         for name in ("min_sensors", "max_tracks"):
             v = getattr(self, name)
             if int(v) != v or v < 1:

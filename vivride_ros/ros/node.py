@@ -74,15 +74,15 @@ from ..advisory import AdvisoryHold, Decision  # noqa: E402
 from ..config import ConfigError, load_yaml  # noqa: E402
 from ..ingest import ACCEL_STAMPED, ACCELERATION_BLOCK, IMU, normalize_input_type  # noqa: E402
 from ..override import Effective, OverrideRefused, Source, effective, make_override, override_from_json  # noqa: E402
-from ..runtime import build_pipeline  # noqa: E402
+from ..runtime import build_pipeline, runtime_change  # noqa: E402
 from ..settings import (  # noqa: E402
     ESTIMATOR_PREFIX,
     PARAMETERS,
     Settings,
     all_defaults,
+    ordered_with,
     runtime_parameters,
     settings_from_values,
-    updated_settings,
 )
 from ..bag.input_log import InputLog, InputLogError  # noqa: E402
 from ..bag.qos import from_rclpy  # noqa: E402
@@ -152,6 +152,12 @@ def _descriptor(name: str, default: Any) -> ParameterDescriptor:
     desc.read_only = name not in _RUNTIME
     desc.description += (" (can be set while the node runs; applied at the next update)"
                          if name in _RUNTIME else " (read-only: restart the node to change it)")
+    order = ordered_with(name)
+    if order is not None:
+        desc.description += f"; always {order[0]} {order[1]}"
+        if name in _RUNTIME:
+            desc.description += (": to move one past the other, set both in one call "
+                                 "(`vivride param set a=.. b=..`)")
     return desc
 
 
@@ -572,7 +578,7 @@ class VivrideNode(Node):
             return SetParametersResult(successful=True)
         base = self._pending_settings or self.settings
         try:
-            new = updated_settings(base, ours)
+            new = runtime_change(self.runtime, base, ours)
         except ConfigError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self._pending_settings = new
