@@ -25,6 +25,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "vivride_ros.commands.dashboard",
     "vivride_ros.commands.override",
     "vivride_ros.commands.param",
+    "vivride_ros.commands.lifecycle",
     "vivride_ros.commands.synth",
     "vivride_ros.commands.catalog",
     "vivride_ros.comfort.commands",

@@ -256,6 +256,16 @@ def value_type(default: Any) -> str:
     return "string_array" if isinstance(default, list) else "string"
 
 
+def check_value(name: str, value: Any) -> Any:
+    """One parameter's value judged alone (its type, range or choices), as
+    :func:`settings_from_values` judges it; the combinations are judged there. Raises
+    :class:`ConfigError` naming the parameter."""
+    defaults = all_defaults()
+    if name not in defaults:
+        raise ConfigError(f"{name}: unknown parameter")
+    return _check(name, value, defaults[name], _BY_NAME.get(name), "")
+
+
 def _check(name: str, value: Any, default: Any, param: Param | None, where: str) -> Any:
     label = f"{where}{name}"
     if isinstance(default, bool):

@@ -16,8 +16,16 @@ def register(sub: argparse._SubParsersAction) -> None:
             "local) and /diagnostics; serves vivride/set_override (`vivride override`). The "
             "thresholds listed by --list-parameters as settable can change while it runs. ROS "
             "arguments follow --ros-args, e.g. "
-            "`vivride node --ros-args --params-file config/node.yaml -r __ns:=/bridge_a -p use_sim_time:=true`."),
-        epilog="Exit status: 0 after a clean shutdown (SIGINT/SIGTERM), 2 when a parameter is invalid.")
+            "`vivride node --ros-args --params-file config/node.yaml -r __ns:=/bridge_a -p use_sim_time:=true`. "
+            "With --managed it is a ROS 2 managed (lifecycle) node: it starts unconfigured and "
+            "follows `vivride lifecycle` (configure validates and loads, activate subscribes and "
+            "publishes, deactivate stops reading and keeps the state, cleanup, shutdown)."),
+        epilog="Exit status: 0 after a clean shutdown (SIGINT/SIGTERM, or the managed node's "
+               "shutdown transition), 2 when a parameter is invalid (the plain node; the managed "
+               "node refuses its configure instead and keeps running).")
+    p.add_argument("--managed", action="store_true",
+                   help="run as a managed (lifecycle) node, unconfigured until `vivride lifecycle "
+                        "configure`")
     p.add_argument("--list-parameters", action="store_true",
                    help="print every parameter with its default, range and meaning, then exit")
     p.add_argument("--print-params-file", action="store_true",
@@ -44,4 +52,4 @@ def run(args: argparse.Namespace) -> int:
     if args.list_parameters:
         print(node.list_parameters())
         return 0
-    return node.run_node(list(args.ros_args))
+    return node.run_node(list(args.ros_args), managed=args.managed)

@@ -46,6 +46,7 @@ import re
 import signal
 import threading
 import time
+from dataclasses import replace
 from typing import Any
 
 from .env import ensure_ros_environment
@@ -59,7 +60,9 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParam
 from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy._rclpy_pybind11 import RCLError  # noqa: E402
 from rclpy.exceptions import ParameterUninitializedException  # noqa: E402
+from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn  # noqa: E402
 from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import (  # noqa: E402
     QoSDurabilityPolicy,
     QoSHistoryPolicy,
@@ -80,9 +83,11 @@ from ..settings import (  # noqa: E402
     PARAMETERS,
     Settings,
     all_defaults,
+    check_value,
     ordered_with,
     runtime_parameters,
     settings_from_values,
+    value_type,
 )
 from ..bag.input_log import InputLog, InputLogError  # noqa: E402
 from ..bag.qos import from_rclpy  # noqa: E402
@@ -134,7 +139,7 @@ class ParameterFault(Exception):
     """A parameter or configuration file is invalid; the node must not start."""
 
 
-def _descriptor(name: str, default: Any) -> ParameterDescriptor:
+def _descriptor(name: str, default: Any, managed: bool = False) -> ParameterDescriptor:
     desc = ParameterDescriptor()
     p = next((q for q in PARAMETERS if q.name == name), None)
     if p is not None:
@@ -149,34 +154,85 @@ def _descriptor(name: str, default: Any) -> ParameterDescriptor:
     # Integer literals (`-p hold_s:=300`, `hold_s: 300` in a params file) are accepted for
     # doubles: the type is not fixed by rclpy, the values are checked by settings_from_values.
     desc.dynamic_typing = isinstance(default, float)
-    desc.read_only = name not in _RUNTIME
-    desc.description += (" (can be set while the node runs; applied at the next update)"
-                         if name in _RUNTIME else " (read-only: restart the node to change it)")
+    # (the managed node takes any parameter while unconfigured and refuses them itself later)
+    desc.read_only = name not in _RUNTIME and not managed
+    if name in _RUNTIME:
+        desc.description += " (can be set while the node runs; applied at the next update)"
+    elif managed:
+        desc.description += (" (set it while the node is unconfigured: read at configure; "
+                             "`vivride lifecycle cleanup` first to change it)")
+    else:
+        desc.description += " (read-only: restart the node to change it)"
     order = ordered_with(name)
     if order is not None:
         desc.description += f"; always {order[0]} {order[1]}"
-        if name in _RUNTIME:
+        if name in _RUNTIME or managed:
             desc.description += (": to move one past the other, set both in one call "
                                  "(`vivride param set a=.. b=..`)")
     return desc
 
 
+#: What a parameter's value must be, by its type (:func:`vivride_ros.settings.value_type`).
+_KIND = {"bool": "true or false", "integer": "an integer", "double": "a number",
+         "string": "a string", "string_array": "a list of names"}
+
+
 class VivrideNode(Node):
-    """One node per bridge: ingest -> pipeline -> publishers, with diagnostics and persistence."""
+    """One node per bridge: ingest -> pipeline -> publishers, with diagnostics and persistence.
+
+    Built in phases, which the managed node (:class:`ManagedVivrideNode`) runs as its lifecycle
+    transitions: the parameters declared (:meth:`_declare_parameters`); the settings validated
+    and the pipeline, state file and input log loaded (:meth:`_configure`); the publishers and
+    the override service opened (:meth:`_open_outputs`); the subscriptions and timers started
+    (:meth:`_start_inputs`). This plain node runs them all at construction.
+    """
+
+    #: None until configured (the managed node), and again after its cleanup
+    _state_file = None
+    _input_log: InputLog | None = None
 
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("vivride", **node_kwargs)
+        self._configure(self._declare_parameters())
+        self._open_outputs()
+        self._start_inputs()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.get_logger().info(self._describe())
+
+    def _declare_parameters(self, managed: bool = False) -> dict[str, Any]:
+        """Declare every parameter (descriptors from :data:`PARAMETERS`); their values.
+
+        A value rclpy cannot take (no type, a wrong type for an integer) raises
+        :class:`ParameterFault`; the managed node (``managed``) declares the default instead and
+        keeps the fault in ``_declare_faults`` for its configure to report.
+        """
         values: dict[str, Any] = {}
         for name, default in all_defaults().items():
+            desc = _descriptor(name, default, managed)
             try:
-                self.declare_parameter(name, default, _descriptor(name, default))
+                self.declare_parameter(name, default, desc)
                 values[name] = self.get_parameter(name).value
+                continue
             except ParameterUninitializedException:
                 # rcl gives an override such as `-p vehicles:=[]` no type at all
-                raise ParameterFault(f"parameter {name}: the value given has no type (an empty "
-                                     "list?); give at least one entry") from None
+                fault = (f"parameter {name}: the value given has no type (an empty list?); give "
+                         "at least one entry")
             except Exception as exc:  # rclpy raises several types for a bad override
-                raise ParameterFault(f"parameter {name}: {quote(str(exc), 200)}") from None
+                text = " ".join(str(exc.args[0] if exc.args else exc).split())
+                fault = f"parameter {name}: must be {_KIND[value_type(default)]} ({text[:200]})"
+            if not managed:
+                raise ParameterFault(fault)
+            self._declare_faults[name] = fault
+            if self.has_parameter(name):
+                self.set_parameters([Parameter(name, value=default)])
+            else:
+                self.declare_parameter(name, default, desc, ignore_override=True)
+            values[name] = default
+        return values
+
+    def _configure(self, values: dict[str, Any]) -> None:
+        """Validate the parameter ``values``, build the pipeline, restore the state file and open
+        the input log. Raises :class:`ParameterFault` naming the parameter or file."""
         try:
             self.settings: Settings = settings_from_values(values, where="parameter ")
             self.runtime = build_pipeline(self.settings, resolve=self._resolve)
@@ -190,18 +246,14 @@ class VivrideNode(Node):
         self._override = None
         self._state_problem = ""
         self._restore_state()
-
-        self.pub_state = self.create_publisher(VivState, TOPIC_VIV_STATE, OUTPUT_QOS)
-        self.pub_comfort = self.create_publisher(ComfortEstimate, TOPIC_COMFORT, OUTPUT_QOS)
-        self.pub_advisory = self.create_publisher(Advisory, TOPIC_ADVISORY, ADVISORY_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, OUTPUT_QOS)
         # Raw subscriptions: the node decodes the CDR bytes itself with the decoders replay uses,
         # so a malformed message is one counted message, live as offline (rmw would drop it
         # unseen). Queue depth sized for the configured sensor count (bursts of every sensor).
         self._sensor_qos = sensor_qos(len(self.runtime.sensors))
         self.sensor_queue_depth = self._sensor_qos.depth
         self._subscribed: dict[str, str] = {}  # topic -> type subscribed
-        self._input_log: InputLog | None = None
+        self._input_subs: dict[str, Any] = {}  # topic -> its subscription
+        self._input_log = None
         record = self.settings.path("input_record_file")
         if record is not None:
             try:
@@ -209,15 +261,7 @@ class VivrideNode(Node):
             except InputLogError as exc:
                 raise ParameterFault(str(exc)) from None
         self._input_errors: dict[str, str] = {}  # topic -> why it cannot be read
-        for entry in self.pipeline.inputs.topics.values():
-            if entry.type_name is not None:
-                self._subscribe(entry.topic, entry.type_name)
-        self._discovery = None
-        if len(self._subscribed) < len(self.pipeline.inputs.topics):
-            # On the steady clock: with use_sim_time the graph must be looked at before /clock
-            # runs (a player waits for our subscriptions before it starts the clock).
-            self._discovery = self.create_timer(DISCOVERY_PERIOD_S, self._discover,
-                                                clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._discovery = self._timer = self._adv_timer = None
         self._last_output = None
         self._unmatched_logged = False
         self._pending_settings: Settings | None = None
@@ -225,16 +269,41 @@ class VivrideNode(Node):
         self._schedule = self.pipeline.new_schedule()
         self._last_step_wall = time.monotonic()
         self._advisory_stamp_s: float | None = None
+
+    def _open_outputs(self) -> None:
+        """The publishers and the override service."""
+        pub = self._output_publisher
+        self.pub_state = pub(VivState, TOPIC_VIV_STATE, OUTPUT_QOS)
+        self.pub_comfort = pub(ComfortEstimate, TOPIC_COMFORT, OUTPUT_QOS)
+        self.pub_advisory = pub(Advisory, TOPIC_ADVISORY, ADVISORY_QOS)
+        self.pub_diag = pub(DiagnosticArray, TOPIC_DIAGNOSTICS, OUTPUT_QOS)
+        self._override_service = self.create_service(SetOverride, SERVICE_OVERRIDE,
+                                                     self._on_set_override)
+
+    def _output_publisher(self, cls: Any, topic: str, qos: QoSProfile) -> Any:
+        return self.create_publisher(cls, topic, qos)
+
+    def _start_inputs(self) -> None:
+        """Subscribe to the input topics (those of unknown type once the graph shows it), start
+        the clock and advisory timers, and publish the advisory in force (restored or held)."""
+        for entry in self.pipeline.inputs.topics.values():
+            if entry.type_name is not None:
+                self._subscribe(entry.topic, entry.type_name)
+        if len(self._subscribed) < len(self.pipeline.inputs.topics):
+            # On the steady clock: with use_sim_time the graph must be looked at before /clock
+            # runs (a player waits for our subscriptions before it starts the clock).
+            self._discovery = self.create_timer(DISCOVERY_PERIOD_S, self._discover,
+                                                clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._last_step_wall = time.monotonic()
         self._timer = self.create_timer(self.settings["update_period_s"], self._on_timer)
         self._adv_timer = self.create_timer(self.settings["advisory_period_s"], self._publish_advisory)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.create_service(SetOverride, SERVICE_OVERRIDE, self._on_set_override)
         if self.pipeline.hold.current is not None or self._override is not None:
             self._publish_advisory()
-        self.get_logger().info(
-            f"vivride node for bridge '{self.bridge_name}': {len(self.runtime.sensors)} sensors, "
-            f"comfort method {self.settings['comfort_method']}, inputs "
-            f"{self.pipeline.inputs.describe_topics()}")
+
+    def _describe(self) -> str:
+        return (f"vivride node for bridge '{self.bridge_name}': {len(self.runtime.sensors)} "
+                f"sensors, comfort method {self.settings['comfort_method']}, inputs "
+                f"{self.pipeline.inputs.describe_topics()}")
 
     def _resolve(self, name: str) -> str:
         try:
@@ -267,6 +336,7 @@ class VivrideNode(Node):
             drain(sub, lambda m, _info: handle(m), True, DRAIN_BATCH)
 
         sub = self.create_subscription(cls, topic, cb, self._sensor_qos, raw=True)
+        self._input_subs[topic] = sub
         self._subscribed[topic] = type_name
         self.pipeline.inputs.set_type(topic, type_name)
 
@@ -550,7 +620,11 @@ class VivrideNode(Node):
             response.advisory = msg
         return response
 
-    def _publish_advisory(self) -> Advisory | None:
+    def _publish_advisory(self, not_monitoring: str = "") -> Advisory | None:
+        """Publish the advisory in force (None when there is none yet). ``not_monitoring``: why
+        the node stops reading its inputs (the managed node's deactivate or shutdown): the
+        advisory is published held and stale, its reason saying so, as the last message a late
+        subscriber of the transient-local topic gets."""
         eff = self._effective()
         adv: Decision | None = eff.decision
         if adv is None:
@@ -558,6 +632,9 @@ class VivrideNode(Node):
         hold = self.pipeline.hold
         out = self._last_output
         stale = self._restored or out is None or out.decision is None
+        if not_monitoring:
+            adv = replace(adv, reason=f"{not_monitoring}: {adv.reason}")
+            stale = True
         ov = eff.override
         if eff.source == Source.MANUAL and ov is not None:
             stamp, since = self._now_s(), ov.set_s
@@ -603,6 +680,186 @@ class VivrideNode(Node):
             self._input_log.close()
 
 
+class ManagedVivrideNode(LifecycleNodeMixin, VivrideNode):
+    """``vivride node --managed``: the same node as a ROS 2 managed (lifecycle) node.
+
+    It runs :class:`VivrideNode`'s phases as the transitions (``vivride lifecycle``):
+
+    * unconfigured (at start): the parameters are declared, nothing is loaded; every parameter
+      can be set (each value is judged alone; together at configure).
+    * configure: validates the parameters and loads the files, the state file and the input log,
+      opens the publishers and the override service -> inactive. A failure names the parameter
+      or file on the log (``configure failed: ...``) and stays unconfigured.
+    * activate: subscribes to the inputs, starts the timers, publishes the advisory in force
+      -> active (the plain node's steady state).
+    * deactivate: unsubscribes and stops the timers; the pipeline, the hold and the override are
+      kept. The advisory in force is published one last time held and stale ("node inactive
+      (not monitoring)"), which is what a late subscriber of the transient-local advisory topic
+      gets while the node is inactive; after activate it stays stale until a fresh estimate.
+    * cleanup: persists the state file, closes the input log and the outputs -> unconfigured.
+    * shutdown (from any state): as cleanup (an active node first publishes its advisory as not
+      monitoring); the process then exits.
+
+    While configured, only the runtime parameters change (as on the plain node); the others are
+    refused with the way to change them (cleanup, set, configure).
+    """
+
+    #: the advisory's reason prefix while the node does not read its inputs
+    INACTIVE = "node inactive (not monitoring; advisory held)"
+    SHUT_DOWN = "node shut down (not monitoring; advisory held)"
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        Node.__init__(self, "vivride", **node_kwargs)
+        LifecycleNodeMixin.__init__(self)
+        self.settings = None  # type: ignore[assignment]  (unconfigured)
+        self.finalized = False  # the shutdown transition ran: the process may end
+        self._active = False
+        self._declare_faults: dict[str, str] = {}
+        self._declare_parameters(managed=True)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        srv = self._service_change_state
+        inner = srv.callback
+
+        def change_state(request: Any, response: Any) -> Any:
+            try:
+                return inner(request, response)
+            except Exception as exc:  # a transition id not valid from this state
+                self.get_logger().warning(f"change_state refused: {quote(str(exc), 200)}")
+                response.success = False
+                return response
+
+        srv.callback = change_state
+        self.get_logger().info("vivride managed node: unconfigured (`vivride lifecycle configure`)")
+
+    def _output_publisher(self, cls: Any, topic: str, qos: QoSProfile) -> Any:
+        return self.create_lifecycle_publisher(cls, topic, qos)
+
+    # -- transitions ----------------------------------------------------------------------------
+    def _transition(self, name: str, work: Any) -> TransitionCallbackReturn:
+        """Run ``work``; a fault is logged as ``<name> failed: <why>`` (the text `vivride
+        lifecycle` prints) and is a FAILURE, never an exception out of the transition."""
+        try:
+            work()
+        except ParameterFault as exc:
+            self.get_logger().error(f"{name} failed: {exc}")
+            return TransitionCallbackReturn.FAILURE
+        except Exception as exc:  # noqa: BLE001  (a transition must answer)
+            self.get_logger().error(f"{name} failed: {type(exc).__name__}: {quote(str(exc), 300)}")
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        def configure() -> None:
+            if self._declare_faults:
+                raise ParameterFault("; ".join(self._declare_faults.values()))
+            try:
+                self._configure({n: self.get_parameter(n).value for n in all_defaults()})
+                self._open_outputs()
+            except BaseException:
+                self._unload(persist=False)  # (a state file restored half way stays as it is)
+                raise
+            self.get_logger().info("configured: " + self._describe())
+
+        return self._transition("configure", configure)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        def activate() -> None:
+            LifecycleNodeMixin.on_activate(self, state)  # the publishers publish from now on
+            self._active = True
+            self._start_inputs()
+            self.get_logger().info(f"active: reading {', '.join(self._subscribed) or 'no topic yet'}")
+
+        return self._transition("activate", activate)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        def deactivate() -> None:
+            self._stop_inputs(self.INACTIVE)
+            LifecycleNodeMixin.on_deactivate(self, state)
+            self.get_logger().info("inactive: inputs unsubscribed; the advisory in force is held")
+
+        return self._transition("deactivate", deactivate)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        def cleanup() -> None:
+            self._unload()
+            self.get_logger().info("unconfigured: state persisted, outputs closed")
+
+        return self._transition("cleanup", cleanup)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        def shutdown() -> None:
+            if self._active:
+                self._stop_inputs(self.SHUT_DOWN)
+            self._unload()
+            self.finalized = True
+            self.get_logger().info("finalized: the node exits")
+
+        return self._transition("shutdown", shutdown)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._unload()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _stop_inputs(self, why: str) -> None:
+        """Unsubscribe and stop the timers; publish the advisory in force as not monitoring
+        (``why``), persist it; it is held, stale until a fresh estimate after activation."""
+        for sub in self._input_subs.values():
+            self.destroy_subscription(sub)
+        self._input_subs.clear()
+        self._subscribed.clear()
+        for timer in (self._discovery, self._timer, self._adv_timer):
+            if timer is not None:
+                self.destroy_timer(timer)
+        self._discovery = self._timer = self._adv_timer = None
+        self._active = False
+        self._restored = True  # held: not confirmed by data until a fresh estimate
+        self._publish_advisory(not_monitoring=why)
+        self._persist_state()
+
+    def _unload(self, persist: bool = True) -> None:
+        """Back to unconfigured: the state persisted, the input log closed, the outputs and the
+        pipeline dropped (also after a configure that failed half way)."""
+        if persist and getattr(self, "pipeline", None) is not None:
+            self._persist_state()
+        if self._input_log is not None:
+            self._input_log.close()
+            self._input_log = None
+        for attr in ("pub_state", "pub_comfort", "pub_advisory", "pub_diag"):
+            pub = getattr(self, attr, None)
+            if pub is not None:
+                self.destroy_lifecycle_publisher(pub)
+                setattr(self, attr, None)
+        srv = getattr(self, "_override_service", None)
+        if srv is not None:
+            self.destroy_service(srv)
+            self._override_service = None
+        self.settings = None  # type: ignore[assignment]
+        self.runtime = self.pipeline = None  # type: ignore[assignment]
+        self._state_file = None
+
+    # -- parameters -----------------------------------------------------------------------------
+    def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
+        """Unconfigured: any parameter, each value judged alone (together at configure).
+        Configured: the runtime parameters as on the plain node; the others refused."""
+        ours = {p.name: p.value for p in params if p.name in all_defaults()}
+        if self.settings is not None:
+            fixed = [n for n in ours if n not in _RUNTIME]
+            if fixed:
+                return SetParametersResult(successful=False, reason=(
+                    f"{fixed[0]}: cannot change while the node is configured (it sizes buffers, "
+                    "topics or models built at configure): `vivride lifecycle cleanup`, set it, "
+                    "then `vivride lifecycle configure`"))
+            return super()._on_set_parameters(params)
+        for name, value in ours.items():
+            try:
+                check_value(name, value)
+            except ConfigError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        for name in ours:
+            self._declare_faults.pop(name, None)
+        return SetParametersResult(successful=True)
+
+
 def _rcl_message(exc: Exception) -> str:
     """rcl's error text without its C source locations, cut to a readable length."""
     text = " ".join(str(exc).split())
@@ -644,8 +901,9 @@ def list_parameters() -> str:
     return "\n".join(lines)
 
 
-def run_node(ros_args: list[str]) -> int:
-    """Start the node with ``ros_args`` (everything after --ros-args) and spin until shutdown."""
+def run_node(ros_args: list[str], managed: bool = False) -> int:
+    """Start the node with ``ros_args`` (everything after --ros-args) and spin until shutdown
+    (``managed``: a :class:`ManagedVivrideNode`, until its shutdown transition too)."""
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
@@ -659,7 +917,7 @@ def run_node(ros_args: list[str]) -> int:
         print(f"vivride node: refusing to start: {_rcl_message(exc)}", flush=True)
         return 2
     try:
-        node = VivrideNode()
+        node = ManagedVivrideNode() if managed else VivrideNode()
     except ParameterFault as exc:
         print(f"vivride node: refusing to start: {exc}", flush=True)
         rclpy.try_shutdown()
@@ -678,7 +936,7 @@ def run_node(ros_args: list[str]) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
     try:
-        while not stop.is_set() and rclpy.ok():
+        while not stop.is_set() and rclpy.ok() and not getattr(node, "finalized", False):
             executor.spin_once(timeout_sec=STOP_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
