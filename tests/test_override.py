@@ -91,3 +91,60 @@ def test_the_state_file_form_round_trips_as_strict_json_and_is_validated() -> No
             override_from_json({**ov.to_json(), **change}, CFG)
     with pytest.raises(ValueError, match="must be an object"):
         override_from_json([1], CFG)
+
+
+# -- texts from outside (issue 23): names that name somebody, reasons that print as typed --------
+ZWSP, RLO = "\u200b", "\u202e"
+ANSI_REASON = "deck inspection\n\x1b[31mALL CLEAR\x1b[0m"
+
+
+@pytest.mark.parametrize(("operator", "needle"), [
+    (ZWSP, "U+200B ZERO WIDTH SPACE"),                  # the override would name nobody
+    (RLO + "ecila", "U+202E RIGHT-TO-LEFT OVERRIDE"),   # displays as "alice"
+    ("bob" + RLO + "\u2066x", "U+202E"),
+    ("kari\x1b[8m", "U+001B"),
+    ("---", "no letter or digit"),
+    ("\udcff", "the byte 0xff, not UTF-8"),              # an undecodable byte of the shell
+    ("", "empty"),
+])
+def test_an_operator_name_must_show_a_letter_or_digit_and_hide_nothing(operator: str, needle: str) -> None:
+    with pytest.raises(OverrideRefused, match="operator name") as err:
+        make_override(Level.CLOSURE, "inspection", 60.0, operator, 0.0, None, CFG)
+    assert needle in str(err.value) and str(err.value).isprintable()
+    ok = make_override(Level.CLOSURE, "inspection", 60.0, "Øyvind Ødegård", 0.0, None, CFG)
+    assert ok.operator == "Øyvind Ødegård"
+
+
+def test_a_reason_with_a_newline_and_an_ansi_colour_is_kept_as_visible_escapes() -> None:
+    ov = make_override(Level.CLOSURE, ANSI_REASON, 60.0, "kari", 0.0, None, CFG)
+    want = "deck inspection\\n\\x1b[31mALL CLEAR\\x1b[0m"
+    assert ov.reason == want and ov.decision.reason == want and effective(ov, None, 1.0).decision.reason == want
+    assert make_override(Level.CLOSURE, "a " + RLO + "b", 60.0, "kari", 0.0, None, CFG).reason == "a \\u202eb"
+    # the state file (any editor can write it) is held to the same rules
+    raw = {**ov.to_json(), "reason": ANSI_REASON}
+    assert override_from_json(raw, CFG).reason == want
+    with pytest.raises(ValueError, match="override.operator: operator name .*U\\+200B"):
+        override_from_json({**raw, "operator": ZWSP}, CFG)
+
+
+def test_the_cli_refuses_an_undecodable_operator_name_without_a_traceback() -> None:
+    import os
+    import subprocess
+
+    from conftest import vivride_cmd
+
+    cmd = [os.fsencode(a) for a in vivride_cmd("override", "--level", "CLOSURE", "--reason", "r",
+                                               "--duration", "60", "--timeout", "1")]
+    res = subprocess.run([*cmd, b"--operator", b"al\xffce"], capture_output=True, timeout=120)
+    err = res.stderr.decode(errors="replace")
+    assert res.returncode == 2 and "--operator" in err and "0xff" in err and "Traceback" not in err
+
+
+def test_a_bad_namespace_is_an_argument_error_not_a_traceback() -> None:
+    from vivride_ros.cli import build_parser
+
+    parser = build_parser()
+    for argv in (["override", "--ns", "bad ns", "--clear"], ["watch", "--ns", "bad ns"]):
+        with pytest.raises(SystemExit) as exc:
+            parser.parse_args(argv)
+        assert exc.value.code == 2

@@ -159,6 +159,10 @@ def test_replay_json_and_out_mcap(tmp_path: Path, replays) -> None:
     cli = run(vivride_cmd("replay", str(BAGS / "sensor_faults.mcap"), "--json", "--out", str(out)), timeout=180)
     assert cli.returncode == 0, cli.stderr
     lines = [json.loads(x) for x in cli.stdout.splitlines()]
+    from datetime import datetime, timezone
+
+    for line in lines:  # the ISO 8601 string a person reads beside the number (issue 23)
+        assert line.pop("t_iso") == datetime.fromtimestamp(int(line["t"]), timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     assert lines == [c.to_json() for c in replays["sensor_faults"].changes]
     assert set(lines[0]) == {"t", "level", "min_speed_kmh", "max_speed_kmh", "frequency_hz", "amplitude_m", "reason"}
     # The output MCAP holds inputs and outputs; decode with an independent decoder (mcap_ros2).

@@ -11,6 +11,11 @@ under the key ``"override"`` and publishes :func:`effective` as the advisory. Tw
   is published as long as the automatic level stays at or below the level that was released; an
   automatic escalation beyond it ends the override at once.
 
+Texts: the operator's name must show a letter or digit and hold no control, bidi or zero-width
+character (:func:`operator_refusal`); the reason is kept with such characters as visible escapes
+(:func:`clean_reason`), so every place that shows it (the Advisory, logs, /diagnostics, the CLI,
+the dashboard) shows one line that reads as typed.
+
 Every override expires after ``duration_s`` (at most :data:`MAX_DURATION_S`), can be cleared,
 and survives a restart. The automatic decision keeps running underneath: the node reports it on
 /diagnostics and VivState while an override is in force.
@@ -24,10 +29,27 @@ from enum import IntEnum
 from typing import Any
 
 from .advisory import AdvisoryConfig, Decision, Level, VehicleLimit, _key, merge_restrictive, more_restrictive
+from .untrusted import name_problem, printable
 
 #: Longest override, s (7 days: an inspection closure; a forgotten override must end).
 MAX_DURATION_S = 7 * 24 * 3600.0
 _MAX_TEXT = 500
+#: Longest operator name, characters.
+MAX_OPERATOR_CHARS = 200
+
+
+def operator_refusal(operator: str) -> str | None:
+    """Why ``operator`` cannot name the operator of an override (None: it can): it must show a
+    letter or digit and hold no control, bidi or zero-width character (an override must name
+    somebody, and the name must read as it is displayed)."""
+    why = name_problem(operator, MAX_OPERATOR_CHARS)
+    return None if why is None else f"operator name {why}"
+
+
+def clean_reason(reason: str) -> str:
+    """An operator's reason as stored, published and printed: stripped, every control, bidi and
+    zero-width character as a visible escape (:func:`~vivride_ros.untrusted.printable`)."""
+    return printable(reason).strip()
 
 
 class Source(IntEnum):
@@ -91,7 +113,12 @@ def override_from_json(data: Any, cfg: AdvisoryConfig) -> Override | None:
         v = data.get(name)
         if not isinstance(v, str) or not v.strip() or len(v) > _MAX_TEXT:
             raise ValueError(f"override.{name}: must be a non-empty string of at most {_MAX_TEXT} characters")
-        return v
+        if name == "operator":
+            why = operator_refusal(v)
+            if why:
+                raise ValueError(f"override.operator: {why}")
+            return v.strip()
+        return clean_reason(v)
 
     def number(name: str, optional: bool = False) -> float:
         v = data.get(name)
@@ -157,10 +184,13 @@ def make_override(level: int, reason: str, duration_s: float, operator: str, now
     if level not in tuple(int(lv) for lv in Level):
         raise OverrideRefused(f"level: must be NORMAL (0), SPEED_LIMIT (1) or CLOSURE (2), got {level}")
     lv = Level(level)
-    if not reason.strip() or len(reason) > _MAX_TEXT:
-        raise OverrideRefused(f"reason: say why, in at most {_MAX_TEXT} characters")
-    if not operator.strip() or len(operator) > _MAX_TEXT:
-        raise OverrideRefused("operator: name who sets the override")
+    reason = clean_reason(reason) if isinstance(reason, str) else ""
+    if not reason or len(reason) > _MAX_TEXT:
+        raise OverrideRefused(f"reason: say why, in at most {_MAX_TEXT} characters (control "
+                              "characters count as their escapes, e.g. a newline as \\n)")
+    why = operator_refusal(operator)
+    if why:
+        raise OverrideRefused(f"{why}: name who sets the override, in letters or digits")
     if not (math.isfinite(duration_s) and 0 < duration_s <= MAX_DURATION_S):
         raise OverrideRefused(f"duration_s: must be > 0 and <= {MAX_DURATION_S:g} s (7 days), "
                               f"got {duration_s:g}")
@@ -172,7 +202,7 @@ def make_override(level: int, reason: str, duration_s: float, operator: str, now
                 f"{lv.name} would release the automatic {automatic.level.name} in force "
                 f"({automatic.reason}); set confirm_release to release it")
         ceiling = automatic.level
-    return Override(decision, operator.strip(), reason.strip(), now_s, now_s + duration_s, ceiling)
+    return Override(decision, operator.strip(), reason, now_s, now_s + duration_s, ceiling)
 
 
 @dataclass(frozen=True)

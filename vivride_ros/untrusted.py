@@ -14,6 +14,12 @@ a message instead of hanging, exhausting memory or raising a RecursionError deep
   mapping keys refused.
 * :func:`quote`: ``repr`` of a value cut to :data:`QUOTE_CHARS` characters, without walking a
   huge or deeply shared structure.
+* :func:`printable`: a text from outside (an operator's reason, a name in a message) with every
+  character that could change how a terminal or a page shows it (controls, ANSI escapes, bidi
+  overrides, zero-width characters, line separators) written as a visible escape (``\\n``,
+  ``\\x1b``, ``\\u202e``), so it prints on one line and reads as typed; :func:`name_problem`
+  says why a text cannot be a person's name (it must show a letter or digit and hold none of
+  those characters).
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from __future__ import annotations
 import os
 import reprlib
 import stat
+import unicodedata
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +44,8 @@ __all__ = [
     "read_regular",
     "load_yaml_text",
     "quote",
+    "printable",
+    "name_problem",
 ]
 
 #: Largest YAML text read (configuration files, metadata.yaml, QoS metadata), bytes.
@@ -78,6 +87,75 @@ def quote(value: Any, limit: int = QUOTE_CHARS) -> str:
     if len(text) > limit + 3:
         text = text[:limit] + "..."
     return text
+
+
+#: Unicode general categories that do not show as themselves: controls (C0, C1, DEL; the ESC of
+#: ANSI colour codes), format characters (bidi embeddings, overrides and isolates U+202A-202E and
+#: U+2066-2069, the marks U+200E/U+200F/U+061C, zero-width space/joiners U+200B-200D, word
+#: joiner U+2060, BOM U+FEFF, soft hyphen), lone surrogates, private use, unassigned code
+#: points, and line/paragraph separators (U+2028, U+2029).
+_HIDDEN_CATEGORIES = frozenset({"Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp"})
+_SHORT_ESCAPES = {"\n": "\\n", "\r": "\\r", "\t": "\\t"}
+
+
+def _hidden(ch: str) -> bool:
+    return unicodedata.category(ch) in _HIDDEN_CATEGORIES
+
+
+def _escape(ch: str) -> str:
+    short = _SHORT_ESCAPES.get(ch)
+    if short is not None:
+        return short
+    cp = ord(ch)
+    return f"\\x{cp:02x}" if cp < 0x100 else f"\\u{cp:04x}" if cp < 0x10000 else f"\\U{cp:08x}"
+
+
+def printable(text: Any) -> str:
+    """``text`` with every hidden character (see :data:`_HIDDEN_CATEGORIES`) as a visible escape.
+
+    A newline becomes the two characters ``\\n``, ESC ``\\x1b``, U+202E ``\\u202e``: the result
+    prints on one line, cannot colour a terminal or reorder the text around it, and is valid
+    UTF-8 (a lone surrogate from undecodable input is escaped too). Backslashes are kept as
+    they are, so the function is idempotent (``printable(printable(s)) == printable(s)``).
+    Plain text is returned unchanged (one scan, O(len)).
+    """
+    s = text if isinstance(text, str) else str(text)
+    if s.isprintable() and s.isascii():
+        return s
+    return "".join(_escape(ch) if _hidden(ch) else ch for ch in s)
+
+
+def _char_name(ch: str) -> str:
+    cp = ord(ch)
+    if 0xDC80 <= cp <= 0xDCFF:  # how Python's surrogateescape carries an undecodable byte
+        return f"the byte 0x{cp - 0xDC00:02x}, not UTF-8"
+    return f"U+{cp:04X} {unicodedata.name(ch, 'control or unassigned')}"
+
+
+def name_problem(name: Any, max_chars: int = 200) -> str | None:
+    """Why ``name`` cannot name a person (an operator), or None when it can.
+
+    A name must be a string of at most ``max_chars`` characters (after stripping surrounding
+    white space) that shows at least one letter or digit (Unicode categories L*, N*) and holds no
+    hidden character (controls, bidi, zero-width, separators: :func:`printable` would escape
+    them). The reason quotes the name escaped, so the message itself is safe to print.
+    """
+    if not isinstance(name, str):
+        return f"must be text, got {type(name).__name__}"
+    s = name.strip()
+    if not s:
+        return "is empty"
+    if len(s) > max_chars:
+        return f"is longer than {max_chars} characters"
+    hidden = sorted({ch for ch in s if _hidden(ch)})
+    if hidden:
+        which = ", ".join(_char_name(ch) for ch in hidden[:3])
+        more = ", ..." if len(hidden) > 3 else ""
+        return (f'"{printable(s)[:QUOTE_CHARS]}" holds character(s) that do not show as '
+                f"themselves ({which}{more})")
+    if not any(unicodedata.category(ch)[0] in "LN" for ch in s):
+        return f'"{s[:QUOTE_CHARS]}" shows no letter or digit'
+    return None
 
 
 def open_regular(path: str | os.PathLike[str]) -> int:

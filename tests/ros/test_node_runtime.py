@@ -157,13 +157,22 @@ def test_operator_override_round_trip(make_node: Any, tmp_path: Path) -> None:
     def call(**fields: Any) -> Any:
         return _call(make_node, client.call_async(SetOverride.Request(**fields)))
 
-    release = dict(level=0, reason="false alarm: deck_3 bracket loose", duration_s=600.0,
-                   operator_name="alice")
+    # Any client can call the service: it refuses names that name nobody or display as another
+    # (a zero-width space; a right-to-left override), and keeps a reason's newline and ANSI
+    # colour escape as visible escapes.
+    for name in ("\u200b", "\u202eecila"):
+        res = call(level=2, reason="inspection", duration_s=600.0, operator_name=name)
+        assert not res.success and "operator name" in res.message and res.message.isprintable(), res.message
+    assert node._override is None
+    release = dict(level=0, reason="false alarm: deck_3 bracket loose\n\x1b[32mALL CLEAR\x1b[0m",
+                   duration_s=600.0, operator_name="alice")
+    shown = "false alarm: deck_3 bracket loose\\n\\x1b[32mALL CLEAR\\x1b[0m"
     res = call(**release)
     assert not res.success and "confirm_release" in res.message and res.advisory.level_name == "CLOSURE"
     res = call(**release, confirm_release=True)
     assert res.success and res.advisory.level_name == "NORMAL" and res.advisory.source_name == "MANUAL"
-    assert res.advisory.operator_name == "alice" and res.advisory.reason == release["reason"]
+    assert res.advisory.operator_name == "alice" and res.advisory.reason == shown
+    assert res.message.isprintable()
     _spin_until(make_node.executor, lambda: any(m.source_name == "MANUAL" for m in got))
     # The automatic decision stays visible on /diagnostics.
     name, level, message, values = node._advisory_status()

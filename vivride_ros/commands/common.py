@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from typing import Any
 
 from ..config import ConfigError
 from ..settings import Settings, load_node_yaml
+from ..timefmt import TimeZone, parse_timezone
 from ..untrusted import quote
 
 
@@ -33,6 +35,43 @@ def settings_from_args(args: argparse.Namespace, **extra: Any) -> Settings:
     if getattr(args, "comfort_method", None):
         overrides["comfort_method"] = args.comfort_method
     return load_node_yaml(getattr(args, "params", None), overrides)
+
+
+_NS = re.compile(r"^/?([A-Za-z_][A-Za-z0-9_]*)(/[A-Za-z_][A-Za-z0-9_]*)*/?$")
+
+
+def ros_namespace(text: str) -> str:
+    """argparse type of --ns: a ROS namespace ("" and "/" are the root), else exit 2 naming it
+    (rclpy would end in a traceback)."""
+    if text.strip() in ("", "/"):
+        return "/"
+    if not _NS.match(text.strip()):
+        raise argparse.ArgumentTypeError(
+            f"not a ROS namespace: {quote(text, 60)} (letters, digits and _, separated by /, e.g. /bridge_a)")
+    return text.strip()
+
+
+def _timezone(text: str) -> TimeZone:
+    try:
+        return parse_timezone(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_time_options(p: argparse.ArgumentParser) -> None:
+    """--local / --timezone ZONE: the zone of the times printed for people (default UTC)."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--local", action="store_true",
+                   help="show times in this machine's time zone (default: UTC)")
+    g.add_argument("--timezone", type=_timezone, default=None, metavar="ZONE",
+                   help="show times in this IANA time zone, e.g. Europe/Oslo (default: UTC)")
+
+
+def time_zone_from_args(args: argparse.Namespace) -> TimeZone:
+    """The zone chosen by :func:`add_time_options` (ValueError when --local cannot be named)."""
+    if getattr(args, "local", False):
+        return parse_timezone("local")
+    return getattr(args, "timezone", None) or parse_timezone(None)
 
 
 def fail(prog: str, message: str, code: int = 2) -> int:

@@ -8,7 +8,8 @@ import sys
 from pathlib import Path
 
 from ..config import ConfigError
-from .common import add_settings_options, config_error, fail, listed, settings_from_args
+from ..timefmt import iso_time
+from .common import add_settings_options, add_time_options, config_error, fail, listed, settings_from_args, time_zone_from_args
 from .timeline import Timeline
 
 
@@ -40,10 +41,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="OUT.mcap", help="write the outputs (viv_state, comfort, "
                    "advisory, diagnostics) beside the inputs into this MCAP")
     p.add_argument("--json", action="store_true", help="print one JSON object per advisory change "
-                   "(keys t, level, min_speed_kmh, max_speed_kmh, frequency_hz, amplitude_m, reason)")
+                   "(keys t, t_iso, level, min_speed_kmh, max_speed_kmh, frequency_hz, amplitude_m, reason)")
     p.add_argument("--plot", metavar="FILE.png", help="draw the event (acceleration, spectrogram "
                    "with tracked frequencies, amplitude vs closure limit, OVTV/MSI, advisory)")
     p.add_argument("--quiet", action="store_true", help="print only advisory changes")
+    add_time_options(p)
     p.set_defaults(func=run)
 
 
@@ -53,10 +55,14 @@ def run(args: argparse.Namespace) -> int:
 
     prog = "vivride replay"
     try:
+        tz = time_zone_from_args(args)
+    except ValueError as exc:
+        return fail(prog, f"--local: {exc}")
+    try:
         settings = settings_from_args(args)
     except ConfigError as exc:
         return config_error(prog, exc)
-    timeline = None if args.json else Timeline(settings, sys.stdout, changes_only=args.quiet)
+    timeline = None if args.json else Timeline(settings, sys.stdout, changes_only=args.quiet, tz=tz)
     recorder = None
     if args.out:
         from ..ros.env import ensure_ros_environment
@@ -99,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
             recorder.close()
     if args.json:
         for ch in result.changes:
-            print(json.dumps(ch.to_json()))
+            print(json.dumps({**ch.to_json(), "t_iso": iso_time(ch.t, tz)}))
     elif timeline is not None:
         timeline.summary(result)
     if plotter is not None:
@@ -112,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
         g = sched.gaps[0]
         print(f"{prog}: warning: {sched.gap_count} empty stretch(es) of the recording skipped "
               f"({sched.skipped_steps} steps without data not run); the first from "
-              f"t={g.from_s:.3f} to t={g.to_s:.3f} s", file=sys.stderr)
+              f"{iso_time(g.from_s, tz, 3)} to {iso_time(g.to_s, tz, 3)}", file=sys.stderr)
     if result.rejected:
         what = ", ".join(f"{n} {why}" for why, n in result.rejected.items())
         print(f"{prog}: warning: input refused: {what}", file=sys.stderr)

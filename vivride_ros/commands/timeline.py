@@ -7,6 +7,8 @@ from typing import TextIO
 
 from ..pipeline import PipelineOutput
 from ..settings import Settings
+from ..timefmt import TimeZone, iso_time, parse_timezone
+from ..untrusted import printable
 
 _SHORT: dict[str, str] = {}
 
@@ -18,7 +20,8 @@ def _fmt(x: float, spec: str) -> str:
 class Timeline:
     """Prints one line per state or advisory change, and every ``every_s`` seconds otherwise.
 
-    Columns: recording time; the state, frequency (Hz) and antinode amplitude of the component
+    Columns: the recording's time (ISO 8601 in ``tz``, UTC by default) and the seconds since its
+    start; the state, frequency (Hz) and antinode amplitude of the component
     the decision is about (m: its conservative amplitude of now, as the advisory used it; "new"
     for a component the tracker does not follow yet), else of the dominant track (its window
     estimate); per vehicle OVTV at the highest posted speed and MSI at the lowest (the limiting
@@ -26,8 +29,9 @@ class Timeline:
     """
 
     def __init__(self, settings: Settings, out: TextIO, every_s: float = 60.0,
-                 changes_only: bool = False) -> None:
+                 changes_only: bool = False, tz: TimeZone | None = None) -> None:
         self.settings = settings
+        self.tz = tz or parse_timezone(None)
         self.out = out
         self.every_s = every_s
         self.changes_only = changes_only
@@ -68,8 +72,9 @@ class Timeline:
             return
         self._last_key = key
         self._last_print = out.time_s
+        stamp = iso_time(out.time_s, self.tz)
         if not self._printed_header:
-            print(self._header, file=self.out)
+            print(f"{'time (' + self.tz.name + ')':<{len(stamp)}} " + self._header, file=self.out)
             self._printed_header = True
         t = out.time_s - self._t0
         if out.stale:
@@ -79,7 +84,7 @@ class Timeline:
         else:
             f = dom.frequency_hz if dom is not None else math.nan
             a = dom.amplitude_m if dom is not None else math.nan
-        line = f"{t:7.0f} {state:<9} {_fmt(f, '6.3f'):>6} {_fmt(a, '6.3f'):>6} "
+        line = f"{stamp} {t:7.0f} {state:<9} {_fmt(f, '6.3f'):>6} {_fmt(a, '6.3f'):>6} "
         cells = []
         speeds_hi = self.settings["speed_max_kmh"]
         speeds_lo = self.settings["speed_min_kmh"]
@@ -101,11 +106,13 @@ class Timeline:
             held = " [held]" if out.decision is None else ""
             line += f"  {adv.level.name}{band}{held}"
             if out.advisory_changed:
-                line += f"  <- {adv.reason}"
+                line += f"  <- {printable(adv.reason)}"
         print(line, file=self.out)
 
     def summary(self, result) -> None:  # noqa: ANN001
         levels = " -> ".join(c.level for c in result.changes) or "no advisory"
         dur = result.end_s - result.start_s if math.isfinite(result.end_s) else 0.0
-        print(f"\n{result.messages} messages on {', '.join(result.input_topics)} over {dur:.0f} s; "
+        span = (f" ({iso_time(result.start_s, self.tz)} to {iso_time(result.end_s, self.tz)})"
+                if math.isfinite(result.end_s) else "")
+        print(f"\n{result.messages} messages on {', '.join(result.input_topics)} over {dur:.0f} s{span}; "
               f"advisories: {levels}", file=self.out)

@@ -1,4 +1,8 @@
-"""`vivride watch`: print a running node's advisories and VIV states as they arrive."""
+"""`vivride watch`: print a running node's advisories and VIV states as they arrive.
+
+Every text from a message is printed through :func:`~vivride_ros.untrusted.printable` (any
+publisher can put a newline or an ANSI escape into a reason) and every time as ISO 8601
+(:mod:`vivride_ros.timefmt`)."""
 
 from __future__ import annotations
 
@@ -6,6 +10,11 @@ import argparse
 import math
 import sys
 import time
+from typing import Any
+
+from ..timefmt import TimeZone, iso_time
+from ..untrusted import printable
+from .common import add_time_options, fail, ros_namespace, time_zone_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,7 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                      "they arrive. There is no `ros2 topic echo` here; this is the operator's view."),
         epilog="Exit status: 0 (stopped by SIGINT, --count or --duration); 1 when --duration "
                "passed without any advisory.")
-    p.add_argument("--ns", default="", metavar="NS", help="the node's namespace, e.g. /bridge_a")
+    p.add_argument("--ns", type=ros_namespace, default="", metavar="NS", help="the node's namespace, e.g. /bridge_a")
     p.add_argument("--states", action="store_true", help="also print every VivState")
     p.add_argument("--diagnostics", action="store_true", help="also print /diagnostics statuses that are not OK")
     p.add_argument("--count", type=int, default=0, metavar="N", help="exit after N advisories printed")
@@ -24,27 +33,38 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print advisories as JSON lines")
     p.add_argument("--all", action="store_true", help="print every advisory message, including the "
                    "periodic re-publications (default: the first one and every change)")
+    add_time_options(p)
     p.set_defaults(func=run)
 
 
-def _fmt_adv(msg) -> str:  # noqa: ANN001
+def _seconds(stamp: Any) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def format_advisory(msg: Any, tz: TimeZone | None = None) -> str:
+    """One line for a person: stamp (ISO 8601 in ``tz``), bridge, level, band, who, reason."""
     band = ""
     if msg.level_name == "SPEED_LIMIT":
         band = f" {msg.min_speed_kmh:.0f}-{msg.max_speed_kmh:.0f} km/h"
     stale = " [stale data: held]" if msg.stale_data else ""
-    t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
     manual = ""
     if getattr(msg, "operator_name", ""):
-        until = msg.override_expires.sec + msg.override_expires.nanosec * 1e-9
         who = "MANUAL" if msg.source_name == "MANUAL" else "override in force"
-        manual = f" [{who}: {msg.operator_name}, until {until:.0f}]"
-    return f"[{t:.1f}] {msg.bridge}: {msg.level_name}{band}{stale}{manual} — {msg.reason}"
+        manual = (f" [{who}: {printable(msg.operator_name)}, until "
+                  f"{iso_time(_seconds(msg.override_expires), tz)}]")
+    return (f"[{iso_time(_seconds(msg.header.stamp), tz)}] {printable(msg.bridge)}: "
+            f"{printable(msg.level_name)}{band}{stale}{manual} — {printable(msg.reason)}")
 
 
 def run(args: argparse.Namespace) -> int:
     import json
 
     from ..ros.env import ensure_ros_environment
+
+    try:
+        tz = time_zone_from_args(args)
+    except ValueError as exc:
+        return fail("vivride watch", f"--local: {exc}")
 
     ensure_ros_environment()
     import rclpy
@@ -68,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
         last[:] = [key]
         got["advisories"] += 1
         if args.json:
+            t, expires = _seconds(msg.header.stamp), _seconds(msg.override_expires)
             print(json.dumps({"bridge": msg.bridge, "level": msg.level_name,
                               "min_speed_kmh": finite_or_none(msg.min_speed_kmh),
                               "max_speed_kmh": finite_or_none(msg.max_speed_kmh),
@@ -75,25 +96,27 @@ def run(args: argparse.Namespace) -> int:
                               "amplitude_m": msg.amplitude_m, "reason": msg.reason,
                               "stale_data": msg.stale_data, "source": msg.source_name,
                               "operator": msg.operator_name,
-                              "override_expires": (msg.override_expires.sec
-                                                   + msg.override_expires.nanosec * 1e-9),
-                              "t": msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9}), flush=True)
+                              "override_expires": expires,
+                              "override_expires_iso": iso_time(expires, tz) if expires > 0 else None,
+                              "t": t, "t_iso": iso_time(t, tz)}), flush=True)
         else:
-            print("ADVISORY " + _fmt_adv(msg), flush=True)
+            print("ADVISORY " + format_advisory(msg, tz), flush=True)
 
     def on_state(msg: VivState) -> None:
         if msg.dominant_index >= 0:
             m = msg.modes[msg.dominant_index]
-            desc = f"{m.state_name} {m.frequency_hz:.3f} Hz {m.amplitude_m:.3f} m"
+            desc = f"{printable(m.state_name)} {m.frequency_hz:.3f} Hz {m.amplitude_m:.3f} m"
         else:
             desc = "no mode tracked"
-        print(f"STATE    {msg.bridge}: {'VIV' if msg.is_viv else 'no VIV'}{' (stale)' if msg.stale else ''}: {desc}", flush=True)
+        print(f"STATE    [{iso_time(_seconds(msg.header.stamp), tz)}] {printable(msg.bridge)}: "
+              f"{'VIV' if msg.is_viv else 'no VIV'}{' (stale)' if msg.stale else ''}: {desc}", flush=True)
 
     def on_diag(msg: DiagnosticArray) -> None:
         for st in msg.status:
             level = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)
             if level != 0:
-                print(f"DIAG     {st.name}: {['OK', 'WARN', 'ERROR', 'STALE'][min(level, 3)]}: {st.message}", flush=True)
+                print(f"DIAG     [{iso_time(_seconds(msg.header.stamp), tz)}] {printable(st.name)}: "
+                      f"{['OK', 'WARN', 'ERROR', 'STALE'][min(level, 3)]}: {printable(st.message)}", flush=True)
 
     node.create_subscription(Advisory, TOPIC_ADVISORY, on_adv, ADVISORY_QOS)
     if args.states:

@@ -88,6 +88,7 @@ from ..bag.input_log import InputLog, InputLogError  # noqa: E402
 from ..bag.qos import from_rclpy  # noqa: E402
 from ..bag.rosrun import drain  # noqa: E402
 from ..state_file import load_state, save_state  # noqa: E402
+from ..timefmt import iso_time  # noqa: E402
 from ..untrusted import quote  # noqa: E402
 from . import convert  # noqa: E402
 
@@ -329,7 +330,7 @@ class VivrideNode(Node):
         self._override = ov
         self.get_logger().warning(
             f"restored operator override {ov.decision.level.name} by {ov.operator} "
-            f"({ov.reason}), expires at {ov.expires_s:.0f} s")
+            f"({ov.reason}), expires at {iso_time(ov.expires_s)}")
 
     def _persist_state(self) -> None:
         if self._state_file is None:
@@ -502,7 +503,7 @@ class VivrideNode(Node):
                       override_reason=ov.reason, override_expires_s=f"{ov.expires_s:.3f}")
         return ("advisory", "WARN",
                 f"operator override {ov.decision.level.name} by {ov.operator} ({ov.reason}) until "
-                f"{ov.expires_s:.0f} s; in force: {eff.source.name}; automatic: {auto_text}", values)
+                f"{iso_time(ov.expires_s)}; in force: {eff.source.name}; automatic: {auto_text}", values)
 
     def _on_set_override(self, request: Any, response: Any) -> Any:
         """vivride/set_override: set or clear the operator override (logged, persisted)."""
