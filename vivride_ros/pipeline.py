@@ -23,6 +23,7 @@ import numpy as np
 from .advisory import AdvisoryConfig, AdvisoryHold, Decision, Level, decide, merge_restrictive, more_restrictive
 from .estimation import SensorConfig, TrackerParams, TrackerResult, TrackEstimate, TrackState, VivTracker
 from .ingest import IMU, InputMap
+from .estimation.modeshape import mode_label
 from .estimation.nowcast import ComponentNow, Nowcaster, NowcastParams
 from .safety import ComfortLimits, ComponentStatus, GrowthHistory, assess, growing
 from .bag.cdr_fast import (
@@ -167,6 +168,10 @@ class PipelineOutput:
     #: a NORMAL decision is founded (the estimator holds a full window); restrictions are
     #: decided from partial data too
     evidence: bool = True
+    #: (name, frequency_hz) of every mode of the bridge configuration, in the order
+    #: TrackEstimate.bridge_mode_index counts (VivMode's bridge_mode_name/_frequency_hz; an
+    #: unnamed mode is "mode <index>" as in the pipeline's messages)
+    bridge_modes: tuple[tuple[str, float], ...] = ()
 
     def component(self, key: int) -> ComponentStatus | None:
         """The safety-path status of the component with ``key`` (a track id), if estimated."""
@@ -1039,6 +1044,8 @@ class Pipeline:
             components=statuses,
             full_update=True,
             evidence=evidence,
+            bridge_modes=tuple((mode_label(self.tracker.modes, i), m.frequency_hz)
+                               for i, m in enumerate(self.tracker.modes)),
         )
         self._last_out = out
         return out

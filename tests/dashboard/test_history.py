@@ -77,12 +77,14 @@ def test_merging_keeps_the_most_restrictive_of_everything() -> None:
     a = _row(0.0, 0.10, f=0.30, tc=500.0, lv=1, st=1)
     b = _row(5.0, 0.20, f=0.33, tc=900.0, lv=2, st=3, stale=True)
     a["modes"]["1"]["c"], b["modes"]["1"]["c"] = 0.12, 0.13
+    a["modes"]["1"]["hot"], b["modes"]["1"]["hot"] = True, False
     a["seq"], b["seq"] = 1, 2
     m = merge_rows(a, b)
     p = m["modes"]["1"]
     assert p["a"] == 0.20 and p["f"] == 0.33          # the larger amplitude with its own frequency
     assert p["c"] == 0.12 and p["tc"] == 500.0        # the smaller limit, the more urgent forecast
     assert p["st"] == 1                                # ONSET is more severe than DECAYING
+    assert p["hot"] is True                            # it mattered in one of them: it is drawn
     assert m["lv"] == 2 and m["stale"] is True and m["t"] == 0.0 and m["n"] == 2
 
 

@@ -80,17 +80,17 @@ def test_fields_of_later_issues_are_shown_when_present_and_absent_before() -> No
 def test_trend_closure_comes_from_the_mode_else_from_the_advisory_coefficient() -> None:
     m = DashboardModel(["/a"])
     m.add_state("/a", state_view(state(T0, [mode(1, 0.05, f=0.25)])))
-    first = m.history("/a")["rows"][-1]["modes"]["1"]
+    first = m.history("/a")["rows"][-1]["modes"]["b7"]
     assert first["c"] == pytest.approx(0.04 / 0.25) and first["cn"] is False  # default 0.04/f
     m.add_advisory("/a", advisory_view(NS(**{**vars(adv(T0 + 5, 1, 45, 80)), "closure_amplitude_m": 0.15,
                                              "frequency_hz": 0.3})))
     m.add_state("/a", state_view(state(T0 + 5, [mode(1, 0.05, f=0.25)])))
     row = m.history("/a")["rows"][-1]
-    assert row["modes"]["1"]["c"] == pytest.approx(0.15 * 0.3 / 0.25)  # the node's coefficient
+    assert row["modes"]["b7"]["c"] == pytest.approx(0.15 * 0.3 / 0.25)  # the node's coefficient
     assert row["ac"] == 0.15 and row["lv"] == 1
     m.add_state("/a", state_view(state(T0 + 10, [mode(1, 0.05, f=0.25, closure_amplitude_m=0.2,
                                                       comfort_amplitude_m=0.07)])))
-    p = m.history("/a")["rows"][-1]["modes"]["1"]
+    p = m.history("/a")["rows"][-1]["modes"]["b7"]
     assert p["c"] == 0.2 and p["cn"] is True and p["k"] == 0.07
 
 
@@ -175,3 +175,63 @@ def test_views_read_the_real_message_fields(ros_env: None) -> None:
                    source_name="MANUAL", operator_name="kari")
     view = advisory_view(msg)
     assert view["source"] == "MANUAL" and view["operator"] == "kari" and view["reason"] == "inspection"
+
+
+def test_in_force_for_counts_from_since_to_the_newest_state_live() -> None:
+    """Regression (issue 23): live, the node re-publishes the advisory in force every
+    advisory_period_s with the stamp of its decision; that pulled the panel's "now" back to it
+    and the page said "(for 0 s)" throughout. Oracle: the stamps the test gives."""
+    m = DashboardModel(["/a"])
+    m.add_advisory("/a", advisory_view(adv(T0 + 100, 2, reason="closure", since=T0 + 100)))
+    for k in range(1, 61):  # 5 min of VIV states, the decision re-published every 10 s
+        m.add_state("/a", state_view(state(T0 + 100 + 5 * k, [mode(1, 0.2)])))
+        if k % 2 == 0:
+            m.add_advisory("/a", advisory_view(adv(T0 + 100, 2, reason="closure", since=T0 + 100)))
+    b = m.snapshot()["bridges"][0]
+    assert b["now_s"] == T0 + 400 and b["since_age_s"] == 300.0
+    # a new run (time far back) still restarts the panel's time
+    m.add_state("/a", state_view(state(T0 + 10, [mode(1, 0.0)])))
+    assert m.snapshot()["bridges"][0]["now_s"] == T0 + 10
+
+
+def test_the_trend_speaks_in_bridge_modes_and_marks_the_modes_that_matter() -> None:
+    """Rows are keyed by the bridge file's mode ("V8 0.328 Hz", from VivMode's bridge_mode_name and
+    _frequency_hz), tracks of one bridge mode are one line (their envelope), a track without one is
+    "unmodelled <f> Hz"; a mode matters in VIV or at >= NEAR_LIMIT_FRACTION of a limit."""
+    from vivride_ros.dashboard.model import NEAR_LIMIT_FRACTION
+
+    def bm(track: int, a: float, idx: int, name: str, f_mode: float, f: float, st: int = 0, **extra: object) -> NS:
+        m = mode(track, a, f=f, bridge_mode_name=name, bridge_mode_frequency_hz=f_mode, **extra)
+        m.bridge_mode_index, m.state = idx, st
+        return m
+
+    closure = 0.04 / 0.328
+    modes = [bm(36, 0.09, 7, "V8", 0.328, 0.3281, st=2, closure_amplitude_m=closure),   # locked: VIV
+             bm(40, 0.02, 7, "V8", 0.328, 0.3275, closure_amplitude_m=closure),         # same bridge mode
+             bm(12, 0.01, 0, "V1", 0.082, 0.081, closure_amplitude_m=0.04 / 0.082),     # a quiet peak
+             bm(13, NEAR_LIMIT_FRACTION * 0.07, 2, "V3", 0.121, 0.121,                  # quiet but near
+                closure_amplitude_m=0.04 / 0.121, comfort_amplitude_m=0.07),            # its comfort limit
+             bm(14, 0.99 * NEAR_LIMIT_FRACTION * 0.07, 3, "V4", 0.178, 0.178,           # just below it
+                closure_amplitude_m=0.04 / 0.178, comfort_amplitude_m=0.07),
+             bm(50, 0.05, -1, "", math.nan, 1.2, st=1, closure_amplitude_m=0.04 / 1.2)]  # unmodelled
+    m = DashboardModel(["/a"])
+    m.add_state("/a", state_view(state(T0, modes)))
+    row = m.history("/a")["rows"][-1]["modes"]
+    assert {k: (p["lb"], p["hot"]) for k, p in row.items()} == {
+        "b7": ("V8 0.328 Hz", True), "b0": ("V1 0.082 Hz", False), "b2": ("V3 0.121 Hz", True),
+        "b3": ("V4 0.178 Hz", False), "t50": ("unmodelled 1.20 Hz", True)}
+    assert row["b7"]["a"] == 0.09 and row["b7"]["f"] == 0.3281 and row["b7"]["c"] == pytest.approx(closure)
+    table = {md["track_id"]: (md["label"], md["matters"]) for md in m.snapshot()["bridges"][0]["state"]["modes"]}
+    assert table[12] == ("V1 0.082 Hz", False) and table[36] == ("V8 0.328 Hz", True)
+    # a message from before the fields existed: the index and the tracked frequency
+    old = mode(3, 0.01, f=0.2331)
+    m.add_state("/a", state_view(state(T0 + 5, [old])))
+    assert list(m.history("/a")["rows"][-1]["modes"].values())[0]["lb"] == "mode 7 0.233 Hz"
+
+
+def test_texts_from_messages_are_shown_escaped() -> None:
+    """Any publisher can put a newline, an ANSI escape or a right-to-left override into a reason
+    or an operator name: the dashboard shows them as visible escapes (issue 23)."""
+    a = advisory_view(adv(T0, 2, reason="deck inspection\n\x1b[31mALL CLEAR\x1b[0m", source=1,
+                          operator_name="\u202eecila", source_name="MANUAL"))
+    assert a["reason"] == "deck inspection\\n\\x1b[31mALL CLEAR\\x1b[0m" and a["operator"] == "\\u202eecila"

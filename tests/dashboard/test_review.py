@@ -52,6 +52,15 @@ def test_review_shows_the_dead_sensor_failing_only_while_it_is_dead(replayed, ro
     assert deck(600, "deck_3") in ("OK", "WARN")  # back, no longer failing
     rows = model.history("")["rows"]
     assert len(rows) > 100 and max(r["modes"][k]["a"] or 0 for r in rows for k in r["modes"]) == pytest.approx(0.3, rel=0.1)
+    # The trend speaks in the bridge file's modes (VivMode's bridge_mode_name/_frequency_hz, written
+    # by replay --out as the node publishes them): the VIV mode of the truth sidecar by its name.
+    import yaml
+
+    f_viv = truth["viv"]["components"][0]["mode_frequency_hz"]
+    bridge = yaml.safe_load((ROOT / "config" / "bridge.yaml").read_text())
+    name = next(m["name"] for m in bridge["modes"] if m["frequency_hz"] == f_viv)
+    hot = {r["modes"][k]["lb"] for r in rows for k in r["modes"] if r["modes"][k]["hot"]}
+    assert f"{name} {f_viv:.3f} Hz" in hot, hot
 
 
 def test_review_refuses_a_recording_without_vivride_outputs_or_a_missing_namespace(replayed, ros_env) -> None:

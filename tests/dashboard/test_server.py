@@ -50,7 +50,7 @@ def test_api_state_is_the_models_snapshot_as_strict_json(served) -> None:
     assert status == 200 and headers["content-type"].startswith("application/json")
     got = json.loads(body)
     want = model.snapshot()
-    for key in ("server_time_s",):
+    for key in ("server_time_s", "server"):  # (the server's counters move with every request)
         got.pop(key), want.pop(key)
     got["bridges"][0]["link"].pop("silent_s"), want["bridges"][0]["link"].pop("silent_s")
     assert got == json.loads(json.dumps(want))
@@ -58,7 +58,7 @@ def test_api_state_is_the_models_snapshot_as_strict_json(served) -> None:
     assert b["ns"] == "/bridge_a" and b["advisory"]["level_name"] == "SPEED_LIMIT"
     assert b["advisory"]["min_speed_kmh"] == 45 and b["state"]["modes"][0]["amplitude_m"] == 0.1
     status, _, body = _get(server, "/api/history?ns=/bridge_a")
-    assert status == 200 and json.loads(body)["rows"][0]["modes"]["1"]["a"] == 0.1
+    assert status == 200 and json.loads(body)["rows"][0]["modes"]["b7"]["a"] == 0.1
     assert _get(server, "/api/history?ns=/nope")[0] == 404
     assert _get(server, "/api/state?t=nan")[0] == 400
 
@@ -111,14 +111,14 @@ def test_event_stream_sends_a_snapshot_then_every_change(served) -> None:
     read_until(lambda: any(n == "snapshot" for n, _ in events))
     snap = next(d for n, d in events if n == "snapshot")
     assert snap["state"]["bridges"][0]["advisory"]["level_name"] == "SPEED_LIMIT"
-    assert snap["history"][0]["rows"][0]["modes"]["1"]["a"] == 0.1
+    assert snap["history"][0]["rows"][0]["modes"]["b7"]["a"] == 0.1
     threading.Timer(0.2, lambda: (model.add_advisory("/bridge_a", advisory_view(adv(T0 + 5, 2, reason="closed"))),
                                   model.add_state("/bridge_a", state_view(state(T0 + 5, [mode(1, 0.2)]))))).start()
     read_until(lambda: any(n == "state" and d["bridges"][0]["advisory"]["level_name"] == "CLOSURE" for n, d in events)
                and any(n == "rows" for n, _ in events))
     sock.close()
     rows = [d for n, d in events if n == "rows"]
-    assert rows and rows[-1]["rows"][-1]["modes"]["1"]["a"] == 0.2 and rows[-1]["ns"] == "/bridge_a"
+    assert rows and rows[-1]["rows"][-1]["modes"]["b7"]["a"] == 0.2 and rows[-1]["ns"] == "/bridge_a"
 
 
 def test_it_binds_to_loopback_by_default() -> None:

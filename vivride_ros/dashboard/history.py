@@ -4,10 +4,14 @@ One row per VIV-state update of a bridge (every ``update_period_s``, 5 s by defa
 
     {"t": s, "seq": n, "n": rows merged, "lv": advisory level in force (-1: none),
      "viv": bool, "stale": bool, "ok": sensors with fresh data, "ac": advisory closure amplitude, m,
-     "modes": {"<track_id>": {"a": amplitude_m, "s": amplitude_std_m, "f": frequency_hz,
-                              "c": closure_amplitude_m, "cn": closure from the node (else 0.04/f),
-                              "k": comfort_amplitude_m, "an": amplitude_now_m,
-                              "tc": time_to_closure_s, "tk": time_to_comfort_limit_s, "st": state}}}
+     "modes": {"<key>": {"a": amplitude_m, "s": amplitude_std_m, "f": frequency_hz,
+                         "c": closure_amplitude_m, "cn": closure from the node (else 0.04/f),
+                         "k": comfort_amplitude_m, "an": amplitude_now_m,
+                         "tc": time_to_closure_s, "tk": time_to_comfort_limit_s, "st": state,
+                         "lb": label ("V8 0.328 Hz"), "hot": the mode matters (VIV, near a limit)}}}
+
+Keys are bridge modes (``b<bridge_mode_index>``; the tracks of one bridge mode are merged as
+below) and, for tracks without a bridge mode, ``t<track_id>`` (:func:`.model.mode_key_label`).
 
 Rows newer than ``full_res_s`` before the newest row are kept as they came (at most
 ``max_full_rows`` of them); older rows are merged into buckets of ``bucket_s`` and rows older than
@@ -15,10 +19,11 @@ Rows newer than ``full_res_s`` before the newest row are kept as they came (at m
 whatever the data rate and however long it runs (24 h at 5 s updates: 720 + 1380 rows instead of
 17 280).
 
-Merging is an envelope, never an average, so decimation cannot hide an event: per track the
+Merging is an envelope, never an average, so decimation cannot hide an event: per mode the
 largest amplitude (with its own frequency and σ, a consistent pair), the smallest limits (closure
-and comfort amplitude), the most urgent forecasts, the most severe VIV state; per row the most
-restrictive advisory level, and ``stale`` if any merged row was stale.
+and comfort amplitude), the most urgent forecasts, the most severe VIV state, and ``hot`` when
+either point was; per row the most restrictive advisory level, and ``stale`` if any merged row
+was stale.
 """
 
 from __future__ import annotations
@@ -57,6 +62,7 @@ def merge_points(p: dict[str, Any], q: dict[str, Any]) -> dict[str, Any]:
     for key in ("c", "k", "tc", "tk"):
         out[key] = _min(p.get(key), q.get(key))
     out["cn"] = bool(p.get("cn")) and bool(q.get("cn"))
+    out["hot"] = bool(p.get("hot")) or bool(q.get("hot"))
     out["st"] = max(p.get("st", 0), q.get("st", 0), key=lambda s: STATE_SEVERITY.get(s, 0))
     if out.get("a") is None:
         out["a"] = small.get("a")

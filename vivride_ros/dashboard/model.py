@@ -26,7 +26,8 @@ from collections import deque
 from collections.abc import Callable, Iterable
 from typing import Any
 
-from .history import TrendHistory
+from ..timefmt import UTC_NAME
+from .history import TrendHistory, merge_points
 from .views import split_status_name
 
 MAX_EVENTS = 500
@@ -38,6 +39,40 @@ TIME_BACK_TOLERANCE_S = 2.0
 #: Closure coefficient used for 0.04/f until the messages carry the closure amplitude per mode
 #: (JTG/T 3360-01, the node's default `closure_coefficient_m_hz`).
 DEFAULT_CLOSURE_COEFFICIENT_M_HZ = 0.04
+#: A mode matters (its trend is drawn, its shape check shown) while the tracker calls it VIV or
+#: its amplitude (window estimate or amplitude of now) reaches this share of its closure or
+#: comfort amplitude.
+NEAR_LIMIT_FRACTION = 0.5
+#: VivMode states of a VIV event: ONSET, LOCKED, DECAYING.
+VIV_STATES = frozenset({1, 2, 3})
+
+
+def mode_key_label(m: dict[str, Any]) -> tuple[str, str]:
+    """The trend key and the label people read of one mode view (:func:`~.views.mode_view`).
+
+    A track matched to a bridge mode is that mode: key ``b<index>``, label the bridge file's name
+    and frequency ("V8 0.328 Hz"; tracks of the same bridge mode share a key). A track without one
+    (``bridge_mode_index`` -1: motion the bridge model does not have) is keyed by its track id and
+    labelled by its frequency ("unmodelled 1.20 Hz")."""
+    idx = m["bridge_mode_index"]
+    f = m["frequency_hz"]
+    if idx >= 0:
+        name = m.get("bridge_mode_name") or f"mode {idx}"
+        f_mode = m.get("bridge_mode_frequency_hz") or f
+        return f"b{idx}", (f"{name} {f_mode:.3f} Hz" if f_mode else name)
+    return f"t{m['track_id']}", "unmodelled " + (f"{f:.2f} Hz" if f else "(frequency unknown)")
+
+
+def mode_matters(state: int, amplitude_m: float | None, amplitude_now_m: float | None,
+                 closure_amplitude_m: float | None, comfort_amplitude_m: float | None) -> bool:
+    """True while the mode is in a VIV event (:data:`VIV_STATES`) or near a limit: its window
+    amplitude or amplitude of now, m, at least :data:`NEAR_LIMIT_FRACTION` of its closure or
+    comfort amplitude, m."""
+    if state in VIV_STATES:
+        return True
+    limits = [x for x in (closure_amplitude_m, comfort_amplitude_m) if x is not None and x > 0]
+    amps = [x for x in (amplitude_m, amplitude_now_m) if x is not None]
+    return bool(limits and amps) and max(amps) >= NEAR_LIMIT_FRACTION * min(limits)
 
 
 class TimedLog:
@@ -155,15 +190,20 @@ class Panel:
                 ev[k] = adv[k]
         self.events.append(ev)
 
-    def _saw(self, stamp: float | None, wall: float) -> float:
+    def _saw(self, stamp: float | None, wall: float, forward_only: bool = False) -> float:
+        """Note a message at ``stamp`` (s) arriving at ``wall``; the panel's time "now" follows the
+        newest stamp, and goes back with a stamp far older (a new run) unless ``forward_only``."""
         self.last_msg_wall = wall
         t = stamp if stamp is not None else (self.now_s if self.now_s is not None else 0.0)
-        if self.now_s is None or t > self.now_s or t < self.now_s - TIME_BACK_TOLERANCE_S:
+        if self.now_s is None or t > self.now_s or (not forward_only and t < self.now_s - TIME_BACK_TOLERANCE_S):
             self.now_s = t
         return t
 
     def add_advisory(self, adv: dict[str, Any], wall: float, wall_epoch: float) -> None:
-        t = self._saw(adv["stamp_s"], wall)
+        # The node re-publishes the advisory in force with the stamp of its decision, which can be
+        # long ago: it says nothing about "now" (that is the VIV state's newest sample), so it
+        # must not pull the panel's time back (it did: "in force ... (for 0 s)" live).
+        t = self._saw(adv["stamp_s"], wall, forward_only=True)
         if adv["bridge"]:
             self.bridge = adv["bridge"]
         if adv["closure_amplitude_m"] is not None and adv["frequency_hz"] is not None:
@@ -177,6 +217,7 @@ class Panel:
             return
         if self.advisories.append(t, adv):
             self._event(t, "info", None, "time went back: a new run of the node or of the recording")
+            self.now_s = t
             prev = None
         if prev is None or _key(prev) != _key(adv):
             self._event(t, event_kind(prev, adv), adv, adv["reason"], prev)
@@ -191,17 +232,22 @@ class Panel:
             self.history.clear()
             self._event(t, "info", None, "time went back: trend history restarted")
         adv = self.advisories.latest()
-        modes = {}
+        modes: dict[str, dict[str, Any]] = {}
         for m in st["modes"]:
             f = m["frequency_hz"]
             closure = m["closure_amplitude_m"]
             from_node = closure is not None
             if closure is None and f:
                 closure = self.closure_coefficient / f
-            modes[str(m["track_id"])] = {
-                "a": m["amplitude_m"], "s": m["amplitude_std_m"], "f": f, "c": closure, "cn": from_node,
-                "k": m["comfort_amplitude_m"], "an": m["amplitude_now_m"],
-                "tc": m["time_to_closure_s"], "tk": m["time_to_comfort_limit_s"], "st": m["state"]}
+            key, label = mode_key_label(m)
+            hot = mode_matters(m["state"], m["amplitude_m"], m["amplitude_now_m"], closure,
+                               m["comfort_amplitude_m"])
+            m.update(key=key, label=label, matters=hot)  # for the page's table
+            point = {"a": m["amplitude_m"], "s": m["amplitude_std_m"], "f": f, "c": closure, "cn": from_node,
+                     "k": m["comfort_amplitude_m"], "an": m["amplitude_now_m"],
+                     "tc": m["time_to_closure_s"], "tk": m["time_to_comfort_limit_s"], "st": m["state"],
+                     "lb": label, "hot": hot}
+            modes[key] = merge_points(modes[key], point) if key in modes else point
         self.history.append({"t": t, "lv": adv["level"] if adv else -1, "viv": st["is_viv"],
                              "stale": st["stale"], "ok": st["sensors_ok"],
                              "ac": adv["closure_amplitude_m"] if adv else None, "modes": modes})
@@ -227,8 +273,12 @@ class DashboardModel:
 
     def __init__(self, namespaces: Iterable[str], review: bool = False, lost_after_s: float = 10.0,
                  span_s: float = 86400.0, clock: Callable[[], float] = time.monotonic,
-                 epoch_clock: Callable[[], float] = time.time) -> None:
+                 epoch_clock: Callable[[], float] = time.time, time_zone: str = UTC_NAME) -> None:
         self.review = review
+        #: the zone the page shows times in (an IANA name or "UTC"; :mod:`vivride_ros.timefmt`)
+        self.time_zone = time_zone
+        #: the server's limits and counters for the snapshot (set by the HTTP server)
+        self.server_stats: Callable[[], dict[str, Any]] | None = None
         self.lost_after_s = lost_after_s
         self.span_s = span_s
         self.clock = clock
@@ -397,6 +447,8 @@ class DashboardModel:
                 "version": self.version,
                 "instance": self.instance,
                 "server_time_s": self.epoch_clock(),
+                "time_zone": self.time_zone,
+                "server": self.server_stats() if self.server_stats is not None else None,
                 "lost_after_s": self.lost_after_s,
                 "time": {"t": t, "first_s": lo, "last_s": hi},
                 "rejected": self.rejected,

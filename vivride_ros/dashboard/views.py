@@ -14,6 +14,7 @@ import math
 from typing import Any
 
 from ..replay import finite_or_none
+from ..untrusted import printable
 
 LEVEL_NAMES = ("NORMAL", "SPEED_LIMIT", "CLOSURE")
 #: Advisory.source values (issue 10): AUTOMATIC=0, MANUAL=1.
@@ -33,8 +34,10 @@ MAX_VALUES = 32        # key/value pairs kept per diagnostic status
 
 
 def text(value: Any, limit: int = MAX_TEXT) -> str:
-    """``value`` as a string of at most ``limit`` characters (marked with … when cut)."""
-    s = value if isinstance(value, str) else str(value)
+    """``value`` as a string of at most ``limit`` characters (marked with … when cut), every
+    control, bidi and zero-width character as a visible escape (a reason with a newline, an ANSI
+    colour code or a right-to-left override shows as typed: :func:`~vivride_ros.untrusted.printable`)."""
+    s = printable(value if isinstance(value, str) else str(value))
     return s if len(s) <= limit else s[: limit - 1] + "…"
 
 
@@ -127,6 +130,10 @@ def mode_view(m: Any) -> dict[str, Any]:
         "amplitude_m": opt(m, "amplitude_m"),
         "amplitude_std_m": opt(m, "amplitude_std_m"),
         "bridge_mode_index": _int(getattr(m, "bridge_mode_index", -1), -1),
+        # issue 23: the bridge file's name and frequency of that mode ("" / None: none, or a
+        # message from before the fields existed)
+        "bridge_mode_name": text(getattr(m, "bridge_mode_name", ""), MAX_NAME),
+        "bridge_mode_frequency_hz": opt(m, "bridge_mode_frequency_hz"),
         "dominance": opt(m, "dominance"),
         "sensors": dict(zip(ids, amps)),
         "event_start_s": time_s(getattr(m, "event_start", None)),

@@ -55,6 +55,7 @@ def viv_state_msg(out: PipelineOutput, bridge: str, frame_id: str = "") -> vm.Vi
         m.amplitude_m = float(tr.amplitude_m)
         m.amplitude_std_m = float(tr.amplitude_std_m)
         m.bridge_mode_index = int(tr.bridge_mode_index)
+        m.bridge_mode_name, m.bridge_mode_frequency_hz = _bridge_mode(out, tr.bridge_mode_index)
         m.accel_rms_ms2 = float(tr.accel_rms_ms2)
         m.dominance = float(tr.dominance)
         m.sensor_ids = [str(s) for s in tr.sensor_ids]
@@ -69,6 +70,14 @@ def viv_state_msg(out: PipelineOutput, bridge: str, frame_id: str = "") -> vm.Vi
         _now_fields(m, out.component(tr.track_id))
         msg.modes.append(m)
     return msg
+
+
+def _bridge_mode(out: PipelineOutput, index: int) -> tuple[str, float]:
+    """(name, frequency_hz) of the bridge configuration's mode ``index``; ("", NaN) for -1."""
+    if 0 <= index < len(out.bridge_modes):
+        name, f_hz = out.bridge_modes[index]
+        return str(name), float(f_hz)
+    return "", math.nan
 
 
 def _now_fields(m: Any, st: Any) -> None:

@@ -24,6 +24,11 @@ float64 amplitude_std_m
 
 # Index into the bridge configuration's list of modes this track was matched to; -1 if none.
 int32 bridge_mode_index
+# That mode's name and natural frequency, Hz, as in the bridge configuration (e.g. "V8", 0.328):
+# how people name the mode. "" and NaN when bridge_mode_index is -1 (motion the bridge model
+# does not have).
+string bridge_mode_name
+float64 bridge_mode_frequency_hz
 
 # RMS of the vertical acceleration in the analysis band, m/s^2 (mean over sensors used).
 float64 accel_rms_ms2
