@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import selectors
+import socket
 import subprocess
 import tempfile
 import time
@@ -97,3 +98,13 @@ def stop(p: subprocess.Popen[str] | None, timeout: float = 20.0) -> tuple[str, s
     except subprocess.TimeoutExpired:
         p.kill()
         return p.communicate(timeout=10)
+
+
+def hold_stream(src: str, port: int) -> socket.socket:
+    """An event-stream request to 127.0.0.1:``port`` from address ``src`` (any of 127.0.0.0/8)
+    that never reads what it is sent: a client holding a stream slot."""
+    s = socket.socket()
+    s.bind((src, 0))
+    s.connect(("127.0.0.1", port))
+    s.sendall(b"GET /api/events HTTP/1.1\r\nHost: x\r\n\r\n")
+    return s

@@ -154,3 +154,72 @@ def test_a_port_in_use_is_refused_by_name() -> None:
         model = DashboardModel([""])
         with pytest.raises(OSError):
             DashboardServer(model, "127.0.0.1", port)
+
+
+# -- the live stream cannot be taken (issue 23) -----------------------------------------------------
+def test_stream_slots_are_fair_shares_per_peer_address() -> None:
+    """Max-min fairness (the oracle): one address holds at most per_peer; when all are taken, a
+    newcomer takes the oldest stream of the address holding the most, while that holds more than
+    the newcomer would; then it is refused."""
+    from vivride_ros.dashboard.server import StreamSlots
+
+    slots = StreamSlots(total=8, per_peer=4)
+    mine = [slots.acquire("10.0.0.1") for _ in range(4)]
+    assert all(mine) and slots.acquire("10.0.0.1") is None          # at most its share
+    theirs = [slots.acquire("10.0.0.2") for _ in range(4)]
+    assert all(theirs) and len(slots) == 8
+    newcomer = slots.acquire("10.0.0.3")                             # full: it takes the oldest
+    assert newcomer is not None and mine[0].taken.is_set() and slots.held("10.0.0.1") == 3
+    second = slots.acquire("10.0.0.3")
+    assert second is not None and theirs[0].taken.is_set()           # now from the other richest
+    assert slots.acquire("10.0.0.3") is None                          # 3, 3, 2: no one richer by 2
+    assert (slots.refused, slots.taken) == (2, 2)
+    slots.release(newcomer)
+    assert slots.acquire("10.0.0.4") is not None and len(slots) == 8
+
+
+def _served(**limits: float) -> DashboardServer:
+    model = DashboardModel(["/bridge_a"])
+    model.add_advisory("/bridge_a", advisory_view(adv(T0, 1, 45, 80, "keep 45-80")))
+    server = DashboardServer(model, "127.0.0.1", 0)
+    for name, value in limits.items():
+        setattr(server.httpd, name, value)
+    return server.start()
+
+
+def test_idle_and_stalled_clients_time_out_and_free_their_slot() -> None:
+    server = _served(socket_timeout_s=0.5, sse_send_buffer_bytes=4096, max_connections=6)
+    model, httpd = server.httpd.model, server.httpd
+    host, port = httpd.server_address[:2]
+    try:
+        # an idle connection (no request) is closed after the timeout
+        idle = socket.create_connection((host, port), timeout=10)
+        t0 = time.monotonic()
+        assert idle.recv(1) == b"" and time.monotonic() - t0 < 5
+        # a client that asks for the stream and stops reading: once its buffers are full, the
+        # write times out and its slot is free again
+        stalled = socket.socket()
+        stalled.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        stalled.settimeout(10)
+        stalled.connect((host, port))
+        stalled.sendall(b"GET /api/events HTTP/1.1\r\nHost: x\r\n\r\n")
+        end = time.monotonic() + 15
+        k = 0
+        while httpd.stream_timeouts == 0 and time.monotonic() < end:
+            k += 1  # big state events: 200 events of 1000 characters
+            model.add_advisory("/bridge_a", advisory_view(adv(T0 + k, 1 + k % 2, 45, 80, "x" * 1000)))
+            time.sleep(0.02)
+        assert httpd.stream_timeouts == 1 and len(httpd.sse_slots) == 0
+        stalled.close()
+        # beyond max_connections, a connection is closed at once (and counted)
+        held = [socket.create_connection((host, port), timeout=10) for _ in range(6)]
+        time.sleep(0.2)
+        extra = socket.create_connection((host, port), timeout=10)
+        assert extra.recv(1) == b"" and httpd.refused_connections >= 1
+        for s in held + [extra]:
+            s.close()
+        time.sleep(0.7)  # the held ones time out; the server answers again
+        status, _, body = _get(server, "/api/state")
+        assert status == 200 and json.loads(body)["server"]["streams_timed_out"] == 1
+    finally:
+        server.close()

@@ -14,6 +14,20 @@ override stays on the node's ROS service and CLI):
 
 Binds to 127.0.0.1 unless told otherwise. Responses carry a strict Content-Security-Policy
 (scripts only from this server), so even a string that escaped escaping could not run.
+
+Nobody can take the live view away (README: the dashboard, "Limits"):
+
+* every connection has :data:`SOCKET_TIMEOUT_S` to send its request, and every write to it must
+  complete within that time: an idle connection, or an event stream whose client stopped reading
+  (its kernel buffers full: the stream's send buffer is :data:`SSE_SEND_BUFFER_BYTES`), is closed
+  and its slot freed;
+* at most :data:`MAX_CONNECTIONS` connections are served at once (more are closed at once) and at
+  most :data:`MAX_SSE_CLIENTS` event streams, of which one peer address holds at most
+  :data:`MAX_SSE_PER_PEER`; when every stream is taken, a peer that holds fewer than the peer with
+  the most takes that peer's oldest stream (:class:`StreamSlots`: max-min fair shares);
+* a refused stream is answered 503, and the page then polls ``/api/state`` (and says so) until a
+  stream is free again. Refusals, takeovers and timeouts are counted in ``/api/state``
+  (``server``).
 """
 
 from __future__ import annotations
@@ -46,7 +60,87 @@ CSP = ("default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' 
        "connect-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'")
 HEARTBEAT_S = 1.0
 MIN_PUSH_INTERVAL_S = 0.1
+#: Event streams served at once (one thread each).
 MAX_SSE_CLIENTS = 16
+#: Event streams one peer address may hold (a fair share: four or more peers always get one).
+MAX_SSE_PER_PEER = 4
+#: Connections served at once (streams included); more are closed without an answer.
+MAX_CONNECTIONS = 64
+#: Time a connection has to send its request, and every write to it to complete, s.
+SOCKET_TIMEOUT_S = 10.0
+#: Kernel send buffer of an event stream, bytes: what may wait for a client that stopped reading
+#: (with its own receive buffer) before a write blocks and times out.
+SSE_SEND_BUFFER_BYTES = 64 * 1024
+
+
+class Stream:
+    """One event stream's slot: its peer, when it started, and ``taken`` when another peer took it."""
+
+    def __init__(self, peer: str, sock: socket.socket | None) -> None:
+        self.peer = peer
+        self.sock = sock
+        self.started = time.monotonic()
+        self.taken = threading.Event()
+
+
+class StreamSlots:
+    """The event-stream slots: at most ``total`` streams, at most ``per_peer`` per peer address.
+
+    When every slot is taken, a peer holding ``c`` streams takes the oldest stream of the peer
+    holding the most, if that peer holds more than ``c + 1`` (so shares only ever become more
+    equal); else it is refused. A taken stream's socket is shut down, so its thread ends at once.
+    Thread-safe; counts refusals and takeovers.
+    """
+
+    def __init__(self, total: int = MAX_SSE_CLIENTS, per_peer: int = MAX_SSE_PER_PEER) -> None:
+        if not (total >= 1 and 1 <= per_peer <= total):
+            raise ValueError("StreamSlots: total >= 1 and 1 <= per_peer <= total")
+        self.total = total
+        self.per_peer = per_peer
+        self._streams: list[Stream] = []
+        self._lock = threading.Lock()
+        self.refused = 0
+        self.taken = 0
+
+    def __len__(self) -> int:
+        return len(self._streams)
+
+    def held(self, peer: str) -> int:
+        with self._lock:
+            return sum(1 for s in self._streams if s.peer == peer)
+
+    def acquire(self, peer: str, sock: socket.socket | None = None) -> Stream | None:
+        """A slot for ``peer`` (None: refused)."""
+        with self._lock:
+            counts: dict[str, int] = {}
+            for st in self._streams:
+                counts[st.peer] = counts.get(st.peer, 0) + 1
+            mine = counts.get(peer, 0)
+            if mine >= self.per_peer:
+                self.refused += 1
+                return None
+            if len(self._streams) >= self.total:
+                richest = max(counts, key=lambda p: counts[p])
+                if counts[richest] <= mine + 1:
+                    self.refused += 1
+                    return None
+                victim = min((st for st in self._streams if st.peer == richest), key=lambda st: st.started)
+                self._streams.remove(victim)
+                self.taken += 1
+                victim.taken.set()
+                if victim.sock is not None:
+                    try:
+                        victim.sock.shutdown(socket.SHUT_RDWR)
+                    except OSError:
+                        pass
+            stream = Stream(peer, sock)
+            self._streams.append(stream)
+            return stream
+
+    def release(self, stream: Stream) -> None:
+        with self._lock:
+            if stream in self._streams:
+                self._streams.remove(stream)
 
 
 def plot_library_missing() -> str | None:
@@ -61,6 +155,10 @@ class _Handler(BaseHTTPRequestHandler):
     server: DashboardHTTPServer
     server_version = "vivride-dashboard"
     sys_version = ""
+
+    def setup(self) -> None:
+        self.timeout = self.server.socket_timeout_s  # reads (the request) and every write
+        super().setup()
 
     def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - quiet by default
         if self.server.verbose:
@@ -137,8 +235,8 @@ class _Handler(BaseHTTPRequestHandler):
                 self._events()
             else:
                 self._error(HTTPStatus.NOT_FOUND, "not found", head)
-        except (BrokenPipeError, ConnectionResetError):
-            pass
+        except (BrokenPipeError, ConnectionResetError, TimeoutError):
+            self.close_connection = True  # the client went away, or stopped reading
 
     @staticmethod
     def _time(query: dict[str, list[str]]) -> float | None | bool:
@@ -157,10 +255,18 @@ class _Handler(BaseHTTPRequestHandler):
 
     def _events(self) -> None:
         srv = self.server
-        if not srv.sse_slots.acquire(blocking=False):
-            self._error(HTTPStatus.SERVICE_UNAVAILABLE, "too many event-stream clients", False)
+        peer = str(self.client_address[0])
+        stream = srv.sse_slots.acquire(peer, self.connection)
+        if stream is None:
+            self._error(HTTPStatus.SERVICE_UNAVAILABLE,
+                        f"no event stream free ({len(srv.sse_slots)} of {srv.sse_slots.total} taken, at "
+                        f"most {srv.sse_slots.per_peer} per address): poll /api/state", False)
             return
         try:
+            try:
+                self.connection.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, srv.sse_send_buffer_bytes)
+            except OSError:
+                pass
             self._headers(HTTPStatus.OK, "text/event-stream; charset=utf-8", None)
             self.wfile.write(b"retry: 1000\n\n")
             model = srv.model
@@ -171,9 +277,9 @@ class _Handler(BaseHTTPRequestHandler):
                                                allow_nan=False, separators=(",", ":")))
             cursor = {ns: (h["epoch"], h["seq"]) for ns, h in hist.items()}
             last_push = time.monotonic()
-            while not srv.closing.is_set():
+            while not srv.closing.is_set() and not stream.taken.is_set():
                 v = model.wait(version, HEARTBEAT_S)
-                if srv.closing.is_set():
+                if srv.closing.is_set() or stream.taken.is_set():
                     break
                 now = time.monotonic()
                 if v == version and now - last_push < HEARTBEAT_S:
@@ -193,10 +299,13 @@ class _Handler(BaseHTTPRequestHandler):
                         self._event("rows", json.dumps({"ns": ns or "/", "epoch": epoch, "rows": rows},
                                                        allow_nan=False, separators=(",", ":")))
                 last_push = time.monotonic()
+        except TimeoutError:
+            srv.stream_timeouts += 1  # the client stopped reading: its slot is freed
         except (BrokenPipeError, ConnectionResetError, OSError):
             pass
         finally:
-            srv.sse_slots.release()
+            srv.sse_slots.release(stream)
+            self.close_connection = True
 
 
 class DashboardHTTPServer(ThreadingHTTPServer):
@@ -207,9 +316,47 @@ class DashboardHTTPServer(ThreadingHTTPServer):
         self.model = model
         self.verbose = verbose
         self.closing = threading.Event()
-        self.sse_slots = threading.Semaphore(MAX_SSE_CLIENTS)
+        self.sse_slots = StreamSlots(MAX_SSE_CLIENTS, MAX_SSE_PER_PEER)
+        self.socket_timeout_s = SOCKET_TIMEOUT_S
+        self.sse_send_buffer_bytes = SSE_SEND_BUFFER_BYTES
+        self.max_connections = MAX_CONNECTIONS
+        self.connections = 0
+        self.refused_connections = 0
+        self.stream_timeouts = 0
+        self._conn_lock = threading.Lock()
         self.address_family = socket.AF_INET6 if ":" in bind else socket.AF_INET
         super().__init__((bind, port), _Handler)
+        model.server_stats = self.stats
+
+    def stats(self) -> dict[str, int]:
+        """The limits and what they refused (``server`` in /api/state)."""
+        slots = self.sse_slots
+        return {"streams": len(slots), "max_streams": slots.total, "max_streams_per_address": slots.per_peer,
+                "streams_refused": slots.refused, "streams_taken_over": slots.taken,
+                "streams_timed_out": self.stream_timeouts, "connections": self.connections,
+                "max_connections": self.max_connections, "connections_refused": self.refused_connections,
+                "socket_timeout_s": self.socket_timeout_s}  # type: ignore[dict-item]
+
+    def process_request(self, request: Any, client_address: Any) -> None:
+        with self._conn_lock:
+            if self.connections >= self.max_connections:
+                self.refused_connections += 1
+                self.shutdown_request(request)
+                return
+            self.connections += 1
+        try:
+            super().process_request(request, client_address)
+        except BaseException:
+            with self._conn_lock:
+                self.connections -= 1
+            raise
+
+    def process_request_thread(self, request: Any, client_address: Any) -> None:
+        try:
+            super().process_request_thread(request, client_address)
+        finally:
+            with self._conn_lock:
+                self.connections -= 1
 
     @property
     def url(self) -> str:

@@ -518,13 +518,13 @@
   });
 
   function setHistory(h) {
-    vivride.histories[h.ns] = { epoch: h.epoch, rows: h.rows, max_rows: h.max_rows };
+    vivride.histories[h.ns] = { epoch: h.epoch, seq: h.seq, rows: h.rows, max_rows: h.max_rows };
     if (panels[h.ns]) panels[h.ns].dirty = true;
   }
   function addRows(msg) {
     const h = vivride.histories[msg.ns];
     if (!h || h.epoch !== msg.epoch) { refetchHistory(msg.ns); return; }
-    for (const r of msg.rows) h.rows.push(r);
+    for (const r of msg.rows) { h.rows.push(r); h.seq = r.seq; }
     // The server decimates; the page refetches its bounded history rather than grow for ever.
     if (h.rows.length > 1.5 * h.max_rows + 100) refetchHistory(msg.ns);
     if (panels[msg.ns]) panels[msg.ns].dirty = true;
@@ -572,9 +572,14 @@
   document.getElementById("review-prev").addEventListener("click", function () { jumpChange(-1); });
   document.getElementById("review-next").addEventListener("click", function () { jumpChange(1); });
 
-  // ---------------------------------------------------------------- connection (SSE)
+  // ---------------------------------------------------------------- connection (SSE, else polling)
+  // The event stream is the live path. When the server refuses it (every stream taken: it
+  // answers 503, the EventSource closes), the page polls /api/state every POLL_MS, says so in the
+  // header, and tries the stream again every STREAM_RETRY_MS.
+  const POLL_MS = 1000, STREAM_RETRY_MS = 15000;
+  let pollTimer = null, lastStreamTry = 0;
   function setConn(status, text) {
-    connected = status === "open";
+    connected = status === "open" || status === "polling";
     document.body.dataset.conn = status;
     document.getElementById("conn").textContent = text;
     const banner = document.getElementById("banner");
@@ -598,11 +603,54 @@
       }
     }
   }
+  function getState() {
+    return fetch("/api/state", { cache: "no-store" }).then(function (r) {
+      if (!r.ok) throw new Error("HTTP " + r.status);
+      return r.json();
+    });
+  }
+  function pollingText(s) {
+    const v = s.server;
+    const why = v ? "the server's " + v.max_streams + " event streams are taken (" + v.streams + " in use, at most " +
+      v.max_streams_per_address + " per address)" : "the event stream was refused";
+    return "live by polling /api/state every " + (POLL_MS / 1000) + " s: " + why;
+  }
+  function startPolling(s) {
+    if (es) { es.close(); es = null; }
+    if (!pollTimer) pollTimer = setInterval(poll, POLL_MS);
+    vivride.polling = true;
+    applyPolled(s);
+  }
+  function stopPolling() {
+    if (pollTimer) { clearInterval(pollTimer); pollTimer = null; }
+    vivride.polling = false;
+  }
+  function applyPolled(s) {
+    lastEventAt = Date.now();
+    review = s.mode === "review";
+    const fresh = instance !== s.instance;
+    instance = s.instance;
+    setConn("polling", pollingText(s));
+    if (!review || fresh || !vivride.state) render(s, fresh);  // review: the slider decides what is shown
+    for (const b of s.bridges) {
+      const h = vivride.histories[b.ns];
+      if (!h || h.epoch !== b.history.epoch || h.seq !== b.history.seq) refetchHistory(b.ns);
+    }
+  }
+  function poll() {
+    getState().then(function (s) {
+      const wasLost = document.body.dataset.conn === "lost";
+      applyPolled(s);
+      if (wasLost || Date.now() - lastStreamTry > STREAM_RETRY_MS) connect();  // a stream free again?
+    }).catch(lost);
+  }
   function connect() {
     if (es) es.close();
-    es = new EventSource("/api/events");
+    lastStreamTry = Date.now();
+    const me = es = new EventSource("/api/events");
     es.addEventListener("snapshot", function (ev) {
       lastEventAt = Date.now();
+      stopPolling();
       const msg = JSON.parse(ev.data);
       review = msg.state.mode === "review";
       const fresh = instance !== msg.state.instance;   // a restarted server numbers events anew
@@ -621,12 +669,22 @@
     es.addEventListener("rows", function (ev) { lastEventAt = Date.now(); addRows(JSON.parse(ev.data)); });
     es.addEventListener("history", function (ev) { lastEventAt = Date.now(); setHistory(JSON.parse(ev.data)); });
     es.onerror = function () {
-      lost();
-      if (es.readyState === 2) setTimeout(connect, 2000);  // closed for good: start again
+      if (me !== es) return;
+      const closed = me.readyState === 2;  // the server answered without a stream (refused), or gave up
+      if (closed) { me.close(); es = null; }
+      if (pollTimer) return;               // polling already: the stream was only being retried
+      // Is the server there? Yes: a refused stream means polling; a broken one reconnects by
+      // itself. No: the connection is lost.
+      getState().then(function (s) {
+        if (closed) startPolling(s);
+      }).catch(function () {
+        lost();
+        if (closed) setTimeout(connect, 2000);  // closed for good: start again
+      });
     };
   }
   setInterval(function () {
-    if (connected && Date.now() - lastEventAt > WATCHDOG_MS) { lost(); connect(); }
+    if (connected && !pollTimer && Date.now() - lastEventAt > WATCHDOG_MS) { lost(); connect(); }
   }, 1000);
   connect();
 })();
