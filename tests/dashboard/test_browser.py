@@ -123,6 +123,9 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> dict:
             }""", panel("/bridge_a"))
             with urllib.request.urlopen(url + "api/history?ns=/bridge_a", timeout=10) as r:
                 res["history"] = json.loads(r.read())
+            res["since"] = page.evaluate("(sel) => [document.querySelector(sel + ' .since').textContent, "
+                                         "window.vivride.state.bridges.find(b => b.ns === '/bridge_a').advisory]",
+                                         panel("/bridge_a"))
             # -- phase 2 --------------------------------------------------------------------------
             faults = tmp / "faults_slice.mcap"
             _slice(FAULTS, faults, 200.0, 430.0)
@@ -189,13 +192,37 @@ def test_level_shown_follows_the_published_advisories_within_1_s(live: dict) -> 
 def test_trend_plot_has_data_and_its_peak_is_the_deck_amplitude(live: dict) -> None:
     plot = live["plot"]
     assert max(plot["counts"]) > 100, plot          # 23 min at 5 s updates ~ 270 rows
-    assert any(lbl.startswith("closure amplitude") for lbl in plot["series"])
+    assert "V8 0.328 Hz closure amplitude (m)" in plot["series"], plot["series"]  # config/bridge.yaml's V8
     assert plot["drawn"] > 1000, plot                # the lines are drawn, not just held in memory
     truth = json.loads(LOCKIN.with_suffix(".truth.json").read_text())
     peak = max(a for _, a in truth["viv"]["components"][0]["amplitude_breakpoints"])
     rows = live["history"]["rows"]
     got = max((r["modes"][k]["a"] or 0.0) for r in rows for k in r["modes"])
     assert got == pytest.approx(peak, rel=0.1)       # the estimator is within 5 % while locked
+
+
+def test_the_trend_speaks_in_bridge_modes_and_in_force_for_counts(live: dict) -> None:
+    """Issue 23 on the live path: the legend names the bridge file's modes (the recording's VIV
+    mode 0.328 Hz is V8 there), only the modes that matter; "in force for" is the time from the
+    advisory's `since` to the newest VIV state (the trend's last row), not "0 s"."""
+    import re
+
+    import yaml
+
+    truth = json.loads(LOCKIN.with_suffix(".truth.json").read_text())
+    f_viv = truth["viv"]["components"][0]["mode_frequency_hz"]
+    modes = yaml.safe_load((ROOT / "config" / "bridge.yaml").read_text())["modes"]
+    name = next(m["name"] for m in modes if m["frequency_hz"] == f_viv)
+    labels = [lbl for lbl in live["plot"]["series"][1:] if lbl.endswith(" A (m)")]
+    assert f"{name} {f_viv:.3f} Hz A (m)" in labels and len(labels) <= 4, labels
+    assert not any("#" in lbl for lbl in live["plot"]["series"])
+    text, adv = live["since"]
+    got = re.fullmatch(r"In force since (\S+) \(for ((?:\d+ (?:h|min|s) ?)+)\)", text)
+    assert got and got.group(1).endswith("Z"), text  # ISO 8601 in UTC, the default
+    unit = {"h": 3600, "min": 60, "s": 1}
+    shown = sum(int(n) * unit[u] for n, u in re.findall(r"(\d+) (h|min|s)", got.group(2)))
+    want = live["history"]["rows"][-1]["t"] - adv["since_s"]
+    assert want > 60 and abs(shown - want) <= 6, (text, want)
 
 
 def test_escalations_raise_visual_and_audible_alerts(live: dict) -> None:
@@ -310,4 +337,6 @@ def test_fields_of_later_issues_are_shown_once_the_messages_carry_them() -> None
         server.close()
     assert got["source"] == "MANUAL — kari, console 2" and got["forecast"] == "Forecast: closure limit in 5 min 0 s"
     assert got["cells"][5] == "0.080 m" and got["cells"][7] == "0.090 m" and got["cells"][8] == "0.42 (mismatch)"
-    assert "closure amplitude (node)" in got["series"] and "mode #1 comfort amplitude (m)" in got["series"]
+    # (a message without bridge_mode_name: the index and the tracked frequency name the mode)
+    assert "mode 7 0.328 Hz closure amplitude (m)" in got["series"]
+    assert "mode 7 0.328 Hz comfort amplitude (m)" in got["series"]

@@ -1,5 +1,6 @@
-"""The dashboard in Chromium (issue 23): a page opened while other clients hold every event
-stream still gets live updates.
+"""The dashboard in Chromium (issue 23): it speaks in bridge modes, its times are ISO 8601 in the
+chosen zone (the page's JavaScript gives what vivride_ros.timefmt gives), "in force for" counts,
+and a page opened while other clients hold every event stream still gets live updates.
 
 One in-process server and one browser for the module. The model is fed as the node publishes:
 twelve tracks of which one is locked VIV (V8 0.328 Hz, near its closure amplitude 0.04/f), one is
@@ -11,6 +12,8 @@ tested against calendar.timegm and the zones' published rules in tests/test_time
 
 from __future__ import annotations
 
+import calendar
+import re
 import socket
 import time
 from collections.abc import Iterator
@@ -22,7 +25,8 @@ from test_model import T0, adv, mode, state
 
 from vivride_ros.dashboard.model import DashboardModel
 from vivride_ros.dashboard.server import MAX_SSE_CLIENTS, MAX_SSE_PER_PEER, DashboardServer
-from vivride_ros.dashboard.views import advisory_view, state_view
+from vivride_ros.dashboard.views import MAX_MODES, advisory_view, state_view
+from vivride_ros.timefmt import iso_time
 
 NS = "/bridge_m"
 SEL = panel(NS)
@@ -72,11 +76,67 @@ def browser() -> Iterator[Any]:
         yield ctx
 
 
+@pytest.fixture(scope="module")
+def page(served, browser) -> Iterator[Any]:
+    """One page load for the checks that only read (the trend, the table, the times)."""
+    p = _open(browser, served[1].url, f"window.vivride.plots['{NS}'] && document.querySelector('{SEL} .modes td')")
+    yield p
+    p.close()
+
+
 def _open(browser: Any, url: str, ready: str) -> Any:
     page = browser.new_page()
     page.goto(url)
     assert wait_for(page, ready, 20), page.evaluate("document.body.dataset.conn")
     return page
+
+
+def test_the_trend_legend_and_lines_are_the_modes_that_matter(page) -> None:
+    got = page.evaluate("""(sel) => {
+            const u = window.vivride.plots['""" + NS + """'].amp;
+            const rows = [...document.querySelectorAll(sel + ' .modes tr')].slice(1)
+                .map(tr => [...tr.querySelectorAll('td')].map(td => td.textContent));
+            return {labels: u.series.map(s => s.label), data: u.data.slice(1),
+                    freq: window.vivride.plots['""" + NS + """'].freq.series.map(s => s.label),
+                    note: document.querySelector(sel + ' .trend-note').textContent, rows: rows,
+                    since: document.querySelector(sel + ' .since').textContent,
+                    ticks: u.axes[0]._values, xlabel: u.axes[0].label}; }""", SEL)
+    # the legend: the VIV mode and the unmodelled motion, each with its own closure (and comfort) line
+    assert got["labels"] == ["time (Europe/Oslo)",
+                             "V8 0.328 Hz A (m)", "V8 0.328 Hz closure amplitude (m)", "V8 0.328 Hz comfort amplitude (m)",
+                             "unmodelled 1.20 Hz A (m)", "unmodelled 1.20 Hz closure amplitude (m)"]
+    assert got["freq"][1:] == ["V8 0.328 Hz f (Hz)", "unmodelled 1.20 Hz f (Hz)"]
+    assert f"{MAX_MODES - 2} other mode(s)" in got["note"]  # (the views keep the MAX_MODES largest)
+    v8_a, v8_c, v8_k, u_a, u_c = got["data"]
+    assert max(v8_a) == pytest.approx(0.02 + 0.0015 * 60)
+    # each closure line is its own mode's 0.04/f at its tracked frequency: it cannot jump between modes
+    assert all(c == pytest.approx(0.04 / 0.328, rel=1e-3) for c in v8_c)
+    assert all(c == pytest.approx(0.04 / 1.2) for c in u_c) and set(v8_k) == {0.08}
+    # the table: bridge-mode names; the shape check only where it means something
+    cells = {r[0]: r for r in got["rows"]}
+    assert cells["V8 0.328 Hz (governing)"][8] == "0.97"
+    assert cells["V11 0.557 Hz"][8] == "—"  # a quiet peak: no "0.51 (mismatch)"
+    assert cells["unmodelled 1.20 Hz"][1] == "onset"
+    # "in force since / for": since the decision, to the newest state (T0 + 300 s), in the zone
+    assert got["since"] == f"In force since {iso_time(SINCE, 'Europe/Oslo')} (for 3 min 20 s)"
+    assert got["since"] == "In force since 2026-01-01T01:01:40+01:00 (for 3 min 20 s)"
+    # the time axis: ISO 8601 date and time of day in the zone, the zone in its label; no "am"/"1/1/26"
+    assert got["xlabel"] == "time (Europe/Oslo)"
+    assert got["ticks"] and all(re.fullmatch(r"\d\d:\d\d(:\d\d)?(\n\d{4}-\d\d-\d\d)?", t) for t in got["ticks"])
+    assert got["ticks"][0].endswith("\n2026-01-01") and got["ticks"][0].startswith("01:0")
+
+
+def test_the_page_formats_times_as_timefmt_does(page) -> None:
+    utc = lambda *ymdhms: calendar.timegm((*ymdhms, 0, 0, 0))  # noqa: E731
+    times = [utc(2026, 1, 1, 0, 4, 43) + 0.789, utc(2026, 3, 29, 0, 59, 59), utc(2026, 3, 29, 1, 0, 0),
+             utc(2026, 10, 25, 0, 59, 59), utc(2026, 10, 25, 1, 0, 0), utc(2026, 7, 1, 0, 0, 0),
+             utc(1960, 2, 29, 23, 59, 59), utc(2038, 1, 19, 3, 14, 8), 12.25, -3.99, 1e20, None]
+    zones = ["UTC", "Europe/Oslo", "Europe/London", "America/St_Johns", "Asia/Kolkata", "Pacific/Chatham",
+             "America/Los_Angeles"]
+    got = page.evaluate("""([ts, zs]) => zs.map(z => [0, 1, 3].map(d => ts.map(t => window.vivride.isoTime(t, z, d))))""",
+                        [times, zones])
+    want = [[[iso_time(t, z, d) for t in times] for d in (0, 1, 3)] for z in zones]
+    assert got == want
 
 
 def _level_shown(page: Any) -> str | None:

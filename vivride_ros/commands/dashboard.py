@@ -4,24 +4,11 @@ from __future__ import annotations
 
 import argparse
 import ipaddress
-import re
 import sys
 import time
 
-from .common import fail
+from .common import add_time_options, fail, ros_namespace, time_zone_from_args
 from .play import _seconds
-
-_NS = re.compile(r"^/?([A-Za-z_][A-Za-z0-9_]*)(/[A-Za-z_][A-Za-z0-9_]*)*/?$")
-
-
-def _namespace(text: str) -> str:
-    if text.strip() in ("", "/"):
-        return "/"
-    if not _NS.match(text.strip()):
-        raise argparse.ArgumentTypeError(
-            f"not a ROS namespace: {text!r} (letters, digits and _, separated by /, e.g. /bridge_a)")
-    return text.strip()
-
 
 def _port(text: str) -> int:
     try:
@@ -51,7 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             "slider. Read-only; /api/state serves the same as JSON. ROS arguments follow --ros-args."),
         epilog="example: vivride dashboard --ns /bridge_a /bridge_b --port 8080   (then open "
                "http://127.0.0.1:8080/)")
-    p.add_argument("--ns", type=_namespace, nargs="+", action="extend", metavar="NS", default=None,
+    p.add_argument("--ns", type=ros_namespace, nargs="+", action="extend", metavar="NS", default=None,
                    help="namespace(s) of the node(s), one panel each (default: the root namespace; "
                         "with --bag: every namespace in the recording)")
     p.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
@@ -64,6 +51,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="report 'connection lost' when a node that is on the network sent nothing "
                         "for S seconds (default 10; a node that leaves is reported at once)")
     p.add_argument("--verbose", action="store_true", help="log every HTTP request")
+    add_time_options(p)
     p.set_defaults(func=run)
 
 
@@ -74,6 +62,10 @@ def run(args: argparse.Namespace) -> int:
 
     prog = "vivride dashboard"
     try:
+        tz = time_zone_from_args(args)
+    except ValueError as exc:
+        return fail(prog, f"--local: {exc}")
+    try:
         loopback = ipaddress.ip_address(args.bind).is_loopback
     except ValueError:
         loopback = args.bind == "localhost"
@@ -82,9 +74,10 @@ def run(args: argparse.Namespace) -> int:
             model = load_recording(args.bag, args.ns)
         except ReviewError as exc:
             return fail(prog, str(exc))
+        model.time_zone = tz.name
     else:
         namespaces = list(dict.fromkeys(normalize_ns(n) for n in (args.ns or ["/"])))
-        model = DashboardModel(namespaces, lost_after_s=args.lost_after)
+        model = DashboardModel(namespaces, lost_after_s=args.lost_after, time_zone=tz.name)
     try:
         server = DashboardServer(model, args.bind, args.port, verbose=args.verbose)
     except OSError as exc:
@@ -95,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     server.start()
     what = f"review of {args.bag}" if args.bag else "live"
     names = ", ".join(ns or "/" for ns in model.panels)
-    print(f"{prog}: {server.url} ({what}; namespaces: {names})", flush=True)
+    print(f"{prog}: {server.url} ({what}; namespaces: {names}; times in {tz.name})", flush=True)
     try:
         if args.bag:
             return _serve_review(args)

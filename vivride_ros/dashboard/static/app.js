@@ -37,13 +37,72 @@
     return e;
   }
   function clear(e) { while (e.firstChild) e.removeChild(e.firstChild); }
-  function isEpoch(t) { return t !== null && t !== undefined && t > 1e8; }
-  function fmtTime(t) {
-    if (t === null || t === undefined) return "—";
-    if (!isEpoch(t)) return "t = " + t.toFixed(1) + " s";
-    const d = new Date(t * 1000);
-    return d.toLocaleDateString(undefined, { month: "short", day: "numeric" }) + " " +
-      d.toLocaleTimeString(undefined, { hour12: false });
+
+  // ---------------------------------------------------------------- times: ISO 8601 with the zone
+  // The twin of vivride_ros/timefmt.py (iso_time): the same text for the same time and zone (a
+  // browser test compares them). The zone is the server's (--timezone / --local; UTC by default).
+  const EPOCH_MIN_S = 1e8, FIRST_S = -62135596800, LAST_S = 253402300799;
+  let zone = "UTC";
+  const zoneFormats = {};
+  function isEpoch(t) { return typeof t === "number" && isFinite(t) && Math.abs(t) >= EPOCH_MIN_S; }
+  function pad(n, w) { let s = String(n); while (s.length < w) s = "0" + s; return s; }
+  function zoneFormat(tz) {
+    if (!(tz in zoneFormats)) {
+      try {
+        zoneFormats[tz] = new Intl.DateTimeFormat("en-US", { timeZone: tz, hourCycle: "h23", year: "numeric",
+          month: "numeric", day: "numeric", hour: "numeric", minute: "numeric", second: "numeric" });
+      } catch (e) { zoneFormats[tz] = null; }  // a zone this browser does not know: UTC is shown
+    }
+    return zoneFormats[tz];
+  }
+  function knownZone(tz) { return tz === "UTC" || !!zoneFormat(tz); }
+  function zoneOffset(whole, tz) {
+    // offset (s) of zone tz from UTC at the instant `whole` (s): its wall clock there, read as UTC
+    if (tz === "UTC") return 0;
+    const v = {};
+    for (const part of zoneFormat(tz).formatToParts(new Date(whole * 1000))) v[part.type] = part.value;
+    const u = new Date(0);
+    u.setUTCFullYear(Number(v.year), Number(v.month) - 1, Number(v.day));
+    u.setUTCHours(Number(v.hour), Number(v.minute), Number(v.second), 0);
+    return Math.round(u.getTime() / 1000 - whole);
+  }
+  function offsetText(off) {
+    const a = Math.abs(off);
+    return (off < 0 ? "-" : "+") + pad(Math.floor(a / 3600), 2) + ":" + pad(Math.floor((a % 3600) / 60), 2) +
+      (a % 60 ? ":" + pad(a % 60, 2) : "");
+  }
+  function isoTime(t, tz, digits) {
+    if (typeof t !== "number" || !isFinite(t)) return "—";
+    if (Math.abs(t) < EPOCH_MIN_S) {
+      const q = Math.trunc(t * 10), a = Math.abs(q);
+      return "t=" + (q < 0 ? "-" : "") + Math.floor(a / 10) + "." + (a % 10) + " s";
+    }
+    if (t < FIRST_S || t > LAST_S) return "(time out of range)";
+    tz = tz && knownZone(tz) ? tz : "UTC";
+    digits = Math.min(Math.max(Math.floor(digits || 0), 0), 3);
+    const scale = Math.pow(10, digits), q = Math.floor(t * scale);
+    const whole = Math.floor(q / scale), frac = q - whole * scale;
+    const off = zoneOffset(whole, tz);
+    const d = new Date((whole + off) * 1000);  // the zone's wall clock, read with the UTC getters
+    if (d.getUTCFullYear() > 9999) return "(time out of range)";
+    return pad(d.getUTCFullYear(), 4) + "-" + pad(d.getUTCMonth() + 1, 2) + "-" + pad(d.getUTCDate(), 2) + "T" +
+      pad(d.getUTCHours(), 2) + ":" + pad(d.getUTCMinutes(), 2) + ":" + pad(d.getUTCSeconds(), 2) +
+      (digits ? "." + pad(frac, digits) : "") + (tz === "UTC" ? "Z" : offsetText(off));
+  }
+  function fmtTime(t) { return isoTime(t, zone, 0); }
+  vivride.isoTime = isoTime;  // (for tests: the same text as vivride_ros.timefmt.iso_time)
+  function axisTimes(u, splits, axisIdx, space, incr) {
+    // x-axis ticks: the time of day (HH:MM, or HH:MM:SS under a minute apart) and, at the first
+    // tick and where the day changes, the date (YYYY-MM-DD) below; the axis label names the zone
+    let prev = null;
+    return splits.map(function (v) {
+      if (!isEpoch(v)) return v === null || v === undefined ? "" : String(v);
+      const iso = isoTime(v, zone, 0);
+      const day = iso.slice(0, 10), time = iso.slice(11, incr < 60 ? 19 : 16);
+      const label = day !== prev ? time + "\n" + day : time;
+      prev = day;
+      return label;
+    });
   }
   function fmtDur(s) {
     if (s === null || s === undefined) return "—";
@@ -146,8 +205,9 @@
       th.append(b); rangeBtns.push(b);
     }
     const ampBox = el("div", "plot amp"), freqBox = el("div", "plot freq");
+    const trendNote = el("div", "trend-note");
     const modes = el("table", "modes");
-    trend.append(th, ampBox, freqBox, modes);
+    trend.append(th, ampBox, trendNote, freqBox, modes);
 
     const health = el("section", "health");
     const summary = el("div", "summary");
@@ -162,7 +222,7 @@
     root.append(head, lost, alert, adv, trend, health, events, notes);
     document.getElementById("panels").append(root);
     const p = { ns, root, h2, link, lost, alert, alertText, level, levelNote, band: bandEl, stale, source,
-      reason, since, forecast, vehicles, ampBox, freqBox, modes, summary, htable, list, notes, rangeBtns,
+      reason, since, forecast, vehicles, ampBox, freqBox, trendNote, modes, summary, htable, list, notes, rangeBtns,
       range: review ? 0 : 3600, amp: null, freq: null, plotKey: "", dirty: true, lastSeq: null,
       lastLevel: undefined, alertLevel: null };
     ack.addEventListener("click", function () { p.alert.hidden = true; p.root.dataset.alert = "off"; p.alertLevel = null; });
@@ -243,6 +303,9 @@
     p.modes.append(hr);
     for (const m of st.modes) {
       const tr = el("tr");
+      tr.dataset.key = m.key || "";
+      tr.dataset.matters = m.matters ? "true" : "false";
+      if (!m.matters) tr.className = "quiet";
       const closure = m.closure_amplitude_m !== null ? m.closure_amplitude_m
         : (m.frequency_hz ? b.closure_coefficient_m_hz / m.frequency_hz : null);
       const ratio = closure && m.amplitude_m !== null ? m.amplitude_m / closure : null;
@@ -256,12 +319,15 @@
       if (m.time_to_closure_s !== null) fc.push("closure " + fmtDur(m.time_to_closure_s));
       if (m.time_to_comfort_limit_s !== null) fc.push("comfort " + fmtDur(m.time_to_comfort_limit_s));
       const dom = st.dominant_track === m.track_id ? " (governing)" : "";
-      tr.append(el("td", null, "#" + m.track_id + dom), el("td", null, m.state_name),
+      tr.append(el("td", null, (m.label || "track #" + m.track_id) + dom), el("td", null, m.state_name),
         el("td", null, num(m.frequency_hz, 3, "Hz")),
         el("td", null, num(m.amplitude_m, 3, "m") + (m.amplitude_std_m !== null ? " ± " + num(m.amplitude_std_m, 3) : "")),
         rc, el("td", null, num(m.comfort_amplitude_m, 3, "m")), el("td", null, fc.length ? fc.join(", ") : "—"));
       if (extra) {  // issue 9's amplitude of now, issue 15's mode-shape check, once the messages carry them
-        const shape = m.shape_mac === null ? "—" : m.shape_mac.toFixed(2) + (m.shape_ok === false ? " (mismatch)" : "");
+        // the shape check means something only for a mode in VIV or near a limit (a quiet
+        // peak's shape is noise: "0.51 (mismatch)" there alarmed for nothing)
+        const shape = m.shape_mac === null || !m.matters ? "—"
+          : m.shape_mac.toFixed(2) + (m.shape_ok === false ? " (mismatch)" : "");
         tr.append(el("td", null, num(m.amplitude_now_m, 3, "m")), el("td", null, shape));
       }
       p.modes.append(tr);
@@ -369,6 +435,9 @@
     const notes = document.getElementById("notes");
     clear(notes);
     for (const n of state.notes) notes.append(el("li", null, n));
+    const tz = state.time_zone || "UTC";
+    if (!knownZone(tz)) notes.append(el("li", null, "This browser does not know the time zone " + tz + ": times are shown in UTC."));
+    zone = knownZone(tz) ? tz : "UTC";
     if (!window.uPlot) notes.append(el("li", null, "Trend plots unavailable: the plotting library did not load."));
     const t = state.time.t !== null ? state.time.t : null;
     if (review && reviewT === null) reviewT = t;
@@ -383,54 +452,62 @@
   }
 
   // ---------------------------------------------------------------- trend plots (uPlot)
-  function trackIds(rows) {
-    const peak = {};
-    for (const r of rows) for (const id in r.modes) {
-      const a = r.modes[id].a || 0;
-      if (!(id in peak) || a > peak[id]) peak[id] = a;
+  // One line per bridge mode (the server keys the rows' modes by bridge mode: "b<index>", or
+  // "t<track>" for motion the bridge model does not have) with its own closure and comfort
+  // amplitude; only the modes that matter in the shown span (VIV, or near a limit: the server's
+  // "hot"), at most MAX_TREND_MODES, the closest to their limits first. With none, the one
+  // closest to its limit, marked quiet.
+  const MAX_TREND_MODES = 4;
+  function modesInSpan(rows, x0, x1) {
+    const info = {};
+    for (const r of rows) {
+      if (r.t < x0 || r.t > x1) continue;
+      for (const key in r.modes) {
+        const m = r.modes[key];
+        const lim = Math.min(m.c > 0 ? m.c : Infinity, m.k > 0 ? m.k : Infinity);
+        const amp = Math.max(m.a || 0, m.an || 0);
+        const i = info[key] || (info[key] = { key: key, label: key, ratio: 0, hot: false });
+        if (m.lb) i.label = m.lb;  // the newest label (an unmodelled track's frequency)
+        if (isFinite(lim)) i.ratio = Math.max(i.ratio, amp / lim);
+        i.hot = i.hot || !!m.hot;
+      }
     }
-    return Object.keys(peak).sort(function (x, y) { return peak[y] - peak[x]; }).slice(0, TRACK_COLOURS.length)
-      .sort(function (x, y) { return Number(x) - Number(y); });
-  }
-  function governing(r) {
-    let best = null;
-    for (const id in r.modes) { const m = r.modes[id]; if (m.a !== null && (best === null || m.a > best.a)) best = m; }
-    return best;
+    const all = Object.keys(info).map(function (k) { return info[k]; })
+      .sort(function (a, b) { return b.ratio - a.ratio; });
+    let shown = all.filter(function (i) { return i.hot; }).slice(0, MAX_TREND_MODES);
+    const quiet = !shown.length;
+    if (quiet) shown = all.slice(0, 1);
+    shown.sort(function (a, b) { return a.key < b.key ? -1 : a.key > b.key ? 1 : 0; });  // steady colours
+    return { modes: shown, quiet: quiet, others: all.length - shown.length };
   }
 
   function buildData(p, rows) {
-    const ids = trackIds(rows);
+    const span = xRange(p, rows);
+    const sel = modesInSpan(rows, span[0], span[1]);
     const x = rows.map(function (r) { return r.t; });
     const amp = [x], freq = [x];
-    const ampSeries = [{}], freqSeries = [{}];
-    let anyNode = false, anyAdv = false;
-    for (const r of rows) { const g = governing(r); if (g && g.cn) anyNode = true; if (r.ac !== null) anyAdv = true; }
-    ids.forEach(function (id, i) {
+    const ts = { label: "time (" + zone + ")", value: function (u, v) { return fmtTime(v); } };
+    const ampSeries = [ts], freqSeries = [ts];
+    const col = function (key, f) { return rows.map(function (r) { const m = r.modes[key]; return m ? f(m) : null; }); };
+    sel.modes.forEach(function (mi, i) {
       const c = TRACK_COLOURS[i % TRACK_COLOURS.length];
-      amp.push(rows.map(function (r) { const m = r.modes[id]; return m ? m.a : null; }));
-      ampSeries.push({ label: "mode #" + id + " A (m)", stroke: c, width: 2 });
-      freq.push(rows.map(function (r) { const m = r.modes[id]; return m ? m.f : null; }));
-      freqSeries.push({ label: "mode #" + id + " f (Hz)", stroke: c, width: 2 });
-    });
-    const closure = rows.map(function (r) {
-      const g = governing(r);
-      if (g && g.cn) return g.c;
-      if (r.ac !== null) return r.ac;
-      return g ? g.c : null;
-    });
-    const coef = (p.closureCoef || 0.04).toPrecision(2);
-    const closureLabel = anyNode ? "closure amplitude (node)" : anyAdv
-      ? "closure amplitude (advisory; " + coef + "/f otherwise)" : "closure amplitude " + coef + "/f";
-    amp.push(closure);
-    ampSeries.push({ label: closureLabel, stroke: "#ff5a4f", width: 2, dash: [8, 5] });
-    ids.forEach(function (id, i) {
-      const k = rows.map(function (r) { const m = r.modes[id]; return m ? m.k : null; });
-      if (k.some(function (v) { return v !== null; })) {
+      const name = mi.label + (sel.quiet ? " (quiet)" : "");
+      amp.push(col(mi.key, function (m) { return m.a; }));
+      ampSeries.push({ label: name + " A (m)", stroke: c, width: 2 });
+      amp.push(col(mi.key, function (m) { return m.c; }));
+      ampSeries.push({ label: mi.label + " closure amplitude (m)", stroke: c, width: 1.5, dash: [8, 5] });
+      const k = col(mi.key, function (m) { return m.k; });
+      if (k.some(function (v) { return v !== null && v !== undefined; })) {
         amp.push(k);
-        ampSeries.push({ label: "mode #" + id + " comfort amplitude (m)", stroke: TRACK_COLOURS[i % TRACK_COLOURS.length], width: 1, dash: [3, 4] });
+        ampSeries.push({ label: mi.label + " comfort amplitude (m)", stroke: c, width: 1, dash: [2, 4] });
       }
+      freq.push(col(mi.key, function (m) { return m.f; }));
+      freqSeries.push({ label: name + " f (Hz)", stroke: c, width: 2 });
     });
-    return { amp, freq, ampSeries, freqSeries, key: ampSeries.map(function (s) { return s.label; }).join("|") };
+    p.trendNote.textContent = sel.others ? sel.others + " other mode(s) in this span " +
+      (sel.quiet ? "also quiet" : "quiet or far from the limits") + ": not drawn (the table lists the tracked modes)" : "";
+    return { amp, freq, ampSeries, freqSeries, modes: sel.modes,
+      key: zone + "|" + ampSeries.map(function (s) { return s.label; }).join("|") };
   }
 
   function levelStrip(p) {
@@ -480,14 +557,18 @@
       if (p.freq) p.freq.destroy();
       clear(p.ampBox); clear(p.freqBox);
       const axes = function (unit) {
-        return [{ stroke: "#8b98a5", grid: { stroke: "#2c3642" } },
-          { stroke: "#8b98a5", grid: { stroke: "#2c3642" }, label: unit, size: 60 }];
+        const xAxis = { stroke: "#8b98a5", grid: { stroke: "#2c3642" }, label: timeAxis ? "time (" + zone + ")" : "t (s)" };
+        if (timeAxis) { xAxis.values = axisTimes; xAxis.size = 52; }
+        return [xAxis, { stroke: "#8b98a5", grid: { stroke: "#2c3642" }, label: unit, size: 60 }];
       };
-      p.amp = new uPlot({ width: width, height: 220, title: "Amplitude at the antinode vs the limits",
+      // nice tick times in the shown zone, not in the browser's
+      const tzDate = function (ts) { return uPlot.tzDate(new Date(ts * 1e3), zone === "UTC" ? "Etc/UTC" : zone); };
+      p.amp = new uPlot({ width: width, height: 240, title: "Amplitude at the antinode vs each mode's limits",
+        tzDate: tzDate,
         scales: { x: { time: timeAxis, range: function () { return xRange(p, (vivride.histories[p.ns] || { rows: [] }).rows); } },
           y: { range: function (u, lo, hi) { return [0, Math.max(hi || 0, 0.01) * 1.1]; } } },
         series: d.ampSeries, axes: axes("m"), hooks: { draw: [levelStrip(p)] } }, d.amp, p.ampBox);
-      p.freq = new uPlot({ width: width, height: 150, title: "Frequency track",
+      p.freq = new uPlot({ width: width, height: 170, title: "Frequency track", tzDate: tzDate,
         scales: { x: { time: timeAxis, range: function () { return xRange(p, (vivride.histories[p.ns] || { rows: [] }).rows); } } },
         series: d.freqSeries, axes: axes("Hz") }, d.freq, p.freqBox);
       p.plotKey = d.key; p.timeAxis = timeAxis;
@@ -495,7 +576,7 @@
       p.amp.setData(d.amp);
       p.freq.setData(d.freq);
     }
-    vivride.plots[p.ns] = { amp: p.amp, freq: p.freq };
+    vivride.plots[p.ns] = { amp: p.amp, freq: p.freq, modes: d.modes };
     p.dirty = false;
   }
 
@@ -513,7 +594,7 @@
   window.addEventListener("resize", function () {
     for (const ns in panels) {
       const p = panels[ns];
-      if (p.amp) { const w = Math.max(300, p.ampBox.clientWidth); p.amp.setSize({ width: w, height: 220 }); p.freq.setSize({ width: w, height: 150 }); }
+      if (p.amp) { const w = Math.max(300, p.ampBox.clientWidth); p.amp.setSize({ width: w, height: 240 }); p.freq.setSize({ width: w, height: 170 }); }
     }
   });
 
