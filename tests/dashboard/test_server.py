@@ -196,6 +196,19 @@ def test_idle_and_stalled_clients_time_out_and_free_their_slot() -> None:
         idle = socket.create_connection((host, port), timeout=10)
         t0 = time.monotonic()
         assert idle.recv(1) == b"" and time.monotonic() - t0 < 5
+        # ... and so is one that trickles its request in, a byte every 0.2 s (each read is quick)
+        before = httpd.requests_timed_out
+        slow = socket.create_connection((host, port), timeout=10)
+        slow.sendall(b"GET /api/state HTTP/1.1\r\n")
+        t0, cut = time.monotonic(), False
+        while time.monotonic() - t0 < 5 and not cut:
+            try:
+                slow.sendall(b"X")
+                time.sleep(0.2)
+            except OSError:
+                cut = True
+        assert cut and httpd.requests_timed_out == before + 1 and time.monotonic() - t0 < 3
+        slow.close()
         # a client that asks for the stream and stops reading: once its buffers are full, the
         # write times out and its slot is free again
         stalled = socket.socket()

@@ -17,10 +17,10 @@ Binds to 127.0.0.1 unless told otherwise. Responses carry a strict Content-Secur
 
 Nobody can take the live view away (README: the dashboard, "Limits"):
 
-* every connection has :data:`SOCKET_TIMEOUT_S` to send its request, and every write to it must
-  complete within that time: an idle connection, or an event stream whose client stopped reading
-  (its kernel buffers full: the stream's send buffer is :data:`SSE_SEND_BUFFER_BYTES`), is closed
-  and its slot freed;
+* every connection has :data:`SOCKET_TIMEOUT_S` to send its whole request (however slowly it
+  trickles in), and every write to it must complete within that time: an idle or slow
+  connection, or an event stream whose client stopped reading (its kernel buffers full: the
+  stream's send buffer is :data:`SSE_SEND_BUFFER_BYTES`), is closed and its slot freed;
 * at most :data:`MAX_CONNECTIONS` connections are served at once (more are closed at once) and at
   most :data:`MAX_SSE_CLIENTS` event streams, of which one peer address holds at most
   :data:`MAX_SSE_PER_PEER`; when every stream is taken, a peer that holds fewer than the peer with
@@ -66,7 +66,7 @@ MAX_SSE_CLIENTS = 16
 MAX_SSE_PER_PEER = 4
 #: Connections served at once (streams included); more are closed without an answer.
 MAX_CONNECTIONS = 64
-#: Time a connection has to send its request, and every write to it to complete, s.
+#: Time a connection has to send its whole request, and every write to it to complete, s.
 SOCKET_TIMEOUT_S = 10.0
 #: Kernel send buffer of an event stream, bytes: what may wait for a client that stopped reading
 #: (with its own receive buffer) before a write blocks and times out.
@@ -157,8 +157,29 @@ class _Handler(BaseHTTPRequestHandler):
     sys_version = ""
 
     def setup(self) -> None:
-        self.timeout = self.server.socket_timeout_s  # reads (the request) and every write
+        limit = self.server.socket_timeout_s
+        self.timeout = limit  # every read and write
         super().setup()
+        # ... and the whole request: a client trickling a byte at a time is cut too
+        self._request_timer = threading.Timer(limit, self._request_too_slow) if limit else None
+        if self._request_timer is not None:
+            self._request_timer.daemon = True
+            self._request_timer.start()
+
+    def _request_too_slow(self) -> None:
+        self.server.count("requests_timed_out")
+        try:
+            self.connection.shutdown(socket.SHUT_RDWR)
+        except OSError:
+            pass
+
+    def _request_read(self) -> None:
+        if self._request_timer is not None:
+            self._request_timer.cancel()
+
+    def finish(self) -> None:
+        self._request_read()
+        super().finish()
 
     def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - quiet by default
         if self.server.verbose:
@@ -166,6 +187,7 @@ class _Handler(BaseHTTPRequestHandler):
 
     # -- read-only: every method but GET/HEAD is refused ----------------------------------------
     def _refuse(self) -> None:
+        self._request_read()
         self.send_response(HTTPStatus.METHOD_NOT_ALLOWED)
         self.send_header("Allow", "GET, HEAD")
         self.send_header("Content-Length", "0")
@@ -204,6 +226,7 @@ class _Handler(BaseHTTPRequestHandler):
         self._json({"error": message}, head, status)
 
     def _dispatch(self, head: bool) -> None:
+        self._request_read()
         url = urlsplit(self.path)
         query = parse_qs(url.query)
         model = self.server.model
@@ -300,7 +323,7 @@ class _Handler(BaseHTTPRequestHandler):
                                                        allow_nan=False, separators=(",", ":")))
                 last_push = time.monotonic()
         except TimeoutError:
-            srv.stream_timeouts += 1  # the client stopped reading: its slot is freed
+            srv.count("stream_timeouts")  # the client stopped reading: its slot is freed
         except (BrokenPipeError, ConnectionResetError, OSError):
             pass
         finally:
@@ -323,17 +346,24 @@ class DashboardHTTPServer(ThreadingHTTPServer):
         self.connections = 0
         self.refused_connections = 0
         self.stream_timeouts = 0
+        self.requests_timed_out = 0
         self._conn_lock = threading.Lock()
         self.address_family = socket.AF_INET6 if ":" in bind else socket.AF_INET
         super().__init__((bind, port), _Handler)
         model.server_stats = self.stats
+
+    def count(self, counter: str) -> None:
+        """Add one to the counter attribute ``counter`` (thread-safe)."""
+        with self._conn_lock:
+            setattr(self, counter, getattr(self, counter) + 1)
 
     def stats(self) -> dict[str, int]:
         """The limits and what they refused (``server`` in /api/state)."""
         slots = self.sse_slots
         return {"streams": len(slots), "max_streams": slots.total, "max_streams_per_address": slots.per_peer,
                 "streams_refused": slots.refused, "streams_taken_over": slots.taken,
-                "streams_timed_out": self.stream_timeouts, "connections": self.connections,
+                "streams_timed_out": self.stream_timeouts, "requests_timed_out": self.requests_timed_out,
+                "connections": self.connections,
                 "max_connections": self.max_connections, "connections_refused": self.refused_connections,
                 "socket_timeout_s": self.socket_timeout_s}  # type: ignore[dict-item]
 
