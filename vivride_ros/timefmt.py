@@ -99,8 +99,8 @@ def parse_timezone(name: str | None) -> TimeZone:
     if text.lower() == "local":
         local = local_zone_name()
         if local is None:
-            raise ValueError("this machine's time zone has no IANA name (TZ is unset and "
-                             "/etc/localtime is not a link into a zoneinfo directory): give "
+            raise ValueError("this machine's time zone has no IANA name (neither TZ nor the "
+                             "/etc/localtime link names a file in a zoneinfo directory): give "
                              "the zone by name, e.g. Europe/Oslo")
         text = local
     return _named_zone(text)
