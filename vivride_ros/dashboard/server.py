@@ -35,6 +35,7 @@ from __future__ import annotations
 import json
 import math
 import socket
+import sys
 import threading
 import time
 from http import HTTPStatus
@@ -43,6 +44,8 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
+from ..timefmt import iso_time
+from ..untrusted import printable
 from .model import DashboardModel
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
@@ -182,8 +185,10 @@ class _Handler(BaseHTTPRequestHandler):
         super().finish()
 
     def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - quiet by default
+        """--verbose: one line per request, its time as ISO 8601 (UTC), the client's text escaped."""
         if self.server.verbose:
-            super().log_message(format, *args)
+            sys.stderr.write(f"{self.address_string()} - [{iso_time(time.time(), digits=3)}] "
+                             f"{printable(format % args)}\n")
 
     # -- read-only: every method but GET/HEAD is refused ----------------------------------------
     def _refuse(self) -> None:
