@@ -41,12 +41,21 @@ the amplitude, the peak frequency and the shape check) must also show a steady t
   half-power half-width ``zeta_min f``.
 * *shape*: the measured deflection shape never contradicted the configured mode
   (:mod:`~vivride_ros.estimation.modeshape`) over the span.
+
+**A prior from outside (the wind).** The required persistence may be scaled per bridge mode by
+a :class:`PersistencePrior`, an input of the tracker's update that knows nothing of where it
+comes from: the pipeline derives it from the wind (:mod:`vivride_ros.wind`): below 1 for a mode
+whose lock-in window holds the present wind (a lock-in is likely: less persistence), above 1 for
+every mode at high turbulence outside every window (buffeting is likely: more). The scale
+multiplies ``T_req`` as a whole; the criteria themselves do not change, and the advisory never
+waits for the classification (the safety path evaluates every component whatever its state).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -68,6 +77,57 @@ def correlation_time_s(frequency_hz: float, damping_ratio: float) -> float:
     return 1.0 / (2.0 * math.pi * frequency_hz * damping_ratio)
 
 
+#: Bounds of a :class:`PersistencePrior`'s scales (a prior may halve or treble the persistence
+#: a few times over, never remove it or hold a declaration off for ever).
+MIN_PERSISTENCE_SCALE = 0.05
+MAX_PERSISTENCE_SCALE = 4.0
+
+
+def _clipped(s: float) -> float:
+    return float(min(max(s, MIN_PERSISTENCE_SCALE), MAX_PERSISTENCE_SCALE)) \
+        if math.isfinite(s) else 1.0
+
+
+@dataclass(frozen=True)
+class PersistenceScale:
+    """How a prior changes the persistence curve of one mode: ``time`` multiplies the required
+    persistence ``T_req`` as a whole; ``amplitude`` (>= 1) multiplies the curve's fast amplitude
+    (where ``T_req`` falls to ``onset_min_s`` and the span evidence is no longer asked for), as a
+    buffeting of that many times the rms would need by the curve's Rayleigh argument. Both are
+    clipped to [:data:`MIN_PERSISTENCE_SCALE`, :data:`MAX_PERSISTENCE_SCALE`]."""
+
+    time: float = 1.0
+    amplitude: float = 1.0
+
+    @property
+    def time_scale(self) -> float:
+        return _clipped(self.time)
+
+    @property
+    def amplitude_scale(self) -> float:
+        return max(_clipped(self.amplitude), 1.0)
+
+    @property
+    def neutral(self) -> bool:
+        return self.time_scale == 1.0 and self.amplitude_scale == 1.0
+
+
+@dataclass(frozen=True)
+class PersistencePrior:
+    """The persistence curve's scales by bridge mode (an input from outside the tracker).
+
+    ``by_mode``: bridge mode index -> :class:`PersistenceScale`; ``default``: the scale of every
+    other track (an unmodelled one, index -1, included).
+    """
+
+    by_mode: Mapping[int, PersistenceScale] = field(default_factory=dict)
+    default: PersistenceScale = PersistenceScale()
+
+    def scale(self, mode_index: int) -> PersistenceScale:
+        """The scale of a track matched to bridge mode ``mode_index``."""
+        return self.by_mode.get(mode_index, self.default)
+
+
 def required_persistence_s(
     amplitude_m: float | FloatArray,
     frequency_hz: float,
@@ -76,14 +136,17 @@ def required_persistence_s(
     onset_min_s: float,
     slow_tau: float,
     damping_ratio_min: float,
+    scale: float = 1.0,
 ) -> float | FloatArray:
     """Persistence, s, required of a track that has held at least ``amplitude_m`` (see the module
-    docstring): ``onset_min_s + slow_tau tau_min(f) (1 - min(A / fast_amplitude_m, 1)^2)``
-    (scalar or array ``amplitude_m``)."""
+    docstring): ``scale (onset_min_s + slow_tau tau_min(f) (1 - min(A / fast_amplitude_m,
+    1)^2))`` (scalar or array ``amplitude_m``; ``scale``: a :class:`PersistencePrior`'s)."""
     a = np.asarray(amplitude_m, dtype=float)
     u = np.clip(a / fast_amplitude_m, 0.0, 1.0) if fast_amplitude_m > 0 else np.ones_like(a)
     out = onset_min_s + max(slow_tau, 0.0) * correlation_time_s(frequency_hz, damping_ratio_min) \
         * (1.0 - u * u)
+    if scale != 1.0:
+        out = out * scale
     return float(out) if out.ndim == 0 else out
 
 
@@ -217,6 +280,7 @@ def held_span(
     onset_min_s: float,
     slow_tau: float,
     damping_ratio_min: float,
+    scale: float = 1.0,
 ) -> tuple[int, float, float, float]:
     """The span the decision judges: ``(start, persistence_s, required_s, held_amplitude_m)``.
 
@@ -225,6 +289,7 @@ def held_span(
     reaches :func:`required_persistence_s` of its held amplitude is returned. Without one, the
     longest span (all entries since the criteria last failed) with its persistence and
     requirement. ``start`` indexes the history's entries; -1 when the newest entry is not on.
+    ``scale``: the requirement's prior scale (:class:`PersistencePrior`).
     """
     on = hist.col("on")
     if not len(on) or not on[-1]:
@@ -236,7 +301,7 @@ def held_span(
     persistence = now_s - t
     required = np.asarray(required_persistence_s(
         a_min, frequency_hz, fast_amplitude_m=fast_amplitude_m, onset_min_s=onset_min_s,
-        slow_tau=slow_tau, damping_ratio_min=damping_ratio_min))
+        slow_tau=slow_tau, damping_ratio_min=damping_ratio_min, scale=scale))
     ok = np.flatnonzero(persistence >= required)
     k = int(ok[0]) if ok.size else len(t) - 1
     return (first + (len(t) - 1 - k), float(persistence[k]), float(required[k]),
@@ -289,6 +354,8 @@ class DecisionEvidence:
     span_envelope_cv: float = math.nan
     frequency_std_rel: float = math.nan
     shape_checked: bool = False
+    #: the prior's scale of ``required_s`` (:class:`PersistencePrior`; 1: none)
+    persistence_scale: float = 1.0
 
     @property
     def window_ok(self) -> bool:
@@ -331,8 +398,10 @@ class DecisionEvidence:
         0.97, span envelope 0.12, frequency 0.41, shape ok; failing: frequency``."""
         parts = [f"gate {self.gate_m:.4f} m"]
         if self.window_ok:
+            prior = (f", x{self.persistence_scale:.2g} wind prior"
+                     if self.persistence_scale != 1.0 else "")
             parts.append(f"held >= {self.held_amplitude_m:.4f} m for {self.persistence_s:.0f} s "
-                         f"(needs {self.required_s:.0f} s)")
+                         f"(needs {self.required_s:.0f} s{prior})")
         if self.span is not None:
             shape = ("ok" if self.span[3] else "contradicted") if self.shape_checked else "n/a"
             parts.append(f"coherence {self.coherence:.2f}, span envelope "

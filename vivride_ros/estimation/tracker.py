@@ -48,6 +48,8 @@ from vivride_ros.estimation.detector import (
 )
 from vivride_ros.estimation.evidence import (
     DecisionEvidence,
+    PersistencePrior,
+    PersistenceScale,
     TrackHistory,
     amplitude_gate_m,
     correlation_time_s,
@@ -83,6 +85,8 @@ from vivride_ros.estimation.spectrum import (
 )
 
 
+#: No prior: the persistence curve as configured.
+_NO_SCALE = PersistenceScale()
 #: Longest track history kept for the persistence and span criteria, s.
 MAX_HISTORY_S = 7200.0
 #: Shortest time between two history entries, s: faster updates are merged into one entry, so
@@ -643,6 +647,8 @@ class VivTracker:
         self._rates = {s.id: _RateInference(s.id) for s in sensors if s.fs_hz is None}
         #: (time, the raw windows of the last update with their masks), for the safety path
         self.last_windows: tuple[float, list[RecentWindow]] = (math.nan, [])
+        #: the persistence prior of the update in progress (:meth:`update`'s ``prior``)
+        self._prior: PersistencePrior | None = None
 
     # -- ingest ---------------------------------------------------------------------------------
     def _buffer(self, sensor_id: str) -> SensorBuffer | None:
@@ -745,8 +751,11 @@ class VivTracker:
         return self.modes[index] if 0 <= index < len(self.modes) else None
 
     # -- update ---------------------------------------------------------------------------------
-    def update(self, now_s: float) -> TrackerResult:
-        """Recompute all tracks from the current windows at time ``now_s``, s."""
+    def update(self, now_s: float, prior: PersistencePrior | None = None) -> TrackerResult:
+        """Recompute all tracks from the current windows at time ``now_s``, s. ``prior``: scales
+        of the persistence the decision requires, by bridge mode (None: none; see
+        :class:`~vivride_ros.estimation.evidence.PersistencePrior`), for this update."""
+        self._prior = prior
         p = self.params
         for sid, inference in self._rates.items():  # no data is held across an update
             inference.settle(self._buffers[sid])
@@ -1158,8 +1167,10 @@ class VivTracker:
             tr.hist.merge_last(*entry)
         else:
             tr.hist.append(*entry)
-        # one window beyond the slowest span: the span is measured from an entry's time
-        keep_s = min(self._slow_span_s(tr.f) + p.window_s, MAX_HISTORY_S)
+        # one window beyond the slowest span (a prior's longer one): the span is measured from
+        # an entry's time
+        keep_s = min(max(self._scale(tr).time_scale, 1.0) * self._slow_span_s(tr.f) + p.window_s,
+                     MAX_HISTORY_S)
         tr.hist.prune(now_s, keep_s, MAX_HISTORY_ENTRIES)
 
     def _slow_span_s(self, f: float) -> float:
@@ -1167,18 +1178,25 @@ class VivTracker:
         p = self.params
         return p.onset_min_s + p.persistence_slow_tau * correlation_time_s(f, p.damping_ratio_min)
 
+    def _scale(self, tr: _Track) -> PersistenceScale:
+        """The update's prior scale of the persistence curve for ``tr``'s bridge mode."""
+        return _NO_SCALE if self._prior is None else self._prior.scale(tr.mode_index)
+
     def _decision_evidence(self, tr: _Track, now_s: float, window: tuple[bool, bool, bool, bool],
                            gate_m: float) -> DecisionEvidence:
         """Which criteria hold (see TrackerParams and :mod:`~vivride_ros.estimation.evidence`):
-        the span judged is :func:`~vivride_ros.estimation.evidence.held_span`; below the fast
-        amplitude its history must also show a tone."""
+        the span judged is :func:`~vivride_ros.estimation.evidence.held_span` (its requirement
+        scaled by the update's prior); below the fast amplitude its history must also show a
+        tone."""
         p = self.params
+        sc = self._scale(tr)
+        scale, fast = sc.time_scale, p.amplitude_on_m * sc.amplitude_scale
         start, persistence, required, held = held_span(
-            tr.hist, now_s, tr.f, fast_amplitude_m=p.amplitude_on_m, onset_min_s=p.onset_min_s,
-            slow_tau=p.persistence_slow_tau, damping_ratio_min=p.damping_ratio_min)
+            tr.hist, now_s, tr.f, fast_amplitude_m=fast, onset_min_s=p.onset_min_s,
+            slow_tau=p.persistence_slow_tau, damping_ratio_min=p.damping_ratio_min, scale=scale)
         ev = DecisionEvidence(gate_m=gate_m, window=window, persistence_s=persistence,
-                              required_s=required, held_amplitude_m=held)
-        if start < 0 or held >= p.amplitude_on_m or persistence < required:
+                              required_s=required, held_amplitude_m=held, persistence_scale=scale)
+        if start < 0 or held >= fast or persistence < required:
             # the fast path (one-window criteria and onset_min_s, as before), or not yet due
             return ev
         st = history_statistics(tr.hist, start)
