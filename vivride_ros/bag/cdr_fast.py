@@ -11,6 +11,9 @@ few fields, so these read them with :mod:`struct` and :mod:`numpy` from the seri
 * :func:`decode_accel_stamped` / :func:`decode_accel_stamped_many` /
   :func:`decode_accel_stamped_batch` — ``geometry_msgs/msg/AccelStamped`` (header, then linear
   and angular acceleration), the same way.
+* :func:`decode_stamped_vector` / :func:`decode_stamped_vector_many` — the anemometers'
+  ``geometry_msgs/msg/Vector3Stamped`` (header, vector) and ``geometry_msgs/msg/TwistStamped``
+  (header, then twist.linear and twist.angular: the layout of AccelStamped), the same way.
 * :func:`decode_vector_rows` — the replay's usual chunk (messages of one length as rows, every
   one good and little-endian, frame ids of one length) at a fraction of the cost, the frame ids
   as codes into the distinct names; None for any other chunk (then the above judge each).
@@ -43,6 +46,8 @@ __all__ = [
     "decode_accel_stamped_many",
     "CodedBatch",
     "decode_vector_rows",
+    "decode_stamped_vector",
+    "decode_stamped_vector_many",
 ]
 
 _LE = struct.Struct("<iII")  # stamp.sec, stamp.nanosec, frame_id length
@@ -54,6 +59,9 @@ _IMU_ACCEL_FROM_END = (3 + 9) * 8
 #: AccelStamped after its header: accel.linear (3), accel.angular (3) — 6 float64.
 _ACCEL_TAIL = 6 * 8
 _ACCEL_LINEAR_FROM_END = 6 * 8
+#: Vector3Stamped after its header: vector (3 float64); TwistStamped: twist.linear (3),
+#: twist.angular (3), as AccelStamped.
+_VECTOR3_TAIL = 3 * 8
 
 
 class CdrError(ValueError):
@@ -390,7 +398,9 @@ def _frame_ids_of_rows(buf: np.ndarray, starts: np.ndarray, strlen: np.ndarray,
 
 #: The tail (after the header) and the offset of the acceleration from the end, by type name.
 _VECTOR_LAYOUTS = {"Imu": (_IMU_TAIL, _IMU_ACCEL_FROM_END),
-                   "AccelStamped": (_ACCEL_TAIL, _ACCEL_LINEAR_FROM_END)}
+                   "AccelStamped": (_ACCEL_TAIL, _ACCEL_LINEAR_FROM_END),
+                   "Vector3Stamped": (_VECTOR3_TAIL, _VECTOR3_TAIL),
+                   "TwistStamped": (_ACCEL_TAIL, _ACCEL_LINEAR_FROM_END)}
 
 
 def decode_vector_rows(rows: np.ndarray, what: str = "Imu") -> CodedBatch | None:
@@ -512,3 +522,23 @@ def _vector_batch(datas: Sequence[bytes] | np.ndarray, what: str, tail: int,
     sel = np.flatnonzero(good)
     return (ImuBatch([frame_ids[i] for i in sel.tolist()], stamps[sel], accel[sel]),  # type: ignore[misc]
             bad)
+
+
+def decode_stamped_vector(data: bytes, what: str) -> ImuFields:
+    """Frame id, stamp and the vector of a serialized ``geometry_msgs/msg/Vector3Stamped``
+    (``what`` "Vector3Stamped": ``vector``) or ``TwistStamped`` ("TwistStamped":
+    ``twist.linear``), in the ``ax, ay, az`` fields (the anemometers' wind velocity, m/s)."""
+    if what not in ("Vector3Stamped", "TwistStamped"):
+        raise ValueError(f"what: Vector3Stamped or TwistStamped, got {what!r}")
+    tail, from_end = _VECTOR_LAYOUTS[what]
+    return _decode_vector(data, what, tail, from_end)
+
+
+def decode_stamped_vector_many(datas: Sequence[bytes] | np.ndarray, what: str
+                               ) -> tuple[ImuBatch, list[tuple[int, str]]]:
+    """Many Vector3Stamped / TwistStamped messages (``what``), each judged on its own exactly as
+    :func:`decode_stamped_vector` judges it, vectorised as :func:`decode_imu_many`."""
+    if what not in ("Vector3Stamped", "TwistStamped"):
+        raise ValueError(f"what: Vector3Stamped or TwistStamped, got {what!r}")
+    tail, from_end = _VECTOR_LAYOUTS[what]
+    return _vector_batch(datas, what, tail, from_end)

@@ -1,0 +1,314 @@
+"""Anemometer input: serialized messages -> each anemometer's bounded ring of samples (pure).
+
+The live node and ``vivride replay`` hand every message of an anemometer's topic to
+:meth:`WindInput.add_serialized` (or, offline, a chunk's rows at once to
+:meth:`WindInput.add_serialized_batch`). Messages are kept as they came (bytes and receive time,
+at most :data:`MAX_PENDING` per anemometer) and decoded together at :meth:`WindInput.flush`
+(the pipeline's full update, which reads the wind), so a message costs an append live and
+offline; each is judged on its own, in arrival order, by the rules the accelerometers follow
+(README "Bad, damaged and hostile input"):
+
+* a message that does not decode is one counted decode error (the last reason kept);
+* a stamp outside ``[received - stamp_past_tolerance_s, received + stamp_future_tolerance_s]``
+  is refused and counted (the node clock live, the log time offline; not judged while the clock
+  has not started);
+* a component that is not finite or beyond :data:`MAX_WIND_COMPONENT_MPS` is implausible:
+  counted and dropped;
+* a sample stamped less than ``1 / MAX_WIND_RATE_HZ`` after the newest one taken (late, repeated
+  or faster than any anemometer) is counted and dropped.
+
+What is taken is kept, as east/north/up components (:func:`~vivride_ros.wind.stats.
+earth_components`), for :data:`KEEP_S` of data time in a ring of fixed capacity
+(:data:`MAX_WIND_RATE_HZ` x :data:`KEEP_S` samples, 32 bytes each, in arrays of twice that: 2 MiB
+per anemometer).
+Wind never drives the step schedule; nothing here depends on the accelerometers.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..bag.cdr_fast import CdrError, decode_stamped_vector, decode_stamped_vector_many
+from ..config import ConfigError
+from .config import WIND_TYPES, AnemometerConfig
+from .stats import earth_components
+
+#: Largest plausible wind velocity component, m/s (the record gust is 113 m/s).
+MAX_WIND_COMPONENT_MPS = 120.0
+#: Highest anemometer rate kept, Hz: samples closer than 1 / this are dropped (bounds the ring).
+MAX_WIND_RATE_HZ = 50.0
+#: Data time a ring keeps, s: 10 minutes plus a margin for the stamps' tolerance.
+KEEP_S = 660.0
+#: Characters of the last decode error kept.
+_ERROR_CHARS = 200
+#: Most messages held per anemometer before they are decoded (a flush comes sooner then).
+MAX_PENDING = 4096
+
+
+def _resolve_default(name: str) -> str:
+    from ..ingest import resolve_topic
+    return resolve_topic(name)
+
+
+@dataclass
+class AnemometerCounters:
+    """What one anemometer's input was: messages, samples taken, and each kind refused."""
+
+    messages: int = 0
+    samples: int = 0
+    decode_errors: int = 0
+    stamp_rejected: int = 0
+    implausible: int = 0
+    out_of_order: int = 0
+    last_error: str = ""
+
+    @property
+    def refused(self) -> int:
+        return self.decode_errors + self.stamp_rejected + self.implausible + self.out_of_order
+
+    def values(self) -> dict[str, int | str]:
+        return {"messages": self.messages, "samples": self.samples,
+                "decode_errors": self.decode_errors, "stamp_rejected": self.stamp_rejected,
+                "implausible": self.implausible, "out_of_order": self.out_of_order,
+                "last_decode_error": self.last_error}
+
+
+class WindRing:
+    """One anemometer's samples (stamps, east/north/up m/s) in stamp order, bounded.
+
+    Appends are vectorised; the arrays hold twice the capacity and are compacted when full, so
+    each sample is copied at most once more. Samples older than :data:`KEEP_S` before the newest
+    are dropped.
+    """
+
+    def __init__(self, capacity: int = int(MAX_WIND_RATE_HZ * KEEP_S)) -> None:
+        self.capacity = int(capacity)
+        self._cols = np.zeros((4, 2 * self.capacity))
+        self._lo = 0
+        self._hi = 0
+        #: the median spacing of the samples of the last append of at least 3, s (NaN: none)
+        self.spacing_s = math.nan
+
+    def __len__(self) -> int:
+        return self._hi - self._lo
+
+    @property
+    def newest_s(self) -> float | None:
+        return float(self._cols[0, self._hi - 1]) if self._hi > self._lo else None
+
+    def append(self, t: np.ndarray, e: np.ndarray, n: np.ndarray, u: np.ndarray) -> None:
+        """Add samples newer than every one held (the caller checks the order)."""
+        k = int(t.size)
+        if k == 0:
+            return
+        if k >= 3:
+            self.spacing_s = float(np.median(np.diff(t)))
+        if k > self.capacity:
+            t, e, n, u = t[-self.capacity:], e[-self.capacity:], n[-self.capacity:], u[-self.capacity:]
+            k = self.capacity
+        if self._hi + k > self._cols.shape[1]:
+            keep = min(len(self), self.capacity - k)
+            self._cols[:, :keep] = self._cols[:, self._hi - keep:self._hi]
+            self._lo, self._hi = 0, keep
+        cols = self._cols
+        cols[0, self._hi:self._hi + k] = t
+        cols[1, self._hi:self._hi + k] = e
+        cols[2, self._hi:self._hi + k] = n
+        cols[3, self._hi:self._hi + k] = u
+        self._hi += k
+        if len(self) > self.capacity:
+            self._lo = self._hi - self.capacity
+        first = float(t[-1]) - KEEP_S
+        if cols[0, self._lo] < first:
+            self._lo += int(np.searchsorted(cols[0, self._lo:self._hi], first, side="left"))
+
+    def between(self, t0_s: float, t1_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                          np.ndarray]:
+        """(t, east, north, up) of the samples stamped in (t0_s, t1_s] (views: do not keep)."""
+        t = self._cols[0, self._lo:self._hi]
+        i0 = int(np.searchsorted(t, t0_s, side="right"))
+        i1 = int(np.searchsorted(t, t1_s, side="right"))
+        a, b = self._lo + i0, self._lo + i1
+        return (self._cols[0, a:b], self._cols[1, a:b], self._cols[2, a:b], self._cols[3, a:b])
+
+
+@dataclass
+class Anemometer:
+    """One anemometer's configuration, ring and counters."""
+
+    config: AnemometerConfig
+    ring: WindRing = field(default_factory=WindRing)
+    counters: AnemometerCounters = field(default_factory=AnemometerCounters)
+    #: its topic's message type (configured, or found in the graph / the recording)
+    type_name: str | None = None
+    #: messages not decoded yet: bytes or a chunk's rows, their receive times, their types
+    pending: list[tuple[Any, Any, str]] = field(default_factory=list)
+    pending_n: int = 0
+
+
+class WindInput:
+    """The anemometers' inputs: topic -> anemometer, decoding, judging, rings (see the module
+    docstring). ``resolve`` makes the configured topics absolute (the node's namespace)."""
+
+    def __init__(self, anemometers: Sequence[AnemometerConfig],
+                 resolve: Callable[[str], str] = _resolve_default,
+                 stamp_future_tolerance_s: float = 5.0, stamp_past_tolerance_s: float = 60.0,
+                 ) -> None:
+        self.anemometers = {a.id: Anemometer(a, type_name=a.type) for a in anemometers}
+        self.by_topic: dict[str, Anemometer] = {}
+        for a in self.anemometers.values():
+            topic = resolve(a.config.topic)
+            if topic in self.by_topic:
+                raise ConfigError(f"anemometers: {a.config.id!r} and "
+                                  f"{self.by_topic[topic].config.id!r} both read topic {topic}")
+            self.by_topic[topic] = a
+        self.future_s = float(stamp_future_tolerance_s)
+        self.past_s = float(stamp_past_tolerance_s)
+        self._min_dt = 1.0 / MAX_WIND_RATE_HZ
+
+    @property
+    def topics(self) -> dict[str, str | None]:
+        """Each anemometer topic (absolute) and its type (None: not known yet)."""
+        return {t: a.type_name for t, a in self.by_topic.items()}
+
+    def set_type(self, topic: str, type_name: str) -> None:
+        """The type found for a topic whose type was not configured (graph or recording)."""
+        a = self.by_topic[topic]
+        if a.type_name is None and type_name in WIND_TYPES:
+            a.type_name = type_name
+
+    # -- ingest ---------------------------------------------------------------------------------
+    def add_serialized(self, data: bytes, topic: str, type_name: str | None = None,
+                       received_s: float | None = None) -> None:
+        """One serialized Vector3Stamped / TwistStamped of ``topic`` (nothing for a topic that is
+        no anemometer's); judged at the next :meth:`flush`."""
+        a = self.by_topic.get(topic)
+        if a is None:
+            return
+        a.pending.append((data, math.nan if received_s is None else received_s,
+                          type_name or a.type_name or ""))
+        a.pending_n += 1
+        if a.pending_n >= MAX_PENDING:
+            self._flush(a)
+
+    def add_serialized_batch(self, datas: Sequence[bytes] | np.ndarray, topic: str,
+                             type_name: str | None = None,
+                             received_s: np.ndarray | None = None) -> None:
+        """Many messages of one topic in arrival order (a list of bytes, or a chunk's (n,
+        length) rows), each judged exactly as :meth:`add_serialized` judges it."""
+        a = self.by_topic.get(topic)
+        n = len(datas)
+        if a is None or n == 0:
+            return
+        r = (np.full(n, math.nan) if received_s is None
+             else np.asarray(received_s, dtype=float).reshape(-1))
+        what = type_name or a.type_name or ""
+        if isinstance(datas, np.ndarray):
+            a.pending.append((datas, r, what))
+        else:
+            a.pending.extend(zip(datas, r.tolist(), [what] * n))
+        a.pending_n += n
+        if a.pending_n >= MAX_PENDING:
+            self._flush(a)
+
+    def flush(self) -> None:
+        """Decode and judge every pending message (in arrival order) into the rings."""
+        for a in self.anemometers.values():
+            if a.pending:
+                self._flush(a)
+
+    def _flush(self, a: Anemometer) -> None:
+        """``a``'s pending messages: runs of single messages of one type decoded at once, a
+        chunk's rows at once, in arrival order."""
+        items, a.pending, a.pending_n = a.pending, [], 0
+        k = 0
+        while k < len(items):
+            data, r, what = items[k]
+            if isinstance(data, np.ndarray):
+                self._decode(a, data, np.asarray(r), what)
+                k += 1
+                continue
+            j = k
+            while j < len(items) and not isinstance(items[j][0], np.ndarray) and items[j][2] == what:
+                j += 1
+            datas = [it[0] for it in items[k:j]]
+            length = len(datas[0])
+            if j - k > 1 and all(len(d) == length for d in datas):
+                # messages of one length (the usual run) as a chunk's rows: decoded at once,
+                # each still judged on its own (the rows' decoder falls back per message)
+                datas = np.frombuffer(b"".join(datas), dtype=np.uint8).reshape(j - k, length)
+            self._decode(a, datas, np.array([it[1] for it in items[k:j]], dtype=float), what)
+            k = j
+
+    def _decode(self, a: Anemometer, datas: Sequence[bytes] | np.ndarray, r: np.ndarray,
+                type_name: str) -> None:
+        n = len(datas)
+        a.counters.messages += n
+        what = type_name.rsplit("/", 1)[-1]
+        try:
+            batch, bad = decode_stamped_vector_many(datas, what)
+        except ValueError as exc:  # not a wind type at all: every message is a decode error
+            for _ in range(n):
+                self._decode_error(a, exc)
+            return
+        for _, why in bad:
+            self._decode_error(a, CdrError(why))
+        if bad:
+            keep = np.ones(n, dtype=bool)
+            keep[[i for i, _ in bad]] = False
+            r = r[keep]
+        self._take(a, batch.stamp_ns.astype(np.float64) * 1e-9, batch.accel, r)
+
+    def add_samples(self, anemometer_id: str, t_s: np.ndarray, v_mps: np.ndarray,
+                    received_s: np.ndarray | None = None) -> int:
+        """Samples (stamps ``t_s``, s; velocities ``v_mps`` (n, 3) in the anemometer's frame,
+        m/s) of one anemometer, judged as messages are; returns how many were taken."""
+        a = self.anemometers[anemometer_id]
+        if a.pending:  # (in arrival order)
+            self._flush(a)
+        t = np.asarray(t_s, dtype=float).reshape(-1)
+        a.counters.messages += int(t.size)
+        r = (np.full(t.size, math.nan) if received_s is None
+             else np.asarray(received_s, dtype=float).reshape(-1))
+        return self._take(a, t, np.asarray(v_mps, dtype=float).reshape(-1, 3), r)
+
+    def _decode_error(self, a: Anemometer, exc: Exception) -> None:
+        a.counters.decode_errors += 1
+        a.counters.last_error = str(exc)[:_ERROR_CHARS]
+
+    def _take(self, a: Anemometer, t: np.ndarray, v: np.ndarray, r: np.ndarray) -> int:
+        """Judge samples (stamps, velocities (n, 3), receive times: NaN not judged) in order."""
+        c = a.counters
+        if not t.size:
+            return 0
+        ok = ~np.isfinite(r) | ((t >= r - self.past_s) & (t <= r + self.future_s))
+        ok &= np.isfinite(t)
+        c.stamp_rejected += int(t.size - ok.sum())
+        plausible = np.isfinite(v).all(axis=1) & (np.abs(v) <= MAX_WIND_COMPONENT_MPS).all(axis=1)
+        c.implausible += int((ok & ~plausible).sum())
+        ok &= plausible
+        t, v = t[ok], v[ok]
+        if not t.size:
+            return 0
+        last = a.ring.newest_s
+        prev = np.empty_like(t)
+        prev[0] = -math.inf if last is None else last
+        prev[1:] = t[:-1]
+        if not (t - prev >= self._min_dt).all():  # something late, repeated or too fast: in turn
+            keep = np.zeros(t.size, dtype=bool)
+            newest = -math.inf if last is None else last
+            for i, ti in enumerate(t.tolist()):
+                if ti - newest >= self._min_dt:
+                    keep[i] = True
+                    newest = ti
+            c.out_of_order += int(t.size - keep.sum())
+            t, v = t[keep], v[keep]
+        e, n, u = earth_components(v[:, 0], v[:, 1], v[:, 2], a.config.azimuth_deg)
+        a.ring.append(t, e, n, u)
+        c.samples += int(t.size)
+        return int(t.size)
