@@ -8,8 +8,11 @@
 #   Any mode may instead be given as a table exported from a finite-element model:
 #     shape: {x_m: [0, 100, ...], psi: [0.0, 0.31, ...]}   (x strictly increasing, in [0, L])
 #   Shapes are normalised to max |psi| = 1 at the antinode.
+# * deck_axis_azimuth_deg: bearing of the bridge axis, degrees clockwise from north (the wind's
+#   incidence is measured from its normal, 98/278 deg here); optional.
 name: paper suspension bridge
 length_m: 1650
+deck_axis_azimuth_deg: 8.0
 speed_min_kmh: 40
 speed_max_kmh: 80
 modes:

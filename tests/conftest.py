@@ -52,6 +52,19 @@ def vivride_cmd(*args: str) -> list[str]:
     return [str(Path(sys.executable).parent / "vivride"), *args]
 
 
+def stop(p: subprocess.Popen[str] | None, timeout: float = 20.0) -> tuple[str, str]:
+    """SIGINT a process started with text pipes, kill it after ``timeout``; (stdout, stderr)."""
+    if p is None:
+        return "", ""
+    if p.poll() is None:
+        p.send_signal(2)
+    try:
+        return p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        return p.communicate(timeout=10)
+
+
 def run(cmd: list[str], timeout: float = 120, **kw: object) -> subprocess.CompletedProcess[str]:
     """Run a subprocess with a hard timeout (a hung rclpy process can ignore SIGTERM)."""
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, **kw)  # type: ignore[call-overload]

@@ -28,6 +28,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "vivride_ros.commands.lifecycle",
     "vivride_ros.commands.synth",
     "vivride_ros.commands.catalog",
+    "vivride_ros.commands.lockin",
     "vivride_ros.comfort.commands",
 )
 

@@ -36,6 +36,7 @@ from .bag.cdr_fast import (
     decode_vector_rows,
 )
 from .estimation.buffer import MAX_BLOCK_SAMPLES, MAX_SAMPLE_RATE_HZ
+from .wind.monitor import WindMonitor, WindReport
 
 #: Axis used for VIV (vertical) unless a sensor's ``vertical_axis`` says otherwise.
 VERTICAL_AXIS = "z"
@@ -172,6 +173,9 @@ class PipelineOutput:
     #: TrackEstimate.bridge_mode_index counts (VivMode's bridge_mode_name/_frequency_hz; an
     #: unnamed mode is "mode <index>" as in the pipeline's messages)
     bridge_modes: tuple[tuple[str, float], ...] = ()
+    #: the wind at the last full update (statistics, VIV watches, the classifier's prior); None
+    #: without anemometers (:mod:`vivride_ros.wind`)
+    wind: WindReport | None = None
 
     def component(self, key: int) -> ComponentStatus | None:
         """The safety-path status of the component with ``key`` (a track id), if estimated."""
@@ -330,8 +334,11 @@ class Pipeline:
         hold: AdvisoryHold | None = None,
         inputs: InputMap | None = None,
         nowcast_params: NowcastParams | None = None,
+        wind: WindMonitor | None = None,
     ) -> None:
         self.config = config
+        #: the wind branch (None: no anemometers; then every output is what it was without it)
+        self.wind = wind
         self.sensors = {s.id: s for s in sensors}
         self.tracker = VivTracker(sensors, modes=modes, params=tracker_params)
         self.comfort = comfort
@@ -722,6 +729,23 @@ class Pipeline:
         return t if self.ingest_vector(topic, m.frame_id, t, m.ax, m.ay, m.az,
                                        received_s=received_s) else None
 
+    # -- anemometers (the wind branch: never a data time of the step schedule) -----------------
+    def add_serialized_wind(self, data: bytes, topic: str, type_name: str | None = None,
+                            received_s: float | None = None) -> None:
+        """One serialized Vector3Stamped / TwistStamped of an anemometer's ``topic``: kept, and
+        judged and counted at the next full update (:class:`~vivride_ros.wind.ingest.
+        WindInput`)."""
+        if self.wind is not None:
+            self.wind.input.add_serialized(data, topic, type_name, received_s)
+
+    def add_serialized_wind_batch(self, datas: Sequence[bytes] | np.ndarray, topic: str,
+                                  type_name: str | None = None,
+                                  received_s: np.ndarray | None = None) -> None:
+        """Many anemometer messages of one topic (offline), each judged as by
+        :meth:`add_serialized_wind`."""
+        if self.wind is not None:
+            self.wind.input.add_serialized_batch(datas, topic, type_name, received_s)
+
     # -- the data time a vector message makes (replay's schedule, without adding it) -----------
     def _takes(self, topic: str, frame_id: str) -> bool:
         """Whether a vector message on ``topic`` with ``frame_id`` reaches a configured sensor
@@ -977,7 +1001,12 @@ class Pipeline:
         nothing is published).
         """
         self.flush()
-        result = self.tracker.update(now_s)
+        # the wind branch: its statistics, watches and the classifier's persistence prior (none
+        # without anemometers or wind data: the tracker's update is then exactly as without)
+        wind = self.wind.update(now_s) if self.wind is not None else None
+        result = self.tracker.update(now_s, prior=None if wind is None else wind.prior)
+        if wind is not None:
+            wind = self.wind.events(wind, result.tracks)  # type: ignore[union-attr]
         self._last_result = result
         self._last_full_s = now_s
         evidence = not result.stale
@@ -1047,6 +1076,7 @@ class Pipeline:
             evidence=evidence,
             bridge_modes=tuple((mode_label(self.tracker.modes, i), m.frequency_hz)
                                for i, m in enumerate(self.tracker.modes)),
+            wind=wind,
         )
         self._last_out = out
         return out

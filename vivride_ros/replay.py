@@ -79,6 +79,8 @@ class ReplayResult:
     #: what the topic / frame_id mapping did: samples per sensor, unmatched input, sensors
     #: without data (:mod:`vivride_ros.mapping`)
     mapping: MappingSummary | None = None
+    #: the anemometer topics read (issue 25)
+    wind_topics: list[str] = field(default_factory=list)
 
     @property
     def samples_used(self) -> int:
@@ -105,6 +107,28 @@ def input_channels(channels: list[ChannelInfo], inputs: InputMap) -> tuple[list[
                                 f"{entry.type_name}")
             continue
         inputs.set_type(c.topic, c.type_name)
+        used.append(c)
+    return used, skipped
+
+
+def wind_channels(channels: list[ChannelInfo], wind: Any) -> tuple[list[ChannelInfo], dict[str, str]]:
+    """The anemometer channels the node reads (an anemometer's topic with a wind type; the wind
+    branch ``wind`` of the pipeline, None: none) and those skipped with the reason."""
+    from .wind.config import WIND_TYPES
+
+    used: list[ChannelInfo] = []
+    skipped: dict[str, str] = {}
+    if wind is None:
+        return used, skipped
+    for c in channels:
+        a = wind.input.by_topic.get(c.topic)
+        if a is None or not c.supported:
+            continue
+        if c.type_name not in WIND_TYPES or (a.type_name is not None and a.type_name != c.type_name):
+            skipped[c.topic] = (f"recorded as {c.type_name}, but anemometer {a.config.id!r} reads "
+                                f"{a.type_name or ' or '.join(WIND_TYPES)}")
+            continue
+        wind.input.set_type(c.topic, c.type_name)
         used.append(c)
     return used, skipped
 
@@ -165,9 +189,15 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             f"{bag}: none of the sensors' input topics is in this recording"
             f"{' (' + why + ')' if why else ''}; it holds: {found}; "
             + pipe.inputs.unmatched_text([f"{c.topic} ({c.type_name})" for c in accel]))
-    res = ReplayResult(input_topics=[c.topic for c in inputs])
+    winds, wrong_wind = wind_channels(channels, pipe.wind)
+    res = ReplayResult(input_topics=[c.topic for c in inputs], wind_topics=[c.topic for c in winds])
     res.report.skipped_channels.update({c.topic: c.why for c in channels if not c.supported})
     res.report.skipped_channels.update(wrong_type)
+    res.report.skipped_channels.update(wrong_wind)
+    # anemometer topic -> type: their messages go to the wind branch as they come (as live),
+    # never to the step schedule
+    wind_types = {c.topic: c.type_name for c in winds}
+    add_wind, add_wind_batch = pipe.add_serialized_wind, pipe.add_serialized_wind_batch
     # topic -> [type, Imu/AccelStamped bytes, their log times, whether some are arrays]: decoded
     # in batches, each message judged on its own (one bad message is one counted message, as
     # live); a MessageBatch's messages come as (n, length) rows and an array of log times
@@ -245,7 +275,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
         if on_step is not None:
             on_step(out)
 
-    wanted = [c.topic for c in inputs]
+    wanted = [c.topic for c in inputs] + [c.topic for c in winds]
     add_block = pipe.add_serialized_block
     vector_data_time = pipe.vector_data_time
     stamp_le, stamp_be = _STAMP_LE.unpack_from, _STAMP_BE.unpack_from
@@ -261,7 +291,10 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             if count == 0:
                 res.start_s = int(msg.log_time_ns[0]) * 1e-9
             count += len(msg.log_time_ns)
-            take_batch(msg)
+            if msg.topic in wind_types:
+                add_wind_batch(msg.data, msg.topic, msg.type_name, msg.log_time_ns * 1e-9)
+            else:
+                take_batch(msg)
             t = int(msg.log_time_ns[-1]) * 1e-9
             continue
         t = msg.log_time_ns * 1e-9
@@ -271,6 +304,9 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
         if on_message is not None:
             res.messages, res.end_s = count, t
             on_message(msg)
+        if wind_types and msg.topic in wind_types:
+            add_wind(msg.data, msg.topic, msg.type_name, t)
+            continue
         # Ingest, then step on the message's data time (its newest sample's stamp), exactly as
         # the node's subscription callbacks do: the log time of a recording made by `vivride
         # record` is the receive time, not the data's.

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -33,6 +33,8 @@ class Runtime:
     bridge_name: str
     sensors: list[SensorConfig]
     settings: Settings
+    #: the sensors file's anemometers (empty: none; the pipeline then has no wind branch)
+    anemometers: list[Any] = field(default_factory=list)
 
 
 #: (f, A, speeds) inputs whose table results are kept (the oldest is dropped beyond).
@@ -213,6 +215,50 @@ def build_pipeline(settings: Settings, resolve: Callable[[str], str] = resolve_t
                          stamp_future_tolerance_s=settings["stamp_future_tolerance_s"],
                          stamp_past_tolerance_s=settings["stamp_past_tolerance_s"])
     modes = [as_mode(m) for m in bridge.modes]  # shape, name, span and half-waves
+    anemometers, wind = build_wind(settings, sensors, bridge, resolve)
+    clash = sorted(set(wind.input.by_topic) & set(inputs.topics)) if wind is not None else []
+    if clash:
+        raise ConfigError(f"sensors_file: topic {clash[0]} is both an anemometer's and an "
+                          "accelerometer input topic; give the anemometer a topic of its own")
     pipeline = Pipeline(sensors, comfort, cfg, tracker_params=settings.tracker, modes=modes,
-                        inputs=inputs)
-    return Runtime(pipeline, bridge, name, list(sensors), settings)
+                        inputs=inputs, wind=wind)
+    return Runtime(pipeline, bridge, name, list(sensors), settings, anemometers)
+
+
+def build_wind(settings: Settings, sensors: list[SensorConfig], bridge: Bridge,
+               resolve: Callable[[str], str] = resolve_topic) -> tuple[list[Any], Any]:
+    """The sensors file's anemometers and the wind branch (:class:`~vivride_ros.wind.monitor.
+    WindMonitor`; None without anemometers), with the lock-in windows of ``lockin_file``
+    (validated even without anemometers). Raises :class:`ConfigError` naming the file and key."""
+    from .wind.config import load_anemometers
+    from .wind.lockin import load_lockin_file
+    from .wind.monitor import WindMonitor, WindParams
+
+    try:
+        anemometers = load_anemometers(settings.path("sensors_file"), [s.id for s in sensors],
+                                       bridge.length_m)
+    except (ConfigError, ValueError) as exc:
+        raise ConfigError(f"sensors_file: {exc}") from None
+    lockin = None
+    path = settings.path("lockin_file")
+    if path is not None:
+        try:
+            lockin = load_lockin_file(path, [m.name for m in bridge.modes])
+        except (ConfigError, ValueError) as exc:
+            raise ConfigError(f"lockin_file: {exc}") from None
+    if not anemometers:
+        return [], None
+    p = settings.tracker
+    params = WindParams(window_s=p.window_s, stale_timeout_s=p.stale_timeout_s,
+                        watch_persistence_scale=settings["wind_watch_persistence_scale"],
+                        storm_persistence_scale=settings["wind_storm_persistence_scale"],
+                        storm_turbulence_intensity=settings["wind_storm_turbulence_intensity"],
+                        hold_s=settings["wind_hold_s"])
+    try:
+        wind = WindMonitor(anemometers, params, lockin,
+                           [(m.name, m.frequency_hz) for m in bridge.modes],
+                           bridge.deck_axis_azimuth_deg, resolve,
+                           settings["stamp_future_tolerance_s"], settings["stamp_past_tolerance_s"])
+    except (ConfigError, ValueError) as exc:
+        raise ConfigError(f"sensors_file: {exc}") from None
+    return anemometers, wind

@@ -14,6 +14,11 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ComfortEstimate.msg"
   "msg/VehicleLimit.msg"
   "msg/Advisory.msg"
+  "msg/WindStats.msg"
+  "msg/AnemometerWind.msg"
+  "msg/LockinWatch.msg"
+  "msg/EventWind.msg"
+  "msg/WindState.msg"
   "srv/SetOverride.srv"
   DEPENDENCIES std_msgs builtin_interfaces
 )

@@ -17,7 +17,7 @@ from typing import Any
 
 import pytest
 
-from conftest import ROOT, vivride_cmd
+from conftest import ROOT, stop, vivride_cmd  # noqa: F401  (stop: for the tests)
 
 CHROMIUM = "/usr/bin/chromium"
 #: The flags this machine needs (no GPU, no network beyond loopback, nothing in the background).
@@ -85,19 +85,6 @@ def wait_for(page: Any, js: str, timeout: float, arg: Any = None) -> bool:
 def panel(ns: str) -> str:
     """CSS selector of the panel of namespace ``ns``."""
     return f'.panel[data-ns="{ns}"]'
-
-
-def stop(p: subprocess.Popen[str] | None, timeout: float = 20.0) -> tuple[str, str]:
-    """SIGINT, then kill after ``timeout``; returns (stdout, stderr)."""
-    if p is None:
-        return "", ""
-    if p.poll() is None:
-        p.send_signal(2)
-    try:
-        return p.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        return p.communicate(timeout=10)
 
 
 def hold_stream(src: str, port: int) -> socket.socket:

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from ..wind.tables import event_columns
+
 _RESTRICTED = ("SPEED_LIMIT", "CLOSURE")
 _LEVEL_RANK = {"NONE": -1, "NORMAL": 0, "SPEED_LIMIT": 1, "CLOSURE": 2}
 
@@ -24,7 +26,8 @@ def extract_events(rows: Sequence[dict[str, Any]], vehicles: Sequence[str], upda
     Its traffic restriction is every stretch of SPEED_LIMIT/CLOSURE steps that overlaps the run
     (the safety path may restrict before the classification, the hold after it); a step lasts
     until the next step, at most one update period. ``files``: (path, first, last unix s); an
-    event's sources are the files holding data of [start - window_s, end].
+    event's sources are the files holding data of [start - window_s, end]. Its wind is the mean
+    of the run's deck winds (:func:`~vivride_ros.wind.tables.event_columns`).
     """
     full = [r for r in rows if r["full_update"]]
     runs: list[list[dict[str, Any]]] = []
@@ -75,6 +78,7 @@ def extract_events(rows: Sequence[dict[str, Any]], vehicles: Sequence[str], upda
             "tightest_min_speed_kmh": float(tight[1]),
             "tightest_max_speed_kmh": float(tight[2]),
         }
+        ev.update(event_columns(run))  # the mean wind over the event (NaN: no anemometers)
         for v in vehicles:
             ev[f"{v}_ovtv_at_peak"] = float(peak[f"{v}_ovtv"])
             ev[f"{v}_msi_percent_at_peak"] = float(peak[f"{v}_msi_percent"])

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from ..wind.tables import BASELINE_COLUMNS, EVENT_COLUMNS, UPDATE_COLUMNS
 from .engine import CatalogRun
 from .events import extract_events
 
@@ -54,15 +55,16 @@ def write_catalog(run: CatalogRun, out: Path, vehicles: Sequence[str],
     pq.write_table(pa.table({c: [r[c] for r in run.rows] for c in up_cols},
                             schema=_update_schema(vehicles)), out / "updates.parquet")
     base_cols = ["start_unix_s", "end_unix_s", "sensor_id", "rms_ms2", "peak_hz", "peak_ratio",
-                 "valid", "sensor_viv"]
+                 "valid", "sensor_viv", *BASELINE_COLUMNS]
     base = sorted(run.baseline, key=lambda r: (r["start_unix_s"], r["sensor_id"]))
-    pq.write_table(pa.table({c: [r[c] for r in base] for c in base_cols},
+    pq.write_table(pa.table({c: [r.get(c, math.nan) for r in base] for c in base_cols},
                             schema=pa.schema([("start_unix_s", pa.float64()),
                                               ("end_unix_s", pa.float64()),
                                               ("sensor_id", pa.string()),
                                               ("rms_ms2", pa.float64()), ("peak_hz", pa.float64()),
                                               ("peak_ratio", pa.float64()), ("valid", pa.bool_()),
-                                              ("sensor_viv", pa.bool_())])),
+                                              ("sensor_viv", pa.bool_()),
+                                              *_wind_fields(BASELINE_COLUMNS)])),
                    out / "baseline.parquet")
     b_events, b_windows = baseline_events(base)
     arch = run.archive
@@ -140,8 +142,16 @@ def _event_schema(vehicles: Sequence[str]) -> Any:
               ("tightest_max_speed_kmh", pa.float64())]
     for v in vehicles:
         fields += [(f"{v}_ovtv_at_peak", pa.float64()), (f"{v}_msi_percent_at_peak", pa.float64())]
+    fields += _wind_fields(EVENT_COLUMNS)
     fields.append(("source_files", pa.list_(pa.string())))
     return pa.schema(fields)
+
+
+def _wind_fields(columns: dict[str, str]) -> list[tuple[str, Any]]:
+    """pyarrow fields of the wind columns (:mod:`vivride_ros.wind.tables`)."""
+    import pyarrow as pa
+
+    return [(name, getattr(pa, kind)()) for name, kind in columns.items()]
 
 
 def _update_columns(vehicles: Sequence[str]) -> list[str]:
@@ -159,18 +169,28 @@ def _update_schema(vehicles: Sequence[str]) -> Any:
               ("advisory_amplitude_m", pa.float64())]
     for v in vehicles:
         fields += [(f"{v}_ovtv", pa.float64()), (f"{v}_msi_percent", pa.float64())]
+    fields += _wind_fields(UPDATE_COLUMNS)
     return pa.schema(fields)
 
 
 def plot_events(events: Sequence[dict[str, Any]], path: Path, mode_names: Sequence[str]) -> None:
     """The event timeline (peak amplitude at each event's time, its duration as a bar, coloured
-    by level) and frequency against peak amplitude per mode, as published catalogues show."""
+    by level), frequency against peak amplitude per mode, as published catalogues show, and the
+    lock-in map (the events' winds and the windows :func:`~vivride_ros.wind.lockin.
+    learn_windows` finds in them)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
+    from ..wind.figure import plot_lockin_map
+    from ..wind.lockin import learn_windows
+    from ..wind.tables import deck_axis_of
+
+    fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(18, 4.5))
+    plot_lockin_map(ax3, events, learn_windows(events, mode_names,
+                                               deck_axis_azimuth_deg=deck_axis_of(events)).lockin,
+                    mode_names)
     colours = {"NORMAL": "tab:green", "SPEED_LIMIT": "tab:orange", "CLOSURE": "tab:red"}
     if events:
         t0 = min(e["start_unix_s"] for e in events)

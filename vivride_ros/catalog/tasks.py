@@ -21,9 +21,10 @@ from ..bag.storage import (BagMessage, BagReadError, MessageBatch, ReadReport, l
 from ..ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
 from ..mapping import MappingCounts, mapping_counts
 from ..pipeline import MINOR_CRITICALITY, PipelineOutput
-from ..replay import NoAccelerometerData, input_channels, replay
+from ..replay import NoAccelerometerData, input_channels, replay, wind_channels
 from ..runtime import Runtime, build_pipeline, default_input_topics
 from ..settings import Settings, load_node_yaml
+from ..wind.tables import WindSamples, update_columns
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,17 @@ def sensors_of(spec: SettingsSpec) -> list[Any]:
     return _SENSORS[spec]
 
 
+_WIND: dict[SettingsSpec, Any] = {}
+
+
+def wind_of(spec: SettingsSpec) -> Any:
+    """The wind branch of ``spec``'s pipeline (None: no anemometers), built once per worker
+    process: its anemometer topics and frames (nothing of its state is used)."""
+    if spec not in _WIND:
+        _WIND[spec] = fresh_runtime(spec).pipeline.wind
+    return _WIND[spec]
+
+
 # -- scanning ------------------------------------------------------------------------------------
 @dataclass
 class FileScan:
@@ -95,6 +107,8 @@ def scan_file(path: str, spec: SettingsSpec) -> FileScan:
         report = ReadReport()
         channels = list_channels(path, report=report)
         used, wrong = input_channels(channels, inputs)
+        if used:  # the anemometers' channels go with the deck data (never alone: foreign)
+            used += wind_channels(channels, wind_of(spec))[0]
         if not used and (report.truncated or report.error):
             return FileScan(path, "truncated" if report.truncated else "unreadable",
                             f"{report.error or 'truncated'}; nothing usable in it")
@@ -422,6 +436,7 @@ def row_of(out: PipelineOutput, vehicles: Sequence[str]) -> dict[str, Any]:
         "max_speed_kmh": float(adv.max_speed_kmh) if adv is not None else math.nan,
         "advisory_frequency_hz": float(adv.frequency_hz) if adv is not None else math.nan,
         "advisory_amplitude_m": float(adv.amplitude_m) if adv is not None else math.nan,
+        **update_columns(out.wind),
     }
     for v in vehicles:
         rows = [r for r in out.comfort_rows if r.vehicle == v]
@@ -445,6 +460,8 @@ class _BaselineSamples:
         self.x: dict[str, list[np.ndarray]] = {}
         self.fs: dict[str, float] = {}
         self._route: dict[tuple[str, str], Any] = {}  # (topic, frame_id) -> sensor or None
+        #: the anemometers' samples, for the 10-minute wind beside the rule (issue 25)
+        self.wind = WindSamples(rt.pipeline.wind)
 
     def _sensor(self, topic: str, frame_id: str) -> Any:
         key = (topic, frame_id)
@@ -482,6 +499,9 @@ class _BaselineSamples:
 
     def item(self, item: BagMessage | MessageBatch) -> None:
         """One message, or a batch of them (:meth:`batch`)."""
+        if self.wind.take(item.topic, item.type_name,
+                          item.data if type(item) is MessageBatch else [item.data]):
+            return
         if type(item) is MessageBatch:
             self.batch(item)
         else:
@@ -594,7 +614,8 @@ class _BaselineSamples:
                             "sensor_id": sid, "rms_ms2": float(r.rms_ms2[0, 0]),
                             "peak_hz": float(r.peak_hz[0, 0]),
                             "peak_ratio": float(r.peak_ratio[0, 0]),
-                            "valid": bool(r.valid[0, 0]), "sensor_viv": bool(r.sensor_viv[0, 0])})
+                            "valid": bool(r.valid[0, 0]), "sensor_viv": bool(r.sensor_viv[0, 0]),
+                            **self.wind.columns(float(ws), float(ws + window_s))})
         return out
 
 

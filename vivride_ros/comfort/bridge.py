@@ -122,6 +122,9 @@ class Bridge:
     speed_min_kmh: float
     speed_max_kmh: float
     modes: tuple[BridgeMode, ...]
+    #: bearing of the bridge axis, degrees clockwise from north (the wind's incidence on the deck
+    #: is measured from its normal, ``+ 90``); None: not given (incidences are NaN)
+    deck_axis_azimuth_deg: float | None = None
 
     @property
     def mode_frequencies_hz(self) -> np.ndarray:
@@ -182,7 +185,8 @@ def load_bridge(path: str | Path | None = None) -> Bridge:
     data = load_yaml(p)
     try:
         check_unknown_keys(
-            data, ["name", "length_m", "speed_min_kmh", "speed_max_kmh", "modes"], ""
+            data, ["name", "length_m", "speed_min_kmh", "speed_max_kmh", "modes",
+                   "deck_axis_azimuth_deg"], ""
         )
         length = get_number(data, "length_m", "", gt=0.0, le=MAX_BRIDGE_LENGTH_M)
         vmin = get_number(data, "speed_min_kmh", "", default=40.0, gt=0.0, le=MAX_SPEED_KMH)
@@ -194,12 +198,16 @@ def load_bridge(path: str | Path | None = None) -> Bridge:
             raise ConfigError(f"modes: lists {len(raw)} modes, at most {MAX_MODES} are allowed")
         modes = [_mode_from_mapping(m, f"modes[{i}]", length) for i, m in enumerate(raw)]
         modes.sort(key=lambda m: m.frequency_hz)
+        axis = None
+        if data.get("deck_axis_azimuth_deg") is not None:
+            axis = get_number(data, "deck_axis_azimuth_deg", "", ge=0.0, lt=360.0)
         bridge = Bridge(
             name=get_str(data, "name", "", default=p.stem),
             length_m=length,
             speed_min_kmh=vmin,
             speed_max_kmh=vmax,
             modes=tuple(modes),
+            deck_axis_azimuth_deg=axis,
         )
     except ConfigError as exc:
         raise ConfigError(f"{p}: {exc}") from None

@@ -24,6 +24,8 @@ OUT_TOPICS = {
     "/vivride/advisory": ("vivride_msgs/msg/Advisory", ADVISORY_QOS),
     "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", OUTPUT_QOS),
 }
+#: The wind's output topic, added when the replayed node has anemometers.
+WIND_TOPIC = "/vivride/wind"
 
 
 class OutputRecorder:
@@ -63,6 +65,11 @@ class OutputRecorder:
         if out.full_update:
             w.write_message("/diagnostics", convert.diagnostics_msg(out, self.bridge, out.time_s,
                                                                     "vivride_replay", frame_id=frame), t_ns)
+        if out.full_update and out.wind is not None:  # a node with anemometers (issue 25)
+            if WIND_TOPIC not in w.topics:
+                w.add_topic(WIND_TOPIC, "vivride_msgs/msg/WindState",
+                            qos=dump_profiles([from_rclpy(OUTPUT_QOS)]))
+            w.write_message(WIND_TOPIC, convert.wind_state_msg(out, self.bridge, frame), t_ns)
 
     def close(self) -> None:
         self.writer.close()

@@ -133,6 +133,17 @@ def run(args: argparse.Namespace) -> int:
     mapping = result.mapping
     for line in mapping.lines(quiet=args.quiet) if mapping is not None else ():
         print(f"{prog}: {line}", file=sys.stderr)
+    wind = next((o.wind for o in reversed(result.outputs) if o.wind is not None), None)
+    for a in wind.anemometers if wind is not None else ():  # (issue 25: the anemometers' input)
+        v = a.values
+        refused = {k: v[k] for k in ("decode_errors", "stamp_rejected", "implausible",
+                                     "out_of_order") if v.get(k)}
+        if refused or not args.quiet:
+            tag = "warning: " if refused or not v.get("samples") else ""
+            print(f"{prog}: wind: {tag}anemometer {a.id}: {v.get('samples', 0)} sample(s) of "
+                  f"{v.get('messages', 0)} message(s) on {v.get('topic')}"
+                  + (f", refused: {', '.join(f'{n} {k}' for k, n in refused.items())}"
+                     if refused else ""), file=sys.stderr)
     if result.messages and result.samples_used == 0:
         why = ", ".join(f"{n} {w}" for w, n in result.rejected.items()) or "no reason recorded"
         print(f"{prog}: error: every one of the {result.messages} input message(s) was "

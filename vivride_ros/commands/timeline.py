@@ -114,5 +114,6 @@ class Timeline:
         dur = result.end_s - result.start_s if math.isfinite(result.end_s) else 0.0
         span = (f" ({iso_time(result.start_s, self.tz)} to {iso_time(result.end_s, self.tz)})"
                 if math.isfinite(result.end_s) else "")
-        print(f"\n{result.messages} messages on {', '.join(result.input_topics)} over {dur:.0f} s{span}; "
+        topics = [*result.input_topics, *getattr(result, "wind_topics", [])]
+        print(f"\n{result.messages} messages on {', '.join(topics)} over {dur:.0f} s{span}; "
               f"advisories: {levels}", file=self.out)

@@ -109,7 +109,8 @@ class SensorConfig:
 def parse_sensors(data: Mapping[str, Any], ctx: str = "sensors.yaml") -> list[SensorConfig]:
     """Validate the mapping of a sensors file and return the sensors in file order."""
     require_mapping(data, ctx)
-    check_unknown_keys(data, ("sensors",), ctx)
+    # (``anemometers``, beside them, is the wind room's: vivride_ros.wind.config)
+    check_unknown_keys(data, ("sensors", "anemometers"), ctx)
     items = get_list(data, "sensors", ctx)
     if not items:
         raise ConfigError(f"{ctx}: sensors: must list at least one sensor")

@@ -69,6 +69,73 @@ def viv_state_msg(out: PipelineOutput, bridge: str, frame_id: str = "") -> vm.Vi
         m.sensor_phase_rad = [float(p) for p in tr.sensor_phase_rad]
         _now_fields(m, out.component(tr.track_id))
         msg.modes.append(m)
+    if out.wind is not None:  # (issue 25: without anemometers the fields stay empty/NaN)
+        msg.wind = wind_stats_msg(out.wind.deck)
+        msg.watches = [watch_msg(w) for w in out.wind.watches]
+        msg.event_winds = [event_wind_msg(e) for e in out.wind.events]
+    else:
+        msg.wind = wind_stats_msg(None)
+    return msg
+
+
+def wind_stats_msg(st: Any) -> vm.WindStats:
+    """vivride_msgs/WindStats from a :class:`~vivride_ros.wind.stats.WindStats` (None: empty,
+    NaN, not valid)."""
+    m = vm.WindStats()
+    if st is None:
+        m.averaging_s = m.speed_mps = m.direction_deg = m.incidence_deg = math.nan
+        m.turbulence_intensity = m.speed_std_mps = m.attack_deg = math.nan
+        return m
+    m.averaging_s = float(st.averaging_s)
+    m.samples = int(st.samples)
+    m.coverage = float(st.coverage)
+    m.valid = bool(st.valid)
+    m.speed_mps = float(st.speed_mps)
+    m.direction_deg = float(st.direction_deg)
+    m.incidence_deg = float(st.incidence_deg)
+    m.turbulence_intensity = float(st.turbulence_intensity)
+    m.speed_std_mps = float(st.speed_std_mps)
+    m.attack_deg = float(st.attack_deg)
+    return m
+
+
+def watch_msg(w: Any) -> vm.LockinWatch:
+    """vivride_msgs/LockinWatch from a :class:`~vivride_ros.wind.monitor.Watch`."""
+    win = w.window
+    return vm.LockinWatch(
+        bridge_mode_index=int(win.mode_index), bridge_mode_name=str(win.mode),
+        bridge_mode_frequency_hz=float(w.mode_frequency_hz),
+        speed_min_mps=float(win.speed_min_mps), speed_max_mps=float(win.speed_max_mps),
+        sector_start_deg=float(win.sector_start_deg), sector_end_deg=float(win.sector_end_deg),
+        window_events=int(win.events), speed_mps=float(w.wind.speed_mps),
+        direction_deg=float(w.wind.direction_deg),
+        turbulence_intensity=float(w.wind.turbulence_intensity), since=time_msg(w.since_s),
+        held=bool(w.held), persistence_scale=float(w.persistence_scale), text=w.text)
+
+
+def event_wind_msg(e: Any) -> vm.EventWind:
+    """vivride_msgs/EventWind from a :class:`~vivride_ros.wind.monitor.EventWind`."""
+    return vm.EventWind(track_id=int(e.track_id), bridge_mode_index=int(e.mode_index),
+                        event_start=time_msg(e.since_s), wind=wind_stats_msg(e.wind))
+
+
+def wind_state_msg(out: PipelineOutput, bridge: str, frame_id: str = "") -> vm.WindState | None:
+    """vivride_msgs/WindState of a full update with a wind branch (None without one)."""
+    w = out.wind
+    if w is None:
+        return None
+    msg = vm.WindState()
+    msg.header.stamp = time_msg(w.time_s)
+    msg.header.frame_id = frame_id
+    msg.bridge = bridge
+    msg.anemometers = [vm.AnemometerWind(id=a.id, level=a.level, window=wind_stats_msg(a.window),
+                                         ten_minute=wind_stats_msg(a.ten_minute))
+                       for a in w.anemometers]
+    msg.deck = wind_stats_msg(w.deck)
+    msg.deck_ten_minute = wind_stats_msg(w.deck_10min)
+    msg.watches = [watch_msg(x) for x in w.watches]
+    msg.persistence_scale = float(w.persistence_scale)
+    msg.event_winds = [event_wind_msg(e) for e in w.events]
     return msg
 
 
@@ -181,6 +248,11 @@ def diagnostics_msg(out: PipelineOutput, bridge: str, stamp_s: float, node_name:
     prefix = f"vivride/{bridge}"
     for h in out.sensor_health:
         arr.status.append(_sensor_status(prefix, h))
+    if out.wind is not None:  # the anemometers are sensors too (their ids are distinct)
+        for a in out.wind.anemometers:
+            arr.status.append(_status(f"{prefix}/sensor/{a.id}", a.id, a.level, a.message,
+                                      a.values))
+        arr.status.append(_wind_status(prefix, node_name, out.wind))
     arr.status.append(_status(f"{prefix}/estimator", node_name, out.estimator_level,
                               out.estimator_message, out.estimator_values))
     arr.status.append(_status(f"{prefix}/comfort_model", node_name, out.comfort_level,
@@ -188,6 +260,23 @@ def diagnostics_msg(out: PipelineOutput, bridge: str, stamp_s: float, node_name:
     for suffix, level, message, values in extra:
         arr.status.append(_status(f"{prefix}/{suffix}", node_name, level, message, values))
     return arr
+
+
+def _wind_status(prefix: str, node_name: str, w: Any) -> DiagnosticStatus:
+    """``vivride/<bridge>/wind``: the deck wind, the watches, the classifier's prior."""
+    parts = [f"deck wind {w.deck.describe()} over {w.deck.averaging_s:g} s, "
+             f"{w.deck_10min.describe()} over 10 min"]
+    parts += [x.text for x in w.watches]
+    if w.persistence_scale != 1.0:
+        parts.append(f"high turbulence outside every lock-in window: the classifier needs "
+                     f"x{w.persistence_scale:g} the persistence")
+    values = {"speed_mps": f"{w.deck.speed_mps:.2f}", "direction_deg": f"{w.deck.direction_deg:.1f}",
+              "incidence_deg": f"{w.deck.incidence_deg:.1f}",
+              "turbulence_intensity": f"{w.deck.turbulence_intensity:.3f}",
+              "watches": ",".join(x.window.mode for x in w.watches),
+              "persistence_scale": f"{w.persistence_scale:g}"}
+    level = "OK" if w.deck.valid else "WARN"
+    return _status(f"{prefix}/wind", node_name, level, "; ".join(parts), values)
 
 
 def _sensor_status(prefix: str, h: SensorHealthView) -> DiagnosticStatus:

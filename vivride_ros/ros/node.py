@@ -55,7 +55,7 @@ ensure_ros_environment()
 
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from geometry_msgs.msg import AccelStamped  # noqa: E402
+from geometry_msgs.msg import AccelStamped, TwistStamped, Vector3Stamped  # noqa: E402
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy._rclpy_pybind11 import RCLError  # noqa: E402
@@ -70,7 +70,7 @@ from rclpy.qos import (  # noqa: E402
     QoSReliabilityPolicy,
 )
 from sensor_msgs.msg import Imu  # noqa: E402
-from vivride_msgs.msg import AccelerationBlock, Advisory, ComfortEstimate, VivState  # noqa: E402
+from vivride_msgs.msg import AccelerationBlock, Advisory, ComfortEstimate, VivState, WindState  # noqa: E402
 from vivride_msgs.srv import SetOverride  # noqa: E402
 
 from ..advisory import AdvisoryHold, Decision  # noqa: E402
@@ -95,6 +95,7 @@ from ..bag.rosrun import drain  # noqa: E402
 from ..state_file import load_state, save_state  # noqa: E402
 from ..timefmt import iso_time  # noqa: E402
 from ..untrusted import quote  # noqa: E402
+from ..wind.config import TWIST_STAMPED, VECTOR3_STAMPED  # noqa: E402
 from . import convert  # noqa: E402
 
 #: Sensor input queue: keep-last SENSOR_QUEUE_PER_SENSOR messages per configured sensor (at
@@ -124,6 +125,10 @@ TOPIC_VIV_STATE = "vivride/viv_state"
 TOPIC_COMFORT = "vivride/comfort"
 TOPIC_ADVISORY = "vivride/advisory"
 TOPIC_DIAGNOSTICS = "/diagnostics"
+#: The wind (issue 25), published after every full update of a node with anemometers.
+TOPIC_WIND = "vivride/wind"
+#: Anemometer message classes by type name.
+WIND_CLASSES = {VECTOR3_STAMPED: Vector3Stamped, TWIST_STAMPED: TwistStamped}
 #: The spin loop looks for a stop request (SIGINT/SIGTERM) at least this often, s.
 STOP_POLL_S = 0.25
 SERVICE_OVERRIDE = "vivride/set_override"
@@ -278,6 +283,8 @@ class VivrideNode(Node):
         self.pub_comfort = pub(ComfortEstimate, TOPIC_COMFORT, OUTPUT_QOS)
         self.pub_advisory = pub(Advisory, TOPIC_ADVISORY, ADVISORY_QOS)
         self.pub_diag = pub(DiagnosticArray, TOPIC_DIAGNOSTICS, OUTPUT_QOS)
+        self.pub_wind = (pub(WindState, TOPIC_WIND, OUTPUT_QOS) if self.pipeline.wind is not None
+                         else None)
         self._override_service = self.create_service(SetOverride, SERVICE_OVERRIDE,
                                                      self._on_set_override)
 
@@ -290,7 +297,12 @@ class VivrideNode(Node):
         for entry in self.pipeline.inputs.topics.values():
             if entry.type_name is not None:
                 self._subscribe(entry.topic, entry.type_name)
-        if len(self._subscribed) < len(self.pipeline.inputs.topics):
+        self._wind_subscribed: dict[str, str] = {}  # anemometer topic -> type subscribed
+        for topic, type_name in self._wind_topics().items():
+            if type_name is not None:
+                self._subscribe_wind(topic, type_name)
+        if (len(self._subscribed) < len(self.pipeline.inputs.topics)
+                or len(self._wind_subscribed) < len(self._wind_topics())):
             # On the steady clock: with use_sim_time the graph must be looked at before /clock
             # runs (a player waits for our subscriptions before it starts the clock).
             self._discovery = self.create_timer(DISCOVERY_PERIOD_S, self._discover,
@@ -341,23 +353,59 @@ class VivrideNode(Node):
         self._subscribed[topic] = type_name
         self.pipeline.inputs.set_type(topic, type_name)
 
+    def _wind_topics(self) -> dict[str, str | None]:
+        """The anemometer topics (absolute) and their types (None: from the graph)."""
+        return {} if self.pipeline.wind is None else self.pipeline.wind.input.topics
+
+    def _subscribe_wind(self, topic: str, type_name: str) -> None:
+        """Subscribe to an anemometer topic (sensor-data QoS, raw: decoded by the wind branch's
+        decoders, as in replay; never a data time of the step schedule)."""
+        log = self._input_log
+        if log is not None:
+            log.add_topic(topic, type_name, from_rclpy(self._sensor_qos))
+        add = self.pipeline.add_serialized_wind
+        sub: Any = None
+
+        def handle(data: bytes) -> None:
+            add(data, topic, type_name, self._receive(topic, data))
+
+        def cb(data: bytes) -> None:
+            handle(data)
+            drain(sub, lambda m, _info: handle(m), True, DRAIN_BATCH)
+
+        sub = self.create_subscription(WIND_CLASSES[type_name], topic, cb, self._sensor_qos,
+                                       raw=True)
+        self._input_subs[topic] = sub
+        self._wind_subscribed[topic] = type_name
+        self.pipeline.wind.input.set_type(topic, type_name)  # type: ignore[union-attr]
+
+    def _discover_topics(self, graph: dict[str, list[str]], topics: Any, subscribed: dict[str, str],
+                         classes: dict[str, Any], subscribe: Any, what: str) -> None:
+        """Subscribe to each of ``topics`` not ``subscribed`` yet whose publisher shows a type
+        of ``classes`` in the graph (``what``: "input" or "anemometer", for the log)."""
+        for topic in topics:
+            if topic in subscribed or topic not in graph:
+                continue
+            types = [normalize_input_type(t) for t in graph[topic]]
+            usable = [t for t in types if t in classes]
+            if usable:
+                self._input_errors.pop(topic, None)
+                subscribe(topic, usable[0])
+                self.get_logger().info(f"{what} {topic}: subscribed as {usable[0]} (type from the graph)")
+            elif topic not in self._input_errors:
+                self._input_errors[topic] = (f"{topic} carries {', '.join(types)}, not one of "
+                                             f"{', '.join(classes)}")
+                self.get_logger().error(f"{what} {self._input_errors[topic]}: not read")
+
     def _discover(self) -> None:
         """Subscribe to the input topics whose type was not configured once a publisher shows it."""
         graph = dict(self.get_topic_names_and_types())
-        for topic, entry in self.pipeline.inputs.topics.items():
-            if topic in self._subscribed or topic not in graph:
-                continue
-            types = [normalize_input_type(t) for t in graph[topic]]
-            usable = [t for t in types if t in INPUT_CLASSES]
-            if usable:
-                self._input_errors.pop(topic, None)
-                self._subscribe(topic, usable[0])
-                self.get_logger().info(f"input {topic}: subscribed as {usable[0]} (type from the graph)")
-            elif topic not in self._input_errors:
-                self._input_errors[topic] = (f"{topic} carries {', '.join(types)}, not one of "
-                                             f"{', '.join(INPUT_CLASSES)}")
-                self.get_logger().error(f"input {self._input_errors[topic]}: not read")
-        if self._discovery is not None and len(self._subscribed) == len(self.pipeline.inputs.topics):
+        self._discover_topics(graph, self.pipeline.inputs.topics, self._subscribed, INPUT_CLASSES,
+                              self._subscribe, "input")
+        self._discover_topics(graph, self._wind_topics(), self._wind_subscribed, WIND_CLASSES,
+                              self._subscribe_wind, "anemometer")
+        if (self._discovery is not None and len(self._subscribed) == len(self.pipeline.inputs.topics)
+                and len(self._wind_subscribed) == len(self._wind_topics())):
             self.destroy_timer(self._discovery)
             self._discovery = None
 
@@ -474,6 +522,8 @@ class VivrideNode(Node):
         self._last_output = out
         frame = self._frame_id
         self.pub_state.publish(convert.viv_state_msg(out, self.bridge_name, frame))
+        if out.full_update and self.pub_wind is not None and out.wind is not None:
+            self.pub_wind.publish(convert.wind_state_msg(out, self.bridge_name, frame))
         if out.decision is not None and out.full_update:
             self.pub_comfort.publish(convert.comfort_msg(out, self.bridge_name,
                                                          self.settings["comfort_method"],
@@ -808,6 +858,7 @@ class ManagedVivrideNode(LifecycleNodeMixin, VivrideNode):
             self.destroy_subscription(sub)
         self._input_subs.clear()
         self._subscribed.clear()
+        self._wind_subscribed.clear()
         for timer in (self._discovery, self._timer, self._adv_timer):
             if timer is not None:
                 self.destroy_timer(timer)
@@ -825,7 +876,7 @@ class ManagedVivrideNode(LifecycleNodeMixin, VivrideNode):
         if self._input_log is not None:
             self._input_log.close()
             self._input_log = None
-        for attr in ("pub_state", "pub_comfort", "pub_advisory", "pub_diag"):
+        for attr in ("pub_state", "pub_comfort", "pub_advisory", "pub_diag", "pub_wind"):
             pub = getattr(self, attr, None)
             if pub is not None:
                 self.destroy_lifecycle_publisher(pub)

@@ -1,12 +1,17 @@
 """A synthetic monitoring archive for ``vivride catalog``'s tests and benchmark: one synthetic
 recording cut into many short MCAP files (events cross their boundaries), with a stretch
-without data (a gap) and a dead sensor, plus the one-file reference of the same messages."""
+without data (a gap) and a dead sensor, plus the one-file reference of the same messages.
+
+:func:`write_wind_archive` is an archive with anemometers whose wind sweeps through known
+lock-in bands and sectors, several episodes per mode (``vivride lockin-map``'s verification)."""
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from ..bag.mcap_io import BagWriter, read_messages
 from .library import default_sensors, lockin_envelope
@@ -47,6 +52,12 @@ def write_archive(directory: Path, *, duration_s: float = 1500.0, file_s: float 
     res = synthesize(name="archive", duration_s=duration_s, sensor_ids=ids, x_m=x, fs_hz=fs_hz,
                      modes=modes, viv=viv, seed=seed,
                      faults=[DeadSensor(dead_sensor)] if dead_sensor else [])
+    return _write_files(res, directory, file_s, gap_s, block_s, start_unix_s)
+
+
+def _write_files(res: Any, directory: Path, file_s: float, gap_s: tuple[float, float] | None,
+                 block_s: float, start_unix_s: float) -> ArchiveFiles:
+    """``res`` cut into files of ``file_s`` (``gap_s``: a stretch left out) and the reference."""
     directory.mkdir(parents=True, exist_ok=True)
     whole = directory / ".whole.mcap"
     write_scenario(res, whole, block_s=block_s, start_unix_s=start_unix_s)
@@ -76,3 +87,104 @@ def write_archive(directory: Path, *, duration_s: float = 1500.0, file_s: float 
         w.close()
     return ArchiveFiles(files, reference, start_unix_s,
                         None if gap_s is None else (start_unix_s + gap_s[0], start_unix_s + gap_s[1]))
+
+
+@dataclass(frozen=True)
+class WindEpisode:
+    """One lock-in episode of :func:`write_wind_archive`: the mode at ``frequency_hz`` locks in
+    while the mean wind, from ``direction_deg``, sweeps through ``band_mps`` (upward or down)."""
+
+    frequency_hz: float
+    band_mps: tuple[float, float]
+    direction_deg: float
+    upward: bool = True
+
+
+#: Two modes, three episodes each, at the lock-in speeds U_c = f D / St +- 8 % of a 3.6 m deep
+#: deck (St 0.15): V8 (0.328 Hz) from 264-292 deg, V9 (0.381 Hz) from the other side, 82-108.
+WIND_EPISODES = (
+    WindEpisode(0.328, (7.24, 8.50), 264.0, True), WindEpisode(0.381, (8.41, 9.88), 95.0, True),
+    WindEpisode(0.328, (7.24, 8.50), 278.0, False), WindEpisode(0.381, (8.41, 9.88), 108.0, False),
+    WindEpisode(0.328, (7.24, 8.50), 292.0, True), WindEpisode(0.381, (8.41, 9.88), 82.0, False),
+)
+
+
+def wind_archive_result(episodes: Sequence[WindEpisode] = WIND_EPISODES, *, fs_hz: float = 5.0,
+                        wind_fs_hz: float = 1.0, sweep_mps_per_min: float = 0.25,
+                        margin_mps: float = 0.4, calm_mps: float = 4.0, gap_s: float = 90.0,
+                        ramp_s: float = 40.0,
+                        peak_amplitude_m: float = 0.05, grow_s: float = 60.0,
+                        decay_s: float = 60.0, turbulence_intensity: float = 0.05,
+                        seed: int = 12,
+                        sensors: tuple[Sequence[str], Sequence[float]] | None = None) -> Any:
+    """The record of :func:`write_wind_archive` (a :class:`~vivride_ros.scenarios.synth.
+    SynthResult` with wind): between calm stretches (``calm_mps``, ``gap_s``, the direction
+    turning there) each episode's wind ramps in ``ramp_s`` to ``margin_mps`` outside its band,
+    sweeps through it at ``sweep_mps_per_min`` to ``margin_mps`` beyond, and falls back to calm
+    in ``ramp_s``; the mode's VIV (``peak_amplitude_m``) grows over ``grow_s`` from the band's entry and
+    decays over ``decay_s`` from its exit during the sweep (none during the quick ramps). The
+    truth's ``wind.lockin.episodes`` lists them; ``wind.lockin.windows`` the true window of
+    each mode (its band, and the sector its episodes' directions span)."""
+    from .library import DEFAULT_ANEMOMETERS
+    from .synth import LevelRule
+    from .wind import WindSpec, band_crossings, lockin_amplitude_breakpoints
+
+    modes = default_bridge_modes()
+    ids, x = (["deck_1", "deck_4"], [330.0, 1361.25]) if sensors is None else (
+        list(sensors[0]), list(sensors[1]))
+    speed: list[tuple[float, float]] = [(0.0, calm_mps)]
+    direction: list[tuple[float, float]] = [(0.0, episodes[0].direction_deg)]
+    t = gap_s
+    sweeps = []
+    for ep in episodes:
+        lo, hi = ep.band_mps
+        a, b = (lo - margin_mps, hi + margin_mps) if ep.upward else (hi + margin_mps, lo - margin_mps)
+        if direction[-1][1] != ep.direction_deg:
+            direction += [(t - gap_s / 2 - 1.0, direction[-1][1]), (t - 1.0, ep.direction_deg)]
+        t_b = t + ramp_s
+        t_c = t_b + abs(b - a) / (sweep_mps_per_min / 60.0)
+        speed += [(t, calm_mps), (t_b, a), (t_c, b), (t_c + ramp_s, calm_mps)]
+        sweeps.append((ep, t_b, t_c))
+        t = t_c + ramp_s + gap_s
+    duration = t
+    spec = WindSpec(DEFAULT_ANEMOMETERS, tuple(speed), tuple(direction), turbulence_intensity,
+                    fs_hz=wind_fs_hz)
+    comps = []
+    for f in sorted({ep.frequency_hz for ep in episodes}):
+        crossings = []
+        for ep, t_b, t_c in sweeps:
+            if ep.frequency_hz == f:
+                crossings += [(max(c0, t_b), min(c1, t_c)) for c0, c1 in
+                              band_crossings(spec, ep.band_mps, duration) if c1 > t_b and c0 < t_c]
+        comps.append(VivComponent(mode_for_frequency(modes, f),
+                                  lockin_amplitude_breakpoints(crossings, peak_amplitude_m, grow_s,
+                                                               decay_s), [(0.0, f)]))
+    windows: dict[float, dict[str, Any]] = {}
+    for ep in episodes:
+        w = windows.setdefault(ep.frequency_hz, {"frequency_hz": ep.frequency_hz,
+                                                 "band_mps": list(ep.band_mps), "directions": []})
+        w["directions"].append(ep.direction_deg)
+    for w in windows.values():
+        w["sector_deg"] = [min(w["directions"]), max(w["directions"])]
+    lockin = {"episodes": [{"frequency_hz": ep.frequency_hz, "band_mps": list(ep.band_mps),
+                            "direction_deg": ep.direction_deg, "upward": ep.upward,
+                            "sweep_s": [t_b, t_c]} for ep, t_b, t_c in sweeps],
+              "windows": list(windows.values())}
+    spec = WindSpec(spec.anemometers, spec.speed_breakpoints, spec.direction_breakpoints,
+                    spec.turbulence_intensity, fs_hz=wind_fs_hz, lockin=lockin)
+    return synthesize(name="wind_archive", duration_s=duration, sensor_ids=ids, x_m=x,
+                      fs_hz=fs_hz, modes=modes, viv=comps, seed=seed, wind=spec, traffic=None,
+                      level_rule=LevelRule())
+
+
+def write_wind_archive(directory: Path, *, file_s: float = 1800.0,
+                       start_unix_s: float = 1_767_225_600.0, block_s: float = 1.0,
+                       **kwargs: Any) -> tuple[ArchiveFiles, Any]:
+    """:func:`wind_archive_result` (``kwargs``) cut into files of ``file_s`` in day folders,
+    with its truth beside the directory (``<directory>.truth.json``); the files and the record."""
+    res = wind_archive_result(**kwargs)
+    files = _write_files(res, directory, file_s, None, block_s, start_unix_s)
+    truth = dict(res.truth)
+    truth["start_unix_s"] = start_unix_s
+    directory.with_suffix(".truth.json").write_text(json.dumps(truth, allow_nan=False) + "\n")
+    return files, res

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +56,7 @@ from vivride_ros.config import (
     load_yaml,
     require_mapping,
 )
+from vivride_ros.scenarios.wind import TWIST_STAMPED, VECTOR3_STAMPED, AnemometerSpec, WindSpec
 from vivride_ros.untrusted import quote
 
 #: Sensor chainages as fractions of the span. Not the quarter points: with the default shapes
@@ -304,6 +306,99 @@ def cold_start_event(
                   level_rule=level_rule, extra=extra)
 
 
+#: The anemometers of the wind scenarios (config/sensors_wind.yaml): one mid-span on a mast
+#: turned 30 deg from north (Vector3Stamped), one at 0.7 L aligned with the bridge axis, 8 deg
+#: (TwistStamped), so both frames and both message types are exercised.
+DEFAULT_ANEMOMETERS = (
+    AnemometerSpec("anemo_mid", 825.0, azimuth_deg=30.0, height_m=12.0,
+                   message_type=VECTOR3_STAMPED),
+    AnemometerSpec("anemo_east", 1155.0, azimuth_deg=8.0, height_m=8.0,
+                   message_type=TWIST_STAMPED),
+)
+#: The bridge axis of config/bridge.yaml, deg: its normals are 98 and 278 deg.
+DECK_AXIS_AZIMUTH_DEG = 8.0
+
+
+def wind_lockin(
+    *,
+    frequency_hz: float = 0.328,
+    deck_depth_m: float = 3.6,
+    strouhal: float = 0.15,
+    band_rel: float = 0.08,
+    direction_deg: float = 278.0,
+    speed_start_mps: float = 5.5,
+    speed_end_mps: float = 10.5,
+    quiet_s: float = 120.0,
+    ramp_s: float = 1500.0,
+    end_s: float = 180.0,
+    peak_amplitude_m: float = 0.08,
+    grow_s: float = 120.0,
+    decay_s: float = 120.0,
+    turbulence_intensity: float = 0.05,
+    wind_fs_hz: float = 20.0,
+    fs_hz: float = 50.0,
+    seed: int = 8,
+    modes: Sequence[ModeLike] | None = None,
+    level_rule: LevelRule | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> SynthResult:
+    """A mean wind that sweeps through a mode's lock-in band (issue 25): from
+    ``speed_start_mps`` it ramps over ``ramp_s`` to ``speed_end_mps`` from ``direction_deg``
+    (square across the default deck, axis 8 deg), in low turbulence. The mode at
+    ``frequency_hz`` locks in around ``U_c = f D / St`` (0.328 Hz x 3.6 m / 0.15 = 7.87 m/s),
+    within ``U_c (1 +- band_rel)``: the VIV grows to ``peak_amplitude_m`` over ``grow_s`` after
+    the wind enters the band, and decays over ``decay_s`` after it leaves it (30 min)."""
+    from .wind import band_crossings, lockin_amplitude_breakpoints, lockin_speed_mps
+
+    m = _modes(modes)
+    duration = quiet_s + ramp_s + end_s
+    u_c = lockin_speed_mps(frequency_hz, deck_depth_m, strouhal)
+    band = (u_c * (1.0 - band_rel), u_c * (1.0 + band_rel))
+    spec = WindSpec(DEFAULT_ANEMOMETERS,
+                    ((quiet_s, speed_start_mps), (quiet_s + ramp_s, speed_end_mps)),
+                    ((0.0, direction_deg),), turbulence_intensity, fs_hz=wind_fs_hz)
+    crossings = band_crossings(spec, band, duration)
+    spec = replace(spec, lockin={"frequency_hz": frequency_hz, "deck_depth_m": deck_depth_m,
+                                 "strouhal": strouhal, "lockin_speed_mps": u_c,
+                                 "band_mps": list(band), "direction_deg": direction_deg,
+                                 "in_band_s": [list(c) for c in crossings]})
+    comp = VivComponent(mode_for_frequency(m, frequency_hz),
+                        lockin_amplitude_breakpoints(crossings, peak_amplitude_m, grow_s, decay_s),
+                        [(0.0, frequency_hz)])
+    return _build("wind_lockin", duration, [comp], fs_hz=fs_hz, seed=seed, modes=m,
+                  level_rule=level_rule, extra=extra, wind=spec)
+
+
+def wind_storm(
+    *,
+    duration_s: float = 1200.0,
+    speed_mps: float = 20.0,
+    direction_deg: float = 250.0,
+    turbulence_intensity: float = 0.2,
+    buffeting_disp_rms_m: float = 0.012,
+    damping_ratio: float = 0.005,
+    wind_fs_hz: float = 20.0,
+    fs_hz: float = 50.0,
+    seed: int = 9,
+    modes: Sequence[ModeLike] | None = None,
+    level_rule: LevelRule | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> SynthResult:
+    """A storm (issue 25): a high, turbulent wind (20 m/s from 250 deg, I_u 0.2, above every
+    lock-in band) and strong buffeting, ``buffeting_disp_rms_m`` of displacement rms at every
+    mode's antinode (lightly damped, ``damping_ratio``), with traffic and noise: no VIV (20 min)."""
+    m = _modes(modes)
+    used = [float(x.frequency_hz) for x in m if float(x.frequency_hz) < fs_hz / 2]
+    w2 = (2.0 * np.pi * np.asarray(used)) ** 2
+    buff = BuffetingSpec(rms_ms2=float(buffeting_disp_rms_m * np.sqrt(np.sum(w2 ** 2))),
+                         damping_ratio=damping_ratio, mode_weights=tuple(w2.tolist()))
+    spec = WindSpec(DEFAULT_ANEMOMETERS, ((0.0, speed_mps),), ((0.0, direction_deg),),
+                    turbulence_intensity, fs_hz=wind_fs_hz,
+                    lockin={"buffeting_disp_rms_m": buffeting_disp_rms_m})
+    return _build("wind_storm", duration_s, [], fs_hz=fs_hz, seed=seed, modes=m,
+                  level_rule=level_rule, extra=extra, buffeting=buff, wind=spec)
+
+
 #: The scenarios shipped as recordings in bags/ (``vivride synth --all``).
 _SCENARIOS: dict[str, Callable[..., SynthResult]] = {
     "buffeting_traffic": buffeting_traffic,
@@ -316,6 +411,8 @@ _SCENARIOS: dict[str, Callable[..., SynthResult]] = {
 _EXTRA: dict[str, Callable[..., SynthResult]] = {
     "growing_lockin": growing_lockin,
     "cold_start_event": cold_start_event,
+    "wind_lockin": wind_lockin,
+    "wind_storm": wind_storm,
 }
 
 

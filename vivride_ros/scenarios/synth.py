@@ -651,6 +651,8 @@ class SynthResult:
     fs_hz: float
     message_type: str = ACCELERATION_BLOCK
     gravity_included: bool = False
+    #: the anemometers' records (:class:`~vivride_ros.scenarios.wind.WindSeries`), or None
+    wind: Any = None
 
     def __post_init__(self) -> None:
         n, m = self.t_s.shape[0], len(self.sensor_ids)
@@ -961,6 +963,7 @@ def synthesize(
     level_rule: LevelRule | None = None,
     message_type: str = ACCELERATION_BLOCK,
     truth_step_s: float = 1.0,
+    wind: Any = None,
 ) -> SynthResult:
     """Generate deck vertical accelerations (m/s^2) at the sensors plus a truth record.
 
@@ -969,7 +972,10 @@ def synthesize(
     frequencies must stay below fs/2); ``buffeting`` / ``traffic`` None to switch off;
     ``noise_rms_ms2`` white sensor noise; ``offsets_ms2`` constant per-sensor offset (scalar or
     one per sensor); ``include_gravity`` adds +9.80665 m/s^2 (sensor_msgs/Imu convention);
-    ``jitter_rms_s`` in [0, 0.2/fs]; ``truth_step_s`` in (0, 60] the truth timeline step.
+    ``jitter_rms_s`` in [0, 0.2/fs]; ``truth_step_s`` in (0, 60] the truth timeline step;
+    ``wind`` a :class:`~vivride_ros.scenarios.wind.WindSpec` for anemometer records beside the
+    deck data (their own random stream: the deck data do not change with it), in
+    ``truth["wind"]``.
     """
     duration_s = _check_range("duration_s", duration_s, gt=0.0, le=86400.0)
     fs_hz = _check_range("fs_hz", fs_hz, ge=1.0, le=2000.0)
@@ -1062,7 +1068,16 @@ def synthesize(
     truth["offsets_ms2"] = [float(v) for v in offsets]
     truth["faults"] = fault_records
     truth["timestamp_jitter_rms_s"] = jitter_rms_s
-    return SynthResult(t_stamp, ids, x, accel, truth, fs_hz, message_type, bool(include_gravity))
+    series = None
+    if wind is not None:
+        from .wind import synthesize_wind
+
+        # a 7th child stream: the six above are the same with and without wind
+        rng_wind = np.random.default_rng(np.random.SeedSequence(int(seed)).spawn(7)[6])
+        series = synthesize_wind(wind, n / fs_hz, rng_wind)
+        truth["wind"] = series.truth()
+    return SynthResult(t_stamp, ids, x, accel, truth, fs_hz, message_type, bool(include_gravity),
+                       series)
 
 
 def inject_viv(
@@ -1094,7 +1109,7 @@ def inject_viv(
     truth.update(_viv_truth(components, result.x_m, float(t[0]), end_s, truth_step_s, rule))
     truth["injected"] = True
     return SynthResult(t.copy(), list(result.sensor_ids), result.x_m.copy(), accel, truth,
-                       result.fs_hz, result.message_type, result.gravity_included)
+                       result.fs_hz, result.message_type, result.gravity_included, result.wind)
 
 
 def load_bergsoysund(path: str | Path, *, level_rule: LevelRule | None = None) -> SynthResult:

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -30,47 +32,22 @@ def write_scenario(res: SynthResult, path: Path, block_s: float = 0.5,
     at their last sample's time (when a DAQ would deliver them); a block whose samples are all
     missing (NaN: dropout, dead sensor) is not written, a partly missing one keeps its NaNs.
     Imu: one message per delivered sample, logged at its stamp; orientation marked unknown
-    (orientation_covariance[0] = -1).
+    (orientation_covariance[0] = -1). Wind (``res.wind``): one geometry_msgs/Vector3Stamped or
+    TwistStamped (``twist.linear``) per sample on each anemometer's topic, ``frame_id`` its id,
+    logged at its stamp, in log-time order with the deck data.
     """
     ensure_ros_environment()
-    from sensor_msgs.msg import Imu
-    from vivride_msgs.msg import AccelerationBlock
+    import heapq
 
     t = res.t_s + start_unix_s
     n_total = 0
     with BagWriter(path) as bag:
-        if res.message_type == ACCELERATION_BLOCK:
-            bag.add_topic(BLOCK_TOPIC, "vivride_msgs/msg/AccelerationBlock")
-            per = max(1, int(round(block_s * res.fs_hz)))
-            for start in range(0, t.size, per):
-                stop = min(start + per, t.size)
-                for j, sid in enumerate(res.sensor_ids):
-                    x = res.accel_ms2[start:stop, j]
-                    if not np.isfinite(x).any():
-                        continue
-                    m = AccelerationBlock()
-                    m.header.frame_id = sid
-                    _stamp(m.header, float(t[start]))
-                    m.sample_rate_hz = float(res.fs_hz)
-                    m.sequence = start // per
-                    m.axis_names = ["z"]
-                    m.samples = x.astype(float).tolist()
-                    bag.write_message(BLOCK_TOPIC, m, int(round(float(t[stop - 1]) * 1e9)))
-                    n_total += 1
-        else:
-            bag.add_topic(IMU_TOPIC, "sensor_msgs/msg/Imu")
-            for i in range(t.size):
-                for j, sid in enumerate(res.sensor_ids):
-                    z = res.accel_ms2[i, j]
-                    if not np.isfinite(z):
-                        continue
-                    m = Imu()
-                    m.header.frame_id = sid
-                    _stamp(m.header, float(t[i]))
-                    m.orientation_covariance[0] = -1.0
-                    m.linear_acceleration.z = float(z)
-                    bag.write_message(IMU_TOPIC, m, int(round(float(t[i]) * 1e9)))
-                    n_total += 1
+        streams = [_deck_messages(res, bag, t, block_s)]
+        if res.wind is not None:
+            streams.append(_wind_messages(res.wind, bag, start_unix_s))
+        for t_ns, _, topic, m in heapq.merge(*streams, key=lambda item: (item[0], item[1])):
+            bag.write_message(topic, m, t_ns)
+            n_total += 1
     truth = dict(res.truth)
     truth["bag"] = path.name
     truth["start_unix_s"] = start_unix_s
@@ -80,9 +57,80 @@ def write_scenario(res: SynthResult, path: Path, block_s: float = 0.5,
     return n_total
 
 
+def _deck_messages(res: SynthResult, bag: BagWriter, t: np.ndarray,
+                   block_s: float) -> Iterator[tuple[int, int, str, Any]]:
+    """The deck data as (log time ns, 0, topic, message), in log-time order."""
+    from sensor_msgs.msg import Imu
+    from vivride_msgs.msg import AccelerationBlock
+
+    if res.message_type == ACCELERATION_BLOCK:
+        bag.add_topic(BLOCK_TOPIC, "vivride_msgs/msg/AccelerationBlock")
+        per = max(1, int(round(block_s * res.fs_hz)))
+        for start in range(0, t.size, per):
+            stop = min(start + per, t.size)
+            for j, sid in enumerate(res.sensor_ids):
+                x = res.accel_ms2[start:stop, j]
+                if not np.isfinite(x).any():
+                    continue
+                m = AccelerationBlock()
+                m.header.frame_id = sid
+                _stamp(m.header, float(t[start]))
+                m.sample_rate_hz = float(res.fs_hz)
+                m.sequence = start // per
+                m.axis_names = ["z"]
+                m.samples = x.astype(float).tolist()
+                yield int(round(float(t[stop - 1]) * 1e9)), 0, BLOCK_TOPIC, m
+    else:
+        bag.add_topic(IMU_TOPIC, "sensor_msgs/msg/Imu")
+        for i in range(t.size):
+            for j, sid in enumerate(res.sensor_ids):
+                z = res.accel_ms2[i, j]
+                if not np.isfinite(z):
+                    continue
+                m = Imu()
+                m.header.frame_id = sid
+                _stamp(m.header, float(t[i]))
+                m.orientation_covariance[0] = -1.0
+                m.linear_acceleration.z = float(z)
+                yield int(round(float(t[i]) * 1e9)), 0, IMU_TOPIC, m
+
+
+def _wind_messages(series: Any, bag: BagWriter, start_unix_s: float
+                   ) -> Iterator[tuple[int, int, str, Any]]:
+    """The anemometers' samples as (log time ns, 1, topic, message), in log-time order."""
+    from geometry_msgs.msg import TwistStamped, Vector3Stamped
+
+    from .wind import TWIST_STAMPED
+
+    specs = list(series.spec.anemometers)
+    for a in specs:
+        bag.add_topic(a.topic_name, a.message_type)
+    t = series.t_s + start_unix_s
+    for i in range(t.size):
+        for a in specs:
+            vx, vy, vz = (float(v) for v in series.velocity_mps[a.id][i])
+            if a.message_type == TWIST_STAMPED:
+                m = TwistStamped()
+                vec = m.twist.linear
+            else:
+                m = Vector3Stamped()
+                vec = m.vector
+            m.header.frame_id = a.id
+            _stamp(m.header, float(t[i]))
+            vec.x, vec.y, vec.z = vx, vy, vz
+            yield int(round(float(t[i]) * 1e9)), 1, a.topic_name, m
+
+
 def write_sensors_file(res: SynthResult, path: Path) -> Path:
-    """Write the sensors file (``config/sensors.yaml`` format) of ``res``'s sensors to ``path``."""
-    path.write_text("sensors:\n" + "".join(
+    """Write the sensors file (``config/sensors.yaml`` format) of ``res``'s sensors, and its
+    anemometers when it has wind, to ``path``."""
+    text = "sensors:\n" + "".join(
         f"  - {{id: {json.dumps(s)}, x_m: {float(x)!r}, axes: [z]}}\n"
-        for s, x in zip(res.sensor_ids, res.x_m)))
+        for s, x in zip(res.sensor_ids, res.x_m))
+    if res.wind is not None:
+        text += "anemometers:\n" + "".join(
+            f"  - {{id: {json.dumps(a.id)}, topic: {json.dumps(a.topic_name)}, "
+            f"type: {a.message_type}, x_m: {float(a.x_m)!r}, height_m: {float(a.height_m)!r}, "
+            f"azimuth_deg: {float(a.azimuth_deg)!r}}}\n" for a in res.wind.spec.anemometers)
+    path.write_text(text)
     return path

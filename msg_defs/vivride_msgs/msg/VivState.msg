@@ -19,3 +19,11 @@ VivMode[] modes
 # Length of the analysis window, s, and number of sensors that delivered fresh data.
 float64 window_s
 uint32 sensors_ok
+
+# --- Wind (issue 25): empty/NaN for a node without anemometers -----------------------------------
+# The deck wind over the estimator window at this update (valid false without anemometers).
+WindStats wind
+# The VIV watches in force (the deck wind in a mode's lock-in window; information only).
+LockinWatch[] watches
+# The mean wind over each VIV event in progress (beside its VivMode, by track_id).
+EventWind[] event_winds

@@ -1,0 +1,20 @@
+# The wind on a bridge deck, published on vivride/wind after every full update of a node with
+# anemometers (sensors file, `anemometers`).
+
+# stamp: the update's time.
+std_msgs/Header header
+string bridge
+
+# Every anemometer's statistics and health.
+AnemometerWind[] anemometers
+# The deck wind (the mean of the anemometers that are not STALE) over the estimator window and
+# over 10 minutes.
+WindStats deck
+WindStats deck_ten_minute
+# The VIV watches in force (one per mode whose lock-in window holds the deck wind).
+LockinWatch[] watches
+# The classifier's persistence scale for every mode without a watch: 1, or
+# wind_storm_persistence_scale at high turbulence outside every lock-in window.
+float64 persistence_scale
+# The mean wind over each VIV event in progress.
+EventWind[] event_winds
