@@ -31,6 +31,7 @@ MAX_MODES = 8          # tracked modes kept per VivState (largest amplitudes)
 MAX_SENSORS = 64       # per-sensor amplitudes kept per mode
 MAX_VEHICLES = 16      # vehicle limits kept per advisory
 MAX_VALUES = 32        # key/value pairs kept per diagnostic status
+MAX_WATCHES = 16       # VIV watches kept per VivState
 
 
 def text(value: Any, limit: int = MAX_TEXT) -> str:
@@ -167,7 +168,34 @@ def state_view(msg: Any) -> dict[str, Any]:
         "window_s": opt(msg, "window_s"),
         "sensors_ok": _int(getattr(msg, "sensors_ok", 0)),
         "modes": modes,
+        # issue 25: the deck wind and the VIV watches (None / []: no anemometers, or a message
+        # from before the fields existed)
+        "wind": wind_view(getattr(msg, "wind", None)),
+        "watches": [watch_view(w) for w in list(getattr(msg, "watches", []))[:MAX_WATCHES]],
     }
+
+
+def wind_view(w: Any) -> dict[str, Any] | None:
+    """vivride_msgs/WindStats -> dict; None when absent or not valid (no wind data)."""
+    if w is None or not bool(getattr(w, "valid", False)):
+        return None
+    return {"averaging_s": opt(w, "averaging_s"), "speed_mps": opt(w, "speed_mps"),
+            "direction_deg": opt(w, "direction_deg"), "incidence_deg": opt(w, "incidence_deg"),
+            "turbulence_intensity": opt(w, "turbulence_intensity"),
+            "attack_deg": opt(w, "attack_deg"), "coverage": opt(w, "coverage")}
+
+
+def watch_view(w: Any) -> dict[str, Any]:
+    """vivride_msgs/LockinWatch -> dict (texts bounded and made printable)."""
+    return {"bridge_mode_index": _int(getattr(w, "bridge_mode_index", -1), -1),
+            "bridge_mode_name": text(getattr(w, "bridge_mode_name", ""), MAX_NAME),
+            "bridge_mode_frequency_hz": opt(w, "bridge_mode_frequency_hz"),
+            "speed_min_mps": opt(w, "speed_min_mps"), "speed_max_mps": opt(w, "speed_max_mps"),
+            "sector_start_deg": opt(w, "sector_start_deg"),
+            "sector_end_deg": opt(w, "sector_end_deg"),
+            "speed_mps": opt(w, "speed_mps"), "direction_deg": opt(w, "direction_deg"),
+            "held": bool(getattr(w, "held", False)), "since_s": time_s(getattr(w, "since", None)),
+            "text": text(getattr(w, "text", ""), MAX_NAME)}
 
 
 def diagnostic_view(status: Any) -> dict[str, Any]:

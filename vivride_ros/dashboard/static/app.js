@@ -219,12 +219,13 @@
     events.append(el("h3", null, "Event log"), list);
     const notes = el("div", "notes-panel");
 
-    root.append(head, lost, alert, adv, trend, health, events, notes);
+    const wind = makeWind();
+    root.append(head, lost, alert, adv, wind.section, trend, health, events, notes);
     document.getElementById("panels").append(root);
     const p = { ns, root, h2, link, lost, alert, alertText, level, levelNote, band: bandEl, stale, source,
       reason, since, forecast, vehicles, ampBox, freqBox, trendNote, modes, summary, htable, list, notes, rangeBtns,
       range: review ? 0 : 3600, amp: null, freq: null, plotKey: "", dirty: true, lastSeq: null,
-      lastLevel: undefined, alertLevel: null };
+      lastLevel: undefined, alertLevel: null, wind: wind };
     ack.addEventListener("click", function () { p.alert.hidden = true; p.root.dataset.alert = "off"; p.alertLevel = null; });
     for (const b of rangeBtns) {
       b.addEventListener("click", function () {
@@ -289,6 +290,40 @@
         p.vehicles.append(tr);
       }
     }
+  }
+
+  // The wind and the VIV watches (issue 25): information beside the advisory, never a level.
+  function makeWind() {
+    const section = el("section", "wind");
+    section.hidden = true;
+    const deck = el("div", "wind-deck");
+    const watches = el("ul", "watches");
+    const note = el("div", "wind-note", "A watch is information: the advisory follows the measured motion.");
+    section.append(el("h3", null, "Wind"), deck, watches, note);
+    return { section: section, deck: deck, watches: watches, note: note };
+  }
+
+  function degrees(x) { return x === null || x === undefined ? "—" : Math.round(x) + "°"; }
+
+  function renderWind(p, b) {
+    const w = p.wind, st = b.state;
+    const wind = st ? st.wind : null, list = st && st.watches ? st.watches : [];
+    w.section.hidden = !wind && !list.length;
+    clear(w.watches);
+    if (w.section.hidden) return;
+    w.deck.textContent = wind
+      ? "Deck wind " + num(wind.speed_mps, 1, "m/s") + " from " + degrees(wind.direction_deg)
+        + (wind.incidence_deg !== null ? " (incidence " + degrees(wind.incidence_deg) + ")" : "")
+        + ", turbulence " + num(wind.turbulence_intensity, 2, "") + " over " + num(wind.averaging_s, 0, "s")
+      : "Deck wind: no data";
+    for (const x of list) {
+      const li = el("li", "watch" + (x.held ? " held" : ""), x.text);
+      li.dataset.mode = x.bridge_mode_name;
+      li.title = "lock-in window " + num(x.speed_min_mps, 1, "") + "–" + num(x.speed_max_mps, 1, "m/s")
+        + " from " + degrees(x.sector_start_deg) + "–" + degrees(x.sector_end_deg);
+      w.watches.append(li);
+    }
+    p.root.dataset.watch = list.length ? "on" : "off";
   }
 
   function renderModes(p, b) {
@@ -409,6 +444,7 @@
     p.lost.hidden = !lostMsg;
     p.lost.textContent = lostMsg;
     renderAdvisory(p, b, live);
+    renderWind(p, b);
     renderModes(p, b);
     renderHealth(p, b);
     renderEvents(p, b);
