@@ -1,0 +1,219 @@
+"""What 4 anemometers at 20 Hz cost (issue 25): live and offline, side by side in one run.
+
+1. Live (bench_live.py style): a publisher sends 8 sensors x 100 Hz as AccelerationBlocks (10
+   blocks/s each) and 4 anemometers x 20 Hz as geometry_msgs/Vector3Stamped, in real time with
+   wall-clock stamps, to a `vivride node`; the node reads the anemometers (their sensors file
+   lists them) or not (the same file without them), runs alternating. Printed: the node's CPU
+   (utime + stime from /proc over the stream) as a share of one core, and the difference
+   (target < 1 % of a core).
+2. Replay (bench_worker.py style): one recording of the same data (--replay-minutes of 8 x 100
+   Hz blocks and the 4 anemometers' messages, interleaved in log-time order as a recorder writes
+   them), replayed by `vivride replay`'s code in fresh processes, with and without the
+   anemometers in the sensors file, alternating; the CPU time of each (best of --repeat) and the
+   ratio (target < 5 % more). The accelerometer outputs must not change: the advisory changes are
+   compared.
+
+    .venv/bin/python bench/bench_wind_cost.py [--live-seconds 90] [--replay-minutes 30] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+N, FS, SPAN, N_ANEMO, WIND_HZ = 8, 100.0, 1650.0, 4, 20.0
+
+
+def sensors_files(tmp: Path) -> tuple[Path, Path]:
+    """The 8 sensors alone, and with the 4 anemometers."""
+    import numpy as np
+
+    xs = np.linspace(0.12, 0.88, N) * SPAN
+    base = "sensors:\n" + "".join(f"  - {{id: s{i}, x_m: {x:.2f}, axes: [z]}}\n"
+                                  for i, x in enumerate(xs))
+    wind = base + "anemometers:\n" + "".join(
+        f"  - {{id: anemo_{k}, topic: /deck/anemo_{k}/wind, type: geometry_msgs/msg/Vector3Stamped, "
+        f"x_m: {300.0 + 300.0 * k:.1f}, height_m: 10.0, azimuth_deg: {30.0 * k:.1f}}}\n"
+        for k in range(N_ANEMO))
+    (tmp / "plain.yaml").write_text(base)
+    (tmp / "wind.yaml").write_text(wind)
+    return tmp / "plain.yaml", tmp / "wind.yaml"
+
+
+def cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def live_run(sensors: Path, seconds: float) -> float:
+    """Node CPU share of one core over ``seconds`` of the stream."""
+    import numpy as np
+
+    from vivride_ros.ros.env import ensure_ros_environment
+
+    ensure_ros_environment()
+    import rclpy
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.qos import qos_profile_sensor_data
+    from vivride_msgs.msg import AccelerationBlock
+
+    node = subprocess.Popen([str(ROOT / ".venv/bin/vivride"), "node", "--ros-args",
+                             "-p", f"sensors_file:={sensors}"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    rclpy.init()
+    me = rclpy.create_node("vivride_bench_wind")
+    pub = me.create_publisher(AccelerationBlock, "vivride/acceleration", qos_profile_sensor_data)
+    wind = [me.create_publisher(Vector3Stamped, f"/deck/anemo_{k}/wind", qos_profile_sensor_data)
+            for k in range(N_ANEMO)]
+    deadline = time.monotonic() + 30
+    while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        rclpy.spin_once(me, timeout_sec=0.1)
+    if "wind" in sensors.name:  # the node subscribes to the anemometers too
+        while min(p.get_subscription_count() for p in wind) == 0 and time.monotonic() < deadline:
+            rclpy.spin_once(me, timeout_sec=0.1)
+    rng = np.random.default_rng(1)
+    per = int(FS / 10)
+    t0 = time.time()
+    start = time.monotonic()
+    cpu0 = cpu_s(node.pid)
+    k_wind = 0
+    for b in range(int(seconds * 10)):
+        due = start + (b + 1) / 10.0
+        while time.monotonic() < due:
+            rclpy.spin_once(me, timeout_sec=max(0.0, min(due - time.monotonic(), 0.02)))
+        # the wind samples due by now, then the blocks that end now
+        while k_wind / WIND_HZ <= (b + 1) / 10.0:
+            ts = t0 + k_wind / WIND_HZ
+            for k, p in enumerate(wind):
+                m = Vector3Stamped()
+                m.header.frame_id = f"anemo_{k}"
+                m.header.stamp.sec, m.header.stamp.nanosec = int(ts), int((ts % 1) * 1e9)
+                m.vector.x, m.vector.y, m.vector.z = 7.0 + float(rng.normal(0, 0.5)), 1.0, 0.0
+                p.publish(m)
+            k_wind += 1
+        for j in range(N):
+            m = AccelerationBlock()
+            m.header.frame_id = f"s{j}"
+            ts = t0 + b / 10.0
+            m.header.stamp.sec, m.header.stamp.nanosec = int(ts), int((ts % 1) * 1e9)
+            m.sample_rate_hz = FS
+            m.sequence = b
+            m.axis_names = ["z"]
+            m.samples = (0.01 * rng.standard_normal(per)).tolist()
+            pub.publish(m)
+    wall = time.monotonic() - start
+    cpu = cpu_s(node.pid) - cpu0
+    node.send_signal(2)
+    node.wait(timeout=20)
+    me.destroy_node()
+    rclpy.shutdown()
+    return cpu / wall
+
+
+def live(seconds: float, tmp: Path) -> None:
+    plain, wind = sensors_files(tmp)
+    print(f"\n## live: 8 sensors x 100 Hz blocks + 4 anemometers x 20 Hz, {seconds:g} s per run, "
+          "alternating; node CPU as a share of one core")
+    got: dict[str, list[float]] = {"without": [], "with": []}
+    for k in range(4):
+        name = "without" if k % 2 == 0 else "with"
+        share = live_run(plain if name == "without" else wind, seconds)
+        got[name].append(share)
+        print(f"  run {k + 1}: {name} anemometers: {share * 100:.2f} %", flush=True)
+    a, b = (sum(v) / len(v) for v in (got["without"], got["with"]))
+    print(f"  mean: without {a * 100:.2f} %, with {b * 100:.2f} %: the anemometers add "
+          f"{(b - a) * 100:+.2f} % of a core (target < 1 %)")
+
+
+def make_recording(path: Path, minutes: float) -> None:
+    """8 x 100 Hz blocks (buffeting, traffic, a small lock-in) and 4 anemometers at 20 Hz."""
+    from vivride_ros.scenarios.synth import SinusoidalMode, VivComponent, synthesize
+    from vivride_ros.scenarios.wind import AnemometerSpec, WindSpec
+    from vivride_ros.scenarios.writer import write_scenario
+
+    import numpy as np
+
+    dur = minutes * 60.0
+    ids = [f"s{i}" for i in range(N)]
+    xs = np.linspace(0.12, 0.88, N) * SPAN
+    viv = VivComponent(SinusoidalMode(0.328, 8, SPAN), [(0.0, 0.0), (0.3 * dur, 0.0),
+                                                        (0.5 * dur, 0.05), (dur, 0.05)])
+    spec = WindSpec([AnemometerSpec(f"anemo_{k}", 300.0 + 300.0 * k, azimuth_deg=30.0 * k)
+                     for k in range(N_ANEMO)], ((0.0, 7.0),), ((0.0, 278.0),), 0.1, fs_hz=WIND_HZ)
+    res = synthesize(name="wind_cost", duration_s=dur, sensor_ids=ids, x_m=xs, fs_hz=FS,
+                     viv=[viv], seed=3, wind=spec)
+    write_scenario(res, path, block_s=0.1)
+
+
+def child(bag: str, sensors: str) -> None:
+    """One replay in this process: its CPU time and its advisory changes, as a JSON line."""
+    import vivride_ros  # noqa: F401
+
+    from vivride_ros.replay import replay
+    from vivride_ros.settings import load_node_yaml
+
+    settings = load_node_yaml(None, {"sensors_file": sensors})
+    cpu = time.process_time()
+    res = replay(bag, settings)
+    cpu = time.process_time() - cpu
+    print(json.dumps({"cpu_s": cpu, "data_s": res.end_s - res.start_s,
+                      "changes": [[c.t, c.level] for c in res.changes]}))
+
+
+def replay_side_by_side(minutes: float, repeat: int, tmp: Path) -> None:
+    plain, wind = sensors_files(tmp)
+    bag = Path(tempfile.gettempdir()) / f"vivride_bench_wind_cost_{minutes:g}min.mcap"
+    if not bag.exists():
+        print(f"writing {bag} ...", flush=True)
+        make_recording(bag, minutes)
+    runs: dict[str, list[dict]] = {"without": [], "with": []}
+    for k in range(2 * repeat):
+        name = "without" if k % 2 == 0 else "with"
+        out = subprocess.run([sys.executable, __file__, "--child", str(bag),
+                              str(plain if name == "without" else wind)],
+                             capture_output=True, text=True, check=True)
+        runs[name].append(json.loads(out.stdout.strip().splitlines()[-1]))
+    a = min(r["cpu_s"] for r in runs["without"])
+    b = min(r["cpu_s"] for r in runs["with"])
+    data_s = runs["with"][0]["data_s"]
+    same = runs["with"][0]["changes"] == runs["without"][0]["changes"]
+    print(f"\n## replay: {data_s / 60:.0f} min of 8 sensors x 100 Hz blocks (10/s each) + 4 "
+          f"anemometers x 20 Hz in one recording, best of {repeat} in fresh processes")
+    print(f"  CPU without the anemometers {a:.2f} s ({data_s / a:.0f}x real time), with "
+          f"{b:.2f} s ({data_s / b:.0f}x): {100 * (b / a - 1):+.1f} % (target < 5 %); "
+          f"advisory changes equal: {same}")
+
+
+def main() -> int:
+    if len(sys.argv) == 4 and sys.argv[1] == "--child":
+        child(sys.argv[2], sys.argv[3])
+        return 0
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--live-seconds", type=float, default=90.0)
+    ap.add_argument("--replay-minutes", type=float, default=30.0)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--skip-live", action="store_true")
+    ap.add_argument("--skip-replay", action="store_true")
+    args = ap.parse_args()
+    os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        if not args.skip_replay:
+            replay_side_by_side(args.replay_minutes, args.repeat, tmp)
+        if not args.skip_live:
+            live(args.live_seconds, tmp)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
