@@ -125,9 +125,23 @@ class ComponentStatus:
         n = self.now
         return VivInput(n.frequency_hz, n.amplitude_m, n.frequency_std_hz, n.amplitude_std_m,
                         n.growth_rate_m_s, n.growth_rate_std_m_s, self.classified,
-                        self.comfort_amplitude_m, self.growing_for_s,
+                        self.comfort_amplitude_m, self.growing_for_s, note=close_modes_note(n),
                         time_to_closure_s=self.time_to_closure_s,
                         time_to_comfort_limit_s=self.time_to_comfort_limit_s)
+
+
+def close_modes_note(now: ComponentNow) -> str:
+    """The reason's note on another bridge mode close to this one over the amplitude of now's
+    support (:class:`~vivride_ros.estimation.nowcast.CloseModes`): e.g. ``fitted jointly with
+    0.381 Hz over 15 s`` or ``0.381 Hz not resolved over 15 s``; empty when there is none."""
+    parts = []
+    if now.joint_hz:
+        parts.append("fitted jointly with " + ", ".join(f"{f:.3f} Hz" for f in now.joint_hz)
+                     + f" over {now.support_s:.0f} s")
+    if now.unresolved_hz:
+        parts.append(", ".join(f"{f:.3f} Hz" for f in now.unresolved_hz)
+                     + f" not resolved over {now.support_s:.0f} s")
+    return "; ".join(parts)
 
 
 class GrowthHistory:

@@ -37,6 +37,13 @@ and its 1-sigma come from a central difference of ``|C0 +- delta C1|`` of the pl
 complex trend also measures a frequency error (``C1 ~ i dw C0``); where that is significant, the
 displacement conversion uses the refined frequency.
 
+Close modes (:mod:`~vivride_ros.estimation.closemodes`): a peak of the recent window that holds
+two adjacent bridge modes is split into them when two tones explain it better than one growing
+tone, and two components of different bridge modes closer than ``RESOLVE_CYCLES`` over the
+support are fitted jointly (``JOINT_TREND_MIN_CYCLES`` apart, or ``JOINT_MIN_CYCLES`` where one
+is steady and fitted with a constant amplitude); closer still, the other's leak bound is in the
+1-sigma and :attr:`ComponentNow.unresolved_hz` names it.
+
 References: Cleveland, W. S. (1979), Robust locally weighted regression, JASA 74; Bloomfield, P.
 (2000), Fourier Analysis of Time Series, 2nd ed., ch. 7 (complex demodulation).
 """
@@ -45,10 +52,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Collection, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from vivride_ros.estimation.closemodes import (
+    JOINT_MIN_CYCLES,
+    JOINT_TREND_MIN_CYCLES,
+    common_rows,
+    split_peak,
+)
 from vivride_ros.estimation.detector import (
     DOMINANCE_HALF_BINS,
     clip_spikes,
@@ -151,6 +164,13 @@ class Component:
     state: TrackState = TrackState.QUIET
     amplitude_hint_m: float = 0.0
     spectral_amplitude_m: float = 0.0  # the long (or recent) window's peak amplitude
+    #: one of two close bridge modes split from one peak of the recent window
+    #: (:func:`~vivride_ros.estimation.closemodes.split_peak`): fitted jointly with the other
+    #: below RESOLVE_CYCLES
+    close_pair: bool = False
+    #: of a close pair found steady: a bound of the rate of change of its amplitude, m/s (NaN:
+    #: not known, or not steady)
+    steady_rate_m_s: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -176,6 +196,58 @@ class ComponentNow:
     support_s: float
     sensor_ids: tuple[str, ...] = ()
     sensor_amplitude_m: tuple[float, ...] = ()
+    #: other bridge modes closer than RESOLVE_CYCLES over the support, Hz: fitted jointly with
+    #: this one, or not resolved (their motion can be in this amplitude; its 1-sigma holds it)
+    joint_hz: tuple[float, ...] = ()
+    unresolved_hz: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class CloseModes:
+    """The other bridge modes closer than ``RESOLVE_CYCLES`` over a fit's support (Hz): fitted
+    jointly with it (``joint_hz``; those in ``steady``, their places among the design's
+    regressors, with constant amplitudes), or too close for that (``unresolved_hz``). Their
+    motion can be in the amplitude up to ``leak_m`` (root-sum-square, m: an unresolved one's
+    leak, a steady one's possible change over the support), which the 1-sigma then holds."""
+
+    joint_hz: tuple[float, ...] = ()
+    unresolved_hz: tuple[float, ...] = ()
+    leak_m: float = 0.0
+    steady: frozenset[int] = frozenset()
+
+
+def _close_modes(comps: Sequence[Component], i: int, support_s: float,
+                 neighbours: Sequence[int], unresolved: Sequence[tuple[int, float]]) -> CloseModes:
+    """The :class:`CloseModes` of component ``i``'s fit: its neighbours of another bridge mode
+    closer than ``RESOLVE_CYCLES`` over ``support_s``, and the ``unresolved`` ones (index, leak
+    m) of :meth:`Nowcaster._support_and_neighbours`.
+
+    A close neighbour whose amplitude the recent window found steady
+    (``Component.steady_rate_m_s`` finite) is fitted with a constant amplitude: a second
+    trend is what makes two tones less than 2 cycles apart nearly collinear (at 0.8 cycles
+    the joint fit's 1-sigma is ~4 times a lone tone's with it, ~1.4 times without). Its
+    change over the support at that rate, through the fit's leak bound, goes into ``leak_m``.
+    """
+    c = comps[i]
+    regs = [comps[j] for j in (i, *neighbours)]
+
+    def close(a: Component, b: Component) -> bool:  # two bridge modes under RESOLVE_CYCLES
+        return (a.mode_index >= 0 and b.mode_index >= 0 and a.mode_index != b.mode_index
+                and abs(a.frequency_hz - b.frequency_hz) * support_s < RESOLVE_CYCLES)
+
+    joint = [o.frequency_hz for o in regs[1:] if close(c, o)]
+    steady, leaks2 = set(), [leak * leak for _, leak in unresolved]
+    for place, o in enumerate(regs[1:], start=1):
+        if math.isfinite(o.steady_rate_m_s) and any(close(o, r) for r in regs if r is not o):
+            steady.add(place)
+            d = abs(o.frequency_hz - c.frequency_hz)
+            change = (leak_bound(d * support_s) * o.steady_rate_m_s * support_s
+                      * (o.frequency_hz / c.frequency_hz) ** 2)
+            leaks2.append(change * change)
+    if not joint and not unresolved and not steady:
+        return CloseModes()
+    return CloseModes(tuple(joint), tuple(comps[j].frequency_hz for j, _ in unresolved),
+                      math.sqrt(sum(leaks2)), frozenset(steady))
 
 
 @dataclass
@@ -189,6 +261,7 @@ class _Fit:
     rows: np.ndarray  # (4, n)
     var: dict[str, np.ndarray] = field(default_factory=dict)  # sensor -> variance of each row
     regressor_hz: float = math.nan  # the frequency the design fits for the component
+    close: CloseModes = field(default_factory=lambda: CloseModes())
 
 
 @dataclass
@@ -374,12 +447,15 @@ def estimator_variance(h2: np.ndarray, noise: _SensorNoise, handled: Collection[
     return 2.0 * np.maximum(var, 0.0) * df
 
 
-def _design(n: int, fsd: float, omegas: tuple[float, ...], support_s: float) -> np.ndarray:
+def _design(n: int, fsd: float, omegas: tuple[float, ...], support_s: float,
+            steady: frozenset[int] = frozenset()) -> np.ndarray:
     """Estimator rows (a0, b0, a1, b1; per s for the trend) of the first regressor of the
-    tone-with-trend design over the newest ``n`` samples at ``fsd``.
+    tone-with-trend design over the newest ``n`` samples at ``fsd``; the regressors whose
+    index is in ``steady`` (neighbours, >= 1) have constant amplitudes (no trend columns).
 
     Normal equations with a Cholesky factor: the trend columns are scaled to ``tau / T`` and the
-    regressors are ``RESOLVE_CYCLES`` apart, so ``D^T D`` is well conditioned.
+    regressors are ``RESOLVE_CYCLES`` apart (close modes: ``JOINT_MIN_CYCLES``, a steady
+    neighbour's trend dropped), so ``D^T D`` is well conditioned.
     """
     tau = (np.arange(n) - (n - 1)) / fsd
     u = tau / support_s
@@ -389,6 +465,9 @@ def _design(n: int, fsd: float, omegas: tuple[float, ...], support_s: float) -> 
         c, s = np.cos(w * tau), np.sin(w * tau)
         d[:, 4 * m], d[:, 4 * m + 1], d[:, 4 * m + 2], d[:, 4 * m + 3] = c, s, u * c, u * s
     d[:, -2], d[:, -1] = 1.0, u
+    if steady:  # (the columns of the neighbours fitted with constant amplitudes dropped)
+        d = d[:, [col for col in range(4 * k + 2)
+                  if col >= 4 * k or col % 4 < 2 or (col // 4) not in steady]]
     g = d.T @ d
     e = np.zeros((g.shape[0], 4))
     e[:4, :4] = np.eye(4)
@@ -446,7 +525,8 @@ class Nowcaster:
         self._sticky_nb: dict[int, float] = {}
         self._supports: dict[int, float] = {}
         self._plan_sig: tuple = ()
-        self._plan_supports: dict[int, tuple[float, list[int], list[int]]] = {}
+        self._plan_supports: dict[int, tuple[float, list[int], list[int],
+                                             list[tuple[int, float]]]] = {}
         #: key -> key of the stronger component it cannot be told apart from (not estimated)
         self.merged: dict[int, int] = {}
 
@@ -504,13 +584,19 @@ class Nowcaster:
         elif peak_s >= p.min_support_s:
             recent = [w.tail(peak_s) for w in long_windows if len(w.x) / w.fsd >= 0.99 * peak_s]
             new = 0
-            for f, f_std, amp in recent_peaks(recent, band, tp.max_tracks, p.min_peak_ratio):
-                if any(abs(f - c.frequency_hz) <= 1.0 / peak_s for c in comps):
+            peaks = recent_peaks(recent, band, tp.max_tracks, p.min_peak_ratio)
+            for f, f_std, amp, same_hz, pair, rate in self._split_close(long_windows, peaks,
+                                                                        peak_s):
+                known = [k for k, c in enumerate(comps) if abs(f - c.frequency_hz) <= same_hz]
+                if known:  # a tracked mode the recent window finds one of a close pair
+                    k = known[0]  # (after a start or a gap, while the supports are short)
+                    if warming_up and pair and not comps[k].close_pair:
+                        comps[k] = replace(comps[k], close_pair=True, steady_rate_m_s=rate)
                     continue
                 new += 1
                 comps.append(Component(-new, f, f_std, match_mode(f, self.tracker.modes,
                                                                   tp.mode_match_rel_tol),
-                                       False, TrackState.QUIET, amp, amp))
+                                       False, TrackState.QUIET, amp, amp, pair, rate))
                 if new >= p.max_new:
                     break
         self.components = comps
@@ -540,6 +626,38 @@ class Nowcaster:
             self._noise_df = min((sn.fsd / sn.n for sn in self._noise.values()), default=1.0)
         self._refined = {k: v for k, v in self._refined.items() if k in keys}
         self._plan(span)
+
+    def _split_close(self, windows: Sequence[RecentWindow],
+                     peaks: Sequence[tuple[float, float, float]], peak_s: float
+                     ) -> list[tuple[float, float, float, float, bool, float]]:
+        """The recent window's ``peaks``, each strong one (amplitude hint at least
+        ``MINOR_FRACTION`` of its smallest limit) that holds two adjacent bridge modes split
+        into those two (:func:`~vivride_ros.estimation.closemodes.split_peak` over the newest
+        ``peak_s`` of ``windows``, every sensor that holds 90 % of it), strongest peak first:
+        ``(frequency_hz, frequency_std_hz, amplitude_m, same_hz, close_pair,
+        steady_rate_m_s)``, ``same_hz`` the distance within which a known component is the same
+        one (``1 / peak_s``, the search window's resolution; for a split tone, less than half
+        the pair's separation), the last two as :class:`Component`'s."""
+        out: list[tuple[float, float, float, float, bool, float]] = []
+        rows: tuple[np.ndarray, float] | None = None
+        recent = [w.tail(peak_s) for w in windows if len(w.x) / w.fsd >= 0.9 * peak_s]
+        modes_hz = [m.frequency_hz for m in self.tracker.modes]
+        for f, f_std, amp in peaks:
+            if any(abs(f - o[0]) <= o[3] for o in out if o[3] < 1.0 / peak_s):
+                continue  # a part of a peak already split
+            sp = None
+            if recent and len(modes_hz) >= 2 and amp >= MINOR_FRACTION * self.limit_m(f):
+                rows = rows or common_rows(recent)
+                sp = split_peak(rows[0], rows[1], f, modes_hz,
+                                self.tracker.params.mode_match_rel_tol)
+            if sp is None:
+                out.append((f, f_std, amp, 1.0 / peak_s, False, math.nan))
+                continue
+            same = min(1.0 / peak_s, 0.45 * (sp.frequency_hz[1] - sp.frequency_hz[0]))
+            rates = sp.rate_m_s if sp.steady else (math.nan, math.nan)
+            out.extend((fk, sk, ak, same, True, rk) for fk, sk, ak, rk in zip(
+                sp.frequency_hz, sp.frequency_std_hz, sp.amplitude_m, rates))
+        return out
 
     def _forget_hysteresis(self) -> None:
         """Start the hysteresis of the plan afresh: the regressor frequencies kept while a
@@ -574,9 +692,10 @@ class Nowcaster:
             return tuple(sorted((k(key), v) for key, v in d.items() if live(key)))
 
         comps = tuple((k(c.key), c.tracked, int(c.state), c.mode_index, float(c.frequency_hz),
-                       float(c.frequency_std_hz), float(c.amplitude_hint_m)) for c in self.components)
-        fits = tuple((k(self.components[f.comp].key), f.n, f.fsd, f.support_s, f.regressor_hz)
-                     for f in self._fits)
+                       float(c.frequency_std_hz), float(c.amplitude_hint_m), c.close_pair,
+                       float(c.steady_rate_m_s)) for c in self.components)
+        fits = tuple((k(self.components[f.comp].key), f.n, f.fsd, f.support_s, f.regressor_hz,
+                      tuple(sorted(f.close.steady))) for f in self._fits)
         phase = None if self._index is None else self._index % math.lcm(NOISE_EVERY, SEARCH_EVERY)
         return (phase, comps, fits, items(self._sticky), items(self._sticky_nb),
                 items(self._supports),
@@ -651,7 +770,8 @@ class Nowcaster:
         # put (frequencies within 0.002 Hz, sizes within ~25 %), the last plan's are reused.
         sig = (t_max, tuple((c.key, c.mode_index, round(c.frequency_hz / 0.002),
                              round(4 * math.log(c.amplitude_hint_m + 1e-4)),
-                             c.key in self._skip) for c in comps))
+                             c.key in self._skip, c.close_pair,
+                             math.isfinite(c.steady_rate_m_s)) for c in comps))
         if sig == self._plan_sig:
             supports = {i: self._plan_supports[comps[i].key] for i in planned}
         else:
@@ -659,12 +779,12 @@ class Nowcaster:
             supports = {i: self._support_and_neighbours(i, t_max, arrays) for i in planned}
             self._plan_sig = sig
             self._plan_supports = {comps[i].key: v for i, v in supports.items()}
-        hz = {i: self._regressor_hz(comps[i], t) for i, (t, _, _) in supports.items()}
+        hz = {i: self._regressor_hz(comps[i], t) for i, (t, _, _, _) in supports.items()}
         # Of two components one support cannot tell apart, the one with the weaker spectral peak
         # is the same motion as the stronger: it is not estimated (nor judged) on its own, so
         # the motion is not judged at a side peak's frequency too.
         self.merged = {}
-        for i, (t, _, absorbed) in supports.items():
+        for i, (t, _, absorbed, _) in supports.items():
             same = [j for j in absorbed if not self._distinct_modes(i, j) and abs(
                 comps[j].frequency_hz - comps[i].frequency_hz) * t < RESOLVE_CYCLES]
             stronger = [j for j in same if (comps[j].spectral_amplitude_m, -j)
@@ -672,20 +792,22 @@ class Nowcaster:
             if stronger:
                 j = max(stronger, key=lambda j: comps[j].spectral_amplitude_m)
                 self.merged[comps[i].key] = comps[j].key
-        for i, (t, neighbours, absorbed) in supports.items():
+        for i, (t, neighbours, absorbed, unresolved) in supports.items():
             if comps[i].key in self.merged:
                 continue
+            close = _close_modes(comps, i, t, neighbours, unresolved)
             regs = (i, *neighbours)
             omegas = (2 * math.pi * hz[i],
                       *(2 * math.pi * self._neighbour_hz(comps[j], t) for j in neighbours))
             handled = [comps[j].key for j in (*regs, *absorbed)]
             for fsd in rates:
                 n = int(round(t * fsd))
-                key = (n, fsd, t, omegas)
+                key = (n, fsd, t, omegas, close.steady)
                 design = self._designs.get(key)
                 if design is None:
-                    design = self._designs[key] = _Design(_design(n, fsd, omegas, t))
-                fit = _Fit(i, n, fsd, t, design.rows, regressor_hz=hz[i])
+                    design = self._designs[key] = _Design(_design(n, fsd, omegas, t,
+                                                                  close.steady))
+                fit = _Fit(i, n, fsd, t, design.rows, regressor_hz=hz[i], close=close)
                 for sid, sn in self._noise.items():
                     if sn.fsd != fsd or sn.n < n:
                         continue
@@ -718,11 +840,15 @@ class Nowcaster:
 
     def _support_and_neighbours(self, i: int, t_max: float,
                                 arrays: tuple[list[float], list[float], list[int]]
-                                ) -> tuple[float, list[int], list[int]]:
+                                ) -> tuple[float, list[int], list[int], list[tuple[int, float]]]:
         """Support of component ``i`` (``cycles`` periods, lengthened up to ``t_max`` to resolve
         another bridge mode that could leak more than ``LENGTHEN_FRACTION`` of the component's
-        limit), the neighbours that leak more than ``LEAK_TOL_M`` (fitted) and
-        the ones closer than ``RESOLVE_CYCLES`` (absorbed: the same motion at this support).
+        limit), the neighbours that leak more than ``LEAK_TOL_M`` (fitted), the ones closer than
+        ``RESOLVE_CYCLES`` (absorbed: the same motion at this support) and, of those, the ones
+        matched to another bridge mode with their leak, m (unresolved: too close to fit
+        jointly). Another bridge mode at least ``JOINT_MIN_CYCLES`` away is fitted jointly,
+        resolved or not (close modes: neither absorbs the other; the joint fit's 1-sigma says
+        how well the support tells them apart).
         ``arrays``: :meth:`_component_arrays` (the same for every component of a plan)."""
         p = self.params
         comps = self.components
@@ -760,33 +886,66 @@ class Nowcaster:
         mi = modes[i]
         lk = leaks(t)
         big = LENGTHEN_FRACTION * self.limit_m(c.frequency_hz)
-        need = [d for j, (d, l_j) in enumerate(zip(df, lk))
-                if others[j] and mi >= 0 and modes[j] >= 0 and modes[j] != mi and d > 0
-                and d * t < RESOLVE_CYCLES and d * (t_max + 1e-9) >= RESOLVE_CYCLES and l_j > big]
-        if need:
-            t = max(t, grid(float(RESOLVE_CYCLES / min(need))))
+        distinct = [others[j] and mi >= 0 and modes[j] >= 0 and modes[j] != mi
+                    for j in range(len(comps))]
+        pair = [o.close_pair for o in comps]
+        steady = [math.isfinite(o.steady_rate_m_s) for o in comps]
+        # Another bridge mode that could leak more than LENGTHEN_FRACTION of the limit: the
+        # support is lengthened to resolve it (RESOLVE_CYCLES) where the data allow; of a close
+        # pair (split from one peak of the recent window) else as far as a joint fit needs
+        # (JOINT_TREND_MIN_CYCLES; a steady one needs no more than JOINT_MIN_CYCLES, its trend
+        # is not fitted).
+        targets = []
+        for j, (d, l_j) in enumerate(zip(df, lk)):
+            if not (distinct[j] and d > 0 and d * t < RESOLVE_CYCLES and l_j > big):
+                continue
+            if d * (t_max + 1e-9) >= RESOLVE_CYCLES:
+                targets.append(RESOLVE_CYCLES / d)
+            elif (pair[i] and pair[j] and not steady[j] and d * t < JOINT_TREND_MIN_CYCLES
+                  and d * (t_max + 1e-9) >= JOINT_TREND_MIN_CYCLES):
+                targets.append(JOINT_TREND_MIN_CYCLES / d)
+        if targets:
+            t = max(t, grid(float(max(targets))))
         prev_t = self._supports.get(c.key)
         if prev_t is not None and t < prev_t < t + 4 * SUPPORT_GRID_S and prev_t <= t_max:
             t = prev_t  # keep a support a little longer than needed rather than a new design
         lk = leaks(t)
-        resolved = [d * t >= RESOLVE_CYCLES - 1e-9 for d in df]
+        # Close modes: the two bridge modes of a close pair closer than RESOLVE_CYCLES are
+        # fitted jointly where one of them could leak more than LENGTHEN_FRACTION of the limit
+        # into this fit and they are JOINT_TREND_MIN_CYCLES apart (JOINT_MIN_CYCLES where one
+        # is steady). Other components that close stay absorbed, as smaller ones do: a joint fit
+        # of two random narrow-band motions (buffeting) a cycle apart follows their misfit.
+        bigger = [j != i and lk[j] > big for j in range(len(comps))]
+
+        def apart(j: int, m: int, d: float) -> bool:  # can one fit hold both j and m?
+            if d * t >= RESOLVE_CYCLES - 1e-9:
+                return True
+            least = JOINT_MIN_CYCLES if steady[j] or steady[m] else JOINT_TREND_MIN_CYCLES
+            return (d * t >= least - 1e-9 and (bigger[j] or bigger[m]) and pair[j] and pair[m]
+                    and modes[j] >= 0 and modes[m] >= 0 and modes[j] != modes[m])
+
+        resolved = [j != i and apart(i, j, d) for j, d in enumerate(df)]
         cand = [j for j in range(len(comps)) if others[j] and resolved[j] and lk[j] > tol[j]]
         # Strongest leaks first; a candidate within RESOLVE_CYCLES of a neighbour already taken
-        # is the same motion as that one at this support (fitting both would be collinear): the
-        # neighbour's regressor takes it out, so it is handled, not fitted.
+        # (of the same mode) is the same motion as that one at this support (fitting both would
+        # be collinear): the neighbour's regressor takes it out, so it is handled, not fitted.
         fitted: list[int] = []
         absorbed = [j for j in range(len(comps)) if others[j] and not resolved[j]]
         for j in sorted(cand, key=lambda j: -lk[j]):  # (stable, as argsort "stable")
-            if any(abs(fl[j] - fl[m]) * t < RESOLVE_CYCLES for m in fitted):
+            if any(not apart(j, m, abs(fl[j] - fl[m])) for m in fitted):
                 absorbed.append(j)
             elif len(fitted) < MAX_NEIGHBOURS:
                 fitted.append(j)
         fitted.sort()  # the components' order: by frequency (tracked), then by strength
         self._neighbours[c.key] = frozenset(comps[j].key for j in fitted)
         self._supports[c.key] = t
+        # Another bridge mode this support cannot hold apart: its motion is in this amplitude
+        # (up to its leak, m), which the 1-sigma then says.
+        unresolved = [(j, lk[j]) for j in absorbed if distinct[j] and bigger[j] and pair[i]
+                      and pair[j] and not resolved[j]]
         # Closer than RESOLVE_CYCLES: the same motion at this support (a split peak, a beat);
         # its motion is in this component's amplitude, so it is not noise of this fit either.
-        return t, fitted, absorbed
+        return t, fitted, absorbed, unresolved
 
     # -- estimate (every step) ------------------------------------------------------------------
     def estimate(self, now_s: float, keys: Collection[int] | None = None) -> tuple[ComponentNow, ...]:
@@ -891,7 +1050,9 @@ class Nowcaster:
         _, g_std = combine_sensor_amplitudes(c1, s1, psi, anti)
         a_hi, a_lo, g_std = a_hi * scale, a_lo * scale, g_std * scale
         mismatch = MISMATCH_LOSS * ((abs(f - fit.regressor_hz) + f_std) * fit.support_s) ** 2
-        a_std = math.sqrt(a_std**2 + (2.0 * a * f_std / f) ** 2 + (mismatch * a) ** 2)
+        a_std = math.sqrt(a_std**2 + (2.0 * a * f_std / f) ** 2 + (mismatch * a) ** 2
+                          + fit.close.leak_m**2)
         return ComponentNow(c.key, f, f_std, c.mode_index, c.tracked, c.state,
                             float(t_end.max()), a, a_std, (a_hi - a_lo) / (2 * d), g_std,
-                            fit.support_s, sids, tuple(np.abs(c0).tolist()))
+                            fit.support_s, sids, tuple(np.abs(c0).tolist()),
+                            fit.close.joint_hz, fit.close.unresolved_hz)
