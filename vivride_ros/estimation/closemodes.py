@@ -22,7 +22,9 @@ refined by a parabola; their 1-sigma is from the residual's curvature (Gauss-New
 ``SPLIT_FREQ_FLOOR_CYCLES / T``. The frequencies come from constant amplitudes where the trends
 explain little (``STEADY_ENERGY_FRACTION``, ``STEADY_RSS_RATIO``): a trend absorbs a common
 frequency error of the pair, so the trend model's minimum is flat along it. The windows are
-block-mean decimated first (``SPLIT_RATE_FACTOR``): the cost is linear in their length.
+block-mean decimated first (``SPLIT_RATE_FACTOR``): the cost is linear in their length; and
+where the single tone leaves almost nothing in the band (``SPLIT_QUICK_FRACTION``: a lone
+lock-in) no pair is fitted at all.
 
 This is the model of :mod:`~vivride_ros.estimation.nowcast` (tones with linear amplitude trends
 plus an offset and a drift), fitted for its frequencies. References: Golub, G. H., Pereyra, V.
@@ -72,6 +74,10 @@ JOINT_TREND_MIN_CYCLES = 1.0
 #: The windows are block-mean decimated to at least this many samples per cycle of the highest
 #: frequency searched.
 SPLIT_RATE_FACTOR = 6.0
+#: No pair is fitted where one growing tone leaves less than this fraction of its energy in
+#: the band: a tone with a trend absorbs most of a close pair's beat over a short window, but
+#: the issue's pairs 0.8 cycles apart (16 s) still leave 0.8-1.1 %, a lone lock-in 0.01 %.
+SPLIT_QUICK_FRACTION = 0.002
 #: Frequency grid of the search, Hz.
 SPLIT_GRID_HZ = 0.001
 
@@ -182,9 +188,10 @@ def _pair_surfaces(x: np.ndarray, tau: np.ndarray, t_s: float, common: np.ndarra
     return rss1, sol1, rss0, sol0
 
 
-def _single_rss(x: np.ndarray, b: np.ndarray, common: np.ndarray) -> np.ndarray:
+def _single_rss(x: np.ndarray, b: np.ndarray, common: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
     """Residual sum of squares of one tone with trend (each of ``b`` (F, 4, n)) plus
-    ``common``: (F,)."""
+    ``common``: (F,), and the solutions (F, 6, S)."""
     d = np.concatenate([b, np.broadcast_to(common, (len(b), *common.shape))], axis=1)
     g = np.einsum("aik,ajk->aij", d, d)
     r = d @ x.T
@@ -192,7 +199,32 @@ def _single_rss(x: np.ndarray, b: np.ndarray, common: np.ndarray) -> np.ndarray:
         sol = np.linalg.solve(g, r)
     except np.linalg.LinAlgError:
         sol = np.stack([np.linalg.lstsq(ga, ra, rcond=None)[0] for ga, ra in zip(g, r)])
-    return float(np.sum(x * x)) - np.einsum("aij,aij->a", r, sol)
+    return float(np.sum(x * x)) - np.einsum("aij,aij->a", r, sol), sol
+
+
+def _one_tone(x: np.ndarray, tau: np.ndarray, t_s: float, common: np.ndarray, lo_hz: float,
+              hi_hz: float, step: int) -> tuple[float, float]:
+    """The null: one tone with a trend anywhere in ``[lo_hz, hi_hz]`` (coarse grid of ``step``
+    grid steps, then every grid frequency within a step of its minimum). Returns its residual
+    and the fraction of the tone's energy that is left in that band (the residual's
+    periodogram there, plus 1/T either side): a second tone of ``SPLIT_MIN_SHARE`` would
+    leave more than ``SPLIT_QUICK_FRACTION``."""
+    grid = np.arange(math.floor(lo_hz / SPLIT_GRID_HZ), math.ceil(hi_hz / SPLIT_GRID_HZ) + 1)
+    rss, _ = _single_rss(x, _bases(tau, grid[::step] * SPLIT_GRID_HZ, t_s), common)
+    c0 = int(np.argmin(rss)) * step
+    fine = grid[max(c0 - step, 0):c0 + step + 1] * SPLIT_GRID_HZ
+    b = _bases(tau, fine, t_s)
+    rss, sol = _single_rss(x, b, common)
+    k = int(np.argmin(rss))
+    tone = sol[k, :4].T @ b[k]  # (S, n): the fitted tone with its trend
+    resid = x - tone - sol[k, 4:].T @ common
+    n = x.shape[1]
+    fs = 1.0 / (tau[1] - tau[0])
+    f = np.fft.rfftfreq(n, 1.0 / fs)
+    band = (f >= lo_hz - 1.0 / t_s) & (f <= hi_hz + 1.0 / t_s)
+    spec = np.fft.rfft(resid, axis=1)[:, band]
+    left = 2.0 * float(np.sum(spec.real**2 + spec.imag**2)) / n  # (Parseval, one-sided)
+    return float(rss[k]), left / max(float(np.sum(tone * tone)), 1e-300)
 
 
 def _steady(rss_steady: float, rss_trend: float, energy: float) -> bool:
@@ -248,6 +280,15 @@ def split_peak(x: np.ndarray, fsd_hz: float, peak_hz: float, modes_hz: Sequence[
     fs = fsd_hz / factor
     tau = (np.arange(n) - (n - 1)) / fs
     common = np.stack([np.ones(n), tau / t_s])
+    # coarse grids first (the residual's basin is ~0.1 / T wide at least)
+    step = int(min(max(round(0.1 / (t_s * SPLIT_GRID_HZ)), 1), 8))
+    # the null, one growing tone anywhere the pairs could be; where it leaves too little in
+    # the band for a second tone, no pair is fitted (a lone lock-in costs only this)
+    lo = min(min(modes_hz[a] * (1 - rel_tol) for a, _ in pairs), peak_hz - reach)
+    hi = max(max(modes_hz[b] * (1 + rel_tol) for _, b in pairs), peak_hz + reach)
+    single, left = _one_tone(x, tau, t_s, common, lo, hi, step)
+    if left < SPLIT_QUICK_FRACTION:
+        return None
     best: SplitPeak | None = None
     for a, b in pairs:
         fa, fb = modes_hz[a], modes_hz[b]
@@ -257,9 +298,7 @@ def split_peak(x: np.ndarray, fsd_hz: float, peak_hz: float, modes_hz: Sequence[
                        math.floor(fb * (1 + rel_tol) / SPLIT_GRID_HZ) + 1) * SPLIT_GRID_HZ
         if len(ga) < 3 or len(gb) < 3:
             continue
-        # coarse grid first (the residual's basin is ~0.1 / T wide at least), then every grid
-        # frequency within a coarse step of its minimum
-        step = int(min(max(round(0.1 / (t_s * SPLIT_GRID_HZ)), 1), 8))
+        # then every grid frequency within a coarse step of its minimum
         ia, ib = np.arange(0, len(ga), step), np.arange(0, len(gb), step)
         rss1, _, rss0, _ = _pair_surfaces(x, tau, t_s, common, ga[ia], gb[ib])
         energy = float(np.sum(x * x))
@@ -291,15 +330,8 @@ def split_peak(x: np.ndarray, fsd_hz: float, peak_hz: float, modes_hz: Sequence[
         if not (0 < i < len(ga_f) - 1 and 0 < j < len(gb_f) - 1) or not np.all(
                 np.isfinite(rss[i - 1:i + 2, j - 1:j + 2])):
             continue  # (no basin within a coarse step: no clear minimum)
-        lo = min(ga[0], peak_hz - reach)  # (the single tone anywhere the pair could be)
-        hi = max(gb[-1], peak_hz + reach)
         ga, gb = ga_f, gb_f
-        grid = np.arange(math.floor(lo / SPLIT_GRID_HZ), math.ceil(hi / SPLIT_GRID_HZ) + 1)
-        single = _single_rss(x, _bases(tau, grid[::step] * SPLIT_GRID_HZ, t_s), common)
-        c0 = int(np.argmin(single)) * step
-        fine = grid[max(c0 - step, 0):c0 + step + 1]
-        single = _single_rss(x, _bases(tau, fine * SPLIT_GRID_HZ, t_s), common)
-        ratio = float(np.min(single)) / max(best1, 1e-300)
+        ratio = single / max(best1, 1e-300)
         if not ratio >= SPLIT_RSS_RATIO:
             continue
         # amplitudes at the newest sample (u = 0): the constant terms of each tone
