@@ -149,3 +149,17 @@ def test_the_reason_names_the_mode_it_could_not_resolve() -> None:
     d = decide(st.viv_input(), comfort, AdvisoryConfig())
     assert d.level.name == "CLOSURE"
     assert "0.178 Hz" in d.reason and "0.197 Hz not resolved" in d.reason
+
+
+def test_hostile_or_degenerate_windows_give_no_split_and_no_error() -> None:
+    """NaN samples, too short a window, a flat window, and the lowest modes (V1/V2 0.021 Hz
+    apart: decimation keeps enough samples) are answered, not raised."""
+    x = _windows(16.5, [(7, _const(0.09), 0.3), (8, _const(0.085), 2.0)])
+    bad = x.copy()
+    bad[1, 10] = np.nan
+    assert split_peak(bad, FSD, 0.35, FREQS, 0.05) is None
+    assert split_peak(x[:, :10], FSD, 0.35, FREQS, 0.05) is None
+    assert split_peak(np.zeros_like(x), FSD, 0.35, FREQS, 0.05) is None
+    low = _windows(40.0, [(0, _const(0.3), 0.3), (1, _const(0.3), 2.0)])
+    sp = split_peak(low, FSD, 0.092, FREQS, 0.05)
+    assert sp is None or sp.frequency_hz == pytest.approx((0.082, 0.103), rel=0.02)

@@ -74,6 +74,8 @@ JOINT_TREND_MIN_CYCLES = 1.0
 #: The windows are block-mean decimated to at least this many samples per cycle of the highest
 #: frequency searched.
 SPLIT_RATE_FACTOR = 6.0
+#: ... keeping at least this many samples (10 unknowns per sensor).
+SPLIT_MIN_SAMPLES = 48
 #: No pair is fitted where one growing tone leaves less than this fraction of its energy in
 #: the band: a tone with a trend absorbs most of a close pair's beat over a short window, but
 #: the issue's pairs 0.8 cycles apart (16 s) still leave 0.8-1.1 %, a lone lock-in 0.01 %.
@@ -272,7 +274,7 @@ def split_peak(x: np.ndarray, fsd_hz: float, peak_hz: float, modes_hz: Sequence[
     # block means down to SPLIT_RATE_FACTOR samples per cycle of the highest frequency searched
     # (the estimator's 20-25 Hz oversample the modes 40-fold: the fit's cost is linear in n)
     f_top = max(modes_hz[b] for _, b in pairs) * (1 + rel_tol)
-    factor = max(1, int(fsd_hz / (SPLIT_RATE_FACTOR * f_top)))
+    factor = max(1, min(int(fsd_hz / (SPLIT_RATE_FACTOR * f_top)), n // SPLIT_MIN_SAMPLES))
     if factor > 1:
         m = (n // factor) * factor
         x = x[:, n - m:].reshape(x.shape[0], m // factor, factor).mean(axis=2)
