@@ -76,9 +76,9 @@ JOINT_TREND_MIN_CYCLES = 1.0
 SPLIT_RATE_FACTOR = 6.0
 #: ... keeping at least this many samples (10 unknowns per sensor).
 SPLIT_MIN_SAMPLES = 48
-#: No pair is fitted where one growing tone leaves less than this fraction of its energy in
-#: the band: a tone with a trend absorbs most of a close pair's beat over a short window, but
-#: the issue's pairs 0.8 cycles apart (16 s) still leave 0.8-1.1 %, a lone lock-in 0.01 %.
+#: No pair is fitted where one growing tone at the peak leaves less than this fraction of its
+#: energy in the band: a lone lock-in leaves ~0.01 %, the issue's pairs 17-120 % (the merged
+#: peak lies between the two tones).
 SPLIT_QUICK_FRACTION = 0.002
 #: Frequency grid of the search, Hz.
 SPLIT_GRID_HZ = 0.001
@@ -205,28 +205,32 @@ def _single_rss(x: np.ndarray, b: np.ndarray, common: np.ndarray
 
 
 def _one_tone(x: np.ndarray, tau: np.ndarray, t_s: float, common: np.ndarray, lo_hz: float,
-              hi_hz: float, step: int) -> tuple[float, float]:
-    """The null: one tone with a trend anywhere in ``[lo_hz, hi_hz]`` (coarse grid of ``step``
-    grid steps, then every grid frequency within a step of its minimum). Returns its residual
-    and the fraction of the tone's energy that is left in that band (the residual's
-    periodogram there, plus 1/T either side): a second tone of ``SPLIT_MIN_SHARE`` would
-    leave more than ``SPLIT_QUICK_FRACTION``."""
+              hi_hz: float, step: int) -> float:
+    """The null: the residual of one tone with a trend anywhere in ``[lo_hz, hi_hz]`` (coarse
+    grid of ``step`` grid steps, then every grid frequency within a step of its minimum)."""
     grid = np.arange(math.floor(lo_hz / SPLIT_GRID_HZ), math.ceil(hi_hz / SPLIT_GRID_HZ) + 1)
     rss, _ = _single_rss(x, _bases(tau, grid[::step] * SPLIT_GRID_HZ, t_s), common)
     c0 = int(np.argmin(rss)) * step
     fine = grid[max(c0 - step, 0):c0 + step + 1] * SPLIT_GRID_HZ
-    b = _bases(tau, fine, t_s)
-    rss, sol = _single_rss(x, b, common)
-    k = int(np.argmin(rss))
-    tone = sol[k, :4].T @ b[k]  # (S, n): the fitted tone with its trend
-    resid = x - tone - sol[k, 4:].T @ common
+    rss, _ = _single_rss(x, _bases(tau, fine, t_s), common)
+    return float(np.min(rss))
+
+
+def _left_in_band(x: np.ndarray, tau: np.ndarray, t_s: float, common: np.ndarray,
+                  peak_hz: float, lo_hz: float, hi_hz: float) -> float:
+    """The fraction of a tone's energy that one tone with a trend at ``peak_hz`` leaves in the
+    band ``[lo_hz, hi_hz]`` (plus 1/T either side; the residual's periodogram): a lone lock-in
+    at its Hann peak leaves the noise (~0.01 %), a close pair its second tone."""
+    b = _bases(tau, np.array([peak_hz]), t_s)
+    _, sol = _single_rss(x, b, common)
+    tone = sol[0, :4].T @ b[0]  # (S, n): the fitted tone with its trend
+    resid = x - tone - sol[0, 4:].T @ common
     n = x.shape[1]
-    fs = 1.0 / (tau[1] - tau[0])
-    f = np.fft.rfftfreq(n, 1.0 / fs)
+    f = np.fft.rfftfreq(n, tau[1] - tau[0])
     band = (f >= lo_hz - 1.0 / t_s) & (f <= hi_hz + 1.0 / t_s)
     spec = np.fft.rfft(resid, axis=1)[:, band]
     left = 2.0 * float(np.sum(spec.real**2 + spec.imag**2)) / n  # (Parseval, one-sided)
-    return float(rss[k]), left / max(float(np.sum(tone * tone)), 1e-300)
+    return left / max(float(np.sum(tone * tone)), 1e-300)
 
 
 def _steady(rss_steady: float, rss_trend: float, energy: float) -> bool:
@@ -284,13 +288,14 @@ def split_peak(x: np.ndarray, fsd_hz: float, peak_hz: float, modes_hz: Sequence[
     common = np.stack([np.ones(n), tau / t_s])
     # coarse grids first (the residual's basin is ~0.1 / T wide at least)
     step = int(min(max(round(0.1 / (t_s * SPLIT_GRID_HZ)), 1), 8))
-    # the null, one growing tone anywhere the pairs could be; where it leaves too little in
-    # the band for a second tone, no pair is fitted (a lone lock-in costs only this)
+    # where one growing tone at the peak leaves too little in the band for a second tone, no
+    # pair is fitted (a lone lock-in costs only this); else the null, one growing tone
+    # anywhere the pairs could be
     lo = min(min(modes_hz[a] * (1 - rel_tol) for a, _ in pairs), peak_hz - reach)
     hi = max(max(modes_hz[b] * (1 + rel_tol) for _, b in pairs), peak_hz + reach)
-    single, left = _one_tone(x, tau, t_s, common, lo, hi, step)
-    if left < SPLIT_QUICK_FRACTION:
+    if _left_in_band(x, tau, t_s, common, peak_hz, lo, hi) < SPLIT_QUICK_FRACTION:
         return None
+    single = _one_tone(x, tau, t_s, common, lo, hi, step)
     best: SplitPeak | None = None
     for a, b in pairs:
         fa, fb = modes_hz[a], modes_hz[b]
