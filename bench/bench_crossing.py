@@ -32,12 +32,15 @@ import dataclasses
 import resource
 import time
 
-from vivride_ros.comfort.bridge import load_bridge, sinusoidal_mode
-from vivride_ros.comfort.conventions import PAPER, axis_mean_squares_from_timeseries, combine
-from vivride_ros.comfort.deterministic import expected_comfort
-from vivride_ros.comfort.excitation import road_input, viv_input
-from vivride_ros.comfort.solvers import DEFAULT_DT_S, fast_axis_mean_squares, fft_response, newmark_response
-from vivride_ros.comfort.vehicles import load_vehicles
+from vivride_ros.blas import single_thread_blas
+
+single_thread_blas()  # one BLAS thread, as the `vivride` command line; before numpy loads
+from vivride_ros.comfort.bridge import load_bridge, sinusoidal_mode  # noqa: E402
+from vivride_ros.comfort.conventions import PAPER, axis_mean_squares_from_timeseries, combine  # noqa: E402
+from vivride_ros.comfort.deterministic import expected_comfort  # noqa: E402
+from vivride_ros.comfort.excitation import road_input, viv_input  # noqa: E402
+from vivride_ros.comfort.solvers import DEFAULT_DT_S, fast_axis_mean_squares, fft_response, newmark_response  # noqa: E402
+from vivride_ros.comfort.vehicles import load_vehicles  # noqa: E402
 
 SPEED_KMH = 40.0
 F_HZ, A_M = 0.328, 0.1

@@ -36,7 +36,9 @@ sys.path.insert(0, str(ROOT / "bench"))
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "tests" / "dashboard"))
 
-import vivride_ros  # noqa: E402,F401
+from vivride_ros.blas import single_thread_blas  # noqa: E402
+
+single_thread_blas()  # one BLAS thread, as the `vivride` command line; before numpy loads
 import numpy as np  # noqa: E402
 
 from vivride_ros.ros.env import ensure_ros_environment  # noqa: E402

@@ -35,7 +35,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-import vivride_ros  # noqa: E402,F401  (single-threaded BLAS before numpy)
+from vivride_ros.blas import single_thread_blas  # noqa: E402
+
+single_thread_blas()  # one BLAS thread, as the `vivride` command line; before numpy loads
 import numpy as np  # noqa: E402
 
 from vivride_ros import safety  # noqa: E402

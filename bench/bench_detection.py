@@ -25,13 +25,15 @@ import math
 import time
 from pathlib import Path
 
-import vivride_ros  # noqa: F401  (single-threaded BLAS, as in the node: set before numpy loads)
-import numpy as np
+from vivride_ros.blas import single_thread_blas
 
-from vivride_ros.estimation import SensorConfig, TrackerParams, VivTracker, ten_minute_rule
-from vivride_ros.estimation.baseline import viv_events
-from vivride_ros.estimation.evidence import SPAN_CRITERIA, amplitude_gate_m
-from vivride_ros.estimation.simulate import deck_ambient, lockin_envelope, sine_modes, viv_accel
+single_thread_blas()  # one BLAS thread, as the `vivride` command line; before numpy loads
+import numpy as np  # noqa: E402
+
+from vivride_ros.estimation import SensorConfig, TrackerParams, VivTracker, ten_minute_rule  # noqa: E402
+from vivride_ros.estimation.baseline import viv_events  # noqa: E402
+from vivride_ros.estimation.evidence import SPAN_CRITERIA, amplitude_gate_m  # noqa: E402
+from vivride_ros.estimation.simulate import deck_ambient, lockin_envelope, sine_modes, viv_accel  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 RECORD = ROOT.parent / "shared" / "data" / "bergsoysund_2014-11-16_ambient_10hz.npz"

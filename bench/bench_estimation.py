@@ -14,12 +14,14 @@ import math
 import time
 import tracemalloc
 
-import vivride_ros  # noqa: F401  (single-threaded BLAS, as in the node: set before numpy loads)
-import numpy as np
+from vivride_ros.blas import single_thread_blas
 
-from vivride_ros.estimation import SensorConfig, VivTracker, estimate_viv
-from vivride_ros.estimation.simulate import deck_ambient, sine_modes, viv_accel
-from vivride_ros.estimation.spectrum import crb_frequency_std_hz
+single_thread_blas()  # one BLAS thread, as the `vivride` command line; before numpy loads
+import numpy as np  # noqa: E402
+
+from vivride_ros.estimation import SensorConfig, VivTracker, estimate_viv  # noqa: E402
+from vivride_ros.estimation.simulate import deck_ambient, sine_modes, viv_accel  # noqa: E402
+from vivride_ros.estimation.spectrum import crb_frequency_std_hz  # noqa: E402
 
 L_M = 1700.0
 FREQS = [0.082, 0.103, 0.121, 0.178, 0.197, 0.233, 0.276, 0.328, 0.381, 0.496, 0.557]

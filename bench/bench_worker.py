@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parent.parent
 def child(code_root: str, bag: str, sensors: str, timings: bool) -> None:
     """Replay ``bag`` with the ``vivride_ros`` under ``code_root``; print one JSON line."""
     sys.path.insert(0, code_root)
-    import vivride_ros  # noqa: F401  (single-threaded BLAS, before numpy)
+    import vivride_ros  # (one BLAS thread: the parent's environment, set in main)
     from vivride_ros import pipeline as P
     from vivride_ros.replay import replay
     from vivride_ros.ros.env import ensure_ros_environment
@@ -168,6 +168,9 @@ def main() -> int:
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT))
     sys.path.insert(0, str(ROOT / "bench"))
+    from vivride_ros.blas import single_thread_blas
+
+    single_thread_blas()  # one BLAS thread here and in the children, as the `vivride` command line
     import numpy as np
 
     from bench_replay import make_recording, sensors_yaml

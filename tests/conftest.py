@@ -1,5 +1,6 @@
 """Test-wide isolation for ROS 2: a private DDS domain per test run, localhost-only discovery,
-field type checks on, and the environment the generated messages need."""
+field type checks on, the environment the generated messages need, and one BLAS thread as in
+the node (:mod:`vivride_ros.blas`)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,9 @@ from pathlib import Path
 
 import pytest
 
-import vivride_ros  # noqa: F401  (sets single-threaded BLAS before numpy loads)
+from vivride_ros.blas import single_thread_blas
+
+single_thread_blas()  # as the `vivride` command line does; before numpy loads
 
 ROOT = Path(__file__).resolve().parent.parent
 SHARED_DATA = ROOT.parent / "shared" / "data"

@@ -3,6 +3,8 @@
 Arguments after ``--ros-args`` are handed to rclpy untouched (``vivride node --ros-args
 --params-file config/node.yaml -r __ns:=/bridge_a``). Subcommand modules are imported lazily, so
 ``vivride --help`` and the pure-numerical commands start fast and do not need ROS.
+:func:`main` asks for a single-threaded BLAS before any subcommand loads numpy
+(:mod:`vivride_ros.blas`), unless the user set the thread variables.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import sys
 from collections.abc import Sequence
 
 from . import __version__
+from .blas import single_thread_blas
 
 #: (subcommand module, one-line help). Each module has ``register(subparsers)``.
 _COMMAND_MODULES: tuple[str, ...] = (
@@ -65,6 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``vivride`` console script; returns the exit status."""
+    single_thread_blas()  # before build_parser imports the subcommands (and numpy)
     ours, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(ours)
