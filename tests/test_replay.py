@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from conftest import ROOT, SHARED_DATA, levels_against_truth, run, vivride_cmd
 from vivride_ros.replay import NoAccelerometerData, replay
@@ -167,15 +168,26 @@ def test_replay_json_and_out_mcap(tmp_path: Path, replays) -> None:
 
     counts: dict[str, int] = {}
     levels = []
+    bridges: set[str] = set()
+    statuses: set[str] = set()
     with open(out, "rb") as fh:
         for _schema, channel, _message, msg in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic == "/vivride/advisory":
                 levels.append(msg.level_name)
+            if channel.topic.startswith("/vivride/") and hasattr(msg, "bridge"):
+                bridges.add(msg.bridge)
+            if channel.topic == "/diagnostics":
+                statuses.update(st.name for st in msg.status)
     assert counts["/vivride/acceleration"] == replays["sensor_faults"].messages
     assert counts["/vivride/viv_state"] == len(replays["sensor_faults"].outputs)
     assert counts["/diagnostics"] == sum(o.full_update for o in replays["sensor_faults"].outputs)
     assert "CLOSURE" in levels
+    # With bridge_name empty (the default), the bridge file's own name, as the live node gives
+    # it (tests/ros/test_node_e2e.py), in every message and /diagnostics status name.
+    name = yaml.safe_load((ROOT / "config" / "bridge.yaml").read_text())["name"]
+    assert bridges == {name}
+    assert statuses and all(st.startswith(f"vivride/{name}/") for st in statuses), sorted(statuses)[:3]
 
 
 def test_real_ambient_bridge_recording_stays_normal(tmp_path: Path, shared_data: Path) -> None:

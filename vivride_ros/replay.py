@@ -119,6 +119,15 @@ def change_of(out: PipelineOutput) -> AdvisoryChange:
                           adv.reason)
 
 
+def replay_runtime(settings: Settings, topics: Collection[str] | None = None,
+                   namespace: str = "/") -> Runtime:
+    """The pipeline :func:`replay` runs (its ``topics`` and ``namespace`` as there), built
+    before the replay for a caller that needs it first, e.g. for the bridge name of its
+    outputs. Raises :class:`~vivride_ros.config.ConfigError` as :func:`build_pipeline`."""
+    return build_pipeline(settings, resolve=lambda name: resolve_topic(name, namespace),
+                          default_topics=None if not topics else dict.fromkeys(topics))
+
+
 def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None = None,
            on_step: Callable[[PipelineOutput], None] | None = None,
            on_message: Callable[[BagMessage], None] | None = None,
@@ -145,9 +154,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     """
     if channels is None:
         channels = list_channels(bag, report=ReadReport())  # the read below reports any fault
-    resolve = lambda name: resolve_topic(name, namespace)  # noqa: E731
-    rt = runtime or build_pipeline(settings, resolve=resolve,
-                                   default_topics=None if not topics else dict.fromkeys(topics))
+    rt = runtime or replay_runtime(settings, topics, namespace)
     pipe = rt.pipeline
     inputs, wrong_type = input_channels(channels, pipe.inputs)
     accel = [c for c in channels if c.supported and c.type_name in INPUT_TYPES]

@@ -9,6 +9,7 @@ import json
 from pathlib import Path
 
 import pytest
+import yaml
 
 from conftest import ROOT, run, vivride_cmd
 from vivride_ros.dashboard.review import ReviewError, load_recording
@@ -28,6 +29,9 @@ def test_review_shows_every_advisory_change_of_the_replay_at_its_time(replayed, 
     out, changes = replayed
     model = load_recording(out)
     assert list(model.panels) == [""]  # replay --out writes the default namespace
+    # the bridge named as the live node names it: the bridge file's own name (bridge_name empty)
+    bridge = yaml.safe_load((ROOT / "config" / "bridge.yaml").read_text())["name"]
+    assert model.snapshot()["bridges"][0]["bridge"] == bridge
     events = [e for e in reversed(model.snapshot()["bridges"][0]["events"]) if e["level_name"]]
     got = [(round(e["t"], 3), e["level_name"], e["min_speed_kmh"], e["max_speed_kmh"]) for e in events]
     want = [(c["t"], c["level"], c["min_speed_kmh"], c["max_speed_kmh"]) for c in changes]

@@ -29,12 +29,15 @@ OUT_TOPICS = {
 class OutputRecorder:
     """Copies every input message and writes each step's outputs at the step's time.
 
+    ``bridge_name``: the name the node would give the bridge (:attr:`Runtime.bridge_name
+    <vivride_ros.runtime.Runtime>`, so the same in messages and /diagnostics as live);
     ``input_qos``: topic -> the offered QoS text of the replayed recording's channels.
     """
 
-    def __init__(self, path: Path, settings: Settings, input_qos: dict[str, str] | None = None) -> None:
+    def __init__(self, path: Path, settings: Settings, bridge_name: str,
+                 input_qos: dict[str, str] | None = None) -> None:
         self.settings = settings
-        self.bridge = settings["bridge_name"] or "bridge"
+        self.bridge = bridge_name
         self.frame_id = settings["output_frame_id"]
         self.writer = BagWriter(path)
         self._input_qos = input_qos or {}

@@ -57,11 +57,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..bag.storage import BagReadError
-    from ..replay import NoAccelerometerData, replay
+    from ..replay import NoAccelerometerData, replay, replay_runtime
 
     prog = "vivride replay"
     try:
         settings = settings_from_args(args)
+        runtime = replay_runtime(settings, args.topics, args.ns)
     except ConfigError as exc:
         return config_error(prog, exc)
     timeline = None if args.json else Timeline(settings, sys.stdout, changes_only=args.quiet)
@@ -71,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
         from .outputs import OutputRecorder
 
         ensure_ros_environment()
-        recorder = OutputRecorder(Path(args.out), settings, input_qos=_input_qos(args.bag))
+        recorder = OutputRecorder(Path(args.out), settings, runtime.bridge_name,
+                                  input_qos=_input_qos(args.bag))
     plotter = None
     if args.plot:
         from .plot import EventPlot
@@ -95,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = replay(args.bag, settings, topics=args.topics, on_step=on_step,
                         on_message=on_message if (recorder or plotter) else None,
-                        namespace=args.ns)
+                        runtime=runtime, namespace=args.ns)
     except NoAccelerometerData as exc:
         return fail(prog, str(exc))
     except BagReadError as exc:
