@@ -161,6 +161,33 @@ def test_state_survives_a_restart_through_json() -> None:
         AdvisoryHold.from_json({"current": {"level": "BOGUS"}}, hold_s=60)
 
 
+def test_a_held_advisory_says_it_is_held_and_what_is_measured_now() -> None:
+    """Issue 23: a relaxation under the hold quoted the held amplitude as if measured now. The
+    oracle is the two decisions fed in: the band's (0.050 m) and the newest (0.005 m)."""
+    band = decide(VivInput(0.1, 0.05), comfort, CFG)
+    calm = decide(VivInput(0.1, 0.005), comfort, CFG)
+    assert (band.level, calm.level) == (Level.SPEED_LIMIT, Level.NORMAL)
+    hold = AdvisoryHold(hold_s=60)
+    assert hold.step(band, 0.0)[0] == band  # in force at once: its own reason
+    cur, changed = hold.step(calm, 10.0)
+    assert cur is not None and not changed and cur.level == Level.SPEED_LIMIT
+    assert cur.reason == f"held (60 s hold): {band.reason}; now: {calm.reason}"
+    assert "0.050 m" in cur.reason and "0.005 m" in cur.reason.split("; now: ")[1]
+    assert (cur.amplitude_m, cur.min_speed_kmh) == (band.amplitude_m, band.min_speed_kmh)
+    # Through stale data and a restart (the state file) the hold quotes the decision, not itself.
+    assert hold.step(None, 20.0)[0] == cur
+    back = AdvisoryHold.from_json(hold.to_json(), hold_s=60)
+    for h in (hold, back):
+        again, _ = h.step(calm, 30.0)
+        assert again is not None and again.reason == f"held (60 s hold): {band.reason}; now: {calm.reason}"
+        assert h.step(calm, 90.0)[0] == calm  # relaxed after 60 s of calm: the newest decision
+    # An escalation is never "held".
+    assert AdvisoryHold(hold_s=60).step(calm, 0.0)[0] == calm
+    up = AdvisoryHold(hold_s=60)
+    up.step(calm, 0.0)
+    assert up.step(band, 5.0)[0] == band
+
+
 # ------------------------------------------------------------------ issue 9: what was seen, forecast
 
 CALM = lambda v, s, f, a: (np.zeros_like(s), np.zeros_like(s))  # noqa: E731

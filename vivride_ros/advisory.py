@@ -31,6 +31,7 @@ Pure (no ROS). Two parts:
 from __future__ import annotations
 
 import math
+import re
 from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
@@ -428,6 +429,11 @@ def _key(d: Decision) -> tuple[int, float, float]:
     return (int(d.level), lo, hi)
 
 
+#: What :meth:`AdvisoryHold.held_reason` makes of a reason (the decided reason in group 1; no
+#: decision's own reason contains "; now: ").
+_HELD_REASON = re.compile(r"held \([^)]*\): (.*); now: .*", re.S)
+
+
 @dataclass
 class AdvisoryHold:
     """The advisory in force = the most restrictive decision still within the hold.
@@ -436,7 +442,10 @@ class AdvisoryHold:
     escalation takes effect at once and a relaxation only after every decision for ``hold_s``
     was less restrictive (then the most restrictive of those holds). Stale input
     (``None``) keeps the advisory in force and restarts the hold: only fresh data can relax it.
-    ``current`` is the advisory in force and ``since_s`` when its level took effect.
+    ``current`` is the advisory in force and ``since_s`` when its level took effect. While a
+    decision is held above the newest one, ``current`` is that held decision with a reason that
+    says so and what is measured now (:meth:`held_reason`); its other fields (amplitude,
+    frequency, closure amplitude, vehicle limits) stay those of the decision that set the band.
     """
 
     hold_s: float
@@ -457,8 +466,9 @@ class AdvisoryHold:
             # First fresh decision (after start, restore or stale data): the advisory in force
             # counts as decided now, so it can only relax hold_s from here.
             self._recent.clear()
-            if self.current is not None:
-                self._recent.append((now_s, self.current))
+            if self.current is not None:  # (as decided, without a "held" text of its own)
+                self._recent.append((now_s, replace(self.current,
+                                                    reason=self.decided_reason(self.current.reason))))
             self._resume = False
         if len(self._recent) > 1 and _key(self._recent[-1][1]) == _key(decision):
             # The same level and band as the last entry: one entry (its first time, the newest
@@ -472,14 +482,31 @@ class AdvisoryHold:
         candidate = self._recent[0][1]
         for _, d in list(self._recent)[1:]:
             candidate = merge_restrictive(candidate, d)
-        # Within the same level and band, report the newest estimate (reason, amplitude).
+        # Within the same level and band, report the newest estimate (reason, amplitude);
+        # above the newest decision, say that the advisory is held and what is measured now.
         if _key(candidate) == _key(decision):
             candidate = decision
+        else:
+            candidate = replace(candidate, reason=self.held_reason(candidate.reason, decision.reason))
         changed = self.current is None or _key(candidate) != _key(self.current)
         if self.current is None or candidate.level != self.current.level:
             self.since_s = now_s
         self.current = candidate
         return self.current, changed
+
+    def held_reason(self, held: str, now: str) -> str:
+        """The reason of an advisory held above the newest decision: ``held``, the reason of
+        the decision that set it, and ``now``, that of the newest decision, e.g. ``held (300 s
+        hold): VIV 0.328 Hz, 0.116 m (conservative): keep 55-80 km/h (...); now: VIV 0.328 Hz,
+        0.017 m (conservative): comfort limits met at all posted speeds``."""
+        return f"held ({self.hold_s:g} s hold): {held}; now: {now}"
+
+    @staticmethod
+    def decided_reason(reason: str) -> str:
+        """``reason`` without the text :meth:`held_reason` adds (e.g. of an advisory restored
+        from the state file), so that a hold never quotes a hold."""
+        m = _HELD_REASON.match(reason)
+        return m.group(1) if m else reason
 
     def memory(self) -> tuple[bool, tuple[tuple[float, Decision], ...]]:
         """What the next :meth:`step` depends on besides ``current``: whether the next fresh
