@@ -92,6 +92,13 @@ def finite_or_none(x: float) -> float | None:
     return None if not math.isfinite(x) else float(x)
 
 
+def advisory_amplitude_or_none(frequency_hz: float, amplitude_m: float) -> float | None:
+    """An advisory's ``amplitude_m`` for JSON (``replay --json``, ``watch --json``): the
+    conservative amplitude its decision used, m, or None when the decision had no motion to
+    act on (no frequency: ``no VIV``, where the message carries 0.0)."""
+    return finite_or_none(amplitude_m) if math.isfinite(frequency_hz) else None
+
+
 def input_channels(channels: list[ChannelInfo], inputs: InputMap) -> tuple[list[ChannelInfo], dict[str, str]]:
     """The channels the node reads (an input topic of ``inputs`` with an input type) and the
     input topics skipped with the reason (a type other than the one configured)."""
@@ -115,7 +122,7 @@ def change_of(out: PipelineOutput) -> AdvisoryChange:
     assert adv is not None
     return AdvisoryChange(out.time_s, adv.level.name, finite_or_none(adv.min_speed_kmh),
                           finite_or_none(adv.max_speed_kmh), finite_or_none(adv.frequency_hz),
-                          finite_or_none(adv.amplitude_m) if math.isfinite(adv.frequency_hz) else None,
+                          advisory_amplitude_or_none(adv.frequency_hz, adv.amplitude_m),
                           adv.reason)
 
 

@@ -96,6 +96,19 @@ def test_expected_advisory_sequence_arrives_and_matches_offline_replay(live_run:
     assert all(m["bridge"] == "paper suspension bridge" for m in live_run["watch"])
 
 
+def test_watch_json_gives_the_advisories_as_replay_json_does(live_run: dict) -> None:
+    """The same keys mean the same in both (issue 23: watch gave amplitude_m 0.0 for NORMAL
+    where replay gives null). Oracle: `vivride replay --json` of what the node received."""
+    keys = ("level", "min_speed_kmh", "max_speed_kmh", "frequency_hz", "amplitude_m", "reason")
+    offline = [{k: c.to_json()[k] for k in keys}
+               for c in replay(live_run["node_input"], load_node_yaml()).changes]
+    live = [{k: m[k] for k in keys} for m in live_run["watch"] if not m["stale_data"]]
+    live = [m for i, m in enumerate(live)  # the changes of level and band, as replay lists them
+            if i == 0 or [m[k] for k in keys[:3]] != [live[i - 1][k] for k in keys[:3]]]
+    assert live == offline, live_run["node_err"][-2000:]
+    assert any(m["level"] == "NORMAL" and m["amplitude_m"] is None for m in live)
+
+
 def test_late_subscriber_gets_the_current_advisory_at_once(live_run: dict) -> None:
     late = live_run["late"]
     assert late.returncode == 0, late.stderr

@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     from rclpy.executors import ExternalShutdownException
     from vivride_msgs.msg import Advisory, VivState
 
-    from ..replay import finite_or_none
+    from ..replay import advisory_amplitude_or_none, finite_or_none
     from ..ros.node import ADVISORY_QOS, OUTPUT_QOS, TOPIC_ADVISORY, TOPIC_DIAGNOSTICS, TOPIC_VIV_STATE
 
     rclpy.init(args=["vivride_watch", *args.ros_args])
@@ -72,7 +72,9 @@ def run(args: argparse.Namespace) -> int:
                               "min_speed_kmh": finite_or_none(msg.min_speed_kmh),
                               "max_speed_kmh": finite_or_none(msg.max_speed_kmh),
                               "frequency_hz": finite_or_none(msg.frequency_hz),
-                              "amplitude_m": msg.amplitude_m, "reason": msg.reason,
+                              "amplitude_m": advisory_amplitude_or_none(msg.frequency_hz,
+                                                                        msg.amplitude_m),
+                              "reason": msg.reason,
                               "stale_data": msg.stale_data, "source": msg.source_name,
                               "operator": msg.operator_name,
                               "override_expires": (msg.override_expires.sec
