@@ -74,6 +74,7 @@ def test_an_upside_down_sensor_without_its_sign_is_named_and_left_out(stack: dic
     res = replay(stack["bags"]["mcap"], load_node_yaml(None, {"sensors_file": str(wrong)}))
     health = {h.sensor_id: h for h in res.outputs[-1].sensor_health}
     assert "sign inverted" in health["deck_3"].message and health["deck_3"].level == "ERROR"
+    assert "'vertical_sign'" in health["deck_3"].message  # the key that is missing here
     assert all("sign inverted" not in h.message for sid, h in health.items() if sid != "deck_3")
     errs = _locked_errors(res, stack["truth"], 90.0)
     assert errs and max(abs(a) for _, a in errs) < 0.05

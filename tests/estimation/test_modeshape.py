@@ -296,3 +296,26 @@ def test_quiet_peaks_of_ambient_buffeting_get_no_standing_wave():
             misfits += not tk.shape_ok
             assert "standing wave" not in tk.shape_note, (tk.state_name, tk.shape_note)
     assert misfits > 20
+
+
+def test_a_fault_hint_names_the_sensors_yaml_key_that_corrects_it(tmp_path) -> None:
+    """Issue 23: the sign hint named 'scale'. Oracle: the sensors.yaml loader, with the quoted
+    key set as the hint suggests, reads the sensor with the sign (or gain) corrected."""
+    import re
+
+    from vivride_ros.estimation import load_sensors
+
+    ev = SensorFaultEvidence(history=8, min_count=4, agree=0.8)
+    for _ in range(8):
+        ev.add("inv", -1.0)
+        ev.add("x2", 2.0)
+    # a sign fault is corrected by vertical_sign -1, a factor 2 by halving the scale
+    fixes = {"inv": ("vertical_sign", -1, -1.0), "x2": ("scale", 0.5, 0.5)}
+    for sid, (key, value, gain) in fixes.items():
+        d = ev.diagnosis(sid)
+        assert d is not None
+        assert re.findall(r"'(\w+)'", d.describe()) == [key], d.describe()
+        f = tmp_path / f"{sid}.yaml"
+        f.write_text(f"sensors:\n  - {{id: {sid}, x_m: 100.0, axes: [z], {key}: {value}}}\n")
+        (sensor,) = load_sensors(f)
+        assert sensor.to_ms2(1.0) == gain

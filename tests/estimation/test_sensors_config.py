@@ -34,6 +34,39 @@ def test_shipped_sensors_see_every_mode_of_the_shipped_bridge():
             assert (psi >= 0.3).sum() >= 3, (mode.name, psi)
 
 
+def test_shipped_file_header_lists_every_key_and_its_example_loads(tmp_path):
+    """Issue 23: the header listed only some keys. Oracles: the fields of SensorConfig (what a
+    sensor is made of), the loader (the header's example, uncommented, loads) and the README's
+    Configuration section (it names every key too)."""
+    import dataclasses
+    import re
+
+    import yaml
+
+    from conftest import ROOT
+
+    header = []
+    for line in (ROOT / "config" / "sensors.yaml").read_text().splitlines():
+        if not line.startswith("#"):
+            break
+        header.append(line[1:])
+    listed = [m.group(1) for line in header if (m := re.match(r"   (\w+) {2,}\S", line))]
+    fields = [f.name for f in dataclasses.fields(SensorConfig)]
+    assert listed == fields
+    start = next(i for i, line in enumerate(header) if line.startswith("   - {"))
+    end = next(i for i in range(start, len(header)) if not header[i].strip())
+    example = "sensors:\n" + "\n".join(line[1:] for line in header[start:end])
+    (entry,) = yaml.safe_load(example)["sensors"]
+    assert list(entry) == fields  # the example uses every key
+    f = tmp_path / "example.yaml"
+    f.write_text(example)
+    (s,) = load_sensors(f)
+    assert dataclasses.asdict(s) == {k: tuple(v) if isinstance(v, list) else v for k, v in entry.items()}
+    readme = (ROOT / "README.md").read_text()
+    section = readme[readme.index("- **`sensors.yaml`**"):readme.index("- **`bridge.yaml`**")]
+    assert not [k for k in fields if f"`{k}`" not in section]
+
+
 def test_minimal_form_is_accepted_with_defaults():
     (s,) = parse_sensors({"sensors": [{"id": "a", "x_m": 10, "axes": ["z"]}]})
     assert s == SensorConfig("a", 10.0, ("z",), None, 1.0, 0.0, None)

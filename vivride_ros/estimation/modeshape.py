@@ -696,7 +696,7 @@ class SensorFault:
         else:
             what = f"scaled by {self.factor:.2f}"
         g = -self.factor if self.kind == "sign" else self.factor
-        hint = ("mounted upside down or sign of 'scale' wrong in sensors.yaml"
+        hint = ("mounted upside down or 'vertical_sign' wrong in sensors.yaml"
                 if self.kind == "sign" else "calibration 'scale' in sensors.yaml off")
         return (f"{what}: reads {g:+.2f} x what the other sensors and the mode shape predict "
                 f"({self.observations} updates); {hint}?")
