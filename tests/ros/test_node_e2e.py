@@ -80,14 +80,20 @@ def live_run(tmp_path_factory: pytest.TempPathFactory) -> dict:
             "state": state, "watch_err": w_err, "node_input": node_input}
 
 
-def test_expected_advisory_sequence_arrives_and_matches_offline_replay(live_run: dict) -> None:
+@pytest.fixture(scope="module")
+def input_replay(live_run: dict):  # noqa: ANN201
+    """The offline replay of what the node received (its input log), run once."""
+    return replay(live_run["node_input"], load_node_yaml())
+
+
+def test_expected_advisory_sequence_arrives_and_matches_offline_replay(live_run: dict,
+                                                                       input_replay) -> None:
     live = _collapse([m["level"] for m in live_run["watch"]])
     offline = _collapse([c.level for c in replay(BAG, load_node_yaml()).changes])
     assert offline == ["NORMAL", "SPEED_LIMIT", "CLOSURE", "SPEED_LIMIT", "NORMAL"]
     # What the node received (its input log) replays to what it published, whatever best effort
     # dropped; when it received every message, that is the recording's own sequence.
-    got = replay(live_run["node_input"], load_node_yaml())
-    assert live == _collapse([c.level for c in got.changes]), live_run["node_err"][-2000:]
+    assert live == _collapse([c.level for c in input_replay.changes]), live_run["node_err"][-2000:]
     sent = sum(1 for _ in read_messages(BAG, topics=["/vivride/acceleration"]))
     received = sum(1 for _ in read_messages(live_run["node_input"]))
     assert received >= 0.99 * sent, (received, sent)
@@ -96,12 +102,11 @@ def test_expected_advisory_sequence_arrives_and_matches_offline_replay(live_run:
     assert all(m["bridge"] == "paper suspension bridge" for m in live_run["watch"])
 
 
-def test_watch_json_gives_the_advisories_as_replay_json_does(live_run: dict) -> None:
+def test_watch_json_gives_the_advisories_as_replay_json_does(live_run: dict, input_replay) -> None:
     """The same keys mean the same in both (issue 23: watch gave amplitude_m 0.0 for NORMAL
     where replay gives null). Oracle: `vivride replay --json` of what the node received."""
     keys = ("level", "min_speed_kmh", "max_speed_kmh", "frequency_hz", "amplitude_m", "reason")
-    offline = [{k: c.to_json()[k] for k in keys}
-               for c in replay(live_run["node_input"], load_node_yaml()).changes]
+    offline = [{k: c.to_json()[k] for k in keys} for c in input_replay.changes]
     live = [{k: m[k] for k in keys} for m in live_run["watch"] if not m["stale_data"]]
     live = [m for i, m in enumerate(live)  # the changes of level and band, as replay lists them
             if i == 0 or [m[k] for k in keys[:3]] != [live[i - 1][k] for k in keys[:3]]]
