@@ -20,9 +20,13 @@ viv:
 buffeting: {rms_ms2: 0.01, damping_ratio: 0.01}
 traffic: {broadband_rms_ms2: 0.01, trucks_per_min: 1.0, truck_speed_kmh: 80}
 noise_rms_ms2: 0.0005
-message_type: AccelerationBlock
+message_type: AccelerationBlock   # or Imu, AccelStamped (with include_gravity: true, as they carry it)
 faults:
   - {type: dropout, sensor_id: deck_3, t_start_s: 300, t_end_s: 330}
   # other faults: {type: spikes, sensor_id: ..., count: 5, magnitude_ms2: 20},
-  # {type: saturation, sensor_id: ..., limit_ms2: 2}, {type: dead, sensor_id: ...} and
-  # {type: gain, sensor_id: ..., factor: -1} (mounted upside down; factor 2: calibration off 2x)
+  # {type: saturation, sensor_id: ..., limit_ms2: 2}, {type: dead, sensor_id: ...},
+  # {type: gain, sensor_id: ..., factor: -1} (mounted upside down; factor 2: calibration off 2x),
+  # {type: stuck, sensor_id: ..., t_start_s: 100} (keeps publishing its last value from then on;
+  # t_end_s and value_ms2 optional) and, for message_type Imu or AccelStamped,
+  # {type: sideways, sensor_id: ..., axis: x} (mounted on its side: the vertical motion and
+  # gravity on axis x (or y; sign: -1 for pointing down), lateral noise on z)

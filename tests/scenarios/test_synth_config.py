@@ -53,6 +53,33 @@ faults:
     assert np.nanmax(r.accel_ms2[:, 2]) == 9.0 and np.all(np.isnan(r.accel_ms2[:, 3]))
 
 
+def test_stuck_and_sideways_faults_from_yaml() -> None:
+    """A stuck sensor repeats its last reading from its time on; a sideways one carries the
+    vertical reading (gravity included) on its up axis and lateral noise on z (AccelStamped)."""
+    text = """
+name: mounts
+duration_s: 30
+fs_hz: 20
+include_gravity: true
+message_type: AccelStamped
+noise_rms_ms2: 0.001
+sensors: [{id: s1, x_m: 100}, {id: s2, x_m: 200}]
+faults:
+  - {type: stuck, sensor_id: s1, t_start_s: 10}
+  - {type: sideways, sensor_id: s2, axis: y, sign: -1}
+"""
+    r = scenario_from_mapping(yaml.safe_load(text))
+    assert r.message_type == "geometry_msgs/msg/AccelStamped"
+    on = r.t_s >= 10
+    assert np.all(r.accel_ms2[on, 0] == r.accel_ms2[np.flatnonzero(~on)[-1], 0])
+    assert np.std(r.accel_ms2[~on, 0]) > 0
+    a = r.axes_ms2["s2"]
+    assert np.array_equal(a[:, 1], -r.accel_ms2[:, 1]) and np.mean(a[:, 1]) == pytest.approx(-9.80665, abs=0.01)
+    assert np.std(a[:, 2]) == pytest.approx(0.001, rel=0.2) and abs(np.mean(a[:, 2])) < 1e-3
+    with pytest.raises(ConfigError, match="sideways.*Imu or AccelStamped|needs sensor_msgs/Imu"):
+        scenario_from_mapping(yaml.safe_load(text.replace("AccelStamped", "AccelerationBlock")))
+
+
 @pytest.mark.parametrize(
     "data, message",
     [

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from vivride_ros.scenarios.synth import (
+    ACCEL_STAMPED,
     ACCELERATION_BLOCK,
     DEFAULT_SPAN_M,
     IMU,
@@ -38,7 +39,9 @@ from vivride_ros.scenarios.synth import (
     LevelRule,
     ModeLike,
     Saturation,
+    Sideways,
     Spikes,
+    Stuck,
     SynthResult,
     TrafficSpec,
     VivComponent,
@@ -364,7 +367,8 @@ _TOP_KEYS = (
     "faults", "jitter_rms_s", "truth_step_s",
 )
 _MESSAGE_ALIASES = {"AccelerationBlock": ACCELERATION_BLOCK, "Imu": IMU,
-                    ACCELERATION_BLOCK: ACCELERATION_BLOCK, IMU: IMU}
+                    "AccelStamped": ACCEL_STAMPED, ACCELERATION_BLOCK: ACCELERATION_BLOCK,
+                    IMU: IMU, ACCEL_STAMPED: ACCEL_STAMPED}
 
 
 def _pairs(data: Mapping[str, Any], key: str, ctx: str) -> list[tuple[float, float]]:
@@ -398,7 +402,8 @@ def _viv_from_mapping(item: Any, ctx: str, modes: Sequence[ModeLike]) -> VivComp
 
 def _fault_from_mapping(item: Any, ctx: str) -> Fault:
     d = require_mapping(item, ctx)
-    kind = get_str(d, "type", ctx, choices=["dropout", "spikes", "saturation", "dead", "gain"])
+    kind = get_str(d, "type", ctx, choices=["dropout", "spikes", "saturation", "dead", "gain",
+                                            "stuck", "sideways"])
     sid = get_str(d, "sensor_id", ctx)
     if kind == "dropout":
         check_unknown_keys(d, ["type", "sensor_id", "t_start_s", "t_end_s"], ctx)
@@ -423,6 +428,17 @@ def _fault_from_mapping(item: Any, ctx: str) -> Fault:
     if kind == "saturation":
         check_unknown_keys(d, ["type", "sensor_id", "limit_ms2"], ctx)
         return Saturation(sid, get_number(d, "limit_ms2", ctx, gt=0.0))
+    if kind == "stuck":
+        check_unknown_keys(d, ["type", "sensor_id", "t_start_s", "t_end_s", "value_ms2"], ctx)
+        return Stuck(sid, get_number(d, "t_start_s", ctx, ge=0.0),
+                     get_number(d, "t_end_s", ctx, gt=0.0) if "t_end_s" in d else None,
+                     get_number(d, "value_ms2", ctx) if "value_ms2" in d else None)
+    if kind == "sideways":
+        check_unknown_keys(d, ["type", "sensor_id", "axis", "sign"], ctx)
+        sign = get_number(d, "sign", ctx, default=1.0)
+        if sign not in (1.0, -1.0):
+            raise ConfigError(f"{ctx}.sign: must be 1 or -1, got {sign:g}")
+        return Sideways(sid, get_str(d, "axis", ctx, default="x", choices=["x", "y"]), sign)
     check_unknown_keys(d, ["type", "sensor_id"], ctx)
     return DeadSensor(sid)
 
@@ -473,12 +489,14 @@ def scenario_from_mapping(
         noise_rms_ms2: 0.0005
         offsets_ms2: 0.0
         include_gravity: false
-        message_type: AccelerationBlock                        # or Imu
+        message_type: AccelerationBlock                        # or Imu, AccelStamped
         faults: [{type: dropout, sensor_id: deck_3, t_start_s: 100, t_end_s: 200},
                  {type: spikes, sensor_id: deck_1, count: 5, magnitude_ms2: 20},
                  {type: saturation, sensor_id: deck_2, limit_ms2: 2},
                  {type: dead, sensor_id: deck_4},
-                 {type: gain, sensor_id: deck_2, factor: -1}]     # mounted upside down
+                 {type: gain, sensor_id: deck_2, factor: -1},     # mounted upside down
+                 {type: stuck, sensor_id: deck_3, t_start_s: 100},   # keeps publishing one value
+                 {type: sideways, sensor_id: deck_1, axis: x}]   # Imu/AccelStamped: up is x
         jitter_rms_s: 0.0
 
     A VIV frequency picks the mode shape of the nearest mode (within 0.02 Hz) of ``modes``.

@@ -48,7 +48,11 @@ Faults
     sensor reports by ``factor`` (-1: mounted upside down; 2: calibration off by 2x; gravity
     included), while the truth keeps the deck's real motion. Spikes add isolated values of
     ``+-magnitude_ms2`` to single samples; saturation clips the reported value to
-    ``[-limit, +limit]`` (gravity included when it is).
+    ``[-limit, +limit]`` (gravity included when it is). A stuck sensor keeps publishing one value
+    (its last reading before the fault, or the value given) from a time on. A sideways mount
+    (sensor_msgs/Imu or AccelStamped output) puts the vertical motion, and gravity when
+    included, on another axis (x or y) of the messages, while z carries only lateral noise:
+    :attr:`SynthResult.axes_ms2` holds such a sensor's three axes, which the writer writes.
 
 Timestamps
     Samples are taken at the nominal times ``k / fs``; with ``jitter_rms_s > 0`` only the
@@ -79,7 +83,8 @@ STANDARD_GRAVITY_MS2 = 9.80665
 #: ROS type names used in :attr:`SynthResult.message_type`.
 ACCELERATION_BLOCK = "vivride_msgs/msg/AccelerationBlock"
 IMU = "sensor_msgs/msg/Imu"
-MESSAGE_TYPES = (ACCELERATION_BLOCK, IMU)
+ACCEL_STAMPED = "geometry_msgs/msg/AccelStamped"
+MESSAGE_TYPES = (ACCELERATION_BLOCK, IMU, ACCEL_STAMPED)
 
 #: Default bridge: a ~1700 m suspension bridge (1650 m span, as config/bridge.yaml), vertical
 #: bending modes (Hz).
@@ -462,7 +467,29 @@ class Gain:
     factor: float
 
 
-Fault = Dropout | Spikes | Saturation | DeadSensor | Gain
+@dataclass(frozen=True)
+class Stuck:
+    """Sensor ``sensor_id`` keeps publishing one value from ``t_start_s`` (to ``t_end_s``, default
+    the end): ``value_ms2``, or (None) its last reading before ``t_start_s`` (a frozen driver)."""
+
+    sensor_id: str
+    t_start_s: float
+    t_end_s: float | None = None
+    value_ms2: float | None = None
+
+
+@dataclass(frozen=True)
+class Sideways:
+    """Sensor ``sensor_id`` is mounted with its ``axis`` (x or y) pointing up (``sign`` -1: down):
+    sensor_msgs/Imu and AccelStamped output carry its vertical motion (and gravity when
+    included) on that axis, and lateral noise of the sensor noise's rms on the other two."""
+
+    sensor_id: str
+    axis: str = "x"
+    sign: float = 1.0
+
+
+Fault = Dropout | Spikes | Saturation | DeadSensor | Gain | Stuck | Sideways
 
 
 # --------------------------------------------------------------------------------------------
@@ -651,6 +678,9 @@ class SynthResult:
     fs_hz: float
     message_type: str = ACCELERATION_BLOCK
     gravity_included: bool = False
+    #: sensor id -> its (n, 3) readings on x, y, z, for the sensors not mounted z-up
+    #: (:class:`Sideways`); the others read ``accel_ms2`` on z
+    axes_ms2: dict[str, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         n, m = self.t_s.shape[0], len(self.sensor_ids)
@@ -823,13 +853,13 @@ def apply_faults(
     """
     duration = float(t_s[-1]) + (float(t_s[1] - t_s[0]) if t_s.size > 1 else 0.0)
     records: list[dict[str, Any]] = []
-    order = {Gain: 0, Spikes: 1, Saturation: 2, Dropout: 3, DeadSensor: 3}
+    order = {Gain: 0, Spikes: 1, Saturation: 2, Stuck: 2.5, Dropout: 3, DeadSensor: 3, Sideways: 4}
     for fault in sorted(faults, key=lambda f: order.get(type(f), 3)):
         name = type(fault).__name__
         if type(fault) not in order:
             raise ValueError(
                 f"faults: unknown fault {fault!r}; allowed: Dropout, Spikes, Saturation, "
-                "DeadSensor, Gain"
+                "DeadSensor, Gain, Stuck, Sideways"
             )
         j = _sensor_index(sensor_ids, fault.sensor_id, f"faults.{name}")
         rec: dict[str, Any] = {"type": name, "sensor_id": fault.sensor_id}
@@ -872,6 +902,25 @@ def apply_faults(
             rec.update({"limit_ms2": lim,
                         "fraction_clipped": float(np.mean(np.abs(col) > lim)) if col.size else 0.0})
             np.clip(col, -lim, lim, out=col)
+        elif isinstance(fault, Stuck):
+            _check_range("faults.Stuck.t_start_s", fault.t_start_s, ge=0.0, lt=duration)
+            t1 = duration if fault.t_end_s is None else fault.t_end_s
+            _check_range("faults.Stuck.t_end_s", t1, gt=fault.t_start_s, le=duration)
+            on = (t_s >= fault.t_start_s) & (t_s < t1)
+            if fault.value_ms2 is not None:
+                value = _check_range("faults.Stuck.value_ms2", fault.value_ms2, ge=-1e3, le=1e3)
+            else:
+                before = np.flatnonzero((t_s < fault.t_start_s) & np.isfinite(accel_ms2[:, j]))
+                value = float(accel_ms2[before[-1], j]) if before.size else 0.0
+            accel_ms2[on, j] = value
+            rec.update({"t_start_s": float(fault.t_start_s), "t_end_s": float(t1),
+                        "value_ms2": value})
+        elif isinstance(fault, Sideways):
+            if fault.axis not in ("x", "y"):
+                raise ValueError(f"faults.Sideways.axis must be x or y, got {fault.axis!r}")
+            if fault.sign not in (1.0, -1.0):
+                raise ValueError(f"faults.Sideways.sign must be 1 or -1, got {fault.sign!r}")
+            rec.update({"axis": fault.axis, "sign": float(fault.sign)})  # applied by synthesize
         elif isinstance(fault, Dropout):
             _check_range("faults.Dropout.t_start_s", fault.t_start_s, ge=0.0, lt=duration)
             _check_range("faults.Dropout.t_end_s", fault.t_end_s, gt=fault.t_start_s, le=duration)
@@ -1029,6 +1078,7 @@ def synthesize(
     accel += offsets + (STANDARD_GRAVITY_MS2 if include_gravity else 0.0)
     accel += noise_rms_ms2 * rng_noise.standard_normal(accel.shape)
     fault_records = apply_faults(accel, t_nominal, ids, faults, rng_faults)
+    axes_ms2 = _sideways_axes(accel, ids, faults, message_type, noise_rms_ms2, rng_faults)
 
     t_stamp = t_nominal
     if jitter_rms_s > 0:
@@ -1062,7 +1112,29 @@ def synthesize(
     truth["offsets_ms2"] = [float(v) for v in offsets]
     truth["faults"] = fault_records
     truth["timestamp_jitter_rms_s"] = jitter_rms_s
-    return SynthResult(t_stamp, ids, x, accel, truth, fs_hz, message_type, bool(include_gravity))
+    return SynthResult(t_stamp, ids, x, accel, truth, fs_hz, message_type, bool(include_gravity),
+                       axes_ms2)
+
+
+def _sideways_axes(accel: np.ndarray, ids: Sequence[str], faults: Sequence[Fault],
+                   message_type: str, noise_rms_ms2: float,
+                   rng: np.random.Generator) -> dict[str, np.ndarray] | None:
+    """The three axes of the sensors with a :class:`Sideways` fault: the vertical reading (NaN
+    kept) on its axis times its sign, lateral noise (``noise_rms_ms2``) on the other two."""
+    side = [f for f in faults if isinstance(f, Sideways)]
+    if not side:
+        return None
+    if message_type == ACCELERATION_BLOCK:
+        raise ValueError("faults.Sideways: needs sensor_msgs/Imu or AccelStamped output "
+                         "(message_type), whose messages carry three axes")
+    out: dict[str, np.ndarray] = {}
+    for f in side:
+        j = list(ids).index(f.sensor_id)
+        a = noise_rms_ms2 * rng.standard_normal((accel.shape[0], 3))
+        a[:, "xyz".index(f.axis)] = f.sign * accel[:, j]
+        a[np.isnan(accel[:, j])] = np.nan
+        out[f.sensor_id] = a
+    return out
 
 
 def inject_viv(
@@ -1093,8 +1165,18 @@ def inject_viv(
     end_s = float(t[0]) + t.size / result.fs_hz
     truth.update(_viv_truth(components, result.x_m, float(t[0]), end_s, truth_step_s, rule))
     truth["injected"] = True
+    axes = None
+    if result.axes_ms2:  # the injected motion on each sideways sensor's up axis too
+        axes = {}
+        mounts = {r["sensor_id"]: (r["axis"], r["sign"]) for r in result.truth.get("faults", ())
+                  if r.get("type") == "Sideways"}
+        for sid, a in result.axes_ms2.items():
+            axis, sign = mounts[sid]
+            a = a.copy()
+            a[:, "xyz".index(axis)] = sign * accel[:, list(result.sensor_ids).index(sid)]
+            axes[sid] = a
     return SynthResult(t.copy(), list(result.sensor_ids), result.x_m.copy(), accel, truth,
-                       result.fs_hz, result.message_type, result.gravity_included)
+                       result.fs_hz, result.message_type, result.gravity_included, axes)
 
 
 def load_bergsoysund(path: str | Path, *, level_rule: LevelRule | None = None) -> SynthResult:
@@ -1158,10 +1240,10 @@ def result_summary(result: SynthResult) -> Mapping[str, Any]:
 
 
 __all__ = [
-    "ACCELERATION_BLOCK", "ANY_LEVEL", "BuffetingSpec", "DEFAULT_HALF_WAVES",
+    "ACCEL_STAMPED", "ACCELERATION_BLOCK", "ANY_LEVEL", "BuffetingSpec", "DEFAULT_HALF_WAVES",
     "DEFAULT_MODE_FREQUENCIES_HZ", "DEFAULT_SPAN_M", "DeadSensor", "Dropout", "Fault", "IMU",
     "Gain", "LEVELS", "LevelRule", "ModeLike", "PiecewiseCurve", "STANDARD_GRAVITY_MS2", "Saturation",
-    "SinusoidalMode", "Spikes", "SynthResult", "TrafficSpec", "VivComponent", "apply_faults",
+    "Sideways", "SinusoidalMode", "Spikes", "Stuck", "SynthResult", "TrafficSpec", "VivComponent", "apply_faults",
     "buffeting_ms2", "default_bridge_modes", "expected_levels", "inject_viv", "load_bergsoysund",
     "mode_for_frequency", "mode_shape", "result_summary", "synthesize", "traffic_ms2",
     "viv_acceleration_ms2", "viv_amplitude_m", "viv_displacement_m", "viv_frequency_hz",

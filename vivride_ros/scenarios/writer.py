@@ -9,11 +9,17 @@ import numpy as np
 
 from ..ros.env import ensure_ros_environment
 from ..bag.mcap_io import BagWriter
-from .synth import ACCELERATION_BLOCK, SynthResult
+from .synth import ACCEL_STAMPED, ACCELERATION_BLOCK, SynthResult
 
 #: Topics the recordings use (the node's default input topics).
 BLOCK_TOPIC = "/vivride/acceleration"
 IMU_TOPIC = "/vivride/imu"
+
+
+def accel_topic(sensor_id: str) -> str:
+    """The topic of a sensor's geometry_msgs/AccelStamped messages (one topic per sensor: the
+    node reads AccelStamped only on a sensor's own ``topic``)."""
+    return f"/{sensor_id}/accel"
 
 
 def _stamp(msg_header, t_s: float) -> None:  # noqa: ANN001
@@ -30,9 +36,12 @@ def write_scenario(res: SynthResult, path: Path, block_s: float = 0.5,
     at their last sample's time (when a DAQ would deliver them); a block whose samples are all
     missing (NaN: dropout, dead sensor) is not written, a partly missing one keeps its NaNs.
     Imu: one message per delivered sample, logged at its stamp; orientation marked unknown
-    (orientation_covariance[0] = -1).
+    (orientation_covariance[0] = -1). AccelStamped: likewise, on each sensor's own topic
+    (:func:`accel_topic`). A sensor mounted otherwise (``res.axes_ms2``) gets its three axes;
+    the others their vertical reading on z.
     """
     ensure_ros_environment()
+    from geometry_msgs.msg import AccelStamped
     from sensor_msgs.msg import Imu
     from vivride_msgs.msg import AccelerationBlock
 
@@ -58,18 +67,28 @@ def write_scenario(res: SynthResult, path: Path, block_s: float = 0.5,
                     bag.write_message(BLOCK_TOPIC, m, int(round(float(t[stop - 1]) * 1e9)))
                     n_total += 1
         else:
-            bag.add_topic(IMU_TOPIC, "sensor_msgs/msg/Imu")
+            stamped = res.message_type == ACCEL_STAMPED
+            topics = ([accel_topic(sid) for sid in res.sensor_ids] if stamped
+                      else [IMU_TOPIC] * len(res.sensor_ids))
+            for topic in dict.fromkeys(topics):
+                bag.add_topic(topic, res.message_type)
+            axes = res.axes_ms2 or {}
             for i in range(t.size):
                 for j, sid in enumerate(res.sensor_ids):
                     z = res.accel_ms2[i, j]
                     if not np.isfinite(z):
                         continue
-                    m = Imu()
+                    m = AccelStamped() if stamped else Imu()
                     m.header.frame_id = sid
                     _stamp(m.header, float(t[i]))
-                    m.orientation_covariance[0] = -1.0
-                    m.linear_acceleration.z = float(z)
-                    bag.write_message(IMU_TOPIC, m, int(round(float(t[i]) * 1e9)))
+                    v = m.accel.linear if stamped else m.linear_acceleration
+                    if not stamped:
+                        m.orientation_covariance[0] = -1.0
+                    if sid in axes:
+                        v.x, v.y, v.z = (float(a) for a in axes[sid][i])
+                    else:
+                        v.z = float(z)
+                    bag.write_message(topics[j], m, int(round(float(t[i]) * 1e9)))
                     n_total += 1
     truth = dict(res.truth)
     truth["bag"] = path.name
@@ -81,8 +100,15 @@ def write_scenario(res: SynthResult, path: Path, block_s: float = 0.5,
 
 
 def write_sensors_file(res: SynthResult, path: Path) -> Path:
-    """Write the sensors file (``config/sensors.yaml`` format) of ``res``'s sensors to ``path``."""
+    """Write the sensors file (``config/sensors.yaml`` format) of ``res``'s sensors to ``path``
+    (AccelStamped: each sensor's own topic and type). A sideways mount is *not* declared (the file
+    a user who missed it would write: the default ``vertical_axis: z``)."""
+    def extra(s: str) -> str:
+        if res.message_type != ACCEL_STAMPED:
+            return ""
+        return f", topic: {accel_topic(s)}, type: {ACCEL_STAMPED}"
+    axes = "[z]" if res.message_type == ACCELERATION_BLOCK else "[x, y, z]"
     path.write_text("sensors:\n" + "".join(
-        f"  - {{id: {json.dumps(s)}, x_m: {float(x)!r}, axes: [z]}}\n"
+        f"  - {{id: {json.dumps(s)}, x_m: {float(x)!r}, axes: {axes}{extra(s)}}}\n"
         for s, x in zip(res.sensor_ids, res.x_m)))
     return path
