@@ -64,6 +64,10 @@
     stamp_future_tolerance_s: 5.0
     # Input stamped more than this before its receive time (node clock; log time offline) is refused, s [1..86400]
     stamp_past_tolerance_s: 60.0
+    # While a bridge mode of the band is observed by no healthy sensor (blind) the advisory cannot relax; hold: it holds, nothing more; speed_limit / closure: after blind_after_s blind, a precautionary SPEED_LIMIT (the lowest posted speed) or CLOSURE (one of 'hold', 'speed_limit', 'closure')
+    blind_policy: "hold"
+    # Blind this long without a break before blind_policy's precautionary restriction, s [0..86400]
+    blind_after_s: 300.0
     # VIV estimator (vivride_ros.estimation.TrackerParams; README: the estimator);
     # those marked `runtime` can be set while the node runs
     estimator:
@@ -104,3 +108,4 @@
       shape_mac_warn: 0.9
       shape_mac_error: 0.5
       shape_search_rel_tol: 0.3
+      observability_min: 0.3

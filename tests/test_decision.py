@@ -137,7 +137,11 @@ def test_an_hour_of_buffeting_traffic_and_faults_raises_no_event_and_no_restrict
     """The estimator tests' stream (11 modes, 0.5 % damping, traffic, heavy vehicles, spikes,
     drift) through the whole pipeline: narrow-band components are judged by their amplitude of
     now, VIV or not, and none comes near a limit. 8 mm rms per mode (the estimator tests use
-    6 mm); bench/bench_decision.py runs 24 h at 4-12 mm against the true modal envelopes."""
+    6 mm); bench/bench_decision.py runs 24 h at 4-12 mm against the true modal envelopes.
+
+    Its two sensors at 0.25 and 0.5 L are nodes of modes 4 and 8 (sin(4 pi x / L) and
+    sin(8 pi x / L) vanish at both): the node is blind to them for good (issue 20), so it founds
+    no NORMAL and publishes no advisory at all; no restriction either."""
     from vivride_ros.comfort.bridge import load_bridge
     from vivride_ros.estimation import SensorConfig
     from vivride_ros.estimation.simulate import deck_ambient, sine_modes
@@ -155,7 +159,7 @@ def test_an_hour_of_buffeting_traffic_and_faults_raises_no_event_and_no_restrict
     pipe = Pipeline(sensors, comfort, PipelineConfig(advisory=settings.advisory_config(1650.0)),
                     tracker_params=settings.tracker, modes=sine_modes(freqs, 1700.0))
     sched = StepSchedule(settings["safety_period_s"])
-    levels, viv, judged = set(), 0, 0
+    levels, viv, judged, unobserved = set(), 0, 0, set()
     for i in range(0, n, int(fs)):
         for s, a in zip(sensors, sig):
             pipe.add_block(s.id, i / fs, fs, a[i:i + int(fs)])
@@ -164,7 +168,10 @@ def test_an_hour_of_buffeting_traffic_and_faults_raises_no_event_and_no_restrict
             if out is not None:
                 viv += out.is_viv
                 judged += len(out.components)
+                if out.evidence:
+                    unobserved.add(out.unobserved_modes)
                 if out.advisory is not None:
                     levels.add(out.advisory.level.name)
-    assert levels == {"NORMAL"} and viv == 0
+    assert levels == set() and viv == 0  # no restriction (and no NORMAL: blind)
+    assert unobserved == {("mode 3 0.178 Hz", "mode 7 0.328 Hz")}  # modes 4 and 8 (0-based 3, 7)
     assert judged > 1000  # the components were there and judged, not skipped

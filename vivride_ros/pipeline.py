@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from .advisory import AdvisoryConfig, AdvisoryHold, Decision, Level, decide, merge_restrictive, more_restrictive
+from .blind import NOT_BLIND, BlindPolicy, BlindStatus, BlindWatch, annotate, gate, with_precaution
 from .estimation import SensorConfig, TrackerParams, TrackerResult, TrackEstimate, TrackState, VivTracker
 from .ingest import IMU, InputMap
 from .estimation.modeshape import mode_label
@@ -36,6 +37,8 @@ from .bag.cdr_fast import (
     decode_vector_rows,
 )
 from .estimation.buffer import MAX_BLOCK_SAMPLES, MAX_SAMPLE_RATE_HZ
+from .estimation.gravity import GravityCheck
+from .estimation.observability import Observability
 
 #: Axis used for VIV (vertical) unless a sensor's ``vertical_axis`` says otherwise.
 VERTICAL_AXIS = "z"
@@ -172,6 +175,16 @@ class PipelineOutput:
     #: TrackEstimate.bridge_mode_index counts (VivMode's bridge_mode_name/_frequency_hz; an
     #: unnamed mode is "mode <index>" as in the pipeline's messages)
     bridge_modes: tuple[tuple[str, float], ...] = ()
+    #: blind: some bridge mode of the band is observed by no healthy sensor (issue 20; the
+    #: advisory cannot relax on the data: :mod:`vivride_ros.blind`), with the unobserved modes
+    #: ("V8 0.328 Hz"), per mode the sensors that would restore it (comma-separated ids), and
+    #: since when (NaN: not blind)
+    blind: bool = False
+    unobserved_modes: tuple[str, ...] = ()
+    restoring_sensors: tuple[str, ...] = ()
+    blind_since_s: float = math.nan
+    #: the per-mode observability of this update (None: no bridge modes)
+    observability: Observability | None = None
 
     def component(self, key: int) -> ComponentStatus | None:
         """The safety-path status of the component with ``key`` (a track id), if estimated."""
@@ -201,6 +214,8 @@ class PipelineConfig:
     safety_period_s: float = 1.0
     stamp_future_tolerance_s: float = STAMP_FUTURE_TOLERANCE_S
     stamp_past_tolerance_s: float = STAMP_PAST_TOLERANCE_S
+    #: what the advisory does while blind (``blind_policy``, ``blind_after_s``)
+    blind: BlindPolicy = BlindPolicy()
 
 
 _ACTIVE = (TrackState.ONSET, TrackState.LOCKED, TrackState.DECAYING)
@@ -343,6 +358,14 @@ class Pipeline:
         self._unknown_ids: list[str] = []
         self.comfort_limits = ComfortLimits(self._comfort_fn({}), config.advisory)
         self.nowcast = Nowcaster(self.tracker, nowcast_params, limit_m=self._limit_m)
+        #: the vertical axes checked against gravity (vector messages unless ``gravity: false``;
+        #: blocks with ``gravity: true``), and whether the node is blind (issue 20)
+        self.gravity = GravityCheck(sensors)
+        self._gravity_vector = frozenset(s.id for s in sensors if s.checks_gravity(True))
+        self._gravity_block = frozenset(s.id for s in sensors if s.checks_gravity(False))
+        self.blind_watch = BlindWatch()
+        self.blind_status: BlindStatus = NOT_BLIND
+        self._held = False  # the advisory in force is not the last step's decision
         self._last_full_s: float | None = None
         self._last_result: TrackerResult | None = None
         self._last_out: PipelineOutput | None = None
@@ -443,8 +466,11 @@ class Pipeline:
         s = self.inputs.route(topic, frame_id)
         if s is None:
             return False
-        return self.add_imu(s.id, t_s, (ax, ay, az)[_AXIS_INDEX[s.vertical_axis]],
-                            received_s=received_s)
+        taken = self.add_imu(s.id, t_s, (ax, ay, az)[_AXIS_INDEX[s.vertical_axis]],
+                             received_s=received_s)
+        if taken and s.id in self._gravity_vector:
+            self.gravity.add_sample(s.id, ax, ay, az)
+        return taken
 
     def ingest_vector_batch(self, topic: str, frame_ids: Sequence[str], t_s: np.ndarray,
                             accel: np.ndarray, received_s: np.ndarray | None = None) -> None:
@@ -474,6 +500,9 @@ class Pipeline:
                 self._hold_imu(s.id, t_s[start:end], accel[start:end, _AXIS_INDEX[s.vertical_axis]],
                                None if received_s is None else received_s[start:end],
                                None if ok is None else ok[start:end])
+                if s.id in self._gravity_vector and s.id in self.sensors:
+                    rows = accel[start:end]
+                    self.gravity.add_rows(s.id, rows if ok is None else rows[ok[start:end]])
             start = end
 
     def add_block(self, sensor_id: str, t0_s: float, fs_hz: float, samples: Sequence[float] | np.ndarray,
@@ -514,6 +543,8 @@ class Pipeline:
         t_last = t0_s + (z.size - 1) / fs_hz if valid and z.size else t0_s
         if not self._stamp_ok(sensor_id, t0_s, t_last, received_s):
             return None
+        if sensor_id in self._gravity_block:
+            self.gravity.add_rows(sensor_id, x.reshape(-1, len(axes)), axes)
         self.counters["samples"] += int(z.size)
         if not valid:
             self._flush_blocks(sensor_id)
@@ -705,6 +736,9 @@ class Pipeline:
                 ) and not self._stamp_ok(sid, t0_s, t_last, received_s):
             return None
         counters["samples"] += n
+        if sid in self._gravity_block:
+            self.gravity.add_rows(sid, np.frombuffer(data[at:stop], dtype=raw[0]).reshape(-1, raw[1]),
+                                  lay.axes)
         self._coalesce(sid, t0_s, fs_hz, data[at:stop], n, raw)
         return t_last
 
@@ -947,16 +981,18 @@ class Pipeline:
             decision, _ = self._decide(statuses, rows_wanted=False)
         except (ValueError, ArithmeticError):
             return None  # counted at the next full update, which re-evaluates everything
-        decision = self._founded(decision, last.evidence)
+        decision = gate(self._founded(decision, last.evidence), current, self.blind_status.blind)
         self._watch = {st.key for st in statuses if st.watch(2.0 * self.tracker.params.update_period_s)}
         if decision is None or (current is not None and more_restrictive(current, decision)):
             return None
         advisory, changed = self.hold.step(decision, now_s)
+        self._held = False
         merged = {c.key: c for c in last.components}
         merged.update({c.key: c for c in statuses})
         newest = self.tracker.newest_sample_time_s()
         return replace(last, time_s=now_s, data_time_s=newest if newest is not None else now_s,
-                       decision=decision, advisory=advisory, advisory_since_s=self.hold.since_s,
+                       decision=decision, advisory=annotate(advisory, self.blind_status, False),
+                       advisory_since_s=self.hold.since_s,
                        advisory_changed=changed, full_update=False,
                        components=tuple(sorted(merged.values(), key=lambda c: -c.criticality)))
 
@@ -977,10 +1013,13 @@ class Pipeline:
         nothing is published).
         """
         self.flush()
-        result = self.tracker.update(now_s)
+        result = self.tracker.update(now_s, axis_checks=self.gravity.evaluate())
         self._last_result = result
         self._last_full_s = now_s
         evidence = not result.stale
+        blind = self.blind_status = self.blind_watch.update(
+            result.observability, now_s,
+            {h.sensor_id: h.evidence for h in result.sensor_health if h.evidence})
         carried = self._minor(now_s)
         self.nowcast.refresh(result.tracks, now_s, warming_up=result.stale, skip=carried,
                              update_index=update_index(now_s, self.tracker.params.update_period_s))
@@ -996,18 +1035,30 @@ class Pipeline:
                 self._comfort_errors += 1
                 self._last_comfort_error = str(exc)
                 comfort_level, comfort_msg = "ERROR", f"comfort evaluation failed: {exc}"
-        decision = self._founded(decision, evidence)
+        decision = gate(self._founded(decision, evidence), self.hold.current, blind.blind)
+        decision = with_precaution(decision, blind, self.config.blind, self.config.advisory, now_s)
         if decision is None:
             rows = ()
         advisory, changed = self.hold.step(decision, now_s)
+        self._held = decision is None
+        advisory = annotate(advisory, blind, self._held)
         self._watch = {st.key for st in statuses if st.watch(2.0 * self.tracker.params.update_period_s)}
         if decision is None and advisory is not None and comfort_level == "OK":
-            comfort_level, comfort_msg = "WARN", "no fresh estimate: holding the last advisory"
+            comfort_level, comfort_msg = "WARN", ("blind: holding the last advisory" if blind.blind
+                                                  else "no fresh estimate: holding the last advisory")
         health = tuple(self._health_view(h) for h in result.sensor_health)
         est_level, est_msg = self._estimator_status(result)
         if not evidence and now:
             est_msg += (f"; warming up ({len(now)} component(s) from partial data): "
                         "restrictions only, no NORMAL before a full window")
+        if blind.blind:
+            # flagged or stale sensors (or none at all) leave the mode unseen: an ERROR; only
+            # windows still filling (a start, the return after a gap): a WARN
+            est_level = max(est_level, "WARN" if blind.warming_up else "ERROR",
+                            key=_HEALTH_RANK.__getitem__)
+            est_msg += (f"; {blind.text}: the advisory cannot relax on the data (blind for "
+                        f"{blind.blind_for_s(now_s):.0f} s, blind_policy "
+                        f"{self.config.blind.policy})")
         out = PipelineOutput(
             time_s=now_s,
             data_time_s=result.newest_sample_time_s if result.newest_sample_time_s is not None else now_s,
@@ -1034,6 +1085,10 @@ class Pipeline:
                 "stamp_rejected_ids": ",".join(self._stamp_ids),
                 "last_decode_error": self._last_decode_error,
                 "components": len(statuses), "evidence": evidence,
+                "blind": blind.blind, "unobserved_modes": ",".join(blind.unobserved),
+                "restoring_sensors": ";".join(blind.restoring),
+                "blind_since_s": "none" if not blind.blind else f"{blind.since_s:.3f}",
+                "observability": "" if result.observability is None else result.observability.values(),
                 **self.counters,
                 **_criteria_values(result),
             },
@@ -1047,9 +1102,19 @@ class Pipeline:
             evidence=evidence,
             bridge_modes=tuple((mode_label(self.tracker.modes, i), m.frequency_hz)
                                for i, m in enumerate(self.tracker.modes)),
+            blind=blind.blind,
+            unobserved_modes=blind.unobserved,
+            restoring_sensors=blind.restoring,
+            blind_since_s=blind.since_s,
+            observability=result.observability,
         )
         self._last_out = out
         return out
+
+    def advisory_in_force(self) -> Decision | None:
+        """The advisory in force as published: the hold's, its reason led by the unobserved
+        modes while blind (:func:`vivride_ros.blind.annotate`)."""
+        return annotate(self.hold.current, self.blind_status, self._held)
 
     @staticmethod
     def _health_view(h: Any) -> SensorHealthView:
@@ -1061,7 +1126,8 @@ class Pipeline:
                     "fs_hz": "unknown" if h.fs_hz is None else f"{h.fs_hz:g}",
                     "rate_changes": h.rate_changes,
                     "last_sample_time_s": "none" if h.last_sample_time_s is None else f"{h.last_sample_time_s:.3f}",
-                    "window_fill": f"{h.window_fill:.2f}"})
+                    "window_fill": f"{h.window_fill:.2f}",
+                    "evidence": h.evidence or "yes"})
 
     def _estimator_status(self, r: TrackerResult) -> tuple[str, str]:
         """(level, message): ERROR (no configured sensor got data) over STALE over ERROR (shape)

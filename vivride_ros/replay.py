@@ -79,6 +79,8 @@ class ReplayResult:
     #: what the topic / frame_id mapping did: samples per sensor, unmatched input, sensors
     #: without data (:mod:`vivride_ros.mapping`)
     mapping: MappingSummary | None = None
+    #: the startup checks' warnings (:attr:`~vivride_ros.runtime.Runtime.warnings`)
+    warnings: tuple[str, ...] = ()
 
     @property
     def samples_used(self) -> int:
@@ -179,7 +181,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             f"{bag}: none of the sensors' input topics is in this recording"
             f"{' (' + why + ')' if why else ''}; it holds: {found}; "
             + pipe.inputs.unmatched_text([f"{c.topic} ({c.type_name})" for c in accel]))
-    res = ReplayResult(input_topics=[c.topic for c in inputs])
+    res = ReplayResult(input_topics=[c.topic for c in inputs], warnings=rt.warnings)
     res.report.skipped_channels.update({c.topic: c.why for c in channels if not c.supported})
     res.report.skipped_channels.update(wrong_type)
     # topic -> [type, Imu/AccelStamped bytes, their log times, whether some are arrays]: decoded

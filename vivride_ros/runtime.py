@@ -33,6 +33,9 @@ class Runtime:
     bridge_name: str
     sensors: list[SensorConfig]
     settings: Settings
+    #: the startup checks' warnings (:func:`startup_warnings`): the node logs them and puts them
+    #: on /diagnostics, ``vivride replay`` prints them
+    warnings: tuple[str, ...] = ()
 
 
 #: (f, A, speeds) inputs whose table results are kept (the oldest is dropped beyond).
@@ -176,6 +179,19 @@ def runtime_change(rt: Runtime, settings: Settings, changes: Mapping[str, Any]) 
     return new
 
 
+def startup_warnings(settings: Settings, sensors: list[SensorConfig], bridge: Bridge) -> list[str]:
+    """What the configuration allows but the operator should know: every bridge mode of the
+    estimator band that the sensor layout leaves unobserved even with every sensor healthy
+    (:func:`~vivride_ros.estimation.observability.layout_warnings`: the node is blind to it
+    for good and never relaxes to NORMAL on evidence about it)."""
+    from .estimation.observability import layout_warnings
+
+    p = settings.tracker
+    return layout_warnings([s.id for s in sensors], [s.x_m for s in sensors],
+                           [as_mode(m) for m in bridge.modes], (p.band_lo_hz, p.band_hi_hz),
+                           p.observability_min, bridge.length_m)
+
+
 def default_input_topics(settings: Settings) -> dict[str, str | None]:
     """The default input topics (of the sensors without ``topic``) and their types."""
     return {settings["block_topic"]: ACCELERATION_BLOCK, settings["imu_topic"]: IMU}
@@ -211,8 +227,10 @@ def build_pipeline(settings: Settings, resolve: Callable[[str], str] = resolve_t
                          advisory=settings.advisory_config(bridge.length_m),
                          safety_period_s=settings["safety_period_s"],
                          stamp_future_tolerance_s=settings["stamp_future_tolerance_s"],
-                         stamp_past_tolerance_s=settings["stamp_past_tolerance_s"])
+                         stamp_past_tolerance_s=settings["stamp_past_tolerance_s"],
+                         blind=settings.blind_policy())
     modes = [as_mode(m) for m in bridge.modes]  # shape, name, span and half-waves
     pipeline = Pipeline(sensors, comfort, cfg, tracker_params=settings.tracker, modes=modes,
                         inputs=inputs)
-    return Runtime(pipeline, bridge, name, list(sensors), settings)
+    return Runtime(pipeline, bridge, name, list(sensors), settings,
+                   tuple(startup_warnings(settings, list(sensors), bridge)))

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from .advisory import AdvisoryConfig
+from .blind import BLIND_POLICIES, DEFAULT_BLIND_AFTER_S, BlindPolicy
 from .config import CONFIG_DIR, ConfigError, load_yaml
 from .untrusted import quote
 from .estimation import TrackerParams
@@ -108,6 +109,14 @@ PARAMETERS: tuple[Param, ...] = (
     Param("stamp_past_tolerance_s", 60.0,
           "Input stamped more than this before its receive time (node clock; log time offline) is refused, s",
           1.0, 86400.0),
+    Param("blind_policy", "hold",
+          "While a bridge mode of the band is observed by no healthy sensor (blind) the advisory "
+          "cannot relax; hold: it holds, nothing more; speed_limit / closure: after blind_after_s "
+          "blind, a precautionary SPEED_LIMIT (the lowest posted speed) or CLOSURE",
+          choices=BLIND_POLICIES),
+    Param("blind_after_s", DEFAULT_BLIND_AFTER_S,
+          "Blind this long without a break before blind_policy's precautionary restriction, s",
+          0.0, 86400.0),
 )
 
 #: Estimator parameters that may change while the node runs: the decision thresholds, read at
@@ -180,6 +189,10 @@ class Settings:
             clearance_time_s=self.clearance_time_s(bridge_length_m),
             growth_sigma=v["growth_sigma"], forecast_min_fraction=v["forecast_min_fraction"],
             forecast_persist_s=v["forecast_persist_s"])
+
+    def blind_policy(self) -> BlindPolicy:
+        """``blind_policy`` and ``blind_after_s``."""
+        return BlindPolicy(self.values["blind_policy"], float(self.values["blind_after_s"]))
 
     def clearance_time_s(self, bridge_length_m: float | None = None) -> float:
         """``clearance_time_s``, or (0) the crossing time of ``bridge_length_m`` at the lowest

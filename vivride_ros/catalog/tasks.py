@@ -349,7 +349,8 @@ def signature(out: PipelineOutput, rt: Runtime) -> tuple[Any, ...]:
     """Everything of a step that later steps depend on and that a warm-up could get wrong:
     step time and kind, decision and advisory (level, band, estimate), VIV state, every track's
     state, onset time, frequency, amplitude and mode (not its id, which counts from the start),
-    the components that could restrict traffic, the advisory hold's memory (not ``since``,
+    the components that could restrict traffic, whether the node is blind (and since when, for
+    a precautionary ``blind_policy``), the advisory hold's memory (not ``since``,
     which only dates the advisory) and the nowcast's choices (:meth:`~vivride_ros.estimation.
     nowcast.Nowcaster.choices`: components, fits, hysteresis, cadence phase). Two runs whose
     signatures agree (:func:`same_signatures`) over the comparison stretch have converged."""
@@ -370,7 +371,9 @@ def signature(out: PipelineOutput, rt: Runtime) -> tuple[Any, ...]:
                           float(c.now.amplitude_std_m), float(c.now.growth_rate_m_s),
                           float(c.now.time_s), float(c.growing_for_s))
                          for c in out.components if c.criticality >= MINOR_CRITICALITY))
-    return (float(out.time_s), out.full_update, out.is_viv, out.stale, out.evidence,
+    # blind: the advisory cannot relax (and, with a precautionary blind_policy, since when)
+    blind = (out.blind, out.blind_since_s if rt.settings["blind_policy"] != "hold" else None)
+    return (float(out.time_s), out.full_update, out.is_viv, out.stale, out.evidence, blind,
             _content(out.decision), _content(out.advisory), tracks, resume,
             _content(recent[0][1]) if recent else None,
             tuple((float(t), _content(d)) for t, d in recent[1:]), comps,

@@ -62,7 +62,7 @@ class OutputRecorder:
         if out.advisory is not None:
             w.write_message("/vivride/advisory", convert.advisory_msg(
                 out.advisory, self.bridge, out.time_s, out.advisory_since_s, out.decision is None,
-                frame_id=frame), t_ns)
+                frame_id=frame, blind=out.blind, unobserved_modes=out.unobserved_modes), t_ns)
         if out.full_update:
             w.write_message("/diagnostics", convert.diagnostics_msg(out, self.bridge, out.time_s,
                                                                     "vivride_replay", frame_id=frame), t_ns)

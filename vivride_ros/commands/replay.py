@@ -121,6 +121,8 @@ def run(args: argparse.Namespace) -> int:
     if plotter is not None:
         plotter.save(Path(args.plot), result)
         print(f"plot written to {args.plot}", file=sys.stderr)
+    for warning in result.warnings:
+        print(f"{prog}: warning: {warning}", file=sys.stderr)
     for topic, why in listed(result.report.skipped_channels):
         print(f"{prog}: warning: channel {topic} skipped: {why}", file=sys.stderr)
     sched = result.schedule

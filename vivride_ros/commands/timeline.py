@@ -63,11 +63,13 @@ class Timeline:
         gov = self._governing(out)
         state = gov[0] if gov is not None else (dom.state_name if dom is not None else "quiet")
         adv = out.advisory
-        key = (state, None if adv is None else (adv.level, adv.min_speed_kmh, adv.max_speed_kmh), out.stale)
+        key = (state, None if adv is None else (adv.level, adv.min_speed_kmh, adv.max_speed_kmh),
+               out.stale, out.blind)
+        blind_changed = self._last_key is not None and self._last_key[3] != out.blind
         due = out.time_s - self._last_print >= self.every_s
         if key == self._last_key and (self.changes_only or not due):
             return
-        if self.changes_only and not out.advisory_changed:
+        if self.changes_only and not out.advisory_changed and not blind_changed:
             self._last_key = key
             return
         self._last_key = key
@@ -98,14 +100,16 @@ class Timeline:
                 cells.append(f"{hi.ovtv:7.3f}/{lo.msi_percent:5.2f}%")
         line += " ".join(cells)
         if adv is None:
-            line += "  (no advisory yet: warming up)"
+            line += ("  (no advisory: blind to " + ", ".join(out.unobserved_modes) + ")"
+                     if out.blind and out.evidence else "  (no advisory yet: warming up)")
         else:
             band = ""
             if adv.level.name == "SPEED_LIMIT":
                 band = f" {adv.min_speed_kmh:.0f}-{adv.max_speed_kmh:.0f} km/h"
             held = " [held]" if out.decision is None else ""
-            line += f"  {adv.level.name}{band}{held}"
-            if out.advisory_changed:
+            blind = " [blind]" if out.blind else ""
+            line += f"  {adv.level.name}{band}{held}{blind}"
+            if out.advisory_changed or blind_changed:
                 line += f"  <- {printable(adv.reason)}"
         print(line, file=self.out)
 

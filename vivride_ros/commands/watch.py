@@ -47,6 +47,8 @@ def format_advisory(msg: Any, tz: TimeZone | None = None) -> str:
     if msg.level_name == "SPEED_LIMIT":
         band = f" {msg.min_speed_kmh:.0f}-{msg.max_speed_kmh:.0f} km/h"
     stale = " [stale data: held]" if msg.stale_data else ""
+    if getattr(msg, "blind", False):
+        stale += f" [blind to {printable(', '.join(msg.unobserved_modes))}]"
     manual = ""
     if getattr(msg, "operator_name", ""):
         who = "MANUAL" if msg.source_name == "MANUAL" else "override in force"
@@ -82,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
 
     def on_adv(msg: Advisory) -> None:
         key = (msg.level, finite_or_none(msg.min_speed_kmh), finite_or_none(msg.max_speed_kmh),
-               msg.stale_data, msg.source, msg.operator_name)
+               msg.stale_data, msg.source, msg.operator_name, msg.blind)
         if not args.all and last and last[-1] == key:
             return
         last[:] = [key]
@@ -96,7 +98,9 @@ def run(args: argparse.Namespace) -> int:
                               "amplitude_m": advisory_amplitude_or_none(msg.frequency_hz,
                                                                         msg.amplitude_m),
                               "reason": msg.reason,
-                              "stale_data": msg.stale_data, "source": msg.source_name,
+                              "stale_data": msg.stale_data, "blind": msg.blind,
+                              "unobserved_modes": list(msg.unobserved_modes),
+                              "source": msg.source_name,
                               "operator": msg.operator_name,
                               "override_expires": expires,
                               "override_expires_iso": iso_time(expires, tz) if expires > 0 else None,

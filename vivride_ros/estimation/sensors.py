@@ -21,6 +21,10 @@ Accepted form (only ``sensors``, ``id``, ``x_m`` and ``axes`` are required)::
                              #   or the recording)
         vertical_axis: z     # optional: the axis that points up (x, y or z; default z)
         vertical_sign: 1     # optional: -1 for a sensor mounted upside down (default 1)
+        gravity: true        # optional: whether its messages carry gravity, so that the vertical
+                             #   axis is checked against it (default: yes for sensor_msgs/Imu and
+                             #   AccelStamped, no for AccelerationBlock; false for a driver that
+                             #   removes gravity). See vivride_ros.estimation.gravity.
 
 Every key is checked; errors name the file and the key (:class:`vivride_ros.config.ConfigError`).
 """
@@ -53,7 +57,7 @@ MAX_SENSORS = 256
 MAX_SENSOR_ID_CHARS = 128
 
 _ALLOWED_KEYS = ("id", "x_m", "axes", "fs_hz", "scale", "offset", "mode_shape", "topic",
-                 "frame_id", "type", "vertical_axis", "vertical_sign")
+                 "frame_id", "type", "vertical_axis", "vertical_sign", "gravity")
 _AXES = ("x", "y", "z")
 #: Input message types a sensor can deliver (``type``).
 ACCELERATION_BLOCK = "vivride_msgs/msg/AccelerationBlock"
@@ -81,6 +85,9 @@ class SensorConfig:
         type: its message type (one of :data:`INPUT_TYPES`), or ``None`` (from the graph/bag).
         vertical_axis: the axis that points up, ``x``, ``y`` or ``z``.
         vertical_sign: +1, or -1 for a sensor mounted upside down (applied by :meth:`to_ms2`).
+        gravity: its messages carry gravity (the vertical axis is checked against it,
+            :mod:`vivride_ros.estimation.gravity`): True, False, or ``None`` (by message type:
+            sensor_msgs/Imu and AccelStamped yes, AccelerationBlock no).
     """
 
     id: str
@@ -95,6 +102,12 @@ class SensorConfig:
     type: str | None = None
     vertical_axis: str = "z"
     vertical_sign: float = 1.0
+    gravity: bool | None = None
+
+    def checks_gravity(self, vector: bool) -> bool:
+        """Whether its messages are checked against gravity: ``vector`` messages (Imu,
+        AccelStamped) unless ``gravity: false``, blocks only with ``gravity: true``."""
+        return self.gravity is not False if vector else self.gravity is True
 
     @property
     def match_frame_id(self) -> str:
@@ -185,6 +198,11 @@ def _routing_keys(item: Mapping[str, Any], where: str, axes: tuple[str, ...]) ->
     if sign not in (1.0, -1.0):
         raise ConfigError(f"{where}.vertical_sign: must be 1 or -1, got {sign:g}")
     out["vertical_sign"] = sign
+    if "gravity" in item:
+        g = item["gravity"]
+        if not isinstance(g, bool):
+            raise ConfigError(f"{where}.gravity: must be true or false, got {quote(g)}")
+        out["gravity"] = g
     return out
 
 

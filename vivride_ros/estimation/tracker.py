@@ -16,6 +16,12 @@ Each :meth:`VivTracker.update` call
 6. advances each track's state machine QUIET -> ONSET -> LOCKED -> DECAYING -> QUIET with
    amplitude and dominance hysteresis and minimum durations.
 
+Sensors that say nothing about the deck (stale, stuck at one value, misread: a vertical axis
+that fails the gravity check, saturated beyond use) are out of the evidence
+(:mod:`~vivride_ros.estimation.health`): out of the spectra and the safety path; and each update
+reports which bridge modes the healthy sensors observe
+(:mod:`~vivride_ros.estimation.observability`, :attr:`TrackerResult.observability`).
+
 The tracker is deterministic: the same sequence of calls gives the same results. Memory is
 bounded: rings of fixed size per sensor and at most ``2 * max_tracks`` tracks.
 """
@@ -23,7 +29,7 @@ bounded: rings of fixed size per sensor and at most ``2 * max_tracks`` tracks.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from enum import IntEnum
 from typing import Any
@@ -70,6 +76,14 @@ from vivride_ros.estimation.modeshape import (
     modal_fit,
     modes_near,
     wave_family,
+)
+from vivride_ros.estimation.health import EvidenceGate, constant_tails
+from vivride_ros.estimation.observability import (
+    DEFAULT_OBSERVABILITY_MIN,
+    Observability,
+    ObservabilityLayout,
+    observe,
+    shape_fractions,
 )
 from vivride_ros.estimation.sensors import MAX_SENSORS, SensorConfig
 from vivride_ros.estimation.spectrum import (
@@ -212,6 +226,13 @@ class TrackerParams:
     contiguous; ``min_fill`` fraction of the window a sensor must hold to be used;
     ``min_sensors`` usable sensors needed for a non-stale estimate.
 
+    Evidence (:mod:`~vivride_ros.estimation.health`, :mod:`~vivride_ros.estimation.observability`):
+    a sensor whose newest ``stale_timeout_s`` of samples are one value is stuck (out of the
+    evidence like a stale one); ``observability_min`` is the shape fraction ``|psi| / max|psi|``
+    a healthy sensor needs to observe a bridge mode (0.3: at most 3.3x noise amplification at the
+    antinode, and out of the tenth of a half-wave around a node where the shape is least
+    certain; 0: any healthy sensor observes every mode).
+
     Default choices: ``accel_rms_on_ms2 = 0.02`` (2/3 of the published 3 cm/s^2 RMS, so a lock-in
     at the published threshold is declared with margin; 0.66 cm at 0.33 Hz, 0.26 cm at 0.52 Hz)
     sits ~5x above the whole 0.06-1 Hz RMS of the real Bergsoysund ambient (<= 0.0042 m/s^2);
@@ -265,6 +286,7 @@ class TrackerParams:
     shape_mac_warn: float = DEFAULT_MAC_WARN
     shape_mac_error: float = DEFAULT_MAC_ERROR
     shape_search_rel_tol: float = 0.3
+    observability_min: float = DEFAULT_OBSERVABILITY_MIN
 
     def __post_init__(self) -> None:
         def bad(name: str, rng: str, *related: str) -> None:
@@ -290,7 +312,7 @@ class TrackerParams:
                 bad(name, ">= 0")
         for name in ("dominance_on", "dominance_off", "min_fill", "shape_mac_warn",
                      "shape_mac_error", "shape_search_rel_tol", "span_coherence_min",
-                     "span_coherence_off"):
+                     "span_coherence_off", "observability_min"):
             if not 0 <= getattr(self, name) <= 1:
                 bad(name, "in [0, 1]")
         # Bounds on work and memory: each sensor's ring holds (window_s + reorder_s) of samples.
@@ -408,6 +430,12 @@ class SensorHealth:
     window_fill: float
     fs_hz: float | None = None  # the sampling rate in use (configured or inferred), Hz
     rate_changes: int = 0  # rate changes adopted for a sensor without fs_hz
+    #: why the sensor is not healthy evidence now ('' when it is): stale, filling, constant,
+    #: stuck, misread, saturated, recovering or faulty (:mod:`~vivride_ros.estimation.health`)
+    evidence: str = ""
+    #: the hook of the saturation handling: True when the sensor's clipping leaves its amplitude
+    #: only a lower bound (it is then out of the evidence, reason ``saturated``)
+    saturated_beyond_use: bool = False
 
 
 @dataclass(frozen=True)
@@ -425,6 +453,13 @@ class TrackerResult:
     sensor_health: tuple[SensorHealth, ...]
     unknown_sensor_blocks: int
     unknown_sensor_ids: tuple[str, ...]
+    #: which bridge modes of the band the healthy sensors observe (None: no bridge modes)
+    observability: Observability | None = None
+
+    @property
+    def blind(self) -> bool:
+        """Some bridge mode in the band is observed by no healthy sensor."""
+        return self.observability is not None and self.observability.blind
 
     @property
     def dominant(self) -> TrackEstimate | None:
@@ -643,6 +678,17 @@ class VivTracker:
         self._rates = {s.id: _RateInference(s.id) for s in sensors if s.fs_hz is None}
         #: (time, the raw windows of the last update with their masks), for the safety path
         self.last_windows: tuple[float, list[RecentWindow]] = (math.nan, [])
+        #: the evidence (health.py): probation after a flag, the sensors out of the safety path
+        #: since the last update, each sensor's amplitude noise (m/s^2, long window) and the
+        #: shape fractions (sensors x modes) with the modes of the band (observability.py)
+        self._gate = EvidenceGate(self.sensors, p.window_s)
+        self._excluded: frozenset[str] = frozenset()
+        self._noise_acc: dict[str, float] = {}
+        self._fractions = shape_fractions(
+            np.array([self._psi[s.id] for s in sensors]).reshape(len(sensors), len(self.modes)),
+            np.array([m.antinode_value for m in self.modes]))
+        self._layout: ObservabilityLayout | None = None
+        self._layout_band = (math.nan, math.nan)
 
     # -- ingest ---------------------------------------------------------------------------------
     def _buffer(self, sensor_id: str) -> SensorBuffer | None:
@@ -723,7 +769,10 @@ class VivTracker:
         last start or gap, so they may be shorter than ``seconds``.
         """
         out: list[RecentWindow] = []
+        excluded = self._excluded
         for sid, buf in self._buffers.items():
+            if sid in excluded:  # out of the evidence at the last update (health.py)
+                continue
             last_t = buf.last_sample_time_s
             if last_t is None or now_s - last_t > self.params.stale_timeout_s or buf.fs_hz is None:
                 continue
@@ -745,12 +794,17 @@ class VivTracker:
         return self.modes[index] if 0 <= index < len(self.modes) else None
 
     # -- update ---------------------------------------------------------------------------------
-    def update(self, now_s: float) -> TrackerResult:
-        """Recompute all tracks from the current windows at time ``now_s``, s."""
+    def update(self, now_s: float, axis_checks: Mapping[str, Any] | None = None) -> TrackerResult:
+        """Recompute all tracks from the current windows at time ``now_s``, s.
+
+        ``axis_checks``: sensor id -> the failed gravity check of its vertical axis
+        (:class:`~vivride_ros.estimation.gravity.GravityVerdict`: ``message``, ``misread``), from
+        the ingest that sees every axis; a misread sensor is out of the evidence."""
         p = self.params
         for sid, inference in self._rates.items():  # no data is held across an update
             inference.settle(self._buffers[sid])
-        windows, health = self._collect(now_s)
+        windows, health, flags = self._collect(now_s)
+        windows, health = self._out_of_evidence(now_s, windows, health, flags, axis_checks or {})
         stale = len(windows) < p.min_sensors
         if not stale:
             self._set_faults(self._evidence.faults(list(self._buffers)))
@@ -760,13 +814,76 @@ class VivTracker:
             self._kernels_prev, self._kernels = self._kernels, {}
         health = [self._with_fault(h) for h in health]
         self._last_update_s = now_s
-        return self._result(now_s, stale, health, len(windows))
+        return self._result(now_s, stale, health, len(windows), self._observability(windows))
 
-    def _collect(self, now_s: float) -> tuple[list[RecentWindow], list[SensorHealth]]:
+    def _out_of_evidence(self, now_s: float, windows: list[RecentWindow],
+                         health: list[SensorHealth], flags: dict[str, str],
+                         axis_checks: Mapping[str, Any]
+                         ) -> tuple[list[RecentWindow], list[SensorHealth]]:
+        """Dead, stuck, misread and saturated sensors are missing data (health.py): out of the
+        spectra (``windows``) and the safety path (``last_windows``, :meth:`recent_windows`) until
+        their window holds no flagged sample; every sensor's health says why it is not evidence."""
+        out: list[SensorHealth] = []
+        excluded: set[str] = set()
+        judge = self._gate.judge
+        for h in health:
+            sid = h.sensor_id
+            named = flag = flags.get(sid, "")  # (what _collect already said: constant, stuck)
+            check = axis_checks.get(sid) if axis_checks else None
+            if check is not None and check.misread and not flag:
+                flag = "misread"
+            if h.saturated_beyond_use and not flag:
+                flag = "saturated"
+            reason = judge(sid, now_s, flag)
+            if reason:
+                excluded.add(sid)
+            if check is None and reason == named:  # the usual case: nothing to add
+                out.append(h)
+                continue
+            status, msgs = h.status, [] if h.message == "ok" else [h.message]
+            if check is not None:
+                msgs.append(check.message)
+                status = max(status, HealthStatus.ERROR)
+            if reason == "recovering":
+                msgs.append(f"recovering: out of the evidence for {self._gate.remaining_s(sid, now_s):.0f}"
+                            " s more (its window still holds the flagged samples)")
+                status = max(status, HealthStatus.WARN)
+            out.append(replace(h, status=status, message="; ".join(msgs) if msgs else "ok",
+                               evidence=reason or h.evidence))
+        self._excluded = frozenset(excluded)
+        if excluded:
+            t, recent = self.last_windows
+            self.last_windows = (t, [w for w in recent if w.sid not in excluded])
+            windows = [w for w in windows if w.sid not in excluded]
+        return windows, out
+
+    def _observability(self, windows: list[RecentWindow]) -> Observability | None:
+        """Which bridge modes of the band the healthy sensors observe (observability.py):
+        healthy = in this update's spectra and not diagnosed faulty."""
+        if not self.modes:
+            return None
+        p = self.params
+        lay = self._layout
+        if lay is None or lay.minimum != p.observability_min or self._layout_band != (
+                p.band_lo_hz, p.band_hi_hz):
+            self._layout_band = (p.band_lo_hz, p.band_hi_hz)
+            lay = self._layout = ObservabilityLayout.build(
+                list(self._buffers), self._fractions, self.modes, self._layout_band,
+                p.observability_min)
+        healthy_ids = {w.sid for w in windows}
+        faults = self._faults
+        n = len(lay.sensor_ids)
+        healthy = [sid in healthy_ids and sid not in faults for sid in lay.sensor_ids]
+        noise = np.fromiter((self._noise_acc.get(sid, math.nan) for sid in lay.sensor_ids),
+                            dtype=float, count=n)
+        return observe(lay, healthy, noise)
+
+    def _collect(self, now_s: float) -> tuple[list[RecentWindow], list[SensorHealth], dict[str, str]]:
         p = self.params
         windows: list[RecentWindow] = []
         health: list[SensorHealth] = []
         recent: list[RecentWindow] = []
+        flags: dict[str, str] = {}  # sensor -> constant / stuck (health.py)
         self.last_windows = (now_s, recent)
         # the windows first (each sensor's buffer on its own, in the same order of calls), so
         # that the spike clipping of the full ones is one call for all
@@ -779,6 +896,12 @@ class VivTracker:
         full = [i for i, r in enumerate(read) if r is not None and r[2] >= p.min_fill]
         clipped = dict(zip(full, clip_spikes_many([read[i][0] for i in full])))  # type: ignore[index]
         edges = dict(zip(full, _flat_or_saturated_many([read[i][0] for i in full])))  # type: ignore[index]
+        # the newest stale_timeout_s of each fresh window (health.py: a stuck sensor)
+        fresh = [i for i, r in enumerate(read) if r is not None]
+        bufs = list(self._buffers.values())
+        tails = dict(zip(fresh, constant_tails(
+            [read[i][0] for i in fresh],  # type: ignore[index]
+            [int(math.ceil(p.stale_timeout_s * bufs[i].fsd_hz)) for i in fresh])))
         for i_buf, (sid, buf) in enumerate(self._buffers.items()):
             cfg = self.sensors[sid]
             c = buf.counters
@@ -786,12 +909,14 @@ class VivTracker:
             now_counts = (c.nan_dropped, c.out_of_order + c.late_dropped, c.duplicates, c.gaps)
             self._seen_counters[sid] = now_counts
             status, msgs = HealthStatus.OK, []
+            evidence = ""
             fill = 0.0
             last_t = buf.last_sample_time_s
             recent_error = bool(buf.last_error) and buf.error_serial != self._seen_errors.get(sid)
             self._seen_errors[sid] = buf.error_serial
             if read[i_buf] is None:  # stale (as judged above)
                 status = HealthStatus.STALE
+                evidence = "stale"
                 msgs.append("no samples" if last_t is None
                             else f"no samples for {now_s - last_t:.3g} s")
             else:
@@ -799,13 +924,21 @@ class VivTracker:
                 if len(x):  # the safety path reads the same windows (RecentWindow.valid())
                     recent.append(RecentWindow(sid, x, buf.fsd_hz, buf.fs_hz, buf.factor,
                                                t_first, ok, cfg.x_m, cfg.mode_shape))
-                if fill < p.min_fill:
+                if tails[i_buf] and (fill < p.min_fill or not edges[i_buf][0]):
+                    # the newest stale_timeout_s are one value: no news, as from a silent sensor
+                    flags[sid] = evidence = "stuck"
+                    status = HealthStatus.ERROR
+                    msgs.append(f"signal constant for the last {p.stale_timeout_s:g} s "
+                                "(stuck sensor?)")
+                elif fill < p.min_fill:
+                    evidence = "filling"
                     status = HealthStatus.WARN
                     msgs.append(f"window filling ({100 * fill:.0f} %)")
                 else:
                     xc, n_clip = clipped[i_buf]
                     flat, sat = edges[i_buf]
                     if flat:
+                        flags[sid] = evidence = "constant"
                         status = HealthStatus.ERROR
                         msgs.append("signal is constant (dead sensor?)")
                     else:
@@ -834,9 +967,9 @@ class VivTracker:
             health.append(SensorHealth(
                 sid, status, "; ".join(msgs) if msgs else "ok", c.samples, c.nan_dropped,
                 c.out_of_order, c.duplicates, c.gaps, c.rate_mismatch, c.late_dropped,
-                last_t, fill, buf.fs_hz, c.rate_changes,
+                last_t, fill, buf.fs_hz, c.rate_changes, evidence,
             ))
-        return windows, health
+        return windows, health, flags
 
     def _peaks(self, windows: list[RecentWindow]) -> list[_Peak]:
         p = self.params
@@ -902,6 +1035,7 @@ class VivTracker:
                   if tr.state != TrackState.QUIET]
         noise_acc = np.sqrt(floors / 2.0)  # (each peak's noise: this over its (2 pi f)^2)
         ids = tuple(w.sid for w in windows)
+        self._noise_acc.update(zip(ids, noise_acc.tolist()))  # (the observability's noise)
         for k in ks:
             delta, _ = hann_interpolate(float(mag[k - 1]), float(mag[k]), float(mag[k + 1]))
             f = (k + delta) * ref.df_hz
@@ -1057,7 +1191,8 @@ class VivTracker:
         if fault is None:
             return h
         msg = fault.describe() if h.message == "ok" else f"{h.message}; {fault.describe()}"
-        return replace(h, status=max(h.status, HealthStatus.ERROR), message=msg)
+        return replace(h, status=max(h.status, HealthStatus.ERROR), message=msg,
+                       evidence=h.evidence or "faulty")
 
     def _associate(self, peaks: list[_Peak], now_s: float) -> None:
         p = self.params
@@ -1263,7 +1398,7 @@ class VivTracker:
                 tr.event_start_s = None
 
     def _result(self, now_s: float, stale: bool, health: list[SensorHealth],
-                n_ok: int) -> TrackerResult:
+                n_ok: int, observability: Observability | None = None) -> TrackerResult:
         tracks = tuple(
             TrackEstimate(
                 track_id=t.track_id, state=t.state, frequency_hz=float(t.f),
@@ -1292,6 +1427,7 @@ class VivTracker:
             sensor_health=tuple(health),
             unknown_sensor_blocks=self._unknown_blocks,
             unknown_sensor_ids=tuple(self._unknown_ids),
+            observability=observability,
         )
 
 

@@ -42,6 +42,9 @@ def viv_state_msg(out: PipelineOutput, bridge: str, frame_id: str = "") -> vm.Vi
     msg.bridge = bridge
     msg.is_viv = bool(out.is_viv)
     msg.stale = bool(out.stale)
+    msg.blind = bool(out.blind)
+    msg.unobserved_modes = list(out.unobserved_modes)
+    msg.restoring_sensors = list(out.restoring_sensors)
     msg.window_s = float(out.window_s)
     msg.sensors_ok = int(out.sensors_ok)
     msg.dominant_index = int(out.dominant_index)
@@ -124,11 +127,13 @@ def comfort_msg(out: PipelineOutput, bridge: str, method: str, road_class: str |
 
 def advisory_msg(decision: Decision, bridge: str, stamp_s: float, since_s: float,
                  stale: bool, frame_id: str = "", source: int = 0, operator: str = "",
-                 override_expires_s: float = math.nan) -> vm.Advisory:
+                 override_expires_s: float = math.nan, blind: bool = False,
+                 unobserved_modes: tuple[str, ...] | list[str] = ()) -> vm.Advisory:
     """vivride_msgs/Advisory for the advisory in force.
 
     ``source``: :class:`vivride_ros.override.Source` (AUTOMATIC 0 / MANUAL 1); ``operator`` and
-    ``override_expires_s`` describe the operator override in force (empty / NaN: none).
+    ``override_expires_s`` describe the operator override in force (empty / NaN: none);
+    ``blind`` and ``unobserved_modes``: the node's blindness (:mod:`vivride_ros.blind`).
     """
     msg = vm.Advisory()
     msg.header.stamp = time_msg(stamp_s)
@@ -144,6 +149,8 @@ def advisory_msg(decision: Decision, bridge: str, stamp_s: float, since_s: float
     msg.closure_amplitude_m = float(decision.closure_amplitude_m)
     msg.since = time_msg(since_s)
     msg.stale_data = bool(stale)
+    msg.blind = bool(blind)
+    msg.unobserved_modes = list(unobserved_modes)
     msg.source = int(source)
     msg.source_name = Source(source).name
     msg.operator_name = operator

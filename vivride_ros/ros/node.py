@@ -241,6 +241,8 @@ class VivrideNode(Node):
             raise ParameterFault(str(exc)) from None
         self.pipeline = self.runtime.pipeline
         self.bridge_name = self.runtime.bridge_name
+        for warning in self.runtime.warnings:  # the startup check (a layout blind to a mode)
+            self.get_logger().warning(warning)
         self._frame_id = self.settings["output_frame_id"]
         self._state_file = self.settings.path("state_file")
         self._restored = False
@@ -264,6 +266,7 @@ class VivrideNode(Node):
         self._input_errors: dict[str, str] = {}  # topic -> why it cannot be read
         self._discovery = self._timer = self._adv_timer = None
         self._last_output = None
+        self._blind_said = False
         self._unmatched_logged = False
         self._pending_settings: Settings | None = None
         self._param_changes: list[str] = []
@@ -471,6 +474,7 @@ class VivrideNode(Node):
         out = self.pipeline.step(t_s) if from_timer else self.pipeline.tick(t_s)
         if out is None:  # a safety step with nothing near a limit: nothing to publish
             return
+        was_blind = self._last_output is not None and self._last_output.blind
         self._last_output = out
         frame = self._frame_id
         self.pub_state.publish(convert.viv_state_msg(out, self.bridge_name, frame))
@@ -487,6 +491,17 @@ class VivrideNode(Node):
             adv = out.advisory
             assert adv is not None
             self.get_logger().info(f"advisory {adv.level.name}: {adv.reason}")
+        elif out.blind != was_blind:
+            self._publish_advisory()  # the blind flag and the reason change at once
+        said = out.blind and not out.stale  # (warming up is said by the stale estimate)
+        if out.full_update and said != self._blind_said:
+            self._blind_said = said
+            if said:
+                self.get_logger().error(f"{self.pipeline.blind_status.text}: the advisory cannot "
+                                        f"relax on the data (blind_policy "
+                                        f"{self.settings['blind_policy']})")
+            else:
+                self.get_logger().info("every bridge mode of the band is observed again")
         if not out.full_update:
             return
         extra = [self._node_status(from_timer), self._advisory_status()]
@@ -515,6 +530,9 @@ class VivrideNode(Node):
         if log is not None and log.fault:
             level = "ERROR"
             parts.append(f"input_record_file {log.path}: {log.fault}")
+        if self.runtime.warnings:  # the startup check: a layout fault stays until fixed
+            level = "WARN" if level == "OK" else level
+            parts.extend(self.runtime.warnings)
         parts.append("no input data: stepping on the clock" if from_timer else "running")
         return ("node", level, "; ".join(parts),
                 {"decode_errors": c["decode_errors"], "stamp_rejected": c["stamp_rejected"],
@@ -524,7 +542,8 @@ class VivrideNode(Node):
                  "restored_state": self._restored, "state_file_problem": self._state_problem[:200],
                  "clock_steps": int(from_timer), "input_topics": ",".join(self._subscribed),
                  "input_log_messages": 0 if self._input_log is None else self._input_log.messages,
-                 "parameter_changes": "; ".join(self._param_changes[-5:])})
+                 "parameter_changes": "; ".join(self._param_changes[-5:]),
+                 "startup_warnings": len(self.runtime.warnings)})
 
     def _log_unmatched_once(self) -> None:
         """Input that matches no sensor: said once through the ROS logger (always on /diagnostics)."""
@@ -541,10 +560,10 @@ class VivrideNode(Node):
     def _effective(self) -> Effective:
         """The advisory to publish: the operator override merged with the automatic one."""
         now = self._now_s()
-        eff = effective(self._override, self.pipeline.hold.current, now)
+        eff = effective(self._override, self.pipeline.advisory_in_force(), now)
         if eff.ended:
             self._end_override(eff.ended, now)
-            eff = effective(None, self.pipeline.hold.current, now)
+            eff = effective(None, self.pipeline.advisory_in_force(), now)
         return eff
 
     def _end_override(self, why: str, now_s: float) -> None:
@@ -642,9 +661,10 @@ class VivrideNode(Node):
         else:
             stamp = self._advisory_stamp_s if self._advisory_stamp_s is not None else self._now_s()
             since = hold.since_s if math.isfinite(hold.since_s) else 0.0
+        blind = self.pipeline.blind_status
         msg = convert.advisory_msg(adv, self.bridge_name, stamp, since, stale, self._frame_id,
                                    int(eff.source), ov.operator if ov else "",
-                                   ov.expires_s if ov else math.nan)
+                                   ov.expires_s if ov else math.nan, blind.blind, blind.unobserved)
         self.pub_advisory.publish(msg)
         return msg
 

@@ -58,3 +58,15 @@ builtin_interfaces/Time override_expires
 # significant growth) or when no component governs.
 float64 time_to_closure_s
 float64 time_to_comfort_limit_s
+# --- Observability (issue 20) -----------------------------------------------------------------
+# True while some bridge mode in the estimator band is observed by no healthy sensor (dead,
+# stale, stuck, misread or faulty sensors, or a sensor at the mode's node): the data say nothing
+# about that mode, so the advisory cannot relax on them. The advisory in force is then held
+# (stale_data true: it is not a fresh decision) unless the observed modes restrict more (then
+# stale_data is false: a fresh escalation); `reason` starts with "blind to <modes>". A NORMAL is
+# never decided while blind, only held from before. With blind_policy speed_limit / closure a
+# precautionary restriction follows after blind_after_s.
+bool blind
+# The unobserved modes: name as in the bridge file and frequency, e.g. "V8 0.328 Hz"; empty when
+# not blind.
+string[] unobserved_modes

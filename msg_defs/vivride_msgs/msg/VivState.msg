@@ -12,6 +12,15 @@ bool is_viv
 int32 dominant_index
 # True when the estimate rests on stale data (no fresh samples from enough sensors).
 bool stale
+# True while some bridge mode in the estimator band is observed by no healthy sensor (issue 20:
+# see Advisory.blind); the estimate then says nothing about the modes of `unobserved_modes`.
+bool blind
+# The unobserved modes ("V8 0.328 Hz": bridge-file name and frequency), and for each, in the same
+# order, the ids of the configured sensors that would restore it (each observes it above
+# estimator.observability_min of its antinode when healthy), comma-separated; an empty entry: no
+# configured sensor observes it (a layout fault). /diagnostics says why each sensor is out.
+string[] unobserved_modes
+string[] restoring_sensors
 
 # Tracked modes.
 VivMode[] modes
