@@ -261,3 +261,17 @@ def test_the_startup_check_warns_of_a_layout_that_cannot_see_a_mode(tmp_path: Pa
         "V4 0.178 Hz", "V8 0.328 Hz", "V11 0.557 Hz"]
     assert build_pipeline(load_node_yaml()).warnings == ()
 
+
+def test_after_a_gap_the_reason_names_the_measured_frequency_and_amplitude(comfort) -> None:
+    """Every sensor silent for 20 s during the lock-in: the decisions from the partial data
+    after it name the lock-in's frequency and amplitude (truth), not a neighbouring mode's
+    track that absorbed it at a short support (before: "0.284 Hz, 0.419 m" for 0.328 Hz, 0.20 m)."""
+    res = _synth(SHIPPED, [Dropout(s, 150.0, 170.0) for s in SHIPPED[0]], duration_s=230.0)
+    sensors = [SensorConfig(s, x, ("z",), FS) for s, x in zip(*SHIPPED)]
+    outs = _run(_pipeline(comfort, sensors), res)
+    after = [o for o in outs if o.time_s > 170.0 and o.decision is not None]
+    assert after and not after[0].evidence  # decided from partial data
+    for o in after:
+        assert abs(o.decision.frequency_hz - F0) < 0.005, o.decision.reason
+        assert o.decision.amplitude_m == pytest.approx(PEAK_M, rel=0.1), o.decision.reason
+        assert f"{F0:.3f} Hz" in o.decision.reason

@@ -782,11 +782,20 @@ class Nowcaster:
         hz = {i: self._regressor_hz(comps[i], t) for i, (t, _, _, _) in supports.items()}
         # Of two components one support cannot tell apart, the one with the weaker spectral peak
         # is the same motion as the stronger: it is not estimated (nor judged) on its own, so
-        # the motion is not judged at a side peak's frequency too.
+        # the motion is not judged at a side peak's frequency too. Two bridge modes are told
+        # apart by a longer support; while the data are too short for it (a start, after a gap:
+        # ``t_max`` below ``max_support_s``), they are one motion too, or the weaker one's fit
+        # would report the stronger's motion at its own frequency (issue 20, item 9: "0.375 Hz,
+        # 0.229 m" after a gap for a true 0.328 Hz, 0.20 m).
+        short = t_max < p.max_support_s
         self.merged = {}
         for i, (t, _, absorbed, _) in supports.items():
-            same = [j for j in absorbed if not self._distinct_modes(i, j) and abs(
-                comps[j].frequency_hz - comps[i].frequency_hz) * t < RESOLVE_CYCLES]
+            f_i = comps[i].frequency_hz
+            same = [j for j in absorbed if abs(comps[j].frequency_hz - f_i) * t < RESOLVE_CYCLES
+                    and (not self._distinct_modes(i, j) or (
+                        short and not (comps[i].close_pair and comps[j].close_pair)
+                        and abs(comps[j].frequency_hz - f_i) * p.max_support_s
+                        >= RESOLVE_CYCLES))]
             stronger = [j for j in same if (comps[j].spectral_amplitude_m, -j)
                         > (comps[i].spectral_amplitude_m, -i)]
             if stronger:
