@@ -146,12 +146,18 @@ def with_precaution(decision: Decision | None, status: BlindStatus, policy: Blin
 
 
 def annotate(decision: Decision | None, status: BlindStatus, held: bool) -> Decision | None:
-    """The advisory as published while blind: its reason led by the unobserved modes. ``held``:
-    the advisory in force is not this step's decision (it is held: the data cannot relax it);
-    else it was decided now from the observed modes. A precaution's reason is left as it is."""
+    """The advisory as published while blind: its reason led by the unobserved modes (while only
+    warming up, by how many are not yet observed). ``held``: the advisory in force is not this
+    step's decision (it is held: the data cannot relax it); else it was decided now from the
+    observed modes. A precaution's reason is left as it is."""
     if decision is None or not status.blind or decision.reason.startswith("blind"):
         return decision
     modes = ", ".join(status.unobserved)
+    if status.warming_up:  # a start or the return after a gap: every window still filling
+        what = (f"{decision.level.name} held" if held else decision.reason)
+        tail = f"; last founded on: {decision.reason}" if held else ""
+        return replace(decision, reason=f"warming up, {len(status.unobserved)} mode(s) not yet "
+                                        f"observed by a full window (it cannot relax): {what}{tail}")
     if held:
         reason = (f"blind to {modes} (no healthy sensor observes it): {decision.level.name} held, "
                   f"the data cannot relax it; last founded on: {decision.reason}")

@@ -59,17 +59,21 @@ class GravityVerdict:
 def judge(means_ms2: Sequence[float], vertical_axis: str, vertical_sign: float,
           sensor_id: str = "") -> GravityVerdict | None:
     """The verdict on one sensor's per-axis means (x, y, z; m/s^2 after ``scale``, NaN for an axis
-    not delivered), or None when the configured vertical axis carries +g."""
-    m = np.asarray(means_ms2, dtype=float)
-    mags = np.where(np.isfinite(m), np.abs(m), -1.0)
-    g_axis = _AXES[int(np.argmax(mags))]
-    v = _AXES.index(vertical_axis)
-    mv = float(m[v])
-    who = f"sensor {sensor_id}: " if sensor_id else ""
-    fmt = ", ".join(f"{a} {x:+.2f}" for a, x in zip(_AXES, m) if math.isfinite(x))
+    not delivered), or None when the configured vertical axis carries +g. (Three numbers: plain
+    Python, the text only for a failed check.)"""
+    m = [float(v) for v in means_ms2]
+    mags = [abs(v) if math.isfinite(v) else -1.0 for v in m]
+    g_axis = _AXES[mags.index(max(mags))]
+    mv = m[_AXES.index(vertical_axis)]
     if not math.isfinite(mv):
         return None
-    if g_axis != vertical_axis and mags.max() > abs(mv):
+
+    def who_and_means() -> tuple[str, str]:
+        fmt = ", ".join(f"{a} {x:+.2f}" for a, x in zip(_AXES, m) if math.isfinite(x))
+        return (f"sensor {sensor_id}: " if sensor_id else ""), fmt
+
+    if g_axis != vertical_axis and max(mags) > abs(mv):
+        who, fmt = who_and_means()
         sign = 1 if m[_AXES.index(g_axis)] > 0 else -1
         fix = f"`vertical_axis: {g_axis}`" + (", `vertical_sign: -1`" if sign < 0 else "")
         return GravityVerdict(
@@ -77,12 +81,14 @@ def judge(means_ms2: Sequence[float], vertical_axis: str, vertical_sign: float,
             f"(means {fmt} m/s^2): mounted otherwise than sensors_file says; set {fix} "
             "(or `gravity: false` if its driver removes gravity)", True, g_axis)
     if abs(abs(mv) - GRAVITY_MS2) > GRAVITY_TOLERANCE * GRAVITY_MS2:
+        who, fmt = who_and_means()
         return GravityVerdict(
             f"{who}the vertical axis {vertical_axis} carries {abs(mv):.2f} m/s^2 of mean, not "
             f"about {GRAVITY_MS2:.2f} (gravity; means {fmt} m/s^2): check `scale` (data in g? "
             f"scale: {GRAVITY_MS2:g}), or set `gravity: false` if its driver removes gravity",
             True, g_axis)
     if mv * vertical_sign < 0:
+        who, _ = who_and_means()
         return GravityVerdict(
             f"{who}the vertical axis {vertical_axis} reads {mv * vertical_sign:+.2f} m/s^2 of "
             f"gravity (upside down?): set `vertical_sign: {-int(vertical_sign)}`", False, g_axis)
@@ -119,9 +125,12 @@ class GravityCheck:
         if not rows.size:
             return
         s = self._sums[sensor_id]
-        ok = np.isfinite(rows)
-        sums = np.where(ok, rows, 0.0).sum(axis=0).tolist()
-        counts = ok.sum(axis=0).tolist()
+        total_rows = rows.sum(axis=0)
+        if np.isfinite(total_rows).all():  # the usual case: every value finite
+            sums, counts = total_rows.tolist(), [rows.shape[0]] * rows.shape[1]
+        else:
+            ok = np.isfinite(rows)
+            sums, counts = np.where(ok, rows, 0.0).sum(axis=0).tolist(), ok.sum(axis=0).tolist()
         for a, total, n in zip(axes, sums, counts):
             k = _AXES.find(a)
             if k >= 0:
