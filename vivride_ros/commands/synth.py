@@ -18,7 +18,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=(
             "Write a scenario recording: deck vertical accelerations at the sensors (sum of bridge "
             "modes with their shapes, VIV lock-in, buffeting, traffic, sensor noise and faults) as "
-            "vivride_msgs/AccelerationBlock (or sensor_msgs/Imu) messages, plus BAG.truth.json with "
+            "vivride_msgs/AccelerationBlock (or sensor_msgs/Imu, or geometry_msgs/AccelStamped on "
+            "one topic per sensor, /<id>/accel, which the sensors file must name) messages, plus "
+            "BAG.truth.json with "
             "the true VIV frequency/amplitude over time and the expected advisory levels. "
             f"Scenarios: {', '.join(scenario_names(extra=True))} (--all writes the first "
             f"{len(scenario_names())}, the recordings shipped in bags/)."),
