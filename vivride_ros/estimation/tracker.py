@@ -967,7 +967,7 @@ class VivTracker:
             health.append(SensorHealth(
                 sid, status, "; ".join(msgs) if msgs else "ok", c.samples, c.nan_dropped,
                 c.out_of_order, c.duplicates, c.gaps, c.rate_mismatch, c.late_dropped,
-                last_t, fill, buf.fs_hz, c.rate_changes, evidence,
+                last_t, fill, buf.fs_hz, c.rate_changes, evidence=evidence,
             ))
         return windows, health, flags
 
