@@ -215,6 +215,11 @@ def test_real_ambient_bridge_recording_stays_normal(tmp_path: Path, shared_data:
         for o in out.outputs)
     dead = {h.sensor_id: h.level for h in out.outputs[-1].sensor_health}
     assert dead["6S"] != "OK" and dead["6N"] != "OK"  # the dead pair is reported, not silent
+    # ... and out of the evidence, but the other eight observe every mode (issue 20): never
+    # blind once the first window is full, so nothing holds a restriction there
+    evidence = {h.sensor_id: h.values["evidence"] for h in out.outputs[-1].sensor_health}
+    assert evidence["6S"] == evidence["6N"] == "stale"
+    assert not any(o.blind for o in out.outputs if o.evidence)
 
 
 def test_unknown_schema_channel_is_reported_and_the_rest_processed(tmp_path: Path) -> None:
