@@ -8,7 +8,9 @@ they can neither found "no VIV" for it nor relax the advisory. While blind:
   force (the observed modes can still escalate it, at once); a less restrictive one is withheld
   (the advisory in force is held, ``stale_data``, and the de-escalation hold restarts: relaxing
   needs ``hold_s`` of evidence once the modes are observed again). Nothing in force (a start):
-  only a restriction passes, never NORMAL.
+  only a restriction passes, never NORMAL. (The pipeline does not gate while the whole estimator
+  is only warming up, every sensor filling its window after a start or a gap: the safety path
+  then sees every sensor's partial data, and no NORMAL is founded before a full window anyway.)
 * :func:`precaution`: with ``blind_policy`` ``speed_limit`` or ``closure``, once blind for
   ``blind_after_s`` without a break, a precautionary SPEED_LIMIT (the lowest posted speed only)
   or CLOSURE is decided, merged with the measured decision; ``hold`` (the default) decides none.
@@ -157,7 +159,7 @@ def annotate(decision: Decision | None, status: BlindStatus, held: bool) -> Deci
         what = (f"{decision.level.name} held" if held else decision.reason)
         tail = f"; last founded on: {decision.reason}" if held else ""
         return replace(decision, reason=f"warming up, {len(status.unobserved)} mode(s) not yet "
-                                        f"observed by a full window (it cannot relax): {what}{tail}")
+                                        f"observed by a full window: {what}{tail}")
     if held:
         reason = (f"blind to {modes} (no healthy sensor observes it): {decision.level.name} held, "
                   f"the data cannot relax it; last founded on: {decision.reason}")

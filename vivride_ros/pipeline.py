@@ -366,6 +366,7 @@ class Pipeline:
         self.blind_watch = BlindWatch()
         self.blind_status: BlindStatus = NOT_BLIND
         self._held = False  # the advisory in force is not the last step's decision
+        self._gated = False  # blind: only decisions at least as restrictive pass (blind.gate)
         self._last_full_s: float | None = None
         self._last_result: TrackerResult | None = None
         self._last_out: PipelineOutput | None = None
@@ -981,7 +982,7 @@ class Pipeline:
             decision, _ = self._decide(statuses, rows_wanted=False)
         except (ValueError, ArithmeticError):
             return None  # counted at the next full update, which re-evaluates everything
-        decision = gate(self._founded(decision, last.evidence), current, self.blind_status.blind)
+        decision = gate(self._founded(decision, last.evidence), current, self._gated)
         self._watch = {st.key for st in statuses if st.watch(2.0 * self.tracker.params.update_period_s)}
         if decision is None or (current is not None and more_restrictive(current, decision)):
             return None
@@ -1035,7 +1036,11 @@ class Pipeline:
                 self._comfort_errors += 1
                 self._last_comfort_error = str(exc)
                 comfort_level, comfort_msg = "ERROR", f"comfort evaluation failed: {exc}"
-        decision = gate(self._founded(decision, evidence), self.hold.current, blind.blind)
+        # A blind node cannot relax. While the whole estimator is only warming up (a start, the
+        # return after a gap: no full window anywhere, every sensor filling) the safety path
+        # sees every sensor's partial data and NORMAL is refused anyway (_founded): no more gate.
+        self._gated = blind.blind and not (blind.warming_up and result.stale)
+        decision = gate(self._founded(decision, evidence), self.hold.current, self._gated)
         decision = with_precaution(decision, blind, self.config.blind, self.config.advisory, now_s)
         if decision is None:
             rows = ()
