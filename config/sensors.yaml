@@ -15,11 +15,13 @@
 #                  vivride_msgs/msg/AccelerationBlock (default: from the graph or the recording)
 #   vertical_axis  the axis that points up: x, y or z, one of axes (default z)
 #   vertical_sign  1, or -1 for a sensor mounted upside down (default 1)
+#   gravity        whether its messages carry gravity, so its vertical axis is checked against it
+#                  (default: true for Imu and AccelStamped, false for AccelerationBlock)
 # Upward acceleration = (raw - offset) * scale * vertical_sign, of the vertical axis. A driver's
 # IMU on a topic of its own, mounted upside down, with every key:
 #   - {id: deck_l4, x_m: 425.0, axes: [x, y, z], fs_hz: 100.0, scale: 1.0, offset: 0.0,
 #      mode_shape: 0.707, topic: /deck_l4/imu, frame_id: deck_l4_imu_link,
-#      type: sensor_msgs/msg/Imu, vertical_axis: z, vertical_sign: -1}
+#      type: sensor_msgs/msg/Imu, vertical_axis: z, vertical_sign: -1, gravity: true}
 #
 # Positions 0.2, 0.5, 0.7 and 0.825 of the span: not the quarter points, which are all nodes of
 # the 8-half-wave 0.328 Hz mode; with these every default mode is seen by at least one sensor
