@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from conftest import ROOT, SHARED_DATA, levels_against_truth, run, vivride_cmd
 from vivride_ros.replay import NoAccelerometerData, replay
@@ -171,15 +172,26 @@ def test_replay_json_and_out_mcap(tmp_path: Path, replays) -> None:
 
     counts: dict[str, int] = {}
     levels = []
+    bridges: set[str] = set()
+    statuses: set[str] = set()
     with open(out, "rb") as fh:
         for _schema, channel, _message, msg in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic == "/vivride/advisory":
                 levels.append(msg.level_name)
+            if channel.topic.startswith("/vivride/") and hasattr(msg, "bridge"):
+                bridges.add(msg.bridge)
+            if channel.topic == "/diagnostics":
+                statuses.update(st.name for st in msg.status)
     assert counts["/vivride/acceleration"] == replays["sensor_faults"].messages
     assert counts["/vivride/viv_state"] == len(replays["sensor_faults"].outputs)
     assert counts["/diagnostics"] == sum(o.full_update for o in replays["sensor_faults"].outputs)
     assert "CLOSURE" in levels
+    # With bridge_name empty (the default), the bridge file's own name, as the live node gives
+    # it (tests/ros/test_node_e2e.py), in every message and /diagnostics status name.
+    name = yaml.safe_load((ROOT / "config" / "bridge.yaml").read_text())["name"]
+    assert bridges == {name}
+    assert statuses and all(st.startswith(f"vivride/{name}/") for st in statuses), sorted(statuses)[:3]
 
 
 def test_real_ambient_bridge_recording_stays_normal(tmp_path: Path, shared_data: Path) -> None:
@@ -203,6 +215,11 @@ def test_real_ambient_bridge_recording_stays_normal(tmp_path: Path, shared_data:
         for o in out.outputs)
     dead = {h.sensor_id: h.level for h in out.outputs[-1].sensor_health}
     assert dead["6S"] != "OK" and dead["6N"] != "OK"  # the dead pair is reported, not silent
+    # ... and out of the evidence, but the other eight observe every mode (issue 20): never
+    # blind once the first window is full, so nothing holds a restriction there
+    evidence = {h.sensor_id: h.values["evidence"] for h in out.outputs[-1].sensor_health}
+    assert evidence["6S"] == evidence["6N"] == "stale"
+    assert not any(o.blind for o in out.outputs if o.evidence)
 
 
 def test_unknown_schema_channel_is_reported_and_the_rest_processed(tmp_path: Path) -> None:
