@@ -31,7 +31,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-import vivride_ros  # noqa: E402,F401  (single-threaded BLAS, as in the node)
+from vivride_ros.blas import single_thread_blas  # noqa: E402
+
+single_thread_blas()  # one BLAS thread, as the `vivride` command line; before numpy loads
 import numpy as np  # noqa: E402
 
 from vivride_ros.comfort.bridge import load_bridge  # noqa: E402

@@ -30,6 +30,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from vivride_ros.blas import single_thread_blas  # noqa: E402
+
+single_thread_blas()  # one BLAS thread here and in the children, as the `vivride` command line
+
 N, FS, SPAN, N_ANEMO, WIND_HZ = 8, 100.0, 1650.0, 4, 20.0
 
 
@@ -156,8 +160,6 @@ def make_recording(path: Path, minutes: float) -> None:
 
 def child(bag: str, sensors: str) -> None:
     """One replay in this process: its CPU time and its advisory changes, as a JSON line."""
-    import vivride_ros  # noqa: F401
-
     from vivride_ros.replay import replay
     from vivride_ros.settings import load_node_yaml
 

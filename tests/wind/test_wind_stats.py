@@ -168,6 +168,33 @@ def test_the_ring_is_bounded_and_keeps_ten_minutes() -> None:
     assert t.size == int(600 * fs) and np.all(np.diff(t) > 0)
 
 
+def test_the_rings_prefix_sums_give_the_direct_statistics() -> None:
+    # the node's O(1) statistics (prefix sums) against the two-pass formulas on the same samples,
+    # over windows of 90 s, 300 s and 10 min, across several compactions of a small ring
+    rng = np.random.default_rng(5)
+    ring = WindRing(capacity=3000)
+    fs, t0 = 4.0, 1_767_225_600.0
+    checked = 0
+    for k in range(12):
+        n = int(rng.integers(200, 1400))
+        t = t0 + (ring.newest_s - t0 + 1 / fs if ring.newest_s else 0.0) + np.arange(n) / fs
+        speed = 8.0 + 2.0 * k
+        e = -speed * 0.97 + 1.2 * rng.standard_normal(n)
+        nn = 0.2 * speed + 0.9 * rng.standard_normal(n)
+        u = 0.3 + 0.4 * rng.standard_normal(n)
+        ring.append(t, e, nn, u)
+        for avg in (90.0, 300.0, 600.0):
+            now = float(t[-1])
+            got = ring.stats(now - avg, now, avg, 8.0)
+            want = wind_statistics(*ring.between(now - avg, now), avg, 8.0, ring.spacing_s)
+            assert got.samples == want.samples > 0
+            for f in ("coverage", "speed_mps", "direction_deg", "incidence_deg",
+                      "turbulence_intensity", "speed_std_mps", "attack_deg"):
+                assert getattr(got, f) == pytest.approx(getattr(want, f), rel=1e-9, abs=1e-9), f
+            checked += 1
+    assert checked == 36 and len(ring) <= ring.capacity
+
+
 def test_learned_windows_are_the_envelopes_of_their_events() -> None:
     from vivride_ros.wind.lockin import learn_windows
 

@@ -19,7 +19,8 @@ offline; each is judged on its own, in arrival order, by the rules the accelerom
 
 What is taken is kept, as east/north/up components (:func:`~vivride_ros.wind.stats.
 earth_components`), for :data:`KEEP_S` of data time in a ring of fixed capacity
-(:data:`MAX_WIND_RATE_HZ` x :data:`KEEP_S` samples, 32 bytes each, in arrays of twice that: 2 MiB
+(:data:`MAX_WIND_RATE_HZ` x :data:`KEEP_S` samples, 32 bytes each, and 48 bytes of prefix sums
+each (:meth:`WindRing.stats`: a stretch's statistics in O(1)), in arrays of twice that: 5 MiB
 per anemometer).
 Wind never drives the step schedule; nothing here depends on the accelerometers.
 """
@@ -36,7 +37,7 @@ import numpy as np
 from ..bag.cdr_fast import CdrError, decode_stamped_vector, decode_stamped_vector_many
 from ..config import ConfigError
 from .config import WIND_TYPES, AnemometerConfig
-from .stats import earth_components
+from .stats import WindStats, coverage_of, earth_components, stats_from_moments
 
 #: Largest plausible wind velocity component, m/s (the record gust is 113 m/s).
 MAX_WIND_COMPONENT_MPS = 120.0
@@ -89,6 +90,9 @@ class WindRing:
     def __init__(self, capacity: int = int(MAX_WIND_RATE_HZ * KEEP_S)) -> None:
         self.capacity = int(capacity)
         self._cols = np.zeros((4, 2 * self.capacity))
+        #: prefix sums of e, n, u, e^2, n^2, e n from the arrays' start: column k sums the
+        #: samples at indices < k (so any stretch's moments are two columns apart: O(1))
+        self._cum = np.zeros((6, 2 * self.capacity + 1))
         self._lo = 0
         self._hi = 0
         #: the median spacing of the samples of the last append of at least 3, s (NaN: none)
@@ -115,17 +119,47 @@ class WindRing:
             keep = min(len(self), self.capacity - k)
             self._cols[:, :keep] = self._cols[:, self._hi - keep:self._hi]
             self._lo, self._hi = 0, keep
+            self._cum[:, 0] = 0.0
+            self._sums_from(0, keep)
         cols = self._cols
         cols[0, self._hi:self._hi + k] = t
         cols[1, self._hi:self._hi + k] = e
         cols[2, self._hi:self._hi + k] = n
         cols[3, self._hi:self._hi + k] = u
+        self._sums_from(self._hi, self._hi + k)
         self._hi += k
         if len(self) > self.capacity:
             self._lo = self._hi - self.capacity
         first = float(t[-1]) - KEEP_S
         if cols[0, self._lo] < first:
             self._lo += int(np.searchsorted(cols[0, self._lo:self._hi], first, side="left"))
+
+    def _sums_from(self, i0: int, i1: int) -> None:
+        """Prefix sums of the samples at indices [i0, i1) (those before i0 summed already)."""
+        if i1 <= i0:
+            return
+        e, n, u = self._cols[1, i0:i1], self._cols[2, i0:i1], self._cols[3, i0:i1]
+        vals = np.stack([e, n, u, e * e, n * n, e * n])
+        np.cumsum(vals, axis=1, out=vals)
+        self._cum[:, i0 + 1:i1 + 1] = self._cum[:, i0:i0 + 1] + vals
+
+    def stats(self, t0_s: float, t1_s: float, averaging_s: float,
+              deck_axis_azimuth_deg: float | None = None) -> WindStats:
+        """:func:`~vivride_ros.wind.stats.wind_statistics` of the samples stamped in
+        (t0_s, t1_s], from the prefix sums (O(1) but for the two searches; the coverage from
+        :attr:`spacing_s`, else the samples' median spacing)."""
+        t = self._cols[0, self._lo:self._hi]
+        a = self._lo + int(np.searchsorted(t, t0_s, side="right"))
+        b = self._lo + int(np.searchsorted(t, t1_s, side="right"))
+        k = b - a
+        if k <= 0:
+            return WindStats(float(averaging_s))
+        se, sn, su, see, snn, sen = (self._cum[:, b] - self._cum[:, a]).tolist()
+        me, mn = se / k, sn / k
+        return stats_from_moments(
+            averaging_s, k, coverage_of(self._cols[0, a:b], averaging_s, self.spacing_s), me, mn,
+            su / k, see / k - me * me, snn / k - mn * mn, sen / k - me * mn,
+            deck_axis_azimuth_deg)
 
     def between(self, t0_s: float, t1_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                           np.ndarray]:

@@ -5,8 +5,8 @@ and, at every full update of the pipeline (:meth:`WindMonitor.update`), gives a
 :class:`WindReport`:
 
 * per anemometer, its statistics over the estimator window and over 10 minutes (both ending at
-  the update's time; :func:`~vivride_ros.wind.stats.wind_statistics`) and its health (STALE
-  without a sample for ``stale_timeout_s``, WARN when the window's samples cover less than
+  the update's time; :func:`~vivride_ros.wind.stats.wind_statistics`, from the rings' prefix
+  sums: :meth:`~vivride_ros.wind.ingest.WindRing.stats`) and its health (STALE without a sample for ``stale_timeout_s``, WARN when the window's samples cover less than
   :data:`~vivride_ros.wind.stats.MIN_COVERAGE` of it or input was refused since the last update);
 * the deck's wind, the mean of the healthy anemometers' (:func:`~vivride_ros.wind.stats.
   mean_wind`), over the window and over 10 minutes;
@@ -38,7 +38,7 @@ from ..estimation.evidence import PersistencePrior, PersistenceScale
 from .config import AnemometerConfig
 from .ingest import WindInput
 from .lockin import LockinMap, LockinWindow
-from .stats import WindMean, WindStats, mean_wind, wind_statistics
+from .stats import WindMean, WindStats, mean_wind
 
 #: The convention of wind statistics, s.
 TEN_MINUTES_S = 600.0
@@ -170,14 +170,12 @@ class WindMonitor:
         self.input.flush()
         reports, storm = [], []
         for a in self.input.anemometers.values():
-            ring, dt = a.ring, a.ring.spacing_s
-            win = wind_statistics(*ring.between(now_s - p.window_s, now_s), p.window_s, axis, dt)
-            ten = wind_statistics(*ring.between(now_s - TEN_MINUTES_S, now_s), TEN_MINUTES_S,
-                                  axis, dt)
+            ring = a.ring  # (prefix sums: each statistic in O(1), whatever its length)
+            win = ring.stats(now_s - p.window_s, now_s, p.window_s, axis)
+            ten = ring.stats(now_s - TEN_MINUTES_S, now_s, TEN_MINUTES_S, axis)
             reports.append(self._health(a, now_s, win, ten))
             if reports[-1].level != "STALE":
-                storm.append(wind_statistics(*ring.between(now_s - STORM_AVERAGING_S, now_s),
-                                             STORM_AVERAGING_S, None, dt))
+                storm.append(ring.stats(now_s - STORM_AVERAGING_S, now_s, STORM_AVERAGING_S))
         healthy = [r for r in reports if r.level != "STALE"]
         deck = mean_wind([r.window for r in healthy], axis, p.window_s)
         deck10 = mean_wind([r.ten_minute for r in healthy], axis, TEN_MINUTES_S)

@@ -124,22 +124,44 @@ def wind_statistics(t_s: np.ndarray, east: np.ndarray, north: np.ndarray, up: np
     n = int(t.size)
     if n == 0:
         return WindStats(float(averaging_s))
-    dt = spacing_s if spacing_s is not None and math.isfinite(spacing_s) else (
-        float(np.median(np.diff(t))) if n >= 2 else 0.0)
-    coverage = min(1.0, n * dt / averaging_s) if dt > 0 else 0.0
     e = np.asarray(east, dtype=float)
     nn = np.asarray(north, dtype=float)
     me, mn, mw = float(e.sum()) / n, float(nn.sum()) / n, float(np.asarray(up).sum()) / n
+    de, dn = e - me, nn - mn  # (two passes: the deviations from the means)
+    return stats_from_moments(averaging_s, n, coverage_of(t, averaging_s, spacing_s), me, mn, mw,
+                              float(np.dot(de, de)) / n, float(np.dot(dn, dn)) / n,
+                              float(np.dot(de, dn)) / n, deck_axis_azimuth_deg)
+
+
+def coverage_of(t_s: np.ndarray, averaging_s: float, spacing_s: float | None = None) -> float:
+    """The share (0..1) of ``averaging_s`` that samples stamped ``t_s`` cover: their count times
+    ``spacing_s`` (None or NaN: their median spacing) over the averaging time."""
+    n = int(np.size(t_s))
+    dt = spacing_s if spacing_s is not None and math.isfinite(spacing_s) else (
+        float(np.median(np.diff(t_s))) if n >= 2 else 0.0)
+    return min(1.0, n * dt / averaging_s) if dt > 0 else 0.0
+
+
+def stats_from_moments(averaging_s: float, n: int, coverage: float, mean_east_mps: float,
+                       mean_north_mps: float, mean_up_mps: float, var_east: float,
+                       var_north: float, cov_east_north: float,
+                       deck_axis_azimuth_deg: float | None = None) -> WindStats:
+    """:class:`WindStats` of ``n`` samples from their horizontal moments (means, m/s; population
+    variances and covariance of east and north, m^2/s^2): ``sigma_u^2 = (E^2 var_e + 2 E N
+    cov_en + N^2 var_n) / U^2``, the variance of the along-wind component (module docstring)."""
+    if n == 0:
+        return WindStats(float(averaging_s))
+    me, mn = mean_east_mps, mean_north_mps
     speed = math.hypot(me, mn)
     if speed < CALM_MPS:
         return WindStats(float(averaging_s), n, coverage, speed)
-    # the along-wind component's deviation from U: ((e, n) - (E, N)) . (E, N) / U
-    du = ((e - me) * me + (nn - mn) * mn) / speed
-    sigma_u = math.sqrt(float(np.dot(du, du)) / n)
+    var_u = (me * me * var_east + 2.0 * me * mn * cov_east_north + mn * mn * var_north) \
+        / (speed * speed)
+    sigma_u = math.sqrt(max(var_u, 0.0))
     direction = direction_from_deg(me, mn)
     return WindStats(float(averaging_s), n, coverage, speed, direction,
                      incidence_deg(direction, deck_axis_azimuth_deg), sigma_u / speed, sigma_u,
-                     math.degrees(math.atan2(mw, speed)))
+                     math.degrees(math.atan2(mean_up_mps, speed)))
 
 
 class WindMean:
