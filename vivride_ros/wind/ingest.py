@@ -95,7 +95,8 @@ class WindRing:
         self._cum = np.zeros((6, 2 * self.capacity + 1))
         self._lo = 0
         self._hi = 0
-        #: the median spacing of the samples of the last append of at least 3, s (NaN: none)
+        #: the median spacing of the newest (at most 64) samples of the last append of at least 3,
+        #: s (NaN: none)
         self.spacing_s = math.nan
 
     def __len__(self) -> int:
@@ -110,8 +111,8 @@ class WindRing:
         k = int(t.size)
         if k == 0:
             return
-        if k >= 3:
-            self.spacing_s = float(np.median(np.diff(t)))
+        if k >= 3:  # (of the newest 64 at most: the spacing, not the gaps, at a bounded cost)
+            self.spacing_s = float(np.median(np.diff(t[-65:])))
         if k > self.capacity:
             t, e, n, u = t[-self.capacity:], e[-self.capacity:], n[-self.capacity:], u[-self.capacity:]
             k = self.capacity
@@ -271,11 +272,10 @@ class WindInput:
             while j < len(items) and not isinstance(items[j][0], np.ndarray) and items[j][2] == what:
                 j += 1
             datas = [it[0] for it in items[k:j]]
-            length = len(datas[0])
-            if j - k > 1 and all(len(d) == length for d in datas):
+            if j - k > 1 and len(set(map(len, datas))) == 1:
                 # messages of one length (the usual run) as a chunk's rows: decoded at once,
                 # each still judged on its own (the rows' decoder falls back per message)
-                datas = np.frombuffer(b"".join(datas), dtype=np.uint8).reshape(j - k, length)
+                datas = np.frombuffer(b"".join(datas), dtype=np.uint8).reshape(j - k, len(datas[0]))
             self._decode(a, datas, np.array([it[1] for it in items[k:j]], dtype=float), what)
             k = j
 
