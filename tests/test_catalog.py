@@ -1,6 +1,9 @@
-"""`vivride catalog`: the catalogue of a many-file archive equals one sequential replay of the
-whole archive, on a real Dask LocalCluster (1, 2 and 4 workers, a worker killed mid-run); bad
-files are reported and skipped; the 10-minute rule on the real Bergsøysund record; DuckDB."""
+"""`vivride catalog`: the catalogue of a many-file archive is, by the equivalence rule
+(`vivride_ros.catalog.equivalence`), the catalogue of one sequential replay of the whole
+archive, on a real Dask LocalCluster (1, 2 and 4 workers, a worker killed mid-run); events
+dated with hindsight against the truth; a mode switch is two events; conflicting recordings
+refused; bad files are reported and skipped; the 10-minute rule on the real Bergsøysund
+record; DuckDB."""
 
 from __future__ import annotations
 
@@ -22,19 +25,35 @@ import pytest
 from conftest import ROOT, run, vivride_cmd
 
 SLICE_S = 300.0
+VEHICLES = ("sedan", "truck", "van", "bus")
 
 
-def _same(a: dict[str, Any], b: dict[str, Any]) -> bool:
-    """Rows equal field by field (NaN equals NaN; floats bit for bit)."""
-    if a.keys() != b.keys():
-        return False
-    for k in a:
-        x, y = a[k], b[k]
-        if isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y):
-            continue
-        if x != y:
-            return False
-    return True
+def _events(rows: list[dict[str, Any]], event_rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    from vivride_ros.catalog.events import extract_events
+
+    return extract_events(rows, event_rows, VEHICLES, 5.0, 90.0, 0.012)
+
+
+def _replay_rows(bag: Path, overrides: dict[str, Any] | None = None,
+                 on_step: Any = None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Update rows and event rows of one `vivride replay` of ``bag``."""
+    from vivride_ros.catalog.steps import StepRecorder
+    from vivride_ros.replay import replay
+    from vivride_ros.runtime import build_pipeline
+    from vivride_ros.settings import load_node_yaml
+
+    rt = build_pipeline(load_node_yaml(None, overrides or {}))
+    assert tuple(rt.settings["vehicles"]) == VEHICLES
+    assert rt.settings["update_period_s"] == 5.0 and rt.pipeline.tracker.params.window_s == 90.0
+    rec = StepRecorder(rt.pipeline.tracker.params, VEHICLES)
+
+    def step(o: Any) -> None:
+        rec.step(o)
+        if on_step is not None:
+            on_step(o)
+
+    replay(bag, rt.settings, runtime=rt, on_step=step)
+    return rec.rows, rec.event_rows
 
 
 @pytest.fixture(scope="module")
@@ -78,23 +97,13 @@ def _statuses(out: Any) -> tuple[tuple[float, ...], ...]:
 def sequential(archive: Any) -> tuple[list[dict[str, Any]], list[dict[str, Any]], dict[float, Any]]:
     """Update rows and events of one `vivride replay` of the whole archive (the reference file
     holds each message of the archive once, in order), and every step's component statuses."""
-    from vivride_ros.catalog.events import extract_events
-    from vivride_ros.catalog.tasks import row_of
-    from vivride_ros.replay import replay
-    from vivride_ros.runtime import build_pipeline
-    from vivride_ros.settings import load_node_yaml
-
-    rt = build_pipeline(load_node_yaml(None))
-    vehicles = tuple(rt.settings["vehicles"])
-    rows: list[dict[str, Any]] = []
     statuses: dict[float, Any] = {}
 
     def on_step(o: Any) -> None:
-        rows.append(row_of(o, vehicles))
         statuses[o.time_s] = _statuses(o)
 
-    replay(archive[0].reference, rt.settings, runtime=rt, on_step=on_step)
-    events = extract_events(rows, vehicles, rt.settings["update_period_s"])
+    rows, event_rows = _replay_rows(archive[0].reference, on_step=on_step)
+    events = _events(rows, event_rows)
     assert len(events) == 2 and {e["max_level"] for e in events} == {"CLOSURE"}
     return rows, events, statuses
 
@@ -121,17 +130,14 @@ def _catalog(client: Any, paths: list[str], **kw: Any) -> Any:
                        slice_s=kw.pop("slice_s", SLICE_S), **kw)
 
 
-def _check_equal(run: Any, sequential: Any) -> None:
-    from vivride_ros.catalog.events import extract_events
+def _check_equal(run: Any, sequential: Any, exact: bool = False) -> None:
+    """The equivalence rule (bit for bit with ``exact``)."""
+    from vivride_ros.catalog.equivalence import compare
 
-    rows, events, _ = sequential
-    assert len(run.rows) == len(rows)
-    bad = [i for i, (a, b) in enumerate(zip(rows, run.rows)) if not _same(a, b)]
-    assert not bad, (bad[:3], rows[bad[0]], run.rows[bad[0]])
-    got = extract_events(run.rows, ("sedan", "truck", "van", "bus"), 5.0)
-    assert len(got) == len(events)
-    for a, b in zip(events, got):
-        assert _same(a, b)
+    rows, events = sequential[:2]
+    got = compare(rows, run.rows, events, _events(run.rows, run.event_rows))
+    assert got.ok, got.describe()
+    assert not exact or got.exact, got.describe()
 
 
 @pytest.mark.parametrize("workers", [1, 4])
@@ -253,17 +259,18 @@ def test_cli_writes_the_catalogue_reports_bad_files_and_exits_1(
     assert [Path(d["path"]).name for d in summary["damaged_files"]] == ["cut.mcap"]
     for name in ("notes.mcap", "cut.mcap", "cut_early.mcap", "talker.mcap", "talker_sqlite3"):
         assert name in proc.stderr
+    from vivride_ros.catalog.equivalence import compare
+
     rows, events, _ = sequential
     ev = pq.read_table(out / "events.parquet").to_pylist()
     assert len(ev) == len(events) == summary["events"]
-    for a, b in zip(events, ev):
-        for k in ("start_unix_s", "end_unix_s", "peak_amplitude_m", "frequency_hz", "max_level",
-                  "speed_limit_s", "closure_s", "bridge_mode_index", "bus_msi_percent_at_peak"):
-            assert a[k] == b[k] or (math.isnan(a[k]) and math.isnan(b[k])), k
+    for b in ev:
         assert b["source_files"] and all(Path(p).suffix == ".mcap" or "sqlite3" in p
                                          for p in b["source_files"])
+        b["source_files"] = []  # (the sequential reference has no files)
     up = pq.read_table(out / "updates.parquet").to_pylist()
-    assert len(up) == len(rows) and all(_same(a, b) for a, b in zip(rows, up))
+    got = compare(rows, up, events, ev)  # the written tables, every column
+    assert got.ok, got.describe()
     assert summary["coverage_per_sensor"]["deck_4"] == 0.0  # the dead sensor
     assert min(v for k, v in summary["coverage_per_sensor"].items() if k != "deck_4") > 0.5
     assert len(summary["gaps"]) == 1
@@ -350,7 +357,7 @@ def test_one_task_slice_is_the_sequential_replay(archive: Any, sequential: Any, 
     _c, client = cluster
     run = _catalog(client, [str(archive[0].files[0].parent.parent)], slice_s=math.inf)
     assert run.slices == 1
-    _check_equal(run, sequential)
+    _check_equal(run, sequential, exact=True)
 
 
 def test_a_warm_up_reproduces_the_nowcast_state_minor_components_included(
@@ -470,13 +477,14 @@ def test_merged_batches_are_the_merged_messages_of_any_files(tmp_path: Path) -> 
     """The catalogue's batched stream (chunks as arrays) against the message-by-message merge
     (heapq.merge by (log time, file), each message once per log time): the same messages in
     the same order, on files with ties, overlaps, repeats within and across files, two topics,
-    out-of-order chunks and a sqlite3 bag, for many bounds."""
+    out-of-order chunks and a sqlite3 bag, for many bounds and spans of files left out (the
+    reference drops each message of such a span by its log time, one by one)."""
     from vivride_ros.bag.mcap_io import BagWriter
     from vivride_ros.bag.storage import MessageBatch, open_writer, read_messages
     from vivride_ros.catalog.tasks import merged_batches, merged_messages
 
     rng = np.random.default_rng(5)
-    batches = dropped = 0
+    batches = dropped = left_out = whole = 0
     for case in range(12):
         paths = []
         pool = [b"\x00\x01\x00\x00" + rng.integers(0, 4, 12, dtype=np.uint8).tobytes()
@@ -500,13 +508,268 @@ def test_merged_batches_are_the_merged_messages_of_any_files(tmp_path: Path) -> 
                         data = data + b"\x00\x00\x00\x00"
                     w.write(topic, data, 1_000 + t)
             paths.append(str(tmp_path / f"c{case}f{f}") if sqlite else str(path))
-        for start, end in ((None, None), (1_010, None), (None, 1_050), (1_020, 1_030)):
-            want = _flat(merged_messages(paths, ["/a", "/b"], start, end))
-            got_items = list(merged_batches(paths, ["/a", "/b"], start, end))
+        # spans of files left out (--on-conflict first), ends included
+        drops = tuple((p, 1_000 + int(a), 1_000 + int(a + rng.integers(0, 15)))
+                      for p in paths[1:] for a in rng.integers(0, 60, 2))
+        for start, end, drop in ((None, None, ()), (1_010, None, ()), (None, 1_050, ()),
+                                 (1_020, 1_030, ()), (None, None, drops), (1_010, 1_050, drops)):
+            want = _flat(merged_messages(paths, ["/a", "/b"], start, end, drop))
+            got_items = list(merged_batches(paths, ["/a", "/b"], start, end, drop))
             batches += sum(type(m) is MessageBatch for m in got_items)
-            assert _flat(got_items) == want, (case, start, end)
-            if start is None and end is None:
+            assert _flat(got_items) == want, (case, start, end, drop)
+            if start is None and end is None and not drop:
                 raw = sum(len(_flat(read_messages(p))) for p in paths)
                 dropped += raw - len(want)
+                whole = len(want)
+            elif start is None and end is None:
+                left_out += whole - len(want)
     assert batches > 20  # the batched path was taken
     assert dropped > 20  # and repeats were there to drop
+    assert left_out > 20  # and spans left out
+
+
+# -- events dated with hindsight -------------------------------------------------------------
+#: The default bridge's modes nearest 0.1, 0.2, 0.33 and 0.5 Hz.
+ONSET_FREQUENCIES_HZ = (0.103, 0.197, 0.328, 0.496)
+
+
+@pytest.fixture(scope="module")
+def onsets(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """Two rounds of four simultaneous lock-ins (ONSET_FREQUENCIES_HZ, peak 0.6 of the closure
+    amplitude 0.04/f, 100 s hold): first growing in 60 s and decaying in 10 min, then growing
+    in 10 min and decaying in 60 s, 250 s apart; 4 sensors at 10 Hz in 10-min files; and one
+    sequential replay of it. (bench/bench_catalog.py --onsets N: the same over N seeds.)"""
+    from vivride_ros.scenarios.archive import write_archive
+
+    specs, t = [], 100.0
+    for g, d in ((60.0, 600.0), (600.0, 60.0)):
+        specs += [(f, 0.6 * 0.04 / f, t, g, 100.0, d) for f in ONSET_FREQUENCIES_HZ]
+        t += g + 100.0 + d + 250.0
+    a = write_archive(tmp_path_factory.mktemp("onsets") / "archive", duration_s=t,
+                      file_s=600.0, gap_s=None, fs_hz=10.0, events=specs, dead_sensor=None,
+                      seed=3)
+    rows, event_rows = _replay_rows(a.reference)
+    return a, specs, rows, _events(rows, event_rows)
+
+
+def _gate_m(f: float) -> float:
+    """The tracker's VIV gate at f (README "VIV detection": min(0.03 m, sqrt(2) 0.02 m/s² /
+    (2 pi f)²), the defaults accel_rms_on_ms2 and amplitude_on_m)."""
+    from vivride_ros.settings import load_node_yaml
+
+    p = load_node_yaml(None).tracker
+    assert (p.accel_rms_on_ms2, p.amplitude_on_m) == (0.02, 0.03)
+    return min(0.03, math.sqrt(2) * 0.02 / (2 * math.pi * f) ** 2)
+
+
+def test_events_start_and_end_when_the_motion_passed_the_gate(onsets: Any) -> None:
+    """start_unix_s and end_unix_s within 30 s of when the true amplitude (the truth's envelope,
+    solved in closed form for the gate) rose through the VIV gate and fell through it, at 0.1 to
+    0.5 Hz for growth and decay times of 60 s and 10 min; declared_unix_s and released_unix_s
+    are the live classifier's, later (up to minutes for a slow, small growth)."""
+    from vivride_ros.scenarios.archive import gate_crossings_s, lockin_breakpoints
+
+    a, specs, _, events = onsets
+    assert len(events) == len(specs)
+    for spec in specs:
+        up, down = gate_crossings_s(lockin_breakpoints(spec), _gate_m(spec[0]))
+        up, down = up + a.start_unix_s, down + a.start_unix_s
+        mine = [e for e in events if abs(e["frequency_hz"] - spec[0]) < 0.003
+                and abs(e["start_unix_s"] - up) < 300.0]
+        assert len(mine) == 1, spec
+        e = mine[0]
+        assert abs(e["start_unix_s"] - up) <= 30.0, (spec, e["start_unix_s"] - up)
+        assert abs(e["end_unix_s"] - down) <= 30.0, (spec, e["end_unix_s"] - down)
+        assert e["start_unix_s"] < e["declared_unix_s"] < e["released_unix_s"]
+        assert e["duration_s"] == e["end_unix_s"] - e["start_unix_s"]
+    # the classifier's declaration lags the gate by minutes for a slow, small growth
+    late = max(e["declared_unix_s"] - e["start_unix_s"] for e in events)
+    assert late > 200.0, late
+
+
+def test_the_onset_archive_in_slices_is_the_sequential_catalogue(onsets: Any, cluster: Any) -> None:
+    """Slice boundaries inside four simultaneous events, whose tracks' decisions read up to
+    40 min of their history (the stitch runs such slices on)."""
+    a, _, rows, events = onsets
+    run = _catalog(cluster[1], [str(a.files[0].parent.parent)], slice_s=600.0)
+    assert run.slices >= 3
+    _check_equal(run, (rows, events))
+
+
+# -- one event per mode ------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def mode_switch() -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Update rows and events of one replay of bags/mode_switch."""
+    rows, event_rows = _replay_rows(ROOT / "bags" / "mode_switch.mcap")
+    return rows, _events(rows, event_rows)
+
+
+def test_a_mode_switch_is_two_events_with_the_restriction_split(mode_switch: Any,
+                                                               cluster: Any) -> None:
+    """bags/mode_switch (0.276 Hz, then 0.381 Hz): two events, V7 then V9 (bridge.yaml), each
+    dated by the truth's gate crossings within 30 s, overlapping while one decays and the other
+    grows; the 0.381 Hz one at 0.15 m > 0.04/f is CLOSURE; the CLOSURE time over the events
+    sums to the sequential replay's (from its update rows, as the README's query sums it), and
+    the catalogue in 300 s slices is the sequential one."""
+    from vivride_ros.scenarios.archive import gate_crossings_s
+
+    bag = ROOT / "bags" / "mode_switch.mcap"
+    truth = json.loads(bag.with_suffix(".truth.json").read_text())
+    rows, events = mode_switch
+    assert [e["bridge_mode_index"] for e in events] == [6, 8]  # V7 (0.276 Hz), V9 (0.381 Hz)
+    t0 = 1_767_225_600.0
+    for e, c in zip(events, truth["viv"]["components"]):
+        f = c["frequency_breakpoints"][0][1]
+        up, down = gate_crossings_s([tuple(p) for p in c["amplitude_breakpoints"]], _gate_m(f))
+        assert abs(e["frequency_hz"] - f) < 0.003
+        assert abs(e["start_unix_s"] - (t0 + up)) <= 30.0
+        assert abs(e["end_unix_s"] - (t0 + down)) <= 30.0
+        peak = max(v for _, v in c["amplitude_breakpoints"])
+        assert e["peak_amplitude_m"] == pytest.approx(peak, rel=0.1)
+    assert events[1]["max_level"] == "CLOSURE" and 0.15 > 0.04 / 0.381
+    assert events[0]["max_level"] != "NORMAL"
+    # they ran at once while the first decayed and the second grew, each the other's overlap
+    over = events[0]["end_unix_s"] - events[1]["start_unix_s"]
+    assert over > 0 and events[0]["overlap_s"] == events[1]["overlap_s"] == over
+    t = np.array([r["time_unix_s"] for r in rows])
+    dt = np.minimum(np.diff(t, append=t[-1]), 5.0)
+    for level, key in (("CLOSURE", "closure_s"), ("SPEED_LIMIT", "speed_limit_s")):
+        total = float(sum(d for d, r in zip(dt, rows) if r["level"] == level))
+        assert sum(e[key] for e in events) == pytest.approx(total, abs=1e-9), level
+    assert sum(e["closure_s"] for e in events) > 600.0
+    assert all(e["closure_s"] > 100.0 for e in events)  # split, each its own share
+    run = _catalog(cluster[1], [str(bag)])
+    assert run.slices >= 3
+    _check_equal(run, (rows, events))
+
+
+# -- conflicting recordings ----------------------------------------------------------------------
+def test_conflicting_recordings_are_refused_or_resolved(cluster: Any, tmp_path: Path) -> None:
+    """The shipped bags all start at 2026-01-01T00:00Z: three of them together are different
+    recordings of one time. The command exits 2 naming the files and the time and writes
+    nothing; with --on-conflict first it catalogues the first file alone (the first given of
+    files that start together; the longest here, so nothing of the others is left) and lists
+    the later files' dropped spans (the time both cover: from their first log time, a 0.5 s
+    block at 50 Hz logged at its last sample, to their last sample)."""
+    import pyarrow.parquet as pq
+
+    from vivride_ros.catalog.equivalence import compare
+
+    bags = [ROOT / "bags" / f"{n}.mcap" for n in ("single_mode_lockin", "mode_switch",
+                                                   "buffeting_traffic")]
+    addr = cluster[0].scheduler_address
+    out = tmp_path / "refused"
+    proc = run(vivride_cmd("catalog", *map(str, bags), "--out", str(out), "--scheduler", addr,
+                           "--quiet"), timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and not out.exists()
+    first_line = proc.stderr.splitlines()[0]
+    assert "mode_switch.mcap" in first_line and "single_mode_lockin.mcap" in first_line
+    assert "2026-01-01T00:00:00.000Z" in first_line and "deck_1" in first_line
+    assert "buffeting_traffic.mcap" in proc.stderr and "--on-conflict" in proc.stderr
+    out = tmp_path / "first"
+    proc = run(vivride_cmd("catalog", *map(str, bags), "--out", str(out), "--scheduler", addr,
+                           "--quiet", "--on-conflict", "first", "--slice-s", "inf"), timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    t0 = 1_767_225_600.0
+    ends = {}
+    for b in bags:
+        tr = json.loads(b.with_suffix(".truth.json").read_text())
+        assert tr["fs_hz"] == 50.0
+        ends[b.name] = t0 + tr["duration_s"] - 1 / 50.0
+    dropped = {(Path(c["path"]).name, Path(c["with"]).name): (c["dropped_from_unix_s"],
+                                                             c["dropped_to_unix_s"])
+               for c in summary["conflicts"]}
+    assert set(dropped) == {("mode_switch.mcap", "single_mode_lockin.mcap"),
+                            ("buffeting_traffic.mcap", "single_mode_lockin.mcap"),
+                            ("buffeting_traffic.mcap", "mode_switch.mcap")}
+    for (later, earlier), (lo, hi) in dropped.items():
+        assert lo == pytest.approx(t0 + 24 / 50.0, abs=1e-6)
+        assert hi == pytest.approx(min(ends[later], ends[earlier]), abs=1e-6)
+    # the catalogue of the first file alone: one replay of it (exact with --slice-s inf)
+    rows, event_rows = _replay_rows(bags[0])
+    events = _events(rows, event_rows)
+    ev = pq.read_table(out / "events.parquet").to_pylist()
+    for e in ev:  # (the dropped files hold none of its data)
+        assert [Path(p).name for p in e["source_files"]] == ["single_mode_lockin.mcap"]
+        e["source_files"] = []
+    got = compare(rows, pq.read_table(out / "updates.parquet").to_pylist(), events, ev)
+    assert got.exact and got.rows > 0 and got.events >= 1, got.describe()
+
+
+def test_a_conflict_is_one_message_that_differs_an_overlap_is_not(
+        archive: Any, cluster: Any, tmp_path: Path) -> None:
+    """first_conflict on real files: the archive's overlapping sqlite3 split (the same bytes)
+    and a part against itself agree; a copy of a part with one block's samples changed
+    conflicts at that block's stamp and sensor (its header read back with the independent
+    rosbags deserializer). The catalogue refuses the pair; skip-later and first both give the
+    catalogue of the part alone, and say what they left out."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from vivride_ros.bag.mcap_io import BagWriter, read_messages
+    from vivride_ros.bag.storage import read_messages as read_any
+    from vivride_ros.catalog.conflicts import first_conflict
+    from vivride_ros.catalog.equivalence import compare
+
+    a, _, over = archive
+    part5, part6 = str(a.files[5]), str(a.files[6])
+    topics = ["/vivride/acceleration"]
+    lo = min(m.log_time_ns for m in read_any(str(over)))
+    hi = max(m.log_time_ns for m in read_any(str(over)))
+    assert first_conflict(part5, str(over), topics, lo, hi) is None
+    assert first_conflict(part6, str(over), topics, lo, hi) is None
+    part2 = str(a.files[2])  # 300-450 s: the first lock-in
+    msgs = list(read_messages(part2))
+    k = len(msgs) // 2
+    changed = tmp_path / "changed.mcap"
+    with BagWriter(changed) as w:
+        for i, m in enumerate(msgs):
+            if m.topic not in w.topics:
+                w.add_topic(m.topic, m.type_name)
+            data = m.data if i != k else m.data[:-8] + bytes(8)  # the last sample zeroed
+            w.write(m.topic, data, m.log_time_ns)
+    whole = (msgs[0].log_time_ns, msgs[-1].log_time_ns)
+    assert first_conflict(part2, part2, topics, *whole) is None
+    got = first_conflict(part2, str(changed), topics, *whole)
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg(
+        (ROOT / "msg_defs/vivride_msgs/msg/AccelerationBlock.msg").read_text(),
+        "vivride_msgs/msg/AccelerationBlock"))
+    msg = store.deserialize_cdr(msgs[k].data, "vivride_msgs/msg/AccelerationBlock")
+    want = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    assert got is not None and got[1:] == ("/vivride/acceleration", msg.header.frame_id)
+    assert got[0] == pytest.approx(want, abs=1e-9)
+    # the catalogue: refused, or the part alone
+    client = cluster[1]
+    pair = [part2, str(changed)]
+    refused = _catalog(client, pair, slice_s=math.inf)
+    assert refused.refused and not refused.rows
+    assert [(c.path, c.other) for c in refused.conflicts] == [(str(changed), part2)]
+    assert refused.conflicts[0].time_unix_s == pytest.approx(want, abs=1e-9)
+    alone = _catalog(client, [part2], slice_s=math.inf)
+    ref = (alone.rows, _events(alone.rows, alone.event_rows))
+    for policy in ("skip-later", "first"):
+        res = _catalog(client, pair, slice_s=math.inf, on_conflict=policy)
+        assert [r["path"] for r in res.conflict_report] == [str(changed)]
+        assert len(res.archive.files) == (1 if policy == "skip-later" else 2)
+        got = compare(*ref[:1], res.rows, ref[1], _events(res.rows, res.event_rows))
+        assert got.exact and got.rows > 20 and got.events == 1, (policy, got.describe())
+
+
+def test_the_overlap_sweep_finds_every_overlapping_pair() -> None:
+    """overlapping_pairs (a sweep over the files by start) against all pairs compared directly,
+    on random spans with ties, nesting and touching ends."""
+    from vivride_ros.catalog.conflicts import overlapping_pairs
+
+    rng = np.random.default_rng(2)
+    pairs = 0
+    for _ in range(300):
+        n = int(rng.integers(0, 12))
+        spans = sorted((int(a), int(a + rng.integers(0, 20))) for a in rng.integers(0, 50, n))
+        want = [(i, j, max(spans[i][0], spans[j][0]), min(spans[i][1], spans[j][1]))
+                for j in range(n) for i in range(j)
+                if max(spans[i][0], spans[j][0]) <= min(spans[i][1], spans[j][1])]
+        assert sorted(overlapping_pairs(spans)) == sorted(want), spans
+        pairs += len(want)
+    assert pairs > 1000

@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, TextIO
 
+from .conflicts import Conflict, first_conflict, overlapping_pairs, resolve
 from .plan import Archive, Timing, assemble, continuation, discover, first_full_time, slices
 from .tasks import (FileScan, SettingsSpec, SliceResult, first_data_time, run_baseline, run_slice,
                     same_signatures, scan_file, settings_of)
@@ -29,6 +30,13 @@ class CatalogRun:
     archive: Archive
     missing: list[tuple[str, str]]
     rows: list[dict[str, Any]] = field(default_factory=list)
+    event_rows: list[dict[str, Any]] = field(default_factory=list)  # steps.EventTracks rows
+    conflicts: list[Conflict] = field(default_factory=list)  # found (refused when not resolved)
+    conflict_report: list[dict[str, Any]] = field(default_factory=list)  # what was left out
+    drops: tuple[tuple[str, int, int], ...] = ()  # (path, from_ns, to_ns) left out (first)
+    refused: bool = False  # conflicts and no --on-conflict policy: nothing was catalogued
+    window_s: float = 90.0  # estimator.window_s (an update's estimate is of the window before)
+    match_hz: float = 0.012  # estimator.track_gate_hz (an advisory's component and an event's)
     baseline: list[dict[str, Any]] = field(default_factory=list)
     sensor_ok_steps: dict[str, int] = field(default_factory=dict)
     full_steps: int = 0
@@ -38,6 +46,7 @@ class CatalogRun:
     workers: int = 0
     wall_s: float = 0.0
     task_s: float = 0.0  # the slice tasks' wall time on their workers, summed
+    task_cpu_s: float = 0.0  # their CPU time, summed
     replayed_s: float = 0.0  # data time the slice tasks replayed (warm-ups and reruns included)
 
 
@@ -95,12 +104,29 @@ def _gather(client: Any, futures: list[Any], progress: Progress) -> list[Any]:
     return client.gather(futures)
 
 
+def find_conflicts(client: Any, arch: Archive, topics: Sequence[str]) -> list[Conflict]:
+    """The conflicts between the archive's files whose log-time ranges overlap (one task per
+    pair), in archive order of their later file (:mod:`.conflicts`)."""
+    pairs = overlapping_pairs([(f.first_ns, f.last_ns) for f in arch.files])
+    futs = [client.submit(first_conflict, arch.files[i].path, arch.files[j].path, list(topics),
+                          lo, hi, pure=False) for i, j, lo, hi in pairs]
+    out = []
+    for (i, j, lo, hi), got in zip(pairs, client.gather(futs)):
+        if got is not None:
+            out.append(Conflict(arch.files[j].path, arch.files[i].path, got[0], got[1], got[2],
+                                lo, hi))
+    return sorted(out, key=lambda c: [f.path for f in arch.files].index(c.path))
+
+
 def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
                 progress: TextIO | None = sys.stderr, slice_s: float | None = None,
                 warmup_s: float | None = None,
-                on_slices: Callable[[list[Any]], None] | None = None) -> CatalogRun:
+                on_slices: Callable[[list[Any]], None] | None = None,
+                on_conflict: str = "refuse") -> CatalogRun:
     """Catalogue ``paths`` on the Dask ``client``'s cluster; ``on_slices`` is called with the
-    slice futures once submitted (tests kill a worker there)."""
+    slice futures once submitted (tests kill a worker there). Conflicting files
+    (:mod:`.conflicts`) are refused (``refused``: nothing catalogued) unless ``on_conflict`` is
+    ``first`` or ``skip-later``."""
     t_start = time.perf_counter()
     files, missing = discover(paths)
     futures = client.map(scan_file, files, spec=spec, pure=False)
@@ -110,15 +136,32 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     # the run gap needs the timing (schedule), which needs t0: use a placeholder t0 first
     timing0, run_gap_s = timing_of(spec, 0.0, slice_s, warmup_s)
     arch = assemble(scans, p.gap_limit_s, run_gap_s)
-    run = CatalogRun(arch, missing)
+    run = CatalogRun(arch, missing, window_s=p.window_s, match_hz=p.track_gate_hz)
     run.workers = len(client.scheduler_info().get("workers", {}))
     if not arch.files:
         run.wall_s = time.perf_counter() - t_start
         return run
     channels = _union_channels(arch.files)
+    drops: tuple[tuple[str, int, int], ...] = ()
+    run.conflicts = find_conflicts(client, arch, [c.topic for c in channels])
+    if run.conflicts:
+        if on_conflict == "refuse":
+            run.refused = True
+            run.wall_s = time.perf_counter() - t_start
+            return run
+        res = resolve(run.conflicts, on_conflict)
+        run.conflict_report = res.report
+        drops = run.drops = res.drops
+        pairs = {(c.path, c.other) for c in run.conflicts}
+        if res.skipped:
+            arch = assemble(scans, p.gap_limit_s, run_gap_s, leave_out=res.skipped)
+            run.archive = arch
+            channels = _union_channels(arch.files)
+        arch.overlaps = [o for o in arch.overlaps if (o["path"], o["with"]) not in pairs]
     # each run's first data time, as the sequential replay takes it
     probes = [client.submit(first_data_time, [f.path for f in arch.files[a:b]],
-                            None if r == 0 else arch.files[a].first_ns, spec, channels, pure=False)
+                            None if r == 0 else arch.files[a].first_ns, spec, channels, drops,
+                            pure=False)
               for r, (a, b) in enumerate(arch.runs)]
     firsts = client.gather(probes)
     t0 = firsts[0] if firsts[0] is not None else arch.start_ns * 1e-9
@@ -126,7 +169,7 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     run.timing = timing
     anchors = [first_full_time(timing, t if t is not None else arch.files[a].first_ns * 1e-9, r == 0)
                for r, ((a, _), t) in enumerate(zip(arch.runs, firsts))]
-    specs = slices(arch, timing, anchors)
+    specs = [replace(s, drops=drops) for s in slices(arch, timing, anchors)]
     run.slices = len(specs)
     futs = [client.submit(run_slice, s, spec, channels, pure=False) for s in specs]
     bfuts = [client.submit(run_baseline, s, spec, channels, pure=False) for s in specs]
@@ -141,7 +184,7 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     results: list[SliceResult | None] = [None] * n
     pending = {f: i for i, f in enumerate(futs)}
     rerunning: set[int] = set()
-    first_pass_s = first_pass_data_s = 0.0  # the speculative runs that a rerun replaced
+    first_pass_s = first_pass_data_s = first_pass_cpu_s = 0.0  # runs that a rerun replaced
     k = 1  # slices [0, k) are final
     bar = Progress(progress, "slices", n)
     queue = as_completed(futs)
@@ -174,6 +217,7 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
                       f"{specs[k].warmup_s:.0f} s -> {new.warmup_s:.0f} s)", file=progress)
             first_pass_s += cur.elapsed_s
             first_pass_data_s += cur.data_s
+            first_pass_cpu_s += cur.cpu_s
             specs[k] = new
             rerunning.add(k)
             f2 = client.submit(run_slice, new, spec, channels, pure=False)
@@ -183,10 +227,12 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     assert k == n and all(r is not None for r in results)
     baselines = client.gather(bfuts)
     run.task_s = sum(r.elapsed_s for r in results if r) + first_pass_s
+    run.task_cpu_s = sum(r.cpu_s for r in results if r) + first_pass_cpu_s
     run.replayed_s = sum(r.data_s for r in results if r) + first_pass_data_s
     for r, b in zip(results, baselines):
         assert r is not None
         run.rows.extend(r.rows)
+        run.event_rows.extend(r.event_rows)
         run.baseline.extend(b)
         run.full_steps += r.full_steps
         for k, v in r.sensor_ok_steps.items():

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from .engine import CatalogRun
-from .events import extract_events
+from .events import extract_events, restricted_time_s
 
 
 def baseline_events(rows: Sequence[dict[str, Any]]) -> tuple[list[dict[str, Any]], int]:
@@ -43,7 +43,9 @@ def write_catalog(run: CatalogRun, out: Path, vehicles: Sequence[str],
     timing = run.timing
     update_s = timing.update_s if timing is not None else 5.0
     files = [(f.path, f.first_ns * 1e-9, f.last_ns * 1e-9) for f in run.archive.files]
-    events = extract_events(run.rows, vehicles, update_s, files) if run.rows else []
+    used = used_spans(files, run.drops)
+    events = extract_events(run.rows, run.event_rows, vehicles, update_s, run.window_s,
+                            run.match_hz, used) if run.rows else []
     ev_cols = _event_columns(vehicles)
     table = pa.table({c: [e[c] for e in events] for c in ev_cols},
                      schema=_event_schema(vehicles)) if events else pa.table(
@@ -84,8 +86,10 @@ def write_catalog(run: CatalogRun, out: Path, vehicles: Sequence[str],
         "skipped_files": arch.skipped + [{"path": p, "status": "missing", "reason": w}
                                          for p, w in run.missing],
         "damaged_files": arch.damaged,
+        "conflicts": run.conflict_report,
         "events": len(events),
         "events_per_mode": per_mode,
+        "restricted_s": _restricted(run.rows, events, update_s),
         "baseline": {"rule": "10-minute rule: RMS >= 3 cm/s^2 and largest PSD peak >= 10x the "
                              "second", "windows": b_windows, "viv_windows":
                      sum(1 for _ in {r["start_unix_s"] for r in base if r["sensor_viv"]}),
@@ -99,6 +103,34 @@ def write_catalog(run: CatalogRun, out: Path, vehicles: Sequence[str],
     (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
     plot_events(events, out / "events.png", mode_names)
     return summary
+
+
+def used_spans(files: Sequence[tuple[str, float, float]],
+               drops: Sequence[tuple[str, int, int]]) -> list[tuple[str, float, float]]:
+    """The (path, first, last unix s) spans of the files' data the catalogue used: each file's
+    log-time range without the spans ``--on-conflict first`` left out of it."""
+    out = []
+    for path, a, b in files:
+        pieces = [(a, b)]
+        for p, lo_ns, hi_ns in drops:
+            if p != path:
+                continue
+            lo, hi = lo_ns * 1e-9, hi_ns * 1e-9
+            pieces = [q for x, y in pieces for q in ((x, min(y, lo)), (max(x, hi), y))
+                      if q[0] < q[1]]
+        out.extend((path, x, y) for x, y in pieces)
+    return out
+
+
+def _restricted(rows: Sequence[dict[str, Any]], events: Sequence[dict[str, Any]],
+                update_s: float) -> dict[str, float]:
+    """The time under SPEED_LIMIT and CLOSURE over all steps, and the part no event holds
+    (restrictions of motion never classified VIV)."""
+    total = restricted_time_s(rows, update_s)
+    return {"speed_limit_s": total["SPEED_LIMIT"], "closure_s": total["CLOSURE"],
+            "speed_limit_s_outside_events": total["SPEED_LIMIT"] - sum(
+                e["speed_limit_s"] for e in events),
+            "closure_s_outside_events": total["CLOSURE"] - sum(e["closure_s"] for e in events)}
 
 
 def _covered_s(files: Sequence[tuple[str, float, float]]) -> float:
@@ -130,12 +162,13 @@ def _event_schema(vehicles: Sequence[str]) -> Any:
 
     fields = [("event_id", pa.int64()), ("start_unix_s", pa.float64()),
               ("end_unix_s", pa.float64()), ("duration_s", pa.float64()),
+              ("declared_unix_s", pa.float64()), ("released_unix_s", pa.float64()),
               ("frequency_hz", pa.float64()), ("bridge_mode_index", pa.int64()),
               ("peak_time_unix_s", pa.float64()), ("peak_amplitude_m", pa.float64()),
               ("mean_amplitude_m", pa.float64()), ("updates", pa.int64()),
               ("max_level", pa.string()), ("speed_limit_s", pa.float64()),
-              ("closure_s", pa.float64()), ("tightest_min_speed_kmh", pa.float64()),
-              ("tightest_max_speed_kmh", pa.float64())]
+              ("closure_s", pa.float64()), ("overlap_s", pa.float64()),
+              ("tightest_min_speed_kmh", pa.float64()), ("tightest_max_speed_kmh", pa.float64())]
     for v in vehicles:
         fields += [(f"{v}_ovtv_at_peak", pa.float64()), (f"{v}_msi_percent_at_peak", pa.float64())]
     fields.append(("source_files", pa.list_(pa.string())))

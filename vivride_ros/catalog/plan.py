@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -20,7 +20,8 @@ def discover(paths: Sequence[str]) -> tuple[list[str], list[tuple[str, str]]]:
     """The recordings under ``paths`` (searched recursively): MCAP files, rosbag2 directories
     (a directory with ``metadata.yaml`` or storage files is one recording) and bare ``.db3``
     files; a file named on the command line is taken whatever its name. Returns (recordings,
-    [(path, why)] of paths that do not exist)."""
+    in the order of ``paths`` and by name within a directory, each once; [(path, why)] of paths
+    that do not exist)."""
     found: list[str] = []
     missing: list[tuple[str, str]] = []
     for p in paths:
@@ -31,8 +32,7 @@ def discover(paths: Sequence[str]) -> tuple[list[str], list[tuple[str, str]]]:
             _walk(path, found)
         else:
             found.append(str(path.resolve()))
-    out = sorted(dict.fromkeys(found))
-    return out, missing
+    return list(dict.fromkeys(found)), missing
 
 
 def _walk(d: Path, found: list[str]) -> None:
@@ -75,14 +75,16 @@ class Archive:
         return max(f.last_ns for f in self.files)
 
 
-def assemble(scans: Sequence[FileScan], gap_limit_s: float, run_gap_s: float) -> Archive:
-    """Order the usable scans by data time; a file whose messages equal an earlier one's
-    (same digest) is a duplicate and left out; overlaps of log-time ranges and gaps longer than
+def assemble(scans: Sequence[FileScan], gap_limit_s: float, run_gap_s: float,
+             leave_out: Collection[str] = ()) -> Archive:
+    """Order the usable scans by data time (ties in the order given: the PATH arguments'); a
+    file whose messages equal an earlier one's (same digest) is a duplicate and left out, and
+    so are the files ``leave_out`` names; overlaps of log-time ranges and gaps longer than
     ``gap_limit_s`` between files are recorded; runs are cut where a gap exceeds ``run_gap_s``
     (where the sequential replay's schedule skips, and its full updates start anew)."""
     arch = Archive([])
     by_digest: dict[tuple[str, int], str] = {}
-    for s in sorted(scans, key=lambda s: (s.first_ns, s.path)):
+    for s in sorted(scans, key=lambda s: s.first_ns):  # (stable: ties keep the given order)
         if not s.usable:
             arch.skipped.append({"path": s.path, "status": s.status, "reason": s.reason})
             continue
@@ -91,6 +93,8 @@ def assemble(scans: Sequence[FileScan], gap_limit_s: float, run_gap_s: float) ->
             arch.duplicates.append({"path": s.path, "duplicate_of": by_digest[key]})
             continue
         by_digest[key] = s.path
+        if s.path in leave_out:
+            continue  # (and so are its duplicates)
         if s.status == "damaged":
             arch.damaged.append({"path": s.path, "status": s.status, "reason": s.reason})
         arch.files.append(s)

@@ -23,6 +23,7 @@ from ..pipeline import MINOR_CRITICALITY, PipelineOutput
 from ..replay import NoAccelerometerData, input_channels, replay
 from ..runtime import Runtime, build_pipeline, default_input_topics
 from ..settings import Settings, load_node_yaml
+from .steps import EventTracks, StepRecorder, exact_time, row_of  # noqa: F401 (row_of: API)
 
 
 @dataclass(frozen=True)
@@ -130,20 +131,31 @@ def scan_file(path: str, spec: SettingsSpec) -> FileScan:
 
 
 # -- the merged message stream -------------------------------------------------------------------
+#: Log-time spans of files left out of the stream: (path, from_ns, to_ns), both ends included.
+Drops = tuple[tuple[str, int, int], ...]
+
+
+def _dropped_spans(drops: Drops, path: str) -> list[tuple[int, int]]:
+    return [(a, b) for p, a, b in drops if p == path]
+
+
 def merged_messages(paths: Sequence[str], topics: Iterable[str], start_ns: int | None,
-                    end_ns: int | None) -> Iterator[BagMessage]:
+                    end_ns: int | None, drops: Drops = ()) -> Iterator[BagMessage]:
     """The messages of ``topics`` of the files ``paths`` as one stream in log-time order, with
     ``start_ns <= log_time < end_ns`` (None: open), each message once: a message repeated in
     overlapping files (same topic, log time and bytes, compared in full) is passed on only the
-    first time."""
+    first time. A file's messages logged within one of its ``drops`` spans are left out."""
     wanted = list(topics)
 
     def one(p: str) -> Iterator[tuple[int, int, BagMessage]]:
+        spans = _dropped_spans(drops, p)
         for m in read_messages(p, topics=wanted, report=ReadReport()):
             if start_ns is not None and m.log_time_ns < start_ns:
                 continue
             if end_ns is not None and m.log_time_ns >= end_ns:
                 break
+            if any(a <= m.log_time_ns <= b for a, b in spans):
+                continue
             yield m.log_time_ns, 0, m
 
     streams = [((t, i, m) for t, _, m in one(p)) for i, p in enumerate(paths)]
@@ -160,16 +172,19 @@ def merged_messages(paths: Sequence[str], topics: Iterable[str], start_ns: int |
 
 
 def _bounded(p: str, wanted: list[str], start_ns: int | None,
-             end_ns: int | None) -> Iterator[BagMessage | MessageBatch]:
+             end_ns: int | None, drops: Drops = ()) -> Iterator[BagMessage | MessageBatch]:
     """``read_batches`` of one file with :func:`merged_messages`' bounds: messages logged before
     ``start_ns`` left out, the file's stream ended at its first message logged at or after
-    ``end_ns``."""
+    ``end_ns``, messages logged in one of the file's ``drops`` spans left out."""
+    spans = _dropped_spans(drops, p)
     for item in read_batches(p, topics=wanted, report=ReadReport()):
         if type(item) is not MessageBatch:
             if start_ns is not None and item.log_time_ns < start_ns:
                 continue
             if end_ns is not None and item.log_time_ns >= end_ns:
                 return
+            if any(a <= item.log_time_ns <= b for a, b in spans):
+                continue
             yield item
             continue
         t = item.log_time_ns
@@ -178,8 +193,16 @@ def _bounded(p: str, wanted: list[str], start_ns: int | None,
             over = t >= end_ns
             if over.any():
                 stop = int(np.argmax(over))
-        keep = slice(0, stop) if start_ns is None else np.flatnonzero(t[:stop] >= start_ns)
-        b = item if (start_ns is None and stop == len(t)) else _rows_of(item, keep)
+        keep: Any = slice(0, stop) if start_ns is None else np.flatnonzero(t[:stop] >= start_ns)
+        whole = start_ns is None and stop == len(t)
+        if spans:
+            idx = np.arange(stop)[keep]
+            out = np.zeros(len(idx), dtype=bool)
+            for a, b in spans:
+                out |= (t[idx] >= a) & (t[idx] <= b)
+            if out.any():
+                keep, whole = idx[~out], False
+        b = item if whole else _rows_of(item, keep)
         if len(b.log_time_ns):
             yield b
         if stop < len(t):
@@ -209,14 +232,14 @@ class _Head:
 
 
 def merged_batches(paths: Sequence[str], topics: Iterable[str], start_ns: int | None,
-                   end_ns: int | None) -> Iterator[BagMessage | MessageBatch]:
+                   end_ns: int | None, drops: Drops = ()) -> Iterator[BagMessage | MessageBatch]:
     """:func:`merged_messages` with MCAP chunks of uniform messages as
     :class:`~vivride_ros.bag.storage.MessageBatch` arrays (the replay's fast path): the same
     messages in the same order (the merge takes from the stream whose next message has the
     smallest (log time, file index), as far as that stays the smallest), each once (the
     duplicates of one log time found by their bytes, all of a batch's rows at once)."""
     wanted = list(topics)
-    heads = [h for h in (_Head(_bounded(p, wanted, start_ns, end_ns), i)
+    heads = [h for h in (_Head(_bounded(p, wanted, start_ns, end_ns, drops), i)
                          for i, p in enumerate(paths)) if h.item is not None]
     seen_t: int | None = None
     seen: set[tuple[str, bytes]] = set()
@@ -308,11 +331,14 @@ class SliceSpec:
     full_every_s: float
     baseline_t0_s: float
     warmup_s: float
+    #: (path, from_ns, to_ns): log-time spans of files left out (``--on-conflict first``)
+    drops: tuple[tuple[str, int, int], ...] = ()
 
 
 @dataclass
 class SliceResult:
-    """A slice's kept rows and the signatures of its head and tail steps."""
+    """A slice's kept update rows and event rows and the signatures of its head and tail
+    steps."""
 
     index: int
     rows: list[dict[str, Any]]
@@ -324,6 +350,8 @@ class SliceResult:
     pid: int = 0
     elapsed_s: float = 0.0  # the task's wall time on its worker
     data_s: float = 0.0  # data time replayed (warm-up included)
+    event_rows: list[dict[str, Any]] = field(default_factory=list)  # kept (steps.EventTracks)
+    cpu_s: float = 0.0  # the task's CPU time on its worker (a shared machine's wall time is not)
 
 
 def _key(d: Any) -> tuple[Any, ...] | None:
@@ -341,22 +369,26 @@ def _content(d: Any) -> tuple[Any, ...] | None:
             float(d.time_to_closure_s), float(d.time_to_comfort_limit_s))
 
 
-def signature(out: PipelineOutput, rt: Runtime) -> tuple[Any, ...]:
+def signature(out: PipelineOutput, rt: Runtime, events: EventTracks | None = None) -> tuple[Any, ...]:
     """Everything of a step that later steps depend on and that a warm-up could get wrong:
     step time and kind, decision and advisory (level, band, estimate), VIV state, every track's
-    state, onset time, frequency, amplitude and mode (not its id, which counts from the start),
-    the components that could restrict traffic, the advisory hold's memory (not ``since``,
-    which only dates the advisory) and the nowcast's choices (:meth:`~vivride_ros.estimation.
-    nowcast.Nowcaster.choices`: components, fits, hysteresis, cadence phase). Two runs whose
-    signatures agree (:func:`same_signatures`) over the comparison stretch have converged."""
+    state, onset time, frequency, amplitude and mode (not its id, which counts from the start)
+    and, with ``events`` (fed this step already), the catalogue's gate run and open event of
+    the track (:meth:`~vivride_ros.catalog.steps.EventTracks.state_of`), the components that
+    could restrict traffic, the advisory hold's memory (not ``since``, which only dates the
+    advisory) and the nowcast's choices (:meth:`~vivride_ros.estimation.nowcast.Nowcaster.
+    choices`: components, fits, hysteresis, cadence phase). Times are integer µs (compared
+    exactly, not within the float tolerance). Two runs whose signatures agree
+    (:func:`same_signatures`) over the comparison stretch have converged."""
     resume, held = rt.pipeline.hold.memory()
     recent = list(held)
     # a head entry followed by one of the same level and band decides nothing the second does
     # not (it only dates a run of equal decisions): drop it, so that equal states compare equal
     while len(recent) > 1 and _key(recent[0][1]) == _key(recent[1][1]):
         recent.pop(0)
-    tracks = tuple(sorted((int(t.state), -1.0 if t.event_start_s is None else float(t.event_start_s),
-                           float(t.frequency_hz), float(t.amplitude_m), int(t.bridge_mode_index))
+    tracks = tuple(sorted((int(t.state), exact_time(t.event_start_s), float(t.frequency_hz),
+                           float(t.amplitude_m), int(t.bridge_mode_index),
+                           events.state_of(t, float(out.time_s)) if events is not None else ())
                           for t in out.tracks))
     # the components that could restrict traffic (the decision reads them). The minor ones'
     # amplitudes of now follow the nowcast's choices (compared below), but also the tracks'
@@ -364,12 +396,12 @@ def signature(out: PipelineOutput, rt: Runtime) -> tuple[Any, ...]:
     # compared, they would make nearly every quiet slice run on.
     comps = tuple(sorted((float(c.now.frequency_hz), float(c.now.amplitude_m),
                           float(c.now.amplitude_std_m), float(c.now.growth_rate_m_s),
-                          float(c.now.time_s), float(c.growing_for_s))
+                          exact_time(c.now.time_s), float(c.growing_for_s))
                          for c in out.components if c.criticality >= MINOR_CRITICALITY))
     return (float(out.time_s), out.full_update, out.is_viv, out.stale, out.evidence,
             _content(out.decision), _content(out.advisory), tracks, resume,
             _content(recent[0][1]) if recent else None,
-            tuple((float(t), _content(d)) for t, d in recent[1:]), comps,
+            tuple((exact_time(t), _content(d)) for t, d in recent[1:]), comps,
             rt.pipeline.nowcast.choices())
 
 
@@ -393,37 +425,6 @@ def same_signatures(a: Sequence[tuple[Any, ...]], b: Sequence[tuple[Any, ...]]) 
     """Two runs' signatures agree: the same steps at the same times (exactly), the same states,
     levels and bands, floats within :data:`SIGNATURE_REL_TOL`."""
     return len(a) == len(b) and all(x[0] == y[0] and _same(x, y) for x, y in zip(a, b))
-
-
-def _dominant(out: PipelineOutput) -> Any:
-    i = out.dominant_index
-    return out.tracks[i] if 0 <= i < len(out.tracks) else None
-
-
-def row_of(out: PipelineOutput, vehicles: Sequence[str]) -> dict[str, Any]:
-    """One ``updates.parquet`` row of a step."""
-    dom = _dominant(out)
-    adv = out.advisory
-    row: dict[str, Any] = {
-        "time_unix_s": float(out.time_s),
-        "full_update": bool(out.full_update),
-        "frequency_hz": float(dom.frequency_hz) if dom is not None else math.nan,
-        "amplitude_m": float(dom.amplitude_m) if dom is not None else math.nan,
-        "state": dom.state_name if dom is not None else "none",
-        "bridge_mode_index": int(dom.bridge_mode_index) if dom is not None else -1,
-        "is_viv": bool(out.is_viv),
-        "stale": bool(out.stale),
-        "level": adv.level.name if adv is not None else "NONE",
-        "min_speed_kmh": float(adv.min_speed_kmh) if adv is not None else math.nan,
-        "max_speed_kmh": float(adv.max_speed_kmh) if adv is not None else math.nan,
-        "advisory_frequency_hz": float(adv.frequency_hz) if adv is not None else math.nan,
-        "advisory_amplitude_m": float(adv.amplitude_m) if adv is not None else math.nan,
-    }
-    for v in vehicles:
-        rows = [r for r in out.comfort_rows if r.vehicle == v]
-        row[f"{v}_ovtv"] = max((r.ovtv for r in rows), default=math.nan)
-        row[f"{v}_msi_percent"] = max((r.msi_percent for r in rows), default=math.nan)
-    return row
 
 
 #: Block layouts :meth:`_BaselineSamples.batch` looks up per batch (more: one by one).
@@ -609,7 +610,7 @@ class FirstDataTime(Exception):
 
 
 def first_data_time(files: Sequence[str], start_ns: int | None, spec: SettingsSpec,
-                    channels: list[Any]) -> float | None:
+                    channels: list[Any], drops: Drops = ()) -> float | None:
     """The data time at which a sequential replay of the stream would fix its step grid (the
     first plausible data time, exactly as :func:`~vivride_ros.replay.replay` takes it)."""
 
@@ -618,7 +619,7 @@ def first_data_time(files: Sequence[str], start_ns: int | None, spec: SettingsSp
 
     try:
         replay(files[0], settings_of(spec), runtime=fresh_runtime(spec), channels=channels,
-               messages=lambda topics, rep: merged_batches(files, topics, start_ns, None),
+               messages=lambda topics, rep: merged_batches(files, topics, start_ns, None, drops),
                first_step_s=hook)
     except FirstDataTime as got:
         return got.t
@@ -631,10 +632,10 @@ def run_slice(spec: SliceSpec, settings: SettingsSpec, channels: list[Any]) -> S
 
     import time
 
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), time.process_time()
     rt = fresh_runtime(settings)
-    vehicles = tuple(rt.settings["vehicles"])
-    rows: list[dict[str, Any]] = []
+    rec = StepRecorder(rt.pipeline.tracker.params, tuple(rt.settings["vehicles"]),
+                       spec.keep_start_s, spec.keep_end_s)
     sigs: list[tuple[Any, ...]] = []
     tail: list[tuple[Any, ...]] = []
     ok_steps: dict[str, int] = {}
@@ -649,24 +650,25 @@ def run_slice(spec: SliceSpec, settings: SettingsSpec, channels: list[Any]) -> S
     def on_step(out: PipelineOutput) -> None:
         nonlocal full
         t = out.time_s
+        rec.step(out)
         if spec.keep_start_s <= t < spec.keep_end_s:
-            rows.append(row_of(out, vehicles))
             if out.full_update:
                 full += 1
                 for h in out.sensor_health:
                     ok_steps[h.sensor_id] = ok_steps.get(h.sensor_id, 0) + (h.level == "OK")
             if t < spec.head_end_s:
-                sigs.append(signature(out, rt))
+                sigs.append(signature(out, rt, rec.events))
         if spec.keep_end_s <= t < spec.tail_end_s:
-            tail.append(signature(out, rt))
+            tail.append(signature(out, rt, rec.events))
 
     res = replay(spec.files[0], rt.settings, runtime=rt, channels=channels,
                  messages=lambda topics, rep: merged_batches(
-                     spec.files, topics, spec.read_start_ns, spec.read_end_ns),
+                     spec.files, topics, spec.read_start_ns, spec.read_end_ns, spec.drops),
                  on_step=on_step, first_step_s=None if first is None else first_step)
     data_s = res.end_s - res.start_s if res.messages else 0.0
-    return SliceResult(spec.index, rows, sigs, tail, ok_steps, full, spec.warmup_s, os.getpid(),
-                       time.perf_counter() - t_start, data_s)
+    return SliceResult(spec.index, rec.rows, sigs, tail, ok_steps, full, spec.warmup_s,
+                       os.getpid(), time.perf_counter() - t_start, data_s, rec.event_rows,
+                       time.process_time() - cpu_start)
 
 
 def run_baseline(spec: SliceSpec, settings: SettingsSpec, channels: list[Any],
@@ -679,6 +681,6 @@ def run_baseline(spec: SliceSpec, settings: SettingsSpec, channels: list[Any],
     start_ns = None if math.isinf(spec.keep_start_s) else int(
         (t0 + math.ceil((spec.keep_start_s - t0) / window_s - 1e-9) * window_s - 1.0) * 1e9)
     end_ns = None if math.isinf(spec.keep_end_s) else int((spec.keep_end_s + window_s + 1.0) * 1e9)
-    for m in merged_batches(spec.files, [c.topic for c in channels], start_ns, end_ns):
+    for m in merged_batches(spec.files, [c.topic for c in channels], start_ns, end_ns, spec.drops):
         base.item(m)
     return base.windows(t0, spec.keep_start_s, spec.keep_end_s, window_s)

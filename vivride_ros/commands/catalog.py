@@ -26,13 +26,16 @@ def register(sub: argparse._SubParsersAction) -> None:
             "baseline.parquet (the published 10-minute rule), summary.json and events.png. Files "
             "are ordered by data time; duplicated files are used once, overlapping ones without "
             "counting a message twice; gaps, overlaps, duplicates and bad files are reported. "
+            "Files that hold different data of one sensor at one time (two different recordings "
+            "of the same time) are refused unless --on-conflict says which to keep. "
             "The workers read the files by path: a cluster needs a shared file system."),
         epilog=f"Exit status: 0 when every file was catalogued (duplicates and overlaps are "
                f"reported, not errors); {EXIT_SKIPPED} when any file was skipped (unreadable, "
                f"truncated beyond use, foreign, empty, missing) or damaged (its readable part "
                f"was used), or nothing usable was found; the catalogue of the rest is written "
-               f"either way; 2 for bad arguments or configuration (the message names the key) "
-               f"or a scheduler that cannot be reached.")
+               f"either way; 2 for bad arguments or configuration (the message names the key), "
+               f"a scheduler that cannot be reached, or conflicting recordings without "
+               f"--on-conflict (nothing is written).")
     p.add_argument("paths", nargs="+", metavar="PATH", help="files or directories")
     add_settings_options(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
@@ -48,6 +51,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--warmup-s", type=float, default=None, metavar="S",
                    help="initial warm-up before each slice (default 2 x estimator.window_s + "
                         "hold_s; lengthened where the stitch needs it)")
+    p.add_argument("--on-conflict", choices=("first", "skip-later"), default=None,
+                   help="files that hold different data of one sensor at one time: keep the "
+                        "earlier file's data over the time both cover (first) or leave the later "
+                        "file out (skip-later); default: refuse the set (exit 2). The earlier "
+                        "file: the first by data time, then in the order the PATHs are given")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -91,11 +99,22 @@ def run(args: argparse.Namespace) -> int:
         return fail(prog, f"--scheduler {args.scheduler}: cannot connect: {exc}")
     try:
         result = run_catalog(args.paths, spec, client, progress=progress, slice_s=args.slice_s,
-                             warmup_s=args.warmup_s)
+                             warmup_s=args.warmup_s, on_conflict=args.on_conflict or "refuse")
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+    if result.refused:
+        for c in result.conflicts[:20]:
+            print(f"{prog}: error: {c.describe()}", file=sys.stderr)
+        if len(result.conflicts) > 20:
+            print(f"{prog}: error: and {len(result.conflicts) - 20} more conflicting pair(s)",
+                  file=sys.stderr)
+        print(f"{prog}: error: refused: these are different recordings of the same time, not "
+              "copies or overlapping splits of one; nothing written (--on-conflict first keeps "
+              "the earlier file's data, --on-conflict skip-later leaves the later file out)",
+              file=sys.stderr)
+        return 2
     summary = write_catalog(result, Path(args.out), tuple(rt.settings["vehicles"]),
                             [m.name for m in rt.bridge.modes])
     return report(prog, summary)
@@ -126,6 +145,12 @@ def report(prog: str, summary: dict) -> int:
     for o in summary["overlaps"][:20]:
         print(f"{prog}: warning: {o['path']} overlaps {o['with']} by {o['seconds']:.1f} s "
               "(each message used once)", file=sys.stderr)
+    for c in summary["conflicts"][:20]:
+        what = c["dropped"] if "dropped_from_unix_s" not in c else (
+            f"its data from {c['dropped_from_unix_s']:.3f} to {c['dropped_to_unix_s']:.3f}")
+        print(f"{prog}: warning: {c['path']} conflicts with {c['with']} (sensor "
+              f"'{c['frame_id']}' on {c['topic']} from {c['first_conflict_unix_s']:.3f}): "
+              f"{what} left out (--on-conflict {c['policy']})", file=sys.stderr)
     for d in summary["duplicates"][:20]:
         print(f"{prog}: warning: {d['path']} duplicates {d['duplicate_of']} (used once)",
               file=sys.stderr)
