@@ -1,12 +1,14 @@
-"""``vivride catalog`` on Dask: scan, plan, replay the slices in parallel, stitch and verify.
+"""``vivride catalog`` on Dask: scan, find conflicts, plan, replay the slices in parallel, stitch
+and verify.
 
-The stitch: slice i's first steps (its head, ``verify_s`` from its keep start) must equal, bit
-for bit in every signature (:func:`~vivride_ros.catalog.tasks.signature`), slice i-1's steps
-over the same stretch (its tail), which continue slice i-1's own history and so, slice by slice
-from the archive's start, the sequential replay's. When they differ, slice i is run again with
-a longer warm-up (back to the earliest time its predecessor's state still depends on: the start
-of an event in progress, a decision still within the advisory hold; at least double), and with
-the predecessor's full-update phase; from the archive's start it is exact by construction.
+The stitch: slice i's first steps (its head, ``verify_s`` from its keep start) must agree, in
+every signature (:func:`~vivride_ros.catalog.tasks.signature`), with slice i-1's steps over the
+same stretch (its tail), which continue slice i-1's own history and so, slice by slice from the
+archive's start, the sequential replay's; and slice i's replay must hold the track history its
+kept steps read (:attr:`~vivride_ros.catalog.steps.EventTracks.history_from_s`). A slice that
+fails either is run again as the continuation of a final slice (its read start, schedule and
+counters, read on): of slice i-1, or of the latest final slice whose replay began early enough
+for that history; from the archive's start it is exact by construction.
 """
 
 from __future__ import annotations
@@ -178,12 +180,16 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     from distributed import as_completed
 
     # stitch and verify in data order while the slices complete: slice k is final when its head
-    # agrees with the tail of the final slice k-1 (the final slices are a prefix); one that
-    # does not is run on from its predecessor's start at once, while the others still run
+    # agrees with the tail of the final slice k-1 (the final slices are a prefix) and its replay
+    # held the track history its steps read; one that does not is run on at once, while the
+    # others still run, from its predecessor's start, or from the start of the latest final
+    # slice whose replay holds that history
     n = len(specs)
     results: list[SliceResult | None] = [None] * n
     pending = {f: i for i, f in enumerate(futs)}
     rerunning: set[int] = set()
+    continued: set[int] = set()  # slices whose spec is a continuation of a final slice
+    lead_s = p.window_s + 2 * p.update_period_s  # (steps.EventTracks: a run begun with a replay)
     first_pass_s = first_pass_data_s = first_pass_cpu_s = 0.0  # runs that a rerun replaced
     k = 1  # slices [0, k) are final
     bar = Progress(progress, "slices", n)
@@ -191,35 +197,42 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     for fut in queue:
         i = pending.pop(fut)
         if i in rerunning:
-            rerunning.discard(i)  # a continuation of a final slice: final itself
-            results[i] = fut.result()
-            k = i + 1
+            rerunning.discard(i)
         else:
-            results[i] = fut.result()
             bar.step()
+        results[i] = fut.result()
         # (slice 0 is final once done: it starts at the archive's start; a later slice can
         # finish before it)
         while k < n and results[k - 1] is not None and results[k] is not None \
                 and k not in rerunning:
             prev, cur = results[k - 1], results[k]
             assert prev is not None and cur is not None
-            if same_signatures(cur.head, prev.tail):
-                k += 1
+            need = None if specs[k].read_start_ns is None else cur.history_from_s
+            if need is None and (k in continued or same_signatures(cur.head, prev.tail)):
+                k += 1  # (a continuation of a final slice is final itself)
                 continue
-            new = continuation(arch, timing, specs[k - 1], specs[k].keep_start_s,
+            base = k - 1 if need is None else max(
+                j for j in range(k) if specs[j].read_start_ns is None
+                or specs[j].read_start_ns * 1e-9 + lead_s <= need)
+            new = continuation(arch, timing, specs[base], specs[k].keep_start_s,
                                specs[k].keep_end_s, k)
+            why = "state" if need is None else "history"
             run.reruns.append({"slice": k, "keep_start_unix_s": specs[k].keep_start_s,
                                "warmup_s_before": specs[k].warmup_s,
-                               "warmup_s_after": new.warmup_s})
+                               "warmup_s_after": new.warmup_s, "from_slice": base,
+                               "reason": why})
             if progress is not None:
-                print(f"catalog: slice {k}: its state at {specs[k].keep_start_s:.1f} still "
-                      f"depends on earlier data; run on from slice {k - 1}'s start (warm-up "
+                what = (f"its state at {specs[k].keep_start_s:.1f} still depends on earlier data"
+                        if need is None else f"its tracks' history from {need:.1f} on is "
+                        "older than its replay")
+                print(f"catalog: slice {k}: {what}; run on from slice {base}'s start (warm-up "
                       f"{specs[k].warmup_s:.0f} s -> {new.warmup_s:.0f} s)", file=progress)
             first_pass_s += cur.elapsed_s
             first_pass_data_s += cur.data_s
             first_pass_cpu_s += cur.cpu_s
             specs[k] = new
             rerunning.add(k)
+            continued.add(k)
             f2 = client.submit(run_slice, new, spec, channels, pure=False)
             pending[f2] = k
             queue.add(f2)

@@ -74,6 +74,16 @@ class EventTracks:
     observed (the tracker keeps a track's history over such a run: it clears it at an update
     that does not observe the track). Rows (:attr:`rows`) are kept for the full updates in
     ``[keep_start_s, keep_end_s)``.
+
+    :attr:`history_from_s`: a replay begun after the archive's start holds less of a track's
+    history than the sequential replay when the track was already observed when the replay
+    began; below ``amplitude_on_m`` the tracker keeps or releases an event on the coherence of
+    up to :meth:`history_span_s` of it (23 min at 0.197 Hz, longer than a warm-up). So at every
+    kept full update, for every track out of QUIET and below ``amplitude_on_m`` whose run of
+    observations began with this replay (within one window and two updates of its first
+    update) and whose span reaches back beyond that run, the earliest time the span reaches is
+    noted: the catalogue runs the slice on from a replay begun before it
+    (:func:`~vivride_ros.catalog.engine.run_catalog`).
     """
 
     def __init__(self, params: TrackerParams, keep_start_s: float = -math.inf,
@@ -86,6 +96,11 @@ class EventTracks:
         self._since: dict[int, float] = {}  # track id -> first update of its gate run
         self._open: dict[int, tuple[float, float, int]] = {}  # -> (since, declared, rank)
         self._seen: dict[int, float] = {}  # track id -> first update of its run of observations
+        self._first_update_s: float | None = None  # this replay's first full update
+        #: the earliest time a kept step's decisions may read history from that this replay
+        #: may not hold (None: none such)
+        self.history_from_s: float | None = None
+        self._lead_s = float(params.window_s + 2 * params.update_period_s)
 
     def above_gate(self, track: Any, time_s: float) -> bool:
         """The track was observed at this update with its amplitude at or above the VIV gate at
@@ -99,6 +114,8 @@ class EventTracks:
             return
         t = float(out.time_s)
         keep = self.keep[0] <= t < self.keep[1]
+        if self._first_update_s is None:
+            self._first_update_s = t
         present = {tr.track_id for tr in out.tracks}
         for d in (self._since, self._open, self._seen):
             for tid in [k for k in d if k not in present]:
@@ -119,6 +136,8 @@ class EventTracks:
                 self._since.pop(tid, None)
             if tid in rank:
                 self._open[tid] = (self._since.get(tid, t), t, rank[tid])
+            if keep and tr.state != TrackState.QUIET and tr.amplitude_m < self.amplitude_m:
+                self._check_history(tr, t)  # (below amplitude_on_m its release reads history)
             ev = self._open.get(tid)
             if ev is None:
                 continue
@@ -143,26 +162,29 @@ class EventTracks:
                    * correlation_time_s(frequency_hz, p.damping_ratio_min) + p.window_s,
                    MAX_HISTORY_S)
 
+    def _check_history(self, track: Any, time_s: float) -> None:
+        """Note the time an active track's decisions read history from when this replay may
+        not hold it (see the class)."""
+        seen = self._seen.get(track.track_id)
+        assert self._first_update_s is not None
+        if seen is None or seen > self._first_update_s + self._lead_s:
+            return  # (observed from after this replay began: the sequential replay saw no more)
+        need = time_s - self.history_span_s(track.frequency_hz)
+        if need < seen and (self.history_from_s is None or need < self.history_from_s):
+            self.history_from_s = need
+
     def state_of(self, track: Any, time_s: float) -> tuple[Any, ...]:
         """What later steps and rows of a track depend on beyond its estimate, for the stitch's
         signature (times in µs, compared exactly; -1 where none): its gate run's start, its open
-        event, the start of the held span its declaration is judged on (from its evidence),
-        and, for a track out of QUIET, how much of the history its release reads this replay
-        holds (the later of its run of observations' start and ``time_s`` -
-        :meth:`history_span_s`: a replay begun within that span holds less than the
-        sequential one may)."""
+        event and the start of the held span its declaration is judged on (from its evidence).
+        (The history its release reads: :attr:`history_from_s`.)"""
         tid = track.track_id
         since = self._since.get(tid)
         ev = self._open.get(tid)
         e = track.evidence
         held = time_s - e.persistence_s if e is not None and e.persistence_s > 0 else None
-        seen = self._seen.get(tid)
-        hist = None
-        if track.state != TrackState.QUIET and seen is not None:
-            hist = max(seen, time_s - self.history_span_s(track.frequency_hz))
         return (exact_time(since), (-1, -1, -1) if ev is None
-                else (exact_time(ev[0]), exact_time(ev[1]), ev[2]), exact_time(held),
-                exact_time(hist))
+                else (exact_time(ev[0]), exact_time(ev[1]), ev[2]), exact_time(held))
 
 
 def exact_time(t: float | None) -> int:

@@ -352,6 +352,9 @@ class SliceResult:
     data_s: float = 0.0  # data time replayed (warm-up included)
     event_rows: list[dict[str, Any]] = field(default_factory=list)  # kept (steps.EventTracks)
     cpu_s: float = 0.0  # the task's CPU time on its worker (a shared machine's wall time is not)
+    #: the earliest time its kept steps may read track history from that the slice's replay may
+    #: not hold (steps.EventTracks.history_from_s; None: none)
+    history_from_s: float | None = None
 
 
 def _key(d: Any) -> tuple[Any, ...] | None:
@@ -668,7 +671,7 @@ def run_slice(spec: SliceSpec, settings: SettingsSpec, channels: list[Any]) -> S
     data_s = res.end_s - res.start_s if res.messages else 0.0
     return SliceResult(spec.index, rec.rows, sigs, tail, ok_steps, full, spec.warmup_s,
                        os.getpid(), time.perf_counter() - t_start, data_s, rec.event_rows,
-                       time.process_time() - cpu_start)
+                       time.process_time() - cpu_start, rec.events.history_from_s)
 
 
 def run_baseline(spec: SliceSpec, settings: SettingsSpec, channels: list[Any],
