@@ -25,7 +25,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from ..bag.storage import ReadReport, read_messages
+from ..bag.storage import BagReadError, ReadReport, read_messages
 
 POLICIES = ("refuse", "first", "skip-later")
 
@@ -87,7 +87,16 @@ def first_conflict(earlier: str, later: str, topics: Sequence[str], from_ns: int
     """(header stamp s, topic, frame_id) of the first message of ``later`` logged in
     [from_ns - margin, to_ns + margin] whose header matches a message of ``earlier`` within the
     margin and whose bytes differ; None when they agree (a Dask task). Memory: the messages of
-    one margin."""
+    one margin. A file that cannot be read to the end is compared as far as it reads (the scan
+    names it damaged)."""
+    try:
+        return _first_conflict(earlier, later, topics, from_ns, to_ns)
+    except (BagReadError, OSError, ValueError):
+        return None
+
+
+def _first_conflict(earlier: str, later: str, topics: Sequence[str], from_ns: int,
+                    to_ns: int) -> tuple[float, str, str] | None:
     lo, hi = from_ns - MARGIN_NS, to_ns + MARGIN_NS
 
     def stream(path: str, tag: int) -> Iterator[tuple[int, int, Any]]:
