@@ -1,19 +1,28 @@
-"""Benchmark of `vivride catalog` (issue 11), measured side by side in one run:
+"""Benchmark of `vivride catalog` (issues 11 and 22), measured side by side in one run:
 
 1. Scaling: the same archive (8 sensors x 100 Hz AccelerationBlocks, 10 blocks/s per sensor,
    many files, two lock-ins) catalogued by a LocalCluster of 1 and of 2 worker processes (one
-   thread each), alternately (--repeat), end to end (scan, slices, stitch): the speed-up (target
-   >= 1.7x on this 2-core machine).
+   thread each), alternately (--repeat), end to end (scan, conflict check, slices, stitch): the
+   speed-up (target >= 1.7x on an idle 2-core machine), and the equivalence rule
+   (``vivride_ros.catalog.equivalence``) against one sequential replay, for the 2-worker
+   catalogue, --slice-s inf (exact) and the same length without VIV.
 2. Memory: the peak RSS of every worker process (a fresh cluster per run) for two archive
    lengths (one and two times --hours): bounded and independent of the archive's length.
 3. Per-worker throughput: data time kept per second of task time on a worker (warm-ups and
    reruns included), as a ratio to real time; and the data time replayed per task second (the
-   pipeline's own rate, warm-ups counted as data).
+   pipeline's own rate, warm-ups counted as data); per second of wall time and of CPU time (on
+   a shared machine the CPU time is the steadier of the two).
 4. Projection from the measured per-worker rate: the wall time of one bridge-year (8 sensors x
    100 Hz) on this machine's workers and of 10 bridge-years on a 64-core cluster, at this run's
    slice length and at the default (1800 s: less warm-up per kept second).
 
-    .venv/bin/python bench/bench_catalog.py [--hours 1] [--slice-s 900] [--repeat 1]
+5. With --onsets N: the events' hindsight dating against the truth over N seeds of the tests'
+   onset archive (four simultaneous lock-ins at 0.103, 0.197, 0.328 and 0.496 Hz growing in
+   60 s and decaying in 10 min, then growing in 10 min and decaying in 60 s; 4 sensors at
+   10 Hz): the error of start_unix_s and end_unix_s against the true amplitude's gate
+   crossings (target: within 30 s), per case and in all.
+
+    .venv/bin/python bench/bench_catalog.py [--hours 1] [--slice-s 900] [--repeat 1] [--onsets 0]
 """
 
 from __future__ import annotations
@@ -59,69 +68,37 @@ def make_archive(tmp: Path, hours: float, name: str, events: bool = True) -> tup
     return tmp / name, sensors
 
 
-def sequential(reference: Path, sensors: Path) -> tuple[list, float]:
-    """Update rows of one `replay` of the whole archive (its reference file), and its time."""
-    from vivride_ros.catalog.tasks import row_of
+VEHICLES = ("sedan", "truck", "van", "bus")
+
+
+def sequential(reference: Path, sensors: Path | None) -> tuple[list, list, float]:
+    """Update rows and events of one `replay` of the whole archive (its reference file), and
+    its time."""
+    from vivride_ros.catalog.steps import StepRecorder
     from vivride_ros.replay import replay
     from vivride_ros.runtime import build_pipeline
     from vivride_ros.settings import load_node_yaml
 
-    rt = build_pipeline(load_node_yaml(None, {"sensors_file": str(sensors)}))
-    vehicles = tuple(rt.settings["vehicles"])
-    rows: list = []
+    rt = build_pipeline(load_node_yaml(None, {"sensors_file": str(sensors)} if sensors else {}))
+    rec = StepRecorder(rt.pipeline.tracker.params, tuple(rt.settings["vehicles"]))
     t = time.perf_counter()
-    replay(reference, rt.settings, runtime=rt, on_step=lambda o: rows.append(row_of(o, vehicles)))
-    return rows, time.perf_counter() - t
+    replay(reference, rt.settings, runtime=rt, on_step=rec.step)
+    return rec.rows, _extract(rec.rows, rec.event_rows), time.perf_counter() - t
 
 
-def compare(rows: list, got: list, events: bool = True) -> str:
-    """How the catalogue's rows and events compare with the sequential replay's."""
-    if len(rows) != len(got):  # compare the steps both have, and say which are not
-        ta = {r["time_unix_s"]: r for r in rows}
-        tb = {r["time_unix_s"]: r for r in got}
-        only_a, only_b = sorted(set(ta) - set(tb)), sorted(set(tb) - set(ta))
-        common = sorted(set(ta) & set(tb))
-        return (f"{len(got)} rows against {len(rows)} (steps only in the replay: "
-                f"{[(round(t, 1), ta[t]['full_update']) for t in only_a[:3]]}, only in the "
-                f"catalogue: {[(round(t, 1), tb[t]['full_update']) for t in only_b[:3]]}); on the "
-                + compare([ta[t] for t in common], [tb[t] for t in common], events=False)
-                + "; " + compare_events(rows, got))
-    worst = 0.0
-    exact = 0
-    for a, b in zip(rows, got):
-        same = True
-        for k, x in a.items():
-            y = b[k]
-            if isinstance(x, float):
-                if math.isnan(x) and math.isnan(y):
-                    continue
-                if x != y:
-                    same = False
-                    worst = max(worst, abs(x - y) / max(abs(x), abs(y)))
-            elif x != y:
-                return (f"DIFFERENT: {k} at {a['time_unix_s']:.1f}: {x!r} against {y!r}"
-                        + ("; " + compare_events(rows, got) if events else ""))
-        exact += same
-    return (f"{exact} of {len(rows)} common rows bit for bit, largest relative float "
-            f"difference {worst:.1e}" + ("; " + compare_events(rows, got) if events else ""))
-
-
-def compare_events(rows: list, got: list) -> str:
+def _extract(rows: list, event_rows: list) -> list:
     from vivride_ros.catalog.events import extract_events
 
-    ev_a = extract_events(rows, ("sedan", "truck", "van", "bus"), 5.0)
-    ev_b = extract_events(got, ("sedan", "truck", "van", "bus"), 5.0)
-    same_ev = len(ev_a) == len(ev_b) and all(
-        (x["start_unix_s"], x["end_unix_s"], x["max_level"], x["bridge_mode_index"],
-         x["closure_s"], x["speed_limit_s"]) ==
-        (y["start_unix_s"], y["end_unix_s"], y["max_level"], y["bridge_mode_index"],
-         y["closure_s"], y["speed_limit_s"])
-        for x, y in zip(ev_a, ev_b))
-    worst = max((abs(x[k] - y[k]) / max(abs(x[k]), abs(y[k]), 1e-300)
-                 for x, y in zip(ev_a, ev_b) for k in ("peak_amplitude_m", "frequency_hz",
-                                                       "mean_amplitude_m")), default=0.0)
-    return (f"events (boundaries, levels, modes, restriction times) "
-            f"{'equal' if same_ev else 'DIFFERENT'} ({len(ev_a)}), peaks within {worst:.1e}")
+    return extract_events(rows, event_rows, VEHICLES, 5.0, 90.0, 0.012)
+
+
+def compare(ref: tuple[list, list], got: tuple[list, list]) -> str:
+    """The equivalence rule of the catalogue's rows and events against the sequential
+    replay's, and how close they are."""
+    from vivride_ros.catalog.equivalence import compare as rule
+
+    c = rule(ref[0], got[0], ref[1], got[1])
+    return c.describe() + (" (exact)" if c.exact else "")
 
 
 def catalog(path: Path, sensors: Path, workers: int, slice_s: float) -> dict[str, float]:
@@ -139,20 +116,54 @@ def catalog(path: Path, sensors: Path, workers: int, slice_s: float) -> dict[str
         run = run_catalog([str(path)], spec, client, progress=None, slice_s=slice_s)
         wall = time.perf_counter() - t
         rss = client.run(_peak_rss_mb)
-        catalog.last_rows = run.rows  # type: ignore[attr-defined]
+        catalog.last = (run.rows, _extract(run.rows, run.event_rows))  # type: ignore[attr-defined]
     finally:
         client.close()
         cluster.close()
     kept = sum(f.last_ns - f.first_ns for f in run.archive.files) * 1e-9
-    return {"wall_s": wall, "task_s": run.task_s, "replayed_s": run.replayed_s, "kept_s": kept,
-            "rss_mb": max(rss.values()), "slices": run.slices, "reruns": len(run.reruns),
-            "events": sum(1 for _ in _events(run))}
+    return {"wall_s": wall, "task_s": run.task_s, "task_cpu_s": run.task_cpu_s,
+            "replayed_s": run.replayed_s, "kept_s": kept, "rss_mb": max(rss.values()),
+            "slices": run.slices, "reruns": len(run.reruns),
+            "events": len(catalog.last[1])}  # type: ignore[attr-defined]
 
 
-def _events(run) -> list:  # noqa: ANN001
-    from vivride_ros.catalog.events import extract_events
+def onsets(seeds: int, tmp: Path) -> None:
+    """The hindsight dating of the events against the truth over ``seeds`` seeds."""
+    from vivride_ros.estimation.evidence import amplitude_gate_m
+    from vivride_ros.scenarios.archive import gate_crossings_s, lockin_breakpoints, write_archive
+    from vivride_ros.settings import load_node_yaml
 
-    return extract_events(run.rows, ("sedan", "truck", "van", "bus"), 5.0)
+    p = load_node_yaml(None).tracker
+    errs: dict[tuple[float, float, str], list[float]] = {}
+    missed = 0
+    for seed in range(seeds):
+        specs, t = [], 100.0
+        for g, d in ((60.0, 600.0), (600.0, 60.0)):
+            specs += [(f, 0.6 * 0.04 / f, t, g, 100.0, d) for f in (0.103, 0.197, 0.328, 0.496)]
+            t += g + 100.0 + d + 250.0
+        a = write_archive(tmp / f"onsets_{seed}", duration_s=t, file_s=3600.0, gap_s=None,
+                          fs_hz=10.0, events=specs, dead_sensor=None, seed=seed)
+        _, events, _ = sequential(a.reference, None)
+        for spec in specs:
+            up, down = gate_crossings_s(lockin_breakpoints(spec),
+                                        amplitude_gate_m(spec[0], p.accel_rms_on_ms2,
+                                                         p.amplitude_on_m))
+            up, down = up + a.start_unix_s, down + a.start_unix_s
+            mine = [e for e in events if abs(e["frequency_hz"] - spec[0]) < 0.003
+                    and abs(e["start_unix_s"] - up) < 300.0]
+            if len(mine) != 1:
+                missed += 1
+                continue
+            errs.setdefault((spec[0], spec[3], "start"), []).append(mine[0]["start_unix_s"] - up)
+            errs.setdefault((spec[0], spec[5], "end"), []).append(mine[0]["end_unix_s"] - down)
+    print(f"\n5. hindsight dating over {seeds} seeds (error against the truth's gate crossing, s)")
+    every = [e for v in errs.values() for e in v]
+    for (f, ramp, what), v in sorted(errs.items()):
+        print(f"  {f:.3f} Hz, {what} ({'growth' if what == 'start' else 'decay'} {ramp:.0f} s): "
+              f"mean {np.mean(v):+.1f}, worst {max(v, key=abs):+.1f}")
+    inside = sum(abs(e) <= 30.0 for e in every)
+    print(f"  all: {inside} of {len(every)} within 30 s, worst {max(every, key=abs):+.1f} s, "
+          f"rms {math.sqrt(np.mean(np.square(every))):.1f} s; events not found: {missed}")
 
 
 def _dur(s: float) -> str:
@@ -165,7 +176,12 @@ def main() -> int:
                     "one is twice as long; default 1 h)")
     ap.add_argument("--slice-s", type=float, default=900.0)
     ap.add_argument("--repeat", type=int, default=1, help="alternating 1/2-worker pairs")
+    ap.add_argument("--onsets", type=int, default=0, metavar="N",
+                    help="also date the onset archive's events over N seeds (section 5)")
     args = ap.parse_args()
+    import os
+
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the start")
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         print("writing the archives")
@@ -178,25 +194,26 @@ def main() -> int:
             two.append(catalog(long_, sensors, 2, args.slice_s))
             print(f"  1 worker: {one[-1]['wall_s']:.1f} s, 2 workers: {two[-1]['wall_s']:.1f} s "
                   f"({one[-1]['slices']} slices, {one[-1]['reruns']} run on, "
-                  f"{one[-1]['events']} events)")
-        rows, seq_s = sequential(long_.parent / f"{long_.name}_reference.mcap", sensors)
+                  f"{one[-1]['events']} events; task CPU {one[-1]['task_cpu_s']:.1f} s and "
+                  f"{two[-1]['task_cpu_s']:.1f} s)")
+        rows, events, seq_s = sequential(long_.parent / f"{long_.name}_reference.mcap", sensors)
         print(f"  one sequential replay of the whole archive: {seq_s:.1f} s; the 2-worker "
-              f"catalogue against it: {compare(rows, catalog.last_rows)}")  # type: ignore[attr-defined]
+              f"catalogue against it: {compare((rows, events), catalog.last)}")  # type: ignore[attr-defined]
         ex = catalog(long_, sensors, 2, math.inf)
         print(f"  --slice-s inf (one task from the start: exact by construction): "
               f"{ex['wall_s']:.1f} s; against one replay: "
-              f"{compare(rows, catalog.last_rows)}")  # type: ignore[attr-defined]
+              f"{compare((rows, events), catalog.last)}")  # type: ignore[attr-defined]
         w1 = float(np.median([r["wall_s"] for r in one]))
         w2 = float(np.median([r["wall_s"] for r in two]))
-        print(f"  speed-up 2 vs 1 worker: {w1 / w2:.2f}x (target >= 1.7x)")
+        print(f"  speed-up 2 vs 1 worker: {w1 / w2:.2f}x (target >= 1.7x on an idle machine)")
         quiet, _ = make_archive(tmp, 2 * args.hours, "quiet", events=False)
         q1 = catalog(quiet, sensors, 1, args.slice_s)
         q2 = catalog(quiet, sensors, 2, args.slice_s)
-        rows_q, _ = sequential(quiet.parent / f"{quiet.name}_reference.mcap", sensors)
+        rows_q, events_q, _ = sequential(quiet.parent / f"{quiet.name}_reference.mcap", sensors)
         print(f"  the same length without VIV: 1 worker {q1['wall_s']:.1f} s, 2 workers "
               f"{q2['wall_s']:.1f} s ({q1['reruns']} run on): speed-up {q1['wall_s'] / q2['wall_s']:.2f}x;"
-              f" against one replay: {compare(rows_q, catalog.last_rows)}")  # type: ignore[attr-defined]
-        print(f"\n2. peak RSS per worker (fresh 2-worker clusters)")
+              f" against one replay: {compare((rows_q, events_q), catalog.last)}")  # type: ignore[attr-defined]
+        print("\n2. peak RSS per worker (fresh 2-worker clusters)")
         s2 = catalog(short, sensors, 2, args.slice_s)
         print(f"  {args.hours:g} h archive: {s2['rss_mb']:.0f} MB; {2 * args.hours:g} h archive: "
               f"{two[0]['rss_mb']:.0f} MB (ratio {two[0]['rss_mb'] / s2['rss_mb']:.2f}; "
@@ -206,7 +223,8 @@ def main() -> int:
         eff = r["kept_s"] / r["task_s"]
         pure = r["replayed_s"] / r["task_s"]
         print(f"  catalogued data per task second: {eff:.0f}x real time; replayed data (warm-ups "
-              f"counted as data) per task second: {pure:.0f}x")
+              f"counted as data) per task second: {pure:.0f}x; per task CPU second: "
+              f"{r['kept_s'] / r['task_cpu_s']:.0f}x and {r['replayed_s'] / r['task_cpu_s']:.0f}x")
         overhead_default = (1800.0 + 480.0 + 110.0) / 1800.0
         eff_default = pure / overhead_default
         print(f"  at the default 1800 s slices (read {overhead_default:.2f}x the kept data, no "
@@ -217,6 +235,9 @@ def main() -> int:
             print(f"  {label}: one bridge-year (8 x 100 Hz) on 1 worker {_dur(YEAR_S / rate)}, "
                   f"on this machine's 2 workers {_dur(YEAR_S / rate / (w1 / w2))}; "
                   f"10 bridge-years on 64 cores {_dur(10 * YEAR_S / (rate * 64))}")
+        if args.onsets:
+            onsets(args.onsets, tmp)
+    print(f"load average {os.getloadavg()[0]:.1f} at the end")
     return 0
 
 
