@@ -22,7 +22,13 @@
    10 Hz): the error of start_unix_s and end_unix_s against the true amplitude's gate
    crossings (target: within 30 s), per case and in all.
 
+6. With --reference REV: the per-worker rate of this tree against REV's ``vivride_ros`` (its
+   ``config/`` too), alternately on the longer archive, each run a fresh 1-worker cluster in
+   its own process: catalogued data time per second of the worker process's CPU time (the
+   steadier measure on a shared machine), medians side by side.
+
     .venv/bin/python bench/bench_catalog.py [--hours 1] [--slice-s 900] [--repeat 1] [--onsets 0]
+        [--reference REV]
 """
 
 from __future__ import annotations
@@ -36,7 +42,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+#: the code measured: this tree, or (a --rate-child of --reference) the reference's
+CODE = Path(sys.argv[2]) if len(sys.argv) > 2 and sys.argv[1] == "--rate-child" else ROOT
+sys.path.insert(0, str(CODE))
 
 import vivride_ros  # noqa: E402,F401  (single-threaded BLAS, set before numpy loads)
 import numpy as np  # noqa: E402
@@ -166,11 +174,80 @@ def onsets(seeds: int, tmp: Path) -> None:
           f"rms {math.sqrt(np.mean(np.square(every))):.1f} s; events not found: {missed}")
 
 
+def worker_cpu_s() -> float:
+    """CPU time of this process (a worker's, run there by ``client.run``), s."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def rate_child(archive: str, sensors: str, slice_s: float) -> None:
+    """Catalogue ``archive`` with the ``vivride_ros`` under CODE on a fresh 1-worker cluster;
+    print one JSON line: wall time, the worker's CPU time over the run, kept data time."""
+    import json
+
+    from distributed import Client, LocalCluster
+
+    from vivride_ros.catalog.engine import run_catalog
+    from vivride_ros.catalog.tasks import SettingsSpec
+
+    cluster = LocalCluster(n_workers=1, processes=True, threads_per_worker=1,
+                           dashboard_address=None, silence_logs=40)
+    client = Client(cluster)
+    try:
+        where = set(client.run(lambda: __import__("vivride_ros").__file__).values())
+        assert all(Path(w).resolve().is_relative_to(CODE.resolve()) for w in where), where
+        c0 = sum(client.run(worker_cpu_s).values())
+        t = time.perf_counter()
+        run = run_catalog([archive], SettingsSpec(None, (("sensors_file", sensors),)), client,
+                          progress=None, slice_s=slice_s)
+        wall = time.perf_counter() - t
+        cpu = sum(client.run(worker_cpu_s).values()) - c0
+    finally:
+        client.close()
+        cluster.close()
+    kept = sum(f.last_ns - f.first_ns for f in run.archive.files) * 1e-9
+    print(json.dumps({"wall_s": wall, "cpu_s": cpu, "kept_s": kept, "slices": run.slices,
+                      "reruns": len(run.reruns), "rows": len(run.rows)}))
+
+
+def against_reference(rev: str, archive: Path, sensors: Path, slice_s: float, repeat: int,
+                      tmp: Path) -> None:
+    """Section 6: the per-worker rate of this tree and of ``rev``'s ``vivride_ros``, alternately
+    on the same archive (catalogued data time per second of the worker's CPU time)."""
+    import json
+    import subprocess
+
+    sys.path.insert(0, str(ROOT / "bench"))
+    from bench_worker import reference_tree
+
+    ref = reference_tree(rev, tmp)
+    got: dict[str, list[dict]] = {"reference": [], "this tree": []}
+    print(f"\n6. per-worker rate against {rev} (1 worker, {slice_s:g} s slices, alternately; "
+          f"data time per second of the worker's CPU time)")
+    for _ in range(max(repeat, 2)):
+        for name, code in (("reference", ref), ("this tree", ROOT)):
+            out = subprocess.run([sys.executable, __file__, "--rate-child", str(code),
+                                  str(archive), str(sensors), repr(slice_s)],
+                                 capture_output=True, text=True)
+            if out.returncode:
+                raise SystemExit(f"catalogue with {code} failed:\n{out.stderr[-2000:]}")
+            r = json.loads(out.stdout.strip().splitlines()[-1])
+            got[name].append(r)
+            print(f"  {name:9s}: {r['kept_s'] / r['cpu_s']:.0f}x real time ({r['cpu_s']:.1f} s CPU, "
+                  f"{r['wall_s']:.1f} s wall, {r['slices']} slices, {r['reruns']} run on, "
+                  f"{r['rows']} rows)")
+    a, b = (float(np.median([r["kept_s"] / r["cpu_s"] for r in got[k]])) for k in got)
+    print(f"  median: reference {a:.0f}x, this tree {b:.0f}x (ratio {b / a:.2f})")
+
+
 def _dur(s: float) -> str:
     return f"{s / 3600:.1f} h" if s >= 3600 else f"{s / 60:.1f} min"
 
 
 def main() -> int:
+    if len(sys.argv) > 1 and sys.argv[1] == "--rate-child":
+        rate_child(sys.argv[3], sys.argv[4], float(sys.argv[5]))
+        return 0
     ap = argparse.ArgumentParser()
     ap.add_argument("--hours", type=float, default=1.0, help="the shorter archive (the longer "
                     "one is twice as long; default 1 h)")
@@ -178,6 +255,8 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=1, help="alternating 1/2-worker pairs")
     ap.add_argument("--onsets", type=int, default=0, metavar="N",
                     help="also date the onset archive's events over N seeds (section 5)")
+    ap.add_argument("--reference", metavar="REV", default=None,
+                    help="also compare the per-worker rate with REV's code (section 6)")
     args = ap.parse_args()
     import os
 
@@ -237,6 +316,8 @@ def main() -> int:
                   f"10 bridge-years on 64 cores {_dur(10 * YEAR_S / (rate * 64))}")
         if args.onsets:
             onsets(args.onsets, tmp)
+        if args.reference:
+            against_reference(args.reference, long_, sensors, args.slice_s, args.repeat, tmp)
     print(f"load average {os.getloadavg()[0]:.1f} at the end")
     return 0
 
