@@ -773,3 +773,55 @@ def test_the_overlap_sweep_finds_every_overlapping_pair() -> None:
         assert sorted(overlapping_pairs(spans)) == sorted(want), spans
         pairs += len(want)
     assert pairs > 1000
+
+
+def test_the_equivalence_rule_is_the_issues_rule() -> None:
+    """compare() against the rule as issue 22 states it (not against its own constants):
+    events identical (boundaries to the step, levels; peak amplitude and frequency within 1e-9
+    relative), every row within 1e-6 relative (1e-12 absolute near zero) with the same level,
+    bit for bit only when nothing differs."""
+    from vivride_ros.catalog.equivalence import compare
+
+    rows = [{"time_unix_s": 1e9 + 5.0 * k, "full_update": True, "amplitude_m": 0.01 * (k + 1),
+             "frequency_hz": 0.33, "min_speed_kmh": math.nan, "level": "NORMAL",
+             "state": "quiet"} for k in range(4)]
+    events = [{"event_id": 1, "start_unix_s": 1e9 + 2.5, "end_unix_s": 1e9 + 12.5,
+               "max_level": "SPEED_LIMIT", "closure_s": 0.0, "peak_amplitude_m": 0.04,
+               "frequency_hz": 0.33, "mean_amplitude_m": 0.03}]
+
+    def with_row(k: int, **kw: Any) -> list[dict[str, Any]]:
+        return [dict(r, **kw) if i == k else r for i, r in enumerate(rows)]
+
+    def with_event(**kw: Any) -> list[dict[str, Any]]:
+        return [dict(events[0], **kw)]
+
+    same = compare(rows, [dict(r) for r in rows], events, [dict(e) for e in events])
+    assert same.ok and same.exact
+    a = rows[2]["amplitude_m"]
+    cases = [  # (rows, events, the rule holds)
+        (with_row(2, amplitude_m=a * (1 + 5e-7)), events, True),
+        (with_row(2, amplitude_m=a * (1 + 2e-6)), events, False),
+        (with_row(2, amplitude_m=-a * (1 + 5e-7)), events, False),
+        (with_row(0, min_speed_kmh=0.0), events, False),  # NaN against a number
+        (with_row(0, amplitude_m=0.0), with_event(), False),
+        (with_row(3, level="SPEED_LIMIT"), events, False),
+        (with_row(3, state="locked"), events, False),
+        (with_row(1, time_unix_s=rows[1]["time_unix_s"] + 1e-6), events, False),
+        (rows[:-1], events, False),
+        (rows, with_event(start_unix_s=events[0]["start_unix_s"] + 5.0), False),
+        (rows, with_event(end_unix_s=events[0]["end_unix_s"] - 1e-6), False),
+        (rows, with_event(max_level="CLOSURE"), False),
+        (rows, with_event(closure_s=5.0), False),
+        (rows, with_event(peak_amplitude_m=0.04 * (1 + 5e-10)), True),
+        (rows, with_event(peak_amplitude_m=0.04 * (1 + 2e-9)), False),
+        (rows, with_event(frequency_hz=0.33 * (1 - 2e-9)), False),
+        (rows, with_event(mean_amplitude_m=0.03 * (1 + 5e-7)), True),
+        (rows, [], False),
+    ]
+    for i, (r, e, holds) in enumerate(cases):
+        got = compare(rows, r, events, e)
+        assert got.ok == holds, (i, got.describe())
+        assert not got.exact, i
+    near_zero = [dict(r, amplitude_m=0.0) for r in rows]
+    assert compare(near_zero, [dict(r, amplitude_m=5e-13) for r in rows], events, events).ok
+    assert not compare(near_zero, [dict(r, amplitude_m=1e-11) for r in rows], events, events).ok
