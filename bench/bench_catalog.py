@@ -46,7 +46,12 @@ ROOT = Path(__file__).resolve().parent.parent
 CODE = Path(sys.argv[2]) if len(sys.argv) > 2 and sys.argv[1] == "--rate-child" else ROOT
 sys.path.insert(0, str(CODE))
 
-import vivride_ros  # noqa: E402,F401  (single-threaded BLAS, set before numpy loads)
+try:
+    from vivride_ros.blas import single_thread_blas  # noqa: E402
+except ImportError:  # a --reference from before vivride_ros.blas: its import set them
+    import vivride_ros  # noqa: E402,F401
+else:
+    single_thread_blas()  # one BLAS thread, as the `vivride` command line; before numpy loads
 import numpy as np  # noqa: E402
 
 N_SENSORS = 8

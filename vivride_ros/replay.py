@@ -23,6 +23,7 @@ import numpy as np
 from .bag.storage import (BagMessage, ChannelInfo, MessageBatch, ReadReport, list_channels,
                           read_batches, read_messages)
 from .ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
+from .mapping import MappingSummary, mapping_counts, summarize
 from .pipeline import PipelineOutput, StepSchedule
 from .runtime import Runtime, build_pipeline
 from .settings import Settings
@@ -75,6 +76,11 @@ class ReplayResult:
     rejected: dict[str, int] = field(default_factory=dict)
     #: the step schedule: its ``gaps`` are the empty stretches skipped
     schedule: StepSchedule | None = None
+    #: what the topic / frame_id mapping did: samples per sensor, unmatched input, sensors
+    #: without data (:mod:`vivride_ros.mapping`)
+    mapping: MappingSummary | None = None
+    #: the startup checks' warnings (:attr:`~vivride_ros.runtime.Runtime.warnings`)
+    warnings: tuple[str, ...] = ()
 
     @property
     def samples_used(self) -> int:
@@ -86,6 +92,13 @@ class ReplayResult:
 def finite_or_none(x: float) -> float | None:
     """``x`` as a float, or None when it is NaN/inf (JSON has no NaN)."""
     return None if not math.isfinite(x) else float(x)
+
+
+def advisory_amplitude_or_none(frequency_hz: float, amplitude_m: float) -> float | None:
+    """An advisory's ``amplitude_m`` for JSON (``replay --json``, ``watch --json``): the
+    conservative amplitude its decision used, m, or None when the decision had no motion to
+    act on (no frequency: ``no VIV``, where the message carries 0.0)."""
+    return finite_or_none(amplitude_m) if math.isfinite(frequency_hz) else None
 
 
 def input_channels(channels: list[ChannelInfo], inputs: InputMap) -> tuple[list[ChannelInfo], dict[str, str]]:
@@ -111,8 +124,17 @@ def change_of(out: PipelineOutput) -> AdvisoryChange:
     assert adv is not None
     return AdvisoryChange(out.time_s, adv.level.name, finite_or_none(adv.min_speed_kmh),
                           finite_or_none(adv.max_speed_kmh), finite_or_none(adv.frequency_hz),
-                          finite_or_none(adv.amplitude_m) if math.isfinite(adv.frequency_hz) else None,
+                          advisory_amplitude_or_none(adv.frequency_hz, adv.amplitude_m),
                           adv.reason)
+
+
+def replay_runtime(settings: Settings, topics: Collection[str] | None = None,
+                   namespace: str = "/") -> Runtime:
+    """The pipeline :func:`replay` runs (its ``topics`` and ``namespace`` as there), built
+    before the replay for a caller that needs it first, e.g. for the bridge name of its
+    outputs. Raises :class:`~vivride_ros.config.ConfigError` as :func:`build_pipeline`."""
+    return build_pipeline(settings, resolve=lambda name: resolve_topic(name, namespace),
+                          default_topics=None if not topics else dict.fromkeys(topics))
 
 
 def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None = None,
@@ -141,9 +163,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     """
     if channels is None:
         channels = list_channels(bag, report=ReadReport())  # the read below reports any fault
-    resolve = lambda name: resolve_topic(name, namespace)  # noqa: E731
-    rt = runtime or build_pipeline(settings, resolve=resolve,
-                                   default_topics=None if not topics else dict.fromkeys(topics))
+    rt = runtime or replay_runtime(settings, topics, namespace)
     pipe = rt.pipeline
     inputs, wrong_type = input_channels(channels, pipe.inputs)
     accel = [c for c in channels if c.supported and c.type_name in INPUT_TYPES]
@@ -161,7 +181,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             f"{bag}: none of the sensors' input topics is in this recording"
             f"{' (' + why + ')' if why else ''}; it holds: {found}; "
             + pipe.inputs.unmatched_text([f"{c.topic} ({c.type_name})" for c in accel]))
-    res = ReplayResult(input_topics=[c.topic for c in inputs])
+    res = ReplayResult(input_topics=[c.topic for c in inputs], warnings=rt.warnings)
     res.report.skipped_channels.update({c.topic: c.why for c in channels if not c.supported})
     res.report.skipped_channels.update(wrong_type)
     # topic -> [type, Imu/AccelStamped bytes, their log times, whether some are arrays]: decoded
@@ -303,6 +323,10 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     c = pipe.counters
     res.decode_errors = c["decode_errors"]
     res.rejected = rejection_summary(pipe, res.outputs[-1] if res.outputs else None)
+    full = next((o for o in reversed(res.outputs) if o.full_update), None)
+    res.mapping = summarize(mapping_counts(pipe.inputs, full.sensor_health if full else ()),
+                            pipe.inputs, set(res.input_topics),
+                            [f"{ch.topic} ({ch.type_name})" for ch in accel if ch not in inputs])
     return res
 
 

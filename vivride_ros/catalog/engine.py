@@ -19,6 +19,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, TextIO
 
+from ..mapping import MappingCounts
 from .conflicts import Conflict, first_conflict, overlapping_pairs, resolve
 from .plan import Archive, Timing, assemble, continuation, discover, first_full_time, slices
 from .tasks import (FileScan, SettingsSpec, SliceResult, first_data_time, run_baseline, run_slice,
@@ -50,6 +51,7 @@ class CatalogRun:
     task_s: float = 0.0  # the slice tasks' wall time on their workers, summed
     task_cpu_s: float = 0.0  # their CPU time, summed
     replayed_s: float = 0.0  # data time the slice tasks replayed (warm-ups and reruns included)
+    mapping: MappingCounts = field(default_factory=MappingCounts)  # the slices' summed
 
 
 class Progress:
@@ -248,6 +250,7 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
         run.event_rows.extend(r.event_rows)
         run.baseline.extend(b)
         run.full_steps += r.full_steps
+        run.mapping = run.mapping + r.mapping
         for k, v in r.sensor_ok_steps.items():
             run.sensor_ok_steps[k] = run.sensor_ok_steps.get(k, 0) + v
     run.wall_s = time.perf_counter() - t_start

@@ -19,6 +19,7 @@ import numpy as np
 from ..bag.storage import (BagMessage, BagReadError, MessageBatch, ReadReport, list_channels,
                            read_batches, read_messages)
 from ..ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
+from ..mapping import MappingCounts, mapping_counts
 from ..pipeline import MINOR_CRITICALITY, PipelineOutput
 from ..replay import NoAccelerometerData, input_channels, replay
 from ..runtime import Runtime, build_pipeline, default_input_topics
@@ -355,6 +356,9 @@ class SliceResult:
     #: the earliest time its kept steps may read track history from that the slice's replay may
     #: not hold (steps.EventTracks.history_from_s; None: none)
     history_from_s: float | None = None
+    #: the mapping counters of the kept stretch (between the full updates before keep_start_s
+    #: and before keep_end_s: the slices' add up to the sequential replay's)
+    mapping: MappingCounts = field(default_factory=MappingCounts)
 
 
 def _key(d: Any) -> tuple[Any, ...] | None:
@@ -378,7 +382,8 @@ def signature(out: PipelineOutput, rt: Runtime, events: EventTracks | None = Non
     state, onset time, frequency, amplitude and mode (not its id, which counts from the start)
     and, with ``events`` (fed this step already), the catalogue's gate run and open event of
     the track (:meth:`~vivride_ros.catalog.steps.EventTracks.state_of`), the components that
-    could restrict traffic, the advisory hold's memory (not ``since``, which only dates the
+    could restrict traffic, whether the node is blind (and since when, for a precautionary
+    ``blind_policy``), the advisory hold's memory (not ``since``, which only dates the
     advisory) and the nowcast's choices (:meth:`~vivride_ros.estimation.nowcast.Nowcaster.
     choices`: components, fits, hysteresis, cadence phase). Times are integer µs (compared
     exactly, not within the float tolerance). Two runs whose signatures agree
@@ -401,7 +406,10 @@ def signature(out: PipelineOutput, rt: Runtime, events: EventTracks | None = Non
                           float(c.now.amplitude_std_m), float(c.now.growth_rate_m_s),
                           exact_time(c.now.time_s), float(c.growing_for_s))
                          for c in out.components if c.criticality >= MINOR_CRITICALITY))
-    return (float(out.time_s), out.full_update, out.is_viv, out.stale, out.evidence,
+    # blind: the advisory cannot relax (and, with a precautionary blind_policy, since when)
+    blind = (out.blind, exact_time(out.blind_since_s) if rt.settings["blind_policy"] != "hold"
+             else None)
+    return (float(out.time_s), out.full_update, out.is_viv, out.stale, out.evidence, blind,
             _content(out.decision), _content(out.advisory), tracks, resume,
             _content(recent[0][1]) if recent else None,
             tuple((exact_time(t), _content(d)) for t, d in recent[1:]), comps,
@@ -650,9 +658,14 @@ def run_slice(spec: SliceSpec, settings: SettingsSpec, channels: list[Any]) -> S
         assert first is not None
         return first + (math.floor((t - first) / every) + 1) * every
 
+    counts = {"before": MappingCounts(), "last": MappingCounts()}
+
     def on_step(out: PipelineOutput) -> None:
         nonlocal full
         t = out.time_s
+        if out.full_update and t < spec.keep_end_s:
+            counts["before" if t < spec.keep_start_s else "last"] = mapping_counts(
+                rt.pipeline.inputs, out.sensor_health)
         rec.step(out)
         if spec.keep_start_s <= t < spec.keep_end_s:
             if out.full_update:
@@ -669,9 +682,11 @@ def run_slice(spec: SliceSpec, settings: SettingsSpec, channels: list[Any]) -> S
                      spec.files, topics, spec.read_start_ns, spec.read_end_ns, spec.drops),
                  on_step=on_step, first_step_s=None if first is None else first_step)
     data_s = res.end_s - res.start_s if res.messages else 0.0
+    mapping = counts["last"] - counts["before"] if counts["last"].samples else MappingCounts()
     return SliceResult(spec.index, rec.rows, sigs, tail, ok_steps, full, spec.warmup_s,
-                       os.getpid(), time.perf_counter() - t_start, data_s, rec.event_rows,
-                       time.process_time() - cpu_start, rec.events.history_from_s)
+                       os.getpid(), time.perf_counter() - t_start, data_s,
+                       event_rows=rec.event_rows, cpu_s=time.process_time() - cpu_start,
+                       history_from_s=rec.events.history_from_s, mapping=mapping)
 
 
 def run_baseline(spec: SliceSpec, settings: SettingsSpec, channels: list[Any],

@@ -25,14 +25,17 @@ def register(sub: argparse._SubParsersAction) -> None:
             "one of --workers processes), and write DIR/events.parquet, updates.parquet, "
             "baseline.parquet (the published 10-minute rule), summary.json and events.png. Files "
             "are ordered by data time; duplicated files are used once, overlapping ones without "
-            "counting a message twice; gaps, overlaps, duplicates and bad files are reported. "
+            "counting a message twice; gaps, overlaps, duplicates and bad files are reported, "
+            "and a mapping summary (samples per sensor, messages that matched no sensor, "
+            "sensors without data) is printed and written to summary.json. "
             "Files that hold different data of one sensor at one time (two different recordings "
             "of the same time) are refused unless --on-conflict says which to keep. "
             "The workers read the files by path: a cluster needs a shared file system."),
         epilog=f"Exit status: 0 when every file was catalogued (duplicates and overlaps are "
                f"reported, not errors); {EXIT_SKIPPED} when any file was skipped (unreadable, "
                f"truncated beyond use, foreign, empty, missing) or damaged (its readable part "
-               f"was used), or nothing usable was found; the catalogue of the rest is written "
+               f"was used), or nothing usable was found, and with --strict when the mapping "
+               f"summary names a fault; the catalogue of the rest is written "
                f"either way; 2 for bad arguments or configuration (the message names the key), "
                f"a scheduler that cannot be reached, or conflicting recordings without "
                f"--on-conflict (nothing is written).")
@@ -56,7 +59,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "earlier file's data over the time both cover (first) or leave the later "
                         "file out (skip-later); default: refuse the set (exit 2). The earlier "
                         "file: the first by data time, then in the order the PATHs are given")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true", help="no progress bar (and of the mapping "
+                   "summary only its faults)")
+    p.add_argument("--strict", action="store_true", help=f"exit {EXIT_SKIPPED} when the mapping "
+                   "summary names a fault: input that matched no sensor, or a sensor that got no "
+                   "data")
     p.set_defaults(func=run)
 
 
@@ -115,9 +122,26 @@ def run(args: argparse.Namespace) -> int:
               "the earlier file's data, --on-conflict skip-later leaves the later file out)",
               file=sys.stderr)
         return 2
+    mapping = mapping_summary(result, rt)
     summary = write_catalog(result, Path(args.out), tuple(rt.settings["vehicles"]),
-                            [m.name for m in rt.bridge.modes])
-    return report(prog, summary)
+                            [m.name for m in rt.bridge.modes], mapping.to_json())
+    code = report(prog, summary)
+    for line in mapping.lines(quiet=args.quiet):
+        print(f"{prog}: {line}", file=sys.stderr)
+    if args.strict and mapping.faults and code == 0:
+        print(f"{prog}: error: --strict: the mapping summary names {len(mapping.faults)} "
+              "fault(s)", file=sys.stderr)
+        return EXIT_SKIPPED
+    return code
+
+
+def mapping_summary(result, rt):  # noqa: ANN001, ANN201
+    """The mapping summary of a catalogue run (:mod:`vivride_ros.mapping`): its slices' summed
+    counters judged against the sensors' topics and the input topics the archive holds."""
+    from ..mapping import summarize
+
+    present = {c.topic for f in result.archive.files for c in f.channels}
+    return summarize(result.mapping, rt.pipeline.inputs, present)
 
 
 def open_client(workers: int | None, scheduler: str | None):  # noqa: ANN201

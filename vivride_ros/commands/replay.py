@@ -8,7 +8,8 @@ import sys
 from pathlib import Path
 
 from ..config import ConfigError
-from .common import add_settings_options, config_error, fail, listed, settings_from_args
+from ..timefmt import iso_time
+from .common import add_settings_options, add_time_options, config_error, fail, listed, settings_from_args, time_zone_from_args
 from .timeline import Timeline
 
 
@@ -22,10 +23,15 @@ def register(sub: argparse._SubParsersAction) -> None:
             "AccelerationBlock, sensor_msgs/Imu or geometry_msgs/AccelStamped messages, "
             "attributes them to sensors by topic and frame_id as the node does, steps the "
             "estimator every update_period_s of recording time and prints the advisory "
-            "timeline. A truncated recording is processed up to the fault."),
+            "timeline. A truncated recording is processed up to the fault. After the run, a "
+            "mapping summary on stderr gives the samples each sensor used, the messages that "
+            "matched no sensor per topic and frame_id, and the sensors that got no data with "
+            "the key of the sensors file to fix."),
         epilog="Exit status: 0 on success; 1 when the recording was truncated or damaged (its "
                "readable part was processed) or every input message in it was rejected (the "
-               "reasons are printed); 2 for bad arguments, configuration, a recording without "
+               "reasons are printed), and with --strict when the mapping summary names a fault "
+               "(input that matched no sensor, a sensor without data); 2 for bad arguments, "
+               "configuration, a recording without "
                "accelerometer channels, or one whose data matches no configured sensor (the "
                "message names the topics and frame_ids seen and the sensor ids).")
     p.add_argument("bag", metavar="BAG", help="MCAP file, rosbag2 directory (MCAP or sqlite3 "
@@ -40,30 +46,40 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="OUT.mcap", help="write the outputs (viv_state, comfort, "
                    "advisory, diagnostics) beside the inputs into this MCAP")
     p.add_argument("--json", action="store_true", help="print one JSON object per advisory change "
-                   "(keys t, level, min_speed_kmh, max_speed_kmh, frequency_hz, amplitude_m, reason)")
+                   "(keys t, t_iso, level, min_speed_kmh, max_speed_kmh, frequency_hz, amplitude_m, reason)")
     p.add_argument("--plot", metavar="FILE.png", help="draw the event (acceleration, spectrogram "
                    "with tracked frequencies, amplitude vs closure limit, OVTV/MSI, advisory)")
-    p.add_argument("--quiet", action="store_true", help="print only advisory changes")
+    p.add_argument("--quiet", action="store_true", help="print only advisory changes (and, on "
+                   "stderr, only the faults of the mapping summary)")
+    p.add_argument("--strict", action="store_true", help="exit 1 when the mapping summary names "
+                   "a fault: input that matched no sensor, or a sensor that got no data")
+    add_time_options(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..bag.storage import BagReadError
-    from ..replay import NoAccelerometerData, replay
+    from ..replay import NoAccelerometerData, replay, replay_runtime
 
     prog = "vivride replay"
     try:
+        tz = time_zone_from_args(args)
+    except ValueError as exc:
+        return fail(prog, f"--local: {exc}")
+    try:
         settings = settings_from_args(args)
+        runtime = replay_runtime(settings, args.topics, args.ns)
     except ConfigError as exc:
         return config_error(prog, exc)
-    timeline = None if args.json else Timeline(settings, sys.stdout, changes_only=args.quiet)
+    timeline = None if args.json else Timeline(settings, sys.stdout, changes_only=args.quiet, tz=tz)
     recorder = None
     if args.out:
         from ..ros.env import ensure_ros_environment
         from .outputs import OutputRecorder
 
         ensure_ros_environment()
-        recorder = OutputRecorder(Path(args.out), settings, input_qos=_input_qos(args.bag))
+        recorder = OutputRecorder(Path(args.out), settings, runtime.bridge_name,
+                                  input_qos=_input_qos(args.bag))
     plotter = None
     if args.plot:
         from .plot import EventPlot
@@ -87,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = replay(args.bag, settings, topics=args.topics, on_step=on_step,
                         on_message=on_message if (recorder or plotter) else None,
-                        namespace=args.ns)
+                        runtime=runtime, namespace=args.ns)
     except NoAccelerometerData as exc:
         return fail(prog, str(exc))
     except BagReadError as exc:
@@ -99,12 +115,14 @@ def run(args: argparse.Namespace) -> int:
             recorder.close()
     if args.json:
         for ch in result.changes:
-            print(json.dumps(ch.to_json()))
+            print(json.dumps({**ch.to_json(), "t_iso": iso_time(ch.t, tz)}))
     elif timeline is not None:
         timeline.summary(result)
     if plotter is not None:
         plotter.save(Path(args.plot), result)
         print(f"plot written to {args.plot}", file=sys.stderr)
+    for warning in result.warnings:
+        print(f"{prog}: warning: {warning}", file=sys.stderr)
     for topic, why in listed(result.report.skipped_channels):
         print(f"{prog}: warning: channel {topic} skipped: {why}", file=sys.stderr)
     sched = result.schedule
@@ -112,10 +130,13 @@ def run(args: argparse.Namespace) -> int:
         g = sched.gaps[0]
         print(f"{prog}: warning: {sched.gap_count} empty stretch(es) of the recording skipped "
               f"({sched.skipped_steps} steps without data not run); the first from "
-              f"t={g.from_s:.3f} to t={g.to_s:.3f} s", file=sys.stderr)
+              f"{iso_time(g.from_s, tz, 3)} to {iso_time(g.to_s, tz, 3)}", file=sys.stderr)
     if result.rejected:
         what = ", ".join(f"{n} {why}" for why, n in result.rejected.items())
         print(f"{prog}: warning: input refused: {what}", file=sys.stderr)
+    mapping = result.mapping
+    for line in mapping.lines(quiet=args.quiet) if mapping is not None else ():
+        print(f"{prog}: {line}", file=sys.stderr)
     if result.messages and result.samples_used == 0:
         why = ", ".join(f"{n} {w}" for w, n in result.rejected.items()) or "no reason recorded"
         print(f"{prog}: error: every one of the {result.messages} input message(s) was "
@@ -123,6 +144,10 @@ def run(args: argparse.Namespace) -> int:
         return 1
     if result.report.truncated or result.report.error:
         print(f"{prog}: warning: {result.report.error}", file=sys.stderr)
+        return 1
+    if args.strict and mapping is not None and mapping.faults:
+        print(f"{prog}: error: --strict: the mapping summary names {len(mapping.faults)} "
+              "fault(s)", file=sys.stderr)
         return 1
     return 0
 
