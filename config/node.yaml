@@ -64,6 +64,12 @@
     stamp_future_tolerance_s: 5.0
     # Input stamped more than this before its receive time (node clock; log time offline) is refused, s [1..86400]
     stamp_past_tolerance_s: 60.0
+    # A sensor whose stamps lie consistently further than this from the receive clock has a clock of its own: its offset is corrected and reported (WARN); within it, stamps are used as they come, s [0.01..60]
+    clock_offset_bound_s: 0.25
+    # Largest sensor clock offset corrected, s; stamps consistently further off stay refused (a clock at 1970, or far ahead) [1..86400]
+    clock_offset_max_s: 3600.0
+    # The receive clock going back by more than this (a re-play, a restarted simulation, a stepped system clock) restarts the estimation from the new time, s [0.01..3600]
+    clock_jump_back_s: 1.0
     # VIV estimator (vivride_ros.estimation.TrackerParams; README: the estimator);
     # those marked `runtime` can be set while the node runs
     estimator:

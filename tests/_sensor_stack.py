@@ -9,6 +9,23 @@ from pathlib import Path
 
 import numpy as np
 
+#: Node parameters of the live tests: 1 s updates, a 20 s window, short decision times (a
+#: recording of a few minutes goes through every level).
+FAST_NODE_YAML = """/**:
+  ros__parameters:
+    update_period_s: 1.0
+    hold_s: 10.0
+    estimator:
+      window_s: 20.0
+      band_lo_hz: 0.2
+      onset_min_s: 4.0
+      lock_min_s: 4.0
+      release_min_s: 4.0
+      quiet_min_s: 4.0
+      gap_limit_s: 8.0
+      min_fill: 0.5
+"""
+
 #: (sensor id, topic, frame_id in the messages, type, axis that points up, sign)
 STACK = [
     ("deck_1", "/deck_1/imu", "deck_1_imu_link", "sensor_msgs/msg/Imu", "z", 1.0),

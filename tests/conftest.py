@@ -60,6 +60,20 @@ def run(cmd: list[str], timeout: float = 120, **kw: object) -> subprocess.Comple
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, **kw)  # type: ignore[call-overload]
 
 
+def stop(p: subprocess.Popen[str], timeout: float = 20) -> str:
+    """Stop a process started with text pipes by SIGINT (kill it if it hangs): its output."""
+    import signal
+
+    if p.poll() is None:
+        p.send_signal(signal.SIGINT)
+    try:
+        out, err = p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        out, err = p.communicate(timeout=10)
+    return out + err
+
+
 @pytest.fixture
 def shared_data() -> Path:
     """../shared/data beside the project root (real recordings; never copied into the project)."""

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from .advisory import AdvisoryConfig, AdvisoryHold, Decision, Level, decide, merge_restrictive, more_restrictive
+from .clock import ClockOffsets, ClockParams, ReceiveClock
 from .estimation import SensorConfig, TrackerParams, TrackerResult, TrackEstimate, TrackState, VivTracker
 from .ingest import IMU, InputMap
 from .estimation.modeshape import mode_label
@@ -201,6 +202,8 @@ class PipelineConfig:
     safety_period_s: float = 1.0
     stamp_future_tolerance_s: float = STAMP_FUTURE_TOLERANCE_S
     stamp_past_tolerance_s: float = STAMP_PAST_TOLERANCE_S
+    #: the clock rule (:mod:`vivride_ros.clock`): offsets corrected, the jump that restarts
+    clock: ClockParams = ClockParams()
 
 
 _ACTIVE = (TrackState.ONSET, TrackState.LOCKED, TrackState.DECAYING)
@@ -219,6 +222,13 @@ def update_index(now_s: float, update_period_s: float) -> int:
     count full updates (the nowcast's, the minor components') do not depend on where a replay
     started (a catalogue slice)."""
     return round(now_s / update_period_s)
+
+
+def _jump_text(jump: tuple[float, float] | None) -> str:
+    """A jump of the receive clock (from, to), for /diagnostics ("" for none)."""
+    if jump is None:
+        return ""
+    return f"{jump[0] - jump[1]:.3f} s back, from {jump[0]:.3f} to {jump[1]:.3f} s"
 
 
 _HEALTH_NAMES = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
@@ -289,6 +299,11 @@ class StepSchedule:
         self.gap_count = 0
         self.skipped_steps = 0
 
+    def reset(self) -> None:
+        """Start afresh: the next data time fixes a new grid (the receive clock went back and
+        the estimation restarted; the gap record is kept)."""
+        self.next_s = None
+
     def advance(self, t_s: float) -> list[float]:
         """Step times due now that the data has reached ``t_s`` (oldest first)."""
         if not math.isfinite(t_s):
@@ -333,7 +348,9 @@ class Pipeline:
     ) -> None:
         self.config = config
         self.sensors = {s.id: s for s in sensors}
-        self.tracker = VivTracker(sensors, modes=modes, params=tracker_params)
+        self._sensor_list = list(sensors)
+        self._modes = modes
+        self._nowcast_params = nowcast_params
         self.comfort = comfort
         self.hold = hold if hold is not None else AdvisoryHold(hold_s=config.advisory.hold_s)
         #: The topic / frame_id -> sensor mapping of :meth:`ingest_block` / :meth:`ingest_vector`.
@@ -342,13 +359,17 @@ class Pipeline:
         #: Messages and samples by kind (what /diagnostics reports; never "blocks" of samples).
         self._unknown_ids: list[str] = []
         self.comfort_limits = ComfortLimits(self._comfort_fn({}), config.advisory)
-        self.nowcast = Nowcaster(self.tracker, nowcast_params, limit_m=self._limit_m)
-        self._last_full_s: float | None = None
-        self._last_result: TrackerResult | None = None
-        self._last_out: PipelineOutput | None = None
-        self._watch: set[int] = set()
-        self._growing_since: dict[int, float] = {}  # component key -> its growth significant since
-        self.growth = GrowthHistory()
+        #: every input's clock offset and the correction of its stamps (the clock rule)
+        self.clocks = ClockOffsets(config.clock)
+        #: the receive clock: going back restarts the estimation (:meth:`restart`)
+        self.receive_clock = ReceiveClock(config.clock.jump_back_s)
+        self._schedule: StepSchedule | None = None
+        #: the newest receive time of the messages taken in (fed to the clock estimate or not):
+        #: what /diagnostics reports the clocks as of (a replay feeds a chunk ahead of it)
+        self._received_in = -math.inf
+        #: the restart not yet followed by a full window of evidence: (from_s, to_s) of its jump
+        self._restart_unconfirmed: tuple[float, float] | None = None
+        self._new_estimation(tracker_params)
         self.counters = {"block_messages": 0, "vector_messages": 0, "samples": 0,
                          "no_vertical_axis_messages": 0, "malformed_messages": 0,
                          "unknown_id_messages": 0, "stamp_rejected": 0, "decode_errors": 0}
@@ -362,8 +383,6 @@ class Pipeline:
         #: :meth:`_comfort_fn`) and the comfort rows by (f, A) (bounded: _ROWS_KEPT)
         self._decide_comfort: dict[tuple[str, float, float, float], ComfortArrays] = {}
         self._rows: dict[tuple[float | None, float, float], tuple[ComfortRow, ...]] = {}
-        self._imu_pending: dict[str, tuple[list[float], list[float]]] = {}
-        self._blocks: dict[str, list[Any]] = {}  # sensor -> [t0_s, fs_hz, [arrays], n]
         #: the block layouts seen (decoding reads only what changes between a sensor's blocks)
         self._block_layouts = BlockLayoutCache()
         #: (topic, layout) -> what every block of that layout on that topic gets (_block_plan)
@@ -371,19 +390,71 @@ class Pipeline:
         #: (topic, BlockLayoutCache.key of a block) -> its layout and plan, once planned
         self._planned: dict[tuple[str, bytes], tuple[Any, tuple]] = {}
 
+    def _new_estimation(self, tracker_params: TrackerParams | None) -> None:
+        """The estimation state, fresh: tracker, amplitude of now, growth, last results, the
+        samples not yet handed over (at start, and at :meth:`restart`)."""
+        self.tracker = VivTracker(self._sensor_list, modes=self._modes, params=tracker_params)
+        self.nowcast = Nowcaster(self.tracker, self._nowcast_params, limit_m=self._limit_m)
+        self._last_full_s: float | None = None
+        self._last_result: TrackerResult | None = None
+        self._last_out: PipelineOutput | None = None
+        self._watch: set[int] = set()
+        self._growing_since: dict[int, float] = {}  # component key -> its growth significant since
+        self.growth = GrowthHistory()
+        self._imu_pending: dict[str, tuple[list[float], list[float]]] = {}
+        self._blocks: dict[str, list[Any]] = {}  # sensor -> [t0_s, fs_hz, [arrays], n]
+
+    def restart(self, jump: tuple[float, float]) -> None:
+        """The receive clock went back (``jump`` = (from_s, to_s)): restart the estimation from
+        the new time, as a fresh pipeline would start, but keep the advisory in force (stale: it
+        is only relaxed by fresh decisions, after ``hold_s`` of them), the counters and the
+        input mapping. The samples not yet handed to the tracker belong to the old time and are
+        dropped; the clock offsets are estimated afresh and the schedule (:meth:`new_schedule`)
+        starts a new grid at the next data time."""
+        self._new_estimation(self.tracker.params)
+        self.clocks.reset()
+        self._received_in = -math.inf
+        self.hold.step(None, jump[1])
+        if self._schedule is not None:
+            self._schedule.reset()
+        self._restart_unconfirmed = jump
+
+    def note_receive_time(self, received_s: float | None) -> bool:
+        """A reading of the receive clock (each message's receive time is noted as it is fed;
+        the node also notes its clock at a jump and before a step on the clock): True when it
+        went back more than ``clock.jump_back_s``, and the estimation restarted."""
+        rc = self.receive_clock
+        if not rc.note(received_s):
+            return False
+        assert rc.last_jump is not None
+        self.restart(rc.last_jump)
+        return True
+
+    @property
+    def restart_unconfirmed(self) -> tuple[float, float] | None:
+        """The jump (from_s, to_s) of the last restart while the restarted estimator has no
+        full window yet (None otherwise): an ERROR on /diagnostics meanwhile."""
+        return self._restart_unconfirmed
+
+    def clock_goes_back(self, received_s: float | None) -> bool:
+        """Whether a message received at ``received_s`` would restart the estimation (a replay
+        hands over what it holds of the old time first)."""
+        return self.receive_clock.goes_back(received_s)
+
     def new_schedule(self) -> StepSchedule:
         """The step schedule of this pipeline (node and replay both use it): one tick every
         ``safety_period_s`` of data time; across an empty stretch of data, the ticks until the
         data would be reported stale (``stale_timeout_s``, at least two full updates) and then a
-        skip."""
+        skip. It starts afresh when the estimation restarts (:meth:`restart`)."""
         p = self.tracker.params
         period = self.config.safety_period_s
         steps = int(math.ceil(max(p.stale_timeout_s, 2 * p.update_period_s) / period))
-        return StepSchedule(period, max_catch_up=steps + 1)
+        self._schedule = StepSchedule(period, max_catch_up=steps + 1)
+        return self._schedule
 
     def _stamps_plausible(self, first_s: float, last_s: float, received_s: float | None) -> bool:
-        """:meth:`_stamp_ok`'s test, nothing counted (None or a non-finite ``received_s``: not
-        judged)."""
+        """Whether (corrected) stamps ``first_s``..``last_s`` lie in the tolerance window around
+        their receive time ``received_s`` (None or non-finite: not judged); nothing counted."""
         if received_s is None or not math.isfinite(received_s):
             return True
         cfg = self.config
@@ -391,19 +462,42 @@ class Pipeline:
                 and received_s - cfg.stamp_past_tolerance_s <= first_s
                 and last_s <= received_s + cfg.stamp_future_tolerance_s)
 
-    def _stamp_ok(self, sensor_id: str, first_s: float, last_s: float,
-                  received_s: float | None) -> bool:
-        """Whether stamps ``first_s``..``last_s`` are plausible for data received at
-        ``received_s`` (None: not judged); a refusal is counted and the sensor named."""
-        if self._stamps_plausible(first_s, last_s, received_s):
-            return True
+    def _clock(self, sensor_id: str, received_s: float | None, newest_s: float) -> float:
+        """Feed ``sensor_id``'s clock estimate with one message (its newest stamp ``newest_s``,
+        received at ``received_s``; None: not fed) and return the correction for its stamps, s.
+        Its receive time is noted first: going back restarts the estimation (:meth:`restart`)."""
+        if received_s is None:
+            return self.clocks.correction(sensor_id)
+        rc = self.receive_clock  # (ReceiveClock.note inline: once per message)
+        if rc.newest_s < received_s < math.inf:
+            rc.newest_s = received_s
+        elif received_s < rc.newest_s - rc.jump_back_s and rc.note(received_s):
+            assert rc.last_jump is not None
+            self.restart(rc.last_jump)
+        return self.clocks.take(sensor_id, received_s, newest_s - received_s)
+
+    def _judged(self, sensor_id: str, first_s: float, last_s: float,
+                received_s: float | None) -> float | None:
+        """Feed ``sensor_id``'s clock with one message (stamps ``first_s``..``last_s``, received
+        at ``received_s``; None: not judged) and judge its stamps once corrected: the
+        correction (s, to subtract from them) when plausible, else None (counted, named)."""
+        c = self._clock(sensor_id, received_s, last_s)
+        if received_s is not None and received_s > self._received_in:
+            self._received_in = received_s
+        if self._stamps_plausible(first_s - c, last_s - c, received_s):
+            return c
+        assert received_s is not None
+        self._refused(sensor_id, last_s - c - received_s)
+        return None
+
+    def _refused(self, sensor_id: str, offset_s: float) -> None:
+        """A message of ``sensor_id`` stamped ``offset_s`` (corrected) from its receive time and
+        refused: counted, the sensor named."""
         self.counters["stamp_rejected"] += 1
-        off = last_s - received_s if math.isfinite(last_s) else math.nan
-        self._last_stamp_offset_s = off
+        self._last_stamp_offset_s = offset_s
         name = str(sensor_id)[:64]
         if name not in self._stamp_ids and len(self._stamp_ids) < MAX_NAMED_IDS:
             self._stamp_ids.append(name)
-        return False
 
     def reconfigure(self, advisory: AdvisoryConfig, tracker_params: TrackerParams) -> None:
         """Apply changed thresholds (the node's runtime parameters) from the next step on.
@@ -440,11 +534,16 @@ class Pipeline:
         Routed by topic and frame_id; the sensor's ``vertical_axis`` is taken (gravity included:
         the estimator removes the offset), then as :meth:`add_imu` (whose result it returns).
         """
+        return self._ingest_vector(topic, frame_id, t_s, (ax, ay, az), received_s) is not None
+
+    def _ingest_vector(self, topic: str, frame_id: str, t_s: float,
+                       accel: tuple[float, float, float], received_s: float | None) -> float | None:
+        """:meth:`ingest_vector`: the sample's stamp, corrected for its sensor's clock, when it
+        was taken, else None."""
         s = self.inputs.route(topic, frame_id)
         if s is None:
-            return False
-        return self.add_imu(s.id, t_s, (ax, ay, az)[_AXIS_INDEX[s.vertical_axis]],
-                            received_s=received_s)
+            return None
+        return self._add_imu(s.id, t_s, accel[_AXIS_INDEX[s.vertical_axis]], received_s)
 
     def ingest_vector_batch(self, topic: str, frame_ids: Sequence[str], t_s: np.ndarray,
                             accel: np.ndarray, received_s: np.ndarray | None = None) -> None:
@@ -453,28 +552,80 @@ class Pipeline:
         self._ingest_coded(topic, *_coded(frame_ids), t_s, accel, received_s)
 
     def _ingest_coded(self, topic: str, names: list[str], codes: np.ndarray, t_s: np.ndarray,
-                      accel: np.ndarray, received_s: np.ndarray | None) -> None:
+                      accel: np.ndarray, received_s: np.ndarray | None,
+                      feed_clock: bool = True) -> None:
         """:meth:`ingest_vector_batch` of messages whose frame ids are coded: message ``i`` has
         frame id ``names[codes[i]]`` (every name used, in order of first appearance). Each
-        frame id is routed once, in that order, with its messages in their order."""
-        ok = None if received_s is None else self._plausible(t_s, received_s)  # all at once
-        if len(names) > 1:  # the messages of each frame id together, in their order
-            order = np.argsort(codes, kind="stable")
-            ends = np.cumsum(np.bincount(codes, minlength=len(names))).tolist()
-            t_s, accel = t_s[order], accel[order]
-            received_s = None if received_s is None else received_s[order]
-            ok = None if ok is None else ok[order]
-        else:
-            ends = [len(codes)]
-        start = 0
-        for frame, end in zip(names, ends):
-            n = end - start
-            s = self.inputs.route(topic, str(frame), samples=n, messages=n)
-            if s is not None:
-                self._hold_imu(s.id, t_s[start:end], accel[start:end, _AXIS_INDEX[s.vertical_axis]],
-                               None if received_s is None else received_s[start:end],
-                               None if ok is None else ok[start:end])
-            start = end
+        frame id is routed once, in that order; each sensor's messages are judged in their
+        order (``feed_clock``: they feed its clock estimate, else they fed it before)."""
+        if received_s is not None and feed_clock:
+            k = self._note_batch(received_s)
+            if k is not None:  # the receive clock goes back at message k: before, then after
+                for part in (slice(0, k), slice(k, None)):
+                    self._ingest_coded(topic, *_coded([names[c] for c in codes[part].tolist()]),
+                                       t_s[part], accel[part], received_s[part])
+                return
+        if len(names) > 1:  # route each frame id once; then each sensor's messages in order
+            counts = np.bincount(codes, minlength=len(names)).tolist()
+            routed = [self.inputs.route(topic, str(frame), samples=n, messages=n)
+                      for frame, n in zip(names, counts)]
+            by_id = {s.id: s for s in routed if s is not None}
+            ids = list(by_id)
+            of_name = np.array([-1 if s is None else ids.index(s.id) for s in routed])
+            per_msg = of_name[codes]
+            t_s, ok = self._judged_many(ids, per_msg, t_s, received_s, feed_clock)
+            # each sensor's messages together, in their order (one stable sort, then slices)
+            order = np.argsort(per_msg, kind="stable")
+            ends = np.cumsum(np.bincount(per_msg + 1, minlength=len(ids) + 1)).tolist()
+            t_s, accel, per_ok = t_s[order], accel[order], None if ok is None else ok[order]
+            rs = None if received_s is None else received_s[order]
+            refused: list[tuple[int, str, float]] = []
+            for j, (sid, s) in enumerate(by_id.items()):
+                a, z = ends[j], ends[j + 1]  # (after the messages of no sensor, code -1)
+                self._hold_imu(sid, t_s[a:z], accel[a:z, _AXIS_INDEX[s.vertical_axis]],
+                               None if rs is None else rs[a:z],
+                               None if per_ok is None else per_ok[a:z], refused, order[a:z])
+            for _i, sid, off in sorted(refused):  # named in arrival order, as one by one
+                self._refused(sid, off)
+            return
+        n = len(codes)
+        s = self.inputs.route(topic, str(names[0]), samples=n, messages=n) if names else None
+        if s is not None:
+            t_s, ok = self._judged_many([s.id], np.zeros(n, dtype=np.intp), t_s, received_s,
+                                        feed_clock)
+            self._hold_imu(s.id, t_s, accel[:, _AXIS_INDEX[s.vertical_axis]], received_s, ok)
+
+    def _judged_many(self, sensor_ids: list[str], codes: np.ndarray, t: np.ndarray,
+                     r: np.ndarray | None, feed_clock: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """:meth:`_judged` of many messages (of sensors ``sensor_ids[codes]``, in arrival
+        order): their stamps corrected, and where they are plausible (None: everywhere)."""
+        c = self._corrections(sensor_ids, codes, t, r, feed_clock)
+        if c is None:  # (not judged: the corrections in force)
+            c = np.array([self.clocks.correction(x) for x in sensor_ids] + [0.0])[codes]
+        if c.any():
+            t = t - c
+        if r is None:
+            return t, None
+        if r.size:
+            newest = float(np.fmax.reduce(r))
+            if newest > self._received_in:
+                self._received_in = newest
+        return t, self._plausible(t, r)
+
+    def _note_batch(self, received_s: np.ndarray) -> int | None:
+        """Note the receive times of a batch (in arrival order) as :meth:`note_receive_time`
+        of each would: a jump at its first message restarts the estimation here; the index of
+        a later one is returned (nothing noted: the caller takes the batch in two parts)."""
+        if not received_s.size:
+            return None
+        self.note_receive_time(float(received_s[0]))
+        k = self.receive_clock.first_back(received_s)
+        if k is not None:
+            return k
+        finite = received_s[np.isfinite(received_s)]
+        if finite.size:
+            self.receive_clock.note(float(finite.max()))
+        return None
 
     def add_block(self, sensor_id: str, t0_s: float, fs_hz: float, samples: Sequence[float] | np.ndarray,
                   axis_names: Sequence[str] = (VERTICAL_AXIS,), sequence: int | None = None,
@@ -512,8 +663,11 @@ class Pipeline:
         z = x.reshape(-1, len(axes))[:, axes.index(vertical)]
         valid = math.isfinite(t0_s) and 0 < fs_hz <= MAX_SAMPLE_RATE_HZ  # False for NaN
         t_last = t0_s + (z.size - 1) / fs_hz if valid and z.size else t0_s
-        if not self._stamp_ok(sensor_id, t0_s, t_last, received_s):
+        c = self._judged(sensor_id, t0_s, t_last, received_s)
+        if c is None:
             return None
+        if c:  # the sensor's clock is off: its stamps moved onto the receive clock
+            t0_s, t_last = t0_s - c, t_last - c
         self.counters["samples"] += int(z.size)
         if not valid:
             self._flush_blocks(sensor_id)
@@ -567,17 +721,26 @@ class Pipeline:
         sample stamped outside the plausibility window is refused and counted. Returns whether
         the sample was taken.
         """
+        return self._add_imu(sensor_id, t_s, accel_z_ms2, received_s) is not None
+
+    def _add_imu(self, sensor_id: str, t_s: float, accel_z_ms2: float,
+                 received_s: float | None) -> float | None:
+        """:meth:`add_imu`: the sample's stamp, corrected for its sensor's clock (the data time
+        the schedule follows), when it was taken, else None."""
         if sensor_id not in self.sensors:
             self._unknown(sensor_id, 1)
-            return False
+            return None
         self.counters["vector_messages"] += 1
-        if not self._stamp_ok(sensor_id, t_s, t_s, received_s):
-            return False
+        c = self._judged(sensor_id, t_s, t_s, received_s)
+        if c is None:
+            return None
         self.counters["samples"] += 1
+        if c:  # the sensor's clock is off: its stamp moved onto the receive clock
+            t_s = t_s - c
         ts, vs = self._imu_pending.setdefault(sensor_id, ([], []))
         ts.append(t_s)
         vs.append(accel_z_ms2)
-        return True
+        return t_s
 
     def _unknown(self, sensor_id: str, messages: int) -> None:
         """Input addressed to a sensor id the sensors file does not list: counted, named."""
@@ -593,29 +756,64 @@ class Pipeline:
         the tracker gets them at the next :meth:`flush`, in one call per sensor, live as
         offline (the call boundaries place jittered stamps and count late samples)."""
         t = np.asarray(t_s, dtype=float)
+        v = np.asarray(accel_z_ms2, dtype=float)
         r = None if received_s is None else np.asarray(received_s, dtype=float)
-        self._hold_imu(sensor_id, t, np.asarray(accel_z_ms2, dtype=float), r,
-                       None if r is None else self._plausible(t, r))
+        if r is not None:
+            k = self._note_batch(r)
+            if k is not None:
+                self.add_imu_batch(sensor_id, t[:k], v[:k], r[:k])
+                self.add_imu_batch(sensor_id, t[k:], v[k:], r[k:])
+                return
+        t, ok = self._judged_many([sensor_id], np.zeros(t.size, dtype=np.intp), t, r,
+                                  sensor_id in self.sensors)
+        self._hold_imu(sensor_id, t, v, r, ok)
 
     def _plausible(self, t: np.ndarray, r: np.ndarray) -> np.ndarray | None:
-        """Where the stamps ``t`` are plausible for data received at ``r`` (:meth:`_stamp_ok`'s
-        test of one sample, for each; a non-finite ``r`` is not judged); None: everywhere."""
+        """Where the (corrected) stamps ``t`` are plausible for data received at ``r``
+        (:meth:`_stamps_plausible` of one sample, for each; a non-finite ``r`` is not judged);
+        None: everywhere."""
         cfg = self.config
         ok = ~np.isfinite(r) | ((t >= r - cfg.stamp_past_tolerance_s)
                                 & (t <= r + cfg.stamp_future_tolerance_s))
         return None if ok.all() else ok
 
+    def _corrections(self, sensor_ids: list[str], codes: np.ndarray, t: np.ndarray,
+                     r: np.ndarray | None, feed_clock: bool) -> np.ndarray | None:
+        """The corrections of messages stamped ``t``, received at ``r`` (in arrival order) of
+        sensors ``sensor_ids[codes]`` (a negative code: none, 0): fed to their clock estimates
+        now in that order (``feed_clock``), else looked up; None without receive times (not
+        judged: the corrections in force)."""
+        if r is None:
+            return None
+        if feed_clock:
+            return self.clocks.take_coded(sensor_ids, codes, r, t - r)
+        out = np.zeros(len(codes))
+        if not self.clocks.ever_corrected(sensor_ids):
+            return out
+        for j, sid in enumerate(sensor_ids):
+            at = np.flatnonzero(codes == j)
+            out[at] = self.clocks.corrections_at(sid, r[at])
+        return out
+
     def _hold_imu(self, sensor_id: str, t: np.ndarray, values: np.ndarray,
-                  r: np.ndarray | None, ok: np.ndarray | None) -> None:
-        """:meth:`add_imu_batch` with the stamps' plausibility ``ok`` found (None: all)."""
+                  r: np.ndarray | None, ok: np.ndarray | None,
+                  refused: list[tuple[int, str, float]] | None = None,
+                  index: np.ndarray | None = None) -> None:
+        """:meth:`add_imu_batch` of messages judged (:meth:`_judged_many`: ``t`` corrected,
+        ``ok`` where plausible, None: everywhere). With ``refused``, a refusal is put there as
+        (its ``index``, sensor, offset) for the caller to count, not counted."""
         if sensor_id not in self.sensors:
             self._unknown(sensor_id, int(t.size))
             return
         self.counters["vector_messages"] += int(t.size)
         if ok is not None and not ok.all():
             assert r is not None
-            for i in np.flatnonzero(~ok).tolist():  # counted and named exactly as add_imu does
-                self._stamp_ok(sensor_id, float(t[i]), float(t[i]), float(r[i]))
+            for i in np.flatnonzero(~ok).tolist():  # counted and named as add_imu does
+                if refused is None:
+                    self._refused(sensor_id, float(t[i] - r[i]))
+                else:
+                    refused.append((int(index[i]) if index is not None else i, sensor_id,
+                                    float(t[i] - r[i])))
             t, values = t[ok], values[ok]
         self.counters["samples"] += int(t.size)
         ts, vs = self._imu_pending.setdefault(sensor_id, ([], []))
@@ -699,10 +897,15 @@ class Pipeline:
         counters = self.counters
         counters["block_messages"] += 1
         t_last = t0_s + span_s
-        cfg = self.config  # _stamp_ok's test inline (the stamps are finite); it counts a refusal
+        c = self._clock(sid, received_s, t_last)
+        if c:  # the sensor's clock is off: its stamps moved onto the receive clock
+            t0_s, t_last = t0_s - c, t_last - c
+        if received_s is not None and received_s > self._received_in:
+            self._received_in = received_s
+        cfg = self.config  # _judged's test inline (the stamps are finite)
         if not (received_s is None or (received_s - cfg.stamp_past_tolerance_s <= t0_s
-                                       and t_last <= received_s + cfg.stamp_future_tolerance_s)
-                ) and not self._stamp_ok(sid, t0_s, t_last, received_s):
+                                       and t_last <= received_s + cfg.stamp_future_tolerance_s)):
+            self._refused(sid, t_last - received_s)
             return None
         counters["samples"] += n
         self._coalesce(sid, t0_s, fs_hz, data[at:stop], n, raw)
@@ -711,53 +914,75 @@ class Pipeline:
     def add_serialized_vector(self, data: bytes, topic: str = DEFAULT_IMU_TOPIC,
                               type_name: str = IMU, received_s: float | None = None) -> float | None:
         """One serialized sensor_msgs/Imu or geometry_msgs/AccelStamped (``type_name``) received
-        on ``topic``: its stamp when taken, else None (counted)."""
+        on ``topic``: its stamp (corrected for its sensor's clock) when taken, else None
+        (counted)."""
         what = "Imu" if type_name == IMU else "AccelStamped"
         try:
             m = decode_imu(data) if type_name == IMU else decode_accel_stamped(data)
         except CdrError as exc:
             self._decode_error(what, exc)
             return None
-        t = m.stamp_ns * 1e-9
-        return t if self.ingest_vector(topic, m.frame_id, t, m.ax, m.ay, m.az,
-                                       received_s=received_s) else None
+        return self._ingest_vector(topic, m.frame_id, m.stamp_ns * 1e-9, (m.ax, m.ay, m.az),
+                                   received_s)
 
     # -- the data time a vector message makes (replay's schedule, without adding it) -----------
-    def _takes(self, topic: str, frame_id: str) -> bool:
-        """Whether a vector message on ``topic`` with ``frame_id`` reaches a configured sensor
+    def _taker(self, topic: str, frame_id: str) -> str | None:
+        """The configured sensor a vector message on ``topic`` with ``frame_id`` reaches
         (:meth:`ingest_vector`'s routing and :meth:`add_imu`'s check, nothing counted)."""
         entry = self.inputs.topics.get(topic)
         s = None if entry is None else (entry.sole or entry.by_frame_id.get(frame_id))
-        return s is not None and s.id in self.sensors
+        return s.id if s is not None and s.id in self.sensors else None
 
     def vector_data_time(self, data: bytes, topic: str = DEFAULT_IMU_TOPIC,
-                         type_name: str = IMU, received_s: float | None = None) -> float | None:
-        """What :meth:`add_serialized_vector` would return for ``data`` (its stamp when it would
-        be taken, else None), without adding it: the data time the live node steps on."""
+                         type_name: str = IMU, received_s: float | None = None,
+                         feed_clock: bool = False) -> float | None:
+        """What :meth:`add_serialized_vector` would return for ``data`` (its stamp, corrected,
+        when it would be taken, else None), without adding it: the data time the live node
+        steps on. ``feed_clock``: the message feeds its sensor's clock estimate here (a replay
+        that adds it later with ``feed_clock=False``), else its correction is looked up."""
         try:
             m = decode_imu(data) if type_name == IMU else decode_accel_stamped(data)
         except CdrError:
             return None
         t = m.stamp_ns * 1e-9
-        if not self._takes(topic, m.frame_id) or not self._stamps_plausible(t, t, received_s):
+        sid = self._taker(topic, m.frame_id)
+        if sid is None:
             return None
-        return t
+        if feed_clock:
+            t -= self._clock(sid, received_s, t)
+        else:
+            t -= self.clocks.correction_at(sid, math.nan if received_s is None else received_s)
+        return t if self._stamps_plausible(t, t, received_s) else None
 
     def vector_data_times(self, datas: Sequence[bytes] | np.ndarray, topic: str = DEFAULT_IMU_TOPIC,
-                          type_name: str = IMU, received_s: np.ndarray | None = None) -> np.ndarray:
+                          type_name: str = IMU, received_s: np.ndarray | None = None,
+                          feed_clock: bool = False) -> np.ndarray:
         """:meth:`vector_data_time` of many messages of one topic (a chunk's (n, length) rows
-        or a list of bytes; ``received_s`` per message): NaN where a message would not be
-        taken. Decoded as :meth:`add_serialized_vector_batch` decodes them."""
+        or a list of bytes; ``received_s`` per message, in arrival order): NaN where a message
+        would not be taken. Decoded as :meth:`add_serialized_vector_batch` decodes them."""
         n = len(datas)
         out = np.full(n, np.nan)
         names, codes, t, _, idx, _ = _decoded_vectors(datas, type_name)
         if not idx.size:
             return out
-        takes = np.array([self._takes(topic, name) for name in names], dtype=bool)[codes]
-        if received_s is not None:
-            ok = self._plausible(t, np.asarray(received_s, dtype=float)[idx])
-            if ok is not None:
-                takes &= ok
+        r = None if received_s is None else np.asarray(received_s, dtype=float)[idx]
+        if r is not None and feed_clock:
+            k = self._note_batch(r)
+            if k is not None:  # the receive clock goes back at a message: before, then after
+                cut = int(idx[k])
+                rs = np.asarray(received_s, dtype=float)
+                out[:cut] = self.vector_data_times(datas[:cut], topic, type_name, rs[:cut], True)
+                out[cut:] = self.vector_data_times(datas[cut:], topic, type_name, rs[cut:], True)
+                return out
+        sids = [self._taker(topic, name) for name in names]
+        ids = list(dict.fromkeys(x for x in sids if x is not None))
+        per_msg = np.array([-1 if x is None else ids.index(x) for x in sids], dtype=np.intp)[codes]
+        takes = per_msg >= 0
+        received_in = self._received_in  # (a look ahead, not a message taken in)
+        t, ok = self._judged_many(ids, per_msg, t, r, feed_clock)
+        self._received_in = received_in
+        if ok is not None:
+            takes &= ok
         out[idx[takes]] = t[takes]
         return out
 
@@ -768,10 +993,12 @@ class Pipeline:
 
     def add_serialized_vector_batch(self, datas: Sequence[bytes], topic: str = DEFAULT_IMU_TOPIC,
                                     type_name: str = IMU,
-                                    received_s: np.ndarray | None = None) -> None:
+                                    received_s: np.ndarray | None = None,
+                                    feed_clock: bool = True) -> None:
         """Many serialized Imu / AccelStamped messages of one topic (offline): each judged
         exactly as by :meth:`add_serialized_vector` (``received_s`` per message), decoded
-        vectorised."""
+        vectorised. ``feed_clock`` False: they fed the clock estimate before
+        (:meth:`vector_data_times` with ``feed_clock``), their corrections are looked up."""
         what = "Imu" if type_name == IMU else "AccelStamped"
         names, codes, t, accel, idx, bad = _decoded_vectors(datas, type_name)
         for _, why in bad:
@@ -781,7 +1008,7 @@ class Pipeline:
         received = None if received_s is None else np.asarray(received_s, dtype=float)
         if bad and received is not None:
             received = received[idx]
-        self._ingest_coded(topic, names, codes, t, accel, received)
+        self._ingest_coded(topic, names, codes, t, accel, received, feed_clock)
 
     def add_serialized_imu_batch(self, datas: Sequence[bytes], received_s: np.ndarray | None = None,
                                  topic: str = DEFAULT_IMU_TOPIC) -> None:
@@ -1003,7 +1230,9 @@ class Pipeline:
         self._watch = {st.key for st in statuses if st.watch(2.0 * self.tracker.params.update_period_s)}
         if decision is None and advisory is not None and comfort_level == "OK":
             comfort_level, comfort_msg = "WARN", "no fresh estimate: holding the last advisory"
-        health = tuple(self._health_view(h) for h in result.sensor_health)
+        if evidence:
+            self._restart_unconfirmed = None  # the restarted estimator holds a full window
+        health = tuple(self._with_clock(self._health_view(h)) for h in result.sensor_health)
         est_level, est_msg = self._estimator_status(result)
         if not evidence and now:
             est_msg += (f"; warming up ({len(now)} component(s) from partial data): "
@@ -1032,6 +1261,11 @@ class Pipeline:
                 "unmatched_inputs": ",".join(f"{t}[{f}]" for t, f in self.inputs.unmatched),
                 **self.inputs.counters(),
                 "stamp_rejected_ids": ",".join(self._stamp_ids),
+                "clock_jumps": self.receive_clock.jumps,
+                "last_clock_jump": _jump_text(self.receive_clock.last_jump),
+                "clock_corrections": ",".join(
+                    f"{k}:{v:+.3f}" for k, v in self.clocks.corrections(self._received_in).items()
+                    if v),
                 "last_decode_error": self._last_decode_error,
                 "components": len(statuses), "evidence": evidence,
                 **self.counters,
@@ -1063,6 +1297,19 @@ class Pipeline:
                     "last_sample_time_s": "none" if h.last_sample_time_s is None else f"{h.last_sample_time_s:.3f}",
                     "window_fill": f"{h.window_fill:.2f}"})
 
+    def _with_clock(self, view: SensorHealthView) -> SensorHealthView:
+        """A sensor's status with its clock (:meth:`ClockOffsets.status`): the offset and
+        correction among its values; a WARN or ERROR of the clock raises its level (a STALE
+        one stays) and is named."""
+        st = self.clocks.status(view.sensor_id, self._received_in)
+        values = {**view.values, **st.values()}
+        if st.level == "OK" or view.level == "STALE":
+            msg = view.message if st.level == "OK" else f"{view.message}; {st.message}"
+            return replace(view, values=values, message=msg)
+        level = max(view.level, st.level, key=_HEALTH_RANK.__getitem__)
+        msg = st.message if view.message == "ok" else f"{view.message}; {st.message}"
+        return replace(view, level=level, message=msg, values=values)
+
     def _estimator_status(self, r: TrackerResult) -> tuple[str, str]:
         """(level, message): ERROR (no configured sensor got data) over STALE over ERROR (shape)
         over WARN over OK; every problem found is named.
@@ -1076,6 +1323,12 @@ class Pipeline:
             level = "STALE"
             parts.append(f"only {r.sensors_ok} sensor(s) with a full window (need "
                          f"{self.tracker.params.min_sensors}); advisory held")
+        if self._restart_unconfirmed is not None:
+            level = "ERROR"
+            parts.insert(0, f"the receive clock went back ({_jump_text(self._restart_unconfirmed)}:"
+                            " a re-play, a restarted simulation or a stepped clock): estimation "
+                            "restarted from the new time, the advisory in force held (stale) "
+                            "until a full window")
         c, inp = self.counters, self.inputs
         if inp.unmatched_messages and not inp.matched_messages:
             level = "ERROR"

@@ -12,7 +12,6 @@ ROS message classes are used only to write the optional output MCAP.
 from __future__ import annotations
 
 import math
-import struct
 from collections.abc import Callable, Collection, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,8 +28,6 @@ from .runtime import Runtime, build_pipeline
 from .settings import Settings
 from .untrusted import quote
 
-#: ``header.stamp`` (sec, nanosec) after the encapsulation header, as the decoders read it.
-_STAMP_LE, _STAMP_BE = struct.Struct("<iI"), struct.Struct(">iI")
 
 
 class NoAccelerometerData(Exception):
@@ -182,25 +179,22 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     res = ReplayResult(input_topics=[c.topic for c in inputs])
     res.report.skipped_channels.update({c.topic: c.why for c in channels if not c.supported})
     res.report.skipped_channels.update(wrong_type)
-    # topic -> [type, Imu/AccelStamped bytes, their log times, whether some are arrays]: decoded
-    # in batches, each message judged on its own (one bad message is one counted message, as
-    # live); a MessageBatch's messages come as (n, length) rows and an array of log times
+    # topic -> [type, Imu/AccelStamped rows of MessageBatches, their log times]: decoded in
+    # batches, each message judged on its own (one bad message is one counted message, as
+    # live); their data times (and clock estimates) were computed first, a batch at once
     pending: dict[str, list[Any]] = {}
     schedule = pipe.new_schedule()
     res.schedule = schedule
 
     def feed_vectors() -> None:
         for topic, entry in pending.items():
-            type_name, datas, received, arrays = entry
+            type_name, datas, received = entry
             if datas:
-                if not arrays:
-                    pipe.add_serialized_vector_batch(datas, topic, type_name, np.asarray(received))
-                else:
-                    rows, log_s = _joined(datas, received)
-                    pipe.add_serialized_vector_batch(rows, topic, type_name, log_s)
+                # (their stamps fed the clock estimate when their data times were computed)
+                rows, log_s = _joined(datas, received)
+                pipe.add_serialized_vector_batch(rows, topic, type_name, log_s, feed_clock=False)
                 datas.clear()
                 received.clear()
-                entry[3] = False
 
     def advance(data_t: float) -> None:
         """The schedule at a message whose data time is ``data_t``."""
@@ -219,6 +213,8 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
         rows = b.data
         n, size = rows.shape
         ts = b.log_time_ns * 1e-9  # the same float as log_time_ns * 1e-9 of one message
+        if clock_goes_back(float(ts[0])):  # (a batch's log times never go back inside it)
+            feed_vectors()  # what arrived before the clock went back, into the old time
         if b.type_name == ACCELERATION_BLOCK:
             raw, topic = rows.tobytes(), b.topic
             for i, t in enumerate(ts.tolist()):
@@ -228,8 +224,8 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             return
         entry = pending.get(b.topic)
         if entry is None:
-            entry = pending[b.topic] = [b.type_name, [], [], False]
-        data_t = pipe.vector_data_times(rows, b.topic, b.type_name, ts)
+            entry = pending[b.topic] = [b.type_name, [], []]
+        data_t = pipe.vector_data_times(rows, b.topic, b.type_name, ts, feed_clock=True)
         pos = 0
         while pos < n:
             nxt = schedule.next_s
@@ -240,13 +236,11 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             j = pos + k + 1
             entry[1].append(rows[pos:j])
             entry[2].append(ts[pos:j])
-            entry[3] = True
             advance(float(data_t[j - 1]))
             pos = j
         if pos < n:
             entry[1].append(rows[pos:])
             entry[2].append(ts[pos:])
-            entry[3] = True
 
     def step(t: float, full: bool = False) -> None:
         feed_vectors()
@@ -261,15 +255,18 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
 
     wanted = [c.topic for c in inputs]
     add_block = pipe.add_serialized_block
-    vector_data_time = pipe.vector_data_time
-    stamp_le, stamp_be = _STAMP_LE.unpack_from, _STAMP_BE.unpack_from
+    add_vector = pipe.add_serialized_vector
+    clock_goes_back = pipe.clock_goes_back
+    # the node's input log is read as it was written: its log times go back where the node's
+    # clock did, and the pipeline restarts there as the node did
+    file_order = bool(inputs) and all(c.arrival_order for c in inputs)
     count = 0
     if messages is not None:
         stream = messages(wanted, res.report)
     elif on_message is not None:  # (the callback takes messages one by one)
-        stream = _messages(bag, wanted, res.report)
+        stream = _messages(bag, wanted, res.report, file_order)
     else:  # chunks of uniform messages as arrays (the same messages in the same order)
-        stream = read_batches(bag, topics=wanted, report=res.report)
+        stream = read_batches(bag, topics=wanted, report=res.report, file_order=file_order)
     for msg in stream:
         if type(msg) is MessageBatch:
             if count == 0:
@@ -288,24 +285,18 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
         # Ingest, then step on the message's data time (its newest sample's stamp), exactly as
         # the node's subscription callbacks do: the log time of a recording made by `vivride
         # record` is the receive time, not the data's.
+        if clock_goes_back(t):
+            feed_vectors()  # what arrived before the clock went back, into the old time
         data_t: float | None = None
         if msg.type_name == ACCELERATION_BLOCK:
             data_t = add_block(msg.data, msg.topic, received_s=t)
         else:
-            data = msg.data
+            # as live: added at once (after the rows of chunks before it), and only a message
+            # that is taken drives the schedule, with its stamp corrected for its sensor's clock
             entry = pending.get(msg.topic)
-            if entry is None:
-                entry = pending[msg.topic] = [msg.type_name, [], [], False]
-            entry[1].append(data)
-            entry[2].append(t)
-            # as live: only a message that would be taken drives the schedule, with the stamp
-            # add_serialized_vector returns (it is added when its batch is decoded). That stamp
-            # is the header's: a message whose header stamp makes no step due is not judged here
-            if len(data) >= 12 and data[0] == 0 and data[1] in (0, 1):
-                sec, nsec = (stamp_le if data[1] == 1 else stamp_be)(data, 4)
-                nxt = schedule.next_s
-                if nxt is None or (sec * 1_000_000_000 + nsec) * 1e-9 >= nxt:
-                    data_t = vector_data_time(data, msg.topic, msg.type_name, t)
+            if entry is not None and entry[1]:
+                feed_vectors()
+            data_t = add_vector(msg.data, msg.topic, msg.type_name, received_s=t)
         if data_t is not None:
             advance(data_t)
     if count:
@@ -346,20 +337,19 @@ def rejection_summary(pipe: Any, last: PipelineOutput | None) -> dict[str, int]:
     return {k: v for k, v in out.items() if v}
 
 
-def _joined(datas: list[Any], received: list[Any]) -> tuple[Any, np.ndarray]:
-    """Pending messages (bytes, and row arrays of a MessageBatch) with their log times, as
-    one (n, length) array when all are rows of one length, else as a list of bytes."""
-    if all(type(d) is np.ndarray for d in datas) and len({d.shape[1] for d in datas}) == 1:
-        return (datas[0] if len(datas) == 1 else np.concatenate(datas),
-                np.concatenate([np.asarray(r, dtype=float).reshape(-1) for r in received]))
-    flat: list[bytes] = []
-    for d in datas:
-        if type(d) is np.ndarray:
-            flat.extend(row.tobytes() for row in d)
-        else:
-            flat.append(d)
-    return flat, np.concatenate([np.asarray(r, dtype=float).reshape(-1) for r in received])
+def _joined(datas: list[np.ndarray], received: list[np.ndarray]) -> tuple[Any, np.ndarray]:
+    """Pending rows of MessageBatches with their log times, as one (n, length) array when
+    all are of one length, else as a list of bytes."""
+    log_s = np.concatenate([np.asarray(r, dtype=float).reshape(-1) for r in received])
+    if len({d.shape[1] for d in datas}) == 1:
+        return datas[0] if len(datas) == 1 else np.concatenate(datas), log_s
+    return [row.tobytes() for d in datas for row in d], log_s
 
 
-def _messages(bag: str | Path, topics: list[str], report: ReadReport) -> Iterator[BagMessage]:
-    yield from read_messages(bag, topics=topics, report=report)
+def _messages(bag: str | Path, topics: list[str], report: ReadReport,
+              file_order: bool = False) -> Iterator[BagMessage]:
+    if not file_order:
+        yield from read_messages(bag, topics=topics, report=report)
+        return
+    for m in read_batches(bag, topics=topics, report=report, file_order=True):
+        yield from (m.messages() if type(m) is MessageBatch else (m,))

@@ -15,6 +15,7 @@ import numpy as np
 from .comfort import comfort_label_many
 from .comfort.bridge import Bridge, load_bridge
 from .comfort.vehicles import load_vehicles
+from .clock import ClockParams
 from .config import ConfigError
 from .estimation import SensorConfig, load_sensors
 from .estimation.modeshape import as_mode
@@ -211,7 +212,12 @@ def build_pipeline(settings: Settings, resolve: Callable[[str], str] = resolve_t
                          advisory=settings.advisory_config(bridge.length_m),
                          safety_period_s=settings["safety_period_s"],
                          stamp_future_tolerance_s=settings["stamp_future_tolerance_s"],
-                         stamp_past_tolerance_s=settings["stamp_past_tolerance_s"])
+                         stamp_past_tolerance_s=settings["stamp_past_tolerance_s"],
+                         clock=ClockParams(bound_s=settings["clock_offset_bound_s"],
+                                           max_s=settings["clock_offset_max_s"],
+                                           jump_back_s=settings["clock_jump_back_s"],
+                                           past_s=settings["stamp_past_tolerance_s"],
+                                           future_s=settings["stamp_future_tolerance_s"]))
     modes = [as_mode(m) for m in bridge.modes]  # shape, name, span and half-waves
     pipeline = Pipeline(sensors, comfort, cfg, tracker_params=settings.tracker, modes=modes,
                         inputs=inputs)

@@ -108,6 +108,16 @@ PARAMETERS: tuple[Param, ...] = (
     Param("stamp_past_tolerance_s", 60.0,
           "Input stamped more than this before its receive time (node clock; log time offline) is refused, s",
           1.0, 86400.0),
+    Param("clock_offset_bound_s", 0.25,
+          "A sensor whose stamps lie consistently further than this from the receive clock has a clock "
+          "of its own: its offset is corrected and reported (WARN); within it, stamps are used as "
+          "they come, s", 0.01, 60.0),
+    Param("clock_offset_max_s", 3600.0,
+          "Largest sensor clock offset corrected, s; stamps consistently further off stay refused "
+          "(a clock at 1970, or far ahead)", 1.0, 86400.0),
+    Param("clock_jump_back_s", 1.0,
+          "The receive clock going back by more than this (a re-play, a restarted simulation, a "
+          "stepped system clock) restarts the estimation from the new time, s", 0.01, 3600.0),
 )
 
 #: Estimator parameters that may change while the node runs: the decision thresholds, read at
@@ -337,6 +347,10 @@ def settings_from_values(values: Mapping[str, Any], where: str = "") -> Settings
         raise ParameterError(f"{where}safety_period_s: must divide update_period_s "
                              f"({out['update_period_s']:g} s) a whole number of times, "
                              f"got {out['safety_period_s']:g}", ("safety_period_s", "update_period_s"))
+    if out["clock_offset_bound_s"] > out["clock_offset_max_s"]:
+        raise ParameterError(f"{where}clock_offset_bound_s: must be <= clock_offset_max_s "
+                             f"({out['clock_offset_bound_s']:g} > {out['clock_offset_max_s']:g})",
+                             ("clock_offset_bound_s", "clock_offset_max_s"))
     # The hold keeps one decision per full update (a safety step adds one only when it
     # escalates beyond the advisory in force, which is bounded by the levels and speed bands).
     decisions = out["hold_s"] / out["update_period_s"]

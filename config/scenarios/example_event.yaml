@@ -25,4 +25,6 @@ faults:
   - {type: dropout, sensor_id: deck_3, t_start_s: 300, t_end_s: 330}
   # other faults: {type: spikes, sensor_id: ..., count: 5, magnitude_ms2: 20},
   # {type: saturation, sensor_id: ..., limit_ms2: 2}, {type: dead, sensor_id: ...} and
-  # {type: gain, sensor_id: ..., factor: -1} (mounted upside down; factor 2: calibration off 2x)
+  # {type: gain, sensor_id: ..., factor: -1} (mounted upside down; factor 2: calibration off 2x),
+  # {type: clock_offset, sensor_id: ..., offset_s: 6, t_start_s: 0} (the sensor's clock runs
+  # 6 s ahead of the logging clock from t_start_s on: its stamps move, the log times do not)

@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 
 import craft
-from conftest import ROOT, vivride_cmd
+from conftest import ROOT, stop, vivride_cmd
 
 SENSORS = {"deck_1": 330.0, "deck_2": 825.0, "deck_3": 1155.0, "deck_4": 1361.25}
 
@@ -26,15 +26,7 @@ def _start(*args: str) -> subprocess.Popen[str]:
                             text=True)
 
 
-def _stop(p: subprocess.Popen[str]) -> str:
-    if p.poll() is None:
-        p.send_signal(signal.SIGINT)
-    try:
-        out, err = p.communicate(timeout=20)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        out, err = p.communicate(timeout=10)
-    return out + err
+_stop = stop
 
 
 class _Probe:

@@ -31,28 +31,14 @@ from pathlib import Path
 
 import pytest
 
-from _sensor_stack import SENSORS_YAML, STACK, write_stack
+from _sensor_stack import FAST_NODE_YAML, SENSORS_YAML, STACK, write_stack
 from conftest import run, vivride_cmd
 from vivride_ros.bag import storage as st
 from vivride_ros.bag.qos import parse_profiles
 from vivride_ros.replay import replay
 from vivride_ros.settings import load_node_yaml
 
-FAST = """/**:
-  ros__parameters:
-    update_period_s: 1.0
-    hold_s: 10.0
-    estimator:
-      window_s: 20.0
-      band_lo_hz: 0.2
-      onset_min_s: 4.0
-      lock_min_s: 4.0
-      release_min_s: 4.0
-      quiet_min_s: 4.0
-      gap_limit_s: 8.0
-      min_fill: 0.5
-    stamp_past_tolerance_s: 3600.0
-"""
+FAST = FAST_NODE_YAML + "    stamp_past_tolerance_s: 3600.0\n"
 # The data are stamped from a few minutes ago: the second pass is recorded with log times of
 # now (receive times), and offline replay refuses stamps further than stamp_past_tolerance_s
 # behind their log time (hostile input, issue 13). 100 s of data played at 8x arrive up to

@@ -2,8 +2,11 @@
 
 The raw CDR bytes go into an MCAP file with the node clock at receipt as log time, in the order
 they arrived, so ``vivride replay`` of the file feeds the pipeline the same messages in the same
-order with the same receive times (the stamp plausibility check uses them) and steps at the same
-data times: it reproduces the node's advisories. This is the node's black box: what a
+order with the same receive times (the stamp plausibility check and the clock offsets use them)
+and steps at the same data times: it reproduces the node's advisories. Its channels say so
+(:data:`~vivride_ros.bag.mcap_io.ARRIVAL_ORDER_KEY`): a replay reads it in the order written,
+not by log time, so where the node's clock went back (a re-play with ``--clock``) the replay
+sees it go back too. This is the node's black box: what a
 separate recorder beside it takes is a different sample when best-effort input drops messages
 (its queues and the node's overflow at different moments).
 
@@ -19,7 +22,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from .mcap_io import BagWriter
+from .mcap_io import ARRIVAL_ORDER_KEY, BagWriter
 from .qos import StoredQos
 
 #: Finish the open chunk at least this often, s (what a node killed outright can lose).
@@ -54,8 +57,9 @@ class InputLog:
 
     def add_topic(self, topic: str, type_name: str, qos: StoredQos) -> None:
         """Declare an input topic (its type, and the QoS the node subscribed with)."""
-        if self._writer is not None:
-            self._guard(lambda w: w.add_topic(topic, type_name, [qos]))
+        if self._writer is not None:  # (in arrival order: a replay reads it as written)
+            self._guard(lambda w: w.add_topic(topic, type_name, [qos],
+                                              {ARRIVAL_ORDER_KEY: "arrival"}))
 
     def write(self, topic: str, data: bytes, received_s: float | None) -> None:
         """One message received on ``topic`` at ``received_s`` (node clock, s; None: the node

@@ -105,6 +105,15 @@ class ChannelInfo:
     type_hash: str = ""
     supported: bool = True
     why: str = ""
+    #: the channel was written in arrival order with receive times as log times (the node's
+    #: input log, :data:`ARRIVAL_ORDER_KEY`): a replay reads it in file order, since those
+    #: times go back where the node's clock went back
+    arrival_order: bool = False
+
+
+#: Channel metadata key (value ``"arrival"``) of a channel whose messages were written in
+#: arrival order (:attr:`ChannelInfo.arrival_order`).
+ARRIVAL_ORDER_KEY = "vivride_log_order"
 
 
 @dataclass(frozen=True, slots=True)
@@ -239,6 +248,7 @@ def _info(ch: ms.ChannelRec, tables: ms.Tables, count: int | None) -> ChannelInf
         type_hash=ch.metadata.get("topic_type_hash", ""),
         supported=not why,
         why=why,
+        arrival_order=ch.metadata.get(ARRIVAL_ORDER_KEY, "") == "arrival",
     )
 
 
@@ -366,8 +376,10 @@ def _in_log_time_order(groups: Iterable[tuple[int, list[ms.RawMessage]]],
 
 
 def read_messages(path: str | os.PathLike[str], topics: Collection[str] | None = None,
-                  report: ReadReport | None = None) -> Iterator[BagMessage]:
-    """Yield the messages of a recording in log-time order, optionally only of ``topics``.
+                  report: ReadReport | None = None, file_order: bool = False
+                  ) -> Iterator[BagMessage]:
+    """Yield the messages of a recording in log-time order, optionally only of ``topics``
+    (``file_order``: in the order they were written instead, chunk after chunk).
 
     Channels that are not ROS 2 CDR are skipped and named in ``report.skipped_channels``. A file
     without summary (never finished, cut, damaged) is read from the start: every complete
@@ -375,15 +387,16 @@ def read_messages(path: str | os.PathLike[str], topics: Collection[str] | None =
     ended. After the first message nothing is raised; a :class:`BagReadError` comes only before,
     when the file is not MCAP at all. Without ``report`` a fault is a :class:`BagReadWarning`.
     """
-    return _read_all(path, topics, report, False)
+    return _read_all(path, topics, report, False, file_order)
 
 
 def read_batches(path: str | os.PathLike[str], topics: Collection[str] | None = None,
-                 report: ReadReport | None = None) -> Iterator[BagMessage | MessageBatch]:
+                 report: ReadReport | None = None, file_order: bool = False
+                 ) -> Iterator[BagMessage | MessageBatch]:
     """:func:`read_messages`, except that a chunk of a finished file whose messages are all one
     channel's, of one length and in log-time order comes as one :class:`MessageBatch` (arrays,
     no object per message) in its place in the stream: the same messages in the same order."""
-    return _read_all(path, topics, report, True)
+    return _read_all(path, topics, report, True, file_order)
 
 
 @dataclass(frozen=True, slots=True)
@@ -406,27 +419,37 @@ class MessageBatch:
 
 
 def _read_all(path: str | os.PathLike[str], topics: Collection[str] | None,
-              report: ReadReport | None, batches: bool) -> Iterator[Any]:
+              report: ReadReport | None, batches: bool, file_order: bool = False
+              ) -> Iterator[Any]:
     sources = _open_all(path)
     wanted_topics = None if topics is None else set(topics)
     if len(sources) == 1:
-        return _read(sources[0], wanted_topics, report, batches)
-    return _read_split(sources, wanted_topics, report, batches)
+        return _read(sources[0], wanted_topics, report, batches, file_order)
+    return _read_split(sources, wanted_topics, report, batches, file_order)
 
 
 def _read_split(sources: list[_Source], topics: set[str] | None, report: ReadReport | None,
-                batches: bool) -> Iterator[Any]:
+                batches: bool, file_order: bool = False) -> Iterator[Any]:
     """The files of a split recording one after the other (rosbag2 splits in time order)."""
     try:
         for src in sources:
-            yield from _read(src, topics, report, batches)
+            yield from _read(src, topics, report, batches, file_order)
     finally:
         for src in sources:
             src.close()
 
 
+def _in_file_order(groups: Iterable[tuple[int, Any]]) -> Iterator[Any]:
+    """The groups' messages as written: group after group, each in its own order."""
+    for _start, msgs in groups:
+        if type(msgs) is ms.UniformMessages:
+            yield msgs
+        else:
+            yield from msgs
+
+
 def _read(src: _Source, topics: set[str] | None, report: ReadReport | None,
-          batches: bool = False) -> Iterator[Any]:
+          batches: bool = False, file_order: bool = False) -> Iterator[Any]:
     rep = report if report is not None else ReadReport()
     tables = src.summary.tables if src.summary is not None else ms.Tables()
     resolved: dict[int, tuple[str, str] | None] = {}
@@ -456,7 +479,8 @@ def _read(src: _Source, topics: set[str] | None, report: ReadReport | None,
     try:
         scanned: ms.ScanState | None = None
         if src.summary is not None and src.summary.chunk_indexes:
-            groups = _indexed_groups(src, tables, wanted, rep, report is None, batches)
+            groups = _indexed_groups(src, tables, wanted, rep, report is None, batches,
+                                     file_order)
         else:
             scanned = ms.ScanState()
             groups = _scan_groups(ms.scan(src.buf, tables, scanned, wanted))
@@ -469,7 +493,7 @@ def _read(src: _Source, topics: set[str] | None, report: ReadReport | None,
                 said.add(text)
                 _problem(rep, f"{src.name}: {text}", report is None)
 
-        for item in _in_log_time_order(groups, overlap):
+        for item in (_in_file_order(groups) if file_order else _in_log_time_order(groups, overlap)):
             if type(item) is ms.UniformMessages:  # only with ``batches``
                 cid = item.cid
                 names = resolved[cid] if cid in resolved else resolve(cid)
@@ -505,8 +529,10 @@ def _problem(rep: ReadReport, msg: str, warn: bool) -> None:
 
 
 def _indexed_groups(src: _Source, tables: ms.Tables, wanted: Any, rep: ReadReport,
-                    warn: bool, uniform: bool = False) -> Iterator[tuple[int, Any]]:
-    """The chunks of a finished file in start-time order, skipping those without wanted topics.
+                    warn: bool, uniform: bool = False, file_order: bool = False
+                    ) -> Iterator[tuple[int, Any]]:
+    """The chunks of a finished file in start-time order (``file_order``: in file order),
+    skipping those without wanted topics.
 
     The index is checked first: each chunk is read once however often it is listed (repeated
     entries made reads quadratic), and entries that overlap another chunk's bytes or point
@@ -539,7 +565,7 @@ def _indexed_groups(src: _Source, tables: ms.Tables, wanted: Any, rep: ReadRepor
             continue
         valid.append(ci)
         last_end = end
-    for ci in sorted(valid, key=lambda c: (c.start_time, c.offset)):
+    for ci in (valid if file_order else sorted(valid, key=lambda c: (c.start_time, c.offset))):
         if ci.channel_ids and not any(wanted(cid) for cid in ci.channel_ids):
             continue
         head = ci.offset
@@ -640,8 +666,9 @@ class BagWriter:
     # -- topics
 
     def add_topic(self, topic: str, type_name: str, qos: str | Sequence[StoredQos] | None = None,
-                  ) -> None:
-        """Declare ``topic`` of ``type_name``; ``qos``: offered_qos_profiles text or profiles.
+                  metadata: dict[str, str] | None = None) -> None:
+        """Declare ``topic`` of ``type_name``; ``qos``: offered_qos_profiles text or profiles;
+        ``metadata``: further channel metadata (e.g. :data:`ARRIVAL_ORDER_KEY`).
 
         Adding a topic again with the same type is a no-op; with another type, a ValueError.
         Raises :class:`UnknownTypeError` when the type's definition is not installed.
@@ -671,7 +698,7 @@ class BagWriter:
         digest = type_hash(type_name)
         cid = self._writer.register_channel(
             topic, "cdr", schema_id,
-            {"offered_qos_profiles": qos_text, "topic_type_hash": digest},
+            {"offered_qos_profiles": qos_text, "topic_type_hash": digest, **(metadata or {})},
         )
         self._topics[topic] = _Topic(cid, type_name, qos_text, digest)
 

@@ -32,7 +32,11 @@ steps anyway when no data arrived for two periods, so staleness is reported and 
 goes quiet.
 
 Only stamps within the tolerance window around the node clock (``stamp_future_tolerance_s``,
-``stamp_past_tolerance_s``) drive the schedule; others are refused, counted and named.
+``stamp_past_tolerance_s``), once a sensor's clock offset is corrected (:mod:`vivride_ros.clock`),
+drive the schedule; others are refused, counted and named. The node clock going back (a re-play
+with ``--clock``) restarts the estimation in the pipeline at the first message of the new time
+(as a replay of the input log does), said on /diagnostics and in the log; the advisory in force
+is held, stale.
 
 Bad data never stops the node: it is counted and reported on /diagnostics. Bad parameters stop
 it at start with a message naming the parameter (exit status 2). A damaged state file is moved
@@ -57,7 +61,8 @@ import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import AccelStamped  # noqa: E402
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult  # noqa: E402
-from rclpy.clock import Clock, ClockType  # noqa: E402
+from rclpy.clock import Clock, ClockType, JumpThreshold  # noqa: E402
+from rclpy.duration import Duration  # noqa: E402
 from rclpy._rclpy_pybind11 import RCLError  # noqa: E402
 from rclpy.exceptions import ParameterUninitializedException  # noqa: E402
 from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn  # noqa: E402
@@ -269,6 +274,13 @@ class VivrideNode(Node):
         self._param_changes: list[str] = []
         self._schedule = self.pipeline.new_schedule()
         self._last_step_wall = time.monotonic()
+        #: jumps of the receive clock the node has reported (the pipeline counts and restarts)
+        self._jumps_seen = 0
+        self._clock_jump_logged = False
+        self._jump_handle = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, on_clock_change=False,
+                          min_backward=Duration(nanoseconds=-int(self.settings["clock_jump_back_s"] * 1e9))),
+            post_callback=self._on_clock_jump)
         self._advisory_stamp_s: float | None = None
 
     def _open_outputs(self) -> None:
@@ -436,6 +448,8 @@ class VivrideNode(Node):
     def _on_block(self, topic: str, data: bytes) -> None:
         """One serialized AccelerationBlock received on ``topic``."""
         t_last = self.pipeline.add_serialized_block(data, topic, received_s=self._receive(topic, data))
+        if self.pipeline.receive_clock.jumps != self._jumps_seen:
+            self._clock_restarted()
         if t_last is not None:
             self._data_time(t_last)
 
@@ -443,8 +457,41 @@ class VivrideNode(Node):
         """One serialized sensor_msgs/Imu or geometry_msgs/AccelStamped received on ``topic``."""
         t = self.pipeline.add_serialized_vector(data, topic, type_name,
                                                 received_s=self._receive(topic, data))
+        if self.pipeline.receive_clock.jumps != self._jumps_seen:
+            self._clock_restarted()
         if t is not None:
             self._data_time(t)
+
+    # -- the clock going back -------------------------------------------------------------------
+    def _on_clock_jump(self, jump: Any) -> None:
+        """rcl: the node clock went back (``/clock`` of a re-play, a restarted simulation, a
+        stepped clock). Said at once; the pipeline restarts at the first message (or clock
+        step) of the new time, exactly as a replay of the input log does."""
+        self._clock_jump_logged = True
+        back = -jump.delta.nanoseconds * 1e-9
+        self.get_logger().error(
+            f"the node clock went back {back:.3f} s (a re-play, a restarted simulation or a "
+            "stepped clock): the estimation restarts from the new time; the advisory in force "
+            "is held (stale) until the restarted estimator has evidence")
+
+    def _clock_restarted(self) -> None:
+        """The pipeline saw the receive clock go back and restarted its estimation."""
+        rc = self.pipeline.receive_clock
+        self._jumps_seen = rc.jumps
+        self._last_output = None  # the advisory in force is stale until a fresh decision
+        self._advisory_stamp_s = None
+        jump = rc.last_jump
+        text = "" if jump is None else (f" {jump[0] - jump[1]:.3f} s, from {jump[0]:.3f} to "
+                                        f"{jump[1]:.3f} s")
+        if self._clock_jump_logged:
+            self._clock_jump_logged = False
+            self.get_logger().error(f"estimation restarted: the receive clock went back{text}")
+        else:
+            self.get_logger().error(
+                f"the receive clock went back{text} (a re-play, a restarted simulation or a "
+                "stepped clock): estimation restarted from the new time; the advisory in force "
+                "is held (stale) until the restarted estimator has evidence")
+        self._publish_advisory()
 
     # -- output ---------------------------------------------------------------------------------
     def _now_s(self) -> float:
@@ -460,10 +507,14 @@ class VivrideNode(Node):
             self._step(t_step)
 
     def _on_timer(self) -> None:
-        """No data-driven step for two periods: step on the node's clock to report staleness."""
+        """No data-driven step for two periods: step on the node's clock to report staleness
+        (a clock that went back meanwhile restarts the estimation first)."""
         now_wall = time.monotonic()
         if now_wall - self._last_step_wall >= 2.0 * self.settings["update_period_s"]:
-            self._step(self._now_s(), from_timer=True)
+            now = self._now_s()
+            if now > 0 and self.pipeline.note_receive_time(now):
+                self._clock_restarted()
+            self._step(now, from_timer=True)
 
     def _step(self, t_s: float, from_timer: bool = False) -> None:
         self._last_step_wall = time.monotonic()
@@ -511,6 +562,11 @@ class VivrideNode(Node):
         if self._state_problem:
             level = "WARN" if level == "OK" else level
             parts.append(f"state file was invalid: {self._state_problem[:200]}")
+        jump = self.pipeline.restart_unconfirmed
+        if jump is not None:
+            level = "ERROR"
+            parts.append(f"the receive clock went back {jump[0] - jump[1]:.3f} s: estimation "
+                         "restarted, the advisory in force held (stale) until a full window")
         log = self._input_log
         if log is not None and log.fault:
             level = "ERROR"
@@ -522,6 +578,7 @@ class VivrideNode(Node):
                  "schedule_gaps": sched.gap_count, "schedule_skipped_steps": sched.skipped_steps,
                  "sensor_queue_depth": self.sensor_queue_depth,
                  "restored_state": self._restored, "state_file_problem": self._state_problem[:200],
+                 "clock_jumps": self.pipeline.receive_clock.jumps,
                  "clock_steps": int(from_timer), "input_topics": ",".join(self._subscribed),
                  "input_log_messages": 0 if self._input_log is None else self._input_log.messages,
                  "parameter_changes": "; ".join(self._param_changes[-5:])})

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from vivride_ros.scenarios.synth import (
+    ClockOffset,
     ACCELERATION_BLOCK,
     DEFAULT_SPAN_M,
     IMU,
@@ -398,8 +399,13 @@ def _viv_from_mapping(item: Any, ctx: str, modes: Sequence[ModeLike]) -> VivComp
 
 def _fault_from_mapping(item: Any, ctx: str) -> Fault:
     d = require_mapping(item, ctx)
-    kind = get_str(d, "type", ctx, choices=["dropout", "spikes", "saturation", "dead", "gain"])
+    kind = get_str(d, "type", ctx, choices=["dropout", "spikes", "saturation", "dead", "gain",
+                                            "clock_offset"])
     sid = get_str(d, "sensor_id", ctx)
+    if kind == "clock_offset":
+        check_unknown_keys(d, ["type", "sensor_id", "offset_s", "t_start_s"], ctx)
+        return ClockOffset(sid, get_number(d, "offset_s", ctx, ge=-1e9, le=1e9),
+                           get_number(d, "t_start_s", ctx, default=0.0, ge=0.0))
     if kind == "dropout":
         check_unknown_keys(d, ["type", "sensor_id", "t_start_s", "t_end_s"], ctx)
         return Dropout(sid, get_number(d, "t_start_s", ctx, ge=0.0),
@@ -478,7 +484,8 @@ def scenario_from_mapping(
                  {type: spikes, sensor_id: deck_1, count: 5, magnitude_ms2: 20},
                  {type: saturation, sensor_id: deck_2, limit_ms2: 2},
                  {type: dead, sensor_id: deck_4},
-                 {type: gain, sensor_id: deck_2, factor: -1}]     # mounted upside down
+                 {type: gain, sensor_id: deck_2, factor: -1},     # mounted upside down
+                 {type: clock_offset, sensor_id: deck_1, offset_s: 6, t_start_s: 0}]
         jitter_rms_s: 0.0
 
     A VIV frequency picks the mode shape of the nearest mode (within 0.02 Hz) of ``modes``.

@@ -8,7 +8,7 @@ Pure numpy/scipy, no ROS. The deck is a sum of vertical modes, each with a mode 
 ``        + r(x, t) + trucks(x, t)``                              (traffic, 1-5 Hz)
 ``        + offset(x) [+ g] + noise``                             (sensor)
 
-then sensor faults (spikes, saturation, dropouts, dead sensors) are applied.
+then sensor faults (spikes, saturation, dropouts, dead sensors, clock offsets) are applied.
 
 VIV
     ``A_c(t)`` is the displacement amplitude at the mode's antinode, interpolated through
@@ -48,7 +48,9 @@ Faults
     sensor reports by ``factor`` (-1: mounted upside down; 2: calibration off by 2x; gravity
     included), while the truth keeps the deck's real motion. Spikes add isolated values of
     ``+-magnitude_ms2`` to single samples; saturation clips the reported value to
-    ``[-limit, +limit]`` (gravity included when it is).
+    ``[-limit, +limit]`` (gravity included when it is). A clock offset shifts a sensor's
+    stamps against the log times from a given time (:class:`ClockOffset`); the samples and the
+    truth keep the true time.
 
 Timestamps
     Samples are taken at the nominal times ``k / fs``; with ``jitter_rms_s > 0`` only the
@@ -462,7 +464,20 @@ class Gain:
     factor: float
 
 
-Fault = Dropout | Spikes | Saturation | DeadSensor | Gain
+@dataclass(frozen=True)
+class ClockOffset:
+    """Sensor ``sensor_id``'s clock runs ``offset_s`` ahead of the logging (receive) clock from
+    ``t_start_s`` on (negative: behind): an unsynchronised logger or driver. Only its stamps
+    move (:meth:`SynthResult.stamps_of`, as :func:`~vivride_ros.scenarios.writer.write_scenario`
+    writes them); the log times (when a message is received) and the truth keep the true time.
+    Offsets of one sensor add up from their starts (a clock that steps twice)."""
+
+    sensor_id: str
+    offset_s: float
+    t_start_s: float = 0.0
+
+
+Fault = Dropout | Spikes | Saturation | DeadSensor | Gain | ClockOffset
 
 
 # --------------------------------------------------------------------------------------------
@@ -651,6 +666,18 @@ class SynthResult:
     fs_hz: float
     message_type: str = ACCELERATION_BLOCK
     gravity_included: bool = False
+    #: the sensors' clock faults (:class:`ClockOffset`), applied by :meth:`stamps_of`
+    clock_offsets: tuple[ClockOffset, ...] = ()
+
+    def stamps_of(self, sensor_index: int) -> np.ndarray:
+        """The stamps sensor ``sensor_index`` reports: :attr:`t_s` plus its clock offsets from
+        their start times (:class:`ClockOffset`), s."""
+        sid = self.sensor_ids[sensor_index]
+        t = self.t_s
+        for c in self.clock_offsets:
+            if c.sensor_id == sid:
+                t = t + np.where(self.t_s - self.t_s[0] >= c.t_start_s, c.offset_s, 0.0)
+        return t
 
     def __post_init__(self) -> None:
         n, m = self.t_s.shape[0], len(self.sensor_ids)
@@ -823,13 +850,13 @@ def apply_faults(
     """
     duration = float(t_s[-1]) + (float(t_s[1] - t_s[0]) if t_s.size > 1 else 0.0)
     records: list[dict[str, Any]] = []
-    order = {Gain: 0, Spikes: 1, Saturation: 2, Dropout: 3, DeadSensor: 3}
+    order = {Gain: 0, Spikes: 1, Saturation: 2, Dropout: 3, DeadSensor: 3, ClockOffset: 4}
     for fault in sorted(faults, key=lambda f: order.get(type(f), 3)):
         name = type(fault).__name__
         if type(fault) not in order:
             raise ValueError(
                 f"faults: unknown fault {fault!r}; allowed: Dropout, Spikes, Saturation, "
-                "DeadSensor, Gain"
+                "DeadSensor, Gain, ClockOffset"
             )
         j = _sensor_index(sensor_ids, fault.sensor_id, f"faults.{name}")
         rec: dict[str, Any] = {"type": name, "sensor_id": fault.sensor_id}
@@ -872,6 +899,10 @@ def apply_faults(
             rec.update({"limit_ms2": lim,
                         "fraction_clipped": float(np.mean(np.abs(col) > lim)) if col.size else 0.0})
             np.clip(col, -lim, lim, out=col)
+        elif isinstance(fault, ClockOffset):  # the stamps only (SynthResult.stamps_of)
+            off = _check_range("faults.ClockOffset.offset_s", fault.offset_s, ge=-1e9, le=1e9)
+            _check_range("faults.ClockOffset.t_start_s", fault.t_start_s, ge=0.0, lt=duration)
+            rec.update({"offset_s": off, "t_start_s": float(fault.t_start_s)})
         elif isinstance(fault, Dropout):
             _check_range("faults.Dropout.t_start_s", fault.t_start_s, ge=0.0, lt=duration)
             _check_range("faults.Dropout.t_end_s", fault.t_end_s, gt=fault.t_start_s, le=duration)
@@ -1062,7 +1093,8 @@ def synthesize(
     truth["offsets_ms2"] = [float(v) for v in offsets]
     truth["faults"] = fault_records
     truth["timestamp_jitter_rms_s"] = jitter_rms_s
-    return SynthResult(t_stamp, ids, x, accel, truth, fs_hz, message_type, bool(include_gravity))
+    return SynthResult(t_stamp, ids, x, accel, truth, fs_hz, message_type, bool(include_gravity),
+                       tuple(f for f in faults if isinstance(f, ClockOffset)))
 
 
 def inject_viv(
@@ -1094,7 +1126,8 @@ def inject_viv(
     truth.update(_viv_truth(components, result.x_m, float(t[0]), end_s, truth_step_s, rule))
     truth["injected"] = True
     return SynthResult(t.copy(), list(result.sensor_ids), result.x_m.copy(), accel, truth,
-                       result.fs_hz, result.message_type, result.gravity_included)
+                       result.fs_hz, result.message_type, result.gravity_included,
+                       result.clock_offsets)
 
 
 def load_bergsoysund(path: str | Path, *, level_rule: LevelRule | None = None) -> SynthResult:
@@ -1159,7 +1192,7 @@ def result_summary(result: SynthResult) -> Mapping[str, Any]:
 
 __all__ = [
     "ACCELERATION_BLOCK", "ANY_LEVEL", "BuffetingSpec", "DEFAULT_HALF_WAVES",
-    "DEFAULT_MODE_FREQUENCIES_HZ", "DEFAULT_SPAN_M", "DeadSensor", "Dropout", "Fault", "IMU",
+    "ClockOffset", "DEFAULT_MODE_FREQUENCIES_HZ", "DEFAULT_SPAN_M", "DeadSensor", "Dropout", "Fault", "IMU",
     "Gain", "LEVELS", "LevelRule", "ModeLike", "PiecewiseCurve", "STANDARD_GRAVITY_MS2", "Saturation",
     "SinusoidalMode", "Spikes", "SynthResult", "TrafficSpec", "VivComponent", "apply_faults",
     "buffeting_ms2", "default_bridge_modes", "expected_levels", "inject_viv", "load_bergsoysund",

@@ -30,13 +30,15 @@ def write_scenario(res: SynthResult, path: Path, block_s: float = 0.5,
     at their last sample's time (when a DAQ would deliver them); a block whose samples are all
     missing (NaN: dropout, dead sensor) is not written, a partly missing one keeps its NaNs.
     Imu: one message per delivered sample, logged at its stamp; orientation marked unknown
-    (orientation_covariance[0] = -1).
+    (orientation_covariance[0] = -1). A sensor's clock offset (:class:`ClockOffset` faults)
+    moves its stamps (:meth:`SynthResult.stamps_of`), never the log times.
     """
     ensure_ros_environment()
     from sensor_msgs.msg import Imu
     from vivride_msgs.msg import AccelerationBlock
 
     t = res.t_s + start_unix_s
+    stamps = [res.stamps_of(j) + start_unix_s for j in range(len(res.sensor_ids))]
     n_total = 0
     with BagWriter(path) as bag:
         if res.message_type == ACCELERATION_BLOCK:
@@ -50,7 +52,7 @@ def write_scenario(res: SynthResult, path: Path, block_s: float = 0.5,
                         continue
                     m = AccelerationBlock()
                     m.header.frame_id = sid
-                    _stamp(m.header, float(t[start]))
+                    _stamp(m.header, float(stamps[j][start]))
                     m.sample_rate_hz = float(res.fs_hz)
                     m.sequence = start // per
                     m.axis_names = ["z"]
@@ -66,7 +68,7 @@ def write_scenario(res: SynthResult, path: Path, block_s: float = 0.5,
                         continue
                     m = Imu()
                     m.header.frame_id = sid
-                    _stamp(m.header, float(t[i]))
+                    _stamp(m.header, float(stamps[j][i]))
                     m.orientation_covariance[0] = -1.0
                     m.linear_acceleration.z = float(z)
                     bag.write_message(IMU_TOPIC, m, int(round(float(t[i]) * 1e9)))

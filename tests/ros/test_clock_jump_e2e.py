@@ -1,0 +1,137 @@
+"""A running node fed the same recording twice with `vivride play --clock` (issue 20, item 5):
+the node clock goes back between the passes. Player -> node over DDS, the node on sim time.
+
+Oracles: a fresh run (the offline replay: the pipeline a fresh node runs, step for step) of
+what the node received after its clock went back, for the second pass; the node's own input
+log replayed offline for the whole run (what it received, in arrival order, with the jump);
+the jump the test makes. (A fresh run of the recording itself is the oracle only when the node
+kept up with /clock: on a loaded machine its sim clock lags the data and some stamps are
+refused, live as in the replay of what it received.)
+"""
+
+from __future__ import annotations
+
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from _sensor_stack import FAST_NODE_YAML as FAST
+from conftest import stop, vivride_cmd
+from vivride_ros.replay import replay
+from vivride_ros.scenarios.library import scenario_from_mapping
+from vivride_ros.scenarios.writer import write_scenario
+from vivride_ros.settings import load_node_yaml
+
+def _changes(advisories: list[tuple[float, str]]) -> list[tuple[float, str]]:
+    return [a for i, a in enumerate(advisories) if i == 0 or advisories[i - 1][1] != a[1]]
+
+
+@pytest.fixture(scope="module")
+def twice(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
+    from vivride_msgs.msg import Advisory
+
+    d = tmp_path_factory.mktemp("jump")
+    params = d / "fast.yaml"
+    params.write_text(FAST)
+    sc = scenario_from_mapping({  # a lock-in to 1.6x the closure amplitude, then quiet again
+        "name": "jump", "duration_s": 150, "fs_hz": 10, "seed": 4,
+        "viv": [{"frequency_hz": 0.328,
+                 "amplitude_breakpoints": [[30, 0.0], [60, 0.2], [80, 0.2], [100, 0.0]]}]})
+    bag = d / "jump.mcap"
+    write_scenario(sc, bag, block_s=1.0)
+    log = d / "node_input.mcap"
+    node = subprocess.Popen(vivride_cmd("node", "--ros-args", "-p", "use_sim_time:=true",
+                                        "--params-file", str(params),
+                                        "-p", f"input_record_file:={log}"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    probe = rclpy.create_node("clock_jump_probe", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(probe)
+    advisories: list[tuple[float, str]] = []
+    errors: list[tuple[str, str]] = []
+    keep = QoSProfile(depth=1000, reliability=QoSReliabilityPolicy.RELIABLE,
+                      durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+    probe.create_subscription(Advisory, "/vivride/advisory", lambda m: advisories.append(
+        (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, m.level_name)), keep)
+    probe.create_subscription(DiagnosticArray, "/diagnostics", lambda m: errors.extend(
+        (s.name, s.message) for s in m.status if s.level == b"\x02"),
+        QoSProfile(depth=1000, reliability=QoSReliabilityPolicy.RELIABLE))
+    try:
+        for _pass in range(2):
+            play = subprocess.Popen(vivride_cmd("play", str(bag), "--clock", "--rate", "20",
+                                                "--wait-subscribers", "20", "--quiet"),
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            deadline = time.monotonic() + 90
+            while play.poll() is None and time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.05)
+            out, err = play.communicate(timeout=30)
+            assert play.returncode == 0, err
+        end = time.monotonic() + 3.0
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        probe.destroy_node()
+        rclpy.shutdown(context=ctx)
+        node_log = stop(node)
+    settings = load_node_yaml(params)
+    second = _after_the_jump(log, d / "second_pass.mcap")
+    return {"advisories": advisories, "errors": errors, "log": node_log,
+            "received": replay(log, settings), "second": replay(second, settings)}
+
+
+def _after_the_jump(log: Path, out: Path) -> Path:
+    """What the node received after its clock went back, as a recording of its own (in
+    arrival order, receive times as log times): what a fresh node would have been fed."""
+    from vivride_ros.bag.mcap_io import BagWriter, list_channels
+    from vivride_ros.bag.storage import read_batches
+
+    msgs = []
+    for m in read_batches(log, file_order=True):
+        msgs.extend(m.messages() if hasattr(m, "messages") else [m])
+    k = next(i for i in range(1, len(msgs)) if msgs[i].log_time_ns < msgs[i - 1].log_time_ns - 10**9)
+    with BagWriter(out) as w:
+        for c in list_channels(log):
+            w.add_topic(c.topic, c.type_name, c.qos or None)
+        for m in msgs[k:]:
+            w.write(m.topic, m.data, m.log_time_ns)
+    return out
+
+
+def test_the_second_pass_gives_what_a_fresh_node_gives(twice: dict[str, Any]) -> None:
+    """A fresh node fed what this one received after the jump (its input log from there) posts
+    the same advisories at the same times, after its first NORMAL: the restarted node holds the
+    NORMAL the first pass ended with (stale) until then."""
+    adv = twice["advisories"]
+    back = next(i for i in range(1, len(adv)) if adv[i][0] < adv[i - 1][0] - 10.0)
+    assert _changes(adv[:back])[-1][1] == "NORMAL"  # the quiet end of the first pass
+    fresh = [(c.t, c.level) for c in twice["second"].changes]
+    assert fresh[0][1] == "NORMAL" and "CLOSURE" in [lv for _t, lv in fresh]
+    got = _changes(adv[back:])
+    if got and got[0][1] == "NORMAL":
+        got = got[1:]  # (a re-publication of the held NORMAL, stamped at the jump)
+    assert [lv for _t, lv in got] == [lv for _t, lv in fresh[1:]], (got, fresh, twice["log"][-3000:])
+    assert all(abs(g[0] - w[0]) <= 1.0 for g, w in zip(got, fresh[1:])), (got, fresh)
+
+
+def test_the_jump_is_an_error_on_diagnostics_and_in_the_log(twice: dict[str, Any]) -> None:
+    names = {name.rsplit("/", 1)[-1] for name, message in twice["errors"]
+             if "receive clock went back" in message}
+    assert {"estimator", "node"} <= names, twice["errors"][:5]
+    assert "went back" in twice["log"] and "estimation restarted" in twice["log"]
+
+
+def test_the_node_input_log_replays_to_its_advisories_across_the_jump(twice: dict[str, Any]) -> None:
+    live = [lv for _t, lv in _changes(twice["advisories"])]
+    offline = [c.level for c in twice["received"].changes]
+    assert live == offline, (live, offline)
+    assert twice["received"].outputs[-1].estimator_values["clock_jumps"] == 1
