@@ -70,6 +70,8 @@
     clock_offset_max_s: 3600.0
     # The receive clock going back by more than this (a re-play, a restarted simulation, a stepped system clock) restarts the estimation from the new time, s [0.01..3600]
     clock_jump_back_s: 1.0
+    # A state_file write that failed is retried this often while it fails, s [1..3600]
+    state_retry_s: 10.0
     # VIV estimator (vivride_ros.estimation.TrackerParams; README: the estimator);
     # those marked `runtime` can be set while the node runs
     estimator:

@@ -118,6 +118,8 @@ PARAMETERS: tuple[Param, ...] = (
     Param("clock_jump_back_s", 1.0,
           "The receive clock going back by more than this (a re-play, a restarted simulation, a "
           "stepped system clock) restarts the estimation from the new time, s", 0.01, 3600.0),
+    Param("state_retry_s", 10.0,
+          "A state_file write that failed is retried this often while it fails, s", 1.0, 3600.0),
 )
 
 #: Estimator parameters that may change while the node runs: the decision thresholds, read at

@@ -10,6 +10,9 @@ edit, a hostile user). It must never stop the node from starting nor make it rel
   CLOSURE if the text names CLOSURE anywhere, or names SPEED_LIMIT without a readable band;
   SPEED_LIMIT with its band; NORMAL; or nothing at all. The advisory is marked stale until fresh
   data confirms or changes it.
+* :func:`held_across_restart`: only a restriction is held by a restarted node. A saved NORMAL
+  may be stale (the disk filled, or turned read-only, after it was saved, and an escalation
+  could not be written): it is never published before fresh evidence founds a NORMAL.
 * :func:`save_state` writes strict JSON (NaN/inf as ``null``), via a temporary file in the same
   directory, fsync and an atomic rename; on any error the temporary file is removed, so a full
   disk leaves neither a 0-byte state file nor a stray temporary file.
@@ -34,7 +37,7 @@ from .advisory import AdvisoryHold, Decision, Level, VehicleLimit
 from .untrusted import FileRefused, quote, read_regular
 
 __all__ = ["MAX_STATE_BYTES", "StateLoad", "load_state", "save_state", "salvage_level",
-           "validate_state", "StateError"]
+           "validate_state", "StateError", "held_across_restart"]
 
 #: Largest state file read, bytes (a valid one is about 1 kB).
 MAX_STATE_BYTES = 64 * 1024
@@ -200,6 +203,17 @@ def salvage_level(text: str, speed_min_kmh: float, speed_max_kmh: float,
     if "NORMAL" in levels:
         return Decision(Level.NORMAL, speed_min_kmh, speed_max_kmh, f"NORMAL {why}")
     return None
+
+
+def held_across_restart(hold: AdvisoryHold | None) -> AdvisoryHold | None:
+    """The hold a restarted node starts with from a restored (or salvaged) ``hold``: the hold
+    when its advisory is a restriction (SPEED_LIMIT, CLOSURE: held, stale, until fresh data
+    relaxes it after ``hold_s``), None for a NORMAL or nothing (the node publishes nothing
+    until fresh data found a decision: a saved NORMAL may be older than a restriction whose
+    save failed)."""
+    if hold is None or hold.current is None or hold.current.level == Level.NORMAL:
+        return None
+    return hold
 
 
 # -- load / save ------------------------------------------------------------------------------

@@ -300,3 +300,58 @@ def test_an_input_log_write_fault_is_an_error_on_the_node_status(make_node: Any,
     assert level == "ERROR" and "in.mcap" in message and "No space left on device" in message
     assert values["input_log_messages"] == 0
     assert node.pipeline.counters["block_messages"] == 8
+
+
+def test_a_state_file_whose_disk_fills_is_an_error_and_a_restart_holds_no_stale_normal(
+        make_node: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 20, item 8: NORMAL saved, then the disk fills (every write fails with ENOSPC) and
+    the node escalates: the failed save is an ERROR on /diagnostics, the advisory says it is
+    not persisted, and the write is retried. Killed outright (no shutdown), the node restarts
+    on the file that still says NORMAL: it publishes nothing (the NORMAL is not held) until
+    fresh data found a decision. Oracle: the file's content and the node's published
+    advisories, against what was in force."""
+    import errno
+    import os
+
+    from rclpy.parameter import Parameter
+
+    state = tmp_path / "state.json"
+    args = ("-p", "use_sim_time:=true", "-p", "hold_s:=0", "-p", f"state_file:={state}",
+            "-p", "state_retry_s:=1.0")
+    node = make_node(*args)
+    _feed_quiet(node, T0, 100)
+    assert json.loads(state.read_text())["current"]["level"] == "NORMAL" and node.state_persisted
+
+    def full(_fd: int) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full)
+    # an escalation through the real path: the comfort limit tightened until the road alone
+    # breaks it at every posted speed
+    assert node._on_set_parameters([Parameter("ovtv_limit", value=0.01)]).successful
+    _feed_quiet(node, T0 + 100, 10)
+    in_force = node.pipeline.hold.current
+    assert in_force.level.name != "NORMAL"
+    assert json.loads(state.read_text())["current"]["level"] == "NORMAL"  # the old, stale save
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["state.json"]  # no temporary left
+    _name, level, message, values = node._node_status(False)
+    assert level == "ERROR" and "not persisted" in message and "No space left" in message
+    assert values["state_persisted"] is False
+    msg = node._publish_advisory()
+    assert msg.level_name == in_force.level.name and not msg.state_persisted
+
+    # kill -9 (no shutdown, nothing saved) and a restart without sensor data
+    node2 = make_node(*args)
+    assert node2.pipeline.hold.current is None and node2._publish_advisory() is None
+    _feed_quiet(node2, T0 + 110, 60)  # fresh data, less than a full window: no NORMAL founded
+    assert node2._publish_advisory() is None
+    _feed_quiet(node2, T0 + 170, 40)
+    fresh = node2._publish_advisory()
+    assert fresh.level_name == "NORMAL" and not fresh.stale_data  # founded on a full window
+
+    # the disk has room again: the first node's next update after state_retry_s writes it
+    monkeypatch.undo()
+    time.sleep(1.1)
+    _feed_quiet(node, T0 + 110, 5)
+    assert node.state_persisted and node._node_status(False)[1] != "ERROR"
+    assert json.loads(state.read_text())["current"]["level"] == in_force.level.name

@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
 
     def on_adv(msg: Advisory) -> None:
         key = (msg.level, finite_or_none(msg.min_speed_kmh), finite_or_none(msg.max_speed_kmh),
-               msg.stale_data, msg.source, msg.operator_name)
+               msg.stale_data, msg.source, msg.operator_name, msg.state_persisted)
         if not args.all and last and last[-1] == key:
             return
         last[:] = [key]
@@ -97,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
                                                                         msg.amplitude_m),
                               "reason": msg.reason,
                               "stale_data": msg.stale_data, "source": msg.source_name,
+                              "state_persisted": msg.state_persisted,
                               "operator": msg.operator_name,
                               "override_expires": expires,
                               "override_expires_iso": iso_time(expires, tz) if expires > 0 else None,

@@ -124,11 +124,13 @@ def comfort_msg(out: PipelineOutput, bridge: str, method: str, road_class: str |
 
 def advisory_msg(decision: Decision, bridge: str, stamp_s: float, since_s: float,
                  stale: bool, frame_id: str = "", source: int = 0, operator: str = "",
-                 override_expires_s: float = math.nan) -> vm.Advisory:
+                 override_expires_s: float = math.nan,
+                 state_persisted: bool = False) -> vm.Advisory:
     """vivride_msgs/Advisory for the advisory in force.
 
     ``source``: :class:`vivride_ros.override.Source` (AUTOMATIC 0 / MANUAL 1); ``operator`` and
-    ``override_expires_s`` describe the operator override in force (empty / NaN: none).
+    ``override_expires_s`` describe the operator override in force (empty / NaN: none);
+    ``state_persisted``: the advisory in force is saved in the state file.
     """
     msg = vm.Advisory()
     msg.header.stamp = time_msg(stamp_s)
@@ -144,6 +146,7 @@ def advisory_msg(decision: Decision, bridge: str, stamp_s: float, since_s: float
     msg.closure_amplitude_m = float(decision.closure_amplitude_m)
     msg.since = time_msg(since_s)
     msg.stale_data = bool(stale)
+    msg.state_persisted = bool(state_persisted)
     msg.source = int(source)
     msg.source_name = Source(source).name
     msg.operator_name = operator

@@ -36,7 +36,8 @@ Only stamps within the tolerance window around the node clock (``stamp_future_to
 drive the schedule; others are refused, counted and named. The node clock going back (a re-play
 with ``--clock``) restarts the estimation in the pipeline at the first message of the new time
 (as a replay of the input log does), said on /diagnostics and in the log; the advisory in force
-is held, stale.
+is held, stale. A failed state_file write is an ERROR on /diagnostics, retried every
+``state_retry_s``; a restarted node holds only a saved restriction, never a NORMAL.
 
 Bad data never stops the node: it is counted and reported on /diagnostics. Bad parameters stop
 it at start with a message naming the parameter (exit status 2). A damaged state file is moved
@@ -97,7 +98,7 @@ from ..settings import (  # noqa: E402
 from ..bag.input_log import InputLog, InputLogError  # noqa: E402
 from ..bag.qos import from_rclpy  # noqa: E402
 from ..bag.rosrun import drain  # noqa: E402
-from ..state_file import load_state, save_state  # noqa: E402
+from ..state_file import held_across_restart, load_state, save_state  # noqa: E402
 from ..timefmt import iso_time  # noqa: E402
 from ..untrusted import quote  # noqa: E402
 from . import convert  # noqa: E402
@@ -251,6 +252,10 @@ class VivrideNode(Node):
         self._restored = False
         self._override = None
         self._state_problem = ""
+        #: the last state_file write failed ("": it did not): the advisory in force is not
+        #: persisted, and the write is retried every state_retry_s (_retry_persist)
+        self._state_fault = ""
+        self._state_tried_wall = -math.inf
         self._restore_state()
         # Raw subscriptions: the node decodes the CDR bytes itself with the decoders replay uses,
         # so a malformed message is one counted message, live as offline (rmw would drop it
@@ -392,14 +397,20 @@ class VivrideNode(Node):
             self.get_logger().error(f"state_file {self._state_file}: invalid ({loaded.problem}); "
                                     f"{where}; {held}")
         self._restore_override(loaded.extras)
-        hold = loaded.hold
-        if hold is not None and hold.current is not None:
+        hold = held_across_restart(loaded.hold)
+        if hold is not None:
+            assert hold.current is not None
             self.pipeline.hold = hold
             self._restored = True
             if loaded.valid:
                 self.get_logger().warning(
                     f"restored advisory {hold.current.level.name} from {self._state_file}; it "
                     "holds until confirmed or changed by a fresh estimate")
+        elif loaded.hold is not None and loaded.hold.current is not None:
+            self.get_logger().info(
+                f"state_file {self._state_file}: the saved NORMAL is not held (only a "
+                "restriction is held across a restart: a NORMAL may be older than a restriction "
+                "whose save failed); no advisory until fresh data founds one")
 
     def _restore_override(self, data: Any) -> None:
         """The state file's ``"override"`` entry (its own validation; a bad one is dropped)."""
@@ -421,14 +432,38 @@ class VivrideNode(Node):
             f"({ov.reason}), expires at {iso_time(ov.expires_s)}")
 
     def _persist_state(self) -> None:
+        """Save the advisory in force (and the override); a failure is kept for /diagnostics
+        (ERROR), said in the log once until a write succeeds again, and retried
+        (:meth:`_retry_persist`)."""
         if self._state_file is None:
             return
+        self._state_tried_wall = time.monotonic()
         try:
             save_state(self._state_file, self.pipeline.hold,
                        {"override": None if self._override is None else self._override.to_json()})
         except OSError as exc:
-            self.get_logger().error(f"state_file {self._state_file}: cannot write "
-                                    f"({exc.strerror or exc})", throttle_duration_sec=60.0)
+            if not self._state_fault:
+                self.get_logger().error(
+                    f"state_file {self._state_file}: cannot write ({exc.strerror or exc}); the "
+                    f"advisory in force is not persisted (retried every "
+                    f"{self.settings['state_retry_s']:g} s)")
+            self._state_fault = f"cannot write ({exc.strerror or exc})"[:200]
+            return
+        if self._state_fault:
+            self.get_logger().info(f"state_file {self._state_file}: written again; the advisory "
+                                   "in force is persisted")
+            self._state_fault = ""
+
+    def _retry_persist(self) -> None:
+        """A failed state_file write again, every ``state_retry_s`` while it fails."""
+        if self._state_fault and (time.monotonic() - self._state_tried_wall
+                                  >= self.settings["state_retry_s"]):
+            self._persist_state()
+
+    @property
+    def state_persisted(self) -> bool:
+        """Whether the advisory in force is saved in the state file."""
+        return self._state_file is not None and not self._state_fault
 
     # -- ingest ---------------------------------------------------------------------------------
     def _received_s(self) -> float | None:
@@ -519,6 +554,7 @@ class VivrideNode(Node):
     def _step(self, t_s: float, from_timer: bool = False) -> None:
         self._last_step_wall = time.monotonic()
         self._apply_pending_settings()
+        self._retry_persist()
         out = self.pipeline.step(t_s) if from_timer else self.pipeline.tick(t_s)
         if out is None:  # a safety step with nothing near a limit: nothing to publish
             return
@@ -562,6 +598,11 @@ class VivrideNode(Node):
         if self._state_problem:
             level = "WARN" if level == "OK" else level
             parts.append(f"state file was invalid: {self._state_problem[:200]}")
+        if self._state_fault:
+            level = "ERROR"
+            parts.append(f"state_file {self._state_file}: {self._state_fault}: the advisory in "
+                         f"force is not persisted (a restart would not hold it); retried every "
+                         f"{self.settings['state_retry_s']:g} s")
         jump = self.pipeline.restart_unconfirmed
         if jump is not None:
             level = "ERROR"
@@ -578,6 +619,7 @@ class VivrideNode(Node):
                  "schedule_gaps": sched.gap_count, "schedule_skipped_steps": sched.skipped_steps,
                  "sensor_queue_depth": self.sensor_queue_depth,
                  "restored_state": self._restored, "state_file_problem": self._state_problem[:200],
+                 "state_persisted": self.state_persisted, "state_file_fault": self._state_fault,
                  "clock_jumps": self.pipeline.receive_clock.jumps,
                  "clock_steps": int(from_timer), "input_topics": ",".join(self._subscribed),
                  "input_log_messages": 0 if self._input_log is None else self._input_log.messages,
@@ -701,7 +743,7 @@ class VivrideNode(Node):
             since = hold.since_s if math.isfinite(hold.since_s) else 0.0
         msg = convert.advisory_msg(adv, self.bridge_name, stamp, since, stale, self._frame_id,
                                    int(eff.source), ov.operator if ov else "",
-                                   ov.expires_s if ov else math.nan)
+                                   ov.expires_s if ov else math.nan, self.state_persisted)
         self.pub_advisory.publish(msg)
         return msg
 

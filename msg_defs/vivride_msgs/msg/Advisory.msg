@@ -58,3 +58,9 @@ builtin_interfaces/Time override_expires
 # significant growth) or when no component governs.
 float64 time_to_closure_s
 float64 time_to_comfort_limit_s
+# --- Persistence (issue 20) ---------------------------------------------------------------------
+# True when the advisory in force is saved in the node's state_file (a restarted node holds it,
+# if it is a restriction); false when no state_file is configured, or when the last write failed
+# (disk full, read-only: an ERROR on /diagnostics, retried every state_retry_s) so that a restart
+# now would not restore this advisory.
+bool state_persisted
