@@ -933,6 +933,10 @@ class ManagedVivrideNode(LifecycleNodeMixin, VivrideNode):
         if srv is not None:
             self.destroy_service(srv)
             self._override_service = None
+        jump = getattr(self, "_jump_handle", None)
+        if jump is not None:  # (a configure registers it again)
+            jump.unregister()
+            self._jump_handle = None
         self.settings = None  # type: ignore[assignment]
         self.runtime = self.pipeline = None  # type: ignore[assignment]
         self._state_file = None
