@@ -213,12 +213,15 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
         rows = b.data
         n, size = rows.shape
         ts = b.log_time_ns * 1e-9  # the same float as log_time_ns * 1e-9 of one message
+        if file_order and not b.publish_time_ns.all():  # (an input log: NaN, none known)
+            ts = np.where(b.publish_time_ns == 0, np.nan, ts)
         if clock_goes_back(float(ts[0])):  # (a batch's log times never go back inside it)
             feed_vectors()  # what arrived before the clock went back, into the old time
         if b.type_name == ACCELERATION_BLOCK:
             raw, topic = rows.tobytes(), b.topic
             for i, t in enumerate(ts.tolist()):
-                data_t = add_block(raw[i * size:(i + 1) * size], topic, received_s=t)
+                data_t = add_block(raw[i * size:(i + 1) * size], topic,
+                                   received_s=None if t != t else t)
                 if data_t is not None:
                     advance(data_t)
             return
@@ -284,19 +287,21 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             on_message(msg)
         # Ingest, then step on the message's data time (its newest sample's stamp), exactly as
         # the node's subscription callbacks do: the log time of a recording made by `vivride
-        # record` is the receive time, not the data's.
-        if clock_goes_back(t):
+        # record` is the receive time, not the data's (in the node's input log, a message
+        # written with publish time 0 had none: the node's clock had not started)
+        received = None if file_order and msg.publish_time_ns == 0 else t
+        if clock_goes_back(received):
             feed_vectors()  # what arrived before the clock went back, into the old time
         data_t: float | None = None
         if msg.type_name == ACCELERATION_BLOCK:
-            data_t = add_block(msg.data, msg.topic, received_s=t)
+            data_t = add_block(msg.data, msg.topic, received_s=received)
         else:
             # as live: added at once (after the rows of chunks before it), and only a message
             # that is taken drives the schedule, with its stamp corrected for its sensor's clock
             entry = pending.get(msg.topic)
             if entry is not None and entry[1]:
                 feed_vectors()
-            data_t = add_vector(msg.data, msg.topic, msg.type_name, received_s=t)
+            data_t = add_vector(msg.data, msg.topic, msg.type_name, received_s=received)
         if data_t is not None:
             advance(data_t)
     if count:

@@ -83,3 +83,45 @@ def test_a_topic_whose_type_has_no_schema_stops_the_log_not_the_caller(tmp_path:
     log.add_topic("/x", "no_such_pkg/msg/Nothing", BEST_EFFORT)  # must not raise
     assert not log.running and "no_such_pkg/msg/Nothing" in log.fault
     log.close()
+
+
+def test_a_log_reads_in_arrival_order_and_keeps_where_the_node_had_no_receive_time(
+        tmp_path: Path) -> None:
+    """Issue 20: the node's clock going back (a re-play with --clock) makes the log times go
+    back; a replay reads the log as written, not by log time (its channels say so), and a
+    message the node received before its clock ran (receive time None: not judged) is read
+    back with none, not with the wall clock the log time holds: replay restarts where the node
+    did and nowhere else. Oracle: the receive times the test writes."""
+    from vivride_ros.bag.mcap_io import list_channels
+    from vivride_ros.bag.storage import read_batches
+    from vivride_ros.replay import replay
+    from vivride_ros.settings import load_node_yaml
+
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import Imu
+
+    def imu(t_s: float) -> bytes:  # deck_1 at 20 Hz, stamped at its sample time
+        m = Imu()
+        m.header.frame_id = "deck_1"
+        m.header.stamp.sec, m.header.stamp.nanosec = int(t_s), int(round((t_s % 1) * 1e9))
+        m.linear_acceleration.z = 9.81
+        return serialize_message(m)
+
+    path = tmp_path / "in.mcap"
+    log = InputLog(path)
+    log.add_topic("/vivride/imu", "sensor_msgs/msg/Imu", BEST_EFFORT)
+    t = [1_700_000_000.0 + 0.05 * k for k in range(400)]
+    received = [None, None, *t[2:], *t]  # no sim time for the first two; then the re-play
+    for k, r in enumerate(received):
+        log.write("/vivride/imu", imu(t[k % 400]), r)
+    log.close()
+    assert all(c.arrival_order for c in list_channels(path))
+    got = [m for b in read_batches(path, file_order=True)
+           for m in (b.messages() if hasattr(b, "messages") else [b])]
+    assert [m.publish_time_ns == 0 for m in got] == [r is None for r in received]
+    assert [m.log_time_ns for m in got][2:] == [int(round(r * 1e9)) for r in received[2:]]
+    assert sorted(m.log_time_ns for m in read_messages(path)) == [m.log_time_ns for m in
+                                                                   read_messages(path)]
+    res = replay(path, load_node_yaml())
+    assert res.outputs[-1].estimator_values["clock_jumps"] == 1  # at the re-play, not before
+    assert res.rejected == {}  # the first two are not judged (stamps of 2023, the wall clock now)

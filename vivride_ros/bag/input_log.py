@@ -63,12 +63,14 @@ class InputLog:
 
     def write(self, topic: str, data: bytes, received_s: float | None) -> None:
         """One message received on ``topic`` at ``received_s`` (node clock, s; None: the node
-        clock has not started, as with sim time before /clock, and the wall clock is used)."""
+        clock has not started, as with sim time before /clock: the wall clock is the log time
+        and the publish time is 0, which a replay of the log reads as "no receive time", as the
+        node had none)."""
         w = self._writer
         if w is None:
             return
-        t_ns = int(round((received_s if received_s is not None else time.time()) * 1e9))
-        self._guard(lambda w: w.write(topic, data, max(t_ns, 0)))
+        t_ns = max(int(round((received_s if received_s is not None else time.time()) * 1e9)), 0)
+        self._guard(lambda w: w.write(topic, data, t_ns, t_ns if received_s is not None else 0))
         if self._writer is None:
             return
         self.messages += 1
