@@ -171,9 +171,11 @@ def freshest_offset_s(offsets_s: list[float], spread_s: float) -> float:
 class ClockOffsets:
     """Each input's clock offset and the correction of its stamps (see the module text).
 
-    Feed every message of an input once, in arrival order, with :meth:`take` (or
-    :meth:`take_many`); :meth:`correction_at` looks the correction of a message fed earlier up.
-    Memory is bounded: :data:`MAX_BIN_VALUES` values and :data:`CLOCK_BINS` bins per input.
+    Feed every message once, in arrival order, with :meth:`take` (or :meth:`take_many`,
+    :meth:`take_coded`: many at once, the same results); :meth:`correction_at` looks the
+    correction of a message fed earlier up. Memory is bounded: per input
+    :data:`MAX_BIN_VALUES` values, :data:`CLOCK_BINS` bins, :data:`MAX_CHANGES_KEPT`
+    corrections and :data:`MAX_ESTIMATES_KEPT` estimates.
     """
 
     def __init__(self, params: ClockParams = ClockParams()) -> None:
@@ -329,11 +331,6 @@ class ClockOffsets:
     def corrections(self, received_s: float = math.inf) -> Mapping[str, float]:
         """Every input's correction in force (as :meth:`status` gives it)."""
         return {k: self.status(k, received_s).correction_s for k in self._inputs}
-
-    def smallest_correction_s(self) -> float:
-        """The smallest correction in force (0 with none): a stamp can be at most this much
-        earlier once corrected (the replay's cheap test of whether a step may be due)."""
-        return min((st.correction_s for st in self._inputs.values()), default=0.0)
 
     def _close(self, key: str, st: _Input, received_s: float,
                freshest_s: float | None = None) -> None:
