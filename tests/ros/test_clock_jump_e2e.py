@@ -2,7 +2,8 @@
 the node clock goes back between the passes. Player -> node over DDS, the node on sim time.
 
 Oracles: a fresh run (the offline replay: the pipeline a fresh node runs, step for step) of
-what the node received after its clock went back, for the second pass; the node's own input
+what the node received after its clock went back, holding the advisory in force then, for the
+second pass; the node's own input
 log replayed offline for the whole run (what it received, in arrival order, with the jump);
 the jump the test makes. (A fresh run of the recording itself is the oracle only when the node
 kept up with /clock: on a loaded machine its sim clock lags the data and some stamps are
@@ -11,6 +12,7 @@ refused, live as in the replay of what it received.)
 
 from __future__ import annotations
 
+import re
 import subprocess
 import time
 from pathlib import Path
@@ -18,12 +20,20 @@ from typing import Any
 
 import pytest
 
-from _sensor_stack import FAST_NODE_YAML as FAST
+from _sensor_stack import FAST_NODE_YAML
 from conftest import stop, vivride_cmd
+from vivride_ros.advisory import AdvisoryHold
 from vivride_ros.replay import replay
+from vivride_ros.runtime import build_pipeline
 from vivride_ros.scenarios.library import scenario_from_mapping
 from vivride_ros.scenarios.writer import write_scenario
 from vivride_ros.settings import load_node_yaml
+
+#: On a loaded machine the node's sim clock lags /clock at 20x (its callbacks run late), so
+#: stamps look seconds ahead of it: a wide future tolerance keeps them (what is measured here is
+#: the jump, not that lag; the oracle is what the node received anyway).
+FAST = FAST_NODE_YAML + "    stamp_future_tolerance_s: 30.0\n"
+
 
 def _changes(advisories: list[tuple[float, str]]) -> list[tuple[float, str]]:
     return [a for i, a in enumerate(advisories) if i == 0 or advisories[i - 1][1] != a[1]]
@@ -84,9 +94,17 @@ def twice(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         rclpy.shutdown(context=ctx)
         node_log = stop(node)
     settings = load_node_yaml(params)
-    second = _after_the_jump(log, d / "second_pass.mcap")
-    return {"advisories": advisories, "errors": errors, "log": node_log,
-            "received": replay(log, settings), "second": replay(second, settings)}
+    received = replay(log, settings)
+    # the oracle of the second pass: a fresh pipeline fed what the node received after the
+    # jump, holding the advisory in force at the jump (NORMAL when the first pass ended quiet)
+    before = next((received.outputs[i - 1] for i in range(1, len(received.outputs))
+                   if received.outputs[i].time_s < received.outputs[i - 1].time_s - 10.0), None)
+    held = None if before is None else before.advisory  # (None: no restart where it went back)
+    fresh = build_pipeline(settings)
+    fresh.pipeline.hold = AdvisoryHold(hold_s=settings["hold_s"], current=held)
+    second = replay(_after_the_jump(log, d / "second_pass.mcap"), settings, runtime=fresh)
+    return {"advisories": advisories, "errors": errors, "log": node_log, "received": received,
+            "second": second, "held": None if held is None else held.level.name}
 
 
 def _after_the_jump(log: Path, out: Path) -> Path:
@@ -107,20 +125,35 @@ def _after_the_jump(log: Path, out: Path) -> Path:
     return out
 
 
+def _logged(log: str) -> tuple[list[str], list[str]]:
+    """The advisory levels the node logged at each change (every change, in order: the
+    transient-local advisory topic keeps the last only, so a subscriber may miss one of two
+    changes a few ms apart), before and after its estimation restarted."""
+    before, _, after = log.partition("estimation restarted")
+    levels = re.compile(r"\]: advisory (NORMAL|SPEED_LIMIT|CLOSURE):")
+    return levels.findall(before), levels.findall(after)
+
+
+def _collapse(levels: list[str]) -> list[str]:
+    return [lv for i, lv in enumerate(levels) if i == 0 or levels[i - 1] != lv]
+
+
 def test_the_second_pass_gives_what_a_fresh_node_gives(twice: dict[str, Any]) -> None:
-    """A fresh node fed what this one received after the jump (its input log from there) posts
-    the same advisories at the same times, after its first NORMAL: the restarted node holds the
-    NORMAL the first pass ended with (stale) until then."""
+    """A fresh node fed what this one received after the jump (its input log from there),
+    holding the advisory in force at the jump (the NORMAL of the first pass's quiet end, on a
+    machine that keeps up), posts the same advisories at the same times."""
+    first, second = _logged(twice["log"])
+    assert first[-1] == twice["held"]
+    fresh = twice["second"].changes
+    assert "CLOSURE" in [c.level for c in fresh], fresh  # (the pass did reach the lock-in)
+    assert _collapse(second) == _collapse([c.level for c in fresh]), twice["log"][-3000:]
+    # every change a subscriber received after the jump is one of the fresh run's, in time
     adv = twice["advisories"]
     back = next(i for i in range(1, len(adv)) if adv[i][0] < adv[i - 1][0] - 10.0)
-    assert _changes(adv[:back])[-1][1] == "NORMAL"  # the quiet end of the first pass
-    fresh = [(c.t, c.level) for c in twice["second"].changes]
-    assert fresh[0][1] == "NORMAL" and "CLOSURE" in [lv for _t, lv in fresh]
-    got = _changes(adv[back:])
-    if got and got[0][1] == "NORMAL":
-        got = got[1:]  # (a re-publication of the held NORMAL, stamped at the jump)
-    assert [lv for _t, lv in got] == [lv for _t, lv in fresh[1:]], (got, fresh, twice["log"][-3000:])
-    assert all(abs(g[0] - w[0]) <= 1.0 for g, w in zip(got, fresh[1:])), (got, fresh)
+    got = _changes(adv[back:])[1:]  # (the first: the held advisory, re-published at the jump)
+    assert got, adv
+    for t, level in got:
+        assert any(c.level == level and abs(c.t - t) <= 1.0 for c in fresh), (t, level, fresh)
 
 
 def test_the_jump_is_an_error_on_diagnostics_and_in_the_log(twice: dict[str, Any]) -> None:
@@ -131,7 +164,7 @@ def test_the_jump_is_an_error_on_diagnostics_and_in_the_log(twice: dict[str, Any
 
 
 def test_the_node_input_log_replays_to_its_advisories_across_the_jump(twice: dict[str, Any]) -> None:
-    live = [lv for _t, lv in _changes(twice["advisories"])]
+    first, second = _logged(twice["log"])
     offline = [c.level for c in twice["received"].changes]
-    assert live == offline, (live, offline)
+    assert _collapse(first + second) == _collapse(offline), (first, second, offline)
     assert twice["received"].outputs[-1].estimator_values["clock_jumps"] == 1
