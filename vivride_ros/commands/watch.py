@@ -84,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
 
     def on_adv(msg: Advisory) -> None:
         key = (msg.level, finite_or_none(msg.min_speed_kmh), finite_or_none(msg.max_speed_kmh),
-               msg.stale_data, msg.source, msg.operator_name, msg.blind)
+               msg.stale_data, msg.source, msg.operator_name, msg.blind,
+               msg.state_persisted)
         if not args.all and last and last[-1] == key:
             return
         last[:] = [key]
@@ -101,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
                               "stale_data": msg.stale_data, "blind": msg.blind,
                               "unobserved_modes": list(msg.unobserved_modes),
                               "source": msg.source_name,
+                              "state_persisted": msg.state_persisted,
                               "operator": msg.operator_name,
                               "override_expires": expires,
                               "override_expires_iso": iso_time(expires, tz) if expires > 0 else None,

@@ -32,7 +32,12 @@ steps anyway when no data arrived for two periods, so staleness is reported and 
 goes quiet.
 
 Only stamps within the tolerance window around the node clock (``stamp_future_tolerance_s``,
-``stamp_past_tolerance_s``) drive the schedule; others are refused, counted and named.
+``stamp_past_tolerance_s``), once a sensor's clock offset is corrected (:mod:`vivride_ros.clock`),
+drive the schedule; others are refused, counted and named. The node clock going back (a re-play
+with ``--clock``) restarts the estimation in the pipeline at the first message of the new time
+(as a replay of the input log does), said on /diagnostics and in the log; the advisory in force
+is held, stale. A failed state_file write is an ERROR on /diagnostics, retried every
+``state_retry_s``; a restarted node holds only a saved restriction, never a NORMAL.
 
 Bad data never stops the node: it is counted and reported on /diagnostics. Bad parameters stop
 it at start with a message naming the parameter (exit status 2). A damaged state file is moved
@@ -57,7 +62,8 @@ import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import AccelStamped  # noqa: E402
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult  # noqa: E402
-from rclpy.clock import Clock, ClockType  # noqa: E402
+from rclpy.clock import Clock, ClockType, JumpThreshold  # noqa: E402
+from rclpy.duration import Duration  # noqa: E402
 from rclpy._rclpy_pybind11 import RCLError  # noqa: E402
 from rclpy.exceptions import ParameterUninitializedException  # noqa: E402
 from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn  # noqa: E402
@@ -92,7 +98,7 @@ from ..settings import (  # noqa: E402
 from ..bag.input_log import InputLog, InputLogError  # noqa: E402
 from ..bag.qos import from_rclpy  # noqa: E402
 from ..bag.rosrun import drain  # noqa: E402
-from ..state_file import load_state, save_state  # noqa: E402
+from ..state_file import held_across_restart, load_state, save_state  # noqa: E402
 from ..timefmt import iso_time  # noqa: E402
 from ..untrusted import quote  # noqa: E402
 from . import convert  # noqa: E402
@@ -248,6 +254,10 @@ class VivrideNode(Node):
         self._restored = False
         self._override = None
         self._state_problem = ""
+        #: the last state_file write failed ("": it did not): the advisory in force is not
+        #: persisted, and the write is retried every state_retry_s (_retry_persist)
+        self._state_fault = ""
+        self._state_tried_wall = -math.inf
         self._restore_state()
         # Raw subscriptions: the node decodes the CDR bytes itself with the decoders replay uses,
         # so a malformed message is one counted message, live as offline (rmw would drop it
@@ -272,6 +282,13 @@ class VivrideNode(Node):
         self._param_changes: list[str] = []
         self._schedule = self.pipeline.new_schedule()
         self._last_step_wall = time.monotonic()
+        #: jumps of the receive clock the node has reported (the pipeline counts and restarts)
+        self._jumps_seen = 0
+        self._clock_jump_logged = False
+        self._jump_handle = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, on_clock_change=False,
+                          min_backward=Duration(nanoseconds=-int(self.settings["clock_jump_back_s"] * 1e9))),
+            post_callback=self._on_clock_jump)
         self._advisory_stamp_s: float | None = None
 
     def _open_outputs(self) -> None:
@@ -383,14 +400,20 @@ class VivrideNode(Node):
             self.get_logger().error(f"state_file {self._state_file}: invalid ({loaded.problem}); "
                                     f"{where}; {held}")
         self._restore_override(loaded.extras)
-        hold = loaded.hold
-        if hold is not None and hold.current is not None:
+        hold = held_across_restart(loaded.hold)
+        if hold is not None:
+            assert hold.current is not None
             self.pipeline.hold = hold
             self._restored = True
             if loaded.valid:
                 self.get_logger().warning(
                     f"restored advisory {hold.current.level.name} from {self._state_file}; it "
                     "holds until confirmed or changed by a fresh estimate")
+        elif loaded.hold is not None and loaded.hold.current is not None:
+            self.get_logger().info(
+                f"state_file {self._state_file}: the saved NORMAL is not held (only a "
+                "restriction is held across a restart: a NORMAL may be older than a restriction "
+                "whose save failed); no advisory until fresh data founds one")
 
     def _restore_override(self, data: Any) -> None:
         """The state file's ``"override"`` entry (its own validation; a bad one is dropped)."""
@@ -412,14 +435,38 @@ class VivrideNode(Node):
             f"({ov.reason}), expires at {iso_time(ov.expires_s)}")
 
     def _persist_state(self) -> None:
+        """Save the advisory in force (and the override); a failure is kept for /diagnostics
+        (ERROR), said in the log once until a write succeeds again, and retried
+        (:meth:`_retry_persist`)."""
         if self._state_file is None:
             return
+        self._state_tried_wall = time.monotonic()
         try:
             save_state(self._state_file, self.pipeline.hold,
                        {"override": None if self._override is None else self._override.to_json()})
         except OSError as exc:
-            self.get_logger().error(f"state_file {self._state_file}: cannot write "
-                                    f"({exc.strerror or exc})", throttle_duration_sec=60.0)
+            if not self._state_fault:
+                self.get_logger().error(
+                    f"state_file {self._state_file}: cannot write ({exc.strerror or exc}); the "
+                    f"advisory in force is not persisted (retried every "
+                    f"{self.settings['state_retry_s']:g} s)")
+            self._state_fault = f"cannot write ({exc.strerror or exc})"[:200]
+            return
+        if self._state_fault:
+            self.get_logger().info(f"state_file {self._state_file}: written again; the advisory "
+                                   "in force is persisted")
+            self._state_fault = ""
+
+    def _retry_persist(self) -> None:
+        """A failed state_file write again, every ``state_retry_s`` while it fails."""
+        if self._state_fault and (time.monotonic() - self._state_tried_wall
+                                  >= self.settings["state_retry_s"]):
+            self._persist_state()
+
+    @property
+    def state_persisted(self) -> bool:
+        """Whether the advisory in force is saved in the state file."""
+        return self._state_file is not None and not self._state_fault
 
     # -- ingest ---------------------------------------------------------------------------------
     def _received_s(self) -> float | None:
@@ -439,6 +486,8 @@ class VivrideNode(Node):
     def _on_block(self, topic: str, data: bytes) -> None:
         """One serialized AccelerationBlock received on ``topic``."""
         t_last = self.pipeline.add_serialized_block(data, topic, received_s=self._receive(topic, data))
+        if self.pipeline.receive_clock.jumps != self._jumps_seen:
+            self._clock_restarted()
         if t_last is not None:
             self._data_time(t_last)
 
@@ -446,8 +495,41 @@ class VivrideNode(Node):
         """One serialized sensor_msgs/Imu or geometry_msgs/AccelStamped received on ``topic``."""
         t = self.pipeline.add_serialized_vector(data, topic, type_name,
                                                 received_s=self._receive(topic, data))
+        if self.pipeline.receive_clock.jumps != self._jumps_seen:
+            self._clock_restarted()
         if t is not None:
             self._data_time(t)
+
+    # -- the clock going back -------------------------------------------------------------------
+    def _on_clock_jump(self, jump: Any) -> None:
+        """rcl: the node clock went back (``/clock`` of a re-play, a restarted simulation, a
+        stepped clock). Said at once; the pipeline restarts at the first message (or clock
+        step) of the new time, exactly as a replay of the input log does."""
+        self._clock_jump_logged = True
+        back = -jump.delta.nanoseconds * 1e-9
+        self.get_logger().error(
+            f"the node clock went back {back:.3f} s (a re-play, a restarted simulation or a "
+            "stepped clock): the estimation restarts from the new time; the advisory in force "
+            "is held (stale) until the restarted estimator has evidence")
+
+    def _clock_restarted(self) -> None:
+        """The pipeline saw the receive clock go back and restarted its estimation."""
+        rc = self.pipeline.receive_clock
+        self._jumps_seen = rc.jumps
+        self._last_output = None  # the advisory in force is stale until a fresh decision
+        self._advisory_stamp_s = None
+        jump = rc.last_jump
+        text = "" if jump is None else (f" {jump[0] - jump[1]:.3f} s, from {jump[0]:.3f} to "
+                                        f"{jump[1]:.3f} s")
+        if self._clock_jump_logged:
+            self._clock_jump_logged = False
+            self.get_logger().error(f"estimation restarted: the receive clock went back{text}")
+        else:
+            self.get_logger().error(
+                f"the receive clock went back{text} (a re-play, a restarted simulation or a "
+                "stepped clock): estimation restarted from the new time; the advisory in force "
+                "is held (stale) until the restarted estimator has evidence")
+        self._publish_advisory()
 
     # -- output ---------------------------------------------------------------------------------
     def _now_s(self) -> float:
@@ -463,14 +545,19 @@ class VivrideNode(Node):
             self._step(t_step)
 
     def _on_timer(self) -> None:
-        """No data-driven step for two periods: step on the node's clock to report staleness."""
+        """No data-driven step for two periods: step on the node's clock to report staleness
+        (a clock that went back meanwhile restarts the estimation first)."""
         now_wall = time.monotonic()
         if now_wall - self._last_step_wall >= 2.0 * self.settings["update_period_s"]:
-            self._step(self._now_s(), from_timer=True)
+            now = self._now_s()
+            if now > 0 and self.pipeline.note_receive_time(now):
+                self._clock_restarted()
+            self._step(now, from_timer=True)
 
     def _step(self, t_s: float, from_timer: bool = False) -> None:
         self._last_step_wall = time.monotonic()
         self._apply_pending_settings()
+        self._retry_persist()
         out = self.pipeline.step(t_s) if from_timer else self.pipeline.tick(t_s)
         if out is None:  # a safety step with nothing near a limit: nothing to publish
             return
@@ -526,6 +613,16 @@ class VivrideNode(Node):
         if self._state_problem:
             level = "WARN" if level == "OK" else level
             parts.append(f"state file was invalid: {self._state_problem[:200]}")
+        if self._state_fault:
+            level = "ERROR"
+            parts.append(f"state_file {self._state_file}: {self._state_fault}: the advisory in "
+                         f"force is not persisted (a restart would not hold it); retried every "
+                         f"{self.settings['state_retry_s']:g} s")
+        jump = self.pipeline.restart_unconfirmed
+        if jump is not None:
+            level = "ERROR"
+            parts.append(f"the receive clock went back {jump[0] - jump[1]:.3f} s: estimation "
+                         "restarted, the advisory in force held (stale) until a full window")
         log = self._input_log
         if log is not None and log.fault:
             level = "ERROR"
@@ -540,6 +637,8 @@ class VivrideNode(Node):
                  "schedule_gaps": sched.gap_count, "schedule_skipped_steps": sched.skipped_steps,
                  "sensor_queue_depth": self.sensor_queue_depth,
                  "restored_state": self._restored, "state_file_problem": self._state_problem[:200],
+                 "state_persisted": self.state_persisted, "state_file_fault": self._state_fault,
+                 "clock_jumps": self.pipeline.receive_clock.jumps,
                  "clock_steps": int(from_timer), "input_topics": ",".join(self._subscribed),
                  "input_log_messages": 0 if self._input_log is None else self._input_log.messages,
                  "parameter_changes": "; ".join(self._param_changes[-5:]),
@@ -664,7 +763,8 @@ class VivrideNode(Node):
         blind = self.pipeline.blind_status
         msg = convert.advisory_msg(adv, self.bridge_name, stamp, since, stale, self._frame_id,
                                    int(eff.source), ov.operator if ov else "",
-                                   ov.expires_s if ov else math.nan, blind.blind, blind.unobserved)
+                                   ov.expires_s if ov else math.nan, blind.blind, blind.unobserved,
+                                   self.state_persisted)
         self.pub_advisory.publish(msg)
         return msg
 
@@ -854,6 +954,10 @@ class ManagedVivrideNode(LifecycleNodeMixin, VivrideNode):
         if srv is not None:
             self.destroy_service(srv)
             self._override_service = None
+        jump = getattr(self, "_jump_handle", None)
+        if jump is not None:  # (a configure registers it again)
+            jump.unregister()
+            self._jump_handle = None
         self.settings = None  # type: ignore[assignment]
         self.runtime = self.pipeline = None  # type: ignore[assignment]
         self._state_file = None

@@ -70,3 +70,9 @@ bool blind
 # The unobserved modes: name as in the bridge file and frequency, e.g. "V8 0.328 Hz"; empty when
 # not blind.
 string[] unobserved_modes
+# --- Persistence (issue 20) ---------------------------------------------------------------------
+# True when the advisory in force is saved in the node's state_file (a restarted node holds it,
+# if it is a restriction); false when no state_file is configured, or when the last write failed
+# (disk full, read-only: an ERROR on /diagnostics, retried every state_retry_s) so that a restart
+# now would not restore this advisory.
+bool state_persisted
