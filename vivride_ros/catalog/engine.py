@@ -1,12 +1,14 @@
-"""``vivride catalog`` on Dask: scan, plan, replay the slices in parallel, stitch and verify.
+"""``vivride catalog`` on Dask: scan, find conflicts, plan, replay the slices in parallel, stitch
+and verify.
 
-The stitch: slice i's first steps (its head, ``verify_s`` from its keep start) must equal, bit
-for bit in every signature (:func:`~vivride_ros.catalog.tasks.signature`), slice i-1's steps
-over the same stretch (its tail), which continue slice i-1's own history and so, slice by slice
-from the archive's start, the sequential replay's. When they differ, slice i is run again with
-a longer warm-up (back to the earliest time its predecessor's state still depends on: the start
-of an event in progress, a decision still within the advisory hold; at least double), and with
-the predecessor's full-update phase; from the archive's start it is exact by construction.
+The stitch: slice i's first steps (its head, ``verify_s`` from its keep start) must agree, in
+every signature (:func:`~vivride_ros.catalog.tasks.signature`), with slice i-1's steps over the
+same stretch (its tail), which continue slice i-1's own history and so, slice by slice from the
+archive's start, the sequential replay's; and slice i's replay must hold the track history its
+kept steps read (:attr:`~vivride_ros.catalog.steps.EventTracks.history_from_s`). A slice that
+fails either is run again as the continuation of a final slice (its read start, schedule and
+counters, read on): of slice i-1, or of the latest final slice whose replay began early enough
+for that history; from the archive's start it is exact by construction.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, TextIO
 
 from ..mapping import MappingCounts
+from .conflicts import Conflict, first_conflict, overlapping_pairs, resolve
 from .plan import Archive, Timing, assemble, continuation, discover, first_full_time, slices
 from .tasks import (FileScan, SettingsSpec, SliceResult, first_data_time, run_baseline, run_slice,
                     same_signatures, scan_file, settings_of)
@@ -30,6 +33,13 @@ class CatalogRun:
     archive: Archive
     missing: list[tuple[str, str]]
     rows: list[dict[str, Any]] = field(default_factory=list)
+    event_rows: list[dict[str, Any]] = field(default_factory=list)  # steps.EventTracks rows
+    conflicts: list[Conflict] = field(default_factory=list)  # found (refused when not resolved)
+    conflict_report: list[dict[str, Any]] = field(default_factory=list)  # what was left out
+    drops: tuple[tuple[str, int, int], ...] = ()  # (path, from_ns, to_ns) left out (first)
+    refused: bool = False  # conflicts and no --on-conflict policy: nothing was catalogued
+    window_s: float = 90.0  # estimator.window_s (an update's estimate is of the window before)
+    match_hz: float = 0.012  # estimator.track_gate_hz (an advisory's component and an event's)
     baseline: list[dict[str, Any]] = field(default_factory=list)
     sensor_ok_steps: dict[str, int] = field(default_factory=dict)
     full_steps: int = 0
@@ -39,6 +49,7 @@ class CatalogRun:
     workers: int = 0
     wall_s: float = 0.0
     task_s: float = 0.0  # the slice tasks' wall time on their workers, summed
+    task_cpu_s: float = 0.0  # their CPU time, summed
     replayed_s: float = 0.0  # data time the slice tasks replayed (warm-ups and reruns included)
     mapping: MappingCounts = field(default_factory=MappingCounts)  # the slices' summed
 
@@ -97,12 +108,29 @@ def _gather(client: Any, futures: list[Any], progress: Progress) -> list[Any]:
     return client.gather(futures)
 
 
+def find_conflicts(client: Any, arch: Archive, topics: Sequence[str]) -> list[Conflict]:
+    """The conflicts between the archive's files whose log-time ranges overlap (one task per
+    pair), in archive order of their later file (:mod:`.conflicts`)."""
+    pairs = overlapping_pairs([(f.first_ns, f.last_ns) for f in arch.files])
+    futs = [client.submit(first_conflict, arch.files[i].path, arch.files[j].path, list(topics),
+                          lo, hi, pure=False) for i, j, lo, hi in pairs]
+    out = []
+    for (i, j, lo, hi), got in zip(pairs, client.gather(futs)):
+        if got is not None:
+            out.append(Conflict(arch.files[j].path, arch.files[i].path, got[0], got[1], got[2],
+                                lo, hi))
+    return sorted(out, key=lambda c: [f.path for f in arch.files].index(c.path))
+
+
 def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
                 progress: TextIO | None = sys.stderr, slice_s: float | None = None,
                 warmup_s: float | None = None,
-                on_slices: Callable[[list[Any]], None] | None = None) -> CatalogRun:
+                on_slices: Callable[[list[Any]], None] | None = None,
+                on_conflict: str = "refuse") -> CatalogRun:
     """Catalogue ``paths`` on the Dask ``client``'s cluster; ``on_slices`` is called with the
-    slice futures once submitted (tests kill a worker there)."""
+    slice futures once submitted (tests kill a worker there). Conflicting files
+    (:mod:`.conflicts`) are refused (``refused``: nothing catalogued) unless ``on_conflict`` is
+    ``first`` or ``skip-later``."""
     t_start = time.perf_counter()
     files, missing = discover(paths)
     futures = client.map(scan_file, files, spec=spec, pure=False)
@@ -112,15 +140,32 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     # the run gap needs the timing (schedule), which needs t0: use a placeholder t0 first
     timing0, run_gap_s = timing_of(spec, 0.0, slice_s, warmup_s)
     arch = assemble(scans, p.gap_limit_s, run_gap_s)
-    run = CatalogRun(arch, missing)
+    run = CatalogRun(arch, missing, window_s=p.window_s, match_hz=p.track_gate_hz)
     run.workers = len(client.scheduler_info().get("workers", {}))
     if not arch.files:
         run.wall_s = time.perf_counter() - t_start
         return run
     channels = _union_channels(arch.files)
+    drops: tuple[tuple[str, int, int], ...] = ()
+    run.conflicts = find_conflicts(client, arch, [c.topic for c in channels])
+    if run.conflicts:
+        if on_conflict == "refuse":
+            run.refused = True
+            run.wall_s = time.perf_counter() - t_start
+            return run
+        res = resolve(run.conflicts, on_conflict)
+        run.conflict_report = res.report
+        drops = run.drops = res.drops
+        pairs = {(c.path, c.other) for c in run.conflicts}
+        if res.skipped:
+            arch = assemble(scans, p.gap_limit_s, run_gap_s, leave_out=res.skipped)
+            run.archive = arch
+            channels = _union_channels(arch.files)
+        arch.overlaps = [o for o in arch.overlaps if (o["path"], o["with"]) not in pairs]
     # each run's first data time, as the sequential replay takes it
     probes = [client.submit(first_data_time, [f.path for f in arch.files[a:b]],
-                            None if r == 0 else arch.files[a].first_ns, spec, channels, pure=False)
+                            None if r == 0 else arch.files[a].first_ns, spec, channels, drops,
+                            pure=False)
               for r, (a, b) in enumerate(arch.runs)]
     firsts = client.gather(probes)
     t0 = firsts[0] if firsts[0] is not None else arch.start_ns * 1e-9
@@ -128,7 +173,7 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     run.timing = timing
     anchors = [first_full_time(timing, t if t is not None else arch.files[a].first_ns * 1e-9, r == 0)
                for r, ((a, _), t) in enumerate(zip(arch.runs, firsts))]
-    specs = slices(arch, timing, anchors)
+    specs = [replace(s, drops=drops) for s in slices(arch, timing, anchors)]
     run.slices = len(specs)
     futs = [client.submit(run_slice, s, spec, channels, pure=False) for s in specs]
     bfuts = [client.submit(run_baseline, s, spec, channels, pure=False) for s in specs]
@@ -137,47 +182,59 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     from distributed import as_completed
 
     # stitch and verify in data order while the slices complete: slice k is final when its head
-    # agrees with the tail of the final slice k-1 (the final slices are a prefix); one that
-    # does not is run on from its predecessor's start at once, while the others still run
+    # agrees with the tail of the final slice k-1 (the final slices are a prefix) and its replay
+    # held the track history its steps read; one that does not is run on at once, while the
+    # others still run, from its predecessor's start, or from the start of the latest final
+    # slice whose replay holds that history
     n = len(specs)
     results: list[SliceResult | None] = [None] * n
     pending = {f: i for i, f in enumerate(futs)}
     rerunning: set[int] = set()
-    first_pass_s = first_pass_data_s = 0.0  # the speculative runs that a rerun replaced
+    continued: set[int] = set()  # slices whose spec is a continuation of a final slice
+    lead_s = p.window_s + 2 * p.update_period_s  # (steps.EventTracks: a run begun with a replay)
+    first_pass_s = first_pass_data_s = first_pass_cpu_s = 0.0  # runs that a rerun replaced
     k = 1  # slices [0, k) are final
     bar = Progress(progress, "slices", n)
     queue = as_completed(futs)
     for fut in queue:
         i = pending.pop(fut)
         if i in rerunning:
-            rerunning.discard(i)  # a continuation of a final slice: final itself
-            results[i] = fut.result()
-            k = i + 1
+            rerunning.discard(i)
         else:
-            results[i] = fut.result()
             bar.step()
+        results[i] = fut.result()
         # (slice 0 is final once done: it starts at the archive's start; a later slice can
         # finish before it)
         while k < n and results[k - 1] is not None and results[k] is not None \
                 and k not in rerunning:
             prev, cur = results[k - 1], results[k]
             assert prev is not None and cur is not None
-            if same_signatures(cur.head, prev.tail):
-                k += 1
+            need = None if specs[k].read_start_ns is None else cur.history_from_s
+            if need is None and (k in continued or same_signatures(cur.head, prev.tail)):
+                k += 1  # (a continuation of a final slice is final itself)
                 continue
-            new = continuation(arch, timing, specs[k - 1], specs[k].keep_start_s,
+            base = k - 1 if need is None else max(
+                j for j in range(k) if specs[j].read_start_ns is None
+                or specs[j].read_start_ns * 1e-9 + lead_s <= need)
+            new = continuation(arch, timing, specs[base], specs[k].keep_start_s,
                                specs[k].keep_end_s, k)
+            why = "state" if need is None else "history"
             run.reruns.append({"slice": k, "keep_start_unix_s": specs[k].keep_start_s,
                                "warmup_s_before": specs[k].warmup_s,
-                               "warmup_s_after": new.warmup_s})
+                               "warmup_s_after": new.warmup_s, "from_slice": base,
+                               "reason": why})
             if progress is not None:
-                print(f"catalog: slice {k}: its state at {specs[k].keep_start_s:.1f} still "
-                      f"depends on earlier data; run on from slice {k - 1}'s start (warm-up "
+                what = (f"its state at {specs[k].keep_start_s:.1f} still depends on earlier data"
+                        if need is None else f"its tracks' history from {need:.1f} on is "
+                        "older than its replay")
+                print(f"catalog: slice {k}: {what}; run on from slice {base}'s start (warm-up "
                       f"{specs[k].warmup_s:.0f} s -> {new.warmup_s:.0f} s)", file=progress)
             first_pass_s += cur.elapsed_s
             first_pass_data_s += cur.data_s
+            first_pass_cpu_s += cur.cpu_s
             specs[k] = new
             rerunning.add(k)
+            continued.add(k)
             f2 = client.submit(run_slice, new, spec, channels, pure=False)
             pending[f2] = k
             queue.add(f2)
@@ -185,10 +242,12 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     assert k == n and all(r is not None for r in results)
     baselines = client.gather(bfuts)
     run.task_s = sum(r.elapsed_s for r in results if r) + first_pass_s
+    run.task_cpu_s = sum(r.cpu_s for r in results if r) + first_pass_cpu_s
     run.replayed_s = sum(r.data_s for r in results if r) + first_pass_data_s
     for r, b in zip(results, baselines):
         assert r is not None
         run.rows.extend(r.rows)
+        run.event_rows.extend(r.event_rows)
         run.baseline.extend(b)
         run.full_steps += r.full_steps
         run.mapping = run.mapping + r.mapping
