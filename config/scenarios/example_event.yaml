@@ -29,4 +29,6 @@ faults:
   # {type: stuck, sensor_id: ..., t_start_s: 100} (keeps publishing its last value from then on;
   # t_end_s and value_ms2 optional) and, for message_type Imu or AccelStamped,
   # {type: sideways, sensor_id: ..., axis: x} (mounted on its side: the vertical motion and
-  # gravity on axis x (or y; sign: -1 for pointing down), lateral noise on z)
+  # gravity on axis x (or y; sign: -1 for pointing down), lateral noise on z) and
+  # {type: clock_offset, sensor_id: ..., offset_s: 6, t_start_s: 0} (the sensor's clock runs
+  # 6 s ahead of the logging clock from t_start_s on: its stamps move, the log times do not)

@@ -64,11 +64,11 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
                                "--wait-subscribers", "20", "--quiet"), timeout=120)
         time.sleep(2.0)
     finally:
-        out, err = stop(node)
+        log = stop(node)
         ex.shutdown()
         sub_node.destroy_node()
         rclpy.shutdown(context=ctx)
-    return {"play": play, "got": got, "node_rc": node.returncode, "node_log": out + err,
+    return {"play": play, "got": got, "node_rc": node.returncode, "node_log": log,
             "truth": res.truth, "sensors": sensors, "input": node_input}
 
 

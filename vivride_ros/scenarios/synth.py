@@ -8,7 +8,7 @@ Pure numpy/scipy, no ROS. The deck is a sum of vertical modes, each with a mode 
 ``        + r(x, t) + trucks(x, t)``                              (traffic, 1-5 Hz)
 ``        + offset(x) [+ g] + noise``                             (sensor)
 
-then sensor faults (spikes, saturation, dropouts, dead sensors) are applied.
+then sensor faults (spikes, saturation, dropouts, dead sensors, clock offsets) are applied.
 
 VIV
     ``A_c(t)`` is the displacement amplitude at the mode's antinode, interpolated through
@@ -52,7 +52,9 @@ Faults
     (its last reading before the fault, or the value given) from a time on. A sideways mount
     (sensor_msgs/Imu or AccelStamped output) puts the vertical motion, and gravity when
     included, on another axis (x or y) of the messages, while z carries only lateral noise:
-    :attr:`SynthResult.axes_ms2` holds such a sensor's three axes, which the writer writes.
+    :attr:`SynthResult.axes_ms2` holds such a sensor's three axes, which the writer writes. A clock offset shifts a sensor's
+    stamps against the log times from a given time (:class:`ClockOffset`); the samples and the
+    truth keep the true time.
 
 Timestamps
     Samples are taken at the nominal times ``k / fs``; with ``jitter_rms_s > 0`` only the
@@ -489,7 +491,20 @@ class Sideways:
     sign: float = 1.0
 
 
-Fault = Dropout | Spikes | Saturation | DeadSensor | Gain | Stuck | Sideways
+@dataclass(frozen=True)
+class ClockOffset:
+    """Sensor ``sensor_id``'s clock runs ``offset_s`` ahead of the logging (receive) clock from
+    ``t_start_s`` on (negative: behind): an unsynchronised logger or driver. Only its stamps
+    move (:meth:`SynthResult.stamps_of`, as :func:`~vivride_ros.scenarios.writer.write_scenario`
+    writes them); the log times (when a message is received) and the truth keep the true time.
+    Offsets of one sensor add up from their starts (a clock that steps twice)."""
+
+    sensor_id: str
+    offset_s: float
+    t_start_s: float = 0.0
+
+
+Fault = Dropout | Spikes | Saturation | DeadSensor | Gain | Stuck | Sideways | ClockOffset
 
 
 # --------------------------------------------------------------------------------------------
@@ -681,8 +696,20 @@ class SynthResult:
     #: sensor id -> its (n, 3) readings on x, y, z, for the sensors not mounted z-up
     #: (:class:`Sideways`); the others read ``accel_ms2`` on z
     axes_ms2: dict[str, np.ndarray] | None = None
+    #: the sensors' clock faults (:class:`ClockOffset`), applied by :meth:`stamps_of`
+    clock_offsets: tuple[ClockOffset, ...] = ()
     #: the anemometers' records (:class:`~vivride_ros.scenarios.wind.WindSeries`), or None
     wind: Any = None
+
+    def stamps_of(self, sensor_index: int) -> np.ndarray:
+        """The stamps sensor ``sensor_index`` reports: :attr:`t_s` plus its clock offsets from
+        their start times (:class:`ClockOffset`), s."""
+        sid = self.sensor_ids[sensor_index]
+        t = self.t_s
+        for c in self.clock_offsets:
+            if c.sensor_id == sid:
+                t = t + np.where(self.t_s - self.t_s[0] >= c.t_start_s, c.offset_s, 0.0)
+        return t
 
     def __post_init__(self) -> None:
         n, m = self.t_s.shape[0], len(self.sensor_ids)
@@ -855,13 +882,14 @@ def apply_faults(
     """
     duration = float(t_s[-1]) + (float(t_s[1] - t_s[0]) if t_s.size > 1 else 0.0)
     records: list[dict[str, Any]] = []
-    order = {Gain: 0, Spikes: 1, Saturation: 2, Stuck: 2.5, Dropout: 3, DeadSensor: 3, Sideways: 4}
+    order = {Gain: 0, Spikes: 1, Saturation: 2, Stuck: 2.5, Dropout: 3, DeadSensor: 3, Sideways: 4,
+             ClockOffset: 5}
     for fault in sorted(faults, key=lambda f: order.get(type(f), 3)):
         name = type(fault).__name__
         if type(fault) not in order:
             raise ValueError(
                 f"faults: unknown fault {fault!r}; allowed: Dropout, Spikes, Saturation, "
-                "DeadSensor, Gain, Stuck, Sideways"
+                "DeadSensor, Gain, Stuck, Sideways, ClockOffset"
             )
         j = _sensor_index(sensor_ids, fault.sensor_id, f"faults.{name}")
         rec: dict[str, Any] = {"type": name, "sensor_id": fault.sensor_id}
@@ -923,6 +951,10 @@ def apply_faults(
             if fault.sign not in (1.0, -1.0):
                 raise ValueError(f"faults.Sideways.sign must be 1 or -1, got {fault.sign!r}")
             rec.update({"axis": fault.axis, "sign": float(fault.sign)})  # applied by synthesize
+        elif isinstance(fault, ClockOffset):  # the stamps only (SynthResult.stamps_of)
+            off = _check_range("faults.ClockOffset.offset_s", fault.offset_s, ge=-1e9, le=1e9)
+            _check_range("faults.ClockOffset.t_start_s", fault.t_start_s, ge=0.0, lt=duration)
+            rec.update({"offset_s": off, "t_start_s": float(fault.t_start_s)})
         elif isinstance(fault, Dropout):
             _check_range("faults.Dropout.t_start_s", fault.t_start_s, ge=0.0, lt=duration)
             _check_range("faults.Dropout.t_end_s", fault.t_end_s, gt=fault.t_start_s, le=duration)
@@ -1127,7 +1159,8 @@ def synthesize(
         series = synthesize_wind(wind, n / fs_hz, rng_wind)
         truth["wind"] = series.truth()
     return SynthResult(t_stamp, ids, x, accel, truth, fs_hz, message_type, bool(include_gravity),
-                       axes_ms2, series)
+                       axes_ms2, tuple(f for f in faults if isinstance(f, ClockOffset)),
+                       series)
 
 
 def _sideways_axes(accel: np.ndarray, ids: Sequence[str], faults: Sequence[Fault],
@@ -1191,7 +1224,7 @@ def inject_viv(
             axes[sid] = a
     return SynthResult(t.copy(), list(result.sensor_ids), result.x_m.copy(), accel, truth,
                        result.fs_hz, result.message_type, result.gravity_included, axes,
-                       result.wind)
+                       result.clock_offsets, result.wind)
 
 
 def load_bergsoysund(path: str | Path, *, level_rule: LevelRule | None = None) -> SynthResult:
@@ -1255,7 +1288,7 @@ def result_summary(result: SynthResult) -> Mapping[str, Any]:
 
 
 __all__ = [
-    "ACCEL_STAMPED", "ACCELERATION_BLOCK", "ANY_LEVEL", "BuffetingSpec", "DEFAULT_HALF_WAVES",
+    "ACCEL_STAMPED", "ACCELERATION_BLOCK", "ANY_LEVEL", "BuffetingSpec", "ClockOffset", "DEFAULT_HALF_WAVES",
     "DEFAULT_MODE_FREQUENCIES_HZ", "DEFAULT_SPAN_M", "DeadSensor", "Dropout", "Fault", "IMU",
     "Gain", "LEVELS", "LevelRule", "ModeLike", "PiecewiseCurve", "STANDARD_GRAVITY_MS2", "Saturation",
     "Sideways", "SinusoidalMode", "Spikes", "Stuck", "SynthResult", "TrafficSpec", "VivComponent", "apply_faults",

@@ -40,17 +40,20 @@ def write_scenario(res: SynthResult, path: Path, block_s: float = 0.5,
     Imu: one message per delivered sample, logged at its stamp; orientation marked unknown
     (orientation_covariance[0] = -1). AccelStamped: likewise, on each sensor's own topic
     (:func:`accel_topic`). A sensor mounted otherwise (``res.axes_ms2``) gets its three axes;
-    the others their vertical reading on z. Wind (``res.wind``): one geometry_msgs/Vector3Stamped
-    or TwistStamped (``twist.linear``) per sample on each anemometer's topic, ``frame_id`` its id,
-    logged at its stamp, in log-time order with the deck data.
+    the others their vertical reading on z. A sensor's clock offset (:class:`ClockOffset`
+    faults) moves its stamps (:meth:`SynthResult.stamps_of`), never the log times. Wind
+    (``res.wind``): one geometry_msgs/Vector3Stamped or TwistStamped (``twist.linear``) per
+    sample on each anemometer's topic, ``frame_id`` its id, logged at its stamp, in log-time
+    order with the deck data.
     """
     ensure_ros_environment()
     import heapq
 
     t = res.t_s + start_unix_s
+    stamps = [res.stamps_of(j) + start_unix_s for j in range(len(res.sensor_ids))]
     n_total = 0
     with BagWriter(path) as bag:
-        streams = [_deck_messages(res, bag, t, block_s)]
+        streams = [_deck_messages(res, bag, t, stamps, block_s)]
         if res.wind is not None:
             streams.append(_wind_messages(res.wind, bag, start_unix_s))
         for t_ns, _, topic, m in heapq.merge(*streams, key=lambda item: (item[0], item[1])):
@@ -65,9 +68,10 @@ def write_scenario(res: SynthResult, path: Path, block_s: float = 0.5,
     return n_total
 
 
-def _deck_messages(res: SynthResult, bag: BagWriter, t: np.ndarray,
+def _deck_messages(res: SynthResult, bag: BagWriter, t: np.ndarray, stamps: list[np.ndarray],
                    block_s: float) -> Iterator[tuple[int, int, str, Any]]:
-    """The deck data as (log time ns, 0, topic, message), in log-time order."""
+    """The deck data as (log time ns, 0, topic, message), in log-time order (``t`` the log
+    times, ``stamps`` each sensor's)."""
     from sensor_msgs.msg import Imu
     from vivride_msgs.msg import AccelerationBlock
 
@@ -82,7 +86,7 @@ def _deck_messages(res: SynthResult, bag: BagWriter, t: np.ndarray,
                     continue
                 m = AccelerationBlock()
                 m.header.frame_id = sid
-                _stamp(m.header, float(t[start]))
+                _stamp(m.header, float(stamps[j][start]))
                 m.sample_rate_hz = float(res.fs_hz)
                 m.sequence = start // per
                 m.axis_names = ["z"]
@@ -104,7 +108,7 @@ def _deck_messages(res: SynthResult, bag: BagWriter, t: np.ndarray,
                     continue
                 m = AccelStamped() if stamped else Imu()
                 m.header.frame_id = sid
-                _stamp(m.header, float(t[i]))
+                _stamp(m.header, float(stamps[j][i]))
                 v = m.accel.linear if stamped else m.linear_acceleration
                 if not stamped:
                     m.orientation_covariance[0] = -1.0
