@@ -109,6 +109,35 @@ def make_comfort_evaluator(method: str, road_class: str | None, bridge: Bridge,
         return tabled(vehicle, speeds, frequency_hz, amp) if table is not None else direct(
             vehicle, speeds, frequency_hz, amp)
 
+    def many(vehicles: list[str], speeds_kmh: np.ndarray, frequency_hz: float,
+             amplitude_m: float) -> dict[str, np.ndarray] | None:
+        """Every vehicle at once, arrays (vehicles, speeds) (the table's one query; None:
+        no table or outside its grid, ask ``evaluate`` per vehicle)."""
+        if table is None:
+            return None
+        amp = amplitude_m if (math.isfinite(frequency_hz) and amplitude_m > 0) else 0.0
+        try:
+            return table.query_many(vehicles, np.asarray(speeds_kmh, dtype=float), road_class,
+                                    frequency_hz if amp > 0 else 1.0, amp)
+        except ValueError:
+            return None
+
+    def parts(vehicles: list[str], speeds_kmh: np.ndarray, freqs_hz: np.ndarray
+              ) -> dict[str, np.ndarray] | None:
+        """The table's road and unit parts for many frequencies at once
+        (:meth:`~vivride_ros.comfort.table.ComfortTable.parts_many`; None: no table or a
+        frequency outside its grid, read them back from ``evaluate``)."""
+        if table is None:
+            return None
+        try:
+            return table.parts_many(vehicles, np.asarray(speeds_kmh, dtype=float), road_class,
+                                    np.asarray(freqs_hz, dtype=float))
+        except ValueError:
+            return None
+
+    # (comfort.joint.ComfortParts asks these when they are there)
+    evaluate.many = many  # type: ignore[attr-defined]
+    evaluate.parts = parts  # type: ignore[attr-defined]
     return evaluate
 
 

@@ -27,17 +27,21 @@ def run_comfort(args: argparse.Namespace) -> int:
     from .crossing import crossing_comfort
 
     road = None if args.road.lower() in ("none", "smooth") else args.road
+    if len(args.freq) != len(args.amp):
+        return _error("comfort", f"--freq and --amp: one amplitude per frequency, got "
+                                 f"{len(args.freq)} --freq and {len(args.amp)} --amp")
     try:
         bridge = load_bridge(args.bridge) if args.bridge else None
         r = crossing_comfort(args.vehicle, args.speed, road, args.freq, args.amp, method=args.method,
-                             bridge=bridge, seed=args.seed)
+                             bridge=bridge, seed=args.seed, viv_phase_rad=args.phase or 0.0)
     except (ValueError, ConfigError) as exc:
         return _error("comfort", str(exc))
     if args.json:
         print(json.dumps({k: getattr(r, k) for k in JSON_KEYS}))
     else:
+        deck = " + ".join(f"{f:g} Hz x {a:g} m" for f, a in r.tones)
         print(f"vehicle {r.vehicle} at {r.speed_kmh:g} km/h, road {r.road_class or 'smooth'}, "
-              f"VIV {r.viv_freq_hz:g} Hz x {r.viv_amp_m:g} m (mode {r.mode or '-'}), method {r.method}")
+              f"VIV {deck} (mode {r.mode or '-'}), method {r.method}")
         print(f"  OVTV  {r.ovtv:.3f} m/s^2  ({r.comfort_label})   road {r.ovtv_road:.3f}, VIV {r.ovtv_viv:.3f}")
         print(f"  MSDV  {r.msdv:.3f} m/s^1.5 over {r.exposure_s:.1f} s   MSI {r.msi_percent:.2f} %")
     return 0
@@ -84,12 +88,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         "comfort", help="ride comfort (OVTV, MSDV, MSI) of one vehicle crossing during VIV",
         description="Ride comfort of one vehicle crossing the bridge: ISO 2631-1 OVTV with its "
                     "comfort label, MSDV and motion sickness incidence (the paper's conventions).",
-        epilog="Example: vivride comfort --vehicle sedan --speed 80 --road A --freq 0.328 --amp 0.1 --json")
+        epilog="Example: vivride comfort --vehicle sedan --speed 80 --road A --freq 0.328 --amp 0.1 --json. "
+               "Several modes at once: repeat the pair, e.g. --freq 0.328 --amp 0.09 --freq 0.381 --amp 0.085 "
+               "(table and deterministic: the expectation over independent phases, in which the "
+               "modes' mean squares add; simulate and newmark: one input of every mode, --phase each).")
     p.add_argument("--vehicle", required=True, help="vehicle name from config/vehicles.yaml (sedan, truck, van, bus)")
     p.add_argument("--speed", type=float, required=True, metavar="KMH", help="speed, km/h (> 0)")
     p.add_argument("--road", default="A", metavar="CLASS", help="ISO 8608 road class A..H, or 'none' (default A)")
-    p.add_argument("--freq", type=float, required=True, metavar="HZ", help="VIV frequency, Hz (> 0)")
-    p.add_argument("--amp", type=float, required=True, metavar="M", help="VIV antinode amplitude, m (>= 0)")
+    p.add_argument("--freq", type=float, required=True, action="append", metavar="HZ",
+                   help="VIV frequency, Hz (> 0); repeat with --amp for several modes at once")
+    p.add_argument("--amp", type=float, required=True, action="append", metavar="M",
+                   help="VIV antinode amplitude, m (>= 0), one per --freq")
+    p.add_argument("--phase", type=float, action="append", metavar="RAD", default=None,
+                   help="VIV phase, rad, for simulate/newmark: one for all modes or one per --freq (default 0)")
     p.add_argument("--method", choices=METHODS, default="table", help="evaluation method (default table)")
     p.add_argument("--bridge", metavar="YAML", default=None, help="bridge file (default config/bridge.yaml)")
     p.add_argument("--seed", type=int, default=0, help="road seed for simulate/newmark (default 0)")

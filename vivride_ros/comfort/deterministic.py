@@ -38,6 +38,7 @@ otherwise (2 km at 40 km/h, two cores shared, bench/bench_crossing.py).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -381,15 +382,24 @@ def viv_unit_mean_squares(
 
 def add_parts(road: AxisMeanSquares | None, viv: AxisMeanSquares | None, amp_m: float) -> AxisMeanSquares:
     """Mean squares of road + A * unit VIV (cross term zero in expectation)."""
-    parts = [(p, w) for p, w in ((road, 1.0), (viv, amp_m**2)) if p is not None]
-    if not parts:
+    return sum_parts([(road, 1.0), (viv, amp_m**2)])
+
+
+def sum_parts(parts: Sequence[tuple[AxisMeanSquares | None, float]]) -> AxisMeanSquares:
+    """Mean squares of a sum of independent inputs: ``sum_k w_k parts_k`` per axis (``None``
+    parts are left out). The weighted mean squares and the squared MSDV of a linear system add
+    over inputs whose cross terms have zero expectation: the road and the deck, and deck tones
+    of different frequencies with independent phases (each tone's own phase average is
+    :class:`VivEvaluator`'s); ``w_k`` is 1 for the road and ``A_k^2`` for a unit tone."""
+    kept = [(p, w) for p, w in parts if p is not None]
+    if not kept:
         raise ValueError("need at least one of road and viv")
-    keys_ms = parts[0][0].ms_weighted.keys()
-    keys_md = parts[0][0].msdv2.keys()
+    keys_ms = kept[0][0].ms_weighted.keys()
+    keys_md = kept[0][0].msdv2.keys()
     return AxisMeanSquares(
-        {k: sum(w * p.ms_weighted[k] for p, w in parts) for k in keys_ms},
-        {k: sum(w * p.msdv2[k] for p, w in parts) for k in keys_md},
-        parts[0][0].exposure_s,
+        {k: sum(w * p.ms_weighted[k] for p, w in kept) for k in keys_ms},
+        {k: sum(w * p.msdv2[k] for p, w in kept) for k in keys_md},
+        kept[0][0].exposure_s,
     )
 
 
@@ -421,19 +431,38 @@ def expected_comfort(
     coherence_domain: str = "temporal",
 ) -> ExpectedComfort:
     """Deterministic expected OVTV (m/s^2), MSDV (m/s^1.5) and MSI (%) of one crossing."""
-    road = None
-    viv = None
-    if road_class is not None:
-        road = road_mean_squares(vehicle, bridge, speed_kmh, road_class, conv,
-                                 road_model=road_model, coherence_domain=coherence_domain)
-    if mode is not None and amplitude_m > 0:
-        viv = viv_unit_mean_squares(vehicle, bridge, speed_kmh, mode, frequency_hz, conv)
+    tones = [(mode, frequency_hz, amplitude_m)] if mode is not None else []
+    return expected_comfort_tones(vehicle, bridge, speed_kmh, road_class, tones, conv,
+                                  road_model=road_model, coherence_domain=coherence_domain)
+
+
+def expected_comfort_tones(
+    vehicle: Vehicle,
+    bridge: Bridge,
+    speed_kmh: float,
+    road_class: str | None,
+    tones: Sequence[tuple[BridgeMode, float, float]],
+    conv: Conventions,
+    *,
+    road_model: str = "filtered",
+    coherence_domain: str = "temporal",
+) -> ExpectedComfort:
+    """Deterministic expected comfort of one crossing of a deck moving in several tones at
+    once, ``y(x, t) = sum_j psi_j(x) A_j sin(2 pi f_j t + theta_j)`` (``tones``: (mode shape,
+    frequency Hz, antinode amplitude m) each), with independent phases: every weighted mean
+    square is the road's plus ``sum_j A_j^2`` times the tone's unit part (:func:`sum_parts`).
+    ``*_viv`` of the result: all tones together, without the road."""
     exposure = bridge.crossing_time_s(speed_kmh)
     zero = AxisMeanSquares(
         {a: 0.0 for a in conv.ovtv_axes}, {a: 0.0 for a in conv.msi_axes}, exposure
     )
-    total = add_parts(road or zero, viv, amplitude_m)
-    o, m, msi = combine(total, conv)
-    o_r, m_r, _ = combine(road or zero, conv)
-    o_v, m_v, _ = combine(add_parts(zero, viv, amplitude_m), conv) if viv else (0.0, 0.0, 0.0)
+    road = zero
+    if road_class is not None:
+        road = road_mean_squares(vehicle, bridge, speed_kmh, road_class, conv,
+                                 road_model=road_model, coherence_domain=coherence_domain)
+    vivs = [(viv_unit_mean_squares(vehicle, bridge, speed_kmh, mode, f, conv), a * a)
+            for mode, f, a in tones if a > 0]
+    o, m, msi = combine(sum_parts([(road, 1.0)] + vivs), conv)
+    o_r, m_r, _ = combine(road, conv)
+    o_v, m_v, _ = combine(sum_parts([(zero, 1.0)] + vivs), conv) if vivs else (0.0, 0.0, 0.0)
     return ExpectedComfort(o, m, msi, o_r, o_v, m_r, m_v, exposure)

@@ -126,30 +126,45 @@ class ComfortTable:
         self, vehicle: str, speed_kmh: float, road_class: str | None, viv_freq_hz: float, viv_amp_m: float
     ) -> ExpectedComfort:
         """OVTV, MSDV, MSI of one crossing by interpolation in the table (see module doc)."""
+        if not viv_freq_hz > 0:
+            raise ValueError(f"viv_freq_hz must be > 0 Hz, got {viv_freq_hz!r}")
+        return self.query_tones(vehicle, speed_kmh, road_class, [(viv_freq_hz, viv_amp_m)])
+
+    def query_tones(
+        self, vehicle: str, speed_kmh: float, road_class: str | None,
+        tones: Sequence[tuple[float, float]],
+    ) -> ExpectedComfort:
+        """OVTV, MSDV, MSI of one crossing of a deck moving in several tones at once (``tones``:
+        (frequency Hz, antinode amplitude m) each, independent phases): the table's VIV parts
+        add, ``OVTV^2 = road + sum_j A_j^2 viv_ovtv2(f_j)`` and ``MSDV^2 = (road + sum_j A_j^2
+        viv_msdv2_rate(f_j)) L / v`` (the weighted mean squares of a linear system add over
+        inputs whose cross terms have zero expectation). ``*_viv``: all tones together."""
         i = self._vehicle_index(vehicle)
         if not speed_kmh > 0:
             raise ValueError(f"speed_kmh must be > 0, got {speed_kmh!r}")
-        if not viv_amp_m >= 0:
-            raise ValueError(f"viv_amp_m must be >= 0 m, got {viv_amp_m!r}")
-        if not viv_freq_hz > 0:
-            raise ValueError(f"viv_freq_hz must be > 0 Hz, got {viv_freq_hz!r}")
+        for f, a in tones:
+            if not a >= 0:
+                raise ValueError(f"viv_amp_m must be >= 0 m, got {a!r}")
+            if not f > 0:
+                raise ValueError(f"viv_freq_hz must be > 0 Hz, got {f!r}")
         s, ws = self._bracket(self._speeds, float(speed_kmh), "speed_kmh", speed_kmh, "km/h")
         scale = 0.0 if road_class is None else 4.0 ** check_road_class(road_class)
         ro, rm = self._road_o[i], self._road_m[i]
         road_o = scale * (ro[s] + ws * (ro[s + 1] - ro[s]))
         road_m = scale * (rm[s] + ws * (rm[s + 1] - rm[s]))
-        if viv_amp_m > 0:
+        viv_o = viv_m = 0.0
+        vo, vm = self._viv_o[i], self._viv_m[i]
+        for viv_freq_hz, viv_amp_m in tones:
+            if not viv_amp_m > 0:
+                continue
             f, wf = self._bracket(self._logf, math.log(viv_freq_hz), "viv_freq_hz", viv_freq_hz, "Hz")
-            vo, vm = self._viv_o[i], self._viv_m[i]
             a2 = viv_amp_m * viv_amp_m
             o0 = vo[s][f] + wf * (vo[s][f + 1] - vo[s][f])
             o1 = vo[s + 1][f] + wf * (vo[s + 1][f + 1] - vo[s + 1][f])
             m0 = vm[s][f] + wf * (vm[s][f + 1] - vm[s][f])
             m1 = vm[s + 1][f] + wf * (vm[s + 1][f + 1] - vm[s + 1][f])
-            viv_o = a2 * (o0 + ws * (o1 - o0))
-            viv_m = a2 * (m0 + ws * (m1 - m0))
-        else:
-            viv_o = viv_m = 0.0
+            viv_o += a2 * (o0 + ws * (o1 - o0))
+            viv_m += a2 * (m0 + ws * (m1 - m0))
         exposure = self.length_m * 3.6 / speed_kmh
         ovtv = math.sqrt(road_o + viv_o)
         msdv = math.sqrt((road_m + viv_m) * exposure)
@@ -214,6 +229,51 @@ class ComfortTable:
             "msi_percent": self.km * msdv,
             "exposure_s": np.broadcast_to(exposure, msdv.shape).copy(),
         }
+
+
+    def parts_many(
+        self,
+        vehicles: Sequence[str],
+        speeds_kmh: np.ndarray,
+        road_class: str | None,
+        freqs_hz: np.ndarray,
+    ) -> dict[str, np.ndarray]:
+        """The table's parts themselves at the speeds (over the crossing: MSDV^2 = rate x L / v)
+        for many VIV frequencies at once: ``road_ovtv2``, ``road_msdv2`` (vehicles, speeds) of
+        the road class, ``unit_ovtv2``, ``unit_msdv2`` (frequencies, vehicles, speeds) per m^2
+        of antinode amplitude, ``km`` and ``exposure_s`` (speeds). :meth:`query_many` of one
+        (f, A) is ``sqrt(road + A^2 unit)``. ValueError outside the table's grid."""
+        sp = np.atleast_1d(np.asarray(speeds_kmh, dtype=float))
+        f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
+        lo, hi = self.freqs_hz[0], self.freqs_hz[-1]
+        if np.any(~(f >= lo)) or np.any(~(f <= hi)):
+            raise ValueError(f"viv_freq_hz must be in [{lo:g}, {hi:g}] Hz for the comfort table, got {f}")
+        key = (tuple(vehicles), sp.tobytes(), road_class)
+        if key not in self._speed_parts:
+            self.query_many(vehicles, sp, road_class, 1.0, 0.0)  # validates, keeps the speed part
+        idx, j, ws, road_o, road_m, exposure = self._speed_parts[key]
+        key = ("units", tuple(vehicles), sp.tobytes())
+        units = self._speed_parts.get(key)
+        if units is None:  # every grid frequency at these speeds: (vehicles, speeds, grid)
+            def at(table: np.ndarray) -> np.ndarray:
+                t = table[idx]
+                return t[:, j, :] * (1.0 - ws)[None, :, None] + t[:, j + 1, :] * ws[None, :, None]
+            if len(self._speed_parts) >= _SPEED_PARTS_KEPT:
+                self._speed_parts.clear()
+            units = self._speed_parts[key] = (at(self.viv_ovtv2), at(self.viv_msdv2_rate))
+        # each frequency alone as query_many brackets it (math.log: the same value in any batch)
+        kw = [self._bracket(self._logf, math.log(x), "viv_freq_hz", x, "Hz") for x in f.tolist()]
+        k = np.array([b[0] for b in kw], dtype=int)
+        wf = np.array([b[1] for b in kw], dtype=float)
+        vo, vm = units
+
+        def interp(u: np.ndarray) -> np.ndarray:  # -> (freqs, vehicles, speeds)
+            out = u[:, :, k] * (1.0 - wf) + u[:, :, k + 1] * wf
+            return np.moveaxis(out, 2, 0)
+
+        return {"road_ovtv2": road_o, "road_msdv2": road_m * exposure[None, :],
+                "unit_ovtv2": interp(vo), "unit_msdv2": interp(vm) * exposure[None, None, :],
+                "km": np.full(sp.shape, self.km), "exposure_s": exposure}
 
 
 def build_table(
