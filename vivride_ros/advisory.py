@@ -32,12 +32,15 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from enum import IntEnum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:  # (the comfort package imports scipy: only where the policy uses it)
+    from .comfort.joint import ComfortParts, JointComfort
 
 
 class Level(IntEnum):
@@ -69,6 +72,11 @@ class AdvisoryConfig:
     growth_sigma: float = 3.0
     forecast_min_fraction: float = 0.5
     forecast_persist_s: float = 60.0
+    #: comfort: a component not classified as VIV counts as sustained (judged on its amplitude
+    #: of now) once its growth has been significant for this long, s
+    sustained_growth_s: float = 30.0
+    #: the deck's length, m: a vehicle's crossing time at speed v is ``bridge_length_m / v``
+    bridge_length_m: float = 1650.0
 
     def __post_init__(self) -> None:
         if not self.vehicles:
@@ -78,23 +86,32 @@ class AdvisoryConfig:
                 f"speed range: need 0 < speed_min_kmh <= speed_max_kmh, got "
                 f"{self.speed_min_kmh:g}..{self.speed_max_kmh:g}"
             )
-        for name in ("speed_step_kmh", "ovtv_limit", "msi_limit_percent", "closure_coefficient_m_hz"):
+        for name in ("speed_step_kmh", "ovtv_limit", "msi_limit_percent", "closure_coefficient_m_hz",
+                     "bridge_length_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: must be > 0, got {value!r}")
         for name in ("uncertainty_sigma", "hold_s", "clearance_time_s", "growth_sigma",
-                     "forecast_min_fraction", "forecast_persist_s"):
+                     "forecast_min_fraction", "forecast_persist_s", "sustained_growth_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name}: must be >= 0, got {value!r}")
-
-    def speeds_kmh(self) -> np.ndarray:
-        """Candidate speeds: speed_min_kmh to speed_max_kmh in steps of speed_step_kmh (both ends kept)."""
         n = int(math.floor((self.speed_max_kmh - self.speed_min_kmh) / self.speed_step_kmh + 1e-9))
         speeds = self.speed_min_kmh + self.speed_step_kmh * np.arange(n + 1)
         if speeds[-1] < self.speed_max_kmh - 1e-9:
             speeds = np.append(speeds, self.speed_max_kmh)
-        return speeds
+        # (derived once: every decision asks for them; not fields, so not compared or saved)
+        object.__setattr__(self, "_speeds", speeds)
+        object.__setattr__(self, "_crossings", self.bridge_length_m / (speeds / 3.6))
+
+    def speeds_kmh(self) -> np.ndarray:
+        """Candidate speeds: speed_min_kmh to speed_max_kmh in steps of speed_step_kmh (both ends kept)."""
+        return self._speeds.copy()  # type: ignore[attr-defined]
+
+    def crossing_times_s(self) -> np.ndarray:
+        """A vehicle's time on the deck at each candidate speed, s: ``bridge_length_m / v``
+        (the comfort model's exposure; 148.5 s at 40 km/h, 74.25 s at 80 km/h on 1650 m)."""
+        return self._crossings.copy()  # type: ignore[attr-defined]
 
 
 @dataclass(frozen=True)
@@ -276,9 +293,154 @@ def _fmt_band(lo: float, hi: float) -> str:
     return f"{lo:.0f}-{hi:.0f} km/h"
 
 
+@dataclass(frozen=True)
+class _Estimate:
+    """One estimate taken conservatively (:func:`decide`), and the decision fields it gives."""
+
+    amplitude_m: float  # A + k sigma
+    frequencies_hz: list[float]  # f - k sigma_f, f, f + k sigma_f (those > 0)
+    closure_amplitude_m: float  # at the lowest of them
+    what: str  # the reason's description of the amplitude of now
+    time_to_closure_conservative_s: float
+    common: dict[str, float]
+
+
+def _estimate(viv: VivInput, cfg: AdvisoryConfig) -> _Estimate:
+    if not (viv.frequency_hz > 0 and math.isfinite(viv.frequency_hz)):
+        raise ValueError(f"frequency_hz: must be > 0, got {viv.frequency_hz!r}")
+    if not (viv.amplitude_m >= 0 and math.isfinite(viv.amplitude_m)):
+        raise ValueError(f"amplitude_m: must be >= 0, got {viv.amplitude_m!r}")
+    k = cfg.uncertainty_sigma
+    amp = viv.amplitude_m + k * max(viv.amplitude_std_m, 0.0)
+    df = k * max(viv.frequency_std_hz, 0.0)
+    freqs = sorted({f for f in (viv.frequency_hz - df, viv.frequency_hz, viv.frequency_hz + df) if f > 0})
+    f_used = viv.frequency_hz
+    h_close = closure_amplitude_m(min(freqs), cfg.closure_coefficient_m_hz)
+    note = f": {viv.note}" if viv.note else ""
+    what = (f"VIV {f_used:.3f} Hz, {amp:.3f} m (conservative{note})" if viv.classified else
+            f"deck motion {f_used:.3f} Hz, {amp:.3f} m (conservative; not yet classified as "
+            f"VIV{note})")
+    g, g_std = viv.growth_rate_m_s, viv.growth_rate_std_m_s
+    t_close = time_to_amplitude_s(viv.amplitude_m, g, g_std, closure_amplitude_m(
+        f_used, cfg.closure_coefficient_m_hz), cfg.growth_sigma)
+    t_comfort = time_to_amplitude_s(viv.amplitude_m, g, g_std, viv.comfort_amplitude_m,
+                                    cfg.growth_sigma)
+    t_close_cons = time_to_amplitude_s(amp, g, g_std, h_close, cfg.growth_sigma)
+    if viv.time_to_closure_s is not None:
+        t_close = viv.time_to_closure_s
+    if viv.time_to_comfort_limit_s is not None:
+        t_comfort = viv.time_to_comfort_limit_s
+    common = dict(frequency_hz=f_used, amplitude_m=amp, closure_amplitude_m=h_close,
+                  time_to_closure_s=t_close, time_to_comfort_limit_s=t_comfort)
+    return _Estimate(amp, freqs, h_close, what, t_close_cons, common)
+
+
+def _closure(e: _Estimate, viv: VivInput, cfg: AdvisoryConfig) -> Decision | None:
+    """The closure rule on the amplitude of now and the closure forecast (:func:`decide`)."""
+    closed = tuple(VehicleLimit(v, False, math.nan, math.nan) for v in cfg.vehicles)
+    amp, h_close, t_close_cons = e.amplitude_m, e.closure_amplitude_m, e.time_to_closure_conservative_s
+    if amp > h_close:
+        return Decision(Level.CLOSURE, math.nan, math.nan,
+                        f"{e.what} exceeds the closure amplitude {h_close:.3f} m",
+                        vehicle_limits=closed, **e.common)
+    if (amp >= cfg.forecast_min_fraction * h_close
+            and viv.growing_for_s >= cfg.forecast_persist_s
+            and math.isfinite(t_close_cons) and t_close_cons < cfg.clearance_time_s):
+        return Decision(Level.CLOSURE, math.nan, math.nan,
+                        f"{e.what}, growing {1e3 * viv.growth_rate_m_s:.1f} mm/s: the closure amplitude "
+                        f"{h_close:.3f} m is forecast in {t_close_cons:.0f} s, within the "
+                        f"{cfg.clearance_time_s:.0f} s the deck needs to clear",
+                        vehicle_limits=closed, **e.common)
+    return None
+
+
+def closure_decision(viv: VivInput, cfg: AdvisoryConfig) -> Decision | None:
+    """CLOSURE by the limit on the amplitude of now, or None: the conservative amplitude (A +
+    k sigma_A) exceeds the closure amplitude at the lowest plausible frequency (f - k sigma_f),
+    or, at least ``cfg.forecast_min_fraction`` of it and growing at a significant rate for
+    ``cfg.forecast_persist_s``, it is forecast to reach it within ``cfg.clearance_time_s``.
+    The comfort model is not consulted."""
+    return _closure(_estimate(viv, cfg), viv, cfg)
+
+
+@dataclass(frozen=True)
+class _Band:
+    """The speeds the comfort limits allow, from every vehicle's (OVTV, MSI) over the speeds."""
+
+    level: Level
+    run: tuple[int, int] | None
+    limits: tuple[VehicleLimit, ...]
+    rows: tuple[VehicleComfortRow, ...]
+
+
+def _band(per_vehicle: dict[str, tuple[np.ndarray, np.ndarray]], speeds: np.ndarray,
+          cfg: AdvisoryConfig, rows_wanted: bool = True) -> _Band:
+    allowed_all = np.ones(speeds.size, dtype=bool)
+    limits: list[VehicleLimit] = []
+    rows: list[VehicleComfortRow] = []
+    for vehicle, (ovtv, msi) in per_vehicle.items():
+        if not (np.all(np.isfinite(ovtv)) and np.all(np.isfinite(msi))):
+            raise ValueError(f"comfort model returned a non-finite value for {vehicle}")
+        ok = (ovtv <= cfg.ovtv_limit) & (msi <= cfg.msi_limit_percent)
+        allowed_all &= ok
+        run = _longest_run(ok)
+        if run is None:
+            limits.append(VehicleLimit(vehicle, False, math.nan, math.nan))
+        else:
+            limits.append(VehicleLimit(vehicle, True, float(speeds[run[0]]), float(speeds[run[1]])))
+        if rows_wanted:
+            rows.extend(VehicleComfortRow(vehicle, s, o, m)
+                        for s, o, m in zip(speeds.tolist(), ovtv.tolist(), msi.tolist()))
+    run = _longest_run(allowed_all)
+    level = (Level.CLOSURE if run is None else
+             Level.NORMAL if run == (0, speeds.size - 1) else Level.SPEED_LIMIT)
+    return _Band(level, run, tuple(limits), tuple(rows))
+
+
+def _violations(per_vehicle: dict[str, tuple[np.ndarray, np.ndarray]], speeds: np.ndarray, i: int,
+                cfg: AdvisoryConfig) -> str:
+    """What rules out candidate speed ``speeds[i]``: the worst vehicle per criterion."""
+    parts = []
+    o_v = max(per_vehicle, key=lambda v: per_vehicle[v][0][i])
+    m_v = max(per_vehicle, key=lambda v: per_vehicle[v][1][i])
+    if per_vehicle[m_v][1][i] > cfg.msi_limit_percent:
+        parts.append(f"MSI {per_vehicle[m_v][1][i]:.2f} % > {cfg.msi_limit_percent:g} % "
+                     f"for {m_v} at {speeds[i]:.0f} km/h")
+    if per_vehicle[o_v][0][i] > cfg.ovtv_limit:
+        parts.append(f"OVTV {per_vehicle[o_v][0][i]:.3f} m/s² > {cfg.ovtv_limit:g} "
+                     f"for {o_v} at {speeds[i]:.0f} km/h")
+    return ", ".join(parts)
+
+
+def _band_decision(band: _Band, what: str, per_vehicle: dict[str, tuple[np.ndarray, np.ndarray]],
+                   speeds: np.ndarray, cfg: AdvisoryConfig, common: dict[str, Any]) -> Decision:
+    """The decision of a speed band, with a reason that says what rules out the speeds outside."""
+    common = dict(common, vehicle_limits=band.limits, comfort=band.rows)
+    run = band.run
+    if run is None:
+        ends = "; ".join(dict.fromkeys(x for x in (_violations(per_vehicle, speeds, 0, cfg),
+                                                    _violations(per_vehicle, speeds, speeds.size - 1, cfg))
+                                       if x))
+        return Decision(Level.CLOSURE, math.nan, math.nan,
+                        f"{what}: no speed in {_fmt_band(speeds[0], speeds[-1])} meets the comfort "
+                        f"limits ({ends})", **common)
+    lo, hi = float(speeds[run[0]]), float(speeds[run[1]])
+    if band.level == Level.NORMAL:
+        return Decision(Level.NORMAL, lo, hi, f"{what}: comfort limits met at all posted speeds",
+                        **common)
+    why = [_violations(per_vehicle, speeds, i, cfg) for i in (run[0] - 1, run[1] + 1)
+           if 0 <= i < speeds.size]
+    return Decision(Level.SPEED_LIMIT, lo, hi,
+                    f"{what}: keep {_fmt_band(lo, hi)} ({'; '.join(w for w in why if w)})", **common)
+
+
+_NO_ESTIMATE = dict(frequency_hz=math.nan, amplitude_m=0.0, closure_amplitude_m=math.nan,
+                    time_to_closure_s=math.nan, time_to_comfort_limit_s=math.nan)
+
+
 def decide(viv: VivInput | None, comfort: ComfortFn, cfg: AdvisoryConfig) -> Decision:
     """The advisory for one deck-motion estimate (``None``: no narrow-band motion to act on, the
-    road alone is evaluated).
+    road alone is evaluated), the comfort model evaluated at its amplitude of now.
 
     Conservative in the estimate's uncertainty: amplitude + k·sigma_A and the worst of the
     frequencies f and f ± k·sigma_f (k = ``cfg.uncertainty_sigma``); closure amplitude at the
@@ -287,112 +449,164 @@ def decide(viv: VivInput | None, comfort: ComfortFn, cfg: AdvisoryConfig) -> Dec
     consulted), when no speed meets the comfort limits, or when the conservative amplitude, at
     least ``cfg.forecast_min_fraction`` of the closure amplitude and growing at a significant
     rate for ``cfg.forecast_persist_s``, is forecast to reach the closure amplitude within
-    ``cfg.clearance_time_s``. ``time_to_closure_s`` / ``time_to_comfort_limit_s`` of the decision
-    are the nominal forecasts (``viv``'s when it carries them, else from the nominal amplitude
-    and growth rate; NaN: not approaching).
+    ``cfg.clearance_time_s`` (:func:`closure_decision`). ``time_to_closure_s`` /
+    ``time_to_comfort_limit_s`` of the decision are the nominal forecasts (``viv``'s when it
+    carries them, else from the nominal amplitude and growth rate; NaN: not approaching).
+    The node judges comfort over a crossing and over every component at once
+    (:func:`decide_crossing`); this is the one-component rule at the amplitude of now.
     """
     speeds = cfg.speeds_kmh()
     if viv is None:
-        freqs = [math.nan]
-        amp = 0.0
+        freqs, amp, what, common = [math.nan], 0.0, "no VIV", dict(_NO_ESTIMATE)
     else:
-        if not (viv.frequency_hz > 0 and math.isfinite(viv.frequency_hz)):
-            raise ValueError(f"frequency_hz: must be > 0, got {viv.frequency_hz!r}")
-        if not (viv.amplitude_m >= 0 and math.isfinite(viv.amplitude_m)):
-            raise ValueError(f"amplitude_m: must be >= 0, got {viv.amplitude_m!r}")
-        k = cfg.uncertainty_sigma
-        amp = viv.amplitude_m + k * max(viv.amplitude_std_m, 0.0)
-        df = k * max(viv.frequency_std_hz, 0.0)
-        freqs = sorted({f for f in (viv.frequency_hz - df, viv.frequency_hz, viv.frequency_hz + df) if f > 0})
-
-    f_used = viv.frequency_hz if viv is not None else math.nan
-    f_low = min(freqs) if viv is not None else math.nan
-    h_close = closure_amplitude_m(f_low, cfg.closure_coefficient_m_hz) if viv is not None else math.nan
-    if viv is None:
-        what = "no VIV"
-        t_close = t_comfort = t_close_cons = math.nan
-    else:
-        note = f": {viv.note}" if viv.note else ""
-        what = (f"VIV {f_used:.3f} Hz, {amp:.3f} m (conservative{note})" if viv.classified else
-                f"deck motion {f_used:.3f} Hz, {amp:.3f} m (conservative; not yet classified as "
-                f"VIV{note})")
-        g, g_std = viv.growth_rate_m_s, viv.growth_rate_std_m_s
-        t_close = time_to_amplitude_s(viv.amplitude_m, g, g_std, closure_amplitude_m(
-            f_used, cfg.closure_coefficient_m_hz), cfg.growth_sigma)
-        t_comfort = time_to_amplitude_s(viv.amplitude_m, g, g_std, viv.comfort_amplitude_m,
-                                        cfg.growth_sigma)
-        t_close_cons = time_to_amplitude_s(amp, g, g_std, h_close, cfg.growth_sigma)
-        if viv.time_to_closure_s is not None:
-            t_close = viv.time_to_closure_s
-        if viv.time_to_comfort_limit_s is not None:
-            t_comfort = viv.time_to_comfort_limit_s
-    common = dict(frequency_hz=f_used, amplitude_m=amp, closure_amplitude_m=h_close,
-                  time_to_closure_s=t_close, time_to_comfort_limit_s=t_comfort)
-    closed = tuple(VehicleLimit(v, False, math.nan, math.nan) for v in cfg.vehicles)
-    if viv is not None and amp > h_close:
-        return Decision(Level.CLOSURE, math.nan, math.nan,
-                        f"{what} exceeds the closure amplitude {h_close:.3f} m",
-                        vehicle_limits=closed, **common)
-    if (viv is not None and amp >= cfg.forecast_min_fraction * h_close
-            and viv.growing_for_s >= cfg.forecast_persist_s
-            and math.isfinite(t_close_cons) and t_close_cons < cfg.clearance_time_s):
-        return Decision(Level.CLOSURE, math.nan, math.nan,
-                        f"{what}, growing {1e3 * viv.growth_rate_m_s:.1f} mm/s: the closure amplitude "
-                        f"{h_close:.3f} m is forecast in {t_close_cons:.0f} s, within the "
-                        f"{cfg.clearance_time_s:.0f} s the deck needs to clear",
-                        vehicle_limits=closed, **common)
-
-    allowed_all = np.ones(speeds.size, dtype=bool)
-    limits: list[VehicleLimit] = []
-    rows: list[VehicleComfortRow] = []
+        e = _estimate(viv, cfg)
+        closed = _closure(e, viv, cfg)
+        if closed is not None:
+            return closed
+        freqs, amp, what, common = e.frequencies_hz, e.amplitude_m, e.what, e.common
     per_vehicle: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for vehicle in cfg.vehicles:
         ovtv = np.zeros(speeds.size)
         msi = np.zeros(speeds.size)
         for f in freqs:
-            o, m = comfort(vehicle, speeds, f, amp if viv is not None else 0.0)
+            o, m = comfort(vehicle, speeds, f, amp)
             ovtv = np.maximum(ovtv, np.asarray(o, dtype=float))
             msi = np.maximum(msi, np.asarray(m, dtype=float))
-        if not (np.all(np.isfinite(ovtv)) and np.all(np.isfinite(msi))):
-            raise ValueError(f"comfort model returned a non-finite value for {vehicle}")
         per_vehicle[vehicle] = (ovtv, msi)
-        ok = (ovtv <= cfg.ovtv_limit) & (msi <= cfg.msi_limit_percent)
-        allowed_all &= ok
-        run = _longest_run(ok)
-        if run is None:
-            limits.append(VehicleLimit(vehicle, False, math.nan, math.nan))
-        else:
-            limits.append(VehicleLimit(vehicle, True, float(speeds[run[0]]), float(speeds[run[1]])))
-        rows.extend(VehicleComfortRow(vehicle, float(s), float(o), float(m))
-                    for s, o, m in zip(speeds, ovtv, msi))
+    return _band_decision(_band(per_vehicle, speeds, cfg), what, per_vehicle, speeds, cfg, common)
 
-    def violations(i: int) -> str:
-        """What rules out candidate speed ``speeds[i]``: the worst vehicle per criterion."""
-        parts = []
-        o_v = max(per_vehicle, key=lambda v: per_vehicle[v][0][i])
-        m_v = max(per_vehicle, key=lambda v: per_vehicle[v][1][i])
-        if per_vehicle[m_v][1][i] > cfg.msi_limit_percent:
-            parts.append(f"MSI {per_vehicle[m_v][1][i]:.2f} % > {cfg.msi_limit_percent:g} % "
-                         f"for {m_v} at {speeds[i]:.0f} km/h")
-        if per_vehicle[o_v][0][i] > cfg.ovtv_limit:
-            parts.append(f"OVTV {per_vehicle[o_v][0][i]:.3f} m/s² > {cfg.ovtv_limit:g} "
-                         f"for {o_v} at {speeds[i]:.0f} km/h")
-        return ", ".join(parts)
 
-    common.update(vehicle_limits=tuple(limits), comfort=tuple(rows))
-    run = _longest_run(allowed_all)
-    if run is None:
-        ends = "; ".join(dict.fromkeys(x for x in (violations(0), violations(speeds.size - 1)) if x))
-        return Decision(Level.CLOSURE, math.nan, math.nan,
-                        f"{what}: no speed in {_fmt_band(speeds[0], speeds[-1])} meets the comfort "
-                        f"limits ({ends})", **common)
-    lo, hi = float(speeds[run[0]]), float(speeds[run[1]])
-    if run == (0, speeds.size - 1):
-        return Decision(Level.NORMAL, lo, hi, f"{what}: comfort limits met at all posted speeds",
-                        **common)
-    why = [violations(i) for i in (run[0] - 1, run[1] + 1) if 0 <= i < speeds.size]
-    return Decision(Level.SPEED_LIMIT, lo, hi,
-                    f"{what}: keep {_fmt_band(lo, hi)} ({'; '.join(w for w in why if w)})", **common)
+@dataclass(frozen=True)
+class CrossingMotion:
+    """One narrow-band component as a vehicle entering now would feel it over its crossing
+    (:mod:`~vivride_ros.exposure`), at each candidate speed: ``viv`` its amplitude of now (the
+    closure rule, the forecast, the reason); ``mean_square_m2`` the squared antinode amplitude
+    the comfort model gets, m^2, and ``mean_square_std_m2`` its 1-sigma. ``sustained``
+    (classified as VIV, or ``grown``: its growth significant for ``sustained_growth_s``): its
+    conservative amplitude of now squared, sigma 0 (as the one-component rule, :func:`decide`);
+    else its equivalent mean square over that speed's crossing time, with its own sigma.
+    ``key``: the component's."""
+
+    viv: VivInput
+    mean_square_m2: tuple[float, ...]
+    mean_square_std_m2: tuple[float, ...]
+    sustained: bool
+    grown: bool = False
+    key: int = 0
+    #: could it break a limit on its own (the safety path's screen)? A NORMAL decision names
+    #: its estimate only then (else "no component governs": NaN), a restriction always
+    governs: bool = True
+
+    def amplitude_m(self, k: float) -> np.ndarray:
+        """The conservative amplitude per speed alone, ``sqrt(mean square + k sigma)``, m."""
+        return np.sqrt(np.asarray(self.mean_square_m2) + k * np.asarray(self.mean_square_std_m2))
+
+
+#: The reason names the components that make up this share of the deciding criterion's deck
+#: part (largest first) ...
+DRIVER_SHARE = 0.9
+#: ... at most this many.
+MAX_DRIVERS = 3
+
+
+def _describe(m: CrossingMotion, e: _Estimate, i: int, cfg: AdvisoryConfig) -> str:
+    """What the reason says of one component at candidate speed ``speeds[i]``."""
+    v = m.viv
+    f, now = v.frequency_hz, e.amplitude_m
+    if v.classified:
+        return f"VIV {f:.3f} Hz: {now:.3f} m now (conservative{': ' + v.note if v.note else ''})"
+    note = f"; {v.note}" if v.note else ""
+    if m.sustained:
+        return (f"deck motion {f:.3f} Hz: {now:.3f} m now (conservative; growing "
+                f"{1e3 * v.growth_rate_m_s:.1f} mm/s for {v.growing_for_s:.0f} s, not yet "
+                f"classified as VIV{note})")
+    crossing = cfg.crossing_times_s()[i]
+    eq = float(m.amplitude_m(cfg.uncertainty_sigma)[i])
+    return (f"deck motion {f:.3f} Hz: {now:.3f} m now, {eq:.3f} m equivalent over a "
+            f"{crossing:.0f} s crossing (conservative; not classified as VIV{note})")
+
+
+def _deciding_cell(band: _Band, joint: JointComfort, cfg: AdvisoryConfig) -> tuple[int, int, str]:
+    """(vehicle index, speed index, criterion "ovtv" or "msi") that decided: the first speed
+    ruled out beside the band (the worst criterion there), or, at NORMAL or CLOSURE, the nearest
+    to a limit anywhere."""
+    ratios = {"msi": joint.msi_percent / cfg.msi_limit_percent, "ovtv": joint.ovtv / cfg.ovtv_limit}
+    if band.level == Level.SPEED_LIMIT and band.run is not None:
+        i = band.run[0] - 1 if band.run[0] > 0 else band.run[1] + 1
+        crit = max(ratios, key=lambda c: float(ratios[c][:, i].max()))
+        return int(np.argmax(ratios[crit][:, i])), i, crit
+    crit = max(ratios, key=lambda c: float(ratios[c].max()))
+    v, i = np.unravel_index(int(np.argmax(ratios[crit])), ratios[crit].shape)
+    return int(v), int(i), crit
+
+
+def decide_crossing(motions: Sequence[CrossingMotion], parts: ComfortParts, cfg: AdvisoryConfig
+                    ) -> tuple[Decision, JointComfort]:
+    """The advisory for every narrow-band component at once (issue 21), and every vehicle's
+    comfort over its crossing (arrays (vehicles, speeds) in ``cfg.vehicles`` order, for the
+    ComfortEstimate; the decision's ``comfort`` rows are left empty).
+
+    Closure is a limit on each component's amplitude of now (:func:`closure_decision`, the
+    most restrictive over the components): nothing here delays it. Comfort is judged on the
+    motion a vehicle entering now would feel over its crossing, of every component together as
+    the model's physics says (:func:`~vivride_ros.comfort.joint.joint_comfort`: the weighted
+    mean squares of the road and of every component add): each component at its mean square
+    for each candidate speed, its unit part taken at the worst of f and f ± k sigma_f, and the
+    sum conservative by k sigma of the sum (the components' errors independent; a sustained
+    component's conservative amplitude carries its own). The allowed band and levels are
+    :func:`decide`'s. The reason names the components that drove the decision — those making up
+    ``DRIVER_SHARE`` of the deciding criterion's deck part at the deciding vehicle and speed
+    (:func:`_deciding_cell`), at most ``MAX_DRIVERS`` — with their amplitude of now and, for
+    those judged over the crossing, their equivalent amplitude; the decision's estimate fields
+    are the largest driver's. At NORMAL the reason names one component, the largest of those
+    that ``governs`` (could break a limit on its own) or else the largest, and the estimate
+    fields are NaN when none governs. ``parts``: the comfort model's parts at
+    ``cfg.speeds_kmh()`` for ``cfg.vehicles``.
+    """
+    from .comfort.joint import joint_comfort_all
+
+    speeds = cfg.speeds_kmh()
+    if (parts.speeds_kmh.shape != speeds.shape or not np.array_equal(parts.speeds_kmh, speeds)
+            or tuple(parts.vehicles) != tuple(cfg.vehicles)):
+        raise ValueError("comfort parts: not at the policy's candidate speeds and vehicles")
+    estimates = [_estimate(m.viv, cfg) for m in motions]
+    closure: Decision | None = None
+    for m, e in zip(motions, estimates):
+        d = _closure(e, m.viv, cfg)
+        if d is not None:
+            closure = d if closure is None else merge_restrictive(closure, d)
+    u_o, u_m = parts.worst_tones([e.frequencies_hz for e in estimates])
+    n = speeds.size
+    ms = np.array([m.mean_square_m2 for m in motions], dtype=float).reshape(len(motions), n)
+    sd = np.array([m.mean_square_std_m2 for m in motions], dtype=float).reshape(len(motions), n)
+    joint = joint_comfort_all(parts.roads(), u_o, u_m, ms, sd, cfg.uncertainty_sigma)
+    if not (np.all(np.isfinite(joint.ovtv)) and np.all(np.isfinite(joint.msi_percent))):
+        raise ValueError("comfort model returned a non-finite value")
+    if closure is not None:
+        return closure, joint
+    per_vehicle = {v: (joint.ovtv[i], joint.msi_percent[i]) for i, v in enumerate(cfg.vehicles)}
+    band = _band(per_vehicle, speeds, cfg, rows_wanted=False)  # (the joint arrays are returned)
+    if not motions:
+        return _band_decision(band, "no VIV", per_vehicle, speeds, cfg, dict(_NO_ESTIMATE)), joint
+    vi, i, crit = _deciding_cell(band, joint, cfg)
+    share = (joint.tone_msdv2 if crit == "msi" else joint.tone_ovtv2)[:, vi, i]
+    order = sorted(range(len(motions)), key=lambda n_: (-share[n_], -estimates[n_].amplitude_m))
+    if band.level == Level.NORMAL:  # the largest that could break a limit names the estimate
+        order = [n_ for n_ in order if motions[n_].governs] or order
+    total = float(share.sum())
+    drivers, acc = [], 0.0
+    for n_ in order[:MAX_DRIVERS if band.level != Level.NORMAL else 1]:
+        drivers.append(n_)
+        acc += float(share[n_])
+        if total <= 0 or acc >= DRIVER_SHARE * total:
+            break
+    what = " and ".join(_describe(motions[n_], estimates[n_], i, cfg) for n_ in drivers)
+    if len(drivers) > 1:
+        what += ", together"
+    top = drivers[0]
+    common = (estimates[top].common if band.level != Level.NORMAL or motions[top].governs
+              else dict(_NO_ESTIMATE))
+    return _band_decision(band, what, per_vehicle, speeds, cfg, common), joint
 
 
 def more_restrictive(a: Decision, b: Decision) -> bool:

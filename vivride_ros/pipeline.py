@@ -20,8 +20,11 @@ from typing import Any
 
 import numpy as np
 
-from .advisory import AdvisoryConfig, AdvisoryHold, Decision, Level, decide, merge_restrictive, more_restrictive
+from .advisory import AdvisoryConfig, AdvisoryHold, Decision, Level, decide_crossing, more_restrictive
+from .comfort.joint import ComfortParts
+from .exposure import ExposureHistory, crossing_motion
 from .estimation import SensorConfig, TrackerParams, TrackerResult, TrackEstimate, TrackState, VivTracker
+from .comfort import comfort_label_many
 from .ingest import IMU, InputMap
 from .estimation.nowcast import ComponentNow, Nowcaster, NowcastParams
 from .safety import ComfortLimits, ComponentStatus, GrowthHistory, assess, growing
@@ -39,8 +42,6 @@ from .estimation.buffer import MAX_BLOCK_SAMPLES, MAX_SAMPLE_RATE_HZ
 #: Axis used for VIV (vertical) unless a sensor's ``vertical_axis`` says otherwise.
 VERTICAL_AXIS = "z"
 _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
-#: Most sets of comfort rows kept by their (f, A) (:meth:`Pipeline._decide`; then afresh).
-_ROWS_KEPT = 64
 #: Most samples coalesced per sensor before they are handed to the tracker.
 _COALESCE_MAX = 1 << 16
 #: Input topics of the sensors without a ``topic`` key (the node's defaults, relative names).
@@ -344,6 +345,14 @@ class Pipeline:
         self._watch: set[int] = set()
         self._growing_since: dict[int, float] = {}  # component key -> its growth significant since
         self.growth = GrowthHistory()
+        #: each component's amplitudes of now over the longest crossing time (comfort over a
+        #: crossing) and the comfort model's parts at the policy's speeds (all components at once)
+        self.exposure = ExposureHistory(float(config.advisory.crossing_times_s().max()),
+                                        self.tracker.params.track_gate_hz)
+        self._parts = ComfortParts(comfort, config.advisory.speeds_kmh(), config.advisory.vehicles)
+        #: id of a status -> (the status, its crossing motion): a status judged again unchanged
+        #: (a safety step carries the others' last ones) is not re-derived
+        self._motions: dict[int, tuple[ComponentStatus, Any]] = {}
         self.counters = {"block_messages": 0, "vector_messages": 0, "samples": 0,
                          "no_vertical_axis_messages": 0, "malformed_messages": 0,
                          "unknown_id_messages": 0, "stamp_rejected": 0, "decode_errors": 0}
@@ -352,11 +361,6 @@ class Pipeline:
         self._last_stamp_offset_s = math.nan
         self._comfort_errors = 0
         self._last_comfort_error = ""
-        #: the decisions' comfort values by (vehicle, f, A) (the comfort model is a function of
-        #: its inputs; at the policy's speeds, so afresh on :meth:`reconfigure`; bounded by
-        #: :meth:`_comfort_fn`) and the comfort rows by (f, A) (bounded: _ROWS_KEPT)
-        self._decide_comfort: dict[tuple[str, float, float, float], ComfortArrays] = {}
-        self._rows: dict[tuple[float | None, float, float], tuple[ComfortRow, ...]] = {}
         self._imu_pending: dict[str, tuple[list[float], list[float]]] = {}
         self._blocks: dict[str, list[Any]] = {}  # sensor -> [t0_s, fs_hz, [arrays], n]
         #: the block layouts seen (decoding reads only what changes between a sensor's blocks)
@@ -409,9 +413,10 @@ class Pipeline:
         self.config = replace(self.config, advisory=advisory)
         self.hold.hold_s = advisory.hold_s
         self.tracker.params = tracker_params
-        # the decisions' comfort values are at the policy's speeds and vehicles: afresh
-        self._decide_comfort = {}
-        self._rows = {}
+        # the comfort model's parts are at the policy's speeds: afresh
+        self._parts = ComfortParts(self.comfort, advisory.speeds_kmh(), advisory.vehicles)
+        self._motions = {}
+        self.exposure.span_s = float(advisory.crossing_times_s().max())
 
     # -- ingest ---------------------------------------------------------------------------------
     def ingest_block(self, topic: str, frame_id: str, t0_s: float, fs_hz: float,
@@ -837,6 +842,7 @@ class Pipeline:
             for c in now:
                 self.growth.add(c)
             self.growth.forget({c.key for c in now} | {t.track_id for t in result.tracks})
+            self.exposure.add(now, {c.key: c.frequency_hz for c in self.nowcast.components})
         # (the forecasts before the rates replace c's own)
         both = [self.growth.rate_and_forecast(c) for c in now]
         rates = [r for r, _ in both]
@@ -851,6 +857,9 @@ class Pipeline:
                 since = c.time_s
             out.append(assess(c, states[c.key].state in _ACTIVE if c.key in states else False,
                               self.comfort_limits, c.time_s - since, trend[c.key], nominal[c.key]))
+        if full:  # a growth established holds while the amplitude does (comfort over a crossing)
+            cfg = self.config.advisory
+            self.exposure.note_growth(out, cfg.sustained_growth_s, cfg.growth_sigma)
         live = {c.key for c in self.nowcast.components}
         if full:  # a key of no component now (an untracked key is reused) starts afresh
             self._growing_since = {k: v for k, v in self._growing_since.items() if k in live}
@@ -869,47 +878,35 @@ class Pipeline:
 
     def _decide(self, statuses: Sequence[ComponentStatus],
                 rows_wanted: bool) -> tuple[Decision, tuple[ComfortRow, ...]]:
-        """The most restrictive decision over every component that could break a limit."""
+        """Closure on every component's amplitude of now; comfort over a crossing, of every
+        component at once (:func:`~vivride_ros.advisory.decide_crossing`); the comfort rows are
+        that joint comfort."""
         cfg = self.config.advisory
-        cache = self._decide_comfort
-        fn = self._comfort_fn(cache)
-        decision: Decision | None = None
         shapes = {t.track_id: t for t in self._last_result.tracks} if self._last_result else {}
+        motions = []
+        kept = {}  # (a status the last step judged, a safety step's carried one: its motion)
         for st in statuses:
-            if not st.evaluate(cfg):
-                continue
-            viv = st.viv_input()
-            tr = shapes.get(st.now.key)
-            if tr is not None and not tr.shape_ok:  # the long window's shape check: say so
-                viv = replace(viv, note=tr.shape_note)
-            d = decide(viv, fn, cfg)
-            decision = d if decision is None else merge_restrictive(decision, d)
-        if decision is None:
-            decision = decide(None, fn, cfg)
+            got = self._motions.get(id(st))
+            if got is None or got[0] is not st:
+                tr = shapes.get(st.now.key)
+                # the long window's shape check: say so
+                note = tr.shape_note if tr is not None and not tr.shape_ok else ""
+                got = (st, crossing_motion(st, self.exposure, cfg, note))
+            kept[id(st)] = got
+            motions.append(got[1])
+        self._motions = kept
+        decision, joint = decide_crossing(motions, self._parts, cfg)
         if not rows_wanted:
             return decision, ()
-        # Comfort rows at the governing (conservative) input, nominal frequency.
-        speeds = cfg.speeds_kmh()
-        f = decision.frequency_hz
-        amp = decision.amplitude_m if math.isfinite(f) else 0.0
-        # (the rows are a function of (f, A) while the policy's speeds and vehicles stand)
-        rows_key = (None if math.isnan(f) else float(f), float(amp), math.copysign(1.0, amp))
-        kept = self._rows.get(rows_key)
-        if kept is not None:
-            return decision, kept
+        speeds = np.asarray(cfg.speeds_kmh(), dtype=float).tolist()
         rows: list[ComfortRow] = []
-        for vehicle in cfg.vehicles:
-            c = (cache.get((vehicle, float(f), float(amp), math.copysign(1.0, amp)))
-                 or self.comfort(vehicle, speeds, f, amp))
+        for i, vehicle in enumerate(cfg.vehicles):
             # (tolist: the same Python floats as float() of each element, in one call per array)
             rows.extend(ComfortRow(vehicle, *r) for r in zip(
-                np.asarray(speeds, dtype=float).tolist(), np.asarray(c.ovtv).tolist(),
-                c.comfort_label[:len(speeds)], np.asarray(c.msdv).tolist(),
-                np.asarray(c.msi_percent).tolist(), np.asarray(c.exposure_s).tolist()))
-        if len(self._rows) >= _ROWS_KEPT:
-            self._rows.clear()
-        out = self._rows[rows_key] = tuple(rows)
-        return decision, out
+                speeds, joint.ovtv[i].tolist(), comfort_label_many(joint.ovtv[i]),
+                joint.msdv[i].tolist(), joint.msi_percent[i].tolist(),
+                joint.exposure_s[i].tolist()))
+        return decision, tuple(rows)
 
     def tick(self, now_s: float) -> PipelineOutput | None:
         """One time of the step grid: a full update when ``update_period_s`` has passed since the
@@ -937,8 +934,12 @@ class Pipeline:
         result = self._last_result
         assert result is not None
         statuses = self._statuses(result, now, full=False)
+        # every component's comfort counts: the others' last statuses beside the re-estimated
+        merged = {c.key: c for c in last.components}
+        merged.update({c.key: c for c in statuses})
         try:
-            decision, _ = self._decide(statuses, rows_wanted=False)
+            decision, _ = self._decide(sorted(merged.values(), key=lambda c: -c.criticality),
+                                       rows_wanted=False)
         except (ValueError, ArithmeticError):
             return None  # counted at the next full update, which re-evaluates everything
         decision = self._founded(decision, last.evidence)
@@ -946,8 +947,6 @@ class Pipeline:
         if decision is None or (current is not None and more_restrictive(current, decision)):
             return None
         advisory, changed = self.hold.step(decision, now_s)
-        merged = {c.key: c for c in last.components}
-        merged.update({c.key: c for c in statuses})
         newest = self.tracker.newest_sample_time_s()
         return replace(last, time_s=now_s, data_time_s=newest if newest is not None else now_s,
                        decision=decision, advisory=advisory, advisory_since_s=self.hold.since_s,
@@ -975,6 +974,7 @@ class Pipeline:
         self._last_result = result
         self._last_full_s = now_s
         evidence = not result.stale
+        self.exposure.observed(now_s, self.tracker.params.update_period_s, evidence)
         carried = self._minor(now_s)
         self.nowcast.refresh(result.tracks, now_s, warming_up=result.stale, skip=carried,
                              update_index=update_index(now_s, self.tracker.params.update_period_s))

@@ -88,6 +88,10 @@ PARAMETERS: tuple[Param, ...] = (
           0.0, 1.0),
     Param("forecast_persist_s", 60.0,
           "... and once its growth has been significant for this long, s", 0.0, 600.0),
+    Param("sustained_growth_s", 30.0,
+          "Comfort: a component not classified as VIV is judged on its amplitude of now (as a "
+          "sustained lock-in), not its equivalent over the last crossing, once its growth has "
+          "been significant for this long, s", 0.0, 600.0),
     Param("advisory_period_s", 2.0, "Period of re-publishing the advisory in force, s", 0.1, 60.0,
           runtime=True),
     Param("hold_s", 300.0, "De-escalation hold: a less restrictive advisory must hold this long, s", 0.0, 7200.0,
@@ -147,7 +151,9 @@ class Settings:
             uncertainty_sigma=v["uncertainty_sigma"], hold_s=v["hold_s"],
             clearance_time_s=self.clearance_time_s(bridge_length_m),
             growth_sigma=v["growth_sigma"], forecast_min_fraction=v["forecast_min_fraction"],
-            forecast_persist_s=v["forecast_persist_s"])
+            forecast_persist_s=v["forecast_persist_s"],
+            sustained_growth_s=v["sustained_growth_s"],
+            bridge_length_m=DEFAULT_BRIDGE_LENGTH_M if bridge_length_m is None else float(bridge_length_m))
 
     def clearance_time_s(self, bridge_length_m: float | None = None) -> float:
         """``clearance_time_s``, or (0) the crossing time of ``bridge_length_m`` at the lowest

@@ -7,6 +7,8 @@ transfer function), which is exact for stationary processes and fast for day-lon
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from vivride_ros.estimation.spectrum import FloatArray
@@ -137,6 +139,7 @@ def deck_ambient(
     spikes_per_hour: float = 5.0,
     spike_ms2: float = 2.0,
     drift_ms2: float = 0.01,
+    modal_out: list[FloatArray] | None = None,
 ) -> list[FloatArray]:
     """Vertical deck accelerations without VIV at sensors ``x_m``, m/s^2 (one array each).
 
@@ -144,10 +147,13 @@ def deck_ambient(
     forcing with displacement rms ``buffeting_disp_rms_m`` at its antinode (random, several modes,
     Rayleigh envelopes); traffic: band-limited noise 1-4.5 Hz (capped below Nyquist) plus
     heavy-vehicle bursts; sensor noise, isolated spikes and a slow thermal drift (2 h period).
+    ``modal_out``: a list that receives each mode's acceleration at its antinode.
     """
     t = np.arange(n) / fs_hz
     modal = [sdof_random_accel(rng, n, fs_hz, f, damping_ratio, buffeting_disp_rms_m)
              for f in modes_hz]
+    if modal_out is not None:
+        modal_out.extend(modal)
     out = []
     hours = n / fs_hz / 3600.0
     for x in x_m:
@@ -161,3 +167,18 @@ def deck_ambient(
         a[sp] += rng.choice([-spike_ms2, spike_ms2], len(sp))
         out.append(a)
     return out
+
+
+def deck_ambient_truth(rng: np.random.Generator, n: int, fs_hz: float, *args: Any, **kwargs: Any
+                       ) -> tuple[list[FloatArray], FloatArray]:
+    """:func:`deck_ambient` (the same arguments, draws and signals) and the TRUE displacement
+    envelope of every mode at its antinode, m, shape (modes, n): the Hilbert envelope of the
+    noise-free modal displacement (acceleration / -w^2 in the frequency domain)."""
+    from scipy.signal import hilbert
+
+    modal: list[FloatArray] = []
+    sig = deck_ambient(rng, n, fs_hz, *args, modal_out=modal, **kwargs)
+    w = 2 * np.pi * np.fft.rfftfreq(n, 1.0 / fs_hz)
+    w[0] = np.inf
+    env = np.array([np.abs(hilbert(np.fft.irfft(np.fft.rfft(acc) / -(w**2), n))) for acc in modal])
+    return sig, env

@@ -304,6 +304,67 @@ def cold_start_event(
                   level_rule=level_rule, extra=extra)
 
 
+def steady_modes(
+    *,
+    frequencies_hz: Sequence[float] = (0.276, 0.381),
+    amplitudes_m: Sequence[float] = (0.092, 0.078),
+    quiet_s: float = 0.0,
+    ramp_s: float = 0.0,
+    duration_s: float = 180.0,
+    fs_hz: float = 50.0,
+    seed: int = 8,
+    modes: Sequence[ModeLike] | None = None,
+    level_rule: LevelRule | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> SynthResult:
+    """Several lock-ins at once (issue 21: comfort of every mode together), each at a constant
+    antinode amplitude, after ``quiet_s`` of quiet and a linear ramp of ``ramp_s`` (0 and 0: from
+    the first sample). The defaults are each at 0.8 of its own comfort amplitude (0.1148 m at
+    0.276 Hz, 0.0975 m at 0.381 Hz, the shipped table) and below its closure amplitude."""
+    if len(frequencies_hz) != len(amplitudes_m) or not frequencies_hz:
+        raise ValueError("steady_modes: one amplitude per frequency, at least one")
+    m = _modes(modes)
+    comps = []
+    for f, a in zip(frequencies_hz, amplitudes_m):
+        bps = ([(quiet_s, 0.0), (quiet_s + ramp_s, float(a))] if ramp_s > 0 else
+               [(0.0, float(a))])
+        comps.append(VivComponent(mode_for_frequency(m, f), bps + [(duration_s, float(a))],
+                                  [(0.0, float(f))], envelope="linear"))
+    return _build("steady_modes", duration_s, comps, fs_hz=fs_hz, seed=seed, modes=m,
+                  level_rule=level_rule, extra=extra)
+
+
+def beating_lockin(
+    *,
+    frequency_hz: float = 0.328,
+    low_m: float = 0.05,
+    high_m: float = 0.2,
+    period_s: float = 90.0,
+    quiet_s: float = 60.0,
+    onset_s: float = 30.0,
+    duration_s: float = 480.0,
+    fs_hz: float = 50.0,
+    seed: int = 9,
+    modes: Sequence[ModeLike] | None = None,
+    level_rule: LevelRule | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> SynthResult:
+    """An amplitude-modulated lock-in (issue 21): after ``quiet_s`` of quiet and an onset of
+    ``onset_s`` to ``low_m``, the antinode amplitude beats between ``low_m`` and ``high_m`` with
+    period ``period_s`` (a smoothstep between the extremes, near a cosine). The defaults pass the
+    closure amplitude at every peak (0.2 m against 0.122 m at 0.328 Hz), and the mean square,
+    ``sqrt(0.125^2 + 0.075^2 / 2)`` = 0.136 m, is above the comfort amplitude (0.103 m)."""
+    m = _modes(modes)
+    t, bps, high = quiet_s + onset_s, [(quiet_s, 0.0), (quiet_s + onset_s, float(low_m))], True
+    while t < duration_s:
+        t += period_s / 2.0
+        bps.append((t, float(high_m if high else low_m)))
+        high = not high
+    comp = VivComponent(mode_for_frequency(m, frequency_hz), bps, [(0.0, float(frequency_hz))])
+    return _build("beating_lockin", duration_s, [comp], fs_hz=fs_hz, seed=seed, modes=m,
+                  level_rule=level_rule, extra=extra)
+
+
 #: The scenarios shipped as recordings in bags/ (``vivride synth --all``).
 _SCENARIOS: dict[str, Callable[..., SynthResult]] = {
     "buffeting_traffic": buffeting_traffic,
@@ -316,12 +377,15 @@ _SCENARIOS: dict[str, Callable[..., SynthResult]] = {
 _EXTRA: dict[str, Callable[..., SynthResult]] = {
     "growing_lockin": growing_lockin,
     "cold_start_event": cold_start_event,
+    "steady_modes": steady_modes,
+    "beating_lockin": beating_lockin,
 }
 
 
 def scenario_names(extra: bool = False) -> list[str]:
     """Names accepted by :func:`make_scenario`: the shipped ones (in the order of issue 6), and
-    with ``extra`` the decision-speed scenarios of issue 9."""
+    with ``extra`` the decision-speed scenarios of issue 9 and the comfort-over-a-crossing ones
+    of issue 21."""
     return list(_SCENARIOS) + (list(_EXTRA) if extra else [])
 
 

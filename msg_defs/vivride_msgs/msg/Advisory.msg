@@ -21,9 +21,12 @@ float64 max_speed_kmh
 # Per vehicle type limits.
 VehicleLimit[] vehicle_limits
 
-# Human-readable reason: what was seen and why, e.g. "VIV 0.328 Hz, 0.105 m (conservative): keep
-# 45-80 km/h (MSI 1.02 % > 1 % for bus at 40 km/h)" or "deck motion 0.381 Hz, 0.208 m
-# (conservative; not yet classified as VIV) exceeds the closure amplitude 0.105 m".
+# Human-readable reason: what was seen and why, naming the input that decided: for comfort (over
+# a crossing, every component together) e.g. "VIV 0.328 Hz: 0.105 m now (conservative): keep
+# 45-80 km/h (MSI 1.02 % > 1 % for bus at 40 km/h)" or "deck motion 0.557 Hz: 0.031 m now,
+# 0.014 m equivalent over a 74 s crossing (conservative; not classified as VIV): comfort limits
+# met at all posted speeds"; for closure (on the amplitude of now) e.g. "deck motion 0.381 Hz,
+# 0.208 m (conservative; not yet classified as VIV) exceeds the closure amplitude 0.105 m".
 string reason
 
 # The VIV estimate that caused the advisory: frequency, Hz; antinode amplitude, m; closure

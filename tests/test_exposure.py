@@ -1,0 +1,132 @@
+"""The equivalent amplitude over a crossing (issue 21), against closed forms and a Monte Carlo of
+its own error model, and the history that follows a component through key changes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vivride_ros.estimation.nowcast import ComponentNow
+from vivride_ros.estimation.tracker import TrackState
+from vivride_ros.exposure import ExposureHistory, equivalent_amplitude_m
+
+STEP_S, SUPPORT_S = 5.0, 20.0
+
+
+def _samples(envelope, t_end: float = 600.0, sd: float = 0.0):  # noqa: ANN001, ANN202
+    t = np.arange(STEP_S, t_end + 1e-9, STEP_S)
+    a = envelope(t)
+    return t, a, np.full(t.size, sd), np.full(t.size, SUPPORT_S)
+
+
+def test_a_steady_tone_weighs_its_amplitude_and_its_sigma_shrinks_with_the_crossing() -> None:
+    t, a, sd, sup = _samples(lambda t: np.full(t.size, 0.05), sd=0.004)
+    eq, eq_sd, cover = equivalent_amplitude_m(t, a, sd, sup, t[-1], np.array([74.25, 148.5]))
+    # mean square A^2 + (noise power, not debiased: conservative)
+    assert eq == pytest.approx(0.05, rel=0.01)
+    # independent errors beyond one support: sigma sqrt(support / T), to first order
+    assert eq_sd == pytest.approx(0.004 * np.sqrt(SUPPORT_S / np.array([74.25, 148.5])), rel=0.05)
+    assert np.all(cover == 1.0)
+    # one support is the amplitude of now and its own sigma
+    one, one_sd, _ = equivalent_amplitude_m(t, a, sd, sup, t[-1], np.array([SUPPORT_S]))
+    assert one[0] == pytest.approx(0.05) and one_sd[0] == pytest.approx(0.004, rel=0.05)
+
+
+@pytest.mark.parametrize("window_s", [74.25, 148.5])
+def test_a_linear_ramp_against_its_closed_form(window_s: float) -> None:
+    """A(t) = g t: mean A^2 over (t - T, t] = g^2 (t^3 - (t - T)^3) / (3 T)."""
+    g, t_end = 2e-4, 400.0
+    t, a, sd, sup = _samples(lambda t: g * t, t_end)
+    eq, _, _ = equivalent_amplitude_m(t, a, sd, sup, t_end, np.array([window_s]))
+    exact = g * math.sqrt((t_end**3 - (t_end - window_s) ** 3) / (3 * window_s))
+    # each sample stands for the STEP_S before it (a right Riemann sum): O(STEP_S / T)
+    assert eq[0] == pytest.approx(exact, rel=0.02)
+    assert eq[0] < g * t_end  # below the amplitude of now
+
+
+def test_a_beating_envelope_weighs_its_mean_square_not_its_peak() -> None:
+    """A = a0 + a1 sin(2 pi t / P) over whole periods: mean A^2 = a0^2 + a1^2 / 2."""
+    a0, a1, period = 0.125, 0.075, 74.25 / 2
+    t = np.arange(0.25, 2000.0, 0.25)  # fine samples: the sum is the integral
+    a = a0 + a1 * np.sin(2 * np.pi * t / period)
+    eq, _, _ = equivalent_amplitude_m(t, a, np.zeros(t.size), np.full(t.size, 0.25), t[-1],
+                                      np.array([2 * period]))
+    assert eq[0] == pytest.approx(math.sqrt(a0**2 + a1**2 / 2), rel=1e-3)
+    assert eq[0] < 0.7 * (a0 + a1)  # the peak is 0.2 m
+
+
+def test_time_no_sample_covers_is_the_largest_amplitude_unless_the_deck_was_observed() -> None:
+    t = np.array([90.0, 95.0, 100.0])
+    a = np.array([0.01, 0.02, 0.04])
+    sd = np.zeros(3)
+    sup = np.full(3, 15.0)
+    # after a start (nothing observed before the samples): the unknown 148.5 - 25 s is 0.04 m
+    eq, _, cover = equivalent_amplitude_m(t, a, sd, sup, 100.0, np.array([148.5]))
+    expect = math.sqrt((15 * 0.01**2 + 5 * 0.02**2 + 5 * 0.04**2 + (148.5 - 25) * 0.04**2) / 148.5)
+    assert eq[0] == pytest.approx(expect) and cover[0] == pytest.approx(25 / 148.5)
+    # observed since 0 s: the component was not there to be followed, no larger than when found
+    eq, _, cover = equivalent_amplitude_m(t, a, sd, sup, 100.0, np.array([148.5]), 0.0)
+    expect = math.sqrt((90 * 0.01**2 + 5 * 0.02**2 + 5 * 0.04**2 + 48.5 * 0.04**2) / 148.5)
+    assert eq[0] == pytest.approx(expect) and cover[0] == pytest.approx(100 / 148.5)
+
+
+def test_the_sigma_is_honest_for_overlapping_fits() -> None:
+    """Monte Carlo of amplitudes of now whose errors are shared over one support (a moving
+    average of white complex noise over SUPPORT_S / STEP_S samples): the error of the
+    equivalent amplitude over its 1-sigma has a standard deviation near 1."""
+    rng = np.random.default_rng(4)
+    m = int(SUPPORT_S / STEP_S)
+    n, trials, truth, sigma = 60, 400, 0.03, 0.004
+    t = np.arange(1, n + 1) * STEP_S
+    z = []
+    for _ in range(trials):
+        white = (rng.standard_normal(n + m) + 1j * rng.standard_normal(n + m)) * sigma  # per quadrature
+        err = np.convolve(white, np.ones(m) / math.sqrt(m), mode="valid")[1:n + 1]
+        a = np.abs(truth + err)
+        eq, eq_sd, _ = equivalent_amplitude_m(t, a, np.full(n, sigma), np.full(n, SUPPORT_S),
+                                              t[-1], np.array([148.5]))
+        z.append((eq[0] - truth) / eq_sd[0])
+    z = np.array(z)
+    assert 0.7 < z.std() < 1.3
+    assert z.mean() > -0.5  # not debiased: the noise power raises it (safe side)
+
+
+def _now(key: int, f: float, t: float, a: float) -> ComponentNow:
+    return ComponentNow(key, f, 1e-4, 7, key > 0, TrackState.QUIET, t, a, 0.001, 0.0, 1e-4, 20.0)
+
+
+def test_the_history_follows_a_component_through_a_new_key_by_frequency() -> None:
+    h = ExposureHistory(span_s=148.5, match_hz=0.012)
+    for k in range(20):  # an untracked peak at 0.328 Hz, 0.01 m
+        t = 5.0 * (k + 1)
+        h.add([_now(-1, 0.328, t, 0.01)], {-1: 0.328})
+    # the tracker follows it now (track 7); the untracked key -1 names another peak
+    t = 105.0
+    h.add([_now(7, 0.3285, t, 0.05), _now(-1, 0.557, t, 0.002)], {7: 0.3285, -1: 0.557})
+    assert len(h.samples(7)) == 21  # the old samples came along
+    assert len(h.samples(-1)) == 1
+    eq, _, _ = h.equivalent(_now(7, 0.3285, 110.0, 0.05), np.array([74.25]))
+    assert eq[0] < 0.03  # the 0.05 m now weighs 1/15 of the crossing
+
+
+def test_a_live_component_keeps_its_history_while_another_appears_beside_it() -> None:
+    h = ExposureHistory(span_s=148.5, match_hz=0.012)
+    for k in range(10):
+        h.add([_now(3, 0.381, 5.0 * (k + 1), 0.02)], {3: 0.381})
+    # track 3 is minor (not estimated at this update, still live); a new peak 0.005 Hz away
+    h.add([_now(-1, 0.386, 55.0, 0.03)], {3: 0.381, -1: 0.386})
+    assert len(h.samples(3)) == 10 and len(h.samples(-1)) == 1
+    # an untracked key reused for another motion (0.1 Hz away) starts afresh; a track's id
+    # names its motion for good, wherever its frequency wanders
+    h.add([_now(-1, 0.48, 60.0, 0.01), _now(3, 0.395, 60.0, 0.02)], {-1: 0.48, 3: 0.395})
+    assert len(h.samples(-1)) == 1 and len(h.samples(3)) == 11
+
+
+def test_the_history_is_bounded_by_the_span() -> None:
+    h = ExposureHistory(span_s=148.5, match_hz=0.012)
+    for k in range(1000):
+        h.add([_now(1, 0.2, 5.0 * k, 0.02)], {1: 0.2})
+    s = h.samples(1)
+    assert s[-1][0] - s[1][0] < 148.5 and len(s) <= 31

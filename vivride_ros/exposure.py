@@ -1,0 +1,277 @@
+"""What a vehicle entering now would feel over its crossing (issue 21), pure (no ROS).
+
+The comfort limits are limits over a crossing: OVTV is an r.m.s. over the exposure and MSDV
+integrates over it (ISO 2631-1 §6.2 and Annex D; the paper evaluates both over the crossing
+time ``L / v``: 74 s at 80 km/h, 148 s at 40 km/h on 1650 m). A narrow-band deck motion whose
+envelope ``A(t)`` wanders weighs over a crossing like a steady tone of its equivalent amplitude
+``sqrt(mean A^2)`` over that time (a tone's mean square is ``A^2 / 2`` at every instant), not
+like its peak: buffeting of r.m.s. ``sigma`` has ``mean A^2 = 2 sigma^2``.
+
+So the policy judges comfort on, per candidate speed ``v``:
+
+* a component that is *sustained* — classified as VIV (a self-sustained lock-in), or whose growth
+  has been significant for ``AdvisoryConfig.sustained_growth_s`` (a growing lock-in the
+  classifier has not named yet), and stays so while its amplitude holds
+  (:meth:`ExposureHistory.note_growth`) — at its amplitude of now: it stays, so the next vehicle feels it
+  all the way (and the closure forecast covers its growth);
+* any other component at its equivalent amplitude over the last crossing time ``L / v``, from the
+  amplitudes of now of the last ``L / v`` (:func:`equivalent_amplitude_m`, :class:`ExposureHistory`).
+
+Closure is not judged here: it stays a limit on the amplitude of now (:mod:`~vivride_ros.advisory`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .advisory import AdvisoryConfig, CrossingMotion
+from .estimation.nowcast import ComponentNow
+from .safety import ComponentStatus
+
+#: Histories kept at most (components plus those just ended), then the oldest are dropped.
+MAX_HISTORIES = 64
+#: A history whose component ended is kept this long for a component that takes it over (a peak
+#: the tracker starts to follow gets a track id; a track re-found after a short loss), s.
+KEEP_ENDED_S = 30.0
+
+
+def equivalent_amplitude_m(t_s: np.ndarray, amplitude_m: np.ndarray, amplitude_std_m: np.ndarray,
+                           support_s: np.ndarray, end_s: float, windows_s: np.ndarray,
+                           observed_since_s: float = math.inf
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Equivalent amplitude ``sqrt(mean A^2)`` of an envelope over the windows ``(end_s - T,
+    end_s]`` for each ``T`` in ``windows_s``, from amplitudes of now (m) at times ``t_s``
+    (ascending, ``<= end_s``) with their 1-sigma and fit supports (s). Returns
+    ``(amplitude m, its 1-sigma m, fraction of the window the samples cover)`` per window.
+
+    Each amplitude of now stands for the data its fit saw: the ``support_s`` before it, up to
+    the previous sample. Before the first sample, from ``observed_since_s`` on (the deck was
+    observed and the component was not there to be followed: it was no larger than when it was
+    first found), the first sample stands for the time too. Any other time no sample covers
+    (before the deck was observed: a start, a gap in the data) is unknown: it is taken at the
+    largest amplitude in the window (with no history, the equivalent is the amplitude of now).
+
+    The mean square ``M`` of the window is the time-weighted mean of ``A_i^2`` (not debiased:
+    ``E[A_i^2]`` exceeds the true square by the noise power, on the safe side). Its variance:
+    each ``A_i^2`` has ``v_i = 4 A_i^2 s_i^2 + 4 s_i^4`` (``s_i`` its 1-sigma: of each
+    quadrature of a complex Gaussian error, so of the amplitude), errors are shared by the samples within one support (overlapping fits)
+    and independent beyond (fits of disjoint data), so ``var M = sum_i c_i min(max(c_i,
+    support_i), T) v_i / T^2`` (``c_i`` the time sample ``i`` stands for); the time a sample is copied into
+    carries that sample's error in full. The 1-sigma of the amplitude is ``sqrt(M + sd M) -
+    sqrt(M)`` (``sd M / (2 sqrt M)`` for a small error, finite at M = 0). For one window of one
+    support this is the amplitude of now and its own sigma.
+    """
+    t = np.asarray(t_s, dtype=float).tolist()
+    a = np.asarray(amplitude_m, dtype=float).tolist()
+    sd = np.asarray(amplitude_std_m, dtype=float).tolist()
+    sup = np.asarray(support_s, dtype=float).tolist()
+    w = np.atleast_1d(np.asarray(windows_s, dtype=float))
+    if not t:
+        nan = np.full(w.shape, math.nan)
+        return nan, nan, np.zeros(w.shape)
+    # (a few dozen samples and windows per call, every step: plain floats)
+    n = len(t)
+    lo = [max(t[i] - sup[i], t[i - 1] if i else -math.inf) for i in range(n)]  # (lo_i, t_i]
+    v = [4.0 * x * x * e * e + 4.0 * e**4 for x, e in zip(a, sd)]
+    ms_out, var_out, cover_out = [], [], []
+    for T in w.tolist():
+        start = end_s - T
+        acc = var = covered = 0.0
+        fill = n - 1  # the largest amplitude the window holds (the newest when it holds none)
+        for i in range(n - 1, -1, -1):
+            if t[i] <= start:
+                break
+            c = t[i] - max(lo[i], start)
+            if c > 0.0:
+                acc += c * a[i] * a[i]
+                var += c * min(max(c, sup[i]), T) * v[i]
+                covered += c
+            if a[i] > a[fill] or t[fill] <= start:
+                fill = i
+        # before the first sample, while observed: the first sample's amplitude
+        first = max(lo[0] - max(start, observed_since_s), 0.0)
+        unknown = max(T - covered - first, 0.0)
+        acc += first * a[0] * a[0] + unknown * a[fill] * a[fill]
+        var += first * first * v[0] + unknown * unknown * v[fill]
+        ms_out.append(acc / T)
+        var_out.append(var / (T * T))
+        cover_out.append(min((covered + first) / T, 1.0))
+    ms = np.maximum(np.array(ms_out), 0.0)
+    eq = np.sqrt(ms)
+    eq_sd = np.sqrt(ms + np.sqrt(np.maximum(np.array(var_out), 0.0))) - eq
+    return eq, eq_sd, np.array(cover_out)
+
+
+@dataclass
+class _History:
+    key: int
+    frequency_hz: float
+    #: (time s, amplitude m, its 1-sigma m, support s), ascending in time
+    samples: list[tuple[float, float, float, float]] = field(default_factory=list)
+    #: its amplitude when its growth became established (:meth:`ExposureHistory.note_growth`)
+    grown_at_m: float | None = None
+
+
+class ExposureHistory:
+    """Each component's amplitudes of now over the last ``span_s`` (the longest crossing time).
+
+    Keyed by component key, and followed by frequency: a component whose key has no history
+    (or, for an untracked peak, whose key is reused, a history at another frequency) takes over the history
+    within ``match_hz`` of its frequency that no live component holds — the same motion under a
+    new key (a peak the tracker starts to follow, a track re-found). Bounded: samples of the last
+    ``span_s`` (plus one), ``MAX_HISTORIES`` histories, ended ones kept ``KEEP_ENDED_S``.
+    """
+
+    def __init__(self, span_s: float, match_hz: float) -> None:
+        self.span_s = float(span_s)
+        self.match_hz = float(match_hz)
+        self._by_key: dict[int, _History] = {}
+        self._ended: list[_History] = []
+        #: the start of the current stretch of full updates with evidence (:meth:`observed`)
+        self.observed_since_s = math.inf
+        self._observed_until_s = -math.inf
+
+    def observed(self, time_s: float, period_s: float, evidence: bool) -> None:
+        """Note a full update at ``time_s``: with ``evidence`` (the estimator held a full
+        window, so every component the deck held was followed) the deck is observed since the
+        stretch of such updates began (``period_s`` apart at most), else not."""
+        if not evidence:
+            self.observed_since_s = math.inf
+        elif not (time_s - self._observed_until_s <= period_s + 1e-6 and time_s >= self._observed_until_s):
+            self.observed_since_s = time_s
+        self._observed_until_s = time_s if evidence else -math.inf
+
+    def add(self, now: Sequence[ComponentNow], live: Mapping[int, float]) -> None:
+        """Record the amplitudes of now of a full update. ``live``: every component's key and
+        frequency at this update (also those not estimated now, whose histories are theirs)."""
+        if not now:
+            self._forget(live, math.nan)
+            return
+        t_now = max(c.time_s for c in now)
+        claimed: dict[int, _History] = {}
+        pending = []
+        for c in now:
+            h = self._by_key.get(c.key)
+            if h is not None and self._same(c.key, h, c.frequency_hz):
+                claimed[c.key] = h
+            else:
+                pending.append(c)
+        # the histories a pending component may take over: ended ones, and those whose key now
+        # names another motion (its frequency moved away), nearest in frequency first
+        free = [h for h in self._ended] + [
+            h for k, h in self._by_key.items()
+            if k not in claimed and not (k in live and self._same(k, h, live[k]))]
+        for c in pending:
+            near = [h for h in free if abs(h.frequency_hz - c.frequency_hz) <= self.match_hz]
+            if near:
+                h = min(near, key=lambda x: abs(x.frequency_hz - c.frequency_hz))
+                free.remove(h)
+            else:
+                h = _History(c.key, c.frequency_hz)
+            h.key = c.key
+            claimed[c.key] = h
+        for c in now:
+            h = claimed[c.key]
+            if h.samples and c.time_s <= h.samples[-1][0]:
+                continue
+            h.frequency_hz = c.frequency_hz
+            h.samples.append((c.time_s, c.amplitude_m, c.amplitude_std_m, c.support_s))
+            # keep the newest sample older than the span too: it stands for the window's start
+            while len(h.samples) > 2 and h.samples[1][0] <= c.time_s - self.span_s:
+                h.samples.pop(0)
+        # histories of live components not estimated now (minor ones) stay theirs
+        for k, h in self._by_key.items():
+            if k not in claimed and k in live and self._same(k, h, live[k]):
+                claimed[k] = h
+        ended = [h for h in list(self._ended) + list(self._by_key.values())
+                 if all(h is not x for x in claimed.values())]
+        self._by_key = claimed
+        self._ended = ended
+        self._forget(live, t_now)
+
+    def _same(self, key: int, h: _History, frequency_hz: float) -> bool:
+        """Is ``h`` the history of component ``key`` at ``frequency_hz``? A track's id names one
+        motion for good (its frequency may wander); an untracked key (< 0) is reused, so there
+        the frequency must match."""
+        return h.key == key and (key > 0 or abs(h.frequency_hz - frequency_hz) <= self.match_hz)
+
+    def _forget(self, live: Mapping[int, float], t_now: float) -> None:
+        if math.isfinite(t_now):
+            self._ended = [h for h in self._ended
+                           if h.samples and h.samples[-1][0] >= t_now - KEEP_ENDED_S]
+        else:
+            self._by_key = {k: h for k, h in self._by_key.items() if k in live}
+        excess = len(self._by_key) + len(self._ended) - MAX_HISTORIES
+        if excess > 0:
+            self._ended.sort(key=lambda h: h.samples[-1][0] if h.samples else -math.inf)
+            del self._ended[:excess]
+
+    def note_growth(self, statuses: Sequence[ComponentStatus], after_s: float,
+                    growth_sigma: float) -> None:
+        """At a full update: a component whose growth has been significant for ``after_s`` is
+        marked (at its amplitude of now); the mark stays until its decay is significant (a
+        growth rate below ``-growth_sigma`` of its 1-sigma: the envelope falls, as a buffeting
+        one does after a rise), so a lock-in that grew and now holds stays sustained."""
+        for st in statuses:
+            h = self._by_key.get(st.key)
+            if h is None:
+                continue
+            g, g_sd = st.now.growth_rate_m_s, st.now.growth_rate_std_m_s
+            if st.growing_for_s >= after_s:
+                if h.grown_at_m is None:
+                    h.grown_at_m = st.now.amplitude_m
+            elif (h.grown_at_m is not None and math.isfinite(g)
+                  and g < -growth_sigma * max(g_sd if math.isfinite(g_sd) else 0.0, 0.0)):
+                h.grown_at_m = None
+
+    def grown(self, key: int) -> bool:
+        """Is component ``key`` marked by :meth:`note_growth`?"""
+        h = self._by_key.get(key)
+        return h is not None and h.grown_at_m is not None
+
+    def samples(self, key: int) -> list[tuple[float, float, float, float]]:
+        """The recorded (time s, amplitude m, 1-sigma m, support s) of component ``key``."""
+        h = self._by_key.get(key)
+        return list(h.samples) if h is not None else []
+
+    def equivalent(self, now: ComponentNow, windows_s: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:func:`equivalent_amplitude_m` of component ``now.key`` over each window ending at
+        ``now.time_s``, its amplitude of now included (a safety step's, not yet recorded)."""
+        h = self._by_key.get(now.key)
+        pts = [p for p in (h.samples if h is not None and self._same(now.key, h, now.frequency_hz)
+                           else ()) if p[0] < now.time_s]
+        pts.append((now.time_s, now.amplitude_m, now.amplitude_std_m, now.support_s))
+        arr = np.array(pts, dtype=float)
+        return equivalent_amplitude_m(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], now.time_s,
+                                      windows_s, self.observed_since_s)
+
+
+def crossing_motion(status: ComponentStatus, history: ExposureHistory, cfg: AdvisoryConfig,
+                    note: str = "") -> CrossingMotion:
+    """One component as a vehicle entering now would feel it over its crossing at each
+    candidate speed (module doc): sustained (classified as VIV, or growing significantly for
+    ``cfg.sustained_growth_s``, and holding since: :meth:`ExposureHistory.note_growth`) at its conservative amplitude of now, or at its equivalent over
+    the last crossing where that is more; otherwise at its equivalent mean square over the last
+    crossing time ``L / v`` and that one's 1-sigma."""
+    viv = status.viv_input()
+    if note:
+        viv = replace(viv, note=note)
+    now = status.now
+    n = cfg.speeds_kmh().size
+    grown = status.growing_for_s >= cfg.sustained_growth_s or history.grown(status.key)
+    if status.classified or grown:  # it stays: the next vehicle feels it all the way
+        cons = now.amplitude_m + cfg.uncertainty_sigma * max(now.amplitude_std_m, 0.0)
+        ms, ms_sd = np.full(n, cons * cons), np.zeros(n)
+    else:
+        eq, eq_sd, _ = history.equivalent(now, cfg.crossing_times_s())
+        if not np.all(np.isfinite(eq) & np.isfinite(eq_sd)):
+            eq, eq_sd = np.full(n, now.amplitude_m), np.full(n, max(now.amplitude_std_m, 0.0))
+        ms, ms_sd = eq * eq, (eq + eq_sd) ** 2 - eq * eq
+    return CrossingMotion(viv, tuple(ms.tolist()), tuple(ms_sd.tolist()),
+                          status.classified or grown, grown and not status.classified, status.key,
+                          status.evaluate(cfg))
