@@ -130,3 +130,27 @@ def test_the_history_is_bounded_by_the_span() -> None:
         h.add([_now(1, 0.2, 5.0 * k, 0.02)], {1: 0.2})
     s = h.samples(1)
     assert s[-1][0] - s[1][0] < 148.5 and len(s) <= 31
+
+
+@pytest.mark.parametrize("classified", [True, False])
+def test_an_unknown_sigma_is_taken_as_large_as_the_amplitude(classified: bool) -> None:
+    """A fit that could not give its sigma (NaN) must not make the comfort input NaN (a NaN
+    mean square compares as 'limits met'): the amplitude counts with a sigma as large as itself
+    (sustained: (1 + k) A squared; else the equivalent's fallback A with sigma A)."""
+    from vivride_ros.advisory import AdvisoryConfig
+    from vivride_ros.exposure import crossing_motion
+    from vivride_ros.safety import ComponentStatus
+
+    cfg = AdvisoryConfig(vehicles=("car",), speed_min_kmh=40, speed_max_kmh=80, speed_step_kmh=20,
+                         uncertainty_sigma=2.0)
+    a = 0.03
+    now = ComponentNow(5, 0.328, 1e-4, 7, True, TrackState.QUIET, 100.0, a, math.nan, 0.0, 1e-4,
+                       20.0)
+    st = ComponentStatus(now, classified, 0.04 / 0.328, 0.1, 0.1, a, math.nan, math.nan, math.nan)
+    m = crossing_motion(st, ExposureHistory(148.5, 0.012), cfg)
+    ms, ms_sd = np.array(m.mean_square_m2), np.array(m.mean_square_std_m2)
+    assert np.all(np.isfinite(ms)) and np.all(np.isfinite(ms_sd))
+    if classified:
+        assert ms == pytest.approx(np.full(3, (3 * a) ** 2))
+    else:  # (a + sigma)^2 - a^2 with sigma = a
+        assert ms == pytest.approx(np.full(3, a * a)) and ms_sd == pytest.approx(np.full(3, 3 * a * a))

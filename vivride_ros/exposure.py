@@ -264,13 +264,15 @@ def crossing_motion(status: ComponentStatus, history: ExposureHistory, cfg: Advi
     now = status.now
     n = cfg.speeds_kmh().size
     grown = status.growing_for_s >= cfg.sustained_growth_s or history.grown(status.key)
+    # (an unknown sigma is taken as large as the amplitude)
+    sd = now.amplitude_std_m if math.isfinite(now.amplitude_std_m) else now.amplitude_m
     if status.classified or grown:  # it stays: the next vehicle feels it all the way
-        cons = now.amplitude_m + cfg.uncertainty_sigma * max(now.amplitude_std_m, 0.0)
+        cons = now.amplitude_m + cfg.uncertainty_sigma * max(sd, 0.0)
         ms, ms_sd = np.full(n, cons * cons), np.zeros(n)
     else:
         eq, eq_sd, _ = history.equivalent(now, cfg.crossing_times_s())
         if not np.all(np.isfinite(eq) & np.isfinite(eq_sd)):
-            eq, eq_sd = np.full(n, now.amplitude_m), np.full(n, max(now.amplitude_std_m, 0.0))
+            eq, eq_sd = np.full(n, now.amplitude_m), np.full(n, max(sd, 0.0))
         ms, ms_sd = eq * eq, (eq + eq_sd) ** 2 - eq * eq
     return CrossingMotion(viv, tuple(ms.tolist()), tuple(ms_sd.tolist()),
                           status.classified or grown, grown and not status.classified, status.key,
