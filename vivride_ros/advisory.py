@@ -19,6 +19,13 @@ Pure (no ROS). Two parts:
   once the amplitude is at least ``forecast_min_fraction`` of the closure amplitude. The estimate may be of any narrow-band deck motion, classified as VIV or not
   (:class:`VivInput` ``classified``): classification names what was seen, it never holds back a
   restriction the motion requires.
+* :func:`decide_crossing` — the policy the pipeline runs (issue 21): what "the measured motion
+  requires" is per limit. Closure: each component's conservative amplitude of now against
+  0.04/f, and the closure forecast (:func:`closure_decision`, as :func:`decide`). Comfort: the
+  motion a vehicle entering now would feel over its crossing at each candidate speed, every
+  component together (weighted mean squares add, :mod:`~vivride_ros.comfort.joint`), each
+  sustained one at its amplitude of now and any other at its equivalent amplitude over the last
+  crossing time (:mod:`~vivride_ros.exposure`).
 * :func:`comfort_limit_amplitude_m` / :func:`time_to_amplitude_s` — the comfort model's
   restriction amplitude at a frequency (bisection) and the forecast time to reach an amplitude.
 * :class:`AdvisoryHold` — the small state: the advisory in force is the most restrictive decision

@@ -31,6 +31,14 @@ step that re-estimated something; ComfortEstimate and /diagnostics follow full u
 steps anyway when no data arrived for two periods, so staleness is reported and the node never
 goes quiet.
 
+The advisory is never less restrictive than the measured motion requires, and that means, per
+limit (README "Advisory"; :func:`vivride_ros.advisory.decide_crossing`): *closure* on each
+component's conservative amplitude of now against 0.04/f (and its forecast within the clearance
+time), classified as VIV or not; *comfort* on the motion a vehicle entering now would feel over
+its crossing at each posted speed (L/v), of every component together: a sustained component (VIV,
+or an established growth) at its amplitude of now, any other at its equivalent amplitude
+sqrt(mean A^2) over the last crossing time (:mod:`vivride_ros.exposure`).
+
 Only stamps within the tolerance window around the node clock (``stamp_future_tolerance_s``,
 ``stamp_past_tolerance_s``) drive the schedule; others are refused, counted and named.
 
