@@ -154,3 +154,31 @@ def test_an_unknown_sigma_is_taken_as_large_as_the_amplitude(classified: bool) -
         assert ms == pytest.approx(np.full(3, (3 * a) ** 2))
     else:  # (a + sigma)^2 - a^2 with sigma = a
         assert ms == pytest.approx(np.full(3, a * a)) and ms_sd == pytest.approx(np.full(3, 3 * a * a))
+
+
+def _status(t: float, growing_for_s: float, rate: float = 0.0):  # noqa: ANN202
+    from vivride_ros.safety import ComponentStatus
+
+    now = ComponentNow(4, 0.557, 1e-4, 7, True, TrackState.QUIET, t, 0.03, 0.001, rate, 1e-4, 20.0)
+    return ComponentStatus(now, False, 0.04 / 0.557, 0.0365, 0.0365, 0.032, math.nan, math.nan,
+                           math.nan, growing_for_s)
+
+
+def test_an_established_growth_stays_sustained_for_one_crossing_after_it_stops() -> None:
+    """A component marked for its growth stays sustained while the longest crossing window
+    (148.5 s) still holds its growth, and is judged on its mean square after that (a buffeting
+    envelope that rose and then wanders, no decay significant); a significant decay ends it at
+    once."""
+    h = ExposureHistory(span_s=148.5, match_hz=0.012)
+    for t in np.arange(5.0, 105.0, 5.0):
+        h.add([_now(4, 0.557, float(t), 0.03)], {4: 0.557})
+    h.note_growth([_status(100.0, 30.0)], after_s=30.0, growth_sigma=3.0)
+    assert h.grown(4)
+    h.note_growth([_status(240.0, 0.0)], after_s=30.0, growth_sigma=3.0)
+    assert h.grown(4)  # 140 s after: a 148.5 s crossing still saw it grow
+    h.note_growth([_status(250.0, 0.0)], after_s=30.0, growth_sigma=3.0)
+    assert not h.grown(4)
+    h.note_growth([_status(300.0, 30.0)], after_s=30.0, growth_sigma=3.0)
+    assert h.grown(4)
+    h.note_growth([_status(305.0, 0.0, rate=-1e-3)], after_s=30.0, growth_sigma=3.0)
+    assert not h.grown(4)  # decay at 10 sigma

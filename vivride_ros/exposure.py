@@ -114,6 +114,8 @@ class _History:
     samples: list[tuple[float, float, float, float]] = field(default_factory=list)
     #: its amplitude when its growth became established (:meth:`ExposureHistory.note_growth`)
     grown_at_m: float | None = None
+    #: the last time its growth was significant, s
+    growing_at_s: float = -math.inf
 
 
 class ExposureHistory:
@@ -215,17 +217,26 @@ class ExposureHistory:
         """At a full update: a component whose growth has been significant for ``after_s`` is
         marked (at its amplitude of now); the mark stays until its decay is significant (a
         growth rate below ``-growth_sigma`` of its 1-sigma: the envelope falls, as a buffeting
-        one does after a rise), so a lock-in that grew and now holds stays sustained."""
+        one does after a rise), or until ``span_s`` (the longest crossing time) has passed
+        since its growth was last significant: a lock-in that grew and now holds stays
+        sustained while the crossing windows still hold its growth, and after that its
+        equivalent over the crossing is its amplitude (a buffeting envelope that rose and
+        wanders is judged on its mean square again)."""
         for st in statuses:
             h = self._by_key.get(st.key)
             if h is None:
                 continue
             g, g_sd = st.now.growth_rate_m_s, st.now.growth_rate_std_m_s
+            t = st.now.time_s
+            if st.growing_for_s > 0.0:
+                h.growing_at_s = max(h.growing_at_s, t)
             if st.growing_for_s >= after_s:
                 if h.grown_at_m is None:
                     h.grown_at_m = st.now.amplitude_m
-            elif (h.grown_at_m is not None and math.isfinite(g)
-                  and g < -growth_sigma * max(g_sd if math.isfinite(g_sd) else 0.0, 0.0)):
+            elif h.grown_at_m is not None and (
+                    t - h.growing_at_s > self.span_s
+                    or (math.isfinite(g)
+                        and g < -growth_sigma * max(g_sd if math.isfinite(g_sd) else 0.0, 0.0))):
                 h.grown_at_m = None
 
     def grown(self, key: int) -> bool:
