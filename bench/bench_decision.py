@@ -13,27 +13,35 @@
    amplitude (goal: within 20 %): the nominal forecast along the linear part of the growth
    window (now) and along the whole window's line (before; each ramp replayed again with
    ``safety.LINEAR_SIGMA = inf``), side by side, and whether their advisories are identical.
-4. No false alarms: hours of buffeting (11 modes, 0.5 % damping, N mm rms per mode) + traffic +
+4. Buffeting: hours of buffeting (11 modes, 0.5 % damping, N mm rms per mode) + traffic +
    heavy vehicles + spikes + drift + noise (the estimator tests' stream, 2 sensors at 10 Hz)
-   through the whole pipeline: false VIV events and non-NORMAL advisories per buffeting level.
+   through the whole pipeline, per level and seed: restrictions, founded and unfounded by issue
+   21's rule from the TRUE modal envelopes (scenarios.truth.CrossingOracle), false VIV events;
+   with ``--reference REV`` the same streams through that revision's pipeline, side by side.
 5. The real Bergsoysund recording (../shared/data) through the pipeline: levels published.
+6. Comfort of every component together, and over a crossing (issue 21): two and three steady
+   modes under their own comfort amplitudes, alone and together; an amplitude-modulated lock-in.
 
-    .venv/bin/python bench/bench_decision.py            # full run (24 h streams; ~20 min)
-    .venv/bin/python bench/bench_decision.py --quick    # 2 h streams
+    .venv/bin/python bench/bench_decision.py            # full run (24 h x 3 seeds x 4 levels: hours)
+    .venv/bin/python bench/bench_decision.py --quick    # 2 h streams, one seed
     .venv/bin/python bench/bench_decision.py --ramps -v # sections 1 and 3, every update
+    .venv/bin/python bench/bench_decision.py --buffeting --hours 8 --reference a434cac
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+# (a child of --reference imports that revision's vivride_ros, before anything imports this one's)
+sys.path.insert(0, sys.argv[2] if len(sys.argv) > 2 and sys.argv[1] == "--child" else str(ROOT))
 
 import vivride_ros  # noqa: E402,F401  (single-threaded BLAS before numpy)
 import numpy as np  # noqa: E402
@@ -187,90 +195,118 @@ def cold_start(tmp: Path, settings) -> None:  # noqa: ANN001
     print(f"  NORMAL published: {len(normal)} time(s) (goal: never)")
 
 
-def _buffeting_stream(hours: float, sigma: float, seed: int):  # noqa: ANN202
-    """The estimator tests' stream (deck_ambient: 11 modes, 0.5 % damping, traffic, heavy
-    vehicles, spikes, drift, noise; 2 sensors at 425/850 m of 1700 m, 10 Hz) and the TRUE
-    displacement envelope of each mode at its antinode (the same random draws, Hilbert
-    transform of the noise-free modal displacement)."""
-    from scipy.signal import hilbert
-
-    from vivride_ros.estimation.simulate import deck_ambient, sdof_random_accel
-
-    fs, n = 10.0, int(hours * 3600 * 10.0)
-    sig = deck_ambient(np.random.default_rng(seed), n, fs, [425.0, 850.0], 1700.0, FREQS, sigma)
-    rng = np.random.default_rng(seed)  # deck_ambient draws the modal responses first
-    w = 2 * np.pi * np.fft.rfftfreq(n, 1.0 / fs)
-    w[0] = np.inf
-    env = []
-    for f in FREQS:
-        acc = sdof_random_accel(rng, n, fs, f, 0.005, sigma)
-        disp = np.fft.irfft(np.fft.rfft(acc) / -(w**2), n)
-        env.append(np.abs(hilbert(disp)))
-    return fs, sig, np.array(env)
-
-
 FREQS = [0.082, 0.103, 0.121, 0.178, 0.197, 0.233, 0.276, 0.328, 0.381, 0.496, 0.557]
+XS = [425.0, 850.0]
 
 
-def false_alarms(hours: float, sigmas: list[float]) -> None:
+def buffeting_events(code_root: str | None, hours: float, sigma: float, seed: int) -> dict:
+    """The estimator tests' stream (deck_ambient: 11 modes, 0.5 % damping, traffic, heavy
+    vehicles, spikes, drift, noise; 2 sensors at 425/850 m of 1700 m, 10 Hz) through the
+    pipeline of this tree (``code_root`` None) or of another (a child process importing it):
+    every advisory change to a restriction (time s, level, band), false VIV events, CPU s."""
+    if code_root is not None:
+        out = subprocess.run([sys.executable, __file__, "--child", code_root, str(hours),
+                              str(sigma), str(seed)], capture_output=True, text=True)
+        if out.returncode:
+            raise RuntimeError(out.stderr[-2000:])
+        return json.loads(out.stdout.strip().splitlines()[-1])
     from vivride_ros.comfort.bridge import load_bridge
     from vivride_ros.estimation import SensorConfig
-    from vivride_ros.estimation.simulate import sine_modes
+    from vivride_ros.estimation.simulate import deck_ambient, sine_modes
     from vivride_ros.pipeline import Pipeline, PipelineConfig, StepSchedule
     from vivride_ros.runtime import make_comfort_evaluator
 
     settings = load_node_yaml()
     cfg = settings.advisory_config(1650.0)
     comfort = make_comfort_evaluator("table", "A", load_bridge(), None, tuple(settings["vehicles"]))
-    limits = []
-    for f in FREQS:
-        c = comfort_restriction_amplitude_m(comfort, f, cfg.vehicles, cfg.speeds_kmh(),
-                                            cfg.ovtv_limit, cfg.msi_limit_percent,
-                                            upper_m=cfg.closure_coefficient_m_hz / f)
-        limits.append(min(c, cfg.closure_coefficient_m_hz / f) if math.isfinite(c)
-                      else cfg.closure_coefficient_m_hz / f)
-    limits = np.array(limits)
-    print(f"\n## 4. False alarms over {hours:g} h of buffeting + traffic + faults (the estimator "
-          "tests' stream, 2 sensors at 10 Hz) through the pipeline")
-    print("Oracle: the TRUE modal envelopes against each mode's smallest limit (comfort model at "
-          "its frequency, or 0.04/f): a restriction is founded when some mode's true envelope "
-          "reached 90 % of its limit within 60 s before it.")
-    print(f"{'rms/mode m':>10} {'seed':>5} {'false VIV':>9} {'restrictions':>12} {'unfounded':>9} "
-          f"{'true env>limit s':>16} {'max env/limit':>13} {'max A+2s/limit':>14} {'x real time':>11}")
-    runs = [(0.006, 2026)] + [(s, 11) for s in sigmas]
-    for sigma, seed in runs:
-        fs, sig, env = _buffeting_stream(hours, sigma, seed)
-        ratio = env / limits[:, None]
-        worst_true = ratio.max(axis=0)  # per sample
-        sensors = [SensorConfig(f"s{i}", x, ("z",), fs) for i, x in enumerate((425.0, 850.0))]
-        pipe = Pipeline(sensors, comfort, PipelineConfig(advisory=cfg),
-                        tracker_params=settings.tracker, modes=sine_modes(FREQS, 1700.0))
-        sched = StepSchedule(settings["safety_period_s"])
-        events, restrict, unfounded, prev, worst = 0, 0, 0, False, 0.0
-        n, nb = sig[0].size, int(fs)
-        t1 = time.perf_counter()
-        for i in range(0, n, nb):
-            t = i / fs
-            for s, a in zip(sensors, sig):
-                pipe.add_block(s.id, t, fs, a[i:i + nb])
-            for ts in sched.advance(t + (nb - 1) / fs):
-                out = pipe.tick(ts)
-                if out is None:
-                    continue
-                if out.is_viv and not prev:
-                    events += 1
-                prev = out.is_viv
-                if (out.advisory_changed and out.advisory is not None
-                        and out.advisory.level.name != "NORMAL"):
-                    restrict += 1
-                    k = int(ts * fs)
-                    if worst_true[max(k - int(60 * fs), 0):k + 1].max(initial=0.0) < 0.9:
-                        unfounded += 1
-                worst = max([worst] + [c.criticality for c in out.components])
-        wall = time.perf_counter() - t1
-        print(f"{sigma:10.3f} {seed:5d} {events:9d} {restrict:12d} {unfounded:9d} "
-              f"{np.sum(worst_true > 1.0) / fs:16.0f} {worst_true.max():13.2f} {worst:14.2f} "
-              f"{hours * 3600 / wall:11.0f}")
+    fs, n = 10.0, int(hours * 3600 * 10.0)
+    sig = deck_ambient(np.random.default_rng(seed), n, fs, XS, 1700.0, FREQS, sigma)
+    sensors = [SensorConfig(f"s{i}", x, ("z",), fs) for i, x in enumerate(XS)]
+    pipe = Pipeline(sensors, comfort, PipelineConfig(advisory=cfg),
+                    tracker_params=settings.tracker, modes=sine_modes(FREQS, 1700.0))
+    sched = StepSchedule(settings["safety_period_s"])
+    events, viv, prev = [], 0, False
+    nb = int(fs)
+    cpu = time.process_time()
+    for i in range(0, n, nb):
+        t = i / fs
+        for s, a in zip(sensors, sig):
+            pipe.add_block(s.id, t, fs, a[i:i + nb])
+        for ts in sched.advance(t + (nb - 1) / fs):
+            out = pipe.tick(ts)
+            if out is None:
+                continue
+            viv += out.is_viv and not prev
+            prev = out.is_viv
+            a = out.advisory
+            if out.advisory_changed and a is not None and a.level.name != "NORMAL":
+                events.append((ts, a.level.name, a.min_speed_kmh, a.max_speed_kmh, a.reason))
+    return {"events": events, "viv": int(viv), "cpu_s": time.process_time() - cpu}
+
+
+def false_alarms(hours: float, sigmas: list[float], seeds: list[int], reference: str | None,
+                 tmp: Path) -> None:
+    from vivride_ros.comfort.bridge import load_bridge
+    from vivride_ros.estimation.simulate import deck_ambient_truth
+    from vivride_ros.runtime import make_comfort_evaluator
+    from vivride_ros.scenarios.truth import CrossingOracle
+
+    settings = load_node_yaml()
+    cfg = settings.advisory_config(1650.0)
+    comfort = make_comfort_evaluator("table", "A", load_bridge(), None, tuple(settings["vehicles"]))
+    ref_root = None
+    if reference:
+        from bench_worker import reference_tree
+
+        ref_root = str(reference_tree(reference, tmp))
+    print(f"\n## 4. Buffeting over {hours:g} h per level and seed (the estimator tests' stream, 2 "
+          "sensors at 10 Hz: 11 modes at N mm rms each, traffic, heavy vehicles, spikes, drift)")
+    print("Oracle (issue 21), from the TRUE modal envelopes and the comfort model at the true "
+          "frequencies: a SPEED_LIMIT is founded when some speed it rules out is founded: some "
+          "mode's sqrt(mean A^2) over the crossing window [t - L/v, t] reaches 90 % of its comfort "
+          "amplitude for v ('per mode'), or the modes together, each at that amplitude / 0.9, "
+          "restrict v by the model ('joint'); a CLOSURE when some mode's true amplitude reaches 90 % "
+          "of 0.04/f (or comfort at every speed). 'closures' counts CLOSUREs the closure rule does "
+          "not found; 'at start': unfounded ones within the first crossing time (148.5 s), where "
+          "no history exists and the equivalent is the amplitude of now.")
+    trees = [("this tree", None)] + ([(f"{reference}", ref_root)] if ref_root else [])
+    print(f"{'tree':>10} {'rms m':>6} {'seed':>5} {'restrictions':>12} {'founded':>7} "
+          f"{'unfounded':>9} {'(joint)':>7} {'at start':>8} {'closures':>8} {'false VIV':>9} "
+          f"{'x real time':>11}")
+    start_s = float(cfg.crossing_times_s().max())
+    for sigma in sigmas:
+        for seed in seeds:
+            fs, n = 10.0, int(hours * 3600 * 10.0)
+            _, env = deck_ambient_truth(np.random.default_rng(seed), n, fs, XS, 1700.0, FREQS, sigma)
+            oracle = CrossingOracle(env, fs, FREQS, comfort, cfg)
+            for label, root in trees:
+                r = buffeting_events(root, hours, sigma, seed)
+                per_mode = joint = bad_close = at_start = 0
+                for t, level, lo, hi, reason in r["events"]:
+                    lo = math.nan if lo is None else lo
+                    hi = math.nan if hi is None else hi
+                    pm, jt = oracle.judge(level, lo, hi, t)
+                    per_mode += pm
+                    joint += jt
+                    bad_close += level == "CLOSURE" and not oracle.closure_founded(t)
+                    # unfounded within one crossing time of the start: no history yet, the
+                    # equivalent is the amplitude of now (no NORMAL without evidence)
+                    at_start += not pm and t < start_s
+                    if VERBOSE:
+                        print(f"{'':>24}{t:8.0f} s {level:11s} {lo:4.0f}-{hi:<4.0f} founded "
+                              f"{pm}/{jt}: {reason}")
+                k = len(r["events"])
+                print(f"{label:>10} {sigma:6.3f} {seed:5d} {k:12d} {per_mode:7d} {k - per_mode:9d} "
+                      f"{k - joint:7d} {at_start:8d} {bad_close:8d} {r['viv']:9d} "
+                      f"{hours * 3600 / r['cpu_s']:11.0f}")
+
+
+def _child(code_root: str, hours: str, sigma: str, seed: str) -> None:
+    sys.path.insert(0, code_root)
+    import vivride_ros as v  # noqa: F401
+
+    assert Path(v.__file__).resolve().is_relative_to(Path(code_root).resolve())
+    print(json.dumps(buffeting_events(None, float(hours), float(sigma), int(seed))))
 
 
 def bergsoysund(tmp: Path) -> None:
@@ -300,26 +336,114 @@ def _print_forecasts() -> None:
     print("\n".join(_FORECAST))
 
 
+def crossing(tmp: Path, settings) -> None:  # noqa: ANN001
+    """Section 6: comfort of every component together, and over a crossing."""
+    from vivride_ros.scenarios.truth import (component_amplitudes, equivalent_envelope_m,
+                                             joint_crossing_scale, restricts_jointly)
+
+    rt = build_pipeline(settings)
+    cfg = rt.pipeline.config.advisory
+
+    def a_comfort(f: float) -> float:
+        return comfort_restriction_amplitude_m(rt.pipeline.comfort, f, cfg.vehicles,
+                                               cfg.speeds_kmh(), cfg.ovtv_limit, cfg.msi_limit_percent)
+
+    print("\n## 6. Comfort of every component together, and over a crossing (issue 21)")
+    print("Steady modes, each ramped in over 60 s (after 100 s quiet) to a fraction of its own "
+          "comfort amplitude, alone and together; the true joint crossing from the comfort model's "
+          "parts at the true amplitudes; the joint truth checked by its deterministic evaluation. "
+          "Columns: first restriction, its lag from the true joint crossing, first CLOSURE.")
+    no_forecast = load_node_yaml(None, {"forecast_persist_s": 600.0})
+    for freqs, frac in (((0.276, 0.381), 0.8), ((0.197, 0.276, 0.381), 0.62)):
+        amps = [frac * a_comfort(f) for f in freqs]
+        tones = list(zip(freqs, amps))
+        t_joint = 100.0 + 60.0 * joint_crossing_scale(rt.pipeline.comfort, cfg, tones)
+        print(f"  {' + '.join(f'{f:g} Hz x {a:.4f} m' for f, a in tones)}: jointly over by the "
+              f"deterministic model {restricts_jointly(tones, cfg)}, alone "
+              f"{[restricts_jointly([t], cfg) for t in tones]}; true joint crossing {t_joint:.1f} s")
+        for label, st in (("forecast off", no_forecast), ("defaults", settings)):
+            for which in [tones] + [[t] for t in tones]:
+                sc, res, _ = run_scenario(tmp, "steady_modes", st, fs_hz=10.0,
+                                          frequencies_hz=tuple(f for f, _ in which),
+                                          amplitudes_m=tuple(a for _, a in which),
+                                          quiet_s=100.0, ramp_s=60.0, duration_s=300.0)
+                t_r = first_change(res, T0, {"SPEED_LIMIT", "CLOSURE"})
+                t_c = first_change(res, T0, {"CLOSURE"})
+                lag = t_r - t_joint if len(which) > 1 else math.nan
+                print(f"    {label:>12} {'+'.join(f'{f:g}' for f, _ in which):>18}: restricted "
+                      f"{t_r:6.1f} s (lag {lag:5.1f} s), CLOSURE {t_c:6.1f} s")
+    print("Amplitude-modulated lock-in, 0.328 Hz, envelope 0.05-0.2 m with a 90 s period (the "
+          "mean square's equivalent 0.136 m > comfort 0.103 m; 0.2 m > closure 0.122 m):")
+    sc, res, _ = run_scenario(tmp, "beating_lockin", settings, fs_hz=10.0)
+    t = np.arange(0.0, sc.truth["duration_s"], 0.1)
+    (f0,), (a,) = component_amplitudes(sc.truth, t)
+    eq40 = equivalent_envelope_m(a, 0.1, cfg.crossing_times_s()[0])
+    a_c40 = comfort_restriction_amplitude_m(rt.pipeline.comfort, f0, cfg.vehicles, np.array([40.0]),
+                                            cfg.ovtv_limit, cfg.msi_limit_percent)
+    fresh = [(o.time_s - T0, o.decision) for o in res.outputs if o.decision is not None]
+
+    def founded(pairs):  # noqa: ANN001, ANN202
+        return [(tt, d) for tt, d in pairs if tt >= 90.0 + 148.5
+                and eq40[min(int(tt * 10), a.size - 1)] >= a_c40 / 0.9]
+
+    def met(pairs) -> int:  # noqa: ANN001
+        return sum(d.level.name != "NORMAL" and not d.min_speed_kmh <= 40.0 for _, d in pairs)
+
+    # the advisory in force (the hold keeps a restriction between the envelope's peaks), and
+    # each step's own decision
+    advised = founded([(o.time_s - T0, o.advisory) for o in res.outputs if o.advisory is not None])
+    decided = founded(fresh)
+    ups = t[1:][(a[1:] > 0.04 / f0) & (a[:-1] <= 0.04 / f0)]
+    lags = [min((tt - tc for tt, d in fresh if tt >= tc and d.level.name == "CLOSURE"),
+                default=math.nan) for tc in ups]
+    print(f"  steps where the true mean square founds the 40 km/h restriction: advisory in force "
+          f"{len(advised)}, restricted in {met(advised)}; decisions {len(decided)}, restricting in "
+          f"{met(decided)}; true passings of 0.04/f: {len(ups)}, the decision CLOSURE after "
+          f"{', '.join(f'{x:.1f}' for x in lags)} s")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--quick", action="store_true", help="2 h false-alarm streams")
+    ap.add_argument("--quick", action="store_true", help="2 h buffeting streams, one seed")
     ap.add_argument("--ramps", action="store_true",
                     help="sections 1 and 3 only (the ramps' lags and forecasts; ~1 min)")
+    ap.add_argument("--buffeting", action="store_true", help="section 4 only")
+    ap.add_argument("--crossing", action="store_true", help="section 6 only")
+    ap.add_argument("--hours", type=float, default=None, help="buffeting hours per level and seed")
+    ap.add_argument("--levels", type=float, nargs="+", default=[0.008, 0.010, 0.012, 0.015],
+                    metavar="M", help="buffeting rms per mode, m (default 8, 10, 12, 15 mm)")
+    ap.add_argument("--seeds", type=int, nargs="+", default=None,
+                    help="buffeting seeds (default 11 12 13; --quick 11)")
+    ap.add_argument("--reference", default=None, metavar="REV",
+                    help="also run section 4 on the vivride_ros of git revision REV, same streams")
     ap.add_argument("-v", "--verbose", action="store_true",
-                    help="every update of the forecast table, not every sixth")
+                    help="every update of the forecast table, every restriction of section 4")
+    ap.add_argument("--child", nargs=4, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.child:
+        _child(*args.child)
+        return 0
     global VERBOSE
     VERBOSE = args.verbose
     settings = load_node_yaml()
+    hours = args.hours if args.hours is not None else (2.0 if args.quick else 24.0)
+    seeds = args.seeds or ([11] if args.quick else [11, 12, 13])
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
+        if args.buffeting or args.crossing:
+            if args.buffeting:
+                false_alarms(hours, args.levels, seeds, args.reference, tmp)
+            if args.crossing:
+                crossing(tmp, settings)
+            return 0
         ramps(tmp, settings)
         if args.ramps:
             _print_forecasts()
             return 0
         cold_start(tmp, settings)
         _print_forecasts()
-        false_alarms(2.0 if args.quick else 24.0, [0.004, 0.006, 0.008, 0.010, 0.012])
+        false_alarms(hours, args.levels, seeds, args.reference, tmp)
+        crossing(tmp, settings)
         bergsoysund(tmp)
     return 0
 
