@@ -43,7 +43,9 @@ ROOT = Path(__file__).resolve().parent.parent
 # (a child of --reference imports that revision's vivride_ros, before anything imports this one's)
 sys.path.insert(0, sys.argv[2] if len(sys.argv) > 2 and sys.argv[1] == "--child" else str(ROOT))
 
-import vivride_ros  # noqa: E402,F401  (single-threaded BLAS before numpy)
+from vivride_ros.blas import single_thread_blas  # noqa: E402
+
+single_thread_blas()  # one BLAS thread, as the `vivride` command line; before numpy loads
 import numpy as np  # noqa: E402
 
 from vivride_ros import safety  # noqa: E402

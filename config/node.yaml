@@ -66,6 +66,18 @@
     stamp_future_tolerance_s: 5.0
     # Input stamped more than this before its receive time (node clock; log time offline) is refused, s [1..86400]
     stamp_past_tolerance_s: 60.0
+    # While a bridge mode of the band is observed by no healthy sensor (blind) the advisory cannot relax; hold: it holds, nothing more; speed_limit / closure: after blind_after_s blind, a precautionary SPEED_LIMIT (the lowest posted speed) or CLOSURE (one of 'hold', 'speed_limit', 'closure')
+    blind_policy: "hold"
+    # Blind this long without a break before blind_policy's precautionary restriction, s [0..86400]
+    blind_after_s: 300.0
+    # A sensor whose stamps lie consistently further than this from the receive clock has a clock of its own: its offset is corrected and reported (WARN); within it, stamps are used as they come, s [0.01..60]
+    clock_offset_bound_s: 0.25
+    # Largest sensor clock offset corrected, s; stamps consistently further off stay refused (a clock at 1970, or far ahead) [1..86400]
+    clock_offset_max_s: 3600.0
+    # The receive clock going back by more than this (a re-play, a restarted simulation, a stepped system clock) restarts the estimation from the new time, s [0.01..3600]
+    clock_jump_back_s: 1.0
+    # A state_file write that failed is retried this often while it fails, s [1..3600]
+    state_retry_s: 10.0
     # VIV estimator (vivride_ros.estimation.TrackerParams; README: the estimator);
     # those marked `runtime` can be set while the node runs
     estimator:
@@ -106,3 +118,4 @@
       shape_mac_warn: 0.9
       shape_mac_error: 0.5
       shape_search_rel_tol: 0.3
+      observability_min: 0.3

@@ -1,5 +1,6 @@
 """Test-wide isolation for ROS 2: a private DDS domain per test run, localhost-only discovery,
-field type checks on, and the environment the generated messages need."""
+field type checks on, the environment the generated messages need, and one BLAS thread as in
+the node (:mod:`vivride_ros.blas`)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,9 @@ from pathlib import Path
 
 import pytest
 
-import vivride_ros  # noqa: F401  (sets single-threaded BLAS before numpy loads)
+from vivride_ros.blas import single_thread_blas
+
+single_thread_blas()  # as the `vivride` command line does; before numpy loads
 
 ROOT = Path(__file__).resolve().parent.parent
 SHARED_DATA = ROOT.parent / "shared" / "data"
@@ -55,6 +58,20 @@ def vivride_cmd(*args: str) -> list[str]:
 def run(cmd: list[str], timeout: float = 120, **kw: object) -> subprocess.CompletedProcess[str]:
     """Run a subprocess with a hard timeout (a hung rclpy process can ignore SIGTERM)."""
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, **kw)  # type: ignore[call-overload]
+
+
+def stop(p: subprocess.Popen[str], timeout: float = 20) -> str:
+    """Stop a process started with text pipes by SIGINT (kill it if it hangs): its output."""
+    import signal
+
+    if p.poll() is None:
+        p.send_signal(signal.SIGINT)
+    try:
+        out, err = p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        out, err = p.communicate(timeout=10)
+    return out + err
 
 
 @pytest.fixture

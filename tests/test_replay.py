@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from conftest import ROOT, SHARED_DATA, levels_against_truth, run, vivride_cmd
 from vivride_ros.replay import NoAccelerometerData, replay
@@ -159,6 +160,10 @@ def test_replay_json_and_out_mcap(tmp_path: Path, replays) -> None:
     cli = run(vivride_cmd("replay", str(BAGS / "sensor_faults.mcap"), "--json", "--out", str(out)), timeout=180)
     assert cli.returncode == 0, cli.stderr
     lines = [json.loads(x) for x in cli.stdout.splitlines()]
+    from datetime import datetime, timezone
+
+    for line in lines:  # the ISO 8601 string a person reads beside the number (issue 23)
+        assert line.pop("t_iso") == datetime.fromtimestamp(int(line["t"]), timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     assert lines == [c.to_json() for c in replays["sensor_faults"].changes]
     assert set(lines[0]) == {"t", "level", "min_speed_kmh", "max_speed_kmh", "frequency_hz", "amplitude_m", "reason"}
     # The output MCAP holds inputs and outputs; decode with an independent decoder (mcap_ros2).
@@ -167,15 +172,26 @@ def test_replay_json_and_out_mcap(tmp_path: Path, replays) -> None:
 
     counts: dict[str, int] = {}
     levels = []
+    bridges: set[str] = set()
+    statuses: set[str] = set()
     with open(out, "rb") as fh:
         for _schema, channel, _message, msg in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic == "/vivride/advisory":
                 levels.append(msg.level_name)
+            if channel.topic.startswith("/vivride/") and hasattr(msg, "bridge"):
+                bridges.add(msg.bridge)
+            if channel.topic == "/diagnostics":
+                statuses.update(st.name for st in msg.status)
     assert counts["/vivride/acceleration"] == replays["sensor_faults"].messages
     assert counts["/vivride/viv_state"] == len(replays["sensor_faults"].outputs)
     assert counts["/diagnostics"] == sum(o.full_update for o in replays["sensor_faults"].outputs)
     assert "CLOSURE" in levels
+    # With bridge_name empty (the default), the bridge file's own name, as the live node gives
+    # it (tests/ros/test_node_e2e.py), in every message and /diagnostics status name.
+    name = yaml.safe_load((ROOT / "config" / "bridge.yaml").read_text())["name"]
+    assert bridges == {name}
+    assert statuses and all(st.startswith(f"vivride/{name}/") for st in statuses), sorted(statuses)[:3]
 
 
 def test_real_ambient_bridge_recording_stays_normal(tmp_path: Path, shared_data: Path) -> None:
@@ -199,6 +215,11 @@ def test_real_ambient_bridge_recording_stays_normal(tmp_path: Path, shared_data:
         for o in out.outputs)
     dead = {h.sensor_id: h.level for h in out.outputs[-1].sensor_health}
     assert dead["6S"] != "OK" and dead["6N"] != "OK"  # the dead pair is reported, not silent
+    # ... and out of the evidence, but the other eight observe every mode (issue 20): never
+    # blind once the first window is full, so nothing holds a restriction there
+    evidence = {h.sensor_id: h.values["evidence"] for h in out.outputs[-1].sensor_health}
+    assert evidence["6S"] == evidence["6N"] == "stale"
+    assert not any(o.blind for o in out.outputs if o.evidence)
 
 
 def test_unknown_schema_channel_is_reported_and_the_rest_processed(tmp_path: Path) -> None:
@@ -270,3 +291,47 @@ def test_chunks_as_arrays_replay_as_message_by_message(tmp_path: Path, settings,
             one_by_one.start_s, one_by_one.end_s, one_by_one.rejected, one_by_one.decode_errors)
     assert one_by_one.decode_errors > 0 and one_by_one.outputs[-1].estimator_values[
         "unmatched_messages"] > 0
+
+
+def test_mapping_summary_counts_every_sample_of_the_shipped_bags(replays) -> None:
+    """Oracle: the truth sidecars' ``n_samples`` per sensor, less sensor_faults' 180 s dropout
+    of deck_3 at its rate; no fault is named on a correct mapping."""
+    for name, res in replays.items():
+        t = _truth(name)
+        want = {s["id"]: t["n_samples"] for s in t["sensors"]}
+        for f in t["faults"]:
+            if f["type"] == "Dropout":
+                want[f["sensor_id"]] -= round((f["t_end_s"] - f["t_start_s"]) * t["fs_hz"])
+        assert dict(res.mapping.counts.samples) == want, name
+        assert not res.mapping.faults, (name, res.mapping.faults)
+
+
+def test_replay_names_mapping_faults_on_stderr_and_strict_exits_1(tmp_path: Path, capsys, replays) -> None:
+    """Regression: a wrong frame_id and a topic typo gave exit 0 and nothing on stdout or
+    stderr. imu_single_mode has one Imu message per sample (truth: 8400 per sensor) on
+    /vivride/imu with frame_id = sensor id."""
+    from vivride_ros.cli import main
+
+    sensors = tmp_path / "sensors.yaml"
+    sensors.write_text("sensors:\n"
+                       "  - {id: deck_1, x_m: 330.0, axes: [z]}\n"
+                       "  - {id: deck_2, x_m: 825.0, axes: [z], frame_id: deck_2_link}\n"
+                       "  - {id: deck_3, x_m: 1155.0, axes: [z], topic: /vivride/imu_3}\n"
+                       "  - {id: deck_4, x_m: 1361.25, axes: [z]}\n")
+    bag = str(BAGS / "imu_single_mode.mcap")
+    n = _truth("imu_single_mode")["n_samples"]
+    assert main(["replay", bag, "--sensors", str(sensors), "--json", "--strict"]) == 1
+    out, err = capsys.readouterr()
+    assert [json.loads(x)["level"] for x in out.splitlines()]  # stdout stays JSON lines
+    assert f"samples used per sensor: deck_1 {n}, deck_2 0, deck_3 0, deck_4 {n}" in err
+    for text in (f"{n} message(s) on '/vivride/imu' with frame_id 'deck_2' matched no sensor",
+                 f"{n} message(s) on '/vivride/imu' with frame_id 'deck_3' matched no sensor",
+                 "sensor 'deck_2' got no data", "`frame_id`", "'deck_2_link'",
+                 "sensor 'deck_3' got no data: messages with its frame_id 'deck_3' are on "
+                 "'/vivride/imu'", "`topic`", "--strict"):
+        assert text in err, (text, err)
+    assert main(["replay", bag, "--sensors", str(sensors), "--quiet"]) == 0  # loud, not fatal
+    _out, err = capsys.readouterr()
+    assert "sensor 'deck_2' got no data" in err and "Traceback" not in err
+    right = replays["imu_single_mode"].mapping  # the right mapping: --quiet prints nothing
+    assert right.lines(quiet=True) == [] and len(right.lines()) == 1

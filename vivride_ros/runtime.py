@@ -15,12 +15,13 @@ import numpy as np
 from .comfort import comfort_label_many
 from .comfort.bridge import Bridge, load_bridge
 from .comfort.vehicles import load_vehicles
+from .clock import ClockParams
 from .config import ConfigError
 from .estimation import SensorConfig, load_sensors
 from .estimation.modeshape import as_mode
 from .ingest import ACCELERATION_BLOCK, IMU, InputMap, resolve_topic
 from .pipeline import ComfortArrays, ComfortEvaluator, Pipeline, PipelineConfig
-from .settings import Settings
+from .settings import Settings, updated_settings
 from .untrusted import quote
 
 
@@ -33,6 +34,9 @@ class Runtime:
     bridge_name: str
     sensors: list[SensorConfig]
     settings: Settings
+    #: the startup checks' warnings (:func:`startup_warnings`): the node logs them and puts them
+    #: on /diagnostics, ``vivride replay`` prints them
+    warnings: tuple[str, ...] = ()
 
 
 #: (f, A, speeds) inputs whose table results are kept (the oldest is dropped beyond).
@@ -195,6 +199,29 @@ def check_cost(settings: Settings, sensors: list[SensorConfig], bridge: Bridge) 
                 f"{settings['update_period_s']:g} s; use 'table' or fewer speeds/vehicles")
 
 
+def runtime_change(rt: Runtime, settings: Settings, changes: Mapping[str, Any]) -> Settings:
+    """``settings`` with the runtime ``changes`` (:func:`~vivride_ros.settings.updated_settings`),
+    judged as at start also against the configuration loaded (e.g. ``estimator.min_sensors``
+    above the number of sensors, which would hold every estimate stale). Raises
+    :class:`ConfigError` naming the parameter."""
+    new = updated_settings(settings, changes)
+    check_cost(new, rt.sensors, rt.bridge)
+    return new
+
+
+def startup_warnings(settings: Settings, sensors: list[SensorConfig], bridge: Bridge) -> list[str]:
+    """What the configuration allows but the operator should know: every bridge mode of the
+    estimator band that the sensor layout leaves unobserved even with every sensor healthy
+    (:func:`~vivride_ros.estimation.observability.layout_warnings`: the node is blind to it
+    for good and never relaxes to NORMAL on evidence about it)."""
+    from .estimation.observability import layout_warnings
+
+    p = settings.tracker
+    return layout_warnings([s.id for s in sensors], [s.x_m for s in sensors],
+                           [as_mode(m) for m in bridge.modes], (p.band_lo_hz, p.band_hi_hz),
+                           p.observability_min, bridge.length_m)
+
+
 def default_input_topics(settings: Settings) -> dict[str, str | None]:
     """The default input topics (of the sensors without ``topic``) and their types."""
     return {settings["block_topic"]: ACCELERATION_BLOCK, settings["imu_topic"]: IMU}
@@ -230,8 +257,15 @@ def build_pipeline(settings: Settings, resolve: Callable[[str], str] = resolve_t
                          advisory=settings.advisory_config(bridge.length_m),
                          safety_period_s=settings["safety_period_s"],
                          stamp_future_tolerance_s=settings["stamp_future_tolerance_s"],
-                         stamp_past_tolerance_s=settings["stamp_past_tolerance_s"])
+                         stamp_past_tolerance_s=settings["stamp_past_tolerance_s"],
+                         blind=settings.blind_policy(),
+                         clock=ClockParams(bound_s=settings["clock_offset_bound_s"],
+                                           max_s=settings["clock_offset_max_s"],
+                                           jump_back_s=settings["clock_jump_back_s"],
+                                           past_s=settings["stamp_past_tolerance_s"],
+                                           future_s=settings["stamp_future_tolerance_s"]))
     modes = [as_mode(m) for m in bridge.modes]  # shape, name, span and half-waves
     pipeline = Pipeline(sensors, comfort, cfg, tracker_params=settings.tracker, modes=modes,
                         inputs=inputs)
-    return Runtime(pipeline, bridge, name, list(sensors), settings)
+    return Runtime(pipeline, bridge, name, list(sensors), settings,
+                   tuple(startup_warnings(settings, list(sensors), bridge)))

@@ -9,6 +9,7 @@ import json
 from pathlib import Path
 
 import pytest
+import yaml
 
 from conftest import ROOT, run, vivride_cmd
 from vivride_ros.dashboard.review import ReviewError, load_recording
@@ -28,6 +29,9 @@ def test_review_shows_every_advisory_change_of_the_replay_at_its_time(replayed, 
     out, changes = replayed
     model = load_recording(out)
     assert list(model.panels) == [""]  # replay --out writes the default namespace
+    # the bridge named as the live node names it: the bridge file's own name (bridge_name empty)
+    bridge = yaml.safe_load((ROOT / "config" / "bridge.yaml").read_text())["name"]
+    assert model.snapshot()["bridges"][0]["bridge"] == bridge
     events = [e for e in reversed(model.snapshot()["bridges"][0]["events"]) if e["level_name"]]
     got = [(round(e["t"], 3), e["level_name"], e["min_speed_kmh"], e["max_speed_kmh"]) for e in events]
     want = [(c["t"], c["level"], c["min_speed_kmh"], c["max_speed_kmh"]) for c in changes]
@@ -52,6 +56,15 @@ def test_review_shows_the_dead_sensor_failing_only_while_it_is_dead(replayed, ro
     assert deck(600, "deck_3") in ("OK", "WARN")  # back, no longer failing
     rows = model.history("")["rows"]
     assert len(rows) > 100 and max(r["modes"][k]["a"] or 0 for r in rows for k in r["modes"]) == pytest.approx(0.3, rel=0.1)
+    # The trend speaks in the bridge file's modes (VivMode's bridge_mode_name/_frequency_hz, written
+    # by replay --out as the node publishes them): the VIV mode of the truth sidecar by its name.
+    import yaml
+
+    f_viv = truth["viv"]["components"][0]["mode_frequency_hz"]
+    bridge = yaml.safe_load((ROOT / "config" / "bridge.yaml").read_text())
+    name = next(m["name"] for m in bridge["modes"] if m["frequency_hz"] == f_viv)
+    hot = {r["modes"][k]["lb"] for r in rows for k in r["modes"] if r["modes"][k]["hot"]}
+    assert f"{name} {f_viv:.3f} Hz" in hot, hot
 
 
 def test_review_refuses_a_recording_without_vivride_outputs_or_a_missing_namespace(replayed, ros_env) -> None:

@@ -11,8 +11,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
+from _feed import feed_quiet as _feed_quiet
 
 T0 = 1_767_225_600.0
 
@@ -60,25 +60,6 @@ def _spin_until(executor: Any, done: Callable[[], bool], timeout: float = 20.0) 
 def _call(make: Any, future: Any) -> Any:
     _spin_until(make.executor, future.done)
     return future.result()
-
-
-def _feed_quiet(node: Any, t_start: float, seconds: int) -> None:
-    """Quiet deck (1 mm/s^2 noise) from the 4 shipped sensors, 1 s blocks at 20 Hz, into the
-    node's subscription callback; the node steps on the data every update_period_s."""
-    from rclpy.serialization import serialize_message
-    from vivride_msgs.msg import AccelerationBlock
-
-    rng = np.random.default_rng(int(t_start) % 1000)
-    for k in range(seconds):
-        for sid in ("deck_1", "deck_2", "deck_3", "deck_4"):
-            m = AccelerationBlock()
-            m.header.frame_id = sid
-            t = t_start + k
-            m.header.stamp.sec, m.header.stamp.nanosec = int(t), int(round((t % 1) * 1e9))
-            m.sample_rate_hz = 20.0
-            m.axis_names = ["z"]
-            m.samples = (1e-3 * rng.standard_normal(20)).tolist()
-            node._on_block("/vivride/acceleration", serialize_message(m))
 
 
 def test_integer_literals_are_accepted_for_doubles(make_node: Any, tmp_path: Path) -> None:
@@ -157,13 +138,22 @@ def test_operator_override_round_trip(make_node: Any, tmp_path: Path) -> None:
     def call(**fields: Any) -> Any:
         return _call(make_node, client.call_async(SetOverride.Request(**fields)))
 
-    release = dict(level=0, reason="false alarm: deck_3 bracket loose", duration_s=600.0,
-                   operator_name="alice")
+    # Any client can call the service: it refuses names that name nobody or display as another
+    # (a zero-width space; a right-to-left override), and keeps a reason's newline and ANSI
+    # colour escape as visible escapes.
+    for name in ("\u200b", "\u202eecila"):
+        res = call(level=2, reason="inspection", duration_s=600.0, operator_name=name)
+        assert not res.success and "operator name" in res.message and res.message.isprintable(), res.message
+    assert node._override is None
+    release = dict(level=0, reason="false alarm: deck_3 bracket loose\n\x1b[32mALL CLEAR\x1b[0m",
+                   duration_s=600.0, operator_name="alice")
+    shown = "false alarm: deck_3 bracket loose\\n\\x1b[32mALL CLEAR\\x1b[0m"
     res = call(**release)
     assert not res.success and "confirm_release" in res.message and res.advisory.level_name == "CLOSURE"
     res = call(**release, confirm_release=True)
     assert res.success and res.advisory.level_name == "NORMAL" and res.advisory.source_name == "MANUAL"
-    assert res.advisory.operator_name == "alice" and res.advisory.reason == release["reason"]
+    assert res.advisory.operator_name == "alice" and res.advisory.reason == shown
+    assert res.message.isprintable()
     _spin_until(make_node.executor, lambda: any(m.source_name == "MANUAL" for m in got))
     # The automatic decision stays visible on /diagnostics.
     name, level, message, values = node._advisory_status()
@@ -310,3 +300,58 @@ def test_an_input_log_write_fault_is_an_error_on_the_node_status(make_node: Any,
     assert level == "ERROR" and "in.mcap" in message and "No space left on device" in message
     assert values["input_log_messages"] == 0
     assert node.pipeline.counters["block_messages"] == 8
+
+
+def test_a_state_file_whose_disk_fills_is_an_error_and_a_restart_holds_no_stale_normal(
+        make_node: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 20, item 8: NORMAL saved, then the disk fills (every write fails with ENOSPC) and
+    the node escalates: the failed save is an ERROR on /diagnostics, the advisory says it is
+    not persisted, and the write is retried. Killed outright (no shutdown), the node restarts
+    on the file that still says NORMAL: it publishes nothing (the NORMAL is not held) until
+    fresh data found a decision. Oracle: the file's content and the node's published
+    advisories, against what was in force."""
+    import errno
+    import os
+
+    from rclpy.parameter import Parameter
+
+    state = tmp_path / "state.json"
+    args = ("-p", "use_sim_time:=true", "-p", "hold_s:=0", "-p", f"state_file:={state}",
+            "-p", "state_retry_s:=1.0")
+    node = make_node(*args)
+    _feed_quiet(node, T0, 100)
+    assert json.loads(state.read_text())["current"]["level"] == "NORMAL" and node.state_persisted
+
+    def full(_fd: int) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full)
+    # an escalation through the real path: the comfort limit tightened until the road alone
+    # breaks it at every posted speed
+    assert node._on_set_parameters([Parameter("ovtv_limit", value=0.01)]).successful
+    _feed_quiet(node, T0 + 100, 10)
+    in_force = node.pipeline.hold.current
+    assert in_force.level.name != "NORMAL"
+    assert json.loads(state.read_text())["current"]["level"] == "NORMAL"  # the old, stale save
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["state.json"]  # no temporary left
+    _name, level, message, values = node._node_status(False)
+    assert level == "ERROR" and "not persisted" in message and "No space left" in message
+    assert values["state_persisted"] is False
+    msg = node._publish_advisory()
+    assert msg.level_name == in_force.level.name and not msg.state_persisted
+
+    # kill -9 (no shutdown, nothing saved) and a restart without sensor data
+    node2 = make_node(*args)
+    assert node2.pipeline.hold.current is None and node2._publish_advisory() is None
+    _feed_quiet(node2, T0 + 110, 60)  # fresh data, less than a full window: no NORMAL founded
+    assert node2._publish_advisory() is None
+    _feed_quiet(node2, T0 + 170, 40)
+    fresh = node2._publish_advisory()
+    assert fresh.level_name == "NORMAL" and not fresh.stale_data  # founded on a full window
+
+    # the disk has room again: the first node's next update after state_retry_s writes it
+    monkeypatch.undo()
+    time.sleep(1.1)
+    _feed_quiet(node, T0 + 110, 5)
+    assert node.state_persisted and node._node_status(False)[1] != "ERROR"
+    assert json.loads(state.read_text())["current"]["level"] == in_force.level.name
