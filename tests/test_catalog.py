@@ -370,7 +370,8 @@ def test_one_task_slice_is_the_sequential_replay(archive: Any, sequential: Any, 
 
 def test_a_warm_up_reproduces_the_nowcast_state_minor_components_included(
         archive: Any, sequential: Any) -> None:
-    """A replay started 480 s (the default warm-up) before a slice boundary, on the sequential
+    """A replay started 628.5 s (the default warm-up: two windows, the longest crossing time
+    and the hold) before a slice boundary, on the sequential
     step grid, holds from the boundary on the sequential replay's state: every component's
     status at every step, the minor ones (far below every limit) included, bit for bit. Their
     estimates depend on the nowcast's caches (regressor frequencies kept while a component
@@ -399,7 +400,7 @@ def test_a_warm_up_reproduces_the_nowcast_state_minor_components_included(
 
     replay(files[0], rt.settings, runtime=rt, on_step=on_step,
            messages=lambda topics, rep: merged_messages(files, topics,
-                                                        int((keep_s - 480.0) * 1e9), None),
+                                                        int((keep_s - 628.5) * 1e9), None),
            first_step_s=lambda t: first + (math.floor((t - first) / every) + 1) * every)
     want = {t: v for t, v in seq.items() if t >= keep_s}
     assert sorted(got) == sorted(want)  # the same steps (safety steps included)

@@ -92,7 +92,10 @@ def timing_of(spec: SettingsSpec, t0_s: float, slice_s: float | None,
     sched = pipe.new_schedule()
     run_gap_s = (sched.max_catch_up or 1) * period
     hold_s = pipe.config.advisory.hold_s
-    w = warmup_s if warmup_s is not None else 2 * p.window_s + hold_s
+    # (the comfort over a crossing remembers the amplitudes of now of the longest crossing
+    # time: a replay started that much earlier, too, holds the same state, issue 21)
+    crossing_s = float(pipe.config.advisory.crossing_times_s().max())
+    w = warmup_s if warmup_s is not None else 2 * p.window_s + crossing_s + hold_s
     verify = p.window_s + 2 * p.update_period_s
     t = Timing(t0_s=t0_s, period_s=period, update_s=p.update_period_s,
                slice_s=slice_s if slice_s is not None else 1800.0, warmup_s=w, verify_s=verify,
