@@ -76,8 +76,9 @@ def _monitor() -> WindMonitor:
     bridge = load_bridge()
     lockin = load_lockin_file(ROOT / "config" / "lockin.yaml", [m.name for m in bridge.modes])
     cfg = AnemometerConfig("anemo", "/anemo", ANEMO.x_m, ANEMO.azimuth_deg)
-    return WindMonitor([cfg], WindParams(), lockin, [(m.name, m.frequency_hz) for m in bridge.modes],
-                       bridge.deck_axis_azimuth_deg)
+    # the storm prior at 2 (off in the node: WindParams.storm_persistence_scale)
+    return WindMonitor([cfg], WindParams(storm_persistence_scale=2.0), lockin,
+                       [(m.name, m.frequency_hz) for m in bridge.modes], bridge.deck_axis_azimuth_deg)
 
 
 def stream(sig: list[np.ndarray], wind=None, stop_at_viv: bool = False,

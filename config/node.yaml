@@ -82,11 +82,7 @@
     lockin_file: ""
     # Under a VIV watch (the wind in a mode's lock-in window) the classifier needs this share of the persistence for that mode [0.05..1]
     wind_watch_persistence_scale: 0.25
-    # With the wind outside every lock-in window at high turbulence the classifier needs this many times the persistence, and of the amplitude that needs the least, for every mode [1..4]
-    wind_storm_persistence_scale: 2.0
-    # High turbulence: the deck wind's turbulence intensity sigma_u/U over 300 s at least this [0.01..1]
-    wind_storm_turbulence_intensity: 0.12
-    # A VIV watch, and the storm's longer persistence, are held this long after their wind left the window or the high turbulence, s [0..360]
+    # A VIV watch is held this long after its wind left the lock-in window, s [0..360]
     wind_hold_s: 120.0
     # VIV estimator (vivride_ros.estimation.TrackerParams; README: the estimator);
     # those marked `runtime` can be set while the node runs

@@ -304,8 +304,6 @@ def build_wind(settings: Settings, sensors: list[SensorConfig], bridge: Bridge,
     p = settings.tracker
     params = WindParams(window_s=p.window_s, stale_timeout_s=p.stale_timeout_s,
                         watch_persistence_scale=settings["wind_watch_persistence_scale"],
-                        storm_persistence_scale=settings["wind_storm_persistence_scale"],
-                        storm_turbulence_intensity=settings["wind_storm_turbulence_intensity"],
                         hold_s=settings["wind_hold_s"])
     try:
         wind = WindMonitor(anemometers, params, lockin,

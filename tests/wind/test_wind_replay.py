@@ -159,10 +159,14 @@ def storm_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
             "t0": json.loads(bag.with_suffix(".truth.json").read_text())["start_unix_s"]}
 
 
-def test_storm_prior_never_delays_a_restriction(storm_runs: dict[str, Any]) -> None:
+def test_storm_never_delays_a_restriction(storm_runs: dict[str, Any]) -> None:
+    # the node has no storm prior (WindParams.storm_persistence_scale 1: at 2 it delayed the
+    # classification, and since issue 21 the comfort SPEED_LIMIT of classified motion with it):
+    # in the storm the wind changes nothing but the information
     plain, wind = storm_runs["plain"], storm_runs["wind"]
-    scales = [o.wind.persistence_scale for o in wind.outputs if o.full_update and o.wind]
-    assert max(scales) == 2.0 and scales[-1] == 2.0  # the storm prior (I_u 0.2 > 0.12)
+    reports = [o.wind for o in wind.outputs if o.full_update and o.wind and o.wind.deck.valid]
+    assert reports and all(r.persistence_scale == 1.0 and r.prior is None for r in reports)
+    assert 0.1 < float(np.median([r.deck.turbulence_intensity for r in reports])) < 0.3  # I_u 0.2
     # the true amplitude 0.2 (t - 300) / 300 crosses the closure amplitude 0.04/0.381 at 457 s
     by_t = {o.time_s: o for o in plain.outputs}
     for o in wind.outputs:
@@ -172,6 +176,4 @@ def test_storm_prior_never_delays_a_restriction(storm_runs: dict[str, Any]) -> N
     t0 = storm_runs["t0"]
     closure = lambda r: next(c.t for c in r.changes if c.level == "CLOSURE") - t0  # noqa: E731
     assert closure(wind) == closure(plain) < 0.04 / 0.381 / 0.2 * 300 + 300 + 30
-    # the classification comes later under the prior (it acts), the restrictions do not
-    assert _first_viv(wind, t0) > _first_viv(plain, t0)
-
+    assert _changes(wind) == _changes(plain) and _first_viv(wind, t0) == _first_viv(plain, t0)

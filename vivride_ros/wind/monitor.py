@@ -14,7 +14,7 @@ and, at every full update of the pipeline (:meth:`WindMonitor.update`), gives a
   wind over the estimator window, held ``hold_s`` after the wind leaves it. A watch is an
   information, never a restriction;
 * the persistence prior for the classifier (:class:`~vivride_ros.estimation.evidence.
-  PersistencePrior`): ``watch_persistence_scale`` for a watched mode; ``storm_persistence_scale``
+  PersistencePrior`): ``watch_persistence_scale`` for a watched mode; ``storm_persistence_scale`` (1: off)
   (time and fast amplitude of the persistence curve) for every mode when no window holds the
   wind and the deck wind's turbulence intensity over :data:`STORM_AVERAGING_S` is at least
   ``storm_turbulence_intensity`` (held ``hold_s`` after it falls below); none without a valid
@@ -58,7 +58,11 @@ class WindParams:
     window_s: float = 90.0
     stale_timeout_s: float = 10.0
     watch_persistence_scale: float = 0.25
-    storm_persistence_scale: float = 2.0
+    #: 1: off, and not a node parameter: above 1 it delays the VIV classification in storms,
+    #: and since issue 21 the comfort restriction of classified motion follows the
+    #: classification, so it could delay a SPEED_LIMIT (tests/wind/test_wind_replay.py);
+    #: bench/bench_wind.py measures it at 2
+    storm_persistence_scale: float = 1.0
     storm_turbulence_intensity: float = 0.12
     hold_s: float = 120.0
 

@@ -14,7 +14,7 @@ WindStats deck_ten_minute
 # The VIV watches in force (one per mode whose lock-in window holds the deck wind).
 LockinWatch[] watches
 # The classifier's persistence scale for every mode without a watch: 1, or
-# wind_storm_persistence_scale at high turbulence outside every lock-in window.
+# more at high turbulence outside every lock-in window (that storm prior is off in the node).
 float64 persistence_scale
 # The mean wind over each VIV event in progress.
 EventWind[] event_winds
