@@ -24,5 +24,7 @@ message_type: AccelerationBlock
 faults:
   - {type: dropout, sensor_id: deck_3, t_start_s: 300, t_end_s: 330}
   # other faults: {type: spikes, sensor_id: ..., count: 5, magnitude_ms2: 20},
-  # {type: saturation, sensor_id: ..., limit_ms2: 2}, {type: dead, sensor_id: ...} and
+  # {type: saturation, sensor_id: ..., limit_ms2: 2} (clips the reported value to +-2 m/s^2;
+  # with `about: gravity` to 9.81 +- 2, for Imu output with include_gravity: true),
+  # {type: dead, sensor_id: ...} and
   # {type: gain, sensor_id: ..., factor: -1} (mounted upside down; factor 2: calibration off 2x)

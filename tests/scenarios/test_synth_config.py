@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 from vivride_ros.scenarios.library import load_scenario_file, make_scenario, scenario_from_mapping
-from vivride_ros.scenarios.synth import IMU
+from vivride_ros.scenarios.synth import IMU, STANDARD_GRAVITY_MS2
 from vivride_ros.config import CONFIG_DIR, ConfigError
 
 
@@ -82,3 +82,22 @@ def test_file_errors_name_the_file(tmp_path):
     p.write_text("name: x\nduration_s: -3\n")
     with pytest.raises(ConfigError, match=r"bad.yaml: duration_s: must be > 0"):
         load_scenario_file(p)
+
+
+def test_a_scenario_file_clips_about_gravity():
+    """Saturation about gravity (issue 20): an Imu whose range about its rest reading is
+    +-0.4 m/s^2 reports g +- 0.4 at most; without gravity there is nothing to clip about."""
+    base = {"name": "clip", "duration_s": 20, "fs_hz": 20, "include_gravity": True,
+            "message_type": "Imu", "buffeting": None, "traffic": None,
+            "viv": [{"frequency_hz": 0.328, "amplitude_breakpoints": [[0, 0.2], [20, 0.2]]}],
+            "faults": [{"type": "saturation", "sensor_id": "deck_1", "limit_ms2": 0.4,
+                        "about": "gravity"}]}
+    r = scenario_from_mapping(base)
+    col = r.accel_ms2[:, 0]
+    assert col.max() == pytest.approx(STANDARD_GRAVITY_MS2 + 0.4)
+    assert col.min() == pytest.approx(STANDARD_GRAVITY_MS2 - 0.4)
+    assert r.truth["faults"][0]["about"] == "gravity"
+    with pytest.raises(ConfigError, match="needs include_gravity"):
+        scenario_from_mapping({**base, "include_gravity": False, "message_type": "AccelerationBlock"})
+    with pytest.raises(ConfigError, match="about"):
+        scenario_from_mapping({**base, "faults": [{**base["faults"][0], "about": "sky"}]})

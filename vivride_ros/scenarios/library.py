@@ -37,6 +37,7 @@ from vivride_ros.scenarios.synth import (
     Gain,
     LevelRule,
     ModeLike,
+    SATURATION_ABOUT,
     Saturation,
     Spikes,
     SynthResult,
@@ -421,8 +422,9 @@ def _fault_from_mapping(item: Any, ctx: str) -> Fault:
             raise ConfigError(f"{ctx}.factor: must be non-zero, got 0")
         return Gain(sid, factor)
     if kind == "saturation":
-        check_unknown_keys(d, ["type", "sensor_id", "limit_ms2"], ctx)
-        return Saturation(sid, get_number(d, "limit_ms2", ctx, gt=0.0))
+        check_unknown_keys(d, ["type", "sensor_id", "limit_ms2", "about"], ctx)
+        return Saturation(sid, get_number(d, "limit_ms2", ctx, gt=0.0),
+                          get_str(d, "about", ctx, default="zero", choices=list(SATURATION_ABOUT)))
     check_unknown_keys(d, ["type", "sensor_id"], ctx)
     return DeadSensor(sid)
 
@@ -476,7 +478,8 @@ def scenario_from_mapping(
         message_type: AccelerationBlock                        # or Imu
         faults: [{type: dropout, sensor_id: deck_3, t_start_s: 100, t_end_s: 200},
                  {type: spikes, sensor_id: deck_1, count: 5, magnitude_ms2: 20},
-                 {type: saturation, sensor_id: deck_2, limit_ms2: 2},
+                 {type: saturation, sensor_id: deck_2, limit_ms2: 2},   # about: gravity
+                                                                 # clips g +- 2 (Imu)
                  {type: dead, sensor_id: deck_4},
                  {type: gain, sensor_id: deck_2, factor: -1}]     # mounted upside down
         jitter_rms_s: 0.0

@@ -48,7 +48,8 @@ Faults
     sensor reports by ``factor`` (-1: mounted upside down; 2: calibration off by 2x; gravity
     included), while the truth keeps the deck's real motion. Spikes add isolated values of
     ``+-magnitude_ms2`` to single samples; saturation clips the reported value to
-    ``[-limit, +limit]`` (gravity included when it is).
+    ``[-limit, +limit]`` (gravity included when it is) or, ``about="gravity"``, to
+    ``g +- limit`` (an Imu whose dynamic range about its rest reading is ``limit``).
 
 Timestamps
     Samples are taken at the nominal times ``k / fs``; with ``jitter_rms_s > 0`` only the
@@ -438,12 +439,23 @@ class Spikes:
     t_end_s: float | None = None
 
 
+#: Where a :class:`Saturation` clips: about zero, or about the gravity the sensor reads at rest.
+SATURATION_ABOUT = ("zero", "gravity")
+
+
 @dataclass(frozen=True)
 class Saturation:
-    """Sensor ``sensor_id`` reports at most ``limit_ms2`` in magnitude (clipped)."""
+    """Sensor ``sensor_id`` reports at most ``limit_ms2`` away from its centre (clipped).
+
+    ``about="zero"``: the reported value is clipped to ``[-limit, +limit]`` (gravity included
+    when it is: with gravity on z that is a sensor pinned at its limit). ``about="gravity"``: to
+    ``g +- limit`` (a sensor whose dynamic range about its rest reading, the 9.81 m/s^2 an Imu
+    carries, is ``limit_ms2``); it needs ``include_gravity``.
+    """
 
     sensor_id: str
     limit_ms2: float
+    about: str = "zero"
 
 
 @dataclass(frozen=True)
@@ -816,10 +828,13 @@ def apply_faults(
     sensor_ids: Sequence[str],
     faults: Sequence[Fault],
     rng: np.random.Generator,
+    gravity_ms2: float | None = None,
 ) -> list[dict[str, Any]]:
     """Apply ``faults`` to ``accel_ms2`` in place (gains, spikes, saturation, then NaN faults).
 
-    Returns their truth records (type, sensor, times, and for spikes the sample times).
+    ``gravity_ms2``: the gravity included in ``accel_ms2`` (None: none), the centre of a
+    saturation ``about="gravity"``. Returns their truth records (type, sensor, times, and for
+    spikes the sample times).
     """
     duration = float(t_s[-1]) + (float(t_s[1] - t_s[0]) if t_s.size > 1 else 0.0)
     records: list[dict[str, Any]] = []
@@ -868,10 +883,18 @@ def apply_faults(
                         "sign": [float(s) for s in signs]})
         elif isinstance(fault, Saturation):
             lim = _check_range("faults.Saturation.limit_ms2", fault.limit_ms2, gt=0.0)
+            if fault.about not in SATURATION_ABOUT:
+                raise ValueError(f"faults.Saturation.about must be one of "
+                                 f"{', '.join(SATURATION_ABOUT)}, got {fault.about!r}")
+            if fault.about == "gravity" and gravity_ms2 is None:
+                raise ValueError("faults.Saturation.about: 'gravity' needs include_gravity "
+                                 "(the sensor reads no gravity to clip about)")
+            centre = gravity_ms2 if fault.about == "gravity" else 0.0
             col = accel_ms2[:, j]
-            rec.update({"limit_ms2": lim,
-                        "fraction_clipped": float(np.mean(np.abs(col) > lim)) if col.size else 0.0})
-            np.clip(col, -lim, lim, out=col)
+            rec.update({"limit_ms2": lim, "about": fault.about, "centre_ms2": float(centre),
+                        "fraction_clipped": (float(np.mean(np.abs(col - centre) > lim))
+                                             if col.size else 0.0)})
+            np.clip(col, centre - lim, centre + lim, out=col)
         elif isinstance(fault, Dropout):
             _check_range("faults.Dropout.t_start_s", fault.t_start_s, ge=0.0, lt=duration)
             _check_range("faults.Dropout.t_end_s", fault.t_end_s, gt=fault.t_start_s, le=duration)
@@ -1028,7 +1051,8 @@ def synthesize(
         accel += tr
     accel += offsets + (STANDARD_GRAVITY_MS2 if include_gravity else 0.0)
     accel += noise_rms_ms2 * rng_noise.standard_normal(accel.shape)
-    fault_records = apply_faults(accel, t_nominal, ids, faults, rng_faults)
+    fault_records = apply_faults(accel, t_nominal, ids, faults, rng_faults,
+                                 STANDARD_GRAVITY_MS2 if include_gravity else None)
 
     t_stamp = t_nominal
     if jitter_rms_s > 0:
@@ -1160,7 +1184,8 @@ def result_summary(result: SynthResult) -> Mapping[str, Any]:
 __all__ = [
     "ACCELERATION_BLOCK", "ANY_LEVEL", "BuffetingSpec", "DEFAULT_HALF_WAVES",
     "DEFAULT_MODE_FREQUENCIES_HZ", "DEFAULT_SPAN_M", "DeadSensor", "Dropout", "Fault", "IMU",
-    "Gain", "LEVELS", "LevelRule", "ModeLike", "PiecewiseCurve", "STANDARD_GRAVITY_MS2", "Saturation",
+    "Gain", "LEVELS", "LevelRule", "ModeLike", "PiecewiseCurve", "SATURATION_ABOUT", "STANDARD_GRAVITY_MS2",
+    "Saturation",
     "SinusoidalMode", "Spikes", "SynthResult", "TrafficSpec", "VivComponent", "apply_faults",
     "buffeting_ms2", "default_bridge_modes", "expected_levels", "inject_viv", "load_bergsoysund",
     "mode_for_frequency", "mode_shape", "result_summary", "synthesize", "traffic_ms2",
