@@ -258,9 +258,33 @@ def test_a_standing_wave_of_a_wrong_length_model_reaches_the_antinode(half_waves
                     wave=wave_family(as_mode(cfg), x))
     assert not fit.shape_ok and fit.basis == "wave" and fit.wave_mac >= 0.98
     assert fit.amplitude_m == pytest.approx(0.3, rel=0.01)
-    # what no sensor measured is model uncertainty: A + 2 sigma covers the antinode amply
-    assert fit.amplitude_std_m >= fit.amplitude_m - np.max(np.abs(c)) - 1e-12
+    # the wavenumber's uncertainty (the waves as good as the best, and the grid's neighbours)
+    # is the model 1-sigma: A + 2 sigma covers the antinode, within +20 % (issue 20; the whole
+    # extrapolation from the floor as one sigma gave up to +30 % on other layouts)
+    assert 0.3 <= fit.amplitude_m + 2 * fit.amplitude_std_m <= 1.2 * 0.3
     assert "standing wave within one half-wave of V5's" in describe_fit(fit, 0.33, 4, MODES, IDS)
+
+
+@pytest.mark.parametrize("x_m", [(330.0, 825.0, 1155.0), (260.0, 671.0, 893.0),
+                                 (200.0, 480.0, 760.0, 1040.0)])
+def test_the_standing_wave_amplitude_used_stays_within_20_percent_above_the_truth(x_m):
+    """Issue 20: the deck in the shipped bridge's 0.328 Hz mode (8 half-waves over 1650 m), the
+    finite-element table of 5 half-waves over 1200 m configured, no sensor at an antinode (the
+    best sees 0.95, 0.86, 0.86 of it). The whole extrapolation from the floor counted as one
+    sigma put A + 2 sigma at +10 %, +28 % and +29 %; the wavenumber's own uncertainty keeps it
+    in [truth, 1.2 truth] with the sensors' noise (5e-5 m per component, drawn)."""
+    x = np.array(x_m)
+    psi_true = np.sin(8 * np.pi * x / 1650.0)
+    rng = np.random.default_rng(5)
+    n = len(x)
+    c = _ods(psi_true, 0.25) + 5e-5 * (rng.standard_normal(n) + 1j * rng.standard_normal(n))
+    cfg = tabulated_mode("M5", 0.33, np.linspace(0, 1200, 25),
+                         np.sin(5 * np.pi * np.linspace(0, 1200, 25) / 1200.0), 1200.0)
+    fit = modal_fit(c, np.full(n, 5e-5), [ShapeCandidate(4, cfg.psi(x))], 4,
+                    wave=wave_family(as_mode(cfg), x))
+    assert fit.basis == "wave" and not fit.shape_ok
+    assert fit.floor_m < 0.96 * 0.25  # the floor alone would be short
+    assert 0.25 <= fit.amplitude_m + 2 * fit.amplitude_std_m <= 1.2 * 0.25
 
 
 def test_two_sensors_are_too_few_for_a_standing_wave():

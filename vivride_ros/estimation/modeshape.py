@@ -353,9 +353,10 @@ def wave_family(mode: Mode, x_m: FloatArray) -> WaveFamily | None:
 
 
 def _wave_fit(c: np.ndarray, s: np.ndarray, wave: WaveFamily,
-              mask: np.ndarray) -> tuple[float, float, float] | None:
-    """(amplitude, its 1-sigma, MAC) of the wave of ``wave`` that fits the sensors in ``mask``
-    best, if its ``MAC >= MAC_GOOD``; else None (too few sensors, none fits).
+              mask: np.ndarray) -> tuple[float, float, float, float] | None:
+    """(amplitude, its 1-sigma from the noise, MAC, its 1-sigma from the wavenumber) of the wave
+    of ``wave`` that fits the sensors in ``mask`` best, if its ``MAC >= MAC_GOOD``; else None
+    (too few sensors, none fits).
 
     For each ``k``: the weighted least squares of complex ``a, b`` in ``c = a sin(k x) + b cos(k
     x)`` (2 x 2 normal equations, vectorised over the grid of ``k``); the MAC of the fitted
@@ -364,9 +365,18 @@ def _wave_fit(c: np.ndarray, s: np.ndarray, wave: WaveFamily,
     ``[[|a|^2, Re(a b*)], [Re(a b*), |b|^2]]``, and its 1-sigma ``sqrt(u^T G^-1 u)`` along that
     eigenvector ``u`` (``G`` the normal matrix; per real component, as for the mode fit). Grids
     where the sensors cannot tell sine from cosine (``det G`` below ``WAVE_MIN_DET`` of ``G11
-    G22``) are skipped: there the data bound nothing."""
+    G22``) are skipped: there the data bound nothing.
+
+    The wavenumber is fitted too, so the amplitude has a second uncertainty: the spread of the
+    amplitudes of the waves the data cannot tell from the best one, its profile-likelihood
+    1-sigma interval (every ``k`` whose weighted misfit ``chi2(k) = sum |c - pred_k|^2 / s^2``
+    is within ``max(1, chi2_best / (2 n - 5))`` of the best's: one parameter of interest, the
+    scale of a misfit the noise does not explain taken from the best fit itself, Birge's ratio;
+    and the best's two grid neighbours, for the grid's resolution). That spread, not the whole
+    extrapolation from the floor to the antinode, is the wave's model uncertainty."""
     use = mask & np.isfinite(wave.x_m)
-    if int(use.sum()) < MIN_WAVE_SENSORS:
+    n_use = int(use.sum())
+    if n_use < MIN_WAVE_SENSORS:
         return None
     x, v, w = wave.x_m[use], c[use], 1.0 / s[use] ** 2
     k = np.linspace(wave.k_min_rad_m, wave.k_max_rad_m, wave.points)[:, None]
@@ -395,7 +405,15 @@ def _wave_fit(c: np.ndarray, s: np.ndarray, wave: WaveFamily,
     theta = 0.5 * math.atan2(2.0 * m12[i], m11[i] - m22[i])
     u1, u2 = math.cos(theta), math.sin(theta)
     var = (g22[i] * u1 * u1 - 2.0 * g12[i] * u1 * u2 + g11[i] * u2 * u2) / det[i]
-    return float(amp[i]), math.sqrt(max(float(var), 0.0)), float(fit_mac[i])
+    # the profile over k: the waves as good as the best within the (scaled) 1-sigma misfit
+    chi2 = (w * np.abs(v - pred) ** 2).sum(1)
+    scale = max(1.0, float(chi2[i]) / max(2 * n_use - 5, 1))
+    fits = good & (fit_mac >= MAC_GOOD)
+    alike = fits & (chi2 <= chi2[i] + scale)
+    near = slice(max(i - 1, 0), i + 2)
+    alike[near] |= fits[near]
+    model = float(np.max(np.abs(amp[alike] - amp[i]))) if alike.any() else 0.0
+    return float(amp[i]), math.sqrt(max(float(var), 0.0)), float(fit_mac[i]), model
 
 
 def over_reads(gain: complex) -> bool:
@@ -598,8 +616,9 @@ def modal_fit(
         wave_fit = None if wave is None or matched < 0 else _wave_fit(c, s, wave, t_shape)
         if wave_fit is not None:
             wave_mac = wave_fit[2]
-            options.append((wave_fit[0], wave_fit[1], floor_m, floor_std, "wave", matched, -1,
-                            math.nan))
+            # its model uncertainty is the spread of the waves the data allow (_wave_fit)
+            options.append((wave_fit[0], math.hypot(wave_fit[1], wave_fit[3]), floor_m,
+                            floor_std, "wave", matched, -1, math.nan))
         if options:
             opt = max(options, key=lambda o: (max(o[0], o[2]), -o[5]))
             a_est, a_std, a_floor, a_floor_std, basis, basis_mode, explained, explained_mac = opt
@@ -607,9 +626,10 @@ def modal_fit(
                 excluded = tuple(sorted(set(excluded) | {explained}))
     amplitude = max(a_est, a_floor)
     std = max(a_std if a_est >= a_floor else a_floor_std, a_floor_std)
-    if not shape_ok and basis != "floor":
+    if not shape_ok and basis not in ("floor", "wave"):
         # the amplitude rests on a shape the configuration did not give: what no sensor
-        # measured (the extrapolation from the floor to the antinode) is model uncertainty
+        # measured (the extrapolation from the floor to the antinode) is model uncertainty (a
+        # standing wave's is the spread of the waves the data allow, in its option's 1-sigma)
         std = math.hypot(std, amplitude - a_floor)
     return ModalFit(
         amplitude_m=float(amplitude), amplitude_std_m=float(std), floor_m=float(a_floor),
