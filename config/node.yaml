@@ -104,3 +104,4 @@
       shape_mac_warn: 0.9
       shape_mac_error: 0.5
       shape_search_rel_tol: 0.3
+      guard_hi_hz: 8.0

@@ -23,6 +23,8 @@ import numpy as np
 from .advisory import AdvisoryConfig, AdvisoryHold, Decision, Level, decide, merge_restrictive, more_restrictive
 from .estimation import SensorConfig, TrackerParams, TrackerResult, TrackEstimate, TrackState, VivTracker
 from .ingest import IMU, InputMap
+from .comfort.beyond import beyond_note
+from .estimation.guard import unmodelled_note
 from .estimation.nowcast import ComponentNow, Nowcaster, NowcastParams
 from .safety import ComfortLimits, ComponentStatus, GrowthHistory, assess, growing
 from .bag.cdr_fast import (
@@ -196,6 +198,9 @@ class PipelineConfig:
     safety_period_s: float = 1.0
     stamp_future_tolerance_s: float = STAMP_FUTURE_TOLERANCE_S
     stamp_past_tolerance_s: float = STAMP_PAST_TOLERANCE_S
+    #: the comfort model's highest frequency, Hz (beyond it comfort is judged conservatively,
+    #: :mod:`~vivride_ros.comfort.beyond`; the advisory's reason says so)
+    comfort_max_hz: float = math.inf
 
 
 _ACTIVE = (TrackState.ONSET, TrackState.LOCKED, TrackState.DECAYING)
@@ -865,6 +870,14 @@ class Pipeline:
                                             t.amplitude_m, t.amplitude_std_m, math.nan, math.nan,
                                             result.window_s, t.sensor_ids, t.sensor_amplitude_m)
                     out.append(assess(fallback, t.state in _ACTIVE, self.comfort_limits))
+            for u in result.unmodelled:  # guard-band motion without an amplitude of now yet
+                if not u.in_band and u.key not in have and u.key in live:
+                    fallback = ComponentNow(u.key, u.frequency_hz, u.frequency_std_hz,
+                                            u.mode_index, False,
+                                            TrackState.QUIET, result.time_s, u.amplitude_m,
+                                            u.amplitude_std_m, math.nan, math.nan,
+                                            result.window_s, u.sensor_ids, u.sensor_amplitude_m)
+                    out.append(assess(fallback, False, self.comfort_limits))
         return tuple(sorted(out, key=lambda c: -c.criticality))
 
     def _decide(self, statuses: Sequence[ComponentStatus],
@@ -882,6 +895,15 @@ class Pipeline:
             tr = shapes.get(st.now.key)
             if tr is not None and not tr.shape_ok:  # the long window's shape check: say so
                 viv = replace(viv, note=tr.shape_note)
+            else:  # no configured mode near it (the shape note says so when checked)
+                note = unmodelled_note(st.now.frequency_hz, st.now.mode_index, self.tracker.modes,
+                                       (self.tracker.params.band_lo_hz,
+                                        self.tracker.params.band_hi_hz))
+                if note:
+                    viv = replace(viv, note=note)
+            if st.now.frequency_hz > self.config.comfort_max_hz:  # how comfort is judged there
+                beyond = beyond_note(self.config.comfort_max_hz)
+                viv = replace(viv, note=f"{viv.note}; {beyond}" if viv.note else beyond)
             d = decide(viv, fn, cfg)
             decision = d if decision is None else merge_restrictive(decision, d)
         if decision is None:
@@ -977,7 +999,8 @@ class Pipeline:
         evidence = not result.stale
         carried = self._minor(now_s)
         self.nowcast.refresh(result.tracks, now_s, warming_up=result.stale, skip=carried,
-                             update_index=update_index(now_s, self.tracker.params.update_period_s))
+                             update_index=update_index(now_s, self.tracker.params.update_period_s),
+                             unmodelled=result.unmodelled)
         now = self.nowcast.estimate(now_s)
         statuses = self._statuses(result, now, full=True, carried=carried)
         decision: Decision | None = None
@@ -1028,6 +1051,9 @@ class Pipeline:
                 "stamp_rejected_ids": ",".join(self._stamp_ids),
                 "last_decode_error": self._last_decode_error,
                 "components": len(statuses), "evidence": evidence,
+                "unmodelled": "; ".join(u.describe((self.tracker.params.band_lo_hz,
+                                                    self.tracker.params.band_hi_hz))
+                                        for u in result.unmodelled),
                 **self.counters,
                 **_criteria_values(result),
             },
@@ -1053,7 +1079,9 @@ class Pipeline:
                     "fs_hz": "unknown" if h.fs_hz is None else f"{h.fs_hz:g}",
                     "rate_changes": h.rate_changes,
                     "last_sample_time_s": "none" if h.last_sample_time_s is None else f"{h.last_sample_time_s:.3f}",
-                    "window_fill": f"{h.window_fill:.2f}"})
+                    "window_fill": f"{h.window_fill:.2f}",
+                    "clipped_fraction": f"{h.clipped_fraction:.2f}",
+                    "saturated_beyond_use": bool(h.saturated_beyond_use)})
 
     def _estimator_status(self, r: TrackerResult) -> tuple[str, str]:
         """(level, message): ERROR (no configured sensor got data) over STALE over ERROR (shape)
@@ -1104,8 +1132,13 @@ class Pipeline:
             for tr in _candidates(r)[:3]:
                 parts.append(f"track {tr.track_id} {tr.frequency_hz:.3f} Hz "
                              f"{tr.amplitude_m:.4f} m {tr.state_name}: {tr.evidence.describe()}")
-            # a configured mode shape the data contradict, for a track that drives the advisory
+            # narrow-band motion the configured model does not cover (guard.py): named, a WARN
             p = self.tracker.params
+            band = (p.band_lo_hz, p.band_hi_hz)
+            for u in r.unmodelled:
+                level = max(level, "WARN", key=_HEALTH_RANK.__getitem__)
+                parts.append(f"unmodelled motion {u.describe(band)}")
+            # a configured mode shape the data contradict, for a track that drives the advisory
             for tr in r.tracks:
                 if tr.state in _ACTIVE and not tr.shape_ok:
                     bad = "ERROR" if tr.shape_mac < p.shape_mac_error else "WARN"  # NaN: WARN

@@ -75,6 +75,8 @@ class ReplayResult:
     rejected: dict[str, int] = field(default_factory=dict)
     #: the step schedule: its ``gaps`` are the empty stretches skipped
     schedule: StepSchedule | None = None
+    #: the configuration's startup check (:attr:`~vivride_ros.runtime.Runtime.startup_checks`)
+    startup_checks: list[tuple[str, str]] = field(default_factory=list)
 
     @property
     def samples_used(self) -> int:
@@ -146,6 +148,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
                                    default_topics=None if not topics else dict.fromkeys(topics))
     pipe = rt.pipeline
     inputs, wrong_type = input_channels(channels, pipe.inputs)
+    checks = list(rt.startup_checks)
     accel = [c for c in channels if c.supported and c.type_name in INPUT_TYPES]
     if not inputs:
         found = ", ".join(f"{quote(c.topic, 60)[1:-1]} ({quote(c.type_name, 60)[1:-1]})"
@@ -161,7 +164,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             f"{bag}: none of the sensors' input topics is in this recording"
             f"{' (' + why + ')' if why else ''}; it holds: {found}; "
             + pipe.inputs.unmatched_text([f"{c.topic} ({c.type_name})" for c in accel]))
-    res = ReplayResult(input_topics=[c.topic for c in inputs])
+    res = ReplayResult(input_topics=[c.topic for c in inputs], startup_checks=checks)
     res.report.skipped_channels.update({c.topic: c.why for c in channels if not c.supported})
     res.report.skipped_channels.update(wrong_type)
     # topic -> [type, Imu/AccelStamped bytes, their log times, whether some are arrays]: decoded

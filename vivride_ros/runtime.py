@@ -7,17 +7,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from .comfort import comfort_label_many
+from .comfort.beyond import BeyondRange
 from .comfort.bridge import Bridge, load_bridge
 from .comfort.vehicles import load_vehicles
 from .config import ConfigError
 from .estimation import SensorConfig, load_sensors
-from .estimation.modeshape import as_mode
+from .estimation.guard import coverage_warnings
+from .estimation.modeshape import UNMODELLED_REL_TOL, as_mode
 from .ingest import ACCELERATION_BLOCK, IMU, InputMap, resolve_topic
 from .pipeline import ComfortArrays, ComfortEvaluator, Pipeline, PipelineConfig
 from .settings import Settings
@@ -33,6 +35,9 @@ class Runtime:
     bridge_name: str
     sensors: list[SensorConfig]
     settings: Settings
+    #: the startup check's findings, ``(level, sentence)``: "WARN" for motion the configuration
+    #: leaves unseen, "INFO" for what it judges without a mode shape (estimation/guard.py)
+    startup_checks: list[tuple[str, str]] = field(default_factory=list)
 
 
 #: (f, A, speeds) inputs whose table results are kept (the oldest is dropped beyond).
@@ -109,7 +114,15 @@ def make_comfort_evaluator(method: str, road_class: str | None, bridge: Bridge,
         return tabled(vehicle, speeds, frequency_hz, amp) if table is not None else direct(
             vehicle, speeds, frequency_hz, amp)
 
-    return evaluate
+    # beyond the model's frequencies, conservatively (comfort/beyond.py): the table's top, or
+    # the default table's for the direct evaluation (whose cost grows with the frequency)
+    f_max = float(table.freqs_hz[-1]) if table is not None else COMFORT_MAX_HZ
+    return BeyondRange(evaluate, f_max)
+
+
+#: The comfort model's top frequency for the direct evaluation (``simulate``), Hz: the default
+#: table's (comfort/table.py), beyond which comfort/beyond.py judges.
+COMFORT_MAX_HZ = 1.0
 
 
 #: Largest estimator work accepted: decimated samples analysed per second of operation
@@ -201,8 +214,13 @@ def build_pipeline(settings: Settings, resolve: Callable[[str], str] = resolve_t
                          advisory=settings.advisory_config(bridge.length_m),
                          safety_period_s=settings["safety_period_s"],
                          stamp_future_tolerance_s=settings["stamp_future_tolerance_s"],
-                         stamp_past_tolerance_s=settings["stamp_past_tolerance_s"])
+                         stamp_past_tolerance_s=settings["stamp_past_tolerance_s"],
+                         comfort_max_hz=float(getattr(comfort, "frequency_max_hz", math.inf)))
     modes = [as_mode(m) for m in bridge.modes]  # shape, name, span and half-waves
     pipeline = Pipeline(sensors, comfort, cfg, tracker_params=settings.tracker, modes=modes,
                         inputs=inputs)
-    return Runtime(pipeline, bridge, name, list(sensors), settings)
+    p = settings.tracker
+    checks = coverage_warnings((p.band_lo_hz, p.band_hi_hz), p.guard_hi_hz,
+                               [m.frequency_hz for m in modes], UNMODELLED_REL_TOL,
+                               [s.fs_hz for s in sensors])
+    return Runtime(pipeline, bridge, name, list(sensors), settings, checks)

@@ -105,6 +105,9 @@ def run(args: argparse.Namespace) -> int:
     if plotter is not None:
         plotter.save(Path(args.plot), result)
         print(f"plot written to {args.plot}", file=sys.stderr)
+    for level, text in result.startup_checks:  # what the configuration leaves unseen
+        if level == "WARN":
+            print(f"{prog}: warning: startup check: {text}", file=sys.stderr)
     for topic, why in listed(result.report.skipped_channels):
         print(f"{prog}: warning: channel {topic} skipped: {why}", file=sys.stderr)
     sched = result.schedule

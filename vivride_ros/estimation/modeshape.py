@@ -90,6 +90,17 @@ WAVE_POINTS = 241
 WAVE_MIN_DET = 1e-3
 #: Diagnoses a :class:`SensorFaultEvidence` keeps (sensors; beyond, the cache starts afresh).
 MAX_DIAGNOSED = 1024
+#: Without a configured mode shape the antinode amplitude is not measured: over the largest
+#: sensor amplitude it is at most :func:`unshaped_ratio` with this probability, for sensors whose
+#: phases along the unknown wave are spread uniformly (the one-sided 2-sigma coverage).
+UNSHAPED_COVERAGE = 0.977
+#: ... and its 1-sigma is the rest of the way to that bound over this many sigmas (the advisory's
+#: default ``uncertainty_sigma``: amplitude + 2 sigma reaches the bound).
+UNSHAPED_SIGMAS = 2.0
+#: A frequency farther than this (relative) from every configured mode is of no configured mode:
+#: three times the default matching tolerance, more than a frequency estimate's error and most
+#: adjacent modes' spacing of a long-span deck (the shipped bridge's: 11-47 %).
+UNMODELLED_REL_TOL = 0.15
 #: Default thresholds (node parameters ``estimator.shape_mac_warn`` / ``shape_mac_error``).
 DEFAULT_MAC_WARN = 0.9
 DEFAULT_MAC_ERROR = 0.5
@@ -169,6 +180,41 @@ def count_half_waves(shape: Callable[[float], float], length_m: float,
     if big.size == 0:
         return 0
     return int(np.count_nonzero(np.diff(np.sign(big)) != 0)) + 1
+
+
+def far_from_modes(frequency_hz: float, modes: Sequence[Mode],
+                   rel_tol: float = UNMODELLED_REL_TOL) -> bool:
+    """Whether ``frequency_hz`` lies farther than ``rel_tol`` (relative to each mode's
+    frequency) from every one of ``modes`` (a bridge model is given): motion of no configured
+    mode, whose antinode amplitude no shape gives (False without a model: then nothing is
+    configured to be far from)."""
+    if not modes:
+        return False
+    for m in modes:  # (modes_near's test, without its list)
+        if abs(frequency_hz - m.frequency_hz) <= rel_tol * m.frequency_hz:
+            return False
+    return True
+
+
+def unshaped_ratio(n_sensors: int, coverage: float = UNSHAPED_COVERAGE) -> float:
+    """Antinode over largest sensor amplitude that a wave of unknown shape exceeds with
+    probability ``1 - coverage`` at ``n_sensors`` sensors.
+
+    A sensor at phase ``phi`` along a standing wave ``sin(phi)`` sees ``|sin phi|`` of its
+    antinode; for ``n`` sensors with phases independent and uniform the largest is below ``s``
+    with probability ``(2 asin(s) / pi)^n``, so the bound is ``1 / sin(pi/2 (1 - coverage)^(1/n))``:
+    1.74 for 4 sensors, 2.3 for 3, 4.2 for 2, 28 for one (inf for none)."""
+    if n_sensors < 1:
+        return math.inf
+    return 1.0 / math.sin(0.5 * math.pi * (1.0 - coverage) ** (1.0 / n_sensors))
+
+
+def unshaped_sigma_m(floor_m: float, n_sensors: int) -> float:
+    """The model 1-sigma of an antinode amplitude taken as the largest sensor amplitude
+    ``floor_m`` without a configured shape: ``floor (unshaped_ratio(n) - 1) / UNSHAPED_SIGMAS``,
+    so ``floor + 2 sigma`` reaches :func:`unshaped_ratio`'s bound."""
+    ratio = unshaped_ratio(n_sensors)
+    return floor_m * (ratio - 1.0) / UNSHAPED_SIGMAS if math.isfinite(ratio) else math.inf
 
 
 def mode_label(modes: Sequence[Mode], index: int) -> str:
@@ -465,6 +511,7 @@ def modal_fit(
     mac_warn: float = DEFAULT_MAC_WARN,
     with_gains: bool = True,
     wave: WaveFamily | None = None,
+    unshaped: bool = False,
 ) -> ModalFit:
     """Combine per-sensor complex amplitudes into the antinode amplitude, checking the shape.
 
@@ -489,6 +536,9 @@ def modal_fit(
         wave: the standing waves the matched mode may really have (:func:`wave_family`); when
             its shape fails, the best-fitting one is one of the explanations (basis ``"wave"``)
             if it fits. None: the floor and the configured shapes only.
+        unshaped: no configured mode is near the frequency (:func:`far_from_modes`): an
+            amplitude that rests on the floor is only a lower bound of the antinode's, and its
+            1-sigma gets :func:`unshaped_sigma_m` (for the sensors in use).
 
     Returns a :class:`ModalFit`. Never raises for non-finite input: sensors with non-finite
     amplitude or noise are not used; with none usable the amplitude is 0 and nothing is checked.
@@ -631,6 +681,10 @@ def modal_fit(
         # measured (the extrapolation from the floor to the antinode) is model uncertainty (a
         # standing wave's is the spread of the waves the data allow, in its option's 1-sigma)
         std = math.hypot(std, amplitude - a_floor)
+    if unshaped and basis == "floor" and amplitude > 0:
+        # no configured mode at this frequency: the antinode is not measured, the floor is a
+        # lower bound; its 1-sigma reaches what sensors spread along an unknown wave allow
+        std = math.hypot(std, unshaped_sigma_m(amplitude, int(ok.sum())))
     return ModalFit(
         amplitude_m=float(amplitude), amplitude_std_m=float(std), floor_m=float(a_floor),
         floor_std_m=float(a_floor_std), shape_amplitude_m=float(shape_amp), mac=float(mac_m),
@@ -806,7 +860,10 @@ def describe_fit(fit: ModalFit, frequency_hz: float, matched: int, modes: Sequen
     if fit.explained_sensor >= 0:
         sid = sensor_ids[fit.explained_sensor]
         parts.append(f"without {sid} MAC {fit.explained_mac:.2f}")
-    if fit.basis == "floor" and not fit.shape_ok:
+    if fit.basis == "floor" and matched < 0 and far_from_modes(frequency_hz, modes):
+        parts.append("amplitude: the largest sensor amplitude, a floor (no shape: its 1-sigma "
+                     "allows for sensors spread along an unknown wave)")
+    elif fit.basis == "floor" and not fit.shape_ok:
         parts.append("amplitude: the largest sensor amplitude (floor)")
     elif fit.basis == "wave":
         parts.append(f"amplitude from the standing wave within one half-wave of "

@@ -57,7 +57,17 @@ from vivride_ros.estimation.detector import (
     find_peaks,
     frequency_std_hz,
 )
+from vivride_ros.estimation.guard import (
+    GUARD_PEAK_RATIO,
+    MAX_GUARD_PEAKS,
+    Unmodelled,
+    guard_key,
+    guard_top_hz,
+    is_guard_key,
+    steady_envelope,
+)
 from vivride_ros.estimation.modeshape import match_mode
+from vivride_ros.estimation.saturation import harmonic_order, masked_fit
 from vivride_ros.estimation.spectrum import (
     block_mean_gain,
     hann_interpolate,
@@ -189,6 +199,7 @@ class _Fit:
     rows: np.ndarray  # (4, n)
     var: dict[str, np.ndarray] = field(default_factory=dict)  # sensor -> variance of each row
     regressor_hz: float = math.nan  # the frequency the design fits for the component
+    omegas: tuple[float, ...] = ()  # the design's regressors, rad/s (a clipped sensor's refit)
 
 
 @dataclass
@@ -374,13 +385,10 @@ def estimator_variance(h2: np.ndarray, noise: _SensorNoise, handled: Collection[
     return 2.0 * np.maximum(var, 0.0) * df
 
 
-def _design(n: int, fsd: float, omegas: tuple[float, ...], support_s: float) -> np.ndarray:
-    """Estimator rows (a0, b0, a1, b1; per s for the trend) of the first regressor of the
-    tone-with-trend design over the newest ``n`` samples at ``fsd``.
-
-    Normal equations with a Cholesky factor: the trend columns are scaled to ``tau / T`` and the
-    regressors are ``RESOLVE_CYCLES`` apart, so ``D^T D`` is well conditioned.
-    """
+def design_matrix(n: int, fsd: float, omegas: tuple[float, ...], support_s: float) -> np.ndarray:
+    """The tone-with-trend design over the newest ``n`` samples at ``fsd`` (columns: per
+    regressor ``cos, sin, u cos, u sin``, then ``1, u``; ``u = tau / support_s``, ``tau = 0`` at
+    the newest sample)."""
     tau = (np.arange(n) - (n - 1)) / fsd
     u = tau / support_s
     k = len(omegas)
@@ -389,6 +397,17 @@ def _design(n: int, fsd: float, omegas: tuple[float, ...], support_s: float) -> 
         c, s = np.cos(w * tau), np.sin(w * tau)
         d[:, 4 * m], d[:, 4 * m + 1], d[:, 4 * m + 2], d[:, 4 * m + 3] = c, s, u * c, u * s
     d[:, -2], d[:, -1] = 1.0, u
+    return d
+
+
+def _design(n: int, fsd: float, omegas: tuple[float, ...], support_s: float) -> np.ndarray:
+    """Estimator rows (a0, b0, a1, b1; per s for the trend) of the first regressor of the
+    tone-with-trend design over the newest ``n`` samples at ``fsd``.
+
+    Normal equations with a Cholesky factor: the trend columns are scaled to ``tau / T`` and the
+    regressors are ``RESOLVE_CYCLES`` apart, so ``D^T D`` is well conditioned.
+    """
+    d = design_matrix(n, fsd, omegas, support_s)
     g = d.T @ d
     e = np.zeros((g.shape[0], 4))
     e[:4, :4] = np.eye(4)
@@ -452,11 +471,14 @@ class Nowcaster:
 
     # -- refresh (full update) ------------------------------------------------------------------
     def refresh(self, tracks: Sequence[TrackEstimate], now_s: float, warming_up: bool,
-                skip: Collection[int] = (), update_index: int | None = None) -> None:
+                skip: Collection[int] = (), update_index: int | None = None,
+                unmodelled: Sequence[Unmodelled] = ()) -> None:
         """Set the components from the tracker's ``tracks`` (seen within ``RECENT_TRACK_S`` or
-        active) and the untracked peaks of the recent window (all available data while
-        ``warming_up``). Components whose key is in ``skip`` are followed (as neighbours)
-        but not fitted until the next refresh.
+        active), its guard-band motion (``unmodelled`` not ``in_band``: keys of
+        :func:`~vivride_ros.estimation.guard.guard_key`, no mode) and the untracked peaks of the
+        recent window (all available data while ``warming_up``, the guard band too). Components
+        whose key is in ``skip`` are followed (as neighbours) but not fitted until the next
+        refresh.
 
         ``update_index``: the update's absolute index on the step grid
         (:func:`~vivride_ros.pipeline.update_index`); the cadences (``SEARCH_EVERY``,
@@ -484,6 +506,13 @@ class Nowcaster:
                     f, f_std = ref  # the long window lags a fast change (a new, growing tone)
                 comps.append(Component(t.track_id, f, f_std, t.bridge_mode_index, True, t.state,
                                        hint, t.amplitude_m))
+        for u in unmodelled:  # beyond the band: judged like any component, with no mode
+            if not u.in_band:
+                comps.append(Component(u.key, u.frequency_hz, u.frequency_std_hz, u.mode_index,
+                                       False,
+                                       TrackState.QUIET, max(u.amplitude_m,
+                                                             self._last.get(u.key, 0.0)),
+                                       u.amplitude_m))
         # in frequency order, not the tracker's (its ids count from a replay's start): the fits'
         # regressors and ties are ordered alike in every replay that holds the same tracks
         comps.sort(key=lambda c: (c.frequency_hz, c.key))
@@ -498,7 +527,7 @@ class Nowcaster:
         # while warming up
         search = warming_up or idx % SEARCH_EVERY == 0
         if not search:
-            comps += [c for c in self.components if not c.tracked
+            comps += [c for c in self.components if not c.tracked and not is_guard_key(c.key)
                       and not any(abs(c.frequency_hz - o.frequency_hz) <= 1.0 / max(peak_s, 1.0)
                                   for o in comps)]
         elif peak_s >= p.min_support_s:
@@ -513,6 +542,8 @@ class Nowcaster:
                                        False, TrackState.QUIET, amp, amp))
                 if new >= p.max_new:
                     break
+            if warming_up and recent:  # the guard band too: the tracker's is not searched yet
+                comps += self._guard_components(recent, comps, peak_s)
         self.components = comps
         keys = frozenset(c.key for c in comps)
         sids = {w.sid for w in long_windows if len(w.x) >= 16}
@@ -540,6 +571,27 @@ class Nowcaster:
             self._noise_df = min((sn.fsd / sn.n for sn in self._noise.values()), default=1.0)
         self._refined = {k: v for k, v in self._refined.items() if k in keys}
         self._plan(span)
+
+    def _guard_components(self, recent: Sequence[RecentWindow], comps: Sequence[Component],
+                          peak_s: float) -> list[Component]:
+        """Untracked components beyond the estimator band in the ``recent`` windows (warm-up:
+        the tracker's guard band needs a full window), keyed by frequency
+        (:func:`~vivride_ros.estimation.guard.guard_key`), none near a component already held,
+        each with a steady envelope at some sensor (not a heavy vehicle's burst)."""
+        tp = self.tracker.params
+        fsd = min(w.fsd for w in recent)
+        top = guard_top_hz(tp.guard_hi_hz, fsd)
+        if not top > tp.band_hi_hz:
+            return []
+        out: list[Component] = []
+        for f, f_std, amp in recent_peaks(recent, (tp.band_hi_hz, top), MAX_GUARD_PEAKS,
+                                          GUARD_PEAK_RATIO):
+            if any(abs(f - c.frequency_hz) <= 1.0 / peak_s for c in (*comps, *out)):
+                continue
+            if not steady_envelope([w.x for w in recent if w.fsd == fsd], fsd, f):
+                continue  # a heavy vehicle's burst, not a tone
+            out.append(Component(guard_key(f), f, f_std, -1, False, TrackState.QUIET, amp, amp))
+        return out
 
     def _forget_hysteresis(self) -> None:
         """Start the hysteresis of the plan afresh: the regressor frequencies kept while a
@@ -685,7 +737,7 @@ class Nowcaster:
                 design = self._designs.get(key)
                 if design is None:
                     design = self._designs[key] = _Design(_design(n, fsd, omegas, t))
-                fit = _Fit(i, n, fsd, t, design.rows, regressor_hz=hz[i])
+                fit = _Fit(i, n, fsd, t, design.rows, regressor_hz=hz[i], omegas=omegas)
                 for sid, sn in self._noise.items():
                     if sn.fsd != fsd or sn.n < n:
                         continue
@@ -823,6 +875,14 @@ class Nowcaster:
             x = np.stack([tails[w.sid][-fit.n:] for w in ws])
             beta = x @ fit.rows.T  # (sensors, 4)
             var = np.stack([fit.var[w.sid] for w in ws])
+            clipping = self.tracker.clipping
+            if clipping and any(w.sid in clipping for w in ws):
+                beta, var, keep = self._refit_clipped(fit, ws, x, beta, var)
+                if not keep.all():  # clipped sensors at a harmonic of a tone measure nothing
+                    ws = [w for w, k in zip(ws, keep) if k]
+                    beta, var = beta[keep], var[keep]
+                    if not ws:
+                        continue
             r = self._component_now(comps[fit.comp], ws, beta, var, fit)
             prev = results.get(fit.comp)
             if prev is None or r.amplitude_m > prev.amplitude_m:
@@ -833,6 +893,52 @@ class Nowcaster:
             live = {c.key for c in comps}
             self._last = {k: v for k, v in self._last.items() if k in live}
         return tuple(results[i] for i in sorted(results))
+
+    def _refit_clipped(self, fit: _Fit, ws: list[RecentWindow], x: np.ndarray, beta: np.ndarray,
+                       var: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``beta`` and ``var`` with each clipped sensor's fit made over its unclipped samples
+        alone (the levels of the tracker's last update, :class:`~vivride_ros.estimation.
+        saturation.Clipping`; :func:`~vivride_ros.estimation.saturation.masked_fit`): the same
+        design without the neighbours that are harmonics of the component, the same support; the
+        variance the larger of the noise spectrum's scaled as for white noise and the
+        residuals'. At a harmonic of a stronger component a clipped sensor measures nothing
+        (:func:`~vivride_ros.estimation.saturation.harmonic_order`): False in the returned mask
+        of the sensors kept. A sensor saturated beyond use (or whose unclipped samples cannot
+        determine the fit) keeps the plain fit, a lower bound that the modal fit takes for the
+        floor only."""
+        beta, var = beta.copy(), var.copy()
+        keep = np.ones(len(ws), dtype=bool)
+        tol = 2.0 / self.tracker.params.window_s  # two bins of the long window
+        f = fit.omegas[0] / (2 * math.pi)
+        comps = self.components
+        acc = comps[fit.comp].spectral_amplitude_m * (2 * math.pi * f) ** 2
+        # (a harmonic comes from a stronger tone: the acceleration of each component's peak)
+        stronger = [c.frequency_hz for c in comps
+                    if c.spectral_amplitude_m * (2 * math.pi * c.frequency_hz) ** 2 > acc]
+        at_harmonic = any(harmonic_order(f, g, tol) for g in stronger)
+        design = None
+        for j, w in enumerate(ws):
+            clip = self.tracker.clipping.get(w.sid)
+            if clip is None or clip.beyond_use:
+                continue
+            if at_harmonic:
+                keep[j] = False
+                continue
+            usable = clip.usable_of(w.x[-fit.n:])
+            if usable.all():
+                continue
+            if design is None:
+                omegas = (fit.omegas[0], *(o for o in fit.omegas[1:]
+                                           if not harmonic_order(o / (2 * math.pi), f, tol)))
+                design = design_matrix(fit.n, fit.fsd, omegas, fit.support_s)
+            got = masked_fit(design, x[j], usable, 4, clip)
+            if got is None:
+                continue
+            b, ratio, v_resid = got
+            per_s = np.array([1.0, 1.0, fit.support_s, fit.support_s])  # (trend per s, as _design)
+            beta[j] = b / per_s
+            var[j] = np.maximum(var[j] * ratio, v_resid / per_s ** 2)
+        return beta, var, keep
 
     def _component_now(self, c: Component, ws: list[RecentWindow], beta: np.ndarray,
                        var: np.ndarray, fit: _Fit) -> ComponentNow:

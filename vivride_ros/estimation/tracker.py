@@ -66,11 +66,22 @@ from vivride_ros.estimation.modeshape import (
     WaveFamily,
     as_mode,
     describe_fit,
+    far_from_modes,
     match_mode,
     modal_fit,
+    mode_label,
     modes_near,
     wave_family,
 )
+from vivride_ros.estimation.guard import (
+    DEFAULT_GUARD_HI_HZ,
+    Unmodelled,
+    guard_key,
+    guard_peaks,
+    guard_top_hz,
+    steady_envelope,
+)
+from vivride_ros.estimation.saturation import Clipping, find_clipping, fit_tones, harmonic_order
 from vivride_ros.estimation.sensors import MAX_SENSORS, SensorConfig
 from vivride_ros.estimation.spectrum import (
     Spectrum,
@@ -165,6 +176,11 @@ class TrackerParams:
     as before), kept for the slowest span plus a window and at most ``MAX_HISTORY_S``; a track
     not observed in an update loses it (its persistence restarts, as before).
 
+    Guard band (:mod:`~vivride_ros.estimation.guard`): narrow-band peaks from the band's top up
+    to ``guard_hi_hz`` (at most 0.9 of the decimated Nyquist rate; 0 or anything up to
+    ``band_hi_hz``: off) are motion of no configured mode, reported as
+    :class:`~vivride_ros.estimation.guard.Unmodelled` and judged by the safety path.
+
     Ingest: ``gap_limit_s`` longer gaps reset the sensor's window; ``stale_timeout_s`` a sensor
     without samples this long is STALE; ``reorder_s`` how late a block may arrive and still be
     used; ``jitter_tolerance_s`` a block stamped within this of the expected time is taken as
@@ -224,6 +240,7 @@ class TrackerParams:
     shape_mac_warn: float = DEFAULT_MAC_WARN
     shape_mac_error: float = DEFAULT_MAC_ERROR
     shape_search_rel_tol: float = 0.3
+    guard_hi_hz: float = DEFAULT_GUARD_HI_HZ
 
     def __post_init__(self) -> None:
         def bad(name: str, rng: str) -> None:
@@ -243,7 +260,8 @@ class TrackerParams:
             if not getattr(self, name) > 0:
                 bad(name, "> 0")
         for name in ("onset_min_s", "lock_min_s", "release_min_s", "quiet_min_s", "reorder_s",
-                     "freq_process_std_hz", "amp_process_rel", "persistence_slow_tau"):
+                     "freq_process_std_hz", "amp_process_rel", "persistence_slow_tau",
+                     "guard_hi_hz"):
             if not getattr(self, name) >= 0:
                 bad(name, ">= 0")
         for name in ("dominance_on", "dominance_off", "min_fill", "shape_mac_warn",
@@ -262,6 +280,8 @@ class TrackerParams:
             bad("band_hi_hz", f"> band_lo_hz={self.band_lo_hz:g}")
         if self.band_hi_hz >= 10.0:
             bad("band_hi_hz", "< 10 Hz (the decimated Nyquist rate)")
+        if self.guard_hi_hz > 20.0:
+            bad("guard_hi_hz", "<= 20 Hz (the highest decimated Nyquist rate)")
         if self.window_s * self.band_lo_hz < MIN_CYCLES:
             bad("window_s", f">= {MIN_CYCLES:g} / band_lo_hz = {MIN_CYCLES / self.band_lo_hz:g} s")
         if self.update_period_s > self.window_s:
@@ -369,6 +389,11 @@ class SensorHealth:
     window_fill: float
     fs_hz: float | None = None  # the sampling rate in use (configured or inferred), Hz
     rate_changes: int = 0  # rate changes adopted for a sensor without fs_hz
+    #: fraction of the window's slots at (or, decimated, next to) a clip level (0: not clipped)
+    clipped_fraction: float = 0.0
+    #: clipped so much that its amplitude is only a lower bound (too few unclipped samples to
+    #: recover the motion, :mod:`~vivride_ros.estimation.saturation`): no evidence of its size
+    saturated_beyond_use: bool = False
 
 
 @dataclass(frozen=True)
@@ -386,6 +411,9 @@ class TrackerResult:
     sensor_health: tuple[SensorHealth, ...]
     unknown_sensor_blocks: int
     unknown_sensor_ids: tuple[str, ...]
+    #: narrow-band motion the configured model does not cover: guard-band peaks beyond the band,
+    #: and observed tracks at least the VIV gate far from every configured mode (in_band)
+    unmodelled: tuple[Unmodelled, ...] = ()
 
     @property
     def dominant(self) -> TrackEstimate | None:
@@ -581,6 +609,9 @@ class VivTracker:
         self._evidence = SensorFaultEvidence()
         self._faults: dict[str, SensorFault] = {}
         self._faults_key: tuple[tuple[str, bool], ...] = ()
+        #: sensors saturated beyond use at this update: their amplitude is a lower bound (in the
+        #: floor, out of the shape fit)
+        self._lower_bound: frozenset[str] = frozenset()
         #: _fit_inputs' values by their key (bounded: MAX_FIT_INPUTS)
         self._fit_cache: dict[tuple, tuple] = {}
         p = self.params
@@ -604,6 +635,16 @@ class VivTracker:
         self._rates = {s.id: _RateInference(s.id) for s in sensors if s.fs_hz is None}
         #: (time, the raw windows of the last update with their masks), for the safety path
         self.last_windows: tuple[float, list[RecentWindow]] = (math.nan, [])
+        #: the sensors whose window was clipped at the last update (the safety path fits their
+        #: newest samples away from the same levels)
+        self.clipping: dict[str, Clipping] = {}
+        #: this update's peak frequencies (a clipped sensor's tones are fitted jointly) and the
+        #: clipped sensors' noise inflation at each frequency asked for (:meth:`_shape_at`)
+        self._peak_hz: list[tuple[float, float]] = []  # (frequency, Hz; summed power)
+        self._power: tuple[float, np.ndarray] = (1.0, np.zeros(0))
+        #: this update's guard-band motion (:meth:`_guard`)
+        self._unmodelled: list[Unmodelled] = []
+        self._sat_inflation: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     # -- ingest ---------------------------------------------------------------------------------
     def _buffer(self, sensor_id: str) -> SensorBuffer | None:
@@ -711,7 +752,9 @@ class VivTracker:
         p = self.params
         for sid, inference in self._rates.items():  # no data is held across an update
             inference.settle(self._buffers[sid])
+        self._unmodelled = []
         windows, health = self._collect(now_s)
+        self._lower_bound = frozenset(sid for sid, c in self.clipping.items() if c.beyond_use)
         stale = len(windows) < p.min_sensors
         if not stale:
             self._set_faults(self._evidence.faults(list(self._buffers)))
@@ -740,6 +783,7 @@ class VivTracker:
         full = [i for i, r in enumerate(read) if r is not None and r[2] >= p.min_fill]
         clipped = dict(zip(full, clip_spikes_many([read[i][0] for i in full])))  # type: ignore[index]
         edges = dict(zip(full, _flat_or_saturated_many([read[i][0] for i in full])))  # type: ignore[index]
+        self.clipping = {}
         for i_buf, (sid, buf) in enumerate(self._buffers.items()):
             cfg = self.sensors[sid]
             c = buf.counters
@@ -763,6 +807,11 @@ class VivTracker:
                 if fill < p.min_fill:
                     status = HealthStatus.WARN
                     msgs.append(f"window filling ({100 * fill:.0f} %)")
+                    # the levels for the safety path, which judges partial windows
+                    clip = find_clipping(x[ok], buf.factor) if ok.any() else None
+                    if clip is not None:
+                        self.clipping[sid] = clip
+                        msgs.append(_clipping_note(clip))
                 else:
                     xc, n_clip = clipped[i_buf]
                     flat, sat = edges[i_buf]
@@ -770,7 +819,13 @@ class VivTracker:
                         status = HealthStatus.ERROR
                         msgs.append("signal is constant (dead sensor?)")
                     else:
-                        if sat:
+                        clip = find_clipping(x, buf.factor) if sat else None
+                        if clip is not None:
+                            self.clipping[sid] = clip
+                            status = (HealthStatus.ERROR if clip.beyond_use
+                                      else HealthStatus.WARN)
+                            msgs.append(_clipping_note(clip))
+                        elif sat:
                             status = HealthStatus.WARN
                             msgs.append("signal clipped at its extremes (saturation?)")
                         if n_clip:
@@ -792,10 +847,13 @@ class VivTracker:
                 msgs.append(buf.last_error)
                 if "rate" in buf.last_error:  # a wrong rate is a configuration error
                     status = HealthStatus.ERROR
+            clip_now = self.clipping.get(sid)
             health.append(SensorHealth(
                 sid, status, "; ".join(msgs) if msgs else "ok", c.samples, c.nan_dropped,
                 c.out_of_order, c.duplicates, c.gaps, c.rate_mismatch, c.late_dropped,
                 last_t, fill, buf.fs_hz, c.rate_changes,
+                0.0 if clip_now is None else float(clip_now.fraction_clipped),
+                clip_now is not None and bool(clip_now.beyond_use),
             ))
         return windows, health
 
@@ -829,6 +887,25 @@ class VivTracker:
                     total += np.interp(freqs[ref_key], freqs[key], pw)
         lo, hi = band_bins_n(ref.df_hz, len(total), band)
         ks = find_peaks(total, lo, hi, p.max_tracks, p.min_peak_ratio)
+        # beyond the band: motion of no configured mode (guard.py), up to the lowest Nyquist
+        gks = guard_peaks(total, ref.df_hz, p.band_hi_hz, p.guard_hi_hz,
+                          min(key[1] for key in keys), ks)
+        if not ks and not gks:
+            return []
+        mag = np.sqrt(total)
+        self._peak_hz = [((k + hann_interpolate(float(mag[k - 1]), float(mag[k]),
+                                                float(mag[k + 1]))[0]) * ref.df_hz, float(total[k]))
+                         for k in (*ks, *gks)] if self.clipping else []
+        self._power = (ref.df_hz, total)
+        t_first = np.array([w.t_first for w in windows])
+        # the sample times of each group's rows and the sensors' (rate, decimation) pairs: what
+        # every _shape_at of this update needs, computed once
+        times = {key: np.arange(key[0]) / key[1] for key in keys}
+        rates = [(w.fs, w.factor) for w in windows]
+        self._spectra = (windows, keys, groups, rows, scales, t_first, times, rates, {})
+        self._sat_inflation = {}
+        if gks:
+            self._unmodelled = self._guard(gks, total, ref, keys, groups, powers, windows)
         if not ks:
             return []
         band_power = float(total[lo:hi].sum())
@@ -850,13 +927,6 @@ class VivTracker:
             floors[idx] = median_rows(powers[key][:, mask]) / math.log(2.0)
             rms[idx] = np.sqrt(powers[key][:, slo:shi].sum(axis=1) / 3.0)
         accel_rms = float(np.mean(rms))
-        t_first = np.array([w.t_first for w in windows])
-        # the sample times of each group's rows and the sensors' (rate, decimation) pairs: what
-        # every _shape_at of this update needs, computed once
-        times = {key: np.arange(key[0]) / key[1] for key in keys}
-        rates = [(w.fs, w.factor) for w in windows]
-        self._spectra = (windows, keys, groups, rows, scales, t_first, times, rates, {})
-        mag = np.sqrt(total)
         peaks: list[_Peak] = []
         # the tracks in an event so far (a peak near one is judged as part of that event)
         events = [(tr.f, max(p.track_gate_hz, 3.0 * math.sqrt(tr.p_f))) for tr in self._tracks
@@ -870,6 +940,9 @@ class VivTracker:
             c_m = self._shape_at(f)
             omega2 = (2.0 * np.pi * f) ** 2
             sig_m = noise_acc / omega2
+            if self._sat_inflation:  # a clipped sensor's fit is noisier (saturation.fit_tones)
+                infl, sig_fit = self._sat_inflation[f]
+                sig_m = np.maximum(sig_m * infl, sig_fit)
             amp = np.abs(c_m)
             fit = self._modal_fit(f, mode_index, windows, c_m, sig_m,
                                   in_event=any(abs(f - fe) <= g for fe, g in events))
@@ -878,9 +951,9 @@ class VivTracker:
             snr_db = 10 * math.log10(snr) if snr > 0 else -math.inf
             dom = float(total[max(k - DOMINANCE_HALF_BINS, 0): k + DOMINANCE_HALF_BINS + 1].sum())
             cv = math.nan  # measured below, once the dominance is known
-            best_sensor = int(np.argmax(amp / np.maximum(sig_m, 1e-300)))
+            best_sensor = _argmax(amp / np.maximum(sig_m, 1e-300))
             f_std = frequency_std_hz(snr, ref.n / ref.fs_hz, HANN3_EFFICIENCY)
-            c_ref = c_m[int(np.argmax(amp))]
+            c_ref = c_m[_argmax(amp)]
             phase = np.angle(c_m * np.conj(c_ref)) if abs(c_ref) > 0 else np.zeros(len(c_m))
             peaks.append(_Peak(f, f_std, a, a_std, dom, snr_db, cv, mode_index, ids,
                                tuple(amp.tolist()), sensor_phase=tuple(phase.tolist()), fit=fit,
@@ -903,6 +976,60 @@ class VivTracker:
                 pk.cv = envelope_cv(w.x, w.fsd, pk.f, max(2.5 * ref.df_hz, 0.01))
         return peaks
 
+    def _guard(self, gks: Sequence[int], total: np.ndarray, ref: Spectrum, keys: list,
+               groups: dict, powers: dict, windows: list[RecentWindow]) -> list[Unmodelled]:
+        """The guard band's peaks (bins ``gks`` of ``total``) as :class:`~vivride_ros.
+        estimation.guard.Unmodelled` motion: every sensor's amplitude at the interpolated
+        frequency (:meth:`_shape_at`), each sensor's noise from its own spectrum's median over
+        the guard band (not the band's: traffic lives there), combined by the modal fit with the
+        configured mode matched there if any (else the floor, with the 1-sigma of a floor
+        without a shape). Only motion of at least the release gate (``accel_rms_off_ms2`` /
+        ``amplitude_off_m``) whose envelope is steady at the sensor that shows it best
+        (:func:`~vivride_ros.estimation.guard.steady_envelope`: not a heavy vehicle's burst) is
+        kept."""
+        p = self.params
+        mag = np.sqrt(total)
+        top = guard_top_hz(p.guard_hi_hz, min(key[1] for key in keys))
+        noise = np.zeros(len(windows))
+        for key in keys:
+            df = key[1] / key[0]
+            glo = band_bins_n(df, powers[key].shape[1], (0.0, p.band_hi_hz))[1]
+            ghi = band_bins_n(df, powers[key].shape[1], (0.0, top))[1]
+            mask = np.zeros(powers[key].shape[1], dtype=bool)
+            mask[max(glo - 3, 2):ghi] = True
+            for k in gks:
+                kk = int(round(k * ref.df_hz / df))
+                mask[max(kk - 4, 0): kk + 5] = False
+            if mask.any():
+                noise[groups[key]] = np.sqrt(median_rows(powers[key][:, mask]) / math.log(2.0)
+                                             / 2.0)
+        floor_all = noise_floor_power(total, max(band_bins_n(ref.df_hz, len(total), (
+            0.0, p.band_hi_hz))[1] - 3, 2), band_bins_n(ref.df_hz, len(total), (0.0, top))[1],
+            [(k - 4, k + 5) for k in gks])
+        ids = tuple(w.sid for w in windows)
+        out = []
+        for k in gks:
+            delta, _ = hann_interpolate(float(mag[k - 1]), float(mag[k]), float(mag[k + 1]))
+            f = (k + delta) * ref.df_hz
+            c_m = self._shape_at(f)
+            sig_m = noise / (2.0 * np.pi * f) ** 2
+            if self._sat_inflation:
+                infl, sig_fit = self._sat_inflation[f]
+                sig_m = np.maximum(sig_m * infl, sig_fit)
+            mode_index = match_mode(f, self.modes, p.mode_match_rel_tol)  # a mode beyond the band
+            fit = self._modal_fit(f, mode_index, windows, c_m, sig_m, record_evidence=False)
+            if fit.amplitude_m < amplitude_gate_m(f, p.accel_rms_off_ms2, p.amplitude_off_m):
+                continue
+            best = _argmax(np.abs(c_m) / np.maximum(sig_m, 1e-300))
+            if not steady_envelope([windows[best].x], windows[best].fsd, f):
+                continue  # a heavy vehicle's burst, not a tone
+            snr = float(total[k] / floor_all) if floor_all > 0 else math.inf
+            f_std = frequency_std_hz(snr, ref.n / ref.fs_hz, HANN3_EFFICIENCY)
+            out.append(Unmodelled(guard_key(f), f, f_std, fit.amplitude_m, fit.amplitude_std_m,
+                                  ids, tuple(np.abs(c_m).tolist()), False, mode_index,
+                                  mode_label(self.modes, mode_index) if mode_index >= 0 else ""))
+        return out
+
     def _shape_at(self, f: float) -> np.ndarray:
         """Every sensor's complex displacement amplitude at ``f``, m, in this update's windows
         (windowed DTFT, block-mean gain corrected, phase referenced to absolute time zero): the
@@ -918,9 +1045,44 @@ class VivTracker:
             if r not in gain_of:
                 gain_of[r] = self._kernel(("g", f, r), None, f)
         gains = np.array([gain_of[r] for r in rates])
+        if self.clipping:
+            c = self._clipped_at(f, windows, c)
+            infl, sig = self._sat_inflation[f]  # (the fit's own 1-sigma as a displacement)
+            self._sat_inflation[f] = (infl, sig / gains / (2.0 * np.pi * f) ** 2)
         out = known[f] = c * np.exp(-2j * np.pi * f * t_first) / gains / (2.0 * np.pi * f) ** 2
         out.flags.writeable = False  # shared by the callers of this update
         return out
+
+    def _clipped_at(self, f: float, windows: Sequence[RecentWindow], c: np.ndarray) -> np.ndarray:
+        """``c`` (the windowed DTFTs at ``f``) with each clipped sensor's amplitude fitted to its
+        unclipped samples (:func:`~vivride_ros.estimation.saturation.fit_tones`, jointly with
+        this update's other peaks more than two bins away and no harmonic of ``f``), and the
+        noise inflation of each sensor at ``f`` kept for :meth:`_peaks`. At a harmonic of another
+        peak (:func:`~vivride_ros.estimation.saturation.harmonic_order`) a clipped sensor
+        measures nothing: NaN, left out of the modal fit. A sensor saturated beyond use, or whose
+        fit the unclipped samples cannot determine, keeps its DTFT: a lower bound (the clipped
+        tone's fundamental is below the tone), which the modal fit uses for the floor only."""
+        c = c.copy()
+        infl, sig = np.ones(len(windows)), np.zeros(len(windows))
+        df, total = self._power  # (a harmonic comes from a stronger tone: the power at f)
+        power = float(np.interp(f / df, np.arange(len(total)), total))
+        for i, w in enumerate(windows):
+            clip = self.clipping.get(w.sid)
+            if clip is None or clip.beyond_use:
+                continue
+            tol = 2.0 * w.fsd / len(w.x)  # two bins
+            if any(harmonic_order(f, g, tol) for g, pw in self._peak_hz if pw > power):
+                c[i] = complex(math.nan, math.nan)  # at a harmonic of a tone: measures nothing
+                continue
+            others = [g for g, pw in self._peak_hz if abs(g - f) > tol
+                      and not (pw < power and harmonic_order(g, f, tol))]
+            amp, inflation, sigma = fit_tones(w.x, clip.usable, w.fsd, [f, *others], clip)
+            if math.isfinite(inflation[0]):
+                c[i] = amp[0]
+                infl[i] = max(float(inflation[0]), 1.0)
+                sig[i] = float(sigma[0])
+        self._sat_inflation[f] = (infl, sig)
+        return c
 
     def _kernel(self, key: tuple, times: np.ndarray | None, f: float) -> Any:
         """``exp(-2 pi i f times)`` (``key[0] == "e"``; ``key[2]``: the (samples, rate) of
@@ -958,7 +1120,8 @@ class VivTracker:
         viv_sized = record_evidence and float(np.max(np.abs(c_m))) >= p.amplitude_off_m
         fit = modal_fit(c_m, sig_m, cands, mode_index, have_model=bool(self.modes),
                         shape_untrusted=bad_shape, floor_untrusted=bad_floor,
-                        mac_warn=p.shape_mac_warn, with_gains=viv_sized, wave=wave)
+                        mac_warn=p.shape_mac_warn, with_gains=viv_sized, wave=wave,
+                        unshaped=mode_index < 0 and far_from_modes(f, self.modes))
         if viv_sized and fit.checkable and fit.floor_m >= p.amplitude_off_m:
             for w, g in zip(windows, fit.gains):
                 self._evidence.add(w.sid, g)
@@ -973,7 +1136,7 @@ class VivTracker:
         diagnosed faults leave out, and the standing waves of the matched mode (``with_wave``).
         A function of its arguments and of the faults (``self._faults``, the key's last part):
         kept while those repeat (bounded: ``MAX_FIT_INPUTS`` entries, then afresh)."""
-        key = (sensors, near, mode_index, with_wave, self._faults_key)
+        key = (sensors, near, mode_index, with_wave, self._faults_key, self._lower_bound)
         got = self._fit_cache.get(key)
         if got is not None:
             return got
@@ -986,7 +1149,8 @@ class VivTracker:
                                 for (_, shape), v in zip(sensors, psi)])
             psi.flags.writeable = False
             cands.append(ShapeCandidate(j, psi, self.modes[j].antinode_value))
-        bad_shape = np.array([sid in self._faults for sid in sids], dtype=bool)
+        bad_shape = np.array([sid in self._faults or sid in self._lower_bound
+                              for sid in sids], dtype=bool)
         bad_floor = np.array([sid in self._faults and self._faults[sid].over_reads
                               for sid in sids], dtype=bool)
         bad_shape.flags.writeable = bad_floor.flags.writeable = False
@@ -1102,11 +1266,11 @@ class VivTracker:
                 or abs(tr.f - tr.hist_f_ref) > 0.5 / p.window_s):
             tr.hist_segment += 1
             tr.hist_f_ref = float(tr.f)
-            c = self._shape_at(tr.hist_f_ref)
+            c = _measured(self._shape_at(tr.hist_f_ref))
             norm = float(np.linalg.norm(c))
             tr.hist_u = c / norm if norm > 0 else np.ones(len(c)) / math.sqrt(max(len(c), 1))
             tr.hist_ids = ids
-        z = complex(np.vdot(tr.hist_u, self._shape_at(tr.hist_f_ref)))
+        z = complex(np.vdot(tr.hist_u, _measured(self._shape_at(tr.hist_f_ref))))
         fit = tr.fit
         entry = (now_s, z, float(tr.a), float(tr.f_peak),
                  True if fit is None else bool(fit.shape_ok),
@@ -1241,6 +1405,14 @@ class VivTracker:
         pool = active if active else list(range(len(tracks)))
         dominant = max(pool, key=lambda i: (tracks[i].amplitude_m, -i)) if pool else -1
         times = [h.last_sample_time_s for h in health if h.last_sample_time_s is not None]
+        p = self.params
+        in_band = tuple(
+            Unmodelled(t.track_id, t.frequency_hz, t.frequency_std_hz, t.amplitude_m,
+                       t.amplitude_std_m, t.sensor_ids, t.sensor_amplitude_m, in_band=True)
+            for t in tracks if t.last_seen_s >= now_s
+            and t.amplitude_m >= amplitude_gate_m(t.frequency_hz, p.accel_rms_on_ms2,
+                                                  p.amplitude_on_m)
+            and far_from_modes(t.frequency_hz, self.modes))
         return TrackerResult(
             time_s=now_s,
             newest_sample_time_s=max(times) if times else None,
@@ -1253,6 +1425,7 @@ class VivTracker:
             sensor_health=tuple(health),
             unknown_sensor_blocks=self._unknown_blocks,
             unknown_sensor_ids=tuple(self._unknown_ids),
+            unmodelled=(*in_band, *self._unmodelled),
         )
 
 
@@ -1265,6 +1438,31 @@ def _shape_fields(t: _Track) -> dict[str, Any]:
             "best_mode_index": fit.best_mode_index, "best_mode_mac": fit.best_mode_mac,
             "shape_ok": fit.shape_ok, "sensor_phase_rad": t.sensor_phase,
             "amplitude_floor_m": fit.floor_m, "shape_note": t.shape_note}
+
+
+def _argmax(x: np.ndarray) -> int:
+    """``np.argmax`` ignoring NaN (a clipped sensor at a harmonic measures nothing)."""
+    i = int(np.argmax(x))
+    if math.isnan(x[i]):  # (np.argmax stops at the first NaN)
+        finite = np.where(np.isnan(x), -np.inf, x)
+        i = int(np.argmax(finite))
+    return i
+
+
+def _measured(c: np.ndarray) -> np.ndarray:
+    """Complex amplitudes with the sensors that measured nothing (NaN) at 0."""
+    return c if np.isfinite(c).all() else np.where(np.isfinite(c), c, 0.0)
+
+
+def _clipping_note(clip: Clipping) -> str:
+    """The diagnostic of a clipped window: the levels, how much is clipped, and whether the
+    amplitude is recovered from the rest or only a lower bound."""
+    head = (f"signal clipped at its extremes (saturation at {clip.describe()}, "
+            f"{100 * clip.fraction_clipped:.0f} % of the window)")
+    if clip.beyond_use:
+        return (f"{head}: saturated beyond use, its amplitude is only a lower bound "
+                "(sensor range too small for this motion?)")
+    return f"{head}: amplitude fitted to the unclipped samples"
 
 
 def _flat_or_saturated(x: np.ndarray) -> tuple[bool, bool]:

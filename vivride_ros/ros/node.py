@@ -229,6 +229,9 @@ class VivrideNode(Node):
             f"vivride node for bridge '{self.bridge_name}': {len(self.runtime.sensors)} sensors, "
             f"comfort method {self.settings['comfort_method']}, inputs "
             f"{self.pipeline.inputs.describe_topics()}")
+        for level, text in self.runtime.startup_checks:  # what the configuration leaves unseen
+            (self.get_logger().warning if level == "WARN" else self.get_logger().info)(
+                f"startup check: {text}")
 
     def _resolve(self, name: str) -> str:
         try:
@@ -434,6 +437,10 @@ class VivrideNode(Node):
         if self._state_problem:
             level = "WARN" if level == "OK" else level
             parts.append(f"state file was invalid: {self._state_problem[:200]}")
+        warned = [text for lv, text in self.runtime.startup_checks if lv == "WARN"]
+        if warned:
+            level = "WARN" if level == "OK" else level
+            parts.append("startup check: " + "; ".join(warned))
         log = self._input_log
         if log is not None and log.fault:
             level = "ERROR"
@@ -447,7 +454,8 @@ class VivrideNode(Node):
                  "restored_state": self._restored, "state_file_problem": self._state_problem[:200],
                  "clock_steps": int(from_timer), "input_topics": ",".join(self._subscribed),
                  "input_log_messages": 0 if self._input_log is None else self._input_log.messages,
-                 "parameter_changes": "; ".join(self._param_changes[-5:])})
+                 "parameter_changes": "; ".join(self._param_changes[-5:]),
+                 "startup_checks": "; ".join(f"{lv}: {t}" for lv, t in self.runtime.startup_checks)})
 
     def _log_unmatched_once(self) -> None:
         """Input that matches no sensor: said once through the ROS logger (always on /diagnostics)."""

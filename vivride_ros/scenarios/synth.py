@@ -491,7 +491,8 @@ class LevelRule:
     - ``A > closure_coefficient_m_hz / f`` (the closure amplitude, default ``0.04/f`` m, the
       design-code limit for vertical bending VIV): CLOSURE;
     - otherwise ``comfort_level_fn(f, A)`` (the caller's comfort model, returning NORMAL,
-      SPEED_LIMIT or CLOSURE), or ANY when none is given;
+      SPEED_LIMIT, CLOSURE, or ANY where it cannot say, e.g. beyond its frequencies), or ANY
+      when none is given;
     - and CLOSURE becomes *possible* (never required) when ``clearance_time_s > 0`` and the
       true amplitude, at least ``forecast_min_fraction`` of the closure amplitude and growing at
       its true rate ``dA/dt`` (from the truth timeline), reaches the closure amplitude within
@@ -567,8 +568,9 @@ class LevelRule:
         if self.comfort_level_fn is None:
             return ANY_LEVEL
         lv = self.comfort_level_fn(float(frequency_hz), float(amplitude_m))
-        if lv not in LEVELS:
-            raise ValueError(f"comfort_level_fn returned {lv!r}; allowed: {', '.join(LEVELS)}")
+        if lv not in LEVELS and lv != ANY_LEVEL:  # ANY: the comfort oracle cannot say (there)
+            raise ValueError(f"comfort_level_fn returned {lv!r}; allowed: "
+                             f"{', '.join(LEVELS)}, {ANY_LEVEL}")
         return lv
 
 
