@@ -160,7 +160,8 @@ def test_a_lockin_of_a_mode_the_bridge_file_does_not_list_closes_and_is_named(un
 
 
 def test_the_startup_check_warns_of_a_guard_band_that_is_off(settings):
-    shipped = build_pipeline(settings).startup_checks
-    assert [lv for lv, _ in shipped] == ["INFO"] and "0.641-2 Hz" in shipped[0][1]
-    off = build_pipeline(load_node_yaml(None, {"estimator.guard_hi_hz": 0.0})).startup_checks
-    assert any(lv == "WARN" and "estimator.guard_hi_hz" in t for lv, t in off)
+    shipped = build_pipeline(settings)
+    assert not any("guard" in t or "band_hi_hz" in t for t in shipped.warnings)
+    assert len(shipped.notes) == 1 and "0.641-2 Hz" in shipped.notes[0]
+    off = build_pipeline(load_node_yaml(None, {"estimator.guard_hi_hz": 0.0}))
+    assert any("estimator.guard_hi_hz" in t and "guard band is off" in t for t in off.warnings)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -22,7 +22,7 @@ from .estimation.guard import coverage_warnings
 from .estimation.modeshape import UNMODELLED_REL_TOL, as_mode
 from .ingest import ACCELERATION_BLOCK, IMU, InputMap, resolve_topic
 from .pipeline import ComfortArrays, ComfortEvaluator, Pipeline, PipelineConfig
-from .settings import Settings
+from .settings import Settings, updated_settings
 from .untrusted import quote
 
 
@@ -35,9 +35,13 @@ class Runtime:
     bridge_name: str
     sensors: list[SensorConfig]
     settings: Settings
-    #: the startup check's findings, ``(level, sentence)``: "WARN" for motion the configuration
-    #: leaves unseen, "INFO" for what it judges without a mode shape (estimation/guard.py)
-    startup_checks: list[tuple[str, str]] = field(default_factory=list)
+    #: the startup checks' warnings (:func:`startup_warnings`): the node logs them and puts them
+    #: on /diagnostics, ``vivride replay`` prints them
+    warnings: tuple[str, ...] = ()
+    #: the startup check's notes (logged at info): the frequencies no configured mode covers,
+    #: where motion is judged without a mode shape (:func:`~vivride_ros.estimation.guard.
+    #: coverage_warnings`)
+    notes: tuple[str, ...] = ()
 
 
 #: (f, A, speeds) inputs whose table results are kept (the oldest is dropped beyond).
@@ -179,6 +183,41 @@ def check_cost(settings: Settings, sensors: list[SensorConfig], bridge: Bridge) 
                 f"{settings['update_period_s']:g} s; use 'table' or fewer speeds/vehicles")
 
 
+def runtime_change(rt: Runtime, settings: Settings, changes: Mapping[str, Any]) -> Settings:
+    """``settings`` with the runtime ``changes`` (:func:`~vivride_ros.settings.updated_settings`),
+    judged as at start also against the configuration loaded (e.g. ``estimator.min_sensors``
+    above the number of sensors, which would hold every estimate stale). Raises
+    :class:`ConfigError` naming the parameter."""
+    new = updated_settings(settings, changes)
+    check_cost(new, rt.sensors, rt.bridge)
+    return new
+
+
+def startup_warnings(settings: Settings, sensors: list[SensorConfig], bridge: Bridge) -> list[str]:
+    """What the configuration allows but the operator should know: every bridge mode of the
+    estimator band that the sensor layout leaves unobserved even with every sensor healthy
+    (:func:`~vivride_ros.estimation.observability.layout_warnings`: the node is blind to it
+    for good and never relaxes to NORMAL on evidence about it)."""
+    from .estimation.observability import layout_warnings
+
+    p = settings.tracker
+    return layout_warnings([s.id for s in sensors], [s.x_m for s in sensors],
+                           [as_mode(m) for m in bridge.modes], (p.band_lo_hz, p.band_hi_hz),
+                           p.observability_min, bridge.length_m)
+
+
+def coverage_checks(settings: Settings, sensors: list[SensorConfig],
+                    modes: list) -> list[tuple[str, str]]:  # noqa: ANN001
+    """What the estimator band, the guard band, the sensors' rates and the bridge file leave
+    uncovered (:func:`~vivride_ros.estimation.guard.coverage_warnings`): ``(level, sentence)``,
+    "WARN" for motion the configuration leaves unseen or unclassified, "INFO" for the
+    frequencies judged without a mode shape."""
+    p = settings.tracker
+    return coverage_warnings((p.band_lo_hz, p.band_hi_hz), p.guard_hi_hz,
+                             [m.frequency_hz for m in modes], UNMODELLED_REL_TOL,
+                             [s.fs_hz for s in sensors])
+
+
 def default_input_topics(settings: Settings) -> dict[str, str | None]:
     """The default input topics (of the sensors without ``topic``) and their types."""
     return {settings["block_topic"]: ACCELERATION_BLOCK, settings["imu_topic"]: IMU}
@@ -215,12 +254,13 @@ def build_pipeline(settings: Settings, resolve: Callable[[str], str] = resolve_t
                          safety_period_s=settings["safety_period_s"],
                          stamp_future_tolerance_s=settings["stamp_future_tolerance_s"],
                          stamp_past_tolerance_s=settings["stamp_past_tolerance_s"],
+                         blind=settings.blind_policy(),
                          comfort_max_hz=float(getattr(comfort, "frequency_max_hz", math.inf)))
     modes = [as_mode(m) for m in bridge.modes]  # shape, name, span and half-waves
     pipeline = Pipeline(sensors, comfort, cfg, tracker_params=settings.tracker, modes=modes,
                         inputs=inputs)
-    p = settings.tracker
-    checks = coverage_warnings((p.band_lo_hz, p.band_hi_hz), p.guard_hi_hz,
-                               [m.frequency_hz for m in modes], UNMODELLED_REL_TOL,
-                               [s.fs_hz for s in sensors])
-    return Runtime(pipeline, bridge, name, list(sensors), settings, checks)
+    coverage = coverage_checks(settings, list(sensors), modes)
+    return Runtime(pipeline, bridge, name, list(sensors), settings,
+                   tuple(startup_warnings(settings, list(sensors), bridge))
+                   + tuple(t for lv, t in coverage if lv == "WARN"),
+                   tuple(t for lv, t in coverage if lv != "WARN"))

@@ -19,6 +19,7 @@ import numpy as np
 from ..bag.storage import (BagMessage, BagReadError, MessageBatch, ReadReport, list_channels,
                            read_batches, read_messages)
 from ..ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
+from ..mapping import MappingCounts, mapping_counts
 from ..pipeline import MINOR_CRITICALITY, PipelineOutput
 from ..replay import NoAccelerometerData, input_channels, replay
 from ..runtime import Runtime, build_pipeline, default_input_topics
@@ -324,6 +325,9 @@ class SliceResult:
     pid: int = 0
     elapsed_s: float = 0.0  # the task's wall time on its worker
     data_s: float = 0.0  # data time replayed (warm-up included)
+    #: the mapping counters of the kept stretch (between the full updates before keep_start_s
+    #: and before keep_end_s: the slices' add up to the sequential replay's)
+    mapping: MappingCounts = field(default_factory=MappingCounts)
 
 
 def _key(d: Any) -> tuple[Any, ...] | None:
@@ -345,7 +349,8 @@ def signature(out: PipelineOutput, rt: Runtime) -> tuple[Any, ...]:
     """Everything of a step that later steps depend on and that a warm-up could get wrong:
     step time and kind, decision and advisory (level, band, estimate), VIV state, every track's
     state, onset time, frequency, amplitude and mode (not its id, which counts from the start),
-    the components that could restrict traffic, the advisory hold's memory (not ``since``,
+    the components that could restrict traffic, whether the node is blind (and since when, for
+    a precautionary ``blind_policy``), the advisory hold's memory (not ``since``,
     which only dates the advisory) and the nowcast's choices (:meth:`~vivride_ros.estimation.
     nowcast.Nowcaster.choices`: components, fits, hysteresis, cadence phase). Two runs whose
     signatures agree (:func:`same_signatures`) over the comparison stretch have converged."""
@@ -366,7 +371,9 @@ def signature(out: PipelineOutput, rt: Runtime) -> tuple[Any, ...]:
                           float(c.now.amplitude_std_m), float(c.now.growth_rate_m_s),
                           float(c.now.time_s), float(c.growing_for_s))
                          for c in out.components if c.criticality >= MINOR_CRITICALITY))
-    return (float(out.time_s), out.full_update, out.is_viv, out.stale, out.evidence,
+    # blind: the advisory cannot relax (and, with a precautionary blind_policy, since when)
+    blind = (out.blind, out.blind_since_s if rt.settings["blind_policy"] != "hold" else None)
+    return (float(out.time_s), out.full_update, out.is_viv, out.stale, out.evidence, blind,
             _content(out.decision), _content(out.advisory), tracks, resume,
             _content(recent[0][1]) if recent else None,
             tuple((float(t), _content(d)) for t, d in recent[1:]), comps,
@@ -646,9 +653,14 @@ def run_slice(spec: SliceSpec, settings: SettingsSpec, channels: list[Any]) -> S
         assert first is not None
         return first + (math.floor((t - first) / every) + 1) * every
 
+    counts = {"before": MappingCounts(), "last": MappingCounts()}
+
     def on_step(out: PipelineOutput) -> None:
         nonlocal full
         t = out.time_s
+        if out.full_update and t < spec.keep_end_s:
+            counts["before" if t < spec.keep_start_s else "last"] = mapping_counts(
+                rt.pipeline.inputs, out.sensor_health)
         if spec.keep_start_s <= t < spec.keep_end_s:
             rows.append(row_of(out, vehicles))
             if out.full_update:
@@ -665,8 +677,9 @@ def run_slice(spec: SliceSpec, settings: SettingsSpec, channels: list[Any]) -> S
                      spec.files, topics, spec.read_start_ns, spec.read_end_ns),
                  on_step=on_step, first_step_s=None if first is None else first_step)
     data_s = res.end_s - res.start_s if res.messages else 0.0
+    mapping = counts["last"] - counts["before"] if counts["last"].samples else MappingCounts()
     return SliceResult(spec.index, rows, sigs, tail, ok_steps, full, spec.warmup_s, os.getpid(),
-                       time.perf_counter() - t_start, data_s)
+                       time.perf_counter() - t_start, data_s, mapping)
 
 
 def run_baseline(spec: SliceSpec, settings: SettingsSpec, channels: list[Any],

@@ -42,6 +42,9 @@ def viv_state_msg(out: PipelineOutput, bridge: str, frame_id: str = "") -> vm.Vi
     msg.bridge = bridge
     msg.is_viv = bool(out.is_viv)
     msg.stale = bool(out.stale)
+    msg.blind = bool(out.blind)
+    msg.unobserved_modes = list(out.unobserved_modes)
+    msg.restoring_sensors = list(out.restoring_sensors)
     msg.window_s = float(out.window_s)
     msg.sensors_ok = int(out.sensors_ok)
     msg.dominant_index = int(out.dominant_index)
@@ -55,6 +58,7 @@ def viv_state_msg(out: PipelineOutput, bridge: str, frame_id: str = "") -> vm.Vi
         m.amplitude_m = float(tr.amplitude_m)
         m.amplitude_std_m = float(tr.amplitude_std_m)
         m.bridge_mode_index = int(tr.bridge_mode_index)
+        m.bridge_mode_name, m.bridge_mode_frequency_hz = _bridge_mode(out, tr.bridge_mode_index)
         m.accel_rms_ms2 = float(tr.accel_rms_ms2)
         m.dominance = float(tr.dominance)
         m.sensor_ids = [str(s) for s in tr.sensor_ids]
@@ -69,6 +73,14 @@ def viv_state_msg(out: PipelineOutput, bridge: str, frame_id: str = "") -> vm.Vi
         _now_fields(m, out.component(tr.track_id))
         msg.modes.append(m)
     return msg
+
+
+def _bridge_mode(out: PipelineOutput, index: int) -> tuple[str, float]:
+    """(name, frequency_hz) of the bridge configuration's mode ``index``; ("", NaN) for -1."""
+    if 0 <= index < len(out.bridge_modes):
+        name, f_hz = out.bridge_modes[index]
+        return str(name), float(f_hz)
+    return "", math.nan
 
 
 def _now_fields(m: Any, st: Any) -> None:
@@ -115,11 +127,13 @@ def comfort_msg(out: PipelineOutput, bridge: str, method: str, road_class: str |
 
 def advisory_msg(decision: Decision, bridge: str, stamp_s: float, since_s: float,
                  stale: bool, frame_id: str = "", source: int = 0, operator: str = "",
-                 override_expires_s: float = math.nan) -> vm.Advisory:
+                 override_expires_s: float = math.nan, blind: bool = False,
+                 unobserved_modes: tuple[str, ...] | list[str] = ()) -> vm.Advisory:
     """vivride_msgs/Advisory for the advisory in force.
 
     ``source``: :class:`vivride_ros.override.Source` (AUTOMATIC 0 / MANUAL 1); ``operator`` and
-    ``override_expires_s`` describe the operator override in force (empty / NaN: none).
+    ``override_expires_s`` describe the operator override in force (empty / NaN: none);
+    ``blind`` and ``unobserved_modes``: the node's blindness (:mod:`vivride_ros.blind`).
     """
     msg = vm.Advisory()
     msg.header.stamp = time_msg(stamp_s)
@@ -135,6 +149,8 @@ def advisory_msg(decision: Decision, bridge: str, stamp_s: float, since_s: float
     msg.closure_amplitude_m = float(decision.closure_amplitude_m)
     msg.since = time_msg(since_s)
     msg.stale_data = bool(stale)
+    msg.blind = bool(blind)
+    msg.unobserved_modes = list(unobserved_modes)
     msg.source = int(source)
     msg.source_name = Source(source).name
     msg.operator_name = operator
