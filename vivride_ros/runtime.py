@@ -16,6 +16,7 @@ from .comfort import comfort_label_many
 from .comfort.beyond import BeyondRange
 from .comfort.bridge import Bridge, load_bridge
 from .comfort.vehicles import load_vehicles
+from .clock import ClockParams
 from .config import ConfigError
 from .estimation import SensorConfig, load_sensors
 from .estimation.guard import coverage_warnings
@@ -255,7 +256,12 @@ def build_pipeline(settings: Settings, resolve: Callable[[str], str] = resolve_t
                          stamp_future_tolerance_s=settings["stamp_future_tolerance_s"],
                          stamp_past_tolerance_s=settings["stamp_past_tolerance_s"],
                          blind=settings.blind_policy(),
-                         comfort_max_hz=float(getattr(comfort, "frequency_max_hz", math.inf)))
+                         comfort_max_hz=float(getattr(comfort, "frequency_max_hz", math.inf)),
+                         clock=ClockParams(bound_s=settings["clock_offset_bound_s"],
+                                           max_s=settings["clock_offset_max_s"],
+                                           jump_back_s=settings["clock_jump_back_s"],
+                                           past_s=settings["stamp_past_tolerance_s"],
+                                           future_s=settings["stamp_future_tolerance_s"]))
     modes = [as_mode(m) for m in bridge.modes]  # shape, name, span and half-waves
     pipeline = Pipeline(sensors, comfort, cfg, tracker_params=settings.tracker, modes=modes,
                         inputs=inputs)

@@ -39,6 +39,8 @@ def write_scenario(res: SynthResult, path: Path, block_s: float = 0.5,
     (orientation_covariance[0] = -1). AccelStamped: likewise, on each sensor's own topic
     (:func:`accel_topic`). A sensor mounted otherwise (``res.axes_ms2``) gets its three axes;
     the others their vertical reading on z.
+    A sensor's clock offset (:class:`ClockOffset` faults) moves its stamps
+    (:meth:`SynthResult.stamps_of`), never the log times.
     """
     ensure_ros_environment()
     from geometry_msgs.msg import AccelStamped
@@ -46,6 +48,7 @@ def write_scenario(res: SynthResult, path: Path, block_s: float = 0.5,
     from vivride_msgs.msg import AccelerationBlock
 
     t = res.t_s + start_unix_s
+    stamps = [res.stamps_of(j) + start_unix_s for j in range(len(res.sensor_ids))]
     n_total = 0
     with BagWriter(path) as bag:
         if res.message_type == ACCELERATION_BLOCK:
@@ -59,7 +62,7 @@ def write_scenario(res: SynthResult, path: Path, block_s: float = 0.5,
                         continue
                     m = AccelerationBlock()
                     m.header.frame_id = sid
-                    _stamp(m.header, float(t[start]))
+                    _stamp(m.header, float(stamps[j][start]))
                     m.sample_rate_hz = float(res.fs_hz)
                     m.sequence = start // per
                     m.axis_names = ["z"]
@@ -80,7 +83,7 @@ def write_scenario(res: SynthResult, path: Path, block_s: float = 0.5,
                         continue
                     m = AccelStamped() if stamped else Imu()
                     m.header.frame_id = sid
-                    _stamp(m.header, float(t[i]))
+                    _stamp(m.header, float(stamps[j][i]))
                     v = m.accel.linear if stamped else m.linear_acceleration
                     if not stamped:
                         m.orientation_covariance[0] = -1.0
