@@ -343,3 +343,24 @@ def test_a_fault_hint_names_the_sensors_yaml_key_that_corrects_it(tmp_path) -> N
         f.write_text(f"sensors:\n  - {{id: {sid}, x_m: 100.0, axes: [z], {key}: {value}}}\n")
         (sensor,) = load_sensors(f)
         assert sensor.to_ms2(1.0) == gain
+
+
+def test_the_standing_wave_amplitude_used_covers_the_truth_as_a_two_sigma_bound():
+    """The -0 % side over noise draws (issue 20): the layout whose best sensor sees 0.86 of the
+    antinode, the 0.328 Hz deck mode against the 5-half-wave table, 200 draws of sensor noise
+    (5e-4 m per component, 0.2 % of the amplitude): A + 2 sigma falls below the truth in at most
+    the one-sided 2-sigma share (2.3 %; with the noise's sigma alone, without the wavenumber's
+    spread, 6.5 % did) and exceeds +20 % in none."""
+    x = np.array([260.0, 671.0, 893.0])
+    psi_true = np.sin(8 * np.pi * x / 1650.0)
+    cfg = tabulated_mode("M5", 0.33, np.linspace(0, 1200, 25),
+                         np.sin(5 * np.pi * np.linspace(0, 1200, 25) / 1200.0), 1200.0)
+    wave = wave_family(as_mode(cfg), x)
+    rng = np.random.default_rng(0)
+    used = []
+    for _ in range(200):
+        c = _ods(psi_true, 0.25) + 5e-4 * (rng.standard_normal(3) + 1j * rng.standard_normal(3))
+        fit = modal_fit(c, np.full(3, 5e-4), [ShapeCandidate(4, cfg.psi(x))], 4, wave=wave)
+        used.append((fit.amplitude_m + 2 * fit.amplitude_std_m) / 0.25)
+    used = np.array(used)
+    assert np.mean(used < 1.0) <= 0.023 and np.all(used <= 1.2), (used.min(), used.max())
