@@ -56,6 +56,24 @@ class BeyondRange:
                                  beyond_amplitude_m(frequency_hz, amplitude_m, f_max))
         return self.evaluate(vehicle, speeds_kmh, frequency_hz, amplitude_m)
 
+    def many(self, vehicles: list[str], speeds_kmh: np.ndarray, frequency_hz: float,
+             amplitude_m: float):  # noqa: ANN201
+        """``evaluate.many`` (every vehicle at once, :mod:`~vivride_ros.comfort.joint`) within
+        the model's frequencies; None beyond them (then each vehicle through :meth:`__call__`)."""
+        fn = getattr(self.evaluate, "many", None)
+        if fn is None or (frequency_hz > self.frequency_max_hz and amplitude_m > 0):
+            return None
+        return fn(vehicles, speeds_kmh, frequency_hz, amplitude_m)
+
+    def parts(self, vehicles: list[str], speeds_kmh: np.ndarray, freqs_hz: np.ndarray):  # noqa: ANN201
+        """``evaluate.parts`` (the stored road and unit parts) within the model's frequencies;
+        None when some frequency is beyond them (then read back through :meth:`__call__`,
+        whose amplitude rule is linear in the amplitude, so the unit parts scale by its square)."""
+        fn = getattr(self.evaluate, "parts", None)
+        if fn is None or np.any(np.asarray(freqs_hz, dtype=float) > self.frequency_max_hz):
+            return None
+        return fn(vehicles, speeds_kmh, freqs_hz)
+
 
 def beyond_note(f_max_hz: float) -> str:
     """What the advisory's reason says of a motion above the comfort model's range."""
