@@ -13,12 +13,14 @@ from typing import Any
 import numpy as np
 
 from .comfort import comfort_label_many
+from .comfort.beyond import BeyondRange
 from .comfort.bridge import Bridge, load_bridge
 from .comfort.vehicles import load_vehicles
 from .clock import ClockParams
 from .config import ConfigError
 from .estimation import SensorConfig, load_sensors
-from .estimation.modeshape import as_mode
+from .estimation.guard import coverage_warnings
+from .estimation.modeshape import UNMODELLED_REL_TOL, as_mode
 from .ingest import ACCELERATION_BLOCK, IMU, InputMap, resolve_topic
 from .pipeline import ComfortArrays, ComfortEvaluator, Pipeline, PipelineConfig
 from .settings import Settings, updated_settings
@@ -37,6 +39,10 @@ class Runtime:
     #: the startup checks' warnings (:func:`startup_warnings`): the node logs them and puts them
     #: on /diagnostics, ``vivride replay`` prints them
     warnings: tuple[str, ...] = ()
+    #: the startup check's notes (logged at info): the frequencies no configured mode covers,
+    #: where motion is judged without a mode shape (:func:`~vivride_ros.estimation.guard.
+    #: coverage_warnings`)
+    notes: tuple[str, ...] = ()
 
 
 #: (f, A, speeds) inputs whose table results are kept (the oldest is dropped beyond).
@@ -142,7 +148,15 @@ def make_comfort_evaluator(method: str, road_class: str | None, bridge: Bridge,
     # (comfort.joint.ComfortParts asks these when they are there)
     evaluate.many = many  # type: ignore[attr-defined]
     evaluate.parts = parts  # type: ignore[attr-defined]
-    return evaluate
+    # beyond the model's frequencies, conservatively (comfort/beyond.py): the table's top, or
+    # the default table's for the direct evaluation (whose cost grows with the frequency)
+    f_max = float(table.freqs_hz[-1]) if table is not None else COMFORT_MAX_HZ
+    return BeyondRange(evaluate, f_max)
+
+
+#: The comfort model's top frequency for the direct evaluation (``simulate``), Hz: the default
+#: table's (comfort/table.py), beyond which comfort/beyond.py judges.
+COMFORT_MAX_HZ = 1.0
 
 
 #: Largest estimator work accepted: decimated samples analysed per second of operation
@@ -222,6 +236,18 @@ def startup_warnings(settings: Settings, sensors: list[SensorConfig], bridge: Br
                            p.observability_min, bridge.length_m)
 
 
+def coverage_checks(settings: Settings, sensors: list[SensorConfig],
+                    modes: list) -> list[tuple[str, str]]:  # noqa: ANN001
+    """What the estimator band, the guard band, the sensors' rates and the bridge file leave
+    uncovered (:func:`~vivride_ros.estimation.guard.coverage_warnings`): ``(level, sentence)``,
+    "WARN" for motion the configuration leaves unseen or unclassified, "INFO" for the
+    frequencies judged without a mode shape."""
+    p = settings.tracker
+    return coverage_warnings((p.band_lo_hz, p.band_hi_hz), p.guard_hi_hz,
+                             [m.frequency_hz for m in modes], UNMODELLED_REL_TOL,
+                             [s.fs_hz for s in sensors])
+
+
 def default_input_topics(settings: Settings) -> dict[str, str | None]:
     """The default input topics (of the sensors without ``topic``) and their types."""
     return {settings["block_topic"]: ACCELERATION_BLOCK, settings["imu_topic"]: IMU}
@@ -259,6 +285,7 @@ def build_pipeline(settings: Settings, resolve: Callable[[str], str] = resolve_t
                          stamp_future_tolerance_s=settings["stamp_future_tolerance_s"],
                          stamp_past_tolerance_s=settings["stamp_past_tolerance_s"],
                          blind=settings.blind_policy(),
+                         comfort_max_hz=float(getattr(comfort, "frequency_max_hz", math.inf)),
                          clock=ClockParams(bound_s=settings["clock_offset_bound_s"],
                                            max_s=settings["clock_offset_max_s"],
                                            jump_back_s=settings["clock_jump_back_s"],
@@ -267,5 +294,8 @@ def build_pipeline(settings: Settings, resolve: Callable[[str], str] = resolve_t
     modes = [as_mode(m) for m in bridge.modes]  # shape, name, span and half-waves
     pipeline = Pipeline(sensors, comfort, cfg, tracker_params=settings.tracker, modes=modes,
                         inputs=inputs)
+    coverage = coverage_checks(settings, list(sensors), modes)
     return Runtime(pipeline, bridge, name, list(sensors), settings,
-                   tuple(startup_warnings(settings, list(sensors), bridge)))
+                   tuple(startup_warnings(settings, list(sensors), bridge))
+                   + tuple(t for lv, t in coverage if lv == "WARN"),
+                   tuple(t for lv, t in coverage if lv != "WARN"))
