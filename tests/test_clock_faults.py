@@ -45,8 +45,10 @@ CASES = {
 
 
 def _scenario(name: str, faults: list[dict[str, Any]], **extra: Any):  # noqa: ANN202
+    # 450 s: after the decay (250 s) comfort over a crossing remembers the motion for the
+    # longest crossing (148.5 s), then hold_s: the run ends NORMAL, as a re-play starts
     return scenario_from_mapping({
-        "name": name, "duration_s": 330, "fs_hz": 10, "seed": 11,
+        "name": name, "duration_s": 450, "fs_hz": 10, "seed": 11,
         "viv": [{"frequency_hz": 0.328,
                  "amplitude_breakpoints": [[60, 0.0], [160, 0.2], [200, 0.2], [250, 0.0]]}],
         "faults": faults, **extra})
