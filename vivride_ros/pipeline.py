@@ -28,6 +28,8 @@ from .exposure import ExposureHistory, crossing_motion
 from .estimation import SensorConfig, TrackerParams, TrackerResult, TrackEstimate, TrackState, VivTracker
 from .comfort import comfort_label_many
 from .ingest import IMU, InputMap
+from .comfort.beyond import beyond_note
+from .estimation.guard import unmodelled_note
 from .estimation.modeshape import mode_label
 from .estimation.nowcast import ComponentNow, Nowcaster, NowcastParams
 from .safety import ComfortLimits, ComponentStatus, GrowthHistory, assess, growing
@@ -222,6 +224,9 @@ class PipelineConfig:
     stamp_past_tolerance_s: float = STAMP_PAST_TOLERANCE_S
     #: what the advisory does while blind (``blind_policy``, ``blind_after_s``)
     blind: BlindPolicy = BlindPolicy()
+    #: the comfort model's highest frequency, Hz (beyond it comfort is judged conservatively,
+    #: :mod:`~vivride_ros.comfort.beyond`; the advisory's reason says so)
+    comfort_max_hz: float = math.inf
     #: the clock rule (:mod:`vivride_ros.clock`): offsets corrected, the jump that restarts
     clock: ClockParams = ClockParams()
 
@@ -1172,6 +1177,14 @@ class Pipeline:
                                             t.amplitude_m, t.amplitude_std_m, math.nan, math.nan,
                                             result.window_s, t.sensor_ids, t.sensor_amplitude_m)
                     out.append(assess(fallback, t.state in _ACTIVE, self.comfort_limits))
+            for u in result.unmodelled:  # guard-band motion without an amplitude of now yet
+                if not u.in_band and u.key not in have and u.key in live:
+                    fallback = ComponentNow(u.key, u.frequency_hz, u.frequency_std_hz,
+                                            u.mode_index, False,
+                                            TrackState.QUIET, result.time_s, u.amplitude_m,
+                                            u.amplitude_std_m, math.nan, math.nan,
+                                            result.window_s, u.sensor_ids, u.sensor_amplitude_m)
+                    out.append(assess(fallback, False, self.comfort_limits))
         return tuple(sorted(out, key=lambda c: -c.criticality))
 
     def _decide(self, statuses: Sequence[ComponentStatus],
@@ -1187,8 +1200,15 @@ class Pipeline:
             got = self._motions.get(id(st))
             if got is None or got[0] is not st:
                 tr = shapes.get(st.now.key)
-                # the long window's shape check: say so
-                note = tr.shape_note if tr is not None and not tr.shape_ok else ""
+                if tr is not None and not tr.shape_ok:  # the long window's shape check: say so
+                    note = tr.shape_note
+                else:  # no configured mode near it (the shape note says so when checked)
+                    note = unmodelled_note(st.now.frequency_hz, st.now.mode_index,
+                                           self.tracker.modes, (self.tracker.params.band_lo_hz,
+                                                                self.tracker.params.band_hi_hz))
+                if st.now.frequency_hz > self.config.comfort_max_hz:  # how comfort is judged
+                    beyond = beyond_note(self.config.comfort_max_hz)
+                    note = f"{note}; {beyond}" if note else beyond
                 got = (st, crossing_motion(st, self.exposure, cfg, note))
             kept[id(st)] = got
             motions.append(got[1])
@@ -1286,7 +1306,8 @@ class Pipeline:
             {h.sensor_id: h.evidence for h in result.sensor_health if h.evidence})
         carried = self._minor(now_s)
         self.nowcast.refresh(result.tracks, now_s, warming_up=result.stale, skip=carried,
-                             update_index=update_index(now_s, self.tracker.params.update_period_s))
+                             update_index=update_index(now_s, self.tracker.params.update_period_s),
+                             unmodelled=result.unmodelled)
         now = self.nowcast.estimate(now_s)
         statuses = self._statuses(result, now, full=True, carried=carried)
         decision: Decision | None = None
@@ -1360,6 +1381,9 @@ class Pipeline:
                     if v),
                 "last_decode_error": self._last_decode_error,
                 "components": len(statuses), "evidence": evidence,
+                "unmodelled": "; ".join(u.describe((self.tracker.params.band_lo_hz,
+                                                    self.tracker.params.band_hi_hz))
+                                        for u in result.unmodelled),
                 "blind": blind.blind, "unobserved_modes": ",".join(blind.unobserved),
                 "restoring_sensors": ";".join(blind.restoring),
                 "blind_since_s": "none" if not blind.blind else f"{blind.since_s:.3f}",
@@ -1403,7 +1427,9 @@ class Pipeline:
                     "rate_changes": h.rate_changes,
                     "last_sample_time_s": "none" if h.last_sample_time_s is None else f"{h.last_sample_time_s:.3f}",
                     "window_fill": f"{h.window_fill:.2f}",
-                    "evidence": h.evidence or "yes"})
+                    "evidence": h.evidence or "yes",
+                    "clipped_fraction": f"{h.clipped_fraction:.2f}",
+                    "saturated_beyond_use": bool(h.saturated_beyond_use)})
 
     def _with_clock(self, view: SensorHealthView) -> SensorHealthView:
         """A sensor's status with its clock (:meth:`ClockOffsets.status`): the offset and
@@ -1473,8 +1499,13 @@ class Pipeline:
             for tr in _candidates(r)[:3]:
                 parts.append(f"track {tr.track_id} {tr.frequency_hz:.3f} Hz "
                              f"{tr.amplitude_m:.4f} m {tr.state_name}: {tr.evidence.describe()}")
-            # a configured mode shape the data contradict, for a track that drives the advisory
+            # narrow-band motion the configured model does not cover (guard.py): named, a WARN
             p = self.tracker.params
+            band = (p.band_lo_hz, p.band_hi_hz)
+            for u in r.unmodelled:
+                level = max(level, "WARN", key=_HEALTH_RANK.__getitem__)
+                parts.append(f"unmodelled motion {u.describe(band)}")
+            # a configured mode shape the data contradict, for a track that drives the advisory
             for tr in r.tracks:
                 if tr.state in _ACTIVE and not tr.shape_ok:
                     bad = "ERROR" if tr.shape_mac < p.shape_mac_error else "WARN"  # NaN: WARN

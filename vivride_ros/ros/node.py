@@ -260,8 +260,10 @@ class VivrideNode(Node):
             raise ParameterFault(str(exc)) from None
         self.pipeline = self.runtime.pipeline
         self.bridge_name = self.runtime.bridge_name
-        for warning in self.runtime.warnings:  # the startup check (a layout blind to a mode)
-            self.get_logger().warning(warning)
+        for warning in self.runtime.warnings:  # the startup check (a layout blind to a mode,
+            self.get_logger().warning(warning)  # motion the configuration leaves unseen)
+        for note in self.runtime.notes:  # (frequencies judged without a mode shape)
+            self.get_logger().info(f"startup check: {note}")
         self._frame_id = self.settings["output_frame_id"]
         self._state_file = self.settings.path("state_file")
         self._restored = False
