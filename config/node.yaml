@@ -78,6 +78,12 @@
     clock_jump_back_s: 1.0
     # A state_file write that failed is retried this often while it fails, s [1..3600]
     state_retry_s: 10.0
+    # Lock-in windows YAML (per bridge mode a wind-speed band and direction sector; `vivride lockin-map` learns it from a catalogue); empty: none, so no VIV watch
+    lockin_file: ""
+    # Under a VIV watch (the wind in a mode's lock-in window) the classifier needs this share of the persistence for that mode [0.05..1]
+    wind_watch_persistence_scale: 0.25
+    # A VIV watch is held this long after its wind left the lock-in window, s [0..360]
+    wind_hold_s: 120.0
     # VIV estimator (vivride_ros.estimation.TrackerParams; README: the estimator);
     # those marked `runtime` can be set while the node runs
     estimator:

@@ -133,6 +133,14 @@ PARAMETERS: tuple[Param, ...] = (
           "stepped system clock) restarts the estimation from the new time, s", 0.01, 3600.0),
     Param("state_retry_s", 10.0,
           "A state_file write that failed is retried this often while it fails, s", 1.0, 3600.0),
+    # the wind branch (issue 25; used only with `anemometers` in sensors_file)
+    Param("lockin_file", "", "Lock-in windows YAML (per bridge mode a wind-speed band and direction sector; "
+          "`vivride lockin-map` learns it from a catalogue); empty: none, so no VIV watch"),
+    Param("wind_watch_persistence_scale", 0.25,
+          "Under a VIV watch (the wind in a mode's lock-in window) the classifier needs this share of "
+          "the persistence for that mode", 0.05, 1.0),
+    Param("wind_hold_s", 120.0, "A VIV watch is held this long after its wind left the lock-in window, s",
+          0.0, 360.0),
 )
 
 #: Estimator parameters that may change while the node runs: the decision thresholds, read at

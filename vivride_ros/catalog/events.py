@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from ..wind.tables import event_columns
+
 _RESTRICTED = ("SPEED_LIMIT", "CLOSURE")
 _LEVEL_RANK = {"NONE": -1, "NORMAL": 0, "SPEED_LIMIT": 1, "CLOSURE": 2}
 
@@ -70,7 +72,9 @@ def extract_events(rows: Sequence[dict[str, Any]], event_rows: Sequence[dict[str
     next step, at most one update period. ``overlap_s`` is how long the event's span ran at the
     same time as another's. ``files``: (path, first, last unix s) spans of data (one file may
     have several); an event's sources are the files holding data of its first to its last
-    window above the gate.
+    window above the gate. Its wind is the mean of the deck winds of the full updates of its
+    rows, the lock-in's range over those at half its peak amplitude or more (the track's
+    amplitudes: :func:`~vivride_ros.wind.tables.event_columns`; NaN without anemometers).
     """
     half = 0.5 * window_s
     groups = _events_of(event_rows)
@@ -128,6 +132,10 @@ def extract_events(rows: Sequence[dict[str, Any]], event_rows: Sequence[dict[str
             "tightest_max_speed_kmh": float(tight[2]),
         }
         at_peak = by_time.get(peak["time_unix_s"], {})
+        # the mean wind over the event (NaN: no anemometers): the update rows' deck winds at
+        # the event's rows, with the event's own (track) amplitudes
+        ev.update(event_columns([{**by_time.get(r["time_unix_s"], {}),
+                                  "amplitude_m": r["amplitude_m"]} for r in s["rows"]]))
         for v in vehicles:
             ev[f"{v}_ovtv_at_peak"] = float(at_peak.get(f"{v}_ovtv", math.nan))
             ev[f"{v}_msi_percent_at_peak"] = float(at_peak.get(f"{v}_msi_percent", math.nan))

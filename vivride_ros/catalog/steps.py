@@ -25,6 +25,7 @@ from typing import Any
 from ..estimation.evidence import amplitude_gate_m, correlation_time_s
 from ..estimation.tracker import MAX_HISTORY_S, TrackerParams, TrackState
 from ..pipeline import PipelineOutput
+from ..wind.tables import update_columns
 
 
 def _dominant(out: PipelineOutput) -> Any:
@@ -50,6 +51,7 @@ def row_of(out: PipelineOutput, vehicles: Sequence[str]) -> dict[str, Any]:
         "max_speed_kmh": float(adv.max_speed_kmh) if adv is not None else math.nan,
         "advisory_frequency_hz": float(adv.frequency_hz) if adv is not None else math.nan,
         "advisory_amplitude_m": float(adv.amplitude_m) if adv is not None else math.nan,
+        **update_columns(out.wind),  # the deck wind (issue 25; NaN without anemometers)
     }
     for v in vehicles:
         rows = [r for r in out.comfort_rows if r.vehicle == v]
