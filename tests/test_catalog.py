@@ -284,8 +284,8 @@ def test_cli_writes_the_catalogue_reports_bad_files_and_exits_1(
     assert len(summary["gaps"]) == 1
     assert pq.read_table(out / "baseline.parquet").num_rows > 0
     assert (out / "events.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    # the README's query, run as written there: hours of CLOSURE per month
-    readme = (ROOT / "README.md").read_text()
+    # the catalogue page's query, run as written there: hours of CLOSURE per month
+    readme = (ROOT / "docs" / "catalogue.md").read_text()
     query = re.search(r"<!-- duckdb-query -->\n```sql\n(.*?)```", readme, re.S).group(1)
     os.chdir(out)
     try:

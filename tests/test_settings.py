@@ -44,10 +44,10 @@ def test_not_a_params_file_is_refused(tmp_path: Path) -> None:
         load_node_yaml(f)
 
 
-def test_readme_documents_every_parameter() -> None:
-    readme = (ROOT / "README.md").read_text()
-    missing = [p.name for p in PARAMETERS if f"`{p.name}`" not in readme]
-    assert not missing, f"README.md does not document: {missing}"
+def test_the_configuration_page_documents_every_parameter() -> None:
+    page = (ROOT / "docs" / "configuration.md").read_text()
+    missing = [p.name for p in PARAMETERS if f"`{p.name}`" not in page]
+    assert not missing, f"docs/configuration.md does not document: {missing}"
 
 
 def test_clearance_time_defaults_to_crossing_the_bridge_at_the_lowest_posted_speed() -> None:

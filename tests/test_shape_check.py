@@ -141,9 +141,9 @@ def test_replay_out_holds_the_measured_shape_and_the_readme_compares_it(cases, t
     cli = run(vivride_cmd("replay", str(bag), "--sensors", overrides["sensors_file"], "--out",
                           str(out), "--quiet"), timeout=180)
     assert cli.returncode == 0, cli.stderr
-    readme = (ROOT / "README.md").read_text()
+    readme = (ROOT / "docs" / "commands.md").read_text()
     m = re.search(r"<!-- ods-snippet -->\n```python\n(.*?)```", readme, re.S)
-    assert m, "README: the ODS snippet is missing"
+    assert m, "docs/commands.md: the ODS snippet is missing"
     code = m.group(1).replace('"out.mcap"', repr(str(out))).replace(
         '"config/sensors.yaml"', repr(overrides["sensors_file"])).replace(
         '"config/bridge.yaml"', repr(str(ROOT / "config" / "bridge.yaml")))

@@ -62,7 +62,7 @@ def test_shipped_file_header_lists_every_key_and_its_example_loads(tmp_path):
     f.write_text(example)
     (s,) = load_sensors(f)
     assert dataclasses.asdict(s) == {k: tuple(v) if isinstance(v, list) else v for k, v in entry.items()}
-    readme = (ROOT / "README.md").read_text()
+    readme = (ROOT / "docs" / "configuration.md").read_text()
     section = readme[readme.index("- **`sensors.yaml`**"):readme.index("- **`bridge.yaml`**")]
     assert not [k for k in fields if f"`{k}`" not in section]
 
