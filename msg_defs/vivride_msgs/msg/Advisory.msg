@@ -27,10 +27,13 @@ VehicleLimit[] vehicle_limits
 # 0.014 m equivalent over a 74 s crossing (conservative; not classified as VIV): comfort limits
 # met at all posted speeds"; for closure (on the amplitude of now) e.g. "deck motion 0.381 Hz,
 # 0.208 m (conservative; not yet classified as VIV) exceeds the closure amplitude 0.105 m".
+# While a relaxation is held back by hold_s the reason says so and gives both: "held (300 s
+# hold): <the reason of the decision in force>; now: <the reason of the newest decision>".
 string reason
 
 # The VIV estimate that caused the advisory: frequency, Hz; antinode amplitude, m; closure
-# amplitude limit at that frequency, m.
+# amplitude limit at that frequency, m. Under a hold (above) they are those of the held decision
+# (the most restrictive within hold_s), not of the motion measured now (the reason's "now:").
 float64 frequency_hz
 float64 amplitude_m
 float64 closure_amplitude_m
