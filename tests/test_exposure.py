@@ -182,3 +182,36 @@ def test_an_established_growth_stays_sustained_for_one_crossing_after_it_stops()
     assert h.grown(4)
     h.note_growth([_status(305.0, 0.0, rate=-1e-3)], after_s=30.0, growth_sigma=3.0)
     assert not h.grown(4)  # decay at 10 sigma
+
+
+def test_a_released_lock_in_does_not_weigh_on_the_crossings_after_its_release() -> None:
+    """A lock-in classified as VIV (judged on its amplitude of now while it was) and then
+    released: its equivalent afterwards is the motion since the release, not the lock-in's past.
+    Closed form: 0.2 m until 100 s (classified), then 0.01 m; after the release every window's
+    sqrt(mean A^2) of the samples since is 0.01 m (the first of them stands for the time before
+    it). Before the release was kept apart, a 148.5 s window at 130 s weighed the 0.2 m past:
+    sqrt((0.2^2 * 118.5 + 0.01^2 * 30) / 148.5) = 0.18 m, a speed limit on a quiet deck."""
+    from vivride_ros.safety import ComponentStatus
+
+    def status(t: float, classified: bool):  # noqa: ANN202
+        now = ComponentNow(4, 0.328, 1e-4, 7, True, TrackState.QUIET, t, 0.0, 0.001, 0.0, 1e-4, 20.0)
+        return ComponentStatus(now, classified, 0.04 / 0.328, 0.1, 0.1, 0.0, math.nan, math.nan,
+                               math.nan, 0.0)
+
+    h = ExposureHistory(span_s=148.5, match_hz=0.012)
+    h.observed(5.0, STEP_S, True)
+    for t in np.arange(5.0, 130.0 + 1e-9, 5.0):
+        a = 0.2 if t <= 100.0 else 0.01
+        h.observed(float(t), STEP_S, True)
+        h.add([_now(4, 0.328, float(t), a)], {4: 0.328})
+        h.note_growth([status(float(t), t <= 100.0)], after_s=30.0, growth_sigma=3.0)
+    eq, _, _ = h.equivalent(_now(4, 0.328, 135.0, 0.01), np.array([74.25, 148.5]))
+    assert eq == pytest.approx(np.full(2, 0.01), rel=0.02)
+    # a component never sustained keeps its whole history: the same envelope unclassified
+    h2 = ExposureHistory(span_s=148.5, match_hz=0.012)
+    for t in np.arange(5.0, 130.0 + 1e-9, 5.0):
+        h2.observed(float(t), STEP_S, True)
+        h2.add([_now(4, 0.328, float(t), 0.2 if t <= 100.0 else 0.01)], {4: 0.328})
+        h2.note_growth([status(float(t), False)], after_s=30.0, growth_sigma=3.0)
+    eq2, _, _ = h2.equivalent(_now(4, 0.328, 135.0, 0.01), np.array([148.5]))
+    assert eq2[0] > 0.15

@@ -116,6 +116,9 @@ class _History:
     grown_at_m: float | None = None
     #: the last time its growth was significant, s
     growing_at_s: float = -math.inf
+    #: the last full update at which it was sustained (classified as VIV, or marked grown), s:
+    #: its equivalent after that is taken from the samples since (:meth:`ExposureHistory.equivalent`)
+    sustained_at_s: float = -math.inf
 
 
 class ExposureHistory:
@@ -238,6 +241,8 @@ class ExposureHistory:
                     or (math.isfinite(g)
                         and g < -growth_sigma * max(g_sd if math.isfinite(g_sd) else 0.0, 0.0))):
                 h.grown_at_m = None
+            if st.classified or h.grown_at_m is not None:
+                h.sustained_at_s = max(h.sustained_at_s, t)
 
     def grown(self, key: int) -> bool:
         """Is component ``key`` marked by :meth:`note_growth`?"""
@@ -252,10 +257,18 @@ class ExposureHistory:
     def equivalent(self, now: ComponentNow, windows_s: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:func:`equivalent_amplitude_m` of component ``now.key`` over each window ending at
-        ``now.time_s``, its amplitude of now included (a safety step's, not yet recorded)."""
+        ``now.time_s``, its amplitude of now included (a safety step's, not yet recorded).
+
+        Only the samples since the component was last sustained count (a lock-in released by
+        the classifier, or a growth mark that ended): while sustained it was judged on its
+        amplitude of now, and the motion it had then is not a stationary envelope to average
+        (a decayed lock-in's past would restrict a quiet deck for a crossing time). The first
+        sample since stands for the time before it, as the first sample of an observed deck
+        does (:func:`equivalent_amplitude_m`)."""
         h = self._by_key.get(now.key)
-        pts = [p for p in (h.samples if h is not None and self._same(now.key, h, now.frequency_hz)
-                           else ()) if p[0] < now.time_s]
+        ok = h is not None and self._same(now.key, h, now.frequency_hz)
+        after = h.sustained_at_s if ok else -math.inf
+        pts = [p for p in (h.samples if ok else ()) if after < p[0] < now.time_s]
         pts.append((now.time_s, now.amplitude_m, now.amplitude_std_m, now.support_s))
         arr = np.array(pts, dtype=float)
         return equivalent_amplitude_m(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], now.time_s,
