@@ -14,7 +14,7 @@ The recording is a second pass of the publisher: a recorder taking 1600 messages
 node on these 2 shared cores starves the node's depth-limited best-effort queues (the issue's
 "the reliable recorder got every message"). For the same reason the estimator tolerates short
 gaps and half-filled windows here (gap_limit_s 8, min_fill 0.5), besides its short windows (20 s,
-1 s updates) that make 100 s of data, played at 4x, take about 25 s.
+1 s updates) that make 100 s of data, played at 2x, take about 50 s.
 
 Also: `vivride play` of a `replay --out` file delivers its advisories to `watch`, and the
 operator override round trip through `vivride override`.
@@ -88,11 +88,14 @@ def live(files: dict[str, Path]) -> dict:
     node = _start("node", "--ros-args", "--params-file", str(files["params"]),
                   "-p", f"sensors_file:={files['sensors']}", "-p", "use_sim_time:=true",
                   "-p", f"input_record_file:={d / 'node_input.mcap'}")
-    watch = _start("watch", "--json", "--duration", "150")
+    watch = _start("watch", "--json", "--duration", "180")
     adv_rec = _start("record", str(d / "advisory.mcap"), "--topics", "/vivride/advisory")
     try:
         time.sleep(2.0)
-        play = run(vivride_cmd("play", str(files["bag"]), "--clock", "20", "--rate", "4", "--quiet"),
+        # 2x: 800 messages/s, so that the node keeps up on 2 shared cores with its per-message
+        # checks (gravity, clocks); at 4x (1600/s) it ran at its limit and one clean-clone run
+        # in two gave a live course the replay of its input log did not reproduce
+        play = run(vivride_cmd("play", str(files["bag"]), "--clock", "20", "--rate", "2", "--quiet"),
                    timeout=150)
         time.sleep(1.0)
     finally:
