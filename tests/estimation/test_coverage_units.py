@@ -125,6 +125,32 @@ def test_the_safety_paths_fit_of_a_growing_clipped_tone_is_unbiased_at_the_newes
     assert np.all(ratio > 1) and np.all(var > 0)
 
 
+def test_the_clipped_fits_second_pass_removes_the_truncation_bias():
+    """masked_fit's second selection pass: a 1.0 m/s^2 tone at 0.328 Hz with 0.05 m/s^2 noise,
+    clipped at 0.4 m/s^2 about gravity (74 % of the samples). A sample near a clip level is
+    usable only when its noise pulls it inward (a truncated regression), so a fit over the
+    samples the clip leaves reads the tone low (about 0.95); the second pass keeps the samples
+    where the *fitted* tone stays SELECT_MARGIN_SIGMA inside the levels, whose noise is not
+    selected. Oracle: the tone the record was made with (amplitude 1, phase 0.7 rad)."""
+    n, w = 2400, 2 * np.pi * 0.328
+    t = np.arange(n) / FSD
+    d = np.column_stack([np.cos(w * t), np.sin(w * t), np.ones(n)])
+    got, first = [], []
+    for seed in range(6):
+        x = G + np.cos(w * t + 0.7) + 0.05 * np.random.default_rng(seed).standard_normal(n)
+        xc = np.clip(x, G - 0.4, G + 0.4)
+        clip = find_clipping(xc)
+        assert clip is not None and clip.fraction_clipped == pytest.approx(0.74, abs=0.02)
+        b, _ratio, var = masked_fit(d, xc, clip.usable, 2, clip)
+        c = complex(b[0], -b[1])
+        assert abs(c) == pytest.approx(1.0, abs=4.0 * math.sqrt(var[0]))
+        assert np.angle(c) == pytest.approx(0.7, abs=0.03)
+        got.append(abs(c))
+        first.append(abs(complex(*masked_fit(d, xc, clip.usable, 2)[0] * (1, -1))))
+    assert np.mean(got) == pytest.approx(1.0, abs=0.015)
+    assert np.mean(first) < 0.97  # (the one pass: the bias the second removes)
+
+
 def test_the_largest_sensor_amplitude_without_a_shape_gets_the_one_sigma_phases_allow():
     """n sensors at independent uniform phases along a wave of unknown shape: the antinode over
     the largest sensor amplitude exceeds unshaped_ratio(n) with probability 1 - 0.977 (Monte
