@@ -441,6 +441,23 @@ class ClockOffsets:
         return ClockStatus(key, off, corr, consistent, level, text)
 
 
+#: Levels of a status, least to most severe (STALE: no data; a clock fault does not hide it).
+_LEVEL_RANK = {"OK": 0, "WARN": 1, "ERROR": 2, "STALE": 3}
+
+
+def with_clock_status(level: str, message: str, st: ClockStatus) -> tuple[str, str]:
+    """An input's status (``level``: OK, WARN, ERROR or STALE; ``message``, "ok" for none)
+    with its clock's (:meth:`ClockOffsets.status`) taken in: a WARN or ERROR of the clock
+    raises the level and is named (a STALE one stays STALE, the clock named beside it). The
+    one rule for accelerometers and anemometers."""
+    if st.level == "OK":
+        return level, message
+    if level == "STALE":
+        return level, f"{message}; {st.message}"
+    return (max(level, st.level, key=_LEVEL_RANK.__getitem__),
+            st.message if message == "ok" else f"{message}; {st.message}")
+
+
 class ReceiveClock:
     """The newest receive time seen, and whether a new one goes back (see the module text)."""
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from .advisory import AdvisoryConfig, AdvisoryHold, Decision, Level, decide_crossing, more_restrictive
 from .blind import NOT_BLIND, BlindPolicy, BlindStatus, BlindWatch, annotate, gate, with_precaution
-from .clock import ClockOffsets, ClockParams, ReceiveClock
+from .clock import ClockOffsets, ClockParams, ReceiveClock, with_clock_status
 from .comfort.joint import ComfortParts
 from .exposure import ExposureHistory, crossing_motion
 from .estimation import SensorConfig, TrackerParams, TrackerResult, TrackEstimate, TrackState, VivTracker
@@ -454,6 +454,8 @@ class Pipeline:
         starts a new grid at the next data time."""
         self._new_estimation(self.tracker.params)
         self.clocks.reset()
+        if self.wind is not None:  # (the anemometers' bins are in the old time too)
+            self.wind.input.clocks.reset()
         self._received_in = -math.inf
         self.hold.step(None, jump[1])
         if self._schedule is not None:
@@ -1436,13 +1438,8 @@ class Pipeline:
         correction among its values; a WARN or ERROR of the clock raises its level (a STALE
         one stays) and is named."""
         st = self.clocks.status(view.sensor_id, self._received_in)
-        values = {**view.values, **st.values()}
-        if st.level == "OK" or view.level == "STALE":
-            msg = view.message if st.level == "OK" else f"{view.message}; {st.message}"
-            return replace(view, values=values, message=msg)
-        level = max(view.level, st.level, key=_HEALTH_RANK.__getitem__)
-        msg = st.message if view.message == "ok" else f"{view.message}; {st.message}"
-        return replace(view, level=level, message=msg, values=values)
+        level, msg = with_clock_status(view.level, view.message, st)
+        return replace(view, level=level, message=msg, values={**view.values, **st.values()})
 
     def _estimator_status(self, r: TrackerResult) -> tuple[str, str]:
         """(level, message): ERROR (no configured sensor got data) over STALE over ERROR (shape)

@@ -255,6 +255,16 @@ def default_input_topics(settings: Settings) -> dict[str, str | None]:
     return {settings["block_topic"]: ACCELERATION_BLOCK, settings["imu_topic"]: IMU}
 
 
+def clock_params(settings: Settings) -> ClockParams:
+    """The clock rule's limits from the node parameters (one set for accelerometers and
+    anemometers: :mod:`vivride_ros.clock`)."""
+    return ClockParams(bound_s=settings["clock_offset_bound_s"],
+                       max_s=settings["clock_offset_max_s"],
+                       jump_back_s=settings["clock_jump_back_s"],
+                       past_s=settings["stamp_past_tolerance_s"],
+                       future_s=settings["stamp_future_tolerance_s"])
+
+
 def build_pipeline(settings: Settings, resolve: Callable[[str], str] = resolve_topic,
                    default_topics: Mapping[str, str | None] | None = None) -> Runtime:
     """Load the configuration files named in ``settings`` and build the pipeline.
@@ -288,11 +298,7 @@ def build_pipeline(settings: Settings, resolve: Callable[[str], str] = resolve_t
                          stamp_past_tolerance_s=settings["stamp_past_tolerance_s"],
                          blind=settings.blind_policy(),
                          comfort_max_hz=float(getattr(comfort, "frequency_max_hz", math.inf)),
-                         clock=ClockParams(bound_s=settings["clock_offset_bound_s"],
-                                           max_s=settings["clock_offset_max_s"],
-                                           jump_back_s=settings["clock_jump_back_s"],
-                                           past_s=settings["stamp_past_tolerance_s"],
-                                           future_s=settings["stamp_future_tolerance_s"]))
+                         clock=clock_params(settings))
     modes = [as_mode(m) for m in bridge.modes]  # shape, name, span and half-waves
     anemometers, wind = build_wind(settings, sensors, bridge, resolve)
     clash = sorted(set(wind.input.by_topic) & set(inputs.topics)) if wind is not None else []
@@ -339,7 +345,8 @@ def build_wind(settings: Settings, sensors: list[SensorConfig], bridge: Bridge,
         wind = WindMonitor(anemometers, params, lockin,
                            [(m.name, m.frequency_hz) for m in bridge.modes],
                            bridge.deck_axis_azimuth_deg, resolve,
-                           settings["stamp_future_tolerance_s"], settings["stamp_past_tolerance_s"])
+                           settings["stamp_future_tolerance_s"], settings["stamp_past_tolerance_s"],
+                           clock_params(settings))
     except (ConfigError, ValueError) as exc:
         raise ConfigError(f"sensors_file: {exc}") from None
     return anemometers, wind

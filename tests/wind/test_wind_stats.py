@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pytest
 
+from vivride_ros.clock import ClockParams
 from vivride_ros.wind.config import TWIST_STAMPED, VECTOR3_STAMPED, AnemometerConfig
 from vivride_ros.wind.ingest import KEEP_S, MAX_PENDING, MAX_WIND_RATE_HZ, WindInput, WindRing
 from vivride_ros.wind.monitor import WindMonitor
@@ -154,6 +155,36 @@ def test_hostile_input_is_counted_and_skipped() -> None:
     rep = mon.update(t0 + 3.0)
     assert rep.anemometers[0].level == "WARN" and "refused" in rep.anemometers[0].message
     assert c.messages == 9 + MAX_PENDING + 5
+
+
+def test_an_anemometer_clock_ahead_is_corrected_as_an_accelerometers() -> None:
+    """A logger 6 s ahead of the receive clock (past stamp_future_tolerance_s 5 s: every stamp
+    refused before the correction): once its offset is estimated (5 one-second bins), its stamps
+    are moved onto the receive clock, and its window statistics are those of the same wind from
+    an anemometer on time; its status is not STALE, names the correction (a WARN, as an
+    accelerometer's) and carries the offset. Oracles: the on-time anemometer fed the same
+    samples, and the offset the test makes."""
+    fs, n = 10.0, 1500  # 150 s
+    t, v = _synthetic(n, fs, 7.9, 278.0, 0.12, 3.0, 30.0, seed=2)
+    reports = {}
+    for ahead_s in (0.0, 6.0):
+        a = AnemometerConfig("anemo", "/w", 825.0, 30.0, 12.0, VECTOR3_STAMPED)
+        mon = WindMonitor([a], clock=ClockParams(future_s=5.0))
+        for k in range(0, n, 5):  # arriving in half-second bursts (receive times: the truth)
+            mon.input.add_samples("anemo", t[k:k + 5] + ahead_s, v[k:k + 5], t[k:k + 5])
+        mon.update(t[600] + 0.025)  # (refusals of the first bins reported here)
+        reports[ahead_s] = mon.update(t[-1] + 0.025).anemometers[0]  # (window edges between
+    on_time, ahead = reports[0.0], reports[6.0]                        # samples)
+    assert on_time.level == "OK" and on_time.values["clock_correction_s"] == "0.000"
+    assert ahead.level == "WARN" and "6.000 s ahead of the receive clock" in ahead.message
+    assert ahead.values["clock_offset_s"] == "6.000" and "refused" not in ahead.message
+    for key in ("speed_mps", "direction_deg", "turbulence_intensity", "attack_deg", "coverage"):
+        assert getattr(ahead.window, key) == pytest.approx(getattr(on_time.window, key),
+                                                           rel=1e-9), key
+    for key in ("speed_mps", "direction_deg", "turbulence_intensity", "window_coverage"):
+        assert ahead.values[key] == on_time.values[key], key
+    assert ahead.window.valid and ahead.window.samples == on_time.window.samples == 900
+    assert 0 < int(ahead.values["stamp_rejected"]) <= 6 * fs  # the bins before the estimate
 
 
 def test_the_ring_is_bounded_and_keeps_ten_minutes() -> None:

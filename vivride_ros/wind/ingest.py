@@ -9,9 +9,14 @@ offline; each is judged on its own, in arrival order, by the rules the accelerom
 (README "Bad, damaged and hostile input"):
 
 * a message that does not decode is one counted decode error (the last reason kept);
-* a stamp outside ``[received - stamp_past_tolerance_s, received + stamp_future_tolerance_s]``
-  is refused and counted (the node clock live, the log time offline; not judged while the clock
-  has not started);
+* each anemometer's clock offset is estimated and its stamps corrected by the accelerometers'
+  rule (:class:`~vivride_ros.clock.ClockOffsets`, one estimate per anemometer: freshest stamp
+  per 1-s receive bin, median of 5 bins, consistent within ``clock_offset_bound_s``), before
+  they are judged: an anemometer whose logger runs seconds ahead is moved onto the receive
+  clock, not refused;
+* a (corrected) stamp outside ``[received - stamp_past_tolerance_s, received +
+  stamp_future_tolerance_s]`` is refused and counted (the node clock live, the log time
+  offline; not judged while the clock has not started);
 * a component that is not finite or beyond :data:`MAX_WIND_COMPONENT_MPS` is implausible:
   counted and dropped;
 * a sample stamped less than ``1 / MAX_WIND_RATE_HZ`` after the newest one taken (late, repeated
@@ -35,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from ..bag.cdr_fast import CdrError, decode_stamped_vector, decode_stamped_vector_many
+from ..clock import ClockOffsets, ClockParams
 from ..config import ConfigError
 from .config import WIND_TYPES, AnemometerConfig
 from .stats import WindStats, coverage_of, earth_components, stats_from_moments
@@ -188,11 +194,14 @@ class Anemometer:
 
 class WindInput:
     """The anemometers' inputs: topic -> anemometer, decoding, judging, rings (see the module
-    docstring). ``resolve`` makes the configured topics absolute (the node's namespace)."""
+    docstring). ``resolve`` makes the configured topics absolute (the node's namespace);
+    ``clock``: the clock rule's limits (default: :class:`~vivride_ros.clock.ClockParams`'s with
+    the stamp window given), as the pipeline's for the accelerometers."""
 
     def __init__(self, anemometers: Sequence[AnemometerConfig],
                  resolve: Callable[[str], str] = _resolve_default,
                  stamp_future_tolerance_s: float = 5.0, stamp_past_tolerance_s: float = 60.0,
+                 clock: ClockParams | None = None,
                  ) -> None:
         self.anemometers = {a.id: Anemometer(a, type_name=a.type) for a in anemometers}
         self.by_topic: dict[str, Anemometer] = {}
@@ -205,6 +214,10 @@ class WindInput:
         self.future_s = float(stamp_future_tolerance_s)
         self.past_s = float(stamp_past_tolerance_s)
         self._min_dt = 1.0 / MAX_WIND_RATE_HZ
+        #: each anemometer's clock offset and the correction of its stamps (by anemometer id;
+        #: apart from the accelerometers': wind never moves their frame)
+        self.clocks = ClockOffsets(clock if clock is not None else ClockParams(
+            past_s=self.past_s, future_s=self.future_s))
 
     @property
     def topics(self) -> dict[str, str | None]:
@@ -320,6 +333,9 @@ class WindInput:
         c = a.counters
         if not t.size:
             return 0
+        # the anemometer's clock estimate fed in arrival order; its stamps corrected before
+        # they are judged (a message without a receive time is neither fed nor judged)
+        t = t - self.clocks.take_many(a.config.id, r, t - r)
         ok = ~np.isfinite(r) | ((t >= r - self.past_s) & (t <= r + self.future_s))
         ok &= np.isfinite(t)
         c.stamp_rejected += int(t.size - ok.sum())

@@ -7,7 +7,9 @@ and, at every full update of the pipeline (:meth:`WindMonitor.update`), gives a
 * per anemometer, its statistics over the estimator window and over 10 minutes (both ending at
   the update's time; :func:`~vivride_ros.wind.stats.wind_statistics`, from the rings' prefix
   sums: :meth:`~vivride_ros.wind.ingest.WindRing.stats`) and its health (STALE without a sample for ``stale_timeout_s``, WARN when the window's samples cover less than
-  :data:`~vivride_ros.wind.stats.MIN_COVERAGE` of it or input was refused since the last update);
+  :data:`~vivride_ros.wind.stats.MIN_COVERAGE` of it or input was refused since the last update;
+  its clock as an accelerometer's, :func:`~vivride_ros.clock.with_clock_status`: WARN while its
+  stamps are corrected, with ``clock_offset_s``/``clock_correction_s`` among its values);
 * the deck's wind, the mean of the healthy anemometers' (:func:`~vivride_ros.wind.stats.
   mean_wind`), over the window and over 10 minutes;
 * the VIV watch: each mode whose lock-in window (:mod:`~vivride_ros.wind.lockin`) holds the deck
@@ -34,6 +36,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from ..clock import ClockParams, with_clock_status
 from ..estimation.evidence import PersistencePrior, PersistenceScale
 from .config import AnemometerConfig
 from .ingest import WindInput
@@ -152,10 +155,11 @@ class WindMonitor:
                  deck_axis_azimuth_deg: float | None = None,
                  resolve: Callable[[str], str] | None = None,
                  stamp_future_tolerance_s: float = 5.0,
-                 stamp_past_tolerance_s: float = 60.0) -> None:
+                 stamp_past_tolerance_s: float = 60.0,
+                 clock: ClockParams | None = None) -> None:
         kw: dict[str, Any] = {} if resolve is None else {"resolve": resolve}
         self.input = WindInput(anemometers, stamp_future_tolerance_s=stamp_future_tolerance_s,
-                               stamp_past_tolerance_s=stamp_past_tolerance_s, **kw)
+                               stamp_past_tolerance_s=stamp_past_tolerance_s, clock=clock, **kw)
         self.params = params
         self.lockin = lockin if lockin is not None else LockinMap()
         self.modes = tuple(modes)
@@ -232,6 +236,9 @@ class WindMonitor:
             values[f"{tag}speed_mps"] = f"{s.speed_mps:.2f}"
             values[f"{tag}direction_deg"] = f"{s.direction_deg:.1f}"
             values[f"{tag}turbulence_intensity"] = f"{s.turbulence_intensity:.3f}"
+        clock = self.input.clocks.status(a.config.id)  # its offset, as an accelerometer's
+        level, msg = with_clock_status(level, msg, clock)
+        values.update(clock.values())
         return AnemometerReport(a.config.id, level, msg, values, win, ten)
 
     def _watch(self, now_s: float, deck: WindStats) -> tuple[Watch, ...]:
