@@ -21,6 +21,7 @@ import numpy as np
 
 from .bag.storage import (BagMessage, ChannelInfo, MessageBatch, ReadReport, list_channels,
                           read_batches, read_messages)
+from .bag.input_log import CLOCK_STEP_TOPIC, clock_step_time_s
 from .ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
 from .mapping import MappingSummary, mapping_counts, summarize
 from .pipeline import PipelineOutput, StepSchedule
@@ -296,6 +297,22 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     # the node's input log is read as it was written: its log times go back where the node's
     # clock did, and the pipeline restarts there as the node did
     file_order = bool(inputs) and all(c.arrival_order for c in inputs)
+    # ... and the node's steps on its own clock (no data for two update periods) are records
+    # of their own there: taken at the same point of the stream, as the node took them
+    if file_order and any(c.topic == CLOCK_STEP_TOPIC and c.arrival_order for c in channels):
+        wanted.append(CLOCK_STEP_TOPIC)
+
+    def clock_step(data: bytes) -> None:
+        """The node's step on its clock (``_on_timer``): its clock read (going back restarts
+        the estimation), then a full update at that time."""
+        t_s = clock_step_time_s(data)
+        if t_s is None:
+            return
+        if clock_goes_back(t_s):
+            feed_vectors()  # what arrived before the clock went back, into the old time
+        if t_s > 0:
+            pipe.note_receive_time(t_s)
+        step(t_s, full=True)
     count = 0
     if messages is not None:
         stream = messages(wanted, res.report)
@@ -304,6 +321,13 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     else:  # chunks of uniform messages as arrays (the same messages in the same order)
         stream = read_batches(bag, topics=wanted, report=res.report, file_order=file_order)
     for msg in stream:
+        if msg.topic == CLOCK_STEP_TOPIC:
+            if type(msg) is MessageBatch:
+                for row in msg.data:
+                    clock_step(row.tobytes())
+            else:
+                clock_step(msg.data)
+            continue
         if type(msg) is MessageBatch:
             if count == 0:
                 res.start_s = int(msg.log_time_ns[0]) * 1e-9

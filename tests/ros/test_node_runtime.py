@@ -355,3 +355,97 @@ def test_a_state_file_whose_disk_fills_is_an_error_and_a_restart_holds_no_stale_
     _feed_quiet(node, T0 + 110, 5)
     assert node.state_persisted and node._node_status(False)[1] != "ERROR"
     assert json.loads(state.read_text())["current"]["level"] == in_force.level.name
+
+
+def _course(out: Any, t0: float) -> tuple[float, str, bool, bool, str]:
+    """(time from t0, advisory level, stale, blind, advisory reason) of one output."""
+    adv = out.advisory
+    return (round(out.time_s - t0, 3), "none" if adv is None else adv.level.name, out.stale,
+            out.blind, "" if adv is None else adv.reason)
+
+
+def test_a_data_gap_replays_from_the_input_log_to_the_live_course(make_node: Any, tmp_path: Path,
+                                                                  monkeypatch: Any) -> None:
+    """Live vs offline across a gap: with no data for several update periods the node steps on
+    its own clock (its timer); `vivride replay` of its input log must give the live advisory
+    course (time, level, reason). The node's clocks are simulated (receive time = stamp +
+    50 ms, its timer called every second as the executor would), so the test runs at once.
+    Oracle: the live node's own course."""
+    import types
+
+    from rclpy.serialization import serialize_message
+    from vivride_msgs.msg import AccelerationBlock
+
+    import vivride_ros.ros.node as node_module
+    from vivride_ros.replay import replay
+    from vivride_ros.scenarios.library import scenario_from_mapping
+    from vivride_ros.settings import load_node_yaml
+
+    res = scenario_from_mapping({
+        "name": "gap", "duration_s": 200, "fs_hz": 10, "seed": 5,
+        "viv": [{"frequency_hz": 0.328,
+                 "amplitude_breakpoints": [[70, 0.0], [90, 0.2], [110, 0.2], [120, 0.0]]}]})
+    # no data for 25 s in the quiet NORMAL, and for 30 s while the released CLOSURE's
+    # relaxation is held (hold_s 20 s): 25-30 update periods, 2.5-3 stale timeouts
+    gaps = ((35, 60), (125, 155))
+    params = tmp_path / "node.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    update_period_s: 1.0\n    hold_s: 20.0\n"
+                      "    stamp_past_tolerance_s: 3600.0\n    estimator:\n      window_s: 30.0\n"
+                      "      band_lo_hz: 0.2\n")
+    log = tmp_path / "input.mcap"
+    node = make_node("--params-file", str(params), "-p", f"input_record_file:={log}")
+    t0 = float(int(time.time()) - 600)
+    clock = [t0]  # the node clock (receive time) and its monotonic clock, s
+    monkeypatch.setattr(node, "_received_s", lambda: clock[0])
+    monkeypatch.setattr(node, "_now_s", lambda: clock[0])
+    monkeypatch.setattr(node_module, "time", types.SimpleNamespace(monotonic=lambda: clock[0]))
+    node._last_step_wall = clock[0]
+    live: list[tuple[float, str, str]] = []
+    outputs: list[tuple[float, str, bool, bool, str]] = []  # every output, as published
+    timer_steps: list[tuple[float, str, bool]] = []
+    node_step = node._step
+
+    def keep(t_s: float, from_timer: bool = False) -> None:
+        before = node._last_output
+        node_step(t_s, from_timer)
+        out = node._last_output
+        if out is before or out is None:
+            return
+        adv = out.advisory.level.name if out.advisory is not None else "none"
+        if from_timer:
+            timer_steps.append((t_s - t0, adv, out.stale))
+        outputs.append(_course(out, t0))
+        if out.advisory_changed:
+            live.append((round(out.time_s - t0, 3), out.advisory.level.name, out.advisory.reason))
+
+    monkeypatch.setattr(node, "_step", keep)
+    ids = [s.id for s in node.runtime.sensors]
+    fs = 10
+    for k in range(0, len(res.t_s), fs):  # 1 s blocks, then the timer's second
+        t = t0 + float(res.t_s[k])
+        if not any(a <= res.t_s[k] < b for a, b in gaps):
+            for j, sid in enumerate(ids):
+                m = AccelerationBlock()
+                m.header.frame_id = sid
+                m.header.stamp.sec, m.header.stamp.nanosec = int(t), int(round((t % 1) * 1e9))
+                m.sample_rate_hz = float(fs)
+                m.axis_names = ["z"]
+                m.samples = res.accel_ms2[k:k + fs, j].tolist()
+                clock[0] = t + 1.0 + 0.05  # (its last sample's stamp + 50 ms)
+                node._on_block("/vivride/acceleration", serialize_message(m))
+        clock[0] = t + 1.0 + 0.5
+        node._on_timer()
+    node.shutdown()
+    assert any(lv == "CLOSURE" for _t, lv, _r in live), live
+    # the timer stepped in both gaps (and only there), reporting the data stale
+    for a, b in gaps:
+        inside = [x for x in timer_steps if a < x[0] < b + 1]
+        assert inside and any(stale for _t, _lv, stale in inside), timer_steps
+    assert all(any(a < t < b + 1 for a, b in gaps) for t, _lv, _s in timer_steps), timer_steps
+    offline = replay(log, load_node_yaml(params, {}))
+    got = [(round(c.t - t0, 3), c.level, c.reason) for c in offline.changes]
+    assert got == live
+    # and every output (VivState) in order, the timer's steps in the gaps included; the
+    # replay's last (the final partial period's update at the end of the file) is its own
+    outs = [_course(o, t0) for o in offline.outputs]
+    assert outs[:-1] == outputs and outs[-1][0] > outputs[-1][0]

@@ -10,6 +10,14 @@ sees it go back too. This is the node's black box: what a
 separate recorder beside it takes is a different sample when best-effort input drops messages
 (its queues and the node's overflow at different moments).
 
+The node also steps on its own clock when no data-driven step came for two update periods (a
+gap in the data: the step reports them stale): each such step is a record of its own on the
+reserved channel :data:`CLOCK_STEP_TOPIC` (``builtin_interfaces/msg/Time``, the step time; log
+time the same), in arrival order among the messages, so a replay takes the step at the same
+point of the stream and time (:func:`~vivride_ros.replay.replay`). Other tools ignore that
+channel (``vivride play`` does not publish it; it is no sensor's input); a log without it
+replays as before.
+
 A write fault (disk full, file removed) never stops the node: the log stops, the fault is kept
 for /diagnostics, and what was written before stays readable (the open chunk is finished at
 least every ``flush_period_s``). Memory is bounded by the MCAP chunk size.
@@ -18,6 +26,7 @@ least every ``flush_period_s``). Memory is bounded by the MCAP chunk size.
 from __future__ import annotations
 
 import os
+import struct
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -27,6 +36,26 @@ from .qos import StoredQos
 
 #: Finish the open chunk at least this often, s (what a node killed outright can lose).
 FLUSH_PERIOD_S = 5.0
+#: The reserved channel of the node's steps on its own clock (a hidden ROS name: no node
+#: publishes it), and its type: the step time.
+CLOCK_STEP_TOPIC = "/_vivride/input_log/clock_step"
+CLOCK_STEP_TYPE = "builtin_interfaces/msg/Time"
+
+
+def clock_step_bytes(t_s: float) -> bytes:
+    """The CDR of a ``builtin_interfaces/msg/Time`` of ``t_s`` (s; little-endian CDR: its
+    4-byte header, int32 sec, uint32 nanosec)."""
+    ns = max(int(round(t_s * 1e9)), 0)
+    return b"\x00\x01\x00\x00" + struct.pack("<iI", ns // 10**9, ns % 10**9)
+
+
+def clock_step_time_s(data: bytes) -> float | None:
+    """The step time of a :data:`CLOCK_STEP_TOPIC` record, s (None: not one)."""
+    if len(data) < 12:
+        return None
+    sec, nsec = struct.unpack_from("<iI", data, 4) if data[1] == 1 else \
+        struct.unpack_from(">iI", data, 4)
+    return sec + nsec * 1e-9
 
 
 class InputLogError(Exception):
@@ -48,6 +77,7 @@ class InputLog:
         self.flush_period_s = flush_period_s
         self._last_flush = time.monotonic()
         self.messages = 0
+        self._clock_steps = 0
         #: The write fault that stopped the log ("" while it runs).
         self.fault = ""
 
@@ -78,6 +108,20 @@ class InputLog:
         if now - self._last_flush >= self.flush_period_s:
             self._last_flush = now
             self._guard(lambda w: w.flush())
+
+    def write_clock_step(self, t_s: float) -> None:
+        """The node stepped on its own clock at ``t_s`` (node clock, s): a record on
+        :data:`CLOCK_STEP_TOPIC` (declared at the first), log time ``t_s``."""
+        if self._writer is None:
+            return
+        if not self._clock_steps:
+            self._guard(lambda w: w.add_topic(CLOCK_STEP_TOPIC, CLOCK_STEP_TYPE, None,
+                                              {ARRIVAL_ORDER_KEY: "arrival"}))
+            if self._writer is None:
+                return
+        t_ns = max(int(round(t_s * 1e9)), 0)
+        self._guard(lambda w: w.write(CLOCK_STEP_TOPIC, clock_step_bytes(t_s), t_ns, t_ns))
+        self._clock_steps += 1
 
     def close(self) -> None:
         """Finish the file (idempotent; a fault while finishing is kept in ``fault``)."""

@@ -26,6 +26,7 @@ from typing import Any, Callable
 
 from . import mcap_io as mi
 from . import storage
+from .input_log import CLOCK_STEP_TOPIC
 from .qos import RELIABLE, TRANSIENT_LOCAL, StoredQos, adapt_offers, parse_profiles, to_rclpy
 from .rosrun import Session
 
@@ -101,6 +102,9 @@ def playable_channels(path: str | Path, topics: Collection[str] | None,
             continue
         if not ch.supported:
             skipped[ch.topic] = ch.why
+            continue
+        if ch.topic == CLOCK_STEP_TOPIC and ch.arrival_order:
+            skipped[ch.topic] = "the node's steps on its own clock (an input log's record)"
             continue
         try:
             mi.message_class(ch.type_name)

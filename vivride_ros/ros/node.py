@@ -608,6 +608,8 @@ class VivrideNode(Node):
         now_wall = time.monotonic()
         if now_wall - self._last_step_wall >= 2.0 * self.settings["update_period_s"]:
             now = self._now_s()
+            if self._input_log is not None:  # (so a replay of the log steps here too)
+                self._input_log.write_clock_step(now)
             if now > 0 and self.pipeline.note_receive_time(now):
                 self._clock_restarted()
             self._step(now, from_timer=True)
