@@ -165,3 +165,46 @@ def test_the_startup_check_warns_of_a_guard_band_that_is_off(settings):
     assert len(shipped.notes) == 1 and "0.641-2 Hz" in shipped.notes[0]
     off = build_pipeline(load_node_yaml(None, {"estimator.guard_hi_hz": 0.0}))
     assert any("estimator.guard_hi_hz" in t and "guard band is off" in t for t in off.warnings)
+
+
+def test_the_mode_shape_fallback_keeps_up_with_a_growing_lock_in(tmp_path):
+    """The finite-element bridge file that does not fit the deck (5 half-waves over 1200 m
+    configured; the deck moves in 8 over 1650 m), its three sensors (0.951, 0, 0.951 of the
+    antinode): while a lock-in grows, before it is classified as VIV, the amplitude the closure
+    uses (A + 2 sigma of the amplitude of now) is within 1 % of the true antinode amplitude or
+    above it from the closure amplitude on, and held within +0/+20 %. Oracle: the truth
+    sidecar. (Before, the standing wave was tried only once the track left QUIET: until the lock-in was classified
+    the closure read the floor, 0.957-0.971 of the truth.)"""
+    from vivride_ros.scenarios.model_faults import FE_SENSORS, fe_bridge_yaml
+    from vivride_ros.scenarios.writer import write_sensors_file
+
+    bridge = tmp_path / "fe.bridge.yaml"
+    bridge.write_text(fe_bridge_yaml())
+    base = load_node_yaml()
+    res = growing_lockin(quiet_s=40.0, grow_s=60.0, hold_s=15.0, fs_hz=10.0, seed=6,
+                         level_rule=level_rule_for(base), extra=dict(FE_SENSORS))
+    sensors = write_sensors_file(res, tmp_path / "fe.sensors.yaml")
+    settings = load_node_yaml(None, {"sensors_file": str(sensors), "bridge_file": str(bridge),
+                                     "comfort_method": "simulate",
+                                     "estimator.window_s": 30.0, "estimator.band_lo_hz": 0.2})
+    t, _, a = timeline(res.truth)
+    rows = []
+
+    def on_step(o) -> None:  # noqa: ANN001
+        true = float(np.interp(o.time_s - T0, t, a))
+        dec = o.decision
+        if dec is not None and true >= 0.05 and abs(dec.frequency_hz - 0.328) <= 0.01:
+            rows.append((o.time_s - T0, dec.amplitude_m / true, dec.reason))
+
+    bag = tmp_path / "fe.mcap"
+    write_scenario(res, bag, start_unix_s=T0)
+    replay(bag, settings, on_step=on_step)
+    growing = [r for r in rows if r[0] < 100.0]
+    held = [r for r in rows if r[0] >= 100.0]
+    assert len(growing) >= 8 and held, rows
+    # from the closure amplitude on (0.04/f; the truth there 0.123-0.24 m): within 1 % of it
+    # or above (main: 0.957-0.971, the floor); at the first decisions of the growth (0.068 m)
+    # it is still 0.96-0.98 (docs/modelling.md: not met there)
+    closing = [r for r in growing if float(np.interp(r[0], t, a)) >= 0.04 / 0.328]
+    assert len(closing) >= 5 and all(r[1] >= 0.99 for r in closing), closing
+    assert all(1.0 <= r[1] <= 1.2 for r in held), held

@@ -124,6 +124,11 @@ def leak_bound(cycles: float) -> float:
     return 1.4 if cycles < 1.0 else min(1.4, 1.2 / cycles)
 
 
+#: A sensor's amplitude of now is carried to the newest sample of all along its fitted trend
+#: when its own newest is at most this fraction of the support behind (a block or two).
+ALIGN_MAX_SUPPORT = 0.25
+
+
 @dataclass(frozen=True)
 class NowcastParams:
     """Settings of the amplitude of now (defaults documented in the README).
@@ -1132,6 +1137,17 @@ class Nowcaster:
         c1 = (beta[:, 2] - 1j * beta[:, 3]) * rot / gain
         s0 = np.sqrt(np.maximum((var[:, 0] + var[:, 1]) / 2, 1e-30)) / gain
         s1 = np.sqrt(np.maximum((var[:, 2] + var[:, 3]) / 2, 1e-36)) / gain
+        # One time for every sensor: each C0 belongs to its own newest sample, and blocks of
+        # the sensors arrive one after another (a second apart at 1-s blocks), so during a
+        # growth the sensors a block behind read low and the combination with them (the
+        # standing wave's extrapolation above all) lags the envelope. Each is carried along
+        # its own fitted trend to the newest sample of all (within ALIGN_MAX_SUPPORT of the
+        # support, where the local-linear model holds), its 1-sigma with the trend's.
+        lag = float(t_end.max()) - t_end
+        if lag.any():
+            lag = np.where(lag <= ALIGN_MAX_SUPPORT * fit.support_s, lag, 0.0)
+            c0 = c0 + lag * c1
+            s0 = np.hypot(s0, lag * s1)
         # The complex trend holds the phase rotation of a frequency error: C1 ~ i dw C0. Where
         # it is significant, the displacement conversion uses the refined frequency (and the
         # next refresh fits at it).

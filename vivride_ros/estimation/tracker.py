@@ -1353,9 +1353,18 @@ class VivTracker:
         same :func:`modal_fit` as the long-window estimate (floor at the largest sensor
         amplitude, shape check, conservative amplitude on a misfit), without feeding the fault
         evidence a second time. ``windows``: objects with ``sid`` and ``mode_shape``;
-        ``in_event`` as for the long window (the component's track is not quiet)."""
+        ``in_event`` as for the long window (the component's track is not quiet).
+
+        Here a VIV-sized motion (a sensor amplitude of now >= ``amplitude_off_m``) counts as in
+        an event whatever its track's state: the closure is judged on this amplitude, and a
+        lock-in grows through the closure amplitude before the classifier declares it (a quiet
+        track's neighbours' responses are below that size). Without it, a growing lock-in
+        against a wrong configured shape was judged on the largest sensor amplitude (the
+        floor: 0.951 of the antinode at the finite-element case's sensors) until classified,
+        its standing wave tried only after (bench/bench_coverage.py ``fallback``)."""
+        big = bool(c_m.size) and float(np.nanmax(np.abs(c_m))) >= self.params.amplitude_off_m
         return self._modal_fit(f, mode_index, windows, c_m, sig_m, record_evidence=False,
-                               in_event=in_event)
+                               in_event=in_event or big)
 
     def _with_fault(self, h: SensorHealth) -> SensorHealth:
         """``h`` with the sensor's diagnosed configuration fault (if any) named, as an ERROR."""
