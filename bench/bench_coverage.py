@@ -135,7 +135,7 @@ def unmodelled_cases(d: Path, settings, only: set[str]) -> None:  # noqa: ANN001
                f"| |psi| at sensors {np.round(psi, 2).tolist()}")
 
 
-def fallback_cases(d: Path) -> None:
+def fallback_cases(d: Path, fs_hz: float = 50.0, hold_s: float = 120.0) -> None:
     """The growing lock-in (0 -> 0.25 m in 120 s, held) replayed against the finite-element
     bridge file that does not fit it (model_faults), at the FE case's three sensors and at a
     layout whose best sensor sees 0.86 of the antinode (there the old rule gave +26..+32 %)."""
@@ -144,7 +144,7 @@ def fallback_cases(d: Path) -> None:
     rule = level_rule_for(load_node_yaml())
     for label, xs in (("FE sensors", FE_SENSORS["x_m"]), ("other layout", [260.0, 671.0, 893.0])):
         ids = [f"deck_{i + 1}" for i in range(len(xs))]
-        res = growing_lockin(level_rule=rule, seed=6, hold_s=120.0,
+        res = growing_lockin(level_rule=rule, seed=6, hold_s=hold_s, fs_hz=fs_hz,
                              extra={"sensor_ids": ids, "x_m": xs})
         bag = _record(d, f"fe_{len(xs)}_{int(xs[0])}", res)
         sensors = write_sensors_file(res, d / f"fe_{int(xs[0])}.sensors.yaml")
@@ -210,6 +210,10 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--comfort", action="store_true", help="also the comfort model beyond 1 Hz")
     ap.add_argument("--only", nargs="*", default=[], help="sat, u12, u07, u102, u105, fallback")
+    ap.add_argument("--fallback-fs", type=float, default=50.0,
+                    help="the fallback case's sample rate, Hz (20: 2.5x faster)")
+    ap.add_argument("--fallback-hold", type=float, default=120.0,
+                    help="the fallback case's hold after the growth, s")
     args = ap.parse_args()
     only = set(args.only)
     settings = load_node_yaml()
@@ -224,7 +228,7 @@ def main() -> None:
             unmodelled_cases(d, settings, only)
         if not only or "fallback" in only:
             print("\n# The mode-shape fallback against the FE bridge file that does not fit")
-            fallback_cases(d)
+            fallback_cases(d, args.fallback_fs, args.fallback_hold)
     if args.comfort:
         comfort_beyond()
     print("\n" + json.dumps({"note": "delays: CLOSURE minus the true crossing (cold start: minus "
