@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import subprocess
 import sys
 import tempfile
@@ -274,7 +275,7 @@ def false_alarms(hours: float, sigmas: list[float], seeds: list[int], reference:
     trees = [("this tree", None)] + ([(f"{reference}", ref_root)] if ref_root else [])
     print(f"{'tree':>10} {'rms m':>6} {'seed':>5} {'restrictions':>12} {'founded':>7} "
           f"{'unfounded':>9} {'(joint)':>7} {'at start':>8} {'closures':>8} {'false VIV':>9} "
-          f"{'x real time':>11}")
+          f"{'x real time':>11}  unfounded by cause")
     start_s = float(cfg.crossing_times_s().max())
     for sigma in sigmas:
         for seed in seeds:
@@ -284,6 +285,7 @@ def false_alarms(hours: float, sigmas: list[float], seeds: list[int], reference:
             for label, root in trees:
                 r = buffeting_events(root, hours, sigma, seed)
                 per_mode = joint = bad_close = at_start = 0
+                causes: dict[str, int] = {}
                 for t, level, lo, hi, reason in r["events"]:
                     lo = math.nan if lo is None else lo
                     hi = math.nan if hi is None else hi
@@ -294,13 +296,36 @@ def false_alarms(hours: float, sigmas: list[float], seeds: list[int], reference:
                     # unfounded within one crossing time of the start: no history yet, the
                     # equivalent is the amplitude of now (no NORMAL without evidence)
                     at_start += not pm and t < start_s
+                    if not pm:
+                        cause = unfounded_cause(t, reason, start_s)
+                        causes[cause] = causes.get(cause, 0) + 1
                     if VERBOSE:
                         print(f"{'':>24}{t:8.0f} s {level:11s} {lo:4.0f}-{hi:<4.0f} founded "
                               f"{pm}/{jt}: {reason}")
                 k = len(r["events"])
                 print(f"{label:>10} {sigma:6.3f} {seed:5d} {k:12d} {per_mode:7d} {k - per_mode:9d} "
                       f"{k - joint:7d} {at_start:8d} {bad_close:8d} {r['viv']:9d} "
-                      f"{hours * 3600 / r['cpu_s']:11.0f}")
+                      f"{hours * 3600 / r['cpu_s']:11.0f}  "
+                      + ", ".join(f"{c} {n}" for c, n in sorted(causes.items())))
+
+
+def unfounded_cause(t_s: float, reason: str, start_s: float) -> str:
+    """The cause of an unfounded restriction, from its time and reason (issue 21's causes):
+    'start' within the first crossing time (a short history), 'VIV' a component classified as
+    VIV, 'growth' one judged sustained by its growth ('growing ... not yet classified'),
+    'joint' several components together over the crossing, 'single' one component's
+    equivalent over the crossing, 'other' anything else (closure, coverage, unmodelled)."""
+    if t_s < start_s:
+        return "start"
+    if re.search(r"\bVIV \d", reason):
+        return "VIV"
+    if "growing" in reason:
+        return "growth"
+    if "together" in reason:
+        return "joint"
+    if "equivalent over" in reason:
+        return "single"
+    return "other"
 
 
 def _child(code_root: str, hours: str, sigma: str, seed: str) -> None:
