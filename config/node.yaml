@@ -50,7 +50,7 @@
     forecast_min_fraction: 0.5
     # ... and once its growth has been significant for this long, s [0..600]
     forecast_persist_s: 60.0
-    # Comfort: a component not classified as VIV is judged on its amplitude of now (as a sustained lock-in), not its equivalent over the last crossing, once its growth has been significant for this long, s [0..600]
+    # Comfort: a component not classified as VIV is judged on its amplitude of now (as a sustained lock-in), not its equivalent over the last crossing, once its growth has been significant for this long and is beyond what buffeting shows by chance, s [0..600]
     sustained_growth_s: 30.0
     # Period of re-publishing the advisory in force, s [0.1..60]; settable while the node runs
     advisory_period_s: 2.0

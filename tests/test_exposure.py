@@ -11,6 +11,7 @@ import pytest
 from vivride_ros.estimation.nowcast import ComponentNow
 from vivride_ros.estimation.tracker import TrackState
 from vivride_ros.exposure import ExposureHistory, equivalent_amplitude_m
+from vivride_ros.scenarios.truth import equivalent_envelope_m
 
 STEP_S, SUPPORT_S = 5.0, 20.0
 
@@ -57,19 +58,28 @@ def test_a_beating_envelope_weighs_its_mean_square_not_its_peak() -> None:
     assert eq[0] < 0.7 * (a0 + a1)  # the peak is 0.2 m
 
 
-def test_time_no_sample_covers_is_the_largest_amplitude_unless_the_deck_was_observed() -> None:
+def test_time_no_sample_covers_weighs_as_the_data_seen_unless_the_deck_was_observed() -> None:
+    """Before the data (a start), the crossing that ended now is taken over what there is, as
+    the truth's oracle takes it (equivalent_envelope_m over the samples there are); while the
+    deck was observed the component was not there to be followed, no larger than when found."""
     t = np.array([90.0, 95.0, 100.0])
     a = np.array([0.01, 0.02, 0.04])
     sd = np.zeros(3)
     sup = np.full(3, 15.0)
-    # after a start (nothing observed before the samples): the unknown 148.5 - 25 s is 0.04 m
+    # after a start (nothing observed before the samples): the 25 s the samples stand for
     eq, _, cover = equivalent_amplitude_m(t, a, sd, sup, 100.0, np.array([148.5]))
-    expect = math.sqrt((15 * 0.01**2 + 5 * 0.02**2 + 5 * 0.04**2 + (148.5 - 25) * 0.04**2) / 148.5)
+    expect = math.sqrt((15 * 0.01**2 + 5 * 0.02**2 + 5 * 0.04**2) / 25)
     assert eq[0] == pytest.approx(expect) and cover[0] == pytest.approx(25 / 148.5)
-    # observed since 0 s: the component was not there to be followed, no larger than when found
+    # the oracle's own rule on the same envelope, held piecewise at 0.1 s steps from 75 s
+    env = np.concatenate([np.full(150, 0.01), np.full(50, 0.02), np.full(50, 0.04)])
+    assert eq[0] == pytest.approx(equivalent_envelope_m(env, 0.1, 148.5)[-1], rel=1e-3)
+    # observed since 0 s: the first amplitude from 0 s on, the 48.5 s before 0 s as those seen
     eq, _, cover = equivalent_amplitude_m(t, a, sd, sup, 100.0, np.array([148.5]), 0.0)
-    expect = math.sqrt((90 * 0.01**2 + 5 * 0.02**2 + 5 * 0.04**2 + 48.5 * 0.04**2) / 148.5)
+    expect = math.sqrt((90 * 0.01**2 + 5 * 0.02**2 + 5 * 0.04**2) / 100)
     assert eq[0] == pytest.approx(expect) and cover[0] == pytest.approx(100 / 148.5)
+    # one sample: the amplitude of now, whatever the window
+    eq, _, _ = equivalent_amplitude_m(t[-1:], a[-1:], sd[-1:], sup[-1:], 100.0, np.array([148.5]))
+    assert eq[0] == pytest.approx(0.04)
 
 
 def test_the_sigma_is_honest_for_overlapping_fits() -> None:
@@ -172,13 +182,13 @@ def test_an_established_growth_stays_sustained_for_one_crossing_after_it_stops()
     h = ExposureHistory(span_s=148.5, match_hz=0.012)
     for t in np.arange(5.0, 105.0, 5.0):
         h.add([_now(4, 0.557, float(t), 0.03)], {4: 0.557})
-    h.note_growth([_status(100.0, 30.0)], after_s=30.0, growth_sigma=3.0)
+    h.note_growth([_status(100.0, 30.0, rate=2e-3)], after_s=30.0, growth_sigma=3.0)
     assert h.grown(4)
     h.note_growth([_status(240.0, 0.0)], after_s=30.0, growth_sigma=3.0)
     assert h.grown(4)  # 140 s after: a 148.5 s crossing still saw it grow
     h.note_growth([_status(250.0, 0.0)], after_s=30.0, growth_sigma=3.0)
     assert not h.grown(4)
-    h.note_growth([_status(300.0, 30.0)], after_s=30.0, growth_sigma=3.0)
+    h.note_growth([_status(300.0, 30.0, rate=2e-3)], after_s=30.0, growth_sigma=3.0)
     assert h.grown(4)
     h.note_growth([_status(305.0, 0.0, rate=-1e-3)], after_s=30.0, growth_sigma=3.0)
     assert not h.grown(4)  # decay at 10 sigma
@@ -215,3 +225,32 @@ def test_a_released_lock_in_does_not_weigh_on_the_crossings_after_its_release() 
         h2.note_growth([status(float(t), False)], after_s=30.0, growth_sigma=3.0)
     eq2, _, _ = h2.equivalent(_now(4, 0.328, 135.0, 0.01), np.array([148.5]))
     assert eq2[0] > 0.15
+
+
+def test_a_growth_within_what_buffeting_does_by_chance_is_not_sustained() -> None:
+    """The bench's unfounded speed limits at 10 mm r.m.s. per mode: 'growing 0.4 mm/s for 30 s'
+    (significant by its own fit, 1-sigma 0.1 mm/s) on a 0.557 Hz envelope of r.m.s. 14 mm
+    before the rise: within 3 sigma of what such an envelope does by chance (0.19 mm/s over
+    the 50 s rate window: tests/test_buffeting.py), so judged over the crossing. The same rate
+    on a deck observed quiet before the rise (nothing at 0.557 Hz: level 0), or 2 mm/s
+    on the buffeting, is established."""
+    h = ExposureHistory(span_s=148.5, match_hz=0.012, damping_ratio=0.005, rate_window_s=50.0)
+    for t in np.arange(5.0, 300.0, 5.0):
+        h.observed(float(t), STEP_S, True)
+        h.add([_now(4, 0.557, float(t), 0.0141)], {4: 0.557})
+    slow = _status(300.0, 30.0, rate=4e-4)
+    assert not h.established(slow, after_s=30.0, growth_sigma=3.0)
+    h.note_growth([slow], after_s=30.0, growth_sigma=3.0)
+    assert not h.grown(4)
+    assert h.established(_status(300.0, 30.0, rate=2e-3), after_s=30.0, growth_sigma=3.0)
+    # the same mode's envelope under another key (lost and found again): the same level
+    h.add([_now(9, 0.556, 305.0, 0.03)], {9: 0.556})
+    assert h.level_before_m(0.556, 280.0) == pytest.approx(0.0141)
+    quiet = ExposureHistory(span_s=148.5, match_hz=0.012, damping_ratio=0.005, rate_window_s=50.0)
+    for t in np.arange(100.0, 300.0, 5.0):
+        quiet.observed(float(t), STEP_S, True)
+        if t >= 230.0:
+            quiet.add([_now(4, 0.557, float(t), 0.03)], {4: 0.557})
+    # the rate window before the growth began (220 s) saw nothing at 0.557 Hz: level 0
+    assert quiet.established(slow, after_s=30.0, growth_sigma=3.0)
+    assert not quiet.established(_status(300.0, 29.0, rate=4e-4), after_s=30.0, growth_sigma=3.0)

@@ -23,12 +23,14 @@ Closure is not judged here: it stays a limit on the amplitude of now (:mod:`~viv
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from .advisory import AdvisoryConfig, CrossingMotion
+from .buffeting import growth_beyond_chance
 from .estimation.nowcast import ComponentNow
 from .safety import ComponentStatus
 
@@ -37,6 +39,9 @@ MAX_HISTORIES = 64
 #: A history whose component ended is kept this long for a component that takes it over (a peak
 #: the tracker starts to follow gets a track id; a track re-found after a short loss), s.
 KEEP_ENDED_S = 30.0
+#: Amplitudes of now kept for the modes' levels before a rise (several dozen components over
+#: two longest crossing times at one update per 5 s), at most.
+MAX_LEVELS = 4096
 
 
 def equivalent_amplitude_m(t_s: np.ndarray, amplitude_m: np.ndarray, amplitude_std_m: np.ndarray,
@@ -52,8 +57,13 @@ def equivalent_amplitude_m(t_s: np.ndarray, amplitude_m: np.ndarray, amplitude_s
     the previous sample. Before the first sample, from ``observed_since_s`` on (the deck was
     observed and the component was not there to be followed: it was no larger than when it was
     first found), the first sample stands for the time too. Any other time no sample covers
-    (before the deck was observed: a start, a gap in the data) is unknown: it is taken at the
-    largest amplitude in the window (with no history, the equivalent is the amplitude of now).
+    (before the deck was observed: a start, a gap in the data) is unknown: the window's mean
+    square is then that of the time the samples stand for — the crossing that ended now over
+    what there is, as the truth's oracle takes it (``scenarios.truth.equivalent_envelope_m``);
+    with one sample, the equivalent is the amplitude of now. (Taken at the largest amplitude
+    in the window, as before, a buffeting peak in the first seconds after a start weighed for
+    the whole crossing: on bench_decision's 12 mm stream, '0.033 m now, 0.047 m equivalent over
+    a 132 s crossing' 35 s after the start, a restriction the truth does not found.)
 
     The mean square ``M`` of the window is the time-weighted mean of ``A_i^2`` (not debiased:
     ``E[A_i^2]`` exceeds the true square by the noise power, on the safe side). Its variance:
@@ -63,7 +73,8 @@ def equivalent_amplitude_m(t_s: np.ndarray, amplitude_m: np.ndarray, amplitude_s
     support_i), T) v_i / T^2`` (``c_i`` the time sample ``i`` stands for); the time a sample is copied into
     carries that sample's error in full. The 1-sigma of the amplitude is ``sqrt(M + sd M) -
     sqrt(M)`` (``sd M / (2 sqrt M)`` for a small error, finite at M = 0). For one window of one
-    support this is the amplitude of now and its own sigma.
+    support this is the amplitude of now and its own sigma. With unknown time, ``M`` and its
+    variance are those of the known part (its duration in place of ``T``).
     """
     t = np.asarray(t_s, dtype=float).tolist()
     a = np.asarray(amplitude_m, dtype=float).tolist()
@@ -94,12 +105,16 @@ def equivalent_amplitude_m(t_s: np.ndarray, amplitude_m: np.ndarray, amplitude_s
                 fill = i
         # before the first sample, while observed: the first sample's amplitude
         first = max(lo[0] - max(start, observed_since_s), 0.0)
-        unknown = max(T - covered - first, 0.0)
-        acc += first * a[0] * a[0] + unknown * a[fill] * a[fill]
-        var += first * first * v[0] + unknown * unknown * v[fill]
-        ms_out.append(acc / T)
-        var_out.append(var / (T * T))
-        cover_out.append(min((covered + first) / T, 1.0))
+        acc += first * a[0] * a[0]
+        var += first * first * v[0]
+        known = covered + first
+        if known > 0.0:  # the rest (before the data: a start) weighs as the data seen do
+            ms_out.append(acc / known)
+            var_out.append(var / (known * known))
+        else:  # (a window that ends before its own sample: that sample)
+            ms_out.append(a[fill] * a[fill])
+            var_out.append(v[fill])
+        cover_out.append(min(known / T, 1.0))
     ms = np.maximum(np.array(ms_out), 0.0)
     eq = np.sqrt(ms)
     eq_sd = np.sqrt(ms + np.sqrt(np.maximum(np.array(var_out), 0.0))) - eq
@@ -131,14 +146,23 @@ class ExposureHistory:
     ``span_s`` (plus one), ``MAX_HISTORIES`` histories, ended ones kept ``KEEP_ENDED_S``.
     """
 
-    def __init__(self, span_s: float, match_hz: float) -> None:
+    def __init__(self, span_s: float, match_hz: float, damping_ratio: float = 0.005,
+                 rate_window_s: float = 50.0) -> None:
         self.span_s = float(span_s)
         self.match_hz = float(match_hz)
+        #: the least damped buffeting mode's damping ratio and the growth rate's fit window, s:
+        #: the growth a buffeting envelope shows by chance (:meth:`established`)
+        self.damping_ratio = float(damping_ratio)
+        self.rate_window_s = float(rate_window_s)
         self._by_key: dict[int, _History] = {}
         self._ended: list[_History] = []
         #: the start of the current stretch of full updates with evidence (:meth:`observed`)
         self.observed_since_s = math.inf
         self._observed_until_s = -math.inf
+        #: every recorded (time s, frequency Hz, amplitude m) of the last ``2 span_s``, whatever
+        #: its key: a mode's level before a rise (:meth:`level_before_m`), also while the
+        #: estimator lost it and found it again under another key
+        self._levels: deque[tuple[float, float, float]] = deque(maxlen=MAX_LEVELS)
 
     def observed(self, time_s: float, period_s: float, evidence: bool) -> None:
         """Note a full update at ``time_s``: with ``evidence`` (the estimator held a full
@@ -185,9 +209,12 @@ class ExposureHistory:
                 continue
             h.frequency_hz = c.frequency_hz
             h.samples.append((c.time_s, c.amplitude_m, c.amplitude_std_m, c.support_s))
+            self._levels.append((c.time_s, c.frequency_hz, c.amplitude_m))
             # keep the newest sample older than the span too: it stands for the window's start
             while len(h.samples) > 2 and h.samples[1][0] <= c.time_s - self.span_s:
                 h.samples.pop(0)
+        while self._levels and self._levels[0][0] < t_now - 2.0 * self.span_s:
+            self._levels.popleft()
         # histories of live components not estimated now (minor ones) stay theirs
         for k, h in self._by_key.items():
             if k not in claimed and k in live and self._same(k, h, live[k]):
@@ -215,6 +242,41 @@ class ExposureHistory:
             self._ended.sort(key=lambda h: h.samples[-1][0] if h.samples else -math.inf)
             del self._ended[:excess]
 
+    def level_before_m(self, frequency_hz: float, end_s: float) -> float:
+        """Root-mean-square amplitude, m, of the amplitudes of now recorded within ``match_hz``
+        of ``frequency_hz`` (any component: the same mode under another key too) over the
+        ``span_s`` up to ``end_s``; with none there, 0 if the deck was observed at ``end_s``
+        (no motion there for the estimator to follow), else (a start, a gap) NaN: no level is
+        known."""
+        lo = end_s - self.span_s
+        amps = [a for t, f, a in self._levels
+                if lo < t <= end_s and abs(f - frequency_hz) <= self.match_hz]
+        if amps:
+            return math.sqrt(math.fsum(a * a for a in amps) / len(amps))
+        return 0.0 if self.observed_since_s <= end_s else math.nan
+
+    def established(self, status: ComponentStatus, after_s: float, growth_sigma: float) -> bool:
+        """Is ``status``'s growth established: significant for ``after_s`` (its own fit's test,
+        ``status.growing_for_s``) and beyond what buffeting does by chance
+        (:func:`~vivride_ros.buffeting.growth_beyond_chance` at ``growth_sigma``, its level the
+        root-mean-square amplitude at its frequency before the growth began, :meth:`level_before_m`:
+        before the rate's window that first found it significant, ``rate_window_s`` before
+        ``growing_for_s``, since the rise it found lies in that window; after a start without
+        one, its first recorded amplitude)? A buffeting envelope
+        rises significantly by its fit's own test for tens of seconds a few times an hour; a
+        lock-in's growth passes both."""
+        if status.growing_for_s < after_s:
+            return False
+        now = status.now
+        end = now.time_s - status.growing_for_s - self.rate_window_s
+        level = self.level_before_m(now.frequency_hz, end)
+        if not math.isfinite(level):  # (a start: no level before the rise; the first seen)
+            h = self._by_key.get(status.key)
+            level = h.samples[0][1] if h is not None and h.samples else now.amplitude_m
+        return growth_beyond_chance(now.growth_rate_m_s, now.growth_rate_std_m_s, level,
+                                    now.frequency_hz, self.damping_ratio, self.rate_window_s,
+                                    growth_sigma)
+
     def note_growth(self, statuses: Sequence[ComponentStatus], after_s: float,
                     growth_sigma: float) -> None:
         """At a full update: a component whose growth has been significant for ``after_s`` is
@@ -233,7 +295,7 @@ class ExposureHistory:
             t = st.now.time_s
             if st.growing_for_s > 0.0:
                 h.growing_at_s = max(h.growing_at_s, t)
-            if st.growing_for_s >= after_s:
+            if self.established(st, after_s, growth_sigma):
                 if h.grown_at_m is None:
                     h.grown_at_m = st.now.amplitude_m
             elif h.grown_at_m is not None and (
@@ -287,7 +349,8 @@ def crossing_motion(status: ComponentStatus, history: ExposureHistory, cfg: Advi
         viv = replace(viv, note=note)
     now = status.now
     n = cfg.speeds_kmh().size
-    grown = status.growing_for_s >= cfg.sustained_growth_s or history.grown(status.key)
+    grown = (history.grown(status.key)
+             or history.established(status, cfg.sustained_growth_s, cfg.growth_sigma))
     # (an unknown sigma is taken as large as the amplitude)
     sd = now.amplitude_std_m if math.isfinite(now.amplitude_std_m) else now.amplitude_m
     if status.classified or grown:  # it stays: the next vehicle feels it all the way

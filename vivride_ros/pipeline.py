@@ -438,7 +438,9 @@ class Pipeline:
         #: each component's amplitudes of now over the longest crossing time (comfort over a
         #: crossing)
         self.exposure = ExposureHistory(float(self.config.advisory.crossing_times_s().max()),
-                                        self.tracker.params.track_gate_hz)
+                                        self.tracker.params.track_gate_hz,
+                                        self.tracker.params.damping_ratio_min,
+                                        self.growth.window_s)
         #: id of a status -> (the status, its crossing motion): a status judged again unchanged
         #: (a safety step carries the others' last ones) is not re-derived
         self._motions: dict[int, tuple[ComponentStatus, Any]] = {}
@@ -553,6 +555,7 @@ class Pipeline:
         self._parts = ComfortParts(self.comfort, advisory.speeds_kmh(), advisory.vehicles)
         self._motions = {}
         self.exposure.span_s = float(advisory.crossing_times_s().max())
+        self.exposure.damping_ratio = tracker_params.damping_ratio_min
 
     # -- ingest ---------------------------------------------------------------------------------
     def ingest_block(self, topic: str, frame_id: str, t0_s: float, fs_hz: float,

@@ -95,7 +95,8 @@ PARAMETERS: tuple[Param, ...] = (
     Param("sustained_growth_s", 30.0,
           "Comfort: a component not classified as VIV is judged on its amplitude of now (as a "
           "sustained lock-in), not its equivalent over the last crossing, once its growth has "
-          "been significant for this long, s", 0.0, 600.0),
+          "been significant for this long and is beyond what buffeting shows by chance, s",
+          0.0, 600.0),
     Param("advisory_period_s", 2.0, "Period of re-publishing the advisory in force, s", 0.1, 60.0,
           runtime=True),
     Param("hold_s", 300.0, "De-escalation hold: a less restrictive advisory must hold this long, s", 0.0, 7200.0,
