@@ -588,3 +588,17 @@ def test_read_batches_gives_the_messages_read_messages_gives(tmp_path: Path) -> 
                                      if topics is None or r[0] in topics]) or name == "damaged"
     assert batched["uniform"] > 1 and batched["overlapping"] > 1 and batched["damaged"] > 1
     assert "unsorted" not in batched and "mixed" not in batched
+
+
+def test_a_source_closed_while_a_view_into_its_map_lives_does_not_raise(shared_data: Path) -> None:
+    """A reader stopped early (a catalogue slice ends) closes its file while the caller still
+    holds the last message, which may be a view into the map: that close raised BufferError in a
+    catalogue worker ("cannot close exported pointers exist") and failed the whole task."""
+    path = next(iter(sorted(shared_data.glob("**/*.mcap"))))
+    src = mi._Source(path)
+    view = np.frombuffer(src.buf, dtype=np.uint8, count=8)  # what a zero-copy batch holds
+    src.close()
+    assert bytes(view[:len(mi.ms.MAGIC)]) == mi.ms.MAGIC  # the view still reads the file
+    del view
+    src.close()  # now it unmaps
+    assert src.buf.closed

@@ -189,8 +189,14 @@ class _Source:
         self.summary = ms.read_summary(self.buf)
 
     def close(self) -> None:
+        """Unmap the file, unless a view into the map is still alive (a message or batch a
+        reader's caller still holds when the reading stops early): then the map stays until
+        the last such view is gone, and CPython unmaps it with the map object."""
         if not self.buf.closed:
-            self.buf.close()
+            try:
+                self.buf.close()
+            except BufferError:  # "cannot close exported pointers exist"
+                pass
 
 
 def bag_files(path: str | os.PathLike[str], suffixes: tuple[str, ...] = (".mcap",)) -> list[Path]:
