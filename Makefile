@@ -10,7 +10,7 @@ demo: setup
 	@.venv/bin/vivride demo
 
 test: setup
-	@.venv/bin/python -m pytest
+	@bash scripts/test.sh
 
 bench: setup
 	@for b in bench/bench_*.py; do echo "== $$b"; .venv/bin/python $$b || exit 1; done

@@ -34,6 +34,7 @@
        (the tools of a colcon workspace, which has them already). -->
   <test_depend>std_msgs</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-pytest-xdist</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-packaging</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>

@@ -21,10 +21,29 @@ SHARED_DATA = ROOT.parent / "shared" / "data"
 
 # A domain id of our own per test run (0..101 are valid for Fast DDS on Linux); tests running
 # at the same time on one machine then do not see each other's topics.
+# Under pytest-xdist (scripts/test.sh's first phase) the workers share the controller's process id
+# and each takes its own id beside it.
+_worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+if _worker.startswith("gw") and _worker[2:].isdigit():
+    os.environ.setdefault("ROS_DOMAIN_ID", str(1 + (os.getppid() % 25) * 4 + int(_worker[2:]) % 4))
 os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ["ROS_PYTHON_CHECK_FIELDS"] = "1"
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+# Tests that run live nodes, players, browsers or servers and judge them against the wall clock.
+# `make test` (scripts/test.sh) runs them after the others, one at a time, so that no other test
+# takes the cores they are timed on; every other test may run beside another.
+ALONE = ("tests/ros/", "tests/dashboard/test_browser", "tests/dashboard/test_review.py",
+         "tests/dashboard/test_server.py",
+         "tests/bag/test_play_record.py", "tests/bag/test_input_log.py",
+         "tests/hostile/test_node_hostile.py")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if item.path.relative_to(ROOT).as_posix().startswith(ALONE):
+            item.add_marker(pytest.mark.alone)
 
 
 @pytest.fixture(scope="session")

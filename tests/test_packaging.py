@@ -44,7 +44,8 @@ ROSDEP_KEYS = {"pyyaml": "python3-yaml", "rosbags": "python3-rosbags-pip",
                "duckdb": "python-duckdb-pip", "mcap-ros2-support": "mcap-ros2-support"}
 #: Test-extra tools that the tests run as programs rather than import: (name pattern, the file
 #: that runs them, the word it runs them by).
-RUN_BY_TESTS = (("colcon-*", "tests/test_colcon.py", '"colcon"'),)
+RUN_BY_TESTS = (("colcon-*", "tests/test_colcon.py", '"colcon"'),
+                ("pytest-xdist", "scripts/test.sh", "--dist loadfile"))
 
 
 @cache
