@@ -40,7 +40,18 @@ ALONE = ("tests/ros/", "tests/dashboard/test_browser", "tests/dashboard/test_rev
          "tests/hostile/test_node_hostile.py")
 
 
+# The longest files (minutes each: a clean-clone set-up, a colcon build, the shape check's
+# recordings, the catalogue on Dask) first, so that the parallel phase does not end on one of them.
+LONGEST_FIRST = ("tests/test_setup.py", "tests/test_shape_check.py", "tests/test_colcon.py",
+                 "tests/test_catalog.py")
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    def rank(item: pytest.Item) -> int:
+        rel = item.path.relative_to(ROOT).as_posix()
+        return LONGEST_FIRST.index(rel) if rel in LONGEST_FIRST else len(LONGEST_FIRST)
+
+    items.sort(key=rank)  # stable: the order within each file and among the others is kept
     for item in items:
         if item.path.relative_to(ROOT).as_posix().startswith(ALONE):
             item.add_marker(pytest.mark.alone)
