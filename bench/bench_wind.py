@@ -16,7 +16,15 @@ The wind comes in through the wind branch itself (:class:`vivride_ros.wind.monit
 synthetic anemometer samples from :mod:`vivride_ros.scenarios.wind`), whose persistence prior is
 handed to the tracker's update as the pipeline does. Both columns see the same deck data.
 
-    .venv/bin/python bench/bench_wind.py [--hours 6] [--seeds 11 12] [--skip-storms]
+3. Restrictions in storms (``--ramps``): a storm (`vivride synth wind_storm`, 5 Hz deck, 2 Hz
+   anemometers) with a lock-in of its 0.381 Hz mode (V9) growing linearly from 0 to 0.2 m over
+   ``RAMPS_S`` (from 300 s), replayed through the whole pipeline (`vivride replay`'s code) with
+   the anemometers and the storm prior off (the node) and at 2: the first SPEED_LIMIT and
+   CLOSURE of each, the first VIV declaration, and the steps where the prior's advisory is less
+   restrictive than the one without it (a prior that delays a restriction is not allowed).
+
+    .venv/bin/python bench/bench_wind.py [--hours 6] [--seeds 11 12] [--skip-storms] [--ramps]
+        [--skip-declaration]
 """
 
 from __future__ import annotations
@@ -214,16 +222,84 @@ def storms(hours: float, seeds: list[int]) -> None:
     print(f"total: {tot_a} without wind, {tot_b} with the storm prior (goal: no more)")
 
 
+#: Ramp times of the lock-in grown in a storm (``--ramps``), s.
+RAMPS_S = (600.0, 300.0, 120.0)
+
+
+def _ramp_replay(ramp_s: float, storm_scale: float, tmp: Path) -> dict:
+    """The storm with a growing V9 lock-in (``ramp_s``) replayed with the storm prior at
+    ``storm_scale``: first SPEED_LIMIT, CLOSURE and VIV declaration, s from the start; levels."""
+    from dataclasses import replace as dc_replace
+
+    from vivride_ros.replay import replay, replay_runtime
+    from vivride_ros.ros.env import ensure_ros_environment
+    from vivride_ros.scenarios.library import make_scenario
+    from vivride_ros.scenarios.synth import VivComponent, default_bridge_modes, inject_viv
+    from vivride_ros.scenarios.writer import write_scenario, write_sensors_file
+    from vivride_ros.settings import load_node_yaml
+
+    ensure_ros_environment()
+    bag = tmp / f"storm_ramp_{ramp_s:g}.mcap"
+    sensors = tmp / f"storm_ramp_{ramp_s:g}.yaml"
+    if not bag.exists():
+        storm = make_scenario("wind_storm", duration_s=300.0 + ramp_s + 300.0, fs_hz=5.0,
+                              wind_fs_hz=2.0, extra={"traffic": None})
+        mode = default_bridge_modes()[8]  # V9, 0.381 Hz: closure amplitude 0.105 m
+        res = inject_viv(storm, [VivComponent(mode, [(300.0, 0.0), (300.0 + ramp_s, 0.2)],
+                                              [(0.0, 0.381)], envelope="linear")])
+        write_scenario(res, bag, block_s=1.0)
+        write_sensors_file(res, sensors)
+    settings = load_node_yaml(None, {"sensors_file": str(sensors)})
+    rt = replay_runtime(settings)
+    wind = rt.pipeline.wind
+    wind.params = dc_replace(wind.params, storm_persistence_scale=storm_scale)
+    out = replay(bag, settings, runtime=rt)
+    t0 = out.start_s
+    first = lambda level: next((c.t - t0 for c in out.changes if c.level == level), None)  # noqa: E731
+    return {"speed_limit": first("SPEED_LIMIT"), "closure": first("CLOSURE"),
+            "viv": next((o.time_s - t0 for o in out.outputs if o.is_viv), None),
+            "levels": {round(o.time_s - t0, 3): int(o.advisory.level) for o in out.outputs
+                       if o.advisory is not None},
+            "prior_updates": sum(1 for o in out.outputs if o.full_update and o.wind is not None
+                                 and o.wind.persistence_scale != 1.0)}
+
+
+def ramps() -> None:
+    import tempfile
+
+    print("\n## Restrictions in a storm (20 m/s, I_u 0.2) with a V9 (0.381 Hz) lock-in growing "
+          "0 -> 0.2 m from 300 s (closure amplitude 0.105 m), the whole pipeline; s from the start")
+    print(f"{'ramp s':>6} {'prior':>5} {'SPEED_LIMIT':>11} {'CLOSURE':>8} {'VIV':>6} "
+          f"{'under prior':>11} {'less restrictive steps':>22}")
+    fmt = lambda x: "never" if x is None else f"{x:.1f}"  # noqa: E731
+    with tempfile.TemporaryDirectory() as d:
+        for ramp_s in RAMPS_S:
+            off = _ramp_replay(ramp_s, 1.0, Path(d))
+            on = _ramp_replay(ramp_s, 2.0, Path(d))
+            worse = [t for t, lv in on["levels"].items() if lv < off["levels"].get(t, lv)]
+            for name, r in (("off", off), ("2", on)):
+                extra = "" if name == "off" else (
+                    f"{len(worse)}" + (f" (first at {min(worse):.0f} s)" if worse else ""))
+                print(f"{ramp_s:6.0f} {name:>5} {fmt(r['speed_limit']):>11} {fmt(r['closure']):>8} "
+                      f"{fmt(r['viv']):>6} {r['prior_updates']:11d} {extra:>22}", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--hours", type=float, default=6.0, help="storm hours per level and seed")
     ap.add_argument("--seeds", type=int, nargs="+", default=[11, 12],
                     help="storm seeds, and the amplitude wander's of the declaration runs")
     ap.add_argument("--skip-storms", action="store_true")
+    ap.add_argument("--skip-declaration", action="store_true")
+    ap.add_argument("--ramps", action="store_true",
+                    help="restrictions of a lock-in growing in a storm, prior off and at 2")
     args = ap.parse_args()
-    declaration(args.seeds)
+    if not args.skip_declaration:
+        declaration(args.seeds)
     if not args.skip_storms:
         storms(args.hours, args.seeds)
+    if args.ramps:
+        ramps()
 
 
 if __name__ == "__main__":

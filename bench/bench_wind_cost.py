@@ -13,13 +13,20 @@
    ratio (target < 5 % more). The accelerometer outputs must not change: the advisory changes are
    compared.
 
+   With ``--compare-with DIR`` (the package of another version, e.g. ``git archive main | tar
+   -x -C DIR``) the replays of both versions run alternating in the same run, and both
+   versions' ratios are printed side by side (old vs new); the advisory changes of all four
+   must be equal.
+
     .venv/bin/python bench/bench_wind_cost.py [--live-seconds 90] [--replay-minutes 30] [--repeat 3]
+        [--compare-with DIR]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
@@ -28,7 +35,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+# (a child of --compare-with runs the other version's package)
+sys.path.insert(0, os.environ.get("VIVRIDE_BENCH_CODE") or str(ROOT))
 
 from vivride_ros.blas import single_thread_blas  # noqa: E402
 
@@ -58,8 +66,9 @@ def cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def live_run(sensors: Path, seconds: float) -> float:
-    """Node CPU share of one core over ``seconds`` of the stream."""
+def live_run(sensors: Path, seconds: float, code: str | None = None) -> float:
+    """Node CPU share of one core over ``seconds`` of the stream (``code``: the node runs that
+    version's package)."""
     import numpy as np
 
     from vivride_ros.ros.env import ensure_ros_environment
@@ -70,9 +79,12 @@ def live_run(sensors: Path, seconds: float) -> float:
     from rclpy.qos import qos_profile_sensor_data
     from vivride_msgs.msg import AccelerationBlock
 
+    env = dict(os.environ)
+    if code is not None:
+        env["PYTHONPATH"] = code + os.pathsep + env.get("PYTHONPATH", "")
     node = subprocess.Popen([str(ROOT / ".venv/bin/vivride"), "node", "--ros-args",
                              "-p", f"sensors_file:={sensors}"], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE)
+                            stderr=subprocess.PIPE, env=env)
     rclpy.init()
     me = rclpy.create_node("vivride_bench_wind")
     pub = me.create_publisher(AccelerationBlock, "vivride/acceleration", qos_profile_sensor_data)
@@ -123,19 +135,24 @@ def live_run(sensors: Path, seconds: float) -> float:
     return cpu / wall
 
 
-def live(seconds: float, tmp: Path) -> None:
+def live(seconds: float, tmp: Path, other: Path | None = None, rounds: int = 2) -> None:
     plain, wind = sensors_files(tmp)
     print(f"\n## live: 8 sensors x 100 Hz blocks + 4 anemometers x 20 Hz, {seconds:g} s per run, "
-          "alternating; node CPU as a share of one core")
-    got: dict[str, list[float]] = {"without": [], "with": []}
-    for k in range(4):
-        name = "without" if k % 2 == 0 else "with"
-        share = live_run(plain if name == "without" else wind, seconds)
-        got[name].append(share)
-        print(f"  run {k + 1}: {name} anemometers: {share * 100:.2f} %", flush=True)
-    a, b = (sum(v) / len(v) for v in (got["without"], got["with"]))
-    print(f"  mean: without {a * 100:.2f} %, with {b * 100:.2f} %: the anemometers add "
-          f"{(b - a) * 100:+.2f} % of a core (target < 1 %)")
+          f"alternating, {rounds} round(s); node CPU as a share of one core")
+    codes = {"this": None} if other is None else {"other": str(other), "this": None}
+    got: dict[tuple[str, str], list[float]] = {}
+    for k in range(rounds):
+        for code, path in codes.items():
+            for name in ("without", "with"):
+                share = live_run(plain if name == "without" else wind, seconds, path)
+                got.setdefault((code, name), []).append(share)
+                print(f"  round {k + 1}: {code}, {name} anemometers: {share * 100:.2f} %",
+                      flush=True)
+    for code, path in codes.items():
+        a, b = (sum(v) / len(v) for v in (got[(code, "without")], got[(code, "with")]))
+        label = "this" if path is None else f"{Path(path).name} (--compare-with)"
+        print(f"  {label}: mean without {a * 100:.2f} %, with {b * 100:.2f} %: the anemometers "
+              f"add {(b - a) * 100:+.2f} % of a core (target < 1 %)")
 
 
 def make_recording(path: Path, minutes: float) -> None:
@@ -158,62 +175,90 @@ def make_recording(path: Path, minutes: float) -> None:
     write_scenario(res, path, block_s=0.1)
 
 
-def child(bag: str, sensors: str) -> None:
-    """One replay in this process: its CPU time and its advisory changes, as a JSON line."""
+def child(bag: str, plain: str, wind: str, inner: int) -> None:
+    """Replays in this process, alternating without and with the anemometers, ``inner`` times
+    each: the least CPU time of each and their advisory changes, as a JSON line (in one process
+    the two see the same caches and the same load, which fresh processes on a shared machine
+    do not)."""
     from vivride_ros.replay import replay
     from vivride_ros.settings import load_node_yaml
 
-    settings = load_node_yaml(None, {"sensors_file": sensors})
-    cpu = time.process_time()
-    res = replay(bag, settings)
-    cpu = time.process_time() - cpu
-    print(json.dumps({"cpu_s": cpu, "data_s": res.end_s - res.start_s,
-                      "changes": [[c.t, c.level] for c in res.changes]}))
+    out: dict[str, dict] = {}
+    for _ in range(inner):
+        for name, sensors in (("without", plain), ("with", wind)):
+            settings = load_node_yaml(None, {"sensors_file": sensors})
+            cpu = time.process_time()
+            res = replay(bag, settings)
+            cpu = time.process_time() - cpu
+            best = out.setdefault(name, {"cpu_s": math.inf, "data_s": res.end_s - res.start_s,
+                                         "changes": [[c.t, c.level] for c in res.changes]})
+            best["cpu_s"] = min(best["cpu_s"], cpu)
+    print(json.dumps(out))
 
 
-def replay_side_by_side(minutes: float, repeat: int, tmp: Path) -> None:
+def replay_side_by_side(minutes: float, repeat: int, tmp: Path, other: Path | None = None,
+                        inner: int = 3) -> None:
     plain, wind = sensors_files(tmp)
     bag = Path(tempfile.gettempdir()) / f"vivride_bench_wind_cost_{minutes:g}min.mcap"
     if not bag.exists():
         print(f"writing {bag} ...", flush=True)
         make_recording(bag, minutes)
-    runs: dict[str, list[dict]] = {"without": [], "with": []}
-    for k in range(2 * repeat):
-        name = "without" if k % 2 == 0 else "with"
-        out = subprocess.run([sys.executable, __file__, "--child", str(bag),
-                              str(plain if name == "without" else wind)],
-                             capture_output=True, text=True, check=True)
-        runs[name].append(json.loads(out.stdout.strip().splitlines()[-1]))
-    a = min(r["cpu_s"] for r in runs["without"])
-    b = min(r["cpu_s"] for r in runs["with"])
-    data_s = runs["with"][0]["data_s"]
-    same = runs["with"][0]["changes"] == runs["without"][0]["changes"]
+    codes = {"this": None} if other is None else {"other": str(other), "this": None}
+    runs: dict[tuple[str, str], list[dict]] = {}
+    for k in range(repeat):
+        for code, path in codes.items():
+            env = dict(os.environ)
+            env.pop("VIVRIDE_BENCH_CODE", None)
+            if path is not None:
+                env["VIVRIDE_BENCH_CODE"] = path
+            out = subprocess.run([sys.executable, __file__, "--child", str(bag), str(plain),
+                                  str(wind), str(inner)],
+                                 capture_output=True, text=True, check=True, env=env)
+            got = json.loads(out.stdout.strip().splitlines()[-1])
+            for name in ("without", "with"):
+                runs.setdefault((code, name), []).append(got[name])
+    data_s = runs[("this", "with")][0]["data_s"]
+    changes = {key: r[0]["changes"] for key, r in runs.items()}
+    same = all(c == changes[("this", "without")] for c in changes.values())
     print(f"\n## replay: {data_s / 60:.0f} min of 8 sensors x 100 Hz blocks (10/s each) + 4 "
-          f"anemometers x 20 Hz in one recording, best of {repeat} in fresh processes")
-    print(f"  CPU without the anemometers {a:.2f} s ({data_s / a:.0f}x real time), with "
-          f"{b:.2f} s ({data_s / b:.0f}x): {100 * (b / a - 1):+.1f} % (target < 5 %); "
-          f"advisory changes equal: {same}")
+          f"anemometers x 20 Hz in one recording, best of {repeat} processes x "
+          f"{inner} replays each (alternating without/with in each process)")
+    print(f"  {'code':<24} {'without s':>9} {'with s':>9} {'added':>8}  (target < 5 %)")
+    for code, path in codes.items():
+        a = min(r["cpu_s"] for r in runs[(code, "without")])
+        b = min(r["cpu_s"] for r in runs[(code, "with")])
+        label = "this" if path is None else f"{Path(path).name} (--compare-with)"
+        print(f"  {label:<24} {a:9.2f} {b:9.2f} {100 * (b / a - 1):+7.1f} %  "
+              f"({data_s / a:.0f}x / {data_s / b:.0f}x real time)")
+    print(f"  advisory changes equal in all runs: {same} ({len(changes[('this', 'with')])} changes)")
 
 
 def main() -> int:
-    if len(sys.argv) == 4 and sys.argv[1] == "--child":
-        child(sys.argv[2], sys.argv[3])
+    if len(sys.argv) == 6 and sys.argv[1] == "--child":
+        child(sys.argv[2], sys.argv[3], sys.argv[4], int(sys.argv[5]))
         return 0
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--live-seconds", type=float, default=90.0)
     ap.add_argument("--replay-minutes", type=float, default=30.0)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=3, help="processes per version")
+    ap.add_argument("--inner", type=int, default=3,
+                    help="replays without and with the anemometers per process")
     ap.add_argument("--skip-live", action="store_true")
+    ap.add_argument("--rounds", type=int, default=2, help="live runs per version and case")
     ap.add_argument("--skip-replay", action="store_true")
+    ap.add_argument("--compare-with", type=Path, default=None,
+                    help="another version's code (a directory holding vivride_ros/): its "
+                         "replays beside this one's")
     args = ap.parse_args()
     os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         if not args.skip_replay:
-            replay_side_by_side(args.replay_minutes, args.repeat, tmp)
+            replay_side_by_side(args.replay_minutes, args.repeat, tmp, args.compare_with,
+                                args.inner)
         if not args.skip_live:
-            live(args.live_seconds, tmp)
+            live(args.live_seconds, tmp, args.compare_with, args.rounds)
     return 0
 
 

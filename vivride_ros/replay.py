@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from .bag.mcap_io import SideMessages
 from .bag.storage import (BagMessage, ChannelInfo, MessageBatch, ReadReport, list_channels,
                           read_batches, read_messages)
 from .ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
@@ -278,8 +279,18 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             entry[1].append(rows[pos:])
             entry[2].append(ts[pos:])
 
+    def take_side() -> None:
+        """The anemometer messages the reader set aside (``side``) before the message being
+        taken, into the wind branch: their runs at once, in arrival order, as the node takes
+        what its subscriptions queued (each still judged on its own)."""
+        for topic, runs in side.take().items():  # type: ignore[union-attr]
+            for log_ns, datas in runs:
+                add_wind_batch(datas, topic, wind_types[topic], log_ns * 1e-9)
+
     def step(t: float, full: bool = False) -> None:
         feed_vectors()
+        if side is not None and side.pending:
+            take_side()
         out = pipe.step(t) if full else pipe.tick(t)
         if out is None:  # a safety step with nothing near a limit
             return
@@ -297,12 +308,18 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     # clock did, and the pipeline restarts there as the node did
     file_order = bool(inputs) and all(c.arrival_order for c in inputs)
     count = 0
+    # the anemometers' messages set aside by the reader (no object per message), taken into
+    # the wind branch before each step: where the stream is read here in log-time order
+    side: SideMessages | None = None
     if messages is not None:
         stream = messages(wanted, res.report)
     elif on_message is not None:  # (the callback takes messages one by one)
         stream = _messages(bag, wanted, res.report, file_order)
     else:  # chunks of uniform messages as arrays (the same messages in the same order)
-        stream = read_batches(bag, topics=wanted, report=res.report, file_order=file_order)
+        if wind_types and not file_order:
+            side = SideMessages(wind_types)
+        stream = read_batches(bag, topics=wanted, report=res.report, file_order=file_order,
+                              side=side)
     for msg in stream:
         if type(msg) is MessageBatch:
             if count == 0:
@@ -345,6 +362,13 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
             advance(data_t)
     if count:
         res.messages, res.end_s = count, t
+    if side is not None:
+        take_side()  # what came after the last step
+    if side is not None and side.count:  # (log-time order: the first and the last message)
+        assert side.first_ns is not None and side.last_ns is not None
+        res.start_s = min(res.start_s, side.first_ns * 1e-9) if count else side.first_ns * 1e-9
+        res.end_s = max(res.end_s, side.last_ns * 1e-9) if count else side.last_ns * 1e-9
+        res.messages = count + side.count
     if schedule.next_s is not None:
         step(schedule.next_s, full=True)  # the last partial period: a full update of all data
     elif res.messages:  # no data time ever taken (all refused): one update reports why

@@ -24,7 +24,8 @@ LOCKIN = dict(quiet_s=60.0, ramp_s=720.0, end_s=120.0, speed_start_mps=6.6, spee
               extra={"traffic": None})
 
 
-def _replay(bag: Path, sensors: Path | None, lockin: Path | None = None) -> Any:
+def _replay(bag: Path, sensors: Path | None, lockin: Path | None = None,
+            by_message: bool = False) -> Any:
     from vivride_ros.replay import replay
     from vivride_ros.settings import load_node_yaml
 
@@ -33,7 +34,10 @@ def _replay(bag: Path, sensors: Path | None, lockin: Path | None = None) -> Any:
         over["sensors_file"] = str(sensors)
     if lockin is not None:
         over["lockin_file"] = str(lockin)
-    return replay(bag, load_node_yaml(None, over))
+    # by_message: every message one by one through a callback (the path that reads no batches
+    # and sets nothing aside)
+    return replay(bag, load_node_yaml(None, over),
+                  on_message=(lambda m: None) if by_message else None)
 
 
 @pytest.fixture(scope="module")
@@ -50,9 +54,10 @@ def lockin_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     write_scenario(res, bag, block_s=1.0)
     sensors = write_sensors_file(res, d / "sensors.yaml")
     return {"truth": json.loads(bag.with_suffix(".truth.json").read_text()),
-            "sensors": sensors.read_text(),
+            "sensors": sensors.read_text(), "bag": bag,
             "plain": _replay(bag, None),
             "wind": _replay(bag, sensors),
+            "by_message": _replay(bag, sensors, by_message=True),
             "watch": _replay(bag, sensors, ROOT / "config" / "lockin.yaml")}
 
 
@@ -99,6 +104,32 @@ def test_deck_wind_follows_the_truth(lockin_runs: dict[str, Any]) -> None:
         assert 0.02 < o.wind.deck.turbulence_intensity < 0.1  # I_u 0.05 (and the ramp's trend)
         assert all(a.level == "OK" for a in o.wind.anemometers)
         assert o.wind.watches == () and o.wind.prior is None  # no lockin_file, low turbulence
+
+
+def test_anemometers_set_aside_by_the_reader_give_what_each_message_gives(
+        lockin_runs: dict[str, Any]) -> None:
+    # the replay's reader sets the anemometers' messages aside (no object per message) and the
+    # wind branch takes them in runs before each step; message by message, as the node takes
+    # them, the wind and everything else are the same
+    a, b = lockin_runs["wind"], lockin_runs["by_message"]
+    assert (a.messages, a.start_s, a.end_s) == (b.messages, b.start_s, b.end_s)
+    assert a.messages == sum(1 for _ in _all_messages(lockin_runs))
+    assert len(a.outputs) == len(b.outputs)
+    for x, y in zip(a.outputs, b.outputs):
+        assert (x.time_s, x.full_update, x.is_viv) == (y.time_s, y.full_update, y.is_viv)
+        if x.wind is None:
+            assert y.wind is None
+            continue
+        assert x.wind.deck == y.wind.deck and x.wind.deck_10min == y.wind.deck_10min
+        assert [(r.level, r.values, r.window, r.ten_minute) for r in x.wind.anemometers] == \
+            [(r.level, r.values, r.window, r.ten_minute) for r in y.wind.anemometers]
+    assert sum(int(r.values["samples"]) for r in a.outputs[-1].wind.anemometers) > 2500
+
+
+def _all_messages(runs: dict[str, Any]) -> Any:
+    from vivride_ros.bag.storage import read_messages
+
+    return read_messages(runs["bag"], topics=runs["wind"].input_topics + runs["wind"].wind_topics)
 
 
 def test_watch_holds_while_the_wind_is_in_the_window(lockin_runs: dict[str, Any]) -> None:

@@ -534,6 +534,29 @@ def decode_stamped_vector(data: bytes, what: str) -> ImuFields:
     return _decode_vector(data, what, tail, from_end)
 
 
+def decode_stamped_vector_rows(rows: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """Vector3Stamped / TwistStamped messages (``what``) as the (n, length) uint8 rows of
+    messages of one length, when every row is a good little-endian message whose frame id (of
+    one length in all rows) is ASCII: ``(stamp_ns int64 (n,), vector (n, 3) float64)``, the
+    fields :func:`decode_stamped_vector` gives each row (the frame ids are checked, not
+    returned: the anemometers' path). None when any row is not such a message: the caller then
+    judges each (:func:`decode_stamped_vector_many`), which this path equals wherever it
+    answers."""
+    tail, from_end = _VECTOR_LAYOUTS[what]
+    n, length = rows.shape
+    if n == 0 or length < 16 + tail or not ((rows[:, 0] == 0) & (rows[:, 1] == 1)).all():
+        return None
+    fixed = np.ascontiguousarray(rows[:, 4:16]).view("<u4")  # sec, nsec, frame_id length
+    strlen = int(fixed[0, 2])
+    if (strlen == 0 or 4 + _align(12 + strlen, 8) + tail != length
+            or not (fixed[:, 2] == strlen).all() or not (rows[:, 15 + strlen] == 0).all()
+            or (strlen > 1 and (rows[:, 16:15 + strlen] >= 0x80).any())):  # ASCII: UTF-8
+        return None
+    stamps = fixed[:, 0].view("<i4").astype(np.int64) * 1_000_000_000 + fixed[:, 1]
+    at = length - from_end
+    return stamps, np.ascontiguousarray(rows[:, at:at + 24]).view("<f8")
+
+
 def decode_stamped_vector_many(datas: Sequence[bytes] | np.ndarray, what: str
                                ) -> tuple[ImuBatch, list[tuple[int, str]]]:
     """Many Vector3Stamped / TwistStamped messages (``what``), each judged on its own exactly as

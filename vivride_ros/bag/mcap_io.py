@@ -391,12 +391,73 @@ def read_messages(path: str | os.PathLike[str], topics: Collection[str] | None =
 
 
 def read_batches(path: str | os.PathLike[str], topics: Collection[str] | None = None,
-                 report: ReadReport | None = None, file_order: bool = False
-                 ) -> Iterator[BagMessage | MessageBatch]:
+                 report: ReadReport | None = None, file_order: bool = False,
+                 side: SideMessages | None = None) -> Iterator[BagMessage | MessageBatch]:
     """:func:`read_messages`, except that a chunk of a finished file whose messages are all one
     channel's, of one length and in log-time order comes as one :class:`MessageBatch` (arrays,
-    no object per message) in its place in the stream: the same messages in the same order."""
-    return _read_all(path, topics, report, True, file_order)
+    no object per message) in its place in the stream: the same messages in the same order.
+    ``side``: the messages of its topics are not yielded but appended to it as the stream
+    reaches them (:class:`SideMessages`)."""
+    return _read_all(path, topics, report, True, file_order, side)
+
+
+class SideMessages:
+    """Messages of some topics (``topics``, wanted too) that :func:`read_batches` sets aside as
+    the stream reaches them instead of yielding them, with no object per message (the
+    anemometers' 20 Hz beside the accelerometers: the consumer takes them when it needs them, a
+    run at once). At any point of the stream :meth:`take` gives exactly the messages of these
+    topics that came before it and were not taken yet.
+
+    ``count`` every message taken so far; ``first_ns``/``last_ns`` the log times of the first
+    and the last of them."""
+
+    def __init__(self, topics: Collection[str]) -> None:
+        self.topics = frozenset(topics)
+        self.count = 0
+        self.first_ns: int | None = None
+        self.last_ns: int | None = None
+        # per topic: closed runs (log times int64 array, a list of bytes or (n, length) rows),
+        # and the open run's log times and data (appended to by the reader)
+        self._runs: dict[str, list[tuple[np.ndarray, Any]]] = {t: [] for t in self.topics}
+        self.times: dict[str, list[int]] = {t: [] for t in self.topics}
+        self.datas: dict[str, list[bytes]] = {t: [] for t in self.topics}
+
+    def _close(self, topic: str) -> None:
+        if self.times[topic]:
+            self._runs[topic].append((np.array(self.times[topic], dtype=np.int64),
+                                      self.datas[topic]))
+            self.times[topic], self.datas[topic] = [], []
+
+    def add_batch(self, topic: str, log_time_ns: np.ndarray, rows: np.ndarray) -> None:
+        """A :class:`MessageBatch`'s messages (after the single ones before it)."""
+        self._close(topic)
+        self._runs[topic].append((log_time_ns, rows))
+
+    @property
+    def pending(self) -> bool:
+        """Whether any message waits to be taken."""
+        return any(self.times.values()) or any(self._runs.values())
+
+    def take(self) -> dict[str, list[tuple[np.ndarray, Any]]]:
+        """The messages set aside since the last call, in stream order per topic: topic -> runs
+        of (log times ns, int64 array; a list of bytes or (n, length) uint8 rows)."""
+        out: dict[str, list[tuple[np.ndarray, Any]]] = {}
+        first: int | None = None
+        for topic in self.topics:
+            self._close(topic)
+            runs = self._runs[topic]
+            if not runs:
+                continue
+            out[topic] = runs
+            self._runs[topic] = []
+            for lt, _ in runs:
+                self.count += len(lt)
+            t0, t1 = int(runs[0][0][0]), int(runs[-1][0][-1])
+            first = t0 if first is None else min(first, t0)
+            self.last_ns = t1 if self.last_ns is None else max(self.last_ns, t1)
+        if self.first_ns is None:
+            self.first_ns = first
+        return out
 
 
 @dataclass(frozen=True, slots=True)
@@ -419,21 +480,22 @@ class MessageBatch:
 
 
 def _read_all(path: str | os.PathLike[str], topics: Collection[str] | None,
-              report: ReadReport | None, batches: bool, file_order: bool = False
-              ) -> Iterator[Any]:
+              report: ReadReport | None, batches: bool, file_order: bool = False,
+              side: SideMessages | None = None) -> Iterator[Any]:
     sources = _open_all(path)
     wanted_topics = None if topics is None else set(topics)
     if len(sources) == 1:
-        return _read(sources[0], wanted_topics, report, batches, file_order)
-    return _read_split(sources, wanted_topics, report, batches, file_order)
+        return _read(sources[0], wanted_topics, report, batches, file_order, side)
+    return _read_split(sources, wanted_topics, report, batches, file_order, side)
 
 
 def _read_split(sources: list[_Source], topics: set[str] | None, report: ReadReport | None,
-                batches: bool, file_order: bool = False) -> Iterator[Any]:
+                batches: bool, file_order: bool = False, side: SideMessages | None = None
+                ) -> Iterator[Any]:
     """The files of a split recording one after the other (rosbag2 splits in time order)."""
     try:
         for src in sources:
-            yield from _read(src, topics, report, batches, file_order)
+            yield from _read(src, topics, report, batches, file_order, side)
     finally:
         for src in sources:
             src.close()
@@ -449,8 +511,13 @@ def _in_file_order(groups: Iterable[tuple[int, Any]]) -> Iterator[Any]:
 
 
 def _read(src: _Source, topics: set[str] | None, report: ReadReport | None,
-          batches: bool = False, file_order: bool = False) -> Iterator[Any]:
+          batches: bool = False, file_order: bool = False, side: SideMessages | None = None
+          ) -> Iterator[Any]:
     rep = report if report is not None else ReadReport()
+    aside = frozenset() if side is None else side.topics
+    set_aside: dict[int, str] = {}  # channel id -> its topic, for the channels set aside
+    side_times = {} if side is None else side.times  # (their lists are replaced, not these)
+    side_datas = {} if side is None else side.datas
     tables = src.summary.tables if src.summary is not None else ms.Tables()
     resolved: dict[int, tuple[str, str] | None] = {}
 
@@ -465,6 +532,8 @@ def _read(src: _Source, topics: set[str] | None, report: ReadReport | None,
             out = None
         else:
             out = (ch.topic, _type_of(ch, tables))
+            if ch.topic in aside:
+                set_aside[cid] = ch.topic
         resolved[cid] = out
         return out
 
@@ -500,6 +569,9 @@ def _read(src: _Source, topics: set[str] | None, report: ReadReport | None,
                 if names is not None:
                     count += len(item)
                     rep.messages += len(item)
+                    if cid in set_aside:
+                        side.add_batch(names[0], item.log_time, item.data)  # type: ignore[union-attr]
+                        continue
                     yield MessageBatch(names[0], names[1], item.log_time, item.pub_time,
                                        item.data)
                 continue
@@ -509,6 +581,10 @@ def _read(src: _Source, topics: set[str] | None, report: ReadReport | None,
                 continue
             count += 1
             rep.messages += 1
+            if cid in set_aside:  # (two appends: no object per message)
+                side_times[names[0]].append(log_time)
+                side_datas[names[0]].append(data)
+                continue
             yield make(names[0], names[1], log_time, pub_time, data)
         if scanned is not None:
             _finish_report(src, scanned, report, count)

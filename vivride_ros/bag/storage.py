@@ -60,15 +60,17 @@ def read_messages(path: str | os.PathLike[str], topics: Collection[str] | None =
 
 
 def read_batches(path: str | os.PathLike[str], topics: Collection[str] | None = None,
-                 report: ReadReport | None = None, file_order: bool = False
-                 ) -> Iterator[BagMessage | MessageBatch]:
+                 report: ReadReport | None = None, file_order: bool = False,
+                 side: mcap_io.SideMessages | None = None) -> Iterator[BagMessage | MessageBatch]:
     """:func:`read_messages` with runs of uniform messages as :class:`MessageBatch` arrays
     (MCAP chunks, :func:`~vivride_ros.bag.mcap_io.read_batches`); sqlite3 gives messages.
     ``file_order`` (MCAP): in the order written, not by log time (an input log, whose log
-    times go back where the node's clock did: :attr:`ChannelInfo.arrival_order`)."""
+    times go back where the node's clock did: :attr:`ChannelInfo.arrival_order`). ``side``
+    (MCAP): the messages of its topics set aside into it, not yielded
+    (:class:`~vivride_ros.bag.mcap_io.SideMessages`; sqlite3 yields them)."""
     storage = storage_of(path)
     if storage == "mcap":
-        return mcap_io.read_batches(path, topics, report, file_order)
+        return mcap_io.read_batches(path, topics, report, file_order, side)
     return STORAGES[storage].read_messages(path, topics, report)
 
 

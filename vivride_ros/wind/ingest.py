@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from ..bag.cdr_fast import CdrError, decode_stamped_vector, decode_stamped_vector_many
+from ..bag.cdr_fast import CdrError, decode_stamped_vector_many, decode_stamped_vector_rows
 from ..config import ConfigError
 from .config import WIND_TYPES, AnemometerConfig
 from .stats import WindStats, coverage_of, earth_components, stats_from_moments
@@ -79,6 +79,13 @@ class AnemometerCounters:
                 "last_decode_error": self.last_error}
 
 
+def _median(x: np.ndarray) -> float:
+    """``np.median`` of a short 1-d array (the same value, without its overhead)."""
+    x = np.sort(x)
+    m = x.size // 2
+    return float(x[m]) if x.size % 2 else float((x[m - 1] + x[m]) / 2.0)
+
+
 class WindRing:
     """One anemometer's samples (stamps, east/north/up m/s) in stamp order, bounded.
 
@@ -112,7 +119,7 @@ class WindRing:
         if k == 0:
             return
         if k >= 3:  # (of the newest 64 at most: the spacing, not the gaps, at a bounded cost)
-            self.spacing_s = float(np.median(np.diff(t[-65:])))
+            self.spacing_s = _median(np.diff(t[-65:]))
         if k > self.capacity:
             t, e, n, u = t[-self.capacity:], e[-self.capacity:], n[-self.capacity:], u[-self.capacity:]
             k = self.capacity
@@ -242,11 +249,8 @@ class WindInput:
             return
         r = (np.full(n, math.nan) if received_s is None
              else np.asarray(received_s, dtype=float).reshape(-1))
-        what = type_name or a.type_name or ""
-        if isinstance(datas, np.ndarray):
-            a.pending.append((datas, r, what))
-        else:
-            a.pending.extend(zip(datas, r.tolist(), [what] * n))
+        a.pending.append((datas if isinstance(datas, (np.ndarray, list)) else list(datas), r,
+                          type_name or a.type_name or ""))
         a.pending_n += n
         if a.pending_n >= MAX_PENDING:
             self._flush(a)
@@ -258,32 +262,62 @@ class WindInput:
                 self._flush(a)
 
     def _flush(self, a: Anemometer) -> None:
-        """``a``'s pending messages: runs of single messages of one type decoded at once, a
-        chunk's rows at once, in arrival order."""
+        """``a``'s pending messages (single messages, lists of them, a chunk's rows), in arrival
+        order: each run of one type decoded at once, as (n, length) rows when all its messages
+        are of one length (one decode and one ring append per run, however the messages came:
+        one by one live, in chunks offline)."""
         items, a.pending, a.pending_n = a.pending, [], 0
         k = 0
         while k < len(items):
-            data, r, what = items[k]
-            if isinstance(data, np.ndarray):
-                self._decode(a, data, np.asarray(r), what)
+            what = items[k][2]
+            # the run's parts: lists of messages (single ones gathered) or rows, with their
+            # receive times
+            parts: list[tuple[Any, Any]] = []
+            singles: list[bytes] = []
+            times: list[float] = []
+            while k < len(items) and items[k][2] == what:
+                d, r, _ = items[k]
                 k += 1
-                continue
-            j = k
-            while j < len(items) and not isinstance(items[j][0], np.ndarray) and items[j][2] == what:
-                j += 1
-            datas = [it[0] for it in items[k:j]]
-            if j - k > 1 and len(set(map(len, datas))) == 1:
-                # messages of one length (the usual run) as a chunk's rows: decoded at once,
-                # each still judged on its own (the rows' decoder falls back per message)
-                datas = np.frombuffer(b"".join(datas), dtype=np.uint8).reshape(j - k, len(datas[0]))
-            self._decode(a, datas, np.array([it[1] for it in items[k:j]], dtype=float), what)
-            k = j
+                if type(d) is bytes:
+                    singles.append(d)
+                    times.append(r)
+                    continue
+                if singles:
+                    parts.append((singles, times))
+                    singles, times = [], []
+                parts.append((d, r))
+            if singles:
+                parts.append((singles, times))
+            lengths: set[int] = set()
+            for d, _ in parts:
+                if isinstance(d, np.ndarray):
+                    lengths.add(d.shape[1])
+                else:
+                    lengths.update(map(len, d))
+            r_all = np.concatenate([np.asarray(r, dtype=float).reshape(-1) for _, r in parts])
+            datas: Any
+            if len(lengths) == 1:  # one length (the usual run): rows, decoded at once
+                (size,) = lengths
+                rows = [d if isinstance(d, np.ndarray) else
+                        np.frombuffer(b"".join(d), dtype=np.uint8).reshape(-1, size)
+                        for d, _ in parts]
+                datas = rows[0] if len(rows) == 1 else np.concatenate(rows)
+            else:  # (each still judged on its own)
+                datas = []
+                for d, _ in parts:
+                    datas.extend([row.tobytes() for row in d] if isinstance(d, np.ndarray) else d)
+            self._decode(a, datas, r_all, what)
 
     def _decode(self, a: Anemometer, datas: Sequence[bytes] | np.ndarray, r: np.ndarray,
                 type_name: str) -> None:
         n = len(datas)
         a.counters.messages += n
         what = type_name.rsplit("/", 1)[-1]
+        if isinstance(datas, np.ndarray) and what in ("Vector3Stamped", "TwistStamped"):
+            fast = decode_stamped_vector_rows(datas, what)  # every row a good message
+            if fast is not None:
+                self._take(a, fast[0].astype(np.float64) * 1e-9, fast[1], r)
+                return
         try:
             batch, bad = decode_stamped_vector_many(datas, what)
         except ValueError as exc:  # not a wind type at all: every message is a decode error
@@ -320,20 +354,24 @@ class WindInput:
         c = a.counters
         if not t.size:
             return 0
-        ok = ~np.isfinite(r) | ((t >= r - self.past_s) & (t <= r + self.future_s))
-        ok &= np.isfinite(t)
-        c.stamp_rejected += int(t.size - ok.sum())
-        plausible = np.isfinite(v).all(axis=1) & (np.abs(v) <= MAX_WIND_COMPONENT_MPS).all(axis=1)
-        c.implausible += int((ok & ~plausible).sum())
-        ok &= plausible
-        t, v = t[ok], v[ok]
+        d = t - r  # (NaN where either is: judged below)
+        ok = (d >= -self.past_s) & (d <= self.future_s)
+        if not ok.all():  # a stamp refused, or a receive time not known (not judged)
+            ok |= ~np.isfinite(r) & np.isfinite(t)
+        c.stamp_rejected += int(t.size - np.count_nonzero(ok))
+        # finite and within the bound (NaN compares False)
+        plausible = (np.abs(v) <= MAX_WIND_COMPONENT_MPS).all(axis=1)
+        if not plausible.all():
+            c.implausible += int(np.count_nonzero(ok & ~plausible))
+            ok &= plausible
+        if not ok.all():
+            t, v = t[ok], v[ok]
         if not t.size:
             return 0
         last = a.ring.newest_s
-        prev = np.empty_like(t)
-        prev[0] = -math.inf if last is None else last
-        prev[1:] = t[:-1]
-        if not (t - prev >= self._min_dt).all():  # something late, repeated or too fast: in turn
+        if (t.size > 1 and not (np.diff(t) >= self._min_dt).all()) or (
+                last is not None and not t[0] - last >= self._min_dt):
+            # something late, repeated or too fast: in turn
             keep = np.zeros(t.size, dtype=bool)
             newest = -math.inf if last is None else last
             for i, ti in enumerate(t.tolist()):

@@ -164,6 +164,8 @@ class WindMonitor:
         self._events: dict[int, _EventState] = {}  # track id -> its event's wind
         self._refused_seen: dict[str, int] = {}
         self._turbulent_s: float | None = None  # the last update at high turbulence (storm)
+        #: anemometer id -> its topic (absolute)
+        self._topics = {x.config.id: t for t, x in self.input.by_topic.items()}
         self.last: WindReport | None = None
 
     # -- the report of an update ----------------------------------------------------------------
@@ -173,18 +175,21 @@ class WindMonitor:
         axis = self.deck_axis_azimuth_deg
         self.input.flush()
         reports, storm = [], []
+        # (the storm's turbulence decides nothing while the storm prior is off)
+        stormy = p.storm_persistence_scale != 1.0
         for a in self.input.anemometers.values():
             ring = a.ring  # (prefix sums: each statistic in O(1), whatever its length)
             win = ring.stats(now_s - p.window_s, now_s, p.window_s, axis)
             ten = ring.stats(now_s - TEN_MINUTES_S, now_s, TEN_MINUTES_S, axis)
             reports.append(self._health(a, now_s, win, ten))
-            if reports[-1].level != "STALE":
+            if stormy and reports[-1].level != "STALE":
                 storm.append(ring.stats(now_s - STORM_AVERAGING_S, now_s, STORM_AVERAGING_S))
         healthy = [r for r in reports if r.level != "STALE"]
         deck = mean_wind([r.window for r in healthy], axis, p.window_s)
         deck10 = mean_wind([r.ten_minute for r in healthy], axis, TEN_MINUTES_S)
         watches = self._watch(now_s, deck)
-        turbulent = mean_wind(storm).turbulence_intensity >= p.storm_turbulence_intensity
+        turbulent = stormy and (mean_wind(storm).turbulence_intensity
+                                >= p.storm_turbulence_intensity)
         if deck.valid and turbulent:
             self._turbulent_s = now_s
         elif not deck.valid or (self._turbulent_s is not None
@@ -222,9 +227,10 @@ class WindMonitor:
                     f"{c.decode_errors}, stamp {c.stamp_rejected}, implausible {c.implausible}, "
                     f"late or repeated {c.out_of_order} in all)")
         values: dict[str, Any] = {"kind": "anemometer", **c.values(),
-                                  "topic": next((t for t, x in self.input.by_topic.items()
-                                                 if x is a), a.config.topic),
+                                  "topic": self._topics.get(a.config.id, a.config.topic),
                                   "type": a.type_name or "unknown",
+                                  # (recorded and reported, not used: docs/wind.md "Height")
+                                  "height_m": f"{a.config.height_m:g}",
                                   "last_sample_time_s": "none" if newest is None
                                   else f"{newest:.3f}",
                                   "window_coverage": f"{win.coverage:.2f}"}
