@@ -13,6 +13,9 @@
    ratio (target < 5 % more). The accelerometer outputs must not change: the advisory changes are
    compared.
 
+   ``--decompose``: the same, piece by piece (reading the anemometer topics, and the wind
+   branch's calls timed inside a replay), each the least of ``--inner`` tries: what a loaded
+   machine still resolves.
    With ``--compare-with DIR`` (the package of another version, e.g. ``git archive main | tar
    -x -C DIR``) the replays of both versions run alternating in the same run, and both
    versions' ratios are printed side by side (old vs new); the advisory changes of all four
@@ -196,6 +199,79 @@ def child(bag: str, plain: str, wind: str, inner: int) -> None:
     print(json.dumps(out))
 
 
+def decompose_child(bag: str, plain: str, wind: str, inner: int) -> None:
+    """The anemometers' share of a replay, piece by piece, each the least of ``inner`` tries:
+    reading (the recording read with the anemometer topics set aside, less it read without
+    them: short reads, alternating), and the wind branch's own calls inside a replay
+    (taking the set-aside runs, decoding and judging them, the statistics and the watch),
+    timed around each call; against the replay without anemometers. On a loaded machine the
+    difference of two whole replays drowns in the load; these pieces do not."""
+    from vivride_ros.bag.mcap_io import SideMessages, read_batches
+    from vivride_ros.replay import replay, replay_runtime
+    from vivride_ros.settings import load_node_yaml
+
+    pt = time.process_time
+    base_topics = ["/vivride/acceleration"]
+    wind_topics = [f"/deck/anemo_{k}/wind" for k in range(N_ANEMO)]
+    read = {"without": math.inf, "with": math.inf}
+    for _ in range(3 * inner):
+        for name in read:
+            side = SideMessages(wind_topics) if name == "with" else None
+            c = pt()
+            for _m in read_batches(bag, topics=base_topics + (wind_topics if side else []),
+                                   side=side):
+                pass
+            if side is not None:
+                side.take()
+            read[name] = min(read[name], pt() - c)
+    replay_cpu = math.inf
+    branch = math.inf
+    for _ in range(inner):
+        settings = load_node_yaml(None, {"sensors_file": plain})
+        c = pt()
+        replay(bag, settings)
+        replay_cpu = min(replay_cpu, pt() - c)
+        settings = load_node_yaml(None, {"sensors_file": wind})
+        rt = replay_runtime(settings)
+        pipe, mon = rt.pipeline, rt.pipeline.wind
+        spent = [0.0]
+
+        def timed(fn):  # noqa: ANN001, ANN202
+            def run(*a, **k):  # noqa: ANN002, ANN003, ANN202
+                c0 = pt()
+                try:
+                    return fn(*a, **k)
+                finally:
+                    spent[0] += pt() - c0
+            return run
+
+        pipe.add_serialized_wind_batch = timed(pipe.add_serialized_wind_batch)
+        pipe.add_serialized_wind = timed(pipe.add_serialized_wind)
+        mon.update = timed(mon.update)
+        mon.events = timed(mon.events)
+        replay(bag, settings, runtime=rt)
+        branch = min(branch, spent[0])
+    print(json.dumps({"replay_without_s": replay_cpu, "read_without_s": read["without"],
+                      "read_with_s": read["with"], "branch_s": branch}))
+
+
+def decompose(minutes: float, inner: int, tmp: Path) -> None:
+    plain, wind = sensors_files(tmp)
+    bag = Path(tempfile.gettempdir()) / f"vivride_bench_wind_cost_{minutes:g}min.mcap"
+    if not bag.exists():
+        make_recording(bag, minutes)
+    out = subprocess.run([sys.executable, __file__, "--decompose-child", str(bag), str(plain),
+                          str(wind), str(inner)], capture_output=True, text=True, check=True)
+    d = json.loads(out.stdout.strip().splitlines()[-1])
+    reading = d["read_with_s"] - d["read_without_s"]
+    total = reading + d["branch_s"]
+    print(f"\n## replay, piece by piece ({minutes:g} min, least of {inner} tries each): the "
+          f"replay without anemometers {d['replay_without_s']:.3f} s CPU; the anemometers add "
+          f"reading {reading * 1e3:.0f} ms ({d['read_without_s']:.3f} -> {d['read_with_s']:.3f} s) "
+          f"+ the wind branch's calls {d['branch_s'] * 1e3:.0f} ms = {total * 1e3:.0f} ms, "
+          f"{100 * total / d['replay_without_s']:+.1f} % (target < 5 %)")
+
+
 def replay_side_by_side(minutes: float, repeat: int, tmp: Path, other: Path | None = None,
                         inner: int = 3) -> None:
     plain, wind = sensors_files(tmp)
@@ -234,6 +310,9 @@ def replay_side_by_side(minutes: float, repeat: int, tmp: Path, other: Path | No
 
 
 def main() -> int:
+    if len(sys.argv) == 6 and sys.argv[1] == "--decompose-child":
+        decompose_child(sys.argv[2], sys.argv[3], sys.argv[4], int(sys.argv[5]))
+        return 0
     if len(sys.argv) == 6 and sys.argv[1] == "--child":
         child(sys.argv[2], sys.argv[3], sys.argv[4], int(sys.argv[5]))
         return 0
@@ -244,6 +323,9 @@ def main() -> int:
     ap.add_argument("--inner", type=int, default=3,
                     help="replays without and with the anemometers per process")
     ap.add_argument("--skip-live", action="store_true")
+    ap.add_argument("--decompose", action="store_true",
+                    help="the replay's anemometer cost piece by piece (robust to load; this "
+                         "version's code only)")
     ap.add_argument("--rounds", type=int, default=2, help="live runs per version and case")
     ap.add_argument("--skip-replay", action="store_true")
     ap.add_argument("--compare-with", type=Path, default=None,
@@ -254,6 +336,8 @@ def main() -> int:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
+        if args.decompose:
+            decompose(args.replay_minutes, args.inner, tmp)
         if not args.skip_replay:
             replay_side_by_side(args.replay_minutes, args.repeat, tmp, args.compare_with,
                                 args.inner)

@@ -289,7 +289,9 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
 
     def step(t: float, full: bool = False) -> None:
         feed_vectors()
-        if side is not None and side.pending:
+        # (the wind branch takes the set-aside messages at its update: side_source; here only
+        # when they pile up, which bounds them)
+        if side is not None and side.held > SIDE_MAX_HELD:
             take_side()
         out = pipe.step(t) if full else pipe.tick(t)
         if out is None:  # a safety step with nothing near a limit
@@ -318,6 +320,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     else:  # chunks of uniform messages as arrays (the same messages in the same order)
         if wind_types and not file_order:
             side = SideMessages(wind_types)
+            pipe.wind.source = take_side  # type: ignore[union-attr]
         stream = read_batches(bag, topics=wanted, report=res.report, file_order=file_order,
                               side=side)
     for msg in stream:
@@ -363,6 +366,7 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     if count:
         res.messages, res.end_s = count, t
     if side is not None:
+        pipe.wind.source = None  # type: ignore[union-attr]
         take_side()  # what came after the last step
     if side is not None and side.count:  # (log-time order: the first and the last message)
         assert side.first_ns is not None and side.last_ns is not None
@@ -385,6 +389,11 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
                             pipe.inputs, set(res.input_topics),
                             [f"{ch.topic} ({ch.type_name})" for ch in accel if ch not in inputs])
     return res
+
+
+#: Anemometer messages the reader may hold back (all topics) before the replay hands them to the
+#: wind branch at the next step rather than at its next update (a bound on what is held).
+SIDE_MAX_HELD = 16384
 
 
 def rejection_summary(pipe: Any, last: PipelineOutput | None) -> dict[str, int]:

@@ -438,6 +438,12 @@ class SideMessages:
         """Whether any message waits to be taken."""
         return any(self.times.values()) or any(self._runs.values())
 
+    @property
+    def held(self) -> int:
+        """Messages waiting to be taken (the single ones and the batches' rows)."""
+        return (sum(map(len, self.times.values()))
+                + sum(len(lt) for runs in self._runs.values() for lt, _ in runs))
+
     def take(self) -> dict[str, list[tuple[np.ndarray, Any]]]:
         """The messages set aside since the last call, in stream order per topic: topic -> runs
         of (log times ns, int64 array; a list of bytes or (n, length) uint8 rows)."""

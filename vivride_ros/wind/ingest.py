@@ -146,10 +146,14 @@ class WindRing:
         """Prefix sums of the samples at indices [i0, i1) (those before i0 summed already)."""
         if i1 <= i0:
             return
-        e, n, u = self._cols[1, i0:i1], self._cols[2, i0:i1], self._cols[3, i0:i1]
-        vals = np.stack([e, n, u, e * e, n * n, e * n])
-        np.cumsum(vals, axis=1, out=vals)
-        self._cum[:, i0 + 1:i1 + 1] = self._cum[:, i0:i0 + 1] + vals
+        vals = np.empty((6, i1 - i0))
+        vals[:3] = self._cols[1:4, i0:i1]  # e, n, u
+        np.multiply(vals[0], vals[0], out=vals[3])
+        np.multiply(vals[1], vals[1], out=vals[4])
+        np.multiply(vals[0], vals[1], out=vals[5])
+        out = self._cum[:, i0 + 1:i1 + 1]
+        np.cumsum(vals, axis=1, out=out)
+        out += self._cum[:, i0:i0 + 1]
 
     def stats(self, t0_s: float, t1_s: float, averaging_s: float,
               deck_axis_azimuth_deg: float | None = None) -> WindStats:

@@ -167,12 +167,17 @@ class WindMonitor:
         #: anemometer id -> its topic (absolute)
         self._topics = {x.config.id: t for t, x in self.input.by_topic.items()}
         self.last: WindReport | None = None
+        #: called first at every update: a reader that holds anemometer messages back hands
+        #: them to :attr:`input` there (``vivride replay``: what came before the update)
+        self.source: Callable[[], None] | None = None
 
     # -- the report of an update ----------------------------------------------------------------
     def update(self, now_s: float) -> WindReport:
         """Statistics, health, watches and prior at the full update at ``now_s`` (data time)."""
         p = self.params
         axis = self.deck_axis_azimuth_deg
+        if self.source is not None:
+            self.source()
         self.input.flush()
         reports, storm = [], []
         # (the storm's turbulence decides nothing while the storm prior is off)
