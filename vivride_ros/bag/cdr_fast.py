@@ -410,16 +410,11 @@ def decode_vector_rows(rows: np.ndarray, what: str = "Imu") -> CodedBatch | None
     frame ids coded (:class:`CodedBatch`). None when any row is not such a message (big-endian,
     malformed, frame ids of several lengths or not UTF-8): the caller then judges each
     (:func:`decode_imu_many`), which this path equals wherever it answers."""
-    tail, from_end = _VECTOR_LAYOUTS[what]
-    n, length = rows.shape
-    if n == 0 or length < 16 + tail or not ((rows[:, 0] == 0) & (rows[:, 1] == 1)).all():
+    head = _rows_head(rows, what)
+    if head is None:
         return None
-    fixed = np.ascontiguousarray(rows[:, 4:16]).view("<u4")  # sec, nsec, frame_id length
-    strlen = int(fixed[0, 2])
-    # the length decode_imu expects for that frame id; each row's NUL after its frame id
-    if (strlen == 0 or 4 + _align(12 + strlen, 8) + tail != length
-            or not (fixed[:, 2] == strlen).all() or not (rows[:, 15 + strlen] == 0).all()):
-        return None
+    fixed, strlen = head
+    n = rows.shape[0]
     k = strlen - 1  # bytes of the frame id
     if k == 0:
         keys, codes = [b""], np.zeros(n, dtype=np.intp)
@@ -444,10 +439,31 @@ def decode_vector_rows(rows: np.ndarray, what: str = "Imu") -> CodedBatch | None
         names = [key.decode("utf-8") for key in keys]
     except UnicodeDecodeError:
         return None
+    return CodedBatch(names, codes, *_rows_fields(rows, fixed, what))
+
+
+def _rows_head(rows: np.ndarray, what: str) -> tuple[np.ndarray, int] | None:
+    """The checks every row of (n, length) ``what`` messages must pass for the rows' decoders
+    (little-endian; one frame id length, the message length it implies, and each row's NUL after
+    its frame id): ``(sec/nsec/frame_id length as (n, 3) uint32, frame_id length)``, or None."""
+    tail, _ = _VECTOR_LAYOUTS[what]
+    n, length = rows.shape
+    if n == 0 or length < 16 + tail or not ((rows[:, 0] == 0) & (rows[:, 1] == 1)).all():
+        return None
+    fixed = np.ascontiguousarray(rows[:, 4:16]).view("<u4")  # sec, nsec, frame_id length
+    strlen = int(fixed[0, 2])
+    if (strlen == 0 or 4 + _align(12 + strlen, 8) + tail != length
+            or not (fixed[:, 2] == strlen).all() or not (rows[:, 15 + strlen] == 0).all()):
+        return None
+    return fixed, strlen
+
+
+def _rows_fields(rows: np.ndarray, fixed: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """Stamps (ns, int64) and the vector ((n, 3) float64) of rows that passed :func:`_rows_head`."""
+    _, from_end = _VECTOR_LAYOUTS[what]
     stamps = fixed[:, 0].view("<i4").astype(np.int64) * 1_000_000_000 + fixed[:, 1]
-    at = length - from_end
-    accel = np.ascontiguousarray(rows[:, at:at + 24]).view("<f8")
-    return CodedBatch(names, codes, stamps, accel)
+    at = rows.shape[1] - from_end
+    return stamps, np.ascontiguousarray(rows[:, at:at + 24]).view("<f8")
 
 
 def _vector_batch(datas: Sequence[bytes] | np.ndarray, what: str, tail: int,
@@ -542,19 +558,13 @@ def decode_stamped_vector_rows(rows: np.ndarray, what: str) -> tuple[np.ndarray,
     returned: the anemometers' path). None when any row is not such a message: the caller then
     judges each (:func:`decode_stamped_vector_many`), which this path equals wherever it
     answers."""
-    tail, from_end = _VECTOR_LAYOUTS[what]
-    n, length = rows.shape
-    if n == 0 or length < 16 + tail or not ((rows[:, 0] == 0) & (rows[:, 1] == 1)).all():
+    head = _rows_head(rows, what)
+    if head is None:
         return None
-    fixed = np.ascontiguousarray(rows[:, 4:16]).view("<u4")  # sec, nsec, frame_id length
-    strlen = int(fixed[0, 2])
-    if (strlen == 0 or 4 + _align(12 + strlen, 8) + tail != length
-            or not (fixed[:, 2] == strlen).all() or not (rows[:, 15 + strlen] == 0).all()
-            or (strlen > 1 and (rows[:, 16:15 + strlen] >= 0x80).any())):  # ASCII: UTF-8
+    fixed, strlen = head
+    if strlen > 1 and (rows[:, 16:15 + strlen] >= 0x80).any():  # (ASCII is UTF-8)
         return None
-    stamps = fixed[:, 0].view("<i4").astype(np.int64) * 1_000_000_000 + fixed[:, 1]
-    at = length - from_end
-    return stamps, np.ascontiguousarray(rows[:, at:at + 24]).view("<f8")
+    return _rows_fields(rows, fixed, what)
 
 
 def decode_stamped_vector_many(datas: Sequence[bytes] | np.ndarray, what: str
