@@ -13,6 +13,8 @@
    ratio (target < 5 % more). The accelerometer outputs must not change: the advisory changes are
    compared.
 
+   ``--branch``: the wind branch alone (messages given one by one, as live), CPU per update
+   of decoding and judging and of the statistics, side by side with ``--compare-with``.
    ``--decompose``: the same, piece by piece (reading the anemometer topics, and the wind
    branch's calls timed inside a replay), each the least of ``--inner`` tries: what a loaded
    machine still resolves.
@@ -255,6 +257,80 @@ def decompose_child(bag: str, plain: str, wind: str, inner: int) -> None:
                       "read_with_s": read["with"], "branch_s": branch}))
 
 
+def branch_child(repeat: int) -> None:
+    """The wind branch alone: 4 anemometers x 20 Hz as serialized Vector3Stamped, given one by
+    one (as the node's subscriptions give them), 20 min of data, an update every 5 s: CPU per
+    update of the decoding and judging (``WindInput.flush``) and of the statistics, health and
+    watches (``WindMonitor.update``), each the least of ``repeat`` passes, as a JSON line."""
+    import numpy as np
+
+    from vivride_ros.ros.env import ensure_ros_environment
+    from vivride_ros.wind.config import AnemometerConfig
+    from vivride_ros.wind.monitor import WindMonitor, WindParams
+
+    ensure_ros_environment()
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.serialization import serialize_message
+
+    cfgs = [AnemometerConfig(f"anemo_{k}", f"/a{k}", 300.0 * k, 30.0 * k)
+            for k in range(N_ANEMO)]
+    t0, n = 1.767e9, int(WIND_HZ * 1200)
+    rng = np.random.default_rng(1)
+    datas = []
+    for i in range(n):
+        m = Vector3Stamped()
+        m.header.frame_id = "anemo_0"
+        ts = t0 + i / WIND_HZ
+        m.header.stamp.sec, m.header.stamp.nanosec = int(ts), int(round((ts % 1) * 1e9))
+        m.vector.x, m.vector.y, m.vector.z = 7.0 + float(rng.normal(0, 0.7)), 1.0, 0.0
+        datas.append(serialize_message(m))
+    received = (t0 + np.arange(n) / WIND_HZ + 0.01).tolist()
+    per = int(WIND_HZ * 5)
+    best = {"flush_ms": math.inf, "update_ms": math.inf}
+    pt = time.process_time
+    for _ in range(repeat):
+        mon = WindMonitor(cfgs, WindParams(), deck_axis_azimuth_deg=8.0, resolve=lambda x: x)
+        add = mon.input.add_serialized
+        spent = {"flush_ms": 0.0, "update_ms": 0.0}
+        for u in range(n // per):
+            for i in range(u * per, (u + 1) * per):
+                for k in range(N_ANEMO):
+                    add(datas[i], f"/a{k}", "geometry_msgs/msg/Vector3Stamped", received[i])
+            c = pt()
+            mon.input.flush()
+            spent["flush_ms"] += pt() - c
+            c = pt()
+            mon.update(t0 + (u + 1) * 5.0)
+            spent["update_ms"] += pt() - c
+        for key in best:
+            best[key] = min(best[key], spent[key] / (n // per) * 1e3)
+    print(json.dumps(best))
+
+
+def branch(repeat: int, other: Path | None) -> None:
+    codes = {"this": None} if other is None else {"other": str(other), "this": None}
+    print(f"\n## the wind branch alone: 4 anemometers x 20 Hz one by one, an update every 5 s, "
+          f"CPU per update, least of {repeat} passes (alternating versions {repeat} times)")
+    got: dict[str, dict[str, float]] = {}
+    for _ in range(repeat):
+        for code, path in codes.items():
+            env = dict(os.environ)
+            env.pop("VIVRIDE_BENCH_CODE", None)
+            if path is not None:
+                env["VIVRIDE_BENCH_CODE"] = path
+            out = subprocess.run([sys.executable, __file__, "--branch-child", "2"],
+                                 capture_output=True, text=True, check=True, env=env)
+            d = json.loads(out.stdout.strip().splitlines()[-1])
+            g = got.setdefault(code, {k: math.inf for k in d})
+            for k, v in d.items():
+                g[k] = min(g[k], v)
+    for code, path in codes.items():
+        label = "this" if path is None else f"{Path(path).name} (--compare-with)"
+        g = got[code]
+        print(f"  {label:<24} decode and judge {g['flush_ms']:.3f} ms, statistics and health "
+              f"{g['update_ms']:.3f} ms per update")
+
+
 def decompose(minutes: float, inner: int, tmp: Path) -> None:
     plain, wind = sensors_files(tmp)
     bag = Path(tempfile.gettempdir()) / f"vivride_bench_wind_cost_{minutes:g}min.mcap"
@@ -310,6 +386,9 @@ def replay_side_by_side(minutes: float, repeat: int, tmp: Path, other: Path | No
 
 
 def main() -> int:
+    if len(sys.argv) == 3 and sys.argv[1] == "--branch-child":
+        branch_child(int(sys.argv[2]))
+        return 0
     if len(sys.argv) == 6 and sys.argv[1] == "--decompose-child":
         decompose_child(sys.argv[2], sys.argv[3], sys.argv[4], int(sys.argv[5]))
         return 0
@@ -323,6 +402,9 @@ def main() -> int:
     ap.add_argument("--inner", type=int, default=3,
                     help="replays without and with the anemometers per process")
     ap.add_argument("--skip-live", action="store_true")
+    ap.add_argument("--branch", action="store_true",
+                    help="the wind branch alone (decoding, judging, statistics) per update, "
+                         "side by side with --compare-with")
     ap.add_argument("--decompose", action="store_true",
                     help="the replay's anemometer cost piece by piece (robust to load; this "
                          "version's code only)")
@@ -336,6 +418,8 @@ def main() -> int:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
+        if args.branch:
+            branch(args.repeat, args.compare_with)
         if args.decompose:
             decompose(args.replay_minutes, args.inner, tmp)
         if not args.skip_replay:
