@@ -717,17 +717,14 @@ def test_a_conflict_is_one_message_that_differs_an_overlap_is_not(
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     from vivride_ros.bag.mcap_io import BagWriter, read_messages
-    from vivride_ros.bag.storage import read_messages as read_any
     from vivride_ros.catalog.conflicts import first_conflict
     from vivride_ros.catalog.equivalence import compare
 
     a, _, over = archive
     part5, part6 = str(a.files[5]), str(a.files[6])
     topics = ["/vivride/acceleration"]
-    lo = min(m.log_time_ns for m in read_any(str(over)))
-    hi = max(m.log_time_ns for m in read_any(str(over)))
-    assert first_conflict(part5, str(over), topics, lo, hi) is None
-    assert first_conflict(part6, str(over), topics, lo, hi) is None
+    assert first_conflict(part5, str(over), topics) is None
+    assert first_conflict(part6, str(over), topics) is None
     part2 = str(a.files[2])  # 300-450 s: the first lock-in
     msgs = list(read_messages(part2))
     k = len(msgs) // 2
@@ -738,9 +735,8 @@ def test_a_conflict_is_one_message_that_differs_an_overlap_is_not(
                 w.add_topic(m.topic, m.type_name)
             data = m.data if i != k else m.data[:-8] + bytes(8)  # the last sample zeroed
             w.write(m.topic, data, m.log_time_ns)
-    whole = (msgs[0].log_time_ns, msgs[-1].log_time_ns)
-    assert first_conflict(part2, part2, topics, *whole) is None
-    got = first_conflict(part2, str(changed), topics, *whole)
+    assert first_conflict(part2, part2, topics) is None
+    got = first_conflict(part2, str(changed), topics)
     store = get_typestore(Stores.ROS2_JAZZY)
     store.register(get_types_from_msg(
         (ROOT / "msg_defs/vivride_msgs/msg/AccelerationBlock.msg").read_text(),
@@ -764,6 +760,83 @@ def test_a_conflict_is_one_message_that_differs_an_overlap_is_not(
         assert len(res.archive.files) == (1 if policy == "skip-later" else 2)
         got = compare(*ref[:1], res.rows, ref[1], _events(res.rows, res.event_rows))
         assert got.exact and got.rows > 20 and got.events == 1, (policy, got.describe())
+
+
+@pytest.fixture(scope="module")
+def shifted(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """40 s of the sensor stack at 20 Hz (rosbags-written, tests/_sensor_stack.py) and other
+    recordings of the same sensors, each with what it is by construction."""
+    from _sensor_stack import SENSORS_YAML, write_stack
+
+    base = tmp_path_factory.mktemp("shifted")
+    t0 = 1_767_225_600.0  # (a multiple of the sketches' 10 s buckets: both edge cases below)
+
+    def accel(t: np.ndarray) -> np.ndarray:  # (n, 4) vertical, gravity included
+        x = 9.81 + 0.05 * np.sin(2 * np.pi * 0.33 * t)
+        return np.stack([x, 1.1 * x, -x, 0.9 * x], axis=1)
+
+    def rec(name: str, t: np.ndarray, x: np.ndarray | None = None) -> str:
+        path = base / name
+        write_stack(path, t + t0, accel(t) if x is None else x, "mcap")
+        return str(path)
+
+    t = np.arange(800) * 0.05  # 0 .. 39.95 s
+    ref = rec("ref", t)
+    changed = accel(t)
+    changed[400, 0] += 0.01  # one sample of deck_1 at 20.0 s, mid-file
+    gap = np.r_[t[:200], t[221:]]  # 10.0-11.0 s missing: filled by the reference, not a conflict
+    t25 = np.arange(1000) * 0.04  # a re-sampled copy at 25 Hz (0 s sample equal: same bytes)
+    # (name, path, the first conflicting stamp with the reference earlier, and later)
+    return t0, ref, [
+        ("shifted by 3 ms", rec("shift", t + 0.003), (t0 + 0.003, t0 + 0.05)),
+        ("another phase (20 ms)", rec("phase", t + 0.02), (t0 + 0.02, t0 + 0.05)),
+        ("re-sampled at 25 Hz", rec("resampled", t25), (t0 + 0.04, t0 + 0.05)),
+        ("one sample changed", rec("changed", t, changed), (t0 + 20.0, t0 + 20.0)),
+        ("a true overlap, then on", rec("overlap", np.arange(20 * 20, 60 * 20) * 0.05), None),
+        ("the same with a drop-out", rec("gap", gap), None),
+        ("touching: one sample shared", rec("touch", 39.95 + np.arange(200) * 0.05,
+                                             accel(np.arange(200.0))), None),
+    ], SENSORS_YAML
+
+
+def test_a_conflict_is_any_other_sampling_of_one_time(shifted: Any, cluster: Any,
+                                                      tmp_path: Path) -> None:
+    """The conflict rule on the stamp clock (catalog/stamps.py) against recordings built to be,
+    or not be, another sampling of the reference's time: shifted by 3 ms, another phase,
+    re-sampled at 25 Hz and one changed sample conflict, at the first stamp that samples the
+    reference's time differently (the construction's), either way round; a true overlap of the
+    same bytes, a copy with a drop-out and a file sharing only one sample do not. The scans'
+    sketches settle the shifts without reading a file again; the catalogue's conflict search
+    names the shifted pair, the sensor and the time."""
+    from _sensor_stack import STACK
+
+    from vivride_ros.catalog.conflicts import first_conflict, needs_read
+    from vivride_ros.catalog.engine import find_conflicts
+    from vivride_ros.catalog.plan import assemble
+    from vivride_ros.catalog.tasks import SettingsSpec, scan_file
+
+    t0, ref, cases, sensors_yaml = shifted
+    topics = sorted({topic for _, topic, *_ in STACK})
+    for name, path, want in cases:
+        for k, (earlier, later) in enumerate(((ref, path), (path, ref))):
+            got = first_conflict(earlier, later, topics)
+            if want is None:
+                assert got is None, (name, k, got)
+                continue
+            assert got is not None, (name, k)
+            assert got[0] == pytest.approx(want[k], abs=1e-6), (name, k, got[0] - t0)
+            assert got[1:] == ("/deck_1/imu", "deck_1_imu_link"), (name, k)
+    sensors = tmp_path / "sensors.yaml"
+    sensors.write_text(sensors_yaml)
+    spec = SettingsSpec(None, (("sensors_file", str(sensors)),))
+    scans = {p: scan_file(p, spec) for p in [ref] + [c[1] for c in cases]}
+    for name, path, _ in cases[:3]:  # (from the scan's one pass alone)
+        assert not needs_read(scans[ref].sketch, scans[path].sketch), name
+    arch = assemble([scans[ref], scans[cases[0][1]]], 8.0, 10.0)
+    got = find_conflicts(cluster[1], arch, topics)
+    assert [(c.path, c.other) for c in got] == [(cases[0][1], ref)]
+    assert got[0].time_unix_s == pytest.approx(t0 + 0.003, abs=1e-6)
+    assert "'deck_1_imu_link' on /deck_1/imu at 2026-01-01T00:00:00.003Z" in got[0].describe()
 
 
 def test_the_overlap_sweep_finds_every_overlapping_pair() -> None:

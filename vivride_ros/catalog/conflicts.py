@@ -1,13 +1,14 @@
 """Recordings of the same time that disagree: found before any slice runs, then refused or
 resolved (``--on-conflict``).
 
-Two files *conflict* when they hold, for one sensor, different samples of one time: a message
-on the same topic with the same header (``frame_id`` and ``stamp``: the sensor and the time of
-its first sample) whose bytes differ. Two recordings of the same data (a duplicate file, an
-overlapping split: the same bytes) do not conflict and are merged message by message as before.
-Only files whose log-time ranges overlap are compared, over that overlap (plus a margin for
-messages logged late), one Dask task per pair, each holding at most the messages of the margin
-(:func:`first_conflict`).
+Two files *conflict* when they hold, for one sensor (topic and header ``frame_id``), different
+samples of one time: a message of the later file that the earlier file does not hold although
+it holds a sample of that sensor stamped within half a sample period of it (the rule, and how
+it is judged on the scan's sketches without another pass over the data, in :mod:`.stamps`).
+Two recordings of the same data (a duplicate file, an overlapping split: the same bytes) do not
+conflict and are merged message by message as before. Files whose log-time ranges overlap are
+compared (:func:`pair_conflict`); the few windows the sketches cannot settle are read from the
+two files, one Dask task per such pair.
 
 Policies: ``refuse`` (the default: the command exits 2 naming both files and the first
 conflicting time), ``first`` (the earlier file's data wins: the later file's messages logged in
@@ -18,20 +19,21 @@ the PATH arguments and names within a directory).
 
 from __future__ import annotations
 
-import heapq
-import struct
-from collections import deque
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from ..bag.storage import BagReadError, ReadReport, read_messages
+from .stamps import (Key, Sketcher, StreamSketch, Window, compare_sketches, first_sample_conflict,
+                     log_span, parse_header)
 
 POLICIES = ("refuse", "first", "skip-later")
 
-#: Messages logged up to this long after the same header's message in the other file are still
-#: compared with it (a late delivery), ns.
+#: Messages logged up to this long before or after the windows' are still read with them (a
+#: late delivery), ns.
 MARGIN_NS = 60 * 10**9
+#: Windows the sketches leave unsettled read per pass over a pair (bounded memory).
+WINDOWS_PER_READ = 16
 
 
 @dataclass(frozen=True)
@@ -55,18 +57,6 @@ class Conflict:
                 f" ({self.time_unix_s:.3f} s)")
 
 
-def header_key(data: bytes) -> bytes | None:
-    """The bytes of a serialized message up to the end of its std_msgs/Header (encapsulation,
-    stamp, frame_id): equal for two messages of one sensor and one time. None when the bytes
-    do not hold a header."""
-    if len(data) < 16 or data[0] != 0 or data[1] not in (0, 1):
-        return None
-    (n,) = struct.unpack_from("<I" if data[1] == 1 else ">I", data, 12)
-    if n == 0 or 16 + n > len(data):
-        return None
-    return bytes(data[:16 + n])
-
-
 def overlapping_pairs(spans: Sequence[tuple[int, int]]) -> list[tuple[int, int, int, int]]:
     """(earlier, later, from_ns, to_ns) for every two files (by index into ``spans``: their
     (first, last) log times, in archive order, by first time) whose log-time ranges overlap.
@@ -82,52 +72,85 @@ def overlapping_pairs(spans: Sequence[tuple[int, int]]) -> list[tuple[int, int, 
     return out
 
 
-def first_conflict(earlier: str, later: str, topics: Sequence[str], from_ns: int,
-                   to_ns: int) -> tuple[float, str, str] | None:
-    """(header stamp s, topic, frame_id) of the first message of ``later`` logged in
-    [from_ns - margin, to_ns + margin] whose header matches a message of ``earlier`` within the
-    margin and whose bytes differ; None when they agree (a Dask task). Memory: the messages of
-    one margin. A file that cannot be read to the end is compared as far as it reads (the scan
-    names it damaged)."""
-    try:
-        return _first_conflict(earlier, later, topics, from_ns, to_ns)
-    except (BagReadError, OSError, ValueError):
+def pair_conflict(earlier: str, later: str, topics: Sequence[str],
+                  sk_earlier: dict[Key, StreamSketch], sk_later: dict[Key, StreamSketch]
+                  ) -> tuple[float, str, str] | None:
+    """(stamp s, topic, frame_id) of the first conflict of ``later`` with ``earlier`` by the
+    rule of :mod:`.stamps`, from their scans' sketches, reading the files only over the windows
+    the sketches leave unsettled (a Dask task then); None when they agree."""
+    v = compare_sketches(sk_earlier, sk_later)
+    found = v.conflict
+    todo = v.unsettled
+    while todo:  # (a group of windows per read: bounded memory)
+        group, todo = todo[:WINDOWS_PER_READ], todo[WINDOWS_PER_READ:]
+        got = read_windows(earlier, later, topics, group, log_span([sk_earlier, sk_later], group))
+        if got is not None:
+            if found is None or got[0] < found[0]:
+                found = got
+            break
+    return None if found is None else (found[0] * 1e-9, found[1], found[2])
+
+
+def needs_read(sk_earlier: dict[Key, StreamSketch], sk_later: dict[Key, StreamSketch]) -> bool:
+    """Whether :func:`pair_conflict` of these sketches reads the files (else it is immediate)."""
+    return bool(compare_sketches(sk_earlier, sk_later).unsettled)
+
+
+def read_windows(earlier: str, later: str, topics: Sequence[str], windows: Sequence[Window],
+                 log: tuple[int, int] | None) -> tuple[int, str, str] | None:
+    """The first conflict (stamp ns, topic, frame_id) in ``windows`` from the two files'
+    messages themselves (logged within ``log``, plus :data:`MARGIN_NS` for late deliveries);
+    a file that cannot be read to the end is judged as far as it reads (the scan names it
+    damaged). Memory: the messages of the windows."""
+    if log is None:
         return None
+    lo, hi = log[0] - MARGIN_NS, log[1] + MARGIN_NS
+    held: dict[tuple[int, Key], list[tuple[int, bytes]]] = {}
+    by_key: dict[Key, list[Window]] = {}
+    for w in windows:
+        by_key.setdefault((w.topic, w.frame_id), []).append(w)
+    for tag, path in ((0, earlier), (1, later)):
+        try:
+            for m in read_messages(path, topics=list(topics), report=ReadReport()):
+                if m.log_time_ns < lo:
+                    continue
+                if m.log_time_ns > hi:
+                    break
+                h = parse_header(m.data)
+                if h is None:
+                    continue
+                for w in by_key.get((m.topic, h[1]), ()):
+                    if w.lo_ns - w.period_ns <= h[0] <= w.hi_ns + w.period_ns:
+                        held.setdefault((tag, (m.topic, h[1])), []).append((h[0], bytes(m.data)))
+                        break
+        except (BagReadError, OSError, ValueError):
+            pass
+    found: tuple[int, str, str] | None = None
+    for w in windows:
+        key = (w.topic, w.frame_id)
+        t = first_sample_conflict(held.get((0, key), []), held.get((1, key), []), w.period_ns,
+                                  w.lo_ns, w.hi_ns)
+        if t is not None and (found is None or t < found[0]):
+            found = (t, w.topic, w.frame_id)
+    return found
 
 
-def _first_conflict(earlier: str, later: str, topics: Sequence[str], from_ns: int,
-                    to_ns: int) -> tuple[float, str, str] | None:
-    lo, hi = from_ns - MARGIN_NS, to_ns + MARGIN_NS
+def first_conflict(earlier: str, later: str, topics: Sequence[str]) -> tuple[float, str, str] | None:
+    """:func:`pair_conflict` of two files not scanned yet (their sketches made here: one pass
+    over each)."""
+    return pair_conflict(earlier, later, topics, sketch_file(earlier, topics),
+                         sketch_file(later, topics))
 
-    def stream(path: str, tag: int) -> Iterator[tuple[int, int, Any]]:
+
+def sketch_file(path: str, topics: Sequence[str]) -> dict[Key, StreamSketch]:
+    """The stream sketches of a file's messages of ``topics`` (as the scan makes them)."""
+    sk = Sketcher()
+    try:
         for m in read_messages(path, topics=list(topics), report=ReadReport()):
-            if m.log_time_ns < lo:
-                continue
-            if m.log_time_ns > hi:
-                return
-            yield m.log_time_ns, tag, m
-
-    seen: dict[tuple[str, bytes], tuple[int, bytes]] = {}  # (topic, header) -> (file, bytes)
-    order: deque[tuple[int, tuple[str, bytes]]] = deque()
-    for t, tag, m in heapq.merge(stream(earlier, 0), stream(later, 1), key=lambda x: (x[0], x[1])):
-        while order and order[0][0] < t - MARGIN_NS:
-            _, k = order.popleft()
-            seen.pop(k, None)
-        h = header_key(m.data)
-        if h is None:
-            continue
-        key = (m.topic, h)
-        data = bytes(m.data)
-        got = seen.get(key)
-        if got is None:
-            seen[key] = (tag, data)
-            order.append((t, key))
-        elif got[0] != tag and got[1] != data:
-            (sec, nsec) = struct.unpack_from("<iI" if h[1] == 1 else ">iI", h, 4)
-            (n,) = struct.unpack_from("<I" if h[1] == 1 else ">I", h, 12)
-            frame = h[16:16 + n - 1].decode("utf-8", "replace")
-            return sec + nsec * 1e-9, m.topic, frame
-    return None
+            sk.add(m.topic, m.data, m.log_time_ns)
+    except (BagReadError, OSError, ValueError):
+        pass
+    return sk.sketches()
 
 
 @dataclass

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, TextIO
 
 from ..mapping import MappingCounts
-from .conflicts import Conflict, first_conflict, overlapping_pairs, resolve
+from .conflicts import Conflict, needs_read, overlapping_pairs, pair_conflict, resolve
 from .plan import Archive, Timing, assemble, continuation, discover, first_full_time, slices
 from .tasks import (FileScan, SettingsSpec, SliceResult, first_data_time, run_baseline, run_slice,
                     same_signatures, scan_file, settings_of)
@@ -112,15 +112,27 @@ def _gather(client: Any, futures: list[Any], progress: Progress) -> list[Any]:
 
 
 def find_conflicts(client: Any, arch: Archive, topics: Sequence[str]) -> list[Conflict]:
-    """The conflicts between the archive's files whose log-time ranges overlap (one task per
-    pair), in archive order of their later file (:mod:`.conflicts`)."""
+    """The conflicts between the archive's files whose log-time ranges overlap, in archive order
+    of their later file (:mod:`.conflicts`): judged on the scans' sketches here, and one task
+    per pair whose sketches leave windows that only the messages settle."""
     pairs = overlapping_pairs([(f.first_ns, f.last_ns) for f in arch.files])
-    futs = [client.submit(first_conflict, arch.files[i].path, arch.files[j].path, list(topics),
-                          lo, hi, pure=False) for i, j, lo, hi in pairs]
+    got: list[Any] = []  # per pair: the result, or the index of its task's future
+    futs: list[Any] = []
+    for i, j, _, _ in pairs:
+        a, b = arch.files[i], arch.files[j]
+        args = (a.path, b.path, list(topics), a.sketch, b.sketch)
+        if needs_read(a.sketch, b.sketch):
+            futs.append(client.submit(pair_conflict, *args, pure=False))
+            got.append(len(futs) - 1)
+        else:
+            got.append(pair_conflict(*args))  # (the sketches settle it: nothing read)
+    read = client.gather(futs)
     out = []
-    for (i, j, lo, hi), got in zip(pairs, client.gather(futs)):
-        if got is not None:
-            out.append(Conflict(arch.files[j].path, arch.files[i].path, got[0], got[1], got[2],
+    for (i, j, lo, hi), g in zip(pairs, got):
+        if isinstance(g, int):
+            g = read[g]
+        if g is not None:
+            out.append(Conflict(arch.files[j].path, arch.files[i].path, g[0], g[1], g[2],
                                 lo, hi))
     return sorted(out, key=lambda c: [f.path for f in arch.files].index(c.path))
 

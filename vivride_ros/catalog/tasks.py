@@ -24,6 +24,7 @@ from ..pipeline import MINOR_CRITICALITY, PipelineOutput
 from ..replay import NoAccelerometerData, input_channels, replay, wind_channels
 from ..runtime import Runtime, build_pipeline, default_input_topics
 from ..settings import Settings, load_node_yaml
+from .stamps import Sketcher, StreamSketch
 from .steps import EventTracks, StepRecorder, exact_time, row_of  # noqa: F401 (row_of: API)
 from ..wind.tables import WindSamples
 
@@ -93,6 +94,8 @@ class FileScan:
     digest: str = ""
     topics: dict[str, int] = field(default_factory=dict)
     channels: list[Any] = field(default_factory=list)  # ChannelInfo of the input channels
+    #: each sensor's messages on the stamp clock (catalog.stamps: the conflict rule's input)
+    sketch: dict[tuple[str, str], StreamSketch] = field(default_factory=dict)
 
     @property
     def usable(self) -> bool:
@@ -101,7 +104,8 @@ class FileScan:
 
 def scan_file(path: str, spec: SettingsSpec) -> FileScan:
     """Scan ``path``: its input channels (the node's topics and types), the log-time range of
-    their messages and a digest of them (topic, log time, bytes). Never raises for a bad file."""
+    their messages, a digest of them (topic, log time, bytes) and, in the same pass, each
+    sensor's sketch on the stamp clock (:mod:`.stamps`). Never raises for a bad file."""
     try:
         settings = settings_of(spec)
         inputs = InputMap(sensors_of(spec), default_input_topics(settings), resolve_topic)
@@ -122,7 +126,9 @@ def scan_file(path: str, spec: SettingsSpec) -> FileScan:
         first = last = 0
         n = 0
         topics: dict[str, int] = {}
+        sketcher = Sketcher()
         for msg in read_messages(path, topics=[c.topic for c in used], report=report):
+            sketcher.add(msg.topic, msg.data, msg.log_time_ns)
             if n == 0:
                 first = msg.log_time_ns
             last = max(last, msg.log_time_ns)
@@ -138,7 +144,8 @@ def scan_file(path: str, spec: SettingsSpec) -> FileScan:
         status, reason = "ok", ""
         if report.truncated or report.error:
             status, reason = "damaged", f"{report.error or 'truncated'} (its readable part is used)"
-        return FileScan(path, status, reason, first, last, n, h.hexdigest(), topics, used)
+        return FileScan(path, status, reason, first, last, n, h.hexdigest(), topics, used,
+                        sketcher.sketches())
     except (BagReadError, NoAccelerometerData, OSError, ValueError) as exc:
         return FileScan(path, "unreadable", str(exc)[:500])
     except Exception as exc:  # noqa: BLE001 - a crafted file must not stop the archive
