@@ -27,8 +27,15 @@
    its own process: catalogued data time per second of the worker process's CPU time (the
    steadier measure on a shared machine), medians side by side.
 
+7. With --clock-step (alone, nothing else runs): a sensor clock that moves within the archive
+   (deck_2 0.4 s ahead from 50 s, 0.6 s from 250 s: the second step is within
+   clock_offset_bound_s of the correction, which the sequential replay keeps while a replay
+   begun after it corrects by 0.6 s): the catalogue in 300 s slices (default warm-up) against
+   one sequential replay by the equivalence rule, and which slices the stitch ran on.
+
     .venv/bin/python bench/bench_catalog.py [--hours 1] [--slice-s 900] [--repeat 1] [--onsets 0]
         [--reference REV]
+    .venv/bin/python bench/bench_catalog.py --clock-step
 """
 
 from __future__ import annotations
@@ -179,6 +186,38 @@ def onsets(seeds: int, tmp: Path) -> None:
           f"rms {math.sqrt(np.mean(np.square(every))):.1f} s; events not found: {missed}")
 
 
+def clock_step(tmp: Path) -> None:
+    """Section 7: the catalogue of an archive whose sensor clock moves, against one replay."""
+    from distributed import Client, LocalCluster
+
+    from vivride_ros.catalog.engine import run_catalog
+    from vivride_ros.catalog.tasks import SettingsSpec
+    from vivride_ros.scenarios.archive import write_archive
+    from vivride_ros.scenarios.synth import ClockOffset
+
+    a = write_archive(tmp / "clock_step", duration_s=2000.0, file_s=500.0, gap_s=None,
+                      fs_hz=10.0, events=((0.328, 0.1, 700.0),), dead_sensor=None, seed=5,
+                      faults=(ClockOffset("deck_2", 0.4, 50.0), ClockOffset("deck_2", 0.2, 250.0)))
+    rows, events, seq_s = sequential(a.reference, None)
+    cluster = LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                           dashboard_address=None, silence_logs=40)
+    client = Client(cluster)
+    try:
+        t = time.perf_counter()
+        run = run_catalog([str(a.files[0].parent.parent)], SettingsSpec(), client, progress=None,
+                          slice_s=300.0)
+        wall = time.perf_counter() - t
+    finally:
+        client.close()
+        cluster.close()
+    print("\n7. a sensor clock that moves within the archive (2000 s, 4 sensors at 10 Hz, "
+          "300 s slices)")
+    print(f"  sequential replay {seq_s:.1f} s; catalogue {wall:.1f} s on 2 workers, "
+          f"{run.slices} slices, run on: "
+          + (", ".join(f"slice {r['slice']} ({r['reason']})" for r in run.reruns) or "none"))
+    print(f"  against one replay: {compare((rows, events), (run.rows, _extract(run.rows, run.event_rows)))}")
+
+
 def worker_cpu_s() -> float:
     """CPU time of this process (a worker's, run there by ``client.run``), s."""
     r = resource.getrusage(resource.RUSAGE_SELF)
@@ -262,8 +301,15 @@ def main() -> int:
                     help="also date the onset archive's events over N seeds (section 5)")
     ap.add_argument("--reference", metavar="REV", default=None,
                     help="also compare the per-worker rate with REV's code (section 6)")
+    ap.add_argument("--clock-step", action="store_true",
+                    help="only section 7: a sensor clock that moves within the archive")
     args = ap.parse_args()
     import os
+
+    if args.clock_step:
+        with tempfile.TemporaryDirectory() as d:
+            clock_step(Path(d))
+        return 0
 
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the start")
     with tempfile.TemporaryDirectory() as d:

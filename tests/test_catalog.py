@@ -605,6 +605,45 @@ def test_the_onset_archive_in_slices_is_the_sequential_catalogue(onsets: Any, cl
     _check_equal(run, (rows, events))
 
 
+# -- sensor clocks ---------------------------------------------------------------------------
+def test_a_slice_that_settles_on_another_clock_correction_is_not_stitched(
+        tmp_path: Path) -> None:
+    """deck_2's clock runs 0.4 s ahead from 50 s (beyond clock_offset_bound_s 0.25: corrected),
+    then 0.6 s from 250 s (0.2 s from its correction: kept, by the clock rule of
+    vivride_ros/clock.py). A slice whose replay begins after 250 s corrects by 0.6 s, the
+    slice before it (begun before 250 s) by 0.4 s, as the sequential replay: their signatures
+    differ in the clock state (truth: the construction) at every compared step, so the stitch
+    runs the slice on from its predecessor's start (the engine's rule, tested above).
+    (bench/bench_catalog.py --clock-step: the whole catalogue of such an archive against the
+    sequential replay.)"""
+    from vivride_ros.catalog.engine import timing_of
+    from vivride_ros.catalog.plan import assemble, first_full_time, slices
+    from vivride_ros.catalog.tasks import (SettingsSpec, first_data_time, run_slice,
+                                           same_signatures, scan_file)
+    from vivride_ros.scenarios.archive import write_archive
+    from vivride_ros.scenarios.synth import ClockOffset
+
+    a = write_archive(tmp_path / "archive", duration_s=700.0, file_s=350.0, gap_s=None,
+                      fs_hz=10.0, events=((0.328, 0.1, 350.0),), dead_sensor=None, seed=5,
+                      faults=(ClockOffset("deck_2", 0.4, 50.0), ClockOffset("deck_2", 0.2, 250.0)))
+    spec = SettingsSpec()
+    scans = [scan_file(str(f), spec) for f in a.files]
+    t0 = first_data_time([s.path for s in scans], None, spec, scans[0].channels)
+    timing, run_gap_s = timing_of(spec, t0, 200.0, 200.0)
+    arch = assemble(scans, 8.0, run_gap_s)
+    specs = slices(arch, timing, [first_full_time(timing, t0, True)])
+    assert len(specs) == 3 and specs[1].read_start_ns * 1e-9 - a.start_unix_s < 250.0 \
+        < specs[2].read_start_ns * 1e-9 - a.start_unix_s
+    prev, cur = (run_slice(specs[k], spec, scans[0].channels) for k in (1, 2))
+    clock = [(sig[-1], sig2[-1]) for sig, sig2 in zip(prev.tail, cur.head)]
+    assert len(clock) == len(prev.tail) == len(cur.head) > 10
+    for seq, late in clock:
+        got = {k: (c_seq, c_late) for (k, c_seq, _), (_, c_late, _) in zip(seq, late)}
+        assert got["deck_2"] == (400_000, 600_000), got
+        assert {v for k, v in got.items() if k != "deck_2"} == {(0, 0)}
+    assert not same_signatures(cur.head, prev.tail)
+
+
 # -- one event per mode ------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def mode_switch() -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:

@@ -319,6 +319,23 @@ class ClockOffsets:
         out[~np.isfinite(r)] = st.correction_s
         return out
 
+    def memory(self, since_s: float) -> tuple[tuple[str, int, tuple[tuple[int, int], ...]], ...]:
+        """The corrections' state that a replay begun later may not share, for the catalogue's
+        stitch: per input (by key) the correction in force and the corrections taken at a
+        receive time from ``since_s`` on (look-ups of messages fed earlier may still meet
+        those), as (receive time, correction) in integer µs. The rest is a function of the data
+        of the last :data:`RECENT_BINS` bins (its bins, estimates and whether an estimate is
+        consistent), which any replay holding those bins reproduces; which correction is in
+        force is not: it is kept while the offset stays within ``bound_s`` of it, so a clock
+        that moved by less than that since the correction was taken is corrected by another
+        amount in a replay begun after it moved."""
+        def us(x: float) -> int:
+            return round(x * 1e6)
+
+        return tuple((k, us(st.correction_s),
+                      tuple((us(r), us(c)) for r, c in st.changes if r >= since_s))
+                     for k, st in sorted(self._inputs.items()))
+
     def ever_corrected(self, keys: list[str]) -> bool:
         """Whether any of ``keys`` has had a correction other than 0 (in what is kept)."""
         return any(len(st.changes) > 1 for k in keys if (st := self._inputs.get(k)) is not None)

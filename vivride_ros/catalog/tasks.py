@@ -406,7 +406,8 @@ def signature(out: PipelineOutput, rt: Runtime, events: EventTracks | None = Non
     could restrict traffic, whether the node is blind (and since when, for a precautionary
     ``blind_policy``), the advisory hold's memory (not ``since``, which only dates the
     advisory) and the nowcast's choices (:meth:`~vivride_ros.estimation.nowcast.Nowcaster.
-    choices`: components, fits, hysteresis, cadence phase). Times are integer µs (compared
+    choices`: components, fits, hysteresis, cadence phase) and the sensors' clock corrections
+    (:meth:`~vivride_ros.clock.ClockOffsets.memory`). Times are integer µs (compared
     exactly, not within the float tolerance). Two runs whose signatures agree
     (:func:`same_signatures`) over the comparison stretch have converged."""
     resume, held = rt.pipeline.hold.memory()
@@ -430,11 +431,17 @@ def signature(out: PipelineOutput, rt: Runtime, events: EventTracks | None = Non
     # blind: the advisory cannot relax (and, with a precautionary blind_policy, since when)
     blind = (out.blind, exact_time(out.blind_since_s) if rt.settings["blind_policy"] != "hold"
              else None)
+    # the sensors' clock corrections (clock.ClockOffsets.memory): a correction is kept while
+    # the offset stays within the bound of it, so a replay begun after a clock moved by less
+    # corrects by another amount and aligns the samples otherwise; the changes the estimator
+    # window's samples may still be looked up against
+    p = rt.pipeline.tracker.params
+    clocks = rt.pipeline.clocks.memory(float(out.time_s) - p.window_s - 2 * p.update_period_s)
     return (float(out.time_s), out.full_update, out.is_viv, out.stale, out.evidence, blind,
             _content(out.decision), _content(out.advisory), tracks, resume,
             _content(recent[0][1]) if recent else None,
             tuple((exact_time(t), _content(d)) for t, d in recent[1:]), comps,
-            rt.pipeline.nowcast.choices())
+            rt.pipeline.nowcast.choices(), clocks)
 
 
 #: Relative tolerance of the stitch's float comparison: the estimator's sums are not

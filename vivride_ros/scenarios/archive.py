@@ -80,7 +80,7 @@ def write_archive(directory: Path, *, duration_s: float = 1500.0, file_s: float 
                   dead_sensor: str | None = "deck_4", seed: int = 11,
                   start_unix_s: float = 1_767_225_600.0,
                   sensors: tuple[Sequence[str], Sequence[float]] | None = None,
-                  block_s: float = 1.0) -> ArchiveFiles:
+                  block_s: float = 1.0, faults: Sequence[Any] = ()) -> ArchiveFiles:
     """Write the archive into ``directory`` (files ``part_NNN.mcap`` in nested day folders), its
     reference beside it (``<directory>_reference.mcap``) and the reference's truth sidecar
     (``<directory>_reference.truth.json``).
@@ -88,7 +88,8 @@ def write_archive(directory: Path, *, duration_s: float = 1500.0, file_s: float 
     ``events``: lock-ins (:data:`EventSpec`: frequency, peak amplitude, start and, optionally,
     grow, hold and decay times; each on the default bridge's mode nearest its frequency);
     ``gap_s``: (from, to) s without any data; ``dead_sensor`` delivers nothing; ``sensors``:
-    (ids, x_m) instead of the shipped four; ``block_s``: AccelerationBlock length.
+    (ids, x_m) instead of the shipped four; ``block_s``: AccelerationBlock length; ``faults``:
+    more sensor faults (:data:`~vivride_ros.scenarios.synth.Fault`, e.g. a ClockOffset).
     """
     modes = default_bridge_modes()
     ids, x = default_sensors() if sensors is None else (list(sensors[0]), list(sensors[1]))
@@ -96,7 +97,7 @@ def write_archive(directory: Path, *, duration_s: float = 1500.0, file_s: float 
            for e in events]
     res = synthesize(name="archive", duration_s=duration_s, sensor_ids=ids, x_m=x, fs_hz=fs_hz,
                      modes=modes, viv=viv, seed=seed,
-                     faults=[DeadSensor(dead_sensor)] if dead_sensor else [])
+                     faults=([DeadSensor(dead_sensor)] if dead_sensor else []) + list(faults))
     return _write_files(res, directory, file_s, gap_s, block_s, start_unix_s)
 
 
