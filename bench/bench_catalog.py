@@ -35,6 +35,7 @@
 
     .venv/bin/python bench/bench_catalog.py [--hours 1] [--slice-s 900] [--repeat 1] [--onsets 0]
         [--reference REV]
+    .venv/bin/python bench/bench_catalog.py --no-scaling --onsets 12   # section 5 alone
     .venv/bin/python bench/bench_catalog.py --clock-step
 """
 
@@ -156,6 +157,7 @@ def onsets(seeds: int, tmp: Path) -> None:
     p = load_node_yaml(None).tracker
     errs: dict[tuple[float, float, str], list[float]] = {}
     missed = 0
+    outside: list[str] = []
     for seed in range(seeds):
         specs, t = [], 100.0
         for g, d in ((60.0, 600.0), (600.0, 60.0)):
@@ -174,8 +176,12 @@ def onsets(seeds: int, tmp: Path) -> None:
             if len(mine) != 1:
                 missed += 1
                 continue
-            errs.setdefault((spec[0], spec[3], "start"), []).append(mine[0]["start_unix_s"] - up)
-            errs.setdefault((spec[0], spec[5], "end"), []).append(mine[0]["end_unix_s"] - down)
+            for what, ramp, err in (("start", spec[3], mine[0]["start_unix_s"] - up),
+                                    ("end", spec[5], mine[0]["end_unix_s"] - down)):
+                errs.setdefault((spec[0], ramp, what), []).append(err)
+                if abs(err) > 30.0:
+                    outside.append(f"seed {seed}, {spec[0]:.3f} Hz {what} ({ramp:.0f} s): "
+                                   f"{err:+.1f} s")
     print(f"\n5. hindsight dating over {seeds} seeds (error against the truth's gate crossing, s)")
     every = [e for v in errs.values() for e in v]
     for (f, ramp, what), v in sorted(errs.items()):
@@ -184,6 +190,8 @@ def onsets(seeds: int, tmp: Path) -> None:
     inside = sum(abs(e) <= 30.0 for e in every)
     print(f"  all: {inside} of {len(every)} within 30 s, worst {max(every, key=abs):+.1f} s, "
           f"rms {math.sqrt(np.mean(np.square(every))):.1f} s; events not found: {missed}")
+    for line in outside:
+        print(f"  beyond 30 s: {line}")
 
 
 def clock_step(tmp: Path) -> None:
@@ -301,6 +309,8 @@ def main() -> int:
                     help="also date the onset archive's events over N seeds (section 5)")
     ap.add_argument("--reference", metavar="REV", default=None,
                     help="also compare the per-worker rate with REV's code (section 6)")
+    ap.add_argument("--no-scaling", action="store_true",
+                    help="skip sections 1-4 (with --onsets or --reference)")
     ap.add_argument("--clock-step", action="store_true",
                     help="only section 7: a sensor clock that moves within the archive")
     args = ap.parse_args()
@@ -314,6 +324,13 @@ def main() -> int:
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the start")
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
+        if args.no_scaling:
+            if args.onsets:
+                onsets(args.onsets, tmp)
+            if args.reference:
+                long_, sensors = make_archive(tmp, 2 * args.hours, "long")
+                against_reference(args.reference, long_, sensors, args.slice_s, args.repeat, tmp)
+            return 0
         print("writing the archives")
         short, sensors = make_archive(tmp, args.hours, "short")
         long_, _ = make_archive(tmp, 2 * args.hours, "long")

@@ -7,8 +7,8 @@ it holds a sample of that sensor stamped within half a sample period of it (the 
 it is judged on the scan's sketches without another pass over the data, in :mod:`.stamps`).
 Two recordings of the same data (a duplicate file, an overlapping split: the same bytes) do not
 conflict and are merged message by message as before. Files whose log-time ranges overlap are
-compared (:func:`pair_conflict`); the few windows the sketches cannot settle are read from the
-two files, one Dask task per such pair.
+compared (:func:`pair_conflict`, one Dask task per pair, on the sketches the scan left on the
+cluster); the few windows the sketches cannot settle are read from the two files.
 
 Policies: ``refuse`` (the default: the command exits 2 naming both files and the first
 conflicting time), ``first`` (the earlier file's data wins: the later file's messages logged in

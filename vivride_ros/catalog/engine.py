@@ -20,10 +20,10 @@ from dataclasses import dataclass, field, replace
 from typing import Any, TextIO
 
 from ..mapping import MappingCounts
-from .conflicts import Conflict, needs_read, overlapping_pairs, pair_conflict, resolve
+from .conflicts import Conflict, overlapping_pairs, pair_conflict, resolve
 from .plan import Archive, Timing, assemble, continuation, discover, first_full_time, slices
 from .tasks import (FileScan, SettingsSpec, SliceResult, first_data_time, run_baseline, run_slice,
-                    same_signatures, scan_file, settings_of)
+                    same_signatures, scan_file, settings_of, sketch_of, without_sketch)
 
 
 @dataclass
@@ -111,26 +111,22 @@ def _gather(client: Any, futures: list[Any], progress: Progress) -> list[Any]:
     return client.gather(futures)
 
 
-def find_conflicts(client: Any, arch: Archive, topics: Sequence[str]) -> list[Conflict]:
+def find_conflicts(client: Any, arch: Archive, topics: Sequence[str],
+                   sketches: dict[str, Any] | None = None) -> list[Conflict]:
     """The conflicts between the archive's files whose log-time ranges overlap, in archive order
-    of their later file (:mod:`.conflicts`): judged on the scans' sketches here, and one task
-    per pair whose sketches leave windows that only the messages settle."""
+    of their later file (:mod:`.conflicts`): one task per such pair, judged on the two files'
+    sketches (``sketches``: path -> the future of its scan's sketches, kept on the cluster;
+    None: the scans' own), reading the files only over the windows those leave unsettled."""
     pairs = overlapping_pairs([(f.first_ns, f.last_ns) for f in arch.files])
-    got: list[Any] = []  # per pair: the result, or the index of its task's future
-    futs: list[Any] = []
-    for i, j, _, _ in pairs:
-        a, b = arch.files[i], arch.files[j]
-        args = (a.path, b.path, list(topics), a.sketch, b.sketch)
-        if needs_read(a.sketch, b.sketch):
-            futs.append(client.submit(pair_conflict, *args, pure=False))
-            got.append(len(futs) - 1)
-        else:
-            got.append(pair_conflict(*args))  # (the sketches settle it: nothing read)
-    read = client.gather(futs)
+
+    def sketch(f: FileScan) -> Any:
+        return f.sketch if sketches is None else sketches[f.path]
+
+    futs = [client.submit(pair_conflict, arch.files[i].path, arch.files[j].path, list(topics),
+                          sketch(arch.files[i]), sketch(arch.files[j]), pure=False)
+            for i, j, _, _ in pairs]
     out = []
-    for (i, j, lo, hi), g in zip(pairs, got):
-        if isinstance(g, int):
-            g = read[g]
+    for (i, j, lo, hi), g in zip(pairs, client.gather(futs)):
         if g is not None:
             out.append(Conflict(arch.files[j].path, arch.files[i].path, g[0], g[1], g[2],
                                 lo, hi))
@@ -149,7 +145,11 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     t_start = time.perf_counter()
     files, missing = discover(paths)
     futures = client.map(scan_file, files, spec=spec, pure=False)
-    scans: list[FileScan] = _gather(client, futures, Progress(progress, "scan", len(futures)))
+    # the sketches (the conflict check's input) stay on the cluster; the client gathers the rest
+    sketches = {p: client.submit(sketch_of, f, pure=False) for p, f in zip(files, futures)}
+    light = [client.submit(without_sketch, f, pure=False) for f in futures]
+    del futures
+    scans: list[FileScan] = _gather(client, light, Progress(progress, "scan", len(light)))
     settings = settings_of(spec)
     p = settings.tracker
     # the run gap needs the timing (schedule), which needs t0: use a placeholder t0 first
@@ -162,7 +162,8 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
         return run
     channels = _union_channels(arch.files)
     drops: tuple[tuple[str, int, int], ...] = ()
-    run.conflicts = find_conflicts(client, arch, [c.topic for c in channels])
+    run.conflicts = find_conflicts(client, arch, [c.topic for c in channels], sketches)
+    del sketches  # (released on the cluster)
     if run.conflicts:
         if on_conflict == "refuse":
             run.refused = True

@@ -32,6 +32,8 @@ from collections import deque
 from collections.abc import Hashable, Iterable, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
+
 #: Width of a sketch bucket on the header-stamp clock, ns.
 BUCKET_NS = 10 * 10**9
 #: Messages stamped within this long of a stream's first or last stamp are kept exactly, ns.
@@ -66,34 +68,51 @@ def digest(data: bytes) -> bytes:
 
 @dataclass
 class StreamSketch:
-    """One sensor's messages in one file on the stamp clock (see the module)."""
+    """One sensor's messages in one file on the stamp clock (see the module), in arrays (a few
+    tens of bytes per bucket and per edge message)."""
 
     first_ns: int
     last_ns: int
     count: int
     period_ns: int  # median stamp spacing (0: one message)
-    #: bucket index -> (messages, digest sum mod 2^128, first log time, last log time)
-    buckets: dict[int, tuple[int, int, int, int]]
-    head: list[tuple[int, bytes]]  # (stamp, digest) of every message stamped < head_to_ns
+    bucket_index: np.ndarray  # int64, sorted: stamp // BUCKET_NS of the buckets with messages
+    bucket_count: np.ndarray  # int64: their messages
+    bucket_sum: np.ndarray  # (n, 16) uint8: their digests' sum mod 2^128, little-endian
+    bucket_log: np.ndarray  # (n, 2) int64: their first and last log time
+    head_ns: np.ndarray  # int64 stamps of every message stamped < head_to_ns, sorted
+    head_digest: np.ndarray  # (n, 16) uint8: their digests
     head_to_ns: int
-    tail: list[tuple[int, bytes]]  # (stamp, digest) of every message stamped >= tail_from_ns
+    tail_ns: np.ndarray  # ... of every message stamped >= tail_from_ns
+    tail_digest: np.ndarray
     tail_from_ns: int
+
+    def bucket(self, k: int) -> tuple[int, bytes]:
+        """(messages, digest sum) of bucket ``k`` ((0, b"") when empty)."""
+        i = int(np.searchsorted(self.bucket_index, k))
+        if i < len(self.bucket_index) and self.bucket_index[i] == k:
+            return int(self.bucket_count[i]), self.bucket_sum[i].tobytes()
+        return 0, b""
 
     def covers_exactly(self, lo: int, hi: int) -> list[tuple[int, bytes]] | None:
         """The exact (stamp, digest) list of [lo, hi] when an edge list holds all of it."""
         if lo >= self.first_ns and hi < self.head_to_ns:
-            return self.head
+            return [(int(t), d.tobytes()) for t, d in zip(self.head_ns, self.head_digest)]
         if lo >= self.tail_from_ns:
-            return self.tail
+            return [(int(t), d.tobytes()) for t, d in zip(self.tail_ns, self.tail_digest)]
         return None
 
     def log_range(self, lo: int, hi: int) -> tuple[int, int] | None:
         """The log times of the messages stamped in [lo, hi], as far as the buckets tell."""
-        got = [self.buckets[k] for k in range(lo // BUCKET_NS, hi // BUCKET_NS + 1)
-               if k in self.buckets]
-        if not got:
+        a, b = np.searchsorted(self.bucket_index, [lo // BUCKET_NS, hi // BUCKET_NS + 1])
+        if b <= a:
             return None
-        return min(g[2] for g in got), max(g[3] for g in got)
+        return int(self.bucket_log[a:b, 0].min()), int(self.bucket_log[a:b, 1].max())
+
+
+def _edge(rows: list[tuple[int, bytes]]) -> tuple[np.ndarray, np.ndarray]:
+    ns = np.array([t for t, _ in rows], dtype=np.int64)
+    d = np.frombuffer(b"".join(x for _, x in rows), dtype=np.uint8).reshape(-1, 16)
+    return ns, d
 
 
 @dataclass
@@ -159,9 +178,15 @@ class Sketcher:
                 head = [x for x in head if x[0] < head_to]
             tail_from = max(a.last - EDGE_NS, a.tail_lost + 1)  # (bounded: covers less)
             tail = sorted(x for x in a.tail if x[0] >= tail_from)
-            out[key] = StreamSketch(a.first, a.last, a.count, period,
-                                    {k: (v[0], v[1], v[2], v[3]) for k, v in a.buckets.items()},
-                                    head, head_to, tail, tail_from)
+            keys = sorted(a.buckets)
+            b = [a.buckets[k] for k in keys]
+            sums = b"".join(v[1].to_bytes(16, "little") for v in b)
+            out[key] = StreamSketch(
+                a.first, a.last, a.count, period, np.array(keys, dtype=np.int64),
+                np.array([v[0] for v in b], dtype=np.int64),
+                np.frombuffer(sums, dtype=np.uint8).reshape(-1, 16),
+                np.array([(v[2], v[3]) for v in b], dtype=np.int64).reshape(-1, 2),
+                *_edge(head), head_to, *_edge(tail), tail_from)
         return out
 
 
@@ -224,7 +249,7 @@ def compare_sketches(earlier: dict[Key, StreamSketch], later: dict[Key, StreamSk
                 break
             whole = all(x.first_ns <= k * BUCKET_NS and x.last_ns >= (k + 1) * BUCKET_NS - 1
                         for x in (a, b))
-            if whole and a.buckets.get(k, (0, 0))[:2] == b.buckets.get(k, (0, 0))[:2]:
+            if whole and a.bucket(k) == b.bucket(k):
                 continue  # the same messages
             ea, eb = a.covers_exactly(s, e), b.covers_exactly(s, e)
             if ea is None or eb is None:

@@ -11,7 +11,7 @@ import hashlib
 import heapq
 import math
 from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -150,6 +150,17 @@ def scan_file(path: str, spec: SettingsSpec) -> FileScan:
         return FileScan(path, "unreadable", str(exc)[:500])
     except Exception as exc:  # noqa: BLE001 - a crafted file must not stop the archive
         return FileScan(path, "unreadable", f"{type(exc).__name__}: {str(exc)[:400]}")
+
+
+def sketch_of(scan: FileScan) -> dict[tuple[str, str], StreamSketch]:
+    """A scan's sketches (a task: they stay on the cluster for the conflict check)."""
+    return scan.sketch
+
+
+def without_sketch(scan: FileScan) -> FileScan:
+    """A scan without its sketches (what the client gathers: its memory does not grow with
+    the archive's sketches)."""
+    return replace(scan, sketch={})
 
 
 # -- the merged message stream -------------------------------------------------------------------
