@@ -357,6 +357,12 @@ def test_config_errors_exit_2_naming_the_key(tmp_path: Path) -> None:
     proc = run(vivride_cmd("catalog", str(tmp_path), "--out", str(tmp_path / "o"),
                            "--workers", "0"))
     assert proc.returncode == 2 and "--workers" in proc.stderr
+    # a warm-up shorter than the state the stitch does not compare needs (docs/catalogue.md:
+    # 2 x 90 s + the longest crossing 148.5 s + hold_s 300 s = 628.5 s)
+    proc = run(vivride_cmd("catalog", str(tmp_path), "--out", str(tmp_path / "o"),
+                           "--warmup-s", "628"))
+    assert proc.returncode == 2 and "--warmup-s: at least 628.5 s" in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr and not (tmp_path / "o").exists()
 
 
 def test_one_task_slice_is_the_sequential_replay(archive: Any, sequential: Any, cluster: Any) -> None:

@@ -103,6 +103,15 @@ def timing_of(spec: SettingsSpec, t0_s: float, slice_s: float | None,
     return t, run_gap_s
 
 
+def min_warmup_s(spec: SettingsSpec) -> float:
+    """The shortest first warm-up a slice may be given: the default (2 x ``window_s`` + the
+    longest crossing time + ``hold_s``). Shorter, the comfort over a crossing (the exposure
+    history of the amplitudes of now, which the stitch's signature does not hold) can differ
+    from the sequential replay's without the stitch seeing it: with 200 s on a 900 s archive at
+    10 Hz, rows' ``*_msi_percent`` differed by up to 1.4e-2 relative."""
+    return timing_of(spec, 0.0, None, None)[0].warmup_s
+
+
 def _gather(client: Any, futures: list[Any], progress: Progress) -> list[Any]:
     from distributed import as_completed
 
@@ -143,6 +152,9 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     (:mod:`.conflicts`) are refused (``refused``: nothing catalogued) unless ``on_conflict`` is
     ``first`` or ``skip-later``."""
     t_start = time.perf_counter()
+    if warmup_s is not None and warmup_s < min_warmup_s(spec):
+        raise ValueError(f"warmup_s: at least {min_warmup_s(spec):g} s (min_warmup_s), got "
+                         f"{warmup_s:g}")
     files, missing = discover(paths)
     futures = client.map(scan_file, files, spec=spec, pure=False)
     # the sketches (the conflict check's input) stay on the cluster; the client gathers the rest

@@ -96,7 +96,14 @@ def run(args: argparse.Namespace) -> int:
         rt = fresh_runtime(spec)  # validates every file the settings name, here, once
     except ConfigError as exc:
         return config_error(prog, exc)
-    from ..catalog.engine import run_catalog
+    from ..catalog.engine import min_warmup_s, run_catalog
+
+    least = min_warmup_s(spec)
+    if args.warmup_s is not None and args.warmup_s < least:
+        return fail(prog, f"--warmup-s: at least {least:g} s with these settings (2 x "
+                    "estimator.window_s + the longest crossing time + hold_s: the comfort over a "
+                    "crossing reads state the stitch does not compare), got "
+                    f"{args.warmup_s:g}")
     from ..catalog.output import write_catalog
 
     progress = None if args.quiet else sys.stderr
