@@ -28,15 +28,15 @@ from __future__ import annotations
 import bisect
 import hashlib
 import struct
-from collections import deque
 from collections.abc import Hashable, Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 #: Width of a sketch bucket on the header-stamp clock, ns.
 BUCKET_NS = 10 * 10**9
-#: Messages stamped within this long of a stream's first or last stamp are kept exactly, ns.
+#: Messages stamped within this long of a stream's first or last stamp are kept exactly, ns
+#: (at most BUCKET_NS: the tail is kept as the last two buckets' messages).
 EDGE_NS = 10 * 10**9
 #: At most this many messages per stream end are kept exactly (the covered time ends there).
 EDGE_MAX = 20_000
@@ -115,59 +115,114 @@ def _edge(rows: list[tuple[int, bytes]]) -> tuple[np.ndarray, np.ndarray]:
     return ns, d
 
 
-@dataclass
+_LE = struct.Struct("<iII")
+_BE = struct.Struct(">iII")
+
+
 class _Acc:
-    first: int
-    last: int
-    count: int = 0
-    stamps: list[int] = field(default_factory=list)
-    buckets: dict[int, list[int]] = field(default_factory=dict)
-    head: list[tuple[int, bytes]] = field(default_factory=list)
-    tail: deque[tuple[int, bytes]] = field(default_factory=deque)
-    tail_lost: int = -(1 << 62)  # the largest stamp dropped from the tail by its bound
+    """One stream's sketch while its file is read (the current bucket kept apart: messages come
+    mostly in stamp order)."""
+
+    __slots__ = ("first", "last", "count", "stamps", "buckets", "head", "top", "top_list",
+                 "below", "tail_lost", "k", "kn", "ksum", "klo", "khi")
+
+    def __init__(self, stamp: int) -> None:
+        self.first = self.last = stamp
+        self.count = 0
+        self.stamps: list[int] = []
+        self.buckets: dict[int, list[int]] = {}
+        self.head: list[tuple[int, bytes]] = []
+        # the tail: the messages of the highest bucket and of the one below it (EDGE_NS is at
+        # most BUCKET_NS: the last EDGE_NS lie in those two)
+        self.top = stamp // BUCKET_NS
+        self.top_list: list[tuple[int, bytes]] = []
+        self.below: list[tuple[int, bytes]] = []
+        self.tail_lost = -(1 << 62)  # the largest stamp dropped from the tail by its bound
+        self.k: int | None = None  # the current bucket: index, messages, digest sum, log times
+        self.kn = self.ksum = self.klo = self.khi = 0
+
+    def flush(self) -> None:
+        """The current bucket into the others."""
+        if self.k is None:
+            return
+        b = self.buckets.get(self.k)
+        if b is None:
+            self.buckets[self.k] = [self.kn, self.ksum % _MOD, self.klo, self.khi]
+        else:
+            b[0] += self.kn
+            b[1] = (b[1] + self.ksum) % _MOD
+            b[2], b[3] = min(b[2], self.klo), max(b[3], self.khi)
+        self.k = None
 
 
 class Sketcher:
     """Builds the sketches of one file's streams message by message (in the scan's pass)."""
 
     def __init__(self) -> None:
-        self._acc: dict[Key, _Acc] = {}
+        self._acc: dict[tuple[str, bytes], _Acc] = {}  # (topic, frame_id's bytes)
 
     def add(self, topic: str, data: bytes, log_time_ns: int) -> None:
-        h = parse_header(data)
-        if h is None:
+        """One message (:func:`parse_header`'s rule: no header, not sketched)."""
+        if len(data) < 16 or data[0] != 0:
             return
-        stamp, frame, _ = h
-        key = (topic, frame)
+        e = data[1]
+        if e == 1:
+            sec, nsec, n = _LE.unpack_from(data, 4)
+        elif e == 0:
+            sec, nsec, n = _BE.unpack_from(data, 4)
+        else:
+            return
+        if n == 0 or 16 + n > len(data) or nsec >= 1_000_000_000:
+            return
+        stamp = sec * 1_000_000_000 + nsec
+        key = (topic, bytes(data[16:15 + n]))
         a = self._acc.get(key)
         if a is None:
-            a = self._acc[key] = _Acc(stamp, stamp)
-        d = digest(data)
+            a = self._acc[key] = _Acc(stamp)
+        d = hashlib.blake2b(data, digest_size=16).digest()
         a.count += 1
-        a.first, a.last = min(a.first, stamp), max(a.last, stamp)
-        if len(a.stamps) < PERIOD_STAMPS:
+        if stamp < a.first:
+            a.first = stamp
+        elif stamp > a.last:
+            a.last = stamp
+        if a.count <= PERIOD_STAMPS:
             a.stamps.append(stamp)
-        b = a.buckets.get(stamp // BUCKET_NS)
+        k = stamp // BUCKET_NS
         v = int.from_bytes(d, "little")
-        if b is None:
-            a.buckets[stamp // BUCKET_NS] = [1, v, log_time_ns, log_time_ns]
+        if k == a.k:
+            a.kn += 1
+            a.ksum += v
+            if log_time_ns < a.klo:
+                a.klo = log_time_ns
+            elif log_time_ns > a.khi:
+                a.khi = log_time_ns
         else:
-            b[0] += 1
-            b[1] = (b[1] + v) % _MOD
-            b[2], b[3] = min(b[2], log_time_ns), max(b[3], log_time_ns)
+            a.flush()
+            a.k, a.kn, a.ksum, a.klo, a.khi = k, 1, v, log_time_ns, log_time_ns
         if stamp < a.first + EDGE_NS:
             a.head.append((stamp, d))
             if len(a.head) > 2 * EDGE_MAX:
                 a.head = sorted(a.head)[:EDGE_MAX + 1]
-        a.tail.append((stamp, d))
-        while a.tail and a.tail[0][0] < a.last - EDGE_NS:
-            a.tail.popleft()
-        if len(a.tail) > EDGE_MAX:
-            a.tail_lost = max(a.tail_lost, a.tail.popleft()[0])
+        if k == a.top:
+            a.top_list.append((stamp, d))
+            if len(a.top_list) > EDGE_MAX:  # (bounded: the exact tail covers less)
+                a.top_list.sort()
+                a.tail_lost = max(a.tail_lost, a.top_list.pop(0)[0])
+                a.below = []
+        elif k > a.top:
+            a.below = a.top_list if k == a.top + 1 else []
+            a.top, a.top_list = k, [(stamp, d)]
+        elif k == a.top - 1:
+            a.below.append((stamp, d))
+            if len(a.below) > EDGE_MAX:
+                a.below.sort()
+                a.tail_lost = max(a.tail_lost, a.below.pop(0)[0])
 
     def sketches(self) -> dict[Key, StreamSketch]:
         out = {}
-        for key, a in self._acc.items():
+        for (topic, frame), a in self._acc.items():
+            a.flush()
+            key = (topic, frame.decode("utf-8", "replace"))
             s = sorted(a.stamps)
             gaps = sorted(y - x for x, y in zip(s, s[1:]) if y > x)
             period = gaps[len(gaps) // 2] if gaps else 0
@@ -177,7 +232,7 @@ class Sketcher:
                 head_to, head = head[EDGE_MAX][0], head[:EDGE_MAX]
                 head = [x for x in head if x[0] < head_to]
             tail_from = max(a.last - EDGE_NS, a.tail_lost + 1)  # (bounded: covers less)
-            tail = sorted(x for x in a.tail if x[0] >= tail_from)
+            tail = sorted(x for x in a.below + a.top_list if x[0] >= tail_from)
             keys = sorted(a.buckets)
             b = [a.buckets[k] for k in keys]
             sums = b"".join(v[1].to_bytes(16, "little") for v in b)
