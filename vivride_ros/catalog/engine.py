@@ -20,10 +20,10 @@ from dataclasses import dataclass, field, replace
 from typing import Any, TextIO
 
 from ..mapping import MappingCounts
-from .conflicts import Conflict, first_conflict, overlapping_pairs, resolve
+from .conflicts import Conflict, overlapping_pairs, pair_conflict, resolve
 from .plan import Archive, Timing, assemble, continuation, discover, first_full_time, slices
 from .tasks import (FileScan, SettingsSpec, SliceResult, first_data_time, run_baseline, run_slice,
-                    same_signatures, scan_file, settings_of)
+                    same_signatures, scan_file, settings_of, sketch_of, without_sketch)
 
 
 @dataclass
@@ -103,6 +103,15 @@ def timing_of(spec: SettingsSpec, t0_s: float, slice_s: float | None,
     return t, run_gap_s
 
 
+def min_warmup_s(spec: SettingsSpec) -> float:
+    """The shortest first warm-up a slice may be given: the default (2 x ``window_s`` + the
+    longest crossing time + ``hold_s``). Shorter, the comfort over a crossing (the exposure
+    history of the amplitudes of now, which the stitch's signature does not hold) can differ
+    from the sequential replay's without the stitch seeing it: with 200 s on a 900 s archive at
+    10 Hz, rows' ``*_msi_percent`` differed by up to 1.4e-2 relative."""
+    return timing_of(spec, 0.0, None, None)[0].warmup_s
+
+
 def _gather(client: Any, futures: list[Any], progress: Progress) -> list[Any]:
     from distributed import as_completed
 
@@ -111,16 +120,24 @@ def _gather(client: Any, futures: list[Any], progress: Progress) -> list[Any]:
     return client.gather(futures)
 
 
-def find_conflicts(client: Any, arch: Archive, topics: Sequence[str]) -> list[Conflict]:
-    """The conflicts between the archive's files whose log-time ranges overlap (one task per
-    pair), in archive order of their later file (:mod:`.conflicts`)."""
+def find_conflicts(client: Any, arch: Archive, topics: Sequence[str],
+                   sketches: dict[str, Any] | None = None) -> list[Conflict]:
+    """The conflicts between the archive's files whose log-time ranges overlap, in archive order
+    of their later file (:mod:`.conflicts`): one task per such pair, judged on the two files'
+    sketches (``sketches``: path -> the future of its scan's sketches, kept on the cluster;
+    None: the scans' own), reading the files only over the windows those leave unsettled."""
     pairs = overlapping_pairs([(f.first_ns, f.last_ns) for f in arch.files])
-    futs = [client.submit(first_conflict, arch.files[i].path, arch.files[j].path, list(topics),
-                          lo, hi, pure=False) for i, j, lo, hi in pairs]
+
+    def sketch(f: FileScan) -> Any:
+        return f.sketch if sketches is None else sketches[f.path]
+
+    futs = [client.submit(pair_conflict, arch.files[i].path, arch.files[j].path, list(topics),
+                          sketch(arch.files[i]), sketch(arch.files[j]), pure=False)
+            for i, j, _, _ in pairs]
     out = []
-    for (i, j, lo, hi), got in zip(pairs, client.gather(futs)):
-        if got is not None:
-            out.append(Conflict(arch.files[j].path, arch.files[i].path, got[0], got[1], got[2],
+    for (i, j, lo, hi), g in zip(pairs, client.gather(futs)):
+        if g is not None:
+            out.append(Conflict(arch.files[j].path, arch.files[i].path, g[0], g[1], g[2],
                                 lo, hi))
     return sorted(out, key=lambda c: [f.path for f in arch.files].index(c.path))
 
@@ -135,9 +152,16 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     (:mod:`.conflicts`) are refused (``refused``: nothing catalogued) unless ``on_conflict`` is
     ``first`` or ``skip-later``."""
     t_start = time.perf_counter()
+    if warmup_s is not None and warmup_s < min_warmup_s(spec):
+        raise ValueError(f"warmup_s: at least {min_warmup_s(spec):g} s (min_warmup_s), got "
+                         f"{warmup_s:g}")
     files, missing = discover(paths)
     futures = client.map(scan_file, files, spec=spec, pure=False)
-    scans: list[FileScan] = _gather(client, futures, Progress(progress, "scan", len(futures)))
+    # the sketches (the conflict check's input) stay on the cluster; the client gathers the rest
+    sketches = {p: client.submit(sketch_of, f, pure=False) for p, f in zip(files, futures)}
+    light = [client.submit(without_sketch, f, pure=False) for f in futures]
+    del futures
+    scans: list[FileScan] = _gather(client, light, Progress(progress, "scan", len(light)))
     settings = settings_of(spec)
     p = settings.tracker
     # the run gap needs the timing (schedule), which needs t0: use a placeholder t0 first
@@ -150,7 +174,8 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
         return run
     channels = _union_channels(arch.files)
     drops: tuple[tuple[str, int, int], ...] = ()
-    run.conflicts = find_conflicts(client, arch, [c.topic for c in channels])
+    run.conflicts = find_conflicts(client, arch, [c.topic for c in channels], sketches)
+    del sketches  # (released on the cluster)
     if run.conflicts:
         if on_conflict == "refuse":
             run.refused = True
