@@ -11,7 +11,7 @@ import hashlib
 import heapq
 import math
 from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -24,6 +24,7 @@ from ..pipeline import MINOR_CRITICALITY, PipelineOutput
 from ..replay import NoAccelerometerData, input_channels, replay, wind_channels
 from ..runtime import Runtime, build_pipeline, default_input_topics
 from ..settings import Settings, load_node_yaml
+from .stamps import Sketcher, StreamSketch
 from .steps import EventTracks, StepRecorder, exact_time, row_of  # noqa: F401 (row_of: API)
 from ..wind.tables import WindSamples
 
@@ -93,6 +94,8 @@ class FileScan:
     digest: str = ""
     topics: dict[str, int] = field(default_factory=dict)
     channels: list[Any] = field(default_factory=list)  # ChannelInfo of the input channels
+    #: each sensor's messages on the stamp clock (catalog.stamps: the conflict rule's input)
+    sketch: dict[tuple[str, str], StreamSketch] = field(default_factory=dict)
 
     @property
     def usable(self) -> bool:
@@ -101,7 +104,8 @@ class FileScan:
 
 def scan_file(path: str, spec: SettingsSpec) -> FileScan:
     """Scan ``path``: its input channels (the node's topics and types), the log-time range of
-    their messages and a digest of them (topic, log time, bytes). Never raises for a bad file."""
+    their messages, a digest of them (topic, log time, bytes) and, in the same pass, each
+    sensor's sketch on the stamp clock (:mod:`.stamps`). Never raises for a bad file."""
     try:
         settings = settings_of(spec)
         inputs = InputMap(sensors_of(spec), default_input_topics(settings), resolve_topic)
@@ -122,7 +126,9 @@ def scan_file(path: str, spec: SettingsSpec) -> FileScan:
         first = last = 0
         n = 0
         topics: dict[str, int] = {}
+        sketcher = Sketcher()
         for msg in read_messages(path, topics=[c.topic for c in used], report=report):
+            sketcher.add(msg.topic, msg.data, msg.log_time_ns)
             if n == 0:
                 first = msg.log_time_ns
             last = max(last, msg.log_time_ns)
@@ -138,11 +144,23 @@ def scan_file(path: str, spec: SettingsSpec) -> FileScan:
         status, reason = "ok", ""
         if report.truncated or report.error:
             status, reason = "damaged", f"{report.error or 'truncated'} (its readable part is used)"
-        return FileScan(path, status, reason, first, last, n, h.hexdigest(), topics, used)
+        return FileScan(path, status, reason, first, last, n, h.hexdigest(), topics, used,
+                        sketcher.sketches())
     except (BagReadError, NoAccelerometerData, OSError, ValueError) as exc:
         return FileScan(path, "unreadable", str(exc)[:500])
     except Exception as exc:  # noqa: BLE001 - a crafted file must not stop the archive
         return FileScan(path, "unreadable", f"{type(exc).__name__}: {str(exc)[:400]}")
+
+
+def sketch_of(scan: FileScan) -> dict[tuple[str, str], StreamSketch]:
+    """A scan's sketches (a task: they stay on the cluster for the conflict check)."""
+    return scan.sketch
+
+
+def without_sketch(scan: FileScan) -> FileScan:
+    """A scan without its sketches (what the client gathers: its memory does not grow with
+    the archive's sketches)."""
+    return replace(scan, sketch={})
 
 
 # -- the merged message stream -------------------------------------------------------------------
@@ -399,7 +417,8 @@ def signature(out: PipelineOutput, rt: Runtime, events: EventTracks | None = Non
     could restrict traffic, whether the node is blind (and since when, for a precautionary
     ``blind_policy``), the advisory hold's memory (not ``since``, which only dates the
     advisory) and the nowcast's choices (:meth:`~vivride_ros.estimation.nowcast.Nowcaster.
-    choices`: components, fits, hysteresis, cadence phase). Times are integer µs (compared
+    choices`: components, fits, hysteresis, cadence phase) and the sensors' clock corrections
+    (:meth:`~vivride_ros.clock.ClockOffsets.memory`). Times are integer µs (compared
     exactly, not within the float tolerance). Two runs whose signatures agree
     (:func:`same_signatures`) over the comparison stretch have converged."""
     resume, held = rt.pipeline.hold.memory()
@@ -423,11 +442,17 @@ def signature(out: PipelineOutput, rt: Runtime, events: EventTracks | None = Non
     # blind: the advisory cannot relax (and, with a precautionary blind_policy, since when)
     blind = (out.blind, exact_time(out.blind_since_s) if rt.settings["blind_policy"] != "hold"
              else None)
+    # the sensors' clock corrections (clock.ClockOffsets.memory): a correction is kept while
+    # the offset stays within the bound of it, so a replay begun after a clock moved by less
+    # corrects by another amount and aligns the samples otherwise; the changes the estimator
+    # window's samples may still be looked up against
+    p = rt.pipeline.tracker.params
+    clocks = rt.pipeline.clocks.memory(float(out.time_s) - p.window_s - 2 * p.update_period_s)
     return (float(out.time_s), out.full_update, out.is_viv, out.stale, out.evidence, blind,
             _content(out.decision), _content(out.advisory), tracks, resume,
             _content(recent[0][1]) if recent else None,
             tuple((exact_time(t), _content(d)) for t, d in recent[1:]), comps,
-            rt.pipeline.nowcast.choices())
+            rt.pipeline.nowcast.choices(), clocks)
 
 
 #: Relative tolerance of the stitch's float comparison: the estimator's sums are not
