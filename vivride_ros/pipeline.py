@@ -457,7 +457,8 @@ class Pipeline:
         self._new_estimation(self.tracker.params)
         self.clocks.reset()
         if self.wind is not None:  # (the anemometers' bins are in the old time too)
-            self.wind.input.clocks.reset()
+            for clocks in self.wind.input.clocks.values():
+                clocks.reset()
         self._received_in = -math.inf
         self.hold.step(None, jump[1])
         if self._schedule is not None:

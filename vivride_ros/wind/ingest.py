@@ -10,10 +10,10 @@ offline; each is judged on its own, in arrival order, by the rules the accelerom
 
 * a message that does not decode is one counted decode error (the last reason kept);
 * each anemometer's clock offset is estimated and its stamps corrected by the accelerometers'
-  rule (:class:`~vivride_ros.clock.ClockOffsets`, one estimate per anemometer: freshest stamp
-  per 1-s receive bin, median of 5 bins, consistent within ``clock_offset_bound_s``), before
-  they are judged: an anemometer whose logger runs seconds ahead is moved onto the receive
-  clock, not refused;
+  rule (:class:`~vivride_ros.clock.ClockOffsets`, one per anemometer, on its own: freshest
+  stamp per 1-s receive bin, median of 5 bins, consistent within ``clock_offset_bound_s``),
+  before they are judged: an anemometer whose logger runs seconds ahead (outside the stamp
+  window) is moved onto the receive clock, not refused;
 * a (corrected) stamp outside ``[received - stamp_past_tolerance_s, received +
   stamp_future_tolerance_s]`` is refused and counted (the node clock live, the log time
   offline; not judged while the clock has not started);
@@ -225,10 +225,14 @@ class WindInput:
         self.future_s = float(stamp_future_tolerance_s)
         self.past_s = float(stamp_past_tolerance_s)
         self._min_dt = 1.0 / MAX_WIND_RATE_HZ
-        #: each anemometer's clock offset and the correction of its stamps (by anemometer id;
-        #: apart from the accelerometers': wind never moves their frame)
-        self.clocks = ClockOffsets(clock if clock is not None else ClockParams(
-            past_s=self.past_s, future_s=self.future_s))
+        #: each anemometer's clock offset and the correction of its stamps, one estimate per
+        #: anemometer on its own: a wind statistic needs its stamps plausible against the
+        #: receive clock, not aligned with other inputs' (so an anemometer is corrected only
+        #: when its offset lies outside the stamp window, and the order in which anemometers
+        #: are decoded cannot matter); apart from the accelerometers' (wind never moves them)
+        params = clock if clock is not None else ClockParams(past_s=self.past_s,
+                                                             future_s=self.future_s)
+        self.clocks = {aid: ClockOffsets(params) for aid in self.anemometers}
 
     @property
     def topics(self) -> dict[str, str | None]:
@@ -373,7 +377,7 @@ class WindInput:
             return 0
         # the anemometer's clock estimate fed in arrival order; its stamps corrected before
         # they are judged (a message without a receive time is neither fed nor judged)
-        t = t - self.clocks.take_many(a.config.id, r, t - r)
+        t = t - self.clocks[a.config.id].take_many(a.config.id, r, t - r)
         d = t - r  # (NaN where either is: judged below)
         ok = (d >= -self.past_s) & (d <= self.future_s)
         if not ok.all():  # a stamp refused, or a receive time not known (not judged)

@@ -247,7 +247,7 @@ class WindMonitor:
             values[f"{tag}speed_mps"] = f"{s.speed_mps:.2f}"
             values[f"{tag}direction_deg"] = f"{s.direction_deg:.1f}"
             values[f"{tag}turbulence_intensity"] = f"{s.turbulence_intensity:.3f}"
-        clock = self.input.clocks.status(a.config.id)  # its offset, as an accelerometer's
+        clock = self.input.clocks[a.config.id].status(a.config.id)  # as an accelerometer's
         level, msg = with_clock_status(level, msg, clock)
         values.update(clock.values())
         return AnemometerReport(a.config.id, level, msg, values, win, ten)
