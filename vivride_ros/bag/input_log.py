@@ -31,6 +31,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from .cdr_fast import header_stamp_s
 from .mcap_io import ARRIVAL_ORDER_KEY, BagWriter
 from .qos import StoredQos
 
@@ -50,12 +51,9 @@ def clock_step_bytes(t_s: float) -> bytes:
 
 
 def clock_step_time_s(data: bytes) -> float | None:
-    """The step time of a :data:`CLOCK_STEP_TOPIC` record, s (None: not one)."""
-    if len(data) < 12:
-        return None
-    sec, nsec = struct.unpack_from("<iI", data, 4) if data[1] == 1 else \
-        struct.unpack_from(">iI", data, 4)
-    return sec + nsec * 1e-9
+    """The step time of a :data:`CLOCK_STEP_TOPIC` record, s (None: not one). A Time's CDR is
+    the first field of a Header's, so this is :func:`~vivride_ros.bag.cdr_fast.header_stamp_s`."""
+    return header_stamp_s(data)
 
 
 class InputLogError(Exception):
