@@ -42,6 +42,9 @@ from .bag.cdr_fast import (
     decode_imu_many,
     decode_vector_rows,
 )
+from .coalesce import COALESCE_MAX as _COALESCE_MAX  # noqa: F401 (its old name)
+from .coalesce import BlockRun, ImuRun
+from .coalesce import decode_raw_samples as _decode_raw  # noqa: F401 (its old name)
 from .estimation.buffer import MAX_BLOCK_SAMPLES, MAX_SAMPLE_RATE_HZ
 from .estimation.gravity import GravityCheck
 from .estimation.observability import Observability
@@ -50,8 +53,6 @@ from .wind.monitor import WindMonitor, WindReport
 #: Axis used for VIV (vertical) unless a sensor's ``vertical_axis`` says otherwise.
 VERTICAL_AXIS = "z"
 _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
-#: Most samples coalesced per sensor before they are handed to the tracker.
-_COALESCE_MAX = 1 << 16
 #: Input topics of the sensors without a ``topic`` key (the node's defaults, relative names).
 DEFAULT_BLOCK_TOPIC = "vivride/acceleration"
 DEFAULT_IMU_TOPIC = "vivride/imu"
@@ -95,16 +96,6 @@ class SensorHealthView:
     values: dict[str, Any]
 
 
-def _decode_raw(raw: bytes, kind: tuple[Any, int, int]) -> np.ndarray:
-    """The vertical samples of serialized blocks' raw sample bytes; ``kind`` = (dtype, axes,
-    vertical index) of their layout."""
-    dtype, n_axes, vi = kind
-    x = np.frombuffer(raw, dtype=dtype)
-    if n_axes > 1:
-        x = x.reshape(-1, n_axes)[:, vi]
-    return np.ascontiguousarray(x, dtype=np.float64)
-
-
 def _coded(frame_ids: Sequence[str]) -> tuple[list[str], np.ndarray]:
     """The distinct frame ids in order of first appearance, and each message's code into them
     (one pass over the ids)."""
@@ -132,16 +123,6 @@ def _decoded_vectors(datas: Sequence[bytes] | np.ndarray, type_name: str
     names, codes = _coded(batch.frame_ids)
     return (names, codes, batch.stamp_ns.astype(np.float64) * 1e-9, batch.accel,
             np.flatnonzero(keep), bad)
-
-
-def _pending_samples(pend: list[Any]) -> np.ndarray:
-    """The vertical samples of a coalesced run of blocks (``Pipeline._blocks`` entry): arrays
-    concatenated, or raw parts of serialized blocks (``pend[4]``: their kind, see
-    :func:`_decode_raw`) decoded at once, the same values as decoding each block."""
-    parts = pend[2]
-    if pend[4] is None:
-        return parts[0] if len(parts) == 1 else np.concatenate(parts)
-    return _decode_raw(parts[0] if len(parts) == 1 else b"".join(parts), pend[4])
 
 
 @dataclass(frozen=True)
@@ -444,8 +425,8 @@ class Pipeline:
         #: id of a status -> (the status, its crossing motion): a status judged again unchanged
         #: (a safety step carries the others' last ones) is not re-derived
         self._motions: dict[int, tuple[ComponentStatus, Any]] = {}
-        self._imu_pending: dict[str, tuple[list[float], list[float]]] = {}
-        self._blocks: dict[str, list[Any]] = {}  # sensor -> [t0_s, fs_hz, [arrays], n]
+        self._imu_pending: dict[str, ImuRun] = {}
+        self._blocks: dict[str, BlockRun] = {}
 
     def restart(self, jump: tuple[float, float]) -> None:
         """The receive clock went back (``jump`` = (from_s, to_s)): restart the estimation from
@@ -749,29 +730,23 @@ class Pipeline:
         """Append ``n`` samples from ``t0_s`` at ``fs_hz`` to the sensor's run when they continue
         it (see :meth:`add_block`), else flush the run and start a new one. ``part``: an array of
         samples (``kind`` None) or a serialized block's raw sample bytes (``kind``, see
-        :func:`_decode_raw`), kept as bytes while the run holds that kind only."""
-        pend = self._blocks.get(sensor_id)
-        if pend is not None:
-            t_next = pend[0] + pend[3] / pend[1]
-            if pend[1] == fs_hz and abs(t0_s - t_next) <= 0.5 / fs_hz and pend[3] < _COALESCE_MAX:
-                if pend[4] != kind:  # runs of two kinds (layouts, arrays): all as arrays
-                    if pend[4] is not None:
-                        pend[2], pend[4] = [_pending_samples(pend)], None
-                    if kind is not None:
-                        part = _decode_raw(part, kind)
-                pend[2].append(part)
-                pend[3] += n
+        :func:`~vivride_ros.coalesce.decode_raw_samples`), kept as bytes while the run holds
+        that kind only (:class:`~vivride_ros.coalesce.BlockRun`)."""
+        run = self._blocks.get(sensor_id)
+        if run is not None:
+            if run.continues(t0_s, fs_hz):
+                run.append(part, n, kind)
                 return
             self._flush_blocks(sensor_id)
-        self._blocks[sensor_id] = [t0_s, fs_hz, [part], n, kind]
+        self._blocks[sensor_id] = BlockRun(t0_s, fs_hz, [part], n, kind)
 
     def _flush_blocks(self, sensor_id: str | None = None) -> None:
         ids = list(self._blocks) if sensor_id is None else [sensor_id]
         for sid in ids:
-            pend = self._blocks.pop(sid, None)
-            if pend is not None:
-                self.tracker.add_block(sid, pend[0], pend[1],
-                                       self.sensors[sid].to_ms2(_pending_samples(pend)))
+            run = self._blocks.pop(sid, None)
+            if run is not None:
+                self.tracker.add_block(sid, run.t0_s, run.fs_hz,
+                                       self.sensors[sid].to_ms2(run.samples()))
 
     def add_imu(self, sensor_id: str, t_s: float, accel_z_ms2: float,
                 received_s: float | None = None) -> bool:
@@ -798,9 +773,10 @@ class Pipeline:
         self.counters["samples"] += 1
         if c:  # the sensor's clock is off: its stamp moved onto the receive clock
             t_s = t_s - c
-        ts, vs = self._imu_pending.setdefault(sensor_id, ([], []))
-        ts.append(t_s)
-        vs.append(accel_z_ms2)
+        run = self._imu_pending.get(sensor_id)
+        if run is None:
+            run = self._imu_pending[sensor_id] = ImuRun()
+        run.add_one(t_s, accel_z_ms2)
         return t_s
 
     def _unknown(self, sensor_id: str, messages: int) -> None:
@@ -877,9 +853,10 @@ class Pipeline:
                                     float(t[i] - r[i])))
             t, values = t[ok], values[ok]
         self.counters["samples"] += int(t.size)
-        ts, vs = self._imu_pending.setdefault(sensor_id, ([], []))
-        ts.extend(t.tolist())
-        vs.extend(values.tolist())
+        run = self._imu_pending.get(sensor_id)
+        if run is None:
+            run = self._imu_pending[sensor_id] = ImuRun()
+        run.add_many(t, values)
 
     # -- serialized messages (the node and replay both come in here) -------------------------
     def _decode_error(self, what: str, exc: Exception) -> None:
@@ -1099,10 +1076,10 @@ class Pipeline:
     def flush(self) -> None:
         """Hand coalesced blocks and batched Imu samples to the tracker."""
         self._flush_blocks()
-        for sid, (ts, vs) in self._imu_pending.items():
-            if ts:
-                values = self.sensors[sid].to_ms2(np.asarray(vs, dtype=float))
-                self.tracker.add_samples(sid, np.asarray(ts, dtype=float), values)
+        for sid, run in self._imu_pending.items():
+            taken = run.take()
+            if taken is not None:
+                self.tracker.add_samples(sid, taken[0], self.sensors[sid].to_ms2(taken[1]))
         self._imu_pending.clear()
 
     # -- step -----------------------------------------------------------------------------------
