@@ -133,7 +133,7 @@ def main() -> int:
         data_s = res.end_s - res.start_s
         steps = data_s * 100.0  # one message per sensor every 10 ms
         rest = cpu - full[0]
-        unit = "block" if args.blocks else "Imu step"
+        unit = "block time (one block per sensor)" if args.blocks else "Imu step"
         per = steps / 10.0 if args.blocks else steps  # blocks: 10 per sensor and second
         print(f"{res.messages} messages, {data_s:.0f} s of data in {cpu:.3f} s of CPU "
               f"({'profiled: slower' if prof else 'not profiled'}): {data_s / cpu:.0f}x; full "

@@ -37,14 +37,13 @@ from .bag.cdr_fast import (
     BlockLayoutCache,
     CdrError,
     decode_accel_stamped,
-    decode_accel_stamped_many,
     decode_imu,
-    decode_imu_many,
-    decode_vector_rows,
 )
 from .coalesce import COALESCE_MAX as _COALESCE_MAX  # noqa: F401 (its old name)
 from .coalesce import BlockRun, ImuRun
 from .coalesce import decode_raw_samples as _decode_raw  # noqa: F401 (its old name)
+from .decode import DecodedVectors, decode_vectors
+from .decode import coded as _coded
 from .estimation.buffer import MAX_BLOCK_SAMPLES, MAX_SAMPLE_RATE_HZ
 from .estimation.gravity import GravityCheck
 from .estimation.observability import Observability
@@ -96,33 +95,12 @@ class SensorHealthView:
     values: dict[str, Any]
 
 
-def _coded(frame_ids: Sequence[str]) -> tuple[list[str], np.ndarray]:
-    """The distinct frame ids in order of first appearance, and each message's code into them
-    (one pass over the ids)."""
-    index = {frame: k for k, frame in enumerate(dict.fromkeys(frame_ids))}
-    return list(index), np.fromiter(map(index.__getitem__, frame_ids), dtype=np.intp,
-                                    count=len(frame_ids))
-
-
 def _decoded_vectors(datas: Sequence[bytes] | np.ndarray, type_name: str
                      ) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                 list[tuple[int, str]]]:
-    """Many serialized Imu / AccelStamped messages (``type_name``; a chunk's (n, length) rows,
-    usually all good and decoded at once, or a list of bytes), each judged as by
-    :func:`~vivride_ros.bag.cdr_fast.decode_imu`: the distinct frame ids and each good
-    message's code into them, stamp (s, as :meth:`Pipeline.add_serialized_vector` computes
-    it), (ax, ay, az), and index among ``datas``; and the (index, reason) of the bad ones."""
-    if isinstance(datas, np.ndarray):
-        coded = decode_vector_rows(datas, "Imu" if type_name == IMU else "AccelStamped")
-        if coded is not None:
-            return (coded.names, coded.codes, coded.stamp_ns.astype(np.float64) * 1e-9,
-                    coded.accel, np.arange(len(datas)), [])
-    batch, bad = (decode_imu_many if type_name == IMU else decode_accel_stamped_many)(datas)
-    keep = np.ones(len(datas), dtype=bool)
-    keep[[i for i, _ in bad]] = False
-    names, codes = _coded(batch.frame_ids)
-    return (names, codes, batch.stamp_ns.astype(np.float64) * 1e-9, batch.accel,
-            np.flatnonzero(keep), bad)
+    """:func:`~vivride_ros.decode.decode_vectors` as the tuple this module's callers had (the
+    last field, the count, left out)."""
+    return decode_vectors(datas, type_name)[:6]  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)
@@ -1012,15 +990,18 @@ class Pipeline:
             t -= self.clocks.correction_at(sid, math.nan if received_s is None else received_s)
         return t if self._stamps_plausible(t, t, received_s) else None
 
-    def vector_data_times(self, datas: Sequence[bytes] | np.ndarray, topic: str = DEFAULT_IMU_TOPIC,
-                          type_name: str = IMU, received_s: np.ndarray | None = None,
+    def vector_data_times(self, datas: Sequence[bytes] | np.ndarray | DecodedVectors,
+                          topic: str = DEFAULT_IMU_TOPIC, type_name: str = IMU,
+                          received_s: np.ndarray | None = None,
                           feed_clock: bool = False) -> np.ndarray:
         """:meth:`vector_data_time` of many messages of one topic (a chunk's (n, length) rows
-        or a list of bytes; ``received_s`` per message, in arrival order): NaN where a message
-        would not be taken. Decoded as :meth:`add_serialized_vector_batch` decodes them."""
-        n = len(datas)
-        out = np.full(n, np.nan)
-        names, codes, t, _, idx, _ = _decoded_vectors(datas, type_name)
+        or a list of bytes, or those messages already decoded by
+        :func:`~vivride_ros.decode.decode_vectors`; ``received_s`` per message, in arrival
+        order): NaN where a message would not be taken. Decoded as
+        :meth:`add_serialized_vector_batch` decodes them."""
+        dec = datas if isinstance(datas, DecodedVectors) else decode_vectors(datas, type_name)
+        out = np.full(dec.n, np.nan)
+        names, codes, t, idx = dec.names, dec.codes, dec.t_s, dec.index
         if not idx.size:
             return out
         r = None if received_s is None else np.asarray(received_s, dtype=float)[idx]
@@ -1029,8 +1010,10 @@ class Pipeline:
             if k is not None:  # the receive clock goes back at a message: before, then after
                 cut = int(idx[k])
                 rs = np.asarray(received_s, dtype=float)
-                out[:cut] = self.vector_data_times(datas[:cut], topic, type_name, rs[:cut], True)
-                out[cut:] = self.vector_data_times(datas[cut:], topic, type_name, rs[cut:], True)
+                out[:cut] = self.vector_data_times(dec.rows(0, cut), topic, type_name, rs[:cut],
+                                                   True)
+                out[cut:] = self.vector_data_times(dec.rows(cut, dec.n), topic, type_name,
+                                                   rs[cut:], True)
                 return out
         sids = [self._taker(topic, name) for name in names]
         ids = list(dict.fromkeys(x for x in sids if x is not None))
@@ -1049,24 +1032,25 @@ class Pipeline:
         """One serialized sensor_msgs/Imu (:meth:`add_serialized_vector`)."""
         return self.add_serialized_vector(data, topic, IMU, received_s)
 
-    def add_serialized_vector_batch(self, datas: Sequence[bytes], topic: str = DEFAULT_IMU_TOPIC,
-                                    type_name: str = IMU,
+    def add_serialized_vector_batch(self, datas: Sequence[bytes] | np.ndarray | DecodedVectors,
+                                    topic: str = DEFAULT_IMU_TOPIC, type_name: str = IMU,
                                     received_s: np.ndarray | None = None,
                                     feed_clock: bool = True) -> None:
-        """Many serialized Imu / AccelStamped messages of one topic (offline): each judged
-        exactly as by :meth:`add_serialized_vector` (``received_s`` per message), decoded
-        vectorised. ``feed_clock`` False: they fed the clock estimate before
-        (:meth:`vector_data_times` with ``feed_clock``), their corrections are looked up."""
+        """Many serialized Imu / AccelStamped messages of one topic (offline; or those messages
+        already decoded by :func:`~vivride_ros.decode.decode_vectors`): each judged exactly as
+        by :meth:`add_serialized_vector` (``received_s`` per message), decoded vectorised.
+        ``feed_clock`` False: they fed the clock estimate before (:meth:`vector_data_times`
+        with ``feed_clock``), their corrections are looked up."""
         what = "Imu" if type_name == IMU else "AccelStamped"
-        names, codes, t, accel, idx, bad = _decoded_vectors(datas, type_name)
-        for _, why in bad:
+        dec = datas if isinstance(datas, DecodedVectors) else decode_vectors(datas, type_name)
+        for _, why in dec.bad:
             self._decode_error(what, CdrError(why))
-        if not idx.size:
+        if not dec.index.size:
             return
         received = None if received_s is None else np.asarray(received_s, dtype=float)
-        if bad and received is not None:
-            received = received[idx]
-        self._ingest_coded(topic, names, codes, t, accel, received, feed_clock)
+        if dec.bad and received is not None:
+            received = received[dec.index]
+        self._ingest_coded(topic, dec.names, dec.codes, dec.t_s, dec.accel, received, feed_clock)
 
     def add_serialized_imu_batch(self, datas: Sequence[bytes], received_s: np.ndarray | None = None,
                                  topic: str = DEFAULT_IMU_TOPIC) -> None:

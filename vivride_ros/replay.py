@@ -25,6 +25,7 @@ from .bag.storage import (BagMessage, ChannelInfo, MessageBatch, ReadReport, lis
 from .bag.input_log import CLOCK_STEP_TOPIC, clock_step_time_s
 from .ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
 from .mapping import MappingSummary, mapping_counts, summarize
+from .decode import DecodedVectors, decode_vectors, join_decoded
 from .pipeline import PipelineOutput, StepSchedule
 from .runtime import Runtime, build_pipeline
 from .settings import Settings
@@ -191,228 +192,290 @@ def replay(bag: str | Path, settings: Settings, topics: Collection[str] | None =
     inputs, wrong_type = input_channels(channels, pipe.inputs)
     accel = [c for c in channels if c.supported and c.type_name in INPUT_TYPES]
     if not inputs:
-        found = ", ".join(f"{quote(c.topic, 60)[1:-1]} ({quote(c.type_name, 60)[1:-1]})"
-                          for c in channels[:20]) or "no channels"
-        if len(channels) > 20:
-            found += f", and {len(channels) - 20} more"
-        if not accel:
-            raise NoAccelerometerData(
-                f"{bag}: no accelerometer channel ({', '.join(INPUT_TYPES)}) in this recording; "
-                f"it holds: {found}")
-        why = "; ".join(f"{t}: {w}" for t, w in wrong_type.items())
-        raise NoAccelerometerData(
-            f"{bag}: none of the sensors' input topics is in this recording"
-            f"{' (' + why + ')' if why else ''}; it holds: {found}; "
-            + pipe.inputs.unmatched_text([f"{c.topic} ({c.type_name})" for c in accel]))
+        raise _no_input(bag, channels, accel, wrong_type, pipe.inputs)
     winds, wrong_wind = wind_channels(channels, pipe.wind)
     res = ReplayResult(input_topics=[c.topic for c in inputs], warnings=rt.warnings,
                        wind_topics=[c.topic for c in winds])
     res.report.skipped_channels.update({c.topic: c.why for c in channels if not c.supported})
     res.report.skipped_channels.update(wrong_type)
     res.report.skipped_channels.update(wrong_wind)
-    # anemometer topic -> type: their messages go to the wind branch as they come (as live),
-    # never to the step schedule
-    wind_types = {c.topic: c.type_name for c in winds}
-    add_wind, add_wind_batch = pipe.add_serialized_wind, pipe.add_serialized_wind_batch
-    # topic -> [type, Imu/AccelStamped rows of MessageBatches, their log times]: decoded in
-    # batches, each message judged on its own (one bad message is one counted message, as
-    # live); their data times (and clock estimates) were computed first, a batch at once
-    pending: dict[str, list[Any]] = {}
-    schedule = pipe.new_schedule()
-    res.schedule = schedule
-
-    def feed_vectors() -> None:
-        for topic, entry in pending.items():
-            type_name, datas, received = entry
-            if datas:
-                # (their stamps fed the clock estimate when their data times were computed)
-                rows, log_s = _joined(datas, received)
-                pipe.add_serialized_vector_batch(rows, topic, type_name, log_s, feed_clock=False)
-                datas.clear()
-                received.clear()
-
-    def advance(data_t: float) -> None:
-        """The schedule at a message whose data time is ``data_t``."""
-        if first_step_s is not None and schedule.next_s is None and math.isfinite(data_t):
-            schedule.next_s = first_step_s(data_t)  # a slice: on the archive's step grid
-        # (the schedule has nothing due before its next step time: skip the call then)
-        if not (schedule.next_s is not None and data_t < schedule.next_s):
-            for t_step in schedule.advance(data_t):
-                step(t_step)
-
-    def take_batch(b: MessageBatch) -> None:
-        """A batch's messages, each as the loop below takes it: a block through the same
-        ``add_block``; Imu/AccelStamped rows into ``pending`` up to each message that makes a
-        step due (the stamp of each row that would be taken, as live: computed for all rows at
-        once by :meth:`Pipeline.vector_data_times`)."""
-        rows = b.data
-        n, size = rows.shape
-        ts = b.log_time_ns * 1e-9  # the same float as log_time_ns * 1e-9 of one message
-        if file_order and not b.publish_time_ns.all():  # (an input log: NaN, none known)
-            ts = np.where(b.publish_time_ns == 0, np.nan, ts)
-        if clock_goes_back(float(ts[0])):  # (a batch's log times never go back inside it)
-            feed_vectors()  # what arrived before the clock went back, into the old time
-        if b.type_name == ACCELERATION_BLOCK:
-            raw, topic = rows.tobytes(), b.topic
-            for i, t in enumerate(ts.tolist()):
-                data_t = add_block(raw[i * size:(i + 1) * size], topic,
-                                   received_s=None if t != t else t)
-                if data_t is not None:
-                    advance(data_t)
-            return
-        entry = pending.get(b.topic)
-        if entry is None:
-            entry = pending[b.topic] = [b.type_name, [], []]
-        data_t = pipe.vector_data_times(rows, b.topic, b.type_name, ts, feed_clock=True)
-        pos = 0
-        while pos < n:
-            nxt = schedule.next_s
-            due = ~np.isnan(data_t[pos:]) if nxt is None else data_t[pos:] >= nxt
-            k = int(np.argmax(due))
-            if not due[k]:
-                break
-            j = pos + k + 1
-            entry[1].append(rows[pos:j])
-            entry[2].append(ts[pos:j])
-            advance(float(data_t[j - 1]))
-            pos = j
-        if pos < n:
-            entry[1].append(rows[pos:])
-            entry[2].append(ts[pos:])
-
-    def take_side() -> None:
-        """The anemometer messages the reader set aside (``side``) before the message being
-        taken, into the wind branch: their runs at once, in arrival order, as the node takes
-        what its subscriptions queued (each still judged on its own)."""
-        for topic, runs in side.take().items():  # type: ignore[union-attr]
-            for log_ns, datas in runs:
-                add_wind_batch(datas, topic, wind_types[topic], log_ns * 1e-9)
-
-    def step(t: float, full: bool = False) -> None:
-        feed_vectors()
-        # (the wind branch takes the set-aside messages at its update: side_source; here only
-        # when they pile up, which bounds them)
-        if side is not None and side.held > SIDE_MAX_HELD:
-            take_side()
-        out = pipe.step(t) if full else pipe.tick(t)
-        if out is None:  # a safety step with nothing near a limit
-            return
-        res.outputs.append(out)
-        if out.advisory_changed:
-            res.changes.append(change_of(out))
-        if on_step is not None:
-            on_step(out)
-
-    wanted = [c.topic for c in inputs] + [c.topic for c in winds]
-    add_block = pipe.add_serialized_block
-    add_vector = pipe.add_serialized_vector
-    clock_goes_back = pipe.clock_goes_back
     # the node's input log is read as it was written: its log times go back where the node's
     # clock did, and the pipeline restarts there as the node did
     file_order = bool(inputs) and all(c.arrival_order for c in inputs)
+    run = _Run(pipe, res, on_step, first_step_s, file_order,
+               # anemometer topic -> type: their messages go to the wind branch as they come
+               # (as live), never to the step schedule
+               {c.topic: c.type_name for c in winds})
+    wanted = [c.topic for c in inputs] + [c.topic for c in winds]
     # ... and the node's steps on its own clock (no data for two update periods) are records
     # of their own there: taken at the same point of the stream, as the node took them
     if file_order and any(c.topic == CLOCK_STEP_TOPIC and c.arrival_order for c in channels):
         wanted.append(CLOCK_STEP_TOPIC)
-
-    def clock_step(data: bytes) -> None:
-        """The node's step on its clock (``_on_timer``): its clock read (going back restarts
-        the estimation), then a full update at that time."""
-        t_s = clock_step_time_s(data)
-        if t_s is None:
-            return
-        if clock_goes_back(t_s):
-            feed_vectors()  # what arrived before the clock went back, into the old time
-        if t_s > 0:
-            pipe.note_receive_time(t_s)
-        step(t_s, full=True)
-    count = 0
-    # the anemometers' messages set aside by the reader (no object per message), taken into
-    # the wind branch before each step: where the stream is read here in log-time order
-    side: SideMessages | None = None
     if messages is not None:
         stream = messages(wanted, res.report)
     elif on_message is not None:  # (the callback takes messages one by one)
         stream = _messages(bag, wanted, res.report, file_order)
     else:  # chunks of uniform messages as arrays (the same messages in the same order)
-        if wind_types and not file_order:
-            side = SideMessages(wind_types)
-            pipe.wind.source = take_side  # type: ignore[union-attr]
+        if run.wind_types and not file_order:
+            # the anemometers' messages set aside by the reader (no object per message), taken
+            # into the wind branch before each step: where the stream is read here in log-time
+            # order
+            run.side = SideMessages(run.wind_types)
+            pipe.wind.source = run.take_side  # type: ignore[union-attr]
         stream = read_batches(bag, topics=wanted, report=res.report, file_order=file_order,
-                              side=side)
+                              side=run.side)
     for msg in stream:
         if msg.topic == CLOCK_STEP_TOPIC:
-            if type(msg) is MessageBatch:
-                for row in msg.data:
-                    clock_step(row.tobytes())
-            else:
-                clock_step(msg.data)
-            continue
-        if type(msg) is MessageBatch:
-            if count == 0:
-                res.start_s = int(msg.log_time_ns[0]) * 1e-9
-            count += len(msg.log_time_ns)
-            if msg.topic in wind_types:
-                add_wind_batch(msg.data, msg.topic, msg.type_name, msg.log_time_ns * 1e-9)
-            else:
-                take_batch(msg)
-            t = int(msg.log_time_ns[-1]) * 1e-9
-            continue
-        t = msg.log_time_ns * 1e-9
-        if count == 0:
-            res.start_s = t
-        count += 1
-        if on_message is not None:
-            res.messages, res.end_s = count, t
-            on_message(msg)
-        if wind_types and msg.topic in wind_types:
-            add_wind(msg.data, msg.topic, msg.type_name, t)
-            continue
-        # Ingest, then step on the message's data time (its newest sample's stamp), exactly as
-        # the node's subscription callbacks do: the log time of a recording made by `vivride
-        # record` is the receive time, not the data's (in the node's input log, a message
-        # written with publish time 0 had none: the node's clock had not started)
-        received = None if file_order and msg.publish_time_ns == 0 else t
-        if clock_goes_back(received):
-            feed_vectors()  # what arrived before the clock went back, into the old time
-        data_t: float | None = None
-        if msg.type_name == ACCELERATION_BLOCK:
-            data_t = add_block(msg.data, msg.topic, received_s=received)
+            run.clock_steps(msg)
+        elif type(msg) is MessageBatch:
+            run.take_batch(msg)
         else:
-            # as live: added at once (after the rows of chunks before it), and only a message
-            # that is taken drives the schedule, with its stamp corrected for its sensor's clock
-            entry = pending.get(msg.topic)
-            if entry is not None and entry[1]:
-                feed_vectors()
-            data_t = add_vector(msg.data, msg.topic, msg.type_name, received_s=received)
-        if data_t is not None:
-            advance(data_t)
-    if count:
-        res.messages, res.end_s = count, t
-    if side is not None:
-        pipe.wind.source = None  # type: ignore[union-attr]
-        take_side()  # what came after the last step
-    if side is not None and side.count:  # (log-time order: the first and the last message)
-        assert side.first_ns is not None and side.last_ns is not None
-        res.start_s = min(res.start_s, side.first_ns * 1e-9) if count else side.first_ns * 1e-9
-        res.end_s = max(res.end_s, side.last_ns * 1e-9) if count else side.last_ns * 1e-9
-        res.messages = count + side.count
-    if schedule.next_s is not None:
-        step(schedule.next_s, full=True)  # the last partial period: a full update of all data
-    elif res.messages:  # no data time ever taken (all refused): one update reports why
-        step(res.end_s, full=True)
+            if on_message is not None:
+                res.messages, res.end_s = run.count + 1, msg.log_time_ns * 1e-9
+                on_message(msg)
+            run.take_message(msg)
+    run.finish()
     if pipe.inputs.unmatched_messages and not pipe.inputs.matched_messages:
         others = [f"{c.topic} ({c.type_name})" for c in accel if c not in inputs]
         raise NoSensorData(f"{bag}: no configured sensor got data: "
                            + pipe.inputs.unmatched_text(others))
-    c = pipe.counters
-    res.decode_errors = c["decode_errors"]
+    res.decode_errors = pipe.counters["decode_errors"]
     res.rejected = rejection_summary(pipe, res.outputs[-1] if res.outputs else None)
     full = next((o for o in reversed(res.outputs) if o.full_update), None)
     res.mapping = summarize(mapping_counts(pipe.inputs, full.sensor_health if full else ()),
                             pipe.inputs, set(res.input_topics),
                             [f"{ch.topic} ({ch.type_name})" for ch in accel if ch not in inputs])
     return res
+
+
+def _no_input(bag: str | Path, channels: list[ChannelInfo], accel: list[ChannelInfo],
+              wrong_type: dict[str, str], inputs: InputMap) -> NoAccelerometerData:
+    """The error of a recording with none of the sensors' input topics: what it holds."""
+    found = ", ".join(f"{quote(c.topic, 60)[1:-1]} ({quote(c.type_name, 60)[1:-1]})"
+                      for c in channels[:20]) or "no channels"
+    if len(channels) > 20:
+        found += f", and {len(channels) - 20} more"
+    if not accel:
+        return NoAccelerometerData(
+            f"{bag}: no accelerometer channel ({', '.join(INPUT_TYPES)}) in this recording; "
+            f"it holds: {found}")
+    why = "; ".join(f"{t}: {w}" for t, w in wrong_type.items())
+    return NoAccelerometerData(
+        f"{bag}: none of the sensors' input topics is in this recording"
+        f"{' (' + why + ')' if why else ''}; it holds: {found}; "
+        + inputs.unmatched_text([f"{c.topic} ({c.type_name})" for c in accel]))
+
+
+@dataclass
+class _PendingVectors:
+    """One topic's Imu/AccelStamped messages of MessageBatches not yet added: decoded once
+    (their data times, and clock estimates, were computed from them as they came), added
+    together at the next step, each still judged on its own (one bad message is one counted
+    message, as live)."""
+
+    type_name: str
+    parts: list[DecodedVectors] = field(default_factory=list)
+    received: list[np.ndarray] = field(default_factory=list)
+
+    def add(self, part: DecodedVectors, received_s: np.ndarray) -> None:
+        self.parts.append(part)
+        self.received.append(received_s)
+
+    def take(self) -> tuple[DecodedVectors, np.ndarray] | None:
+        """The messages held, joined, with their log times (None: none); empty afterwards."""
+        if not self.parts:
+            return None
+        dec = join_decoded(self.parts)
+        log_s = np.concatenate([np.asarray(r, dtype=float).reshape(-1) for r in self.received])
+        self.parts, self.received = [], []
+        return dec, log_s
+
+
+class _Run:
+    """One replay's state between the messages of the stream: the pipeline, its step
+    schedule, the vector messages held until the next step and the result being built. Each
+    kind of input has its method, taken as the node's subscription callbacks take it."""
+
+    def __init__(self, pipe: Any, res: ReplayResult,
+                 on_step: Callable[[PipelineOutput], None] | None,
+                 first_step_s: Callable[[float], float] | None, file_order: bool,
+                 wind_types: dict[str, str]) -> None:
+        self.pipe = pipe
+        self.res = res
+        self.on_step = on_step
+        self.first_step_s = first_step_s
+        self.file_order = file_order
+        self.wind_types = wind_types
+        self.schedule = res.schedule = pipe.new_schedule()
+        self.pending: dict[str, _PendingVectors] = {}
+        self.side: SideMessages | None = None
+        self.count = 0  # messages read
+        self.last_s = math.nan  # the newest log time read, s
+
+    # -- the schedule ---------------------------------------------------------------------------
+    def feed_vectors(self) -> None:
+        """The vector messages held, into the pipeline (their stamps fed the clock estimate
+        when their data times were computed)."""
+        for topic, held in self.pending.items():
+            taken = held.take()
+            if taken is not None:
+                self.pipe.add_serialized_vector_batch(taken[0], topic, held.type_name, taken[1],
+                                                      feed_clock=False)
+
+    def advance(self, data_t: float) -> None:
+        """The schedule at a message whose data time is ``data_t``."""
+        schedule = self.schedule
+        if (self.first_step_s is not None and schedule.next_s is None
+                and math.isfinite(data_t)):
+            schedule.next_s = self.first_step_s(data_t)  # a slice: on the archive's step grid
+        # (the schedule has nothing due before its next step time: skip the call then)
+        if not (schedule.next_s is not None and data_t < schedule.next_s):
+            for t_step in schedule.advance(data_t):
+                self.step(t_step)
+
+    def step(self, t: float, full: bool = False) -> None:
+        """A step of the schedule at ``t`` (``full``: a full update, else a tick)."""
+        self.feed_vectors()
+        # (the wind branch takes the set-aside messages at its update: side_source; here only
+        # when they pile up, which bounds them)
+        if self.side is not None and self.side.held > SIDE_MAX_HELD:
+            self.take_side()
+        out = self.pipe.step(t) if full else self.pipe.tick(t)
+        if out is None:  # a safety step with nothing near a limit
+            return
+        self.res.outputs.append(out)
+        if out.advisory_changed:
+            self.res.changes.append(change_of(out))
+        if self.on_step is not None:
+            self.on_step(out)
+
+    # -- the inputs -----------------------------------------------------------------------------
+    def take_side(self) -> None:
+        """The anemometer messages the reader set aside (``side``) before the message being
+        taken, into the wind branch: their runs at once, in arrival order, as the node takes
+        what its subscriptions queued (each still judged on its own)."""
+        for topic, runs in self.side.take().items():  # type: ignore[union-attr]
+            for log_ns, datas in runs:
+                self.pipe.add_serialized_wind_batch(datas, topic, self.wind_types[topic],
+                                                    log_ns * 1e-9)
+
+    def clock_steps(self, msg: BagMessage | MessageBatch) -> None:
+        """The node's steps on its clock (``_on_timer``) recorded in its input log."""
+        if type(msg) is MessageBatch:
+            for row in msg.data:
+                self.clock_step(row.tobytes())
+        else:
+            self.clock_step(msg.data)
+
+    def clock_step(self, data: bytes) -> None:
+        """The node's step on its clock: its clock read (going back restarts the estimation),
+        then a full update at that time."""
+        t_s = clock_step_time_s(data)
+        if t_s is None:
+            return
+        if self.pipe.clock_goes_back(t_s):
+            self.feed_vectors()  # what arrived before the clock went back, into the old time
+        if t_s > 0:
+            self.pipe.note_receive_time(t_s)
+        self.step(t_s, full=True)
+
+    def take_batch(self, b: MessageBatch) -> None:
+        """A batch's messages, each as :meth:`take_message` takes it: a block through the same
+        ``add_serialized_block``; Imu/AccelStamped messages decoded at once and held up to each
+        message that makes a step due (the stamp of each that would be taken, as live:
+        computed for all at once by :meth:`Pipeline.vector_data_times`)."""
+        if self.count == 0:
+            self.res.start_s = int(b.log_time_ns[0]) * 1e-9
+        self.count += len(b.log_time_ns)
+        self.last_s = int(b.log_time_ns[-1]) * 1e-9
+        pipe = self.pipe
+        if b.topic in self.wind_types:
+            pipe.add_serialized_wind_batch(b.data, b.topic, b.type_name, b.log_time_ns * 1e-9)
+            return
+        rows = b.data
+        n, size = rows.shape
+        ts = b.log_time_ns * 1e-9  # the same float as log_time_ns * 1e-9 of one message
+        if self.file_order and not b.publish_time_ns.all():  # (an input log: NaN, none known)
+            ts = np.where(b.publish_time_ns == 0, np.nan, ts)
+        if pipe.clock_goes_back(float(ts[0])):  # (a batch's log times never go back inside it)
+            self.feed_vectors()  # what arrived before the clock went back, into the old time
+        if b.type_name == ACCELERATION_BLOCK:
+            raw, topic, add_block = rows.tobytes(), b.topic, pipe.add_serialized_block
+            for i, t in enumerate(ts.tolist()):
+                data_t = add_block(raw[i * size:(i + 1) * size], topic,
+                                   received_s=None if t != t else t)
+                if data_t is not None:
+                    self.advance(data_t)
+            return
+        held = self.pending.get(b.topic)
+        if held is None:
+            held = self.pending[b.topic] = _PendingVectors(b.type_name)
+        dec = decode_vectors(rows, b.type_name)
+        data_t = pipe.vector_data_times(dec, b.topic, b.type_name, ts, feed_clock=True)
+        pos = 0
+        while pos < n:
+            nxt = self.schedule.next_s
+            due = ~np.isnan(data_t[pos:]) if nxt is None else data_t[pos:] >= nxt
+            k = int(np.argmax(due))
+            if not due[k]:
+                break
+            j = pos + k + 1
+            held.add(dec.rows(pos, j), ts[pos:j])
+            self.advance(float(data_t[j - 1]))
+            pos = j
+        if pos < n:
+            held.add(dec.rows(pos, n), ts[pos:])
+
+    def take_message(self, msg: BagMessage) -> None:
+        """One message (not of a batch): ingested, then a step on its data time (its newest
+        sample's stamp), exactly as the node's subscription callbacks do."""
+        t = msg.log_time_ns * 1e-9
+        if self.count == 0:
+            self.res.start_s = t
+        self.count += 1
+        self.last_s = t
+        pipe = self.pipe
+        if self.wind_types and msg.topic in self.wind_types:
+            pipe.add_serialized_wind(msg.data, msg.topic, msg.type_name, t)
+            return
+        # the log time of a recording made by `vivride record` is the receive time, not the
+        # data's (in the node's input log, a message written with publish time 0 had none: the
+        # node's clock had not started)
+        received = None if self.file_order and msg.publish_time_ns == 0 else t
+        if pipe.clock_goes_back(received):
+            self.feed_vectors()  # what arrived before the clock went back, into the old time
+        if msg.type_name == ACCELERATION_BLOCK:
+            data_t = pipe.add_serialized_block(msg.data, msg.topic, received_s=received)
+        else:
+            # as live: added at once (after the messages of chunks before it), and only a
+            # message that is taken drives the schedule, with its stamp corrected for its
+            # sensor's clock
+            held = self.pending.get(msg.topic)
+            if held is not None and held.parts:
+                self.feed_vectors()
+            data_t = pipe.add_serialized_vector(msg.data, msg.topic, msg.type_name,
+                                                received_s=received)
+        if data_t is not None:
+            self.advance(data_t)
+
+    def finish(self) -> None:
+        """The end of the stream: the anemometers' last messages, the last partial period."""
+        res, side = self.res, self.side
+        if self.count:
+            res.messages, res.end_s = self.count, self.last_s
+        if side is not None:
+            self.pipe.wind.source = None
+            self.take_side()  # what came after the last step
+        if side is not None and side.count:  # (log-time order: the first and the last message)
+            assert side.first_ns is not None and side.last_ns is not None
+            first, last = side.first_ns * 1e-9, side.last_ns * 1e-9
+            res.start_s = min(res.start_s, first) if self.count else first
+            res.end_s = max(res.end_s, last) if self.count else last
+            res.messages = self.count + side.count
+        if self.schedule.next_s is not None:
+            self.step(self.schedule.next_s, full=True)  # the last partial period: all data
+        elif res.messages:  # no data time ever taken (all refused): one update reports why
+            self.step(res.end_s, full=True)
 
 
 #: Anemometer messages the reader may hold back (all topics) before the replay hands them to the
@@ -436,15 +499,6 @@ def rejection_summary(pipe: Any, last: PipelineOutput | None) -> dict[str, int]:
                            ("duplicates", "duplicated samples")):
             out[label] = sum(int(h.values.get(key, 0)) for h in last.sensor_health)
     return {k: v for k, v in out.items() if v}
-
-
-def _joined(datas: list[np.ndarray], received: list[np.ndarray]) -> tuple[Any, np.ndarray]:
-    """Pending rows of MessageBatches with their log times, as one (n, length) array when
-    all are of one length, else as a list of bytes."""
-    log_s = np.concatenate([np.asarray(r, dtype=float).reshape(-1) for r in received])
-    if len({d.shape[1] for d in datas}) == 1:
-        return datas[0] if len(datas) == 1 else np.concatenate(datas), log_s
-    return [row.tobytes() for d in datas for row in d], log_s
 
 
 def _messages(bag: str | Path, topics: list[str], report: ReadReport,

@@ -1,0 +1,107 @@
+"""Serialized vector messages (sensor_msgs/Imu, geometry_msgs/AccelStamped) decoded many at a
+time, as the pipeline takes them (pure, no ROS).
+
+:func:`decode_vectors` decodes a chunk's messages once (CDR fast path on the (n, length) rows
+of a chunk, :func:`~vivride_ros.bag.cdr_fast.decode_vector_rows`, else each message judged as
+:func:`~vivride_ros.bag.cdr_fast.decode_imu` judges it); a replay computes the data times from
+the decoded messages and later ingests slices of them (:meth:`DecodedVectors.rows`,
+:func:`join_decoded`) without decoding them again.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+
+from .bag.cdr_fast import decode_accel_stamped_many, decode_imu_many, decode_vector_rows
+from .estimation.sensors import IMU
+
+__all__ = ["DecodedVectors", "coded", "decode_vectors", "join_decoded"]
+
+
+def coded(frame_ids: Sequence[str]) -> tuple[list[str], np.ndarray]:
+    """The distinct frame ids in order of first appearance, and each message's code into them
+    (one pass over the ids)."""
+    index = {frame: k for k, frame in enumerate(dict.fromkeys(frame_ids))}
+    return list(index), np.fromiter(map(index.__getitem__, frame_ids), dtype=np.intp,
+                                    count=len(frame_ids))
+
+
+class DecodedVectors(NamedTuple):
+    """``n`` serialized vector messages, decoded: the good ones' frame ids coded (message
+    ``index[i]`` among the ``n`` has frame id ``names[codes[i]]``; every name used, in order of
+    first appearance), stamps (s: ``stamp_ns * 1e-9``), (ax, ay, az) rows, m/s^2; and the bad
+    ones' (index, reason), in order."""
+
+    names: list[str]
+    codes: np.ndarray
+    t_s: np.ndarray
+    accel: np.ndarray
+    index: np.ndarray
+    bad: list[tuple[int, str]]
+    n: int
+
+    def rows(self, start: int, stop: int) -> DecodedVectors:
+        """Messages ``start:stop`` of the ``n`` (``0 <= start <= stop <= n``), as
+        :func:`decode_vectors` of just those would give them (indices from ``start``)."""
+        if start == 0 and stop == self.n:
+            return self
+        a, b = np.searchsorted(self.index, (start, stop)).tolist()
+        codes = self.codes[a:b]
+        names, codes = _first_appearance(self.names, codes)
+        return DecodedVectors(names, codes, self.t_s[a:b], self.accel[a:b],
+                              self.index[a:b] - start,
+                              [(i - start, why) for i, why in self.bad if start <= i < stop],
+                              stop - start)
+
+
+def _first_appearance(names: list[str], codes: np.ndarray) -> tuple[list[str], np.ndarray]:
+    """``names`` and ``codes`` reduced to the names used, in order of first appearance."""
+    if len(names) <= 1:
+        return (names, codes) if codes.size else ([], codes)
+    used, first = np.unique(codes, return_index=True)
+    if used.size == len(names) and (np.diff(first) > 0).all():
+        return names, codes  # (every name used, already in order of first appearance)
+    order = used[np.argsort(first)]
+    rank = np.full(len(names), -1, dtype=np.intp)
+    rank[order] = np.arange(order.size)
+    return [names[k] for k in order.tolist()], rank[codes]
+
+
+def decode_vectors(datas: Sequence[bytes] | np.ndarray, type_name: str) -> DecodedVectors:
+    """Many serialized Imu / AccelStamped messages (``type_name``; a chunk's (n, length) rows,
+    usually all good and decoded at once, or a list of bytes), each judged as by
+    :func:`~vivride_ros.bag.cdr_fast.decode_imu`."""
+    n = len(datas)
+    if isinstance(datas, np.ndarray):
+        c = decode_vector_rows(datas, "Imu" if type_name == IMU else "AccelStamped")
+        if c is not None:
+            return DecodedVectors(c.names, c.codes, c.stamp_ns.astype(np.float64) * 1e-9,
+                                  c.accel, np.arange(n), [], n)
+    batch, bad = (decode_imu_many if type_name == IMU else decode_accel_stamped_many)(datas)
+    keep = np.ones(n, dtype=bool)
+    keep[[i for i, _ in bad]] = False
+    names, codes = coded(batch.frame_ids)
+    return DecodedVectors(names, codes, batch.stamp_ns.astype(np.float64) * 1e-9, batch.accel,
+                          np.flatnonzero(keep), bad, n)
+
+
+def join_decoded(parts: Sequence[DecodedVectors]) -> DecodedVectors:
+    """Several :class:`DecodedVectors` one after the other as one (what decoding their
+    messages together gives)."""
+    if len(parts) == 1:
+        return parts[0]
+    names: dict[str, int] = {}
+    codes, index, bad, offset = [], [], [], 0
+    for p in parts:  # (each part's names in order of first appearance: so are the union's)
+        remap = np.array([names.setdefault(x, len(names)) for x in p.names], dtype=np.intp)
+        codes.append(remap[p.codes] if remap.size else p.codes)
+        index.append(p.index + offset)
+        bad.extend((i + offset, why) for i, why in p.bad)
+        offset += p.n
+    return DecodedVectors(list(names), np.concatenate(codes),
+                          np.concatenate([p.t_s for p in parts]),
+                          np.concatenate([p.accel for p in parts]).reshape(-1, 3),
+                          np.concatenate(index), bad, offset)
