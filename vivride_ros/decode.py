@@ -11,14 +11,30 @@ the decoded messages and later ingests slices of them (:meth:`DecodedVectors.row
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from .bag.cdr_fast import decode_accel_stamped_many, decode_imu_many, decode_vector_rows
 from .estimation.sensors import IMU
 
-__all__ = ["DecodedVectors", "coded", "decode_vectors", "join_decoded"]
+__all__ = ["BlockPlan", "DecodedVectors", "coded", "decode_vectors", "join_decoded"]
+
+
+class BlockPlan(NamedTuple):
+    """What every serialized AccelerationBlock of one layout on one topic gets
+    (``Pipeline._block_plan``: decided from the layout alone): the sensor it is routed to, its
+    rate (Hz), samples per axis ``n``, the time from its first to its last sample (s), where its
+    samples are in the message (bytes ``samples_at:samples_stop``) and their ``kind``, (dtype,
+    axes, vertical index: :func:`~vivride_ros.coalesce.decode_raw_samples`)."""
+
+    sensor_id: str
+    fs_hz: float
+    n: int
+    span_s: float
+    samples_at: int
+    samples_stop: int
+    kind: tuple[Any, int, int]
 
 
 def coded(frame_ids: Sequence[str]) -> tuple[list[str], np.ndarray]:
@@ -59,8 +75,13 @@ class DecodedVectors(NamedTuple):
 
 def _first_appearance(names: list[str], codes: np.ndarray) -> tuple[list[str], np.ndarray]:
     """``names`` and ``codes`` reduced to the names used, in order of first appearance."""
-    if len(names) <= 1:
+    if len(names) <= 1 or not codes.size:
         return (names, codes) if codes.size else ([], codes)
+    # the usual slice (every name used, first in their order): the running maximum of the
+    # codes starts at 0, steps by at most 1 and ends at the last name (O(n), no sort)
+    top = np.maximum.accumulate(codes)
+    if top[0] == 0 and top[-1] == len(names) - 1 and (top[1:] - top[:-1] <= 1).all():
+        return names, codes
     used, first = np.unique(codes, return_index=True)
     if used.size == len(names) and (np.diff(first) > 0).all():
         return names, codes  # (every name used, already in order of first appearance)

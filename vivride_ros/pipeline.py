@@ -42,11 +42,13 @@ from .bag.cdr_fast import (
 from .coalesce import COALESCE_MAX as _COALESCE_MAX  # noqa: F401 (its old name)
 from .coalesce import BlockRun, ImuRun
 from .coalesce import decode_raw_samples as _decode_raw  # noqa: F401 (its old name)
-from .decode import DecodedVectors, decode_vectors
+from .decode import BlockPlan, DecodedVectors, decode_vectors
 from .decode import coded as _coded
 from .estimation.buffer import MAX_BLOCK_SAMPLES, MAX_SAMPLE_RATE_HZ
 from .estimation.gravity import GravityCheck
 from .estimation.observability import Observability
+from .schedule import ScheduleGap, StepSchedule, update_index  # noqa: F401 (re-exported)
+from .stamps import plausible_many, stamps_plausible
 from .wind.monitor import WindMonitor, WindReport
 
 #: Axis used for VIV (vertical) unless a sensor's ``vertical_axis`` says otherwise.
@@ -198,16 +200,6 @@ MINOR_CRITICALITY = 0.25
 MINOR_EVERY = 3
 
 
-def update_index(now_s: float, update_period_s: float) -> int:
-    """The absolute index of a full update at ``now_s`` (s, data time) on the grid of
-    ``update_period_s``: ``round(now_s / update_period_s)``. Successive full updates (at least a
-    period apart, on the one step grid) have successive or increasing indices, and a replay that
-    starts later on the same grid gives the same update the same index, so the cadences that
-    count full updates (the nowcast's, the minor components') do not depend on where a replay
-    started (a catalogue slice)."""
-    return round(now_s / update_period_s)
-
-
 def _jump_text(jump: tuple[float, float] | None) -> str:
     """A jump of the receive clock (from, to), for /diagnostics ("" for none)."""
     if jump is None:
@@ -240,80 +232,6 @@ def _criteria_values(r: TrackerResult) -> dict[str, str]:
         out[f"{key}_criteria"] = (f"{t.state_name} {t.frequency_hz:.4f} Hz {t.amplitude_m:.4f} m; "
                                   + ev.describe())
     return out
-
-
-@dataclass(frozen=True)
-class ScheduleGap:
-    """An empty stretch of data time the schedule skipped: ``skipped_steps`` grid times between
-    ``from_s`` and ``to_s`` (the data time that ended it) were not stepped."""
-
-    from_s: float
-    to_s: float
-    skipped_steps: int
-
-
-class StepSchedule:
-    """When the pipeline steps: at every ``period_s`` of data time, driven by the data.
-
-    The first data time ``t0`` fixes the grid ``t0 + k * period_s``; :meth:`advance` returns the
-    grid times that the data time ``t_s`` has reached since the last call. The live node and
-    ``vivride replay`` both step through this one schedule, so they step at the same data times.
-
-    Steps happen only where there is data. ``max_catch_up`` bounds the steps one call may return
-    (None: unbounded): when the data jumps further ahead (an empty stretch of a recording, one
-    message logged decades off), only the first ``max_catch_up`` grid times after the previous
-    data are due (they report the data as stale), the rest of the stretch is skipped in O(1)
-    keeping the grid's phase, and the skip is recorded (:attr:`gaps`, the first
-    :data:`MAX_GAPS_KEPT`; :attr:`gap_count`, :attr:`skipped_steps` in total). Non-finite data
-    times are ignored.
-    """
-
-    #: Gaps kept in :attr:`gaps` (the counters go on).
-    MAX_GAPS_KEPT = 100
-
-    def __init__(self, period_s: float, max_catch_up: int | None = None) -> None:
-        if not (math.isfinite(period_s) and period_s > 0):
-            raise ValueError(f"period_s: must be > 0, got {period_s!r}")
-        if max_catch_up is not None and max_catch_up < 1:
-            raise ValueError(f"max_catch_up: must be >= 1 or None, got {max_catch_up!r}")
-        self.period_s = float(period_s)
-        self.max_catch_up = max_catch_up
-        self.next_s: float | None = None
-        self.gaps: list[ScheduleGap] = []
-        self.gap_count = 0
-        self.skipped_steps = 0
-
-    def reset(self) -> None:
-        """Start afresh: the next data time fixes a new grid (the receive clock went back and
-        the estimation restarted; the gap record is kept)."""
-        self.next_s = None
-
-    def advance(self, t_s: float) -> list[float]:
-        """Step times due now that the data has reached ``t_s`` (oldest first)."""
-        if not math.isfinite(t_s):
-            return []
-        if self.next_s is None:
-            self.next_s = t_s + self.period_s
-            return []
-        if t_s < self.next_s:
-            return []
-        n_due = int((t_s - self.next_s) // self.period_s) + 1
-        limit = n_due if self.max_catch_up is None else min(n_due, self.max_catch_up)
-        due: list[float] = []
-        for _ in range(limit):
-            due.append(self.next_s)
-            self.next_s += self.period_s
-        if n_due > limit:  # an empty stretch: skip it in O(1), on the same grid
-            skipped = n_due - limit
-            gap_from = self.next_s
-            self.next_s += skipped * self.period_s
-            while self.next_s <= t_s:  # float rounding of the multiplication
-                self.next_s += self.period_s
-            self.gap_count += 1
-            self.skipped_steps += skipped
-            if len(self.gaps) < self.MAX_GAPS_KEPT:
-                self.gaps.append(ScheduleGap(gap_from, t_s, skipped))
-        return due
 
 
 class Pipeline:
@@ -379,9 +297,9 @@ class Pipeline:
         #: the block layouts seen (decoding reads only what changes between a sensor's blocks)
         self._block_layouts = BlockLayoutCache()
         #: (topic, layout) -> what every block of that layout on that topic gets (_block_plan)
-        self._block_plans: dict[tuple[str, Any], tuple | None] = {}
+        self._block_plans: dict[tuple[str, Any], BlockPlan | None] = {}
         #: (topic, BlockLayoutCache.key of a block) -> its layout and plan, once planned
-        self._planned: dict[tuple[str, bytes], tuple[Any, tuple]] = {}
+        self._planned: dict[tuple[str, bytes], tuple[Any, BlockPlan]] = {}
 
     def _new_estimation(self, tracker_params: TrackerParams | None) -> None:
         """The estimation state, fresh: tracker, amplitude of now, growth, last results, the
@@ -458,14 +376,11 @@ class Pipeline:
         return self._schedule
 
     def _stamps_plausible(self, first_s: float, last_s: float, received_s: float | None) -> bool:
-        """Whether (corrected) stamps ``first_s``..``last_s`` lie in the tolerance window around
-        their receive time ``received_s`` (None or non-finite: not judged); nothing counted."""
-        if received_s is None or not math.isfinite(received_s):
-            return True
+        """:func:`~vivride_ros.stamps.stamps_plausible` in this pipeline's tolerance window;
+        nothing counted."""
         cfg = self.config
-        return (math.isfinite(first_s) and math.isfinite(last_s)
-                and received_s - cfg.stamp_past_tolerance_s <= first_s
-                and last_s <= received_s + cfg.stamp_future_tolerance_s)
+        return stamps_plausible(first_s, last_s, received_s, cfg.stamp_past_tolerance_s,
+                                cfg.stamp_future_tolerance_s)
 
     def _clock(self, sensor_id: str, received_s: float | None, newest_s: float) -> float:
         """Feed ``sensor_id``'s clock estimate with one message (its newest stamp ``newest_s``,
@@ -784,13 +699,9 @@ class Pipeline:
         self._hold_imu(sensor_id, t, v, r, ok)
 
     def _plausible(self, t: np.ndarray, r: np.ndarray) -> np.ndarray | None:
-        """Where the (corrected) stamps ``t`` are plausible for data received at ``r``
-        (:meth:`_stamps_plausible` of one sample, for each; a non-finite ``r`` is not judged);
-        None: everywhere."""
+        """:func:`~vivride_ros.stamps.plausible_many` in this pipeline's tolerance window."""
         cfg = self.config
-        ok = ~np.isfinite(r) | ((t >= r - cfg.stamp_past_tolerance_s)
-                                & (t <= r + cfg.stamp_future_tolerance_s))
-        return None if ok.all() else ok
+        return plausible_many(t, r, cfg.stamp_past_tolerance_s, cfg.stamp_future_tolerance_s)
 
     def _corrections(self, sensor_ids: list[str], codes: np.ndarray, t: np.ndarray,
                      r: np.ndarray | None, feed_clock: bool) -> np.ndarray | None:
@@ -877,7 +788,7 @@ class Pipeline:
                                  b.samples.reshape(-1), b.axis_names, b.sequence,
                                  received_s=received_s)
 
-    def _block_plan(self, topic: str, lay: Any) -> tuple | None:
+    def _block_plan(self, topic: str, lay: Any) -> BlockPlan | None:
         """What :meth:`ingest_block` and :meth:`add_block` would decide for every block of layout
         ``lay`` on ``topic`` from the layout alone (the routed sensor, its vertical axis, the
         sample count and rate checks); None where a block of it needs the general path (no
@@ -893,12 +804,13 @@ class Pipeline:
         if (cfg is not None and axes and cfg.vertical_axis in axes and size % len(axes) == 0
                 and 0 < size <= MAX_BLOCK_SAMPLES and 0 < lay.rate <= MAX_SAMPLE_RATE_HZ):
             n = size // len(axes)
-            plan = (s.id, lay.rate, n, (n - 1) / lay.rate, lay.samples_at,
-                    lay.samples_at + 8 * size, (lay.dtype, len(axes), axes.index(cfg.vertical_axis)))
+            plan = BlockPlan(s.id, lay.rate, n, (n - 1) / lay.rate, lay.samples_at,
+                             lay.samples_at + 8 * size,
+                             (lay.dtype, len(axes), axes.index(cfg.vertical_axis)))
         self._block_plans[(topic, lay)] = plan
         return plan
 
-    def _add_planned_block(self, plan: tuple, lay: Any, data: bytes,
+    def _add_planned_block(self, plan: BlockPlan, lay: Any, data: bytes,
                            received_s: float | None) -> float | None:
         """A block whose layout has a plan (:meth:`_block_plan`): exactly what
         :meth:`ingest_block` does with it (counts, stamp check, coalescing), reading only its
@@ -918,9 +830,8 @@ class Pipeline:
             t0_s, t_last = t0_s - c, t_last - c
         if received_s is not None and received_s > self._received_in:
             self._received_in = received_s
-        cfg = self.config  # _judged's test inline (the stamps are finite)
-        if not (received_s is None or (received_s - cfg.stamp_past_tolerance_s <= t0_s
-                                       and t_last <= received_s + cfg.stamp_future_tolerance_s)):
+        if not self._stamps_plausible(t0_s, t_last, received_s):
+            assert received_s is not None
             self._refused(sid, t_last - received_s)
             return None
         counters["samples"] += n
