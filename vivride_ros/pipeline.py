@@ -14,7 +14,7 @@ of now and the decision; nothing else).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -42,6 +42,7 @@ from .bag.cdr_fast import (
 from .coalesce import COALESCE_MAX as _COALESCE_MAX  # noqa: F401 (its old name)
 from .coalesce import BlockRun, ImuRun
 from .coalesce import decode_raw_samples as _decode_raw  # noqa: F401 (its old name)
+from .comfort_cache import ComfortArrays, ComfortCache, ComfortEvaluator  # noqa: F401
 from .decode import BlockPlan, DecodedVectors, decode_vectors
 from .decode import coded as _coded
 from .estimation.buffer import MAX_BLOCK_SAMPLES, MAX_SAMPLE_RATE_HZ
@@ -57,21 +58,6 @@ _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 #: Input topics of the sensors without a ``topic`` key (the node's defaults, relative names).
 DEFAULT_BLOCK_TOPIC = "vivride/acceleration"
 DEFAULT_IMU_TOPIC = "vivride/imu"
-
-
-@dataclass(frozen=True)
-class ComfortArrays:
-    """Comfort of one vehicle type over candidate speeds for one VIV input (arrays over speeds)."""
-
-    ovtv: np.ndarray
-    msdv: np.ndarray
-    msi_percent: np.ndarray
-    exposure_s: np.ndarray
-    comfort_label: tuple[str, ...]
-
-
-#: evaluate(vehicle, speeds_kmh, frequency_hz (NaN: no VIV), amplitude_m) -> ComfortArrays
-ComfortEvaluator = Callable[[str, np.ndarray, float, float], ComfortArrays]
 
 
 @dataclass(frozen=True)
@@ -263,7 +249,7 @@ class Pipeline:
             sensors, {DEFAULT_BLOCK_TOPIC: None, DEFAULT_IMU_TOPIC: None})
         #: Messages and samples by kind (what /diagnostics reports; never "blocks" of samples).
         self._unknown_ids: list[str] = []
-        self.comfort_limits = ComfortLimits(self._comfort_fn({}), config.advisory)
+        self.comfort_limits = ComfortLimits(ComfortCache(comfort), config.advisory)
         #: the vertical axes checked against gravity (vector messages unless ``gravity: false``;
         #: blocks with ``gravity: true``), and whether the node is blind (issue 20)
         self.gravity = GravityCheck(sensors)
@@ -978,17 +964,6 @@ class Pipeline:
         self._imu_pending.clear()
 
     # -- step -----------------------------------------------------------------------------------
-    def _comfort_fn(self, cache: dict[tuple[str, float, float, float], ComfortArrays]):
-        def fn(vehicle: str, speeds: np.ndarray, f: float, amp: float) -> tuple[np.ndarray, np.ndarray]:
-            key = (vehicle, float(f), float(amp), math.copysign(1.0, amp))  # (-0.0 is not 0.0)
-            if key not in cache:
-                if len(cache) > 4096:
-                    cache.clear()
-                cache[key] = self.comfort(vehicle, speeds, f, amp)
-            c = cache[key]
-            return c.ovtv, c.msi_percent
-        return fn
-
     def _limit_m(self, frequency_hz: float) -> float:
         """The smallest limit at a frequency: closure or comfort amplitude, m."""
         close = self.config.advisory.closure_coefficient_m_hz / frequency_hz
