@@ -9,7 +9,8 @@ at all (``--ingest-only``).
 
     .venv/bin/python bench/bench_ingest.py [--minutes 2] [--blocks] [--top 25] [--cache DIR]
 
-``--node-start N``: instead, the live node's start to its first subscription (wall time from
+``--memory``: instead, the peak resident memory of a fresh replay worker of this tree and of
+``--reference``. ``--node-start N``: instead, the live node's start to its first subscription (wall time from
 the launch of a fresh ``vivride node`` process with the bench's 8 sensors to its first
 ``create_subscription``), the median of N starts, for this tree and ``--reference DIR`` (a
 tree's root, e.g. /work/main) alternately.
@@ -47,6 +48,37 @@ main(["node", "--ros-args", "-p", "sensors_file:={sensors}"])
 """
 
 
+_MEMORY_CHILD = """
+import resource, sys
+sys.path.insert(0, {root!r})
+from vivride_ros.blas import single_thread_blas
+single_thread_blas()
+from vivride_ros.ros.env import ensure_ros_environment
+ensure_ros_environment()
+from vivride_ros.replay import replay
+from vivride_ros.settings import load_node_yaml
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+replay({bag!r}, load_node_yaml(None, {{"sensors_file": {sensors!r}}}))
+print("RSS", before, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, flush=True)
+"""
+
+
+def memory(roots: list[Path], bag: Path, sensors: Path) -> None:
+    """Peak resident memory of a fresh replay process (one worker) per tree, MB."""
+    import subprocess
+
+    for root in roots:
+        code = _MEMORY_CHILD.format(root=str(root), bag=str(bag), sensors=str(sensors))
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             timeout=600)
+        line = [x for x in out.stdout.splitlines() if x.startswith("RSS")]
+        if not line:
+            raise SystemExit(f"{root}: replay failed:\n{out.stderr[-1500:]}")
+        before, peak = (int(x) / 1024 for x in line[0].split()[1:])
+        print(f"  {root}: peak RSS of a replay worker {peak:.0f} MB (after imports, before the "
+              f"replay: {before:.0f} MB)")
+
+
 def node_start(roots: list[Path], sensors: Path, n: int) -> None:
     """Median wall time from launching ``vivride node`` to its first subscription, s."""
     import statistics
@@ -71,6 +103,8 @@ def node_start(roots: list[Path], sensors: Path, n: int) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--node-start", type=int, default=0, metavar="N")
+    ap.add_argument("--memory", action="store_true",
+                    help="peak RSS of a replay worker, this tree and --reference")
     ap.add_argument("--reference", default=None, help="another tree's root (--node-start)")
     ap.add_argument("--minutes", type=float, default=2.0)
     ap.add_argument("--blocks", action="store_true", help="AccelerationBlocks instead of Imu")
@@ -100,6 +134,9 @@ def main() -> int:
         sensors = tmp / "sensors.yaml"
         if not bag.exists():
             bag, sensors = make_recording(tmp, args.minutes, kind)
+        if args.memory:
+            memory([ROOT] + ([Path(args.reference)] if args.reference else []), bag, sensors)
+            return 0
         if args.node_start:
             node_start([ROOT] + ([Path(args.reference)] if args.reference else []), sensors,
                        args.node_start)
