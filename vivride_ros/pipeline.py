@@ -49,7 +49,7 @@ from .estimation.buffer import MAX_BLOCK_SAMPLES, MAX_SAMPLE_RATE_HZ
 from .estimation.gravity import GravityCheck
 from .estimation.observability import Observability
 from .schedule import ScheduleGap, StepSchedule, update_index  # noqa: F401 (re-exported)
-from .stamps import plausible_many, stamps_plausible
+from .stamp_window import plausible_many, stamps_plausible
 from .wind.monitor import WindMonitor, WindReport
 
 #: Axis used for VIV (vertical) unless a sensor's ``vertical_axis`` says otherwise.
@@ -362,7 +362,7 @@ class Pipeline:
         return self._schedule
 
     def _stamps_plausible(self, first_s: float, last_s: float, received_s: float | None) -> bool:
-        """:func:`~vivride_ros.stamps.stamps_plausible` in this pipeline's tolerance window;
+        """:func:`~vivride_ros.stamp_window.stamps_plausible` in this pipeline's tolerance window;
         nothing counted."""
         cfg = self.config
         return stamps_plausible(first_s, last_s, received_s, cfg.stamp_past_tolerance_s,
@@ -685,7 +685,7 @@ class Pipeline:
         self._hold_imu(sensor_id, t, v, r, ok)
 
     def _plausible(self, t: np.ndarray, r: np.ndarray) -> np.ndarray | None:
-        """:func:`~vivride_ros.stamps.plausible_many` in this pipeline's tolerance window."""
+        """:func:`~vivride_ros.stamp_window.plausible_many` in this pipeline's tolerance window."""
         cfg = self.config
         return plausible_many(t, r, cfg.stamp_past_tolerance_s, cfg.stamp_future_tolerance_s)
 

@@ -1,4 +1,4 @@
-"""The ingest rooms of issue 24 (decode.py, coalesce.py, stamps.py) against copies of the code
+"""The ingest rooms of issue 24 (decode.py, coalesce.py, stamp_window.py) against copies of the code
 they replace, on random inputs (Hypothesis).
 
 Oracles: the functions as they stood in pipeline.py and replay.py before the rewrite, copied
@@ -24,7 +24,7 @@ from vivride_ros.bag.cdr_fast import decode_imu_many, decode_vector_rows
 from vivride_ros.coalesce import BlockRun, ImuRun
 from vivride_ros.decode import decode_vectors, join_decoded
 from vivride_ros.ingest import IMU
-from vivride_ros.stamps import plausible_many, stamps_plausible
+from vivride_ros.stamp_window import plausible_many, stamps_plausible
 
 FAST = settings(max_examples=60, deadline=None)
 
