@@ -43,15 +43,17 @@ class BlockRun:
     n: int
     kind: tuple[Any, int, int] | None
 
-    def continues(self, t0_s: float, fs_hz: float) -> bool:
-        """Whether a block from ``t0_s`` at ``fs_hz`` continues the run (its first sample
-        within half a sample period of the run's next, the run below :data:`COALESCE_MAX`)."""
-        t_next = self.t0_s + self.n / self.fs_hz
-        return self.fs_hz == fs_hz and abs(t0_s - t_next) <= 0.5 / fs_hz and self.n < COALESCE_MAX
-
-    def append(self, part: Any, n: int, kind: tuple[Any, int, int] | None) -> None:
-        """Add ``n`` samples (``part`` of ``kind``, as in the run); a run of two kinds (two
-        layouts, or arrays and bytes) holds arrays from then on."""
+    def extend(self, t0_s: float, fs_hz: float, part: Any, n: int,
+               kind: tuple[Any, int, int] | None) -> bool:
+        """Add a block of ``n`` samples from ``t0_s`` at ``fs_hz`` (``part`` of ``kind``) when
+        it continues the run: its first sample within half a sample period of the run's next,
+        at the same rate, the run below :data:`COALESCE_MAX`. False (nothing added) when it
+        does not. A run of two kinds (two layouts, or arrays and bytes) holds arrays from
+        then on. (One call per block: the hot path of block ingest.)"""
+        fs = self.fs_hz
+        if not (fs == fs_hz and abs(t0_s - (self.t0_s + self.n / fs)) <= 0.5 / fs_hz
+                and self.n < COALESCE_MAX):
+            return False
         if self.kind != kind:
             if self.kind is not None:
                 self.parts, self.kind = [self.samples()], None
@@ -59,6 +61,7 @@ class BlockRun:
                 part = decode_raw_samples(part, kind)
         self.parts.append(part)
         self.n += n
+        return True
 
     def samples(self) -> np.ndarray:
         """The run's vertical samples: the arrays concatenated, or the raw parts decoded at

@@ -613,8 +613,7 @@ class Pipeline:
         that kind only (:class:`~vivride_ros.coalesce.BlockRun`)."""
         run = self._blocks.get(sensor_id)
         if run is not None:
-            if run.continues(t0_s, fs_hz):
-                run.append(part, n, kind)
+            if run.extend(t0_s, fs_hz, part, n, kind):
                 return
             self._flush_blocks(sensor_id)
         self._blocks[sensor_id] = BlockRun(t0_s, fs_hz, [part], n, kind)
@@ -816,7 +815,9 @@ class Pipeline:
             t0_s, t_last = t0_s - c, t_last - c
         if received_s is not None and received_s > self._received_in:
             self._received_in = received_s
-        if not self._stamps_plausible(t0_s, t_last, received_s):
+        cfg = self.config  # (the rule called directly: once per block)
+        if not stamps_plausible(t0_s, t_last, received_s, cfg.stamp_past_tolerance_s,
+                                cfg.stamp_future_tolerance_s):
             assert received_s is not None
             self._refused(sid, t_last - received_s)
             return None

@@ -243,9 +243,7 @@ def test_coalesced_blocks_are_what_the_positional_runs_gave(blocks, seed) -> Non
             part = rng.normal(size=n * axes).astype(dtype).tobytes()
             kind = (np.dtype(dtype), axes, axes - 1)
         old.add(t0, fs, part, n, kind)
-        if run is not None and run.continues(t0, fs):
-            run.append(part, n, kind)
-        else:
+        if run is None or not run.extend(t0, fs, part, n, kind):
             if run is not None:
                 new_out.append((run.t0_s, run.fs_hz, run.samples()))
             run = BlockRun(t0, fs, [part], n, kind)
