@@ -114,7 +114,11 @@ def main() -> int:
     ap.add_argument("--cache", default=None, help="directory to keep the recording in")
     ap.add_argument("--no-profile", action="store_true", help="times only (no cProfile)")
     ap.add_argument("--repeat", type=int, default=5, help="runs without cProfile: the best")
+    ap.add_argument("--tree", default=None,
+                    help="replay with the vivride_ros of this tree's root instead (e.g. /work/main)")
     args = ap.parse_args()
+    if args.tree:
+        sys.path.insert(0, str(Path(args.tree).resolve()))
     from vivride_ros.blas import single_thread_blas
 
     single_thread_blas()
@@ -125,6 +129,9 @@ def main() -> int:
     from vivride_ros.settings import load_node_yaml
 
     ensure_ros_environment()
+    import vivride_ros
+
+    print(f"vivride_ros of {Path(vivride_ros.__file__).parent.parent}")
     kind = "vivride_msgs/msg/AccelerationBlock" if args.blocks else "sensor_msgs/msg/Imu"
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(args.cache) if args.cache else Path(d)
