@@ -85,8 +85,8 @@ def node_start(roots: list[Path], sensors: Path, n: int) -> None:
     import subprocess
 
     times: dict[Path, list[float]] = {r: [] for r in roots}
-    for _ in range(n):
-        for root in roots:
+    for k in range(n):
+        for root in roots if k % 2 == 0 else roots[::-1]:  # (who goes first alternates)
             code = _NODE_CHILD.format(root=str(root), sensors=str(sensors))
             t0 = time.time()
             out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
