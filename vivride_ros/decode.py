@@ -18,7 +18,7 @@ import numpy as np
 from .bag.cdr_fast import decode_accel_stamped_many, decode_imu_many, decode_vector_rows
 from .estimation.sensors import IMU
 
-__all__ = ["BlockPlan", "DecodedVectors", "coded", "decode_vectors", "join_decoded"]
+__all__ = ["BlockPlan", "PlannedBlocks", "block_keys", "DecodedVectors", "coded", "decode_vectors", "join_decoded"]
 
 
 class BlockPlan(NamedTuple):
@@ -35,6 +35,34 @@ class BlockPlan(NamedTuple):
     samples_at: int
     samples_stop: int
     kind: tuple[Any, int, int]
+
+
+class PlannedBlocks(NamedTuple):
+    """A chunk's AccelerationBlocks, every one of a layout planned before
+    (``Pipeline.plan_block_rows``): per block its plan, first sample's stamp (s, as sent) and
+    receive time (s); ``size``: the bytes of one message, ``raw``: the chunk's bytes."""
+
+    plans: list[BlockPlan]
+    t0_s: list[float]
+    received_s: list[float]
+    size: int
+    raw: bytes
+
+
+def block_keys(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The layout keys of a chunk's little-endian AccelerationBlocks ((n, length) uint8 rows):
+    ``BlockLayoutCache.key`` of each row, as (the distinct keys, each row's index into them);
+    None when the rows are not all little-endian with one frame_id length."""
+    n, size = rows.shape
+    if n == 0 or size < 16 or not ((rows[:, 0] == 0) & (rows[:, 1] == 1)).all():
+        return None
+    flen = np.ascontiguousarray(rows[:, 12:16]).view("<u4").reshape(-1)
+    klen = min((12 + int(flen[0]) + 7) & -8, size - 12)
+    if not (flen == flen[0]).all() or klen <= 0:
+        return None
+    keys = np.ascontiguousarray(rows[:, 12:12 + klen]).view(np.dtype((np.void, klen)))
+    uniq, inverse = np.unique(keys.reshape(-1), return_inverse=True)
+    return uniq, inverse.reshape(-1)
 
 
 def coded(frame_ids: Sequence[str]) -> tuple[list[str], np.ndarray]:

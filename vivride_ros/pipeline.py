@@ -43,7 +43,7 @@ from .coalesce import COALESCE_MAX as _COALESCE_MAX  # noqa: F401 (its old name)
 from .coalesce import BlockRun, ImuRun
 from .coalesce import decode_raw_samples as _decode_raw  # noqa: F401 (its old name)
 from .comfort_cache import ComfortArrays, ComfortCache, ComfortEvaluator  # noqa: F401
-from .decode import BlockPlan, DecodedVectors, decode_vectors
+from .decode import BlockPlan, DecodedVectors, PlannedBlocks, block_keys, decode_vectors
 from .decode import coded as _coded
 from .estimation.buffer import MAX_BLOCK_SAMPLES, MAX_SAMPLE_RATE_HZ
 from .estimation.gravity import GravityCheck
@@ -773,6 +773,50 @@ class Pipeline:
                                  b.samples.reshape(-1), b.axis_names, b.sequence,
                                  received_s=received_s)
 
+    def plan_block_rows(self, rows: np.ndarray, topic: str, received_s: np.ndarray
+                        ) -> PlannedBlocks | None:
+        """A chunk's serialized AccelerationBlocks of ``topic`` ((n, length) uint8 rows, in
+        arrival order; ``received_s`` per block) looked up at once, when every one is of a
+        layout planned before (:meth:`_block_plan`), little-endian, with a finite receive time
+        that does not go back, of sensors whose blocks feed no gravity check: their plans and
+        stamps (one layout match per layout, not per block); each is then taken by
+        :meth:`take_planned_block` in its turn (its clock fed, counted, refused or coalesced
+        there, between the steps its data time makes due). None (nothing done) when any block
+        needs :meth:`add_serialized_block`: the caller then sends each through it."""
+        n, size = rows.shape
+        r = np.asarray(received_s, dtype=float)
+        rc = self.receive_clock
+        if (n == 0 or not np.isfinite(r).all() or rc.goes_back(float(r[0]))
+                or rc.first_back(r) is not None):
+            return None
+        keyed = block_keys(rows)
+        if keyed is None:
+            return None
+        uniq, inverse = keyed
+        plans: list[BlockPlan] = []
+        stamp_ns = np.zeros(n, dtype=np.int64)
+        for g, key in enumerate(uniq.tolist()):
+            hit = self._planned.get((topic, bytes(key)))
+            if hit is None:
+                return None
+            lay, plan = hit
+            sel = np.flatnonzero(inverse == g)
+            if (lay.length != size or plan.sensor_id in self._gravity_block
+                    or not lay.rows_match(rows[sel]).all()):
+                return None  # (a block whose axes feed the gravity check: one by one)
+            stamp_ns[sel] = lay.rows_fields(rows[sel])[0]
+            plans.append(plan)
+        t0 = stamp_ns * 1e-9  # (the same float as (sec * 1e9 + nsec) * 1e-9 of one block)
+        return PlannedBlocks([plans[g] for g in inverse.tolist()], t0.tolist(), r.tolist(),
+                             size, rows.tobytes())
+
+    def take_planned_block(self, blocks: PlannedBlocks, i: int) -> float | None:
+        """Block ``i`` of :meth:`plan_block_rows`' chunk, exactly as
+        :meth:`add_serialized_block` takes it (clock, counts, stamp check, coalescing): its data
+        time when taken, else None."""
+        return self._take_planned(blocks.plans[i], blocks.t0_s[i], blocks.raw, i * blocks.size,
+                                  blocks.received_s[i], None)
+
     def _block_plan(self, topic: str, lay: Any) -> BlockPlan | None:
         """What :meth:`ingest_block` and :meth:`add_block` would decide for every block of layout
         ``lay`` on ``topic`` from the layout alone (the routed sensor, its vertical axis, the
@@ -800,9 +844,15 @@ class Pipeline:
         """A block whose layout has a plan (:meth:`_block_plan`): exactly what
         :meth:`ingest_block` does with it (counts, stamp check, coalescing), reading only its
         stamp; its raw samples are kept as bytes and decoded once per coalesced run."""
-        sid, fs_hz, n, span_s, at, stop, raw = plan
         sec, nsec = lay.stamp.unpack_from(data, 4)
-        t0_s = (sec * 1_000_000_000 + nsec) * 1e-9
+        return self._take_planned(plan, (sec * 1_000_000_000 + nsec) * 1e-9, data, 0,
+                                  received_s, lay.axes)
+
+    def _take_planned(self, plan: BlockPlan, t0_s: float, data: bytes, base: int,
+                      received_s: float | None, axes: Any) -> float | None:
+        """:meth:`_add_planned_block` of a block stamped ``t0_s`` whose message starts at
+        ``data[base]`` (``axes``: its layout's, for the gravity check)."""
+        sid, fs_hz, n, span_s, at, stop, raw = plan
         inputs = self.inputs
         inputs.matched_messages += 1
         inputs.matched_samples += n
@@ -822,10 +872,11 @@ class Pipeline:
             self._refused(sid, t_last - received_s)
             return None
         counters["samples"] += n
+        samples = data[base + at:base + stop]
         if sid in self._gravity_block:
-            self.gravity.add_rows(sid, np.frombuffer(data[at:stop], dtype=raw[0]).reshape(-1, raw[1]),
-                                  lay.axes)
-        self._coalesce(sid, t0_s, fs_hz, data[at:stop], n, raw)
+            self.gravity.add_rows(sid, np.frombuffer(samples, dtype=raw[0]).reshape(-1, raw[1]),
+                                  axes)
+        self._coalesce(sid, t0_s, fs_hz, samples, n, raw)
         return t_last
 
     def add_serialized_vector(self, data: bytes, topic: str = DEFAULT_IMU_TOPIC,

@@ -25,7 +25,7 @@ from .bag.storage import (BagMessage, ChannelInfo, MessageBatch, ReadReport, lis
 from .bag.input_log import CLOCK_STEP_TOPIC, clock_step_time_s
 from .ingest import ACCELERATION_BLOCK, INPUT_TYPES, InputMap, resolve_topic
 from .mapping import MappingSummary, mapping_counts, summarize
-from .decode import DecodedVectors, decode_vectors, join_decoded
+from .decode import DecodedVectors, block_keys, decode_vectors, join_decoded
 from .pipeline import PipelineOutput, StepSchedule
 from .runtime import Runtime, build_pipeline
 from .settings import Settings
@@ -400,12 +400,7 @@ class _Run:
         if pipe.clock_goes_back(float(ts[0])):  # (a batch's log times never go back inside it)
             self.feed_vectors()  # what arrived before the clock went back, into the old time
         if b.type_name == ACCELERATION_BLOCK:
-            raw, topic, add_block = rows.tobytes(), b.topic, pipe.add_serialized_block
-            for i, t in enumerate(ts.tolist()):
-                data_t = add_block(raw[i * size:(i + 1) * size], topic,
-                                   received_s=None if t != t else t)
-                if data_t is not None:
-                    self.advance(data_t)
+            self.take_blocks(b.topic, rows, ts)
             return
         held = self.pending.get(b.topic)
         if held is None:
@@ -425,6 +420,44 @@ class _Run:
             pos = j
         if pos < n:
             held.add(dec.rows(pos, n), ts[pos:])
+
+    def take_blocks(self, topic: str, rows: np.ndarray, ts: np.ndarray) -> None:
+        """A chunk's AccelerationBlocks (rows, log times in s: NaN none), each as
+        :meth:`take_message` takes one, stepping where its data time makes a step due. Where
+        every block's layout was planned before they are judged at once
+        (:meth:`Pipeline.plan_block_rows`) and taken one by one; a chunk's first blocks of
+        layouts not planned yet go one by one through ``add_serialized_block`` (which learns
+        and plans them), then the rest is tried at once again."""
+        pipe = self.pipe
+        n, size = rows.shape
+        pos, retry = 0, True
+        while pos < n:
+            planned = pipe.plan_block_rows(rows[pos:], topic, ts[pos:])
+            if planned is not None:  # (the usual chunk: layouts seen, clocks fed at once)
+                take = pipe.take_planned_block
+                for i in range(n - pos):
+                    data_t = take(planned, i)
+                    if data_t is not None:
+                        self.advance(data_t)
+                return
+            # one by one: up to the second block of every layout of the chunk (the first
+            # teaches the layout, the second its plan), once; else all
+            stop = n
+            keyed = block_keys(rows[pos:]) if retry else None
+            if keyed is not None:
+                order = np.argsort(keyed[1], kind="stable")  # each key's rows, in order
+                counts = np.bincount(keyed[1])
+                starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+                second = order[starts + np.minimum(counts, 2) - 1]
+                stop = pos + int(second.max()) + 1
+            retry = False
+            raw, add_block = rows[pos:stop].tobytes(), pipe.add_serialized_block
+            for i, t in enumerate(ts[pos:stop].tolist()):
+                data_t = add_block(raw[i * size:(i + 1) * size], topic,
+                                   received_s=None if t != t else t)
+                if data_t is not None:
+                    self.advance(data_t)
+            pos = stop
 
     def take_message(self, msg: BagMessage) -> None:
         """One message (not of a batch): ingested, then a step on its data time (its newest

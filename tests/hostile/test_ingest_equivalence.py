@@ -290,3 +290,81 @@ def test_struct_layout_of_the_crafted_imu_is_what_the_row_decoder_reads() -> Non
     dec = decode_vectors([data], IMU)
     assert dec.names == ["d_1"] and dec.t_s[0] == (123 * 10**9 + 5) * 1e-9
     assert struct.unpack_from("<d", data, len(data) - 9 * 8 - 8)[0] == 1.5
+
+
+# -- a chunk of blocks judged at once (Pipeline.plan_block_rows) --------------------------------
+TOPIC = "/vivride/acceleration"  # (the default block topic, resolved)
+
+
+def _calm(vehicle, speeds, f, amp):  # noqa: ANN001, ANN202
+    from vivride_ros.pipeline import ComfortArrays
+
+    z = np.zeros_like(speeds)
+    return ComfortArrays(z + 0.1, z, z, 1650 / (speeds / 3.6), tuple("ok" for _ in speeds))
+
+
+def _block_state(p) -> tuple:  # noqa: ANN001
+    """Everything a block changes in a pipeline: counters, routing, refusals, the clocks'
+    corrections and the runs held for the tracker."""
+    runs = {sid: (r.t0_s, r.fs_hz, r.n, r.samples().tobytes()) for sid, r in p._blocks.items()}
+    return (dict(p.counters), p.inputs.counters(), dict(p.inputs.routed), list(p._stamp_ids),
+            p._last_stamp_offset_s, p._received_in, p.receive_clock.newest_s,
+            repr(p.clocks.corrections(p._received_in)),
+            repr([p.clocks.status(sid, p._received_in).values() for sid in p.sensors]), runs)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31), st.integers(2, 60), st.sampled_from([0.0, 0.0, 2.5, -40.0]),
+       st.sampled_from([0.0, 1e-3, 0.3]))
+def test_a_chunk_of_planned_blocks_judged_at_once_is_each_block_judged_in_turn(
+        seed, n_blocks, clock_off_s, jitter_s) -> None:  # noqa: ANN001
+    """Oracle: :meth:`Pipeline.add_serialized_block` of each block in turn (the per-message
+    path, unchanged): the same data times, counters, refusals, clock state and runs. Blocks of 3 sensors on one topic, a sensor clock off by ``clock_off_s``
+    (corrected once estimated), stamp jitter, some blocks stamped an hour off (refused), a
+    receive time jumping ahead; both pipelines first learn the layouts from the same blocks."""
+    from vivride_ros.estimation import SensorConfig
+    from vivride_ros.pipeline import Pipeline, PipelineConfig
+
+    rng = np.random.default_rng(seed)
+    sensors = [SensorConfig(f"s{k}", 100.0 * (k + 1)) for k in range(3)]
+    rows, log_s = [], []
+    for i in range(n_blocks + 6):
+        k = i % 3
+        t = 1000.0 + 0.1 * (i // 3) + rng.uniform(-jitter_s, jitter_s)
+        off = 3600.0 if rng.random() < 0.05 else 0.0
+        rows.append(craft.block_cdr(f"s{k}", int(round((t + off + clock_off_s * (k == 1))
+                                                       * 1e9)), 10.0, rng.normal(size=10).tolist()))
+        log_s.append(t + 0.05 + (30.0 if i > (n_blocks + 6) * 3 // 4 else 0.0))
+    rows_a = np.frombuffer(b"".join(rows), dtype=np.uint8).reshape(len(rows), -1)
+    r = np.array(log_s)
+    pa, pb = (Pipeline(sensors, _calm, PipelineConfig()) for _ in range(2))
+    for p in (pa, pb):  # the layouts learnt and planned (each sensor's first two blocks)
+        for i in range(6):
+            p.add_serialized_block(rows[i], TOPIC, received_s=float(r[i]))
+    want = [pa.add_serialized_block(rows[i], TOPIC, received_s=float(r[i]))
+            for i in range(6, len(rows))]
+    planned = pb.plan_block_rows(rows_a[6:], TOPIC, r[6:])
+    assert planned is not None
+    got = [pb.take_planned_block(planned, i) for i in range(len(rows) - 6)]
+    assert got == want
+    assert _block_state(pb) == _block_state(pa)
+
+
+def test_a_chunk_that_needs_the_general_path_is_left_to_it() -> None:
+    """No plan (nothing done) for layouts not planned yet, a receive time not finite or going
+    back: each block then goes through add_serialized_block."""
+    from vivride_ros.estimation import SensorConfig
+    from vivride_ros.pipeline import Pipeline, PipelineConfig
+
+    p = Pipeline([SensorConfig("s0", 100.0)], _calm, PipelineConfig())
+    rows = [craft.block_cdr("s0", int((1000 + 0.1 * i) * 1e9), 10.0, [0.0] * 10) for i in range(4)]
+    rows_a = np.frombuffer(b"".join(rows), dtype=np.uint8).reshape(4, -1)
+    r = 1000.05 + 0.1 * np.arange(4)
+    assert p.plan_block_rows(rows_a, TOPIC, r) is None  # not planned yet
+    for i in range(2):
+        p.add_serialized_block(rows[i], TOPIC, received_s=float(r[i]))
+    before = _block_state(p)
+    assert p.plan_block_rows(rows_a, TOPIC, np.where([0, 1, 0, 0], np.nan, r)) is None
+    assert p.plan_block_rows(rows_a, TOPIC, r - 3600.0) is None  # goes back
+    assert _block_state(p) == before
+    assert p.plan_block_rows(rows_a, TOPIC, r) is not None
