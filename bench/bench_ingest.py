@@ -40,7 +40,7 @@ from vivride_ros.ros.env import ensure_ros_environment
 ensure_ros_environment()
 _orig = rclpy.node.Node.create_subscription
 def first(self, *a, **k):
-    print("FIRST", time.time(), flush=True)
+    print("FIRST", time.time(), time.process_time(), flush=True)
     os._exit(0)
 rclpy.node.Node.create_subscription = first
 from vivride_ros.cli import main
@@ -85,6 +85,7 @@ def node_start(roots: list[Path], sensors: Path, n: int) -> None:
     import subprocess
 
     times: dict[Path, list[float]] = {r: [] for r in roots}
+    cpu: dict[Path, list[float]] = {r: [] for r in roots}
     for k in range(n):
         for root in roots if k % 2 == 0 else roots[::-1]:  # (who goes first alternates)
             code = _NODE_CHILD.format(root=str(root), sensors=str(sensors))
@@ -95,9 +96,11 @@ def node_start(roots: list[Path], sensors: Path, n: int) -> None:
             if not line:
                 raise SystemExit(f"{root}: no subscription:\n{out.stderr[-1500:]}")
             times[root].append(float(line[0].split()[1]) - t0)
+            cpu[root].append(float(line[0].split()[2]))
     for root, ts in times.items():
         print(f"  {root}: start to first subscription {statistics.median(ts):.3f} s median of "
-              f"{len(ts)} (min {min(ts):.3f}, max {max(ts):.3f})")
+              f"{len(ts)} (min {min(ts):.3f}, max {max(ts):.3f}); the process's CPU time by "
+              f"then {statistics.median(cpu[root]):.3f} s median (min {min(cpu[root]):.3f})")
 
 
 def main() -> int:
