@@ -83,14 +83,6 @@ class SensorHealthView:
     values: dict[str, Any]
 
 
-def _decoded_vectors(datas: Sequence[bytes] | np.ndarray, type_name: str
-                     ) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                list[tuple[int, str]]]:
-    """:func:`~vivride_ros.decode.decode_vectors` as the tuple this module's callers had (the
-    last field, the count, left out)."""
-    return decode_vectors(datas, type_name)[:6]  # type: ignore[return-value]
-
-
 @dataclass(frozen=True)
 class PipelineOutput:
     """Everything one step publishes."""
