@@ -22,8 +22,9 @@ from typing import Any, TextIO
 from ..mapping import MappingCounts
 from .conflicts import Conflict, overlapping_pairs, pair_conflict, resolve
 from .plan import Archive, Timing, assemble, continuation, discover, first_full_time, slices
-from .tasks import (FileScan, SettingsSpec, SliceResult, first_data_time, run_baseline, run_slice,
-                    same_signatures, scan_file, settings_of, sketch_of, without_sketch)
+from .tasks import (FileScan, SettingsSpec, SliceResult, first_data_time, held_from_before,
+                    run_baseline, run_slice, same_signatures, scan_file, settings_of, sketch_of,
+                    without_sketch)
 
 
 @dataclass
@@ -222,6 +223,45 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     lead_s = p.window_s + 2 * p.update_period_s  # (steps.EventTracks: a run begun with a replay)
     first_pass_s = first_pass_data_s = first_pass_cpu_s = 0.0  # runs that a rerun replaced
     k = 1  # slices [0, k) are final
+    base_of: dict[int, int] = {}  # run-on slice -> the final slice it continues
+
+    def run_on(i: int, new: Any, base: int) -> None:
+        specs[i] = new
+        base_of[i] = base
+        rerunning.add(i)
+        continued.add(i)
+        f2 = client.submit(run_slice, new, spec, channels, pure=False, priority=1)
+        pending[f2] = i
+        queue.add(f2)
+
+    def run_on_held() -> None:
+        # a slice whose first pass is done, blind with no advisory in force, after one that runs
+        # on would most likely run on from that one's run-on once done (its state is a
+        # restriction held from before its replay): run it on now, from the same final slice,
+        # beside it (a continuation of a final slice is exact: no stitch needed)
+        nonlocal first_pass_s, first_pass_data_s, first_pass_cpu_s
+        for j in range(k + 1, n):
+            got = results[j]
+            if j - 1 not in base_of or j in continued or got is None \
+                    or not held_from_before(got.head):
+                continue
+            b = base_of[j - 1]
+            nxt = continuation(arch, timing, specs[b], specs[j].keep_start_s,
+                               specs[j].keep_end_s, j)
+            run.reruns.append({"slice": j, "keep_start_unix_s": specs[j].keep_start_s,
+                               "warmup_s_before": specs[j].warmup_s,
+                               "warmup_s_after": nxt.warmup_s, "from_slice": b,
+                               "reason": "held"})
+            if progress is not None:
+                print(f"catalog: slice {j}: blind with no advisory in force at "
+                      f"{specs[j].keep_start_s:.1f}; run on from slice {b}'s start beside "
+                      f"slice {j - 1} (warm-up {specs[j].warmup_s:.0f} s -> "
+                      f"{nxt.warmup_s:.0f} s)", file=progress)
+            first_pass_s += got.elapsed_s
+            first_pass_data_s += got.data_s
+            first_pass_cpu_s += got.cpu_s
+            run_on(j, nxt, b)
+
     bar = Progress(progress, "slices", n)
     queue = as_completed(futs)
     for fut in queue:
@@ -260,13 +300,11 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
             first_pass_s += cur.elapsed_s
             first_pass_data_s += cur.data_s
             first_pass_cpu_s += cur.cpu_s
-            specs[k] = new
-            rerunning.add(k)
-            continued.add(k)
-            f2 = client.submit(run_slice, new, spec, channels, pure=False)
-            pending[f2] = k
-            queue.add(f2)
+            # (a run-on goes before the first passes and baselines still queued: the stitch
+            # waits on it)
+            run_on(k, new, base)
             break
+        run_on_held()
     assert k == n and all(r is not None for r in results)
     baselines = client.gather(bfuts)
     run.task_s = sum(r.elapsed_s for r in results if r) + first_pass_s

@@ -455,6 +455,15 @@ def signature(out: PipelineOutput, rt: Runtime, events: EventTracks | None = Non
             rt.pipeline.nowcast.choices(), clocks)
 
 
+def held_from_before(head: Sequence[tuple[Any, ...]]) -> bool:
+    """A slice's first kept step (its :func:`signature`) is blind with no advisory in force: a
+    blind node cannot relax, so the sequential replay may still hold a restriction decided
+    before this slice's replay began (issue 22: the bench archive, blind throughout, holds the
+    CLOSURE of a lock-in to its end, and 3 of its 8 slices ran on for it). Only a scheduling
+    hint (:func:`~vivride_ros.catalog.engine.run_catalog` runs such a slice on at once, beside
+    its predecessor's run-on): a run-on is exact whatever the hint says."""
+    return bool(head) and bool(head[0][5][0]) and head[0][7] is None
+
 #: Relative tolerance of the stitch's float comparison: the estimator's sums are not
 #: bit-identical after a warm-up at every rate (a last-digit difference, 1e-16 relative, was seen
 #: at 100 Hz), so floats agree when within this of each other; times are compared exactly.
