@@ -193,15 +193,14 @@ def test_a_worker_killed_mid_run_changes_nothing(archive: Any, sequential: Any,
     _check_equal(run, sequential)
 
 
-def test_slices_completing_last_to_first_stitch_to_the_same_catalogue(
-        archive: Any, sequential: Any, cluster: Any, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Regression: slice 1 finishing before slice 0 gave an AssertionError in the stitch (seen in
-    bench_catalog). The real cluster's futures, handed to the stitch in reverse data order once
-    all are done (continuations as they come)."""
+def _complete_in_order(monkeypatch: pytest.MonkeyPatch, last_to_first: bool) -> None:
+    """The stitch's ``as_completed`` made deterministic: the real cluster's slice futures handed
+    over once all are done, in data order or the reverse, then the run-ons in the order they
+    were submitted, each once done."""
     import distributed
     from distributed import wait
 
-    class LastToFirst:
+    class Ordered:
         def __init__(self, futures: list[Any]) -> None:
             self.first, self.added = list(futures), []
 
@@ -210,13 +209,21 @@ def test_slices_completing_last_to_first_stitch_to_the_same_catalogue(
 
         def __iter__(self) -> Iterator[Any]:
             wait(self.first)
-            yield from reversed(self.first)
+            yield from (reversed(self.first) if last_to_first else self.first)
             while self.added:
                 f = self.added.pop(0)
                 wait([f])
                 yield f
 
-    monkeypatch.setattr(distributed, "as_completed", LastToFirst)
+    monkeypatch.setattr(distributed, "as_completed", Ordered)
+
+
+def test_slices_completing_last_to_first_stitch_to_the_same_catalogue(
+        archive: Any, sequential: Any, cluster: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Regression: slice 1 finishing before slice 0 gave an AssertionError in the stitch (seen in
+    bench_catalog). The real cluster's futures, handed to the stitch in reverse data order once
+    all are done (continuations as they come)."""
+    _complete_in_order(monkeypatch, last_to_first=True)
     c, client = cluster
     run = _catalog(client, [str(archive[0].files[0].parent.parent)])
     assert run.slices >= 5
@@ -609,6 +616,66 @@ def test_the_onset_archive_in_slices_is_the_sequential_catalogue(onsets: Any, cl
     run = _catalog(cluster[1], [str(a.files[0].parent.parent)], slice_s=600.0)
     assert run.slices >= 3
     _check_equal(run, (rows, events))
+
+
+# -- a restriction held while blind ------------------------------------------------------------
+#: Two sensors at 0.25 and 0.5 of the 1650 m span: nodes of V4, V8 and V11 (sin(k pi x / L) = 0
+#: for k = 4, 8, 12... at 0.25 and k even at 0.5), so the node is blind with every sensor healthy.
+HELD_SENSORS = (("held_1", "held_2"), (412.5, 825.0))
+#: The lock-in (0.276 Hz, V7, seen by both): 0.2 m > the closure amplitude 0.04/f = 0.145 m,
+#: from 30 s, growing, holding and decaying in 30 s each: no motion from 120 s on.
+HELD_EVENT = (0.276, 0.2, 30.0, 30.0, 30.0, 30.0)
+#: hold_s 60 s: the minimum warm-up 2 x 90 s + the longest crossing 148.5 s + 60 s = 388.5 s
+#: (engine.min_warmup_s), for a short archive
+HELD_OVERRIDES = {"hold_s": 60.0}
+
+
+@pytest.fixture(scope="module")
+def held(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """1200 s at 10 Hz from HELD_SENSORS with HELD_EVENT, its settings (HELD_OVERRIDES and its
+    sensors file), the startup layout check's warnings and one sequential replay of it."""
+    from vivride_ros.catalog.tasks import SettingsSpec
+    from vivride_ros.runtime import build_pipeline
+    from vivride_ros.scenarios.archive import write_archive
+    from vivride_ros.settings import load_node_yaml
+
+    base = tmp_path_factory.mktemp("held")
+    a = write_archive(base / "archive", duration_s=1200.0, file_s=300.0, gap_s=None, fs_hz=10.0,
+                      events=(HELD_EVENT,), dead_sensor=None, sensors=HELD_SENSORS, seed=7)
+    sensors = base / "sensors.yaml"
+    sensors.write_text("sensors:\n" + "".join(f"  - {{id: {i}, x_m: {x}, axes: [z]}}\n"
+                                              for i, x in zip(*HELD_SENSORS)))
+    overrides = {**HELD_OVERRIDES, "sensors_file": str(sensors)}
+    warnings = build_pipeline(load_node_yaml(None, overrides)).warnings
+    rows, event_rows = _replay_rows(a.reference, overrides)
+    return a, SettingsSpec(None, tuple(overrides.items())), warnings, rows, _events(rows, event_rows)
+
+
+def test_a_restriction_held_while_blind_is_run_on_at_once_and_exactly(
+        held: Any, cluster: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The held path (engine.run_catalog, tasks.held_from_before). The layout is blind
+    (the startup check names V4, V8, V11), so the sequential replay holds the lock-in's CLOSURE
+    to the archive's end, long after the motion ended (120 s, the truth's envelope). In 300 s
+    slices with a 388.5 s warm-up, slices 0-1 replay from the archive's start; slice 2 (from
+    600 s) is the first whose replay begins after the motion ended (211.5 s): blind with nothing
+    in force, unlike slice 1's tail, so the stitch runs it on from slice 1 ("state"); slice 3
+    (from 900 s) is the same case and, its first pass done, is run on at once beside slice 2's
+    run-on ("held": submitted while only slices 0-1 were final, from slice 1), not after it in
+    the chain (from slice 2, once 0-2 were final). Every slice then replays from the archive's
+    start: the catalogue is the sequential replay's bit for bit. The completion order is made
+    deterministic (every first pass handed over in data order once done)."""
+    a, spec, warnings, rows, events = held
+    assert [re.search(r"observes (V\d+)", w).group(1) for w in warnings] == ["V4", "V8", "V11"]
+    t0 = a.start_unix_s
+    late = [r["level"] for r in rows if r["time_unix_s"] - t0 > 120.0 + 388.5]
+    assert len(late) > 100 and set(late) == {"CLOSURE"}
+    assert len(events) == 1 and events[0]["max_level"] == "CLOSURE"
+    _complete_in_order(monkeypatch, last_to_first=False)
+    run = _catalog(cluster[1], [str(a.files[0].parent.parent)], spec=spec, slice_s=300.0)
+    assert run.slices == 4
+    got = [(r["slice"], r["reason"], r["from_slice"], r["final_slices"]) for r in run.reruns]
+    assert got == [(2, "state", 1, 2), (3, "held", 1, 2)], got
+    _check_equal(run, (rows, events), exact=True)
 
 
 # -- sensor clocks ---------------------------------------------------------------------------

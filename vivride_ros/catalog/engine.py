@@ -225,7 +225,20 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     k = 1  # slices [0, k) are final
     base_of: dict[int, int] = {}  # run-on slice -> the final slice it continues
 
-    def run_on(i: int, new: Any, base: int) -> None:
+    def run_on(i: int, new: Any, base: int, reason: str) -> None:
+        # slice i's first pass (done) is replaced by ``new``, a continuation of final slice
+        # ``base``. The record's ``final_slices`` (the slices final when it was submitted) tells
+        # a run-on submitted at once beside its predecessor's (``held``: fewer than i) from one
+        # submitted in the chain (slices [0, i) final)
+        nonlocal first_pass_s, first_pass_data_s, first_pass_cpu_s
+        run.reruns.append({"slice": i, "keep_start_unix_s": specs[i].keep_start_s,
+                           "warmup_s_before": specs[i].warmup_s, "warmup_s_after": new.warmup_s,
+                           "from_slice": base, "reason": reason, "final_slices": k})
+        got = results[i]
+        assert got is not None
+        first_pass_s += got.elapsed_s
+        first_pass_data_s += got.data_s
+        first_pass_cpu_s += got.cpu_s
         specs[i] = new
         base_of[i] = base
         rerunning.add(i)
@@ -239,7 +252,6 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
         # on would most likely run on from that one's run-on once done (its state is a
         # restriction held from before its replay): run it on now, from the same final slice,
         # beside it (a continuation of a final slice is exact: no stitch needed)
-        nonlocal first_pass_s, first_pass_data_s, first_pass_cpu_s
         for j in range(k + 1, n):
             got = results[j]
             if j - 1 not in base_of or j in continued or got is None \
@@ -248,19 +260,12 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
             b = base_of[j - 1]
             nxt = continuation(arch, timing, specs[b], specs[j].keep_start_s,
                                specs[j].keep_end_s, j)
-            run.reruns.append({"slice": j, "keep_start_unix_s": specs[j].keep_start_s,
-                               "warmup_s_before": specs[j].warmup_s,
-                               "warmup_s_after": nxt.warmup_s, "from_slice": b,
-                               "reason": "held"})
             if progress is not None:
                 print(f"catalog: slice {j}: blind with no advisory in force at "
                       f"{specs[j].keep_start_s:.1f}; run on from slice {b}'s start beside "
                       f"slice {j - 1} (warm-up {specs[j].warmup_s:.0f} s -> "
                       f"{nxt.warmup_s:.0f} s)", file=progress)
-            first_pass_s += got.elapsed_s
-            first_pass_data_s += got.data_s
-            first_pass_cpu_s += got.cpu_s
-            run_on(j, nxt, b)
+            run_on(j, nxt, b, "held")
 
     bar = Progress(progress, "slices", n)
     queue = as_completed(futs)
@@ -286,23 +291,15 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
                 or specs[j].read_start_ns * 1e-9 + lead_s <= need)
             new = continuation(arch, timing, specs[base], specs[k].keep_start_s,
                                specs[k].keep_end_s, k)
-            why = "state" if need is None else "history"
-            run.reruns.append({"slice": k, "keep_start_unix_s": specs[k].keep_start_s,
-                               "warmup_s_before": specs[k].warmup_s,
-                               "warmup_s_after": new.warmup_s, "from_slice": base,
-                               "reason": why})
             if progress is not None:
                 what = (f"its state at {specs[k].keep_start_s:.1f} still depends on earlier data"
                         if need is None else f"its tracks' history from {need:.1f} on is "
                         "older than its replay")
                 print(f"catalog: slice {k}: {what}; run on from slice {base}'s start (warm-up "
                       f"{specs[k].warmup_s:.0f} s -> {new.warmup_s:.0f} s)", file=progress)
-            first_pass_s += cur.elapsed_s
-            first_pass_data_s += cur.data_s
-            first_pass_cpu_s += cur.cpu_s
             # (a run-on goes before the first passes and baselines still queued: the stitch
             # waits on it)
-            run_on(k, new, base)
+            run_on(k, new, base, "state" if need is None else "history")
             break
         run_on_held()
     assert k == n and all(r is not None for r in results)
