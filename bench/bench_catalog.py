@@ -5,7 +5,12 @@
    thread each), alternately (--repeat), end to end (scan, conflict check, slices, stitch): the
    speed-up (target >= 1.7x on an idle 2-core machine), and the equivalence rule
    (``vivride_ros.catalog.equivalence``) against one sequential replay, for the 2-worker
-   catalogue, --slice-s inf (exact) and the same length without VIV.
+   catalogue, --slice-s inf (exact) and the same length without VIV. Per sensor layout
+   (--layout, LAYOUTS: "blind", the node blind to V9 throughout, so a restriction is held to
+   the next lock-in and the end and slices run on for it; "seeing", every mode observed, the
+   startup layout check's verdict printed; default both, side by side), with the phase table
+   of each run (first passes, run-ons, baselines: tasks, wall and CPU time on the workers,
+   data replayed; the client's phases and the stitch's CPU time; the workers' idle time).
 2. Memory: the peak RSS of every worker process (a fresh cluster per run) for two archive
    lengths (one and two times --hours): bounded and independent of the archive's length.
 3. Per-worker throughput: data time kept per second of task time on a worker (warm-ups and
@@ -34,7 +39,8 @@
    one sequential replay by the equivalence rule, and which slices the stitch ran on.
 
     .venv/bin/python bench/bench_catalog.py [--hours 1] [--slice-s 900] [--repeat 1] [--onsets 0]
-        [--reference REV]
+        [--reference REV] [--layout blind|seeing|both] [--scaling-only]
+    .venv/bin/python bench/bench_catalog.py --scaling-only   # section 1 alone, both layouts
     .venv/bin/python bench/bench_catalog.py --no-scaling --onsets 12   # section 5 alone
     .venv/bin/python bench/bench_catalog.py --clock-step
 """
@@ -65,6 +71,11 @@ import numpy as np  # noqa: E402
 N_SENSORS = 8
 FS = 100.0
 SPAN = 1650.0
+#: --layout: 8 sensors evenly from 0.12 to 0.88 of the span ("blind": no sensor observes V9
+#: 0.381 Hz above observability_min 0.3, best 0.25, so the node is blind throughout and never
+#: relaxes a restriction) or from 0.10 to 0.86 ("seeing": every mode of the bridge file's band
+#: observed, V9 best 0.73; the others >= 0.97): the startup layout check verifies both
+LAYOUTS = {"blind": (0.12, 0.88), "seeing": (0.10, 0.86)}
 YEAR_S = 365.25 * 86400.0
 
 
@@ -72,21 +83,58 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def make_archive(tmp: Path, hours: float, name: str, events: bool = True) -> tuple[Path, Path]:
+def make_archive(tmp: Path, hours: float, name: str, events: bool = True,
+                 layout: str = "blind") -> tuple[Path, Path]:
     from vivride_ros.scenarios.archive import write_archive
 
     ids = [f"s{i}" for i in range(N_SENSORS)]
-    xs = list(np.linspace(0.12, 0.88, N_SENSORS) * SPAN)
+    xs = list(np.linspace(*LAYOUTS[layout], N_SENSORS) * SPAN)
     dur = hours * 3600.0
     t = time.perf_counter()
     a = write_archive(tmp / name, duration_s=dur, file_s=600.0, gap_s=None, fs_hz=FS,
                       events=((0.328, 0.25, 0.3 * dur), (0.276, 0.2, 0.7 * dur)) if events else (),
                       dead_sensor=None, sensors=(ids, xs), block_s=0.1)
-    sensors = tmp / "sensors.yaml"
+    sensors = tmp / f"sensors_{layout}.yaml"
     sensors.write_text("sensors:\n" + "".join(f"  - {{id: {s}, x_m: {x:.2f}, axes: [z]}}\n"
                                               for s, x in zip(ids, xs)))
     print(f"  {name}: {hours:g} h in {len(a.files)} files written in {time.perf_counter() - t:.0f} s")
     return tmp / name, sensors
+
+
+def layout_check(sensors: Path) -> str:
+    """The startup layout check's verdict on a sensors file (runtime.startup_warnings)."""
+    import re
+
+    from vivride_ros.runtime import build_pipeline
+    from vivride_ros.settings import load_node_yaml
+
+    got = [w for w in build_pipeline(load_node_yaml(None, {"sensors_file": str(sensors)})).warnings
+           if "no sensor observes" in w]
+    return ("every mode of the band observed" if not got else "blind to " + ", ".join(
+        re.search(r"observes (.+?) above", w).group(1) for w in got))  # type: ignore[union-attr]
+
+
+def phase_table(label: str, r: dict) -> None:
+    """Where a catalogue's time went: the slice and baseline tasks by kind (count, wall and CPU
+    time on the workers, data time replayed) and the client's phases."""
+    run = r["run"]
+    print(f"  {label}: wall {r['wall_s']:.1f} s on {run.workers} worker(s)")
+    busy = 0.0
+    plural = {"first pass": "first passes", "run-on": "run-ons", "baseline": "baselines"}
+    for kind in plural:
+        ts = [t for t in run.tasks if t["kind"] == kind]
+        wall = sum(t["elapsed_s"] for t in ts)
+        busy += wall
+        print(f"    {plural[kind]:12s} {len(ts):2d} tasks, {wall:6.1f} s wall, "
+              f"{sum(t['cpu_s'] for t in ts):6.1f} s CPU, {sum(t['data_s'] for t in ts):7.0f} s "
+              f"of data")
+    c = run.client_s
+    print(f"    client: scan {c.get('scan', 0):.1f} s, conflicts {c.get('conflicts', 0):.1f} s, "
+          f"probe {c.get('probe', 0):.1f} s, slices {c.get('slices', 0):.1f} s, baselines after "
+          f"{c.get('baselines', 0):.1f} s, assemble {c.get('assemble', 0):.1f} s; stitching "
+          f"{c.get('stitch_cpu', 0):.2f} s CPU")
+    print(f"    workers idle (workers x slices phase - task wall): "
+          f"{max(run.workers * c.get('slices', 0) + run.workers * c.get('baselines', 0) - busy, 0):.1f} s")
 
 
 VEHICLES = ("sedan", "truck", "van", "bus")
@@ -145,7 +193,7 @@ def catalog(path: Path, sensors: Path, workers: int, slice_s: float) -> dict[str
     return {"wall_s": wall, "task_s": run.task_s, "task_cpu_s": run.task_cpu_s,
             "replayed_s": run.replayed_s, "kept_s": kept, "rss_mb": max(rss.values()),
             "slices": run.slices, "reruns": len(run.reruns),
-            "events": len(catalog.last[1])}  # type: ignore[attr-defined]
+            "events": len(catalog.last[1]), "run": run}  # type: ignore[attr-defined]
 
 
 def onsets(seeds: int, tmp: Path) -> None:
@@ -311,6 +359,11 @@ def main() -> int:
                     help="also compare the per-worker rate with REV's code (section 6)")
     ap.add_argument("--no-scaling", action="store_true",
                     help="skip sections 1-4 (with --onsets or --reference)")
+    ap.add_argument("--layout", choices=(*LAYOUTS, "both"), default="both",
+                    help="the sensor layout of section 1's archive (LAYOUTS; both: side by side; "
+                    "sections 2-4 use the first)")
+    ap.add_argument("--scaling-only", action="store_true",
+                    help="section 1 alone (1 and 2 workers per layout, the phase tables)")
     ap.add_argument("--clock-step", action="store_true",
                     help="only section 7: a sensor clock that moves within the archive")
     args = ap.parse_args()
@@ -328,38 +381,60 @@ def main() -> int:
             if args.onsets:
                 onsets(args.onsets, tmp)
             if args.reference:
-                long_, sensors = make_archive(tmp, 2 * args.hours, "long")
+                long_, sensors = make_archive(tmp, 2 * args.hours, "long", layout=args.layout
+                                              if args.layout != "both" else "blind")
                 against_reference(args.reference, long_, sensors, args.slice_s, args.repeat, tmp)
             return 0
         print("writing the archives")
-        short, sensors = make_archive(tmp, args.hours, "short")
-        long_, _ = make_archive(tmp, 2 * args.hours, "long")
-        print(f"\n1. scaling on the {2 * args.hours:g} h archive ({args.slice_s:g} s slices)")
-        one, two = [], []
-        for _ in range(args.repeat):
-            one.append(catalog(long_, sensors, 1, args.slice_s))
-            two.append(catalog(long_, sensors, 2, args.slice_s))
-            print(f"  1 worker: {one[-1]['wall_s']:.1f} s, 2 workers: {two[-1]['wall_s']:.1f} s "
-                  f"({one[-1]['slices']} slices, {one[-1]['reruns']} run on, "
-                  f"{one[-1]['events']} events; task CPU {one[-1]['task_cpu_s']:.1f} s and "
-                  f"{two[-1]['task_cpu_s']:.1f} s)")
-        rows, events, seq_s = sequential(long_.parent / f"{long_.name}_reference.mcap", sensors)
-        print(f"  one sequential replay of the whole archive: {seq_s:.1f} s; the 2-worker "
-              f"catalogue against it: {compare((rows, events), catalog.last)}")  # type: ignore[attr-defined]
+        layouts = list(LAYOUTS) if args.layout == "both" else [args.layout]
+        archives = {name: make_archive(tmp, 2 * args.hours, f"long_{name}", layout=name)
+                    for name in layouts}
+        speedups = {}
+        for n_layout, name in enumerate(layouts):
+            long_, sensors = archives[name]
+            print(f"\n1{'ab'[n_layout] if len(layouts) > 1 else ''}. scaling on the "
+                  f"{2 * args.hours:g} h archive, {name} layout ({layout_check(sensors)}; "
+                  f"{args.slice_s:g} s slices; load {os.getloadavg()[0]:.1f})")
+            one, two = [], []
+            for _ in range(args.repeat):
+                one.append(catalog(long_, sensors, 1, args.slice_s))
+                two.append(catalog(long_, sensors, 2, args.slice_s))
+                print(f"  1 worker: {one[-1]['wall_s']:.1f} s, 2 workers: {two[-1]['wall_s']:.1f} s "
+                      f"({one[-1]['slices']} slices, {one[-1]['reruns']} run on, "
+                      f"{one[-1]['events']} events; task CPU {one[-1]['task_cpu_s']:.1f} s and "
+                      f"{two[-1]['task_cpu_s']:.1f} s; load {os.getloadavg()[0]:.1f})")
+            rows, events, seq_s = sequential(long_.parent / f"{long_.name}_reference.mcap",
+                                             sensors)
+            print(f"  one sequential replay of the whole archive: {seq_s:.1f} s; the 2-worker "
+                  f"catalogue against it: {compare((rows, events), catalog.last)}")  # type: ignore[attr-defined]
+            phase_table("1 worker", one[-1])
+            phase_table("2 workers", two[-1])
+            w1 = float(np.median([r["wall_s"] for r in one]))
+            w2 = float(np.median([r["wall_s"] for r in two]))
+            speedups[name] = (w1, w2)
+            print(f"  speed-up 2 vs 1 worker: {w1 / w2:.2f}x (target >= 1.7x on an idle "
+                  f"machine; load {os.getloadavg()[0]:.1f})")
+            if n_layout == 0:
+                first = (one, two, w1, w2, rows, events, long_, sensors)
+        if len(layouts) > 1:
+            print("  speed-ups side by side: " + ", ".join(
+                f"{k} {v[0]:.1f}/{v[1]:.1f} s = {v[0] / v[1]:.2f}x" for k, v in speedups.items()))
+        if args.scaling_only:
+            print(f"load average {os.getloadavg()[0]:.1f} at the end")
+            return 0
+        one, two, w1, w2, rows, events, long_, sensors = first
         ex = catalog(long_, sensors, 2, math.inf)
-        print(f"  --slice-s inf (one task from the start: exact by construction): "
+        print(f"\n  --slice-s inf ({layouts[0]}; one task from the start: exact by construction): "
               f"{ex['wall_s']:.1f} s; against one replay: "
               f"{compare((rows, events), catalog.last)}")  # type: ignore[attr-defined]
-        w1 = float(np.median([r["wall_s"] for r in one]))
-        w2 = float(np.median([r["wall_s"] for r in two]))
-        print(f"  speed-up 2 vs 1 worker: {w1 / w2:.2f}x (target >= 1.7x on an idle machine)")
-        quiet, _ = make_archive(tmp, 2 * args.hours, "quiet", events=False)
+        quiet, _ = make_archive(tmp, 2 * args.hours, "quiet", events=False, layout=layouts[0])
         q1 = catalog(quiet, sensors, 1, args.slice_s)
         q2 = catalog(quiet, sensors, 2, args.slice_s)
         rows_q, events_q, _ = sequential(quiet.parent / f"{quiet.name}_reference.mcap", sensors)
         print(f"  the same length without VIV: 1 worker {q1['wall_s']:.1f} s, 2 workers "
               f"{q2['wall_s']:.1f} s ({q1['reruns']} run on): speed-up {q1['wall_s'] / q2['wall_s']:.2f}x;"
               f" against one replay: {compare((rows_q, events_q), catalog.last)}")  # type: ignore[attr-defined]
+        short, _ = make_archive(tmp, args.hours, "short", layout=layouts[0])
         print("\n2. peak RSS per worker (fresh 2-worker clusters)")
         s2 = catalog(short, sensors, 2, args.slice_s)
         print(f"  {args.hours:g} h archive: {s2['rss_mb']:.0f} MB; {2 * args.hours:g} h archive: "
@@ -372,7 +447,10 @@ def main() -> int:
         print(f"  catalogued data per task second: {eff:.0f}x real time; replayed data (warm-ups "
               f"counted as data) per task second: {pure:.0f}x; per task CPU second: "
               f"{r['kept_s'] / r['task_cpu_s']:.0f}x and {r['replayed_s'] / r['task_cpu_s']:.0f}x")
-        overhead_default = (1800.0 + 480.0 + 110.0) / 1800.0
+        from vivride_ros.catalog.engine import min_warmup_s
+        from vivride_ros.catalog.tasks import SettingsSpec
+
+        overhead_default = (1800.0 + min_warmup_s(SettingsSpec()) + 110.0) / 1800.0
         eff_default = pure / overhead_default
         print(f"  at the default 1800 s slices (read {overhead_default:.2f}x the kept data, no "
               f"rerun): about {eff_default:.0f}x real time")

@@ -23,7 +23,7 @@ from ..mapping import MappingCounts
 from .conflicts import Conflict, overlapping_pairs, pair_conflict, resolve
 from .plan import Archive, Timing, assemble, continuation, discover, first_full_time, slices
 from .tasks import (FileScan, SettingsSpec, SliceResult, first_data_time, held_from_before,
-                    run_baseline, run_slice, same_signatures, scan_file, settings_of, sketch_of,
+                    run_slice, same_signatures, scan_file, settings_of, sketch_of, timed_baseline,
                     without_sketch)
 
 
@@ -53,6 +53,15 @@ class CatalogRun:
     task_cpu_s: float = 0.0  # their CPU time, summed
     replayed_s: float = 0.0  # data time the slice tasks replayed (warm-ups and reruns included)
     mapping: MappingCounts = field(default_factory=MappingCounts)  # the slices' summed
+    #: every slice and baseline task in order of completion: ``kind`` ("first pass", "run-on",
+    #: "baseline"), ``slice``, its wall and CPU time on its worker and the data time it replayed
+    #: (``elapsed_s``, ``cpu_s``, ``data_s``; a baseline's data_s 0: raw samples, no pipeline)
+    tasks: list[dict[str, Any]] = field(default_factory=list)
+    #: the client's wall time per phase, s: ``scan``, ``conflicts``, ``probe`` (first data
+    #: times), ``slices`` (from their submission until all are final), ``baselines`` (waiting
+    #: for them after), ``assemble``; and ``stitch_cpu`` (the stitch's CPU time in the client:
+    #: comparing signatures, planning run-ons)
+    client_s: dict[str, float] = field(default_factory=dict)
 
 
 class Progress:
@@ -163,12 +172,21 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     light = [client.submit(without_sketch, f, pure=False) for f in futures]
     del futures
     scans: list[FileScan] = _gather(client, light, Progress(progress, "scan", len(light)))
+    t_phase = time.perf_counter()
+    run_client_s = {"scan": t_phase - t_start}
     settings = settings_of(spec)
     p = settings.tracker
     # the run gap needs the timing (schedule), which needs t0: use a placeholder t0 first
     timing0, run_gap_s = timing_of(spec, 0.0, slice_s, warmup_s)
     arch = assemble(scans, p.gap_limit_s, run_gap_s)
-    run = CatalogRun(arch, missing, window_s=p.window_s, match_hz=p.track_gate_hz)
+    run = CatalogRun(arch, missing, window_s=p.window_s, match_hz=p.track_gate_hz,
+                     client_s=run_client_s)
+
+    def phase(name: str) -> None:
+        nonlocal t_phase
+        now = time.perf_counter()
+        run.client_s[name] = now - t_phase
+        t_phase = now
     run.workers = len(client.scheduler_info().get("workers", {}))
     if not arch.files:
         run.wall_s = time.perf_counter() - t_start
@@ -177,6 +195,7 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     drops: tuple[tuple[str, int, int], ...] = ()
     run.conflicts = find_conflicts(client, arch, [c.topic for c in channels], sketches)
     del sketches  # (released on the cluster)
+    phase("conflicts")
     if run.conflicts:
         if on_conflict == "refuse":
             run.refused = True
@@ -197,6 +216,7 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
                             pure=False)
               for r, (a, b) in enumerate(arch.runs)]
     firsts = client.gather(probes)
+    phase("probe")
     t0 = firsts[0] if firsts[0] is not None else arch.start_ns * 1e-9
     timing = replace(timing0, t0_s=t0)
     run.timing = timing
@@ -205,7 +225,7 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     specs = [replace(s, drops=drops) for s in slices(arch, timing, anchors)]
     run.slices = len(specs)
     futs = [client.submit(run_slice, s, spec, channels, pure=False) for s in specs]
-    bfuts = [client.submit(run_baseline, s, spec, channels, pure=False) for s in specs]
+    bfuts = [client.submit(timed_baseline, s, spec, channels, pure=False) for s in specs]
     if on_slices is not None:
         on_slices(futs)
     from distributed import as_completed
@@ -269,13 +289,18 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
 
     bar = Progress(progress, "slices", n)
     queue = as_completed(futs)
+    stitch_cpu_s = 0.0
     for fut in queue:
         i = pending.pop(fut)
+        kind = "run-on" if i in rerunning else "first pass"
         if i in rerunning:
             rerunning.discard(i)
         else:
             bar.step()
-        results[i] = fut.result()
+        got = results[i] = fut.result()
+        run.tasks.append({"kind": kind, "slice": i, "elapsed_s": got.elapsed_s,
+                          "cpu_s": got.cpu_s, "data_s": got.data_s})
+        c0 = time.process_time()
         # (slice 0 is final once done: it starts at the archive's start; a later slice can
         # finish before it)
         while k < n and results[k - 1] is not None and results[k] is not None \
@@ -302,8 +327,14 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
             run_on(k, new, base, "state" if need is None else "history")
             break
         run_on_held()
+        stitch_cpu_s += time.process_time() - c0
     assert k == n and all(r is not None for r in results)
-    baselines = client.gather(bfuts)
+    phase("slices")
+    timed = client.gather(bfuts)
+    phase("baselines")
+    baselines = [b for b, _, _ in timed]
+    run.tasks += [{"kind": "baseline", "slice": i, "elapsed_s": w, "cpu_s": c, "data_s": 0.0}
+                  for i, (_, w, c) in enumerate(timed)]
     run.task_s = sum(r.elapsed_s for r in results if r) + first_pass_s
     run.task_cpu_s = sum(r.cpu_s for r in results if r) + first_pass_cpu_s
     run.replayed_s = sum(r.data_s for r in results if r) + first_pass_data_s
@@ -316,6 +347,8 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
         run.mapping = run.mapping + r.mapping
         for k, v in r.sensor_ok_steps.items():
             run.sensor_ok_steps[k] = run.sensor_ok_steps.get(k, 0) + v
+    phase("assemble")
+    run.client_s["stitch_cpu"] = stitch_cpu_s
     run.wall_s = time.perf_counter() - t_start
     return run
 

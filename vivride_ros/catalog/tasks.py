@@ -743,6 +743,16 @@ def run_slice(spec: SliceSpec, settings: SettingsSpec, channels: list[Any]) -> S
                        history_from_s=rec.events.history_from_s, mapping=mapping)
 
 
+def timed_baseline(spec: SliceSpec, settings: SettingsSpec,
+                   channels: list[Any]) -> tuple[list[dict[str, Any]], float, float]:
+    """:func:`run_baseline` and its wall and CPU time on its worker, s (``CatalogRun.tasks``)."""
+    import time
+
+    t_start, cpu_start = time.perf_counter(), time.process_time()
+    got = run_baseline(spec, settings, channels)
+    return got, time.perf_counter() - t_start, time.process_time() - cpu_start
+
+
 def run_baseline(spec: SliceSpec, settings: SettingsSpec, channels: list[Any],
                  window_s: float = 600.0) -> list[dict[str, Any]]:
     """The 10-minute rule over the windows of the archive's grid (from its first data time)
