@@ -464,6 +464,7 @@ def held_from_before(head: Sequence[tuple[Any, ...]]) -> bool:
     its predecessor's run-on): a run-on is exact whatever the hint says."""
     return bool(head) and bool(head[0][5][0]) and head[0][7] is None
 
+
 #: Relative tolerance of the stitch's float comparison: the estimator's sums are not
 #: bit-identical after a warm-up at every rate (a last-digit difference, 1e-16 relative, was seen
 #: at 100 Hz), so floats agree when within this of each other; times are compared exactly.
