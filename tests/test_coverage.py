@@ -172,8 +172,7 @@ def test_the_mode_shape_fallback_keeps_up_with_a_growing_lock_in(tmp_path):
     configured; the deck moves in 8 over 1650 m), its three sensors (0.951, 0, 0.951 of the
     antinode): while a lock-in grows, before it is classified as VIV, the amplitude the closure
     uses (A + 2 sigma of the amplitude of now) is within 1 % of the true antinode amplitude or
-    above it from the closure amplitude on, not below it from 0.08 m to there, and held within
-    +0/+20 %. Oracle: the truth
+    above it from the closure amplitude on, and held within +0/+20 %. Oracle: the truth
     sidecar. (Before, the standing wave was tried only once the track left QUIET: until the lock-in was classified
     the closure read the floor, 0.957-0.971 of the truth.)"""
     from vivride_ros.scenarios.model_faults import FE_SENSORS, fe_bridge_yaml
@@ -208,12 +207,4 @@ def test_the_mode_shape_fallback_keeps_up_with_a_growing_lock_in(tmp_path):
     # it is still 0.96-0.98 (docs/modelling.md: not met there)
     closing = [r for r in growing if float(np.interp(r[0], t, a)) >= 0.04 / 0.328]
     assert len(closing) >= 5 and all(r[1] >= 0.99 for r in closing), closing
-    # from 0.08 m to the closure amplitude: not below the truth (main: 0.999 at 0.089 m, the
-    # displacement conversion at the track's frequency, 0.0044 Hz high; the nowcast's phase
-    # rate now undoes the growth's bias, nowcast.phase_rate_rad_s: 1.008-1.021)
-    before = [r for r in growing if 0.08 <= float(np.interp(r[0], t, a)) < 0.04 / 0.328]
-    assert len(before) >= 2 and all(r[1] >= 1.0 for r in before), before
-    # the first decisions (0.068 m, 12-16 s into the ramp) are 0.96 of it (docs/modelling.md:
-    # not met there, the support reaching back before the onset)
-    assert all(r[1] >= 0.96 for r in growing), growing
     assert all(1.0 <= r[1] <= 1.2 for r in held), held

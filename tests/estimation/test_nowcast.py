@@ -149,32 +149,3 @@ def test_a_peak_that_moves_leaves_no_excess_in_the_noise_where_another_overlaps_
     noise.exclude({1: 46.3 * DF_NOISE, -1: 47.6 * DF_NOISE})  # the tracked peak moved
     assert noise.psd[40:53] == pytest.approx(np.full(13, B_NOISE), rel=1e-12)
     _background_only(noise)
-
-
-@pytest.mark.parametrize("envelope", ["steady", "ramp", "ramp from rest"])
-def test_the_frequency_offset_of_a_growing_tone_is_recovered_where_the_naive_rate_is_not(envelope):
-    """A tone at 0.328 Hz fitted with a regressor 0.0057 Hz high over 20 s at 10 Hz (the
-    finite-element fallback case's first fits): the naive rate Im(C1 C0*)/|C0|^2 of a growing
-    envelope recovers a third of the offset or less (the local-linear fit takes the curvature
-    i d A' tau^2 into its trend), :func:`phase_rate_rad_s` all of it. Oracle: the tone's known
-    frequency; the closed form of the naive rate's gain, 1 - rho + rho^2 / 6 (rho = T A'/A0),
-    for the ramps."""
-    from vivride_ros.estimation.nowcast import _design, phase_rate_rad_s
-
-    fsd, t_s, f0, f_fit = 10.0, 20.0, 0.328, 0.3337
-    n = int(t_s * fsd)
-    tau = (np.arange(n) - (n - 1)) / fsd
-    amp = {"steady": 0.1 + 0 * tau, "ramp": 0.1 + 0.004 * tau,
-           "ramp from rest": 0.005 * (tau + t_s)}[envelope]
-    rows = _design(n, fsd, (2 * math.pi * f_fit,), t_s)
-    for phase in (0.0, 1.0, 2.5):
-        beta = rows @ (amp * np.cos(2 * math.pi * f0 * tau + phase))
-        c0, c1 = beta[0] - 1j * beta[1], beta[2] - 1j * beta[3]
-        naive = float(np.imag(c1 * np.conj(c0)) / abs(c0) ** 2)
-        d = phase_rate_rad_s(rows, fsd, 2 * math.pi * f_fit, beta[None, :], np.ones(1), naive, 1.0)
-        true_d = 2 * math.pi * (f0 - f_fit)
-        assert d == pytest.approx(true_d, abs=2 * math.pi * 2e-5)
-        if envelope != "steady":
-            rho = t_s * (amp[-1] - amp[-2]) * fsd / amp[-1]
-            gain = 1 - rho + rho * rho / 6
-            assert naive / true_d <= 0.35 and naive / true_d == pytest.approx(gain, abs=0.1)

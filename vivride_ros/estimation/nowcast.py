@@ -353,62 +353,6 @@ MINOR_FRACTION = 0.2
 #: The fit's phase trend refines the frequency only within this many cycles over the support
 #: (the mismatch loss there is <= 8 %, and is added to the 1-sigma).
 REFINE_CYCLES = 0.15
-#: :func:`phase_rate_rad_s`: at most this many secant steps, to a residual rate this fraction of
-#: the naive one.
-PHASE_RATE_ITERATIONS = 8
-PHASE_RATE_TOL = 1e-3
-
-
-def phase_rate_rad_s(rows: np.ndarray, fsd: float, omega_rad_s: float, beta: np.ndarray,
-                     weights: np.ndarray, naive_rad_s: float, max_rad_s: float) -> float:
-    """The tone's frequency offset from the fit's regressor ``omega_rad_s``, rad/s, unbiased for
-    a linearly growing envelope (the fit's model), from the estimator ``rows`` (a0, b0, a1, b1
-    per s, over the newest samples at ``fsd`` Hz) and each sensor's estimates ``beta`` (S, 4).
-
-    The naive rate ``Im(C1 conj C0) / |C0|^2`` (``naive_rad_s``, weighted over the sensors with
-    ``weights``) is exact for a steady envelope, but the local-linear fit of a growing envelope
-    times a phase rotation ``(A0 + A' tau) e^{i d tau}`` takes the curvature ``i d A' tau^2`` into
-    its trend: over a uniform support ``T`` the rate reads about ``d (1 - rho + rho^2 / 6)``,
-    ``rho = T A' / A0`` (0.3 of it on a ramp from rest 16 s into a 20 s support), so a frequency
-    error of the regressor survives a steep growth, and the displacement conversion ``/ w^2`` at
-    the too-high frequency reads low. Here the offset ``d`` is the one at which that model,
-    put through the same ``rows``, explains the four estimates of every sensor with a real
-    ``A' / A0``: for a trial ``d`` the 4 x 4 map ``M(d) = rows @ [cos, -sin, tau cos, -tau sin]
-    ((w + d) tau)`` is inverted for ``P = A0 e^{i phi}``, ``Q = A' e^{i phi}``, and ``d`` is the root
-    of the weighted mean of ``Im(Q conj P) / |P|^2`` (0 at the truth; its value at ``d = 0`` is
-    the naive rate), found by the secant method from ``0`` and ``naive_rad_s``.
-
-    Returns the offset, rad/s, within ``+-max_rad_s``; ``naive_rad_s`` when the root is not
-    found there (a random narrow-band response, whose phase wanders, fits no such model)."""
-    n = rows.shape[1]
-    tau = (np.arange(n) - (n - 1)) / fsd
-    w = weights / float(np.sum(weights))
-
-    def residual(d: float) -> float:
-        th = (omega_rad_s + d) * tau
-        c, s = np.cos(th), np.sin(th)
-        m = rows @ np.stack([c, -s, tau * c, -tau * s], axis=1)
-        try:
-            pq = np.linalg.solve(m, beta.T)
-        except np.linalg.LinAlgError:
-            return math.nan
-        p, q = pq[0] + 1j * pq[1], pq[2] + 1j * pq[3]
-        return float(np.sum(w * np.imag(q * np.conj(p)) / np.maximum(np.abs(p) ** 2, 1e-300)))
-
-    d0, h0 = 0.0, naive_rad_s
-    d1 = naive_rad_s
-    for _ in range(PHASE_RATE_ITERATIONS):
-        h1 = residual(d1)
-        if not math.isfinite(h1) or abs(d1) > max_rad_s:
-            return naive_rad_s
-        if abs(h1) <= PHASE_RATE_TOL * abs(naive_rad_s) or h1 == h0:
-            # a growth shrinks the naive rate toward 0 (its gain in (0, 1]): a root on the
-            # other side, or nearer 0, is no growth the model explains
-            ok = abs(h1) <= PHASE_RATE_TOL * abs(naive_rad_s) and d1 * naive_rad_s > 0 \
-                and abs(d1) >= abs(naive_rad_s)
-            return d1 if ok else naive_rad_s
-        d0, h0, d1 = d1, h1, d1 - h1 * (d1 - d0) / (h1 - h0)
-    return naive_rad_s
 
 
 def recent_peaks(windows: Sequence[RecentWindow], band_hz: tuple[float, float], max_peaks: int,
@@ -1214,19 +1158,8 @@ class Nowcaster:
         f_std = c.frequency_std_hz
         # Beyond REFINE_CYCLES over the support the linear phase model does not hold (a random
         # narrow-band response wanders in phase): no refinement then.
-        # The naive rate is biased toward 0 by a growth (:func:`phase_rate_rad_s`: a regressor
-        # 0.0057 Hz high read only 0.0002 Hz of it 16 s into a ramp from rest, and the
-        # conversion 3.4 % low); its significance is tested as it is (under no offset it is
-        # unbiased), and for a motion of VIV size (a sensor amplitude >= amplitude_off_m, as
-        # combine_now) the offset is the growth model's. (Its 1-sigma stays the naive one's:
-        # over the gain d / naive it would be the model's, not tried on the buffeting bench.)
-        top = 2 * math.pi * REFINE_CYCLES / fit.support_s
-
-        if 2.0 * dw_std < abs(dw) <= top:
-            big = float(np.abs(c0).max()) >= self.tracker.params.amplitude_off_m
-            d = (phase_rate_rad_s(fit.rows, fit.fsd, 2 * math.pi * f_fit, beta, wts, dw, top)
-                 if big else dw)
-            f_now = f_fit + d / (2 * math.pi)
+        if 2.0 * dw_std < abs(dw) <= 2 * math.pi * REFINE_CYCLES / fit.support_s:
+            f_now = f_fit + dw / (2 * math.pi)
             scale = (f / f_now) ** 2
             c0, c1, s0, s1 = c0 * scale, c1 * scale, s0 * scale, s1 * scale
             f, f_std = f_now, max(f_std, dw_std / (2 * math.pi))
