@@ -14,7 +14,7 @@ of now and the decision; nothing else).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -37,39 +37,27 @@ from .bag.cdr_fast import (
     BlockLayoutCache,
     CdrError,
     decode_accel_stamped,
-    decode_accel_stamped_many,
     decode_imu,
-    decode_imu_many,
-    decode_vector_rows,
 )
+from .coalesce import COALESCE_MAX as _COALESCE_MAX  # noqa: F401 (its old name)
+from .coalesce import BlockRun, ImuRun
+from .coalesce import decode_raw_samples as _decode_raw  # noqa: F401 (its old name)
+from .comfort_cache import ComfortArrays, ComfortCache, ComfortEvaluator  # noqa: F401
+from .decode import BlockPlan, DecodedVectors, PlannedBlocks, block_keys, decode_vectors
+from .decode import coded as _coded
 from .estimation.buffer import MAX_BLOCK_SAMPLES, MAX_SAMPLE_RATE_HZ
 from .estimation.gravity import GravityCheck
 from .estimation.observability import Observability
+from .schedule import ScheduleGap, StepSchedule, update_index  # noqa: F401 (re-exported)
+from .stamp_window import plausible_many, stamps_plausible
 from .wind.monitor import WindMonitor, WindReport
 
 #: Axis used for VIV (vertical) unless a sensor's ``vertical_axis`` says otherwise.
 VERTICAL_AXIS = "z"
 _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
-#: Most samples coalesced per sensor before they are handed to the tracker.
-_COALESCE_MAX = 1 << 16
 #: Input topics of the sensors without a ``topic`` key (the node's defaults, relative names).
 DEFAULT_BLOCK_TOPIC = "vivride/acceleration"
 DEFAULT_IMU_TOPIC = "vivride/imu"
-
-
-@dataclass(frozen=True)
-class ComfortArrays:
-    """Comfort of one vehicle type over candidate speeds for one VIV input (arrays over speeds)."""
-
-    ovtv: np.ndarray
-    msdv: np.ndarray
-    msi_percent: np.ndarray
-    exposure_s: np.ndarray
-    comfort_label: tuple[str, ...]
-
-
-#: evaluate(vehicle, speeds_kmh, frequency_hz (NaN: no VIV), amplitude_m) -> ComfortArrays
-ComfortEvaluator = Callable[[str, np.ndarray, float, float], ComfortArrays]
 
 
 @dataclass(frozen=True)
@@ -93,55 +81,6 @@ class SensorHealthView:
     level: str  # OK, WARN, ERROR, STALE
     message: str
     values: dict[str, Any]
-
-
-def _decode_raw(raw: bytes, kind: tuple[Any, int, int]) -> np.ndarray:
-    """The vertical samples of serialized blocks' raw sample bytes; ``kind`` = (dtype, axes,
-    vertical index) of their layout."""
-    dtype, n_axes, vi = kind
-    x = np.frombuffer(raw, dtype=dtype)
-    if n_axes > 1:
-        x = x.reshape(-1, n_axes)[:, vi]
-    return np.ascontiguousarray(x, dtype=np.float64)
-
-
-def _coded(frame_ids: Sequence[str]) -> tuple[list[str], np.ndarray]:
-    """The distinct frame ids in order of first appearance, and each message's code into them
-    (one pass over the ids)."""
-    index = {frame: k for k, frame in enumerate(dict.fromkeys(frame_ids))}
-    return list(index), np.fromiter(map(index.__getitem__, frame_ids), dtype=np.intp,
-                                    count=len(frame_ids))
-
-
-def _decoded_vectors(datas: Sequence[bytes] | np.ndarray, type_name: str
-                     ) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                list[tuple[int, str]]]:
-    """Many serialized Imu / AccelStamped messages (``type_name``; a chunk's (n, length) rows,
-    usually all good and decoded at once, or a list of bytes), each judged as by
-    :func:`~vivride_ros.bag.cdr_fast.decode_imu`: the distinct frame ids and each good
-    message's code into them, stamp (s, as :meth:`Pipeline.add_serialized_vector` computes
-    it), (ax, ay, az), and index among ``datas``; and the (index, reason) of the bad ones."""
-    if isinstance(datas, np.ndarray):
-        coded = decode_vector_rows(datas, "Imu" if type_name == IMU else "AccelStamped")
-        if coded is not None:
-            return (coded.names, coded.codes, coded.stamp_ns.astype(np.float64) * 1e-9,
-                    coded.accel, np.arange(len(datas)), [])
-    batch, bad = (decode_imu_many if type_name == IMU else decode_accel_stamped_many)(datas)
-    keep = np.ones(len(datas), dtype=bool)
-    keep[[i for i, _ in bad]] = False
-    names, codes = _coded(batch.frame_ids)
-    return (names, codes, batch.stamp_ns.astype(np.float64) * 1e-9, batch.accel,
-            np.flatnonzero(keep), bad)
-
-
-def _pending_samples(pend: list[Any]) -> np.ndarray:
-    """The vertical samples of a coalesced run of blocks (``Pipeline._blocks`` entry): arrays
-    concatenated, or raw parts of serialized blocks (``pend[4]``: their kind, see
-    :func:`_decode_raw`) decoded at once, the same values as decoding each block."""
-    parts = pend[2]
-    if pend[4] is None:
-        return parts[0] if len(parts) == 1 else np.concatenate(parts)
-    return _decode_raw(parts[0] if len(parts) == 1 else b"".join(parts), pend[4])
 
 
 @dataclass(frozen=True)
@@ -239,16 +178,6 @@ MINOR_CRITICALITY = 0.25
 MINOR_EVERY = 3
 
 
-def update_index(now_s: float, update_period_s: float) -> int:
-    """The absolute index of a full update at ``now_s`` (s, data time) on the grid of
-    ``update_period_s``: ``round(now_s / update_period_s)``. Successive full updates (at least a
-    period apart, on the one step grid) have successive or increasing indices, and a replay that
-    starts later on the same grid gives the same update the same index, so the cadences that
-    count full updates (the nowcast's, the minor components') do not depend on where a replay
-    started (a catalogue slice)."""
-    return round(now_s / update_period_s)
-
-
 def _jump_text(jump: tuple[float, float] | None) -> str:
     """A jump of the receive clock (from, to), for /diagnostics ("" for none)."""
     if jump is None:
@@ -283,80 +212,6 @@ def _criteria_values(r: TrackerResult) -> dict[str, str]:
     return out
 
 
-@dataclass(frozen=True)
-class ScheduleGap:
-    """An empty stretch of data time the schedule skipped: ``skipped_steps`` grid times between
-    ``from_s`` and ``to_s`` (the data time that ended it) were not stepped."""
-
-    from_s: float
-    to_s: float
-    skipped_steps: int
-
-
-class StepSchedule:
-    """When the pipeline steps: at every ``period_s`` of data time, driven by the data.
-
-    The first data time ``t0`` fixes the grid ``t0 + k * period_s``; :meth:`advance` returns the
-    grid times that the data time ``t_s`` has reached since the last call. The live node and
-    ``vivride replay`` both step through this one schedule, so they step at the same data times.
-
-    Steps happen only where there is data. ``max_catch_up`` bounds the steps one call may return
-    (None: unbounded): when the data jumps further ahead (an empty stretch of a recording, one
-    message logged decades off), only the first ``max_catch_up`` grid times after the previous
-    data are due (they report the data as stale), the rest of the stretch is skipped in O(1)
-    keeping the grid's phase, and the skip is recorded (:attr:`gaps`, the first
-    :data:`MAX_GAPS_KEPT`; :attr:`gap_count`, :attr:`skipped_steps` in total). Non-finite data
-    times are ignored.
-    """
-
-    #: Gaps kept in :attr:`gaps` (the counters go on).
-    MAX_GAPS_KEPT = 100
-
-    def __init__(self, period_s: float, max_catch_up: int | None = None) -> None:
-        if not (math.isfinite(period_s) and period_s > 0):
-            raise ValueError(f"period_s: must be > 0, got {period_s!r}")
-        if max_catch_up is not None and max_catch_up < 1:
-            raise ValueError(f"max_catch_up: must be >= 1 or None, got {max_catch_up!r}")
-        self.period_s = float(period_s)
-        self.max_catch_up = max_catch_up
-        self.next_s: float | None = None
-        self.gaps: list[ScheduleGap] = []
-        self.gap_count = 0
-        self.skipped_steps = 0
-
-    def reset(self) -> None:
-        """Start afresh: the next data time fixes a new grid (the receive clock went back and
-        the estimation restarted; the gap record is kept)."""
-        self.next_s = None
-
-    def advance(self, t_s: float) -> list[float]:
-        """Step times due now that the data has reached ``t_s`` (oldest first)."""
-        if not math.isfinite(t_s):
-            return []
-        if self.next_s is None:
-            self.next_s = t_s + self.period_s
-            return []
-        if t_s < self.next_s:
-            return []
-        n_due = int((t_s - self.next_s) // self.period_s) + 1
-        limit = n_due if self.max_catch_up is None else min(n_due, self.max_catch_up)
-        due: list[float] = []
-        for _ in range(limit):
-            due.append(self.next_s)
-            self.next_s += self.period_s
-        if n_due > limit:  # an empty stretch: skip it in O(1), on the same grid
-            skipped = n_due - limit
-            gap_from = self.next_s
-            self.next_s += skipped * self.period_s
-            while self.next_s <= t_s:  # float rounding of the multiplication
-                self.next_s += self.period_s
-            self.gap_count += 1
-            self.skipped_steps += skipped
-            if len(self.gaps) < self.MAX_GAPS_KEPT:
-                self.gaps.append(ScheduleGap(gap_from, t_s, skipped))
-        return due
-
-
 class Pipeline:
     """Samples -> VIV tracker -> comfort model -> advisory policy -> one output per step."""
 
@@ -386,7 +241,7 @@ class Pipeline:
             sensors, {DEFAULT_BLOCK_TOPIC: None, DEFAULT_IMU_TOPIC: None})
         #: Messages and samples by kind (what /diagnostics reports; never "blocks" of samples).
         self._unknown_ids: list[str] = []
-        self.comfort_limits = ComfortLimits(self._comfort_fn({}), config.advisory)
+        self.comfort_limits = ComfortLimits(ComfortCache(comfort), config.advisory)
         #: the vertical axes checked against gravity (vector messages unless ``gravity: false``;
         #: blocks with ``gravity: true``), and whether the node is blind (issue 20)
         self.gravity = GravityCheck(sensors)
@@ -420,9 +275,9 @@ class Pipeline:
         #: the block layouts seen (decoding reads only what changes between a sensor's blocks)
         self._block_layouts = BlockLayoutCache()
         #: (topic, layout) -> what every block of that layout on that topic gets (_block_plan)
-        self._block_plans: dict[tuple[str, Any], tuple | None] = {}
+        self._block_plans: dict[tuple[str, Any], BlockPlan | None] = {}
         #: (topic, BlockLayoutCache.key of a block) -> its layout and plan, once planned
-        self._planned: dict[tuple[str, bytes], tuple[Any, tuple]] = {}
+        self._planned: dict[tuple[str, bytes], tuple[Any, BlockPlan]] = {}
 
     def _new_estimation(self, tracker_params: TrackerParams | None) -> None:
         """The estimation state, fresh: tracker, amplitude of now, growth, last results, the
@@ -444,8 +299,8 @@ class Pipeline:
         #: id of a status -> (the status, its crossing motion): a status judged again unchanged
         #: (a safety step carries the others' last ones) is not re-derived
         self._motions: dict[int, tuple[ComponentStatus, Any]] = {}
-        self._imu_pending: dict[str, tuple[list[float], list[float]]] = {}
-        self._blocks: dict[str, list[Any]] = {}  # sensor -> [t0_s, fs_hz, [arrays], n]
+        self._imu_pending: dict[str, ImuRun] = {}
+        self._blocks: dict[str, BlockRun] = {}
 
     def restart(self, jump: tuple[float, float]) -> None:
         """The receive clock went back (``jump`` = (from_s, to_s)): restart the estimation from
@@ -499,14 +354,11 @@ class Pipeline:
         return self._schedule
 
     def _stamps_plausible(self, first_s: float, last_s: float, received_s: float | None) -> bool:
-        """Whether (corrected) stamps ``first_s``..``last_s`` lie in the tolerance window around
-        their receive time ``received_s`` (None or non-finite: not judged); nothing counted."""
-        if received_s is None or not math.isfinite(received_s):
-            return True
+        """:func:`~vivride_ros.stamp_window.stamps_plausible` in this pipeline's tolerance window;
+        nothing counted."""
         cfg = self.config
-        return (math.isfinite(first_s) and math.isfinite(last_s)
-                and received_s - cfg.stamp_past_tolerance_s <= first_s
-                and last_s <= received_s + cfg.stamp_future_tolerance_s)
+        return stamps_plausible(first_s, last_s, received_s, cfg.stamp_past_tolerance_s,
+                                cfg.stamp_future_tolerance_s)
 
     def _clock(self, sensor_id: str, received_s: float | None, newest_s: float) -> float:
         """Feed ``sensor_id``'s clock estimate with one message (its newest stamp ``newest_s``,
@@ -749,29 +601,22 @@ class Pipeline:
         """Append ``n`` samples from ``t0_s`` at ``fs_hz`` to the sensor's run when they continue
         it (see :meth:`add_block`), else flush the run and start a new one. ``part``: an array of
         samples (``kind`` None) or a serialized block's raw sample bytes (``kind``, see
-        :func:`_decode_raw`), kept as bytes while the run holds that kind only."""
-        pend = self._blocks.get(sensor_id)
-        if pend is not None:
-            t_next = pend[0] + pend[3] / pend[1]
-            if pend[1] == fs_hz and abs(t0_s - t_next) <= 0.5 / fs_hz and pend[3] < _COALESCE_MAX:
-                if pend[4] != kind:  # runs of two kinds (layouts, arrays): all as arrays
-                    if pend[4] is not None:
-                        pend[2], pend[4] = [_pending_samples(pend)], None
-                    if kind is not None:
-                        part = _decode_raw(part, kind)
-                pend[2].append(part)
-                pend[3] += n
+        :func:`~vivride_ros.coalesce.decode_raw_samples`), kept as bytes while the run holds
+        that kind only (:class:`~vivride_ros.coalesce.BlockRun`)."""
+        run = self._blocks.get(sensor_id)
+        if run is not None:
+            if run.extend(t0_s, fs_hz, part, n, kind):
                 return
             self._flush_blocks(sensor_id)
-        self._blocks[sensor_id] = [t0_s, fs_hz, [part], n, kind]
+        self._blocks[sensor_id] = BlockRun(t0_s, fs_hz, [part], n, kind)
 
     def _flush_blocks(self, sensor_id: str | None = None) -> None:
         ids = list(self._blocks) if sensor_id is None else [sensor_id]
         for sid in ids:
-            pend = self._blocks.pop(sid, None)
-            if pend is not None:
-                self.tracker.add_block(sid, pend[0], pend[1],
-                                       self.sensors[sid].to_ms2(_pending_samples(pend)))
+            run = self._blocks.pop(sid, None)
+            if run is not None:
+                self.tracker.add_block(sid, run.t0_s, run.fs_hz,
+                                       self.sensors[sid].to_ms2(run.samples()))
 
     def add_imu(self, sensor_id: str, t_s: float, accel_z_ms2: float,
                 received_s: float | None = None) -> bool:
@@ -798,9 +643,10 @@ class Pipeline:
         self.counters["samples"] += 1
         if c:  # the sensor's clock is off: its stamp moved onto the receive clock
             t_s = t_s - c
-        ts, vs = self._imu_pending.setdefault(sensor_id, ([], []))
-        ts.append(t_s)
-        vs.append(accel_z_ms2)
+        run = self._imu_pending.get(sensor_id)
+        if run is None:
+            run = self._imu_pending[sensor_id] = ImuRun()
+        run.add_one(t_s, accel_z_ms2)
         return t_s
 
     def _unknown(self, sensor_id: str, messages: int) -> None:
@@ -830,13 +676,9 @@ class Pipeline:
         self._hold_imu(sensor_id, t, v, r, ok)
 
     def _plausible(self, t: np.ndarray, r: np.ndarray) -> np.ndarray | None:
-        """Where the (corrected) stamps ``t`` are plausible for data received at ``r``
-        (:meth:`_stamps_plausible` of one sample, for each; a non-finite ``r`` is not judged);
-        None: everywhere."""
+        """:func:`~vivride_ros.stamp_window.plausible_many` in this pipeline's tolerance window."""
         cfg = self.config
-        ok = ~np.isfinite(r) | ((t >= r - cfg.stamp_past_tolerance_s)
-                                & (t <= r + cfg.stamp_future_tolerance_s))
-        return None if ok.all() else ok
+        return plausible_many(t, r, cfg.stamp_past_tolerance_s, cfg.stamp_future_tolerance_s)
 
     def _corrections(self, sensor_ids: list[str], codes: np.ndarray, t: np.ndarray,
                      r: np.ndarray | None, feed_clock: bool) -> np.ndarray | None:
@@ -877,9 +719,10 @@ class Pipeline:
                                     float(t[i] - r[i])))
             t, values = t[ok], values[ok]
         self.counters["samples"] += int(t.size)
-        ts, vs = self._imu_pending.setdefault(sensor_id, ([], []))
-        ts.extend(t.tolist())
-        vs.extend(values.tolist())
+        run = self._imu_pending.get(sensor_id)
+        if run is None:
+            run = self._imu_pending[sensor_id] = ImuRun()
+        run.add_many(t, values)
 
     # -- serialized messages (the node and replay both come in here) -------------------------
     def _decode_error(self, what: str, exc: Exception) -> None:
@@ -922,7 +765,51 @@ class Pipeline:
                                  b.samples.reshape(-1), b.axis_names, b.sequence,
                                  received_s=received_s)
 
-    def _block_plan(self, topic: str, lay: Any) -> tuple | None:
+    def plan_block_rows(self, rows: np.ndarray, topic: str, received_s: np.ndarray
+                        ) -> PlannedBlocks | None:
+        """A chunk's serialized AccelerationBlocks of ``topic`` ((n, length) uint8 rows, in
+        arrival order; ``received_s`` per block) looked up at once, when every one is of a
+        layout planned before (:meth:`_block_plan`), little-endian, with a finite receive time
+        that does not go back, of sensors whose blocks feed no gravity check: their plans and
+        stamps (one layout match per layout, not per block); each is then taken by
+        :meth:`take_planned_block` in its turn (its clock fed, counted, refused or coalesced
+        there, between the steps its data time makes due). None (nothing done) when any block
+        needs :meth:`add_serialized_block`: the caller then sends each through it."""
+        n, size = rows.shape
+        r = np.asarray(received_s, dtype=float)
+        rc = self.receive_clock
+        if (n == 0 or not np.isfinite(r).all() or rc.goes_back(float(r[0]))
+                or rc.first_back(r) is not None):
+            return None
+        keyed = block_keys(rows)
+        if keyed is None:
+            return None
+        uniq, inverse = keyed
+        plans: list[BlockPlan] = []
+        stamp_ns = np.zeros(n, dtype=np.int64)
+        for g, key in enumerate(uniq.tolist()):
+            hit = self._planned.get((topic, bytes(key)))
+            if hit is None:
+                return None
+            lay, plan = hit
+            sel = np.flatnonzero(inverse == g)
+            if (lay.length != size or plan.sensor_id in self._gravity_block
+                    or not lay.rows_match(rows[sel]).all()):
+                return None  # (a block whose axes feed the gravity check: one by one)
+            stamp_ns[sel] = lay.rows_fields(rows[sel])[0]
+            plans.append(plan)
+        t0 = stamp_ns * 1e-9  # (the same float as (sec * 1e9 + nsec) * 1e-9 of one block)
+        return PlannedBlocks([plans[g] for g in inverse.tolist()], t0.tolist(), r.tolist(),
+                             size, rows.tobytes())
+
+    def take_planned_block(self, blocks: PlannedBlocks, i: int) -> float | None:
+        """Block ``i`` of :meth:`plan_block_rows`' chunk, exactly as
+        :meth:`add_serialized_block` takes it (clock, counts, stamp check, coalescing): its data
+        time when taken, else None."""
+        return self._take_planned(blocks.plans[i], blocks.t0_s[i], blocks.raw, i * blocks.size,
+                                  blocks.received_s[i], None)
+
+    def _block_plan(self, topic: str, lay: Any) -> BlockPlan | None:
         """What :meth:`ingest_block` and :meth:`add_block` would decide for every block of layout
         ``lay`` on ``topic`` from the layout alone (the routed sensor, its vertical axis, the
         sample count and rate checks); None where a block of it needs the general path (no
@@ -938,19 +825,26 @@ class Pipeline:
         if (cfg is not None and axes and cfg.vertical_axis in axes and size % len(axes) == 0
                 and 0 < size <= MAX_BLOCK_SAMPLES and 0 < lay.rate <= MAX_SAMPLE_RATE_HZ):
             n = size // len(axes)
-            plan = (s.id, lay.rate, n, (n - 1) / lay.rate, lay.samples_at,
-                    lay.samples_at + 8 * size, (lay.dtype, len(axes), axes.index(cfg.vertical_axis)))
+            plan = BlockPlan(s.id, lay.rate, n, (n - 1) / lay.rate, lay.samples_at,
+                             lay.samples_at + 8 * size,
+                             (lay.dtype, len(axes), axes.index(cfg.vertical_axis)))
         self._block_plans[(topic, lay)] = plan
         return plan
 
-    def _add_planned_block(self, plan: tuple, lay: Any, data: bytes,
+    def _add_planned_block(self, plan: BlockPlan, lay: Any, data: bytes,
                            received_s: float | None) -> float | None:
         """A block whose layout has a plan (:meth:`_block_plan`): exactly what
         :meth:`ingest_block` does with it (counts, stamp check, coalescing), reading only its
         stamp; its raw samples are kept as bytes and decoded once per coalesced run."""
-        sid, fs_hz, n, span_s, at, stop, raw = plan
         sec, nsec = lay.stamp.unpack_from(data, 4)
-        t0_s = (sec * 1_000_000_000 + nsec) * 1e-9
+        return self._take_planned(plan, (sec * 1_000_000_000 + nsec) * 1e-9, data, 0,
+                                  received_s, lay.axes)
+
+    def _take_planned(self, plan: BlockPlan, t0_s: float, data: bytes, base: int,
+                      received_s: float | None, axes: Any) -> float | None:
+        """:meth:`_add_planned_block` of a block stamped ``t0_s`` whose message starts at
+        ``data[base]`` (``axes``: its layout's, for the gravity check)."""
+        sid, fs_hz, n, span_s, at, stop, raw = plan
         inputs = self.inputs
         inputs.matched_messages += 1
         inputs.matched_samples += n
@@ -963,16 +857,18 @@ class Pipeline:
             t0_s, t_last = t0_s - c, t_last - c
         if received_s is not None and received_s > self._received_in:
             self._received_in = received_s
-        cfg = self.config  # _judged's test inline (the stamps are finite)
-        if not (received_s is None or (received_s - cfg.stamp_past_tolerance_s <= t0_s
-                                       and t_last <= received_s + cfg.stamp_future_tolerance_s)):
+        cfg = self.config  # (the rule called directly: once per block)
+        if not stamps_plausible(t0_s, t_last, received_s, cfg.stamp_past_tolerance_s,
+                                cfg.stamp_future_tolerance_s):
+            assert received_s is not None
             self._refused(sid, t_last - received_s)
             return None
         counters["samples"] += n
+        samples = data[base + at:base + stop]
         if sid in self._gravity_block:
-            self.gravity.add_rows(sid, np.frombuffer(data[at:stop], dtype=raw[0]).reshape(-1, raw[1]),
-                                  lay.axes)
-        self._coalesce(sid, t0_s, fs_hz, data[at:stop], n, raw)
+            self.gravity.add_rows(sid, np.frombuffer(samples, dtype=raw[0]).reshape(-1, raw[1]),
+                                  axes)
+        self._coalesce(sid, t0_s, fs_hz, samples, n, raw)
         return t_last
 
     def add_serialized_vector(self, data: bytes, topic: str = DEFAULT_IMU_TOPIC,
@@ -1035,15 +931,18 @@ class Pipeline:
             t -= self.clocks.correction_at(sid, math.nan if received_s is None else received_s)
         return t if self._stamps_plausible(t, t, received_s) else None
 
-    def vector_data_times(self, datas: Sequence[bytes] | np.ndarray, topic: str = DEFAULT_IMU_TOPIC,
-                          type_name: str = IMU, received_s: np.ndarray | None = None,
+    def vector_data_times(self, datas: Sequence[bytes] | np.ndarray | DecodedVectors,
+                          topic: str = DEFAULT_IMU_TOPIC, type_name: str = IMU,
+                          received_s: np.ndarray | None = None,
                           feed_clock: bool = False) -> np.ndarray:
         """:meth:`vector_data_time` of many messages of one topic (a chunk's (n, length) rows
-        or a list of bytes; ``received_s`` per message, in arrival order): NaN where a message
-        would not be taken. Decoded as :meth:`add_serialized_vector_batch` decodes them."""
-        n = len(datas)
-        out = np.full(n, np.nan)
-        names, codes, t, _, idx, _ = _decoded_vectors(datas, type_name)
+        or a list of bytes, or those messages already decoded by
+        :func:`~vivride_ros.decode.decode_vectors`; ``received_s`` per message, in arrival
+        order): NaN where a message would not be taken. Decoded as
+        :meth:`add_serialized_vector_batch` decodes them."""
+        dec = datas if isinstance(datas, DecodedVectors) else decode_vectors(datas, type_name)
+        out = np.full(dec.n, np.nan)
+        names, codes, t, idx = dec.names, dec.codes, dec.t_s, dec.index
         if not idx.size:
             return out
         r = None if received_s is None else np.asarray(received_s, dtype=float)[idx]
@@ -1052,8 +951,10 @@ class Pipeline:
             if k is not None:  # the receive clock goes back at a message: before, then after
                 cut = int(idx[k])
                 rs = np.asarray(received_s, dtype=float)
-                out[:cut] = self.vector_data_times(datas[:cut], topic, type_name, rs[:cut], True)
-                out[cut:] = self.vector_data_times(datas[cut:], topic, type_name, rs[cut:], True)
+                out[:cut] = self.vector_data_times(dec.rows(0, cut), topic, type_name, rs[:cut],
+                                                   True)
+                out[cut:] = self.vector_data_times(dec.rows(cut, dec.n), topic, type_name,
+                                                   rs[cut:], True)
                 return out
         sids = [self._taker(topic, name) for name in names]
         ids = list(dict.fromkeys(x for x in sids if x is not None))
@@ -1072,24 +973,25 @@ class Pipeline:
         """One serialized sensor_msgs/Imu (:meth:`add_serialized_vector`)."""
         return self.add_serialized_vector(data, topic, IMU, received_s)
 
-    def add_serialized_vector_batch(self, datas: Sequence[bytes], topic: str = DEFAULT_IMU_TOPIC,
-                                    type_name: str = IMU,
+    def add_serialized_vector_batch(self, datas: Sequence[bytes] | np.ndarray | DecodedVectors,
+                                    topic: str = DEFAULT_IMU_TOPIC, type_name: str = IMU,
                                     received_s: np.ndarray | None = None,
                                     feed_clock: bool = True) -> None:
-        """Many serialized Imu / AccelStamped messages of one topic (offline): each judged
-        exactly as by :meth:`add_serialized_vector` (``received_s`` per message), decoded
-        vectorised. ``feed_clock`` False: they fed the clock estimate before
-        (:meth:`vector_data_times` with ``feed_clock``), their corrections are looked up."""
+        """Many serialized Imu / AccelStamped messages of one topic (offline; or those messages
+        already decoded by :func:`~vivride_ros.decode.decode_vectors`): each judged exactly as
+        by :meth:`add_serialized_vector` (``received_s`` per message), decoded vectorised.
+        ``feed_clock`` False: they fed the clock estimate before (:meth:`vector_data_times`
+        with ``feed_clock``), their corrections are looked up."""
         what = "Imu" if type_name == IMU else "AccelStamped"
-        names, codes, t, accel, idx, bad = _decoded_vectors(datas, type_name)
-        for _, why in bad:
+        dec = datas if isinstance(datas, DecodedVectors) else decode_vectors(datas, type_name)
+        for _, why in dec.bad:
             self._decode_error(what, CdrError(why))
-        if not idx.size:
+        if not dec.index.size:
             return
         received = None if received_s is None else np.asarray(received_s, dtype=float)
-        if bad and received is not None:
-            received = received[idx]
-        self._ingest_coded(topic, names, codes, t, accel, received, feed_clock)
+        if dec.bad and received is not None:
+            received = received[dec.index]
+        self._ingest_coded(topic, dec.names, dec.codes, dec.t_s, dec.accel, received, feed_clock)
 
     def add_serialized_imu_batch(self, datas: Sequence[bytes], received_s: np.ndarray | None = None,
                                  topic: str = DEFAULT_IMU_TOPIC) -> None:
@@ -1099,24 +1001,13 @@ class Pipeline:
     def flush(self) -> None:
         """Hand coalesced blocks and batched Imu samples to the tracker."""
         self._flush_blocks()
-        for sid, (ts, vs) in self._imu_pending.items():
-            if ts:
-                values = self.sensors[sid].to_ms2(np.asarray(vs, dtype=float))
-                self.tracker.add_samples(sid, np.asarray(ts, dtype=float), values)
+        for sid, run in self._imu_pending.items():
+            taken = run.take()
+            if taken is not None:
+                self.tracker.add_samples(sid, taken[0], self.sensors[sid].to_ms2(taken[1]))
         self._imu_pending.clear()
 
     # -- step -----------------------------------------------------------------------------------
-    def _comfort_fn(self, cache: dict[tuple[str, float, float, float], ComfortArrays]):
-        def fn(vehicle: str, speeds: np.ndarray, f: float, amp: float) -> tuple[np.ndarray, np.ndarray]:
-            key = (vehicle, float(f), float(amp), math.copysign(1.0, amp))  # (-0.0 is not 0.0)
-            if key not in cache:
-                if len(cache) > 4096:
-                    cache.clear()
-                cache[key] = self.comfort(vehicle, speeds, f, amp)
-            c = cache[key]
-            return c.ovtv, c.msi_percent
-        return fn
-
     def _limit_m(self, frequency_hz: float) -> float:
         """The smallest limit at a frequency: closure or comfort amplitude, m."""
         close = self.config.advisory.closure_coefficient_m_hz / frequency_hz
