@@ -178,13 +178,14 @@ def comfort_beyond() -> None:
     BEYOND_EXPONENT * A_c(f) >= A_c(f_max)."""
     from vivride_ros.advisory import comfort_limit_amplitude_m
     from vivride_ros.comfort.beyond import BEYOND_EXPONENT, BEYOND_FACTOR
+    from vivride_ros.comfort_cache import ComfortCache
     from vivride_ros.runtime import build_pipeline
 
     p = build_pipeline(load_node_yaml()).pipeline
     cfg = p.config.advisory
     raw = p.comfort.evaluate  # the model itself, without the rule beyond its range
     f_max = p.config.comfort_max_hz
-    fn = p._comfort_fn({})
+    fn = ComfortCache(p.comfort)
 
     def direct(vehicle, speeds, f, amp):  # noqa: ANN001, ANN202
         c = raw(vehicle, speeds, f, amp)

@@ -110,6 +110,7 @@ def test_while_the_support_holds_under_two_cycles_both_are_fitted_jointly_and_th
     one joint fit of both modes, within 1 % and 15 % of the truth, and a decision on either
     names the other."""
     from vivride_ros.advisory import decide
+    from vivride_ros.comfort_cache import ComfortCache
     from vivride_ros.runtime import build_pipeline
 
     truth, res = replays["inside 0.328+0.381"]
@@ -122,5 +123,5 @@ def test_while_the_support_holds_under_two_cycles_both_are_fitted_jointly_and_th
         assert c.now.support_s * abs(other - f) < 2.0
         (joint,) = c.now.joint_hz
         assert joint == pytest.approx(other, rel=0.01)
-        reason = decide(c.viv_input(), pipe._comfort_fn({}), pipe.config.advisory).reason
+        reason = decide(c.viv_input(), ComfortCache(pipe.comfort), pipe.config.advisory).reason
         assert f"fitted jointly with {joint:.3f} Hz" in reason, reason
