@@ -27,7 +27,7 @@ from .blind import BLIND_POLICIES, DEFAULT_BLIND_AFTER_S, BlindPolicy
 from .config import CONFIG_DIR, ConfigError, load_yaml
 from .untrusted import quote
 from .estimation import TrackerParams
-from .estimation.tracker import ORDERED_PAIRS, TrackerParamError
+from .estimation.params import ORDERED_PAIRS, TrackerParamError
 
 DEFAULT_NODE_YAML = CONFIG_DIR / "node.yaml"
 #: Span of the shipped config/bridge.yaml, m (for clearance_time_s = 0 without a bridge at hand).

@@ -23,7 +23,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from ..estimation.evidence import amplitude_gate_m, correlation_time_s
-from ..estimation.tracker import MAX_HISTORY_S, TrackerParams, TrackState
+from ..estimation.params import MAX_HISTORY_S, TrackerParams
+from ..estimation.tracker import TrackState
 from ..pipeline import PipelineOutput
 from ..wind.tables import update_columns
 
