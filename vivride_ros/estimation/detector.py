@@ -26,6 +26,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 from vivride_ros.estimation.evidence import amplitude_gate_m
+from vivride_ros.estimation.peaks import peak_exclusions, pick_peaks, spectral_peaks
 from vivride_ros.estimation.spectrum import (
     FloatArray,
     Spectrum,
@@ -35,8 +36,8 @@ from vivride_ros.estimation.spectrum import (
     decimation_factor,
     envelope_cv,
     fit_tone_nls,
-    hann_interpolate,
     hann_spectrum,
+    MAD_NORMAL_SCALE,
     median,
     median_rows,
     noise_floor_power,
@@ -130,13 +131,13 @@ def clean_samples(x: FloatArray, max_bad_fraction: float = 0.1) -> tuple[FloatAr
 
 
 def clip_spikes(x: FloatArray, k: float = 10.0) -> tuple[FloatArray, int]:
-    """Clip samples further than ``k`` robust sigmas (1.4826 MAD) from the median.
+    """Clip samples further than ``k`` robust sigmas (``MAD_NORMAL_SCALE`` x MAD) from the median.
 
     A sinusoid of amplitude A has MAD = A/sqrt(2), so ``k = 10`` never touches a VIV signal;
     isolated sensor spikes are limited to ``k`` sigma. Returns ``(clipped, n_clipped)``.
     """
     med = median(x)
-    return _clip_about(x, med, median(np.abs(x - med)) * 1.4826, k)
+    return _clip_about(x, med, median(np.abs(x - med)) * MAD_NORMAL_SCALE, k)
 
 
 def _clip_about(x: FloatArray, med: float, sigma: float, k: float) -> tuple[FloatArray, int]:
@@ -174,7 +175,7 @@ def clip_spikes_many(xs: Sequence[FloatArray], k: float = 10.0) -> list[tuple[Fl
 
     def many(rows: FloatArray, group: list[FloatArray]) -> list[tuple[FloatArray, int]]:
         med = median_rows(rows)
-        mad = median_rows(np.abs(rows - med[:, None])) * 1.4826
+        mad = median_rows(np.abs(rows - med[:, None])) * MAD_NORMAL_SCALE
         # _clip_about of every row: the bounds and counts at once (the same bounds, exact counts)
         lo, hi = med - k * mad, med + k * mad
         counts = np.count_nonzero((rows < lo[:, None]) | (rows > hi[:, None]), axis=1).tolist()
@@ -201,26 +202,10 @@ def band_bins(spec: Spectrum, band_hz: tuple[float, float]) -> tuple[int, int]:
 
 
 def find_peaks(power: FloatArray, lo: int, hi: int, max_peaks: int, min_ratio: float) -> list[int]:
-    """Local maxima of ``power`` in ``[lo, hi)``, strongest first, above ``min_ratio`` x floor.
-
-    Peaks closer than 2 bins to a stronger one are dropped (same Hann main lobe).
-    """
-    if hi - lo < 3:
-        return []
-    seg = power[lo:hi]
-    inner = np.flatnonzero((seg[1:-1] >= seg[:-2]) & (seg[1:-1] > seg[2:])) + 1 + lo
-    if inner.size == 0:
-        return []
-    floor = noise_floor_power(power, lo, hi, [])
-    inner = inner[power[inner] > min_ratio * floor]
-    order = inner[np.argsort(-power[inner], kind="stable")]
-    chosen: list[int] = []
-    for k in order:
-        if all(abs(int(k) - c) > 2 for c in chosen):
-            chosen.append(int(k))
-        if len(chosen) >= max_peaks:
-            break
-    return chosen
+    """:func:`~vivride_ros.estimation.peaks.pick_peaks` as a list of bins (local maxima of
+    ``power`` in ``[lo, hi)``, strongest first, above ``min_ratio`` x floor, none within 2 bins
+    of a stronger one)."""
+    return pick_peaks(power, lo, hi, max_peaks, min_ratio).tolist()
 
 
 def frequency_std_hz(snr_power: float, window_s: float, efficiency: float = 1.0) -> float:
@@ -324,23 +309,21 @@ def _estimate_from_window(
     # amplitude-scaled: a tone of amplitude A gives sum |S|^2 = 1.5 A^2 (over its lobe), while
     # its mean square is A^2 / 2; hence rms = sqrt(sum / 3).
     accel_rms = math.sqrt(band_power / 3.0)
-    peaks = find_peaks(power, lo, hi, 1, 1.0)
+    peaks = spectral_peaks(power, spec.df_hz, lo, hi, 1, 1.0)
     nan = float("nan")
-    if not peaks:
+    if not peaks.bins.size:
         return VivEstimate(nan, nan, 0.0, nan, 0.0, accel_rms, 0.0, nan, -math.inf, False,
                            "no spectral peak in band", window_s, fsd)
-    k = peaks[0]
-    mags = np.abs(spec.value[k - 1 : k + 2])
-    delta, amp = hann_interpolate(float(mags[0]), float(mags[1]), float(mags[2]))
-    f_hat = (k + delta) * spec.df_hz
+    k = int(peaks.bins[0])
+    f_hat, amp = float(peaks.frequency_hz[0]), float(peaks.amplitude[0])
     if method == "nls":
         fit = fit_tone_nls(xd, fsd, f_hat)
         if fit.converged and abs(fit.frequency_hz - f_hat) < spec.df_hz:
             f_hat, amp = float(fit.frequency_hz), fit.amplitude
     efficiency = 1.0 if method == "nls" else HANN3_EFFICIENCY
     amp /= float(block_mean_gain(f_hat, fs_hz, m))
-    floor = noise_floor_power(power, lo, hi, [(k - 4, k + 5)])
-    snr = (mags[1] ** 2) / floor if floor > 0 else math.inf
+    floor = noise_floor_power(power, lo, hi, peak_exclusions([k]))
+    snr = float(power[k]) / floor if floor > 0 else math.inf
     snr_db = 10.0 * math.log10(snr) if snr > 0 else -math.inf
     f_std = frequency_std_hz(snr, window_s, efficiency)
     a_m = accel_to_displacement_m(amp, f_hat)

@@ -32,8 +32,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vivride_ros.estimation.detector import band_bins_n, find_peaks
+from vivride_ros.estimation.detector import band_bins_n
 from vivride_ros.estimation.modeshape import far_from_modes
+from vivride_ros.estimation.peaks import PEAK_MIN_SEPARATION_BINS, pick_peaks
 from vivride_ros.estimation.spectrum import envelope_cv
 
 #: The guard band ends at most at this fraction of the decimated Nyquist frequency.
@@ -103,7 +104,7 @@ def guard_peaks(total: np.ndarray, df_hz: float, band_hi_hz: float, guard_hi_hz:
     """Bins of the narrow-band peaks of the summed power ``total`` (rfft grid of spacing
     ``df_hz``) beyond the estimator band: from two bins below ``band_hi_hz`` to
     :func:`guard_top_hz`, a local maximum above ``min_ratio`` x the guard band's median floor
-    (:func:`~vivride_ros.estimation.detector.find_peaks`), strongest first, none within two
+    (:func:`~vivride_ros.estimation.peaks.pick_peaks`), strongest first, none within two
     bins of a peak of the band (``band_peaks``: the same motion, already tracked). Empty when
     the guard band is off (``guard_hi_hz <= band_hi_hz``)."""
     top = guard_top_hz(guard_hi_hz, fsd_hz)
@@ -114,16 +115,16 @@ def guard_peaks(total: np.ndarray, df_hz: float, band_hi_hz: float, guard_hi_hz:
     lo = max(edge - 3, 2)
     if hi - lo < 3:
         return []
-    # find_peaks' own floor is the median of [lo, hi) over ln 2: with no bin above the ratio
+    # pick_peaks' own floor is the median of [lo, hi) over ln 2: with no bin above the ratio
     # times the lower middle value (<= the median) it finds nothing, the usual case, at a
     # fraction of its cost
     seg = total[lo:hi]
     mid = (len(seg) - 1) // 2
     if not float(seg.max()) > min_ratio * float(np.partition(seg, mid)[mid]) / math.log(2.0):
         return []
-    ks = find_peaks(total, lo, hi, max_peaks + len(band_peaks), min_ratio)
+    ks = pick_peaks(total, lo, hi, max_peaks + len(band_peaks), min_ratio).tolist()
     out = [k for k in ks if k * df_hz > band_hi_hz - 2.0 * df_hz
-           and all(abs(k - b) > 2 for b in band_peaks)]
+           and all(abs(k - b) > PEAK_MIN_SEPARATION_BINS for b in band_peaks)]
     return out[:max_peaks]
 
 

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vivride_ros.estimation.spectrum import FloatArray, hann_periodic
+from vivride_ros.estimation.spectrum import MAD_NORMAL_SCALE, FloatArray, hann_periodic
 
 #: More than this fraction of a window's samples at its extremes is saturation (as before).
 SATURATED_FRACTION = 0.01
@@ -207,7 +207,7 @@ def fit_tones(x: FloatArray, usable: np.ndarray, fsd_hz: float, frequencies_hz: 
     if clip is not None:
         beta = got[0]
         resid = (y - d @ beta)[use & (w > 0)]
-        sig = 1.4826 * float(np.median(np.abs(resid - np.median(resid)))) if resid.size else 0.0
+        sig = MAD_NORMAL_SCALE * float(np.median(np.abs(resid - np.median(resid)))) if resid.size else 0.0
         pred = d @ beta
         inside = use.copy()
         margin = SELECT_MARGIN_SIGMA * sig + clip.tolerance_ms2
@@ -273,7 +273,7 @@ def masked_fit(design: np.ndarray, x: FloatArray, usable: np.ndarray, n_rows: in
     if clip is not None:
         pred = design @ got[0]
         resid = (y - pred)[use]
-        sig = 1.4826 * float(np.median(np.abs(resid - np.median(resid))))
+        sig = MAD_NORMAL_SCALE * float(np.median(np.abs(resid - np.median(resid))))
         margin = SELECT_MARGIN_SIGMA * sig + clip.tolerance_ms2
         inside = use.copy()
         if clip.high_ms2 is not None:

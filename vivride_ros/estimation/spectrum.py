@@ -36,6 +36,14 @@ def decimation_factor(fs_hz: float, target_hz: float = DECIMATED_RATE_HZ) -> int
     return max(1, int(math.floor(fs_hz / target_hz + 1e-9)))
 
 
+#: The median absolute deviation of Gaussian noise times this is its standard deviation:
+#: ``1 / Phi^-1(3/4) = 1.482602...`` (Rousseeuw & Croux 1993, J. Am. Stat. Assoc. 88, the
+#: consistency constant; ``scipy.stats.median_abs_deviation(x, scale="normal")`` divides by
+#: ``Phi^-1(3/4) = 0.67449``). Rounded to 1.4826 as the estimator has always used it (scipy's
+#: exact constant would move every spike bound by 1.5e-6 relative).
+MAD_NORMAL_SCALE = 1.4826
+
+
 def _median_kth(n: int) -> list[int]:
     """The partition indices of ``np.median`` over ``n`` floats: the middle one (two when ``n``
     is even) and the last (where a NaN sorts)."""

@@ -32,7 +32,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from enum import IntEnum
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -42,7 +42,6 @@ from vivride_ros.estimation.detector import (
     HANN3_EFFICIENCY,
     band_bins_n,
     clip_spikes_many,
-    find_peaks,
     per_length,
     frequency_std_hz,
 )
@@ -82,6 +81,12 @@ from vivride_ros.estimation.guard import (
 )
 from vivride_ros.estimation.saturation import Clipping, find_clipping, fit_tones, harmonic_order
 from vivride_ros.estimation.health import EvidenceGate, constant_tails
+from vivride_ros.estimation.peaks import (
+    exclusion_mask,
+    interpolate_peaks,
+    peak_exclusions,
+    spectral_peaks,
+)
 from vivride_ros.estimation.params import (  # (the schema's room; importable from here too)
     MAX_HISTORY_S,
     MAX_REORDER_S,
@@ -102,7 +107,6 @@ from vivride_ros.estimation.spectrum import (
     Spectrum,
     block_mean_gain,
     envelope_cv,
-    hann_interpolate,
     median_rows,
     noise_floor_power,
     windowed_rows,
@@ -289,6 +293,31 @@ class _Track:
     evidence: DecisionEvidence | None = None
 
 
+class _Spectra(NamedTuple):
+    """One update's windows and spectra, what every :meth:`VivTracker._shape_at` of the update
+    needs (computed once in :meth:`VivTracker._peaks`): the sensors are grouped by (samples,
+    decimated rate) ``keys``, one matrix per group."""
+
+    #: the analysis windows (:class:`RecentWindow`, spike-clipped, full)
+    windows: list[RecentWindow]
+    #: the groups' (samples, decimated rate, Hz), in order of first appearance
+    keys: list[tuple[int, float]]
+    #: each group's row indices into ``windows``
+    groups: dict[tuple[int, float], list[int]]
+    #: each group's detrended Hann-windowed rows, complex (a matrix-vector product per frequency)
+    rows: dict[tuple[int, float], np.ndarray]
+    #: each group's amplitude scale of the windowed DTFT (2 / sum of the window)
+    scales: dict[tuple[int, float], float]
+    #: every window's first slot time, s
+    t_first: np.ndarray
+    #: each group's sample times from its first slot, s
+    times: dict[tuple[int, float], np.ndarray]
+    #: every window's (raw rate, Hz; decimation factor), for the block-mean gain
+    rates: list[tuple[float, int]]
+    #: the shapes measured so far in this update, by frequency (Hz)
+    known: dict[float, np.ndarray]
+
+
 @dataclass
 class _Peak:
     f: float
@@ -453,7 +482,7 @@ class VivTracker:
             for s in sensors
         }
         self._tracks: list[_Track] = []
-        self._spectra: tuple[Any, ...] | None = None  # this update's windows and spectra
+        self._spectra: _Spectra | None = None  # this update's windows and spectra
         #: _kernel's values of this update and of the last (two generations: bounded)
         self._kernels: dict[tuple, Any] = {}
         self._kernels_prev: dict[tuple, Any] = {}
@@ -822,43 +851,40 @@ class VivTracker:
                 for pw in powers[key]:
                     total += np.interp(freqs[ref_key], freqs[key], pw)
         lo, hi = band_bins_n(ref.df_hz, len(total), band)
-        ks = find_peaks(total, lo, hi, p.max_tracks, p.min_peak_ratio)
+        band_peaks = spectral_peaks(total, ref.df_hz, lo, hi, p.max_tracks, p.min_peak_ratio)
+        ks = band_peaks.bins.tolist()
         # beyond the band: motion of no configured mode (guard.py), up to the lowest Nyquist
         gks = guard_peaks(total, ref.df_hz, p.band_hi_hz, p.guard_hi_hz,
                           min(key[1] for key in keys), ks)
         if not ks and not gks:
             return []
-        mag = np.sqrt(total)
-        self._peak_hz = [((k + hann_interpolate(float(mag[k - 1]), float(mag[k]),
-                                                float(mag[k + 1]))[0]) * ref.df_hz, float(total[k]))
-                         for k in (*ks, *gks)] if self.clipping else []
+        # every peak's interpolated frequency at once (the band's, then the guard band's)
+        f_band = band_peaks.frequency_hz.tolist()
+        f_guard = interpolate_peaks(total, np.array(gks, dtype=np.intp), ref.df_hz)[0].tolist()
+        self._peak_hz = (list(zip(f_band + f_guard, total[ks + gks].tolist()))
+                         if self.clipping else [])
         self._power = (ref.df_hz, total)
         t_first = np.array([w.t_first for w in windows])
         # the sample times of each group's rows and the sensors' (rate, decimation) pairs: what
         # every _shape_at of this update needs, computed once
         times = {key: np.arange(key[0]) / key[1] for key in keys}
         rates = [(w.fs, w.factor) for w in windows]
-        self._spectra = (windows, keys, groups, rows, scales, t_first, times, rates, {})
+        self._spectra = _Spectra(windows, keys, groups, rows, scales, t_first, times, rates, {})
         self._sat_inflation = {}
         if gks:
-            self._unmodelled = self._guard(gks, total, ref, keys, groups, powers, windows)
+            self._unmodelled = self._guard(gks, f_guard, total, ref, keys, groups, powers,
+                                           windows)
         if not ks:
             return []
         band_power = float(total[lo:hi].sum())
-        floor_all = noise_floor_power(total, lo, hi, [(k - 4, k + 5) for k in ks])
+        floor_all = noise_floor_power(total, lo, hi, peak_exclusions(ks))
         # per-sensor noise floors (amplitude-scaled power per bin) and band rms
         floors = np.zeros(len(windows))
         rms = np.zeros(len(windows))
         for key in keys:
             df = key[1] / key[0]
             slo, shi = band_bins_n(df, powers[key].shape[1], band)
-            mask = np.zeros(powers[key].shape[1], dtype=bool)
-            mask[slo:shi] = True
-            for k in ks:
-                kk = int(round(k * ref.df_hz / df))
-                mask[max(kk - 4, 0): kk + 5] = False
-            if not mask.any():
-                mask[slo:shi] = True
+            mask = exclusion_mask(powers[key].shape[1], slo, shi, ks, ref.df_hz, df)
             idx = groups[key]
             floors[idx] = median_rows(powers[key][:, mask]) / math.log(2.0)
             rms[idx] = np.sqrt(powers[key][:, slo:shi].sum(axis=1) / 3.0)
@@ -870,9 +896,7 @@ class VivTracker:
         noise_acc = np.sqrt(floors / 2.0)  # (each peak's noise: this over its (2 pi f)^2)
         ids = tuple(w.sid for w in windows)
         self._noise_acc.update(zip(ids, noise_acc.tolist()))  # (the observability's noise)
-        for k in ks:
-            delta, _ = hann_interpolate(float(mag[k - 1]), float(mag[k]), float(mag[k + 1]))
-            f = (k + delta) * ref.df_hz
+        for k, f in zip(ks, f_band):
             mode_index = match_mode(f, self.modes, p.mode_match_rel_tol)
             c_m = self._shape_at(f)
             omega2 = (2.0 * np.pi * f) ** 2
@@ -913,9 +937,11 @@ class VivTracker:
                 pk.cv = envelope_cv(w.x, w.fsd, pk.f, max(2.5 * ref.df_hz, 0.01))
         return peaks
 
-    def _guard(self, gks: Sequence[int], total: np.ndarray, ref: Spectrum, keys: list,
-               groups: dict, powers: dict, windows: list[RecentWindow]) -> list[Unmodelled]:
-        """The guard band's peaks (bins ``gks`` of ``total``) as :class:`~vivride_ros.
+    def _guard(self, gks: Sequence[int], f_guard: Sequence[float], total: np.ndarray,
+               ref: Spectrum, keys: list, groups: dict, powers: dict,
+               windows: list[RecentWindow]) -> list[Unmodelled]:
+        """The guard band's peaks (bins ``gks`` of ``total``, interpolated at ``f_guard``) as
+        :class:`~vivride_ros.
         estimation.guard.Unmodelled` motion: every sensor's amplitude at the interpolated
         frequency (:meth:`_shape_at`), each sensor's noise from its own spectrum's median over
         the guard band (not the band's: traffic lives there), combined by the modal fit with the
@@ -925,29 +951,23 @@ class VivTracker:
         (:func:`~vivride_ros.estimation.guard.steady_envelope`: not a heavy vehicle's burst) is
         kept."""
         p = self.params
-        mag = np.sqrt(total)
         top = guard_top_hz(p.guard_hi_hz, min(key[1] for key in keys))
         noise = np.zeros(len(windows))
         for key in keys:
             df = key[1] / key[0]
             glo = band_bins_n(df, powers[key].shape[1], (0.0, p.band_hi_hz))[1]
             ghi = band_bins_n(df, powers[key].shape[1], (0.0, top))[1]
-            mask = np.zeros(powers[key].shape[1], dtype=bool)
-            mask[max(glo - 3, 2):ghi] = True
-            for k in gks:
-                kk = int(round(k * ref.df_hz / df))
-                mask[max(kk - 4, 0): kk + 5] = False
+            mask = exclusion_mask(powers[key].shape[1], max(glo - 3, 2), ghi, gks, ref.df_hz, df,
+                                  fallback=False)
             if mask.any():
                 noise[groups[key]] = np.sqrt(median_rows(powers[key][:, mask]) / math.log(2.0)
                                              / 2.0)
         floor_all = noise_floor_power(total, max(band_bins_n(ref.df_hz, len(total), (
             0.0, p.band_hi_hz))[1] - 3, 2), band_bins_n(ref.df_hz, len(total), (0.0, top))[1],
-            [(k - 4, k + 5) for k in gks])
+            peak_exclusions(gks))
         ids = tuple(w.sid for w in windows)
         out = []
-        for k in gks:
-            delta, _ = hann_interpolate(float(mag[k - 1]), float(mag[k]), float(mag[k + 1]))
-            f = (k + delta) * ref.df_hz
+        for k, f in zip(gks, f_guard):
             c_m = self._shape_at(f)
             sig_m = noise / (2.0 * np.pi * f) ** 2
             if self._sat_inflation:
@@ -971,22 +991,25 @@ class VivTracker:
         """Every sensor's complex displacement amplitude at ``f``, m, in this update's windows
         (windowed DTFT, block-mean gain corrected, phase referenced to absolute time zero): the
         measured deflection shape at ``f``."""
-        windows, keys, groups, rows, scales, t_first, times, rates, known = self._spectra
+        sp = self._spectra
+        assert sp is not None
+        known = sp.known
         if f in known:  # (a track's reference frequency is asked for twice in a new segment)
             return known[f]
-        c = np.empty(len(windows), dtype=complex)
-        for key in keys:
-            c[groups[key]] = (rows[key] @ self._kernel(("e", f, key), times[key], f)) * scales[key]
+        c = np.empty(len(sp.windows), dtype=complex)
+        for key in sp.keys:
+            c[sp.groups[key]] = ((sp.rows[key] @ self._kernel(("e", f, key), sp.times[key], f))
+                                 * sp.scales[key])
         gain_of: dict[tuple[float, int], float] = {}  # one evaluation per (rate, decimation)
-        for r in rates:
+        for r in sp.rates:
             if r not in gain_of:
                 gain_of[r] = self._kernel(("g", f, r), None, f)
-        gains = np.array([gain_of[r] for r in rates])
+        gains = np.array([gain_of[r] for r in sp.rates])
         if self.clipping:
-            c = self._clipped_at(f, windows, c)
+            c = self._clipped_at(f, sp.windows, c)
             infl, sig = self._sat_inflation[f]  # (the fit's own 1-sigma as a displacement)
             self._sat_inflation[f] = (infl, sig / gains / (2.0 * np.pi * f) ** 2)
-        out = known[f] = c * np.exp(-2j * np.pi * f * t_first) / gains / (2.0 * np.pi * f) ** 2
+        out = known[f] = c * np.exp(-2j * np.pi * f * sp.t_first) / gains / (2.0 * np.pi * f) ** 2
         out.flags.writeable = False  # shared by the callers of this update
         return out
 
