@@ -36,6 +36,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from vivride_ros.estimation.association import associate, kalman_update, predict_variance
 from vivride_ros.estimation.buffer import MAX_SAMPLE_RATE_HZ, RATE_TOLERANCE, SensorBuffer
 from vivride_ros.estimation.detector import (
     DOMINANCE_HALF_BINS,
@@ -122,15 +123,6 @@ HISTORY_STEP_S = 2.5
 MAX_HISTORY_ENTRIES = 4096
 
 
-class TrackState(IntEnum):
-    """VIV state of a track (values as in vivride_msgs/VivMode)."""
-
-    QUIET = 0
-    ONSET = 1
-    LOCKED = 2
-    DECAYING = 3
-
-
 class HealthStatus(IntEnum):
     """Per-sensor health (values as diagnostic_msgs/DiagnosticStatus levels)."""
 
@@ -138,6 +130,15 @@ class HealthStatus(IntEnum):
     WARN = 1
     ERROR = 2
     STALE = 3
+
+
+class TrackState(IntEnum):
+    """VIV state of a track (values as in vivride_msgs/VivMode)."""
+
+    QUIET = 0
+    ONSET = 1
+    LOCKED = 2
+    DECAYING = 3
 
 
 #: Most sets of modal-fit inputs kept (sensors in use x modes near x faults; then afresh).
@@ -1158,24 +1159,18 @@ class VivTracker:
         p = self.params
         dt = 0.0 if self._last_update_s is None else max(now_s - self._last_update_s, 0.0)
         for tr in self._tracks:
-            tr.p_f += p.freq_process_std_hz**2 * dt
-            tr.p_a += (p.amp_process_rel * max(tr.a, p.amplitude_off_m * 0.1)) ** 2 * dt
+            tr.p_f = predict_variance(tr.p_f, p.freq_process_std_hz, dt)
+            tr.p_a = predict_variance(tr.p_a, p.amp_process_rel * max(
+                tr.a, p.amplitude_off_m * 0.1), dt)
             tr.seen = False
-        pairs = []
-        for i, tr in enumerate(self._tracks):
-            for j, pk in enumerate(peaks):
-                d = abs(pk.f - tr.f)
-                gate = max(p.track_gate_hz, 3.0 * math.sqrt(tr.p_f + pk.f_std**2))
-                if d <= gate:
-                    pairs.append((d, tr.track_id, i, j))
-        pairs.sort()
-        used_t, used_p = set(), set()
-        for _, _, i, j in pairs:
-            if i in used_t or j in used_p:
-                continue
-            used_t.add(i)
+        trs = self._tracks
+        pairs = associate([tr.f for tr in trs], [tr.p_f for tr in trs],
+                          [tr.track_id for tr in trs], [pk.f for pk in peaks],
+                          [pk.f_std for pk in peaks], p.track_gate_hz)
+        used_p = set()
+        for i, j in pairs:
             used_p.add(j)
-            self._observe(self._tracks[i], peaks[j], now_s)
+            self._observe(trs[i], peaks[j], now_s)
         for j, pk in enumerate(peaks):
             if j not in used_p:
                 tr = _Track(self._next_id, pk.f, pk.f_std**2, pk.a, pk.a_std**2, now_s,
@@ -1197,12 +1192,8 @@ class VivTracker:
 
     def _observe(self, tr: _Track, pk: _Peak, now_s: float, new: bool = False) -> None:
         if not new:
-            k = tr.p_f / (tr.p_f + pk.f_std**2)
-            tr.f += k * (pk.f - tr.f)
-            tr.p_f *= 1.0 - k
-            k = tr.p_a / (tr.p_a + pk.a_std**2) if tr.p_a + pk.a_std**2 > 0 else 1.0
-            tr.a += k * (pk.a - tr.a)
-            tr.p_a *= 1.0 - k
+            tr.f, tr.p_f = kalman_update(tr.f, tr.p_f, pk.f, pk.f_std**2)
+            tr.a, tr.p_a = kalman_update(tr.a, tr.p_a, pk.a, pk.a_std**2)
         if pk.fit is not None and tr.a < pk.fit.floor_m:
             # the physical floor binds the filtered estimate too (growth: the filter lags)
             tr.a = pk.fit.floor_m
