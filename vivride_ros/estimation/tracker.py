@@ -88,6 +88,7 @@ from vivride_ros.estimation.peaks import (
     peak_exclusions,
     spectral_peaks,
 )
+from vivride_ros.estimation.state_machine import Timers, TrackState, next_state, run_timers
 from vivride_ros.estimation.params import (  # (the schema's room; importable from here too)
     MAX_HISTORY_S,
     MAX_REORDER_S,
@@ -130,15 +131,6 @@ class HealthStatus(IntEnum):
     WARN = 1
     ERROR = 2
     STALE = 3
-
-
-class TrackState(IntEnum):
-    """VIV state of a track (values as in vivride_msgs/VivMode)."""
-
-    QUIET = 0
-    ONSET = 1
-    LOCKED = 2
-    DECAYING = 3
 
 
 #: Most sets of modal-fit inputs kept (sensors in use x modes near x faults; then afresh).
@@ -1303,7 +1295,8 @@ class VivTracker:
                 <= 2.0 * p.span_frequency_std_max * p.damping_ratio_min * tr.f)
 
     def _advance(self, tr: _Track, now_s: float) -> None:
-        """State machine QUIET -> ONSET -> LOCKED -> DECAYING -> QUIET (see TrackerParams)."""
+        """The criteria of this update for ``tr``, then its state machine QUIET -> ONSET ->
+        LOCKED -> DECAYING -> QUIET (:mod:`~vivride_ros.estimation.state_machine`)."""
         p = self.params
         if tr.seen:
             gate_on = amplitude_gate_m(tr.f, p.accel_rms_on_ms2, p.amplitude_on_m)
@@ -1328,34 +1321,17 @@ class VivTracker:
             tr.hist.clear()
             tr.hist_u = None
             tr.evidence = None
-        tr.on_since = (tr.on_since if tr.on_since is not None else now_s) if on else None
-        tr.fail_since = None if sustain else (tr.fail_since if tr.fail_since is not None
-                                              else now_s)
-        tr.off_since = None if strict else (tr.off_since if tr.off_since is not None else now_s)
-        s = tr.state
-
-        def go(new: TrackState) -> None:
-            tr.state = new
-            tr.state_since = now_s
-
-        if s == TrackState.QUIET:
-            if declared:
-                go(TrackState.ONSET)
-                tr.event_start_s = now_s
-        elif s == TrackState.ONSET:
-            if tr.fail_since is not None and now_s - tr.fail_since >= p.release_min_s:
-                go(TrackState.DECAYING)
-            elif tr.on_since is not None and now_s - tr.state_since >= p.lock_min_s:
-                go(TrackState.LOCKED)
-        elif s == TrackState.LOCKED:
-            if tr.fail_since is not None and now_s - tr.fail_since >= p.release_min_s:
-                go(TrackState.DECAYING)
-        elif s == TrackState.DECAYING:
-            if declared:
-                go(TrackState.LOCKED)
-            elif tr.off_since is not None and now_s - tr.off_since >= p.quiet_min_s:
-                go(TrackState.QUIET)
+        timers = run_timers(Timers(tr.on_since, tr.fail_since, tr.off_since), now_s, on,
+                            sustain, strict)
+        tr.on_since, tr.fail_since, tr.off_since = timers
+        new = next_state(tr.state, tr.state_since, now_s, declared, timers, p.lock_min_s,
+                         p.release_min_s, p.quiet_min_s)
+        if new != tr.state:
+            if tr.state == TrackState.QUIET:
+                tr.event_start_s = now_s  # (QUIET -> ONSET: the event starts)
+            elif new == TrackState.QUIET:
                 tr.event_start_s = None
+            tr.state, tr.state_since = new, now_s
 
     def _result(self, now_s: float, stale: bool, health: list[SensorHealth],
                 n_ok: int, observability: Observability | None = None) -> TrackerResult:
