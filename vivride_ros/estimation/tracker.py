@@ -888,6 +888,7 @@ class VivTracker:
                   if tr.state != TrackState.QUIET]
         noise_acc = np.sqrt(floors / 2.0)  # (each peak's noise: this over its (2 pi f)^2)
         ids = tuple(w.sid for w in windows)
+        fit_sensors = _fit_sensors(windows)  # (the modal fits' key: once for every peak)
         self._noise_acc.update(zip(ids, noise_acc.tolist()))  # (the observability's noise)
         for k, f in zip(ks, f_band):
             mode_index = match_mode(f, self.modes, p.mode_match_rel_tol)
@@ -899,7 +900,8 @@ class VivTracker:
                 sig_m = np.maximum(sig_m * infl, sig_fit)
             amp = np.abs(c_m)
             fit = self._modal_fit(f, mode_index, windows, c_m, sig_m,
-                                  in_event=any(abs(f - fe) <= g for fe, g in events))
+                                  in_event=any(abs(f - fe) <= g for fe, g in events),
+                                  sensors=fit_sensors)
             a, a_std = fit.amplitude_m, fit.amplitude_std_m
             snr = float(total[k] / floor_all) if floor_all > 0 else math.inf
             snr_db = 10 * math.log10(snr) if snr > 0 else -math.inf
@@ -1054,7 +1056,8 @@ class VivTracker:
 
     def _modal_fit(self, f: float, mode_index: int, windows: Sequence[Any], c_m: np.ndarray,
                    sig_m: np.ndarray, record_evidence: bool = True,
-                   in_event: bool = False) -> ModalFit:
+                   in_event: bool = False,
+                   sensors: tuple[tuple[str, float | None], ...] | None = None) -> ModalFit:
         """The sensors combined for one set of per-sensor complex amplitudes ``c_m`` (m) with
         noise ``sig_m`` at frequency ``f`` (the one call of :func:`modal_fit`). With
         ``record_evidence`` the sensors' gains against the others feed the fault evidence when
@@ -1062,14 +1065,16 @@ class VivTracker:
         ``in_event``: the frequency belongs to a track in onset, locked or decaying; only there
         is a misfit a model fault (a quiet peak's shape holds its neighbours' responses) and the
         standing wave (:class:`~vivride_ros.estimation.modeshape.WaveFamily`) one of its
-        explanations."""
+        explanations. ``sensors``: ``windows``' (id, configured mode shape) pairs when the caller
+        has them (one tuple per update for all its peaks)."""
         p = self.params
         near = modes_near(f, self.modes, p.shape_search_rel_tol)
         if mode_index >= 0 and mode_index not in near:
             near.append(mode_index)
+        if sensors is None:
+            sensors = _fit_sensors(windows)
         cands, bad_shape, bad_floor, wave = self._fit_inputs(
-            tuple((w.sid, w.mode_shape) for w in windows), tuple(near), mode_index,
-            mode_index >= 0 and in_event)
+            sensors, tuple(near), mode_index, mode_index >= 0 and in_event)
         viv_sized = record_evidence and float(np.max(np.abs(c_m))) >= p.amplitude_off_m
         fit = modal_fit(c_m, sig_m, cands, mode_index, have_model=bool(self.modes),
                         shape_untrusted=bad_shape, floor_untrusted=bad_floor,
@@ -1385,6 +1390,11 @@ def _shape_fields(t: _Track) -> dict[str, Any]:
             "best_mode_index": fit.best_mode_index, "best_mode_mac": fit.best_mode_mac,
             "shape_ok": fit.shape_ok, "sensor_phase_rad": t.sensor_phase,
             "amplitude_floor_m": fit.floor_m, "shape_note": t.shape_note}
+
+
+def _fit_sensors(windows: Sequence[Any]) -> tuple[tuple[str, float | None], ...]:
+    """The (id, configured mode shape) of each window: the sensors part of a modal fit's key."""
+    return tuple((w.sid, w.mode_shape) for w in windows)
 
 
 def _argmax(x: np.ndarray) -> int:
