@@ -113,9 +113,10 @@ def _rel(a: complex, b: complex) -> float:
 
 
 def compare(a: object, b: object, tol: float = REL_TOL, at: str = "",
-            out: Comparison | None = None) -> Comparison:
-    """Compare two :func:`plain` values leaf by leaf (numbers within ``tol`` relative, anything
-    else equal); at most 20 places of each kind are kept."""
+            out: Comparison | None = None, abs_tol: float = 0.0) -> Comparison:
+    """Compare two :func:`plain` values leaf by leaf (numbers within ``tol`` relative or
+    ``abs_tol`` absolute, anything else equal); at most 20 places of each kind are kept. The
+    largest relative difference is of every number (``abs_tol`` excuses none of it)."""
     out = out or Comparison()
     num = (int, float, complex)
     if isinstance(a, num) and isinstance(b, num) and not isinstance(a, bool) \
@@ -124,7 +125,7 @@ def compare(a: object, b: object, tol: float = REL_TOL, at: str = "",
         r = _rel(a, b)
         if r > out.max_rel:
             out.max_rel, out.max_at = r, at
-        if r > tol and len(out.beyond) < 20:
+        if r > tol and not abs(complex(a) - complex(b)) <= abs_tol and len(out.beyond) < 20:
             out.beyond.append(f"{at}: {a!r} vs {b!r}")
         return out
     if isinstance(a, dict) and isinstance(b, dict):
@@ -132,13 +133,13 @@ def compare(a: object, b: object, tol: float = REL_TOL, at: str = "",
             if len(out.other) < 20:
                 out.other.append(f"{at}: fields {sorted(set(a) ^ set(b))} in one only")
         for k in a.keys() & b.keys():
-            compare(a[k], b[k], tol, f"{at}.{k}", out)
+            compare(a[k], b[k], tol, f"{at}.{k}", out, abs_tol)
         return out
     if isinstance(a, list) and isinstance(b, list):
         if len(a) != len(b) and len(out.other) < 20:
             out.other.append(f"{at}: {len(a)} vs {len(b)} items")
         for i, (x, y) in enumerate(zip(a, b)):
-            compare(x, y, tol, f"{at}[{i}]", out)
+            compare(x, y, tol, f"{at}[{i}]", out, abs_tol)
         return out
     if a != b and len(out.other) < 20:
         out.other.append(f"{at}: {str(a)[:80]!r} vs {str(b)[:80]!r}")
@@ -236,7 +237,7 @@ def run(code_root: Path, bag: Path, sensors: Path, timings: bool, dump: Path) ->
 
 def side_by_side(label: str, ref: Path, bag: Path, sensors: Path, repeat: int,
                  timings: bool = False, target: float | None = None,
-                 tol: float = REL_TOL) -> tuple[dict, dict]:
+                 tol: float = REL_TOL, abs_tol: float = 0.0) -> tuple[dict, dict]:
     """Best of ``repeat`` alternating runs of the reference and this tree; the outputs of the
     last run of each compared (:func:`compare`)."""
     best: dict[str, dict] = {}
@@ -247,14 +248,16 @@ def side_by_side(label: str, ref: Path, bag: Path, sensors: Path, repeat: int,
                 best[name] = r
     a, b = best["reference"], best["this tree"]
     cmp = compare(pickle.loads(Path(a["dump"]).read_bytes()),
-                  pickle.loads(Path(b["dump"]).read_bytes()), tol)
+                  pickle.loads(Path(b["dump"]).read_bytes()), tol, abs_tol=abs_tol)
     adv_a, adv_b = ([(round(t, 6), lvl, lo, hi) for t, lvl, lo, hi in r["advisories"]]
                     for r in (a, b))
     same = (f"same advisory sequence ({len(adv_a)} changes: time, level, band)"
             if adv_a == adv_b else "ADVISORY SEQUENCES DIFFER")
     same += (", every output bit-identical" if cmp.ok() and cmp.max_rel == 0 else
-             f", every output within {tol:g} relative" if cmp.ok() else
-             f", OUTPUTS DIFFER ({len(cmp.beyond)}+ numbers beyond {tol:g}, "
+             f", every output within {tol:g} relative"
+             + (f" or {abs_tol:g} absolute" if abs_tol else "") if cmp.ok() else
+             f", OUTPUTS DIFFER ({len(cmp.beyond)}+ numbers beyond {tol:g} relative"
+             + (f" and {abs_tol:g} absolute" if abs_tol else "") + ", "
              f"{len(cmp.other)}+ other differences)")
     print(f"## {label}")
     for name, r in best.items():
@@ -294,6 +297,11 @@ def main() -> int:
                          "main where issue 24 started) or issue-11 (f3d27ce: before issue 11)")
     ap.add_argument("--rel-tol", type=float, default=REL_TOL,
                     help="largest relative difference of a numeric output (default 1e-9)")
+    ap.add_argument("--abs-tol", type=float, default=0.0,
+                    help="a difference this small passes whatever its relative size (default 0: "
+                         "the rule is relative only; a value that is 0 in exact arithmetic, e.g. "
+                         "a sensor's phase against a sensor in phase with it, ~1e-17 rad, "
+                         "differs by its whole size when sums change order)")
     ap.add_argument("--repeat", type=int, default=5, help="runs of each, the best is kept")
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT))
@@ -322,13 +330,15 @@ def main() -> int:
         bag, sensors = make_recording(tmp / "blocks", 5.0 if args.quick else 20.0,
                                       "vivride_msgs/msg/AccelerationBlock")
         a, b = side_by_side("1a. AccelerationBlock, 8 sensors x 100 Hz", ref, bag, sensors,
-                            args.repeat, timings=True, target=2000.0, tol=args.rel_tol)
+                            args.repeat, timings=True, target=2000.0, tol=args.rel_tol,
+                            abs_tol=args.abs_tol)
         blocks = b["data_s"] / b["cpu_s"]
         read_bound(bag, b["data_s"], args.repeat)
         bag, sensors = make_recording(tmp / "imu", 2.0 if args.quick else 5.0,
                                       "sensor_msgs/msg/Imu")
         a, b = side_by_side("1b. sensor_msgs/Imu per sample, 8 sensors x 100 Hz", ref, bag,
-                            sensors, args.repeat, timings=True, target=1000.0, tol=args.rel_tol)
+                            sensors, args.repeat, timings=True, target=1000.0, tol=args.rel_tol,
+                            abs_tol=args.abs_tol)
         imu = b["data_s"] / b["cpu_s"]
         read_bound(bag, b["data_s"], args.repeat)
         # 16 channels, a 0.328 Hz lock-in held between the comfort and the closure amplitude
@@ -344,7 +354,8 @@ def main() -> int:
         write_scenario(res, bag, block_s=0.1)
         sensors = sensors_yaml(tmp / "s16" / "sensors.yaml", ids, xs)
         a, b = side_by_side("2. 16 channels x 100 Hz blocks (per-step times)", ref, bag,
-                            sensors, args.repeat, timings=True, tol=args.rel_tol)
+                            sensors, args.repeat, timings=True, tol=args.rel_tol,
+                            abs_tol=args.abs_tol)
         for name, r in (("reference", a), ("this tree", b)):
             print(f"  {name:10s} full update {r['full_ms']:.2f} ms (target <= 1.5), safety step "
                   f"{r['safety_ms'] if r['safety_ms'] is None else round(r['safety_ms'], 3)} ms "
