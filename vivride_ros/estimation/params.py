@@ -80,7 +80,8 @@ class TrackerParamError(ValueError):
 
 @dataclass(frozen=True)
 class TrackerParams:
-    """Tunable parameters of :class:`VivTracker` (exposed by the node as ROS parameters).
+    """Tunable parameters of :class:`~vivride_ros.estimation.tracker.VivTracker` (exposed by the
+    node as ROS parameters).
 
     Estimation: ``window_s`` analysis window, s (60-120 s resolves 0.08-0.6 Hz; it must hold
     >= 4 cycles of ``band_lo_hz``); ``update_period_s`` nominal update period, s (window overlap
