@@ -224,7 +224,7 @@ def tracks_and_peaks(draw):
     if n_t > 1 and draw(st.booleans()):
         f[1:] = f[rng.integers(0, n_t, n_t - 1)]  # shared frequencies
     var = rng.choice([0.0, 1e-6, 1e-4], n_t) * rng.uniform(0.5, 2.0, n_t)
-    ids = rng.permutation(10**6)[:n_t] + 1
+    ids = rng.permutation(64)[:n_t] + 1  # (unique, in no particular order)
     std = rng.choice([0.0, 0.003, 0.02], n_p) * rng.uniform(0.5, 2.0, n_p)
     gate = draw(st.sampled_from([1e-4, 0.012, 0.05]))
     pf = rng.uniform(0.05, 1.0, n_p)
