@@ -159,11 +159,16 @@ def child(code_root: str, bag: str, sensors: str, timings: bool, dump: str) -> N
     ensure_ros_environment()
     assert Path(vivride_ros.__file__).resolve().is_relative_to(Path(code_root).resolve())
     calls: dict[str, list[float]] = {"step": [], "_safety_step": []}
+    watched = [0]
     if timings:
         for name in calls:
             f = getattr(P.Pipeline, name)
 
             def timed(*a, _f=f, _n=name, **k):  # noqa: ANN002, ANN003, ANN202
+                if _n == "_safety_step":  # one that re-estimates (the code's own early return)
+                    cur = a[0].hold.current
+                    watched[0] += bool(a[0]._watch) and not (cur is not None
+                                                             and cur.level.name == "CLOSURE")
                 t = time.process_time()
                 try:
                     return _f(*a, **k)
@@ -187,6 +192,7 @@ def child(code_root: str, bag: str, sensors: str, timings: bool, dump: str) -> N
                       "safety_ms": (1e3 * statistics.median(calls["_safety_step"])
                                     if calls["_safety_step"] else None),
                       "safety_steps": len(calls["_safety_step"]),
+                      "safety_watched": watched[0],
                       "full_n": len(calls["step"]), "full_sum_s": sum(calls["step"]),
                       "safety_sum_s": sum(calls["_safety_step"])}))
 
@@ -303,6 +309,8 @@ def main() -> int:
                          "a sensor's phase against a sensor in phase with it, ~1e-17 rad, "
                          "differs by its whole size when sums change order)")
     ap.add_argument("--repeat", type=int, default=5, help="runs of each, the best is kept")
+    ap.add_argument("--only", choices=("blocks", "imu", "16"),
+                    help="one section only: 1a (blocks), 1b (imu) or 2 (16 channels)")
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT))
     sys.path.insert(0, str(ROOT / "bench"))
@@ -327,42 +335,53 @@ def main() -> int:
         (tmp / "blocks").mkdir()
         (tmp / "imu").mkdir()
         (tmp / "s16").mkdir()
-        bag, sensors = make_recording(tmp / "blocks", 5.0 if args.quick else 20.0,
-                                      "vivride_msgs/msg/AccelerationBlock")
-        a, b = side_by_side("1a. AccelerationBlock, 8 sensors x 100 Hz", ref, bag, sensors,
-                            args.repeat, timings=True, target=2000.0, tol=args.rel_tol,
-                            abs_tol=args.abs_tol)
-        blocks = b["data_s"] / b["cpu_s"]
-        read_bound(bag, b["data_s"], args.repeat)
-        bag, sensors = make_recording(tmp / "imu", 2.0 if args.quick else 5.0,
-                                      "sensor_msgs/msg/Imu")
-        a, b = side_by_side("1b. sensor_msgs/Imu per sample, 8 sensors x 100 Hz", ref, bag,
-                            sensors, args.repeat, timings=True, target=1000.0, tol=args.rel_tol,
-                            abs_tol=args.abs_tol)
-        imu = b["data_s"] / b["cpu_s"]
-        read_bound(bag, b["data_s"], args.repeat)
-        # 16 channels, a 0.328 Hz lock-in held between the comfort and the closure amplitude
-        span, n = 1650.0, 16
-        ids = [f"s{i}" for i in range(n)]
-        xs = np.linspace(0.05, 0.95, n) * span
-        dur = 180.0 if args.quick else 600.0
-        viv = VivComponent(SinusoidalMode(0.328, 8, span),
-                           [(0.0, 0.0), (60.0, 0.0), (120.0, 0.08), (dur, 0.08)])
-        res = synthesize(name="bench16", duration_s=dur, sensor_ids=ids, x_m=xs, fs_hz=100.0,
-                         viv=[viv], seed=2)
-        bag = tmp / "s16" / "bench16.mcap"
-        write_scenario(res, bag, block_s=0.1)
-        sensors = sensors_yaml(tmp / "s16" / "sensors.yaml", ids, xs)
-        a, b = side_by_side("2. 16 channels x 100 Hz blocks (per-step times)", ref, bag,
-                            sensors, args.repeat, timings=True, tol=args.rel_tol,
-                            abs_tol=args.abs_tol)
-        for name, r in (("reference", a), ("this tree", b)):
-            print(f"  {name:10s} full update {r['full_ms']:.2f} ms (target <= 1.5), safety step "
-                  f"{r['safety_ms'] if r['safety_ms'] is None else round(r['safety_ms'], 3)} ms "
-                  f"(target <= 0.4; CPU-time medians; {r['safety_steps']} safety steps)")
+        blocks = imu = None
+        if args.only in (None, "blocks"):
+            bag, sensors = make_recording(tmp / "blocks", 5.0 if args.quick else 20.0,
+                                          "vivride_msgs/msg/AccelerationBlock")
+            a, b = side_by_side("1a. AccelerationBlock, 8 sensors x 100 Hz", ref, bag, sensors,
+                                args.repeat, timings=True, target=2000.0, tol=args.rel_tol,
+                                abs_tol=args.abs_tol)
+            blocks = b["data_s"] / b["cpu_s"]
+            read_bound(bag, b["data_s"], args.repeat)
+        if args.only in (None, "imu"):
+            bag, sensors = make_recording(tmp / "imu", 2.0 if args.quick else 5.0,
+                                          "sensor_msgs/msg/Imu")
+            a, b = side_by_side("1b. sensor_msgs/Imu per sample, 8 sensors x 100 Hz", ref, bag,
+                                sensors, args.repeat, timings=True, target=1000.0, tol=args.rel_tol,
+                                abs_tol=args.abs_tol)
+            imu = b["data_s"] / b["cpu_s"]
+            read_bound(bag, b["data_s"], args.repeat)
+        if args.only in (None, "16"):
+            # 16 channels, a 0.328 Hz lock-in at 0.09 m from 30 s on, held just under its comfort
+            # amplitude (~0.1035 m; closure 0.122 m): its conservative amplitude stays above
+            # WATCH_FRACTION of the limit, so nearly every safety step re-estimates it (in --quick
+            # 123 of 143; before, with a 0.08 m lock-in from 120 s, 67 of 143 and the median was a
+            # step that re-estimates nothing, ~5 us)
+            span, n = 1650.0, 16
+            ids = [f"s{i}" for i in range(n)]
+            xs = np.linspace(0.05, 0.95, n) * span
+            dur = 180.0 if args.quick else 600.0
+            viv = VivComponent(SinusoidalMode(0.328, 8, span),
+                               [(0.0, 0.0), (10.0, 0.0), (30.0, 0.09), (dur, 0.09)])
+            res = synthesize(name="bench16", duration_s=dur, sensor_ids=ids, x_m=xs, fs_hz=100.0,
+                             viv=[viv], seed=2)
+            bag = tmp / "s16" / "bench16.mcap"
+            write_scenario(res, bag, block_s=0.1)
+            sensors = sensors_yaml(tmp / "s16" / "sensors.yaml", ids, xs)
+            a, b = side_by_side("2. 16 channels x 100 Hz blocks (per-step times)", ref, bag,
+                                sensors, args.repeat, timings=True, tol=args.rel_tol,
+                                abs_tol=args.abs_tol)
+            for name, r in (("reference", a), ("this tree", b)):
+                print(f"  {name:10s} full update {r['full_ms']:.2f} ms (target <= 1.5), safety step "
+                      f"{r['safety_ms'] if r['safety_ms'] is None else round(r['safety_ms'], 3)} ms "
+                      f"(target <= 0.4; CPU-time medians; {r['safety_steps']} safety steps, "
+                      f"{r['safety_watched']} of them re-estimating)")
     print("\n## summary (this tree)")
-    print(f"  blocks: {blocks:.0f}x real time (target >= 2000x): {'OK' if blocks >= 2000 else 'MISSED'}")
-    print(f"  imu:    {imu:.0f}x real time (target >= 1000x): {'OK' if imu >= 1000 else 'MISSED'}")
+    if blocks is not None:
+        print(f"  blocks: {blocks:.0f}x real time (target >= 2000x): {'OK' if blocks >= 2000 else 'MISSED'}")
+    if imu is not None:
+        print(f"  imu:    {imu:.0f}x real time (target >= 1000x): {'OK' if imu >= 1000 else 'MISSED'}")
     return 0
 
 
