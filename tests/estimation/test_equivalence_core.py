@@ -22,7 +22,8 @@ from vivride_ros.estimation.peaks import (
     pick_peaks,
     spectral_peaks,
 )
-from vivride_ros.estimation.spectrum import median
+from vivride_ros.estimation.detector import clip_spikes, clip_spikes_many
+from vivride_ros.estimation.spectrum import median, median_rows
 from vivride_ros.estimation.state_machine import Timers, TrackState, next_state, run_timers
 
 REL = 1e-9
@@ -285,3 +286,66 @@ def test_state_machine_is_the_old_advance(state, since, event, on_s, fail_s, off
             ev = None
         st_since = now
     assert (new, st_since, ev, *timers) == want
+
+
+# -- the medians: one partition at n // 2 instead of numpy's three indices (the old code was
+# numpy's own median, the oracle here) -----------------------------------------------------
+def old_clip_spikes(x, k=10.0):
+    med = float(np.median(x))
+    sigma = float(np.median(np.abs(x - med))) * 1.4826
+    if not sigma > 0:
+        return x, 0
+    lo, hi = med - k * sigma, med + k * sigma
+    n = int(np.count_nonzero((x < lo) | (x > hi)))
+    return (np.clip(x, lo, hi) if n else x), n
+
+
+@st.composite
+def windows(draw):
+    """Rows of one length (a window's 1800 samples and shorter, odd and even), with ties,
+    signed zeros, spikes, NaN and infinities."""
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    n = draw(st.sampled_from([1, 2, 3, 8, 9, 1799, 1800]))
+    rows = rng.normal(size=(draw(st.integers(1, 5)), n))
+    kind = draw(st.sampled_from(["plain", "ties", "zeros", "nan", "inf", "spikes"]))
+    if kind == "ties":
+        rows = np.round(rows * 2) / 2
+    elif kind == "zeros":
+        rows = np.where(rows > 0, 0.0, -0.0)
+    elif kind in ("nan", "inf", "spikes"):
+        hit = rng.random(rows.shape) < 0.02
+        rows[hit] = {"nan": np.nan, "inf": np.inf, "spikes": 1e3}[kind] * np.sign(
+            rng.normal(size=int(hit.sum())))
+    return rows
+
+
+@FEW
+@given(windows())
+def test_medians_are_numpys_bit_for_bit(rows) -> None:
+    with np.errstate(invalid="ignore"):
+        want = np.median(rows, axis=1)
+    got = median_rows(rows)
+    assert got.tobytes() == want.tobytes()
+    for r, x in enumerate(rows):
+        assert np.float64(median(x)).tobytes() == want[r].tobytes()
+
+
+@FEW
+@given(windows())
+def test_spike_clipping_is_the_old_one_row_by_row(rows) -> None:
+    xs = [r for r in rows if np.isfinite(r).all()]
+    for (got, n_got), x in zip(clip_spikes_many(xs), xs):
+        want, n_want = old_clip_spikes(x)
+        assert n_got == n_want and got.tobytes() == want.tobytes()
+        got1, n1 = clip_spikes(x)
+        assert n1 == n_want and got1.tobytes() == want.tobytes()
+
+
+def test_medians_of_many_windows_are_numpys() -> None:
+    """The lower middle of an even count is the largest value before the upper middle: numpy's
+    partition leaves it next to it in most rows but not all (a few in a thousand windows of
+    1800), so many rows are needed to see the difference."""
+    rows = np.random.default_rng(5).normal(size=(1000, 1800))
+    want = np.median(rows, axis=1)
+    assert median_rows(rows).tobytes() == want.tobytes()
+    assert np.array([median(x) for x in rows]).tobytes() == want.tobytes()

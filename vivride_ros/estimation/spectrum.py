@@ -44,37 +44,40 @@ def decimation_factor(fs_hz: float, target_hz: float = DECIMATED_RATE_HZ) -> int
 MAD_NORMAL_SCALE = 1.4826
 
 
-def _median_kth(n: int) -> list[int]:
-    """The partition indices of ``np.median`` over ``n`` floats: the middle one (two when ``n``
-    is even) and the last (where a NaN sorts)."""
-    h = n // 2
-    return [h - 1, h, -1] if n % 2 == 0 else [h, -1]
-
-
 def median(x: FloatArray) -> float:
-    """``float(np.median(x))`` of a 1-D float64 array, bit for bit, without its overhead (the
-    same partition; the middle values summed from 0.0 as its mean does: NaN if any is NaN).
+    """``float(np.median(x))`` of a 1-D float64 array, bit for bit, without its overhead: the
+    middle values summed from 0.0 as its mean does, NaN if any is NaN.
 
-    ``np.median`` costs ~25 us on a handful of values, most of it outside the partition."""
+    ``np.median`` partitions at the middle one(s) and at the last index (where a NaN sorts);
+    that partition at three indices costs ~8x one at the upper middle alone on windows of
+    1800 samples (numpy 2), so this partitions once at ``n // 2``: the lower middle of an even
+    count is then the largest value before it (the same order statistic, the same value), and a
+    NaN (it sorts last) lies at or after it. ``np.median`` also costs ~25 us on a handful of
+    values, most of it outside the partition."""
     if x.ndim != 1 or x.dtype != np.float64 or x.size == 0:
         return float(np.median(x))
     n = x.size
-    part = np.partition(x, _median_kth(n)).tolist()
-    if part[-1] != part[-1]:  # a NaN sorts last
-        return math.nan
     h = n // 2
-    return (0.0 + part[h - 1] + part[h]) / 2 if n % 2 == 0 else 0.0 + part[h]
+    part = np.partition(x, h)
+    upper = float(part[h:].max())
+    if upper != upper:  # a NaN sorts last
+        return math.nan
+    if n % 2:
+        return 0.0 + float(part[h])
+    return (0.0 + float(part[:h].max()) + float(part[h])) / 2
 
 
 def median_rows(x: FloatArray) -> FloatArray:
-    """``np.median(x, axis=1)`` of a 2-D float64 array, bit for bit (see :func:`median`)."""
+    """``np.median(x, axis=1)`` of a 2-D float64 array, bit for bit (one partition per row at
+    ``n // 2``, as :func:`median`)."""
     n = x.shape[1] if x.ndim == 2 else 0
     if x.ndim != 2 or x.dtype != np.float64 or n == 0 or x.shape[0] == 0:
         return np.median(x, axis=1)
-    part = np.partition(x, _median_kth(n), axis=1)
     h = n // 2
-    out = (0.0 + part[:, h - 1] + part[:, h]) / 2 if n % 2 == 0 else 0.0 + part[:, h]
-    return np.where(np.isnan(part[:, -1]), np.nan, out)
+    part = np.partition(x, h, axis=1)
+    mid = part[:, h]
+    out = (0.0 + part[:, :h].max(axis=1) + mid) / 2 if n % 2 == 0 else 0.0 + mid
+    return np.where(np.isnan(part[:, h:].max(axis=1)), np.nan, out)
 
 
 def block_mean_gain(frequency_hz: float | FloatArray, fs_hz: float, factor: int) -> FloatArray:
