@@ -283,11 +283,12 @@ def _comfort_level(viv: VivInput, comfort: ComfortFn, cfg: AdvisoryConfig) -> Le
     return Level.SPEED_LIMIT if ok.any() else Level.CLOSURE
 
 
-def _longest_run(mask: np.ndarray) -> tuple[int, int] | None:
+def _longest_run(mask: np.ndarray | Sequence[bool]) -> tuple[int, int] | None:
     """(first, last) index of the longest run of True in ``mask``, the lower one on ties."""
     best: tuple[int, int] | None = None
     start = None
-    for i, ok in enumerate(list(mask) + [False]):
+    flags = mask.tolist() if isinstance(mask, np.ndarray) else list(mask)  # (Python bools)
+    for i, ok in enumerate(flags + [False]):
         if ok and start is None:
             start = i
         elif not ok and start is not None:
@@ -345,8 +346,10 @@ def _estimate(viv: VivInput, cfg: AdvisoryConfig) -> _Estimate:
 
 def _closure(e: _Estimate, viv: VivInput, cfg: AdvisoryConfig) -> Decision | None:
     """The closure rule on the amplitude of now and the closure forecast (:func:`decide`)."""
-    closed = tuple(VehicleLimit(v, False, math.nan, math.nan) for v in cfg.vehicles)
     amp, h_close, t_close_cons = e.amplitude_m, e.closure_amplitude_m, e.time_to_closure_conservative_s
+    if not (amp > h_close or amp >= cfg.forecast_min_fraction * h_close):
+        return None  # (most calls: far from closing)
+    closed = tuple(VehicleLimit(v, False, math.nan, math.nan) for v in cfg.vehicles)
     if amp > h_close:
         return Decision(Level.CLOSURE, math.nan, math.nan,
                         f"{e.what} exceeds the closure amplitude {h_close:.3f} m",
@@ -383,6 +386,37 @@ class _Band:
 
 def _band(per_vehicle: dict[str, tuple[np.ndarray, np.ndarray]], speeds: np.ndarray,
           cfg: AdvisoryConfig, rows_wanted: bool = True) -> _Band:
+    """The allowed band of every vehicle and of all together (the longest run of candidate
+    speeds where OVTV and MSI are within their limits; the lower run on ties). Every vehicle's
+    arrays as one (vehicles, speeds) comparison when each has one value per speed (the same
+    comparisons as one vehicle at a time), else one at a time."""
+    names = list(per_vehicle)
+    n = speeds.size
+    if any(np.shape(o) != (n,) or np.shape(m) != (n,) for o, m in per_vehicle.values()):
+        return _band_each(per_vehicle, speeds, cfg, rows_wanted)
+    ovtv = np.array([per_vehicle[v][0] for v in names], dtype=float).reshape(len(names), n)
+    msi = np.array([per_vehicle[v][1] for v in names], dtype=float).reshape(len(names), n)
+    finite = (np.isfinite(ovtv).all(axis=1) & np.isfinite(msi).all(axis=1)).tolist()
+    if not all(finite):
+        raise ValueError(f"comfort model returned a non-finite value for {names[finite.index(False)]}")
+    ok = (ovtv <= cfg.ovtv_limit) & (msi <= cfg.msi_limit_percent)
+    sp = speeds.tolist()
+    limits: list[VehicleLimit] = []
+    for vehicle, row in zip(names, ok.tolist()):
+        run = _longest_run(row)
+        limits.append(VehicleLimit(vehicle, False, math.nan, math.nan) if run is None else
+                      VehicleLimit(vehicle, True, float(sp[run[0]]), float(sp[run[1]])))
+    rows: list[VehicleComfortRow] = []
+    if rows_wanted:
+        for i, vehicle in enumerate(names):
+            rows.extend(VehicleComfortRow(vehicle, s, o, m)
+                        for s, o, m in zip(sp, ovtv[i].tolist(), msi[i].tolist()))
+    return _band_of(_longest_run(ok.all(axis=0).tolist()), n, limits, rows)
+
+
+def _band_each(per_vehicle: dict[str, tuple[np.ndarray, np.ndarray]], speeds: np.ndarray,
+               cfg: AdvisoryConfig, rows_wanted: bool) -> _Band:
+    """:func:`_band` one vehicle at a time (arrays that broadcast against the speeds)."""
     allowed_all = np.ones(speeds.size, dtype=bool)
     limits: list[VehicleLimit] = []
     rows: list[VehicleComfortRow] = []
@@ -399,9 +433,13 @@ def _band(per_vehicle: dict[str, tuple[np.ndarray, np.ndarray]], speeds: np.ndar
         if rows_wanted:
             rows.extend(VehicleComfortRow(vehicle, s, o, m)
                         for s, o, m in zip(speeds.tolist(), ovtv.tolist(), msi.tolist()))
-    run = _longest_run(allowed_all)
+    return _band_of(_longest_run(allowed_all), speeds.size, limits, rows)
+
+
+def _band_of(run: tuple[int, int] | None, n: int, limits: list[VehicleLimit],
+             rows: list[VehicleComfortRow]) -> _Band:
     level = (Level.CLOSURE if run is None else
-             Level.NORMAL if run == (0, speeds.size - 1) else Level.SPEED_LIMIT)
+             Level.NORMAL if run == (0, n - 1) else Level.SPEED_LIMIT)
     return _Band(level, run, tuple(limits), tuple(rows))
 
 

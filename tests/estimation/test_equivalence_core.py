@@ -8,8 +8,10 @@ The whole update's outputs are compared by bench/bench_worker.py against that re
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -349,3 +351,80 @@ def test_medians_of_many_windows_are_numpys() -> None:
     want = np.median(rows, axis=1)
     assert median_rows(rows).tobytes() == want.tobytes()
     assert np.array([median(x) for x in rows]).tobytes() == want.tobytes()
+
+
+# -- the decision's allowed band: every vehicle in one (vehicles, speeds) comparison -------------
+def old_longest_run(mask):
+    best = None
+    start = None
+    for i, ok in enumerate(list(mask) + [False]):
+        if ok and start is None:
+            start = i
+        elif not ok and start is not None:
+            if best is None or (i - 1 - start) > (best[1] - best[0]):
+                best = (start, i - 1)
+            start = None
+    return best
+
+
+def old_band(per_vehicle, speeds, cfg, rows_wanted=True):
+    from vivride_ros.advisory import Level, VehicleComfortRow, VehicleLimit
+
+    allowed_all = np.ones(speeds.size, dtype=bool)
+    limits, rows = [], []
+    for vehicle, (ovtv, msi) in per_vehicle.items():
+        if not (np.all(np.isfinite(ovtv)) and np.all(np.isfinite(msi))):
+            raise ValueError(f"comfort model returned a non-finite value for {vehicle}")
+        ok = (ovtv <= cfg.ovtv_limit) & (msi <= cfg.msi_limit_percent)
+        allowed_all &= ok
+        run = old_longest_run(ok)
+        if run is None:
+            limits.append(VehicleLimit(vehicle, False, math.nan, math.nan))
+        else:
+            limits.append(VehicleLimit(vehicle, True, float(speeds[run[0]]), float(speeds[run[1]])))
+        if rows_wanted:
+            rows.extend(VehicleComfortRow(vehicle, s, o, m)
+                        for s, o, m in zip(speeds.tolist(), ovtv.tolist(), msi.tolist()))
+    run = old_longest_run(allowed_all)
+    level = (Level.CLOSURE if run is None else
+             Level.NORMAL if run == (0, speeds.size - 1) else Level.SPEED_LIMIT)
+    return level, run, tuple(limits), tuple(rows)
+
+
+@st.composite
+def comfort_arrays(draw):
+    """Every vehicle's OVTV and MSI over the candidate speeds, values on both sides of the limits
+    and exactly at them (a limit met is allowed), runs of equal length (the lower one wins),
+    now and then a NaN or infinity (an error naming the first such vehicle)."""
+    from vivride_ros.advisory import AdvisoryConfig
+
+    cfg = AdvisoryConfig()
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    speeds = cfg.speeds_kmh()
+    n_v = draw(st.integers(1, 5))
+    grid_o = np.array([0.0, 0.2, cfg.ovtv_limit, 0.4])
+    grid_m = np.array([0.0, 1.0, cfg.msi_limit_percent, 3.0])
+    per = {}
+    for v in range(n_v):
+        o = rng.choice(grid_o, speeds.size) if draw(st.booleans()) else rng.uniform(0, 0.5, speeds.size)
+        m = rng.choice(grid_m, speeds.size) if draw(st.booleans()) else rng.uniform(0, 4, speeds.size)
+        if draw(st.integers(0, 9)) == 0:
+            o[rng.integers(speeds.size)] = draw(st.sampled_from([np.nan, np.inf]))
+        per[f"v{v}"] = (o, m)
+    return per, speeds, cfg
+
+
+@settings(max_examples=60, deadline=None)
+@given(comfort_arrays(), st.booleans())
+def test_allowed_band_is_the_old_one_vehicle_at_a_time(case, rows_wanted) -> None:
+    from vivride_ros.advisory import _band
+
+    per, speeds, cfg = case
+    try:
+        want = old_band(per, speeds, cfg, rows_wanted)
+    except ValueError as exc:
+        with pytest.raises(ValueError, match=re.escape(str(exc))):
+            _band(per, speeds, cfg, rows_wanted)
+        return
+    got = _band(per, speeds, cfg, rows_wanted)
+    assert (got.level, got.run, got.limits, got.rows) == want
