@@ -22,8 +22,9 @@ from typing import Any, TextIO
 from ..mapping import MappingCounts
 from .conflicts import Conflict, overlapping_pairs, pair_conflict, resolve
 from .plan import Archive, Timing, assemble, continuation, discover, first_full_time, slices
-from .tasks import (FileScan, SettingsSpec, SliceResult, first_data_time, run_baseline, run_slice,
-                    same_signatures, scan_file, settings_of, sketch_of, without_sketch)
+from .tasks import (FileScan, SettingsSpec, SliceResult, first_data_time, held_from_before,
+                    run_slice, same_signatures, scan_file, settings_of, sketch_of, timed_baseline,
+                    without_sketch)
 
 
 @dataclass
@@ -52,6 +53,15 @@ class CatalogRun:
     task_cpu_s: float = 0.0  # their CPU time, summed
     replayed_s: float = 0.0  # data time the slice tasks replayed (warm-ups and reruns included)
     mapping: MappingCounts = field(default_factory=MappingCounts)  # the slices' summed
+    #: every slice and baseline task in order of completion: ``kind`` ("first pass", "run-on",
+    #: "baseline"), ``slice``, its wall and CPU time on its worker and the data time it replayed
+    #: (``elapsed_s``, ``cpu_s``, ``data_s``; a baseline's data_s 0: raw samples, no pipeline)
+    tasks: list[dict[str, Any]] = field(default_factory=list)
+    #: the client's wall time per phase, s: ``scan``, ``conflicts``, ``probe`` (first data
+    #: times), ``slices`` (from their submission until all are final), ``baselines`` (waiting
+    #: for them after), ``assemble``; and ``stitch_cpu`` (the stitch's CPU time in the client:
+    #: comparing signatures, planning run-ons)
+    client_s: dict[str, float] = field(default_factory=dict)
 
 
 class Progress:
@@ -162,12 +172,21 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     light = [client.submit(without_sketch, f, pure=False) for f in futures]
     del futures
     scans: list[FileScan] = _gather(client, light, Progress(progress, "scan", len(light)))
+    t_phase = time.perf_counter()
+    run_client_s = {"scan": t_phase - t_start}
     settings = settings_of(spec)
     p = settings.tracker
     # the run gap needs the timing (schedule), which needs t0: use a placeholder t0 first
     timing0, run_gap_s = timing_of(spec, 0.0, slice_s, warmup_s)
     arch = assemble(scans, p.gap_limit_s, run_gap_s)
-    run = CatalogRun(arch, missing, window_s=p.window_s, match_hz=p.track_gate_hz)
+    run = CatalogRun(arch, missing, window_s=p.window_s, match_hz=p.track_gate_hz,
+                     client_s=run_client_s)
+
+    def phase(name: str) -> None:
+        nonlocal t_phase
+        now = time.perf_counter()
+        run.client_s[name] = now - t_phase
+        t_phase = now
     run.workers = len(client.scheduler_info().get("workers", {}))
     if not arch.files:
         run.wall_s = time.perf_counter() - t_start
@@ -176,6 +195,7 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     drops: tuple[tuple[str, int, int], ...] = ()
     run.conflicts = find_conflicts(client, arch, [c.topic for c in channels], sketches)
     del sketches  # (released on the cluster)
+    phase("conflicts")
     if run.conflicts:
         if on_conflict == "refuse":
             run.refused = True
@@ -196,6 +216,7 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
                             pure=False)
               for r, (a, b) in enumerate(arch.runs)]
     firsts = client.gather(probes)
+    phase("probe")
     t0 = firsts[0] if firsts[0] is not None else arch.start_ns * 1e-9
     timing = replace(timing0, t0_s=t0)
     run.timing = timing
@@ -204,7 +225,7 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     specs = [replace(s, drops=drops) for s in slices(arch, timing, anchors)]
     run.slices = len(specs)
     futs = [client.submit(run_slice, s, spec, channels, pure=False) for s in specs]
-    bfuts = [client.submit(run_baseline, s, spec, channels, pure=False) for s in specs]
+    bfuts = [client.submit(timed_baseline, s, spec, channels, pure=False) for s in specs]
     if on_slices is not None:
         on_slices(futs)
     from distributed import as_completed
@@ -222,15 +243,64 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
     lead_s = p.window_s + 2 * p.update_period_s  # (steps.EventTracks: a run begun with a replay)
     first_pass_s = first_pass_data_s = first_pass_cpu_s = 0.0  # runs that a rerun replaced
     k = 1  # slices [0, k) are final
+    base_of: dict[int, int] = {}  # run-on slice -> the final slice it continues
+
+    def run_on(i: int, new: Any, base: int, reason: str) -> None:
+        # slice i's first pass (done) is replaced by ``new``, a continuation of final slice
+        # ``base``. The record's ``final_slices`` (the slices final when it was submitted) tells
+        # a run-on submitted at once beside its predecessor's (``held``: fewer than i) from one
+        # submitted in the chain (slices [0, i) final)
+        nonlocal first_pass_s, first_pass_data_s, first_pass_cpu_s
+        run.reruns.append({"slice": i, "keep_start_unix_s": specs[i].keep_start_s,
+                           "warmup_s_before": specs[i].warmup_s, "warmup_s_after": new.warmup_s,
+                           "from_slice": base, "reason": reason, "final_slices": k})
+        got = results[i]
+        assert got is not None
+        first_pass_s += got.elapsed_s
+        first_pass_data_s += got.data_s
+        first_pass_cpu_s += got.cpu_s
+        specs[i] = new
+        base_of[i] = base
+        rerunning.add(i)
+        continued.add(i)
+        f2 = client.submit(run_slice, new, spec, channels, pure=False, priority=1)
+        pending[f2] = i
+        queue.add(f2)
+
+    def run_on_held() -> None:
+        # a slice whose first pass is done, blind with no advisory in force, after one that runs
+        # on would most likely run on from that one's run-on once done (its state is a
+        # restriction held from before its replay): run it on now, from the same final slice,
+        # beside it (a continuation of a final slice is exact: no stitch needed)
+        for j in range(k + 1, n):
+            got = results[j]
+            if j - 1 not in base_of or j in continued or got is None \
+                    or not held_from_before(got.head):
+                continue
+            b = base_of[j - 1]
+            nxt = continuation(arch, timing, specs[b], specs[j].keep_start_s,
+                               specs[j].keep_end_s, j)
+            if progress is not None:
+                print(f"catalog: slice {j}: blind with no advisory in force at "
+                      f"{specs[j].keep_start_s:.1f}; run on from slice {b}'s start beside "
+                      f"slice {j - 1} (warm-up {specs[j].warmup_s:.0f} s -> "
+                      f"{nxt.warmup_s:.0f} s)", file=progress)
+            run_on(j, nxt, b, "held")
+
     bar = Progress(progress, "slices", n)
     queue = as_completed(futs)
+    stitch_cpu_s = 0.0
     for fut in queue:
         i = pending.pop(fut)
+        kind = "run-on" if i in rerunning else "first pass"
         if i in rerunning:
             rerunning.discard(i)
         else:
             bar.step()
-        results[i] = fut.result()
+        got = results[i] = fut.result()
+        run.tasks.append({"kind": kind, "slice": i, "elapsed_s": got.elapsed_s,
+                          "cpu_s": got.cpu_s, "data_s": got.data_s})
+        c0 = time.process_time()
         # (slice 0 is final once done: it starts at the archive's start; a later slice can
         # finish before it)
         while k < n and results[k - 1] is not None and results[k] is not None \
@@ -246,29 +316,25 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
                 or specs[j].read_start_ns * 1e-9 + lead_s <= need)
             new = continuation(arch, timing, specs[base], specs[k].keep_start_s,
                                specs[k].keep_end_s, k)
-            why = "state" if need is None else "history"
-            run.reruns.append({"slice": k, "keep_start_unix_s": specs[k].keep_start_s,
-                               "warmup_s_before": specs[k].warmup_s,
-                               "warmup_s_after": new.warmup_s, "from_slice": base,
-                               "reason": why})
             if progress is not None:
                 what = (f"its state at {specs[k].keep_start_s:.1f} still depends on earlier data"
                         if need is None else f"its tracks' history from {need:.1f} on is "
                         "older than its replay")
                 print(f"catalog: slice {k}: {what}; run on from slice {base}'s start (warm-up "
                       f"{specs[k].warmup_s:.0f} s -> {new.warmup_s:.0f} s)", file=progress)
-            first_pass_s += cur.elapsed_s
-            first_pass_data_s += cur.data_s
-            first_pass_cpu_s += cur.cpu_s
-            specs[k] = new
-            rerunning.add(k)
-            continued.add(k)
-            f2 = client.submit(run_slice, new, spec, channels, pure=False)
-            pending[f2] = k
-            queue.add(f2)
+            # (a run-on goes before the first passes and baselines still queued: the stitch
+            # waits on it)
+            run_on(k, new, base, "state" if need is None else "history")
             break
+        run_on_held()
+        stitch_cpu_s += time.process_time() - c0
     assert k == n and all(r is not None for r in results)
-    baselines = client.gather(bfuts)
+    phase("slices")
+    timed = client.gather(bfuts)
+    phase("baselines")
+    baselines = [b for b, _, _ in timed]
+    run.tasks += [{"kind": "baseline", "slice": i, "elapsed_s": w, "cpu_s": c, "data_s": 0.0}
+                  for i, (_, w, c) in enumerate(timed)]
     run.task_s = sum(r.elapsed_s for r in results if r) + first_pass_s
     run.task_cpu_s = sum(r.cpu_s for r in results if r) + first_pass_cpu_s
     run.replayed_s = sum(r.data_s for r in results if r) + first_pass_data_s
@@ -281,6 +347,8 @@ def run_catalog(paths: Sequence[str], spec: SettingsSpec, client: Any,
         run.mapping = run.mapping + r.mapping
         for k, v in r.sensor_ok_steps.items():
             run.sensor_ok_steps[k] = run.sensor_ok_steps.get(k, 0) + v
+    phase("assemble")
+    run.client_s["stitch_cpu"] = stitch_cpu_s
     run.wall_s = time.perf_counter() - t_start
     return run
 
