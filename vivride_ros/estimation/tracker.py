@@ -32,23 +32,17 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from enum import IntEnum
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
+from vivride_ros.estimation.association import associate, kalman_update, predict_variance
 from vivride_ros.estimation.buffer import SensorBuffer
 from vivride_ros.estimation.detector import (
-    DEFAULT_ACCEL_RMS_THRESHOLD_MS2,
-    DEFAULT_AMPLITUDE_THRESHOLD_M,
-    DEFAULT_BAND_HZ,
-    DEFAULT_ENVELOPE_CV_MAX,
-    DEFAULT_MIN_SNR_DB,
     DOMINANCE_HALF_BINS,
     HANN3_EFFICIENCY,
-    MIN_CYCLES,
     band_bins_n,
     clip_spikes_many,
-    find_peaks,
     per_length,
     frequency_std_hz,
 )
@@ -63,8 +57,6 @@ from vivride_ros.estimation.evidence import (
     history_statistics,
 )
 from vivride_ros.estimation.modeshape import (
-    DEFAULT_MAC_ERROR,
-    DEFAULT_MAC_WARN,
     Mode,
     antinode_amplitudes,
     ModalFit,
@@ -82,7 +74,6 @@ from vivride_ros.estimation.modeshape import (
     wave_family,
 )
 from vivride_ros.estimation.guard import (
-    DEFAULT_GUARD_HI_HZ,
     Unmodelled,
     guard_key,
     guard_peaks,
@@ -108,19 +99,33 @@ from vivride_ros.estimation.rate_inference import (  # noqa: F401 (re-exported)
 )
 from vivride_ros.estimation.saturation import Clipping, find_clipping, fit_tones, harmonic_order
 from vivride_ros.estimation.health import EvidenceGate, constant_tails
+from vivride_ros.estimation.peaks import (
+    exclusion_mask,
+    interpolate_peaks,
+    peak_exclusions,
+    spectral_peaks,
+)
+from vivride_ros.estimation.state_machine import Timers, TrackState, next_state, run_timers
+from vivride_ros.estimation.params import (  # (the schema's room; importable from here too)
+    MAX_HISTORY_S,
+    MAX_REORDER_S,
+    MAX_TRACKS,
+    MAX_WINDOW_S,
+    ORDERED_PAIRS,
+    TrackerParamError,
+    TrackerParams,
+)
 from vivride_ros.estimation.observability import (
-    DEFAULT_OBSERVABILITY_MIN,
     Observability,
     ObservabilityLayout,
     observe,
     shape_fractions,
 )
-from vivride_ros.estimation.sensors import MAX_SENSORS, SensorConfig
+from vivride_ros.estimation.sensors import SensorConfig
 from vivride_ros.estimation.spectrum import (
     Spectrum,
     block_mean_gain,
     envelope_cv,
-    hann_interpolate,
     median_rows,
     noise_floor_power,
     windowed_rows,
@@ -129,22 +134,11 @@ from vivride_ros.estimation.spectrum import (
 
 #: No prior: the persistence curve as configured.
 _NO_SCALE = PersistenceScale()
-#: Longest track history kept for the persistence and span criteria, s.
-MAX_HISTORY_S = 7200.0
 #: Shortest time between two history entries, s: faster updates are merged into one entry, so
 #: memory is bounded whatever the update rate (MAX_HISTORY_S / this = 2880 entries per track).
 HISTORY_STEP_S = 2.5
 #: Most history entries kept per track (a hard bound on memory).
 MAX_HISTORY_ENTRIES = 4096
-
-
-class TrackState(IntEnum):
-    """VIV state of a track (values as in vivride_msgs/VivMode)."""
-
-    QUIET = 0
-    ONSET = 1
-    LOCKED = 2
-    DECAYING = 3
 
 
 class HealthStatus(IntEnum):
@@ -156,249 +150,8 @@ class HealthStatus(IntEnum):
     STALE = 3
 
 
-#: Longest analysis window, s (a 10-minute baseline with margin; each sensor's ring holds it).
-MAX_WINDOW_S = 1200.0
-#: Longest reorder span, s (how late a block may come; the ring holds it beside the window).
-MAX_REORDER_S = 120.0
-#: Most peaks tracked per update.
-MAX_TRACKS = 32
 #: Most sets of modal-fit inputs kept (sensors in use x modes near x faults; then afresh).
 MAX_FIT_INPUTS = 256
-
-
-#: Thresholds with a hysteresis or an order: (lower, upper) fields, ``lower <= upper`` always.
-#: A change that crosses the other one must set both at once.
-ORDERED_PAIRS: tuple[tuple[str, str], ...] = (
-    ("amplitude_off_m", "amplitude_on_m"),
-    ("accel_rms_off_ms2", "accel_rms_on_ms2"),
-    ("dominance_off", "dominance_on"),
-    ("span_coherence_off", "span_coherence_min"),
-    ("shape_mac_error", "shape_mac_warn"),
-)
-
-
-class TrackerParamError(ValueError):
-    """A :class:`TrackerParams` field out of its range or its order with other fields.
-
-    ``name`` the field, ``value`` its value, ``requirement`` what it must be, in which
-    ``{field}`` placeholders stand for the ``related`` fields (name -> value) it is judged
-    against. :meth:`describe` names the fields as the caller knows them (the node:
-    ``estimator.<field>``).
-    """
-
-    def __init__(self, name: str, requirement: str, value: Any,
-                 related: dict[str, Any] | None = None) -> None:
-        self.name, self.requirement, self.value = name, requirement, value
-        self.related = dict(related or {})
-        super().__init__(self.describe(lambda f: f"TrackerParams.{f}"))
-
-    def __reduce__(self) -> tuple[Any, ...]:  # (raised in a Dask worker, read in the client)
-        return (type(self), (self.name, self.requirement, self.value, self.related))
-
-    @property
-    def fields(self) -> tuple[str, ...]:
-        """Every field the refusal involves: ``name`` first, then the related ones."""
-        return (self.name, *self.related)
-
-    def describe(self, label: Any = str) -> str:
-        """The refusal with each field named ``label(field)``, e.g.
-        ``estimator.amplitude_off_m: must be <= estimator.amplitude_on_m (0.01), got 0.02``."""
-        req = self.requirement.format(**{k: f"{label(k)} ({v:g})" for k, v in self.related.items()})
-        return f"{label(self.name)}: must be {req}, got {self.value!r}"
-
-
-@dataclass(frozen=True)
-class TrackerParams:
-    """Tunable parameters of :class:`VivTracker` (exposed by the node as ROS parameters).
-
-    Estimation: ``window_s`` analysis window, s (60-120 s resolves 0.08-0.6 Hz; it must hold
-    >= 4 cycles of ``band_lo_hz``); ``update_period_s`` nominal update period, s (window overlap
-    is ``1 - update_period_s / window_s``); ``band_lo_hz``/``band_hi_hz`` analysis band, Hz;
-    ``max_tracks`` peaks per update; ``min_peak_ratio`` peak power over the noise floor to be a
-    peak; ``track_gate_hz`` minimum association gate, Hz; ``track_timeout_s`` unobserved quiet
-    tracks are dropped after this, s; ``freq_process_std_hz`` and ``amp_process_rel`` random-walk
-    process noise per sqrt(s) (Hz, and fraction of the amplitude); ``mode_match_rel_tol`` relative
-    frequency tolerance to match a bridge mode.
-
-    Shape check (:mod:`~vivride_ros.estimation.modeshape`): the measured deflection shape is
-    compared with every configured mode within ``shape_search_rel_tol`` (relative) of the
-    frequency; below a MAC of ``shape_mac_warn`` with the matched mode the shape fails (the
-    amplitude becomes the conservative one; WARN on /diagnostics), below ``shape_mac_error`` it
-    is an ERROR.
-
-    Decision (:mod:`~vivride_ros.estimation.evidence`): the one-window criteria are the gate
-    (antinode amplitude >= ``min(amplitude_on_m, sqrt(2) accel_rms_on_ms2 / (2 pi f)^2)``: a
-    harmonic RMS acceleration of ``accel_rms_on_ms2`` or a displacement of ``amplitude_on_m``),
-    dominance >= ``dominance_on``, envelope CV <= ``envelope_cv_max`` and SNR >= ``min_snr_db``.
-    A track that has held them, and at least the amplitude ``A``, for the persistence
-    ``onset_min_s + persistence_slow_tau * tau_min(f) * (1 - min(A / amplitude_on_m, 1)^2)``
-    (``tau_min = 1 / (2 pi f damping_ratio_min)``, the envelope correlation time of the least
-    damped buffeted mode) becomes ONSET, provided that below ``amplitude_on_m`` its history over
-    that span also shows a tone: phasor coherence >= ``span_coherence_min``, detrended envelope
-    CV <= ``span_envelope_cv_max``, peak-frequency std <= ``span_frequency_std_max * damping_ratio_min
-    * f`` and a mode shape never contradicted. At and above ``amplitude_on_m`` this is the
-    fixed gate with ``onset_min_s`` as before. ONSET becomes LOCKED after ``lock_min_s`` more
-    with the one-window criteria; an event is sustained while its amplitude is >= ``min(
-    amplitude_off_m, sqrt(2) accel_rms_off_ms2 / (2 pi f)^2)`` and dominance >= ``dominance_off``
-    (hysteresis) -- below ``amplitude_off_m`` only while its history over the slowest span
-    (``onset_min_s + persistence_slow_tau * tau_min``) stays tonal: coherence >=
-    ``span_coherence_off`` and peak-frequency std <= ``2 * span_frequency_std_max *
-    damping_ratio_min * f`` -- and decays when that fails for ``release_min_s``; DECAYING returns
-    to QUIET after ``quiet_min_s`` without the one-window criteria (below ``amplitude_on_m``:
-    or without a tonal history), or re-locks when the onset decision holds again.
-
-    History: one entry per update (updates closer than ``HISTORY_STEP_S`` are merged, except
-    into the first entry of a run of the one-window criteria, so persistence is counted exactly
-    as before), kept for the slowest span plus a window and at most ``MAX_HISTORY_S``; a track
-    not observed in an update loses it (its persistence restarts, as before).
-
-    Guard band (:mod:`~vivride_ros.estimation.guard`): narrow-band peaks from the band's top up
-    to ``guard_hi_hz`` (at most 0.9 of the decimated Nyquist rate; 0 or anything up to
-    ``band_hi_hz``: off) are motion of no configured mode, reported as
-    :class:`~vivride_ros.estimation.guard.Unmodelled` and judged by the safety path.
-
-    Ingest: ``gap_limit_s`` longer gaps reset the sensor's window; ``stale_timeout_s`` a sensor
-    without samples this long is STALE; ``reorder_s`` how late a block may arrive and still be
-    used; ``jitter_tolerance_s`` a block stamped within this of the expected time is taken as
-    contiguous; ``min_fill`` fraction of the window a sensor must hold to be used;
-    ``min_sensors`` usable sensors needed for a non-stale estimate.
-
-    Evidence (:mod:`~vivride_ros.estimation.health`, :mod:`~vivride_ros.estimation.observability`):
-    a sensor whose newest ``stale_timeout_s`` of samples are one value is stuck (out of the
-    evidence like a stale one); ``observability_min`` is the shape fraction ``|psi| / max|psi|``
-    a healthy sensor needs to observe a bridge mode (0.3: at most 3.3x noise amplification at the
-    antinode, and out of the tenth of a half-wave around a node where the shape is least
-    certain; 0: any healthy sensor observes every mode).
-
-    Default choices: ``accel_rms_on_ms2 = 0.02`` (2/3 of the published 3 cm/s^2 RMS, so a lock-in
-    at the published threshold is declared with margin; 0.66 cm at 0.33 Hz, 0.26 cm at 0.52 Hz)
-    sits ~5x above the whole 0.06-1 Hz RMS of the real Bergsoysund ambient (<= 0.0042 m/s^2);
-    the 3 cm displacement gate (2 cm release) keeps the sensitivity below 0.155 Hz and is the
-    fast path: at and above it a track is declared after ``onset_min_s = 25`` as before. ``dominance_on = 0.5`` and
-    ``onset_min_s`` come from bench/bench_estimation.py (false events vs buffeting level, lightly
-    damped modes). ``damping_ratio_min = 0.005`` is the benchmark's (and a light real deck's)
-    damping. ``persistence_slow_tau = 8`` and the span thresholds come from
-    bench/bench_detection.py: with 4, buffeting spans of 8-10 mm rms per mode passed every span
-    criterion within a day; with 8, none did, the frequency criterion refusing each with a
-    margin of 1.8x (their std >= 0.53 ``damping_ratio_min * f``), while injected lock-ins at the
-    published level on the real Bergsoysund ambient, also with +-10 % wander, show coherence >=
-    0.999, envelope CV <= 0.07 and frequency std <= 0.14, and are declared within 14 minutes.
-    """
-
-    window_s: float = 90.0
-    update_period_s: float = 5.0
-    band_lo_hz: float = DEFAULT_BAND_HZ[0]
-    band_hi_hz: float = DEFAULT_BAND_HZ[1]
-    amplitude_on_m: float = DEFAULT_AMPLITUDE_THRESHOLD_M
-    amplitude_off_m: float = 0.02
-    dominance_on: float = 0.5
-    dominance_off: float = 0.3
-    envelope_cv_max: float = DEFAULT_ENVELOPE_CV_MAX
-    min_snr_db: float = DEFAULT_MIN_SNR_DB
-    onset_min_s: float = 25.0
-    lock_min_s: float = 30.0
-    release_min_s: float = 15.0
-    quiet_min_s: float = 30.0
-    accel_rms_on_ms2: float = DEFAULT_ACCEL_RMS_THRESHOLD_MS2
-    accel_rms_off_ms2: float = 0.014
-    damping_ratio_min: float = 0.005
-    persistence_slow_tau: float = 8.0
-    span_coherence_min: float = 0.95
-    span_coherence_off: float = 0.7
-    span_envelope_cv_max: float = 0.15
-    span_frequency_std_max: float = 0.3
-    gap_limit_s: float = 2.0
-    stale_timeout_s: float = 10.0
-    reorder_s: float = 10.0
-    jitter_tolerance_s: float = 0.02
-    min_fill: float = 0.9
-    min_sensors: int = 1
-    max_tracks: int = 6
-    min_peak_ratio: float = 10.0
-    track_gate_hz: float = 0.012
-    track_timeout_s: float = 60.0
-    freq_process_std_hz: float = 2e-4
-    amp_process_rel: float = 0.03
-    mode_match_rel_tol: float = 0.05
-    shape_mac_warn: float = DEFAULT_MAC_WARN
-    shape_mac_error: float = DEFAULT_MAC_ERROR
-    shape_search_rel_tol: float = 0.3
-    guard_hi_hz: float = DEFAULT_GUARD_HI_HZ
-    observability_min: float = DEFAULT_OBSERVABILITY_MIN
-
-    def __post_init__(self) -> None:
-        def bad(name: str, rng: str, *related: str) -> None:
-            raise TrackerParamError(name, rng, getattr(self, name),
-                                    {r: getattr(self, r) for r in related})
-
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                bad(f.name, "a finite number")
-        positive = (
-            "window_s", "update_period_s", "band_lo_hz", "band_hi_hz", "amplitude_on_m",
-            "amplitude_off_m", "gap_limit_s", "stale_timeout_s", "track_gate_hz",
-            "track_timeout_s", "mode_match_rel_tol", "jitter_tolerance_s", "accel_rms_on_ms2",
-            "accel_rms_off_ms2", "span_envelope_cv_max", "span_frequency_std_max",
-        )
-        for name in positive:
-            if not getattr(self, name) > 0:
-                bad(name, "> 0")
-        for name in ("onset_min_s", "lock_min_s", "release_min_s", "quiet_min_s", "reorder_s",
-                     "freq_process_std_hz", "amp_process_rel", "persistence_slow_tau",
-                     "guard_hi_hz"):
-            if not getattr(self, name) >= 0:
-                bad(name, ">= 0")
-        for name in ("dominance_on", "dominance_off", "min_fill", "shape_mac_warn",
-                     "shape_mac_error", "shape_search_rel_tol", "span_coherence_min",
-                     "span_coherence_off", "observability_min"):
-            if not 0 <= getattr(self, name) <= 1:
-                bad(name, "in [0, 1]")
-        # Bounds on work and memory: each sensor's ring holds (window_s + reorder_s) of samples.
-        for name, limit in (("window_s", MAX_WINDOW_S), ("reorder_s", MAX_REORDER_S),
-                            ("max_tracks", MAX_TRACKS), ("min_sensors", MAX_SENSORS)):
-            if getattr(self, name) > limit:
-                bad(name, f"<= {limit:g} (limit on memory and work per update)")
-        if not self.band_hi_hz > self.band_lo_hz:
-            bad("band_hi_hz", "> {band_lo_hz}", "band_lo_hz")
-        if self.band_hi_hz >= 10.0:
-            bad("band_hi_hz", "< 10 Hz (the decimated Nyquist rate)")
-        if self.guard_hi_hz > 20.0:
-            bad("guard_hi_hz", "<= 20 Hz (the highest decimated Nyquist rate)")
-        if self.window_s * self.band_lo_hz < MIN_CYCLES:
-            bad("window_s", f">= {MIN_CYCLES:g} / {{band_lo_hz}} = {MIN_CYCLES / self.band_lo_hz:g} s",
-                "band_lo_hz")
-        if self.update_period_s > self.window_s:
-            bad("update_period_s", "<= {window_s}", "window_s")
-        for low, high in ORDERED_PAIRS:
-            if getattr(self, low) > getattr(self, high):
-                bad(low, f"<= {{{high}}}", high)
-        if not 0 < self.damping_ratio_min <= 0.2:
-            bad("damping_ratio_min", "in (0, 0.2]")
-        # the slowest declaration (at band_lo_hz) must fit in the bounded track history
-        tau_lo = correlation_time_s(self.band_lo_hz, self.damping_ratio_min)
-        room = MAX_HISTORY_S - self.onset_min_s - self.window_s
-        if self.persistence_slow_tau * tau_lo > room:
-            bad("persistence_slow_tau",
-                f"<= {max(room, 0.0) / tau_lo:.3g} (the track history holds {MAX_HISTORY_S:g} s "
-                f"less {{onset_min_s}} and {{window_s}}; tau_min at {{band_lo_hz}} with "
-                f"{{damping_ratio_min}} is {tau_lo:.0f} s)",
-                "onset_min_s", "window_s", "band_lo_hz", "damping_ratio_min")
-        if self.envelope_cv_max <= 0:
-            bad("envelope_cv_max", "> 0")
-        if self.min_peak_ratio < 1:
-            bad("min_peak_ratio", ">= 1")
-        if self.jitter_tolerance_s >= self.gap_limit_s:
-            bad("jitter_tolerance_s", "< {gap_limit_s}", "gap_limit_s")
-        for name in ("min_sensors", "max_tracks"):
-            v = getattr(self, name)
-            if int(v) != v or v < 1:
-                bad(name, "an integer >= 1")
-
-    @property
-    def overlap(self) -> float:
-        """Fraction of overlap between successive windows at the nominal update period."""
-        return 1.0 - self.update_period_s / self.window_s
 
 
 @dataclass(frozen=True)
@@ -548,6 +301,31 @@ class _Track:
     hist_ids: tuple[str, ...] = ()
     hist_segment: int = 0
     evidence: DecisionEvidence | None = None
+
+
+class _Spectra(NamedTuple):
+    """One update's windows and spectra, what every :meth:`VivTracker._shape_at` of the update
+    needs (computed once in :meth:`VivTracker._peaks`): the sensors are grouped by (samples,
+    decimated rate) ``keys``, one matrix per group."""
+
+    #: the analysis windows (:class:`RecentWindow`, spike-clipped, full)
+    windows: list[RecentWindow]
+    #: the groups' (samples, decimated rate, Hz), in order of first appearance
+    keys: list[tuple[int, float]]
+    #: each group's row indices into ``windows``
+    groups: dict[tuple[int, float], list[int]]
+    #: each group's detrended Hann-windowed rows, complex (a matrix-vector product per frequency)
+    rows: dict[tuple[int, float], np.ndarray]
+    #: each group's amplitude scale of the windowed DTFT (2 / sum of the window)
+    scales: dict[tuple[int, float], float]
+    #: every window's first slot time, s
+    t_first: np.ndarray
+    #: each group's sample times from its first slot, s
+    times: dict[tuple[int, float], np.ndarray]
+    #: every window's (raw rate, Hz; decimation factor), for the block-mean gain
+    rates: list[tuple[float, int]]
+    #: the shapes measured so far in this update, by frequency (Hz)
+    known: dict[float, np.ndarray]
 
 
 @dataclass
@@ -714,7 +492,7 @@ class VivTracker:
             for s in sensors
         }
         self._tracks: list[_Track] = []
-        self._spectra: tuple[Any, ...] | None = None  # this update's windows and spectra
+        self._spectra: _Spectra | None = None  # this update's windows and spectra
         #: _kernel's values of this update and of the last (two generations: bounded)
         self._kernels: dict[tuple, Any] = {}
         self._kernels_prev: dict[tuple, Any] = {}
@@ -1084,43 +862,40 @@ class VivTracker:
                 for pw in powers[key]:
                     total += np.interp(freqs[ref_key], freqs[key], pw)
         lo, hi = band_bins_n(ref.df_hz, len(total), band)
-        ks = find_peaks(total, lo, hi, p.max_tracks, p.min_peak_ratio)
+        band_peaks = spectral_peaks(total, ref.df_hz, lo, hi, p.max_tracks, p.min_peak_ratio)
+        ks = band_peaks.bins.tolist()
         # beyond the band: motion of no configured mode (guard.py), up to the lowest Nyquist
         gks = guard_peaks(total, ref.df_hz, p.band_hi_hz, p.guard_hi_hz,
                           min(key[1] for key in keys), ks)
         if not ks and not gks:
             return []
-        mag = np.sqrt(total)
-        self._peak_hz = [((k + hann_interpolate(float(mag[k - 1]), float(mag[k]),
-                                                float(mag[k + 1]))[0]) * ref.df_hz, float(total[k]))
-                         for k in (*ks, *gks)] if self.clipping else []
+        # every peak's interpolated frequency at once (the band's, then the guard band's)
+        f_band = band_peaks.frequency_hz.tolist()
+        f_guard = interpolate_peaks(total, np.array(gks, dtype=np.intp), ref.df_hz)[0].tolist()
+        self._peak_hz = (list(zip(f_band + f_guard, total[ks + gks].tolist()))
+                         if self.clipping else [])
         self._power = (ref.df_hz, total)
         t_first = np.array([w.t_first for w in windows])
         # the sample times of each group's rows and the sensors' (rate, decimation) pairs: what
         # every _shape_at of this update needs, computed once
         times = {key: np.arange(key[0]) / key[1] for key in keys}
         rates = [(w.fs, w.factor) for w in windows]
-        self._spectra = (windows, keys, groups, rows, scales, t_first, times, rates, {})
+        self._spectra = _Spectra(windows, keys, groups, rows, scales, t_first, times, rates, {})
         self._sat_inflation = {}
         if gks:
-            self._unmodelled = self._guard(gks, total, ref, keys, groups, powers, windows)
+            self._unmodelled = self._guard(gks, f_guard, total, ref, keys, groups, powers,
+                                           windows)
         if not ks:
             return []
         band_power = float(total[lo:hi].sum())
-        floor_all = noise_floor_power(total, lo, hi, [(k - 4, k + 5) for k in ks])
+        floor_all = noise_floor_power(total, lo, hi, peak_exclusions(ks))
         # per-sensor noise floors (amplitude-scaled power per bin) and band rms
         floors = np.zeros(len(windows))
         rms = np.zeros(len(windows))
         for key in keys:
             df = key[1] / key[0]
             slo, shi = band_bins_n(df, powers[key].shape[1], band)
-            mask = np.zeros(powers[key].shape[1], dtype=bool)
-            mask[slo:shi] = True
-            for k in ks:
-                kk = int(round(k * ref.df_hz / df))
-                mask[max(kk - 4, 0): kk + 5] = False
-            if not mask.any():
-                mask[slo:shi] = True
+            mask = exclusion_mask(powers[key].shape[1], slo, shi, ks, ref.df_hz, df)
             idx = groups[key]
             floors[idx] = median_rows(powers[key][:, mask]) / math.log(2.0)
             rms[idx] = np.sqrt(powers[key][:, slo:shi].sum(axis=1) / 3.0)
@@ -1131,10 +906,9 @@ class VivTracker:
                   if tr.state != TrackState.QUIET]
         noise_acc = np.sqrt(floors / 2.0)  # (each peak's noise: this over its (2 pi f)^2)
         ids = tuple(w.sid for w in windows)
+        fit_sensors = _fit_sensors(windows)  # (the modal fits' key: once for every peak)
         self._noise_acc.update(zip(ids, noise_acc.tolist()))  # (the observability's noise)
-        for k in ks:
-            delta, _ = hann_interpolate(float(mag[k - 1]), float(mag[k]), float(mag[k + 1]))
-            f = (k + delta) * ref.df_hz
+        for k, f in zip(ks, f_band):
             mode_index = match_mode(f, self.modes, p.mode_match_rel_tol)
             c_m = self._shape_at(f)
             omega2 = (2.0 * np.pi * f) ** 2
@@ -1144,7 +918,8 @@ class VivTracker:
                 sig_m = np.maximum(sig_m * infl, sig_fit)
             amp = np.abs(c_m)
             fit = self._modal_fit(f, mode_index, windows, c_m, sig_m,
-                                  in_event=any(abs(f - fe) <= g for fe, g in events))
+                                  in_event=any(abs(f - fe) <= g for fe, g in events),
+                                  sensors=fit_sensors)
             a, a_std = fit.amplitude_m, fit.amplitude_std_m
             snr = float(total[k] / floor_all) if floor_all > 0 else math.inf
             snr_db = 10 * math.log10(snr) if snr > 0 else -math.inf
@@ -1175,9 +950,11 @@ class VivTracker:
                 pk.cv = envelope_cv(w.x, w.fsd, pk.f, max(2.5 * ref.df_hz, 0.01))
         return peaks
 
-    def _guard(self, gks: Sequence[int], total: np.ndarray, ref: Spectrum, keys: list,
-               groups: dict, powers: dict, windows: list[RecentWindow]) -> list[Unmodelled]:
-        """The guard band's peaks (bins ``gks`` of ``total``) as :class:`~vivride_ros.
+    def _guard(self, gks: Sequence[int], f_guard: Sequence[float], total: np.ndarray,
+               ref: Spectrum, keys: list, groups: dict, powers: dict,
+               windows: list[RecentWindow]) -> list[Unmodelled]:
+        """The guard band's peaks (bins ``gks`` of ``total``, interpolated at ``f_guard``) as
+        :class:`~vivride_ros.
         estimation.guard.Unmodelled` motion: every sensor's amplitude at the interpolated
         frequency (:meth:`_shape_at`), each sensor's noise from its own spectrum's median over
         the guard band (not the band's: traffic lives there), combined by the modal fit with the
@@ -1187,29 +964,23 @@ class VivTracker:
         (:func:`~vivride_ros.estimation.guard.steady_envelope`: not a heavy vehicle's burst) is
         kept."""
         p = self.params
-        mag = np.sqrt(total)
         top = guard_top_hz(p.guard_hi_hz, min(key[1] for key in keys))
         noise = np.zeros(len(windows))
         for key in keys:
             df = key[1] / key[0]
             glo = band_bins_n(df, powers[key].shape[1], (0.0, p.band_hi_hz))[1]
             ghi = band_bins_n(df, powers[key].shape[1], (0.0, top))[1]
-            mask = np.zeros(powers[key].shape[1], dtype=bool)
-            mask[max(glo - 3, 2):ghi] = True
-            for k in gks:
-                kk = int(round(k * ref.df_hz / df))
-                mask[max(kk - 4, 0): kk + 5] = False
+            mask = exclusion_mask(powers[key].shape[1], max(glo - 3, 2), ghi, gks, ref.df_hz, df,
+                                  fallback=False)
             if mask.any():
                 noise[groups[key]] = np.sqrt(median_rows(powers[key][:, mask]) / math.log(2.0)
                                              / 2.0)
         floor_all = noise_floor_power(total, max(band_bins_n(ref.df_hz, len(total), (
             0.0, p.band_hi_hz))[1] - 3, 2), band_bins_n(ref.df_hz, len(total), (0.0, top))[1],
-            [(k - 4, k + 5) for k in gks])
+            peak_exclusions(gks))
         ids = tuple(w.sid for w in windows)
         out = []
-        for k in gks:
-            delta, _ = hann_interpolate(float(mag[k - 1]), float(mag[k]), float(mag[k + 1]))
-            f = (k + delta) * ref.df_hz
+        for k, f in zip(gks, f_guard):
             c_m = self._shape_at(f)
             sig_m = noise / (2.0 * np.pi * f) ** 2
             if self._sat_inflation:
@@ -1233,22 +1004,25 @@ class VivTracker:
         """Every sensor's complex displacement amplitude at ``f``, m, in this update's windows
         (windowed DTFT, block-mean gain corrected, phase referenced to absolute time zero): the
         measured deflection shape at ``f``."""
-        windows, keys, groups, rows, scales, t_first, times, rates, known = self._spectra
+        sp = self._spectra
+        assert sp is not None
+        known = sp.known
         if f in known:  # (a track's reference frequency is asked for twice in a new segment)
             return known[f]
-        c = np.empty(len(windows), dtype=complex)
-        for key in keys:
-            c[groups[key]] = (rows[key] @ self._kernel(("e", f, key), times[key], f)) * scales[key]
+        c = np.empty(len(sp.windows), dtype=complex)
+        for key in sp.keys:
+            c[sp.groups[key]] = ((sp.rows[key] @ self._kernel(("e", f, key), sp.times[key], f))
+                                 * sp.scales[key])
         gain_of: dict[tuple[float, int], float] = {}  # one evaluation per (rate, decimation)
-        for r in rates:
+        for r in sp.rates:
             if r not in gain_of:
                 gain_of[r] = self._kernel(("g", f, r), None, f)
-        gains = np.array([gain_of[r] for r in rates])
+        gains = np.array([gain_of[r] for r in sp.rates])
         if self.clipping:
-            c = self._clipped_at(f, windows, c)
+            c = self._clipped_at(f, sp.windows, c)
             infl, sig = self._sat_inflation[f]  # (the fit's own 1-sigma as a displacement)
             self._sat_inflation[f] = (infl, sig / gains / (2.0 * np.pi * f) ** 2)
-        out = known[f] = c * np.exp(-2j * np.pi * f * t_first) / gains / (2.0 * np.pi * f) ** 2
+        out = known[f] = c * np.exp(-2j * np.pi * f * sp.t_first) / gains / (2.0 * np.pi * f) ** 2
         out.flags.writeable = False  # shared by the callers of this update
         return out
 
@@ -1300,7 +1074,8 @@ class VivTracker:
 
     def _modal_fit(self, f: float, mode_index: int, windows: Sequence[Any], c_m: np.ndarray,
                    sig_m: np.ndarray, record_evidence: bool = True,
-                   in_event: bool = False) -> ModalFit:
+                   in_event: bool = False,
+                   sensors: tuple[tuple[str, float | None], ...] | None = None) -> ModalFit:
         """The sensors combined for one set of per-sensor complex amplitudes ``c_m`` (m) with
         noise ``sig_m`` at frequency ``f`` (the one call of :func:`modal_fit`). With
         ``record_evidence`` the sensors' gains against the others feed the fault evidence when
@@ -1308,14 +1083,16 @@ class VivTracker:
         ``in_event``: the frequency belongs to a track in onset, locked or decaying; only there
         is a misfit a model fault (a quiet peak's shape holds its neighbours' responses) and the
         standing wave (:class:`~vivride_ros.estimation.modeshape.WaveFamily`) one of its
-        explanations."""
+        explanations. ``sensors``: ``windows``' (id, configured mode shape) pairs when the caller
+        has them (one tuple per update for all its peaks)."""
         p = self.params
         near = modes_near(f, self.modes, p.shape_search_rel_tol)
         if mode_index >= 0 and mode_index not in near:
             near.append(mode_index)
+        if sensors is None:
+            sensors = _fit_sensors(windows)
         cands, bad_shape, bad_floor, wave = self._fit_inputs(
-            tuple((w.sid, w.mode_shape) for w in windows), tuple(near), mode_index,
-            mode_index >= 0 and in_event)
+            sensors, tuple(near), mode_index, mode_index >= 0 and in_event)
         viv_sized = record_evidence and float(np.max(np.abs(c_m))) >= p.amplitude_off_m
         fit = modal_fit(c_m, sig_m, cands, mode_index, have_model=bool(self.modes),
                         shape_untrusted=bad_shape, floor_untrusted=bad_floor,
@@ -1397,24 +1174,18 @@ class VivTracker:
         p = self.params
         dt = 0.0 if self._last_update_s is None else max(now_s - self._last_update_s, 0.0)
         for tr in self._tracks:
-            tr.p_f += p.freq_process_std_hz**2 * dt
-            tr.p_a += (p.amp_process_rel * max(tr.a, p.amplitude_off_m * 0.1)) ** 2 * dt
+            tr.p_f = predict_variance(tr.p_f, p.freq_process_std_hz, dt)
+            tr.p_a = predict_variance(tr.p_a, p.amp_process_rel * max(
+                tr.a, p.amplitude_off_m * 0.1), dt)
             tr.seen = False
-        pairs = []
-        for i, tr in enumerate(self._tracks):
-            for j, pk in enumerate(peaks):
-                d = abs(pk.f - tr.f)
-                gate = max(p.track_gate_hz, 3.0 * math.sqrt(tr.p_f + pk.f_std**2))
-                if d <= gate:
-                    pairs.append((d, tr.track_id, i, j))
-        pairs.sort()
-        used_t, used_p = set(), set()
-        for _, _, i, j in pairs:
-            if i in used_t or j in used_p:
-                continue
-            used_t.add(i)
+        trs = self._tracks
+        pairs = associate([tr.f for tr in trs], [tr.p_f for tr in trs],
+                          [tr.track_id for tr in trs], [pk.f for pk in peaks],
+                          [pk.f_std for pk in peaks], p.track_gate_hz)
+        used_p = set()
+        for i, j in pairs:
             used_p.add(j)
-            self._observe(self._tracks[i], peaks[j], now_s)
+            self._observe(trs[i], peaks[j], now_s)
         for j, pk in enumerate(peaks):
             if j not in used_p:
                 tr = _Track(self._next_id, pk.f, pk.f_std**2, pk.a, pk.a_std**2, now_s,
@@ -1436,12 +1207,8 @@ class VivTracker:
 
     def _observe(self, tr: _Track, pk: _Peak, now_s: float, new: bool = False) -> None:
         if not new:
-            k = tr.p_f / (tr.p_f + pk.f_std**2)
-            tr.f += k * (pk.f - tr.f)
-            tr.p_f *= 1.0 - k
-            k = tr.p_a / (tr.p_a + pk.a_std**2) if tr.p_a + pk.a_std**2 > 0 else 1.0
-            tr.a += k * (pk.a - tr.a)
-            tr.p_a *= 1.0 - k
+            tr.f, tr.p_f = kalman_update(tr.f, tr.p_f, pk.f, pk.f_std**2)
+            tr.a, tr.p_a = kalman_update(tr.a, tr.p_a, pk.a, pk.a_std**2)
         if pk.fit is not None and tr.a < pk.fit.floor_m:
             # the physical floor binds the filtered estimate too (growth: the filter lags)
             tr.a = pk.fit.floor_m
@@ -1551,7 +1318,8 @@ class VivTracker:
                 <= 2.0 * p.span_frequency_std_max * p.damping_ratio_min * tr.f)
 
     def _advance(self, tr: _Track, now_s: float) -> None:
-        """State machine QUIET -> ONSET -> LOCKED -> DECAYING -> QUIET (see TrackerParams)."""
+        """The criteria of this update for ``tr``, then its state machine QUIET -> ONSET ->
+        LOCKED -> DECAYING -> QUIET (:mod:`~vivride_ros.estimation.state_machine`)."""
         p = self.params
         if tr.seen:
             gate_on = amplitude_gate_m(tr.f, p.accel_rms_on_ms2, p.amplitude_on_m)
@@ -1576,34 +1344,17 @@ class VivTracker:
             tr.hist.clear()
             tr.hist_u = None
             tr.evidence = None
-        tr.on_since = (tr.on_since if tr.on_since is not None else now_s) if on else None
-        tr.fail_since = None if sustain else (tr.fail_since if tr.fail_since is not None
-                                              else now_s)
-        tr.off_since = None if strict else (tr.off_since if tr.off_since is not None else now_s)
-        s = tr.state
-
-        def go(new: TrackState) -> None:
-            tr.state = new
-            tr.state_since = now_s
-
-        if s == TrackState.QUIET:
-            if declared:
-                go(TrackState.ONSET)
-                tr.event_start_s = now_s
-        elif s == TrackState.ONSET:
-            if tr.fail_since is not None and now_s - tr.fail_since >= p.release_min_s:
-                go(TrackState.DECAYING)
-            elif tr.on_since is not None and now_s - tr.state_since >= p.lock_min_s:
-                go(TrackState.LOCKED)
-        elif s == TrackState.LOCKED:
-            if tr.fail_since is not None and now_s - tr.fail_since >= p.release_min_s:
-                go(TrackState.DECAYING)
-        elif s == TrackState.DECAYING:
-            if declared:
-                go(TrackState.LOCKED)
-            elif tr.off_since is not None and now_s - tr.off_since >= p.quiet_min_s:
-                go(TrackState.QUIET)
+        timers = run_timers(Timers(tr.on_since, tr.fail_since, tr.off_since), now_s, on,
+                            sustain, strict)
+        tr.on_since, tr.fail_since, tr.off_since = timers
+        new = next_state(tr.state, tr.state_since, now_s, declared, timers, p.lock_min_s,
+                         p.release_min_s, p.quiet_min_s)
+        if new != tr.state:
+            if tr.state == TrackState.QUIET:
+                tr.event_start_s = now_s  # (QUIET -> ONSET: the event starts)
+            elif new == TrackState.QUIET:
                 tr.event_start_s = None
+            tr.state, tr.state_since = new, now_s
 
     def _result(self, now_s: float, stale: bool, health: list[SensorHealth],
                 n_ok: int, observability: Observability | None = None) -> TrackerResult:
@@ -1657,6 +1408,11 @@ def _shape_fields(t: _Track) -> dict[str, Any]:
             "best_mode_index": fit.best_mode_index, "best_mode_mac": fit.best_mode_mac,
             "shape_ok": fit.shape_ok, "sensor_phase_rad": t.sensor_phase,
             "amplitude_floor_m": fit.floor_m, "shape_note": t.shape_note}
+
+
+def _fit_sensors(windows: Sequence[Any]) -> tuple[tuple[str, float | None], ...]:
+    """The (id, configured mode shape) of each window: the sensors part of a modal fit's key."""
+    return tuple((w.sid, w.mode_shape) for w in windows)
 
 
 def _argmax(x: np.ndarray) -> int:
