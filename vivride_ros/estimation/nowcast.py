@@ -81,7 +81,9 @@ from vivride_ros.estimation.guard import (
 )
 from vivride_ros.estimation.modeshape import match_mode
 from vivride_ros.estimation.saturation import harmonic_order, masked_fit
+from vivride_ros.estimation.peaks import peak_exclusions
 from vivride_ros.estimation.spectrum import (
+    MAD_NORMAL_SCALE,
     block_mean_gain,
     hann_interpolate,
     median,
@@ -379,7 +381,7 @@ def recent_peaks(windows: Sequence[RecentWindow], band_hz: tuple[float, float], 
     ks = find_peaks(total, lo, hi, max_peaks, min_ratio)
     if not ks:
         return []
-    floor = noise_floor_power(total, lo, hi, [(k - 4, k + 5) for k in ks])
+    floor = noise_floor_power(total, lo, hi, peak_exclusions(ks))
     mag = np.sqrt(total)
     out = []
     for k in ks:
@@ -656,7 +658,7 @@ class Nowcaster:
                 if len(w.x) < 16:
                     continue
                 med = median(w.x)
-                mad = median(np.abs(w.x - med)) * 1.4826
+                mad = median(np.abs(w.x - med)) * MAD_NORMAL_SCALE
                 clip = (med - 10 * mad, med + 10 * mad) if mad > 0 else (-math.inf, math.inf)
                 self._noise[w.sid] = sensor_noise(w.x, w.fsd, comps, clip)
             self._noise_version += 1
