@@ -39,12 +39,10 @@ from .bag.cdr_fast import (
     decode_accel_stamped,
     decode_imu,
 )
-from .coalesce import COALESCE_MAX as _COALESCE_MAX  # noqa: F401 (its old name)
 from .coalesce import BlockRun, ImuRun
-from .coalesce import decode_raw_samples as _decode_raw  # noqa: F401 (its old name)
 from .comfort_cache import ComfortArrays, ComfortCache, ComfortEvaluator  # noqa: F401
 from .decode import BlockPlan, DecodedVectors, PlannedBlocks, block_keys, decode_vectors
-from .decode import coded as _coded
+from .decode import coded
 from .estimation.buffer import MAX_BLOCK_SAMPLES, MAX_SAMPLE_RATE_HZ
 from .estimation.gravity import GravityCheck
 from .estimation.observability import Observability
@@ -452,7 +450,7 @@ class Pipeline:
                             accel: np.ndarray, received_s: np.ndarray | None = None) -> None:
         """Many 3-axis messages of one topic at once (offline replay): ``accel`` is (n, 3);
         ``received_s`` per message as for :meth:`add_imu`."""
-        self._ingest_coded(topic, *_coded(frame_ids), t_s, accel, received_s)
+        self._ingest_coded(topic, *coded(frame_ids), t_s, accel, received_s)
 
     def _ingest_coded(self, topic: str, names: list[str], codes: np.ndarray, t_s: np.ndarray,
                       accel: np.ndarray, received_s: np.ndarray | None,
@@ -465,7 +463,7 @@ class Pipeline:
             k = self._note_batch(received_s)
             if k is not None:  # the receive clock goes back at message k: before, then after
                 for part in (slice(0, k), slice(k, None)):
-                    self._ingest_coded(topic, *_coded([names[c] for c in codes[part].tolist()]),
+                    self._ingest_coded(topic, *coded([names[c] for c in codes[part].tolist()]),
                                        t_s[part], accel[part], received_s[part])
                 return
         if len(names) > 1:  # route each frame id once; then each sensor's messages in order

@@ -431,7 +431,7 @@ def test_sweep_state_loader() -> None:
 def test_sweep_vectorised_run_rates_equal_the_scalar_estimate() -> None:
     """The Imu rate checks run vectorised offline in big batches and one run at a time live;
     both must give the same rates (the same arithmetic)."""
-    from vivride_ros.estimation.tracker import _rate_from_times, _rates_of_runs
+    from vivride_ros.estimation.rate_inference import _rate_from_times, _rates_of_runs
 
     rng = np.random.default_rng(16)
     for _ in _cases(SWEEP // 100):
@@ -452,7 +452,7 @@ def test_sweep_first_stamp_is_the_nan_ignoring_minimum() -> None:
     """The earliest stamp of a batch (where its samples go in the ring) takes a fast path for
     stamps with a finite minimum; on stamps with NaN, +-inf, both or neither it must equal
     numpy's NaN-ignoring minimum, NaN when no stamp is finite."""
-    from vivride_ros.estimation.tracker import _first
+    from vivride_ros.estimation.rate_inference import _first
 
     rng = np.random.default_rng(17)
     for _ in _cases(SWEEP // 50):

@@ -80,23 +80,7 @@ from vivride_ros.estimation.guard import (
     guard_top_hz,
     steady_envelope,
 )
-from vivride_ros.estimation.rate_inference import (  # noqa: F401 (re-exported)
-    RATE_CHANGE_BLOCKS,
-    RATE_CHANGE_SPAN_S,
-    RATE_CHECK_SAMPLES,
-    RATE_PROBE_BLOCKS,
-    RATE_PROBE_SAMPLES,
-    RATE_PROBE_SPAN_S,
-    RATE_STAMP_TOLERANCE,
-    STANDARD_RATES_HZ,
-    RateInference,
-    _add_stamped,
-    _first,
-    _rate_from_times,
-    _rates_of_runs,
-    _same_rate,
-    _usable_rate,
-)
+from vivride_ros.estimation.rate_inference import RateInference, _first
 from vivride_ros.estimation.saturation import Clipping, find_clipping, fit_tones, harmonic_order
 from vivride_ros.estimation.health import EvidenceGate, constant_tails
 from vivride_ros.estimation.peaks import (
@@ -557,9 +541,9 @@ class VivTracker:
 
         A sensor without ``fs_hz`` in its configuration gets its rate from the blocks' declared
         rates as a running estimate (:class:`~.rate_inference.RateInference`): the majority of
-        its first :data:`RATE_PROBE_BLOCKS` blocks, then a new rate once
-        :data:`RATE_CHANGE_BLOCKS` consecutive blocks agree on it (reported, the window
-        restarts).
+        its first :data:`~.rate_inference.RATE_PROBE_BLOCKS` blocks, then a new rate once
+        :data:`~.rate_inference.RATE_CHANGE_BLOCKS` consecutive blocks agree on it (reported,
+        the window restarts).
         """
         x = np.asarray(samples, dtype=float)
         if x.ndim != 1:
@@ -579,8 +563,9 @@ class VivTracker:
 
         ``fs_hz`` defaults to the sensor's configured rate; without one the rate is inferred
         from the timestamps as a running estimate (:class:`~.rate_inference.RateInference`: the
-        first :data:`RATE_PROBE_SAMPLES` stamps, then checked on every :data:`RATE_CHECK_SAMPLES`;
-        a change seen in :data:`RATE_CHANGE_BLOCKS` consecutive checks is adopted and reported).
+        first :data:`~.rate_inference.RATE_PROBE_SAMPLES` stamps, then checked on every
+        :data:`~.rate_inference.RATE_CHECK_SAMPLES`; a change seen in
+        :data:`~.rate_inference.RATE_CHANGE_BLOCKS` consecutive checks is adopted and reported).
         Timestamps are rounded to that rate's grid. Raises ValueError if the arrays are not 1-D
         of equal length.
         """
