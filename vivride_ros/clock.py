@@ -56,7 +56,7 @@ from __future__ import annotations
 import bisect
 import math
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -403,6 +403,9 @@ class ClockOffsets:
         bound of each other (ties: the group at the receive clock, else the nearer one), or the
         receive clock (0) when that lies outside the stamp window (or there is none)."""
         p = self.params
+        if len(offsets_s) == 1:  # (one input: its own offset, the median of one)
+            frame = offsets_s[0]
+            return frame if -p.past_s <= frame <= p.future_s else 0.0
         v = sorted(offsets_s)
         if not v:
             return 0.0
@@ -456,6 +459,82 @@ class ClockOffsets:
                     + (", not steady: not corrected" if not consistent else
                        ": inside the stamp window and with the other sensors: used as they come"))
         return ClockStatus(key, off, corr, consistent, level, text)
+
+
+def take_each(clocks: Sequence[ClockOffsets], keys: Sequence[str],
+              spans: Sequence[tuple[int, int]], received_s: np.ndarray, offset_s: np.ndarray
+              ) -> np.ndarray:
+    """:meth:`ClockOffsets.take_many` of several clocks at once: ``clocks[k]`` is fed the
+    messages ``spans[k]`` (``[i, j)`` positions, in their order) of ``received_s`` and
+    ``offset_s`` as input ``keys[k]``; returns every message's correction. The same corrections
+    and the same state after as one ``take_many`` per clock (the clocks are independent: each
+    closes its bins in its messages' order), with the bins of all found by one set of array
+    operations (the anemometers, :mod:`~vivride_ros.wind.joint`: one clock each). Clocks that
+    repeat, or a message that is not fed (a non-finite time), take each clock's ``take_many``."""
+    r = np.asarray(received_s, dtype=float)
+    d = np.asarray(offset_s, dtype=float)
+    out = np.zeros(r.size)
+    if len({id(c) for c in clocks}) != len(clocks) or not (np.isfinite(r).all()
+                                                          and np.isfinite(d).all()):
+        for clk, key, (i, j) in zip(clocks, keys, spans):
+            out[i:j] = clk.take_many(key, r[i:j], d[i:j])
+        return out
+    states = [clk._state(key) for clk, key in zip(clocks, keys)]
+    b = np.floor(r / CLOCK_BIN_S)
+    prev = np.empty_like(b)
+    prev[1:] = b[:-1]
+    firsts = [i for i, j in spans if j > i]
+    for st, (i, j) in zip(states, spans):
+        if j > i:
+            prev[i] = math.nan if st.bin is None else st.bin  # (NaN: a bin starts there)
+    begins = b != prev
+    starts = np.flatnonzero(begins)
+    # the segments: a bin's messages within one span (a span's first messages may continue
+    # the bin open before it); their largest and smallest offsets
+    begins[firsts] = True
+    edges = np.flatnonzero(begins)
+    hi = np.maximum.reduceat(d, edges).tolist() if edges.size else []
+    lo = np.minimum.reduceat(d, edges).tolist() if edges.size else []
+    at = {e: m for m, e in enumerate(edges.tolist())}
+    starts_l = starts.tolist()
+    r_at = r[starts].tolist()
+    b_at = b[starts].astype(np.int64).tolist()
+    s0 = 0  # (the first start of the span in starts_l)
+    for clk, key, st, (i, j) in zip(clocks, keys, states, spans):
+        s1 = s0
+        while s1 < len(starts_l) and starts_l[s1] < j:
+            s1 += 1
+        mine = starts_l[s0:s1]
+        c0 = st.correction_s
+        if not mine:
+            clk._append(st, d[i:j])
+            out[i:j] = c0
+            s0 = s1
+            continue
+        after: list[float] = []
+        for k, pos in enumerate(mine):
+            if k == 0:  # the end of the bin open before this batch
+                clk._append(st, d[i:pos])
+                if st.bin is not None:
+                    clk._close(key, st, r_at[s0])
+            else:  # a bin wholly in this batch: its freshest offset
+                a, z = mine[k - 1], pos
+                m = at[a]
+                fresh = hi[m]
+                if hi[m] - lo[m] > clk.params.past_s or z - a > MAX_BIN_VALUES:
+                    fresh = freshest_offset_s(d[a:min(z, a + MAX_BIN_VALUES)].tolist(),
+                                              clk.params.past_s)
+                clk._close(key, st, r_at[s0 + k], fresh)
+            st.bin = b_at[s0 + k]
+            after.append(st.correction_s)
+        clk._append(st, d[mine[-1]:j])
+        if all(c == c0 for c in after):  # (mostly: the correction in force throughout)
+            out[i:j] = c0
+        else:
+            k = np.searchsorted(np.array(mine), np.arange(i, j), side="right") - 1
+            out[i:j] = np.where(k >= 0, np.array(after)[np.maximum(k, 0)], c0)
+        s0 = s1
+    return out
 
 
 #: Levels of a status, least to most severe (STALE: no data; a clock fault does not hide it).

@@ -43,7 +43,9 @@ from ..bag.cdr_fast import CdrError, decode_stamped_vector_many, decode_stamped_
 from ..clock import ClockOffsets, ClockParams
 from ..config import ConfigError
 from .config import WIND_TYPES, AnemometerConfig
-from .stats import WindStats, coverage_of, earth_components, stats_from_moments
+from .joint import flush_joint
+from .stats import (WindStats, coverage_of, earth_components, moment_rows, spacing_of,
+                    stats_from_moments)
 
 #: Largest plausible wind velocity component, m/s (the record gust is 113 m/s).
 MAX_WIND_COMPONENT_MPS = 120.0
@@ -85,13 +87,6 @@ class AnemometerCounters:
                 "last_decode_error": self.last_error}
 
 
-def _median(x: np.ndarray) -> float:
-    """``np.median`` of a short 1-d array (the same value, without its overhead)."""
-    x = np.sort(x)
-    m = x.size // 2
-    return float(x[m]) if x.size % 2 else float((x[m - 1] + x[m]) / 2.0)
-
-
 class WindRing:
     """One anemometer's samples (stamps, east/north/up m/s) in stamp order, bounded.
 
@@ -124,23 +119,33 @@ class WindRing:
         k = int(t.size)
         if k == 0:
             return
-        if k >= 3:  # (of the newest 64 at most: the spacing, not the gaps, at a bounded cost)
-            self.spacing_s = _median(np.diff(t[-65:]))
         if k > self.capacity:
             t, e, n, u = t[-self.capacity:], e[-self.capacity:], n[-self.capacity:], u[-self.capacity:]
-            k = self.capacity
+        vals = moment_rows(e, n, u)
+        self.append_moments(t, vals, np.cumsum(vals, axis=1),
+                            spacing_of(t) if k >= 3 else math.nan)
+
+    def append_moments(self, t: np.ndarray, vals: np.ndarray, sums: np.ndarray,
+                       spacing_s: float) -> None:
+        """:meth:`append` of samples (at most :attr:`capacity`) prepared by the caller:
+        ``vals`` their :func:`moment_rows` (at least the first 3 rows: e, n, u), ``sums`` the
+        cumulative sums of all 6 along the samples, ``spacing_s`` :func:`spacing_of` their
+        stamps (NaN: fewer than 3, the spacing kept). The same state as :meth:`append`."""
+        k = int(t.size)
+        if k == 0:
+            return
+        if k >= 3:  # (of the newest 64 at most: the spacing, not the gaps, at a bounded cost)
+            self.spacing_s = spacing_s
         if self._hi + k > self._cols.shape[1]:
             keep = min(len(self), self.capacity - k)
             self._cols[:, :keep] = self._cols[:, self._hi - keep:self._hi]
             self._lo, self._hi = 0, keep
             self._cum[:, 0] = 0.0
             self._sums_from(0, keep)
-        cols = self._cols
-        cols[0, self._hi:self._hi + k] = t
-        cols[1, self._hi:self._hi + k] = e
-        cols[2, self._hi:self._hi + k] = n
-        cols[3, self._hi:self._hi + k] = u
-        self._sums_from(self._hi, self._hi + k)
+        cols, hi = self._cols, self._hi
+        cols[0, hi:hi + k] = t
+        cols[1:4, hi:hi + k] = vals[:3]
+        np.add(sums, self._cum[:, hi:hi + 1], out=self._cum[:, hi + 1:hi + k + 1])
         self._hi += k
         if len(self) > self.capacity:
             self._lo = self._hi - self.capacity
@@ -152,11 +157,7 @@ class WindRing:
         """Prefix sums of the samples at indices [i0, i1) (those before i0 summed already)."""
         if i1 <= i0:
             return
-        vals = np.empty((6, i1 - i0))
-        vals[:3] = self._cols[1:4, i0:i1]  # e, n, u
-        np.multiply(vals[0], vals[0], out=vals[3])
-        np.multiply(vals[1], vals[1], out=vals[4])
-        np.multiply(vals[0], vals[1], out=vals[5])
+        vals = moment_rows(*self._cols[1:4, i0:i1])  # (e, n, u and their products)
         out = self._cum[:, i0 + 1:i1 + 1]
         np.cumsum(vals, axis=1, out=out)
         out += self._cum[:, i0:i0 + 1]
@@ -178,6 +179,27 @@ class WindRing:
             averaging_s, k, coverage_of(self._cols[0, a:b], averaging_s, self.spacing_s), me, mn,
             su / k, see / k - me * me, snn / k - mn * mn, sen / k - me * mn,
             deck_axis_azimuth_deg)
+
+    def stats_ending(self, t1_s: float, averaging_s: Sequence[float],
+                     deck_axis_azimuth_deg: float | None = None) -> list[WindStats]:
+        """:meth:`stats` over each of ``averaging_s`` (s) ending at ``t1_s``: ``stats(t1_s - T,
+        t1_s, T, ...)`` for each T, the searches and the sums' differences for all at once."""
+        t = self._cols[0, self._lo:self._hi]
+        at = (self._lo + np.searchsorted(t, [t1_s - x for x in averaging_s] + [t1_s],
+                                         side="right")).tolist()
+        b = at[-1]
+        diffs = (self._cum[:, [b]] - self._cum[:, at[:-1]]).T.tolist()
+        out = []
+        for avg, a, (se, sn, su, see, snn, sen) in zip(averaging_s, at, diffs):
+            k = b - a
+            if k <= 0:
+                out.append(WindStats(float(avg)))
+                continue
+            me, mn = se / k, sn / k
+            out.append(stats_from_moments(
+                avg, k, coverage_of(self._cols[0, a:b], avg, self.spacing_s), me, mn, su / k,
+                see / k - me * me, snn / k - mn * mn, sen / k - me * mn, deck_axis_azimuth_deg))
+        return out
 
     def between(self, t0_s: float, t1_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                           np.ndarray]:
@@ -277,10 +299,15 @@ class WindInput:
             self._flush(a)
 
     def flush(self) -> None:
-        """Decode and judge every pending message (in arrival order) into the rings."""
-        for a in self.anemometers.values():
-            if a.pending:
-                self._flush(a)
+        """Decode and judge every pending message (in arrival order) into the rings: the
+        anemometers' messages at once (:func:`~vivride_ros.wind.joint.flush_joint`) where they
+        are all of one type and one length, else each anemometer's on its own; the same
+        counters, stamps and samples either way."""
+        ready = [a for a in self.anemometers.values() if a.pending]
+        if len(ready) > 1 and flush_joint(self, ready, MAX_WIND_COMPONENT_MPS):
+            return
+        for a in ready:
+            self._flush(a)
 
     def _flush(self, a: Anemometer) -> None:
         """``a``'s pending messages (single messages, lists of them, a chunk's rows), in arrival
@@ -372,12 +399,20 @@ class WindInput:
 
     def _take(self, a: Anemometer, t: np.ndarray, v: np.ndarray, r: np.ndarray) -> int:
         """Judge samples (stamps, velocities (n, 3), receive times: NaN not judged) in order."""
-        c = a.counters
         if not t.size:
             return 0
-        # the anemometer's clock estimate fed in arrival order; its stamps corrected before
-        # they are judged (a message without a receive time is neither fed nor judged)
-        t = t - self.clocks[a.config.id].take_many(a.config.id, r, t - r)
+        return self._judge(a, self._corrected(a, t, r), v, r)
+
+    def _corrected(self, a: Anemometer, t: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """The stamps ``t`` (s) of ``a``'s messages received at ``r`` corrected for its clock:
+        its clock estimate fed in arrival order, the correction subtracted before the stamps are
+        judged (a message without a receive time is neither fed nor judged)."""
+        return t - self.clocks[a.config.id].take_many(a.config.id, r, t - r)
+
+    def _judge(self, a: Anemometer, t: np.ndarray, v: np.ndarray, r: np.ndarray) -> int:
+        """:meth:`_take` of stamps corrected already (:meth:`_corrected`): the stamp window,
+        plausibility and order, in arrival order; what passes into the ring."""
+        c = a.counters
         d = t - r  # (NaN where either is: judged below)
         ok = (d >= -self.past_s) & (d <= self.future_s)
         if not ok.all():  # a stamp refused, or a receive time not known (not judged)

@@ -34,9 +34,10 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Any
 
-from ..clock import ClockParams, with_clock_status
+from ..clock import ClockParams, ClockStatus, with_clock_status
 from ..estimation.evidence import PersistencePrior, PersistenceScale
 from .config import AnemometerConfig
 from .ingest import WindInput
@@ -71,15 +72,87 @@ class WindParams:
 
 
 @dataclass(frozen=True)
+class HealthInputs:
+    """What an anemometer's health at one update is made of (plain data): the update's time and
+    its newest sample's (s; None: none yet), the limits it was judged by, the messages refused
+    since the last update, its counters' values then, its topic, type, height and clock."""
+
+    now_s: float
+    newest_s: float | None
+    stale_timeout_s: float
+    window_s: float
+    refused: int
+    counters: dict[str, Any]
+    topic: str
+    type_name: str
+    height_m: float
+    clock: ClockStatus
+
+
+def _health_level(h: HealthInputs, win: WindStats) -> tuple[str, str]:
+    """The level of an anemometer's health before its clock is taken in, and its text's
+    beginning."""
+    if h.newest_s is None:
+        return "STALE", "no wind data yet"
+    if h.now_s - h.newest_s > h.stale_timeout_s:
+        return "STALE", f"no wind sample for {h.now_s - h.newest_s:.0f} s"
+    if not win.valid:
+        return "WARN", ""
+    return "OK", ""
+
+
+def health_text(h: HealthInputs, win: WindStats, ten: WindStats) -> tuple[str, dict[str, Any]]:
+    """An anemometer's /diagnostics message and values at one update (written when they are
+    read: a replay reads few of them)."""
+    level, msg = _health_level(h, win)
+    if level != "STALE":
+        msg = f"{win.describe()} ({h.window_s:g} s); 10 min: {ten.describe()}"
+        if level == "WARN":
+            msg += f"; samples cover {win.coverage:.0%} of the window"
+    c = h.counters
+    if h.refused:
+        level = "WARN" if level == "OK" else level
+        msg += (f"; {h.refused} message(s) refused since the last update (decode "
+                f"{c['decode_errors']}, stamp {c['stamp_rejected']}, implausible "
+                f"{c['implausible']}, late or repeated {c['out_of_order']} in all)")
+    values: dict[str, Any] = {"kind": "anemometer", **c, "topic": h.topic, "type": h.type_name,
+                              # (recorded and reported, not used: docs/wind.md "Height")
+                              "height_m": f"{h.height_m:g}",
+                              "last_sample_time_s": "none" if h.newest_s is None
+                              else f"{h.newest_s:.3f}",
+                              "window_coverage": f"{win.coverage:.2f}"}
+    for tag, s in (("", win), ("10min_", ten)):
+        values[f"{tag}speed_mps"] = f"{s.speed_mps:.2f}"
+        values[f"{tag}direction_deg"] = f"{s.direction_deg:.1f}"
+        values[f"{tag}turbulence_intensity"] = f"{s.turbulence_intensity:.3f}"
+    _, msg = with_clock_status(level, msg, h.clock)  # (as an accelerometer's)
+    values.update(h.clock.values())
+    return msg, values
+
+
+@dataclass(frozen=True)
 class AnemometerReport:
-    """One anemometer at one update: health (OK, WARN, STALE), its statistics."""
+    """One anemometer at one update: health (OK, WARN, STALE), its statistics; its
+    /diagnostics ``message`` and ``values`` (:func:`health_text` of ``health``, written when
+    first read)."""
 
     id: str
     level: str
-    message: str
-    values: dict[str, Any]
     window: WindStats
     ten_minute: WindStats
+    health: HealthInputs
+
+    @cached_property
+    def _text(self) -> tuple[str, dict[str, Any]]:
+        return health_text(self.health, self.window, self.ten_minute)
+
+    @property
+    def message(self) -> str:
+        return self._text[0]
+
+    @property
+    def values(self) -> dict[str, Any]:
+        return self._text[1]
 
 
 @dataclass(frozen=True)
@@ -188,8 +261,7 @@ class WindMonitor:
         stormy = p.storm_persistence_scale != 1.0
         for a in self.input.anemometers.values():
             ring = a.ring  # (prefix sums: each statistic in O(1), whatever its length)
-            win = ring.stats(now_s - p.window_s, now_s, p.window_s, axis)
-            ten = ring.stats(now_s - TEN_MINUTES_S, now_s, TEN_MINUTES_S, axis)
+            win, ten = ring.stats_ending(now_s, (p.window_s, TEN_MINUTES_S), axis)
             reports.append(self._health(a, now_s, win, ten))
             if stormy and reports[-1].level != "STALE":
                 storm.append(ring.stats(now_s - STORM_AVERAGING_S, now_s, STORM_AVERAGING_S))
@@ -218,39 +290,17 @@ class WindMonitor:
     def _health(self, a: Any, now_s: float, win: WindStats, ten: WindStats) -> AnemometerReport:
         c = a.counters
         p = self.params
-        newest = a.ring.newest_s
         refused = c.refused - self._refused_seen.get(a.config.id, 0)
         self._refused_seen[a.config.id] = c.refused
-        if newest is None:
-            level, msg = "STALE", "no wind data yet"
-        elif now_s - newest > p.stale_timeout_s:
-            level, msg = "STALE", f"no wind sample for {now_s - newest:.0f} s"
-        else:
-            level, msg = "OK", f"{win.describe()} ({p.window_s:g} s); 10 min: {ten.describe()}"
-            if not win.valid:
-                level = "WARN"
-                msg += f"; samples cover {win.coverage:.0%} of the window"
-        if refused:
-            level = "WARN" if level == "OK" else level
-            msg += (f"; {refused} message(s) refused since the last update (decode "
-                    f"{c.decode_errors}, stamp {c.stamp_rejected}, implausible {c.implausible}, "
-                    f"late or repeated {c.out_of_order} in all)")
-        values: dict[str, Any] = {"kind": "anemometer", **c.values(),
-                                  "topic": self._topics.get(a.config.id, a.config.topic),
-                                  "type": a.type_name or "unknown",
-                                  # (recorded and reported, not used: docs/wind.md "Height")
-                                  "height_m": f"{a.config.height_m:g}",
-                                  "last_sample_time_s": "none" if newest is None
-                                  else f"{newest:.3f}",
-                                  "window_coverage": f"{win.coverage:.2f}"}
-        for tag, s in (("", win), ("10min_", ten)):
-            values[f"{tag}speed_mps"] = f"{s.speed_mps:.2f}"
-            values[f"{tag}direction_deg"] = f"{s.direction_deg:.1f}"
-            values[f"{tag}turbulence_intensity"] = f"{s.turbulence_intensity:.3f}"
-        clock = self.input.clocks[a.config.id].status(a.config.id)  # as an accelerometer's
-        level, msg = with_clock_status(level, msg, clock)
-        values.update(clock.values())
-        return AnemometerReport(a.config.id, level, msg, values, win, ten)
+        h = HealthInputs(now_s, a.ring.newest_s, p.stale_timeout_s, p.window_s, refused,
+                         c.values(), self._topics.get(a.config.id, a.config.topic),
+                         a.type_name or "unknown", a.config.height_m,
+                         self.input.clocks[a.config.id].status(a.config.id))
+        level, _ = _health_level(h, win)
+        if refused and level == "OK":
+            level = "WARN"
+        level, _ = with_clock_status(level, "", h.clock)
+        return AnemometerReport(a.config.id, level, win, ten, h)
 
     def _watch(self, now_s: float, deck: WindStats) -> tuple[Watch, ...]:
         """The watches at ``now_s``: windows that hold the deck wind, or held it within

@@ -164,6 +164,30 @@ def stats_from_moments(averaging_s: float, n: int, coverage: float, mean_east_mp
                      math.degrees(math.atan2(mean_up_mps, speed)))
 
 
+def _median(x: np.ndarray) -> float:
+    """``np.median`` of a short 1-d array (the same value, without its overhead)."""
+    x = np.sort(x)
+    m = x.size // 2
+    return float(x[m]) if x.size % 2 else float((x[m - 1] + x[m]) / 2.0)
+
+
+def spacing_of(t: np.ndarray) -> float:
+    """The median spacing of the newest (at most 64) of stamps ``t`` (at least 3), s: a ring's
+    :attr:`~vivride_ros.wind.ingest.WindRing.spacing_s` after they are appended."""
+    return _median(np.diff(t[-65:]))
+
+
+def moment_rows(e: np.ndarray, n: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """(6, k): east, north, up and east^2, north^2, east x north of k samples, m/s and m^2/s^2
+    (the rows whose prefix sums :class:`~vivride_ros.wind.ingest.WindRing` keeps)."""
+    vals = np.empty((6, np.size(e)))
+    vals[0], vals[1], vals[2] = e, n, u
+    np.multiply(vals[0], vals[0], out=vals[3])
+    np.multiply(vals[1], vals[1], out=vals[4])
+    np.multiply(vals[0], vals[1], out=vals[5])
+    return vals
+
+
 class WindMean:
     """The running mean of several valid statistics (:func:`mean_wind`'s, one at a time: an
     event's wind over its updates), in O(1) memory."""
