@@ -16,8 +16,9 @@
    ``--branch``: the wind branch alone (messages given one by one, as live), CPU per update
    of decoding and judging and of the statistics, side by side with ``--compare-with``.
    ``--decompose``: the same, piece by piece (reading the anemometer topics, and the wind
-   branch's calls timed inside a replay), each the least of ``--inner`` tries: what a loaded
-   machine still resolves.
+   branch's calls timed inside a replay, a call inside another counted once), each the least
+   of ``--inner`` tries in ``--repeat`` processes per version (alternating with
+   ``--compare-with``): what a loaded machine still resolves.
    With ``--compare-with DIR`` (the package of another version, e.g. ``git archive main | tar
    -x -C DIR``) the replays of both versions run alternating in the same run, and both
    versions' ratios are printed side by side (old vs new); the advisory changes of all four
@@ -237,14 +238,19 @@ def decompose_child(bag: str, plain: str, wind: str, inner: int) -> None:
         rt = replay_runtime(settings)
         pipe, mon = rt.pipeline, rt.pipeline.wind
         spent = [0.0]
+        depth = [0]
 
         def timed(fn):  # noqa: ANN001, ANN202
             def run(*a, **k):  # noqa: ANN002, ANN003, ANN202
+                if depth[0]:  # (a call inside a timed one: counted once)
+                    return fn(*a, **k)
+                depth[0] += 1
                 c0 = pt()
                 try:
                     return fn(*a, **k)
                 finally:
                     spent[0] += pt() - c0
+                    depth[0] -= 1
             return run
 
         pipe.add_serialized_wind_batch = timed(pipe.add_serialized_wind_batch)
@@ -331,21 +337,39 @@ def branch(repeat: int, other: Path | None) -> None:
               f"{g['update_ms']:.3f} ms per update")
 
 
-def decompose(minutes: float, inner: int, tmp: Path) -> None:
+def decompose(minutes: float, inner: int, tmp: Path, other: Path | None = None,
+              repeat: int = 1) -> None:
     plain, wind = sensors_files(tmp)
     bag = Path(tempfile.gettempdir()) / f"vivride_bench_wind_cost_{minutes:g}min.mcap"
     if not bag.exists():
         make_recording(bag, minutes)
-    out = subprocess.run([sys.executable, __file__, "--decompose-child", str(bag), str(plain),
-                          str(wind), str(inner)], capture_output=True, text=True, check=True)
-    d = json.loads(out.stdout.strip().splitlines()[-1])
-    reading = d["read_with_s"] - d["read_without_s"]
-    total = reading + d["branch_s"]
-    print(f"\n## replay, piece by piece ({minutes:g} min, least of {inner} tries each): the "
-          f"replay without anemometers {d['replay_without_s']:.3f} s CPU; the anemometers add "
-          f"reading {reading * 1e3:.0f} ms ({d['read_without_s']:.3f} -> {d['read_with_s']:.3f} s) "
-          f"+ the wind branch's calls {d['branch_s'] * 1e3:.0f} ms = {total * 1e3:.0f} ms, "
-          f"{100 * total / d['replay_without_s']:+.1f} % (target < 5 %)")
+    codes = {"this": None} if other is None else {"other": str(other), "this": None}
+    got: dict[str, dict[str, float]] = {}
+    for _ in range(repeat):  # (the versions' processes alternating)
+        for code, path in codes.items():
+            env = dict(os.environ)
+            env.pop("VIVRIDE_BENCH_CODE", None)
+            if path is not None:
+                env["VIVRIDE_BENCH_CODE"] = path
+            out = subprocess.run([sys.executable, __file__, "--decompose-child", str(bag),
+                                  str(plain), str(wind), str(inner)], capture_output=True,
+                                 text=True, check=True, env=env)
+            d = json.loads(out.stdout.strip().splitlines()[-1])
+            g = got.setdefault(code, {k: math.inf for k in d})
+            for k, v in d.items():
+                g[k] = min(g[k], v)
+    print(f"\n## replay, piece by piece ({minutes:g} min, least of {inner} tries each in "
+          f"{repeat} process(es) per version): the anemometers' reading and the wind branch's "
+          f"calls against the replay without anemometers (target < 5 %)")
+    for code, path in codes.items():
+        d = got[code]
+        label = "this" if path is None else f"{Path(path).name} (--compare-with)"
+        reading = d["read_with_s"] - d["read_without_s"]
+        total = reading + d["branch_s"]
+        print(f"  {label:<24} replay without {d['replay_without_s']:.3f} s CPU; reading "
+              f"{reading * 1e3:.0f} ms ({d['read_without_s']:.3f} -> {d['read_with_s']:.3f} s) "
+              f"+ the wind branch {d['branch_s'] * 1e3:.0f} ms = {total * 1e3:.0f} ms, "
+              f"{100 * total / d['replay_without_s']:+.1f} %")
 
 
 def replay_side_by_side(minutes: float, repeat: int, tmp: Path, other: Path | None = None,
@@ -406,8 +430,8 @@ def main() -> int:
                     help="the wind branch alone (decoding, judging, statistics) per update, "
                          "side by side with --compare-with")
     ap.add_argument("--decompose", action="store_true",
-                    help="the replay's anemometer cost piece by piece (robust to load; this "
-                         "version's code only)")
+                    help="the replay's anemometer cost piece by piece (robust to load), side "
+                         "by side with --compare-with, --repeat processes per version")
     ap.add_argument("--rounds", type=int, default=2, help="live runs per version and case")
     ap.add_argument("--skip-replay", action="store_true")
     ap.add_argument("--compare-with", type=Path, default=None,
@@ -421,7 +445,7 @@ def main() -> int:
         if args.branch:
             branch(args.repeat, args.compare_with)
         if args.decompose:
-            decompose(args.replay_minutes, args.inner, tmp)
+            decompose(args.replay_minutes, args.inner, tmp, args.compare_with, args.repeat)
         if not args.skip_replay:
             replay_side_by_side(args.replay_minutes, args.repeat, tmp, args.compare_with,
                                 args.inner)

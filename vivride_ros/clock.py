@@ -386,6 +386,9 @@ class ClockOffsets:
         """The correction that puts input ``key`` (its consistent ``offset_s``) in the frame
         (:meth:`_frame`); None: not yet (a recent input has no estimate yet)."""
         assert st.bin is not None
+        if len(self._inputs) == 1:  # (its own estimate alone: the frame is its offset, or 0)
+            p = self.params
+            return offset_s - (offset_s if -p.past_s <= offset_s <= p.future_s else 0.0)
         oldest, top = st.bin - RECENT_BINS, self.params.max_s
         offsets = []
         for o in self._inputs.values():
@@ -499,17 +502,43 @@ def take_each(clocks: Sequence[ClockOffsets], keys: Sequence[str],
     starts_l = starts.tolist()
     r_at = r[starts].tolist()
     b_at = b[starts].astype(np.int64).tolist()
+    # each clock's bin starts in this batch, and the freshest offsets of the bins it closes
+    plans = []
     s0 = 0  # (the first start of the span in starts_l)
     for clk, key, st, (i, j) in zip(clocks, keys, states, spans):
         s1 = s0
         while s1 < len(starts_l) and starts_l[s1] < j:
             s1 += 1
         mine = starts_l[s0:s1]
+        fresh: list[float | None] = []
+        for k in range(1, len(mine)):  # the bins wholly in this batch
+            a, z = mine[k - 1], mine[k]
+            m = at[a]
+            f = hi[m]
+            if hi[m] - lo[m] > clk.params.past_s or z - a > MAX_BIN_VALUES:
+                f = freshest_offset_s(d[a:min(z, a + MAX_BIN_VALUES)].tolist(),
+                                      clk.params.past_s)
+            fresh.append(f)
+        plans.append((clk, key, st, i, j, mine, s0, fresh))
+        s0 = s1
+    steady = _steady_closes(plans, d, r_at)
+    for (clk, key, st, i, j, mine, s0, fresh), quiet in zip(plans, steady):
         c0 = st.correction_s
         if not mine:
             clk._append(st, d[i:j])
             out[i:j] = c0
-            s0 = s1
+            continue
+        if quiet is not None:  # (the usual: every close an estimate, none a new correction)
+            first, est, consistent = quiet
+            if st.bin is not None:
+                st.values = []
+            st.closed.extend(([] if first is None else [first]) + fresh)
+            st.estimates.extend(zip(r_at[s0 + (st.bin is None):s0 + len(mine)], est,
+                                    consistent))
+            st.offset_s, st.consistent = est[-1], consistent[-1]
+            st.bin = b_at[s0 + len(mine) - 1]
+            clk._append(st, d[mine[-1]:j])
+            out[i:j] = c0
             continue
         after: list[float] = []
         for k, pos in enumerate(mine):
@@ -518,13 +547,7 @@ def take_each(clocks: Sequence[ClockOffsets], keys: Sequence[str],
                 if st.bin is not None:
                     clk._close(key, st, r_at[s0])
             else:  # a bin wholly in this batch: its freshest offset
-                a, z = mine[k - 1], pos
-                m = at[a]
-                fresh = hi[m]
-                if hi[m] - lo[m] > clk.params.past_s or z - a > MAX_BIN_VALUES:
-                    fresh = freshest_offset_s(d[a:min(z, a + MAX_BIN_VALUES)].tolist(),
-                                              clk.params.past_s)
-                clk._close(key, st, r_at[s0 + k], fresh)
+                clk._close(key, st, r_at[s0 + k], fresh[k - 1])
             st.bin = b_at[s0 + k]
             after.append(st.correction_s)
         clk._append(st, d[mine[-1]:j])
@@ -533,7 +556,60 @@ def take_each(clocks: Sequence[ClockOffsets], keys: Sequence[str],
         else:
             k = np.searchsorted(np.array(mine), np.arange(i, j), side="right") - 1
             out[i:j] = np.where(k >= 0, np.array(after)[np.maximum(k, 0)], c0)
-        s0 = s1
+    return out
+
+
+def _steady_closes(plans: list[tuple], d: np.ndarray, r_at: list[float]
+                   ) -> list[tuple[float | None, list[float], list[bool]] | None]:
+    """For :func:`take_each`: the closes of each plan's clock computed for all clocks at once
+    where they are steady -- the clock has this one input, its last :data:`CLOCK_BINS` bins
+    full, the bin open before the batch holding offsets, the first plan's limits -- and none
+    of them gives a new
+    correction: (the freshest offset of the open bin it closes first, or None; each close's
+    estimate and whether it is consistent), exactly what :meth:`ClockOffsets._close` computes
+    for each. None for a plan that closes nothing, is not steady, or where a close corrects
+    (then its closes are made one by one)."""
+    out: list[tuple[float | None, list[float], list[bool]] | None] = [None] * len(plans)
+    seq: list[float] = []
+    rows: list[int] = []  # each close's window: seq[x - CLOCK_BINS + 1 .. x]
+    which: list[tuple[int, int, int, float | None]] = []  # (plan, first close, count, first)
+    for n, (clk, key, st, i, _j, mine, _s0, fresh) in enumerate(plans):
+        if (not mine or len(clk._inputs) != 1 or len(st.closed) != CLOCK_BINS
+                or (st.bin is not None and not st.values) or clk.params != plans[0][0].params):
+            continue
+        first = None
+        if st.bin is not None:  # (its offsets and the batch's first ones, as _append keeps)
+            values = st.values + d[i:mine[0]][:max(0, MAX_BIN_VALUES - len(st.values))].tolist()
+            first = values[0] if len(values) == 1 else freshest_offset_s(values, clk.params.past_s)
+        new = ([] if first is None else [first]) + fresh
+        if not new:
+            continue
+        base = len(seq)
+        seq.extend(st.closed)
+        seq.extend(new)
+        rows.extend(range(base + CLOCK_BINS, base + CLOCK_BINS + len(new)))
+        which.append((n, len(rows) - len(new), len(new), first))
+    if not which:
+        return out
+    vals = np.array(seq)
+    win = np.sort(vals[np.array(rows)[:, None] + np.arange(1 - CLOCK_BINS, 1)], axis=1)
+    est = win[:, CLOCK_BINS // 2]
+    p = plans[0][0].params  # (every steady clock's)
+    lo, hi = est - p.bound_s, est + p.bound_s
+    consistent = ((win >= lo[:, None]) & (win <= hi[:, None])).sum(axis=1) >= CLOCK_AGREE
+    # a new correction (ClockOffsets._close, one input: _wanted is the offset less the frame,
+    # the offset itself when inside the stamp window, else 0)
+    est_l, cons_l = est.tolist(), consistent.tolist()
+    for n, k0, count, first in which:
+        clk, st = plans[n][0], plans[n][2]
+        q = clk.params
+        for e, c in zip(est_l[k0:k0 + count], cons_l[k0:k0 + count]):
+            if c and abs(e) <= q.max_s:
+                wanted = e - (e if -q.past_s <= e <= q.future_s else 0.0)
+                if abs(wanted - st.correction_s) > q.bound_s:
+                    break
+        else:
+            out[n] = (first, est_l[k0:k0 + count], cons_l[k0:k0 + count])
     return out
 
 
