@@ -5,8 +5,10 @@ The live node and ``vivride replay`` hand every message of an anemometer's topic
 :meth:`WindInput.add_serialized_batch`). Messages are kept as they came (bytes and receive time,
 at most :data:`MAX_PENDING` per anemometer) and decoded together at :meth:`WindInput.flush`
 (the pipeline's full update, which reads the wind), so a message costs an append live and
-offline; each is judged on its own, in arrival order, by the rules the accelerometers follow
-(README "Bad, damaged and hostile input"):
+offline; all anemometers' at once where they are all of one type and length
+(:func:`~vivride_ros.wind.joint.flush_joint`), else each anemometer's. Each is judged on its
+own, in arrival order, by the rules the accelerometers follow (README "Bad, damaged and hostile
+input"):
 
 * a message that does not decode is one counted decode error (the last reason kept);
 * each anemometer's clock offset is estimated and its stamps corrected by the accelerometers'

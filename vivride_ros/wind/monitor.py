@@ -6,7 +6,7 @@ and, at every full update of the pipeline (:meth:`WindMonitor.update`), gives a
 
 * per anemometer, its statistics over the estimator window and over 10 minutes (both ending at
   the update's time; :func:`~vivride_ros.wind.stats.wind_statistics`, from the rings' prefix
-  sums: :meth:`~vivride_ros.wind.ingest.WindRing.stats`) and its health (STALE without a sample for ``stale_timeout_s``, WARN when the window's samples cover less than
+  sums: :meth:`~vivride_ros.wind.ingest.WindRing.stats_ending`) and its health (STALE without a sample for ``stale_timeout_s``, WARN when the window's samples cover less than
   :data:`~vivride_ros.wind.stats.MIN_COVERAGE` of it or input was refused since the last update;
   its clock as an accelerometer's, :func:`~vivride_ros.clock.with_clock_status`: WARN while its
   stamps are corrected, with ``clock_offset_s``/``clock_correction_s`` among its values);
