@@ -84,6 +84,8 @@
     wind_watch_persistence_scale: 0.25
     # A VIV watch is held this long after its wind left the lock-in window, s [0..360]
     wind_hold_s: 120.0
+    # The wind statistics, VIV watches and persistence prior are computed at a full update at least this long after the last computed one (the anemometers' messages judged then, their silences reported whatever their length), else the last wind report is carried with its own time; 0: every full update, s [0..60]
+    wind_update_period_s: 10.0
     # VIV estimator (vivride_ros.estimation.TrackerParams; README: the estimator);
     # those marked `runtime` can be set while the node runs
     estimator:

@@ -340,7 +340,8 @@ def build_wind(settings: Settings, sensors: list[SensorConfig], bridge: Bridge,
     p = settings.tracker
     params = WindParams(window_s=p.window_s, stale_timeout_s=p.stale_timeout_s,
                         watch_persistence_scale=settings["wind_watch_persistence_scale"],
-                        hold_s=settings["wind_hold_s"])
+                        hold_s=settings["wind_hold_s"],
+                        update_period_s=settings["wind_update_period_s"])
     try:
         wind = WindMonitor(anemometers, params, lockin,
                            [(m.name, m.frequency_hz) for m in bridge.modes],

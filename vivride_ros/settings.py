@@ -142,6 +142,11 @@ PARAMETERS: tuple[Param, ...] = (
           "the persistence for that mode", 0.05, 1.0),
     Param("wind_hold_s", 120.0, "A VIV watch is held this long after its wind left the lock-in window, s",
           0.0, 360.0),
+    Param("wind_update_period_s", 10.0,
+          "The wind statistics, VIV watches and persistence prior are computed at a full update at "
+          "least this long after the last computed one (the anemometers' messages judged then, "
+          "their silences reported whatever their length), else the last wind report is carried "
+          "with its own time; 0: every full update, s", 0.0, 60.0),
 )
 
 #: Estimator parameters that may change while the node runs: the decision thresholds, read at

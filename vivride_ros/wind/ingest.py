@@ -203,6 +203,18 @@ class WindRing:
                 see / k - me * me, snn / k - mn * mn, sen / k - me * mn, deck_axis_azimuth_deg))
         return out
 
+    def longest_gap(self, t0_s: float) -> tuple[float, float] | None:
+        """(start, end) stamps, s, of the longest spacing between consecutive samples from the
+        newest one stamped at or before ``t0_s`` (else the oldest held) on; None with fewer
+        than 2 such samples. O(samples after ``t0_s``)."""
+        t = self._cols[0, self._lo:self._hi]
+        i = max(int(np.searchsorted(t, t0_s, side="right")) - 1, 0)
+        if t.size - i < 2:
+            return None
+        d = np.diff(t[i:])
+        k = int(np.argmax(d))
+        return float(t[i + k]), float(t[i + k + 1])
+
     def between(self, t0_s: float, t1_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                           np.ndarray]:
         """(t, east, north, up) of the samples stamped in (t0_s, t1_s] (views: do not keep)."""

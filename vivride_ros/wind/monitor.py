@@ -69,6 +69,10 @@ class WindParams:
     storm_persistence_scale: float = 1.0
     storm_turbulence_intensity: float = 0.12
     hold_s: float = 120.0
+    #: the cadence of the statistics, watches and prior, s (node parameter
+    #: ``wind_update_period_s``): computed at a full update at least this long after the last
+    #: computed one, else the last report is carried (0: at every full update)
+    update_period_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -87,6 +91,9 @@ class HealthInputs:
     type_name: str
     height_m: float
     clock: ClockStatus
+    #: (start, end) stamps, s, of the longest silence (no sample for more than
+    #: ``stale_timeout_s``) since the last report that no report saw as STALE (None: none)
+    silence: tuple[float, float] | None = None
 
 
 def _health_level(h: HealthInputs, win: WindStats) -> tuple[str, str]:
@@ -115,12 +122,18 @@ def health_text(h: HealthInputs, win: WindStats, ten: WindStats) -> tuple[str, d
         msg += (f"; {h.refused} message(s) refused since the last update (decode "
                 f"{c['decode_errors']}, stamp {c['stamp_rejected']}, implausible "
                 f"{c['implausible']}, late or repeated {c['out_of_order']} in all)")
+    if h.silence is not None:
+        a, b = h.silence
+        level = "WARN" if level == "OK" else level
+        msg += f"; no wind sample for {b - a:.0f} s ({a:.1f} to {b:.1f} s) since the last report"
     values: dict[str, Any] = {"kind": "anemometer", **c, "topic": h.topic, "type": h.type_name,
                               # (recorded and reported, not used: docs/wind.md "Height")
                               "height_m": f"{h.height_m:g}",
                               "last_sample_time_s": "none" if h.newest_s is None
                               else f"{h.newest_s:.3f}",
                               "window_coverage": f"{win.coverage:.2f}"}
+    if h.silence is not None:
+        values["silence_s"] = f"{h.silence[1] - h.silence[0]:.1f}"
     for tag, s in (("", win), ("10min_", ten)):
         values[f"{tag}speed_mps"] = f"{s.speed_mps:.2f}"
         values[f"{tag}direction_deg"] = f"{s.direction_deg:.1f}"
@@ -240,6 +253,8 @@ class WindMonitor:
         self._watches: dict[int, _WatchState] = {}  # window index -> state
         self._events: dict[int, _EventState] = {}  # track id -> its event's wind
         self._refused_seen: dict[str, int] = {}
+        #: anemometer id -> its newest sample's stamp at the last report (silences: _silence)
+        self._newest_seen: dict[str, float | None] = {}
         self._turbulent_s: float | None = None  # the last update at high turbulence (storm)
         #: anemometer id -> its topic (absolute)
         self._topics = {x.config.id: t for t, x in self.input.by_topic.items()}
@@ -249,10 +264,27 @@ class WindMonitor:
         self.source: Callable[[], None] | None = None
 
     # -- the report of an update ----------------------------------------------------------------
+    def due(self, now_s: float) -> bool:
+        """Whether the full update at ``now_s`` computes the wind afresh: the first, the first
+        at or after each multiple of ``update_period_s`` in data time (a grid, so a catalogue
+        slice computes at the same updates as the whole archive once warmed up), one before
+        the last computed report (a restart on a clock that went back); every one at 0."""
+        p = self.params.update_period_s
+        if self.last is None or p <= 0.0:
+            return True
+        last = self.last.time_s
+        return now_s < last or math.floor(now_s / p + 1e-9) > math.floor(last / p + 1e-9)
+
     def update(self, now_s: float) -> WindReport:
-        """Statistics, health, watches and prior at the full update at ``now_s`` (data time)."""
+        """Statistics, health, watches and prior at the full update at ``now_s`` (data time),
+        when it is due (:meth:`due`); else the last report, as it was (its ``time_s``, the end
+        of its statistics, tells its age), with its pending messages still held (judged at the
+        next due update, in arrival order, as they would have been now)."""
+        if not self.due(now_s):
+            return self.last  # type: ignore[return-value]
         p = self.params
         axis = self.deck_axis_azimuth_deg
+        prev_s = self.last.time_s if self.last is not None else -math.inf
         if self.source is not None:
             self.source()
         self.input.flush()
@@ -262,7 +294,7 @@ class WindMonitor:
         for a in self.input.anemometers.values():
             ring = a.ring  # (prefix sums: each statistic in O(1), whatever its length)
             win, ten = ring.stats_ending(now_s, (p.window_s, TEN_MINUTES_S), axis)
-            reports.append(self._health(a, now_s, win, ten))
+            reports.append(self._health(a, now_s, win, ten, prev_s))
             if stormy and reports[-1].level != "STALE":
                 storm.append(ring.stats(now_s - STORM_AVERAGING_S, now_s, STORM_AVERAGING_S))
         healthy = [r for r in reports if r.level != "STALE"]
@@ -287,7 +319,25 @@ class WindMonitor:
         self.last = WindReport(now_s, tuple(reports), deck, deck10, watches, scale, prior)
         return self.last
 
-    def _health(self, a: Any, now_s: float, win: WindStats, ten: WindStats) -> AnemometerReport:
+    def _silence(self, a: Any, prev_s: float) -> tuple[float, float] | None:
+        """The longest silence of ``a`` (consecutive samples more than ``stale_timeout_s``
+        apart) among its samples since its newest at the last report (at ``prev_s``) that the
+        last report could not see as STALE (it began less than ``stale_timeout_s`` before it):
+        a silence between two reports is reported whatever the cadence. Searched only when the
+        samples since then span more than ``stale_timeout_s``."""
+        timeout = self.params.stale_timeout_s
+        newest = a.ring.newest_s
+        seen = self._newest_seen.get(a.config.id)
+        self._newest_seen[a.config.id] = newest
+        if newest is None or (seen is not None and newest - seen <= timeout):
+            return None
+        gap = a.ring.longest_gap(seen if seen is not None else -math.inf)
+        if gap is None or gap[1] - gap[0] <= timeout or gap[0] + timeout <= prev_s:
+            return None
+        return gap
+
+    def _health(self, a: Any, now_s: float, win: WindStats, ten: WindStats,
+                prev_s: float = -math.inf) -> AnemometerReport:
         c = a.counters
         p = self.params
         refused = c.refused - self._refused_seen.get(a.config.id, 0)
@@ -295,9 +345,10 @@ class WindMonitor:
         h = HealthInputs(now_s, a.ring.newest_s, p.stale_timeout_s, p.window_s, refused,
                          c.values(), self._topics.get(a.config.id, a.config.topic),
                          a.type_name or "unknown", a.config.height_m,
-                         self.input.clocks[a.config.id].status(a.config.id))
+                         self.input.clocks[a.config.id].status(a.config.id),
+                         self._silence(a, prev_s))
         level, _ = _health_level(h, win)
-        if refused and level == "OK":
+        if (refused or h.silence is not None) and level == "OK":
             level = "WARN"
         level, _ = with_clock_status(level, "", h.clock)
         return AnemometerReport(a.config.id, level, win, ten, h)
