@@ -74,6 +74,7 @@ def viv_state_msg(out: PipelineOutput, bridge: str, frame_id: str = "") -> vm.Vi
         msg.modes.append(m)
     if out.wind is not None:  # (issue 25: without anemometers the fields stay empty/NaN)
         msg.wind = wind_stats_msg(out.wind.deck)
+        msg.wind_time = time_msg(out.wind.time_s)
         msg.watches = [watch_msg(w) for w in out.wind.watches]
         msg.event_winds = [event_wind_msg(e) for e in out.wind.events]
     else:

@@ -30,8 +30,12 @@ float64 window_s
 uint32 sensors_ok
 
 # --- Wind (issue 25): empty/NaN for a node without anemometers -----------------------------------
-# The deck wind over the estimator window at this update (valid false without anemometers).
+# The deck wind over the estimator window ending at wind_time (valid false without anemometers).
 WindStats wind
+# The end of the wind's statistics: the full update that last computed them (the wind branch
+# runs every wind_update_period_s; between, its last report is carried); zero without
+# anemometers.
+builtin_interfaces/Time wind_time
 # The VIV watches in force (the deck wind in a mode's lock-in window; information only).
 LockinWatch[] watches
 # The mean wind over each VIV event in progress (beside its VivMode, by track_id).

@@ -1,7 +1,8 @@
 # The wind on a bridge deck, published on vivride/wind after every full update of a node with
 # anemometers (sensors file, `anemometers`).
 
-# stamp: the update's time.
+# stamp: the end of the statistics (the full update that computed them: every
+# wind_update_period_s; a report carried between keeps its stamp).
 std_msgs/Header header
 string bridge
 
