@@ -18,6 +18,8 @@
    through the whole pipeline, per level and seed: restrictions, founded and unfounded by issue
    21's rule from the TRUE modal envelopes (scenarios.truth.CrossingOracle), false VIV events;
    with ``--reference REV`` the same streams through that revision's pipeline, side by side.
+   4b (``--starts N``): N starts inside that stream per level (180 s each, seeds 1..N), the
+   same oracle: the first fits after a start (15 s supports) cannot resolve 0.496 from 0.557 Hz.
 5. The real Bergsoysund recording (../shared/data) through the pipeline: levels published.
 6. Comfort of every component together, and over a crossing (issue 21): two and three steady
    modes under their own comfort amplitudes, alone and together; an amplitude-modulated lock-in.
@@ -26,6 +28,7 @@
     .venv/bin/python bench/bench_decision.py --quick    # 2 h streams, one seed
     .venv/bin/python bench/bench_decision.py --ramps -v # sections 1 and 3, every update
     .venv/bin/python bench/bench_decision.py --buffeting --hours 8 --reference a434cac
+    .venv/bin/python bench/bench_decision.py --starts 40 --levels 0.010 0.012 --reference main
 """
 
 from __future__ import annotations
@@ -309,6 +312,54 @@ def false_alarms(hours: float, sigmas: list[float], seeds: list[int], reference:
                       + ", ".join(f"{c} {n}" for c, n in sorted(causes.items())))
 
 
+#: A start's stream, h: 180 s (the first full window at 81 s, the first crossing time 148.5 s)
+START_HOURS = 0.05
+
+
+def starts(sigmas: list[float], n_seeds: int, reference: str | None, tmp: Path) -> None:
+    """Section 4b: ``n_seeds`` starts inside the buffeting stream per level (180 s each, seeds
+    1..n), every restriction judged by the truth (issue 21's oracle, as section 4)."""
+    from vivride_ros.comfort.bridge import load_bridge
+    from vivride_ros.estimation.simulate import deck_ambient_truth
+    from vivride_ros.runtime import make_comfort_evaluator
+    from vivride_ros.scenarios.truth import CrossingOracle
+
+    settings = load_node_yaml()
+    cfg = settings.advisory_config(1650.0)
+    comfort = make_comfort_evaluator("table", "A", load_bridge(), None, tuple(settings["vehicles"]))
+    ref_root = None
+    if reference:
+        from bench_worker import reference_tree
+
+        ref_root = str(reference_tree(reference, tmp))
+    trees = [("this tree", None)] + ([(f"{reference}", ref_root)] if ref_root else [])
+    print(f"\n## 4b. {n_seeds} starts inside the buffeting stream per level (180 s each, seeds "
+          f"1-{n_seeds}; oracle as section 4)")
+    print(f"{'tree':>10} {'rms m':>6} {'restrictions':>12} {'unfounded':>9} {'starts with one':>15} "
+          f"{'closures':>8}  first unfounded (s)")
+    n = int(START_HOURS * 3600 * 10.0)
+    for sigma in sigmas:
+        oracles = {}
+        for seed in range(1, n_seeds + 1):
+            _, env = deck_ambient_truth(np.random.default_rng(seed), n, 10.0, XS, 1700.0, FREQS, sigma)
+            oracles[seed] = CrossingOracle(env, 10.0, FREQS, comfort, cfg)
+        for label, root in trees:
+            k = bad = seeds_bad = bad_close = 0
+            first = []
+            for seed, oracle in oracles.items():
+                r = buffeting_events(root, START_HOURS, sigma, seed)
+                u = [t for t, level, lo, hi, _ in r["events"] if not oracle.judge(
+                    level, math.nan if lo is None else lo, math.nan if hi is None else hi, t)[0]]
+                bad_close += sum(level == "CLOSURE" and not oracle.closure_founded(t)
+                                 for t, level, *_ in r["events"])
+                k += len(r["events"])
+                bad += len(u)
+                seeds_bad += bool(u)
+                first += u[:1]
+            print(f"{label:>10} {sigma:6.3f} {k:12d} {bad:9d} {seeds_bad:15d} {bad_close:8d}  "
+                  + " ".join(f"{t:.0f}" for t in sorted(first)))
+
+
 def unfounded_cause(t_s: float, reason: str, start_s: float) -> str:
     """The cause of an unfounded restriction, from its time and reason (issue 21's causes):
     'start' within the first crossing time (a short history), 'VIV' a component classified as
@@ -436,6 +487,8 @@ def main() -> int:
                     help="sections 1 and 3 only (the ramps' lags and forecasts; ~1 min)")
     ap.add_argument("--buffeting", action="store_true", help="section 4 only")
     ap.add_argument("--crossing", action="store_true", help="section 6 only")
+    ap.add_argument("--starts", type=int, default=0, metavar="N",
+                    help="section 4b only: N starts inside the buffeting stream per level")
     ap.add_argument("--hours", type=float, default=None, help="buffeting hours per level and seed")
     ap.add_argument("--levels", type=float, nargs="+", default=[0.008, 0.010, 0.012, 0.015],
                     metavar="M", help="buffeting rms per mode, m (default 8, 10, 12, 15 mm)")
@@ -457,6 +510,9 @@ def main() -> int:
     seeds = args.seeds or ([11] if args.quick else [11, 12, 13])
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
+        if args.starts:
+            starts(args.levels, args.starts, args.reference, tmp)
+            return 0
         if args.buffeting or args.crossing:
             if args.buffeting:
                 false_alarms(hours, args.levels, seeds, args.reference, tmp)

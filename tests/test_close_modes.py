@@ -52,18 +52,16 @@ def _true_amplitude_m(bp: np.ndarray, t_rel_s: float) -> float:
     return float(np.interp(t_rel_s, bp[:, 0], bp[:, 1]))
 
 
-#: Issue 21 part A (comfort of every component together) against part B here: started inside
-#: 0.276 Hz 0.109 m + 0.328 Hz 0.091 m, the first decision (16.5 s of data, warming up) judges
-#: both at once at amplitudes of now of 0.143 m and about 0.1 m (conservative), and no posted
-#: speed meets the comfort limits jointly: CLOSURE from comfort. The true joint motion restricts
-#: 40-65 km/h by the deterministic model (70-80 km/h allowed), so that CLOSURE is not founded.
-#: Left for the lead to decide (reported); strict: it must fail until it is mended.
-_JOINT_WARMUP = pytest.mark.xfail(strict=True, reason="issue 21 A x B: joint comfort of the "
-                                  "warm-up amplitudes closes at 16.5 s (see above)")
+#: Started inside 0.276 Hz 0.109 m + 0.328 Hz 0.091 m, the first decision (16.5 s of data,
+#: warming up) judged both at once at amplitudes of now of 0.143 m and about 0.1 m
+#: (conservative), found no posted speed meeting the comfort limits jointly and closed, where
+#: the true joint motion restricts 40-65 km/h by the deterministic model (a strict xfail until
+#: issue 21's start rule): the 15 s fit of 0.276 Hz cannot resolve the configured 0.233 Hz
+#: (0.65 cycles), so comfort waits for the full window and closure stays on the amplitude of
+#: now (SPEED_LIMIT 70-80 km/h at 81.5 s).
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=_JOINT_WARMUP) if n == "inside 0.276+0.328"
-                                  else n for n in CASES])
+@pytest.mark.parametrize("name", list(CASES))
 def test_two_close_modes_never_close_the_bridge(replays, name: str) -> None:  # noqa: ANN001
     truth, res = replays[name]
     for f, bp in truth:  # the oracle's premise: no CLOSURE is founded (issue 21: the true

@@ -187,3 +187,43 @@ def test_two_hours_of_buffeting_traffic_and_faults_restrict_only_where_the_truth
     assert peaks_above > 0  # the amplitude of now alone would have restricted
     assert all(founded for _, _, (founded, _) in posted), posted
     assert all(oracle.closure_founded(t) for t, level, _ in posted if level == "CLOSURE")
+
+
+@pytest.mark.parametrize("seed", [2, 8, 13])
+def test_a_start_inside_buffeting_posts_no_comfort_restriction_on_unresolved_modes(settings, seed) -> None:
+    """Started inside the buffeting stream (12 mm rms per mode, 2 min drawn, the first 40 s
+    run): the first fits (15 s: 0.496 and 0.557 Hz 0.9 cycles apart) read the two modes' sum,
+    and main restricted on it (these seeds: SPEED_LIMIT at 16.9-21.9 s, unfounded); comfort now
+    waits for the full window, and nothing posted is unfounded by the true envelopes
+    (:class:`CrossingOracle`). (Over seeds 1-29: unfounded start restrictions 16 on main, 4
+    now; bench/bench_decision.py --starts.)"""
+    from vivride_ros.comfort.bridge import load_bridge
+    from vivride_ros.estimation import SensorConfig
+    from vivride_ros.estimation.simulate import deck_ambient_truth, sine_modes
+    from vivride_ros.pipeline import Pipeline, PipelineConfig, StepSchedule
+    from vivride_ros.runtime import make_comfort_evaluator
+
+    fs, xs = 10.0, [425.0, 850.0]
+    sig, env = deck_ambient_truth(np.random.default_rng(seed), 1200, fs, xs, 1700.0, FREQS, 0.012)
+    cfg = settings.advisory_config(1650.0)
+    sensors = [SensorConfig(f"s{i}", x, ("z",), fs) for i, x in enumerate(xs)]
+    comfort = make_comfort_evaluator("table", "A", load_bridge(), None, tuple(settings["vehicles"]))
+    pipe = Pipeline(sensors, comfort, PipelineConfig(advisory=cfg),
+                    tracker_params=settings.tracker, modes=sine_modes(FREQS, 1700.0))
+    sched = StepSchedule(settings["safety_period_s"])
+    oracle = CrossingOracle(env, fs, FREQS, comfort, cfg)
+    posted, waited = [], 0
+    for i in range(0, 400, int(fs)):
+        for s, a in zip(sensors, sig):
+            pipe.add_block(s.id, i / fs, fs, a[i:i + int(fs)])
+        for ts in sched.advance(i / fs + 0.9):
+            out = pipe.tick(ts)
+            if out is None:
+                continue
+            waited += any(c.now.unresolved_modes_hz for c in out.components)
+            a = out.advisory
+            if out.advisory_changed and a is not None and a.level.name != "NORMAL":
+                posted.append((ts, a.reason, oracle.judge(a.level.name, a.min_speed_kmh,
+                                                          a.max_speed_kmh, ts)))
+    assert waited  # (the premise: a fit that cannot resolve a configured mode)
+    assert all(founded for _, _, (founded, _) in posted), posted

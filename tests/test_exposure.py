@@ -4,6 +4,7 @@ its own error model, and the history that follows a component through key change
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -254,3 +255,40 @@ def test_a_growth_within_what_buffeting_does_by_chance_is_not_sustained() -> Non
     # the rate window before the growth began (220 s) saw nothing at 0.557 Hz: level 0
     assert quiet.established(slow, after_s=30.0, growth_sigma=3.0)
     assert not quiet.established(_status(300.0, 29.0, rate=4e-4), after_s=30.0, growth_sigma=3.0)
+
+
+def test_before_the_full_window_comfort_waits_for_modes_the_support_cannot_resolve() -> None:
+    """A start (the deck not yet observed by a full window): a 15 s fit at 0.549 Hz beside the
+    configured 0.496 Hz (0.8 cycles over the support, under RESOLVE_CYCLES; its own mode 0.557
+    Hz) reads their sum (bench_decision's 10 mm stream, seed 12: 39.0 mm for true 17.3 and
+    22.8 mm): comfort waits (mean square 0, the reason names the mode), closure does not (the
+    amplitude of now is unchanged), and the sample is not the component's envelope (no
+    history). A mode 2 cycles away, a neighbour regressor near the mode, or an observed deck:
+    judged as before."""
+    from vivride_ros.advisory import AdvisoryConfig
+    from vivride_ros.estimation.nowcast import RESOLVE_CYCLES, unresolved_modes_hz
+    from vivride_ros.exposure import crossing_motion
+    from vivride_ros.safety import ComponentStatus
+
+    modes = [0.381, 0.496, 0.557]
+    assert unresolved_modes_hz(0.549, 2, modes, 15.0, []) == (0.496,)
+    assert unresolved_modes_hz(0.549, 2, modes, RESOLVE_CYCLES / 0.053 + 0.1, []) == ()
+    assert unresolved_modes_hz(0.549, 2, modes, 15.0, [0.500]) == ()  # fitted as a neighbour
+    assert unresolved_modes_hz(0.549, -1, modes, 15.0, []) == (0.496, 0.557)  # (no own mode)
+    cfg = AdvisoryConfig(vehicles=("car",), speed_min_kmh=40, speed_max_kmh=80, speed_step_kmh=20,
+                         uncertainty_sigma=2.0)
+    now = ComponentNow(-1, 0.549, 1e-3, 10, False, TrackState.QUIET, 21.9, 0.039, 0.0008, 0.0,
+                       1e-4, 15.0, unresolved_modes_hz=(0.496,))
+    st = ComponentStatus(now, False, 0.04 / 0.549, 0.0365, 0.0365, 0.0406, math.nan, math.nan,
+                         math.nan)
+    h = ExposureHistory(148.5, 0.012)
+    h.add([now], {-1: 0.549})
+    m = crossing_motion(st, h, cfg)
+    assert h.samples(-1) == []
+    assert m.mean_square_m2 == (0.0,) * 3 and m.viv.amplitude_m == 0.039
+    assert "0.496 Hz not resolved over 15 s" in m.viv.note
+    h.observed(21.9, 5.0, True)  # the full window: judged on its equivalent again
+    assert crossing_motion(st, h, cfg).mean_square_m2 == pytest.approx((0.039**2,) * 3)
+    resolved = replace(st, now=replace(now, unresolved_modes_hz=()))
+    assert crossing_motion(resolved, ExposureHistory(148.5, 0.012), cfg).mean_square_m2 == \
+        pytest.approx((0.039**2,) * 3)

@@ -39,6 +39,13 @@ MAX_HISTORIES = 64
 #: A history whose component ended is kept this long for a component that takes it over (a peak
 #: the tracker starts to follow gets a track id; a track re-found after a short loss), s.
 KEEP_ENDED_S = 30.0
+#: Before the full window, comfort waits for a component whose support leaves a configured
+#: mode closer than this many cycles (:func:`waiting_for_hz`): the fit's response to it can
+#: then reach 0.8-1.4 of its amplitude (:func:`~vivride_ros.estimation.nowcast.leak_bound`). At 2
+#: cycles (RESOLVE_CYCLES) the same buffeting starts waited (bench_decision.py --starts, 40
+#: starts at 12 mm: 7 unfounded either way, main 23) and lock-ins beside a quiet mode waited
+#: twice as long (0.276 + 0.328 Hz started inside: SPEED_LIMIT at 81.5 s, at 1.5 at 41.5 s).
+WAIT_CYCLES = 1.5
 #: Amplitudes of now kept for the modes' levels before a rise (several dozen components over
 #: two longest crossing times at one update per 5 s), at most.
 MAX_LEVELS = 4096
@@ -208,8 +215,10 @@ class ExposureHistory:
             if h.samples and c.time_s <= h.samples[-1][0]:
                 continue
             h.frequency_hz = c.frequency_hz
-            h.samples.append((c.time_s, c.amplitude_m, c.amplitude_std_m, c.support_s))
             self._levels.append((c.time_s, c.frequency_hz, c.amplitude_m))
+            if waiting_for_hz(c, self):
+                continue  # (the sum of modes it cannot tell apart: not its envelope's sample)
+            h.samples.append((c.time_s, c.amplitude_m, c.amplitude_std_m, c.support_s))
             # keep the newest sample older than the span too: it stands for the window's start
             while len(h.samples) > 2 and h.samples[1][0] <= c.time_s - self.span_s:
                 h.samples.pop(0)
@@ -337,6 +346,22 @@ class ExposureHistory:
                                       windows_s, self.observed_since_s)
 
 
+def waiting_for_hz(now: ComponentNow, history: ExposureHistory) -> tuple[float, ...]:
+    """The configured bridge modes (Hz) comfort waits for before judging ``now``: while the
+    deck is not yet observed (a start, the return after a gap: no full window,
+    :meth:`ExposureHistory.observed`), those its support leaves unresolved
+    (``now.unresolved_modes_hz``: no component follows them yet) closer than ``WAIT_CYCLES``;
+    else none. Such an amplitude of now is the sum of those modes' motions, not one mode's
+    envelope (a 15 s fit read 39.0 +- 0.8 mm at 0.549 Hz for true envelopes of 17.3 mm at
+    0.496 Hz and 22.8 mm at 0.557 Hz: bench_decision's 10 mm stream, seed 12, 22 s), and comfort
+    waits for a support or the full window whose tracks resolve them
+    (:func:`crossing_motion`); closure does not wait."""
+    if math.isfinite(history.observed_since_s):
+        return ()
+    return tuple(f for f in now.unresolved_modes_hz
+                 if abs(f - now.frequency_hz) * now.support_s < WAIT_CYCLES)
+
+
 def crossing_motion(status: ComponentStatus, history: ExposureHistory, cfg: AdvisoryConfig,
                     note: str = "") -> CrossingMotion:
     """One component as a vehicle entering now would feel it over its crossing at each
@@ -356,6 +381,13 @@ def crossing_motion(status: ComponentStatus, history: ExposureHistory, cfg: Advi
     if status.classified or grown:  # it stays: the next vehicle feels it all the way
         cons = now.amplitude_m + cfg.uncertainty_sigma * max(sd, 0.0)
         ms, ms_sd = np.full(n, cons * cons), np.zeros(n)
+    elif wait_hz := waiting_for_hz(now, history):
+        # comfort waits (NORMAL is refused until the full window: no NORMAL without evidence);
+        # closure stays on this amplitude of now, and its reason names the modes
+        wait = (", ".join(f"{f:.3f} Hz" for f in wait_hz)
+                + f" not resolved over {now.support_s:.0f} s: comfort waits")
+        viv = replace(viv, note=f"{viv.note}; {wait}" if viv.note else wait)
+        ms, ms_sd = np.zeros(n), np.zeros(n)
     else:
         eq, eq_sd, _ = history.equivalent(now, cfg.crossing_times_s())
         if not np.all(np.isfinite(eq) & np.isfinite(eq_sd)):

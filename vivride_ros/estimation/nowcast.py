@@ -217,6 +217,33 @@ class ComponentNow:
     #: this one, or not resolved (their motion can be in this amplitude; its 1-sigma holds it)
     joint_hz: tuple[float, ...] = ()
     unresolved_hz: tuple[float, ...] = ()
+    #: configured bridge modes (of the tracker's modes, Hz) other than this one's, closer than
+    #: RESOLVE_CYCLES over the support, that the fit holds no regressor for (no component
+    #: follows them yet: a start, after a gap): one tone fitted to them and this one reads
+    #: their sum, not this mode's amplitude (:func:`unresolved_modes_hz`; comfort waits for a
+    #: support that resolves them, :func:`~vivride_ros.exposure.crossing_motion`)
+    unresolved_modes_hz: tuple[float, ...] = ()
+
+
+def unresolved_modes_hz(frequency_hz: float, own_mode: int, modes_hz: Sequence[float],
+                        support_s: float, regressors_hz: Sequence[float]) -> tuple[float, ...]:
+    """The configured bridge modes (``modes_hz``, Hz; ``own_mode`` the component's index, -1
+    for none) a fit of a tone at ``frequency_hz`` over ``support_s`` (s) cannot tell from it:
+    fewer than ``RESOLVE_CYCLES`` apart over the support, with no other regressor of the fit
+    (``regressors_hz``: its neighbours, Hz) nearer to that mode than to the tone. A fit over a
+    support ``T`` responds to a tone ``d`` Hz away by up to :func:`leak_bound` ``(d T)`` (1.4
+    within a cycle), so its amplitude holds those modes' motion: at a start, a 15 s fit read
+    39.0 +- 0.8 mm at 0.549 Hz where the true envelopes were 17.3 mm at 0.496 Hz and 22.8 mm
+    at 0.557 Hz (bench_decision's 10 mm buffeting stream, seed 12, 22 s)."""
+    out = []
+    for j, fm in enumerate(modes_hz):
+        d = abs(fm - frequency_hz)
+        if j == own_mode or d * support_s >= RESOLVE_CYCLES:
+            continue
+        if any(abs(r - fm) < d for r in regressors_hz):
+            continue  # (a neighbour's regressor holds that mode)
+        out.append(float(fm))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -1194,4 +1221,7 @@ class Nowcaster:
         return ComponentNow(c.key, f, f_std, c.mode_index, c.tracked, c.state,
                             float(t_end.max()), a, a_std, (a_hi - a_lo) / (2 * d), g_std,
                             fit.support_s, sids, tuple(np.abs(c0).tolist()),
-                            fit.close.joint_hz, fit.close.unresolved_hz)
+                            fit.close.joint_hz, fit.close.unresolved_hz,
+                            unresolved_modes_hz(
+                                f, c.mode_index, [m.frequency_hz for m in self.tracker.modes],
+                                fit.support_s, [w / (2 * math.pi) for w in fit.omegas[1:]]))
