@@ -139,6 +139,36 @@ def test_an_amplitude_modulated_lockin_gets_what_its_mean_square_founds_and_clos
 FREQS = [0.082, 0.103, 0.121, 0.178, 0.197, 0.233, 0.276, 0.328, 0.381, 0.496, 0.557]
 
 
+def _buffeting(settings, seed: int, n: int, rms_m: float):  # noqa: ANN001, ANN202
+    """The estimator tests' stream (``n`` samples at 10 Hz drawn, ``rms_m`` per mode, 2 sensors
+    at 425 and 850 m of 1700 m): (its truth oracle, ``outputs(n_run)``: the whole pipeline fed
+    the first ``n_run`` samples block by block, a generator of (step time s, output or None))."""
+    from vivride_ros.comfort.bridge import load_bridge
+    from vivride_ros.estimation import SensorConfig
+    from vivride_ros.estimation.simulate import deck_ambient_truth, sine_modes
+    from vivride_ros.pipeline import Pipeline, PipelineConfig, StepSchedule
+    from vivride_ros.runtime import make_comfort_evaluator
+
+    fs, xs = 10.0, [425.0, 850.0]
+    sig, env = deck_ambient_truth(np.random.default_rng(seed), n, fs, xs, 1700.0, FREQS, rms_m)
+    cfg = settings.advisory_config(1650.0)
+    sensors = [SensorConfig(f"s{i}", x, ("z",), fs) for i, x in enumerate(xs)]
+    comfort = make_comfort_evaluator("table", "A", load_bridge(), None, tuple(settings["vehicles"]))
+    pipe = Pipeline(sensors, comfort, PipelineConfig(advisory=cfg),
+                    tracker_params=settings.tracker, modes=sine_modes(FREQS, 1700.0))
+    sched = StepSchedule(settings["safety_period_s"])
+    oracle = CrossingOracle(env, fs, FREQS, comfort, cfg)
+
+    def outputs(n_run: int = n):  # noqa: ANN202
+        for i in range(0, n_run, int(fs)):
+            for s, a in zip(sensors, sig):
+                pipe.add_block(s.id, i / fs, fs, a[i:i + int(fs)])
+            for ts in sched.advance(i / fs + 0.9):
+                yield ts, pipe.tick(ts)
+
+    return oracle, outputs
+
+
 def test_two_hours_of_buffeting_traffic_and_faults_restrict_only_where_the_truth_founds_it(settings) -> None:
     """The estimator tests' stream (11 modes, 0.5 % damping, traffic, heavy vehicles, spikes,
     drift; 2 sensors at 10 Hz) at 10 mm rms per mode, through the whole pipeline: no false VIV,
@@ -149,40 +179,20 @@ def test_two_hours_of_buffeting_traffic_and_faults_restrict_only_where_the_truth
     comfort amplitude at 0.557 Hz, 36.5 mm, several times in these 2 h; issue 9's notes counted
     16 restrictions, 9 unfounded, on this stream at 10 mm.) bench/bench_decision.py runs 24 h
     at 8-15 mm and three seeds."""
-    from vivride_ros.comfort.bridge import load_bridge
-    from vivride_ros.estimation import SensorConfig
-    from vivride_ros.estimation.simulate import deck_ambient_truth, sine_modes
-    from vivride_ros.pipeline import Pipeline, PipelineConfig, StepSchedule
-    from vivride_ros.runtime import make_comfort_evaluator
-
-    fs, hours, rms_m = 10.0, 2.0, 0.010
-    n = int(hours * 3600 * fs)
-    xs = [425.0, 850.0]
-    sig, env = deck_ambient_truth(np.random.default_rng(11), n, fs, xs, 1700.0, FREQS, rms_m)
-    cfg = settings.advisory_config(1650.0)
-    sensors = [SensorConfig(f"s{i}", x, ("z",), fs) for i, x in enumerate(xs)]
-    comfort = make_comfort_evaluator("table", "A", load_bridge(), None, tuple(settings["vehicles"]))
-    pipe = Pipeline(sensors, comfort, PipelineConfig(advisory=cfg),
-                    tracker_params=settings.tracker, modes=sine_modes(FREQS, 1700.0))
-    sched = StepSchedule(settings["safety_period_s"])
-    oracle = CrossingOracle(env, fs, FREQS, comfort, cfg)
+    oracle, outputs = _buffeting(settings, 11, int(2.0 * 3600 * 10.0), 0.010)
     viv, judged, posted, peaks_above = 0, 0, [], 0
     a_c557 = oracle.comfort_m[-1].min()
-    for i in range(0, n, int(fs)):
-        for s, a in zip(sensors, sig):
-            pipe.add_block(s.id, i / fs, fs, a[i:i + int(fs)])
-        for ts in sched.advance(i / fs + 0.9):
-            out = pipe.tick(ts)
-            if out is None:
-                continue
-            viv += out.is_viv
-            judged += len(out.components)
-            peaks_above += any(abs(c.now.frequency_hz - 0.557) < 0.01 and c.conservative_m > a_c557
-                               for c in out.components)
-            a = out.advisory
-            if out.advisory_changed and a is not None and a.level.name != "NORMAL":
-                posted.append((ts, a.level.name, oracle.judge(a.level.name, a.min_speed_kmh,
-                                                              a.max_speed_kmh, ts)))
+    for ts, out in outputs():
+        if out is None:
+            continue
+        viv += out.is_viv
+        judged += len(out.components)
+        peaks_above += any(abs(c.now.frequency_hz - 0.557) < 0.01 and c.conservative_m > a_c557
+                           for c in out.components)
+        a = out.advisory
+        if out.advisory_changed and a is not None and a.level.name != "NORMAL":
+            posted.append((ts, a.level.name, oracle.judge(a.level.name, a.min_speed_kmh,
+                                                          a.max_speed_kmh, ts)))
     assert viv == 0 and judged > 1000
     assert peaks_above > 0  # the amplitude of now alone would have restricted
     assert all(founded for _, _, (founded, _) in posted), posted
@@ -194,36 +204,18 @@ def test_a_start_inside_buffeting_posts_no_comfort_restriction_on_unresolved_mod
     """Started inside the buffeting stream (12 mm rms per mode, 2 min drawn, the first 40 s
     run): the first fits (15 s: 0.496 and 0.557 Hz 0.9 cycles apart) read the two modes' sum,
     and main restricted on it (these seeds: SPEED_LIMIT at 16.9-21.9 s, unfounded); comfort now
-    waits for the full window, and nothing posted is unfounded by the true envelopes
-    (:class:`CrossingOracle`). (Over seeds 1-29: unfounded start restrictions 16 on main, 4
-    now; bench/bench_decision.py --starts.)"""
-    from vivride_ros.comfort.bridge import load_bridge
-    from vivride_ros.estimation import SensorConfig
-    from vivride_ros.estimation.simulate import deck_ambient_truth, sine_modes
-    from vivride_ros.pipeline import Pipeline, PipelineConfig, StepSchedule
-    from vivride_ros.runtime import make_comfort_evaluator
-
-    fs, xs = 10.0, [425.0, 850.0]
-    sig, env = deck_ambient_truth(np.random.default_rng(seed), 1200, fs, xs, 1700.0, FREQS, 0.012)
-    cfg = settings.advisory_config(1650.0)
-    sensors = [SensorConfig(f"s{i}", x, ("z",), fs) for i, x in enumerate(xs)]
-    comfort = make_comfort_evaluator("table", "A", load_bridge(), None, tuple(settings["vehicles"]))
-    pipe = Pipeline(sensors, comfort, PipelineConfig(advisory=cfg),
-                    tracker_params=settings.tracker, modes=sine_modes(FREQS, 1700.0))
-    sched = StepSchedule(settings["safety_period_s"])
-    oracle = CrossingOracle(env, fs, FREQS, comfort, cfg)
+    waits for a support or the full window that resolves them, and nothing posted is unfounded
+    by the true envelopes (:class:`CrossingOracle`). (bench/bench_decision.py --starts 40:
+    unfounded restrictions of 40 starts at 10 / 12 mm: 2 / 13, main 11 / 25.)"""
+    oracle, outputs = _buffeting(settings, seed, 1200, 0.012)
     posted, waited = [], 0
-    for i in range(0, 400, int(fs)):
-        for s, a in zip(sensors, sig):
-            pipe.add_block(s.id, i / fs, fs, a[i:i + int(fs)])
-        for ts in sched.advance(i / fs + 0.9):
-            out = pipe.tick(ts)
-            if out is None:
-                continue
-            waited += any(c.now.unresolved_modes_hz for c in out.components)
-            a = out.advisory
-            if out.advisory_changed and a is not None and a.level.name != "NORMAL":
-                posted.append((ts, a.reason, oracle.judge(a.level.name, a.min_speed_kmh,
-                                                          a.max_speed_kmh, ts)))
+    for ts, out in outputs(400):
+        if out is None:
+            continue
+        waited += any(c.now.unresolved_modes_hz or c.now.joint_hz for c in out.components)
+        a = out.advisory
+        if out.advisory_changed and a is not None and a.level.name != "NORMAL":
+            posted.append((ts, a.reason, oracle.judge(a.level.name, a.min_speed_kmh,
+                                                      a.max_speed_kmh, ts)))
     assert waited  # (the premise: a fit that cannot resolve a configured mode)
     assert all(founded for _, _, (founded, _) in posted), posted

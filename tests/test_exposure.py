@@ -264,7 +264,8 @@ def test_before_the_full_window_comfort_waits_for_modes_the_support_cannot_resol
     22.8 mm): comfort waits (mean square 0, the reason names the mode), closure does not (the
     amplitude of now is unchanged), and the sample is not the component's envelope (no
     history). A mode 2 cycles away, a neighbour regressor near the mode, or an observed deck:
-    judged as before."""
+    judged as before. A joint fit of a mode that close (nearly collinear tones, a 1-sigma
+    several times a lone tone's) waits too."""
     from vivride_ros.advisory import AdvisoryConfig
     from vivride_ros.estimation.nowcast import RESOLVE_CYCLES, unresolved_modes_hz
     from vivride_ros.exposure import crossing_motion
@@ -292,3 +293,9 @@ def test_before_the_full_window_comfort_waits_for_modes_the_support_cannot_resol
     resolved = replace(st, now=replace(now, unresolved_modes_hz=()))
     assert crossing_motion(resolved, ExposureHistory(148.5, 0.012), cfg).mean_square_m2 == \
         pytest.approx((0.039**2,) * 3)
+    # fitted jointly with 0.496 Hz over 15 s (0.8 cycles): waits; over 30 s (1.6 cycles): not
+    for support, waits in ((15.0, True), (30.0, False)):
+        joint = replace(st, now=replace(now, unresolved_modes_hz=(), joint_hz=(0.496,),
+                                        support_s=support))
+        m = crossing_motion(joint, ExposureHistory(148.5, 0.012), cfg)
+        assert (m.mean_square_m2 == (0.0,) * 3) == waits

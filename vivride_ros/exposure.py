@@ -42,9 +42,9 @@ KEEP_ENDED_S = 30.0
 #: Before the full window, comfort waits for a component whose support leaves a configured
 #: mode closer than this many cycles (:func:`waiting_for_hz`): the fit's response to it can
 #: then reach 0.8-1.4 of its amplitude (:func:`~vivride_ros.estimation.nowcast.leak_bound`). At 2
-#: cycles (RESOLVE_CYCLES) the same buffeting starts waited (bench_decision.py --starts, 40
-#: starts at 12 mm: 7 unfounded either way, main 23) and lock-ins beside a quiet mode waited
-#: twice as long (0.276 + 0.328 Hz started inside: SPEED_LIMIT at 81.5 s, at 1.5 at 41.5 s).
+#: cycles (RESOLVE_CYCLES) the same buffeting starts waited (40 starts at 12 mm, seeds 30-69,
+#: 60 s each: 7 unfounded either way, main 23) and lock-ins beside a quiet mode waited twice
+#: as long (0.276 + 0.328 Hz started inside: SPEED_LIMIT at 81.5 s, at 1.5 at 41.5 s).
 WAIT_CYCLES = 1.5
 #: Amplitudes of now kept for the modes' levels before a rise (several dozen components over
 #: two longest crossing times at one update per 5 s), at most.
@@ -350,15 +350,17 @@ def waiting_for_hz(now: ComponentNow, history: ExposureHistory) -> tuple[float, 
     """The configured bridge modes (Hz) comfort waits for before judging ``now``: while the
     deck is not yet observed (a start, the return after a gap: no full window,
     :meth:`ExposureHistory.observed`), those its support leaves unresolved
-    (``now.unresolved_modes_hz``: no component follows them yet) closer than ``WAIT_CYCLES``;
-    else none. Such an amplitude of now is the sum of those modes' motions, not one mode's
-    envelope (a 15 s fit read 39.0 +- 0.8 mm at 0.549 Hz for true envelopes of 17.3 mm at
-    0.496 Hz and 22.8 mm at 0.557 Hz: bench_decision's 10 mm stream, seed 12, 22 s), and comfort
-    waits for a support or the full window whose tracks resolve them
-    (:func:`crossing_motion`); closure does not wait."""
+    (``now.unresolved_modes_hz``: no component follows them yet) or fits jointly with it
+    (``now.joint_hz``) closer than ``WAIT_CYCLES``; else none. Such an amplitude of now is the
+    sum of those modes' motions, not one mode's envelope (a 15 s fit read 39.0 +- 0.8 mm at
+    0.549 Hz for true envelopes of 17.3 mm at 0.496 Hz and 22.8 mm at 0.557 Hz: bench_decision's
+    10 mm stream, seed 12, 22 s), or a joint fit of nearly collinear tones whose 1-sigma is
+    several times a lone tone's (12 mm, seed 18, 27 s: 0.061 and 0.070 m conservative for true
+    envelopes of 27 and 28 mm, comfort at no speed); comfort waits for a support or the full
+    window whose tracks resolve them (:func:`crossing_motion`); closure does not wait."""
     if math.isfinite(history.observed_since_s):
         return ()
-    return tuple(f for f in now.unresolved_modes_hz
+    return tuple(f for f in (*now.unresolved_modes_hz, *now.joint_hz)
                  if abs(f - now.frequency_hz) * now.support_s < WAIT_CYCLES)
 
 
