@@ -250,21 +250,29 @@ def buffeting_events(code_root: str | None, hours: float, sigma: float, seed: in
     return {"events": events, "viv": int(viv), "cpu_s": time.process_time() - cpu}
 
 
-def false_alarms(hours: float, sigmas: list[float], seeds: list[int], reference: str | None,
-                 tmp: Path) -> None:
+def _judging(reference: str | None, tmp: Path):  # noqa: ANN202
+    """(advisory config, the shipped comfort table, the trees to run: this one and
+    ``reference``'s, extracted under ``tmp``) of sections 4 and 4b."""
     from vivride_ros.comfort.bridge import load_bridge
-    from vivride_ros.estimation.simulate import deck_ambient_truth
     from vivride_ros.runtime import make_comfort_evaluator
-    from vivride_ros.scenarios.truth import CrossingOracle
 
     settings = load_node_yaml()
     cfg = settings.advisory_config(1650.0)
     comfort = make_comfort_evaluator("table", "A", load_bridge(), None, tuple(settings["vehicles"]))
-    ref_root = None
+    trees: list[tuple[str, str | None]] = [("this tree", None)]
     if reference:
         from bench_worker import reference_tree
 
-        ref_root = str(reference_tree(reference, tmp))
+        trees.append((reference, str(reference_tree(reference, tmp))))
+    return cfg, comfort, trees
+
+
+def false_alarms(hours: float, sigmas: list[float], seeds: list[int], reference: str | None,
+                 tmp: Path) -> None:
+    from vivride_ros.estimation.simulate import deck_ambient_truth
+    from vivride_ros.scenarios.truth import CrossingOracle
+
+    cfg, comfort, trees = _judging(reference, tmp)
     print(f"\n## 4. Buffeting over {hours:g} h per level and seed (the estimator tests' stream, 2 "
           "sensors at 10 Hz: 11 modes at N mm rms each, traffic, heavy vehicles, spikes, drift)")
     print("Oracle (issue 21), from the TRUE modal envelopes and the comfort model at the true "
@@ -275,7 +283,6 @@ def false_alarms(hours: float, sigmas: list[float], seeds: list[int], reference:
           "of 0.04/f (or comfort at every speed). 'closures' counts CLOSUREs the closure rule does "
           "not found; 'at start': unfounded ones within the first crossing time (148.5 s), where "
           "no history exists and the equivalent is the amplitude of now.")
-    trees = [("this tree", None)] + ([(f"{reference}", ref_root)] if ref_root else [])
     print(f"{'tree':>10} {'rms m':>6} {'seed':>5} {'restrictions':>12} {'founded':>7} "
           f"{'unfounded':>9} {'(joint)':>7} {'at start':>8} {'closures':>8} {'false VIV':>9} "
           f"{'x real time':>11}  unfounded by cause")
@@ -319,20 +326,10 @@ START_HOURS = 0.05
 def starts(sigmas: list[float], n_seeds: int, reference: str | None, tmp: Path) -> None:
     """Section 4b: ``n_seeds`` starts inside the buffeting stream per level (180 s each, seeds
     1..n), every restriction judged by the truth (issue 21's oracle, as section 4)."""
-    from vivride_ros.comfort.bridge import load_bridge
     from vivride_ros.estimation.simulate import deck_ambient_truth
-    from vivride_ros.runtime import make_comfort_evaluator
     from vivride_ros.scenarios.truth import CrossingOracle
 
-    settings = load_node_yaml()
-    cfg = settings.advisory_config(1650.0)
-    comfort = make_comfort_evaluator("table", "A", load_bridge(), None, tuple(settings["vehicles"]))
-    ref_root = None
-    if reference:
-        from bench_worker import reference_tree
-
-        ref_root = str(reference_tree(reference, tmp))
-    trees = [("this tree", None)] + ([(f"{reference}", ref_root)] if ref_root else [])
+    cfg, comfort, trees = _judging(reference, tmp)
     print(f"\n## 4b. {n_seeds} starts inside the buffeting stream per level (180 s each, seeds "
           f"1-{n_seeds}; oracle as section 4)")
     print(f"{'tree':>10} {'rms m':>6} {'restrictions':>12} {'unfounded':>9} {'starts with one':>15} "
