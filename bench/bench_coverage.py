@@ -37,7 +37,7 @@ from vivride_ros.scenarios.synth import (
     default_bridge_modes,
     synthesize,
 )
-from vivride_ros.scenarios.truth import first_crossing_s, timeline
+from vivride_ros.scenarios.truth import first_crossing_s, mode_envelope_m, timeline
 from vivride_ros.scenarios.writer import write_scenario, write_sensors_file
 from vivride_ros.settings import load_node_yaml
 
@@ -151,24 +151,31 @@ def fallback_cases(d: Path, fs_hz: float = 50.0, hold_s: float = 120.0) -> None:
         settings = load_node_yaml(None, {"sensors_file": str(sensors),
                                          "bridge_file": str(bridge), "comfort_method": "simulate"})
         t, _, a = timeline(res.truth)
+        # the truth of the bound: the mode's whole motion (VIV and its own buffeting); the
+        # sidecar's VIV amplitude alongside
+        env = mode_envelope_m(res.truth, res.truth["viv"]["components"][0]["mode_frequency_hz"])
+        te = np.arange(env.size) / res.fs_hz
         rows = []
 
-        def on_step(o, t=t, a=a, rows=rows) -> None:  # noqa: ANN001
+        def on_step(o, t=t, a=a, te=te, env=env, rows=rows) -> None:  # noqa: ANN001
             tt = o.time_s - T0
-            true = float(np.interp(tt, t, a))
+            whole, viv = float(np.interp(tt, te, env)), float(np.interp(tt, t, a))
             dec = o.decision
-            if dec is None or true < 0.05 or not abs(dec.frequency_hz - 0.328) <= 0.01:
+            if dec is None or whole < 0.05 or not abs(dec.frequency_hz - 0.328) <= 0.01:
                 return
-            rows.append((tt, dec.amplitude_m / true, "standing wave" in dec.reason))
+            rows.append((tt, dec.amplitude_m / whole, "standing wave" in dec.reason,
+                         dec.amplitude_m / viv))
 
         replay(bag, settings, on_step=on_step)
         r = np.array(rows)
         held = r[r[:, 0] >= 240.0]
         growing = r[r[:, 0] < 240.0]
         psi = np.abs(np.sin(8 * np.pi * np.array(xs) / 1650.0))
-        print(f"fallback {label:13} x {xs} (|psi| {np.round(psi, 3).tolist()}): amplitude used / "
-              f"truth while growing {growing[:, 1].min():.3f}..{growing[:, 1].max():.3f}, held "
-              f"{held[:, 1].min():.3f}..{held[:, 1].max():.3f} ({len(r)} decisions, "
+        print(f"fallback {label:13} x {xs} (|psi| {np.round(psi, 3).tolist()}): amplitude used "
+              f"(A + 2 sigma) / the mode's whole motion while growing {growing[:, 1].min():.3f}.."
+              f"{growing[:, 1].max():.3f}, held {held[:, 1].min():.3f}..{held[:, 1].max():.3f} "
+              f"(/ the VIV alone {growing[:, 3].min():.3f}..{growing[:, 3].max():.3f}, "
+              f"{held[:, 3].min():.3f}..{held[:, 3].max():.3f}; {len(r)} decisions, "
               f"{int(r[:, 2].sum())} on the standing wave)")
 
 

@@ -370,3 +370,31 @@ def test_truth_is_strict_json():
     back = json.loads(text)
     assert back["fs_hz"] == 50.0 and len(back["viv"]["timeline"]) == 30
     assert back["expected_levels"][-1]["t_end_s"] == 30.0
+
+
+def test_the_whole_motion_of_a_mode_is_its_viv_and_its_buffeting_drawn_again():
+    """scenarios.truth.mode_envelope_m (the oracle of the fallback's bound, issue 20) redraws
+    the buffeting from the sidecar: against the recording itself (one mode, no traffic, no
+    noise: each sensor reads the mode's shape times its VIV plus its buffeting), the Hilbert
+    envelope of a sensor's displacement over its shape value is that envelope (the same
+    draws: an independent redraw would differ by its whole size, ~3 mm here)."""
+    from scipy.signal import hilbert
+
+    from vivride_ros.scenarios.truth import mode_envelope_m
+
+    mode = SinusoidalMode(0.328, 8, SPAN_M)
+    # (smooth and back to 0: the check's band filter holds it, its record is periodic)
+    comp = VivComponent(mode, [(60.0, 0.0), (150.0, 0.01), (240.0, 0.0)], [(0.0, 0.328)])
+    res = synthesize(name="w", duration_s=300.0, sensor_ids=IDS, x_m=X_M, fs_hz=5.0,
+                     modes=[mode], viv=[comp],
+                     buffeting=BuffetingSpec(rms_ms2=0.005, damping_ratio=0.005), traffic=None,
+                     noise_rms_ms2=0.0, seed=4)
+    env = mode_envelope_m(res.truth, 0.328)
+    n = res.accel_ms2.shape[0]
+    w = 2 * np.pi * np.fft.rfftfreq(n, 1.0 / res.fs_hz)
+    w[0] = np.inf
+    band = (np.abs(w / (2 * np.pi) - 0.328) <= 0.0328).astype(float)  # (as MODE_BAND_REL)
+    psi = np.sin(8 * np.pi * X_M[0] / SPAN_M)
+    disp = np.fft.irfft(np.fft.rfft(res.accel_ms2[:, 0]) * band / -(w**2), n) / psi
+    assert np.abs(hilbert(disp)) == pytest.approx(env, rel=0.01, abs=1e-4)
+    assert env[: n // 5].max() > 1e-3  # the buffeting is in it, not only the VIV

@@ -238,3 +238,50 @@ def joint_crossing_scale(comfort: Comfort, cfg: Any, tones: Sequence[tuple[float
     while hi - lo > rel_tol:
         lo, hi = (lo, (lo + hi) / 2) if restricts((lo + hi) / 2) else ((lo + hi) / 2, hi)
     return hi
+
+
+#: The mode's own buffeting is its response within this fraction of its frequency (the
+#: resonance: at 0.5-1 % damping over 97 % of its motion; the off-resonance tail of a
+#: velocity-shaped drive divided by w^2 grows without bound toward 0 Hz).
+MODE_BAND_REL = 0.1
+
+
+def mode_envelope_m(truth: Mapping[str, Any], mode_frequency_hz: float) -> np.ndarray:
+    """The whole motion of one bridge mode at its antinode, m, at every sample (``t = i /
+    fs_hz``): the Hilbert envelope of its displacement, the VIV components of that mode plus
+    the mode's own buffeting (the truth's VIV timeline leaves the buffeting out), as issue 21's
+    true modal envelopes (:func:`~vivride_ros.estimation.simulate.deck_ambient_truth`).
+
+    The buffeting is drawn again from the sidecar of :func:`~vivride_ros.scenarios.synth.
+    synthesize` (its ``seed``, ``n_samples``, ``fs_hz`` and per-mode ``buffeting`` record: the
+    same stream, the same draws; periodic over the record, so its analytic signal by the FFT
+    is exact); the VIV's analytic displacement is ``-i A(t) e^{i phi(t)}`` from the
+    breakpoints and ``phase_rad``. The mode is the one within 1e-9 Hz of
+    ``mode_frequency_hz``; its buffeting, its response within ``MODE_BAND_REL`` of it."""
+    from scipy.signal import hilbert
+
+    from vivride_ros.scenarios.synth import PiecewiseCurve, _resonator_response, _shaped_noise
+
+    n, fs = int(truth["n_samples"]), float(truth["fs_hz"])
+    t = np.arange(n) / fs
+    z = np.zeros(n, dtype=complex)
+    buff = truth.get("buffeting")
+    if buff:
+        rng = np.random.default_rng(np.random.SeedSequence(int(truth["seed"])).spawn(6)[0])
+        freqs = np.fft.rfftfreq(n, 1.0 / fs)
+        w = 2 * np.pi * freqs
+        w[0] = np.inf
+        for m in buff["modes"]:  # every mode's draw, in the generator's order
+            q = _shaped_noise(rng, n, _resonator_response(freqs, m["frequency_hz"],
+                                                          m["damping_ratio"]), m["rms_ms2"])
+            if abs(m["frequency_hz"] - mode_frequency_hz) <= 1e-9:
+                near = np.abs(freqs - mode_frequency_hz) <= MODE_BAND_REL * mode_frequency_hz
+                z += hilbert(np.fft.irfft(np.fft.rfft(q) * near / -(w**2), n))
+    for c in truth["viv"]["components"]:
+        if abs(c["mode_frequency_hz"] - mode_frequency_hz) > 1e-9:
+            continue
+        a = PiecewiseCurve.from_breakpoints(c["amplitude_breakpoints"], c["envelope"]).value(t)
+        phi = c["phase_rad"] + 2 * np.pi * PiecewiseCurve.from_breakpoints(
+            c["frequency_breakpoints"], c["envelope"]).integral(t)
+        z += -1j * a * np.exp(1j * phi)
+    return np.abs(z)
