@@ -80,12 +80,6 @@ from vivride_ros.estimation.guard import (
     steady_envelope,
 )
 from vivride_ros.estimation.modeshape import match_mode
-from vivride_ros.estimation.onset import (
-    GROWTH_SIGMA,
-    ONSET_MAX_AGE_SUPPORTS,
-    onset_fit,
-    young_tone_frequency_std_hz,
-)
 from vivride_ros.estimation.saturation import harmonic_order, masked_fit
 from vivride_ros.estimation.peaks import peak_exclusions
 from vivride_ros.estimation.spectrum import (
@@ -577,7 +571,6 @@ class Nowcaster:
         self._noise_df = 1.0  # bin width of the noise spectra, Hz
         self._shapes: dict[tuple[int, tuple[str, ...]], np.ndarray | None] = {}
         self._designs: dict[tuple, _Design] = {}
-        self._onset_designs: dict[tuple, np.ndarray] = {}  # full designs of the onset fits
         self._last: dict[int, float] = {}  # key -> last amplitude of now
         self._refined: dict[int, tuple[float, float]] = {}  # key -> frequency refined by the fit
         self._sticky: dict[int, float] = {}  # key -> regressor frequency in use
@@ -1089,17 +1082,14 @@ class Nowcaster:
             beta = x @ fit.rows.T  # (sensors, 4)
             var = np.stack([fit.var[w.sid] for w in ws])
             clipping = self.tracker.clipping
-            clipped = bool(clipping) and any(w.sid in clipping for w in ws)
-            if clipped:
+            if clipping and any(w.sid in clipping for w in ws):
                 beta, var, keep = self._refit_clipped(fit, ws, x, beta, var)
                 if not keep.all():  # clipped sensors at a harmonic of a tone measure nothing
                     ws = [w for w, k in zip(ws, keep) if k]
                     beta, var = beta[keep], var[keep]
                     if not ws:
                         continue
-            beta, var, onset_s = self._refit_onset(fit, x, beta, var, clipped
-                                                   or not comps[fit.comp].tracked)
-            r = self._component_now(comps[fit.comp], ws, beta, var, fit, onset_s)
+            r = self._component_now(comps[fit.comp], ws, beta, var, fit)
             prev = results.get(fit.comp)
             if prev is None or r.amplitude_m > prev.amplitude_m:
                 results[fit.comp] = r
@@ -1158,43 +1148,8 @@ class Nowcaster:
             var[j] = np.maximum(var[j] * ratio, v_resid / per_s ** 2)
         return beta, var, keep
 
-    def _refit_onset(self, fit: _Fit, x: np.ndarray, beta: np.ndarray, var: np.ndarray,
-                     skip: bool) -> tuple[np.ndarray, np.ndarray, float]:
-        """``beta`` and ``var`` from the hinged envelope (:func:`~vivride_ros.estimation.onset.
-        onset_fit`) where a motion of VIV size (a sensor amplitude >= ``amplitude_off_m``)
-        grows significantly (``onset.GROWTH_SIGMA``) and is young (its age under
-        ``ONSET_MAX_AGE_SUPPORTS`` supports: the onset may lie inside the support) and a hinge
-        explains the samples better than the line; with the onset's age, s (NaN: the line
-        kept). ``skip``: the line kept (clipped sensors keep their masked fits; an untracked
-        component has no long window that says it is one tone: two close modes beat like a
-        young growth while warming up)."""
-        if skip or len(x) == 0:
-            return beta, var, math.nan
-        w = fit.omegas[0]
-        acc = np.hypot(beta[:, 0], beta[:, 1])
-        j = int(np.argmax(acc))
-        if acc[j] / (w * w) < self.tracker.params.amplitude_off_m:
-            return beta, var, math.nan
-        rate = (beta[j, 0] * beta[j, 2] + beta[j, 1] * beta[j, 3]) / acc[j]  # m/s^2 per s
-        rate_std = math.sqrt(max((var[j, 2] + var[j, 3]) / 2, 0.0))
-        if not (rate > GROWTH_SIGMA * rate_std and acc[j] / rate
-                < ONSET_MAX_AGE_SUPPORTS * fit.support_s):
-            return beta, var, math.nan
-        key = (fit.n, fit.fsd, fit.support_s, fit.omegas, fit.close.steady)
-        design = self._onset_designs.get(key)
-        if design is None:
-            if len(self._onset_designs) > 32:
-                self._onset_designs.clear()
-            design = self._onset_designs[key] = design_matrix(
-                fit.n, fit.fsd, fit.omegas, fit.support_s, fit.close.steady)
-        got = onset_fit(design, x)
-        if got is None:
-            return beta, var, math.nan
-        per_s = np.array([1.0, 1.0, fit.support_s, fit.support_s])
-        return got.beta / per_s, var * got.var_ratio, -got.u_h * fit.support_s
-
     def _component_now(self, c: Component, ws: list[RecentWindow], beta: np.ndarray,
-                       var: np.ndarray, fit: _Fit, onset_s: float = math.nan) -> ComponentNow:
+                       var: np.ndarray, fit: _Fit) -> ComponentNow:
         f = c.frequency_hz
         f_fit = fit.regressor_hz  # the phases (and their rotation) are relative to the fit's tone
         w = 2 * math.pi * f
@@ -1261,22 +1216,10 @@ class Nowcaster:
         _, g_std = combine_sensor_amplitudes(c1, s1, psi, anti)
         a_hi, a_lo, g_std = a_hi * scale, a_lo * scale, g_std * scale
         mismatch = MISMATCH_LOSS * ((abs(f - fit.regressor_hz) + f_std) * fit.support_s) ** 2
-        # A young tone's frequency reads high (onset.py): the displacement conversion's
-        # 1-sigma for a VIV-sized motion growing significantly, from its age (the onset's, if
-        # a hinge was fitted; else A over the slowest growth the data allow at GROWTH_SIGMA:
-        # no step at the threshold, and a noisy rate does not make the tone young); for a
-        # tracked component only (as the hinge).
-        g = (a_hi - a_lo) / (2 * d)
-        g_slow = g - GROWTH_SIGMA * g_std
-        f_young = 0.0
-        if (c.tracked and g_slow > 0
-                and max(np.abs(c0), default=0.0) >= self.tracker.params.amplitude_off_m):
-            f_young = young_tone_frequency_std_hz(onset_s if math.isfinite(onset_s)
-                                                  else a / g_slow)
-        a_std = math.sqrt(a_std**2 + (2.0 * a * max(f_std, f_young) / f) ** 2
-                          + (mismatch * a) ** 2 + fit.close.leak_m**2)
+        a_std = math.sqrt(a_std**2 + (2.0 * a * f_std / f) ** 2 + (mismatch * a) ** 2
+                          + fit.close.leak_m**2)
         return ComponentNow(c.key, f, f_std, c.mode_index, c.tracked, c.state,
-                            float(t_end.max()), a, a_std, g, g_std,
+                            float(t_end.max()), a, a_std, (a_hi - a_lo) / (2 * d), g_std,
                             fit.support_s, sids, tuple(np.abs(c0).tolist()),
                             fit.close.joint_hz, fit.close.unresolved_hz,
                             unresolved_modes_hz(
