@@ -666,6 +666,12 @@ class Nowcaster:
             self._noise_keys = {c.key: c.frequency_hz for c in comps}
             self._noise_df = min((sn.fsd / sn.n for sn in self._noise.values()), default=1.0)
         self._refined = {k: v for k, v in self._refined.items() if k in keys}
+        # the hints' memory: the live tracks' last amplitudes of now (a track may be a component
+        # again while it lives) and the components'; a dropped track's id never comes back.
+        # (Before, pruned only once it held more than 64 keys: a count since the start, so a
+        # replay begun later dropped a live track's hint at another update, issue 22.)
+        live = keys | set(self._track_ids)
+        self._last = {k: v for k, v in self._last.items() if k in live}
         self._plan(span)
 
     def _guard_components(self, recent: Sequence[RecentWindow], comps: Sequence[Component],
@@ -1067,10 +1073,7 @@ class Nowcaster:
             if prev is None or r.amplitude_m > prev.amplitude_m:
                 results[fit.comp] = r
         for i, r in results.items():
-            self._last[comps[i].key] = r.amplitude_m
-        if len(self._last) > 64:
-            live = {c.key for c in comps}
-            self._last = {k: v for k, v in self._last.items() if k in live}
+            self._last[comps[i].key] = r.amplitude_m  # (bounded: refresh keeps the live keys)
         return tuple(results[i] for i in sorted(results))
 
     def _refit_clipped(self, fit: _Fit, ws: list[RecentWindow], x: np.ndarray, beta: np.ndarray,
