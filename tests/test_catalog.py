@@ -708,7 +708,7 @@ def test_a_slice_that_settles_on_another_clock_correction_is_not_stitched(
     assert len(specs) == 3 and specs[1].read_start_ns * 1e-9 - a.start_unix_s < 250.0 \
         < specs[2].read_start_ns * 1e-9 - a.start_unix_s
     prev, cur = (run_slice(specs[k], spec, scans[0].channels) for k in (1, 2))
-    clock = [(sig[-1], sig2[-1]) for sig, sig2 in zip(prev.tail, cur.head)]
+    clock = [(sig.clocks, sig2.clocks) for sig, sig2 in zip(prev.tail, cur.head)]
     assert len(clock) == len(prev.tail) == len(cur.head) > 10
     for seq, late in clock:
         got = {k: (c_seq, c_late) for (k, c_seq, _), (_, c_late, _) in zip(seq, late)}

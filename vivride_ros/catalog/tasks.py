@@ -12,7 +12,7 @@ import heapq
 import math
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -375,8 +375,8 @@ class SliceResult:
 
     index: int
     rows: list[dict[str, Any]]
-    head: list[tuple[Any, ...]]  # signatures of the steps in [keep_start_s, head_end_s)
-    tail: list[tuple[Any, ...]]  # signatures of the steps in [keep_end_s, tail_end_s)
+    head: list[StepSignature]  # signatures of the steps in [keep_start_s, head_end_s)
+    tail: list[StepSignature]  # signatures of the steps in [keep_end_s, tail_end_s)
     sensor_ok_steps: dict[str, int]
     full_steps: int
     warmup_s: float
@@ -408,7 +408,44 @@ def _content(d: Any) -> tuple[Any, ...] | None:
             float(d.time_to_closure_s), float(d.time_to_comfort_limit_s))
 
 
-def signature(out: PipelineOutput, rt: Runtime, events: EventTracks | None = None) -> tuple[Any, ...]:
+class StepSignature(NamedTuple):
+    """One step's :func:`signature`, by name (a tuple: :func:`same_signatures` compares it
+    field by field, floats within :data:`SIGNATURE_REL_TOL`, everything else exactly; times are
+    integer µs). Fields that hold several values are tuples in a fixed order."""
+
+    #: the step's time, s (compared exactly) and kind
+    time_s: float
+    full_update: bool
+    is_viv: bool
+    stale: bool
+    evidence: bool
+    #: whether the node is blind (it cannot relax the advisory), and since when (µs) under a
+    #: precautionary ``blind_policy`` (None with ``hold``)
+    blind: bool
+    blind_since_us: int | None
+    #: the step's decision and the advisory in force (:func:`_content`: level, band, frequency,
+    #: amplitude, forecasts; None: none)
+    decision: tuple[Any, ...] | None
+    advisory: tuple[Any, ...] | None
+    #: per track, sorted: (state, onset µs, frequency Hz, amplitude m, mode index, the
+    #: catalogue's :meth:`~vivride_ros.catalog.steps.EventTracks.state_of`)
+    tracks: tuple[tuple[Any, ...], ...]
+    #: the advisory hold's memory (:meth:`~vivride_ros.advisory.AdvisoryHold.memory`): whether
+    #: the next fresh decision restarts it, the oldest decision that still decides something,
+    #: and the later ones as (time µs, decision)
+    hold_resume: bool
+    hold_first: tuple[Any, ...] | None
+    hold_recent: tuple[tuple[int, tuple[Any, ...] | None], ...]
+    #: the components that could restrict traffic (criticality >= MINOR_CRITICALITY), sorted:
+    #: (frequency Hz, amplitude of now m, its 1-sigma m, growth m/s, time µs, growing for s)
+    components: tuple[tuple[Any, ...], ...]
+    #: the nowcast's choices (:meth:`~vivride_ros.estimation.nowcast.Nowcaster.choices`)
+    nowcast: tuple[Any, ...]
+    #: the sensors' clock corrections (:meth:`~vivride_ros.clock.ClockOffsets.memory`)
+    clocks: tuple[Any, ...]
+
+
+def signature(out: PipelineOutput, rt: Runtime, events: EventTracks | None = None) -> StepSignature:
     """Everything of a step that later steps depend on and that a warm-up could get wrong:
     step time and kind, decision and advisory (level, band, estimate), VIV state, every track's
     state, onset time, frequency, amplitude and mode (not its id, which counts from the start)
@@ -448,21 +485,23 @@ def signature(out: PipelineOutput, rt: Runtime, events: EventTracks | None = Non
     # window's samples may still be looked up against
     p = rt.pipeline.tracker.params
     clocks = rt.pipeline.clocks.memory(float(out.time_s) - p.window_s - 2 * p.update_period_s)
-    return (float(out.time_s), out.full_update, out.is_viv, out.stale, out.evidence, blind,
-            _content(out.decision), _content(out.advisory), tracks, resume,
-            _content(recent[0][1]) if recent else None,
-            tuple((exact_time(t), _content(d)) for t, d in recent[1:]), comps,
-            rt.pipeline.nowcast.choices(), clocks)
+    return StepSignature(
+        time_s=float(out.time_s), full_update=out.full_update, is_viv=out.is_viv,
+        stale=out.stale, evidence=out.evidence, blind=blind[0], blind_since_us=blind[1],
+        decision=_content(out.decision), advisory=_content(out.advisory), tracks=tracks,
+        hold_resume=resume, hold_first=_content(recent[0][1]) if recent else None,
+        hold_recent=tuple((exact_time(t), _content(d)) for t, d in recent[1:]),
+        components=comps, nowcast=rt.pipeline.nowcast.choices(), clocks=clocks)
 
 
-def held_from_before(head: Sequence[tuple[Any, ...]]) -> bool:
+def held_from_before(head: Sequence[StepSignature]) -> bool:
     """A slice's first kept step (its :func:`signature`) is blind with no advisory in force: a
     blind node cannot relax, so the sequential replay may still hold a restriction decided
     before this slice's replay began (issue 22: the bench archive, blind throughout, holds the
     CLOSURE of a lock-in to its end, and 3 of its 8 slices ran on for it). Only a scheduling
     hint (:func:`~vivride_ros.catalog.engine.run_catalog` runs such a slice on at once, beside
     its predecessor's run-on): a run-on is exact whatever the hint says."""
-    return bool(head) and bool(head[0][5][0]) and head[0][7] is None
+    return bool(head) and bool(head[0].blind) and head[0].advisory is None
 
 
 #: Relative tolerance of the stitch's float comparison: the estimator's sums are not
@@ -481,10 +520,10 @@ def _same(a: Any, b: Any) -> bool:
     return type(a) is type(b) and a == b
 
 
-def same_signatures(a: Sequence[tuple[Any, ...]], b: Sequence[tuple[Any, ...]]) -> bool:
+def same_signatures(a: Sequence[StepSignature], b: Sequence[StepSignature]) -> bool:
     """Two runs' signatures agree: the same steps at the same times (exactly), the same states,
     levels and bands, floats within :data:`SIGNATURE_REL_TOL`."""
-    return len(a) == len(b) and all(x[0] == y[0] and _same(x, y) for x, y in zip(a, b))
+    return len(a) == len(b) and all(x.time_s == y.time_s and _same(x, y) for x, y in zip(a, b))
 
 
 #: Block layouts :meth:`_BaselineSamples.batch` looks up per batch (more: one by one).
@@ -702,8 +741,8 @@ def run_slice(spec: SliceSpec, settings: SettingsSpec, channels: list[Any]) -> S
     rt = fresh_runtime(settings)
     rec = StepRecorder(rt.pipeline.tracker.params, tuple(rt.settings["vehicles"]),
                        spec.keep_start_s, spec.keep_end_s)
-    sigs: list[tuple[Any, ...]] = []
-    tail: list[tuple[Any, ...]] = []
+    sigs: list[StepSignature] = []
+    tail: list[StepSignature] = []
     ok_steps: dict[str, int] = {}
     full = 0
     first = spec.first_full_s
