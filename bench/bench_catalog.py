@@ -39,8 +39,9 @@
    one sequential replay by the equivalence rule, and which slices the stitch ran on.
 
     .venv/bin/python bench/bench_catalog.py [--hours 1] [--slice-s 900] [--repeat 1] [--onsets 0]
-        [--reference REV] [--layout blind|seeing|both] [--scaling-only]
+        [--reference REV] [--layout blind|seeing|both] [--scaling-only] [--check]
     .venv/bin/python bench/bench_catalog.py --scaling-only   # section 1 alone, both layouts
+    .venv/bin/python bench/bench_catalog.py --scaling-only --check   # exit 1 if the rule breaks
     .venv/bin/python bench/bench_catalog.py --no-scaling --onsets 12   # section 5 alone
     .venv/bin/python bench/bench_catalog.py --clock-step
 """
@@ -161,12 +162,18 @@ def _extract(rows: list, event_rows: list) -> list:
     return extract_events(rows, event_rows, VEHICLES, 5.0, 90.0, 0.012)
 
 
-def compare(ref: tuple[list, list], got: tuple[list, list]) -> str:
+#: the comparisons that broke the equivalence rule in this run (``--check``: exit status 1)
+BROKEN: list[str] = []
+
+
+def compare(ref: tuple[list, list], got: tuple[list, list], label: str = "") -> str:
     """The equivalence rule of the catalogue's rows and events against the sequential
-    replay's, and how close they are."""
+    replay's, and how close they are (a failure is noted in :data:`BROKEN`)."""
     from vivride_ros.catalog.equivalence import compare as rule
 
     c = rule(ref[0], got[0], ref[1], got[1])
+    if not c.ok:
+        BROKEN.append(f"{label}: {c.describe()}")
     return c.describe() + (" (exact)" if c.exact else "")
 
 
@@ -271,7 +278,8 @@ def clock_step(tmp: Path) -> None:
     print(f"  sequential replay {seq_s:.1f} s; catalogue {wall:.1f} s on 2 workers, "
           f"{run.slices} slices, run on: "
           + (", ".join(f"slice {r['slice']} ({r['reason']})" for r in run.reruns) or "none"))
-    print(f"  against one replay: {compare((rows, events), (run.rows, _extract(run.rows, run.event_rows)))}")
+    print(f"  against one replay: "
+          f"{compare((rows, events), (run.rows, _extract(run.rows, run.event_rows)), 'clock step')}")
 
 
 def worker_cpu_s() -> float:
@@ -366,7 +374,16 @@ def main() -> int:
                     help="section 1 alone (1 and 2 workers per layout, the phase tables)")
     ap.add_argument("--clock-step", action="store_true",
                     help="only section 7: a sensor clock that moves within the archive")
+    ap.add_argument("--check", action="store_true",
+                    help="exit status 1 when any catalogue of the run breaks the equivalence rule")
     args = ap.parse_args()
+    code = main_sections(args)
+    if BROKEN:
+        print("equivalence rule broken: " + "; ".join(BROKEN))
+    return 1 if args.check and BROKEN else code
+
+
+def main_sections(args: argparse.Namespace) -> int:
     import os
 
     if args.clock_step:
@@ -406,7 +423,7 @@ def main() -> int:
             rows, events, seq_s = sequential(long_.parent / f"{long_.name}_reference.mcap",
                                              sensors)
             print(f"  one sequential replay of the whole archive: {seq_s:.1f} s; the 2-worker "
-                  f"catalogue against it: {compare((rows, events), catalog.last)}")  # type: ignore[attr-defined]
+                  f"catalogue against it: {compare((rows, events), catalog.last, f'{name} layout')}")  # type: ignore[attr-defined]
             phase_table("1 worker", one[-1])
             phase_table("2 workers", two[-1])
             w1 = float(np.median([r["wall_s"] for r in one]))
@@ -426,14 +443,14 @@ def main() -> int:
         ex = catalog(long_, sensors, 2, math.inf)
         print(f"\n  --slice-s inf ({layouts[0]}; one task from the start: exact by construction): "
               f"{ex['wall_s']:.1f} s; against one replay: "
-              f"{compare((rows, events), catalog.last)}")  # type: ignore[attr-defined]
+              f"{compare((rows, events), catalog.last, 'slice-s inf')}")  # type: ignore[attr-defined]
         quiet, _ = make_archive(tmp, 2 * args.hours, "quiet", events=False, layout=layouts[0])
         q1 = catalog(quiet, sensors, 1, args.slice_s)
         q2 = catalog(quiet, sensors, 2, args.slice_s)
         rows_q, events_q, _ = sequential(quiet.parent / f"{quiet.name}_reference.mcap", sensors)
         print(f"  the same length without VIV: 1 worker {q1['wall_s']:.1f} s, 2 workers "
               f"{q2['wall_s']:.1f} s ({q1['reruns']} run on): speed-up {q1['wall_s'] / q2['wall_s']:.2f}x;"
-              f" against one replay: {compare((rows_q, events_q), catalog.last)}")  # type: ignore[attr-defined]
+              f" against one replay: {compare((rows_q, events_q), catalog.last, 'without VIV')}")  # type: ignore[attr-defined]
         short, _ = make_archive(tmp, args.hours, "short", layout=layouts[0])
         print("\n2. peak RSS per worker (fresh 2-worker clusters)")
         s2 = catalog(short, sensors, 2, args.slice_s)
