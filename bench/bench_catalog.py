@@ -24,8 +24,12 @@
 5. With --onsets N: the events' hindsight dating against the truth over N seeds of the tests'
    onset archive (four simultaneous lock-ins at 0.103, 0.197, 0.328 and 0.496 Hz growing in
    60 s and decaying in 10 min, then growing in 10 min and decaying in 60 s; 4 sensors at
-   10 Hz): the error of start_unix_s and end_unix_s against the true amplitude's gate
-   crossings (target: within 30 s), per case and in all.
+   10 Hz): the error of start_unix_s and end_unix_s against three truths side by side (target:
+   within 30 s), per case and in all: the lock-in envelope's gate crossings; the lock-in alone
+   measured over the estimator window; and the mode's whole motion (the lock-in plus the mode's
+   own buffeting as the archive drew it, scenarios.truth.mode_envelope_m) measured over the
+   estimator window, its run above the gate that holds the lock-in (--onset-window: the
+   window measure, ONSET_WINDOWS; default "hann", the estimator's own window amplitude).
 
 6. With --reference REV: the per-worker rate of this tree against REV's ``vivride_ros`` (its
    ``config/`` too), alternately on the longer archive, each run a fresh 1-worker cluster in
@@ -39,7 +43,8 @@
    one sequential replay by the equivalence rule, and which slices the stitch ran on.
 
     .venv/bin/python bench/bench_catalog.py [--hours 1] [--slice-s 900] [--repeat 1] [--onsets 0]
-        [--reference REV] [--layout blind|seeing|both] [--scaling-only] [--check]
+        [--onset-window hann|rms] [--reference REV] [--layout blind|seeing|both]
+        [--scaling-only] [--check]
     .venv/bin/python bench/bench_catalog.py --scaling-only   # section 1 alone, both layouts
     .venv/bin/python bench/bench_catalog.py --scaling-only --check   # exit 1 if the rule breaks
     .venv/bin/python bench/bench_catalog.py --no-scaling --onsets 12   # section 5 alone
@@ -203,16 +208,92 @@ def catalog(path: Path, sensors: Path, workers: int, slice_s: float) -> dict[str
             "events": len(catalog.last[1]), "run": run}  # type: ignore[attr-defined]
 
 
-def onsets(seeds: int, tmp: Path) -> None:
-    """The hindsight dating of the events against the truth over ``seeds`` seeds."""
+#: --onset-window: how section 5's whole-motion truth measures the mode's motion over one
+#: estimator window (``estimator.window_s``), each value dated at the window's centre as the
+#: catalogue dates an update. "hann" (the default, chosen from the estimator's definition
+#: before any measurement): the amplitude-scaled periodic-Hann DTFT of the antinode
+#: displacement at the lock-in frequency, which is what the estimator takes as a window's
+#: amplitude of a tone (``estimation.spectrum.windowed_rows``; its linear detrend left out: it
+#: moves a 90 s window's amplitude of a tone at 0.103-0.496 Hz by <= 3.1e-5 of it), phase-coherent
+#: (the buffeting counts as far as it is coherent with the tone over the window). "rms":
+#: sqrt(2) x the rms of the displacement over the window (boxcar), phase-blind (every part of
+#: the mode's motion counts in full: an upper measure).
+ONSET_WINDOWS = {
+    "hann": "amplitude-scaled Hann DTFT at the lock-in frequency over the estimator window "
+            "(the estimator's window amplitude)",
+    "rms": "sqrt(2) x rms over the estimator window (boxcar, phase-blind)",
+}
+
+
+def window_amplitude_m(z: np.ndarray, fs_hz: float, frequency_hz: float, window_s: float,
+                       how: str = "hann") -> tuple[np.ndarray, np.ndarray]:
+    """``(t_s, amplitude_m)``: the amplitude of the real displacement ``z.real`` (m, samples at
+    ``t = i / fs_hz``) over every window of ``window_s`` that the record holds, measured as
+    :data:`ONSET_WINDOWS` ``how`` says, at the window's centre time ``t_s``."""
+    x = np.asarray(z).real
+    n = int(round(window_s * fs_hz))
+    if how == "hann":
+        w = 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(n) / n)  # periodic Hann (Harris 1978)
+        y = x * np.exp(-2j * np.pi * frequency_hz * np.arange(x.size) / fs_hz)
+        amp = 2.0 / w.sum() * np.abs(np.correlate(y, w, "valid"))
+    elif how == "rms":
+        c = np.concatenate([[0.0], np.cumsum(x * x)])
+        amp = np.sqrt(2.0 * (c[n:] - c[:-n]) / n)
+    else:
+        raise ValueError(f"--onset-window: {how!r} is not one of {sorted(ONSET_WINDOWS)}")
+    return (np.arange(amp.size) + 0.5 * n) / fs_hz, amp
+
+
+def gate_run_s(t_s: np.ndarray, amplitude_m: np.ndarray, gate_m: float,
+               t_peak_s: float) -> tuple[float, float]:
+    """The run of ``amplitude_m`` above ``gate_m`` that holds ``t_peak_s``: its first and last
+    crossing, s (linear between samples); NaN when the amplitude is not above the gate at
+    ``t_peak_s`` or the run reaches an end of the record."""
+    k = int(np.searchsorted(t_s, t_peak_s))
+    if not 0 < k < t_s.size - 1 or amplitude_m[k] <= gate_m:
+        return math.nan, math.nan
+    below = amplitude_m <= gate_m
+    before, after = np.flatnonzero(below[:k]), np.flatnonzero(below[k:])
+    if not before.size or not after.size:
+        return math.nan, math.nan
+    i, j = int(before[-1]), k + int(after[0])
+    up = t_s[i] + (t_s[i + 1] - t_s[i]) * (gate_m - amplitude_m[i]) / (
+        amplitude_m[i + 1] - amplitude_m[i])
+    down = t_s[j - 1] + (t_s[j] - t_s[j - 1]) * (amplitude_m[j - 1] - gate_m) / (
+        amplitude_m[j - 1] - amplitude_m[j])
+    return float(up), float(down)
+
+
+def truths(how: str) -> dict[str, tuple[bool, str] | None]:
+    """Section 5's truths, side by side, name -> (with the buffeting, window measure): the
+    lock-in envelope's gate crossings (the breakpoints, no window: None), the lock-in alone
+    through the window measure ``how`` (what the window alone moves), the mode's whole motion
+    through it (the lock-in plus the mode's buffeting as the archive drew it:
+    scenarios.truth.mode_envelope_m) and, a sensitivity beside the choice, the whole motion
+    through the other window measure of :data:`ONSET_WINDOWS`."""
+    other = next(k for k in ONSET_WINDOWS if k != how)
+    return {"lock-in": None, "lock-in, windowed": (False, how), "whole motion": (True, how),
+            f"whole, {other} (sens.)": (True, other)}
+
+
+def onsets(seeds: int, tmp: Path, how: str = "hann") -> None:
+    """The hindsight dating of the events against the truths (:func:`truths`) over ``seeds``
+    seeds; ``how``: the window measure of the windowed truths (:data:`ONSET_WINDOWS`)."""
+    import json
+
     from vivride_ros.estimation.evidence import amplitude_gate_m
     from vivride_ros.scenarios.archive import gate_crossings_s, lockin_breakpoints, write_archive
+    from vivride_ros.scenarios.truth import mode_envelope_m
     from vivride_ros.settings import load_node_yaml
 
     p = load_node_yaml(None).tracker
-    errs: dict[tuple[float, float, str], list[float]] = {}
+    errs: dict[tuple[float, float, str, str], list[float]] = {}
+    ambient: dict[float, list[float]] = {}
+    shift: dict[tuple[float, float, str], list[float]] = {}
     missed = 0
-    outside: list[str] = []
+    kinds = truths(how)
+    undefined: dict[str, int] = {k: 0 for k in kinds}
+    outside: dict[str, list[str]] = {k: [] for k in kinds}
     for seed in range(seeds):
         specs, t = [], 100.0
         for g, d in ((60.0, 600.0), (600.0, 60.0)):
@@ -220,33 +301,82 @@ def onsets(seeds: int, tmp: Path) -> None:
             t += g + 100.0 + d + 250.0
         a = write_archive(tmp / f"onsets_{seed}", duration_s=t, file_s=3600.0, gap_s=None,
                           fs_hz=10.0, events=specs, dead_sensor=None, seed=seed)
+        truth = json.loads(a.truth.read_text())  # type: ignore[union-attr]
         _, events, _ = sequential(a.reference, None)
         for spec in specs:
-            up, down = gate_crossings_s(lockin_breakpoints(spec),
-                                        amplitude_gate_m(spec[0], p.accel_rms_on_ms2,
-                                                         p.amplitude_on_m))
-            up, down = up + a.start_unix_s, down + a.start_unix_s
+            gate = amplitude_gate_m(spec[0], p.accel_rms_on_ms2, p.amplitude_on_m)
+            bp = lockin_breakpoints(spec)
+            up, down = gate_crossings_s(bp, gate)
+            mode_hz = next(c["mode_frequency_hz"] for c in truth["viv"]["components"]
+                           if abs(c["frequency_breakpoints"][0][1] - spec[0]) < 1e-9
+                           and abs(c["amplitude_breakpoints"][0][0] - bp[0][0]) < 1e-9)
+            crossings = {"lock-in": (up, down)}
+            z = {buff: mode_envelope_m(truth, mode_hz, buffeting=buff, analytic=True)
+                 for buff in (False, True)}
+            for name, kind in kinds.items():
+                if kind is None:
+                    continue
+                tw, amp = window_amplitude_m(z[kind[0]], truth["fs_hz"], spec[0], p.window_s,
+                                             kind[1])
+                crossings[name] = gate_run_s(tw, amp, gate, 0.5 * (bp[1][0] + bp[2][0]))
+                if name == "whole motion":
+                    quiet = ((tw >= max(bp[0][0] - 200.0, tw[0]))
+                             & (tw <= bp[0][0] - 0.5 * p.window_s))
+                    ambient.setdefault(spec[0], []).append(float(np.median(amp[quiet])))
+            for w in ("start", "end"):
+                i = 0 if w == "start" else 1
+                shift.setdefault((spec[0], spec[3] if i == 0 else spec[5], w), []).append(
+                    crossings["whole motion"][i] - crossings["lock-in"][i])
             mine = [e for e in events if abs(e["frequency_hz"] - spec[0]) < 0.003
-                    and abs(e["start_unix_s"] - up) < 300.0]
+                    and abs(e["start_unix_s"] - (up + a.start_unix_s)) < 300.0]
             if len(mine) != 1:
                 missed += 1
                 continue
-            for what, ramp, err in (("start", spec[3], mine[0]["start_unix_s"] - up),
-                                    ("end", spec[5], mine[0]["end_unix_s"] - down)):
-                errs.setdefault((spec[0], ramp, what), []).append(err)
-                if abs(err) > 30.0:
-                    outside.append(f"seed {seed}, {spec[0]:.3f} Hz {what} ({ramp:.0f} s): "
-                                   f"{err:+.1f} s")
-    print(f"\n5. hindsight dating over {seeds} seeds (error against the truth's gate crossing, s)")
-    every = [e for v in errs.values() for e in v]
-    for (f, ramp, what), v in sorted(errs.items()):
-        print(f"  {f:.3f} Hz, {what} ({'growth' if what == 'start' else 'decay'} {ramp:.0f} s): "
-              f"mean {np.mean(v):+.1f}, worst {max(v, key=abs):+.1f}")
-    inside = sum(abs(e) <= 30.0 for e in every)
-    print(f"  all: {inside} of {len(every)} within 30 s, worst {max(every, key=abs):+.1f} s, "
-          f"rms {math.sqrt(np.mean(np.square(every))):.1f} s; events not found: {missed}")
-    for line in outside:
-        print(f"  beyond 30 s: {line}")
+            for name, (t_up, t_down) in crossings.items():
+                for what, ramp, err in (
+                        ("start", spec[3], mine[0]["start_unix_s"] - a.start_unix_s - t_up),
+                        ("end", spec[5], mine[0]["end_unix_s"] - a.start_unix_s - t_down)):
+                    if not math.isfinite(err):
+                        undefined[name] += 1
+                        continue
+                    errs.setdefault((spec[0], ramp, what, name), []).append(err)
+                    if abs(err) > 30.0:
+                        outside[name].append(f"seed {seed}, {spec[0]:.3f} Hz {what} "
+                                             f"({ramp:.0f} s): {err:+.1f} s")
+    print(f"\n5. hindsight dating over {seeds} seeds (error of start_unix_s / end_unix_s "
+          f"against each truth's gate crossing, s; within 30 s: count)")
+    print(f"  windowed truths: {ONSET_WINDOWS[how]} (--onset-window {how}; window "
+          f"{p.window_s:g} s, dated at its centre); whole motion: the lock-in plus the mode's "
+          f"buffeting as the archive drew it (scenarios.truth.mode_envelope_m); its crossings: "
+          f"the run above the gate that holds the lock-in's hold")
+    for f in sorted(ambient):
+        v = ambient[f]
+        g = amplitude_gate_m(f, p.accel_rms_on_ms2, p.amplitude_on_m)
+        print(f"  {f:.3f} Hz: gate {100 * g:.2f} cm; the mode's windowed ambient amplitude "
+              f"before its lock-ins (median of each quiet stretch) "
+              f"{100 * min(v):.2f}-{100 * max(v):.2f} cm")
+    keys = sorted({k[:3] for k in errs})
+    head = "  ".join(f"{n:>22s}" for n in kinds)
+    print(f"  {'case':32s}{head}   whole - lock-in truth, mean [range]")
+    for f, ramp, what in keys:
+        cells = []
+        for name in kinds:
+            v = errs.get((f, ramp, what, name), [])
+            cells.append(f"{sum(abs(e) <= 30.0 for e in v):2d}/{len(v):2d} {np.mean(v):+6.1f} "
+                         f"{max(v, key=abs):+6.1f}" if v else f"{'-':>22s}")
+        sh = [x for x in shift[(f, ramp, what)] if math.isfinite(x)]
+        print(f"  {f:.3f} Hz {what:5s} ({'growth' if what == 'start' else 'decay'} "
+              f"{ramp:3.0f} s)    " + "  ".join(f"{c:>22s}" for c in cells)
+              + (f"   {np.mean(sh):+6.1f} [{min(sh):+.1f}, {max(sh):+.1f}]" if sh else ""))
+    print(f"  {'':32s}" + "  ".join(f"{'in/of  mean  worst':>22s}" for _ in kinds))
+    for name in kinds:
+        every = [e for k, v in errs.items() if k[3] == name for e in v]
+        print(f"  {name}: {sum(abs(e) <= 30.0 for e in every)} of {len(every)} within 30 s, "
+              f"worst {max(every, key=abs):+.1f} s, rms {math.sqrt(np.mean(np.square(every))):.1f}"
+              f" s; truth undefined {undefined[name]}" if every else f"  {name}: nothing")
+        for line in outside[name]:
+            print(f"    beyond 30 s: {line}")
+    print(f"  events not found: {missed}")
 
 
 def clock_step(tmp: Path) -> None:
@@ -363,6 +493,9 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=1, help="alternating 1/2-worker pairs")
     ap.add_argument("--onsets", type=int, default=0, metavar="N",
                     help="also date the onset archive's events over N seeds (section 5)")
+    ap.add_argument("--onset-window", choices=sorted(ONSET_WINDOWS), default="hann",
+                    help="section 5: how the windowed truths measure the motion over the "
+                    "estimator window (ONSET_WINDOWS; default hann, the estimator's own)")
     ap.add_argument("--reference", metavar="REV", default=None,
                     help="also compare the per-worker rate with REV's code (section 6)")
     ap.add_argument("--no-scaling", action="store_true",
@@ -396,7 +529,7 @@ def main_sections(args: argparse.Namespace) -> int:
         tmp = Path(d)
         if args.no_scaling:
             if args.onsets:
-                onsets(args.onsets, tmp)
+                onsets(args.onsets, tmp, args.onset_window)
             if args.reference:
                 long_, sensors = make_archive(tmp, 2 * args.hours, "long", layout=args.layout
                                               if args.layout != "both" else "blind")
@@ -478,7 +611,7 @@ def main_sections(args: argparse.Namespace) -> int:
                   f"on this machine's 2 workers {_dur(YEAR_S / rate / (w1 / w2))}; "
                   f"10 bridge-years on 64 cores {_dur(10 * YEAR_S / (rate * 64))}")
         if args.onsets:
-            onsets(args.onsets, tmp)
+            onsets(args.onsets, tmp, args.onset_window)
         if args.reference:
             against_reference(args.reference, long_, sensors, args.slice_s, args.repeat, tmp)
     print(f"load average {os.getloadavg()[0]:.1f} at the end")

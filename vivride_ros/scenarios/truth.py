@@ -246,7 +246,8 @@ def joint_crossing_scale(comfort: Comfort, cfg: Any, tones: Sequence[tuple[float
 MODE_BAND_REL = 0.1
 
 
-def mode_envelope_m(truth: Mapping[str, Any], mode_frequency_hz: float) -> np.ndarray:
+def mode_envelope_m(truth: Mapping[str, Any], mode_frequency_hz: float, *,
+                    buffeting: bool = True, analytic: bool = False) -> np.ndarray:
     """The whole motion of one bridge mode at its antinode, m, at every sample (``t = i /
     fs_hz``): the Hilbert envelope of its displacement, the VIV components of that mode plus
     the mode's own buffeting (the truth's VIV timeline leaves the buffeting out), as issue 21's
@@ -257,7 +258,12 @@ def mode_envelope_m(truth: Mapping[str, Any], mode_frequency_hz: float) -> np.nd
     same stream, the same draws; periodic over the record, so its analytic signal by the FFT
     is exact); the VIV's analytic displacement is ``-i A(t) e^{i phi(t)}`` from the
     breakpoints and ``phase_rad``. The mode is the one within 1e-9 Hz of
-    ``mode_frequency_hz``; its buffeting, its response within ``MODE_BAND_REL`` of it."""
+    ``mode_frequency_hz``; its buffeting, its response within ``MODE_BAND_REL`` of it.
+
+    ``buffeting=False``: the VIV components alone (the truth's lock-in envelope, for
+    comparison); ``analytic=True``: the complex analytic displacement ``z`` itself, m (its real
+    part the antinode displacement, its modulus the envelope), for a window measure of it
+    (bench/bench_catalog.py's whole-motion onset truth)."""
     from scipy.signal import hilbert
 
     from vivride_ros.scenarios.synth import PiecewiseCurve, _resonator_response, _shaped_noise
@@ -265,7 +271,7 @@ def mode_envelope_m(truth: Mapping[str, Any], mode_frequency_hz: float) -> np.nd
     n, fs = int(truth["n_samples"]), float(truth["fs_hz"])
     t = np.arange(n) / fs
     z = np.zeros(n, dtype=complex)
-    buff = truth.get("buffeting")
+    buff = truth.get("buffeting") if buffeting else None
     if buff:
         rng = np.random.default_rng(np.random.SeedSequence(int(truth["seed"])).spawn(6)[0])
         freqs = np.fft.rfftfreq(n, 1.0 / fs)
@@ -284,4 +290,4 @@ def mode_envelope_m(truth: Mapping[str, Any], mode_frequency_hz: float) -> np.nd
         phi = c["phase_rad"] + 2 * np.pi * PiecewiseCurve.from_breakpoints(
             c["frequency_breakpoints"], c["envelope"]).integral(t)
         z += -1j * a * np.exp(1j * phi)
-    return np.abs(z)
+    return z if analytic else np.abs(z)
