@@ -35,7 +35,7 @@ import numpy as np
 
 from ..bag.cdr_fast import decode_stamped_vector_rows
 from ..clock import take_each
-from .stats import moment_rows, spacing_of
+from .stats import moment_rows, rotated, spacing_of, spacing_rows
 
 if TYPE_CHECKING:
     from .ingest import Anemometer, WindInput
@@ -139,22 +139,17 @@ def flush_joint(inp: WindInput, ready: list[Anemometer], max_component_mps: floa
         for a, (i, j) in zip(ready, spans):
             inp._judge(a, t[i:j], v[i:j], r[i:j])
         return True
-    # east/north/up (stats.earth_components, each anemometer's azimuth) and their products
+    # east/north/up (stats.earth_components: each anemometer's azimuth) and their products
     angles = [math.radians(a.config.azimuth_deg) for a in ready]
     s = np.repeat(np.array([math.sin(x) for x in angles]), counts)
     c = np.repeat(np.array([math.cos(x) for x in angles]), counts)
-    vx, vy = v[:, 0], v[:, 1]
-    vals = moment_rows(vx * s - vy * c, vx * c + vy * s, v[:, 2])
+    vals = moment_rows(*rotated(v[:, 0], v[:, 1], v[:, 2], s, c))
     # the rings' prefix sums of the new samples and their spacing (WindRing.append), for all at
     # once where every anemometer has as many (the usual), else each on its own
     m, n = len(ready), counts[0]
     if counts == [n] * m:
         sums = np.cumsum(vals.reshape(6, m, n), axis=2).reshape(6, -1)
-        tail = t.reshape(m, n)[:, -65:]
-        gaps = np.sort(np.diff(tail, axis=1), axis=1)
-        h = gaps.shape[1] // 2
-        spacing = ((gaps[:, h] if gaps.shape[1] % 2 else (gaps[:, h - 1] + gaps[:, h]) / 2.0)
-                   .tolist() if n >= 3 else [math.nan] * m)
+        spacing = spacing_rows(t.reshape(m, n)) if n >= 3 else [math.nan] * m
     else:
         sums = np.empty_like(vals)
         for i, j in spans:

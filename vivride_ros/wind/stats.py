@@ -89,10 +89,15 @@ def earth_components(vx: np.ndarray, vy: np.ndarray, vz: np.ndarray, azimuth_deg
     """(east, north, up), m/s, of velocities measured in an anemometer frame whose +x axis has
     the bearing ``azimuth_deg`` (clockwise from north; z up, right-handed)."""
     a = math.radians(azimuth_deg)
-    s, c = math.sin(a), math.cos(a)
-    vx = np.asarray(vx, dtype=float)
-    vy = np.asarray(vy, dtype=float)
-    return vx * s - vy * c, vx * c + vy * s, np.asarray(vz, dtype=float)
+    return rotated(np.asarray(vx, dtype=float), np.asarray(vy, dtype=float),
+                   np.asarray(vz, dtype=float), math.sin(a), math.cos(a))
+
+
+def rotated(vx: np.ndarray, vy: np.ndarray, vz: np.ndarray, sin_az: float | np.ndarray,
+            cos_az: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`earth_components` given the sine and cosine of the bearing: scalars, or one per
+    sample (several anemometers' samples at once, :mod:`~vivride_ros.wind.joint`)."""
+    return vx * sin_az - vy * cos_az, vx * cos_az + vy * sin_az, vz
 
 
 def direction_from_deg(east_mps: float, north_mps: float) -> float:
@@ -175,6 +180,14 @@ def spacing_of(t: np.ndarray) -> float:
     """The median spacing of the newest (at most 64) of stamps ``t`` (at least 3), s: a ring's
     :attr:`~vivride_ros.wind.ingest.WindRing.spacing_s` after they are appended."""
     return _median(np.diff(t[-65:]))
+
+
+def spacing_rows(t: np.ndarray) -> list[float]:
+    """:func:`spacing_of` of each row of ``t`` (m, k), k >= 3, s: the same values (the same
+    sort and middle), for several anemometers at once."""
+    gaps = np.sort(np.diff(t[:, -65:], axis=1), axis=1)
+    h = gaps.shape[1] // 2
+    return (gaps[:, h] if gaps.shape[1] % 2 else (gaps[:, h - 1] + gaps[:, h]) / 2.0).tolist()
 
 
 def moment_rows(e: np.ndarray, n: np.ndarray, u: np.ndarray) -> np.ndarray:
