@@ -118,13 +118,11 @@ def health_text(h: HealthInputs, win: WindStats, ten: WindStats) -> tuple[str, d
             msg += f"; samples cover {win.coverage:.0%} of the window"
     c = h.counters
     if h.refused:
-        level = "WARN" if level == "OK" else level
         msg += (f"; {h.refused} message(s) refused since the last update (decode "
                 f"{c['decode_errors']}, stamp {c['stamp_rejected']}, implausible "
                 f"{c['implausible']}, late or repeated {c['out_of_order']} in all)")
     if h.silence is not None:
         a, b = h.silence
-        level = "WARN" if level == "OK" else level
         msg += f"; no wind sample for {b - a:.0f} s ({a:.1f} to {b:.1f} s) since the last report"
     values: dict[str, Any] = {"kind": "anemometer", **c, "topic": h.topic, "type": h.type_name,
                               # (recorded and reported, not used: docs/wind.md "Height")
@@ -138,9 +136,21 @@ def health_text(h: HealthInputs, win: WindStats, ten: WindStats) -> tuple[str, d
         values[f"{tag}speed_mps"] = f"{s.speed_mps:.2f}"
         values[f"{tag}direction_deg"] = f"{s.direction_deg:.1f}"
         values[f"{tag}turbulence_intensity"] = f"{s.turbulence_intensity:.3f}"
-    _, msg = with_clock_status(level, msg, h.clock)  # (as an accelerometer's)
+    # (as an accelerometer's; its text depends on the level only by STALE, which neither a
+    # refusal nor a silence changes: the level itself is health_level's)
+    _, msg = with_clock_status(level, msg, h.clock)
     values.update(h.clock.values())
     return msg, values
+
+
+def health_level(h: HealthInputs, win: WindStats) -> str:
+    """An anemometer's health level at one update (OK, WARN, STALE, or its clock's ERROR): WARN
+    at least when input was refused or a silence went unseen since the last report; its clock
+    taken in as an accelerometer's (:func:`~vivride_ros.clock.with_clock_status`)."""
+    level, _ = _health_level(h, win)
+    if (h.refused or h.silence is not None) and level == "OK":
+        level = "WARN"
+    return with_clock_status(level, "", h.clock)[0]
 
 
 @dataclass(frozen=True)
@@ -347,11 +357,7 @@ class WindMonitor:
                          a.type_name or "unknown", a.config.height_m,
                          self.input.clocks[a.config.id].status(a.config.id),
                          self._silence(a, prev_s))
-        level, _ = _health_level(h, win)
-        if (refused or h.silence is not None) and level == "OK":
-            level = "WARN"
-        level, _ = with_clock_status(level, "", h.clock)
-        return AnemometerReport(a.config.id, level, win, ten, h)
+        return AnemometerReport(a.config.id, health_level(h, win), win, ten, h)
 
     def _watch(self, now_s: float, deck: WindStats) -> tuple[Watch, ...]:
         """The watches at ``now_s``: windows that hold the deck wind, or held it within
