@@ -63,7 +63,6 @@ from vivride_ros.estimation.closemodes import (
     split_peak,
 )
 from vivride_ros.estimation.detector import (
-    DOMINANCE_HALF_BINS,
     clip_spikes,
     HANN3_EFFICIENCY,
     band_bins_n,
@@ -81,12 +80,19 @@ from vivride_ros.estimation.guard import (
 )
 from vivride_ros.estimation.modeshape import match_mode
 from vivride_ros.estimation.saturation import harmonic_order, masked_fit
+from vivride_ros.estimation.noise_spectra import (
+    NoiseGroup,
+    SensorNoise as _SensorNoise,
+    estimator_variance,  # noqa: F401 (re-exported: the per-sensor formula)
+    estimator_variance_rows,
+    reexclude,
+    sensors_noise,
+    total_variance_rows,
+)
 from vivride_ros.estimation.peaks import peak_exclusions
 from vivride_ros.estimation.spectrum import (
-    MAD_NORMAL_SCALE,
     block_mean_gain,
     hann_interpolate,
-    median,
     noise_floor_power,
     windowed_rows,
 )
@@ -313,48 +319,9 @@ class _Fit:
 class _Design:
     rows: np.ndarray
     h2: dict[int, np.ndarray] = field(default_factory=dict)  # grid length -> |H|^2
-    var: dict[tuple[str, int], np.ndarray] = field(default_factory=dict)  # h2 @ the raw spectrum
+    #: (noise group, spectra version) -> h2 @ the group's raw spectra (rows, sensors)
+    var: dict[tuple[int, int], np.ndarray] = field(default_factory=dict)
     var_handled: dict[tuple, np.ndarray] = field(default_factory=dict)  # ... less handled peaks
-
-
-@dataclass
-class _SensorNoise:
-    """One sensor's noise spectrum from the long window (refreshed every ``NOISE_EVERY`` updates).
-
-    ``psd``: two-sided PSD on the window's rfft grid with every component's peak bins replaced
-    by the level around them; ``peaks``: per component key, (bins, excess PSD) of its peak, which
-    counts as noise for the fits that do not hold that component.
-    """
-
-    psd: np.ndarray
-    n: int
-    fsd: float
-    clip: tuple[float, float]
-    peaks: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
-    raw: np.ndarray = field(default_factory=lambda: np.zeros(0))  # psd before any exclusion
-
-    def exclude(self, peaks_hz: Mapping[int, float]) -> None:
-        """Take out of ``psd`` the peaks at ``peaks_hz`` (component key -> frequency, Hz: every
-        peak to be out, those excluded before included), interpolated from the bins just
-        outside, keeping each one's excess in ``peaks``. ``psd`` is rebuilt from ``raw`` over
-        all of them at once, so where peaks overlap each holds the same excess (an incremental
-        exclusion put a moved peak back into bins another one had re-interpolated since, leaving
-        a VIV peak in the noise: a 1-sigma 8x too large)."""
-        df = self.fsd / self.n
-        k = np.arange(len(self.raw))
-        sel = {key: np.abs(k - f / df) <= DOMINANCE_HALF_BINS for key, f in peaks_hz.items()}
-        bad = np.zeros(len(self.raw), dtype=bool)
-        for m in sel.values():
-            bad |= m
-        self.psd = self.raw.copy()
-        self.peaks = {}
-        if not bad.any() or bad.all():
-            return
-        self.psd[bad] = np.interp(k[bad], k[~bad], self.raw[~bad])
-        for key, m in sel.items():
-            idx = np.flatnonzero(m)
-            if idx.size:
-                self.peaks[key] = (idx, np.maximum(self.raw[idx] - self.psd[idx], 0.0))
 
 
 #: The noise spectra are recomputed every this many full updates (they change slowly: 1 min),
@@ -420,21 +387,6 @@ def recent_peaks(windows: Sequence[RecentWindow], band_hz: tuple[float, float], 
     return out
 
 
-def sensor_noise(x: np.ndarray, fsd: float, components: Sequence[Component],
-                 clip: tuple[float, float]) -> _SensorNoise:
-    """Noise spectrum of one sensor's window ``x`` (see :class:`_SensorNoise`).
-
-    From the amplitude-scaled Hann periodogram (a white noise of variance ``s^2`` reads
-    ``6 s^2 / n`` per bin, so ``S = P n / (6 fsd)``); the bins within ``DOMINANCE_HALF_BINS`` of
-    each component are interpolated from the bins just outside, their excess kept apart.
-    """
-    n = len(x)
-    raw = hann_periodogram(np.clip(x, *clip)) * (n / (6.0 * fsd))
-    noise = _SensorNoise(raw.copy(), n, fsd, clip, raw=raw)
-    noise.exclude({c.key: c.frequency_hz for c in components})
-    return noise
-
-
 def _despike(x: np.ndarray) -> np.ndarray:
     """Rows of ``x`` with isolated spikes clipped (:func:`~vivride_ros.estimation.detector.
     clip_spikes`, 10 robust sigmas of the row itself, so a growing tone is never clipped by an
@@ -450,46 +402,9 @@ def _despike(x: np.ndarray) -> np.ndarray:
     return x
 
 
-def hann_periodogram(x: np.ndarray) -> np.ndarray:
-    """Amplitude-scaled Hann periodogram ``|rfft(detrended x w) 2 / sum w|^2``."""
-    rows, scale = windowed_rows(x[None, :])
-    return np.abs(np.fft.rfft(rows[0]) * scale) ** 2
-
-
 def response_power(rows: np.ndarray, n_grid: int) -> np.ndarray:
     """``|H(f_k)|^2`` of each row (a linear estimator ``row @ x``) on the ``n_grid`` rfft grid."""
     return np.abs(np.fft.rfft(rows, n=n_grid, axis=1)) ** 2
-
-
-def estimator_variance(h2: np.ndarray, noise: _SensorNoise, handled: Collection[int],
-                       total: np.ndarray | None = None) -> np.ndarray:
-    """Variance of each estimator with response power ``h2`` for a sensor's noise.
-
-    ``var = int S(f) |H(f)|^2 df = 2 sum_k S(f_k) |H(f_k)|^2 df`` over the one-sided grid (real
-    rows), ``S`` the sensor's whole spectrum with the peak bins of the components in
-    ``handled`` (fitted by this estimator, or the same motion) at the background level around
-    them (each bin once, where peaks overlap): leakage through the estimator's sidelobes
-    (its newest end is abrupt) is included, and so are the other components' peaks.
-    ``total``: ``h2 @ noise.raw``, if already known.
-    """
-    df = noise.fsd / noise.n
-    var = (h2 @ noise.raw) if total is None else total  # (not changed in place)
-    # the handled peaks' bins, each once: neighbouring components' peaks overlap (the same
-    # motion seen by a tracked mode and a short-window peak), and subtracting a shared bin's
-    # excess twice drove the variance to zero, i.e. an infinite weight for that sensor
-    # (per bin the largest excess any of them holds: all the same where they overlap)
-    peaks = [noise.peaks[key] for key in handled if key in noise.peaks]
-    if len(peaks) == 1:  # one peak: its bins are distinct and ascending, its excess >= 0
-        idx, ex = peaks[0]
-        nz = ex != 0
-        var = var - h2[:, idx[nz]] @ ex[nz]
-    elif peaks:
-        excess = np.zeros(h2.shape[1])
-        for idx, ex in peaks:
-            np.maximum.at(excess, idx, ex)
-        u = np.flatnonzero(excess)
-        var = var - h2[:, u] @ excess[u]
-    return 2.0 * np.maximum(var, 0.0) * df
 
 
 def design_matrix(n: int, fsd: float, omegas: tuple[float, ...], support_s: float,
@@ -562,6 +477,7 @@ class Nowcaster:
         self.components: list[Component] = []
         self._fits: list[_Fit] = []
         self._noise: dict[str, _SensorNoise] = {}
+        self._noise_groups: list[NoiseGroup] = []  # the same spectra stacked by (n, fsd)
         self._noise_version = 0  # bumped whenever a spectrum or its excluded peaks change
         self._raw_version = 0  # bumped when the spectra are recomputed
         self._refreshes = 0
@@ -676,18 +592,14 @@ class Nowcaster:
                  > self._noise_df]
         if not stale_noise and moved:  # a new component, or one whose peak has moved
             self._noise_keys = {**self._noise_keys, **{c.key: c.frequency_hz for c in moved}}
-            for sn in self._noise.values():
-                sn.exclude(self._noise_keys)  # the spectrum itself (``raw``) is unchanged
+            # (the spectra themselves, ``raw``, are unchanged)
+            reexclude(self._noise_groups, self._noise, self._noise_keys)
             self._noise_version += 1  # the variances less the handled peaks change with them
-        if stale_noise:
-            self._noise = {}
-            for w in long_windows:
-                if len(w.x) < 16:
-                    continue
-                med = median(w.x)
-                mad = median(np.abs(w.x - med)) * MAD_NORMAL_SCALE
-                clip = (med - 10 * mad, med + 10 * mad) if mad > 0 else (-math.inf, math.inf)
-                self._noise[w.sid] = sensor_noise(w.x, w.fsd, comps, clip)
+        if stale_noise:  # one stacked periodogram per window length and rate
+            last = {w.sid: w for w in long_windows if len(w.x) >= 16}  # (a sensor's last one)
+            self._noise, self._noise_groups = sensors_noise(
+                [(sid, w.x, w.fsd) for sid, w in last.items()],
+                {c.key: c.frequency_hz for c in comps})
             self._noise_version += 1
             self._raw_version += 1
             self._noise_keys = {c.key: c.frequency_hz for c in comps}
@@ -913,25 +825,32 @@ class Nowcaster:
                                                                   close.steady))
                 fit = _Fit(i, n, fsd, t, design.rows, regressor_hz=hz[i], close=close,
                            omegas=omegas)
-                for sid, sn in self._noise.items():
-                    if sn.fsd != fsd or sn.n < n:
-                        continue
-                    if sn.n not in design.h2:
-                        design.h2[sn.n] = response_power(design.rows, sn.n)
-                    vkey = (sid, self._raw_version)
-                    if vkey not in design.var:  # h2 @ (the sensor's whole spectrum)
-                        if len(design.var) > 64:
-                            design.var.clear()
-                        design.var[vkey] = design.h2[sn.n] @ sn.raw
-                    hkey = (sid, self._noise_version, tuple(sorted(k for k in handled
-                                                                   if k in sn.peaks)))
-                    if hkey not in design.var_handled:
-                        if len(design.var_handled) > 64:
-                            design.var_handled.clear()
-                        design.var_handled[hkey] = estimator_variance(
-                            design.h2[sn.n], sn, hkey[2], design.var[vkey])
-                    fit.var[sid] = design.var_handled[hkey]
+                for gi, g in enumerate(self._noise_groups):
+                    if g.fsd == fsd and g.n >= n:
+                        fit.var.update(zip(g.sids, self._group_variance(design, gi, g, handled).T))
                 self._fits.append(fit)
+
+    def _group_variance(self, design: _Design, gi: int, group: NoiseGroup,
+                        handled: Collection[int]) -> np.ndarray:
+        """The noise variance (rows, sensors) of ``design``'s estimator rows at the sensors of
+        noise group ``gi`` (:func:`~vivride_ros.estimation.noise_spectra.
+        estimator_variance_rows`), the peaks of the components in ``handled`` (keys) not noise;
+        cached per design on the spectra's versions."""
+        if group.n not in design.h2:
+            design.h2[group.n] = response_power(design.rows, group.n)
+        h2 = design.h2[group.n]
+        vkey = (gi, self._raw_version)
+        if vkey not in design.var:  # h2 @ (the sensors' whole spectra)
+            if len(design.var) > 64:
+                design.var.clear()
+            design.var[vkey] = total_variance_rows(h2, group)
+        hkey = (gi, self._noise_version, tuple(sorted(k for k in handled if k in group.peaks)))
+        if hkey not in design.var_handled:
+            if len(design.var_handled) > 64:
+                design.var_handled.clear()
+            design.var_handled[hkey] = estimator_variance_rows(h2, group, hkey[2],
+                                                               design.var[vkey])
+        return design.var_handled[hkey]
 
     def _component_arrays(self) -> tuple[list[float], list[float], list[int]]:
         """The components' frequencies (Hz), accelerations of their amplitude hints (m/s^2,
