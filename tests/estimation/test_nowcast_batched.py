@@ -182,3 +182,55 @@ def test_a_peak_over_the_whole_grid_or_none_leaves_the_spectrum() -> None:
         h2 = np.ones((2, g.raw.shape[1]))
         want = np.stack([2.0 * np.maximum(h2 @ r, 0.0) * (10.0 / 16) for r in g.raw], axis=1)
         assert _same(estimator_variance_rows(h2, g, [1]), want)
+
+
+def _old_recent_peaks(windows, band_hz, max_peaks, min_ratio):  # noqa: ANN001, ANN202
+    """58fa036's ``nowcast.recent_peaks`` (one spectrum per call)."""
+    from vivride_ros.estimation.detector import (
+        HANN3_EFFICIENCY, band_bins_n, find_peaks, frequency_std_hz)
+    from vivride_ros.estimation.peaks import peak_exclusions
+    from vivride_ros.estimation.spectrum import hann_interpolate, noise_floor_power
+
+    if not windows:
+        return []
+    groups: dict = {}
+    for w in windows:
+        groups.setdefault((len(w.x), w.fsd), []).append(w)
+    (n, fsd), ws = max(groups.items(), key=lambda kv: (len(kv[1]), kv[0][0]))
+    rows, scale = windowed_rows(np.stack([w.x for w in ws]))
+    spec = np.fft.rfft(rows, axis=1) * scale
+    total = (spec.real**2 + spec.imag**2).sum(axis=0)
+    df = fsd / n
+    lo, hi = band_bins_n(df, len(total), band_hz)
+    ks = find_peaks(total, lo, hi, max_peaks, min_ratio)
+    if not ks:
+        return []
+    floor = noise_floor_power(total, lo, hi, peak_exclusions(ks))
+    mag = np.sqrt(total)
+    out = []
+    for k in ks:
+        delta, amp = hann_interpolate(float(mag[k - 1]), float(mag[k]), float(mag[k + 1]))
+        snr = float(total[k] / floor) if floor > 0 else math.inf
+        f = (k + delta) * df
+        amp_m = amp / math.sqrt(len(ws)) / (2 * math.pi * f) ** 2 if f > 0 else 0.0
+        out.append((f, frequency_std_hz(snr, n / fsd, HANN3_EFFICIENCY), amp_m))
+    return out
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_recent_peaks_from_a_shared_spectrum_equal_the_per_search_ones(seed: int) -> None:
+    """One spectrum serves the band's and the guard band's searches of a refresh: each search's
+    peaks equal the old per-call ones, from the windows or from the shared spectrum."""
+    from vivride_ros.estimation.nowcast import recent_peaks, recent_spectrum
+    from vivride_ros.estimation.tracker import RecentWindow
+
+    windows, _ = _windows(seed)
+    ws = [RecentWindow(sid, np.nan_to_num(x), fsd, fsd, 1, 0.0, None, 0.0, None)
+          for sid, x, fsd in windows]
+    spectrum = recent_spectrum(ws)
+    for band, most, ratio in (((0.1, 1.0), 5, 10.0), ((1.0, 4.0), 3, 20.0), ((0.0, 9.0), 8, 2.0)):
+        want = _old_recent_peaks(ws, band, most, ratio)
+        assert recent_peaks(ws, band, most, ratio) == want
+        assert recent_peaks(spectrum, band, most, ratio) == want
+    assert recent_peaks([], (0.1, 1.0), 5, 10.0) == [] == recent_peaks(None, (0.1, 1.0), 5, 10.0)

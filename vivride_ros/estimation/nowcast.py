@@ -351,25 +351,49 @@ MINOR_FRACTION = 0.2
 REFINE_CYCLES = 0.15
 
 
-def recent_peaks(windows: Sequence[RecentWindow], band_hz: tuple[float, float], max_peaks: int,
-                 min_ratio: float) -> list[tuple[float, float, float]]:
-    """Spectral peaks of recent windows: ``(frequency_hz, frequency_std_hz, amplitude_m)``,
-    strongest first (amplitude: the rms over the sensors of their displacement amplitudes, a
-    rough hint).
+@dataclass(frozen=True)
+class RecentSpectrum:
+    """The Hann power spectra of recent windows summed over the sensors of the most common
+    (length, rate) (:func:`recent_spectrum`): ``total`` (one-sided bins, (m/s^2)^2), the
+    windows' ``n`` samples at ``fsd`` Hz, over ``sensors`` sensors."""
 
-    Hann spectra summed over the sensors of the most common (length, rate), peak picking as the
-    tracker's (:func:`~vivride_ros.estimation.detector.find_peaks`), Hann 3-point interpolation
-    (Grandke 1983) and the Cramer-Rao-form frequency uncertainty of the window's length.
-    """
+    total: np.ndarray
+    n: int
+    fsd: float
+    sensors: int
+
+
+def recent_spectrum(windows: Sequence[RecentWindow]) -> RecentSpectrum | None:
+    """The summed Hann spectrum of ``windows`` that :func:`recent_peaks` searches (None for no
+    windows): one stacked rfft, shared by the searches of one refresh (the band, the guard
+    band)."""
     if not windows:
-        return []
+        return None
     groups: dict[tuple[int, float], list[RecentWindow]] = {}
     for w in windows:
         groups.setdefault((len(w.x), w.fsd), []).append(w)
     (n, fsd), ws = max(groups.items(), key=lambda kv: (len(kv[1]), kv[0][0]))
     rows, scale = windowed_rows(np.stack([w.x for w in ws]))
     spec = np.fft.rfft(rows, axis=1) * scale
-    total = (spec.real**2 + spec.imag**2).sum(axis=0)
+    return RecentSpectrum((spec.real**2 + spec.imag**2).sum(axis=0), n, fsd, len(ws))
+
+
+def recent_peaks(windows: Sequence[RecentWindow] | RecentSpectrum | None,
+                 band_hz: tuple[float, float], max_peaks: int,
+                 min_ratio: float) -> list[tuple[float, float, float]]:
+    """Spectral peaks of recent windows: ``(frequency_hz, frequency_std_hz, amplitude_m)``,
+    strongest first (amplitude: the rms over the sensors of their displacement amplitudes, a
+    rough hint). ``windows``: the windows, or their :func:`recent_spectrum`.
+
+    Hann spectra summed over the sensors of the most common (length, rate), peak picking as the
+    tracker's (:func:`~vivride_ros.estimation.detector.find_peaks`), Hann 3-point interpolation
+    (Grandke 1983) and the Cramer-Rao-form frequency uncertainty of the window's length.
+    """
+    sp = (windows if windows is None or isinstance(windows, RecentSpectrum)
+          else recent_spectrum(windows))
+    if sp is None:
+        return []
+    total, n, fsd = sp.total, sp.n, sp.fsd
     df = fsd / n
     lo, hi = band_bins_n(df, len(total), band_hz)
     ks = find_peaks(total, lo, hi, max_peaks, min_ratio)
@@ -382,7 +406,7 @@ def recent_peaks(windows: Sequence[RecentWindow], band_hz: tuple[float, float], 
         delta, amp = hann_interpolate(float(mag[k - 1]), float(mag[k]), float(mag[k + 1]))
         snr = float(total[k] / floor) if floor > 0 else math.inf
         f = (k + delta) * df
-        amp_m = amp / math.sqrt(len(ws)) / (2 * math.pi * f) ** 2 if f > 0 else 0.0
+        amp_m = amp / math.sqrt(sp.sensors) / (2 * math.pi * f) ** 2 if f > 0 else 0.0
         out.append((f, frequency_std_hz(snr, n / fsd, HANN3_EFFICIENCY), amp_m))
     return out
 
@@ -566,7 +590,8 @@ class Nowcaster:
         elif peak_s >= p.min_support_s:
             recent = [w.tail(peak_s) for w in long_windows if len(w.x) / w.fsd >= 0.99 * peak_s]
             new = 0
-            peaks = recent_peaks(recent, band, tp.max_tracks, p.min_peak_ratio)
+            spectrum = recent_spectrum(recent)  # (one rfft for the band and the guard band)
+            peaks = recent_peaks(spectrum, band, tp.max_tracks, p.min_peak_ratio)
             for f, f_std, amp, same_hz, pair, rate in self._split_close(long_windows, peaks,
                                                                         peak_s):
                 known = [k for k, c in enumerate(comps) if abs(f - c.frequency_hz) <= same_hz]
@@ -582,7 +607,7 @@ class Nowcaster:
                 if new >= p.max_new:
                     break
             if warming_up and recent:  # the guard band too: the tracker's is not searched yet
-                comps += self._guard_components(recent, comps, peak_s)
+                comps += self._guard_components(recent, comps, peak_s, spectrum)
         self.components = comps
         keys = frozenset(c.key for c in comps)
         sids = {w.sid for w in long_windows if len(w.x) >= 16}
@@ -614,7 +639,8 @@ class Nowcaster:
         self._plan(span)
 
     def _guard_components(self, recent: Sequence[RecentWindow], comps: Sequence[Component],
-                          peak_s: float) -> list[Component]:
+                          peak_s: float, spectrum: RecentSpectrum | None = None
+                          ) -> list[Component]:
         """Untracked components beyond the estimator band in the ``recent`` windows (warm-up:
         the tracker's guard band needs a full window), keyed by frequency
         (:func:`~vivride_ros.estimation.guard.guard_key`), none near a component already held,
@@ -625,8 +651,8 @@ class Nowcaster:
         if not top > tp.band_hi_hz:
             return []
         out: list[Component] = []
-        for f, f_std, amp in recent_peaks(recent, (tp.band_hi_hz, top), MAX_GUARD_PEAKS,
-                                          GUARD_PEAK_RATIO):
+        for f, f_std, amp in recent_peaks(spectrum or recent, (tp.band_hi_hz, top),
+                                          MAX_GUARD_PEAKS, GUARD_PEAK_RATIO):
             if any(abs(f - c.frequency_hz) <= 1.0 / peak_s for c in (*comps, *out)):
                 continue
             if not steady_envelope([w.x for w in recent if w.fsd == fsd], fsd, f):
