@@ -51,7 +51,7 @@ References: Cleveland, W. S. (1979), Robust locally weighted regression, JASA 74
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Collection, Mapping, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
