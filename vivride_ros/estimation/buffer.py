@@ -390,6 +390,20 @@ class SensorBuffer:
         x, t_first, _, ok = self._read(min(int(n_slots), self.n_window), trim=True)
         return x, t_first, ok
 
+    def _means(self, first: int, n: int) -> FloatArray | None:
+        """The block means ``sums / counts`` of the ``n`` (<= ``cap``) slots from slot ``first``
+        (>= 0), as one or two slices of the ring divided into one new array (no concatenation);
+        None when one of those slots holds no sample."""
+        p0 = first % self.cap
+        k = min(n, self.cap - p0)
+        cnt_a, cnt_b = self.counts[p0:p0 + k], self.counts[:n - k]
+        if not (cnt_a.all() and cnt_b.all()):  # (counts are never negative)
+            return None
+        x = np.empty(n)
+        np.divide(self.sums[p0:p0 + k], cnt_a, out=x[:k])
+        np.divide(self.sums[:n - k], cnt_b, out=x[k:])
+        return x
+
     def _read(self, n_slots: int, trim: bool = False):  # noqa: ANN202
         if self.empty:
             return np.zeros(0), math.nan, 0.0, np.zeros(0, dtype=bool)
@@ -397,20 +411,33 @@ class SensorBuffer:
         # last complete slot (the newest may still be filling)
         end = (self.newest_raw + 1) // m - 1
         first = end - n_slots + 1
-        if 0 < n_slots <= self.cap and first >= max(self.first_raw // m, 0):
+        start = max(self.first_raw // m, 0)  # the first slot since the last start
+        assert self.fs_hz is not None
+        if 0 < n_slots <= self.cap and first >= start:
             # the usual case, every slot of the range written: contiguous slices of the ring,
             # and the general path below would mask, cut and interpolate nothing
-            p0 = first % self.cap
-            if p0 + n_slots <= self.cap:
-                cnt, sums = self.counts[p0:p0 + n_slots], self.sums[p0:p0 + n_slots]
-            else:
-                rest = p0 + n_slots - self.cap
-                cnt = np.concatenate((self.counts[p0:], self.counts[:rest]))
-                sums = np.concatenate((self.sums[p0:], self.sums[:rest]))
-            if (cnt > 0).all():
-                assert self.fs_hz is not None
+            x = self._means(first, n_slots)
+            if x is not None:
                 t_first = self.origin_s + (first * m + 0.5 * (m - 1)) / self.fs_hz
-                return sums / cnt, t_first, 1.0, np.ones(n_slots, dtype=bool)
+                return x, t_first, 1.0, np.ones(n_slots, dtype=bool)
+        elif 0 < n_slots <= self.cap and first < start <= end:
+            # filling after a start: every slot since the start written (the usual case while
+            # filling). The general path's values: the slots before the start masked out and
+            # interpolated, i.e. the first mean repeated (np.interp's left value); no hole to
+            # cut; trimmed (``recent``), just the slots since the start
+            x = self._means(start, end - start + 1)
+            if x is not None:
+                lead = start - first
+                if trim:
+                    t_first = self.origin_s + (start * m + 0.5 * (m - 1)) / self.fs_hz
+                    return x, t_first, 1.0, np.ones(len(x), dtype=bool)
+                out = np.empty(n_slots)
+                out[lead:] = x
+                out[:lead] = x[0]
+                ok = np.zeros(n_slots, dtype=bool)
+                ok[lead:] = True
+                t_first = self.origin_s + (first * m + 0.5 * (m - 1)) / self.fs_hz
+                return out, t_first, len(x) / n_slots, ok
         j = np.arange(first, end + 1)
         pos = j % self.cap
         cnt = self.counts[pos].copy()

@@ -1,0 +1,96 @@
+"""Issue 24, the tracker's update: each rewritten function against a copy of the old one kept
+here as the oracle (main's code at 58fa036, verbatim but for names), on random inputs
+(Hypothesis): every array bit for bit, every number and flag equal. The whole update's outputs
+are compared by ``bench/bench_worker.py --reference 58fa036``."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from vivride_ros.estimation.buffer import SensorBuffer
+
+FEW = settings(max_examples=60, deadline=None)
+
+
+# -- the old code (58fa036) ----------------------------------------------------------------
+def old_read(self: SensorBuffer, n_slots: int, trim: bool = False):  # noqa: ANN201
+    if self.empty:
+        return np.zeros(0), math.nan, 0.0, np.zeros(0, dtype=bool)
+    m = self.factor
+    end = (self.newest_raw + 1) // m - 1
+    first = end - n_slots + 1
+    if 0 < n_slots <= self.cap and first >= max(self.first_raw // m, 0):
+        p0 = first % self.cap
+        if p0 + n_slots <= self.cap:
+            cnt, sums = self.counts[p0:p0 + n_slots], self.sums[p0:p0 + n_slots]
+        else:
+            rest = p0 + n_slots - self.cap
+            cnt = np.concatenate((self.counts[p0:], self.counts[:rest]))
+            sums = np.concatenate((self.sums[p0:], self.sums[:rest]))
+        if (cnt > 0).all():
+            t_first = self.origin_s + (first * m + 0.5 * (m - 1)) / self.fs_hz
+            return sums / cnt, t_first, 1.0, np.ones(n_slots, dtype=bool)
+    j = np.arange(first, end + 1)
+    pos = j % self.cap
+    cnt = self.counts[pos].copy()
+    cnt[j < self.first_raw // m] = 0
+    cnt[j < 0] = 0
+    ok = cnt > 0
+    cut = self._last_long_hole(ok)
+    if cut > 0:
+        ok[:cut] = False
+    if trim and len(ok):
+        lead = int(np.argmax(ok)) if ok.any() else len(ok)
+        if lead:
+            j, pos, cnt, ok = j[lead:], pos[lead:], cnt[lead:], ok[lead:]
+            first += lead
+    fill = float(ok.mean()) if len(ok) else 0.0
+    t_first = self.origin_s + (first * m + 0.5 * (m - 1)) / self.fs_hz
+    if not ok.any():
+        return np.zeros(0), t_first, 0.0, np.zeros(0, dtype=bool)
+    x = np.zeros(len(j))
+    x[ok] = self.sums[pos[ok]] / cnt[ok]
+    if not ok.all():
+        k = np.arange(len(j))
+        x[~ok] = np.interp(k[~ok], k[ok], x[ok])
+    return x, t_first, fill, ok
+
+
+def _same(a: tuple, b: tuple) -> bool:
+    (xa, ta, fa, oa), (xb, tb, fb, ob) = a, b
+    return (xa.dtype == xb.dtype and xa.tobytes() == xb.tobytes() and oa.tobytes() == ob.tobytes()
+            and len(oa) == len(ob) and (ta == tb or (ta != ta and tb != tb)) and fa == fb
+            and type(fa) is type(fb))
+
+
+# a feed: blocks (start offset in samples from the last end, length, a NaN or not); negative
+# offsets overlap, large ones make holes and gaps, very large ones jump past the ring (restart)
+_feed = st.lists(st.tuples(st.sampled_from([0, 0, 0, 0, -7, 3, 40, 260, 900, 5000]),
+                           st.integers(1, 400), st.booleans()), min_size=1, max_size=30)
+
+
+@FEW
+@given(feed=_feed, fs=st.sampled_from([10.0, 20.0, 100.0]), t0=st.floats(0.0, 1e9),
+       reads=st.lists(st.integers(1, 400), min_size=1, max_size=4), seed=st.integers(0, 99))
+def test_window_and_recent_reads_are_the_old_ones(feed, fs, t0, reads, seed) -> None:
+    """The buffer's reads (``window_with_mask`` and ``recent``, filling, full, wrapped round the
+    ring, after holes, gaps and restarts) are the old general read's, bit for bit, after every
+    block of a random feed."""
+    rng = np.random.default_rng(seed)
+    buf = SensorBuffer("s", fs, 8.0, 2.0, 1.0, 0.002)  # (a short ring: reads wrap often)
+    k = 0
+    for off, n, nan in feed:
+        start = max(k + off, 0)
+        v = rng.standard_normal(n)
+        if nan:
+            v[int(rng.integers(n))] = np.nan
+        buf.add(t0 + start / fs, fs, v)
+        k = max(k, start + n)
+        assert _same(buf.window_with_mask(), old_read(buf, buf.n_window))
+        for r in reads:
+            assert _same(buf._read(min(r, buf.n_window), trim=True),
+                         old_read(buf, min(r, buf.n_window), trim=True))
