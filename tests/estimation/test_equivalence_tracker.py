@@ -94,3 +94,53 @@ def test_window_and_recent_reads_are_the_old_ones(feed, fs, t0, reads, seed) -> 
         for r in reads:
             assert _same(buf._read(min(r, buf.n_window), trim=True),
                          old_read(buf, min(r, buf.n_window), trim=True))
+
+
+def old_shape_at(self, f: float) -> np.ndarray:  # noqa: ANN001
+    """VivTracker._shape_at of 58fa036 (without the clipped sensors' refit: none here); its
+    per-window rates list rebuilt from the windows."""
+    sp = self._spectra
+    c = np.empty(len(sp.windows), dtype=complex)
+    for key in sp.keys:
+        c[sp.groups[key]] = ((sp.rows[key] @ self._kernel(("e", f, key), sp.times[key], f))
+                             * sp.scales[key])
+    rates = [(w.fs, w.factor) for w in sp.windows]
+    gain_of = {}
+    for r in rates:
+        if r not in gain_of:
+            gain_of[r] = self._kernel(("g", f, r), None, f)
+    gains = np.array([gain_of[r] for r in rates])
+    return c * np.exp(-2j * np.pi * f * sp.t_first) / gains / (2.0 * np.pi * f) ** 2
+
+
+# a sensor: raw rate, Hz (decimated to 20 Hz: factors 1, 5, 10), window length in slots
+_sensor = st.tuples(st.sampled_from([20.0, 100.0, 200.0]), st.sampled_from([600, 600, 640]))
+
+
+@FEW
+@given(sensors=st.lists(_sensor, min_size=2, max_size=6), seed=st.integers(0, 99),
+       freqs=st.lists(st.floats(0.05, 2.0), min_size=1, max_size=4))
+def test_deflection_shapes_are_the_old_ones(sensors, seed, freqs) -> None:
+    """Every sensor's complex amplitude at a frequency (``_shape_at``: the windowed DTFT of each
+    group of windows, the block-mean gain per distinct rate) is the old one's, bit for bit, with
+    one group of windows or several, one rate or several."""
+    from vivride_ros.estimation.sensors import SensorConfig
+    from vivride_ros.estimation.tracker import RecentWindow, VivTracker
+
+    rng = np.random.default_rng(seed)
+    cfg = [SensorConfig(f"s{i}", 100.0 * i, ("z",), fs) for i, (fs, _) in enumerate(sensors)]
+    tr = VivTracker(cfg)
+    windows = []
+    for c, (fs, n) in zip(cfg, sensors):
+        factor = int(round(fs / 20.0))
+        t = np.arange(n) / 20.0
+        x = 0.01 * np.sin(2 * np.pi * 0.4 * t + rng.uniform(0, 6)) + 1e-3 * rng.standard_normal(n)
+        windows.append(RecentWindow(c.id, x, fs / factor, fs, factor, 1000.0 + rng.uniform(0, 1),
+                                    None, c.x_m, None))
+    tr._peaks(windows)
+    if tr._spectra is None:
+        return
+    for f in freqs:
+        new = tr._shape_at(f).copy()
+        tr._spectra.known.clear()
+        assert new.tobytes() == old_shape_at(tr, f).tobytes()

@@ -306,8 +306,10 @@ class _Spectra(NamedTuple):
     t_first: np.ndarray
     #: each group's sample times from its first slot, s
     times: dict[tuple[int, float], np.ndarray]
-    #: every window's (raw rate, Hz; decimation factor), for the block-mean gain
+    #: the windows' distinct (raw rate, Hz; decimation factor) pairs, for the block-mean gain
     rates: list[tuple[float, int]]
+    #: each window's index into ``rates``
+    rate_of: np.ndarray
     #: the shapes measured so far in this update, by frequency (Hz)
     known: dict[float, np.ndarray]
 
@@ -864,8 +866,11 @@ class VivTracker:
         # the sample times of each group's rows and the sensors' (rate, decimation) pairs: what
         # every _shape_at of this update needs, computed once
         times = {key: np.arange(key[0]) / key[1] for key in keys}
-        rates = [(w.fs, w.factor) for w in windows]
-        self._spectra = _Spectra(windows, keys, groups, rows, scales, t_first, times, rates, {})
+        distinct: dict[tuple[float, int], int] = {}
+        rate_of = np.array([distinct.setdefault((w.fs, w.factor), len(distinct)) for w in windows],
+                           dtype=np.intp)
+        self._spectra = _Spectra(windows, keys, groups, rows, scales, t_first, times,
+                                 list(distinct), rate_of, {})
         self._sat_inflation = {}
         if gks:
             self._unmodelled = self._guard(gks, f_guard, total, ref, keys, groups, powers,
@@ -994,15 +999,16 @@ class VivTracker:
         known = sp.known
         if f in known:  # (a track's reference frequency is asked for twice in a new segment)
             return known[f]
-        c = np.empty(len(sp.windows), dtype=complex)
-        for key in sp.keys:
-            c[sp.groups[key]] = ((sp.rows[key] @ self._kernel(("e", f, key), sp.times[key], f))
-                                 * sp.scales[key])
-        gain_of: dict[tuple[float, int], float] = {}  # one evaluation per (rate, decimation)
-        for r in sp.rates:
-            if r not in gain_of:
-                gain_of[r] = self._kernel(("g", f, r), None, f)
-        gains = np.array([gain_of[r] for r in sp.rates])
+        if len(sp.keys) == 1:  # one group (the usual case): its rows are every window's
+            key = sp.keys[0]
+            c = (sp.rows[key] @ self._kernel(("e", f, key), sp.times[key], f)) * sp.scales[key]
+        else:
+            c = np.empty(len(sp.windows), dtype=complex)
+            for key in sp.keys:
+                c[sp.groups[key]] = ((sp.rows[key] @ self._kernel(("e", f, key), sp.times[key], f))
+                                     * sp.scales[key])
+        # one evaluation per distinct (rate, decimation), taken by every window of it
+        gains = np.array([self._kernel(("g", f, r), None, f) for r in sp.rates])[sp.rate_of]
         if self.clipping:
             c = self._clipped_at(f, sp.windows, c)
             infl, sig = self._sat_inflation[f]  # (the fit's own 1-sigma as a displacement)
