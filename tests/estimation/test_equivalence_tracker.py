@@ -144,3 +144,61 @@ def test_deflection_shapes_are_the_old_ones(sensors, seed, freqs) -> None:
         new = tr._shape_at(f).copy()
         tr._spectra.known.clear()
         assert new.tobytes() == old_shape_at(tr, f).tobytes()
+
+
+# a window: a tone clipped at a fraction of its amplitude (1: not clipped), offset, length,
+# constant or not, and a NaN or not
+_window = st.tuples(st.floats(0.05, 1.0), st.floats(-5.0, 5.0), st.sampled_from([50, 300, 301]),
+                    st.booleans(), st.booleans())
+
+
+@FEW
+@given(windows=st.lists(_window, min_size=1, max_size=8), seed=st.integers(0, 99))
+def test_filling_windows_clippings_are_find_clippings_own(windows, seed) -> None:
+    """A filling window's clipping (``_collect``, ``_clippings_many``: ``find_clipping`` asked
+    only of the windows the batched flat/saturated test finds saturated and not flat) is the
+    old code's ``find_clipping`` of every window: the same levels, tolerance and usable samples,
+    or None alike."""
+    from vivride_ros.estimation.saturation import find_clipping
+    from vivride_ros.estimation.tracker import _clippings_many
+
+    rng = np.random.default_rng(seed)
+    xs = []
+    for clip, offset, n, flat, nan in windows:
+        x = offset + (np.zeros(n) if flat else np.clip(
+            np.sin(0.3 * np.arange(n)) + 1e-3 * rng.standard_normal(n), -clip, clip))
+        if nan:
+            x[int(rng.integers(n))] = np.nan
+        xs.append(x)
+    factors = [int(m) for m in rng.choice([1, 5], len(xs))]
+    for x, m, new in zip(xs, factors, _clippings_many(xs, factors)):
+        old = find_clipping(x, m)
+        assert (old is None) == (new is None)
+        if old is not None:
+            assert (old.high_ms2, old.low_ms2, old.tolerance_ms2, old.dilate) == (
+                new.high_ms2, new.low_ms2, new.tolerance_ms2, new.dilate)
+            assert old.usable.tobytes() == new.usable.tobytes()
+
+
+def test_a_filling_windows_clipping_is_found_and_reported() -> None:
+    """While windows fill, a saturated sensor's clipping is found (``VivTracker.clipping``: what
+    ``find_clipping`` finds in its samples with data) and named in its health; an unclipped
+    sensor beside it has none."""
+    from vivride_ros.estimation.saturation import find_clipping
+    from vivride_ros.estimation.sensors import SensorConfig
+    from vivride_ros.estimation.tracker import VivTracker
+
+    fs = 20.0
+    tr = VivTracker([SensorConfig("a", 100.0, ("z",), fs), SensorConfig("b", 300.0, ("z",), fs)])
+    t = np.arange(int(30 * fs)) / fs  # 30 s of a 90 s window: filling
+    tone = 0.5 * np.sin(2 * np.pi * 0.33 * t) + 1e-3 * np.random.default_rng(1).standard_normal(len(t))
+    tr.add_block("a", 1000.0, fs, np.clip(tone, -0.3, 0.3))
+    tr.add_block("b", 1000.0, fs, tone)
+    health = {h.sensor_id: h for h in tr.update(1000.0 + 30.0).sensor_health}
+    x, _, fill, ok = tr._buffers["a"].window_with_mask()
+    want = find_clipping(x[ok], tr._buffers["a"].factor)
+    assert fill < tr.params.min_fill and want is not None and "b" not in tr.clipping
+    got = tr.clipping["a"]
+    assert (got.high_ms2, got.low_ms2) == (want.high_ms2, want.low_ms2)
+    assert got.usable.tobytes() == want.usable.tobytes()
+    assert "clip" in health["a"].message and "clip" not in health["b"].message

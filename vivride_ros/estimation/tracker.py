@@ -722,7 +722,8 @@ class VivTracker:
         # the windows first (each sensor's buffer on its own, in the same order of calls), so
         # that the spike clipping of the full ones is one call for all
         read: list[tuple[np.ndarray, float, float, Any] | None] = []
-        for buf in self._buffers.values():
+        bufs = list(self._buffers.values())
+        for buf in bufs:
             buf.confirm_gaps(now_s)
             last_t = buf.last_sample_time_s
             stale = last_t is None or now_s - last_t > p.stale_timeout_s
@@ -730,10 +731,15 @@ class VivTracker:
         full = [i for i, r in enumerate(read) if r is not None and r[2] >= p.min_fill]
         clipped = dict(zip(full, clip_spikes_many([read[i][0] for i in full])))  # type: ignore[index]
         edges = dict(zip(full, _flat_or_saturated_many([read[i][0] for i in full])))  # type: ignore[index]
+        # the clipping of each filling window's samples with data (the safety path judges them)
+        filling = [i for i, r in enumerate(read) if r is not None and r[2] < p.min_fill
+                   and r[3].any()]
+        filling_clips = dict(zip(filling, _clippings_many(
+            [read[i][0][read[i][3]] for i in filling],  # type: ignore[index]
+            [bufs[i].factor for i in filling])))
         self.clipping = {}
         # the newest stale_timeout_s of each fresh window (health.py: a stuck sensor)
         fresh = [i for i, r in enumerate(read) if r is not None]
-        bufs = list(self._buffers.values())
         tails = dict(zip(fresh, constant_tails(
             [read[i][0] for i in fresh],  # type: ignore[index]
             [int(math.ceil(p.stale_timeout_s * bufs[i].fsd_hz)) for i in fresh])))
@@ -770,7 +776,7 @@ class VivTracker:
                     status = HealthStatus.WARN
                     msgs.append(f"window filling ({100 * fill:.0f} %)")
                     # the levels for the safety path, which judges partial windows
-                    clip = find_clipping(x[ok], buf.factor) if ok.any() else None
+                    clip = filling_clips.get(i_buf)
                     if clip is not None:
                         self.clipping[sid] = clip
                         msgs.append(_clipping_note(clip))
@@ -1441,6 +1447,16 @@ def _flat_or_saturated(x: np.ndarray) -> tuple[bool, bool]:
     tol = 1e-9 * (hi - lo)
     at_edge = np.count_nonzero(x >= hi - tol) + np.count_nonzero(x <= lo + tol)
     return False, at_edge > 0.01 * len(x)
+
+
+def _clippings_many(xs: Sequence[np.ndarray], factors: Sequence[int]) -> list[Clipping | None]:
+    """``find_clipping(x, factor)`` of each window of ``xs``, asked only of those that
+    :func:`_flat_or_saturated_many` (windows of one length at once) finds saturated (never a
+    flat one): find_clipping's own test (a range above 1e-12 relative, more than
+    ``SATURATED_FRACTION`` of the samples within ``EDGE_TOLERANCE`` of an edge), so the others'
+    are None."""
+    return [find_clipping(x, m) if sat else None
+            for x, m, (_flat, sat) in zip(xs, factors, _flat_or_saturated_many(xs))]
 
 
 def _flat_or_saturated_many(xs: Sequence[np.ndarray]) -> list[tuple[bool, bool]]:
