@@ -395,12 +395,15 @@ class SensorBuffer:
         (>= 0), as one or two slices of the ring divided into one new array (no concatenation);
         None when one of those slots holds no sample."""
         p0 = first % self.cap
-        k = min(n, self.cap - p0)
-        cnt_a, cnt_b = self.counts[p0:p0 + k], self.counts[:n - k]
-        if not (cnt_a.all() and cnt_b.all()):  # (counts are never negative)
+        if p0 + n <= self.cap:  # one slice
+            cnt = self.counts[p0:p0 + n]
+            return self.sums[p0:p0 + n] / cnt if cnt.all() else None  # (counts are >= 0)
+        k = self.cap - p0
+        cnt_a, cnt_b = self.counts[p0:], self.counts[:n - k]
+        if not (cnt_a.all() and cnt_b.all()):
             return None
         x = np.empty(n)
-        np.divide(self.sums[p0:p0 + k], cnt_a, out=x[:k])
+        np.divide(self.sums[p0:], cnt_a, out=x[:k])
         np.divide(self.sums[:n - k], cnt_b, out=x[k:])
         return x
 
