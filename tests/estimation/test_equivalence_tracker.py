@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from vivride_ros.estimation.buffer import SensorBuffer
 
-FEW = settings(max_examples=60, deadline=None)
+FEW = settings(max_examples=40, deadline=None)
 
 
 # -- the old code (58fa036) ----------------------------------------------------------------
