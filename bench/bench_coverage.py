@@ -161,10 +161,14 @@ def fallback_cases(d: Path, fs_hz: float = 50.0, hold_s: float = 120.0) -> None:
             tt = o.time_s - T0
             whole, viv = float(np.interp(tt, te, env)), float(np.interp(tt, t, a))
             dec = o.decision
-            if dec is None or whole < 0.05 or not abs(dec.frequency_hz - 0.328) <= 0.01:
+            near = [c for c in o.components if abs(c.now.frequency_hz - 0.328) <= 0.01]
+            if dec is None or whole < 0.05 or not near:
                 return
-            rows.append((tt, dec.amplitude_m / whole, "standing wave" in dec.reason,
-                         dec.amplitude_m / viv))
+            # the closure's conservative amplitude (issue 20's bound), and comfort's (main's)
+            st = max(near, key=lambda c: c.conservative_for_closure_m)
+            used, comfort = st.conservative_for_closure_m, st.conservative_m
+            rows.append((tt, used / whole, "standing wave" in dec.reason, used / viv,
+                         comfort / whole))
 
         replay(bag, settings, on_step=on_step)
         r = np.array(rows)
@@ -172,11 +176,17 @@ def fallback_cases(d: Path, fs_hz: float = 50.0, hold_s: float = 120.0) -> None:
         growing = r[r[:, 0] < 240.0]
         psi = np.abs(np.sin(8 * np.pi * np.array(xs) / 1650.0))
         print(f"fallback {label:13} x {xs} (|psi| {np.round(psi, 3).tolist()}): amplitude used "
-              f"(A + 2 sigma) / the mode's whole motion while growing {growing[:, 1].min():.3f}.."
+              f"(the closure's A + 2 sigma) / the mode's whole motion while growing {growing[:, 1].min():.3f}.."
               f"{growing[:, 1].max():.3f}, held {held[:, 1].min():.3f}..{held[:, 1].max():.3f} "
               f"(/ the VIV alone {growing[:, 3].min():.3f}..{growing[:, 3].max():.3f}, "
-              f"{held[:, 3].min():.3f}..{held[:, 3].max():.3f}; {len(r)} decisions, "
+              f"{held[:, 3].min():.3f}..{held[:, 3].max():.3f}; comfort's A + 2 sigma / the "
+              f"whole motion {growing[:, 4].min():.3f}..{growing[:, 4].max():.3f}, "
+              f"{held[:, 4].min():.3f}..{held[:, 4].max():.3f}; {len(r)} decisions, "
               f"{int(r[:, 2].sum())} on the standing wave)")
+        low = r[r[:, 1] < 1.0]
+        if len(low):
+            print("  below the whole motion at " + ", ".join(
+                f"{x[0]:.1f} s ({x[1]:.4f})" for x in low))
 
 
 def comfort_beyond() -> None:

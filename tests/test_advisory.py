@@ -7,6 +7,7 @@ MSI = c_m·A·100/v falls with speed (exposure ∝ 1/v). Limits: OVTV 0.315, MSI
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -65,6 +66,26 @@ def test_closure_when_amplitude_exceeds_code_limit() -> None:
     assert d.level == Level.CLOSURE and "closure amplitude" in d.reason
     d = decide(VivInput(frequency_hz=0.4, amplitude_m=0.09), calm, CFG)
     assert d.level == Level.NORMAL
+
+
+def test_the_closure_reads_its_own_amplitude_and_never_less_than_comforts() -> None:
+    """The closure's amplitude (a young lock-in's, issue 20) closes where comfort's A + 2 sigma
+    is under 0.04/f (0.1 m at 0.4 Hz), a comfort decision keeps comfort's amplitude, and a
+    closure amplitude below comfort's does not relax the closure. Oracle: 0.04/f."""
+    calm = lambda v, s, f, a: (np.zeros_like(s), np.zeros_like(s))  # noqa: E731
+    steep = lambda v, s, f, a: (np.zeros_like(s), np.full_like(s, 100.0 * a))  # noqa: E731
+    young = VivInput(0.4, 0.09, amplitude_std_m=0.004, amplitude_for_closure_m=0.092,
+                     amplitude_for_closure_std_m=0.005)  # 0.098 m for comfort, 0.102 m closure
+    d = decide(young, calm, CFG)
+    assert d.level == Level.CLOSURE and d.amplitude_m == pytest.approx(0.102)
+    assert "0.102 m" in d.reason and "closure amplitude" in d.reason
+    d = decide(replace(young, amplitude_for_closure_m=0.0935, amplitude_for_closure_std_m=0.0025),
+               steep, CFG)  # the closure's 0.0985 m: under 0.1 m
+    assert d.level == Level.CLOSURE and "comfort limits" in d.reason  # (MSI 9.8 % > 2 %)
+    assert d.amplitude_m == pytest.approx(0.098)
+    low = replace(young, amplitude_m=0.095, amplitude_for_closure_m=0.05)  # 0.103 m comfort's
+    assert decide(low, calm, CFG).amplitude_m == pytest.approx(0.103)
+    assert decide(low, calm, CFG).level == Level.CLOSURE
 
 
 def test_uncertainty_is_taken_conservatively() -> None:

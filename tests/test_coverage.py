@@ -170,12 +170,16 @@ def test_the_startup_check_warns_of_a_guard_band_that_is_off(settings):
 def test_the_mode_shape_fallback_keeps_up_with_a_growing_lock_in(tmp_path):
     """The finite-element bridge file that does not fit the deck (5 half-waves over 1200 m
     configured; the deck moves in 8 over 1650 m), its three sensors (0.951, 0, 0.951 of the
-    antinode): while a lock-in grows, before it is classified as VIV, the amplitude the closure
-    uses (A + 2 sigma of the amplitude of now) is within 1 % of the true antinode amplitude or
-    above it from the closure amplitude on, and held within +0/+20 %. Oracle: the truth
-    sidecar. (Before, the standing wave was tried only once the track left QUIET: until the lock-in was classified
-    the closure read the floor, 0.957-0.971 of the truth.)"""
+    antinode), a lock-in growing 0 -> 0.25 m in 60 s: the amplitude the closure reads (A + 2
+    sigma, :attr:`ComponentStatus.conservative_for_closure_m`) is inside +20 %/-0 % of the truth
+    at every decision from 0.05 m on, growing and held (issue 20). The truth is the mode's
+    whole motion, the Hilbert envelope of its VIV and its own buffeting
+    (scenarios.truth.mode_envelope_m). Before: the standing wave tried only once the track
+    left QUIET (0.957-0.971 until the lock-in was classified); then 0.961 at the first decision
+    (the support reaching back before the onset; the young tone's frequency 0.0057 Hz high with
+    a 1-sigma of 0.00044 Hz: estimation/onset.py)."""
     from vivride_ros.scenarios.model_faults import FE_SENSORS, fe_bridge_yaml
+    from vivride_ros.scenarios.truth import mode_envelope_m
     from vivride_ros.scenarios.writer import write_sensors_file
 
     bridge = tmp_path / "fe.bridge.yaml"
@@ -187,14 +191,16 @@ def test_the_mode_shape_fallback_keeps_up_with_a_growing_lock_in(tmp_path):
     settings = load_node_yaml(None, {"sensors_file": str(sensors), "bridge_file": str(bridge),
                                      "comfort_method": "simulate",
                                      "estimator.window_s": 30.0, "estimator.band_lo_hz": 0.2})
-    t, _, a = timeline(res.truth)
+    env = mode_envelope_m(res.truth, res.truth["viv"]["components"][0]["mode_frequency_hz"])
+    t = np.arange(env.size) / res.fs_hz
     rows = []
 
     def on_step(o) -> None:  # noqa: ANN001
-        true = float(np.interp(o.time_s - T0, t, a))
-        dec = o.decision
-        if dec is not None and true >= 0.05 and abs(dec.frequency_hz - 0.328) <= 0.01:
-            rows.append((o.time_s - T0, dec.amplitude_m / true, dec.reason))
+        true = float(np.interp(o.time_s - T0, t, env))
+        used = [c.conservative_for_closure_m for c in o.components
+                if abs(c.now.frequency_hz - 0.328) <= 0.01]
+        if o.decision is not None and true >= 0.05 and used:
+            rows.append((o.time_s - T0, max(used) / true))
 
     bag = tmp_path / "fe.mcap"
     write_scenario(res, bag, start_unix_s=T0)
@@ -202,9 +208,5 @@ def test_the_mode_shape_fallback_keeps_up_with_a_growing_lock_in(tmp_path):
     growing = [r for r in rows if r[0] < 100.0]
     held = [r for r in rows if r[0] >= 100.0]
     assert len(growing) >= 8 and held, rows
-    # from the closure amplitude on (0.04/f; the truth there 0.123-0.24 m): within 1 % of it
-    # or above (main: 0.957-0.971, the floor); at the first decisions of the growth (0.068 m)
-    # it is still 0.96-0.98 (docs/modelling.md: not met there)
-    closing = [r for r in growing if float(np.interp(r[0], t, a)) >= 0.04 / 0.328]
-    assert len(closing) >= 5 and all(r[1] >= 0.99 for r in closing), closing
-    assert all(1.0 <= r[1] <= 1.2 for r in held), held
+    assert growing[0][0] < 58.0, rows  # the first decision, 16 s into the ramp (0.068 m)
+    assert all(1.0 <= r[1] <= 1.2 for r in rows), rows

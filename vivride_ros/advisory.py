@@ -151,6 +151,23 @@ class VivInput:
     note: str = ""
     time_to_closure_s: float | None = None
     time_to_comfort_limit_s: float | None = None
+    #: the amplitude the closure rule reads and its 1-sigma, m (NaN: ``amplitude_m`` and
+    #: ``amplitude_std_m``; :attr:`~vivride_ros.estimation.nowcast.ComponentNow.
+    #: amplitude_for_closure_m`): the closure takes the larger conservative amplitude of the
+    #: two (:func:`conservative_for_closure_m`), comfort ``amplitude_m``'s alone
+    amplitude_for_closure_m: float = math.nan
+    amplitude_for_closure_std_m: float = math.nan
+
+
+def conservative_for_closure_m(amplitude_m: float, amplitude_std_m: float,
+                               conservative_m: float, k: float) -> float:
+    """The conservative amplitude the closure rule reads, m: the larger of ``conservative_m``
+    (A + k sigma of the amplitude comfort reads) and ``amplitude_m + k amplitude_std_m`` (the
+    closure's own amplitude, :attr:`VivInput.amplitude_for_closure_m`; ignored where NaN), so
+    that the closure is never less restrictive than on comfort's amplitude."""
+    if not (math.isfinite(amplitude_m) and math.isfinite(amplitude_std_m)):
+        return conservative_m
+    return max(conservative_m, amplitude_m + k * max(amplitude_std_m, 0.0))
 
 
 @dataclass(frozen=True)
@@ -310,8 +327,10 @@ class _Estimate:
     frequencies_hz: list[float]  # f - k sigma_f, f, f + k sigma_f (those > 0)
     closure_amplitude_m: float  # at the lowest of them
     what: str  # the reason's description of the amplitude of now
-    time_to_closure_conservative_s: float
+    time_to_closure_conservative_s: float  # (from amplitude_for_closure_m)
     common: dict[str, float]
+    amplitude_for_closure_m: float  # the closure's A + k sigma (>= amplitude_m)
+    what_for_closure: str  # (and its description)
 
 
 def _estimate(viv: VivInput, cfg: AdvisoryConfig) -> _Estimate:
@@ -326,42 +345,53 @@ def _estimate(viv: VivInput, cfg: AdvisoryConfig) -> _Estimate:
     f_used = viv.frequency_hz
     h_close = closure_amplitude_m(min(freqs), cfg.closure_coefficient_m_hz)
     note = f": {viv.note}" if viv.note else ""
-    what = (f"VIV {f_used:.3f} Hz, {amp:.3f} m (conservative{note})" if viv.classified else
-            f"deck motion {f_used:.3f} Hz, {amp:.3f} m (conservative; not yet classified as "
-            f"VIV{note})")
+
+    def describe(a: float) -> str:
+        return (f"VIV {f_used:.3f} Hz, {a:.3f} m (conservative{note})" if viv.classified else
+                f"deck motion {f_used:.3f} Hz, {a:.3f} m (conservative; not yet classified as "
+                f"VIV{note})")
+
+    what = describe(amp)
+    amp_close = conservative_for_closure_m(viv.amplitude_for_closure_m,
+                                           viv.amplitude_for_closure_std_m, amp, k)
     g, g_std = viv.growth_rate_m_s, viv.growth_rate_std_m_s
     t_close = time_to_amplitude_s(viv.amplitude_m, g, g_std, closure_amplitude_m(
         f_used, cfg.closure_coefficient_m_hz), cfg.growth_sigma)
     t_comfort = time_to_amplitude_s(viv.amplitude_m, g, g_std, viv.comfort_amplitude_m,
                                     cfg.growth_sigma)
-    t_close_cons = time_to_amplitude_s(amp, g, g_std, h_close, cfg.growth_sigma)
+    t_close_cons = time_to_amplitude_s(amp_close, g, g_std, h_close, cfg.growth_sigma)
     if viv.time_to_closure_s is not None:
         t_close = viv.time_to_closure_s
     if viv.time_to_comfort_limit_s is not None:
         t_comfort = viv.time_to_comfort_limit_s
     common = dict(frequency_hz=f_used, amplitude_m=amp, closure_amplitude_m=h_close,
                   time_to_closure_s=t_close, time_to_comfort_limit_s=t_comfort)
-    return _Estimate(amp, freqs, h_close, what, t_close_cons, common)
+    return _Estimate(amp, freqs, h_close, what, t_close_cons, common, amp_close,
+                     what if amp_close == amp else describe(amp_close))
 
 
 def _closure(e: _Estimate, viv: VivInput, cfg: AdvisoryConfig) -> Decision | None:
-    """The closure rule on the amplitude of now and the closure forecast (:func:`decide`)."""
-    amp, h_close, t_close_cons = e.amplitude_m, e.closure_amplitude_m, e.time_to_closure_conservative_s
+    """The closure rule on the amplitude of now and the closure forecast (:func:`decide`), on
+    the closure's own conservative amplitude (:func:`conservative_for_closure_m`: at least
+    comfort's); a CLOSURE reports and names that amplitude."""
+    amp, h_close, t_close_cons = (e.amplitude_for_closure_m, e.closure_amplitude_m,
+                                  e.time_to_closure_conservative_s)
     if not (amp > h_close or amp >= cfg.forecast_min_fraction * h_close):
         return None  # (most calls: far from closing)
     closed = tuple(VehicleLimit(v, False, math.nan, math.nan) for v in cfg.vehicles)
+    common = e.common if amp == e.amplitude_m else dict(e.common, amplitude_m=amp)
     if amp > h_close:
         return Decision(Level.CLOSURE, math.nan, math.nan,
-                        f"{e.what} exceeds the closure amplitude {h_close:.3f} m",
-                        vehicle_limits=closed, **e.common)
+                        f"{e.what_for_closure} exceeds the closure amplitude {h_close:.3f} m",
+                        vehicle_limits=closed, **common)
     if (amp >= cfg.forecast_min_fraction * h_close
             and viv.growing_for_s >= cfg.forecast_persist_s
             and math.isfinite(t_close_cons) and t_close_cons < cfg.clearance_time_s):
         return Decision(Level.CLOSURE, math.nan, math.nan,
-                        f"{e.what}, growing {1e3 * viv.growth_rate_m_s:.1f} mm/s: the closure amplitude "
-                        f"{h_close:.3f} m is forecast in {t_close_cons:.0f} s, within the "
-                        f"{cfg.clearance_time_s:.0f} s the deck needs to clear",
-                        vehicle_limits=closed, **e.common)
+                        f"{e.what_for_closure}, growing {1e3 * viv.growth_rate_m_s:.1f} mm/s: the "
+                        f"closure amplitude {h_close:.3f} m is forecast in {t_close_cons:.0f} s, "
+                        f"within the {cfg.clearance_time_s:.0f} s the deck needs to clear",
+                        vehicle_limits=closed, **common)
     return None
 
 

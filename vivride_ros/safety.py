@@ -18,13 +18,22 @@ is evaluated.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
-from .advisory import AdvisoryConfig, ComfortFn, VivInput, closure_amplitude_m, comfort_limit_amplitude_m, time_to_amplitude_s
+from .advisory import (
+    AdvisoryConfig,
+    ComfortFn,
+    VivInput,
+    closure_amplitude_m,
+    comfort_limit_amplitude_m,
+    conservative_for_closure_m,
+    time_to_amplitude_s,
+)
 from .estimation.nowcast import ComponentNow
+from .estimation.onset import young_tone_amplitude_std_m
 from .estimation.spectrum import median
 
 #: A component is evaluated by the policy when its conservative amplitude reaches this fraction
@@ -97,6 +106,11 @@ class ComponentStatus:
     time_to_closure_conservative_s: float
     growing_for_s: float = 0.0
     time_to_comfort_limit_window_s: float = math.nan
+    #: the conservative amplitude the closure rule reads, m: the larger of ``conservative_m``
+    #: and A + k sigma of ``now.amplitude_for_closure_m`` (a young lock-in's; NaN: none)
+    conservative_for_closure_m: float = math.nan
+    #: the closure amplitude at the lowest plausible frequency (f - k sigma_f), m
+    closure_limit_m: float = math.nan
 
     @property
     def key(self) -> int:
@@ -104,8 +118,12 @@ class ComponentStatus:
 
     @property
     def criticality(self) -> float:
-        """Conservative amplitude over the smallest limit (>= 1: a limit is broken)."""
-        return self.conservative_m / self.limit_m if self.limit_m > 0 else math.inf
+        """Conservative amplitude over the smallest limit (>= 1: a limit is broken); the
+        closure's own conservative amplitude over the closure amplitude where it is larger."""
+        crit = self.conservative_m / self.limit_m if self.limit_m > 0 else math.inf
+        if self.conservative_for_closure_m > self.conservative_m and self.closure_limit_m > 0:
+            crit = max(crit, self.conservative_for_closure_m / self.closure_limit_m)
+        return crit
 
     def evaluate(self, cfg: AdvisoryConfig) -> bool:
         """Could this component break a limit now, or within the forecast horizon?"""
@@ -118,8 +136,9 @@ class ComponentStatus:
     def watch(self, horizon_s: float) -> bool:
         """Worth re-estimating at the safety steps before the next full update?"""
         g = self.now.growth_rate_m_s
-        ahead = self.conservative_m + (max(g, 0.0) * horizon_s if math.isfinite(g) else 0.0)
-        return ahead >= WATCH_FRACTION * self.limit_m
+        up = max(g, 0.0) * horizon_s if math.isfinite(g) else 0.0
+        return (self.conservative_m + up >= WATCH_FRACTION * self.limit_m
+                or self.conservative_for_closure_m + up >= WATCH_FRACTION * self.closure_limit_m)
 
     def viv_input(self) -> VivInput:
         n = self.now
@@ -127,7 +146,9 @@ class ComponentStatus:
                         n.growth_rate_m_s, n.growth_rate_std_m_s, self.classified,
                         self.comfort_amplitude_m, self.growing_for_s, note=close_modes_note(n),
                         time_to_closure_s=self.time_to_closure_s,
-                        time_to_comfort_limit_s=self.time_to_comfort_limit_s)
+                        time_to_comfort_limit_s=self.time_to_comfort_limit_s,
+                        amplitude_for_closure_m=n.amplitude_for_closure_m,
+                        amplitude_for_closure_std_m=n.amplitude_for_closure_std_m)
 
 
 def close_modes_note(now: ComponentNow) -> str:
@@ -289,12 +310,22 @@ def assess(now: ComponentNow, classified: bool, limits: ComfortLimits,
     long its growth has been significant without a break; ``trend_amplitude_m``: the window's
     trend line's amplitude now, m, at ``now.growth_rate_m_s``; ``forecast``: the nominal
     forecasts' (rate, its 1-sigma, m/s; amplitude now, m), :meth:`GrowthHistory.forecast`;
-    without it, the window's rate and trend amplitude)."""
+    without it, the window's rate and trend amplitude). The status's ``now`` carries the
+    closure's amplitude 1-sigma with a young tone's frequency term
+    (:func:`~vivride_ros.estimation.onset.young_tone_amplitude_std_m` at ``now``'s growth rate,
+    the growth history's): the closure reads A + k sigma of it where that is the larger."""
     cfg = limits.cfg
     k = cfg.uncertainty_sigma
     f, df = now.frequency_hz, k * max(now.frequency_std_hz, 0.0)
     f_low = max(f - df, 1e-3)
     cons = now.amplitude_m + k * max(now.amplitude_std_m, 0.0)
+    if math.isfinite(now.amplitude_for_closure_m):  # a young tone's frequency 1-sigma in it
+        now = replace(now, amplitude_for_closure_std_m=young_tone_amplitude_std_m(
+            now.amplitude_for_closure_m, now.amplitude_for_closure_std_m, now.frequency_hz,
+            now.frequency_std_hz, now.growth_rate_m_s, now.growth_rate_std_m_s,
+            now.onset_age_s, cfg.growth_sigma))
+    cons_close = conservative_for_closure_m(now.amplitude_for_closure_m,
+                                            now.amplitude_for_closure_std_m, cons, k)
     h_close = closure_amplitude_m(f, cfg.closure_coefficient_m_hz)
     h_close_low = closure_amplitude_m(f_low, cfg.closure_coefficient_m_hz)
     comfort = limits(f)
@@ -308,7 +339,8 @@ def assess(now: ComponentNow, classified: bool, limits: ComfortLimits,
         now, classified, h_close, comfort, limit, cons,
         time_to_amplitude_s(fa, fg, fg_std, h_close, cfg.growth_sigma),
         time_to_amplitude_s(fa, fg, fg_std, comfort, cfg.growth_sigma),
-        time_to_amplitude_s(cons, g, g_std, h_close_low, cfg.growth_sigma),
+        time_to_amplitude_s(cons_close, g, g_std, h_close_low, cfg.growth_sigma),
         growing_for_s,
         time_to_amplitude_s(a_trend, g, g_std, comfort, cfg.growth_sigma),
+        cons_close, h_close_low,
     )

@@ -80,6 +80,7 @@ from vivride_ros.estimation.guard import (
     steady_envelope,
 )
 from vivride_ros.estimation.modeshape import match_mode
+from vivride_ros.estimation.onset import GROWTH_SIGMA, ONSET_MAX_AGE_SUPPORTS, onset_fit
 from vivride_ros.estimation.saturation import harmonic_order, masked_fit
 from vivride_ros.estimation.peaks import peak_exclusions
 from vivride_ros.estimation.spectrum import (
@@ -223,6 +224,16 @@ class ComponentNow:
     #: their sum, not this mode's amplitude (:func:`unresolved_modes_hz`; comfort waits for a
     #: support that resolves them, :func:`~vivride_ros.exposure.crossing_motion`)
     unresolved_modes_hz: tuple[float, ...] = ()
+    #: the amplitude the closure rule reads and its 1-sigma, m (NaN: ``amplitude_m`` and
+    #: ``amplitude_std_m``), for a tracked motion of VIV size: of a young lock-in the hinged
+    #: envelope's end (:mod:`~vivride_ros.estimation.onset`), else ``amplitude_m``; the young
+    #: tone's frequency 1-sigma is added to it by :func:`~vivride_ros.safety.assess` (from the
+    #: growth history's rate, or ``onset_age_s``). The closure takes the larger conservative
+    #: amplitude of the two, comfort ``amplitude_m``'s
+    amplitude_for_closure_m: float = math.nan
+    amplitude_for_closure_std_m: float = math.nan
+    #: the hinged envelope's onset, s before ``time_s`` (NaN: no hinge fitted)
+    onset_age_s: float = math.nan
 
 
 def unresolved_modes_hz(frequency_hz: float, own_mode: int, modes_hz: Sequence[float],
@@ -571,6 +582,7 @@ class Nowcaster:
         self._noise_df = 1.0  # bin width of the noise spectra, Hz
         self._shapes: dict[tuple[int, tuple[str, ...]], np.ndarray | None] = {}
         self._designs: dict[tuple, _Design] = {}
+        self._onset_designs: dict[tuple, np.ndarray] = {}  # full designs of the onset fits
         self._last: dict[int, float] = {}  # key -> last amplitude of now
         self._refined: dict[int, tuple[float, float]] = {}  # key -> frequency refined by the fit
         self._sticky: dict[int, float] = {}  # key -> regressor frequency in use
@@ -1088,14 +1100,20 @@ class Nowcaster:
             beta = x @ fit.rows.T  # (sensors, 4)
             var = np.stack([fit.var[w.sid] for w in ws])
             clipping = self.tracker.clipping
-            if clipping and any(w.sid in clipping for w in ws):
+            clipped = bool(clipping) and any(w.sid in clipping for w in ws)
+            if clipped:
                 beta, var, keep = self._refit_clipped(fit, ws, x, beta, var)
                 if not keep.all():  # clipped sensors at a harmonic of a tone measure nothing
                     ws = [w for w, k in zip(ws, keep) if k]
                     beta, var = beta[keep], var[keep]
                     if not ws:
                         continue
-            r = self._component_now(comps[fit.comp], ws, beta, var, fit)
+            c = comps[fit.comp]
+            # the closure's amplitude first (a hinge's fit): the comfort one's refinement stands
+            onset = None if clipped or not c.tracked else self._refit_onset(fit, x, beta, var)
+            r_h = None if onset is None else self._component_now(c, ws, onset[0], onset[1], fit)
+            r = self._component_now(c, ws, beta, var, fit)
+            r = self._for_closure(r, r_h, math.nan if onset is None else onset[2])
             prev = results.get(fit.comp)
             if prev is None or r.amplitude_m > prev.amplitude_m:
                 results[fit.comp] = r
@@ -1150,6 +1168,52 @@ class Nowcaster:
             beta[j] = b / per_s
             var[j] = np.maximum(var[j] * ratio, v_resid / per_s ** 2)
         return beta, var, keep
+
+    def _refit_onset(self, fit: _Fit, x: np.ndarray, beta: np.ndarray, var: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """``beta`` and ``var`` of the hinged envelope (:func:`~vivride_ros.estimation.onset.
+        onset_fit`) and the onset's age, s, where a motion of VIV size (a sensor amplitude >=
+        ``amplitude_off_m``) grows significantly (``onset.GROWTH_SIGMA``) and is young (its age
+        under ``ONSET_MAX_AGE_SUPPORTS`` supports: the onset may lie inside the support) and a
+        hinge explains the samples better than the line; None otherwise (the line kept). For
+        the closure's amplitude only (:meth:`_for_closure`)."""
+        if len(x) == 0:
+            return None
+        w = fit.omegas[0]
+        acc = np.hypot(beta[:, 0], beta[:, 1])
+        j = int(np.argmax(acc))
+        if acc[j] / (w * w) < self.tracker.params.amplitude_off_m:
+            return None
+        rate = (beta[j, 0] * beta[j, 2] + beta[j, 1] * beta[j, 3]) / acc[j]  # m/s^2 per s
+        rate_std = math.sqrt(max((var[j, 2] + var[j, 3]) / 2, 0.0))
+        if not (rate > GROWTH_SIGMA * rate_std
+                and acc[j] / rate < ONSET_MAX_AGE_SUPPORTS * fit.support_s):
+            return None
+        key = (fit.n, fit.fsd, fit.support_s, fit.omegas, fit.close.steady)
+        design = self._onset_designs.get(key)
+        if design is None:
+            if len(self._onset_designs) > 32:
+                self._onset_designs.clear()
+            design = self._onset_designs[key] = design_matrix(
+                fit.n, fit.fsd, fit.omegas, fit.support_s, fit.close.steady)
+        got = onset_fit(design, x)
+        if got is None:
+            return None
+        per_s = np.array([1.0, 1.0, fit.support_s, fit.support_s])
+        return got.beta / per_s, var * got.var_ratio, -got.u_h * fit.support_s
+
+    def _for_closure(self, r: ComponentNow, hinged: ComponentNow | None,
+                     onset_s: float) -> ComponentNow:
+        """``r`` with the amplitude the closure reads (:attr:`ComponentNow.
+        amplitude_for_closure_m`) for a tracked motion of VIV size (a sensor amplitude >=
+        ``amplitude_off_m``): the hinged envelope's end where one was fitted (``hinged``, its
+        onset ``onset_s`` s back), else ``r``'s own. Unchanged otherwise."""
+        if not (r.tracked and max(r.sensor_amplitude_m, default=0.0)
+                >= self.tracker.params.amplitude_off_m):
+            return r
+        base = r if hinged is None else hinged
+        return replace(r, amplitude_for_closure_m=base.amplitude_m,
+                       amplitude_for_closure_std_m=base.amplitude_std_m, onset_age_s=onset_s)
 
     def _component_now(self, c: Component, ws: list[RecentWindow], beta: np.ndarray,
                        var: np.ndarray, fit: _Fit) -> ComponentNow:
