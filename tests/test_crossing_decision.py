@@ -142,7 +142,8 @@ FREQS = [0.082, 0.103, 0.121, 0.178, 0.197, 0.233, 0.276, 0.328, 0.381, 0.496, 0
 def _buffeting(settings, seed: int, n: int, rms_m: float):  # noqa: ANN001, ANN202
     """The estimator tests' stream (``n`` samples at 10 Hz drawn, ``rms_m`` per mode, 2 sensors
     at 425 and 850 m of 1700 m): (its truth oracle, ``outputs(n_run)``: the whole pipeline fed
-    the first ``n_run`` samples block by block, a generator of (step time s, output or None))."""
+    the first ``n_run`` samples block by block, a generator of (step time s, output or None),
+    the pipeline)."""
     from vivride_ros.comfort.bridge import load_bridge
     from vivride_ros.estimation import SensorConfig
     from vivride_ros.estimation.simulate import deck_ambient_truth, sine_modes
@@ -166,7 +167,7 @@ def _buffeting(settings, seed: int, n: int, rms_m: float):  # noqa: ANN001, ANN2
             for ts in sched.advance(i / fs + 0.9):
                 yield ts, pipe.tick(ts)
 
-    return oracle, outputs
+    return oracle, outputs, pipe
 
 
 def test_two_hours_of_buffeting_traffic_and_faults_restrict_only_where_the_truth_founds_it(settings) -> None:
@@ -179,9 +180,14 @@ def test_two_hours_of_buffeting_traffic_and_faults_restrict_only_where_the_truth
     comfort amplitude at 0.557 Hz, 36.5 mm, several times in these 2 h; issue 9's notes counted
     16 restrictions, 9 unfounded, on this stream at 10 mm.) bench/bench_decision.py runs 24 h
     at 8-15 mm and three seeds."""
-    oracle, outputs = _buffeting(settings, 11, int(2.0 * 3600 * 10.0), 0.010)
+    oracle, outputs, pipe = _buffeting(settings, 11, int(2.0 * 3600 * 10.0), 0.010)
     viv, judged, posted, peaks_above = 0, 0, [], 0
     a_c557 = oracle.comfort_m[-1].min()
+    # the crossing's mean square of the two close modes, unclassified, against the truth's
+    # (the 80 km/h crossing; after the first crossing time)
+    window_s = float(settings.advisory_config(1650.0).crossing_times_s().min())
+    true_eq = equivalent_envelope_m(oracle.envelope_m, oracle.step_s, window_s)
+    ratios: dict[float, list[float]] = {0.496: [], 0.557: []}
     for ts, out in outputs():
         if out is None:
             continue
@@ -189,12 +195,25 @@ def test_two_hours_of_buffeting_traffic_and_faults_restrict_only_where_the_truth
         judged += len(out.components)
         peaks_above += any(abs(c.now.frequency_hz - 0.557) < 0.01 and c.conservative_m > a_c557
                            for c in out.components)
+        for c in out.components:
+            f = min(ratios, key=lambda g: abs(g - c.now.frequency_hz))
+            if abs(f - c.now.frequency_hz) < 0.01 and not c.classified and ts > 200.0:
+                eq = pipe.exposure.equivalent(c.now, np.array([window_s]))[0][0]
+                k = min(int(ts / oracle.step_s) - 1, true_eq.shape[1] - 1)
+                ratios[f].append((eq / true_eq[FREQS.index(f), k]) ** 2)
         a = out.advisory
         if out.advisory_changed and a is not None and a.level.name != "NORMAL":
             posted.append((ts, a.level.name, oracle.judge(a.level.name, a.min_speed_kmh,
                                                           a.max_speed_kmh, ts)))
     assert viv == 0 and judged > 1000
     assert peaks_above > 0  # the amplitude of now alone would have restricted
+    # measured from the band power (estimation/meansquare.py): the median ratio of the
+    # crossing's mean square to the truth's is 0.97 (0.496 Hz) and 0.98 (0.557 Hz) here (the
+    # bins hold 0.92 of a 0.5 %-damped envelope's mean square at 0.557 Hz over 42.5 s, the
+    # noise in them adds); the mean of squared amplitudes of now read 1.26 at 0.496 Hz (the
+    # endpoint's extrapolation, 1.125, and its error variance)
+    for f, r in ratios.items():
+        assert len(r) > 500 and 0.85 < float(np.median(r)) < 1.05, (f, len(r), np.median(r))
     assert all(founded for _, _, (founded, _) in posted), posted
     assert all(oracle.closure_founded(t) for t, level, _ in posted if level == "CLOSURE")
 
@@ -207,7 +226,7 @@ def test_a_start_inside_buffeting_posts_no_comfort_restriction_on_unresolved_mod
     waits for a support or the full window that resolves them, and nothing posted is unfounded
     by the true envelopes (:class:`CrossingOracle`). (bench/bench_decision.py --starts 40:
     unfounded restrictions of 40 starts at 10 / 12 mm: 2 / 13, main 11 / 25.)"""
-    oracle, outputs = _buffeting(settings, seed, 1200, 0.012)
+    oracle, outputs, _ = _buffeting(settings, seed, 1200, 0.012)
     posted, waited = [], 0
     for ts, out in outputs(400):
         if out is None:

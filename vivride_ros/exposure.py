@@ -51,6 +51,33 @@ WAIT_CYCLES = 1.5
 MAX_LEVELS = 4096
 
 
+def _samples(t_s: np.ndarray, amplitude_m: np.ndarray, std_m: np.ndarray, support_s: np.ndarray,
+             windows_s: np.ndarray) -> tuple[list[float], list[float], list[float], list[float],
+                                             list[float], np.ndarray]:
+    """The samples as plain floats (a few dozen samples and windows per call, every step), with
+    each square's variance ``4 A^2 s^2 + 4 s^4`` (``s`` the 1-sigma of each quadrature of a
+    complex Gaussian error, so of the amplitude), and the windows as an array."""
+    t = np.asarray(t_s, dtype=float).tolist()
+    a = np.asarray(amplitude_m, dtype=float).tolist()
+    sd = np.asarray(std_m, dtype=float).tolist()
+    sup = np.asarray(support_s, dtype=float).tolist()
+    v = [4.0 * x * x * e * e + 4.0 * e**4 for x, e in zip(a, sd)]
+    return t, a, sd, sup, v, np.atleast_1d(np.asarray(windows_s, dtype=float))
+
+
+def _equivalents(ms: list[float], var: list[float], cover: list[float], windows_s: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(equivalent amplitude m, its 1-sigma m, coverage) per window from the mean squares and
+    their variances (NaN and no coverage without samples): the 1-sigma is ``sqrt(M + sd M) -
+    sqrt(M)``."""
+    if not ms:
+        nan = np.full(windows_s.shape, math.nan)
+        return nan, nan, np.zeros(windows_s.shape)
+    m = np.maximum(np.array(ms), 0.0)
+    eq = np.sqrt(m)
+    return eq, np.sqrt(m + np.sqrt(np.maximum(np.array(var), 0.0))) - eq, np.array(cover)
+
+
 def equivalent_amplitude_m(t_s: np.ndarray, amplitude_m: np.ndarray, amplitude_std_m: np.ndarray,
                            support_s: np.ndarray, end_s: float, windows_s: np.ndarray,
                            observed_since_s: float = math.inf
@@ -83,18 +110,11 @@ def equivalent_amplitude_m(t_s: np.ndarray, amplitude_m: np.ndarray, amplitude_s
     support this is the amplitude of now and its own sigma. With unknown time, ``M`` and its
     variance are those of the known part (its duration in place of ``T``).
     """
-    t = np.asarray(t_s, dtype=float).tolist()
-    a = np.asarray(amplitude_m, dtype=float).tolist()
-    sd = np.asarray(amplitude_std_m, dtype=float).tolist()
-    sup = np.asarray(support_s, dtype=float).tolist()
-    w = np.atleast_1d(np.asarray(windows_s, dtype=float))
+    t, a, _, sup, v, w = _samples(t_s, amplitude_m, amplitude_std_m, support_s, windows_s)
     if not t:
-        nan = np.full(w.shape, math.nan)
-        return nan, nan, np.zeros(w.shape)
-    # (a few dozen samples and windows per call, every step: plain floats)
+        return _equivalents([], [], [], w)
     n = len(t)
     lo = [max(t[i] - sup[i], t[i - 1] if i else -math.inf) for i in range(n)]  # (lo_i, t_i]
-    v = [4.0 * x * x * e * e + 4.0 * e**4 for x, e in zip(a, sd)]
     ms_out, var_out, cover_out = [], [], []
     for T in w.tolist():
         start = end_s - T
@@ -122,18 +142,72 @@ def equivalent_amplitude_m(t_s: np.ndarray, amplitude_m: np.ndarray, amplitude_s
             ms_out.append(a[fill] * a[fill])
             var_out.append(v[fill])
         cover_out.append(min(known / T, 1.0))
-    ms = np.maximum(np.array(ms_out), 0.0)
-    eq = np.sqrt(ms)
-    eq_sd = np.sqrt(ms + np.sqrt(np.maximum(np.array(var_out), 0.0))) - eq
-    return eq, eq_sd, np.array(cover_out)
+    return _equivalents(ms_out, var_out, cover_out, w)
+
+
+def band_equivalent_m(t_s: np.ndarray, band_m: np.ndarray, band_std_m: np.ndarray,
+                      support_s: np.ndarray, end_s: float, windows_s: np.ndarray,
+                      observed_since_s: float = math.inf
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Equivalent amplitude ``sqrt(mean A^2)`` over the windows ``(end_s - T, end_s]`` from
+    the band equivalents of the fits (:attr:`~vivride_ros.estimation.nowcast.ComponentNow.
+    band_amplitude_m`: ``sqrt(mean A^2)`` over each fit's own support ``support_s`` up to its
+    time ``t_s``, ascending, ``<= end_s``), m, with their 1-sigma; returns as
+    :func:`equivalent_amplitude_m`.
+
+    The window is tiled back from ``end_s`` with disjoint supports: the sample whose support
+    holds the tile's end (the oldest at or after it) stands for its support, down to the
+    window's start; the tiles' data are disjoint, so their errors are independent: ``var M =
+    sum_j L_j^2 v_j / T^2`` (``L_j`` the tile's length, ``v_j = 4 B_j^2 s_j^2 + 4 s_j^4`` as
+    for an amplitude of now). Time no support holds (a gap between samples longer than a
+    support) is left out; before the first sample the first sample stands for the time the
+    deck was observed (``observed_since_s``), the rest is unknown (the mean square is that of
+    the known part), as in :func:`equivalent_amplitude_m`. Unlike a mean of squared endpoint
+    fits, this holds no extrapolation's inflation (module :mod:`~vivride_ros.estimation.
+    meansquare`)."""
+    t, b, _, sup, v, w = _samples(t_s, band_m, band_std_m, support_s, windows_s)
+    if not t:
+        return _equivalents([], [], [], w)
+    n = len(t)
+    ms_out, var_out, cover_out = [], [], []
+    for T in w.tolist():
+        start = end_s - T
+        acc = var = known = 0.0
+        end, j = end_s, n - 1
+        while end > start and j >= 0:
+            while j > 0 and t[j - 1] >= end:  # the oldest sample at or after the tile's end
+                j -= 1
+            if t[j] < end:  # (end after every remaining sample: a gap; from the newest before)
+                end = t[j]
+            lo = max(t[j] - sup[j], start)
+            if lo < end:
+                length = end - lo
+                acc += length * b[j] * b[j]
+                var += length * length * v[j]
+                known += length
+            end = t[j] - sup[j]
+            j -= 1
+        first = max(min(end, t[0] - sup[0]) - max(start, observed_since_s), 0.0)
+        acc += first * b[0] * b[0]
+        var += first * first * v[0]
+        known += first
+        if known > 0.0:
+            ms_out.append(acc / known)
+            var_out.append(var / (known * known))
+        else:
+            ms_out.append(b[-1] * b[-1])
+            var_out.append(v[-1])
+        cover_out.append(min(known / T, 1.0))
+    return _equivalents(ms_out, var_out, cover_out, w)
 
 
 @dataclass
 class _History:
     key: int
     frequency_hz: float
-    #: (time s, amplitude m, its 1-sigma m, support s), ascending in time
-    samples: list[tuple[float, float, float, float]] = field(default_factory=list)
+    #: (time s, amplitude m, its 1-sigma m, support s, band equivalent m, its 1-sigma m),
+    #: ascending in time
+    samples: list[tuple[float, float, float, float, float, float]] = field(default_factory=list)
     #: its amplitude when its growth became established (:meth:`ExposureHistory.note_growth`)
     grown_at_m: float | None = None
     #: the last time its growth was significant, s
@@ -218,7 +292,8 @@ class ExposureHistory:
             self._levels.append((c.time_s, c.frequency_hz, c.amplitude_m))
             if waiting_for_hz(c, self):
                 continue  # (the sum of modes it cannot tell apart: not its envelope's sample)
-            h.samples.append((c.time_s, c.amplitude_m, c.amplitude_std_m, c.support_s))
+            h.samples.append((c.time_s, c.amplitude_m, c.amplitude_std_m, c.support_s,
+                              c.band_amplitude_m, c.band_amplitude_std_m))
             # keep the newest sample older than the span too: it stands for the window's start
             while len(h.samples) > 2 and h.samples[1][0] <= c.time_s - self.span_s:
                 h.samples.pop(0)
@@ -320,15 +395,18 @@ class ExposureHistory:
         h = self._by_key.get(key)
         return h is not None and h.grown_at_m is not None
 
-    def samples(self, key: int) -> list[tuple[float, float, float, float]]:
-        """The recorded (time s, amplitude m, 1-sigma m, support s) of component ``key``."""
+    def samples(self, key: int) -> list[tuple[float, float, float, float, float, float]]:
+        """The recorded (time s, amplitude m, 1-sigma m, support s, band equivalent m, its
+        1-sigma m) of component ``key``."""
         h = self._by_key.get(key)
         return list(h.samples) if h is not None else []
 
-    def equivalent(self, now: ComponentNow, windows_s: np.ndarray
+    def equivalent(self, now: ComponentNow, windows_s: np.ndarray, band: bool = True
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:func:`equivalent_amplitude_m` of component ``now.key`` over each window ending at
-        ``now.time_s``, its amplitude of now included (a safety step's, not yet recorded).
+        """The equivalent amplitude of component ``now.key`` over each window ending at
+        ``now.time_s``, its newest estimate included (a safety step's, not yet recorded): from
+        the band equivalents of its fits (:func:`band_equivalent_m`) where every sample holds
+        one (and ``band``), else from its amplitudes of now (:func:`equivalent_amplitude_m`).
 
         Only the samples since the component was last sustained count (a lock-in released by
         the classifier, or a growth mark that ended): while sustained it was judged on its
@@ -340,8 +418,12 @@ class ExposureHistory:
         ok = h is not None and self._same(now.key, h, now.frequency_hz)
         after = h.sustained_at_s if ok else -math.inf
         pts = [p for p in (h.samples if ok else ()) if after < p[0] < now.time_s]
-        pts.append((now.time_s, now.amplitude_m, now.amplitude_std_m, now.support_s))
+        pts.append((now.time_s, now.amplitude_m, now.amplitude_std_m, now.support_s,
+                    now.band_amplitude_m, now.band_amplitude_std_m))
         arr = np.array(pts, dtype=float)
+        if band and np.all(np.isfinite(arr[:, 4:6])):
+            return band_equivalent_m(arr[:, 0], arr[:, 4], arr[:, 5], arr[:, 3], now.time_s,
+                                     windows_s, self.observed_since_s)
         return equivalent_amplitude_m(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], now.time_s,
                                       windows_s, self.observed_since_s)
 

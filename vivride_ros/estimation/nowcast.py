@@ -79,6 +79,7 @@ from vivride_ros.estimation.guard import (
     is_guard_key,
     steady_envelope,
 )
+from vivride_ros.estimation.meansquare import band_bins, band_mean_square, band_rows
 from vivride_ros.estimation.modeshape import match_mode
 from vivride_ros.estimation.saturation import harmonic_order, masked_fit
 from vivride_ros.estimation.peaks import peak_exclusions
@@ -223,6 +224,12 @@ class ComponentNow:
     #: their sum, not this mode's amplitude (:func:`unresolved_modes_hz`; comfort waits for a
     #: support that resolves them, :func:`~vivride_ros.exposure.crossing_motion`)
     unresolved_modes_hz: tuple[float, ...] = ()
+    #: sqrt of the mean of A^2 over the support (the ``support_s`` up to ``time_s``), antinode
+    #: m, from the power in the component's band (:mod:`~vivride_ros.estimation.meansquare`:
+    #: unbiased for a tone, not inflated by the endpoint's extrapolation under buffeting), and
+    #: its 1-sigma, m; NaN where not measured (a clipped sensor's refit, a fallback)
+    band_amplitude_m: float = math.nan
+    band_amplitude_std_m: float = math.nan
 
 
 def unresolved_modes_hz(frequency_hz: float, own_mode: int, modes_hz: Sequence[float],
@@ -571,6 +578,8 @@ class Nowcaster:
         self._noise_df = 1.0  # bin width of the noise spectra, Hz
         self._shapes: dict[tuple[int, tuple[str, ...]], np.ndarray | None] = {}
         self._designs: dict[tuple, _Design] = {}
+        #: design key -> (band rows, their noise 1-sigma over the amplitude of now's, bins)
+        self._bands: dict[tuple, tuple[np.ndarray, float, tuple[int, ...]]] = {}
         self._last: dict[int, float] = {}  # key -> last amplitude of now
         self._refined: dict[int, tuple[float, float]] = {}  # key -> frequency refined by the fit
         self._sticky: dict[int, float] = {}  # key -> regressor frequency in use
@@ -1088,6 +1097,7 @@ class Nowcaster:
             beta = x @ fit.rows.T  # (sensors, 4)
             var = np.stack([fit.var[w.sid] for w in ws])
             clipping = self.tracker.clipping
+            band: tuple[np.ndarray, float, tuple[int, ...]] | None = None
             if clipping and any(w.sid in clipping for w in ws):
                 beta, var, keep = self._refit_clipped(fit, ws, x, beta, var)
                 if not keep.all():  # clipped sensors at a harmonic of a tone measure nothing
@@ -1095,13 +1105,35 @@ class Nowcaster:
                     beta, var = beta[keep], var[keep]
                     if not ws:
                         continue
-            r = self._component_now(comps[fit.comp], ws, beta, var, fit)
+            else:  # (clipped samples: no band power; the history takes the amplitude of now)
+                rows, ratio, bins = self._band_rows(fit)
+                band = (x @ rows.T, ratio, bins)
+            r = self._component_now(comps[fit.comp], ws, beta, var, fit, band)
             prev = results.get(fit.comp)
             if prev is None or r.amplitude_m > prev.amplitude_m:
                 results[fit.comp] = r
         for i, r in results.items():
             self._last[comps[i].key] = r.amplitude_m  # (bounded: refresh keeps the live keys)
         return tuple(results[i] for i in sorted(results))
+
+    def _band_rows(self, fit: _Fit) -> tuple[np.ndarray, float, tuple[int, ...]]:
+        """The band estimator of ``fit`` (:func:`~vivride_ros.estimation.meansquare.band_rows`,
+        cached like the designs) and the ratio of its centre bin's noise 1-sigma to the amplitude
+        of now's (rows' norms: white noise over the band)."""
+        f = fit.omegas[0] / (2 * math.pi)
+        own = self.components[fit.comp].mode_index
+        others = (*(m.frequency_hz for i, m in enumerate(self.tracker.modes) if i != own),
+                  *(w / (2 * math.pi) for w in fit.omegas[1:]))
+        bins = band_bins(f, fit.n / fit.fsd, others)
+        key = (fit.n, fit.fsd, fit.support_s, fit.omegas, fit.close.steady, bins)
+        got = self._bands.get(key)
+        if got is None:
+            if len(self._bands) > 256:
+                self._bands.clear()
+            rows = band_rows(fit.n, fit.fsd, fit.omegas, fit.support_s, fit.close.steady, bins)
+            ratio = float(np.linalg.norm(rows[2 * bins.index(0)]) / np.linalg.norm(fit.rows[0]))
+            got = self._bands[key] = (rows, ratio, bins)
+        return got
 
     def _refit_clipped(self, fit: _Fit, ws: list[RecentWindow], x: np.ndarray, beta: np.ndarray,
                        var: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -1152,7 +1184,8 @@ class Nowcaster:
         return beta, var, keep
 
     def _component_now(self, c: Component, ws: list[RecentWindow], beta: np.ndarray,
-                       var: np.ndarray, fit: _Fit) -> ComponentNow:
+                       var: np.ndarray, fit: _Fit,
+                       band: tuple[np.ndarray, float, tuple[int, ...]] | None = None) -> ComponentNow:
         f = c.frequency_hz
         f_fit = fit.regressor_hz  # the phases (and their rotation) are relative to the fit's tone
         w = 2 * math.pi * f
@@ -1190,9 +1223,10 @@ class Nowcaster:
         f_std = c.frequency_std_hz
         # Beyond REFINE_CYCLES over the support the linear phase model does not hold (a random
         # narrow-band response wanders in phase): no refinement then.
+        f_scale = 1.0  # (the displacement conversion at the refined frequency)
         if 2.0 * dw_std < abs(dw) <= 2 * math.pi * REFINE_CYCLES / fit.support_s:
             f_now = f_fit + dw / (2 * math.pi)
-            scale = (f / f_now) ** 2
+            f_scale = scale = (f / f_now) ** 2
             c0, c1, s0, s1 = c0 * scale, c1 * scale, s0 * scale, s1 * scale
             f, f_std = f_now, max(f_std, dw_std / (2 * math.pi))
             self._refined[c.key] = (f, f_std)
@@ -1221,10 +1255,23 @@ class Nowcaster:
         mismatch = MISMATCH_LOSS * ((abs(f - fit.regressor_hz) + f_std) * fit.support_s) ** 2
         a_std = math.sqrt(a_std**2 + (2.0 * a * f_std / f) ** 2 + (mismatch * a) ** 2
                           + fit.close.leak_m**2)
+        band_a = band_std = math.nan
+        if band is not None:  # the mean square over the support, through the same combination
+            coef, ratio, bins = band
+            q = band_mean_square(coef, 2 * math.pi * f_fit, fit.n, fit.fsd, bins)
+            mag = np.sqrt(np.maximum(q, 0.0)) * (f_scale / gain)
+            phase = np.exp(1j * np.angle(c0))
+            band_fit = self.tracker.combine_now(f, c.mode_index, ws, mag * phase,
+                                                s0 * ratio * math.sqrt(len(bins)),
+                                                in_event=c.state != TrackState.QUIET)
+            band_a = band_fit.amplitude_m
+            band_std = math.sqrt(band_fit.amplitude_std_m**2 + (2.0 * band_a * f_std / f) ** 2
+                                 + fit.close.leak_m**2)
         return ComponentNow(c.key, f, f_std, c.mode_index, c.tracked, c.state,
                             float(t_end.max()), a, a_std, (a_hi - a_lo) / (2 * d), g_std,
                             fit.support_s, sids, tuple(np.abs(c0).tolist()),
                             fit.close.joint_hz, fit.close.unresolved_hz,
                             unresolved_modes_hz(
                                 f, c.mode_index, [m.frequency_hz for m in self.tracker.modes],
-                                fit.support_s, [w / (2 * math.pi) for w in fit.omegas[1:]]))
+                                fit.support_s, [w / (2 * math.pi) for w in fit.omegas[1:]]),
+                            band_a, band_std)
