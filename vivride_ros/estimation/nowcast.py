@@ -1265,8 +1265,9 @@ class Nowcaster:
                                                 s0 * ratio * math.sqrt(len(bins)),
                                                 in_event=c.state != TrackState.QUIET)
             band_a = band_fit.amplitude_m
+            # (a tone off the bins: the amplitude of now's mismatch loss bounds the band's too)
             band_std = math.sqrt(band_fit.amplitude_std_m**2 + (2.0 * band_a * f_std / f) ** 2
-                                 + fit.close.leak_m**2)
+                                 + (mismatch * band_a) ** 2 + fit.close.leak_m**2)
         return ComponentNow(c.key, f, f_std, c.mode_index, c.tracked, c.state,
                             float(t_end.max()), a, a_std, (a_hi - a_lo) / (2 * d), g_std,
                             fit.support_s, sids, tuple(np.abs(c0).tolist()),
