@@ -1284,4 +1284,4 @@ class Nowcaster:
                             unresolved_modes_hz(
                                 f, c.mode_index, [m.frequency_hz for m in self.tracker.modes],
                                 fit.support_s, [w / (2 * math.pi) for w in fit.omegas[1:]]),
-                            band_a, band_std)
+                            band_amplitude_m=band_a, band_amplitude_std_m=band_std)
