@@ -69,7 +69,26 @@ from vivride_msgs.srv import SetOverride
 from rclpy.serialization import serialize_message
 serialize_message(Advisory()); serialize_message(SetOverride.Request())' >/dev/null 2>&1
 }
-if [ "$(cat "$MSG_STAMP" 2>/dev/null)" != "$MSG_HASH" ] || ! msgs_ok; then
+msgs_state=ok
+if [ "$(cat "$MSG_STAMP" 2>/dev/null)" != "$MSG_HASH" ]; then
+  msgs_state=stale
+elif ! msgs_ok; then
+  msgs_state=broken
+fi
+# Sources and dependencies unchanged since the last complete build (its stamp) but the installed
+# messages broken: that build's tree is installed again (cmake rebuilds whatever of it is
+# missing or stale), which takes seconds; if that does not give importable messages, or there
+# is no build tree, the full build below runs.
+if [ "$msgs_state" = broken ] && [ -f "$BUILD/CMakeCache.txt" ]; then
+  say "building the vivride_msgs interface package with cmake from its last build tree ($BUILD)"
+  if AMENT_PREFIX_PATH="$VENV" cmake --build "$BUILD" -j "$(nproc 2>/dev/null || echo 2)" > "$BUILD/build.log" 2>&1 \
+      && cmake --install "$BUILD" > "$BUILD/install.log" 2>&1 && msgs_ok; then
+    msgs_state=ok
+  else
+    say "the last build tree did not repair vivride_msgs; building it afresh"
+  fi
+fi
+if [ "$msgs_state" != ok ]; then
   say "building the vivride_msgs interface package with cmake"
   rm -f "$MSG_STAMP"
   rm -rf "$BUILD"

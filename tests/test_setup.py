@@ -38,11 +38,13 @@ def test_readme_commands_work_from_a_clean_clone_and_a_broken_build_is_rebuilt(t
     demo = run(["make", "demo"], cwd=clone, env=env, timeout=900)
     assert demo.returncode == 0, demo.stdout[-3000:] + demo.stderr[-3000:]
     assert "CLOSURE" in demo.stdout and "advisories: NORMAL" in demo.stdout
-    # A half-built environment (the generated messages gone) is detected and rebuilt.
+    # A half-built environment (the generated messages gone) is detected and rebuilt: from the
+    # build tree the first set-up left (seconds), not by a second full build (about a minute).
     shutil.rmtree(clone / ".venv" / "lib" / "python3.11" / "site-packages" / "vivride_msgs")
     again = run(["bash", "scripts/setup.sh"], cwd=clone, env=env, timeout=600)
     assert again.returncode == 0, again.stderr[-3000:]
     assert "building the vivride_msgs" in again.stderr
+    assert "from its last build tree" in again.stderr and "afresh" not in again.stderr, again.stderr
     version = run([str(clone / ".venv" / "bin" / "vivride"), "--version"], cwd=tmp_path,
                   env={"PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}, timeout=60)
     assert version.returncode == 0 and version.stdout.startswith("vivride ")
