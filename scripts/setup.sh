@@ -37,6 +37,9 @@ sys.exit(0 if os.path.exists(os.path.join(inc, "Python.h")) else 1)
 PYEOF
 
 hash_of() { cat "$@" | sha256sum | cut -d' ' -f1; }
+# The cores for the message build. GNU nproc follows OMP_NUM_THREADS, which the tests and bench
+# scripts set to 1 for numpy: set-up run by a test (the clean-clone test) built with -j 1.
+JOBS="$(env -u OMP_NUM_THREADS -u OMP_THREAD_LIMIT nproc 2>/dev/null || echo 2)"
 
 # --- 2. virtual environment and pinned dependencies -------------------------------------------
 if [ -d "$VENV" ] && ! "$VENV/bin/python" -c 'import sys' >/dev/null 2>&1; then
@@ -81,7 +84,7 @@ fi
 # is no build tree, the full build below runs.
 if [ "$msgs_state" = broken ] && [ -f "$BUILD/CMakeCache.txt" ]; then
   say "building the vivride_msgs interface package with cmake from its last build tree ($BUILD)"
-  if AMENT_PREFIX_PATH="$VENV" cmake --build "$BUILD" -j "$(nproc 2>/dev/null || echo 2)" > "$BUILD/build.log" 2>&1 \
+  if AMENT_PREFIX_PATH="$VENV" cmake --build "$BUILD" -j "$JOBS" > "$BUILD/build.log" 2>&1 \
       && cmake --install "$BUILD" > "$BUILD/install.log" 2>&1 && msgs_ok; then
     msgs_state=ok
   else
@@ -100,7 +103,7 @@ if [ "$msgs_state" != ok ]; then
     tail -n 30 "$BUILD/configure.log" >&2
     die "cmake could not configure vivride_msgs (full log: $BUILD/configure.log)"
   fi
-  if ! cmake --build "$BUILD" -j "$(nproc 2>/dev/null || echo 2)" > "$BUILD/build.log" 2>&1; then
+  if ! cmake --build "$BUILD" -j "$JOBS" > "$BUILD/build.log" 2>&1; then
     tail -n 30 "$BUILD/build.log" >&2
     die "building vivride_msgs failed (full log: $BUILD/build.log)"
   fi
