@@ -41,9 +41,12 @@ ALONE = ("tests/ros/", "tests/dashboard/test_browser", "tests/dashboard/test_rev
 
 
 # The longest files (minutes each: a clean-clone set-up, a colcon build, the shape check's
-# recordings, the catalogue on Dask) first, so that the parallel phase does not end on one of them.
+# recordings, the catalogue on Dask; then the files of 20-40 s) first, so that the parallel phase
+# does not end on one of them (scripts/test.sh keeps this order: --no-loadscope-reorder).
 LONGEST_FIRST = ("tests/test_setup.py", "tests/test_shape_check.py", "tests/test_colcon.py",
-                 "tests/test_catalog.py")
+                 "tests/test_catalog.py", "tests/wind/test_lockin_map.py",
+                 "tests/estimation/test_false_alarms.py", "tests/test_crossing_decision.py",
+                 "tests/test_coverage.py")
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
