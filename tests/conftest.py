@@ -89,8 +89,24 @@ def vivride_cmd(*args: str) -> list[str]:
 
 
 def run(cmd: list[str], timeout: float = 120, **kw: object) -> subprocess.CompletedProcess[str]:
-    """Run a subprocess with a hard timeout (a hung rclpy process can ignore SIGTERM)."""
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, **kw)  # type: ignore[call-overload]
+    """Run a subprocess with a hard timeout (a hung rclpy process can ignore SIGTERM), in a
+    process group of its own: on a timeout (or an interrupt) the whole group is killed, so that
+    no grandchild (a cmake build under `make demo`, a node under a shell) outlives the test and
+    loads the tests after it. Raises :class:`subprocess.TimeoutExpired` as subprocess.run does."""
+    import signal
+
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,  # type: ignore[call-overload]
+                          start_new_session=True, **kw) as p:
+        try:
+            out, err = p.communicate(timeout=timeout)
+        except BaseException:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            p.communicate()
+            raise
+    return subprocess.CompletedProcess(cmd, p.returncode, out, err)
 
 
 def stop(p: subprocess.Popen[str], timeout: float = 20) -> str:
