@@ -41,9 +41,12 @@ ALONE = ("tests/ros/", "tests/dashboard/test_browser", "tests/dashboard/test_rev
 
 
 # The longest files (minutes each: a clean-clone set-up, a colcon build, the shape check's
-# recordings, the catalogue on Dask) first, so that the parallel phase does not end on one of them.
+# recordings, the catalogue on Dask; then the files of 20-40 s) first, so that the parallel phase
+# does not end on one of them (scripts/test.sh keeps this order: --no-loadscope-reorder).
 LONGEST_FIRST = ("tests/test_setup.py", "tests/test_shape_check.py", "tests/test_colcon.py",
-                 "tests/test_catalog.py")
+                 "tests/test_catalog.py", "tests/wind/test_lockin_map.py",
+                 "tests/estimation/test_false_alarms.py", "tests/test_crossing_decision.py",
+                 "tests/test_coverage.py")
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
@@ -86,8 +89,24 @@ def vivride_cmd(*args: str) -> list[str]:
 
 
 def run(cmd: list[str], timeout: float = 120, **kw: object) -> subprocess.CompletedProcess[str]:
-    """Run a subprocess with a hard timeout (a hung rclpy process can ignore SIGTERM)."""
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, **kw)  # type: ignore[call-overload]
+    """Run a subprocess with a hard timeout (a hung rclpy process can ignore SIGTERM), in a
+    process group of its own: on a timeout (or an interrupt) the whole group is killed, so that
+    no grandchild (a cmake build under `make demo`, a node under a shell) outlives the test and
+    loads the tests after it. Raises :class:`subprocess.TimeoutExpired` as subprocess.run does."""
+    import signal
+
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,  # type: ignore[call-overload]
+                          start_new_session=True, **kw) as p:
+        try:
+            out, err = p.communicate(timeout=timeout)
+        except BaseException:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            p.communicate()
+            raise
+    return subprocess.CompletedProcess(cmd, p.returncode, out, err)
 
 
 def stop(p: subprocess.Popen[str], timeout: float = 20) -> str:
