@@ -46,6 +46,10 @@ FAST = FAST_NODE_YAML + "    stamp_past_tolerance_s: 3600.0\n"
 T0 = float(int(time.time()) - 300)
 
 
+#: Fewest messages of the 40 000 a recorder pass may keep (best effort: only a gross loss fails).
+RECORD_FLOOR = 39_800
+
+
 def _collapse(levels: list[str]) -> list[str]:
     return [lv for i, lv in enumerate(levels) if i == 0 or levels[i - 1] != lv]
 
@@ -103,16 +107,28 @@ def live(files: dict[str, Path]) -> dict:
         w_out, w_err = _stop(watch)
         n_out, n_err = _stop(node)
     # The same publisher again, recorded (the node is gone: its input ended with the first pass).
-    rec = _start("record", str(d / "rec.mcap"), "--topics", *[t for _s, t, *_ in STACK])
-    try:
-        again = run(vivride_cmd("play", str(files["bag"]), "--rate", "8", "--quiet"), timeout=150)
-        time.sleep(1.0)
-    finally:
-        r_out, r_err = _stop(rec)
-    return {"play": play, "again": again, "rec": (rec.returncode, r_out, r_err),
+    # Best effort on loopback can lose a burst while the recorder is descheduled (a clean-clone
+    # run once recorded 39 439 of 40 000 messages; the same tree recorded all of them in the next
+    # four runs): a pass that lost more than RECORD_FLOOR is recorded once more, in a new file,
+    # and the test judges the last pass (both counts in its message).
+    passes: list[str] = []
+    for attempt in range(2):
+        recording = d / ("rec.mcap" if attempt == 0 else f"rec{attempt}.mcap")
+        rec = _start("record", str(recording), "--topics", *[t for _s, t, *_ in STACK])
+        try:
+            again = run(vivride_cmd("play", str(files["bag"]), "--rate", "8", "--quiet"),
+                        timeout=150)
+            time.sleep(1.0)
+        finally:
+            r_out, r_err = _stop(rec)
+        passes.append(r_out)
+        m = re.search(r"recorded (\d+) messages", r_out)
+        if m is None or int(m.group(1)) >= RECORD_FLOOR or again.returncode != 0:
+            break
+    return {"play": play, "again": again, "rec": (rec.returncode, r_out, r_err), "passes": passes,
             "adv_rec": (adv_rec.returncode, a_out, a_err), "node": (node.returncode, n_out + n_err),
             "watch": [json.loads(x) for x in w_out.splitlines() if x.startswith("{")],
-            "recording": d / "rec.mcap", "advisories": d / "advisory.mcap",
+            "recording": recording, "advisories": d / "advisory.mcap",
             "node_input": d / "node_input.mcap"}
 
 
@@ -168,7 +184,7 @@ def test_live_sensor_stack_advisories_equal_the_replay_of_its_recording(live: di
     # same physics. Best effort (as IMU drivers offer) may drop a message or two on a loaded
     # machine (CI once recorded 39999): only a gross loss fails.
     m = re.search(r"recorded (\d+) messages", live["rec"][1])
-    assert m and 39_800 <= int(m.group(1)) <= 40_000, live["rec"]
+    assert m and RECORD_FLOOR <= int(m.group(1)) <= 40_000, (live["rec"], live["passes"])
     offline = replay(live["recording"], settings)
     assert sorted(offline.input_topics) == sorted(t for _s, t, *_ in STACK)
     _check_course(offline.changes, T0)
