@@ -407,6 +407,12 @@ class SensorBuffer:
         np.divide(self.sums[:n - k], cnt_b, out=x[k:])
         return x
 
+    def _slot_time(self, slot: int) -> float:
+        """The time of slot ``slot``'s block mean, s (the middle of its ``factor`` raw samples)."""
+        m = self.factor
+        assert self.fs_hz is not None
+        return self.origin_s + (slot * m + 0.5 * (m - 1)) / self.fs_hz
+
     def _read(self, n_slots: int, trim: bool = False):  # noqa: ANN202
         if self.empty:
             return np.zeros(0), math.nan, 0.0, np.zeros(0, dtype=bool)
@@ -415,13 +421,12 @@ class SensorBuffer:
         end = (self.newest_raw + 1) // m - 1
         first = end - n_slots + 1
         start = max(self.first_raw // m, 0)  # the first slot since the last start
-        assert self.fs_hz is not None
         if 0 < n_slots <= self.cap and first >= start:
             # the usual case, every slot of the range written: contiguous slices of the ring,
             # and the general path below would mask, cut and interpolate nothing
             x = self._means(first, n_slots)
             if x is not None:
-                t_first = self.origin_s + (first * m + 0.5 * (m - 1)) / self.fs_hz
+                t_first = self._slot_time(first)
                 return x, t_first, 1.0, np.ones(n_slots, dtype=bool)
         elif 0 < n_slots <= self.cap and first < start <= end:
             # filling after a start: every slot since the start written (the usual case while
@@ -432,14 +437,14 @@ class SensorBuffer:
             if x is not None:
                 lead = start - first
                 if trim:
-                    t_first = self.origin_s + (start * m + 0.5 * (m - 1)) / self.fs_hz
+                    t_first = self._slot_time(start)
                     return x, t_first, 1.0, np.ones(len(x), dtype=bool)
                 out = np.empty(n_slots)
                 out[lead:] = x
                 out[:lead] = x[0]
                 ok = np.zeros(n_slots, dtype=bool)
                 ok[lead:] = True
-                t_first = self.origin_s + (first * m + 0.5 * (m - 1)) / self.fs_hz
+                t_first = self._slot_time(first)
                 return out, t_first, len(x) / n_slots, ok
         j = np.arange(first, end + 1)
         pos = j % self.cap
@@ -456,8 +461,7 @@ class SensorBuffer:
                 j, pos, cnt, ok = j[lead:], pos[lead:], cnt[lead:], ok[lead:]
                 first += lead
         fill = float(ok.mean()) if len(ok) else 0.0
-        assert self.fs_hz is not None
-        t_first = self.origin_s + (first * m + 0.5 * (m - 1)) / self.fs_hz
+        t_first = self._slot_time(first)
         if not ok.any():
             return np.zeros(0), t_first, 0.0, np.zeros(0, dtype=bool)
         x = np.zeros(len(j))
