@@ -22,6 +22,7 @@ import os
 import warnings
 from collections.abc import Collection, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
+from operator import itemgetter, length_hint
 from pathlib import Path
 from typing import Any
 
@@ -339,25 +340,26 @@ def _in_log_time_order(groups: Iterable[tuple[int, list[ms.RawMessage]]],
     import bisect
     import heapq
 
-    def key(m: ms.RawMessage) -> int:
-        return m[0]
+    key = itemgetter(0)  # (a message's log time)
 
     def last(run: Any) -> int:
+        if type(run) is ms.SplitMessages:
+            return run.last
         return int(run.log_time[-1]) if type(run) is ms.UniformMessages else run[-1][0]
 
     def release(run: Any) -> Iterator[Any]:
-        if type(run) is ms.UniformMessages:
-            yield run  # a chunk as arrays (ms.parse_uniform: sorted already), as one unit
+        if type(run) is ms.UniformMessages or type(run) is ms.SplitMessages:
+            yield run  # a chunk as arrays (sorted already: ms.parse_uniform, ms.parse_split)
         else:
             yield from run
 
     def raw(run: Any) -> list[ms.RawMessage]:
-        return run.to_raw() if type(run) is ms.UniformMessages else run
+        return run if type(run) is list else run.to_raw()
 
     pending: Any = []
     depth = 0
     for start, msgs in groups:
-        if type(msgs) is not ms.UniformMessages:
+        if type(msgs) is list:
             msgs.sort(key=key)
         if pending:
             if last(pending) <= start:
@@ -414,6 +416,11 @@ class SideMessages:
     run at once). At any point of the stream :meth:`take` gives exactly the messages of these
     topics that came before it and were not taken yet.
 
+    A sound chunk's messages of these topics come as arrays (:class:`~vivride_ros.bag.
+    mcap_scan.SplitMessages`, :meth:`open_chunk`): which of them came before the message being
+    yielded is found when they are taken, from how far the reader has gone through the chunk's
+    other messages; any other chunk's one by one (``times``/``datas``, appended by the reader).
+
     ``count`` every message taken so far; ``first_ns``/``last_ns`` the log times of the first
     and the last of them."""
 
@@ -423,16 +430,92 @@ class SideMessages:
         self.first_ns: int | None = None
         self.last_ns: int | None = None
         # per topic: closed runs (log times int64 array, a list of bytes or (n, length) rows),
-        # and the open run's log times and data (appended to by the reader)
+        # the open run's pieces of chunks given as arrays, and its single messages' log times
+        # and data (appended to by the reader)
         self._runs: dict[str, list[tuple[np.ndarray, Any]]] = {t: [] for t in self.topics}
+        self._pieces: dict[str, list[tuple[np.ndarray, Any]]] = {t: [] for t in self.topics}
         self.times: dict[str, list[int]] = {t: [] for t in self.topics}
         self.datas: dict[str, list[bytes]] = {t: [] for t in self.topics}
+        # the chunk being read (ms.SplitMessages), the iterator over its other messages, and
+        # how many of each topic's messages in it were moved to the pieces
+        self._chunk: ms.SplitMessages | None = None
+        self._it: Any = None
+        self._moved: dict[str, int] = {}
+
+    def open_chunk(self, chunk: ms.SplitMessages, it: Any) -> None:
+        """A chunk whose messages of these topics came as arrays (``chunk.side``, by topic);
+        ``it``: the iterator over ``chunk.main`` the reader yields from."""
+        self.close_chunk()
+        for topic in chunk.side:
+            self._singles(topic)
+        self._chunk, self._it, self._moved = chunk, it, dict.fromkeys(chunk.side, 0)
+
+    def close_chunk(self) -> None:
+        """The chunk read to its end: all its messages of these topics came."""
+        if self._chunk is not None:
+            self._move(None)
+            self._chunk = self._it = None
+
+    def _reached(self) -> int:
+        """The position in the open chunk's ``main`` of the message the reader yielded last
+        (-1: none yet). (``length_hint`` of a list's iterator: the items left.)"""
+        assert self._chunk is not None
+        return len(self._chunk.main) - length_hint(self._it) - 1
+
+    def _came(self, topic: str, k: int | None) -> int:
+        """How many of ``topic``'s messages in the open chunk come before its main message
+        ``k`` (None: all)."""
+        chunk = self._chunk
+        assert chunk is not None
+        if k is None:
+            return len(chunk.side[topic][0])
+        return int(chunk.before[topic][k]) if k >= 0 else 0
+
+    def _move(self, k: int | None) -> None:
+        """The open chunk's messages before its main message ``k`` (None: all) into the pieces."""
+        chunk = self._chunk
+        assert chunk is not None
+        for topic, (lt, _pt, _cid, rows) in chunk.side.items():
+            a = self._moved[topic]
+            b = self._came(topic, k)
+            if b > a:
+                self._pieces[topic].append((lt[a:b], rows[a:b]))
+                self._moved[topic] = b
+
+    def _available(self, topic: str) -> int:
+        """Messages of ``topic`` in the open chunk that came and were not moved yet."""
+        chunk = self._chunk
+        if chunk is None or topic not in chunk.side:
+            return 0
+        return self._came(topic, self._reached()) - self._moved[topic]
+
+    def _singles(self, topic: str) -> None:
+        """The single messages appended so far, into the open run's pieces."""
+        if self.times[topic]:
+            self._pieces[topic].append((np.array(self.times[topic], dtype=np.int64),
+                                        self.datas[topic]))
+            self.times[topic], self.datas[topic] = [], []
 
     def _close(self, topic: str) -> None:
-        if self.times[topic]:
-            self._runs[topic].append((np.array(self.times[topic], dtype=np.int64),
-                                      self.datas[topic]))
-            self.times[topic], self.datas[topic] = [], []
+        """The open run of ``topic`` closed: its pieces as one run (rows where all are rows of
+        one length, else a list of bytes)."""
+        self._singles(topic)
+        pieces = self._pieces[topic]
+        if not pieces:
+            return
+        self._pieces[topic] = []
+        if len(pieces) == 1:
+            self._runs[topic].append(pieces[0])
+            return
+        lt = np.concatenate([p[0] for p in pieces])
+        datas = [p[1] for p in pieces]
+        if all(type(d) is np.ndarray for d in datas) and len({d.shape[1] for d in datas}) == 1:
+            data: Any = np.concatenate(datas)
+        else:
+            data = []
+            for d in datas:
+                data.extend([row.tobytes() for row in d] if type(d) is np.ndarray else d)
+        self._runs[topic].append((lt, data))
 
     def add_batch(self, topic: str, log_time_ns: np.ndarray, rows: np.ndarray) -> None:
         """A :class:`MessageBatch`'s messages (after the single ones before it)."""
@@ -442,17 +525,22 @@ class SideMessages:
     @property
     def pending(self) -> bool:
         """Whether any message waits to be taken."""
-        return any(self.times.values()) or any(self._runs.values())
+        return (any(self.times.values()) or any(self._runs.values())
+                or any(self._pieces.values()) or any(map(self._available, self.topics)))
 
     @property
     def held(self) -> int:
         """Messages waiting to be taken (the single ones and the batches' rows)."""
         return (sum(map(len, self.times.values()))
-                + sum(len(lt) for runs in self._runs.values() for lt, _ in runs))
+                + sum(len(lt) for runs in self._runs.values() for lt, _ in runs)
+                + sum(len(lt) for runs in self._pieces.values() for lt, _ in runs)
+                + sum(map(self._available, self.topics)))
 
     def take(self) -> dict[str, list[tuple[np.ndarray, Any]]]:
         """The messages set aside since the last call, in stream order per topic: topic -> runs
         of (log times ns, int64 array; a list of bytes or (n, length) uint8 rows)."""
+        if self._chunk is not None:
+            self._move(self._reached())
         out: dict[str, list[tuple[np.ndarray, Any]]] = {}
         first: int | None = None
         for topic in self.topics:
@@ -561,7 +649,7 @@ def _read(src: _Source, topics: set[str] | None, report: ReadReport | None,
         scanned: ms.ScanState | None = None
         if src.summary is not None and src.summary.chunk_indexes:
             groups = _indexed_groups(src, tables, wanted, rep, report is None, batches,
-                                     file_order)
+                                     file_order, set_aside if aside and not file_order else None)
         else:
             scanned = ms.ScanState()
             groups = _scan_groups(ms.scan(src.buf, tables, scanned, wanted))
@@ -575,6 +663,21 @@ def _read(src: _Source, topics: set[str] | None, report: ReadReport | None,
                 _problem(rep, f"{src.name}: {text}", report is None)
 
         for item in (_in_file_order(groups) if file_order else _in_log_time_order(groups, overlap)):
+            if type(item) is ms.SplitMessages:  # only with ``side``: its arrays set aside,
+                n = item.side_count()              # the rest yielded one by one
+                count += n
+                rep.messages += n
+                it = iter(item.main)
+                side.open_chunk(item, it)  # type: ignore[union-attr]
+                for log_time, pub_time, cid, data in it:
+                    names = resolved[cid] if cid in resolved else resolve(cid)
+                    if names is None:
+                        continue
+                    count += 1
+                    rep.messages += 1
+                    yield make(names[0], names[1], log_time, pub_time, data)
+                side.close_chunk()  # type: ignore[union-attr]
+                continue
             if type(item) is ms.UniformMessages:  # only with ``batches``
                 cid = item.cid
                 names = resolved[cid] if cid in resolved else resolve(cid)
@@ -617,10 +720,11 @@ def _problem(rep: ReadReport, msg: str, warn: bool) -> None:
 
 
 def _indexed_groups(src: _Source, tables: ms.Tables, wanted: Any, rep: ReadReport,
-                    warn: bool, uniform: bool = False, file_order: bool = False
-                    ) -> Iterator[tuple[int, Any]]:
+                    warn: bool, uniform: bool = False, file_order: bool = False,
+                    side: dict[int, str] | None = None) -> Iterator[tuple[int, Any]]:
     """The chunks of a finished file in start-time order (``file_order``: in file order),
-    skipping those without wanted topics.
+    skipping those without wanted topics (``side``: channel id -> topic of the channels whose
+    messages a sound chunk gives as arrays, :class:`~vivride_ros.bag.mcap_scan.SplitMessages`).
 
     The index is checked first: each chunk is read once however often it is listed (repeated
     entries made reads quadratic), and entries that overlap another chunk's bytes or point
@@ -657,7 +761,8 @@ def _indexed_groups(src: _Source, tables: ms.Tables, wanted: Any, rep: ReadRepor
         if ci.channel_ids and not any(wanted(cid) for cid in ci.channel_ids):
             continue
         head = ci.offset
-        msgs, bad = ms.read_chunk(src.buf, head + 9, head + ci.length, tables, wanted, uniform)
+        msgs, bad = ms.read_chunk(src.buf, head + 9, head + ci.length, tables, wanted, uniform,
+                                  side)
         if bad:
             _problem(rep, f"{src.name}: chunk at byte {head} is damaged ({bad}); kept "
                           f"{len(msgs)} of its messages and read on", warn)

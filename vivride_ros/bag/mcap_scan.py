@@ -285,6 +285,143 @@ def parse_uniform(buf: bytes, tables: Tables,
     return UniformMessages(cid, log_time, times[:, 1].astype(np.int64), rows[:, 31:])
 
 
+class SplitMessages:
+    """The message records of a sound chunk with those of some channels set aside as arrays
+    (:func:`parse_split`: the anemometers' 20 Hz beside the accelerometers, no Python object per
+    message). ``main``: the other wanted messages as :func:`parse_inner` gives them, sorted by
+    log time (stable); ``side``: per key of the channels set aside (their topic), their
+    messages in log-time order (stable) as (log times int64 ns, publish times uint64 ns,
+    channel ids, (n, length) uint8 rows of their CDR bytes); ``before``: per key, for each
+    message of ``main``, how many of the key's messages come before it in the chunk's log-time
+    order (the stable sort of all the chunk's wanted messages, as :func:`parse_inner`'s list
+    sorted by log time gives it); ``last``: the chunk's latest log time."""
+
+    __slots__ = ("main", "side", "before", "last", "_seq")
+
+    def __init__(self, main: list[RawMessage],
+                 side: dict[Any, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
+                 before: dict[Any, np.ndarray], last: int, seq: np.ndarray) -> None:
+        self.main, self.side, self.before, self.last = main, side, before, last
+        self._seq = seq  # per message in log-time order: its key's index in ``side``, -1 main
+
+    def side_count(self) -> int:
+        """Messages set aside."""
+        return sum(len(g[0]) for g in self.side.values())
+
+    def __len__(self) -> int:
+        return len(self.main) + self.side_count()
+
+    def to_raw(self) -> list[RawMessage]:
+        """All the messages in log-time order as :func:`parse_inner` and a stable sort by log
+        time give them (where chunks overlap in log time and must be merged message by
+        message)."""
+        groups = [zip(lt.tolist(), pt.tolist(), cid.tolist(), rows)
+                  for lt, pt, cid, rows in self.side.values()]
+        main = iter(self.main)
+        out: list[RawMessage] = []
+        for g in self._seq.tolist():
+            if g < 0:
+                out.append(next(main))
+            else:
+                lt, pt, cid, row = next(groups[g])
+                out.append((lt, pt, cid, row.tobytes()))
+        return out
+
+
+def _rows_at(u8: np.ndarray, starts: np.ndarray, width: int) -> np.ndarray:
+    """The ``width`` bytes of ``u8`` from each of ``starts`` (all within it) as (n, width) rows:
+    one row copy each (a strided view of the buffer indexed by row)."""
+    view = np.lib.stride_tricks.as_strided(u8, shape=(u8.size - width + 1, width),
+                                           strides=(1, 1), writeable=False)
+    return view[starts]
+
+
+def parse_split(buf: bytes, tables: Tables, wanted: Callable[[int], bool] | None,
+                side: dict[int, Any]) -> SplitMessages | list[RawMessage] | None:
+    """:func:`parse_inner` of a sound chunk, with the messages of the channels of ``side``
+    (channel id -> key, e.g. its topic; consulted after ``wanted`` of the channel) not made
+    into objects but set aside as arrays (:class:`SplitMessages`). A chunk without such
+    messages: :func:`parse_inner`'s list. None (parse it with :func:`parse_inner`) where the
+    chunk is not plain: a record cut or too short, a faulty schema or channel record, a
+    message of a channel not defined yet, a key's messages of more than one length or a log
+    time from 2**63 ns."""
+    pos, size = 0, len(buf)
+    unpack_rec, unpack_msg, unpack_cid = _REC.unpack_from, _MSG.unpack_from, _U16.unpack_from
+    main: list[RawMessage] = []
+    at: list[int] = []  # the record offset of every wanted message, in file order
+    append, at_append = main.append, at.append
+    kind: dict[int, int] = {}  # channel id -> 0 not wanted, 1 main, 2 set aside
+    channels = tables.channels
+    n_side = 0
+    while pos < size:
+        if pos + 9 > size:
+            return None
+        op, length = unpack_rec(buf, pos)
+        nxt = pos + 9 + length
+        if nxt > size:
+            return None
+        if op == OP_MESSAGE:
+            if length < 22:
+                return None
+            (cid,) = unpack_cid(buf, pos + 9)
+            k = kind.get(cid)
+            if k is None:
+                if cid not in channels:
+                    return None
+                k = kind[cid] = (0 if wanted is not None and not wanted(cid)
+                                 else 2 if cid in side else 1)
+            if k == 2:
+                at_append(pos)
+                n_side += 1
+            elif k == 1:
+                cid, _, log_time, pub_time = unpack_msg(buf, pos + 9)
+                append((log_time, pub_time, cid, buf[pos + 31: nxt]))
+                at_append(pos)
+        elif op == OP_CHANNEL or op == OP_SCHEMA:
+            if add_table_record(op, buf, pos + 9, tables):
+                return None
+        pos = nxt
+    if not n_side:
+        return main
+    u8 = np.frombuffer(buf, dtype=np.uint8)
+    offs = np.array(at, dtype=np.int64)
+    head = _rows_at(u8, offs, 31)  # opcode, length, channel, sequence, log and publish times
+    length_all = head[:, 1:9].copy().view("<u8")[:, 0]
+    cid_all = head[:, 9:11].copy().view("<u2")[:, 0]
+    times = head[:, 15:31].copy().view("<u8")
+    lt_all = times[:, 0]
+    is_main = np.ones(offs.size, dtype=bool)
+    aside = [c for c, k in kind.items() if k == 2]
+    for c in aside:
+        is_main &= cid_all != c
+    if (lt_all[1:] < lt_all[:-1]).any():  # (a recorder writes in order: no sort then)
+        order = np.argsort(lt_all, kind="stable")
+        main_index = np.cumsum(is_main) - 1
+        main = [main[i] for i in main_index[order[is_main[order]]].tolist()]
+        offs, length_all, cid_all = offs[order], length_all[order], cid_all[order]
+        times, is_main = times[order], is_main[order]
+        lt_all = times[:, 0]
+    keys: dict[Any, list[int]] = {}
+    for c in aside:
+        keys.setdefault(side[c], []).append(c)
+    seq = np.full(offs.size, -1, dtype=np.int64)
+    groups: dict[Any, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+    before: dict[Any, np.ndarray] = {}
+    for g, (key, cids) in enumerate(keys.items()):
+        sel = cid_all == cids[0]
+        for c in cids[1:]:
+            sel |= cid_all == c
+        lengths = length_all[sel]
+        lt = lt_all[sel]
+        if (lengths != lengths[0]).any() or lengths[0] == 22 or (lt >= 2**63).any():
+            return None
+        seq[sel] = g
+        groups[key] = (lt.astype(np.int64), times[sel, 1], cid_all[sel].astype(np.int64),
+                       _rows_at(u8, offs[sel] + 31, int(lengths[0]) - 22))
+        before[key] = np.cumsum(sel)[is_main]
+    return SplitMessages(main, groups, before, int(lt_all[-1]), seq)
+
+
 def add_table_record(op: int, buf: bytes | memoryview, body: int, tables: Tables) -> str | None:
     """Parse a schema or channel record into ``tables`` (first one wins); the fault, if any."""
     try:
@@ -617,8 +754,11 @@ def _keep_before_damage(out: list[RawMessage], spans: list[tuple[int, int]],
 
 def read_chunk(buf: bytes | memoryview, body: int, end: int, tables: Tables,
                wanted: Callable[[int], bool] | None, uniform: bool = False,
-               ) -> tuple[list[RawMessage] | UniformMessages, str | None]:
+               side: dict[int, Any] | None = None,
+               ) -> tuple[list[RawMessage] | UniformMessages | SplitMessages, str | None]:
     """Parse the chunk record whose body spans ``buf[body:end]`` (``end`` may cut it short).
+    ``side``: the messages of these channels set aside as arrays where the chunk is sound
+    (:func:`parse_split`).
 
     Returns the messages and None, or the messages salvaged and what was wrong:
 
@@ -654,6 +794,10 @@ def read_chunk(buf: bytes | memoryview, body: int, end: int, tables: Tables,
             got = parse_uniform(records, tables, wanted)
             if got is not None:
                 return got, None
+        if side is not None:
+            split = parse_split(records, tables, wanted, side)
+            if split is not None:
+                return split, None
         _, fault = parse_inner(records, tables, out, wanted)
         return out, fault
     if complete and ucrc:
