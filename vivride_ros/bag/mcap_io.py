@@ -482,12 +482,12 @@ class SideMessages:
                 self._pieces[topic].append((lt[a:b], rows[a:b]))
                 self._moved[topic] = b
 
-    def _available(self, topic: str) -> int:
-        """Messages of ``topic`` in the open chunk that came and were not moved yet."""
-        chunk = self._chunk
-        if chunk is None or topic not in chunk.side:
+    def _available(self) -> int:
+        """Messages in the open chunk that came and were not moved yet."""
+        if self._chunk is None:
             return 0
-        return self._came(topic, self._reached()) - self._moved[topic]
+        k = self._reached()
+        return sum(self._came(t, k) - m for t, m in self._moved.items())
 
     def _singles(self, topic: str) -> None:
         """The single messages appended so far, into the open run's pieces."""
@@ -526,7 +526,7 @@ class SideMessages:
     def pending(self) -> bool:
         """Whether any message waits to be taken."""
         return (any(self.times.values()) or any(self._runs.values())
-                or any(self._pieces.values()) or any(map(self._available, self.topics)))
+                or any(self._pieces.values()) or self._available() > 0)
 
     @property
     def held(self) -> int:
@@ -534,7 +534,7 @@ class SideMessages:
         return (sum(map(len, self.times.values()))
                 + sum(len(lt) for runs in self._runs.values() for lt, _ in runs)
                 + sum(len(lt) for runs in self._pieces.values() for lt, _ in runs)
-                + sum(map(self._available, self.topics)))
+                + self._available())
 
     def take(self) -> dict[str, list[tuple[np.ndarray, Any]]]:
         """The messages set aside since the last call, in stream order per topic: topic -> runs

@@ -402,6 +402,9 @@ class WindMonitor:
             st.mean.add(report.deck)
             live[t.track_id] = st
         self._events = live
+        if not live and not report.events:  # (no event: the report as it is, not a copy)
+            self.last = report
+            return report
         ev = tuple(EventWind(k, st.mode_index, st.since_s,
                              st.mean.result(self.deck_axis_azimuth_deg, self.params.window_s))
                    for k, st in sorted(live.items()))
