@@ -6,7 +6,8 @@ alternating, timing the wind branch's calls inside the replay (taking the set-as
 ``WindMonitor.update``: decoding, judging, statistics, health, watches; ``WindMonitor.events``),
 and the replay without anemometers; each the least of --repeat rounds. Printed: per cadence the
 calls' CPU and their share of the replay without anemometers (the reading of the anemometer
-topics, 2.5-3 %, is bench_wind_cost.py --decompose's and not included), and the whole replays
+topics, 0.5-1.5 % since they are read in bulk, is bench_wind_cost.py --decompose's and not
+included), and the whole replays
 (which a loaded machine does not resolve).
 
     nice .venv/bin/python bench/bench_wind_cadence.py [--replay-minutes 10] [--repeat 4]

@@ -352,7 +352,6 @@ def parse_split(buf: bytes, tables: Tables, wanted: Callable[[int], bool] | None
     append, at_append = main.append, at.append
     kind: dict[int, int] = {}  # channel id -> 0 not wanted, 1 main, 2 set aside
     channels = tables.channels
-    n_side = 0
     while pos < size:
         if pos + 9 > size:
             return None
@@ -372,7 +371,6 @@ def parse_split(buf: bytes, tables: Tables, wanted: Callable[[int], bool] | None
                                  else 2 if cid in side else 1)
             if k == 2:
                 at_append(pos)
-                n_side += 1
             elif k == 1:
                 cid, _, log_time, pub_time = unpack_msg(buf, pos + 9)
                 append((log_time, pub_time, cid, buf[pos + 31: nxt]))
@@ -381,7 +379,7 @@ def parse_split(buf: bytes, tables: Tables, wanted: Callable[[int], bool] | None
             if add_table_record(op, buf, pos + 9, tables):
                 return None
         pos = nxt
-    if not n_side:
+    if len(at) == len(main):  # (nothing set aside)
         return main
     u8 = np.frombuffer(buf, dtype=np.uint8)
     offs = np.array(at, dtype=np.int64)
