@@ -101,9 +101,8 @@ def _check(path: Path, takes: list[bool]) -> int:
         assert taken[topic] == [(m.log_time_ns, m.data) for m in want if m.topic == topic]
     n_side = len(want) - len(mains)
     assert side.count == n_side and held <= n_side
-    if n_side:
-        first = min(m.log_time_ns for m in want if m.topic != MAIN)
-        assert (side.first_ns, side.last_ns) <= (first, want[-1].log_time_ns)
+    if n_side:  # (the last message of each topic in stream order: the latest of them)
+        assert side.last_ns == max(taken[t][-1][0] for t in SIDE if taken[t])
     assert ra == rb
     return made[0]
 
