@@ -20,6 +20,9 @@ from vivride_ros.estimation.meansquare import (
     band_bins,
     band_mean_square,
     band_rows,
+    band_squares,
+    bin_capture,
+    truncation_ratio,
 )
 from vivride_ros.exposure import band_equivalent_m
 
@@ -30,9 +33,16 @@ NEIGHBOUR_HZ = 0.328  # a neighbour the fit holds (outside the band)
 
 
 def _fit(x: np.ndarray, bins: tuple[int, ...] = (-1, 0, 1)) -> np.ndarray:
+    return _squares(x, bins)[0]
+
+
+def _squares(x: np.ndarray, bins: tuple[int, ...] = (-1, 0, 1)) -> tuple[np.ndarray, np.ndarray]:
     omegas = (2 * math.pi * F0, 2 * math.pi * NEIGHBOUR_HZ)
     rows = band_rows(N, FSD, omegas, T_S, frozenset(), bins)
-    return band_mean_square(np.atleast_2d(x) @ rows.T, 2 * math.pi * F0, N, FSD, bins)
+    coef = np.atleast_2d(x) @ rows.T
+    total, side = band_squares(coef, 2 * math.pi * F0, N, FSD, bins)
+    assert np.array_equal(total, band_mean_square(coef, 2 * math.pi * F0, N, FSD, bins))
+    return total, side
 
 
 def _tau() -> np.ndarray:
@@ -85,8 +95,38 @@ def test_narrow_band_noise_reads_its_expected_capture_not_the_endpoints_inflatio
     for i in range(1, N):
         c[:, i] = a * c[:, i - 1] + kick[:, i]
     x = np.real(c * np.exp(1j * 2 * math.pi * F0 * tau))  # amplitude |C|, E|C|^2 = 1
-    got = float(np.mean(_fit(x)))
+    total, side = _squares(x)
+    got = float(np.mean(total))
     assert got == pytest.approx(expected, abs=4 * 0.8 / math.sqrt(draws))  # (sd of one: ~0.8)
+    # the closed form of each bin's capture against the covariance's double integral
+    caps = [bin_capture(0.74, k) for k in (-1, 0, 1)]
+    assert sum(caps) == pytest.approx(expected, rel=2e-3)
+    # the truncation, measured from the side bins, restores each draw's own mean square over
+    # the support (paired: the draws' truth, not the estimator's); without it 8 % low
+    truth = np.mean(np.abs(c) ** 2, axis=1)
+    ratio = np.array([truncation_ratio(s, b, 0.74, (-1, 0, 1)) for s, b in zip(side, total)])
+    assert np.mean(total * (1 + ratio) - truth) == pytest.approx(0.0, abs=0.015)
+    assert np.mean(total - truth) < -0.06
+
+
+def test_the_truncation_is_nothing_for_a_tone_and_the_lorentzians_tails_for_a_line() -> None:
+    """Parseval over every bin (the captures of all ``k`` sum to 1); a tone on its bin (and a
+    little white noise) has nothing in its side bins, so no truncation; with the centre bin
+    alone the ratio is the closed form's beyond / inside, checked against the covariance's
+    double integral (independent of ``bin_capture``)."""
+    for lam_t in (0.19, 0.74, 2.0):
+        assert math.fsum(bin_capture(lam_t, k) for k in range(-4000, 4001)) == pytest.approx(
+            1.0, abs=1e-4)
+    assert bin_capture(0.0, 0) == 1.0 and bin_capture(0.0, 1) == 0.0
+    tau = _tau()
+    noise = 1e-4 * np.random.default_rng(2).standard_normal(N)
+    x = 0.03 * np.cos(2 * math.pi * F0 * tau + 0.3) + noise
+    total, side = _squares(x)
+    assert truncation_ratio(float(side[0]), float(total[0]), 0.74, (-1, 0, 1)) < 1e-4
+    lam = 0.74 / T_S
+    r = np.exp(-lam * np.abs(tau[:, None] - tau[None, :]))
+    inside = float(r.sum()) / N**2  # (the centre bin's exponential is 1 in the envelope)
+    assert truncation_ratio(0.0, 1.0, 0.74, (0,)) == pytest.approx((1 - inside) / inside, rel=5e-3)
 
 
 def test_a_side_bin_on_another_mode_is_left_out() -> None:

@@ -24,10 +24,31 @@ Noise (white over the band): each bin's coefficients have the variance of its es
 so the 1-sigma per quadrature is the amplitude of now's ``s0`` times the ratio of the rows'
 norms (:func:`band_rows`); the sum over ``2 K + 1`` bins holds ``2 K + 1`` times that noise power
 (a bias on the safe side).
+
+Truncation (:func:`truncation_ratio`): the Lorentzian's tails beyond the bins are a bias the
+noise terms do not hold, so the 1-sigma holds it as a term of its own. Over a support ``T``, bin
+``k`` of an envelope correlated as ``exp(-lambda |tau|)`` captures (:func:`bin_capture`)
+
+    E |c_k|^2 / E |C|^2 = 2 Re[1 / z - (1 - exp(-z)) / z^2],   z = lambda T + 2 pi i k
+
+(the double integral of the covariance against the bin's exponential over the support; the
+sum over every ``k`` is 1, Parseval). At ``lambda T = 0.74``: 0.793 in the centre, 0.125 in the
+side bins, 0.082 beyond them; at 0.19: 0.940, 0.036, 0.024. The part beyond is estimated from
+what the side bins measured: ``kappa = beyond / side`` of that closed form times the side bins'
+mean square (0.646 at ``lambda T`` 0.19, 0.659 at 0.74, 0.737 at 2: the tails of a Lorentzian
+fall as ``k^-2`` once ``2 pi k >> lambda T``). So a tone on its bin (nothing in the side bins
+but the noise) keeps its 1-sigma, a broader motion (more damping than ``lambda``'s, or noise in
+the side bins) gets a larger term, and ``lambda`` (the configured least damping ratio,
+``TrackerParams.damping_ratio_min``: the narrowest line buffeting has) only sets ``kappa``,
+which rises with the width (its smallest value: on a more damped mode the term is up to 12 %
+low at ``lambda T = 2``). Where the side bins are left out (:func:`band_bins`) nothing measures
+the width: the ratio is then that of the closed form at ``lambda`` (0.26 at 0.74 with the centre
+bin alone), whatever the motion.
 """
 
 from __future__ import annotations
 
+import cmath
 import math
 
 import numpy as np
@@ -91,6 +112,45 @@ def band_mean_square(coef: np.ndarray, omega: float, n: int, fsd: float,
     acceleration), the sum over the bins of the squared amplitudes, each scaled by ``(omega /
     omega_k)^4`` (its own acceleration-to-displacement factor relative to the component's, which
     the caller applies): the mean of ``|C|^2`` over the support, in the component's units."""
+    return band_squares(coef, omega, n, fsd, bins)[0]
+
+
+def band_squares(coef: np.ndarray, omega: float, n: int, fsd: float,
+                 bins: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Per sensor: :func:`band_mean_square`, and its part in the side bins (``k != 0``; the
+    measure of the motion's width, :func:`truncation_ratio`), the same units."""
     w = band_omegas(omega, n, fsd, bins)
     p = coef[:, 0::2] ** 2 + coef[:, 1::2] ** 2
-    return p @ ((omega / w) ** 4)
+    scale = (omega / w) ** 4
+    side = [i for i, k in enumerate(bins) if k]
+    return p @ scale, p[:, side] @ scale[side]
+
+
+def bin_capture(lambda_t: float, k: int) -> float:
+    """The expected share of ``E |C|^2`` that bin ``k`` (``k / T`` from the component's
+    frequency, the support's own Fourier bin) captures over a support ``T`` of a complex
+    envelope correlated as ``exp(-lambda |tau|)``, ``lambda_t = lambda T`` (module doc: ``2
+    Re[1 / z - (1 - exp(-z)) / z^2]``, ``z = lambda T + 2 pi i k``; a steady tone, ``lambda_t =
+    0``: 1 at ``k = 0``, 0 elsewhere)."""
+    z = complex(lambda_t, 2 * math.pi * k)
+    if abs(z) < 1e-6:  # (the series' limit: 1 - z / 3)
+        return 1.0 - lambda_t / 3.0
+    return 2.0 * (1.0 / z - (1.0 - cmath.exp(-z)) / (z * z)).real
+
+
+def truncation_ratio(side_square: float, band_square: float, lambda_t: float,
+                     bins: tuple[int, ...]) -> float:
+    """The mean square beyond ``bins`` over the mean square in them (a ratio, >= 0): the bins'
+    truncation of narrow-band motion (module doc). ``band_square``: the bins' sum of squared
+    amplitudes (:func:`band_squares`), ``side_square`` its part in the side bins (same units);
+    ``lambda_t``: ``lambda T`` of the least damped line (``2 pi f damping_ratio_min T``), which
+    sets ``kappa``; with no side bin, the closed form's own ratio at ``lambda_t``."""
+    cap = [bin_capture(lambda_t, k) for k in bins]
+    beyond = max(1.0 - math.fsum(cap), 0.0)
+    side = math.fsum(c for k, c in zip(bins, cap) if k)
+    if side <= 0.0 or not any(bins):
+        inside = 1.0 - beyond
+        return beyond / inside if inside > 0.0 else math.inf
+    if not band_square > 0.0:
+        return 0.0
+    return beyond / side * max(side_square, 0.0) / band_square

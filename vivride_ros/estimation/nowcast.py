@@ -78,7 +78,7 @@ from vivride_ros.estimation.guard import (
     is_guard_key,
     steady_envelope,
 )
-from vivride_ros.estimation.meansquare import band_bins, band_mean_square, band_rows
+from vivride_ros.estimation.meansquare import band_bins, band_rows, band_squares, truncation_ratio
 from vivride_ros.estimation.modeshape import match_mode
 from vivride_ros.estimation.onset import GROWTH_SIGMA, ONSET_MAX_AGE_SUPPORTS, onset_fit
 from vivride_ros.estimation.saturation import harmonic_order, masked_fit
@@ -244,7 +244,9 @@ class ComponentNow:
     #: sqrt of the mean of A^2 over the support (the ``support_s`` up to ``time_s``), antinode
     #: m, from the power in the component's band (:mod:`~vivride_ros.estimation.meansquare`:
     #: unbiased for a tone, not inflated by the endpoint's extrapolation under buffeting), and
-    #: its 1-sigma, m; NaN where not measured (a clipped sensor's refit, a fallback)
+    #: its 1-sigma, m (noise, frequency, mismatch, leak, and the bins' truncation of a line's
+    #: tails: :func:`~vivride_ros.estimation.meansquare.truncation_ratio`); NaN where not
+    #: measured (a clipped sensor's refit, a fallback)
     band_amplitude_m: float = math.nan
     band_amplitude_std_m: float = math.nan
 
@@ -1267,16 +1269,21 @@ class Nowcaster:
         band_a = band_std = math.nan
         if band is not None:  # the mean square over the support, through the same combination
             coef, ratio, bins = band
-            q = band_mean_square(coef, 2 * math.pi * f_fit, fit.n, fit.fsd, bins)
+            q, q_side = band_squares(coef, 2 * math.pi * f_fit, fit.n, fit.fsd, bins)
             mag = np.sqrt(np.maximum(q, 0.0)) * (f_scale / gain)
             phase = np.exp(1j * np.angle(c0))
             band_fit = self.tracker.combine_now(f, c.mode_index, ws, mag * phase,
                                                 s0 * ratio * math.sqrt(len(bins)),
                                                 in_event=c.state != TrackState.QUIET)
             band_a = band_fit.amplitude_m
+            # the Lorentzian's tails beyond the bins (a bias low under buffeting, none for a
+            # tone): measured from the side bins' share of the power, the sensors pooled
+            lam_t = 2 * math.pi * f_fit * self.tracker.params.damping_ratio_min * fit.n / fit.fsd
+            trunc = truncation_ratio(float(q_side.sum()), float(q.sum()), lam_t, bins)
             # (a tone off the bins: the amplitude of now's mismatch loss bounds the band's too)
             band_std = math.sqrt(band_fit.amplitude_std_m**2 + (2.0 * band_a * f_std / f) ** 2
-                                 + (mismatch * band_a) ** 2 + fit.close.leak_m**2)
+                                 + (mismatch * band_a) ** 2 + fit.close.leak_m**2
+                                 + (band_a * (math.sqrt(1.0 + trunc) - 1.0)) ** 2)
         return ComponentNow(c.key, f, f_std, c.mode_index, c.tracked, c.state,
                             float(t_end.max()), a, a_std, (a_hi - a_lo) / (2 * d), g_std,
                             fit.support_s, sids, tuple(np.abs(c0).tolist()),
