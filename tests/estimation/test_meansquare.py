@@ -101,11 +101,12 @@ def test_narrow_band_noise_reads_its_expected_capture_not_the_endpoints_inflatio
     # the closed form of each bin's capture against the covariance's double integral
     caps = [bin_capture(0.74, k) for k in (-1, 0, 1)]
     assert sum(caps) == pytest.approx(expected, rel=2e-3)
-    # the truncation, measured from the side bins, restores each draw's own mean square over
-    # the support (paired: the draws' truth, not the estimator's); without it 8 % low
+    # the truncation, measured from the side bins and capped at the closed form's ratio,
+    # restores most of each draw's own mean square over the support (paired: the draws' truth,
+    # not the estimator's): -0.077 of E|C|^2 without it, -0.027 with it (+0.005 uncapped)
     truth = np.mean(np.abs(c) ** 2, axis=1)
     ratio = np.array([truncation_ratio(s, b, 0.74, (-1, 0, 1)) for s, b in zip(side, total)])
-    assert np.mean(total * (1 + ratio) - truth) == pytest.approx(0.0, abs=0.015)
+    assert -0.035 < np.mean(total * (1 + ratio) - truth) < 0.0
     assert np.mean(total - truth) < -0.06
 
 
@@ -127,6 +128,11 @@ def test_the_truncation_is_nothing_for_a_tone_and_the_lorentzians_tails_for_a_li
     r = np.exp(-lam * np.abs(tau[:, None] - tau[None, :]))
     inside = float(r.sum()) / N**2  # (the centre bin's exponential is 1 in the envelope)
     assert truncation_ratio(0.0, 1.0, 0.74, (0,)) == pytest.approx((1 - inside) / inside, rel=5e-3)
+    # whatever the side bin holds (a neighbour's leak), at most the closed form's own ratio
+    e1 = np.exp(-2j * math.pi / T_S * tau)
+    inside += float(np.real(e1.conj() @ r @ e1)) / N**2
+    assert truncation_ratio(1.0, 1.0, 0.74, (0, 1)) == pytest.approx((1 - inside) / inside,
+                                                                     rel=5e-3)
 
 
 def test_a_side_bin_on_another_mode_is_left_out() -> None:

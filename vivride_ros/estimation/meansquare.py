@@ -36,14 +36,17 @@ sum over every ``k`` is 1, Parseval). At ``lambda T = 0.74``: 0.793 in the centr
 side bins, 0.082 beyond them; at 0.19: 0.940, 0.036, 0.024. The part beyond is estimated from
 what the side bins measured: ``kappa = beyond / side`` of that closed form times the side bins'
 mean square (0.646 at ``lambda T`` 0.19, 0.659 at 0.74, 0.737 at 2: the tails of a Lorentzian
-fall as ``k^-2`` once ``2 pi k >> lambda T``). So a tone on its bin (nothing in the side bins
-but the noise) keeps its 1-sigma, a broader motion (more damping than ``lambda``'s, or noise in
-the side bins) gets a larger term, and ``lambda`` (the configured least damping ratio,
-``TrackerParams.damping_ratio_min``: the narrowest line buffeting has) only sets ``kappa``,
-which rises with the width (its smallest value: on a more damped mode the term is up to 12 %
-low at ``lambda T = 2``). Where the side bins are left out (:func:`band_bins`) nothing measures
-the width: the ratio is then that of the closed form at ``lambda`` (0.26 at 0.74 with the centre
-bin alone), whatever the motion.
+fall as ``k^-2`` once ``2 pi k >> lambda T``), at most the closed form's own ratio at
+``lambda`` (beyond / inside: 0.090 at 0.74 with the three bins). ``lambda`` is that of the
+configured least damping ratio (``TrackerParams.damping_ratio_min``: the narrowest line buffeting
+has, the stream's 0.5 %). So a tone on its bin (nothing in the side bins but the noise) keeps
+its 1-sigma, and buffeting gets its expected truncation. Not on the safe side for a mode more
+damped than ``damping_ratio_min`` (its tails are larger; the cap holds the term to the least
+damped line's), and the cap is needed: side bins also hold what is not a line's tail (a
+neighbour's leak, a ramp's side bands), and uncapped, one side bin of a weak ghost beside a
+strong mode set a 1-sigma of 12.5 mm on an 18 mm band (tests/test_close_modes.py's ramp).
+Where the side bins are left out (:func:`band_bins`) nothing measures the width: the ratio is
+then the closed form's (0.26 at 0.74 with the centre bin alone), whatever the motion.
 """
 
 from __future__ import annotations
@@ -143,14 +146,19 @@ def truncation_ratio(side_square: float, band_square: float, lambda_t: float,
     """The mean square beyond ``bins`` over the mean square in them (a ratio, >= 0): the bins'
     truncation of narrow-band motion (module doc). ``band_square``: the bins' sum of squared
     amplitudes (:func:`band_squares`), ``side_square`` its part in the side bins (same units);
-    ``lambda_t``: ``lambda T`` of the least damped line (``2 pi f damping_ratio_min T``), which
-    sets ``kappa``; with no side bin, the closed form's own ratio at ``lambda_t``."""
+    ``lambda_t``: ``lambda T`` of the least damped line (``2 pi f damping_ratio_min T``). The
+    side bins' share times ``kappa``, at most the closed form's own ratio at ``lambda_t`` (with
+    no side bin, that ratio): side bins also hold what is not a line's tail — a neighbour's
+    leak, a ramp's or a beat's side bands, which the bins capture in full — and one side bin
+    of a weak component beside a strong neighbour made the ratio 2.3 times its side share (a
+    0.489 Hz ghost of 8 mm beside 0.381 Hz at 85 mm: sigma 0.2 -> 12.5 mm)."""
     cap = [bin_capture(lambda_t, k) for k in bins]
     beyond = max(1.0 - math.fsum(cap), 0.0)
+    inside = 1.0 - beyond
+    closed = beyond / inside if inside > 0.0 else math.inf
     side = math.fsum(c for k, c in zip(bins, cap) if k)
     if side <= 0.0 or not any(bins):
-        inside = 1.0 - beyond
-        return beyond / inside if inside > 0.0 else math.inf
+        return closed
     if not band_square > 0.0:
         return 0.0
-    return beyond / side * max(side_square, 0.0) / band_square
+    return min(beyond / side * max(side_square, 0.0) / band_square, closed)
