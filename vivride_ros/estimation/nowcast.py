@@ -1058,6 +1058,7 @@ class Nowcaster:
             clipping = self.tracker.clipping
             clipped = bool(clipping) and any(w.sid in clipping for w in ws)
             band: tuple[np.ndarray, float, tuple[int, ...]] | None = None
+            c = comps[fit.comp]
             if clipped:
                 beta, var, keep = self._refit_clipped(fit, ws, x, beta, var)
                 if not keep.all():  # clipped sensors at a harmonic of a tone measure nothing
@@ -1065,10 +1066,13 @@ class Nowcaster:
                     beta, var = beta[keep], var[keep]
                     if not ws:
                         continue
-            else:  # (clipped samples: no band power; the history takes the amplitude of now)
+            elif not (c.tracked and c.state != TrackState.QUIET):
+                # (clipped samples: no band power, the history takes the amplitude of now; a
+                # classified track's (onset, locked, decaying: the safety path's `classified`)
+                # is judged on its amplitude of now, and its samples up to its last classified
+                # update are not averaged, ExposureHistory.equivalent: none is measured)
                 rows, ratio, bins = self._band_rows(fit)
                 band = (x @ rows.T, ratio, bins)
-            c = comps[fit.comp]
             # the closure's amplitude first (a hinge's fit): the comfort one's refinement stands
             onset = None if clipped or not c.tracked else self._refit_onset(fit, x, beta, var)
             r_h = None if onset is None else self._component_now(c, ws, onset[0], onset[1], fit)
