@@ -38,13 +38,11 @@ MIN_TRUTH_M = 0.002
 def run(hours: float, sigma: float, seed: int, truncation: bool) -> dict[str, np.ndarray]:
     """(per fit: band / truth and (band + 2 sigma) / truth; per full update and crossing
     window: the same of the comfort path's equivalent) for one stream."""
-    from bench_decision import FREQS, XS
+    from bench_decision import FREQS, XS, stream_outputs
 
     from vivride_ros.comfort.bridge import load_bridge
-    from vivride_ros.estimation import SensorConfig
     from vivride_ros.estimation import nowcast
-    from vivride_ros.estimation.simulate import deck_ambient_truth, sine_modes
-    from vivride_ros.pipeline import Pipeline, PipelineConfig, StepSchedule
+    from vivride_ros.estimation.simulate import deck_ambient_truth
     from vivride_ros.runtime import make_comfort_evaluator
     from vivride_ros.scenarios.truth import equivalent_envelope_m
     from vivride_ros.settings import load_node_yaml
@@ -62,44 +60,32 @@ def run(hours: float, sigma: float, seed: int, truncation: bool) -> dict[str, np
         c2 = np.concatenate([np.zeros((env.shape[0], 1)), np.cumsum(env**2, axis=1)], axis=1)
         windows = cfg.crossing_times_s()
         eq_true = [equivalent_envelope_m(env, 1.0 / fs, w) for w in windows]
-        sensors = [SensorConfig(f"s{i}", x, ("z",), fs) for i, x in enumerate(XS)]
-        pipe = Pipeline(sensors, comfort, PipelineConfig(advisory=cfg),
-                        tracker_params=settings.tracker, modes=sine_modes(FREQS, 1700.0))
-        sched = StepSchedule(settings["safety_period_s"])
         seen: set[tuple[int, float]] = set()
         fit_r, fit_c, cross_r, cross_c, fit_mode = [], [], [], [], []
-        nb = int(fs)
-        for i in range(0, n, nb):
-            t = i / fs
-            for s, a in zip(sensors, sig):
-                pipe.add_block(s.id, t, fs, a[i:i + nb])
-            for ts in sched.advance(t + (nb - 1) / fs):
-                out = pipe.tick(ts)
-                if out is None:
+        for pipe, _, out in stream_outputs(sig, fs, settings, cfg, comfort):
+            for st in out.components:
+                c = st.now
+                if not (0 <= c.mode_index < len(FREQS) and math.isfinite(c.band_amplitude_m)
+                        and math.isfinite(c.band_amplitude_std_m)):
                     continue
-                for st in out.components:
-                    c = st.now
-                    if not (0 <= c.mode_index < len(FREQS) and math.isfinite(c.band_amplitude_m)
-                            and math.isfinite(c.band_amplitude_std_m)):
-                        continue
-                    if (c.key, c.time_s) in seen:
-                        continue
-                    seen.add((c.key, c.time_s))
-                    hi = min(int(round(c.time_s * fs)) + 1, n)
-                    lo = max(hi - int(round(c.support_s * fs)), 0)
-                    truth = math.sqrt((c2[c.mode_index, hi] - c2[c.mode_index, lo]) / (hi - lo))
-                    if truth >= MIN_TRUTH_M:
-                        fit_r.append(c.band_amplitude_m / truth)
-                        fit_c.append((c.band_amplitude_m + 2 * c.band_amplitude_std_m) / truth)
-                        fit_mode.append(c.mode_index)
-                    if out.full_update and c.time_s > windows.max() and not st.classified:
-                        eq, eq_sd, _ = pipe.exposure.equivalent(c, windows)
-                        k = min(hi - 1, n - 1)
-                        for j in range(windows.size):
-                            tr = eq_true[j][c.mode_index, k]
-                            if tr >= MIN_TRUTH_M and math.isfinite(eq[j]):
-                                cross_r.append(eq[j] / tr)
-                                cross_c.append((eq[j] + 2 * eq_sd[j]) / tr)
+                if (c.key, c.time_s) in seen:
+                    continue
+                seen.add((c.key, c.time_s))
+                hi = min(int(round(c.time_s * fs)) + 1, n)
+                lo = max(hi - int(round(c.support_s * fs)), 0)
+                truth = math.sqrt((c2[c.mode_index, hi] - c2[c.mode_index, lo]) / (hi - lo))
+                if truth >= MIN_TRUTH_M:
+                    fit_r.append(c.band_amplitude_m / truth)
+                    fit_c.append((c.band_amplitude_m + 2 * c.band_amplitude_std_m) / truth)
+                    fit_mode.append(c.mode_index)
+                if out.full_update and c.time_s > windows.max() and not st.classified:
+                    eq, eq_sd, _ = pipe.exposure.equivalent(c, windows)
+                    k = min(hi - 1, n - 1)
+                    for j in range(windows.size):
+                        tr = eq_true[j][c.mode_index, k]
+                        if tr >= MIN_TRUTH_M and math.isfinite(eq[j]):
+                            cross_r.append(eq[j] / tr)
+                            cross_c.append((eq[j] + 2 * eq_sd[j]) / tr)
         return {k: np.array(v) for k, v in (("fit", fit_r), ("fit+2s", fit_c), ("mode", fit_mode),
                                              ("crossing", cross_r), ("crossing+2s", cross_c))}
     finally:

@@ -217,9 +217,7 @@ def buffeting_events(code_root: str | None, hours: float, sigma: float, seed: in
             raise RuntimeError(out.stderr[-2000:])
         return json.loads(out.stdout.strip().splitlines()[-1])
     from vivride_ros.comfort.bridge import load_bridge
-    from vivride_ros.estimation import SensorConfig
-    from vivride_ros.estimation.simulate import deck_ambient, sine_modes
-    from vivride_ros.pipeline import Pipeline, PipelineConfig, StepSchedule
+    from vivride_ros.estimation.simulate import deck_ambient
     from vivride_ros.runtime import make_comfort_evaluator
 
     settings = load_node_yaml()
@@ -227,27 +225,38 @@ def buffeting_events(code_root: str | None, hours: float, sigma: float, seed: in
     comfort = make_comfort_evaluator("table", "A", load_bridge(), None, tuple(settings["vehicles"]))
     fs, n = 10.0, int(hours * 3600 * 10.0)
     sig = deck_ambient(np.random.default_rng(seed), n, fs, XS, 1700.0, FREQS, sigma)
+    events, viv, prev = [], 0, False
+    cpu = time.process_time()
+    for _, ts, out in stream_outputs(sig, fs, settings, cfg, comfort):
+        viv += out.is_viv and not prev
+        prev = out.is_viv
+        a = out.advisory
+        if out.advisory_changed and a is not None and a.level.name != "NORMAL":
+            events.append((ts, a.level.name, a.min_speed_kmh, a.max_speed_kmh, a.reason))
+    return {"events": events, "viv": int(viv), "cpu_s": time.process_time() - cpu}
+
+
+def stream_outputs(sig, fs: float, settings, cfg, comfort):  # noqa: ANN001, ANN201
+    """(pipeline, step time s, PipelineOutput) of every step of the buffeting stream ``sig`` (one
+    acceleration series per sensor at ``XS``, ``fs`` Hz, 1-s blocks) through a pipeline of
+    ``settings`` with the advisory config ``cfg`` and the comfort evaluator ``comfort``."""
+    from vivride_ros.estimation import SensorConfig
+    from vivride_ros.estimation.simulate import sine_modes
+    from vivride_ros.pipeline import Pipeline, PipelineConfig, StepSchedule
+
     sensors = [SensorConfig(f"s{i}", x, ("z",), fs) for i, x in enumerate(XS)]
     pipe = Pipeline(sensors, comfort, PipelineConfig(advisory=cfg),
                     tracker_params=settings.tracker, modes=sine_modes(FREQS, 1700.0))
     sched = StepSchedule(settings["safety_period_s"])
-    events, viv, prev = [], 0, False
     nb = int(fs)
-    cpu = time.process_time()
-    for i in range(0, n, nb):
+    for i in range(0, len(sig[0]), nb):
         t = i / fs
         for s, a in zip(sensors, sig):
             pipe.add_block(s.id, t, fs, a[i:i + nb])
         for ts in sched.advance(t + (nb - 1) / fs):
             out = pipe.tick(ts)
-            if out is None:
-                continue
-            viv += out.is_viv and not prev
-            prev = out.is_viv
-            a = out.advisory
-            if out.advisory_changed and a is not None and a.level.name != "NORMAL":
-                events.append((ts, a.level.name, a.min_speed_kmh, a.max_speed_kmh, a.reason))
-    return {"events": events, "viv": int(viv), "cpu_s": time.process_time() - cpu}
+            if out is not None:
+                yield pipe, ts, out
 
 
 def _judging(reference: str | None, tmp: Path):  # noqa: ANN202
