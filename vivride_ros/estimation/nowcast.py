@@ -246,7 +246,8 @@ class ComponentNow:
     #: unbiased for a tone, not inflated by the endpoint's extrapolation under buffeting), and
     #: its 1-sigma, m (noise, frequency, mismatch, leak, and the bins' truncation of a line's
     #: tails: :func:`~vivride_ros.estimation.meansquare.truncation_ratio`); NaN where not
-    #: measured (a clipped sensor's refit, a fallback)
+    #: measured (a clipped sensor's refit, a fallback, a classified track: judged on its
+    #: amplitude of now, its band is not read)
     band_amplitude_m: float = math.nan
     band_amplitude_std_m: float = math.nan
 
