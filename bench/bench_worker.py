@@ -25,7 +25,16 @@ into a temporary directory; each measurement runs in a fresh process that import
 package or this tree's. Against ``issue-11`` the outputs have other fields (later issues added
 them): the comparison then reports them as differing structure.
 
+The one declared exception (issue 24, the lead's decision): ``--phase-abs-tol 1e-15`` passes a
+sensor's phase against its shape's reference sensor (``sensor_phase``, ``sensor_phase_rad``)
+within 1e-15 rad absolute. The reference sensor's own phase is 0 by construction since the
+batched shapes (``estimation/shapes.py``; it was a rounding residue of ~1e-18 rad), and a
+sensor in phase with it is 0 in exact arithmetic, so its computed value is the rounding of the
+sums and changes with their order by its whole size. How many phases it passed, and the
+largest such difference, are printed.
+
     .venv/bin/python bench/bench_worker.py [--quick] [--reference REV] [--repeat N] [--rel-tol R]
+                                           [--phase-abs-tol 1e-15]
 """
 
 from __future__ import annotations
@@ -49,6 +58,8 @@ ROOT = Path(__file__).resolve().parent.parent
 REFERENCES = {"issue-24": "eaa1b64", "issue-11": "f3d27ce"}
 #: Issue 24's rule: every numeric output within this relative difference of the reference's.
 REL_TOL = 1e-9
+#: The fields of a sensor's phase against its shape's reference sensor (``--phase-abs-tol``).
+PHASE_FIELDS = ("sensor_phase", "sensor_phase_rad")
 
 
 def plain(x: object) -> object:
@@ -93,6 +104,13 @@ class Comparison:
     numbers: int = 0
     beyond: list[str] = dataclasses.field(default_factory=list)
     other: list[str] = dataclasses.field(default_factory=list)
+    #: phases beyond the relative tolerance passed by ``phase_abs_tol``, and their largest
+    #: absolute difference, rad
+    phase_excused: int = 0
+    phase_max_abs: float = 0.0
+    #: the largest relative difference of the numbers that are not phases, and where
+    max_rel_other: float = 0.0
+    max_at_other: str = ""
 
     def ok(self) -> bool:
         return not self.beyond and not self.other
@@ -112,11 +130,19 @@ def _rel(a: complex, b: complex) -> float:
     return abs(a - b) / max(abs(a), abs(b))
 
 
+def is_phase(at: str) -> bool:
+    """The place ``at`` (as :func:`compare` names it) is a sensor's phase against the reference
+    sensor of its shape (a field ``sensor_phase`` or ``sensor_phase_rad``, rad)."""
+    return at.rsplit(".", 1)[-1].split("[", 1)[0] in PHASE_FIELDS
+
+
 def compare(a: object, b: object, tol: float = REL_TOL, at: str = "",
-            out: Comparison | None = None, abs_tol: float = 0.0) -> Comparison:
+            out: Comparison | None = None, abs_tol: float = 0.0,
+            phase_abs_tol: float = 0.0) -> Comparison:
     """Compare two :func:`plain` values leaf by leaf (numbers within ``tol`` relative or
-    ``abs_tol`` absolute, anything else equal); at most 20 places of each kind are kept. The
-    largest relative difference is of every number (``abs_tol`` excuses none of it)."""
+    ``abs_tol`` absolute, a phase (:func:`is_phase`) also within ``phase_abs_tol`` absolute,
+    anything else equal); at most 20 places of each kind are kept. The largest relative
+    difference is of every number (the absolute tolerances excuse none of it)."""
     out = out or Comparison()
     num = (int, float, complex)
     if isinstance(a, num) and isinstance(b, num) and not isinstance(a, bool) \
@@ -125,21 +151,28 @@ def compare(a: object, b: object, tol: float = REL_TOL, at: str = "",
         r = _rel(a, b)
         if r > out.max_rel:
             out.max_rel, out.max_at = r, at
-        if r > tol and not abs(complex(a) - complex(b)) <= abs_tol and len(out.beyond) < 20:
-            out.beyond.append(f"{at}: {a!r} vs {b!r}")
+        if r > out.max_rel_other and not is_phase(at):
+            out.max_rel_other, out.max_at_other = r, at
+        if r > tol and not abs(complex(a) - complex(b)) <= abs_tol:
+            d = abs(complex(a) - complex(b))
+            if phase_abs_tol > 0 and d <= phase_abs_tol and is_phase(at):
+                out.phase_excused += 1
+                out.phase_max_abs = max(out.phase_max_abs, d)
+            elif len(out.beyond) < 20:
+                out.beyond.append(f"{at}: {a!r} vs {b!r}")
         return out
     if isinstance(a, dict) and isinstance(b, dict):
         if a.keys() != b.keys():
             if len(out.other) < 20:
                 out.other.append(f"{at}: fields {sorted(set(a) ^ set(b))} in one only")
         for k in a.keys() & b.keys():
-            compare(a[k], b[k], tol, f"{at}.{k}", out, abs_tol)
+            compare(a[k], b[k], tol, f"{at}.{k}", out, abs_tol, phase_abs_tol)
         return out
     if isinstance(a, list) and isinstance(b, list):
         if len(a) != len(b) and len(out.other) < 20:
             out.other.append(f"{at}: {len(a)} vs {len(b)} items")
         for i, (x, y) in enumerate(zip(a, b)):
-            compare(x, y, tol, f"{at}[{i}]", out, abs_tol)
+            compare(x, y, tol, f"{at}[{i}]", out, abs_tol, phase_abs_tol)
         return out
     if a != b and len(out.other) < 20:
         out.other.append(f"{at}: {str(a)[:80]!r} vs {str(b)[:80]!r}")
@@ -243,7 +276,8 @@ def run(code_root: Path, bag: Path, sensors: Path, timings: bool, dump: Path) ->
 
 def side_by_side(label: str, ref: Path, bag: Path, sensors: Path, repeat: int,
                  timings: bool = False, target: float | None = None,
-                 tol: float = REL_TOL, abs_tol: float = 0.0) -> tuple[dict, dict]:
+                 tol: float = REL_TOL, abs_tol: float = 0.0,
+                 phase_abs_tol: float = 0.0) -> tuple[dict, dict]:
     """Best of ``repeat`` alternating runs of the reference and this tree; the outputs of the
     last run of each compared (:func:`compare`)."""
     best: dict[str, dict] = {}
@@ -254,7 +288,8 @@ def side_by_side(label: str, ref: Path, bag: Path, sensors: Path, repeat: int,
                 best[name] = r
     a, b = best["reference"], best["this tree"]
     cmp = compare(pickle.loads(Path(a["dump"]).read_bytes()),
-                  pickle.loads(Path(b["dump"]).read_bytes()), tol, abs_tol=abs_tol)
+                  pickle.loads(Path(b["dump"]).read_bytes()), tol, abs_tol=abs_tol,
+                  phase_abs_tol=phase_abs_tol)
     adv_a, adv_b = ([(round(t, 6), lvl, lo, hi) for t, lvl, lo, hi in r["advisories"]]
                     for r in (a, b))
     same = (f"same advisory sequence ({len(adv_a)} changes: time, level, band)"
@@ -272,6 +307,12 @@ def side_by_side(label: str, ref: Path, bag: Path, sensors: Path, repeat: int,
     print(f"  speed-up {a['cpu_s'] / b['cpu_s']:.2f}x ({same})")
     print(f"  largest relative difference {cmp.max_rel:.3g} over {cmp.numbers} numbers"
           + (f" (at {cmp.max_at})" if cmp.max_rel else ""))
+    if phase_abs_tol:
+        print(f"  phases (sensor_phase, sensor_phase_rad) beyond {tol:g} relative passed by "
+              f"--phase-abs-tol {phase_abs_tol:g} rad: {cmp.phase_excused}, the largest "
+              f"absolute difference {cmp.phase_max_abs:.3g} rad; the largest relative "
+              f"difference of the other numbers {cmp.max_rel_other:.3g}"
+              + (f" (at {cmp.max_at_other})" if cmp.max_rel_other else ""))
     for line in (cmp.beyond + cmp.other)[:8]:
         print(f"    differs: {line}")
     if timings and target:
@@ -308,6 +349,12 @@ def main() -> int:
                          "the rule is relative only; a value that is 0 in exact arithmetic, e.g. "
                          "a sensor's phase against a sensor in phase with it, ~1e-17 rad, "
                          "differs by its whole size when sums change order)")
+    ap.add_argument("--phase-abs-tol", type=float, default=0.0,
+                    help="a sensor's phase (sensor_phase, sensor_phase_rad) passes within this "
+                         "absolute difference, rad (default 0; issue 24's declared exception: "
+                         "1e-15, for phases that are 0 in exact arithmetic, e.g. a sensor in "
+                         "phase with the reference, whose rounding residue changes with the "
+                         "order of the DTFT's sums); the count and largest are printed")
     ap.add_argument("--repeat", type=int, default=5, help="runs of each, the best is kept")
     ap.add_argument("--only", choices=("blocks", "imu", "16"),
                     help="one section only: 1a (blocks), 1b (imu) or 2 (16 channels)")
@@ -341,7 +388,8 @@ def main() -> int:
                                           "vivride_msgs/msg/AccelerationBlock")
             a, b = side_by_side("1a. AccelerationBlock, 8 sensors x 100 Hz", ref, bag, sensors,
                                 args.repeat, timings=True, target=2000.0, tol=args.rel_tol,
-                                abs_tol=args.abs_tol)
+                                abs_tol=args.abs_tol,
+                                phase_abs_tol=args.phase_abs_tol)
             blocks = b["data_s"] / b["cpu_s"]
             read_bound(bag, b["data_s"], args.repeat)
         if args.only in (None, "imu"):
@@ -349,7 +397,8 @@ def main() -> int:
                                           "sensor_msgs/msg/Imu")
             a, b = side_by_side("1b. sensor_msgs/Imu per sample, 8 sensors x 100 Hz", ref, bag,
                                 sensors, args.repeat, timings=True, target=1000.0, tol=args.rel_tol,
-                                abs_tol=args.abs_tol)
+                                abs_tol=args.abs_tol,
+                                phase_abs_tol=args.phase_abs_tol)
             imu = b["data_s"] / b["cpu_s"]
             read_bound(bag, b["data_s"], args.repeat)
         if args.only in (None, "16"):
@@ -371,7 +420,8 @@ def main() -> int:
             sensors = sensors_yaml(tmp / "s16" / "sensors.yaml", ids, xs)
             a, b = side_by_side("2. 16 channels x 100 Hz blocks (per-step times)", ref, bag,
                                 sensors, args.repeat, timings=True, tol=args.rel_tol,
-                                abs_tol=args.abs_tol)
+                                abs_tol=args.abs_tol,
+                                phase_abs_tol=args.phase_abs_tol)
             for name, r in (("reference", a), ("this tree", b)):
                 print(f"  {name:10s} full update {r['full_ms']:.2f} ms (target <= 1.5), safety step "
                       f"{r['safety_ms'] if r['safety_ms'] is None else round(r['safety_ms'], 3)} ms "

@@ -36,6 +36,7 @@ PARTS = [
     ("tracker:", "windowed_rows", "  detrended Hann rows"),
     ("tracker:", "spectral_peaks", "  peak picking"),
     ("tracker:VivTracker", "_shape_at", "  deflection shapes (_shape_at, all callers)"),
+    ("tracker:VivTracker", "_measure_shapes", "  shapes batched (_measure_shapes, in all)"),
     ("tracker:VivTracker", "_modal_fit", "  modal fits (_modal_fit)"),
     ("tracker:", "envelope_cv", "  envelope steadiness"),
     ("tracker:VivTracker", "_associate", "association, history, states (_associate)"),
@@ -84,7 +85,9 @@ def child(code_root: str, bag: str, sensors: str) -> None:
     for where, name, label in PARTS:
         mod, _, cls = where.partition(":")
         m = importlib.import_module(f"vivride_ros.estimation.{mod}")
-        wrap(getattr(m, cls) if cls else m, name, label, whole=name == "update")
+        owner = getattr(m, cls) if cls else m
+        if hasattr(owner, name):  # (a part the other tree does not have: not timed there)
+            wrap(owner, name, label, whole=name == "update")
     step0 = P.Pipeline.step
 
     def step(*a, **k):  # noqa: ANN002, ANN003, ANN202

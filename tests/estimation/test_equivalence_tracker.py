@@ -1,6 +1,7 @@
 """Issue 24, the tracker's update: each rewritten function against a copy of the old one kept
 here as the oracle (main's code at 58fa036, verbatim but for names), on random inputs
-(Hypothesis): every array bit for bit, every number and flag equal. The whole update's outputs
+(Hypothesis): every array bit for bit, every number and flag equal; the batched deflection
+shapes (estimation/shapes.py) within 1e-10 relative, their reference phase exactly 0. The whole update's outputs
 are compared by ``bench/bench_worker.py --reference 58fa036``."""
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vivride_ros.estimation.buffer import SensorBuffer
+from vivride_ros.estimation.spectrum import block_mean_gain
 
 FEW = settings(max_examples=40, deadline=None)
 
@@ -97,21 +99,21 @@ def test_window_and_recent_reads_are_the_old_ones(feed, fs, t0, reads, seed) -> 
 
 
 def old_shape_at(self, f: float) -> np.ndarray:  # noqa: ANN001
-    """VivTracker._shape_at of 58fa036 (without the clipped sensors' refit: none here); its
-    per-window rates list rebuilt from the windows."""
+    """VivTracker._shape_at of 58fa036 (without the clipped sensors' refit: none here): one
+    windowed DTFT per group of windows with the kernel ``np.exp`` of every sample time, the
+    block-mean gain per window's rate."""
     sp = self._spectra
     c = np.empty(len(sp.windows), dtype=complex)
     for key in sp.keys:
-        c[sp.groups[key]] = ((sp.rows[key] @ self._kernel(("e", f, key), sp.times[key], f))
-                             * sp.scales[key])
-    rates = [(w.fs, w.factor) for w in sp.windows]
-    gain_of = {}
-    for r in rates:
-        if r not in gain_of:
-            gain_of[r] = self._kernel(("g", f, r), None, f)
-    gains = np.array([gain_of[r] for r in rates])
+        times = np.arange(key[0]) / key[1]
+        c[sp.groups[key]] = (sp.rows[key] @ np.exp(-2j * np.pi * f * times)) * sp.scales[key]
+    gains = np.array([float(block_mean_gain(f, w.fs, w.factor)) for w in sp.windows])
     return c * np.exp(-2j * np.pi * f * sp.t_first) / gains / (2.0 * np.pi * f) ** 2
 
+
+#: the batched shapes against the old form (issue 24: within 1e-9 relative of the old code;
+#: the DTFT's kernels by coarse x fine factors and one matrix product differ by ~1e-12)
+SHAPE_REL = 1e-10
 
 # a sensor: raw rate, Hz (decimated to 20 Hz: factors 1, 5, 10), window length in slots
 _sensor = st.tuples(st.sampled_from([20.0, 100.0, 200.0]), st.sampled_from([600, 600, 640]))
@@ -121,9 +123,10 @@ _sensor = st.tuples(st.sampled_from([20.0, 100.0, 200.0]), st.sampled_from([600,
 @given(sensors=st.lists(_sensor, min_size=2, max_size=6), seed=st.integers(0, 99),
        freqs=st.lists(st.floats(0.05, 2.0), min_size=1, max_size=4))
 def test_deflection_shapes_are_the_old_ones(sensors, seed, freqs) -> None:
-    """Every sensor's complex amplitude at a frequency (``_shape_at``: the windowed DTFT of each
-    group of windows, the block-mean gain per distinct rate) is the old one's, bit for bit, with
-    one group of windows or several, one rate or several."""
+    """Every sensor's complex amplitude at a frequency (``_shape_at``: the windowed DTFTs of the
+    update's frequencies in one matrix product per group of windows, the block-mean gains per
+    distinct rate) is the old one's within SHAPE_REL relative, with one group of windows or
+    several, one rate or several, the frequencies asked for together or one by one."""
     from vivride_ros.estimation.sensors import SensorConfig
     from vivride_ros.estimation.tracker import RecentWindow, VivTracker
 
@@ -140,10 +143,54 @@ def test_deflection_shapes_are_the_old_ones(sensors, seed, freqs) -> None:
     tr._peaks(windows)
     if tr._spectra is None:
         return
-    for f in freqs:
-        new = tr._shape_at(f).copy()
+    for together in (True, False):
         tr._spectra.known.clear()
-        assert new.tobytes() == old_shape_at(tr, f).tobytes()
+        if together:
+            tr._measure_shapes(freqs)
+        for f in freqs:
+            new, old = tr._shape_at(f), old_shape_at(tr, f)
+            assert np.all(np.abs(new - old) <= SHAPE_REL * np.abs(old)), (f, new, old)
+
+
+@FEW
+@given(freqs=st.lists(st.floats(0.0, 10.0), min_size=1, max_size=6),
+       n=st.integers(1, 3000), fs=st.sampled_from([1.0, 20.0, 100.0]))
+def test_dtft_kernels_are_the_exponentials(freqs, n, fs) -> None:
+    """The coarse x fine kernels are ``exp(-2 pi i f j / fs)`` (the closed form, ``np.exp`` of
+    every sample time) within the rounding of the largest argument (each value has modulus 1;
+    either form's argument is rounded to ~1 ulp, 2.2e-16 of up to 2 pi f n / fs rad: four ulps
+    allowed; measured ~1-2)."""
+    from vivride_ros.estimation.shapes import dtft_kernels
+
+    k = dtft_kernels(np.array(freqs), n, fs)
+    assert k.shape == (n, len(freqs)) and k.flags.c_contiguous
+    exact = np.exp(-2j * np.pi * np.outer(np.arange(n) / fs, freqs))
+    arg_max = 2 * np.pi * max(freqs) * n / fs
+    assert np.max(np.abs(k - exact)) <= 4 * np.finfo(float).eps * arg_max + 1e-15
+
+
+@FEW
+@given(re=st.lists(st.floats(-1.0, 1.0), min_size=1, max_size=12), seed=st.integers(0, 99),
+       nan_at=st.integers(-1, 11))
+def test_reference_phases_are_the_old_ones_with_the_reference_at_zero(re, seed, nan_at) -> None:
+    """The sensors' phases against the largest amplitude (the old ``np.angle(c conj(c_ref))``,
+    the first NaN-free maximum) with the reference sensor's own exactly 0 (the phase
+    convention: the old form left a rounding residue there), all 0 for a zero reference."""
+    from vivride_ros.estimation.shapes import reference_phases
+
+    rng = np.random.default_rng(seed)
+    c = np.array(re) + 1j * rng.uniform(-1, 1, len(re))
+    if 0 <= nan_at < len(c):
+        c[nan_at] = complex(math.nan, math.nan)
+    amp = np.abs(c)
+    ref = int(np.argmax(np.where(np.isnan(amp), -np.inf, amp)))
+    old = (np.angle(c * np.conj(c[ref])) if abs(c[ref]) > 0 else np.zeros(len(c)))
+    i, phase = reference_phases(c)
+    assert i == ref and phase[ref] == 0.0
+    others = np.arange(len(c)) != ref
+    assert np.array_equal(phase[others], old[others], equal_nan=True)
+    i, phase = reference_phases(np.zeros(len(c), dtype=complex))
+    assert not phase.any()
 
 
 # a window: a tone clipped at a fraction of its amplitude (1: not clipped), offset, length,

@@ -73,6 +73,13 @@ from vivride_ros.estimation.modeshape import (
     modes_near,
     wave_family,
 )
+from vivride_ros.estimation.shapes import (
+    block_mean_gains,
+    displacement_shapes,
+    dtft_kernels,
+    reference_phases,
+    windowed_dtfts,
+)
 from vivride_ros.estimation.guard import (
     Unmodelled,
     guard_key,
@@ -108,7 +115,6 @@ from vivride_ros.estimation.observability import (
 from vivride_ros.estimation.sensors import SensorConfig
 from vivride_ros.estimation.spectrum import (
     Spectrum,
-    block_mean_gain,
     envelope_cv,
     median_rows,
     noise_floor_power,
@@ -298,14 +304,13 @@ class _Spectra(NamedTuple):
     keys: list[tuple[int, float]]
     #: each group's row indices into ``windows``
     groups: dict[tuple[int, float], list[int]]
-    #: each group's detrended Hann-windowed rows, complex (a matrix-vector product per frequency)
+    #: each group's detrended Hann-windowed rows, complex (one matrix product for the update's
+    #: frequencies, :mod:`~vivride_ros.estimation.shapes`)
     rows: dict[tuple[int, float], np.ndarray]
     #: each group's amplitude scale of the windowed DTFT (2 / sum of the window)
     scales: dict[tuple[int, float], float]
     #: every window's first slot time, s
     t_first: np.ndarray
-    #: each group's sample times from its first slot, s
-    times: dict[tuple[int, float], np.ndarray]
     #: the windows' distinct (raw rate, Hz; decimation factor) pairs, for the block-mean gain
     rates: list[tuple[float, int]]
     #: each window's index into ``rates``
@@ -479,9 +484,6 @@ class VivTracker:
         }
         self._tracks: list[_Track] = []
         self._spectra: _Spectra | None = None  # this update's windows and spectra
-        #: _kernel's values of this update and of the last (two generations: bounded)
-        self._kernels: dict[tuple, Any] = {}
-        self._kernels_prev: dict[tuple, Any] = {}
         self._next_id = 1
         self._unknown_blocks = 0
         self._unknown_ids: list[str] = []
@@ -645,7 +647,6 @@ class VivTracker:
             peaks = self._peaks(windows)
             self._associate(peaks, now_s)
             self._spectra = None
-            self._kernels_prev, self._kernels = self._kernels, {}
         health = [self._with_fault(h) for h in health]
         self._last_update_s = now_s
         return self._result(now_s, stale, health, len(windows), self._observability(windows))
@@ -869,15 +870,18 @@ class VivTracker:
                          if self.clipping else [])
         self._power = (ref.df_hz, total)
         t_first = np.array([w.t_first for w in windows])
-        # the sample times of each group's rows and the sensors' (rate, decimation) pairs: what
-        # every _shape_at of this update needs, computed once
-        times = {key: np.arange(key[0]) / key[1] for key in keys}
+        # the sensors' (rate, decimation) pairs: what every _shape_at of this update needs
         distinct: dict[tuple[float, int], int] = {}
         rate_of = np.array([distinct.setdefault((w.fs, w.factor), len(distinct)) for w in windows],
                            dtype=np.intp)
-        self._spectra = _Spectra(windows, keys, groups, rows, scales, t_first, times,
+        self._spectra = _Spectra(windows, keys, groups, rows, scales, t_first,
                                  list(distinct), rate_of, {})
         self._sat_inflation = {}
+        # the shapes at every frequency of this update known now, measured together: the band's
+        # peaks, the guard band's, the tracks' history references (a new segment's reference,
+        # the filtered frequency, is measured when its track asks)
+        self._measure_shapes(f_band + f_guard + [tr.hist_f_ref for tr in self._tracks
+                                                 if tr.hist_u is not None])
         if gks:
             self._unmodelled = self._guard(gks, f_guard, total, ref, keys, groups, powers,
                                            windows)
@@ -923,8 +927,7 @@ class VivTracker:
             cv = math.nan  # measured below, once the dominance is known
             best_sensor = _argmax(amp / np.maximum(sig_m, 1e-300))
             f_std = frequency_std_hz(snr, ref.n / ref.fs_hz, HANN3_EFFICIENCY)
-            c_ref = c_m[_argmax(amp)]
-            phase = np.angle(c_m * np.conj(c_ref)) if abs(c_ref) > 0 else np.zeros(len(c_m))
+            phase = reference_phases(c_m)[1]  # (the reference sensor's exactly 0)
             peaks.append(_Peak(f, f_std, a, a_std, dom, snr_db, cv, mode_index, ids,
                                tuple(amp.tolist()), sensor_phase=tuple(phase.tolist()), fit=fit,
                                shape_note=describe_fit(fit, f, mode_index, self.modes, ids),
@@ -999,29 +1002,44 @@ class VivTracker:
     def _shape_at(self, f: float) -> np.ndarray:
         """Every sensor's complex displacement amplitude at ``f``, m, in this update's windows
         (windowed DTFT, block-mean gain corrected, phase referenced to absolute time zero): the
-        measured deflection shape at ``f``."""
+        measured deflection shape at ``f``. The update's frequencies known in advance are
+        measured together (:meth:`_measure_shapes`); another one on its own."""
         sp = self._spectra
         assert sp is not None
-        known = sp.known
-        if f in known:  # (a track's reference frequency is asked for twice in a new segment)
-            return known[f]
+        got = sp.known.get(f)
+        if got is None:
+            self._measure_shapes([f])
+            got = sp.known[f]
+        return got
+
+    def _measure_shapes(self, freqs: Sequence[float]) -> None:
+        """The deflection shapes at the frequencies ``freqs`` (Hz) not yet measured in this
+        update, into ``self._spectra.known``: one DTFT matrix product per group of windows
+        (:mod:`~vivride_ros.estimation.shapes`), each clipped sensor refitted per frequency."""
+        sp = self._spectra
+        assert sp is not None
+        fs = list(dict.fromkeys(f for f in freqs if f not in sp.known))
+        if not fs:
+            return
+        f_arr = np.array(fs, dtype=float)
         if len(sp.keys) == 1:  # one group (the usual case): its rows are every window's
             key = sp.keys[0]
-            c = (sp.rows[key] @ self._kernel(("e", f, key), sp.times[key], f)) * sp.scales[key]
+            c = windowed_dtfts(sp.rows[key], dtft_kernels(f_arr, key[0], key[1]), sp.scales[key])
         else:
-            c = np.empty(len(sp.windows), dtype=complex)
+            c = np.empty((len(sp.windows), len(fs)), dtype=complex)
             for key in sp.keys:
-                c[sp.groups[key]] = ((sp.rows[key] @ self._kernel(("e", f, key), sp.times[key], f))
-                                     * sp.scales[key])
+                c[sp.groups[key]] = windowed_dtfts(sp.rows[key], dtft_kernels(f_arr, *key),
+                                                   sp.scales[key])
         # one evaluation per distinct (rate, decimation), taken by every window of it
-        gains = np.array([self._kernel(("g", f, r), None, f) for r in sp.rates])[sp.rate_of]
+        gains = block_mean_gains(f_arr, sp.rates)[sp.rate_of]
         if self.clipping:
-            c = self._clipped_at(f, sp.windows, c)
-            infl, sig = self._sat_inflation[f]  # (the fit's own 1-sigma as a displacement)
-            self._sat_inflation[f] = (infl, sig / gains / (2.0 * np.pi * f) ** 2)
-        out = known[f] = c * np.exp(-2j * np.pi * f * sp.t_first) / gains / (2.0 * np.pi * f) ** 2
+            for j, f in enumerate(fs):
+                c[:, j] = self._clipped_at(f, sp.windows, c[:, j])
+                infl, sig = self._sat_inflation[f]  # (the fit's own 1-sigma as a displacement)
+                self._sat_inflation[f] = (infl, sig / gains[:, j] / (2.0 * np.pi * f) ** 2)
+        out = displacement_shapes(c, sp.t_first, gains, f_arr)
         out.flags.writeable = False  # shared by the callers of this update
-        return out
+        sp.known.update(zip(fs, out))
 
     def _clipped_at(self, f: float, windows: Sequence[RecentWindow], c: np.ndarray) -> np.ndarray:
         """``c`` (the windowed DTFTs at ``f``) with each clipped sensor's amplitude fitted to its
@@ -1053,21 +1071,6 @@ class VivTracker:
                 sig[i] = float(sigma[0])
         self._sat_inflation[f] = (infl, sig)
         return c
-
-    def _kernel(self, key: tuple, times: np.ndarray | None, f: float) -> Any:
-        """``exp(-2 pi i f times)`` (``key[0] == "e"``; ``key[2]``: the (samples, rate) of
-        ``times``) or the block-mean gain at ``f`` of ``key[2]`` = (rate, decimation) (``"g"``):
-        values of the key alone, kept from the last update to this one (a track's history
-        reference frequency is fixed over its segment). Bounded: what the last update asked
-        for (:meth:`update` rolls the generations)."""
-        v = self._kernels.get(key)
-        if v is None:
-            v = self._kernels_prev.get(key)
-            if v is None:
-                v = (np.exp(-2j * np.pi * f * times) if key[0] == "e"
-                     else float(block_mean_gain(f, key[2][0], key[2][1])))
-            self._kernels[key] = v
-        return v
 
     def _modal_fit(self, f: float, mode_index: int, windows: Sequence[Any], c_m: np.ndarray,
                    sig_m: np.ndarray, record_evidence: bool = True,
