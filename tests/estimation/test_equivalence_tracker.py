@@ -249,3 +249,69 @@ def test_a_filling_windows_clipping_is_found_and_reported() -> None:
     assert (got.high_ms2, got.low_ms2) == (want.high_ms2, want.low_ms2)
     assert got.usable.tobytes() == want.usable.tobytes()
     assert "clip" in health["a"].message and "clip" not in health["b"].message
+
+
+# -- the modal fits of an update batched (modal_fits.py) against modal_fit itself -----------
+def _same_fit(new, old, rel: float = 1e-12) -> None:
+    """Two ModalFits equal field by field: every number within ``rel`` relative (NaN equal to
+    NaN), everything else equal."""
+    import dataclasses
+
+    def close(a, b) -> bool:  # noqa: ANN001
+        if isinstance(a, (bool, str)) or isinstance(b, (bool, str)):
+            return type(a) is type(b) and a == b
+        a, b = complex(a), complex(b)
+        if a == b or (a != a and b != b):
+            return True
+        return abs(a - b) <= rel * max(abs(a), abs(b))
+
+    for f in dataclasses.fields(old):
+        a, b = getattr(new, f.name), getattr(old, f.name)
+        pairs = list(zip(a, b)) if isinstance(b, tuple) else [(a, b)]
+        assert (not isinstance(b, tuple) or len(a) == len(b)) and all(
+            close(x, y) for x, y in pairs), (f.name, a, b)
+
+
+# a peak: its sensors' SNR (log10 of the tone over the noise), a shape error (0: the matched
+# shape), a sensor's amplitude NaN or not, an untrusted sensor or not, the matched mode or none
+_peak = st.tuples(st.floats(-1.0, 4.0), st.sampled_from([0.0, 0.0, 0.05, 0.6]), st.booleans(),
+                  st.sampled_from([False, False, False, True]),
+                  st.sampled_from([0, 0, 1, -1]))
+
+
+@FEW
+@given(n=st.integers(2, 16), peaks=st.lists(_peak, min_size=1, max_size=7),
+       seed=st.integers(0, 99), node=st.booleans())
+def test_batched_modal_fits_are_modal_fits_own(n, peaks, seed, node) -> None:
+    """``modal_fits`` (an update's peaks in one batch) gives what ``modal_fit`` gives for each
+    peak alone, within 1e-12 relative in every field: shapes that fit, fail (then modal_fit's
+    own branches), quiet (not checkable), with a NaN amplitude, an untrusted sensor, no matched
+    mode, a sensor at a node or a shape unknown at one sensor."""
+    from vivride_ros.estimation.modal_fits import FitRequest, modal_fits
+    from vivride_ros.estimation.modeshape import ShapeCandidate, modal_fit
+
+    rng = np.random.default_rng(seed)
+    x = np.sort(rng.uniform(0.0, 1.0, n))
+    psi = [np.sin(np.pi * k * x) for k in (1, 2, 3)]
+    if node:
+        psi[0][0] = 0.01  # (below MIN_SHAPE_FRACTION: out of the least squares)
+        psi[2][-1] = math.nan
+    anti = float(rng.uniform(0.5, 2.0))  # (a shape not normalised to 1)
+    cands = [ShapeCandidate(j, anti * p, anti) for j, p in enumerate(psi)]
+    reqs = []
+    for snr, err, nan_c, bad, matched in peaks:
+        shape = psi[max(matched, 0)] + err * rng.standard_normal(n)
+        sig = 1e-3 * rng.uniform(0.5, 2.0, n)
+        c = 1e-3 * 10.0 ** snr * shape * np.exp(1j * rng.uniform(0, 6)) \
+            + sig * (rng.standard_normal(n) + 1j * rng.standard_normal(n))
+        if nan_c:
+            c[rng.integers(n)] = complex(math.nan, math.nan)
+        untrusted = np.zeros(n, dtype=bool)
+        untrusted[rng.integers(n)] = bad
+        reqs.append(FitRequest(c, sig, cands[:2] if matched >= 0 else cands[1:], matched,
+                               shape_untrusted=untrusted, floor_untrusted=untrusted,
+                               with_gains=bool(rng.integers(2))))
+    for new, r in zip(modal_fits(reqs), reqs):
+        _same_fit(new, modal_fit(r.complex_amplitude_m, r.noise_std_m, r.candidates, r.matched,
+                                 shape_untrusted=r.shape_untrusted,
+                                 floor_untrusted=r.floor_untrusted, with_gains=r.with_gains))
