@@ -68,11 +68,11 @@ from vivride_ros.estimation.modeshape import (
     describe_fit,
     far_from_modes,
     match_mode,
+    modal_fit,
     mode_label,
     modes_near,
     wave_family,
 )
-from vivride_ros.estimation.modal_fits import FitRequest, modal_fits
 from vivride_ros.estimation.shapes import (
     block_mean_gains,
     displacement_shapes,
@@ -908,9 +908,7 @@ class VivTracker:
         ids = tuple(w.sid for w in windows)
         fit_sensors = _fit_sensors(windows)  # (the modal fits' key: once for every peak)
         self._noise_acc.update(zip(ids, noise_acc.tolist()))  # (the observability's noise)
-        # every peak's modal fit in one batch (modal_fits.py), then each peak's own numbers
-        inputs, requests = [], []
-        for f in f_band:
+        for k, f in zip(ks, f_band):
             mode_index = match_mode(f, self.modes, p.mode_match_rel_tol)
             c_m = self._shape_at(f)
             omega2 = (2.0 * np.pi * f) ** 2
@@ -918,15 +916,10 @@ class VivTracker:
             if self._sat_inflation:  # a clipped sensor's fit is noisier (saturation.fit_tones)
                 infl, sig_fit = self._sat_inflation[f]
                 sig_m = np.maximum(sig_m * infl, sig_fit)
-            inputs.append((mode_index, c_m, sig_m))
-            requests.append(self._fit_request(f, mode_index, windows, c_m, sig_m,
-                                              in_event=any(abs(f - fe) <= g for fe, g in events),
-                                              sensors=fit_sensors))
-        fits = modal_fits([req for req, _ in requests])
-        for k, f, (mode_index, c_m, sig_m), (_, viv_sized), fit in zip(ks, f_band, inputs,
-                                                                        requests, fits):
-            self._gain_evidence(windows, fit, viv_sized)
             amp = np.abs(c_m)
+            fit = self._modal_fit(f, mode_index, windows, c_m, sig_m,
+                                  in_event=any(abs(f - fe) <= g for fe, g in events),
+                                  sensors=fit_sensors)
             a, a_std = fit.amplitude_m, fit.amplitude_std_m
             snr = float(total[k] / floor_all) if floor_all > 0 else math.inf
             snr_db = 10 * math.log10(snr) if snr > 0 else -math.inf
@@ -1084,27 +1077,14 @@ class VivTracker:
                    in_event: bool = False,
                    sensors: tuple[tuple[str, float | None], ...] | None = None) -> ModalFit:
         """The sensors combined for one set of per-sensor complex amplitudes ``c_m`` (m) with
-        noise ``sig_m`` at frequency ``f`` (one call of :func:`modal_fit`; the arguments as
-        :meth:`_fit_request`'s)."""
-        req, viv_sized = self._fit_request(f, mode_index, windows, c_m, sig_m, record_evidence,
-                                           in_event, sensors)
-        fit = req.single()
-        self._gain_evidence(windows, fit, viv_sized)
-        return fit
-
-    def _fit_request(self, f: float, mode_index: int, windows: Sequence[Any], c_m: np.ndarray,
-                     sig_m: np.ndarray, record_evidence: bool = True, in_event: bool = False,
-                     sensors: tuple[tuple[str, float | None], ...] | None = None
-                     ) -> tuple[FitRequest, bool]:
-        """(the :func:`modal_fit` arguments for the amplitudes ``c_m`` (m) with noise ``sig_m``
-        at frequency ``f``; whether its gains are fault evidence). With ``record_evidence`` the
-        sensors' gains against the others feed the fault evidence when the amplitudes are
-        VIV-sized (pass False for a second estimate of the same data). ``in_event``: the
-        frequency belongs to a track in onset, locked or decaying; only there is a misfit a model
-        fault (a quiet peak's shape holds its neighbours' responses) and the standing wave
-        (:class:`~vivride_ros.estimation.modeshape.WaveFamily`) one of its explanations.
-        ``sensors``: ``windows``' (id, configured mode shape) pairs when the caller has them
-        (one tuple per update for all its peaks)."""
+        noise ``sig_m`` at frequency ``f`` (the one call of :func:`modal_fit`). With
+        ``record_evidence`` the sensors' gains against the others feed the fault evidence when
+        the amplitudes are VIV-sized (pass False for a second estimate of the same data).
+        ``in_event``: the frequency belongs to a track in onset, locked or decaying; only there
+        is a misfit a model fault (a quiet peak's shape holds its neighbours' responses) and the
+        standing wave (:class:`~vivride_ros.estimation.modeshape.WaveFamily`) one of its
+        explanations. ``sensors``: ``windows``' (id, configured mode shape) pairs when the caller
+        has them (one tuple per update for all its peaks)."""
         p = self.params
         near = modes_near(f, self.modes, p.shape_search_rel_tol)
         if mode_index >= 0 and mode_index not in near:
@@ -1114,17 +1094,14 @@ class VivTracker:
         cands, bad_shape, bad_floor, wave = self._fit_inputs(
             sensors, tuple(near), mode_index, mode_index >= 0 and in_event)
         viv_sized = record_evidence and float(np.max(np.abs(c_m))) >= p.amplitude_off_m
-        return FitRequest(c_m, sig_m, cands, mode_index, have_model=bool(self.modes),
-                          shape_untrusted=bad_shape, floor_untrusted=bad_floor,
-                          mac_warn=p.shape_mac_warn, with_gains=viv_sized, wave=wave,
-                          unshaped=mode_index < 0 and far_from_modes(f, self.modes)), viv_sized
-
-    def _gain_evidence(self, windows: Sequence[Any], fit: ModalFit, viv_sized: bool) -> None:
-        """A VIV-sized fit's sensor gains (checkable, floor at least the release amplitude)
-        into the fault evidence."""
-        if viv_sized and fit.checkable and fit.floor_m >= self.params.amplitude_off_m:
+        fit = modal_fit(c_m, sig_m, cands, mode_index, have_model=bool(self.modes),
+                        shape_untrusted=bad_shape, floor_untrusted=bad_floor,
+                        mac_warn=p.shape_mac_warn, with_gains=viv_sized, wave=wave,
+                        unshaped=mode_index < 0 and far_from_modes(f, self.modes))
+        if viv_sized and fit.checkable and fit.floor_m >= p.amplitude_off_m:
             for w, g in zip(windows, fit.gains):
                 self._evidence.add(w.sid, g)
+        return fit
 
     def _fit_inputs(self, sensors: tuple[tuple[str, float | None], ...], near: tuple[int, ...],
                     mode_index: int, with_wave: bool
