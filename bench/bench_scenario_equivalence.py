@@ -5,6 +5,10 @@ fresh process (:func:`bench_worker.run`), its CPU time printed beside (one run e
 speed measurement).
 
     nice .venv/bin/python bench/bench_scenario_equivalence.py [--reference REV] [--shipped-only]
+                                                              [--phase-abs-tol 1e-15]
+
+``--phase-abs-tol``: bench_worker's one declared exception (a sensor's phase against its shape's
+reference sensor within that many rad absolute; counted and printed).
 """
 
 from __future__ import annotations
@@ -24,6 +28,9 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--reference", default="58fa036", help="git revision to compare with")
     ap.add_argument("--shipped-only", action="store_true", help="the five shipped scenarios only")
+    ap.add_argument("--phase-abs-tol", type=float, default=0.0,
+                    help="a sensor's phase passes within this absolute difference, rad (as "
+                         "bench_worker.py's; default 0)")
     args = ap.parse_args()
     from vivride_ros.blas import single_thread_blas
 
@@ -46,14 +53,18 @@ def main() -> int:
             a = bw.run(ref, bag, sensors, False, tmp / f"{name}.ref.pkl")
             b = bw.run(ROOT, bag, sensors, False, tmp / f"{name}.new.pkl")
             cmp = bw.compare(pickle.loads(Path(a["dump"]).read_bytes()),
-                             pickle.loads(Path(b["dump"]).read_bytes()), bw.REL_TOL)
+                             pickle.loads(Path(b["dump"]).read_bytes()), bw.REL_TOL,
+                             phase_abs_tol=args.phase_abs_tol)
             same = a["advisories"] == b["advisories"]
             bad += not (same and cmp.ok())
             print(f"{name:22s} {b['data_s']:6.0f} s: advisories "
                   f"{'same' if same else 'DIFFER'} ({len(a['advisories'])} changes), outputs "
                   + ("bit-identical" if cmp.ok() and cmp.max_rel == 0 else
                      f"within {bw.REL_TOL:g}" if cmp.ok() else "DIFFER")
-                  + f" ({cmp.numbers} numbers, largest relative difference {cmp.max_rel:.3g}); "
+                  + f" ({cmp.numbers} numbers, largest relative difference {cmp.max_rel:.3g}"
+                  + (f"; {cmp.phase_excused} phases within {args.phase_abs_tol:g} rad "
+                     f"(largest {cmp.phase_max_abs:.3g}), the other numbers' largest relative "
+                     f"difference {cmp.max_rel_other:.3g}" if args.phase_abs_tol else "") + "); "
                   f"CPU {a['cpu_s']:.2f} s / {b['cpu_s']:.2f} s", flush=True)
             for line in (cmp.beyond + cmp.other)[:4]:
                 print(f"    differs: {line}")

@@ -1,7 +1,7 @@
 """Issue 24, the tracker's update: each rewritten function against a copy of the old one kept
 here as the oracle (main's code at 58fa036, verbatim but for names), on random inputs
 (Hypothesis): every array bit for bit, every number and flag equal; the batched deflection
-shapes (estimation/shapes.py) within 1e-10 relative, their reference phase exactly 0. The whole update's outputs
+shapes (estimation/shapes.py) within 1e-13 relative, their reference phase exactly 0. The whole update's outputs
 are compared by ``bench/bench_worker.py --reference 58fa036``."""
 
 from __future__ import annotations
@@ -111,9 +111,22 @@ def old_shape_at(self, f: float) -> np.ndarray:  # noqa: ANN001
     return c * np.exp(-2j * np.pi * f * sp.t_first) / gains / (2.0 * np.pi * f) ** 2
 
 
-#: the batched shapes against the old form (issue 24: within 1e-9 relative of the old code;
-#: the DTFT's kernels by coarse x fine factors and one matrix product differ by ~1e-12)
-SHAPE_REL = 1e-10
+#: the batched shapes against the old form (issue 24: within 1e-9 relative of the old code): the
+#: same kernels, one matrix product for the update's frequencies, so only its sums' order
+#: differs: within this much of the sum of the terms' moduli (a quiet frequency's DTFT is a
+#: sum that cancels: relative to itself it moves by up to ~1e-13 there)
+SHAPE_REL = 1e-14
+
+
+def sum_of_terms(self, f: float) -> np.ndarray:  # noqa: ANN001
+    """Each window's sum of the moduli of its DTFT's terms at ``f``, as a displacement (the
+    scale of a sum's rounding)."""
+    sp = self._spectra
+    out = np.empty(len(sp.windows))
+    for key in sp.keys:
+        out[sp.groups[key]] = np.abs(sp.rows[key]).sum(axis=1) * sp.scales[key]
+    gains = np.array([float(block_mean_gain(f, w.fs, w.factor)) for w in sp.windows])
+    return out / gains / (2.0 * np.pi * f) ** 2
 
 # a sensor: raw rate, Hz (decimated to 20 Hz: factors 1, 5, 10), window length in slots
 _sensor = st.tuples(st.sampled_from([20.0, 100.0, 200.0]), st.sampled_from([600, 600, 640]))
@@ -125,8 +138,9 @@ _sensor = st.tuples(st.sampled_from([20.0, 100.0, 200.0]), st.sampled_from([600,
 def test_deflection_shapes_are_the_old_ones(sensors, seed, freqs) -> None:
     """Every sensor's complex amplitude at a frequency (``_shape_at``: the windowed DTFTs of the
     update's frequencies in one matrix product per group of windows, the block-mean gains per
-    distinct rate) is the old one's within SHAPE_REL relative, with one group of windows or
-    several, one rate or several, the frequencies asked for together or one by one."""
+    distinct rate) is the old one's within SHAPE_REL of its terms' moduli, with one group of
+    windows or several, one rate or several, the frequencies asked for together or one by
+    one."""
     from vivride_ros.estimation.sensors import SensorConfig
     from vivride_ros.estimation.tracker import RecentWindow, VivTracker
 
@@ -149,24 +163,28 @@ def test_deflection_shapes_are_the_old_ones(sensors, seed, freqs) -> None:
             tr._measure_shapes(freqs)
         for f in freqs:
             new, old = tr._shape_at(f), old_shape_at(tr, f)
-            assert np.all(np.abs(new - old) <= SHAPE_REL * np.abs(old)), (f, new, old)
+            assert np.all(np.abs(new - old) <= SHAPE_REL * sum_of_terms(tr, f)), (f, new, old)
 
 
 @FEW
 @given(freqs=st.lists(st.floats(0.0, 10.0), min_size=1, max_size=6),
        n=st.integers(1, 3000), fs=st.sampled_from([1.0, 20.0, 100.0]))
-def test_dtft_kernels_are_the_exponentials(freqs, n, fs) -> None:
-    """The coarse x fine kernels are ``exp(-2 pi i f j / fs)`` (the closed form, ``np.exp`` of
-    every sample time) within the rounding of the largest argument (each value has modulus 1;
-    either form's argument is rounded to ~1 ulp, 2.2e-16 of up to 2 pi f n / fs rad: four ulps
-    allowed; measured ~1-2)."""
-    from vivride_ros.estimation.shapes import dtft_kernels
+def test_dtft_kernels_are_the_old_exponentials_and_kept(freqs, n, fs) -> None:
+    """Each row of the batched kernels is the old per-frequency kernel (``np.exp(-2j * np.pi *
+    f * times)``, 58fa036's ``_kernel``) bit for bit, kept or computed afresh; an update's
+    kernels are kept for the next update only."""
+    from vivride_ros.estimation.shapes import DtftKernels, dtft_kernels
 
-    k = dtft_kernels(np.array(freqs), n, fs)
-    assert k.shape == (n, len(freqs)) and k.flags.c_contiguous
-    exact = np.exp(-2j * np.pi * np.outer(np.arange(n) / fs, freqs))
-    arg_max = 2 * np.pi * max(freqs) * n / fs
-    assert np.max(np.abs(k - exact)) <= 4 * np.finfo(float).eps * arg_max + 1e-15
+    times = np.arange(n) / fs
+    old = np.array([np.exp(-2j * np.pi * f * times) for f in freqs])
+    assert dtft_kernels(np.array(freqs), n, fs).tobytes() == old.tobytes()
+    cache = DtftKernels()
+    assert cache.matrix(freqs[:1], n, fs).tobytes() == old[:1].tobytes()
+    cache.roll()
+    assert cache.matrix(freqs, n, fs).tobytes() == old.tobytes()  # (one kept, the rest new)
+    cache.roll()
+    cache.roll()
+    assert not cache._last and not cache._now  # (bounded: nothing asked for, nothing kept)
 
 
 @FEW

@@ -3,21 +3,22 @@
 A sensor's complex displacement amplitude at a frequency ``f`` is the windowed DTFT of its
 detrended, Hann-windowed window ``x_j`` (``j = 0 .. n-1`` at the decimated rate ``fs``)::
 
-    c(f) = scale * sum_j x_j exp(-2 pi i f j / fs)
+    c(f) = scale * sum_j x_j exp(-2 pi i f t_j),    t_j = j / fs
 
 referred to absolute time zero (``exp(-2 pi i f t_first)``), corrected for the block mean's gain
 (:func:`~vivride_ros.estimation.spectrum.block_mean_gain`) and turned from acceleration into
 displacement (``/ (2 pi f)^2``). An update asks for it at ~5-11 frequencies (its peaks, the guard
 band's, the tracks' history references): one matrix product of the rows (sensors x samples) with
-the kernels (samples x frequencies) instead of one matrix-vector product each, and each kernel as
-the outer product of a coarse and a fine factor, ``exp(-2 pi i f (a B + b) / fs) = exp(-2 pi i f a
-B / fs) exp(-2 pi i f b / fs)`` with ``B = ceil(sqrt(n))`` (``2 sqrt(n)`` complex exponentials
-per frequency instead of ``n``: the exponentials were ~3/4 of a new frequency's cost).
+the kernels (frequencies x samples) instead of one matrix-vector product each.
 
-Accuracy: the two forms differ by the rounding of the phase argument (``2 pi f j / fs``, up to
-~1e3 rad over a 90 s window, so ~1e-13 rad absolute in either form) and the order of the sums:
-~1e-12 relative in each amplitude (measured 6e-13 on 16 x 1800 rows; the tests hold the old
-per-frequency form to 1e-10).
+The kernels are the per-frequency form's values to the bit (``np.exp`` of ``(-2 pi i f) t_j``,
+the same arguments; :class:`DtftKernels` keeps them from one update to the next, since a track's
+history reference frequency is fixed over its segment), so the shapes differ from that form by
+the order of the matrix product's sums only (~1e-16 relative). Kernels as the outer product of
+coarse and fine factors (``exp(-2 pi i f (a B + b) / fs)``, ``2 sqrt(n)`` exponentials per
+frequency instead of ``n``) were measured too (``docs/performance.md``): 4x cheaper, but their
+arguments round differently (~1e-12 rad over a 90-200 s window), which moves a sensor's phase
+near the reference's (7e-4 rad) by more than 1e-9 of itself.
 
 **Phase convention.** The sensors' phases of a shape (:func:`reference_phases`) are referred
 to the reference sensor (the largest amplitude), whose own phase is 0 by construction: computed
@@ -38,27 +39,56 @@ ComplexArray = NDArray[np.complex128]
 
 
 def dtft_kernels(frequency_hz: FloatArray, n_samples: int, fs_hz: float) -> ComplexArray:
-    """``exp(-2 pi i f_k j / fs_hz)`` for the samples ``j = 0 .. n_samples - 1`` (rows) and the
-    frequencies ``f_k`` (Hz, columns): an ``(n_samples, K)`` C-contiguous matrix, each column the
-    outer product of a coarse factor (steps of ``B = ceil(sqrt(n_samples))`` samples) and a fine
-    one (``B`` single steps), see the module docstring. ``fs_hz``: the samples' rate, Hz."""
+    """``exp(-2 pi i f_k t_j)`` for the frequencies ``f_k`` (Hz, rows) and the sample times
+    ``t_j = j / fs_hz`` (``j = 0 .. n_samples - 1``, columns): a ``(K, n_samples)`` matrix, each
+    row ``np.exp((-2 pi i f_k) t)`` as one frequency's kernel alone (the same values)."""
     f = np.asarray(frequency_hz, dtype=float).reshape(-1)
-    if n_samples <= 0:
-        return np.zeros((0, f.size), dtype=complex)
-    fine_n = math.isqrt(n_samples - 1) + 1  # ceil(sqrt(n)): fine_n ** 2 >= n_samples
-    coarse_n = -(-n_samples // fine_n)
-    w = (-2j * np.pi / fs_hz) * f  # rad per sample, times i
-    fine = np.exp(np.arange(fine_n)[:, None] * w[None, :])
-    coarse = np.exp((fine_n * np.arange(coarse_n))[:, None] * w[None, :])
-    return (coarse[:, None, :] * fine[None, :, :]).reshape(coarse_n * fine_n, f.size)[:n_samples]
+    times = np.arange(n_samples) / fs_hz
+    return np.exp((-2j * np.pi * f)[:, None] * times[None, :])
+
+
+class DtftKernels:
+    """:func:`dtft_kernels` by (frequency, samples, rate), kept from the last update to this one
+    (:meth:`roll` at each update's end; bounded: two updates' frequencies)."""
+
+    def __init__(self) -> None:
+        self._now: dict[tuple[float, int, float], np.ndarray] = {}
+        self._last: dict[tuple[float, int, float], np.ndarray] = {}
+
+    def matrix(self, frequency_hz: list[float], n_samples: int, fs_hz: float) -> ComplexArray:
+        """The ``(K, n_samples)`` kernels of ``frequency_hz`` (Hz) at ``n_samples`` samples of
+        rate ``fs_hz``: the kept rows, the others computed together."""
+        rows: list[np.ndarray | None] = []
+        missing = []
+        for f in frequency_hz:
+            key = (f, n_samples, fs_hz)
+            row = self._now.get(key)
+            if row is None:
+                row = self._last.get(key)
+                if row is not None:
+                    self._now[key] = row
+            if row is None:
+                missing.append(len(rows))
+            rows.append(row)
+        if missing:
+            new = dtft_kernels([frequency_hz[i] for i in missing], n_samples, fs_hz)
+            for i, row in zip(missing, new):
+                rows[i] = self._now[(frequency_hz[i], n_samples, fs_hz)] = row
+            if len(missing) == len(rows):
+                return new
+        return np.stack(rows)  # type: ignore[arg-type]
+
+    def roll(self) -> None:
+        """An update ended: what it asked for is kept for the next one, the rest dropped."""
+        self._last, self._now = self._now, {}
 
 
 def windowed_dtfts(rows: ComplexArray, kernels: ComplexArray, scale: float) -> ComplexArray:
     """The windowed DTFTs ``(m, K)`` of the windowed rows ``rows`` (``(m, n)``, complex, as
     :func:`~vivride_ros.estimation.spectrum.windowed_rows` gives them, cast once per update) at
-    the frequencies of ``kernels`` (:func:`dtft_kernels`), times their amplitude ``scale`` (2 / the
-    window's sum): amplitudes in the rows' units."""
-    return (rows @ kernels) * scale
+    the frequencies of ``kernels`` (``(K, n)``, :func:`dtft_kernels`), times their amplitude
+    ``scale`` (2 / the window's sum): amplitudes in the rows' units."""
+    return (rows @ kernels.T) * scale
 
 
 def block_mean_gains(frequency_hz: FloatArray, rates: list[tuple[float, int]]) -> FloatArray:

@@ -74,9 +74,9 @@ from vivride_ros.estimation.modeshape import (
     wave_family,
 )
 from vivride_ros.estimation.shapes import (
+    DtftKernels,
     block_mean_gains,
     displacement_shapes,
-    dtft_kernels,
     reference_phases,
     windowed_dtfts,
 )
@@ -484,6 +484,7 @@ class VivTracker:
         }
         self._tracks: list[_Track] = []
         self._spectra: _Spectra | None = None  # this update's windows and spectra
+        self._kernels = DtftKernels()  # the DTFTs' kernels of this update and of the last
         self._next_id = 1
         self._unknown_blocks = 0
         self._unknown_ids: list[str] = []
@@ -647,6 +648,7 @@ class VivTracker:
             peaks = self._peaks(windows)
             self._associate(peaks, now_s)
             self._spectra = None
+            self._kernels.roll()
         health = [self._with_fault(h) for h in health]
         self._last_update_s = now_s
         return self._result(now_s, stale, health, len(windows), self._observability(windows))
@@ -1024,12 +1026,12 @@ class VivTracker:
         f_arr = np.array(fs, dtype=float)
         if len(sp.keys) == 1:  # one group (the usual case): its rows are every window's
             key = sp.keys[0]
-            c = windowed_dtfts(sp.rows[key], dtft_kernels(f_arr, key[0], key[1]), sp.scales[key])
+            c = windowed_dtfts(sp.rows[key], self._kernels.matrix(fs, *key), sp.scales[key])
         else:
             c = np.empty((len(sp.windows), len(fs)), dtype=complex)
             for key in sp.keys:
-                c[sp.groups[key]] = windowed_dtfts(sp.rows[key], dtft_kernels(f_arr, *key),
-                                                   sp.scales[key])
+                kernels = self._kernels.matrix(fs, *key)
+                c[sp.groups[key]] = windowed_dtfts(sp.rows[key], kernels, sp.scales[key])
         # one evaluation per distinct (rate, decimation), taken by every window of it
         gains = block_mean_gains(f_arr, sp.rates)[sp.rate_of]
         if self.clipping:
