@@ -879,11 +879,9 @@ class VivTracker:
         self._spectra = _Spectra(windows, keys, groups, rows, scales, t_first,
                                  list(distinct), rate_of, {})
         self._sat_inflation = {}
-        # the shapes at every frequency of this update known now, measured together: the band's
-        # peaks, the guard band's, the tracks' history references (a new segment's reference,
-        # the filtered frequency, is measured when its track asks)
-        self._measure_shapes(f_band + f_guard + [tr.hist_f_ref for tr in self._tracks
-                                                 if tr.hist_u is not None])
+        # the shapes at the band's and the guard band's peaks, measured together (the tracks'
+        # history references once the association knows which tracks are seen: _associate)
+        self._measure_shapes(f_band + f_guard)
         if gks:
             self._unmodelled = self._guard(gks, f_guard, total, ref, keys, groups, powers,
                                            windows)
@@ -1018,6 +1016,8 @@ class VivTracker:
         """The deflection shapes at the frequencies ``freqs`` (Hz) not yet measured in this
         update, into ``self._spectra.known``: one DTFT matrix product per group of windows
         (:mod:`~vivride_ros.estimation.shapes`), each clipped sensor refitted per frequency."""
+        if not freqs:  # (nothing asked: also an update without peaks, hence without spectra)
+            return
         sp = self._spectra
         assert sp is not None
         fs = list(dict.fromkeys(f for f in freqs if f not in sp.known))
@@ -1195,6 +1195,8 @@ class VivTracker:
                 self._next_id = (self._next_id % 0xFFFFFFFF) + 1
                 self._observe(tr, pk, now_s, new=True)
                 self._tracks.append(tr)
+        # the history shapes the seen tracks' _record will ask for, measured together
+        self._measure_shapes([self._history_reference_hz(tr) for tr in self._tracks if tr.seen])
         for tr in self._tracks:
             self._advance(tr, now_s)
         keep = [tr for tr in self._tracks
@@ -1240,8 +1242,7 @@ class VivTracker:
         p = self.params
         assert self._spectra is not None
         ids = tr.sensor_ids
-        if (tr.hist_u is None or ids != tr.hist_ids
-                or abs(tr.f - tr.hist_f_ref) > 0.5 / p.window_s):
+        if self._new_segment(tr):
             tr.hist_segment += 1
             tr.hist_f_ref = float(tr.f)
             c = _measured(self._shape_at(tr.hist_f_ref))
@@ -1266,6 +1267,17 @@ class VivTracker:
         keep_s = min(max(self._scale(tr).time_scale, 1.0) * self._slow_span_s(tr.f) + p.window_s,
                      MAX_HISTORY_S)
         tr.hist.prune(now_s, keep_s, MAX_HISTORY_ENTRIES)
+
+    def _new_segment(self, tr: _Track) -> bool:
+        """This update starts a new segment of ``tr``'s history (:meth:`_record`): none yet,
+        other sensors, or the frequency more than half a bin from the segment's reference."""
+        return (tr.hist_u is None or tr.sensor_ids != tr.hist_ids
+                or abs(tr.f - tr.hist_f_ref) > 0.5 / self.params.window_s)
+
+    def _history_reference_hz(self, tr: _Track) -> float:
+        """The frequency, Hz, of the shape :meth:`_record` projects ``tr``'s observation of this
+        update from: the segment's reference, or the track's frequency where one starts."""
+        return float(tr.f) if self._new_segment(tr) else tr.hist_f_ref
 
     def _slow_span_s(self, f: float) -> float:
         """The persistence the slowest declaration needs at ``f`` (the curve's low end), s."""
