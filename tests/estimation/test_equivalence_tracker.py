@@ -180,8 +180,10 @@ def test_dtft_kernels_are_the_old_exponentials_and_kept(freqs, n, fs) -> None:
     assert dtft_kernels(np.array(freqs), n, fs).tobytes() == old.tobytes()
     cache = DtftKernels()
     assert cache.matrix(freqs[:1], n, fs).tobytes() == old[:1].tobytes()
+    first = cache._now[(freqs[0], n, fs)]
     cache.roll()
     assert cache.matrix(freqs, n, fs).tobytes() == old.tobytes()  # (one kept, the rest new)
+    assert cache._now[(freqs[0], n, fs)] is first  # (kept, not computed again)
     cache.roll()
     cache.roll()
     assert not cache._last and not cache._now  # (bounded: nothing asked for, nothing kept)
