@@ -52,7 +52,8 @@ MODES = sine_modes(FREQS, L_M)
 FIXED_GATE = dict(accel_rms_on_ms2=1e3, accel_rms_off_ms2=1e3)
 #: The physical gate with the old persistence (onset_min_s only) and no span evidence.
 GATE_ONLY = dict(persistence_slow_tau=0.0, span_coherence_min=0.0, span_coherence_off=0.0,
-                 span_envelope_cv_max=1e9, span_frequency_std_max=1e9)
+                 span_envelope_cv_max=1e9, span_frequency_std_max=1e9, span_min_tau=0.0,
+                 evidence_amplitude_multiple=1.0)
 
 
 def published_amplitude_m(f_hz: float) -> float:

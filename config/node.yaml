@@ -110,6 +110,8 @@
       span_coherence_off: 0.7  # runtime
       span_envelope_cv_max: 0.15  # runtime
       span_frequency_std_max: 0.3  # runtime
+      evidence_amplitude_multiple: 2.5  # runtime
+      span_min_tau: 1.0  # runtime
       gap_limit_s: 2.0
       stale_timeout_s: 10.0  # runtime
       reorder_s: 10.0

@@ -156,7 +156,7 @@ RUNTIME_ESTIMATOR = ("amplitude_on_m", "amplitude_off_m", "dominance_on", "domin
                      "quiet_min_s", "stale_timeout_s", "min_sensors", "accel_rms_on_ms2",
                      "accel_rms_off_ms2", "persistence_slow_tau", "damping_ratio_min",
                      "span_coherence_min", "span_coherence_off", "span_envelope_cv_max",
-                     "span_frequency_std_max")
+                     "span_frequency_std_max", "evidence_amplitude_multiple", "span_min_tau")
 
 #: Most decisions the de-escalation hold keeps (hold_s / update_period_s): each update merges them.
 MAX_HOLD_DECISIONS = 3600

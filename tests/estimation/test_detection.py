@@ -33,11 +33,15 @@ def published_amplitude_m(f_hz: float, rms_ms2: float = 0.03) -> float:
 
 
 def documented_persistence_s(amp_m: float, f_hz: float) -> float:
-    """README: onset_min_s + persistence_slow_tau / (2 pi f zeta_min) (1 - min(A/3 cm, 1)^2)."""
+    """README: onset_min_s + persistence_slow_tau tau (1 - min(A/3 cm, 1)^2), at least
+    onset_min_s + span_min_tau tau below 2.5 x 3 cm (tau = 1 / (2 pi f zeta_min))."""
     p = TrackerParams()
     u = min(amp_m / p.amplitude_on_m, 1.0)
-    return p.onset_min_s + p.persistence_slow_tau / (2 * math.pi * f_hz * p.damping_ratio_min) \
-        * (1 - u * u)
+    tau = 1.0 / (2 * math.pi * f_hz * p.damping_ratio_min)
+    curve = p.onset_min_s + p.persistence_slow_tau * tau * (1 - u * u)
+    if amp_m < p.evidence_amplitude_multiple * p.amplitude_on_m:
+        curve = max(curve, p.onset_min_s + p.span_min_tau * tau)
+    return curve
 
 
 @pytest.fixture(scope="module")
@@ -132,7 +136,8 @@ FREQS = [0.082, 0.103, 0.121, 0.178, 0.197, 0.233, 0.276, 0.328, 0.381, 0.496, 0
 MODES = sine_modes(FREQS, L_M)
 #: The physical gate with the old persistence: no persistence curve, no span evidence.
 GATE_ONLY = dict(persistence_slow_tau=0.0, span_coherence_min=0.0, span_coherence_off=0.0,
-                 span_envelope_cv_max=1e9, span_frequency_std_max=1e9)
+                 span_envelope_cv_max=1e9, span_frequency_std_max=1e9, span_min_tau=0.0,
+                 evidence_amplitude_multiple=1.0)
 
 
 def _buffeting_events(sig, sensors, **params):
@@ -166,6 +171,23 @@ def test_buffeting_above_the_gate_needs_the_span_evidence_not_to_be_declared():
     events, candidates = _buffeting_events(sig, sensors)
     assert events == []
     assert candidates > 50  # updates with a sub-3 cm track passing every one-window criterion
+
+
+def test_buffeting_peaks_above_3cm_need_the_span_evidence_not_to_be_declared():
+    """Buffeting of 15 mm rms per mode (no VIV in the stream: every declaration is false) passes
+    3 cm 13.5 % of the time (exp(-2)): with the one-window fast path from 3 cm (issue 21's cause
+    of false VIV) its peaks are declared within 30 minutes; with the span evidence asked up to
+    7.5 cm over one correlation time, never."""
+    n = int(1800 * FS)
+    xs = [425.0, 850.0]
+    sensors = [SensorConfig(f"s{i}", x, ("z",), FS) for i, x in enumerate(xs)]
+    sig = deck_ambient(np.random.default_rng(7), n, FS, xs, L_M, FREQS, 0.015)
+    fast_from_3cm, _ = _buffeting_events(sig, sensors, evidence_amplitude_multiple=1.0,
+                                         span_min_tau=0.0)
+    assert len(fast_from_3cm) >= 2
+    assert all(0.03 <= e.dominant.amplitude_m < 0.075 for e in fast_from_3cm)
+    events, _ = _buffeting_events(sig, sensors)
+    assert events == []
 
 
 # ---------------------------------------------------------------------------------------------

@@ -50,6 +50,30 @@ def test_persistence_curve_ends_and_its_quadratic():
     np.testing.assert_allclose(arr, [25 + 8 * tau, 25 + 6 * tau, 25])
 
 
+def test_span_evidence_is_asked_up_to_the_evidence_amplitude_over_one_correlation_time():
+    # the module docstring: below evidence_amplitude_m at least onset_min_s + span_min_tau tau;
+    # at and above it onset_min_s (the fast path); the quadratic governs where it is longer
+    kw = dict(fast_amplitude_m=0.03, onset_min_s=25.0, slow_tau=8.0, damping_ratio_min=0.005,
+              evidence_amplitude_m=0.075, span_min_tau=1.0)
+    tau = 1 / (2 * math.pi * 0.557 * 0.005)  # 57.1 s
+    arr = required_persistence_s(np.array([0.0, 0.015, 0.029, 0.03, 0.05, 0.0749, 0.075, 0.3]),
+                                 0.557, **kw)
+    # (at 29 mm the quadratic asks 8 (1 - (29/30)^2) = 0.52 tau: the floor governs)
+    np.testing.assert_allclose(arr, [25 + 8 * tau, 25 + 6 * tau, 25 + tau, 25 + tau, 25 + tau,
+                                     25 + tau, 25, 25])
+    assert required_persistence_s(0.05, 0.557, **kw, scale=0.5) == pytest.approx((25 + tau) / 2)
+    p = TrackerParams()  # the defaults the docstring derives: 2.5 x 3 cm, one tau
+    assert (p.evidence_amplitude_multiple, p.span_min_tau) == (2.5, 1.0)
+    # 7.5 cm is 5 rms of 15 mm buffeting: exp(-12.5) of the time (Rayleigh tail)
+    assert math.exp(-(p.evidence_amplitude_multiple * p.amplitude_on_m) ** 2 / (2 * 0.015**2)) \
+        == pytest.approx(3.7e-6, rel=0.01)
+    # a track held at 5 cm for 60 s (under 25 + tau) is not due; for 85 s it is, on its span
+    _, pers, req, _ = held_span(_history([0.05] * 18, [True] * 18), 85.0, 0.557, **kw)
+    assert req == pytest.approx(25 + tau) and pers >= req
+    _, pers, req, _ = held_span(_history([0.05] * 13, [True] * 13), 60.0, 0.557, **kw)
+    assert req == pytest.approx(25 + tau) and pers < req
+
+
 def _tone(t, df=0.0, am=0.0, am_period=200.0):
     return (1 + am * np.sin(2 * np.pi * t / am_period)) * np.exp(2j * np.pi * df * t + 0.3j)
 

@@ -47,7 +47,11 @@ def test_a_day_of_buffeting_and_traffic_raises_no_viv_but_a_real_viv_is_found():
     # every one-window criterion for hours, and the persistence curve and span evidence refused it
     assert max_amp < tr.params.amplitude_on_m
     assert candidates * 10.0 > 3600.0
-    assert found is not None and found.time_s - t_viv <= tr.params.window_s
+    # 6 cm is under the 7.5 cm evidence amplitude: declared after the span evidence of one
+    # correlation time (onset_min_s + 1 / (2 pi 0.276 Hz 0.005) = 140 s) within a window
+    p = tr.params
+    span_s = p.onset_min_s + p.span_min_tau / (2 * np.pi * 0.276 * p.damping_ratio_min)
+    assert found is not None and found.time_s - t_viv <= span_s + p.window_s
     d = found.dominant
     assert d.bridge_mode_index == 6 and abs(d.frequency_hz - 0.276) < 2e-3
     # the buffeting response of the same mode (6 mm rms) adds to the VIV: allow 2.5 of its sigma

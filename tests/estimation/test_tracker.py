@@ -57,17 +57,24 @@ def _run(tracker, sensors, t, signals, block_s=1.0, update_s=5.0, fs=FS):
     return results
 
 
-def test_detection_within_one_window_after_the_amplitude_crosses_the_gate():
+def test_detection_within_one_window_after_the_amplitude_crosses_the_evidence_amplitude():
+    """The fast path: a lock-in past ``evidence_amplitude_multiple * amplitude_on_m`` (7.5 cm)
+    is declared within one window of the true crossing (the one-window criteria for
+    ``onset_min_s``, the estimate lagging by about half a window), and not before the 3 cm
+    gate (below 7.5 cm it needs a span of one correlation time, 140 s here, past the 3 cm)."""
     sensors = _sensors([425.0, 850.0, 1275.0])
     t = np.arange(int(500 * FS)) / FS
     amp = np.clip((t - 100.0) / 200.0, 0, 1) * 0.1  # 0 -> 0.1 m over 200 s
     sig = _signals(sensors, t, [(6, amp)], 0.01, 1)
     tr = VivTracker(sensors, MODES)
     res = _run(tr, sensors, t, sig)
-    t_cross = 100.0 + 200.0 * tr.params.amplitude_on_m / 0.1
+    p = tr.params
+    t_gate = 100.0 + 200.0 * p.amplitude_on_m / 0.1
+    t_cross = 100.0 + 200.0 * p.evidence_amplitude_multiple * p.amplitude_on_m / 0.1
     first = next(r.time_s for r in res if r.is_viv)
+    assert first > t_gate + p.onset_min_s
     delay = first - t_cross
-    assert 0 < delay <= tr.params.window_s, delay
+    assert 0 < delay <= p.window_s, delay
     final = res[-1].dominant
     assert final is not None and final.state == TrackState.LOCKED
     assert final.bridge_mode_index == 6

@@ -20,14 +20,35 @@ the amplitude ``A`` (with every one-window criterion) is
 
     T_req(A, f) = onset_min_s + slow_tau * tau_min(f) * (1 - min(A / amplitude_m, 1)^2),
 
-``tau_min = 1 / (2 pi f damping_ratio_min)``: ``onset_min_s`` at and above ``amplitude_m``
-(the fast path, unchanged from the fixed gate), growing to ``onset_min_s + slow_tau tau_min``
+``tau_min = 1 / (2 pi f damping_ratio_min)``, growing to ``onset_min_s + slow_tau tau_min``
 as the amplitude falls. The quadratic comes from the Rayleigh tail: buffeting of rms ``sigma``
 exceeds ``A`` with probability ``exp(-A^2 / 2 sigma^2)``, so the selectivity that the
 persistence must add grows with ``amplitude_m^2 - A^2``.
 
-**Evidence over the span.** Below ``amplitude_m`` the track's history over that span (one entry
-per update: a complex phasor of the measured deflection shape at a fixed reference frequency,
+**The fast path, and the span evidence up to it.** Only at and above the *evidence amplitude*
+``A_ev = evidence_multiple * amplitude_m`` is one window enough (``T_req = onset_min_s``, no
+span evidence: the fast path, a large lock-in is declared fast). Below it the span evidence is
+asked for, over at least ``onset_min_s + span_min_tau tau_min``:
+
+    T_req(A, f) = max(onset_min_s + slow_tau tau_min (1 - min(A / amplitude_m, 1)^2),
+                      onset_min_s + span_min_tau tau_min)          for A < A_ev.
+
+Why: a buffeting envelope of rms ``sigma`` passes ``amplitude_m`` with probability
+``exp(-amplitude_m^2 / 2 sigma^2)``: 13.5 % of the time at 15 mm rms for 30 mm, and its peaks
+hold the one-window criteria for ``onset_min_s`` a few times an hour (bench/bench_decision.py
+``--buffeting``: 20-23 false VIV declarations per 2 h at 15 mm rms per mode, every one above
+``amplitude_m`` with the fast path, none by the span). Over one correlation time its peak
+frequency wanders by about its half-power half-width ``zeta f``, a lock-in's does not
+(``span_min_tau = 1``).
+``evidence_multiple = 2.5`` from the same tail: buffeting of rms ``amplitude_m / 2`` (15 mm for
+30 mm, the issue's highest level) passes ``2.5 amplitude_m`` with probability ``exp(-12.5) =
+3.7e-6`` per independent envelope value, i.e. about 0.06 times a day over 11 modes with
+``86400 / tau_min`` values a day each (``tau_min`` = 57 s at 0.557 Hz); at 0.557 Hz ``A_ev``
+(75 mm) is above the closure amplitude ``0.04 / f`` (72 mm), which the advisory posts on the
+amplitude of now whatever the classification.
+
+**Evidence over the span.** Below the evidence amplitude the track's history over that span (one
+entry per update: a complex phasor of the measured deflection shape at a fixed reference frequency,
 the amplitude, the peak frequency and the shape check) must also show a steady tone
 (:func:`span_statistics`):
 
@@ -91,9 +112,10 @@ def _clipped(s: float) -> float:
 @dataclass(frozen=True)
 class PersistenceScale:
     """How a prior changes the persistence curve of one mode: ``time`` multiplies the required
-    persistence ``T_req`` as a whole; ``amplitude`` (>= 1) multiplies the curve's fast amplitude
-    (where ``T_req`` falls to ``onset_min_s`` and the span evidence is no longer asked for), as a
-    buffeting of that many times the rms would need by the curve's Rayleigh argument. Both are
+    persistence ``T_req`` as a whole; ``amplitude`` (>= 1) multiplies the curve's amplitudes (the
+    fast amplitude, where its quadratic falls to ``onset_min_s``, and the evidence amplitude,
+    where the span evidence is no longer asked for), as a buffeting of that many times the rms
+    would need by the curve's Rayleigh argument. Both are
     clipped to [:data:`MIN_PERSISTENCE_SCALE`, :data:`MAX_PERSISTENCE_SCALE`]."""
 
     time: float = 1.0
@@ -137,14 +159,22 @@ def required_persistence_s(
     slow_tau: float,
     damping_ratio_min: float,
     scale: float = 1.0,
+    evidence_amplitude_m: float | None = None,
+    span_min_tau: float = 0.0,
 ) -> float | FloatArray:
     """Persistence, s, required of a track that has held at least ``amplitude_m`` (see the module
     docstring): ``scale (onset_min_s + slow_tau tau_min(f) (1 - min(A / fast_amplitude_m,
-    1)^2))`` (scalar or array ``amplitude_m``; ``scale``: a :class:`PersistencePrior`'s)."""
+    1)^2))``, at least ``scale (onset_min_s + span_min_tau tau_min(f))`` below
+    ``evidence_amplitude_m`` (the fast amplitude, where span evidence stops being asked for;
+    None: ``fast_amplitude_m``) (scalar or array ``amplitude_m``; ``scale``: a
+    :class:`PersistencePrior`'s)."""
     a = np.asarray(amplitude_m, dtype=float)
     u = np.clip(a / fast_amplitude_m, 0.0, 1.0) if fast_amplitude_m > 0 else np.ones_like(a)
-    out = onset_min_s + max(slow_tau, 0.0) * correlation_time_s(frequency_hz, damping_ratio_min) \
-        * (1.0 - u * u)
+    tau = correlation_time_s(frequency_hz, damping_ratio_min)
+    out = onset_min_s + max(slow_tau, 0.0) * tau * (1.0 - u * u)
+    if span_min_tau > 0:
+        top = fast_amplitude_m if evidence_amplitude_m is None else evidence_amplitude_m
+        out = np.where(a < top, np.maximum(out, onset_min_s + span_min_tau * tau), out)
     if scale != 1.0:
         out = out * scale
     return float(out) if out.ndim == 0 else out
@@ -281,6 +311,8 @@ def held_span(
     slow_tau: float,
     damping_ratio_min: float,
     scale: float = 1.0,
+    evidence_amplitude_m: float | None = None,
+    span_min_tau: float = 0.0,
 ) -> tuple[int, float, float, float]:
     """The span the decision judges: ``(start, persistence_s, required_s, held_amplitude_m)``.
 
@@ -289,7 +321,8 @@ def held_span(
     reaches :func:`required_persistence_s` of its held amplitude is returned. Without one, the
     longest span (all entries since the criteria last failed) with its persistence and
     requirement. ``start`` indexes the history's entries; -1 when the newest entry is not on.
-    ``scale``: the requirement's prior scale (:class:`PersistencePrior`).
+    ``scale``: the requirement's prior scale (:class:`PersistencePrior`);
+    ``evidence_amplitude_m``, ``span_min_tau``: :func:`required_persistence_s`'s.
     """
     on = hist.col("on")
     if not len(on) or not on[-1]:
@@ -301,7 +334,8 @@ def held_span(
     persistence = now_s - t
     required = np.asarray(required_persistence_s(
         a_min, frequency_hz, fast_amplitude_m=fast_amplitude_m, onset_min_s=onset_min_s,
-        slow_tau=slow_tau, damping_ratio_min=damping_ratio_min, scale=scale))
+        slow_tau=slow_tau, damping_ratio_min=damping_ratio_min, scale=scale,
+        evidence_amplitude_m=evidence_amplitude_m, span_min_tau=span_min_tau))
     ok = np.flatnonzero(persistence >= required)
     k = int(ok[0]) if ok.size else len(t) - 1
     return (first + (len(t) - 1 - k), float(persistence[k]), float(required[k]),
@@ -340,7 +374,7 @@ class DecisionEvidence:
     ``envelope`` (window envelope CV), ``snr``. Persistence: the track has held at least
     ``held_amplitude_m`` with every one-window criterion for ``persistence_s`` of the
     ``required_s`` that amplitude needs. Span criteria over that persistence (None: not
-    evaluated, i.e. at or above the fast amplitude, or no span yet): ``coherence``,
+    evaluated, i.e. at or above the evidence amplitude, or no span yet): ``coherence``,
     ``span_envelope``, ``frequency``, ``shape``; with their values.
     """
 

@@ -108,8 +108,10 @@ class TrackerParams:
     damped buffeted mode) becomes ONSET, provided that below ``amplitude_on_m`` its history over
     that span also shows a tone: phasor coherence >= ``span_coherence_min``, detrended envelope
     CV <= ``span_envelope_cv_max``, peak-frequency std <= ``span_frequency_std_max * damping_ratio_min
-    * f`` and a mode shape never contradicted. At and above ``amplitude_on_m`` this is the
-    fixed gate with ``onset_min_s`` as before. ONSET becomes LOCKED after ``lock_min_s`` more
+    * f`` and a mode shape never contradicted; below ``evidence_amplitude_multiple *
+    amplitude_on_m`` that span is at least ``onset_min_s + span_min_tau * tau_min(f)``. At and
+    above ``evidence_amplitude_multiple * amplitude_on_m`` (the fast path) it is the fixed gate
+    with ``onset_min_s``. ONSET becomes LOCKED after ``lock_min_s`` more
     with the one-window criteria; an event is sustained while its amplitude is >= ``min(
     amplitude_off_m, sqrt(2) accel_rms_off_ms2 / (2 pi f)^2)`` and dominance >= ``dominance_off``
     (hysteresis) -- below ``amplitude_off_m`` only while its history over the slowest span
@@ -145,8 +147,12 @@ class TrackerParams:
     Default choices: ``accel_rms_on_ms2 = 0.02`` (2/3 of the published 3 cm/s^2 RMS, so a lock-in
     at the published threshold is declared with margin; 0.66 cm at 0.33 Hz, 0.26 cm at 0.52 Hz)
     sits ~5x above the whole 0.06-1 Hz RMS of the real Bergsoysund ambient (<= 0.0042 m/s^2);
-    the 3 cm displacement gate (2 cm release) keeps the sensitivity below 0.155 Hz and is the
-    fast path: at and above it a track is declared after ``onset_min_s = 25`` as before. ``dominance_on = 0.5`` and
+    the 3 cm displacement gate (2 cm release) keeps the sensitivity below 0.155 Hz, and the
+    persistence curve reaches ``onset_min_s = 25`` there. ``evidence_amplitude_multiple = 2.5``
+    and ``span_min_tau = 1`` (:mod:`~vivride_ros.estimation.evidence`): buffeting of 15 mm rms
+    per mode passes 3 cm 13.5 % of the time and was declared VIV 20-23 times per 2 h, every time
+    by the one-window fast path; over one correlation time its peak frequency wanders out of the
+    span criterion, and 7.5 cm is 5 of its rms (exp(-12.5) of the time). ``dominance_on = 0.5`` and
     ``onset_min_s`` come from bench/bench_estimation.py (false events vs buffeting level, lightly
     damped modes). ``damping_ratio_min = 0.005`` is the benchmark's (and a light real deck's)
     damping. ``persistence_slow_tau = 8`` and the span thresholds come from
@@ -179,6 +185,8 @@ class TrackerParams:
     span_coherence_off: float = 0.7
     span_envelope_cv_max: float = 0.15
     span_frequency_std_max: float = 0.3
+    evidence_amplitude_multiple: float = 2.5
+    span_min_tau: float = 1.0
     gap_limit_s: float = 2.0
     stale_timeout_s: float = 10.0
     reorder_s: float = 10.0
@@ -218,7 +226,7 @@ class TrackerParams:
                 bad(name, "> 0")
         for name in ("onset_min_s", "lock_min_s", "release_min_s", "quiet_min_s", "reorder_s",
                      "freq_process_std_hz", "amp_process_rel", "persistence_slow_tau",
-                     "guard_hi_hz"):
+                     "guard_hi_hz", "span_min_tau"):
             if not getattr(self, name) >= 0:
                 bad(name, ">= 0")
         for name in ("dominance_on", "dominance_off", "min_fill", "shape_mac_warn",
@@ -245,17 +253,21 @@ class TrackerParams:
         for low, high in ORDERED_PAIRS:
             if getattr(self, low) > getattr(self, high):
                 bad(low, f"<= {{{high}}}", high)
+        if not self.evidence_amplitude_multiple >= 1:
+            bad("evidence_amplitude_multiple", ">= 1")
         if not 0 < self.damping_ratio_min <= 0.2:
             bad("damping_ratio_min", "in (0, 0.2]")
         # the slowest declaration (at band_lo_hz) must fit in the bounded track history
         tau_lo = correlation_time_s(self.band_lo_hz, self.damping_ratio_min)
         room = MAX_HISTORY_S - self.onset_min_s - self.window_s
-        if self.persistence_slow_tau * tau_lo > room:
-            bad("persistence_slow_tau",
-                f"<= {max(room, 0.0) / tau_lo:.3g} (the track history holds {MAX_HISTORY_S:g} s "
-                f"less {{onset_min_s}} and {{window_s}}; tau_min at {{band_lo_hz}} with "
-                f"{{damping_ratio_min}} is {tau_lo:.0f} s)",
-                "onset_min_s", "window_s", "band_lo_hz", "damping_ratio_min")
+        for name in ("persistence_slow_tau", "span_min_tau"):
+            if getattr(self, name) * tau_lo > room:
+                bad(name,
+                    f"<= {max(room, 0.0) / tau_lo:.3g} (the track history holds "
+                    f"{MAX_HISTORY_S:g} s less {{onset_min_s}} and {{window_s}}; tau_min at "
+                    f"{{band_lo_hz}} with "
+                    f"{{damping_ratio_min}} is {tau_lo:.0f} s)",
+                    "onset_min_s", "window_s", "band_lo_hz", "damping_ratio_min")
         if self.envelope_cv_max <= 0:
             bad("envelope_cv_max", "> 0")
         if self.min_peak_ratio < 1:

@@ -1265,7 +1265,8 @@ class VivTracker:
     def _slow_span_s(self, f: float) -> float:
         """The persistence the slowest declaration needs at ``f`` (the curve's low end), s."""
         p = self.params
-        return p.onset_min_s + p.persistence_slow_tau * correlation_time_s(f, p.damping_ratio_min)
+        return p.onset_min_s + max(p.persistence_slow_tau, p.span_min_tau) \
+            * correlation_time_s(f, p.damping_ratio_min)
 
     def _scale(self, tr: _Track) -> PersistenceScale:
         """The update's prior scale of the persistence curve for ``tr``'s bridge mode."""
@@ -1275,18 +1276,20 @@ class VivTracker:
                            gate_m: float) -> DecisionEvidence:
         """Which criteria hold (see TrackerParams and :mod:`~vivride_ros.estimation.evidence`):
         the span judged is :func:`~vivride_ros.estimation.evidence.held_span` (its requirement
-        scaled by the update's prior); below the fast amplitude its history must also show a
-        tone."""
+        scaled by the update's prior); below the evidence amplitude (``evidence_amplitude_multiple``
+        times the fast one) its history must also show a tone."""
         p = self.params
         sc = self._scale(tr)
         scale, fast = sc.time_scale, p.amplitude_on_m * sc.amplitude_scale
+        top = fast * p.evidence_amplitude_multiple
         start, persistence, required, held = held_span(
             tr.hist, now_s, tr.f, fast_amplitude_m=fast, onset_min_s=p.onset_min_s,
-            slow_tau=p.persistence_slow_tau, damping_ratio_min=p.damping_ratio_min, scale=scale)
+            slow_tau=p.persistence_slow_tau, damping_ratio_min=p.damping_ratio_min, scale=scale,
+            evidence_amplitude_m=top, span_min_tau=p.span_min_tau)
         ev = DecisionEvidence(gate_m=gate_m, window=window, persistence_s=persistence,
                               required_s=required, held_amplitude_m=held, persistence_scale=scale)
-        if start < 0 or held >= fast or persistence < required:
-            # the fast path (one-window criteria and onset_min_s, as before), or not yet due
+        if start < 0 or held >= top or persistence < required:
+            # the fast path (one-window criteria and onset_min_s), or not yet due
             return ev
         st = history_statistics(tr.hist, start)
         fstd_rel = st.frequency_std_hz / (p.damping_ratio_min * tr.f)
