@@ -188,7 +188,9 @@ def test_input_that_matches_no_sensor_is_an_error_on_diagnostics_logged_once(mak
 
     from vivride_ros.ros.node import OUTPUT_QOS
 
-    node = make_node()
+    # 1 s updates: with no matched data the node steps on its clock every 2 periods, 2 s here
+    # (10 s at the default 5 s)
+    node = make_node("-p", "update_period_s:=1.0")
     logged: list[str] = []
     real = node.get_logger()
 
@@ -215,8 +217,10 @@ def test_input_that_matches_no_sensor_is_an_error_on_diagnostics_logged_once(mak
         pub.publish(m)
         make_node.executor.spin_once(timeout_sec=0.01)
 
-    def estimator_error() -> bool:  # the node steps on its clock (no matched data): every 10 s
-        return any(s.name.endswith("/estimator") and s.level == b"\x02" for d in diags for s in d.status)
+    sent = len(diags)
+
+    def estimator_error() -> bool:  # a step on its clock (no matched data) after all 400 were sent
+        return any(s.name.endswith("/estimator") and s.level == b"\x02" for d in diags[sent:] for s in d.status)
 
     _spin_until(make_node.executor, estimator_error, timeout=40.0)
     est = [s for s in diags[-1].status if s.name.endswith("/estimator")][0]
