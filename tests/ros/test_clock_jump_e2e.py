@@ -51,10 +51,12 @@ def twice(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     d = tmp_path_factory.mktemp("jump")
     params = d / "fast.yaml"
     params.write_text(FAST)
-    sc = scenario_from_mapping({  # a lock-in to 1.6x the closure amplitude, then quiet again
-        "name": "jump", "duration_s": 150, "fs_hz": 10, "seed": 4,
+    # a lock-in to 1.6x the closure amplitude, then quiet again: 115 s (offline: NORMAL at 8 s,
+    # CLOSURE at 35 s, NORMAL again at 92 s; each pass takes about 6 s at 20x)
+    sc = scenario_from_mapping({
+        "name": "jump", "duration_s": 115, "fs_hz": 10, "seed": 4,
         "viv": [{"frequency_hz": 0.328,
-                 "amplitude_breakpoints": [[30, 0.0], [60, 0.2], [80, 0.2], [100, 0.0]]}]})
+                 "amplitude_breakpoints": [[20, 0.0], [50, 0.2], [70, 0.2], [90, 0.0]]}]})
     bag = d / "jump.mcap"
     write_scenario(sc, bag, block_s=1.0)
     log = d / "node_input.mcap"

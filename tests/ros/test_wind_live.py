@@ -1,7 +1,8 @@
 """The live node with anemometers over DDS (issue 25): player -> node -> subscriber of vivride/wind.
 
 A 3-minute `vivride synth wind_lockin` recording (wind 7.6 -> 8.2 m/s from 278 deg: inside V8's
-window of config/lockin.yaml throughout) is played at 20x with /clock into a sim-time node; one
+window of config/lockin.yaml throughout) is played at 40x with /clock into a sim-time node (its
+180 s take the node about 0.6 s of work offline: it keeps up with 40x); one
 anemometer's type is configured (Vector3Stamped), the other's (TwistStamped) comes from the graph.
 Oracles: the truth sidecar's wind, and the offline replay of what the node received (its input
 log), which must give the wind the node published, update for update.
@@ -47,7 +48,11 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     node = subprocess.Popen(vivride_cmd(
         "node", "--ros-args", "-p", "use_sim_time:=true", "-p", f"sensors_file:={sensors}",
         "-p", f"lockin_file:={ROOT / 'config' / 'lockin.yaml'}",
-        "-p", f"input_record_file:={node_input}"), stdout=subprocess.PIPE,
+        "-p", f"input_record_file:={node_input}",
+        # at 40x a callback 0.125 s late makes stamps 5 s (the default tolerance) ahead of the
+        # node's sim clock: a wide tolerance keeps them (the lag is not what is judged here;
+        # the oracle is what the node received anyway), as tests/ros/test_clock_jump_e2e.py does
+        "-p", "stamp_future_tolerance_s:=30.0"), stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True)
     ctx = rclpy.context.Context()
     rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
@@ -60,7 +65,7 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     spin.start()
     try:
         time.sleep(2.0)
-        play = run(vivride_cmd("play", str(bag), "--clock", "--rate", "20",
+        play = run(vivride_cmd("play", str(bag), "--clock", "--rate", "40",
                                "--wait-subscribers", "20", "--quiet"), timeout=120)
         time.sleep(2.0)
     finally:
