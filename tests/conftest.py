@@ -38,6 +38,9 @@ ALONE = ("tests/ros/", "tests/dashboard/test_browser", "tests/dashboard/test_rev
          "tests/dashboard/test_server.py",
          "tests/bag/test_play_record.py", "tests/bag/test_input_log.py",
          "tests/hostile/test_node_hostile.py")
+# A test in those files that judges nothing against the wall clock (a command or a node that
+# refuses its arguments and exits, in-process checks) is marked `beside`: it runs in the first
+# phase, beside the others.
 
 
 # The longest files (minutes each: a clean-clone set-up, a colcon build, the shape check's
@@ -56,7 +59,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
     items.sort(key=rank)  # stable: the order within each file and among the others is kept
     for item in items:
-        if item.path.relative_to(ROOT).as_posix().startswith(ALONE):
+        if (item.path.relative_to(ROOT).as_posix().startswith(ALONE)
+                and item.get_closest_marker("beside") is None):
             item.add_marker(pytest.mark.alone)
 
 

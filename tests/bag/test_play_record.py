@@ -176,6 +176,7 @@ def test_record_all_stopped_by_sigterm_or_killed_while_play_loops(ros_env: None,
         "S0", "S1", "S2", "S3"}
 
 
+@pytest.mark.beside  # (judges nothing against the wall clock)
 def test_play_says_plainly_when_nothing_can_be_played(shared_data: Path, tmp_path: Path,
                                                       capsys: pytest.CaptureFixture[str]) -> None:
     from vivride_ros.cli import main
@@ -192,6 +193,7 @@ def test_play_says_plainly_when_nothing_can_be_played(shared_data: Path, tmp_pat
     assert "missing.mcap: no such file" in capsys.readouterr().err
 
 
+@pytest.mark.beside  # (judges nothing against the wall clock)
 @pytest.mark.parametrize("args, message", [
     (["play", "b.mcap", "--rate", "-1"], "must be >= 0"),
     (["play", "b.mcap", "--clock", "0"], "must be > 0 Hz"),
@@ -207,6 +209,7 @@ def test_bad_arguments_are_named(args: list[str], message: str,
     assert exc.value.code == 2 and message in capsys.readouterr().err
 
 
+@pytest.mark.beside  # (judges nothing against the wall clock)
 def test_record_refuses_to_overwrite_and_duration_ends_cleanly(ros_env: None, tmp_path: Path
                                                                ) -> None:
     out = tmp_path / "d.mcap"
@@ -221,6 +224,7 @@ def test_record_refuses_to_overwrite_and_duration_ends_cleanly(ros_env: None, tm
     assert mi.list_channels(out) == [] and list(mi.read_messages(out)) == []
 
 
+@pytest.mark.beside  # (judges nothing against the wall clock)
 def test_play_of_a_cut_recording_plays_what_it_holds_and_warns(ros_env: None, tmp_path: Path
                                                                ) -> None:
     bag = tmp_path / "in.mcap"
@@ -238,6 +242,7 @@ def test_play_of_a_cut_recording_plays_what_it_holds_and_warns(ros_env: None, tm
     assert "warning: " in res.stderr and "truncated after" in res.stderr
 
 
+@pytest.mark.beside  # (judges nothing against the wall clock)
 def test_play_qos_follows_the_recorded_offers() -> None:
     from vivride_ros.bag.player import PLAY_DEPTH, play_qos
     from vivride_ros.bag.qos import StoredQos

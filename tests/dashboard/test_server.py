@@ -121,6 +121,7 @@ def test_event_stream_sends_a_snapshot_then_every_change(served) -> None:
     assert rows and rows[-1]["rows"][-1]["modes"]["b7"]["a"] == 0.2 and rows[-1]["ns"] == "/bridge_a"
 
 
+@pytest.mark.beside  # (judges nothing against the wall clock)
 def test_it_binds_to_loopback_by_default() -> None:
     args = build_parser().parse_args(["dashboard"])
     assert args.bind == "127.0.0.1" and args.port == 8080 and args.ns is None
@@ -132,6 +133,7 @@ def test_it_binds_to_loopback_by_default() -> None:
     assert build_parser().parse_args(["dashboard", "--ns", "/a", "/b", "--ns", "/c"]).ns == ["/a", "/b", "/c"]
 
 
+@pytest.mark.beside  # (judges nothing against the wall clock)
 @pytest.mark.parametrize(("argv", "needle"), [
     (["--ns", "bad ns!"], "not a ROS namespace"),
     (["--port", "70000"], "0..65535"),
@@ -144,6 +146,7 @@ def test_bad_arguments_exit_2_with_a_message_not_a_traceback(argv: list[str], ne
     assert needle in res.stderr and "Traceback" not in res.stderr
 
 
+@pytest.mark.beside  # (judges nothing against the wall clock)
 def test_a_port_in_use_is_refused_by_name() -> None:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

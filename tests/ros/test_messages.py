@@ -7,11 +7,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from conftest import ROOT, run, vivride_cmd
 
 PEER = Path(__file__).with_name("_dds_peer.py")
 
 
+@pytest.mark.beside  # (judges nothing against the wall clock)
 def test_every_message_round_trips_through_cdr(ros_env: None) -> None:
     from rclpy.serialization import deserialize_message, serialize_message
     from vivride_msgs import msg as vm
@@ -48,6 +51,7 @@ def test_every_message_round_trips_through_cdr(ros_env: None) -> None:
     assert out.entries[0].speed_kmh == 80.0 and out.entries[0].msi_percent == 1.5
 
 
+@pytest.mark.beside  # (judges nothing against the wall clock)
 def test_state_and_level_constants_are_distinct(ros_env: None) -> None:
     from vivride_msgs import msg as vm
 
@@ -74,6 +78,7 @@ def test_publisher_and_subscriber_processes_exchange_every_message(ros_env: None
     assert "frequency_hz=0.381" in lines["VivState"]
 
 
+@pytest.mark.beside  # (judges nothing against the wall clock)
 def test_console_script_runs_from_a_fresh_shell_without_sourcing(tmp_path: Path) -> None:
     env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
     res = run(vivride_cmd("--version"), env=env, cwd=tmp_path, timeout=60)

@@ -150,6 +150,7 @@ def test_restarted_node_publishes_its_last_advisory_at_once(tmp_path: Path) -> N
     assert msg["level"] == "CLOSURE" and msg["stale_data"] is True  # held, not yet confirmed
 
 
+@pytest.mark.beside  # (judges nothing against the wall clock)
 @pytest.mark.parametrize(("param", "value"), [("ovtv_limit", "-1.0"), ("comfort_method", "magic"),
                                                ("sensors_file", "/nonexistent/sensors.yaml"),
                                                ("vehicles", "[sedan, hovercraft]")])
@@ -161,6 +162,7 @@ def test_bad_parameters_stop_the_node_with_a_message_naming_them(param: str, val
     assert "Traceback" not in text
 
 
+@pytest.mark.beside  # (judges nothing against the wall clock)
 def test_node_lists_its_parameters() -> None:
     res = run(vivride_cmd("node", "--list-parameters"), timeout=60)
     assert res.returncode == 0
