@@ -87,6 +87,15 @@ def ros_context(ros_env: None) -> Iterator[object]:
             rclpy.shutdown(context=ctx)
 
 
+@pytest.fixture(scope="session")
+def lockin_live(tmp_path_factory: pytest.TempPathFactory):  # noqa: ANN201
+    """The session's live run of bags/single_mode_lockin.mcap through a node (tests/_lockin_live.py):
+    made once for tests/dashboard/test_browser.py and tests/ros/test_node_e2e.py."""
+    from _lockin_live import LockinLive
+
+    return LockinLive(tmp_path_factory)
+
+
 def vivride_cmd(*args: str) -> list[str]:
     """The console script of this venv, as a user would call it."""
     return [str(Path(sys.executable).parent / "vivride"), *args]
@@ -111,6 +120,20 @@ def run(cmd: list[str], timeout: float = 120, **kw: object) -> subprocess.Comple
             p.communicate()
             raise
     return subprocess.CompletedProcess(cmd, p.returncode, out, err)
+
+
+def interrupt(p: subprocess.Popen[str], timeout: float = 20) -> None:
+    """Stop a process by SIGINT (kill it if it hangs) without reading its output (a thread of
+    the caller's may be reading it)."""
+    import signal
+
+    if p.poll() is None:
+        p.send_signal(signal.SIGINT)
+    try:
+        p.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        p.wait(timeout=10)
 
 
 def stop(p: subprocess.Popen[str], timeout: float = 20) -> str:

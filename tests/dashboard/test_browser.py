@@ -2,7 +2,8 @@
 
 One run of processes (module fixture), in phases:
 
-1. `/bridge_a`: single_mode_lockin played at 40x with /clock into a sim-time node. Oracle for the
+1. `/bridge_a`: single_mode_lockin played at 40x with /clock into a sim-time node (the session's
+   live run, tests/_lockin_live.py, which tests/ros/test_node_e2e.py judges too). Oracle for the
    levels shown: the advisories as an independent subscriber (`vivride watch`) received them; each
    level change must be on the page within 1 s of its arrival there (and of its arrival at the
    dashboard). The trend plot must have data; its peak is checked against the truth sidecar.
@@ -17,20 +18,17 @@ from __future__ import annotations
 
 import json
 import subprocess
-import threading
 import time
 import urllib.request
 from pathlib import Path
 
 import pytest
 from _browser import SCREENSHOTS, chromium, panel, start_dashboard, stop, wait_for
+from _lockin_live import BAG as LOCKIN, PLAY
 
 from conftest import ROOT, vivride_cmd
 
-LOCKIN = ROOT / "bags" / "single_mode_lockin.mcap"
 FAULTS = ROOT / "bags" / "sensor_faults.mcap"
-NODE_A = ["node", "--ros-args", "-p", "use_sim_time:=true", "-p", "block_topic:=/vivride/acceleration",
-          "-r", "__ns:=/bridge_a"]
 
 
 def _start(*args: str) -> subprocess.Popen[str]:
@@ -51,38 +49,25 @@ def _slice(src: Path, dst: Path, t_from_s: float, t_to_s: float) -> None:
                 w.write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
 
 
-class _Lines:
-    """Reads a process's stdout lines on a thread, each with the wall time it arrived."""
-
-    def __init__(self, p: subprocess.Popen[str]) -> None:
-        self.lines: list[tuple[float, str]] = []
-        self._t = threading.Thread(target=self._run, args=(p,), daemon=True)
-        self._t.start()
-
-    def _run(self, p: subprocess.Popen[str]) -> None:
-        assert p.stdout is not None
-        for line in p.stdout:
-            self.lines.append((time.time(), line))
-
-
 @pytest.fixture(scope="module")
-def live(tmp_path_factory: pytest.TempPathFactory) -> dict:
+def live(tmp_path_factory: pytest.TempPathFactory, lockin_live) -> dict:  # noqa: ANN001
     tmp = tmp_path_factory.mktemp("dash")
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
     res: dict = {}
-    node_a = node_b = dash = watch = None
+    node_b = dash = None
     # sim time from the player's /clock: a node on the wall clock refuses the recording's stamps
     # (months off its clock; see the stamp tolerance parameters)
+    # (its player's /clock remapped for it alone: /bridge_a's node, which tests/ros/test_node_e2e.py
+    # judges whole, sees only the lock-in's clock, as it did when it had a run of its own)
     node_b_args = ["node", "--ros-args", "-p", "bridge_name:=bridge_b", "-p", f"state_file:={tmp / 'b.json'}",
-                   "-p", "use_sim_time:=true", "-r", "__ns:=/bridge_b"]
-    with chromium() as browser:
+                   "-p", "use_sim_time:=true", "-r", "__ns:=/bridge_b", "-r", "/clock:=/bridge_b/clock"]
+    # /bridge_a's node and the independent subscriber (`vivride watch`) of its advisories run
+    # until the end of phase 4
+    with chromium() as browser, lockin_live.running() as run_a:
         try:
-            node_a = _start(*NODE_A, "-p", f"state_file:={tmp / 'a.json'}")
             dash, url = start_dashboard("--ns", "/bridge_a", "/bridge_b", "--port", "0", "--lost-after", "6")
             res["url"] = url
-            watch = subprocess.Popen(vivride_cmd("watch", "--ns", "/bridge_a", "--json", "--duration", "300"),
-                                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, bufsize=1)
-            watched = _Lines(watch)
+            watched = run_a.watched
             page = browser.new_page()
             errors: list[str] = []
             page.on("pageerror", lambda e: errors.append(str(e)))
@@ -91,7 +76,7 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> dict:
             assert wait_for(page, "document.body.dataset.conn === 'open'", 20)
             page.click("#sound")  # the user gesture that lets the page sound alerts
             # -- phase 1 --------------------------------------------------------------------------
-            play = _start("play", str(LOCKIN), "--clock", "--rate", "40", "--wait-subscribers", "20", "--quiet")
+            play = _start(*PLAY)
             shots: dict[str, str] = {}
             while play.poll() is None:
                 level = page.evaluate("s => { const e = document.querySelector(s); return e && e.dataset.level; }",
@@ -126,12 +111,14 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> dict:
             res["since"] = page.evaluate("(sel) => [document.querySelector(sel + ' .since').textContent, "
                                          "window.vivride.state.bridges.find(b => b.ns === '/bridge_a').advisory]",
                                          panel("/bridge_a"))
+            run_a.late_subscriber()  # (for tests/ros/test_node_e2e.py: the advisory in force at once)
             # -- phase 2 --------------------------------------------------------------------------
             faults = tmp / "faults_slice.mcap"
             _slice(FAULTS, faults, 200.0, 430.0)
             node_b = _start(*node_b_args)
             play = _start("play", str(faults), "--clock", "--rate", "40", "--wait-subscribers", "20", "--quiet",
-                          "--ros-args", "-r", "/vivride/acceleration:=/bridge_b/vivride/acceleration")
+                          "--ros-args", "-r", "/vivride/acceleration:=/bridge_b/vivride/acceleration",
+                          "-r", "/clock:=/bridge_b/clock")
             dead = f"{panel('/bridge_b')} tr[data-kind=sensor][data-id=deck_3]"
             ok = f"{panel('/bridge_b')} tr[data-kind=sensor][data-id=deck_1]"
             seen = None
@@ -166,7 +153,7 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> dict:
                 page, f"document.body.dataset.conn === 'open' && document.querySelector('#banner').hidden && "
                 f"document.querySelector('{panel('/bridge_a')}').dataset.level === arg", 30, last)
         finally:
-            for p in (watch, node_b, node_a, dash):
+            for p in (node_b, dash):
                 stop(p)
     return res
 

@@ -1,8 +1,10 @@
 """The live node end to end over DDS in separate processes on loopback: player -> node -> subscriber.
 
 The recording is played at 40x with /clock and the node runs on sim time, so a 23 min event takes
-about 35 s. Oracle for the advisory sequence: the truth sidecar (via the offline replay test) and
-the offline replay itself — live and offline must give the same sequence of levels.
+about 35 s; that run (tests/_lockin_live.py) is the one tests/dashboard/test_browser.py watches in
+a browser when both files run in one session. Oracle for the advisory sequence: the truth
+sidecar (via the offline replay test) and the offline replay itself — live and offline must give
+the same sequence of levels.
 """
 
 from __future__ import annotations
@@ -15,12 +17,11 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, run, vivride_cmd
+from _lockin_live import BAG
+from conftest import run, vivride_cmd
 from vivride_ros.bag.mcap_io import read_messages
 from vivride_ros.replay import replay
 from vivride_ros.settings import load_node_yaml
-
-BAG = ROOT / "bags" / "single_mode_lockin.mcap"
 
 
 def _collapse(levels: list[str]) -> list[str]:
@@ -54,30 +55,11 @@ def _wait_for_line(p: subprocess.Popen[str], timeout: float) -> str:
 
 
 @pytest.fixture(scope="module")
-def live_run(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    state = tmp_path_factory.mktemp("state") / "advisory_state.json"
-    node_input = tmp_path_factory.mktemp("input") / "node_input.mcap"
-    # Namespaced as one bridge of several; the sensor stack publishes on a global topic.
-    node = _start("node", "--ros-args", "-p", "use_sim_time:=true", "-p", f"state_file:={state}",
-                  "-p", "block_topic:=/vivride/acceleration", "-r", "__ns:=/bridge_a",
-                  "-p", f"input_record_file:={node_input}")
-    watch = _start("watch", "--ns", "/bridge_a", "--json", "--duration", "120")
-    try:
-        time.sleep(2.0)
-        play = run(vivride_cmd("play", str(BAG), "--clock", "--rate", "40", "--wait-subscribers", "20",
-                               "--quiet"), timeout=150)
-        assert play.returncode == 0, play.stderr
-        time.sleep(3.0)
-        # A subscriber that joins late gets the advisory in force at once (transient local).
-        t0 = time.monotonic()
-        late = run(vivride_cmd("watch", "--ns", "/bridge_a", "--json", "--count", "1", "--duration", "20"), timeout=40)
-        late_s = time.monotonic() - t0
-    finally:
-        w_out, w_err = _stop(watch)
-        n_out, n_err = _stop(node)
-    return {"watch": [json.loads(x) for x in w_out.splitlines() if x.startswith("{")],
-            "late": late, "late_s": late_s, "node_rc": node.returncode, "node_err": n_err + n_out,
-            "state": state, "watch_err": w_err, "node_input": node_input}
+def live_run(lockin_live) -> dict:  # noqa: ANN001
+    """The session's live run of BAG (tests/_lockin_live.py: the node namespaced as one bridge of
+    several, the sensor stack on a global topic, its input log on; a watch from the start, and a
+    late subscriber after the play); shared with tests/dashboard/test_browser.py."""
+    return lockin_live.get()
 
 
 @pytest.fixture(scope="module")
