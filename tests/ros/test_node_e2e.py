@@ -200,7 +200,20 @@ def test_bad_input_is_reported_on_diagnostics_and_the_node_keeps_running(ros_con
             end = time.monotonic() + 0.05
             while time.monotonic() < end:
                 ex.spin_once(timeout_sec=0.01)
-        end = time.monotonic() + 5
+
+        def reported() -> bool:  # every class of bad input counted on /diagnostics, states on
+            def counts(suffix: str) -> dict:
+                return next((v[2] for k, v in statuses.items() if k.endswith(suffix)), {})
+            d1, d2, d3 = counts("/sensor/deck_1"), counts("/sensor/deck_2"), counts("/sensor/deck_3")
+            return (len(states) >= 10 and int(d2.get("nan_dropped", 0)) > 0
+                    and int(d3.get("rate_mismatch", 0)) > 0
+                    and int(d1.get("late_dropped", 0)) + int(d1.get("out_of_order", 0)) > 0
+                    and any(k.endswith("/estimator") and "ghost" in v[1] for k, v in statuses.items()))
+
+        end = time.monotonic() + 5  # (was a fixed 5 s: now until all is reported, at most 5 s)
+        while time.monotonic() < end and not reported():
+            ex.spin_once(timeout_sec=0.05)
+        end = time.monotonic() + 0.5  # (what else the node sent by then)
         while time.monotonic() < end:
             ex.spin_once(timeout_sec=0.05)
     finally:
