@@ -240,16 +240,16 @@ def test_record_stores_the_advisory_qos_the_node_offers(live: dict) -> None:
 def test_play_of_a_replay_output_delivers_its_advisories_to_watch(files: dict, tmp_path: Path) -> None:
     """Regression: --out stored the advisory reliable/volatile; watch got 0 advisories."""
     out = tmp_path / "out.mcap"
-    watch = _start("watch", "--json", "--duration", "120")  # (starting while the replay runs)
+    cli = run(vivride_cmd("replay", str(files["bag"]), "--params", str(files["params"]),
+                          "--sensors", str(files["sensors"]), "--json", "--out", str(out)), timeout=120)
+    assert cli.returncode == 0, cli.stderr
+    expected = _collapse([json.loads(x)["level"] for x in cli.stdout.splitlines()])
+    chans = {c.topic: c for c in st.list_channels(out)}
+    (offer,) = parse_profiles(chans["/vivride/advisory"].qos)
+    assert (offer.reliability, offer.durability, offer.depth) == (1, 1, 1)
+    assert parse_profiles(chans["/deck_1/imu"].qos)[0].depth == 100  # the input's, as recorded
+    watch = _start("watch", "--json", "--duration", "40")
     try:
-        cli = run(vivride_cmd("replay", str(files["bag"]), "--params", str(files["params"]),
-                              "--sensors", str(files["sensors"]), "--json", "--out", str(out)), timeout=120)
-        assert cli.returncode == 0, cli.stderr
-        expected = _collapse([json.loads(x)["level"] for x in cli.stdout.splitlines()])
-        chans = {c.topic: c for c in st.list_channels(out)}
-        (offer,) = parse_profiles(chans["/vivride/advisory"].qos)
-        assert (offer.reliability, offer.durability, offer.depth) == (1, 1, 1)
-        assert parse_profiles(chans["/deck_1/imu"].qos)[0].depth == 100  # the input's, as recorded
         time.sleep(1.0)
         play = run(vivride_cmd("play", str(out), "--topics", "/vivride/advisory", "--rate", "20", "--quiet"),
                    timeout=60)
@@ -265,16 +265,11 @@ def test_play_of_a_replay_output_delivers_its_advisories_to_watch(files: dict, t
 def test_operator_override_through_the_cli_survives_a_restart(tmp_path: Path) -> None:
     state = tmp_path / "state.json"
     ns = "/bridge_ov"
-    # Two calls that need no node, beside the rest (each a process start of a few seconds; the
-    # second waits its 2 s for an answer): one refused for its duration, one to a namespace
-    # no node serves.
-    bad_p = _start("override", "--ns", ns, "--level", "CLOSURE", "--reason", "inspection",
-                   "--duration", "0")
-    gone_p = _start("override", "--ns", "/nobody_here", "--clear", "--timeout", "2")
     node = _start("node", "--ros-args", "-p", f"state_file:={state}", "-r", f"__ns:={ns}")
     try:
-        bad_err = bad_p.communicate(timeout=60)[1]
-        assert bad_p.returncode == 2 and "--duration" in bad_err
+        bad = run(vivride_cmd("override", "--ns", ns, "--level", "CLOSURE", "--reason", "inspection",
+                              "--duration", "0"), timeout=60)
+        assert bad.returncode == 2 and "--duration" in bad.stderr
         res = run(vivride_cmd("override", "--ns", ns, "--level", "CLOSURE", "--reason", "deck inspection",
                               "--duration", "600", "--operator", "alice"), timeout=60)
         assert res.returncode == 0, res.stderr + res.stdout
@@ -295,5 +290,5 @@ def test_operator_override_through_the_cli_survives_a_restart(tmp_path: Path) ->
         n_out, n_err = _stop(node)
     assert "operator override ended: cleared by request" in n_out + n_err
     assert json.loads(state.read_text())["override"] is None
-    gone_err = gone_p.communicate(timeout=60)[1]
-    assert gone_p.returncode == 1 and "no vivride node answers on /nobody_here/vivride/set_override" in gone_err
+    gone = run(vivride_cmd("override", "--ns", "/nobody_here", "--clear", "--timeout", "2"), timeout=60)
+    assert gone.returncode == 1 and "no vivride node answers on /nobody_here/vivride/set_override" in gone.stderr
