@@ -1,6 +1,7 @@
 """Issue 24, the tracker's update: each rewritten function against a copy of the old one kept
 here as the oracle (main's code at 58fa036, verbatim but for names), on random inputs
-(Hypothesis): every array bit for bit, every number and flag equal. The whole update's outputs
+(Hypothesis): every array bit for bit, every number and flag equal; the batched deflection
+shapes (estimation/shapes.py) within 1e-13 relative, their reference phase exactly 0. The whole update's outputs
 are compared by ``bench/bench_worker.py --reference 58fa036``."""
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vivride_ros.estimation.buffer import SensorBuffer
+from vivride_ros.estimation.spectrum import block_mean_gain
 
 FEW = settings(max_examples=40, deadline=None)
 
@@ -97,21 +99,34 @@ def test_window_and_recent_reads_are_the_old_ones(feed, fs, t0, reads, seed) -> 
 
 
 def old_shape_at(self, f: float) -> np.ndarray:  # noqa: ANN001
-    """VivTracker._shape_at of 58fa036 (without the clipped sensors' refit: none here); its
-    per-window rates list rebuilt from the windows."""
+    """VivTracker._shape_at of 58fa036 (without the clipped sensors' refit: none here): one
+    windowed DTFT per group of windows with the kernel ``np.exp`` of every sample time, the
+    block-mean gain per window's rate."""
     sp = self._spectra
     c = np.empty(len(sp.windows), dtype=complex)
     for key in sp.keys:
-        c[sp.groups[key]] = ((sp.rows[key] @ self._kernel(("e", f, key), sp.times[key], f))
-                             * sp.scales[key])
-    rates = [(w.fs, w.factor) for w in sp.windows]
-    gain_of = {}
-    for r in rates:
-        if r not in gain_of:
-            gain_of[r] = self._kernel(("g", f, r), None, f)
-    gains = np.array([gain_of[r] for r in rates])
+        times = np.arange(key[0]) / key[1]
+        c[sp.groups[key]] = (sp.rows[key] @ np.exp(-2j * np.pi * f * times)) * sp.scales[key]
+    gains = np.array([float(block_mean_gain(f, w.fs, w.factor)) for w in sp.windows])
     return c * np.exp(-2j * np.pi * f * sp.t_first) / gains / (2.0 * np.pi * f) ** 2
 
+
+#: the batched shapes against the old form (issue 24: within 1e-9 relative of the old code): the
+#: same kernels, one matrix product for the update's frequencies, so only its sums' order
+#: differs: within this much of the sum of the terms' moduli (a quiet frequency's DTFT is a
+#: sum that cancels: relative to itself it moves by up to ~1e-13 there)
+SHAPE_REL = 1e-14
+
+
+def sum_of_terms(self, f: float) -> np.ndarray:  # noqa: ANN001
+    """Each window's sum of the moduli of its DTFT's terms at ``f``, as a displacement (the
+    scale of a sum's rounding)."""
+    sp = self._spectra
+    out = np.empty(len(sp.windows))
+    for key in sp.keys:
+        out[sp.groups[key]] = np.abs(sp.rows[key]).sum(axis=1) * sp.scales[key]
+    gains = np.array([float(block_mean_gain(f, w.fs, w.factor)) for w in sp.windows])
+    return out / gains / (2.0 * np.pi * f) ** 2
 
 # a sensor: raw rate, Hz (decimated to 20 Hz: factors 1, 5, 10), window length in slots
 _sensor = st.tuples(st.sampled_from([20.0, 100.0, 200.0]), st.sampled_from([600, 600, 640]))
@@ -121,9 +136,11 @@ _sensor = st.tuples(st.sampled_from([20.0, 100.0, 200.0]), st.sampled_from([600,
 @given(sensors=st.lists(_sensor, min_size=2, max_size=6), seed=st.integers(0, 99),
        freqs=st.lists(st.floats(0.05, 2.0), min_size=1, max_size=4))
 def test_deflection_shapes_are_the_old_ones(sensors, seed, freqs) -> None:
-    """Every sensor's complex amplitude at a frequency (``_shape_at``: the windowed DTFT of each
-    group of windows, the block-mean gain per distinct rate) is the old one's, bit for bit, with
-    one group of windows or several, one rate or several."""
+    """Every sensor's complex amplitude at a frequency (``_shape_at``: the windowed DTFTs of the
+    update's frequencies in one matrix product per group of windows, the block-mean gains per
+    distinct rate) is the old one's within SHAPE_REL of its terms' moduli, with one group of
+    windows or several, one rate or several, the frequencies asked for together or one by
+    one."""
     from vivride_ros.estimation.sensors import SensorConfig
     from vivride_ros.estimation.tracker import RecentWindow, VivTracker
 
@@ -140,10 +157,60 @@ def test_deflection_shapes_are_the_old_ones(sensors, seed, freqs) -> None:
     tr._peaks(windows)
     if tr._spectra is None:
         return
-    for f in freqs:
-        new = tr._shape_at(f).copy()
+    for together in (True, False):
         tr._spectra.known.clear()
-        assert new.tobytes() == old_shape_at(tr, f).tobytes()
+        if together:
+            tr._measure_shapes(freqs)
+        for f in freqs:
+            new, old = tr._shape_at(f), old_shape_at(tr, f)
+            assert np.all(np.abs(new - old) <= SHAPE_REL * sum_of_terms(tr, f)), (f, new, old)
+
+
+@FEW
+@given(freqs=st.lists(st.floats(0.0, 10.0), min_size=1, max_size=6),
+       n=st.integers(1, 3000), fs=st.sampled_from([1.0, 20.0, 100.0]))
+def test_dtft_kernels_are_the_old_exponentials_and_kept(freqs, n, fs) -> None:
+    """Each row of the batched kernels is the old per-frequency kernel (``np.exp(-2j * np.pi *
+    f * times)``, 58fa036's ``_kernel``) bit for bit, kept or computed afresh; an update's
+    kernels are kept for the next update only."""
+    from vivride_ros.estimation.shapes import DtftKernels, dtft_kernels
+
+    times = np.arange(n) / fs
+    old = np.array([np.exp(-2j * np.pi * f * times) for f in freqs])
+    assert dtft_kernels(np.array(freqs), n, fs).tobytes() == old.tobytes()
+    cache = DtftKernels()
+    assert cache.matrix(freqs[:1], n, fs).tobytes() == old[:1].tobytes()
+    first = cache._now[(freqs[0], n, fs)]
+    cache.roll()
+    assert cache.matrix(freqs, n, fs).tobytes() == old.tobytes()  # (one kept, the rest new)
+    assert cache._now[(freqs[0], n, fs)] is first  # (kept, not computed again)
+    cache.roll()
+    cache.roll()
+    assert not cache._last and not cache._now  # (bounded: nothing asked for, nothing kept)
+
+
+@FEW
+@given(re=st.lists(st.floats(-1.0, 1.0), min_size=1, max_size=12), seed=st.integers(0, 99),
+       nan_at=st.integers(-1, 11))
+def test_reference_phases_are_the_old_ones_with_the_reference_at_zero(re, seed, nan_at) -> None:
+    """The sensors' phases against the largest amplitude (the old ``np.angle(c conj(c_ref))``,
+    the first NaN-free maximum) with the reference sensor's own exactly 0 (the phase
+    convention: the old form left a rounding residue there), all 0 for a zero reference."""
+    from vivride_ros.estimation.shapes import reference_phases
+
+    rng = np.random.default_rng(seed)
+    c = np.array(re) + 1j * rng.uniform(-1, 1, len(re))
+    if 0 <= nan_at < len(c):
+        c[nan_at] = complex(math.nan, math.nan)
+    amp = np.abs(c)
+    ref = int(np.argmax(np.where(np.isnan(amp), -np.inf, amp)))
+    old = (np.angle(c * np.conj(c[ref])) if abs(c[ref]) > 0 else np.zeros(len(c)))
+    i, phase = reference_phases(c)
+    assert i == ref and phase[ref] == 0.0
+    others = np.arange(len(c)) != ref
+    assert np.array_equal(phase[others], old[others], equal_nan=True)
+    i, phase = reference_phases(np.zeros(len(c), dtype=complex))
+    assert not phase.any()
 
 
 # a window: a tone clipped at a fraction of its amplitude (1: not clipped), offset, length,
