@@ -28,12 +28,10 @@ of the sums.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numpy.typing import NDArray
 
-from vivride_ros.estimation.spectrum import FloatArray, block_mean_gain
+from vivride_ros.estimation.spectrum import FloatArray, argmax_measured, block_mean_gain
 
 ComplexArray = NDArray[np.complex128]
 
@@ -117,10 +115,7 @@ def reference_phases(c: ComplexArray) -> tuple[int, FloatArray]:
     """(the reference sensor: the largest finite amplitude; each sensor's phase against it, rad)
     of one shape ``c`` (complex, NaN: measured nothing). The reference's own phase is exactly 0
     (the convention, not a computed residue); all phases 0 when the reference's amplitude is 0."""
-    amp = np.abs(c)
-    ref = int(np.argmax(amp))
-    if math.isnan(amp[ref]):  # (np.argmax stops at the first NaN)
-        ref = int(np.argmax(np.where(np.isnan(amp), -np.inf, amp)))
+    ref = argmax_measured(np.abs(c))
     c_ref = c[ref]
     if not abs(c_ref) > 0:
         return ref, np.zeros(len(c))

@@ -67,6 +67,15 @@ def median(x: FloatArray) -> float:
     return (0.0 + float(part[:h].max()) + float(part[h])) / 2
 
 
+def argmax_measured(x: FloatArray) -> int:
+    """``np.argmax`` ignoring NaN (a sensor that measured nothing, e.g. a clipped one at a
+    harmonic); 0 when every value is NaN."""
+    i = int(np.argmax(x))
+    if math.isnan(x[i]):  # (np.argmax stops at the first NaN)
+        i = int(np.argmax(np.where(np.isnan(x), -np.inf, x)))
+    return i
+
+
 def median_rows(x: FloatArray) -> FloatArray:
     """``np.median(x, axis=1)`` of a 2-D float64 array, bit for bit (one partition per row at
     ``n // 2``, as :func:`median`)."""

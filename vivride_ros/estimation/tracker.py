@@ -115,6 +115,7 @@ from vivride_ros.estimation.observability import (
 from vivride_ros.estimation.sensors import SensorConfig
 from vivride_ros.estimation.spectrum import (
     Spectrum,
+    argmax_measured,
     envelope_cv,
     median_rows,
     noise_floor_power,
@@ -925,7 +926,7 @@ class VivTracker:
             snr_db = 10 * math.log10(snr) if snr > 0 else -math.inf
             dom = float(total[max(k - DOMINANCE_HALF_BINS, 0): k + DOMINANCE_HALF_BINS + 1].sum())
             cv = math.nan  # measured below, once the dominance is known
-            best_sensor = _argmax(amp / np.maximum(sig_m, 1e-300))
+            best_sensor = argmax_measured(amp / np.maximum(sig_m, 1e-300))
             f_std = frequency_std_hz(snr, ref.n / ref.fs_hz, HANN3_EFFICIENCY)
             phase = reference_phases(c_m)[1]  # (the reference sensor's exactly 0)
             peaks.append(_Peak(f, f_std, a, a_std, dom, snr_db, cv, mode_index, ids,
@@ -989,7 +990,7 @@ class VivTracker:
             fit = self._modal_fit(f, mode_index, windows, c_m, sig_m, record_evidence=False)
             if fit.amplitude_m < amplitude_gate_m(f, p.accel_rms_off_ms2, p.amplitude_off_m):
                 continue
-            best = _argmax(np.abs(c_m) / np.maximum(sig_m, 1e-300))
+            best = argmax_measured(np.abs(c_m) / np.maximum(sig_m, 1e-300))
             if not steady_envelope([windows[best].x], windows[best].fsd, f):
                 continue  # a heavy vehicle's burst, not a tone
             snr = float(total[k] / floor_all) if floor_all > 0 else math.inf
@@ -1430,15 +1431,6 @@ def _shape_fields(t: _Track) -> dict[str, Any]:
 def _fit_sensors(windows: Sequence[Any]) -> tuple[tuple[str, float | None], ...]:
     """The (id, configured mode shape) of each window: the sensors part of a modal fit's key."""
     return tuple((w.sid, w.mode_shape) for w in windows)
-
-
-def _argmax(x: np.ndarray) -> int:
-    """``np.argmax`` ignoring NaN (a clipped sensor at a harmonic measures nothing)."""
-    i = int(np.argmax(x))
-    if math.isnan(x[i]):  # (np.argmax stops at the first NaN)
-        finite = np.where(np.isnan(x), -np.inf, x)
-        i = int(np.argmax(finite))
-    return i
 
 
 def _measured(c: np.ndarray) -> np.ndarray:
