@@ -1019,3 +1019,18 @@ def test_the_equivalence_rule_is_the_issues_rule() -> None:
     near_zero = [dict(r, amplitude_m=0.0) for r in rows]
     assert compare(near_zero, [dict(r, amplitude_m=5e-13) for r in rows], events, events).ok
     assert not compare(near_zero, [dict(r, amplitude_m=1e-11) for r in rows], events, events).ok
+
+
+def test_the_catalogue_reads_as_much_history_as_the_span_evidence_needs():
+    """A slice's look-back (EventTracks.history_span_s) covers the slowest span the tracker's
+    decision reads, also where the span evidence's floor (span_min_tau correlation times) is
+    longer than the persistence curve's (persistence_slow_tau): closed form onset_min_s +
+    max(taus) / (2 pi f zeta_min) + window_s."""
+    from vivride_ros.catalog.steps import EventTracks
+    from vivride_ros.estimation.params import TrackerParams
+
+    for slow, floor in ((1.0, 3.0), (3.0, 1.0)):
+        p = TrackerParams(persistence_slow_tau=slow, span_min_tau=floor)
+        f = 0.33
+        want = p.onset_min_s + max(slow, floor) / (2 * math.pi * f * p.damping_ratio_min) + p.window_s
+        assert EventTracks(p).history_span_s(f) == pytest.approx(want, rel=1e-12)

@@ -22,7 +22,7 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from ..estimation.evidence import amplitude_gate_m, correlation_time_s
+from ..estimation.evidence import amplitude_gate_m
 from ..estimation.params import MAX_HISTORY_S, TrackerParams
 from ..estimation.tracker import TrackState
 from ..pipeline import PipelineOutput
@@ -155,15 +155,13 @@ class EventTracks:
 
     def history_span_s(self, frequency_hz: float) -> float:
         """How far back the tracker's decisions for an active track at ``frequency_hz`` read its
-        history: the slowest persistence span (``onset_min_s`` + ``persistence_slow_tau`` times
-        the correlation time at ``damping_ratio_min``) plus one window, at most the history the
+        history: the slowest persistence span (:meth:`~vivride_ros.estimation.params.
+        TrackerParams.slow_span_s`, the tracker's own) plus one window, at most the history the
         tracker keeps (``MAX_HISTORY_S``), s."""
         p = self.params
         if not (math.isfinite(frequency_hz) and frequency_hz > 0):
             return MAX_HISTORY_S
-        return min(p.onset_min_s + p.persistence_slow_tau
-                   * correlation_time_s(frequency_hz, p.damping_ratio_min) + p.window_s,
-                   MAX_HISTORY_S)
+        return min(p.slow_span_s(frequency_hz) + p.window_s, MAX_HISTORY_S)
 
     def _check_history(self, track: Any, time_s: float) -> None:
         """Note the time an active track's decisions read history from when this replay may

@@ -284,3 +284,11 @@ class TrackerParams:
         """Fraction of overlap between successive windows at the nominal update period."""
         return 1.0 - self.update_period_s / self.window_s
 
+    def slow_span_s(self, frequency_hz: float) -> float:
+        """The persistence, s, the slowest declaration at ``frequency_hz`` needs (the persistence
+        curve's low end, at least the span evidence's floor: ``onset_min_s`` + the larger of
+        ``persistence_slow_tau`` and ``span_min_tau`` times the correlation time at
+        ``damping_ratio_min``), before any prior's scale: how far back the decisions read a
+        track's history."""
+        return self.onset_min_s + max(self.persistence_slow_tau, self.span_min_tau) \
+            * correlation_time_s(frequency_hz, self.damping_ratio_min)

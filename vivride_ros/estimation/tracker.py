@@ -52,7 +52,6 @@ from vivride_ros.estimation.evidence import (
     PersistenceScale,
     TrackHistory,
     amplitude_gate_m,
-    correlation_time_s,
     held_span,
     history_statistics,
 )
@@ -1265,7 +1264,7 @@ class VivTracker:
             tr.hist.append(*entry)
         # one window beyond the slowest span (a prior's longer one): the span is measured from
         # an entry's time
-        keep_s = min(max(self._scale(tr).time_scale, 1.0) * self._slow_span_s(tr.f) + p.window_s,
+        keep_s = min(max(self._scale(tr).time_scale, 1.0) * p.slow_span_s(tr.f) + p.window_s,
                      MAX_HISTORY_S)
         tr.hist.prune(now_s, keep_s, MAX_HISTORY_ENTRIES)
 
@@ -1279,12 +1278,6 @@ class VivTracker:
         """The frequency, Hz, of the shape :meth:`_record` projects ``tr``'s observation of this
         update from: the segment's reference, or the track's frequency where one starts."""
         return float(tr.f) if self._new_segment(tr) else tr.hist_f_ref
-
-    def _slow_span_s(self, f: float) -> float:
-        """The persistence the slowest declaration needs at ``f`` (the curve's low end), s."""
-        p = self.params
-        return p.onset_min_s + max(p.persistence_slow_tau, p.span_min_tau) \
-            * correlation_time_s(f, p.damping_ratio_min)
 
     def _scale(self, tr: _Track) -> PersistenceScale:
         """The update's prior scale of the persistence curve for ``tr``'s bridge mode."""
@@ -1330,7 +1323,7 @@ class VivTracker:
         if not len(tr.hist):
             return False
         t = tr.hist.col("t")
-        start = int(np.searchsorted(t, now_s - self._slow_span_s(tr.f), side="left"))
+        start = int(np.searchsorted(t, now_s - p.slow_span_s(tr.f), side="left"))
         st = history_statistics(tr.hist, min(start, len(t) - 1))
         return (st.coherence >= p.span_coherence_off and st.frequency_std_hz
                 <= 2.0 * p.span_frequency_std_max * p.damping_ratio_min * tr.f)
