@@ -334,15 +334,45 @@ class _Fit:
     regressor_hz: float = math.nan  # the frequency the design fits for the component
     close: CloseModes = field(default_factory=lambda: CloseModes())
     omegas: tuple[float, ...] = ()  # the design's regressors, rad/s (a clipped sensor's refit)
+    design: _Design | None = None  # the design these rows are of (its band rows, its matrix)
+    #: the sensors' variances stacked in one order (sensors, 4), by sensor ids: the same sensors
+    #: repeat between the safety steps (rebuilt with the fit at every refresh)
+    var_rows: dict[tuple[str, ...], np.ndarray] = field(default_factory=dict)
+    #: the band estimator's (rows, noise ratio, bins) (:meth:`Nowcaster._band_rows`), once known
+    band: tuple[np.ndarray, float, tuple[int, ...]] | None = None
+
+    def stacked_var(self, sids: tuple[str, ...]) -> np.ndarray:
+        """``var`` of the sensors ``sids`` as rows (sensors, 4), kept for the next steps."""
+        got = self.var_rows.get(sids)
+        if got is None:
+            if len(self.var_rows) > 8:
+                self.var_rows.clear()
+            got = self.var_rows[sids] = np.stack([self.var[sid] for sid in sids])
+        return got
+
+
+#: At most this many designs keep their full matrix (:attr:`_Design.matrix`, for the onset
+#: refits: ``n x (4 k + 2)`` floats each, ~0.2 MB at 60 s x 20 Hz and five regressors).
+MAX_DESIGN_MATRICES = 32
 
 
 @dataclass
 class _Design:
+    """One tone-with-trend design (key: samples, rate, support, regressors, steady ones) and
+    everything derived from it alone or from it and the noise spectra: the estimator rows of
+    its first regressor (:func:`_design`), their response power per grid, their noise
+    variances, the band estimator per set of bins, and (on demand, bounded) the full matrix."""
+
     rows: np.ndarray
     h2: dict[int, np.ndarray] = field(default_factory=dict)  # grid length -> |H|^2
     #: (noise group, spectra version) -> h2 @ the group's raw spectra (rows, sensors)
     var: dict[tuple[int, int], np.ndarray] = field(default_factory=dict)
     var_handled: dict[tuple, np.ndarray] = field(default_factory=dict)  # ... less handled peaks
+    #: band bins -> (the band estimator's rows, the ratio of its centre bin's noise 1-sigma to
+    #: the amplitude of now's) (:meth:`Nowcaster._band_rows`)
+    bands: dict[tuple[int, ...], tuple[np.ndarray, float]] = field(default_factory=dict)
+    #: :func:`design_matrix` of the key (None until an onset refit needs it)
+    matrix: np.ndarray | None = None
 
 
 #: The noise spectra are recomputed every this many full updates (they change slowly: 1 min),
@@ -430,6 +460,37 @@ def recent_peaks(windows: Sequence[RecentWindow] | RecentSpectrum | None,
         amp_m = amp / math.sqrt(sp.sensors) / (2 * math.pi * f) ** 2 if f > 0 else 0.0
         out.append((f, frequency_std_hz(snr, n / fsd, HANN3_EFFICIENCY), amp_m))
     return out
+
+
+@dataclass(frozen=True)
+class SensorRows:
+    """Equal-length sample rows of several sensors (:meth:`Nowcaster.estimate`'s despiked
+    tails at one rate): ``x`` (sensors, n), ``row`` sensor id -> its row."""
+
+    x: np.ndarray
+    row: dict[str, int]
+
+    @classmethod
+    def of(cls, sids: Sequence[str], x: np.ndarray) -> SensorRows:
+        """The rows ``x`` of the sensors ``sids``, in that order."""
+        return cls(x, {sid: i for i, sid in enumerate(sids)})
+
+    def tail(self, sid: str, n: int) -> np.ndarray:
+        """The newest ``n`` samples of sensor ``sid``'s row (a view)."""
+        return self.x[self.row[sid], self.x.shape[1] - n:]
+
+    def take(self, sids: Sequence[str], n: int) -> np.ndarray | None:
+        """The newest ``n`` samples of the sensors ``sids`` as a new C-ordered array (sensors,
+        n), one indexing instead of one slice per sensor: the same values as
+        ``np.stack([tail(s, n) for s in sids])``; None if a sensor has no row here."""
+        try:
+            idx = [self.row[sid] for sid in sids]
+        except KeyError:
+            return None
+        start = self.x.shape[1] - n
+        if idx == list(range(len(self.row))):  # (every row, in order: one contiguous copy)
+            return self.x[:, start:].copy()
+        return self.x[idx, start:]
 
 
 def _despike(x: np.ndarray) -> np.ndarray:
@@ -531,10 +592,9 @@ class Nowcaster:
         self._noise_keys: dict[int, float] = {}  # component key -> frequency its peak is out at
         self._noise_df = 1.0  # bin width of the noise spectra, Hz
         self._shapes: dict[tuple[int, tuple[str, ...]], np.ndarray | None] = {}
+        #: (n, fsd, support, regressors rad/s, steady) -> the design and what derives from it
         self._designs: dict[tuple, _Design] = {}
-        self._onset_designs: dict[tuple, np.ndarray] = {}  # full designs of the onset fits
-        #: design key -> (band rows, their noise 1-sigma over the amplitude of now's, bins)
-        self._bands: dict[tuple, tuple[np.ndarray, float, tuple[int, ...]]] = {}
+        self._with_matrix: list[_Design] = []  # the designs that hold a matrix (bounded)
         self._last: dict[int, float] = {}  # key -> last amplitude of now
         self._refined: dict[int, tuple[float, float]] = {}  # key -> frequency refined by the fit
         self._sticky: dict[int, float] = {}  # key -> regressor frequency in use
@@ -874,7 +934,7 @@ class Nowcaster:
                     design = self._designs[key] = _Design(_design(n, fsd, omegas, t,
                                                                   close.steady))
                 fit = _Fit(i, n, fsd, t, design.rows, regressor_hz=hz[i], close=close,
-                           omegas=omegas)
+                           omegas=omegas, design=design)
                 for gi, g in enumerate(self._noise_groups):
                     if g.fsd == fsd and g.n >= n:
                         fit.var.update(zip(g.sids, self._group_variance(design, gi, g, handled).T))
@@ -1036,26 +1096,41 @@ class Nowcaster:
         for w in windows:
             if w.sid in self._noise:
                 by_rate.setdefault(w.fsd, []).append(w)
-        # spikes clipped once per sensor, over the longest support any fit needs
+        # spikes clipped once per sensor, over the longest support any fit needs: per rate one
+        # block (sensors, n_max) of the sensors that hold n_max samples, the others one by one
         tails: dict[str, np.ndarray] = {}
+        blocks: dict[float, SensorRows] = {}
         for fsd, ws in by_rate.items():
             n_max = max((f.n for f in fits if f.fsd == fsd), default=0)
             full = [w for w in ws if len(w.x) >= n_max]
             if full:
-                for w, x in zip(full, _despike(np.stack([w.x[-n_max:] for w in full]))):
-                    tails[w.sid] = x
+                blocks[fsd] = SensorRows.of([w.sid for w in full],
+                                            _despike(np.stack([w.x[-n_max:] for w in full])))
             for w in ws:
-                if w.sid not in tails:
+                if not full or w.sid not in blocks[fsd].row:
                     tails[w.sid] = _despike(w.x[None, :])[0]
+        fills: dict[tuple[str, int], float] = {}  # (the fits of one rate share their windows)
+
+        def fill(w: RecentWindow, n: int) -> float:
+            got = fills.get((w.sid, n))
+            if got is None:
+                got = fills[w.sid, n] = w.fill(n)
+            return got
+
         results: dict[int, ComponentNow] = {}
         for fit in fits:
             ws = [w for w in by_rate.get(fit.fsd, ()) if len(w.x) >= fit.n and w.sid in fit.var
-                  and w.fill(fit.n) >= p.min_fill]
+                  and fill(w, fit.n) >= p.min_fill]
             if not ws:
                 continue
-            x = np.stack([tails[w.sid][-fit.n:] for w in ws])
+            sids = tuple(w.sid for w in ws)
+            block = blocks.get(fit.fsd)
+            x = (block.take(sids, fit.n) if block is not None else None)
+            if x is None:
+                x = np.stack([(block.tail(sid, fit.n) if block is not None and sid in block.row
+                               else tails[sid][-fit.n:]) for sid in sids])
             beta = x @ fit.rows.T  # (sensors, 4)
-            var = np.stack([fit.var[w.sid] for w in ws])
+            var = fit.stacked_var(sids)
             clipping = self.tracker.clipping
             clipped = bool(clipping) and any(w.sid in clipping for w in ws)
             band: tuple[np.ndarray, float, tuple[int, ...]] | None = None
@@ -1089,21 +1164,26 @@ class Nowcaster:
     def _band_rows(self, fit: _Fit) -> tuple[np.ndarray, float, tuple[int, ...]]:
         """The band estimator of ``fit`` (:func:`~vivride_ros.estimation.meansquare.band_rows`,
         cached like the designs) and the ratio of its centre bin's noise 1-sigma to the amplitude
-        of now's (rows' norms: white noise over the band)."""
+        of now's (rows' norms: white noise over the band). Kept on the fit (its bins follow from
+        the fit and the configured modes) and on its design (shared by the fits of later
+        refreshes with the same design)."""
+        if fit.band is not None:
+            return fit.band
         f = fit.omegas[0] / (2 * math.pi)
         own = self.components[fit.comp].mode_index
         others = (*(m.frequency_hz for i, m in enumerate(self.tracker.modes) if i != own),
                   *(w / (2 * math.pi) for w in fit.omegas[1:]))
         bins = band_bins(f, fit.n / fit.fsd, others)
-        key = (fit.n, fit.fsd, fit.support_s, fit.omegas, fit.close.steady, bins)
-        got = self._bands.get(key)
+        design = fit.design if fit.design is not None else _Design(fit.rows)
+        got = design.bands.get(bins)
         if got is None:
-            if len(self._bands) > 256:
-                self._bands.clear()
+            if len(design.bands) > 4:  # (one set of bins per design while the modes stay)
+                design.bands.clear()
             rows = band_rows(fit.n, fit.fsd, fit.omegas, fit.support_s, fit.close.steady, bins)
             ratio = float(np.linalg.norm(rows[2 * bins.index(0)]) / np.linalg.norm(fit.rows[0]))
-            got = self._bands[key] = (rows, ratio, bins)
-        return got
+            got = design.bands[bins] = (rows, ratio)
+        fit.band = (got[0], got[1], bins)
+        return fit.band
 
     def _refit_clipped(self, fit: _Fit, ws: list[RecentWindow], x: np.ndarray, beta: np.ndarray,
                        var: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -1173,18 +1253,27 @@ class Nowcaster:
         if not (rate > GROWTH_SIGMA * rate_std
                 and acc[j] / rate < ONSET_MAX_AGE_SUPPORTS * fit.support_s):
             return None
-        key = (fit.n, fit.fsd, fit.support_s, fit.omegas, fit.close.steady)
-        design = self._onset_designs.get(key)
-        if design is None:
-            if len(self._onset_designs) > 32:
-                self._onset_designs.clear()
-            design = self._onset_designs[key] = design_matrix(
-                fit.n, fit.fsd, fit.omegas, fit.support_s, fit.close.steady)
-        got = onset_fit(design, x)
+        got = onset_fit(self._design_matrix(fit), x)
         if got is None:
             return None
         per_s = np.array([1.0, 1.0, fit.support_s, fit.support_s])
         return got.beta / per_s, var * got.var_ratio, -got.u_h * fit.support_s
+
+    def _design_matrix(self, fit: _Fit) -> np.ndarray:
+        """The full :func:`design_matrix` of ``fit``'s design, kept on the design (at most
+        ``MAX_DESIGN_MATRICES`` designs hold one; then all are dropped)."""
+        design = fit.design
+        if design is not None and design.matrix is not None:
+            return design.matrix
+        d = design_matrix(fit.n, fit.fsd, fit.omegas, fit.support_s, fit.close.steady)
+        if design is not None:
+            if len(self._with_matrix) >= MAX_DESIGN_MATRICES:
+                for held in self._with_matrix:
+                    held.matrix = None
+                self._with_matrix = []
+            design.matrix = d
+            self._with_matrix.append(design)
+        return d
 
     def _for_closure(self, r: ComponentNow, hinged: ComponentNow | None,
                      onset_s: float) -> ComponentNow:
