@@ -33,7 +33,7 @@ window's (:meth:`~vivride_ros.estimation.tracker.VivTracker.combine_now`, i.e.
 :func:`~vivride_ros.estimation.modeshape.modal_fit`: never below the largest sensor amplitude,
 conservative when the measured shape contradicts the configured one). The growth rate ``dA/dt``
 and its 1-sigma come from a central difference of ``|C0 +- delta C1|`` of the plain least squares
-(:func:`~vivride_ros.estimation.tracker.combine_sensor_amplitudes`), scaled to that amplitude. The
+(:func:`~vivride_ros.estimation.growth.growth_terms`), scaled to that amplitude. The
 complex trend also measures a frequency error (``C1 ~ i dw C0``); where that is significant, the
 displacement conversion uses the refined frequency.
 
@@ -78,6 +78,7 @@ from vivride_ros.estimation.guard import (
     is_guard_key,
     steady_envelope,
 )
+from vivride_ros.estimation.growth import growth_terms
 from vivride_ros.estimation.meansquare import band_bins, band_rows, band_squares, truncation_ratio
 from vivride_ros.estimation.modeshape import match_mode
 from vivride_ros.estimation.onset import GROWTH_SIGMA, ONSET_MAX_AGE_SUPPORTS, onset_fit
@@ -103,8 +104,6 @@ from vivride_ros.estimation.tracker import (
     TrackEstimate,
     TrackState,
     VivTracker,
-    combine_sensor_amplitudes,
-    combine_sensor_amplitudes_many,
     sensor_shape,
 )
 
@@ -1352,10 +1351,8 @@ class Nowcaster:
                                            in_event=c.state != TrackState.QUIET)
         a, a_std = fit_now.amplitude_m, fit_now.amplitude_std_m
         d = self.params.delta_s
-        (a_plain, _), (a_hi, _), (a_lo, _) = combine_sensor_amplitudes_many(
-            [c0, c0 + d * c1, c0 - d * c1], s0, psi, anti)
+        a_plain, a_hi, a_lo, g_std = growth_terms(c0, c1, s0, s1, psi, anti, d)
         scale = a / a_plain if a_plain > 0 else 1.0
-        _, g_std = combine_sensor_amplitudes(c1, s1, psi, anti)
         a_hi, a_lo, g_std = a_hi * scale, a_lo * scale, g_std * scale
         mismatch = MISMATCH_LOSS * ((abs(f - fit.regressor_hz) + f_std) * fit.support_s) ** 2
         a_std = math.sqrt(a_std**2 + (2.0 * a * f_std / f) ** 2 + (mismatch * a) ** 2

@@ -1,0 +1,66 @@
+"""The growth rate of a component's amplitude of now, from its per-sensor complex amplitude and
+trend (the safety path, :mod:`~vivride_ros.estimation.nowcast`).
+
+The amplitude of now ``A`` is the plain weighted least squares on the mode shape of the
+per-sensor complex displacement amplitudes ``C0`` (:func:`~vivride_ros.estimation.modeshape.
+antinode_amplitude`, weights ``1 / sigma0^2``); its rate of change is a central difference of
+that combination of ``C0 +- delta C1`` (``C1``: the fitted complex trend, m/s), and its 1-sigma
+the same combination's of ``C1`` with weights ``1 / sigma1^2``. Without a shape (no matched
+mode, or every sensor near a node), the largest sensor amplitude and its own 1-sigma.
+
+One function for the four numbers (issue 24): the shape's sensor selection and each weight
+vector computed once, the same IEEE operations in the same order as four separate
+:func:`~vivride_ros.estimation.tracker.combine_sensor_amplitudes` calls (the values are equal
+bit for bit: ``tests/estimation/test_growth.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from vivride_ros.estimation.modeshape import MIN_SHAPE_FRACTION
+
+
+class GrowthTerms(NamedTuple):
+    """The plain combination of ``C0`` (``plain_m``) and of ``C0 +- delta C1`` (``hi_m``,
+    ``lo_m``), antinode m, and the 1-sigma of the combination of ``C1`` (``rate_std_m_s``,
+    m/s)."""
+
+    plain_m: float
+    hi_m: float
+    lo_m: float
+    rate_std_m_s: float
+
+
+def growth_terms(c0: np.ndarray, c1: np.ndarray, s0: np.ndarray, s1: np.ndarray,
+                 psi: np.ndarray | None, antinode_value: float, delta_s: float) -> GrowthTerms:
+    """The :class:`GrowthTerms` of per-sensor complex amplitudes ``c0`` (m) with 1-sigma ``s0``
+    and complex trends ``c1`` (m/s) with 1-sigma ``s1``, on the shape ``psi`` at the sensors
+    (None: no matched mode; NaN: a sensor not used) with ``max |psi|`` ``antinode_value``;
+    ``delta_s``: the central difference's half-step, s. The rate itself is ``(hi_m - lo_m) /
+    (2 delta_s)``."""
+    cs = (c0, c0 + delta_s * c1, c0 - delta_s * c1)
+    use = None
+    if psi is not None:
+        p = np.asarray(psi, dtype=float)
+        use = np.isfinite(p) & (np.abs(p) >= MIN_SHAPE_FRACTION * antinode_value)
+        if not use.any():
+            use = None
+    if use is None:  # the largest sensor amplitude, with its own 1-sigma
+        amps = []
+        for c in cs:
+            amp = np.abs(c)
+            amps.append(float(amp[int(np.argmax(amp))]))
+        return GrowthTerms(*amps, float(s1[int(np.argmax(np.abs(c1)))]))
+    pu = p[use]
+    pu2 = pu**2
+    w0 = 1.0 / np.maximum(np.asarray(s0, dtype=float), 1e-300)[use] ** 2
+    den0 = float(np.sum(w0 * pu2))
+    wp = w0 * pu
+    amps = [abs(complex(np.sum(wp * np.asarray(c, dtype=complex)[use]) / den0)) * antinode_value
+            for c in cs]
+    w1 = 1.0 / np.maximum(np.asarray(s1, dtype=float), 1e-300)[use] ** 2
+    return GrowthTerms(*amps, antinode_value / math.sqrt(float(np.sum(w1 * pu2))))
