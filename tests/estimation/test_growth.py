@@ -15,7 +15,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vivride_ros.estimation.growth import growth_terms
+from vivride_ros.estimation.growth import growth_terms, sensor_terms
 from vivride_ros.estimation.nowcast import SensorRows
 
 MIN_SHAPE_FRACTION = 0.05  # (modeshape's, as at 60f4147)
@@ -105,3 +105,30 @@ def test_sensor_rows_take_equals_the_stacked_slices(seed: int) -> None:
     assert rows.take([*pick, "absent"], n) is None
     r = rng.normal(size=(4, n))  # (the fit's product: the same values in, the same out)
     assert np.array_equal(got @ r.T, old @ r.T)
+
+
+def _old_sensor_terms(beta, var, rot, gain):  # noqa: ANN001, ANN202
+    c0 = (beta[:, 0] - 1j * beta[:, 1]) * rot / gain
+    c1 = (beta[:, 2] - 1j * beta[:, 3]) * rot / gain
+    s0 = np.sqrt(np.maximum((var[:, 0] + var[:, 1]) / 2, 1e-30)) / gain
+    s1 = np.sqrt(np.maximum((var[:, 2] + var[:, 3]) / 2, 1e-36)) / gain
+    return c0, c1, s0, s1
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 16))
+def test_sensor_terms_equal_the_separate_formulas(seed: int, n: int) -> None:
+    rng = np.random.default_rng(seed)
+    beta = rng.normal(size=(n, 4)) * 10.0 ** rng.uniform(-6, 1)
+    var = np.abs(rng.normal(size=(n, 4))) * 10.0 ** rng.uniform(-40, -2, size=(n, 4))
+    if rng.random() < 0.2:  # (NaN and inf pass through alike)
+        beta[rng.integers(n), rng.integers(4)] = rng.choice([math.nan, math.inf])
+        var[rng.integers(n), rng.integers(4)] = math.nan
+    rot = np.exp(-2j * math.pi * rng.uniform(0.05, 5) * rng.uniform(0, 1e5, size=n))
+    gain = rng.uniform(0.5, 1.0, size=n) * (2 * math.pi * rng.uniform(0.05, 5)) ** 2
+    with np.errstate(invalid="ignore"):  # (inf - i inf: NaN in both)
+        got, want = sensor_terms(beta, var, rot, gain), _old_sensor_terms(beta, var, rot, gain)
+    for g, w in zip(got, want):
+        assert g.dtype == w.dtype and np.array_equal(g, w, equal_nan=True)
+        assert np.array_equal(np.signbit(g.real if np.iscomplexobj(g) else g),
+                              np.signbit(w.real if np.iscomplexobj(w) else w))

@@ -1,5 +1,5 @@
-"""The growth rate of a component's amplitude of now, from its per-sensor complex amplitude and
-trend (the safety path, :mod:`~vivride_ros.estimation.nowcast`).
+"""The per-sensor terms of a component's amplitude of now and its growth rate, from the
+per-sensor tone-with-trend fits (the safety path, :mod:`~vivride_ros.estimation.nowcast`).
 
 The amplitude of now ``A`` is the plain weighted least squares on the mode shape of the
 per-sensor complex displacement amplitudes ``C0`` (:func:`~vivride_ros.estimation.modeshape.
@@ -22,6 +22,35 @@ from typing import NamedTuple
 import numpy as np
 
 from vivride_ros.estimation.modeshape import MIN_SHAPE_FRACTION
+
+
+#: The floors of the two quadratures' mean variances, (acceleration units)^2: the amplitude's,
+#: the trend's (per s^2).
+_VAR_FLOORS = np.array([[1e-30], [1e-36]])
+
+
+class SensorTerms(NamedTuple):
+    """Per sensor: the complex displacement amplitude at the sensor's newest sample ``c0`` (m)
+    and its rate of change ``c1`` (m/s), their 1-sigmas ``s0``, ``s1``."""
+
+    c0: np.ndarray
+    c1: np.ndarray
+    s0: np.ndarray
+    s1: np.ndarray
+
+
+def sensor_terms(beta: np.ndarray, var: np.ndarray, rot: np.ndarray,
+                 gain: np.ndarray) -> SensorTerms:
+    """The :class:`SensorTerms` of the tone-with-trend fits ``beta`` (sensors, 4: a0, b0, a1,
+    b1 of acceleration, m/s^2 and m/s^3) with their variances ``var`` (same shape), the phase
+    rotations ``rot`` (``exp(-i w_fit t_end)`` per sensor) and the gains ``gain`` (per sensor:
+    the block mean's gain times ``w^2``, acceleration to displacement): ``C = (a - i b) rot /
+    gain``, ``s = sqrt(max((var_a + var_b) / 2, floor)) / gain``. Both pairs in one array pass
+    (elementwise, so each value is the separate formulas' bit for bit)."""
+    bt, vt = beta.T, var.T
+    c = (bt[0::2] - 1j * bt[1::2]) * rot / gain
+    s = np.sqrt(np.maximum((vt[0::2] + vt[1::2]) / 2, _VAR_FLOORS)) / gain
+    return SensorTerms(c[0], c[1], s[0], s[1])
 
 
 class GrowthTerms(NamedTuple):

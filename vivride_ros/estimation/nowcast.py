@@ -78,7 +78,7 @@ from vivride_ros.estimation.guard import (
     is_guard_key,
     steady_envelope,
 )
-from vivride_ros.estimation.growth import growth_terms
+from vivride_ros.estimation.growth import growth_terms, sensor_terms
 from vivride_ros.estimation.meansquare import band_bins, band_rows, band_squares, truncation_ratio
 from vivride_ros.estimation.modeshape import match_mode
 from vivride_ros.estimation.onset import GROWTH_SIGMA, ONSET_MAX_AGE_SUPPORTS, onset_fit
@@ -1302,10 +1302,7 @@ class Nowcaster:
                 self._gains.clear()
             of_rate = {r: float(block_mean_gain(f, *r)) for r in {(s.fs, s.factor) for s in ws}}
             gain = self._gains[gkey] = np.array([of_rate[s.fs, s.factor] for s in ws]) * (w * w)
-        c0 = (beta[:, 0] - 1j * beta[:, 1]) * rot / gain
-        c1 = (beta[:, 2] - 1j * beta[:, 3]) * rot / gain
-        s0 = np.sqrt(np.maximum((var[:, 0] + var[:, 1]) / 2, 1e-30)) / gain
-        s1 = np.sqrt(np.maximum((var[:, 2] + var[:, 3]) / 2, 1e-36)) / gain
+        c0, c1, s0, s1 = sensor_terms(beta, var, rot, gain)
         # One time for every sensor: each C0 belongs to its own newest sample, and blocks of
         # the sensors arrive one after another (a second apart at 1-s blocks), so during a
         # growth the sensors a block behind read low and the combination with them (the
