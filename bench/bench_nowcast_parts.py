@@ -5,7 +5,8 @@ update, the safety step and the nowcast's parts; the reference and this tree alt
 ``--repeat`` times in fresh processes, the least CPU time per call of each function kept. Per
 call means, not medians: on the shared machine the medians of whole steps move by 15-30 %
 between runs, a per-function mean over 37 updates less so (the parts neither tree changed show
-the noise: compare them).
+the noise: compare them). The row ``(gc)`` is the cyclic garbage collector's CPU time (all
+generations; one full collection of the process's ~80 000 objects costs 50-70 ms here).
 
     nice .venv/bin/python bench/bench_nowcast_parts.py [--reference REV] [--repeat N]
 """
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import gc
 import json
 import subprocess
 import sys
@@ -29,15 +31,18 @@ sys.path.insert(0, str(ROOT / "bench"))
 TIMED = [
     ("vivride_ros.pipeline", "Pipeline", "step"),
     ("vivride_ros.pipeline", "Pipeline", "_safety_step"),
+    *(("vivride_ros.pipeline", "Pipeline", name) for name in ("flush", "_statuses", "_decide")),
     ("vivride_ros.estimation.tracker", "VivTracker", "update"),
     ("vivride_ros.estimation.tracker", "VivTracker", "combine_now"),
     ("vivride_ros.estimation.tracker", "VivTracker", "recent_windows"),
     *(("vivride_ros.estimation.nowcast", "Nowcaster", name) for name in
       ("refresh", "_plan", "_split_close", "estimate", "_component_now",
-       "_support_and_neighbours")),
+       "_support_and_neighbours", "_group_variance", "_band_rows", "_refit_onset")),
     *(("vivride_ros.estimation.nowcast", None, name) for name in
       ("sensor_noise", "sensors_noise", "recent_peaks", "recent_spectrum", "estimator_variance",
-       "estimator_variance_rows", "_design", "response_power", "_despike", "reexclude")),
+       "estimator_variance_rows", "_design", "response_power", "_despike", "reexclude",
+       "band_rows", "combine_sensor_amplitudes", "combine_sensor_amplitudes_many",
+       "growth_terms", "sensor_terms")),
 ]
 
 
@@ -70,6 +75,15 @@ def child(code_root: str, bag: str, sensors: str) -> None:
                 calls[_n] += 1
         setattr(owner, name, timed)
     settings = load_node_yaml(None, {"sensors_file": sensors})
+    started: list[float] = []
+
+    def collecting(phase: str, info: dict) -> None:  # the cyclic collector's CPU time, "(gc)"
+        if phase == "start":
+            started.append(time.process_time())
+        elif started:
+            spent["(gc)"] += time.process_time() - started.pop()
+            calls["(gc)"] += 1
+    gc.callbacks.append(collecting)
     t = time.process_time()
     replay(Path(bag), settings)
     print(json.dumps({"cpu_s": time.process_time() - t, "spent": spent, "calls": calls}))
