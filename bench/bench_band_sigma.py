@@ -72,7 +72,8 @@ def run(hours: float, sigma: float, seed: int, truncation: bool) -> dict[str, np
                     continue
                 seen.add((c.key, c.time_s))
                 hi = min(int(round(c.time_s * fs)) + 1, n)
-                lo = max(hi - int(round(c.support_s * fs)), 0)
+                span = c.band_support_s if math.isfinite(c.band_support_s) else c.support_s
+                lo = max(hi - int(round(span * fs)), 0)  # (a start band: all the data since)
                 truth = math.sqrt((c2[c.mode_index, hi] - c2[c.mode_index, lo]) / (hi - lo))
                 if truth >= MIN_TRUTH_M:
                     fit_r.append(c.band_amplitude_m / truth)

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from vivride_ros.commands.synth import level_rule_for
+from vivride_ros.estimation.nowcast import SUPPORT_GRID_S
 from vivride_ros.replay import replay
 from vivride_ros.runtime import build_pipeline
 from vivride_ros.scenarios.library import make_scenario
@@ -226,15 +227,34 @@ def test_a_start_inside_buffeting_posts_no_comfort_restriction_on_unresolved_mod
     waits for a support or the full window that resolves them, and nothing posted is unfounded
     by the true envelopes (:class:`CrossingOracle`). (bench/bench_decision.py --starts 40:
     unfounded restrictions of 40 starts at 10 / 12 mm: 2 / 13, main 11 / 25.)"""
-    oracle, outputs, _ = _buffeting(settings, seed, 1200, 0.012)
+    oracle, outputs, pipe = _buffeting(settings, seed, 1200, 0.012)
     posted, waited = [], 0
+    window_s = float(settings.advisory_config(1650.0).crossing_times_s().min())
+    k_sigma = settings.advisory_config(1650.0).uncertainty_sigma
+    true_eq = equivalent_envelope_m(oracle.envelope_m, oracle.step_s, window_s)
+    ratios, outside = [], []
     for ts, out in outputs(400):
         if out is None:
             continue
         waited += any(c.now.unresolved_modes_hz or c.now.joint_hz for c in out.components)
+        for c in (st.now for st in out.components if out.full_update and not st.classified):
+            if not (0 <= c.mode_index < len(FREQS) and math.isfinite(c.band_amplitude_m)):
+                continue
+            # before the full window the band holds all the data since the start (not only the
+            # fit's support: the time before it has a fit too), and the crossing equivalent is
+            # the truth's over what there is, as the oracle takes it; main read 1.11 x it in the
+            # median here, up to 1.28 x (seed 13, 22 s: 24.9 +- 1.9 mm for a true 19.4 mm)
+            assert c.band_support_s >= ts - SUPPORT_GRID_S - 1.0, (ts, c)
+            eq, eq_sd, _ = pipe.exposure.equivalent(c, np.array([window_s]))
+            truth = true_eq[c.mode_index, min(int(ts / oracle.step_s) - 1, true_eq.shape[1] - 1)]
+            ratios.append(eq[0] / truth)
+            if abs(eq[0] - truth) > k_sigma * eq_sd[0]:
+                outside.append((ts, c.frequency_hz, eq[0], eq_sd[0], truth))
         a = out.advisory
         if out.advisory_changed and a is not None and a.level.name != "NORMAL":
             posted.append((ts, a.reason, oracle.judge(a.level.name, a.min_speed_kmh,
                                                       a.max_speed_kmh, ts)))
     assert waited  # (the premise: a fit that cannot resolve a configured mode)
     assert all(founded for _, _, (founded, _) in posted), posted
+    assert len(ratios) >= 4 and 0.9 <= float(np.median(ratios)) <= 1.1, ratios
+    assert not outside, outside

@@ -189,10 +189,30 @@ def test_an_established_growth_stays_sustained_for_one_crossing_after_it_stops()
     assert h.grown(4)  # 140 s after: a 148.5 s crossing still saw it grow
     h.note_growth([_status(250.0, 0.0)], after_s=30.0, growth_sigma=3.0)
     assert not h.grown(4)
+    for t in np.arange(270.0, 305.0, 5.0):  # (followed again: an amplitude at every update)
+        h.add([_now(4, 0.557, float(t), 0.03)], {4: 0.557})
     h.note_growth([_status(300.0, 30.0, rate=2e-3)], after_s=30.0, growth_sigma=3.0)
     assert h.grown(4)
     h.note_growth([_status(305.0, 0.0, rate=-1e-3)], after_s=30.0, growth_sigma=3.0)
     assert not h.grown(4)  # decay at 10 sigma
+
+
+def test_a_growth_is_established_only_where_it_was_followed() -> None:
+    """'Significant for 30 s' must rest on the amplitudes of that time: a component estimated
+    at two updates 30 s apart (carried between them: near no limit) with a significant trend
+    at the second is not established (bench_decision's 12 mm starts, seed 24: three unfounded
+    SPEED_LIMITs); with an amplitude at every update over those 30 s, the same trend is."""
+    h = ExposureHistory(span_s=148.5, match_hz=0.012)
+    for t in (40.0, 70.0):
+        h.add([_now(4, 0.557, t, 0.03)], {4: 0.557})
+    assert not h.established(_status(70.0, 30.0, rate=2e-3), after_s=30.0, growth_sigma=3.0)
+    for t in np.arange(45.0, 70.0, 5.0):
+        h.add([_now(9, 0.557, float(t), 0.03)], {9: 0.557})  # (another key: not its own)
+    assert not h.established(_status(70.0, 30.0, rate=2e-3), after_s=30.0, growth_sigma=3.0)
+    g = ExposureHistory(span_s=148.5, match_hz=0.012)
+    for t in np.arange(40.0, 75.0, 5.0):
+        g.add([_now(4, 0.557, float(t), 0.03)], {4: 0.557})
+    assert g.established(_status(70.0, 30.0, rate=2e-3), after_s=30.0, growth_sigma=3.0)
 
 
 def test_a_released_lock_in_does_not_weigh_on_the_crossings_after_its_release() -> None:

@@ -46,6 +46,9 @@ KEEP_ENDED_S = 30.0
 #: 60 s each: 7 unfounded either way, main 23) and lock-ins beside a quiet mode waited twice
 #: as long (0.276 + 0.328 Hz started inside: SPEED_LIMIT at 81.5 s, at 1.5 at 41.5 s).
 WAIT_CYCLES = 1.5
+#: A growth is established only on at least this many amplitudes of now over its time
+#: (:meth:`ExposureHistory.followed`; the growth rate's line needs 4, GrowthHistory).
+FOLLOWED_POINTS = 4
 #: Amplitudes of now kept for the modes' levels before a rise (several dozen components over
 #: two longest crossing times at one update per 5 s), at most.
 MAX_LEVELS = 4096
@@ -201,13 +204,23 @@ def band_equivalent_m(t_s: np.ndarray, band_m: np.ndarray, band_std_m: np.ndarra
     return _equivalents(ms_out, var_out, cover_out, w)
 
 
+def _sample(c: ComponentNow) -> tuple[float, float, float, float, float, float, float]:
+    """What a history records of an amplitude of now (:attr:`_History.samples`); the band's
+    span is the fit's support unless the band covers more (a start:
+    :attr:`~vivride_ros.estimation.nowcast.ComponentNow.band_support_s`)."""
+    span = c.band_support_s if math.isfinite(c.band_support_s) else c.support_s
+    return (c.time_s, c.amplitude_m, c.amplitude_std_m, c.support_s, c.band_amplitude_m,
+            c.band_amplitude_std_m, span)
+
+
 @dataclass
 class _History:
     key: int
     frequency_hz: float
-    #: (time s, amplitude m, its 1-sigma m, support s, band equivalent m, its 1-sigma m),
-    #: ascending in time
-    samples: list[tuple[float, float, float, float, float, float]] = field(default_factory=list)
+    #: (time s, amplitude m, its 1-sigma m, support s, band equivalent m, its 1-sigma m, the
+    #: band's span s), ascending in time
+    samples: list[tuple[float, float, float, float, float, float, float]] = field(
+        default_factory=list)
     #: its amplitude when its growth became established (:meth:`ExposureHistory.note_growth`)
     grown_at_m: float | None = None
     #: the last time its growth was significant, s
@@ -243,7 +256,7 @@ class ExposureHistory:
         #: every recorded (time s, frequency Hz, amplitude m) of the last ``2 span_s``, whatever
         #: its key: a mode's level before a rise (:meth:`level_before_m`), also while the
         #: estimator lost it and found it again under another key
-        self._levels: deque[tuple[float, float, float]] = deque(maxlen=MAX_LEVELS)
+        self._levels: deque[tuple[float, float, float, int]] = deque(maxlen=MAX_LEVELS)
 
     def observed(self, time_s: float, period_s: float, evidence: bool) -> None:
         """Note a full update at ``time_s``: with ``evidence`` (the estimator held a full
@@ -289,11 +302,10 @@ class ExposureHistory:
             if h.samples and c.time_s <= h.samples[-1][0]:
                 continue
             h.frequency_hz = c.frequency_hz
-            self._levels.append((c.time_s, c.frequency_hz, c.amplitude_m))
+            self._levels.append((c.time_s, c.frequency_hz, c.amplitude_m, c.key))
             if waiting_for_hz(c, self):
                 continue  # (the sum of modes it cannot tell apart: not its envelope's sample)
-            h.samples.append((c.time_s, c.amplitude_m, c.amplitude_std_m, c.support_s,
-                              c.band_amplitude_m, c.band_amplitude_std_m))
+            h.samples.append(_sample(c))
             # keep the newest sample older than the span too: it stands for the window's start
             while len(h.samples) > 2 and h.samples[1][0] <= c.time_s - self.span_s:
                 h.samples.pop(0)
@@ -333,7 +345,7 @@ class ExposureHistory:
         (no motion there for the estimator to follow), else (a start, a gap) NaN: no level is
         known."""
         lo = end_s - self.span_s
-        amps = [a for t, f, a in self._levels
+        amps = [a for t, f, a, _ in self._levels
                 if lo < t <= end_s and abs(f - frequency_hz) <= self.match_hz]
         if amps:
             return math.sqrt(math.fsum(a * a for a in amps) / len(amps))
@@ -346,10 +358,11 @@ class ExposureHistory:
         root-mean-square amplitude at its frequency before the growth began, :meth:`level_before_m`:
         before the rate's window that first found it significant, ``rate_window_s`` before
         ``growing_for_s``, since the rise it found lies in that window; after a start without
-        one, its first recorded amplitude)? A buffeting envelope
+        one, its first recorded amplitude), and followed over that time (:meth:`followed`)? A
+        buffeting envelope
         rises significantly by its fit's own test for tens of seconds a few times an hour; a
         lock-in's growth passes both."""
-        if status.growing_for_s < after_s:
+        if status.growing_for_s < after_s or not self.followed(status, after_s):
             return False
         now = status.now
         end = now.time_s - status.growing_for_s - self.rate_window_s
@@ -360,6 +373,23 @@ class ExposureHistory:
         return growth_beyond_chance(now.growth_rate_m_s, now.growth_rate_std_m_s, level,
                                     now.frequency_hz, self.damping_ratio, self.rate_window_s,
                                     growth_sigma)
+
+    def followed(self, status: ComponentStatus, after_s: float) -> bool:
+        """Were ``status``'s amplitudes of now recorded (full updates) over its growth: at least
+        ``FOLLOWED_POINTS`` in its last ``after_s``, and one ``after_s`` back? A component near no
+        limit is not re-estimated at every update (the pipeline carries its last status), and
+        its growth's start is kept meanwhile, so "significant for 30 s" can rest on two fits
+        30 s apart: on bench_decision's 12 mm starts (seed 24) a 0.583 Hz component estimated
+        42 and 72 s after the start (8.5 and 22.5 mm; the fit's own trend 1.5 +- 0.25 mm/s) was
+        "growing ... not yet classified" at 0.032 m for a true equivalent of 13 mm, three
+        unfounded SPEED_LIMITs. The growth rate's own line needs as many points
+        (:class:`~vivride_ros.safety.GrowthHistory`)."""
+        now = status.now
+        times = [t for t, _, _, k in self._levels
+                 if k == now.key and now.time_s - status.growing_for_s - 1e-6 <= t <= now.time_s]
+        times.append(now.time_s)
+        recent = {t for t in times if t >= now.time_s - after_s - 1e-6}
+        return len(recent) >= FOLLOWED_POINTS and min(times) <= now.time_s - after_s + 1e-6
 
     def note_growth(self, statuses: Sequence[ComponentStatus], after_s: float,
                     growth_sigma: float) -> None:
@@ -395,9 +425,9 @@ class ExposureHistory:
         h = self._by_key.get(key)
         return h is not None and h.grown_at_m is not None
 
-    def samples(self, key: int) -> list[tuple[float, float, float, float, float, float]]:
+    def samples(self, key: int) -> list[tuple[float, float, float, float, float, float, float]]:
         """The recorded (time s, amplitude m, 1-sigma m, support s, band equivalent m, its
-        1-sigma m) of component ``key``."""
+        1-sigma m, the band's span s) of component ``key``."""
         h = self._by_key.get(key)
         return list(h.samples) if h is not None else []
 
@@ -418,11 +448,10 @@ class ExposureHistory:
         ok = h is not None and self._same(now.key, h, now.frequency_hz)
         after = h.sustained_at_s if ok else -math.inf
         pts = [p for p in (h.samples if ok else ()) if after < p[0] < now.time_s]
-        pts.append((now.time_s, now.amplitude_m, now.amplitude_std_m, now.support_s,
-                    now.band_amplitude_m, now.band_amplitude_std_m))
+        pts.append(_sample(now))
         arr = np.array(pts, dtype=float)
         if band and np.all(np.isfinite(arr[:, 4:6])):
-            return band_equivalent_m(arr[:, 0], arr[:, 4], arr[:, 5], arr[:, 3], now.time_s,
+            return band_equivalent_m(arr[:, 0], arr[:, 4], arr[:, 5], arr[:, 6], now.time_s,
                                      windows_s, self.observed_since_s)
         return equivalent_amplitude_m(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], now.time_s,
                                       windows_s, self.observed_since_s)

@@ -22,6 +22,7 @@ from vivride_ros.estimation.meansquare import (
     band_rows,
     band_squares,
     bin_capture,
+    tone_mismatch_loss,
     truncation_ratio,
 )
 from vivride_ros.exposure import band_equivalent_m
@@ -72,6 +73,27 @@ def test_a_tone_off_its_bin_keeps_its_power_in_the_side_bins() -> None:
     got = _fit(x)[0] / 0.03**2
     assert 0.97 < got < 1.0
     assert _fit(x, (0,))[0] / 0.03**2 < 0.95  # (which the centre bin alone misses)
+
+
+@pytest.mark.parametrize("cycles", [0.0, 0.15, 0.4, 0.9])
+def test_the_mismatch_loss_is_what_the_bins_miss_of_a_tone_off_the_centre(cycles: float) -> None:
+    """:func:`tone_mismatch_loss` (a start band's mismatch term): against the support's own
+    Fourier coefficients of a tone ``cycles`` off the centre (numerically, Parseval), and
+    against the band fit of a real tone, which misses no more than it says (three bins and
+    the centre alone)."""
+    u = np.arange(N) / N
+    tau = _tau()
+    w = 2 * math.pi * (F0 + cycles / T_S)  # (0.03 m of displacement in the component's units)
+    x = 0.03 * (w / (2 * math.pi * F0)) ** 2 * np.cos(w * tau + 0.3)
+    for bins in ((-1, 0, 1), (0,)):
+        dft = sum(abs(np.mean(np.exp(2j * math.pi * (cycles - k) * u))) ** 2 for k in bins)
+        assert 1.0 - tone_mismatch_loss(cycles, bins) == pytest.approx(math.sqrt(dft), abs=2e-3)
+        rows = band_rows(N, FSD, (2 * math.pi * F0,), T_S, frozenset(), bins)
+        got = math.sqrt(float(band_squares(np.atleast_2d(x) @ rows.T, 2 * math.pi * F0, N, FSD,
+                                           bins)[0][0])) / 0.03
+        # (each bin's displacement conversion at its own frequency, the offset and trend
+        # columns: within 1 %)
+        assert got >= 1.0 - tone_mismatch_loss(cycles, bins) - 0.01, bins
 
 
 def test_narrow_band_noise_reads_its_expected_capture_not_the_endpoints_inflation() -> None:

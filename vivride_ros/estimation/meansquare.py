@@ -129,6 +129,17 @@ def band_squares(coef: np.ndarray, omega: float, n: int, fsd: float,
     return p @ scale, p[:, side] @ scale[side]
 
 
+def tone_mismatch_loss(offset_bins: float, bins: tuple[int, ...]) -> float:
+    """The fraction of a steady tone's amplitude that ``bins`` (of a support ``T``) miss when
+    the tone is ``offset_bins`` (its frequency error times ``T``) off the centre bin: ``1 -
+    sqrt(sum_k sinc^2(offset - k))`` (the support's Fourier coefficients of a tone between
+    bins; the side bins keep what moves off the centre). 0 on the centre bin; with the centre
+    bin alone, ``1 - |sinc(offset)|``."""
+    x = abs(float(offset_bins))
+    capture = math.fsum(float(np.sinc(x - k)) ** 2 for k in bins)
+    return max(1.0 - math.sqrt(min(capture, 1.0)), 0.0)
+
+
 def bin_capture(lambda_t: float, k: int) -> float:
     """The expected share of ``E |C|^2`` that bin ``k`` (``k / T`` from the component's
     frequency, the support's own Fourier bin) captures over a support ``T`` of a complex

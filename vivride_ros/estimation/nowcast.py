@@ -51,7 +51,7 @@ References: Cleveland, W. S. (1979), Robust locally weighted regression, JASA 74
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Collection, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -78,7 +78,14 @@ from vivride_ros.estimation.guard import (
     is_guard_key,
     steady_envelope,
 )
-from vivride_ros.estimation.meansquare import band_bins, band_rows, band_squares, truncation_ratio
+from vivride_ros.estimation.meansquare import (
+    BAND_BINS,
+    band_bins,
+    band_rows,
+    band_squares,
+    tone_mismatch_loss,
+    truncation_ratio,
+)
 from vivride_ros.estimation.modeshape import match_mode
 from vivride_ros.estimation.onset import GROWTH_SIGMA, ONSET_MAX_AGE_SUPPORTS, onset_fit
 from vivride_ros.estimation.saturation import harmonic_order, masked_fit
@@ -250,6 +257,10 @@ class ComponentNow:
     #: amplitude of now, its band is not read)
     band_amplitude_m: float = math.nan
     band_amplitude_std_m: float = math.nan
+    #: the span the band equivalent is the mean square over, up to ``time_s``, s (NaN:
+    #: ``support_s``): at a start or after a gap (less data than ``max_support_s``), all the
+    #: data since then (:meth:`Nowcaster.estimate`), so the crossing average covers what there is
+    band_support_s: float = math.nan
 
 
 def unresolved_modes_hz(frequency_hz: float, own_mode: int, modes_hz: Sequence[float],
@@ -540,6 +551,9 @@ class Nowcaster:
         self._sticky: dict[int, float] = {}  # key -> regressor frequency in use
         self._gains: dict[tuple[float, float, int], float] = {}
         self._windows: tuple[float, list[RecentWindow]] = (math.nan, [])
+        #: the span of the band equivalents at a start or after a gap (all the data, while less
+        #: than ``max_support_s``), s; NaN: each fit's own support (:meth:`estimate`)
+        self._start_band_s = math.nan
         self._skip: frozenset[int] = frozenset()
         self._neighbours: dict[int, frozenset[int]] = {}
         self._sticky_nb: dict[int, float] = {}
@@ -660,7 +674,7 @@ class Nowcaster:
         # replay begun later dropped a live track's hint at another update, issue 22.)
         live = keys | set(self._track_ids)
         self._last = {k: v for k, v in self._last.items() if k in live}
-        self._plan(span)
+        self._plan(span, warming_up)
 
     def _guard_components(self, recent: Sequence[RecentWindow], comps: Sequence[Component],
                           peak_s: float, spectrum: RecentSpectrum | None = None
@@ -801,14 +815,17 @@ class Nowcaster:
         self._sticky_nb[c.key] = c.frequency_hz
         return c.frequency_hz
 
-    def _plan(self, span_s: float) -> None:
+    def _plan(self, span_s: float, warming_up: bool = False) -> None:
         """One fit per component and rate: support, neighbours, estimator rows, their noise
         variance per sensor. While less data than a support is available (warm-up, after a
-        gap), the support shrinks to the data, down to ``min_support_s``."""
+        gap), the support shrinks to the data, down to ``min_support_s``; while warming up or
+        with less data than ``max_support_s``, the band equivalents span all the data
+        (:meth:`_start_band`)."""
         p = self.params
         comps = self.components
         self._fits = []
         self.merged = {}
+        self._start_band_s = math.nan
         if not comps or span_s < p.min_support_s:
             return
         avail = max(math.floor(span_s / SUPPORT_GRID_S + 1e-9) * SUPPORT_GRID_S, p.min_support_s)
@@ -845,6 +862,8 @@ class Nowcaster:
         # would report the stronger's motion at its own frequency (issue 20, item 9: "0.375 Hz,
         # 0.229 m" after a gap for a true 0.328 Hz, 0.20 m).
         short = t_max < p.max_support_s
+        if short or warming_up:
+            self._start_band_s = avail
         self.merged = {}
         for i, (t, _, absorbed, _) in supports.items():
             f_i = comps[i].frequency_hz
@@ -1030,6 +1049,9 @@ class Nowcaster:
         if not fits:
             return ()
         need_s = max(f.support_s for f in fits)
+        start_s = self._start_band_s
+        if start_s > need_s:  # (NaN: no start band)
+            need_s = start_s
         by_rate: dict[float, list[RecentWindow]] = {}
         cached_s, cached = self._windows
         windows = cached if cached_s == now_s else self.tracker.recent_windows(need_s, now_s)
@@ -1047,6 +1069,7 @@ class Nowcaster:
             for w in ws:
                 if w.sid not in tails:
                     tails[w.sid] = _despike(w.x[None, :])[0]
+        start_tails: dict[float, dict[str, np.ndarray]] = {}  # (per rate, at a start)
         results: dict[int, ComponentNow] = {}
         for fit in fits:
             ws = [w for w in by_rate.get(fit.fsd, ()) if len(w.x) >= fit.n and w.sid in fit.var
@@ -1072,8 +1095,10 @@ class Nowcaster:
                 # classified track's (onset, locked, decaying: the safety path's `classified`)
                 # is judged on its amplitude of now, and its samples up to its last classified
                 # update are not averaged, ExposureHistory.equivalent: none is measured)
-                rows, ratio, bins = self._band_rows(fit)
-                band = (x @ rows.T, ratio, bins)
+                band = self._start_band(fit, ws, by_rate, start_tails)
+                if band is None:
+                    rows, ratio, bins = self._band_rows(fit)
+                    band = (x @ rows.T, ratio, bins, fit.n)
             # the closure's amplitude first (a hinge's fit): the comfort one's refinement stands
             onset = None if clipped or not c.tracked else self._refit_onset(fit, x, beta, var)
             r_h = None if onset is None else self._component_now(c, ws, onset[0], onset[1], fit)
@@ -1086,24 +1111,69 @@ class Nowcaster:
             self._last[comps[i].key] = r.amplitude_m  # (bounded: refresh keeps the live keys)
         return tuple(results[i] for i in sorted(results))
 
-    def _band_rows(self, fit: _Fit) -> tuple[np.ndarray, float, tuple[int, ...]]:
+    def _band_rows(self, fit: _Fit, n: int | None = None
+                   ) -> tuple[np.ndarray, float, tuple[int, ...]]:
         """The band estimator of ``fit`` (:func:`~vivride_ros.estimation.meansquare.band_rows`,
-        cached like the designs) and the ratio of its centre bin's noise 1-sigma to the amplitude
-        of now's (rows' norms: white noise over the band)."""
+        cached like the designs) over its support, or over the newest ``n`` samples (a start
+        band, :meth:`_start_band`), and the ratio of its centre bin's noise 1-sigma to the
+        amplitude of now's (rows' norms: white noise over the band)."""
+        n = fit.n if n is None else n
+        support = fit.support_s if n == fit.n else n / fit.fsd
         f = fit.omegas[0] / (2 * math.pi)
         own = self.components[fit.comp].mode_index
         others = (*(m.frequency_hz for i, m in enumerate(self.tracker.modes) if i != own),
                   *(w / (2 * math.pi) for w in fit.omegas[1:]))
-        bins = band_bins(f, fit.n / fit.fsd, others)
-        key = (fit.n, fit.fsd, fit.support_s, fit.omegas, fit.close.steady, bins)
+        # (over a longer span, as many bins as hold at least the support's band: as much of a
+        # line's spectrum, at most a bin more beside it)
+        k = BAND_BINS if n == fit.n else max(
+            BAND_BINS, math.ceil((BAND_BINS + 0.5) * n / fit.n - 0.5 - 1e-9))
+        bins = band_bins(f, n / fit.fsd, others, k)
+        key = (n, fit.fsd, support, fit.omegas, fit.close.steady, bins)
         got = self._bands.get(key)
         if got is None:
             if len(self._bands) > 256:
                 self._bands.clear()
-            rows = band_rows(fit.n, fit.fsd, fit.omegas, fit.support_s, fit.close.steady, bins)
+            rows = band_rows(n, fit.fsd, fit.omegas, support, fit.close.steady, bins)
             ratio = float(np.linalg.norm(rows[2 * bins.index(0)]) / np.linalg.norm(fit.rows[0]))
             got = self._bands[key] = (rows, ratio, bins)
         return got
+
+    def _start_band(self, fit: _Fit, ws: list[RecentWindow],
+                    by_rate: Mapping[float, list[RecentWindow]],
+                    tails: dict[float, dict[str, np.ndarray]]
+                    ) -> tuple[np.ndarray, float, tuple[int, ...], int] | None:
+        """At a start or after a gap (while the tracker warms up, or with less data than
+        ``max_support_s``: ``_start_band_s``), the band of ``fit`` over all the data since then
+        (the sensors of ``ws``, each holding it at ``min_fill``), as ``(coefficients, noise
+        ratio, bins, samples)``; None otherwise (the band over the fit's own support). Its bins
+        keep the support's band: ``(BAND_BINS + 1/2) / T`` each side at the support ``T``.
+
+        The fit's support is the shortest that resolves its neighbours, so after a start the
+        data before the first support that resolves them had no band (the supports before it
+        read the sum of modes they could not tell apart, and wait,
+        :func:`~vivride_ros.exposure.waiting_for_hz`): the crossing average then weighed the
+        unseen start as the support's own, and a crossing is felt over what there is. On
+        bench_decision's 12 mm stream (seed 12) the 0.557 Hz band read 32.3 mm over its 37.5 s
+        support 54 s after the start (the truth there 31.7 mm, accurate), but the truth over
+        the 54 s the crossing oracle averages was 28.0 mm (a SPEED_LIMIT it does not found).
+        Over the longer span the same three bins resolve the neighbours better (``d T`` is
+        larger), its 1-sigma holds its own noise and mismatch; the amplitude of now (closure)
+        is not touched. Spikes are clipped over the span, as over a support."""
+        span = self._start_band_s
+        if not span > fit.support_s:  # (NaN: none)
+            return None
+        n = int(round(span * fit.fsd))
+        if any(len(w.x) < n or w.fill(n) < self.params.min_fill for w in ws):
+            return None
+        got = tails.get(fit.fsd)
+        if got is None:
+            full = [w for w in by_rate.get(fit.fsd, ()) if len(w.x) >= n]
+            got = tails[fit.fsd] = dict(zip(
+                (w.sid for w in full), _despike(np.stack([w.x[-n:] for w in full])))) if full else {}
+        if any(w.sid not in got for w in ws):
+            return None
+        rows, ratio, bins = self._band_rows(fit, n)
+        return np.stack([got[w.sid] for w in ws]) @ rows.T, ratio, bins, n
 
     def _refit_clipped(self, fit: _Fit, ws: list[RecentWindow], x: np.ndarray, beta: np.ndarray,
                        var: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -1201,7 +1271,8 @@ class Nowcaster:
 
     def _component_now(self, c: Component, ws: list[RecentWindow], beta: np.ndarray,
                        var: np.ndarray, fit: _Fit,
-                       band: tuple[np.ndarray, float, tuple[int, ...]] | None = None) -> ComponentNow:
+                       band: tuple[np.ndarray, float, tuple[int, ...], int] | None = None
+                       ) -> ComponentNow:
         f = c.frequency_hz
         f_fit = fit.regressor_hz  # the phases (and their rotation) are relative to the fit's tone
         w = 2 * math.pi * f
@@ -1271,10 +1342,11 @@ class Nowcaster:
         mismatch = MISMATCH_LOSS * ((abs(f - fit.regressor_hz) + f_std) * fit.support_s) ** 2
         a_std = math.sqrt(a_std**2 + (2.0 * a * f_std / f) ** 2 + (mismatch * a) ** 2
                           + fit.close.leak_m**2)
-        band_a = band_std = math.nan
+        band_a = band_std = band_t = math.nan
         if band is not None:  # the mean square over the support, through the same combination
-            coef, ratio, bins = band
-            q, q_side = band_squares(coef, 2 * math.pi * f_fit, fit.n, fit.fsd, bins)
+            coef, ratio, bins, n_b = band
+            band_t = n_b / fit.fsd if n_b != fit.n else fit.support_s
+            q, q_side = band_squares(coef, 2 * math.pi * f_fit, n_b, fit.fsd, bins)
             mag = np.sqrt(np.maximum(q, 0.0)) * (f_scale / gain)
             phase = np.exp(1j * np.angle(c0))
             band_fit = self.tracker.combine_now(f, c.mode_index, ws, mag * phase,
@@ -1283,11 +1355,16 @@ class Nowcaster:
             band_a = band_fit.amplitude_m
             # the Lorentzian's tails beyond the bins (a bias low under buffeting, none for a
             # tone): measured from the side bins' share of the power, the sensors pooled
-            lam_t = 2 * math.pi * f_fit * self.tracker.params.damping_ratio_min * fit.n / fit.fsd
+            lam_t = 2 * math.pi * f_fit * self.tracker.params.damping_ratio_min * n_b / fit.fsd
             trunc = truncation_ratio(float(q_side.sum()), float(q.sum()), lam_t, bins)
-            # (a tone off the bins: the amplitude of now's mismatch loss bounds the band's too)
+            # (a tone off the bins: the amplitude of now's mismatch loss bounds the band's too
+            # over the support; over a start band's longer span its bins' own loss, whose side
+            # bins keep what moves off the centre: the support's bound scaled with the span,
+            # (T_b / T)^2, made the 0.557 Hz band's 1-sigma 6.1 mm of 29.8 at 70 s, seed 12)
+            loss = mismatch if n_b == fit.n else tone_mismatch_loss(
+                (abs(f - fit.regressor_hz) + f_std) * band_t, bins)
             band_std = math.sqrt(band_fit.amplitude_std_m**2 + (2.0 * band_a * f_std / f) ** 2
-                                 + (mismatch * band_a) ** 2 + fit.close.leak_m**2
+                                 + (loss * band_a) ** 2 + fit.close.leak_m**2
                                  + (band_a * (math.sqrt(1.0 + trunc) - 1.0)) ** 2)
         return ComponentNow(c.key, f, f_std, c.mode_index, c.tracked, c.state,
                             float(t_end.max()), a, a_std, (a_hi - a_lo) / (2 * d), g_std,
@@ -1296,4 +1373,5 @@ class Nowcaster:
                             unresolved_modes_hz(
                                 f, c.mode_index, [m.frequency_hz for m in self.tracker.modes],
                                 fit.support_s, [w / (2 * math.pi) for w in fit.omegas[1:]]),
-                            band_amplitude_m=band_a, band_amplitude_std_m=band_std)
+                            band_amplitude_m=band_a, band_amplitude_std_m=band_std,
+                            band_support_s=band_t)
