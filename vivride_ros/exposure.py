@@ -154,9 +154,10 @@ def band_equivalent_m(t_s: np.ndarray, band_m: np.ndarray, band_std_m: np.ndarra
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Equivalent amplitude ``sqrt(mean A^2)`` over the windows ``(end_s - T, end_s]`` from
     the band equivalents of the fits (:attr:`~vivride_ros.estimation.nowcast.ComponentNow.
-    band_amplitude_m`: ``sqrt(mean A^2)`` over each fit's own support ``support_s`` up to its
-    time ``t_s``, ascending, ``<= end_s``), m, with their 1-sigma; returns as
-    :func:`equivalent_amplitude_m`.
+    band_amplitude_m`: ``sqrt(mean A^2)`` over each band's span ``support_s`` — the fit's
+    support, or at a start all the data since, :attr:`~vivride_ros.estimation.nowcast.
+    ComponentNow.band_support_s` — up to its time ``t_s``, ascending, ``<= end_s``), m, with
+    their 1-sigma; returns as :func:`equivalent_amplitude_m`.
 
     The window is tiled back from ``end_s`` with disjoint supports: the sample whose support
     holds the tile's end (the oldest at or after it) stands for its support, down to the
@@ -253,9 +254,10 @@ class ExposureHistory:
         #: the start of the current stretch of full updates with evidence (:meth:`observed`)
         self.observed_since_s = math.inf
         self._observed_until_s = -math.inf
-        #: every recorded (time s, frequency Hz, amplitude m) of the last ``2 span_s``, whatever
-        #: its key: a mode's level before a rise (:meth:`level_before_m`), also while the
-        #: estimator lost it and found it again under another key
+        #: every recorded (time s, frequency Hz, amplitude m, key) of the last ``2 span_s``,
+        #: whatever its key: a mode's level before a rise (:meth:`level_before_m`), also while
+        #: the estimator lost it and found it again under another key; a key's updates
+        #: (:meth:`followed`)
         self._levels: deque[tuple[float, float, float, int]] = deque(maxlen=MAX_LEVELS)
 
     def observed(self, time_s: float, period_s: float, evidence: bool) -> None:

@@ -258,8 +258,9 @@ class ComponentNow:
     band_amplitude_m: float = math.nan
     band_amplitude_std_m: float = math.nan
     #: the span the band equivalent is the mean square over, up to ``time_s``, s (NaN:
-    #: ``support_s``): at a start or after a gap (less data than ``max_support_s``), all the
-    #: data since then (:meth:`Nowcaster.estimate`), so the crossing average covers what there is
+    #: ``support_s``): while the tracker warms up (a start) or with less data than
+    #: ``max_support_s`` (after a gap), all the data since then (:meth:`Nowcaster._start_band`),
+    #: so the crossing average covers what there is
     band_support_s: float = math.nan
 
 
@@ -551,8 +552,8 @@ class Nowcaster:
         self._sticky: dict[int, float] = {}  # key -> regressor frequency in use
         self._gains: dict[tuple[float, float, int], float] = {}
         self._windows: tuple[float, list[RecentWindow]] = (math.nan, [])
-        #: the span of the band equivalents at a start or after a gap (all the data, while less
-        #: than ``max_support_s``), s; NaN: each fit's own support (:meth:`estimate`)
+        #: the span of the band equivalents while warming up or after a gap (all the data), s;
+        #: NaN: each fit's own support (:meth:`_start_band`)
         self._start_band_s = math.nan
         self._skip: frozenset[int] = frozenset()
         self._neighbours: dict[int, frozenset[int]] = {}
@@ -1156,9 +1157,9 @@ class Nowcaster:
         bench_decision's 12 mm stream (seed 12) the 0.557 Hz band read 32.3 mm over its 37.5 s
         support 54 s after the start (the truth there 31.7 mm, accurate), but the truth over
         the 54 s the crossing oracle averages was 28.0 mm (a SPEED_LIMIT it does not found).
-        Over the longer span the same three bins resolve the neighbours better (``d T`` is
-        larger), its 1-sigma holds its own noise and mismatch; the amplitude of now (closure)
-        is not touched. Spikes are clipped over the span, as over a support."""
+        Over the longer span the neighbours are resolved better (``d T`` is larger), its
+        1-sigma holds its own noise, truncation and mismatch; the amplitude of now (closure) is
+        not touched. Spikes are clipped over the span, as over a support."""
         span = self._start_band_s
         if not span > fit.support_s:  # (NaN: none)
             return None
