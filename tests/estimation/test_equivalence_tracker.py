@@ -1,8 +1,8 @@
 """Issue 24, the tracker's update: each rewritten function against a copy of the old one kept
 here as the oracle (main's code at 58fa036, verbatim but for names), on random inputs
 (Hypothesis): every array bit for bit, every number and flag equal; the batched deflection
-shapes (estimation/shapes.py) within 1e-13 relative, their reference phase exactly 0. The whole update's outputs
-are compared by ``bench/bench_worker.py --reference 58fa036``."""
+shapes (estimation/shapes.py) within the coarse x fine kernels' rounding (~1e-12 relative), their
+reference phase exactly 0. The whole update's outputs are compared by ``bench/bench_worker.py --reference 58fa036``."""
 
 from __future__ import annotations
 
@@ -111,11 +111,20 @@ def old_shape_at(self, f: float) -> np.ndarray:  # noqa: ANN001
     return c * np.exp(-2j * np.pi * f * sp.t_first) / gains / (2.0 * np.pi * f) ** 2
 
 
-#: the batched shapes against the old form (issue 24: within 1e-9 relative of the old code): the
-#: same kernels, one matrix product for the update's frequencies, so only its sums' order
-#: differs: within this much of the sum of the terms' moduli (a quiet frequency's DTFT is a
-#: sum that cancels: relative to itself it moves by up to ~1e-13 there)
+#: the batched shapes against the old form (issue 24: within 1e-9 relative of the old code, a
+#: phase within 1e-10 rad absolute): one matrix product for the update's frequencies, so the
+#: sums' order differs: within this much of the sum of the terms' moduli (a quiet frequency's
+#: DTFT is a sum that cancels: relative to itself it moves by up to ~1e-13 there) ...
 SHAPE_REL = 1e-14
+#: ... plus the coarse x fine kernels' rounding (shapes.dtft_kernels): each kernel value within
+#: EPS * (3 |theta| + 8) of ``np.exp(-i theta)``, ``theta = 2 pi f t`` (the old and the new
+#: arguments each round by ~EPS |theta|, each of the three exponentials and the product by ~EPS)
+EPS = 2.0 ** -52
+
+
+def kernel_tol(theta: np.ndarray) -> np.ndarray:
+    """The coarse x fine kernels' largest distance from the old ``np.exp`` (module comment)."""
+    return EPS * (3.0 * np.abs(theta) + 8.0)
 
 
 def sum_of_terms(self, f: float) -> np.ndarray:  # noqa: ANN001
@@ -163,21 +172,28 @@ def test_deflection_shapes_are_the_old_ones(sensors, seed, freqs) -> None:
             tr._measure_shapes(freqs)
         for f in freqs:
             new, old = tr._shape_at(f), old_shape_at(tr, f)
-            assert np.all(np.abs(new - old) <= SHAPE_REL * sum_of_terms(tr, f)), (f, new, old)
+            theta = 2.0 * np.pi * f * max(key[0] / key[1] for key in tr._spectra.keys)
+            tol = (SHAPE_REL + float(kernel_tol(theta))) * sum_of_terms(tr, f)
+            assert np.all(np.abs(new - old) <= tol), (f, new, old)
 
 
 @FEW
 @given(freqs=st.lists(st.floats(0.0, 10.0), min_size=1, max_size=6),
        n=st.integers(1, 3000), fs=st.sampled_from([1.0, 20.0, 100.0]))
 def test_dtft_kernels_are_the_old_exponentials_and_kept(freqs, n, fs) -> None:
-    """Each row of the batched kernels is the old per-frequency kernel (``np.exp(-2j * np.pi *
-    f * times)``, 58fa036's ``_kernel``) bit for bit, kept or computed afresh; an update's
-    kernels are kept for the next update only."""
+    """Each row of the batched kernels (coarse x fine factors) is the old per-frequency kernel
+    (``np.exp(-2j * np.pi * f * times)``, 58fa036's ``_kernel``) within the arguments' rounding
+    (:func:`kernel_tol`), with no more than ``n`` columns; the kept or computed rows are
+    :func:`dtft_kernels`' bit for bit; an update's kernels are kept for the next update only."""
     from vivride_ros.estimation.shapes import DtftKernels, dtft_kernels
 
     times = np.arange(n) / fs
+    theta = 2.0 * np.pi * np.array(freqs)[:, None] * times[None, :]
     old = np.array([np.exp(-2j * np.pi * f * times) for f in freqs])
-    assert dtft_kernels(np.array(freqs), n, fs).tobytes() == old.tobytes()
+    new = dtft_kernels(np.array(freqs), n, fs)
+    assert new.shape == old.shape
+    assert np.all(np.abs(new - old) <= kernel_tol(theta))
+    old = new
     cache = DtftKernels()
     assert cache.matrix(freqs[:1], n, fs).tobytes() == old[:1].tobytes()
     first = cache._now[(freqs[0], n, fs)]

@@ -11,14 +11,16 @@ displacement (``/ (2 pi f)^2``). An update asks for it at ~5-11 frequencies (its
 band's, the tracks' history references): one matrix product of the rows (sensors x samples) with
 the kernels (frequencies x samples) instead of one matrix-vector product each.
 
-The kernels are the per-frequency form's values to the bit (``np.exp`` of ``(-2 pi i f) t_j``,
-the same arguments; :class:`DtftKernels` keeps them from one update to the next, since a track's
-history reference frequency is fixed over its segment), so the shapes differ from that form by
-the order of the matrix product's sums only (~1e-16 relative). Kernels as the outer product of
-coarse and fine factors (``exp(-2 pi i f (a B + b) / fs)``, ``2 sqrt(n)`` exponentials per
-frequency instead of ``n``) were measured too (``docs/performance.md``): 4x cheaper, but their
-arguments round differently (~1e-12 rad over a 90-200 s window), which moves a sensor's phase
-near the reference's (7e-4 rad) by more than 1e-9 of itself.
+The kernels are the outer products of a coarse and a fine factor (:func:`dtft_kernels`,
+``exp(-2 pi i f (a B + b) / fs) = exp(-2 pi i f a B / fs) exp(-2 pi i f b / fs)``, ``2 sqrt(n)``
+complex exponentials per frequency instead of ``n``; :class:`DtftKernels` keeps them from one
+update to the next, since a track's history reference frequency is fixed over its segment). Their
+arguments round differently from the per-frequency form's ``np.exp((-2 pi i f) t_j)``: each kernel
+value moves by ~``|2 pi f t_j|`` x 2.2e-16 rad (~1e-12 rad at most over a 200 s window at 5 Hz),
+so the amplitudes move by ~1e-12 relative and a sensor's phase by ~1e-12 rad absolute. That is
+inside the rule for angles (the lead's decision, issue 24: phases are judged absolutely, at 1e-10
+rad; ``bench/bench_worker.py --phase-abs-tol 1e-10``): near 0 rad a phase's relative error is
+meaningless. Measured in ``docs/performance.md``.
 
 **Phase convention.** The sensors' phases of a shape (:func:`reference_phases`) are referred
 to the reference sensor (the largest amplitude), whose own phase is 0 by construction: computed
@@ -27,6 +29,8 @@ of the sums.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,11 +42,21 @@ ComplexArray = NDArray[np.complex128]
 
 def dtft_kernels(frequency_hz: FloatArray, n_samples: int, fs_hz: float) -> ComplexArray:
     """``exp(-2 pi i f_k t_j)`` for the frequencies ``f_k`` (Hz, rows) and the sample times
-    ``t_j = j / fs_hz`` (``j = 0 .. n_samples - 1``, columns): a ``(K, n_samples)`` matrix, each
-    row ``np.exp((-2 pi i f_k) t)`` as one frequency's kernel alone (the same values)."""
+    ``t_j = j / fs_hz`` (``j = 0 .. n_samples - 1``, columns): a ``(K, n_samples)`` matrix. With
+    ``B = ceil(sqrt(n_samples))`` and ``j = a B + b`` each value is the product of a coarse
+    factor ``exp(-2 pi i f_k a B / fs)`` and a fine one ``exp(-2 pi i f_k b / fs)``: ``2 B``
+    exponentials per frequency (within ~``|2 pi f t_j|`` x 2.2e-16 of ``np.exp`` of the product's
+    argument, the arguments' own rounding)."""
     f = np.asarray(frequency_hz, dtype=float).reshape(-1)
-    times = np.arange(n_samples) / fs_hz
-    return np.exp((-2j * np.pi * f)[:, None] * times[None, :])
+    if n_samples <= 0:
+        return np.ones((f.size, 0), dtype=complex)
+    fine_n = math.isqrt(n_samples - 1) + 1  # ceil(sqrt(n)): fine_n ** 2 >= n_samples
+    coarse_n = -(-n_samples // fine_n)
+    w = (-2j * np.pi / fs_hz) * f  # (K,): the phase step per sample, rad
+    fine = np.exp(w[:, None] * np.arange(fine_n)[None, :])  # (K, B)
+    coarse = np.exp(w[:, None] * (fine_n * np.arange(coarse_n))[None, :])  # (K, ceil(n / B))
+    out = (coarse[:, :, None] * fine[:, None, :]).reshape(f.size, coarse_n * fine_n)
+    return np.ascontiguousarray(out[:, :n_samples])
 
 
 class DtftKernels:
