@@ -621,8 +621,15 @@ def modal_fit(
         if fit_t is not None:
             shape_amp = fit_t[1]
     no_gains = (complex(math.nan, math.nan),) * n
-    gains = _gains(c, s, by_index[matched], ok) if (checkable and matched >= 0 and with_gains) \
-        else no_gains
+    # the matched shape's leave-one-out sums over every usable sensor: taken by the gains and,
+    # when no usable sensor is left out of the shape (not split: t_shape holds ok's values), by
+    # the failing shape's explanation too (the same arguments, the same values: computed once)
+    loo_ok = None
+    if checkable and matched >= 0 and with_gains:
+        loo_ok = _leave_one_out_of(by_index[matched], c, s, ok)
+        gains = _gains(c, s, by_index[matched], ok, loo_ok)
+    else:
+        gains = no_gains
 
     shape_ok = not checkable or (matched >= 0 and mac_m >= mac_warn)
     excluded = tuple(np.flatnonzero(left_out).tolist()) if split else ()
@@ -639,8 +646,9 @@ def modal_fit(
         options: list[tuple[float, float, float, float, str, int, int, float]] = []
         if matched >= 0 and int(t_shape.sum()) - 1 >= MIN_FAULT_SENSORS:
             cd = by_index[matched]
-            mac_k, q_k, std_k = _leave_one_out(np.asarray(cd.psi, dtype=float), c, s, t_shape,
-                                               cd.antinode_value)
+            if not split and loo_ok is None:
+                loo_ok = _leave_one_out_of(cd, c, s, ok)
+            mac_k, q_k, std_k = loo_ok if not split else _leave_one_out_of(cd, c, s, t_shape)
             with np.errstate(invalid="ignore"):
                 good = np.nonzero(mac_k >= MAC_GOOD)[0]
             if good.size and np.isfinite(q_k[good]).any():
@@ -650,7 +658,7 @@ def modal_fit(
                 # sensor still do: what it measures is at most the deck's motion)
                 fmask = t_floor.copy()
                 if gains is no_gains:
-                    gains = _gains(c, s, cd, ok)
+                    gains = _gains(c, s, cd, ok, loo_ok)
                 if over_reads(gains[k]):
                     fmask[k] = False
                 fl, fl_std = floor_of(fmask & ok)
@@ -722,16 +730,24 @@ def _leave_one_out(psi: np.ndarray, c: np.ndarray, s: np.ndarray, mask: np.ndarr
     return mac_k, q_k, std_k
 
 
-def _gains(c: np.ndarray, s: np.ndarray, cand: ShapeCandidate,
-           ok: np.ndarray) -> tuple[complex, ...]:
+def _leave_one_out_of(cand: ShapeCandidate, c: np.ndarray, s: np.ndarray, mask: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_leave_one_out` of the candidate ``cand``'s shape over the sensors ``mask``."""
+    return _leave_one_out(np.asarray(cand.psi, dtype=float), c, s, mask, cand.antinode_value)
+
+
+def _gains(c: np.ndarray, s: np.ndarray, cand: ShapeCandidate, ok: np.ndarray,
+           loo: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+           ) -> tuple[complex, ...]:
     """Per sensor ``c_k / (q_{-k} psi_k)`` where the other sensors (>= MIN_FAULT_SENSORS) fit
-    the shape with MAC >= MAC_GOOD and predict well above the noise; NaN otherwise."""
+    the shape with MAC >= MAC_GOOD and predict well above the noise; NaN otherwise. ``loo``:
+    :func:`_leave_one_out_of` ``(cand, c, s, ok)`` when the caller has it (else computed)."""
     n = c.size
     nan = complex(math.nan, math.nan)
     if int(ok.sum()) - 1 < MIN_FAULT_SENSORS:
         return tuple(nan for _ in range(n))
     psi = np.asarray(cand.psi, dtype=float)
-    mac_k, q_k, _ = _leave_one_out(psi, c, s, ok, cand.antinode_value)
+    mac_k, q_k, _ = loo if loo is not None else _leave_one_out_of(cand, c, s, ok)
     with np.errstate(invalid="ignore"):
         pred = q_k * np.where(np.isfinite(psi), psi, 0.0)
         measurable = (ok & (np.abs(psi) >= MIN_GAIN_SHAPE * cand.antinode_value)
