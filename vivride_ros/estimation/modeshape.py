@@ -558,11 +558,12 @@ def modal_fit(
     s = (np.maximum(s_raw, tiny) if every
          else np.where(ok, np.maximum(np.where(ok, s_raw, 1.0), tiny), 1.0))
     t_shape = t_floor = ok
-    if shape_untrusted is not None:
+    # (an untrusted mask with no sensor in it leaves ok as it is: the same values, fewer passes)
+    if shape_untrusted is not None and np.any(shape_untrusted):
         t_shape = ok & ~np.asarray(shape_untrusted, dtype=bool)
         if not t_shape.any():
             t_shape = ok
-    if floor_untrusted is not None:
+    if floor_untrusted is not None and np.any(floor_untrusted):
         t_floor = ok & ~np.asarray(floor_untrusted, dtype=bool)
         if not t_floor.any():
             t_floor = ok
