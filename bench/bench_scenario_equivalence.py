@@ -5,7 +5,7 @@ fresh process (:func:`bench_worker.run`), its CPU time printed beside (one run e
 speed measurement).
 
     nice .venv/bin/python bench/bench_scenario_equivalence.py [--reference REV] [--shipped-only]
-                                                              [--phase-abs-tol 1e-15]
+                                                              [--phase-abs-tol 1e-10]
 
 ``--phase-abs-tol``: bench_worker's one declared exception (a sensor's phase against its shape's
 reference sensor within that many rad absolute; counted and printed).

@@ -25,16 +25,17 @@ into a temporary directory; each measurement runs in a fresh process that import
 package or this tree's. Against ``issue-11`` the outputs have other fields (later issues added
 them): the comparison then reports them as differing structure.
 
-The one declared exception (issue 24, the lead's decision): ``--phase-abs-tol 1e-15`` passes a
-sensor's phase against its shape's reference sensor (``sensor_phase``, ``sensor_phase_rad``)
-within 1e-15 rad absolute. The reference sensor's own phase is 0 by construction since the
-batched shapes (``estimation/shapes.py``; it was a rounding residue of ~1e-18 rad), and a
-sensor in phase with it is 0 in exact arithmetic, so its computed value is the rounding of the
-sums and changes with their order by its whole size. How many phases it passed, and the
-largest such difference, are printed.
+The one declared exception (issue 24, the lead's decisions): ``--phase-abs-tol 1e-10`` passes a
+sensor's phase against its shape's reference sensor (``sensor_phase``, ``sensor_phase_rad``, the
+only angles among the outputs) within 1e-10 rad absolute: a phase's relative error is meaningless
+near 0 rad. The reference sensor's own phase is 0 by construction (``estimation/shapes.py``; it
+was a rounding residue of ~1e-18 rad), a sensor in phase with it is 0 in exact arithmetic, and
+the DTFT kernels as coarse x fine factors round their arguments differently (~1e-12 rad over a
+window). How many phases it passed, and the largest such difference, are printed; every other
+number stays within ``--rel-tol``.
 
     .venv/bin/python bench/bench_worker.py [--quick] [--reference REV] [--repeat N] [--rel-tol R]
-                                           [--phase-abs-tol 1e-15]
+                                           [--phase-abs-tol 1e-10]
 """
 
 from __future__ import annotations
@@ -352,9 +353,9 @@ def main() -> int:
     ap.add_argument("--phase-abs-tol", type=float, default=0.0,
                     help="a sensor's phase (sensor_phase, sensor_phase_rad) passes within this "
                          "absolute difference, rad (default 0; issue 24's declared exception: "
-                         "1e-15, for phases that are 0 in exact arithmetic, e.g. a sensor in "
-                         "phase with the reference, whose rounding residue changes with the "
-                         "order of the DTFT's sums); the count and largest are printed")
+                         "1e-10, the lead's rule for angles: a phase is judged absolutely, its "
+                         "relative error is meaningless near 0 rad; the coarse x fine DTFT "
+                         "kernels move phases by ~1e-12 rad); the count and largest are printed")
     ap.add_argument("--repeat", type=int, default=5, help="runs of each, the best is kept")
     ap.add_argument("--only", choices=("blocks", "imu", "16"),
                     help="one section only: 1a (blocks), 1b (imu) or 2 (16 channels)")
