@@ -1,6 +1,7 @@
 """Issue 24, the modal fit's arithmetic: ``modal_fit`` (the matched shape's leave-one-out sums
 computed once for the gains and a failing shape's explanation; untrusted-sensor masks with no
-sensor in them taken as none) against main's ``modal_fit`` at 60f4147, kept here verbatim as the
+sensor in them taken as none; what is derived from the candidate shapes alone kept in a
+``ShapeStack``) against main's ``modal_fit`` at 60f4147, kept here verbatim as the
 oracle, on random inputs (Hypothesis): every field of the result equal, bit for bit (NaN alike).
 The inputs reach the changed branches: a sensor with a sign or scale fault (the matched shape
 fails, the others fit it: the leave-one-out explanation and the gains), all-False and random
@@ -27,6 +28,7 @@ from vivride_ros.estimation.modeshape import (
     FloatArray,
     ModalFit,
     ShapeCandidate,
+    ShapeStack,
     WaveFamily,
     _leave_one_out,
     _ls,
@@ -290,7 +292,13 @@ def test_modal_fit_is_the_old_one(seed) -> None:
 
     kw = dict(have_model=have_model, shape_untrusted=mask(shape_mask),
               floor_untrusted=mask(floor_mask), with_gains=with_gains, unshaped=unshaped)
-    new = modal_fit(c, s, cands, matched, **kw)
     old = old_modal_fit(c, s, cands, matched, **kw)
-    for f in dataclasses.fields(ModalFit):
-        assert _same(getattr(new, f.name), getattr(old, f.name)), f.name
+    # the candidates as a list, and as a ShapeStack that another fit (other amplitudes, every
+    # sensor usable) used first, as the tracker keeps one per set of fit inputs (twice: what
+    # the first fit keeps in it must not change the second's result)
+    stack = ShapeStack(cands)
+    modal_fit(np.nan_to_num(c[::-1]), np.full(n, 1e-3), stack, matched)
+    for new in (modal_fit(c, s, cands, matched, **kw), modal_fit(c, s, stack, matched, **kw),
+                modal_fit(c, s, stack, matched, **kw)):
+        for f in dataclasses.fields(ModalFit):
+            assert _same(getattr(new, f.name), getattr(old, f.name)), f.name

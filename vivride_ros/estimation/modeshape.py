@@ -468,12 +468,13 @@ def over_reads(gain: complex) -> bool:
 
 
 def _ls(c: np.ndarray, s: np.ndarray, psi: np.ndarray, anti: float,
-        mask: np.ndarray | None) -> tuple[complex, float, float] | None:
+        mask: np.ndarray | None, use0: np.ndarray | None = None
+        ) -> tuple[complex, float, float] | None:
     """(q, antinode amplitude, its 1-sigma) of the weighted fit over ``mask`` (None: every
-    sensor), or None."""
-    use = np.isfinite(psi) & (np.abs(psi) >= MIN_SHAPE_FRACTION * anti)
+    sensor), or None. ``use0``: :meth:`ShapeStack.ls_use` of the shape when the caller has it."""
+    use = np.isfinite(psi) & (np.abs(psi) >= MIN_SHAPE_FRACTION * anti) if use0 is None else use0
     if mask is not None:
-        use &= mask
+        use = use & mask
     k = np.count_nonzero(use)
     if k == 0:
         return None
@@ -499,10 +500,70 @@ def _macs(shapes: np.ndarray, c: np.ndarray, mask: np.ndarray | None) -> list[fl
             for d, e, ok in zip(dots.tolist(), den.tolist(), enough.tolist())]
 
 
+class ShapeStack:
+    """Candidate shapes (:class:`ShapeCandidate`) with what :func:`modal_fit` derives from the
+    shapes alone, computed once for every fit that takes the same candidates (issue 24: the
+    tracker keeps one per set of fit inputs) instead of once per fit: the shapes stacked, and
+    over every sensor (the usual case: every sensor usable) the MACs' zeroed shapes, their
+    squared norms and sensor counts, and each shape's finite and least-squares sensors. The
+    same arrays :func:`_macs`, :func:`_ls` and the residual compute, so the same values. The
+    candidates' shapes must not change afterwards (the tracker's are read-only)."""
+
+    def __init__(self, candidates: Sequence[ShapeCandidate]) -> None:
+        self.by_index = {cand.mode_index: cand for cand in candidates}
+        self.idx = list(self.by_index)
+        self._n: int | None = None
+
+    def shapes(self, n: int) -> np.ndarray:
+        """The shapes ``(len(idx), n)`` in :attr:`idx` order (as :func:`modal_fit` stacks them),
+        and (the first time) what is derived from them alone."""
+        if self._n != n:
+            self._shapes = np.array([np.asarray(self.by_index[j].psi, dtype=float)
+                                     for j in self.idx]).reshape(len(self.idx), n)
+            inside = np.isfinite(self._shapes)  # (_macs over every sensor: mask None)
+            p = np.where(inside, self._shapes, 0.0)
+            self._macs_every = (inside, p, (p * p).sum(axis=1),
+                                inside.sum(axis=1) >= MIN_CHECK_SENSORS)
+            for a in (self._shapes, *self._macs_every):
+                a.flags.writeable = False
+            self._finite: dict[int, tuple[np.ndarray, int]] = {}
+            self._ls_use: dict[int, np.ndarray] = {}
+            self._n = n
+        return self._shapes
+
+    def macs_every(self, c: np.ndarray) -> list[float]:
+        """:func:`_macs` ``(shapes, c, None)`` (call :meth:`shapes` first)."""
+        inside, p, pp, enough = self._macs_every
+        dots = np.abs(p @ c) ** 2
+        den = pp * (inside * (np.abs(c) ** 2)).sum(axis=1)
+        return [d / e if (ok and e > 0) else math.nan
+                for d, e, ok in zip(dots.tolist(), den.tolist(), enough.tolist())]
+
+    def finite(self, j: int) -> tuple[np.ndarray, int]:
+        """(mode ``j``'s finite sensors, their count)."""
+        got = self._finite.get(j)
+        if got is None:
+            use = np.isfinite(np.asarray(self.by_index[j].psi, dtype=float))
+            use.flags.writeable = False
+            got = self._finite[j] = (use, int(use.sum()))
+        return got
+
+    def ls_use(self, j: int) -> np.ndarray:
+        """The sensors :func:`_ls` uses for mode ``j`` before any mask."""
+        got = self._ls_use.get(j)
+        if got is None:
+            cd = self.by_index[j]
+            psi = np.asarray(cd.psi, dtype=float)
+            got = np.isfinite(psi) & (np.abs(psi) >= MIN_SHAPE_FRACTION * cd.antinode_value)
+            got.flags.writeable = False
+            self._ls_use[j] = got
+        return got
+
+
 def modal_fit(
     complex_amplitude_m: np.ndarray,
     noise_std_m: FloatArray,
-    candidates: Sequence[ShapeCandidate],
+    candidates: Sequence[ShapeCandidate] | ShapeStack,
     matched: int,
     *,
     have_model: bool = True,
@@ -521,7 +582,8 @@ def modal_fit(
         complex_amplitude_m: per-sensor complex displacement amplitudes at one frequency, m,
             phases referenced to one absolute time (the measured operational deflection shape).
         noise_std_m: per-sensor 1-sigma noise of each real component of those amplitudes, m.
-        candidates: the configured modes near the frequency, their shapes at the sensors.
+        candidates: the configured modes near the frequency, their shapes at the sensors (or a
+            :class:`ShapeStack` of them, which keeps what is derived from the shapes alone).
         matched: mode index of the mode matched by frequency (must be among the candidates), or
             -1 when none.
         have_model: False when no bridge modes are configured at all (then nothing is checked
@@ -585,16 +647,18 @@ def modal_fit(
                else math.inf)
     checkable = bool(have_model and (n if every else ok.sum()) >= MIN_CHECK_SENSORS
                      and deficit <= NOISE_DEFICIT_MAX)
-    by_index = {cand.mode_index: cand for cand in candidates}
+    stack = candidates if isinstance(candidates, ShapeStack) else ShapeStack(candidates)
+    by_index = stack.by_index
     if matched >= 0 and matched not in by_index:
         raise ValueError(f"matched mode {matched} is not among the candidates")
 
-    idx = list(by_index)
-    shapes = np.array([np.asarray(by_index[j].psi, dtype=float) for j in idx]).reshape(len(idx), n)
+    idx = stack.idx
+    shapes = stack.shapes(n)
     split = t_shape is not ok and bool(left_out.any())  # usable sensors left out of the shape
     # (the MACs decide nothing unless the shape is checkable)
     whole = None if every else ok  # (the mask of every usable sensor: None when that is all)
-    macs_all = dict(zip(idx, _macs(shapes, c, whole))) if checkable else {}
+    macs_all = (dict(zip(idx, stack.macs_every(c) if every else _macs(shapes, c, whole)))
+                if checkable else {})
     macs_t = dict(zip(idx, _macs(shapes, c, t_shape))) if checkable and split else macs_all
     finite = {j: m for j, m in macs_all.items() if math.isfinite(m)}
     best = max(finite, key=lambda j: (finite[j], -j)) if finite and checkable else -1
@@ -608,17 +672,21 @@ def modal_fit(
     if matched >= 0:
         cd = by_index[matched]
         psi_m = np.asarray(cd.psi, dtype=float)
-        full = _ls(c, s, psi_m, cd.antinode_value, whole)
+        full = _ls(c, s, psi_m, cd.antinode_value, whole, stack.ls_use(matched))
         if full is not None and checkable:
-            use = np.isfinite(psi_m) if every else ok & np.isfinite(psi_m)
-            dof = int(use.sum()) - 1
+            use, count = stack.finite(matched)
+            if not every:
+                use = ok & use
+                count = int(use.sum())
+            dof = count - 1
             if dof > 0:
                 if dof + 1 == n:  # every sensor (the same values in the same order)
                     r, su = c - full[0] * psi_m, s
                 else:
                     r, su = c[use] - full[0] * psi_m[use], s[use]
                 residual = float((np.abs(r) ** 2 / (2.0 * su ** 2)).sum() / dof)
-        fit_t = _ls(c, s, psi_m, cd.antinode_value, t_shape) if split else full
+        fit_t = (_ls(c, s, psi_m, cd.antinode_value, t_shape, stack.ls_use(matched)) if split
+                 else full)
         if fit_t is not None:
             shape_amp = fit_t[1]
     no_gains = (complex(math.nan, math.nan),) * n
@@ -668,7 +736,8 @@ def modal_fit(
         for j, m_j in macs_t.items():
             if j != matched and m_j >= mac_warn:
                 cd = by_index[j]
-                fit_j = _ls(c, s, np.asarray(cd.psi, dtype=float), cd.antinode_value, t_shape)
+                fit_j = _ls(c, s, np.asarray(cd.psi, dtype=float), cd.antinode_value, t_shape,
+                            stack.ls_use(j))
                 if fit_j is not None:
                     options.append((fit_j[1], fit_j[2], floor_m, floor_std, "mode", j, -1,
                                     math.nan))

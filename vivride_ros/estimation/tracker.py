@@ -62,6 +62,7 @@ from vivride_ros.estimation.modeshape import (
     SensorFault,
     SensorFaultEvidence,
     ShapeCandidate,
+    ShapeStack,
     WaveFamily,
     as_mode,
     describe_fit,
@@ -1107,10 +1108,11 @@ class VivTracker:
 
     def _fit_inputs(self, sensors: tuple[tuple[str, float | None], ...], near: tuple[int, ...],
                     mode_index: int, with_wave: bool
-                    ) -> tuple[list[ShapeCandidate], np.ndarray, np.ndarray, WaveFamily | None]:
+                    ) -> tuple[ShapeStack, np.ndarray, np.ndarray, WaveFamily | None]:
         """What :func:`modal_fit` gets besides the amplitudes, for the sensors ``sensors`` ((id,
         configured mode shape) in amplitude order): the candidate shapes of the modes ``near``
-        (the matched one with the configured values), the sensors whose shape (and floor) the
+        (the matched one with the configured values; a
+        :class:`~vivride_ros.estimation.modeshape.ShapeStack`), the sensors whose shape (and floor) the
         diagnosed faults leave out, and the standing waves of the matched mode (``with_wave``).
         A function of its arguments and of the faults (``self._faults``, the key's last part):
         kept while those repeat (bounded: ``MAX_FIT_INPUTS`` entries, then afresh)."""
@@ -1136,7 +1138,8 @@ class VivTracker:
             self.modes[mode_index], np.array([self.sensors[sid].x_m for sid in sids]))
         if len(self._fit_cache) >= MAX_FIT_INPUTS:
             self._fit_cache.clear()
-        got = self._fit_cache[key] = (cands, bad_shape, bad_floor, wave)
+        # (stacked once: what modal_fit derives from the shapes alone is kept with them)
+        got = self._fit_cache[key] = (ShapeStack(cands), bad_shape, bad_floor, wave)
         return got
 
     def _set_faults(self, faults: dict[str, SensorFault]) -> None:
