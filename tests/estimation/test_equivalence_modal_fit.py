@@ -1,8 +1,9 @@
 """Issue 24, the modal fit's arithmetic: ``modal_fit`` (the matched shape's leave-one-out sums
 computed once for the gains and a failing shape's explanation; untrusted-sensor masks with no
 sensor in them taken as none; what is derived from the candidate shapes alone kept in a
-``ShapeStack``) against main's ``modal_fit`` at 60f4147, kept here verbatim as the
-oracle, on random inputs (Hypothesis): every field of the result equal, bit for bit (NaN alike).
+``ShapeStack``) and the fault evidence's diagnoses (the sensors with new gains diagnosed
+together) against main's ``modal_fit`` and ``_diagnose`` at 60f4147, kept here verbatim as the
+oracles, on random inputs (Hypothesis): every field of the result equal, bit for bit (NaN alike).
 The inputs reach the changed branches: a sensor with a sign or scale fault (the matched shape
 fails, the others fit it: the leave-one-out explanation and the gains), all-False and random
 untrusted masks, NaN amplitudes and noise, no matched mode."""
@@ -25,8 +26,11 @@ from vivride_ros.estimation.modeshape import (
     MIN_GAIN_SHAPE,
     MIN_GAIN_SNR,
     NOISE_DEFICIT_MAX,
+    SCALE_TOLERANCE,
     FloatArray,
     ModalFit,
+    SensorFault,
+    SensorFaultEvidence,
     ShapeCandidate,
     ShapeStack,
     WaveFamily,
@@ -38,6 +42,7 @@ from vivride_ros.estimation.modeshape import (
     over_reads,
     unshaped_sigma_m,
 )
+from vivride_ros.estimation.spectrum import median
 
 FEW = settings(max_examples=100, deadline=None)
 
@@ -302,3 +307,44 @@ def test_modal_fit_is_the_old_one(seed) -> None:
                 modal_fit(c, s, stack, matched, **kw)):
         for f in dataclasses.fields(ModalFit):
             assert _same(getattr(new, f.name), getattr(old, f.name)), f.name
+
+
+def old_diagnose(self: SensorFaultEvidence, sensor_id: str) -> SensorFault | None:
+    """SensorFaultEvidence._diagnose of 60f4147 (one sensor's gains, its own array calls)."""
+    g = self._gains.get(sensor_id)
+    if not g or len(g) < self.min_count:
+        return None
+    arr = np.array(g)
+    mag = np.abs(arr)
+    need = self.agree * len(arr)
+    med = median(mag)
+    if np.count_nonzero(arr.real < 0) >= need:
+        return SensorFault(sensor_id, "sign", median(mag[arr.real < 0]), len(arr))
+    if np.count_nonzero(mag > SCALE_TOLERANCE) >= need or \
+            np.count_nonzero(mag < 1 / SCALE_TOLERANCE) >= need:
+        return SensorFault(sensor_id, "scale", med, len(arr))
+    return None
+
+
+@FEW
+@given(seed=st.integers(0, 2**32 - 1))
+def test_fault_diagnoses_are_the_old_ones(seed) -> None:
+    """The fault evidence's diagnoses (``faults``: the sensors with new gains diagnosed together,
+    and ``diagnosis`` one by one) are the old per-sensor ones, field for field, after every
+    round of a random feed: sensors with few gains, as many as one another or not, gains
+    rolling out of a short history, signs inverted and scales off for some of them."""
+    rng = np.random.default_rng(seed)
+    ids = [f"s{i}" for i in range(int(rng.integers(1, 9)))]
+    ev = SensorFaultEvidence(history=int(rng.integers(6, 12)), min_count=int(rng.integers(1, 6)),
+                             agree=float(rng.choice([0.8, 0.6, 1.0])))
+    kind = {sid: rng.choice(["ok", "sign", "scale", "mixed"]) for sid in ids}
+    for _ in range(int(rng.integers(1, 14))):
+        for sid in ids:
+            if rng.random() < 0.8:  # (some sensors miss a round: the counts differ)
+                g = complex(rng.uniform(0.9, 1.1), rng.uniform(-0.1, 0.1))
+                k = kind[sid] if kind[sid] != "mixed" else rng.choice(["ok", "sign", "scale"])
+                g = -g if k == "sign" else g * float(rng.choice([1.6, 0.5])) if k == "scale" else g
+                ev.add(sid, g)
+        want = {sid: old_diagnose(ev, sid) for sid in ids}
+        assert ev.faults(ids) == {sid: d for sid, d in want.items() if d is not None}
+        assert all(ev.diagnosis(sid) == want[sid] for sid in ids)

@@ -890,33 +890,53 @@ class SensorFaultEvidence:
 
     def diagnosis(self, sensor_id: str) -> SensorFault | None:
         """The fault ``sensor_id``'s gains agree on, or None (computed once per new gain)."""
-        if sensor_id in self._diagnosed:
-            return self._diagnosed[sensor_id]
-        if len(self._diagnosed) >= MAX_DIAGNOSED:
-            self._diagnosed.clear()
-        d = self._diagnosed[sensor_id] = self._diagnose(sensor_id)
-        return d
+        if sensor_id not in self._diagnosed:
+            self._diagnose_new([sensor_id])
+        return self._diagnosed[sensor_id]
 
-    def _diagnose(self, sensor_id: str) -> SensorFault | None:
-        g = self._gains.get(sensor_id)
-        if not g or len(g) < self.min_count:
-            return None
-        arr = np.array(g)
-        mag = np.abs(arr)
-        need = self.agree * len(arr)
-        med = median(mag)
-        if np.count_nonzero(arr.real < 0) >= need:
-            return SensorFault(sensor_id, "sign", median(mag[arr.real < 0]), len(arr))
-        if np.count_nonzero(mag > SCALE_TOLERANCE) >= need or \
-                np.count_nonzero(mag < 1 / SCALE_TOLERANCE) >= need:
-            return SensorFault(sensor_id, "scale", med, len(arr))
-        return None
+    def _diagnose_new(self, sensor_ids: Sequence[str]) -> None:
+        """Diagnose the sensors ``sensor_ids`` (distinct, none diagnosed since its last gain)
+        into ``_diagnosed`` (bounded: cleared at ``MAX_DIAGNOSED`` entries): the sensors with
+        as many gains as one another together, as one array (issue 24: an update's VIV-sized
+        fits give every sensor a new gain, and each was diagnosed with its own array calls).
+        Row by row the same values as one sensor's alone: counts, and medians of the same
+        magnitudes (:func:`~vivride_ros.estimation.spectrum.median`)."""
+        if len(self._diagnosed) + len(sensor_ids) > MAX_DIAGNOSED:
+            self._diagnosed.clear()
+        by_count: dict[int, list[str]] = {}
+        for sid in sensor_ids:
+            g = self._gains.get(sid)
+            if not g or len(g) < self.min_count:
+                self._diagnosed[sid] = None
+            else:
+                by_count.setdefault(len(g), []).append(sid)
+        for count, sids in by_count.items():
+            arr = np.array([tuple(self._gains[sid]) for sid in sids])  # (sensors, count)
+            mag = np.abs(arr)
+            need = self.agree * count
+            neg = arr.real < 0
+            signs = np.count_nonzero(neg, axis=1).tolist()
+            high = np.count_nonzero(mag > SCALE_TOLERANCE, axis=1).tolist()
+            low = np.count_nonzero(mag < 1 / SCALE_TOLERANCE, axis=1).tolist()
+            for i, sid in enumerate(sids):
+                d = None
+                if signs[i] >= need:
+                    d = SensorFault(sid, "sign", median(mag[i][neg[i]]), count)
+                elif high[i] >= need or low[i] >= need:
+                    d = SensorFault(sid, "scale", median(mag[i]), count)
+                self._diagnosed[sid] = d
 
     def faults(self, sensor_ids: Sequence[str]) -> dict[str, SensorFault]:
-        """Every diagnosed fault among ``sensor_ids``."""
+        """Every diagnosed fault among ``sensor_ids`` (those with new gains diagnosed
+        together)."""
+        new = [sid for sid in dict.fromkeys(sensor_ids) if sid not in self._diagnosed]
+        if new:
+            self._diagnose_new(new)
         out = {}
         for sid in sensor_ids:
-            d = self.diagnosis(sid)
+            d = self._diagnosed.get(sid)
+            if d is None and sid not in self._diagnosed:  # (cleared meanwhile: bounded)
+                d = self.diagnosis(sid)
             if d is not None:
                 out[sid] = d
         return out
