@@ -468,12 +468,13 @@ def over_reads(gain: complex) -> bool:
 
 
 def _ls(c: np.ndarray, s: np.ndarray, psi: np.ndarray, anti: float,
-        mask: np.ndarray | None) -> tuple[complex, float, float] | None:
+        mask: np.ndarray | None, use0: np.ndarray | None = None
+        ) -> tuple[complex, float, float] | None:
     """(q, antinode amplitude, its 1-sigma) of the weighted fit over ``mask`` (None: every
-    sensor), or None."""
-    use = np.isfinite(psi) & (np.abs(psi) >= MIN_SHAPE_FRACTION * anti)
+    sensor), or None. ``use0``: :meth:`ShapeStack.ls_use` of the shape when the caller has it."""
+    use = np.isfinite(psi) & (np.abs(psi) >= MIN_SHAPE_FRACTION * anti) if use0 is None else use0
     if mask is not None:
-        use &= mask
+        use = use & mask
     k = np.count_nonzero(use)
     if k == 0:
         return None
@@ -499,10 +500,70 @@ def _macs(shapes: np.ndarray, c: np.ndarray, mask: np.ndarray | None) -> list[fl
             for d, e, ok in zip(dots.tolist(), den.tolist(), enough.tolist())]
 
 
+class ShapeStack:
+    """Candidate shapes (:class:`ShapeCandidate`) with what :func:`modal_fit` derives from the
+    shapes alone, computed once for every fit that takes the same candidates (issue 24: the
+    tracker keeps one per set of fit inputs) instead of once per fit: the shapes stacked, and
+    over every sensor (the usual case: every sensor usable) the MACs' zeroed shapes, their
+    squared norms and sensor counts, and each shape's finite and least-squares sensors. The
+    same arrays :func:`_macs`, :func:`_ls` and the residual compute, so the same values. The
+    candidates' shapes must not change afterwards (the tracker's are read-only)."""
+
+    def __init__(self, candidates: Sequence[ShapeCandidate]) -> None:
+        self.by_index = {cand.mode_index: cand for cand in candidates}
+        self.idx = list(self.by_index)
+        self._n: int | None = None
+
+    def shapes(self, n: int) -> np.ndarray:
+        """The shapes ``(len(idx), n)`` in :attr:`idx` order (as :func:`modal_fit` stacks them),
+        and (the first time) what is derived from them alone."""
+        if self._n != n:
+            self._shapes = np.array([np.asarray(self.by_index[j].psi, dtype=float)
+                                     for j in self.idx]).reshape(len(self.idx), n)
+            inside = np.isfinite(self._shapes)  # (_macs over every sensor: mask None)
+            p = np.where(inside, self._shapes, 0.0)
+            self._macs_every = (inside, p, (p * p).sum(axis=1),
+                                inside.sum(axis=1) >= MIN_CHECK_SENSORS)
+            for a in (self._shapes, *self._macs_every):
+                a.flags.writeable = False
+            self._finite: dict[int, tuple[np.ndarray, int]] = {}
+            self._ls_use: dict[int, np.ndarray] = {}
+            self._n = n
+        return self._shapes
+
+    def macs_every(self, c: np.ndarray) -> list[float]:
+        """:func:`_macs` ``(shapes, c, None)`` (call :meth:`shapes` first)."""
+        inside, p, pp, enough = self._macs_every
+        dots = np.abs(p @ c) ** 2
+        den = pp * (inside * (np.abs(c) ** 2)).sum(axis=1)
+        return [d / e if (ok and e > 0) else math.nan
+                for d, e, ok in zip(dots.tolist(), den.tolist(), enough.tolist())]
+
+    def finite(self, j: int) -> tuple[np.ndarray, int]:
+        """(mode ``j``'s finite sensors, their count)."""
+        got = self._finite.get(j)
+        if got is None:
+            use = np.isfinite(np.asarray(self.by_index[j].psi, dtype=float))
+            use.flags.writeable = False
+            got = self._finite[j] = (use, int(use.sum()))
+        return got
+
+    def ls_use(self, j: int) -> np.ndarray:
+        """The sensors :func:`_ls` uses for mode ``j`` before any mask."""
+        got = self._ls_use.get(j)
+        if got is None:
+            cd = self.by_index[j]
+            psi = np.asarray(cd.psi, dtype=float)
+            got = np.isfinite(psi) & (np.abs(psi) >= MIN_SHAPE_FRACTION * cd.antinode_value)
+            got.flags.writeable = False
+            self._ls_use[j] = got
+        return got
+
+
 def modal_fit(
     complex_amplitude_m: np.ndarray,
     noise_std_m: FloatArray,
-    candidates: Sequence[ShapeCandidate],
+    candidates: Sequence[ShapeCandidate] | ShapeStack,
     matched: int,
     *,
     have_model: bool = True,
@@ -521,7 +582,8 @@ def modal_fit(
         complex_amplitude_m: per-sensor complex displacement amplitudes at one frequency, m,
             phases referenced to one absolute time (the measured operational deflection shape).
         noise_std_m: per-sensor 1-sigma noise of each real component of those amplitudes, m.
-        candidates: the configured modes near the frequency, their shapes at the sensors.
+        candidates: the configured modes near the frequency, their shapes at the sensors (or a
+            :class:`ShapeStack` of them, which keeps what is derived from the shapes alone).
         matched: mode index of the mode matched by frequency (must be among the candidates), or
             -1 when none.
         have_model: False when no bridge modes are configured at all (then nothing is checked
@@ -558,11 +620,12 @@ def modal_fit(
     s = (np.maximum(s_raw, tiny) if every
          else np.where(ok, np.maximum(np.where(ok, s_raw, 1.0), tiny), 1.0))
     t_shape = t_floor = ok
-    if shape_untrusted is not None:
+    # (an untrusted mask with no sensor in it leaves ok as it is: the same values, fewer passes)
+    if shape_untrusted is not None and np.any(shape_untrusted):
         t_shape = ok & ~np.asarray(shape_untrusted, dtype=bool)
         if not t_shape.any():
             t_shape = ok
-    if floor_untrusted is not None:
+    if floor_untrusted is not None and np.any(floor_untrusted):
         t_floor = ok & ~np.asarray(floor_untrusted, dtype=bool)
         if not t_floor.any():
             t_floor = ok
@@ -584,16 +647,18 @@ def modal_fit(
                else math.inf)
     checkable = bool(have_model and (n if every else ok.sum()) >= MIN_CHECK_SENSORS
                      and deficit <= NOISE_DEFICIT_MAX)
-    by_index = {cand.mode_index: cand for cand in candidates}
+    stack = candidates if isinstance(candidates, ShapeStack) else ShapeStack(candidates)
+    by_index = stack.by_index
     if matched >= 0 and matched not in by_index:
         raise ValueError(f"matched mode {matched} is not among the candidates")
 
-    idx = list(by_index)
-    shapes = np.array([np.asarray(by_index[j].psi, dtype=float) for j in idx]).reshape(len(idx), n)
+    idx = stack.idx
+    shapes = stack.shapes(n)
     split = t_shape is not ok and bool(left_out.any())  # usable sensors left out of the shape
     # (the MACs decide nothing unless the shape is checkable)
     whole = None if every else ok  # (the mask of every usable sensor: None when that is all)
-    macs_all = dict(zip(idx, _macs(shapes, c, whole))) if checkable else {}
+    macs_all = (dict(zip(idx, stack.macs_every(c) if every else _macs(shapes, c, whole)))
+                if checkable else {})
     macs_t = dict(zip(idx, _macs(shapes, c, t_shape))) if checkable and split else macs_all
     finite = {j: m for j, m in macs_all.items() if math.isfinite(m)}
     best = max(finite, key=lambda j: (finite[j], -j)) if finite and checkable else -1
@@ -607,22 +672,33 @@ def modal_fit(
     if matched >= 0:
         cd = by_index[matched]
         psi_m = np.asarray(cd.psi, dtype=float)
-        full = _ls(c, s, psi_m, cd.antinode_value, whole)
+        full = _ls(c, s, psi_m, cd.antinode_value, whole, stack.ls_use(matched))
         if full is not None and checkable:
-            use = np.isfinite(psi_m) if every else ok & np.isfinite(psi_m)
-            dof = int(use.sum()) - 1
+            use, count = stack.finite(matched)
+            if not every:
+                use = ok & use
+                count = int(use.sum())
+            dof = count - 1
             if dof > 0:
                 if dof + 1 == n:  # every sensor (the same values in the same order)
                     r, su = c - full[0] * psi_m, s
                 else:
                     r, su = c[use] - full[0] * psi_m[use], s[use]
                 residual = float((np.abs(r) ** 2 / (2.0 * su ** 2)).sum() / dof)
-        fit_t = _ls(c, s, psi_m, cd.antinode_value, t_shape) if split else full
+        fit_t = (_ls(c, s, psi_m, cd.antinode_value, t_shape, stack.ls_use(matched)) if split
+                 else full)
         if fit_t is not None:
             shape_amp = fit_t[1]
     no_gains = (complex(math.nan, math.nan),) * n
-    gains = _gains(c, s, by_index[matched], ok) if (checkable and matched >= 0 and with_gains) \
-        else no_gains
+    # the matched shape's leave-one-out sums over every usable sensor: taken by the gains and,
+    # when no usable sensor is left out of the shape (not split: t_shape holds ok's values), by
+    # the failing shape's explanation too (the same arguments, the same values: computed once)
+    loo_ok = None
+    if checkable and matched >= 0 and with_gains:
+        loo_ok = _leave_one_out_of(by_index[matched], c, s, ok)
+        gains = _gains(c, s, by_index[matched], ok, loo_ok)
+    else:
+        gains = no_gains
 
     shape_ok = not checkable or (matched >= 0 and mac_m >= mac_warn)
     excluded = tuple(np.flatnonzero(left_out).tolist()) if split else ()
@@ -639,8 +715,9 @@ def modal_fit(
         options: list[tuple[float, float, float, float, str, int, int, float]] = []
         if matched >= 0 and int(t_shape.sum()) - 1 >= MIN_FAULT_SENSORS:
             cd = by_index[matched]
-            mac_k, q_k, std_k = _leave_one_out(np.asarray(cd.psi, dtype=float), c, s, t_shape,
-                                               cd.antinode_value)
+            if not split and loo_ok is None:
+                loo_ok = _leave_one_out_of(cd, c, s, ok)
+            mac_k, q_k, std_k = loo_ok if not split else _leave_one_out_of(cd, c, s, t_shape)
             with np.errstate(invalid="ignore"):
                 good = np.nonzero(mac_k >= MAC_GOOD)[0]
             if good.size and np.isfinite(q_k[good]).any():
@@ -650,7 +727,7 @@ def modal_fit(
                 # sensor still do: what it measures is at most the deck's motion)
                 fmask = t_floor.copy()
                 if gains is no_gains:
-                    gains = _gains(c, s, cd, ok)
+                    gains = _gains(c, s, cd, ok, loo_ok)
                 if over_reads(gains[k]):
                     fmask[k] = False
                 fl, fl_std = floor_of(fmask & ok)
@@ -659,7 +736,8 @@ def modal_fit(
         for j, m_j in macs_t.items():
             if j != matched and m_j >= mac_warn:
                 cd = by_index[j]
-                fit_j = _ls(c, s, np.asarray(cd.psi, dtype=float), cd.antinode_value, t_shape)
+                fit_j = _ls(c, s, np.asarray(cd.psi, dtype=float), cd.antinode_value, t_shape,
+                            stack.ls_use(j))
                 if fit_j is not None:
                     options.append((fit_j[1], fit_j[2], floor_m, floor_std, "mode", j, -1,
                                     math.nan))
@@ -722,16 +800,24 @@ def _leave_one_out(psi: np.ndarray, c: np.ndarray, s: np.ndarray, mask: np.ndarr
     return mac_k, q_k, std_k
 
 
-def _gains(c: np.ndarray, s: np.ndarray, cand: ShapeCandidate,
-           ok: np.ndarray) -> tuple[complex, ...]:
+def _leave_one_out_of(cand: ShapeCandidate, c: np.ndarray, s: np.ndarray, mask: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_leave_one_out` of the candidate ``cand``'s shape over the sensors ``mask``."""
+    return _leave_one_out(np.asarray(cand.psi, dtype=float), c, s, mask, cand.antinode_value)
+
+
+def _gains(c: np.ndarray, s: np.ndarray, cand: ShapeCandidate, ok: np.ndarray,
+           loo: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+           ) -> tuple[complex, ...]:
     """Per sensor ``c_k / (q_{-k} psi_k)`` where the other sensors (>= MIN_FAULT_SENSORS) fit
-    the shape with MAC >= MAC_GOOD and predict well above the noise; NaN otherwise."""
+    the shape with MAC >= MAC_GOOD and predict well above the noise; NaN otherwise. ``loo``:
+    :func:`_leave_one_out_of` ``(cand, c, s, ok)`` when the caller has it (else computed)."""
     n = c.size
     nan = complex(math.nan, math.nan)
     if int(ok.sum()) - 1 < MIN_FAULT_SENSORS:
         return tuple(nan for _ in range(n))
     psi = np.asarray(cand.psi, dtype=float)
-    mac_k, q_k, _ = _leave_one_out(psi, c, s, ok, cand.antinode_value)
+    mac_k, q_k, _ = loo if loo is not None else _leave_one_out_of(cand, c, s, ok)
     with np.errstate(invalid="ignore"):
         pred = q_k * np.where(np.isfinite(psi), psi, 0.0)
         measurable = (ok & (np.abs(psi) >= MIN_GAIN_SHAPE * cand.antinode_value)
@@ -804,33 +890,53 @@ class SensorFaultEvidence:
 
     def diagnosis(self, sensor_id: str) -> SensorFault | None:
         """The fault ``sensor_id``'s gains agree on, or None (computed once per new gain)."""
-        if sensor_id in self._diagnosed:
-            return self._diagnosed[sensor_id]
-        if len(self._diagnosed) >= MAX_DIAGNOSED:
-            self._diagnosed.clear()
-        d = self._diagnosed[sensor_id] = self._diagnose(sensor_id)
-        return d
+        if sensor_id not in self._diagnosed:
+            self._diagnose_new([sensor_id])
+        return self._diagnosed[sensor_id]
 
-    def _diagnose(self, sensor_id: str) -> SensorFault | None:
-        g = self._gains.get(sensor_id)
-        if not g or len(g) < self.min_count:
-            return None
-        arr = np.array(g)
-        mag = np.abs(arr)
-        need = self.agree * len(arr)
-        med = median(mag)
-        if np.count_nonzero(arr.real < 0) >= need:
-            return SensorFault(sensor_id, "sign", median(mag[arr.real < 0]), len(arr))
-        if np.count_nonzero(mag > SCALE_TOLERANCE) >= need or \
-                np.count_nonzero(mag < 1 / SCALE_TOLERANCE) >= need:
-            return SensorFault(sensor_id, "scale", med, len(arr))
-        return None
+    def _diagnose_new(self, sensor_ids: Sequence[str]) -> None:
+        """Diagnose the sensors ``sensor_ids`` (distinct, none diagnosed since its last gain)
+        into ``_diagnosed`` (bounded: cleared at ``MAX_DIAGNOSED`` entries): the sensors with
+        as many gains as one another together, as one array (issue 24: an update's VIV-sized
+        fits give every sensor a new gain, and each was diagnosed with its own array calls).
+        Row by row the same values as one sensor's alone: counts, and medians of the same
+        magnitudes (:func:`~vivride_ros.estimation.spectrum.median`)."""
+        if len(self._diagnosed) + len(sensor_ids) > MAX_DIAGNOSED:
+            self._diagnosed.clear()
+        by_count: dict[int, list[str]] = {}
+        for sid in sensor_ids:
+            g = self._gains.get(sid)
+            if not g or len(g) < self.min_count:
+                self._diagnosed[sid] = None
+            else:
+                by_count.setdefault(len(g), []).append(sid)
+        for count, sids in by_count.items():
+            arr = np.array([tuple(self._gains[sid]) for sid in sids])  # (sensors, count)
+            mag = np.abs(arr)
+            need = self.agree * count
+            neg = arr.real < 0
+            signs = np.count_nonzero(neg, axis=1).tolist()
+            high = np.count_nonzero(mag > SCALE_TOLERANCE, axis=1).tolist()
+            low = np.count_nonzero(mag < 1 / SCALE_TOLERANCE, axis=1).tolist()
+            for i, sid in enumerate(sids):
+                d = None
+                if signs[i] >= need:
+                    d = SensorFault(sid, "sign", median(mag[i][neg[i]]), count)
+                elif high[i] >= need or low[i] >= need:
+                    d = SensorFault(sid, "scale", median(mag[i]), count)
+                self._diagnosed[sid] = d
 
     def faults(self, sensor_ids: Sequence[str]) -> dict[str, SensorFault]:
-        """Every diagnosed fault among ``sensor_ids``."""
+        """Every diagnosed fault among ``sensor_ids`` (those with new gains diagnosed
+        together)."""
+        new = [sid for sid in dict.fromkeys(sensor_ids) if sid not in self._diagnosed]
+        if new:
+            self._diagnose_new(new)
         out = {}
         for sid in sensor_ids:
-            d = self.diagnosis(sid)
+            d = self._diagnosed.get(sid)
+            if d is None and sid not in self._diagnosed:  # (cleared meanwhile: bounded)
+                d = self.diagnosis(sid)
             if d is not None:
                 out[sid] = d
         return out
