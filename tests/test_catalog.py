@@ -1034,3 +1034,31 @@ def test_the_catalogue_reads_as_much_history_as_the_span_evidence_needs():
         f = 0.33
         want = p.onset_min_s + max(slow, floor) / (2 * math.pi * f * p.damping_ratio_min) + p.window_s
         assert EventTracks(p).history_span_s(f) == pytest.approx(want, rel=1e-12)
+
+
+def test_the_catalogue_reads_as_much_history_as_the_wind_prior_lengthens():
+    """Under a persistence prior that lengthens the persistence (the wind's storm prior, time
+    scale 2) the tracker keeps and reads 2 slowest spans plus a window of a track's history, so
+    a slice's look-back (EventTracks.history_from_s, from the update's prior for the track's
+    mode) reaches as far: closed form t - (2 (onset_min_s + max(taus) / (2 pi f zeta_min)) +
+    window_s), also for a track above amplitude_on_m but below the fast amplitude the prior
+    scales (2 amplitude_on_m); a prior that shortens it (a watch, 0.25) and none read one span."""
+    from types import SimpleNamespace as NS
+
+    from vivride_ros.catalog.steps import EventTracks
+    from vivride_ros.estimation.evidence import PersistencePrior, PersistenceScale
+    from vivride_ros.estimation.params import TrackerParams
+    from vivride_ros.estimation.tracker import TrackState
+
+    p, f, t = TrackerParams(), 0.33, 1.0e6
+    span = p.onset_min_s + max(p.persistence_slow_tau, p.span_min_tau) / (
+        2 * math.pi * f * p.damping_ratio_min)
+    storm = PersistencePrior({0: PersistenceScale(2.0, 2.0)})
+    for prior, k, a in ((storm, 2.0, 0.2), (storm, 2.0, 1.5),
+                        (PersistencePrior({0: PersistenceScale(0.25)}), 1.0, 0.2), (None, 1.0, 0.2)):
+        ev = EventTracks(p)
+        tr = NS(track_id=1, last_seen_s=t, amplitude_m=a * p.amplitude_on_m, frequency_hz=f,
+                state=TrackState.ONSET, state_name="ONSET", bridge_mode_index=0, evidence=None)
+        ev.step(NS(full_update=True, time_s=t, tracks=[tr],
+                   wind=None if prior is None else NS(prior=prior)))
+        assert ev.history_from_s == pytest.approx(t - (k * span + p.window_s), abs=1e-6)

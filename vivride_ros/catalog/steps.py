@@ -22,11 +22,14 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from ..estimation.evidence import amplitude_gate_m
+from ..estimation.evidence import PersistenceScale, amplitude_gate_m
 from ..estimation.params import MAX_HISTORY_S, TrackerParams
 from ..estimation.tracker import TrackState
 from ..pipeline import PipelineOutput
 from ..wind.tables import update_columns
+
+#: The scale of a track without a persistence prior.
+_NO_PRIOR = PersistenceScale()
 
 
 def _dominant(out: PipelineOutput) -> Any:
@@ -120,6 +123,8 @@ class EventTracks:
         if self._first_update_s is None:
             self._first_update_s = t
         present = {tr.track_id for tr in out.tracks}
+        # the persistence prior the tracker's decisions of this update used (the wind's)
+        prior = out.wind.prior if out.wind is not None else None
         for d in (self._since, self._open, self._seen):
             for tid in [k for k in d if k not in present]:
                 del d[tid]  # (a track is dropped only when quiet and unseen)
@@ -139,8 +144,12 @@ class EventTracks:
                 self._since.pop(tid, None)
             if tid in rank:
                 self._open[tid] = (self._since.get(tid, t), t, rank[tid])
-            if keep and tr.state != TrackState.QUIET and tr.amplitude_m < self.amplitude_m:
-                self._check_history(tr, t)  # (below amplitude_on_m its release reads history)
+            if keep and tr.state != TrackState.QUIET:
+                # (below the fast amplitude, amplitude_on_m as the update's prior scales it, its
+                # decisions read history: as far back as the prior lengthens the span)
+                sc = _NO_PRIOR if prior is None else prior.scale(int(tr.bridge_mode_index))
+                if tr.amplitude_m < self.amplitude_m * sc.amplitude_scale:
+                    self._check_history(tr, t, sc.time_scale)
             ev = self._open.get(tid)
             if ev is None:
                 continue
@@ -153,24 +162,25 @@ class EventTracks:
             if tr.state == TrackState.QUIET and not above:
                 del self._open[tid]  # back in QUIET and below the gate: the event is over
 
-    def history_span_s(self, frequency_hz: float) -> float:
+    def history_span_s(self, frequency_hz: float, time_scale: float = 1.0) -> float:
         """How far back the tracker's decisions for an active track at ``frequency_hz`` read its
-        history: the slowest persistence span (:meth:`~vivride_ros.estimation.params.
-        TrackerParams.slow_span_s`, the tracker's own) plus one window, at most the history the
-        tracker keeps (``MAX_HISTORY_S``), s."""
-        p = self.params
+        history at an update whose persistence prior scales the track's persistence time by
+        ``time_scale`` (the wind prior; 1: none): the history the tracker keeps
+        (:meth:`~vivride_ros.estimation.params.TrackerParams.history_keep_s`, the tracker's
+        own: the slowest span, lengthened by the prior, plus one window, at most
+        ``MAX_HISTORY_S``), s."""
         if not (math.isfinite(frequency_hz) and frequency_hz > 0):
             return MAX_HISTORY_S
-        return min(p.slow_span_s(frequency_hz) + p.window_s, MAX_HISTORY_S)
+        return self.params.history_keep_s(frequency_hz, time_scale)
 
-    def _check_history(self, track: Any, time_s: float) -> None:
+    def _check_history(self, track: Any, time_s: float, time_scale: float = 1.0) -> None:
         """Note the time an active track's decisions read history from when this replay may
-        not hold it (see the class)."""
+        not hold it (see the class; ``time_scale``: the update's prior for the track's mode)."""
         seen = self._seen.get(track.track_id)
         assert self._first_update_s is not None
         if seen is None or seen > self._first_update_s + self._lead_s:
             return  # (observed from after this replay began: the sequential replay saw no more)
-        need = time_s - self.history_span_s(track.frequency_hz)
+        need = time_s - self.history_span_s(track.frequency_hz, time_scale)
         if need < seen and (self.history_from_s is None or need < self.history_from_s):
             self.history_from_s = need
 

@@ -292,3 +292,14 @@ class TrackerParams:
         track's history."""
         return self.onset_min_s + max(self.persistence_slow_tau, self.span_min_tau) \
             * correlation_time_s(frequency_hz, self.damping_ratio_min)
+
+    def history_keep_s(self, frequency_hz: float, time_scale: float = 1.0) -> float:
+        """How long a track's history at ``frequency_hz`` is kept, s, and so how far back the
+        decisions of an update may read it: one window beyond the slowest span
+        (:meth:`slow_span_s`) lengthened by the update's prior (``time_scale``, a
+        :class:`~vivride_ros.estimation.evidence.PersistenceScale`'s ``time_scale``; a shorter
+        one keeps the span of none), at most ``MAX_HISTORY_S`` (the span is measured from an
+        entry's time). The one formula of the tracker's history and the catalogue's look-back
+        (``catalog.steps.EventTracks.history_span_s``)."""
+        return min(max(time_scale, 1.0) * self.slow_span_s(frequency_hz) + self.window_s,
+                   MAX_HISTORY_S)

@@ -1264,9 +1264,8 @@ class VivTracker:
             tr.hist.append(*entry)
         # one window beyond the slowest span (a prior's longer one): the span is measured from
         # an entry's time
-        keep_s = min(max(self._scale(tr).time_scale, 1.0) * p.slow_span_s(tr.f) + p.window_s,
-                     MAX_HISTORY_S)
-        tr.hist.prune(now_s, keep_s, MAX_HISTORY_ENTRIES)
+        tr.hist.prune(now_s, p.history_keep_s(tr.f, self._scale(tr).time_scale),
+                      MAX_HISTORY_ENTRIES)
 
     def _new_segment(self, tr: _Track) -> bool:
         """This update starts a new segment of ``tr``'s history (:meth:`_record`): none yet,
