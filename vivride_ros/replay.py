@@ -337,8 +337,9 @@ class _Run:
         """A step of the schedule at ``t`` (``full``: a full update, else a tick)."""
         self.feed_vectors()
         # (the wind branch takes the set-aside messages at its update: side_source; here only
-        # when they pile up, which bounds them)
-        if self.side is not None and self.side.held > SIDE_MAX_HELD:
+        # when they pile up, which bounds them; the exact count only past its cheap bound)
+        side = self.side
+        if side is not None and side.held_at_most > SIDE_MAX_HELD and side.held > SIDE_MAX_HELD:
             self.take_side()
         out = self.pipe.step(t) if full else self.pipe.tick(t)
         if out is None:  # a safety step with nothing near a limit

@@ -5,7 +5,8 @@ object per message, log times checked for order and sorted only when they are no
 chunk message by message. Oracle: ``read_messages`` without anything set aside (every message an
 object, the per-message path): at every point of the stream ``SideMessages.take`` must give
 exactly the side topics' messages that came before the message being yielded, in stream order,
-and the other messages must come as that reader gives them. Files are small (a few hundred
+and the other messages must come as that reader gives them; ``SideMessages.held_at_most`` (the
+replay's cheap bound) is never below ``held``. Files are small (a few hundred
 bytes per chunk) and uncompressed or zstd; hostile cases drawn by Hypothesis: log times out of
 order and tied across topics, chunks overlapping in log time, a topic on two channels, a side
 topic whose messages change length, a damaged chunk.
@@ -84,6 +85,7 @@ def _check(path: Path, takes: list[bool]) -> int:
             assert all(m.topic == MAIN for m in batch)
             at = mains[len(got_main)]  # (the stream position of the item's first message)
             got_main.extend(batch)
+            assert side.held <= side.held_at_most  # (the replay's cheap bound of what is held)
             if takes[n % len(takes)]:
                 for topic, runs in side.take().items():
                     taken[topic].extend(_flat(runs))
@@ -94,6 +96,7 @@ def _check(path: Path, takes: list[bool]) -> int:
     finally:
         ms.parse_split = real
     held = side.held
+    assert held <= side.held_at_most
     for topic, runs in side.take().items():
         taken[topic].extend(_flat(runs))
     assert got_main == [want[i] for i in mains]

@@ -441,6 +441,9 @@ class SideMessages:
         self._chunk: ms.SplitMessages | None = None
         self._it: Any = None
         self._moved: dict[str, int] = {}
+        #: messages given so far (an open chunk's counted whole; the single ones when they move
+        #: into the pieces): with ``count`` and the single ones, a bound of :attr:`held`
+        self._given = 0
 
     def open_chunk(self, chunk: ms.SplitMessages, it: Any) -> None:
         """A chunk whose messages of these topics came as arrays (``chunk.side``, by topic);
@@ -449,6 +452,7 @@ class SideMessages:
         for topic in chunk.side:
             self._singles(topic)
         self._chunk, self._it, self._moved = chunk, it, dict.fromkeys(chunk.side, 0)
+        self._given += chunk.side_count()
 
     def close_chunk(self) -> None:
         """The chunk read to its end: all its messages of these topics came."""
@@ -494,6 +498,7 @@ class SideMessages:
         if self.times[topic]:
             self._pieces[topic].append((np.array(self.times[topic], dtype=np.int64),
                                         self.datas[topic]))
+            self._given += len(self.times[topic])
             self.times[topic], self.datas[topic] = [], []
 
     def _close(self, topic: str) -> None:
@@ -521,6 +526,7 @@ class SideMessages:
         """A :class:`MessageBatch`'s messages (after the single ones before it)."""
         self._close(topic)
         self._runs[topic].append((log_time_ns, rows))
+        self._given += len(log_time_ns)
 
     @property
     def pending(self) -> bool:
@@ -535,6 +541,12 @@ class SideMessages:
                 + sum(len(lt) for runs in self._runs.values() for lt, _ in runs)
                 + sum(len(lt) for runs in self._pieces.values() for lt, _ in runs)
                 + self._available())
+
+    @property
+    def held_at_most(self) -> int:
+        """A bound of :attr:`held` in O(topics) (every message given and not taken yet, an open
+        chunk's counted whole: :attr:`held` walks the runs and the chunk's position)."""
+        return self._given + sum(map(len, self.times.values())) - self.count
 
     def take(self) -> dict[str, list[tuple[np.ndarray, Any]]]:
         """The messages set aside since the last call, in stream order per topic: topic -> runs
