@@ -207,8 +207,10 @@ def decompose_child(bag: str, plain: str, wind: str, inner: int) -> None:
     reading (the recording read with the anemometer topics set aside, less it read without
     them: short reads, alternating), and the wind branch's own calls inside a replay
     (taking the set-aside runs, decoding and judging them, the statistics and the watch),
-    timed around each call; against the replay without anemometers. On a loaded machine the
-    difference of two whole replays drowns in the load; these pieces do not."""
+    timed around each call, and the replay's check at every step of how many messages the
+    reader holds back (``SideMessages.held``); against the replay without anemometers. On a
+    loaded machine the difference of two whole replays drowns in the load; these pieces do
+    not."""
     from vivride_ros.bag.mcap_io import SideMessages, read_batches
     from vivride_ros.replay import replay, replay_runtime
     from vivride_ros.settings import load_node_yaml
@@ -228,7 +230,28 @@ def decompose_child(bag: str, plain: str, wind: str, inner: int) -> None:
                 side.take()
             read[name] = min(read[name], pt() - c)
     replay_cpu = math.inf
-    branch = math.inf
+    branch = held = math.inf
+    spent = [0.0, 0.0]  # (the wind branch's calls, the replay's check of what is held back)
+    depth = [0]
+
+    def timed(fn, k=0):  # noqa: ANN001, ANN202
+        def run(*a, **kw):  # noqa: ANN002, ANN003, ANN202
+            if depth[0]:  # (a call inside a timed one: counted once)
+                return fn(*a, **kw)
+            depth[0] += 1
+            c0 = pt()
+            try:
+                return fn(*a, **kw)
+            finally:
+                spent[k] += pt() - c0
+                depth[0] -= 1
+        return run
+
+    # the replay's check at every step of what the reader holds back (properties)
+    for name in ("held", "held_at_most"):
+        prop = getattr(SideMessages, name, None)
+        if isinstance(prop, property):
+            setattr(SideMessages, name, property(timed(prop.fget, 1)))
     for _ in range(inner):
         settings = load_node_yaml(None, {"sensors_file": plain})
         c = pt()
@@ -237,30 +260,16 @@ def decompose_child(bag: str, plain: str, wind: str, inner: int) -> None:
         settings = load_node_yaml(None, {"sensors_file": wind})
         rt = replay_runtime(settings)
         pipe, mon = rt.pipeline, rt.pipeline.wind
-        spent = [0.0]
-        depth = [0]
-
-        def timed(fn):  # noqa: ANN001, ANN202
-            def run(*a, **k):  # noqa: ANN002, ANN003, ANN202
-                if depth[0]:  # (a call inside a timed one: counted once)
-                    return fn(*a, **k)
-                depth[0] += 1
-                c0 = pt()
-                try:
-                    return fn(*a, **k)
-                finally:
-                    spent[0] += pt() - c0
-                    depth[0] -= 1
-            return run
-
+        spent[:] = [0.0, 0.0]
         pipe.add_serialized_wind_batch = timed(pipe.add_serialized_wind_batch)
         pipe.add_serialized_wind = timed(pipe.add_serialized_wind)
         mon.update = timed(mon.update)
         mon.events = timed(mon.events)
         replay(bag, settings, runtime=rt)
         branch = min(branch, spent[0])
+        held = min(held, spent[1])
     print(json.dumps({"replay_without_s": replay_cpu, "read_without_s": read["without"],
-                      "read_with_s": read["with"], "branch_s": branch}))
+                      "read_with_s": read["with"], "branch_s": branch, "held_s": held}))
 
 
 def branch_child(repeat: int) -> None:
@@ -365,10 +374,11 @@ def decompose(minutes: float, inner: int, tmp: Path, other: Path | None = None,
         d = got[code]
         label = "this" if path is None else f"{Path(path).name} (--compare-with)"
         reading = d["read_with_s"] - d["read_without_s"]
-        total = reading + d["branch_s"]
+        total = reading + d["branch_s"] + d["held_s"]
         print(f"  {label:<24} replay without {d['replay_without_s']:.3f} s CPU; reading "
               f"{reading * 1e3:.0f} ms ({d['read_without_s']:.3f} -> {d['read_with_s']:.3f} s) "
-              f"+ the wind branch {d['branch_s'] * 1e3:.0f} ms = {total * 1e3:.0f} ms, "
+              f"+ the wind branch {d['branch_s'] * 1e3:.0f} ms + the held-back check "
+              f"{d['held_s'] * 1e3:.1f} ms = {total * 1e3:.0f} ms, "
               f"{100 * total / d['replay_without_s']:+.1f} %")
 
 

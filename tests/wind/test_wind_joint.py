@@ -198,3 +198,19 @@ def test_a_late_first_message_is_judged_on_its_own() -> None:
         [(a.values, a.window) for r in new for a in r.anemometers]
     b = mon.input.anemometers["b"].counters
     assert (b.out_of_order, b.samples, b.messages) == (1, 80, 81)
+
+
+def test_a_component_alone_out_of_bounds_is_judged_on_its_own() -> None:
+    """Runs clean but for one component, implausible (150 m/s) in one and not finite (NaN, then
+    -inf) in others, each the only fault of its run: the joint path's test of the extremes sends
+    each run to the per-message rules, and gives what each anemometer on its own gives (those
+    samples counted implausible and dropped)."""
+    bad = {3 * 20 + 1: 150.0, 3 * 90 + 2: math.nan, 3 * 150: -math.inf}
+    msgs = [(IDS[i % 3], _cdr(b"anemo_" + IDS[i % 3].encode(), T0 + 0.25 * (i // 3),
+                              (bad.get(i, 7.0), 1.0, 0.1)), T0 + 0.25 * (i // 3) + 0.05)
+            for i in range(900)]
+    (old, _), (new, mon) = (_feed(msgs, [], path, True) for path in (False, True))
+    assert [(a.values, a.window) for r in old for a in r.anemometers] == \
+        [(a.values, a.window) for r in new for a in r.anemometers]
+    assert [mon.input.anemometers[a].counters.implausible for a in IDS] == [1, 1, 1]
+    assert mon.clean_flushes > 0
