@@ -84,8 +84,10 @@ class EventTracks:
     :attr:`history_from_s`: a replay begun after the archive's start holds less of a track's
     history than the sequential replay when the track was already observed when the replay
     began; below ``amplitude_on_m`` the tracker keeps or releases an event on the coherence of
-    up to :meth:`history_span_s` of it (23 min at 0.197 Hz, longer than a warm-up). So at every
-    kept full update, for every track out of QUIET and below ``amplitude_on_m`` whose run of
+    up to :meth:`history_span_s` of it (23 min at 0.197 Hz, longer than a warm-up; longer again
+    where the update's persistence prior, the wind's, lengthens the persistence). So at every
+    kept full update, for every track out of QUIET and below ``amplitude_on_m`` (times the
+    prior's amplitude scale for its mode) whose run of
     observations began with this replay (within one window and two updates of its first
     update) and whose span reaches back beyond that run, the earliest time the span reaches is
     noted: the catalogue runs the slice on from a replay begun before it
