@@ -143,7 +143,7 @@ def _buffeting(settings, seed: int, n: int, rms_m: float):  # noqa: ANN001, ANN2
     """The estimator tests' stream (``n`` samples at 10 Hz drawn, ``rms_m`` per mode, 2 sensors
     at 425 and 850 m of 1700 m): (its truth oracle, ``outputs(n_run)``: the whole pipeline fed
     the first ``n_run`` samples block by block, a generator of (step time s, output or None),
-    the pipeline)."""
+    the pipeline; ``first``: the first sample fed, a start inside the stream)."""
     from vivride_ros.comfort.bridge import load_bridge
     from vivride_ros.estimation import SensorConfig
     from vivride_ros.estimation.simulate import deck_ambient_truth, sine_modes
@@ -160,14 +160,28 @@ def _buffeting(settings, seed: int, n: int, rms_m: float):  # noqa: ANN001, ANN2
     sched = StepSchedule(settings["safety_period_s"])
     oracle = CrossingOracle(env, fs, FREQS, comfort, cfg)
 
-    def outputs(n_run: int = n):  # noqa: ANN202
-        for i in range(0, n_run, int(fs)):
+    def outputs(n_run: int = n, first: int = 0):  # noqa: ANN202
+        for i in range(first, n_run, int(fs)):
             for s, a in zip(sensors, sig):
                 pipe.add_block(s.id, i / fs, fs, a[i:i + int(fs)])
             for ts in sched.advance(i / fs + 0.9):
                 yield ts, pipe.tick(ts)
 
     return oracle, outputs, pipe
+
+
+def test_a_quiet_track_at_15_mm_does_not_close_on_another_mode_its_hinged_fit_reads(settings) -> None:
+    """15 mm rms per mode (seed 11), entered at 3620 s: at 3738 s a quiet 0.383 Hz track's
+    motion grows at its antinode sensor, where the 0.557 Hz mode (left to the 0.499 Hz
+    neighbour's regressor, a cycle from it) also grows. The closure's hinged fit held no
+    regressor for it and read 0.086 m, A + 2 sigma 0.110 m against 0.105 m (CLOSURE), for a
+    true envelope of 0.42 of 0.04/f. Oracle: the true modal envelopes (no CLOSURE the truth
+    does not found, :class:`CrossingOracle`); the 2 h streams in bench/bench_decision.py."""
+    oracle, outputs, _ = _buffeting(settings, 11, int(2.0 * 3600 * 10.0), 0.015)
+    closed = [ts for ts, out in outputs(int(3745 * 10.0), first=int(3620 * 10.0))
+              if out is not None and out.advisory is not None
+              and out.advisory.level.name == "CLOSURE"]
+    assert not [ts for ts in closed if not oracle.closure_founded(ts)], closed
 
 
 def test_two_hours_of_buffeting_traffic_and_faults_restrict_only_where_the_truth_founds_it(settings) -> None:

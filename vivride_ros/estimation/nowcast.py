@@ -112,6 +112,9 @@ from vivride_ros.estimation.tracker import (
 LEAK_TOL_M = 0.001
 #: Two tones with amplitude trends need this many cycles between them over the support.
 RESOLVE_CYCLES = 2.0
+#: At most this many components the hinged fit holds besides its fit's neighbours
+#: (:meth:`Nowcaster._onset_neighbours`).
+MAX_ONSET_EXTRA = 2
 #: The support is lengthened for a neighbour only when its leak could exceed this fraction of
 #: the component's smallest limit (smaller leaks are in the 1-sigma; a longer support lags a
 #: fast onset).
@@ -334,6 +337,9 @@ class _Fit:
     regressor_hz: float = math.nan  # the frequency the design fits for the component
     close: CloseModes = field(default_factory=lambda: CloseModes())
     omegas: tuple[float, ...] = ()  # the design's regressors, rad/s (a clipped sensor's refit)
+    #: the hinged fit's regressors, rad/s (``omegas`` and :meth:`Nowcaster._onset_neighbours`';
+    #: empty: ``omegas``)
+    onset_omegas: tuple[float, ...] = ()
 
 
 @dataclass
@@ -866,6 +872,9 @@ class Nowcaster:
             omegas = (2 * math.pi * hz[i],
                       *(2 * math.pi * self._neighbour_hz(comps[j], t) for j in neighbours))
             handled = [comps[j].key for j in (*regs, *absorbed)]
+            extra = self._onset_neighbours(i, t, neighbours, absorbed)
+            onset_omegas = (*omegas, *(2 * math.pi * self._neighbour_hz(comps[j], t)
+                                       for j in extra)) if extra else ()
             for fsd in rates:
                 n = int(round(t * fsd))
                 key = (n, fsd, t, omegas, close.steady)
@@ -874,11 +883,45 @@ class Nowcaster:
                     design = self._designs[key] = _Design(_design(n, fsd, omegas, t,
                                                                   close.steady))
                 fit = _Fit(i, n, fsd, t, design.rows, regressor_hz=hz[i], close=close,
-                           omegas=omegas)
+                           omegas=omegas, onset_omegas=onset_omegas)
                 for gi, g in enumerate(self._noise_groups):
                     if g.fsd == fsd and g.n >= n:
                         fit.var.update(zip(g.sids, self._group_variance(design, gi, g, handled).T))
                 self._fits.append(fit)
+
+    def _onset_neighbours(self, i: int, t: float, neighbours: Sequence[int],
+                          absorbed: Sequence[int]) -> list[int]:
+        """The components the hinged fit of component ``i`` (:meth:`_refit_onset`) holds
+        besides its fit's ``neighbours``: those of another bridge mode, ``RESOLVE_CYCLES`` from
+        ``i`` over the support ``t``, that :meth:`_support_and_neighbours` left to a fitted
+        neighbour's regressor as the same motion (``absorbed``) although they are of another
+        mode than every neighbour within ``RESOLVE_CYCLES`` of them and
+        ``JOINT_TREND_MIN_CYCLES`` from every regressor (at most ``MAX_ONSET_EXTRA``).
+
+        The hinge's end is a line over the ramp alone (``-u_h`` of the support): over that
+        shorter span a tone a few cycles away over the support is one or two cycles away, and
+        the end of a line reads it nearly whole (the endpoint filter's response to a tone 1.0
+        cycle off is 0.95). A regressor with a trend does not take out another bridge mode that
+        turns a cycle against it (the part of it left is 0.84 at 1 cycle), so such a motion,
+        a small leak of the line's, went into the hinge's end: 15 mm buffeting, 2 h, seed 11,
+        0.557 Hz left to the 0.499 Hz regressor in the fit of 0.383 Hz put 0.019 m into the
+        line's 0.047 m and 0.060 m into the hinge's 0.090 m, whose A + 2 sigma closed the
+        bridge on a true 0.026 m. The line's fit (comfort's amplitude of now) keeps its plan."""
+        comps = self.components
+        regs = [comps[j] for j in (i, *neighbours)]
+        out: list[int] = []
+        for j in absorbed:
+            o = comps[j]
+            if (len(out) >= MAX_ONSET_EXTRA or o.mode_index < 0 or not self._distinct_modes(i, j)
+                    or abs(o.frequency_hz - comps[i].frequency_hz) * t < RESOLVE_CYCLES - 1e-9):
+                continue
+            near = [r for r in (*regs, *(comps[k] for k in out))
+                    if abs(r.frequency_hz - o.frequency_hz) * t < RESOLVE_CYCLES - 1e-9]
+            if any(r.mode_index == o.mode_index or abs(r.frequency_hz - o.frequency_hz) * t
+                   < JOINT_TREND_MIN_CYCLES - 1e-9 for r in near):
+                continue
+            out.append(j)
+        return out
 
     def _group_variance(self, design: _Design, gi: int, group: NoiseGroup,
                         handled: Collection[int]) -> np.ndarray:
@@ -1173,18 +1216,25 @@ class Nowcaster:
         if not (rate > GROWTH_SIGMA * rate_std
                 and acc[j] / rate < ONSET_MAX_AGE_SUPPORTS * fit.support_s):
             return None
-        key = (fit.n, fit.fsd, fit.support_s, fit.omegas, fit.close.steady)
-        design = self._onset_designs.get(key)
-        if design is None:
+        omegas = fit.onset_omegas or fit.omegas
+        key = (fit.n, fit.fsd, fit.support_s, omegas, fit.close.steady)
+        got_design = self._onset_designs.get(key)
+        if got_design is None:
             if len(self._onset_designs) > 32:
                 self._onset_designs.clear()
-            design = self._onset_designs[key] = design_matrix(
-                fit.n, fit.fsd, fit.omegas, fit.support_s, fit.close.steady)
+            design = design_matrix(fit.n, fit.fsd, omegas, fit.support_s, fit.close.steady)
+            # the line's white-noise variance with the extra regressors over the fit's own
+            # (``var`` is the fit's: its noise spectrum through its rows)
+            more = np.ones(4) if omegas == fit.omegas else (
+                np.sum(_design(fit.n, fit.fsd, omegas, fit.support_s, fit.close.steady) ** 2,
+                       axis=1) / np.maximum(np.sum(fit.rows ** 2, axis=1), 1e-300))
+            got_design = self._onset_designs[key] = (design, np.maximum(more, 1.0))
+        design, more = got_design
         got = onset_fit(design, x)
         if got is None:
             return None
         per_s = np.array([1.0, 1.0, fit.support_s, fit.support_s])
-        return got.beta / per_s, var * got.var_ratio, -got.u_h * fit.support_s
+        return got.beta / per_s, var * got.var_ratio * more, -got.u_h * fit.support_s
 
     def _for_closure(self, r: ComponentNow, hinged: ComponentNow | None,
                      onset_s: float) -> ComponentNow:
