@@ -118,6 +118,9 @@ from vivride_ros.estimation.tracker import (
 LEAK_TOL_M = 0.001
 #: Two tones with amplitude trends need this many cycles between them over the support.
 RESOLVE_CYCLES = 2.0
+#: At most this many components the hinged fit holds besides its fit's neighbours
+#: (:meth:`Nowcaster._onset_neighbours`).
+MAX_ONSET_EXTRA = 2
 #: The support is lengthened for a neighbour only when its leak could exceed this fraction of
 #: the component's smallest limit (smaller leaks are in the 1-sigma; a longer support lags a
 #: fast onset).
@@ -351,6 +354,9 @@ class _Fit:
     var_rows: dict[tuple[str, ...], np.ndarray] = field(default_factory=dict)
     #: the band estimator's (rows, noise ratio, bins) (:meth:`Nowcaster._band_rows`), once known
     band: tuple[np.ndarray, float, tuple[int, ...]] | None = None
+    #: the hinged fit's regressors, rad/s (``omegas`` and :meth:`Nowcaster._onset_neighbours`';
+    #: empty: ``omegas``)
+    onset_omegas: tuple[float, ...] = ()
 
     def stacked_var(self, sids: tuple[str, ...]) -> np.ndarray:
         """``var`` of the sensors ``sids`` as rows (sensors, 4), kept for the next steps."""
@@ -362,9 +368,12 @@ class _Fit:
         return got
 
 
-#: At most this many designs keep their full matrix (:attr:`_Design.matrix`, for the onset
-#: refits: ``n x (4 k + 2)`` floats each, ~0.2 MB at 60 s x 20 Hz and five regressors).
+#: At most this many designs keep full matrices (:attr:`_Design.matrices`, for the onset
+#: refits: ``n x (4 k + 2)`` floats each, ~0.2 MB at 60 s x 20 Hz and five regressors) ...
 MAX_DESIGN_MATRICES = 32
+#: ... each at most this many (its own regressors, and with other modes' beside them:
+#: :meth:`Nowcaster._onset_neighbours`)
+MAX_ONSET_DESIGNS = 3
 
 #: At most this many start bands are cached (:meth:`Nowcaster._band_rows` over all the data
 #: since a start: ``2 (2 k + 1) x n`` floats each, the span fixed between refreshes).
@@ -386,8 +395,10 @@ class _Design:
     #: band bins -> (the band estimator's rows, the ratio of its centre bin's noise 1-sigma to
     #: the amplitude of now's) (:meth:`Nowcaster._band_rows`)
     bands: dict[tuple[int, ...], tuple[np.ndarray, float]] = field(default_factory=dict)
-    #: :func:`design_matrix` of the key (None until an onset refit needs it)
-    matrix: np.ndarray | None = None
+    #: the hinged fit's regressors -> its :func:`design_matrix` and noise ratio
+    #: (:meth:`Nowcaster._onset_design`; empty until an onset refit needs one)
+    matrices: dict[tuple[float, ...], tuple[np.ndarray, np.ndarray]] = field(
+        default_factory=dict)
 
 
 #: The noise spectra are recomputed every this many full updates (they change slowly: 1 min),
@@ -951,6 +962,9 @@ class Nowcaster:
             omegas = (2 * math.pi * hz[i],
                       *(2 * math.pi * self._neighbour_hz(comps[j], t) for j in neighbours))
             handled = [comps[j].key for j in (*regs, *absorbed)]
+            extra = self._onset_neighbours(i, t, neighbours, absorbed)
+            onset_omegas = (*omegas, *(2 * math.pi * self._neighbour_hz(comps[j], t)
+                                       for j in extra)) if extra else ()
             for fsd in rates:
                 n = int(round(t * fsd))
                 key = (n, fsd, t, omegas, close.steady)
@@ -959,11 +973,45 @@ class Nowcaster:
                     design = self._designs[key] = _Design(_design(n, fsd, omegas, t,
                                                                   close.steady))
                 fit = _Fit(i, n, fsd, t, design.rows, regressor_hz=hz[i], close=close,
-                           omegas=omegas, design=design)
+                           omegas=omegas, onset_omegas=onset_omegas, design=design)
                 for gi, g in enumerate(self._noise_groups):
                     if g.fsd == fsd and g.n >= n:
                         fit.var.update(zip(g.sids, self._group_variance(design, gi, g, handled).T))
                 self._fits.append(fit)
+
+    def _onset_neighbours(self, i: int, t: float, neighbours: Sequence[int],
+                          absorbed: Sequence[int]) -> list[int]:
+        """The components the hinged fit of component ``i`` (:meth:`_refit_onset`) holds
+        besides its fit's ``neighbours``: those of another bridge mode, ``RESOLVE_CYCLES`` from
+        ``i`` over the support ``t``, that :meth:`_support_and_neighbours` left to a fitted
+        neighbour's regressor as the same motion (``absorbed``) although they are of another
+        mode than every neighbour within ``RESOLVE_CYCLES`` of them and
+        ``JOINT_TREND_MIN_CYCLES`` from every regressor (at most ``MAX_ONSET_EXTRA``).
+
+        The hinge's end is a line over the ramp alone (``-u_h`` of the support): over that
+        shorter span a tone a few cycles away over the support is one or two cycles away, and
+        the end of a line reads it nearly whole (the endpoint filter's response to a tone 1.0
+        cycle off is 0.95). A regressor with a trend does not take out another bridge mode that
+        turns a cycle against it (the part of it left is 0.84 at 1 cycle), so such a motion,
+        a small leak of the line's, went into the hinge's end: 15 mm buffeting, 2 h, seed 11,
+        0.557 Hz left to the 0.499 Hz regressor in the fit of 0.383 Hz put 0.019 m into the
+        line's 0.047 m and 0.060 m into the hinge's 0.090 m, whose A + 2 sigma closed the
+        bridge on a true 0.026 m. The line's fit (comfort's amplitude of now) keeps its plan."""
+        comps = self.components
+        regs = [comps[j] for j in (i, *neighbours)]
+        out: list[int] = []
+        for j in absorbed:
+            o = comps[j]
+            if (len(out) >= MAX_ONSET_EXTRA or o.mode_index < 0 or not self._distinct_modes(i, j)
+                    or abs(o.frequency_hz - comps[i].frequency_hz) * t < RESOLVE_CYCLES - 1e-9):
+                continue
+            near = [r for r in (*regs, *(comps[k] for k in out))
+                    if abs(r.frequency_hz - o.frequency_hz) * t < RESOLVE_CYCLES - 1e-9]
+            if any(r.mode_index == o.mode_index or abs(r.frequency_hz - o.frequency_hz) * t
+                   < JOINT_TREND_MIN_CYCLES - 1e-9 for r in near):
+                continue
+            out.append(j)
+        return out
 
     def _group_variance(self, design: _Design, gi: int, group: NoiseGroup,
                         handled: Collection[int]) -> np.ndarray:
@@ -1338,27 +1386,40 @@ class Nowcaster:
         if not (rate > GROWTH_SIGMA * rate_std
                 and acc[j] / rate < ONSET_MAX_AGE_SUPPORTS * fit.support_s):
             return None
-        got = onset_fit(self._design_matrix(fit), x)
+        design, more = self._onset_design(fit)
+        got = onset_fit(design, x)
         if got is None:
             return None
         per_s = np.array([1.0, 1.0, fit.support_s, fit.support_s])
-        return got.beta / per_s, var * got.var_ratio, -got.u_h * fit.support_s
+        return got.beta / per_s, var * got.var_ratio * more, -got.u_h * fit.support_s
 
-    def _design_matrix(self, fit: _Fit) -> np.ndarray:
-        """The full :func:`design_matrix` of ``fit``'s design, kept on the design (at most
-        ``MAX_DESIGN_MATRICES`` designs hold one; then all are dropped)."""
+    def _onset_design(self, fit: _Fit) -> tuple[np.ndarray, np.ndarray]:
+        """The hinged fit's full :func:`design_matrix` for ``fit`` (its regressors
+        ``onset_omegas``, or ``omegas``) and, per row of the line, the white-noise variance with
+        the extra regressors (:meth:`_onset_neighbours`) over the fit's own, at least 1 (ones
+        without extras: ``var`` is the fit's, its noise spectrum through its rows). Kept on the
+        design (at most ``MAX_DESIGN_MATRICES`` designs hold any; then all are dropped)."""
+        omegas = fit.onset_omegas or fit.omegas
         design = fit.design
-        if design is not None and design.matrix is not None:
-            return design.matrix
-        d = design_matrix(fit.n, fit.fsd, fit.omegas, fit.support_s, fit.close.steady)
+        got = None if design is None else design.matrices.get(omegas)
+        if got is not None:
+            return got
+        d = design_matrix(fit.n, fit.fsd, omegas, fit.support_s, fit.close.steady)
+        more = np.ones(4) if omegas == fit.omegas else np.maximum(
+            np.sum(_design(fit.n, fit.fsd, omegas, fit.support_s, fit.close.steady) ** 2, axis=1)
+            / np.maximum(np.sum(fit.rows ** 2, axis=1), 1e-300), 1.0)
+        got = (d, more)
         if design is not None:
-            if len(self._with_matrix) >= MAX_DESIGN_MATRICES:
-                for held in self._with_matrix:
-                    held.matrix = None
-                self._with_matrix = []
-            design.matrix = d
-            self._with_matrix.append(design)
-        return d
+            if not design.matrices:
+                if len(self._with_matrix) >= MAX_DESIGN_MATRICES:
+                    for held in self._with_matrix:
+                        held.matrices.clear()
+                    self._with_matrix = []
+                self._with_matrix.append(design)
+            elif len(design.matrices) >= MAX_ONSET_DESIGNS:
+                design.matrices.clear()  # (it stays listed: it holds one again at once)
+            design.matrices[omegas] = got
+        return got
 
     def _for_closure(self, r: ComponentNow, hinged: ComponentNow | None,
                      onset_s: float) -> ComponentNow:
