@@ -153,7 +153,10 @@ def test_a_lockin_of_a_mode_the_bridge_file_does_not_list_closes_and_is_named(un
     assert all("no configured mode near it" in o.estimator_values["unmodelled"] for o in named)
     closure = next(c for c in out.changes if c.level == "CLOSURE")
     assert closure.frequency_hz == pytest.approx(f, abs=0.005)  # judged at its own frequency
-    assert "no configured mode near" in closure.reason
+    # named: by the guard ("no configured mode near it") or, in the band, by the track's shape
+    # check ("measured shape at 0.700 Hz: no configured mode at this frequency"), whichever
+    # component's amplitude of now decides the closure
+    assert "no configured mode" in closure.reason
     if f > 1.0:  # beyond the comfort model's frequencies: judged there, conservatively
         assert "beyond the estimator band" in closure.reason
         assert "comfort beyond the model's 1 Hz" in closure.reason
