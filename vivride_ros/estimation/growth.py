@@ -8,20 +8,19 @@ that combination of ``C0 +- delta C1`` (``C1``: the fitted complex trend, m/s), 
 the same combination's of ``C1`` with weights ``1 / sigma1^2``. Without a shape (no matched
 mode, or every sensor near a node), the largest sensor amplitude and its own 1-sigma.
 
-One function for the four numbers (issue 24): the shape's sensor selection and each weight
-vector computed once, the same IEEE operations in the same order as four separate
-:func:`~vivride_ros.estimation.tracker.combine_sensor_amplitudes` calls (the values are equal
-bit for bit: ``tests/estimation/test_growth.py``).
+One function for the four numbers: the weighted least squares is
+:func:`~vivride_ros.estimation.modeshape.antinode_amplitudes` (its weights computed once for the
+three sets of ``C0``), the values those of the four separate combinations (bit for bit:
+``tests/estimation/test_growth.py``).
 """
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
 
-from vivride_ros.estimation.modeshape import MIN_SHAPE_FRACTION
+from vivride_ros.estimation.modeshape import antinode_amplitudes
 
 
 #: The floors of the two quadratures' mean variances, (acceleration units)^2: the amplitude's,
@@ -72,24 +71,14 @@ def growth_terms(c0: np.ndarray, c1: np.ndarray, s0: np.ndarray, s1: np.ndarray,
     ``delta_s``: the central difference's half-step, s. The rate itself is ``(hi_m - lo_m) /
     (2 delta_s)``."""
     cs = (c0, c0 + delta_s * c1, c0 - delta_s * c1)
-    use = None
     if psi is not None:
-        p = np.asarray(psi, dtype=float)
-        use = np.isfinite(p) & (np.abs(p) >= MIN_SHAPE_FRACTION * antinode_value)
-        if not use.any():
-            use = None
-    if use is None:  # the largest sensor amplitude, with its own 1-sigma
-        amps = []
-        for c in cs:
-            amp = np.abs(c)
-            amps.append(float(amp[int(np.argmax(amp))]))
-        return GrowthTerms(*amps, float(s1[int(np.argmax(np.abs(c1)))]))
-    pu = p[use]
-    pu2 = pu**2
-    w0 = 1.0 / np.maximum(np.asarray(s0, dtype=float), 1e-300)[use] ** 2
-    den0 = float(np.sum(w0 * pu2))
-    wp = w0 * pu
-    amps = [abs(complex(np.sum(wp * np.asarray(c, dtype=complex)[use]) / den0)) * antinode_value
-            for c in cs]
-    w1 = 1.0 / np.maximum(np.asarray(s1, dtype=float), 1e-300)[use] ** 2
-    return GrowthTerms(*amps, antinode_value / math.sqrt(float(np.sum(w1 * pu2))))
+        plain, hi, lo = antinode_amplitudes(cs, s0, psi, antinode_value)
+        rate = antinode_amplitudes((c1,), s1, psi, antinode_value)[0]
+        if plain is not None and hi is not None and lo is not None and rate is not None:
+            return GrowthTerms(plain.amplitude, hi.amplitude, lo.amplitude, rate.amplitude_std)
+    # no matched mode, or every sensor near a node: the largest sensor amplitude, its own 1-sigma
+    amps = []
+    for c in cs:
+        amp = np.abs(c)
+        amps.append(float(amp[int(np.argmax(amp))]))
+    return GrowthTerms(*amps, float(s1[int(np.argmax(np.abs(c1)))]))

@@ -57,7 +57,6 @@ from vivride_ros.estimation.evidence import (
 )
 from vivride_ros.estimation.modeshape import (
     Mode,
-    antinode_amplitudes,
     ModalFit,
     SensorFault,
     SensorFaultEvidence,
@@ -346,39 +345,6 @@ def sensor_shape(sensors: Sequence[Any], mode: Mode | None) -> np.ndarray | None
         return None
     return np.array([s.mode_shape if s.mode_shape is not None else float(mode.shape(s.x_m))
                      for s in sensors])
-
-
-def combine_sensor_amplitudes(c_m: np.ndarray, sig_m: np.ndarray, psi: np.ndarray | None,
-                              antinode_value: float = 1.0) -> tuple[float, float]:
-    """Antinode displacement amplitude and its 1-sigma, m, from per-sensor complex amplitudes.
-
-    The plain weighted least squares, without the floor and shape check of :func:`modal_fit`
-    (which gives every amplitude that is used); the safety path differentiates it for the
-    growth rate. ``c_m`` complex displacement amplitudes (same
-    time reference), ``sig_m`` their 1-sigma, ``psi`` the mode shape at the sensors (None: no
-    matched mode). Weighted least squares on the shape
-    (:func:`~vivride_ros.estimation.modeshape.antinode_amplitude`); without a shape, or when every
-    sensor sits near a node, the largest sensor amplitude.
-    """
-    return combine_sensor_amplitudes_many([c_m], sig_m, psi, antinode_value)[0]
-
-
-def combine_sensor_amplitudes_many(cs: Sequence[np.ndarray], sig_m: np.ndarray,
-                                   psi: np.ndarray | None, antinode_value: float = 1.0
-                                   ) -> list[tuple[float, float]]:
-    """:func:`combine_sensor_amplitudes` of each set of amplitudes in ``cs``, all with the noise
-    ``sig_m`` (the weights computed once: the same results)."""
-    ests = (antinode_amplitudes(cs, sig_m, psi, antinode_value) if psi is not None
-            else [None] * len(cs))
-    out = []
-    for c_m, est in zip(cs, ests):
-        if est is not None:
-            out.append((est.amplitude, est.amplitude_std))
-            continue
-        amp = np.abs(c_m)
-        i_max = int(np.argmax(amp))
-        out.append((float(amp[i_max]), float(sig_m[i_max])))
-    return out
 
 
 @dataclass(frozen=True)
