@@ -348,7 +348,7 @@ class _Fit:
     regressor_hz: float = math.nan  # the frequency the design fits for the component
     close: CloseModes = field(default_factory=lambda: CloseModes())
     omegas: tuple[float, ...] = ()  # the design's regressors, rad/s (a clipped sensor's refit)
-    design: _Design | None = None  # the design these rows are of (its band rows, its matrix)
+    design: _Design | None = None  # the design these rows are of (its band rows, matrices)
     #: the sensors' variances stacked in one order (sensors, 4), by sensor ids: the same sensors
     #: repeat between the safety steps (rebuilt with the fit at every refresh)
     var_rows: dict[tuple[str, ...], np.ndarray] = field(default_factory=dict)
@@ -385,7 +385,8 @@ class _Design:
     """One tone-with-trend design (key: samples, rate, support, regressors, steady ones) and
     everything derived from it alone or from it and the noise spectra: the estimator rows of
     its first regressor (:func:`_design`), their response power per grid, their noise
-    variances, the band estimator per set of bins, and (on demand, bounded) the full matrix."""
+    variances, the band estimator per set of bins, and (on demand, bounded) the hinged fits'
+    full matrices per set of regressors."""
 
     rows: np.ndarray
     h2: dict[int, np.ndarray] = field(default_factory=dict)  # grid length -> |H|^2
